@@ -1,0 +1,144 @@
+//! The contract between somnav's components.
+//!
+//! Every component (body, sensory map, motor map) is a library that agrees on these few types, so
+//! the in-process experiment runner and the multi-process graph pass exactly the same values.
+
+use nalgebra::SVector;
+use serde::{Deserialize, Serialize};
+
+/// Number of distance sensors the paper's robot has (left, front, right).
+pub const N_SENSORS: usize = 3;
+
+/// One sensory situation x(t): normalised distances in [0, 1] (1 = nothing within range).
+///
+/// The paper's input space IS ⊂ Rⁿ with n = 3 (section 2).
+pub type Input = SVector<f32, N_SENSORS>;
+
+/// Number of elementary movements m of the Motor Map (section 2).
+pub const N_ACTIONS: usize = 4;
+
+/// The paper's four elementary movements, each a fixed quantity.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+#[repr(u8)]
+pub enum Action {
+    /// Turn left in place by the configured angle.
+    TurnLeft = 0,
+    /// Turn right in place by the configured angle.
+    TurnRight = 1,
+    /// Drive straight ahead by the configured distance.
+    Forward = 2,
+    /// Drive backward by the configured distance.
+    Backward = 3,
+}
+
+impl Action {
+    /// All actions in index order, the column order of a Q-value row.
+    pub const ALL: [Action; N_ACTIONS] = [
+        Action::TurnLeft,
+        Action::TurnRight,
+        Action::Forward,
+        Action::Backward,
+    ];
+
+    /// The column of this action in a Q-value row.
+    pub fn index(self) -> usize {
+        self as usize
+    }
+
+    /// The action of a Q-value column; `None` past the last action.
+    pub fn from_index(i: usize) -> Option<Action> {
+        Self::ALL.get(i).copied()
+    }
+
+    /// The turn in the other direction (for turns), `None` for translations.
+    pub fn reverse_turn(self) -> Option<Action> {
+        match self {
+            Action::TurnLeft => Some(Action::TurnRight),
+            Action::TurnRight => Some(Action::TurnLeft),
+            _ => None,
+        }
+    }
+
+    /// Whether this move translates the body (and so can collide).
+    pub fn translates(self) -> bool {
+        matches!(self, Action::Forward | Action::Backward)
+    }
+}
+
+/// The independent random streams of one run.
+///
+/// Each component draws from its own stream, seeded from the run's seed alone, so a component
+/// computes the same values whether it lives in this process or in another one.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stream {
+    /// Sensor and motion noise of the simulated world.
+    World,
+    /// Initial reference vectors of the sensory map.
+    MapInit,
+    /// Action selection (Boltzmann draws, tie breaks, random policy).
+    ActionSelection,
+}
+
+impl Stream {
+    /// The seed of this stream for a run seeded with `run_seed`.
+    pub fn seed(self, run_seed: u64) -> u64 {
+        let salt: u64 = match self {
+            Stream::World => 0x5eed_0001_7701_d000,
+            Stream::MapInit => 0x5eed_0002_3a90_0000,
+            Stream::ActionSelection => 0x5eed_0003_ac71_0000,
+        };
+        splitmix64(splitmix64(run_seed) ^ salt)
+    }
+}
+
+/// SplitMix64 finaliser: spreads nearby run seeds into unrelated stream seeds.
+fn splitmix64(x: u64) -> u64 {
+    let mut z = x.wrapping_add(0x9e37_79b9_7f4a_7c15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn action_indices_round_trip() {
+        for (i, a) in Action::ALL.iter().enumerate() {
+            assert_eq!(a.index(), i);
+            assert_eq!(Action::from_index(i), Some(*a));
+        }
+        assert_eq!(Action::from_index(N_ACTIONS), None);
+    }
+
+    #[test]
+    fn only_translations_translate_and_turns_reverse() {
+        assert!(Action::Forward.translates() && Action::Backward.translates());
+        assert!(!Action::TurnLeft.translates() && !Action::TurnRight.translates());
+        assert_eq!(Action::TurnLeft.reverse_turn(), Some(Action::TurnRight));
+        assert_eq!(Action::TurnRight.reverse_turn(), Some(Action::TurnLeft));
+        assert_eq!(Action::Forward.reverse_turn(), None);
+    }
+
+    #[test]
+    fn splitmix_matches_reference_value() {
+        // Reference: the first output of SplitMix64 seeded with 0 is 0xe220a8397b1dcdaf.
+        assert_eq!(splitmix64(0), 0xe220_a839_7b1d_cdaf);
+    }
+
+    #[test]
+    fn streams_are_distinct_and_stable() {
+        let s = [
+            Stream::World.seed(7),
+            Stream::MapInit.seed(7),
+            Stream::ActionSelection.seed(7),
+        ];
+        assert_ne!(s[0], s[1]);
+        assert_ne!(s[1], s[2]);
+        assert_ne!(s[0], s[2]);
+        assert_eq!(Stream::World.seed(7), s[0]);
+        assert_ne!(Stream::World.seed(8), s[0]);
+    }
+}

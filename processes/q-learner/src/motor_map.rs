@@ -1,0 +1,362 @@
+//! The Motor Map: Q-values w^{mm-sm} between sensory-map neurons and actions, learnt by the
+//! paper's neural Q-learning (eq. 7-9) and read by the selectors (eq. 3-4).
+
+use crate::reward::reward;
+use crate::selection::{Selector, argmax_random_tie, boltzmann, pick_cumulative, uniform};
+use crate::{Evaluation, QConfig};
+use rand::{RngExt, SeedableRng};
+use rand_pcg::Pcg64Mcg;
+use somnav_interfaces::{Action, N_ACTIONS};
+
+/// What the Motor Map decided for one percept.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Decision {
+    /// The action a(t) to execute.
+    pub action: Action,
+    /// The winner's Q-values the choice was made from.
+    pub q_values: [f32; N_ACTIONS],
+    /// The temperature T(t) in force (also reported under the max selector).
+    pub temperature: f32,
+    /// R of the transition this percept closed (eq. 5), if one was pending.
+    pub reward: Option<f32>,
+}
+
+/// The transition waiting for its outcome: a(t) taken in the neighbourhood y(t) of r'.
+#[derive(Debug, Clone, Default)]
+struct Pending {
+    action: Option<Action>,
+    activations: Vec<(u32, f32)>,
+}
+
+/// The deployment escape rule's memory (see [`QConfig::escape`]).
+#[derive(Debug, Clone, Copy, Default)]
+struct Escape {
+    active: bool,
+    /// Actions that collided since the last turn.
+    blocked: u8,
+    /// The turn direction taken while escaping; its reverse is masked.
+    turn: Option<Action>,
+}
+
+/// Q-values plus the learning and selection state of one robot.
+#[derive(Debug, Clone)]
+pub struct MotorMap {
+    cfg: QConfig,
+    selector: Selector,
+    q: Vec<[f32; N_ACTIONS]>,
+    rng: Pcg64Mcg,
+    /// Learning steps taken: the t of T(t).
+    t: u64,
+    pending: Pending,
+    escape: Escape,
+}
+
+impl MotorMap {
+    /// A Motor Map with every Q-value at the configured fixed initial value (paper step 1).
+    pub fn new(cfg: QConfig, seed: u64) -> Self {
+        MotorMap {
+            selector: cfg.selector,
+            q: Vec::new(),
+            rng: Pcg64Mcg::seed_from_u64(seed),
+            t: 0,
+            pending: Pending::default(),
+            escape: Escape::default(),
+            cfg,
+        }
+    }
+
+    /// The Q-value row of neuron `r` (the initial value for a neuron never seen).
+    pub fn q_row(&self, r: u32) -> [f32; N_ACTIONS] {
+        self.q
+            .get(r as usize)
+            .copied()
+            .unwrap_or([self.cfg.q_init; N_ACTIONS])
+    }
+
+    /// All Q-value rows, indexed by neuron.
+    pub fn q_table(&self) -> &[[f32; N_ACTIONS]] {
+        &self.q
+    }
+
+    /// The selector in use.
+    pub fn selector(&self) -> Selector {
+        self.selector
+    }
+
+    /// Switches the selector (sequential learning starts with `Random`).
+    pub fn set_selector(&mut self, s: Selector) {
+        self.selector = s;
+    }
+
+    /// The temperature T(t) now.
+    pub fn temperature(&self) -> f32 {
+        self.cfg.temperature.at(self.t)
+    }
+
+    /// Forgets the pending transition, so no update spans a discontinuity (a restart, a swap).
+    pub fn end_transition(&mut self) {
+        self.pending.action = None;
+        self.escape = Escape::default();
+    }
+
+    fn row_mut(&mut self, r: u32) -> &mut [f32; N_ACTIONS] {
+        let r = r as usize;
+        if r >= self.q.len() {
+            self.q.resize(r + 1, [self.cfg.q_init; N_ACTIONS]);
+        }
+        &mut self.q[r]
+    }
+
+    /// Eq. 9: V(t) from the Q-values of the new winner r''.
+    pub fn evaluate(&self, r2: u32) -> f32 {
+        let row = self.q_row(r2);
+        match self.cfg.evaluation {
+            Evaluation::Max => row.iter().copied().fold(f32::NEG_INFINITY, f32::max),
+            Evaluation::Min => row.iter().copied().fold(f32::INFINITY, f32::min),
+            Evaluation::Average => row.iter().sum::<f32>() / N_ACTIONS as f32,
+        }
+    }
+
+    /// Eq. 7-8: w_{ir} ← w_{ir} + α·y_{rr'}·(R + γ·V − w_{ir}) for the chosen action i and
+    /// every neuron r of the neighbourhood of r'.
+    pub fn update(&mut self, action: Action, activations: &[(u32, f32)], r: f32, v: f32) {
+        let (alpha, gamma) = (self.cfg.alpha, self.cfg.gamma);
+        let i = action.index();
+        for &(n, y) in activations {
+            let w = &mut self.row_mut(n)[i];
+            *w += alpha * y * (r + gamma * v - *w);
+        }
+    }
+
+    /// One step of the Motor Map for the percept of x(t+1).
+    ///
+    /// `winner` and `activations` describe x(t+1) in the sensory map; `collided` says whether
+    /// the previous action's move hit something. Closes the pending transition (eq. 5, 9, 7-8)
+    /// when `learn`, then selects a(t+1) (eq. 3-4 or max) and keeps it pending.
+    pub fn process(
+        &mut self,
+        winner: u32,
+        activations: &[(u32, f32)],
+        collided: bool,
+        learn: bool,
+    ) -> Decision {
+        let mut closed = None;
+        if let Some(prev) = self.pending.action {
+            let r = reward(prev, collided);
+            closed = Some(r);
+            if learn {
+                let v = self.evaluate(winner);
+                let acts = std::mem::take(&mut self.pending.activations);
+                self.update(prev, &acts, r, v);
+                self.pending.activations = acts;
+            }
+            if self.cfg.escape {
+                self.track_escape(prev, collided);
+            }
+        }
+
+        let temperature = self.temperature();
+        let q_values = self.q_row(winner);
+        let masked = self.escape_mask();
+        let i = match self.selector {
+            Selector::Max => argmax_random_tie(&q_values, masked, &mut self.rng),
+            Selector::Random => uniform(masked, &mut self.rng),
+            Selector::Boltzmann => {
+                let p = boltzmann(&q_values, temperature, masked);
+                let z: f32 = self.rng.random();
+                pick_cumulative(&p, z)
+            }
+        };
+        let action = Action::from_index(i).unwrap_or(Action::Forward);
+        if learn {
+            self.t += 1;
+        }
+        self.pending.action = Some(action);
+        self.pending.activations.clear();
+        self.pending.activations.extend_from_slice(activations);
+        Decision {
+            action,
+            q_values,
+            temperature,
+            reward: closed,
+        }
+    }
+
+    /// Updates the escape memory with the outcome of the previous action.
+    fn track_escape(&mut self, prev: Action, collided: bool) {
+        let e = &mut self.escape;
+        if collided {
+            e.active = true;
+            e.blocked |= 1 << prev.index();
+        } else if prev.reverse_turn().is_some() {
+            // A turn changes the situation: a blocked move may be free now.
+            e.blocked = 0;
+            if e.active {
+                e.turn = Some(prev);
+            }
+        } else if prev == Action::Forward {
+            *e = Escape::default();
+        }
+    }
+
+    /// The actions the escape rule forbids now, as a bit mask over action indices.
+    fn escape_mask(&self) -> u8 {
+        let e = &self.escape;
+        if !(self.cfg.escape && e.active) {
+            return 0;
+        }
+        let mut m = e.blocked;
+        if let Some(rev) = e.turn.and_then(Action::reverse_turn) {
+            m |= 1 << rev.index();
+        }
+        // Never mask everything (cannot happen: at most F, B and one turn are masked).
+        if m.count_ones() as usize >= N_ACTIONS { 0 } else { m }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::selection::Annealing;
+
+    fn cfg() -> QConfig {
+        QConfig {
+            alpha: 0.5,
+            gamma: 0.9,
+            q_init: 0.0,
+            evaluation: Evaluation::Max,
+            selector: Selector::Max,
+            temperature: Annealing {
+                initial: 1.0,
+                rate: 0.5,
+                floor: 0.1,
+            },
+            escape: false,
+        }
+    }
+
+    #[test]
+    fn eq7_8_update_by_hand() {
+        let mut m = MotorMap::new(cfg(), 1);
+        m.row_mut(3)[Action::Forward.index()] = 0.2;
+        // R = 0.1, V = 0.5, y = (1.0 for r'=3, 0.5 for r=4), α = 0.5, γ = 0.9:
+        // r'=3: 0.2 + 0.5·1.0·(0.1 + 0.45 − 0.2) = 0.375; r=4: 0 + 0.5·0.5·0.55 = 0.1375.
+        m.update(Action::Forward, &[(3, 1.0), (4, 0.5)], 0.1, 0.5);
+        assert!((m.q_row(3)[2] - 0.375).abs() < 1e-6);
+        assert!((m.q_row(4)[2] - 0.1375).abs() < 1e-6);
+        // Other actions untouched.
+        assert_eq!(m.q_row(3)[0], 0.0);
+    }
+
+    #[test]
+    fn eq9_evaluations() {
+        for (ev, want) in [
+            (Evaluation::Max, 0.4),
+            (Evaluation::Min, -0.2),
+            (Evaluation::Average, 0.1),
+        ] {
+            let mut m = MotorMap::new(
+                QConfig {
+                    evaluation: ev,
+                    ..cfg()
+                },
+                1,
+            );
+            *m.row_mut(7) = [0.4, -0.2, 0.1, 0.1];
+            assert!((m.evaluate(7) - want).abs() < 1e-6, "{ev:?}");
+        }
+    }
+
+    #[test]
+    fn process_closes_the_pending_transition_with_eq5() {
+        let mut m = MotorMap::new(cfg(), 1);
+        *m.row_mut(0) = [0.0, 0.0, 1.0, 0.0];
+        // First percept: nothing pending; max selector picks Forward in neuron 0.
+        let d = m.process(0, &[(0, 1.0)], false, true);
+        assert_eq!(d.action, Action::Forward);
+        assert_eq!(d.reward, None);
+        // Next percept at neuron 1 (all zero) after a collision: R = −0.9, V = 0:
+        // Q(0, F) = 1 + 0.5·(−0.9 + 0 − 1) = 0.05.
+        let d = m.process(1, &[(1, 1.0)], true, true);
+        assert!((d.reward.unwrap() + 0.9).abs() < 1e-6);
+        assert!((m.q_row(0)[2] - 0.05).abs() < 1e-6);
+        // Without learning the transition closes but nothing changes.
+        let before = m.q_table().to_vec();
+        m.process(0, &[(0, 1.0)], false, false);
+        assert_eq!(m.q_table(), &before[..]);
+    }
+
+    #[test]
+    fn end_transition_prevents_an_update_across_a_discontinuity() {
+        let mut m = MotorMap::new(cfg(), 1);
+        m.process(0, &[(0, 1.0)], false, true);
+        m.end_transition();
+        let d = m.process(1, &[(1, 1.0)], true, true);
+        assert_eq!(d.reward, None);
+        assert!(m.q_table().iter().flatten().all(|&v| v == 0.0));
+    }
+
+    #[test]
+    fn temperature_anneals_only_while_learning() {
+        let mut m = MotorMap::new(
+            QConfig {
+                selector: Selector::Boltzmann,
+                ..cfg()
+            },
+            1,
+        );
+        assert_eq!(m.process(0, &[(0, 1.0)], false, false).temperature, 1.0);
+        assert_eq!(m.process(0, &[(0, 1.0)], false, true).temperature, 1.0);
+        assert_eq!(m.process(0, &[(0, 1.0)], false, true).temperature, 0.5);
+        assert_eq!(m.temperature(), 0.25);
+    }
+
+    #[test]
+    fn boltzmann_choice_is_seeded() {
+        let c = QConfig {
+            selector: Selector::Boltzmann,
+            ..cfg()
+        };
+        let run = |seed| {
+            let mut m = MotorMap::new(c.clone(), seed);
+            (0..50)
+                .map(|i| m.process(i % 3, &[(i % 3, 1.0)], i % 7 == 0, true).action)
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(run(5), run(5));
+        assert_ne!(run(5), run(6));
+    }
+
+    #[test]
+    fn escape_rule_turns_away_instead_of_repeating_a_collision() {
+        let c = QConfig {
+            escape: true,
+            ..cfg()
+        };
+        let mut m = MotorMap::new(c, 1);
+        // Greedy prefers Forward, then TurnLeft, then TurnRight, then Backward.
+        *m.row_mut(0) = [0.5, 0.4, 0.9, -1.0];
+        assert_eq!(m.process(0, &[(0, 1.0)], false, false).action, Action::Forward);
+        // Forward collided: masked, so the next best, TurnLeft.
+        assert_eq!(m.process(0, &[(0, 1.0)], true, false).action, Action::TurnLeft);
+        // After the turn Forward is tried again.
+        assert_eq!(m.process(0, &[(0, 1.0)], false, false).action, Action::Forward);
+        // It collides again: Forward masked and TurnRight (the reverse turn) too.
+        *m.row_mut(0) = [0.4, 0.5, 0.9, -1.0];
+        assert_eq!(m.process(0, &[(0, 1.0)], true, false).action, Action::TurnLeft);
+        // A successful forward move ends the escape: plain greedy again.
+        m.process(0, &[(0, 1.0)], false, false);
+        assert_eq!(m.process(0, &[(0, 1.0)], false, false).action, Action::Forward);
+        assert_eq!(m.process(0, &[(0, 1.0)], false, false).action, Action::Forward);
+    }
+
+    #[test]
+    fn without_the_escape_rule_a_frozen_greedy_map_repeats_its_collision() {
+        let mut m = MotorMap::new(cfg(), 1);
+        *m.row_mut(0) = [0.5, 0.4, 0.9, -1.0];
+        m.process(0, &[(0, 1.0)], false, false);
+        for _ in 0..10 {
+            assert_eq!(m.process(0, &[(0, 1.0)], true, false).action, Action::Forward);
+        }
+    }
+}

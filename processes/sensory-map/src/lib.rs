@@ -1,0 +1,295 @@
+//! The Sensory Map: vector quantisation of the IR input space (paper section 2 and 3).
+//!
+//! Two maps behind one trait, [`SensoryMap`]: a Kohonen feature map on a 2-D grid and a Neural
+//! Gas. Each presentation of an input finds the best-matching neuron r' (eq. 1), computes the
+//! neighbourhood activations y (eq. 2) and, when learning, moves the reference vectors (eq. 6).
+//! This is the library half of the `sensory-map` process; it has no IPC.
+
+pub mod kohonen;
+pub mod neural_gas;
+pub mod schedule;
+
+pub use kohonen::Kohonen;
+pub use neural_gas::NeuralGas;
+pub use schedule::Schedule;
+
+use rand::{RngExt, SeedableRng};
+use rand_pcg::Pcg64Mcg;
+use serde::Deserialize;
+use somnav_interfaces::Input;
+
+/// What one presentation of x(t) to the map yields: the input to the Motor Map.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Percept {
+    /// The best-matching neuron r' (eq. 1).
+    pub winner: u32,
+    /// Neighbourhood activations y_{r,r'} (eq. 2) at or above the map's activation floor, as
+    /// (neuron, y) pairs, the winner first with y = 1.
+    pub activations: Vec<(u32, f32)>,
+    /// |x(t) − w_{r'}(t)|, the winner's distance before learning: one term of the paper's
+    /// clustering error e_k.
+    pub quantization_error: f32,
+}
+
+/// A self-organising map of the input space.
+///
+/// The neuron count is `len()` and may change between presentations (a growing map); neuron
+/// indices in a [`Percept`] refer to the map as it was after that presentation.
+pub trait SensoryMap: Send {
+    /// Presents x(t): eq. 1 and eq. 2 into `out`, then eq. 6 if `learn` (which also advances
+    /// the map's η(t) and b(t) schedules by one learning step).
+    fn present(&mut self, x: &Input, learn: bool, out: &mut Percept);
+    /// The reference vectors w_r, indexed by neuron.
+    fn reference_vectors(&self) -> &[Input];
+    /// Number of neurons now.
+    fn len(&self) -> usize {
+        self.reference_vectors().len()
+    }
+    /// Whether the map has no neurons (never, for the maps here; required by convention).
+    fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    /// Learning steps taken so far: the t of η(t) and b(t).
+    fn learning_steps(&self) -> u64;
+    /// Edges between neurons for drawing the map's topology (grid for Kohonen, none for NG).
+    fn edges(&self) -> Vec<(u32, u32)>;
+}
+
+/// Which map, and each map's parameters (the `[sensory_map]` table of a config).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MapConfig {
+    /// The map in use.
+    pub kind: MapKind,
+    /// Activations below this are treated as zero (eq. 2 is never exactly zero; this bounds
+    /// the neighbourhood a step touches: the paper's "k nearest centers").
+    pub activation_floor: f32,
+    /// Parameters of the Kohonen feature map.
+    pub kohonen: KohonenConfig,
+    /// Parameters of the Neural Gas.
+    pub neural_gas: NeuralGasConfig,
+}
+
+impl Default for MapConfig {
+    fn default() -> Self {
+        MapConfig {
+            kind: MapKind::NeuralGas,
+            activation_floor: 1e-3,
+            kohonen: KohonenConfig::default(),
+            neural_gas: NeuralGasConfig::default(),
+        }
+    }
+}
+
+/// The kinds of sensory map.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MapKind {
+    /// Kohonen feature map on a 2-D grid.
+    Kohonen,
+    /// Neural Gas (Martinetz) with the paper's d_min rule.
+    NeuralGas,
+}
+
+impl MapKind {
+    /// Short name for tables and file names.
+    pub fn name(self) -> &'static str {
+        match self {
+            MapKind::Kohonen => "kohonen",
+            MapKind::NeuralGas => "neural_gas",
+        }
+    }
+}
+
+/// Kohonen map parameters; b(t) is in grid units.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct KohonenConfig {
+    /// Grid rows.
+    pub rows: usize,
+    /// Grid columns.
+    pub cols: usize,
+    /// Learning rate η(t) of eq. 6.
+    pub eta: Schedule,
+    /// Adaptation range b(t) of eq. 2, grid units.
+    pub range: Schedule,
+}
+
+impl Default for KohonenConfig {
+    fn default() -> Self {
+        KohonenConfig {
+            rows: 10,
+            cols: 10,
+            eta: Schedule::new(0.5, 0.02, 5000),
+            range: Schedule::new(3.0, 0.5, 5000),
+        }
+    }
+}
+
+/// Neural Gas parameters; b(t) is in ranks.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct NeuralGasConfig {
+    /// Number of neurons.
+    pub neurons: usize,
+    /// Learning rate η(t) of eq. 6.
+    pub eta: Schedule,
+    /// Adaptation range b(t) of eq. 2, in ranks.
+    pub range: Schedule,
+    /// The paper's overfitting guard: no update when the winner is within d_min of x(t).
+    pub d_min: f32,
+}
+
+impl Default for NeuralGasConfig {
+    fn default() -> Self {
+        NeuralGasConfig {
+            neurons: 100,
+            eta: Schedule::new(0.5, 0.02, 5000),
+            range: Schedule::new(10.0, 0.5, 5000),
+            d_min: 0.02,
+        }
+    }
+}
+
+impl MapConfig {
+    /// Checks the numbers; the error names the field and the allowed range.
+    pub fn validate(&self) -> Result<(), String> {
+        if !(self.activation_floor > 0.0 && self.activation_floor < 1.0) {
+            return Err(format!(
+                "sensory_map.activation_floor = {} must be in (0, 1)",
+                self.activation_floor
+            ));
+        }
+        let k = &self.kohonen;
+        if k.rows == 0 || k.cols == 0 {
+            return Err("sensory_map.kohonen.rows and cols must be >= 1".into());
+        }
+        k.eta.validate("sensory_map.kohonen.eta")?;
+        k.range.validate("sensory_map.kohonen.range")?;
+        let g = &self.neural_gas;
+        if g.neurons == 0 {
+            return Err("sensory_map.neural_gas.neurons must be >= 1".into());
+        }
+        g.eta.validate("sensory_map.neural_gas.eta")?;
+        g.range.validate("sensory_map.neural_gas.range")?;
+        if !(g.d_min.is_finite() && g.d_min >= 0.0) {
+            return Err(format!(
+                "sensory_map.neural_gas.d_min = {} must be >= 0",
+                g.d_min
+            ));
+        }
+        Ok(())
+    }
+
+    /// Builds the configured map with reference vectors drawn uniformly from [0, 1]³
+    /// (the paper's step 1) from `seed`.
+    pub fn build(&self, seed: u64) -> Box<dyn SensoryMap> {
+        let mut rng = Pcg64Mcg::seed_from_u64(seed);
+        let mut random_vectors = |n: usize| -> Vec<Input> {
+            (0..n)
+                .map(|_| Input::from_fn(|_, _| rng.random::<f32>()))
+                .collect()
+        };
+        match self.kind {
+            MapKind::Kohonen => {
+                let k = &self.kohonen;
+                Box::new(Kohonen::new(
+                    k.rows,
+                    k.cols,
+                    random_vectors(k.rows * k.cols),
+                    k.eta,
+                    k.range,
+                    self.activation_floor,
+                ))
+            }
+            MapKind::NeuralGas => {
+                let g = &self.neural_gas;
+                Box::new(NeuralGas::new(
+                    random_vectors(g.neurons),
+                    g.eta,
+                    g.range,
+                    g.d_min,
+                    self.activation_floor,
+                ))
+            }
+        }
+    }
+}
+
+/// Eq. 1: the index of the reference vector nearest to `x` and its squared distance.
+/// Ties go to the lower index, so the result does not depend on float summation order.
+pub fn best_match(refs: &[Input], x: &Input) -> (usize, f32) {
+    let mut best = (0, f32::INFINITY);
+    for (i, w) in refs.iter().enumerate() {
+        let d2 = (w - x).norm_squared();
+        if d2 < best.1 {
+            best = (i, d2);
+        }
+    }
+    best
+}
+
+/// Eq. 6 for one neuron: w ← w + η·y·(x − w).
+pub fn adapt(w: &mut Input, x: &Input, eta: f32, y: f32) {
+    *w += (x - *w) * (eta * y);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn best_match_picks_nearest_and_lowest_index_on_ties() {
+        let refs = [
+            Input::new(0.0, 0.0, 0.0),
+            Input::new(1.0, 1.0, 1.0),
+            Input::new(0.5, 0.5, 0.5),
+            Input::new(1.0, 1.0, 1.0),
+        ];
+        let (i, d2) = best_match(&refs, &Input::new(0.9, 1.0, 1.0));
+        assert_eq!(i, 1);
+        assert!((d2 - 0.01).abs() < 1e-6);
+        assert_eq!(best_match(&refs, &Input::new(0.25, 0.25, 0.25)).0, 0);
+    }
+
+    #[test]
+    fn adapt_is_eq6() {
+        // w = 0.2, x = 1.0, η = 0.5, y = 0.5: Δw = 0.25·0.8 = 0.2 → 0.4.
+        let mut w = Input::new(0.2, 0.2, 1.0);
+        adapt(&mut w, &Input::new(1.0, 0.0, 1.0), 0.5, 0.5);
+        assert!((w[0] - 0.4).abs() < 1e-6);
+        assert!((w[1] - 0.15).abs() < 1e-6);
+        assert_eq!(w[2], 1.0);
+    }
+
+    #[test]
+    fn build_is_seeded_and_in_the_unit_cube() {
+        for kind in [MapKind::Kohonen, MapKind::NeuralGas] {
+            let cfg = MapConfig {
+                kind,
+                ..MapConfig::default()
+            };
+            let a = cfg.build(3);
+            let b = cfg.build(3);
+            assert_eq!(a.reference_vectors(), b.reference_vectors());
+            assert_ne!(a.reference_vectors(), cfg.build(4).reference_vectors());
+            assert_eq!(a.len(), 100);
+            assert!(
+                a.reference_vectors()
+                    .iter()
+                    .all(|w| w.iter().all(|v| (0.0..1.0).contains(v)))
+            );
+        }
+    }
+
+    #[test]
+    fn validation_names_fields() {
+        let mut c = MapConfig::default();
+        c.neural_gas.neurons = 0;
+        assert!(c.validate().unwrap_err().contains("neural_gas.neurons"));
+        let mut c = MapConfig::default();
+        c.kohonen.range.last = -1.0;
+        assert!(c.validate().unwrap_err().contains("kohonen.range.final"));
+        assert!(MapConfig::default().validate().is_ok());
+    }
+}

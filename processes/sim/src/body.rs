@@ -1,0 +1,429 @@
+//! The simulated Khepera: a disc with three wedge IR sensors that executes the four moves.
+//!
+//! `Body` is the sensor source and the body of the pipeline in one: `sense` gives x(t),
+//! `execute` carries out a(t) and says whether it collided (the pain of eq. 5).
+
+use crate::geometry::{P2, Segment, unit, wedge_distance};
+use crate::grid::SegmentGrid;
+use crate::world::{World, WorldError};
+use rand::SeedableRng;
+use rand_distr::{Distribution, StandardNormal};
+use rand_pcg::Pcg64Mcg;
+use serde::Deserialize;
+use somnav_interfaces::{Action, Input, N_SENSORS};
+
+/// The robot's body, sensors and moves; defaults are the Khepera of the paper.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RobotSpec {
+    /// Body radius, cm (Khepera I: 5.5 cm across).
+    pub radius: f64,
+    /// Sensor directions relative to the heading, degrees: left, front, right.
+    pub sensor_bearings_deg: [f64; N_SENSORS],
+    /// Half opening of each sensor's wedge, degrees.
+    pub wedge_half_deg: f64,
+    /// Sensing range beyond the body surface, cm; farther obstacles read as free.
+    pub range: f64,
+    /// Standard deviation of the Gaussian noise added to each normalised reading.
+    pub sensor_noise: f64,
+    /// Angle of one turn, degrees.
+    pub turn_deg: f64,
+    /// Length of one straight or backward move, cm.
+    pub step_cm: f64,
+    /// Standard deviation of a turn's angle, degrees.
+    pub turn_noise_deg: f64,
+    /// Standard deviation of a move's length, cm.
+    pub step_noise_cm: f64,
+    /// Standard deviation of the heading drift during a move, degrees.
+    pub drift_noise_deg: f64,
+}
+
+impl Default for RobotSpec {
+    fn default() -> Self {
+        RobotSpec {
+            radius: 2.75,
+            sensor_bearings_deg: [60.0, 0.0, -60.0],
+            wedge_half_deg: 30.0,
+            range: 5.0,
+            sensor_noise: 0.01,
+            turn_deg: 20.0,
+            step_cm: 1.0,
+            turn_noise_deg: 1.0,
+            step_noise_cm: 0.05,
+            drift_noise_deg: 0.5,
+        }
+    }
+}
+
+impl RobotSpec {
+    /// Checks the numbers make a robot; the error says which field and what range.
+    pub fn validate(&self) -> Result<(), String> {
+        let pos = [
+            ("radius", self.radius),
+            ("range", self.range),
+            ("step_cm", self.step_cm),
+            ("turn_deg", self.turn_deg),
+        ];
+        for (k, v) in pos {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("robot.{k} = {v} must be a positive number"));
+            }
+        }
+        let nonneg = [
+            ("sensor_noise", self.sensor_noise),
+            ("turn_noise_deg", self.turn_noise_deg),
+            ("step_noise_cm", self.step_noise_cm),
+            ("drift_noise_deg", self.drift_noise_deg),
+        ];
+        for (k, v) in nonneg {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!("robot.{k} = {v} must be >= 0"));
+            }
+        }
+        if !(self.wedge_half_deg > 0.0 && self.wedge_half_deg < 90.0) {
+            return Err(format!(
+                "robot.wedge_half_deg = {} must be in (0, 90)",
+                self.wedge_half_deg
+            ));
+        }
+        if self.step_cm >= self.radius {
+            return Err(format!(
+                "robot.step_cm = {} must be below the radius {} so a move cannot jump a thin wall",
+                self.step_cm, self.radius
+            ));
+        }
+        Ok(())
+    }
+
+    /// The farthest a single move can carry the centre before the grid is bypassed.
+    fn max_move(&self) -> f64 {
+        self.step_cm + 6.0 * self.step_noise_cm
+    }
+}
+
+/// Position (cm) and heading (radians, counter-clockwise from +x) of the robot's centre.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pose {
+    /// Centre.
+    pub pos: P2,
+    /// Heading, radians.
+    pub heading: f64,
+}
+
+/// What executing one action did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Outcome {
+    /// The move would have made the body intersect an obstacle and was not executed.
+    pub collided: bool,
+}
+
+/// The simulated robot in its world, with its own noise stream.
+#[derive(Debug, Clone)]
+pub struct Body {
+    world: World,
+    grid: SegmentGrid,
+    spec: RobotSpec,
+    pose: Pose,
+    rng: Pcg64Mcg,
+}
+
+impl Body {
+    /// Places the robot at the world's start pose; fails if the start is not free.
+    pub fn new(world: World, spec: RobotSpec, seed: u64) -> Result<Body, WorldError> {
+        spec.validate().map_err(|message| WorldError {
+            path: world.source.clone(),
+            line: None,
+            message,
+        })?;
+        let start = P2::new(world.start.x, world.start.y);
+        let clearance = world.clearance(&start);
+        if clearance < spec.radius {
+            return Err(WorldError {
+                path: world.source.clone(),
+                line: Some(world.start_line),
+                message: format!(
+                    "the start ({}, {}) is not free: the body (radius {} cm) overlaps a wall {:.2} cm away; move the start at least {} cm from every wall",
+                    start.x, start.y, spec.radius, clearance, spec.radius
+                ),
+            });
+        }
+        let reach = spec.radius + spec.range.max(spec.max_move());
+        let grid = SegmentGrid::build(&world.segments, world.bounds, reach);
+        let pose = Pose {
+            pos: start,
+            heading: world.start.heading_deg.to_radians(),
+        };
+        Ok(Body {
+            world,
+            grid,
+            spec,
+            pose,
+            rng: Pcg64Mcg::seed_from_u64(seed),
+        })
+    }
+
+    /// The current pose.
+    pub fn pose(&self) -> Pose {
+        self.pose
+    }
+
+    /// The world the robot is in.
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    /// The robot's body and sensor description.
+    pub fn spec(&self) -> &RobotSpec {
+        &self.spec
+    }
+
+    /// Noise-free normalised readings at the current pose, in [0, 1] (1 = free).
+    pub fn readings_exact(&self) -> [f64; N_SENSORS] {
+        let segs = self.grid.near(&self.pose.pos, &self.world.segments);
+        let half = self.spec.wedge_half_deg.to_radians();
+        let mut out = [1.0; N_SENSORS];
+        for (k, bearing) in self.spec.sensor_bearings_deg.iter().enumerate() {
+            let dir = self.pose.heading + bearing.to_radians();
+            let nearest = segs
+                .iter()
+                .filter_map(|s| wedge_distance(s, &self.pose.pos, dir, half))
+                .fold(f64::INFINITY, f64::min);
+            // Distance from the body surface, clipped to the range, normalised.
+            out[k] = ((nearest - self.spec.radius) / self.spec.range).clamp(0.0, 1.0);
+        }
+        out
+    }
+
+    /// The sensory situation x(t): the readings plus Gaussian noise, clipped to [0, 1].
+    pub fn sense(&mut self) -> Input {
+        let exact = self.readings_exact();
+        let mut x = Input::zeros();
+        for (k, e) in exact.iter().enumerate() {
+            let noisy = e + self.gauss(self.spec.sensor_noise);
+            x[k] = noisy.clamp(0.0, 1.0) as f32;
+        }
+        x
+    }
+
+    fn gauss(&mut self, sigma: f64) -> f64 {
+        if sigma > 0.0 {
+            let z: f64 = StandardNormal.sample(&mut self.rng);
+            sigma * z
+        } else {
+            0.0
+        }
+    }
+
+    /// Executes one action with motion noise; a move into an obstacle is not executed.
+    pub fn execute(&mut self, action: Action) -> Outcome {
+        let turn = self.spec.turn_deg.to_radians();
+        match action {
+            Action::TurnLeft | Action::TurnRight => {
+                let sign = if action == Action::TurnLeft { 1.0 } else { -1.0 };
+                let noise = self.gauss(self.spec.turn_noise_deg.to_radians());
+                // A disc turning in place sweeps no new area: a turn never collides.
+                self.pose.heading = wrap_angle(self.pose.heading + sign * turn + noise);
+                Outcome { collided: false }
+            }
+            Action::Forward | Action::Backward => {
+                let sign = if action == Action::Forward { 1.0 } else { -1.0 };
+                let len = (self.spec.step_cm + self.gauss(self.spec.step_noise_cm)).max(0.0);
+                let drift = self.gauss(self.spec.drift_noise_deg.to_radians());
+                let to = self.pose.pos + unit(self.pose.heading) * (sign * len);
+                if self.sweep_hits(&self.pose.pos, &to, len) {
+                    return Outcome { collided: true };
+                }
+                self.pose.pos = to;
+                self.pose.heading = wrap_angle(self.pose.heading + drift);
+                Outcome { collided: false }
+            }
+        }
+    }
+
+    /// Whether the body sweeping from `from` to `to` would come closer than its radius to a wall.
+    fn sweep_hits(&self, from: &P2, to: &P2, len: f64) -> bool {
+        let path = Segment::new(*from, *to);
+        let segs: &[Segment] = if len <= self.spec.max_move() {
+            self.grid.near(from, &self.world.segments)
+        } else {
+            &self.world.segments
+        };
+        segs.iter()
+            .any(|s| s.distance_to_segment(&path) < self.spec.radius)
+    }
+
+    /// Puts the robot at `pose` (tests, and a deployment that starts elsewhere).
+    pub fn set_pose(&mut self, pose: Pose) {
+        self.pose = pose;
+    }
+}
+
+/// Wraps an angle to (-π, π].
+pub fn wrap_angle(a: f64) -> f64 {
+    let t = std::f64::consts::TAU;
+    let mut r = a % t;
+    if r > std::f64::consts::PI {
+        r -= t;
+    } else if r <= -std::f64::consts::PI {
+        r += t;
+    }
+    r
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::Path;
+
+    /// A 100 x 100 arena with the robot at (50, 50) facing +x.
+    fn arena(extra: &str) -> World {
+        let s = format!(
+            "name = \"t\"\nouter = [[0, 0], [100, 0], [100, 100], [0, 100], [0, 0]]\n{extra}\n[start]\nx = 50.0\ny = 50.0\nheading_deg = 0.0\n"
+        );
+        World::parse(&s, Path::new("t.toml")).unwrap()
+    }
+
+    fn quiet() -> RobotSpec {
+        RobotSpec {
+            sensor_noise: 0.0,
+            turn_noise_deg: 0.0,
+            step_noise_cm: 0.0,
+            drift_noise_deg: 0.0,
+            ..RobotSpec::default()
+        }
+    }
+
+    fn at(body: &mut Body, x: f64, y: f64, deg: f64) {
+        body.set_pose(Pose {
+            pos: P2::new(x, y),
+            heading: deg.to_radians(),
+        });
+    }
+
+    #[test]
+    fn open_space_reads_free_everywhere() {
+        let b = Body::new(arena(""), quiet(), 1).unwrap();
+        assert_eq!(b.readings_exact(), [1.0, 1.0, 1.0]);
+    }
+
+    #[test]
+    fn wall_ahead_reads_its_surface_distance() {
+        let mut b = Body::new(arena(""), quiet(), 1).unwrap();
+        // Centre 5.75 cm from the right wall x=100: 3 cm from the body surface → 3/5 = 0.6.
+        at(&mut b, 94.25, 50.0, 0.0);
+        let r = b.readings_exact();
+        assert!((r[1] - 0.6).abs() < 1e-12, "{r:?}");
+        // Left sensor wedge 30..90°: the nearest wall point seen is at 30°, 5.75/cos 30° from
+        // the centre → (6.6395 - 2.75)/5 = 0.7779.
+        let left = (5.75 / 30f64.to_radians().cos() - 2.75) / 5.0;
+        assert!((r[0] - left).abs() < 1e-9, "{r:?}");
+        assert!((r[2] - left).abs() < 1e-9, "{r:?}");
+    }
+
+    #[test]
+    fn corner_is_seen_by_the_side_sensor() {
+        let mut b = Body::new(arena(""), quiet(), 1).unwrap();
+        // Near the top wall y=100, facing +x: the left sensor (90° at most) sees the wall
+        // straight up, 4 cm from the centre → (4 - 2.75)/5 = 0.25; the front sees nothing.
+        at(&mut b, 50.0, 96.0, 0.0);
+        let r = b.readings_exact();
+        assert!((r[0] - 0.25).abs() < 1e-12, "{r:?}");
+        assert_eq!(r[1], 1.0);
+        assert_eq!(r[2], 1.0);
+    }
+
+    #[test]
+    fn thin_wall_tip_off_axis_is_seen() {
+        // A thin vertical wall ending at (55, 51.5): its tip is 1.5 cm left of the front ray.
+        let w = arena("[[wall]]\npoints = [[55, 51.5], [55, 70]]\n");
+        let b = Body::new(w, quiet(), 1).unwrap();
+        let d = (5f64.powi(2) + 1.5f64.powi(2)).sqrt();
+        let r = b.readings_exact();
+        assert!((r[1] - (d - 2.75) / 5.0).abs() < 1e-12, "{r:?}");
+    }
+
+    #[test]
+    fn forward_moves_one_step_and_turns_rotate() {
+        let mut b = Body::new(arena(""), quiet(), 1).unwrap();
+        assert!(!b.execute(Action::Forward).collided);
+        assert!((b.pose().pos.x - 51.0).abs() < 1e-12);
+        assert!(!b.execute(Action::Backward).collided);
+        assert!((b.pose().pos.x - 50.0).abs() < 1e-12);
+        b.execute(Action::TurnLeft);
+        assert!((b.pose().heading - 20f64.to_radians()).abs() < 1e-12);
+        b.execute(Action::TurnRight);
+        b.execute(Action::TurnRight);
+        assert!((b.pose().heading + 20f64.to_radians()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn move_into_a_wall_is_not_executed_and_collides() {
+        let mut b = Body::new(arena(""), quiet(), 1).unwrap();
+        // 0.5 cm from touching the right wall: a 1 cm move would overlap it.
+        at(&mut b, 96.75, 50.0, 0.0);
+        assert!(b.execute(Action::Forward).collided);
+        assert_eq!(b.pose().pos, P2::new(96.75, 50.0));
+        // Backward is free; turning is never a collision.
+        assert!(!b.execute(Action::TurnLeft).collided);
+        at(&mut b, 96.75, 50.0, 0.0);
+        assert!(!b.execute(Action::Backward).collided);
+        // Exactly 1 cm of room: the move ends touching, which is not an overlap.
+        at(&mut b, 96.25, 50.0, 0.0);
+        assert!(!b.execute(Action::Forward).collided);
+    }
+
+    #[test]
+    fn sweep_catches_a_wall_tip_between_start_and_end() {
+        // A thin wall whose tip pokes 2.74 cm from the path's midpoint side: both end discs
+        // miss it (distance > 2.75 from each centre), the swept body does not.
+        let w = arena("[[wall]]\npoints = [[50.5, 52.74], [50.5, 80]]\n");
+        let mut b = Body::new(w, quiet(), 1).unwrap();
+        assert!(b.world().segments[4].distance_to_point(&P2::new(50.0, 50.0)) > 2.75);
+        assert!(b.world().segments[4].distance_to_point(&P2::new(51.0, 50.0)) > 2.75);
+        assert!(b.execute(Action::Forward).collided);
+    }
+
+    #[test]
+    fn start_in_a_wall_is_rejected_with_its_line() {
+        let s = "name = \"t\"\nouter = [[0, 0], [100, 0], [100, 100], [0, 100], [0, 0]]\n\n[start]\nx = 1.0\ny = 50.0\nheading_deg = 0.0\n";
+        let w = World::parse(s, Path::new("t.toml")).unwrap();
+        let e = Body::new(w, quiet(), 1).unwrap_err();
+        assert_eq!(e.line, Some(4));
+        assert!(e.message.contains("not free"), "{e}");
+    }
+
+    #[test]
+    fn noise_is_seeded_and_bounded() {
+        let spec = RobotSpec {
+            sensor_noise: 0.5,
+            ..RobotSpec::default()
+        };
+        let mut a = Body::new(arena(""), spec.clone(), 9).unwrap();
+        let mut b = Body::new(arena(""), spec, 9).unwrap();
+        for _ in 0..50 {
+            let (xa, xb) = (a.sense(), b.sense());
+            assert_eq!(xa, xb);
+            assert!(xa.iter().all(|v| (0.0..=1.0).contains(v)));
+            assert_eq!(a.execute(Action::Forward), b.execute(Action::Forward));
+        }
+        assert_eq!(a.pose(), b.pose());
+    }
+
+    #[test]
+    fn bad_robot_specs_are_named() {
+        let spec = RobotSpec {
+            step_cm: 3.0,
+            ..RobotSpec::default()
+        };
+        let e = Body::new(arena(""), spec, 1).unwrap_err();
+        assert!(e.message.contains("robot.step_cm"));
+    }
+
+    #[test]
+    fn wrap_angle_range() {
+        use std::f64::consts::PI;
+        assert!((wrap_angle(3.0 * PI) - PI).abs() < 1e-12);
+        assert!((wrap_angle(-PI) - PI).abs() < 1e-12);
+        assert!((wrap_angle(0.5) - 0.5).abs() < 1e-12);
+    }
+}
