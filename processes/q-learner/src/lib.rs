@@ -41,9 +41,10 @@ pub struct QConfig {
     pub selector: Selector,
     /// T(t) for the Boltzmann selector.
     pub temperature: Annealing,
-    /// Deployment escape rule: after a collision, the blocked move is not repeated until the
-    /// robot has turned, and a turn is not reversed until a forward move succeeds. Keeps a
-    /// robot with frozen maps from repeating one collision forever.
+    /// Deployment escape rule: a turn is never undone by the next action; after a collision,
+    /// the blocked move is not repeated until the robot has turned, and that turn is not
+    /// reversed until a forward move succeeds. Keeps a robot with frozen maps from repeating one
+    /// collision, or one left-right swing, forever.
     pub escape: bool,
 }
 
@@ -69,10 +70,16 @@ impl QConfig {
     /// Checks the numbers; the error names the field and the allowed range.
     pub fn validate(&self) -> Result<(), String> {
         if !(self.alpha > 0.0 && self.alpha <= 1.0) {
-            return Err(format!("q_learner.alpha = {} must be in (0, 1]", self.alpha));
+            return Err(format!(
+                "q_learner.alpha = {} must be in (0, 1]",
+                self.alpha
+            ));
         }
         if !(self.gamma >= 0.0 && self.gamma < 1.0) {
-            return Err(format!("q_learner.gamma = {} must be in [0, 1)", self.gamma));
+            return Err(format!(
+                "q_learner.gamma = {} must be in [0, 1)",
+                self.gamma
+            ));
         }
         if !self.q_init.is_finite() {
             return Err("q_learner.q_init must be a finite number".into());

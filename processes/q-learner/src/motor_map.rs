@@ -31,11 +31,14 @@ struct Pending {
 /// The deployment escape rule's memory (see [`QConfig::escape`]).
 #[derive(Debug, Clone, Copy, Default)]
 struct Escape {
+    /// A collision happened and no forward move has succeeded since.
     active: bool,
     /// Actions that collided since the last turn.
     blocked: u8,
     /// The turn direction taken while escaping; its reverse is masked.
     turn: Option<Action>,
+    /// The previous action: a turn is never undone by the next action.
+    last: Option<Action>,
 }
 
 /// Q-values plus the learning and selection state of one robot.
@@ -86,6 +89,12 @@ impl MotorMap {
     /// Switches the selector (sequential learning starts with `Random`).
     pub fn set_selector(&mut self, s: Selector) {
         self.selector = s;
+    }
+
+    /// Turns the deployment escape rule on or off (off while training).
+    pub fn set_escape(&mut self, on: bool) {
+        self.cfg.escape = on;
+        self.escape = Escape::default();
     }
 
     /// The temperature T(t) now.
@@ -185,6 +194,7 @@ impl MotorMap {
     /// Updates the escape memory with the outcome of the previous action.
     fn track_escape(&mut self, prev: Action, collided: bool) {
         let e = &mut self.escape;
+        e.last = Some(prev);
         if collided {
             e.active = true;
             e.blocked |= 1 << prev.index();
@@ -195,22 +205,35 @@ impl MotorMap {
                 e.turn = Some(prev);
             }
         } else if prev == Action::Forward {
-            *e = Escape::default();
+            *e = Escape {
+                last: Some(prev),
+                ..Escape::default()
+            };
         }
     }
 
     /// The actions the escape rule forbids now, as a bit mask over action indices.
     fn escape_mask(&self) -> u8 {
-        let e = &self.escape;
-        if !(self.cfg.escape && e.active) {
+        if !self.cfg.escape {
             return 0;
         }
-        let mut m = e.blocked;
-        if let Some(rev) = e.turn.and_then(Action::reverse_turn) {
-            m |= 1 << rev.index();
+        let e = &self.escape;
+        let bit = |a: Option<Action>| {
+            a.and_then(Action::reverse_turn)
+                .map_or(0, |r| 1 << r.index())
+        };
+        // Undoing the previous turn only brings back the situation just left (a left-right
+        // livelock under a frozen greedy map).
+        let mut m = bit(e.last);
+        if e.active {
+            m |= e.blocked | bit(e.turn);
         }
         // Never mask everything (cannot happen: at most F, B and one turn are masked).
-        if m.count_ones() as usize >= N_ACTIONS { 0 } else { m }
+        if m.count_ones() as usize >= N_ACTIONS {
+            0
+        } else {
+            m
+        }
     }
 }
 
@@ -336,18 +359,62 @@ mod tests {
         let mut m = MotorMap::new(c, 1);
         // Greedy prefers Forward, then TurnLeft, then TurnRight, then Backward.
         *m.row_mut(0) = [0.5, 0.4, 0.9, -1.0];
-        assert_eq!(m.process(0, &[(0, 1.0)], false, false).action, Action::Forward);
+        assert_eq!(
+            m.process(0, &[(0, 1.0)], false, false).action,
+            Action::Forward
+        );
         // Forward collided: masked, so the next best, TurnLeft.
-        assert_eq!(m.process(0, &[(0, 1.0)], true, false).action, Action::TurnLeft);
+        assert_eq!(
+            m.process(0, &[(0, 1.0)], true, false).action,
+            Action::TurnLeft
+        );
         // After the turn Forward is tried again.
-        assert_eq!(m.process(0, &[(0, 1.0)], false, false).action, Action::Forward);
+        assert_eq!(
+            m.process(0, &[(0, 1.0)], false, false).action,
+            Action::Forward
+        );
         // It collides again: Forward masked and TurnRight (the reverse turn) too.
         *m.row_mut(0) = [0.4, 0.5, 0.9, -1.0];
-        assert_eq!(m.process(0, &[(0, 1.0)], true, false).action, Action::TurnLeft);
+        assert_eq!(
+            m.process(0, &[(0, 1.0)], true, false).action,
+            Action::TurnLeft
+        );
         // A successful forward move ends the escape: plain greedy again.
         m.process(0, &[(0, 1.0)], false, false);
-        assert_eq!(m.process(0, &[(0, 1.0)], false, false).action, Action::Forward);
-        assert_eq!(m.process(0, &[(0, 1.0)], false, false).action, Action::Forward);
+        assert_eq!(
+            m.process(0, &[(0, 1.0)], false, false).action,
+            Action::Forward
+        );
+        assert_eq!(
+            m.process(0, &[(0, 1.0)], false, false).action,
+            Action::Forward
+        );
+    }
+
+    #[test]
+    fn escape_rule_never_undoes_the_previous_turn() {
+        let c = QConfig {
+            escape: true,
+            ..cfg()
+        };
+        let mut m = MotorMap::new(c, 1);
+        // Neuron 0 prefers TurnLeft, neuron 1 TurnRight: plain greedy would swing L, R, L, R.
+        *m.row_mut(0) = [0.5, 0.1, 0.2, -1.0];
+        *m.row_mut(1) = [0.1, 0.5, 0.3, -1.0];
+        assert_eq!(
+            m.process(0, &[(0, 1.0)], false, false).action,
+            Action::TurnLeft
+        );
+        // TurnRight would undo it: the next best in neuron 1 is Forward.
+        assert_eq!(
+            m.process(1, &[(1, 1.0)], false, false).action,
+            Action::Forward
+        );
+        // After a forward move nothing is masked.
+        assert_eq!(
+            m.process(1, &[(1, 1.0)], false, false).action,
+            Action::TurnRight
+        );
     }
 
     #[test]
@@ -356,7 +423,10 @@ mod tests {
         *m.row_mut(0) = [0.5, 0.4, 0.9, -1.0];
         m.process(0, &[(0, 1.0)], false, false);
         for _ in 0..10 {
-            assert_eq!(m.process(0, &[(0, 1.0)], true, false).action, Action::Forward);
+            assert_eq!(
+                m.process(0, &[(0, 1.0)], true, false).action,
+                Action::Forward
+            );
         }
     }
 }

@@ -114,7 +114,11 @@ pub fn argmax_random_tie<R: rand::Rng>(q: &[f32; N_ACTIONS], masked: u8, rng: &m
         n += 1;
     }
     // Draw only when there is a tie, so a clear winner costs no random number.
-    if n > 1 { ties[rng.random_range(0..n)] } else { ties[0] }
+    if n > 1 {
+        ties[rng.random_range(0..n)]
+    } else {
+        ties[0]
+    }
 }
 
 /// A uniformly random action index among those not masked.
@@ -187,7 +191,10 @@ mod tests {
     fn argmax_breaks_ties_at_random_and_respects_the_mask() {
         let mut rng = Pcg64Mcg::seed_from_u64(1);
         assert_eq!(argmax_random_tie(&[0.0, 0.3, 0.1, 0.2], 0, &mut rng), 1);
-        assert_eq!(argmax_random_tie(&[0.0, 0.3, 0.1, 0.2], 0b0010, &mut rng), 3);
+        assert_eq!(
+            argmax_random_tie(&[0.0, 0.3, 0.1, 0.2], 0b0010, &mut rng),
+            3
+        );
         let mut seen = [0; 4];
         for _ in 0..400 {
             seen[argmax_random_tie(&[0.0; 4], 0b1000, &mut rng)] += 1;

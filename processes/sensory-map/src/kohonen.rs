@@ -25,7 +25,11 @@ impl Kohonen {
         range: Schedule,
         floor: f32,
     ) -> Self {
-        assert_eq!(refs.len(), rows * cols, "one reference vector per grid cell");
+        assert_eq!(
+            refs.len(),
+            rows * cols,
+            "one reference vector per grid cell"
+        );
         Kohonen {
             rows,
             cols,
@@ -47,8 +51,14 @@ impl Kohonen {
         let max_d2 = two_b2 * (1.0 / self.floor).ln();
         let reach = max_d2.sqrt().floor() as isize;
         let (wr, wc) = ((winner / self.cols) as isize, (winner % self.cols) as isize);
-        let (r0, r1) = ((wr - reach).max(0), (wr + reach).min(self.rows as isize - 1));
-        let (c0, c1) = ((wc - reach).max(0), (wc + reach).min(self.cols as isize - 1));
+        let (r0, r1) = (
+            (wr - reach).max(0),
+            (wr + reach).min(self.rows as isize - 1),
+        );
+        let (c0, c1) = (
+            (wc - reach).max(0),
+            (wc + reach).min(self.cols as isize - 1),
+        );
         for r in r0..=r1 {
             for c in c0..=c1 {
                 let d2 = ((r - wr).pow(2) + (c - wc).pow(2)) as f32;
@@ -112,7 +122,9 @@ mod tests {
 
     /// A 3 × 3 map whose neuron i sits at (i/10, 0, 0) in input space.
     fn map(b: f32) -> Kohonen {
-        let refs = (0..9).map(|i| Input::new(i as f32 / 10.0, 0.0, 0.0)).collect();
+        let refs = (0..9)
+            .map(|i| Input::new(i as f32 / 10.0, 0.0, 0.0))
+            .collect();
         Kohonen::new(
             3,
             3,

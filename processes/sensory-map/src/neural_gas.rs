@@ -13,8 +13,9 @@ pub struct NeuralGas {
     d_min: f32,
     floor: f32,
     t: u64,
-    /// Scratch: (squared distance, neuron) for the ranking, kept to avoid an allocation a step.
-    ranked: Vec<(f32, u32)>,
+    /// Scratch for the ranking: squared distance and neuron packed as one sortable key (see
+    /// `rank_key`), kept to avoid an allocation a step.
+    ranked: Vec<u64>,
 }
 
 impl NeuralGas {
@@ -50,26 +51,25 @@ impl SensoryMap for NeuralGas {
             self.refs
                 .iter()
                 .enumerate()
-                .map(|(i, w)| ((w - x).norm_squared(), i as u32)),
+                .map(|(i, w)| rank_key((w - x).norm_squared(), i as u32)),
         );
-        let by_dist = |a: &(f32, u32), b: &(f32, u32)| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1));
         if k < self.ranked.len() {
-            self.ranked.select_nth_unstable_by(k - 1, by_dist);
+            self.ranked.select_nth_unstable(k - 1);
             self.ranked.truncate(k);
         }
-        self.ranked.sort_unstable_by(by_dist);
+        self.ranked.sort_unstable();
 
-        let (d2, winner) = self.ranked[0];
+        let (d2, winner) = unpack(self.ranked[0]);
         out.winner = winner;
         out.quantization_error = d2.sqrt();
-        // Eq. 2 (Neural Gas): y = exp(−k_i / b).
+        // Eq. 2 (Neural Gas): y = exp(−k_i / b), as successive powers of exp(−1/b).
+        let ratio = (-1.0 / b).exp();
+        let mut y = 1.0f32;
         out.activations.clear();
-        out.activations.extend(
-            self.ranked
-                .iter()
-                .enumerate()
-                .map(|(rank, &(_, i))| (i, (-(rank as f32) / b).exp())),
-        );
+        for &key in &self.ranked {
+            out.activations.push((unpack(key).1, y));
+            y *= ratio;
+        }
 
         if learn {
             // Eq. 6 on the k nearest, unless the winner already lies within d_min of x(t).
@@ -94,6 +94,23 @@ impl SensoryMap for NeuralGas {
     fn edges(&self) -> Vec<(u32, u32)> {
         Vec::new()
     }
+}
+
+/// Packs a squared distance and a neuron index into one integer whose order is (distance,
+/// index): a non-negative f32's bits order like its value, so plain integer sorting ranks.
+fn rank_key(d2: f32, neuron: u32) -> u64 {
+    // Distances are sums of squares: never negative; NaN (a broken input) sorts last.
+    let bits = if d2.is_nan() {
+        u32::MAX
+    } else {
+        d2.max(0.0).to_bits()
+    };
+    ((bits as u64) << 32) | neuron as u64
+}
+
+/// The distance and neuron of a rank key.
+fn unpack(key: u64) -> (f32, u32) {
+    (f32::from_bits((key >> 32) as u32), key as u32)
 }
 
 #[cfg(test)]
@@ -170,6 +187,20 @@ mod tests {
         // Winner at distance 0.1 > d_min: it moves.
         g.present(&Input::new(0.7, 0.0, 0.0), true, &mut p);
         assert!((g.refs[3][0] - 0.65).abs() < 1e-6);
+    }
+
+    #[test]
+    fn rank_keys_order_by_distance_then_index() {
+        let mut keys = [
+            rank_key(0.5, 0),
+            rank_key(0.25, 3),
+            rank_key(0.25, 1),
+            rank_key(2.0, 2),
+        ];
+        keys.sort_unstable();
+        let order: Vec<u32> = keys.iter().map(|&k| unpack(k).1).collect();
+        assert_eq!(order, vec![1, 3, 0, 2]);
+        assert_eq!(unpack(rank_key(0.25, 3)), (0.25, 3));
     }
 
     #[test]

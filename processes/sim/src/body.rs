@@ -3,7 +3,7 @@
 //! `Body` is the sensor source and the body of the pipeline in one: `sense` gives x(t),
 //! `execute` carries out a(t) and says whether it collided (the pain of eq. 5).
 
-use crate::geometry::{P2, Segment, unit, wedge_distance};
+use crate::geometry::{P2, Segment, unit};
 use crate::grid::SegmentGrid;
 use crate::world::{World, WorldError};
 use rand::SeedableRng;
@@ -184,9 +184,11 @@ impl Body {
         let mut out = [1.0; N_SENSORS];
         for (k, bearing) in self.spec.sensor_bearings_deg.iter().enumerate() {
             let dir = self.pose.heading + bearing.to_radians();
+            let (right, left) = (unit(dir - half), unit(dir + half));
             let nearest = segs
                 .iter()
-                .filter_map(|s| wedge_distance(s, &self.pose.pos, dir, half))
+                .filter_map(|s| s.clip_to_cone(&self.pose.pos, &right, &left))
+                .map(|part| part.distance_to_point(&self.pose.pos))
                 .fold(f64::INFINITY, f64::min);
             // Distance from the body surface, clipped to the range, normalised.
             out[k] = ((nearest - self.spec.radius) / self.spec.range).clamp(0.0, 1.0);
@@ -219,7 +221,11 @@ impl Body {
         let turn = self.spec.turn_deg.to_radians();
         match action {
             Action::TurnLeft | Action::TurnRight => {
-                let sign = if action == Action::TurnLeft { 1.0 } else { -1.0 };
+                let sign = if action == Action::TurnLeft {
+                    1.0
+                } else {
+                    -1.0
+                };
                 let noise = self.gauss(self.spec.turn_noise_deg.to_radians());
                 // A disc turning in place sweeps no new area: a turn never collides.
                 self.pose.heading = wrap_angle(self.pose.heading + sign * turn + noise);

@@ -61,12 +61,7 @@ fn segment_rect_distance(s: &Segment, min: &P2, max: &P2) -> f64 {
     if inside(&s.a) || inside(&s.b) {
         return 0.0;
     }
-    let corners = [
-        *min,
-        P2::new(max.x, min.y),
-        *max,
-        P2::new(min.x, max.y),
-    ];
+    let corners = [*min, P2::new(max.x, min.y), *max, P2::new(min.x, max.y)];
     (0..4)
         .map(|i| s.distance_to_segment(&Segment::new(corners[i], corners[(i + 1) % 4])))
         .fold(f64::INFINITY, f64::min)

@@ -110,7 +110,11 @@ pub struct World {
 }
 
 fn line_of(src: &str, byte: usize) -> usize {
-    src[..byte.min(src.len())].bytes().filter(|&b| b == b'\n').count() + 1
+    src[..byte.min(src.len())]
+        .bytes()
+        .filter(|&b| b == b'\n')
+        .count()
+        + 1
 }
 
 fn p(a: [f64; 2]) -> P2 {
@@ -146,7 +150,9 @@ impl World {
             } else {
                 Err(err(
                     Some(span),
-                    format!("{what} has a number that is not finite (nan or inf); use plain numbers in cm"),
+                    format!(
+                        "{what} has a number that is not finite (nan or inf); use plain numbers in cm"
+                    ),
                 ))
             }
         };
@@ -234,10 +240,7 @@ impl World {
             let (span, w) = (w.span(), w.get_ref());
             finite(&w.points.concat(), span.clone(), "wall")?;
             if w.points.len() < 2 {
-                return Err(err(
-                    Some(span),
-                    "a wall needs at least two points".into(),
-                ));
+                return Err(err(Some(span), "a wall needs at least two points".into()));
             }
             let pts: Vec<P2> = w.points.iter().map(|&a| p(a)).collect();
             check_inside(&pts, &inside).map_err(|q| {

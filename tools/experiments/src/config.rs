@@ -1,0 +1,408 @@
+//! Experiment definition files: a `[defaults]` run configuration and a list of conditions, each
+//! a set of overrides of it. Every error names the file, the line and the fix.
+
+use serde::Deserialize;
+use somnav_q_learner::{QConfig, Selector};
+use somnav_sensory_map::MapConfig;
+use somnav_sim::RobotSpec;
+use std::fmt;
+use std::path::{Path, PathBuf};
+use toml::{Spanned, Table, Value};
+
+/// A definition file that cannot be used, with the place and the fix.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ConfigError {
+    /// The file.
+    pub path: PathBuf,
+    /// 1-based line, when known.
+    pub line: Option<usize>,
+    /// What is wrong and what to do.
+    pub message: String,
+}
+
+impl fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self.line {
+            Some(l) => write!(f, "{}:{}: {}", self.path.display(), l, self.message),
+            None => write!(f, "{}: {}", self.path.display(), self.message),
+        }
+    }
+}
+
+impl std::error::Error for ConfigError {}
+
+/// Which parts learn, and how the phases of a run follow each other.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Learning {
+    /// `simultaneous`: both maps learn from step 1. `sequential`: the sensory map first learns
+    /// alone from random moves for `sequential_steps`, then is frozen while the motor map learns.
+    pub scheme: Scheme,
+    /// Length of the sensory-only phase of the sequential scheme.
+    pub sequential_steps: u64,
+    /// Whether the sensory map learns at all in this run.
+    pub sensory: bool,
+    /// Whether the motor map learns at all in this run.
+    pub motor: bool,
+}
+
+impl Default for Learning {
+    fn default() -> Self {
+        Learning {
+            scheme: Scheme::Simultaneous,
+            sequential_steps: 2000,
+            sensory: true,
+            motor: true,
+        }
+    }
+}
+
+/// The two learning schemes of the paper's Fig. 4 (right).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Scheme {
+    /// Sensory and motor map learn together from the first step.
+    Simultaneous,
+    /// Sensory map first (random moves), then motor map with the sensory map frozen.
+    Sequential,
+}
+
+/// Training that precedes the measured run (the generalisation experiment): both maps learn
+/// in `world` for `steps` with `selector`; then the run proper starts in the run's world.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Pretrain {
+    /// The training world.
+    pub world: PathBuf,
+    /// Training steps.
+    pub steps: u64,
+    /// Selector during training.
+    #[serde(default = "default_pretrain_selector")]
+    pub selector: Selector,
+}
+
+fn default_pretrain_selector() -> Selector {
+    Selector::Boltzmann
+}
+
+/// Everything one run needs: the world, the robot and both maps.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunConfig {
+    /// The world file of the measured run.
+    pub world: PathBuf,
+    /// The robot.
+    #[serde(default)]
+    pub robot: RobotSpec,
+    /// The sensory map.
+    #[serde(default)]
+    pub sensory_map: MapConfig,
+    /// The motor map.
+    #[serde(default)]
+    pub q_learner: QConfig,
+    /// Who learns when.
+    #[serde(default)]
+    pub learning: Learning,
+    /// Optional training before the measured run.
+    #[serde(default)]
+    pub pretrain: Option<Pretrain>,
+}
+
+impl RunConfig {
+    /// Checks the numbers of every part; the error names the field.
+    pub fn validate(&self) -> Result<(), String> {
+        self.robot.validate()?;
+        self.sensory_map.validate()?;
+        self.q_learner.validate()
+    }
+}
+
+/// One condition of an experiment: a named run configuration.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Condition {
+    /// Unique name, the `condition` column of the CSV.
+    pub name: String,
+    /// The random-policy condition whose collision rate this one is compared with.
+    pub baseline: Option<String>,
+    /// The full configuration (defaults with the condition's overrides).
+    pub run: RunConfig,
+}
+
+/// A whole experiment definition file.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Experiment {
+    /// Where it came from.
+    pub path: PathBuf,
+    /// Steps per measured run.
+    pub steps: u64,
+    /// Seeds `first_seed .. first_seed + seeds`.
+    pub seeds: Vec<u64>,
+    /// A run with this many collisions in a row counts as stuck.
+    pub stuck_after: u32,
+    /// The mean reward over 1000 steps that ends the "poor phase" of learning.
+    pub good_reward: f64,
+    /// The conditions in file order.
+    pub conditions: Vec<Condition>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ExperimentFile {
+    #[serde(default = "default_steps")]
+    steps: u64,
+    #[serde(default = "default_seeds")]
+    seeds: u64,
+    #[serde(default = "default_first_seed")]
+    first_seed: u64,
+    #[serde(default = "default_stuck_after")]
+    stuck_after: u32,
+    #[serde(default = "default_good_reward")]
+    good_reward: f64,
+    #[serde(default)]
+    defaults: Table,
+    #[serde(default)]
+    condition: Vec<Spanned<Table>>,
+}
+
+fn default_steps() -> u64 {
+    5000
+}
+fn default_seeds() -> u64 {
+    10
+}
+fn default_first_seed() -> u64 {
+    1
+}
+fn default_stuck_after() -> u32 {
+    50
+}
+fn default_good_reward() -> f64 {
+    0.05
+}
+
+fn line_of(src: &str, byte: usize) -> usize {
+    src[..byte.min(src.len())]
+        .bytes()
+        .filter(|&b| b == b'\n')
+        .count()
+        + 1
+}
+
+/// Overlays `over` onto `base`, table by table.
+fn merge(base: &mut Table, over: &Table) {
+    for (k, v) in over {
+        match (base.get_mut(k), v) {
+            (Some(Value::Table(b)), Value::Table(o)) => merge(b, o),
+            _ => {
+                base.insert(k.clone(), v.clone());
+            }
+        }
+    }
+}
+
+/// Resolves a relative path in a config against the working directory first, then against
+/// the directory two levels above the config (the repository root for `config/*/x.toml`).
+fn resolve(path: &Path, config: &Path) -> PathBuf {
+    if path.is_absolute() || path.exists() {
+        return path.to_path_buf();
+    }
+    let root = config
+        .parent()
+        .and_then(Path::parent)
+        .and_then(Path::parent)
+        .unwrap_or(Path::new("."));
+    let candidate = root.join(path);
+    if candidate.exists() {
+        candidate
+    } else {
+        path.to_path_buf()
+    }
+}
+
+impl Experiment {
+    /// Loads and validates an experiment definition file.
+    pub fn load(path: &Path) -> Result<Experiment, ConfigError> {
+        let src = std::fs::read_to_string(path).map_err(|e| ConfigError {
+            path: path.to_path_buf(),
+            line: None,
+            message: format!(
+                "cannot read the experiment file ({e}); definitions live in config/experiments/"
+            ),
+        })?;
+        Experiment::parse(&src, path)
+    }
+
+    /// Parses definition text; `path` labels errors and anchors relative world paths.
+    pub fn parse(src: &str, path: &Path) -> Result<Experiment, ConfigError> {
+        let err = |line: Option<usize>, message: String| ConfigError {
+            path: path.to_path_buf(),
+            line,
+            message,
+        };
+        let file: ExperimentFile = toml::from_str(src)
+            .map_err(|e| err(e.span().map(|s| line_of(src, s.start)), e.message().into()))?;
+        if file.steps == 0 || file.seeds == 0 {
+            return Err(err(None, "steps and seeds must both be >= 1".into()));
+        }
+        if file.condition.is_empty() {
+            return Err(err(
+                None,
+                "no [[condition]] tables; add at least one (an empty one runs the defaults)".into(),
+            ));
+        }
+        let mut conditions: Vec<Condition> = Vec::new();
+        for spanned in &file.condition {
+            let line = Some(line_of(src, spanned.span().start));
+            let mut over = spanned.get_ref().clone();
+            let name = match over.remove("name") {
+                Some(Value::String(s)) if !s.is_empty() => s,
+                _ => {
+                    return Err(err(
+                        line,
+                        "a condition needs a name = \"...\" (unique, used in the CSV)".into(),
+                    ));
+                }
+            };
+            if conditions.iter().any(|c| c.name == name) {
+                return Err(err(
+                    line,
+                    format!("condition name '{name}' is used twice; names must be unique"),
+                ));
+            }
+            let baseline = match over.remove("baseline") {
+                None => None,
+                Some(Value::String(s)) => Some(s),
+                Some(_) => {
+                    return Err(err(
+                        line,
+                        "baseline must be the name of a random-policy condition".into(),
+                    ));
+                }
+            };
+            let mut table = file.defaults.clone();
+            merge(&mut table, &over);
+            let mut run: RunConfig =
+                Value::Table(table)
+                    .try_into()
+                    .map_err(|e: toml::de::Error| {
+                        err(line, format!("condition '{name}': {}", e.message()))
+                    })?;
+            run.validate()
+                .map_err(|m| err(line, format!("condition '{name}': {m}")))?;
+            run.world = resolve(&run.world, path);
+            if let Some(p) = &mut run.pretrain {
+                p.world = resolve(&p.world, path);
+            }
+            conditions.push(Condition {
+                name,
+                baseline,
+                run,
+            });
+        }
+        for c in &conditions {
+            if let Some(b) = &c.baseline {
+                match conditions.iter().find(|o| &o.name == b) {
+                    Some(o) if o.run.q_learner.selector == Selector::Random => {}
+                    Some(_) => {
+                        return Err(err(
+                            None,
+                            format!(
+                                "condition '{}': baseline '{b}' is not a random-policy condition (q_learner.selector = \"random\")",
+                                c.name
+                            ),
+                        ));
+                    }
+                    None => {
+                        return Err(err(
+                            None,
+                            format!(
+                                "condition '{}': baseline '{b}' is not a condition of this file",
+                                c.name
+                            ),
+                        ));
+                    }
+                }
+            }
+        }
+        Ok(Experiment {
+            path: path.to_path_buf(),
+            steps: file.steps,
+            seeds: (file.first_seed..file.first_seed + file.seeds).collect(),
+            stuck_after: file.stuck_after,
+            good_reward: file.good_reward,
+            conditions,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use somnav_sensory_map::MapKind;
+
+    const BASE: &str = r#"
+steps = 100
+seeds = 2
+
+[defaults]
+world = "config/worlds/world1.toml"
+q_learner.alpha = 0.3
+
+[[condition]]
+name = "random"
+q_learner.selector = "random"
+
+[[condition]]
+name = "kohonen"
+baseline = "random"
+sensory_map.kind = "kohonen"
+"#;
+
+    fn parse(s: &str) -> Result<Experiment, ConfigError> {
+        Experiment::parse(s, Path::new("x/y/e.toml"))
+    }
+
+    #[test]
+    fn conditions_override_the_defaults() {
+        let e = parse(BASE).unwrap();
+        assert_eq!(e.steps, 100);
+        assert_eq!(e.seeds, vec![1, 2]);
+        assert_eq!(e.conditions.len(), 2);
+        let k = &e.conditions[1];
+        assert_eq!(k.run.sensory_map.kind, MapKind::Kohonen);
+        assert_eq!(k.run.q_learner.alpha, 0.3);
+        assert_eq!(k.baseline.as_deref(), Some("random"));
+        assert_eq!(e.conditions[0].run.q_learner.selector, Selector::Random);
+        // Untouched parts keep their defaults.
+        assert_eq!(k.run.q_learner.gamma, QConfig::default().gamma);
+    }
+
+    #[test]
+    fn unknown_key_in_a_condition_names_condition_and_line() {
+        let s = BASE.replace("sensory_map.kind", "sensory_map.knd");
+        let e = parse(&s).unwrap_err();
+        assert_eq!(e.line, Some(13), "the line of the [[condition]] header");
+        assert!(e.message.contains("condition 'kohonen'"), "{e}");
+        assert!(e.message.contains("knd"), "{e}");
+    }
+
+    #[test]
+    fn bad_values_and_names_are_reported() {
+        let e = parse(&BASE.replace("alpha = 0.3", "alpha = 3.0")).unwrap_err();
+        assert!(e.message.contains("q_learner.alpha"), "{e}");
+        let e = parse(&BASE.replace("name = \"kohonen\"", "name = \"random\"")).unwrap_err();
+        assert!(e.message.contains("used twice"), "{e}");
+        let e = parse(&BASE.replace("baseline = \"random\"", "baseline = \"nope\"")).unwrap_err();
+        assert!(e.message.contains("not a condition"), "{e}");
+        let e = parse(&BASE.replace("\"kohonen\"\nbaseline", "\"kohonen\"\nbaselin")).unwrap_err();
+        assert!(e.message.contains("baselin"), "{e}");
+        let e = parse("steps = \"many\"").unwrap_err();
+        assert_eq!(e.line, Some(1));
+    }
+
+    #[test]
+    fn missing_file_is_named() {
+        let e = Experiment::load(Path::new("/no/such.toml")).unwrap_err();
+        assert!(e.to_string().starts_with("/no/such.toml: cannot read"));
+    }
+}

@@ -1,0 +1,147 @@
+//! Running an experiment: every condition over every seed, in parallel, deterministically.
+
+use crate::agent::{Agent, StepRecord};
+use crate::config::{Condition, Experiment};
+use crate::metrics::{Curves, RunFigures};
+use somnav_interfaces::Stream;
+use somnav_q_learner::Selector;
+use somnav_sim::{Body, World, WorldError};
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+/// A condition with its worlds loaded and checked, ready to run any seed.
+#[derive(Debug, Clone)]
+pub struct Prepared {
+    /// The condition.
+    pub condition: Condition,
+    /// The measured run's world.
+    pub world: World,
+    /// The training world, if the condition pretrains.
+    pub pretrain_world: Option<World>,
+}
+
+impl Prepared {
+    /// Loads the condition's worlds and checks the robot fits their start poses.
+    pub fn new(condition: &Condition) -> Result<Prepared, WorldError> {
+        let load = |p: &std::path::Path| -> Result<World, WorldError> {
+            let w = World::load(p)?;
+            Body::new(w.clone(), condition.run.robot.clone(), 0)?;
+            Ok(w)
+        };
+        Ok(Prepared {
+            world: load(&condition.run.world)?,
+            pretrain_world: match &condition.run.pretrain {
+                Some(p) => Some(load(&p.world)?),
+                None => None,
+            },
+            condition: condition.clone(),
+        })
+    }
+
+    /// Runs this condition with `seed` for `steps` measured steps (after any pretraining),
+    /// calling `tick` every 500 steps for a progress display.
+    pub fn run(&self, seed: u64, steps: u64, tick: &dyn Fn(u64)) -> Vec<StepRecord> {
+        let cfg = &self.condition.run;
+        let first_world = self.pretrain_world.as_ref().unwrap_or(&self.world);
+        // The worlds were checked in `new`, so a body always fits here.
+        let mut agent = match Agent::new(cfg, first_world.clone(), seed) {
+            Ok(a) => a,
+            Err(e) => unreachable!("world checked at preparation: {e}"),
+        };
+        if let (Some(p), Some(_)) = (&cfg.pretrain, &self.pretrain_world) {
+            agent.motor_mut().set_selector(p.selector);
+            agent.motor_mut().set_escape(false);
+            for t in 0..p.steps {
+                agent.step(true, true);
+                if t % 500 == 499 {
+                    tick(500);
+                }
+            }
+            agent.motor_mut().set_selector(cfg.q_learner.selector);
+            agent.motor_mut().set_escape(cfg.q_learner.escape);
+            match Body::new(
+                self.world.clone(),
+                cfg.robot.clone(),
+                Stream::World.seed(seed),
+            ) {
+                Ok(b) => agent.replace_body(b),
+                Err(e) => unreachable!("world checked at preparation: {e}"),
+            }
+        }
+        let mut records = Vec::with_capacity(steps as usize);
+        agent.run_scheme(cfg, steps, |r| {
+            records.push(r);
+            if records.len() % 500 == 0 {
+                tick(500);
+            }
+        });
+        records
+    }
+
+    /// Total steps one seed of this condition runs, pretraining included.
+    pub fn steps_per_seed(&self, steps: u64) -> u64 {
+        steps + self.condition.run.pretrain.as_ref().map_or(0, |p| p.steps)
+    }
+
+    /// Whether this is a random-policy condition (a baseline).
+    pub fn is_random_policy(&self) -> bool {
+        self.condition.run.q_learner.selector == Selector::Random
+    }
+}
+
+/// One finished run.
+#[derive(Debug, Clone)]
+pub struct RunResult {
+    /// Index of the condition in the experiment.
+    pub condition: usize,
+    /// The run's seed.
+    pub seed: u64,
+    /// Every step.
+    pub records: Vec<StepRecord>,
+    /// Sliding means.
+    pub curves: Curves,
+    /// Figures for the summary.
+    pub figures: RunFigures,
+}
+
+/// Runs every condition × seed on `jobs` threads. The result is ordered by condition, then
+/// seed, whatever the thread timing, so the output files are the same for the same file.
+pub fn run_all(
+    exp: &Experiment,
+    prepared: &[Prepared],
+    jobs: usize,
+    tick: &(dyn Fn(u64) + Sync),
+) -> Vec<RunResult> {
+    let work: Vec<(usize, u64)> = (0..prepared.len())
+        .flat_map(|c| exp.seeds.iter().map(move |&s| (c, s)))
+        .collect();
+    let next = AtomicUsize::new(0);
+    let done: Mutex<Vec<Option<RunResult>>> = Mutex::new(vec![None; work.len()]);
+    std::thread::scope(|scope| {
+        for _ in 0..jobs.max(1) {
+            scope.spawn(|| {
+                loop {
+                    let i = next.fetch_add(1, Ordering::Relaxed);
+                    let Some(&(c, seed)) = work.get(i) else { break };
+                    let records = prepared[c].run(seed, exp.steps, tick);
+                    let curves = Curves::of(&records);
+                    let figures = RunFigures::of(&records, &curves);
+                    let r = RunResult {
+                        condition: c,
+                        seed,
+                        records,
+                        curves,
+                        figures,
+                    };
+                    let mut d = done.lock().unwrap_or_else(|p| p.into_inner());
+                    d[i] = Some(r);
+                }
+            });
+        }
+    });
+    done.into_inner()
+        .unwrap_or_else(|p| p.into_inner())
+        .into_iter()
+        .flatten()
+        .collect()
+}
