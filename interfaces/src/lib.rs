@@ -5,6 +5,8 @@
 
 use nalgebra::SVector;
 use serde::{Deserialize, Serialize};
+use std::fmt;
+use std::path::PathBuf;
 
 /// Number of distance sensors the paper's robot has (left, front, right).
 pub const N_SENSORS: usize = 3;
@@ -66,6 +68,39 @@ impl Action {
     }
 }
 
+/// A file a user wrote (a world, a config) that cannot be used: where, and what to change.
+///
+/// Displayed as `path:line: message`, the form editors and terminals turn into a link.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FileError {
+    /// The file.
+    pub path: PathBuf,
+    /// 1-based line of the offending item, when known.
+    pub line: Option<usize>,
+    /// What is wrong and how to fix it.
+    pub message: String,
+}
+
+impl fmt::Display for FileError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self.line {
+            Some(l) => write!(f, "{}:{}: {}", self.path.display(), l, self.message),
+            None => write!(f, "{}: {}", self.path.display(), self.message),
+        }
+    }
+}
+
+impl std::error::Error for FileError {}
+
+/// The 1-based line of byte offset `byte` in `src` (for turning a parser's span into a line).
+pub fn line_of(src: &str, byte: usize) -> usize {
+    src.as_bytes()[..byte.min(src.len())]
+        .iter()
+        .filter(|&&b| b == b'\n')
+        .count()
+        + 1
+}
+
 /// The independent random streams of one run.
 ///
 /// Each component draws from its own stream, seeded from the run's seed alone, so a component
@@ -120,6 +155,21 @@ mod tests {
         assert_eq!(Action::TurnLeft.reverse_turn(), Some(Action::TurnRight));
         assert_eq!(Action::TurnRight.reverse_turn(), Some(Action::TurnLeft));
         assert_eq!(Action::Forward.reverse_turn(), None);
+    }
+
+    #[test]
+    fn file_errors_read_as_path_line_message() {
+        let e = FileError {
+            path: PathBuf::from("a/b.toml"),
+            line: Some(3),
+            message: "bad".into(),
+        };
+        assert_eq!(e.to_string(), "a/b.toml:3: bad");
+        let e = FileError { line: None, ..e };
+        assert_eq!(e.to_string(), "a/b.toml: bad");
+        assert_eq!(line_of("a\nb\nc", 0), 1);
+        assert_eq!(line_of("a\nb\nc", 2), 2);
+        assert_eq!(line_of("a\nb\nc", 99), 3);
     }
 
     #[test]

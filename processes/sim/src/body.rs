@@ -3,7 +3,7 @@
 //! `Body` is the sensor source and the body of the pipeline in one: `sense` gives x(t),
 //! `execute` carries out a(t) and says whether it collided (the pain of eq. 5).
 
-use crate::geometry::{P2, Segment, unit};
+use crate::geometry::{P2, Segment, Wedge, unit};
 use crate::grid::SegmentGrid;
 use crate::world::{World, WorldError};
 use rand::SeedableRng;
@@ -183,12 +183,14 @@ impl Body {
         let half = self.spec.wedge_half_deg.to_radians();
         let mut out = [1.0; N_SENSORS];
         for (k, bearing) in self.spec.sensor_bearings_deg.iter().enumerate() {
-            let dir = self.pose.heading + bearing.to_radians();
-            let (right, left) = (unit(dir - half), unit(dir + half));
+            let wedge = Wedge::new(
+                self.pose.pos,
+                self.pose.heading + bearing.to_radians(),
+                half,
+            );
             let nearest = segs
                 .iter()
-                .filter_map(|s| s.clip_to_cone(&self.pose.pos, &right, &left))
-                .map(|part| part.distance_to_point(&self.pose.pos))
+                .filter_map(|s| wedge.distance_to(s))
                 .fold(f64::INFINITY, f64::min);
             // Distance from the body surface, clipped to the range, normalised.
             out[k] = ((nearest - self.spec.radius) / self.spec.range).clamp(0.0, 1.0);

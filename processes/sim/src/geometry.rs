@@ -113,13 +113,30 @@ pub fn unit(angle: f64) -> V2 {
     V2::new(angle.cos(), angle.sin())
 }
 
-/// Distance from `c` to the nearest point of `seg` that lies within `half_width` radians of the
-/// direction `bearing` (a wedge with apex `c`), or `None` if no part of it lies there.
-pub fn wedge_distance(seg: &Segment, c: &P2, bearing: f64, half_width: f64) -> Option<f64> {
-    let right = unit(bearing - half_width);
-    let left = unit(bearing + half_width);
-    seg.clip_to_cone(c, &right, &left)
-        .map(|part| part.distance_to_point(c))
+/// A sensor's field of view: the cone with apex `apex` within `half_width` radians of
+/// `bearing`. Its two edge directions are computed once, then tested against many segments.
+#[derive(Debug, Clone, Copy)]
+pub struct Wedge {
+    apex: P2,
+    right: V2,
+    left: V2,
+}
+
+impl Wedge {
+    /// The wedge at `apex` looking along `bearing` (radians), opening ±`half_width` (< 90°).
+    pub fn new(apex: P2, bearing: f64, half_width: f64) -> Wedge {
+        Wedge {
+            apex,
+            right: unit(bearing - half_width),
+            left: unit(bearing + half_width),
+        }
+    }
+
+    /// Distance from the apex to the nearest point of `seg` inside the wedge, if any.
+    pub fn distance_to(&self, seg: &Segment) -> Option<f64> {
+        seg.clip_to_cone(&self.apex, &self.right, &self.left)
+            .map(|part| part.distance_to_point(&self.apex))
+    }
 }
 
 #[cfg(test)]
@@ -170,7 +187,9 @@ mod tests {
     fn wedge_sees_a_wall_straight_ahead_at_its_perpendicular_distance() {
         // Wall x = 4 from y=-10..10, robot at origin facing +x, wedge ±30°.
         let wall = Segment::new(p(4.0, -10.0), p(4.0, 10.0));
-        let d = wedge_distance(&wall, &p(0.0, 0.0), 0.0, FRAC_PI_6).unwrap();
+        let d = Wedge::new(p(0.0, 0.0), 0.0, FRAC_PI_6)
+            .distance_to(&wall)
+            .unwrap();
         assert!((d - 4.0).abs() < 1e-12);
     }
 
@@ -179,17 +198,25 @@ mod tests {
         let wall = Segment::new(p(4.0, -10.0), p(4.0, 10.0));
         // Facing +60°: the wedge spans 30..90°, the nearest visible point is at 30°:
         // distance 4 / cos 30° = 4.6188.
-        let d = wedge_distance(&wall, &p(0.0, 0.0), 2.0 * FRAC_PI_6, FRAC_PI_6).unwrap();
+        let d = Wedge::new(p(0.0, 0.0), 2.0 * FRAC_PI_6, FRAC_PI_6)
+            .distance_to(&wall)
+            .unwrap();
         assert!((d - 4.0 / FRAC_PI_6.cos()).abs() < 1e-9, "{d}");
         // Facing backwards: nothing.
-        assert!(wedge_distance(&wall, &p(0.0, 0.0), std::f64::consts::PI, FRAC_PI_6).is_none());
+        assert!(
+            Wedge::new(p(0.0, 0.0), std::f64::consts::PI, FRAC_PI_6)
+                .distance_to(&wall)
+                .is_none()
+        );
     }
 
     #[test]
     fn wedge_catches_a_thin_wall_tip_that_a_centre_ray_misses() {
         // A thin wall ending 1 cm left of the front ray, 3 cm ahead.
         let tip = Segment::new(p(3.0, 1.0), p(3.0, 10.0));
-        let d = wedge_distance(&tip, &p(0.0, 0.0), 0.0, FRAC_PI_6).unwrap();
+        let d = Wedge::new(p(0.0, 0.0), 0.0, FRAC_PI_6)
+            .distance_to(&tip)
+            .unwrap();
         assert!((d - 10.0f64.sqrt()).abs() < 1e-12);
     }
 

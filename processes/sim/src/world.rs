@@ -6,31 +6,12 @@
 
 use crate::geometry::{P2, Segment, V2, cross};
 use serde::Deserialize;
-use std::fmt;
+use somnav_interfaces::{FileError, line_of};
 use std::path::{Path, PathBuf};
 use toml::Spanned;
 
 /// A world file that cannot be used, with the place and the fix.
-#[derive(Debug, Clone, PartialEq)]
-pub struct WorldError {
-    /// The file (or a label for in-memory text).
-    pub path: PathBuf,
-    /// 1-based line of the offending item, when known.
-    pub line: Option<usize>,
-    /// What is wrong and how to fix it.
-    pub message: String,
-}
-
-impl fmt::Display for WorldError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self.line {
-            Some(l) => write!(f, "{}:{}: {}", self.path.display(), l, self.message),
-            None => write!(f, "{}: {}", self.path.display(), self.message),
-        }
-    }
-}
-
-impl std::error::Error for WorldError {}
+pub type WorldError = FileError;
 
 /// The robot's start pose, as written in the world file.
 #[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
@@ -107,14 +88,6 @@ pub struct World {
     pub segments: Vec<Segment>,
     /// Axis-aligned bounds of the outer boundary: (min, max).
     pub bounds: (P2, P2),
-}
-
-fn line_of(src: &str, byte: usize) -> usize {
-    src[..byte.min(src.len())]
-        .bytes()
-        .filter(|&b| b == b'\n')
-        .count()
-        + 1
 }
 
 fn p(a: [f64; 2]) -> P2 {

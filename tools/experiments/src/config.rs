@@ -2,34 +2,15 @@
 //! a set of overrides of it. Every error names the file, the line and the fix.
 
 use serde::Deserialize;
+use somnav_interfaces::{FileError, line_of};
 use somnav_q_learner::{QConfig, Selector};
 use somnav_sensory_map::MapConfig;
 use somnav_sim::RobotSpec;
-use std::fmt;
 use std::path::{Path, PathBuf};
 use toml::{Spanned, Table, Value};
 
 /// A definition file that cannot be used, with the place and the fix.
-#[derive(Debug, Clone, PartialEq)]
-pub struct ConfigError {
-    /// The file.
-    pub path: PathBuf,
-    /// 1-based line, when known.
-    pub line: Option<usize>,
-    /// What is wrong and what to do.
-    pub message: String,
-}
-
-impl fmt::Display for ConfigError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self.line {
-            Some(l) => write!(f, "{}:{}: {}", self.path.display(), l, self.message),
-            None => write!(f, "{}: {}", self.path.display(), self.message),
-        }
-    }
-}
-
-impl std::error::Error for ConfigError {}
+pub type ConfigError = FileError;
 
 /// Which parts learn, and how the phases of a run follow each other.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -178,14 +159,6 @@ fn default_stuck_after() -> u32 {
 }
 fn default_good_reward() -> f64 {
     0.05
-}
-
-fn line_of(src: &str, byte: usize) -> usize {
-    src[..byte.min(src.len())]
-        .bytes()
-        .filter(|&b| b == b'\n')
-        .count()
-        + 1
 }
 
 /// Overlays `over` onto `base`, table by table.
