@@ -3,6 +3,11 @@
 //! Every component (body, sensory map, motor map) is a library that agrees on these few types, so
 //! the in-process experiment runner and the multi-process graph pass exactly the same values.
 
+pub mod config;
+pub mod ipc;
+pub mod payload;
+pub mod process;
+
 use nalgebra::SVector;
 use serde::{Deserialize, Serialize};
 use std::fmt;

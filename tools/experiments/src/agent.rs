@@ -1,7 +1,7 @@
 //! One robot learning online: the paper's steps 2-11 as the pipeline runs them, one component
 //! after another, with each component's own random stream.
 
-use crate::config::{RunConfig, Scheme};
+use crate::config::RunConfig;
 use somnav_interfaces::{Action, Input, Stream};
 use somnav_q_learner::{MotorMap, Selector, reward};
 use somnav_sensory_map::{Percept, SensoryMap};
@@ -78,21 +78,14 @@ impl Agent {
 
     /// Runs `steps` steps under the scheme of `cfg.learning`, calling `each` with every record.
     pub fn run_scheme(&mut self, cfg: &RunConfig, steps: u64, mut each: impl FnMut(StepRecord)) {
-        let l = &cfg.learning;
-        let configured = cfg.q_learner.selector;
         for t in 1..=steps {
-            let (sensory, motor) = match l.scheme {
-                Scheme::Simultaneous => (l.sensory, l.motor),
-                Scheme::Sequential if t <= l.sequential_steps => {
-                    self.motor.set_selector(Selector::Random);
-                    (l.sensory, false)
-                }
-                Scheme::Sequential => {
-                    self.motor.set_selector(configured);
-                    (false, l.motor)
-                }
-            };
-            each(self.step(sensory, motor));
+            let phase = cfg.learning.phase(t);
+            self.motor.set_selector(if phase.random_policy {
+                Selector::Random
+            } else {
+                cfg.q_learner.selector
+            });
+            each(self.step(phase.sensory, phase.motor));
         }
     }
 

@@ -2,6 +2,7 @@
 //! a set of overrides of it. Every error names the file, the line and the fix.
 
 use serde::Deserialize;
+use somnav_interfaces::config::{Learning, resolve};
 use somnav_interfaces::{FileError, line_of};
 use somnav_q_learner::{QConfig, Selector};
 use somnav_sensory_map::MapConfig;
@@ -11,42 +12,6 @@ use toml::{Spanned, Table, Value};
 
 /// A definition file that cannot be used, with the place and the fix.
 pub type ConfigError = FileError;
-
-/// Which parts learn, and how the phases of a run follow each other.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct Learning {
-    /// `simultaneous`: both maps learn from step 1. `sequential`: the sensory map first learns
-    /// alone from random moves for `sequential_steps`, then is frozen while the motor map learns.
-    pub scheme: Scheme,
-    /// Length of the sensory-only phase of the sequential scheme.
-    pub sequential_steps: u64,
-    /// Whether the sensory map learns at all in this run.
-    pub sensory: bool,
-    /// Whether the motor map learns at all in this run.
-    pub motor: bool,
-}
-
-impl Default for Learning {
-    fn default() -> Self {
-        Learning {
-            scheme: Scheme::Simultaneous,
-            sequential_steps: 2000,
-            sensory: true,
-            motor: true,
-        }
-    }
-}
-
-/// The two learning schemes of the paper's Fig. 4 (right).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Scheme {
-    /// Sensory and motor map learn together from the first step.
-    Simultaneous,
-    /// Sensory map first (random moves), then motor map with the sensory map frozen.
-    Sequential,
-}
 
 /// Training that precedes the measured run (the generalisation experiment): both maps learn
 /// in `world` for `steps` with `selector`; then the run proper starts in the run's world.
@@ -170,25 +135,6 @@ fn merge(base: &mut Table, over: &Table) {
                 base.insert(k.clone(), v.clone());
             }
         }
-    }
-}
-
-/// Resolves a relative path in a config against the working directory first, then against
-/// the directory two levels above the config (the repository root for `config/*/x.toml`).
-fn resolve(path: &Path, config: &Path) -> PathBuf {
-    if path.is_absolute() || path.exists() {
-        return path.to_path_buf();
-    }
-    let root = config
-        .parent()
-        .and_then(Path::parent)
-        .and_then(Path::parent)
-        .unwrap_or(Path::new("."));
-    let candidate = root.join(path);
-    if candidate.exists() {
-        candidate
-    } else {
-        path.to_path_buf()
     }
 }
 

@@ -1,0 +1,363 @@
+//! The one place that opens iceoryx2: a node, its ports with the graph's QoS, and the wait loop
+//! every process runs. A process is a [`Task`] handed to [`serve`].
+//!
+//! Each topic is a publish-subscribe service for the data and an event service to wake the
+//! reader, so no process busy-spins: it sleeps in the listener until a peer notifies it.
+
+use crate::payload::{ActionMsg, LAYOUT_VERSION, Percept, SensorFrame, WheelCommand};
+use iceoryx2::port::listener::{Listener, ListenerWaitError};
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::PortFactory as _;
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
+use std::fmt::Debug;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+/// The iceoryx2 service flavour: inter-process, single-threaded ports.
+pub type Svc = ipc::Service;
+
+/// Largest buffer a subscriber may ask for (the launcher's metrics tap uses it).
+pub const MAX_BUFFER: usize = 256;
+/// Publishers per topic: two, so a swap can start the new body before the old one is gone.
+pub const MAX_PUBLISHERS: usize = 4;
+/// Subscribers per topic: the control loop's reader, the launcher, a logger, `somnav status`.
+pub const MAX_SUBSCRIBERS: usize = 8;
+/// Nodes per service.
+pub const MAX_NODES: usize = 16;
+
+/// A message type of the graph and the topic it travels on.
+pub trait Payload: ZeroCopySend + Copy + Debug + 'static {
+    /// Topic name under the graph's prefix.
+    const TOPIC: &'static str;
+}
+
+impl Payload for SensorFrame {
+    const TOPIC: &'static str = "sensor_frame";
+}
+impl Payload for Percept {
+    const TOPIC: &'static str = "percept";
+}
+impl Payload for ActionMsg {
+    const TOPIC: &'static str = "action";
+}
+impl Payload for WheelCommand {
+    const TOPIC: &'static str = "wheel_command";
+}
+
+/// The service name of a topic in graph `graph`: `somnav/<graph>/<topic>`.
+pub fn service_name(graph: &str, topic: &str) -> String {
+    format!("somnav/{graph}/{topic}")
+}
+
+/// Why a port or the loop failed; the message names the service and what to do.
+#[derive(Debug)]
+pub struct IpcError(pub String);
+
+impl std::fmt::Display for IpcError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for IpcError {}
+
+fn err(what: &str, name: &str, e: impl Debug) -> IpcError {
+    IpcError(format!("{what} '{name}': {e:?}"))
+}
+
+/// Set by SIGINT / SIGTERM / SIGHUP: every loop finishes its step and returns.
+fn stop_flag() -> &'static Arc<AtomicBool> {
+    static FLAG: std::sync::OnceLock<Arc<AtomicBool>> = std::sync::OnceLock::new();
+    FLAG.get_or_init(|| {
+        let flag = Arc::new(AtomicBool::new(false));
+        let f = flag.clone();
+        // A second handler cannot be installed; the flag still works for the first.
+        let _ = ctrlc::set_handler(move || f.store(true, Ordering::SeqCst));
+        flag
+    })
+}
+
+/// One process's node in one graph.
+pub struct Node {
+    node: iceoryx2::node::Node<Svc>,
+    graph: String,
+    stop: Arc<AtomicBool>,
+}
+
+impl Node {
+    /// Opens the node `name` of graph `graph`, with our own signal handling (iceoryx2's would
+    /// swallow Ctrl-C), and removes what dead nodes left behind.
+    pub fn open(graph: &str, name: &str) -> Result<Node, IpcError> {
+        set_log_level_from_env_or(LogLevel::Error);
+        let stop = stop_flag().clone();
+        let node_name = format!("{graph}/{name}");
+        let nn: NodeName = node_name
+            .as_str()
+            .try_into()
+            .map_err(|e| err("invalid node name", &node_name, e))?;
+        let node = NodeBuilder::new()
+            .name(&nn)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<Svc>()
+            .map_err(|e| err("cannot create node", &node_name, e))?;
+        node.try_cleanup_dead_nodes();
+        Ok(Node {
+            node,
+            graph: graph.to_string(),
+            stop,
+        })
+    }
+
+    /// Whether a stop was requested (signal, or [`Node::request_stop`]).
+    pub fn stopping(&self) -> bool {
+        self.stop.load(Ordering::SeqCst)
+    }
+
+    /// Asks every loop of this process to finish.
+    pub fn request_stop(&self) {
+        self.stop.store(true, Ordering::SeqCst);
+    }
+
+    fn pubsub<T: Payload>(&self) -> Result<PortFactory<Svc, T, ()>, IpcError> {
+        let name = service_name(&self.graph, T::TOPIC);
+        let sn: ServiceName = name
+            .as_str()
+            .try_into()
+            .map_err(|e| err("invalid service name", &name, e))?;
+        self.node
+            .service_builder(&sn)
+            .publish_subscribe::<T>()
+            .enable_safe_overflow(true)
+            .subscriber_max_buffer_size(MAX_BUFFER)
+            .subscriber_max_borrowed_samples(4)
+            .history_size(0)
+            .max_publishers(MAX_PUBLISHERS)
+            .max_subscribers(MAX_SUBSCRIBERS)
+            .max_nodes(MAX_NODES)
+            .open_or_create()
+            .map_err(|e| {
+                IpcError(format!(
+                    "cannot open service '{name}': {e:?}; if it says IncompatibleTypes, a process of this graph was built against another payload layout (this one is version {LAYOUT_VERSION}): rebuild and restart all of them"
+                ))
+            })
+    }
+
+    fn event(
+        &self,
+        topic: &str,
+    ) -> Result<iceoryx2::service::port_factory::event::PortFactory<Svc>, IpcError> {
+        let name = service_name(&self.graph, &format!("{topic}/wake"));
+        let sn: ServiceName = name
+            .as_str()
+            .try_into()
+            .map_err(|e| err("invalid service name", &name, e))?;
+        self.node
+            .service_builder(&sn)
+            .event()
+            .max_notifiers(MAX_PUBLISHERS)
+            .max_listeners(MAX_SUBSCRIBERS)
+            .max_nodes(MAX_NODES)
+            .open_or_create()
+            .map_err(|e| err("cannot open event service", &name, e))
+    }
+
+    /// A publisher of `T` with its wake-up notifier.
+    pub fn publisher<T: Payload>(&self) -> Result<Outbox<T>, IpcError> {
+        let service = self.pubsub::<T>()?;
+        let publisher = service
+            .publisher_builder()
+            .create()
+            .map_err(|e| err("cannot create publisher for", T::TOPIC, e))?;
+        let notifier = self
+            .event(T::TOPIC)?
+            .notifier_builder()
+            .create()
+            .map_err(|e| err("cannot create notifier for", T::TOPIC, e))?;
+        Ok(Outbox {
+            service,
+            publisher,
+            notifier,
+        })
+    }
+
+    /// A subscriber of `T` buffering up to `buffer` samples, with its wake-up listener.
+    pub fn subscriber<T: Payload>(&self, buffer: usize) -> Result<Inbox<T>, IpcError> {
+        let service = self.pubsub::<T>()?;
+        let subscriber = service
+            .subscriber_builder()
+            .buffer_size(buffer.clamp(1, MAX_BUFFER))
+            .create()
+            .map_err(|e| err("cannot create subscriber for", T::TOPIC, e))?;
+        let listener = self
+            .event(T::TOPIC)?
+            .listener_builder()
+            .create()
+            .map_err(|e| err("cannot create listener for", T::TOPIC, e))?;
+        Ok(Inbox {
+            subscriber,
+            listener,
+        })
+    }
+}
+
+/// Sending side of a topic.
+pub struct Outbox<T: Payload> {
+    service: PortFactory<Svc, T, ()>,
+    publisher: Publisher<Svc, T, ()>,
+    notifier: Notifier<Svc>,
+}
+
+impl<T: Payload> Outbox<T> {
+    /// Publishes `msg` and wakes the readers.
+    pub fn send(&self, msg: T) -> Result<(), IpcError> {
+        self.publisher
+            .send_copy(msg)
+            .map_err(|e| err("cannot send on", T::TOPIC, e))?;
+        self.notifier
+            .notify()
+            .map_err(|e| err("cannot notify on", T::TOPIC, e))?;
+        Ok(())
+    }
+
+    /// How many subscribers the topic has now.
+    pub fn subscribers(&self) -> usize {
+        self.service.dynamic_config().number_of_subscribers()
+    }
+
+    /// Blocks until at least `n` subscribers are connected, so nothing sent is lost; returns
+    /// `Ok(false)` if a stop came first.
+    pub fn wait_for_subscribers(&self, n: usize, node: &Node) -> Result<bool, IpcError> {
+        while self.subscribers() < n {
+            if node.stopping() {
+                return Ok(false);
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        Ok(true)
+    }
+}
+
+/// Receiving side of a topic.
+pub struct Inbox<T: Payload> {
+    subscriber: Subscriber<Svc, T, ()>,
+    listener: Listener<Svc>,
+}
+
+impl<T: Payload> Inbox<T> {
+    /// The next buffered message, without waiting.
+    pub fn try_recv(&self) -> Result<Option<T>, IpcError> {
+        match self.subscriber.receive() {
+            Ok(Some(s)) => Ok(Some(*s)),
+            Ok(None) => Ok(None),
+            Err(e) => Err(err("cannot receive on", T::TOPIC, e)),
+        }
+    }
+
+    /// The next message, sleeping in the listener up to `timeout` for one to arrive.
+    pub fn recv_timeout(&self, timeout: Duration) -> Result<Option<T>, IpcError> {
+        let deadline = Instant::now() + timeout;
+        loop {
+            if let Some(m) = self.try_recv()? {
+                return Ok(Some(m));
+            }
+            let left = deadline.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                return Ok(None);
+            }
+            // Woken by a notify, by the timeout, or by a signal (then the caller sees the stop
+            // flag); a spurious wake just loops.
+            match self.listener.timed_wait(|_| {}, left) {
+                Ok(_) => {}
+                Err(ListenerWaitError::InterruptSignal) => return Ok(None),
+                Err(e) => return Err(err("cannot wait on", T::TOPIC, e)),
+            }
+        }
+    }
+}
+
+/// One process of the graph: turns each input into at most one output (copper-style).
+pub trait Task {
+    /// What it reads.
+    type In: Payload;
+    /// What it writes.
+    type Out: Payload;
+    /// Called once, when the downstream is connected: an initial output (the first frame).
+    fn start(&mut self) -> Option<Self::Out> {
+        None
+    }
+    /// One step.
+    fn process(&mut self, input: &Self::In) -> Option<Self::Out>;
+    /// Called when no input came within the idle timeout (a watchdog's chance to act).
+    fn idle(&mut self) -> Option<Self::Out> {
+        None
+    }
+    /// Called once after the loop, on a stop: a last output (a stop command).
+    fn finish(&mut self) -> Option<Self::Out> {
+        None
+    }
+}
+
+/// Runs `task` on node `node` until a stop: waits for its downstream, then for each input
+/// publishes the output. Checks the stop flag at least every `idle` interval.
+pub fn serve<T: Task>(node: &Node, task: &mut T, idle: Duration) -> Result<(), IpcError> {
+    let inbox = node.subscriber::<T::In>(16)?;
+    let outbox = node.publisher::<T::Out>()?;
+    if !outbox.wait_for_subscribers(1, node)? {
+        return Ok(());
+    }
+    if let Some(first) = task.start() {
+        outbox.send(first)?;
+    }
+    while !node.stopping() {
+        let out = match inbox.recv_timeout(idle)? {
+            Some(msg) => task.process(&msg),
+            None => task.idle(),
+        };
+        if let Some(o) = out {
+            outbox.send(o)?;
+        }
+    }
+    if let Some(last) = task.finish() {
+        outbox.send(last)?;
+    }
+    Ok(())
+}
+
+/// The nodes of graph `graph` now: (name, alive). Dead ones are what a killed process left.
+pub fn graph_nodes(graph: &str) -> Result<Vec<(String, bool)>, IpcError> {
+    use iceoryx2::node::NodeView;
+    let prefix = format!("{graph}/");
+    let mut out = Vec::new();
+    iceoryx2::node::Node::<Svc>::list(Config::global_config(), |state| {
+        let (view_name, alive) = match &state {
+            NodeState::Alive(v) => (v.details().as_ref().map(|d| d.name().to_string()), true),
+            NodeState::Dead(v) => (v.details().as_ref().map(|d| d.name().to_string()), false),
+            _ => (None, false),
+        };
+        if let Some(n) = view_name.filter(|n| n.starts_with(&prefix)) {
+            out.push((n, alive));
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| err("cannot list nodes of graph", graph, e))?;
+    Ok(out)
+}
+
+/// The services of graph `graph` that exist now.
+pub fn graph_services(graph: &str) -> Result<Vec<String>, IpcError> {
+    let prefix = service_name(graph, "");
+    let mut out = Vec::new();
+    <Svc as iceoryx2::service::Service>::list(Config::global_config(), |s| {
+        let name = s.static_details.name().to_string();
+        if name.starts_with(&prefix) {
+            out.push(name);
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| err("cannot list services of graph", graph, e))?;
+    Ok(out)
+}

@@ -1,0 +1,190 @@
+//! The messages of one step, as laid out in shared memory: `#[repr(C)]`, fixed size, plain
+//! numbers only, so every process reads exactly what another wrote.
+//!
+//! The layout version is part of every type name iceoryx2 checks when a port opens: a binary
+//! built against another layout fails to connect with a clear error instead of reading garbage.
+
+use iceoryx2::prelude::ZeroCopySend;
+
+use crate::{Action, Input, N_ACTIONS, N_SENSORS};
+
+/// Bump on any change to a payload below; it is part of each payload's iceoryx2 type name.
+pub const LAYOUT_VERSION: u32 = 1;
+
+/// Most activations a percept carries: sized for a growing map of a few hundred neurons.
+pub const MAX_ACTIVE: usize = 512;
+
+/// `source` of a message from the simulator.
+pub const SOURCE_SIM: u32 = 1;
+/// `source` of a message from the real (or emulated) Khepera.
+pub const SOURCE_HARDWARE: u32 = 2;
+
+/// x(t) from the body, and whether the move that led here collided.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("somnav::SensorFrame@1")]
+#[repr(C)]
+pub struct SensorFrame {
+    /// Step number t of this frame (the initial frame is 1).
+    pub seq: u64,
+    /// `SOURCE_SIM` or `SOURCE_HARDWARE`.
+    pub source: u32,
+    /// 1 if the move that produced this frame collided.
+    pub collided: u32,
+    /// The normalised readings x(t), left, front, right.
+    pub ranges: [f32; N_SENSORS],
+    /// Raw proximity values (Khepera sensors 0-7; zeros from the simulator).
+    pub raw: [u16; 8],
+    /// The body's pose, x and y in cm and heading in radians (for the logger).
+    pub pose: [f32; 3],
+}
+
+impl SensorFrame {
+    /// x(t) as the maps take it.
+    pub fn input(&self) -> Input {
+        Input::from_column_slice(&self.ranges)
+    }
+}
+
+/// One (neuron, activation y) pair of a percept.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("somnav::Activation@1")]
+#[repr(C)]
+pub struct Activation {
+    /// Neuron index.
+    pub neuron: u32,
+    /// y_{r,r'} of eq. 2.
+    pub y: f32,
+}
+
+/// What the sensory map made of a frame: the winner and its neighbourhood.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("somnav::Percept@1")]
+#[repr(C)]
+pub struct Percept {
+    /// The frame's step number.
+    pub seq: u64,
+    /// The frame's source.
+    pub source: u32,
+    /// The frame's collision flag (the previous move's outcome).
+    pub collided: u32,
+    /// The best-matching neuron r' (eq. 1).
+    pub winner: u32,
+    /// |x(t) − w_{r'}(t)| before learning.
+    pub quantization_error: f32,
+    /// Neurons in the map after this step.
+    pub map_len: u32,
+    /// How many entries of `active` are used.
+    pub n_active: u32,
+    /// Activations at or above the map's floor, the winner first.
+    pub active: [Activation; MAX_ACTIVE],
+}
+
+impl Percept {
+    /// The used activations.
+    pub fn activations(&self) -> &[Activation] {
+        &self.active[..(self.n_active as usize).min(MAX_ACTIVE)]
+    }
+}
+
+/// The Motor Map's decision for a percept, and the outcome of the transition it closed.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("somnav::ActionMsg@1")]
+#[repr(C)]
+pub struct ActionMsg {
+    /// The percept's step number t.
+    pub seq: u64,
+    /// The percept's source.
+    pub source: u32,
+    /// `Action::index()` of a(t).
+    pub action: u32,
+    /// The winner r' the choice was made in.
+    pub winner: u32,
+    /// Its Q-values.
+    pub q_values: [f32; N_ACTIONS],
+    /// The temperature T(t).
+    pub temperature: f32,
+    /// The percept's quantization error (for the metrics of step t).
+    pub quantization_error: f32,
+    /// 1 if this percept closed the transition of step t−1.
+    pub closed: u32,
+    /// R(t−1) of that transition (eq. 5).
+    pub closed_reward: f32,
+    /// Whether a(t−1) collided.
+    pub closed_collided: u32,
+}
+
+impl ActionMsg {
+    /// The chosen action (straight ahead for a corrupt index, which a peer never sends).
+    pub fn action(&self) -> Action {
+        Action::from_index(self.action as usize).unwrap_or(Action::Forward)
+    }
+}
+
+/// The command for the body: the action as wheel speeds for a time.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("somnav::WheelCommand@1")]
+#[repr(C)]
+pub struct WheelCommand {
+    /// The action's step number t (a stop from the watchdog repeats the last one).
+    pub seq: u64,
+    /// The source the action was chosen for.
+    pub source: u32,
+    /// `Action::index()`: the simulator executes the move itself, exactly.
+    pub action: u32,
+    /// 1 for a stop (watchdog, shutdown): wheels at 0, nothing to execute.
+    pub stop: u32,
+    /// Left wheel speed, cm/s.
+    pub left: f32,
+    /// Right wheel speed, cm/s.
+    pub right: f32,
+    /// How long to drive, ms.
+    pub duration_ms: u32,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn payload_sizes_are_fixed() {
+        assert_eq!(std::mem::size_of::<SensorFrame>(), 8 + 4 + 4 + 12 + 16 + 12);
+        assert_eq!(std::mem::size_of::<Activation>(), 8);
+        assert_eq!(std::mem::size_of::<Percept>(), 8 + 4 * 6 + 8 * MAX_ACTIVE);
+    }
+
+    #[test]
+    fn type_names_carry_the_layout_version() {
+        let v = format!("@{LAYOUT_VERSION}");
+        // SAFETY: type_name only returns the static name the derive stored.
+        let names = unsafe {
+            [
+                SensorFrame::type_name(),
+                Activation::type_name(),
+                Percept::type_name(),
+                ActionMsg::type_name(),
+                WheelCommand::type_name(),
+            ]
+        };
+        for n in names {
+            assert!(n.ends_with(&v), "{n} lacks {v}");
+        }
+    }
+
+    #[test]
+    fn percept_activations_are_bounded_by_n_active() {
+        let mut p = Percept {
+            seq: 1,
+            source: SOURCE_SIM,
+            collided: 0,
+            winner: 3,
+            quantization_error: 0.1,
+            map_len: 10,
+            n_active: 2,
+            active: [Activation::default(); MAX_ACTIVE],
+        };
+        p.active[0] = Activation { neuron: 3, y: 1.0 };
+        assert_eq!(p.activations().len(), 2);
+        p.n_active = u32::MAX;
+        assert_eq!(p.activations().len(), MAX_ACTIVE);
+    }
+}

@@ -1,0 +1,65 @@
+//! What every process's `main` shares: its command line and its exit codes.
+
+use crate::FileError;
+use crate::ipc::{IpcError, Node};
+use clap::Parser;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// The command line the launcher gives every process.
+#[derive(Debug, Clone, Parser)]
+pub struct ProcessArgs {
+    /// The graph config file.
+    #[arg(long)]
+    pub config: PathBuf,
+    /// The graph's name: the prefix of its iceoryx2 services.
+    #[arg(long)]
+    pub graph: String,
+    /// The run's seed (overrides the config's `seed`).
+    #[arg(long)]
+    pub seed: Option<u64>,
+}
+
+/// Why a process stopped: a bad config (exit 2) or a runtime failure (exit 1).
+#[derive(Debug)]
+pub enum ProcessError {
+    /// The config cannot be used.
+    Config(FileError),
+    /// IPC or I/O failed while running.
+    Runtime(String),
+}
+
+impl From<FileError> for ProcessError {
+    fn from(e: FileError) -> Self {
+        ProcessError::Config(e)
+    }
+}
+
+impl From<IpcError> for ProcessError {
+    fn from(e: IpcError) -> Self {
+        ProcessError::Runtime(e.0)
+    }
+}
+
+/// Parses the command line, opens the node `name` of the graph and runs `body`; prints a
+/// failure as `somnav-<name>: error: ...` and turns it into the exit code.
+pub fn run(
+    name: &str,
+    body: impl FnOnce(&ProcessArgs, &Node) -> Result<(), ProcessError>,
+) -> ExitCode {
+    let args = ProcessArgs::parse();
+    let result = Node::open(&args.graph, name)
+        .map_err(ProcessError::from)
+        .and_then(|node| body(&args, &node));
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(ProcessError::Config(e)) => {
+            eprintln!("somnav-{name}: error: {e}");
+            ExitCode::from(2)
+        }
+        Err(ProcessError::Runtime(e)) => {
+            eprintln!("somnav-{name}: error: {e}");
+            ExitCode::from(1)
+        }
+    }
+}

@@ -1,0 +1,128 @@
+//! Motor output: turns a chosen action into wheel speeds and a duration for a differential
+//! drive (the Khepera's), within speed limits. The library half of the `motor` process.
+
+use serde::Deserialize;
+use somnav_interfaces::Action;
+
+/// The `[motor]` table of a graph config; defaults are a Khepera I.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MotorSpec {
+    /// Wheel speed for a move, cm/s.
+    pub speed_cm_s: f32,
+    /// No wheel is ever driven faster than this, cm/s.
+    pub max_speed_cm_s: f32,
+    /// Distance between the wheels, cm.
+    pub wheel_base_cm: f32,
+    /// Angle of one turn, degrees (the body's `turn_deg`).
+    pub turn_deg: f32,
+    /// Length of one move, cm (the body's `step_cm`).
+    pub step_cm: f32,
+    /// A stop is sent when no action arrived for this long, ms.
+    pub watchdog_ms: u64,
+}
+
+impl Default for MotorSpec {
+    fn default() -> Self {
+        MotorSpec {
+            speed_cm_s: 4.0,
+            max_speed_cm_s: 8.0,
+            wheel_base_cm: 5.3,
+            turn_deg: 20.0,
+            step_cm: 1.0,
+            watchdog_ms: 500,
+        }
+    }
+}
+
+/// Wheel speeds (cm/s) and how long to hold them (ms).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Wheels {
+    /// Left wheel, cm/s (positive forward).
+    pub left: f32,
+    /// Right wheel, cm/s.
+    pub right: f32,
+    /// Duration, ms.
+    pub duration_ms: u32,
+}
+
+impl MotorSpec {
+    /// Checks the numbers; the error names the field.
+    pub fn validate(&self) -> Result<(), String> {
+        for (k, v) in [
+            ("speed_cm_s", self.speed_cm_s),
+            ("max_speed_cm_s", self.max_speed_cm_s),
+            ("wheel_base_cm", self.wheel_base_cm),
+            ("turn_deg", self.turn_deg),
+            ("step_cm", self.step_cm),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("motor.{k} = {v} must be a positive number"));
+            }
+        }
+        if self.watchdog_ms == 0 {
+            return Err("motor.watchdog_ms must be >= 1".into());
+        }
+        Ok(())
+    }
+
+    /// The wheel command for `action`: a turn in place spins the wheels in opposite
+    /// directions along an arc of (base/2)·θ, a move drives both the step length.
+    pub fn wheels(&self, action: Action) -> Wheels {
+        let v = self.speed_cm_s.min(self.max_speed_cm_s);
+        let arc = self.wheel_base_cm / 2.0 * self.turn_deg.to_radians();
+        let (left, right, dist) = match action {
+            Action::TurnLeft => (-v, v, arc),
+            Action::TurnRight => (v, -v, arc),
+            Action::Forward => (v, v, self.step_cm),
+            Action::Backward => (-v, -v, self.step_cm),
+        };
+        Wheels {
+            left,
+            right,
+            duration_ms: (1000.0 * dist / v).round() as u32,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wheels_by_hand() {
+        let m = MotorSpec::default();
+        // Forward 1 cm at 4 cm/s: 250 ms.
+        assert_eq!(
+            m.wheels(Action::Forward),
+            Wheels {
+                left: 4.0,
+                right: 4.0,
+                duration_ms: 250
+            }
+        );
+        // Turn 20°: each wheel travels 2.65 · 0.349066 = 0.92503 cm → 231 ms at 4 cm/s.
+        let t = m.wheels(Action::TurnLeft);
+        assert_eq!((t.left, t.right, t.duration_ms), (-4.0, 4.0, 231));
+        let t = m.wheels(Action::TurnRight);
+        assert_eq!((t.left, t.right), (4.0, -4.0));
+        assert_eq!(m.wheels(Action::Backward).left, -4.0);
+    }
+
+    #[test]
+    fn speed_is_clamped_to_the_limit() {
+        let m = MotorSpec {
+            speed_cm_s: 20.0,
+            max_speed_cm_s: 5.0,
+            ..MotorSpec::default()
+        };
+        let w = m.wheels(Action::Forward);
+        assert_eq!((w.left, w.duration_ms), (5.0, 200));
+        assert!(MotorSpec::default().validate().is_ok());
+        let bad = MotorSpec {
+            watchdog_ms: 0,
+            ..MotorSpec::default()
+        };
+        assert!(bad.validate().unwrap_err().contains("watchdog_ms"));
+    }
+}

@@ -1,0 +1,84 @@
+//! `somnav-sim`: the simulated body as a process. Lockstep: it simulates step t+1 only when
+//! the wheel command for step t arrives, so the graph runs as fast as it can, deterministically.
+
+use serde::Deserialize;
+use somnav_interfaces::config::{load, resolve};
+use somnav_interfaces::ipc::{Task, serve};
+use somnav_interfaces::payload::{SOURCE_SIM, SensorFrame, WheelCommand};
+use somnav_interfaces::process::{self, ProcessError};
+use somnav_interfaces::{Action, Stream};
+use somnav_sim::{Body, RobotSpec, World};
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+/// The keys of the graph config this process reads.
+#[derive(Deserialize)]
+struct Keys {
+    world: PathBuf,
+    #[serde(default)]
+    robot: RobotSpec,
+    #[serde(default = "first_seed")]
+    seed: u64,
+}
+
+fn first_seed() -> u64 {
+    1
+}
+
+/// The body and the step it is at.
+struct Sim {
+    body: Body,
+    seq: u64,
+    collided: bool,
+}
+
+impl Sim {
+    fn frame(&mut self) -> SensorFrame {
+        let x = self.body.sense();
+        let pose = self.body.pose();
+        SensorFrame {
+            seq: self.seq,
+            source: SOURCE_SIM,
+            collided: self.collided as u32,
+            ranges: [x[0], x[1], x[2]],
+            raw: [0; 8],
+            pose: [pose.pos.x as f32, pose.pos.y as f32, pose.heading as f32],
+        }
+    }
+}
+
+impl Task for Sim {
+    type In = WheelCommand;
+    type Out = SensorFrame;
+
+    fn start(&mut self) -> Option<SensorFrame> {
+        Some(self.frame())
+    }
+
+    fn process(&mut self, cmd: &WheelCommand) -> Option<SensorFrame> {
+        // A stop, or a command for another step than the one shown, moves nothing.
+        if cmd.stop != 0 || cmd.seq != self.seq {
+            return None;
+        }
+        let action = Action::from_index(cmd.action as usize)?;
+        self.collided = self.body.execute(action).collided;
+        self.seq += 1;
+        Some(self.frame())
+    }
+}
+
+fn main() -> ExitCode {
+    process::run("sim", |args, node| {
+        let keys: Keys = load(&args.config)?;
+        let world = World::load(&resolve(&keys.world, &args.config))?;
+        let seed = args.seed.unwrap_or(keys.seed);
+        let body = Body::new(world, keys.robot, Stream::World.seed(seed))?;
+        let mut sim = Sim {
+            body,
+            seq: 1,
+            collided: false,
+        };
+        serve(node, &mut sim, Duration::from_millis(50)).map_err(ProcessError::from)
+    })
+}

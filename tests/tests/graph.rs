@@ -1,0 +1,176 @@
+//! The real process graph: `somnav run` starts the four processes, which talk over iceoryx2.
+
+use somnav_experiments::Agent;
+use somnav_experiments::metrics::{CSV_HEADER, Curves};
+use somnav_launcher::GraphConfig;
+use somnav_q_learner::Selector;
+use somnav_sim::World;
+use somnav_tests::{graph_name, residue, root, scratch, somnav};
+use std::time::{Duration, Instant};
+
+/// The in-process runner's CSV for the graph config `config` with `seed`.
+fn in_process_csv(config: &str, seed: u64, steps: u64) -> String {
+    let cfg = GraphConfig::load(&root().join(config))
+        .unwrap()
+        .run_config();
+    let world = World::load(&cfg.world).unwrap();
+    let mut agent = Agent::new(&cfg, world, seed).unwrap();
+    let mut records = Vec::new();
+    agent.run_scheme(&cfg, steps, |r| records.push(r));
+    let mut out = format!("{CSV_HEADER}\n").into_bytes();
+    Curves::of(&records)
+        .write_csv(&mut out, "sim", seed)
+        .unwrap();
+    String::from_utf8(out).unwrap()
+}
+
+#[test]
+fn lockstep_graph_reproduces_the_in_process_run_exactly() {
+    let dir = scratch("determinism");
+    let graph = graph_name("det");
+    let out = somnav()
+        .args(["run", "config/sim.toml", "--steps", "3000", "--seed", "7"])
+        .args(["--graph", &graph, "--out"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let graph_csv = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
+    assert_eq!(graph_csv.lines().count(), 3001);
+    assert_eq!(graph_csv, in_process_csv("config/sim.toml", 7, 3000));
+    let (nodes, services) = residue(&graph);
+    assert!(
+        nodes.is_empty() && services.is_empty(),
+        "left: {nodes:?} {services:?}"
+    );
+}
+
+#[test]
+fn a_5000_step_lockstep_run_learns() {
+    let dir = scratch("learns");
+    let graph = graph_name("learn");
+    let out = somnav()
+        .args(["run", "config/sim.toml", "--steps", "5000", "--seed", "2"])
+        .args(["--graph", &graph, "--out"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let csv = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
+    // Collisions per 100 steps over the last 1000: the mean of the 100-step windows ending at
+    // steps 4100, 4200, ..., 5000 (they tile steps 4001-5000).
+    let coll: Vec<f64> = csv
+        .lines()
+        .skip(1)
+        .filter_map(|l| {
+            let mut f = l.split(',');
+            let step: u64 = f.next()?.parse().ok()?;
+            (step > 4000 && step.is_multiple_of(100)).then(|| f.next()?.parse().ok())?
+        })
+        .collect();
+    assert_eq!(coll.len(), 10);
+    let learnt = coll.iter().sum::<f64>() / 10.0;
+
+    // The random policy in the same world, same seed, in-process.
+    let mut cfg = GraphConfig::load(&root().join("config/sim.toml"))
+        .unwrap()
+        .run_config();
+    cfg.q_learner.selector = Selector::Random;
+    let mut agent = Agent::new(&cfg, World::load(&cfg.world).unwrap(), 2).unwrap();
+    let mut n = 0u32;
+    agent.run_scheme(&cfg, 5000, |r| n += r.collided as u32);
+    let random = 100.0 * n as f64 / 5000.0;
+    assert!(
+        learnt <= random / 2.0,
+        "graph: {learnt:.2} collisions/100 in the last 1000 steps vs random {random:.2}"
+    );
+}
+
+#[test]
+fn sigint_stops_every_process_within_2_s_and_leaves_no_shared_memory() {
+    let graph = graph_name("sigint");
+    let mut child = somnav()
+        .args(["run", "config/sim.toml", "--graph", &graph])
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Let it run: all five nodes up.
+    let t0 = Instant::now();
+    while residue(&graph).0.len() < 5 {
+        assert!(
+            t0.elapsed() < Duration::from_secs(20),
+            "graph did not come up"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_millis(300));
+    // SAFETY: kill(2) on our own child.
+    unsafe {
+        libc::kill(child.id() as libc::pid_t, libc::SIGINT);
+    }
+    let t1 = Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        assert!(
+            t1.elapsed() < Duration::from_secs(5),
+            "launcher did not stop"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    let took = t1.elapsed();
+    let err = std::io::read_to_string(child.stderr.take().unwrap()).unwrap();
+    assert!(status.success(), "{status}: {err}");
+    assert!(took < Duration::from_secs(2), "stop took {took:?}");
+    assert!(!err.contains("killed"), "a process had to be killed: {err}");
+    let (nodes, services) = residue(&graph);
+    assert!(
+        nodes.is_empty() && services.is_empty(),
+        "left: {nodes:?} {services:?}"
+    );
+}
+
+#[test]
+fn broken_graph_configs_exit_2_with_the_place_and_the_fix() {
+    let dir = scratch("broken");
+    let cases: [(&str, &str); 4] = [
+        (
+            "world = \"config/worlds/world1.toml\"\nmood = \"lockstep\"\n",
+            "unknown field `mood`",
+        ),
+        ("world = \"config/worlds/nowhere.toml\"\n", "nowhere.toml"),
+        (
+            "world = \"config/worlds/world1.toml\"\n[q_learner]\nalpha = 7.0\n",
+            "q_learner.alpha",
+        ),
+        (
+            "world = \"config/worlds/world1.toml\"\nmode = \"fast\"\n",
+            "fast",
+        ),
+    ];
+    for (i, (text, needle)) in cases.iter().enumerate() {
+        let f = dir.join(format!("bad{i}.toml"));
+        std::fs::write(&f, text).unwrap();
+        for sub in ["check", "run"] {
+            let out = somnav().arg(sub).arg(&f).output().unwrap();
+            let err = String::from_utf8_lossy(&out.stderr);
+            assert_eq!(out.status.code(), Some(2), "{sub} {text:?}: {err}");
+            assert!(err.contains(needle), "{sub} {text:?}: {err}");
+            assert!(err.contains(&format!("bad{i}.toml")), "{err}");
+        }
+    }
+    let out = somnav()
+        .args(["check", "config/sim.toml"])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+}

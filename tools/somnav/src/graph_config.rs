@@ -1,0 +1,126 @@
+//! The graph config file: the whole schema, checked before any process starts.
+//!
+//! Each process reads only its own keys; this is where unknown keys, bad values and missing
+//! world files are caught, each with the file, the line and the fix.
+
+use serde::Deserialize;
+use somnav_experiments::RunConfig;
+use somnav_interfaces::config::{Learning, Mode, parse, resolve};
+use somnav_interfaces::{FileError, line_of};
+use somnav_motor::MotorSpec;
+use somnav_q_learner::QConfig;
+use somnav_sensory_map::MapConfig;
+use somnav_sim::{Body, RobotSpec, World};
+use std::path::{Path, PathBuf};
+
+/// Everything a graph config may say.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GraphConfig {
+    /// How the body paces the graph.
+    #[serde(default)]
+    pub mode: Mode,
+    /// The run's seed (each component's random stream derives from it).
+    #[serde(default = "first_seed")]
+    pub seed: u64,
+    /// The simulator's world file.
+    pub world: PathBuf,
+    /// The robot.
+    #[serde(default)]
+    pub robot: RobotSpec,
+    /// The sensory map.
+    #[serde(default)]
+    pub sensory_map: MapConfig,
+    /// The motor map.
+    #[serde(default)]
+    pub q_learner: QConfig,
+    /// Who learns when.
+    #[serde(default)]
+    pub learning: Learning,
+    /// Motor output.
+    #[serde(default)]
+    pub motor: MotorSpec,
+}
+
+fn first_seed() -> u64 {
+    1
+}
+
+impl GraphConfig {
+    /// Loads and checks a graph config; `world` comes back resolved.
+    pub fn load(path: &Path) -> Result<GraphConfig, FileError> {
+        let src = std::fs::read_to_string(path).map_err(|e| FileError {
+            path: path.to_path_buf(),
+            line: None,
+            message: format!(
+                "cannot read the graph config ({e}); the simulator graph is config/sim.toml"
+            ),
+        })?;
+        let mut cfg: GraphConfig = parse(&src, path)?;
+        let bad = |message: String| FileError {
+            path: path.to_path_buf(),
+            line: None,
+            message,
+        };
+        cfg.robot.validate().map_err(bad)?;
+        cfg.sensory_map.validate().map_err(bad)?;
+        cfg.q_learner.validate().map_err(bad)?;
+        cfg.motor.validate().map_err(bad)?;
+        if cfg.mode == Mode::Realtime {
+            return Err(bad(
+                "mode = \"realtime\" is not implemented yet for the simulator; use \"lockstep\""
+                    .into(),
+            ));
+        }
+        cfg.world = resolve(&cfg.world, path);
+        // A world that cannot be used is reported at the config's `world` line, with the
+        // world file's own message (which names its line, if the fault is inside it).
+        let at_world = |e: FileError| {
+            #[derive(Deserialize)]
+            struct WorldKey {
+                world: toml::Spanned<PathBuf>,
+            }
+            let line = parse::<WorldKey>(&src, path)
+                .ok()
+                .map(|k| line_of(&src, k.world.span().start));
+            FileError {
+                path: path.to_path_buf(),
+                line,
+                message: format!("world: {e}"),
+            }
+        };
+        let world = World::load(&cfg.world).map_err(at_world)?;
+        Body::new(world, cfg.robot.clone(), 0).map_err(at_world)?;
+        Ok(cfg)
+    }
+
+    /// The same learning set-up as an in-process run configuration (for the experiment
+    /// runner, which must produce the same numbers for the same seed).
+    pub fn run_config(&self) -> RunConfig {
+        RunConfig {
+            world: self.world.clone(),
+            robot: self.robot.clone(),
+            sensory_map: self.sensory_map.clone(),
+            q_learner: self.q_learner.clone(),
+            learning: self.learning.clone(),
+            pretrain: None,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn root() -> PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+    }
+
+    #[test]
+    fn the_simulator_graph_config_loads() {
+        let c = GraphConfig::load(&root().join("config/sim.toml")).unwrap();
+        assert_eq!(c.mode, Mode::Lockstep);
+        assert!(c.world.exists());
+        assert_eq!(c.run_config().q_learner, c.q_learner);
+    }
+}
