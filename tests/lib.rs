@@ -57,3 +57,44 @@ pub fn residue(graph: &str) -> (Vec<(String, bool)>, Vec<String>) {
         somnav_interfaces::ipc::graph_services(graph).expect("list services"),
     )
 }
+
+/// Pids of the running processes `somnav-<name>` of graph `graph` (any name if `None`).
+pub fn pids_of(graph: &str, name: Option<&str>) -> Vec<i32> {
+    let mut out = Vec::new();
+    let Ok(dir) = std::fs::read_dir("/proc") else {
+        return out;
+    };
+    for e in dir.flatten() {
+        let Some(pid) = e.file_name().to_str().and_then(|s| s.parse::<i32>().ok()) else {
+            continue;
+        };
+        let Ok(raw) = std::fs::read(e.path().join("cmdline")) else {
+            continue;
+        };
+        let args: Vec<String> = raw
+            .split(|&b| b == 0)
+            .map(|a| String::from_utf8_lossy(a).into_owned())
+            .collect();
+        let exe_ok = args.first().is_some_and(|a0| {
+            let base = a0.rsplit('/').next().unwrap_or("");
+            match name {
+                Some(n) => base == format!("somnav-{n}"),
+                None => base.starts_with("somnav-"),
+            }
+        });
+        let graph_ok = args.windows(2).any(|w| w[0] == "--graph" && w[1] == graph);
+        // A zombie has an empty cmdline: it is gone for our purposes.
+        if exe_ok && graph_ok {
+            out.push(pid);
+        }
+    }
+    out
+}
+
+/// Sends `sig` to `pid`.
+pub fn signal(pid: i32, sig: i32) {
+    // SAFETY: kill(2) has no memory effects; a wrong pid is an error return, not UB.
+    unsafe {
+        libc::kill(pid, sig);
+    }
+}

@@ -88,6 +88,27 @@ impl Learning {
     }
 }
 
+/// The `[checkpoint]` table: how often learned state is saved.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CheckpointSpec {
+    /// Save every this many steps (and always at a stop); 0 saves only at a stop.
+    pub every: u64,
+}
+
+impl Default for CheckpointSpec {
+    fn default() -> Self {
+        CheckpointSpec { every: 500 }
+    }
+}
+
+impl CheckpointSpec {
+    /// Whether step `seq` is a checkpoint step.
+    pub fn due(&self, seq: u64) -> bool {
+        self.every > 0 && seq.is_multiple_of(self.every)
+    }
+}
+
 /// Resolves a relative path written in the config file `config`: as given if it exists
 /// (relative to the working directory), else against each folder above the config, so
 /// `config/worlds/w.toml` works from the repository root and from anywhere else.

@@ -3,6 +3,7 @@
 //! Every component (body, sensory map, motor map) is a library that agrees on these few types, so
 //! the in-process experiment runner and the multi-process graph pass exactly the same values.
 
+pub mod checkpoint;
 pub mod config;
 pub mod ipc;
 pub mod payload;

@@ -18,6 +18,12 @@ pub struct ProcessArgs {
     /// The run's seed (overrides the config's `seed`).
     #[arg(long)]
     pub seed: Option<u64>,
+    /// Folder for this process's checkpoints (none: no checkpoints).
+    #[arg(long)]
+    pub state_dir: Option<PathBuf>,
+    /// Start from the checkpoint in --state-dir, if there is one.
+    #[arg(long)]
+    pub resume: bool,
 }
 
 /// Why a process stopped: a bad config (exit 2) or a runtime failure (exit 1).

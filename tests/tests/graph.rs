@@ -5,7 +5,7 @@ use somnav_experiments::metrics::{CSV_HEADER, Curves};
 use somnav_launcher::GraphConfig;
 use somnav_q_learner::Selector;
 use somnav_sim::World;
-use somnav_tests::{graph_name, residue, root, scratch, somnav};
+use somnav_tests::{graph_name, pids_of, residue, root, scratch, signal, somnav};
 use std::time::{Duration, Instant};
 
 /// The in-process runner's CSV for the graph config `config` with `seed`.
@@ -173,4 +173,128 @@ fn broken_graph_configs_exit_2_with_the_place_and_the_fix() {
         .output()
         .unwrap();
     assert!(out.status.success());
+}
+
+/// Collisions per 100 steps over steps `from..=to` of a metrics CSV (from the 100-step
+/// windows that tile the span).
+fn collisions(csv: &str, from: u64, to: u64) -> f64 {
+    let w: Vec<f64> = csv
+        .lines()
+        .skip(1)
+        .filter_map(|l| {
+            let mut f = l.split(',');
+            let step: u64 = f.next()?.parse().ok()?;
+            (step >= from + 99 && step <= to && (step + 1 - from).is_multiple_of(100))
+                .then(|| f.next()?.parse().ok())?
+        })
+        .collect();
+    assert!(!w.is_empty());
+    w.iter().sum::<f64>() / w.len() as f64
+}
+
+#[test]
+fn a_killed_q_learner_is_restarted_from_its_checkpoint_and_the_run_completes() {
+    let dir = scratch("kill-q");
+    let graph = graph_name("killq");
+    let mut child = somnav()
+        .args(["run", "config/sim.toml", "--steps", "5000", "--seed", "4"])
+        .args(["--graph", &graph, "--out"])
+        .arg(&dir)
+        .arg("--state-dir")
+        .arg(dir.join("state"))
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Kill -9 the Q-learner once its checkpoint of step 2000 is on disk.
+    let ckpt = dir.join("state/q_learner.json");
+    let t0 = Instant::now();
+    loop {
+        let step = std::fs::read_to_string(&ckpt).ok().and_then(|t| {
+            let i = t.find("\"step\":")? + 7;
+            t[i..].split(',').next()?.parse::<u64>().ok()
+        });
+        if step.is_some_and(|s| s >= 2000) {
+            break;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(60),
+            "no checkpoint at step 2000"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let pids = pids_of(&graph, Some("q-learner"));
+    assert_eq!(pids.len(), 1, "{pids:?}");
+    signal(pids[0], libc::SIGKILL);
+    let status = child.wait().unwrap();
+    let err = std::io::read_to_string(child.stderr.take().unwrap()).unwrap();
+    assert!(status.success(), "{status}: {err}");
+    assert!(err.contains("q-learner exited"), "{err}");
+    assert!(err.contains("1 restarts"), "{err}");
+    let csv = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 5001);
+    // Learning survived: after the restart the robot avoids walls as it did before, far from
+    // the random policy (about 2.4 per 100 steps in this world).
+    let before = collisions(&csv, 1001, 2000);
+    let after = collisions(&csv, 2401, 3400);
+    assert!(
+        after < 1.2,
+        "collisions/100 after the restart {after:.2} (before {before:.2})"
+    );
+    let (nodes, services) = residue(&graph);
+    assert!(
+        nodes.is_empty() && services.is_empty(),
+        "left: {nodes:?} {services:?}"
+    );
+}
+
+#[test]
+fn a_killed_launcher_leaves_no_orphans_and_the_next_run_cleans_up() {
+    let graph = graph_name("killl");
+    let mut child = somnav()
+        .args(["run", "config/sim.toml", "--graph", &graph])
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let t0 = Instant::now();
+    while pids_of(&graph, None).len() < 4 {
+        assert!(
+            t0.elapsed() < Duration::from_secs(20),
+            "graph did not come up"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    std::thread::sleep(Duration::from_millis(200));
+    signal(child.id() as i32, libc::SIGKILL);
+    child.wait().unwrap();
+    let t1 = Instant::now();
+    while !pids_of(&graph, None).is_empty() {
+        assert!(
+            t1.elapsed() < Duration::from_secs(3),
+            "orphans live on: {:?}",
+            pids_of(&graph, None)
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    // The launcher's node died with it; the next run on the same graph cleans it up.
+    let out = somnav()
+        .args([
+            "run",
+            "config/sim.toml",
+            "--graph",
+            &graph,
+            "--steps",
+            "200",
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let (nodes, services) = residue(&graph);
+    assert!(
+        nodes.is_empty() && services.is_empty(),
+        "left: {nodes:?} {services:?}"
+    );
 }

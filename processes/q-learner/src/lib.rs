@@ -7,7 +7,7 @@ pub mod motor_map;
 pub mod reward;
 pub mod selection;
 
-pub use motor_map::{Decision, MotorMap};
+pub use motor_map::{Decision, MotorMap, QState};
 pub use reward::reward;
 pub use selection::{Annealing, Selector};
 

@@ -2,12 +2,14 @@
 //! step sequence or a change of source ends the pending transition: no update spans a restart.
 
 use serde::Deserialize;
-use somnav_interfaces::config::{Learning, load};
+use somnav_interfaces::checkpoint;
+use somnav_interfaces::config::{CheckpointSpec, Learning, load};
 use somnav_interfaces::ipc::{Task, serve};
 use somnav_interfaces::payload::{ActionMsg, Percept};
 use somnav_interfaces::process::{self, ProcessError};
 use somnav_interfaces::{FileError, Stream};
-use somnav_q_learner::{MotorMap, QConfig, Selector};
+use somnav_q_learner::{MotorMap, QConfig, QState, Selector};
+use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 
@@ -20,18 +22,44 @@ struct Keys {
     learning: Learning,
     #[serde(default = "first_seed")]
     seed: u64,
+    #[serde(default)]
+    checkpoint: CheckpointSpec,
 }
 
 fn first_seed() -> u64 {
     1
 }
 
+/// Checkpoint name of this component's state.
+const KIND: &str = "q_learner";
+
 struct QTask {
     motor: MotorMap,
     learning: Learning,
     selector: Selector,
     last: Option<(u64, u32)>,
+    /// The decision for `last`: a percept sent again gets the same answer, so the action
+    /// executed is the one whose outcome the next update learns from.
+    answer: Option<ActionMsg>,
     activations: Vec<(u32, f32)>,
+    checkpoint: CheckpointSpec,
+    state_dir: Option<PathBuf>,
+    /// The first save error, reported once; learning goes on.
+    save_failed: bool,
+}
+
+impl QTask {
+    fn save(&mut self) {
+        let (Some(dir), Some((seq, _))) = (&self.state_dir, self.last) else {
+            return;
+        };
+        if let Err(e) = checkpoint::save(dir, KIND, seq, &self.motor.state())
+            && !self.save_failed
+        {
+            eprintln!("somnav-q-learner: warning: {e}");
+            self.save_failed = true;
+        }
+    }
 }
 
 impl Task for QTask {
@@ -39,6 +67,9 @@ impl Task for QTask {
     type Out = ActionMsg;
 
     fn process(&mut self, p: &Percept) -> Option<ActionMsg> {
+        if self.last == Some((p.seq, p.source)) {
+            return self.answer;
+        }
         if self.last != Some((p.seq.wrapping_sub(1), p.source)) {
             self.motor.end_transition();
         }
@@ -55,7 +86,10 @@ impl Task for QTask {
         let d = self
             .motor
             .process(p.winner, &self.activations, p.collided != 0, phase.motor);
-        Some(ActionMsg {
+        if phase.motor && self.checkpoint.due(p.seq) {
+            self.save();
+        }
+        self.answer = Some(ActionMsg {
             seq: p.seq,
             source: p.source,
             action: d.action.index() as u32,
@@ -66,7 +100,13 @@ impl Task for QTask {
             closed: d.reward.is_some() as u32,
             closed_reward: d.reward.unwrap_or(0.0),
             closed_collided: p.collided,
-        })
+        });
+        self.answer
+    }
+
+    fn finish(&mut self) -> Option<ActionMsg> {
+        self.save();
+        None
     }
 }
 
@@ -81,12 +121,34 @@ fn main() -> ExitCode {
             })
         })?;
         let seed = args.seed.unwrap_or(keys.seed);
+        let selector = keys.q_learner.selector;
+        let resumed = match (args.resume, &args.state_dir) {
+            (true, Some(dir)) => checkpoint::load::<QState>(dir, KIND)?,
+            _ => None,
+        };
+        let motor = match &resumed {
+            Some((step, state)) => {
+                // A resumed run draws from a stream of its own, not the fresh run's again.
+                let mut m = MotorMap::new(
+                    keys.q_learner,
+                    Stream::ActionSelection.seed(seed ^ step.rotate_left(32)),
+                );
+                m.restore(state);
+                eprintln!("somnav-q-learner: resumed from step {step}");
+                m
+            }
+            None => MotorMap::new(keys.q_learner, Stream::ActionSelection.seed(seed)),
+        };
         let mut task = QTask {
-            selector: keys.q_learner.selector,
-            motor: MotorMap::new(keys.q_learner, Stream::ActionSelection.seed(seed)),
+            selector,
+            motor,
             learning: keys.learning,
             last: None,
+            answer: None,
             activations: Vec::new(),
+            checkpoint: keys.checkpoint,
+            state_dir: args.state_dir.clone(),
+            save_failed: false,
         };
         serve(node, &mut task, Duration::from_millis(50)).map_err(ProcessError::from)
     })

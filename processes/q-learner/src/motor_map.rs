@@ -21,6 +21,15 @@ pub struct Decision {
     pub reward: Option<f32>,
 }
 
+/// The learned state of a Motor Map, as checkpointed.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct QState {
+    /// Q-value rows, indexed by neuron.
+    pub q: Vec<[f32; N_ACTIONS]>,
+    /// The t of T(t).
+    pub learning_steps: u64,
+}
+
 /// The transition waiting for its outcome: a(t) taken in the neighbourhood y(t) of r'.
 #[derive(Debug, Clone, Default)]
 struct Pending {
@@ -100,6 +109,21 @@ impl MotorMap {
     /// The temperature T(t) now.
     pub fn temperature(&self) -> f32 {
         self.cfg.temperature.at(self.t)
+    }
+
+    /// What a checkpoint keeps: the Q-values and the annealing step.
+    pub fn state(&self) -> QState {
+        QState {
+            q: self.q.clone(),
+            learning_steps: self.t,
+        }
+    }
+
+    /// Takes over a checkpoint's state (the selection stream goes on from this map's seed).
+    pub fn restore(&mut self, state: &QState) {
+        self.q = state.q.clone();
+        self.t = state.learning_steps;
+        self.end_transition();
     }
 
     /// Forgets the pending transition, so no update spans a discontinuity (a restart, a swap).
@@ -269,6 +293,19 @@ mod tests {
         assert!((m.q_row(4)[2] - 0.1375).abs() < 1e-6);
         // Other actions untouched.
         assert_eq!(m.q_row(3)[0], 0.0);
+    }
+
+    #[test]
+    fn state_round_trips() {
+        let mut m = MotorMap::new(cfg(), 1);
+        m.process(0, &[(0, 1.0), (2, 0.5)], false, true);
+        m.process(2, &[(2, 1.0)], true, true);
+        let st = m.state();
+        assert_eq!(st.learning_steps, 2);
+        let mut n = MotorMap::new(cfg(), 9);
+        n.restore(&st);
+        assert_eq!(n.q_table(), m.q_table());
+        assert_eq!(n.temperature(), m.temperature());
     }
 
     #[test]

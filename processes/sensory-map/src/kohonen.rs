@@ -1,6 +1,6 @@
 //! Kohonen feature map on a 2-D grid: neighbours on the grid learn together (paper eq. 2 left).
 
-use crate::{Percept, Schedule, SensoryMap, adapt, best_match};
+use crate::{MapKind, MapState, Percept, Schedule, SensoryMap, adapt, best_match};
 use somnav_interfaces::Input;
 
 /// A `rows × cols` grid of neurons; neuron `i` sits at grid position (i / cols, i % cols).
@@ -97,6 +97,17 @@ impl SensoryMap for Kohonen {
 
     fn learning_steps(&self) -> u64 {
         self.t
+    }
+
+    fn kind(&self) -> MapKind {
+        MapKind::Kohonen
+    }
+
+    fn restore(&mut self, state: &MapState) -> Result<(), String> {
+        state.check(MapKind::Kohonen, self.refs.len())?;
+        self.refs = state.vectors();
+        self.t = state.learning_steps;
+        Ok(())
     }
 
     fn edges(&self) -> Vec<(u32, u32)> {

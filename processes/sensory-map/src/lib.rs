@@ -15,7 +15,7 @@ pub use schedule::Schedule;
 
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64Mcg;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use somnav_interfaces::Input;
 
 /// What one presentation of x(t) to the map yields: the input to the Motor Map.
@@ -53,6 +53,57 @@ pub trait SensoryMap: Send {
     fn learning_steps(&self) -> u64;
     /// Edges between neurons for drawing the map's topology (grid for Kohonen, none for NG).
     fn edges(&self) -> Vec<(u32, u32)>;
+    /// The kind of map.
+    fn kind(&self) -> MapKind;
+    /// What a checkpoint keeps: the reference vectors and the schedules' step.
+    fn state(&self) -> MapState {
+        MapState {
+            kind: self.kind(),
+            refs: self
+                .reference_vectors()
+                .iter()
+                .map(|w| [w[0], w[1], w[2]])
+                .collect(),
+            learning_steps: self.learning_steps(),
+        }
+    }
+    /// Takes over a checkpoint's state; fails (changing nothing) if it is of another kind or
+    /// size than this map.
+    fn restore(&mut self, state: &MapState) -> Result<(), String>;
+}
+
+/// The learned state of a sensory map, as checkpointed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MapState {
+    /// The map's kind.
+    pub kind: MapKind,
+    /// Reference vectors w_r.
+    pub refs: Vec<[f32; 3]>,
+    /// The t of η(t) and b(t).
+    pub learning_steps: u64,
+}
+
+impl MapState {
+    /// Checks this state fits a map of `kind` with `len` neurons.
+    pub fn check(&self, kind: MapKind, len: usize) -> Result<(), String> {
+        if self.kind != kind || self.refs.len() != len {
+            return Err(format!(
+                "the checkpoint holds a {} map of {} neurons, the config asks for a {} map of {len}; delete the checkpoint or use the config that wrote it",
+                self.kind.name(),
+                self.refs.len(),
+                kind.name()
+            ));
+        }
+        Ok(())
+    }
+
+    /// The reference vectors as map inputs.
+    pub fn vectors(&self) -> Vec<Input> {
+        self.refs
+            .iter()
+            .map(|r| Input::new(r[0], r[1], r[2]))
+            .collect()
+    }
 }
 
 /// Which map, and each map's parameters (the `[sensory_map]` table of a config).
@@ -82,7 +133,7 @@ impl Default for MapConfig {
 }
 
 /// The kinds of sensory map.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum MapKind {
     /// Kohonen feature map on a 2-D grid.
@@ -280,6 +331,29 @@ mod tests {
                     .all(|w| w.iter().all(|v| (0.0..1.0).contains(v)))
             );
         }
+    }
+
+    #[test]
+    fn state_round_trips_and_refuses_another_map() {
+        let cfg = MapConfig::default();
+        let mut a = cfg.build(1);
+        let mut p = Percept::default();
+        for i in 0..50 {
+            a.present(&Input::new(i as f32 / 50.0, 0.5, 0.5), true, &mut p);
+        }
+        let st = a.state();
+        assert_eq!(st.learning_steps, 50);
+        let mut b = cfg.build(2);
+        b.restore(&st).unwrap();
+        assert_eq!(b.reference_vectors(), a.reference_vectors());
+        assert_eq!(b.learning_steps(), 50);
+        let mut k = MapConfig {
+            kind: MapKind::Kohonen,
+            ..cfg
+        }
+        .build(1);
+        let e = k.restore(&st).unwrap_err();
+        assert!(e.contains("neural_gas map of 100"), "{e}");
     }
 
     #[test]

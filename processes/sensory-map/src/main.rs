@@ -1,12 +1,14 @@
 //! `somnav-sensory-map`: the Sensory Map as a process: SensorFrame in, Percept out.
 
 use serde::Deserialize;
-use somnav_interfaces::config::{Learning, load};
+use somnav_interfaces::checkpoint;
+use somnav_interfaces::config::{CheckpointSpec, Learning, load};
 use somnav_interfaces::ipc::{Task, serve};
 use somnav_interfaces::payload::{Activation, MAX_ACTIVE, Percept, SensorFrame};
 use somnav_interfaces::process::{self, ProcessError};
 use somnav_interfaces::{FileError, Stream};
 use somnav_sensory_map::{MapConfig, SensoryMap};
+use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 
@@ -19,16 +21,42 @@ struct Keys {
     learning: Learning,
     #[serde(default = "first_seed")]
     seed: u64,
+    #[serde(default)]
+    checkpoint: CheckpointSpec,
 }
 
 fn first_seed() -> u64 {
     1
 }
 
+/// Checkpoint name of this component's state.
+const KIND: &str = "sensory_map";
+
 struct MapTask {
     map: Box<dyn SensoryMap>,
     learning: Learning,
     percept: somnav_sensory_map::Percept,
+    checkpoint: CheckpointSpec,
+    state_dir: Option<PathBuf>,
+    /// (seq, source) of the last frame: a frame sent again (after a peer restarted) is
+    /// presented but not learnt twice.
+    last: Option<(u64, u32)>,
+    /// The first save error, reported once; learning goes on.
+    save_failed: bool,
+}
+
+impl MapTask {
+    fn save(&mut self) {
+        let (Some(dir), Some((seq, _))) = (&self.state_dir, self.last) else {
+            return;
+        };
+        if let Err(e) = checkpoint::save(dir, KIND, seq, &self.map.state())
+            && !self.save_failed
+        {
+            eprintln!("somnav-sensory-map: warning: {e}");
+            self.save_failed = true;
+        }
+    }
 }
 
 impl Task for MapTask {
@@ -36,7 +64,9 @@ impl Task for MapTask {
     type Out = Percept;
 
     fn process(&mut self, frame: &SensorFrame) -> Option<Percept> {
-        let learn = self.learning.phase(frame.seq).sensory;
+        let fresh = self.last != Some((frame.seq, frame.source));
+        self.last = Some((frame.seq, frame.source));
+        let learn = fresh && self.learning.phase(frame.seq).sensory;
         self.map.present(&frame.input(), learn, &mut self.percept);
         let p = &self.percept;
         let mut out = Percept {
@@ -52,7 +82,15 @@ impl Task for MapTask {
         for (slot, &(neuron, y)) in out.active.iter_mut().zip(&p.activations) {
             *slot = Activation { neuron, y };
         }
+        if learn && self.checkpoint.due(frame.seq) {
+            self.save();
+        }
         Some(out)
+    }
+
+    fn finish(&mut self) -> Option<Percept> {
+        self.save();
+        None
     }
 }
 
@@ -67,10 +105,29 @@ fn main() -> ExitCode {
             })
         })?;
         let seed = args.seed.unwrap_or(keys.seed);
+        let mut map = keys.sensory_map.build(Stream::MapInit.seed(seed));
+        let mut last = None;
+        if let (true, Some(dir)) = (args.resume, &args.state_dir)
+            && let Some((step, state)) = checkpoint::load(dir, KIND)?
+        {
+            map.restore(&state).map_err(|message| {
+                ProcessError::Config(FileError {
+                    path: checkpoint::path(dir, KIND),
+                    line: None,
+                    message,
+                })
+            })?;
+            eprintln!("somnav-sensory-map: resumed from step {step}");
+            last = Some((step, 0));
+        }
         let mut task = MapTask {
-            map: keys.sensory_map.build(Stream::MapInit.seed(seed)),
+            map,
             learning: keys.learning,
             percept: Default::default(),
+            checkpoint: keys.checkpoint,
+            state_dir: args.state_dir.clone(),
+            last,
+            save_failed: false,
         };
         serve(node, &mut task, Duration::from_millis(50)).map_err(ProcessError::from)
     })

@@ -1,7 +1,7 @@
 //! Neural Gas (Martinetz): neurons learn by their distance rank to the input, with no topology
 //! (paper eq. 2 right), and the paper's d_min rule against overfitting.
 
-use crate::{Percept, Schedule, SensoryMap, adapt};
+use crate::{MapKind, MapState, Percept, Schedule, SensoryMap, adapt};
 use somnav_interfaces::Input;
 
 /// A gas of reference vectors in input space.
@@ -89,6 +89,17 @@ impl SensoryMap for NeuralGas {
 
     fn learning_steps(&self) -> u64 {
         self.t
+    }
+
+    fn kind(&self) -> MapKind {
+        MapKind::NeuralGas
+    }
+
+    fn restore(&mut self, state: &MapState) -> Result<(), String> {
+        state.check(MapKind::NeuralGas, self.refs.len())?;
+        self.refs = state.vectors();
+        self.t = state.learning_steps;
+        Ok(())
     }
 
     fn edges(&self) -> Vec<(u32, u32)> {

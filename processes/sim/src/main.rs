@@ -10,7 +10,7 @@ use somnav_interfaces::{Action, Stream};
 use somnav_sim::{Body, RobotSpec, World};
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 /// The keys of the graph config this process reads.
 #[derive(Deserialize)]
@@ -26,25 +26,32 @@ fn first_seed() -> u64 {
     1
 }
 
+/// With no command for this long, the current frame is sent again: a restarted peer lost it.
+const RESEND_AFTER: Duration = Duration::from_millis(250);
+
 /// The body and the step it is at.
 struct Sim {
     body: Body,
     seq: u64,
     collided: bool,
+    /// The frame of the current step, and when it was last sent.
+    shown: Option<(SensorFrame, Instant)>,
 }
 
 impl Sim {
     fn frame(&mut self) -> SensorFrame {
         let x = self.body.sense();
         let pose = self.body.pose();
-        SensorFrame {
+        let f = SensorFrame {
             seq: self.seq,
             source: SOURCE_SIM,
             collided: self.collided as u32,
             ranges: [x[0], x[1], x[2]],
             raw: [0; 8],
             pose: [pose.pos.x as f32, pose.pos.y as f32, pose.heading as f32],
-        }
+        };
+        self.shown = Some((f, Instant::now()));
+        f
     }
 }
 
@@ -66,6 +73,15 @@ impl Task for Sim {
         self.seq += 1;
         Some(self.frame())
     }
+
+    fn idle(&mut self) -> Option<SensorFrame> {
+        let (frame, at) = self.shown.as_mut()?;
+        if at.elapsed() < RESEND_AFTER {
+            return None;
+        }
+        *at = Instant::now();
+        Some(*frame)
+    }
 }
 
 fn main() -> ExitCode {
@@ -78,6 +94,7 @@ fn main() -> ExitCode {
             body,
             seq: 1,
             collided: false,
+            shown: None,
         };
         serve(node, &mut sim, Duration::from_millis(50)).map_err(ProcessError::from)
     })

@@ -3,14 +3,16 @@
 //! Each process reads only its own keys; this is where unknown keys, bad values and missing
 //! world files are caught, each with the file, the line and the fix.
 
+use crate::launch::SIM_GRAPH;
 use serde::Deserialize;
 use somnav_experiments::RunConfig;
-use somnav_interfaces::config::{Learning, Mode, parse, resolve};
+use somnav_interfaces::config::{CheckpointSpec, Learning, Mode, parse, resolve};
 use somnav_interfaces::{FileError, line_of};
 use somnav_motor::MotorSpec;
 use somnav_q_learner::QConfig;
 use somnav_sensory_map::MapConfig;
 use somnav_sim::{Body, RobotSpec, World};
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 /// Everything a graph config may say.
@@ -40,6 +42,58 @@ pub struct GraphConfig {
     /// Motor output.
     #[serde(default)]
     pub motor: MotorSpec,
+    /// How often learned state is saved.
+    #[serde(default)]
+    pub checkpoint: CheckpointSpec,
+    /// Per-process supervision, by process name.
+    #[serde(default)]
+    pub processes: BTreeMap<String, ProcessSpec>,
+}
+
+/// When the launcher restarts a process that exited.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Restart {
+    /// Never: the graph stops.
+    Never,
+    /// After a crash or a non-zero exit.
+    #[default]
+    OnFailure,
+    /// After any exit.
+    Always,
+}
+
+/// A `[processes.<name>]` table.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ProcessSpec {
+    /// The restart policy.
+    pub restart: Restart,
+    /// At most this many restarts within `window_s`; one more stops the graph.
+    pub max_restarts: u32,
+    /// The window for `max_restarts`, seconds.
+    pub window_s: f64,
+    /// Wait before the first restart, ms; doubled for each further restart in the window, to
+    /// at most 2 s.
+    pub backoff_ms: u64,
+}
+
+impl Default for ProcessSpec {
+    fn default() -> Self {
+        ProcessSpec {
+            restart: Restart::OnFailure,
+            max_restarts: 5,
+            window_s: 60.0,
+            backoff_ms: 100,
+        }
+    }
+}
+
+impl GraphConfig {
+    /// The supervision of process `name` (the defaults unless configured).
+    pub fn process(&self, name: &str) -> ProcessSpec {
+        self.processes.get(name).copied().unwrap_or_default()
+    }
 }
 
 fn first_seed() -> u64 {
@@ -66,6 +120,17 @@ impl GraphConfig {
         cfg.sensory_map.validate().map_err(bad)?;
         cfg.q_learner.validate().map_err(bad)?;
         cfg.motor.validate().map_err(bad)?;
+        for (name, spec) in &cfg.processes {
+            if !SIM_GRAPH.contains(&name.as_str()) {
+                return Err(bad(format!(
+                    "[processes.{name}]: no such process; the graph has {}",
+                    SIM_GRAPH.join(", ")
+                )));
+            }
+            if !(spec.window_s.is_finite() && spec.window_s > 0.0) {
+                return Err(bad(format!("processes.{name}.window_s must be > 0")));
+            }
+        }
         if cfg.mode == Mode::Realtime {
             return Err(bad(
                 "mode = \"realtime\" is not implemented yet for the simulator; use \"lockstep\""
@@ -114,6 +179,38 @@ mod tests {
 
     fn root() -> PathBuf {
         Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+    }
+
+    #[test]
+    fn process_tables_are_checked() {
+        let dir = std::env::temp_dir().join(format!("somnav-gc-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let f = dir.join("g.toml");
+        let w = root().join("config/worlds/world1.toml");
+        std::fs::write(
+            &f,
+            format!(
+                "world = {:?}\n[processes.q-learner]\nrestart = \"always\"\n",
+                w
+            ),
+        )
+        .unwrap();
+        let c = GraphConfig::load(&f).unwrap();
+        assert_eq!(c.process("q-learner").restart, Restart::Always);
+        assert_eq!(c.process("sim"), ProcessSpec::default());
+        std::fs::write(&f, format!("world = {:?}\n[processes.logr]\n", w)).unwrap();
+        let e = GraphConfig::load(&f).unwrap_err();
+        assert!(e.message.contains("no such process"), "{e}");
+        std::fs::write(
+            &f,
+            format!(
+                "world = {:?}\n[processes.sim]\nrestart = \"sometimes\"\n",
+                w
+            ),
+        )
+        .unwrap();
+        let e = GraphConfig::load(&f).unwrap_err();
+        assert_eq!(e.line, Some(3), "{e}");
     }
 
     #[test]

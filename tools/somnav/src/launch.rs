@@ -2,6 +2,8 @@
 //! then SIGKILL. Children die with the launcher (PR_SET_PDEATHSIG), so a killed launcher
 //! leaves no orphans behind.
 
+use crate::graph_config::{ProcessSpec, Restart};
+use std::collections::VecDeque;
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
@@ -31,17 +33,36 @@ pub struct Proc {
     pub child: Child,
 }
 
-/// Starts `somnav-<name>` with the graph's common arguments.
-pub fn spawn(name: &'static str, config: &Path, graph: &str, seed: u64) -> std::io::Result<Proc> {
+/// What every process of one graph is started with.
+#[derive(Debug, Clone)]
+pub struct LaunchArgs {
+    /// The graph config.
+    pub config: PathBuf,
+    /// The graph's name.
+    pub graph: String,
+    /// The run's seed.
+    pub seed: u64,
+    /// Where the learning processes keep their checkpoints.
+    pub state_dir: PathBuf,
+}
+
+/// Starts `somnav-<name>` with the graph's arguments; `resume` makes it start from its
+/// checkpoint (a restart, or `somnav run --resume`).
+pub fn spawn(name: &'static str, args: &LaunchArgs, resume: bool) -> std::io::Result<Proc> {
     let exe = bin_dir()?.join(format!("somnav-{name}"));
     let mut cmd = Command::new(&exe);
     cmd.arg("--config")
-        .arg(config)
+        .arg(&args.config)
         .arg("--graph")
-        .arg(graph)
+        .arg(&args.graph)
         .arg("--seed")
-        .arg(seed.to_string())
+        .arg(args.seed.to_string())
+        .arg("--state-dir")
+        .arg(&args.state_dir)
         .stdin(Stdio::null());
+    if resume {
+        cmd.arg("--resume");
+    }
     // SAFETY: prctl is async-signal-safe and touches only the calling (child) process.
     unsafe {
         cmd.pre_exec(|| {
@@ -93,4 +114,138 @@ pub fn stop_all(procs: &mut [Proc], grace: Duration) -> Vec<(&'static str, Optio
         out.push((p.name, status));
     }
     out
+}
+
+/// What to do about a process that exited.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Verdict {
+    /// Start it again after this wait.
+    Restart(Duration),
+    /// It ended as its policy allows: stop the graph, without failure.
+    Done,
+    /// Stop the graph and report this failure.
+    GiveUp(String),
+}
+
+/// The restart policy of one process, with its recent restarts.
+#[derive(Debug, Clone)]
+pub struct Supervisor {
+    spec: ProcessSpec,
+    restarts: VecDeque<Instant>,
+    /// Restarts so far, in all.
+    pub total: u32,
+}
+
+impl Supervisor {
+    /// A supervisor for a process with `spec`.
+    pub fn new(spec: ProcessSpec) -> Self {
+        Supervisor {
+            spec,
+            restarts: VecDeque::new(),
+            total: 0,
+        }
+    }
+
+    /// Decides about an exit at `now`; `success` is a zero exit status.
+    pub fn on_exit(&mut self, success: bool, now: Instant) -> Verdict {
+        let wanted = match self.spec.restart {
+            Restart::Never => false,
+            Restart::OnFailure => !success,
+            Restart::Always => true,
+        };
+        if !wanted {
+            return if success {
+                Verdict::Done
+            } else {
+                Verdict::GiveUp("it failed and its restart policy does not restart it".into())
+            };
+        }
+        let window = Duration::from_secs_f64(self.spec.window_s);
+        while self
+            .restarts
+            .front()
+            .is_some_and(|t| now.duration_since(*t) > window)
+        {
+            self.restarts.pop_front();
+        }
+        let n = self.restarts.len() as u32;
+        if n >= self.spec.max_restarts {
+            return Verdict::GiveUp(format!(
+                "{n} restarts within {} s already (max_restarts)",
+                self.spec.window_s
+            ));
+        }
+        self.restarts.push_back(now);
+        self.total += 1;
+        let wait = self.spec.backoff_ms.saturating_mul(1 << n.min(16));
+        Verdict::Restart(Duration::from_millis(wait.min(2000)))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spec(restart: Restart) -> ProcessSpec {
+        ProcessSpec {
+            restart,
+            max_restarts: 3,
+            window_s: 10.0,
+            backoff_ms: 100,
+        }
+    }
+
+    #[test]
+    fn on_failure_backs_off_and_gives_up_past_the_maximum() {
+        let mut s = Supervisor::new(spec(Restart::OnFailure));
+        let t = Instant::now();
+        assert_eq!(
+            s.on_exit(false, t),
+            Verdict::Restart(Duration::from_millis(100))
+        );
+        assert_eq!(
+            s.on_exit(false, t),
+            Verdict::Restart(Duration::from_millis(200))
+        );
+        assert_eq!(
+            s.on_exit(false, t),
+            Verdict::Restart(Duration::from_millis(400))
+        );
+        assert!(matches!(s.on_exit(false, t), Verdict::GiveUp(_)));
+        // Outside the window the count starts over.
+        let later = t + Duration::from_secs(11);
+        assert_eq!(
+            s.on_exit(false, later),
+            Verdict::Restart(Duration::from_millis(100))
+        );
+        assert_eq!(s.total, 4);
+        // A clean exit is the end, not a failure.
+        assert_eq!(s.on_exit(true, later), Verdict::Done);
+    }
+
+    #[test]
+    fn never_and_always() {
+        let t = Instant::now();
+        let mut never = Supervisor::new(spec(Restart::Never));
+        assert!(matches!(never.on_exit(false, t), Verdict::GiveUp(_)));
+        assert_eq!(never.on_exit(true, t), Verdict::Done);
+        let mut always = Supervisor::new(spec(Restart::Always));
+        assert!(matches!(always.on_exit(true, t), Verdict::Restart(_)));
+    }
+
+    #[test]
+    fn backoff_is_capped_at_2_s() {
+        let mut s = Supervisor::new(ProcessSpec {
+            max_restarts: 100,
+            ..spec(Restart::OnFailure)
+        });
+        let t = Instant::now();
+        let mut last = Duration::ZERO;
+        for _ in 0..10 {
+            if let Verdict::Restart(d) = s.on_exit(false, t) {
+                last = d;
+            }
+        }
+        assert_eq!(last, Duration::from_secs(2));
+    }
 }

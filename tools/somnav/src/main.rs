@@ -4,7 +4,7 @@ use clap::{Parser, Subcommand};
 use somnav_experiments::metrics::{CSV_HEADER, Curves};
 use somnav_interfaces::ipc::{MAX_BUFFER, Node};
 use somnav_interfaces::payload::ActionMsg;
-use somnav_launcher::launch::{self, Proc, SIM_GRAPH};
+use somnav_launcher::launch::{self, LaunchArgs, Proc, SIM_GRAPH, Supervisor, Verdict};
 use somnav_launcher::{GraphConfig, Recorder};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -37,6 +37,12 @@ enum Command {
         /// Write metrics.csv (the experiment runner's format) into this folder at the end.
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Folder for the learned state (default: runs/<graph>/state).
+        #[arg(long)]
+        state_dir: Option<PathBuf>,
+        /// Start the learning processes from the checkpoints in the state folder.
+        #[arg(long)]
+        resume: bool,
     },
     /// Check a graph config and exit: 0 if it can run, 2 with the reason if not.
     Check {
@@ -63,6 +69,8 @@ fn main() -> ExitCode {
             seed,
             graph,
             out,
+            state_dir,
+            resume,
         } => {
             let cfg = match GraphConfig::load(&config) {
                 Ok(c) => c,
@@ -72,14 +80,14 @@ fn main() -> ExitCode {
                 }
             };
             let graph = graph.unwrap_or_else(|| format!("g{}", std::process::id()));
-            match run(
-                &config,
-                &cfg,
-                &graph,
-                seed.unwrap_or(cfg.seed),
-                steps,
-                out.as_deref(),
-            ) {
+            let args = LaunchArgs {
+                state_dir: state_dir
+                    .unwrap_or_else(|| Path::new("runs").join(&graph).join("state")),
+                config,
+                graph,
+                seed: seed.unwrap_or(cfg.seed),
+            };
+            match run(&args, &cfg, steps, out.as_deref(), resume) {
                 Ok(()) => ExitCode::SUCCESS,
                 Err(e) => {
                     eprintln!("error: {e:#}");
@@ -91,19 +99,18 @@ fn main() -> ExitCode {
 }
 
 fn run(
-    config: &Path,
+    args: &LaunchArgs,
     cfg: &GraphConfig,
-    graph: &str,
-    seed: u64,
     steps: Option<u64>,
     out: Option<&Path>,
+    resume: bool,
 ) -> anyhow::Result<()> {
-    let node = Node::open(graph, "launcher")?;
+    let node = Node::open(&args.graph, "launcher")?;
     // Subscribe before any process starts, so no step's message is missed.
     let actions = node.subscriber::<ActionMsg>(MAX_BUFFER)?;
     let mut procs: Vec<Proc> = Vec::new();
     for name in SIM_GRAPH {
-        match launch::spawn(name, config, graph, seed) {
+        match launch::spawn(name, args, resume) {
             Ok(p) => procs.push(p),
             Err(e) => {
                 launch::stop_all(&mut procs, Duration::from_secs(2));
@@ -111,18 +118,27 @@ fn run(
             }
         }
     }
+    let mut supervisors: Vec<Supervisor> = SIM_GRAPH
+        .iter()
+        .map(|n| Supervisor::new(cfg.process(n)))
+        .collect();
+    // Restarts waiting for their backoff: (index in procs, when).
+    let mut due: Vec<(usize, Instant)> = Vec::new();
     eprintln!(
-        "somnav: graph '{graph}' ({:?}, seed {seed}) from {}: {}",
+        "somnav: graph '{}' ({:?}, seed {}) from {}: {}; state in {}",
+        args.graph,
         cfg.mode,
-        config.display(),
-        SIM_GRAPH.join(", ")
+        args.seed,
+        args.config.display(),
+        SIM_GRAPH.join(", "),
+        args.state_dir.display()
     );
     let mut rec = Recorder::default();
     let started = Instant::now();
     let mut last_status = Instant::now();
     let mut failure = None;
-    loop {
-        if let Some(msg) = actions.recv_timeout(Duration::from_millis(100))? {
+    'run: loop {
+        if let Some(msg) = actions.recv_timeout(Duration::from_millis(20))? {
             rec.push(msg);
             while let Some(m) = actions.try_recv()? {
                 rec.push(m);
@@ -132,18 +148,48 @@ fn run(
         if steps.is_some_and(|n| done >= n) || node.stopping() {
             break;
         }
-        if let Some(p) = procs
-            .iter_mut()
-            .find_map(|p| (!matches!(p.child.try_wait(), Ok(None))).then_some(p.name))
-        {
-            failure = Some(format!("process {p} exited unexpectedly"));
-            break;
+        for (i, p) in procs.iter_mut().enumerate() {
+            if due.iter().any(|d| d.0 == i) {
+                continue;
+            }
+            let Ok(Some(status)) = p.child.try_wait() else {
+                continue;
+            };
+            match supervisors[i].on_exit(status.success(), Instant::now()) {
+                Verdict::Restart(wait) => {
+                    eprintln!(
+                        "\rsomnav: {} exited ({status}) at step {done}; restart {} in {} ms",
+                        p.name,
+                        supervisors[i].total,
+                        wait.as_millis()
+                    );
+                    due.push((i, Instant::now() + wait));
+                }
+                Verdict::Done => break 'run,
+                Verdict::GiveUp(why) => {
+                    failure = Some(format!("{} exited ({status}): {why}", p.name));
+                    break 'run;
+                }
+            }
+        }
+        let now = Instant::now();
+        let (ready, waiting): (Vec<_>, Vec<_>) = due.into_iter().partition(|d| d.1 <= now);
+        due = waiting;
+        for (i, _) in ready {
+            match launch::spawn(procs[i].name, args, true) {
+                Ok(p) => procs[i] = p,
+                Err(e) => {
+                    failure = Some(format!("cannot restart {}: {e}", procs[i].name));
+                    break 'run;
+                }
+            }
         }
         if last_status.elapsed() >= Duration::from_millis(500) {
             last_status = Instant::now();
             let (c, r) = rec.recent();
+            let restarts: u32 = supervisors.iter().map(|s| s.total).sum();
             eprint!(
-                "\rstep {done:>8}  {:>7.0} steps/s  collisions/100 {c:5.2}  reward {r:+.3}  gaps {}   ",
+                "\rstep {done:>8}  {:>7.0} steps/s  collisions/100 {c:5.2}  reward {r:+.3}  restarts {restarts}  gaps {}   ",
                 done as f64 / started.elapsed().as_secs_f64(),
                 rec.gaps()
             );
@@ -157,10 +203,11 @@ fn run(
         records.truncate(n as usize);
     }
     eprintln!(
-        "\rsomnav: {} steps in {secs:.1} s ({:.0} steps/s), {} gaps",
+        "\rsomnav: {} steps in {secs:.1} s ({:.0} steps/s), {} gaps, {} restarts",
         records.len(),
         records.len() as f64 / secs,
-        rec.gaps()
+        rec.gaps(),
+        supervisors.iter().map(|s| s.total).sum::<u32>()
     );
     for (name, status) in &statuses {
         match status {
@@ -174,10 +221,11 @@ fn run(
         let path = dir.join("metrics.csv");
         let mut f = std::io::BufWriter::new(std::fs::File::create(&path)?);
         writeln!(f, "{CSV_HEADER}")?;
-        let name = config
+        let name = args
+            .config
             .file_stem()
             .map_or("graph".into(), |s| s.to_string_lossy().into_owned());
-        Curves::of(&records).write_csv(&mut f, &name, seed)?;
+        Curves::of(&records).write_csv(&mut f, &name, args.seed)?;
         f.flush()?;
         eprintln!("somnav: wrote {}", path.display());
     }

@@ -17,6 +17,12 @@ impl Recorder {
     /// Takes the next action message.
     pub fn push(&mut self, msg: ActionMsg) {
         if let Some(prev) = self.pending {
+            if msg.seq == prev.seq && msg.source == prev.source {
+                // The same step answered again (a frame re-sent after a restart): the latest
+                // answer is the one that goes on.
+                self.pending = Some(msg);
+                return;
+            }
             if msg.seq == prev.seq + 1 && msg.source == prev.source && msg.closed != 0 {
                 self.records.push(StepRecord {
                     action: prev.action(),
@@ -91,6 +97,16 @@ mod tests {
             }]
         );
         assert_eq!(r.recent(), (100.0, -0.8999999761581421));
+    }
+
+    #[test]
+    fn a_repeated_step_is_no_gap() {
+        let mut r = Recorder::default();
+        r.push(msg(1, Action::Forward, None));
+        r.push(msg(1, Action::TurnLeft, None));
+        r.push(msg(2, Action::Forward, Some((0.0, false))));
+        assert_eq!(r.gaps(), 0);
+        assert_eq!(r.records()[0].action, Action::TurnLeft);
     }
 
     #[test]

@@ -1,0 +1,148 @@
+//! Learned state on disk: a versioned JSON envelope written atomically (write a temporary
+//! file, fsync, rename, fsync the folder), so a crash leaves the last checkpoint or the new
+//! one, never half of either.
+
+use crate::FileError;
+use serde::Serialize;
+use serde::de::DeserializeOwned;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// Bump when the state a checkpoint holds changes shape.
+pub const FORMAT_VERSION: u32 = 1;
+
+#[derive(Serialize, serde::Deserialize)]
+struct Envelope<T> {
+    format: String,
+    version: u32,
+    kind: String,
+    /// The step the state is at (the last seq learnt).
+    step: u64,
+    state: T,
+}
+
+/// The checkpoint file of component `kind` in `dir`.
+pub fn path(dir: &Path, kind: &str) -> PathBuf {
+    dir.join(format!("{kind}.json"))
+}
+
+fn io_err(path: &Path, what: &str, e: std::io::Error) -> FileError {
+    FileError {
+        path: path.to_path_buf(),
+        line: None,
+        message: format!("cannot {what} the checkpoint ({e}); check the state folder is writable"),
+    }
+}
+
+/// Saves `state` of component `kind` at `step` into `dir`, atomically.
+pub fn save<T: Serialize>(dir: &Path, kind: &str, step: u64, state: &T) -> Result<(), FileError> {
+    std::fs::create_dir_all(dir).map_err(|e| io_err(dir, "create the folder of", e))?;
+    let target = path(dir, kind);
+    let tmp = dir.join(format!(".{kind}.json.tmp"));
+    let env = Envelope {
+        format: "somnav-checkpoint".into(),
+        version: FORMAT_VERSION,
+        kind: kind.into(),
+        step,
+        state,
+    };
+    let bytes = serde_json::to_vec(&env).map_err(|e| FileError {
+        path: target.clone(),
+        line: None,
+        message: format!("cannot encode the checkpoint: {e}"),
+    })?;
+    let mut f = std::fs::File::create(&tmp).map_err(|e| io_err(&tmp, "create", e))?;
+    f.write_all(&bytes).map_err(|e| io_err(&tmp, "write", e))?;
+    f.sync_all().map_err(|e| io_err(&tmp, "sync", e))?;
+    drop(f);
+    std::fs::rename(&tmp, &target).map_err(|e| io_err(&target, "rename into place", e))?;
+    if let Ok(d) = std::fs::File::open(dir) {
+        let _ = d.sync_all();
+    }
+    Ok(())
+}
+
+/// Loads the checkpoint of `kind` from `dir`: `Ok(None)` if there is none, an error naming
+/// the file and the fix if it is unreadable, of another version or another component.
+pub fn load<T: DeserializeOwned>(dir: &Path, kind: &str) -> Result<Option<(u64, T)>, FileError> {
+    let p = path(dir, kind);
+    let bytes = match std::fs::read(&p) {
+        Ok(b) => b,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(e) => return Err(io_err(&p, "read", e)),
+    };
+    let bad = |message: String| FileError {
+        path: p.clone(),
+        line: None,
+        message,
+    };
+    let env: Envelope<T> = serde_json::from_slice(&bytes).map_err(|e| {
+        bad(format!(
+            "the checkpoint is damaged or of another layout ({e}); delete it to start learning afresh"
+        ))
+    })?;
+    if env.format != "somnav-checkpoint" || env.kind != kind {
+        return Err(bad(format!(
+            "not a {kind} checkpoint (format '{}', kind '{}')",
+            env.format, env.kind
+        )));
+    }
+    if env.version != FORMAT_VERSION {
+        return Err(bad(format!(
+            "checkpoint version {} but this build reads version {FORMAT_VERSION}; delete it or use the build that wrote it",
+            env.version
+        )));
+    }
+    Ok(Some((env.step, env.state)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn dir(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("somnav-ckpt-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        d
+    }
+
+    #[test]
+    fn round_trip_keeps_floats_exactly() {
+        let d = dir("rt");
+        let state = vec![[0.1f32, 1.0 / 3.0, 7e-9], [f32::MIN_POSITIVE, 0.0, -2.5]];
+        save(&d, "q", 42, &state).unwrap();
+        let (step, back): (u64, Vec<[f32; 3]>) = load(&d, "q").unwrap().unwrap();
+        assert_eq!(step, 42);
+        assert_eq!(back, state);
+        assert!(!d.join(".q.json.tmp").exists());
+        assert!(load::<Vec<[f32; 3]>>(&d, "other").unwrap().is_none());
+    }
+
+    #[test]
+    fn damaged_wrong_kind_and_wrong_version_are_named() {
+        let d = dir("bad");
+        save(&d, "q", 1, &5u32).unwrap();
+        std::fs::copy(path(&d, "q"), path(&d, "m")).unwrap();
+        let e = load::<u32>(&d, "m").unwrap_err();
+        assert!(e.message.contains("not a m checkpoint"), "{e}");
+        let text = std::fs::read_to_string(path(&d, "q")).unwrap();
+        std::fs::write(
+            path(&d, "q"),
+            text.replace("\"version\":1", "\"version\":99"),
+        )
+        .unwrap();
+        assert!(
+            load::<u32>(&d, "q")
+                .unwrap_err()
+                .message
+                .contains("version 99")
+        );
+        std::fs::write(path(&d, "q"), "{ garbage").unwrap();
+        let e = load::<u32>(&d, "q").unwrap_err();
+        assert!(e.message.contains("delete it"), "{e}");
+        assert!(
+            e.to_string()
+                .starts_with(&path(&d, "q").display().to_string())
+        );
+    }
+}
