@@ -4,7 +4,7 @@
 //! Each topic is a publish-subscribe service for the data and an event service to wake the
 //! reader, so no process busy-spins: it sleeps in the listener until a peer notifies it.
 
-use crate::payload::{ActionMsg, LAYOUT_VERSION, Percept, SensorFrame, WheelCommand};
+use crate::payload::{ActionMsg, GraphStatus, LAYOUT_VERSION, Percept, SensorFrame, WheelCommand};
 use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -47,6 +47,9 @@ impl Payload for ActionMsg {
 impl Payload for WheelCommand {
     const TOPIC: &'static str = "wheel_command";
 }
+impl Payload for GraphStatus {
+    const TOPIC: &'static str = "status";
+}
 
 /// The service name of a topic in graph `graph`: `somnav/<graph>/<topic>`.
 pub fn service_name(graph: &str, topic: &str) -> String {
@@ -67,6 +70,12 @@ impl std::error::Error for IpcError {}
 
 fn err(what: &str, name: &str, e: impl Debug) -> IpcError {
     IpcError(format!("{what} '{name}': {e:?}"))
+}
+
+/// iceoryx2 logs a warning about its missing config file unless told its level first.
+fn quiet() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| set_log_level_from_env_or(LogLevel::Error));
 }
 
 /// Set by SIGINT / SIGTERM / SIGHUP: every loop finishes its step and returns.
@@ -92,7 +101,7 @@ impl Node {
     /// Opens the node `name` of graph `graph`, with our own signal handling (iceoryx2's would
     /// swallow Ctrl-C), and removes what dead nodes left behind.
     pub fn open(graph: &str, name: &str) -> Result<Node, IpcError> {
-        set_log_level_from_env_or(LogLevel::Error);
+        quiet();
         let stop = stop_flag().clone();
         let node_name = format!("{graph}/{name}");
         let nn: NodeName = node_name
@@ -330,6 +339,7 @@ pub fn serve<T: Task>(node: &Node, task: &mut T, idle: Duration) -> Result<(), I
 /// The nodes of graph `graph` now: (name, alive). Dead ones are what a killed process left.
 pub fn graph_nodes(graph: &str) -> Result<Vec<(String, bool)>, IpcError> {
     use iceoryx2::node::NodeView;
+    quiet();
     let prefix = format!("{graph}/");
     let mut out = Vec::new();
     iceoryx2::node::Node::<Svc>::list(Config::global_config(), |state| {
@@ -347,8 +357,28 @@ pub fn graph_nodes(graph: &str) -> Result<Vec<(String, bool)>, IpcError> {
     Ok(out)
 }
 
+/// The names of the graphs that have a status service now (running launchers).
+pub fn running_graphs() -> Result<Vec<String>, IpcError> {
+    quiet();
+    let mut out = Vec::new();
+    <Svc as iceoryx2::service::Service>::list(Config::global_config(), |s| {
+        let name = s.static_details.name().to_string();
+        if let Some(g) = name
+            .strip_prefix("somnav/")
+            .and_then(|r| r.strip_suffix(&format!("/{}", GraphStatus::TOPIC)))
+        {
+            out.push(g.to_string());
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| err("cannot list services", "somnav/*", e))?;
+    out.sort();
+    Ok(out)
+}
+
 /// The services of graph `graph` that exist now.
 pub fn graph_services(graph: &str) -> Result<Vec<String>, IpcError> {
+    quiet();
     let prefix = service_name(graph, "");
     let mut out = Vec::new();
     <Svc as iceoryx2::service::Service>::list(Config::global_config(), |s| {

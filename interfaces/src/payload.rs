@@ -141,6 +141,65 @@ pub struct WheelCommand {
     pub duration_ms: u32,
 }
 
+/// Processes a status can describe.
+pub const MAX_PROCS: usize = 8;
+
+/// One process of the graph, as the launcher sees it.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("somnav::ProcStatus@1")]
+#[repr(C)]
+pub struct ProcStatus {
+    /// Role name, NUL-padded UTF-8 (`sim`, `q-learner`, ...).
+    pub name: [u8; 16],
+    /// OS process id (0 while waiting for a restart).
+    pub pid: u32,
+    /// Restarts so far.
+    pub restarts: u32,
+    /// 1 if running.
+    pub alive: u32,
+}
+
+impl ProcStatus {
+    /// The role name.
+    pub fn name(&self) -> &str {
+        let end = self.name.iter().position(|&b| b == 0).unwrap_or(16);
+        std::str::from_utf8(&self.name[..end]).unwrap_or("?")
+    }
+
+    /// Sets the role name (cut to 16 bytes).
+    pub fn set_name(&mut self, n: &str) {
+        self.name = [0; 16];
+        for (d, s) in self.name.iter_mut().zip(n.bytes()) {
+            *d = s;
+        }
+    }
+}
+
+/// The running graph as the launcher publishes it twice a second, for `somnav status`.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("somnav::GraphStatus@1")]
+#[repr(C)]
+pub struct GraphStatus {
+    /// Launcher's pid.
+    pub launcher_pid: u32,
+    /// Number of used entries in `procs`.
+    pub n_procs: u32,
+    /// Completed steps.
+    pub step: u64,
+    /// Seconds since the start.
+    pub uptime_s: f32,
+    /// Steps per second since the start.
+    pub steps_per_s: f32,
+    /// Collisions per 100 steps over the last 100 steps.
+    pub collisions_100: f32,
+    /// Mean reward over the last 100 steps.
+    pub reward_100: f32,
+    /// Breaks in the step sequence seen.
+    pub gaps: u64,
+    /// The processes.
+    pub procs: [ProcStatus; MAX_PROCS],
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -163,11 +222,22 @@ mod tests {
                 Percept::type_name(),
                 ActionMsg::type_name(),
                 WheelCommand::type_name(),
+                ProcStatus::type_name(),
+                GraphStatus::type_name(),
             ]
         };
         for n in names {
             assert!(n.ends_with(&v), "{n} lacks {v}");
         }
+    }
+
+    #[test]
+    fn proc_names_round_trip_and_are_cut() {
+        let mut p = ProcStatus::default();
+        p.set_name("sensory-map");
+        assert_eq!(p.name(), "sensory-map");
+        p.set_name("a-very-long-process-name");
+        assert_eq!(p.name(), "a-very-long-proc");
     }
 
     #[test]

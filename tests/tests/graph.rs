@@ -298,3 +298,42 @@ fn a_killed_launcher_leaves_no_orphans_and_the_next_run_cleans_up() {
         "left: {nodes:?} {services:?}"
     );
 }
+
+#[test]
+fn status_from_another_terminal_shows_the_running_graph() {
+    let graph = graph_name("status");
+    let mut child = somnav()
+        .args(["run", "config/sim.toml", "--graph", &graph])
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let t0 = Instant::now();
+    let text = loop {
+        let out = somnav()
+            .args(["status", "--graph", &graph])
+            .output()
+            .unwrap();
+        let text = String::from_utf8_lossy(&out.stdout).into_owned();
+        if out.status.success() {
+            break text;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(20), "no status: {text}");
+    };
+    signal(child.id() as i32, libc::SIGINT);
+    assert!(child.wait().unwrap().success());
+    assert!(text.contains(&format!("graph {graph}")), "{text}");
+    for p in ["sim", "sensory-map", "q-learner", "motor"] {
+        let line = text
+            .lines()
+            .find(|l| l.split_whitespace().next() == Some(p))
+            .unwrap_or_else(|| panic!("no line for {p}: {text}"));
+        assert!(line.ends_with("up"), "{line}");
+    }
+    let step: u64 = text
+        .split("step ")
+        .nth(1)
+        .and_then(|r| r.split_whitespace().next())
+        .and_then(|n| n.parse().ok())
+        .unwrap();
+    assert!(step > 0, "{text}");
+}

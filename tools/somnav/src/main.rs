@@ -2,8 +2,8 @@
 
 use clap::{Parser, Subcommand};
 use somnav_experiments::metrics::{CSV_HEADER, Curves};
-use somnav_interfaces::ipc::{MAX_BUFFER, Node};
-use somnav_interfaces::payload::ActionMsg;
+use somnav_interfaces::ipc::{MAX_BUFFER, Node, running_graphs};
+use somnav_interfaces::payload::{ActionMsg, GraphStatus, MAX_PROCS};
 use somnav_launcher::launch::{self, LaunchArgs, Proc, SIM_GRAPH, Supervisor, Verdict};
 use somnav_launcher::{GraphConfig, Recorder};
 use std::io::Write;
@@ -44,6 +44,12 @@ enum Command {
         #[arg(long)]
         resume: bool,
     },
+    /// Show the running graphs (or one): processes, pids, restarts, step rate, last metrics.
+    Status {
+        /// Only this graph.
+        #[arg(long)]
+        graph: Option<String>,
+    },
     /// Check a graph config and exit: 0 if it can run, 2 with the reason if not.
     Check {
         /// The graph config.
@@ -53,6 +59,14 @@ enum Command {
 
 fn main() -> ExitCode {
     match Cli::parse().command {
+        Command::Status { graph } => match status(graph) {
+            Ok(true) => ExitCode::SUCCESS,
+            Ok(false) => ExitCode::from(1),
+            Err(e) => {
+                eprintln!("error: {e:#}");
+                ExitCode::from(1)
+            }
+        },
         Command::Check { config } => match GraphConfig::load(&config) {
             Ok(_) => {
                 println!("{}: ok", config.display());
@@ -108,6 +122,7 @@ fn run(
     let node = Node::open(&args.graph, "launcher")?;
     // Subscribe before any process starts, so no step's message is missed.
     let actions = node.subscriber::<ActionMsg>(MAX_BUFFER)?;
+    let status_out = node.publisher::<GraphStatus>()?;
     let mut procs: Vec<Proc> = Vec::new();
     for name in SIM_GRAPH {
         match launch::spawn(name, args, resume) {
@@ -188,6 +203,30 @@ fn run(
             last_status = Instant::now();
             let (c, r) = rec.recent();
             let restarts: u32 = supervisors.iter().map(|s| s.total).sum();
+            let mut st = GraphStatus {
+                launcher_pid: std::process::id(),
+                n_procs: procs.len().min(MAX_PROCS) as u32,
+                step: done,
+                uptime_s: started.elapsed().as_secs_f32(),
+                steps_per_s: (done as f64 / started.elapsed().as_secs_f64()) as f32,
+                collisions_100: c as f32,
+                reward_100: r as f32,
+                gaps: rec.gaps(),
+                ..GraphStatus::default()
+            };
+            for (i, (p, sup)) in procs
+                .iter_mut()
+                .zip(&supervisors)
+                .enumerate()
+                .take(MAX_PROCS)
+            {
+                let waiting = due.iter().any(|d| d.0 == i);
+                st.procs[i].set_name(p.name);
+                st.procs[i].pid = if waiting { 0 } else { p.child.id() };
+                st.procs[i].restarts = sup.total;
+                st.procs[i].alive = (!waiting && matches!(p.child.try_wait(), Ok(None))) as u32;
+            }
+            status_out.send(st)?;
             eprint!(
                 "\rstep {done:>8}  {:>7.0} steps/s  collisions/100 {c:5.2}  reward {r:+.3}  restarts {restarts}  gaps {}   ",
                 done as f64 / started.elapsed().as_secs_f64(),
@@ -233,4 +272,51 @@ fn run(
         anyhow::bail!(f);
     }
     Ok(())
+}
+
+/// Prints the status of the running graphs; `Ok(false)` if none answered.
+fn status(only: Option<String>) -> anyhow::Result<bool> {
+    let graphs = match only {
+        Some(g) => vec![g],
+        None => running_graphs()?,
+    };
+    let mut any = false;
+    for g in graphs {
+        let node = Node::open(&g, &format!("status-{}", std::process::id()))?;
+        let inbox = node.subscriber::<GraphStatus>(1)?;
+        // The launcher publishes twice a second.
+        let Some(st) = inbox.recv_timeout(Duration::from_millis(1500))? else {
+            println!("graph {g}: no status (no launcher running?)");
+            continue;
+        };
+        any = true;
+        println!(
+            "graph {g}  launcher pid {}  up {:.1} s  step {}  {:.0} steps/s  collisions/100 {:.2}  reward {:+.3}  gaps {}",
+            st.launcher_pid,
+            st.uptime_s,
+            st.step,
+            st.steps_per_s,
+            st.collisions_100,
+            st.reward_100,
+            st.gaps
+        );
+        println!(
+            "  {:<12} {:>8} {:>9} {:>6}",
+            "process", "pid", "restarts", "state"
+        );
+        for p in &st.procs[..(st.n_procs as usize).min(MAX_PROCS)] {
+            let state = if p.alive != 0 { "up" } else { "down" };
+            println!(
+                "  {:<12} {:>8} {:>9} {:>6}",
+                p.name(),
+                p.pid,
+                p.restarts,
+                state
+            );
+        }
+    }
+    if !any {
+        println!("no running somnav graph answered");
+    }
+    Ok(any)
 }
