@@ -1,17 +1,11 @@
-//! `somnav-bench learn`: in-process learning speed of the paper's loop, on one core.
-//!
-//! Prints figures; asserts nothing. Build with `--release`: a debug build measures the
-//! compiler, not the code.
+//! `somnav-bench`: benchmarks that print figures and assert nothing. Build with `--release`
+//! (and the whole workspace, for `ipc`): a debug build measures the compiler, not the code.
 
-use anyhow::Context;
+mod ipc;
+mod learn;
+
 use clap::{Parser, Subcommand};
-use somnav_experiments::{Agent, RunConfig};
-use somnav_interfaces::Input;
-use somnav_sensory_map::{MapConfig, MapKind, Percept};
-use somnav_sim::World;
-use std::hint::black_box;
 use std::path::PathBuf;
-use std::time::Instant;
 
 #[derive(Parser)]
 #[command(version, about = "somnav benchmarks (run with --release)")]
@@ -34,98 +28,36 @@ enum Command {
         #[arg(long, default_value_t = 20)]
         runs: u64,
     },
+    /// The process graph against the floor: an iceoryx2 ping-pong between two processes, then
+    /// the lockstep graph; step time, per hop, and their ratio.
+    Ipc {
+        /// Round trips of the ping-pong, and steps of the graph.
+        #[arg(long, default_value_t = 20_000)]
+        n: u64,
+        /// The graph config.
+        #[arg(long, default_value = "config/sim.toml")]
+        config: PathBuf,
+    },
+    /// (internal) The answering side of the ping-pong.
+    #[command(hide = true)]
+    Pong {
+        /// The graph name of the ping-pong.
+        #[arg(long)]
+        graph: String,
+    },
 }
 
 fn main() -> anyhow::Result<()> {
-    let Command::Learn {
-        world,
-        neurons,
-        runs,
-    } = Cli::parse().command;
     if cfg!(debug_assertions) {
-        eprintln!("warning: a debug build; run `cargo run --release -p somnav-bench -- learn`");
+        eprintln!("warning: a debug build; run `cargo run --release -p somnav-bench -- ...`");
     }
-    let world = World::load(&world)?;
-    let mut cfg: RunConfig =
-        toml::from_str(&format!("world = {:?}", world.source.display().to_string()))
-            .context("bench config")?;
-    cfg.sensory_map = MapConfig {
-        kind: MapKind::NeuralGas,
-        ..MapConfig::default()
-    };
-    cfg.sensory_map.neural_gas.neurons = neurons;
-    println!(
-        "in-process learning, Neural Gas with {neurons} neurons, simultaneous, Boltzmann T0 = {}, world {:?}",
-        cfg.q_learner.temperature.initial, world.name
-    );
-
-    // The whole loop over full 5000-step runs (the learning horizon: b(t) shrinks from 10 to
-    // 0.5 ranks, so early steps touch ~70 neurons, late ones ~4).
-    let steps = 5000u64;
-    let start = Instant::now();
-    let mut collisions = 0u64;
-    for seed in 1..=runs {
-        let mut agent = Agent::new(&cfg, world.clone(), seed)?;
-        agent.run_scheme(&cfg, steps, |r| collisions += r.collided as u64);
+    match Cli::parse().command {
+        Command::Learn {
+            world,
+            neurons,
+            runs,
+        } => learn::run(&world, neurons, runs),
+        Command::Ipc { n, config } => ipc::run(n, &config),
+        Command::Pong { graph } => ipc::pong(&graph),
     }
-    let secs = start.elapsed().as_secs_f64();
-    let total = steps * runs;
-    println!(
-        "  full loop (body + map + Q), {runs} runs x {steps} steps: {:.0} steps/s ({:.2} µs/step; {} collisions)",
-        total as f64 / secs,
-        1e6 * secs / total as f64,
-        collisions
-    );
-
-    // Past the horizon: the steady state of a long deployment that goes on learning.
-    let mut agent = Agent::new(&cfg, world.clone(), 99)?;
-    agent.run_scheme(&cfg, steps, |_| {});
-    let long = 200_000u64;
-    let start = Instant::now();
-    for _ in 0..long {
-        black_box(agent.step(true, true));
-    }
-    let secs = start.elapsed().as_secs_f64();
-    println!(
-        "  full loop past the horizon (b = final), {long} steps: {:.0} steps/s ({:.2} µs/step)",
-        long as f64 / secs,
-        1e6 * secs / long as f64
-    );
-
-    // The sensory map alone: eq. 1, 2 and 6 on random inputs, fresh map (largest b).
-    let mut map = cfg.sensory_map.build(7);
-    let inputs: Vec<Input> = (0..4096)
-        .map(|i| {
-            let f = |k: u32| ((i * 2654435761u32.wrapping_add(k)) % 1000) as f32 / 1000.0;
-            Input::new(f(1), f(2), f(3))
-        })
-        .collect();
-    let mut p = Percept::default();
-    let n = 200_000usize;
-    let start = Instant::now();
-    for i in 0..n {
-        map.present(&inputs[i % inputs.len()], true, &mut p);
-        black_box(&p);
-    }
-    let secs = start.elapsed().as_secs_f64();
-    println!(
-        "  sensory map alone (present + learn, schedules running): {:.0} steps/s ({:.0} ns/step)",
-        n as f64 / secs,
-        1e9 * secs / n as f64
-    );
-    if let Some(kb) = peak_rss_kib() {
-        println!("  peak resident memory: {:.1} MiB", kb as f64 / 1024.0);
-    }
-    Ok(())
-}
-
-/// Peak resident set size of this process, from /proc (Linux).
-fn peak_rss_kib() -> Option<u64> {
-    let s = std::fs::read_to_string("/proc/self/status").ok()?;
-    s.lines()
-        .find(|l| l.starts_with("VmHWM:"))?
-        .split_whitespace()
-        .nth(1)?
-        .parse()
-        .ok()
 }

@@ -1,0 +1,148 @@
+//! The graph's speed against the floor of this machine: what one blocking iceoryx2 hop costs
+//! (a ping-pong between two processes over the same ports the graph uses), and what a
+//! lockstep step of the graph costs (four hops: sim → map → Q → motor → sim).
+
+use iceoryx2::prelude::ZeroCopySend;
+use somnav_interfaces::ipc::{MAX_BUFFER, Node, Payload};
+use somnav_interfaces::payload::ActionMsg;
+use somnav_launcher::GraphConfig;
+use somnav_launcher::launch::{self, LaunchArgs, SIM_GRAPH};
+use std::path::Path;
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+/// The ping of the ping-pong.
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[type_name("somnav::bench::Ping@1")]
+#[repr(C)]
+struct Ping {
+    seq: u64,
+}
+
+/// Its answer.
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[type_name("somnav::bench::Pong@1")]
+#[repr(C)]
+struct Pong {
+    seq: u64,
+}
+
+impl Payload for Ping {
+    const TOPIC: &'static str = "ping";
+}
+impl Payload for Pong {
+    const TOPIC: &'static str = "pong";
+}
+
+/// Median and 99th percentile of `v` (sorted in place), µs.
+fn med_p99(v: &mut [f64]) -> (f64, f64) {
+    v.sort_by(f64::total_cmp);
+    let at = |q: f64| v[((v.len() - 1) as f64 * q).round() as usize];
+    (at(0.5), at(0.99))
+}
+
+/// The answering process: sends back every ping until the last one (seq = u64::MAX).
+pub fn pong(graph: &str) -> anyhow::Result<()> {
+    let node = Node::open(graph, "pong")?;
+    let inbox = node.subscriber::<Ping>(4)?;
+    let outbox = node.publisher::<Pong>()?;
+    outbox.wait_for_subscribers(1, &node)?;
+    while !node.stopping() {
+        if let Some(p) = inbox.recv_timeout(Duration::from_millis(100))? {
+            if p.seq == u64::MAX {
+                break;
+            }
+            outbox.send(Pong { seq: p.seq })?;
+        }
+    }
+    Ok(())
+}
+
+/// One-way hop times of `n` round trips, µs (a round trip is two hops).
+fn ping_pong(n: u64) -> anyhow::Result<Vec<f64>> {
+    let graph = format!("bench{}", std::process::id());
+    let node = Node::open(&graph, "ping")?;
+    let inbox = node.subscriber::<Pong>(4)?;
+    let outbox = node.publisher::<Ping>()?;
+    let mut child = Command::new(std::env::current_exe()?)
+        .args(["pong", "--graph", &graph])
+        .spawn()?;
+    outbox.wait_for_subscribers(1, &node)?;
+    let mut hops = Vec::with_capacity(n as usize);
+    let warmup = 1000;
+    for seq in 0..n + warmup {
+        let t = Instant::now();
+        outbox.send(Ping { seq })?;
+        loop {
+            match inbox.recv_timeout(Duration::from_secs(2))? {
+                Some(p) if p.seq == seq => break,
+                Some(_) => continue,
+                None => anyhow::bail!("the pong process stopped answering"),
+            }
+        }
+        if seq >= warmup {
+            hops.push(t.elapsed().as_secs_f64() * 1e6 / 2.0);
+        }
+    }
+    outbox.send(Ping { seq: u64::MAX })?;
+    child.wait()?;
+    Ok(hops)
+}
+
+/// Step times of a lockstep run of `n` steps, µs, from the arrival of each step's action.
+fn lockstep(n: u64, config: &Path) -> anyhow::Result<(Vec<f64>, f64)> {
+    let cfg = GraphConfig::load(config)?;
+    let args = LaunchArgs {
+        config: config.to_path_buf(),
+        graph: format!("benchg{}", std::process::id()),
+        seed: cfg.seed,
+        state_dir: std::env::temp_dir().join(format!("somnav-bench-{}", std::process::id())),
+    };
+    let node = Node::open(&args.graph, "bench")?;
+    let actions = node.subscriber::<ActionMsg>(MAX_BUFFER)?;
+    let mut procs = Vec::new();
+    for name in SIM_GRAPH {
+        procs.push(launch::spawn(name, &args, false)?);
+    }
+    let warmup = 500;
+    let mut arrivals = Vec::with_capacity((n + warmup) as usize);
+    while (arrivals.len() as u64) < n + warmup {
+        match actions.recv_timeout(Duration::from_secs(5))? {
+            Some(_) => arrivals.push(Instant::now()),
+            None => anyhow::bail!("the graph stalled"),
+        }
+    }
+    launch::stop_all(&mut procs, Duration::from_secs(2));
+    let _ = std::fs::remove_dir_all(&args.state_dir);
+    let measured = &arrivals[warmup as usize..];
+    let secs = measured[measured.len() - 1]
+        .duration_since(measured[0])
+        .as_secs_f64();
+    let steps: Vec<f64> = measured
+        .windows(2)
+        .map(|w| w[1].duration_since(w[0]).as_secs_f64() * 1e6)
+        .collect();
+    Ok((steps, (measured.len() - 1) as f64 / secs))
+}
+
+/// Runs both and prints the figures.
+pub fn run(n: u64, config: &Path) -> anyhow::Result<()> {
+    let mut hops = ping_pong(n)?;
+    let (hop_med, hop_p99) = med_p99(&mut hops);
+    println!(
+        "iceoryx2 ping-pong, 2 processes, blocking wake-up, {n} round trips: one-way median {hop_med:.1} µs, p99 {hop_p99:.1} µs"
+    );
+    let (mut steps, rate) = lockstep(n, config)?;
+    let (step_med, step_p99) = med_p99(&mut steps);
+    println!(
+        "lockstep graph ({}), {n} steps: {rate:.0} steps/s; step median {step_med:.1} µs, p99 {step_p99:.1} µs; per hop median {:.1} µs, p99 {:.1} µs",
+        SIM_GRAPH.join(" + "),
+        step_med / 4.0,
+        step_p99 / 4.0
+    );
+    println!(
+        "ratio of the step time to four raw hops (median): {:.2}",
+        step_med / (4.0 * hop_med)
+    );
+    Ok(())
+}
