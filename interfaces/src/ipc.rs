@@ -391,3 +391,60 @@ pub fn graph_services(graph: &str) -> Result<Vec<String>, IpcError> {
     .map_err(|e| err("cannot list services of graph", graph, e))?;
     Ok(out)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A payload of another layout on the topic of `SensorFrame`: what a stale binary has.
+    #[derive(Debug, Clone, Copy, ZeroCopySend)]
+    #[type_name("somnav::SensorFrame@0")]
+    #[repr(C)]
+    struct OldFrame {
+        seq: u64,
+    }
+
+    impl Payload for OldFrame {
+        const TOPIC: &'static str = "sensor_frame";
+    }
+
+    #[test]
+    fn a_port_of_another_layout_fails_with_a_clear_error() {
+        let graph = format!("unit{}", std::process::id());
+        let node = Node::open(&graph, "new").unwrap();
+        let _new = node.publisher::<SensorFrame>().unwrap();
+        let old = Node::open(&graph, "old").unwrap();
+        let e = match old.subscriber::<OldFrame>(1) {
+            Ok(_) => panic!("a stale layout connected"),
+            Err(e) => e.to_string(),
+        };
+        assert!(e.contains("IncompatibleTypes"), "{e}");
+        assert!(e.contains("rebuild and restart"), "{e}");
+        assert!(e.contains(&format!("somnav/{graph}/sensor_frame")), "{e}");
+    }
+
+    #[test]
+    fn a_message_reaches_a_subscriber_that_was_there_first() {
+        let graph = format!("unit2-{}", std::process::id());
+        let node = Node::open(&graph, "both").unwrap();
+        let inbox = node.subscriber::<WheelCommand>(4).unwrap();
+        let outbox = node.publisher::<WheelCommand>().unwrap();
+        assert_eq!(outbox.subscribers(), 1);
+        let cmd = WheelCommand {
+            seq: 9,
+            source: 1,
+            action: 2,
+            stop: 0,
+            left: 4.0,
+            right: 4.0,
+            duration_ms: 250,
+        };
+        outbox.send(cmd).unwrap();
+        assert_eq!(
+            inbox.recv_timeout(Duration::from_secs(1)).unwrap(),
+            Some(cmd)
+        );
+        assert_eq!(inbox.recv_timeout(Duration::from_millis(10)).unwrap(), None);
+        assert_eq!(service_name("g", "percept"), "somnav/g/percept");
+    }
+}

@@ -337,3 +337,29 @@ fn status_from_another_terminal_shows_the_running_graph() {
         .unwrap();
     assert!(step > 0, "{text}");
 }
+
+#[test]
+fn realtime_mode_runs_at_the_configured_rate() {
+    let graph = graph_name("rt");
+    let t0 = Instant::now();
+    let out = somnav()
+        .args([
+            "run",
+            "config/sim-realtime.toml",
+            "--steps",
+            "30",
+            "--graph",
+            &graph,
+        ])
+        .output()
+        .unwrap();
+    let took = t0.elapsed();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // 30 steps at 20 per second: at least 1.45 s (the first step starts at once).
+    assert!(took >= Duration::from_millis(1450), "took {took:?}");
+    assert!(took < Duration::from_secs(10), "took {took:?}");
+}

@@ -2,7 +2,7 @@
 //! the wheel command for step t arrives, so the graph runs as fast as it can, deterministically.
 
 use serde::Deserialize;
-use somnav_interfaces::config::{load, resolve};
+use somnav_interfaces::config::{Mode, load, resolve};
 use somnav_interfaces::ipc::{Task, serve};
 use somnav_interfaces::payload::{SOURCE_SIM, SensorFrame, WheelCommand};
 use somnav_interfaces::process::{self, ProcessError};
@@ -20,6 +20,14 @@ struct Keys {
     robot: RobotSpec,
     #[serde(default = "first_seed")]
     seed: u64,
+    #[serde(default)]
+    mode: Mode,
+    #[serde(default = "default_rate")]
+    rate_hz: f64,
+}
+
+fn default_rate() -> f64 {
+    20.0
 }
 
 fn first_seed() -> u64 {
@@ -36,6 +44,11 @@ struct Sim {
     collided: bool,
     /// The frame of the current step, and when it was last sent.
     shown: Option<(SensorFrame, Instant)>,
+    /// Realtime: the step period; the next step starts no earlier than one period after the
+    /// last. `None` in lockstep.
+    period: Option<Duration>,
+    /// When the current step started (realtime pacing).
+    step_started: Instant,
 }
 
 impl Sim {
@@ -69,6 +82,12 @@ impl Task for Sim {
             return None;
         }
         let action = Action::from_index(cmd.action as usize)?;
+        if let Some(p) = self.period {
+            // Realtime: the body takes one period per step, however fast the decision came.
+            let next = self.step_started + p;
+            std::thread::sleep(next.saturating_duration_since(Instant::now()));
+            self.step_started = next.max(Instant::now() - p);
+        }
         self.collided = self.body.execute(action).collided;
         self.seq += 1;
         Some(self.frame())
@@ -95,6 +114,9 @@ fn main() -> ExitCode {
             seq: 1,
             collided: false,
             shown: None,
+            period: (keys.mode == Mode::Realtime)
+                .then(|| Duration::from_secs_f64(1.0 / keys.rate_hz)),
+            step_started: Instant::now(),
         };
         serve(node, &mut sim, Duration::from_millis(50)).map_err(ProcessError::from)
     })

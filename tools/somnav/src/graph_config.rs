@@ -22,6 +22,9 @@ pub struct GraphConfig {
     /// How the body paces the graph.
     #[serde(default)]
     pub mode: Mode,
+    /// Steps per second of the body in realtime mode.
+    #[serde(default = "default_rate")]
+    pub rate_hz: f64,
     /// The run's seed (each component's random stream derives from it).
     #[serde(default = "first_seed")]
     pub seed: u64,
@@ -100,6 +103,10 @@ fn first_seed() -> u64 {
     1
 }
 
+fn default_rate() -> f64 {
+    20.0
+}
+
 impl GraphConfig {
     /// Loads and checks a graph config; `world` comes back resolved.
     pub fn load(path: &Path) -> Result<GraphConfig, FileError> {
@@ -131,11 +138,11 @@ impl GraphConfig {
                 return Err(bad(format!("processes.{name}.window_s must be > 0")));
             }
         }
-        if cfg.mode == Mode::Realtime {
-            return Err(bad(
-                "mode = \"realtime\" is not implemented yet for the simulator; use \"lockstep\""
-                    .into(),
-            ));
+        if !(cfg.rate_hz.is_finite() && cfg.rate_hz > 0.0 && cfg.rate_hz <= 1000.0) {
+            return Err(bad(format!(
+                "rate_hz = {} must be in (0, 1000] steps per second",
+                cfg.rate_hz
+            )));
         }
         cfg.world = resolve(&cfg.world, path);
         // A world that cannot be used is reported at the config's `world` line, with the
