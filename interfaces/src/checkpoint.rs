@@ -96,6 +96,59 @@ pub fn load<T: DeserializeOwned>(dir: &Path, kind: &str) -> Result<Option<(u64, 
     Ok(Some((env.step, env.state)))
 }
 
+/// One process's checkpointing: where, how often, and a save failure reported once (learning
+/// goes on without checkpoints rather than stopping the robot).
+#[derive(Debug, Clone)]
+pub struct Checkpointer {
+    dir: Option<PathBuf>,
+    kind: &'static str,
+    every: u64,
+    failed: bool,
+}
+
+impl Checkpointer {
+    /// Checkpoints of component `kind` into `dir` (none: checkpointing off) every `every` steps.
+    pub fn new(dir: Option<PathBuf>, kind: &'static str, every: u64) -> Self {
+        Checkpointer {
+            dir,
+            kind,
+            every,
+            failed: false,
+        }
+    }
+
+    /// The saved state to resume from, if asked to and there is one.
+    pub fn resume<T: DeserializeOwned>(&self, resume: bool) -> Result<Option<(u64, T)>, FileError> {
+        match (&self.dir, resume) {
+            (Some(d), true) => load(d, self.kind),
+            _ => Ok(None),
+        }
+    }
+
+    /// The checkpoint file (for error messages).
+    pub fn file(&self) -> PathBuf {
+        path(self.dir.as_deref().unwrap_or(Path::new(".")), self.kind)
+    }
+
+    /// Saves `state` of step `step` now.
+    pub fn save<T: Serialize>(&mut self, step: u64, state: &T) {
+        let Some(dir) = &self.dir else { return };
+        if let Err(e) = save(dir, self.kind, step, state)
+            && !self.failed
+        {
+            eprintln!("somnav: warning: {e}");
+            self.failed = true;
+        }
+    }
+
+    /// Saves if `step` is a checkpoint step; `state` is only built then.
+    pub fn save_due<T: Serialize>(&mut self, step: u64, state: impl FnOnce() -> T) {
+        if self.every > 0 && step.is_multiple_of(self.every) {
+            self.save(step, &state());
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -116,6 +169,20 @@ mod tests {
         assert_eq!(back, state);
         assert!(!d.join(".q.json.tmp").exists());
         assert!(load::<Vec<[f32; 3]>>(&d, "other").unwrap().is_none());
+    }
+
+    #[test]
+    fn checkpointer_saves_on_due_steps_and_resumes() {
+        let d = dir("cp");
+        let mut c = Checkpointer::new(Some(d.clone()), "m", 10);
+        c.save_due(5, || 5u32);
+        assert!(load::<u32>(&d, "m").unwrap().is_none());
+        c.save_due(10, || 10u32);
+        assert_eq!(c.resume::<u32>(true).unwrap(), Some((10, 10)));
+        assert_eq!(c.resume::<u32>(false).unwrap(), None);
+        let mut off = Checkpointer::new(None, "m", 10);
+        off.save(20, &20u32);
+        assert_eq!(off.resume::<u32>(true).unwrap(), None);
     }
 
     #[test]

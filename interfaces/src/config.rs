@@ -102,11 +102,9 @@ impl Default for CheckpointSpec {
     }
 }
 
-impl CheckpointSpec {
-    /// Whether step `seq` is a checkpoint step.
-    pub fn due(&self, seq: u64) -> bool {
-        self.every > 0 && seq.is_multiple_of(self.every)
-    }
+/// The seed of a run whose config names none.
+pub fn default_seed() -> u64 {
+    1
 }
 
 /// Resolves a relative path written in the config file `config`: as given if it exists

@@ -35,6 +35,17 @@ pub enum ProcessError {
     Runtime(String),
 }
 
+impl ProcessError {
+    /// A config value the component rejected (its `validate` message), in file `path`.
+    pub fn invalid(path: &std::path::Path, message: String) -> Self {
+        ProcessError::Config(FileError {
+            path: path.to_path_buf(),
+            line: None,
+            message,
+        })
+    }
+}
+
 impl From<FileError> for ProcessError {
     fn from(e: FileError) -> Self {
         ProcessError::Config(e)

@@ -2,7 +2,6 @@
 //! (watchdog) and when the process stops.
 
 use serde::Deserialize;
-use somnav_interfaces::FileError;
 use somnav_interfaces::config::load;
 use somnav_interfaces::ipc::{Task, serve};
 use somnav_interfaces::payload::{ActionMsg, WheelCommand};
@@ -75,13 +74,9 @@ impl Task for Motor {
 fn main() -> ExitCode {
     process::run("motor", |args, node| {
         let keys: Keys = load(&args.config)?;
-        keys.motor.validate().map_err(|message| {
-            ProcessError::Config(FileError {
-                path: args.config.clone(),
-                line: None,
-                message,
-            })
-        })?;
+        keys.motor
+            .validate()
+            .map_err(|m| ProcessError::invalid(&args.config, m))?;
         let idle = Duration::from_millis(keys.motor.watchdog_ms.min(50));
         let mut motor = Motor {
             spec: keys.motor,

@@ -2,14 +2,13 @@
 //! step sequence or a change of source ends the pending transition: no update spans a restart.
 
 use serde::Deserialize;
-use somnav_interfaces::checkpoint;
+use somnav_interfaces::Stream;
+use somnav_interfaces::checkpoint::Checkpointer;
 use somnav_interfaces::config::{CheckpointSpec, Learning, load};
 use somnav_interfaces::ipc::{Task, serve};
 use somnav_interfaces::payload::{ActionMsg, Percept};
 use somnav_interfaces::process::{self, ProcessError};
-use somnav_interfaces::{FileError, Stream};
 use somnav_q_learner::{MotorMap, QConfig, QState, Selector};
-use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 
@@ -20,14 +19,10 @@ struct Keys {
     q_learner: QConfig,
     #[serde(default)]
     learning: Learning,
-    #[serde(default = "first_seed")]
+    #[serde(default = "somnav_interfaces::config::default_seed")]
     seed: u64,
     #[serde(default)]
     checkpoint: CheckpointSpec,
-}
-
-fn first_seed() -> u64 {
-    1
 }
 
 /// Checkpoint name of this component's state.
@@ -42,24 +37,7 @@ struct QTask {
     /// executed is the one whose outcome the next update learns from.
     answer: Option<ActionMsg>,
     activations: Vec<(u32, f32)>,
-    checkpoint: CheckpointSpec,
-    state_dir: Option<PathBuf>,
-    /// The first save error, reported once; learning goes on.
-    save_failed: bool,
-}
-
-impl QTask {
-    fn save(&mut self) {
-        let (Some(dir), Some((seq, _))) = (&self.state_dir, self.last) else {
-            return;
-        };
-        if let Err(e) = checkpoint::save(dir, KIND, seq, &self.motor.state())
-            && !self.save_failed
-        {
-            eprintln!("somnav-q-learner: warning: {e}");
-            self.save_failed = true;
-        }
-    }
+    checkpoints: Checkpointer,
 }
 
 impl Task for QTask {
@@ -86,8 +64,9 @@ impl Task for QTask {
         let d = self
             .motor
             .process(p.winner, &self.activations, p.collided != 0, phase.motor);
-        if phase.motor && self.checkpoint.due(p.seq) {
-            self.save();
+        if phase.motor {
+            let motor = &self.motor;
+            self.checkpoints.save_due(p.seq, || motor.state());
         }
         self.answer = Some(ActionMsg {
             seq: p.seq,
@@ -105,7 +84,9 @@ impl Task for QTask {
     }
 
     fn finish(&mut self) -> Option<ActionMsg> {
-        self.save();
+        if let Some((seq, _)) = self.last {
+            self.checkpoints.save(seq, &self.motor.state());
+        }
         None
     }
 }
@@ -113,27 +94,20 @@ impl Task for QTask {
 fn main() -> ExitCode {
     process::run("q-learner", |args, node| {
         let keys: Keys = load(&args.config)?;
-        keys.q_learner.validate().map_err(|message| {
-            ProcessError::Config(FileError {
-                path: args.config.clone(),
-                line: None,
-                message,
-            })
-        })?;
+        keys.q_learner
+            .validate()
+            .map_err(|m| ProcessError::invalid(&args.config, m))?;
         let seed = args.seed.unwrap_or(keys.seed);
         let selector = keys.q_learner.selector;
-        let resumed = match (args.resume, &args.state_dir) {
-            (true, Some(dir)) => checkpoint::load::<QState>(dir, KIND)?,
-            _ => None,
-        };
-        let motor = match &resumed {
+        let checkpoints = Checkpointer::new(args.state_dir.clone(), KIND, keys.checkpoint.every);
+        let motor = match checkpoints.resume::<QState>(args.resume)? {
             Some((step, state)) => {
                 // A resumed run draws from a stream of its own, not the fresh run's again.
                 let mut m = MotorMap::new(
                     keys.q_learner,
                     Stream::ActionSelection.seed(seed ^ step.rotate_left(32)),
                 );
-                m.restore(state);
+                m.restore(&state);
                 eprintln!("somnav-q-learner: resumed from step {step}");
                 m
             }
@@ -146,9 +120,7 @@ fn main() -> ExitCode {
             last: None,
             answer: None,
             activations: Vec::new(),
-            checkpoint: keys.checkpoint,
-            state_dir: args.state_dir.clone(),
-            save_failed: false,
+            checkpoints,
         };
         serve(node, &mut task, Duration::from_millis(50)).map_err(ProcessError::from)
     })

@@ -1,14 +1,13 @@
 //! `somnav-sensory-map`: the Sensory Map as a process: SensorFrame in, Percept out.
 
 use serde::Deserialize;
-use somnav_interfaces::checkpoint;
+use somnav_interfaces::Stream;
+use somnav_interfaces::checkpoint::Checkpointer;
 use somnav_interfaces::config::{CheckpointSpec, Learning, load};
 use somnav_interfaces::ipc::{Task, serve};
 use somnav_interfaces::payload::{Activation, MAX_ACTIVE, Percept, SensorFrame};
 use somnav_interfaces::process::{self, ProcessError};
-use somnav_interfaces::{FileError, Stream};
 use somnav_sensory_map::{MapConfig, SensoryMap};
-use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 
@@ -19,14 +18,10 @@ struct Keys {
     sensory_map: MapConfig,
     #[serde(default)]
     learning: Learning,
-    #[serde(default = "first_seed")]
+    #[serde(default = "somnav_interfaces::config::default_seed")]
     seed: u64,
     #[serde(default)]
     checkpoint: CheckpointSpec,
-}
-
-fn first_seed() -> u64 {
-    1
 }
 
 /// Checkpoint name of this component's state.
@@ -36,27 +31,10 @@ struct MapTask {
     map: Box<dyn SensoryMap>,
     learning: Learning,
     percept: somnav_sensory_map::Percept,
-    checkpoint: CheckpointSpec,
-    state_dir: Option<PathBuf>,
+    checkpoints: Checkpointer,
     /// (seq, source) of the last frame: a frame sent again (after a peer restarted) is
     /// presented but not learnt twice.
     last: Option<(u64, u32)>,
-    /// The first save error, reported once; learning goes on.
-    save_failed: bool,
-}
-
-impl MapTask {
-    fn save(&mut self) {
-        let (Some(dir), Some((seq, _))) = (&self.state_dir, self.last) else {
-            return;
-        };
-        if let Err(e) = checkpoint::save(dir, KIND, seq, &self.map.state())
-            && !self.save_failed
-        {
-            eprintln!("somnav-sensory-map: warning: {e}");
-            self.save_failed = true;
-        }
-    }
 }
 
 impl Task for MapTask {
@@ -82,14 +60,17 @@ impl Task for MapTask {
         for (slot, &(neuron, y)) in out.active.iter_mut().zip(&p.activations) {
             *slot = Activation { neuron, y };
         }
-        if learn && self.checkpoint.due(frame.seq) {
-            self.save();
+        if learn {
+            let map = &self.map;
+            self.checkpoints.save_due(frame.seq, || map.state());
         }
         Some(out)
     }
 
     fn finish(&mut self) -> Option<Percept> {
-        self.save();
+        if let Some((seq, _)) = self.last {
+            self.checkpoints.save(seq, &self.map.state());
+        }
         None
     }
 }
@@ -97,26 +78,16 @@ impl Task for MapTask {
 fn main() -> ExitCode {
     process::run("sensory-map", |args, node| {
         let keys: Keys = load(&args.config)?;
-        keys.sensory_map.validate().map_err(|message| {
-            ProcessError::Config(FileError {
-                path: args.config.clone(),
-                line: None,
-                message,
-            })
-        })?;
+        keys.sensory_map
+            .validate()
+            .map_err(|m| ProcessError::invalid(&args.config, m))?;
         let seed = args.seed.unwrap_or(keys.seed);
         let mut map = keys.sensory_map.build(Stream::MapInit.seed(seed));
+        let checkpoints = Checkpointer::new(args.state_dir.clone(), KIND, keys.checkpoint.every);
         let mut last = None;
-        if let (true, Some(dir)) = (args.resume, &args.state_dir)
-            && let Some((step, state)) = checkpoint::load(dir, KIND)?
-        {
-            map.restore(&state).map_err(|message| {
-                ProcessError::Config(FileError {
-                    path: checkpoint::path(dir, KIND),
-                    line: None,
-                    message,
-                })
-            })?;
+        if let Some((step, state)) = checkpoints.resume(args.resume)? {
+            map.restore(&state)
+                .map_err(|m| ProcessError::invalid(&checkpoints.file(), m))?;
             eprintln!("somnav-sensory-map: resumed from step {step}");
             last = Some((step, 0));
         }
@@ -124,10 +95,8 @@ fn main() -> ExitCode {
             map,
             learning: keys.learning,
             percept: Default::default(),
-            checkpoint: keys.checkpoint,
-            state_dir: args.state_dir.clone(),
+            checkpoints,
             last,
-            save_failed: false,
         };
         serve(node, &mut task, Duration::from_millis(50)).map_err(ProcessError::from)
     })

@@ -18,7 +18,7 @@ struct Keys {
     world: PathBuf,
     #[serde(default)]
     robot: RobotSpec,
-    #[serde(default = "first_seed")]
+    #[serde(default = "somnav_interfaces::config::default_seed")]
     seed: u64,
     #[serde(default)]
     mode: Mode,
@@ -28,10 +28,6 @@ struct Keys {
 
 fn default_rate() -> f64 {
     20.0
-}
-
-fn first_seed() -> u64 {
-    1
 }
 
 /// With no command for this long, the current frame is sent again: a restarted peer lost it.

@@ -26,7 +26,7 @@ pub struct GraphConfig {
     #[serde(default = "default_rate")]
     pub rate_hz: f64,
     /// The run's seed (each component's random stream derives from it).
-    #[serde(default = "first_seed")]
+    #[serde(default = "somnav_interfaces::config::default_seed")]
     pub seed: u64,
     /// The simulator's world file.
     pub world: PathBuf,
@@ -97,10 +97,6 @@ impl GraphConfig {
     pub fn process(&self, name: &str) -> ProcessSpec {
         self.processes.get(name).copied().unwrap_or_default()
     }
-}
-
-fn first_seed() -> u64 {
-    1
 }
 
 fn default_rate() -> f64 {
