@@ -6,6 +6,7 @@ use somnav_launcher::GraphConfig;
 use somnav_q_learner::Selector;
 use somnav_sim::World;
 use somnav_tests::{graph_name, pids_of, residue, root, scratch, signal, somnav};
+use std::os::unix::process::CommandExt;
 use std::time::{Duration, Instant};
 
 /// The in-process runner's CSV for the graph config `config` with `seed`.
@@ -22,6 +23,18 @@ fn in_process_csv(config: &str, seed: u64, steps: u64) -> String {
         .write_csv(&mut out, "sim", seed)
         .unwrap();
     String::from_utf8(out).unwrap()
+}
+
+/// Collisions per 100 steps of the random policy over 5000 steps with `seed`, in-process.
+fn random_policy_collisions(seed: u64) -> f64 {
+    let mut cfg = GraphConfig::load(&root().join("config/sim.toml"))
+        .unwrap()
+        .run_config();
+    cfg.q_learner.selector = Selector::Random;
+    let mut agent = Agent::new(&cfg, World::load(&cfg.world).unwrap(), seed).unwrap();
+    let mut n = 0u32;
+    agent.run_scheme(&cfg, 5000, |r| n += r.collided as u32);
+    100.0 * n as f64 / 5000.0
 }
 
 #[test]
@@ -79,15 +92,7 @@ fn a_5000_step_lockstep_run_learns() {
     assert_eq!(coll.len(), 10);
     let learnt = coll.iter().sum::<f64>() / 10.0;
 
-    // The random policy in the same world, same seed, in-process.
-    let mut cfg = GraphConfig::load(&root().join("config/sim.toml"))
-        .unwrap()
-        .run_config();
-    cfg.q_learner.selector = Selector::Random;
-    let mut agent = Agent::new(&cfg, World::load(&cfg.world).unwrap(), 2).unwrap();
-    let mut n = 0u32;
-    agent.run_scheme(&cfg, 5000, |r| n += r.collided as u32);
-    let random = 100.0 * n as f64 / 5000.0;
+    let random = random_policy_collisions(2);
     assert!(
         learnt <= random / 2.0,
         "graph: {learnt:.2} collisions/100 in the last 1000 steps vs random {random:.2}"
@@ -97,9 +102,11 @@ fn a_5000_step_lockstep_run_learns() {
 #[test]
 fn sigint_stops_every_process_within_2_s_and_leaves_no_shared_memory() {
     let graph = graph_name("sigint");
+    // Its own process group, as a shell gives a foreground job: Ctrl-C reaches every member.
     let mut child = somnav()
         .args(["run", "config/sim.toml", "--graph", &graph])
         .stderr(std::process::Stdio::piped())
+        .process_group(0)
         .spawn()
         .unwrap();
     // Let it run: all five nodes up.
@@ -112,10 +119,8 @@ fn sigint_stops_every_process_within_2_s_and_leaves_no_shared_memory() {
         std::thread::sleep(Duration::from_millis(20));
     }
     std::thread::sleep(Duration::from_millis(300));
-    // SAFETY: kill(2) on our own child.
-    unsafe {
-        libc::kill(child.id() as libc::pid_t, libc::SIGINT);
-    }
+    // What Ctrl-C in a terminal does: SIGINT to the whole foreground process group.
+    signal(-(child.id() as i32), libc::SIGINT);
     let t1 = Instant::now();
     let status = loop {
         if let Some(s) = child.try_wait().unwrap() {
@@ -142,20 +147,33 @@ fn sigint_stops_every_process_within_2_s_and_leaves_no_shared_memory() {
 #[test]
 fn broken_graph_configs_exit_2_with_the_place_and_the_fix() {
     let dir = scratch("broken");
-    let cases: [(&str, &str); 4] = [
+    let open_world = dir.join("open.toml");
+    std::fs::write(
+        &open_world,
+        "name = \"open\"\nouter = [[0, 0], [10, 0], [10, 10], [0, 10]]\n[start]\nx = 5.0\ny = 5.0\nheading_deg = 0.0\n",
+    )
+    .unwrap();
+    let w1 = "world = \"config/worlds/world1.toml\"\n";
+    let bad_world = format!("world = {:?}\n", open_world.display().to_string());
+    let cases: Vec<(String, &str)> = vec![
+        (format!("{w1}mood = \"lockstep\"\n"), "unknown field `mood`"),
         (
-            "world = \"config/worlds/world1.toml\"\nmood = \"lockstep\"\n",
-            "unknown field `mood`",
+            "world = \"config/worlds/nowhere.toml\"\n".into(),
+            "nowhere.toml",
         ),
-        ("world = \"config/worlds/nowhere.toml\"\n", "nowhere.toml"),
+        (format!("{w1}[q_learner]\nalpha = 7.0\n"), "q_learner.alpha"),
+        (format!("{w1}mode = \"fast\"\n"), "fast"),
+        (format!("{w1}[q_learner\n"), ":2:"),
+        (format!("{w1}[robot]\nradius = -1.0\n"), "robot.radius"),
+        (format!("{w1}[processes.logr]\n"), "no such process"),
+        (format!("{w1}rate_hz = 0\n"), "rate_hz"),
+        (format!("{w1}[sensory_map]\nkind = \"som\"\n"), "som"),
         (
-            "world = \"config/worlds/world1.toml\"\n[q_learner]\nalpha = 7.0\n",
-            "q_learner.alpha",
+            format!("{w1}[motor]\nwatchdog_ms = 0\n"),
+            "motor.watchdog_ms",
         ),
-        (
-            "world = \"config/worlds/world1.toml\"\nmode = \"fast\"\n",
-            "fast",
-        ),
+        (bad_world, "open.toml:2: the outer boundary is not closed"),
+        ("mode = \"lockstep\"\n".into(), "missing field `world`"),
     ];
     for (i, (text, needle)) in cases.iter().enumerate() {
         let f = dir.join(format!("bad{i}.toml"));
@@ -164,7 +182,7 @@ fn broken_graph_configs_exit_2_with_the_place_and_the_fix() {
             let out = somnav().arg(sub).arg(&f).output().unwrap();
             let err = String::from_utf8_lossy(&out.stderr);
             assert_eq!(out.status.code(), Some(2), "{sub} {text:?}: {err}");
-            assert!(err.contains(needle), "{sub} {text:?}: {err}");
+            assert!(err.contains(*needle), "{sub} {text:?}: {err}");
             assert!(err.contains(&format!("bad{i}.toml")), "{err}");
         }
     }
@@ -232,13 +250,20 @@ fn a_killed_q_learner_is_restarted_from_its_checkpoint_and_the_run_completes() {
     assert!(err.contains("1 restarts"), "{err}");
     let csv = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
     assert_eq!(csv.lines().count(), 5001);
-    // Learning survived: after the restart the robot avoids walls as it did before, far from
-    // the random policy (about 2.4 per 100 steps in this world).
-    let before = collisions(&csv, 1001, 2000);
-    let after = collisions(&csv, 2401, 3400);
+    // Learning survived: in the 1000 steps after the restart the robot avoids walls far
+    // better than the random policy does (it would be back there had the Q-table been lost).
+    let restart_step: u64 = err
+        .split("at step ")
+        .nth(1)
+        .and_then(|r| r.split(';').next())
+        .and_then(|n| n.trim().parse().ok())
+        .unwrap_or_else(|| panic!("no restart step in: {err}"));
+    let from = (restart_step + 1).min(4000);
+    let after = collisions(&csv, from, from + 999);
+    let random = random_policy_collisions(4);
     assert!(
-        after < 1.2,
-        "collisions/100 after the restart {after:.2} (before {before:.2})"
+        after < 0.6 * random,
+        "collisions/100 in the 1000 steps after the restart at {restart_step}: {after:.2}, random policy {random:.2}"
     );
     let (nodes, services) = residue(&graph);
     assert!(
