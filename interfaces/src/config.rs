@@ -102,6 +102,20 @@ impl Default for CheckpointSpec {
     }
 }
 
+/// The `[snapshots]` table: how often the sensory map publishes its reference vectors.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SnapshotSpec {
+    /// Every this many steps (0: never).
+    pub every: u64,
+}
+
+impl Default for SnapshotSpec {
+    fn default() -> Self {
+        SnapshotSpec { every: 100 }
+    }
+}
+
 /// The seed of a run whose config names none.
 pub fn default_seed() -> u64 {
     1

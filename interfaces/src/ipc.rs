@@ -4,7 +4,9 @@
 //! Each topic is a publish-subscribe service for the data and an event service to wake the
 //! reader, so no process busy-spins: it sleeps in the listener until a peer notifies it.
 
-use crate::payload::{ActionMsg, GraphStatus, LAYOUT_VERSION, Percept, SensorFrame, WheelCommand};
+use crate::payload::{
+    ActionMsg, GraphStatus, LAYOUT_VERSION, MapSnapshot, Percept, SensorFrame, WheelCommand,
+};
 use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -33,6 +35,9 @@ pub const MAX_NODES: usize = 16;
 pub trait Payload: ZeroCopySend + Copy + Debug + 'static {
     /// Topic name under the graph's prefix.
     const TOPIC: &'static str;
+    /// Largest subscriber buffer of the topic: shared memory is reserved for every slot, so
+    /// big, rare messages get few.
+    const MAX_BUFFER: usize = MAX_BUFFER;
 }
 
 impl Payload for SensorFrame {
@@ -40,6 +45,11 @@ impl Payload for SensorFrame {
 }
 impl Payload for Percept {
     const TOPIC: &'static str = "percept";
+    const MAX_BUFFER: usize = 64;
+}
+impl Payload for MapSnapshot {
+    const TOPIC: &'static str = "map_snapshot";
+    const MAX_BUFFER: usize = 4;
 }
 impl Payload for ActionMsg {
     const TOPIC: &'static str = "action";
@@ -141,7 +151,7 @@ impl Node {
             .service_builder(&sn)
             .publish_subscribe::<T>()
             .enable_safe_overflow(true)
-            .subscriber_max_buffer_size(MAX_BUFFER)
+            .subscriber_max_buffer_size(T::MAX_BUFFER)
             .subscriber_max_borrowed_samples(4)
             .history_size(0)
             .max_publishers(MAX_PUBLISHERS)
@@ -198,7 +208,7 @@ impl Node {
         let service = self.pubsub::<T>()?;
         let subscriber = service
             .subscriber_builder()
-            .buffer_size(buffer.clamp(1, MAX_BUFFER))
+            .buffer_size(buffer.clamp(1, T::MAX_BUFFER))
             .create()
             .map_err(|e| err("cannot create subscriber for", T::TOPIC, e))?;
         let listener = self

@@ -141,6 +141,50 @@ pub struct WheelCommand {
     pub duration_ms: u32,
 }
 
+/// Most neurons a map snapshot holds (a growing map stops growing well before).
+pub const MAX_NEURONS: usize = 512;
+/// Most topology edges a map snapshot holds.
+pub const MAX_EDGES: usize = 1536;
+
+/// `kind` of a Kohonen map snapshot.
+pub const MAP_KOHONEN: u32 = 1;
+/// `kind` of a Neural Gas snapshot.
+pub const MAP_NEURAL_GAS: u32 = 2;
+
+/// The sensory map's reference vectors and topology, published periodically for the logger
+/// (the paper's Fig. 3).
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("somnav::MapSnapshot@1")]
+#[repr(C)]
+pub struct MapSnapshot {
+    /// The step it was taken at.
+    pub seq: u64,
+    /// The map's learning steps (the t of η(t), b(t)).
+    pub learning_steps: u64,
+    /// `MAP_KOHONEN` or `MAP_NEURAL_GAS`.
+    pub kind: u32,
+    /// Used entries of `refs`.
+    pub n_neurons: u32,
+    /// Used entries of `edges`.
+    pub n_edges: u32,
+    /// Reference vectors w_r (left, front, right).
+    pub refs: [[f32; 3]; MAX_NEURONS],
+    /// Topology edges (neuron pairs): the grid of a Kohonen map, none for Neural Gas.
+    pub edges: [[u32; 2]; MAX_EDGES],
+}
+
+impl MapSnapshot {
+    /// The used reference vectors.
+    pub fn neurons(&self) -> &[[f32; 3]] {
+        &self.refs[..(self.n_neurons as usize).min(MAX_NEURONS)]
+    }
+
+    /// The used edges.
+    pub fn topology(&self) -> &[[u32; 2]] {
+        &self.edges[..(self.n_edges as usize).min(MAX_EDGES)]
+    }
+}
+
 /// Processes a status can describe.
 pub const MAX_PROCS: usize = 8;
 
@@ -223,6 +267,7 @@ mod tests {
                 ActionMsg::type_name(),
                 WheelCommand::type_name(),
                 ProcStatus::type_name(),
+                MapSnapshot::type_name(),
                 GraphStatus::type_name(),
             ]
         };

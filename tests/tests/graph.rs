@@ -388,3 +388,41 @@ fn realtime_mode_runs_at_the_configured_rate() {
     assert!(took >= Duration::from_millis(1450), "took {took:?}");
     assert!(took < Duration::from_secs(10), "took {took:?}");
 }
+
+#[test]
+fn the_sensory_map_publishes_snapshots_for_the_logger() {
+    use somnav_interfaces::ipc::Node;
+    use somnav_interfaces::payload::{MAP_NEURAL_GAS, MapSnapshot};
+    let graph = graph_name("snap");
+    // A reader in the graph before it starts, as the logger will be.
+    let node = Node::open(&graph, "reader").unwrap();
+    let inbox = node.subscriber::<MapSnapshot>(2).unwrap();
+    let mut child = somnav()
+        .args([
+            "run",
+            "config/sim.toml",
+            "--graph",
+            &graph,
+            "--steps",
+            "2000",
+        ])
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let snap = inbox
+        .recv_timeout(Duration::from_secs(20))
+        .unwrap()
+        .expect("a snapshot within 20 s");
+    assert!(child.wait().unwrap().success());
+    assert_eq!(snap.kind, MAP_NEURAL_GAS);
+    assert_eq!(snap.neurons().len(), 100);
+    assert!(snap.topology().is_empty(), "a neural gas has no edges");
+    assert!(snap.seq.is_multiple_of(100) && snap.seq > 0);
+    assert_eq!(snap.learning_steps, snap.seq);
+    assert!(
+        snap.neurons()
+            .iter()
+            .flatten()
+            .all(|v| (0.0..=1.0).contains(v))
+    );
+}

@@ -3,11 +3,14 @@
 use serde::Deserialize;
 use somnav_interfaces::Stream;
 use somnav_interfaces::checkpoint::Checkpointer;
-use somnav_interfaces::config::{CheckpointSpec, Learning, load};
-use somnav_interfaces::ipc::{Task, serve};
-use somnav_interfaces::payload::{Activation, MAX_ACTIVE, Percept, SensorFrame};
+use somnav_interfaces::config::{CheckpointSpec, Learning, SnapshotSpec, load};
+use somnav_interfaces::ipc::{Outbox, Task, serve};
+use somnav_interfaces::payload::{
+    Activation, MAP_KOHONEN, MAP_NEURAL_GAS, MAX_ACTIVE, MAX_EDGES, MAX_NEURONS, MapSnapshot,
+    Percept, SensorFrame,
+};
 use somnav_interfaces::process::{self, ProcessError};
-use somnav_sensory_map::{MapConfig, SensoryMap};
+use somnav_sensory_map::{MapConfig, MapKind, SensoryMap};
 use std::process::ExitCode;
 use std::time::Duration;
 
@@ -22,6 +25,8 @@ struct Keys {
     seed: u64,
     #[serde(default)]
     checkpoint: CheckpointSpec,
+    #[serde(default)]
+    snapshots: SnapshotSpec,
 }
 
 /// Checkpoint name of this component's state.
@@ -29,6 +34,9 @@ const KIND: &str = "sensory_map";
 
 struct MapTask {
     map: Box<dyn SensoryMap>,
+    /// Where the periodic map snapshots go (for the logger), and how often.
+    snapshots: Outbox<MapSnapshot>,
+    snapshot_every: u64,
     learning: Learning,
     percept: somnav_sensory_map::Percept,
     checkpoints: Checkpointer,
@@ -64,6 +72,13 @@ impl Task for MapTask {
             let map = &self.map;
             self.checkpoints.save_due(frame.seq, || map.state());
         }
+        if self.snapshot_every > 0
+            && frame.seq.is_multiple_of(self.snapshot_every)
+            && self.snapshots.subscribers() > 0
+        {
+            // A lost snapshot costs the logger one picture, never the control loop a step.
+            let _ = self.snapshots.send(snapshot(self.map.as_ref(), frame.seq));
+        }
         Some(out)
     }
 
@@ -73,6 +88,31 @@ impl Task for MapTask {
         }
         None
     }
+}
+
+/// The map as a snapshot message.
+fn snapshot(map: &dyn SensoryMap, seq: u64) -> MapSnapshot {
+    let mut s = MapSnapshot {
+        seq,
+        learning_steps: map.learning_steps(),
+        kind: match map.kind() {
+            MapKind::Kohonen => MAP_KOHONEN,
+            MapKind::NeuralGas => MAP_NEURAL_GAS,
+        },
+        n_neurons: map.len().min(MAX_NEURONS) as u32,
+        n_edges: 0,
+        refs: [[0.0; 3]; MAX_NEURONS],
+        edges: [[0; 2]; MAX_EDGES],
+    };
+    for (slot, w) in s.refs.iter_mut().zip(map.reference_vectors()) {
+        *slot = [w[0], w[1], w[2]];
+    }
+    let edges = map.edges();
+    s.n_edges = edges.len().min(MAX_EDGES) as u32;
+    for (slot, &(a, b)) in s.edges.iter_mut().zip(&edges) {
+        *slot = [a, b];
+    }
+    s
 }
 
 fn main() -> ExitCode {
@@ -92,6 +132,8 @@ fn main() -> ExitCode {
             last = Some((step, 0));
         }
         let mut task = MapTask {
+            snapshots: node.publisher::<MapSnapshot>()?,
+            snapshot_every: keys.snapshots.every,
             map,
             learning: keys.learning,
             percept: Default::default(),

@@ -6,7 +6,7 @@
 use crate::launch::SIM_GRAPH;
 use serde::Deserialize;
 use somnav_experiments::RunConfig;
-use somnav_interfaces::config::{CheckpointSpec, Learning, Mode, parse, resolve};
+use somnav_interfaces::config::{CheckpointSpec, Learning, Mode, SnapshotSpec, parse, resolve};
 use somnav_interfaces::{FileError, line_of};
 use somnav_motor::MotorSpec;
 use somnav_q_learner::QConfig;
@@ -48,6 +48,9 @@ pub struct GraphConfig {
     /// How often learned state is saved.
     #[serde(default)]
     pub checkpoint: CheckpointSpec,
+    /// How often the sensory map publishes a snapshot of itself.
+    #[serde(default)]
+    pub snapshots: SnapshotSpec,
     /// Per-process supervision, by process name.
     #[serde(default)]
     pub processes: BTreeMap<String, ProcessSpec>,
