@@ -137,6 +137,10 @@ fn sigint_stops_every_process_within_2_s_and_leaves_no_shared_memory() {
     assert!(status.success(), "{status}: {err}");
     assert!(took < Duration::from_secs(2), "stop took {took:?}");
     assert!(!err.contains("killed"), "a process had to be killed: {err}");
+    assert!(
+        !err.contains("exited with"),
+        "a process did not exit 0: {err}"
+    );
     let (nodes, services) = residue(&graph);
     assert!(
         nodes.is_empty() && services.is_empty(),

@@ -84,25 +84,25 @@ pub fn spawn(name: &'static str, args: &LaunchArgs, resume: bool) -> std::io::Re
     Ok(Proc { name, child })
 }
 
-/// Sends SIGTERM to each process in `order`, waits for all of them up to `grace`, then kills
-/// what is left. Returns each process's exit status (`None` if it had to be killed).
+/// Stops the processes in the reverse of their start order (the body first, so no new step
+/// begins; the motor last, so its final stop command goes out): SIGTERM to one, wait for it,
+/// then the next, all within `grace`; what is left then is killed. Returns each process's
+/// exit status (`None` if it had to be killed), in stop order.
 pub fn stop_all(procs: &mut [Proc], grace: Duration) -> Vec<(&'static str, Option<ExitStatus>)> {
-    for p in procs.iter_mut() {
+    let deadline = Instant::now() + grace;
+    let mut out = Vec::new();
+    for p in procs.iter_mut().rev() {
         if let Ok(None) = p.child.try_wait() {
             // SAFETY: kill(2) on our own child's pid; at worst it is already gone (ESRCH).
             unsafe {
                 libc::kill(p.child.id() as libc::pid_t, libc::SIGTERM);
             }
         }
-    }
-    let deadline = Instant::now() + grace;
-    let mut out = Vec::new();
-    for p in procs.iter_mut() {
         let status = loop {
             match p.child.try_wait() {
                 Ok(Some(s)) => break Some(s),
                 Ok(None) if Instant::now() < deadline => {
-                    std::thread::sleep(Duration::from_millis(5))
+                    std::thread::sleep(Duration::from_millis(2))
                 }
                 _ => {
                     let _ = p.child.kill();
