@@ -320,12 +320,18 @@ pub trait Task {
     }
 }
 
-/// Runs `task` on node `node` until a stop: waits for its downstream, then for each input
-/// publishes the output. Checks the stop flag at least every `idle` interval.
-pub fn serve<T: Task>(node: &Node, task: &mut T, idle: Duration) -> Result<(), IpcError> {
+/// Runs `task` on node `node` until a stop: waits until `readers` subscribers read its output
+/// (its downstream, plus the launcher or a logger where the graph has them), then for each
+/// input publishes the output. Checks the stop flag at least every `idle` interval.
+pub fn serve<T: Task>(
+    node: &Node,
+    task: &mut T,
+    idle: Duration,
+    readers: usize,
+) -> Result<(), IpcError> {
     let inbox = node.subscriber::<T::In>(16)?;
     let outbox = node.publisher::<T::Out>()?;
-    if !outbox.wait_for_subscribers(1, node)? {
+    if !outbox.wait_for_subscribers(readers.max(1), node)? {
         return Ok(());
     }
     if let Some(first) = task.start() {

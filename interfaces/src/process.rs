@@ -24,6 +24,10 @@ pub struct ProcessArgs {
     /// Start from the checkpoint in --state-dir, if there is one.
     #[arg(long)]
     pub resume: bool,
+    /// How many subscribers read this process's output when the graph is up (its downstream
+    /// and any launcher or logger); it sends nothing before they are all connected.
+    #[arg(long, default_value_t = 1)]
+    pub readers: usize,
 }
 
 /// Why a process stopped: a bad config (exit 2) or a runtime failure (exit 1).

@@ -83,6 +83,6 @@ fn main() -> ExitCode {
             last: None,
             since: Instant::now(),
         };
-        serve(node, &mut motor, idle).map_err(ProcessError::from)
+        serve(node, &mut motor, idle, args.readers).map_err(ProcessError::from)
     })
 }

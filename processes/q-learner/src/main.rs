@@ -122,6 +122,6 @@ fn main() -> ExitCode {
             activations: Vec::new(),
             checkpoints,
         };
-        serve(node, &mut task, Duration::from_millis(50)).map_err(ProcessError::from)
+        serve(node, &mut task, Duration::from_millis(50), args.readers).map_err(ProcessError::from)
     })
 }

@@ -140,6 +140,6 @@ fn main() -> ExitCode {
             checkpoints,
             last,
         };
-        serve(node, &mut task, Duration::from_millis(50)).map_err(ProcessError::from)
+        serve(node, &mut task, Duration::from_millis(50), args.readers).map_err(ProcessError::from)
     })
 }

@@ -114,6 +114,6 @@ fn main() -> ExitCode {
                 .then(|| Duration::from_secs_f64(1.0 / keys.rate_hz)),
             step_started: Instant::now(),
         };
-        serve(node, &mut sim, Duration::from_millis(50)).map_err(ProcessError::from)
+        serve(node, &mut sim, Duration::from_millis(50), args.readers).map_err(ProcessError::from)
     })
 }

@@ -97,6 +97,7 @@ fn lockstep(n: u64, config: &Path) -> anyhow::Result<(Vec<f64>, f64)> {
         graph: format!("benchg{}", std::process::id()),
         seed: cfg.seed,
         state_dir: std::env::temp_dir().join(format!("somnav-bench-{}", std::process::id())),
+        logger: false,
     };
     let node = Node::open(&args.graph, "bench")?;
     let actions = node.subscriber::<ActionMsg>(MAX_BUFFER)?;

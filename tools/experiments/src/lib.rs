@@ -5,11 +5,13 @@
 pub mod agent;
 pub mod config;
 pub mod metrics;
+pub mod recorder;
 pub mod run;
 pub mod summary;
 
 pub use agent::{Agent, StepRecord};
 pub use config::{ConfigError, Experiment, RunConfig};
+pub use recorder::Recorder;
 pub use run::{Prepared, RunResult, run_all};
 
 use anyhow::Context;

@@ -13,6 +13,17 @@ use std::time::{Duration, Instant};
 /// reader exists before its writer starts).
 pub const SIM_GRAPH: [&str; 4] = ["motor", "q-learner", "sensory-map", "sim"];
 
+/// How many subscribers read the output of process `name` in a graph run by a launcher (which
+/// reads the actions) with or without a logger (which reads frames, percepts and actions).
+pub fn readers(name: &str, logger: bool) -> usize {
+    let l = logger as usize;
+    match name {
+        "sim" | "sensory-map" => 1 + l,
+        "q-learner" => 2 + l,
+        _ => 1,
+    }
+}
+
 /// Where the process binaries are: `$SOMNAV_BIN_DIR`, else beside the launcher.
 pub fn bin_dir() -> std::io::Result<PathBuf> {
     if let Some(d) = std::env::var_os("SOMNAV_BIN_DIR") {
@@ -44,6 +55,8 @@ pub struct LaunchArgs {
     pub seed: u64,
     /// Where the learning processes keep their checkpoints.
     pub state_dir: PathBuf,
+    /// Whether a logger reads the graph too.
+    pub logger: bool,
 }
 
 /// Starts `somnav-<name>` with the graph's arguments; `resume` makes it start from its
@@ -59,6 +72,8 @@ pub fn spawn(name: &'static str, args: &LaunchArgs, resume: bool) -> std::io::Re
         .arg(args.seed.to_string())
         .arg("--state-dir")
         .arg(&args.state_dir)
+        .arg("--readers")
+        .arg(readers(name, args.logger).to_string())
         .stdin(Stdio::null());
     if resume {
         cmd.arg("--resume");

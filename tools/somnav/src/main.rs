@@ -1,11 +1,12 @@
 //! `somnav`: start the process graph from a config, watch it, stop it cleanly.
 
 use clap::{Parser, Subcommand};
+use somnav_experiments::Recorder;
 use somnav_experiments::metrics::{CSV_HEADER, Curves};
 use somnav_interfaces::ipc::{MAX_BUFFER, Node, running_graphs};
 use somnav_interfaces::payload::{ActionMsg, GraphStatus, MAX_PROCS};
+use somnav_launcher::GraphConfig;
 use somnav_launcher::launch::{self, LaunchArgs, Proc, SIM_GRAPH, Supervisor, Verdict};
-use somnav_launcher::{GraphConfig, Recorder};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -100,6 +101,7 @@ fn main() -> ExitCode {
                 config,
                 graph,
                 seed: seed.unwrap_or(cfg.seed),
+                logger: false,
             };
             match run(&args, &cfg, steps, out.as_deref(), resume) {
                 Ok(()) => ExitCode::SUCCESS,

@@ -1,7 +1,9 @@
 //! Rebuilds the per-step records of a running graph from its action messages, so a graph
-//! run gives the same metrics CSV as the in-process runner.
+//! run gives the same metrics CSV (and the logger the same curves) as the in-process runner.
 
-use somnav_experiments::StepRecord;
+use crate::agent::StepRecord;
+use crate::metrics::WINDOW;
+use somnav_interfaces::Action;
 use somnav_interfaces::payload::ActionMsg;
 
 /// Turns the stream of `ActionMsg` into `StepRecord`s: step t is complete when the message
@@ -14,27 +16,31 @@ pub struct Recorder {
 }
 
 impl Recorder {
-    /// Takes the next action message.
-    pub fn push(&mut self, msg: ActionMsg) {
+    /// Takes the next action message; returns the step it completed, if any.
+    pub fn push(&mut self, msg: ActionMsg) -> Option<StepRecord> {
         if let Some(prev) = self.pending {
             if msg.seq == prev.seq && msg.source == prev.source {
                 // The same step answered again (a frame re-sent after a restart): the latest
                 // answer is the one that goes on.
                 self.pending = Some(msg);
-                return;
+                return None;
             }
+            self.pending = Some(msg);
             if msg.seq == prev.seq + 1 && msg.source == prev.source && msg.closed != 0 {
-                self.records.push(StepRecord {
+                let r = StepRecord {
                     action: prev.action(),
                     collided: msg.closed_collided != 0,
                     reward: msg.closed_reward,
                     quantization_error: prev.quantization_error,
-                });
-            } else {
-                self.gaps += 1;
+                };
+                self.records.push(r);
+                return Some(r);
             }
+            self.gaps += 1;
+            return None;
         }
         self.pending = Some(msg);
+        None
     }
 
     /// The completed steps, in order.
@@ -49,21 +55,45 @@ impl Recorder {
 
     /// Collisions per 100 steps and mean reward over the last 100 completed steps.
     pub fn recent(&self) -> (f64, f64) {
-        let tail = &self.records[self.records.len().saturating_sub(100)..];
+        let w = self.window();
+        (w.collisions_100, w.reward_mean_100)
+    }
+
+    /// The sliding means of the metrics CSV for the last completed step (its window of up to
+    /// 100 steps), or zeros before the first.
+    pub fn window(&self) -> Window {
+        let tail = &self.records[self.records.len().saturating_sub(WINDOW)..];
         if tail.is_empty() {
-            return (0.0, 0.0);
+            return Window::default();
         }
         let n = tail.len() as f64;
-        let c = tail.iter().filter(|r| r.collided).count() as f64;
-        let r: f64 = tail.iter().map(|r| r.reward as f64).sum();
-        (100.0 * c / n, r / n)
+        let mean = |f: &dyn Fn(&StepRecord) -> f64| tail.iter().map(f).sum::<f64>() / n;
+        Window {
+            collisions_100: 100.0 * mean(&|r| r.collided as u8 as f64),
+            reward_mean_100: mean(&|r| r.reward as f64),
+            clustering_error_100: mean(&|r| r.quantization_error as f64),
+            forward_frac_100: mean(&|r| (r.action == Action::Forward) as u8 as f64),
+        }
     }
+}
+
+/// One row of the sliding metrics (the columns of `metrics.csv`).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Window {
+    /// Collisions per 100 steps.
+    pub collisions_100: f64,
+    /// Mean reinforcement.
+    pub reward_mean_100: f64,
+    /// Mean clustering error.
+    pub clustering_error_100: f64,
+    /// Share of straight-ahead actions.
+    pub forward_frac_100: f64,
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use somnav_interfaces::Action;
+    use crate::metrics::Curves;
     use somnav_interfaces::payload::SOURCE_SIM;
 
     fn msg(seq: u64, action: Action, closed: Option<(f32, bool)>) -> ActionMsg {
@@ -97,6 +127,28 @@ mod tests {
             }]
         );
         assert_eq!(r.recent(), (100.0, -0.8999999761581421));
+    }
+
+    #[test]
+    fn the_window_matches_the_csv_curves() {
+        let mut r = Recorder::default();
+        for t in 1..=250u64 {
+            let a = if t % 3 == 0 {
+                Action::TurnLeft
+            } else {
+                Action::Forward
+            };
+            let closed = (t > 1).then_some(((t % 7) as f32 / 10.0, t % 5 == 0));
+            r.push(msg(t, a, closed));
+            if let Some(n) = r.records().len().checked_sub(1) {
+                let c = Curves::of(r.records());
+                let w = r.window();
+                assert!((w.collisions_100 - c.collisions_100[n]).abs() < 1e-9);
+                assert!((w.reward_mean_100 - c.reward_mean_100[n]).abs() < 1e-9);
+                assert!((w.clustering_error_100 - c.clustering_error_100[n]).abs() < 1e-9);
+                assert!((w.forward_frac_100 - c.forward_frac_100[n]).abs() < 1e-9);
+            }
+        }
     }
 
     #[test]
