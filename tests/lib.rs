@@ -98,3 +98,31 @@ pub fn signal(pid: i32, sig: i32) {
         libc::kill(pid, sig);
     }
 }
+
+/// The Python venv with the stock rerun-sdk of the crate's version (its `rerun` CLI and its
+/// reader): `$SOMNAV_RERUN_VENV`, else `target/rerun-venv`, made there on first use.
+pub fn rerun_venv() -> &'static Path {
+    static VENV: OnceLock<PathBuf> = OnceLock::new();
+    VENV.get_or_init(|| {
+        let venv = std::env::var_os("SOMNAV_RERUN_VENV")
+            .map(PathBuf::from)
+            .unwrap_or_else(|| root().join("target/rerun-venv"));
+        if !venv.join("bin/rerun").exists() {
+            let ok = Command::new("python3")
+                .args(["-m", "venv"])
+                .arg(&venv)
+                .status()
+                .is_ok_and(|s| s.success())
+                && Command::new(venv.join("bin/pip"))
+                    .args(["install", "--quiet", "rerun-sdk[datafusion]==0.36.3"])
+                    .status()
+                    .is_ok_and(|s| s.success());
+            assert!(
+                ok,
+                "cannot install rerun-sdk 0.36.3 into {}",
+                venv.display()
+            );
+        }
+        venv
+    })
+}

@@ -22,7 +22,8 @@ use std::time::{Duration, Instant};
 /// The iceoryx2 service flavour: inter-process, single-threaded ports.
 pub type Svc = ipc::Service;
 
-/// Largest buffer a subscriber may ask for (the launcher's metrics tap uses it).
+/// Default largest buffer a subscriber may ask for; small messages that a logger must not
+/// miss (frames, actions: one a step) allow more, see [`Payload::MAX_BUFFER`].
 pub const MAX_BUFFER: usize = 256;
 /// Publishers per topic: two, so a swap can start the new body before the old one is gone.
 pub const MAX_PUBLISHERS: usize = 4;
@@ -42,6 +43,7 @@ pub trait Payload: ZeroCopySend + Copy + Debug + 'static {
 
 impl Payload for SensorFrame {
     const TOPIC: &'static str = "sensor_frame";
+    const MAX_BUFFER: usize = 4096;
 }
 impl Payload for Percept {
     const TOPIC: &'static str = "percept";
@@ -53,6 +55,7 @@ impl Payload for MapSnapshot {
 }
 impl Payload for ActionMsg {
     const TOPIC: &'static str = "action";
+    const MAX_BUFFER: usize = 4096;
 }
 impl Payload for WheelCommand {
     const TOPIC: &'static str = "wheel_command";
@@ -273,6 +276,15 @@ impl<T: Payload> Inbox<T> {
             Ok(Some(s)) => Ok(Some(*s)),
             Ok(None) => Ok(None),
             Err(e) => Err(err("cannot receive on", T::TOPIC, e)),
+        }
+    }
+
+    /// Sleeps until a writer notifies (or `timeout` passes, or a signal comes), without taking
+    /// a message: for a reader that drains several topics on one wake-up.
+    pub fn wait_timeout(&self, timeout: Duration) -> Result<(), IpcError> {
+        match self.listener.timed_wait(|_| {}, timeout) {
+            Ok(_) | Err(ListenerWaitError::InterruptSignal) => Ok(()),
+            Err(e) => Err(err("cannot wait on", T::TOPIC, e)),
         }
     }
 

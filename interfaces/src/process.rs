@@ -68,8 +68,16 @@ pub fn run(
     name: &str,
     body: impl FnOnce(&ProcessArgs, &Node) -> Result<(), ProcessError>,
 ) -> ExitCode {
-    let args = ProcessArgs::parse();
-    let result = Node::open(&args.graph, name)
+    run_with::<ProcessArgs>(name, body)
+}
+
+/// [`run`] for a process whose command line holds the common one and options of its own.
+pub fn run_with<A: Parser + AsRef<ProcessArgs>>(
+    name: &str,
+    body: impl FnOnce(&A, &Node) -> Result<(), ProcessError>,
+) -> ExitCode {
+    let args = A::parse();
+    let result = Node::open(&args.as_ref().graph, name)
         .map_err(ProcessError::from)
         .and_then(|node| body(&args, &node));
     match result {
@@ -82,5 +90,11 @@ pub fn run(
             eprintln!("somnav-{name}: error: {e}");
             ExitCode::from(1)
         }
+    }
+}
+
+impl AsRef<ProcessArgs> for ProcessArgs {
+    fn as_ref(&self) -> &ProcessArgs {
+        self
     }
 }

@@ -430,3 +430,76 @@ fn the_sensory_map_publishes_snapshots_for_the_logger() {
             .all(|v| (0.0..=1.0).contains(v))
     );
 }
+
+#[test]
+fn the_recording_passes_the_stock_rerun_tools_and_holds_the_csv_metrics() {
+    let venv = somnav_tests::rerun_venv();
+    let dir = scratch("record");
+    let rrd = dir.join("run.rrd");
+    let graph = graph_name("rec");
+    let out = somnav()
+        .args(["run", "config/sim.toml", "--steps", "3000", "--seed", "5"])
+        .args(["--graph", &graph, "--out"])
+        .arg(&dir)
+        .arg("--record")
+        .arg(&rrd)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // The stock CLI of the same version.
+    let verify = std::process::Command::new(venv.join("bin/rerun"))
+        .args(["rrd", "verify"])
+        .arg(&rrd)
+        .output()
+        .unwrap();
+    assert!(
+        verify.status.success(),
+        "rerun rrd verify: {}{}",
+        String::from_utf8_lossy(&verify.stdout),
+        String::from_utf8_lossy(&verify.stderr)
+    );
+    // The stock Python reader: the metric series, step by step, against the run's CSV.
+    let read = std::process::Command::new(venv.join("bin/python"))
+        .arg(root().join("tests/rrd_metrics.py"))
+        .arg(&rrd)
+        .output()
+        .unwrap();
+    assert!(
+        read.status.success(),
+        "{}",
+        String::from_utf8_lossy(&read.stderr)
+    );
+    let rrd_rows: std::collections::HashMap<u64, Vec<f64>> = String::from_utf8(read.stdout)
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let v: Vec<f64> = l.split(',').map(|x| x.parse().unwrap()).collect();
+            (v[0] as u64, v[1..].to_vec())
+        })
+        .collect();
+    let csv = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
+    let mut compared = 0;
+    for line in csv.lines().skip(1) {
+        let f: Vec<&str> = line.split(',').collect();
+        let step: u64 = f[0].parse().unwrap();
+        let want: Vec<f64> = f[1..5].iter().map(|x| x.parse().unwrap()).collect();
+        let got = rrd_rows
+            .get(&step)
+            .unwrap_or_else(|| panic!("step {step} missing from the recording"));
+        // The CSV rounds collisions and forward share to 4 decimals, the others to 6.
+        for (k, (g, w)) in got.iter().zip(&want).enumerate() {
+            let tol = if k == 0 || k == 3 { 6e-5 } else { 6e-7 };
+            assert!(
+                (g - w).abs() <= tol,
+                "step {step} column {k}: rrd {g} csv {w}"
+            );
+        }
+        compared += 1;
+    }
+    assert_eq!(compared, 3000);
+}

@@ -98,6 +98,7 @@ fn lockstep(n: u64, config: &Path) -> anyhow::Result<(Vec<f64>, f64)> {
         seed: cfg.seed,
         state_dir: std::env::temp_dir().join(format!("somnav-bench-{}", std::process::id())),
         logger: false,
+        logger_sinks: Vec::new(),
     };
     let node = Node::open(&args.graph, "bench")?;
     let actions = node.subscriber::<ActionMsg>(MAX_BUFFER)?;

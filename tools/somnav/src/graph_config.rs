@@ -3,7 +3,7 @@
 //! Each process reads only its own keys; this is where unknown keys, bad values and missing
 //! world files are caught, each with the file, the line and the fix.
 
-use crate::launch::SIM_GRAPH;
+use crate::launch::{LOGGER, SIM_GRAPH};
 use serde::Deserialize;
 use somnav_experiments::RunConfig;
 use somnav_interfaces::config::{CheckpointSpec, Learning, Mode, SnapshotSpec, parse, resolve};
@@ -96,9 +96,17 @@ impl Default for ProcessSpec {
 }
 
 impl GraphConfig {
-    /// The supervision of process `name` (the defaults unless configured).
+    /// The supervision of process `name` (the defaults unless configured). The logger is not
+    /// restarted by default: a new logger would start a new recording over the old one.
     pub fn process(&self, name: &str) -> ProcessSpec {
-        self.processes.get(name).copied().unwrap_or_default()
+        self.processes.get(name).copied().unwrap_or(ProcessSpec {
+            restart: if name == LOGGER {
+                Restart::Never
+            } else {
+                Restart::OnFailure
+            },
+            ..ProcessSpec::default()
+        })
     }
 }
 
@@ -127,9 +135,9 @@ impl GraphConfig {
         cfg.q_learner.validate().map_err(bad)?;
         cfg.motor.validate().map_err(bad)?;
         for (name, spec) in &cfg.processes {
-            if !SIM_GRAPH.contains(&name.as_str()) {
+            if !SIM_GRAPH.contains(&name.as_str()) && name != LOGGER {
                 return Err(bad(format!(
-                    "[processes.{name}]: no such process; the graph has {}",
+                    "[processes.{name}]: no such process; the graph has {}, {LOGGER}",
                     SIM_GRAPH.join(", ")
                 )));
             }

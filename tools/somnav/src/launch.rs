@@ -13,12 +13,15 @@ use std::time::{Duration, Instant};
 /// reader exists before its writer starts).
 pub const SIM_GRAPH: [&str; 4] = ["motor", "q-learner", "sensory-map", "sim"];
 
+/// The logger's process name: started first and stopped last, so it sees every step.
+pub const LOGGER: &str = "logger";
+
 /// How many subscribers read the output of process `name` in a graph run by a launcher (which
-/// reads the actions) with or without a logger (which reads frames, percepts and actions).
+/// reads the actions) with or without a logger (which reads frames and actions).
 pub fn readers(name: &str, logger: bool) -> usize {
     let l = logger as usize;
     match name {
-        "sim" | "sensory-map" => 1 + l,
+        "sim" => 1 + l,
         "q-learner" => 2 + l,
         _ => 1,
     }
@@ -57,6 +60,8 @@ pub struct LaunchArgs {
     pub state_dir: PathBuf,
     /// Whether a logger reads the graph too.
     pub logger: bool,
+    /// The logger's sinks (`--record FILE`, `--connect URL`), passed to it alone.
+    pub logger_sinks: Vec<String>,
 }
 
 /// Starts `somnav-<name>` with the graph's arguments; `resume` makes it start from its
@@ -77,6 +82,9 @@ pub fn spawn(name: &'static str, args: &LaunchArgs, resume: bool) -> std::io::Re
         .stdin(Stdio::null());
     if resume {
         cmd.arg("--resume");
+    }
+    if name == LOGGER {
+        cmd.args(&args.logger_sinks);
     }
     // SAFETY: prctl is async-signal-safe and touches only the calling (child) process.
     unsafe {

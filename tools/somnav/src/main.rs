@@ -6,7 +6,7 @@ use somnav_experiments::metrics::{CSV_HEADER, Curves};
 use somnav_interfaces::ipc::{MAX_BUFFER, Node, running_graphs};
 use somnav_interfaces::payload::{ActionMsg, GraphStatus, MAX_PROCS};
 use somnav_launcher::GraphConfig;
-use somnav_launcher::launch::{self, LaunchArgs, Proc, SIM_GRAPH, Supervisor, Verdict};
+use somnav_launcher::launch::{self, LOGGER, LaunchArgs, Proc, SIM_GRAPH, Supervisor, Verdict};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -44,6 +44,16 @@ enum Command {
         /// Start the learning processes from the checkpoints in the state folder.
         #[arg(long)]
         resume: bool,
+        /// Record the run to this .rrd file (default: runs/<graph>/run.rrd).
+        #[arg(long)]
+        record: Option<PathBuf>,
+        /// Record nothing (no logger, unless --connect).
+        #[arg(long, conflicts_with = "record")]
+        no_record: bool,
+        /// Also stream to a running Rerun viewer at this gRPC URL
+        /// (e.g. rerun+http://127.0.0.1:9876/proxy).
+        #[arg(long)]
+        connect: Option<String>,
     },
     /// Show the running graphs (or one): processes, pids, restarts, step rate, last metrics.
     Status {
@@ -86,6 +96,9 @@ fn main() -> ExitCode {
             out,
             state_dir,
             resume,
+            record,
+            no_record,
+            connect,
         } => {
             let cfg = match GraphConfig::load(&config) {
                 Ok(c) => c,
@@ -95,14 +108,36 @@ fn main() -> ExitCode {
                 }
             };
             let graph = graph.unwrap_or_else(|| format!("g{}", std::process::id()));
+            let record = (!no_record)
+                .then(|| record.unwrap_or_else(|| Path::new("runs").join(&graph).join("run.rrd")));
+            let mut logger_sinks = Vec::new();
+            if let Some(r) = &record {
+                if let Some(dir) = r.parent().filter(|d| !d.as_os_str().is_empty())
+                    && let Err(e) = std::fs::create_dir_all(dir)
+                {
+                    eprintln!(
+                        "error: cannot create {} for the recording: {e}",
+                        dir.display()
+                    );
+                    return ExitCode::from(2);
+                }
+                logger_sinks.extend(["--record".into(), r.display().to_string()]);
+            }
+            if let Some(url) = &connect {
+                logger_sinks.extend(["--connect".into(), url.clone()]);
+            }
             let args = LaunchArgs {
                 state_dir: state_dir
                     .unwrap_or_else(|| Path::new("runs").join(&graph).join("state")),
                 config,
                 graph,
                 seed: seed.unwrap_or(cfg.seed),
-                logger: false,
+                logger: !logger_sinks.is_empty(),
+                logger_sinks,
             };
+            if let Some(r) = &record {
+                eprintln!("somnav: recording to {}", r.display());
+            }
             match run(&args, &cfg, steps, out.as_deref(), resume) {
                 Ok(()) => ExitCode::SUCCESS,
                 Err(e) => {
@@ -125,8 +160,14 @@ fn run(
     // Subscribe before any process starts, so no step's message is missed.
     let actions = node.subscriber::<ActionMsg>(MAX_BUFFER)?;
     let status_out = node.publisher::<GraphStatus>()?;
+    let names: Vec<&'static str> = args
+        .logger
+        .then_some(LOGGER)
+        .into_iter()
+        .chain(SIM_GRAPH)
+        .collect();
     let mut procs: Vec<Proc> = Vec::new();
-    for name in SIM_GRAPH {
+    for &name in &names {
         match launch::spawn(name, args, resume) {
             Ok(p) => procs.push(p),
             Err(e) => {
@@ -135,19 +176,21 @@ fn run(
             }
         }
     }
-    let mut supervisors: Vec<Supervisor> = SIM_GRAPH
+    let mut supervisors: Vec<Supervisor> = names
         .iter()
         .map(|n| Supervisor::new(cfg.process(n)))
         .collect();
     // Restarts waiting for their backoff: (index in procs, when).
     let mut due: Vec<(usize, Instant)> = Vec::new();
+    // Processes that ended for good without ending the run (a failed logger).
+    let mut gone = vec![false; procs.len()];
     eprintln!(
         "somnav: graph '{}' ({:?}, seed {}) from {}: {}; state in {}",
         args.graph,
         cfg.mode,
         args.seed,
         args.config.display(),
-        SIM_GRAPH.join(", "),
+        names.join(", "),
         args.state_dir.display()
     );
     let mut rec = Recorder::default();
@@ -166,7 +209,7 @@ fn run(
             break;
         }
         for (i, p) in procs.iter_mut().enumerate() {
-            if due.iter().any(|d| d.0 == i) {
+            if gone[i] || due.iter().any(|d| d.0 == i) {
                 continue;
             }
             let Ok(Some(status)) = p.child.try_wait() else {
@@ -181,6 +224,11 @@ fn run(
                         wait.as_millis()
                     );
                     due.push((i, Instant::now() + wait));
+                }
+                // Without its logger the graph goes on: what was recorded stays on disk.
+                Verdict::Done | Verdict::GiveUp(_) if p.name == LOGGER => {
+                    eprintln!("\rsomnav: the logger exited ({status}); the run goes on unrecorded");
+                    gone[i] = true;
                 }
                 Verdict::Done => break 'run,
                 Verdict::GiveUp(why) => {
