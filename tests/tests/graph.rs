@@ -25,6 +25,27 @@ fn in_process_csv(config: &str, seed: u64, steps: u64) -> String {
     String::from_utf8(out).unwrap()
 }
 
+/// Runs the simulator graph `graph` for `steps` with `seed` to completion, metrics into `dir`,
+/// plus `extra` arguments; panics with the launcher's stderr if it fails.
+fn run_to(dir: &std::path::Path, graph: &str, steps: u64, seed: u64, extra: &[&std::ffi::OsStr]) {
+    let out = somnav()
+        .args(["run", "config/sim.toml", "--graph", graph])
+        .arg("--steps")
+        .arg(steps.to_string())
+        .arg("--seed")
+        .arg(seed.to_string())
+        .arg("--out")
+        .arg(dir)
+        .args(extra)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
 /// Collisions per 100 steps of the random policy over 5000 steps with `seed`, in-process.
 fn random_policy_collisions(seed: u64) -> f64 {
     let mut cfg = GraphConfig::load(&root().join("config/sim.toml"))
@@ -41,17 +62,7 @@ fn random_policy_collisions(seed: u64) -> f64 {
 fn lockstep_graph_reproduces_the_in_process_run_exactly() {
     let dir = scratch("determinism");
     let graph = graph_name("det");
-    let out = somnav()
-        .args(["run", "config/sim.toml", "--steps", "3000", "--seed", "7"])
-        .args(["--graph", &graph, "--out"])
-        .arg(&dir)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    run_to(&dir, &graph, 3000, 7, &[]);
     let graph_csv = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
     assert_eq!(graph_csv.lines().count(), 3001);
     assert_eq!(graph_csv, in_process_csv("config/sim.toml", 7, 3000));
@@ -66,17 +77,7 @@ fn lockstep_graph_reproduces_the_in_process_run_exactly() {
 fn a_5000_step_lockstep_run_learns() {
     let dir = scratch("learns");
     let graph = graph_name("learn");
-    let out = somnav()
-        .args(["run", "config/sim.toml", "--steps", "5000", "--seed", "2"])
-        .args(["--graph", &graph, "--out"])
-        .arg(&dir)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    run_to(&dir, &graph, 5000, 2, &[]);
     let csv = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
     // Collisions per 100 steps over the last 1000: the mean of the 100-step windows ending at
     // steps 4100, 4200, ..., 5000 (they tile steps 4001-5000).
@@ -437,18 +438,12 @@ fn the_recording_passes_the_stock_rerun_tools_and_holds_the_csv_metrics() {
     let dir = scratch("record");
     let rrd = dir.join("run.rrd");
     let graph = graph_name("rec");
-    let out = somnav()
-        .args(["run", "config/sim.toml", "--steps", "3000", "--seed", "5"])
-        .args(["--graph", &graph, "--out"])
-        .arg(&dir)
-        .arg("--record")
-        .arg(&rrd)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    run_to(
+        &dir,
+        &graph,
+        3000,
+        5,
+        &["--record".as_ref(), rrd.as_os_str()],
     );
     // The stock CLI of the same version.
     let verify = std::process::Command::new(venv.join("bin/rerun"))
