@@ -3,6 +3,7 @@
 //! one, never half of either.
 
 use crate::FileError;
+use crate::ipc::Events;
 use serde::Serialize;
 use serde::de::DeserializeOwned;
 use std::io::Write;
@@ -96,33 +97,51 @@ pub fn load<T: DeserializeOwned>(dir: &Path, kind: &str) -> Result<Option<(u64, 
     Ok(Some((env.step, env.state)))
 }
 
-/// One process's checkpointing: where, how often, and a save failure reported once (learning
-/// goes on without checkpoints rather than stopping the robot).
-#[derive(Debug, Clone)]
+/// One process's checkpointing: where, how often, and where it reports. Each save is an event
+/// of the graph's log; a failure is reported once (learning goes on without checkpoints rather
+/// than stopping the robot).
 pub struct Checkpointer {
     dir: Option<PathBuf>,
     kind: &'static str,
     every: u64,
+    events: Option<Events>,
     failed: bool,
 }
 
 impl Checkpointer {
-    /// Checkpoints of component `kind` into `dir` (none: checkpointing off) every `every` steps.
-    pub fn new(dir: Option<PathBuf>, kind: &'static str, every: u64) -> Self {
+    /// Checkpoints of component `kind` into `dir` (none: checkpointing off) every `every` steps,
+    /// reported to `events`.
+    pub fn new(
+        dir: Option<PathBuf>,
+        kind: &'static str,
+        every: u64,
+        events: Option<Events>,
+    ) -> Self {
         Checkpointer {
             dir,
             kind,
             every,
+            events,
             failed: false,
         }
     }
 
     /// The saved state to resume from, if asked to and there is one.
     pub fn resume<T: DeserializeOwned>(&self, resume: bool) -> Result<Option<(u64, T)>, FileError> {
-        match (&self.dir, resume) {
-            (Some(d), true) => load(d, self.kind),
-            _ => Ok(None),
+        let found = match (&self.dir, resume) {
+            (Some(d), true) => load(d, self.kind)?,
+            _ => None,
+        };
+        if let (Some((step, _)), Some(ev)) = (&found, &self.events) {
+            ev.info(
+                *step,
+                &format!(
+                    "resumed from the checkpoint of step {step} ({})",
+                    self.file().display()
+                ),
+            );
         }
+        Ok(found)
     }
 
     /// The checkpoint file (for error messages).
@@ -130,21 +149,37 @@ impl Checkpointer {
         path(self.dir.as_deref().unwrap_or(Path::new(".")), self.kind)
     }
 
-    /// Saves `state` of step `step` now.
-    pub fn save<T: Serialize>(&mut self, step: u64, state: &T) {
-        let Some(dir) = &self.dir else { return };
-        if let Err(e) = save(dir, self.kind, step, state)
-            && !self.failed
-        {
-            eprintln!("somnav: warning: {e}");
-            self.failed = true;
+    /// Saves `state` of step `step` now; `Ok(false)` if checkpointing is off.
+    pub fn save<T: Serialize>(&mut self, step: u64, state: &T) -> Result<bool, FileError> {
+        let Some(dir) = &self.dir else {
+            return Ok(false);
+        };
+        let result = save(dir, self.kind, step, state);
+        match (&result, &self.events) {
+            (Ok(()), Some(ev)) => ev.info(step, &format!("checkpoint of step {step} written")),
+            (Err(e), ev) if !self.failed => {
+                self.failed = true;
+                let text = format!("checkpoint not written, learning goes on: {e}");
+                match ev {
+                    Some(ev) => ev.error(step, &text),
+                    None => eprintln!("somnav: {text}"),
+                }
+            }
+            _ => {}
         }
+        result.map(|()| true)
     }
 
-    /// Saves if `step` is a checkpoint step; `state` is only built then.
-    pub fn save_due<T: Serialize>(&mut self, step: u64, state: impl FnOnce() -> T) {
+    /// Saves if `step` is a checkpoint step; `state` is only built then. `Ok(true)` if it wrote.
+    pub fn save_due<T: Serialize>(
+        &mut self,
+        step: u64,
+        state: impl FnOnce() -> T,
+    ) -> Result<bool, FileError> {
         if self.every > 0 && step.is_multiple_of(self.every) {
-            self.save(step, &state());
+            self.save(step, &state())
+        } else {
+            Ok(false)
         }
     }
 }
@@ -174,14 +209,14 @@ mod tests {
     #[test]
     fn checkpointer_saves_on_due_steps_and_resumes() {
         let d = dir("cp");
-        let mut c = Checkpointer::new(Some(d.clone()), "m", 10);
-        c.save_due(5, || 5u32);
+        let mut c = Checkpointer::new(Some(d.clone()), "m", 10, None);
+        assert!(!c.save_due(5, || 5u32).unwrap());
         assert!(load::<u32>(&d, "m").unwrap().is_none());
-        c.save_due(10, || 10u32);
+        assert!(c.save_due(10, || 10u32).unwrap());
         assert_eq!(c.resume::<u32>(true).unwrap(), Some((10, 10)));
         assert_eq!(c.resume::<u32>(false).unwrap(), None);
-        let mut off = Checkpointer::new(None, "m", 10);
-        off.save(20, &20u32);
+        let mut off = Checkpointer::new(None, "m", 10, None);
+        assert!(!off.save(20, &20u32).unwrap());
         assert_eq!(off.resume::<u32>(true).unwrap(), None);
     }
 

@@ -116,6 +116,30 @@ impl Default for SnapshotSpec {
     }
 }
 
+/// The `[logger]` table: the viewer `somnav run --spawn` starts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LoggerSpec {
+    /// Address the spawned viewer's gRPC server binds to: loopback, so a run is not visible
+    /// on the network unless the config says so (e.g. "0.0.0.0").
+    pub viewer_bind: std::net::IpAddr,
+    /// Its port.
+    pub viewer_port: u16,
+    /// Run the spawned viewer without a window (a machine without a display: it still
+    /// serves gRPC and takes screenshots).
+    pub viewer_headless: bool,
+}
+
+impl Default for LoggerSpec {
+    fn default() -> Self {
+        LoggerSpec {
+            viewer_bind: std::net::Ipv4Addr::LOCALHOST.into(),
+            viewer_port: 9876,
+            viewer_headless: false,
+        }
+    }
+}
+
 /// The seed of a run whose config names none.
 pub fn default_seed() -> u64 {
     1

@@ -5,7 +5,8 @@
 //! reader, so no process busy-spins: it sleeps in the listener until a peer notifies it.
 
 use crate::payload::{
-    ActionMsg, GraphStatus, LAYOUT_VERSION, MapSnapshot, Percept, SensorFrame, WheelCommand,
+    ActionMsg, Event, GraphStatus, LAYOUT_VERSION, LEVEL_ERROR, LEVEL_INFO, LEVEL_WARN,
+    LoggerStats, MapSnapshot, Percept, SensorFrame, WheelCommand,
 };
 use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
@@ -15,6 +16,7 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::PortFactory as _;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
 use std::fmt::Debug;
+use std::io::IsTerminal;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -39,6 +41,8 @@ pub trait Payload: ZeroCopySend + Copy + Debug + 'static {
     /// Largest subscriber buffer of the topic: shared memory is reserved for every slot, so
     /// big, rare messages get few.
     const MAX_BUFFER: usize = MAX_BUFFER;
+    /// Most publishers of the topic.
+    const MAX_PUBLISHERS: usize = MAX_PUBLISHERS;
 }
 
 impl Payload for SensorFrame {
@@ -59,6 +63,14 @@ impl Payload for ActionMsg {
 }
 impl Payload for WheelCommand {
     const TOPIC: &'static str = "wheel_command";
+}
+impl Payload for Event {
+    const TOPIC: &'static str = "event";
+    /// Every process may report.
+    const MAX_PUBLISHERS: usize = MAX_NODES;
+}
+impl Payload for LoggerStats {
+    const TOPIC: &'static str = "logger_stats";
 }
 impl Payload for GraphStatus {
     const TOPIC: &'static str = "status";
@@ -107,6 +119,7 @@ fn stop_flag() -> &'static Arc<AtomicBool> {
 pub struct Node {
     node: iceoryx2::node::Node<Svc>,
     graph: String,
+    name: String,
     stop: Arc<AtomicBool>,
 }
 
@@ -130,6 +143,7 @@ impl Node {
         Ok(Node {
             node,
             graph: graph.to_string(),
+            name: name.to_string(),
             stop,
         })
     }
@@ -157,7 +171,7 @@ impl Node {
             .subscriber_max_buffer_size(T::MAX_BUFFER)
             .subscriber_max_borrowed_samples(4)
             .history_size(0)
-            .max_publishers(MAX_PUBLISHERS)
+            .max_publishers(T::MAX_PUBLISHERS)
             .max_subscribers(MAX_SUBSCRIBERS)
             .max_nodes(MAX_NODES)
             .open_or_create()
@@ -168,7 +182,7 @@ impl Node {
             })
     }
 
-    fn event(
+    fn wake(
         &self,
         topic: &str,
     ) -> Result<iceoryx2::service::port_factory::event::PortFactory<Svc>, IpcError> {
@@ -180,7 +194,7 @@ impl Node {
         self.node
             .service_builder(&sn)
             .event()
-            .max_notifiers(MAX_PUBLISHERS)
+            .max_notifiers(MAX_NODES)
             .max_listeners(MAX_SUBSCRIBERS)
             .max_nodes(MAX_NODES)
             .open_or_create()
@@ -195,7 +209,7 @@ impl Node {
             .create()
             .map_err(|e| err("cannot create publisher for", T::TOPIC, e))?;
         let notifier = self
-            .event(T::TOPIC)?
+            .wake(T::TOPIC)?
             .notifier_builder()
             .create()
             .map_err(|e| err("cannot create notifier for", T::TOPIC, e))?;
@@ -206,22 +220,38 @@ impl Node {
         })
     }
 
+    /// This process's writer of the graph's event log.
+    pub fn events(&self) -> Result<Events, IpcError> {
+        Ok(Events {
+            out: self.publisher::<Event>()?,
+            source: self.name.clone(),
+        })
+    }
+
     /// A subscriber of `T` buffering up to `buffer` samples, with its wake-up listener.
     pub fn subscriber<T: Payload>(&self, buffer: usize) -> Result<Inbox<T>, IpcError> {
-        let service = self.pubsub::<T>()?;
-        let subscriber = service
+        let mut inbox = self.reader::<T>(buffer)?;
+        inbox.listener = Some(
+            self.wake(T::TOPIC)?
+                .listener_builder()
+                .create()
+                .map_err(|e| err("cannot create listener for", T::TOPIC, e))?,
+        );
+        Ok(inbox)
+    }
+
+    /// A subscriber of `T` without a wake-up listener: it polls, so writers never spend a
+    /// wake-up on it (the logger's way: it costs the control loop nothing per step).
+    pub fn reader<T: Payload>(&self, buffer: usize) -> Result<Inbox<T>, IpcError> {
+        let subscriber = self
+            .pubsub::<T>()?
             .subscriber_builder()
             .buffer_size(buffer.clamp(1, T::MAX_BUFFER))
             .create()
             .map_err(|e| err("cannot create subscriber for", T::TOPIC, e))?;
-        let listener = self
-            .event(T::TOPIC)?
-            .listener_builder()
-            .create()
-            .map_err(|e| err("cannot create listener for", T::TOPIC, e))?;
         Ok(Inbox {
             subscriber,
-            listener,
+            listener: None,
         })
     }
 }
@@ -263,10 +293,55 @@ impl<T: Payload> Outbox<T> {
     }
 }
 
+/// One process's writer of the graph's event log (recorded by the logger). Sending is best
+/// effort: an event that cannot be sent never stops the control loop.
+pub struct Events {
+    out: Outbox<Event>,
+    source: String,
+}
+
+impl Events {
+    /// Publishes an event at step `seq`; warnings and errors also go to stderr, so a fault is
+    /// seen on the terminal whether or not a logger runs.
+    pub fn log(&self, level: u32, seq: u64, text: &str) {
+        if level != LEVEL_INFO {
+            // On a terminal, over the launcher's progress line rather than after it.
+            let clear = if std::io::stderr().is_terminal() {
+                "\r\x1b[2K"
+            } else {
+                ""
+            };
+            eprintln!("{clear}somnav-{}: {text}", self.source);
+        }
+        let _ = self.out.send(Event::new(seq, level, &self.source, text));
+    }
+
+    /// Something normal happened (a start, a checkpoint).
+    pub fn info(&self, seq: u64, text: &str) {
+        self.log(LEVEL_INFO, seq, text);
+    }
+
+    /// A fault that was handled.
+    pub fn warn(&self, seq: u64, text: &str) {
+        self.log(LEVEL_WARN, seq, text);
+    }
+
+    /// A fault that was not.
+    pub fn error(&self, seq: u64, text: &str) {
+        self.log(LEVEL_ERROR, seq, text);
+    }
+
+    /// How many readers the log has now (the logger, when it runs).
+    pub fn readers(&self) -> usize {
+        self.out.subscribers()
+    }
+}
+
 /// Receiving side of a topic.
 pub struct Inbox<T: Payload> {
     subscriber: Subscriber<Svc, T, ()>,
-    listener: Listener<Svc>,
+    /// None for a polling reader.
+    listener: Option<Listener<Svc>>,
 }
 
 impl<T: Payload> Inbox<T> {
@@ -279,16 +354,8 @@ impl<T: Payload> Inbox<T> {
         }
     }
 
-    /// Sleeps until a writer notifies (or `timeout` passes, or a signal comes), without taking
-    /// a message: for a reader that drains several topics on one wake-up.
-    pub fn wait_timeout(&self, timeout: Duration) -> Result<(), IpcError> {
-        match self.listener.timed_wait(|_| {}, timeout) {
-            Ok(_) | Err(ListenerWaitError::InterruptSignal) => Ok(()),
-            Err(e) => Err(err("cannot wait on", T::TOPIC, e)),
-        }
-    }
-
-    /// The next message, sleeping in the listener up to `timeout` for one to arrive.
+    /// The next message, sleeping in the listener up to `timeout` for one to arrive (a
+    /// polling reader looks every millisecond).
     pub fn recv_timeout(&self, timeout: Duration) -> Result<Option<T>, IpcError> {
         let deadline = Instant::now() + timeout;
         loop {
@@ -299,9 +366,13 @@ impl<T: Payload> Inbox<T> {
             if left.is_zero() {
                 return Ok(None);
             }
+            let Some(listener) = &self.listener else {
+                std::thread::sleep(left.min(Duration::from_millis(1)));
+                continue;
+            };
             // Woken by a notify, by the timeout, or by a signal (then the caller sees the stop
             // flag); a spurious wake just loops.
-            match self.listener.timed_wait(|_| {}, left) {
+            match listener.timed_wait(|_| {}, left) {
                 Ok(_) => {}
                 Err(ListenerWaitError::InterruptSignal) => return Ok(None),
                 Err(e) => return Err(err("cannot wait on", T::TOPIC, e)),

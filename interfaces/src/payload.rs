@@ -9,7 +9,7 @@ use iceoryx2::prelude::ZeroCopySend;
 use crate::{Action, Input, N_ACTIONS, N_SENSORS};
 
 /// Bump on any change to a payload below; it is part of each payload's iceoryx2 type name.
-pub const LAYOUT_VERSION: u32 = 1;
+pub const LAYOUT_VERSION: u32 = 2;
 
 /// Most activations a percept carries: sized for a growing map of a few hundred neurons.
 pub const MAX_ACTIVE: usize = 512;
@@ -21,7 +21,7 @@ pub const SOURCE_HARDWARE: u32 = 2;
 
 /// x(t) from the body, and whether the move that led here collided.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::SensorFrame@1")]
+#[type_name("somnav::SensorFrame@2")]
 #[repr(C)]
 pub struct SensorFrame {
     /// Step number t of this frame (the initial frame is 1).
@@ -47,7 +47,7 @@ impl SensorFrame {
 
 /// One (neuron, activation y) pair of a percept.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("somnav::Activation@1")]
+#[type_name("somnav::Activation@2")]
 #[repr(C)]
 pub struct Activation {
     /// Neuron index.
@@ -58,7 +58,7 @@ pub struct Activation {
 
 /// What the sensory map made of a frame: the winner and its neighbourhood.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::Percept@1")]
+#[type_name("somnav::Percept@2")]
 #[repr(C)]
 pub struct Percept {
     /// The frame's step number.
@@ -88,7 +88,7 @@ impl Percept {
 
 /// The Motor Map's decision for a percept, and the outcome of the transition it closed.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::ActionMsg@1")]
+#[type_name("somnav::ActionMsg@2")]
 #[repr(C)]
 pub struct ActionMsg {
     /// The percept's step number t.
@@ -122,7 +122,7 @@ impl ActionMsg {
 
 /// The command for the body: the action as wheel speeds for a time.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::WheelCommand@1")]
+#[type_name("somnav::WheelCommand@2")]
 #[repr(C)]
 pub struct WheelCommand {
     /// The action's step number t (a stop from the watchdog repeats the last one).
@@ -154,7 +154,7 @@ pub const MAP_NEURAL_GAS: u32 = 2;
 /// The sensory map's reference vectors and topology, published periodically for the logger
 /// (the paper's Fig. 3).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::MapSnapshot@1")]
+#[type_name("somnav::MapSnapshot@2")]
 #[repr(C)]
 pub struct MapSnapshot {
     /// The step it was taken at.
@@ -190,7 +190,7 @@ pub const MAX_PROCS: usize = 8;
 
 /// One process of the graph, as the launcher sees it.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("somnav::ProcStatus@1")]
+#[type_name("somnav::ProcStatus@2")]
 #[repr(C)]
 pub struct ProcStatus {
     /// Role name, NUL-padded UTF-8 (`sim`, `q-learner`, ...).
@@ -206,22 +206,38 @@ pub struct ProcStatus {
 impl ProcStatus {
     /// The role name.
     pub fn name(&self) -> &str {
-        let end = self.name.iter().position(|&b| b == 0).unwrap_or(16);
-        std::str::from_utf8(&self.name[..end]).unwrap_or("?")
+        text_of(&self.name)
     }
 
     /// Sets the role name (cut to 16 bytes).
     pub fn set_name(&mut self, n: &str) {
-        self.name = [0; 16];
-        for (d, s) in self.name.iter_mut().zip(n.bytes()) {
-            *d = s;
-        }
+        put_text(&mut self.name, n);
     }
+}
+
+/// The text of a NUL-padded UTF-8 field.
+fn text_of(buf: &[u8]) -> &str {
+    let end = buf.iter().position(|&b| b == 0).unwrap_or(buf.len());
+    match std::str::from_utf8(&buf[..end]) {
+        Ok(s) => s,
+        // A cut that fell inside a character: keep the whole ones.
+        Err(e) => std::str::from_utf8(&buf[..e.valid_up_to()]).unwrap_or(""),
+    }
+}
+
+/// Writes `s` into a NUL-padded field, cut at a character boundary to fit.
+fn put_text(buf: &mut [u8], s: &str) {
+    buf.fill(0);
+    let mut n = s.len().min(buf.len());
+    while !s.is_char_boundary(n) {
+        n -= 1;
+    }
+    buf[..n].copy_from_slice(&s.as_bytes()[..n]);
 }
 
 /// The running graph as the launcher publishes it twice a second, for `somnav status`.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("somnav::GraphStatus@1")]
+#[type_name("somnav::GraphStatus@2")]
 #[repr(C)]
 pub struct GraphStatus {
     /// Launcher's pid.
@@ -238,10 +254,85 @@ pub struct GraphStatus {
     pub collisions_100: f32,
     /// Mean reward over the last 100 steps.
     pub reward_100: f32,
-    /// Breaks in the step sequence seen.
+    /// Breaks in the step sequence seen by the launcher.
     pub gaps: u64,
+    /// Steps the logger has recorded (0 without a logger).
+    pub logger_steps: u64,
+    /// Steps the logger missed (breaks in its frame sequence).
+    pub logger_gaps: u64,
     /// The processes.
     pub procs: [ProcStatus; MAX_PROCS],
+}
+
+/// How serious an [`Event`] is.
+pub const LEVEL_INFO: u32 = 0;
+/// Something went wrong and was handled (a restart, a retry, a resent frame).
+pub const LEVEL_WARN: u32 = 1;
+/// Something failed for good (a process given up, a checkpoint that cannot be written).
+pub const LEVEL_ERROR: u32 = 2;
+
+/// Longest event text, bytes.
+pub const EVENT_TEXT: usize = 240;
+
+/// A line of the graph's event log: starts, restarts, swaps, faults, checkpoints. Any process
+/// may publish one; the logger records them as a text log on the step timeline.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("somnav::Event@2")]
+#[repr(C)]
+pub struct Event {
+    /// The step it happened at (as far as the sender knows).
+    pub seq: u64,
+    /// `LEVEL_INFO`, `LEVEL_WARN` or `LEVEL_ERROR`.
+    pub level: u32,
+    /// The sender's role name, NUL-padded UTF-8.
+    pub source: [u8; 16],
+    /// What happened, NUL-padded UTF-8.
+    pub text: [u8; EVENT_TEXT],
+}
+
+impl Event {
+    /// An event of `source` at step `seq`; the text is cut to [`EVENT_TEXT`] bytes.
+    pub fn new(seq: u64, level: u32, source: &str, text: &str) -> Event {
+        let mut e = Event {
+            seq,
+            level,
+            source: [0; 16],
+            text: [0; EVENT_TEXT],
+        };
+        put_text(&mut e.source, source);
+        put_text(&mut e.text, text);
+        e
+    }
+
+    /// The sender's role name.
+    pub fn source(&self) -> &str {
+        text_of(&self.source)
+    }
+
+    /// What happened.
+    pub fn text(&self) -> &str {
+        text_of(&self.text)
+    }
+
+    /// The level as Rerun's text-log levels name it.
+    pub fn level_name(&self) -> &'static str {
+        match self.level {
+            LEVEL_INFO => "INFO",
+            LEVEL_WARN => "WARN",
+            _ => "ERROR",
+        }
+    }
+}
+
+/// What the logger has recorded so far, published for the launcher's status.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("somnav::LoggerStats@2")]
+#[repr(C)]
+pub struct LoggerStats {
+    /// Steps recorded.
+    pub steps: u64,
+    /// Steps missed: breaks in the frame sequence.
+    pub gaps: u64,
 }
 
 #[cfg(test)]
@@ -269,6 +360,8 @@ mod tests {
                 ProcStatus::type_name(),
                 MapSnapshot::type_name(),
                 GraphStatus::type_name(),
+                Event::type_name(),
+                LoggerStats::type_name(),
             ]
         };
         for n in names {
@@ -283,6 +376,24 @@ mod tests {
         assert_eq!(p.name(), "sensory-map");
         p.set_name("a-very-long-process-name");
         assert_eq!(p.name(), "a-very-long-proc");
+    }
+
+    #[test]
+    fn event_texts_are_cut_at_a_character_boundary() {
+        let e = Event::new(7, LEVEL_WARN, "q-learner", "checkpoint at step 500");
+        assert_eq!(
+            (e.seq, e.source(), e.text(), e.level_name()),
+            (7, "q-learner", "checkpoint at step 500", "WARN")
+        );
+        // 239 ASCII bytes then a 2-byte 'é': the 'é' does not fit and goes whole.
+        let long = format!("{}é", "a".repeat(EVENT_TEXT - 1));
+        assert_eq!(
+            Event::new(0, LEVEL_INFO, "x", &long).text().len(),
+            EVENT_TEXT - 1
+        );
+        let mut raw = Event::new(0, LEVEL_ERROR, "x", "ok");
+        raw.text[2] = 0xC3; // half a character written by someone else
+        assert_eq!((raw.text(), raw.level_name()), ("ok", "ERROR"));
     }
 
     #[test]

@@ -5,8 +5,11 @@ use somnav_experiments::metrics::{CSV_HEADER, Curves};
 use somnav_launcher::GraphConfig;
 use somnav_q_learner::Selector;
 use somnav_sim::World;
-use somnav_tests::{graph_name, pids_of, residue, root, scratch, signal, somnav};
+use somnav_tests::{graph_name, pids_of, rerun_venv, residue, root, scratch, signal, somnav};
+use std::collections::HashMap;
 use std::os::unix::process::CommandExt;
+use std::path::{Path, PathBuf};
+use std::process::Command;
 use std::time::{Duration, Instant};
 
 /// The in-process runner's CSV for the graph config `config` with `seed`.
@@ -27,7 +30,7 @@ fn in_process_csv(config: &str, seed: u64, steps: u64) -> String {
 
 /// Runs the simulator graph `graph` for `steps` with `seed` to completion, metrics into `dir`,
 /// plus `extra` arguments; panics with the launcher's stderr if it fails.
-fn run_to(dir: &std::path::Path, graph: &str, steps: u64, seed: u64, extra: &[&std::ffi::OsStr]) {
+fn run_to(dir: &Path, graph: &str, steps: u64, seed: u64, extra: &[&std::ffi::OsStr]) -> String {
     let out = somnav()
         .args(["run", "config/sim.toml", "--graph", graph])
         .arg("--steps")
@@ -39,11 +42,9 @@ fn run_to(dir: &std::path::Path, graph: &str, steps: u64, seed: u64, extra: &[&s
         .args(extra)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(out.status.success(), "{err}");
+    err
 }
 
 /// Collisions per 100 steps of the random policy over 5000 steps with `seed`, in-process.
@@ -432,44 +433,42 @@ fn the_sensory_map_publishes_snapshots_for_the_logger() {
     );
 }
 
-#[test]
-fn the_recording_passes_the_stock_rerun_tools_and_holds_the_csv_metrics() {
-    let venv = somnav_tests::rerun_venv();
-    let dir = scratch("record");
-    let rrd = dir.join("run.rrd");
-    let graph = graph_name("rec");
-    run_to(
-        &dir,
-        &graph,
-        3000,
-        5,
-        &["--record".as_ref(), rrd.as_os_str()],
-    );
-    // The stock CLI of the same version.
-    let verify = std::process::Command::new(venv.join("bin/rerun"))
-        .args(["rrd", "verify"])
-        .arg(&rrd)
-        .output()
-        .unwrap();
-    assert!(
-        verify.status.success(),
-        "rerun rrd verify: {}{}",
-        String::from_utf8_lossy(&verify.stdout),
-        String::from_utf8_lossy(&verify.stderr)
-    );
-    // The stock Python reader: the metric series, step by step, against the run's CSV.
-    let read = std::process::Command::new(venv.join("bin/python"))
-        .arg(root().join("tests/rrd_metrics.py"))
-        .arg(&rrd)
+/// Runs a stock rerun-sdk script of `tests/` on `rrd`; its stdout.
+fn rrd_script(script: &str, rrd: &Path) -> String {
+    let read = Command::new(rerun_venv().join("bin/python"))
+        .arg(root().join("tests").join(script))
+        .arg(rrd)
         .output()
         .unwrap();
     assert!(
         read.status.success(),
-        "{}",
+        "{script}: {}",
         String::from_utf8_lossy(&read.stderr)
     );
-    let rrd_rows: std::collections::HashMap<u64, Vec<f64>> = String::from_utf8(read.stdout)
-        .unwrap()
+    String::from_utf8(read.stdout).unwrap()
+}
+
+/// `rerun rrd <args> <rrd>` of the stock CLI: (success, stdout and stderr).
+fn rerun_rrd(args: &[&str], rrd: &Path) -> (bool, String) {
+    let out = Command::new(rerun_venv().join("bin/rerun"))
+        .arg("rrd")
+        .args(args)
+        .arg(rrd)
+        .output()
+        .unwrap();
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    (out.status.success(), text)
+}
+
+/// Compares the metric series of the recording, read by the stock Python reader, with the
+/// run's CSV, step by step, over the steps the recording holds; returns (steps compared, the
+/// last step in the recording).
+fn compare_metrics(rrd: &Path, csv: &Path) -> (usize, u64) {
+    let rrd_rows: HashMap<u64, Vec<f64>> = rrd_script("rrd_metrics.py", rrd)
         .lines()
         .skip(1)
         .map(|l| {
@@ -477,15 +476,17 @@ fn the_recording_passes_the_stock_rerun_tools_and_holds_the_csv_metrics() {
             (v[0] as u64, v[1..].to_vec())
         })
         .collect();
-    let csv = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
+    let last = rrd_rows.keys().copied().max().unwrap_or(0);
+    let csv = std::fs::read_to_string(csv).unwrap();
     let mut compared = 0;
     for line in csv.lines().skip(1) {
         let f: Vec<&str> = line.split(',').collect();
         let step: u64 = f[0].parse().unwrap();
+        let Some(got) = rrd_rows.get(&step) else {
+            assert!(step > last, "step {step} missing from the recording");
+            continue;
+        };
         let want: Vec<f64> = f[1..5].iter().map(|x| x.parse().unwrap()).collect();
-        let got = rrd_rows
-            .get(&step)
-            .unwrap_or_else(|| panic!("step {step} missing from the recording"));
         // The CSV rounds collisions and forward share to 4 decimals, the others to 6.
         for (k, (g, w)) in got.iter().zip(&want).enumerate() {
             let tol = if k == 0 || k == 3 { 6e-5 } else { 6e-7 };
@@ -496,5 +497,259 @@ fn the_recording_passes_the_stock_rerun_tools_and_holds_the_csv_metrics() {
         }
         compared += 1;
     }
-    assert_eq!(compared, 3000);
+    (compared, last)
+}
+
+#[test]
+fn the_recording_passes_the_stock_rerun_tools_and_holds_the_csv_metrics() {
+    let dir = scratch("record");
+    let rrd = dir.join("run.rrd");
+    let graph = graph_name("rec");
+    let err = run_to(
+        &dir,
+        &graph,
+        3000,
+        5,
+        &["--record".as_ref(), rrd.as_os_str()],
+    );
+    // 3000 steps fit the logger's buffers: whatever its speed, it misses nothing.
+    assert!(err.contains("missed 0"), "{err}");
+    let (ok, text) = rerun_rrd(&["verify"], &rrd);
+    assert!(ok, "rerun rrd verify: {text}");
+    // Every step of the CSV is in the recording (which may go on a step or two: the graph
+    // runs until it is stopped).
+    let (compared, last) = compare_metrics(&rrd, &dir.join("metrics.csv"));
+    assert!(
+        compared == 3000 && last >= 3000,
+        "{compared} steps, last {last}"
+    );
+    // The event log and the default blueprint, as the stock reader sees them.
+    let layout = rrd_script("rrd_layout.py", &rrd);
+    for want in [
+        "event\t0\tINFO\tlauncher: started sim",
+        "event\t0\tINFO\tlogger: logger started",
+        "event\t500\tINFO\tq-learner: checkpoint of step 500 written",
+        "event\t2500\tINFO\tsensory-map: checkpoint of step 2500 written",
+        "INFO\tlauncher: the graph stops after 3000 steps",
+        "logger: logger stopped after",
+        "view\tworld: robot, trail, collisions (Fig. 2)",
+        "view\tcollisions per 100 steps (Fig. 4)",
+        "view\tsensory map: left × front (Fig. 3)",
+        "view\tevents",
+    ] {
+        assert!(layout.contains(want), "no '{want}' in:\n{layout}");
+    }
+}
+
+/// A graph config in `dir`: config/sim.toml with the top-level keys `top` and the tables
+/// `tables` added (its world path made absolute, so the copy runs from anywhere).
+fn config_with(dir: &Path, top: &str, tables: &str) -> PathBuf {
+    let base = std::fs::read_to_string(root().join("config/sim.toml")).unwrap();
+    let world = root().join("config/worlds/world1.toml");
+    let text = base.replace("mode = \"lockstep\"", "").replace(
+        "world = \"config/worlds/world1.toml\"",
+        &format!("world = {:?}", world.display().to_string()),
+    );
+    let path = dir.join("graph.toml");
+    std::fs::write(&path, format!("{top}\n{text}\n{tables}\n")).unwrap();
+    path
+}
+
+/// The logger's steps as `somnav status` reports them (0 before the first report).
+fn logger_steps(graph: &str) -> u64 {
+    let out = somnav()
+        .args(["status", "--graph", graph])
+        .output()
+        .unwrap();
+    String::from_utf8_lossy(&out.stdout)
+        .split("logger: ")
+        .nth(1)
+        .and_then(|r| r.split_whitespace().next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or(0)
+}
+
+#[test]
+fn a_recording_cut_by_kill_9_loses_at_most_a_batch_and_the_stock_cli_repairs_it() {
+    let dir = scratch("kill-logger");
+    let rrd = dir.join("run.rrd");
+    let graph = graph_name("killlog");
+    // Realtime at 400 steps/s, so the kill falls mid-run.
+    let cfg = config_with(&dir, "mode = \"realtime\"\nrate_hz = 400.0", "");
+    let mut child = somnav()
+        .arg("run")
+        .arg(&cfg)
+        .args(["--steps", "3000", "--seed", "6", "--graph", &graph])
+        .arg("--out")
+        .arg(&dir)
+        .arg("--record")
+        .arg(&rrd)
+        .arg("--state-dir")
+        .arg(dir.join("state"))
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let t0 = Instant::now();
+    let seen = loop {
+        let n = logger_steps(&graph);
+        if n >= 1000 {
+            break n;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(60),
+            "the logger never got to step 1000"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    // Rerun writes a batch at least every 200 ms: what the logger had 600 ms ago is on disk.
+    std::thread::sleep(Duration::from_millis(600));
+    let pids = pids_of(&graph, Some("logger"));
+    assert_eq!(pids.len(), 1, "{pids:?}");
+    signal(pids[0], libc::SIGKILL);
+    let status = child.wait().unwrap();
+    let err = std::io::read_to_string(child.stderr.take().unwrap()).unwrap();
+    assert!(status.success(), "{status}: {err}");
+    assert!(err.contains("the run goes on unrecorded"), "{err}");
+    // Cut: no footer. The stock CLI rewrites it whole.
+    let (ok, text) = rerun_rrd(&["verify"], &rrd);
+    assert!(!ok && text.contains("footer"), "{text}");
+    let fixed = dir.join("fixed.rrd");
+    let out = Command::new(rerun_venv().join("bin/rerun"))
+        .args(["rrd", "optimize"])
+        .arg(&rrd)
+        .arg("-o")
+        .arg(&fixed)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let (ok, text) = rerun_rrd(&["verify"], &fixed);
+    assert!(ok, "the repaired recording: {text}");
+    let (compared, last) = compare_metrics(&fixed, &dir.join("metrics.csv"));
+    assert!(
+        last + 1 >= seen && compared as u64 >= seen - 1,
+        "the logger had recorded {seen} steps; the repaired file holds {compared}, up to step {last}"
+    );
+}
+
+/// The native viewer of the wheel (its `bin/rerun` is a Python wrapper that leaves the
+/// viewer behind when killed).
+fn native_viewer() -> PathBuf {
+    let lib = rerun_venv().join("lib");
+    std::fs::read_dir(&lib)
+        .unwrap()
+        .flatten()
+        .map(|d| d.path().join("site-packages/rerun_sdk/rerun_cli/rerun"))
+        .find(|p| p.exists())
+        .unwrap_or_else(|| panic!("no native rerun viewer under {}", lib.display()))
+}
+
+/// Whether something listens on TCP `port`, and on which addresses (from /proc/net/tcp).
+fn listeners(port: u16) -> Vec<String> {
+    let tcp = std::fs::read_to_string("/proc/net/tcp").unwrap_or_default();
+    let tcp6 = std::fs::read_to_string("/proc/net/tcp6").unwrap_or_default();
+    tcp.lines()
+        .chain(tcp6.lines())
+        .filter_map(|l| {
+            let f: Vec<&str> = l.split_whitespace().collect();
+            let (addr, p) = f.get(1)?.split_once(':')?;
+            (u16::from_str_radix(p, 16).ok()? == port && f.get(3) == Some(&"0A"))
+                .then(|| addr.to_string())
+        })
+        .collect()
+}
+
+#[test]
+fn spawn_starts_a_loopback_viewer_that_shows_the_running_graph() {
+    let dir = scratch("spawn");
+    let bin = dir.join("bin");
+    std::fs::create_dir_all(&bin).unwrap();
+    std::os::unix::fs::symlink(native_viewer(), bin.join("rerun")).unwrap();
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let cfg = config_with(
+        &dir,
+        "mode = \"realtime\"\nrate_hz = 200.0",
+        &format!("[logger]\nviewer_port = {port}\nviewer_headless = true"),
+    );
+    let graph = graph_name("spawn");
+    let path = format!(
+        "{}:{}",
+        bin.display(),
+        std::env::var("PATH").unwrap_or_default()
+    );
+    let mut child = somnav()
+        .arg("run")
+        .arg(&cfg)
+        .args([
+            "--steps",
+            "3000",
+            "--graph",
+            &graph,
+            "--no-record",
+            "--spawn",
+        ])
+        .env("PATH", path)
+        .env("XDG_RUNTIME_DIR", &dir)
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let t0 = Instant::now();
+    while logger_steps(&graph) < 500 {
+        assert!(t0.elapsed() < Duration::from_secs(60), "no logger steps");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    // Loopback only: 127.0.0.1 is 0100007F in /proc/net/tcp.
+    assert_eq!(listeners(port), ["0100007F"], "the viewer's port {port}");
+    let shot = dir.join("shot.png");
+    let py = format!(
+        "from rerun.experimental import ViewerClient\nViewerClient.connect('rerun+http://127.0.0.1:{port}/proxy').save_screenshot({:?})",
+        shot.display().to_string()
+    );
+    let out = Command::new(rerun_venv().join("bin/python"))
+        .args(["-c", &py])
+        .output()
+        .unwrap();
+    signal(child.id() as i32, libc::SIGINT);
+    let status = child.wait().unwrap();
+    // The viewer outlives the run (a user keeps watching); this one is stopped here, before
+    // the launcher's stderr is read (the viewer holds it too).
+    for pid in pids_with(&format!("--port={port}")) {
+        signal(pid, libc::SIGTERM);
+    }
+    let err = std::io::read_to_string(child.stderr.take().unwrap()).unwrap();
+    assert!(
+        out.status.success(),
+        "screenshot: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(status.success(), "{status}: {err}");
+    let png = std::fs::read(&shot).unwrap();
+    assert!(
+        png.starts_with(b"\x89PNG") && png.len() > 20_000,
+        "{} bytes",
+        png.len()
+    );
+}
+
+/// Pids of the processes whose command line has the argument `arg`.
+fn pids_with(arg: &str) -> Vec<i32> {
+    std::fs::read_dir("/proc")
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter_map(|e| {
+            let pid = e.file_name().to_str()?.parse::<i32>().ok()?;
+            let raw = std::fs::read(e.path().join("cmdline")).ok()?;
+            raw.split(|&b| b == 0)
+                .any(|a| a == arg.as_bytes())
+                .then_some(pid)
+        })
+        .collect()
 }

@@ -9,34 +9,69 @@
 //! `q/reward`, `metrics/{collisions,reward,clustering_error,forward_share}` (the 100-step
 //! sliding means of `metrics.csv`, Fig. 4-5), `logger/gaps` and `events`. Timelines: `step`
 //! and the wall clock `time`.
+//!
+//! The per-step series are batched: rows wait in columns and go out in one `send_columns`
+//! per entity every [`BATCH_STEPS`] steps or [`BATCH_AGE`], whichever comes first, so the
+//! logger keeps up with a lockstep graph at full speed.
 
+mod blueprint;
+mod columns;
+
+pub use blueprint::blueprint;
+
+use columns::{ActionRow, FrameRow, MetricRow, Rows};
 use rerun::{RecordingStream, RecordingStreamResult};
 use somnav_experiments::Recorder;
-use somnav_interfaces::payload::{ActionMsg, MapSnapshot, SensorFrame};
+use somnav_interfaces::payload::{ActionMsg, Event, MapSnapshot, SensorFrame};
 use somnav_sim::World;
+use std::time::{Duration, Instant, SystemTime};
 
-/// Most trail points drawn (the last ones).
-const TRAIL_MAX: usize = 20_000;
-/// Draw the trail every this many steps.
-const TRAIL_EVERY: u64 = 20;
-/// Most collision marks kept.
-const COLLISIONS_MAX: usize = 5_000;
+/// A batch goes out when it holds this many steps...
+pub const BATCH_STEPS: usize = 500;
+/// ... or when its oldest row is this old (the live view's latency; what a kill -9 loses).
+pub const BATCH_AGE: Duration = Duration::from_millis(100);
+/// Trail points drawn: the robot's last this many positions.
+const TRAIL_MAX: usize = 3000;
+/// Collision marks drawn: the last this many.
+const COLLISIONS_MAX: usize = 2000;
 
-/// Names of the three IR sensors, in input order.
-const SENSORS: [&str; 3] = ["left", "front", "right"];
+/// The steps skipped between the last seq seen and `seq` (a repeat or an older one skips
+/// none); advances `last`.
+fn missed(last: &mut u64, seq: u64) -> u64 {
+    let n = seq.saturating_sub(*last + 1);
+    *last = (*last).max(seq);
+    n
+}
+
+/// Nanoseconds since the epoch now, for the wall-clock timeline.
+fn now_ns() -> i64 {
+    SystemTime::now()
+        .duration_since(SystemTime::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as i64)
+}
 
 /// The state the logger keeps between messages.
 pub struct Logger {
     rec: RecordingStream,
     recorder: Recorder,
+    frames: Rows<FrameRow>,
+    actions: Rows<ActionRow>,
+    metrics: Rows<MetricRow>,
+    /// When the oldest row waiting was taken.
+    oldest: Option<Instant>,
     trail: Vec<[f32; 2]>,
     collisions: Vec<[f32; 2]>,
-    last_frame: Option<u64>,
+    /// New collisions since the marks were last drawn.
+    new_collisions: bool,
+    /// The last seq seen of frames and of actions (0 before the first: a graph starts at 1).
+    last_frame: u64,
+    last_action: u64,
     gaps: u64,
 }
 
 impl Logger {
-    /// A logger writing to `rec`; logs the world's walls once, as static data.
+    /// A logger writing to `rec`; logs the world's walls and the robot's looks once, as static
+    /// data.
     pub fn new(rec: RecordingStream, world: &World) -> RecordingStreamResult<Logger> {
         let strips: Vec<Vec<[f32; 2]>> = world
             .segments
@@ -47,17 +82,25 @@ impl Logger {
             "world/walls",
             &rerun::LineStrips2D::new(strips).with_colors([[200, 200, 200]]),
         )?;
+        columns::log_static_styles(&rec)?;
         Ok(Logger {
             rec,
             recorder: Recorder::default(),
+            frames: Rows::default(),
+            actions: Rows::default(),
+            metrics: Rows::default(),
+            oldest: None,
             trail: Vec::new(),
             collisions: Vec::new(),
-            last_frame: None,
+            new_collisions: false,
+            last_frame: 0,
+            last_action: 0,
             gaps: 0,
         })
     }
 
-    /// Frames missed so far (breaks in the frame sequence).
+    /// Messages missed so far: the steps skipped in the frame sequence plus those skipped in
+    /// the action sequence.
     pub fn gaps(&self) -> u64 {
         self.gaps
     }
@@ -69,107 +112,104 @@ impl Logger {
 
     fn at(&self, seq: u64) {
         self.rec.set_time_sequence("step", seq as i64);
-        self.rec.set_time("time", std::time::SystemTime::now());
+        self.rec.set_time("time", SystemTime::now());
+    }
+
+    fn taken(&mut self) {
+        self.oldest.get_or_insert_with(Instant::now);
     }
 
     /// A sensor frame: the robot, its trail, its collisions, the IR readings.
-    pub fn frame(&mut self, f: &SensorFrame) -> RecordingStreamResult<()> {
-        if let Some(last) = self.last_frame
-            && f.seq > last + 1
-        {
-            self.gaps += f.seq - last - 1;
-        }
-        self.last_frame = Some(f.seq);
-        self.at(f.seq);
+    pub fn frame(&mut self, f: &SensorFrame) {
+        self.gaps += missed(&mut self.last_frame, f.seq);
         let [x, y, heading] = f.pose;
-        self.rec.log(
-            "world/robot",
-            &rerun::Points2D::new([[x, y]])
-                .with_radii([2.75])
-                .with_colors([[60, 140, 255]]),
-        )?;
-        self.rec.log(
-            "world/robot/heading",
-            &rerun::Arrows2D::from_vectors([[4.0 * heading.cos(), 4.0 * heading.sin()]])
-                .with_origins([[x, y]])
-                .with_colors([[255, 255, 255]]),
-        )?;
+        self.frames.push(
+            f.seq,
+            now_ns(),
+            FrameRow {
+                position: [x, y],
+                heading: [4.0 * heading.cos(), 4.0 * heading.sin()],
+                ranges: f.ranges,
+            },
+        );
         self.trail.push([x, y]);
-        if self.trail.len() > TRAIL_MAX {
+        if self.trail.len() > 2 * TRAIL_MAX {
             self.trail.drain(..self.trail.len() - TRAIL_MAX);
-        }
-        if f.seq.is_multiple_of(TRAIL_EVERY) {
-            self.rec.log(
-                "world/trail",
-                &rerun::LineStrips2D::new([self.trail.clone()])
-                    .with_colors([[60, 140, 255]])
-                    .with_radii([0.15]),
-            )?;
         }
         if f.collided != 0 {
             self.collisions.push([x, y]);
-            if self.collisions.len() > COLLISIONS_MAX {
-                self.collisions.remove(0);
+            if self.collisions.len() > 2 * COLLISIONS_MAX {
+                self.collisions
+                    .drain(..self.collisions.len() - COLLISIONS_MAX);
             }
-            self.rec.log(
-                "world/collisions",
-                &rerun::Points2D::new(self.collisions.clone())
-                    .with_radii([0.6])
-                    .with_colors([[255, 60, 60]]),
-            )?;
+            self.new_collisions = true;
         }
-        for (name, v) in SENSORS.iter().zip(f.ranges) {
-            self.rec.log(
-                format!("sensors/ir/{name}"),
-                &rerun::Scalars::single(v as f64),
-            )?;
-        }
-        Ok(())
+        self.taken();
     }
 
     /// An action: the choice, its Q-values and temperature, the reward of the step it closed,
     /// and the sliding metrics of that step.
-    pub fn action(&mut self, a: &ActionMsg) -> RecordingStreamResult<()> {
-        self.at(a.seq);
-        self.rec.log(
-            "q/values",
-            &rerun::BarChart::new(a.q_values.map(|q| q as f64).to_vec()),
-        )?;
-        self.rec
-            .log("q/action", &rerun::Scalars::single(a.action as f64))?;
-        self.rec.log(
-            "sensory_map/winner",
-            &rerun::Scalars::single(a.winner as f64),
-        )?;
-        self.rec.log(
-            "q/temperature",
-            &rerun::Scalars::single(a.temperature as f64),
-        )?;
+    pub fn action(&mut self, a: &ActionMsg) {
+        self.gaps += missed(&mut self.last_action, a.seq);
+        let t = now_ns();
+        self.actions.push(
+            a.seq,
+            t,
+            ActionRow {
+                q_values: a.q_values,
+                action: a.action,
+                winner: a.winner,
+                temperature: a.temperature,
+            },
+        );
         if self.recorder.push(*a).is_some() {
             // The step that just completed is a.seq − 1: its metrics go there.
-            let step = a.seq - 1;
-            self.at(step);
-            let w = self.recorder.window();
-            self.rec
-                .log("q/reward", &rerun::Scalars::single(a.closed_reward as f64))?;
+            self.metrics.push(
+                a.seq - 1,
+                t,
+                MetricRow {
+                    reward: a.closed_reward,
+                    window: self.recorder.window(),
+                    gaps: self.gaps,
+                },
+            );
+        }
+        self.taken();
+    }
+
+    /// Whether the rows waiting make a batch (enough steps, or old enough).
+    pub fn due(&self) -> bool {
+        self.frames.len().max(self.actions.len()) >= BATCH_STEPS
+            || self.oldest.is_some_and(|t| t.elapsed() >= BATCH_AGE)
+    }
+
+    /// Sends the rows waiting, one `send_columns` per entity, then the trail and the
+    /// collision marks as they are now.
+    pub fn send_batch(&mut self) -> RecordingStreamResult<()> {
+        self.oldest = None;
+        let Some(&last) = self.frames.steps().last() else {
+            columns::send_actions(&self.rec, self.actions.take())?;
+            return columns::send_metrics(&self.rec, self.metrics.take());
+        };
+        columns::send_frames(&self.rec, self.frames.take())?;
+        columns::send_actions(&self.rec, self.actions.take())?;
+        columns::send_metrics(&self.rec, self.metrics.take())?;
+        self.at(last as u64);
+        let trail = &self.trail[self.trail.len().saturating_sub(TRAIL_MAX)..];
+        self.rec.log(
+            "world/trail",
+            &rerun::LineStrips2D::new([trail.to_vec()])
+                .with_colors([[60, 140, 255]])
+                .with_radii([0.15]),
+        )?;
+        if std::mem::take(&mut self.new_collisions) {
+            let marks = &self.collisions[self.collisions.len().saturating_sub(COLLISIONS_MAX)..];
             self.rec.log(
-                "metrics/collisions",
-                &rerun::Scalars::single(w.collisions_100),
+                "world/collisions",
+                &rerun::Points2D::new(marks.iter().copied())
+                    .with_radii([0.6])
+                    .with_colors([[255, 60, 60]]),
             )?;
-            self.rec
-                .log("metrics/reward", &rerun::Scalars::single(w.reward_mean_100))?;
-            self.rec.log(
-                "metrics/clustering_error",
-                &rerun::Scalars::single(w.clustering_error_100),
-            )?;
-            self.rec.log(
-                "metrics/forward_share",
-                &rerun::Scalars::single(w.forward_frac_100),
-            )?;
-            if step.is_multiple_of(100) {
-                self.rec
-                    .log("logger/gaps", &rerun::Scalars::single(self.gaps as f64))?;
-            }
         }
         Ok(())
     }
@@ -207,15 +247,41 @@ impl Logger {
         )
     }
 
-    /// An event (start, restart, fault) as a text log line.
-    pub fn event(&mut self, level: &str, text: &str) -> RecordingStreamResult<()> {
-        self.rec.set_time("time", std::time::SystemTime::now());
-        self.rec
-            .log("events", &rerun::TextLog::new(text).with_level(level))
+    /// An event of the graph's log (start, restart, swap, fault, checkpoint) as a text line
+    /// at its step, prefixed with the process it came from.
+    pub fn event(&mut self, e: &Event) -> RecordingStreamResult<()> {
+        self.at(e.seq);
+        self.rec.log(
+            "events",
+            &rerun::TextLog::new(format!("{}: {}", e.source(), e.text()))
+                .with_level(e.level_name()),
+        )
     }
 
-    /// Flushes what is buffered to the sinks.
-    pub fn flush(&self) {
+    /// Sends what waits and flushes everything to the sinks (on a stop).
+    pub fn flush(&mut self) -> RecordingStreamResult<()> {
+        self.send_batch()?;
         let _ = self.rec.flush_blocking();
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn missed_counts_skipped_steps_from_the_first() {
+        let mut last = 0;
+        assert_eq!(missed(&mut last, 1), 0);
+        assert_eq!(missed(&mut last, 2), 0);
+        // A repeat (a frame sent again) or an older seq skips nothing.
+        assert_eq!(missed(&mut last, 2), 0);
+        assert_eq!(missed(&mut last, 1), 0);
+        assert_eq!(missed(&mut last, 6), 3);
+        assert_eq!(last, 6);
+        // A logger that starts late has missed the steps before its first.
+        let mut late = 0;
+        assert_eq!(missed(&mut late, 101), 100);
     }
 }

@@ -3,7 +3,7 @@
 
 use serde::Deserialize;
 use somnav_interfaces::config::load;
-use somnav_interfaces::ipc::{Task, serve};
+use somnav_interfaces::ipc::{Events, Task, serve};
 use somnav_interfaces::payload::{ActionMsg, WheelCommand};
 use somnav_interfaces::process::{self, ProcessError};
 use somnav_motor::MotorSpec;
@@ -21,6 +21,8 @@ struct Motor {
     spec: MotorSpec,
     last: Option<WheelCommand>,
     since: Instant,
+    /// The graph's event log (a watchdog stop is a fault worth seeing).
+    events: Events,
 }
 
 impl Motor {
@@ -60,10 +62,18 @@ impl Task for Motor {
     }
 
     fn idle(&mut self) -> Option<WheelCommand> {
-        if self.since.elapsed() >= Duration::from_millis(self.spec.watchdog_ms) {
-            return self.stop();
+        if self.since.elapsed() < Duration::from_millis(self.spec.watchdog_ms) {
+            return None;
         }
-        None
+        let stop = self.stop()?;
+        self.events.warn(
+            stop.seq,
+            &format!(
+                "watchdog: no action for {} ms after step {}, wheels stopped",
+                self.spec.watchdog_ms, stop.seq
+            ),
+        );
+        Some(stop)
     }
 
     fn finish(&mut self) -> Option<WheelCommand> {
@@ -82,6 +92,7 @@ fn main() -> ExitCode {
             spec: keys.motor,
             last: None,
             since: Instant::now(),
+            events: node.events()?,
         };
         serve(node, &mut motor, idle, args.readers).map_err(ProcessError::from)
     })

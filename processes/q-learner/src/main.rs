@@ -66,7 +66,7 @@ impl Task for QTask {
             .process(p.winner, &self.activations, p.collided != 0, phase.motor);
         if phase.motor {
             let motor = &self.motor;
-            self.checkpoints.save_due(p.seq, || motor.state());
+            let _ = self.checkpoints.save_due(p.seq, || motor.state());
         }
         self.answer = Some(ActionMsg {
             seq: p.seq,
@@ -85,7 +85,7 @@ impl Task for QTask {
 
     fn finish(&mut self) -> Option<ActionMsg> {
         if let Some((seq, _)) = self.last {
-            self.checkpoints.save(seq, &self.motor.state());
+            let _ = self.checkpoints.save(seq, &self.motor.state());
         }
         None
     }
@@ -99,7 +99,12 @@ fn main() -> ExitCode {
             .map_err(|m| ProcessError::invalid(&args.config, m))?;
         let seed = args.seed.unwrap_or(keys.seed);
         let selector = keys.q_learner.selector;
-        let checkpoints = Checkpointer::new(args.state_dir.clone(), KIND, keys.checkpoint.every);
+        let checkpoints = Checkpointer::new(
+            args.state_dir.clone(),
+            KIND,
+            keys.checkpoint.every,
+            Some(node.events()?),
+        );
         let motor = match checkpoints.resume::<QState>(args.resume)? {
             Some((step, state)) => {
                 // A resumed run draws from a stream of its own, not the fresh run's again.
@@ -108,7 +113,6 @@ fn main() -> ExitCode {
                     Stream::ActionSelection.seed(seed ^ step.rotate_left(32)),
                 );
                 m.restore(&state);
-                eprintln!("somnav-q-learner: resumed from step {step}");
                 m
             }
             None => MotorMap::new(keys.q_learner, Stream::ActionSelection.seed(seed)),

@@ -70,7 +70,7 @@ impl Task for MapTask {
         }
         if learn {
             let map = &self.map;
-            self.checkpoints.save_due(frame.seq, || map.state());
+            let _ = self.checkpoints.save_due(frame.seq, || map.state());
         }
         if self.snapshot_every > 0
             && frame.seq.is_multiple_of(self.snapshot_every)
@@ -84,7 +84,7 @@ impl Task for MapTask {
 
     fn finish(&mut self) -> Option<Percept> {
         if let Some((seq, _)) = self.last {
-            self.checkpoints.save(seq, &self.map.state());
+            let _ = self.checkpoints.save(seq, &self.map.state());
         }
         None
     }
@@ -123,12 +123,16 @@ fn main() -> ExitCode {
             .map_err(|m| ProcessError::invalid(&args.config, m))?;
         let seed = args.seed.unwrap_or(keys.seed);
         let mut map = keys.sensory_map.build(Stream::MapInit.seed(seed));
-        let checkpoints = Checkpointer::new(args.state_dir.clone(), KIND, keys.checkpoint.every);
+        let checkpoints = Checkpointer::new(
+            args.state_dir.clone(),
+            KIND,
+            keys.checkpoint.every,
+            Some(node.events()?),
+        );
         let mut last = None;
         if let Some((step, state)) = checkpoints.resume(args.resume)? {
             map.restore(&state)
                 .map_err(|m| ProcessError::invalid(&checkpoints.file(), m))?;
-            eprintln!("somnav-sensory-map: resumed from step {step}");
             last = Some((step, 0));
         }
         let mut task = MapTask {

@@ -3,7 +3,7 @@
 
 use serde::Deserialize;
 use somnav_interfaces::config::{Mode, load, resolve};
-use somnav_interfaces::ipc::{Task, serve};
+use somnav_interfaces::ipc::{Events, Task, serve};
 use somnav_interfaces::payload::{SOURCE_SIM, SensorFrame, WheelCommand};
 use somnav_interfaces::process::{self, ProcessError};
 use somnav_interfaces::{Action, Stream};
@@ -45,6 +45,8 @@ struct Sim {
     period: Option<Duration>,
     /// When the current step started (realtime pacing).
     step_started: Instant,
+    /// The graph's event log (resent frames are faults worth seeing).
+    events: Events,
 }
 
 impl Sim {
@@ -95,6 +97,14 @@ impl Task for Sim {
             return None;
         }
         *at = Instant::now();
+        self.events.warn(
+            frame.seq,
+            &format!(
+                "no command for {} ms: frame of step {} sent again",
+                RESEND_AFTER.as_millis(),
+                frame.seq
+            ),
+        );
         Some(*frame)
     }
 }
@@ -113,6 +123,7 @@ fn main() -> ExitCode {
             period: (keys.mode == Mode::Realtime)
                 .then(|| Duration::from_secs_f64(1.0 / keys.rate_hz)),
             step_started: Instant::now(),
+            events: node.events()?,
         };
         serve(node, &mut sim, Duration::from_millis(50), args.readers).map_err(ProcessError::from)
     })

@@ -1,12 +1,13 @@
 //! The graph's speed against the floor of this machine: what one blocking iceoryx2 hop costs
 //! (a ping-pong between two processes over the same ports the graph uses), and what a
-//! lockstep step of the graph costs (four hops: sim → map → Q → motor → sim).
+//! lockstep step of the graph costs (four hops: sim → map → Q → motor → sim), without and with
+//! the logger recording every step to a `.rrd` file.
 
 use iceoryx2::prelude::ZeroCopySend;
 use somnav_interfaces::ipc::{MAX_BUFFER, Node, Payload};
-use somnav_interfaces::payload::ActionMsg;
+use somnav_interfaces::payload::{ActionMsg, LoggerStats};
 use somnav_launcher::GraphConfig;
-use somnav_launcher::launch::{self, LaunchArgs, SIM_GRAPH};
+use somnav_launcher::launch::{self, LOGGER, LaunchArgs, SIM_GRAPH};
 use std::path::Path;
 use std::process::Command;
 use std::time::{Duration, Instant};
@@ -89,33 +90,61 @@ fn ping_pong(n: u64) -> anyhow::Result<Vec<f64>> {
     Ok(hops)
 }
 
-/// Step times of a lockstep run of `n` steps, µs, from the arrival of each step's action.
-fn lockstep(n: u64, config: &Path) -> anyhow::Result<(Vec<f64>, f64)> {
+/// A lockstep run measured: step times (µs, from the arrival of each step's action), steps
+/// per second, and what the logger said of itself (if one ran).
+struct Lockstep {
+    steps: Vec<f64>,
+    rate: f64,
+    logger: Option<LoggerStats>,
+}
+
+/// Runs the graph in lockstep for `n` steps after a warm-up, with or without the logger.
+fn lockstep(n: u64, config: &Path, logger: bool) -> anyhow::Result<Lockstep> {
     let cfg = GraphConfig::load(config)?;
+    let tmp = std::env::temp_dir().join(format!("somnav-bench-{}", std::process::id()));
     let args = LaunchArgs {
         config: config.to_path_buf(),
-        graph: format!("benchg{}", std::process::id()),
+        graph: format!("benchg{}{}", std::process::id(), logger as u8),
         seed: cfg.seed,
-        state_dir: std::env::temp_dir().join(format!("somnav-bench-{}", std::process::id())),
-        logger: false,
-        logger_sinks: Vec::new(),
+        state_dir: tmp.join("state"),
+        logger,
+        logger_sinks: vec![
+            "--record".into(),
+            tmp.join("bench.rrd").display().to_string(),
+        ],
     };
+    std::fs::create_dir_all(&tmp)?;
     let node = Node::open(&args.graph, "bench")?;
     let actions = node.subscriber::<ActionMsg>(MAX_BUFFER)?;
+    let stats = node.subscriber::<LoggerStats>(1)?;
     let mut procs = Vec::new();
-    for name in SIM_GRAPH {
+    let names = logger.then_some(LOGGER).into_iter().chain(SIM_GRAPH);
+    for name in names {
         procs.push(launch::spawn(name, &args, false)?);
     }
     let warmup = 500;
-    let mut arrivals = Vec::with_capacity((n + warmup) as usize);
-    while (arrivals.len() as u64) < n + warmup {
+    let total = n + warmup;
+    let mut arrivals = Vec::with_capacity(total as usize);
+    while (arrivals.len() as u64) < total {
         match actions.recv_timeout(Duration::from_secs(5))? {
             Some(_) => arrivals.push(Instant::now()),
             None => anyhow::bail!("the graph stalled"),
         }
     }
-    launch::stop_all(&mut procs, Duration::from_secs(2));
-    let _ = std::fs::remove_dir_all(&args.state_dir);
+    // The graph first; the logger once it has caught up (its last count leaves with it).
+    let split = usize::from(logger);
+    launch::stop_all(&mut procs[split..], Duration::from_secs(2));
+    let mut last = None;
+    if logger {
+        let deadline = Instant::now() + Duration::from_secs(30);
+        while last.is_none_or(|l: LoggerStats| l.steps < total) && Instant::now() < deadline {
+            if let Some(l) = stats.recv_timeout(Duration::from_millis(100))? {
+                last = Some(l);
+            }
+        }
+        launch::stop_all(&mut procs[..split], Duration::from_secs(5));
+    }
+    let _ = std::fs::remove_dir_all(&tmp);
     let measured = &arrivals[warmup as usize..];
     let secs = measured[measured.len() - 1]
         .duration_since(measured[0])
@@ -124,7 +153,11 @@ fn lockstep(n: u64, config: &Path) -> anyhow::Result<(Vec<f64>, f64)> {
         .windows(2)
         .map(|w| w[1].duration_since(w[0]).as_secs_f64() * 1e6)
         .collect();
-    Ok((steps, (measured.len() - 1) as f64 / secs))
+    Ok(Lockstep {
+        steps,
+        rate: (measured.len() - 1) as f64 / secs,
+        logger: last,
+    })
 }
 
 /// Runs both and prints the figures.
@@ -134,17 +167,26 @@ pub fn run(n: u64, config: &Path) -> anyhow::Result<()> {
     println!(
         "iceoryx2 ping-pong, 2 processes, blocking wake-up, {n} round trips: one-way median {hop_med:.1} µs, p99 {hop_p99:.1} µs"
     );
-    let (mut steps, rate) = lockstep(n, config)?;
-    let (step_med, step_p99) = med_p99(&mut steps);
+    let mut bare = lockstep(n, config, false)?;
+    let (step_med, step_p99) = med_p99(&mut bare.steps);
     println!(
-        "lockstep graph ({}), {n} steps: {rate:.0} steps/s; step median {step_med:.1} µs, p99 {step_p99:.1} µs; per hop median {:.1} µs, p99 {:.1} µs",
+        "lockstep graph ({}), {n} steps: {:.0} steps/s; step median {step_med:.1} µs, p99 {step_p99:.1} µs; per hop median {:.1} µs, p99 {:.1} µs",
         SIM_GRAPH.join(" + "),
+        bare.rate,
         step_med / 4.0,
         step_p99 / 4.0
     );
     println!(
         "ratio of the step time to four raw hops (median): {:.2}",
         step_med / (4.0 * hop_med)
+    );
+    let mut logged = lockstep(n, config, true)?;
+    let (med, p99) = med_p99(&mut logged.steps);
+    let (steps, gaps) = logged.logger.map_or((0, 0), |l| (l.steps, l.gaps));
+    println!(
+        "the same with the logger recording to a .rrd file: {:.0} steps/s ({:.0} % of the bare graph); step median {med:.1} µs, p99 {p99:.1} µs; the logger recorded {steps} steps and missed {gaps} messages",
+        logged.rate,
+        100.0 * logged.rate / bare.rate
     );
     Ok(())
 }

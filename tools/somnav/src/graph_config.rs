@@ -6,7 +6,9 @@
 use crate::launch::{LOGGER, SIM_GRAPH};
 use serde::Deserialize;
 use somnav_experiments::RunConfig;
-use somnav_interfaces::config::{CheckpointSpec, Learning, Mode, SnapshotSpec, parse, resolve};
+use somnav_interfaces::config::{
+    CheckpointSpec, Learning, LoggerSpec, Mode, SnapshotSpec, parse, resolve,
+};
 use somnav_interfaces::{FileError, line_of};
 use somnav_motor::MotorSpec;
 use somnav_q_learner::QConfig;
@@ -51,6 +53,9 @@ pub struct GraphConfig {
     /// How often the sensory map publishes a snapshot of itself.
     #[serde(default)]
     pub snapshots: SnapshotSpec,
+    /// The viewer a run may spawn.
+    #[serde(default)]
+    pub logger: LoggerSpec,
     /// Per-process supervision, by process name.
     #[serde(default)]
     pub processes: BTreeMap<String, ProcessSpec>,

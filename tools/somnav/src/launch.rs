@@ -3,6 +3,7 @@
 //! leaves no orphans behind.
 
 use crate::graph_config::{ProcessSpec, Restart};
+use somnav_interfaces::ipc::{Events, Node};
 use std::collections::VecDeque;
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
@@ -15,6 +16,9 @@ pub const SIM_GRAPH: [&str; 4] = ["motor", "q-learner", "sensory-map", "sim"];
 
 /// The logger's process name: started first and stopped last, so it sees every step.
 pub const LOGGER: &str = "logger";
+
+/// The logger's nice value: it yields the CPU to the control loop when both want it.
+pub const LOGGER_NICE: i32 = 10;
 
 /// How many subscribers read the output of process `name` in a graph run by a launcher (which
 /// reads the actions) with or without a logger (which reads frames and actions).
@@ -86,11 +90,17 @@ pub fn spawn(name: &'static str, args: &LaunchArgs, resume: bool) -> std::io::Re
     if name == LOGGER {
         cmd.args(&args.logger_sinks);
     }
-    // SAFETY: prctl is async-signal-safe and touches only the calling (child) process.
+    // The logger is best effort: on a busy machine the control loop gets the CPU first.
+    let nice = if name == LOGGER { LOGGER_NICE } else { 0 };
+    // SAFETY: prctl and setpriority are async-signal-safe and touch only the calling (child)
+    // process.
     unsafe {
-        cmd.pre_exec(|| {
+        cmd.pre_exec(move || {
             if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
                 return Err(std::io::Error::last_os_error());
+            }
+            if nice != 0 {
+                libc::setpriority(libc::PRIO_PROCESS, 0, nice);
             }
             Ok(())
         });
@@ -105,6 +115,20 @@ pub fn spawn(name: &'static str, args: &LaunchArgs, resume: bool) -> std::io::Re
         )
     })?;
     Ok(Proc { name, child })
+}
+
+/// Waits until the just-started logger reads the graph's event log (so it records every
+/// start after it); `false` if it exited, or did not subscribe within 30 s, or a stop came.
+pub fn wait_for_logger(logger: &mut Proc, events: &Events, node: &Node) -> bool {
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while events.readers() == 0 {
+        let exited = !matches!(logger.child.try_wait(), Ok(None));
+        if exited || node.stopping() || Instant::now() > deadline {
+            return false;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    true
 }
 
 /// Stops the processes in the reverse of their start order (the body first, so no new step

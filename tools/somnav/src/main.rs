@@ -4,7 +4,7 @@ use clap::{Parser, Subcommand};
 use somnav_experiments::Recorder;
 use somnav_experiments::metrics::{CSV_HEADER, Curves};
 use somnav_interfaces::ipc::{MAX_BUFFER, Node, running_graphs};
-use somnav_interfaces::payload::{ActionMsg, GraphStatus, MAX_PROCS};
+use somnav_interfaces::payload::{ActionMsg, GraphStatus, LoggerStats, MAX_PROCS};
 use somnav_launcher::GraphConfig;
 use somnav_launcher::launch::{self, LOGGER, LaunchArgs, Proc, SIM_GRAPH, Supervisor, Verdict};
 use std::io::Write;
@@ -54,6 +54,10 @@ enum Command {
         /// (e.g. rerun+http://127.0.0.1:9876/proxy).
         #[arg(long)]
         connect: Option<String>,
+        /// Also start a Rerun viewer (`rerun` on PATH; where it listens: the config's
+        /// `[logger]`, loopback by default) and stream to it.
+        #[arg(long, conflicts_with = "connect")]
+        spawn: bool,
     },
     /// Show the running graphs (or one): processes, pids, restarts, step rate, last metrics.
     Status {
@@ -99,6 +103,7 @@ fn main() -> ExitCode {
             record,
             no_record,
             connect,
+            spawn,
         } => {
             let cfg = match GraphConfig::load(&config) {
                 Ok(c) => c,
@@ -125,6 +130,9 @@ fn main() -> ExitCode {
             }
             if let Some(url) = &connect {
                 logger_sinks.extend(["--connect".into(), url.clone()]);
+            }
+            if spawn {
+                logger_sinks.push("--spawn".into());
             }
             let args = LaunchArgs {
                 state_dir: state_dir
@@ -159,7 +167,9 @@ fn run(
     let node = Node::open(&args.graph, "launcher")?;
     // Subscribe before any process starts, so no step's message is missed.
     let actions = node.subscriber::<ActionMsg>(MAX_BUFFER)?;
+    let logger_stats = node.subscriber::<LoggerStats>(1)?;
     let status_out = node.publisher::<GraphStatus>()?;
+    let events = node.events()?;
     let names: Vec<&'static str> = args
         .logger
         .then_some(LOGGER)
@@ -169,7 +179,14 @@ fn run(
     let mut procs: Vec<Proc> = Vec::new();
     for &name in &names {
         match launch::spawn(name, args, resume) {
-            Ok(p) => procs.push(p),
+            Ok(mut p) => {
+                // The logger's reader of the event log comes first, so it records every start.
+                if name == LOGGER && !launch::wait_for_logger(&mut p, &events, &node) {
+                    eprintln!("somnav: the logger did not come up; the run goes on unrecorded");
+                }
+                events.info(0, &format!("started {name} (pid {})", p.child.id()));
+                procs.push(p);
+            }
             Err(e) => {
                 launch::stop_all(&mut procs, Duration::from_secs(2));
                 return Err(e.into());
@@ -194,6 +211,7 @@ fn run(
         args.state_dir.display()
     );
     let mut rec = Recorder::default();
+    let mut logged = LoggerStats::default();
     let started = Instant::now();
     let mut last_status = Instant::now();
     let mut failure = None;
@@ -217,11 +235,14 @@ fn run(
             };
             match supervisors[i].on_exit(status.success(), Instant::now()) {
                 Verdict::Restart(wait) => {
-                    eprintln!(
-                        "\rsomnav: {} exited ({status}) at step {done}; restart {} in {} ms",
-                        p.name,
-                        supervisors[i].total,
-                        wait.as_millis()
+                    events.warn(
+                        done,
+                        &format!(
+                            "{} exited ({status}) at step {done}; restart {} in {} ms",
+                            p.name,
+                            supervisors[i].total,
+                            wait.as_millis()
+                        ),
                     );
                     due.push((i, Instant::now() + wait));
                 }
@@ -230,9 +251,14 @@ fn run(
                     eprintln!("\rsomnav: the logger exited ({status}); the run goes on unrecorded");
                     gone[i] = true;
                 }
-                Verdict::Done => break 'run,
+                Verdict::Done => {
+                    events.info(done, &format!("{} exited ({status}): the run ends", p.name));
+                    break 'run;
+                }
                 Verdict::GiveUp(why) => {
-                    failure = Some(format!("{} exited ({status}): {why}", p.name));
+                    let f = format!("{} exited ({status}): {why}", p.name);
+                    events.error(done, &f);
+                    failure = Some(f);
                     break 'run;
                 }
             }
@@ -242,15 +268,30 @@ fn run(
         due = waiting;
         for (i, _) in ready {
             match launch::spawn(procs[i].name, args, true) {
-                Ok(p) => procs[i] = p,
+                Ok(p) => {
+                    events.info(
+                        done,
+                        &format!(
+                            "restarted {} (pid {}) from its checkpoint",
+                            p.name,
+                            p.child.id()
+                        ),
+                    );
+                    procs[i] = p;
+                }
                 Err(e) => {
-                    failure = Some(format!("cannot restart {}: {e}", procs[i].name));
+                    let f = format!("cannot restart {}: {e}", procs[i].name);
+                    events.error(done, &f);
+                    failure = Some(f);
                     break 'run;
                 }
             }
         }
         if last_status.elapsed() >= Duration::from_millis(500) {
             last_status = Instant::now();
+            while let Some(l) = logger_stats.try_recv()? {
+                logged = l;
+            }
             let (c, r) = rec.recent();
             let restarts: u32 = supervisors.iter().map(|s| s.total).sum();
             let mut st = GraphStatus {
@@ -262,6 +303,8 @@ fn run(
                 collisions_100: c as f32,
                 reward_100: r as f32,
                 gaps: rec.gaps(),
+                logger_steps: logged.steps,
+                logger_gaps: logged.gaps,
                 ..GraphStatus::default()
             };
             for (i, (p, sup)) in procs
@@ -286,7 +329,35 @@ fn run(
         }
     }
     let secs = started.elapsed().as_secs_f64();
-    let statuses = launch::stop_all(&mut procs, Duration::from_secs(2));
+    let done = rec.records().len() as u64;
+    events.info(done, &format!("the graph stops after {done} steps"));
+    // The graph first, the logger last, so it records how the others ended.
+    let split = usize::from(args.logger);
+    let mut statuses = launch::stop_all(&mut procs[split..], Duration::from_secs(2));
+    for (name, status) in &statuses {
+        match status {
+            Some(s) if s.success() => {}
+            Some(s) => events.warn(done, &format!("{name} exited with {s}")),
+            None => events.warn(done, &format!("{name} did not stop in time and was killed")),
+        }
+    }
+    // Let the logger catch up with the last step before it is stopped (its count goes with
+    // its publisher once it exits).
+    if args.logger && !gone[0] {
+        let deadline = Instant::now() + Duration::from_secs(5);
+        while logged.steps < done && Instant::now() < deadline {
+            if let Some(l) = logger_stats.recv_timeout(Duration::from_millis(50))? {
+                logged = l;
+            }
+            if !matches!(procs[0].child.try_wait(), Ok(None)) {
+                break;
+            }
+        }
+    }
+    statuses.extend(launch::stop_all(
+        &mut procs[..split],
+        Duration::from_secs(2),
+    ));
     let mut records = rec.records().to_vec();
     if let Some(n) = steps {
         records.truncate(n as usize);
@@ -298,7 +369,13 @@ fn run(
         rec.gaps(),
         supervisors.iter().map(|s| s.total).sum::<u32>()
     );
-    for (name, status) in &statuses {
+    if args.logger {
+        eprintln!(
+            "somnav: the logger recorded {} steps, missed {}",
+            logged.steps, logged.gaps
+        );
+    }
+    for (name, status) in statuses.iter().filter(|s| s.0 == LOGGER) {
         match status {
             Some(s) if s.success() => {}
             Some(s) => eprintln!("somnav: {name} exited with {s}"),
@@ -350,6 +427,12 @@ fn status(only: Option<String>) -> anyhow::Result<bool> {
             st.reward_100,
             st.gaps
         );
+        if st.logger_steps > 0 {
+            println!(
+                "  logger: {} steps recorded, {} missed",
+                st.logger_steps, st.logger_gaps
+            );
+        }
         println!(
             "  {:<12} {:>8} {:>9} {:>6}",
             "process", "pid", "restarts", "state"

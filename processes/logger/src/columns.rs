@@ -1,0 +1,185 @@
+//! Per-step rows waiting in columns, and how each kind goes out: one `send_columns` per
+//! entity for a whole batch instead of one `log` per entity and step.
+
+use rerun::{RecordingStream, RecordingStreamResult, TimeColumn};
+use somnav_experiments::recorder::Window;
+
+/// Names of the three IR sensors, in input order.
+const SENSORS: [&str; 3] = ["left", "front", "right"];
+
+/// Rows of one kind, each at a step and a wall-clock time, waiting for the next batch.
+#[derive(Debug)]
+pub struct Rows<T> {
+    steps: Vec<i64>,
+    times: Vec<i64>,
+    rows: Vec<T>,
+}
+
+impl<T> Default for Rows<T> {
+    fn default() -> Self {
+        Rows {
+            steps: Vec::new(),
+            times: Vec::new(),
+            rows: Vec::new(),
+        }
+    }
+}
+
+impl<T> Rows<T> {
+    /// Adds the row of step `step`, taken at `time_ns` (since the epoch).
+    pub fn push(&mut self, step: u64, time_ns: i64, row: T) {
+        self.steps.push(step as i64);
+        self.times.push(time_ns);
+        self.rows.push(row);
+    }
+
+    /// Rows waiting.
+    pub fn len(&self) -> usize {
+        self.rows.len()
+    }
+
+    /// Whether none waits.
+    pub fn is_empty(&self) -> bool {
+        self.rows.is_empty()
+    }
+
+    /// The steps of the rows waiting.
+    pub fn steps(&self) -> &[i64] {
+        &self.steps
+    }
+
+    /// Takes the rows, leaving none.
+    pub fn take(&mut self) -> Rows<T> {
+        std::mem::take(self)
+    }
+
+    /// The two timelines of these rows.
+    fn timelines(&self) -> [TimeColumn; 2] {
+        [
+            TimeColumn::new_sequence("step", self.steps.iter().copied()),
+            TimeColumn::new_timestamp_nanos_since_epoch("time", self.times.iter().copied()),
+        ]
+    }
+
+    /// Sends one scalar series `path` of these rows.
+    fn scalars(
+        &self,
+        rec: &RecordingStream,
+        path: &str,
+        value: impl Fn(&T) -> f64,
+    ) -> RecordingStreamResult<()> {
+        let values: Vec<f64> = self.rows.iter().map(value).collect();
+        rec.send_columns(
+            path,
+            self.timelines(),
+            rerun::Scalars::new(values).columns_of_unit_batches()?,
+        )
+    }
+}
+
+/// What a sensor frame adds: the robot and its readings.
+#[derive(Debug, Clone, Copy)]
+pub struct FrameRow {
+    /// Position, cm.
+    pub position: [f32; 2],
+    /// The heading as an arrow, cm.
+    pub heading: [f32; 2],
+    /// x(t): left, front, right.
+    pub ranges: [f32; 3],
+}
+
+/// What an action adds: the choice and what it was made from.
+#[derive(Debug, Clone, Copy)]
+pub struct ActionRow {
+    /// Q-values of the four actions for the winner.
+    pub q_values: [f32; 4],
+    /// The action chosen.
+    pub action: u32,
+    /// The winner neuron.
+    pub winner: u32,
+    /// The Boltzmann temperature.
+    pub temperature: f32,
+}
+
+/// What a completed step adds: its reward and the sliding metrics.
+#[derive(Debug, Clone, Copy)]
+pub struct MetricRow {
+    /// The reward r of the step.
+    pub reward: f32,
+    /// The 100-step sliding means after it.
+    pub window: Window,
+    /// Messages the logger had missed by then.
+    pub gaps: u64,
+}
+
+/// The looks of the batched entities, logged once: only the data changes per row.
+pub fn log_static_styles(rec: &RecordingStream) -> RecordingStreamResult<()> {
+    rec.log_static(
+        "world/robot",
+        &rerun::Points2D::update_fields()
+            .with_radii([2.75])
+            .with_colors([[60, 140, 255]]),
+    )?;
+    rec.log_static(
+        "world/robot/heading",
+        &rerun::Arrows2D::update_fields().with_colors([[255, 255, 255]]),
+    )
+}
+
+/// The robot's pose and heading, and the IR readings, of a batch of frames.
+pub fn send_frames(rec: &RecordingStream, rows: Rows<FrameRow>) -> RecordingStreamResult<()> {
+    if rows.is_empty() {
+        return Ok(());
+    }
+    rec.send_columns(
+        "world/robot",
+        rows.timelines(),
+        rerun::Points2D::update_fields()
+            .with_positions(rows.rows.iter().map(|r| r.position))
+            .columns_of_unit_batches()?,
+    )?;
+    rec.send_columns(
+        "world/robot/heading",
+        rows.timelines(),
+        rerun::Arrows2D::update_fields()
+            .with_vectors(rows.rows.iter().map(|r| r.heading))
+            .with_origins(rows.rows.iter().map(|r| r.position))
+            .columns_of_unit_batches()?,
+    )?;
+    for (i, name) in SENSORS.iter().enumerate() {
+        rows.scalars(rec, &format!("sensors/ir/{name}"), |r| r.ranges[i] as f64)?;
+    }
+    Ok(())
+}
+
+/// The choices of a batch of actions: Q-values, action, winner, temperature.
+pub fn send_actions(rec: &RecordingStream, rows: Rows<ActionRow>) -> RecordingStreamResult<()> {
+    if rows.is_empty() {
+        return Ok(());
+    }
+    rec.send_columns(
+        "q/values",
+        rows.timelines(),
+        rerun::BarChart::update_fields()
+            .with_many_values(rows.rows.iter().map(|r| r.q_values.to_vec()))
+            .columns_of_unit_batches()?,
+    )?;
+    rows.scalars(rec, "q/action", |r| r.action as f64)?;
+    rows.scalars(rec, "sensory_map/winner", |r| r.winner as f64)?;
+    rows.scalars(rec, "q/temperature", |r| r.temperature as f64)
+}
+
+/// The rewards and sliding metrics of a batch of completed steps (Fig. 4-5).
+pub fn send_metrics(rec: &RecordingStream, rows: Rows<MetricRow>) -> RecordingStreamResult<()> {
+    if rows.is_empty() {
+        return Ok(());
+    }
+    rows.scalars(rec, "q/reward", |r| r.reward as f64)?;
+    rows.scalars(rec, "metrics/collisions", |r| r.window.collisions_100)?;
+    rows.scalars(rec, "metrics/reward", |r| r.window.reward_mean_100)?;
+    rows.scalars(rec, "metrics/clustering_error", |r| {
+        r.window.clustering_error_100
+    })?;
+    rows.scalars(rec, "metrics/forward_share", |r| r.window.forward_frac_100)?;
+    rows.scalars(rec, "logger/gaps", |r| r.gaps as f64)
+}
