@@ -126,3 +126,20 @@ pub fn rerun_venv() -> &'static Path {
         venv
     })
 }
+
+/// Collisions per 100 steps over steps `from..=to` of a metrics CSV (from the 100-step
+/// windows that tile the span).
+pub fn collisions_per_100(csv: &str, from: u64, to: u64) -> f64 {
+    let w: Vec<f64> = csv
+        .lines()
+        .skip(1)
+        .filter_map(|l| {
+            let mut f = l.split(',');
+            let step: u64 = f.next()?.parse().ok()?;
+            (step >= from + 99 && step <= to && (step + 1 - from).is_multiple_of(100))
+                .then(|| f.next()?.parse().ok())?
+        })
+        .collect();
+    assert!(!w.is_empty());
+    w.iter().sum::<f64>() / w.len() as f64
+}

@@ -5,7 +5,9 @@ use somnav_experiments::metrics::{CSV_HEADER, Curves};
 use somnav_launcher::GraphConfig;
 use somnav_q_learner::Selector;
 use somnav_sim::World;
-use somnav_tests::{graph_name, pids_of, rerun_venv, residue, root, scratch, signal, somnav};
+use somnav_tests::{
+    collisions_per_100, graph_name, pids_of, rerun_venv, residue, root, scratch, signal, somnav,
+};
 use std::collections::HashMap;
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
@@ -199,23 +201,6 @@ fn broken_graph_configs_exit_2_with_the_place_and_the_fix() {
     assert!(out.status.success());
 }
 
-/// Collisions per 100 steps over steps `from..=to` of a metrics CSV (from the 100-step
-/// windows that tile the span).
-fn collisions(csv: &str, from: u64, to: u64) -> f64 {
-    let w: Vec<f64> = csv
-        .lines()
-        .skip(1)
-        .filter_map(|l| {
-            let mut f = l.split(',');
-            let step: u64 = f.next()?.parse().ok()?;
-            (step >= from + 99 && step <= to && (step + 1 - from).is_multiple_of(100))
-                .then(|| f.next()?.parse().ok())?
-        })
-        .collect();
-    assert!(!w.is_empty());
-    w.iter().sum::<f64>() / w.len() as f64
-}
-
 #[test]
 fn a_killed_q_learner_is_restarted_from_its_checkpoint_and_the_run_completes() {
     let dir = scratch("kill-q");
@@ -265,7 +250,7 @@ fn a_killed_q_learner_is_restarted_from_its_checkpoint_and_the_run_completes() {
         .and_then(|n| n.trim().parse().ok())
         .unwrap_or_else(|| panic!("no restart step in: {err}"));
     let from = (restart_step + 1).min(4000);
-    let after = collisions(&csv, from, from + 999);
+    let after = collisions_per_100(&csv, from, from + 999);
     let random = random_policy_collisions(4);
     assert!(
         after < 0.6 * random,

@@ -5,8 +5,13 @@
 
 pub mod calibration;
 pub mod framing;
+pub mod link;
+pub mod motion;
 pub mod protocol;
+pub mod robot;
 
 pub use calibration::Calibration;
 pub use framing::{Framed, Lines};
+pub use link::{Link, LinkError};
 pub use protocol::{Command, ProtocolError, Reply};
+pub use robot::{KheperaSpec, Moved, Robot};

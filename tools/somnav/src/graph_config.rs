@@ -3,13 +3,14 @@
 //! Each process reads only its own keys; this is where unknown keys, bad values and missing
 //! world files are caught, each with the file, the line and the fix.
 
-use crate::launch::{LOGGER, SIM_GRAPH};
+use crate::launch::{LOGGER, graph};
 use serde::Deserialize;
 use somnav_experiments::RunConfig;
 use somnav_interfaces::config::{
     CheckpointSpec, Learning, LoggerSpec, Mode, SnapshotSpec, parse, resolve,
 };
 use somnav_interfaces::{FileError, line_of};
+use somnav_khepera::KheperaSpec;
 use somnav_motor::MotorSpec;
 use somnav_q_learner::QConfig;
 use somnav_sensory_map::MapConfig;
@@ -30,7 +31,10 @@ pub struct GraphConfig {
     /// The run's seed (each component's random stream derives from it).
     #[serde(default = "somnav_interfaces::config::default_seed")]
     pub seed: u64,
-    /// The simulator's world file.
+    /// The graph's body: the simulator or the real (or emulated) Khepera.
+    #[serde(default)]
+    pub body: BodyKind,
+    /// The simulator's world file (with a Khepera: where its odometry starts, for the logger).
     pub world: PathBuf,
     /// The robot.
     #[serde(default)]
@@ -47,6 +51,9 @@ pub struct GraphConfig {
     /// Motor output.
     #[serde(default)]
     pub motor: MotorSpec,
+    /// The real robot, when it is the body.
+    #[serde(default)]
+    pub khepera: KheperaSpec,
     /// How often learned state is saved.
     #[serde(default)]
     pub checkpoint: CheckpointSpec,
@@ -59,6 +66,27 @@ pub struct GraphConfig {
     /// Per-process supervision, by process name.
     #[serde(default)]
     pub processes: BTreeMap<String, ProcessSpec>,
+}
+
+/// Which process is the graph's body.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum BodyKind {
+    /// `somnav-sim`.
+    #[default]
+    Sim,
+    /// `somnav-khepera` on a serial port.
+    Khepera,
+}
+
+impl BodyKind {
+    /// Its process name.
+    pub fn name(&self) -> &'static str {
+        match self {
+            BodyKind::Sim => "sim",
+            BodyKind::Khepera => "khepera",
+        }
+    }
 }
 
 /// When the launcher restarts a process that exited.
@@ -139,11 +167,15 @@ impl GraphConfig {
         cfg.sensory_map.validate().map_err(bad)?;
         cfg.q_learner.validate().map_err(bad)?;
         cfg.motor.validate().map_err(bad)?;
+        if cfg.body == BodyKind::Khepera {
+            cfg.khepera.validate().map_err(bad)?;
+        }
+        let names = graph(cfg.body.name());
         for (name, spec) in &cfg.processes {
-            if !SIM_GRAPH.contains(&name.as_str()) && name != LOGGER {
+            if !names.contains(&name.as_str()) && name != LOGGER {
                 return Err(bad(format!(
                     "[processes.{name}]: no such process; the graph has {}, {LOGGER}",
-                    SIM_GRAPH.join(", ")
+                    names.join(", ")
                 )));
             }
             if !(spec.window_s.is_finite() && spec.window_s > 0.0) {
@@ -230,6 +262,44 @@ mod tests {
         .unwrap();
         let e = GraphConfig::load(&f).unwrap_err();
         assert_eq!(e.line, Some(3), "{e}");
+    }
+
+    #[test]
+    fn the_khepera_graph_config_loads_and_its_table_is_checked() {
+        let c = GraphConfig::load(&root().join("config/khepera.toml")).unwrap();
+        assert_eq!(c.body, BodyKind::Khepera);
+        assert_eq!(c.khepera.baud, 38_400);
+        assert_eq!(c.mode, Mode::Realtime);
+        let dir = std::env::temp_dir().join(format!("somnav-gck-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let f = dir.join("k.toml");
+        let w = root().join("config/worlds/world1.toml");
+        std::fs::write(
+            &f,
+            format!("body = \"khepera\"\nworld = {w:?}\n[khepera]\nbaud = 4800\n"),
+        )
+        .unwrap();
+        let e = GraphConfig::load(&f).unwrap_err();
+        assert!(e.message.contains("khepera.baud = 4800"), "{e}");
+        // The body's process may be supervised by its name; the other body's may not.
+        std::fs::write(
+            &f,
+            format!(
+                "body = \"khepera\"\nworld = {w:?}\n[processes.khepera]\nrestart = \"always\"\n"
+            ),
+        )
+        .unwrap();
+        assert_eq!(
+            GraphConfig::load(&f).unwrap().process("khepera").restart,
+            Restart::Always
+        );
+        std::fs::write(&f, format!("world = {w:?}\n[processes.khepera]\n")).unwrap();
+        assert!(
+            GraphConfig::load(&f)
+                .unwrap_err()
+                .message
+                .contains("no such process")
+        );
     }
 
     #[test]

@@ -12,7 +12,13 @@ use std::time::{Duration, Instant};
 
 /// The processes of the simulator graph, in start order (downstream first, so each one's
 /// reader exists before its writer starts).
-pub const SIM_GRAPH: [&str; 4] = ["motor", "q-learner", "sensory-map", "sim"];
+pub const SIM_GRAPH: [&str; 4] = graph("sim");
+
+/// The processes of a graph whose body (the sensor source and wheel sink) is `body`: the
+/// simulator `sim` or the real robot's driver `khepera`; in start order.
+pub const fn graph(body: &'static str) -> [&'static str; 4] {
+    ["motor", "q-learner", "sensory-map", body]
+}
 
 /// The logger's process name: started first and stopped last, so it sees every step.
 pub const LOGGER: &str = "logger";
@@ -25,7 +31,7 @@ pub const LOGGER_NICE: i32 = 10;
 pub fn readers(name: &str, logger: bool) -> usize {
     let l = logger as usize;
     match name {
-        "sim" => 1 + l,
+        "sim" | "khepera" => 1 + l,
         "q-learner" => 2 + l,
         _ => 1,
     }

@@ -6,7 +6,7 @@ use somnav_experiments::metrics::{CSV_HEADER, Curves};
 use somnav_interfaces::ipc::{MAX_BUFFER, Node, running_graphs};
 use somnav_interfaces::payload::{ActionMsg, GraphStatus, LoggerStats, MAX_PROCS};
 use somnav_launcher::GraphConfig;
-use somnav_launcher::launch::{self, LOGGER, LaunchArgs, Proc, SIM_GRAPH, Supervisor, Verdict};
+use somnav_launcher::launch::{self, LOGGER, LaunchArgs, Proc, Supervisor, Verdict};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -174,7 +174,7 @@ fn run(
         .logger
         .then_some(LOGGER)
         .into_iter()
-        .chain(SIM_GRAPH)
+        .chain(launch::graph(cfg.body.name()))
         .collect();
     let mut procs: Vec<Proc> = Vec::new();
     for &name in &names {

@@ -1,0 +1,209 @@
+//! The serial path against the emulator, a separate program speaking the Khepera protocol on
+//! a real pseudo-terminal.
+
+use somnav_khepera::protocol::{Command, ProtocolError, Reply};
+use somnav_khepera::{Link, LinkError};
+use somnav_tests::{bin_dir, collisions_per_100, root};
+use std::io::{BufRead, BufReader};
+use std::process::{Child, Command as Process, Stdio};
+use std::time::Duration;
+
+/// The emulator started with `args`, and the device path it printed.
+fn emulator(args: &[&str]) -> (Child, String) {
+    let mut child = Process::new(bin_dir().join("somnav-khepera-emu"))
+        .current_dir(root())
+        .args(args)
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    let device = line
+        .strip_prefix("khepera-emu: device ")
+        .unwrap_or_else(|| panic!("no device line: {line:?}"))
+        .trim()
+        .to_string();
+    (child, device)
+}
+
+const T: Duration = Duration::from_millis(500);
+
+#[test]
+fn the_emulated_robot_answers_the_protocol_and_drives_into_a_wall() {
+    let (mut child, device) = emulator(&["--seed", "3"]);
+    assert!(device.starts_with("/dev/pts/"), "{device}");
+    let mut link = Link::open(&device, 38_400).unwrap();
+    let banner = link
+        .drain(Duration::from_millis(100), Duration::from_secs(2))
+        .unwrap();
+    assert!(banner.contains("Khepera II"), "{banner:?}");
+    let Reply::Version(v) = link.request(&Command::Version, T).unwrap() else {
+        panic!("not a version reply")
+    };
+    assert!(v.contains("5.02"), "{v}");
+    assert_eq!(
+        link.request(&Command::SetPosition { left: 0, right: 0 }, T)
+            .unwrap(),
+        Reply::PositionSet
+    );
+    let Reply::Proximity(start) = link.request(&Command::ReadProximity, T).unwrap() else {
+        panic!("not a proximity reply")
+    };
+    // Forward at 20 pulses / 10 ms (16 cm/s) until the wheels stall at a wall.
+    link.request(
+        &Command::SetSpeed {
+            left: 20,
+            right: 20,
+        },
+        T,
+    )
+    .unwrap();
+    let mut last = [i32::MIN; 2];
+    let mut stalled = false;
+    for _ in 0..200 {
+        std::thread::sleep(Duration::from_millis(50));
+        let Reply::Position(p) = link.request(&Command::ReadPosition, T).unwrap() else {
+            panic!("not a position reply")
+        };
+        if p == last {
+            stalled = true;
+            break;
+        }
+        last = p;
+    }
+    assert!(stalled, "the wheels never stalled: {last:?}");
+    assert!(last[0] > 100 && last[0] == last[1], "{last:?}");
+    let Reply::Proximity(at_wall) = link.request(&Command::ReadProximity, T).unwrap() else {
+        panic!("not a proximity reply")
+    };
+    assert!(
+        at_wall[2].max(at_wall[3]) > 450,
+        "front at the wall {at_wall:?}, at the start {start:?}"
+    );
+    link.request(&Command::SetSpeed { left: 0, right: 0 }, T)
+        .unwrap();
+    assert!(matches!(
+        link.request(&Command::ReadSpeed, T).unwrap(),
+        Reply::Speed([0, 0])
+    ));
+    child.kill().unwrap();
+    child.wait().unwrap();
+}
+
+#[test]
+fn injected_garbage_and_dropped_replies_reach_the_driver_as_faults() {
+    let (mut child, device) = emulator(&["--garbage", "1"]);
+    let mut link = Link::open(&device, 9600).unwrap();
+    link.drain(Duration::from_millis(100), Duration::from_secs(2))
+        .unwrap();
+    for _ in 0..5 {
+        let e = link.request(&Command::ReadProximity, T).unwrap_err();
+        assert!(
+            matches!(e, LinkError::Protocol(ProtocolError::Garbled(_))),
+            "{e}"
+        );
+        link.resync();
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let (mut child, device) = emulator(&["--drop", "1"]);
+    let mut link = Link::open(&device, 9600).unwrap();
+    link.drain(Duration::from_millis(100), Duration::from_secs(2))
+        .unwrap();
+    let e = link
+        .request(&Command::ReadProximity, Duration::from_millis(200))
+        .unwrap_err();
+    assert!(matches!(e, LinkError::Timeout { command: 'N', .. }), "{e}");
+    child.kill().unwrap();
+    child.wait().unwrap();
+    // A killed emulator is an unplugged robot.
+    let e = link
+        .request(&Command::ReadProximity, Duration::from_millis(200))
+        .unwrap_err();
+    assert!(e.is_lost(), "{e}");
+}
+
+/// config/khepera.toml with the port `port` (and its world path absolute).
+fn khepera_config(dir: &std::path::Path, port: &std::path::Path) -> std::path::PathBuf {
+    let text = std::fs::read_to_string(root().join("config/khepera.toml"))
+        .unwrap()
+        .replace(
+            "port = \"/tmp/somnav-khepera\"",
+            &format!("port = {:?}", port.display().to_string()),
+        )
+        .replace(
+            "world = \"config/worlds/world1.toml\"",
+            &format!(
+                "world = {:?}",
+                root()
+                    .join("config/worlds/world1.toml")
+                    .display()
+                    .to_string()
+            ),
+        );
+    let path = dir.join("khepera.toml");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// Runs the graph of config/khepera.toml on an emulator started with `emu_args` for
+/// `steps`; (the metrics CSV, the launcher's stderr).
+fn run_on_emulator(name: &str, emu_args: &[&str], steps: u64) -> (String, String) {
+    let dir = somnav_tests::scratch(name);
+    let tty = dir.join("tty");
+    let mut args = vec!["--link", tty.to_str().unwrap()];
+    args.extend_from_slice(emu_args);
+    let (mut emu, _) = emulator(&args);
+    let cfg = khepera_config(&dir, &tty);
+    let out = somnav_tests::somnav()
+        .arg("run")
+        .arg(&cfg)
+        .args(["--steps", &steps.to_string(), "--no-record"])
+        .args(["--graph", &somnav_tests::graph_name(name)])
+        .arg("--out")
+        .arg(&dir)
+        .arg("--state-dir")
+        .arg(dir.join("state"))
+        .output()
+        .unwrap();
+    emu.kill().unwrap();
+    emu.wait().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(out.status.success(), "{err}");
+    (
+        std::fs::read_to_string(dir.join("metrics.csv")).unwrap(),
+        err,
+    )
+}
+
+#[test]
+fn the_graph_learns_on_the_emulated_robot() {
+    // The emulator's clock 20 times the wall clock: the same protocol, quicker moves.
+    let (csv, err) = run_on_emulator("kgraph", &["--speedup", "20", "--seed", "2"], 1500);
+    assert_eq!(csv.lines().count(), 1501);
+    assert!(err.contains("khepera"), "{err}");
+    let early = collisions_per_100(&csv, 101, 400);
+    let late = collisions_per_100(&csv, 1201, 1500);
+    assert!(
+        late < 0.5 * early,
+        "collisions/100 on the emulated robot: steps 101-400 {early:.1}, 1201-1500 {late:.1}"
+    );
+}
+
+#[test]
+fn garbage_and_dropped_replies_during_a_run_are_faults_not_failures() {
+    let (csv, err) = run_on_emulator(
+        "kfaults",
+        &["--speedup", "20", "--garbage", "0.03", "--drop", "0.03"],
+        300,
+    );
+    assert_eq!(csv.lines().count(), 301, "{err}");
+    // Every fault was reported (warnings go to stderr as well as to the event log).
+    assert!(
+        err.contains("somnav-khepera: ") && err.contains("attempt 1 of 4"),
+        "{err}"
+    );
+    assert!(err.contains("garbled") || err.contains("no reply"), "{err}");
+}

@@ -1,0 +1,33 @@
+//! The emulated Khepera II: a differential-drive disc in a world file ([`robot`]) answering the
+//! serial protocol of `somnav-khepera` ([`answer`]).
+
+pub mod robot;
+
+use robot::EmuRobot;
+use somnav_khepera::protocol::{Command, Reply, refusal};
+
+/// The firmware version the emulator reports to `B`.
+pub const VERSION: &str = "5.02,somnav-emu";
+
+/// The banner a Khepera prints when it resets.
+pub const BANNER: &str = "K-Team Khepera II (somnav emulator)\r\nBIOS 5.02\r\n";
+
+/// The reply to one command line, as the robot would send it.
+pub fn answer(robot: &mut EmuRobot, line: &str) -> String {
+    match Command::parse(line) {
+        Ok(Command::Version) => Reply::Version(VERSION.into()).encode(),
+        Ok(Command::SetSpeed { left, right }) => {
+            robot.speeds = [left, right];
+            Reply::SpeedSet.encode()
+        }
+        Ok(Command::ReadSpeed) => Reply::Speed(robot.speeds).encode(),
+        Ok(Command::SetPosition { left, right }) => {
+            robot.set_counters([left, right]);
+            Reply::PositionSet.encode()
+        }
+        Ok(Command::ReadPosition) => Reply::Position(robot.counters()).encode(),
+        Ok(Command::Led { .. }) => Reply::LedSet.encode(),
+        Ok(Command::ReadProximity) => Reply::Proximity(robot.proximity()).encode(),
+        Err(_) => refusal().to_string(),
+    }
+}

@@ -1,0 +1,107 @@
+//! `somnav-khepera-emu`: a Khepera II on a real pseudo-terminal. It prints the device path
+//! (and keeps a symlink to it with `--link`), then answers the serial protocol as the robot
+//! would, driving in a world file, with configurable delays and faults.
+
+use anyhow::Context;
+use clap::Parser;
+use rand::{RngExt, SeedableRng};
+use serialport::{SerialPort, TTYPort};
+use somnav_khepera::{Calibration, Framed, Lines};
+use somnav_khepera_emu::robot::EmuRobot;
+use somnav_khepera_emu::{BANNER, answer};
+use somnav_sim::World;
+use std::io::{Read, Write};
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+#[derive(Parser)]
+#[command(version, about = "Emulate a Khepera II on a pseudo-terminal")]
+struct Args {
+    /// The world the robot drives in.
+    #[arg(long, default_value = "config/worlds/world1.toml")]
+    world: PathBuf,
+    /// Also make this symlink to the device (a stable name, as /dev/ttyUSB0 would be).
+    #[arg(long)]
+    link: Option<PathBuf>,
+    /// Seed of the sensor noise and the faults.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Amplitude of the uniform noise on each proximity reading.
+    #[arg(long, default_value_t = 5.0)]
+    noise: f64,
+    /// Delay before each reply, ms.
+    #[arg(long, default_value_t = 0)]
+    delay_ms: u64,
+    /// Probability that a reply is not sent.
+    #[arg(long, default_value_t = 0.0)]
+    drop: f64,
+    /// Probability that garbage bytes are sent instead of a reply.
+    #[arg(long, default_value_t = 0.0)]
+    garbage: f64,
+    /// Run the robot's clock this many times faster than the wall clock (quick tests: the
+    /// wheels reach their targets sooner, the protocol is the same).
+    #[arg(long, default_value_t = 1.0)]
+    speedup: f64,
+}
+
+fn main() -> anyhow::Result<()> {
+    let args = Args::parse();
+    for (name, p) in [("--drop", args.drop), ("--garbage", args.garbage)] {
+        anyhow::ensure!((0.0..=1.0).contains(&p), "{name} {p}: a probability is 0-1");
+    }
+    anyhow::ensure!(
+        args.speedup > 0.0 && args.speedup <= 100.0,
+        "--speedup {}: 0-100",
+        args.speedup
+    );
+    let world = World::load(&args.world)?;
+    let mut robot = EmuRobot::new(world, Calibration::default(), args.noise, args.seed);
+    let mut faults = rand_pcg::Pcg64::seed_from_u64(args.seed ^ 0x5eed);
+    // Keep the slave open too, so the master never reads EIO between two users of the port.
+    let (mut master, _slave) = TTYPort::pair().context("cannot open a pseudo-terminal")?;
+    let device = _slave.name().context("the pseudo-terminal has no name")?;
+    if let Some(link) = &args.link {
+        let _ = std::fs::remove_file(link);
+        std::os::unix::fs::symlink(&device, link)
+            .with_context(|| format!("cannot make the symlink {}", link.display()))?;
+    }
+    println!("khepera-emu: device {device}");
+    std::io::stdout().flush()?;
+    master.set_timeout(Duration::from_millis(5))?;
+    master.write_all(BANNER.as_bytes())?;
+    let mut lines = Lines::default();
+    let mut buf = [0u8; 256];
+    let mut last = Instant::now();
+    loop {
+        match master.read(&mut buf) {
+            Ok(n) => lines.push(&buf[..n]),
+            Err(e) if e.kind() == std::io::ErrorKind::TimedOut => {}
+            Err(e) => return Err(e).context("the pseudo-terminal failed"),
+        }
+        let now = Instant::now();
+        robot.advance(now.duration_since(last).as_secs_f64() * args.speedup);
+        last = now;
+        while let Some(f) = lines.next_framed() {
+            let Framed::Line(line) = f else {
+                master.write_all(somnav_khepera::protocol::refusal().as_bytes())?;
+                continue;
+            };
+            let reply = answer(&mut robot, &line);
+            if args.delay_ms > 0 {
+                std::thread::sleep(Duration::from_millis(args.delay_ms));
+            }
+            if faults.random::<f64>() < args.drop {
+                continue;
+            }
+            if faults.random::<f64>() < args.garbage {
+                let junk: Vec<u8> = (0..faults.random_range(1..40))
+                    .map(|_| faults.random())
+                    .collect();
+                master.write_all(&junk)?;
+                master.write_all(b"\r\n")?;
+                continue;
+            }
+            master.write_all(reply.as_bytes())?;
+        }
+    }
+}
