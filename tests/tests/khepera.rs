@@ -6,33 +6,43 @@ use somnav_khepera::{Link, LinkError};
 use somnav_tests::{bin_dir, collisions_per_100, root};
 use std::io::{BufRead, BufReader};
 use std::process::{Child, Command as Process, Stdio};
+use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-/// The emulator started with `args`, and the device path it printed.
-fn emulator(args: &[&str]) -> (Child, String) {
+/// The emulator started with `args`, the device path it printed, and what it prints after
+/// that (collected by a thread, so its pipe never fills).
+fn emulator(args: &[&str]) -> (Child, String, Arc<Mutex<String>>) {
     let mut child = Process::new(bin_dir().join("somnav-khepera-emu"))
         .current_dir(root())
         .args(args)
         .stdout(Stdio::piped())
         .spawn()
         .unwrap();
+    let mut out = BufReader::new(child.stdout.take().unwrap());
     let mut line = String::new();
-    BufReader::new(child.stdout.take().unwrap())
-        .read_line(&mut line)
-        .unwrap();
+    out.read_line(&mut line).unwrap();
     let device = line
         .strip_prefix("khepera-emu: device ")
         .unwrap_or_else(|| panic!("no device line: {line:?}"))
         .trim()
         .to_string();
-    (child, device)
+    let rest = Arc::new(Mutex::new(String::new()));
+    let sink = rest.clone();
+    std::thread::spawn(move || {
+        for l in out.lines().map_while(Result::ok) {
+            let mut s = sink.lock().unwrap();
+            s.push_str(&l);
+            s.push('\n');
+        }
+    });
+    (child, device, rest)
 }
 
 const T: Duration = Duration::from_millis(500);
 
 #[test]
 fn the_emulated_robot_answers_the_protocol_and_drives_into_a_wall() {
-    let (mut child, device) = emulator(&["--seed", "3"]);
+    let (mut child, device, _) = emulator(&["--seed", "3"]);
     assert!(device.starts_with("/dev/pts/"), "{device}");
     let mut link = Link::open(&device, 38_400).unwrap();
     let banner = link
@@ -94,7 +104,7 @@ fn the_emulated_robot_answers_the_protocol_and_drives_into_a_wall() {
 
 #[test]
 fn injected_garbage_and_dropped_replies_reach_the_driver_as_faults() {
-    let (mut child, device) = emulator(&["--garbage", "1"]);
+    let (mut child, device, _) = emulator(&["--garbage", "1"]);
     let mut link = Link::open(&device, 9600).unwrap();
     link.drain(Duration::from_millis(100), Duration::from_secs(2))
         .unwrap();
@@ -108,7 +118,7 @@ fn injected_garbage_and_dropped_replies_reach_the_driver_as_faults() {
     }
     child.kill().unwrap();
     child.wait().unwrap();
-    let (mut child, device) = emulator(&["--drop", "1"]);
+    let (mut child, device, _) = emulator(&["--drop", "1"]);
     let mut link = Link::open(&device, 9600).unwrap();
     link.drain(Duration::from_millis(100), Duration::from_secs(2))
         .unwrap();
@@ -149,13 +159,13 @@ fn khepera_config(dir: &std::path::Path, port: &std::path::Path) -> std::path::P
 }
 
 /// Runs the graph of config/khepera.toml on an emulator started with `emu_args` for
-/// `steps`; (the metrics CSV, the launcher's stderr).
-fn run_on_emulator(name: &str, emu_args: &[&str], steps: u64) -> (String, String) {
+/// `steps`; (the metrics CSV, the launcher's stderr, what the emulator printed).
+fn run_on_emulator(name: &str, emu_args: &[&str], steps: u64) -> (String, String, String) {
     let dir = somnav_tests::scratch(name);
     let tty = dir.join("tty");
     let mut args = vec!["--link", tty.to_str().unwrap()];
     args.extend_from_slice(emu_args);
-    let (mut emu, _) = emulator(&args);
+    let (mut emu, _, emu_out) = emulator(&args);
     let cfg = khepera_config(&dir, &tty);
     let out = somnav_tests::somnav()
         .arg("run")
@@ -172,16 +182,18 @@ fn run_on_emulator(name: &str, emu_args: &[&str], steps: u64) -> (String, String
     emu.wait().unwrap();
     let err = String::from_utf8_lossy(&out.stderr).into_owned();
     assert!(out.status.success(), "{err}");
+    let printed = emu_out.lock().unwrap().clone();
     (
         std::fs::read_to_string(dir.join("metrics.csv")).unwrap(),
         err,
+        printed,
     )
 }
 
 #[test]
 fn the_graph_learns_on_the_emulated_robot() {
     // The emulator's clock 20 times the wall clock: the same protocol, quicker moves.
-    let (csv, err) = run_on_emulator("kgraph", &["--speedup", "20", "--seed", "2"], 1500);
+    let (csv, err, _) = run_on_emulator("kgraph", &["--speedup", "20", "--seed", "2"], 1500);
     assert_eq!(csv.lines().count(), 1501);
     assert!(err.contains("khepera"), "{err}");
     let early = collisions_per_100(&csv, 101, 400);
@@ -194,7 +206,7 @@ fn the_graph_learns_on_the_emulated_robot() {
 
 #[test]
 fn garbage_and_dropped_replies_during_a_run_are_faults_not_failures() {
-    let (csv, err) = run_on_emulator(
+    let (csv, err, _) = run_on_emulator(
         "kfaults",
         &["--speedup", "20", "--garbage", "0.03", "--drop", "0.03"],
         300,
@@ -206,4 +218,39 @@ fn garbage_and_dropped_replies_during_a_run_are_faults_not_failures() {
         "{err}"
     );
     assert!(err.contains("garbled") || err.contains("no reply"), "{err}");
+}
+
+#[test]
+fn an_unplug_for_2_s_is_reconnected_with_the_wheels_stopped_first_and_the_run_goes_on() {
+    let (csv, err, printed) = run_on_emulator(
+        "kunplug",
+        &[
+            "--speedup",
+            "20",
+            "--unplug-after-ms",
+            "3000",
+            "--unplug-for-ms",
+            "2000",
+            "--trace",
+        ],
+        500,
+    );
+    assert_eq!(csv.lines().count(), 501, "{err}");
+    // Nothing learnt was lost: no process of the graph was restarted.
+    assert!(err.contains(" 0 restarts"), "{err}");
+    // The outage was seen and reported: the link lost, the port missing while unplugged.
+    assert!(err.contains("the serial link was lost"), "{err}");
+    assert!(err.contains("connect failed"), "{err}");
+    // Plugged in again on a new device; the driver's first commands there zero the counters
+    // and stop the wheels before any move.
+    let again = printed
+        .split("khepera-emu: device ")
+        .nth(1)
+        .unwrap_or_else(|| panic!("never plugged in again: {printed}"));
+    let first: Vec<&str> = again
+        .lines()
+        .filter_map(|l| l.strip_prefix("khepera-emu: got "))
+        .take(3)
+        .collect();
+    assert_eq!(first, ["B", "G,0,0", "D,0,0"], "{again}");
 }

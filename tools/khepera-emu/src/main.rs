@@ -42,6 +42,44 @@ struct Args {
     /// wheels reach their targets sooner, the protocol is the same).
     #[arg(long, default_value_t = 1.0)]
     speedup: f64,
+    /// Unplug the robot this many ms after the start: the device goes away (and the
+    /// symlink), the robot keeps its pose and its wheels their last speed.
+    #[arg(long)]
+    unplug_after_ms: Option<u64>,
+    /// ... and plug it in again, on a new device, after this many ms.
+    #[arg(long, default_value_t = 2000)]
+    unplug_for_ms: u64,
+    /// Print every command line received (to stdout, after the device line).
+    #[arg(long)]
+    trace: bool,
+}
+
+/// The robot's end of the serial line: a pseudo-terminal pair (the slave kept open too, so
+/// the master never reads EIO between two users of the port).
+struct Port {
+    master: TTYPort,
+    _slave: TTYPort,
+}
+
+impl Port {
+    /// A new device, announced on stdout and behind the symlink `link`, with the banner sent.
+    fn plug_in(link: Option<&PathBuf>) -> anyhow::Result<Port> {
+        let (mut master, slave) = TTYPort::pair().context("cannot open a pseudo-terminal")?;
+        let device = slave.name().context("the pseudo-terminal has no name")?;
+        if let Some(link) = link {
+            let _ = std::fs::remove_file(link);
+            std::os::unix::fs::symlink(&device, link)
+                .with_context(|| format!("cannot make the symlink {}", link.display()))?;
+        }
+        println!("khepera-emu: device {device}");
+        std::io::stdout().flush()?;
+        master.set_timeout(Duration::from_millis(5))?;
+        master.write_all(BANNER.as_bytes())?;
+        Ok(Port {
+            master,
+            _slave: slave,
+        })
+    }
 }
 
 fn main() -> anyhow::Result<()> {
@@ -57,22 +95,36 @@ fn main() -> anyhow::Result<()> {
     let world = World::load(&args.world)?;
     let mut robot = EmuRobot::new(world, Calibration::default(), args.noise, args.seed);
     let mut faults = rand_pcg::Pcg64::seed_from_u64(args.seed ^ 0x5eed);
-    // Keep the slave open too, so the master never reads EIO between two users of the port.
-    let (mut master, _slave) = TTYPort::pair().context("cannot open a pseudo-terminal")?;
-    let device = _slave.name().context("the pseudo-terminal has no name")?;
-    if let Some(link) = &args.link {
-        let _ = std::fs::remove_file(link);
-        std::os::unix::fs::symlink(&device, link)
-            .with_context(|| format!("cannot make the symlink {}", link.display()))?;
-    }
-    println!("khepera-emu: device {device}");
-    std::io::stdout().flush()?;
-    master.set_timeout(Duration::from_millis(5))?;
-    master.write_all(BANNER.as_bytes())?;
+    let mut port = Port::plug_in(args.link.as_ref())?;
+    let started = Instant::now();
+    let mut unplug = args.unplug_after_ms.map(Duration::from_millis);
     let mut lines = Lines::default();
     let mut buf = [0u8; 256];
     let mut last = Instant::now();
     loop {
+        if unplug.is_some_and(|t| started.elapsed() >= t) {
+            unplug = None;
+            drop(port);
+            if let Some(link) = &args.link {
+                let _ = std::fs::remove_file(link);
+            }
+            println!(
+                "khepera-emu: unplugged for {} ms, wheels at {:?}",
+                args.unplug_for_ms, robot.speeds
+            );
+            std::io::stdout().flush()?;
+            // The robot goes on with what it was last told, as a real one would.
+            let gone = Instant::now();
+            while gone.elapsed() < Duration::from_millis(args.unplug_for_ms) {
+                std::thread::sleep(Duration::from_millis(5));
+                let now = Instant::now();
+                robot.advance(now.duration_since(last).as_secs_f64() * args.speedup);
+                last = now;
+            }
+            lines.clear();
+            port = Port::plug_in(args.link.as_ref())?;
+        }
+        let master = &mut port.master;
         match master.read(&mut buf) {
             Ok(n) => lines.push(&buf[..n]),
             Err(e) if e.kind() == std::io::ErrorKind::TimedOut => {}
@@ -86,6 +138,9 @@ fn main() -> anyhow::Result<()> {
                 master.write_all(somnav_khepera::protocol::refusal().as_bytes())?;
                 continue;
             };
+            if args.trace {
+                println!("khepera-emu: got {line}");
+            }
             let reply = answer(&mut robot, &line);
             if args.delay_ms > 0 {
                 std::thread::sleep(Duration::from_millis(args.delay_ms));
