@@ -6,7 +6,7 @@ use somnav_khepera::{Link, LinkError};
 use somnav_tests::{bin_dir, collisions_per_100, root};
 use std::io::{BufRead, BufReader};
 use std::process::{Child, Command as Process, Stdio};
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, OnceLock};
 use std::time::Duration;
 
 /// The emulator started with `args`, the device path it printed, and what it prints after
@@ -158,26 +158,37 @@ fn khepera_config(dir: &std::path::Path, port: &std::path::Path) -> std::path::P
     path
 }
 
-/// Runs the graph of config/khepera.toml on an emulator started with `emu_args` for
-/// `steps`; (the metrics CSV, the launcher's stderr, what the emulator printed).
-fn run_on_emulator(name: &str, emu_args: &[&str], steps: u64) -> (String, String, String) {
+/// Runs the graph of config/khepera.toml (edited by `edit`) on an emulator started with
+/// `emu_args` for `steps`, learnt state in `state` (resumed from it if `resume`); (the
+/// metrics CSV, the launcher's stderr, what the emulator printed).
+fn run_on_emulator_with(
+    name: &str,
+    emu_args: &[&str],
+    steps: u64,
+    edit: &dyn Fn(String) -> String,
+    state: Option<&std::path::Path>,
+    resume: bool,
+) -> (String, String, String) {
     let dir = somnav_tests::scratch(name);
     let tty = dir.join("tty");
     let mut args = vec!["--link", tty.to_str().unwrap()];
     args.extend_from_slice(emu_args);
     let (mut emu, _, emu_out) = emulator(&args);
     let cfg = khepera_config(&dir, &tty);
-    let out = somnav_tests::somnav()
-        .arg("run")
+    std::fs::write(&cfg, edit(std::fs::read_to_string(&cfg).unwrap())).unwrap();
+    let mut cmd = somnav_tests::somnav();
+    cmd.arg("run")
         .arg(&cfg)
         .args(["--steps", &steps.to_string(), "--no-record"])
         .args(["--graph", &somnav_tests::graph_name(name)])
         .arg("--out")
         .arg(&dir)
         .arg("--state-dir")
-        .arg(dir.join("state"))
-        .output()
-        .unwrap();
+        .arg(state.map_or_else(|| dir.join("state"), |s| s.to_path_buf()));
+    if resume {
+        cmd.arg("--resume");
+    }
+    let out = cmd.output().unwrap();
     emu.kill().unwrap();
     emu.wait().unwrap();
     let err = String::from_utf8_lossy(&out.stderr).into_owned();
@@ -190,17 +201,39 @@ fn run_on_emulator(name: &str, emu_args: &[&str], steps: u64) -> (String, String
     )
 }
 
+/// [`run_on_emulator_with`] config/khepera.toml as it is, fresh.
+fn run_on_emulator(name: &str, emu_args: &[&str], steps: u64) -> (String, String, String) {
+    run_on_emulator_with(name, emu_args, steps, &|c| c, None, false)
+}
+
+/// The emulator of the learning tests: its clock 20 times the wall clock (the same protocol,
+/// quicker moves).
+const LEARNING_EMU: [&str; 4] = ["--speedup", "20", "--seed", "5"];
+
+/// Collisions per 100 steps of the random policy over 400 steps on the emulated robot: the
+/// baseline the learning tests compare with (measured once per test binary).
+fn random_policy_on_the_emulator() -> f64 {
+    static R: OnceLock<f64> = OnceLock::new();
+    *R.get_or_init(|| {
+        let random = |c: String| c.replace("selector = \"boltzmann\"", "selector = \"random\"");
+        let (csv, _, _) = run_on_emulator_with("krandom", &LEARNING_EMU, 400, &random, None, false);
+        collisions_per_100(&csv, 1, 400)
+    })
+}
+
 #[test]
 fn the_graph_learns_on_the_emulated_robot() {
-    // The emulator's clock 20 times the wall clock: the same protocol, quicker moves.
-    let (csv, err, _) = run_on_emulator("kgraph", &["--speedup", "20", "--seed", "2"], 1500);
+    let (csv, err, _) = run_on_emulator("kgraph", &LEARNING_EMU, 1500);
     assert_eq!(csv.lines().count(), 1501);
     assert!(err.contains("khepera"), "{err}");
-    let early = collisions_per_100(&csv, 101, 400);
-    let late = collisions_per_100(&csv, 1201, 1500);
+    let late = collisions_per_100(&csv, 1101, 1500);
+    let random = random_policy_on_the_emulator();
+    eprintln!(
+        "emulated robot, fresh: steps 1101-1500 {late:.2} collisions/100, random {random:.2}"
+    );
     assert!(
-        late < 0.5 * early,
-        "collisions/100 on the emulated robot: steps 101-400 {early:.1}, 1201-1500 {late:.1}"
+        late < 0.4 * random,
+        "collisions/100 on the emulated robot, steps 1101-1500: {late:.1}; random policy {random:.1}"
     );
 }
 
@@ -253,4 +286,34 @@ fn an_unplug_for_2_s_is_reconnected_with_the_wheels_stopped_first_and_the_run_go
         .take(3)
         .collect();
     assert_eq!(first, ["B", "G,0,0", "D,0,0"], "{again}");
+}
+
+#[test]
+fn maps_learnt_in_the_simulator_avoid_obstacles_on_the_emulated_robot_from_the_first_steps() {
+    // The paper's section 4d: 5000 steps in the simulator (lockstep; checkpointed at the stop).
+    let dir = somnav_tests::scratch("ktransfer");
+    let state = dir.join("state");
+    let out = somnav_tests::somnav()
+        .args(["run", "config/sim.toml", "--steps", "5000", "--no-record"])
+        .args(["--graph", &somnav_tests::graph_name("ktsim")])
+        .arg("--state-dir")
+        .arg(&state)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // The same maps on the emulated robot, learning on, from its first step.
+    let (learnt, err, _) =
+        run_on_emulator_with("ktrobot", &LEARNING_EMU, 400, &|c| c, Some(&state), true);
+    assert!(!err.contains("error"), "{err}");
+    let l = collisions_per_100(&learnt, 1, 400);
+    let r = random_policy_on_the_emulator();
+    eprintln!("emulated robot, sim-learnt maps: steps 1-400 {l:.2} collisions/100, random {r:.2}");
+    assert!(
+        l < 0.4 * r,
+        "collisions/100 over the first 400 steps on the emulated robot: sim-learnt maps {l:.1}, random policy {r:.1}"
+    );
 }

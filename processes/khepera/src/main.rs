@@ -148,9 +148,8 @@ impl Task for Driver {
         if cmd.seq != self.seq || self.shown.is_none() || !self.link_up() {
             return None;
         }
-        let moved = self
-            .robot
-            .execute(Move::of(cmd.left, cmd.right, cmd.duration_ms));
+        let m = Move::of(cmd.left, cmd.right, cmd.duration_ms);
+        let moved = self.robot.execute(m);
         self.report();
         // A link lost on the way: the step is not done; once it is back, the frame of this
         // step goes out again and its command comes again.
@@ -158,7 +157,7 @@ impl Task for Driver {
         self.seq += 1;
         self.collided = moved == Moved::Stalled;
         let mut f = self.sense()?;
-        if self.robot.touching(&f.raw) {
+        if self.robot.bumped(&f.raw, &m) {
             f.collided = 1;
             self.collided = true;
         }

@@ -27,7 +27,8 @@ pub struct KheperaSpec {
     pub retries: u32,
     /// Longest wait between two reconnection attempts, ms (the wait doubles from 100 ms).
     pub reconnect_max_ms: u64,
-    /// A reading of sensors 0-5 this high (0-1023) means touching: a collision.
+    /// A reading this high (0-1023) of a sensor facing the way the robot moved means it ran
+    /// into something: a collision.
     pub contact_reading: u16,
     /// Wheels commanded but not turning for this long, ms: blocked, a collision.
     pub stall_ms: u64,
@@ -45,7 +46,7 @@ impl Default for KheperaSpec {
             timeout_ms: 200,
             retries: 3,
             reconnect_max_ms: 2000,
-            contact_reading: 900,
+            contact_reading: 1000,
             stall_ms: 150,
             wheel_base_cm: 5.3,
             calibration: Calibration::default(),
@@ -266,10 +267,16 @@ impl Robot {
         }
     }
 
-    /// Whether readings `raw` mean touching something (any of sensors 0-5 at the contact
-    /// reading or above).
-    pub fn touching(&self, raw: &[u16; N_PROXIMITY]) -> bool {
-        raw[..6].iter().any(|&r| r >= self.spec.contact_reading)
+    /// Whether readings `raw` after move `m` mean it ran into something: a sensor facing the
+    /// way it moved (1-4 ahead, 6-7 behind) at the contact reading or above. A turn on the
+    /// spot runs into nothing (as in the simulator); a blocked one stalls its wheels.
+    pub fn bumped(&self, raw: &[u16; N_PROXIMITY], m: &Move) -> bool {
+        let facing: &[usize] = match m.pulses {
+            [l, r] if l > 0 && r > 0 => &[1, 2, 3, 4],
+            [l, r] if l < 0 && r < 0 => &[6, 7],
+            _ => &[],
+        };
+        facing.iter().any(|&i| raw[i] >= self.spec.contact_reading)
     }
 }
 
@@ -298,10 +305,17 @@ mod tests {
     }
 
     #[test]
-    fn touching_looks_at_the_six_forward_sensors_only() {
+    fn a_bump_is_a_contact_reading_on_a_sensor_facing_the_move() {
         let r = Robot::new(KheperaSpec::default());
-        assert!(!r.touching(&[0, 0, 0, 0, 0, 899, 1023, 1023]));
-        assert!(r.touching(&[0, 0, 900, 0, 0, 0, 0, 0]));
+        let ahead = [0, 0, 1000, 0, 0, 0, 0, 0];
+        let behind = [0, 0, 0, 0, 0, 0, 0, 1023];
+        let forward = Move::of(4.0, 4.0, 250);
+        let backward = Move::of(-4.0, -4.0, 250);
+        let turn = Move::of(-4.0, 4.0, 231);
+        assert!(r.bumped(&ahead, &forward) && !r.bumped(&ahead, &backward));
+        assert!(r.bumped(&behind, &backward) && !r.bumped(&behind, &forward));
+        assert!(!r.bumped(&ahead, &turn) && !r.bumped(&behind, &turn));
+        assert!(!r.bumped(&[999, 999, 999, 999, 999, 999, 999, 999], &forward));
     }
 
     #[test]
