@@ -6,7 +6,7 @@
 
 use crate::payload::{
     ActionMsg, Event, GraphStatus, LAYOUT_VERSION, LEVEL_ERROR, LEVEL_INFO, LEVEL_WARN,
-    LoggerStats, MapSnapshot, Percept, SensorFrame, WheelCommand,
+    LoggerStats, MapSnapshot, Percept, SensorFrame, SwapRequest, WheelCommand,
 };
 use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
@@ -68,6 +68,9 @@ impl Payload for Event {
     const TOPIC: &'static str = "event";
     /// Every process may report.
     const MAX_PUBLISHERS: usize = MAX_NODES;
+}
+impl Payload for SwapRequest {
+    const TOPIC: &'static str = "swap";
 }
 impl Payload for LoggerStats {
     const TOPIC: &'static str = "logger_stats";

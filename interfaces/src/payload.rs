@@ -324,6 +324,22 @@ impl Event {
     }
 }
 
+/// `body` of a [`SwapRequest`]: the simulator.
+pub const BODY_SIM: u32 = 1;
+/// `body` of a [`SwapRequest`]: the real (or emulated) Khepera.
+pub const BODY_KHEPERA: u32 = 2;
+
+/// `somnav swap` to the launcher of a running graph: replace the body with another.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
+#[type_name("somnav::SwapRequest@2")]
+#[repr(C)]
+pub struct SwapRequest {
+    /// `BODY_SIM` or `BODY_KHEPERA`.
+    pub body: u32,
+    /// The requester's pid (for the event log).
+    pub from_pid: u32,
+}
+
 /// What the logger has recorded so far, published for the launcher's status.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
 #[type_name("somnav::LoggerStats@2")]
@@ -362,6 +378,7 @@ mod tests {
                 GraphStatus::type_name(),
                 Event::type_name(),
                 LoggerStats::type_name(),
+                SwapRequest::type_name(),
             ]
         };
         for n in names {

@@ -28,6 +28,10 @@ pub struct ProcessArgs {
     /// and any launcher or logger); it sends nothing before they are all connected.
     #[arg(long, default_value_t = 1)]
     pub readers: usize,
+    /// A body's first step number: 1 for a new graph, the next step for a body swapped in
+    /// while the graph runs (so step numbers never go back).
+    #[arg(long, default_value_t = 1)]
+    pub start_seq: u64,
 }
 
 /// Why a process stopped: a bad config (exit 2) or a runtime failure (exit 1).

@@ -135,14 +135,10 @@ fn injected_garbage_and_dropped_replies_reach_the_driver_as_faults() {
     assert!(e.is_lost(), "{e}");
 }
 
-/// config/khepera.toml with the port `port` (and its world path absolute).
-fn khepera_config(dir: &std::path::Path, port: &std::path::Path) -> std::path::PathBuf {
-    let text = std::fs::read_to_string(root().join("config/khepera.toml"))
+/// The text of `config/<name>` with its world path made absolute, so a copy runs anywhere.
+fn config_text(name: &str) -> String {
+    std::fs::read_to_string(root().join("config").join(name))
         .unwrap()
-        .replace(
-            "port = \"/tmp/somnav-khepera\"",
-            &format!("port = {:?}", port.display().to_string()),
-        )
         .replace(
             "world = \"config/worlds/world1.toml\"",
             &format!(
@@ -152,7 +148,15 @@ fn khepera_config(dir: &std::path::Path, port: &std::path::Path) -> std::path::P
                     .display()
                     .to_string()
             ),
-        );
+        )
+}
+
+/// config/khepera.toml with the port `port` (and its world path absolute).
+fn khepera_config(dir: &std::path::Path, port: &std::path::Path) -> std::path::PathBuf {
+    let text = config_text("khepera.toml").replace(
+        "port = \"/tmp/somnav-khepera\"",
+        &format!("port = {:?}", port.display().to_string()),
+    );
     let path = dir.join("khepera.toml");
     std::fs::write(&path, text).unwrap();
     path
@@ -315,5 +319,123 @@ fn maps_learnt_in_the_simulator_avoid_obstacles_on_the_emulated_robot_from_the_f
     assert!(
         l < 0.4 * r,
         "collisions/100 over the first 400 steps on the emulated robot: sim-learnt maps {l:.1}, random policy {r:.1}"
+    );
+}
+
+/// The step `somnav status` reports for `graph` (0 before it answers).
+fn status_step(graph: &str) -> u64 {
+    let out = somnav_tests::somnav()
+        .args(["status", "--graph", graph])
+        .output()
+        .unwrap();
+    String::from_utf8_lossy(&out.stdout)
+        .split("  step ")
+        .nth(1)
+        .and_then(|r| r.split_whitespace().next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or(0)
+}
+
+/// Polls `somnav status` until `graph` is at step `n` or more.
+fn wait_for_step(graph: &str, n: u64) {
+    let t0 = std::time::Instant::now();
+    while status_step(graph) < n {
+        assert!(
+            t0.elapsed() < Duration::from_secs(120),
+            "graph {graph} never reached step {n}"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+#[test]
+fn a_graph_that_learnt_in_the_simulator_is_swapped_to_the_emulated_robot_and_avoids_obstacles() {
+    let dir = somnav_tests::scratch("kswap");
+    let tty = dir.join("tty");
+    let mut args = vec!["--link", tty.to_str().unwrap()];
+    args.extend_from_slice(&LEARNING_EMU);
+    let (mut emu, _, _) = emulator(&args);
+    // The simulator graph, with the robot's port for the swap.
+    let text = config_text("sim.toml");
+    let cfg = dir.join("sim.toml");
+    std::fs::write(
+        &cfg,
+        format!(
+            "{text}\n[khepera]\nport = {:?}\n",
+            tty.display().to_string()
+        ),
+    )
+    .unwrap();
+    let graph = somnav_tests::graph_name("kswap");
+    let rrd = dir.join("run.rrd");
+    let mut run = somnav_tests::somnav()
+        .arg("run")
+        .arg(&cfg)
+        .args(["--graph", &graph, "--record"])
+        .arg(&rrd)
+        .arg("--out")
+        .arg(&dir)
+        .arg("--state-dir")
+        .arg(dir.join("state"))
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    wait_for_step(&graph, 5000);
+    let swap = |body: &str| {
+        let out = somnav_tests::somnav()
+            .args(["swap", body, "--graph", &graph])
+            .output()
+            .unwrap();
+        let text = String::from_utf8_lossy(&out.stdout).into_owned();
+        assert!(
+            out.status.success(),
+            "{text}{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        text
+    };
+    let said = swap("khepera");
+    assert!(said.contains("swap: sim → khepera at step"), "{said}");
+    let at: u64 = said
+        .split("at step ")
+        .nth(1)
+        .and_then(|r| r.split_whitespace().next())
+        .and_then(|n| n.parse().ok())
+        .unwrap();
+    wait_for_step(&graph, at + 410);
+    // And back: the simulator takes over again.
+    assert!(swap("sim").contains("swap: khepera → sim"));
+    wait_for_step(&graph, at + 600);
+    somnav_tests::signal(run.id() as i32, libc::SIGINT);
+    let status = run.wait().unwrap();
+    let err = std::io::read_to_string(run.stderr.take().unwrap()).unwrap();
+    emu.kill().unwrap();
+    emu.wait().unwrap();
+    assert!(status.success(), "{err}");
+    assert!(err.contains(" 0 restarts"), "{err}");
+    let csv = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
+    let on_robot = collisions_per_100(&csv, at + 11, at + 410);
+    let random = random_policy_on_the_emulator();
+    eprintln!(
+        "swapped at step {at}: {on_robot:.2} collisions/100 on the emulated robot over the next 400 steps, random {random:.2}"
+    );
+    assert!(
+        on_robot < 0.4 * random,
+        "after the swap at step {at}: {on_robot:.1} collisions/100 on the emulated robot, random policy {random:.1}"
+    );
+    // The swaps are events of the recording.
+    let layout = Process::new(somnav_tests::rerun_venv().join("bin/python"))
+        .arg(root().join("tests/rrd_layout.py"))
+        .arg(&rrd)
+        .output()
+        .unwrap();
+    let layout = String::from_utf8_lossy(&layout.stdout);
+    assert!(
+        layout.contains("launcher: swap: sim → khepera at step"),
+        "{layout}"
+    );
+    assert!(
+        layout.contains("launcher: swap: khepera → sim at step"),
+        "{layout}"
     );
 }

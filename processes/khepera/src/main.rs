@@ -208,7 +208,7 @@ fn main() -> ExitCode {
         let mut driver = Driver {
             robot: Robot::new(keys.khepera),
             events: node.events()?,
-            seq: 1,
+            seq: args.start_seq.max(1),
             collided: false,
             shown: None,
             last_command: Instant::now(),

@@ -117,7 +117,7 @@ fn main() -> ExitCode {
         let body = Body::new(world, keys.robot, Stream::World.seed(seed))?;
         let mut sim = Sim {
             body,
-            seq: 1,
+            seq: args.start_seq.max(1),
             collided: false,
             shown: None,
             period: (keys.mode == Mode::Realtime)

@@ -77,6 +77,16 @@ pub struct LaunchArgs {
 /// Starts `somnav-<name>` with the graph's arguments; `resume` makes it start from its
 /// checkpoint (a restart, or `somnav run --resume`).
 pub fn spawn(name: &'static str, args: &LaunchArgs, resume: bool) -> std::io::Result<Proc> {
+    spawn_at(name, args, resume, 1)
+}
+
+/// [`spawn`] for a body that starts at step `start_seq` (one swapped in while the graph runs).
+pub fn spawn_at(
+    name: &'static str,
+    args: &LaunchArgs,
+    resume: bool,
+    start_seq: u64,
+) -> std::io::Result<Proc> {
     let exe = bin_dir()?.join(format!("somnav-{name}"));
     let mut cmd = Command::new(&exe);
     cmd.arg("--config")
@@ -92,6 +102,9 @@ pub fn spawn(name: &'static str, args: &LaunchArgs, resume: bool) -> std::io::Re
         .stdin(Stdio::null());
     if resume {
         cmd.arg("--resume");
+    }
+    if start_seq > 1 {
+        cmd.arg("--start-seq").arg(start_seq.to_string());
     }
     if name == LOGGER {
         cmd.args(&args.logger_sinks);

@@ -4,7 +4,9 @@ use clap::{Parser, Subcommand};
 use somnav_experiments::Recorder;
 use somnav_experiments::metrics::{CSV_HEADER, Curves};
 use somnav_interfaces::ipc::{MAX_BUFFER, Node, running_graphs};
-use somnav_interfaces::payload::{ActionMsg, GraphStatus, LoggerStats, MAX_PROCS};
+use somnav_interfaces::payload::{
+    ActionMsg, BODY_KHEPERA, BODY_SIM, Event, GraphStatus, LoggerStats, MAX_PROCS, SwapRequest,
+};
 use somnav_launcher::GraphConfig;
 use somnav_launcher::launch::{self, LOGGER, LaunchArgs, Proc, Supervisor, Verdict};
 use std::io::Write;
@@ -65,6 +67,16 @@ enum Command {
         #[arg(long)]
         graph: Option<String>,
     },
+    /// Replace the body of a running graph (the simulator or the Khepera): the sensory map and
+    /// the Q-learner keep running with what they learnt.
+    Swap {
+        /// The new body: `sim` or `khepera`.
+        #[arg(value_parser = ["sim", "khepera"])]
+        body: String,
+        /// The graph (default: the only one running).
+        #[arg(long)]
+        graph: Option<String>,
+    },
     /// Check a graph config and exit: 0 if it can run, 2 with the reason if not.
     Check {
         /// The graph config.
@@ -77,6 +89,13 @@ fn main() -> ExitCode {
         Command::Status { graph } => match status(graph) {
             Ok(true) => ExitCode::SUCCESS,
             Ok(false) => ExitCode::from(1),
+            Err(e) => {
+                eprintln!("error: {e:#}");
+                ExitCode::from(1)
+            }
+        },
+        Command::Swap { body, graph } => match swap(&body, graph) {
+            Ok(()) => ExitCode::SUCCESS,
             Err(e) => {
                 eprintln!("error: {e:#}");
                 ExitCode::from(1)
@@ -168,6 +187,7 @@ fn run(
     // Subscribe before any process starts, so no step's message is missed.
     let actions = node.subscriber::<ActionMsg>(MAX_BUFFER)?;
     let logger_stats = node.subscriber::<LoggerStats>(1)?;
+    let swaps = node.subscriber::<SwapRequest>(4)?;
     let status_out = node.publisher::<GraphStatus>()?;
     let events = node.events()?;
     let names: Vec<&'static str> = args
@@ -211,18 +231,51 @@ fn run(
         args.state_dir.display()
     );
     let mut rec = Recorder::default();
+    // The highest step answered so far: a swapped-in body goes on from the next.
+    let mut last_seq = 0u64;
     let mut logged = LoggerStats::default();
     let started = Instant::now();
     let mut last_status = Instant::now();
     let mut failure = None;
     'run: loop {
         if let Some(msg) = actions.recv_timeout(Duration::from_millis(20))? {
+            last_seq = last_seq.max(msg.seq);
             rec.push(msg);
             while let Some(m) = actions.try_recv()? {
+                last_seq = last_seq.max(m.seq);
                 rec.push(m);
             }
         }
         let done = rec.records().len() as u64;
+        if let Some(req) = swaps.try_recv()? {
+            // The body is the last process started.
+            let i = procs.len() - 1;
+            if let Some(want) = swap_target(&req, procs[i].name, cfg, &events, done) {
+                let from = procs[i].name;
+                events.info(
+                    done,
+                    &format!(
+                        "swap: {from} → {want} at step {done} (asked by pid {}); the maps keep what they learnt",
+                        req.from_pid
+                    ),
+                );
+                eprintln!("\rsomnav: swap {from} → {want} at step {done}");
+                launch::stop_all(&mut procs[i..], Duration::from_secs(2));
+                due.retain(|d| d.0 != i);
+                match launch::spawn_at(want, args, false, last_seq + 1) {
+                    Ok(p) => {
+                        procs[i] = p;
+                        supervisors[i] = Supervisor::new(cfg.process(want));
+                    }
+                    Err(e) => {
+                        let f = format!("cannot start {want} for the swap: {e}");
+                        events.error(done, &f);
+                        failure = Some(f);
+                        break 'run;
+                    }
+                }
+            }
+        }
         if steps.is_some_and(|n| done >= n) || node.stopping() {
             break;
         }
@@ -329,7 +382,10 @@ fn run(
         }
     }
     let secs = started.elapsed().as_secs_f64();
-    let done = rec.records().len() as u64;
+    // The run's steps, as its CSV has them (a last batch may bring one or two more).
+    let done = steps.map_or(rec.records().len() as u64, |n| {
+        n.min(rec.records().len() as u64)
+    });
     events.info(done, &format!("the graph stops after {done} steps"));
     // The graph first, the logger last, so it records how the others ended.
     let split = usize::from(args.logger);
@@ -399,6 +455,89 @@ fn run(
         anyhow::bail!(f);
     }
     Ok(())
+}
+
+/// The body a swap request asks for, if it can be swapped in now (else the reason is an event).
+fn swap_target(
+    req: &SwapRequest,
+    current: &str,
+    cfg: &GraphConfig,
+    events: &somnav_interfaces::ipc::Events,
+    step: u64,
+) -> Option<&'static str> {
+    let want = match req.body {
+        BODY_SIM => "sim",
+        BODY_KHEPERA => "khepera",
+        other => {
+            events.warn(step, &format!("swap to body {other}: no such body"));
+            return None;
+        }
+    };
+    if want == current {
+        events.warn(step, &format!("swap to {want}: it is the body already"));
+        return None;
+    }
+    if want == "khepera"
+        && let Err(m) = cfg.khepera.validate()
+    {
+        events.error(step, &format!("swap to khepera refused: {m}"));
+        return None;
+    }
+    Some(want)
+}
+
+/// Asks the launcher of `graph` (or of the only running graph) to swap its body to `body`,
+/// and waits for its answer in the event log.
+fn swap(body: &str, graph: Option<String>) -> anyhow::Result<()> {
+    let graph = match graph {
+        Some(g) => g,
+        None => {
+            let running = running_graphs()?;
+            match running.as_slice() {
+                [one] => one.clone(),
+                [] => anyhow::bail!("no somnav graph is running (start one with somnav run)"),
+                many => anyhow::bail!(
+                    "{} graphs are running ({}): name one with --graph",
+                    many.len(),
+                    many.join(", ")
+                ),
+            }
+        }
+    };
+    let node = Node::open(&graph, &format!("swap-{}", std::process::id()))?;
+    let answers = node.subscriber::<Event>(64)?;
+    let out = node.publisher::<SwapRequest>()?;
+    let t0 = Instant::now();
+    while out.subscribers() == 0 {
+        anyhow::ensure!(
+            t0.elapsed() < Duration::from_secs(3),
+            "no launcher of graph '{graph}' is listening (is it running? somnav status)"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    out.send(SwapRequest {
+        body: if body == "khepera" {
+            BODY_KHEPERA
+        } else {
+            BODY_SIM
+        },
+        from_pid: std::process::id(),
+    })?;
+    let t1 = Instant::now();
+    while t1.elapsed() < Duration::from_secs(10) {
+        if let Some(e) = answers.recv_timeout(Duration::from_millis(100))?
+            && e.source() == "launcher"
+            && e.text().starts_with("swap")
+        {
+            println!("graph {graph}: {}", e.text());
+            anyhow::ensure!(
+                e.level_name() == "INFO",
+                "the launcher did not swap (see above)"
+            );
+            return Ok(());
+        }
+    }
+    anyhow::bail!("graph '{graph}': the launcher did not answer the swap within 10 s")
 }
 
 /// Prints the status of the running graphs; `Ok(false)` if none answered.
