@@ -135,6 +135,9 @@ fn injected_garbage_and_dropped_replies_reach_the_driver_as_faults() {
     assert!(e.is_lost(), "{e}");
 }
 
+/// A change to a config's text.
+type ConfigEdit = dyn Fn(String) -> String;
+
 /// The text of `config/<name>` with its world path made absolute, so a copy runs anywhere.
 fn config_text(name: &str) -> String {
     std::fs::read_to_string(root().join("config").join(name))
@@ -153,10 +156,16 @@ fn config_text(name: &str) -> String {
 
 /// config/khepera.toml with the port `port` (and its world path absolute).
 fn khepera_config(dir: &std::path::Path, port: &std::path::Path) -> std::path::PathBuf {
-    let text = config_text("khepera.toml").replace(
-        "port = \"/tmp/somnav-khepera\"",
-        &format!("port = {:?}", port.display().to_string()),
-    );
+    // The emulator runs faster than the wall clock in these tests: so may the steps.
+    let text = config_text("khepera.toml")
+        .replace(
+            "port = \"/tmp/somnav-khepera\"",
+            &format!("port = {:?}", port.display().to_string()),
+        )
+        .replace(
+            "mode = \"realtime\"",
+            "mode = \"realtime\"\nrate_hz = 500.0",
+        );
     let path = dir.join("khepera.toml");
     std::fs::write(&path, text).unwrap();
     path
@@ -169,7 +178,7 @@ fn run_on_emulator_with(
     name: &str,
     emu_args: &[&str],
     steps: u64,
-    edit: &dyn Fn(String) -> String,
+    edit: &ConfigEdit,
     state: Option<&std::path::Path>,
     resume: bool,
 ) -> (String, String, String) {
@@ -309,17 +318,51 @@ fn maps_learnt_in_the_simulator_avoid_obstacles_on_the_emulated_robot_from_the_f
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    // The same maps on the emulated robot, learning on, from its first step.
-    let (learnt, err, _) =
-        run_on_emulator_with("ktrobot", &LEARNING_EMU, 400, &|c| c, Some(&state), true);
-    assert!(!err.contains("error"), "{err}");
-    let l = collisions_per_100(&learnt, 1, 400);
+    // A copy of the learnt state for each robot run (a run checkpoints into it at its stop).
+    let copy = |name: &str| {
+        let to = dir.join(name);
+        std::fs::create_dir_all(&to).unwrap();
+        for f in ["sensory_map.json", "q_learner.json"] {
+            std::fs::copy(state.join(f), to.join(f)).unwrap();
+        }
+        to
+    };
     let r = random_policy_on_the_emulator();
-    eprintln!("emulated robot, sim-learnt maps: steps 1-400 {l:.2} collisions/100, random {r:.2}");
-    assert!(
-        l < 0.4 * r,
-        "collisions/100 over the first 400 steps on the emulated robot: sim-learnt maps {l:.1}, random policy {r:.1}"
-    );
+    // The same maps on the emulated robot from its first step: learning on, and frozen (with
+    // the deployment escape rule, so a greedy frozen policy cannot stall in a dead-end).
+    let frozen = |c: String| {
+        c.replace(
+            "scheme = \"simultaneous\"",
+            "scheme = \"simultaneous\"\nsensory = false\nmotor = false",
+        )
+        .replace(
+            "evaluation = \"max\"",
+            "evaluation = \"max\"\nescape = true",
+        )
+    };
+    let same = |c: String| c;
+    // Frozen maps cannot adapt to the robot's differences: a looser bound.
+    let runs: [(&str, &ConfigEdit, f64); 2] = [("learning", &same, 0.4), ("frozen", &frozen, 0.6)];
+    for (how, edit, bound) in runs {
+        let s = copy(how);
+        let (csv, err, _) = run_on_emulator_with(
+            &format!("kt{how}"),
+            &LEARNING_EMU,
+            400,
+            edit,
+            Some(&s),
+            true,
+        );
+        assert!(!err.contains("error"), "{err}");
+        let l = collisions_per_100(&csv, 1, 400);
+        eprintln!(
+            "emulated robot, sim-learnt maps, {how}: steps 1-400 {l:.2} collisions/100, random {r:.2}"
+        );
+        assert!(
+            l < bound * r,
+            "collisions/100 over the first 400 steps on the emulated robot: sim-learnt maps ({how}) {l:.1}, random policy {r:.1}"
+        );
+    }
 }
 
 /// The step `somnav status` reports for `graph` (0 before it answers).
@@ -438,4 +481,15 @@ fn a_graph_that_learnt_in_the_simulator_is_swapped_to_the_emulated_robot_and_avo
         layout.contains("launcher: swap: khepera → sim at step"),
         "{layout}"
     );
+}
+
+#[test]
+fn in_realtime_mode_the_robot_steps_at_the_configured_rate() {
+    let slow = |c: String| c.replace("rate_hz = 500.0", "rate_hz = 40.0");
+    let t0 = std::time::Instant::now();
+    let (csv, _, _) = run_on_emulator_with("krate", &["--speedup", "20"], 60, &slow, None, false);
+    let took = t0.elapsed();
+    assert_eq!(csv.lines().count(), 61);
+    // 60 steps at 40 per second: at least 1.45 s (the first step starts at once).
+    assert!(took >= Duration::from_millis(1450), "took {took:?}");
 }

@@ -5,7 +5,7 @@
 //! commands stop coming (watchdog) or the process stops.
 
 use serde::Deserialize;
-use somnav_interfaces::config::{load, resolve};
+use somnav_interfaces::config::{Mode, load, resolve};
 use somnav_interfaces::ipc::{Events, Task, serve};
 use somnav_interfaces::payload::{SOURCE_HARDWARE, SensorFrame, WheelCommand};
 use somnav_interfaces::process::{self, ProcessError};
@@ -54,6 +54,14 @@ struct Keys {
     motor: Watchdog,
     /// The world the robot stands in (its start pose places the odometry for the logger).
     world: PathBuf,
+    #[serde(default)]
+    mode: Mode,
+    #[serde(default = "default_rate")]
+    rate_hz: f64,
+}
+
+fn default_rate() -> f64 {
+    20.0
 }
 
 /// With no command for this long, the current frame is sent again: a restarted peer lost it.
@@ -74,6 +82,10 @@ struct Driver {
     range_cm: f64,
     /// The world's start pose: where the odometry's origin is.
     origin: [f64; 3],
+    /// Realtime: a step takes at least this long (`rate_hz`); lockstep: as long as the move.
+    period: Option<Duration>,
+    /// When the current step started (realtime pacing).
+    step_started: Instant,
 }
 
 impl Driver {
@@ -148,6 +160,11 @@ impl Task for Driver {
         if cmd.seq != self.seq || self.shown.is_none() || !self.link_up() {
             return None;
         }
+        if let Some(p) = self.period {
+            let next = self.step_started + p;
+            std::thread::sleep(next.saturating_duration_since(Instant::now()));
+            self.step_started = next.max(Instant::now() - p);
+        }
         let m = Move::of(cmd.left, cmd.right, cmd.duration_ms);
         let moved = self.robot.execute(m);
         self.report();
@@ -216,6 +233,9 @@ fn main() -> ExitCode {
             watchdog_fired: false,
             range_cm: keys.robot.range,
             origin: [s.x, s.y, s.heading_deg.to_radians()],
+            period: (keys.mode == Mode::Realtime)
+                .then(|| Duration::from_secs_f64(1.0 / keys.rate_hz)),
+            step_started: Instant::now(),
         };
         serve(node, &mut driver, Duration::from_millis(50), args.readers)
             .map_err(ProcessError::from)
