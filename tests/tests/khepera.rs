@@ -299,6 +299,19 @@ fn an_unplug_for_2_s_is_reconnected_with_the_wheels_stopped_first_and_the_run_go
         .take(3)
         .collect();
     assert_eq!(first, ["B", "G,0,0", "D,0,0"], "{again}");
+    // The motors were stopped during the outage: each move is the robot's own position
+    // control, which stops at its target whether or not the link is there.
+    let still: u64 = printed
+        .split("the wheels stood still for ")
+        .nth(1)
+        .and_then(|r| r.split_whitespace().next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no outage report: {printed}"));
+    assert!(
+        still >= 1900,
+        "the wheels turned during {} of 2000 ms of outage",
+        2000 - still
+    );
 }
 
 #[test]

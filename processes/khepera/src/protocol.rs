@@ -29,6 +29,14 @@ pub enum Command {
     },
     /// `E`: the wheel speeds now.
     ReadSpeed,
+    /// `C,l,r`: position control: drive each wheel to this counter value and stop there (the
+    /// robot's own controller; a move so sent ends even if the link is cut).
+    SetTarget {
+        /// Left counter to reach.
+        left: i32,
+        /// Right counter to reach.
+        right: i32,
+    },
     /// `G,l,r`: set the position counters.
     SetPosition {
         /// Left counter.
@@ -58,6 +66,8 @@ pub enum Reply {
     SpeedSet,
     /// `e,l,r`.
     Speed([i32; 2]),
+    /// `c`: target set.
+    TargetSet,
     /// `g`: counters set.
     PositionSet,
     /// `h,l,r`.
@@ -108,6 +118,7 @@ impl Command {
             Command::Version => 'B',
             Command::SetSpeed { .. } => 'D',
             Command::ReadSpeed => 'E',
+            Command::SetTarget { .. } => 'C',
             Command::SetPosition { .. } => 'G',
             Command::ReadPosition => 'H',
             Command::Led { .. } => 'L',
@@ -124,7 +135,9 @@ impl Command {
     pub fn encode(&self) -> String {
         let l = self.letter();
         match *self {
-            Command::SetSpeed { left, right } | Command::SetPosition { left, right } => {
+            Command::SetSpeed { left, right }
+            | Command::SetPosition { left, right }
+            | Command::SetTarget { left, right } => {
                 format!("{l},{left},{right}\n")
             }
             Command::Led { led, state } => format!("{l},{led},{state}\n"),
@@ -164,6 +177,13 @@ impl Command {
             "G" => {
                 let v = ints(2)?;
                 Command::SetPosition {
+                    left: v[0],
+                    right: v[1],
+                }
+            }
+            "C" => {
+                let v = ints(2)?;
+                Command::SetTarget {
                     left: v[0],
                     right: v[1],
                 }
@@ -232,6 +252,7 @@ impl Command {
             }
             Command::SetSpeed { .. } => ints(0).map(|_| Reply::SpeedSet)?,
             Command::SetPosition { .. } => ints(0).map(|_| Reply::PositionSet)?,
+            Command::SetTarget { .. } => ints(0).map(|_| Reply::TargetSet)?,
             Command::Led { .. } => ints(0).map(|_| Reply::LedSet)?,
             Command::ReadSpeed => Reply::Speed(pair(ints(2)?)?),
             Command::ReadPosition => Reply::Position(pair(ints(2)?)?),
@@ -257,6 +278,7 @@ impl Reply {
             Reply::Version(v) => format!("b,{v}\r\n"),
             Reply::SpeedSet => "d\r\n".into(),
             Reply::Speed([l, r]) => format!("e,{l},{r}\r\n"),
+            Reply::TargetSet => "c\r\n".into(),
             Reply::PositionSet => "g\r\n".into(),
             Reply::Position([l, r]) => format!("h,{l},{r}\r\n"),
             Reply::LedSet => "l\r\n".into(),
@@ -290,6 +312,13 @@ mod tests {
             ),
             (Command::ReadSpeed, "E\n"),
             (Command::SetPosition { left: 0, right: 0 }, "G,0,0\n"),
+            (
+                Command::SetTarget {
+                    left: 125,
+                    right: -116,
+                },
+                "C,125,-116\n",
+            ),
             (Command::ReadPosition, "H\n"),
             (Command::Led { led: 1, state: 2 }, "L,1,2\n"),
             (Command::ReadProximity, "N\n"),
@@ -318,6 +347,11 @@ mod tests {
                 "d\r\n",
             ),
             (Command::ReadSpeed, Reply::Speed([5, -5]), "e,5,-5\r\n"),
+            (
+                Command::SetTarget { left: 1, right: 2 },
+                Reply::TargetSet,
+                "c\r\n",
+            ),
             (
                 Command::SetPosition { left: 0, right: 0 },
                 Reply::PositionSet,

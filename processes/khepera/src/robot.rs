@@ -235,13 +235,14 @@ impl Robot {
         }
     }
 
-    /// Executes `m`: sets the speeds, watches the counters until both wheels went their
-    /// way or stopped turning for `stall_ms`, then stops the wheels. `None` if the link went
-    /// down on the way.
+    /// Executes `m` with the robot's own position control (`C`: it stops at the target by
+    /// itself, so a move cut by a lost link ends there too), watching the counters until both
+    /// wheels went their way or stopped turning for `stall_ms`; then stops the wheels. `None`
+    /// if the link went down on the way.
     pub fn execute(&mut self, m: Move) -> Option<Moved> {
         let start = self.counters()?;
-        let [left, right] = m.speeds;
-        self.ask(&Command::SetSpeed { left, right })?;
+        let [left, right] = [0, 1].map(|i| start[i].saturating_add(m.pulses[i]));
+        self.ask(&Command::SetTarget { left, right })?;
         let stall = Duration::from_millis(self.spec.stall_ms);
         let (mut last, mut since) = (start, Instant::now());
         let moved = loop {

@@ -17,10 +17,14 @@ pub fn answer(robot: &mut EmuRobot, line: &str) -> String {
     match Command::parse(line) {
         Ok(Command::Version) => Reply::Version(VERSION.into()).encode(),
         Ok(Command::SetSpeed { left, right }) => {
-            robot.speeds = [left, right];
+            robot.set_speeds([left, right]);
             Reply::SpeedSet.encode()
         }
-        Ok(Command::ReadSpeed) => Reply::Speed(robot.speeds).encode(),
+        Ok(Command::SetTarget { left, right }) => {
+            robot.set_target([left, right]);
+            Reply::TargetSet.encode()
+        }
+        Ok(Command::ReadSpeed) => Reply::Speed(robot.current_speeds()).encode(),
         Ok(Command::SetPosition { left, right }) => {
             robot.set_counters([left, right]);
             Reply::PositionSet.encode()

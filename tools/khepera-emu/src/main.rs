@@ -110,17 +110,26 @@ fn main() -> anyhow::Result<()> {
             }
             println!(
                 "khepera-emu: unplugged for {} ms, wheels at {:?}",
-                args.unplug_for_ms, robot.speeds
+                args.unplug_for_ms,
+                robot.current_speeds()
             );
             std::io::stdout().flush()?;
             // The robot goes on with what it was last told, as a real one would.
             let gone = Instant::now();
+            let mut still = Duration::ZERO;
             while gone.elapsed() < Duration::from_millis(args.unplug_for_ms) {
                 std::thread::sleep(Duration::from_millis(5));
                 let now = Instant::now();
+                if !robot.moving() {
+                    still += now.duration_since(last);
+                }
                 robot.advance(now.duration_since(last).as_secs_f64() * args.speedup);
                 last = now;
             }
+            println!(
+                "khepera-emu: plugged in again; the wheels stood still for {} ms of the outage",
+                still.as_millis()
+            );
             lines.clear();
             port = Port::plug_in(args.link.as_ref())?;
         }

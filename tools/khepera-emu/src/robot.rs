@@ -20,6 +20,8 @@ pub const RADIUS_CM: f64 = 2.75;
 pub const BEARINGS_DEG: [f64; N_PROXIMITY] = [90.0, 45.0, 10.0, -10.0, -45.0, -90.0, -170.0, 170.0];
 /// Half opening of each sensor's cone, degrees.
 pub const CONE_HALF_DEG: f64 = 20.0;
+/// Wheel speed of the position controller (`C`), pulses per 10 ms (the firmware's default).
+pub const TARGET_SPEED: i32 = 20;
 
 /// The emulated robot's state.
 pub struct EmuRobot {
@@ -31,8 +33,10 @@ pub struct EmuRobot {
     pub y: f64,
     /// See `x`.
     pub heading: f64,
-    /// Wheel speeds, pulses per 10 ms, as last commanded.
+    /// Wheel speeds, pulses per 10 ms, as last commanded (speed mode, `D`).
     pub speeds: [i32; 2],
+    /// The counters the position controller drives to (position mode, `C`), until reached.
+    pub target: Option<[f64; 2]>,
     /// Position counters, pulses (fractional: the odometry integrates continuously).
     counters: [f64; 2],
     /// Amplitude of the uniform noise added to each reading.
@@ -51,6 +55,7 @@ impl EmuRobot {
             world,
             calibration,
             speeds: [0, 0],
+            target: None,
             counters: [0.0; 2],
             noise,
             rng: rand_pcg::Pcg64::seed_from_u64(seed),
@@ -67,15 +72,57 @@ impl EmuRobot {
         self.counters = c.map(f64::from);
     }
 
-    /// Moves for `dt` seconds at the commanded speeds (differential drive, in small steps).
-    /// A move that would touch a wall is not made: the wheels stall, the counters stand.
+    /// Speed mode: wheel speeds `D` sets (and the position controller let go).
+    pub fn set_speeds(&mut self, s: [i32; 2]) {
+        self.speeds = s;
+        self.target = None;
+    }
+
+    /// Position mode: drive to counters `t` and stop there (`C`).
+    pub fn set_target(&mut self, t: [i32; 2]) {
+        self.speeds = [0, 0];
+        self.target = Some(t.map(f64::from));
+    }
+
+    /// The wheel speeds now, pulses per 10 ms (in position mode the controller's).
+    pub fn current_speeds(&self) -> [i32; 2] {
+        match self.target {
+            Some(t) => [0, 1].map(|i| {
+                let left = t[i] - self.counters[i];
+                if left.abs() < 0.5 {
+                    0
+                } else {
+                    TARGET_SPEED * left.signum() as i32
+                }
+            }),
+            None => self.speeds,
+        }
+    }
+
+    /// Whether a wheel is commanded to turn.
+    pub fn moving(&self) -> bool {
+        self.current_speeds() != [0, 0]
+    }
+
+    /// Moves for `dt` seconds at the commanded speeds, or towards the target (differential
+    /// drive, in small steps). A move that would touch a wall is not made: the wheels stall,
+    /// the counters stand.
     pub fn advance(&mut self, dt: f64) {
         let steps = (dt / 0.005).ceil().max(1.0) as usize;
         let h = dt / steps as f64;
         for _ in 0..steps {
-            // Pulses per 10 ms → cm per second.
-            let [vl, vr] = self.speeds.map(|s| s as f64 * PULSE_CM * 100.0);
-            let (dl, dr) = (vl * h, vr * h);
+            // Pulses this sub-step: speed × time, or what is left to the target at most.
+            let [pl, pr] = match self.target {
+                Some(t) => {
+                    let max = TARGET_SPEED as f64 * 100.0 * h;
+                    [0, 1].map(|i| (t[i] - self.counters[i]).clamp(-max, max))
+                }
+                None => self.speeds.map(|s| s as f64 * 100.0 * h),
+            };
+            if pl == 0.0 && pr == 0.0 {
+                return;
+            }
+            let (dl, dr) = (pl * PULSE_CM, pr * PULSE_CM);
             let turn = (dr - dl) / WHEEL_BASE_CM;
             let mid = self.heading + turn / 2.0;
             let ds = (dl + dr) / 2.0;
@@ -86,8 +133,11 @@ impl EmuRobot {
             self.x = nx;
             self.y = ny;
             self.heading += turn;
-            self.counters[0] += dl / PULSE_CM;
-            self.counters[1] += dr / PULSE_CM;
+            self.counters[0] += pl;
+            self.counters[1] += pr;
+            if self.target.is_some() && !self.moving() {
+                self.target = None;
+            }
         }
     }
 
@@ -138,6 +188,25 @@ mod tests {
         let d = ((r.x - x0).powi(2) + (r.y - y0).powi(2)).sqrt();
         assert!((d - 0.8).abs() < 1e-9, "{d}");
         assert!((r.heading - h0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_position_controller_drives_to_the_target_and_stops() {
+        let mut r = robot();
+        r.set_target([125, 125]);
+        assert!(r.moving());
+        assert_eq!(r.current_speeds(), [TARGET_SPEED, TARGET_SPEED]);
+        // 125 pulses at 20 per 10 ms: 62.5 ms; after 0.2 s it stands at the target.
+        r.advance(0.2);
+        assert_eq!(r.counters(), [125, 125]);
+        assert!(!r.moving() && r.target.is_none());
+        r.advance(0.2);
+        assert_eq!(r.counters(), [125, 125]);
+        // A speed command lets the controller go.
+        r.set_target([0, 250]);
+        r.set_speeds([0, 0]);
+        r.advance(0.1);
+        assert_eq!(r.counters(), [125, 125]);
     }
 
     #[test]
