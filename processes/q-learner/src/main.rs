@@ -129,3 +129,53 @@ fn main() -> ExitCode {
         serve(node, &mut task, Duration::from_millis(50), args.readers).map_err(ProcessError::from)
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use somnav_interfaces::payload::{Activation, MAX_ACTIVE, SOURCE_HARDWARE, SOURCE_SIM};
+
+    fn task() -> QTask {
+        let cfg = QConfig::default();
+        QTask {
+            selector: cfg.selector,
+            motor: MotorMap::new(cfg, 1),
+            learning: Learning::default(),
+            last: None,
+            answer: None,
+            activations: Vec::new(),
+            checkpoints: Checkpointer::new(None, KIND, 0, None),
+        }
+    }
+
+    fn percept(seq: u64, source: u32) -> Percept {
+        let mut p = Percept {
+            seq,
+            source,
+            collided: 0,
+            winner: 3,
+            quantization_error: 0.1,
+            map_len: 10,
+            n_active: 1,
+            active: [Activation::default(); MAX_ACTIVE],
+        };
+        p.active[0] = Activation { neuron: 3, y: 1.0 };
+        p
+    }
+
+    #[test]
+    fn a_transition_closes_on_the_next_step_of_the_same_body_only() {
+        let mut t = task();
+        assert_eq!(t.process(&percept(10, SOURCE_SIM)).unwrap().closed, 0);
+        // The next step of the same body closes (and learns) the pending transition.
+        assert_eq!(t.process(&percept(11, SOURCE_SIM)).unwrap().closed, 1);
+        // A swap: the first step of another body closes nothing, so no Q update spans it.
+        assert_eq!(t.process(&percept(12, SOURCE_HARDWARE)).unwrap().closed, 0);
+        assert_eq!(t.process(&percept(13, SOURCE_HARDWARE)).unwrap().closed, 1);
+        // A gap (a lost step, a restart) closes nothing either.
+        assert_eq!(t.process(&percept(20, SOURCE_HARDWARE)).unwrap().closed, 0);
+        // The same percept again gets the same answer and learns nothing twice.
+        let again = t.process(&percept(20, SOURCE_HARDWARE)).unwrap();
+        assert_eq!(again, t.answer.unwrap());
+    }
+}
