@@ -5,6 +5,7 @@
 //! neighbourhood activations y (eq. 2) and, when learning, moves the reference vectors (eq. 6).
 //! This is the library half of the `sensory-map` process; it has no IPC.
 
+pub mod gng;
 pub mod kohonen;
 pub mod neural_gas;
 pub mod schedule;
