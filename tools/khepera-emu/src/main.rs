@@ -120,10 +120,12 @@ fn main() -> anyhow::Result<()> {
             while gone.elapsed() < Duration::from_millis(args.unplug_for_ms) {
                 std::thread::sleep(Duration::from_millis(5));
                 let now = Instant::now();
-                if !robot.moving() {
+                let before = robot.counters();
+                robot.advance(now.duration_since(last).as_secs_f64() * args.speedup);
+                // Still: the wheels did not turn (done, stopped, or blocked by a wall).
+                if robot.counters() == before {
                     still += now.duration_since(last);
                 }
-                robot.advance(now.duration_since(last).as_secs_f64() * args.speedup);
                 last = now;
             }
             println!(
