@@ -143,3 +143,28 @@ pub fn collisions_per_100(csv: &str, from: u64, to: u64) -> f64 {
     assert!(!w.is_empty());
     w.iter().sum::<f64>() / w.len() as f64
 }
+
+/// The text of `config/<name>` with its world path made absolute, so a copy runs anywhere.
+pub fn config_text(name: &str) -> String {
+    let world = root().join("config/worlds/world1.toml");
+    std::fs::read_to_string(root().join("config").join(name))
+        .expect("read the config")
+        .replace(
+            "world = \"config/worlds/world1.toml\"",
+            &format!("world = {:?}", world.display().to_string()),
+        )
+}
+
+/// The number after `key` in `somnav status --graph graph` (0 before the graph answers).
+pub fn status_number(graph: &str, key: &str) -> u64 {
+    let out = somnav()
+        .args(["status", "--graph", graph])
+        .output()
+        .expect("run somnav status");
+    String::from_utf8_lossy(&out.stdout)
+        .split(key)
+        .nth(1)
+        .and_then(|r| r.split_whitespace().next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or(0)
+}

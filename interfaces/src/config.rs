@@ -140,6 +140,11 @@ impl Default for LoggerSpec {
     }
 }
 
+/// Steps per second of a body in realtime mode when the config names none.
+pub fn default_rate() -> f64 {
+    20.0
+}
+
 /// The seed of a run whose config names none.
 pub fn default_seed() -> u64 {
     1

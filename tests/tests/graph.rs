@@ -529,12 +529,7 @@ fn the_recording_passes_the_stock_rerun_tools_and_holds_the_csv_metrics() {
 /// A graph config in `dir`: config/sim.toml with the top-level keys `top` and the tables
 /// `tables` added (its world path made absolute, so the copy runs from anywhere).
 fn config_with(dir: &Path, top: &str, tables: &str) -> PathBuf {
-    let base = std::fs::read_to_string(root().join("config/sim.toml")).unwrap();
-    let world = root().join("config/worlds/world1.toml");
-    let text = base.replace("mode = \"lockstep\"", "").replace(
-        "world = \"config/worlds/world1.toml\"",
-        &format!("world = {:?}", world.display().to_string()),
-    );
+    let text = somnav_tests::config_text("sim.toml").replace("mode = \"lockstep\"", "");
     let path = dir.join("graph.toml");
     std::fs::write(&path, format!("{top}\n{text}\n{tables}\n")).unwrap();
     path
@@ -542,16 +537,7 @@ fn config_with(dir: &Path, top: &str, tables: &str) -> PathBuf {
 
 /// The logger's steps as `somnav status` reports them (0 before the first report).
 fn logger_steps(graph: &str) -> u64 {
-    let out = somnav()
-        .args(["status", "--graph", graph])
-        .output()
-        .unwrap();
-    String::from_utf8_lossy(&out.stdout)
-        .split("logger: ")
-        .nth(1)
-        .and_then(|r| r.split_whitespace().next())
-        .and_then(|n| n.parse().ok())
-        .unwrap_or(0)
+    somnav_tests::status_number(graph, "logger: ")
 }
 
 #[test]

@@ -138,26 +138,10 @@ fn injected_garbage_and_dropped_replies_reach_the_driver_as_faults() {
 /// A change to a config's text.
 type ConfigEdit = dyn Fn(String) -> String;
 
-/// The text of `config/<name>` with its world path made absolute, so a copy runs anywhere.
-fn config_text(name: &str) -> String {
-    std::fs::read_to_string(root().join("config").join(name))
-        .unwrap()
-        .replace(
-            "world = \"config/worlds/world1.toml\"",
-            &format!(
-                "world = {:?}",
-                root()
-                    .join("config/worlds/world1.toml")
-                    .display()
-                    .to_string()
-            ),
-        )
-}
-
 /// config/khepera.toml with the port `port` (and its world path absolute).
 fn khepera_config(dir: &std::path::Path, port: &std::path::Path) -> std::path::PathBuf {
     // The emulator runs faster than the wall clock in these tests: so may the steps.
-    let text = config_text("khepera.toml")
+    let text = somnav_tests::config_text("khepera.toml")
         .replace(
             "port = \"/tmp/somnav-khepera\"",
             &format!("port = {:?}", port.display().to_string()),
@@ -378,24 +362,10 @@ fn maps_learnt_in_the_simulator_avoid_obstacles_on_the_emulated_robot_from_the_f
     }
 }
 
-/// The step `somnav status` reports for `graph` (0 before it answers).
-fn status_step(graph: &str) -> u64 {
-    let out = somnav_tests::somnav()
-        .args(["status", "--graph", graph])
-        .output()
-        .unwrap();
-    String::from_utf8_lossy(&out.stdout)
-        .split("  step ")
-        .nth(1)
-        .and_then(|r| r.split_whitespace().next())
-        .and_then(|n| n.parse().ok())
-        .unwrap_or(0)
-}
-
 /// Polls `somnav status` until `graph` is at step `n` or more.
 fn wait_for_step(graph: &str, n: u64) {
     let t0 = std::time::Instant::now();
-    while status_step(graph) < n {
+    while somnav_tests::status_number(graph, "  step ") < n {
         assert!(
             t0.elapsed() < Duration::from_secs(120),
             "graph {graph} never reached step {n}"
@@ -412,7 +382,7 @@ fn a_graph_that_learnt_in_the_simulator_is_swapped_to_the_emulated_robot_and_avo
     args.extend_from_slice(&LEARNING_EMU);
     let (mut emu, _, _) = emulator(&args);
     // The simulator graph, with the robot's port for the swap.
-    let text = config_text("sim.toml");
+    let text = somnav_tests::config_text("sim.toml");
     let cfg = dir.join("sim.toml");
     std::fs::write(
         &cfg,

@@ -22,12 +22,8 @@ struct Keys {
     seed: u64,
     #[serde(default)]
     mode: Mode,
-    #[serde(default = "default_rate")]
+    #[serde(default = "somnav_interfaces::config::default_rate")]
     rate_hz: f64,
-}
-
-fn default_rate() -> f64 {
-    20.0
 }
 
 /// With no command for this long, the current frame is sent again: a restarted peer lost it.

@@ -26,7 +26,7 @@ pub struct GraphConfig {
     #[serde(default)]
     pub mode: Mode,
     /// Steps per second of the body in realtime mode.
-    #[serde(default = "default_rate")]
+    #[serde(default = "somnav_interfaces::config::default_rate")]
     pub rate_hz: f64,
     /// The run's seed (each component's random stream derives from it).
     #[serde(default = "somnav_interfaces::config::default_seed")]
@@ -141,10 +141,6 @@ impl GraphConfig {
             ..ProcessSpec::default()
         })
     }
-}
-
-fn default_rate() -> f64 {
-    20.0
 }
 
 impl GraphConfig {
