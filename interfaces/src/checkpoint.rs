@@ -10,7 +10,7 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 /// Bump when the state a checkpoint holds changes shape.
-pub const FORMAT_VERSION: u32 = 1;
+pub const FORMAT_VERSION: u32 = 2;
 
 #[derive(Serialize, serde::Deserialize)]
 struct Envelope<T> {
@@ -230,7 +230,7 @@ mod tests {
         let text = std::fs::read_to_string(path(&d, "q")).unwrap();
         std::fs::write(
             path(&d, "q"),
-            text.replace("\"version\":1", "\"version\":99"),
+            text.replace(&format!("\"version\":{FORMAT_VERSION}"), "\"version\":99"),
         )
         .unwrap();
         assert!(

@@ -74,6 +74,25 @@ impl Action {
     }
 }
 
+/// A structural change of a growing sensory map, for whoever keys state by neuron (the Motor
+/// Map's Q-rows). Neuron ids are stable: a unit keeps its id while it lives, and a growing map
+/// never gives a removed unit's id to another.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum MapChange {
+    /// Neuron `id` was inserted between `parents`: its Q-values start from theirs.
+    Inserted {
+        /// The new neuron.
+        id: u32,
+        /// The neurons it was inserted between.
+        parents: [u32; 2],
+    },
+    /// Neuron `id` was removed: its Q-values go with it.
+    Removed {
+        /// The removed neuron.
+        id: u32,
+    },
+}
+
 /// A file a user wrote (a world, a config) that cannot be used: where, and what to change.
 ///
 /// Displayed as `path:line: message`, the form editors and terminals turn into a link.

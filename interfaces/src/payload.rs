@@ -6,10 +6,10 @@
 
 use iceoryx2::prelude::ZeroCopySend;
 
-use crate::{Action, Input, N_ACTIONS, N_SENSORS};
+use crate::{Action, Input, MapChange, N_ACTIONS, N_SENSORS};
 
 /// Bump on any change to a payload below; it is part of each payload's iceoryx2 type name.
-pub const LAYOUT_VERSION: u32 = 2;
+pub const LAYOUT_VERSION: u32 = 3;
 
 /// Most activations a percept carries: sized for a growing map of a few hundred neurons.
 pub const MAX_ACTIVE: usize = 512;
@@ -21,7 +21,7 @@ pub const SOURCE_HARDWARE: u32 = 2;
 
 /// x(t) from the body, and whether the move that led here collided.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::SensorFrame@2")]
+#[type_name("somnav::SensorFrame@3")]
 #[repr(C)]
 pub struct SensorFrame {
     /// Step number t of this frame (the initial frame is 1).
@@ -47,18 +47,71 @@ impl SensorFrame {
 
 /// One (neuron, activation y) pair of a percept.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("somnav::Activation@2")]
+#[type_name("somnav::Activation@3")]
 #[repr(C)]
 pub struct Activation {
-    /// Neuron index.
+    /// Neuron id (the index in a fixed map, a stable id in a growing one).
     pub neuron: u32,
     /// y_{r,r'} of eq. 2.
     pub y: f32,
 }
 
+/// Most structural changes one percept carries; a step that makes more (rare: a unit removed
+/// per old edge of the winner) passes the rest on in the next percepts, in order.
+pub const MAX_CHANGES: usize = 8;
+
+/// `kind` of a [`Change`]: a neuron was inserted.
+pub const CHANGE_INSERTED: u32 = 1;
+/// `kind` of a [`Change`]: a neuron was removed.
+pub const CHANGE_REMOVED: u32 = 2;
+
+/// A [`MapChange`] as laid out in shared memory.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
+#[type_name("somnav::Change@3")]
+#[repr(C)]
+pub struct Change {
+    /// `CHANGE_INSERTED` or `CHANGE_REMOVED`.
+    pub kind: u32,
+    /// The neuron inserted or removed.
+    pub id: u32,
+    /// An inserted neuron's parents (unused for a removal).
+    pub parents: [u32; 2],
+}
+
+impl From<MapChange> for Change {
+    fn from(c: MapChange) -> Change {
+        match c {
+            MapChange::Inserted { id, parents } => Change {
+                kind: CHANGE_INSERTED,
+                id,
+                parents,
+            },
+            MapChange::Removed { id } => Change {
+                kind: CHANGE_REMOVED,
+                id,
+                parents: [0; 2],
+            },
+        }
+    }
+}
+
+impl Change {
+    /// The change, or `None` for an unknown kind (which a peer never sends).
+    pub fn get(&self) -> Option<MapChange> {
+        match self.kind {
+            CHANGE_INSERTED => Some(MapChange::Inserted {
+                id: self.id,
+                parents: self.parents,
+            }),
+            CHANGE_REMOVED => Some(MapChange::Removed { id: self.id }),
+            _ => None,
+        }
+    }
+}
+
 /// What the sensory map made of a frame: the winner and its neighbourhood.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::Percept@2")]
+#[type_name("somnav::Percept@3")]
 #[repr(C)]
 pub struct Percept {
     /// The frame's step number.
@@ -75,8 +128,12 @@ pub struct Percept {
     pub map_len: u32,
     /// How many entries of `active` are used.
     pub n_active: u32,
+    /// How many entries of `changes` are used.
+    pub n_changes: u32,
     /// Activations at or above the map's floor, the winner first.
     pub active: [Activation; MAX_ACTIVE],
+    /// Structural changes of a growing map since the previous percept, in order.
+    pub changes: [Change; MAX_CHANGES],
 }
 
 impl Percept {
@@ -84,11 +141,18 @@ impl Percept {
     pub fn activations(&self) -> &[Activation] {
         &self.active[..(self.n_active as usize).min(MAX_ACTIVE)]
     }
+
+    /// The structural changes it carries, in order.
+    pub fn changes(&self) -> impl Iterator<Item = MapChange> + '_ {
+        self.changes[..(self.n_changes as usize).min(MAX_CHANGES)]
+            .iter()
+            .filter_map(Change::get)
+    }
 }
 
 /// The Motor Map's decision for a percept, and the outcome of the transition it closed.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::ActionMsg@2")]
+#[type_name("somnav::ActionMsg@3")]
 #[repr(C)]
 pub struct ActionMsg {
     /// The percept's step number t.
@@ -105,6 +169,8 @@ pub struct ActionMsg {
     pub temperature: f32,
     /// The percept's quantization error (for the metrics of step t).
     pub quantization_error: f32,
+    /// The percept's map size (neurons after step t).
+    pub map_len: u32,
     /// 1 if this percept closed the transition of step t−1.
     pub closed: u32,
     /// R(t−1) of that transition (eq. 5).
@@ -122,7 +188,7 @@ impl ActionMsg {
 
 /// The command for the body: the action as wheel speeds for a time.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::WheelCommand@2")]
+#[type_name("somnav::WheelCommand@3")]
 #[repr(C)]
 pub struct WheelCommand {
     /// The action's step number t (a stop from the watchdog repeats the last one).
@@ -150,18 +216,20 @@ pub const MAX_EDGES: usize = 1536;
 pub const MAP_KOHONEN: u32 = 1;
 /// `kind` of a Neural Gas snapshot.
 pub const MAP_NEURAL_GAS: u32 = 2;
+/// `kind` of a Growing Neural Gas snapshot.
+pub const MAP_GNG: u32 = 3;
 
 /// The sensory map's reference vectors and topology, published periodically for the logger
 /// (the paper's Fig. 3).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::MapSnapshot@2")]
+#[type_name("somnav::MapSnapshot@3")]
 #[repr(C)]
 pub struct MapSnapshot {
     /// The step it was taken at.
     pub seq: u64,
     /// The map's learning steps (the t of η(t), b(t)).
     pub learning_steps: u64,
-    /// `MAP_KOHONEN` or `MAP_NEURAL_GAS`.
+    /// `MAP_KOHONEN`, `MAP_NEURAL_GAS` or `MAP_GNG`.
     pub kind: u32,
     /// Used entries of `refs`.
     pub n_neurons: u32,
@@ -169,7 +237,8 @@ pub struct MapSnapshot {
     pub n_edges: u32,
     /// Reference vectors w_r (left, front, right).
     pub refs: [[f32; 3]; MAX_NEURONS],
-    /// Topology edges (neuron pairs): the grid of a Kohonen map, none for Neural Gas.
+    /// Topology edges (pairs of positions in `refs`): the grid of a Kohonen map, none for
+    /// Neural Gas, the learnt graph of a Growing Neural Gas.
     pub edges: [[u32; 2]; MAX_EDGES],
 }
 
@@ -190,7 +259,7 @@ pub const MAX_PROCS: usize = 8;
 
 /// One process of the graph, as the launcher sees it.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("somnav::ProcStatus@2")]
+#[type_name("somnav::ProcStatus@3")]
 #[repr(C)]
 pub struct ProcStatus {
     /// Role name, NUL-padded UTF-8 (`sim`, `q-learner`, ...).
@@ -237,7 +306,7 @@ fn put_text(buf: &mut [u8], s: &str) {
 
 /// The running graph as the launcher publishes it twice a second, for `somnav status`.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("somnav::GraphStatus@2")]
+#[type_name("somnav::GraphStatus@3")]
 #[repr(C)]
 pub struct GraphStatus {
     /// Launcher's pid.
@@ -277,7 +346,7 @@ pub const EVENT_TEXT: usize = 240;
 /// A line of the graph's event log: starts, restarts, swaps, faults, checkpoints. Any process
 /// may publish one; the logger records them as a text log on the step timeline.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::Event@2")]
+#[type_name("somnav::Event@3")]
 #[repr(C)]
 pub struct Event {
     /// The step it happened at (as far as the sender knows).
@@ -331,7 +400,7 @@ pub const BODY_KHEPERA: u32 = 2;
 
 /// `somnav swap` to the launcher of a running graph: replace the body with another.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
-#[type_name("somnav::SwapRequest@2")]
+#[type_name("somnav::SwapRequest@3")]
 #[repr(C)]
 pub struct SwapRequest {
     /// `BODY_SIM` or `BODY_KHEPERA`.
@@ -342,7 +411,7 @@ pub struct SwapRequest {
 
 /// What the logger has recorded so far, published for the launcher's status.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("somnav::LoggerStats@2")]
+#[type_name("somnav::LoggerStats@3")]
 #[repr(C)]
 pub struct LoggerStats {
     /// Steps recorded.
@@ -359,7 +428,11 @@ mod tests {
     fn payload_sizes_are_fixed() {
         assert_eq!(std::mem::size_of::<SensorFrame>(), 8 + 4 + 4 + 12 + 16 + 12);
         assert_eq!(std::mem::size_of::<Activation>(), 8);
-        assert_eq!(std::mem::size_of::<Percept>(), 8 + 4 * 6 + 8 * MAX_ACTIVE);
+        assert_eq!(
+            std::mem::size_of::<Percept>(),
+            // + 4: padding to the u64 alignment of `seq`.
+            8 + 4 * 7 + 8 * MAX_ACTIVE + 16 * MAX_CHANGES + 4
+        );
     }
 
     #[test]
@@ -370,6 +443,7 @@ mod tests {
             [
                 SensorFrame::type_name(),
                 Activation::type_name(),
+                Change::type_name(),
                 Percept::type_name(),
                 ActionMsg::type_name(),
                 WheelCommand::type_name(),
@@ -423,11 +497,25 @@ mod tests {
             quantization_error: 0.1,
             map_len: 10,
             n_active: 2,
+            n_changes: 2,
             active: [Activation::default(); MAX_ACTIVE],
+            changes: [Change::default(); MAX_CHANGES],
         };
         p.active[0] = Activation { neuron: 3, y: 1.0 };
         assert_eq!(p.activations().len(), 2);
         p.n_active = u32::MAX;
         assert_eq!(p.activations().len(), MAX_ACTIVE);
+        // Changes round trip; an unknown kind is skipped; the count is bounded.
+        let ins = MapChange::Inserted {
+            id: 7,
+            parents: [2, 5],
+        };
+        p.changes[0] = ins.into();
+        p.changes[1] = MapChange::Removed { id: 2 }.into();
+        let got: Vec<MapChange> = p.changes().collect();
+        assert_eq!(got, [ins, MapChange::Removed { id: 2 }]);
+        p.changes[1].kind = 99;
+        p.n_changes = u32::MAX;
+        assert_eq!(p.changes().count(), 1);
     }
 }

@@ -24,17 +24,45 @@ fn in_process_csv(config: &str, seed: u64, steps: u64) -> String {
     let mut records = Vec::new();
     agent.run_scheme(&cfg, steps, |r| records.push(r));
     let mut out = format!("{CSV_HEADER}\n").into_bytes();
+    // The launcher labels the rows with the config's name.
+    let label = Path::new(config).file_stem().unwrap().to_string_lossy();
     Curves::of(&records)
-        .write_csv(&mut out, "sim", seed)
+        .write_csv(&mut out, &label, seed)
         .unwrap();
     String::from_utf8(out).unwrap()
+}
+
+/// Asserts two CSVs are equal, naming the first line that differs (not printing both).
+fn assert_same_csv(got: &str, want: &str) {
+    let first = got.lines().zip(want.lines()).position(|(a, b)| a != b);
+    if let Some(i) = first {
+        panic!(
+            "line {}: graph '{}', in-process '{}'",
+            i + 1,
+            got.lines().nth(i).unwrap_or(""),
+            want.lines().nth(i).unwrap_or("")
+        );
+    }
+    assert_eq!(got.lines().count(), want.lines().count(), "line counts");
 }
 
 /// Runs the simulator graph `graph` for `steps` with `seed` to completion, metrics into `dir`,
 /// plus `extra` arguments; panics with the launcher's stderr if it fails.
 fn run_to(dir: &Path, graph: &str, steps: u64, seed: u64, extra: &[&std::ffi::OsStr]) -> String {
+    run_config_to("config/sim.toml", dir, graph, steps, seed, extra)
+}
+
+/// `run_to` with the graph config `config`.
+fn run_config_to(
+    config: &str,
+    dir: &Path,
+    graph: &str,
+    steps: u64,
+    seed: u64,
+    extra: &[&std::ffi::OsStr],
+) -> String {
     let out = somnav()
-        .args(["run", "config/sim.toml", "--graph", graph])
+        .args(["run", config, "--graph", graph])
         .arg("--steps")
         .arg(steps.to_string())
         .arg("--seed")
@@ -68,7 +96,7 @@ fn lockstep_graph_reproduces_the_in_process_run_exactly() {
     run_to(&dir, &graph, 3000, 7, &[]);
     let graph_csv = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
     assert_eq!(graph_csv.lines().count(), 3001);
-    assert_eq!(graph_csv, in_process_csv("config/sim.toml", 7, 3000));
+    assert_same_csv(&graph_csv, &in_process_csv("config/sim.toml", 7, 3000));
     let (nodes, services) = residue(&graph);
     assert!(
         nodes.is_empty() && services.is_empty(),
@@ -723,4 +751,72 @@ fn pids_with(arg: &str) -> Vec<i32> {
                 .then_some(pid)
         })
         .collect()
+}
+
+#[test]
+fn a_growing_neural_gas_graph_runs_end_to_end_and_the_motor_map_follows_it() {
+    let dir = scratch("gng");
+    let graph = graph_name("gng");
+    let (state, rrd) = (dir.join("state"), dir.join("run.rrd"));
+    run_config_to(
+        "config/sim-gng.toml",
+        &dir,
+        &graph,
+        3000,
+        7,
+        &[
+            "--state-dir".as_ref(),
+            state.as_os_str(),
+            "--record".as_ref(),
+            rrd.as_os_str(),
+        ],
+    );
+    // Across processes exactly as in one: insertions and removals reached the q-learner in
+    // the percepts, in order, and it applied them as the in-process Motor Map does.
+    let csv = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
+    assert_same_csv(&csv, &in_process_csv("config/sim-gng.toml", 7, 3000));
+    // The Q-rows at the end are exactly the map's units: one per unit, none for a removed one.
+    use somnav_interfaces::checkpoint::load;
+    let (_, map) = load::<somnav_sensory_map::MapState>(&state, "sensory_map")
+        .unwrap()
+        .expect("a map checkpoint");
+    let (_, q) = load::<somnav_q_learner::QState>(&state, "q_learner")
+        .unwrap()
+        .expect("a q checkpoint");
+    let mut units = map.graph.expect("a gng graph").ids;
+    units.sort_unstable();
+    let rows: Vec<u32> = q.rows.iter().map(|r| r.0).collect();
+    assert!(units.len() >= 40, "the map grew: {} units", units.len());
+    assert_eq!(rows, units);
+    // The recording (read by the stock rerun-sdk): snapshots of a growing map with its edges,
+    // and the size series.
+    let text = rrd_script("rrd_map.py", &rrd);
+    let snaps: Vec<(u64, usize, usize)> = text
+        .lines()
+        .filter_map(|l| {
+            let f: Vec<&str> = l.split('\t').collect();
+            (f[0] == "snapshot").then(|| {
+                (
+                    f[1].parse().unwrap(),
+                    f[2].parse().unwrap(),
+                    f[3].parse().unwrap(),
+                )
+            })
+        })
+        .collect();
+    assert!(snaps.len() >= 20, "{text}");
+    let (first, last) = (snaps[0], snaps[snaps.len() - 1]);
+    assert!(
+        first.1 < 10 && last.1 == units.len(),
+        "{first:?} .. {last:?}"
+    );
+    assert!(
+        snaps.iter().all(|s| s.2 >= s.1 - 1),
+        "every snapshot draws a connected graph's edges: {snaps:?}"
+    );
+    let size_3000 = text
+        .lines()
+        .find(|l| l.starts_with("size\t3000\t"))
+        .unwrap_or_else(|| panic!("no size at step 3000 in:\n{text}"));
+    assert_eq!(size_3000, format!("size\t3000\t{}", units.len()));
 }

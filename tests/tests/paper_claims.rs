@@ -152,7 +152,12 @@ fn minimum_rule_is_the_most_cautious() {
 fn maps_trained_in_world_1_beat_the_random_policy_in_unseen_worlds() {
     for w in 1..=4 {
         let random = sum(&format!("random_w{w}"));
-        for mode in ["frozen", "motor_learning"] {
+        for mode in [
+            "frozen",
+            "motor_learning",
+            "frozen_gng",
+            "motor_learning_gng",
+        ] {
             let g = sum(&format!("gen_w{w}_{mode}"));
             let (gc, rc) = (
                 g.stat(|f| f.all_collisions_100).0,
@@ -175,8 +180,53 @@ fn deployment_policy_never_gets_stuck_where_plain_greedy_does() {
         .sum();
     assert!(greedy_stuck > 0, "the plain greedy deadlock should show");
     for w in 1..=4 {
-        let s = sum(&format!("gen_w{w}_frozen"));
-        assert_eq!(s.stuck, 0, "world {w}: stuck runs");
-        assert_eq!(s.idle, 0, "world {w}: idle runs");
+        for name in [format!("gen_w{w}_frozen"), format!("gen_w{w}_frozen_gng")] {
+            let s = sum(&name);
+            assert_eq!(s.stuck, 0, "{name}: stuck runs");
+            assert_eq!(s.idle, 0, "{name}: idle runs");
+        }
+    }
+}
+
+/// The paper's next step (section 5): a Growing Neural Gas, starting from two units with no
+/// preset size, learns at least as well as the Neural Gas of 100 neurons on the same seeds.
+#[test]
+fn growing_neural_gas_learns_at_least_as_well_as_neural_gas() {
+    let (gng, ng) = (sum("gng_sim_T0.5"), sum("ng_sim_T0.5"));
+    assert_eq!(gng.figures.len(), 10);
+    let (gc, nc) = (
+        gng.stat(|f| f.last_collisions_100).0,
+        ng.stat(|f| f.last_collisions_100).0,
+    );
+    assert!(
+        gc <= nc,
+        "last-1000 collisions/100: GNG {gc:.3}, NG {nc:.3}"
+    );
+    // Reward: not worse than NG by more than the standard error of the per-seed difference
+    // (the two are equal to three decimals: the reward is bounded by the forward share).
+    let diff: Vec<f64> = gng
+        .figures
+        .iter()
+        .zip(&ng.figures)
+        .map(|(g, n)| g.last_reward - n.last_reward)
+        .collect();
+    let (d, sd) = somnav_experiments::summary::mean_std(&diff);
+    let se = sd / (diff.len() as f64).sqrt();
+    assert!(
+        d >= -se,
+        "last-1000 reward GNG − NG = {d:.4} (standard error {se:.4})"
+    );
+    // Its size was not preset: it grew from 2 units, within the configured bound.
+    let r = results();
+    let c = r
+        .prepared
+        .iter()
+        .position(|p| p.condition.name == "gng_sim_T0.5")
+        .expect("condition");
+    for run in r.runs.iter().filter(|x| x.condition == c) {
+        let size = &run.curves.map_size;
+        assert!(size[0] <= 3.0, "seed {}: starts at {}", run.seed, size[0]);
+        assert!(size.iter().all(|&n| n <= 100.0));
+        assert!(size[size.len() - 1] >= 50.0, "seed {}: grew", run.seed);
     }
 }

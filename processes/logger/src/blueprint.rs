@@ -38,6 +38,7 @@ pub fn blueprint() -> Blueprint {
         TimeSeriesView::new("Q-learner")
             .with_contents(["/q/temperature", "/q/reward", "/metrics/forward_share"])
             .into(),
+        series("sensory map size (neurons)", "/sensory_map/size").into(),
         series("messages the logger missed", "/logger/gaps").into(),
     ]);
     let right = Vertical::new([

@@ -181,5 +181,6 @@ pub fn send_metrics(rec: &RecordingStream, rows: Rows<MetricRow>) -> RecordingSt
         r.window.clustering_error_100
     })?;
     rows.scalars(rec, "metrics/forward_share", |r| r.window.forward_frac_100)?;
+    rows.scalars(rec, "sensory_map/size", |r| r.window.map_size)?;
     rows.scalars(rec, "logger/gaps", |r| r.gaps as f64)
 }

@@ -1,5 +1,7 @@
 //! `somnav-q-learner`: the Motor Map as a process: Percept in, ActionMsg out. A gap in the
 //! step sequence or a change of source ends the pending transition: no update spans a restart.
+//! A growing sensory map's insertions and removals arrive in the percepts and are applied after
+//! the step, so the Q-rows follow the map's neurons.
 
 use serde::Deserialize;
 use somnav_interfaces::Stream;
@@ -64,6 +66,9 @@ impl Task for QTask {
         let d = self
             .motor
             .process(p.winner, &self.activations, p.collided != 0, phase.motor);
+        for c in p.changes() {
+            self.motor.apply(c);
+        }
         if phase.motor {
             let motor = &self.motor;
             let _ = self.checkpoints.save_due(p.seq, || motor.state());
@@ -76,6 +81,7 @@ impl Task for QTask {
             q_values: d.q_values,
             temperature: d.temperature,
             quantization_error: p.quantization_error,
+            map_len: p.map_len,
             closed: d.reward.is_some() as u32,
             closed_reward: d.reward.unwrap_or(0.0),
             closed_collided: p.collided,
@@ -133,7 +139,10 @@ fn main() -> ExitCode {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use somnav_interfaces::payload::{Activation, MAX_ACTIVE, SOURCE_HARDWARE, SOURCE_SIM};
+    use somnav_interfaces::MapChange;
+    use somnav_interfaces::payload::{
+        Activation, Change, MAX_ACTIVE, MAX_CHANGES, SOURCE_HARDWARE, SOURCE_SIM,
+    };
 
     fn task() -> QTask {
         let cfg = QConfig::default();
@@ -157,7 +166,9 @@ mod tests {
             quantization_error: 0.1,
             map_len: 10,
             n_active: 1,
+            n_changes: 0,
             active: [Activation::default(); MAX_ACTIVE],
+            changes: [Change::default(); MAX_CHANGES],
         };
         p.active[0] = Activation { neuron: 3, y: 1.0 };
         p
@@ -177,5 +188,27 @@ mod tests {
         // The same percept again gets the same answer and learns nothing twice.
         let again = t.process(&percept(20, SOURCE_HARDWARE)).unwrap();
         assert_eq!(again, t.answer.unwrap());
+    }
+
+    #[test]
+    fn the_changes_a_percept_carries_are_applied_once() {
+        let mut t = task();
+        t.process(&percept(1, SOURCE_SIM));
+        // Percept 2 says: neuron 7 inserted between 3 and 5, then neuron 3 removed.
+        let mut p = percept(2, SOURCE_SIM);
+        p.changes[0] = MapChange::Inserted {
+            id: 7,
+            parents: [3, 5],
+        }
+        .into();
+        p.changes[1] = MapChange::Removed { id: 3 }.into();
+        p.n_changes = 2;
+        t.process(&p);
+        let ids: Vec<u32> = t.motor.q_rows().iter().map(|r| r.0).collect();
+        assert_eq!(ids, [7], "3 removed, 7 made from 3 and 5 before that");
+        // The same percept again (a resend) applies nothing twice.
+        t.motor.apply(MapChange::Removed { id: 7 });
+        t.process(&p);
+        assert!(t.motor.q_rows().is_empty());
     }
 }

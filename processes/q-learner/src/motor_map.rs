@@ -1,12 +1,17 @@
 //! The Motor Map: Q-values w^{mm-sm} between sensory-map neurons and actions, learnt by the
 //! paper's neural Q-learning (eq. 7-9) and read by the selectors (eq. 3-4).
+//!
+//! Rows are keyed by neuron id, so the Motor Map follows a growing sensory map: a row is made
+//! for a neuron when it is first seen (at the initial value, paper step 1) or inserted (from
+//! its parents' rows), and goes when the neuron is removed.
 
 use crate::reward::reward;
 use crate::selection::{Selector, argmax_random_tie, boltzmann, pick_cumulative, uniform};
 use crate::{Evaluation, QConfig};
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64Mcg;
-use somnav_interfaces::{Action, N_ACTIONS};
+use rustc_hash::FxHashMap;
+use somnav_interfaces::{Action, MapChange, N_ACTIONS};
 
 /// What the Motor Map decided for one percept.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -24,8 +29,8 @@ pub struct Decision {
 /// The learned state of a Motor Map, as checkpointed.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct QState {
-    /// Q-value rows, indexed by neuron.
-    pub q: Vec<[f32; N_ACTIONS]>,
+    /// Q-value rows as (neuron id, row), by id.
+    pub rows: Vec<(u32, [f32; N_ACTIONS])>,
     /// The t of T(t).
     pub learning_steps: u64,
 }
@@ -55,7 +60,7 @@ struct Escape {
 pub struct MotorMap {
     cfg: QConfig,
     selector: Selector,
-    q: Vec<[f32; N_ACTIONS]>,
+    q: FxHashMap<u32, [f32; N_ACTIONS]>,
     rng: Pcg64Mcg,
     /// Learning steps taken: the t of T(t).
     t: u64,
@@ -68,7 +73,7 @@ impl MotorMap {
     pub fn new(cfg: QConfig, seed: u64) -> Self {
         MotorMap {
             selector: cfg.selector,
-            q: Vec::new(),
+            q: FxHashMap::default(),
             rng: Pcg64Mcg::seed_from_u64(seed),
             t: 0,
             pending: Pending::default(),
@@ -80,14 +85,33 @@ impl MotorMap {
     /// The Q-value row of neuron `r` (the initial value for a neuron never seen).
     pub fn q_row(&self, r: u32) -> [f32; N_ACTIONS] {
         self.q
-            .get(r as usize)
+            .get(&r)
             .copied()
             .unwrap_or([self.cfg.q_init; N_ACTIONS])
     }
 
-    /// All Q-value rows, indexed by neuron.
-    pub fn q_table(&self) -> &[[f32; N_ACTIONS]] {
-        &self.q
+    /// All Q-value rows as (neuron id, row), by id.
+    pub fn q_rows(&self) -> Vec<(u32, [f32; N_ACTIONS])> {
+        let mut rows: Vec<_> = self.q.iter().map(|(&r, &row)| (r, row)).collect();
+        rows.sort_unstable_by_key(|&(r, _)| r);
+        rows
+    }
+
+    /// Follows a structural change of a growing sensory map: an inserted neuron's row is the
+    /// mean of its parents' (what the situations it splits have learnt, not zero); a removed
+    /// neuron's row goes, and it leaves the pending transition's neighbourhood.
+    pub fn apply(&mut self, change: MapChange) {
+        match change {
+            MapChange::Inserted { id, parents } => {
+                let (a, b) = (self.q_row(parents[0]), self.q_row(parents[1]));
+                self.q
+                    .insert(id, std::array::from_fn(|i| (a[i] + b[i]) / 2.0));
+            }
+            MapChange::Removed { id } => {
+                self.q.remove(&id);
+                self.pending.activations.retain(|&(n, _)| n != id);
+            }
+        }
     }
 
     /// The selector in use.
@@ -114,14 +138,14 @@ impl MotorMap {
     /// What a checkpoint keeps: the Q-values and the annealing step.
     pub fn state(&self) -> QState {
         QState {
-            q: self.q.clone(),
+            rows: self.q_rows(),
             learning_steps: self.t,
         }
     }
 
     /// Takes over a checkpoint's state (the selection stream goes on from this map's seed).
     pub fn restore(&mut self, state: &QState) {
-        self.q = state.q.clone();
+        self.q = state.rows.iter().copied().collect();
         self.t = state.learning_steps;
         self.end_transition();
     }
@@ -133,11 +157,8 @@ impl MotorMap {
     }
 
     fn row_mut(&mut self, r: u32) -> &mut [f32; N_ACTIONS] {
-        let r = r as usize;
-        if r >= self.q.len() {
-            self.q.resize(r + 1, [self.cfg.q_init; N_ACTIONS]);
-        }
-        &mut self.q[r]
+        let init = self.cfg.q_init;
+        self.q.entry(r).or_insert([init; N_ACTIONS])
     }
 
     /// Eq. 9: V(t) from the Q-values of the new winner r''.
@@ -304,8 +325,43 @@ mod tests {
         assert_eq!(st.learning_steps, 2);
         let mut n = MotorMap::new(cfg(), 9);
         n.restore(&st);
-        assert_eq!(n.q_table(), m.q_table());
+        assert_eq!(n.q_rows(), m.q_rows());
+        assert_eq!(n.q_rows().len(), 2);
         assert_eq!(n.temperature(), m.temperature());
+    }
+
+    #[test]
+    fn an_inserted_neuron_starts_from_its_parents_and_a_removed_one_goes() {
+        let mut m = MotorMap::new(cfg(), 1);
+        *m.row_mut(4) = [0.2, -0.4, 0.8, 0.0];
+        *m.row_mut(9) = [0.4, 0.0, 0.2, -0.6];
+        // Ids are names, not positions: a new neuron 12 between 4 and 9 takes their mean.
+        m.apply(MapChange::Inserted {
+            id: 12,
+            parents: [4, 9],
+        });
+        let r = m.q_row(12);
+        for (got, want) in r.iter().zip([0.3, -0.2, 0.5, -0.3]) {
+            assert!((got - want).abs() < 1e-6, "{r:?}");
+        }
+        // A parent never seen counts at the initial value (0): 9 and 20 give half of 9's.
+        m.apply(MapChange::Inserted {
+            id: 13,
+            parents: [9, 20],
+        });
+        assert_eq!(m.q_row(13), [0.2, 0.0, 0.1, -0.3]);
+        assert_eq!(m.q_rows().len(), 4, "no row is made for the unseen parent");
+        // A removal drops the row (and only it), and the neuron leaves the pending
+        // transition: the update that closes it touches only the neurons still there.
+        m.process(4, &[(4, 1.0), (9, 0.5)], false, true);
+        m.apply(MapChange::Removed { id: 9 });
+        assert_eq!(
+            m.q_rows().iter().map(|r| r.0).collect::<Vec<_>>(),
+            [4, 12, 13]
+        );
+        m.process(12, &[(12, 1.0)], true, true);
+        assert!(!m.q_rows().iter().any(|r| r.0 == 9), "9 was not re-made");
+        assert_eq!(m.q_row(9), [0.0; 4]);
     }
 
     #[test]
@@ -341,9 +397,9 @@ mod tests {
         assert!((d.reward.unwrap() + 0.9).abs() < 1e-6);
         assert!((m.q_row(0)[2] - 0.05).abs() < 1e-6);
         // Without learning the transition closes but nothing changes.
-        let before = m.q_table().to_vec();
+        let before = m.q_rows();
         m.process(0, &[(0, 1.0)], false, false);
-        assert_eq!(m.q_table(), &before[..]);
+        assert_eq!(m.q_rows(), before);
     }
 
     #[test]
@@ -353,7 +409,11 @@ mod tests {
         m.end_transition();
         let d = m.process(1, &[(1, 1.0)], true, true);
         assert_eq!(d.reward, None);
-        assert!(m.q_table().iter().flatten().all(|&v| v == 0.0));
+        assert!(
+            m.q_rows()
+                .iter()
+                .all(|(_, row)| row.iter().all(|&v| v == 0.0))
+        );
     }
 
     #[test]

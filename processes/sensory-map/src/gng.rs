@@ -1,16 +1,24 @@
 //! Growing Neural Gas (Fritzke 1995), the map the paper names as its next step: no preset
-//! size, so learning can go on indefinitely. Units carry stable identities (an id is never
-//! reused), and every insertion and removal is reported as a [`Change`], so a Motor Map that
-//! keys its Q-rows by unit can follow the map across a process boundary.
+//! size, so learning can go on indefinitely (section 5). Units carry stable identities (an id
+//! is never reused), and every insertion and removal is reported as a [`MapChange`] in the
+//! [`Percept`], so a Motor Map that keys its Q-rows by unit follows the map across a process
+//! boundary.
 //!
-//! Not yet selectable as `sensory_map.kind` (issue 6 wires it in, with the Motor Map following
-//! its changes); the algorithm and its structural events are here, each with a test.
+//! Learning is Fritzke's rule, which is eq. 6 with η·y = ε_b at the winner r', ε_n at its graph
+//! neighbours and 0 elsewhere. The activation y handed to the Motor Map (eq. 8) is eq. 2's
+//! Kohonen form with the grid distance ‖r − r'‖ replaced by the hop distance h(r, r') in the
+//! map's own graph: y = exp(−h² / 2b²), with a constant b (`range`). Why: the graph the GNG
+//! learns (competitive Hebbian learning: an edge joins the two nearest units of an input) is
+//! the induced Delaunay triangulation of the input data, so a few hops are "nearby situations"
+//! exactly as a few grid steps are on a Kohonen map, with no ranking over every unit; units in
+//! another component of the graph get 0. b does not decay because the map never stops learning.
 
-use serde::{Deserialize, Serialize};
-use somnav_interfaces::Input;
+use crate::{GraphState, MapKind, MapState, Percept, SensoryMap};
+use serde::Deserialize;
+use somnav_interfaces::{Input, MapChange};
 
-/// The parameters of the algorithm (Fritzke's names).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+/// The parameters of the algorithm (Fritzke's names) and of the activation for the Motor Map.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct GngConfig {
     /// ε_b: the winner's step towards the input.
@@ -25,51 +33,64 @@ pub struct GngConfig {
     pub alpha: f32,
     /// d: every unit's error is multiplied by d after each step.
     pub d: f32,
-    /// Most units; insertion stops there.
+    /// Most units; insertion waits while the map is this large (a bound, not a preset size).
     pub max_units: usize,
+    /// b of the activation y = exp(−h²/2b²) over hop distance h (eq. 2, 8), in hops.
+    pub range: f32,
 }
 
 impl Default for GngConfig {
-    /// The literature's defaults (Fritzke 1995).
+    /// Fritzke's defaults (1995) for ε_b, ε_n, a_max, α, d; for this task λ = 50 (the map
+    /// reaches its size within the paper's 5000-step runs) and b = 0.4 hops (y = 0.044 one hop
+    /// away, nothing beyond): the tuning is in the README.
     fn default() -> Self {
         GngConfig {
             eps_b: 0.05,
             eps_n: 0.006,
-            lambda: 100,
+            lambda: 50,
             a_max: 50,
             alpha: 0.5,
             d: 0.995,
             max_units: 100,
+            range: 0.4,
         }
     }
 }
 
-/// A structural change of the map, for whoever keys state by unit.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Change {
-    /// Unit `id` was inserted between `parents` (its Q-values should start from theirs).
-    Inserted {
-        /// The new unit.
-        id: u32,
-        /// The unit of largest error and its worst neighbour.
-        parents: [u32; 2],
-    },
-    /// Unit `id` lost its last edge and was removed.
-    Removed {
-        /// The removed unit.
-        id: u32,
-    },
-}
-
-/// One unit: its identity, reference vector and accumulated error.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Unit {
-    /// Stable identity.
-    pub id: u32,
-    /// Reference vector w.
-    pub w: Input,
-    /// Accumulated squared error.
-    pub error: f32,
+impl GngConfig {
+    /// Checks the numbers; the error names the field and the allowed range.
+    pub fn validate(&self) -> Result<(), String> {
+        let unit = |name: &str, v: f32| {
+            if v > 0.0 && v <= 1.0 {
+                Ok(())
+            } else {
+                Err(format!("sensory_map.gng.{name} = {v} must be in (0, 1]"))
+            }
+        };
+        unit("eps_b", self.eps_b)?;
+        unit("eps_n", self.eps_n)?;
+        unit("alpha", self.alpha)?;
+        unit("d", self.d)?;
+        if self.lambda == 0 {
+            return Err("sensory_map.gng.lambda must be >= 1".into());
+        }
+        if self.a_max == 0 {
+            return Err("sensory_map.gng.a_max must be >= 1".into());
+        }
+        if self.max_units < 2 {
+            return Err(format!(
+                "sensory_map.gng.max_units = {} must be >= 2 (the map starts with two units)",
+                self.max_units
+            ));
+        }
+        if !(self.range.is_finite() && self.range > 0.0) {
+            return Err(format!(
+                "sensory_map.gng.range = {} must be > 0 (hops)",
+                self.range
+            ));
+        }
+        Ok(())
+    }
 }
 
 /// An edge between two units, by id, with its age.
@@ -97,65 +118,65 @@ impl Edge {
     }
 }
 
-/// A Growing Neural Gas.
+/// A Growing Neural Gas: units by position (id, reference vector, accumulated error side by
+/// side), edges by id.
 #[derive(Debug, Clone)]
 pub struct Gng {
     cfg: GngConfig,
-    units: Vec<Unit>,
+    floor: f32,
+    ids: Vec<u32>,
+    refs: Vec<Input>,
+    errors: Vec<f32>,
     edges: Vec<Edge>,
     next_id: u32,
     steps: u64,
+    /// Hop distance from the winner by position (scratch of `activations`).
+    hops: Vec<u32>,
 }
 
 impl Gng {
-    /// A map of two unconnected units at `a` and `b` (Fritzke's start).
-    pub fn new(cfg: GngConfig, a: Input, b: Input) -> Gng {
+    /// A map of two unconnected units at `a` and `b` (Fritzke's start); activations below
+    /// `floor` are not reported.
+    pub fn new(cfg: GngConfig, floor: f32, a: Input, b: Input) -> Gng {
         Gng {
             cfg,
-            units: vec![
-                Unit {
-                    id: 0,
-                    w: a,
-                    error: 0.0,
-                },
-                Unit {
-                    id: 1,
-                    w: b,
-                    error: 0.0,
-                },
-            ],
+            floor,
+            ids: vec![0, 1],
+            refs: vec![a, b],
+            errors: vec![0.0, 0.0],
             edges: Vec::new(),
             next_id: 2,
             steps: 0,
+            hops: Vec::new(),
         }
     }
 
-    /// The units now.
-    pub fn units(&self) -> &[Unit] {
-        &self.units
+    /// The units' ids, by position.
+    pub fn ids(&self) -> &[u32] {
+        &self.ids
     }
 
-    /// The edges now.
-    pub fn edges(&self) -> &[Edge] {
+    /// The units' accumulated errors, by position.
+    pub fn errors(&self) -> &[f32] {
+        &self.errors
+    }
+
+    /// The edges now, by id.
+    pub fn graph_edges(&self) -> &[Edge] {
         &self.edges
     }
 
-    /// Adaptation steps so far.
-    pub fn steps(&self) -> u64 {
-        self.steps
-    }
-
     fn index(&self, id: u32) -> Option<usize> {
-        self.units.iter().position(|u| u.id == id)
+        self.ids.iter().position(|&u| u == id)
     }
 
-    /// The nearest and second-nearest units to `x` (by index), and the squared distance to the
-    /// nearest.
+    /// The nearest and second-nearest units to `x` (by position), and the squared distance to
+    /// the nearest (eq. 1; ties go to the lower position).
     pub fn nearest_two(&self, x: &Input) -> (usize, usize, f32) {
-        let mut best = (usize::MAX, f32::INFINITY);
-        let mut second = (usize::MAX, f32::INFINITY);
-        for (i, u) in self.units.iter().enumerate() {
-            let d = (x - u.w).norm_squared();
+        let mut best = (0, f32::INFINITY);
+        let mut second = (1, f32::INFINITY);
+        for (i, w) in self.refs.iter().enumerate() {
+            let d = (x - w).norm_squared();
             if d < best.1 {
                 second = best;
                 best = (i, d);
@@ -166,29 +187,67 @@ impl Gng {
         (best.0, second.0, best.1)
     }
 
+    /// The activations y = exp(−h²/2b²) of the units within reach of the winner at position
+    /// `s1`, by hop distance h in the graph (breadth first), as (id, y), the winner first.
+    fn activations(&mut self, s1: usize, out: &mut Vec<(u32, f32)>) {
+        out.clear();
+        let b = self.cfg.range;
+        let y = |h: u32| (-((h * h) as f32) / (2.0 * b * b)).exp();
+        self.hops.clear();
+        self.hops.resize(self.ids.len(), u32::MAX);
+        self.hops[s1] = 0;
+        out.push((self.ids[s1], 1.0));
+        let mut h = 0;
+        let mut frontier_start = 0;
+        while y(h + 1) >= self.floor {
+            let frontier_end = out.len();
+            if frontier_start == frontier_end {
+                break;
+            }
+            h += 1;
+            for k in frontier_start..frontier_end {
+                let id = out[k].0;
+                for e in self.edges.iter().filter(|e| e.has(id)) {
+                    let Some(j) = self.ids.iter().position(|&u| u == e.other(id)) else {
+                        continue;
+                    };
+                    if self.hops[j] == u32::MAX {
+                        self.hops[j] = h;
+                        out.push((self.ids[j], y(h)));
+                    }
+                }
+            }
+            frontier_start = frontier_end;
+        }
+    }
+
     /// One adaptation step with input `x`; the structural changes it made, in order.
-    pub fn adapt(&mut self, x: &Input) -> Vec<Change> {
-        let mut changes = Vec::new();
-        self.steps += 1;
+    pub fn adapt(&mut self, x: &Input) -> Vec<MapChange> {
         let (s1, s2, d2) = self.nearest_two(x);
-        let (id1, id2) = (self.units[s1].id, self.units[s2].id);
-        // Age the winner's edges; accumulate its error; move it and its neighbours.
+        let mut changes = Vec::new();
+        self.adapt_at(x, s1, s2, d2, &mut changes);
+        changes
+    }
+
+    /// Fritzke's step for `x`, whose nearest units are at positions `s1`, `s2` (squared
+    /// distance `d2` to `s1`); appends the structural changes to `changes`.
+    fn adapt_at(&mut self, x: &Input, s1: usize, s2: usize, d2: f32, changes: &mut Vec<MapChange>) {
+        self.steps += 1;
+        let (id1, id2) = (self.ids[s1], self.ids[s2]);
+        // Age the winner's edges; accumulate its error; move it and its neighbours (eq. 6).
         for e in self.edges.iter_mut().filter(|e| e.has(id1)) {
             e.age += 1;
         }
-        self.units[s1].error += d2;
-        let w1 = self.units[s1].w;
-        self.units[s1].w = w1 + self.cfg.eps_b * (x - w1);
-        let neighbours: Vec<u32> = self
-            .edges
-            .iter()
-            .filter(|e| e.has(id1))
-            .map(|e| e.other(id1))
-            .collect();
-        for n in neighbours {
-            if let Some(i) = self.index(n) {
-                let w = self.units[i].w;
-                self.units[i].w = w + self.cfg.eps_n * (x - w);
+        self.errors[s1] += d2;
+        let w1 = self.refs[s1];
+        self.refs[s1] = w1 + self.cfg.eps_b * (x - w1);
+        for k in 0..self.edges.len() {
+            let e = self.edges[k];
+            if e.has(id1)
+                && let Some(i) = self.index(e.other(id1))
+            {
+                let w = self.refs[i];
+                self.refs[i] = w + self.cfg.eps_n * (x - w);
             }
         }
         // Connect the two nearest (or refresh their edge).
@@ -203,55 +262,50 @@ impl Gng {
         // Old edges go; units left without an edge go with them (two always stay).
         let a_max = self.cfg.a_max;
         self.edges.retain(|e| e.age <= a_max);
-        let edges = &self.edges;
-        let isolated: Vec<u32> = self
-            .units
-            .iter()
-            .map(|u| u.id)
-            .filter(|&id| !edges.iter().any(|e| e.has(id)))
-            .collect();
-        for id in isolated {
-            if self.units.len() <= 2 {
-                break;
+        let mut i = 0;
+        while i < self.ids.len() {
+            let id = self.ids[i];
+            if self.ids.len() > 2 && !self.edges.iter().any(|e| e.has(id)) {
+                self.ids.remove(i);
+                self.refs.remove(i);
+                self.errors.remove(i);
+                changes.push(MapChange::Removed { id });
+            } else {
+                i += 1;
             }
-            self.units.retain(|u| u.id != id);
-            changes.push(Change::Removed { id });
         }
         // Every λ steps, a unit between the one of largest error and its worst neighbour.
         if self.steps.is_multiple_of(self.cfg.lambda)
-            && self.units.len() < self.cfg.max_units
+            && self.ids.len() < self.cfg.max_units
             && let Some(c) = self.insert()
         {
             changes.push(c);
         }
-        for u in &mut self.units {
-            u.error *= self.cfg.d;
+        for e in &mut self.errors {
+            *e *= self.cfg.d;
         }
-        changes
     }
 
     /// Fritzke's insertion: r halfway between q (largest error) and f (q's neighbour of largest
     /// error); the edge q-f becomes q-r and r-f; q's and f's errors times α; r's is q's new one.
-    fn insert(&mut self) -> Option<Change> {
-        let q = (0..self.units.len())
-            .max_by(|&a, &b| self.units[a].error.total_cmp(&self.units[b].error))?;
-        let qid = self.units[q].id;
+    fn insert(&mut self) -> Option<MapChange> {
+        let errors = &self.errors;
+        let q = (0..errors.len()).max_by(|&a, &b| errors[a].total_cmp(&errors[b]))?;
+        let qid = self.ids[q];
         let f = self
             .edges
             .iter()
             .filter(|e| e.has(qid))
             .filter_map(|e| self.index(e.other(qid)))
-            .max_by(|&a, &b| self.units[a].error.total_cmp(&self.units[b].error))?;
-        let fid = self.units[f].id;
+            .max_by(|&a, &b| errors[a].total_cmp(&errors[b]))?;
+        let fid = self.ids[f];
         let id = self.next_id;
         self.next_id += 1;
-        self.units[q].error *= self.cfg.alpha;
-        self.units[f].error *= self.cfg.alpha;
-        self.units.push(Unit {
-            id,
-            w: (self.units[q].w + self.units[f].w) / 2.0,
-            error: self.units[q].error,
-        });
+        self.errors[q] *= self.cfg.alpha;
+        self.errors[f] *= self.cfg.alpha;
+        self.ids.push(id);
+        self.refs.push((self.refs[q] + self.refs[f]) / 2.0);
+        self.errors.push(self.errors[q]);
         self.edges.retain(|e| !e.joins(qid, fid));
         self.edges.push(Edge {
             a: qid,
@@ -263,10 +317,115 @@ impl Gng {
             b: fid,
             age: 0,
         });
-        Some(Change::Inserted {
+        Some(MapChange::Inserted {
             id,
             parents: [qid, fid],
         })
+    }
+}
+
+impl SensoryMap for Gng {
+    fn present(&mut self, x: &Input, learn: bool, out: &mut Percept) {
+        let (s1, s2, d2) = self.nearest_two(x);
+        out.winner = self.ids[s1];
+        out.quantization_error = d2.sqrt();
+        self.activations(s1, &mut out.activations);
+        out.changes.clear();
+        if learn {
+            self.adapt_at(x, s1, s2, d2, &mut out.changes);
+        }
+    }
+
+    fn reference_vectors(&self) -> &[Input] {
+        &self.refs
+    }
+
+    fn ids(&self) -> Vec<u32> {
+        self.ids.clone()
+    }
+
+    fn learning_steps(&self) -> u64 {
+        self.steps
+    }
+
+    fn edges(&self) -> Vec<(u32, u32)> {
+        self.edges
+            .iter()
+            .filter_map(|e| Some((self.index(e.a)? as u32, self.index(e.b)? as u32)))
+            .collect()
+    }
+
+    fn kind(&self) -> MapKind {
+        MapKind::Gng
+    }
+
+    fn state(&self) -> MapState {
+        MapState {
+            kind: MapKind::Gng,
+            refs: self.refs.iter().map(|w| [w[0], w[1], w[2]]).collect(),
+            learning_steps: self.steps,
+            graph: Some(GraphState {
+                ids: self.ids.clone(),
+                errors: self.errors.clone(),
+                edges: self.edges.iter().map(|e| [e.a, e.b, e.age]).collect(),
+                next_id: self.next_id,
+            }),
+        }
+    }
+
+    fn restore(&mut self, state: &MapState) -> Result<(), String> {
+        if state.kind != MapKind::Gng {
+            return Err(format!(
+                "the checkpoint holds a {} map, the config asks for a gng map; delete the checkpoint or use the config that wrote it",
+                state.kind.name()
+            ));
+        }
+        let g = state
+            .graph
+            .as_ref()
+            .ok_or("the gng checkpoint has no graph (ids, errors, edges); delete it")?;
+        let n = state.refs.len();
+        if n < 2 || g.ids.len() != n || g.errors.len() != n {
+            return Err(format!(
+                "the gng checkpoint is inconsistent: {n} reference vectors, {} ids, {} errors (at least 2 of each, as many of each); delete it",
+                g.ids.len(),
+                g.errors.len()
+            ));
+        }
+        let mut sorted = g.ids.clone();
+        sorted.sort_unstable();
+        sorted.dedup();
+        if sorted.len() != n || sorted.last().is_some_and(|&m| m >= g.next_id) {
+            return Err(
+                "the gng checkpoint repeats a unit id or has ids at or past next_id; delete it"
+                    .into(),
+            );
+        }
+        if let Some(e) = g
+            .edges
+            .iter()
+            .find(|e| sorted.binary_search(&e[0]).is_err() || sorted.binary_search(&e[1]).is_err())
+        {
+            return Err(format!(
+                "the gng checkpoint has an edge {}-{} to a unit it does not hold; delete it",
+                e[0], e[1]
+            ));
+        }
+        self.refs = state.vectors();
+        self.ids = g.ids.clone();
+        self.errors = g.errors.clone();
+        self.edges = g
+            .edges
+            .iter()
+            .map(|e| Edge {
+                a: e[0],
+                b: e[1],
+                age: e[2],
+            })
+            .collect();
+        self.next_id = g.next_id;
+        self.steps = state.learning_steps;
+        Ok(())
     }
 }
 
@@ -285,117 +444,212 @@ mod tests {
         }
     }
 
+    fn gng(cfg: GngConfig) -> Gng {
+        Gng::new(cfg, 1e-3, v(0.0), v(1.0))
+    }
+
+    /// A map of units at 0, 1, 2, … on a line, joined in a chain 0-1-2-….
+    fn chain(n: u32) -> Gng {
+        let mut g = gng(GngConfig {
+            range: 0.7,
+            ..cfg()
+        });
+        g.ids = (0..n).collect();
+        g.refs = (0..n).map(|i| v(i as f32)).collect();
+        g.errors = vec![0.0; n as usize];
+        g.edges = (1..n)
+            .map(|i| Edge {
+                a: i - 1,
+                b: i,
+                age: 0,
+            })
+            .collect();
+        g.next_id = n;
+        g
+    }
+
     #[test]
     fn the_winner_moves_by_eps_b_gains_its_error_and_links_to_the_second() {
-        let mut g = Gng::new(cfg(), v(0.0), v(1.0));
+        let mut g = gng(cfg());
         let changes = g.adapt(&v(0.2));
         assert!(changes.is_empty());
         // w0 = 0 + 0.05 · 0.2 = 0.01; the second (unit 1) is not yet a neighbour: it stays.
-        assert!((g.units()[0].w[0] - 0.01).abs() < 1e-7);
-        assert_eq!(g.units()[1].w[0], 1.0);
+        assert!((g.refs[0][0] - 0.01).abs() < 1e-7);
+        assert_eq!(g.refs[1][0], 1.0);
         // error = 0.2² = 0.04, then decayed by d once: 0.0398.
-        assert!((g.units()[0].error - 0.04 * 0.995).abs() < 1e-7);
-        assert_eq!(g.edges(), [Edge { a: 0, b: 1, age: 0 }]);
+        assert!((g.errors[0] - 0.04 * 0.995).abs() < 1e-7);
+        assert_eq!(g.graph_edges(), [Edge { a: 0, b: 1, age: 0 }]);
         // Now they are neighbours: unit 1 moves by ε_n: 1 + 0.006 · (0.2 − 1) = 0.9952.
         g.adapt(&v(0.2));
-        assert!((g.units()[1].w[0] - 0.9952).abs() < 1e-6);
+        assert!((g.refs[1][0] - 0.9952).abs() < 1e-6);
         // The edge was aged (to 1) then refreshed (to 0) in the same step.
-        assert_eq!(g.edges()[0].age, 0);
+        assert_eq!(g.graph_edges()[0].age, 0);
     }
 
     #[test]
     fn an_edge_older_than_a_max_goes_and_takes_an_isolated_unit_with_it() {
-        let mut g = Gng::new(GngConfig { a_max: 2, ..cfg() }, v(0.0), v(1.0));
-        g.units.push(Unit {
-            id: 2,
-            w: v(5.0),
-            error: 0.0,
-        });
+        let mut g = gng(GngConfig { a_max: 2, ..cfg() });
+        g.ids.push(2);
+        g.refs.push(v(5.0));
+        g.errors.push(0.0);
         g.next_id = 3;
         // Unit 0 wins near 0 (second: 1); an edge 0-2 is aged each time 0 wins.
         g.edges.push(Edge { a: 0, b: 2, age: 0 });
         assert!(g.adapt(&v(0.1)).is_empty()); // 0-2 age 1
         assert!(g.adapt(&v(0.1)).is_empty()); // age 2 = a_max: kept
-        assert_eq!(g.adapt(&v(0.1)), [Change::Removed { id: 2 }]); // age 3: gone, 2 isolated
-        assert_eq!(g.units().len(), 2);
-        assert!(g.edges().iter().all(|e| e.joins(0, 1)));
+        assert_eq!(g.adapt(&v(0.1)), [MapChange::Removed { id: 2 }]); // age 3: gone
+        assert_eq!(g.ids(), [0, 1]);
+        assert!(g.graph_edges().iter().all(|e| e.joins(0, 1)));
     }
 
     #[test]
     fn every_lambda_steps_a_unit_splits_the_worst_edge_at_its_middle() {
-        let mut g = Gng::new(GngConfig { lambda: 2, ..cfg() }, v(0.0), v(1.0));
+        let mut g = gng(GngConfig { lambda: 2, ..cfg() });
         // Step 1 links 0-1 and gives unit 0 an error; step 2 inserts.
         g.adapt(&v(0.4));
         let changes = g.adapt(&v(0.4));
         assert_eq!(
             changes,
-            [Change::Inserted {
+            [MapChange::Inserted {
                 id: 2,
                 parents: [0, 1]
             }]
         );
-        let u = g.units();
-        let (w0, w1) = (u[0].w[0], u[1].w[0]);
-        assert!((u[2].w[0] - (w0 + w1) / 2.0).abs() < 1e-7);
+        let (w0, w1) = (g.refs[0][0], g.refs[1][0]);
+        assert!((g.refs[2][0] - (w0 + w1) / 2.0).abs() < 1e-7);
         // The edge 0-1 became 0-2 and 2-1.
-        assert_eq!(g.edges().len(), 2);
-        assert!(g.edges().iter().any(|e| e.joins(0, 2)));
-        assert!(g.edges().iter().any(|e| e.joins(2, 1)));
-        assert!(!g.edges().iter().any(|e| e.joins(0, 1)));
-        // q's error halved, r takes q's new error; then all decayed by d.
-        assert!((u[2].error - u[0].error).abs() < 1e-9);
+        assert_eq!(g.graph_edges().len(), 2);
+        assert!(g.graph_edges().iter().any(|e| e.joins(0, 2)));
+        assert!(g.graph_edges().iter().any(|e| e.joins(2, 1)));
+        assert!(!g.graph_edges().iter().any(|e| e.joins(0, 1)));
+        // q's error times α, r takes q's new error; then all decayed by d.
+        assert!((g.errors[2] - g.errors[0]).abs() < 1e-9);
         // Ids are never reused: the next insertion is 3.
         assert_eq!(g.next_id, 3);
     }
 
     #[test]
     fn insertion_stops_at_max_units_and_errors_decay_by_d() {
-        let mut g = Gng::new(
-            GngConfig {
-                lambda: 1,
-                max_units: 4,
-                ..cfg()
-            },
-            v(0.0),
-            v(1.0),
-        );
+        let mut g = gng(GngConfig {
+            lambda: 1,
+            max_units: 4,
+            ..cfg()
+        });
         for k in 0..200 {
             g.adapt(&v((k % 10) as f32 / 10.0));
         }
-        assert_eq!(g.units().len(), 4);
+        assert_eq!(g.len(), 4);
         let mut h = g.clone();
         h.cfg.d = 0.5;
-        let before: Vec<f32> = h.units().iter().map(|u| u.error).collect();
+        let before = h.errors.clone();
         h.adapt(&v(50.0)); // far from everything: only the winner's error grows
         let (s1, _, _) = g.nearest_two(&v(50.0));
-        for (i, u) in h.units().iter().enumerate() {
+        for (i, e) in h.errors.iter().enumerate() {
             if i != s1 {
-                assert!((u.error - 0.5 * before[i]).abs() < 1e-6);
+                assert!((e - 0.5 * before[i]).abs() < 1e-6);
             }
         }
+    }
+
+    #[test]
+    fn activation_is_eq2_over_hops_in_the_graph() {
+        // Chain 0-1-2-3-4, b = 0.7: y(1) = exp(−1/0.98) = 0.3604, y(2) = exp(−4/0.98) = 0.01687,
+        // y(3) = exp(−9/0.98) = 1.0e-4 < floor 1e-3: three hops are out of reach.
+        let mut g = chain(5);
+        let mut p = Percept::default();
+        g.present(&v(2.1), false, &mut p);
+        assert_eq!(p.winner, 2);
+        assert!((p.quantization_error - 0.1).abs() < 1e-6);
+        let y: Vec<(u32, f32)> = p.activations.clone();
+        assert_eq!(y.len(), 5);
+        assert_eq!(y[0], (2, 1.0));
+        for &(id, a) in &y[1..] {
+            let want = if id == 1 || id == 3 { 0.3604 } else { 0.01687 };
+            assert!((a - want).abs() < 1e-4, "unit {id}: {a}");
+        }
+        // From an end: 0 (1.0), 1 (0.36), 2 (0.017); 3 and 4 beyond reach.
+        g.present(&v(-0.2), false, &mut p);
+        let ids: Vec<u32> = p.activations.iter().map(|a| a.0).collect();
+        assert_eq!(ids, [0, 1, 2]);
+        // A unit in another component of the graph gets nothing.
+        g.edges.retain(|e| !e.joins(0, 1));
+        g.present(&v(-0.2), false, &mut p);
+        assert_eq!(p.activations, [(0, 1.0)]);
+        // Not learning changes nothing.
+        assert_eq!(g.learning_steps(), 0);
+        assert!(p.changes.is_empty());
+    }
+
+    #[test]
+    fn present_learns_and_reports_its_changes_and_edges_by_position() {
+        let mut g = gng(GngConfig { lambda: 2, ..cfg() });
+        let mut p = Percept::default();
+        g.present(&v(0.4), true, &mut p);
+        assert!(p.changes.is_empty());
+        g.present(&v(0.4), true, &mut p);
+        assert_eq!(
+            p.changes,
+            [MapChange::Inserted {
+                id: 2,
+                parents: [0, 1]
+            }]
+        );
+        assert_eq!(g.ids(), [0, 1, 2]);
+        let mut e = g.edges();
+        e.sort_unstable();
+        assert_eq!(e, [(0, 2), (2, 1)]);
+        assert_eq!(g.kind(), MapKind::Gng);
+    }
+
+    #[test]
+    fn state_round_trips_with_the_graph_and_broken_states_are_refused() {
+        let mut g = gng(GngConfig { lambda: 3, ..cfg() });
+        for k in 0..40 {
+            g.adapt(&v((k % 7) as f32 / 7.0));
+        }
+        let st = g.state();
+        let mut h = gng(cfg());
+        h.restore(&st).unwrap();
+        assert_eq!(h.ids, g.ids);
+        assert_eq!(h.refs, g.refs);
+        assert_eq!(h.errors, g.errors);
+        assert_eq!(h.edges, g.edges);
+        assert_eq!(h.next_id, g.next_id);
+        assert_eq!(h.learning_steps(), 40);
+        let mut bad = st.clone();
+        bad.graph.as_mut().unwrap().ids[0] = bad.graph.as_ref().unwrap().ids[1];
+        assert!(h.restore(&bad).unwrap_err().contains("repeats a unit id"));
+        let mut bad = st.clone();
+        bad.graph.as_mut().unwrap().edges.push([0, 999, 0]);
+        assert!(h.restore(&bad).unwrap_err().contains("edge 0-999"));
+        let mut bad = st.clone();
+        bad.kind = MapKind::NeuralGas;
+        assert!(h.restore(&bad).unwrap_err().contains("neural_gas map"));
+        // A refused state changed nothing.
+        assert_eq!(h.ids, g.ids);
     }
 
     #[test]
     fn on_the_task_inputs_the_map_grows_to_its_bound_and_quantises_well() {
         use rand::{RngExt, SeedableRng};
         let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(3);
-        let mut g = Gng::new(GngConfig::default(), v(0.5), v(0.6));
+        let mut g = Gng::new(GngConfig::default(), 1e-3, v(0.5), v(0.6));
         let mut inserted = 0;
         for _ in 0..20_000 {
             let x = Input::new(rng.random(), rng.random(), rng.random());
             inserted += g
                 .adapt(&x)
                 .iter()
-                .filter(|c| matches!(c, Change::Inserted { .. }))
+                .filter(|c| matches!(c, MapChange::Inserted { .. }))
                 .count();
         }
-        assert_eq!(g.units().len(), 100);
+        assert_eq!(g.len(), 100);
         assert!(inserted >= 98);
         // Every id is unique, and the mean distance to the nearest unit is small.
-        let mut ids: Vec<u32> = g.units().iter().map(|u| u.id).collect();
+        let mut ids = g.ids.clone();
         ids.sort_unstable();
         ids.dedup();
-        assert_eq!(ids.len(), g.units().len());
+        assert_eq!(ids.len(), g.len());
         let mean: f32 = (0..1000)
             .map(|_| {
                 let x = Input::new(rng.random(), rng.random(), rng.random());

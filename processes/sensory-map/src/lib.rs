@@ -1,7 +1,7 @@
 //! The Sensory Map: vector quantisation of the IR input space (paper section 2 and 3).
 //!
-//! Two maps behind one trait, [`SensoryMap`]: a Kohonen feature map on a 2-D grid and a Neural
-//! Gas. Each presentation of an input finds the best-matching neuron r' (eq. 1), computes the
+//! Three maps behind one trait, [`SensoryMap`]: a Kohonen feature map on a 2-D grid, a Neural
+//! Gas, and the Growing Neural Gas the paper names as its next step. Each presentation of an input finds the best-matching neuron r' (eq. 1), computes the
 //! neighbourhood activations y (eq. 2) and, when learning, moves the reference vectors (eq. 6).
 //! This is the library half of the `sensory-map` process; it has no IPC.
 
@@ -10,6 +10,7 @@ pub mod kohonen;
 pub mod neural_gas;
 pub mod schedule;
 
+pub use gng::{Gng, GngConfig};
 pub use kohonen::Kohonen;
 pub use neural_gas::NeuralGas;
 pub use schedule::Schedule;
@@ -17,7 +18,7 @@ pub use schedule::Schedule;
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 use serde::{Deserialize, Serialize};
-use somnav_interfaces::Input;
+use somnav_interfaces::{Input, MapChange};
 
 /// What one presentation of x(t) to the map yields: the input to the Motor Map.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -30,18 +31,26 @@ pub struct Percept {
     /// |x(t) − w_{r'}(t)|, the winner's distance before learning: one term of the paper's
     /// clustering error e_k.
     pub quantization_error: f32,
+    /// The structural changes learning this input made (a growing map only), in order: the
+    /// Motor Map applies them after its step for this percept.
+    pub changes: Vec<MapChange>,
 }
 
 /// A self-organising map of the input space.
 ///
-/// The neuron count is `len()` and may change between presentations (a growing map); neuron
-/// indices in a [`Percept`] refer to the map as it was after that presentation.
+/// The neuron count is `len()` and may change between presentations (a growing map). Neurons
+/// in a [`Percept`] are named by id (the index for the fixed maps, a stable id for a growing
+/// one), as the map was before that presentation's learning.
 pub trait SensoryMap: Send {
     /// Presents x(t): eq. 1 and eq. 2 into `out`, then eq. 6 if `learn` (which also advances
     /// the map's η(t) and b(t) schedules by one learning step).
     fn present(&mut self, x: &Input, learn: bool, out: &mut Percept);
-    /// The reference vectors w_r, indexed by neuron.
+    /// The reference vectors w_r, by position.
     fn reference_vectors(&self) -> &[Input];
+    /// The neuron ids, by position (a fixed map's ids are its positions).
+    fn ids(&self) -> Vec<u32> {
+        (0..self.len() as u32).collect()
+    }
     /// Number of neurons now.
     fn len(&self) -> usize {
         self.reference_vectors().len()
@@ -52,7 +61,8 @@ pub trait SensoryMap: Send {
     }
     /// Learning steps taken so far: the t of η(t) and b(t).
     fn learning_steps(&self) -> u64;
-    /// Edges between neurons for drawing the map's topology (grid for Kohonen, none for NG).
+    /// Edges between neurons, by position, for drawing the map's topology (the grid of a
+    /// Kohonen map, none for Neural Gas, the learnt graph of a Growing Neural Gas).
     fn edges(&self) -> Vec<(u32, u32)>;
     /// The kind of map.
     fn kind(&self) -> MapKind;
@@ -66,6 +76,7 @@ pub trait SensoryMap: Send {
                 .map(|w| [w[0], w[1], w[2]])
                 .collect(),
             learning_steps: self.learning_steps(),
+            graph: None,
         }
     }
     /// Takes over a checkpoint's state; fails (changing nothing) if it is of another kind or
@@ -82,6 +93,22 @@ pub struct MapState {
     pub refs: Vec<[f32; 3]>,
     /// The t of η(t) and b(t).
     pub learning_steps: u64,
+    /// A growing map's graph; none for the fixed maps.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub graph: Option<GraphState>,
+}
+
+/// What a growing map keeps beyond its reference vectors: identities, errors and edges.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GraphState {
+    /// Unit ids, by position (as `MapState::refs`).
+    pub ids: Vec<u32>,
+    /// Accumulated errors, by position.
+    pub errors: Vec<f32>,
+    /// Edges as (id, id, age).
+    pub edges: Vec<[u32; 3]>,
+    /// The next id to give: ids are never reused.
+    pub next_id: u32,
 }
 
 impl MapState {
@@ -120,6 +147,8 @@ pub struct MapConfig {
     pub kohonen: KohonenConfig,
     /// Parameters of the Neural Gas.
     pub neural_gas: NeuralGasConfig,
+    /// Parameters of the Growing Neural Gas.
+    pub gng: GngConfig,
 }
 
 impl Default for MapConfig {
@@ -129,6 +158,7 @@ impl Default for MapConfig {
             activation_floor: 1e-3,
             kohonen: KohonenConfig::default(),
             neural_gas: NeuralGasConfig::default(),
+            gng: GngConfig::default(),
         }
     }
 }
@@ -141,6 +171,8 @@ pub enum MapKind {
     Kohonen,
     /// Neural Gas (Martinetz) with the paper's d_min rule.
     NeuralGas,
+    /// Growing Neural Gas (Fritzke): starts with two units and grows (`kind = "gng"`).
+    Gng,
 }
 
 impl MapKind {
@@ -149,6 +181,7 @@ impl MapKind {
         match self {
             MapKind::Kohonen => "kohonen",
             MapKind::NeuralGas => "neural_gas",
+            MapKind::Gng => "gng",
         }
     }
 }
@@ -230,11 +263,11 @@ impl MapConfig {
                 g.d_min
             ));
         }
-        Ok(())
+        self.gng.validate()
     }
 
     /// Builds the configured map with reference vectors drawn uniformly from [0, 1]³
-    /// (the paper's step 1) from `seed`.
+    /// (the paper's step 1; the two first units of a Growing Neural Gas) from `seed`.
     pub fn build(&self, seed: u64) -> Box<dyn SensoryMap> {
         let mut rng = Pcg64Mcg::seed_from_u64(seed);
         let mut random_vectors = |n: usize| -> Vec<Input> {
@@ -263,6 +296,10 @@ impl MapConfig {
                     g.d_min,
                     self.activation_floor,
                 ))
+            }
+            MapKind::Gng => {
+                let v = random_vectors(2);
+                Box::new(Gng::new(self.gng, self.activation_floor, v[0], v[1]))
             }
         }
     }

@@ -1,16 +1,18 @@
 //! `somnav-sensory-map`: the Sensory Map as a process: SensorFrame in, Percept out.
 
 use serde::Deserialize;
+use somnav_interfaces::MapChange;
 use somnav_interfaces::Stream;
 use somnav_interfaces::checkpoint::Checkpointer;
 use somnav_interfaces::config::{CheckpointSpec, Learning, SnapshotSpec, load};
 use somnav_interfaces::ipc::{Outbox, Task, serve};
 use somnav_interfaces::payload::{
-    Activation, MAP_KOHONEN, MAP_NEURAL_GAS, MAX_ACTIVE, MAX_EDGES, MAX_NEURONS, MapSnapshot,
-    Percept, SensorFrame,
+    Activation, Change, MAP_GNG, MAP_KOHONEN, MAP_NEURAL_GAS, MAX_ACTIVE, MAX_CHANGES, MAX_EDGES,
+    MAX_NEURONS, MapSnapshot, Percept, SensorFrame,
 };
 use somnav_interfaces::process::{self, ProcessError};
 use somnav_sensory_map::{MapConfig, MapKind, SensoryMap};
+use std::collections::VecDeque;
 use std::process::ExitCode;
 use std::time::Duration;
 
@@ -43,6 +45,8 @@ struct MapTask {
     /// (seq, source) of the last frame: a frame sent again (after a peer restarted) is
     /// presented but not learnt twice.
     last: Option<(u64, u32)>,
+    /// Structural changes not yet sent (more than one percept holds), oldest first.
+    changes: VecDeque<MapChange>,
 }
 
 impl Task for MapTask {
@@ -54,6 +58,7 @@ impl Task for MapTask {
         self.last = Some((frame.seq, frame.source));
         let learn = fresh && self.learning.phase(frame.seq).sensory;
         self.map.present(&frame.input(), learn, &mut self.percept);
+        self.changes.extend(self.percept.changes.drain(..));
         let p = &self.percept;
         let mut out = Percept {
             seq: frame.seq,
@@ -63,11 +68,14 @@ impl Task for MapTask {
             quantization_error: p.quantization_error,
             map_len: self.map.len() as u32,
             n_active: p.activations.len().min(MAX_ACTIVE) as u32,
+            n_changes: 0,
             active: [Activation::default(); MAX_ACTIVE],
+            changes: [Change::default(); MAX_CHANGES],
         };
         for (slot, &(neuron, y)) in out.active.iter_mut().zip(&p.activations) {
             *slot = Activation { neuron, y };
         }
+        send_changes(&mut self.changes, &mut out);
         if learn {
             let map = &self.map;
             let _ = self.checkpoints.save_due(frame.seq, || map.state());
@@ -90,6 +98,18 @@ impl Task for MapTask {
     }
 }
 
+/// Moves the oldest waiting changes into the percept, as many as it holds; the rest wait for
+/// the next percept, so the q-learner sees every change, in order.
+fn send_changes(waiting: &mut VecDeque<MapChange>, out: &mut Percept) {
+    out.n_changes = 0;
+    while (out.n_changes as usize) < MAX_CHANGES
+        && let Some(c) = waiting.pop_front()
+    {
+        out.changes[out.n_changes as usize] = c.into();
+        out.n_changes += 1;
+    }
+}
+
 /// The map as a snapshot message.
 fn snapshot(map: &dyn SensoryMap, seq: u64) -> MapSnapshot {
     let mut s = MapSnapshot {
@@ -98,6 +118,7 @@ fn snapshot(map: &dyn SensoryMap, seq: u64) -> MapSnapshot {
         kind: match map.kind() {
             MapKind::Kohonen => MAP_KOHONEN,
             MapKind::NeuralGas => MAP_NEURAL_GAS,
+            MapKind::Gng => MAP_GNG,
         },
         n_neurons: map.len().min(MAX_NEURONS) as u32,
         n_edges: 0,
@@ -143,7 +164,47 @@ fn main() -> ExitCode {
             percept: Default::default(),
             checkpoints,
             last,
+            changes: VecDeque::new(),
         };
         serve(node, &mut task, Duration::from_millis(50), args.readers).map_err(ProcessError::from)
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn changes_beyond_one_percept_wait_for_the_next_in_order() {
+        let mut waiting: VecDeque<MapChange> =
+            (0..11).map(|id| MapChange::Removed { id }).collect();
+        let mut p = Percept {
+            seq: 1,
+            source: 1,
+            collided: 0,
+            winner: 0,
+            quantization_error: 0.0,
+            map_len: 2,
+            n_active: 0,
+            n_changes: 0,
+            active: [Activation::default(); MAX_ACTIVE],
+            changes: [Change::default(); MAX_CHANGES],
+        };
+        let mut seen = Vec::new();
+        for _ in 0..3 {
+            send_changes(&mut waiting, &mut p);
+            seen.push(p.n_changes);
+            seen.extend(p.changes().map(|c| match c {
+                MapChange::Removed { id } => id,
+                MapChange::Inserted { id, .. } => 1000 + id,
+            }));
+        }
+        // 8 in the first percept, the other 3 in the second, none in the third.
+        let mut want = vec![8];
+        want.extend(0..8);
+        want.push(3);
+        want.extend(8..11);
+        want.push(0);
+        assert_eq!(seen, want);
+    }
 }

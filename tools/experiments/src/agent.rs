@@ -18,6 +18,8 @@ pub struct StepRecord {
     pub reward: f32,
     /// |x(t) − w_{r'}(t)|.
     pub quantization_error: f32,
+    /// Neurons in the sensory map after this step (a growing map's size over time).
+    pub map_size: u32,
 }
 
 /// Body, sensory map and motor map of one run, wired as the process graph wires them:
@@ -65,6 +67,10 @@ impl Agent {
             self.collided,
             learn_motor,
         );
+        // A growing map's insertions and removals, after the step (as the q-learner does).
+        for &c in &self.percept.changes {
+            self.motor.apply(c);
+        }
         let collided = self.body.execute(d.action).collided;
         self.collided = collided;
         self.x = self.body.sense();
@@ -73,6 +79,7 @@ impl Agent {
             collided,
             reward: reward(d.action, collided),
             quantization_error: self.percept.quantization_error,
+            map_size: self.map.len() as u32,
         }
     }
 

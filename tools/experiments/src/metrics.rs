@@ -1,5 +1,6 @@
 //! The paper's learning curves (Fig. 4-5): 100-step sliding means of collisions, reinforcement,
-//! clustering error e_k and the share of forward moves, plus per-run figures for the summary.
+//! clustering error e_k and the share of forward moves, the sensory map's size (which a Growing
+//! Neural Gas changes), plus per-run figures for the summary.
 
 use crate::agent::StepRecord;
 use somnav_interfaces::Action;
@@ -9,8 +10,7 @@ use std::io::{self, Write};
 pub const WINDOW: usize = 100;
 
 /// The header of `metrics.csv`.
-pub const CSV_HEADER: &str =
-    "step,collisions_100,reward_mean_100,clustering_error_100,forward_frac_100,condition,seed";
+pub const CSV_HEADER: &str = "step,collisions_100,reward_mean_100,clustering_error_100,forward_frac_100,map_size,condition,seed";
 
 /// Per-step sliding means of one run; index t−1 holds step t's window max(1, t−99)..t.
 #[derive(Debug, Clone, PartialEq)]
@@ -23,6 +23,8 @@ pub struct Curves {
     pub clustering_error_100: Vec<f64>,
     /// Share of steps whose action was straight ahead.
     pub forward_frac_100: Vec<f64>,
+    /// Neurons in the sensory map after the step (not a mean).
+    pub map_size: Vec<f64>,
 }
 
 /// Prefix sums: p[t] = Σ_{k<t} v_k, so a window mean is (p[t] − p[s]) / (t − s).
@@ -61,6 +63,7 @@ impl Curves {
             reward_mean_100: windowed(&rew, 1.0),
             clustering_error_100: windowed(&err, 1.0),
             forward_frac_100: windowed(&fwd, 1.0),
+            map_size: records.iter().map(|r| r.map_size as f64).collect(),
         }
     }
 
@@ -69,12 +72,13 @@ impl Curves {
         for t in 0..self.collisions_100.len() {
             writeln!(
                 out,
-                "{},{:.4},{:.6},{:.6},{:.4},{},{}",
+                "{},{:.4},{:.6},{:.6},{:.4},{},{},{}",
                 t + 1,
                 self.collisions_100[t],
                 self.reward_mean_100[t],
                 self.clustering_error_100[t],
                 self.forward_frac_100[t],
+                self.map_size[t],
                 condition,
                 seed
             )?;
@@ -199,6 +203,7 @@ mod tests {
             collided,
             reward,
             quantization_error: err,
+            map_size: 100,
         }
     }
 
@@ -231,7 +236,7 @@ mod tests {
         Curves::of(&records).write_csv(&mut out, "c", 7).unwrap();
         let s = String::from_utf8(out).unwrap();
         let first = s.lines().next().unwrap();
-        assert_eq!(first, "1,100.0000,-1.000000,0.500000,0.0000,c,7");
+        assert_eq!(first, "1,100.0000,-1.000000,0.500000,0.0000,100,c,7");
         assert_eq!(s.lines().count(), 3);
         assert_eq!(CSV_HEADER.split(',').count(), first.split(',').count());
     }

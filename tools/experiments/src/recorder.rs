@@ -32,6 +32,7 @@ impl Recorder {
                     collided: msg.closed_collided != 0,
                     reward: msg.closed_reward,
                     quantization_error: prev.quantization_error,
+                    map_size: prev.map_len,
                 };
                 self.records.push(r);
                 return Some(r);
@@ -73,6 +74,7 @@ impl Recorder {
             reward_mean_100: mean(&|r| r.reward as f64),
             clustering_error_100: mean(&|r| r.quantization_error as f64),
             forward_frac_100: mean(&|r| (r.action == Action::Forward) as u8 as f64),
+            map_size: tail.last().map_or(0.0, |r| r.map_size as f64),
         }
     }
 }
@@ -88,6 +90,8 @@ pub struct Window {
     pub clustering_error_100: f64,
     /// Share of straight-ahead actions.
     pub forward_frac_100: f64,
+    /// The sensory map's size after the step (not a mean).
+    pub map_size: f64,
 }
 
 #[cfg(test)]
@@ -105,6 +109,7 @@ mod tests {
             q_values: [0.0; 4],
             temperature: 0.5,
             quantization_error: seq as f32 / 100.0,
+            map_len: 2 + seq as u32,
             closed: closed.is_some() as u32,
             closed_reward: closed.map_or(0.0, |c| c.0),
             closed_collided: closed.is_some_and(|c| c.1) as u32,
@@ -123,7 +128,8 @@ mod tests {
                 action: Action::Forward,
                 collided: true,
                 reward: -0.9,
-                quantization_error: 0.01
+                quantization_error: 0.01,
+                map_size: 3
             }]
         );
         assert_eq!(r.recent(), (100.0, -0.8999999761581421));
@@ -147,6 +153,7 @@ mod tests {
                 assert!((w.reward_mean_100 - c.reward_mean_100[n]).abs() < 1e-9);
                 assert!((w.clustering_error_100 - c.clustering_error_100[n]).abs() < 1e-9);
                 assert!((w.forward_frac_100 - c.forward_frac_100[n]).abs() < 1e-9);
+                assert_eq!(w.map_size, c.map_size[n]);
             }
         }
     }

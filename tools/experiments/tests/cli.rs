@@ -42,7 +42,7 @@ fn same_seed_gives_the_same_csv_byte_for_byte_whatever_the_threads() {
     assert_eq!(
         lines.next(),
         Some(
-            "step,collisions_100,reward_mean_100,clustering_error_100,forward_frac_100,condition,seed"
+            "step,collisions_100,reward_mean_100,clustering_error_100,forward_frac_100,map_size,condition,seed"
         )
     );
     // 2 conditions x 3 seeds x 2000 steps.
