@@ -22,7 +22,7 @@ fn in_process_csv(config: &str, seed: u64, steps: u64) -> String {
     let world = World::load(&cfg.world).unwrap();
     let mut agent = Agent::new(&cfg, world, seed).unwrap();
     let mut records = Vec::new();
-    agent.run_scheme(&cfg, steps, |r| records.push(r));
+    agent.run_scheme(&cfg, steps, |r, _| records.push(r));
     let mut out = format!("{CSV_HEADER}\n").into_bytes();
     // The launcher labels the rows with the config's name.
     let label = Path::new(config).file_stem().unwrap().to_string_lossy();
@@ -85,7 +85,7 @@ fn random_policy_collisions(seed: u64) -> f64 {
     cfg.q_learner.selector = Selector::Random;
     let mut agent = Agent::new(&cfg, World::load(&cfg.world).unwrap(), seed).unwrap();
     let mut n = 0u32;
-    agent.run_scheme(&cfg, 5000, |r| n += r.collided as u32);
+    agent.run_scheme(&cfg, 5000, |r, _| n += r.collided as u32);
     100.0 * n as f64 / 5000.0
 }
 

@@ -83,8 +83,14 @@ impl Agent {
         }
     }
 
-    /// Runs `steps` steps under the scheme of `cfg.learning`, calling `each` with every record.
-    pub fn run_scheme(&mut self, cfg: &RunConfig, steps: u64, mut each: impl FnMut(StepRecord)) {
+    /// Runs `steps` steps under the scheme of `cfg.learning`, calling `each` with every record
+    /// and the agent after the step (for traces).
+    pub fn run_scheme(
+        &mut self,
+        cfg: &RunConfig,
+        steps: u64,
+        mut each: impl FnMut(StepRecord, &Agent),
+    ) {
         for t in 1..=steps {
             let phase = cfg.learning.phase(t);
             self.motor.set_selector(if phase.random_policy {
@@ -92,8 +98,14 @@ impl Agent {
             } else {
                 cfg.q_learner.selector
             });
-            each(self.step(phase.sensory, phase.motor));
+            let r = self.step(phase.sensory, phase.motor);
+            each(r, self);
         }
+    }
+
+    /// The input x(t+1) sensed after the last step, which the next step presents.
+    pub fn input(&self) -> Input {
+        self.x
     }
 
     /// The body (pose, world) for traces and tests.

@@ -89,7 +89,67 @@ pub struct Experiment {
     pub good_reward: f64,
     /// The conditions in file order.
     pub conditions: Vec<Condition>,
+    /// What `somnav-experiments report` draws, if the file says.
+    pub report: Option<ReportSpec>,
 }
+
+/// The `[report]` table: which conditions the figures of `somnav-experiments report` show.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReportSpec {
+    /// The seed whose robot is traced (Fig. 2) and whose maps are drawn (Fig. 3).
+    #[serde(default = "default_first_seed")]
+    pub seed: u64,
+    /// One condition per map kind: a row of traces, a panel of reference vectors and a row of
+    /// the comparison table each.
+    pub maps: Vec<String>,
+    /// Worlds the trained robots are deployed in for the traces (Fig. 2.3, 2.4).
+    pub unknown_worlds: Vec<PathBuf>,
+    /// The learning-curve figures (Fig. 4, 5 and more).
+    #[serde(default)]
+    pub figure: Vec<FigureSpec>,
+}
+
+/// One figure of learning curves: a column of panels per entry of `panels`, a row per metric.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FigureSpec {
+    /// PNG file name in the output folder.
+    pub file: String,
+    /// The figure's title, also its caption in `report.md`.
+    pub title: String,
+    /// The columns: each a titled set of conditions drawn over each other.
+    pub panels: Vec<PanelSpec>,
+    /// The rows: metrics of `metrics.csv` (`collisions`, `reward`, `clustering_error`,
+    /// `forward_share`, `map_size`).
+    #[serde(default = "default_metrics")]
+    pub metrics: Vec<String>,
+}
+
+/// A column of a figure.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PanelSpec {
+    /// Column title.
+    pub title: String,
+    /// Conditions drawn, each as its mean over seeds with a ±1 standard deviation band.
+    pub conditions: Vec<String>,
+}
+
+fn default_metrics() -> Vec<String> {
+    ["collisions", "reward", "clustering_error"]
+        .map(String::from)
+        .to_vec()
+}
+
+/// The metrics a figure can draw.
+pub const METRICS: [&str; 5] = [
+    "collisions",
+    "reward",
+    "clustering_error",
+    "forward_share",
+    "map_size",
+];
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -108,6 +168,8 @@ struct ExperimentFile {
     defaults: Table,
     #[serde(default)]
     condition: Vec<Spanned<Table>>,
+    #[serde(default)]
+    report: Option<Spanned<ReportSpec>>,
 }
 
 fn default_steps() -> u64 {
@@ -243,6 +305,21 @@ impl Experiment {
                 }
             }
         }
+        let report = match file.report {
+            None => None,
+            Some(spanned) => {
+                // The span starts before the header: name the header's line.
+                let at = src.find("[report]").unwrap_or(spanned.span().start);
+                let line = Some(line_of(src, at));
+                let mut spec = spanned.into_inner();
+                spec.check(&conditions)
+                    .map_err(|m| err(line, format!("[report]: {m}")))?;
+                for w in &mut spec.unknown_worlds {
+                    *w = resolve(w, path);
+                }
+                Some(spec)
+            }
+        };
         Ok(Experiment {
             path: path.to_path_buf(),
             steps: file.steps,
@@ -250,7 +327,48 @@ impl Experiment {
             stuck_after: file.stuck_after,
             good_reward: file.good_reward,
             conditions,
+            report,
         })
+    }
+}
+
+impl ReportSpec {
+    /// Checks every name refers to a condition of the file and every metric is known.
+    fn check(&self, conditions: &[Condition]) -> Result<(), String> {
+        let known = |n: &String| conditions.iter().any(|c| &c.name == n);
+        if self.maps.is_empty() {
+            return Err("maps = [...] needs at least one condition".into());
+        }
+        let names = self.maps.iter().chain(
+            self.figure
+                .iter()
+                .flat_map(|f| f.panels.iter())
+                .flat_map(|p| &p.conditions),
+        );
+        for n in names {
+            if !known(n) {
+                return Err(format!("'{n}' is not a condition of this file"));
+            }
+        }
+        for f in &self.figure {
+            if f.panels.is_empty() || f.panels.iter().any(|p| p.conditions.is_empty()) {
+                return Err(format!("figure '{}': every panel needs conditions", f.file));
+            }
+            if !f.file.ends_with(".png") || f.file.contains('/') {
+                return Err(format!(
+                    "figure '{}': file must be a plain name ending in .png",
+                    f.file
+                ));
+            }
+            if let Some(m) = f.metrics.iter().find(|m| !METRICS.contains(&m.as_str())) {
+                return Err(format!(
+                    "figure '{}': unknown metric '{m}' (one of {})",
+                    f.file,
+                    METRICS.join(", ")
+                ));
+            }
+        }
+        Ok(())
     }
 }
 
@@ -323,5 +441,41 @@ sensory_map.kind = "kohonen"
     fn missing_file_is_named() {
         let e = Experiment::load(Path::new("/no/such.toml")).unwrap_err();
         assert!(e.to_string().starts_with("/no/such.toml: cannot read"));
+    }
+
+    #[test]
+    fn the_report_table_is_checked_against_the_conditions() {
+        let report = r#"
+[report]
+maps = ["kohonen"]
+unknown_worlds = ["../worlds/world2.toml"]
+
+[[report.figure]]
+file = "f.png"
+title = "t"
+panels = [{ title = "p", conditions = ["random", "kohonen"] }]
+"#;
+        let e = parse(&format!("{BASE}{report}")).unwrap();
+        let r = e.report.unwrap();
+        assert_eq!(r.seed, 1);
+        assert_eq!(r.maps, ["kohonen"]);
+        assert_eq!(r.figure[0].panels[0].conditions, ["random", "kohonen"]);
+        assert_eq!(r.figure[0].metrics, default_metrics());
+        let bad = format!("{BASE}{}", report.replace("[\"random\", ", "[\"rnd\", "));
+        let e = parse(&bad).unwrap_err();
+        assert!(
+            e.message.contains("[report]: 'rnd' is not a condition"),
+            "{e}"
+        );
+        assert_eq!(e.line, Some(18), "the line of [report]: {e}");
+        let bad = format!("{BASE}{report}metrics = [\"speed\"]\n");
+        assert!(
+            parse(&bad)
+                .unwrap_err()
+                .message
+                .contains("unknown metric 'speed'")
+        );
+        let bad = format!("{BASE}{}", report.replace("f.png", "../f.png"));
+        assert!(parse(&bad).unwrap_err().message.contains("plain name"));
     }
 }

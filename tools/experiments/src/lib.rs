@@ -6,6 +6,7 @@ pub mod agent;
 pub mod config;
 pub mod metrics;
 pub mod recorder;
+pub mod report;
 pub mod run;
 pub mod summary;
 
@@ -45,7 +46,9 @@ pub fn write_outputs(
     Ok(())
 }
 
-fn atomic_write(
+/// Writes `path` through a temporary file that is synced and renamed into place, so a reader
+/// never sees half a file.
+pub(crate) fn atomic_write(
     path: &Path,
     body: impl FnOnce(&mut std::io::BufWriter<std::fs::File>) -> std::io::Result<()>,
 ) -> anyhow::Result<()> {

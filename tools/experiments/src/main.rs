@@ -1,8 +1,10 @@
-//! `somnav-experiments run FILE --out DIR`: the paper's experiments from a definition file.
+//! `somnav-experiments run|report FILE --out DIR`: the paper's experiments from a definition
+//! file, as metrics and a summary (`run`) or as figures and a report (`report`).
 
 use anyhow::Context;
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
+use somnav_experiments::report::write_report;
 use somnav_experiments::{Experiment, Prepared, run_all, write_outputs};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -20,23 +22,28 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Run every condition of a definition file over its seeds.
-    Run {
-        /// The experiment definition (e.g. config/experiments/paper.toml).
-        file: PathBuf,
-        /// Output folder for metrics.csv and summary.md.
-        #[arg(long)]
-        out: PathBuf,
-        /// Worker threads (default: the number of cores).
-        #[arg(long)]
-        jobs: Option<usize>,
-        /// Override the file's number of seeds.
-        #[arg(long)]
-        seeds: Option<u64>,
-        /// Override the file's steps per run.
-        #[arg(long)]
-        steps: Option<u64>,
-    },
+    /// Run every condition of a definition file over its seeds: metrics.csv and summary.md.
+    Run(Args),
+    /// Run them and draw the file's [report]: PNG figures, report.md and summary.md.
+    Report(Args),
+}
+
+#[derive(clap::Args)]
+struct Args {
+    /// The experiment definition (e.g. config/experiments/paper.toml).
+    file: PathBuf,
+    /// Output folder.
+    #[arg(long)]
+    out: PathBuf,
+    /// Worker threads (default: the number of cores).
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// Override the file's number of seeds.
+    #[arg(long)]
+    seeds: Option<u64>,
+    /// Override the file's steps per run.
+    #[arg(long)]
+    steps: Option<u64>,
 }
 
 fn main() -> ExitCode {
@@ -50,14 +57,24 @@ fn main() -> ExitCode {
 }
 
 fn real_main() -> anyhow::Result<()> {
-    let Command::Run {
+    let (report, args) = match Cli::parse().command {
+        Command::Run(a) => (false, a),
+        Command::Report(a) => (true, a),
+    };
+    let Args {
         file,
         out,
         jobs,
         seeds,
         steps,
-    } = Cli::parse().command;
+    } = args;
     let mut exp = Experiment::load(&file)?;
+    if report && exp.report.is_none() {
+        anyhow::bail!(
+            "{}: no [report] table says what to draw; see config/experiments/paper.toml",
+            file.display()
+        );
+    }
     if let Some(n) = seeds {
         anyhow::ensure!(n >= 1, "--seeds must be >= 1");
         let first = exp.seeds[0];
@@ -93,14 +110,23 @@ fn real_main() -> anyhow::Result<()> {
     let runs = run_all(&exp, &prepared, jobs, &|n| bar.inc(n));
     bar.finish_and_clear();
     let secs = started.elapsed().as_secs_f64();
-    write_outputs(&out, &exp, &prepared, &runs)?;
     eprintln!(
-        "{} steps in {:.1} s ({:.0} steps/s); wrote {}/metrics.csv and {}/summary.md",
+        "{} steps in {:.1} s ({:.0} steps/s)",
         total,
         secs,
-        total as f64 / secs,
-        out.display(),
-        out.display()
+        total as f64 / secs
     );
+    if report {
+        for f in write_report(&out, &exp, &prepared, &runs)? {
+            eprintln!("wrote {}", f.display());
+        }
+    } else {
+        write_outputs(&out, &exp, &prepared, &runs)?;
+        eprintln!(
+            "wrote {}/metrics.csv and {}/summary.md",
+            out.display(),
+            out.display()
+        );
+    }
     Ok(())
 }

@@ -69,7 +69,7 @@ impl Prepared {
             }
         }
         let mut records = Vec::with_capacity(steps as usize);
-        agent.run_scheme(cfg, steps, |r| {
+        agent.run_scheme(cfg, steps, |r, _| {
             records.push(r);
             if records.len() % 500 == 0 {
                 tick(500);

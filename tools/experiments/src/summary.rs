@@ -97,12 +97,12 @@ pub fn summarise(
         .collect()
 }
 
-fn pm((m, s): (f64, f64), digits: usize) -> String {
+pub(crate) fn pm((m, s): (f64, f64), digits: usize) -> String {
     format!("{m:.digits$} ± {s:.digits$}")
 }
 
 /// "median (reached/runs)" of per-seed first steps.
-fn first_cell(steps: &[Option<usize>]) -> String {
+pub(crate) fn first_cell(steps: &[Option<usize>]) -> String {
     let mut reached: Vec<usize> = steps.iter().flatten().copied().collect();
     let n = reached.len();
     match median(&mut reached) {

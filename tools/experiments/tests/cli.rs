@@ -103,3 +103,92 @@ fn missing_definition_file_is_named() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("config/experiments/none.toml"));
 }
+
+/// The pixels of a PNG the report wrote: (width, height, RGB bytes).
+fn decode(path: &Path) -> (u32, u32, Vec<u8>) {
+    let file = std::fs::File::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut r = png::Decoder::new(std::io::BufReader::new(file))
+        .read_info()
+        .unwrap();
+    let mut buf = vec![0; r.output_buffer_size().unwrap()];
+    let info = r.next_frame(&mut buf).unwrap();
+    assert_eq!(info.color_type, png::ColorType::Rgb);
+    buf.truncate(info.buffer_size());
+    (info.width, info.height, buf)
+}
+
+#[test]
+fn report_draws_every_figure_of_the_paper_file_and_writes_the_tables() {
+    let out = scratch("report");
+    let o = run(&[
+        "report",
+        "config/experiments/paper.toml",
+        "--out",
+        out.to_str().unwrap(),
+        "--seeds",
+        "2",
+        "--steps",
+        "1500",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    let figures = [
+        "fig2-traces.png",
+        "fig3-maps.png",
+        "fig4-left.png",
+        "fig4-right.png",
+        "fig5-left.png",
+        "fig5-right.png",
+        "gng-size.png",
+    ];
+    for f in figures {
+        assert!(md.contains(&format!("]({f})")), "report.md links {f}");
+        let (w, h, px) = decode(&out.join(f));
+        assert!(w >= 800 && h >= 300, "{f}: {w}x{h}");
+        // Drawn on: a good share of the pixels is not the white background.
+        let inked = px.chunks(3).filter(|p| p != &[255, 255, 255]).count();
+        assert!(
+            inked * 50 > (w * h) as usize,
+            "{f}: {inked} of {} pixels",
+            w * h
+        );
+    }
+    // The traces mark collisions in pure red; a learning robot collides at first.
+    let (_, _, px) = decode(&out.join("fig2-traces.png"));
+    assert!(px.chunks(3).any(|p| p == [255, 0, 0]), "collisions drawn");
+    // 3 traced robots (one per map kind) by 4 traces: the figure is 3 rows by 4 columns.
+    let (w, h, _) = decode(&out.join("fig2-traces.png"));
+    assert_eq!((w, h), (20 + 380 * 4, 60 + 330 * 3));
+    for row in [
+        "| kohonen_sim_T0.5 | Kohonen map | 100 |",
+        "| ng_sim_T0.5 | Neural Gas | 100 |",
+        "| gng_sim_T0.5 | Growing Neural Gas | 32 |",
+        "## Growing Neural Gas: size over time",
+    ] {
+        assert!(md.contains(row), "no '{row}' in:\n{md}");
+    }
+    // λ = 50: 2 units, then one more every 50 steps: 12 after step 500 on every seed.
+    let growth = md
+        .lines()
+        .find(|l| l.starts_with("| gng_sim_T0.5 | 4 |"))
+        .unwrap_or("");
+    assert!(growth.contains("| 12 |"), "{growth}");
+    assert!(out.join("summary.md").exists());
+}
+
+#[test]
+fn report_without_a_report_table_says_where_to_look() {
+    let out = scratch("report-none");
+    let o = run(&[
+        "report",
+        "config/experiments/quick.toml",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("quick.toml: no [report] table") && err.contains("paper.toml"),
+        "{err}"
+    );
+}

@@ -1,0 +1,304 @@
+//! The robot of one seed, followed (the paper's Fig. 2 and 3): its path before and after
+//! learning, then in unknown worlds with what it learnt, and its sensory map at the end.
+
+use super::canvas::{Area, SANS, plot_err};
+use crate::agent::Agent;
+use crate::run::Prepared;
+use plotters::prelude::*;
+use somnav_interfaces::{Input, Stream};
+use somnav_q_learner::Selector;
+use somnav_sensory_map::MapKind;
+use somnav_sim::{Body, World, WorldError};
+
+/// Steps of each trace, and of the inputs drawn under a map.
+pub const TRACE_STEPS: u64 = 1000;
+
+/// One path of the robot in one world.
+#[derive(Debug, Clone)]
+pub struct Trace {
+    /// What it shows.
+    pub title: String,
+    /// The world it ran in.
+    pub world: World,
+    /// Positions (cm), the start first.
+    pub path: Vec<(f64, f64)>,
+    /// Where a move collided.
+    pub hits: Vec<(f64, f64)>,
+}
+
+/// One condition's robot, followed.
+#[derive(Debug, Clone)]
+pub struct Followed {
+    /// The condition.
+    pub condition: String,
+    /// Its map kind.
+    pub kind: MapKind,
+    /// Before learning, after learning, then one per unknown world.
+    pub traces: Vec<Trace>,
+    /// The map's reference vectors after learning.
+    pub refs: Vec<Input>,
+    /// Its topology (by position).
+    pub edges: Vec<(u32, u32)>,
+    /// The inputs of the last `TRACE_STEPS` learning steps.
+    pub inputs: Vec<Input>,
+}
+
+/// A readable name of a map kind.
+pub fn kind_name(k: MapKind) -> &'static str {
+    match k {
+        MapKind::Kohonen => "Kohonen map",
+        MapKind::NeuralGas => "Neural Gas",
+        MapKind::Gng => "Growing Neural Gas",
+    }
+}
+
+/// Runs condition `p` with `seed` for `steps` in its world, tracing the first and last
+/// `TRACE_STEPS`; then deploys what it learnt (maps frozen, greedy choice with the escape rule,
+/// as the generalisation conditions do) for `TRACE_STEPS` in each of `unknown`.
+pub fn follow(
+    p: &Prepared,
+    seed: u64,
+    steps: u64,
+    unknown: &[World],
+) -> Result<Followed, WorldError> {
+    let cfg = &p.condition.run;
+    let mut agent = Agent::new(cfg, p.world.clone(), seed)?;
+    let n = TRACE_STEPS.min(steps);
+    let at = |a: &Agent| {
+        let q = a.body().pose().pos;
+        (q.x, q.y)
+    };
+    let start = at(&agent);
+    let (mut before, mut after) = (vec![start], Vec::new());
+    let (mut hits_before, mut hits_after, mut inputs) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut t, mut prev) = (0, start);
+    agent.run_scheme(cfg, steps, |r, a| {
+        t += 1;
+        let now = at(a);
+        if t > steps - n && after.is_empty() {
+            // The trace after learning starts where the robot stood.
+            after.push(prev);
+        }
+        prev = now;
+        let (path, hits) = if t <= n {
+            (&mut before, &mut hits_before)
+        } else if t > steps - n {
+            inputs.push(a.input());
+            (&mut after, &mut hits_after)
+        } else {
+            return;
+        };
+        path.push(now);
+        if r.collided {
+            hits.push(now);
+        }
+    });
+    let mut traces = vec![
+        Trace {
+            title: format!("before learning: steps 1-{n}"),
+            world: p.world.clone(),
+            path: before,
+            hits: hits_before,
+        },
+        Trace {
+            title: format!("after learning: steps {}-{steps}", steps - n + 1),
+            world: p.world.clone(),
+            path: after,
+            hits: hits_after,
+        },
+    ];
+    let refs = agent.map().reference_vectors().to_vec();
+    let edges = agent.map().edges();
+    let kind = agent.map().kind();
+    for w in unknown {
+        agent.replace_body(Body::new(
+            w.clone(),
+            cfg.robot.clone(),
+            Stream::World.seed(seed),
+        )?);
+        agent.motor_mut().set_selector(Selector::Max);
+        agent.motor_mut().set_escape(true);
+        let mut path = vec![at(&agent)];
+        let mut hits = Vec::new();
+        for _ in 0..n {
+            let r = agent.step(false, false);
+            path.push(at(&agent));
+            if r.collided {
+                hits.push(at(&agent));
+            }
+        }
+        traces.push(Trace {
+            // "world 2: corridors" → "world 2 (unknown)".
+            title: format!("{} (unknown)", w.name.split(':').next().unwrap_or(&w.name)),
+            world: w.clone(),
+            path,
+            hits,
+        });
+    }
+    Ok(Followed {
+        condition: p.condition.name.clone(),
+        kind,
+        traces,
+        refs,
+        edges,
+        inputs,
+    })
+}
+
+/// Pixel size of the traces figure.
+pub fn traces_size(rows: usize, cols: usize) -> (u32, u32) {
+    (20 + 380 * cols as u32, 60 + 330 * rows as u32)
+}
+
+/// Fig. 2: a row per followed robot, a column per trace; walls black, the path blue, collisions
+/// red.
+pub fn draw_traces(root: &Area, title: &str, robots: &[Followed]) -> anyhow::Result<()> {
+    let area = root.titled(title, (SANS, 24)).map_err(plot_err)?;
+    let cols = robots.iter().map(|r| r.traces.len()).max().unwrap_or(1);
+    let cells = area.split_evenly((robots.len(), cols));
+    for (i, robot) in robots.iter().enumerate() {
+        for (j, tr) in robot.traces.iter().enumerate() {
+            let cell = &cells[i * cols + j];
+            let (w, h) = cell.dim_in_pixel();
+            let (x, y) = equal_aspect(&tr.world, (w as f64 - 16.0, h as f64 - 44.0));
+            let caption = format!(
+                "{}: {}, {} collisions",
+                kind_name(robot.kind),
+                tr.title,
+                tr.hits.len()
+            );
+            let mut chart = ChartBuilder::on(cell)
+                .caption(caption, (SANS, 13))
+                .margin(8)
+                .build_cartesian_2d(x.0..x.1, y.0..y.1)
+                .map_err(plot_err)?;
+            chart
+                .draw_series(tr.world.segments.iter().map(|s| {
+                    PathElement::new(vec![(s.a.x, s.a.y), (s.b.x, s.b.y)], BLACK.stroke_width(2))
+                }))
+                .map_err(plot_err)?;
+            chart
+                .draw_series(std::iter::once(PathElement::new(
+                    tr.path.clone(),
+                    RGBColor(31, 119, 180).mix(0.7).stroke_width(1),
+                )))
+                .map_err(plot_err)?;
+            if let Some(&s) = tr.path.first() {
+                chart
+                    .draw_series(std::iter::once(Circle::new(s, 4, GREEN.filled())))
+                    .map_err(plot_err)?;
+            }
+            chart
+                .draw_series(tr.hits.iter().map(|&p| Circle::new(p, 3, RED.filled())))
+                .map_err(plot_err)?;
+        }
+    }
+    Ok(())
+}
+
+/// The world's bounds widened on one axis so a cell of `(w, h)` pixels shows it undistorted.
+fn equal_aspect(world: &World, (w, h): (f64, f64)) -> ((f64, f64), (f64, f64)) {
+    let (lo, hi) = world.bounds;
+    let (mut x, mut y) = ((lo.x - 1.0, hi.x + 1.0), (lo.y - 1.0, hi.y + 1.0));
+    let (dx, dy) = (x.1 - x.0, y.1 - y.0);
+    let cell = (w / h.max(1.0)).max(1e-3);
+    if dx / dy < cell {
+        let grow = (dy * cell - dx) / 2.0;
+        x = (x.0 - grow, x.1 + grow);
+    } else {
+        let grow = (dx / cell - dy) / 2.0;
+        y = (y.0 - grow, y.1 + grow);
+    }
+    (x, y)
+}
+
+/// Pixel size of the maps figure.
+pub fn maps_size(n: usize) -> (u32, u32) {
+    (20 + 420 * n as u32, 500)
+}
+
+/// Fig. 3: each map's reference vectors projected on left × front sensor (near at the upper
+/// left, as in the paper), over the inputs of its last steps, with its topology.
+pub fn draw_maps(root: &Area, title: &str, robots: &[Followed]) -> anyhow::Result<()> {
+    let area = root.titled(title, (SANS, 22)).map_err(plot_err)?;
+    let cells = area.split_evenly((1, robots.len()));
+    for (robot, cell) in robots.iter().zip(&cells) {
+        let caption = format!(
+            "{} ({} neurons, {} edges)",
+            kind_name(robot.kind),
+            robot.refs.len(),
+            robot.edges.len()
+        );
+        // y is −front, labelled as front: 0 (an obstacle ahead) at the top.
+        let mut chart = ChartBuilder::on(cell)
+            .caption(caption, (SANS, 15))
+            .margin(10)
+            .x_label_area_size(36)
+            .y_label_area_size(44)
+            .build_cartesian_2d(-0.02f64..1.02, -1.02f64..0.02)
+            .map_err(plot_err)?;
+        chart
+            .configure_mesh()
+            .light_line_style(WHITE)
+            .bold_line_style(RGBColor(225, 225, 225))
+            .x_desc("left sensor")
+            .y_desc("front sensor")
+            .y_label_formatter(&|v| format!("{:.1}", -v))
+            .label_style((SANS, 12))
+            .axis_desc_style((SANS, 13))
+            .draw()
+            .map_err(plot_err)?;
+        let xy = |v: &Input| (v[0] as f64, -(v[1] as f64));
+        chart
+            .draw_series(
+                robot
+                    .inputs
+                    .iter()
+                    .map(|v| Circle::new(xy(v), 2, RGBColor(200, 200, 200).filled())),
+            )
+            .map_err(plot_err)?;
+        chart
+            .draw_series(robot.edges.iter().filter_map(|&(a, b)| {
+                let (a, b) = (robot.refs.get(a as usize)?, robot.refs.get(b as usize)?);
+                Some(PathElement::new(
+                    vec![xy(a), xy(b)],
+                    RGBColor(120, 120, 120).stroke_width(1),
+                ))
+            }))
+            .map_err(plot_err)?;
+        chart
+            .draw_series(
+                robot
+                    .refs
+                    .iter()
+                    .map(|v| Circle::new(xy(v), 3, RGBColor(214, 39, 40).filled())),
+            )
+            .map_err(plot_err)?;
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn equal_aspect_widens_the_short_side_only() {
+        let src = r#"
+name = "w"
+outer = [[0, 0], [80, 0], [80, 60], [0, 60], [0, 0]]
+[start]
+x = 10.0
+y = 10.0
+heading_deg = 0.0
+"#;
+        let w = World::parse(src, std::path::Path::new("w.toml")).unwrap();
+        // A square cell: the 82 × 62 cm view (1 cm margin) becomes 82 × 82.
+        let (x, y) = equal_aspect(&w, (100.0, 100.0));
+        assert_eq!(x, (-1.0, 81.0));
+        assert!(
+            (y.0 + 11.0).abs() < 1e-9 && (y.1 - 71.0).abs() < 1e-9,
+            "{y:?}"
+        );
+    }
+}
