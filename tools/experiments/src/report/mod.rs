@@ -125,6 +125,19 @@ fn size_at(runs: &[RunResult], c: usize, t: usize) -> Option<(f64, f64, f64)> {
     Some((mean, lo, hi))
 }
 
+/// A Markdown table with a `condition` column, then `head`, one row per (condition, cells).
+fn table(s: &mut String, head: &[String], rows: impl Iterator<Item = (String, Vec<String>)>) {
+    let _ = writeln!(
+        s,
+        "| condition | {} |\n|---|{}",
+        head.join(" | "),
+        "---|".repeat(head.len())
+    );
+    for (name, cells) in rows {
+        let _ = writeln!(s, "| {name} | {} |", cells.join(" | "));
+    }
+}
+
 /// "mean (min-max)" of a size over seeds, or the one value when every seed agrees.
 fn size_cell(mean: f64, lo: f64, hi: f64) -> String {
     if lo == hi {
@@ -206,26 +219,13 @@ fn markdown(
              (min-max); it starts with 2 and grows by one every λ steps while under its bound.\n"
         );
         let head: Vec<String> = marks.iter().map(|t| format!("step {t}")).collect();
-        let _ = writeln!(
-            s,
-            "| condition | {} |\n|---|{}",
-            head.join(" | "),
-            "---|".repeat(marks.len())
-        );
-        for c in growing {
-            let cells: Vec<String> = marks
-                .iter()
-                .map(|&t| {
-                    size_at(runs, c, t).map_or("-".into(), |(m, lo, hi)| size_cell(m, lo, hi))
-                })
-                .collect();
-            let _ = writeln!(
-                s,
-                "| {} | {} |",
-                prepared[c].condition.name,
-                cells.join(" | ")
-            );
-        }
+        let rows = growing.iter().map(|&c| {
+            let cells = marks.iter().map(|&t| {
+                size_at(runs, c, t).map_or("-".into(), |(m, lo, hi)| size_cell(m, lo, hi))
+            });
+            (prepared[c].condition.name.clone(), cells.collect())
+        });
+        table(&mut s, &head, rows);
     }
 
     let names: Vec<String> = robots.first().map_or(Vec::new(), |r| {
@@ -240,20 +240,14 @@ fn markdown(
         spec.seed,
         names.join("; ")
     );
-    let _ = writeln!(
-        s,
-        "| condition | {} |\n|---|{}",
-        names.join(" | "),
-        "---|".repeat(names.len())
-    );
-    for r in robots {
-        let cells: Vec<String> = r
+    let rows = robots.iter().map(|r| {
+        let cells = r
             .traces
             .iter()
-            .map(|t| format!("{} collisions", t.hits.len()))
-            .collect();
-        let _ = writeln!(s, "| {} | {} |", r.condition, cells.join(" | "));
-    }
+            .map(|t| format!("{} collisions", t.hits.len()));
+        (r.condition.clone(), cells.collect())
+    });
+    table(&mut s, &names, rows);
     let _ = writeln!(
         s,
         "\n## Fig. 3: the sensory maps\n\n![Fig. 3]({MAPS_PNG})\n\nSeed {}: the reference vectors \
