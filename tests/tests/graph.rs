@@ -820,3 +820,70 @@ fn a_growing_neural_gas_graph_runs_end_to_end_and_the_motor_map_follows_it() {
         .unwrap_or_else(|| panic!("no size at step 3000 in:\n{text}"));
     assert_eq!(size_3000, format!("size\t3000\t{}", units.len()));
 }
+
+#[test]
+fn a_growing_neural_gas_resumes_with_its_graph_and_goes_on_growing() {
+    use somnav_interfaces::checkpoint::load;
+    let dir = scratch("gng-resume");
+    let state = dir.join("state");
+    let args = |resume: bool| {
+        let mut a: Vec<&std::ffi::OsStr> = vec!["--state-dir".as_ref(), state.as_os_str()];
+        a.push("--no-record".as_ref());
+        if resume {
+            a.push("--resume".as_ref());
+        }
+        a
+    };
+    run_config_to(
+        "config/sim-gng.toml",
+        &dir,
+        &graph_name("gngr1"),
+        2000,
+        3,
+        &args(false),
+    );
+    let map_of = || {
+        load::<somnav_sensory_map::MapState>(&state, "sensory_map")
+            .unwrap()
+            .expect("a map checkpoint")
+    };
+    let (step, first) = map_of();
+    // The frames in flight when the graph stops are learnt too: a step or two past 2000.
+    assert!((2000..=2010).contains(&step), "{step}");
+    assert_eq!(first.learning_steps, step);
+    let grown = |t: u64| 2 + (t / 50) as usize;
+    let g1 = first.graph.clone().expect("a graph");
+    assert_eq!(g1.ids.len(), grown(step), "2 units + one every 50 steps");
+    let err = run_config_to(
+        "config/sim-gng.toml",
+        &dir,
+        &graph_name("gngr2"),
+        1000,
+        3,
+        &args(true),
+    );
+    assert!(err.contains("resum"), "{err}");
+    let (_, second) = map_of();
+    let g2 = second.graph.expect("a graph");
+    // It went on from where it was: the schedules' step, the ids (never given twice), the
+    // size (20 more units in 1000 steps), and every unit it had is still there.
+    let more = second.learning_steps - first.learning_steps;
+    assert!((1000..=1010).contains(&more), "{more}");
+    assert_eq!(g2.ids.len(), grown(second.learning_steps));
+    assert!(g2.next_id >= g1.next_id + 19);
+    assert!(g1.ids.iter().all(|id| g2.ids.contains(id)));
+    let (_, q) = load::<somnav_q_learner::QState>(&state, "q_learner")
+        .unwrap()
+        .expect("a q checkpoint");
+    let mut units = g2.ids.clone();
+    units.sort_unstable();
+    assert_eq!(q.rows.iter().map(|r| r.0).collect::<Vec<_>>(), units);
+    // And it had not forgotten: the resumed robot avoids walls from its first steps.
+    let csv = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
+    let resumed = collisions_per_100(&csv, 1, 1000);
+    let random = random_policy_collisions(3);
+    assert!(
+        resumed < 0.5 * random,
+        "resumed: {resumed:.2} collisions/100, random policy {random:.2}"
+    );
+}

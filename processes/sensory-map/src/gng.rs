@@ -259,19 +259,26 @@ impl Gng {
                 age: 0,
             }),
         }
-        // Old edges go; units left without an edge go with them (two always stay).
+        // Old edges go; units left without an edge go with them (two always stay). Only the
+        // ends of a removed edge can have lost their last one.
         let a_max = self.cfg.a_max;
-        self.edges.retain(|e| e.age <= a_max);
-        let mut i = 0;
-        while i < self.ids.len() {
-            let id = self.ids[i];
-            if self.ids.len() > 2 && !self.edges.iter().any(|e| e.has(id)) {
+        let mut loose = Vec::new();
+        self.edges.retain(|e| {
+            let keep = e.age <= a_max;
+            if !keep {
+                loose.extend([e.a, e.b]);
+            }
+            keep
+        });
+        for id in loose {
+            if self.ids.len() > 2
+                && !self.edges.iter().any(|e| e.has(id))
+                && let Some(i) = self.index(id)
+            {
                 self.ids.remove(i);
                 self.refs.remove(i);
                 self.errors.remove(i);
                 changes.push(MapChange::Removed { id });
-            } else {
-                i += 1;
             }
         }
         // Every λ steps, a unit between the one of largest error and its worst neighbour.

@@ -1,6 +1,7 @@
 //! In-process learning speed: body + sensory map + motor map, one thread.
 
 use anyhow::Context;
+use serde::Deserialize;
 use somnav_experiments::{Agent, RunConfig};
 use somnav_interfaces::Input;
 use somnav_sensory_map::{MapConfig, MapKind, Percept};
@@ -9,27 +10,48 @@ use std::hint::black_box;
 use std::path::Path;
 use std::time::Instant;
 
-/// Prints the figures for a Neural Gas of `neurons` learning in `world`.
-pub fn run(world: &Path, neurons: usize, runs: u64) -> anyhow::Result<()> {
-    if cfg!(debug_assertions) {
-        eprintln!("warning: a debug build; run `cargo run --release -p somnav-bench -- learn`");
-    }
+/// A map kind by its config name (`neural_gas`, `kohonen`, `gng`).
+pub fn parse_kind(s: &str) -> Result<MapKind, String> {
+    MapKind::deserialize(toml::Value::String(s.into()))
+        .map_err(|_| format!("unknown map '{s}': neural_gas, kohonen or gng"))
+}
+
+/// Prints the figures for each map of `kinds` learning in `world`: a Neural Gas of `neurons`,
+/// a Kohonen map of 10 × 10, a Growing Neural Gas of at most `neurons`.
+pub fn run(world: &Path, kinds: &[MapKind], neurons: usize, runs: u64) -> anyhow::Result<()> {
     let world = World::load(world)?;
+    for &kind in kinds {
+        run_one(&world, kind, neurons, runs)?;
+    }
+    if let Some(kb) = peak_rss_kib() {
+        println!("peak resident memory: {:.1} MiB", kb as f64 / 1024.0);
+    }
+    Ok(())
+}
+
+fn run_one(world: &World, kind: MapKind, neurons: usize, runs: u64) -> anyhow::Result<()> {
     let mut cfg: RunConfig =
         toml::from_str(&format!("world = {:?}", world.source.display().to_string()))
             .context("bench config")?;
     cfg.sensory_map = MapConfig {
-        kind: MapKind::NeuralGas,
+        kind,
         ..MapConfig::default()
     };
     cfg.sensory_map.neural_gas.neurons = neurons;
+    cfg.sensory_map.gng.max_units = neurons;
+    let map = match kind {
+        MapKind::NeuralGas => format!("Neural Gas with {neurons} neurons"),
+        MapKind::Kohonen => "Kohonen map 10 x 10".to_string(),
+        MapKind::Gng => format!("Growing Neural Gas of at most {neurons} units"),
+    };
     println!(
-        "in-process learning, Neural Gas with {neurons} neurons, simultaneous, Boltzmann T0 = {}, world {:?}",
+        "in-process learning, {map}, simultaneous, Boltzmann T0 = {}, world {:?}",
         cfg.q_learner.temperature.initial, world.name
     );
 
-    // The whole loop over full 5000-step runs (the learning horizon: b(t) shrinks from 10 to
-    // 0.5 ranks, so early steps touch ~70 neurons, late ones ~4).
+    // The whole loop over full 5000-step runs (the learning horizon: a Neural Gas's b(t)
+    // shrinks from 10 to 0.5 ranks, so early steps touch ~70 neurons, late ones ~4; a Growing
+    // Neural Gas grows from 2 units to its bound).
     let steps = 5000u64;
     let start = Instant::now();
     let mut collisions = 0u64;
@@ -82,9 +104,6 @@ pub fn run(world: &Path, neurons: usize, runs: u64) -> anyhow::Result<()> {
         n as f64 / secs,
         1e9 * secs / n as f64
     );
-    if let Some(kb) = peak_rss_kib() {
-        println!("  peak resident memory: {:.1} MiB", kb as f64 / 1024.0);
-    }
     Ok(())
 }
 

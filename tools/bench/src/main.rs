@@ -21,7 +21,10 @@ enum Command {
         /// The world to learn in.
         #[arg(long, default_value = "config/worlds/world1.toml")]
         world: PathBuf,
-        /// Neurons of the Neural Gas.
+        /// The maps to time, comma-separated.
+        #[arg(long, value_delimiter = ',', default_value = "neural_gas,kohonen,gng", value_parser = learn::parse_kind)]
+        maps: Vec<somnav_sensory_map::MapKind>,
+        /// Neurons of the Neural Gas, and the bound of the Growing Neural Gas.
         #[arg(long, default_value_t = 100)]
         neurons: usize,
         /// Runs of 5000 steps (one seed each) to time.
@@ -54,9 +57,10 @@ fn main() -> anyhow::Result<()> {
     match Cli::parse().command {
         Command::Learn {
             world,
+            maps,
             neurons,
             runs,
-        } => learn::run(&world, neurons, runs),
+        } => learn::run(&world, &maps, neurons, runs),
         Command::Ipc { n, config } => ipc::run(n, &config),
         Command::Pong { graph } => ipc::pong(&graph),
     }
