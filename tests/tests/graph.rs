@@ -203,6 +203,7 @@ fn broken_graph_configs_exit_2_with_the_place_and_the_fix() {
         (format!("{w1}[robot]\nradius = -1.0\n"), "robot.radius"),
         (format!("{w1}[processes.logr]\n"), "no such process"),
         (format!("{w1}rate_hz = 0\n"), "rate_hz"),
+        (format!("{w1}stall_warn_s = -1\n"), "stall_warn_s"),
         (format!("{w1}[sensory_map]\nkind = \"som\"\n"), "som"),
         (
             format!("{w1}[motor]\nwatchdog_ms = 0\n"),
@@ -886,4 +887,51 @@ fn a_growing_neural_gas_resumes_with_its_graph_and_goes_on_growing() {
         resumed < 0.5 * random,
         "resumed: {resumed:.2} collisions/100, random policy {random:.2}"
     );
+}
+
+#[test]
+fn a_graph_that_stops_stepping_is_reported_and_its_recovery_too() {
+    let dir = scratch("stall");
+    let graph = graph_name("stall");
+    let cfg = config_with(&dir, "stall_warn_s = 1.0", "");
+    let mut child = somnav()
+        .arg("run")
+        .arg(&cfg)
+        .args(["--graph", &graph, "--steps", "30000", "--no-record"])
+        .arg("--state-dir")
+        .arg(dir.join("state"))
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Once it steps, stop the Q-learner (SIGSTOP: alive, but it answers nothing) for 2.5 s.
+    let t0 = Instant::now();
+    while somnav_tests::status_number(&graph, "step ") < 500 {
+        assert!(
+            t0.elapsed() < Duration::from_secs(30),
+            "the graph never stepped"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let q = pids_of(&graph, Some("q-learner"));
+    assert_eq!(q.len(), 1, "{q:?}");
+    signal(q[0], libc::SIGSTOP);
+    std::thread::sleep(Duration::from_millis(2500));
+    signal(q[0], libc::SIGCONT);
+    let status = child.wait().unwrap();
+    let err = std::io::read_to_string(child.stderr.take().unwrap()).unwrap();
+    assert!(status.success(), "{status}: {err}");
+    assert!(
+        err.contains("launcher: no step for 1.0 s (last step") && err.contains("--readers"),
+        "{err}"
+    );
+    let again: f64 = err
+        .split("steps again after ")
+        .nth(1)
+        .and_then(|r| r.split(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no recovery in: {err}"));
+    assert!((2.0..10.0).contains(&again), "stalled {again} s");
+    // Reported once, and the run still completed every step.
+    assert_eq!(err.matches("no step for").count(), 1, "{err}");
+    assert!(err.contains("30000 steps in"), "{err}");
 }

@@ -66,6 +66,13 @@ pub struct GraphConfig {
     /// Per-process supervision, by process name.
     #[serde(default)]
     pub processes: BTreeMap<String, ProcessSpec>,
+    /// The launcher warns when no step has completed for this long while every process runs.
+    #[serde(default = "default_stall_warn_s")]
+    pub stall_warn_s: f64,
+}
+
+fn default_stall_warn_s() -> f64 {
+    10.0
 }
 
 /// Which process is the graph's body.
@@ -177,6 +184,12 @@ impl GraphConfig {
             if !(spec.window_s.is_finite() && spec.window_s > 0.0) {
                 return Err(bad(format!("processes.{name}.window_s must be > 0")));
             }
+        }
+        if !(cfg.stall_warn_s.is_finite() && cfg.stall_warn_s > 0.0) {
+            return Err(bad(format!(
+                "stall_warn_s = {} must be > 0 seconds",
+                cfg.stall_warn_s
+            )));
         }
         if !(cfg.rate_hz.is_finite() && cfg.rate_hz > 0.0 && cfg.rate_hz <= 1000.0) {
             return Err(bad(format!(

@@ -248,9 +248,60 @@ impl Supervisor {
     }
 }
 
+/// Watches the graph's progress: a graph whose processes all run but whose steps stopped (a
+/// process stopped or hung, one waiting for readers that never came, a body that cannot move)
+/// is reported once, and again when it moves on.
+#[derive(Debug, Clone)]
+pub struct StallWatch {
+    after: Duration,
+    last: Instant,
+    warned: bool,
+}
+
+impl StallWatch {
+    /// Reports a stall once no step has completed for `after`, counting from `now`.
+    pub fn new(after: Duration, now: Instant) -> Self {
+        StallWatch {
+            after,
+            last: now,
+            warned: false,
+        }
+    }
+
+    /// A step completed at `now`; if a stall had been reported, how long it lasted.
+    pub fn progress(&mut self, now: Instant) -> Option<Duration> {
+        let stalled = self.warned.then(|| now.duration_since(self.last));
+        self.last = now;
+        self.warned = false;
+        stalled
+    }
+
+    /// Whether the stall is to be reported now (once per stall).
+    pub fn check(&mut self, now: Instant) -> bool {
+        let due = !self.warned && now.duration_since(self.last) >= self.after;
+        self.warned |= due;
+        due
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_stall_is_reported_once_and_its_end_with_its_length() {
+        let t = Instant::now();
+        let s = Duration::from_secs;
+        let mut w = StallWatch::new(s(10), t);
+        assert!(!w.check(t + s(9)));
+        assert_eq!(w.progress(t + s(9)), None, "no stall: nothing to report");
+        assert!(!w.check(t + s(18)));
+        assert!(w.check(t + s(19)), "10 s without a step");
+        assert!(!w.check(t + s(30)), "once per stall");
+        assert_eq!(w.progress(t + s(31)), Some(s(22)));
+        assert!(!w.check(t + s(40)));
+        assert!(w.check(t + s(41)), "a new stall is reported again");
+    }
 
     fn spec(restart: Restart) -> ProcessSpec {
         ProcessSpec {

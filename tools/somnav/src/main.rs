@@ -8,7 +8,7 @@ use somnav_interfaces::payload::{
     ActionMsg, BODY_KHEPERA, BODY_SIM, Event, GraphStatus, LoggerStats, MAX_PROCS, SwapRequest,
 };
 use somnav_launcher::GraphConfig;
-use somnav_launcher::launch::{self, LOGGER, LaunchArgs, Proc, Supervisor, Verdict};
+use somnav_launcher::launch::{self, LOGGER, LaunchArgs, Proc, StallWatch, Supervisor, Verdict};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -237,8 +237,14 @@ fn run(
     let started = Instant::now();
     let mut last_status = Instant::now();
     let mut failure = None;
+    let mut stall = StallWatch::new(Duration::from_secs_f64(cfg.stall_warn_s), started);
     'run: loop {
         if let Some(msg) = actions.recv_timeout(Duration::from_millis(20))? {
+            if let Some(d) = stall.progress(Instant::now()) {
+                let f = format!("steps again after {:.1} s", d.as_secs_f64());
+                eprintln!("\rsomnav: {f}");
+                events.info(rec.records().len() as u64, &f);
+            }
             last_seq = last_seq.max(msg.seq);
             rec.push(msg);
             while let Some(m) = actions.try_recv()? {
@@ -317,6 +323,16 @@ fn run(
             }
         }
         let now = Instant::now();
+        if due.is_empty() && stall.check(now) {
+            let f = format!(
+                "no step for {:.1} s (last step {done}) though every process runs: one may be \
+                 stopped or hung, waiting for readers that never came (--readers), or the body \
+                 cannot move",
+                cfg.stall_warn_s
+            );
+            // A warning goes to stderr too.
+            events.warn(done, &f);
+        }
         let (ready, waiting): (Vec<_>, Vec<_>) = due.into_iter().partition(|d| d.1 <= now);
         due = waiting;
         for (i, _) in ready {
