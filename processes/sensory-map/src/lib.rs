@@ -263,7 +263,20 @@ impl MapConfig {
                 g.d_min
             ));
         }
-        self.gng.validate()
+        self.gng.validate()?;
+        // A percept and a snapshot hold at most MAX_NEURONS neurons: a larger map would be cut.
+        let max = somnav_interfaces::payload::MAX_NEURONS;
+        let size = [
+            ("kohonen.rows × cols", k.rows * k.cols),
+            ("neural_gas.neurons", g.neurons),
+            ("gng.max_units", self.gng.max_units),
+        ];
+        match size.iter().find(|(_, n)| *n > max) {
+            Some((name, n)) => Err(format!(
+                "sensory_map.{name} = {n}: at most {max} neurons (what a percept and a map snapshot hold)"
+            )),
+            None => Ok(()),
+        }
     }
 
     /// Builds the configured map with reference vectors drawn uniformly from [0, 1]³
@@ -403,5 +416,16 @@ mod tests {
         c.kohonen.range.last = -1.0;
         assert!(c.validate().unwrap_err().contains("kohonen.range.final"));
         assert!(MapConfig::default().validate().is_ok());
+        let mut c = MapConfig::default();
+        c.gng.max_units = 513;
+        assert!(
+            c.validate()
+                .unwrap_err()
+                .contains("gng.max_units = 513: at most 512")
+        );
+        let mut c = MapConfig::default();
+        c.kohonen.rows = 30;
+        c.kohonen.cols = 20;
+        assert!(c.validate().unwrap_err().contains("rows × cols = 600"));
     }
 }
