@@ -43,11 +43,18 @@ pub fn graph_name(test: &str) -> String {
     format!("t{}-{test}", std::process::id())
 }
 
-/// The `somnav` launcher, run from the repository root.
+/// The `somnav` launcher, run from the repository root; what a run keeps by default (its
+/// state, its recording) goes under this test binary's scratch folder, not the repo's `runs/`.
 pub fn somnav() -> Command {
     let mut c = Command::new(bin_dir().join("somnav"));
-    c.current_dir(root());
+    c.current_dir(root())
+        .env("SOMNAV_RUNS_DIR", scratch_root().join("runs"));
     c
+}
+
+/// The folder under which every scratch folder of this test binary lies.
+pub fn scratch_root() -> PathBuf {
+    std::env::temp_dir().join(format!("somnav-e2e-{}", std::process::id()))
 }
 
 /// Whether any node or service of `graph` is left in shared memory.

@@ -434,6 +434,11 @@ fn the_sensory_map_publishes_snapshots_for_the_logger() {
         .unwrap()
         .expect("a snapshot within 20 s");
     assert!(child.wait().unwrap().success());
+    // What a run keeps by default went under SOMNAV_RUNS_DIR (set by the test helper), not
+    // into the repository's runs/.
+    let kept = somnav_tests::scratch_root().join("runs").join(&graph);
+    assert!(kept.join("run.rrd").is_file() && kept.join("state").is_dir());
+    assert!(!root().join("runs").join(&graph).exists());
     assert_eq!(snap.kind, MAP_NEURAL_GAS);
     assert_eq!(snap.neurons().len(), 100);
     assert!(snap.topology().is_empty(), "a neural gas has no edges");

@@ -40,13 +40,16 @@ enum Command {
         /// Write metrics.csv (the experiment runner's format) into this folder at the end.
         #[arg(long)]
         out: Option<PathBuf>,
-        /// Folder for the learned state (default: runs/<graph>/state).
+        /// Folder for the learned state (default: <runs-dir>/<graph>/state).
         #[arg(long)]
         state_dir: Option<PathBuf>,
+        /// Where a run's default state and recording go: <runs-dir>/<graph>/.
+        #[arg(long, env = "SOMNAV_RUNS_DIR", default_value = "runs")]
+        runs_dir: PathBuf,
         /// Start the learning processes from the checkpoints in the state folder.
         #[arg(long)]
         resume: bool,
-        /// Record the run to this .rrd file (default: runs/<graph>/run.rrd).
+        /// Record the run to this .rrd file (default: <runs-dir>/<graph>/run.rrd).
         #[arg(long)]
         record: Option<PathBuf>,
         /// Record nothing (no logger, unless --connect).
@@ -118,6 +121,7 @@ fn main() -> ExitCode {
             graph,
             out,
             state_dir,
+            runs_dir,
             resume,
             record,
             no_record,
@@ -133,7 +137,7 @@ fn main() -> ExitCode {
             };
             let graph = graph.unwrap_or_else(|| format!("g{}", std::process::id()));
             let record = (!no_record)
-                .then(|| record.unwrap_or_else(|| Path::new("runs").join(&graph).join("run.rrd")));
+                .then(|| record.unwrap_or_else(|| runs_dir.join(&graph).join("run.rrd")));
             let mut logger_sinks = Vec::new();
             if let Some(r) = &record {
                 if let Some(dir) = r.parent().filter(|d| !d.as_os_str().is_empty())
@@ -154,8 +158,7 @@ fn main() -> ExitCode {
                 logger_sinks.push("--spawn".into());
             }
             let args = LaunchArgs {
-                state_dir: state_dir
-                    .unwrap_or_else(|| Path::new("runs").join(&graph).join("state")),
+                state_dir: state_dir.unwrap_or_else(|| runs_dir.join(&graph).join("state")),
                 config,
                 graph,
                 seed: seed.unwrap_or(cfg.seed),
