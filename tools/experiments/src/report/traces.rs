@@ -75,23 +75,25 @@ pub fn follow(
     agent.run_scheme(cfg, steps, |r, a| {
         t += 1;
         let now = at(a);
-        if t > steps - n && after.is_empty() {
-            // The trace after learning starts where the robot stood.
-            after.push(prev);
+        // The first and the last n steps (they overlap in a run shorter than 2n).
+        if t <= n {
+            before.push(now);
+            if r.collided {
+                hits_before.push(now);
+            }
+        }
+        if t > steps - n {
+            if after.is_empty() {
+                // The trace after learning starts where the robot stood.
+                after.push(prev);
+            }
+            after.push(now);
+            inputs.push(a.input());
+            if r.collided {
+                hits_after.push(now);
+            }
         }
         prev = now;
-        let (path, hits) = if t <= n {
-            (&mut before, &mut hits_before)
-        } else if t > steps - n {
-            inputs.push(a.input());
-            (&mut after, &mut hits_after)
-        } else {
-            return;
-        };
-        path.push(now);
-        if r.collided {
-            hits.push(now);
-        }
     });
     let mut traces = vec![
         Trace {
@@ -281,6 +283,36 @@ pub fn draw_maps(root: &Area, title: &str, robots: &[Followed]) -> anyhow::Resul
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::config::Experiment;
+    use std::path::Path;
+
+    #[test]
+    fn a_followed_robot_has_its_traces_its_map_and_its_inputs() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+        let src = "steps = 300\nseeds = 1\n[defaults]\nworld = \"config/worlds/world1.toml\"\n\
+                   [[condition]]\nname = \"g\"\nsensory_map.kind = \"gng\"\n";
+        let exp = Experiment::parse(src, &root.join("config/experiments/t.toml")).unwrap();
+        let p = Prepared::new(&exp.conditions[0]).unwrap();
+        let w2 = World::load(&root.join("config/worlds/world2.toml")).unwrap();
+        let f = follow(&p, 1, 300, std::slice::from_ref(&w2)).unwrap();
+        assert_eq!(f.kind, MapKind::Gng);
+        assert_eq!(f.traces.len(), 3);
+        // A run shorter than 2 × 1000 steps: "before" and "after" are the same 300 steps.
+        let (before, after, unknown) = (&f.traces[0], &f.traces[1], &f.traces[2]);
+        assert_eq!(before.path.len(), 301, "the start and a position per step");
+        assert_eq!(after.path, before.path);
+        assert_eq!(before.path[0], (p.world.start.x, p.world.start.y));
+        assert_eq!(unknown.path.len(), 301);
+        assert_eq!(unknown.path[0], (w2.start.x, w2.start.y));
+        assert_eq!(unknown.title, "world 2 (unknown)");
+        for t in &f.traces {
+            assert!(t.hits.iter().all(|h| t.path.contains(h)));
+        }
+        // The map after 300 steps: 2 units and one every 50 steps, joined by edges.
+        assert_eq!(f.refs.len(), 8);
+        assert!(f.edges.len() >= 7);
+        assert_eq!(f.inputs.len(), 300);
+    }
 
     #[test]
     fn equal_aspect_widens_the_short_side_only() {
