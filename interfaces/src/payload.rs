@@ -331,6 +331,8 @@ pub struct GraphStatus {
     pub logger_gaps: u64,
     /// The processes.
     pub procs: [ProcStatus; MAX_PROCS],
+    /// Neurons of the sensory map at the last completed step (a growing map's size).
+    pub map_size: u32,
 }
 
 /// How serious an [`Event`] is.

@@ -381,6 +381,10 @@ fn status_from_another_terminal_shows_the_running_graph() {
         .and_then(|n| n.parse().ok())
         .unwrap();
     assert!(step > 0, "{text}");
+    assert!(
+        text.contains("  map 100  "),
+        "the Neural Gas's size: {text}"
+    );
 }
 
 #[test]

@@ -377,6 +377,7 @@ fn run(
                 gaps: rec.gaps(),
                 logger_steps: logged.steps,
                 logger_gaps: logged.gaps,
+                map_size: rec.records().last().map_or(0, |r| r.map_size),
                 ..GraphStatus::default()
             };
             for (i, (p, sup)) in procs
@@ -393,8 +394,9 @@ fn run(
             }
             status_out.send(st)?;
             eprint!(
-                "\rstep {done:>8}  {:>7.0} steps/s  collisions/100 {c:5.2}  reward {r:+.3}  restarts {restarts}  gaps {}   ",
+                "\rstep {done:>8}  {:>7.0} steps/s  collisions/100 {c:5.2}  reward {r:+.3}  map {:>3}  restarts {restarts}  gaps {}   ",
                 done as f64 / started.elapsed().as_secs_f64(),
+                st.map_size,
                 rec.gaps()
             );
             let _ = std::io::stderr().flush();
@@ -576,13 +578,14 @@ fn status(only: Option<String>) -> anyhow::Result<bool> {
         };
         any = true;
         println!(
-            "graph {g}  launcher pid {}  up {:.1} s  step {}  {:.0} steps/s  collisions/100 {:.2}  reward {:+.3}  gaps {}",
+            "graph {g}  launcher pid {}  up {:.1} s  step {}  {:.0} steps/s  collisions/100 {:.2}  reward {:+.3}  map {}  gaps {}",
             st.launcher_pid,
             st.uptime_s,
             st.step,
             st.steps_per_s,
             st.collisions_100,
             st.reward_100,
+            st.map_size,
             st.gaps
         );
         if st.logger_steps > 0 {
