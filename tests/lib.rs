@@ -3,6 +3,7 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::OnceLock;
+use std::time::{Duration, Instant};
 
 /// The repository root.
 pub fn root() -> PathBuf {
@@ -174,4 +175,23 @@ pub fn status_number(graph: &str, key: &str) -> u64 {
         .and_then(|r| r.split_whitespace().next())
         .and_then(|n| n.parse().ok())
         .unwrap_or(0)
+}
+
+/// Polls `ready` every `every` until it holds; panics with `what` after `limit`.
+pub fn wait_until(what: &str, limit: Duration, every: Duration, mut ready: impl FnMut() -> bool) {
+    let t0 = Instant::now();
+    while !ready() {
+        assert!(t0.elapsed() < limit, "{what} (waited {limit:?})");
+        std::thread::sleep(every);
+    }
+}
+
+/// Polls `somnav status` until `graph` is at step `n` or more (at most 120 s).
+pub fn wait_for_step(graph: &str, n: u64) {
+    wait_until(
+        &format!("graph {graph} never reached step {n}"),
+        Duration::from_secs(120),
+        Duration::from_millis(50),
+        || status_number(graph, "  step ") >= n,
+    );
 }

@@ -7,12 +7,21 @@ use somnav_q_learner::Selector;
 use somnav_sim::World;
 use somnav_tests::{
     collisions_per_100, graph_name, pids_of, rerun_venv, residue, root, scratch, signal, somnav,
+    wait_until,
 };
 use std::collections::HashMap;
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
+
+fn secs(n: u64) -> Duration {
+    Duration::from_secs(n)
+}
+
+fn ms(n: u64) -> Duration {
+    Duration::from_millis(n)
+}
 
 /// The in-process runner's CSV for the graph config `config` with `seed`.
 fn in_process_csv(config: &str, seed: u64, steps: u64) -> String {
@@ -142,14 +151,9 @@ fn sigint_stops_every_process_within_2_s_and_leaves_no_shared_memory() {
         .spawn()
         .unwrap();
     // Let it run: all five nodes up.
-    let t0 = Instant::now();
-    while residue(&graph).0.len() < 5 {
-        assert!(
-            t0.elapsed() < Duration::from_secs(20),
-            "graph did not come up"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    wait_until("graph did not come up", secs(20), ms(20), || {
+        residue(&graph).0.len() >= 5
+    });
     std::thread::sleep(Duration::from_millis(300));
     // What Ctrl-C in a terminal does: SIGINT to the whole foreground process group.
     signal(-(child.id() as i32), libc::SIGINT);
@@ -300,14 +304,9 @@ fn a_killed_launcher_leaves_no_orphans_and_the_next_run_cleans_up() {
         .stderr(std::process::Stdio::null())
         .spawn()
         .unwrap();
-    let t0 = Instant::now();
-    while pids_of(&graph, None).len() < 4 {
-        assert!(
-            t0.elapsed() < Duration::from_secs(20),
-            "graph did not come up"
-        );
-        std::thread::sleep(Duration::from_millis(10));
-    }
+    wait_until("graph did not come up", secs(20), ms(10), || {
+        pids_of(&graph, None).len() >= 4
+    });
     std::thread::sleep(Duration::from_millis(200));
     signal(child.id() as i32, libc::SIGKILL);
     child.wait().unwrap();
@@ -709,11 +708,9 @@ fn spawn_starts_a_loopback_viewer_that_shows_the_running_graph() {
         .stderr(std::process::Stdio::piped())
         .spawn()
         .unwrap();
-    let t0 = Instant::now();
-    while logger_steps(&graph) < 500 {
-        assert!(t0.elapsed() < Duration::from_secs(60), "no logger steps");
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    wait_until("no logger steps", secs(60), ms(50), || {
+        logger_steps(&graph) >= 500
+    });
     // Loopback only: 127.0.0.1 is 0100007F in /proc/net/tcp.
     assert_eq!(listeners(port), ["0100007F"], "the viewer's port {port}");
     let shot = dir.join("shot.png");
@@ -913,14 +910,7 @@ fn a_graph_that_stops_stepping_is_reported_and_its_recovery_too() {
         .spawn()
         .unwrap();
     // Once it steps, stop the Q-learner (SIGSTOP: alive, but it answers nothing) for 2.5 s.
-    let t0 = Instant::now();
-    while somnav_tests::status_number(&graph, "step ") < 500 {
-        assert!(
-            t0.elapsed() < Duration::from_secs(30),
-            "the graph never stepped"
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    somnav_tests::wait_for_step(&graph, 500);
     let q = pids_of(&graph, Some("q-learner"));
     assert_eq!(q.len(), 1, "{q:?}");
     signal(q[0], libc::SIGSTOP);

@@ -3,7 +3,7 @@
 
 use somnav_khepera::protocol::{Command, ProtocolError, Reply};
 use somnav_khepera::{Link, LinkError};
-use somnav_tests::{bin_dir, collisions_per_100, root};
+use somnav_tests::{bin_dir, collisions_per_100, root, wait_for_step};
 use std::io::{BufRead, BufReader};
 use std::process::{Child, Command as Process, Stdio};
 use std::sync::{Arc, Mutex, OnceLock};
@@ -359,18 +359,6 @@ fn maps_learnt_in_the_simulator_avoid_obstacles_on_the_emulated_robot_from_the_f
             l < bound * r,
             "collisions/100 over the first 400 steps on the emulated robot: sim-learnt maps ({how}) {l:.1}, random policy {r:.1}"
         );
-    }
-}
-
-/// Polls `somnav status` until `graph` is at step `n` or more.
-fn wait_for_step(graph: &str, n: u64) {
-    let t0 = std::time::Instant::now();
-    while somnav_tests::status_number(graph, "  step ") < n {
-        assert!(
-            t0.elapsed() < Duration::from_secs(120),
-            "graph {graph} never reached step {n}"
-        );
-        std::thread::sleep(Duration::from_millis(50));
     }
 }
 
