@@ -61,8 +61,8 @@ pub fn scratch_root() -> PathBuf {
 /// Whether any node or service of `graph` is left in shared memory.
 pub fn residue(graph: &str) -> (Vec<(String, bool)>, Vec<String>) {
     (
-        somnav_interfaces::ipc::graph_nodes(graph).expect("list nodes"),
-        somnav_interfaces::ipc::graph_services(graph).expect("list services"),
+        somnav_node::discovery::graph_nodes(graph).expect("list nodes"),
+        somnav_node::discovery::graph_services(graph).expect("list services"),
     )
 }
 
@@ -76,13 +76,7 @@ pub fn pids_of(graph: &str, name: Option<&str>) -> Vec<i32> {
         let Some(pid) = e.file_name().to_str().and_then(|s| s.parse::<i32>().ok()) else {
             continue;
         };
-        let Ok(raw) = std::fs::read(e.path().join("cmdline")) else {
-            continue;
-        };
-        let args: Vec<String> = raw
-            .split(|&b| b == 0)
-            .map(|a| String::from_utf8_lossy(a).into_owned())
-            .collect();
+        let args = cmdline(pid);
         let exe_ok = args.first().is_some_and(|a0| {
             let base = a0.rsplit('/').next().unwrap_or("");
             match name {
@@ -97,6 +91,17 @@ pub fn pids_of(graph: &str, name: Option<&str>) -> Vec<i32> {
         }
     }
     out
+}
+
+/// The command line of process `pid` (empty if it is gone).
+pub fn cmdline(pid: i32) -> Vec<String> {
+    let Ok(raw) = std::fs::read(format!("/proc/{pid}/cmdline")) else {
+        return Vec::new();
+    };
+    raw.split(|&b| b == 0)
+        .filter(|a| !a.is_empty())
+        .map(|a| String::from_utf8_lossy(a).into_owned())
+        .collect()
 }
 
 /// Sends `sig` to `pid`.

@@ -1,8 +1,9 @@
 //! The real process graph: `somnav run` starts the four processes, which talk over iceoryx2.
 
+use somnav::GraphConfig;
 use somnav_experiments::Agent;
-use somnav_experiments::metrics::{CSV_HEADER, Curves};
-use somnav_launcher::GraphConfig;
+use somnav_metrics::{CSV_HEADER, Curves};
+use somnav_node::topology::{self, Role};
 use somnav_q_learner::Selector;
 use somnav_sim::World;
 use somnav_tests::{
@@ -363,6 +364,34 @@ fn status_from_another_terminal_shows_the_running_graph() {
         }
         assert!(t0.elapsed() < Duration::from_secs(20), "no status: {text}");
     };
+    // The reader counts the processes were started with are the topology table's (this run
+    // records, so the logger reads frames and actions too).
+    let running = [
+        Role::Launcher,
+        Role::Logger,
+        Role::Body,
+        Role::SensoryMap,
+        Role::QLearner,
+        Role::Motor,
+    ];
+    for (name, role) in [
+        ("sim", Role::Body),
+        ("sensory-map", Role::SensoryMap),
+        ("q-learner", Role::QLearner),
+        ("motor", Role::Motor),
+    ] {
+        let pid = pids_of(&graph, Some(name))[0];
+        let args = somnav_tests::cmdline(pid);
+        let readers = args
+            .windows(2)
+            .find(|w| w[0] == "--readers")
+            .and_then(|w| w[1].parse::<usize>().ok());
+        assert_eq!(
+            readers,
+            Some(topology::readers(role, &running)),
+            "{name}: {args:?}"
+        );
+    }
     signal(child.id() as i32, libc::SIGINT);
     assert!(child.wait().unwrap().success());
     assert!(text.contains(&format!("graph {graph}")), "{text}");
@@ -384,6 +413,82 @@ fn status_from_another_terminal_shows_the_running_graph() {
         text.contains("  map 100  "),
         "the Neural Gas's size: {text}"
     );
+}
+
+#[test]
+fn somnav_graph_prints_the_table_as_text_and_dot() {
+    let out = somnav()
+        .args(["graph", "config/sim.toml"])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout);
+    let order: Vec<&str> = text
+        .lines()
+        .skip(2)
+        .take(5)
+        .filter_map(|l| l.split_whitespace().next())
+        .collect();
+    assert_eq!(
+        order,
+        ["logger", "motor", "q-learner", "sensory-map", "sim"],
+        "{text}"
+    );
+    let line = |p: &str| {
+        text.lines()
+            .find(|l| l.trim_start().starts_with(p))
+            .unwrap()
+    };
+    assert!(line("sim ").ends_with("waits for 2 reader(s)"), "{text}");
+    assert!(
+        line("q-learner ").ends_with("waits for 3 reader(s)"),
+        "{text}"
+    );
+    let frames = line("somnav/<graph>/sensor_frame");
+    assert!(
+        frames.contains("every step") && frames.ends_with("sim -> sensory-map, logger"),
+        "{frames}"
+    );
+    assert!(
+        line("somnav/<graph>/swap").contains("request-response"),
+        "{text}"
+    );
+    // Without a logger, nobody but the map reads the frames.
+    let out = somnav()
+        .args(["graph", "config/khepera.toml", "--no-logger"])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(!text.contains("  logger "), "{text}");
+    assert!(
+        line_of(&text, "khepera ").ends_with("waits for 1 reader(s)"),
+        "{text}"
+    );
+    let out = somnav()
+        .args(["graph", "config/sim.toml", "--dot"])
+        .output()
+        .unwrap();
+    let dot = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        dot.starts_with("digraph") && dot.trim_end().ends_with('}'),
+        "{dot}"
+    );
+    for edge in [
+        "\"sim\" -> \"sensory-map\" [label=\"sensor_frame\", style=bold]",
+        "\"q-learner\" -> \"launcher\" [label=\"action\", style=bold]",
+        "\"motor\" -> \"sim\" [label=\"wheel_command\", style=bold]",
+    ] {
+        assert!(dot.contains(edge), "{edge} in {dot}");
+    }
+    // A broken config is refused like `somnav check` refuses it.
+    let out = somnav().args(["graph", "no/such.toml"]).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+}
+
+fn line_of<'a>(text: &'a str, start: &str) -> &'a str {
+    text.lines()
+        .find(|l| l.trim_start().starts_with(start))
+        .unwrap_or_else(|| panic!("no line {start:?} in {text}"))
 }
 
 #[test]
@@ -414,11 +519,11 @@ fn realtime_mode_runs_at_the_configured_rate() {
 
 #[test]
 fn the_sensory_map_publishes_snapshots_for_the_logger() {
-    use somnav_interfaces::ipc::Node;
-    use somnav_interfaces::payload::{MAP_NEURAL_GAS, MapSnapshot};
+    use somnav_node::payload::{MapKindTag, MapSnapshot};
+    use somnav_node::{Node, Role};
     let graph = graph_name("snap");
     // A reader in the graph before it starts, as the logger will be.
-    let node = Node::open(&graph, "reader").unwrap();
+    let node = Node::open(&graph, "reader", Role::Client).unwrap();
     let inbox = node.subscriber::<MapSnapshot>(2).unwrap();
     let mut child = somnav()
         .args([
@@ -442,7 +547,7 @@ fn the_sensory_map_publishes_snapshots_for_the_logger() {
     let kept = somnav_tests::scratch_root().join("runs").join(&graph);
     assert!(kept.join("run.rrd").is_file() && kept.join("state").is_dir());
     assert!(!root().join("runs").join(&graph).exists());
-    assert_eq!(snap.kind, MAP_NEURAL_GAS);
+    assert_eq!(snap.kind, MapKindTag::NEURAL_GAS);
     assert_eq!(snap.neurons().len(), 100);
     assert!(snap.topology().is_empty(), "a neural gas has no edges");
     assert!(snap.seq.is_multiple_of(100) && snap.seq > 0);
@@ -783,7 +888,7 @@ fn a_growing_neural_gas_graph_runs_end_to_end_and_the_motor_map_follows_it() {
     let csv = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
     assert_same_csv(&csv, &in_process_csv("config/sim-gng.toml", 7, 3000));
     // The Q-rows at the end are exactly the map's units: one per unit, none for a removed one.
-    use somnav_interfaces::checkpoint::load;
+    use somnav_node::checkpoint::load;
     let (_, map) = load::<somnav_sensory_map::MapState>(&state, "sensory_map")
         .unwrap()
         .expect("a map checkpoint");
@@ -830,7 +935,7 @@ fn a_growing_neural_gas_graph_runs_end_to_end_and_the_motor_map_follows_it() {
 
 #[test]
 fn a_growing_neural_gas_resumes_with_its_graph_and_goes_on_growing() {
-    use somnav_interfaces::checkpoint::load;
+    use somnav_node::checkpoint::load;
     let dir = scratch("gng-resume");
     let state = dir.join("state");
     let args = |resume: bool| {

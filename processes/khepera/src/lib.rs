@@ -9,6 +9,7 @@ pub mod link;
 pub mod motion;
 pub mod protocol;
 pub mod robot;
+pub mod task;
 
 pub use calibration::Calibration;
 pub use framing::{Framed, Lines};

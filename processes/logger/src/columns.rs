@@ -2,7 +2,7 @@
 //! entity for a whole batch instead of one `log` per entity and step.
 
 use rerun::{RecordingStream, RecordingStreamResult, TimeColumn};
-use somnav_experiments::recorder::Window;
+use somnav_metrics::Means;
 
 /// Names of the three IR sensors, in input order.
 const SENSORS: [&str; 3] = ["left", "front", "right"];
@@ -107,7 +107,7 @@ pub struct MetricRow {
     /// The reward r of the step.
     pub reward: f32,
     /// The 100-step sliding means after it.
-    pub window: Window,
+    pub window: Means,
     /// Messages the logger had missed by then.
     pub gaps: u64,
 }

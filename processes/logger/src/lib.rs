@@ -1,6 +1,6 @@
 //! The logger: turns the graph's messages into Rerun entities, so a run can be watched live or
-//! opened later in the stock viewer. The library half of the `logger` process; `main.rs`
-//! only subscribes and feeds it.
+//! opened later in the stock viewer. The library half of the `logger` process: [`run`] is
+//! the process (its ports, sinks and polling loop), [`Logger`] what it does with a message.
 //!
 //! Entities: `world/walls` (static), `world/robot`, `world/robot/heading`, `world/trail`,
 //! `world/collisions` (the paper's Fig. 2), `sensors/ir/{left,front,right}`,
@@ -16,14 +16,15 @@
 
 mod blueprint;
 mod columns;
+pub mod run;
 
 pub use blueprint::blueprint;
 
 use columns::{ActionRow, FrameRow, MetricRow, Rows};
 use rerun::{RecordingStream, RecordingStreamResult};
-use somnav_experiments::Recorder;
-use somnav_interfaces::payload::{ActionMsg, Event, MapSnapshot, SensorFrame};
-use somnav_sim::World;
+use somnav_metrics::{SlidingWindow, StepAssembler};
+use somnav_node::payload::{ActionMsg, Event, MapSnapshot, SensorFrame};
+use somnav_world::World;
 use std::time::{Duration, Instant, SystemTime};
 
 /// A batch goes out when it holds this many steps...
@@ -53,7 +54,8 @@ fn now_ns() -> i64 {
 /// The state the logger keeps between messages.
 pub struct Logger {
     rec: RecordingStream,
-    recorder: Recorder,
+    steps: StepAssembler,
+    window: SlidingWindow,
     frames: Rows<FrameRow>,
     actions: Rows<ActionRow>,
     metrics: Rows<MetricRow>,
@@ -85,7 +87,8 @@ impl Logger {
         columns::log_static_styles(&rec)?;
         Ok(Logger {
             rec,
-            recorder: Recorder::default(),
+            steps: StepAssembler::default(),
+            window: SlidingWindow::default(),
             frames: Rows::default(),
             actions: Rows::default(),
             metrics: Rows::default(),
@@ -106,8 +109,8 @@ impl Logger {
     }
 
     /// The steps completed so far, as the metrics CSV has them.
-    pub fn steps(&self) -> usize {
-        self.recorder.records().len()
+    pub fn steps(&self) -> u64 {
+        self.steps.completed()
     }
 
     fn at(&self, seq: u64) {
@@ -136,7 +139,7 @@ impl Logger {
         if self.trail.len() > 2 * TRAIL_MAX {
             self.trail.drain(..self.trail.len() - TRAIL_MAX);
         }
-        if f.collided != 0 {
+        if f.collided.is_yes() {
             self.collisions.push([x, y]);
             if self.collisions.len() > 2 * COLLISIONS_MAX {
                 self.collisions
@@ -162,14 +165,14 @@ impl Logger {
                 temperature: a.temperature,
             },
         );
-        if self.recorder.push(*a).is_some() {
-            // The step that just completed is a.seq − 1: its metrics go there.
+        if let Some((seq, record)) = self.steps.push(a.decision()) {
+            // The step that just completed (a.seq − 1): its metrics go there.
             self.metrics.push(
-                a.seq - 1,
+                seq,
                 t,
                 MetricRow {
-                    reward: a.closed_reward,
-                    window: self.recorder.window(),
+                    reward: record.reward,
+                    window: self.window.push(&record),
                     gaps: self.gaps,
                 },
             );

@@ -1,5 +1,8 @@
 //! Motor output: turns a chosen action into wheel speeds and a duration for a differential
-//! drive (the Khepera's), within speed limits. The library half of the `motor` process.
+//! drive (the Khepera's), within speed limits, and stops the wheels when the actions stop
+//! coming. The library half of the `motor` process; its task is [`task::Motor`].
+
+pub mod task;
 
 use serde::Deserialize;
 use somnav_interfaces::Action;

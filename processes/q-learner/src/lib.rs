@@ -6,6 +6,7 @@
 pub mod motor_map;
 pub mod reward;
 pub mod selection;
+pub mod task;
 
 pub use motor_map::{Decision, MotorMap, QState};
 pub use reward::reward;

@@ -9,6 +9,7 @@ pub mod gng;
 pub mod kohonen;
 pub mod neural_gas;
 pub mod schedule;
+pub mod task;
 
 pub use gng::{Gng, GngConfig};
 pub use kohonen::Kohonen;
@@ -265,7 +266,7 @@ impl MapConfig {
         }
         self.gng.validate()?;
         // A percept and a snapshot hold at most MAX_NEURONS neurons: a larger map would be cut.
-        let max = somnav_interfaces::payload::MAX_NEURONS;
+        let max = somnav_node::payload::MAX_NEURONS;
         let size = [
             ("kohonen.rows × cols", k.rows * k.cols),
             ("neural_gas.neurons", g.neurons),

@@ -3,14 +3,14 @@
 //! `Body` is the sensor source and the body of the pipeline in one: `sense` gives x(t),
 //! `execute` carries out a(t) and says whether it collided (the pain of eq. 5).
 
-use crate::geometry::{P2, Segment, Wedge, unit};
 use crate::grid::SegmentGrid;
-use crate::world::{World, WorldError};
 use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
 use rand_pcg::Pcg64Mcg;
 use serde::Deserialize;
 use somnav_interfaces::{Action, Input, N_SENSORS};
+use somnav_world::geometry::{P2, Segment, Wedge, unit};
+use somnav_world::{World, WorldError};
 
 /// The robot's body, sensors and moves; defaults are the Khepera of the paper.
 #[derive(Debug, Clone, PartialEq, Deserialize)]

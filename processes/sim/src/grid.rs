@@ -1,7 +1,7 @@
 //! A uniform grid over the world that lists, per cell, the wall pieces a robot there can touch
 //! or see: the sensors and the collision test look at a handful of segments, not all of them.
 
-use crate::geometry::{P2, Segment};
+use somnav_world::geometry::{P2, Segment};
 
 /// Cell side, cm: about the sensing reach, so a query cell lists few segments.
 const CELL: f64 = 4.0;
@@ -103,7 +103,7 @@ mod tests {
             .map(|i| {
                 let a = i as f64 * 0.31;
                 let c = P2::new(50.0, 50.0);
-                Segment::new(c, c + crate::geometry::unit(a) * 40.0)
+                Segment::new(c, c + somnav_world::geometry::unit(a) * 40.0)
             })
             .collect();
         let reach = 8.75;

@@ -1,13 +1,12 @@
-//! The simulated body of somnav: a 2-D world of walls, a Khepera-sized disc robot with three
-//! wedge IR sensors, and the four moves of the paper with collision detection.
+//! The simulated body of somnav: a Khepera-sized disc robot with three wedge IR sensors in a
+//! world of walls ([`somnav_world`]), the four moves of the paper with collision detection,
+//! and the `sim` process's task.
 //!
-//! This is the library half of the `sim` process; it has no IPC, so the experiment runner and
-//! the process graph run the same code.
+//! The body has no IPC, so the experiment runner and the process graph run the same code.
 
 pub mod body;
-pub mod geometry;
 pub mod grid;
-pub mod world;
+pub mod task;
 
 pub use body::{Body, Outcome, Pose, RobotSpec};
-pub use world::{World, WorldError};
+pub use somnav_world::{World, WorldError};

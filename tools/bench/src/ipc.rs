@@ -4,10 +4,12 @@
 //! the logger recording every step to a `.rrd` file.
 
 use iceoryx2::prelude::ZeroCopySend;
-use somnav_interfaces::ipc::{MAX_BUFFER, Node, Payload};
-use somnav_interfaces::payload::{ActionMsg, LoggerStats};
-use somnav_launcher::GraphConfig;
-use somnav_launcher::launch::{self, LOGGER, LaunchArgs, SIM_GRAPH};
+use somnav::GraphConfig;
+use somnav::graph_config::BodyKind;
+use somnav::launch::{self, LaunchArgs};
+use somnav_node::Node;
+use somnav_node::payload::{ActionMsg, LoggerStats, MAX_BUFFER, Payload};
+use somnav_node::topology::{self, Role};
 use std::path::Path;
 use std::process::Command;
 use std::time::{Duration, Instant};
@@ -44,7 +46,7 @@ fn med_p99(v: &mut [f64]) -> (f64, f64) {
 
 /// The answering process: sends back every ping until the last one (seq = u64::MAX).
 pub fn pong(graph: &str) -> anyhow::Result<()> {
-    let node = Node::open(graph, "pong")?;
+    let node = Node::open(graph, "pong", Role::Client)?;
     let inbox = node.subscriber::<Ping>(4)?;
     let outbox = node.publisher::<Pong>()?;
     outbox.wait_for_subscribers(1, &node)?;
@@ -62,7 +64,7 @@ pub fn pong(graph: &str) -> anyhow::Result<()> {
 /// One-way hop times of `n` round trips, µs (a round trip is two hops).
 fn ping_pong(n: u64) -> anyhow::Result<Vec<f64>> {
     let graph = format!("bench{}", std::process::id());
-    let node = Node::open(&graph, "ping")?;
+    let node = Node::open(&graph, "ping", Role::Client)?;
     let inbox = node.subscriber::<Pong>(4)?;
     let outbox = node.publisher::<Ping>()?;
     let mut child = Command::new(std::env::current_exe()?)
@@ -114,13 +116,13 @@ fn lockstep(n: u64, config: &Path, logger: bool) -> anyhow::Result<Lockstep> {
         ],
     };
     std::fs::create_dir_all(&tmp)?;
-    let node = Node::open(&args.graph, "bench")?;
+    // The bench reads what the launcher reads: it takes the launcher's place.
+    let node = Node::open(&args.graph, "bench", Role::Launcher)?;
     let actions = node.subscriber::<ActionMsg>(MAX_BUFFER)?;
     let stats = node.subscriber::<LoggerStats>(1)?;
     let mut procs = Vec::new();
-    let names = logger.then_some(LOGGER).into_iter().chain(SIM_GRAPH);
-    for name in names {
-        procs.push(launch::spawn(name, &args, false)?);
+    for role in topology::start_order(logger) {
+        procs.push((role, launch::spawn(role, BodyKind::Sim, &args, false, 1)?));
     }
     let warmup = 500;
     let total = n + warmup;
@@ -132,8 +134,10 @@ fn lockstep(n: u64, config: &Path, logger: bool) -> anyhow::Result<Lockstep> {
         }
     }
     // The graph first; the logger once it has caught up (its last count leaves with it).
-    let split = usize::from(logger);
-    launch::stop_all(&mut procs[split..], Duration::from_secs(2));
+    let deadline = Instant::now() + Duration::from_secs(2);
+    for (_, child) in procs.iter_mut().rev().filter(|p| p.0 != Role::Logger) {
+        launch::stop(child, deadline);
+    }
     let mut last = None;
     if logger {
         let deadline = Instant::now() + Duration::from_secs(30);
@@ -142,7 +146,9 @@ fn lockstep(n: u64, config: &Path, logger: bool) -> anyhow::Result<Lockstep> {
                 last = Some(l);
             }
         }
-        launch::stop_all(&mut procs[..split], Duration::from_secs(5));
+        for (_, child) in procs.iter_mut().filter(|p| p.0 == Role::Logger) {
+            launch::stop(child, Instant::now() + Duration::from_secs(5));
+        }
     }
     let _ = std::fs::remove_dir_all(&tmp);
     let measured = &arrivals[warmup as usize..];
@@ -171,7 +177,7 @@ pub fn run(n: u64, config: &Path) -> anyhow::Result<()> {
     let (step_med, step_p99) = med_p99(&mut bare.steps);
     println!(
         "lockstep graph ({}), {n} steps: {:.0} steps/s; step median {step_med:.1} µs, p99 {step_p99:.1} µs; per hop median {:.1} µs, p99 {:.1} µs",
-        SIM_GRAPH.join(" + "),
+        ["sim", "sensory-map", "q-learner", "motor"].join(" + "),
         bare.rate,
         step_med / 4.0,
         step_p99 / 4.0

@@ -2,25 +2,11 @@
 //! after another, with each component's own random stream.
 
 use crate::config::RunConfig;
-use somnav_interfaces::{Action, Input, Stream};
+use somnav_interfaces::{Input, Stream};
+use somnav_metrics::StepRecord;
 use somnav_q_learner::{MotorMap, Selector, reward};
 use somnav_sensory_map::{Percept, SensoryMap};
 use somnav_sim::{Body, World, WorldError};
-
-/// What one step produced, for the metrics.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct StepRecord {
-    /// The action a(t).
-    pub action: Action,
-    /// Whether it collided.
-    pub collided: bool,
-    /// R(t) of eq. 5.
-    pub reward: f32,
-    /// |x(t) − w_{r'}(t)|.
-    pub quantization_error: f32,
-    /// Neurons in the sensory map after this step (a growing map's size over time).
-    pub map_size: u32,
-}
 
 /// Body, sensory map and motor map of one run, wired as the process graph wires them:
 /// SensorFrame → sensory map → Percept → motor map → Action → body.

@@ -1,9 +1,10 @@
 //! Running an experiment: every condition over every seed, in parallel, deterministically.
 
-use crate::agent::{Agent, StepRecord};
+use crate::agent::Agent;
 use crate::config::{Condition, Experiment};
-use crate::metrics::{Curves, RunFigures};
 use somnav_interfaces::Stream;
+use somnav_metrics::StepRecord;
+use somnav_metrics::{Curves, RunFigures};
 use somnav_q_learner::Selector;
 use somnav_sim::{Body, World, WorldError};
 use std::sync::Mutex;

@@ -2,8 +2,8 @@
 //! random policy of the same world.
 
 use crate::config::Experiment;
-use crate::metrics::{RunFigures, first_step_below, first_step_rewarded};
 use crate::run::{Prepared, RunResult};
+use somnav_metrics::{RunFigures, first_step_below, first_step_rewarded};
 use std::fmt::Write;
 
 /// Mean and sample standard deviation.

@@ -9,7 +9,7 @@ use serialport::{SerialPort, TTYPort};
 use somnav_khepera::{Calibration, Framed, Lines};
 use somnav_khepera_emu::robot::EmuRobot;
 use somnav_khepera_emu::{BANNER, answer};
-use somnav_sim::World;
+use somnav_world::World;
 use std::io::{Read, Write};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};

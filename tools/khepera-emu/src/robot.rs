@@ -6,8 +6,8 @@
 use rand::{RngExt, SeedableRng};
 use somnav_khepera::Calibration;
 use somnav_khepera::protocol::{N_PROXIMITY, PROXIMITY_MAX};
-use somnav_sim::World;
-use somnav_sim::geometry::{P2, Wedge};
+use somnav_world::World;
+use somnav_world::geometry::{P2, Wedge};
 
 /// Wheel travel per position pulse, cm (≈ 0.08 mm).
 pub const PULSE_CM: f64 = 0.008;

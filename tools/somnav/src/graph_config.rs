@@ -3,18 +3,19 @@
 //! Each process reads only its own keys; this is where unknown keys, bad values and missing
 //! world files are caught, each with the file, the line and the fix.
 
-use crate::launch::{LOGGER, graph};
 use serde::Deserialize;
 use somnav_experiments::RunConfig;
-use somnav_interfaces::config::{
-    CheckpointSpec, Learning, LoggerSpec, Mode, SnapshotSpec, parse, resolve,
-};
+use somnav_interfaces::config::{Learning, resolve};
 use somnav_interfaces::{FileError, line_of};
 use somnav_khepera::KheperaSpec;
 use somnav_motor::MotorSpec;
+use somnav_node::config::{CheckpointSpec, LoggerSpec, Mode, SnapshotSpec, parse};
+use somnav_node::payload::BodyTag;
+use somnav_node::topology::{self, Role};
 use somnav_q_learner::QConfig;
 use somnav_sensory_map::MapConfig;
-use somnav_sim::{Body, RobotSpec, World};
+use somnav_sim::{Body, RobotSpec};
+use somnav_world::World;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -26,7 +27,7 @@ pub struct GraphConfig {
     #[serde(default)]
     pub mode: Mode,
     /// Steps per second of the body in realtime mode.
-    #[serde(default = "somnav_interfaces::config::default_rate")]
+    #[serde(default = "somnav_node::config::default_rate")]
     pub rate_hz: f64,
     /// The run's seed (each component's random stream derives from it).
     #[serde(default = "somnav_interfaces::config::default_seed")]
@@ -76,7 +77,7 @@ fn default_stall_warn_s() -> f64 {
 }
 
 /// Which process is the graph's body.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum BodyKind {
     /// `somnav-sim`.
@@ -87,12 +88,41 @@ pub enum BodyKind {
 }
 
 impl BodyKind {
-    /// Its process name.
+    /// Both bodies.
+    pub const ALL: [BodyKind; 2] = [BodyKind::Sim, BodyKind::Khepera];
+
+    /// Its process name (`somnav-<name>`).
     pub fn name(&self) -> &'static str {
         match self {
             BodyKind::Sim => "sim",
             BodyKind::Khepera => "khepera",
         }
+    }
+
+    /// The body of a process name.
+    pub fn from_name(name: &str) -> Option<BodyKind> {
+        BodyKind::ALL.into_iter().find(|b| b.name() == name)
+    }
+
+    /// Its tag in a swap request.
+    pub fn tag(self) -> BodyTag {
+        match self {
+            BodyKind::Sim => BodyTag::SIM,
+            BodyKind::Khepera => BodyTag::KHEPERA,
+        }
+    }
+
+    /// The body of a swap request's tag; `None` for a tag no client sends.
+    pub fn of_tag(tag: BodyTag) -> Option<BodyKind> {
+        BodyKind::ALL.into_iter().find(|b| b.tag() == tag)
+    }
+}
+
+/// The process that plays `role` in a graph whose body is `body`: `sim`, `sensory-map`, ...
+pub fn process_name(role: Role, body: BodyKind) -> &'static str {
+    match role {
+        Role::Body => body.name(),
+        r => r.name(),
     }
 }
 
@@ -140,7 +170,7 @@ impl GraphConfig {
     /// restarted by default: a new logger would start a new recording over the old one.
     pub fn process(&self, name: &str) -> ProcessSpec {
         self.processes.get(name).copied().unwrap_or(ProcessSpec {
-            restart: if name == LOGGER {
+            restart: if name == Role::Logger.name() {
                 Restart::Never
             } else {
                 Restart::OnFailure
@@ -173,11 +203,14 @@ impl GraphConfig {
         if cfg.body == BodyKind::Khepera {
             cfg.khepera.validate().map_err(bad)?;
         }
-        let names = graph(cfg.body.name());
+        let names: Vec<&str> = topology::start_order(true)
+            .into_iter()
+            .map(|r| process_name(r, cfg.body))
+            .collect();
         for (name, spec) in &cfg.processes {
-            if !names.contains(&name.as_str()) && name != LOGGER {
+            if !names.contains(&name.as_str()) {
                 return Err(bad(format!(
-                    "[processes.{name}]: no such process; the graph has {}, {LOGGER}",
+                    "[processes.{name}]: no such process; the graph has {}",
                     names.join(", ")
                 )));
             }

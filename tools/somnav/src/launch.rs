@@ -1,41 +1,19 @@
-//! Starting the graph's processes and stopping them in order: a polite SIGTERM, a deadline,
-//! then SIGKILL. Children die with the launcher (PR_SET_PDEATHSIG), so a killed launcher
-//! leaves no orphans behind.
+//! Starting the graph's processes and stopping them: each one's command line is built from
+//! its [`ProcessArgs`] with the reader count the topology table gives; a stop is a polite
+//! SIGTERM, a deadline, then SIGKILL. Children die with the launcher (PR_SET_PDEATHSIG), so a
+//! killed launcher leaves no orphans behind.
 
-use crate::graph_config::{ProcessSpec, Restart};
-use somnav_interfaces::ipc::{Events, Node};
-use std::collections::VecDeque;
+use crate::graph_config::{BodyKind, process_name};
+use somnav_node::ProcessArgs;
+use somnav_node::topology::{self, Role};
+use somnav_node::{Events, Node};
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
-/// The processes of the simulator graph, in start order (downstream first, so each one's
-/// reader exists before its writer starts).
-pub const SIM_GRAPH: [&str; 4] = graph("sim");
-
-/// The processes of a graph whose body (the sensor source and wheel sink) is `body`: the
-/// simulator `sim` or the real robot's driver `khepera`; in start order.
-pub const fn graph(body: &'static str) -> [&'static str; 4] {
-    ["motor", "q-learner", "sensory-map", body]
-}
-
-/// The logger's process name: started first and stopped last, so it sees every step.
-pub const LOGGER: &str = "logger";
-
 /// The logger's nice value: it yields the CPU to the control loop when both want it.
 pub const LOGGER_NICE: i32 = 10;
-
-/// How many subscribers read the output of process `name` in a graph run by a launcher (which
-/// reads the actions) with or without a logger (which reads frames and actions).
-pub fn readers(name: &str, logger: bool) -> usize {
-    let l = logger as usize;
-    match name {
-        "sim" | "khepera" => 1 + l,
-        "q-learner" => 2 + l,
-        _ => 1,
-    }
-}
 
 /// Where the process binaries are: `$SOMNAV_BIN_DIR`, else beside the launcher.
 pub fn bin_dir() -> std::io::Result<PathBuf> {
@@ -47,14 +25,6 @@ pub fn bin_dir() -> std::io::Result<PathBuf> {
         .parent()
         .map(Path::to_path_buf)
         .unwrap_or_else(|| PathBuf::from(".")))
-}
-
-/// One running process of the graph.
-pub struct Proc {
-    /// Its role (`sim`, `motor`, ...).
-    pub name: &'static str,
-    /// The OS process.
-    pub child: Child,
 }
 
 /// What every process of one graph is started with.
@@ -74,43 +44,47 @@ pub struct LaunchArgs {
     pub logger_sinks: Vec<String>,
 }
 
-/// Starts `somnav-<name>` with the graph's arguments; `resume` makes it start from its
-/// checkpoint (a restart, or `somnav run --resume`).
-pub fn spawn(name: &'static str, args: &LaunchArgs, resume: bool) -> std::io::Result<Proc> {
-    spawn_at(name, args, resume, 1)
+impl LaunchArgs {
+    /// The roles that run: the launcher, the logger if asked for, the control loop.
+    pub fn running(&self) -> Vec<Role> {
+        let mut r = vec![Role::Launcher];
+        r.extend(topology::start_order(self.logger));
+        r
+    }
+
+    /// The command line of the process of `role`: `resume` from its checkpoint, a body
+    /// starting at step `start_seq`; its reader count from the topology table.
+    pub fn process_args(&self, role: Role, resume: bool, start_seq: u64) -> ProcessArgs {
+        ProcessArgs {
+            seed: Some(self.seed),
+            state_dir: Some(self.state_dir.clone()),
+            resume,
+            readers: topology::readers(role, &self.running()).max(1),
+            start_seq,
+            ..ProcessArgs::new(self.config.clone(), self.graph.clone())
+        }
+    }
 }
 
-/// [`spawn`] for a body that starts at step `start_seq` (one swapped in while the graph runs).
-pub fn spawn_at(
-    name: &'static str,
+/// Starts the process of `role` (`somnav-<name>`, the body's kind for the body) with the
+/// graph's arguments.
+pub fn spawn(
+    role: Role,
+    body: BodyKind,
     args: &LaunchArgs,
     resume: bool,
     start_seq: u64,
-) -> std::io::Result<Proc> {
+) -> std::io::Result<Child> {
+    let name = process_name(role, body);
     let exe = bin_dir()?.join(format!("somnav-{name}"));
     let mut cmd = Command::new(&exe);
-    cmd.arg("--config")
-        .arg(&args.config)
-        .arg("--graph")
-        .arg(&args.graph)
-        .arg("--seed")
-        .arg(args.seed.to_string())
-        .arg("--state-dir")
-        .arg(&args.state_dir)
-        .arg("--readers")
-        .arg(readers(name, args.logger).to_string())
+    cmd.args(args.process_args(role, resume, start_seq).to_args())
         .stdin(Stdio::null());
-    if resume {
-        cmd.arg("--resume");
-    }
-    if start_seq > 1 {
-        cmd.arg("--start-seq").arg(start_seq.to_string());
-    }
-    if name == LOGGER {
+    if role == Role::Logger {
         cmd.args(&args.logger_sinks);
     }
     // The logger is best effort: on a busy machine the control loop gets the CPU first.
-    let nice = if name == LOGGER { LOGGER_NICE } else { 0 };
+    let nice = if role == Role::Logger { LOGGER_NICE } else { 0 };
     // SAFETY: prctl and setpriority are async-signal-safe and touch only the calling (child)
     // process.
     unsafe {
@@ -124,7 +98,7 @@ pub fn spawn_at(
             Ok(())
         });
     }
-    let child = cmd.spawn().map_err(|e| {
+    cmd.spawn().map_err(|e| {
         std::io::Error::new(
             e.kind(),
             format!(
@@ -132,16 +106,15 @@ pub fn spawn_at(
                 exe.display()
             ),
         )
-    })?;
-    Ok(Proc { name, child })
+    })
 }
 
 /// Waits until the just-started logger reads the graph's event log (so it records every
 /// start after it); `false` if it exited, or did not subscribe within 30 s, or a stop came.
-pub fn wait_for_logger(logger: &mut Proc, events: &Events, node: &Node) -> bool {
+pub fn wait_for_logger(logger: &mut Child, events: &Events, node: &Node) -> bool {
     let deadline = Instant::now() + Duration::from_secs(30);
     while events.readers() == 0 {
-        let exited = !matches!(logger.child.try_wait(), Ok(None));
+        let exited = !matches!(logger.try_wait(), Ok(None));
         if exited || node.stopping() || Instant::now() > deadline {
             return false;
         }
@@ -150,137 +123,25 @@ pub fn wait_for_logger(logger: &mut Proc, events: &Events, node: &Node) -> bool 
     true
 }
 
-/// Stops the processes in the reverse of their start order (the body first, so no new step
-/// begins; the motor last, so its final stop command goes out): SIGTERM to one, wait for it,
-/// then the next, all within `grace`; what is left then is killed. Returns each process's
-/// exit status (`None` if it had to be killed), in stop order.
-pub fn stop_all(procs: &mut [Proc], grace: Duration) -> Vec<(&'static str, Option<ExitStatus>)> {
-    let deadline = Instant::now() + grace;
-    let mut out = Vec::new();
-    for p in procs.iter_mut().rev() {
-        if let Ok(None) = p.child.try_wait() {
-            // SAFETY: kill(2) on our own child's pid; at worst it is already gone (ESRCH).
-            unsafe {
-                libc::kill(p.child.id() as libc::pid_t, libc::SIGTERM);
+/// Stops `child`: SIGTERM, then SIGKILL at `deadline`. Its exit status, `None` if it had to
+/// be killed.
+pub fn stop(child: &mut Child, deadline: Instant) -> Option<ExitStatus> {
+    if let Ok(None) = child.try_wait() {
+        // SAFETY: kill(2) on our own child's pid; at worst it is already gone (ESRCH).
+        unsafe {
+            libc::kill(child.id() as libc::pid_t, libc::SIGTERM);
+        }
+    }
+    loop {
+        match child.try_wait() {
+            Ok(Some(s)) => return Some(s),
+            Ok(None) if Instant::now() < deadline => std::thread::sleep(Duration::from_millis(2)),
+            _ => {
+                let _ = child.kill();
+                let _ = child.wait();
+                return None;
             }
         }
-        let status = loop {
-            match p.child.try_wait() {
-                Ok(Some(s)) => break Some(s),
-                Ok(None) if Instant::now() < deadline => {
-                    std::thread::sleep(Duration::from_millis(2))
-                }
-                _ => {
-                    let _ = p.child.kill();
-                    let _ = p.child.wait();
-                    break None;
-                }
-            }
-        };
-        out.push((p.name, status));
-    }
-    out
-}
-
-/// What to do about a process that exited.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Verdict {
-    /// Start it again after this wait.
-    Restart(Duration),
-    /// It ended as its policy allows: stop the graph, without failure.
-    Done,
-    /// Stop the graph and report this failure.
-    GiveUp(String),
-}
-
-/// The restart policy of one process, with its recent restarts.
-#[derive(Debug, Clone)]
-pub struct Supervisor {
-    spec: ProcessSpec,
-    restarts: VecDeque<Instant>,
-    /// Restarts so far, in all.
-    pub total: u32,
-}
-
-impl Supervisor {
-    /// A supervisor for a process with `spec`.
-    pub fn new(spec: ProcessSpec) -> Self {
-        Supervisor {
-            spec,
-            restarts: VecDeque::new(),
-            total: 0,
-        }
-    }
-
-    /// Decides about an exit at `now`; `success` is a zero exit status.
-    pub fn on_exit(&mut self, success: bool, now: Instant) -> Verdict {
-        let wanted = match self.spec.restart {
-            Restart::Never => false,
-            Restart::OnFailure => !success,
-            Restart::Always => true,
-        };
-        if !wanted {
-            return if success {
-                Verdict::Done
-            } else {
-                Verdict::GiveUp("it failed and its restart policy does not restart it".into())
-            };
-        }
-        let window = Duration::from_secs_f64(self.spec.window_s);
-        while self
-            .restarts
-            .front()
-            .is_some_and(|t| now.duration_since(*t) > window)
-        {
-            self.restarts.pop_front();
-        }
-        let n = self.restarts.len() as u32;
-        if n >= self.spec.max_restarts {
-            return Verdict::GiveUp(format!(
-                "{n} restarts within {} s already (max_restarts)",
-                self.spec.window_s
-            ));
-        }
-        self.restarts.push_back(now);
-        self.total += 1;
-        let wait = self.spec.backoff_ms.saturating_mul(1 << n.min(16));
-        Verdict::Restart(Duration::from_millis(wait.min(2000)))
-    }
-}
-
-/// Watches the graph's progress: a graph whose processes all run but whose steps stopped (a
-/// process stopped or hung, one waiting for readers that never came, a body that cannot move)
-/// is reported once, and again when it moves on.
-#[derive(Debug, Clone)]
-pub struct StallWatch {
-    after: Duration,
-    last: Instant,
-    warned: bool,
-}
-
-impl StallWatch {
-    /// Reports a stall once no step has completed for `after`, counting from `now`.
-    pub fn new(after: Duration, now: Instant) -> Self {
-        StallWatch {
-            after,
-            last: now,
-            warned: false,
-        }
-    }
-
-    /// A step completed at `now`; if a stall had been reported, how long it lasted.
-    pub fn progress(&mut self, now: Instant) -> Option<Duration> {
-        let stalled = self.warned.then(|| now.duration_since(self.last));
-        self.last = now;
-        self.warned = false;
-        stalled
-    }
-
-    /// Whether the stall is to be reported now (once per stall).
-    pub fn check(&mut self, now: Instant) -> bool {
-        let due = !self.warned && now.duration_since(self.last) >= self.after;
-        self.warned |= due;
-        due
     }
 }
 
@@ -288,81 +149,42 @@ impl StallWatch {
 mod tests {
     use super::*;
 
-    #[test]
-    fn a_stall_is_reported_once_and_its_end_with_its_length() {
-        let t = Instant::now();
-        let s = Duration::from_secs;
-        let mut w = StallWatch::new(s(10), t);
-        assert!(!w.check(t + s(9)));
-        assert_eq!(w.progress(t + s(9)), None, "no stall: nothing to report");
-        assert!(!w.check(t + s(18)));
-        assert!(w.check(t + s(19)), "10 s without a step");
-        assert!(!w.check(t + s(30)), "once per stall");
-        assert_eq!(w.progress(t + s(31)), Some(s(22)));
-        assert!(!w.check(t + s(40)));
-        assert!(w.check(t + s(41)), "a new stall is reported again");
-    }
-
-    fn spec(restart: Restart) -> ProcessSpec {
-        ProcessSpec {
-            restart,
-            max_restarts: 3,
-            window_s: 10.0,
-            backoff_ms: 100,
+    fn args(logger: bool) -> LaunchArgs {
+        LaunchArgs {
+            config: "config/sim.toml".into(),
+            graph: "g".into(),
+            seed: 3,
+            state_dir: "runs/g/state".into(),
+            logger,
+            logger_sinks: Vec::new(),
         }
     }
 
     #[test]
-    fn on_failure_backs_off_and_gives_up_past_the_maximum() {
-        let mut s = Supervisor::new(spec(Restart::OnFailure));
-        let t = Instant::now();
-        assert_eq!(
-            s.on_exit(false, t),
-            Verdict::Restart(Duration::from_millis(100))
-        );
-        assert_eq!(
-            s.on_exit(false, t),
-            Verdict::Restart(Duration::from_millis(200))
-        );
-        assert_eq!(
-            s.on_exit(false, t),
-            Verdict::Restart(Duration::from_millis(400))
-        );
-        assert!(matches!(s.on_exit(false, t), Verdict::GiveUp(_)));
-        // Outside the window the count starts over.
-        let later = t + Duration::from_secs(11);
-        assert_eq!(
-            s.on_exit(false, later),
-            Verdict::Restart(Duration::from_millis(100))
-        );
-        assert_eq!(s.total, 4);
-        // A clean exit is the end, not a failure.
-        assert_eq!(s.on_exit(true, later), Verdict::Done);
-    }
-
-    #[test]
-    fn never_and_always() {
-        let t = Instant::now();
-        let mut never = Supervisor::new(spec(Restart::Never));
-        assert!(matches!(never.on_exit(false, t), Verdict::GiveUp(_)));
-        assert_eq!(never.on_exit(true, t), Verdict::Done);
-        let mut always = Supervisor::new(spec(Restart::Always));
-        assert!(matches!(always.on_exit(true, t), Verdict::Restart(_)));
-    }
-
-    #[test]
-    fn backoff_is_capped_at_2_s() {
-        let mut s = Supervisor::new(ProcessSpec {
-            max_restarts: 100,
-            ..spec(Restart::OnFailure)
-        });
-        let t = Instant::now();
-        let mut last = Duration::ZERO;
-        for _ in 0..10 {
-            if let Verdict::Restart(d) = s.on_exit(false, t) {
-                last = d;
+    fn each_process_is_started_with_the_reader_count_of_the_table() {
+        for logger in [false, true] {
+            let a = args(logger);
+            let running = a.running();
+            for role in topology::start_order(logger) {
+                let p = a.process_args(role, false, 1);
+                assert_eq!(
+                    p.readers,
+                    topology::readers(role, &running).max(1),
+                    "{role:?}"
+                );
+                let argv = p.to_args();
+                let i = argv.iter().position(|s| s == "--readers").unwrap();
+                assert_eq!(argv[i + 1], p.readers.to_string().as_str());
             }
         }
-        assert_eq!(last, Duration::from_secs(2));
+        // By hand: frames to the map (+ logger), actions to motor, launcher (+ logger).
+        assert_eq!(args(true).process_args(Role::Body, false, 1).readers, 2);
+        assert_eq!(
+            args(false).process_args(Role::QLearner, false, 1).readers,
+            2
+        );
+        assert_eq!(args(true).process_args(Role::QLearner, false, 1).readers, 3);
+        let swapped = args(true).process_args(Role::Body, false, 6400);
+        assert_eq!((swapped.start_seq, swapped.seed), (6400, Some(3)));
     }
 }

@@ -1,7 +1,13 @@
-//! The launcher of the somnav process graph: its config schema, starting and stopping the
-//! processes, and their supervision.
+//! The launcher of the somnav process graph: its config schema ([`graph_config`]), starting
+//! and stopping processes ([`launch`]), one slot per process and its restart policy
+//! ([`supervise`]), the run loop ([`run`]), the clients of a running graph ([`client`]:
+//! status, swap), and the graph printed from the topology table ([`graph_view`]).
 
+pub mod client;
 pub mod graph_config;
+pub mod graph_view;
 pub mod launch;
+pub mod run;
+pub mod supervise;
 
 pub use graph_config::GraphConfig;

@@ -53,14 +53,15 @@ pub fn png(
         draw(&root).with_context(|| format!("drawing {}", path.display()))?;
         root.present().map_err(plot_err)?;
     }
-    crate::atomic_write(path, |out| {
+    somnav_metrics::atomic_write(path, |out| {
         let mut enc = png::Encoder::new(out, width, height);
         enc.set_color(png::ColorType::Rgb);
         enc.set_depth(png::BitDepth::Eight);
         let mut w = enc.write_header().map_err(std::io::Error::other)?;
         w.write_image_data(&rgb).map_err(std::io::Error::other)?;
         w.finish().map_err(std::io::Error::other)
-    })
+    })?;
+    Ok(())
 }
 
 /// A plotters error as an anyhow error (plotters' errors borrow nothing but are not `Sync`

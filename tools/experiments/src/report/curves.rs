@@ -3,9 +3,9 @@
 
 use super::canvas::{Area, SANS, color, plot_err};
 use crate::config::FigureSpec;
-use crate::metrics::{Curves, WINDOW};
 use crate::run::{Prepared, RunResult};
 use plotters::prelude::*;
+use somnav_metrics::{Curves, WINDOW};
 
 /// Points drawn per curve at most: enough for 5000-step runs to look smooth.
 const POINTS: usize = 600;
@@ -192,9 +192,9 @@ pub fn draw(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::agent::StepRecord;
-    use crate::metrics::RunFigures;
     use somnav_interfaces::Action;
+    use somnav_metrics::RunFigures;
+    use somnav_metrics::StepRecord;
 
     fn run(condition: usize, collided_every: usize) -> RunResult {
         let records: Vec<StepRecord> = (1..=200)

@@ -92,11 +92,11 @@ pub fn write_report(
     let sums = summary::summarise(exp, prepared, runs);
     let md = markdown(exp, spec, &robots, prepared, runs, &sums);
     let path = dir.join("report.md");
-    crate::atomic_write(&path, |out| out.write_all(md.as_bytes()))?;
+    somnav_metrics::atomic_write(&path, |out| out.write_all(md.as_bytes()))?;
     written.push(path);
     let path = dir.join("summary.md");
     let md = summary::markdown(exp, &sums);
-    crate::atomic_write(&path, |out| out.write_all(md.as_bytes()))?;
+    somnav_metrics::atomic_write(&path, |out| out.write_all(md.as_bytes()))?;
     written.push(path);
     Ok(written)
 }

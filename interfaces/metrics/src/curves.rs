@@ -2,12 +2,10 @@
 //! clustering error e_k and the share of forward moves, the sensory map's size (which a Growing
 //! Neural Gas changes), plus per-run figures for the summary.
 
-use crate::agent::StepRecord;
+use crate::record::StepRecord;
+use crate::window::{Means, SlidingWindow};
 use somnav_interfaces::Action;
 use std::io::{self, Write};
-
-/// Width of the sliding window, steps.
-pub const WINDOW: usize = 100;
 
 /// The header of `metrics.csv`.
 pub const CSV_HEADER: &str = "step,collisions_100,reward_mean_100,clustering_error_100,forward_frac_100,map_size,condition,seed";
@@ -38,53 +36,68 @@ fn prefix(values: impl Iterator<Item = f64>) -> Vec<f64> {
     p
 }
 
-fn windowed(p: &[f64], scale: f64) -> Vec<f64> {
-    (1..p.len())
-        .map(|t| {
-            let s = t.saturating_sub(WINDOW);
-            scale * (p[t] - p[s]) / (t - s) as f64
-        })
-        .collect()
-}
-
 impl Curves {
     /// The sliding means of a run's records.
     pub fn of(records: &[StepRecord]) -> Curves {
-        let coll = prefix(records.iter().map(|r| r.collided as u8 as f64));
-        let rew = prefix(records.iter().map(|r| r.reward as f64));
-        let err = prefix(records.iter().map(|r| r.quantization_error as f64));
-        let fwd = prefix(
-            records
-                .iter()
-                .map(|r| (r.action == Action::Forward) as u8 as f64),
-        );
-        Curves {
-            collisions_100: windowed(&coll, WINDOW as f64),
-            reward_mean_100: windowed(&rew, 1.0),
-            clustering_error_100: windowed(&err, 1.0),
-            forward_frac_100: windowed(&fwd, 1.0),
-            map_size: records.iter().map(|r| r.map_size as f64).collect(),
+        let mut window = SlidingWindow::default();
+        let mut c = Curves {
+            collisions_100: Vec::with_capacity(records.len()),
+            reward_mean_100: Vec::with_capacity(records.len()),
+            clustering_error_100: Vec::with_capacity(records.len()),
+            forward_frac_100: Vec::with_capacity(records.len()),
+            map_size: Vec::with_capacity(records.len()),
+        };
+        for r in records {
+            let m = window.push(r);
+            c.collisions_100.push(m.collisions_100);
+            c.reward_mean_100.push(m.reward_mean_100);
+            c.clustering_error_100.push(m.clustering_error_100);
+            c.forward_frac_100.push(m.forward_frac_100);
+            c.map_size.push(m.map_size);
+        }
+        c
+    }
+
+    /// The means of step `t` (1-based).
+    pub fn at(&self, t: usize) -> Means {
+        Means {
+            collisions_100: self.collisions_100[t - 1],
+            reward_mean_100: self.reward_mean_100[t - 1],
+            clustering_error_100: self.clustering_error_100[t - 1],
+            forward_frac_100: self.forward_frac_100[t - 1],
+            map_size: self.map_size[t - 1],
         }
     }
 
     /// Writes one CSV row per step (no header).
     pub fn write_csv(&self, out: &mut impl Write, condition: &str, seed: u64) -> io::Result<()> {
-        for t in 0..self.collisions_100.len() {
-            writeln!(
-                out,
-                "{},{:.4},{:.6},{:.6},{:.4},{},{},{}",
-                t + 1,
-                self.collisions_100[t],
-                self.reward_mean_100[t],
-                self.clustering_error_100[t],
-                self.forward_frac_100[t],
-                self.map_size[t],
-                condition,
-                seed
-            )?;
+        for t in 1..=self.collisions_100.len() {
+            csv_row(out, t as u64, &self.at(t), condition, seed)?;
         }
         Ok(())
     }
+}
+
+/// Writes the `metrics.csv` row of step `step` (the columns of [`CSV_HEADER`]).
+pub fn csv_row(
+    out: &mut impl Write,
+    step: u64,
+    m: &Means,
+    condition: &str,
+    seed: u64,
+) -> io::Result<()> {
+    writeln!(
+        out,
+        "{},{:.4},{:.6},{:.6},{:.4},{},{},{}",
+        step,
+        m.collisions_100,
+        m.reward_mean_100,
+        m.clustering_error_100,
+        m.forward_frac_100,
+        m.map_size,
+        condition,
+        seed
+    )
 }
 
 /// The per-run figures the summary aggregates over seeds.

@@ -2,10 +2,10 @@
 //! file, fsync, rename, fsync the folder), so a crash leaves the last checkpoint or the new
 //! one, never half of either.
 
-use crate::FileError;
-use crate::ipc::Events;
+use crate::port::Events;
 use serde::Serialize;
 use serde::de::DeserializeOwned;
+use somnav_interfaces::FileError;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
@@ -39,7 +39,6 @@ fn io_err(path: &Path, what: &str, e: std::io::Error) -> FileError {
 pub fn save<T: Serialize>(dir: &Path, kind: &str, step: u64, state: &T) -> Result<(), FileError> {
     std::fs::create_dir_all(dir).map_err(|e| io_err(dir, "create the folder of", e))?;
     let target = path(dir, kind);
-    let tmp = dir.join(format!(".{kind}.json.tmp"));
     let env = Envelope {
         format: "somnav-checkpoint".into(),
         version: FORMAT_VERSION,
@@ -52,15 +51,7 @@ pub fn save<T: Serialize>(dir: &Path, kind: &str, step: u64, state: &T) -> Resul
         line: None,
         message: format!("cannot encode the checkpoint: {e}"),
     })?;
-    let mut f = std::fs::File::create(&tmp).map_err(|e| io_err(&tmp, "create", e))?;
-    f.write_all(&bytes).map_err(|e| io_err(&tmp, "write", e))?;
-    f.sync_all().map_err(|e| io_err(&tmp, "sync", e))?;
-    drop(f);
-    std::fs::rename(&tmp, &target).map_err(|e| io_err(&target, "rename into place", e))?;
-    if let Ok(d) = std::fs::File::open(dir) {
-        let _ = d.sync_all();
-    }
-    Ok(())
+    somnav_metrics::atomic_write(&target, |f| f.write_all(&bytes))
 }
 
 /// Loads the checkpoint of `kind` from `dir`: `Ok(None)` if there is none, an error naming

@@ -1,13 +1,10 @@
-//! The contract between somnav's components.
+//! The domain contract between somnav's components, and nothing of the runtime: no IPC, no
+//! command line, no config parser.
 //!
 //! Every component (body, sensory map, motor map) is a library that agrees on these few types, so
 //! the in-process experiment runner and the multi-process graph pass exactly the same values.
 
-pub mod checkpoint;
 pub mod config;
-pub mod ipc;
-pub mod payload;
-pub mod process;
 
 use nalgebra::SVector;
 use serde::{Deserialize, Serialize};

@@ -1,13 +1,11 @@
-//! The one place that opens iceoryx2: a node, its ports with the graph's QoS, and the wait loop
-//! every process runs. A process is a [`Task`] handed to [`serve`].
+//! The one place that opens iceoryx2: a node and its ports with the graph's QoS. A port opens
+//! only where the topology table lists the node's role.
 //!
 //! Each topic is a publish-subscribe service for the data and an event service to wake the
 //! reader, so no process busy-spins: it sleeps in the listener until a peer notifies it.
 
-use crate::payload::{
-    ActionMsg, Event, GraphStatus, LAYOUT_VERSION, LEVEL_ERROR, LEVEL_INFO, LEVEL_WARN,
-    LoggerStats, MapSnapshot, Percept, SensorFrame, SwapRequest, WheelCommand,
-};
+use crate::payload::{Event, LAYOUT_VERSION, Level, MAX_NODES, MAX_SUBSCRIBERS, Payload};
+use crate::topology::{self, Role};
 use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -15,6 +13,7 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::PortFactory as _;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
+use std::cell::RefCell;
 use std::fmt::Debug;
 use std::io::IsTerminal;
 use std::sync::Arc;
@@ -23,61 +22,6 @@ use std::time::{Duration, Instant};
 
 /// The iceoryx2 service flavour: inter-process, single-threaded ports.
 pub type Svc = ipc::Service;
-
-/// Default largest buffer a subscriber may ask for; small messages that a logger must not
-/// miss (frames, actions: one a step) allow more, see [`Payload::MAX_BUFFER`].
-pub const MAX_BUFFER: usize = 256;
-/// Publishers per topic: two, so a swap can start the new body before the old one is gone.
-pub const MAX_PUBLISHERS: usize = 4;
-/// Subscribers per topic: the control loop's reader, the launcher, a logger, `somnav status`.
-pub const MAX_SUBSCRIBERS: usize = 8;
-/// Nodes per service.
-pub const MAX_NODES: usize = 16;
-
-/// A message type of the graph and the topic it travels on.
-pub trait Payload: ZeroCopySend + Copy + Debug + 'static {
-    /// Topic name under the graph's prefix.
-    const TOPIC: &'static str;
-    /// Largest subscriber buffer of the topic: shared memory is reserved for every slot, so
-    /// big, rare messages get few.
-    const MAX_BUFFER: usize = MAX_BUFFER;
-    /// Most publishers of the topic.
-    const MAX_PUBLISHERS: usize = MAX_PUBLISHERS;
-}
-
-impl Payload for SensorFrame {
-    const TOPIC: &'static str = "sensor_frame";
-    const MAX_BUFFER: usize = 4096;
-}
-impl Payload for Percept {
-    const TOPIC: &'static str = "percept";
-    const MAX_BUFFER: usize = 64;
-}
-impl Payload for MapSnapshot {
-    const TOPIC: &'static str = "map_snapshot";
-    const MAX_BUFFER: usize = 4;
-}
-impl Payload for ActionMsg {
-    const TOPIC: &'static str = "action";
-    const MAX_BUFFER: usize = 4096;
-}
-impl Payload for WheelCommand {
-    const TOPIC: &'static str = "wheel_command";
-}
-impl Payload for Event {
-    const TOPIC: &'static str = "event";
-    /// Every process may report.
-    const MAX_PUBLISHERS: usize = MAX_NODES;
-}
-impl Payload for SwapRequest {
-    const TOPIC: &'static str = "swap";
-}
-impl Payload for LoggerStats {
-    const TOPIC: &'static str = "logger_stats";
-}
-impl Payload for GraphStatus {
-    const TOPIC: &'static str = "status";
-}
 
 /// The service name of a topic in graph `graph`: `somnav/<graph>/<topic>`.
 pub fn service_name(graph: &str, topic: &str) -> String {
@@ -96,12 +40,12 @@ impl std::fmt::Display for IpcError {
 
 impl std::error::Error for IpcError {}
 
-fn err(what: &str, name: &str, e: impl Debug) -> IpcError {
+pub(crate) fn err(what: &str, name: &str, e: impl Debug) -> IpcError {
     IpcError(format!("{what} '{name}': {e:?}"))
 }
 
 /// iceoryx2 logs a warning about its missing config file unless told its level first.
-fn quiet() {
+pub(crate) fn quiet() {
     static ONCE: std::sync::Once = std::sync::Once::new();
     ONCE.call_once(|| set_log_level_from_env_or(LogLevel::Error));
 }
@@ -123,13 +67,14 @@ pub struct Node {
     node: iceoryx2::node::Node<Svc>,
     graph: String,
     name: String,
+    role: Role,
     stop: Arc<AtomicBool>,
 }
 
 impl Node {
-    /// Opens the node `name` of graph `graph`, with our own signal handling (iceoryx2's would
-    /// swallow Ctrl-C), and removes what dead nodes left behind.
-    pub fn open(graph: &str, name: &str) -> Result<Node, IpcError> {
+    /// Opens the node `name` of graph `graph` in role `role`, with our own signal handling
+    /// (iceoryx2's would swallow Ctrl-C), and removes what dead nodes left behind.
+    pub fn open(graph: &str, name: &str, role: Role) -> Result<Node, IpcError> {
         quiet();
         let stop = stop_flag().clone();
         let node_name = format!("{graph}/{name}");
@@ -147,8 +92,29 @@ impl Node {
             node,
             graph: graph.to_string(),
             name: name.to_string(),
+            role,
             stop,
         })
+    }
+
+    /// The graph's name.
+    pub fn graph(&self) -> &str {
+        &self.graph
+    }
+
+    /// The node's name within the graph (the process name: `sim`, `q-learner`, ...).
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// Its role.
+    pub fn role(&self) -> Role {
+        self.role
+    }
+
+    /// The underlying iceoryx2 node, for services beyond publish-subscribe (request-response).
+    pub fn iceoryx(&self) -> &iceoryx2::node::Node<Svc> {
+        &self.node
     }
 
     /// Whether a stop was requested (signal, or [`Node::request_stop`]).
@@ -206,6 +172,7 @@ impl Node {
 
     /// A publisher of `T` with its wake-up notifier.
     pub fn publisher<T: Payload>(&self) -> Result<Outbox<T>, IpcError> {
+        topology::check(self.role, T::TOPIC, false).map_err(IpcError)?;
         let service = self.pubsub::<T>()?;
         let publisher = service
             .publisher_builder()
@@ -226,8 +193,9 @@ impl Node {
     /// This process's writer of the graph's event log.
     pub fn events(&self) -> Result<Events, IpcError> {
         Ok(Events {
-            out: self.publisher::<Event>()?,
+            out: Some(self.publisher::<Event>()?),
             source: self.name.clone(),
+            kept: RefCell::new(Vec::new()),
         })
     }
 
@@ -246,6 +214,7 @@ impl Node {
     /// A subscriber of `T` without a wake-up listener: it polls, so writers never spend a
     /// wake-up on it (the logger's way: it costs the control loop nothing per step).
     pub fn reader<T: Payload>(&self, buffer: usize) -> Result<Inbox<T>, IpcError> {
+        topology::check(self.role, T::TOPIC, true).map_err(IpcError)?;
         let subscriber = self
             .pubsub::<T>()?
             .subscriber_builder()
@@ -299,15 +268,37 @@ impl<T: Payload> Outbox<T> {
 /// One process's writer of the graph's event log (recorded by the logger). Sending is best
 /// effort: an event that cannot be sent never stops the control loop.
 pub struct Events {
-    out: Outbox<Event>,
+    /// None for an offline log (a task under test), which keeps its events instead.
+    out: Option<Outbox<Event>>,
     source: String,
+    kept: RefCell<Vec<Event>>,
 }
 
 impl Events {
+    /// A log that is not connected to a graph: it keeps what it is told (see
+    /// [`Events::kept`]), so a task's events can be checked in a unit test.
+    pub fn offline(source: &str) -> Events {
+        Events {
+            out: None,
+            source: source.to_string(),
+            kept: RefCell::new(Vec::new()),
+        }
+    }
+
+    /// The events an offline log was told, oldest first (none for a connected one).
+    pub fn kept(&self) -> Vec<Event> {
+        self.kept.borrow().clone()
+    }
+
     /// Publishes an event at step `seq`; warnings and errors also go to stderr, so a fault is
     /// seen on the terminal whether or not a logger runs.
-    pub fn log(&self, level: u32, seq: u64, text: &str) {
-        if level != LEVEL_INFO {
+    pub fn log(&self, level: Level, seq: u64, text: &str) {
+        let event = Event::new(seq, level, &self.source, text);
+        let Some(out) = &self.out else {
+            self.kept.borrow_mut().push(event);
+            return;
+        };
+        if level != Level::INFO {
             // On a terminal, over the launcher's progress line rather than after it.
             let clear = if std::io::stderr().is_terminal() {
                 "\r\x1b[2K"
@@ -316,27 +307,27 @@ impl Events {
             };
             eprintln!("{clear}somnav-{}: {text}", self.source);
         }
-        let _ = self.out.send(Event::new(seq, level, &self.source, text));
+        let _ = out.send(event);
     }
 
     /// Something normal happened (a start, a checkpoint).
     pub fn info(&self, seq: u64, text: &str) {
-        self.log(LEVEL_INFO, seq, text);
+        self.log(Level::INFO, seq, text);
     }
 
     /// A fault that was handled.
     pub fn warn(&self, seq: u64, text: &str) {
-        self.log(LEVEL_WARN, seq, text);
+        self.log(Level::WARN, seq, text);
     }
 
     /// A fault that was not.
     pub fn error(&self, seq: u64, text: &str) {
-        self.log(LEVEL_ERROR, seq, text);
+        self.log(Level::ERROR, seq, text);
     }
 
     /// How many readers the log has now (the logger, when it runs).
     pub fn readers(&self) -> usize {
-        self.out.subscribers()
+        self.out.as_ref().map_or(0, Outbox::subscribers)
     }
 }
 
@@ -384,119 +375,11 @@ impl<T: Payload> Inbox<T> {
     }
 }
 
-/// One process of the graph: turns each input into at most one output (copper-style).
-pub trait Task {
-    /// What it reads.
-    type In: Payload;
-    /// What it writes.
-    type Out: Payload;
-    /// Called once, when the downstream is connected: an initial output (the first frame).
-    fn start(&mut self) -> Option<Self::Out> {
-        None
-    }
-    /// One step.
-    fn process(&mut self, input: &Self::In) -> Option<Self::Out>;
-    /// Called when no input came within the idle timeout (a watchdog's chance to act).
-    fn idle(&mut self) -> Option<Self::Out> {
-        None
-    }
-    /// Called once after the loop, on a stop: a last output (a stop command).
-    fn finish(&mut self) -> Option<Self::Out> {
-        None
-    }
-}
-
-/// Runs `task` on node `node` until a stop: waits until `readers` subscribers read its output
-/// (its downstream, plus the launcher or a logger where the graph has them), then for each
-/// input publishes the output. Checks the stop flag at least every `idle` interval.
-pub fn serve<T: Task>(
-    node: &Node,
-    task: &mut T,
-    idle: Duration,
-    readers: usize,
-) -> Result<(), IpcError> {
-    let inbox = node.subscriber::<T::In>(16)?;
-    let outbox = node.publisher::<T::Out>()?;
-    if !outbox.wait_for_subscribers(readers.max(1), node)? {
-        return Ok(());
-    }
-    if let Some(first) = task.start() {
-        outbox.send(first)?;
-    }
-    while !node.stopping() {
-        let out = match inbox.recv_timeout(idle)? {
-            Some(msg) => task.process(&msg),
-            None => task.idle(),
-        };
-        if let Some(o) = out {
-            outbox.send(o)?;
-        }
-    }
-    if let Some(last) = task.finish() {
-        outbox.send(last)?;
-    }
-    Ok(())
-}
-
-/// The nodes of graph `graph` now: (name, alive). Dead ones are what a killed process left.
-pub fn graph_nodes(graph: &str) -> Result<Vec<(String, bool)>, IpcError> {
-    use iceoryx2::node::NodeView;
-    quiet();
-    let prefix = format!("{graph}/");
-    let mut out = Vec::new();
-    iceoryx2::node::Node::<Svc>::list(Config::global_config(), |state| {
-        let (view_name, alive) = match &state {
-            NodeState::Alive(v) => (v.details().as_ref().map(|d| d.name().to_string()), true),
-            NodeState::Dead(v) => (v.details().as_ref().map(|d| d.name().to_string()), false),
-            _ => (None, false),
-        };
-        if let Some(n) = view_name.filter(|n| n.starts_with(&prefix)) {
-            out.push((n, alive));
-        }
-        CallbackProgression::Continue
-    })
-    .map_err(|e| err("cannot list nodes of graph", graph, e))?;
-    Ok(out)
-}
-
-/// The names of the graphs that have a status service now (running launchers).
-pub fn running_graphs() -> Result<Vec<String>, IpcError> {
-    quiet();
-    let mut out = Vec::new();
-    <Svc as iceoryx2::service::Service>::list(Config::global_config(), |s| {
-        let name = s.static_details.name().to_string();
-        if let Some(g) = name
-            .strip_prefix("somnav/")
-            .and_then(|r| r.strip_suffix(&format!("/{}", GraphStatus::TOPIC)))
-        {
-            out.push(g.to_string());
-        }
-        CallbackProgression::Continue
-    })
-    .map_err(|e| err("cannot list services", "somnav/*", e))?;
-    out.sort();
-    Ok(out)
-}
-
-/// The services of graph `graph` that exist now.
-pub fn graph_services(graph: &str) -> Result<Vec<String>, IpcError> {
-    quiet();
-    let prefix = service_name(graph, "");
-    let mut out = Vec::new();
-    <Svc as iceoryx2::service::Service>::list(Config::global_config(), |s| {
-        let name = s.static_details.name().to_string();
-        if name.starts_with(&prefix) {
-            out.push(name);
-        }
-        CallbackProgression::Continue
-    })
-    .map_err(|e| err("cannot list services of graph", graph, e))?;
-    Ok(out)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::payload::{Flag, SensorFrame, Source, WheelCommand};
+    use iceoryx2::prelude::ZeroCopySend;
 
     /// A payload of another layout on the topic of `SensorFrame`: what a stale binary has.
     #[derive(Debug, Clone, Copy, ZeroCopySend)]
@@ -513,9 +396,9 @@ mod tests {
     #[test]
     fn a_port_of_another_layout_fails_with_a_clear_error() {
         let graph = format!("unit{}", std::process::id());
-        let node = Node::open(&graph, "new").unwrap();
+        let node = Node::open(&graph, "new", Role::Body).unwrap();
         let _new = node.publisher::<SensorFrame>().unwrap();
-        let old = Node::open(&graph, "old").unwrap();
+        let old = Node::open(&graph, "old", Role::SensoryMap).unwrap();
         let e = match old.subscriber::<OldFrame>(1) {
             Ok(_) => panic!("a stale layout connected"),
             Err(e) => e.to_string(),
@@ -528,15 +411,20 @@ mod tests {
     #[test]
     fn a_message_reaches_a_subscriber_that_was_there_first() {
         let graph = format!("unit2-{}", std::process::id());
-        let node = Node::open(&graph, "both").unwrap();
-        let inbox = node.subscriber::<WheelCommand>(4).unwrap();
-        let outbox = node.publisher::<WheelCommand>().unwrap();
+        let body = Node::open(&graph, "sim", Role::Body).unwrap();
+        let motor = Node::open(&graph, "motor", Role::Motor).unwrap();
+        let inbox = body.subscriber::<WheelCommand>(4).unwrap();
+        let outbox = motor.publisher::<WheelCommand>().unwrap();
+        assert!(
+            motor.subscriber::<WheelCommand>(4).is_err(),
+            "the motor does not read its own output"
+        );
         assert_eq!(outbox.subscribers(), 1);
         let cmd = WheelCommand {
             seq: 9,
-            source: 1,
+            source: Source::SIM,
             action: 2,
-            stop: 0,
+            stop: Flag::NO,
             left: 4.0,
             right: 4.0,
             duration_ms: 250,

@@ -1,13 +1,16 @@
-//! What every process's `main` shares: its command line and its exit codes.
+//! What every process's `main` shares: its command line, parsed here and built here (the
+//! launcher builds it with [`ProcessArgs::to_args`]), and its exit codes.
 
-use crate::FileError;
-use crate::ipc::{IpcError, Node};
+use crate::port::{IpcError, Node};
+use crate::topology::Role;
 use clap::Parser;
+use somnav_interfaces::FileError;
+use std::ffi::OsString;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 /// The command line the launcher gives every process.
-#[derive(Debug, Clone, Parser)]
+#[derive(Debug, Clone, PartialEq, Parser)]
 pub struct ProcessArgs {
     /// The graph config file.
     #[arg(long)]
@@ -25,13 +28,53 @@ pub struct ProcessArgs {
     #[arg(long)]
     pub resume: bool,
     /// How many subscribers read this process's output when the graph is up (its downstream
-    /// and any launcher or logger); it sends nothing before they are all connected.
+    /// and any launcher or logger, as the topology table counts them); it sends nothing
+    /// before they are all connected.
     #[arg(long, default_value_t = 1)]
     pub readers: usize,
     /// A body's first step number: 1 for a new graph, the next step for a body swapped in
     /// while the graph runs (so step numbers never go back).
     #[arg(long, default_value_t = 1)]
     pub start_seq: u64,
+}
+
+impl ProcessArgs {
+    /// The arguments of a process of graph `graph` with config `config`, otherwise defaults.
+    pub fn new(config: PathBuf, graph: String) -> Self {
+        ProcessArgs {
+            config,
+            graph,
+            seed: None,
+            state_dir: None,
+            resume: false,
+            readers: 1,
+            start_seq: 1,
+        }
+    }
+
+    /// The command line that parses back into these arguments.
+    pub fn to_args(&self) -> Vec<OsString> {
+        let mut v: Vec<OsString> = vec![
+            "--config".into(),
+            self.config.clone().into(),
+            "--graph".into(),
+            self.graph.clone().into(),
+        ];
+        if let Some(s) = self.seed {
+            v.extend(["--seed".into(), s.to_string().into()]);
+        }
+        if let Some(d) = &self.state_dir {
+            v.extend(["--state-dir".into(), d.clone().into()]);
+        }
+        if self.resume {
+            v.push("--resume".into());
+        }
+        v.extend(["--readers".into(), self.readers.to_string().into()]);
+        if self.start_seq != 1 {
+            v.extend(["--start-seq".into(), self.start_seq.to_string().into()]);
+        }
+        v
+    }
 }
 
 /// Why a process stopped: a bad config (exit 2) or a runtime failure (exit 1).
@@ -66,22 +109,24 @@ impl From<IpcError> for ProcessError {
     }
 }
 
-/// Parses the command line, opens the node `name` of the graph and runs `body`; prints a
-/// failure as `somnav-<name>: error: ...` and turns it into the exit code.
+/// Parses the command line, opens the node `name` (in role `role`) of the graph and runs
+/// `body`; prints a failure as `somnav-<name>: error: ...` and turns it into the exit code.
 pub fn run(
     name: &str,
+    role: Role,
     body: impl FnOnce(&ProcessArgs, &Node) -> Result<(), ProcessError>,
 ) -> ExitCode {
-    run_with::<ProcessArgs>(name, body)
+    run_with::<ProcessArgs>(name, role, body)
 }
 
 /// [`run`] for a process whose command line holds the common one and options of its own.
 pub fn run_with<A: Parser + AsRef<ProcessArgs>>(
     name: &str,
+    role: Role,
     body: impl FnOnce(&A, &Node) -> Result<(), ProcessError>,
 ) -> ExitCode {
     let args = A::parse();
-    let result = Node::open(&args.as_ref().graph, name)
+    let result = Node::open(&args.as_ref().graph, name, role)
         .map_err(ProcessError::from)
         .and_then(|node| body(&args, &node));
     match result {
@@ -100,5 +145,26 @@ pub fn run_with<A: Parser + AsRef<ProcessArgs>>(
 impl AsRef<ProcessArgs> for ProcessArgs {
     fn as_ref(&self) -> &ProcessArgs {
         self
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_built_command_line_parses_back() {
+        let mut a = ProcessArgs::new("config/sim.toml".into(), "g1".into());
+        let parse = |a: &ProcessArgs| {
+            let argv = std::iter::once(OsString::from("somnav-x")).chain(a.to_args());
+            ProcessArgs::try_parse_from(argv).unwrap()
+        };
+        assert_eq!(parse(&a), a);
+        a.seed = Some(7);
+        a.state_dir = Some("runs/g1/state".into());
+        a.resume = true;
+        a.readers = 3;
+        a.start_seq = 6400;
+        assert_eq!(parse(&a), a);
     }
 }

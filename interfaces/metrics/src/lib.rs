@@ -1,0 +1,16 @@
+//! What a run measures, computed one way for every runner: the in-process experiments, the
+//! launcher's `metrics.csv` and the logger's curves all turn the same [`StepRecord`]s into the
+//! same 100-step sliding means with the same [`SlidingWindow`], so their numbers agree to the
+//! last bit. Memory is bounded: nothing here keeps a run's history.
+
+pub mod assembler;
+pub mod curves;
+pub mod file;
+pub mod record;
+pub mod window;
+
+pub use assembler::{Closed, Decision, StepAssembler};
+pub use curves::{CSV_HEADER, Curves, RunFigures, csv_row, first_step_below, first_step_rewarded};
+pub use file::{AtomicFile, atomic_write};
+pub use record::StepRecord;
+pub use window::{Means, SlidingWindow, WINDOW};

@@ -1,0 +1,117 @@
+//! Reading a process's part of the graph config: each process deserialises the keys it needs
+//! from the one TOML file; the launcher checks the whole file, unknown keys included.
+
+use serde::Deserialize;
+use serde::de::DeserializeOwned;
+use somnav_interfaces::{FileError, line_of};
+use std::path::Path;
+
+/// How the body paces the graph.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Mode {
+    /// The body simulates step t+1 only after the command for step t: as fast as the graph
+    /// can go, and deterministic for a seed.
+    #[default]
+    Lockstep,
+    /// The body runs at a fixed rate, as the real robot does.
+    Realtime,
+}
+
+/// The `[checkpoint]` table: how often learned state is saved.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CheckpointSpec {
+    /// Save every this many steps (and always at a stop); 0 saves only at a stop.
+    pub every: u64,
+}
+
+impl Default for CheckpointSpec {
+    fn default() -> Self {
+        CheckpointSpec { every: 500 }
+    }
+}
+
+/// The `[snapshots]` table: how often the sensory map publishes its reference vectors.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SnapshotSpec {
+    /// Every this many steps (0: never).
+    pub every: u64,
+}
+
+impl Default for SnapshotSpec {
+    fn default() -> Self {
+        SnapshotSpec { every: 100 }
+    }
+}
+
+/// The `[logger]` table: the viewer `somnav run --spawn` starts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LoggerSpec {
+    /// Address the spawned viewer's gRPC server binds to: loopback, so a run is not visible
+    /// on the network unless the config says so (e.g. "0.0.0.0").
+    pub viewer_bind: std::net::IpAddr,
+    /// Its port.
+    pub viewer_port: u16,
+    /// Run the spawned viewer without a window (a machine without a display: it still
+    /// serves gRPC and takes screenshots).
+    pub viewer_headless: bool,
+}
+
+impl Default for LoggerSpec {
+    fn default() -> Self {
+        LoggerSpec {
+            viewer_bind: std::net::Ipv4Addr::LOCALHOST.into(),
+            viewer_port: 9876,
+            viewer_headless: false,
+        }
+    }
+}
+
+/// Steps per second of a body in realtime mode when the config names none.
+pub fn default_rate() -> f64 {
+    20.0
+}
+
+/// Reads `path` and deserialises the keys `T` names (others are left to other processes).
+pub fn load<T: DeserializeOwned>(path: &Path) -> Result<T, FileError> {
+    let src = std::fs::read_to_string(path).map_err(|e| FileError {
+        path: path.to_path_buf(),
+        line: None,
+        message: format!("cannot read the graph config ({e}); configs live in config/"),
+    })?;
+    parse(&src, path)
+}
+
+/// Deserialises `T` from config text; `path` labels the errors.
+pub fn parse<T: DeserializeOwned>(src: &str, path: &Path) -> Result<T, FileError> {
+    toml::from_str(src).map_err(|e| FileError {
+        path: path.to_path_buf(),
+        line: e.span().map(|s| line_of(src, s.start)),
+        message: e.message().to_string(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[derive(Deserialize, Debug)]
+    struct Part {
+        mode: Mode,
+        #[serde(default)]
+        seed: u64,
+    }
+
+    #[test]
+    fn a_part_ignores_other_keys_and_names_bad_lines() {
+        let p: Part = parse("mode = \"realtime\"\nother = 3\n", Path::new("g.toml")).unwrap();
+        assert_eq!(p.mode, Mode::Realtime);
+        assert_eq!(p.seed, 0);
+        let e = parse::<Part>("seed = 1\nmode = \"fast\"\n", Path::new("g.toml")).unwrap_err();
+        assert_eq!(e.line, Some(2));
+        assert!(e.message.contains("fast"), "{e}");
+    }
+}

@@ -1,0 +1,246 @@
+//! The graph's control messages: the event log, the launcher's status, swap requests and their
+//! answers, the logger's counts. None of them is on the per-step ring.
+
+use super::{Flag, MAX_NODES, Payload, put_text, text_of};
+use iceoryx2::prelude::ZeroCopySend;
+
+/// Processes a status can describe.
+pub const MAX_PROCS: usize = 8;
+
+/// One process of the graph, as the launcher sees it.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("somnav::ProcStatus@3")]
+#[repr(C)]
+pub struct ProcStatus {
+    /// Role name, NUL-padded UTF-8 (`sim`, `q-learner`, ...).
+    pub name: [u8; 16],
+    /// OS process id (0 while waiting for a restart).
+    pub pid: u32,
+    /// Restarts so far.
+    pub restarts: u32,
+    /// Whether it runs.
+    pub alive: Flag,
+}
+
+impl ProcStatus {
+    /// The role name.
+    pub fn name(&self) -> &str {
+        text_of(&self.name)
+    }
+
+    /// Sets the role name (cut to 16 bytes).
+    pub fn set_name(&mut self, n: &str) {
+        put_text(&mut self.name, n);
+    }
+}
+
+/// The running graph as the launcher publishes it twice a second, for `somnav status`.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("somnav::GraphStatus@3")]
+#[repr(C)]
+pub struct GraphStatus {
+    /// Launcher's pid.
+    pub launcher_pid: u32,
+    /// Number of used entries in `procs`.
+    pub n_procs: u32,
+    /// Completed steps.
+    pub step: u64,
+    /// Seconds since the start.
+    pub uptime_s: f32,
+    /// Steps per second since the start.
+    pub steps_per_s: f32,
+    /// Collisions per 100 steps over the last 100 steps.
+    pub collisions_100: f32,
+    /// Mean reward over the last 100 steps.
+    pub reward_100: f32,
+    /// Breaks in the step sequence seen by the launcher.
+    pub gaps: u64,
+    /// Steps the logger has recorded (0 without a logger).
+    pub logger_steps: u64,
+    /// Steps the logger missed (breaks in its frame sequence).
+    pub logger_gaps: u64,
+    /// The processes.
+    pub procs: [ProcStatus; MAX_PROCS],
+    /// Neurons of the sensory map at the last completed step (a growing map's size).
+    pub map_size: u32,
+}
+
+impl Payload for GraphStatus {
+    const TOPIC: &'static str = "status";
+}
+
+/// How serious an [`Event`] is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, ZeroCopySend)]
+#[repr(C)]
+pub struct Level(pub u32);
+
+impl Level {
+    /// Something normal happened (a start, a checkpoint).
+    pub const INFO: Level = Level(0);
+    /// Something went wrong and was handled (a restart, a retry, a resent frame).
+    pub const WARN: Level = Level(1);
+    /// Something failed for good (a process given up, a checkpoint that cannot be written).
+    pub const ERROR: Level = Level(2);
+
+    /// The level as Rerun's text-log levels name it; a value no process sends reads as an
+    /// error, so it is not overlooked.
+    pub fn name(self) -> &'static str {
+        match self {
+            Level::INFO => "INFO",
+            Level::WARN => "WARN",
+            _ => "ERROR",
+        }
+    }
+}
+
+/// Longest event text, bytes.
+pub const EVENT_TEXT: usize = 240;
+
+/// A line of the graph's event log: starts, restarts, swaps, faults, checkpoints. Any process
+/// may publish one; the logger records them as a text log on the step timeline.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("somnav::Event@3")]
+#[repr(C)]
+pub struct Event {
+    /// The step it happened at (as far as the sender knows).
+    pub seq: u64,
+    /// How serious it is.
+    pub level: Level,
+    /// The sender's role name, NUL-padded UTF-8.
+    pub source: [u8; 16],
+    /// What happened, NUL-padded UTF-8.
+    pub text: [u8; EVENT_TEXT],
+}
+
+impl Payload for Event {
+    const TOPIC: &'static str = "event";
+    /// Every process may report.
+    const MAX_PUBLISHERS: usize = MAX_NODES;
+}
+
+impl Event {
+    /// An event of `source` at step `seq`; the text is cut to [`EVENT_TEXT`] bytes.
+    pub fn new(seq: u64, level: Level, source: &str, text: &str) -> Event {
+        let mut e = Event {
+            seq,
+            level,
+            source: [0; 16],
+            text: [0; EVENT_TEXT],
+        };
+        put_text(&mut e.source, source);
+        put_text(&mut e.text, text);
+        e
+    }
+
+    /// The sender's role name.
+    pub fn source(&self) -> &str {
+        text_of(&self.source)
+    }
+
+    /// What happened.
+    pub fn text(&self) -> &str {
+        text_of(&self.text)
+    }
+
+    /// The level as Rerun's text-log levels name it.
+    pub fn level_name(&self) -> &'static str {
+        self.level.name()
+    }
+}
+
+/// A body a graph can run: the `body` of a [`SwapRequest`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, ZeroCopySend)]
+#[repr(C)]
+pub struct BodyTag(pub u32);
+
+impl BodyTag {
+    /// The simulator.
+    pub const SIM: BodyTag = BodyTag(1);
+    /// The real (or emulated) Khepera.
+    pub const KHEPERA: BodyTag = BodyTag(2);
+}
+
+/// `somnav swap` to the launcher of a running graph: replace the body with another.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
+#[type_name("somnav::SwapRequest@3")]
+#[repr(C)]
+pub struct SwapRequest {
+    /// The body wanted.
+    pub body: BodyTag,
+    /// The requester's pid (for the event log).
+    pub from_pid: u32,
+}
+
+impl SwapRequest {
+    /// The request-response service's topic (a swap is asked and answered, not broadcast).
+    pub const TOPIC: &'static str = "swap";
+}
+
+/// Longest text of a [`SwapReply`], bytes.
+pub const REPLY_TEXT: usize = 200;
+
+/// The launcher's answer to a [`SwapRequest`]: swapped at a step, or refused and why.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
+#[type_name("somnav::SwapReply@3")]
+#[repr(C)]
+pub struct SwapReply {
+    /// The first step of the new body (done), or the step the graph was at (refused).
+    pub step: u64,
+    /// Whether the body was swapped.
+    pub done: Flag,
+    /// What happened, NUL-padded UTF-8.
+    pub text: [u8; REPLY_TEXT],
+}
+
+impl Default for SwapReply {
+    fn default() -> Self {
+        SwapReply {
+            step: 0,
+            done: Flag::NO,
+            text: [0; REPLY_TEXT],
+        }
+    }
+}
+
+impl SwapReply {
+    /// The body was swapped; the new one starts at `step`.
+    pub fn done(step: u64, text: &str) -> SwapReply {
+        let mut r = SwapReply {
+            step,
+            done: Flag::YES,
+            ..SwapReply::default()
+        };
+        put_text(&mut r.text, text);
+        r
+    }
+
+    /// The swap was refused at `step`, for the reason `why`.
+    pub fn refused(step: u64, why: &str) -> SwapReply {
+        let mut r = SwapReply {
+            step,
+            ..SwapReply::default()
+        };
+        put_text(&mut r.text, why);
+        r
+    }
+
+    /// What happened.
+    pub fn text(&self) -> &str {
+        text_of(&self.text)
+    }
+}
+
+/// What the logger has recorded so far, published for the launcher's status.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("somnav::LoggerStats@3")]
+#[repr(C)]
+pub struct LoggerStats {
+    /// Steps recorded.
+    pub steps: u64,
+    /// Steps missed: breaks in the frame sequence.
+    pub gaps: u64,
+}
+
+impl Payload for LoggerStats {
+    const TOPIC: &'static str = "logger_stats";
+}

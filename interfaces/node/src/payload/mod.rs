@@ -1,0 +1,224 @@
+//! The messages of the graph, as laid out in shared memory: `#[repr(C)]`, fixed size, plain
+//! numbers only, so every process reads exactly what another wrote. Per-step messages are in
+//! [`step`], control messages in [`control`].
+//!
+//! The layout version is part of every type name iceoryx2 checks when a port opens: a binary
+//! built against another layout fails to connect with a clear error instead of reading garbage.
+
+pub mod control;
+pub mod step;
+
+pub use control::*;
+pub use step::*;
+
+use iceoryx2::prelude::ZeroCopySend;
+use std::fmt::Debug;
+
+/// Bump on any change to a payload; it is part of each payload's iceoryx2 type name.
+pub const LAYOUT_VERSION: u32 = 3;
+
+/// Default largest buffer a subscriber may ask for; small messages that a logger must not
+/// miss (frames, actions: one a step) allow more, see [`Payload::MAX_BUFFER`].
+pub const MAX_BUFFER: usize = 256;
+/// Publishers per topic: two, so a swap can start the new body before the old one is gone.
+pub const MAX_PUBLISHERS: usize = 4;
+/// Subscribers per topic: the control loop's reader, the launcher, a logger, `somnav status`.
+pub const MAX_SUBSCRIBERS: usize = 8;
+/// Nodes per service.
+pub const MAX_NODES: usize = 16;
+
+/// A message type of the graph and the topic it travels on.
+pub trait Payload: ZeroCopySend + Copy + Debug + 'static {
+    /// Topic name under the graph's prefix.
+    const TOPIC: &'static str;
+    /// Largest subscriber buffer of the topic: shared memory is reserved for every slot, so
+    /// big, rare messages get few.
+    const MAX_BUFFER: usize = MAX_BUFFER;
+    /// Most publishers of the topic.
+    const MAX_PUBLISHERS: usize = MAX_PUBLISHERS;
+}
+
+/// The text of a NUL-padded UTF-8 field.
+pub(crate) fn text_of(buf: &[u8]) -> &str {
+    let end = buf.iter().position(|&b| b == 0).unwrap_or(buf.len());
+    match std::str::from_utf8(&buf[..end]) {
+        Ok(s) => s,
+        // A cut that fell inside a character: keep the whole ones.
+        Err(e) => std::str::from_utf8(&buf[..e.valid_up_to()]).unwrap_or(""),
+    }
+}
+
+/// Writes `s` into a NUL-padded field, cut at a character boundary to fit.
+pub(crate) fn put_text(buf: &mut [u8], s: &str) {
+    buf.fill(0);
+    let mut n = s.len().min(buf.len());
+    while !s.is_char_boundary(n) {
+        n -= 1;
+    }
+    buf[..n].copy_from_slice(&s.as_bytes()[..n]);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use somnav_interfaces::MapChange;
+
+    #[test]
+    fn payload_sizes_are_fixed() {
+        assert_eq!(std::mem::size_of::<SensorFrame>(), 8 + 4 + 4 + 12 + 16 + 12);
+        assert_eq!(std::mem::size_of::<Activation>(), 8);
+        assert_eq!(
+            std::mem::size_of::<Percept>(),
+            // + 4: padding to the u64 alignment of `seq`.
+            8 + 4 * 7 + 8 * MAX_ACTIVE + 16 * MAX_CHANGES + 4
+        );
+    }
+
+    #[test]
+    fn type_names_carry_the_layout_version() {
+        let v = format!("@{LAYOUT_VERSION}");
+        // SAFETY: type_name only returns the static name the derive stored.
+        let names = unsafe {
+            [
+                SensorFrame::type_name(),
+                Activation::type_name(),
+                Change::type_name(),
+                Percept::type_name(),
+                ActionMsg::type_name(),
+                WheelCommand::type_name(),
+                ProcStatus::type_name(),
+                MapSnapshot::type_name(),
+                GraphStatus::type_name(),
+                Event::type_name(),
+                LoggerStats::type_name(),
+                SwapRequest::type_name(),
+            ]
+        };
+        for n in names {
+            assert!(n.ends_with(&v), "{n} lacks {v}");
+        }
+    }
+
+    #[test]
+    fn tags_name_their_values_and_refuse_others() {
+        assert_eq!(Flag::from(true), Flag::YES);
+        assert_eq!(
+            (Flag::YES.get(), Flag::NO.get(), Flag(7).get()),
+            (Some(true), Some(false), None)
+        );
+        assert!(!Flag(7).is_yes());
+        assert_eq!(Source::SIM.name(), Some("sim"));
+        assert_eq!(Source::HARDWARE.name(), Some("hardware"));
+        assert_eq!(Source(9).name(), None);
+        assert_eq!(Level(5).name(), "ERROR");
+        // Tags are plain u32 in shared memory.
+        assert_eq!(std::mem::size_of::<Flag>(), 4);
+        assert_eq!(std::mem::align_of::<Source>(), 4);
+    }
+
+    #[test]
+    fn a_decision_carries_the_closed_outcome() {
+        let a = ActionMsg {
+            seq: 5,
+            source: Source::HARDWARE,
+            action: 2,
+            winner: 1,
+            q_values: [0.0; 4],
+            temperature: 0.5,
+            quantization_error: 0.25,
+            map_len: 9,
+            closed: Flag::YES,
+            closed_reward: -0.5,
+            closed_collided: Flag::YES,
+        };
+        let d = a.decision();
+        assert_eq!(
+            (d.seq, d.source, d.action, d.map_len),
+            (5, 2, somnav_interfaces::Action::Forward, 9)
+        );
+        assert_eq!(
+            d.closed,
+            Some(somnav_metrics::Closed {
+                reward: -0.5,
+                collided: true
+            })
+        );
+        assert_eq!(
+            ActionMsg {
+                closed: Flag::NO,
+                ..a
+            }
+            .decision()
+            .closed,
+            None
+        );
+    }
+
+    #[test]
+    fn proc_names_round_trip_and_are_cut() {
+        let mut p = ProcStatus::default();
+        p.set_name("sensory-map");
+        assert_eq!(p.name(), "sensory-map");
+        p.set_name("a-very-long-process-name");
+        assert_eq!(p.name(), "a-very-long-proc");
+    }
+
+    #[test]
+    fn event_texts_are_cut_at_a_character_boundary() {
+        let e = Event::new(7, Level::WARN, "q-learner", "checkpoint at step 500");
+        assert_eq!(
+            (e.seq, e.source(), e.text(), e.level_name()),
+            (7, "q-learner", "checkpoint at step 500", "WARN")
+        );
+        // 239 ASCII bytes then a 2-byte 'é': the 'é' does not fit and goes whole.
+        let long = format!("{}é", "a".repeat(EVENT_TEXT - 1));
+        assert_eq!(
+            Event::new(0, Level::INFO, "x", &long).text().len(),
+            EVENT_TEXT - 1
+        );
+        let mut raw = Event::new(0, Level::ERROR, "x", "ok");
+        raw.text[2] = 0xC3; // half a character written by someone else
+        assert_eq!((raw.text(), raw.level_name()), ("ok", "ERROR"));
+    }
+
+    #[test]
+    fn percept_activations_are_bounded_by_n_active() {
+        let frame = SensorFrame {
+            seq: 1,
+            source: Source::SIM,
+            collided: Flag::YES,
+            ranges: [1.0; 3],
+            raw: [0; 8],
+            pose: [0.0; 3],
+        };
+        let mut p = Percept::new(&frame, 3, 0.1, 10);
+        assert_eq!(
+            (p.seq, p.source, p.collided, p.n_active),
+            (1, Source::SIM, Flag::YES, 0)
+        );
+        p.push_activation(3, 1.0);
+        p.push_activation(4, 0.5);
+        assert_eq!(
+            p.activations(),
+            &[
+                Activation { neuron: 3, y: 1.0 },
+                Activation { neuron: 4, y: 0.5 }
+            ]
+        );
+        p.n_changes = 2;
+        p.n_active = u32::MAX;
+        assert_eq!(p.activations().len(), MAX_ACTIVE);
+        // Changes round trip; an unknown kind is skipped; the count is bounded.
+        let ins = MapChange::Inserted {
+            id: 7,
+            parents: [2, 5],
+        };
+        p.changes[0] = ins.into();
+        p.changes[1] = MapChange::Removed { id: 2 }.into();
+        let got: Vec<MapChange> = p.changes().collect();
+        assert_eq!(got, [ins, MapChange::Removed { id: 2 }]);
+        p.changes[1].kind = ChangeKind(99);
+        p.n_changes = u32::MAX;
+        assert_eq!(p.changes().count(), 1);
+    }
+}

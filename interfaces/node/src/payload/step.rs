@@ -1,0 +1,382 @@
+//! The messages of one step, in the order they travel the ring: frame → percept → action →
+//! wheel command, and the map snapshots the sensory map publishes for the logger. Each type's
+//! topic and buffer depth sit beside it.
+
+use super::Payload;
+use iceoryx2::prelude::ZeroCopySend;
+use somnav_interfaces::{Action, Input, MapChange, N_ACTIONS, N_SENSORS};
+use somnav_metrics::{Closed, Decision};
+
+/// Most activations a percept carries: sized for a growing map of a few hundred neurons.
+pub const MAX_ACTIVE: usize = 512;
+
+/// Which body a step's messages come from: a change of source is a swap, and no Q update
+/// spans one.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, ZeroCopySend)]
+#[repr(C)]
+pub struct Source(pub u32);
+
+impl Source {
+    /// The simulator.
+    pub const SIM: Source = Source(1);
+    /// The real (or emulated) Khepera.
+    pub const HARDWARE: Source = Source(2);
+
+    /// Its name, or `None` for a value no body sends.
+    pub fn name(self) -> Option<&'static str> {
+        match self {
+            Source::SIM => Some("sim"),
+            Source::HARDWARE => Some("hardware"),
+            _ => None,
+        }
+    }
+}
+
+/// A yes/no field as shared memory holds it: 0 or 1. Any other value is no answer a peer
+/// sends; [`Flag::get`] refuses it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, ZeroCopySend)]
+#[repr(C)]
+pub struct Flag(pub u32);
+
+impl Flag {
+    /// No.
+    pub const NO: Flag = Flag(0);
+    /// Yes.
+    pub const YES: Flag = Flag(1);
+
+    /// Yes or no; `None` for any other value.
+    pub fn get(self) -> Option<bool> {
+        match self {
+            Flag::NO => Some(false),
+            Flag::YES => Some(true),
+            _ => None,
+        }
+    }
+
+    /// Whether it says yes (a value that is neither reads as no).
+    pub fn is_yes(self) -> bool {
+        self == Flag::YES
+    }
+}
+
+impl From<bool> for Flag {
+    fn from(b: bool) -> Flag {
+        if b { Flag::YES } else { Flag::NO }
+    }
+}
+
+/// x(t) from the body, and whether the move that led here collided.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("somnav::SensorFrame@3")]
+#[repr(C)]
+pub struct SensorFrame {
+    /// Step number t of this frame (the initial frame is 1).
+    pub seq: u64,
+    /// The body that sensed it.
+    pub source: Source,
+    /// Whether the move that produced this frame collided.
+    pub collided: Flag,
+    /// The normalised readings x(t), left, front, right.
+    pub ranges: [f32; N_SENSORS],
+    /// Raw proximity values (Khepera sensors 0-7; zeros from the simulator).
+    pub raw: [u16; 8],
+    /// The body's pose, x and y in cm and heading in radians (for the logger).
+    pub pose: [f32; 3],
+}
+
+impl Payload for SensorFrame {
+    const TOPIC: &'static str = "sensor_frame";
+    /// Deep: the logger must not miss a step.
+    const MAX_BUFFER: usize = 4096;
+}
+
+impl SensorFrame {
+    /// x(t) as the maps take it.
+    pub fn input(&self) -> Input {
+        Input::from_column_slice(&self.ranges)
+    }
+}
+
+/// One (neuron, activation y) pair of a percept.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("somnav::Activation@3")]
+#[repr(C)]
+pub struct Activation {
+    /// Neuron id (the index in a fixed map, a stable id in a growing one).
+    pub neuron: u32,
+    /// y_{r,r'} of eq. 2.
+    pub y: f32,
+}
+
+/// Most structural changes one percept carries; a step that makes more (rare: a unit removed
+/// per old edge of the winner) passes the rest on in the next percepts, in order.
+pub const MAX_CHANGES: usize = 8;
+
+/// What a [`Change`] did to the map.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, ZeroCopySend)]
+#[repr(C)]
+pub struct ChangeKind(pub u32);
+
+impl ChangeKind {
+    /// A neuron was inserted.
+    pub const INSERTED: ChangeKind = ChangeKind(1);
+    /// A neuron was removed.
+    pub const REMOVED: ChangeKind = ChangeKind(2);
+}
+
+/// A [`MapChange`] as laid out in shared memory.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
+#[type_name("somnav::Change@3")]
+#[repr(C)]
+pub struct Change {
+    /// Insertion or removal.
+    pub kind: ChangeKind,
+    /// The neuron inserted or removed.
+    pub id: u32,
+    /// An inserted neuron's parents (unused for a removal).
+    pub parents: [u32; 2],
+}
+
+impl From<MapChange> for Change {
+    fn from(c: MapChange) -> Change {
+        match c {
+            MapChange::Inserted { id, parents } => Change {
+                kind: ChangeKind::INSERTED,
+                id,
+                parents,
+            },
+            MapChange::Removed { id } => Change {
+                kind: ChangeKind::REMOVED,
+                id,
+                parents: [0; 2],
+            },
+        }
+    }
+}
+
+impl Change {
+    /// The change, or `None` for an unknown kind (which a peer never sends).
+    pub fn get(&self) -> Option<MapChange> {
+        match self.kind {
+            ChangeKind::INSERTED => Some(MapChange::Inserted {
+                id: self.id,
+                parents: self.parents,
+            }),
+            ChangeKind::REMOVED => Some(MapChange::Removed { id: self.id }),
+            _ => None,
+        }
+    }
+}
+
+/// What the sensory map made of a frame: the winner and its neighbourhood.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("somnav::Percept@3")]
+#[repr(C)]
+pub struct Percept {
+    /// The frame's step number.
+    pub seq: u64,
+    /// The frame's source.
+    pub source: Source,
+    /// The frame's collision flag (the previous move's outcome).
+    pub collided: Flag,
+    /// The best-matching neuron r' (eq. 1).
+    pub winner: u32,
+    /// |x(t) − w_{r'}(t)| before learning.
+    pub quantization_error: f32,
+    /// Neurons in the map after this step.
+    pub map_len: u32,
+    /// How many entries of `active` are used.
+    pub n_active: u32,
+    /// How many entries of `changes` are used.
+    pub n_changes: u32,
+    /// Activations at or above the map's floor, the winner first.
+    pub active: [Activation; MAX_ACTIVE],
+    /// Structural changes of a growing map since the previous percept, in order.
+    pub changes: [Change; MAX_CHANGES],
+}
+
+impl Payload for Percept {
+    const TOPIC: &'static str = "percept";
+    const MAX_BUFFER: usize = 64;
+}
+
+impl Percept {
+    /// The percept of frame `frame` with no activation and no change yet (the sensory map
+    /// fills them in).
+    pub fn new(frame: &SensorFrame, winner: u32, quantization_error: f32, map_len: u32) -> Self {
+        Percept {
+            seq: frame.seq,
+            source: frame.source,
+            collided: frame.collided,
+            winner,
+            quantization_error,
+            map_len,
+            n_active: 0,
+            n_changes: 0,
+            active: [Activation::default(); MAX_ACTIVE],
+            changes: [Change::default(); MAX_CHANGES],
+        }
+    }
+
+    /// Appends an activation (those past [`MAX_ACTIVE`] are not carried).
+    pub fn push_activation(&mut self, neuron: u32, y: f32) {
+        if let Some(slot) = self.active.get_mut(self.n_active as usize) {
+            *slot = Activation { neuron, y };
+            self.n_active += 1;
+        }
+    }
+
+    /// The used activations.
+    pub fn activations(&self) -> &[Activation] {
+        &self.active[..(self.n_active as usize).min(MAX_ACTIVE)]
+    }
+
+    /// The structural changes it carries, in order.
+    pub fn changes(&self) -> impl Iterator<Item = MapChange> + '_ {
+        self.changes[..(self.n_changes as usize).min(MAX_CHANGES)]
+            .iter()
+            .filter_map(Change::get)
+    }
+}
+
+/// The Motor Map's decision for a percept, and the outcome of the transition it closed.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("somnav::ActionMsg@3")]
+#[repr(C)]
+pub struct ActionMsg {
+    /// The percept's step number t.
+    pub seq: u64,
+    /// The percept's source.
+    pub source: Source,
+    /// `Action::index()` of a(t).
+    pub action: u32,
+    /// The winner r' the choice was made in.
+    pub winner: u32,
+    /// Its Q-values.
+    pub q_values: [f32; N_ACTIONS],
+    /// The temperature T(t).
+    pub temperature: f32,
+    /// The percept's quantization error (for the metrics of step t).
+    pub quantization_error: f32,
+    /// The percept's map size (neurons after step t).
+    pub map_len: u32,
+    /// Whether this percept closed the transition of step t−1.
+    pub closed: Flag,
+    /// R(t−1) of that transition (eq. 5).
+    pub closed_reward: f32,
+    /// Whether a(t−1) collided.
+    pub closed_collided: Flag,
+}
+
+impl Payload for ActionMsg {
+    const TOPIC: &'static str = "action";
+    /// Deep: the launcher and the logger must not miss a step.
+    const MAX_BUFFER: usize = 4096;
+}
+
+impl ActionMsg {
+    /// The chosen action (straight ahead for a corrupt index, which a peer never sends).
+    pub fn action(&self) -> Action {
+        Action::from_index(self.action as usize).unwrap_or(Action::Forward)
+    }
+
+    /// The decision as the metrics take it.
+    pub fn decision(&self) -> Decision {
+        Decision {
+            seq: self.seq,
+            source: self.source.0,
+            action: self.action(),
+            quantization_error: self.quantization_error,
+            map_len: self.map_len,
+            closed: self.closed.is_yes().then_some(Closed {
+                reward: self.closed_reward,
+                collided: self.closed_collided.is_yes(),
+            }),
+        }
+    }
+}
+
+/// The command for the body: the action as wheel speeds for a time.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("somnav::WheelCommand@3")]
+#[repr(C)]
+pub struct WheelCommand {
+    /// The action's step number t (a stop from the watchdog repeats the last one).
+    pub seq: u64,
+    /// The source the action was chosen for.
+    pub source: Source,
+    /// `Action::index()`: the simulator executes the move itself, exactly.
+    pub action: u32,
+    /// A stop (watchdog, shutdown): wheels at 0, nothing to execute.
+    pub stop: Flag,
+    /// Left wheel speed, cm/s.
+    pub left: f32,
+    /// Right wheel speed, cm/s.
+    pub right: f32,
+    /// How long to drive, ms.
+    pub duration_ms: u32,
+}
+
+impl Payload for WheelCommand {
+    const TOPIC: &'static str = "wheel_command";
+}
+
+/// Most neurons a map snapshot holds (a growing map stops growing well before).
+pub const MAX_NEURONS: usize = 512;
+/// Most topology edges a map snapshot holds.
+pub const MAX_EDGES: usize = 1536;
+
+/// The kind of sensory map a snapshot shows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, ZeroCopySend)]
+#[repr(C)]
+pub struct MapKindTag(pub u32);
+
+impl MapKindTag {
+    /// A Kohonen feature map.
+    pub const KOHONEN: MapKindTag = MapKindTag(1);
+    /// A Neural Gas.
+    pub const NEURAL_GAS: MapKindTag = MapKindTag(2);
+    /// A Growing Neural Gas.
+    pub const GNG: MapKindTag = MapKindTag(3);
+}
+
+/// The sensory map's reference vectors and topology, published periodically for the logger
+/// (the paper's Fig. 3).
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("somnav::MapSnapshot@3")]
+#[repr(C)]
+pub struct MapSnapshot {
+    /// The step it was taken at.
+    pub seq: u64,
+    /// The map's learning steps (the t of η(t), b(t)).
+    pub learning_steps: u64,
+    /// The map's kind.
+    pub kind: MapKindTag,
+    /// Used entries of `refs`.
+    pub n_neurons: u32,
+    /// Used entries of `edges`.
+    pub n_edges: u32,
+    /// Reference vectors w_r (left, front, right).
+    pub refs: [[f32; 3]; MAX_NEURONS],
+    /// Topology edges (pairs of positions in `refs`): the grid of a Kohonen map, none for
+    /// Neural Gas, the learnt graph of a Growing Neural Gas.
+    pub edges: [[u32; 2]; MAX_EDGES],
+}
+
+impl Payload for MapSnapshot {
+    const TOPIC: &'static str = "map_snapshot";
+    /// Big and rare: a few.
+    const MAX_BUFFER: usize = 4;
+}
+
+impl MapSnapshot {
+    /// The used reference vectors.
+    pub fn neurons(&self) -> &[[f32; 3]] {
+        &self.refs[..(self.n_neurons as usize).min(MAX_NEURONS)]
+    }
+
+    /// The used edges.
+    pub fn topology(&self) -> &[[u32; 2]] {
+        &self.edges[..(self.n_edges as usize).min(MAX_EDGES)]
+    }
+}

@@ -1,0 +1,218 @@
+//! A process of the graph is a [`Task`]: one input type, one output type, a step
+//! `process(input, now)` that turns each input into at most one output (copper-style). The
+//! time is an argument, never read inside a task, so every timer (watchdog, re-send, pacing)
+//! is unit-tested with a fake clock. [`main`] is a whole process: it parses the command line,
+//! reads the task's keys from the graph config, resumes its checkpoint, and [`serve`]s it.
+
+use crate::args::{self, ProcessArgs, ProcessError};
+use crate::checkpoint::Checkpointer;
+use crate::config::{CheckpointSpec, load};
+use crate::payload::Payload;
+use crate::port::{Events, IpcError, Node, Outbox};
+use crate::topology::{self, Role};
+use serde::Deserialize;
+use serde::Serialize;
+use serde::de::DeserializeOwned;
+use somnav_interfaces::FileError;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+/// How long a task waits for an input before its `idle` runs (and the stop flag is checked),
+/// unless it asks for another interval.
+pub const IDLE: Duration = Duration::from_millis(50);
+
+/// One process of the graph.
+pub trait Task: Sized {
+    /// What it reads.
+    type In: Payload;
+    /// What it writes.
+    type Out: Payload;
+    /// The keys of the graph config it reads (the others belong to other processes).
+    type Keys: DeserializeOwned;
+    /// The learned state it checkpoints (`()` for a task without any).
+    type State: Serialize + DeserializeOwned;
+    /// Its role in the graph's topology.
+    const ROLE: Role;
+    /// Its process name (`somnav-<NAME>`, the event log's source).
+    const NAME: &'static str;
+    /// The name of its checkpoint file, for a task with learned state.
+    const CHECKPOINT: Option<&'static str> = None;
+
+    /// Builds the task from its keys (validated here: a bad value is a config error), the
+    /// process's context, and the checkpoint it resumes from (its step and state).
+    fn new(
+        keys: Self::Keys,
+        ctx: &Context,
+        resumed: Option<(u64, Self::State)>,
+    ) -> Result<Self, ProcessError>;
+
+    /// Called once, when the downstream is connected: an initial output (the first frame).
+    fn start(&mut self, _now: Instant) -> Option<Self::Out> {
+        None
+    }
+
+    /// One step.
+    fn process(&mut self, input: &Self::In, now: Instant) -> Option<Self::Out>;
+
+    /// Called when no input came within [`Task::idle_every`] (a watchdog's chance to act).
+    fn idle(&mut self, _now: Instant) -> Option<Self::Out> {
+        None
+    }
+
+    /// Called once after the loop, on a stop: a last output (a stop command).
+    fn finish(&mut self, _now: Instant) -> Option<Self::Out> {
+        None
+    }
+
+    /// How long to wait for an input before [`Task::idle`].
+    fn idle_every(&self) -> Duration {
+        IDLE
+    }
+
+    /// The step of the last input and whether it was learnt; a learnt step that is a
+    /// multiple of `[checkpoint] every` is checkpointed, and the last step at a stop.
+    fn progress(&self) -> Option<(u64, bool)> {
+        None
+    }
+
+    /// The learned state, for a checkpoint.
+    fn state(&self) -> Option<Self::State> {
+        None
+    }
+}
+
+/// What a task is built with: the process's arguments and its node (for its event log and
+/// any extra port).
+pub struct Context<'a> {
+    /// The process's command line.
+    pub args: &'a ProcessArgs,
+    /// Its node in the graph.
+    pub node: &'a Node,
+    /// The checkpoint file it resumed from (for errors about its contents).
+    pub checkpoint_file: Option<PathBuf>,
+}
+
+impl Context<'_> {
+    /// The run's seed: the command line's, else the config's.
+    pub fn seed(&self, config_seed: u64) -> u64 {
+        self.args.seed.unwrap_or(config_seed)
+    }
+
+    /// A config value the task rejected, reported against the config file.
+    pub fn invalid(&self, message: String) -> ProcessError {
+        ProcessError::invalid(&self.args.config, message)
+    }
+
+    /// A checkpoint whose state the task cannot take, reported against its file.
+    pub fn bad_checkpoint(&self, message: String) -> ProcessError {
+        ProcessError::invalid(
+            self.checkpoint_file.as_deref().unwrap_or(&self.args.config),
+            message,
+        )
+    }
+
+    /// The process's writer of the event log.
+    pub fn events(&self) -> Result<Events, IpcError> {
+        self.node.events()
+    }
+
+    /// A publisher of a topic beside the task's output (the map snapshots).
+    pub fn publisher<T: Payload>(&self) -> Result<Outbox<T>, IpcError> {
+        self.node.publisher::<T>()
+    }
+}
+
+/// The `[checkpoint]` key every task with learned state reads.
+#[derive(Deserialize)]
+struct CheckpointKey {
+    #[serde(default)]
+    checkpoint: CheckpointSpec,
+}
+
+/// The whole process of task `T`: command line, config keys, checkpoint, [`serve`], exit code.
+pub fn main<T: Task>() -> ExitCode {
+    args::run(T::NAME, T::ROLE, |args, node| {
+        let keys: T::Keys = load(&args.config)?;
+        let mut checkpoints = match T::CHECKPOINT {
+            Some(kind) => {
+                let every = load::<CheckpointKey>(&args.config)?.checkpoint.every;
+                Some(Checkpointer::new(
+                    args.state_dir.clone(),
+                    kind,
+                    every,
+                    Some(node.events()?),
+                ))
+            }
+            None => None,
+        };
+        let resumed = match &checkpoints {
+            Some(c) => c.resume(args.resume)?,
+            None => None,
+        };
+        let ctx = Context {
+            args,
+            node,
+            checkpoint_file: checkpoints.as_ref().map(Checkpointer::file),
+        };
+        let mut task = T::new(keys, &ctx, resumed)?;
+        serve(node, &mut task, args.readers, checkpoints.as_mut()).map_err(ProcessError::from)
+    })
+}
+
+/// Saves the task's state if its last step was learnt and is due (or, `at_stop`, always).
+fn checkpoint<T: Task>(task: &T, checkpoints: &mut Option<&mut Checkpointer>, at_stop: bool) {
+    let (Some(c), Some((step, learnt))) = (checkpoints.as_deref_mut(), task.progress()) else {
+        return;
+    };
+    // A failure is reported once by the checkpointer; learning goes on without it.
+    let _: Result<bool, FileError> = if at_stop {
+        task.state().map_or(Ok(false), |s| c.save(step, &s))
+    } else if learnt {
+        c.save_due(step, || task.state())
+    } else {
+        Ok(false)
+    };
+}
+
+/// Runs `task` on `node` until a stop: waits until `readers` subscribers read its output (as
+/// the topology table counts them), then for each input publishes the output, checkpointing
+/// as it goes. Checks the stop flag at least every [`Task::idle_every`].
+pub fn serve<T: Task>(
+    node: &Node,
+    task: &mut T,
+    readers: usize,
+    mut checkpoints: Option<&mut Checkpointer>,
+) -> Result<(), IpcError> {
+    debug_assert_eq!(
+        topology::output(T::ROLE).map(|l| l.topic),
+        Some(T::Out::TOPIC)
+    );
+    let inbox = node.subscriber::<T::In>(16)?;
+    let outbox = node.publisher::<T::Out>()?;
+    if !outbox.wait_for_subscribers(readers.max(1), node)? {
+        return Ok(());
+    }
+    if let Some(first) = task.start(Instant::now()) {
+        outbox.send(first)?;
+    }
+    let idle = task.idle_every();
+    while !node.stopping() {
+        let out = match inbox.recv_timeout(idle)? {
+            Some(msg) => {
+                let out = task.process(&msg, Instant::now());
+                checkpoint(task, &mut checkpoints, false);
+                out
+            }
+            None => task.idle(Instant::now()),
+        };
+        if let Some(o) = out {
+            outbox.send(o)?;
+        }
+    }
+    if let Some(last) = task.finish(Instant::now()) {
+        outbox.send(last)?;
+    }
+    checkpoint(task, &mut checkpoints, true);
+    Ok(())
+}

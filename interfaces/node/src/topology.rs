@@ -1,0 +1,300 @@
+//! The graph as data: every topic, who writes it and who reads it. The launcher derives from
+//! this table the processes to start, their start and stop order and how many readers each
+//! writer waits for; `somnav check` and `somnav graph` print it; and a port opens only where
+//! the table lists its role, so a reader the table does not know is an error, not a hang.
+
+use crate::payload::{
+    ActionMsg, Event, GraphStatus, LoggerStats, MapSnapshot, Payload, Percept, SensorFrame,
+    SwapRequest, WheelCommand,
+};
+
+/// A role in the graph. The body is one role whichever process plays it (the simulator or the
+/// Khepera driver): a swap exchanges the process, not the role.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Role {
+    /// The sensor source and wheel sink: `somnav-sim` or `somnav-khepera`.
+    Body,
+    /// The Sensory Map: frames in, percepts out.
+    SensoryMap,
+    /// The Motor Map: percepts in, actions out.
+    QLearner,
+    /// Actions in, wheel commands out, stop on silence.
+    Motor,
+    /// Every topic to Rerun.
+    Logger,
+    /// Starts, supervises and stops the others; reads the actions for the metrics.
+    Launcher,
+    /// A tool that looks at a running graph (`somnav status`, `somnav swap`, a test); never
+    /// waited for.
+    Client,
+}
+
+impl Role {
+    /// The roles of the control loop and its observers, in the order of the data flow.
+    pub const ALL: [Role; 7] = [
+        Role::Body,
+        Role::SensoryMap,
+        Role::QLearner,
+        Role::Motor,
+        Role::Logger,
+        Role::Launcher,
+        Role::Client,
+    ];
+
+    /// The role's name, as configs (`[processes.<name>]`) and status lines show it.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Role::Body => "body",
+            Role::SensoryMap => "sensory-map",
+            Role::QLearner => "q-learner",
+            Role::Motor => "motor",
+            Role::Logger => "logger",
+            Role::Launcher => "launcher",
+            Role::Client => "client",
+        }
+    }
+
+    /// Whether the launcher starts it as a process of its own.
+    pub const fn is_process(self) -> bool {
+        !matches!(self, Role::Launcher | Role::Client)
+    }
+}
+
+/// One topic of the graph.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Link {
+    /// The topic name (the service is `somnav/<graph>/<topic>`).
+    pub topic: &'static str,
+    /// The roles that publish it.
+    pub writers: &'static [Role],
+    /// The roles that subscribe to it.
+    pub readers: &'static [Role],
+    /// A message of every step: its writer sends nothing before all its readers that run are
+    /// connected, so no step is lost at start-up.
+    pub per_step: bool,
+    /// How it travels.
+    pub pattern: Pattern,
+}
+
+/// How a topic's messages travel.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Pattern {
+    /// Publish-subscribe, with a wake-up event for blocked readers.
+    PubSub,
+    /// Request-response: the writers ask, the reader answers each request.
+    RequestResponse,
+}
+
+/// Every role may write the event log.
+const EVERYONE: &[Role] = &Role::ALL;
+
+/// The graph's topics.
+pub const TOPOLOGY: &[Link] = &[
+    Link {
+        topic: SensorFrame::TOPIC,
+        writers: &[Role::Body],
+        readers: &[Role::SensoryMap, Role::Logger],
+        per_step: true,
+        pattern: Pattern::PubSub,
+    },
+    Link {
+        topic: Percept::TOPIC,
+        writers: &[Role::SensoryMap],
+        readers: &[Role::QLearner],
+        per_step: true,
+        pattern: Pattern::PubSub,
+    },
+    Link {
+        topic: ActionMsg::TOPIC,
+        writers: &[Role::QLearner],
+        readers: &[Role::Motor, Role::Launcher, Role::Logger],
+        per_step: true,
+        pattern: Pattern::PubSub,
+    },
+    Link {
+        topic: WheelCommand::TOPIC,
+        writers: &[Role::Motor],
+        readers: &[Role::Body],
+        per_step: true,
+        pattern: Pattern::PubSub,
+    },
+    Link {
+        topic: MapSnapshot::TOPIC,
+        writers: &[Role::SensoryMap],
+        readers: &[Role::Logger, Role::Client],
+        per_step: false,
+        pattern: Pattern::PubSub,
+    },
+    Link {
+        topic: Event::TOPIC,
+        writers: EVERYONE,
+        readers: &[Role::Logger, Role::Client],
+        per_step: false,
+        pattern: Pattern::PubSub,
+    },
+    Link {
+        topic: SwapRequest::TOPIC,
+        writers: &[Role::Client],
+        readers: &[Role::Launcher],
+        per_step: false,
+        pattern: Pattern::RequestResponse,
+    },
+    Link {
+        topic: LoggerStats::TOPIC,
+        writers: &[Role::Logger],
+        readers: &[Role::Launcher],
+        per_step: false,
+        pattern: Pattern::PubSub,
+    },
+    Link {
+        topic: GraphStatus::TOPIC,
+        writers: &[Role::Launcher],
+        readers: &[Role::Client],
+        per_step: false,
+        pattern: Pattern::PubSub,
+    },
+];
+
+/// The table's entry of `topic`; `None` for a topic outside the graph (a benchmark's own).
+pub fn link(topic: &str) -> Option<&'static Link> {
+    TOPOLOGY.iter().find(|l| l.topic == topic)
+}
+
+/// Why a port may not open: the table does not list the role on that side of the topic.
+pub fn check(role: Role, topic: &str, reading: bool) -> Result<(), String> {
+    let Some(l) = link(topic) else {
+        return Ok(());
+    };
+    let (side, roles) = if reading {
+        ("read", l.readers)
+    } else {
+        ("write", l.writers)
+    };
+    if roles.contains(&role) {
+        Ok(())
+    } else {
+        Err(format!(
+            "the {} role does not {side} topic '{topic}' in the graph's topology table \
+             (interfaces/node/src/topology.rs); add it there, so the launcher counts it",
+            role.name()
+        ))
+    }
+}
+
+/// The per-step topic `role` writes (its task's output), if any.
+pub fn output(role: Role) -> Option<&'static Link> {
+    TOPOLOGY
+        .iter()
+        .find(|l| l.per_step && l.writers.contains(&role))
+}
+
+/// How many readers the writer of `role`'s per-step output waits for when `running` are the
+/// roles that run (its downstream, the launcher, a logger).
+pub fn readers(role: Role, running: &[Role]) -> usize {
+    output(role).map_or(0, |l| {
+        l.readers.iter().filter(|r| running.contains(r)).count()
+    })
+}
+
+/// The control loop's roles in the order data flows through them, from the body round the
+/// ring to the role that feeds the body again.
+pub fn flow() -> Vec<Role> {
+    let mut order = vec![Role::Body];
+    while let Some(next) = output(order[order.len() - 1]).and_then(|l| {
+        l.readers
+            .iter()
+            .copied()
+            .find(|r| r.is_process() && *r != Role::Logger && !order.contains(r))
+    }) {
+        order.push(next);
+    }
+    order
+}
+
+/// The processes to start, in start order: the logger first (it must see every start), then
+/// the ring downstream first, so each one's reader exists before its writer starts; the body
+/// last. Stop in the reverse order: the body first, so no new step begins.
+pub fn start_order(logger: bool) -> Vec<Role> {
+    let mut order: Vec<Role> = logger.then_some(Role::Logger).into_iter().collect();
+    order.extend(flow().into_iter().rev());
+    order
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_ring_flows_body_map_q_motor() {
+        assert_eq!(
+            flow(),
+            [Role::Body, Role::SensoryMap, Role::QLearner, Role::Motor]
+        );
+        assert_eq!(
+            start_order(true),
+            [
+                Role::Logger,
+                Role::Motor,
+                Role::QLearner,
+                Role::SensoryMap,
+                Role::Body
+            ]
+        );
+        assert_eq!(start_order(false)[0], Role::Motor);
+    }
+
+    #[test]
+    fn reader_counts_come_from_the_table() {
+        let with_logger = [
+            Role::Launcher,
+            Role::Logger,
+            Role::Motor,
+            Role::QLearner,
+            Role::SensoryMap,
+            Role::Body,
+        ];
+        let bare = &with_logger[..1];
+        let bare: Vec<Role> = bare.iter().chain(&with_logger[2..]).copied().collect();
+        // The body's frames: the sensory map, and the logger when it runs.
+        assert_eq!(readers(Role::Body, &with_logger), 2);
+        assert_eq!(readers(Role::Body, &bare), 1);
+        // The actions: the motor, the launcher, the logger.
+        assert_eq!(readers(Role::QLearner, &with_logger), 3);
+        assert_eq!(readers(Role::QLearner, &bare), 2);
+        assert_eq!(readers(Role::SensoryMap, &with_logger), 1);
+        assert_eq!(readers(Role::Motor, &with_logger), 1);
+        assert_eq!(readers(Role::Logger, &with_logger), 0);
+    }
+
+    #[test]
+    fn a_port_the_table_does_not_list_is_refused_by_name() {
+        assert!(check(Role::SensoryMap, "sensor_frame", true).is_ok());
+        assert!(check(Role::Body, "sensor_frame", false).is_ok());
+        let e = check(Role::Motor, "sensor_frame", true).unwrap_err();
+        assert!(
+            e.contains("motor role does not read topic 'sensor_frame'"),
+            "{e}"
+        );
+        assert!(check(Role::QLearner, "wheel_command", false).is_err());
+        // Everyone writes events; topics outside the graph are not the table's business.
+        assert!(Role::ALL.iter().all(|r| check(*r, "event", false).is_ok()));
+        assert!(check(Role::Client, "bench_ping", true).is_ok());
+    }
+
+    #[test]
+    fn every_process_role_but_the_logger_writes_one_per_step_topic() {
+        for r in Role::ALL
+            .iter()
+            .filter(|r| r.is_process() && **r != Role::Logger)
+        {
+            assert!(output(*r).is_some(), "{r:?}");
+        }
+        for l in TOPOLOGY {
+            assert!(
+                !l.writers.is_empty() && !l.readers.is_empty(),
+                "{}",
+                l.topic
+            );
+        }
+    }
+}

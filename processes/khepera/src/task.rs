@@ -1,0 +1,229 @@
+//! The `khepera` process's task: the real robot as the graph's body, WheelCommand in,
+//! SensorFrame out, over the serial port. Each command is a move watched on the odometry
+//! counters; each frame the eight proximity readings turned into the paper's three inputs. A
+//! fault is an event, a lost link is reconnected with backoff, and the wheels stop whenever the
+//! commands stop coming (watchdog) or the process stops.
+
+use crate::motion::Move;
+use crate::{KheperaSpec, Moved, Robot};
+use serde::Deserialize;
+use somnav_interfaces::config::resolve;
+use somnav_motor::MotorSpec;
+use somnav_node::config::{Mode, default_rate};
+use somnav_node::pacing::{Pacer, Shown};
+use somnav_node::payload::{Flag, SensorFrame, Source, WheelCommand};
+use somnav_node::{Context, Events, ProcessError, Role, Task};
+use somnav_world::World;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+/// The `[robot]` key the driver reads: the sensing range the readings are normalised by, the
+/// simulator's, so maps learnt there mean the same here.
+#[derive(Deserialize)]
+struct Range {
+    #[serde(default = "default_range")]
+    range: f64,
+}
+
+fn default_range() -> f64 {
+    somnav_sim::RobotSpec::default().range
+}
+
+impl Default for Range {
+    fn default() -> Self {
+        Range {
+            range: default_range(),
+        }
+    }
+}
+
+/// The keys of the graph config the driver reads.
+#[derive(Deserialize)]
+pub struct Keys {
+    #[serde(default)]
+    khepera: KheperaSpec,
+    #[serde(default)]
+    robot: Range,
+    /// The motor's table: the driver's own watchdog is the motor's `watchdog_ms`, so both
+    /// stop the wheels alike.
+    #[serde(default)]
+    motor: MotorSpec,
+    /// The world the robot stands in (its start pose places the odometry for the logger).
+    world: PathBuf,
+    #[serde(default)]
+    mode: Mode,
+    #[serde(default = "default_rate")]
+    rate_hz: f64,
+}
+
+/// The driver: the robot, the step it is at, its timers.
+pub struct Driver {
+    robot: Robot,
+    events: Events,
+    /// The step of the frame shown, and whether the move that led to it collided.
+    seq: u64,
+    collided: bool,
+    /// The frame of the current step, and when it last went out.
+    shown: Option<Shown<SensorFrame>>,
+    /// When the last command came, and whether the watchdog has stopped the wheels since.
+    last_command: Option<Instant>,
+    watchdog: Duration,
+    watchdog_fired: bool,
+    range_cm: f64,
+    /// The world's start pose: where the odometry's origin is.
+    origin: [f64; 3],
+    pacer: Pacer,
+}
+
+impl Driver {
+    /// Reports the robot's faults as events.
+    fn report(&mut self) {
+        for f in self.robot.take_faults() {
+            self.events.warn(self.seq, &f);
+        }
+    }
+
+    /// Whether the link is up, trying to bring it up if not.
+    fn link_up(&mut self) -> bool {
+        if let Some(version) = self.robot.try_connect() {
+            self.events.info(
+                self.seq,
+                &format!(
+                    "connected to the Khepera on {} (version {version})",
+                    self.robot.spec().port
+                ),
+            );
+        }
+        self.report();
+        self.robot.connected()
+    }
+
+    /// A fresh frame of the current step, read from the robot now.
+    fn sense(&mut self, now: Instant) -> Option<SensorFrame> {
+        if !self.link_up() {
+            return None;
+        }
+        let raw = self.robot.sense();
+        self.report();
+        let raw = raw?;
+        let ranges = self.robot.spec().calibration.inputs(&raw, self.range_cm);
+        let [ox, oy, oh] = self.origin;
+        let [x, y, h] = self.robot.pose();
+        let pose = [
+            ox + x * oh.cos() - y * oh.sin(),
+            oy + x * oh.sin() + y * oh.cos(),
+            oh + h,
+        ];
+        let f = SensorFrame {
+            seq: self.seq,
+            source: Source::HARDWARE,
+            collided: self.collided.into(),
+            ranges,
+            raw,
+            pose: pose.map(|v| v as f32),
+        };
+        self.shown = Some(Shown::new(f, now));
+        Some(f)
+    }
+}
+
+impl Task for Driver {
+    type In = WheelCommand;
+    type Out = SensorFrame;
+    type Keys = Keys;
+    type State = ();
+    const ROLE: Role = Role::Body;
+    const NAME: &'static str = "khepera";
+
+    fn new(keys: Keys, ctx: &Context, _: Option<(u64, ())>) -> Result<Driver, ProcessError> {
+        keys.khepera.validate().map_err(|m| ctx.invalid(m))?;
+        let world = World::load(&resolve(&keys.world, &ctx.args.config))?;
+        let s = world.start;
+        Ok(Driver {
+            robot: Robot::new(keys.khepera),
+            events: ctx.events()?,
+            seq: ctx.args.start_seq.max(1),
+            collided: false,
+            shown: None,
+            last_command: None,
+            watchdog: Duration::from_millis(keys.motor.watchdog_ms),
+            watchdog_fired: false,
+            range_cm: keys.robot.range,
+            origin: [s.x, s.y, s.heading_deg.to_radians()],
+            pacer: Pacer::new(keys.mode, keys.rate_hz),
+        })
+    }
+
+    fn start(&mut self, now: Instant) -> Option<SensorFrame> {
+        self.last_command = Some(now);
+        self.pacer.begin(now);
+        self.sense(now)
+    }
+
+    fn process(&mut self, cmd: &WheelCommand, now: Instant) -> Option<SensorFrame> {
+        self.last_command = Some(now);
+        self.watchdog_fired = false;
+        if cmd.stop.is_yes() {
+            self.robot.stop();
+            self.report();
+            return None;
+        }
+        // A command for another step than the one shown moves nothing.
+        if cmd.seq != self.seq || self.shown.is_none() || !self.link_up() {
+            return None;
+        }
+        let wait = self.pacer.delay(now);
+        if !wait.is_zero() {
+            std::thread::sleep(wait);
+        }
+        let m = Move::of(cmd.left, cmd.right, cmd.duration_ms);
+        let moved = self.robot.execute(m);
+        self.report();
+        // A link lost on the way: the step is not done; once it is back, the frame of this
+        // step goes out again and its command comes again.
+        let moved = moved?;
+        self.seq += 1;
+        self.collided = moved == Moved::Stalled;
+        // The move took real time on the robot: the frame is shown when it is read.
+        let mut f = self.sense(Instant::now().max(now))?;
+        if self.robot.bumped(&f.raw, &m) {
+            f.collided = Flag::YES;
+            self.collided = true;
+            if let Some(s) = &mut self.shown {
+                s.msg = f;
+            }
+        }
+        Some(f)
+    }
+
+    fn idle(&mut self, now: Instant) -> Option<SensorFrame> {
+        let since = *self.last_command.get_or_insert(now);
+        if !self.watchdog_fired && now.saturating_duration_since(since) >= self.watchdog {
+            self.watchdog_fired = true;
+            if self.robot.connected() {
+                self.robot.stop();
+                self.events.warn(
+                    self.seq,
+                    &format!(
+                        "watchdog: no command for {} ms, wheels stopped",
+                        self.watchdog.as_millis()
+                    ),
+                );
+            }
+        }
+        if !self.robot.connected() {
+            // Back after an outage: the frame of the current step, fresh.
+            return self.sense(now);
+        }
+        if !self.shown.as_ref()?.stale(now) {
+            return None;
+        }
+        self.sense(now)
+    }
+
+    fn finish(&mut self, _now: Instant) -> Option<SensorFrame> {
+        self.robot.stop();
+        self.report();
+        None
+    }
+}

@@ -1,0 +1,228 @@
+//! The `sensory-map` process's task: SensorFrame in, Percept out. It presents each frame to
+//! the map (eq. 1, 2, and eq. 6 when learning), publishes a snapshot of the map now and then
+//! for the logger, and passes a growing map's insertions and removals on in order, as many as
+//! a percept holds, the rest in the next ones.
+
+use crate::{MapConfig, MapKind, MapState, SensoryMap};
+use serde::Deserialize;
+use somnav_interfaces::config::{Learning, default_seed};
+use somnav_interfaces::{MapChange, Stream};
+use somnav_node::config::SnapshotSpec;
+use somnav_node::payload::{
+    MAX_CHANGES, MAX_EDGES, MAX_NEURONS, MapKindTag, MapSnapshot, Percept, SensorFrame, Source,
+};
+use somnav_node::{Context, Outbox, ProcessError, Role, Task};
+use std::collections::VecDeque;
+use std::time::Instant;
+
+/// The keys of the graph config the sensory map reads.
+#[derive(Deserialize)]
+pub struct Keys {
+    #[serde(default)]
+    sensory_map: MapConfig,
+    #[serde(default)]
+    learning: Learning,
+    #[serde(default = "default_seed")]
+    seed: u64,
+    #[serde(default)]
+    snapshots: SnapshotSpec,
+}
+
+/// The map in the graph.
+pub struct MapTask {
+    map: Box<dyn SensoryMap>,
+    /// Where the periodic map snapshots go (for the logger; none in a unit test).
+    snapshots: Option<Outbox<MapSnapshot>>,
+    snapshot_every: u64,
+    learning: Learning,
+    percept: crate::Percept,
+    /// (seq, source) of the last frame: a frame sent again (after a peer restarted) is
+    /// presented but not learnt twice.
+    last: Option<(u64, Source)>,
+    /// Whether the last frame was learnt.
+    learnt: bool,
+    /// Structural changes not yet sent (more than one percept holds), oldest first.
+    changes: VecDeque<MapChange>,
+}
+
+impl MapTask {
+    /// The task around `map`, learning as `learning` says, that resumes after step `last`.
+    pub fn with(map: Box<dyn SensoryMap>, learning: Learning, last: Option<u64>) -> MapTask {
+        MapTask {
+            map,
+            snapshots: None,
+            snapshot_every: 0,
+            learning,
+            percept: Default::default(),
+            last: last.map(|s| (s, Source(0))),
+            learnt: false,
+            changes: VecDeque::new(),
+        }
+    }
+}
+
+impl Task for MapTask {
+    type In = SensorFrame;
+    type Out = Percept;
+    type Keys = Keys;
+    type State = MapState;
+    const ROLE: Role = Role::SensoryMap;
+    const NAME: &'static str = "sensory-map";
+    const CHECKPOINT: Option<&'static str> = Some("sensory_map");
+
+    fn new(
+        keys: Keys,
+        ctx: &Context,
+        resumed: Option<(u64, MapState)>,
+    ) -> Result<MapTask, ProcessError> {
+        keys.sensory_map.validate().map_err(|m| ctx.invalid(m))?;
+        let mut map = keys
+            .sensory_map
+            .build(Stream::MapInit.seed(ctx.seed(keys.seed)));
+        let mut last = None;
+        if let Some((step, state)) = resumed {
+            map.restore(&state).map_err(|m| ctx.bad_checkpoint(m))?;
+            last = Some(step);
+        }
+        let mut task = MapTask::with(map, keys.learning, last);
+        task.snapshots = Some(ctx.publisher::<MapSnapshot>()?);
+        task.snapshot_every = keys.snapshots.every;
+        Ok(task)
+    }
+
+    fn process(&mut self, frame: &SensorFrame, _now: Instant) -> Option<Percept> {
+        let fresh = self.last != Some((frame.seq, frame.source));
+        self.last = Some((frame.seq, frame.source));
+        self.learnt = fresh && self.learning.phase(frame.seq).sensory;
+        self.map
+            .present(&frame.input(), self.learnt, &mut self.percept);
+        self.changes.extend(self.percept.changes.drain(..));
+        let p = &self.percept;
+        let mut out = Percept::new(frame, p.winner, p.quantization_error, self.map.len() as u32);
+        for &(neuron, y) in &p.activations {
+            out.push_activation(neuron, y);
+        }
+        send_changes(&mut self.changes, &mut out);
+        if let Some(s) = &self.snapshots
+            && self.snapshot_every > 0
+            && frame.seq.is_multiple_of(self.snapshot_every)
+            && s.subscribers() > 0
+        {
+            // A lost snapshot costs the logger one picture, never the control loop a step.
+            let _ = s.send(snapshot(self.map.as_ref(), frame.seq));
+        }
+        Some(out)
+    }
+
+    fn progress(&self) -> Option<(u64, bool)> {
+        self.last.map(|(seq, _)| (seq, self.learnt))
+    }
+
+    fn state(&self) -> Option<MapState> {
+        Some(self.map.state())
+    }
+}
+
+/// Moves the oldest waiting changes into the percept, as many as it holds; the rest wait for
+/// the next percept, so the q-learner sees every change, in order.
+fn send_changes(waiting: &mut VecDeque<MapChange>, out: &mut Percept) {
+    out.n_changes = 0;
+    while (out.n_changes as usize) < MAX_CHANGES
+        && let Some(c) = waiting.pop_front()
+    {
+        out.changes[out.n_changes as usize] = c.into();
+        out.n_changes += 1;
+    }
+}
+
+/// The map as a snapshot message.
+pub fn snapshot(map: &dyn SensoryMap, seq: u64) -> MapSnapshot {
+    let mut s = MapSnapshot {
+        seq,
+        learning_steps: map.learning_steps(),
+        kind: match map.kind() {
+            MapKind::Kohonen => MapKindTag::KOHONEN,
+            MapKind::NeuralGas => MapKindTag::NEURAL_GAS,
+            MapKind::Gng => MapKindTag::GNG,
+        },
+        n_neurons: map.len().min(MAX_NEURONS) as u32,
+        n_edges: 0,
+        refs: [[0.0; 3]; MAX_NEURONS],
+        edges: [[0; 2]; MAX_EDGES],
+    };
+    for (slot, w) in s.refs.iter_mut().zip(map.reference_vectors()) {
+        *slot = [w[0], w[1], w[2]];
+    }
+    let edges = map.edges();
+    s.n_edges = edges.len().min(MAX_EDGES) as u32;
+    for (slot, &(a, b)) in s.edges.iter_mut().zip(&edges) {
+        *slot = [a, b];
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use somnav_node::payload::Flag;
+
+    fn frame(seq: u64) -> SensorFrame {
+        SensorFrame {
+            seq,
+            source: Source::SIM,
+            collided: Flag::NO,
+            ranges: [0.2, 0.9, 0.5],
+            raw: [0; 8],
+            pose: [0.0; 3],
+        }
+    }
+
+    #[test]
+    fn changes_beyond_one_percept_wait_for_the_next_in_order() {
+        let mut waiting: VecDeque<MapChange> =
+            (0..11).map(|id| MapChange::Removed { id }).collect();
+        let mut p = Percept::new(&frame(1), 0, 0.0, 2);
+        let mut seen = Vec::new();
+        for _ in 0..3 {
+            send_changes(&mut waiting, &mut p);
+            seen.push(p.n_changes);
+            seen.extend(p.changes().map(|c| match c {
+                MapChange::Removed { id } => id,
+                MapChange::Inserted { id, .. } => 1000 + id,
+            }));
+        }
+        // 8 in the first percept, the other 3 in the second, none in the third.
+        let mut want = vec![8];
+        want.extend(0..8);
+        want.push(3);
+        want.extend(8..11);
+        want.push(0);
+        assert_eq!(seen, want);
+    }
+
+    #[test]
+    fn a_frame_sent_again_is_presented_but_not_learnt_twice() {
+        let map = MapConfig::default().build(1);
+        let mut t = MapTask::with(map, Learning::default(), None);
+        assert_eq!(t.progress(), None);
+        let now = Instant::now();
+        let p1 = t.process(&frame(1), now).unwrap();
+        assert_eq!((p1.seq, p1.source, p1.collided), (1, Source::SIM, Flag::NO));
+        assert_eq!(p1.activations()[0].neuron, p1.winner, "the winner first");
+        assert_eq!(t.progress(), Some((1, true)));
+        let steps = t.map.learning_steps();
+        let again = t.process(&frame(1), now).unwrap();
+        assert_eq!(again.winner, p1.winner);
+        assert_eq!(t.progress(), Some((1, false)), "presented, not learnt");
+        assert_eq!(t.map.learning_steps(), steps);
+        // A map resumed after step 1 does not learn step 1 again either.
+        let mut resumed =
+            MapTask::with(MapConfig::default().build(1), Learning::default(), Some(1));
+        resumed.process(&frame(1), now);
+        assert_eq!(
+            resumed.progress(),
+            Some((1, true)),
+            "another source: a new frame"
+        );
+    }
+}

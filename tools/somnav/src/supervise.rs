@@ -1,0 +1,269 @@
+//! Supervision: one [`Slot`] per process (its role, its child, its restart policy, whether it
+//! is up, waiting to restart, or gone), the restart policy itself ([`Supervisor`]) and the
+//! watch on a graph that stopped stepping ([`StallWatch`]).
+
+use crate::graph_config::{BodyKind, ProcessSpec, Restart, process_name};
+use somnav_node::Role;
+use std::collections::VecDeque;
+use std::process::{Child, ExitStatus};
+use std::time::{Duration, Instant};
+
+/// Where a process is.
+#[derive(Debug)]
+pub enum State {
+    /// Running.
+    Up(Child),
+    /// Exited; to be started again (from its checkpoint) at this time.
+    RestartAt(Instant),
+    /// Ended for good without ending the run (a logger that failed).
+    Gone,
+}
+
+/// One process of the graph as the launcher keeps it.
+#[derive(Debug)]
+pub struct Slot {
+    /// Its role.
+    pub role: Role,
+    /// Which body it is, for the body's slot (the other slots ignore it).
+    pub body: BodyKind,
+    /// Up, restarting or gone.
+    pub state: State,
+    /// Its restart policy and count.
+    pub supervisor: Supervisor,
+}
+
+impl Slot {
+    /// A slot for the running `child` of `role`.
+    pub fn up(role: Role, body: BodyKind, child: Child, spec: ProcessSpec) -> Slot {
+        Slot {
+            role,
+            body,
+            state: State::Up(child),
+            supervisor: Supervisor::new(spec),
+        }
+    }
+
+    /// Its process name (`sim`, `q-learner`, ...).
+    pub fn name(&self) -> &'static str {
+        process_name(self.role, self.body)
+    }
+
+    /// Its pid while it runs, else 0.
+    pub fn pid(&self) -> u32 {
+        match &self.state {
+            State::Up(c) => c.id(),
+            _ => 0,
+        }
+    }
+
+    /// Whether it runs now.
+    pub fn alive(&mut self) -> bool {
+        match &mut self.state {
+            State::Up(c) => matches!(c.try_wait(), Ok(None)),
+            _ => false,
+        }
+    }
+
+    /// Its exit status, if it was up and has exited since the last look.
+    pub fn exited(&mut self) -> Option<ExitStatus> {
+        match &mut self.state {
+            State::Up(c) => c.try_wait().ok().flatten(),
+            _ => None,
+        }
+    }
+
+    /// Whether it waits for a restart that is due at `now`.
+    pub fn due(&self, now: Instant) -> bool {
+        matches!(self.state, State::RestartAt(t) if t <= now)
+    }
+
+    /// Whether it waits for a restart at all.
+    pub fn restarting(&self) -> bool {
+        matches!(self.state, State::RestartAt(_))
+    }
+}
+
+/// What to do about a process that exited.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Verdict {
+    /// Start it again after this wait.
+    Restart(Duration),
+    /// It ended as its policy allows: stop the graph, without failure.
+    Done,
+    /// Stop the graph and report this failure.
+    GiveUp(String),
+}
+
+/// The restart policy of one process, with its recent restarts.
+#[derive(Debug, Clone)]
+pub struct Supervisor {
+    spec: ProcessSpec,
+    restarts: VecDeque<Instant>,
+    /// Restarts so far, in all.
+    pub total: u32,
+}
+
+impl Supervisor {
+    /// A supervisor for a process with `spec`.
+    pub fn new(spec: ProcessSpec) -> Self {
+        Supervisor {
+            spec,
+            restarts: VecDeque::new(),
+            total: 0,
+        }
+    }
+
+    /// Decides about an exit at `now`; `success` is a zero exit status.
+    pub fn on_exit(&mut self, success: bool, now: Instant) -> Verdict {
+        let wanted = match self.spec.restart {
+            Restart::Never => false,
+            Restart::OnFailure => !success,
+            Restart::Always => true,
+        };
+        if !wanted {
+            return if success {
+                Verdict::Done
+            } else {
+                Verdict::GiveUp("it failed and its restart policy does not restart it".into())
+            };
+        }
+        let window = Duration::from_secs_f64(self.spec.window_s);
+        while self
+            .restarts
+            .front()
+            .is_some_and(|t| now.duration_since(*t) > window)
+        {
+            self.restarts.pop_front();
+        }
+        let n = self.restarts.len() as u32;
+        if n >= self.spec.max_restarts {
+            return Verdict::GiveUp(format!(
+                "{n} restarts within {} s already (max_restarts)",
+                self.spec.window_s
+            ));
+        }
+        self.restarts.push_back(now);
+        self.total += 1;
+        let wait = self.spec.backoff_ms.saturating_mul(1 << n.min(16));
+        Verdict::Restart(Duration::from_millis(wait.min(2000)))
+    }
+}
+
+/// Watches the graph's progress: a graph whose processes all run but whose steps stopped (a
+/// process stopped or hung, one waiting for readers that never came, a body that cannot move)
+/// is reported once, and again when it moves on.
+#[derive(Debug, Clone)]
+pub struct StallWatch {
+    after: Duration,
+    last: Instant,
+    warned: bool,
+}
+
+impl StallWatch {
+    /// Reports a stall once no step has completed for `after`, counting from `now`.
+    pub fn new(after: Duration, now: Instant) -> Self {
+        StallWatch {
+            after,
+            last: now,
+            warned: false,
+        }
+    }
+
+    /// A step completed at `now`; if a stall had been reported, how long it lasted.
+    pub fn progress(&mut self, now: Instant) -> Option<Duration> {
+        let stalled = self.warned.then(|| now.duration_since(self.last));
+        self.last = now;
+        self.warned = false;
+        stalled
+    }
+
+    /// Whether the stall is to be reported now (once per stall).
+    pub fn check(&mut self, now: Instant) -> bool {
+        let due = !self.warned && now.duration_since(self.last) >= self.after;
+        self.warned |= due;
+        due
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_stall_is_reported_once_and_its_end_with_its_length() {
+        let t = Instant::now();
+        let s = Duration::from_secs;
+        let mut w = StallWatch::new(s(10), t);
+        assert!(!w.check(t + s(9)));
+        assert_eq!(w.progress(t + s(9)), None, "no stall: nothing to report");
+        assert!(!w.check(t + s(18)));
+        assert!(w.check(t + s(19)), "10 s without a step");
+        assert!(!w.check(t + s(30)), "once per stall");
+        assert_eq!(w.progress(t + s(31)), Some(s(22)));
+        assert!(!w.check(t + s(40)));
+        assert!(w.check(t + s(41)), "a new stall is reported again");
+    }
+
+    fn spec(restart: Restart) -> ProcessSpec {
+        ProcessSpec {
+            restart,
+            max_restarts: 3,
+            window_s: 10.0,
+            backoff_ms: 100,
+        }
+    }
+
+    #[test]
+    fn on_failure_backs_off_and_gives_up_past_the_maximum() {
+        let mut s = Supervisor::new(spec(Restart::OnFailure));
+        let t = Instant::now();
+        assert_eq!(
+            s.on_exit(false, t),
+            Verdict::Restart(Duration::from_millis(100))
+        );
+        assert_eq!(
+            s.on_exit(false, t),
+            Verdict::Restart(Duration::from_millis(200))
+        );
+        assert_eq!(
+            s.on_exit(false, t),
+            Verdict::Restart(Duration::from_millis(400))
+        );
+        assert!(matches!(s.on_exit(false, t), Verdict::GiveUp(_)));
+        // Outside the window the count starts over.
+        let later = t + Duration::from_secs(11);
+        assert_eq!(
+            s.on_exit(false, later),
+            Verdict::Restart(Duration::from_millis(100))
+        );
+        assert_eq!(s.total, 4);
+        // A clean exit is the end, not a failure.
+        assert_eq!(s.on_exit(true, later), Verdict::Done);
+    }
+
+    #[test]
+    fn never_and_always() {
+        let t = Instant::now();
+        let mut never = Supervisor::new(spec(Restart::Never));
+        assert!(matches!(never.on_exit(false, t), Verdict::GiveUp(_)));
+        assert_eq!(never.on_exit(true, t), Verdict::Done);
+        let mut always = Supervisor::new(spec(Restart::Always));
+        assert!(matches!(always.on_exit(true, t), Verdict::Restart(_)));
+    }
+
+    #[test]
+    fn backoff_is_capped_at_2_s() {
+        let mut s = Supervisor::new(ProcessSpec {
+            max_restarts: 100,
+            ..spec(Restart::OnFailure)
+        });
+        let t = Instant::now();
+        let mut last = Duration::ZERO;
+        for _ in 0..10 {
+            if let Verdict::Restart(d) = s.on_exit(false, t) {
+                last = d;
+            }
+        }
+        assert_eq!(last, Duration::from_secs(2));
+    }
+}
