@@ -16,6 +16,7 @@
 
 mod blueprint;
 mod columns;
+pub mod footer;
 pub mod run;
 
 pub use blueprint::blueprint;

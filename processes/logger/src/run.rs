@@ -2,7 +2,7 @@
 //! `.rrd` file, a viewer over gRPC (one it spawns, or one already running), or both. It only
 //! reads, polling: a slow logger loses messages (and counts them), never slows the control loop.
 
-use crate::{Logger, blueprint};
+use crate::{Logger, blueprint, footer};
 use clap::Parser;
 use serde::Deserialize;
 use somnav_interfaces::config::resolve;
@@ -90,13 +90,22 @@ fn open_stream(
     let builder = rerun::RecordingStreamBuilder::new("somnav")
         .recording_id(args.base.graph.clone())
         .with_default_blueprint(blueprint());
+    // No footer while streaming: its index would grow with every chunk (see `footer`).
+    let file = |path: &PathBuf| {
+        rerun::sink::FileSink::with_options(
+            path,
+            rerun::sink::FileSinkOptions {
+                write_footer: false,
+            },
+        )
+        .map_err(runtime)
+    };
     let rec = match (&args.record, url) {
-        (Some(path), None) => builder.save(path),
+        (Some(path), None) => builder.set_sinks((file(path)?,)),
         (None, Some(url)) => builder.connect_grpc_opts(url),
         (Some(path), Some(url)) => {
             let uri = url.parse().map_err(runtime)?;
-            let file = rerun::sink::FileSink::new(path).map_err(runtime)?;
-            builder.set_sinks((file, rerun::sink::GrpcSink::new(uri)))
+            builder.set_sinks((file(path)?, rerun::sink::GrpcSink::new(uri)))
         }
         (None, None) => {
             return Err(ProcessError::Runtime(
@@ -175,6 +184,12 @@ pub fn main() -> ExitCode {
         drain(&mut log)?;
         log.flush().map_err(runtime)?;
         publish(&log);
+        // Close the stream (the file sink writes the end of the stream and its thread ends),
+        // then give the file its footer.
+        drop(log);
+        if let Some(path) = &args.record {
+            footer::add_footer(path).map_err(ProcessError::Runtime)?;
+        }
         Ok(())
     })
 }

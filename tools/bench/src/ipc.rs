@@ -147,7 +147,7 @@ fn lockstep(n: u64, config: &Path, logger: bool) -> anyhow::Result<Lockstep> {
             }
         }
         for (_, child) in procs.iter_mut().filter(|p| p.0 == Role::Logger) {
-            launch::stop(child, Instant::now() + Duration::from_secs(5));
+            launch::stop(child, Instant::now() + Duration::from_secs(120));
         }
     }
     let _ = std::fs::remove_dir_all(&tmp);

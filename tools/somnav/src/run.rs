@@ -18,6 +18,10 @@ use std::time::{Duration, Instant};
 /// How long the processes get to stop before they are killed.
 const GRACE: Duration = Duration::from_secs(2);
 
+/// How long the logger gets: last of all, it closes the recording and writes its footer (a
+/// pass over the file: seconds for a million steps).
+const LOGGER_GRACE: Duration = Duration::from_secs(120);
+
 /// The launcher's record of the steps: decisions assembled into steps, the sliding means of
 /// the status line, and `metrics.csv` streamed into its temporary file as steps complete
 /// (put in place at the end). Nothing of the run's history is kept in memory.
@@ -123,7 +127,7 @@ fn start(
         let mut child = match launch::spawn(role, cfg.body, args, resume, 1) {
             Ok(c) => c,
             Err(e) => {
-                stop(&mut slots, |_| true);
+                stop(&mut slots, |_| true, GRACE);
                 return Err(e.into());
             }
         };
@@ -152,8 +156,9 @@ fn role_name(role: Role, body: BodyKind) -> &'static str {
 fn stop(
     slots: &mut [Slot],
     which: impl Fn(&Slot) -> bool,
+    grace: Duration,
 ) -> Vec<(&'static str, Option<std::process::ExitStatus>)> {
-    let deadline = Instant::now() + GRACE;
+    let deadline = Instant::now() + grace;
     let mut out = Vec::new();
     for s in slots.iter_mut().rev().filter(|s| which(s)) {
         let name = s.name();
@@ -451,7 +456,7 @@ fn shut_down(
     }
     let done = log.completed();
     events.info(done, &format!("the graph stops after {done} steps"));
-    for (name, status) in stop(slots, |s| s.role != Role::Logger) {
+    for (name, status) in stop(slots, |s| s.role != Role::Logger, GRACE) {
         match status {
             Some(s) if s.success() => {}
             Some(s) => events.warn(done, &format!("{name} exited with {s}")),
@@ -469,7 +474,7 @@ fn shut_down(
             }
         }
     }
-    let logger_end = stop(slots, |s| s.role == Role::Logger);
+    let logger_end = stop(slots, |s| s.role == Role::Logger, LOGGER_GRACE);
     eprintln!(
         "\rsomnav: {done} steps in {secs:.1} s ({:.0} steps/s), {} gaps, {} restarts",
         done as f64 / secs,
