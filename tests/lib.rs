@@ -1,5 +1,9 @@
 //! Support for the end-to-end tests: the real binaries, built once, and scratch folders.
 
+use somnav::GraphConfig;
+use somnav_experiments::Agent;
+use somnav_metrics::{Curves, MetricsCsv};
+use somnav_sim::World;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::OnceLock;
@@ -199,4 +203,102 @@ pub fn wait_for_step(graph: &str, n: u64) {
         Duration::from_millis(50),
         || status_number(graph, "  step ") >= n,
     );
+}
+
+/// The in-process runner's CSV for the graph config `config` with `seed`.
+pub fn in_process_csv(config: &str, seed: u64, steps: u64) -> String {
+    let cfg = GraphConfig::load(&root().join(config))
+        .unwrap()
+        .run_config();
+    let world = World::load(&cfg.world).unwrap();
+    let mut agent = Agent::new(&cfg, world, seed).unwrap();
+    let mut records = Vec::new();
+    agent.run_scheme(&cfg, steps, |r, _| records.push(r));
+    let mut out = MetricsCsv::new(Vec::new()).unwrap();
+    // The launcher labels the rows with the config's name.
+    let label = Path::new(config).file_stem().unwrap().to_string_lossy();
+    Curves::of(&records)
+        .write_csv(&mut out, &label, seed)
+        .unwrap();
+    String::from_utf8(out.into_inner().unwrap()).unwrap()
+}
+
+/// A `metrics.csv` read back: its step rows and its gap rows.
+#[derive(Debug, Default)]
+pub struct Table {
+    /// Each step row: its step and its other fields.
+    pub rows: Vec<(u64, Vec<String>)>,
+    /// Each gap row: the first step absent and how many.
+    pub gaps: Vec<(u64, u64)>,
+}
+
+impl Table {
+    /// Parses a `metrics.csv` (with the csv crate, as a user's tool would).
+    pub fn parse(text: &str) -> Table {
+        let mut t = Table::default();
+        let mut r = csv::Reader::from_reader(text.as_bytes());
+        let header: Vec<String> = r
+            .headers()
+            .expect("header")
+            .iter()
+            .map(String::from)
+            .collect();
+        assert_eq!(
+            header.last().map(String::as_str),
+            Some("missing"),
+            "{header:?}"
+        );
+        let mut last = 0;
+        for (i, rec) in r.records().enumerate() {
+            let rec = rec.expect("a well-formed row");
+            let step: u64 = rec[0].parse().expect("a step number");
+            assert!(step > last, "row {}: step {step} after step {last}", i + 2);
+            last = step;
+            let missing = &rec[rec.len() - 1];
+            if missing.is_empty() {
+                t.rows
+                    .push((step, rec.iter().skip(1).map(String::from).collect()));
+            } else {
+                t.gaps.push((step, missing.parse().expect("a count")));
+            }
+        }
+        t
+    }
+
+    /// Asserts the table holds each step of `first..=last` exactly once, in a row or a gap
+    /// row, in order: nothing renumbered, nothing dropped unsaid.
+    pub fn assert_covers(&self, first: u64, last: u64) {
+        let mut spans: Vec<(u64, u64)> = self.rows.iter().map(|(s, _)| (*s, 1)).collect();
+        spans.extend(self.gaps.iter().copied());
+        spans.sort();
+        let mut next = first;
+        for (s, n) in spans {
+            assert_eq!(
+                s, next,
+                "step {next} missing or counted twice (next entry: {s}, {n} steps)"
+            );
+            next = s + n;
+        }
+        assert_eq!(next, last + 1, "the table ends before step {last}");
+    }
+
+    /// The steps absent from the table.
+    pub fn missing(&self) -> u64 {
+        self.gaps.iter().map(|g| g.1).sum()
+    }
+}
+
+/// Runs a stock rerun-sdk script of `tests/` on `rrd`; its stdout.
+pub fn rrd_script(script: &str, rrd: &Path) -> String {
+    let read = Command::new(rerun_venv().join("bin/python"))
+        .arg(root().join("tests").join(script))
+        .arg(rrd)
+        .output()
+        .unwrap();
+    assert!(
+        read.status.success(),
+        "{script}: {}",
+        String::from_utf8_lossy(&read.stderr)
+    );
+    String::from_utf8(read.stdout).unwrap()
 }

@@ -2,13 +2,12 @@
 
 use somnav::GraphConfig;
 use somnav_experiments::Agent;
-use somnav_metrics::{CSV_HEADER, Curves};
 use somnav_node::topology::{self, Role};
 use somnav_q_learner::Selector;
 use somnav_sim::World;
 use somnav_tests::{
-    collisions_per_100, graph_name, pids_of, rerun_venv, residue, root, scratch, signal, somnav,
-    wait_until,
+    Table, collisions_per_100, graph_name, in_process_csv, pids_of, rerun_venv, residue, root,
+    rrd_script, scratch, signal, somnav, wait_until,
 };
 use std::collections::HashMap;
 use std::os::unix::process::CommandExt;
@@ -22,24 +21,6 @@ fn secs(n: u64) -> Duration {
 
 fn ms(n: u64) -> Duration {
     Duration::from_millis(n)
-}
-
-/// The in-process runner's CSV for the graph config `config` with `seed`.
-fn in_process_csv(config: &str, seed: u64, steps: u64) -> String {
-    let cfg = GraphConfig::load(&root().join(config))
-        .unwrap()
-        .run_config();
-    let world = World::load(&cfg.world).unwrap();
-    let mut agent = Agent::new(&cfg, world, seed).unwrap();
-    let mut records = Vec::new();
-    agent.run_scheme(&cfg, steps, |r, _| records.push(r));
-    let mut out = format!("{CSV_HEADER}\n").into_bytes();
-    // The launcher labels the rows with the config's name.
-    let label = Path::new(config).file_stem().unwrap().to_string_lossy();
-    Curves::of(&records)
-        .write_csv(&mut out, &label, seed)
-        .unwrap();
-    String::from_utf8(out).unwrap()
 }
 
 /// Asserts two CSVs are equal, naming the first line that differs (not printing both).
@@ -274,7 +255,8 @@ fn a_killed_q_learner_is_restarted_from_its_checkpoint_and_the_run_completes() {
     assert!(err.contains("q-learner exited"), "{err}");
     assert!(err.contains("1 restarts"), "{err}");
     let csv = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
-    assert_eq!(csv.lines().count(), 5001);
+    // Every step once, as a row or (the transition the kill cut) in a gap row.
+    Table::parse(&csv).assert_covers(1, 5000);
     // Learning survived: in the 1000 steps after the restart the robot avoids walls far
     // better than the random policy does (it would be back there had the Q-table been lost).
     let restart_step: u64 = err
@@ -560,21 +542,6 @@ fn the_sensory_map_publishes_snapshots_for_the_logger() {
     );
 }
 
-/// Runs a stock rerun-sdk script of `tests/` on `rrd`; its stdout.
-fn rrd_script(script: &str, rrd: &Path) -> String {
-    let read = Command::new(rerun_venv().join("bin/python"))
-        .arg(root().join("tests").join(script))
-        .arg(rrd)
-        .output()
-        .unwrap();
-    assert!(
-        read.status.success(),
-        "{script}: {}",
-        String::from_utf8_lossy(&read.stderr)
-    );
-    String::from_utf8(read.stdout).unwrap()
-}
-
 /// `rerun rrd <args> <rrd>` of the stock CLI: (success, stdout and stderr).
 fn rerun_rrd(args: &[&str], rrd: &Path) -> (bool, String) {
     let out = Command::new(rerun_venv().join("bin/rerun"))
@@ -658,7 +625,7 @@ fn the_recording_passes_the_stock_rerun_tools_and_holds_the_csv_metrics() {
         "event\t500\tINFO\tq-learner: checkpoint of step 500 written",
         "event\t2500\tINFO\tsensory-map: checkpoint of step 2500 written",
         "INFO\tlauncher: the graph stops after 3000 steps",
-        "logger: logger stopped after",
+        "logger: logger stopped at step",
         "view\tworld: robot, trail, collisions (Fig. 2)",
         "view\tcollisions per 100 steps (Fig. 4)",
         "view\tsensory map: left × front (Fig. 3)",
@@ -776,20 +743,19 @@ fn listeners(port: u16) -> Vec<String> {
 }
 
 #[test]
-fn spawn_starts_a_loopback_viewer_that_shows_the_running_graph() {
+fn spawn_starts_its_own_loopback_viewer_beside_a_squatter_and_closes_it_with_the_run() {
     let dir = scratch("spawn");
     let bin = dir.join("bin");
     std::fs::create_dir_all(&bin).unwrap();
     std::os::unix::fs::symlink(native_viewer(), bin.join("rerun")).unwrap();
-    let port = std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port();
+    // Another program already listens on the configured port: it must receive nothing.
+    let squatter = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    squatter.set_nonblocking(true).unwrap();
+    let held = squatter.local_addr().unwrap().port();
     let cfg = config_with(
         &dir,
         "mode = \"realtime\"\nrate_hz = 200.0",
-        &format!("[logger]\nviewer_port = {port}\nviewer_headless = true"),
+        &format!("[logger]\nviewer_port = {held}\nviewer_headless = true"),
     );
     let graph = graph_name("spawn");
     let path = format!(
@@ -797,6 +763,7 @@ fn spawn_starts_a_loopback_viewer_that_shows_the_running_graph() {
         bin.display(),
         std::env::var("PATH").unwrap_or_default()
     );
+    let state = dir.join("state");
     let mut child = somnav()
         .arg("run")
         .arg(&cfg)
@@ -808,6 +775,8 @@ fn spawn_starts_a_loopback_viewer_that_shows_the_running_graph() {
             "--no-record",
             "--spawn",
         ])
+        .arg("--state-dir")
+        .arg(&state)
         .env("PATH", path)
         .env("XDG_RUNTIME_DIR", &dir)
         .stderr(std::process::Stdio::piped())
@@ -816,11 +785,21 @@ fn spawn_starts_a_loopback_viewer_that_shows_the_running_graph() {
     wait_until("no logger steps", secs(60), ms(50), || {
         logger_steps(&graph) >= 500
     });
+    let viewer = somnav_node::viewer::SpawnedViewer::load(&state).expect("the viewer's record");
+    let port: u16 = viewer
+        .url
+        .rsplit(':')
+        .next()
+        .and_then(|p| p.split('/').next())
+        .and_then(|p| p.parse().ok())
+        .unwrap();
+    assert_ne!(port, held, "{}", viewer.url);
     // Loopback only: 127.0.0.1 is 0100007F in /proc/net/tcp.
     assert_eq!(listeners(port), ["0100007F"], "the viewer's port {port}");
     let shot = dir.join("shot.png");
     let py = format!(
-        "from rerun.experimental import ViewerClient\nViewerClient.connect('rerun+http://127.0.0.1:{port}/proxy').save_screenshot({:?})",
+        "from rerun.experimental import ViewerClient\nViewerClient.connect('{}').save_screenshot({:?})",
+        viewer.url,
         shot.display().to_string()
     );
     let out = Command::new(rerun_venv().join("bin/python"))
@@ -829,11 +808,13 @@ fn spawn_starts_a_loopback_viewer_that_shows_the_running_graph() {
         .unwrap();
     signal(child.id() as i32, libc::SIGINT);
     let status = child.wait().unwrap();
-    // The viewer outlives the run (a user keeps watching); this one is stopped here, before
-    // the launcher's stderr is read (the viewer holds it too).
-    for pid in pids_with(&format!("--port={port}")) {
-        signal(pid, libc::SIGTERM);
-    }
+    // The viewer ended with the run (it holds the launcher's stderr while it lives).
+    assert!(
+        !viewer.alive(),
+        "the viewer (group {}) outlived the run",
+        viewer.pgid
+    );
+    assert!(pids_with(&format!("--port={port}")).is_empty());
     let err = std::io::read_to_string(child.stderr.take().unwrap()).unwrap();
     assert!(
         out.status.success(),
@@ -841,12 +822,23 @@ fn spawn_starts_a_loopback_viewer_that_shows_the_running_graph() {
         String::from_utf8_lossy(&out.stderr)
     );
     assert!(status.success(), "{status}: {err}");
+    assert!(
+        err.contains(&format!("port {held} is held by another program")),
+        "{err}"
+    );
     let png = std::fs::read(&shot).unwrap();
     assert!(
         png.starts_with(b"\x89PNG") && png.len() > 20_000,
         "{} bytes",
         png.len()
     );
+    // Rerun's probe of the port may have connected; not a byte of the run went there.
+    while let Ok((mut conn, _)) = squatter.accept() {
+        conn.set_nonblocking(true).unwrap();
+        let mut buf = [0u8; 4096];
+        let got = std::io::Read::read(&mut conn, &mut buf).unwrap_or(0);
+        assert_eq!(got, 0, "the squatter received {got} bytes");
+    }
 }
 
 /// Pids of the processes whose command line has the argument `arg`.
@@ -966,11 +958,12 @@ fn a_growing_neural_gas_resumes_with_its_graph_and_goes_on_growing() {
     let grown = |t: u64| 2 + (t / 50) as usize;
     let g1 = first.graph.clone().expect("a graph");
     assert_eq!(g1.ids.len(), grown(step), "2 units + one every 50 steps");
+    // `--steps` is the graph's step: the resumed run goes on to step 3000.
     let err = run_config_to(
         "config/sim-gng.toml",
         &dir,
         &graph_name("gngr2"),
-        1000,
+        3000,
         3,
         &args(true),
     );
@@ -992,7 +985,14 @@ fn a_growing_neural_gas_resumes_with_its_graph_and_goes_on_growing() {
     assert_eq!(q.rows.iter().map(|r| r.0).collect::<Vec<_>>(), units);
     // And it had not forgotten: the resumed robot avoids walls from its first steps.
     let csv = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
-    let resumed = collisions_per_100(&csv, 1, 1000);
+    let t = Table::parse(&csv);
+    let from = t.rows[0].0;
+    assert!(
+        (2000..=2010).contains(&from),
+        "the resumed run's first step: {from}"
+    );
+    t.assert_covers(from, 3000);
+    let resumed = collisions_per_100(&csv, from, from + 899);
     let random = random_policy_collisions(3);
     assert!(
         resumed < 0.5 * random,
@@ -1037,5 +1037,5 @@ fn a_graph_that_stops_stepping_is_reported_and_its_recovery_too() {
     assert!((2.0..10.0).contains(&again), "stalled {again} s");
     // Reported once, and the run still completed every step.
     assert_eq!(err.matches("no step for").count(), 1, "{err}");
-    assert!(err.contains("30000 steps in"), "{err}");
+    assert!(err.contains("graph step 30000 after"), "{err}");
 }

@@ -3,7 +3,7 @@
 
 use somnav_khepera::protocol::{Command, ProtocolError, Reply};
 use somnav_khepera::{Link, LinkError};
-use somnav_tests::{bin_dir, collisions_per_100, root, wait_for_step};
+use somnav_tests::{Table, bin_dir, collisions_per_100, root, wait_for_step};
 use std::io::{BufRead, BufReader};
 use std::process::{Child, Command as Process, Stdio};
 use std::sync::{Arc, Mutex, OnceLock};
@@ -221,7 +221,7 @@ fn random_policy_on_the_emulator() -> f64 {
 #[test]
 fn the_graph_learns_on_the_emulated_robot() {
     let (csv, err, _) = run_on_emulator("kgraph", &LEARNING_EMU, 1500);
-    assert_eq!(csv.lines().count(), 1501);
+    Table::parse(&csv).assert_covers(1, 1500);
     assert!(err.contains("khepera"), "{err}");
     let late = collisions_per_100(&csv, 1101, 1500);
     let random = random_policy_on_the_emulator();
@@ -241,7 +241,7 @@ fn garbage_and_dropped_replies_during_a_run_are_faults_not_failures() {
         &["--speedup", "20", "--garbage", "0.03", "--drop", "0.03"],
         300,
     );
-    assert_eq!(csv.lines().count(), 301, "{err}");
+    Table::parse(&csv).assert_covers(1, 300);
     // Every fault was reported (warnings go to stderr as well as to the event log).
     assert!(
         err.contains("somnav-khepera: ") && err.contains("attempt 1 of 4"),
@@ -265,7 +265,7 @@ fn an_unplug_for_2_s_is_reconnected_with_the_wheels_stopped_first_and_the_run_go
         ],
         500,
     );
-    assert_eq!(csv.lines().count(), 501, "{err}");
+    Table::parse(&csv).assert_covers(1, 500);
     // Nothing learnt was lost: no process of the graph was restarted.
     assert!(err.contains(" 0 restarts"), "{err}");
     // The outage was seen and reported: the link lost, the port missing while unplugged.
@@ -460,7 +460,7 @@ fn in_realtime_mode_the_robot_steps_at_the_configured_rate() {
     let t0 = std::time::Instant::now();
     let (csv, _, _) = run_on_emulator_with("krate", &["--speedup", "20"], 60, &slow, None, false);
     let took = t0.elapsed();
-    assert_eq!(csv.lines().count(), 61);
+    Table::parse(&csv).assert_covers(1, 60);
     // 60 steps at 40 per second: at least 1.45 s (the first step starts at once).
     assert!(took >= Duration::from_millis(1450), "took {took:?}");
 }

@@ -3,12 +3,10 @@
 //! Neural Gas changes), plus per-run figures for the summary.
 
 use crate::record::StepRecord;
+use crate::table::MetricsCsv;
 use crate::window::{Means, SlidingWindow};
 use somnav_interfaces::Action;
 use std::io::{self, Write};
-
-/// The header of `metrics.csv`.
-pub const CSV_HEADER: &str = "step,collisions_100,reward_mean_100,clustering_error_100,forward_frac_100,map_size,condition,seed";
 
 /// Per-step sliding means of one run; index t−1 holds step t's window max(1, t−99)..t.
 #[derive(Debug, Clone, PartialEq)]
@@ -69,35 +67,18 @@ impl Curves {
         }
     }
 
-    /// Writes one CSV row per step (no header).
-    pub fn write_csv(&self, out: &mut impl Write, condition: &str, seed: u64) -> io::Result<()> {
+    /// Writes one `metrics.csv` row per step.
+    pub fn write_csv<W: Write>(
+        &self,
+        out: &mut MetricsCsv<W>,
+        condition: &str,
+        seed: u64,
+    ) -> io::Result<()> {
         for t in 1..=self.collisions_100.len() {
-            csv_row(out, t as u64, &self.at(t), condition, seed)?;
+            out.row(t as u64, &self.at(t), condition, seed)?;
         }
         Ok(())
     }
-}
-
-/// Writes the `metrics.csv` row of step `step` (the columns of [`CSV_HEADER`]).
-pub fn csv_row(
-    out: &mut impl Write,
-    step: u64,
-    m: &Means,
-    condition: &str,
-    seed: u64,
-) -> io::Result<()> {
-    writeln!(
-        out,
-        "{},{:.4},{:.6},{:.6},{:.4},{},{},{}",
-        step,
-        m.collisions_100,
-        m.reward_mean_100,
-        m.clustering_error_100,
-        m.forward_frac_100,
-        m.map_size,
-        condition,
-        seed
-    )
 }
 
 /// The per-run figures the summary aggregates over seeds.
@@ -245,13 +226,12 @@ mod tests {
     #[test]
     fn csv_rows_are_one_based_and_labelled() {
         let records = vec![rec(true, Action::TurnLeft, -1.0, 0.5); 3];
-        let mut out = Vec::new();
+        let mut out = MetricsCsv::new(Vec::new()).unwrap();
         Curves::of(&records).write_csv(&mut out, "c", 7).unwrap();
-        let s = String::from_utf8(out).unwrap();
-        let first = s.lines().next().unwrap();
-        assert_eq!(first, "1,100.0000,-1.000000,0.500000,0.0000,100,c,7");
-        assert_eq!(s.lines().count(), 3);
-        assert_eq!(CSV_HEADER.split(',').count(), first.split(',').count());
+        let s = String::from_utf8(out.into_inner().unwrap()).unwrap();
+        let first = s.lines().nth(1).unwrap();
+        assert_eq!(first, "1,100.0000,-1.000000,0.500000,0.0000,100,c,7,");
+        assert_eq!(s.lines().count(), 4);
     }
 
     #[test]

@@ -7,10 +7,12 @@ pub mod assembler;
 pub mod curves;
 pub mod file;
 pub mod record;
+pub mod table;
 pub mod window;
 
 pub use assembler::{Closed, Decision, StepAssembler};
-pub use curves::{CSV_HEADER, Curves, RunFigures, csv_row, first_step_below, first_step_rewarded};
+pub use curves::{Curves, RunFigures, first_step_below, first_step_rewarded};
 pub use file::{AtomicFile, atomic_write};
 pub use record::StepRecord;
+pub use table::{CSV_HEADER, MetricsCsv};
 pub use window::{Means, SlidingWindow, WINDOW};

@@ -53,11 +53,15 @@ pub struct LoggerSpec {
     /// Address the spawned viewer's gRPC server binds to: loopback, so a run is not visible
     /// on the network unless the config says so (e.g. "0.0.0.0").
     pub viewer_bind: std::net::IpAddr,
-    /// Its port.
+    /// Its port; 0: one the OS gives. A port another program holds is never streamed to:
+    /// the viewer then takes a free one.
     pub viewer_port: u16,
     /// Run the spawned viewer without a window (a machine without a display: it still
     /// serves gRPC and takes screenshots).
     pub viewer_headless: bool,
+    /// Leave the spawned viewer open when the run ends (to go on looking); it is closed with
+    /// the run otherwise.
+    pub keep_viewer: bool,
 }
 
 impl Default for LoggerSpec {
@@ -66,6 +70,7 @@ impl Default for LoggerSpec {
             viewer_bind: std::net::Ipv4Addr::LOCALHOST.into(),
             viewer_port: 9876,
             viewer_headless: false,
+            keep_viewer: false,
         }
     }
 }
@@ -77,11 +82,8 @@ pub fn default_rate() -> f64 {
 
 /// Reads `path` and deserialises the keys `T` names (others are left to other processes).
 pub fn load<T: DeserializeOwned>(path: &Path) -> Result<T, FileError> {
-    let src = std::fs::read_to_string(path).map_err(|e| FileError {
-        path: path.to_path_buf(),
-        line: None,
-        message: format!("cannot read the graph config ({e}); configs live in config/"),
-    })?;
+    let src =
+        somnav_interfaces::limits::read_text(path, "graph config", "configs live in config/")?;
     parse(&src, path)
 }
 

@@ -1,19 +1,22 @@
 //! The runtime every process of the graph shares: the payloads with their topics
 //! ([`payload`]), the topology table ([`topology`]), the ports ([`port`]), the task model and
-//! its serve loop ([`task`]), the process command line ([`args`]), checkpoints, config
-//! reading, and the timers of a body ([`pacing`]). The domain types live in
-//! `somnav-interfaces`, which knows nothing of IPC.
+//! its serve loop ([`task`]), the process command line ([`args`]), checkpoints, a body's
+//! per-step [`journal`], config reading, the timers of a body ([`pacing`]), and the viewer a
+//! run spawned ([`viewer`]). The domain types live in `somnav-interfaces`, which knows
+//! nothing of IPC.
 
 pub mod args;
 pub mod checkpoint;
 pub mod config;
 pub mod discovery;
+pub mod journal;
 pub mod pacing;
 pub mod payload;
 pub mod port;
 pub mod swap;
 pub mod task;
 pub mod topology;
+pub mod viewer;
 
 pub use args::{ProcessArgs, ProcessError};
 pub use port::{Events, Inbox, IpcError, Node, Outbox};

@@ -6,6 +6,7 @@
 
 use crate::geometry::{P2, Segment, V2, cross};
 use serde::Deserialize;
+use somnav_interfaces::limits::{MAX_COORD_CM, MAX_WORLD_PIECES};
 use somnav_interfaces::{FileError, line_of};
 use std::path::{Path, PathBuf};
 use toml::Spanned;
@@ -97,13 +98,11 @@ fn p(a: [f64; 2]) -> P2 {
 impl World {
     /// Loads and validates a world file.
     pub fn load(path: &Path) -> Result<World, WorldError> {
-        let src = std::fs::read_to_string(path).map_err(|e| WorldError {
-            path: path.to_path_buf(),
-            line: None,
-            message: format!(
-                "cannot read the world file ({e}); check the path (worlds live in config/worlds/)"
-            ),
-        })?;
+        let src = somnav_interfaces::limits::read_text(
+            path,
+            "world file",
+            "check the path (worlds live in config/worlds/)",
+        )?;
         World::parse(&src, path)
     }
 
@@ -117,18 +116,48 @@ impl World {
         let file: WorldFile =
             toml::from_str(src).map_err(|e| err(e.span(), e.message().to_string()))?;
 
+        // Every number of a world is a length (cm) or an angle (degrees) of an arena.
         let finite = |vals: &[f64], span: std::ops::Range<usize>, what: &str| {
-            if vals.iter().all(|v| v.is_finite()) {
+            if vals
+                .iter()
+                .all(|v| v.is_finite() && v.abs() <= MAX_COORD_CM)
+            {
                 Ok(())
             } else {
                 Err(err(
                     Some(span),
                     format!(
-                        "{what} has a number that is not finite (nan or inf); use plain numbers in cm"
+                        "{what} has a number that is not finite (nan or inf) or beyond \
+                         ±{MAX_COORD_CM} cm (an arena's extent); use plain numbers in cm"
                     ),
                 ))
             }
         };
+        let counts = [
+            ("outer corners", file.outer.get_ref().len()),
+            ("boxes", file.boxes.len()),
+            ("walls", file.walls.len()),
+            ("pockets", file.pockets.len()),
+        ];
+        if let Some((what, n)) = counts.iter().find(|(_, n)| *n > MAX_WORLD_PIECES) {
+            return Err(err(
+                None,
+                format!("the world has {n} {what}: at most {MAX_WORLD_PIECES}"),
+            ));
+        }
+        if let Some(w) = file
+            .walls
+            .iter()
+            .find(|w| w.get_ref().points.len() > MAX_WORLD_PIECES)
+        {
+            return Err(err(
+                Some(w.span()),
+                format!(
+                    "a wall of {} points: at most {MAX_WORLD_PIECES}",
+                    w.get_ref().points.len()
+                ),
+            ));
+        }
 
         // Outer boundary: a closed simple polygon.
         let outer_span = file.outer.span();
@@ -271,6 +300,18 @@ impl World {
                 format!(
                     "the start ({}, {}) lies outside the outer wall; put it inside the arena",
                     start.x, start.y
+                ),
+            ));
+        }
+        // Inside a box the start is clear of every wall, yet the robot is walled in.
+        if let Some(b) = file.boxes.iter().map(|b| b.get_ref()).find(|b| {
+            (b.min[0]..=b.max[0]).contains(&start.x) && (b.min[1]..=b.max[1]).contains(&start.y)
+        }) {
+            return Err(err(
+                Some(start_span),
+                format!(
+                    "the start ({}, {}) lies inside the box {:?}..{:?}; put it in the open arena",
+                    start.x, start.y, b.min, b.max
                 ),
             ));
         }

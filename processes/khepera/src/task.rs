@@ -6,10 +6,11 @@
 
 use crate::motion::Move;
 use crate::{KheperaSpec, Moved, Robot};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use somnav_interfaces::config::resolve;
 use somnav_motor::MotorSpec;
 use somnav_node::config::{Mode, default_rate};
+use somnav_node::journal::{self, Journal};
 use somnav_node::pacing::{Pacer, Shown};
 use somnav_node::payload::{Flag, SensorFrame, Source, WheelCommand};
 use somnav_node::{Context, Events, ProcessError, Role, Task};
@@ -73,6 +74,16 @@ pub struct Driver {
     /// The world's start pose: where the odometry's origin is.
     origin: [f64; 3],
     pacer: Pacer,
+    /// Where each step's state is kept for a restart (none without a state folder).
+    journal: Option<Journal>,
+}
+
+/// What the journal keeps of the driver at a step: a restarted driver goes on from that step
+/// with the pose it had (its odometry starts again from zero when it reconnects).
+#[derive(Serialize, Deserialize)]
+struct Kept {
+    pose: [f64; 3],
+    collided: bool,
 }
 
 impl Driver {
@@ -114,6 +125,17 @@ impl Driver {
             oy + x * oh.sin() + y * oh.cos(),
             oh + h,
         ];
+        if let Some(j) = &mut self.journal {
+            let kept = Kept {
+                pose,
+                collided: self.collided,
+            };
+            // A journal that cannot be written costs the restart its place, not the run.
+            if let Err(e) = j.write(self.seq, &kept) {
+                self.events.warn(self.seq, &e.to_string());
+                self.journal = None;
+            }
+        }
         let f = SensorFrame {
             seq: self.seq,
             source: Source::HARDWARE,
@@ -139,7 +161,7 @@ impl Task for Driver {
         keys.khepera.validate().map_err(|m| ctx.invalid(m))?;
         let world = World::load(&resolve(&keys.world, &ctx.args.config))?;
         let s = world.start;
-        Ok(Driver {
+        let mut d = Driver {
             robot: Robot::new(keys.khepera),
             events: ctx.events()?,
             seq: ctx.args.start_seq.max(1),
@@ -151,7 +173,25 @@ impl Task for Driver {
             range_cm: keys.robot.range,
             origin: [s.x, s.y, s.heading_deg.to_radians()],
             pacer: Pacer::new(keys.mode, keys.rate_hz),
-        })
+            journal: None,
+        };
+        let Some(dir) = &ctx.args.state_dir else {
+            return Ok(d);
+        };
+        // Restarted (or resumed): go on from the last step shown, where the robot was.
+        if ctx.args.resume
+            && let Some((seq, kept)) = journal::read::<Kept>(dir, Driver::NAME)?
+        {
+            d.seq = seq;
+            d.collided = kept.collided;
+            d.origin = kept.pose;
+            d.events.info(
+                seq,
+                &format!("khepera goes on from step {seq}, where its journal left it"),
+            );
+        }
+        d.journal = Some(Journal::create(dir, Driver::NAME)?);
+        Ok(d)
     }
 
     fn start(&mut self, now: Instant) -> Option<SensorFrame> {

@@ -18,13 +18,14 @@ mod blueprint;
 mod columns;
 pub mod footer;
 pub mod run;
+pub mod viewer;
 
 pub use blueprint::blueprint;
 
 use columns::{ActionRow, FrameRow, MetricRow, Rows};
 use rerun::{RecordingStream, RecordingStreamResult};
 use somnav_metrics::{SlidingWindow, StepAssembler};
-use somnav_node::payload::{ActionMsg, Event, MapSnapshot, SensorFrame};
+use somnav_node::payload::{ActionMsg, Event, LoggerStats, MapSnapshot, SensorFrame};
 use somnav_world::World;
 use std::time::{Duration, Instant, SystemTime};
 
@@ -38,10 +39,10 @@ const TRAIL_MAX: usize = 3000;
 const COLLISIONS_MAX: usize = 2000;
 
 /// The steps skipped between the last seq seen and `seq` (a repeat or an older one skips
-/// none); advances `last`.
-fn missed(last: &mut u64, seq: u64) -> u64 {
-    let n = seq.saturating_sub(*last + 1);
-    *last = (*last).max(seq);
+/// none; the first seen starts the count); advances `last`.
+fn missed(last: &mut Option<u64>, seq: u64) -> u64 {
+    let n = last.map_or(0, |l| seq.saturating_sub(l + 1));
+    *last = Some(last.map_or(seq, |l| l.max(seq)));
     n
 }
 
@@ -66,10 +67,13 @@ pub struct Logger {
     collisions: Vec<[f32; 2]>,
     /// New collisions since the marks were last drawn.
     new_collisions: bool,
-    /// The last seq seen of frames and of actions (0 before the first: a graph starts at 1).
-    last_frame: u64,
-    last_action: u64,
-    gaps: u64,
+    /// The last seq seen of frames and of actions (none before the first).
+    last_frame: Option<u64>,
+    last_action: Option<u64>,
+    /// Frames recorded, and the steps whose frame or decision was missed.
+    frames_recorded: u64,
+    frames_missed: u64,
+    decisions_missed: u64,
 }
 
 impl Logger {
@@ -97,21 +101,29 @@ impl Logger {
             trail: Vec::new(),
             collisions: Vec::new(),
             new_collisions: false,
-            last_frame: 0,
-            last_action: 0,
-            gaps: 0,
+            last_frame: None,
+            last_action: None,
+            frames_recorded: 0,
+            frames_missed: 0,
+            decisions_missed: 0,
         })
     }
 
     /// Messages missed so far: the steps skipped in the frame sequence plus those skipped in
     /// the action sequence.
     pub fn gaps(&self) -> u64 {
-        self.gaps
+        self.frames_missed + self.decisions_missed
     }
 
-    /// The steps completed so far, as the metrics CSV has them.
-    pub fn steps(&self) -> u64 {
-        self.steps.completed()
+    /// What is recorded so far, as the launcher shows it: frames recorded and missed add up
+    /// to the span from the first step seen to the last.
+    pub fn stats(&self) -> LoggerStats {
+        LoggerStats {
+            steps: self.frames_recorded,
+            gaps: self.frames_missed,
+            last_step: self.last_frame.unwrap_or(0),
+            decisions_missed: self.decisions_missed,
+        }
     }
 
     fn at(&self, seq: u64) {
@@ -123,9 +135,15 @@ impl Logger {
         self.oldest.get_or_insert_with(Instant::now);
     }
 
-    /// A sensor frame: the robot, its trail, its collisions, the IR readings.
+    /// A sensor frame: the robot, its trail, its collisions, the IR readings. A frame of a
+    /// step already recorded (sent again after a silence or a restart of the body, the same
+    /// frame) is not recorded twice: the step timeline only goes forward.
     pub fn frame(&mut self, f: &SensorFrame) {
-        self.gaps += missed(&mut self.last_frame, f.seq);
+        if self.last_frame.is_some_and(|l| f.seq <= l) {
+            return;
+        }
+        self.frames_missed += missed(&mut self.last_frame, f.seq);
+        self.frames_recorded += 1;
         let [x, y, heading] = f.pose;
         self.frames.push(
             f.seq,
@@ -154,7 +172,7 @@ impl Logger {
     /// An action: the choice, its Q-values and temperature, the reward of the step it closed,
     /// and the sliding metrics of that step.
     pub fn action(&mut self, a: &ActionMsg) {
-        self.gaps += missed(&mut self.last_action, a.seq);
+        self.decisions_missed += missed(&mut self.last_action, a.seq);
         let t = now_ns();
         self.actions.push(
             a.seq,
@@ -174,7 +192,7 @@ impl Logger {
                 MetricRow {
                     reward: record.reward,
                     window: self.window.push(&record),
-                    gaps: self.gaps,
+                    gaps: self.gaps(),
                 },
             );
         }
@@ -276,16 +294,17 @@ mod tests {
 
     #[test]
     fn missed_counts_skipped_steps_from_the_first() {
-        let mut last = 0;
+        let mut last = None;
         assert_eq!(missed(&mut last, 1), 0);
         assert_eq!(missed(&mut last, 2), 0);
         // A repeat (a frame sent again) or an older seq skips nothing.
         assert_eq!(missed(&mut last, 2), 0);
         assert_eq!(missed(&mut last, 1), 0);
         assert_eq!(missed(&mut last, 6), 3);
-        assert_eq!(last, 6);
-        // A logger that starts late has missed the steps before its first.
-        let mut late = 0;
-        assert_eq!(missed(&mut late, 101), 100);
+        assert_eq!(last, Some(6));
+        // A resumed run's first step starts the count.
+        let mut resumed = None;
+        assert_eq!(missed(&mut resumed, 101), 0);
+        assert_eq!(missed(&mut resumed, 105), 3);
     }
 }

@@ -2,7 +2,7 @@
 //! `.rrd` file, a viewer over gRPC (one it spawns, or one already running), or both. It only
 //! reads, polling: a slow logger loses messages (and counts them), never slows the control loop.
 
-use crate::{Logger, blueprint, footer};
+use crate::{Logger, blueprint, footer, viewer};
 use clap::Parser;
 use serde::Deserialize;
 use somnav_interfaces::config::resolve;
@@ -53,30 +53,6 @@ fn runtime(e: impl std::fmt::Display) -> ProcessError {
     ProcessError::Runtime(e.to_string())
 }
 
-/// Starts the viewer (loopback unless the config binds elsewhere); its gRPC URL.
-fn spawn_viewer(spec: &LoggerSpec) -> Result<String, ProcessError> {
-    let opts = rerun::SpawnOptions {
-        port: spec.viewer_port,
-        wait_for_bind: true,
-        extra_args: vec!["--bind".into(), spec.viewer_bind.to_string()],
-        hide_welcome_screen: true,
-        headless: spec.viewer_headless,
-        ..Default::default()
-    };
-    rerun::spawn(&opts).map_err(|e| {
-        ProcessError::Runtime(format!(
-            "cannot start the Rerun viewer ({e}); install it with `pip install rerun-sdk==0.36.3` \
-             so `rerun` is on PATH, or record to a file and open it later"
-        ))
-    })?;
-    let host = if spec.viewer_bind.is_unspecified() {
-        "127.0.0.1".to_string()
-    } else {
-        spec.viewer_bind.to_string()
-    };
-    Ok(format!("rerun+http://{host}:{}/proxy", spec.viewer_port))
-}
-
 /// The recording stream to the sinks asked for, laid out by [`blueprint`].
 fn open_stream(
     args: &LoggerArgs,
@@ -84,7 +60,7 @@ fn open_stream(
 ) -> Result<rerun::RecordingStream, ProcessError> {
     let url = match (&args.connect, args.spawn) {
         (Some(url), _) => Some(url.clone()),
-        (None, true) => Some(spawn_viewer(spec)?),
+        (None, true) => Some(viewer::spawn(spec, args.base.state_dir.as_deref())?),
         (None, false) => None,
     };
     let builder = rerun::RecordingStreamBuilder::new("somnav")
@@ -157,10 +133,7 @@ pub fn main() -> ExitCode {
             Ok(())
         };
         let publish = |log: &Logger| {
-            let _ = stats.send(LoggerStats {
-                steps: log.steps(),
-                gaps: log.gaps(),
-            });
+            let _ = stats.send(log.stats());
         };
         // Every topic is drained each POLL: at most a few hundred steps wait.
         while !node.stopping() {
@@ -172,13 +145,13 @@ pub fn main() -> ExitCode {
             }
         }
         drain(&mut log)?;
-        let seq = log.steps();
+        let st = log.stats();
         events.info(
-            seq,
+            st.last_step,
             &format!(
-                "logger stopped after {} steps; {} messages missed",
-                log.steps(),
-                log.gaps()
+                "logger stopped at step {}: frames of {} steps recorded, {} missed; {} decisions \
+                 missed",
+                st.last_step, st.steps, st.gaps, st.decisions_missed
             ),
         );
         drain(&mut log)?;

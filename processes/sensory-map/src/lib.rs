@@ -19,6 +19,7 @@ pub use schedule::Schedule;
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 use serde::{Deserialize, Serialize};
+use somnav_interfaces::limits;
 use somnav_interfaces::{Input, MapChange};
 
 /// What one presentation of x(t) to the map yields: the input to the Motor Map.
@@ -267,8 +268,14 @@ impl MapConfig {
         self.gng.validate()?;
         // A percept and a snapshot hold at most MAX_NEURONS neurons: a larger map would be cut.
         let max = somnav_node::payload::MAX_NEURONS;
+        limits::product(
+            "sensory_map.kohonen.rows × cols",
+            k.rows,
+            k.cols,
+            max,
+            "neurons (what a percept and a map snapshot hold)",
+        )?;
         let size = [
-            ("kohonen.rows × cols", k.rows * k.cols),
             ("neural_gas.neurons", g.neurons),
             ("gng.max_units", self.gng.max_units),
         ];
@@ -427,6 +434,14 @@ mod tests {
         let mut c = MapConfig::default();
         c.kohonen.rows = 30;
         c.kohonen.cols = 20;
-        assert!(c.validate().unwrap_err().contains("rows × cols = 600"));
+        let e = c.validate().unwrap_err();
+        assert!(
+            e.contains("kohonen.rows × cols = 30 × 20 is out of range: at most 512 neurons"),
+            "{e}"
+        );
+        // A product that overflows is refused, not wrapped to an empty map.
+        c.kohonen.rows = 1 << 32;
+        c.kohonen.cols = 1 << 32;
+        assert!(c.validate().unwrap_err().contains("at most 512"));
     }
 }

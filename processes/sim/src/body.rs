@@ -96,7 +96,7 @@ impl RobotSpec {
     }
 
     /// The farthest a single move can carry the centre before the grid is bypassed.
-    fn max_move(&self) -> f64 {
+    pub fn max_move(&self) -> f64 {
         self.step_cm + 6.0 * self.step_noise_cm
     }
 }
@@ -264,6 +264,49 @@ impl Body {
     pub fn set_pose(&mut self, pose: Pose) {
         self.pose = pose;
     }
+
+    /// Where the robot is and its noise stream: what a restarted body must go on from.
+    pub fn state(&self) -> BodyState {
+        BodyState {
+            x: self.pose.pos.x,
+            y: self.pose.pos.y,
+            heading: self.pose.heading,
+            noise: self.rng.clone(),
+        }
+    }
+
+    /// Goes on from `state`; refused (the message says why) if its pose is not free here.
+    pub fn restore(&mut self, state: BodyState) -> Result<(), String> {
+        let pos = P2::new(state.x, state.y);
+        let clearance = self.world.clearance(&pos);
+        if !(state.x.is_finite() && state.y.is_finite() && state.heading.is_finite())
+            || clearance < self.spec.radius
+        {
+            return Err(format!(
+                "the saved pose ({}, {}) is not free in this world (another world file?)",
+                state.x, state.y
+            ));
+        }
+        self.pose = Pose {
+            pos,
+            heading: state.heading,
+        };
+        self.rng = state.noise;
+        Ok(())
+    }
+}
+
+/// A body's state between steps (see [`Body::state`]).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct BodyState {
+    /// Centre, cm.
+    pub x: f64,
+    /// Centre, cm.
+    pub y: f64,
+    /// Heading, radians.
+    pub heading: f64,
+    /// The noise stream, where the next reading draws from.
+    pub noise: Pcg64Mcg,
 }
 
 /// Wraps an angle to (-π, π].

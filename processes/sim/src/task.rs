@@ -2,10 +2,12 @@
 //! out. Lockstep: it simulates step t+1 only when the command for step t arrives, so the graph
 //! runs as fast as it can, deterministically; realtime: each step takes one period.
 
+use crate::body::BodyState;
 use crate::{Body, RobotSpec, World};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use somnav_interfaces::{Action, Stream, config::resolve};
 use somnav_node::config::{Mode, default_rate};
+use somnav_node::journal::{self, Journal};
 use somnav_node::pacing::{Pacer, RESEND_AFTER, Shown};
 use somnav_node::payload::{SensorFrame, Source, WheelCommand};
 use somnav_node::{Context, Events, ProcessError, Role, Task};
@@ -36,6 +38,16 @@ pub struct Sim {
     pacer: Pacer,
     /// The graph's event log (resent frames are faults worth seeing).
     events: Events,
+    /// Where the state of each step is kept for a restart (none in unit tests).
+    journal: Option<Journal>,
+}
+
+/// What the journal keeps of the body at a step: enough to show that step's frame again,
+/// bit for bit, and go on from it.
+#[derive(Serialize, Deserialize)]
+struct Kept {
+    body: BodyState,
+    collided: bool,
 }
 
 impl Sim {
@@ -48,10 +60,43 @@ impl Sim {
             shown: None,
             pacer,
             events,
+            journal: None,
         }
     }
 
+    /// Keeps each step's state in `journal` from now on.
+    pub fn journaled(mut self, journal: Journal) -> Sim {
+        self.journal = Some(journal);
+        self
+    }
+
+    /// Goes on from the step and state the journal in `dir` holds, if any: its step's frame
+    /// is shown again, as the body showed it.
+    fn resume(&mut self, dir: &std::path::Path) -> Result<Option<u64>, ProcessError> {
+        let Some((seq, kept)) = journal::read::<Kept>(dir, Sim::NAME)? else {
+            return Ok(None);
+        };
+        let file = journal::path(dir, Sim::NAME);
+        self.body
+            .restore(kept.body)
+            .map_err(|m| ProcessError::invalid(&file, m))?;
+        self.seq = seq;
+        self.collided = kept.collided;
+        Ok(Some(seq))
+    }
+
     fn frame(&mut self, now: Instant) -> SensorFrame {
+        if let Some(j) = &mut self.journal {
+            let kept = Kept {
+                body: self.body.state(),
+                collided: self.collided,
+            };
+            // A journal that cannot be written costs the restart its place, not the run.
+            if let Err(e) = j.write(self.seq, &kept) {
+                self.events.warn(self.seq, &e.to_string());
+                self.journal = None;
+            }
+        }
         let x = self.body.sense();
         let pose = self.body.pose();
         let f = SensorFrame {
@@ -79,12 +124,26 @@ impl Task for Sim {
         let world = World::load(&resolve(&keys.world, &ctx.args.config))?;
         let seed = ctx.seed(keys.seed);
         let body = Body::new(world, keys.robot, Stream::World.seed(seed))?;
-        Ok(Sim::with(
+        let mut sim = Sim::with(
             body,
             ctx.args.start_seq,
             Pacer::new(keys.mode, keys.rate_hz),
             ctx.events()?,
-        ))
+        );
+        // No state folder (a process started by hand): nothing to go on from after a restart.
+        let Some(dir) = &ctx.args.state_dir else {
+            return Ok(sim);
+        };
+        // Restarted (or resumed): go on from the last step shown, not from the start.
+        if ctx.args.resume
+            && let Some(seq) = sim.resume(dir)?
+        {
+            sim.events.info(
+                seq,
+                &format!("sim goes on from step {seq}, where its journal left it"),
+            );
+        }
+        Ok(sim.journaled(Journal::create(dir, Sim::NAME)?))
     }
 
     fn start(&mut self, now: Instant) -> Option<SensorFrame> {
@@ -176,6 +235,34 @@ mod tests {
         assert_ne!(f2.pose, f1.pose, "it moved");
         // The same command again (a resent frame's answer) is for a step gone: no move.
         assert_eq!(s.process(&cmd(1, 2), t0), None);
+    }
+
+    #[test]
+    fn a_restarted_sim_shows_the_last_frame_again_bit_for_bit_and_goes_on_alike() {
+        let dir = std::env::temp_dir().join(format!("somnav-sim-journal-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let t0 = Instant::now();
+        let mut a = sim(Mode::Lockstep).journaled(Journal::create(&dir, "sim").unwrap());
+        let mut last = a.start(t0).unwrap();
+        for (i, act) in [2u32, 2, 0, 2, 1, 2].into_iter().enumerate() {
+            last = a.process(&cmd(i as u64 + 1, act), t0).unwrap();
+        }
+        assert_eq!(last.seq, 7);
+        // "kill -9": a new sim from the journal alone.
+        let mut b = sim(Mode::Lockstep);
+        assert_eq!(b.resume(&dir).unwrap(), Some(7));
+        let again = b.start(t0).unwrap();
+        assert_eq!(
+            again, last,
+            "the same step, pose, readings and collision flag"
+        );
+        // And the two go on identically (the noise stream was kept).
+        let next_a = a.process(&cmd(7, 2), t0).unwrap();
+        let next_b = b.process(&cmd(7, 2), t0).unwrap();
+        assert_eq!(next_a, next_b);
+        // A fresh state folder has nothing to resume.
+        let _ = std::fs::remove_dir_all(&dir);
+        assert_eq!(sim(Mode::Lockstep).resume(&dir).unwrap(), None);
     }
 
     #[test]

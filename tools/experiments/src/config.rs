@@ -10,6 +10,10 @@ use somnav_sim::RobotSpec;
 use std::path::{Path, PathBuf};
 use toml::{Spanned, Table, Value};
 
+/// Most steps a run may have: each run's records are kept for its curves (24 bytes a step).
+pub const MAX_STEPS: u64 = 10_000_000;
+/// Most seeds an experiment may run per condition.
+pub const MAX_SEEDS: u64 = 10_000;
 /// A definition file that cannot be used, with the place and the fix.
 pub type ConfigError = FileError;
 
@@ -203,13 +207,11 @@ fn merge(base: &mut Table, over: &Table) {
 impl Experiment {
     /// Loads and validates an experiment definition file.
     pub fn load(path: &Path) -> Result<Experiment, ConfigError> {
-        let src = std::fs::read_to_string(path).map_err(|e| ConfigError {
-            path: path.to_path_buf(),
-            line: None,
-            message: format!(
-                "cannot read the experiment file ({e}); definitions live in config/experiments/"
-            ),
-        })?;
+        let src = somnav_interfaces::limits::read_text(
+            path,
+            "experiment file",
+            "definitions live in config/experiments/",
+        )?;
         Experiment::parse(&src, path)
     }
 
@@ -222,8 +224,35 @@ impl Experiment {
         };
         let file: ExperimentFile = toml::from_str(src)
             .map_err(|e| err(e.span().map(|s| line_of(src, s.start)), e.message().into()))?;
-        if file.steps == 0 || file.seeds == 0 {
-            return Err(err(None, "steps and seeds must both be >= 1".into()));
+        use somnav_interfaces::limits::{real, whole};
+        let checks = [
+            whole("steps", file.steps, 1, MAX_STEPS, "steps"),
+            whole("seeds", file.seeds, 1, MAX_SEEDS, "seeds"),
+            whole(
+                "first_seed",
+                file.first_seed,
+                0,
+                u64::MAX - file.seeds.min(MAX_SEEDS),
+                "(first_seed + seeds must fit in 64 bits)",
+            ),
+            real(
+                "good_reward",
+                file.good_reward,
+                -1.0,
+                1.0,
+                "(a mean reward, eq. 5)",
+            )
+            .map(|_| 0),
+            whole(
+                "stuck_after",
+                u64::from(file.stuck_after),
+                1,
+                MAX_STEPS,
+                "steps",
+            ),
+        ];
+        if let Some(Err(m)) = checks.into_iter().find(Result::is_err) {
+            return Err(err(None, m));
         }
         if file.condition.is_empty() {
             return Err(err(

@@ -14,7 +14,7 @@ pub use run::{Prepared, RunResult, run_all};
 pub use somnav_metrics::StepRecord;
 
 use anyhow::Context;
-use somnav_metrics::{CSV_HEADER, atomic_write};
+use somnav_metrics::{MetricsCsv, atomic_write};
 use std::io::Write;
 use std::path::Path;
 
@@ -32,12 +32,12 @@ pub fn write_outputs(
         .with_context(|| format!("cannot create the output folder {}", dir.display()))?;
     let csv = dir.join("metrics.csv");
     atomic_write(&csv, |out| {
-        writeln!(out, "{CSV_HEADER}")?;
+        let mut table = MetricsCsv::new(out)?;
         for r in runs {
             let name = &prepared[r.condition].condition.name;
-            r.curves.write_csv(out, name, r.seed)?;
+            r.curves.write_csv(&mut table, name, r.seed)?;
         }
-        Ok(())
+        table.flush()
     })?;
     let sums = summary::summarise(exp, prepared, runs);
     let md = summary::markdown(exp, &sums);

@@ -42,13 +42,13 @@ fn same_seed_gives_the_same_csv_byte_for_byte_whatever_the_threads() {
     assert_eq!(
         lines.next(),
         Some(
-            "step,collisions_100,reward_mean_100,clustering_error_100,forward_frac_100,map_size,condition,seed"
+            "step,collisions_100,reward_mean_100,clustering_error_100,forward_frac_100,map_size,condition,seed,missing"
         )
     );
     // 2 conditions x 3 seeds x 2000 steps.
     assert_eq!(lines.clone().count(), 12_000);
     assert!(lines.next().unwrap().starts_with("1,"));
-    assert!(text.contains(",ng_sim_T0.5,3\n"));
+    assert!(text.contains(",ng_sim_T0.5,3,\n"));
     let md = std::fs::read_to_string(a.join("summary.md")).unwrap();
     assert!(md.contains("| ng_sim_T0.5 |") && md.contains("| random_w1 |"));
     assert_eq!(md, std::fs::read_to_string(b.join("summary.md")).unwrap());
@@ -58,7 +58,7 @@ fn same_seed_gives_the_same_csv_byte_for_byte_whatever_the_threads() {
     assert!(oc.status.success());
     let cc = std::fs::read_to_string(c.join("metrics.csv")).unwrap();
     assert_eq!(cc.lines().count(), 1 + 2 * 2000);
-    let first_seed_rows: Vec<&str> = text.lines().filter(|l| l.ends_with(",1")).collect();
+    let first_seed_rows: Vec<&str> = text.lines().filter(|l| l.ends_with(",1,")).collect();
     let cc_rows: Vec<&str> = cc.lines().skip(1).collect();
     assert_eq!(
         first_seed_rows, cc_rows,

@@ -6,7 +6,7 @@
 use serde::Deserialize;
 use somnav_experiments::RunConfig;
 use somnav_interfaces::config::{Learning, resolve};
-use somnav_interfaces::{FileError, line_of};
+use somnav_interfaces::{FileError, limits, line_of};
 use somnav_khepera::KheperaSpec;
 use somnav_motor::MotorSpec;
 use somnav_node::config::{CheckpointSpec, LoggerSpec, Mode, SnapshotSpec, parse};
@@ -71,6 +71,9 @@ pub struct GraphConfig {
     #[serde(default = "default_stall_warn_s")]
     pub stall_warn_s: f64,
 }
+
+/// The longest duration a config may give (a day, seconds): longer is a typo.
+const DAY_S: f64 = 86_400.0;
 
 fn default_stall_warn_s() -> f64 {
     10.0
@@ -183,13 +186,11 @@ impl GraphConfig {
 impl GraphConfig {
     /// Loads and checks a graph config; `world` comes back resolved.
     pub fn load(path: &Path) -> Result<GraphConfig, FileError> {
-        let src = std::fs::read_to_string(path).map_err(|e| FileError {
-            path: path.to_path_buf(),
-            line: None,
-            message: format!(
-                "cannot read the graph config ({e}); the simulator graph is config/sim.toml"
-            ),
-        })?;
+        let src = limits::read_text(
+            path,
+            "graph config",
+            "the simulator graph is config/sim.toml",
+        )?;
         let mut cfg: GraphConfig = parse(&src, path)?;
         let bad = |message: String| FileError {
             path: path.to_path_buf(),
@@ -214,22 +215,30 @@ impl GraphConfig {
                     names.join(", ")
                 )));
             }
-            if !(spec.window_s.is_finite() && spec.window_s > 0.0) {
-                return Err(bad(format!("processes.{name}.window_s must be > 0")));
-            }
+            let key = |k: &str| format!("processes.{name}.{k}");
+            limits::real(&key("window_s"), spec.window_s, 0.1, DAY_S, "seconds").map_err(bad)?;
+            limits::whole(&key("backoff_ms"), spec.backoff_ms, 0, 60_000, "ms").map_err(bad)?;
+            limits::whole(&key("max_restarts"), spec.max_restarts, 0, 1000, "restarts")
+                .map_err(bad)?;
         }
-        if !(cfg.stall_warn_s.is_finite() && cfg.stall_warn_s > 0.0) {
-            return Err(bad(format!(
-                "stall_warn_s = {} must be > 0 seconds",
-                cfg.stall_warn_s
-            )));
-        }
-        if !(cfg.rate_hz.is_finite() && cfg.rate_hz > 0.0 && cfg.rate_hz <= 1000.0) {
-            return Err(bad(format!(
-                "rate_hz = {} must be in (0, 1000] steps per second",
-                cfg.rate_hz
-            )));
-        }
+        limits::real("stall_warn_s", cfg.stall_warn_s, 0.1, DAY_S, "seconds").map_err(bad)?;
+        limits::real("rate_hz", cfg.rate_hz, 0.01, 1000.0, "steps per second").map_err(bad)?;
+        limits::whole(
+            "checkpoint.every",
+            cfg.checkpoint.every,
+            1,
+            u64::from(u32::MAX),
+            "steps",
+        )
+        .map_err(bad)?;
+        limits::whole(
+            "snapshots.every",
+            cfg.snapshots.every,
+            1,
+            u64::from(u32::MAX),
+            "steps",
+        )
+        .map_err(bad)?;
         cfg.world = resolve(&cfg.world, path);
         // A world that cannot be used is reported at the config's `world` line, with the
         // world file's own message (which names its line, if the fault is inside it).

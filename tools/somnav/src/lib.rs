@@ -1,8 +1,10 @@
-//! The launcher of the somnav process graph: its config schema ([`graph_config`]), starting
-//! and stopping processes ([`launch`]), one slot per process and its restart policy
-//! ([`supervise`]), the run loop ([`run`]), the clients of a running graph ([`client`]:
-//! status, swap), and the graph printed from the topology table ([`graph_view`]).
+//! The launcher of the somnav process graph: what one launcher owns ([`claim`]), its config
+//! schema ([`graph_config`]), starting and stopping processes ([`launch`]), one slot per
+//! process and its restart policy ([`supervise`]), the run loop ([`run`]), the clients of a
+//! running graph ([`client`]: status, swap), and the graph printed from the topology table
+//! ([`graph_view`]).
 
+pub mod claim;
 pub mod client;
 pub mod graph_config;
 pub mod graph_view;

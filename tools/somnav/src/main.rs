@@ -1,6 +1,7 @@
 //! `somnav`: start the process graph from a config, watch it, stop it cleanly.
 
 use clap::{Parser, Subcommand};
+use somnav::claim::Claim;
 use somnav::graph_config::BodyKind;
 use somnav::launch::LaunchArgs;
 use somnav::{GraphConfig, client, graph_view, run};
@@ -21,7 +22,7 @@ enum Command {
         /// The graph config.
         #[arg(default_value = "config/sim.toml")]
         config: PathBuf,
-        /// Stop after this many completed steps (default: run until Ctrl-C).
+        /// Stop when the graph's step number reaches this (default: run until Ctrl-C).
         #[arg(long)]
         steps: Option<u64>,
         /// Seed of the run (overrides the config's).
@@ -196,9 +197,18 @@ fn main() -> ExitCode {
                 logger: !logger_sinks.is_empty(),
                 logger_sinks,
             };
+            // Held until the run ends: a second launcher with any of them is refused.
+            let claims = match claim_all(&args, record.as_deref(), out.as_deref()) {
+                Ok(c) => c,
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return ExitCode::from(2);
+                }
+            };
             if let Some(r) = &record {
                 eprintln!("somnav: recording to {}", r.display());
             }
+            let _claims = claims;
             match run::run(&args, &cfg, steps, out.as_deref(), resume) {
                 Ok(()) => ExitCode::SUCCESS,
                 Err(e) => {
@@ -208,6 +218,31 @@ fn main() -> ExitCode {
             }
         }
     }
+}
+
+/// Claims what the run will own: its graph name, state folder, recording and `--out` folder.
+fn claim_all(
+    args: &LaunchArgs,
+    record: Option<&std::path::Path>,
+    out: Option<&std::path::Path>,
+) -> Result<Vec<Claim>, Box<dyn std::error::Error>> {
+    let mut claims = vec![Claim::graph(&args.graph)?];
+    std::fs::create_dir_all(&args.state_dir).map_err(|e| {
+        format!(
+            "cannot create the state folder {}: {e}",
+            args.state_dir.display()
+        )
+    })?;
+    claims.push(Claim::path(&args.state_dir, "the state folder")?);
+    if let Some(r) = record {
+        claims.push(Claim::path(r, "the recording")?);
+    }
+    if let Some(o) = out {
+        std::fs::create_dir_all(o)
+            .map_err(|e| format!("cannot create the --out folder {}: {e}", o.display()))?;
+        claims.push(Claim::path(o, "the --out folder")?);
+    }
+    Ok(claims)
 }
 
 /// The launch arguments `somnav graph` and `somnav check` describe (a run's defaults).

@@ -4,12 +4,13 @@
 use crate::graph_config::{BodyKind, GraphConfig};
 use crate::launch::{self, LaunchArgs};
 use crate::supervise::{Slot, StallWatch, State, Verdict};
-use somnav_metrics::{AtomicFile, CSV_HEADER, SlidingWindow, StepAssembler, csv_row};
+use somnav_metrics::{AtomicFile, MetricsCsv, SlidingWindow, StepAssembler};
 use somnav_node::payload::{
     ActionMsg, GraphStatus, LoggerStats, MAX_BUFFER, MAX_PROCS, SwapReply, SwapRequest,
 };
 use somnav_node::swap::SwapServer;
 use somnav_node::topology::{self, Role};
+use somnav_node::viewer::SpawnedViewer;
 use somnav_node::{Events, Inbox, Node};
 use std::io::Write;
 use std::path::Path;
@@ -25,16 +26,28 @@ const LOGGER_GRACE: Duration = Duration::from_secs(120);
 /// The launcher's record of the steps: decisions assembled into steps, the sliding means of
 /// the status line, and `metrics.csv` streamed into its temporary file as steps complete
 /// (put in place at the end). Nothing of the run's history is kept in memory.
+///
+/// The launcher reads the decisions as a supervisor that must never slow the loop: its
+/// subscriber can overflow when it falls behind (stopped, starved of CPU). Every row carries
+/// the graph's own step number, and a step it did not see is no row but part of a gap row,
+/// so the table never renumbers; `--steps` counts graph steps.
 pub struct StepLog {
     steps: StepAssembler,
     window: SlidingWindow,
-    csv: Option<AtomicFile>,
+    csv: Option<MetricsCsv<AtomicFile>>,
     condition: String,
     seed: u64,
-    /// Steps written at most (`--steps`).
+    /// The last graph step written (`--steps`), and whether a step past it completed.
     limit: Option<u64>,
+    past_limit: bool,
     /// The highest step any decision was for: a swapped-in body goes on from the next.
     last_seq: u64,
+    /// The last step completed, and the steps completed (rows).
+    last_step: Option<u64>,
+    rows: u64,
+    /// Steps absent between rows, and the gap rows that say so.
+    missing: u64,
+    gap_rows: u64,
     map_size: u32,
 }
 
@@ -49,9 +62,8 @@ impl StepLog {
         let csv = match out {
             Some(dir) => {
                 std::fs::create_dir_all(dir)?;
-                let mut f = AtomicFile::create(&dir.join("metrics.csv"))?;
-                writeln!(f, "{CSV_HEADER}")?;
-                Some(f)
+                let f = AtomicFile::create(&dir.join("metrics.csv"))?;
+                Some(MetricsCsv::new(f)?)
             }
             None => None,
         };
@@ -62,26 +74,54 @@ impl StepLog {
             condition: condition.to_string(),
             seed,
             limit,
+            past_limit: false,
             last_seq: 0,
+            last_step: None,
+            rows: 0,
+            missing: 0,
+            gap_rows: 0,
             map_size: 0,
         })
     }
 
-    /// Takes one decision; writes the step it completed.
+    /// Takes one decision; writes the step it completed, after a gap row if steps since the
+    /// last row are missing.
     pub fn push(&mut self, a: &ActionMsg) -> std::io::Result<()> {
         self.last_seq = self.last_seq.max(a.seq);
         let Some((seq, record)) = self.steps.push(a.decision()) else {
             return Ok(());
         };
-        if self.limit.is_some_and(|n| self.steps.completed() > n) {
+        if self.limit.is_some_and(|n| seq > n) {
+            // A resumed graph may already be past the limit: nothing more to write.
+            self.past_limit = true;
             return Ok(());
+        }
+        if self.last_step.is_some_and(|l| seq <= l) {
+            return Ok(());
+        }
+        let gap = self
+            .last_step
+            .filter(|&l| seq > l + 1)
+            .map(|l| (l + 1, seq - 1));
+        self.last_step = Some(seq);
+        self.rows += 1;
+        if gap.is_some() {
+            // The means never span a gap: after one they start again, like a run's first.
+            self.window = SlidingWindow::default();
         }
         let m = self.window.push(&record);
         self.map_size = record.map_size;
-        match &mut self.csv {
-            Some(f) => csv_row(f, seq, &m, &self.condition, self.seed),
-            None => Ok(()),
+        if let Some((first, last)) = gap {
+            self.missing += last - first + 1;
+            self.gap_rows += 1;
         }
+        let Some(f) = &mut self.csv else {
+            return Ok(());
+        };
+        if let Some((first, last)) = gap {
+            f.gap(first, last, &self.condition, self.seed)?;
+        }
+        f.row(seq, &m, &self.condition, self.seed)
     }
 
     /// Takes every decision waiting (up to `wait` for the first); whether any came.
@@ -96,20 +136,41 @@ impl StepLog {
         Ok(true)
     }
 
-    /// Steps completed (those written, with `--steps`).
-    pub fn completed(&self) -> u64 {
-        self.limit
-            .map_or(self.steps.completed(), |n| n.min(self.steps.completed()))
+    /// The graph's last completed step (0 before the first).
+    pub fn step(&self) -> u64 {
+        self.last_step.unwrap_or(0)
+    }
+
+    /// Whether the `--steps` limit is reached.
+    pub fn reached_limit(&self) -> bool {
+        self.past_limit || self.limit.is_some_and(|n| self.step() >= n)
     }
 
     /// Puts `metrics.csv` in place; its path.
     pub fn finish(self) -> anyhow::Result<Option<std::path::PathBuf>> {
-        let Some(f) = self.csv else {
+        let Some(table) = self.csv else {
             return Ok(None);
         };
+        let f = table.into_inner()?;
         let path = f.path().to_path_buf();
         f.commit()?;
         Ok(Some(path))
+    }
+}
+
+/// The logger's published counts, as last received.
+struct LoggerWatch {
+    inbox: Inbox<LoggerStats>,
+    last: LoggerStats,
+}
+
+impl LoggerWatch {
+    /// Takes the newest counts waiting.
+    fn update(&mut self) -> anyhow::Result<()> {
+        while let Some(l) = self.inbox.try_recv()? {
+            self.last = l;
+        }
+        Ok(())
     }
 }
 
@@ -128,6 +189,7 @@ fn start(
             Ok(c) => c,
             Err(e) => {
                 stop(&mut slots, |_| true, GRACE);
+                close_viewer(&args.state_dir);
                 return Err(e.into());
             }
         };
@@ -179,7 +241,7 @@ fn swap(
     log: &StepLog,
     events: &Events,
 ) -> Result<SwapReply, String> {
-    let done = log.completed();
+    let done = log.step();
     let Some(slot) = slots.iter_mut().find(|s| s.role == Role::Body) else {
         return Ok(SwapReply::refused(done, "the graph has no body"));
     };
@@ -301,16 +363,16 @@ fn status(
     started: Instant,
 ) -> GraphStatus {
     let m = log.window.means();
-    let done = log.completed();
+    let done = log.step();
     let mut st = GraphStatus {
         launcher_pid: std::process::id(),
         n_procs: slots.len().min(MAX_PROCS) as u32,
         step: done,
         uptime_s: started.elapsed().as_secs_f32(),
-        steps_per_s: (done as f64 / started.elapsed().as_secs_f64()) as f32,
+        steps_per_s: (log.rows as f64 / started.elapsed().as_secs_f64()) as f32,
         collisions_100: m.collisions_100 as f32,
         reward_100: m.reward_mean_100 as f32,
-        gaps: log.steps.gaps(),
+        gaps: log.gap_rows,
         logger_steps: logged.steps,
         logger_gaps: logged.gaps,
         map_size: log.map_size,
@@ -337,7 +399,10 @@ pub fn run(
     let node = Node::open(&args.graph, "launcher", Role::Launcher)?;
     // Subscribe before any process starts, so no step's message is missed.
     let actions = node.subscriber::<ActionMsg>(MAX_BUFFER)?;
-    let logger_stats = node.subscriber::<LoggerStats>(1)?;
+    let mut logged = LoggerWatch {
+        inbox: node.subscriber::<LoggerStats>(1)?,
+        last: LoggerStats::default(),
+    };
     let swaps = SwapServer::open(&node)?;
     let status_out = node.publisher::<GraphStatus>()?;
     let events = node.events()?;
@@ -358,7 +423,6 @@ pub fn run(
         args.state_dir.display()
     );
     let started = Instant::now();
-    let mut logged = LoggerStats::default();
     let mut last_status = started;
     let mut failure = None;
     let mut stall = StallWatch::new(Duration::from_secs_f64(cfg.stall_warn_s), started);
@@ -368,23 +432,23 @@ pub fn run(
         {
             let f = format!("steps again after {:.1} s", d.as_secs_f64());
             eprintln!("\rsomnav: {f}");
-            events.info(log.completed(), &f);
+            events.info(log.step(), &f);
         }
         let mut swap_failed = None;
         swaps.serve_one(|req| {
             swap(req, &mut slots, args, cfg, &log, &events).unwrap_or_else(|f| {
                 swap_failed = Some(f.clone());
-                SwapReply::refused(log.completed(), &f)
+                SwapReply::refused(log.step(), &f)
             })
         })?;
         if swap_failed.is_some() {
             failure = swap_failed;
             break;
         }
-        if steps.is_some_and(|n| log.completed() >= n) || node.stopping() {
+        if log.reached_limit() || node.stopping() {
             break;
         }
-        match supervise(&mut slots, args, log.completed(), &events) {
+        match supervise(&mut slots, args, log.step(), &events) {
             Outcome::Running => {}
             Outcome::Done => break,
             Outcome::Failed(f) => {
@@ -395,22 +459,20 @@ pub fn run(
         if !slots.iter().any(Slot::restarting) && stall.check(Instant::now()) {
             // A warning goes to stderr too.
             events.warn(
-                log.completed(),
+                log.step(),
                 &format!(
                     "no step for {:.1} s (last step {}) though every process runs: one may be \
                      stopped or hung, waiting for readers that never came (--readers), or the \
                      body cannot move",
                     cfg.stall_warn_s,
-                    log.completed()
+                    log.step()
                 ),
             );
         }
         if last_status.elapsed() >= Duration::from_millis(500) {
             last_status = Instant::now();
-            while let Some(l) = logger_stats.try_recv()? {
-                logged = l;
-            }
-            let st = status(&mut slots, &log, &logged, started);
+            logged.update()?;
+            let st = status(&mut slots, &log, &logged.last, started);
             status_out.send(st)?;
             let restarts: u32 = slots.iter().map(|s| s.supervisor.total).sum();
             eprint!(
@@ -420,11 +482,11 @@ pub fn run(
             let _ = std::io::stderr().flush();
         }
     }
-    shut_down(
+    let recording_failed = shut_down(
+        &args.state_dir,
         &mut slots,
         &mut log,
         &actions,
-        &logger_stats,
         &mut logged,
         &events,
         started,
@@ -432,29 +494,30 @@ pub fn run(
     if let Some(path) = log.finish()? {
         eprintln!("somnav: wrote {}", path.display());
     }
-    if let Some(f) = failure {
+    if let Some(f) = failure.or(recording_failed) {
         anyhow::bail!(f);
     }
     Ok(())
 }
 
 /// Stops the control loop (body first), lets the logger catch up with the last step, stops
-/// it, and reports how each process ended.
+/// it, closes the viewer it spawned, and reports how each process ended; what went wrong
+/// with the recording, if anything (a failure of the run).
 fn shut_down(
+    state_dir: &Path,
     slots: &mut [Slot],
     log: &mut StepLog,
     actions: &Inbox<ActionMsg>,
-    logger_stats: &Inbox<LoggerStats>,
-    logged: &mut LoggerStats,
+    logged: &mut LoggerWatch,
     events: &Events,
     started: Instant,
-) -> anyhow::Result<()> {
+) -> anyhow::Result<Option<String>> {
     let secs = started.elapsed().as_secs_f64();
     // The last decisions in flight still complete steps.
     while let Some(a) = actions.try_recv()? {
         log.push(&a)?;
     }
-    let done = log.completed();
+    let done = log.step();
     events.info(done, &format!("the graph stops after {done} steps"));
     for (name, status) in stop(slots, |s| s.role != Role::Logger, GRACE) {
         match status {
@@ -468,31 +531,64 @@ fn shut_down(
     if let Some(l) = logger {
         // Its count goes with its publisher once it exits: wait for it first.
         let deadline = Instant::now() + Duration::from_secs(5);
-        while logged.steps < done && Instant::now() < deadline && l.alive() {
-            if let Some(s) = logger_stats.recv_timeout(Duration::from_millis(50))? {
-                *logged = s;
+        while logged.last.last_step < done && Instant::now() < deadline && l.alive() {
+            if let Some(s) = logged.inbox.recv_timeout(Duration::from_millis(50))? {
+                logged.last = s;
             }
         }
     }
     let logger_end = stop(slots, |s| s.role == Role::Logger, LOGGER_GRACE);
     eprintln!(
-        "\rsomnav: {done} steps in {secs:.1} s ({:.0} steps/s), {} gaps, {} restarts",
-        done as f64 / secs,
-        log.steps.gaps(),
-        slots.iter().map(|s| s.supervisor.total).sum::<u32>()
+        "\rsomnav: graph step {done} after {secs:.1} s ({:.0} steps/s), {} restarts; the \
+         launcher saw {} steps, missed {} in {} gaps",
+        log.rows as f64 / secs,
+        slots.iter().map(|s| s.supervisor.total).sum::<u32>(),
+        log.rows,
+        log.missing,
+        log.gap_rows,
     );
     if has_logger {
         eprintln!(
-            "somnav: the logger recorded {} steps, missed {}",
-            logged.steps, logged.gaps
+            "somnav: the logger recorded the frames of {} steps and missed {} (to step {}), \
+             and missed {} decisions",
+            logged.last.steps,
+            logged.last.gaps,
+            logged.last.last_step,
+            logged.last.decisions_missed
         );
     }
+    let mut failure = None;
     for (name, status) in logger_end {
-        match status {
-            Some(s) if s.success() => {}
-            Some(s) => eprintln!("somnav: {name} exited with {s}"),
-            None => eprintln!("somnav: {name} did not stop in time and was killed"),
-        }
+        let f = match status {
+            Some(s) if s.success() => continue,
+            Some(s) => format!("{name} exited with {s}: the recording may lack its end"),
+            None => format!(
+                "{name} did not stop in time and was killed: the recording lacks its end \
+                 (`rerun rrd verify` says so; `rerun rrd optimize` rewrites what it holds)"
+            ),
+        };
+        eprintln!("somnav: {f}");
+        failure = Some(f);
     }
-    Ok(())
+    close_viewer(state_dir);
+    Ok(failure)
+}
+
+/// Ends the viewer the logger spawned for this run, unless the config keeps it open.
+fn close_viewer(state_dir: &Path) {
+    let Some(v) = SpawnedViewer::load(state_dir) else {
+        return;
+    };
+    if v.keep {
+        if v.alive() {
+            eprintln!(
+                "somnav: the viewer (pid {}) stays open at {} ([logger] keep_viewer); close it \
+                 when done",
+                v.pgid, v.url
+            );
+        }
+        let _ = std::fs::remove_file(SpawnedViewer::path(state_dir));
+    } else if !v.close(state_dir, GRACE) {
+        eprintln!("somnav: the viewer (pid {}) did not end", v.pgid);
+    }
 }

@@ -9,7 +9,7 @@ pub const MAX_PROCS: usize = 8;
 
 /// One process of the graph, as the launcher sees it.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("somnav::ProcStatus@3")]
+#[type_name("somnav::ProcStatus@4")]
 #[repr(C)]
 pub struct ProcStatus {
     /// Role name, NUL-padded UTF-8 (`sim`, `q-learner`, ...).
@@ -36,7 +36,7 @@ impl ProcStatus {
 
 /// The running graph as the launcher publishes it twice a second, for `somnav status`.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("somnav::GraphStatus@3")]
+#[type_name("somnav::GraphStatus@4")]
 #[repr(C)]
 pub struct GraphStatus {
     /// Launcher's pid.
@@ -99,7 +99,7 @@ pub const EVENT_TEXT: usize = 240;
 /// A line of the graph's event log: starts, restarts, swaps, faults, checkpoints. Any process
 /// may publish one; the logger records them as a text log on the step timeline.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::Event@3")]
+#[type_name("somnav::Event@4")]
 #[repr(C)]
 pub struct Event {
     /// The step it happened at (as far as the sender knows).
@@ -162,7 +162,7 @@ impl BodyTag {
 
 /// `somnav swap` to the launcher of a running graph: replace the body with another.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
-#[type_name("somnav::SwapRequest@3")]
+#[type_name("somnav::SwapRequest@4")]
 #[repr(C)]
 pub struct SwapRequest {
     /// The body wanted.
@@ -181,7 +181,7 @@ pub const REPLY_TEXT: usize = 200;
 
 /// The launcher's answer to a [`SwapRequest`]: swapped at a step, or refused and why.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
-#[type_name("somnav::SwapReply@3")]
+#[type_name("somnav::SwapReply@4")]
 #[repr(C)]
 pub struct SwapReply {
     /// The first step of the new body (done), or the step the graph was at (refused).
@@ -232,13 +232,18 @@ impl SwapReply {
 
 /// What the logger has recorded so far, published for the launcher's status.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("somnav::LoggerStats@3")]
+#[type_name("somnav::LoggerStats@4")]
 #[repr(C)]
 pub struct LoggerStats {
-    /// Steps recorded.
+    /// Steps whose frame is recorded.
     pub steps: u64,
-    /// Steps missed: breaks in the frame sequence.
+    /// Steps whose frame was missed, from the first the logger saw to its last: with
+    /// `steps` they add up to every step of that span.
     pub gaps: u64,
+    /// The last step whose frame is recorded.
+    pub last_step: u64,
+    /// Decisions (actions) missed over the same span.
+    pub decisions_missed: u64,
 }
 
 impl Payload for LoggerStats {

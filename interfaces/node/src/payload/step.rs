@@ -67,7 +67,7 @@ impl From<bool> for Flag {
 
 /// x(t) from the body, and whether the move that led here collided.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::SensorFrame@3")]
+#[type_name("somnav::SensorFrame@4")]
 #[repr(C)]
 pub struct SensorFrame {
     /// Step number t of this frame (the initial frame is 1).
@@ -99,7 +99,7 @@ impl SensorFrame {
 
 /// One (neuron, activation y) pair of a percept.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("somnav::Activation@3")]
+#[type_name("somnav::Activation@4")]
 #[repr(C)]
 pub struct Activation {
     /// Neuron id (the index in a fixed map, a stable id in a growing one).
@@ -126,7 +126,7 @@ impl ChangeKind {
 
 /// A [`MapChange`] as laid out in shared memory.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
-#[type_name("somnav::Change@3")]
+#[type_name("somnav::Change@4")]
 #[repr(C)]
 pub struct Change {
     /// Insertion or removal.
@@ -170,7 +170,7 @@ impl Change {
 
 /// What the sensory map made of a frame: the winner and its neighbourhood.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::Percept@3")]
+#[type_name("somnav::Percept@4")]
 #[repr(C)]
 pub struct Percept {
     /// The frame's step number.
@@ -241,7 +241,7 @@ impl Percept {
 
 /// The Motor Map's decision for a percept, and the outcome of the transition it closed.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::ActionMsg@3")]
+#[type_name("somnav::ActionMsg@4")]
 #[repr(C)]
 pub struct ActionMsg {
     /// The percept's step number t.
@@ -298,7 +298,7 @@ impl ActionMsg {
 
 /// The command for the body: the action as wheel speeds for a time.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::WheelCommand@3")]
+#[type_name("somnav::WheelCommand@4")]
 #[repr(C)]
 pub struct WheelCommand {
     /// The action's step number t (a stop from the watchdog repeats the last one).
@@ -343,7 +343,7 @@ impl MapKindTag {
 /// The sensory map's reference vectors and topology, published periodically for the logger
 /// (the paper's Fig. 3).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::MapSnapshot@3")]
+#[type_name("somnav::MapSnapshot@4")]
 #[repr(C)]
 pub struct MapSnapshot {
     /// The step it was taken at.

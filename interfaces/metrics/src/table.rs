@@ -1,0 +1,133 @@
+//! `metrics.csv`, written with the `csv` crate so a condition name with a comma, a quote or a
+//! newline stays one field. One row per step, numbered by the graph's own step; steps a reader
+//! did not see are not rows but one explicit gap row each run of them (its `missing` column
+//! says how many steps from `step` on are absent), so no row is ever renumbered.
+
+use crate::window::Means;
+use std::io::{self, Write};
+
+/// The columns of `metrics.csv`.
+pub const CSV_HEADER: [&str; 9] = [
+    "step",
+    "collisions_100",
+    "reward_mean_100",
+    "clustering_error_100",
+    "forward_frac_100",
+    "map_size",
+    "condition",
+    "seed",
+    "missing",
+];
+
+/// A writer of `metrics.csv` rows over any byte sink (a file, a buffer).
+pub struct MetricsCsv<W: Write> {
+    out: csv::Writer<W>,
+}
+
+fn io(e: csv::Error) -> io::Error {
+    match e.into_kind() {
+        csv::ErrorKind::Io(e) => e,
+        other => io::Error::other(format!("{other:?}")),
+    }
+}
+
+impl<W: Write> MetricsCsv<W> {
+    /// Starts the table: writes the header.
+    pub fn new(out: W) -> io::Result<MetricsCsv<W>> {
+        let mut out = csv::Writer::from_writer(out);
+        out.write_record(CSV_HEADER).map_err(io)?;
+        Ok(MetricsCsv { out })
+    }
+
+    /// The row of step `step` (its sliding means `m`).
+    pub fn row(&mut self, step: u64, m: &Means, condition: &str, seed: u64) -> io::Result<()> {
+        self.out
+            .write_record([
+                step.to_string().as_str(),
+                &format!("{:.4}", m.collisions_100),
+                &format!("{:.6}", m.reward_mean_100),
+                &format!("{:.6}", m.clustering_error_100),
+                &format!("{:.4}", m.forward_frac_100),
+                &m.map_size.to_string(),
+                condition,
+                &seed.to_string(),
+                "",
+            ])
+            .map_err(io)
+    }
+
+    /// The gap row of steps `first..=last`, which are absent from the table.
+    pub fn gap(&mut self, first: u64, last: u64, condition: &str, seed: u64) -> io::Result<()> {
+        let n = last.saturating_sub(first) + 1;
+        self.out
+            .write_record([
+                first.to_string().as_str(),
+                "",
+                "",
+                "",
+                "",
+                "",
+                condition,
+                &seed.to_string(),
+                &n.to_string(),
+            ])
+            .map_err(io)
+    }
+
+    /// Flushes the rows written so far into the sink.
+    pub fn flush(&mut self) -> io::Result<()> {
+        self.out.flush()
+    }
+
+    /// The sink, flushed.
+    pub fn into_inner(self) -> io::Result<W> {
+        self.out.into_inner().map_err(|e| e.into_error())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn means() -> Means {
+        Means {
+            collisions_100: 100.0,
+            reward_mean_100: -1.0,
+            clustering_error_100: 0.5,
+            forward_frac_100: 0.0,
+            map_size: 100.0,
+        }
+    }
+
+    fn text(f: impl FnOnce(&mut MetricsCsv<Vec<u8>>)) -> String {
+        let mut t = MetricsCsv::new(Vec::new()).unwrap();
+        f(&mut t);
+        String::from_utf8(t.into_inner().unwrap()).unwrap()
+    }
+
+    #[test]
+    fn a_row_and_a_gap_row_worked_by_hand() {
+        let s = text(|t| {
+            t.row(7, &means(), "c", 3).unwrap();
+            t.gap(8, 257, "c", 3).unwrap();
+            t.row(258, &means(), "c", 3).unwrap();
+        });
+        let lines: Vec<&str> = s.lines().collect();
+        assert_eq!(lines[0], CSV_HEADER.join(","));
+        assert_eq!(lines[1], "7,100.0000,-1.000000,0.500000,0.0000,100,c,3,");
+        assert_eq!(lines[2], "8,,,,,,c,3,250");
+        assert_eq!(lines[3], "258,100.0000,-1.000000,0.500000,0.0000,100,c,3,");
+    }
+
+    #[test]
+    fn a_condition_with_a_comma_a_quote_and_a_newline_stays_one_field() {
+        let name = "a,b \"c\"\nd";
+        let s = text(|t| t.row(1, &means(), name, 1).unwrap());
+        let mut r = csv::Reader::from_reader(s.as_bytes());
+        let rows: Vec<csv::StringRecord> = r.records().map(Result::unwrap).collect();
+        assert_eq!(rows.len(), 1);
+        assert_eq!(rows[0].len(), CSV_HEADER.len());
+        assert_eq!(&rows[0][6], name);
+        assert_eq!(&rows[0][0], "1");
+    }
+}

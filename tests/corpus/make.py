@@ -1,0 +1,149 @@
+"""Writes the corpus of broken inputs (tests/corpus/{graph,world,experiment}/*.toml).
+
+Each file starts with `# expect: TEXT` (what the error must say) and, where the fault has a
+line, `# line: N`. The inputs that cannot live in git (a FIFO, a folder, a 2 MB file, a
+missing path) are made by the test itself. Run: python3 tests/corpus/make.py
+"""
+
+import os
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+W = 'world = "../../../config/worlds/world1.toml"'
+
+GRAPH = {
+    "empty": ("missing field `world`", None, ""),
+    "only-comment": ("missing field `world`", None, "# nothing here\n"),
+    "unknown-key": ("unknown field `speed`", 3, f"{W}\n\nspeed = 3\n"),
+    "unknown-table": ("unknown field `sensor`", 3, f"{W}\n\n[sensor]\nrange = 3\n"),
+    "seed-string": ("invalid type", 2, f'{W}\nseed = "one"\n'),
+    "seed-negative": ("invalid value", 2, f"{W}\nseed = -1\n"),
+    "seed-too-big": ("", 2, f"{W}\nseed = 18446744073709551616\n"),
+    "mode-unknown": ("unknown variant `fast`", 2, f'{W}\nmode = "fast"\n'),
+    "rate-zero": ("rate_hz = 0 is out of range", None, f'{W}\nmode = "realtime"\nrate_hz = 0\n'),
+    "rate-tiny": ("rate_hz = 1e-300 is out of range", None, f"{W}\nrate_hz = 1e-300\n"),
+    "rate-nan": ("rate_hz = NaN is out of range", None, f"{W}\nrate_hz = nan\n"),
+    "rate-inf": ("rate_hz = inf is out of range", None, f"{W}\nrate_hz = inf\n"),
+    "rate-huge": ("rate_hz = 1e9 is out of range", None, f"{W}\nrate_hz = 1e9\n"),
+    "rate-negative": ("rate_hz = -20 is out of range", None, f"{W}\nrate_hz = -20.0\n"),
+    "stall-huge": ("stall_warn_s = 1e300 is out of range", None, f"{W}\nstall_warn_s = 1e300\n"),
+    "stall-negative": ("stall_warn_s = -1 is out of range", None, f"{W}\nstall_warn_s = -1.0\n"),
+    "window-huge": ("processes.q-learner.window_s = 1e300 is out of range", None,
+                    f"{W}\n[processes.q-learner]\nwindow_s = 1e300\n"),
+    "window-zero": ("processes.sim.window_s = 0 is out of range", None,
+                    f"{W}\n[processes.sim]\nwindow_s = 0.0\n"),
+    "backoff-huge": ("processes.motor.backoff_ms = 99999999999 is out of range", None,
+                     f"{W}\n[processes.motor]\nbackoff_ms = 99999999999\n"),
+    "restarts-huge": ("processes.motor.max_restarts = 4000000000 is out of range", None,
+                      f"{W}\n[processes.motor]\nmax_restarts = 4000000000\n"),
+    "restart-unknown": ("unknown variant `sometimes`", 3,
+                        f'{W}\n[processes.sim]\nrestart = "sometimes"\n'),
+    "process-unknown": ("no such process", None, f"{W}\n[processes.logr]\n"),
+    "process-other-body": ("no such process", None, f"{W}\n[processes.khepera]\n"),
+    "kohonen-overflow": ("at most 512 neurons", None,
+                         f'{W}\n[sensory_map]\nkind = "kohonen"\nkohonen = {{ rows = 4294967296, cols = 4294967296 }}\n'),
+    "kohonen-big": ("at most 512 neurons", None,
+                    f'{W}\n[sensory_map]\nkind = "kohonen"\nkohonen = {{ rows = 100, cols = 100 }}\n'),
+    "kohonen-zero": ("rows and cols must be >= 1", None,
+                     f'{W}\n[sensory_map]\nkohonen = {{ rows = 0, cols = 10 }}\n'),
+    "ng-huge": ("at most 512 neurons", None, f"{W}\n[sensory_map]\nneural_gas = {{ neurons = 100000 }}\n"),
+    "ng-zero": ("neurons must be >= 1", None, f"{W}\n[sensory_map]\nneural_gas = {{ neurons = 0 }}\n"),
+    "map-kind-unknown": ("unknown variant `som`", 3, f'{W}\n[sensory_map]\nkind = "som"\n'),
+    "activation-floor": ("activation_floor = 1 must be in (0, 1)", None,
+                         f"{W}\n[sensory_map]\nactivation_floor = 1.0\n"),
+    "selector-unknown": ("unknown variant `greedy`", 3, f'{W}\n[q_learner]\nselector = "greedy"\n'),
+    "scheme-unknown": ("unknown variant", 3, f'{W}\n[learning]\nscheme = "sometimes"\n'),
+    "world-missing": ("cannot read the world file", 1, 'world = "no-such-world.toml"\n'),
+    "world-folder": ("is a folder", 1, 'world = "."\n'),
+    "world-number": ("invalid type", 1, "world = 3\n"),
+    "duplicate-key": ("duplicate key", 3, f"{W}\nseed = 1\nseed = 2\n"),
+    "duplicate-table": ("duplicate key", 3, f"{W}\n[motor]\n[motor]\n"),
+    "unicode-key": ("unknown field `größe`", 2, f'{W}\n"größe" = 1\n'),
+    "unicode-world": ("cannot read the world file", 1, 'world = "wörld-☃.toml"\n'),
+    "syntax": ("", 2, f"{W}\nseed = \n"),
+    "unterminated-string": ("", 1, 'world = "config/worlds/world1.toml\n'),
+    "body-unknown": ("unknown variant `roomba`", 2, f'{W}\nbody = "roomba"\n'),
+    "khepera-baud": ("khepera.baud = 4800", None, f'{W}\nbody = "khepera"\n[khepera]\nbaud = 4800\n'),
+    "checkpoint-zero": ("checkpoint.every = 0 is out of range", None, f"{W}\n[checkpoint]\nevery = 0\n"),
+    "snapshots-zero": ("snapshots.every = 0 is out of range", None, f"{W}\n[snapshots]\nevery = 0\n"),
+    "viewer-port-string": ("invalid type", 3, f'{W}\n[logger]\nviewer_port = "x"\n'),
+    "viewer-port-huge": ("invalid value", 3, f"{W}\n[logger]\nviewer_port = 70000\n"),
+    "viewer-bind": ("invalid IP address syntax", 3, f'{W}\n[logger]\nviewer_bind = "localhost"\n'),
+    "robot-radius": ("robot.radius", None, f"{W}\n[robot]\nradius = -1.0\n"),
+    "robot-step-huge": ("robot.step_cm", None, f"{W}\n[robot]\nstep_cm = 1e300\n"),
+    "array-for-table": ("invalid type", 2, f"{W}\nrobot = [1, 2]\n"),
+}
+
+WORLD_HEAD = 'name = "corpus"\n'
+BOX = "outer = [[0, 0], [80, 0], [80, 60], [0, 60], [0, 0]]\n"
+START = "[start]\nx = 10.0\ny = 10.0\nheading_deg = 0.0\n"
+
+WORLD = {
+    "empty": ("missing field", None, ""),
+    "coords-huge": ("beyond ±2000 cm", 2,
+                    WORLD_HEAD + "outer = [[0, 0], [1e12, 0], [1e12, 1e12], [0, 1e12], [0, 0]]\n" + START),
+    "coords-nan": ("not finite", 2, WORLD_HEAD + "outer = [[0, 0], [nan, 0], [80, 60], [0, 60], [0, 0]]\n" + START),
+    "start-huge": ("beyond ±2000 cm", 3, WORLD_HEAD + BOX + "[start]\nx = 1e300\ny = 10.0\nheading_deg = 0.0\n"),
+    "outer-open": ("is not closed", 2, WORLD_HEAD + "outer = [[0, 0], [80, 0], [80, 60], [0, 60]]\n" + START),
+    "outer-crossing": ("crosses itself", 2,
+                       WORLD_HEAD + "outer = [[0, 0], [80, 60], [80, 0], [0, 60], [0, 0]]\n" + START),
+    "outer-few": ("at least 3 corners", 2, WORLD_HEAD + "outer = [[0, 0], [80, 0], [0, 0]]\n" + START),
+    "outer-flat": ("crosses itself", 2, WORLD_HEAD + "outer = [[0, 0], [40, 0], [80, 0], [40, 0], [0, 0]]\n" + START),
+    "start-outside": ("outside the outer wall", 3,
+                      WORLD_HEAD + BOX + "[start]\nx = 100.0\ny = 10.0\nheading_deg = 0.0\n"),
+    "start-in-box": ("inside the box", 3,
+                     WORLD_HEAD + BOX + "[start]\nx = 30.0\ny = 30.0\nheading_deg = 0.0\n"
+                     "\n[[box]]\nmin = [20, 20]\nmax = [40, 40]\n"),
+    "start-against-wall": ("is not free", 3,
+                           WORLD_HEAD + BOX + "[start]\nx = 1.0\ny = 30.0\nheading_deg = 0.0\n"),
+    "box-inverted": ("is not below-left", 8, WORLD_HEAD + BOX + START + "\n[[box]]\nmin = [40, 40]\nmax = [20, 20]\n"),
+    "box-outside": ("lies outside the outer wall", 8, WORLD_HEAD + BOX + START + "\n[[box]]\nmin = [70, 50]\nmax = [90, 70]\n"),
+    "wall-one-point": ("at least two points", 8, WORLD_HEAD + BOX + START + "\n[[wall]]\npoints = [[40, 0]]\n"),
+    "pocket-lip": ("pocket lip", 8, WORLD_HEAD + BOX + START +
+                   "\n[[pocket]]\nat = [40, 30]\nfacing_deg = 0.0\nwidth = 10.0\ndepth = 8.0\nlip = 6.0\n"),
+    "pocket-width": ("width > 0", 8, WORLD_HEAD + BOX + START +
+                     "\n[[pocket]]\nat = [40, 30]\nfacing_deg = 0.0\nwidth = 0.0\ndepth = 8.0\n"),
+    "unknown-key": ("unknown field `colour`", 3, WORLD_HEAD + BOX + 'colour = "red"\n' + START),
+    "outer-many": ("at most 1000", None, WORLD_HEAD + "outer = ["
+                   + ", ".join(f"[{(i % 2) * 0.5 + i * 0.01:.3f}, {i * 0.01:.3f}]" for i in range(1200))
+                   + "]\n" + START),
+    "start-missing": ("missing field `start`", None, WORLD_HEAD + BOX),
+}
+
+EXP_HEAD = '[defaults]\nworld = "../../../config/worlds/world1.toml"\n\n[[condition]]\nname = "c"\n'
+
+EXPERIMENT = {
+    "empty": ("no [[condition]]", None, ""),
+    "steps-huge": ("steps = 18446744073709551615 is out of range", None, "steps = 18446744073709551615\n" + EXP_HEAD),
+    "steps-zero": ("steps = 0 is out of range", None, "steps = 0\n" + EXP_HEAD),
+    "seeds-huge": ("seeds = 18446744073709551615 is out of range", None, "seeds = 18446744073709551615\n" + EXP_HEAD),
+    "first-seed-max": ("first_seed = 18446744073709551615 is out of range", None,
+                       "first_seed = 18446744073709551615\n" + EXP_HEAD),
+    "good-reward-nan": ("good_reward = NaN is out of range", None, "good_reward = nan\n" + EXP_HEAD),
+    "kohonen-overflow": ("at most 512 neurons", None,
+                         EXP_HEAD + 'sensory_map.kind = "kohonen"\nsensory_map.kohonen = { rows = 4294967296, cols = 4294967296 }\n'),
+    "unknown-key": ("unknown field `stepz`", 1, "stepz = 10\n" + EXP_HEAD),
+    "no-name": ("name", None, '[defaults]\nworld = "../../../config/worlds/world1.toml"\n\n[[condition]]\nq_learner.selector = "random"\n'),
+    "baseline-missing": ("is not a condition of this file", None, EXP_HEAD + 'baseline = "nope"\n'),
+}
+
+
+def write(kind, table):
+    for name, (expect, line, body) in table.items():
+        head = f"# expect: {expect}\n"
+        if line is not None:
+            # The two header lines shift the body's lines.
+            head += f"# line: {line + 2}\n"
+        else:
+            head += "# line: none\n"
+        with open(os.path.join(HERE, kind, name + ".toml"), "w", encoding="utf-8") as f:
+            f.write(head + body)
+
+
+write("graph", GRAPH)
+write("world", WORLD)
+write("experiment", EXPERIMENT)
+with open(os.path.join(HERE, "graph", "binary.toml"), "wb") as f:
+    f.write(b"# expect: not UTF-8\n# line: none\n" + bytes([0xFF, 0xFE, 0x00, 0x01]) + b"\n")
+with open(os.path.join(HERE, "world", "binary.toml"), "wb") as f:
+    f.write(b"# expect: not UTF-8\n# line: none\n" + bytes([0x80, 0x81, 0x82]) + b"\n")
+print(len(GRAPH) + len(WORLD) + len(EXPERIMENT) + 2, "files")

@@ -1,0 +1,255 @@
+//! Broken inputs (issue 12): every file of `tests/corpus/` (graph configs, worlds, experiment
+//! files, written by `tests/corpus/make.py`), plus the ones git cannot hold (a FIFO, a folder,
+//! a 2 MB file, a missing path). For each, `somnav check` and `somnav run` (or
+//! `somnav-experiments run`) exit with the config error code 2 within a deadline, name the
+//! file (and its line, where it has one) and what is wrong, never panic, and leave nothing in
+//! iceoryx2's shared memory.
+
+use somnav_tests::{bin_dir, residue, root, scratch, somnav};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// How long a broken input may take to be refused.
+const DEADLINE: Duration = Duration::from_secs(20);
+
+/// What a corpus file says its error must be.
+struct Expect {
+    text: String,
+    line: Option<usize>,
+}
+
+fn expect_of(path: &Path) -> Expect {
+    let bytes = std::fs::read(path).unwrap();
+    let head = String::from_utf8_lossy(&bytes);
+    let mut lines = head.lines();
+    let text = lines
+        .next()
+        .and_then(|l| l.strip_prefix("# expect: "))
+        .unwrap_or_else(|| panic!("{}: no `# expect:` line", path.display()))
+        .to_string();
+    let line = lines
+        .next()
+        .and_then(|l| l.strip_prefix("# line: "))
+        .and_then(|n| n.parse().ok());
+    Expect { text, line }
+}
+
+fn files(kind: &str) -> Vec<PathBuf> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(root().join("tests/corpus").join(kind))
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .collect();
+    v.sort();
+    v
+}
+
+/// Runs `cmd` to its end within [`DEADLINE`]: (exit code, stderr).
+fn run(mut cmd: Command, what: &str) -> (Option<i32>, String) {
+    let mut child = cmd
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let t0 = Instant::now();
+    loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            let err = std::io::read_to_string(child.stderr.take().unwrap()).unwrap_or_default();
+            return (status.code(), err);
+        }
+        if t0.elapsed() > DEADLINE {
+            let _ = child.kill();
+            panic!("{what}: still running after {DEADLINE:?} (a hang)");
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+/// Checks a refusal: exit 2, no panic, the file named (with its line) and the expected text;
+/// what is wrong, if anything.
+fn refused(
+    what: &str,
+    (code, err): (Option<i32>, String),
+    named: &Path,
+    want: &Expect,
+) -> Option<String> {
+    let name = named.display().to_string();
+    let place = match want.line {
+        Some(l) => format!("{name}:{l}: "),
+        None => name,
+    };
+    if code != Some(2) {
+        Some(format!("{what}: exit {code:?}: {err}"))
+    } else if err.contains("panicked") {
+        Some(format!("{what}: a panic: {err}"))
+    } else if !err.contains(&place) {
+        Some(format!("{what}: does not name {place}: {err}"))
+    } else if !err.contains(&want.text) {
+        Some(format!("{what}: does not say '{}': {err}", want.text))
+    } else {
+        None
+    }
+}
+
+/// `somnav check` and `somnav run` on the graph config `cfg`, each refused as `want` says,
+/// leaving nothing in shared memory; what is wrong.
+#[must_use]
+fn check_and_run(cfg: &Path, named: &Path, want: &Expect, graph: &str) -> Vec<String> {
+    let mut check = somnav();
+    check.arg("check").arg(cfg);
+    let mut wrong: Vec<String> = refused(
+        &format!("check {}", cfg.display()),
+        run(check, "check"),
+        named,
+        want,
+    )
+    .into_iter()
+    .collect();
+    let mut launch = somnav();
+    launch
+        .arg("run")
+        .arg(cfg)
+        .args(["--steps", "5", "--no-record", "--graph", graph]);
+    wrong.extend(refused(
+        &format!("run {}", cfg.display()),
+        run(launch, "run"),
+        named,
+        want,
+    ));
+    let (nodes, services) = residue(graph);
+    if !(nodes.is_empty() && services.is_empty()) {
+        wrong.push(format!("{}: left {nodes:?} {services:?}", cfg.display()));
+    }
+    wrong
+}
+
+/// Fails with every problem found, one per line.
+fn assert_none(wrong: Vec<String>) {
+    assert!(
+        wrong.is_empty(),
+        "{} problems:\n{}",
+        wrong.len(),
+        wrong.join("\n")
+    );
+}
+
+fn graph_of(path: &Path) -> String {
+    format!(
+        "c{}-{}",
+        std::process::id(),
+        path.file_stem().unwrap().to_string_lossy()
+    )
+}
+
+#[test]
+fn every_broken_graph_config_is_refused_with_its_place_and_no_panic_hang_or_residue() {
+    let all = files("graph");
+    assert!(all.len() >= 45, "{} graph configs", all.len());
+    let wrong = all
+        .iter()
+        .flat_map(|cfg| check_and_run(cfg, cfg, &expect_of(cfg), &graph_of(cfg)))
+        .collect();
+    assert_none(wrong);
+}
+
+#[test]
+fn every_broken_world_is_refused_naming_the_world_file() {
+    let dir = scratch("corpus-worlds");
+    let all = files("world");
+    assert!(all.len() >= 15, "{} worlds", all.len());
+    let mut wrong = Vec::new();
+    for world in &all {
+        let cfg = dir.join(format!(
+            "{}.toml",
+            world.file_stem().unwrap().to_string_lossy()
+        ));
+        std::fs::write(&cfg, format!("world = {:?}\n", world.display().to_string())).unwrap();
+        wrong.extend(check_and_run(
+            &cfg,
+            world,
+            &expect_of(world),
+            &graph_of(world),
+        ));
+    }
+    assert_none(wrong);
+}
+
+#[test]
+fn every_broken_experiment_file_is_refused_with_its_place_and_no_panic() {
+    let out = scratch("corpus-experiments");
+    let all = files("experiment");
+    assert!(all.len() >= 10, "{} experiment files", all.len());
+    let mut wrong = Vec::new();
+    for file in &all {
+        let mut cmd = Command::new(bin_dir().join("somnav-experiments"));
+        cmd.current_dir(root())
+            .arg("run")
+            .arg(file)
+            .arg("--out")
+            .arg(&out);
+        wrong.extend(refused(
+            &format!("experiments {}", file.display()),
+            run(cmd, "somnav-experiments"),
+            file,
+            &expect_of(file),
+        ));
+    }
+    assert_none(wrong);
+}
+
+#[test]
+fn a_fifo_a_folder_a_huge_file_and_a_missing_path_are_refused_without_reading_them() {
+    let dir = scratch("corpus-special");
+    let fifo = dir.join("fifo.toml");
+    assert!(
+        Command::new("mkfifo")
+            .arg(&fifo)
+            .status()
+            .unwrap()
+            .success()
+    );
+    let huge = dir.join("huge.toml");
+    std::fs::write(&huge, vec![b'#'; 2 << 20]).unwrap();
+    let folder = dir.join("folder.toml");
+    std::fs::create_dir_all(&folder).unwrap();
+    let missing = dir.join("missing.toml");
+    let cases = [
+        (&fifo, "not a regular file"),
+        (&huge, "bytes, more than the"),
+        (&folder, "is a folder"),
+        (&missing, "cannot read the graph config"),
+    ];
+    let mut wrong = Vec::new();
+    for (path, text) in cases {
+        let want = Expect {
+            text: text.into(),
+            line: None,
+        };
+        wrong.extend(check_and_run(path, path, &want, &graph_of(path)));
+    }
+    // The same as a world file, and as an experiment file.
+    for (path, text) in cases {
+        let cfg = dir.join("with-world.toml");
+        std::fs::write(&cfg, format!("world = {:?}\n", path.display().to_string())).unwrap();
+        let want = Expect {
+            text: text.replace("graph config", "world file"),
+            line: None,
+        };
+        wrong.extend(check_and_run(&cfg, path, &want, &graph_of(path)));
+        let mut cmd = Command::new(bin_dir().join("somnav-experiments"));
+        cmd.arg("run").arg(path).arg("--out").arg(dir.join("out"));
+        let want = Expect {
+            text: text.replace("graph config", "experiment file"),
+            line: None,
+        };
+        wrong.extend(refused(
+            "experiments",
+            run(cmd, "somnav-experiments"),
+            path,
+            &want,
+        ));
+    }
+    assert_none(wrong);
+}

@@ -1,0 +1,243 @@
+//! The record must not lie (issue 12): under load, stops and kills the graph writes each step
+//! once under its own number or says it is missing, a restarted body goes on where the graph
+//! is, and a graph's name, state, recording and output belong to one launcher.
+
+use somnav_sim::RobotSpec;
+use somnav_tests::{
+    Table, graph_name, in_process_csv, pids_of, residue, rrd_script, scratch, signal, somnav,
+    wait_for_step,
+};
+use std::path::Path;
+use std::process::{Child, Stdio};
+use std::sync::OnceLock;
+use std::time::Duration;
+
+/// The deterministic run of `config/sim.toml` with seed 7: what every row must equal.
+fn reference() -> &'static Table {
+    static T: OnceLock<Table> = OnceLock::new();
+    T.get_or_init(|| Table::parse(&in_process_csv("config/sim.toml", 7, 20_000)))
+}
+
+/// Starts `somnav run config/sim.toml --seed 7` of graph `graph` to `steps`, metrics into
+/// `dir`, plus `extra`.
+fn launch(graph: &str, dir: &Path, steps: u64, extra: &[&str]) -> Child {
+    somnav()
+        .args(["run", "config/sim.toml", "--seed", "7", "--graph", graph])
+        .args(["--steps", &steps.to_string(), "--out"])
+        .arg(dir)
+        .arg("--state-dir")
+        .arg(dir.join("state"))
+        .args(extra)
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start somnav run")
+}
+
+/// Waits for the launcher; its stderr, after asserting it succeeded.
+fn finish(mut child: Child) -> String {
+    let status = child.wait().expect("wait for somnav");
+    let err = std::io::read_to_string(child.stderr.take().expect("stderr")).unwrap_or_default();
+    assert!(status.success(), "{status}: {}", tail(&err));
+    err
+}
+
+/// The end of a launcher's stderr (its progress line is long).
+fn tail(err: &str) -> String {
+    let lines: Vec<&str> = err.lines().collect();
+    lines[lines.len().saturating_sub(15)..].join("\n")
+}
+
+/// Asserts every row of `got` equals the deterministic run's row of the same step, where its
+/// 100-step window spans no gap; returns how many rows were compared.
+fn assert_rows_true(got: &Table) -> usize {
+    let want: std::collections::HashMap<u64, &Vec<String>> =
+        reference().rows.iter().map(|(s, f)| (*s, f)).collect();
+    let clear = |k: u64| got.gaps.iter().all(|&(g, n)| g > k || g + n - 1 + 99 < k);
+    let mut compared = 0;
+    for (step, fields) in got.rows.iter().filter(|(s, _)| clear(*s)) {
+        let w = want
+            .get(step)
+            .unwrap_or_else(|| panic!("no reference row {step}"));
+        assert_eq!(&fields, w, "row of step {step}");
+        compared += 1;
+    }
+    compared
+}
+
+#[test]
+fn a_stopped_launcher_writes_gap_rows_and_never_renumbers() {
+    let dir = scratch("stopped-launcher");
+    let graph = graph_name("stopl");
+    let child = launch(&graph, &dir, 20_000, &["--no-record"]);
+    wait_for_step(&graph, 2000);
+    // Stopped for 3 s while the graph goes on: its reader of the decisions overflows.
+    signal(child.id() as i32, libc::SIGSTOP);
+    std::thread::sleep(Duration::from_secs(3));
+    signal(child.id() as i32, libc::SIGCONT);
+    let err = finish(child);
+    let t = Table::parse(&std::fs::read_to_string(dir.join("metrics.csv")).unwrap());
+    t.assert_covers(1, 20_000);
+    assert!(
+        !t.gaps.is_empty(),
+        "a 3 s stop missed nothing? {}",
+        tail(&err)
+    );
+    let compared = assert_rows_true(&t);
+    assert!(compared > 2000, "{compared} rows compared");
+    // The summary's counts add up to the table's.
+    assert!(
+        err.contains(&format!(
+            "saw {} steps, missed {} in {} gaps",
+            t.rows.len(),
+            t.missing(),
+            t.gaps.len()
+        )),
+        "{}",
+        tail(&err)
+    );
+}
+
+#[test]
+fn two_graphs_at_once_each_write_every_step_under_its_own_number() {
+    let (da, db) = (scratch("twice-a"), scratch("twice-b"));
+    let (ga, gb) = (graph_name("twa"), graph_name("twb"));
+    let a = launch(&ga, &da, 8000, &["--no-record"]);
+    let b = launch(&gb, &db, 8000, &["--no-record"]);
+    finish(a);
+    finish(b);
+    for dir in [da, db] {
+        let t = Table::parse(&std::fs::read_to_string(dir.join("metrics.csv")).unwrap());
+        t.assert_covers(1, 8000);
+        assert_rows_true(&t);
+    }
+}
+
+#[test]
+fn a_second_launch_with_the_graph_recording_or_output_of_a_running_one_is_refused() {
+    let dir = scratch("owned");
+    let graph = graph_name("owned");
+    let rrd = dir.join("run.rrd");
+    let first = launch(
+        &graph,
+        &dir,
+        1_000_000,
+        &["--record", rrd.to_str().unwrap()],
+    );
+    wait_for_step(&graph, 100);
+    let pid = first.id();
+    let refused = |args: &[&str], what: &str| {
+        let out = somnav()
+            .args(["run", "config/sim.toml", "--steps", "10"])
+            .args(args)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(what), "{args:?}: {err}");
+        assert!(
+            err.contains(&format!("pid {pid}")) && err.contains(&format!("kill -INT {pid}")),
+            "names the running launcher and how to stop it: {err}"
+        );
+    };
+    let other = scratch("owned-other");
+    refused(
+        &["--graph", &graph, "--no-record"],
+        &format!("graph '{graph}'"),
+    );
+    refused(
+        &[
+            "--record",
+            rrd.to_str().unwrap(),
+            "--out",
+            other.to_str().unwrap(),
+        ],
+        "the recording",
+    );
+    refused(
+        &["--no-record", "--out", dir.to_str().unwrap()],
+        "the --out folder",
+    );
+    refused(
+        &[
+            "--no-record",
+            "--state-dir",
+            dir.join("state").to_str().unwrap(),
+        ],
+        "the state folder",
+    );
+    // Nothing of the refused launches reached the first graph: it runs on undisturbed.
+    assert_eq!(
+        pids_of(&graph, None).len(),
+        5,
+        "{:?}",
+        pids_of(&graph, None)
+    );
+    signal(pid as i32, libc::SIGINT);
+    let err = finish(first);
+    assert!(err.contains(" 0 restarts"), "{}", tail(&err));
+    // Once it has ended, the name is free again.
+    let again = somnav()
+        .args([
+            "run",
+            "config/sim.toml",
+            "--steps",
+            "20",
+            "--no-record",
+            "--graph",
+            &graph,
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        again.status.success(),
+        "{}",
+        String::from_utf8_lossy(&again.stderr)
+    );
+    let (nodes, services) = residue(&graph);
+    assert!(
+        nodes.is_empty() && services.is_empty(),
+        "{nodes:?} {services:?}"
+    );
+}
+
+#[test]
+fn a_body_killed_mid_run_goes_on_from_its_step_and_pose() {
+    let dir = scratch("kill-body");
+    let graph = graph_name("killb");
+    let rrd = dir.join("run.rrd");
+    let child = launch(&graph, &dir, 6000, &["--record", rrd.to_str().unwrap()]);
+    wait_for_step(&graph, 2000);
+    let pids = pids_of(&graph, Some("sim"));
+    assert_eq!(pids.len(), 1, "{pids:?}");
+    signal(pids[0], libc::SIGKILL);
+    let err = finish(child);
+    assert!(err.contains("sim exited"), "{}", tail(&err));
+    // The run is the deterministic one, step for step: nothing lost, nothing repeated.
+    let t = Table::parse(&std::fs::read_to_string(dir.join("metrics.csv")).unwrap());
+    t.assert_covers(1, 6000);
+    assert!(t.gaps.is_empty(), "{:?}", t.gaps);
+    assert_eq!(assert_rows_true(&t), 6000);
+    // The recording's steps only go forward, and the robot never jumps.
+    let poses: Vec<(u64, f64, f64)> = rrd_script("rrd_poses.py", &rrd)
+        .lines()
+        .map(|l| {
+            let f: Vec<&str> = l.split('\t').collect();
+            (
+                f[0].parse().unwrap(),
+                f[1].parse().unwrap(),
+                f[2].parse().unwrap(),
+            )
+        })
+        .collect();
+    assert!(poses.len() >= 6000, "{} poses", poses.len());
+    let reach = RobotSpec::default().max_move() + 1e-3;
+    for w in poses.windows(2) {
+        let ((s0, x0, y0), (s1, x1, y1)) = (w[0], w[1]);
+        assert_eq!(s1, s0 + 1, "step {s1} recorded after step {s0}");
+        let d = (x1 - x0).hypot(y1 - y0);
+        assert!(
+            d <= reach,
+            "the robot jumped {d:.2} cm from step {s0} to {s1}"
+        );
+    }
+}
