@@ -649,17 +649,25 @@ fn logger_steps(graph: &str) -> u64 {
     somnav_tests::status_number(graph, "logger: ")
 }
 
+/// The steps of the robot poses a recording segment holds, in recorded order.
+fn pose_steps(rrd: &Path) -> Vec<u64> {
+    rrd_script("rrd_poses.py", rrd)
+        .lines()
+        .map(|l| l.split('\t').next().unwrap().parse().unwrap())
+        .collect()
+}
+
 #[test]
-fn a_recording_cut_by_kill_9_loses_at_most_a_batch_and_the_stock_cli_repairs_it() {
+fn a_logger_killed_twice_goes_on_in_segments_that_hold_every_step_but_the_gaps() {
     let dir = scratch("kill-logger");
     let rrd = dir.join("run.rrd");
     let graph = graph_name("killlog");
-    // Realtime at 400 steps/s, so the kill falls mid-run.
+    // Realtime at 400 steps/s, so the kills fall mid-run.
     let cfg = config_with(&dir, "mode = \"realtime\"\nrate_hz = 400.0", "");
     let mut child = somnav()
         .arg("run")
         .arg(&cfg)
-        .args(["--steps", "3000", "--seed", "6", "--graph", &graph])
+        .args(["--steps", "5000", "--seed", "6", "--graph", &graph])
         .arg("--out")
         .arg(&dir)
         .arg("--record")
@@ -669,50 +677,81 @@ fn a_recording_cut_by_kill_9_loses_at_most_a_batch_and_the_stock_cli_repairs_it(
         .stderr(std::process::Stdio::piped())
         .spawn()
         .unwrap();
-    let t0 = Instant::now();
-    let seen = loop {
-        let n = logger_steps(&graph);
-        if n >= 1000 {
-            break n;
-        }
-        assert!(
-            t0.elapsed() < Duration::from_secs(60),
-            "the logger never got to step 1000"
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    };
-    // Rerun writes a batch at least every 200 ms: what the logger had 600 ms ago is on disk.
-    std::thread::sleep(Duration::from_millis(600));
-    let pids = pids_of(&graph, Some("logger"));
-    assert_eq!(pids.len(), 1, "{pids:?}");
-    signal(pids[0], libc::SIGKILL);
+    for at in [1000, 2500] {
+        wait_until("the logger never got there", secs(60), ms(50), || {
+            logger_steps(&graph) >= at
+        });
+        let pids = pids_of(&graph, Some("logger"));
+        assert_eq!(pids.len(), 1, "{pids:?}");
+        signal(pids[0], libc::SIGKILL);
+        // The restarted logger is up again before the next kill.
+        wait_until("no new logger", secs(30), ms(20), || {
+            let now = pids_of(&graph, Some("logger"));
+            now.len() == 1 && now[0] != pids[0]
+        });
+    }
     let status = child.wait().unwrap();
     let err = std::io::read_to_string(child.stderr.take().unwrap()).unwrap();
     assert!(status.success(), "{status}: {err}");
-    assert!(err.contains("the run goes on unrecorded"), "{err}");
-    // Cut: no footer. The stock CLI rewrites it whole.
-    let (ok, text) = rerun_rrd(&["verify"], &rrd);
-    assert!(!ok && text.contains("footer"), "{text}");
-    let fixed = dir.join("fixed.rrd");
-    let out = Command::new(rerun_venv().join("bin/rerun"))
-        .args(["rrd", "optimize"])
-        .arg(&rrd)
-        .arg("-o")
-        .arg(&fixed)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let (ok, text) = rerun_rrd(&["verify"], &fixed);
-    assert!(ok, "the repaired recording: {text}");
-    let (compared, last) = compare_metrics(&fixed, &dir.join("metrics.csv"));
-    assert!(
-        last + 1 >= seen && compared as u64 >= seen - 1,
-        "the logger had recorded {seen} steps; the repaired file holds {compared}, up to step {last}"
-    );
+    assert!(err.contains("it was restarted 2 times"), "{err}");
+    let segments = [rrd.clone(), dir.join("run.1.rrd"), dir.join("run.2.rrd")];
+    assert!(!dir.join("run.3.rrd").exists());
+    // Each part verifies with the stock CLI: the killed ones were given their footer again.
+    for seg in &segments {
+        let (ok, text) = rerun_rrd(&["verify"], seg);
+        assert!(ok, "rerun rrd verify {}: {text}", seg.display());
+    }
+    // Every step is in exactly one segment or in one of the gaps the restarts recorded.
+    let mut covered: Vec<(u64, u64)> = Vec::new();
+    let mut last_of_previous = 0;
+    let mut frames = 0;
+    for seg in &segments {
+        let steps = pose_steps(seg);
+        frames += steps.len() as u64;
+        assert!(!steps.is_empty(), "{}", seg.display());
+        assert!(steps[0] > last_of_previous, "{} goes back", seg.display());
+        assert!(
+            steps.windows(2).all(|w| w[1] == w[0] + 1),
+            "{} has a hole",
+            seg.display()
+        );
+        last_of_previous = *steps.last().unwrap();
+        covered.push((steps[0], last_of_previous));
+    }
+    for seg in &segments[1..] {
+        let layout = rrd_script("rrd_layout.py", seg);
+        let gap = layout
+            .lines()
+            .find_map(|l| l.split("logger: the logger restarted: steps ").nth(1))
+            .and_then(|r| r.split(" are in no recording").next())
+            .and_then(|r| r.split_once("..="))
+            .map(|(a, b)| (a.parse::<u64>().unwrap(), b.parse::<u64>().unwrap()));
+        let resumed = layout.contains("logger: the logger restarted: ");
+        assert!(resumed, "no restart event in {}", seg.display());
+        covered.extend(gap);
+    }
+    covered.sort();
+    let mut next = 1;
+    for (a, b) in covered {
+        assert_eq!(a, next, "step {next} is in no segment and no gap");
+        next = b + 1;
+    }
+    assert!(next > 5000, "the segments end at step {}", next - 1);
+    // The launcher's counts are the files': frames recorded plus missed are every step.
+    let counts = err
+        .split("the logger recorded the frames of ")
+        .nth(1)
+        .unwrap_or_else(|| panic!("no logger counts in {err}"));
+    let nums: Vec<u64> = counts
+        .split(|c: char| !c.is_ascii_digit())
+        .filter(|w| !w.is_empty())
+        .take(3)
+        .map(|w| w.parse().unwrap())
+        .collect();
+    let (recorded, missed, last) = (nums[0], nums[1], nums[2]);
+    assert_eq!(recorded, frames, "{counts}");
+    assert_eq!(recorded + missed, last, "{counts}");
+    assert_eq!(last, next - 1, "{counts}");
 }
 
 /// The native viewer of the wheel (its `bin/rerun` is a Python wrapper that leaves the
@@ -972,8 +1011,13 @@ fn a_growing_neural_gas_resumes_with_its_graph_and_goes_on_growing() {
     let g2 = second.graph.expect("a graph");
     // It went on from where it was: the schedules' step, the ids (never given twice), the
     // size (20 more units in 1000 steps), and every unit it had is still there.
+    // The body goes on from its journal (a step or two past 2000, like the map) to step 3000.
     let more = second.learning_steps - first.learning_steps;
-    assert!((1000..=1010).contains(&more), "{more}");
+    let want = 3000 - step;
+    assert!(
+        more.abs_diff(want) <= 10,
+        "{more} more steps, {want} expected"
+    );
     assert_eq!(g2.ids.len(), grown(second.learning_steps));
     assert!(g2.next_id >= g1.next_id + 19);
     assert!(g1.ids.iter().all(|id| g2.ids.contains(id)));

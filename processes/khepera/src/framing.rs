@@ -77,7 +77,6 @@ fn lossy(b: &[u8]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use rand::{RngExt, SeedableRng};
 
     fn all(l: &mut Lines) -> Vec<Framed> {
         std::iter::from_fn(|| l.next_framed()).collect()
@@ -123,24 +122,35 @@ mod tests {
         assert!(matches!(l.next_framed(), Some(Framed::Garbage(_))));
     }
 
-    #[test]
-    fn random_bytes_never_panic_and_never_hide_a_good_line() {
-        // A property test over random bytes (seeded): whatever precedes it, a good reply
-        // after a line end comes out whole.
-        let mut rng = rand_pcg::Pcg64::seed_from_u64(7);
-        for _ in 0..20_000 {
-            let n = rng.random_range(0..400);
-            let noise: Vec<u8> = (0..n).map(|_| rng.random::<u8>()).collect();
+    use proptest::prelude::*;
+
+    proptest! {
+        // Seeded: every run draws the same cases; a failure shrinks to a small one.
+        #![proptest_config(ProptestConfig {
+            cases: 4000,
+            rng_seed: proptest::test_runner::RngSeed::Fixed(7),
+            failure_persistence: None,
+            ..ProptestConfig::default()
+        })]
+
+        /// Whatever bytes come, in whatever slices a serial port delivers them: no panic, every
+        /// line bounded and clean, every parser total over it, and a good reply after a line
+        /// end comes out whole.
+        #[test]
+        fn any_bytes_never_panic_and_never_hide_a_good_line(
+            noise in proptest::collection::vec(any::<u8>(), 0..400),
+            cuts in proptest::collection::vec(1usize..64, 0..32),
+        ) {
             let mut l = Lines::default();
-            // Feed in random slices, as a serial port does.
             let mut rest = &noise[..];
+            let mut cuts = cuts.into_iter().cycle();
             while !rest.is_empty() {
-                let k = rng.random_range(1..=rest.len());
+                let k = cuts.next().unwrap_or(rest.len()).min(rest.len());
                 l.push(&rest[..k]);
                 rest = &rest[k..];
                 while let Some(f) = l.next_framed() {
                     if let Framed::Line(s) = f {
-                        assert!(s.len() <= MAX_LINE && !s.contains(['\r', '\n']));
+                        prop_assert!(s.len() <= MAX_LINE && !s.contains(['\r', '\n']));
                         let _ = crate::protocol::Command::parse(&s);
                         let _ = crate::protocol::Command::ReadProximity.parse_reply(&s);
                     }
@@ -148,11 +158,35 @@ mod tests {
             }
             l.push(b"\nn,1,2,3,4,5,6,7,8\r\n");
             let lines: Vec<Framed> = all(&mut l);
-            assert_eq!(
+            prop_assert_eq!(
                 lines.last(),
-                Some(&Framed::Line("n,1,2,3,4,5,6,7,8".into())),
-                "after {noise:?}"
+                Some(&Framed::Line("n,1,2,3,4,5,6,7,8".into()))
             );
+        }
+
+        /// Every command's reply parser and the command parser are total over any text.
+        #[test]
+        fn the_protocol_parsers_are_total_over_any_text(
+            chars in proptest::collection::vec(any::<char>(), 0..80),
+        ) {
+            use crate::protocol::Command;
+            let s: String = chars.into_iter().collect();
+            let _ = Command::parse(&s);
+            let every = [
+                Command::Version,
+                Command::SetSpeed { left: 1, right: -1 },
+                Command::ReadSpeed,
+                Command::SetTarget { left: 10, right: 10 },
+                Command::SetPosition { left: 0, right: 0 },
+                Command::ReadPosition,
+                Command::Led { led: 0, state: 1 },
+                Command::ReadProximity,
+            ];
+            for c in every {
+                let _ = c.parse_reply(&s);
+                // And a reply that is the command's own letter with garbage after it.
+                let _ = c.parse_reply(&format!("{},{s}", c.reply_letter()));
+            }
         }
     }
 }

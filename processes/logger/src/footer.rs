@@ -6,15 +6,78 @@
 //! kill -9 the footer-less stream is what is left: valid, every complete batch readable, and
 //! `rerun rrd optimize` repairs it.
 
+use rerun::TimelineName;
 use rerun::external::re_build_info::CrateVersion;
+use rerun::external::re_chunk_store::external::re_chunk::Chunk;
 use rerun::external::re_log_encoding::{DecoderApp, Encoder, EncodingOptions};
+use rerun::external::re_log_types::LogMsg;
 use std::io::{BufReader, BufWriter, Write};
 use std::path::Path;
 
+/// What a recording holds, as a rewrite (or a scan) found it.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Contents {
+    /// Messages read.
+    pub messages: u64,
+    /// Frames (robot poses, one a step) it holds, and the first and last of their steps.
+    pub frames: u64,
+    pub first_step: Option<u64>,
+    pub last_step: Option<u64>,
+    /// Why the reading stopped early: the stream was cut (by a kill) inside a message.
+    pub cut: Option<String>,
+}
+
+impl Contents {
+    /// Counts the frames of one message.
+    fn take(&mut self, msg: &LogMsg) {
+        self.messages += 1;
+        let Some(steps) = pose_steps(msg) else {
+            return;
+        };
+        self.frames += steps.len() as u64;
+        for s in steps {
+            self.first_step = Some(self.first_step.map_or(s, |f| f.min(s)));
+            self.last_step = Some(self.last_step.map_or(s, |l| l.max(s)));
+        }
+    }
+}
+
+/// The `step`s of a chunk of the robot's poses (the frames a recording holds).
+fn pose_steps(msg: &LogMsg) -> Option<Vec<u64>> {
+    let LogMsg::ArrowMsg(_, arrow) = msg else {
+        return None;
+    };
+    let chunk = Chunk::from_arrow_msg(arrow).ok()?;
+    if chunk.entity_path().to_string() != "/world/robot" {
+        return None;
+    }
+    let steps = chunk
+        .timelines()
+        .get(&TimelineName::from_static_str("step"))?;
+    Some(steps.times_raw().iter().map(|&t| t.max(0) as u64).collect())
+}
+
+/// What the recording `path` holds, read to its end or to where a crash cut it.
+pub fn contents(path: &Path) -> Result<Contents, String> {
+    let input = std::fs::File::open(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let mut out = Contents::default();
+    for msg in DecoderApp::decode_lazy(BufReader::new(input)) {
+        match msg {
+            Ok(m) => out.take(&m),
+            Err(e) => {
+                out.cut = Some(e.to_string());
+                break;
+            }
+        }
+    }
+    Ok(out)
+}
+
 /// Rewrites the recording `path` (written without a footer) with its footer, atomically: the
-/// new file goes to `.<name>.tmp` beside it and replaces it only when complete. Returns the
-/// number of messages copied.
-pub fn add_footer(path: &Path) -> Result<u64, String> {
+/// new file goes to `.<name>.tmp` beside it and replaces it only when complete. With
+/// `cut_ok`, a stream that ends inside a message (a killed logger's) keeps every message
+/// before it; otherwise that is an error.
+pub fn add_footer(path: &Path, cut_ok: bool) -> Result<Contents, String> {
     let fail = |what: &str, e: &dyn std::fmt::Display| {
         format!(
             "{}: cannot {what} ({e}); the recording is complete but has no footer: \
@@ -29,18 +92,25 @@ pub fn add_footer(path: &Path) -> Result<u64, String> {
     let tmp = path.with_file_name(format!(".{name}.tmp"));
     let input = std::fs::File::open(path).map_err(|e| fail("read it", &e))?;
     let output = std::fs::File::create(&tmp).map_err(|e| fail("create the copy", &e))?;
-    let copy = || -> Result<u64, String> {
+    let copy = || -> Result<Contents, String> {
         let mut enc = Encoder::new_eager(
             CrateVersion::LOCAL,
             EncodingOptions::PROTOBUF_COMPRESSED,
             BufWriter::new(output),
         )
         .map_err(|e| fail("start the copy", &e))?;
-        let mut n = 0;
+        let mut out = Contents::default();
         for msg in DecoderApp::decode_lazy(BufReader::new(input)) {
-            let msg = msg.map_err(|e| fail("decode it", &e))?;
+            let msg = match msg {
+                Ok(m) => m,
+                Err(e) if cut_ok => {
+                    out.cut = Some(e.to_string());
+                    break;
+                }
+                Err(e) => return Err(fail("decode it", &e)),
+            };
+            out.take(&msg);
             enc.append(&msg).map_err(|e| fail("write the copy", &e))?;
-            n += 1;
         }
         enc.finish().map_err(|e| fail("write the footer", &e))?;
         let mut w = enc.into_inner().map_err(|e| fail("finish the copy", &e))?;
@@ -49,12 +119,12 @@ pub fn add_footer(path: &Path) -> Result<u64, String> {
             .map_err(|e| fail("flush the copy", &e.into_error()))?
             .sync_all()
             .map_err(|e| fail("sync the copy", &e))?;
-        Ok(n)
+        Ok(out)
     };
     match copy() {
-        Ok(n) => {
+        Ok(out) => {
             std::fs::rename(&tmp, path).map_err(|e| fail("put the copy in place", &e))?;
-            Ok(n)
+            Ok(out)
         }
         Err(e) => {
             let _ = std::fs::remove_file(&tmp);

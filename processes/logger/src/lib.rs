@@ -18,6 +18,7 @@ mod blueprint;
 mod columns;
 pub mod footer;
 pub mod run;
+pub mod segment;
 pub mod viewer;
 
 pub use blueprint::blueprint;
@@ -70,6 +71,10 @@ pub struct Logger {
     /// The last seq seen of frames and of actions (none before the first).
     last_frame: Option<u64>,
     last_action: Option<u64>,
+    /// The first step whose frame this logger recorded.
+    first_frame: Option<u64>,
+    /// What the recording's earlier segments hold: frames, first and last step.
+    prior: (u64, Option<u64>, Option<u64>),
     /// Frames recorded, and the steps whose frame or decision was missed.
     frames_recorded: u64,
     frames_missed: u64,
@@ -103,6 +108,8 @@ impl Logger {
             new_collisions: false,
             last_frame: None,
             last_action: None,
+            first_frame: None,
+            prior: (0, None, None),
             frames_recorded: 0,
             frames_missed: 0,
             decisions_missed: 0,
@@ -115,13 +122,33 @@ impl Logger {
         self.frames_missed + self.decisions_missed
     }
 
-    /// What is recorded so far, as the launcher shows it: frames recorded and missed add up
-    /// to the span from the first step seen to the last.
+    /// Goes on after earlier segments that hold `frames` frames of steps `first..=last`: the
+    /// steps after `last` are missed until this logger's first frame, and counted.
+    pub fn continue_after(&mut self, frames: u64, first: Option<u64>, last: Option<u64>) {
+        self.prior = (frames, first, last);
+        if let Some(l) = last {
+            self.last_frame = Some(l);
+        }
+    }
+
+    /// The first step whose frame this logger recorded.
+    pub fn first_step(&self) -> Option<u64> {
+        self.first_frame
+    }
+
+    /// What is recorded so far over every segment, as the launcher shows it: frames recorded
+    /// and missed add up to the span from the first step recorded to the last; decisions
+    /// missed are this logger's own.
     pub fn stats(&self) -> LoggerStats {
+        let (frames, first, last) = self.prior;
+        let first = first.or(self.first_frame);
+        let last = self.last_frame.or(last).unwrap_or(0);
+        let steps = frames + self.frames_recorded;
+        let span = first.map_or(0, |f| last.saturating_sub(f) + 1);
         LoggerStats {
-            steps: self.frames_recorded,
-            gaps: self.frames_missed,
-            last_step: self.last_frame.unwrap_or(0),
+            steps,
+            gaps: span.saturating_sub(steps),
+            last_step: last,
             decisions_missed: self.decisions_missed,
         }
     }
@@ -144,6 +171,7 @@ impl Logger {
         }
         self.frames_missed += missed(&mut self.last_frame, f.seq);
         self.frames_recorded += 1;
+        self.first_frame.get_or_insert(f.seq);
         let [x, y, heading] = f.pose;
         self.frames.push(
             f.seq,
@@ -286,11 +314,61 @@ impl Logger {
         let _ = self.rec.flush_blocking();
         Ok(())
     }
+
+    /// Records the warning `text` in the event log at step `seq` directly (not through the
+    /// graph's event service, whose copy would come back a drain later) and has it written
+    /// out at once: a gap must be on disk before the batch after it.
+    pub fn note(&mut self, seq: u64, text: &str) -> RecordingStreamResult<()> {
+        self.at(seq);
+        self.rec.log(
+            "events",
+            &rerun::TextLog::new(format!("logger: {text}")).with_level("WARN"),
+        )?;
+        self.flush_soon();
+        Ok(())
+    }
+
+    /// Asks the sinks to write out what they hold, without waiting: a `kill -9` then loses
+    /// only what came since (the file sink otherwise buffers hundreds of KB).
+    pub fn flush_soon(&self) {
+        let _ = self.rec.flush_async();
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use somnav_node::payload::{Flag, Source};
+
+    fn frame(seq: u64) -> SensorFrame {
+        SensorFrame {
+            seq,
+            source: Source::SIM,
+            collided: Flag::NO,
+            ranges: [1.0; 3],
+            raw: [0; 8],
+            pose: [10.0, 10.0, 0.0],
+        }
+    }
+
+    #[test]
+    fn a_continued_logger_counts_every_segment_and_the_gap_between() {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+        let world = World::load(&root.join("config/worlds/world1.toml")).unwrap();
+        let (rec, _storage) = rerun::RecordingStreamBuilder::new("t").memory().unwrap();
+        let mut log = Logger::new(rec, &world).unwrap();
+        // The earlier segments hold steps 1..=1124; this logger sees 1400..=1500, and a frame
+        // sent again (1450) is not recorded twice.
+        log.continue_after(1124, Some(1), Some(1124));
+        for seq in (1400..=1500).chain([1450]) {
+            log.frame(&frame(seq));
+        }
+        let st = log.stats();
+        assert_eq!((st.steps, st.last_step), (1124 + 101, 1500));
+        assert_eq!(st.gaps, 275, "steps 1125..=1399");
+        assert_eq!(st.steps + st.gaps, 1500);
+        assert_eq!(log.first_step(), Some(1400));
+    }
 
     #[test]
     fn missed_counts_skipped_steps_from_the_first() {

@@ -2,7 +2,7 @@
 //! `.rrd` file, a viewer over gRPC (one it spawns, or one already running), or both. It only
 //! reads, polling: a slow logger loses messages (and counts them), never slows the control loop.
 
-use crate::{Logger, blueprint, footer, viewer};
+use crate::{Logger, blueprint, footer, segment, viewer};
 use clap::Parser;
 use serde::Deserialize;
 use somnav_interfaces::config::resolve;
@@ -11,7 +11,7 @@ use somnav_node::args::{self, ProcessArgs, ProcessError};
 use somnav_node::config::{LoggerSpec, load};
 use somnav_node::payload::{ActionMsg, Event, LoggerStats, MapSnapshot, SensorFrame};
 use somnav_world::World;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
@@ -53,9 +53,64 @@ fn runtime(e: impl std::fmt::Display) -> ProcessError {
     ProcessError::Runtime(e.to_string())
 }
 
+/// What the segments before a restarted logger's hold.
+struct Before {
+    /// The last of them (the one a crash cut).
+    last: PathBuf,
+    /// Their frames, first and last step.
+    frames: u64,
+    first: Option<u64>,
+    last_step: Option<u64>,
+}
+
+/// Where this logger records, and what the segments before it hold: a fresh run writes the
+/// recording itself; a restarted (or resumed) logger with a recording already on disk goes
+/// on in the next segment, after giving the last its footer (a killed logger's lacks it) and
+/// counting what they all hold.
+fn segment_for(base: &Path, resume: bool) -> (PathBuf, Option<Before>) {
+    let Some(n) = segment::last(base).filter(|_| resume) else {
+        return (base.to_path_buf(), None);
+    };
+    let prev = segment::path(base, n);
+    let mut before = Before {
+        last: prev.clone(),
+        frames: 0,
+        first: None,
+        last_step: None,
+    };
+    for k in 0..=n {
+        let seg = segment::path(base, k);
+        // The last one is rewritten with its footer; the earlier ones already have theirs.
+        let read = if k == n {
+            footer::add_footer(&seg, true)
+        } else {
+            footer::contents(&seg)
+        };
+        match read {
+            Ok(c) => {
+                if let (Some(why), true) = (&c.cut, k == n) {
+                    eprintln!(
+                        "somnav-logger: {} was cut by a crash ({why}); kept its {} whole \
+                         messages, up to step {}",
+                        seg.display(),
+                        c.messages,
+                        c.last_step.unwrap_or(0)
+                    );
+                }
+                before.frames += c.frames;
+                before.first = before.first.or(c.first_step);
+                before.last_step = c.last_step.or(before.last_step);
+            }
+            Err(e) => eprintln!("somnav-logger: {e}"),
+        }
+    }
+    (segment::path(base, n + 1), Some(before))
+}
+
 /// The recording stream to the sinks asked for, laid out by [`blueprint`].
 fn open_stream(
     args: &LoggerArgs,
+    record: Option<&Path>,
     spec: &LoggerSpec,
 ) -> Result<rerun::RecordingStream, ProcessError> {
     let url = match (&args.connect, args.spawn) {
@@ -76,12 +131,12 @@ fn open_stream(
         )
         .map_err(runtime)
     };
-    let rec = match (&args.record, url) {
-        (Some(path), None) => builder.set_sinks((file(path)?,)),
+    let rec = match (record.map(Path::to_path_buf), url) {
+        (Some(path), None) => builder.set_sinks((file(&path)?,)),
         (None, Some(url)) => builder.connect_grpc_opts(url),
         (Some(path), Some(url)) => {
             let uri = url.parse().map_err(runtime)?;
-            builder.set_sinks((file(path)?, rerun::sink::GrpcSink::new(uri)))
+            builder.set_sinks((file(&path)?, rerun::sink::GrpcSink::new(uri)))
         }
         (None, None) => {
             return Err(ProcessError::Runtime(
@@ -107,16 +162,54 @@ pub fn main() -> ExitCode {
         let events_in = node.reader::<Event>(256)?;
         let stats = node.publisher::<LoggerStats>()?;
         let events = node.events()?;
-        let rec = open_stream(args, &keys.logger)?;
+        let segment = args
+            .record
+            .as_deref()
+            .map(|base| segment_for(base, args.base.resume));
+        let record = segment.as_ref().map(|(p, _)| p.clone());
+        let rec = open_stream(args, record.as_deref(), &keys.logger)?;
         let mut log = Logger::new(rec, &world).map_err(runtime)?;
         events.info(
             0,
             &format!("logger started for graph '{}'", args.base.graph),
         );
+        // Restarted: the steps after the last one the previous segment holds are missed
+        // until the first frame comes; the gap is recorded as an event.
+        let continued = segment.as_ref().and_then(|(p, before)| {
+            before.as_ref().map(|b| {
+                // Unreadable segments: the launcher's last word on where the logger got to.
+                let last = b.last_step.or(args.base.start_seq.checked_sub(1));
+                log.continue_after(b.frames, b.first, last);
+                (p.clone(), b.last.clone(), last.map_or(1, |l| l + 1))
+            })
+        });
+        let mut gap_reported = continued.is_none();
         let mut last_stats = Instant::now();
-        let drain = |log: &mut Logger| -> Result<(), ProcessError> {
+        let mut drain = |log: &mut Logger| -> Result<(), ProcessError> {
             while let Some(f) = frames.try_recv()? {
                 log.frame(&f);
+            }
+            if let (false, Some((seg, prev, from)), Some(first)) =
+                (gap_reported, &continued, log.first_step())
+            {
+                gap_reported = true;
+                let text = if first > *from {
+                    format!(
+                        "the logger restarted: steps {from}..={} are in no recording; {} ends \
+                     before them, {} goes on from step {first}",
+                        first - 1,
+                        prev.display(),
+                        seg.display()
+                    )
+                } else {
+                    format!(
+                        "the logger restarted: {} goes on from step {first}, where {} ends",
+                        seg.display(),
+                        prev.display()
+                    )
+                };
+                eprintln!("somnav-logger: {text}");
+                log.note(first, &text).map_err(runtime)?;
             }
             while let Some(a) = actions.try_recv()? {
                 log.action(&a);
@@ -141,6 +234,7 @@ pub fn main() -> ExitCode {
             drain(&mut log)?;
             if last_stats.elapsed() >= Duration::from_millis(250) {
                 last_stats = Instant::now();
+                log.flush_soon();
                 publish(&log);
             }
         }
@@ -160,8 +254,8 @@ pub fn main() -> ExitCode {
         // Close the stream (the file sink writes the end of the stream and its thread ends),
         // then give the file its footer.
         drop(log);
-        if let Some(path) = &args.record {
-            footer::add_footer(path).map_err(ProcessError::Runtime)?;
+        if let Some(path) = &record {
+            footer::add_footer(path, false).map_err(ProcessError::Runtime)?;
         }
         Ok(())
     })

@@ -477,4 +477,76 @@ mod tests {
         assert!((wrap_angle(-PI) - PI).abs() < 1e-12);
         assert!((wrap_angle(0.5) - 0.5).abs() < 1e-12);
     }
+
+    mod properties {
+        use super::*;
+        use proptest::prelude::*;
+
+        /// A valid random world: a `w` × `h` arena, a few boxes, the start in the open.
+        fn world(
+            w: f64,
+            h: f64,
+            boxes: &[(f64, f64, f64, f64)],
+            start: (f64, f64),
+        ) -> Option<World> {
+            let mut src =
+                format!("name = \"p\"\nouter = [[0, 0], [{w}, 0], [{w}, {h}], [0, {h}], [0, 0]]\n");
+            for &(x, y, bw, bh) in boxes {
+                let (x0, y0) = (x * w, y * h);
+                src += &format!(
+                    "[[box]]\nmin = [{x0}, {y0}]\nmax = [{}, {}]\n",
+                    (x0 + bw).min(w - 1.0),
+                    (y0 + bh).min(h - 1.0)
+                );
+            }
+            src += &format!(
+                "[start]\nx = {}\ny = {}\nheading_deg = 0.0\n",
+                start.0 * w,
+                start.1 * h
+            );
+            World::parse(&src, Path::new("p.toml")).ok()
+        }
+
+        proptest! {
+            #![proptest_config(ProptestConfig {
+                cases: 200,
+                rng_seed: proptest::test_runner::RngSeed::Fixed(11),
+                failure_persistence: None,
+                ..ProptestConfig::default()
+            })]
+
+            /// On any valid world, whatever the robot does: it is never inside a wall (its
+            /// centre stays a radius away from every segment, and inside the arena), and every
+            /// reading lies in [0, 1].
+            #[test]
+            fn the_robot_never_enters_a_wall_and_reads_within_0_and_1(
+                w in 20.0f64..300.0,
+                h in 20.0f64..300.0,
+                boxes in proptest::collection::vec(
+                    (0.05f64..0.9, 0.05f64..0.9, 1.0f64..30.0, 1.0f64..30.0), 0..6),
+                start in (0.05f64..0.95, 0.05f64..0.95),
+                actions in proptest::collection::vec(0usize..4, 1..400),
+                seed in any::<u64>(),
+            ) {
+                let Some(world) = world(w, h, &boxes, start) else {
+                    return Ok(());
+                };
+                let Ok(mut body) = Body::new(world, RobotSpec::default(), seed) else {
+                    // The start is too near a wall: a refused world, not a property case.
+                    return Ok(());
+                };
+                let r = body.spec().radius;
+                for a in actions {
+                    let action = Action::from_index(a).unwrap();
+                    body.execute(action);
+                    let p = body.pose().pos;
+                    prop_assert!(body.world().contains(&p), "outside at {p:?}");
+                    let clear = body.world().clearance(&p);
+                    prop_assert!(clear >= r - 1e-9, "inside a wall: {clear} < {r} at {p:?}");
+                    let x = body.sense();
+                    prop_assert!(x.iter().all(|v| (0.0..=1.0).contains(v)), "{x:?}");
+                }
+            }
+        }
+    }
 }

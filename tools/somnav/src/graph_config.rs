@@ -169,17 +169,10 @@ impl Default for ProcessSpec {
 }
 
 impl GraphConfig {
-    /// The supervision of process `name` (the defaults unless configured). The logger is not
-    /// restarted by default: a new logger would start a new recording over the old one.
+    /// The supervision of process `name` (the defaults unless configured). A restarted
+    /// logger goes on in the recording's next segment, so it is restarted like the others.
     pub fn process(&self, name: &str) -> ProcessSpec {
-        self.processes.get(name).copied().unwrap_or(ProcessSpec {
-            restart: if name == Role::Logger.name() {
-                Restart::Never
-            } else {
-                Restart::OnFailure
-            },
-            ..ProcessSpec::default()
-        })
+        self.processes.get(name).copied().unwrap_or_default()
     }
 }
 
@@ -191,7 +184,12 @@ impl GraphConfig {
             "graph config",
             "the simulator graph is config/sim.toml",
         )?;
-        let mut cfg: GraphConfig = parse(&src, path)?;
+        GraphConfig::from_text(&src, path)
+    }
+
+    /// Parses and checks graph-config text; `path` labels the errors and anchors the world.
+    pub fn from_text(src: &str, path: &Path) -> Result<GraphConfig, FileError> {
+        let mut cfg: GraphConfig = parse(src, path)?;
         let bad = |message: String| FileError {
             path: path.to_path_buf(),
             line: None,
@@ -247,9 +245,9 @@ impl GraphConfig {
             struct WorldKey {
                 world: toml::Spanned<PathBuf>,
             }
-            let line = parse::<WorldKey>(&src, path)
+            let line = parse::<WorldKey>(src, path)
                 .ok()
-                .map(|k| line_of(&src, k.world.span().start));
+                .map(|k| line_of(src, k.world.span().start));
             FileError {
                 path: path.to_path_buf(),
                 line,
@@ -359,5 +357,83 @@ mod tests {
         assert_eq!(c.mode, Mode::Lockstep);
         assert!(c.world.exists());
         assert_eq!(c.run_config().q_learner, c.q_learner);
+    }
+
+    mod properties {
+        use super::*;
+        use proptest::prelude::*;
+
+        /// Every shipped config: the graphs and the experiment files, with their text.
+        fn shipped() -> Vec<(PathBuf, String)> {
+            let mut out = Vec::new();
+            for dir in ["config", "config/experiments"] {
+                let mut files: Vec<PathBuf> = std::fs::read_dir(root().join(dir))
+                    .unwrap()
+                    .flatten()
+                    .map(|e| e.path())
+                    .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+                    .collect();
+                files.sort();
+                for f in files {
+                    let text = std::fs::read_to_string(&f).unwrap();
+                    out.push((f, text));
+                }
+            }
+            out
+        }
+
+        /// One edit of a text: flip a byte, insert one, delete a run, or repeat a line.
+        fn mutate(text: &str, (op, at, byte, len): (u8, usize, u8, usize)) -> String {
+            let mut b = text.as_bytes().to_vec();
+            let at = at % (b.len() + 1);
+            match op % 4 {
+                0 if at < b.len() => b[at] ^= byte | 1,
+                1 => b.insert(at, byte),
+                2 => {
+                    let end = (at + len).min(b.len());
+                    b.drain(at..end);
+                }
+                _ => {
+                    let line: Vec<u8> = b[at..]
+                        .split(|&c| c == b'\n')
+                        .next()
+                        .unwrap_or(&[])
+                        .to_vec();
+                    b.splice(at..at, line.into_iter().chain([b'\n']));
+                }
+            }
+            String::from_utf8_lossy(&b).into_owned()
+        }
+
+        proptest! {
+            #![proptest_config(ProptestConfig {
+                cases: 400,
+                rng_seed: proptest::test_runner::RngSeed::Fixed(5),
+                failure_persistence: None,
+                ..ProptestConfig::default()
+            })]
+
+            /// Any few edits of any shipped config: the loader answers (a config or an error
+            /// naming the file), it never panics.
+            #[test]
+            fn mutated_shipped_configs_never_panic_the_loaders(
+                which in any::<usize>(),
+                edits in proptest::collection::vec((any::<u8>(), any::<usize>(), any::<u8>(), 1usize..40), 1..6),
+            ) {
+                let all = shipped();
+                let (path, text) = &all[which % all.len()];
+                let mut t = text.clone();
+                for e in edits {
+                    t = mutate(&t, e);
+                }
+                if path.parent().is_some_and(|d| d.ends_with("experiments")) {
+                    if let Err(e) = somnav_experiments::Experiment::parse(&t, path) {
+                        prop_assert_eq!(&e.path, path);
+                    }
+                } else if let Err(e) = GraphConfig::from_text(&t, path) {
+                    prop_assert_eq!(&e.path, path);
+                }
+            }
+        }
     }
 }

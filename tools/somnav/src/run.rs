@@ -158,10 +158,12 @@ impl StepLog {
     }
 }
 
-/// The logger's published counts, as last received.
+/// The logger's published counts (over every segment of the recording), as last received.
 struct LoggerWatch {
     inbox: Inbox<LoggerStats>,
     last: LoggerStats,
+    /// Loggers that died and were replaced.
+    restarts: u32,
 }
 
 impl LoggerWatch {
@@ -171,6 +173,17 @@ impl LoggerWatch {
             self.last = l;
         }
         Ok(())
+    }
+
+    /// The running logger died; its successor counts its segment again from the file.
+    fn retire(&mut self) {
+        let _ = self.update();
+        self.restarts += 1;
+    }
+
+    /// The counts over every segment.
+    fn total(&self) -> LoggerStats {
+        self.last
     }
 }
 
@@ -296,12 +309,21 @@ enum Outcome {
 }
 
 /// Looks at every slot: exits are judged by their restart policy, due restarts are started.
-fn supervise(slots: &mut [Slot], args: &LaunchArgs, done: u64, events: &Events) -> Outcome {
+fn supervise(
+    slots: &mut [Slot],
+    args: &LaunchArgs,
+    done: u64,
+    events: &Events,
+    logged: &mut LoggerWatch,
+) -> Outcome {
     let now = Instant::now();
     for s in slots.iter_mut() {
         if let Some(status) = s.exited() {
             match s.supervisor.on_exit(status.success(), now) {
                 Verdict::Restart(wait) => {
+                    if s.role == Role::Logger {
+                        logged.retire();
+                    }
                     events.warn(
                         done,
                         &format!(
@@ -332,7 +354,10 @@ fn supervise(slots: &mut [Slot], args: &LaunchArgs, done: u64, events: &Events) 
                 }
             }
         } else if s.due(now) {
-            match launch::spawn(s.role, s.body, args, true, 1) {
+            // A restarted logger goes on in the next segment, from the step after the last
+            // its predecessor recorded.
+            let from = logged.total().last_step + 1;
+            match launch::spawn(s.role, s.body, args, true, from) {
                 Ok(child) => {
                     s.state = State::Up(child);
                     events.info(
@@ -402,6 +427,7 @@ pub fn run(
     let mut logged = LoggerWatch {
         inbox: node.subscriber::<LoggerStats>(1)?,
         last: LoggerStats::default(),
+        restarts: 0,
     };
     let swaps = SwapServer::open(&node)?;
     let status_out = node.publisher::<GraphStatus>()?;
@@ -448,7 +474,7 @@ pub fn run(
         if log.reached_limit() || node.stopping() {
             break;
         }
-        match supervise(&mut slots, args, log.step(), &events) {
+        match supervise(&mut slots, args, log.step(), &events, &mut logged) {
             Outcome::Running => {}
             Outcome::Done => break,
             Outcome::Failed(f) => {
@@ -472,7 +498,7 @@ pub fn run(
         if last_status.elapsed() >= Duration::from_millis(500) {
             last_status = Instant::now();
             logged.update()?;
-            let st = status(&mut slots, &log, &logged.last, started);
+            let st = status(&mut slots, &log, &logged.total(), started);
             status_out.send(st)?;
             let restarts: u32 = slots.iter().map(|s| s.supervisor.total).sum();
             eprint!(
@@ -531,7 +557,7 @@ fn shut_down(
     if let Some(l) = logger {
         // Its count goes with its publisher once it exits: wait for it first.
         let deadline = Instant::now() + Duration::from_secs(5);
-        while logged.last.last_step < done && Instant::now() < deadline && l.alive() {
+        while logged.total().last_step < done && Instant::now() < deadline && l.alive() {
             if let Some(s) = logged.inbox.recv_timeout(Duration::from_millis(50))? {
                 logged.last = s;
             }
@@ -548,13 +574,12 @@ fn shut_down(
         log.gap_rows,
     );
     if has_logger {
+        let t = logged.total();
         eprintln!(
             "somnav: the logger recorded the frames of {} steps and missed {} (to step {}), \
-             and missed {} decisions",
-            logged.last.steps,
-            logged.last.gaps,
-            logged.last.last_step,
-            logged.last.decisions_missed
+             and missed {} decisions; it was restarted {} times (each goes on in the \
+             recording's next segment)",
+            t.steps, t.gaps, t.last_step, t.decisions_missed, logged.restarts
         );
     }
     let mut failure = None;

@@ -1,0 +1,56 @@
+//! A recording in segments: a logger restarted after a crash does not write over what its
+//! predecessor recorded, it goes on in the next segment (`run.rrd`, then `run.1.rrd`,
+//! `run.2.rrd`, …), with the same recording id, so the stock viewer opens them as one
+//! recording (`rerun run.rrd run.1.rrd …`). The segment a crash cut is given its footer again
+//! (what `rerun rrd optimize` does), so `rerun rrd verify` passes on every part.
+
+use std::path::{Path, PathBuf};
+
+/// Segment `n` of the recording `base` (0 is `base` itself).
+pub fn path(base: &Path, n: u32) -> PathBuf {
+    if n == 0 {
+        return base.to_path_buf();
+    }
+    let stem = base
+        .file_stem()
+        .map_or("run".into(), |s| s.to_string_lossy().into_owned());
+    let ext = base
+        .extension()
+        .map_or("rrd".into(), |s| s.to_string_lossy().into_owned());
+    base.with_file_name(format!("{stem}.{n}.{ext}"))
+}
+
+/// The last segment of `base` on disk, if any.
+pub fn last(base: &Path) -> Option<u32> {
+    (0..).take_while(|&n| path(base, n).exists()).last()
+}
+
+/// Every segment of `base` on disk, in order.
+pub fn all(base: &Path) -> Vec<PathBuf> {
+    (0..)
+        .map(|n| path(base, n))
+        .take_while(|p| p.exists())
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn segments_are_numbered_beside_the_first() {
+        let base = Path::new("/runs/g/run.rrd");
+        assert_eq!(path(base, 0), base);
+        assert_eq!(path(base, 1), Path::new("/runs/g/run.1.rrd"));
+        assert_eq!(path(base, 12), Path::new("/runs/g/run.12.rrd"));
+        let d = std::env::temp_dir().join(format!("somnav-seg-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap();
+        let b = d.join("run.rrd");
+        assert_eq!(last(&b), None);
+        std::fs::write(&b, "").unwrap();
+        std::fs::write(path(&b, 1), "").unwrap();
+        assert_eq!(last(&b), Some(1));
+        assert_eq!(all(&b), vec![b.clone(), path(&b, 1)]);
+    }
+}
