@@ -241,3 +241,37 @@ fn a_body_killed_mid_run_goes_on_from_its_step_and_pose() {
         );
     }
 }
+
+#[test]
+fn a_killed_launcher_started_again_with_resume_writes_every_step_once() {
+    let dir = scratch("kill-launcher");
+    let graph = graph_name("killl");
+    let mut first = launch(&graph, &dir, 12_000, &["--no-record"]);
+    wait_for_step(&graph, 4000);
+    signal(first.id() as i32, libc::SIGKILL);
+    let _ = first.wait();
+    // Its processes go with it (PR_SET_PDEATHSIG).
+    somnav_tests::wait_until(
+        "the graph's processes outlived their launcher",
+        Duration::from_secs(10),
+        Duration::from_millis(20),
+        || pids_of(&graph, None).is_empty(),
+    );
+    let err = finish(launch(&graph, &dir, 12_000, &["--no-record", "--resume"]));
+    assert!(err.contains("goes on after step"), "{}", tail(&err));
+    let t = Table::parse(&std::fs::read_to_string(dir.join("metrics.csv")).unwrap());
+    t.assert_covers(1, 12_000);
+    // The body went on from its journal, the learners from their checkpoints: the restart
+    // costs at most the steps between the last row written and the body's journal.
+    assert!(
+        t.missing() < 1000,
+        "{} steps missing: {:?}",
+        t.missing(),
+        t.gaps
+    );
+    let (nodes, services) = residue(&graph);
+    assert!(
+        nodes.is_empty() && services.is_empty(),
+        "{nodes:?} {services:?}"
+    );
+}

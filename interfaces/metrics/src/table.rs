@@ -39,6 +39,15 @@ impl<W: Write> MetricsCsv<W> {
         Ok(MetricsCsv { out })
     }
 
+    /// Goes on writing rows after those already in the sink (no header).
+    pub fn after(out: W) -> MetricsCsv<W> {
+        MetricsCsv {
+            out: csv::WriterBuilder::new()
+                .has_headers(false)
+                .from_writer(out),
+        }
+    }
+
     /// The row of step `step` (its sliding means `m`).
     pub fn row(&mut self, step: u64, m: &Means, condition: &str, seed: u64) -> io::Result<()> {
         self.out
@@ -85,6 +94,30 @@ impl<W: Write> MetricsCsv<W> {
     }
 }
 
+/// Where a `metrics.csv` cut by a crash can go on: the byte length of its whole lines, and the
+/// last step they account for (a step row's, or a gap row's last absent step); `None` if it
+/// holds no whole row of this format (then it is written afresh).
+pub fn resume_point(text: &[u8]) -> Option<(usize, u64)> {
+    let whole = text.iter().rposition(|&b| b == b'\n')? + 1;
+    let mut r = csv::ReaderBuilder::new()
+        .has_headers(true)
+        .from_reader(&text[..whole]);
+    if r.headers().ok()?.iter().ne(CSV_HEADER) {
+        return None;
+    }
+    let mut last = None;
+    for rec in r.records() {
+        let rec = rec.ok()?;
+        let step: u64 = rec.get(0)?.parse().ok()?;
+        let missing: u64 = match rec.get(CSV_HEADER.len() - 1)? {
+            "" => 1,
+            n => n.parse().ok()?,
+        };
+        last = Some(step + missing - 1);
+    }
+    Some((whole, last.unwrap_or(0)))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -117,6 +150,31 @@ mod tests {
         assert_eq!(lines[1], "7,100.0000,-1.000000,0.500000,0.0000,100,c,3,");
         assert_eq!(lines[2], "8,,,,,,c,3,250");
         assert_eq!(lines[3], "258,100.0000,-1.000000,0.500000,0.0000,100,c,3,");
+    }
+
+    #[test]
+    fn a_table_cut_mid_row_goes_on_after_its_last_whole_row() {
+        let s = text(|t| {
+            t.row(1, &means(), "c", 3).unwrap();
+            t.gap(2, 9, "c", 3).unwrap();
+            t.row(10, &means(), "c", 3).unwrap();
+        });
+        let whole = s.len();
+        let cut = format!("{s}11,100.00");
+        assert_eq!(resume_point(cut.as_bytes()), Some((whole, 10)));
+        // Ending in a gap row: its last absent step.
+        let g = text(|t| t.gap(1, 250, "c", 3).unwrap());
+        assert_eq!(resume_point(g.as_bytes()), Some((g.len(), 250)));
+        // Only the header: nothing accounted for yet; no whole line or another file: none.
+        let h = text(|_| {});
+        assert_eq!(resume_point(h.as_bytes()), Some((h.len(), 0)));
+        assert_eq!(resume_point(b"step,coll"), None);
+        assert_eq!(resume_point(b"a,b\n1,2\n"), None);
+        // Rows written after one another read back as one table.
+        let mut more = MetricsCsv::after(Vec::new());
+        more.row(11, &means(), "c", 3).unwrap();
+        let tail = String::from_utf8(more.into_inner().unwrap()).unwrap();
+        assert!(tail.starts_with("11,") && !tail.contains("step"), "{tail}");
     }
 
     #[test]

@@ -4,7 +4,7 @@
 use crate::graph_config::{BodyKind, GraphConfig};
 use crate::launch::{self, LaunchArgs};
 use crate::supervise::{Slot, StallWatch, State, Verdict};
-use somnav_metrics::{AtomicFile, MetricsCsv, SlidingWindow, StepAssembler};
+use somnav_metrics::{MetricsCsv, SlidingWindow, StepAssembler, resume_point};
 use somnav_node::payload::{
     ActionMsg, GraphStatus, LoggerStats, MAX_BUFFER, MAX_PROCS, SwapReply, SwapRequest,
 };
@@ -34,7 +34,7 @@ const LOGGER_GRACE: Duration = Duration::from_secs(120);
 pub struct StepLog {
     steps: StepAssembler,
     window: SlidingWindow,
-    csv: Option<MetricsCsv<AtomicFile>>,
+    csv: Option<MetricsCsv<std::fs::File>>,
     condition: String,
     seed: u64,
     /// The last graph step written (`--steps`), and whether a step past it completed.
@@ -52,18 +52,24 @@ pub struct StepLog {
 }
 
 impl StepLog {
-    /// A log that writes `metrics.csv` into `out` (if given) for condition `condition`.
+    /// A log that writes `metrics.csv` into `out` (if given) for condition `condition`. The
+    /// table is written as steps complete and flushed at every drain, so a launcher killed
+    /// mid-run leaves every row but the last drain's; `resume` goes on after the table's last
+    /// whole row (a gap row then says which steps the restart lost).
     pub fn new(
         out: Option<&Path>,
         condition: &str,
         seed: u64,
         limit: Option<u64>,
+        resume: bool,
     ) -> anyhow::Result<StepLog> {
+        let mut last_step = None;
         let csv = match out {
             Some(dir) => {
                 std::fs::create_dir_all(dir)?;
-                let f = AtomicFile::create(&dir.join("metrics.csv"))?;
-                Some(MetricsCsv::new(f)?)
+                let (table, last) = open_table(&dir.join("metrics.csv"), resume)?;
+                last_step = last;
+                Some(table)
             }
             None => None,
         };
@@ -76,7 +82,7 @@ impl StepLog {
             limit,
             past_limit: false,
             last_seq: 0,
-            last_step: None,
+            last_step,
             rows: 0,
             missing: 0,
             gap_rows: 0,
@@ -133,6 +139,9 @@ impl StepLog {
         while let Some(a) = actions.try_recv()? {
             self.push(&a)?;
         }
+        if let Some(t) = &mut self.csv {
+            t.flush()?;
+        }
         Ok(true)
     }
 
@@ -146,16 +155,50 @@ impl StepLog {
         self.past_limit || self.limit.is_some_and(|n| self.step() >= n)
     }
 
-    /// Puts `metrics.csv` in place; its path.
-    pub fn finish(self) -> anyhow::Result<Option<std::path::PathBuf>> {
+    /// Writes out the last rows of `metrics.csv`; its path.
+    pub fn finish(self, out: Option<&Path>) -> anyhow::Result<Option<std::path::PathBuf>> {
         let Some(table) = self.csv else {
             return Ok(None);
         };
-        let f = table.into_inner()?;
-        let path = f.path().to_path_buf();
-        f.commit()?;
-        Ok(Some(path))
+        table.into_inner()?.sync_all()?;
+        Ok(out.map(|d| d.join("metrics.csv")))
     }
+}
+
+/// Opens `metrics.csv` at `path`: afresh with its header, or — resuming a table a killed
+/// launcher left — after its last whole row (a cut last line is dropped); the last step the
+/// table accounts for. A file that is not such a table is kept aside, never overwritten.
+fn open_table(
+    path: &Path,
+    resume: bool,
+) -> anyhow::Result<(MetricsCsv<std::fs::File>, Option<u64>)> {
+    use anyhow::Context;
+    let ctx = || format!("cannot write {}", path.display());
+    if resume && path.exists() {
+        let text = std::fs::read(path).with_context(ctx)?;
+        if let Some((whole, last)) = resume_point(&text) {
+            let f = std::fs::OpenOptions::new()
+                .write(true)
+                .open(path)
+                .with_context(ctx)?;
+            f.set_len(whole as u64).with_context(ctx)?;
+            let f = std::fs::OpenOptions::new()
+                .append(true)
+                .open(path)
+                .with_context(ctx)?;
+            eprintln!("somnav: {} goes on after step {last}", path.display());
+            return Ok((MetricsCsv::after(f), (last > 0).then_some(last)));
+        }
+        let aside = path.with_extension("csv.unreadable");
+        std::fs::rename(path, &aside).with_context(ctx)?;
+        eprintln!(
+            "somnav: {} is not a metrics table this run can go on; kept as {}",
+            path.display(),
+            aside.display()
+        );
+    }
+    let f = std::fs::File::create(path).with_context(ctx)?;
+    Ok((MetricsCsv::new(f).with_context(ctx)?, None))
 }
 
 /// The logger's published counts (over every segment of the recording), as last received.
@@ -436,7 +479,7 @@ pub fn run(
         .config
         .file_stem()
         .map_or("graph".into(), |s| s.to_string_lossy().into_owned());
-    let mut log = StepLog::new(out, &condition, args.seed, steps)?;
+    let mut log = StepLog::new(out, &condition, args.seed, steps, resume)?;
     let mut slots = start(args, cfg, resume, &events, &node)?;
     let names: Vec<&str> = slots.iter().map(Slot::name).collect();
     eprintln!(
@@ -517,7 +560,7 @@ pub fn run(
         &events,
         started,
     )?;
-    if let Some(path) = log.finish()? {
+    if let Some(path) = log.finish(out)? {
         eprintln!("somnav: wrote {}", path.display());
     }
     if let Some(f) = failure.or(recording_failed) {

@@ -1,0 +1,193 @@
+//! The chaos run (issue 12): a lockstep graph with its logger, where a seeded schedule sends
+//! `kill -9` to a random process every few seconds — body, maps, motor, logger, and once the
+//! launcher itself, started again with `--resume`. The run must complete with every step in
+//! `metrics.csv` once (a row or a gap row), at most a checkpoint interval of learning lost per
+//! kill, every recording segment verified by the stock CLI, and nothing left in shared memory.
+//! `tools/bench/chaos.sh` is the longer version, with the figures of docs/reliability.md.
+
+use rand::{RngExt, SeedableRng};
+use somnav_node::checkpoint::load;
+use somnav_tests::{
+    Table, config_text, graph_name, pids_of, rerun_venv, residue, root, scratch, signal, somnav,
+    status_number, wait_until,
+};
+use std::path::Path;
+use std::process::{Child, Stdio};
+use std::time::{Duration, Instant};
+
+/// Steps of the run.
+const STEPS: u64 = 100_000;
+/// `[checkpoint] every` of config/sim.toml (the default).
+const CHECKPOINT_EVERY: u64 = 500;
+
+/// config/sim.toml with a restart budget for the schedule: it kills more often than the
+/// default policy (5 restarts a minute) lets a process die before the graph gives up.
+fn config(dir: &Path) -> std::path::PathBuf {
+    let mut text = config_text("sim.toml");
+    for p in ["sim", "sensory-map", "q-learner", "motor", "logger"] {
+        text += &format!("\n[processes.{p}]\nmax_restarts = 100\n");
+    }
+    let path = dir.join("chaos.toml");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+fn launch(graph: &str, dir: &Path, resume: bool) -> Child {
+    let mut c = somnav();
+    c.arg("run")
+        .arg(config(dir))
+        .args(["--seed", "7", "--graph", graph])
+        .args(["--steps", &STEPS.to_string(), "--out"])
+        .arg(dir)
+        .arg("--state-dir")
+        .arg(dir.join("state"))
+        .arg("--record")
+        .arg(dir.join("run.rrd"))
+        .stderr(Stdio::null());
+    if resume {
+        c.arg("--resume");
+    }
+    c.spawn().expect("start somnav run")
+}
+
+#[test]
+fn a_seeded_kill_schedule_over_every_process_and_the_launcher_loses_at_most_a_checkpoint_per_kill()
+{
+    let dir = scratch("chaos");
+    let graph = graph_name("chaos");
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(12);
+    let mut launcher = launch(&graph, &dir, false);
+    wait_until(
+        "the graph never stepped",
+        Duration::from_secs(60),
+        Duration::from_millis(50),
+        || status_number(&graph, "  step ") > 0,
+    );
+    let victims = ["sim", "sensory-map", "q-learner", "motor", "logger"];
+    let launcher_kill_at = rng.random_range(3..6);
+    let mut kills: Vec<(String, u64)> = Vec::new();
+    let t0 = Instant::now();
+    loop {
+        std::thread::sleep(Duration::from_millis(rng.random_range(2000..4000)));
+        if let Ok(Some(_)) = launcher.try_wait() {
+            break;
+        }
+        let step = status_number(&graph, "  step ");
+        if step > STEPS - 10_000 {
+            break;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(900),
+            "the chaos run takes too long"
+        );
+        if kills.len() == launcher_kill_at {
+            signal(launcher.id() as i32, libc::SIGKILL);
+            let _ = launcher.wait();
+            wait_until(
+                "orphans of the launcher",
+                Duration::from_secs(10),
+                Duration::from_millis(20),
+                || pids_of(&graph, None).is_empty(),
+            );
+            kills.push(("launcher".into(), step));
+            launcher = launch(&graph, &dir, true);
+            wait_until(
+                "the resumed graph never stepped",
+                Duration::from_secs(60),
+                Duration::from_millis(50),
+                || status_number(&graph, "  step ") > step,
+            );
+            continue;
+        }
+        let name = victims[rng.random_range(0..victims.len())];
+        // Only a process that runs (a restart may be under way).
+        if let [pid] = pids_of(&graph, Some(name))[..] {
+            signal(pid, libc::SIGKILL);
+            kills.push((name.into(), step));
+        }
+    }
+    let status = launcher.wait().expect("wait for the launcher");
+    assert!(
+        status.success(),
+        "the run failed ({status}) after kills {kills:?}"
+    );
+    assert!(kills.len() >= 8, "only {} kills: {kills:?}", kills.len());
+    assert!(kills.iter().any(|(n, _)| n == "launcher"), "{kills:?}");
+
+    // Every step once, in a row or a gap row.
+    let t = Table::parse(&std::fs::read_to_string(dir.join("metrics.csv")).unwrap());
+    t.assert_covers(1, STEPS);
+
+    // Learning lost: at most one checkpoint interval per kill of a learner (or of the launcher,
+    // which takes both with it), and a step or two per cut transition.
+    let lost_budget = |names: &[&str]| {
+        kills
+            .iter()
+            .filter(|(n, _)| names.contains(&n.as_str()))
+            .count() as u64
+            * (CHECKPOINT_EVERY + 10)
+    };
+    let state = dir.join("state");
+    let (_, q) = load::<somnav_q_learner::QState>(&state, "q_learner")
+        .unwrap()
+        .expect("a q checkpoint");
+    let (_, m) = load::<somnav_sensory_map::MapState>(&state, "sensory_map")
+        .unwrap()
+        .expect("a map checkpoint");
+    for (what, learnt, who) in [
+        ("Q-learner", q.learning_steps, ["q-learner", "launcher"]),
+        ("sensory map", m.learning_steps, ["sensory-map", "launcher"]),
+    ] {
+        let lost = STEPS.saturating_sub(learnt);
+        assert!(
+            lost <= lost_budget(&who) + t.missing(),
+            "the {what} learnt {learnt} of {STEPS} steps: {lost} lost, budget {} + {} missing; kills {kills:?}",
+            lost_budget(&who),
+            t.missing()
+        );
+    }
+
+    // Every recording segment verifies with the stock CLI.
+    let segments: Vec<_> = (0..)
+        .map(|n| {
+            if n == 0 {
+                dir.join("run.rrd")
+            } else {
+                dir.join(format!("run.{n}.rrd"))
+            }
+        })
+        .take_while(|p| p.exists())
+        .collect();
+    let logger_deaths = kills
+        .iter()
+        .filter(|(n, _)| n == "logger" || n == "launcher")
+        .count();
+    assert!(segments.len() > logger_deaths.min(1), "{segments:?}");
+    for seg in &segments {
+        let out = std::process::Command::new(rerun_venv().join("bin/rerun"))
+            .args(["rrd", "verify"])
+            .arg(seg)
+            .current_dir(root())
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "rerun rrd verify {}: {}",
+            seg.display(),
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    let (nodes, services) = residue(&graph);
+    assert!(
+        nodes.is_empty() && services.is_empty(),
+        "left {nodes:?} {services:?}"
+    );
+    eprintln!(
+        "chaos: {} kills ({kills:?}), {} steps missing in {} gap rows, {} segments, {:.0} s",
+        kills.len(),
+        t.missing(),
+        t.gaps.len(),
+        segments.len(),
+        t0.elapsed().as_secs_f64()
+    );
+}
