@@ -1029,13 +1029,14 @@ fn a_growing_neural_gas_resumes_with_its_graph_and_goes_on_growing() {
     assert_eq!(q.rows.iter().map(|r| r.0).collect::<Vec<_>>(), units);
     // And it had not forgotten: the resumed robot avoids walls from its first steps.
     let csv = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
+    // The resumed launcher went on with the first run's table: steps 1..=3000 once each.
     let t = Table::parse(&csv);
-    let from = t.rows[0].0;
+    t.assert_covers(1, 3000);
+    let from = t.rows.iter().map(|r| r.0).find(|&s| s > 2000).unwrap_or(0);
     assert!(
-        (2000..=2010).contains(&from),
+        (2001..=2010).contains(&from),
         "the resumed run's first step: {from}"
     );
-    t.assert_covers(from, 3000);
     let resumed = collisions_per_100(&csv, from, from + 899);
     let random = random_policy_collisions(3);
     assert!(
