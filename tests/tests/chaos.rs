@@ -1,5 +1,5 @@
 //! The chaos run (issue 12): a lockstep graph with its logger, where a seeded schedule sends
-//! `kill -9` to a random process every few seconds — body, maps, motor, logger, and once the
+//! `kill -9` to a random process every few thousand steps — body, maps, motor, logger, and once the
 //! launcher itself, started again with `--resume`. The run must complete with every step in
 //! `metrics.csv` once (a row or a gap row), at most a checkpoint interval of learning lost per
 //! kill, every recording segment verified by the stock CLI, and nothing left in shared memory.
@@ -15,8 +15,13 @@ use std::path::Path;
 use std::process::{Child, Stdio};
 use std::time::{Duration, Instant};
 
-/// Steps of the run.
-const STEPS: u64 = 100_000;
+/// Steps of the run: 100 000, or `$SOMNAV_CHAOS_STEPS` (`tools/bench/chaos.sh` runs 200 000).
+fn steps() -> u64 {
+    std::env::var("SOMNAV_CHAOS_STEPS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(100_000)
+}
 /// `[checkpoint] every` of config/sim.toml (the default).
 const CHECKPOINT_EVERY: u64 = 500;
 
@@ -37,7 +42,7 @@ fn launch(graph: &str, dir: &Path, resume: bool) -> Child {
     c.arg("run")
         .arg(config(dir))
         .args(["--seed", "7", "--graph", graph])
-        .args(["--steps", &STEPS.to_string(), "--out"])
+        .args(["--steps", &steps().to_string(), "--out"])
         .arg(dir)
         .arg("--state-dir")
         .arg(dir.join("state"))
@@ -53,6 +58,8 @@ fn launch(graph: &str, dir: &Path, resume: bool) -> Child {
 #[test]
 fn a_seeded_kill_schedule_over_every_process_and_the_launcher_loses_at_most_a_checkpoint_per_kill()
 {
+    const STEPS_AT_LEAST: u64 = 20_000;
+    let steps = steps().max(STEPS_AT_LEAST);
     let dir = scratch("chaos");
     let graph = graph_name("chaos");
     let mut rng = rand_pcg::Pcg64::seed_from_u64(12);
@@ -66,20 +73,25 @@ fn a_seeded_kill_schedule_over_every_process_and_the_launcher_loses_at_most_a_ch
     let victims = ["sim", "sensory-map", "q-learner", "motor", "logger"];
     let launcher_kill_at = rng.random_range(3..6);
     let mut kills: Vec<(String, u64)> = Vec::new();
+    let mut recovery: Vec<Duration> = Vec::new();
     let t0 = Instant::now();
+    // Kills every 2500-4500 graph steps (not seconds: the schedule is the same on any
+    // machine), until 10 000 steps before the end.
+    let mut next = 0;
     loop {
-        std::thread::sleep(Duration::from_millis(rng.random_range(2000..4000)));
-        if let Ok(Some(_)) = launcher.try_wait() {
+        next += rng.random_range(2500..4500);
+        if next > steps - 10_000 {
             break;
         }
-        let step = status_number(&graph, "  step ");
-        if step > STEPS - 10_000 {
-            break;
+        let mut step = 0;
+        while step < next {
+            assert!(
+                t0.elapsed() < Duration::from_secs(900),
+                "the chaos run takes too long"
+            );
+            std::thread::sleep(Duration::from_millis(20));
+            step = status_number(&graph, "  step ");
         }
-        assert!(
-            t0.elapsed() < Duration::from_secs(900),
-            "the chaos run takes too long"
-        );
         if kills.len() == launcher_kill_at {
             signal(launcher.id() as i32, libc::SIGKILL);
             let _ = launcher.wait();
@@ -102,8 +114,20 @@ fn a_seeded_kill_schedule_over_every_process_and_the_launcher_loses_at_most_a_ch
         let name = victims[rng.random_range(0..victims.len())];
         // Only a process that runs (a restart may be under way).
         if let [pid] = pids_of(&graph, Some(name))[..] {
+            let killed = Instant::now();
             signal(pid, libc::SIGKILL);
             kills.push((name.into(), step));
+            // Recovered: the graph steps on past the kill (the logger: its successor runs).
+            wait_until(
+                &format!("no recovery from the kill of {name}"),
+                Duration::from_secs(60),
+                Duration::from_millis(10),
+                || {
+                    let now = pids_of(&graph, Some(name));
+                    now.len() == 1 && now[0] != pid && status_number(&graph, "  step ") > step + 50
+                },
+            );
+            recovery.push(killed.elapsed());
         }
     }
     let status = launcher.wait().expect("wait for the launcher");
@@ -111,12 +135,16 @@ fn a_seeded_kill_schedule_over_every_process_and_the_launcher_loses_at_most_a_ch
         status.success(),
         "the run failed ({status}) after kills {kills:?}"
     );
-    assert!(kills.len() >= 8, "only {} kills: {kills:?}", kills.len());
+    assert!(
+        kills.len() as u64 >= steps / 5000,
+        "only {} kills: {kills:?}",
+        kills.len()
+    );
     assert!(kills.iter().any(|(n, _)| n == "launcher"), "{kills:?}");
 
     // Every step once, in a row or a gap row.
     let t = Table::parse(&std::fs::read_to_string(dir.join("metrics.csv")).unwrap());
-    t.assert_covers(1, STEPS);
+    t.assert_covers(1, steps);
 
     // Learning lost: at most one checkpoint interval per kill of a learner (or of the launcher,
     // which takes both with it), and a step or two per cut transition.
@@ -138,10 +166,10 @@ fn a_seeded_kill_schedule_over_every_process_and_the_launcher_loses_at_most_a_ch
         ("Q-learner", q.learning_steps, ["q-learner", "launcher"]),
         ("sensory map", m.learning_steps, ["sensory-map", "launcher"]),
     ] {
-        let lost = STEPS.saturating_sub(learnt);
+        let lost = steps.saturating_sub(learnt);
         assert!(
             lost <= lost_budget(&who) + t.missing(),
-            "the {what} learnt {learnt} of {STEPS} steps: {lost} lost, budget {} + {} missing; kills {kills:?}",
+            "the {what} learnt {learnt} of {steps} steps: {lost} lost, budget {} + {} missing; kills {kills:?}",
             lost_budget(&who),
             t.missing()
         );
@@ -182,12 +210,19 @@ fn a_seeded_kill_schedule_over_every_process_and_the_launcher_loses_at_most_a_ch
         nodes.is_empty() && services.is_empty(),
         "left {nodes:?} {services:?}"
     );
+    recovery.sort();
+    let ms = |d: Duration| d.as_millis();
     eprintln!(
-        "chaos: {} kills ({kills:?}), {} steps missing in {} gap rows, {} segments, {:.0} s",
+        "chaos: {steps} steps, {} kills ({kills:?}), {} steps missing in {} gap rows, {} \
+         segments, {:.0} s; recovery (kill to a new process and 50 more steps) median {} ms, \
+         max {} ms over {} process kills",
         kills.len(),
         t.missing(),
         t.gaps.len(),
         segments.len(),
-        t0.elapsed().as_secs_f64()
+        t0.elapsed().as_secs_f64(),
+        recovery.get(recovery.len() / 2).map_or(0, |d| ms(*d)),
+        recovery.last().map_or(0, |d| ms(*d)),
+        recovery.len()
     );
 }
