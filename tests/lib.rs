@@ -19,19 +19,26 @@ pub fn root() -> PathBuf {
 pub fn bin_dir() -> &'static Path {
     static DIR: OnceLock<PathBuf> = OnceLock::new();
     DIR.get_or_init(|| {
+        // This test binary lives in target/<profile>/deps/: the binaries are built in the same
+        // profile (a release test run must not start stale release binaries).
+        let exe = std::env::current_exe().expect("test binary path");
+        let dir = exe
+            .parent()
+            .and_then(Path::parent)
+            .expect("target/<profile>")
+            .to_path_buf();
+        let mut args = vec!["build", "--workspace", "--bins", "--quiet"];
+        if dir.file_name().is_some_and(|n| n == "release") {
+            args.push("--release");
+        }
         let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
         let status = Command::new(cargo)
             .current_dir(root())
-            .args(["build", "--workspace", "--bins", "--quiet"])
+            .args(&args)
             .status()
             .expect("run cargo build");
-        assert!(status.success(), "cargo build --workspace --bins failed");
-        // This test binary lives in target/<profile>/deps/.
-        let exe = std::env::current_exe().expect("test binary path");
-        exe.parent()
-            .and_then(Path::parent)
-            .expect("target/<profile>")
-            .to_path_buf()
+        assert!(status.success(), "cargo build {args:?} failed");
+        dir
     })
 }
 

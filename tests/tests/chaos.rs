@@ -47,8 +47,14 @@ fn launch(graph: &str, dir: &Path, resume: bool) -> Child {
         .arg("--state-dir")
         .arg(dir.join("state"))
         .arg("--record")
-        .arg(dir.join("run.rrd"))
-        .stderr(Stdio::null());
+        .arg(dir.join("run.rrd"));
+    // What the launcher and its processes said, kept for a failure's post-mortem.
+    let log = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(dir.join("launcher.log"))
+        .expect("launcher.log");
+    c.stderr(Stdio::from(log));
     if resume {
         c.arg("--resume");
     }

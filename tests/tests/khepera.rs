@@ -9,10 +9,36 @@ use std::process::{Child, Command as Process, Stdio};
 use std::sync::{Arc, Mutex, OnceLock};
 use std::time::Duration;
 
+/// The robot at the other end of the pty.
+#[derive(Clone, Copy)]
+enum Robot {
+    /// This project's emulator (`somnav-khepera-emu`).
+    Emulator,
+    /// `tests/khepera_peer.py`: a Khepera II written apart from the project (its own room,
+    /// sensors and position controller; no code shared with the driver).
+    Peer,
+}
+
 /// The emulator started with `args`, the device path it printed, and what it prints after
 /// that (collected by a thread, so its pipe never fills).
 fn emulator(args: &[&str]) -> (Child, String, Arc<Mutex<String>>) {
-    let mut child = Process::new(bin_dir().join("somnav-khepera-emu"))
+    start_robot(Robot::Emulator, args)
+}
+
+/// [`emulator`] for either robot.
+fn start_robot(robot: Robot, args: &[&str]) -> (Child, String, Arc<Mutex<String>>) {
+    let (mut cmd, prefix) = match robot {
+        Robot::Emulator => (
+            Process::new(bin_dir().join("somnav-khepera-emu")),
+            "khepera-emu: device ",
+        ),
+        Robot::Peer => {
+            let mut c = Process::new("python3");
+            c.arg(root().join("tests/khepera_peer.py"));
+            (c, "khepera-peer: device ")
+        }
+    };
+    let mut child = cmd
         .current_dir(root())
         .args(args)
         .stdout(Stdio::piped())
@@ -22,7 +48,7 @@ fn emulator(args: &[&str]) -> (Child, String, Arc<Mutex<String>>) {
     let mut line = String::new();
     out.read_line(&mut line).unwrap();
     let device = line
-        .strip_prefix("khepera-emu: device ")
+        .strip_prefix(prefix)
         .unwrap_or_else(|| panic!("no device line: {line:?}"))
         .trim()
         .to_string();
@@ -94,6 +120,8 @@ fn the_emulated_robot_answers_the_protocol_and_drives_into_a_wall() {
     );
     link.request(&Command::SetSpeed { left: 0, right: 0 }, T)
         .unwrap();
+    // The wheels come to a stop through the controller's ramp (40 ms by default).
+    std::thread::sleep(Duration::from_millis(100));
     assert!(matches!(
         link.request(&Command::ReadSpeed, T).unwrap(),
         Reply::Speed([0, 0])
@@ -166,11 +194,24 @@ fn run_on_emulator_with(
     state: Option<&std::path::Path>,
     resume: bool,
 ) -> (String, String, String) {
+    run_on(Robot::Emulator, name, emu_args, steps, edit, state, resume)
+}
+
+/// [`run_on_emulator_with`] on either robot.
+fn run_on(
+    robot: Robot,
+    name: &str,
+    emu_args: &[&str],
+    steps: u64,
+    edit: &ConfigEdit,
+    state: Option<&std::path::Path>,
+    resume: bool,
+) -> (String, String, String) {
     let dir = somnav_tests::scratch(name);
     let tty = dir.join("tty");
     let mut args = vec!["--link", tty.to_str().unwrap()];
     args.extend_from_slice(emu_args);
-    let (mut emu, _, emu_out) = emulator(&args);
+    let (mut emu, _, emu_out) = start_robot(robot, &args);
     let cfg = khepera_config(&dir, &tty);
     std::fs::write(&cfg, edit(std::fs::read_to_string(&cfg).unwrap())).unwrap();
     let mut cmd = somnav_tests::somnav();
@@ -244,7 +285,7 @@ fn garbage_and_dropped_replies_during_a_run_are_faults_not_failures() {
     Table::parse(&csv).assert_covers(1, 300);
     // Every fault was reported (warnings go to stderr as well as to the event log).
     assert!(
-        err.contains("somnav-khepera: ") && err.contains("attempt 1 of 4"),
+        err.contains("somnav-khepera: ") && err.contains("attempt 1: "),
         "{err}"
     );
     assert!(err.contains("garbled") || err.contains("no reply"), "{err}");
@@ -463,4 +504,108 @@ fn in_realtime_mode_the_robot_steps_at_the_configured_rate() {
     Table::parse(&csv).assert_covers(1, 60);
     // 60 steps at 40 per second: at least 1.45 s (the first step starts at once).
     assert!(took >= Duration::from_millis(1450), "took {took:?}");
+}
+
+/// The peer's robot, its clock 20 times the wall clock.
+const PEER: [&str; 4] = ["--speedup", "20", "--seed", "5"];
+
+/// Random moves on the peer: collisions per 100 steps over the run, and the driver's stderr.
+fn random_moves_on_the_peer(name: &str, peer_args: &[&str], steps: u64) -> (f64, String) {
+    let random = |c: String| c.replace("selector = \"boltzmann\"", "selector = \"random\"");
+    let mut args = PEER.to_vec();
+    args.extend_from_slice(peer_args);
+    let (csv, err, _) = run_on(Robot::Peer, name, &args, steps, &random, None, false);
+    Table::parse(&csv).assert_covers(1, steps);
+    (collisions_per_100(&csv, 1, steps), err)
+}
+
+#[test]
+fn a_controller_that_settles_short_of_the_target_gives_no_false_collisions() {
+    // The peer's position controller stops `--deadband` pulses short of each target; with
+    // `--no-status` it does not answer K, so arrival is told by the counters alone. Before
+    // the tolerance every move of such a robot was a stall: 100 collisions per 100 steps.
+    for (name, args, says) in [
+        (
+            "kpeer1",
+            &["--deadband", "1", "--no-status"][..],
+            "does not answer K",
+        ),
+        (
+            "kpeer3",
+            &["--deadband", "3"][..],
+            "controller reports the target",
+        ),
+    ] {
+        let (rate, err) = random_moves_on_the_peer(name, args, 300);
+        eprintln!("peer {args:?}: random moves, {rate:.2} collisions/100 over 300 steps");
+        assert!(err.contains(says), "{err}");
+        // Random moves in a room bump into its walls now and then (15-20 per 100 steps on
+        // the emulator), never at every step.
+        assert!(
+            rate < 40.0,
+            "peer {args:?}: {rate:.1} collisions/100 with random moves"
+        );
+    }
+}
+
+#[test]
+fn the_graph_learns_on_a_khepera_that_is_not_our_emulator() {
+    let (random, _) = random_moves_on_the_peer("kpeerrandom", &[], 400);
+    let (csv, err, _) = run_on(Robot::Peer, "kpeerlearn", &PEER, 1500, &|c| c, None, false);
+    Table::parse(&csv).assert_covers(1, 1500);
+    assert!(err.contains("version 5.02,peer"), "{err}");
+    let late = collisions_per_100(&csv, 1101, 1500);
+    eprintln!("peer robot, fresh: steps 1101-1500 {late:.2} collisions/100, random {random:.2}");
+    assert!(
+        late < 0.4 * random,
+        "collisions/100 on the peer robot, steps 1101-1500: {late:.1}; random policy {random:.1}"
+    );
+}
+
+#[test]
+fn a_robot_that_never_answers_ends_the_run_after_connect_timeout_s_with_the_reason() {
+    let dir = somnav_tests::scratch("kabsent");
+    let cfg = khepera_config(&dir, &dir.join("no-such-tty"));
+    let text = std::fs::read_to_string(&cfg).unwrap();
+    std::fs::write(
+        &cfg,
+        text.replace("[khepera]\n", "[khepera]\nconnect_timeout_s = 2.0\n"),
+    )
+    .unwrap();
+    let t0 = std::time::Instant::now();
+    let out = somnav_tests::somnav()
+        .arg("run")
+        .arg(&cfg)
+        .args(["--steps", "100", "--no-record"])
+        .args(["--graph", &somnav_tests::graph_name("kabsent")])
+        .arg("--out")
+        .arg(&dir)
+        .arg("--state-dir")
+        .arg(dir.join("state"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("no Khepera answered on") && err.contains("connect_timeout_s"),
+        "{err}"
+    );
+    // Given up on, not restarted: once, after its 2 s.
+    assert!(err.contains("gave up"), "{err}");
+    assert!(!err.contains("restart 1 in"), "{err}");
+    assert!(t0.elapsed() < Duration::from_secs(20), "{:?}", t0.elapsed());
+}
+
+#[test]
+fn the_emulator_takes_its_link_away_when_it_is_stopped() {
+    let dir = somnav_tests::scratch("klink");
+    let link = dir.join("tty");
+    let (mut emu, device, _) = emulator(&["--link", link.to_str().unwrap()]);
+    assert_eq!(
+        std::fs::read_link(&link).unwrap().to_str(),
+        Some(device.as_str())
+    );
+    somnav_tests::signal(emu.id() as i32, libc::SIGTERM);
+    assert!(emu.wait().unwrap().success());
+    assert!(std::fs::symlink_metadata(&link).is_err(), "the link stayed");
 }

@@ -84,7 +84,13 @@ pub enum ProcessError {
     Config(FileError),
     /// IPC or I/O failed while running.
     Runtime(String),
+    /// The process gave up on something it cannot do without (a robot that never answered):
+    /// a restart would not help, so the launcher ends the run with this reason.
+    GaveUp(String),
 }
+
+/// The exit code of a process that gave up ([`ProcessError::GaveUp`]): not restarted.
+pub const EXIT_GAVE_UP: u8 = 3;
 
 impl ProcessError {
     /// A config value the component rejected (its `validate` message), in file `path`.
@@ -138,6 +144,10 @@ pub fn run_with<A: Parser + AsRef<ProcessArgs>>(
         Err(ProcessError::Runtime(e)) => {
             eprintln!("somnav-{name}: error: {e}");
             ExitCode::from(1)
+        }
+        Err(ProcessError::GaveUp(e)) => {
+            eprintln!("somnav-{name}: error: {e}");
+            ExitCode::from(EXIT_GAVE_UP)
         }
     }
 }

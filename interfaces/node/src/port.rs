@@ -299,15 +299,29 @@ impl Events {
             return;
         };
         if level != Level::INFO {
-            // On a terminal, over the launcher's progress line rather than after it.
-            let clear = if std::io::stderr().is_terminal() {
-                "\r\x1b[2K"
-            } else {
-                ""
-            };
-            eprintln!("{clear}somnav-{}: {text}", self.source);
+            self.print(text);
         }
         let _ = out.send(event);
+    }
+
+    /// Writes `text` to stderr as this process's line.
+    fn print(&self, text: &str) {
+        // On a terminal, over the launcher's progress line rather than after it.
+        let clear = if std::io::stderr().is_terminal() {
+            "\r\x1b[2K"
+        } else {
+            ""
+        };
+        eprintln!("{clear}somnav-{}: {text}", self.source);
+    }
+
+    /// Something normal the user should see on the terminal too (a robot connected): an
+    /// info event that also goes to stderr.
+    pub fn announce(&self, seq: u64, text: &str) {
+        if self.out.is_some() {
+            self.print(text);
+        }
+        self.log(Level::INFO, seq, text);
     }
 
     /// Something normal happened (a start, a checkpoint).

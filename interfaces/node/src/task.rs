@@ -60,6 +60,12 @@ pub trait Task: Sized {
         None
     }
 
+    /// Why the task cannot go on, if it cannot (checked after every call): the process
+    /// stops and exits with [`crate::args::EXIT_GAVE_UP`], which the launcher does not restart.
+    fn gave_up(&self) -> Option<String> {
+        None
+    }
+
     /// Called once after the loop, on a stop: a last output (a stop command).
     fn finish(&mut self, _now: Instant) -> Option<Self::Out> {
         None
@@ -156,7 +162,7 @@ pub fn main<T: Task>() -> ExitCode {
             checkpoint_file: checkpoints.as_ref().map(Checkpointer::file),
         };
         let mut task = T::new(keys, &ctx, resumed)?;
-        serve(node, &mut task, args.readers, checkpoints.as_mut()).map_err(ProcessError::from)
+        serve(node, &mut task, args.readers, checkpoints.as_mut())
     })
 }
 
@@ -177,13 +183,14 @@ fn checkpoint<T: Task>(task: &T, checkpoints: &mut Option<&mut Checkpointer>, at
 
 /// Runs `task` on `node` until a stop: waits until `readers` subscribers read its output (as
 /// the topology table counts them), then for each input publishes the output, checkpointing
-/// as it goes. Checks the stop flag at least every [`Task::idle_every`].
+/// as it goes. Checks the stop flag at least every [`Task::idle_every`]; ends (after
+/// [`Task::finish`] and a last checkpoint) when the task gives up.
 pub fn serve<T: Task>(
     node: &Node,
     task: &mut T,
     readers: usize,
     mut checkpoints: Option<&mut Checkpointer>,
-) -> Result<(), IpcError> {
+) -> Result<(), ProcessError> {
     debug_assert_eq!(
         topology::output(T::ROLE).map(|l| l.topic),
         Some(T::Out::TOPIC)
@@ -209,10 +216,14 @@ pub fn serve<T: Task>(
         if let Some(o) = out {
             outbox.send(o)?;
         }
+        if task.gave_up().is_some() {
+            break;
+        }
     }
     if let Some(last) = task.finish(Instant::now()) {
         outbox.send(last)?;
     }
     checkpoint(task, &mut checkpoints, true);
-    Ok(())
+    task.gave_up()
+        .map_or(Ok(()), |why| Err(ProcessError::GaveUp(why)))
 }

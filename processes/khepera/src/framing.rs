@@ -172,17 +172,7 @@ mod tests {
             use crate::protocol::Command;
             let s: String = chars.into_iter().collect();
             let _ = Command::parse(&s);
-            let every = [
-                Command::Version,
-                Command::SetSpeed { left: 1, right: -1 },
-                Command::ReadSpeed,
-                Command::SetTarget { left: 10, right: 10 },
-                Command::SetPosition { left: 0, right: 0 },
-                Command::ReadPosition,
-                Command::Led { led: 0, state: 1 },
-                Command::ReadProximity,
-            ];
-            for c in every {
+            for c in Command::EACH {
                 let _ = c.parse_reply(&s);
                 // And a reply that is the command's own letter with garbage after it.
                 let _ = c.parse_reply(&format!("{},{s}", c.reply_letter()));

@@ -61,6 +61,59 @@ impl LinkError {
     }
 }
 
+/// Whether `path` can be the robot's serial port, as far as can be told without the robot: a
+/// path that is not there is fine (a robot not plugged in yet, an emulator not started: the
+/// driver waits for it), but a regular file, a directory, a FIFO or a device that is no
+/// terminal (`/dev/null`) is never a serial port, and a port the user may not open needs a
+/// fix before any robot helps. The error says which, and what to do.
+pub fn check_port(path: &str) -> Result<(), String> {
+    use std::io::IsTerminal;
+    use std::os::unix::fs::{FileTypeExt, OpenOptionsExt};
+    let meta = match std::fs::metadata(path) {
+        Ok(m) => m,
+        Err(e) if e.kind() == ErrorKind::NotFound => return Ok(()),
+        Err(e) => return Err(format!("cannot look at it ({e})")),
+    };
+    let t = meta.file_type();
+    let what = if t.is_dir() {
+        "a directory"
+    } else if t.is_file() {
+        "a regular file"
+    } else if t.is_fifo() {
+        "a FIFO"
+    } else if t.is_socket() {
+        "a socket"
+    } else if t.is_block_device() {
+        "a block device"
+    } else {
+        ""
+    };
+    let fix = "name the robot's serial device, e.g. \"/dev/ttyUSB0\" (`dmesg` names it when \
+               the cable is plugged in)";
+    if !what.is_empty() {
+        return Err(format!("it is {what}, not a serial port; {fix}"));
+    }
+    // A character device: a serial port is a terminal. Opened without becoming its
+    // controlling terminal and without waiting for a carrier.
+    match std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .custom_flags(libc::O_NOCTTY | libc::O_NONBLOCK)
+        .open(path)
+    {
+        Ok(f) if f.is_terminal() => Ok(()),
+        Ok(_) => Err(format!(
+            "it is a character device but not a terminal, so not a serial port; {fix}"
+        )),
+        Err(e) if e.kind() == ErrorKind::PermissionDenied => Err(format!(
+            "no permission to open it ({e}); add the user to the port's group \
+             (`sudo usermod -aG dialout $USER`, then log in again)"
+        )),
+        // Busy or failing now: the driver reports it and tries again when it runs.
+        Err(_) => Ok(()),
+    }
+}
+
 /// An open connection to the robot.
 pub struct Link {
     port: Box<dyn SerialPort>,
@@ -291,6 +344,38 @@ mod tests {
             text.contains("/dev/nonexistent-khepera") && text.contains("[khepera] port"),
             "{text}"
         );
+    }
+
+    #[test]
+    fn a_path_that_cannot_be_a_serial_port_is_refused_and_one_not_there_yet_is_not() {
+        let d = std::env::temp_dir().join(format!("somnav-port-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap();
+        let file = d.join("file");
+        std::fs::write(&file, "").unwrap();
+        let fifo = d.join("fifo");
+        let c = std::ffi::CString::new(fifo.to_str().unwrap()).unwrap();
+        assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0);
+        for (path, says) in [
+            (d.to_str().unwrap(), "a directory"),
+            (file.to_str().unwrap(), "a regular file"),
+            (fifo.to_str().unwrap(), "a FIFO"),
+            ("/dev/null", "not a terminal"),
+        ] {
+            let e = check_port(path).unwrap_err();
+            assert!(
+                e.contains(says) && e.contains("/dev/ttyUSB0"),
+                "{path}: {e}"
+            );
+        }
+        // Not there (yet): the driver waits for it. A dangling symlink is the same.
+        check_port("/dev/nonexistent-khepera").unwrap();
+        std::os::unix::fs::symlink(d.join("gone"), d.join("link")).unwrap();
+        check_port(d.join("link").to_str().unwrap()).unwrap();
+        // A pseudo-terminal is a serial port as far as the driver can tell.
+        let (_master, slave) = TTYPort::pair().unwrap();
+        check_port(&slave.name().unwrap()).unwrap();
+        std::fs::remove_dir_all(&d).unwrap();
     }
 
     #[test]

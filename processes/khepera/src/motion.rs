@@ -34,14 +34,41 @@ impl Move {
         }
     }
 
-    /// Whether both wheels have gone their way, from the counters at the start and now.
-    pub fn done(&self, start: [i32; 2], now: [i32; 2]) -> bool {
-        (0..2).all(|i| {
+    /// How far the wheels have got, from the counters at the start and now: a real position
+    /// controller settles short of the target (its deadband, integer rounding), so a wheel
+    /// within `tolerance` pulses of it may have arrived — once it has stopped.
+    pub fn progress(&self, start: [i32; 2], now: [i32; 2], tolerance: u32) -> Progress {
+        let mut near = false;
+        for i in 0..2 {
             let went = now[i] as i64 - start[i] as i64;
             let want = self.pulses[i] as i64;
-            want == 0 || went * want.signum() >= want.abs()
-        })
+            // Pulses still to go in the wheel's own direction (≤ 0: there, or past it).
+            let left = match want.signum() {
+                0 => 0,
+                s => (want - went) * s,
+            };
+            if left > tolerance as i64 {
+                return Progress::Short;
+            }
+            near |= left > 0;
+        }
+        if near {
+            Progress::Near
+        } else {
+            Progress::Arrived
+        }
     }
+}
+
+/// Where a move stands (see [`Move::progress`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Progress {
+    /// Every wheel reached its target or went past it.
+    Arrived,
+    /// Every wheel is within the tolerance, some short of the target: done once stopped.
+    Near,
+    /// A wheel is further than the tolerance from its target: still going, or blocked.
+    Short,
 }
 
 /// The pose dead-reckoned from the position counters (for the logger's picture of the
@@ -110,14 +137,23 @@ mod tests {
     }
 
     #[test]
-    fn a_move_is_done_when_both_wheels_went_their_way() {
+    fn a_move_has_arrived_when_both_wheels_went_their_way_and_is_near_within_the_tolerance() {
+        // -116 / +116 pulses from 1000 / 1000, a tolerance of 3 pulses.
         let m = Move::of(-4.0, 4.0, 231);
-        assert!(!m.done([1000, 1000], [950, 1050]));
-        assert!(!m.done([1000, 1000], [884, 1110]));
-        assert!(m.done([1000, 1000], [884, 1116]));
-        assert!(m.done([1000, 1000], [880, 1120]));
+        let at = |l, r| m.progress([1000, 1000], [l, r], 3);
+        assert_eq!(at(950, 1050), Progress::Short);
+        // The right wheel 6 short: further than the tolerance.
+        assert_eq!(at(884, 1110), Progress::Short);
+        // 3 and 1 short: within it.
+        assert_eq!(at(887, 1115), Progress::Near);
+        // 4 short on the left (it goes backwards: 888 is 4 pulses before 884).
+        assert_eq!(at(888, 1116), Progress::Short);
+        assert_eq!(at(884, 1116), Progress::Arrived);
+        assert_eq!(at(880, 1120), Progress::Arrived);
+        // With no tolerance only the exact pulse (or past it) counts.
+        assert_eq!(m.progress([1000, 1000], [885, 1116], 0), Progress::Short);
         let still = Move::of(0.0, 0.0, 100);
-        assert!(still.done([0, 0], [0, 0]));
+        assert_eq!(still.progress([0, 0], [0, 0], 0), Progress::Arrived);
     }
 
     #[test]

@@ -55,6 +55,20 @@ pub enum Command {
     },
     /// `N`: the eight proximity readings.
     ReadProximity,
+    /// `K`: the status of the motion controller, per wheel: on target, mode, error (a
+    /// Khepera II answers it; a robot without it refuses, and the driver does without).
+    ReadStatus,
+}
+
+/// One wheel in a `k` reply.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct WheelStatus {
+    /// The position controller has reached its target (within its own deadband) and stopped.
+    pub on_target: bool,
+    /// The controller's mode: position (`C`) or speed (`D`).
+    pub position_mode: bool,
+    /// The controller's error: pulses from the target (position mode) or from the speed.
+    pub error: i32,
 }
 
 /// A reply from the robot, parsed.
@@ -76,6 +90,9 @@ pub enum Reply {
     LedSet,
     /// `n,v0,…,v7`.
     Proximity([u16; N_PROXIMITY]),
+    /// `k,T,M,E,T,M,E`: left wheel then right, each on-target flag (1 = reached), mode
+    /// (0 = position, 1 = speed) and error.
+    Status([WheelStatus; 2]),
 }
 
 /// What can be wrong with a line.
@@ -112,6 +129,22 @@ impl fmt::Display for ProtocolError {
 impl std::error::Error for ProtocolError {}
 
 impl Command {
+    /// One command of each kind (for tests and fuzzing that read a line as every reply).
+    pub const EACH: [Command; 9] = [
+        Command::Version,
+        Command::SetSpeed { left: 1, right: -1 },
+        Command::ReadSpeed,
+        Command::SetTarget {
+            left: 10,
+            right: 10,
+        },
+        Command::SetPosition { left: 0, right: 0 },
+        Command::ReadPosition,
+        Command::Led { led: 0, state: 1 },
+        Command::ReadProximity,
+        Command::ReadStatus,
+    ];
+
     /// The command's letter.
     pub fn letter(&self) -> char {
         match self {
@@ -123,6 +156,7 @@ impl Command {
             Command::ReadPosition => 'H',
             Command::Led { .. } => 'L',
             Command::ReadProximity => 'N',
+            Command::ReadStatus => 'K',
         }
     }
 
@@ -164,6 +198,7 @@ impl Command {
             "E" => ints(0).map(|_| Command::ReadSpeed)?,
             "H" => ints(0).map(|_| Command::ReadPosition)?,
             "N" => ints(0).map(|_| Command::ReadProximity)?,
+            "K" => ints(0).map(|_| Command::ReadStatus)?,
             "D" => {
                 let v = ints(2)?;
                 if v.iter().any(|s| s.abs() > SPEED_MAX) {
@@ -267,6 +302,23 @@ impl Command {
                 }
                 Reply::Proximity(out)
             }
+            Command::ReadStatus => {
+                let v = ints(6)?;
+                let flag = |x: i64| match x {
+                    0 => Ok(false),
+                    1 => Ok(true),
+                    _ => Err(garbled()),
+                };
+                let wheel = |w: &[i64]| -> Result<WheelStatus, ProtocolError> {
+                    Ok(WheelStatus {
+                        on_target: flag(w[0])?,
+                        // Mode 0 is position control, 1 speed control.
+                        position_mode: !flag(w[1])?,
+                        error: i32::try_from(w[2]).map_err(|_| garbled())?,
+                    })
+                };
+                Reply::Status([wheel(&v[..3])?, wheel(&v[3..])?])
+            }
         })
     }
 }
@@ -285,6 +337,17 @@ impl Reply {
             Reply::Proximity(v) => {
                 let vals: Vec<String> = v.iter().map(|x| x.to_string()).collect();
                 format!("n,{}\r\n", vals.join(","))
+            }
+            Reply::Status(w) => {
+                let one = |s: &WheelStatus| {
+                    format!(
+                        "{},{},{}",
+                        u8::from(s.on_target),
+                        u8::from(!s.position_mode),
+                        s.error
+                    )
+                };
+                format!("k,{},{}\r\n", one(&w[0]), one(&w[1]))
             }
         }
     }
@@ -322,6 +385,7 @@ mod tests {
             (Command::ReadPosition, "H\n"),
             (Command::Led { led: 1, state: 2 }, "L,1,2\n"),
             (Command::ReadProximity, "N\n"),
+            (Command::ReadStatus, "K\n"),
         ];
         for (cmd, text) in cases {
             assert_eq!(cmd.encode(), text);
@@ -368,11 +432,51 @@ mod tests {
                 Reply::Proximity([0, 12, 1023, 450, 80, 7, 0, 3]),
                 "n,0,12,1023,450,80,7,0,3\r\n",
             ),
+            (
+                Command::ReadStatus,
+                // Left on target in position mode, 1 pulse short; right still in speed mode.
+                Reply::Status([
+                    WheelStatus {
+                        on_target: true,
+                        position_mode: true,
+                        error: 1,
+                    },
+                    WheelStatus {
+                        on_target: false,
+                        position_mode: false,
+                        error: -3,
+                    },
+                ]),
+                "k,1,0,1,0,1,-3\r\n",
+            ),
         ];
         for (cmd, reply, text) in cases {
             assert_eq!(reply.encode(), text);
             assert_eq!(cmd.parse_reply(text), Ok(reply), "{text:?}");
         }
+    }
+
+    #[test]
+    fn a_status_reply_needs_six_values_with_flags_of_zero_or_one() {
+        let k = Command::ReadStatus;
+        for bad in [
+            "k",
+            "k,1,0,1,1,0",
+            "k,2,0,0,1,0,0",
+            "k,1,5,0,1,0,0",
+            "k,1,0,x,1,0,0",
+        ] {
+            assert!(
+                matches!(k.parse_reply(bad), Err(ProtocolError::Garbled(_))),
+                "{bad:?}: {:?}",
+                k.parse_reply(bad)
+            );
+        }
+        // A robot without `K` refuses it: the driver takes that as "no status".
+        assert!(matches!(
+            k.parse_reply("z,Protocol error"),
+            Err(ProtocolError::Refused(_))
+        ));
     }
 
     #[test]

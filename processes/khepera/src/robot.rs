@@ -1,12 +1,14 @@
 //! The driver's hold on the robot: its config, the link (reconnected with backoff when it is
-//! lost), every exchange retried on a fault, a move executed against the odometry counters
-//! with stalled wheels detected. Faults are collected as text for the process to report as
-//! events; nothing here panics or gives up while the process runs.
+//! lost), every exchange asked again on a fault (a noisy cable is the normal case: only a link
+//! that stays silent is lost), a move executed against the odometry counters — arrived within
+//! a tolerance once the wheels stopped, or when the controller's status says so — with stalled
+//! wheels detected. Faults are collected as text for the process to report as events; nothing
+//! here panics, and the driver gives up only on a robot that never answered since the start.
 
 use crate::calibration::Calibration;
-use crate::link::{Link, LinkError};
-use crate::motion::{Move, Odometry};
-use crate::protocol::{Command, N_PROXIMITY, PROXIMITY_MAX, Reply};
+use crate::link::{Link, LinkError, check_port};
+use crate::motion::{Move, Odometry, Progress};
+use crate::protocol::{Command, N_PROXIMITY, PROXIMITY_MAX, ProtocolError, Reply};
 use serde::Deserialize;
 use std::time::{Duration, Instant};
 
@@ -30,8 +32,18 @@ pub struct KheperaSpec {
     /// A reading this high (0-1023) of a sensor facing the way the robot moved means it ran
     /// into something: a collision.
     pub contact_reading: u16,
-    /// Wheels commanded but not turning for this long, ms: blocked, a collision.
+    /// Wheels commanded but not turning for this long, ms, further than `tolerance_pulses`
+    /// from their target: blocked, a collision.
     pub stall_ms: u64,
+    /// A wheel this close to its target, pulses, has arrived once it stopped: a real position
+    /// controller settles short of it (its deadband, integer rounding).
+    pub tolerance_pulses: u32,
+    /// Counters that stood still this long, ms, mean the wheels stopped (for a robot that
+    /// does not answer `K`, the controller's status).
+    pub settle_ms: u64,
+    /// A robot that has not answered once this long after the driver started, s, is given
+    /// up on: the run ends with the reason (a robot lost later is waited for, always).
+    pub connect_timeout_s: f64,
     /// Distance between the wheels, cm (odometry).
     pub wheel_base_cm: f64,
     /// Proximity reading → distance.
@@ -48,6 +60,9 @@ impl Default for KheperaSpec {
             reconnect_max_ms: 2000,
             contact_reading: 1000,
             stall_ms: 150,
+            tolerance_pulses: 4,
+            settle_ms: 20,
+            connect_timeout_s: 30.0,
             wheel_base_cm: 5.3,
             calibration: Calibration::default(),
         }
@@ -73,6 +88,28 @@ impl KheperaSpec {
                 "khepera.timeout_ms and stall_ms must be > 0, reconnect_max_ms ≥ 100".into(),
             );
         }
+        if self.tolerance_pulses > 100 {
+            return Err(format!(
+                "khepera.tolerance_pulses = {}: at most 100 pulses (8 mm); a few absorb a \
+                 controller's deadband",
+                self.tolerance_pulses
+            ));
+        }
+        if self.settle_ms == 0 || self.settle_ms >= self.stall_ms {
+            return Err(format!(
+                "khepera.settle_ms = {}: more than 0 and less than stall_ms ({}): the wheels \
+                 stand this long at their target before a move is done",
+                self.settle_ms, self.stall_ms
+            ));
+        }
+        if !(self.connect_timeout_s.is_finite()
+            && (1.0..=86_400.0).contains(&self.connect_timeout_s))
+        {
+            return Err(format!(
+                "khepera.connect_timeout_s = {}: 1 s to a day",
+                self.connect_timeout_s
+            ));
+        }
         if self.contact_reading == 0 || self.contact_reading > PROXIMITY_MAX {
             return Err(format!(
                 "khepera.contact_reading = {}: a reading 1-{PROXIMITY_MAX}",
@@ -82,8 +119,23 @@ impl KheperaSpec {
         if !(self.wheel_base_cm.is_finite() && self.wheel_base_cm > 0.0) {
             return Err("khepera.wheel_base_cm must be positive".into());
         }
-        self.calibration.validate()
+        self.calibration.validate()?;
+        check_port(&self.port).map_err(|why| format!("khepera.port = {:?}: {why}", self.port))
     }
+}
+
+/// Attempts at one exchange in all, as a multiple of `retries + 1`, while the robot answers
+/// but garbled: a noisy cable is retried through, a robot that only talks garbage (a wrong
+/// baud rate) is reconnected.
+const NOISY_ATTEMPTS: u32 = 4;
+
+/// How a connection came up.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Connected {
+    /// The firmware's version (`B`).
+    pub version: String,
+    /// Whether it answers `K`, the motion controller's status.
+    pub status: bool,
 }
 
 /// What a move came to.
@@ -105,6 +157,13 @@ pub struct Robot {
     next_attempt: Instant,
     odometry: Odometry,
     faults: Vec<String>,
+    /// Whether the robot answers `K` (asked on each connection).
+    status: bool,
+    /// When the driver started, and whether a connection has come up since.
+    started: Instant,
+    connected_once: bool,
+    /// Why the last connection attempt failed.
+    last_failure: String,
 }
 
 impl Robot {
@@ -117,7 +176,27 @@ impl Robot {
             backoff: Duration::from_millis(100),
             next_attempt: Instant::now(),
             faults: Vec::new(),
+            status: false,
+            started: Instant::now(),
+            connected_once: false,
+            last_failure: String::new(),
         }
+    }
+
+    /// Why the driver should stop trying: no connection has come up in `connect_timeout_s`
+    /// since it started (a port that is not there, a robot switched off). A robot that was
+    /// there once is waited for, always (unplugged, it is plugged in again).
+    pub fn gave_up(&self) -> Option<String> {
+        let limit = Duration::from_secs_f64(self.spec.connect_timeout_s);
+        if self.connected_once || self.started.elapsed() < limit {
+            return None;
+        }
+        Some(format!(
+            "no Khepera answered on {} in {} s since the start (last: {}); check the cable, \
+             the robot's power and [khepera] port, or give it longer with [khepera] \
+             connect_timeout_s",
+            self.spec.port, self.spec.connect_timeout_s, self.last_failure
+        ))
     }
 
     /// The config.
@@ -145,75 +224,130 @@ impl Robot {
     }
 
     /// One attempt to connect, if the backoff allows it now: open, drain the banner, ask the
-    /// version, zero the counters, stop the wheels. `Some(version)` on success.
-    pub fn try_connect(&mut self) -> Option<String> {
+    /// version, zero the counters, stop the wheels, ask whether it answers `K` — each
+    /// exchange asked again on a fault, as every other. `Some` on success.
+    pub fn try_connect(&mut self) -> Option<Connected> {
         if self.link.is_some() || Instant::now() < self.next_attempt {
             return None;
         }
-        let attempt = (|| -> Result<String, LinkError> {
-            let mut link = Link::open(&self.spec.port, self.spec.baud)?;
+        let opened = Link::open(&self.spec.port, self.spec.baud).and_then(|mut link| {
             link.drain(Duration::from_millis(50), Duration::from_secs(1))?;
-            let t = self.timeout();
-            let version = match link.request(&Command::Version, t)? {
-                Reply::Version(v) => v,
-                _ => String::new(),
-            };
-            link.request(&Command::SetPosition { left: 0, right: 0 }, t)?;
-            link.request(&Command::SetSpeed { left: 0, right: 0 }, t)?;
-            self.link = Some(link);
-            Ok(version)
-        })();
-        match attempt {
-            Ok(v) => {
-                self.backoff = Duration::from_millis(100);
-                self.odometry.rebase();
-                Some(v)
-            }
-            Err(e) => {
-                self.faults.push(format!(
-                    "connect failed ({e}); next attempt in {} ms",
-                    self.backoff.as_millis()
-                ));
-                self.next_attempt = Instant::now() + self.backoff;
-                self.backoff =
-                    (self.backoff * 2).min(Duration::from_millis(self.spec.reconnect_max_ms));
-                None
+            Ok(link)
+        });
+        match opened {
+            Ok(link) => self.link = Some(link),
+            Err(e) => return self.connect_failed(e.to_string()),
+        }
+        let version = match self.ask(&Command::Version) {
+            Some(Reply::Version(v)) => v,
+            Some(_) => String::new(),
+            None => return self.connect_failed("no sensible answer to 'B'".into()),
+        };
+        for cmd in [
+            Command::SetPosition { left: 0, right: 0 },
+            Command::SetSpeed { left: 0, right: 0 },
+        ] {
+            if self.ask(&cmd).is_none() {
+                return self.connect_failed(format!("no sensible answer to '{}'", cmd.letter()));
             }
         }
+        self.status = self.answers_status();
+        if self.link.is_none() {
+            return self.connect_failed("the link was lost asking 'K'".into());
+        }
+        self.backoff = Duration::from_millis(100);
+        self.connected_once = true;
+        self.odometry.rebase();
+        Some(Connected {
+            version,
+            status: self.status,
+        })
     }
 
-    /// One exchange, retried on a garbled, stale or missing reply; `None` if the link is down
-    /// (it was lost now, or is not up).
-    pub fn ask(&mut self, cmd: &Command) -> Option<Reply> {
+    /// A connection attempt failed: reported, the next one after the backoff, which doubles.
+    fn connect_failed(&mut self, why: String) -> Option<Connected> {
+        self.link = None;
+        self.faults.push(format!(
+            "connect failed ({why}); next attempt in {} ms",
+            self.backoff.as_millis()
+        ));
+        self.last_failure = why;
+        self.next_attempt = Instant::now() + self.backoff;
+        self.backoff = (self.backoff * 2).min(Duration::from_millis(self.spec.reconnect_max_ms));
+        None
+    }
+
+    /// Whether the robot answers `K`: a refusal says it does not (an older firmware, another
+    /// robot); garbage is asked again; silence counts as "no".
+    fn answers_status(&mut self) -> bool {
         let t = self.timeout();
-        for attempt in 0..=self.spec.retries {
-            let link = self.link.as_mut()?;
-            match link.request(cmd, t) {
-                Ok(r) => return Some(r),
+        for _ in 0..=self.spec.retries {
+            let Some(link) = self.link.as_mut() else {
+                return false;
+            };
+            match link.request(&Command::ReadStatus, t) {
+                Ok(Reply::Status(_)) => return true,
+                Err(LinkError::Protocol(ProtocolError::Refused(_))) => return false,
                 Err(e) if e.is_lost() => {
-                    self.faults.push(format!("{e}; reconnecting"));
-                    self.link = None;
-                    self.next_attempt = Instant::now();
-                    return None;
+                    self.lose(format!("{e}; reconnecting"));
+                    return false;
                 }
-                Err(e) => {
-                    self.faults.push(format!(
-                        "'{}' attempt {} of {}: {e}",
-                        cmd.letter(),
-                        attempt + 1,
-                        self.spec.retries + 1
-                    ));
-                    link.resync();
-                }
+                _ => link.resync(),
             }
         }
-        // The robot is there but answers nothing sensible: start over.
-        self.faults.push(format!(
-            "'{}' failed {} times; reconnecting",
-            cmd.letter(),
-            self.spec.retries + 1
-        ));
+        false
+    }
+
+    /// The link is gone: reported, and reconnected at once.
+    fn lose(&mut self, why: String) {
+        self.faults.push(why);
         self.link = None;
+        self.next_attempt = Instant::now();
+    }
+
+    /// One exchange, asked again on a garbled, stale or missing reply (every command the
+    /// driver sends can be: `B`, `H`, `N`, `E`, `K` have no side effect, `D`, `G`, `C` set
+    /// absolute values). The link is lost only when `retries + 1` attempts in a row got no
+    /// reply at all, or the robot answered nothing sensible `NOISY_ATTEMPTS` times as often;
+    /// `None` then, or if the link is not up.
+    pub fn ask(&mut self, cmd: &Command) -> Option<Reply> {
+        let t = self.timeout();
+        let tries = self.spec.retries + 1;
+        let mut silent = 0;
+        for attempt in 1..=tries * NOISY_ATTEMPTS {
+            let e = match self.link.as_mut()?.request(cmd, t) {
+                Ok(r) => return Some(r),
+                Err(e) => e,
+            };
+            if e.is_lost() {
+                self.lose(format!("{e}; reconnecting"));
+                return None;
+            }
+            silent = if matches!(e, LinkError::Timeout { .. }) {
+                silent + 1
+            } else {
+                0
+            };
+            self.faults
+                .push(format!("'{}' attempt {attempt}: {e}", cmd.letter()));
+            if silent == tries {
+                self.lose(format!(
+                    "'{}' unanswered {tries} times in a row: the link is lost; reconnecting",
+                    cmd.letter()
+                ));
+                return None;
+            }
+            // Drop what is left of the bad reply, so the next attempt starts clean.
+            if let Some(link) = self.link.as_mut() {
+                link.resync();
+            }
+        }
+        self.lose(format!(
+            "'{}' failed {} times: the robot answers, but nothing sensible (the baud rate?); \
+             reconnecting",
+            cmd.letter(),
+            tries * NOISY_ATTEMPTS
+        ));
         None
     }
 
@@ -235,26 +369,50 @@ impl Robot {
         }
     }
 
+    /// Whether the motion controller says both wheels are on target (`K`).
+    fn on_target(&mut self) -> Option<bool> {
+        match self.ask(&Command::ReadStatus)? {
+            Reply::Status(w) => Some(w.iter().all(|w| w.on_target)),
+            _ => Some(false),
+        }
+    }
+
     /// Executes `m` with the robot's own position control (`C`: it stops at the target by
-    /// itself, so a move cut by a lost link ends there too), watching the counters until both
-    /// wheels went their way or stopped turning for `stall_ms`; then stops the wheels. `None`
-    /// if the link went down on the way.
+    /// itself, so a move cut by a lost link ends there too), watching the counters until it
+    /// is done — both wheels at or past their targets; or stopped (the controller's `K`
+    /// says on target, or, without `K`, every wheel within `tolerance_pulses` and the
+    /// counters still for `settle_ms`) — or a wheel further than the tolerance stood still
+    /// for `stall_ms` (blocked); then stops the wheels. `None` if the link went down.
     pub fn execute(&mut self, m: Move) -> Option<Moved> {
         let start = self.counters()?;
         let [left, right] = [0, 1].map(|i| start[i].saturating_add(m.pulses[i]));
         self.ask(&Command::SetTarget { left, right })?;
         let stall = Duration::from_millis(self.spec.stall_ms);
+        let settle = Duration::from_millis(self.spec.settle_ms);
         let (mut last, mut since) = (start, Instant::now());
         let moved = loop {
             std::thread::sleep(Duration::from_millis(2));
             let now = self.counters()?;
-            if m.done(start, now) {
+            let progress = m.progress(start, now, self.spec.tolerance_pulses);
+            if progress == Progress::Arrived {
                 break Moved::Done;
             }
-            if now != last {
+            let still = if now == last {
+                since.elapsed()
+            } else {
                 (last, since) = (now, Instant::now());
-            } else if since.elapsed() >= stall {
-                break Moved::Stalled;
+                Duration::ZERO
+            };
+            // Standing: the controller knows whether it is there; without `K`, the counters
+            // tell once they stood `settle_ms` within the tolerance.
+            if !still.is_zero() && self.status && self.on_target()? {
+                break Moved::Done;
+            }
+            match progress {
+                Progress::Near if !self.status && still >= settle => break Moved::Done,
+                Progress::Near if still >= stall => break Moved::Done,
+                Progress::Short if still >= stall => break Moved::Stalled,
+                _ => {}
             }
         };
         self.ask(&Command::SetSpeed { left: 0, right: 0 })?;

@@ -76,6 +76,8 @@ pub struct Driver {
     pacer: Pacer,
     /// Where each step's state is kept for a restart (none without a state folder).
     journal: Option<Journal>,
+    /// Whether the robot's give-up is in the event log.
+    gave_up_reported: bool,
 }
 
 /// What the journal keeps of the driver at a step: a restarted driver goes on from that step
@@ -96,16 +98,33 @@ impl Driver {
 
     /// Whether the link is up, trying to bring it up if not.
     fn link_up(&mut self) -> bool {
-        if let Some(version) = self.robot.try_connect() {
-            self.events.info(
+        if let Some(c) = self.robot.try_connect() {
+            let arrival = if c.status {
+                "a move ends when its controller reports the target (K)".to_string()
+            } else {
+                format!(
+                    "it does not answer K: a move ends when the counters stand {} ms within {} \
+                     pulses of the target",
+                    self.robot.spec().settle_ms,
+                    self.robot.spec().tolerance_pulses
+                )
+            };
+            self.events.announce(
                 self.seq,
                 &format!(
-                    "connected to the Khepera on {} (version {version})",
-                    self.robot.spec().port
+                    "connected to the Khepera on {} (version {}); {arrival}",
+                    self.robot.spec().port,
+                    c.version
                 ),
             );
         }
         self.report();
+        if !self.gave_up_reported
+            && let Some(why) = self.robot.gave_up()
+        {
+            self.gave_up_reported = true;
+            self.events.error(self.seq, &why);
+        }
         self.robot.connected()
     }
 
@@ -174,6 +193,7 @@ impl Task for Driver {
             origin: [s.x, s.y, s.heading_deg.to_radians()],
             pacer: Pacer::new(keys.mode, keys.rate_hz),
             journal: None,
+            gave_up_reported: false,
         };
         let Some(dir) = &ctx.args.state_dir else {
             return Ok(d);
@@ -259,6 +279,10 @@ impl Task for Driver {
             return None;
         }
         self.sense(now)
+    }
+
+    fn gave_up(&self) -> Option<String> {
+        self.robot.gave_up()
     }
 
     fn finish(&mut self, _now: Instant) -> Option<SensorFrame> {

@@ -4,7 +4,7 @@
 pub mod robot;
 
 use robot::EmuRobot;
-use somnav_khepera::protocol::{Command, Reply, refusal};
+use somnav_khepera::protocol::{Command, Reply, WheelStatus, refusal};
 
 /// The firmware version the emulator reports to `B`.
 pub const VERSION: &str = "5.02,somnav-emu";
@@ -32,6 +32,16 @@ pub fn answer(robot: &mut EmuRobot, line: &str) -> String {
         Ok(Command::ReadPosition) => Reply::Position(robot.counters()).encode(),
         Ok(Command::Led { .. }) => Reply::LedSet.encode(),
         Ok(Command::ReadProximity) => Reply::Proximity(robot.proximity()).encode(),
+        Ok(Command::ReadStatus) if robot.controller().status => Reply::Status(robot.status().map(
+            |(on_target, position_mode, error)| WheelStatus {
+                on_target,
+                position_mode,
+                error,
+            },
+        ))
+        .encode(),
+        // A firmware without `K` refuses it, as any command it does not know.
+        Ok(Command::ReadStatus) => refusal().to_string(),
         Err(_) => refusal().to_string(),
     }
 }

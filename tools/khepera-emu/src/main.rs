@@ -7,11 +7,13 @@ use clap::Parser;
 use rand::{RngExt, SeedableRng};
 use serialport::{SerialPort, TTYPort};
 use somnav_khepera::{Calibration, Framed, Lines};
-use somnav_khepera_emu::robot::EmuRobot;
+use somnav_khepera_emu::robot::{Controller, EmuRobot};
 use somnav_khepera_emu::{BANNER, answer};
 use somnav_world::World;
 use std::io::{Read, Write};
 use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 #[derive(Parser)]
@@ -52,6 +54,58 @@ struct Args {
     /// Print every command line received (to stdout, after the device line).
     #[arg(long)]
     trace: bool,
+    /// The position controller stops up to this many pulses short of its target, as a real
+    /// controller with a deadband does (0: on the exact pulse).
+    #[arg(long, default_value_t = Controller::default().deadband)]
+    deadband: f64,
+    /// Acceleration ramp: ms from standing to the position speed (0: at once).
+    #[arg(long, default_value_t = Controller::default().ramp_ms)]
+    ramp_ms: f64,
+    /// Wheel speed of position moves (`C`), pulses per 10 ms.
+    #[arg(long, default_value_t = Controller::default().position_speed)]
+    position_speed: f64,
+    /// After a position move stops, the counters creep on this many pulses (0: none).
+    #[arg(long, default_value_t = Controller::default().creep_pulses)]
+    creep_pulses: f64,
+    /// Refuse `K` (the controller's status), as a firmware without it does.
+    #[arg(long)]
+    no_status: bool,
+    /// The ideal controller: `--deadband 0 --ramp-ms 0 --creep-pulses 0`.
+    #[arg(long, conflicts_with_all = ["deadband", "ramp_ms", "creep_pulses"])]
+    exact: bool,
+}
+
+impl Args {
+    /// The controller the flags describe, checked.
+    fn controller(&self) -> anyhow::Result<Controller> {
+        let c = if self.exact {
+            Controller::EXACT
+        } else {
+            Controller {
+                deadband: self.deadband,
+                ramp_ms: self.ramp_ms,
+                position_speed: self.position_speed,
+                creep_pulses: self.creep_pulses,
+                status: true,
+            }
+        };
+        for (name, v, max) in [
+            ("--deadband", c.deadband, 50.0),
+            ("--ramp-ms", c.ramp_ms, 2000.0),
+            ("--creep-pulses", c.creep_pulses, 50.0),
+        ] {
+            anyhow::ensure!((0.0..=max).contains(&v), "{name} {v}: 0-{max}");
+        }
+        anyhow::ensure!(
+            (1.0..=127.0).contains(&c.position_speed),
+            "--position-speed {}: 1-127 pulses per 10 ms",
+            c.position_speed
+        );
+        Ok(Controller {
+            status: !self.no_status,
+            ..c
+        })
+    }
 }
 
 /// The robot's end of the serial line: a pseudo-terminal pair (the slave kept open too, so
@@ -92,16 +146,29 @@ fn main() -> anyhow::Result<()> {
         "--speedup {}: 0-100",
         args.speedup
     );
+    let controller = args.controller()?;
     let world = World::load(&args.world)?;
-    let mut robot = EmuRobot::new(world, Calibration::default(), args.noise, args.seed);
+    let mut robot = EmuRobot::new(
+        world,
+        Calibration::default(),
+        controller,
+        args.noise,
+        args.seed,
+    );
+    // SIGINT/SIGTERM end the loop, so the symlink goes with the emulator.
+    let stop = Arc::new(AtomicBool::new(false));
+    let on_signal = stop.clone();
+    ctrlc::set_handler(move || on_signal.store(true, Ordering::SeqCst))
+        .context("cannot install the signal handler")?;
     let mut faults = rand_pcg::Pcg64::seed_from_u64(args.seed ^ 0x5eed);
+    let _remove_link = RemoveLink(args.link.clone());
     let mut port = Port::plug_in(args.link.as_ref())?;
     let started = Instant::now();
     let mut unplug = args.unplug_after_ms.map(Duration::from_millis);
     let mut lines = Lines::default();
     let mut buf = [0u8; 256];
     let mut last = Instant::now();
-    loop {
+    while !stop.load(Ordering::SeqCst) {
         if unplug.is_some_and(|t| started.elapsed() >= t) {
             unplug = None;
             drop(port);
@@ -138,7 +205,11 @@ fn main() -> anyhow::Result<()> {
         let master = &mut port.master;
         match master.read(&mut buf) {
             Ok(n) => lines.push(&buf[..n]),
-            Err(e) if e.kind() == std::io::ErrorKind::TimedOut => {}
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::TimedOut | std::io::ErrorKind::Interrupted
+                ) => {}
             Err(e) => return Err(e).context("the pseudo-terminal failed"),
         }
         let now = Instant::now();
@@ -168,6 +239,19 @@ fn main() -> anyhow::Result<()> {
                 continue;
             }
             master.write_all(reply.as_bytes())?;
+        }
+    }
+    Ok(())
+}
+
+/// Removes the `--link` symlink when the emulator ends, however it ends (a signal, an error):
+/// a stale link would send the next driver to a device that is gone.
+struct RemoveLink(Option<PathBuf>);
+
+impl Drop for RemoveLink {
+    fn drop(&mut self) {
+        if let Some(link) = &self.0 {
+            let _ = std::fs::remove_file(link);
         }
     }
 }

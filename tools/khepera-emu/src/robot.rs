@@ -20,33 +20,95 @@ pub const RADIUS_CM: f64 = 2.75;
 pub const BEARINGS_DEG: [f64; N_PROXIMITY] = [90.0, 45.0, 10.0, -10.0, -45.0, -90.0, -170.0, 170.0];
 /// Half opening of each sensor's cone, degrees.
 pub const CONE_HALF_DEG: f64 = 20.0;
-/// Wheel speed of the position controller (`C`), pulses per 10 ms (the firmware's default).
-pub const TARGET_SPEED: i32 = 20;
+/// How the robot's motion controller behaves: a real one is not exact. Its defaults are
+/// those of a Khepera-like controller; `Controller::EXACT` is the ideal one.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Controller {
+    /// The position controller stops this many pulses (or fewer) short of its target.
+    pub deadband: f64,
+    /// Time to reach `position_speed` from standing, ms (the acceleration ramp; 0 = at once).
+    pub ramp_ms: f64,
+    /// Wheel speed of position moves (`C`), pulses per 10 ms.
+    pub position_speed: f64,
+    /// After a position move stops, each wheel's counter creeps this many pulses more (the
+    /// motor settling), `CREEP_AFTER_S` later.
+    pub creep_pulses: f64,
+    /// Whether the firmware answers `K` (the controller's status).
+    pub status: bool,
+}
+
+/// How long after the stop the creep comes, s.
+pub const CREEP_AFTER_S: f64 = 0.03;
+
+impl Controller {
+    /// The ideal controller: lands on the exact pulse at once, no ramp, no creep.
+    pub const EXACT: Controller = Controller {
+        deadband: 0.0,
+        ramp_ms: 0.0,
+        position_speed: 20.0,
+        creep_pulses: 0.0,
+        status: true,
+    };
+}
+
+impl Default for Controller {
+    fn default() -> Self {
+        Controller {
+            deadband: 2.0,
+            ramp_ms: 40.0,
+            position_speed: 20.0,
+            creep_pulses: 1.0,
+            status: true,
+        }
+    }
+}
+
+/// What the controller is doing.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Mode {
+    /// Speed control (`D`): the wheel speeds asked, pulses per 10 ms.
+    Speed([i32; 2]),
+    /// Position control (`C`): the counters to reach.
+    Position([f64; 2]),
+}
 
 /// The emulated robot's state.
 pub struct EmuRobot {
     world: World,
     calibration: Calibration,
+    controller: Controller,
     /// Position, cm, and heading, radians.
     pub x: f64,
     /// See `x`.
     pub y: f64,
     /// See `x`.
     pub heading: f64,
-    /// Wheel speeds, pulses per 10 ms, as last commanded (speed mode, `D`).
-    pub speeds: [i32; 2],
-    /// The counters the position controller drives to (position mode, `C`), until reached.
-    pub target: Option<[f64; 2]>,
+    /// What the controller is told.
+    pub mode: Mode,
+    /// The wheel speeds now, pulses per 10 ms (they follow the mode through the ramp).
+    speeds: [f64; 2],
     /// Position counters, pulses (fractional: the odometry integrates continuously).
     counters: [f64; 2],
+    /// The creep still to come after a position move stopped: pulses per wheel, and when.
+    creep: Option<([f64; 2], f64)>,
+    /// The way each wheel went in the position move (the creep's direction).
+    travel: [f64; 2],
+    /// Seconds of robot time since the start (the creep's clock).
+    clock: f64,
     /// Amplitude of the uniform noise added to each reading.
     noise: f64,
     rng: rand_pcg::Pcg64,
 }
 
 impl EmuRobot {
-    /// A robot at the world's start pose.
-    pub fn new(world: World, calibration: Calibration, noise: f64, seed: u64) -> EmuRobot {
+    /// A robot at the world's start pose, standing, its counters at 0.
+    pub fn new(
+        world: World,
+        calibration: Calibration,
+        controller: Controller,
+        noise: f64,
+        seed: u64,
+    ) -> EmuRobot {
         let s = world.start;
         EmuRobot {
             x: s.x,
@@ -54,12 +116,21 @@ impl EmuRobot {
             heading: s.heading_deg.to_radians(),
             world,
             calibration,
-            speeds: [0, 0],
-            target: None,
+            controller,
+            mode: Mode::Speed([0, 0]),
+            speeds: [0.0; 2],
             counters: [0.0; 2],
+            creep: None,
+            travel: [0.0; 2],
+            clock: 0.0,
             noise,
             rng: rand_pcg::Pcg64::seed_from_u64(seed),
         }
+    }
+
+    /// The controller it runs.
+    pub fn controller(&self) -> &Controller {
+        &self.controller
     }
 
     /// The position counters as the robot reports them.
@@ -67,78 +138,162 @@ impl EmuRobot {
         self.counters.map(|c| c.round() as i32)
     }
 
-    /// Sets the position counters (`G`).
+    /// Sets the position counters (`G`); a position target keeps its distance.
     pub fn set_counters(&mut self, c: [i32; 2]) {
+        if let Mode::Position(t) = &mut self.mode {
+            for i in 0..2 {
+                t[i] += c[i] as f64 - self.counters[i];
+            }
+        }
         self.counters = c.map(f64::from);
     }
 
     /// Speed mode: wheel speeds `D` sets (and the position controller let go).
     pub fn set_speeds(&mut self, s: [i32; 2]) {
-        self.speeds = s;
-        self.target = None;
+        self.mode = Mode::Speed(s);
+        self.creep = None;
     }
 
-    /// Position mode: drive to counters `t` and stop there (`C`).
+    /// Position mode: drive to counters `t` and stop there (`C`), as near as the
+    /// controller's deadband lets it.
     pub fn set_target(&mut self, t: [i32; 2]) {
-        self.speeds = [0, 0];
-        self.target = Some(t.map(f64::from));
+        let t = t.map(f64::from);
+        self.travel = [0, 1].map(|i| {
+            let d = t[i] - self.counters[i];
+            if d == 0.0 { 0.0 } else { d.signum() }
+        });
+        self.mode = Mode::Position(t);
+        self.creep = None;
     }
 
-    /// The wheel speeds now, pulses per 10 ms (in position mode the controller's).
+    /// The wheel speeds now, pulses per 10 ms (`E`).
     pub fn current_speeds(&self) -> [i32; 2] {
-        match self.target {
-            Some(t) => [0, 1].map(|i| {
-                let left = t[i] - self.counters[i];
-                if left.abs() < 0.5 {
-                    0
-                } else {
-                    TARGET_SPEED * left.signum() as i32
-                }
-            }),
-            None => self.speeds,
+        self.speeds.map(|v| v.round() as i32)
+    }
+
+    /// Whether wheel `i` is within the deadband of its position target (or in speed mode).
+    fn within(&self, i: usize) -> bool {
+        match self.mode {
+            Mode::Position(t) => (t[i] - self.counters[i]).abs() <= self.controller.deadband + 0.5,
+            Mode::Speed(_) => true,
         }
     }
 
-    /// Whether a wheel is commanded to turn.
-    pub fn moving(&self) -> bool {
-        self.current_speeds() != [0, 0]
+    /// The `K` status of each wheel: on target (position mode, within the deadband,
+    /// stopped), position mode, error in pulses.
+    pub fn status(&self) -> [(bool, bool, i32); 2] {
+        [0, 1].map(|i| match self.mode {
+            Mode::Position(t) => (
+                self.within(i) && self.speeds[i] == 0.0,
+                true,
+                (t[i] - self.counters[i]).round() as i32,
+            ),
+            Mode::Speed(s) => (false, false, (s[i] as f64 - self.speeds[i]).round() as i32),
+        })
     }
 
-    /// Moves for `dt` seconds at the commanded speeds, or towards the target (differential
-    /// drive, in small steps). A move that would touch a wall is not made: the wheels stall,
-    /// the counters stand.
+    /// Whether a wheel turns or is commanded to.
+    pub fn moving(&self) -> bool {
+        self.speeds != [0.0; 2]
+            || match self.mode {
+                Mode::Speed(s) => s != [0, 0],
+                Mode::Position(_) => !(self.within(0) && self.within(1)),
+            }
+    }
+
+    /// The speed each wheel is driven towards now, pulses per 10 ms: the commanded one, or
+    /// in position mode the position speed, slowed so the ramp can stop it at the target
+    /// (stopping from v takes 50·v²/a pulses at a deceleration of a pulses/10 ms per s,
+    /// so v ≤ √(a·d/50) at d pulses from the deadband's edge) and never
+    /// further than the target in one sub-step `h`; 0 within the deadband.
+    fn wanted(&self, i: usize, h: f64) -> f64 {
+        match self.mode {
+            Mode::Speed(s) => s[i] as f64,
+            Mode::Position(t) => {
+                let left = t[i] - self.counters[i];
+                if self.within(i) {
+                    return 0.0;
+                }
+                // It brakes for the edge of its deadband, not for the target itself.
+                let c = &self.controller;
+                let d = (left.abs() - c.deadband).max(0.0);
+                let mut v = c.position_speed.min(d / (100.0 * h));
+                if c.ramp_ms > 0.0 {
+                    let a = c.position_speed / (c.ramp_ms / 1000.0);
+                    v = v.min((2.0 * a * d).sqrt() / 10.0);
+                }
+                v * left.signum()
+            }
+        }
+    }
+
+    /// Moves for `dt` seconds (differential drive, in small steps): each wheel's speed
+    /// follows what the controller wants through the ramp. A move that would touch a wall is
+    /// not made: the wheels stall, the counters stand.
     pub fn advance(&mut self, dt: f64) {
         let steps = (dt / 0.005).ceil().max(1.0) as usize;
         let h = dt / steps as f64;
         for _ in 0..steps {
-            // Pulses this sub-step: speed × time, or what is left to the target at most.
-            let [pl, pr] = match self.target {
-                Some(t) => {
-                    let max = TARGET_SPEED as f64 * 100.0 * h;
-                    [0, 1].map(|i| (t[i] - self.counters[i]).clamp(-max, max))
+            self.clock += h;
+            let positioning = matches!(self.mode, Mode::Position(_)) && self.moving();
+            for i in 0..2 {
+                let want = self.wanted(i, h);
+                let c = &self.controller;
+                self.speeds[i] = if c.ramp_ms > 0.0 {
+                    let dv = c.position_speed / (c.ramp_ms / 1000.0) * h;
+                    self.speeds[i] + (want - self.speeds[i]).clamp(-dv, dv)
+                } else {
+                    want
+                };
+                // Within the deadband a slow wheel stops (the controller lets go).
+                if want == 0.0 && self.speeds[i].abs() < 0.5 {
+                    self.speeds[i] = 0.0;
                 }
-                None => self.speeds.map(|s| s as f64 * 100.0 * h),
-            };
-            if pl == 0.0 && pr == 0.0 {
-                return;
             }
-            let (dl, dr) = (pl * PULSE_CM, pr * PULSE_CM);
-            let turn = (dr - dl) / WHEEL_BASE_CM;
-            let mid = self.heading + turn / 2.0;
-            let ds = (dl + dr) / 2.0;
-            let (nx, ny) = (self.x + ds * mid.cos(), self.y + ds * mid.sin());
-            if ds != 0.0 && self.world.clearance(&P2::new(nx, ny)) < RADIUS_CM {
-                return;
+            let mut pulses = self.speeds.map(|v| v * 100.0 * h);
+            if let Mode::Position(t) = self.mode {
+                // The controller never drives past the edge of its deadband.
+                for i in 0..2 {
+                    let left = t[i] - self.counters[i];
+                    let d = (left.abs() - self.controller.deadband).max(0.0);
+                    if pulses[i] * left.signum() > d {
+                        pulses[i] = d * left.signum();
+                    }
+                }
             }
-            self.x = nx;
-            self.y = ny;
-            self.heading += turn;
-            self.counters[0] += pl;
-            self.counters[1] += pr;
-            if self.target.is_some() && !self.moving() {
-                self.target = None;
+            if let Some((creep, at)) = self.creep
+                && self.clock >= at
+            {
+                self.creep = None;
+                pulses = [pulses[0] + creep[0], pulses[1] + creep[1]];
+            }
+            self.roll(pulses);
+            // The move has just stopped: the counters creep on a little, a moment later.
+            if positioning && !self.moving() && self.controller.creep_pulses > 0.0 {
+                let creep = self.travel.map(|d| d * self.controller.creep_pulses);
+                self.creep = Some((creep, self.clock + CREEP_AFTER_S));
             }
         }
+    }
+
+    /// Turns the wheels by `pulses` (unless a wall is in the way).
+    fn roll(&mut self, [pl, pr]: [f64; 2]) {
+        if pl == 0.0 && pr == 0.0 {
+            return;
+        }
+        let (dl, dr) = (pl * PULSE_CM, pr * PULSE_CM);
+        let turn = (dr - dl) / WHEEL_BASE_CM;
+        let mid = self.heading + turn / 2.0;
+        let ds = (dl + dr) / 2.0;
+        let (nx, ny) = (self.x + ds * mid.cos(), self.y + ds * mid.sin());
+        if ds != 0.0 && self.world.clearance(&P2::new(nx, ny)) < RADIUS_CM {
+            return;
+        }
+        self.x = nx;
+        self.y = ny;
+        self.heading += turn;
+        self.counters[0] += pl;
+        self.counters[1] += pr;
     }
 
     /// The eight proximity readings now: distance from the body to the nearest wall in each
@@ -169,20 +324,20 @@ mod tests {
     use super::*;
     use std::path::Path;
 
-    fn robot() -> EmuRobot {
+    fn robot(c: Controller) -> EmuRobot {
         let w = World::load(
             &Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/worlds/world1.toml"),
         )
         .unwrap();
-        EmuRobot::new(w, Calibration::default(), 0.0, 1)
+        EmuRobot::new(w, Calibration::default(), c, 0.0, 1)
     }
 
     #[test]
     fn equal_speeds_drive_straight_and_count_pulses() {
-        let mut r = robot();
+        let mut r = robot(Controller::EXACT);
         let (x0, y0, h0) = (r.x, r.y, r.heading);
         // 10 pulses per 10 ms for 0.1 s: 100 pulses = 0.8 cm along the heading.
-        r.speeds = [10, 10];
+        r.set_speeds([10, 10]);
         r.advance(0.1);
         assert_eq!(r.counters(), [100, 100]);
         let d = ((r.x - x0).powi(2) + (r.y - y0).powi(2)).sqrt();
@@ -191,15 +346,15 @@ mod tests {
     }
 
     #[test]
-    fn the_position_controller_drives_to_the_target_and_stops() {
-        let mut r = robot();
+    fn the_exact_controller_drives_to_the_target_and_stops_on_it() {
+        let mut r = robot(Controller::EXACT);
         r.set_target([125, 125]);
         assert!(r.moving());
-        assert_eq!(r.current_speeds(), [TARGET_SPEED, TARGET_SPEED]);
         // 125 pulses at 20 per 10 ms: 62.5 ms; after 0.2 s it stands at the target.
         r.advance(0.2);
         assert_eq!(r.counters(), [125, 125]);
-        assert!(!r.moving() && r.target.is_none());
+        assert!(!r.moving());
+        assert_eq!(r.status(), [(true, true, 0), (true, true, 0)]);
         r.advance(0.2);
         assert_eq!(r.counters(), [125, 125]);
         // A speed command lets the controller go.
@@ -207,14 +362,51 @@ mod tests {
         r.set_speeds([0, 0]);
         r.advance(0.1);
         assert_eq!(r.counters(), [125, 125]);
+        assert_eq!(r.status()[0], (false, false, 0));
+    }
+
+    #[test]
+    fn a_real_controller_ramps_up_stops_short_by_its_deadband_and_creeps() {
+        let c = Controller {
+            deadband: 2.0,
+            ramp_ms: 40.0,
+            position_speed: 20.0,
+            creep_pulses: 1.0,
+            status: true,
+        };
+        let mut r = robot(c);
+        r.set_speeds([20, 20]);
+        // 10 ms into a 40 ms ramp to 20: a quarter of the speed.
+        r.advance(0.01);
+        assert_eq!(r.current_speeds(), [5, 5]);
+        r.set_speeds([0, 0]);
+        r.advance(0.1);
+        r.set_counters([0, 0]);
+        r.set_target([125, -125]);
+        let mut t = 0.0;
+        while r.moving() && t < 1.0 {
+            r.advance(0.001);
+            t += 0.001;
+        }
+        let stopped = r.counters();
+        // Stopped at the edge of the deadband: 2 pulses short of the target.
+        assert_eq!(stopped, [123, -123]);
+        assert!(r.status().iter().all(|w| w.0 && w.1), "{:?}", r.status());
+        // Slower than the exact controller's 62.5 ms: the ramp up and down.
+        assert!(t > 0.08, "took {t} s");
+        // 30 ms later the counters have crept a pulse on, the way each wheel went.
+        r.advance(0.05);
+        assert_eq!(r.counters(), [stopped[0] + 1, stopped[1] - 1]);
+        r.advance(0.5);
+        assert_eq!(r.counters(), [stopped[0] + 1, stopped[1] - 1]);
     }
 
     #[test]
     fn opposite_speeds_turn_on_the_spot() {
-        let mut r = robot();
+        let mut r = robot(Controller::EXACT);
         let (x0, h0) = (r.x, r.heading);
         // Each wheel 0.8 cm in 0.1 s, opposite: a turn of 1.6 / 5.3 rad.
-        r.speeds = [-10, 10];
+        r.set_speeds([-10, 10]);
         r.advance(0.1);
         assert!((r.heading - h0 - 1.6 / WHEEL_BASE_CM).abs() < 1e-9);
         assert!((r.x - x0).abs() < 1e-9);
@@ -223,9 +415,9 @@ mod tests {
 
     #[test]
     fn a_wall_stalls_the_wheels_and_the_front_sensors_see_it() {
-        let mut r = robot();
+        let mut r = robot(Controller::default());
         let far = r.proximity();
-        r.speeds = [20, 20];
+        r.set_speeds([20, 20]);
         // Far enough to reach some wall whatever the start heading.
         for _ in 0..400 {
             r.advance(0.1);

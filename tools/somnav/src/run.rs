@@ -5,6 +5,7 @@ use crate::graph_config::{BodyKind, GraphConfig};
 use crate::launch::{self, LaunchArgs};
 use crate::supervise::{Slot, StallWatch, State, Verdict};
 use somnav_metrics::{MetricsCsv, SlidingWindow, StepAssembler, resume_point};
+use somnav_node::args::EXIT_GAVE_UP;
 use somnav_node::payload::{
     ActionMsg, GraphStatus, LoggerStats, MAX_BUFFER, MAX_PROCS, SwapReply, SwapRequest,
 };
@@ -362,6 +363,16 @@ fn supervise(
     let now = Instant::now();
     for s in slots.iter_mut() {
         if let Some(status) = s.exited() {
+            // A process that gave up (a robot that never answered) is not restarted.
+            if status.code() == Some(i32::from(EXIT_GAVE_UP)) {
+                let f = format!(
+                    "{} gave up ({status}): its reason is above and in the event log; a \
+                     restart would not help",
+                    s.name()
+                );
+                events.error(done, &f);
+                return Outcome::Failed(f);
+            }
             match s.supervisor.on_exit(status.success(), now) {
                 Verdict::Restart(wait) => {
                     if s.role == Role::Logger {
