@@ -9,7 +9,7 @@ use rand::{RngExt, SeedableRng};
 use somnav_node::checkpoint::load;
 use somnav_tests::{
     Table, config_text, graph_name, pids_of, rerun_venv, residue, root, scratch, signal, somnav,
-    status_number, wait_until,
+    wait_until,
 };
 use std::path::Path;
 use std::process::{Child, Stdio};
@@ -35,6 +35,27 @@ fn config(dir: &Path) -> std::path::PathBuf {
     let path = dir.join("chaos.toml");
     std::fs::write(&path, text).unwrap();
     path
+}
+
+/// The graph's step as the launcher last wrote it: the step of the last whole row of
+/// `metrics.csv` (a gap row's is the first step it lacks). Read from the file's end, cheaply:
+/// a lockstep graph runs thousands of steps a second, and the schedule must keep up with it.
+fn graph_step(dir: &Path) -> u64 {
+    use std::io::{Read, Seek, SeekFrom};
+    let Ok(mut f) = std::fs::File::open(dir.join("metrics.csv")) else {
+        return 0;
+    };
+    let len = f.metadata().map_or(0, |m| m.len());
+    let _ = f.seek(SeekFrom::Start(len.saturating_sub(512)));
+    let mut tail = String::new();
+    let _ = f.read_to_string(&mut tail);
+    let whole = &tail[..tail.rfind('\n').unwrap_or(0)];
+    whole
+        .rsplit('\n')
+        .next()
+        .and_then(|l| l.split(',').next())
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(0)
 }
 
 fn launch(graph: &str, dir: &Path, resume: bool) -> Child {
@@ -74,7 +95,7 @@ fn a_seeded_kill_schedule_over_every_process_and_the_launcher_loses_at_most_a_ch
         "the graph never stepped",
         Duration::from_secs(60),
         Duration::from_millis(50),
-        || status_number(&graph, "  step ") > 0,
+        || graph_step(&dir) > 0,
     );
     let victims = ["sim", "sensory-map", "q-learner", "motor", "logger"];
     let launcher_kill_at = rng.random_range(3..6);
@@ -82,11 +103,13 @@ fn a_seeded_kill_schedule_over_every_process_and_the_launcher_loses_at_most_a_ch
     let mut recovery: Vec<Duration> = Vec::new();
     let t0 = Instant::now();
     // Kills every 2500-4500 graph steps (not seconds: the schedule is the same on any
-    // machine), until 10 000 steps before the end.
+    // machine), until 10 000 steps before the end: a kill in the graph's stop would be a
+    // test of the stop, not of the run (a logger killed writing its footer fails the run).
+    let last_kill = steps - 10_000;
     let mut next = 0;
-    loop {
+    'schedule: loop {
         next += rng.random_range(2500..4500);
-        if next > steps - 10_000 {
+        if next > last_kill {
             break;
         }
         let mut step = 0;
@@ -95,8 +118,19 @@ fn a_seeded_kill_schedule_over_every_process_and_the_launcher_loses_at_most_a_ch
                 t0.elapsed() < Duration::from_secs(900),
                 "the chaos run takes too long"
             );
+            // A fast graph may run to its end before the schedule does.
+            if launcher
+                .try_wait()
+                .expect("the launcher's status")
+                .is_some()
+            {
+                break 'schedule;
+            }
             std::thread::sleep(Duration::from_millis(20));
-            step = status_number(&graph, "  step ");
+            step = graph_step(&dir);
+        }
+        if step > last_kill {
+            break;
         }
         if kills.len() == launcher_kill_at {
             signal(launcher.id() as i32, libc::SIGKILL);
@@ -113,26 +147,44 @@ fn a_seeded_kill_schedule_over_every_process_and_the_launcher_loses_at_most_a_ch
                 "the resumed graph never stepped",
                 Duration::from_secs(60),
                 Duration::from_millis(50),
-                || status_number(&graph, "  step ") > step,
+                || graph_step(&dir) > step,
             );
             continue;
         }
         let name = victims[rng.random_range(0..victims.len())];
-        // Only a process that runs (a restart may be under way).
-        if let [pid] = pids_of(&graph, Some(name))[..] {
+        // The victim once it runs, alone (a restart may be under way); never two of it.
+        let looked = Instant::now();
+        let pid = loop {
+            match pids_of(&graph, Some(name))[..] {
+                [pid] => break pid,
+                ref other => assert!(
+                    looked.elapsed() < Duration::from_secs(30),
+                    "{name} never ran alone: pids {other:?}"
+                ),
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        };
+        {
             let killed = Instant::now();
             signal(pid, libc::SIGKILL);
             kills.push((name.into(), step));
-            // Recovered: the graph steps on past the kill (the logger: its successor runs).
+            // Recovered: the graph steps on past the kill (the logger: its successor runs) —
+            // unless the graph reached its end first (a logger restarts after the control
+            // loop's last step only if its backoff ends before the stop).
+            let mut ended = false;
             wait_until(
                 &format!("no recovery from the kill of {name}"),
                 Duration::from_secs(60),
                 Duration::from_millis(10),
                 || {
+                    ended = launcher.try_wait().ok().flatten().is_some();
                     let now = pids_of(&graph, Some(name));
-                    now.len() == 1 && now[0] != pid && status_number(&graph, "  step ") > step + 50
+                    ended || now.len() == 1 && now[0] != pid && graph_step(&dir) > step + 50
                 },
             );
+            if ended {
+                break 'schedule;
+            }
             recovery.push(killed.elapsed());
         }
     }

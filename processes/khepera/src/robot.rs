@@ -23,7 +23,9 @@ pub struct KheperaSpec {
     pub port: String,
     /// Its baud rate (the robot's mode switch): 9600 … 115200.
     pub baud: u32,
-    /// Deadline of one reply, ms.
+    /// Deadline of one reply, ms, beyond the time the line takes to carry a command and
+    /// its longest reply at `baud` (17 ms at 38 400, 67 ms at 9600): a robot answers within
+    /// a few ms, and every dropped reply costs this long.
     pub timeout_ms: u64,
     /// Attempts after the first for an exchange that failed.
     pub retries: u32,
@@ -55,8 +57,8 @@ impl Default for KheperaSpec {
         KheperaSpec {
             port: "/dev/ttyUSB0".into(),
             baud: 38_400,
-            timeout_ms: 200,
-            retries: 3,
+            timeout_ms: 40,
+            retries: 5,
             reconnect_max_ms: 2000,
             contact_reading: 1000,
             stall_ms: 150,
@@ -219,8 +221,11 @@ impl Robot {
         self.odometry.pose
     }
 
+    /// The deadline of one reply: `timeout_ms` and the time 64 characters (a command and the
+    /// longest reply, 10 bits each with start and stop bits) take on the line.
     fn timeout(&self) -> Duration {
-        Duration::from_millis(self.spec.timeout_ms)
+        let line = Duration::from_secs_f64(64.0 * 10.0 / self.spec.baud as f64);
+        Duration::from_millis(self.spec.timeout_ms) + line
     }
 
     /// One attempt to connect, if the backoff allows it now: open, drain the banner, ask the

@@ -11,11 +11,12 @@ use rerun::external::re_build_info::CrateVersion;
 use rerun::external::re_chunk_store::external::re_chunk::Chunk;
 use rerun::external::re_log_encoding::{DecoderApp, Encoder, EncodingOptions};
 use rerun::external::re_log_types::LogMsg;
+use serde::{Deserialize, Serialize};
 use std::io::{BufReader, BufWriter, Write};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// What a recording holds, as a rewrite (or a scan) found it.
-#[derive(Debug, Clone, PartialEq, Default)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct Contents {
     /// Messages read.
     pub messages: u64,
@@ -71,6 +72,55 @@ pub fn contents(path: &Path) -> Result<Contents, String> {
         }
     }
     Ok(out)
+}
+
+/// Where what segment `path` holds is kept once counted: `.<name>.contents` beside it.
+fn sidecar(path: &Path) -> PathBuf {
+    let name = path
+        .file_name()
+        .map_or("run.rrd".into(), |n| n.to_string_lossy().into_owned());
+    path.with_file_name(format!(".{name}.contents"))
+}
+
+/// A segment's contents with the length it was counted at.
+#[derive(Serialize, Deserialize)]
+struct Counted {
+    len: u64,
+    contents: Contents,
+}
+
+/// Keeps what the finished segment `path` holds beside it, so no later logger decodes it
+/// again (best effort: without it, [`contents_counted`] reads the segment).
+pub fn remember(path: &Path, contents: &Contents) {
+    let Ok(len) = std::fs::metadata(path).map(|m| m.len()) else {
+        return;
+    };
+    let counted = Counted {
+        len,
+        contents: contents.clone(),
+    };
+    if let Ok(text) = serde_json::to_string(&counted) {
+        let _ = std::fs::write(sidecar(path), text);
+    }
+}
+
+/// [`contents`] of a finished segment, from what [`remember`] kept while the segment still
+/// has the length it was counted at: a logger restarted late in a long run would otherwise
+/// decode the whole recording again (seconds for tens of MB, while its frames overflow).
+pub fn contents_counted(path: &Path) -> Result<Contents, String> {
+    let len = std::fs::metadata(path)
+        .map_err(|e| format!("{}: {e}", path.display()))?
+        .len();
+    if let Some(c) = std::fs::read_to_string(sidecar(path))
+        .ok()
+        .and_then(|t| serde_json::from_str::<Counted>(&t).ok())
+        .filter(|c| c.len == len)
+    {
+        return Ok(c.contents);
+    }
+    let c = contents(path)?;
+    remember(path, &c);
+    Ok(c)
 }
 
 /// Rewrites the recording `path` (written without a footer) with its footer, atomically: the
@@ -130,5 +180,52 @@ pub fn add_footer(path: &Path, cut_ok: bool) -> Result<Contents, String> {
             let _ = std::fs::remove_file(&tmp);
             Err(e)
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A recording of the robot at steps 1..=n, flushed to `path`.
+    fn recording(path: &Path, n: i64) {
+        let rec = rerun::RecordingStreamBuilder::new("footer-test")
+            .save(path)
+            .unwrap();
+        for step in 1..=n {
+            rec.set_time_sequence("step", step);
+            rec.log("world/robot", &rerun::Points2D::new([(step as f32, 0.0)]))
+                .unwrap();
+        }
+        rec.flush_blocking().unwrap();
+    }
+
+    #[test]
+    fn a_finished_segment_is_counted_once_and_recounted_when_it_changes() {
+        let d = std::env::temp_dir().join(format!("somnav-footer-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap();
+        let seg = d.join("run.1.rrd");
+        recording(&seg, 30);
+        let c = contents_counted(&seg).unwrap();
+        assert_eq!(
+            (c.frames, c.first_step, c.last_step),
+            (30, Some(1), Some(30))
+        );
+        assert!(sidecar(&seg).exists());
+        // The sidecar is what a later logger reads (here made to say 7 frames).
+        let counted = Counted {
+            len: std::fs::metadata(&seg).unwrap().len(),
+            contents: Contents {
+                frames: 7,
+                ..c.clone()
+            },
+        };
+        std::fs::write(sidecar(&seg), serde_json::to_string(&counted).unwrap()).unwrap();
+        assert_eq!(contents_counted(&seg).unwrap().frames, 7);
+        // A segment of another length is counted again.
+        recording(&seg, 12);
+        assert_eq!(contents_counted(&seg).unwrap().frames, 12);
+        std::fs::remove_dir_all(&d).unwrap();
     }
 }

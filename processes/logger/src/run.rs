@@ -80,11 +80,12 @@ fn segment_for(base: &Path, resume: bool) -> (PathBuf, Option<Before>) {
     };
     for k in 0..=n {
         let seg = segment::path(base, k);
-        // The last one is rewritten with its footer; the earlier ones already have theirs.
+        // The last one is rewritten with its footer; the earlier ones already have theirs,
+        // and were counted when they were finished.
         let read = if k == n {
-            footer::add_footer(&seg, true)
+            footer::add_footer(&seg, true).inspect(|c| footer::remember(&seg, c))
         } else {
-            footer::contents(&seg)
+            footer::contents_counted(&seg)
         };
         match read {
             Ok(c) => {
@@ -255,7 +256,8 @@ pub fn main() -> ExitCode {
         // then give the file its footer.
         drop(log);
         if let Some(path) = &record {
-            footer::add_footer(path, false).map_err(ProcessError::Runtime)?;
+            let c = footer::add_footer(path, false).map_err(ProcessError::Runtime)?;
+            footer::remember(path, &c);
         }
         Ok(())
     })

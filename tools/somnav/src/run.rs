@@ -563,7 +563,7 @@ pub fn run(
         }
     }
     let recording_failed = shut_down(
-        &args.state_dir,
+        args,
         &mut slots,
         &mut log,
         &actions,
@@ -584,7 +584,7 @@ pub fn run(
 /// it, closes the viewer it spawned, and reports how each process ended; what went wrong
 /// with the recording, if anything (a failure of the run).
 fn shut_down(
-    state_dir: &Path,
+    args: &LaunchArgs,
     slots: &mut [Slot],
     log: &mut StepLog,
     actions: &Inbox<ActionMsg>,
@@ -609,6 +609,18 @@ fn shut_down(
     let logger = slots.iter_mut().find(|s| s.role == Role::Logger);
     let has_logger = logger.is_some();
     if let Some(l) = logger {
+        // A logger that died and waits out its restart backoff is started now: it gives the
+        // segment its predecessor left cut its footer, so the recording ends whole.
+        if l.restarting() || l.exited().is_some() {
+            let from = logged.total().last_step + 1;
+            match launch::spawn(l.role, l.body, args, true, from) {
+                Ok(child) => {
+                    l.state = State::Up(child);
+                    events.info(done, "restarted the logger for the end of the recording");
+                }
+                Err(e) => events.warn(done, &format!("cannot restart the logger: {e}")),
+            }
+        }
         // Its count goes with its publisher once it exits: wait for it first.
         let deadline = Instant::now() + Duration::from_secs(5);
         while logged.total().last_step < done && Instant::now() < deadline && l.alive() {
@@ -649,7 +661,7 @@ fn shut_down(
         eprintln!("somnav: {f}");
         failure = Some(f);
     }
-    close_viewer(state_dir);
+    close_viewer(&args.state_dir);
     Ok(failure)
 }
 
