@@ -36,6 +36,10 @@ pub struct ProcessArgs {
     /// while the graph runs (so step numbers never go back).
     #[arg(long, default_value_t = 1)]
     pub start_seq: u64,
+    /// A body's last step (`somnav run --steps`): it executes the command of this step and
+    /// no later one, so nothing moves, learns or is recorded past the run's end.
+    #[arg(long)]
+    pub last_step: Option<u64>,
 }
 
 impl ProcessArgs {
@@ -49,6 +53,7 @@ impl ProcessArgs {
             resume: false,
             readers: 1,
             start_seq: 1,
+            last_step: None,
         }
     }
 
@@ -72,6 +77,9 @@ impl ProcessArgs {
         v.extend(["--readers".into(), self.readers.to_string().into()]);
         if self.start_seq != 1 {
             v.extend(["--start-seq".into(), self.start_seq.to_string().into()]);
+        }
+        if let Some(l) = self.last_step {
+            v.extend(["--last-step".into(), l.to_string().into()]);
         }
         v
     }

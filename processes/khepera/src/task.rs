@@ -78,6 +78,8 @@ pub struct Driver {
     journal: Option<Journal>,
     /// Whether the robot's give-up is in the event log.
     gave_up_reported: bool,
+    /// The run's last step (`--last-step`): no command after it moves the robot.
+    last_step: Option<u64>,
 }
 
 /// What the journal keeps of the driver at a step: a restarted driver goes on from that step
@@ -89,6 +91,12 @@ struct Kept {
 }
 
 impl Driver {
+    /// Whether the run's last step is done: the robot stands, its last frame is not sent
+    /// again.
+    fn ended(&self) -> bool {
+        self.last_step.is_some_and(|l| self.seq > l)
+    }
+
     /// Reports the robot's faults as events.
     fn report(&mut self) {
         for f in self.robot.take_faults() {
@@ -194,6 +202,7 @@ impl Task for Driver {
             pacer: Pacer::new(keys.mode, keys.rate_hz),
             journal: None,
             gave_up_reported: false,
+            last_step: ctx.args.last_step,
         };
         let Some(dir) = &ctx.args.state_dir else {
             return Ok(d);
@@ -228,8 +237,9 @@ impl Task for Driver {
             self.report();
             return None;
         }
-        // A command for another step than the one shown moves nothing.
-        if cmd.seq != self.seq || self.shown.is_none() || !self.link_up() {
+        // A command for another step than the one shown, or past the run's last step,
+        // moves nothing.
+        if cmd.seq != self.seq || self.ended() || self.shown.is_none() || !self.link_up() {
             return None;
         }
         let wait = self.pacer.delay(now);
@@ -270,6 +280,9 @@ impl Task for Driver {
                     ),
                 );
             }
+        }
+        if self.ended() {
+            return None;
         }
         if !self.robot.connected() {
             // Back after an outage: the frame of the current step, fresh.

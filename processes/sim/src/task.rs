@@ -40,6 +40,8 @@ pub struct Sim {
     events: Events,
     /// Where the state of each step is kept for a restart (none in unit tests).
     journal: Option<Journal>,
+    /// The run's last step (`--last-step`): no command after it moves the body.
+    last_step: Option<u64>,
 }
 
 /// What the journal keeps of the body at a step: enough to show that step's frame again,
@@ -61,7 +63,20 @@ impl Sim {
             pacer,
             events,
             journal: None,
+            last_step: None,
         }
+    }
+
+    /// Executes no command after step `last` (the run's end).
+    pub fn until(mut self, last: Option<u64>) -> Sim {
+        self.last_step = last;
+        self
+    }
+
+    /// Whether the run's last step is done: the body stands, and its last frame is not sent
+    /// again.
+    fn ended(&self) -> bool {
+        self.last_step.is_some_and(|l| self.seq > l)
     }
 
     /// Keeps each step's state in `journal` from now on.
@@ -129,7 +144,8 @@ impl Task for Sim {
             ctx.args.start_seq,
             Pacer::new(keys.mode, keys.rate_hz),
             ctx.events()?,
-        );
+        )
+        .until(ctx.args.last_step);
         // No state folder (a process started by hand): nothing to go on from after a restart.
         let Some(dir) = &ctx.args.state_dir else {
             return Ok(sim);
@@ -153,7 +169,7 @@ impl Task for Sim {
 
     fn process(&mut self, cmd: &WheelCommand, now: Instant) -> Option<SensorFrame> {
         // A stop, or a command for another step than the one shown, moves nothing.
-        if cmd.stop.is_yes() || cmd.seq != self.seq {
+        if cmd.stop.is_yes() || cmd.seq != self.seq || self.ended() {
             return None;
         }
         let action = Action::from_index(cmd.action as usize)?;
@@ -168,6 +184,9 @@ impl Task for Sim {
     }
 
     fn idle(&mut self, now: Instant) -> Option<SensorFrame> {
+        if self.ended() {
+            return None;
+        }
         let frame = self.shown.as_mut()?.resend(now)?;
         self.events.warn(
             frame.seq,
@@ -263,6 +282,22 @@ mod tests {
         // A fresh state folder has nothing to resume.
         let _ = std::fs::remove_dir_all(&dir);
         assert_eq!(sim(Mode::Lockstep).resume(&dir).unwrap(), None);
+    }
+
+    #[test]
+    fn past_the_runs_last_step_the_body_stands_and_sends_nothing_again() {
+        let t0 = Instant::now();
+        let mut s = sim(Mode::Lockstep).until(Some(2));
+        s.start(t0).unwrap();
+        assert_eq!(s.process(&cmd(1, 0), t0).unwrap().seq, 2);
+        // The last step's command moves the body and shows its result.
+        let f3 = s.process(&cmd(2, 0), t0).unwrap();
+        assert_eq!(f3.seq, 3);
+        // The next decision is past the run: no move, and no frame sent again while the
+        // graph stops.
+        assert_eq!(s.process(&cmd(3, 0), t0), None);
+        assert_eq!(s.idle(t0 + ms(1000)), None);
+        assert!(s.events.kept().is_empty());
     }
 
     #[test]

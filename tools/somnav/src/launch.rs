@@ -42,6 +42,8 @@ pub struct LaunchArgs {
     pub logger: bool,
     /// The logger's sinks (`--record FILE`, `--connect URL`), passed to it alone.
     pub logger_sinks: Vec<String>,
+    /// The run's last graph step (`--steps`), passed to the body.
+    pub last_step: Option<u64>,
 }
 
 impl LaunchArgs {
@@ -61,6 +63,7 @@ impl LaunchArgs {
             resume,
             readers: topology::readers(role, &self.running()).max(1),
             start_seq,
+            last_step: self.last_step.filter(|_| role == Role::Body),
             ..ProcessArgs::new(self.config.clone(), self.graph.clone())
         }
     }
@@ -157,6 +160,7 @@ mod tests {
             state_dir: "runs/g/state".into(),
             logger,
             logger_sinks: Vec::new(),
+            last_step: None,
         }
     }
 

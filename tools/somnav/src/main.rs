@@ -196,6 +196,7 @@ fn main() -> ExitCode {
                 seed: seed.unwrap_or(cfg.seed),
                 logger: !logger_sinks.is_empty(),
                 logger_sinks,
+                last_step: steps,
             };
             // Held until the run ends: a second launcher with any of them is refused.
             let claims = match claim_all(&args, record.as_deref(), out.as_deref()) {
@@ -209,7 +210,7 @@ fn main() -> ExitCode {
                 eprintln!("somnav: recording to {}", r.display());
             }
             let _claims = claims;
-            match run::run(&args, &cfg, steps, out.as_deref(), resume) {
+            match run::run(&args, &cfg, out.as_deref(), resume) {
                 Ok(()) => ExitCode::SUCCESS,
                 Err(e) => {
                     eprintln!("error: {e:#}");
@@ -254,5 +255,6 @@ fn graph_args(config: &std::path::Path, cfg: &GraphConfig, logger: bool) -> Laun
         state_dir: PathBuf::from("runs/<graph>/state"),
         logger,
         logger_sinks: Vec::new(),
+        last_step: None,
     }
 }

@@ -471,10 +471,10 @@ fn status(
 pub fn run(
     args: &LaunchArgs,
     cfg: &GraphConfig,
-    steps: Option<u64>,
     out: Option<&Path>,
     resume: bool,
 ) -> anyhow::Result<()> {
+    let steps = args.last_step;
     let node = Node::open(&args.graph, "launcher", Role::Launcher)?;
     // Subscribe before any process starts, so no step's message is missed.
     let actions = node.subscriber::<ActionMsg>(MAX_BUFFER)?;
