@@ -752,6 +752,14 @@ fn a_logger_killed_twice_goes_on_in_segments_that_hold_every_step_but_the_gaps()
     assert_eq!(recorded, frames, "{counts}");
     assert_eq!(recorded + missed, last, "{counts}");
     assert_eq!(last, next - 1, "{counts}");
+    // The segments are also one file, for the viewer: it verifies and holds their frames in
+    // their order.
+    let whole = dir.join("run.whole.rrd");
+    assert!(err.contains("run.whole.rrd"), "{err}");
+    let (ok, text) = rerun_rrd(&["verify"], &whole);
+    assert!(ok, "rerun rrd verify {}: {text}", whole.display());
+    let all: Vec<u64> = segments.iter().flat_map(|s| pose_steps(s)).collect();
+    assert_eq!(pose_steps(&whole), all);
 }
 
 /// The native viewer of the wheel (its `bin/rerun` is a Python wrapper that leaves the

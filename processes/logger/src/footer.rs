@@ -128,19 +128,36 @@ pub fn contents_counted(path: &Path) -> Result<Contents, String> {
 /// `cut_ok`, a stream that ends inside a message (a killed logger's) keeps every message
 /// before it; otherwise that is an error.
 pub fn add_footer(path: &Path, cut_ok: bool) -> Result<Contents, String> {
+    let fix = format!(
+        "the recording is complete but has no footer: `rerun rrd optimize {} -o FIXED.rrd` \
+         adds it",
+        path.display()
+    );
+    rewrite(&[path.to_path_buf()], path, cut_ok, &fix)
+}
+
+/// Writes the segments `parts` one after the other into the one recording `out`, with its
+/// footer (atomically, as [`add_footer`]): the stock viewer opens one file with the run's
+/// layout and its `step` timeline, which it does not for the segments opened together.
+pub fn merge(parts: &[PathBuf], out: &Path) -> Result<Contents, String> {
+    let fix = "the segments are whole: `rerun rrd merge` joins them";
+    rewrite(parts, out, false, fix)
+}
+
+/// Copies the messages of `inputs` into `path` with a footer, through `.<name>.tmp`.
+fn rewrite(inputs: &[PathBuf], path: &Path, cut_ok: bool, fix: &str) -> Result<Contents, String> {
     let fail = |what: &str, e: &dyn std::fmt::Display| {
-        format!(
-            "{}: cannot {what} ({e}); the recording is complete but has no footer: \
-             `rerun rrd optimize {} -o FIXED.rrd` adds it",
-            path.display(),
-            path.display()
-        )
+        format!("{}: cannot {what} ({e}); {fix}", path.display())
     };
     let name = path
         .file_name()
         .map_or("run.rrd".into(), |n| n.to_string_lossy().into_owned());
     let tmp = path.with_file_name(format!(".{name}.tmp"));
-    let input = std::fs::File::open(path).map_err(|e| fail("read it", &e))?;
+    let inputs = inputs
+        .iter()
+        .map(std::fs::File::open)
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| fail("read it", &e))?;
     let output = std::fs::File::create(&tmp).map_err(|e| fail("create the copy", &e))?;
     let copy = || -> Result<Contents, String> {
         let mut enc = Encoder::new_eager(
@@ -150,17 +167,19 @@ pub fn add_footer(path: &Path, cut_ok: bool) -> Result<Contents, String> {
         )
         .map_err(|e| fail("start the copy", &e))?;
         let mut out = Contents::default();
-        for msg in DecoderApp::decode_lazy(BufReader::new(input)) {
-            let msg = match msg {
-                Ok(m) => m,
-                Err(e) if cut_ok => {
-                    out.cut = Some(e.to_string());
-                    break;
-                }
-                Err(e) => return Err(fail("decode it", &e)),
-            };
-            out.take(&msg);
-            enc.append(&msg).map_err(|e| fail("write the copy", &e))?;
+        for input in inputs {
+            for msg in DecoderApp::decode_lazy(BufReader::new(input)) {
+                let msg = match msg {
+                    Ok(m) => m,
+                    Err(e) if cut_ok => {
+                        out.cut = Some(e.to_string());
+                        break;
+                    }
+                    Err(e) => return Err(fail("decode it", &e)),
+                };
+                out.take(&msg);
+                enc.append(&msg).map_err(|e| fail("write the copy", &e))?;
+            }
         }
         enc.finish().map_err(|e| fail("write the footer", &e))?;
         let mut w = enc.into_inner().map_err(|e| fail("finish the copy", &e))?;

@@ -259,6 +259,22 @@ pub fn main() -> ExitCode {
             let c = footer::add_footer(path, false).map_err(ProcessError::Runtime)?;
             footer::remember(path, &c);
         }
+        // A recording in segments (the logger restarted) is also written as one file: the
+        // stock viewer opens that with the run's layout, the segments together without it.
+        if let Some(base) = args.record.as_deref()
+            && let parts = segment::all(base)
+            && parts.len() > 1
+        {
+            let whole = segment::whole(base);
+            let c = footer::merge(&parts, &whole).map_err(ProcessError::Runtime)?;
+            eprintln!(
+                "somnav-logger: the recording's {} segments are also in {} ({} steps' frames): \
+                 open that one in the viewer",
+                parts.len(),
+                whole.display(),
+                c.frames
+            );
+        }
         Ok(())
     })
 }

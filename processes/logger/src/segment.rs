@@ -25,6 +25,17 @@ pub fn last(base: &Path) -> Option<u32> {
     (0..).take_while(|&n| path(base, n).exists()).last()
 }
 
+/// The one file the segments of `base` are merged into at a clean stop: `run.whole.rrd`.
+pub fn whole(base: &Path) -> PathBuf {
+    let stem = base
+        .file_stem()
+        .map_or("run".into(), |s| s.to_string_lossy().into_owned());
+    let ext = base
+        .extension()
+        .map_or("rrd".into(), |s| s.to_string_lossy().into_owned());
+    base.with_file_name(format!("{stem}.whole.{ext}"))
+}
+
 /// Every segment of `base` on disk, in order.
 pub fn all(base: &Path) -> Vec<PathBuf> {
     (0..)
@@ -43,6 +54,7 @@ mod tests {
         assert_eq!(path(base, 0), base);
         assert_eq!(path(base, 1), Path::new("/runs/g/run.1.rrd"));
         assert_eq!(path(base, 12), Path::new("/runs/g/run.12.rrd"));
+        assert_eq!(whole(base), Path::new("/runs/g/run.whole.rrd"));
         let d = std::env::temp_dir().join(format!("somnav-seg-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&d);
         std::fs::create_dir_all(&d).unwrap();
