@@ -11,13 +11,18 @@ pub fn path(base: &Path, n: u32) -> PathBuf {
     if n == 0 {
         return base.to_path_buf();
     }
+    beside(base, &n.to_string())
+}
+
+/// `run.<middle>.rrd` beside the recording `run.rrd`.
+fn beside(base: &Path, middle: &str) -> PathBuf {
     let stem = base
         .file_stem()
         .map_or("run".into(), |s| s.to_string_lossy().into_owned());
     let ext = base
         .extension()
         .map_or("rrd".into(), |s| s.to_string_lossy().into_owned());
-    base.with_file_name(format!("{stem}.{n}.{ext}"))
+    base.with_file_name(format!("{stem}.{middle}.{ext}"))
 }
 
 /// The last segment of `base` on disk, if any.
@@ -27,13 +32,7 @@ pub fn last(base: &Path) -> Option<u32> {
 
 /// The one file the segments of `base` are merged into at a clean stop: `run.whole.rrd`.
 pub fn whole(base: &Path) -> PathBuf {
-    let stem = base
-        .file_stem()
-        .map_or("run".into(), |s| s.to_string_lossy().into_owned());
-    let ext = base
-        .extension()
-        .map_or("rrd".into(), |s| s.to_string_lossy().into_owned());
-    base.with_file_name(format!("{stem}.whole.{ext}"))
+    beside(base, "whole")
 }
 
 /// Every segment of `base` on disk, in order.
