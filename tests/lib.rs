@@ -297,9 +297,14 @@ impl Table {
 
 /// Runs a stock rerun-sdk script of `tests/` on `rrd`; its stdout.
 pub fn rrd_script(script: &str, rrd: &Path) -> String {
+    rrd_script_on(script, &[rrd.to_path_buf()])
+}
+
+/// Runs a stock rerun-sdk script of `tests/` on the recordings `rrds`; its stdout.
+pub fn rrd_script_on(script: &str, rrds: &[PathBuf]) -> String {
     let read = Command::new(rerun_venv().join("bin/python"))
         .arg(root().join("tests").join(script))
-        .arg(rrd)
+        .args(rrds)
         .output()
         .unwrap();
     assert!(
@@ -308,4 +313,60 @@ pub fn rrd_script(script: &str, rrd: &Path) -> String {
         String::from_utf8_lossy(&read.stderr)
     );
     String::from_utf8(read.stdout).unwrap()
+}
+
+/// When the body sensed each step's frame, as the recordings `rrds` hold it (their `time`
+/// timeline, read by the stock rerun-sdk): (step, ns since the epoch), in the order recorded.
+pub fn frame_times(rrds: &[PathBuf]) -> Vec<(u64, u64)> {
+    rrd_script_on("rrd_step_times.py", rrds)
+        .lines()
+        .map(|l| {
+            let (s, t) = l.split_once('\t').unwrap();
+            (s.parse().unwrap(), t.parse().unwrap())
+        })
+        .collect()
+}
+
+/// The step times of consecutive steps (k−1, k) in `times`: (k, duration). Steps not recorded
+/// (a gap) end no step time.
+pub fn step_times(times: &[(u64, u64)]) -> Vec<(u64, Duration)> {
+    times
+        .windows(2)
+        .filter(|w| w[1].0 == w[0].0 + 1)
+        .map(|w| (w[1].0, Duration::from_nanos(w[1].1.saturating_sub(w[0].1))))
+        .collect()
+}
+
+/// The `q`-quantile (0..=1) of `sorted`, by the nearest rank.
+pub fn quantile(sorted: &[Duration], q: f64) -> Duration {
+    if sorted.is_empty() {
+        return Duration::ZERO;
+    }
+    let rank = (q * sorted.len() as f64).ceil() as usize;
+    sorted[rank.clamp(1, sorted.len()) - 1]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn step_times_skip_gaps_and_quantiles_take_the_nearest_rank() {
+        // Steps 1, 2, 3 then 5 (4 unrecorded): two step times, none across the gap.
+        let t = [(1, 1_000), (2, 3_000), (3, 3_500), (5, 9_000)];
+        assert_eq!(
+            step_times(&t),
+            [
+                (2, Duration::from_nanos(2000)),
+                (3, Duration::from_nanos(500))
+            ]
+        );
+        let d: Vec<Duration> = (1..=100).map(Duration::from_millis).collect();
+        // Nearest rank: ⌈0.99 · 100⌉ = 99th value, ⌈0.5 · 100⌉ = 50th.
+        assert_eq!(quantile(&d, 0.99), Duration::from_millis(99));
+        assert_eq!(quantile(&d, 0.5), Duration::from_millis(50));
+        assert_eq!(quantile(&d, 1.0), Duration::from_millis(100));
+        assert_eq!(quantile(&d[..1], 0.0), Duration::from_millis(1));
+        assert_eq!(quantile(&[], 0.5), Duration::ZERO);
+    }
 }

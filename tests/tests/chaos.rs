@@ -7,9 +7,10 @@
 
 use rand::{RngExt, SeedableRng};
 use somnav_node::checkpoint::load;
+use somnav_node::payload::stamp_now;
 use somnav_tests::{
-    Table, config_text, graph_name, pids_of, rerun_venv, residue, root, scratch, signal, somnav,
-    wait_until,
+    Table, config_text, frame_times, graph_name, pids_of, quantile, rerun_venv, residue, root,
+    scratch, signal, somnav, step_times, wait_until,
 };
 use std::path::Path;
 use std::process::{Child, Stdio};
@@ -100,6 +101,8 @@ fn a_seeded_kill_schedule_over_every_process_and_the_launcher_loses_at_most_a_ch
     let victims = ["sim", "sensory-map", "q-learner", "motor", "logger"];
     let launcher_kill_at = rng.random_range(3..6);
     let mut kills: Vec<(String, u64)> = Vec::new();
+    // From each kill to its recovery, on the clock of the frames' stamps.
+    let mut outages: Vec<(u64, u64)> = Vec::new();
     let mut recovery: Vec<Duration> = Vec::new();
     let t0 = Instant::now();
     // Kills every 2500-4500 graph steps (not seconds: the schedule is the same on any
@@ -133,6 +136,7 @@ fn a_seeded_kill_schedule_over_every_process_and_the_launcher_loses_at_most_a_ch
             break;
         }
         if kills.len() == launcher_kill_at {
+            let killed = stamp_now();
             signal(launcher.id() as i32, libc::SIGKILL);
             let _ = launcher.wait();
             wait_until(
@@ -149,6 +153,7 @@ fn a_seeded_kill_schedule_over_every_process_and_the_launcher_loses_at_most_a_ch
                 Duration::from_millis(50),
                 || graph_step(&dir) > step,
             );
+            outages.push((killed, stamp_now()));
             continue;
         }
         let name = victims[rng.random_range(0..victims.len())];
@@ -166,6 +171,7 @@ fn a_seeded_kill_schedule_over_every_process_and_the_launcher_loses_at_most_a_ch
         };
         {
             let killed = Instant::now();
+            let killed_at = stamp_now();
             signal(pid, libc::SIGKILL);
             kills.push((name.into(), step));
             // Recovered: the graph steps on past the kill (the logger: its successor runs) —
@@ -186,6 +192,7 @@ fn a_seeded_kill_schedule_over_every_process_and_the_launcher_loses_at_most_a_ch
                 break 'schedule;
             }
             recovery.push(killed.elapsed());
+            outages.push((killed_at, stamp_now()));
         }
     }
     let status = launcher.wait().expect("wait for the launcher");
@@ -267,6 +274,49 @@ fn a_seeded_kill_schedule_over_every_process_and_the_launcher_loses_at_most_a_ch
     assert!(
         nodes.is_empty() && services.is_empty(),
         "left {nodes:?} {services:?}"
+    );
+
+    // Step times from the recording (the body's stamps): those that end during an outage (a
+    // kill to its recovery) or span its start, and the rest.
+    let mut times = frame_times(&segments);
+    times.sort();
+    times.dedup_by_key(|t| t.0);
+    let at: std::collections::HashMap<u64, u64> = times.iter().copied().collect();
+    let (around, steady): (Vec<_>, Vec<_>) = step_times(&times).into_iter().partition(|(k, _)| {
+        let (from, to) = (at[&(k - 1)], at[k]);
+        outages.iter().any(|&(a, b)| from < b && to >= a)
+    });
+    assert!(!steady.is_empty(), "no step times in the recording");
+    let sorted = |v: &[(u64, Duration)]| {
+        let mut d: Vec<Duration> = v.iter().map(|(_, d)| *d).collect();
+        d.sort();
+        d
+    };
+    let (all, around, steady) = (
+        sorted(&[around.clone(), steady.clone()].concat()),
+        sorted(&around),
+        sorted(&steady),
+    );
+    let us = |d: &[Duration], q: f64| quantile(d, q).as_micros();
+    let max_ms = |d: &[Duration]| d.last().map_or(0, |d| d.as_millis());
+    eprintln!(
+        "chaos step times: {} steps timed; all: median {} µs, p99 {} µs, p99.9 {} µs, max {} ms; \
+         {} during the {} outages (kill to recovery): median {} µs, p99 {} µs, max {} ms; the \
+         other {}: p99 {} µs, p99.9 {} µs, max {} ms",
+        all.len(),
+        us(&all, 0.5),
+        us(&all, 0.99),
+        us(&all, 0.999),
+        max_ms(&all),
+        around.len(),
+        outages.len(),
+        us(&around, 0.5),
+        us(&around, 0.99),
+        max_ms(&around),
+        steady.len(),
+        us(&steady, 0.99),
+        us(&steady, 0.999),
+        max_ms(&steady),
     );
     recovery.sort();
     let ms = |d: Duration| d.as_millis();

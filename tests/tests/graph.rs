@@ -2,12 +2,13 @@
 
 use somnav::GraphConfig;
 use somnav_experiments::Agent;
+use somnav_node::payload::stamp_now;
 use somnav_node::topology::{self, Role};
 use somnav_q_learner::Selector;
 use somnav_sim::World;
 use somnav_tests::{
-    Table, collisions_per_100, graph_name, in_process_csv, pids_of, rerun_venv, residue, root,
-    rrd_script, scratch, signal, somnav, wait_until,
+    Table, collisions_per_100, frame_times, graph_name, in_process_csv, pids_of, quantile,
+    rerun_venv, residue, root, rrd_script, scratch, signal, somnav, step_times, wait_until,
 };
 use std::collections::HashMap;
 use std::os::unix::process::CommandExt;
@@ -599,6 +600,7 @@ fn the_recording_passes_the_stock_rerun_tools_and_holds_the_csv_metrics() {
     let dir = scratch("record");
     let rrd = dir.join("run.rrd");
     let graph = graph_name("rec");
+    let started = stamp_now();
     let err = run_to(
         &dir,
         &graph,
@@ -606,6 +608,7 @@ fn the_recording_passes_the_stock_rerun_tools_and_holds_the_csv_metrics() {
         5,
         &["--record".as_ref(), rrd.as_os_str()],
     );
+    let ended = stamp_now();
     // 3000 steps fit the logger's buffers: whatever its speed, it misses nothing.
     assert!(err.contains("missed 0"), "{err}");
     let (ok, text) = rerun_rrd(&["verify"], &rrd);
@@ -617,6 +620,20 @@ fn the_recording_passes_the_stock_rerun_tools_and_holds_the_csv_metrics() {
         compared == 3000 && last >= 3000,
         "{compared} steps, last {last}"
     );
+    // The `time` timeline is when the body sensed each step: increasing with the step, inside
+    // the run, and a lockstep step takes well under a second.
+    let times = frame_times(std::slice::from_ref(&rrd));
+    assert!(times.len() >= 3000, "{} frame times", times.len());
+    assert!(times.windows(2).all(|w| w[1].0 > w[0].0 && w[1].1 > w[0].1));
+    let (first, last) = (times[0].1, times[times.len() - 1].1);
+    assert!(
+        started <= first && last <= ended,
+        "{started} {first} {last} {ended}"
+    );
+    let mut durations: Vec<_> = step_times(&times).into_iter().map(|(_, d)| d).collect();
+    durations.sort();
+    assert_eq!(durations.len(), times.len() - 1);
+    assert!(quantile(&durations, 0.5) < ms(100), "{durations:?}");
     // The event log and the default blueprint, as the stock reader sees them.
     let layout = rrd_script("rrd_layout.py", &rrd);
     for want in [

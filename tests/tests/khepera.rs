@@ -403,6 +403,40 @@ fn maps_learnt_in_the_simulator_avoid_obstacles_on_the_emulated_robot_from_the_f
     }
 }
 
+/// Starts the simulator graph `graph` (config/sim.toml with a `[khepera]` table: `port` and
+/// the lines `khepera`, so it can swap to the robot) in `dir`, with the run arguments `args`,
+/// its stderr piped.
+fn start_sim_with_robot_port(
+    dir: &std::path::Path,
+    graph: &str,
+    port: &std::path::Path,
+    khepera: &str,
+    args: &[&std::ffi::OsStr],
+) -> Child {
+    let text = somnav_tests::config_text("sim.toml");
+    let cfg = dir.join("sim.toml");
+    std::fs::write(
+        &cfg,
+        format!(
+            "{text}\n[khepera]\nport = {:?}\n{khepera}",
+            port.display().to_string()
+        ),
+    )
+    .unwrap();
+    somnav_tests::somnav()
+        .arg("run")
+        .arg(&cfg)
+        .args(["--graph", graph])
+        .args(args)
+        .arg("--out")
+        .arg(dir)
+        .arg("--state-dir")
+        .arg(dir.join("state"))
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
 #[test]
 fn a_graph_that_learnt_in_the_simulator_is_swapped_to_the_emulated_robot_and_avoids_obstacles() {
     let dir = somnav_tests::scratch("kswap");
@@ -411,30 +445,15 @@ fn a_graph_that_learnt_in_the_simulator_is_swapped_to_the_emulated_robot_and_avo
     args.extend_from_slice(&LEARNING_EMU);
     let (mut emu, _, _) = emulator(&args);
     // The simulator graph, with the robot's port for the swap.
-    let text = somnav_tests::config_text("sim.toml");
-    let cfg = dir.join("sim.toml");
-    std::fs::write(
-        &cfg,
-        format!(
-            "{text}\n[khepera]\nport = {:?}\n",
-            tty.display().to_string()
-        ),
-    )
-    .unwrap();
     let graph = somnav_tests::graph_name("kswap");
     let rrd = dir.join("run.rrd");
-    let mut run = somnav_tests::somnav()
-        .arg("run")
-        .arg(&cfg)
-        .args(["--graph", &graph, "--record"])
-        .arg(&rrd)
-        .arg("--out")
-        .arg(&dir)
-        .arg("--state-dir")
-        .arg(dir.join("state"))
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let mut run = start_sim_with_robot_port(
+        &dir,
+        &graph,
+        &tty,
+        "",
+        &["--record".as_ref(), rrd.as_os_str()],
+    );
     wait_for_step(&graph, 5000);
     let swap = |body: &str| {
         let out = somnav_tests::somnav()
@@ -594,6 +613,62 @@ fn a_robot_that_never_answers_ends_the_run_after_connect_timeout_s_with_the_reas
     assert!(err.contains("gave up"), "{err}");
     assert!(!err.contains("restart 1 in"), "{err}");
     assert!(t0.elapsed() < Duration::from_secs(20), "{:?}", t0.elapsed());
+}
+
+#[test]
+fn a_swap_to_a_robot_that_never_answers_goes_back_to_the_simulator_and_the_run_completes() {
+    let dir = somnav_tests::scratch("kswapdead");
+    let graph = somnav_tests::graph_name("kswapdead");
+    let steps = 4000u64;
+    let run = start_sim_with_robot_port(
+        &dir,
+        &graph,
+        &dir.join("no-such-tty"),
+        "connect_timeout_s = 2.0\n",
+        &[
+            "--no-record".as_ref(),
+            "--steps".as_ref(),
+            steps.to_string().as_ref(),
+        ],
+    );
+    wait_for_step(&graph, 1000);
+    let out = somnav_tests::somnav()
+        .args(["swap", "khepera", "--graph", &graph])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{out:?}");
+    let out = run.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr).replace('\r', "\n");
+    // The run goes on after the robot gave up, on the simulator, to its last step.
+    assert!(out.status.success(), "{err}");
+    assert!(
+        err.contains("no Khepera answered on") && err.contains("connect_timeout_s"),
+        "{err}"
+    );
+    let back = err
+        .lines()
+        .find(|l| {
+            l.contains("gave up")
+                && l.contains("after the swap: its reason is above; back to sim from step")
+        })
+        .unwrap_or_else(|| panic!("no hand-back in:\n{err}"));
+    let first: u64 = back
+        .split("back to sim from step ")
+        .nth(1)
+        .and_then(|r| r.split_whitespace().next())
+        .and_then(|n| n.parse().ok())
+        .unwrap();
+    assert!(
+        back.contains(&format!("(step {} never happened)", first - 1)),
+        "{back}"
+    );
+    // One gap row: the simulator's last step before the swap, whose transition the swap cut,
+    // and the robot's step that never happened; the simulator goes on after it and no Q
+    // update spans the failed swap.
+    let t = Table::parse(&std::fs::read_to_string(dir.join("metrics.csv")).unwrap());
+    t.assert_covers(1, steps);
+    assert_eq!(t.gaps, [(first - 2, 2)], "{back}");
+    assert!(t.rows.iter().any(|(s, _)| *s == first));
 }
 
 #[test]

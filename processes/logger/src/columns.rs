@@ -43,9 +43,9 @@ impl<T> Rows<T> {
         self.rows.is_empty()
     }
 
-    /// The steps of the rows waiting.
-    pub fn steps(&self) -> &[i64] {
-        &self.steps
+    /// The step and time of the last row waiting.
+    pub fn last(&self) -> Option<(i64, i64)> {
+        Some((*self.steps.last()?, *self.times.last()?))
     }
 
     /// Takes the rows, leaving none.

@@ -26,9 +26,9 @@ pub use blueprint::blueprint;
 use columns::{ActionRow, FrameRow, MetricRow, Rows};
 use rerun::{RecordingStream, RecordingStreamResult};
 use somnav_metrics::{SlidingWindow, StepAssembler};
-use somnav_node::payload::{ActionMsg, Event, LoggerStats, MapSnapshot, SensorFrame};
+use somnav_node::payload::{ActionMsg, Event, LoggerStats, MapSnapshot, SensorFrame, stamp_now};
 use somnav_world::World;
-use std::time::{Duration, Instant, SystemTime};
+use std::time::{Duration, Instant};
 
 /// A batch goes out when it holds this many steps...
 pub const BATCH_STEPS: usize = 500;
@@ -47,11 +47,11 @@ fn missed(last: &mut Option<u64>, seq: u64) -> u64 {
     n
 }
 
-/// Nanoseconds since the epoch now, for the wall-clock timeline.
-fn now_ns() -> i64 {
-    SystemTime::now()
-        .duration_since(SystemTime::UNIX_EPOCH)
-        .map_or(0, |d| d.as_nanos() as i64)
+/// A message's place on the `time` timeline: its stamp (when the body sensed the frame, when
+/// the learner chose), or — from a peer that left it 0 — when the logger took it.
+fn time_of(stamp_ns: u64) -> i64 {
+    let t = if stamp_ns == 0 { stamp_now() } else { stamp_ns };
+    i64::try_from(t).unwrap_or(i64::MAX)
 }
 
 /// The state the logger keeps between messages.
@@ -153,9 +153,11 @@ impl Logger {
         }
     }
 
-    fn at(&self, seq: u64) {
+    /// Logs what follows at step `seq`, time `time_ns` (now if `None`).
+    fn at(&self, seq: u64, time_ns: Option<i64>) {
         self.rec.set_time_sequence("step", seq as i64);
-        self.rec.set_time("time", SystemTime::now());
+        let t = time_ns.unwrap_or_else(|| time_of(0));
+        self.rec.set_timestamp_nanos_since_epoch("time", t);
     }
 
     fn taken(&mut self) {
@@ -175,7 +177,7 @@ impl Logger {
         let [x, y, heading] = f.pose;
         self.frames.push(
             f.seq,
-            now_ns(),
+            time_of(f.stamp_ns),
             FrameRow {
                 position: [x, y],
                 heading: [4.0 * heading.cos(), 4.0 * heading.sin()],
@@ -201,7 +203,7 @@ impl Logger {
     /// and the sliding metrics of that step.
     pub fn action(&mut self, a: &ActionMsg) {
         self.decisions_missed += missed(&mut self.last_action, a.seq);
-        let t = now_ns();
+        let t = time_of(a.stamp_ns);
         self.actions.push(
             a.seq,
             t,
@@ -237,14 +239,14 @@ impl Logger {
     /// collision marks as they are now.
     pub fn send_batch(&mut self) -> RecordingStreamResult<()> {
         self.oldest = None;
-        let Some(&last) = self.frames.steps().last() else {
+        let Some((last, last_time)) = self.frames.last() else {
             columns::send_actions(&self.rec, self.actions.take())?;
             return columns::send_metrics(&self.rec, self.metrics.take());
         };
         columns::send_frames(&self.rec, self.frames.take())?;
         columns::send_actions(&self.rec, self.actions.take())?;
         columns::send_metrics(&self.rec, self.metrics.take())?;
-        self.at(last as u64);
+        self.at(last as u64, Some(last_time));
         let trail = &self.trail[self.trail.len().saturating_sub(TRAIL_MAX)..];
         self.rec.log(
             "world/trail",
@@ -267,7 +269,7 @@ impl Logger {
     /// A map snapshot: reference vectors in input space and projected on left × front, with
     /// the map's topology.
     pub fn snapshot(&mut self, s: &MapSnapshot) -> RecordingStreamResult<()> {
-        self.at(s.seq);
+        self.at(s.seq, None);
         let refs = s.neurons();
         self.rec.log(
             "sensory_map/reference_vectors",
@@ -300,7 +302,7 @@ impl Logger {
     /// An event of the graph's log (start, restart, swap, fault, checkpoint) as a text line
     /// at its step, prefixed with the process it came from.
     pub fn event(&mut self, e: &Event) -> RecordingStreamResult<()> {
-        self.at(e.seq);
+        self.at(e.seq, None);
         self.rec.log(
             "events",
             &rerun::TextLog::new(format!("{}: {}", e.source(), e.text()))
@@ -319,7 +321,7 @@ impl Logger {
     /// graph's event service, whose copy would come back a drain later) and has it written
     /// out at once: a gap must be on disk before the batch after it.
     pub fn note(&mut self, seq: u64, text: &str) -> RecordingStreamResult<()> {
-        self.at(seq);
+        self.at(seq, None);
         self.rec.log(
             "events",
             &rerun::TextLog::new(format!("logger: {text}")).with_level("WARN"),
@@ -343,6 +345,7 @@ mod tests {
     fn frame(seq: u64) -> SensorFrame {
         SensorFrame {
             seq,
+            stamp_ns: seq * 1_000_000,
             source: Source::SIM,
             collided: Flag::NO,
             ranges: [1.0; 3],

@@ -118,6 +118,7 @@ mod tests {
     fn action(seq: u64, action: u32) -> ActionMsg {
         ActionMsg {
             seq,
+            stamp_ns: 0,
             source: Source::SIM,
             action,
             winner: 0,

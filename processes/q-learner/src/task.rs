@@ -7,7 +7,7 @@ use crate::{MotorMap, QConfig, QState, Selector};
 use serde::Deserialize;
 use somnav_interfaces::Stream;
 use somnav_interfaces::config::{Learning, default_seed};
-use somnav_node::payload::{ActionMsg, Percept, Source};
+use somnav_node::payload::{ActionMsg, Percept, Source, stamp_now};
 use somnav_node::{Context, ProcessError, Role, Task};
 use std::time::Instant;
 
@@ -118,6 +118,7 @@ impl Task for QTask {
         self.learnt = phase.motor;
         self.answer = Some(ActionMsg {
             seq: p.seq,
+            stamp_ns: stamp_now(),
             source: p.source,
             action: d.action.index() as u32,
             winner: p.winner,
@@ -159,6 +160,7 @@ mod tests {
     fn percept(seq: u64, source: Source) -> Percept {
         let frame = SensorFrame {
             seq,
+            stamp_ns: seq * 1_000_000,
             source,
             collided: Flag::NO,
             ranges: [1.0; 3],

@@ -169,6 +169,7 @@ mod tests {
     fn frame(seq: u64) -> SensorFrame {
         SensorFrame {
             seq,
+            stamp_ns: seq * 1_000_000,
             source: Source::SIM,
             collided: Flag::NO,
             ranges: [0.2, 0.9, 0.5],

@@ -9,7 +9,7 @@ use somnav_interfaces::{Action, Stream, config::resolve};
 use somnav_node::config::{Mode, default_rate};
 use somnav_node::journal::{self, Journal};
 use somnav_node::pacing::{Pacer, RESEND_AFTER, Shown};
-use somnav_node::payload::{SensorFrame, Source, WheelCommand};
+use somnav_node::payload::{SensorFrame, Source, WheelCommand, stamp_now};
 use somnav_node::{Context, Events, ProcessError, Role, Task};
 use std::path::PathBuf;
 use std::time::Instant;
@@ -116,6 +116,7 @@ impl Sim {
         let pose = self.body.pose();
         let f = SensorFrame {
             seq: self.seq,
+            stamp_ns: stamp_now(),
             source: Source::SIM,
             collided: self.collided.into(),
             ranges: [x[0], x[1], x[2]],
@@ -271,14 +272,18 @@ mod tests {
         let mut b = sim(Mode::Lockstep);
         assert_eq!(b.resume(&dir).unwrap(), Some(7));
         let again = b.start(t0).unwrap();
+        // Sensed again, so stamped anew; all else bit for bit.
+        let unstamped = |f: SensorFrame| SensorFrame { stamp_ns: 0, ..f };
+        assert!(again.stamp_ns >= last.stamp_ns);
         assert_eq!(
-            again, last,
+            unstamped(again),
+            unstamped(last),
             "the same step, pose, readings and collision flag"
         );
         // And the two go on identically (the noise stream was kept).
         let next_a = a.process(&cmd(7, 2), t0).unwrap();
         let next_b = b.process(&cmd(7, 2), t0).unwrap();
-        assert_eq!(next_a, next_b);
+        assert_eq!(unstamped(next_a), unstamped(next_b));
         // A fresh state folder has nothing to resume.
         let _ = std::fs::remove_dir_all(&dir);
         assert_eq!(sim(Mode::Lockstep).resume(&dir).unwrap(), None);

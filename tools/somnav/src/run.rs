@@ -329,17 +329,27 @@ fn swap(
     if let State::Up(child) = &mut slot.state {
         launch::stop(child, Instant::now() + GRACE);
     }
-    match launch::spawn(Role::Body, want, args, false, first) {
-        Ok(child) => {
-            *slot = Slot::up(Role::Body, want, child, cfg.process(want.name()));
-            Ok(SwapReply::done(first, &text))
-        }
-        Err(e) => {
-            let f = format!("cannot start {} for the swap: {e}", want.name());
-            events.error(done, &f);
-            Err(f)
-        }
-    }
+    let before = slot.body;
+    start_body(slot, want, first, args, cfg).map_err(|e| {
+        let f = format!("cannot start {} for the swap: {e}", want.name());
+        events.error(done, &f);
+        f
+    })?;
+    slot.swapped_from = Some(before);
+    Ok(SwapReply::done(first, &text))
+}
+
+/// Puts a new `body` into the body's `slot`, going on from step `first`.
+fn start_body(
+    slot: &mut Slot,
+    body: BodyKind,
+    first: u64,
+    args: &LaunchArgs,
+    cfg: &GraphConfig,
+) -> anyhow::Result<()> {
+    let child = launch::spawn(Role::Body, body, args, false, first)?;
+    *slot = Slot::up(Role::Body, body, child, cfg.process(body.name()));
+    Ok(())
 }
 
 /// What the supervision of one round found.
@@ -356,14 +366,42 @@ enum Outcome {
 fn supervise(
     slots: &mut [Slot],
     args: &LaunchArgs,
-    done: u64,
+    cfg: &GraphConfig,
+    log: &StepLog,
     events: &Events,
     logged: &mut LoggerWatch,
 ) -> Outcome {
     let now = Instant::now();
+    let done = log.step();
     for s in slots.iter_mut() {
         if let Some(status) = s.exited() {
-            // A process that gave up (a robot that never answered) is not restarted.
+            // A process that gave up (a robot that never answered) is not restarted; a body
+            // swapped in hands back to the one it replaced.
+            if status.code() == Some(i32::from(EXIT_GAVE_UP))
+                && let Some(back) = s.swapped_from
+            {
+                // Step last_seq + 1 was the failed body's and never happened: it stays a gap,
+                // so no Q update spans the failed swap (the same body, the next step number
+                // would close the pending transition across it).
+                let first = log.last_seq + 2;
+                let f = format!(
+                    "{} gave up ({status}) after the swap: its reason is above; back to {} \
+                     from step {first} (step {} never happened), the maps keep what they learnt",
+                    s.name(),
+                    back.name(),
+                    first - 1
+                );
+                events.error(done, &f);
+                if let Err(e) = start_body(s, back, first, args, cfg) {
+                    let f = format!(
+                        "cannot start {} again after the failed swap: {e}",
+                        back.name()
+                    );
+                    events.error(done, &f);
+                    return Outcome::Failed(f);
+                }
+                continue;
+            }
             if status.code() == Some(i32::from(EXIT_GAVE_UP)) {
                 let f = format!(
                     "{} gave up ({status}): its reason is above and in the event log; a \
@@ -528,7 +566,7 @@ pub fn run(
         if log.reached_limit() || node.stopping() {
             break;
         }
-        match supervise(&mut slots, args, log.step(), &events, &mut logged) {
+        match supervise(&mut slots, args, cfg, &log, &events, &mut logged) {
             Outcome::Running => {}
             Outcome::Done => break,
             Outcome::Failed(f) => {

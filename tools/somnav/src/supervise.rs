@@ -30,6 +30,9 @@ pub struct Slot {
     pub state: State,
     /// Its restart policy and count.
     pub supervisor: Supervisor,
+    /// For a body swapped in: the body it replaced, which takes over again if this one gives
+    /// up (a robot that never answered) — a failed swap goes back, it does not end the run.
+    pub swapped_from: Option<BodyKind>,
 }
 
 impl Slot {
@@ -40,6 +43,7 @@ impl Slot {
             body,
             state: State::Up(child),
             supervisor: Supervisor::new(spec),
+            swapped_from: None,
         }
     }
 

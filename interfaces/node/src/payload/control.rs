@@ -9,7 +9,7 @@ pub const MAX_PROCS: usize = 8;
 
 /// One process of the graph, as the launcher sees it.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("somnav::ProcStatus@4")]
+#[type_name("somnav::ProcStatus@5")]
 #[repr(C)]
 pub struct ProcStatus {
     /// Role name, NUL-padded UTF-8 (`sim`, `q-learner`, ...).
@@ -36,7 +36,7 @@ impl ProcStatus {
 
 /// The running graph as the launcher publishes it twice a second, for `somnav status`.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("somnav::GraphStatus@4")]
+#[type_name("somnav::GraphStatus@5")]
 #[repr(C)]
 pub struct GraphStatus {
     /// Launcher's pid.
@@ -99,7 +99,7 @@ pub const EVENT_TEXT: usize = 240;
 /// A line of the graph's event log: starts, restarts, swaps, faults, checkpoints. Any process
 /// may publish one; the logger records them as a text log on the step timeline.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::Event@4")]
+#[type_name("somnav::Event@5")]
 #[repr(C)]
 pub struct Event {
     /// The step it happened at (as far as the sender knows).
@@ -162,7 +162,7 @@ impl BodyTag {
 
 /// `somnav swap` to the launcher of a running graph: replace the body with another.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
-#[type_name("somnav::SwapRequest@4")]
+#[type_name("somnav::SwapRequest@5")]
 #[repr(C)]
 pub struct SwapRequest {
     /// The body wanted.
@@ -181,7 +181,7 @@ pub const REPLY_TEXT: usize = 200;
 
 /// The launcher's answer to a [`SwapRequest`]: swapped at a step, or refused and why.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
-#[type_name("somnav::SwapReply@4")]
+#[type_name("somnav::SwapReply@5")]
 #[repr(C)]
 pub struct SwapReply {
     /// The first step of the new body (done), or the step the graph was at (refused).
@@ -232,7 +232,7 @@ impl SwapReply {
 
 /// What the logger has recorded so far, published for the launcher's status.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("somnav::LoggerStats@4")]
+#[type_name("somnav::LoggerStats@5")]
 #[repr(C)]
 pub struct LoggerStats {
     /// Steps whose frame is recorded.

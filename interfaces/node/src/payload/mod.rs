@@ -15,7 +15,7 @@ use iceoryx2::prelude::ZeroCopySend;
 use std::fmt::Debug;
 
 /// Bump on any change to a payload; it is part of each payload's iceoryx2 type name.
-pub const LAYOUT_VERSION: u32 = 4;
+pub const LAYOUT_VERSION: u32 = 5;
 
 /// Default largest buffer a subscriber may ask for; small messages that a logger must not
 /// miss (frames, actions: one a step) allow more, see [`Payload::MAX_BUFFER`].
@@ -65,7 +65,10 @@ mod tests {
 
     #[test]
     fn payload_sizes_are_fixed() {
-        assert_eq!(std::mem::size_of::<SensorFrame>(), 8 + 4 + 4 + 12 + 16 + 12);
+        assert_eq!(
+            std::mem::size_of::<SensorFrame>(),
+            8 + 8 + 4 + 4 + 12 + 16 + 12
+        );
         assert_eq!(std::mem::size_of::<Activation>(), 8);
         assert_eq!(
             std::mem::size_of::<Percept>(),
@@ -120,6 +123,7 @@ mod tests {
     fn a_decision_carries_the_closed_outcome() {
         let a = ActionMsg {
             seq: 5,
+            stamp_ns: 0,
             source: Source::HARDWARE,
             action: 2,
             winner: 1,
@@ -185,6 +189,7 @@ mod tests {
     fn percept_activations_are_bounded_by_n_active() {
         let frame = SensorFrame {
             seq: 1,
+            stamp_ns: 0,
             source: Source::SIM,
             collided: Flag::YES,
             ranges: [1.0; 3],

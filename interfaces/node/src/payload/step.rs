@@ -10,6 +10,15 @@ use somnav_metrics::{Closed, Decision};
 /// Most activations a percept carries: sized for a growing map of a few hundred neurons.
 pub const MAX_ACTIVE: usize = 512;
 
+/// Nanoseconds since the UNIX epoch, now: the one clock every stamp of the graph is read
+/// from, shared by the processes of a machine and comparable across hosts that keep NTP time
+/// (0 for a clock set before 1970, which no stamp reader takes for a time).
+pub fn stamp_now() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX))
+}
+
 /// Which body a step's messages come from: a change of source is a swap, and no Q update
 /// spans one.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, ZeroCopySend)]
@@ -67,11 +76,14 @@ impl From<bool> for Flag {
 
 /// x(t) from the body, and whether the move that led here collided.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::SensorFrame@4")]
+#[type_name("somnav::SensorFrame@5")]
 #[repr(C)]
 pub struct SensorFrame {
     /// Step number t of this frame (the initial frame is 1).
     pub seq: u64,
+    /// When the body sensed it ([`stamp_now`]): the recording's time of the step, and the
+    /// clock a step's duration and a message's latency are measured on.
+    pub stamp_ns: u64,
     /// The body that sensed it.
     pub source: Source,
     /// Whether the move that produced this frame collided.
@@ -99,7 +111,7 @@ impl SensorFrame {
 
 /// One (neuron, activation y) pair of a percept.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("somnav::Activation@4")]
+#[type_name("somnav::Activation@5")]
 #[repr(C)]
 pub struct Activation {
     /// Neuron id (the index in a fixed map, a stable id in a growing one).
@@ -126,7 +138,7 @@ impl ChangeKind {
 
 /// A [`MapChange`] as laid out in shared memory.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
-#[type_name("somnav::Change@4")]
+#[type_name("somnav::Change@5")]
 #[repr(C)]
 pub struct Change {
     /// Insertion or removal.
@@ -170,7 +182,7 @@ impl Change {
 
 /// What the sensory map made of a frame: the winner and its neighbourhood.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::Percept@4")]
+#[type_name("somnav::Percept@5")]
 #[repr(C)]
 pub struct Percept {
     /// The frame's step number.
@@ -241,11 +253,14 @@ impl Percept {
 
 /// The Motor Map's decision for a percept, and the outcome of the transition it closed.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::ActionMsg@4")]
+#[type_name("somnav::ActionMsg@5")]
 #[repr(C)]
 pub struct ActionMsg {
     /// The percept's step number t.
     pub seq: u64,
+    /// When the choice was made ([`stamp_now`]); less the frame's stamp, the time from
+    /// sensing to deciding.
+    pub stamp_ns: u64,
     /// The percept's source.
     pub source: Source,
     /// `Action::index()` of a(t).
@@ -298,7 +313,7 @@ impl ActionMsg {
 
 /// The command for the body: the action as wheel speeds for a time.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::WheelCommand@4")]
+#[type_name("somnav::WheelCommand@5")]
 #[repr(C)]
 pub struct WheelCommand {
     /// The action's step number t (a stop from the watchdog repeats the last one).
@@ -343,7 +358,7 @@ impl MapKindTag {
 /// The sensory map's reference vectors and topology, published periodically for the logger
 /// (the paper's Fig. 3).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::MapSnapshot@4")]
+#[type_name("somnav::MapSnapshot@5")]
 #[repr(C)]
 pub struct MapSnapshot {
     /// The step it was taken at.
