@@ -151,6 +151,38 @@ pub fn rerun_venv() -> &'static Path {
     })
 }
 
+/// iceoryx2's stock Zenoh tunnel, the bridge of a graph on several hosts:
+/// `$SOMNAV_ZENOH_TUNNEL`, else `target/zenoh-tunnel/bin/iox2-link-tunnel-zenoh`, installed
+/// there on first use (`cargo install`, ~6 min; `.ci/run` does it before the tests).
+pub fn zenoh_tunnel() -> &'static Path {
+    static TUNNEL: OnceLock<PathBuf> = OnceLock::new();
+    TUNNEL.get_or_init(|| {
+        if let Some(t) = std::env::var_os("SOMNAV_ZENOH_TUNNEL") {
+            return PathBuf::from(t);
+        }
+        let root_dir = root().join("target/zenoh-tunnel");
+        let exe = root_dir.join("bin/iox2-link-tunnel-zenoh");
+        if !exe.exists() {
+            let ok = Command::new(env!("CARGO"))
+                .args(["install", "--locked", "--quiet", "--root"])
+                .arg(&root_dir)
+                .args([
+                    "iceoryx2-integrations-zenoh-link-tunnel-cli",
+                    "--version",
+                    "0.10.0",
+                ])
+                .status()
+                .is_ok_and(|s| s.success());
+            assert!(
+                ok,
+                "cannot install iox2-link-tunnel-zenoh into {}",
+                root_dir.display()
+            );
+        }
+        exe
+    })
+}
+
 /// Collisions per 100 steps over steps `from..=to` of a metrics CSV (from the 100-step
 /// windows that tile the span).
 pub fn collisions_per_100(csv: &str, from: u64, to: u64) -> f64 {

@@ -2,13 +2,13 @@
 //! launcher's start-up checks, `somnav status` and the tests.
 
 use crate::payload::{GraphStatus, Payload};
-use crate::port::{IpcError, Svc, err, quiet, service_name};
+use crate::port::{IpcError, Svc, domain, err, service_name};
 use iceoryx2::prelude::*;
 
 /// The nodes of graph `graph` now: (name, alive). Dead ones are what a killed process left.
 pub fn graph_nodes(graph: &str) -> Result<Vec<(String, bool)>, IpcError> {
     use iceoryx2::node::NodeView;
-    quiet();
+    domain()?;
     let prefix = format!("{graph}/");
     let mut out = Vec::new();
     iceoryx2::node::Node::<Svc>::list(Config::global_config(), |state| {
@@ -28,7 +28,7 @@ pub fn graph_nodes(graph: &str) -> Result<Vec<(String, bool)>, IpcError> {
 
 /// The names of the graphs that have a status service now (running launchers).
 pub fn running_graphs() -> Result<Vec<String>, IpcError> {
-    quiet();
+    domain()?;
     let mut out = Vec::new();
     <Svc as iceoryx2::service::Service>::list(Config::global_config(), |s| {
         let name = s.static_details.name().to_string();
@@ -47,7 +47,7 @@ pub fn running_graphs() -> Result<Vec<String>, IpcError> {
 
 /// The services of graph `graph` that exist now.
 pub fn graph_services(graph: &str) -> Result<Vec<String>, IpcError> {
-    quiet();
+    domain()?;
     let prefix = service_name(graph, "");
     let mut out = Vec::new();
     <Svc as iceoryx2::service::Service>::list(Config::global_config(), |s| {

@@ -50,6 +50,39 @@ pub(crate) fn quiet() {
     ONCE.call_once(|| set_log_level_from_env_or(LogLevel::Error));
 }
 
+/// The environment variable naming the iceoryx2 config of this process — its domain: the
+/// launcher of one host of a graph on several sets it for its processes from
+/// `[hosts.<name>] iceoryx2_config` (two hosts on one machine are two domains).
+pub const ICEORYX2_CONFIG_ENV: &str = "SOMNAV_ICEORYX2_CONFIG";
+
+/// Makes the file `$SOMNAV_ICEORYX2_CONFIG` names this process's iceoryx2 config, before
+/// any node or listing uses one (else iceoryx2's own lookup: `config/iceoryx2.toml` in the
+/// working folder, the user's, the system's). A file that cannot be used is an error naming
+/// it, every time it is asked.
+pub(crate) fn domain() -> Result<(), IpcError> {
+    quiet();
+    static SET: std::sync::OnceLock<Result<(), String>> = std::sync::OnceLock::new();
+    SET.get_or_init(|| {
+        let Some(path) = std::env::var_os(ICEORYX2_CONFIG_ENV) else {
+            return Ok(());
+        };
+        let shown = path.to_string_lossy().into_owned();
+        let fail = |e: &dyn Debug| {
+            format!(
+                "the iceoryx2 config {shown} (${ICEORYX2_CONFIG_ENV}, from [hosts.*] \
+                 iceoryx2_config) cannot be used: {e:?}; fix the file or unset the variable"
+            )
+        };
+        let file = FilePath::new(std::os::unix::ffi::OsStrExt::as_bytes(path.as_os_str()))
+            .map_err(|e| fail(&e))?;
+        Config::setup_global_config_from_file(&file)
+            .map(|_| ())
+            .map_err(|e| fail(&e))
+    })
+    .clone()
+    .map_err(IpcError)
+}
+
 /// Set by SIGINT / SIGTERM / SIGHUP: every loop finishes its step and returns.
 fn stop_flag() -> &'static Arc<AtomicBool> {
     static FLAG: std::sync::OnceLock<Arc<AtomicBool>> = std::sync::OnceLock::new();
@@ -75,7 +108,7 @@ impl Node {
     /// Opens the node `name` of graph `graph` in role `role`, with our own signal handling
     /// (iceoryx2's would swallow Ctrl-C), and removes what dead nodes left behind.
     pub fn open(graph: &str, name: &str, role: Role) -> Result<Node, IpcError> {
-        quiet();
+        domain()?;
         let stop = stop_flag().clone();
         let node_name = format!("{graph}/{name}");
         let nn: NodeName = node_name

@@ -115,6 +115,7 @@ fn lockstep(n: u64, config: &Path, logger: bool) -> anyhow::Result<Lockstep> {
             tmp.join("bench.rrd").display().to_string(),
         ],
         last_step: None,
+        part: None,
     };
     std::fs::create_dir_all(&tmp)?;
     // The bench reads what the launcher reads: it takes the launcher's place.

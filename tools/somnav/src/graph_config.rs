@@ -3,6 +3,7 @@
 //! Each process reads only its own keys; this is where unknown keys, bad values and missing
 //! world files are caught, each with the file, the line and the fix.
 
+use crate::hosts::{self, HostSpec, ZenohSpec};
 use serde::Deserialize;
 use somnav_experiments::RunConfig;
 use somnav_interfaces::config::{Learning, resolve};
@@ -18,6 +19,7 @@ use somnav_sim::{Body, RobotSpec};
 use somnav_world::World;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use toml::Spanned;
 
 /// Everything a graph config may say.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -70,6 +72,16 @@ pub struct GraphConfig {
     /// The launcher warns when no step has completed for this long while every process runs.
     #[serde(default = "default_stall_warn_s")]
     pub stall_warn_s: f64,
+    /// The graph's name (the prefix of its services) when `--graph` gives none; required for
+    /// a graph on several hosts, whose launchers must agree on it.
+    #[serde(default)]
+    pub name: Option<Spanned<String>>,
+    /// Which host runs which process, for a graph on several machines (empty: one machine).
+    #[serde(default)]
+    pub hosts: BTreeMap<String, HostSpec>,
+    /// How the hosts' bridges run.
+    #[serde(default)]
+    pub zenoh: ZenohSpec,
 }
 
 /// The longest duration a config may give (a day, seconds): longer is a typo.
@@ -168,6 +180,19 @@ impl Default for ProcessSpec {
     }
 }
 
+/// Checks a graph name: it prefixes every service (`somnav/<name>/...`) and names lock files,
+/// so letters, digits, `-` and `_` only, 1-64 of them.
+pub fn graph_name(name: &str) -> Result<(), String> {
+    let ok = |c: char| c.is_ascii_alphanumeric() || c == '-' || c == '_';
+    if (1..=64).contains(&name.len()) && name.chars().all(ok) {
+        Ok(())
+    } else {
+        Err(format!(
+            "name: '{name}' is no graph name; use 1-64 letters, digits, '-' or '_'"
+        ))
+    }
+}
+
 impl GraphConfig {
     /// The supervision of process `name` (the defaults unless configured). A restarted
     /// logger goes on in the recording's next segment, so it is restarted like the others.
@@ -202,10 +227,13 @@ impl GraphConfig {
         if cfg.body == BodyKind::Khepera {
             cfg.khepera.validate().map_err(bad)?;
         }
-        let names: Vec<&str> = topology::start_order(true)
+        let mut names: Vec<&str> = topology::start_order(true)
             .into_iter()
             .map(|r| process_name(r, cfg.body))
             .collect();
+        if !cfg.hosts.is_empty() {
+            names.push(crate::bridge::NAME);
+        }
         for (name, spec) in &cfg.processes {
             if !names.contains(&name.as_str()) {
                 return Err(bad(format!(
@@ -237,6 +265,30 @@ impl GraphConfig {
             "steps",
         )
         .map_err(bad)?;
+        let at = |(message, offset): hosts::SplitError| FileError {
+            path: path.to_path_buf(),
+            line: offset.map(|o| line_of(src, o)),
+            message,
+        };
+        if let Some(n) = &cfg.name {
+            graph_name(n.get_ref()).map_err(|m| at((m, Some(n.span().start))))?;
+        }
+        hosts::check(&cfg.hosts, &cfg.zenoh).map_err(at)?;
+        if !cfg.hosts.is_empty() && cfg.name.is_none() {
+            return Err(at((
+                "a graph on several hosts needs a `name` both launchers share (e.g. name = \"lab\")"
+                    .into(),
+                hosts::first_host(&cfg.hosts),
+            )));
+        }
+        for h in cfg.hosts.values_mut() {
+            for c in [&mut h.iceoryx2_config, &mut h.zenoh_config]
+                .into_iter()
+                .flatten()
+            {
+                *c = resolve(c, path);
+            }
+        }
         cfg.world = resolve(&cfg.world, path);
         // A world that cannot be used is reported at the config's `world` line, with the
         // world file's own message (which names its line, if the fault is inside it).
@@ -311,6 +363,25 @@ mod tests {
         .unwrap();
         let e = GraphConfig::load(&f).unwrap_err();
         assert_eq!(e.line, Some(3), "{e}");
+    }
+
+    #[test]
+    fn the_two_hosts_config_splits_the_khepera_graph_on_loopback() {
+        let c = GraphConfig::load(&root().join("config/two-hosts.toml")).unwrap();
+        assert_eq!(c.name.as_ref().map(|n| n.get_ref().as_str()), Some("lab"));
+        let robot = crate::hosts::HostPart::of(&c.hosts, "robot").unwrap();
+        assert_eq!(robot.local, [Role::Body, Role::Motor]);
+        assert_eq!(
+            robot.remote,
+            [Role::SensoryMap, Role::QLearner, Role::Logger]
+        );
+        // Loopback only, as every shipped config.
+        for h in c.hosts.values() {
+            for e in h.listen.iter().chain(&h.connect) {
+                assert!(e.get_ref().starts_with("tcp/127.0.0.1:"), "{}", e.get_ref());
+            }
+        }
+        assert_eq!(c.zenoh.tunnel, "iox2-link-tunnel-zenoh");
     }
 
     #[test]

@@ -4,6 +4,7 @@
 //! killed launcher leaves no orphans behind.
 
 use crate::graph_config::{BodyKind, process_name};
+use crate::hosts::HostPart;
 use somnav_node::ProcessArgs;
 use somnav_node::topology::{self, Role};
 use somnav_node::{Events, Node};
@@ -44,14 +45,35 @@ pub struct LaunchArgs {
     pub logger_sinks: Vec<String>,
     /// The run's last graph step (`--steps`), passed to the body.
     pub last_step: Option<u64>,
+    /// This host's part, for a graph on several hosts (`None`: all of it runs here).
+    pub part: Option<HostPart>,
 }
 
 impl LaunchArgs {
-    /// The roles that run: the launcher, the logger if asked for, the control loop.
+    /// The processes this launcher starts, in start order: the logger if asked for, the
+    /// control loop — those of its host only, for a graph on several.
+    pub fn processes(&self) -> Vec<Role> {
+        topology::start_order(self.logger)
+            .into_iter()
+            .filter(|r| self.part.as_ref().is_none_or(|p| p.runs(*r)))
+            .collect()
+    }
+
+    /// The roles that run here: the launcher and its processes.
     pub fn running(&self) -> Vec<Role> {
         let mut r = vec![Role::Launcher];
-        r.extend(topology::start_order(self.logger));
+        r.extend(self.processes());
         r
+    }
+
+    /// How many readers the per-step output of `role` waits for: those that run here, and
+    /// the bridge if any reader runs on another host (it subscribes for them all).
+    pub fn readers(&self, role: Role) -> usize {
+        let here = topology::readers(role, &self.running());
+        let far = self.part.as_ref().is_some_and(|p| {
+            topology::output(role).is_some_and(|l| l.readers.iter().any(|r| p.others_run(*r)))
+        });
+        here + usize::from(far)
     }
 
     /// The command line of the process of `role`: `resume` from its checkpoint, a body
@@ -61,7 +83,7 @@ impl LaunchArgs {
             seed: Some(self.seed),
             state_dir: Some(self.state_dir.clone()),
             resume,
-            readers: topology::readers(role, &self.running()).max(1),
+            readers: self.readers(role).max(1),
             start_seq,
             last_step: self.last_step.filter(|_| role == Role::Body),
             ..ProcessArgs::new(self.config.clone(), self.graph.clone())
@@ -161,6 +183,7 @@ mod tests {
             logger,
             logger_sinks: Vec::new(),
             last_step: None,
+            part: None,
         }
     }
 
@@ -190,5 +213,43 @@ mod tests {
         assert_eq!(args(true).process_args(Role::QLearner, false, 1).readers, 3);
         let swapped = args(true).process_args(Role::Body, false, 6400);
         assert_eq!((swapped.start_seq, swapped.seed), (6400, Some(3)));
+    }
+
+    #[test]
+    fn a_host_starts_its_own_processes_and_counts_the_bridge_for_readers_elsewhere() {
+        let text = r#"
+            [robot]
+            runs = ["body", "motor"]
+            listen = ["tcp/127.0.0.1:7447"]
+            [learner]
+            runs = ["sensory-map", "q-learner", "logger"]
+            connect = ["tcp/127.0.0.1:7447"]
+        "#;
+        let hosts: std::collections::BTreeMap<String, crate::hosts::HostSpec> =
+            toml::from_str(text).unwrap();
+        let on = |host: &str| LaunchArgs {
+            part: Some(HostPart::of(&hosts, host).unwrap()),
+            ..args(true)
+        };
+        let (robot, learner) = (on("robot"), on("learner"));
+        // Start order kept, the other host's processes left out.
+        assert_eq!(robot.processes(), [Role::Motor, Role::Body]);
+        assert_eq!(
+            learner.processes(),
+            [Role::Logger, Role::QLearner, Role::SensoryMap]
+        );
+        // By hand. Robot: frames go to the map and the logger, both on the learner: the
+        // bridge alone; wheel commands to the body here. Learner: actions to its launcher
+        // and logger here, and to the motor and the robot's launcher through the bridge;
+        // percepts to the Q-learner here.
+        assert_eq!(robot.readers(Role::Body), 1);
+        assert_eq!(robot.readers(Role::Motor), 1);
+        assert_eq!(learner.readers(Role::QLearner), 3);
+        assert_eq!(learner.readers(Role::SensoryMap), 1);
+        assert!(
+            HostPart::of(&hosts, "lab")
+                .unwrap_err()
+                .contains("learner, robot")
+        );
     }
 }

@@ -1,13 +1,15 @@
 //! The launcher of the somnav process graph: what one launcher owns ([`claim`]), its config
 //! schema ([`graph_config`]), starting and stopping processes ([`launch`]), one slot per
-//! process and its restart policy ([`supervise`]), the run loop ([`run`]), the clients of a
+//! process and its restart policy ([`supervise`]), the run loop ([`run`]), a graph split over hosts ([`hosts`]) and the bridge between them ([`bridge`]), the clients of a
 //! running graph ([`client`]: status, swap), and the graph printed from the topology table
 //! ([`graph_view`]).
 
+pub mod bridge;
 pub mod claim;
 pub mod client;
 pub mod graph_config;
 pub mod graph_view;
+pub mod hosts;
 pub mod launch;
 pub mod run;
 pub mod supervise;

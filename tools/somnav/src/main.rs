@@ -3,8 +3,10 @@
 use clap::{Parser, Subcommand};
 use somnav::claim::Claim;
 use somnav::graph_config::BodyKind;
+use somnav::hosts::HostPart;
 use somnav::launch::LaunchArgs;
 use somnav::{GraphConfig, client, graph_view, run};
+use somnav_node::Role;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -15,6 +17,8 @@ struct Cli {
     command: Command,
 }
 
+// Parsed once per process: the size of its largest variant is of no account.
+#[allow(clippy::large_enum_variant)]
 #[derive(Subcommand)]
 enum Command {
     /// Start every process of the graph and run it until --steps or Ctrl-C.
@@ -57,6 +61,10 @@ enum Command {
         /// `[logger]`, loopback by default) and stream to it.
         #[arg(long, conflicts_with = "connect")]
         spawn: bool,
+        /// For a graph on several hosts: which `[hosts.<name>]` this machine is; its launcher
+        /// starts that host's processes and the bridge to the others.
+        #[arg(long)]
+        host: Option<String>,
     },
     /// Show the running graphs (or one): processes, pids, restarts, step rate, last metrics.
     Status {
@@ -119,7 +127,30 @@ fn main() -> ExitCode {
                     .filter(|r| r.is_process())
                     .map(|r| somnav::graph_config::process_name(r, cfg.body))
                     .collect();
-                println!("{}: ok ({})", config.display(), procs.join(", "));
+                if cfg.hosts.is_empty() {
+                    println!("{}: ok ({})", config.display(), procs.join(", "));
+                } else {
+                    // Where each process runs; every host also runs its launcher and a bridge.
+                    let parts: Vec<String> = cfg
+                        .hosts
+                        .iter()
+                        .map(|(name, h)| {
+                            let runs: Vec<&str> = h
+                                .runs
+                                .get_ref()
+                                .iter()
+                                .map(|r| match somnav::hosts::role_named(r.get_ref()) {
+                                    Some(role) => {
+                                        somnav::graph_config::process_name(role, cfg.body)
+                                    }
+                                    None => r.get_ref().as_str(),
+                                })
+                                .collect();
+                            format!("{name}: {} + bridge", runs.join(", "))
+                        })
+                        .collect();
+                    println!("{}: ok ({})", config.display(), parts.join("; "));
+                }
                 ExitCode::SUCCESS
             }
             Err(e) => {
@@ -159,6 +190,7 @@ fn main() -> ExitCode {
             no_record,
             connect,
             spawn,
+            host,
         } => {
             let cfg = match GraphConfig::load(&config) {
                 Ok(c) => c,
@@ -167,8 +199,35 @@ fn main() -> ExitCode {
                     return ExitCode::from(2);
                 }
             };
-            let graph = graph.unwrap_or_else(|| format!("g{}", std::process::id()));
-            let record = (!no_record)
+            let part = match host_part(&cfg, host.as_deref(), &config) {
+                Ok(p) => p,
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return ExitCode::from(2);
+                }
+            };
+            let graph = graph
+                .or_else(|| cfg.name.as_ref().map(|n| n.get_ref().clone()))
+                .unwrap_or_else(|| format!("g{}", std::process::id()));
+            if let Err(e) = somnav::graph_config::graph_name(&graph) {
+                eprintln!("error: --graph: {e}");
+                return ExitCode::from(2);
+            }
+            // A host without the logger records nothing; asking it to is a mistake.
+            let records_here = part.as_ref().is_none_or(|p| p.runs(Role::Logger));
+            if !records_here && (record.is_some() || connect.is_some() || spawn) {
+                eprintln!(
+                    "error: host '{}' does not run the logger, so it cannot record or stream; \
+                     pass --record / --connect / --spawn on the host whose runs has \"logger\"",
+                    host.as_deref().unwrap_or_default()
+                );
+                return ExitCode::from(2);
+            }
+            if let Some(c) = part.as_ref().and_then(|p| p.spec.iceoryx2_config.as_ref()) {
+                // SAFETY: no other thread runs yet; every process started later inherits it.
+                unsafe { std::env::set_var(somnav_node::port::ICEORYX2_CONFIG_ENV, c) };
+            }
+            let record = (!no_record && records_here)
                 .then(|| record.unwrap_or_else(|| runs_dir.join(&graph).join("run.rrd")));
             let mut logger_sinks = Vec::new();
             if let Some(r) = &record {
@@ -197,6 +256,7 @@ fn main() -> ExitCode {
                 logger: !logger_sinks.is_empty(),
                 logger_sinks,
                 last_step: steps,
+                part,
             };
             // Held until the run ends: a second launcher with any of them is refused.
             let claims = match claim_all(&args, record.as_deref(), out.as_deref()) {
@@ -221,13 +281,40 @@ fn main() -> ExitCode {
     }
 }
 
+/// This machine's part of the graph: `None` for a graph on one machine; for one on several,
+/// the `[hosts.<host>]` table `--host` names (an error without it, or with it on one machine).
+fn host_part(
+    cfg: &GraphConfig,
+    host: Option<&str>,
+    config: &std::path::Path,
+) -> Result<Option<HostPart>, String> {
+    match (host, cfg.hosts.is_empty()) {
+        (None, true) => Ok(None),
+        (Some(h), true) => Err(format!(
+            "--host {h}: {} names no [hosts]; it runs on one machine, without --host",
+            config.display()
+        )),
+        (None, false) => Err(format!(
+            "{} runs on the hosts {}: say which this machine is with --host NAME",
+            config.display(),
+            cfg.hosts.keys().cloned().collect::<Vec<_>>().join(", ")
+        )),
+        (Some(h), false) => HostPart::of(&cfg.hosts, h).map(Some),
+    }
+}
+
 /// Claims what the run will own: its graph name, state folder, recording and `--out` folder.
 fn claim_all(
     args: &LaunchArgs,
     record: Option<&std::path::Path>,
     out: Option<&std::path::Path>,
 ) -> Result<Vec<Claim>, Box<dyn std::error::Error>> {
-    let mut claims = vec![Claim::graph(&args.graph)?];
+    // Two hosts of one graph may share a machine (two iceoryx2 domains): each claims its part.
+    let name = match &args.part {
+        Some(p) => format!("{}@{}", args.graph, p.name),
+        None => args.graph.clone(),
+    };
+    let mut claims = vec![Claim::graph(&name)?];
     std::fs::create_dir_all(&args.state_dir).map_err(|e| {
         format!(
             "cannot create the state folder {}: {e}",
@@ -256,5 +343,6 @@ fn graph_args(config: &std::path::Path, cfg: &GraphConfig, logger: bool) -> Laun
         logger,
         logger_sinks: Vec::new(),
         last_step: None,
+        part: None,
     }
 }

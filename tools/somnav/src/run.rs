@@ -1,16 +1,17 @@
 //! `somnav run`: start the graph, supervise it, answer swaps, publish its status, and stop
 //! it in order. One [`Slot`] per process; the main loop is [`run`].
 
+use crate::bridge::{self, Bridge};
 use crate::graph_config::{BodyKind, GraphConfig};
 use crate::launch::{self, LaunchArgs};
 use crate::supervise::{Slot, StallWatch, State, Verdict};
 use somnav_metrics::{MetricsCsv, SlidingWindow, StepAssembler, resume_point};
+use somnav_node::Role;
 use somnav_node::args::EXIT_GAVE_UP;
 use somnav_node::payload::{
     ActionMsg, GraphStatus, LoggerStats, MAX_BUFFER, MAX_PROCS, SwapReply, SwapRequest,
 };
 use somnav_node::swap::SwapServer;
-use somnav_node::topology::{self, Role};
 use somnav_node::viewer::SpawnedViewer;
 use somnav_node::{Events, Inbox, Node};
 use std::io::Write;
@@ -241,7 +242,7 @@ fn start(
     node: &Node,
 ) -> anyhow::Result<Vec<Slot>> {
     let mut slots: Vec<Slot> = Vec::new();
-    for role in topology::start_order(args.logger) {
+    for role in args.processes() {
         let mut child = match launch::spawn(role, cfg.body, args, resume, 1) {
             Ok(c) => c,
             Err(e) => {
@@ -529,7 +530,38 @@ pub fn run(
         .file_stem()
         .map_or("graph".into(), |s| s.to_string_lossy().into_owned());
     let mut log = StepLog::new(out, &condition, args.seed, steps, resume)?;
-    let mut slots = start(args, cfg, resume, &events, &node)?;
+    // The bridge first: the graph's services reach the other hosts from the first step.
+    let mut bridge = match &args.part {
+        Some(p) => {
+            let b = Bridge::start(
+                &args.graph,
+                &args.state_dir,
+                p,
+                &cfg.zenoh,
+                cfg.process(bridge::NAME),
+            )?;
+            events.info(
+                0,
+                &format!(
+                    "started {} (pid {}) for host '{}' to the others",
+                    bridge::NAME,
+                    b.pid(),
+                    p.name
+                ),
+            );
+            Some(b)
+        }
+        None => None,
+    };
+    let mut slots = match start(args, cfg, resume, &events, &node) {
+        Ok(s) => s,
+        Err(e) => {
+            if let Some(b) = &mut bridge {
+                b.stop(GRACE);
+            }
+            return Err(e);
+        }
+    };
     let names: Vec<&str> = slots.iter().map(Slot::name).collect();
     eprintln!(
         "somnav: graph '{}' ({:?}, seed {}) from {}: {}; state in {}",
@@ -574,6 +606,12 @@ pub fn run(
                 break;
             }
         }
+        if let Some(b) = &mut bridge
+            && let Err(f) = b.supervise(Instant::now(), log.step(), &events)
+        {
+            failure = Some(f);
+            break;
+        }
         if !slots.iter().any(Slot::restarting) && stall.check(Instant::now()) {
             // A warning goes to stderr too.
             events.warn(
@@ -609,6 +647,10 @@ pub fn run(
         &events,
         started,
     )?;
+    // The bridge last: what the other hosts still need of this one's end goes out.
+    if let Some(b) = &mut bridge {
+        b.stop(GRACE);
+    }
     if let Some(path) = log.finish(out)? {
         eprintln!("somnav: wrote {}", path.display());
     }

@@ -1,0 +1,287 @@
+//! One graph on several machines: which host runs which process (`[hosts.<name>]`), how the
+//! hosts reach each other over Zenoh, and the bridge each host's launcher starts (`[zenoh]`:
+//! the stock `iox2-link-tunnel-zenoh` of iceoryx2, carrying the graph's own services only).
+//!
+//! Checked here, with the line of the key at fault: every process on exactly one host, every
+//! endpoint of the form `<protocol>/<address>:<port>`, one host at least listening and every
+//! other connecting, and a graph `name` both launchers share.
+
+use serde::Deserialize;
+use somnav_interfaces::limits;
+use somnav_node::topology::Role;
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use toml::Spanned;
+
+/// A `[hosts.<name>]` table: what one machine runs and how its bridge meets the others.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HostSpec {
+    /// The processes it runs, by role name: `body` (the simulator or the Khepera, whichever
+    /// runs: the host with the serial port), `sensory-map`, `q-learner`, `motor`, `logger`.
+    pub runs: Spanned<Vec<Spanned<String>>>,
+    /// Zenoh endpoints its bridge listens on (`tcp/127.0.0.1:7447`); none unless named.
+    #[serde(default)]
+    pub listen: Vec<Spanned<String>>,
+    /// Zenoh endpoints of other hosts its bridge connects to.
+    #[serde(default)]
+    pub connect: Vec<Spanned<String>>,
+    /// A Zenoh config (json5) of the user's for this host's bridge, used as it is — for TLS or
+    /// user-password authentication on a real network — instead of `listen` / `connect`.
+    #[serde(default)]
+    pub zenoh_config: Option<PathBuf>,
+    /// The iceoryx2 config of this host's processes (its `global.prefix` / root path: two
+    /// hosts simulated on one machine are two domains); default: iceoryx2's own lookup.
+    #[serde(default)]
+    pub iceoryx2_config: Option<PathBuf>,
+}
+
+/// The `[zenoh]` table: how every host's bridge runs.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ZenohSpec {
+    /// The bridge program: iceoryx2's stock tunnel (`cargo install --locked
+    /// iceoryx2-integrations-zenoh-link-tunnel-cli --version 0.10.0`), on PATH or a path.
+    pub tunnel: String,
+    /// How often the bridge looks for new services and samples, ms (it also wakes when the
+    /// peer has data).
+    pub poll_ms: u64,
+}
+
+impl Default for ZenohSpec {
+    fn default() -> Self {
+        ZenohSpec {
+            tunnel: "iox2-link-tunnel-zenoh".into(),
+            poll_ms: 10,
+        }
+    }
+}
+
+/// The roles a host may run, by the names `runs` takes.
+const PLACEABLE: [Role; 5] = [
+    Role::Body,
+    Role::SensoryMap,
+    Role::QLearner,
+    Role::Motor,
+    Role::Logger,
+];
+
+/// A fault of the split: its message and the byte offset of the key at fault.
+pub type SplitError = (String, Option<usize>);
+
+/// One host's part of a graph on several: what it runs and what the others run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HostPart {
+    /// The host's name (`--host`).
+    pub name: String,
+    /// Its table.
+    pub spec: HostSpec,
+    /// The processes it runs.
+    pub local: Vec<Role>,
+    /// The processes the other hosts run.
+    pub remote: Vec<Role>,
+}
+
+impl HostPart {
+    /// The part of host `name` in `hosts`: an error naming the hosts there are if it is none.
+    pub fn of(hosts: &BTreeMap<String, HostSpec>, name: &str) -> Result<HostPart, String> {
+        let Some(spec) = hosts.get(name) else {
+            let names: Vec<&str> = hosts.keys().map(String::as_str).collect();
+            return Err(format!(
+                "--host {name}: the config has no [hosts.{name}]; its hosts are {}",
+                names.join(", ")
+            ));
+        };
+        let roles = |h: &HostSpec| -> Vec<Role> {
+            h.runs
+                .get_ref()
+                .iter()
+                .filter_map(|r| role_named(r.get_ref()))
+                .collect()
+        };
+        Ok(HostPart {
+            name: name.to_string(),
+            spec: spec.clone(),
+            local: roles(spec),
+            remote: hosts
+                .iter()
+                .filter(|(n, _)| n.as_str() != name)
+                .flat_map(|(_, h)| roles(h))
+                .collect(),
+        })
+    }
+
+    /// Whether this host runs `role` (every host runs its own launcher).
+    pub fn runs(&self, role: Role) -> bool {
+        role == Role::Launcher || self.local.contains(&role)
+    }
+
+    /// Whether another host runs `role` (every other host runs a launcher).
+    pub fn others_run(&self, role: Role) -> bool {
+        role == Role::Launcher || self.remote.contains(&role)
+    }
+}
+
+/// The role of a name in `runs`.
+pub fn role_named(name: &str) -> Option<Role> {
+    PLACEABLE.into_iter().find(|r| r.name() == name)
+}
+
+/// Checks the split of the graph over `hosts`: each process on one host, sound endpoints, a
+/// listener for every connector.
+pub fn check(hosts: &BTreeMap<String, HostSpec>, zenoh: &ZenohSpec) -> Result<(), SplitError> {
+    if hosts.is_empty() {
+        return Ok(());
+    }
+    limits::whole("zenoh.poll_ms", zenoh.poll_ms, 1, 10_000, "ms").map_err(|m| (m, None))?;
+    if zenoh.tunnel.trim().is_empty() {
+        return Err((
+            "zenoh.tunnel: empty; the stock bridge is iox2-link-tunnel-zenoh".into(),
+            None,
+        ));
+    }
+    if hosts.len() < 2 {
+        let (name, h) = hosts.iter().next().expect("one host");
+        return Err((
+            format!(
+                "[hosts.{name}] is the only host: a graph on one machine needs no [hosts]; \
+                 name a second host or remove the table"
+            ),
+            Some(h.runs.span().start),
+        ));
+    }
+    let mut placed: BTreeMap<Role, &str> = BTreeMap::new();
+    for (host, h) in hosts {
+        for r in h.runs.get_ref() {
+            let Some(role) = role_named(r.get_ref()) else {
+                let names: Vec<&str> = PLACEABLE.iter().map(|r| r.name()).collect();
+                return Err((
+                    format!(
+                        "hosts.{host}.runs: no process '{}'; a host runs some of {}",
+                        r.get_ref(),
+                        names.join(", ")
+                    ),
+                    Some(r.span().start),
+                ));
+            };
+            if let Some(other) = placed.insert(role, host) {
+                return Err((
+                    format!(
+                        "hosts.{host}.runs: '{}' runs on host '{other}' already; each process \
+                         runs on exactly one host",
+                        r.get_ref()
+                    ),
+                    Some(r.span().start),
+                ));
+            }
+        }
+        if h.zenoh_config.is_some() && !(h.listen.is_empty() && h.connect.is_empty()) {
+            return Err((
+                format!(
+                    "hosts.{host}: zenoh_config is used as it is, so its endpoints go in that \
+                     file; remove listen / connect here"
+                ),
+                Some(h.runs.span().start),
+            ));
+        }
+        for (key, list) in [("listen", &h.listen), ("connect", &h.connect)] {
+            for e in list {
+                endpoint(e.get_ref())
+                    .map_err(|m| (format!("hosts.{host}.{key}: {m}"), Some(e.span().start)))?;
+            }
+        }
+    }
+    // The control loop must run whole: a role nobody runs stops the ring. (The logger may
+    // be left out: the run is then unrecorded.)
+    for role in PLACEABLE {
+        if role != Role::Logger && !placed.contains_key(&role) {
+            return Err((
+                format!("no host runs '{}': add it to one host's runs", role.name()),
+                first_host(hosts),
+            ));
+        }
+    }
+    let own = |h: &HostSpec| h.zenoh_config.is_some();
+    if !hosts.values().any(|h| !h.listen.is_empty() || own(h)) {
+        return Err((
+            "no host listens: give one host `listen = [\"tcp/<address>:<port>\"]` and the \
+             others `connect` to it"
+                .into(),
+            first_host(hosts),
+        ));
+    }
+    for (host, h) in hosts {
+        if h.listen.is_empty() && h.connect.is_empty() && !own(h) {
+            return Err((
+                format!(
+                    "hosts.{host}: neither listens nor connects, so no other host reaches it; \
+                     add `connect = [...]` with another host's listen endpoint"
+                ),
+                Some(h.runs.span().start),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Where the first host table of the file is (its `runs`): the place of a fault of the split
+/// as a whole.
+pub fn first_host(hosts: &BTreeMap<String, HostSpec>) -> Option<usize> {
+    hosts.values().map(|h| h.runs.span().start).min()
+}
+
+/// Checks one Zenoh endpoint: `<protocol>/<address>:<port>` (`tcp/10.0.0.2:7447`,
+/// `tls/robot.local:7447`, `udp/[::1]:7447`), an optional `#...` metadata suffix allowed.
+pub fn endpoint(e: &str) -> Result<(), String> {
+    const PROTOCOLS: [&str; 5] = ["tcp", "udp", "tls", "quic", "ws"];
+    let e = e.split('#').next().unwrap_or("");
+    let Some((proto, addr)) = e.split_once('/') else {
+        return Err(format!(
+            "'{e}' is no endpoint; write <protocol>/<address>:<port>, e.g. tcp/127.0.0.1:7447"
+        ));
+    };
+    if !PROTOCOLS.contains(&proto) {
+        return Err(format!(
+            "'{e}': unknown protocol '{proto}'; one of {}",
+            PROTOCOLS.join(", ")
+        ));
+    }
+    let Some((host, port)) = addr.rsplit_once(':') else {
+        return Err(format!("'{e}': no port; write {proto}/<address>:<port>"));
+    };
+    if host.is_empty() {
+        return Err(format!("'{e}': no address before the port"));
+    }
+    match port.parse::<u16>() {
+        Ok(p) if p > 0 => Ok(()),
+        _ => Err(format!("'{e}': port '{port}' is not 1-65535")),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn endpoints_are_protocol_address_and_port() {
+        for ok in [
+            "tcp/127.0.0.1:7447",
+            "tls/robot.local:7447",
+            "udp/[::1]:7447",
+            "tcp/0.0.0.0:17447#iface=eth0",
+        ] {
+            assert_eq!(endpoint(ok), Ok(()), "{ok}");
+        }
+        for (bad, says) in [
+            ("127.0.0.1:7447", "no endpoint"),
+            ("http/1.2.3.4:80", "unknown protocol 'http'"),
+            ("tcp/1.2.3.4", "no port"),
+            ("tcp/:7447", "no address"),
+            ("tcp/1.2.3.4:0", "not 1-65535"),
+            ("tcp/1.2.3.4:70000", "not 1-65535"),
+        ] {
+            let e = endpoint(bad).unwrap_err();
+            assert!(e.contains(says), "{bad}: {e}");
+        }
+    }
+}
