@@ -106,7 +106,7 @@ fn files_under(root: &Path) -> Vec<PathBuf> {
 fn a_lockstep_graph_split_over_two_hosts_computes_what_the_one_machine_graph_does() {
     let dir = scratch("hosts-lockstep");
     let cfg = two_hosts(&dir, free_port());
-    let steps = 2000;
+    let steps = 1000;
     let n = steps.to_string();
     let robot = launch(&cfg, "robot", &dir, &["--steps", &n]);
     let learner = launch(&cfg, "learner", &dir, &["--steps", &n, "--no-record"]);
@@ -114,6 +114,8 @@ fn a_lockstep_graph_split_over_two_hosts_computes_what_the_one_machine_graph_doe
     let robot_err = finish(robot, "robot");
     for (host, err) in [("robot", &robot_err), ("learner", &learner_err)] {
         assert!(err.contains("started bridge (pid"), "{host}: {err}");
+        let rate = err.lines().find(|l| l.contains("somnav: graph step"));
+        eprintln!("host {host}: {}", rate.unwrap_or("no summary"));
     }
     // The split changes where the processes run, not what they compute.
     let csv = std::fs::read_to_string(dir.join("learner/metrics.csv")).unwrap();

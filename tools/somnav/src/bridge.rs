@@ -14,6 +14,7 @@ use crate::hosts::{HostPart, ZenohSpec};
 use crate::launch;
 use crate::supervise::{State, Supervisor, Verdict};
 use somnav_node::Events;
+use somnav_node::topology::{self, Role};
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -37,6 +38,22 @@ pub fn zenoh_json5(part: &HostPart) -> String {
         list(&part.spec.listen),
         list(&part.spec.connect)
     )
+}
+
+/// The per-step topics this host writes and another host reads: those whose every message
+/// crosses the bridge from here.
+pub fn crossing(part: &HostPart) -> Vec<&'static str> {
+    topology::TOPOLOGY
+        .iter()
+        .filter(|l| l.per_step)
+        .filter(|l| {
+            l.writers
+                .iter()
+                .any(|w| part.runs(*w) && *w != Role::Launcher)
+        })
+        .filter(|l| l.readers.iter().any(|r| part.others_run(*r)))
+        .map(|l| l.topic)
+        .collect()
 }
 
 /// The folder the bridge runs in: `<state>/bridge-<host>`.
@@ -83,7 +100,14 @@ pub fn spawn(
         .arg(&zenoh_cfg)
         .args(["--allow", &format!("somnav/{graph}/*")])
         .arg("--reactive")
-        .args(["--poll", &zenoh.poll_ms.to_string()])
+        .args(["--poll", &zenoh.poll_ms.to_string()]);
+    // Woken at once by the wake-up of each per-step topic written here and read elsewhere,
+    // not at its next poll: a step crosses without waiting for it.
+    for topic in crossing(part) {
+        cmd.args(["--listener", &format!("somnav/{graph}/{topic}/wake")]);
+    }
+    // Its warnings and errors, not its start-up chatter.
+    cmd.env("IOX2_LOG_LEVEL", "Warn")
         .stdin(Stdio::null())
         .stdout(Stdio::null());
     // SAFETY: prctl touches only the calling (child) process and is async-signal-safe.
@@ -207,5 +231,47 @@ impl Bridge {
             launch::stop(c, Instant::now() + grace);
         }
         self.state = State::Gone;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parts() -> (HostPart, HostPart) {
+        let hosts = crate::hosts::two_hosts();
+        (
+            HostPart::of(&hosts, "robot").unwrap(),
+            HostPart::of(&hosts, "learner").unwrap(),
+        )
+    }
+
+    #[test]
+    fn each_host_wakes_its_bridge_on_the_step_topics_that_leave_it() {
+        let (robot, learner) = parts();
+        // The frames go to the maps, the actions to the motor; the percepts and the wheel
+        // commands stay on their host.
+        assert_eq!(crossing(&robot), ["sensor_frame"]);
+        assert_eq!(crossing(&learner), ["action"]);
+    }
+
+    #[test]
+    fn the_zenoh_config_names_the_hosts_endpoints_and_scouts_nothing_else() {
+        let (robot, learner) = parts();
+        let r = zenoh_json5(&robot);
+        assert!(
+            r.contains(r#"listen: { endpoints: ["tcp/127.0.0.1:7447"] }"#),
+            "{r}"
+        );
+        assert!(r.contains("connect: { endpoints: [] }"), "{r}");
+        let l = zenoh_json5(&learner);
+        assert!(l.contains("listen: { endpoints: [] }"), "{l}");
+        assert!(
+            l.contains(r#"connect: { endpoints: ["tcp/127.0.0.1:7447"] }"#),
+            "{l}"
+        );
+        for c in [r, l] {
+            assert!(c.contains("multicast: { enabled: false }") && c.contains("mode: \"peer\""));
+        }
     }
 }

@@ -258,6 +258,21 @@ pub fn endpoint(e: &str) -> Result<(), String> {
     }
 }
 
+/// A robot host (body, motor; listening) and a learner host (the maps and the logger;
+/// connecting), for the tests of the modules that use a split.
+#[cfg(test)]
+pub(crate) fn two_hosts() -> BTreeMap<String, HostSpec> {
+    let text = r#"
+        [robot]
+        runs = ["body", "motor"]
+        listen = ["tcp/127.0.0.1:7447"]
+        [learner]
+        runs = ["sensory-map", "q-learner", "logger"]
+        connect = ["tcp/127.0.0.1:7447"]
+    "#;
+    toml::from_str(text).expect("two hosts")
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -217,16 +217,7 @@ mod tests {
 
     #[test]
     fn a_host_starts_its_own_processes_and_counts_the_bridge_for_readers_elsewhere() {
-        let text = r#"
-            [robot]
-            runs = ["body", "motor"]
-            listen = ["tcp/127.0.0.1:7447"]
-            [learner]
-            runs = ["sensory-map", "q-learner", "logger"]
-            connect = ["tcp/127.0.0.1:7447"]
-        "#;
-        let hosts: std::collections::BTreeMap<String, crate::hosts::HostSpec> =
-            toml::from_str(text).unwrap();
+        let hosts = crate::hosts::two_hosts();
         let on = |host: &str| LaunchArgs {
             part: Some(HostPart::of(&hosts, host).unwrap()),
             ..args(true)

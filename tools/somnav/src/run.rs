@@ -540,7 +540,7 @@ pub fn run(
                 &cfg.zenoh,
                 cfg.process(bridge::NAME),
             )?;
-            events.info(
+            events.announce(
                 0,
                 &format!(
                     "started {} (pid {}) for host '{}' to the others",
