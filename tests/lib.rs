@@ -4,9 +4,10 @@ use somnav::GraphConfig;
 use somnav_experiments::Agent;
 use somnav_metrics::{Curves, MetricsCsv};
 use somnav_sim::World;
+use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
-use std::process::Command;
-use std::sync::OnceLock;
+use std::process::{Command, Stdio};
+use std::sync::{Arc, Mutex, OnceLock};
 use std::time::{Duration, Instant};
 
 /// The repository root.
@@ -151,36 +152,72 @@ pub fn rerun_venv() -> &'static Path {
     })
 }
 
-/// iceoryx2's stock Zenoh tunnel, the bridge of a graph on several hosts:
-/// `$SOMNAV_ZENOH_TUNNEL`, else `target/zenoh-tunnel/bin/iox2-link-tunnel-zenoh`, installed
-/// there on first use (`cargo install`, ~6 min; `.ci/run` does it before the tests).
-pub fn zenoh_tunnel() -> &'static Path {
-    static TUNNEL: OnceLock<PathBuf> = OnceLock::new();
-    TUNNEL.get_or_init(|| {
-        if let Some(t) = std::env::var_os("SOMNAV_ZENOH_TUNNEL") {
-            return PathBuf::from(t);
+/// The robot at the other end of a pty.
+#[derive(Clone, Copy)]
+pub enum Robot {
+    /// This project's emulator (`somnav-khepera-emu`).
+    Emulator,
+    /// `tests/khepera_peer.py`: a Khepera II written apart from the project (its own room,
+    /// sensors and position controller; no code shared with the driver).
+    Peer,
+}
+
+/// A robot program running, and what it printed after its device line.
+pub struct RobotProcess {
+    /// The program.
+    pub child: std::process::Child,
+    /// The pty device it printed.
+    pub device: String,
+    /// Every line it printed since, as one text.
+    pub printed: Arc<Mutex<String>>,
+    /// The same lines, each with when it was read: a trace to time what the driver did.
+    pub timed: Arc<Mutex<Vec<(Instant, String)>>>,
+}
+
+/// Starts `robot` with `args`; its output is collected by a thread, so its pipe never fills.
+pub fn start_robot(robot: Robot, args: &[&str]) -> RobotProcess {
+    let (mut cmd, prefix) = match robot {
+        Robot::Emulator => (
+            Command::new(bin_dir().join("somnav-khepera-emu")),
+            "khepera-emu: device ",
+        ),
+        Robot::Peer => {
+            let mut c = Command::new("python3");
+            c.arg(root().join("tests/khepera_peer.py"));
+            (c, "khepera-peer: device ")
         }
-        let root_dir = root().join("target/zenoh-tunnel");
-        let exe = root_dir.join("bin/iox2-link-tunnel-zenoh");
-        if !exe.exists() {
-            let ok = Command::new(env!("CARGO"))
-                .args(["install", "--locked", "--quiet", "--root"])
-                .arg(&root_dir)
-                .args([
-                    "iceoryx2-integrations-zenoh-link-tunnel-cli",
-                    "--version",
-                    "0.10.0",
-                ])
-                .status()
-                .is_ok_and(|s| s.success());
-            assert!(
-                ok,
-                "cannot install iox2-link-tunnel-zenoh into {}",
-                root_dir.display()
-            );
+    };
+    let mut child = cmd
+        .current_dir(root())
+        .args(args)
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut out = BufReader::new(child.stdout.take().unwrap());
+    let mut line = String::new();
+    out.read_line(&mut line).unwrap();
+    let device = line
+        .strip_prefix(prefix)
+        .unwrap_or_else(|| panic!("no device line: {line:?}"))
+        .trim()
+        .to_string();
+    let printed = Arc::new(Mutex::new(String::new()));
+    let timed = Arc::new(Mutex::new(Vec::new()));
+    let (p, t) = (printed.clone(), timed.clone());
+    std::thread::spawn(move || {
+        for l in out.lines().map_while(Result::ok) {
+            let mut s = p.lock().unwrap();
+            s.push_str(&l);
+            s.push('\n');
+            t.lock().unwrap().push((Instant::now(), l));
         }
-        exe
-    })
+    });
+    RobotProcess {
+        child,
+        device,
+        printed,
+        timed,
+    }
 }
 
 /// Collisions per 100 steps over steps `from..=to` of a metrics CSV (from the 100-step

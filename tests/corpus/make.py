@@ -102,8 +102,8 @@ GRAPH = {
                        f'{W}\nname = "lab/one"\n'),
     "hosts-unknown-key": ("unknown field `port`", 6,
                           f'{W}\nname = "lab"\n[hosts.learner]\nruns = ["sensory-map", "q-learner"]\nlisten = ["tcp/127.0.0.1:17447"]\nport = 3\n'),
-    "zenoh-poll-zero": ("zenoh.poll_ms = 0 is out of range", None,
-                        f'{W}\nname = "lab"\n[hosts.learner]\nruns = ["sensory-map", "q-learner"]\nlisten = ["tcp/127.0.0.1:17447"]\n[hosts.robot]\nruns = ["body", "motor"]\nconnect = ["tcp/127.0.0.1:17447"]\n[zenoh]\npoll_ms = 0\n'),
+    "zenoh-discover-zero": ("zenoh.discover_ms = 0 is out of range", None,
+                        f'{W}\nname = "lab"\n[hosts.learner]\nruns = ["sensory-map", "q-learner"]\nlisten = ["tcp/127.0.0.1:17447"]\n[hosts.robot]\nruns = ["body", "motor"]\nconnect = ["tcp/127.0.0.1:17447"]\n[zenoh]\ndiscover_ms = 0\n'),
 }
 
 WORLD_HEAD = 'name = "corpus"\n'

@@ -1,11 +1,16 @@
 //! One graph on two hosts (issue 14), tested on one machine as two: two iceoryx2 domains (each
 //! host's processes with an iceoryx2 config of their own root path and prefix, so neither
-//! sees the other's shared memory), joined by iceoryx2's stock Zenoh tunnel over loopback TCP,
-//! which each host's launcher starts as its bridge.
+//! sees the other's shared memory), joined over loopback TCP by the bridge (`somnav-bridge`,
+//! iceoryx2's link over Zenoh) each host's launcher starts.
 
-use somnav_tests::{Table, config_text, in_process_csv, scratch, somnav, zenoh_tunnel};
+use somnav_node::port::ICEORYX2_CONFIG_ENV;
+use somnav_tests::{
+    Robot, Table, collisions_per_100, config_text, in_process_csv, rrd_script, scratch, somnav,
+    start_robot, wait_until,
+};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Stdio};
+use std::time::{Duration, Instant};
 
 /// A loopback TCP port free now (the OS's pick), for the robot host's Zenoh listener.
 fn free_port() -> u16 {
@@ -31,14 +36,13 @@ fn domain(dir: &Path, host: &str) -> (PathBuf, PathBuf) {
     (cfg, root)
 }
 
-/// config/sim.toml (named `sim.toml` in `dir`, so the metrics carry the same condition) split
+/// The graph config `text` (written to `dir/file`, so the metrics carry its condition) split
 /// over two hosts: the robot runs the body and the motor and listens on `port`, the learner
-/// the maps (and the logger) and connects to it.
-fn two_hosts(dir: &Path, port: u16) -> PathBuf {
+/// the maps (and the logger) and connects to it; each host its own iceoryx2 domain.
+fn split(dir: &Path, port: u16, file: &str, text: &str) -> PathBuf {
     let (robot, _) = domain(dir, "robot");
     let (learner, _) = domain(dir, "learner");
-    let text = config_text("sim.toml");
-    let cfg = dir.join("sim.toml");
+    let cfg = dir.join(file);
     std::fs::write(
         &cfg,
         format!(
@@ -46,16 +50,67 @@ fn two_hosts(dir: &Path, port: u16) -> PathBuf {
              [hosts.robot]\nruns = [\"body\", \"motor\"]\nlisten = [\"tcp/127.0.0.1:{port}\"]\n\
              iceoryx2_config = {:?}\n\
              [hosts.learner]\nruns = [\"sensory-map\", \"q-learner\", \"logger\"]\n\
-             connect = [\"tcp/127.0.0.1:{port}\"]\niceoryx2_config = {:?}\n\
-             [zenoh]\ntunnel = {:?}\n",
-            somnav_tests::graph_name("hosts"),
+             connect = [\"tcp/127.0.0.1:{port}\"]\niceoryx2_config = {:?}\n",
+            somnav_tests::graph_name(file.trim_end_matches(".toml")),
             robot.display().to_string(),
             learner.display().to_string(),
-            zenoh_tunnel().display().to_string()
         ),
     )
     .unwrap();
     cfg
+}
+
+/// The graph name of a config [`split`] wrote.
+fn graph_of(cfg: &Path) -> String {
+    let text = std::fs::read_to_string(cfg).unwrap();
+    let first = text.lines().next().unwrap();
+    first
+        .strip_prefix("name = \"")
+        .and_then(|r| r.strip_suffix('"'))
+        .unwrap()
+        .to_string()
+}
+
+/// `somnav status --graph graph` as run on `host` (in its iceoryx2 domain).
+fn status_on(dir: &Path, host: &str, graph: &str) -> String {
+    let out = somnav()
+        .env(
+            ICEORYX2_CONFIG_ENV,
+            dir.join(format!("iceoryx2-{host}.toml")),
+        )
+        .args(["status", "--graph", graph])
+        .output()
+        .expect("run somnav status");
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// The step host `host`'s part is at, in a status text (0 if it is not there).
+fn step_in(status: &str, host: &str) -> u64 {
+    part_in(status, host)
+        .split("  step ")
+        .nth(1)
+        .and_then(|r| r.split_whitespace().next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or(0)
+}
+
+/// The pid of `process` in host `host`'s part of a status text, if it runs.
+fn pid_in(status: &str, host: &str, process: &str) -> Option<u32> {
+    part_in(status, host)
+        .lines()
+        .map(|l| l.split_whitespace().collect::<Vec<_>>())
+        .find(|w| w.first() == Some(&process) && w.last() == Some(&"up"))
+        .and_then(|w| w.get(1)?.parse().ok())
+}
+
+/// Host `host`'s part of a status text: from its header line to the next header.
+fn part_in<'a>(status: &'a str, host: &str) -> &'a str {
+    let Some(at) = status.find(&format!("  host {host}  ")) else {
+        return "";
+    };
+    let rest = &status[at..];
+    let end = rest[1..].find("\ngraph ").map_or(rest.len(), |e| e + 1);
+    &rest[..end]
 }
 
 /// Starts the launcher of `host` for `cfg`, its state (and `--out`) in `dir/<host>`.
@@ -105,11 +160,32 @@ fn files_under(root: &Path) -> Vec<PathBuf> {
 #[test]
 fn a_lockstep_graph_split_over_two_hosts_computes_what_the_one_machine_graph_does() {
     let dir = scratch("hosts-lockstep");
-    let cfg = two_hosts(&dir, free_port());
+    let cfg = split(&dir, free_port(), "sim.toml", &config_text("sim.toml"));
+    let graph = graph_of(&cfg);
     let steps = 1000;
     let n = steps.to_string();
     let robot = launch(&cfg, "robot", &dir, &["--steps", &n]);
     let learner = launch(&cfg, "learner", &dir, &["--steps", &n, "--no-record"]);
+    // Either host's status shows the whole graph: both parts, both ends of the link.
+    for (on, other) in [("robot", "learner"), ("learner", "robot")] {
+        let mut last = String::new();
+        wait_until(
+            &format!("the status on {on} never showed the whole graph"),
+            Duration::from_secs(60),
+            Duration::from_millis(100),
+            || {
+                last = status_on(&dir, on, &graph);
+                step_in(&last, "robot") > 0
+                    && step_in(&last, "learner") > 0
+                    && pid_in(&last, on, "bridge").is_some()
+                    && last.contains(&format!("link {on} -> {other}: up"))
+                    && last.contains(&format!("link {other} -> {on}: up"))
+            },
+        );
+        assert!(pid_in(&last, "robot", "sim").is_some(), "{last}");
+        assert!(pid_in(&last, "learner", "q-learner").is_some(), "{last}");
+        eprintln!("status on {on}:\n{last}");
+    }
     let learner_err = finish(learner, "learner");
     let robot_err = finish(robot, "robot");
     for (host, err) in [("robot", &robot_err), ("learner", &learner_err)] {
@@ -126,5 +202,279 @@ fn a_lockstep_graph_split_over_two_hosts_computes_what_the_one_machine_graph_doe
     for host in ["robot", "learner"] {
         let left = files_under(&dir.join(format!("iox-{host}")));
         assert!(left.is_empty(), "host {host} left {left:?}");
+    }
+}
+
+/// Collisions per 100 steps of the random policy over 400 steps on the emulated robot, the
+/// whole graph on one host: the baseline of the learning test.
+fn random_policy_on_one_host(dir: &Path, emu_args: &[&str]) -> f64 {
+    let tty = dir.join("tty-random");
+    let mut args = vec!["--link", tty.to_str().unwrap()];
+    args.extend_from_slice(emu_args);
+    let mut emu = start_robot(Robot::Emulator, &args);
+    let cfg = dir.join("random.toml");
+    std::fs::write(
+        &cfg,
+        khepera_text(&tty).replace("selector = \"boltzmann\"", "selector = \"random\""),
+    )
+    .unwrap();
+    let out = somnav()
+        .arg("run")
+        .arg(&cfg)
+        .args(["--steps", "400", "--no-record", "--graph"])
+        .arg(somnav_tests::graph_name("hosts-random"))
+        .arg("--out")
+        .arg(dir.join("random"))
+        .arg("--state-dir")
+        .arg(dir.join("random/state"))
+        .output()
+        .unwrap();
+    emu.child.kill().unwrap();
+    emu.child.wait().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let csv = std::fs::read_to_string(dir.join("random/metrics.csv")).unwrap();
+    collisions_per_100(&csv, 1, 400)
+}
+
+/// config/khepera.toml on the pty `tty`, in realtime at 50 steps a second.
+fn khepera_text(tty: &Path) -> String {
+    config_text("khepera.toml")
+        .replace(
+            "port = \"/tmp/somnav-khepera\"",
+            &format!("port = {:?}", tty.display().to_string()),
+        )
+        .replace("mode = \"realtime\"", "mode = \"realtime\"\nrate_hz = 50.0")
+}
+
+/// When each line of a robot's trace that starts with `prefix` was read.
+fn times_of(timed: &[(Instant, String)], prefix: &str) -> Vec<Instant> {
+    timed
+        .iter()
+        .filter(|(_, l)| l.starts_with(prefix))
+        .map(|(t, _)| *t)
+        .collect()
+}
+
+#[test]
+fn the_emulated_khepera_on_the_robot_host_learns_and_a_killed_bridge_stops_its_wheels_until_the_link_is_back()
+ {
+    let dir = scratch("hosts-khepera");
+    // The emulator of the one-host learning test: its clock 20 times the wall clock.
+    let emu_args = ["--speedup", "20", "--seed", "5"];
+    let random = random_policy_on_one_host(&dir, &emu_args);
+    let tty = dir.join("tty");
+    let mut args = vec!["--link", tty.to_str().unwrap(), "--trace"];
+    args.extend_from_slice(&emu_args);
+    let mut emu = start_robot(Robot::Emulator, &args);
+    let cfg = split(&dir, free_port(), "khepera.toml", &khepera_text(&tty));
+    let graph = graph_of(&cfg);
+    let rrd = dir.join("run.rrd");
+    let steps = 1500;
+    let n = steps.to_string();
+    let robot = launch(&cfg, "robot", &dir, &["--steps", &n]);
+    let learner = launch(
+        &cfg,
+        "learner",
+        &dir,
+        &["--steps", &n, "--record", rrd.to_str().unwrap()],
+    );
+    // Mid-run, the robot host's bridge dies (the link gone, as if the network went).
+    let mut st = String::new();
+    wait_until(
+        "the graph never reached step 500",
+        Duration::from_secs(120),
+        Duration::from_millis(100),
+        || {
+            st = status_on(&dir, "robot", &graph);
+            step_in(&st, "robot") >= 500
+        },
+    );
+    let bridge = pid_in(&st, "robot", "bridge").unwrap_or_else(|| panic!("no bridge: {st}"));
+    let killed = Instant::now();
+    assert!(unsafe { libc::kill(bridge as i32, libc::SIGKILL) } == 0);
+    let learner_err = finish(learner, "learner");
+    let robot_err = finish(robot, "robot");
+    emu.child.kill().unwrap();
+    emu.child.wait().unwrap();
+
+    // The run completed, every step of it, and learnt as on one host.
+    let csv = std::fs::read_to_string(dir.join("learner/metrics.csv")).unwrap();
+    let t = Table::parse(&csv);
+    t.assert_covers(1, steps);
+    let late = collisions_per_100(&csv, 1101, 1500);
+    eprintln!(
+        "emulated robot over the link: steps 1101-1500 {late:.2} collisions/100, random {random:.2}"
+    );
+    assert!(late < 0.4 * random, "late {late:.2}, random {random:.2}");
+    // The bridge was restarted by its launcher; no process of the graph was.
+    assert!(robot_err.contains("bridge exited"), "{robot_err}");
+    assert!(robot_err.contains("restarted bridge"), "{robot_err}");
+    for (host, err) in [("robot", &robot_err), ("learner", &learner_err)] {
+        assert!(err.contains(" 0 restarts"), "{host}: {err}");
+    }
+    // Both ends saw the link go and come back.
+    assert!(
+        learner_err.contains("link from 'learner' to 'robot' down"),
+        "{learner_err}"
+    );
+    assert!(
+        learner_err.contains("link from 'learner' to 'robot' up again"),
+        "{learner_err}"
+    );
+    // The robot side stopped the wheels: its watchdogs fired, and after the kill the robot
+    // got its stop and no target to drive to until the link was back, longer than the
+    // watchdog.
+    assert!(robot_err.contains("watchdog: no"), "{robot_err}");
+    let timed = emu.timed.lock().unwrap().clone();
+    let targets = times_of(&timed, "khepera-emu: got C,");
+    let stops = times_of(&timed, "khepera-emu: got D,0,0");
+    let watchdog = Duration::from_millis(500);
+    let stopped = stops
+        .iter()
+        .find(|t| **t >= killed)
+        .expect("a stop after the kill");
+    assert!(
+        *stopped - killed <= watchdog,
+        "stopped {:?} after the kill",
+        *stopped - killed
+    );
+    let resumed = targets
+        .iter()
+        .find(|t| **t > *stopped)
+        .expect("moves after the outage");
+    let outage = *resumed - *stopped;
+    eprintln!(
+        "wheels stopped {:?} after the kill, still for {outage:?}",
+        *stopped - killed
+    );
+    assert!(
+        outage > watchdog,
+        "the wheels were still for only {outage:?}"
+    );
+    // The learner's recording holds the robot host's frames and events like a one-machine run
+    // (not those sent while the link was not up — at the start or in the outage: they are on
+    // the robot's terminal; the robot's launcher tells the outage again at the first step over
+    // the link).
+    let events = rrd_script("rrd_layout.py", &rrd);
+    for want in [
+        "launcher: link from 'robot' to 'learner' back: down",
+        "launcher: link from 'learner' to 'robot' down",
+    ] {
+        assert!(
+            events.contains(want),
+            "no '{want}' in the recording:\n{events}"
+        );
+    }
+    let frames = somnav_tests::frame_times(std::slice::from_ref(&rrd));
+    assert_eq!(frames.len() as u64, steps + 1, "frames recorded");
+}
+
+/// A Zenoh config (json5) for a host's own `zenoh_config`: its endpoints, no scouting, and
+/// user-password authentication as `user` / `password`, admitting the users of `users`.
+fn zenoh_with_auth(
+    dir: &Path,
+    host: &str,
+    endpoints: &str,
+    user: &str,
+    password: &str,
+    users: &str,
+) -> PathBuf {
+    let dict = dir.join(format!("{host}-users.txt"));
+    std::fs::write(&dict, users).unwrap();
+    let f = dir.join(format!("{host}.json5"));
+    std::fs::write(
+        &f,
+        format!(
+            "{{\n  mode: \"peer\",\n  {endpoints},\n  scouting: {{ multicast: {{ enabled: false }}, \
+             gossip: {{ enabled: false }} }},\n  transport: {{ auth: {{ usrpwd: {{ user: {user:?}, \
+             password: {password:?}, dictionary_file: {:?} }} }} }},\n}}\n",
+            dict.display().to_string()
+        ),
+    )
+    .unwrap();
+    f
+}
+
+/// [`split`] with each host's own Zenoh config (user-password authentication) instead of its
+/// endpoints; the learner logs in with `password`.
+fn split_with_auth(dir: &Path, port: u16, password: &str) -> PathBuf {
+    let robot = zenoh_with_auth(
+        dir,
+        "robot",
+        &format!("listen: {{ endpoints: [\"tcp/127.0.0.1:{port}\"] }}"),
+        "robot",
+        "r0bot-pw",
+        "learner:s3cret-pw\n",
+    );
+    let learner = zenoh_with_auth(
+        dir,
+        "learner",
+        &format!("connect: {{ endpoints: [\"tcp/127.0.0.1:{port}\"] }}"),
+        "learner",
+        password,
+        "robot:r0bot-pw\n",
+    );
+    let cfg = split(dir, port, "sim.toml", &config_text("sim.toml"));
+    let text = std::fs::read_to_string(&cfg)
+        .unwrap()
+        .replace(
+            &format!("listen = [\"tcp/127.0.0.1:{port}\"]\n"),
+            &format!("zenoh_config = {:?}\n", robot.display().to_string()),
+        )
+        .replace(
+            &format!("connect = [\"tcp/127.0.0.1:{port}\"]\n"),
+            &format!("zenoh_config = {:?}\n", learner.display().to_string()),
+        );
+    std::fs::write(&cfg, text).unwrap();
+    cfg
+}
+
+#[test]
+fn with_user_password_authentication_only_a_host_that_knows_the_password_joins_the_graph() {
+    // The right password: the graph runs across the link.
+    let dir = scratch("hosts-auth");
+    let cfg = split_with_auth(&dir, free_port(), "s3cret-pw");
+    let robot = launch(&cfg, "robot", &dir, &["--steps", "200"]);
+    let learner = launch(&cfg, "learner", &dir, &["--steps", "200", "--no-record"]);
+    let learner_err = finish(learner, "learner");
+    finish(robot, "robot");
+    let csv = std::fs::read_to_string(dir.join("learner/metrics.csv")).unwrap();
+    Table::parse(&csv).assert_covers(1, 200);
+    assert!(
+        learner_err.contains("link from 'learner' to 'robot' up"),
+        "{learner_err}"
+    );
+
+    // A wrong one: Zenoh refuses the session, the link never comes up, no step is made.
+    let dir = scratch("hosts-auth-wrong");
+    let cfg = split_with_auth(&dir, free_port(), "guessed");
+    let graph = graph_of(&cfg);
+    let robot = launch(&cfg, "robot", &dir, &["--steps", "200"]);
+    let learner = launch(&cfg, "learner", &dir, &["--steps", "200", "--no-record"]);
+    let mut st = String::new();
+    wait_until(
+        "the learner's bridge never reported its link",
+        Duration::from_secs(60),
+        Duration::from_millis(100),
+        || {
+            st = status_on(&dir, "learner", &graph);
+            st.contains("link learner -> (no peer yet): DOWN")
+        },
+    );
+    std::thread::sleep(Duration::from_secs(2));
+    let st = status_on(&dir, "learner", &graph);
+    assert!(st.contains("link learner -> (no peer yet): DOWN"), "{st}");
+    assert_eq!(step_in(&st, "learner"), 0, "{st}");
+    assert!(!st.contains("host robot"), "the robot's part crossed: {st}");
+    for (mut child, host) in [(learner, "learner"), (robot, "robot")] {
+        unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+        let status = child.wait().unwrap();
+        let err = std::io::read_to_string(child.stderr.take().unwrap()).unwrap_or_default();
+        assert!(!err.contains("panicked"), "{host}: {status}\n{err}");
+        assert!(!err.contains(" up (round trip"), "{host}: {err}");
     }
 }

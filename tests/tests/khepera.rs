@@ -3,21 +3,10 @@
 
 use somnav_khepera::protocol::{Command, ProtocolError, Reply};
 use somnav_khepera::{Link, LinkError};
-use somnav_tests::{Table, bin_dir, collisions_per_100, root, wait_for_step};
-use std::io::{BufRead, BufReader};
+use somnav_tests::{Robot, Table, collisions_per_100, root, wait_for_step};
 use std::process::{Child, Command as Process, Stdio};
 use std::sync::{Arc, Mutex, OnceLock};
 use std::time::Duration;
-
-/// The robot at the other end of the pty.
-#[derive(Clone, Copy)]
-enum Robot {
-    /// This project's emulator (`somnav-khepera-emu`).
-    Emulator,
-    /// `tests/khepera_peer.py`: a Khepera II written apart from the project (its own room,
-    /// sensors and position controller; no code shared with the driver).
-    Peer,
-}
 
 /// The emulator started with `args`, the device path it printed, and what it prints after
 /// that (collected by a thread, so its pipe never fills).
@@ -27,41 +16,8 @@ fn emulator(args: &[&str]) -> (Child, String, Arc<Mutex<String>>) {
 
 /// [`emulator`] for either robot.
 fn start_robot(robot: Robot, args: &[&str]) -> (Child, String, Arc<Mutex<String>>) {
-    let (mut cmd, prefix) = match robot {
-        Robot::Emulator => (
-            Process::new(bin_dir().join("somnav-khepera-emu")),
-            "khepera-emu: device ",
-        ),
-        Robot::Peer => {
-            let mut c = Process::new("python3");
-            c.arg(root().join("tests/khepera_peer.py"));
-            (c, "khepera-peer: device ")
-        }
-    };
-    let mut child = cmd
-        .current_dir(root())
-        .args(args)
-        .stdout(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut out = BufReader::new(child.stdout.take().unwrap());
-    let mut line = String::new();
-    out.read_line(&mut line).unwrap();
-    let device = line
-        .strip_prefix(prefix)
-        .unwrap_or_else(|| panic!("no device line: {line:?}"))
-        .trim()
-        .to_string();
-    let rest = Arc::new(Mutex::new(String::new()));
-    let sink = rest.clone();
-    std::thread::spawn(move || {
-        for l in out.lines().map_while(Result::ok) {
-            let mut s = sink.lock().unwrap();
-            s.push_str(&l);
-            s.push('\n');
-        }
-    });
-    (child, device, rest)
+    let r = somnav_tests::start_robot(robot, args);
+    (r.child, r.device, r.printed)
 }
 
 const T: Duration = Duration::from_millis(500);

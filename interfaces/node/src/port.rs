@@ -59,7 +59,7 @@ pub const ICEORYX2_CONFIG_ENV: &str = "SOMNAV_ICEORYX2_CONFIG";
 /// any node or listing uses one (else iceoryx2's own lookup: `config/iceoryx2.toml` in the
 /// working folder, the user's, the system's). A file that cannot be used is an error naming
 /// it, every time it is asked.
-pub(crate) fn domain() -> Result<(), IpcError> {
+pub fn domain() -> Result<(), IpcError> {
     quiet();
     static SET: std::sync::OnceLock<Result<(), String>> = std::sync::OnceLock::new();
     SET.get_or_init(|| {

@@ -4,8 +4,8 @@
 //! the table lists its role, so a reader the table does not know is an error, not a hang.
 
 use crate::payload::{
-    ActionMsg, Event, GraphStatus, LoggerStats, MapSnapshot, Payload, Percept, SensorFrame,
-    SwapRequest, WheelCommand,
+    ActionMsg, Event, GraphStatus, LinkStatus, LoggerStats, MapSnapshot, Payload, Percept,
+    SensorFrame, SwapRequest, WheelCommand,
 };
 
 /// A role in the graph. The body is one role whichever process plays it (the simulator or the
@@ -27,11 +27,13 @@ pub enum Role {
     /// A tool that looks at a running graph (`somnav status`, `somnav swap`, a test); never
     /// waited for.
     Client,
+    /// The link of a graph on several hosts (`somnav-bridge`): reports the link's state.
+    Bridge,
 }
 
 impl Role {
     /// The roles of the control loop and its observers, in the order of the data flow.
-    pub const ALL: [Role; 7] = [
+    pub const ALL: [Role; 8] = [
         Role::Body,
         Role::SensoryMap,
         Role::QLearner,
@@ -39,6 +41,7 @@ impl Role {
         Role::Logger,
         Role::Launcher,
         Role::Client,
+        Role::Bridge,
     ];
 
     /// The role's name, as configs (`[processes.<name>]`) and status lines show it.
@@ -51,12 +54,15 @@ impl Role {
             Role::Logger => "logger",
             Role::Launcher => "launcher",
             Role::Client => "client",
+            Role::Bridge => "bridge",
         }
     }
 
     /// Whether the launcher starts it as a process of its own.
     pub const fn is_process(self) -> bool {
-        !matches!(self, Role::Launcher | Role::Client)
+        // The bridge is started by the launcher too, but only on a graph over several hosts,
+        // and outside the graph's roles (`[processes.bridge]`, not a role's table).
+        !matches!(self, Role::Launcher | Role::Client | Role::Bridge)
     }
 }
 
@@ -143,6 +149,13 @@ pub const TOPOLOGY: &[Link] = &[
         topic: LoggerStats::TOPIC,
         writers: &[Role::Logger],
         readers: &[Role::Launcher],
+        per_step: false,
+        pattern: Pattern::PubSub,
+    },
+    Link {
+        topic: LinkStatus::TOPIC,
+        writers: &[Role::Bridge],
+        readers: &[Role::Launcher, Role::Client],
         per_step: false,
         pattern: Pattern::PubSub,
     },

@@ -1,20 +1,21 @@
-//! The bridge of one host of a graph on several: iceoryx2's stock Zenoh tunnel
-//! (`iox2-link-tunnel-zenoh`), started and supervised by the host's launcher, carrying the
-//! graph's own services (`somnav/<graph>/*`) and nothing else between this host's iceoryx2
-//! domain and the others'.
+//! The bridge of one host of a graph on several: `somnav-bridge` (iceoryx2's link over Zenoh,
+//! `processes/bridge`), started and supervised by the host's launcher, carrying the graph's
+//! own services (`somnav/<graph>/*`) and nothing else between this host's iceoryx2 domain and
+//! the others'.
 //!
-//! The tunnel reads the iceoryx2 config the way iceoryx2 looks it up — `config/iceoryx2.toml`
-//! in its working folder first — so it runs in a folder of its own under the state folder,
-//! with the host's `iceoryx2_config` copied there; its Zenoh config is written beside it from
-//! the host's `listen` / `connect` (multicast scouting off: a peer is reached only where the
-//! config says), or is the user's `zenoh_config` as it is.
+//! It runs in the host's iceoryx2 domain like the host's processes (`$SOMNAV_ICEORYX2_CONFIG`,
+//! inherited from the launcher);
+//! its Zenoh config is written to `<state>/bridge-<host>/zenoh.json5` from the host's `listen` /
+//! `connect` (multicast scouting off: a peer is reached only where the config says), or is the
+//! user's `zenoh_config` as it is.
 
 use crate::graph_config::ProcessSpec;
 use crate::hosts::{HostPart, ZenohSpec};
 use crate::launch;
 use crate::supervise::{State, Supervisor, Verdict};
-use somnav_node::Events;
+use somnav_node::payload::LinkStatus;
 use somnav_node::topology::{self, Role};
+use somnav_node::{Events, Inbox, Node};
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -56,13 +57,30 @@ pub fn crossing(part: &HostPart) -> Vec<&'static str> {
         .collect()
 }
 
+/// The per-step topics another host writes and this one reads: the bridge wakes their readers
+/// itself once it has published what came, since the writer's wake-up crosses on its own and
+/// may come first.
+pub fn arriving(part: &HostPart) -> Vec<&'static str> {
+    topology::TOPOLOGY
+        .iter()
+        .filter(|l| l.per_step)
+        .filter(|l| {
+            l.writers
+                .iter()
+                .any(|w| *w != Role::Launcher && part.others_run(*w) && !part.runs(*w))
+        })
+        .filter(|l| l.readers.iter().any(|r| part.runs(*r)))
+        .map(|l| l.topic)
+        .collect()
+}
+
 /// The folder the bridge runs in: `<state>/bridge-<host>`.
 pub fn folder(state_dir: &Path, part: &HostPart) -> PathBuf {
     state_dir.join(format!("bridge-{}", part.name))
 }
 
-/// Prepares the bridge's folder (its iceoryx2 and Zenoh configs) and starts the tunnel for
-/// graph `graph`; it dies with the launcher.
+/// Writes the bridge's Zenoh config and starts `somnav-bridge` for graph `graph` in the
+/// host's iceoryx2 domain; it dies with the launcher.
 pub fn spawn(
     graph: &str,
     state_dir: &Path,
@@ -70,22 +88,7 @@ pub fn spawn(
     zenoh: &ZenohSpec,
 ) -> std::io::Result<Child> {
     let dir = folder(state_dir, part);
-    std::fs::create_dir_all(dir.join("config"))?;
-    let iox = dir.join("config/iceoryx2.toml");
-    match &part.spec.iceoryx2_config {
-        Some(c) => {
-            std::fs::copy(c, &iox).map_err(|e| {
-                std::io::Error::new(
-                    e.kind(),
-                    format!("cannot copy the iceoryx2 config {}: {e}", c.display()),
-                )
-            })?;
-        }
-        None => {
-            // iceoryx2's own lookup then goes on to the user's and the system's config.
-            let _ = std::fs::remove_file(&iox);
-        }
-    }
+    std::fs::create_dir_all(&dir)?;
     let zenoh_cfg = match &part.spec.zenoh_config {
         Some(c) => c.clone(),
         None => {
@@ -94,22 +97,22 @@ pub fn spawn(
             f
         }
     };
-    let mut cmd = Command::new(&zenoh.tunnel);
-    cmd.current_dir(&dir)
+    let exe = launch::bin_dir()?.join("somnav-bridge");
+    let mut cmd = Command::new(&exe);
+    cmd.args(["--graph", graph, "--host", &part.name])
         .arg("--zenoh-config")
         .arg(&zenoh_cfg)
-        .args(["--allow", &format!("somnav/{graph}/*")])
-        .arg("--reactive")
-        .args(["--poll", &zenoh.poll_ms.to_string()]);
-    // Woken at once by the wake-up of each per-step topic written here and read elsewhere,
-    // not at its next poll: a step crosses without waiting for it.
+        .args(["--discover-ms", &zenoh.discover_ms.to_string()])
+        .args(["--probe-ms", &zenoh.probe_ms.to_string()]);
+    // Woken by the wake-up of each per-step topic written here and read elsewhere: a step
+    // crosses the moment it is written.
     for topic in crossing(part) {
-        cmd.args(["--listener", &format!("somnav/{graph}/{topic}/wake")]);
+        cmd.args(["--wake", &format!("somnav/{graph}/{topic}/wake")]);
     }
-    // Its warnings and errors, not its start-up chatter.
-    cmd.env("IOX2_LOG_LEVEL", "Warn")
-        .stdin(Stdio::null())
-        .stdout(Stdio::null());
+    for topic in arriving(part) {
+        cmd.args(["--arrival", &format!("somnav/{graph}/{topic}/wake")]);
+    }
+    cmd.stdin(Stdio::null()).stdout(Stdio::null());
     // SAFETY: prctl touches only the calling (child) process and is async-signal-safe.
     unsafe {
         cmd.pre_exec(|| {
@@ -123,10 +126,9 @@ pub fn spawn(
         std::io::Error::new(
             e.kind(),
             format!(
-                "cannot start the bridge '{}' ({e}): install iceoryx2's Zenoh tunnel with \
-                 `cargo install --locked iceoryx2-integrations-zenoh-link-tunnel-cli --version \
-                 0.10.0`, or name it in [zenoh] tunnel",
-                zenoh.tunnel
+                "cannot start the bridge {} ({e}): build it with `cargo build -p somnav-bridge` \
+                 (or name its folder in $SOMNAV_BIN_DIR)",
+                exe.display()
             ),
         )
     })
@@ -141,19 +143,129 @@ pub struct Bridge {
     zenoh: ZenohSpec,
     state: State,
     supervisor: Supervisor,
+    /// The bridges' link reports (this host's, and the others' that crossed).
+    links: Inbox<LinkStatus>,
+    /// The link as those reports tell it.
+    link: LinkWatch,
+}
+
+/// The link of one host as its launcher follows it, for the event log: up, down (since which
+/// step), back (waiting for the first step over it).
+#[derive(Debug, Default)]
+pub struct LinkWatch {
+    /// The host and the peer it last reached.
+    host: String,
+    peer: String,
+    /// Up by the last report; `None` before the first.
+    up: Option<bool>,
+    /// Down since (step, when).
+    down: Option<(u64, Instant)>,
+    /// Up again after an outage of (from step, for how long), until a step goes over it.
+    back: Option<(u64, Duration)>,
+}
+
+impl LinkWatch {
+    /// A watch of `host`'s link, nothing reported yet.
+    pub fn new(host: &str) -> LinkWatch {
+        LinkWatch {
+            host: host.to_string(),
+            ..LinkWatch::default()
+        }
+    }
+
+    /// One report of the host's bridge at `now`, the graph at step `done`.
+    pub fn report(&mut self, st: &LinkStatus, now: Instant, done: u64, events: &Events) {
+        if !st.peer().is_empty() {
+            self.peer = st.peer().to_string();
+        }
+        if !st.up.is_yes() {
+            if self.up == Some(true) {
+                self.lost(now, done, events, "no answer from it");
+            }
+            return;
+        }
+        let rtt = f64::from(st.rtt_us) / 1e3;
+        match self.down.take() {
+            Some((from, since)) => {
+                let d = now.saturating_duration_since(since);
+                events.announce(
+                    done,
+                    &format!(
+                        "link from '{}' to '{}' up again after {:.1} s (round trip {rtt:.2} ms)",
+                        self.host,
+                        self.peer,
+                        d.as_secs_f64()
+                    ),
+                );
+                self.back = Some((from, d));
+            }
+            None if self.up != Some(true) => events.announce(
+                done,
+                &format!(
+                    "link from '{}' to '{}' up (round trip {rtt:.2} ms)",
+                    self.host, self.peer
+                ),
+            ),
+            None => {}
+        }
+        self.up = Some(true);
+    }
+
+    /// The link went down at `now` (step `done`) for `why`: a warning, once per outage.
+    pub fn lost(&mut self, now: Instant, done: u64, events: &Events, why: &str) {
+        self.up = Some(false);
+        self.back = None;
+        if self.down.is_some() {
+            return;
+        }
+        self.down = Some((done, now));
+        events.warn(
+            done,
+            &format!(
+                "link from '{}' to '{}' down at step {done} ({why}): the robot's side stops \
+                 the wheels, the learner's waits with its maps",
+                self.host, self.peer
+            ),
+        );
+    }
+
+    /// The graph at step `done`: the first step over a link back after an outage is an event
+    /// (sent once the link carries steps again, so the other host records it too).
+    pub fn step(&mut self, _now: Instant, done: u64, events: &Events) {
+        if let Some((from, d)) = self.back
+            && done > from
+        {
+            events.announce(
+                done,
+                &format!(
+                    "link from '{}' to '{}' back: down {:.1} s from step {from}, steps go on at \
+                     step {done}",
+                    self.host,
+                    self.peer,
+                    d.as_secs_f64()
+                ),
+            );
+            self.back = None;
+        }
+    }
 }
 
 impl Bridge {
-    /// Starts the bridge of `part` for graph `graph`.
+    /// Starts the bridge of `part` for graph `graph`; `node` (the launcher's) reads its link
+    /// reports.
     pub fn start(
-        graph: &str,
+        node: &Node,
         state_dir: &Path,
         part: &HostPart,
         zenoh: &ZenohSpec,
         spec: ProcessSpec,
-    ) -> std::io::Result<Bridge> {
+    ) -> anyhow::Result<Bridge> {
+        let graph = node.graph();
+        let links = node.subscriber::<LinkStatus>(16)?;
         let child = spawn(graph, state_dir, part, zenoh)?;
         Ok(Bridge {
+            links,
+            link: LinkWatch::new(&part.name),
             graph: graph.to_string(),
             state_dir: state_dir.to_path_buf(),
             part: part.clone(),
@@ -176,10 +288,12 @@ impl Bridge {
         self.supervisor.total
     }
 
-    /// Looks at the bridge at `now` (the graph at step `done`): an exit is an event and a
-    /// restart by its policy — the link is a fault the graph survives, its processes wait —
-    /// a due restart is started; `Err` when the policy gives up on it.
+    /// Looks at the bridge at `now` (the graph at step `done`): the link going down or up is
+    /// an event; an exit is an event and a restart by its policy — the link is a fault the
+    /// graph survives, its processes wait — a due restart is started; `Err` when the policy
+    /// gives up on it.
     pub fn supervise(&mut self, now: Instant, done: u64, events: &Events) -> Result<(), String> {
+        self.watch_link(now, done, events);
         match &mut self.state {
             State::Up(c) => {
                 let Some(status) = c.try_wait().ok().flatten() else {
@@ -198,6 +312,7 @@ impl Bridge {
                             ),
                         );
                         self.state = State::RestartAt(now + wait);
+                        self.link.lost(now, done, events, "its bridge exited");
                         Ok(())
                     }
                     Verdict::Done | Verdict::GiveUp(_) => {
@@ -210,7 +325,7 @@ impl Bridge {
             State::RestartAt(t) if *t <= now => {
                 match spawn(&self.graph, &self.state_dir, &self.part, &self.zenoh) {
                     Ok(c) => {
-                        events.info(done, &format!("restarted {NAME} (pid {})", c.id()));
+                        events.announce(done, &format!("restarted {NAME} (pid {})", c.id()));
                         self.state = State::Up(c);
                         Ok(())
                     }
@@ -223,6 +338,16 @@ impl Bridge {
             }
             _ => Ok(()),
         }
+    }
+
+    /// Reads the link reports of this host's bridge; what they change is an event.
+    fn watch_link(&mut self, now: Instant, done: u64, events: &Events) {
+        while let Ok(Some(st)) = self.links.try_recv() {
+            if st.host() == self.part.name {
+                self.link.report(&st, now, done, events);
+            }
+        }
+        self.link.step(now, done, events);
     }
 
     /// Stops it: SIGTERM, then SIGKILL after `grace`.
@@ -253,6 +378,9 @@ mod tests {
         // commands stay on their host.
         assert_eq!(crossing(&robot), ["sensor_frame"]);
         assert_eq!(crossing(&learner), ["action"]);
+        // And it wakes the readers of those that arrive.
+        assert_eq!(arriving(&robot), ["action"]);
+        assert_eq!(arriving(&learner), ["sensor_frame"]);
     }
 
     #[test]
@@ -273,5 +401,60 @@ mod tests {
         for c in [r, l] {
             assert!(c.contains("multicast: { enabled: false }") && c.contains("mode: \"peer\""));
         }
+    }
+
+    fn report(up: bool, rtt_us: u32) -> LinkStatus {
+        let mut st = LinkStatus {
+            up: up.into(),
+            rtt_us,
+            ..LinkStatus::default()
+        };
+        st.set_hosts("robot", "learner");
+        st
+    }
+
+    #[test]
+    fn the_link_going_down_and_coming_back_is_told_once_each_and_then_at_the_first_step_over_it() {
+        let events = Events::offline("launcher");
+        let mut w = LinkWatch::new("robot");
+        let t0 = Instant::now();
+        let at = |ms| t0 + Duration::from_millis(ms);
+        // Down reports before it was ever up are no outage.
+        w.report(&report(false, 0), at(0), 0, &events);
+        w.report(&report(true, 1500), at(10), 0, &events);
+        w.report(&report(true, 1400), at(20), 3, &events);
+        w.step(at(30), 40, &events);
+        // Its bridge exits at step 40, then the new one finds no peer yet: one outage.
+        w.lost(at(1000), 40, &events, "its bridge exited");
+        w.report(&report(false, 0), at(1500), 40, &events);
+        w.report(&report(true, 2000), at(3500), 40, &events);
+        // No step over it yet; then step 41 is done.
+        w.step(at(3600), 40, &events);
+        w.step(at(3700), 41, &events);
+        w.step(at(3800), 42, &events);
+        let texts: Vec<(u64, String)> = events
+            .kept()
+            .iter()
+            .map(|e| (e.seq, e.text().to_string()))
+            .collect();
+        let want = [
+            (0, "link from 'robot' to 'learner' up (round trip 1.50 ms)"),
+            (
+                40,
+                "link from 'robot' to 'learner' down at step 40 (its bridge exited): the robot's \
+                 side stops the wheels, the learner's waits with its maps",
+            ),
+            (
+                40,
+                "link from 'robot' to 'learner' up again after 2.5 s (round trip 2.00 ms)",
+            ),
+            (
+                41,
+                "link from 'robot' to 'learner' back: down 2.5 s from step 40, steps go on at \
+                 step 41",
+            ),
+        ];
+        let want: Vec<(u64, String)> = want.iter().map(|(s, t)| (*s, t.to_string())).collect();
+        assert_eq!(texts, want);
     }
 }

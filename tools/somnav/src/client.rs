@@ -3,9 +3,10 @@
 
 use crate::graph_config::BodyKind;
 use somnav_node::discovery::running_graphs;
-use somnav_node::payload::{GraphStatus, MAX_PROCS};
-use somnav_node::{Node, Role, swap};
-use std::time::Duration;
+use somnav_node::payload::{GraphStatus, LinkStatus, MAX_PROCS, Payload};
+use somnav_node::{Inbox, Node, Role, swap};
+use std::collections::BTreeMap;
+use std::time::{Duration, Instant};
 
 /// The graph named, or the only one running.
 fn the_graph(graph: Option<String>) -> anyhow::Result<String> {
@@ -40,6 +41,8 @@ pub fn swap(body: BodyKind, graph: Option<String>) -> anyhow::Result<()> {
 }
 
 /// Prints the status of the running graphs (or of `only`); `Ok(false)` if none answered.
+/// A graph on several hosts shows every host's part (their launchers' status crosses the
+/// bridges like any service of the graph) and each host's link.
 pub fn status(only: Option<String>) -> anyhow::Result<bool> {
     let graphs = match only {
         Some(g) => vec![g],
@@ -48,47 +51,110 @@ pub fn status(only: Option<String>) -> anyhow::Result<bool> {
     let mut any = false;
     for g in graphs {
         let node = Node::open(&g, &format!("status-{}", std::process::id()), Role::Client)?;
-        let inbox = node.subscriber::<GraphStatus>(1)?;
-        // The launcher publishes twice a second.
-        let Some(st) = inbox.recv_timeout(Duration::from_millis(1500))? else {
+        let inbox = node.subscriber::<GraphStatus>(8)?;
+        let links = node.subscriber::<LinkStatus>(8)?;
+        // Each launcher publishes twice a second, each bridge at least once a second.
+        let parts = gather(&inbox, Duration::from_millis(1200), |s| {
+            (s.host().to_string(), s.launcher_pid)
+        })?;
+        if parts.is_empty() {
             println!("graph {g}: no status (no launcher running?)");
             continue;
-        };
-        any = true;
-        println!(
-            "graph {g}  launcher pid {}  up {:.1} s  step {}  {:.0} steps/s  collisions/100 {:.2}  reward {:+.3}  map {}  gaps {}",
-            st.launcher_pid,
-            st.uptime_s,
-            st.step,
-            st.steps_per_s,
-            st.collisions_100,
-            st.reward_100,
-            st.map_size,
-            st.gaps
-        );
-        if st.logger_steps > 0 {
-            println!(
-                "  logger: {} steps recorded, {} missed",
-                st.logger_steps, st.logger_gaps
-            );
         }
-        println!(
-            "  {:<12} {:>8} {:>9} {:>6}",
-            "process", "pid", "restarts", "state"
-        );
-        for p in &st.procs[..(st.n_procs as usize).min(MAX_PROCS)] {
-            let state = if p.alive.is_yes() { "up" } else { "down" };
-            println!(
-                "  {:<12} {:>8} {:>9} {:>6}",
-                p.name(),
-                p.pid,
-                p.restarts,
-                state
-            );
+        any = true;
+        for st in parts.values() {
+            print_part(&g, st);
+        }
+        let links = gather(&links, Duration::from_millis(100), |l| l.host().to_string())?;
+        for l in links.values() {
+            print_link(l);
         }
     }
     if !any {
         println!("no running somnav graph answered");
     }
     Ok(any)
+}
+
+/// The latest message of each sender (by `key`) that arrives within `wait`.
+fn gather<T: Payload, K: Ord>(
+    inbox: &Inbox<T>,
+    wait: Duration,
+    key: impl Fn(&T) -> K,
+) -> anyhow::Result<BTreeMap<K, T>> {
+    let mut latest = BTreeMap::new();
+    let until = Instant::now() + wait;
+    while let Some(left) = until.checked_duration_since(Instant::now()) {
+        match inbox.recv_timeout(left)? {
+            Some(m) => {
+                latest.insert(key(&m), m);
+            }
+            None => break,
+        }
+    }
+    Ok(latest)
+}
+
+/// One launcher's part of the graph.
+fn print_part(g: &str, st: &GraphStatus) {
+    let host = match st.host() {
+        "" => String::new(),
+        h => format!("  host {h}"),
+    };
+    println!(
+        "graph {g}{host}  launcher pid {}  up {:.1} s  step {}  {:.0} steps/s  collisions/100 {:.2}  reward {:+.3}  map {}  gaps {}",
+        st.launcher_pid,
+        st.uptime_s,
+        st.step,
+        st.steps_per_s,
+        st.collisions_100,
+        st.reward_100,
+        st.map_size,
+        st.gaps
+    );
+    if st.logger_steps > 0 {
+        println!(
+            "  logger: {} steps recorded, {} missed",
+            st.logger_steps, st.logger_gaps
+        );
+    }
+    println!(
+        "  {:<12} {:>8} {:>9} {:>6}",
+        "process", "pid", "restarts", "state"
+    );
+    for p in &st.procs[..(st.n_procs as usize).min(MAX_PROCS)] {
+        let state = if p.alive.is_yes() { "up" } else { "down" };
+        println!(
+            "  {:<12} {:>8} {:>9} {:>6}",
+            p.name(),
+            p.pid,
+            p.restarts,
+            state
+        );
+    }
+}
+
+/// One host's link, as its bridge reports it.
+fn print_link(l: &LinkStatus) {
+    let peer = match l.peer() {
+        "" => "(no peer yet)",
+        p => p,
+    };
+    if l.up.is_yes() {
+        println!(
+            "  link {} -> {peer}: up {:.1} s, round trip {:.2} ms (median {:.2} ms), down {} times",
+            l.host(),
+            l.since_ms as f64 / 1e3,
+            f64::from(l.rtt_us) / 1e3,
+            f64::from(l.rtt_median_us) / 1e3,
+            l.downs
+        );
+    } else {
+        println!(
+            "  link {} -> {peer}: DOWN for {:.1} s, down {} times",
+            l.host(),
+            l.since_ms as f64 / 1e3,
+            l.downs
+        );
+    }
 }

@@ -381,7 +381,7 @@ mod tests {
                 assert!(e.get_ref().starts_with("tcp/127.0.0.1:"), "{}", e.get_ref());
             }
         }
-        assert_eq!(c.zenoh.tunnel, "iox2-link-tunnel-zenoh");
+        assert_eq!((c.zenoh.discover_ms, c.zenoh.probe_ms), (200, 500));
     }
 
     #[test]

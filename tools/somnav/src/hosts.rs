@@ -1,6 +1,6 @@
 //! One graph on several machines: which host runs which process (`[hosts.<name>]`), how the
 //! hosts reach each other over Zenoh, and the bridge each host's launcher starts (`[zenoh]`:
-//! the stock `iox2-link-tunnel-zenoh` of iceoryx2, carrying the graph's own services only).
+//! `somnav-bridge`, iceoryx2's Zenoh link carrying the graph's own services only).
 //!
 //! Checked here, with the line of the key at fault: every process on exactly one host, every
 //! endpoint of the form `<protocol>/<address>:<port>`, one host at least listening and every
@@ -40,19 +40,19 @@ pub struct HostSpec {
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ZenohSpec {
-    /// The bridge program: iceoryx2's stock tunnel (`cargo install --locked
-    /// iceoryx2-integrations-zenoh-link-tunnel-cli --version 0.10.0`), on PATH or a path.
-    pub tunnel: String,
-    /// How often the bridge looks for new services and samples, ms (it also wakes when the
-    /// peer has data).
-    pub poll_ms: u64,
+    /// How often the bridge looks for services that came or went (a process restarted), ms.
+    /// Samples cross the moment they are written, whatever this is.
+    pub discover_ms: u64,
+    /// How often the bridge probes the other hosts for the link's state and round trip, ms:
+    /// a link down is seen within this.
+    pub probe_ms: u64,
 }
 
 impl Default for ZenohSpec {
     fn default() -> Self {
         ZenohSpec {
-            tunnel: "iox2-link-tunnel-zenoh".into(),
-            poll_ms: 10,
+            discover_ms: 200,
+            probe_ms: 500,
         }
     }
 }
@@ -133,13 +133,9 @@ pub fn check(hosts: &BTreeMap<String, HostSpec>, zenoh: &ZenohSpec) -> Result<()
     if hosts.is_empty() {
         return Ok(());
     }
-    limits::whole("zenoh.poll_ms", zenoh.poll_ms, 1, 10_000, "ms").map_err(|m| (m, None))?;
-    if zenoh.tunnel.trim().is_empty() {
-        return Err((
-            "zenoh.tunnel: empty; the stock bridge is iox2-link-tunnel-zenoh".into(),
-            None,
-        ));
-    }
+    limits::whole("zenoh.discover_ms", zenoh.discover_ms, 1, 10_000, "ms")
+        .map_err(|m| (m, None))?;
+    limits::whole("zenoh.probe_ms", zenoh.probe_ms, 10, 60_000, "ms").map_err(|m| (m, None))?;
     if hosts.len() < 2 {
         let (name, h) = hosts.iter().next().expect("one host");
         return Err((

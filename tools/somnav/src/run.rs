@@ -475,7 +475,9 @@ fn supervise(
 
 /// The status message of the graph now.
 fn status(
+    args: &LaunchArgs,
     slots: &mut [Slot],
+    bridge: Option<&Bridge>,
     log: &StepLog,
     logged: &LoggerStats,
     started: Instant,
@@ -496,11 +498,24 @@ fn status(
         map_size: log.map_size,
         ..GraphStatus::default()
     };
+    if let Some(p) = &args.part {
+        st.set_host(&p.name);
+    }
     for (p, s) in st.procs.iter_mut().zip(slots.iter_mut()) {
         p.set_name(s.name());
         p.pid = s.pid();
         p.restarts = s.supervisor.total;
         p.alive = s.alive().into();
+    }
+    // The bridge is one more process of this host's part.
+    if let Some(b) = bridge
+        && let Some(p) = st.procs.get_mut(slots.len())
+    {
+        p.set_name(bridge::NAME);
+        p.pid = b.pid();
+        p.restarts = b.restarts();
+        p.alive = (b.pid() != 0).into();
+        st.n_procs += 1;
     }
     st
 }
@@ -534,7 +549,7 @@ pub fn run(
     let mut bridge = match &args.part {
         Some(p) => {
             let b = Bridge::start(
-                &args.graph,
+                &node,
                 &args.state_dir,
                 p,
                 &cfg.zenoh,
@@ -628,7 +643,14 @@ pub fn run(
         if last_status.elapsed() >= Duration::from_millis(500) {
             last_status = Instant::now();
             logged.update()?;
-            let st = status(&mut slots, &log, &logged.total(), started);
+            let st = status(
+                args,
+                &mut slots,
+                bridge.as_ref(),
+                &log,
+                &logged.total(),
+                started,
+            );
             status_out.send(st)?;
             let restarts: u32 = slots.iter().map(|s| s.supervisor.total).sum();
             eprint!(

@@ -9,7 +9,7 @@ pub const MAX_PROCS: usize = 8;
 
 /// One process of the graph, as the launcher sees it.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("somnav::ProcStatus@5")]
+#[type_name("somnav::ProcStatus@6")]
 #[repr(C)]
 pub struct ProcStatus {
     /// Role name, NUL-padded UTF-8 (`sim`, `q-learner`, ...).
@@ -36,7 +36,7 @@ impl ProcStatus {
 
 /// The running graph as the launcher publishes it twice a second, for `somnav status`.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("somnav::GraphStatus@5")]
+#[type_name("somnav::GraphStatus@6")]
 #[repr(C)]
 pub struct GraphStatus {
     /// Launcher's pid.
@@ -63,10 +63,71 @@ pub struct GraphStatus {
     pub procs: [ProcStatus; MAX_PROCS],
     /// Neurons of the sensory map at the last completed step (a growing map's size).
     pub map_size: u32,
+    /// The host this launcher runs the graph's part of (`[hosts.<name>]`), NUL-padded UTF-8;
+    /// empty on a graph on one host. Tells the launchers of one graph apart in `somnav status`.
+    pub host: [u8; 16],
+}
+
+impl GraphStatus {
+    /// The host name (empty on one host).
+    pub fn host(&self) -> &str {
+        text_of(&self.host)
+    }
+
+    /// Sets the host name (cut to 16 bytes).
+    pub fn set_host(&mut self, h: &str) {
+        put_text(&mut self.host, h);
+    }
 }
 
 impl Payload for GraphStatus {
     const TOPIC: &'static str = "status";
+}
+
+/// The link from one host of a graph to another, as that host's bridge sees it, published
+/// once a second (and at each change) for `somnav status` and the launcher.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("somnav::LinkStatus@6")]
+#[repr(C)]
+pub struct LinkStatus {
+    /// The bridge's host, NUL-padded UTF-8.
+    pub host: [u8; 16],
+    /// The host at the other end (empty while none ever answered).
+    pub peer: [u8; 16],
+    /// Whether the peer answered the last probe.
+    pub up: Flag,
+    /// Times the link went down since the bridge started.
+    pub downs: u32,
+    /// Round trip of the last probe over Zenoh, microseconds (0 while down).
+    pub rtt_us: u32,
+    /// Median round trip of the last 64 probes, microseconds.
+    pub rtt_median_us: u32,
+    /// Probes sent since the bridge started.
+    pub probes: u64,
+    /// Milliseconds since the link last changed state (up or down).
+    pub since_ms: u64,
+}
+
+impl LinkStatus {
+    /// The bridge's host.
+    pub fn host(&self) -> &str {
+        text_of(&self.host)
+    }
+
+    /// The host at the other end.
+    pub fn peer(&self) -> &str {
+        text_of(&self.peer)
+    }
+
+    /// Sets both host names (each cut to 16 bytes).
+    pub fn set_hosts(&mut self, host: &str, peer: &str) {
+        put_text(&mut self.host, host);
+        put_text(&mut self.peer, peer);
+    }
+}
+
+impl Payload for LinkStatus {
+    const TOPIC: &'static str = "link";
 }
 
 /// How serious an [`Event`] is.
@@ -99,7 +160,7 @@ pub const EVENT_TEXT: usize = 240;
 /// A line of the graph's event log: starts, restarts, swaps, faults, checkpoints. Any process
 /// may publish one; the logger records them as a text log on the step timeline.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::Event@5")]
+#[type_name("somnav::Event@6")]
 #[repr(C)]
 pub struct Event {
     /// The step it happened at (as far as the sender knows).
@@ -162,7 +223,7 @@ impl BodyTag {
 
 /// `somnav swap` to the launcher of a running graph: replace the body with another.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
-#[type_name("somnav::SwapRequest@5")]
+#[type_name("somnav::SwapRequest@6")]
 #[repr(C)]
 pub struct SwapRequest {
     /// The body wanted.
@@ -181,7 +242,7 @@ pub const REPLY_TEXT: usize = 200;
 
 /// The launcher's answer to a [`SwapRequest`]: swapped at a step, or refused and why.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
-#[type_name("somnav::SwapReply@5")]
+#[type_name("somnav::SwapReply@6")]
 #[repr(C)]
 pub struct SwapReply {
     /// The first step of the new body (done), or the step the graph was at (refused).
@@ -232,7 +293,7 @@ impl SwapReply {
 
 /// What the logger has recorded so far, published for the launcher's status.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("somnav::LoggerStats@5")]
+#[type_name("somnav::LoggerStats@6")]
 #[repr(C)]
 pub struct LoggerStats {
     /// Steps whose frame is recorded.

@@ -1,0 +1,211 @@
+//! `somnav-bridge`: the link between this host's iceoryx2 domain and the other hosts of one
+//! graph, started and supervised by the host's launcher (`somnav run --host`).
+//!
+//! It is iceoryx2's own link over Zenoh (`iceoryx2-link` with the `iceoryx2-link-tunnel`
+//! backend and the `iceoryx2-integrations-zenoh-link-carrier`), as the stock
+//! `iox2-link-tunnel-zenoh` builds it, with one change of schedule: the stock program
+//! discovers (lists every service of the domain) before it moves each sample, ~20-30 ms a
+//! crossing here; this one moves samples the moment a wake-up comes and discovers on a timer
+//! of its own. It carries the graph's services (`somnav/<graph>/*`) and nothing else, and
+//! probes the peers over Zenoh for `somnav status` ([`probe`]).
+
+mod probe;
+
+use clap::Parser;
+use iceoryx2::prelude::*;
+use iceoryx2_integrations_zenoh_link_carrier::ZenohCarrier;
+use iceoryx2_link::Link;
+use iceoryx2_link_backend::AllowList;
+use iceoryx2_link_tunnel::Tunnel;
+use somnav_node::payload::{LinkStatus, MAX_NODES, MAX_SUBSCRIBERS};
+use somnav_node::{Node, Role};
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+/// The link of the graph's services over Zenoh.
+type ZenohLink = Link<ipc::Service, Tunnel<ZenohCarrier>>;
+
+/// The bridge of one host of a graph on several.
+#[derive(Parser, Debug)]
+#[command(name = "somnav-bridge", version)]
+struct Args {
+    /// The graph whose services it carries (`somnav/<graph>/*`).
+    #[arg(long)]
+    graph: String,
+    /// This host's name in the graph config (`[hosts.<name>]`).
+    #[arg(long)]
+    host: String,
+    /// The Zenoh config (json5) of this host: mode, listen / connect endpoints, TLS, users.
+    #[arg(long)]
+    zenoh_config: std::path::PathBuf,
+    /// An iceoryx2 event service whose notification means a sample is waiting to cross (the
+    /// wake-up of a per-step topic written here and read elsewhere); repeatable.
+    #[arg(long)]
+    wake: Vec<String>,
+    /// The wake-up (an iceoryx2 event service) of a per-step topic written elsewhere and read
+    /// here: notified after each sample that came from the peers is published, so its reader
+    /// never sleeps on a sample whose own wake-up crossed first; repeatable.
+    #[arg(long)]
+    arrival: Vec<String>,
+    /// Milliseconds between discoveries (new or gone services, processes restarted).
+    #[arg(long, default_value_t = 200)]
+    discover_ms: u64,
+    /// Milliseconds between probes of the peers (the link's state and round trip).
+    #[arg(long, default_value_t = 1000)]
+    probe_ms: u64,
+}
+
+fn main() -> ExitCode {
+    let args = Args::parse();
+    match run(&args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("somnav-bridge ({}): {e:#}", args.host);
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(args: &Args) -> Result<(), String> {
+    // The host's iceoryx2 domain ($SOMNAV_ICEORYX2_CONFIG), our own signal handling.
+    let status_node = Node::open(&args.graph, &format!("bridge-{}", args.host), Role::Bridge)
+        .map_err(|e| e.to_string())?;
+    let status = status_node
+        .publisher::<LinkStatus>()
+        .map_err(|e| e.to_string())?;
+    let zenoh_config = zenoh::Config::from_file(&args.zenoh_config).map_err(|e| {
+        format!(
+            "the Zenoh config {} cannot be used: {e}; fix it, or leave [hosts.*] zenoh_config \
+             out to have one written from listen / connect",
+            args.zenoh_config.display()
+        )
+    })?;
+    let session = zenoh::Wait::wait(zenoh::open(zenoh_config))
+        .map_err(|e| format!("cannot open the Zenoh session: {e}"))?;
+    let probe_every = Duration::from_millis(args.probe_ms.max(10));
+    let probe = probe::Probe::start(&session, &args.graph, &args.host, probe_every)?;
+    let mut link = open_link(args, session)?;
+
+    let waitset = WaitSetBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .map_err(|e| format!("cannot create the wait set: {e:?}"))?;
+    // Samples arriving from the peers wake the link; so do the step topics leaving this host.
+    let arrivals = link
+        .listener()
+        .map_err(|e| format!("cannot create the link's wake-up: {e:?}"))?;
+    let wakes = args
+        .wake
+        .iter()
+        .map(|name| {
+            event_service(link.node(), name)?
+                .listener_builder()
+                .create()
+                .map_err(|e| format!("cannot listen to {name}: {e:?}"))
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    let readers = args
+        .arrival
+        .iter()
+        .map(|name| {
+            event_service(link.node(), name)?
+                .notifier_builder()
+                .create()
+                .map_err(|e| format!("cannot notify {name}: {e:?}"))
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    let _guards = std::iter::once(waitset.attach_notification(&arrivals))
+        .chain(wakes.iter().map(|l| waitset.attach_notification(l)))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| format!("cannot attach a wake-up: {e:?}"))?;
+
+    let discover_every = Duration::from_millis(args.discover_ms.max(1));
+    let mut next_discovery = Instant::now();
+    let mut next_probe = Instant::now();
+    let mut last_up = probe.status().up;
+    let mut arrived = false;
+    while !status_node.stopping() {
+        let now = Instant::now();
+        if now >= next_discovery {
+            if let Err(e) = link.discover() {
+                eprintln!("somnav-bridge ({}): discovery failed: {e:?}", args.host);
+            }
+            next_discovery = now + discover_every;
+        }
+        // Once a period for status, and each change at once.
+        let st = probe.status();
+        if now >= next_probe || st.up != last_up {
+            let _ = status.send(st);
+            last_up = st.up;
+            next_probe = now + probe_every;
+        }
+        if let Err(e) = link.propagate() {
+            eprintln!("somnav-bridge ({}): propagation failed: {e:?}", args.host);
+        }
+        if arrived {
+            for r in &readers {
+                // Not to the link's own listener (the same node): the wake-up stays on this
+                // host, as iceoryx2-link's own relays do it.
+                let _ = r.__internal_notify(EventId::new(0), true);
+            }
+        }
+        let due = next_discovery.min(next_probe);
+        let timeout = due.saturating_duration_since(Instant::now());
+        // A signal interrupts the wait: the loop looks at the stop flag.
+        let _ =
+            waitset.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, timeout);
+        arrived = drain(&arrivals);
+        for l in &wakes {
+            drain(l);
+        }
+    }
+    Ok(())
+}
+
+/// The link of `args.graph`'s services over the Zenoh `session`, on its own iceoryx2 node (a
+/// service only the link itself holds a port on is never exported).
+fn open_link(args: &Args, session: zenoh::Session) -> Result<ZenohLink, String> {
+    let config = iceoryx2::config::Config::global_config();
+    let name = format!("{}/bridge-{}-link", args.graph, args.host);
+    let node_name: NodeName = name
+        .as_str()
+        .try_into()
+        .map_err(|e| format!("invalid node name {name}: {e:?}"))?;
+    let node = NodeBuilder::new()
+        .name(&node_name)
+        .config(config)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .map_err(|e| format!("cannot create the link's node: {e:?}"))?;
+    let carrier = ZenohCarrier::open(session)
+        .map_err(|e| format!("cannot create the Zenoh carrier: {e:?}"))?;
+    let allow = AllowList::new(&[format!("somnav/{}/*", args.graph)]);
+    Ok(Link::new(node, Tunnel::new(carrier, config))
+        .with_filter(move |name: &ServiceName| allow.admits(name.as_str())))
+}
+
+/// The event service `name` (created if no process made it yet), opened on `node` as the
+/// graph's own processes open it (`somnav_node::port`), whoever comes first.
+fn event_service(
+    node: &iceoryx2::node::Node<ipc::Service>,
+    name: &str,
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, String> {
+    let sn: ServiceName = name
+        .try_into()
+        .map_err(|e| format!("invalid event service name {name}: {e:?}"))?;
+    node.service_builder(&sn)
+        .event()
+        .max_notifiers(MAX_NODES)
+        .max_listeners(MAX_SUBSCRIBERS)
+        .max_nodes(MAX_NODES)
+        .open_or_create()
+        .map_err(|e| format!("cannot open the event service {name}: {e:?}"))
+}
+
+/// Consumes every pending notification, so the next wait blocks until a new one; whether
+/// there was one.
+fn drain<S: iceoryx2::service::Service>(l: &iceoryx2::port::listener::Listener<S>) -> bool {
+    let mut any = false;
+    let _ = l.try_wait(|_| any = true);
+    any
+}
