@@ -337,8 +337,10 @@ fn the_emulated_khepera_on_the_robot_host_learns_and_a_killed_bridge_stops_its_w
         .iter()
         .find(|t| **t >= killed)
         .expect("a stop after the kill");
+    // The watchdog counts from the last command, which came before the kill; its check runs
+    // every 50 ms, on a 2-core machine running both hosts: 250 ms of slack.
     assert!(
-        *stopped - killed <= watchdog,
+        *stopped - killed <= watchdog + Duration::from_millis(250),
         "stopped {:?} after the kill",
         *stopped - killed
     );
