@@ -65,6 +65,32 @@ pub fn somnav() -> Command {
     c
 }
 
+/// `somnav swap body --graph graph`, run with the iceoryx2 config `domain` (a host's, on a
+/// graph over several) if given; asserts it succeeded. Its answer, and the step the new body
+/// starts at when it names one.
+pub fn swap_body(graph: &str, body: &str, domain: Option<&Path>) -> (String, Option<u64>) {
+    let mut c = somnav();
+    if let Some(d) = domain {
+        c.env(somnav_node::port::ICEORYX2_CONFIG_ENV, d);
+    }
+    let out = c
+        .args(["swap", body, "--graph", graph])
+        .output()
+        .expect("run somnav swap");
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(
+        out.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let at = text
+        .split("at step ")
+        .nth(1)
+        .and_then(|r| r.split_whitespace().next())
+        .and_then(|n| n.parse().ok());
+    (text, at)
+}
+
 /// The folder under which every scratch folder of this test binary lies.
 pub fn scratch_root() -> PathBuf {
     std::env::temp_dir().join(format!("somnav-e2e-{}", std::process::id()))

@@ -21,14 +21,20 @@ fn free_port() -> u16 {
 }
 
 /// The iceoryx2 domain of `host` in `dir`: its config file, and the root folder it keeps its
-/// shared-memory bookkeeping in.
+/// shared-memory bookkeeping in. Its prefix is the test's own too: the shared memory itself
+/// is named by the prefix alone (in /dev/shm), so two tests running at once with the same
+/// prefix would share the services every domain has under one name (iceoryx2's own).
 fn domain(dir: &Path, host: &str) -> (PathBuf, PathBuf) {
+    use std::hash::{Hash, Hasher};
     let root = dir.join(format!("iox-{host}"));
     let cfg = dir.join(format!("iceoryx2-{host}.toml"));
+    let mut h = std::collections::hash_map::DefaultHasher::new();
+    dir.hash(&mut h);
+    let prefix = format!("{host}{:08x}_", h.finish() as u32);
     std::fs::write(
         &cfg,
         format!(
-            "[global]\nroot-path = \"{}/\"\nprefix = \"{host}_\"\n",
+            "[global]\nroot-path = \"{}/\"\nprefix = \"{prefix}\"\n",
             root.display()
         ),
     )
@@ -51,13 +57,21 @@ fn split(dir: &Path, port: u16, file: &str, text: &str) -> PathBuf {
              iceoryx2_config = {:?}\n\
              [hosts.learner]\nruns = [\"sensory-map\", \"q-learner\", \"logger\"]\n\
              connect = [\"tcp/127.0.0.1:{port}\"]\niceoryx2_config = {:?}\n",
-            somnav_tests::graph_name(file.trim_end_matches(".toml")),
+            // The test's own name: two tests at once split the same file.
+            somnav_tests::graph_name(&test_of(dir)),
             robot.display().to_string(),
             learner.display().to_string(),
         ),
     )
     .unwrap();
     cfg
+}
+
+/// The name of the test whose scratch folder is `dir` (`hosts-swap`).
+fn test_of(dir: &Path) -> String {
+    let name = dir.file_name().unwrap().to_string_lossy();
+    let own = format!("somnav-e2e-{}-", std::process::id());
+    name.strip_prefix(&own).unwrap_or(&name).to_string()
 }
 
 /// The graph name of a config [`split`] wrote.
@@ -129,6 +143,19 @@ fn launch(cfg: &Path, host: &str, dir: &Path, extra: &[&str]) -> Child {
         .expect("start somnav run")
 }
 
+/// Starts both hosts' launchers for `steps` steps, the learner recording to `rrd`.
+fn launch_both(cfg: &Path, dir: &Path, steps: u64, rrd: &Path) -> (Child, Child) {
+    let n = steps.to_string();
+    let robot = launch(cfg, "robot", dir, &["--steps", &n]);
+    let learner = launch(
+        cfg,
+        "learner",
+        dir,
+        &["--steps", &n, "--record", rrd.to_str().unwrap()],
+    );
+    (robot, learner)
+}
+
 /// Waits for a launcher; its stderr (carriage returns as line ends), after asserting it
 /// succeeded.
 fn finish(mut child: Child, host: &str) -> String {
@@ -138,6 +165,23 @@ fn finish(mut child: Child, host: &str) -> String {
         .replace('\r', "\n");
     assert!(status.success(), "host {host}: {status}\n{err}");
     err
+}
+
+/// Waits for both launchers, then stops the robot `emu`; both stderrs and the learner's
+/// `metrics.csv`, asserted to cover steps 1..=`steps`.
+fn finish_with_robot(
+    (robot, learner): (Child, Child),
+    emu: &mut somnav_tests::RobotProcess,
+    dir: &Path,
+    steps: u64,
+) -> (String, String, String) {
+    let learner_err = finish(learner, "learner");
+    let robot_err = finish(robot, "robot");
+    emu.child.kill().unwrap();
+    emu.child.wait().unwrap();
+    let csv = std::fs::read_to_string(dir.join("learner/metrics.csv")).unwrap();
+    Table::parse(&csv).assert_covers(1, steps);
+    (robot_err, learner_err, csv)
 }
 
 /// The files an iceoryx2 domain's root holds (none once its processes all ended cleanly).
@@ -203,6 +247,60 @@ fn a_lockstep_graph_split_over_two_hosts_computes_what_the_one_machine_graph_doe
         let left = files_under(&dir.join(format!("iox-{host}")));
         assert!(left.is_empty(), "host {host} left {left:?}");
     }
+}
+
+#[test]
+#[ignore = "open defect (issue 14): after a peer is unreachable past Zenoh's lease and comes \
+            back, both bridges spin at ~50 % of a core and the graph does not step again"]
+fn a_peer_unreachable_for_12_s_with_both_bridges_alive_is_a_pause_that_changes_nothing_learnt() {
+    let dir = scratch("hosts-pause");
+    let cfg = split(&dir, free_port(), "sim.toml", &config_text("sim.toml"));
+    let graph = graph_of(&cfg);
+    let steps = 1000;
+    let n = steps.to_string();
+    let robot = launch(&cfg, "robot", &dir, &["--steps", &n]);
+    let learner = launch(&cfg, "learner", &dir, &["--steps", &n, "--no-record"]);
+    let mut st = String::new();
+    wait_until(
+        "the graph never reached step 300",
+        Duration::from_secs(120),
+        Duration::from_millis(100),
+        || {
+            st = status_on(&dir, "learner", &graph);
+            step_in(&st, "learner") >= 300
+        },
+    );
+    // The learner's bridge stops answering (as a cable pulled or a firewall would: its
+    // process lives, nothing reaches it), past Zenoh's 10 s lease, then comes back.
+    let bridge = pid_in(&st, "learner", "bridge").unwrap_or_else(|| panic!("no bridge: {st}"));
+    assert!(unsafe { libc::kill(bridge as i32, libc::SIGSTOP) } == 0);
+    std::thread::sleep(Duration::from_secs(12));
+    assert!(unsafe { libc::kill(bridge as i32, libc::SIGCONT) } == 0);
+    let learner_err = finish(learner, "learner");
+    let robot_err = finish(robot, "robot");
+    // The robot's side saw the peer go and come back; the learner's launcher saw its bridge
+    // fall silent; nothing was restarted, the bridges neither.
+    for want in [
+        "link from 'robot' to 'learner' down at step",
+        "(no answer from it)",
+        "link from 'robot' to 'learner' up again after",
+    ] {
+        assert!(robot_err.contains(want), "no '{want}': {robot_err}");
+    }
+    for want in [
+        "its bridge reported nothing for 2.0 s: hung or stopped",
+        "link from 'learner' to 'robot' up again after",
+    ] {
+        assert!(learner_err.contains(want), "no '{want}': {learner_err}");
+    }
+    for (host, err) in [("robot", &robot_err), ("learner", &learner_err)] {
+        assert!(err.contains(" 0 restarts"), "{host}: {err}");
+        assert!(!err.contains("bridge exited"), "{host}: {err}");
+    }
+    // Lockstep, the pause changes nothing computed: the one-machine metrics, byte for byte.
+    let csv = std::fs::read_to_string(dir.join("learner/metrics.csv")).unwrap();
+    Table::parse(&csv).assert_covers(1, steps);
+    assert_eq!(csv, in_process_csv("config/sim.toml", 7, steps));
 }
 
 /// Collisions per 100 steps of the random policy over 400 steps on the emulated robot, the
@@ -274,14 +372,7 @@ fn the_emulated_khepera_on_the_robot_host_learns_and_a_killed_bridge_stops_its_w
     let graph = graph_of(&cfg);
     let rrd = dir.join("run.rrd");
     let steps = 1500;
-    let n = steps.to_string();
-    let robot = launch(&cfg, "robot", &dir, &["--steps", &n]);
-    let learner = launch(
-        &cfg,
-        "learner",
-        &dir,
-        &["--steps", &n, "--record", rrd.to_str().unwrap()],
-    );
+    let (robot, learner) = launch_both(&cfg, &dir, steps, &rrd);
     // Mid-run, the robot host's bridge dies (the link gone, as if the network went).
     let mut st = String::new();
     wait_until(
@@ -296,15 +387,8 @@ fn the_emulated_khepera_on_the_robot_host_learns_and_a_killed_bridge_stops_its_w
     let bridge = pid_in(&st, "robot", "bridge").unwrap_or_else(|| panic!("no bridge: {st}"));
     let killed = Instant::now();
     assert!(unsafe { libc::kill(bridge as i32, libc::SIGKILL) } == 0);
-    let learner_err = finish(learner, "learner");
-    let robot_err = finish(robot, "robot");
-    emu.child.kill().unwrap();
-    emu.child.wait().unwrap();
-
     // The run completed, every step of it, and learnt as on one host.
-    let csv = std::fs::read_to_string(dir.join("learner/metrics.csv")).unwrap();
-    let t = Table::parse(&csv);
-    t.assert_covers(1, steps);
+    let (robot_err, learner_err, csv) = finish_with_robot((robot, learner), &mut emu, &dir, steps);
     let late = collisions_per_100(&csv, 1101, 1500);
     eprintln!(
         "emulated robot over the link: steps 1101-1500 {late:.2} collisions/100, random {random:.2}"
@@ -357,22 +441,103 @@ fn the_emulated_khepera_on_the_robot_host_learns_and_a_killed_bridge_stops_its_w
         outage > watchdog,
         "the wheels were still for only {outage:?}"
     );
-    // The learner's recording holds the robot host's frames and events like a one-machine run
-    // (not those sent while the link was not up — at the start or in the outage: they are on
-    // the robot's terminal; the robot's launcher tells the outage again at the first step over
-    // the link).
+    // The learner's recording holds the robot host's frames and events like a one-machine run,
+    // each sender named with its host, those of its start (before the learner's side was
+    // there: kept by the robot's bridge, fetched by the learner's) included, each once. Those
+    // sent while the robot's bridge was dead reached no reader: they are marked missing, by
+    // their writer's numbers, not silently dropped.
     let events = rrd_script("rrd_layout.py", &rrd);
     for want in [
-        "launcher: link from 'robot' to 'learner' back: down",
-        "launcher: link from 'learner' to 'robot' down",
+        "launcher@robot: started motor",
+        "launcher@robot: link from 'robot' to 'learner' back: down",
+        "launcher@learner: link from 'learner' to 'robot' down",
+        "launcher@robot: restarted bridge",
     ] {
         assert!(
             events.contains(want),
             "no '{want}' in the recording:\n{events}"
         );
     }
+    let exits = events.matches("launcher@robot: bridge exited").count();
+    let marked = events.contains("of launcher@robot (pid ");
+    assert!(
+        exits == 1 || (exits == 0 && marked),
+        "the bridge's exit neither recorded once nor marked missing:\n{events}"
+    );
     let frames = somnav_tests::frame_times(std::slice::from_ref(&rrd));
     assert_eq!(frames.len() as u64, steps + 1, "frames recorded");
+}
+
+#[test]
+fn a_swap_asked_on_the_learner_host_starts_the_khepera_on_the_robot_host_and_back() {
+    let dir = scratch("hosts-swap");
+    let tty = dir.join("tty");
+    let emu_args = [
+        "--link",
+        tty.to_str().unwrap(),
+        "--trace",
+        "--speedup",
+        "20",
+        "--seed",
+        "5",
+    ];
+    let mut emu = start_robot(Robot::Emulator, &emu_args);
+    // The simulator graph, with the robot's serial port on the robot host for the swap.
+    let text = format!(
+        "{}\n[khepera]\nport = {:?}\n",
+        config_text("sim.toml"),
+        tty.display().to_string()
+    );
+    let cfg = split(&dir, free_port(), "sim.toml", &text);
+    let graph = graph_of(&cfg);
+    let rrd = dir.join("run.rrd");
+    let steps = 1200;
+    let (robot, learner) = launch_both(&cfg, &dir, steps, &rrd);
+    let reach = |step: u64| {
+        wait_until(
+            &format!("the graph never reached step {step}"),
+            Duration::from_secs(120),
+            Duration::from_millis(100),
+            || step_in(&status_on(&dir, "robot", &graph), "robot") >= step,
+        )
+    };
+    // Asked on the learner host, whose part has no body: the robot host's launcher swaps.
+    let learner_domain = dir.join("iceoryx2-learner.toml");
+    let swap = |body: &str| somnav_tests::swap_body(&graph, body, Some(&learner_domain));
+    reach(200);
+    let (said, at) = swap("khepera");
+    assert!(said.contains("swap: sim → khepera at step"), "{said}");
+    let at = at.unwrap();
+    let swapped = Instant::now();
+    reach(at + 200);
+    let st = status_on(&dir, "learner", &graph);
+    assert!(pid_in(&st, "robot", "khepera").is_some(), "{st}");
+    assert!(swap("sim").0.contains("swap: khepera → sim"));
+    // Every step is in the learner's metrics; no process restarted: the maps kept what they
+    // learnt across both swaps.
+    let (robot_err, learner_err, _) = finish_with_robot((robot, learner), &mut emu, &dir, steps);
+    for (host, err) in [("robot", &robot_err), ("learner", &learner_err)] {
+        assert!(err.contains(" 0 restarts"), "{host}: {err}");
+    }
+    // The robot drove between the swaps.
+    let timed = emu.timed.lock().unwrap().clone();
+    let moves = times_of(&timed, "khepera-emu: got C,")
+        .into_iter()
+        .filter(|t| *t >= swapped)
+        .count();
+    assert!(moves >= 150, "{moves} moves of the robot after the swap");
+    // Both launchers' sides are in the learner's recording.
+    let events = rrd_script("rrd_layout.py", &rrd);
+    for want in [
+        "launcher@learner: swap asked on host 'learner'",
+        "launcher@robot: swap: sim → khepera at step",
+        "launcher@robot: swap: khepera → sim at step",
+    ] {
+        assert!(
+            events.contains(want),
+            "no '{want}' in the recording:\n{events}"
+        );
+    }
 }
 
 /// A Zenoh config (json5) for a host's own `zenoh_config`: its endpoints, no scouting, and

@@ -411,30 +411,13 @@ fn a_graph_that_learnt_in_the_simulator_is_swapped_to_the_emulated_robot_and_avo
         &["--record".as_ref(), rrd.as_os_str()],
     );
     wait_for_step(&graph, 5000);
-    let swap = |body: &str| {
-        let out = somnav_tests::somnav()
-            .args(["swap", body, "--graph", &graph])
-            .output()
-            .unwrap();
-        let text = String::from_utf8_lossy(&out.stdout).into_owned();
-        assert!(
-            out.status.success(),
-            "{text}{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        text
-    };
-    let said = swap("khepera");
+    let swap = |body: &str| somnav_tests::swap_body(&graph, body, None);
+    let (said, at) = swap("khepera");
     assert!(said.contains("swap: sim → khepera at step"), "{said}");
-    let at: u64 = said
-        .split("at step ")
-        .nth(1)
-        .and_then(|r| r.split_whitespace().next())
-        .and_then(|n| n.parse().ok())
-        .unwrap();
+    let at = at.unwrap();
     wait_for_step(&graph, at + 410);
     // And back: the simulator takes over again.
-    assert!(swap("sim").contains("swap: khepera → sim"));
+    assert!(swap("sim").0.contains("swap: khepera → sim"));
     wait_for_step(&graph, at + 600);
     somnav_tests::signal(run.id() as i32, libc::SIGINT);
     let status = run.wait().unwrap();

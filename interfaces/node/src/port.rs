@@ -13,9 +13,10 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::PortFactory as _;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
-use std::cell::RefCell;
+use std::cell::{Cell, OnceCell, RefCell};
 use std::fmt::Debug;
 use std::io::IsTerminal;
+use std::rc::Rc;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -83,6 +84,11 @@ pub fn domain() -> Result<(), IpcError> {
     .map_err(IpcError)
 }
 
+/// The environment variable naming this process's host in a graph on several machines
+/// (`--host`): the launcher of each host sets it for its processes, and every event they
+/// send carries it ([`Event::host`]).
+pub const HOST_ENV: &str = "SOMNAV_HOST";
+
 /// Set by SIGINT / SIGTERM / SIGHUP: every loop finishes its step and returns.
 fn stop_flag() -> &'static Arc<AtomicBool> {
     static FLAG: std::sync::OnceLock<Arc<AtomicBool>> = std::sync::OnceLock::new();
@@ -101,7 +107,10 @@ pub struct Node {
     graph: String,
     name: String,
     role: Role,
+    host: String,
     stop: Arc<AtomicBool>,
+    /// The process's one writer of the event log, shared by all its [`Events`] (one count).
+    events: OnceCell<Rc<EventWire>>,
 }
 
 impl Node {
@@ -126,8 +135,15 @@ impl Node {
             graph: graph.to_string(),
             name: name.to_string(),
             role,
+            host: std::env::var(HOST_ENV).unwrap_or_default(),
             stop,
+            events: OnceCell::new(),
         })
+    }
+
+    /// This process's host in a graph on several (`$SOMNAV_HOST`); empty on one machine.
+    pub fn host(&self) -> &str {
+        &self.host
     }
 
     /// The graph's name.
@@ -223,10 +239,23 @@ impl Node {
         })
     }
 
-    /// This process's writer of the graph's event log.
+    /// This process's writer of the graph's event log (every one of a process shares its
+    /// publisher and its count of events).
     pub fn events(&self) -> Result<Events, IpcError> {
+        let wire = match self.events.get() {
+            Some(w) => w.clone(),
+            None => {
+                let w = Rc::new(EventWire {
+                    out: self.publisher::<Event>()?,
+                    host: self.host.clone(),
+                    sent: Cell::new(0),
+                });
+                let _ = self.events.set(w.clone());
+                w
+            }
+        };
         Ok(Events {
-            out: Some(self.publisher::<Event>()?),
+            out: Some(wire),
             source: self.name.clone(),
             kept: RefCell::new(Vec::new()),
         })
@@ -302,9 +331,17 @@ impl<T: Payload> Outbox<T> {
 /// effort: an event that cannot be sent never stops the control loop.
 pub struct Events {
     /// None for an offline log (a task under test), which keeps its events instead.
-    out: Option<Outbox<Event>>,
+    out: Option<Rc<EventWire>>,
     source: String,
     kept: RefCell<Vec<Event>>,
+}
+
+/// The publisher of a process's events and its count of them.
+struct EventWire {
+    out: Outbox<Event>,
+    host: String,
+    /// Events sent so far: the next one's number.
+    sent: Cell<u32>,
 }
 
 impl Events {
@@ -327,14 +364,18 @@ impl Events {
     /// seen on the terminal whether or not a logger runs.
     pub fn log(&self, level: Level, seq: u64, text: &str) {
         let event = Event::new(seq, level, &self.source, text);
-        let Some(out) = &self.out else {
+        let Some(wire) = &self.out else {
             self.kept.borrow_mut().push(event);
             return;
         };
         if level != Level::INFO {
             self.print(text);
         }
-        let _ = out.send(event);
+        let number = wire.sent.get();
+        wire.sent.set(number.wrapping_add(1));
+        let _ = wire
+            .out
+            .send(event.from_origin(&wire.host, std::process::id(), number));
     }
 
     /// Writes `text` to stderr as this process's line.
@@ -374,7 +415,7 @@ impl Events {
 
     /// How many readers the log has now (the logger, when it runs).
     pub fn readers(&self) -> usize {
-        self.out.as_ref().map_or(0, Outbox::subscribers)
+        self.out.as_ref().map_or(0, |w| w.out.subscribers())
     }
 }
 
@@ -438,6 +479,25 @@ mod tests {
 
     impl Payload for OldFrame {
         const TOPIC: &'static str = "sensor_frame";
+    }
+
+    #[test]
+    fn a_process_numbers_its_events_across_its_writers_and_names_itself_in_each() {
+        let graph = format!("unitev{}", std::process::id());
+        let node = Node::open(&graph, "motor", Role::Motor).unwrap();
+        // Two writers of one process (a task's and its checkpointer's) count together.
+        let reader = Node::open(&graph, "bridge", Role::Bridge).unwrap();
+        let inbox = reader.reader::<Event>(16).unwrap();
+        let (a, b) = (node.events().unwrap(), node.events().unwrap());
+        a.info(3, "first");
+        b.info(4, "second");
+        a.info(5, "third");
+        let got: Vec<Event> = std::iter::from_fn(|| inbox.try_recv().unwrap()).collect();
+        let seen: Vec<(u32, &str, u64)> = got.iter().map(|e| (e.number, e.text(), e.seq)).collect();
+        assert_eq!(seen, [(0, "first", 3), (1, "second", 4), (2, "third", 5)]);
+        let e = got[2];
+        assert_eq!((e.pid, e.source()), (std::process::id(), "motor"));
+        assert_eq!(e.host(), std::env::var(HOST_ENV).unwrap_or_default());
     }
 
     #[test]

@@ -54,18 +54,40 @@ impl SwapServer {
         &self,
         answer: impl FnOnce(&SwapRequest) -> SwapReply,
     ) -> Result<bool, IpcError> {
-        let Some(active) = self
+        let Some(pending) = self.take()? else {
+            return Ok(false);
+        };
+        let reply = answer(&pending.request());
+        pending.answer(reply)?;
+        Ok(true)
+    }
+
+    /// The next waiting request, to be answered later (by another host's launcher).
+    pub fn take(&self) -> Result<Option<PendingSwap>, IpcError> {
+        Ok(self
             .server
             .receive()
             .map_err(|e| err("cannot receive on", SwapRequest::TOPIC, e))?
-        else {
-            return Ok(false);
-        };
-        let reply = answer(active.payload());
-        active
+            .map(|active| PendingSwap { active }))
+    }
+}
+
+/// A swap request taken and not yet answered: its client waits.
+pub struct PendingSwap {
+    active: iceoryx2::active_request::ActiveRequest<Svc, SwapRequest, (), SwapReply, ()>,
+}
+
+impl PendingSwap {
+    /// What the client asked.
+    pub fn request(&self) -> SwapRequest {
+        *self.active.payload()
+    }
+
+    /// Hands the client its answer.
+    pub fn answer(self, reply: SwapReply) -> Result<(), IpcError> {
+        self.active
             .send_copy(reply)
-            .map_err(|e| err("cannot answer on", SwapRequest::TOPIC, e))?;
-        Ok(true)
+            .map_err(|e| err("cannot answer on", SwapRequest::TOPIC, e))
     }
 }
 

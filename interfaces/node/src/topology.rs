@@ -5,7 +5,7 @@
 
 use crate::payload::{
     ActionMsg, Event, GraphStatus, LinkStatus, LoggerStats, MapSnapshot, Payload, Percept,
-    SensorFrame, SwapRequest, WheelCommand,
+    SensorFrame, SwapAnswer, SwapOrder, SwapRequest, WheelCommand,
 };
 
 /// A role in the graph. The body is one role whichever process plays it (the simulator or the
@@ -134,7 +134,8 @@ pub const TOPOLOGY: &[Link] = &[
     Link {
         topic: Event::TOPIC,
         writers: EVERYONE,
-        readers: &[Role::Logger, Role::Client],
+        // The bridge keeps its host's events for a peer the link did not reach.
+        readers: &[Role::Logger, Role::Client, Role::Bridge],
         per_step: false,
         pattern: Pattern::PubSub,
     },
@@ -144,6 +145,20 @@ pub const TOPOLOGY: &[Link] = &[
         readers: &[Role::Launcher],
         per_step: false,
         pattern: Pattern::RequestResponse,
+    },
+    Link {
+        topic: SwapOrder::TOPIC,
+        writers: &[Role::Launcher],
+        readers: &[Role::Launcher],
+        per_step: false,
+        pattern: Pattern::PubSub,
+    },
+    Link {
+        topic: SwapAnswer::TOPIC,
+        writers: &[Role::Launcher],
+        readers: &[Role::Launcher],
+        per_step: false,
+        pattern: Pattern::PubSub,
     },
     Link {
         topic: LoggerStats::TOPIC,

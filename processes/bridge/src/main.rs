@@ -7,8 +7,10 @@
 //! discovers (lists every service of the domain) before it moves each sample, ~20-30 ms a
 //! crossing here; this one moves samples the moment a wake-up comes and discovers on a timer
 //! of its own. It carries the graph's services (`somnav/<graph>/*`) and nothing else, and
-//! probes the peers over Zenoh for `somnav status` ([`probe`]).
+//! probes the peers over Zenoh for `somnav status` ([`probe`]); the events of its host that no
+//! link carried are kept and fetched over Zenoh ([`event_log`]).
 
+mod event_log;
 mod probe;
 
 use clap::Parser;
@@ -84,6 +86,7 @@ fn run(args: &Args) -> Result<(), String> {
         .map_err(|e| format!("cannot open the Zenoh session: {e}"))?;
     let probe_every = Duration::from_millis(args.probe_ms.max(10));
     let probe = probe::Probe::start(&session, &args.graph, &args.host, probe_every)?;
+    let mut events = event_log::EventLog::start(&status_node, &session, &args.host, probe_every)?;
     let mut link = open_link(args, session)?;
 
     let waitset = WaitSetBuilder::new()
@@ -141,6 +144,9 @@ fn run(args: &Args) -> Result<(), String> {
         }
         if let Err(e) = link.propagate() {
             eprintln!("somnav-bridge ({}): propagation failed: {e:?}", args.host);
+        }
+        if let Err(e) = events.pump() {
+            eprintln!("somnav-bridge ({}): the event log: {e}", args.host);
         }
         if arrived {
             for r in &readers {

@@ -19,6 +19,7 @@ mod columns;
 pub mod footer;
 pub mod run;
 pub mod segment;
+pub mod tally;
 pub mod viewer;
 
 pub use blueprint::blueprint;
@@ -79,6 +80,8 @@ pub struct Logger {
     frames_recorded: u64,
     frames_missed: u64,
     decisions_missed: u64,
+    /// The events recorded, by sender and number: none twice, the gaps known.
+    tally: tally::Tally,
 }
 
 impl Logger {
@@ -113,6 +116,7 @@ impl Logger {
             frames_recorded: 0,
             frames_missed: 0,
             decisions_missed: 0,
+            tally: tally::Tally::default(),
         })
     }
 
@@ -300,14 +304,23 @@ impl Logger {
     }
 
     /// An event of the graph's log (start, restart, swap, fault, checkpoint) as a text line
-    /// at its step, prefixed with the process it came from.
+    /// at its step, prefixed with the process it came from (and its host, on several); a copy
+    /// of one recorded already is not recorded again.
     pub fn event(&mut self, e: &Event) -> RecordingStreamResult<()> {
+        let sender = e.sender();
+        if !self.tally.first_time(&e.key(), &sender) {
+            return Ok(());
+        }
         self.at(e.seq, None);
         self.rec.log(
             "events",
-            &rerun::TextLog::new(format!("{}: {}", e.source(), e.text()))
-                .with_level(e.level_name()),
+            &rerun::TextLog::new(format!("{sender}: {}", e.text())).with_level(e.level_name()),
         )
+    }
+
+    /// The events that never came (by their senders' numbers), and how many came twice.
+    pub fn events_missing(&self) -> (Vec<tally::Missing>, u64) {
+        (self.tally.missing(), self.tally.duplicates)
     }
 
     /// Sends what waits and flushes everything to the sinks (on a stop).

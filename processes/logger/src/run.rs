@@ -241,11 +241,20 @@ pub fn main() -> ExitCode {
         }
         drain(&mut log)?;
         let st = log.stats();
+        // What never came is marked where it would be, in the recording itself.
+        let (missing, copies) = log.events_missing();
+        for m in &missing {
+            log.note(st.last_step, &m.text()).map_err(runtime)?;
+        }
+        let lost: u32 = missing
+            .iter()
+            .map(|m| m.numbers.end() - m.numbers.start() + 1)
+            .sum();
         events.info(
             st.last_step,
             &format!(
                 "logger stopped at step {}: frames of {} steps recorded, {} missed; {} decisions \
-                 missed",
+                 missed; events: {lost} never came, {copies} came twice and were kept once",
                 st.last_step, st.steps, st.gaps, st.decisions_missed
             ),
         );

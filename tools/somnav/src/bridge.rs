@@ -134,6 +134,12 @@ pub fn spawn(
     })
 }
 
+/// How long a running bridge may send no link report before its launcher counts the link
+/// down: four probe periods, and at least 2 s (it reports once a probe period).
+pub fn silence(zenoh: &ZenohSpec) -> Duration {
+    Duration::from_millis(zenoh.probe_ms.saturating_mul(4)).max(Duration::from_secs(2))
+}
+
 /// The bridge as its launcher keeps it: up or waiting to restart, and its restart policy
 /// (`[processes.bridge]`, the defaults unless configured).
 pub struct Bridge {
@@ -147,6 +153,9 @@ pub struct Bridge {
     links: Inbox<LinkStatus>,
     /// The link as those reports tell it.
     link: LinkWatch,
+    /// When this host's bridge last reported, and how long a silence means it hangs.
+    last_report: Instant,
+    silent_after: Duration,
 }
 
 /// The link of one host as its launcher follows it, for the event log: up, down (since which
@@ -272,6 +281,8 @@ impl Bridge {
             zenoh: zenoh.clone(),
             state: State::Up(child),
             supervisor: Supervisor::new(spec),
+            last_report: Instant::now(),
+            silent_after: silence(zenoh),
         })
     }
 
@@ -327,6 +338,7 @@ impl Bridge {
                     Ok(c) => {
                         events.announce(done, &format!("restarted {NAME} (pid {})", c.id()));
                         self.state = State::Up(c);
+                        self.last_report = now;
                         Ok(())
                     }
                     Err(e) => {
@@ -340,12 +352,25 @@ impl Bridge {
         }
     }
 
-    /// Reads the link reports of this host's bridge; what they change is an event.
+    /// Reads the link reports of this host's bridge; what they change is an event. A bridge
+    /// that runs but stopped reporting (hung, or stopped by a signal) is the link down too.
     fn watch_link(&mut self, now: Instant, done: u64, events: &Events) {
         while let Ok(Some(st)) = self.links.try_recv() {
             if st.host() == self.part.name {
+                self.last_report = now;
                 self.link.report(&st, now, done, events);
             }
+        }
+        // Not before its first report: a bridge starting up is not silent.
+        if matches!(self.state, State::Up(_))
+            && self.link.up.is_some()
+            && now.saturating_duration_since(self.last_report) > self.silent_after
+        {
+            let why = format!(
+                "its bridge reported nothing for {:.1} s: hung or stopped",
+                self.silent_after.as_secs_f64()
+            );
+            self.link.lost(now, done, events, &why);
         }
         self.link.step(now, done, events);
     }
@@ -369,6 +394,17 @@ mod tests {
             HostPart::of(&hosts, "robot").unwrap(),
             HostPart::of(&hosts, "learner").unwrap(),
         )
+    }
+
+    #[test]
+    fn a_bridge_is_silent_after_four_probe_periods_and_at_least_2_s() {
+        let z = |probe_ms| ZenohSpec {
+            probe_ms,
+            ..ZenohSpec::default()
+        };
+        assert_eq!(silence(&z(500)), Duration::from_secs(2));
+        assert_eq!(silence(&z(1500)), Duration::from_secs(6));
+        assert_eq!(silence(&z(10)), Duration::from_secs(2));
     }
 
     #[test]

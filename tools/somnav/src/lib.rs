@@ -1,7 +1,8 @@
 //! The launcher of the somnav process graph: what one launcher owns ([`claim`]), its config
 //! schema ([`graph_config`]), starting and stopping processes ([`launch`]), one slot per
 //! process and its restart policy ([`supervise`]), the run loop ([`run`]), a graph split over hosts ([`hosts`]) and the bridge between them ([`bridge`]), the clients of a
-//! running graph ([`client`]: status, swap), and the graph printed from the topology table
+//! running graph ([`client`]: status, swap) and a swap asked on a host without the body
+//! ([`swap_relay`]), and the graph printed from the topology table
 //! ([`graph_view`]).
 
 pub mod bridge;
@@ -13,5 +14,6 @@ pub mod hosts;
 pub mod launch;
 pub mod run;
 pub mod supervise;
+pub mod swap_relay;
 
 pub use graph_config::GraphConfig;

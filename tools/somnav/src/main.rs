@@ -227,6 +227,10 @@ fn main() -> ExitCode {
                 // SAFETY: no other thread runs yet; every process started later inherits it.
                 unsafe { std::env::set_var(somnav_node::port::ICEORYX2_CONFIG_ENV, c) };
             }
+            if let Some(p) = &part {
+                // SAFETY: as above. Every event of this host's processes names the host.
+                unsafe { std::env::set_var(somnav_node::port::HOST_ENV, &p.name) };
+            }
             let record = (!no_record && records_here)
                 .then(|| record.unwrap_or_else(|| runs_dir.join(&graph).join("run.rrd")));
             let mut logger_sinks = Vec::new();

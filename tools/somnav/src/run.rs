@@ -5,6 +5,7 @@ use crate::bridge::{self, Bridge};
 use crate::graph_config::{BodyKind, GraphConfig};
 use crate::launch::{self, LaunchArgs};
 use crate::supervise::{Slot, StallWatch, State, Verdict};
+use crate::swap_relay::SwapRelay;
 use somnav_metrics::{MetricsCsv, SlidingWindow, StepAssembler, resume_point};
 use somnav_node::Role;
 use somnav_node::args::EXIT_GAVE_UP;
@@ -538,6 +539,12 @@ pub fn run(
         restarts: 0,
     };
     let swaps = SwapServer::open(&node)?;
+    // On several hosts, a swap asked where the body is not goes to where it is.
+    let mut relay = args
+        .part
+        .as_ref()
+        .map(|p| SwapRelay::open(&node, p))
+        .transpose()?;
     let status_out = node.publisher::<GraphStatus>()?;
     let events = node.events()?;
     let condition = args
@@ -600,12 +607,22 @@ pub fn run(
             events.info(log.step(), &f);
         }
         let mut swap_failed = None;
-        swaps.serve_one(|req| {
+        let mut answer = |req: &SwapRequest| {
             swap(req, &mut slots, args, cfg, &log, &events).unwrap_or_else(|f| {
                 swap_failed = Some(f.clone());
                 SwapReply::refused(log.step(), &f)
             })
-        })?;
+        };
+        match relay.as_mut() {
+            Some(r) if !r.runs_body => r.relay(&swaps, log.step(), &events)?,
+            Some(r) => {
+                swaps.serve_one(&mut answer)?;
+                r.serve(&mut answer)?;
+            }
+            None => {
+                swaps.serve_one(&mut answer)?;
+            }
+        }
         if swap_failed.is_some() {
             failure = swap_failed;
             break;

@@ -9,7 +9,7 @@ pub const MAX_PROCS: usize = 8;
 
 /// One process of the graph, as the launcher sees it.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("somnav::ProcStatus@6")]
+#[type_name("somnav::ProcStatus@7")]
 #[repr(C)]
 pub struct ProcStatus {
     /// Role name, NUL-padded UTF-8 (`sim`, `q-learner`, ...).
@@ -36,7 +36,7 @@ impl ProcStatus {
 
 /// The running graph as the launcher publishes it twice a second, for `somnav status`.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("somnav::GraphStatus@6")]
+#[type_name("somnav::GraphStatus@7")]
 #[repr(C)]
 pub struct GraphStatus {
     /// Launcher's pid.
@@ -87,7 +87,7 @@ impl Payload for GraphStatus {
 /// The link from one host of a graph to another, as that host's bridge sees it, published
 /// once a second (and at each change) for `somnav status` and the launcher.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("somnav::LinkStatus@6")]
+#[type_name("somnav::LinkStatus@7")]
 #[repr(C)]
 pub struct LinkStatus {
     /// The bridge's host, NUL-padded UTF-8.
@@ -160,7 +160,7 @@ pub const EVENT_TEXT: usize = 240;
 /// A line of the graph's event log: starts, restarts, swaps, faults, checkpoints. Any process
 /// may publish one; the logger records them as a text log on the step timeline.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::Event@6")]
+#[type_name("somnav::Event@7")]
 #[repr(C)]
 pub struct Event {
     /// The step it happened at (as far as the sender knows).
@@ -169,6 +169,14 @@ pub struct Event {
     pub level: Level,
     /// The sender's role name, NUL-padded UTF-8.
     pub source: [u8; 16],
+    /// The sender's host in a graph on several (`[hosts.<name>]`), NUL-padded; empty on one
+    /// machine.
+    pub host: [u8; 16],
+    /// The sender's process id: with the host and the number, the event's identity.
+    pub pid: u32,
+    /// The sender's count of its events, from 0: a reader sees a duplicate (a copy resent
+    /// after an outage) and a gap (an event that never came) by it.
+    pub number: u32,
     /// What happened, NUL-padded UTF-8.
     pub text: [u8; EVENT_TEXT],
 }
@@ -179,6 +187,17 @@ impl Payload for Event {
     const MAX_PUBLISHERS: usize = MAX_NODES;
 }
 
+/// Who sent an event and its number: unique in a run, across hosts and restarts.
+#[derive(Debug, Clone, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct EventKey {
+    /// The sender's host (empty on one machine).
+    pub host: String,
+    /// The sender's process id.
+    pub pid: u32,
+    /// The sender's count of its events.
+    pub number: u32,
+}
+
 impl Event {
     /// An event of `source` at step `seq`; the text is cut to [`EVENT_TEXT`] bytes.
     pub fn new(seq: u64, level: Level, source: &str, text: &str) -> Event {
@@ -186,6 +205,9 @@ impl Event {
             seq,
             level,
             source: [0; 16],
+            host: [0; 16],
+            pid: 0,
+            number: 0,
             text: [0; EVENT_TEXT],
         };
         put_text(&mut e.source, source);
@@ -193,9 +215,40 @@ impl Event {
         e
     }
 
+    /// The event as sent by process `pid` on `host`, its `number`-th.
+    pub fn from_origin(mut self, host: &str, pid: u32, number: u32) -> Event {
+        put_text(&mut self.host, host);
+        self.pid = pid;
+        self.number = number;
+        self
+    }
+
     /// The sender's role name.
     pub fn source(&self) -> &str {
         text_of(&self.source)
+    }
+
+    /// The sender's host (empty on one machine).
+    pub fn host(&self) -> &str {
+        text_of(&self.host)
+    }
+
+    /// Who sent it and its number.
+    pub fn key(&self) -> EventKey {
+        EventKey {
+            host: self.host().to_string(),
+            pid: self.pid,
+            number: self.number,
+        }
+    }
+
+    /// Its sender as people read it: the role, and the host on a graph on several
+    /// (`launcher@robot`).
+    pub fn sender(&self) -> String {
+        match self.host() {
+            "" => self.source().to_string(),
+            h => format!("{}@{h}", self.source()),
+        }
     }
 
     /// What happened.
@@ -223,7 +276,7 @@ impl BodyTag {
 
 /// `somnav swap` to the launcher of a running graph: replace the body with another.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
-#[type_name("somnav::SwapRequest@6")]
+#[type_name("somnav::SwapRequest@7")]
 #[repr(C)]
 pub struct SwapRequest {
     /// The body wanted.
@@ -242,7 +295,7 @@ pub const REPLY_TEXT: usize = 200;
 
 /// The launcher's answer to a [`SwapRequest`]: swapped at a step, or refused and why.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
-#[type_name("somnav::SwapReply@6")]
+#[type_name("somnav::SwapReply@7")]
 #[repr(C)]
 pub struct SwapReply {
     /// The first step of the new body (done), or the step the graph was at (refused).
@@ -291,9 +344,61 @@ impl SwapReply {
     }
 }
 
+/// A swap asked of a launcher whose host does not run the body, carried to the launcher of
+/// the host that does: the link between hosts carries publish-subscribe, not
+/// request-response, so the asking launcher holds its client's request and relays it.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("somnav::SwapOrder@7")]
+#[repr(C)]
+pub struct SwapOrder {
+    /// Unique in the run (the asking launcher's pid and count): its answer names it.
+    pub id: u64,
+    /// The asking launcher's host, NUL-padded.
+    pub from_host: [u8; 16],
+    /// What its client asked.
+    pub request: SwapRequest,
+}
+
+impl SwapOrder {
+    /// The order `id` of the launcher on `host` for `request`.
+    pub fn new(id: u64, host: &str, request: SwapRequest) -> SwapOrder {
+        let mut o = SwapOrder {
+            id,
+            from_host: [0; 16],
+            request,
+        };
+        put_text(&mut o.from_host, host);
+        o
+    }
+
+    /// The asking launcher's host.
+    pub fn from_host(&self) -> &str {
+        text_of(&self.from_host)
+    }
+}
+
+impl Payload for SwapOrder {
+    const TOPIC: &'static str = "swap_order";
+}
+
+/// The answer of the launcher that runs the body to a [`SwapOrder`].
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("somnav::SwapAnswer@7")]
+#[repr(C)]
+pub struct SwapAnswer {
+    /// The order's id.
+    pub id: u64,
+    /// What the asking launcher hands its client.
+    pub reply: SwapReply,
+}
+
+impl Payload for SwapAnswer {
+    const TOPIC: &'static str = "swap_answer";
+}
+
 /// What the logger has recorded so far, published for the launcher's status.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("somnav::LoggerStats@6")]
+#[type_name("somnav::LoggerStats@7")]
 #[repr(C)]
 pub struct LoggerStats {
     /// Steps whose frame is recorded.

@@ -15,7 +15,7 @@ use iceoryx2::prelude::ZeroCopySend;
 use std::fmt::Debug;
 
 /// Bump on any change to a payload; it is part of each payload's iceoryx2 type name.
-pub const LAYOUT_VERSION: u32 = 6;
+pub const LAYOUT_VERSION: u32 = 7;
 
 /// Default largest buffer a subscriber may ask for; small messages that a logger must not
 /// miss (frames, actions: one a step) allow more, see [`Payload::MAX_BUFFER`].
@@ -95,6 +95,8 @@ mod tests {
                 Event::type_name(),
                 LoggerStats::type_name(),
                 SwapRequest::type_name(),
+                SwapOrder::type_name(),
+                SwapAnswer::type_name(),
             ]
         };
         for n in names {

@@ -76,7 +76,7 @@ impl From<bool> for Flag {
 
 /// x(t) from the body, and whether the move that led here collided.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::SensorFrame@6")]
+#[type_name("somnav::SensorFrame@7")]
 #[repr(C)]
 pub struct SensorFrame {
     /// Step number t of this frame (the initial frame is 1).
@@ -111,7 +111,7 @@ impl SensorFrame {
 
 /// One (neuron, activation y) pair of a percept.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("somnav::Activation@6")]
+#[type_name("somnav::Activation@7")]
 #[repr(C)]
 pub struct Activation {
     /// Neuron id (the index in a fixed map, a stable id in a growing one).
@@ -138,7 +138,7 @@ impl ChangeKind {
 
 /// A [`MapChange`] as laid out in shared memory.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
-#[type_name("somnav::Change@6")]
+#[type_name("somnav::Change@7")]
 #[repr(C)]
 pub struct Change {
     /// Insertion or removal.
@@ -182,7 +182,7 @@ impl Change {
 
 /// What the sensory map made of a frame: the winner and its neighbourhood.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::Percept@6")]
+#[type_name("somnav::Percept@7")]
 #[repr(C)]
 pub struct Percept {
     /// The frame's step number.
@@ -253,7 +253,7 @@ impl Percept {
 
 /// The Motor Map's decision for a percept, and the outcome of the transition it closed.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::ActionMsg@6")]
+#[type_name("somnav::ActionMsg@7")]
 #[repr(C)]
 pub struct ActionMsg {
     /// The percept's step number t.
@@ -313,7 +313,7 @@ impl ActionMsg {
 
 /// The command for the body: the action as wheel speeds for a time.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::WheelCommand@6")]
+#[type_name("somnav::WheelCommand@7")]
 #[repr(C)]
 pub struct WheelCommand {
     /// The action's step number t (a stop from the watchdog repeats the last one).
@@ -358,7 +358,7 @@ impl MapKindTag {
 /// The sensory map's reference vectors and topology, published periodically for the logger
 /// (the paper's Fig. 3).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::MapSnapshot@6")]
+#[type_name("somnav::MapSnapshot@7")]
 #[repr(C)]
 pub struct MapSnapshot {
     /// The step it was taken at.
