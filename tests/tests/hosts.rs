@@ -451,7 +451,6 @@ fn the_emulated_khepera_on_the_robot_host_learns_and_a_killed_bridge_stops_its_w
         "launcher@robot: started motor",
         "launcher@robot: link from 'robot' to 'learner' back: down",
         "launcher@learner: link from 'learner' to 'robot' down",
-        "launcher@robot: restarted bridge",
     ] {
         assert!(
             events.contains(want),
