@@ -182,19 +182,23 @@ pub struct EventLog {
 }
 
 impl EventLog {
-    /// Keeps `host`'s events, answers for them, and asks the peers every `period`.
+    /// The reader of this host's events: opened first thing, so the launcher (which waits
+    /// for it) says nothing before it listens.
+    pub fn reader(node: &Node) -> Result<Inbox<Event>, String> {
+        node.reader::<Event>(somnav_node::payload::MAX_BUFFER)
+            .map_err(|e| e.to_string())
+    }
+
+    /// Keeps `host`'s events from `reader`, answers for them, and asks the peers every
+    /// `period`.
     pub fn start(
         node: &Node,
+        reader: Inbox<Event>,
         session: &zenoh::Session,
         host: &str,
         period: Duration,
     ) -> Result<EventLog, String> {
         let text = |e: IpcError| e.to_string();
-        // History: the last events of each writer on this host, even from before this
-        // bridge (re)started.
-        let reader = node
-            .reader::<Event>(somnav_node::payload::MAX_BUFFER)
-            .map_err(text)?;
         let writer = node.publisher::<Event>().map_err(text)?;
         let graph = node.graph().to_string();
         let run = u64::from(std::process::id()) << 32

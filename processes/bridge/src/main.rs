@@ -75,6 +75,7 @@ fn run(args: &Args) -> Result<(), String> {
     let status = status_node
         .publisher::<LinkStatus>()
         .map_err(|e| e.to_string())?;
+    let event_reader = event_log::EventLog::reader(&status_node)?;
     let zenoh_config = zenoh::Config::from_file(&args.zenoh_config).map_err(|e| {
         format!(
             "the Zenoh config {} cannot be used: {e}; fix it, or leave [hosts.*] zenoh_config \
@@ -86,7 +87,13 @@ fn run(args: &Args) -> Result<(), String> {
         .map_err(|e| format!("cannot open the Zenoh session: {e}"))?;
     let probe_every = Duration::from_millis(args.probe_ms.max(10));
     let probe = probe::Probe::start(&session, &args.graph, &args.host, probe_every)?;
-    let mut events = event_log::EventLog::start(&status_node, &session, &args.host, probe_every)?;
+    let mut events = event_log::EventLog::start(
+        &status_node,
+        event_reader,
+        &session,
+        &args.host,
+        probe_every,
+    )?;
     let mut link = open_link(args, session)?;
 
     let waitset = WaitSetBuilder::new()

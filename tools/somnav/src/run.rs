@@ -562,6 +562,12 @@ pub fn run(
                 &cfg.zenoh,
                 cfg.process(bridge::NAME),
             )?;
+            // Its first port reads this host's events (to keep them for the other hosts
+            // until the link is up): nothing is said before it listens, or for 3 s at most.
+            let t0 = Instant::now();
+            while events.readers() == 0 && t0.elapsed() < Duration::from_secs(3) {
+                std::thread::sleep(Duration::from_millis(5));
+            }
             events.announce(
                 0,
                 &format!(
