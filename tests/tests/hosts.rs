@@ -127,10 +127,32 @@ fn part_in<'a>(status: &'a str, host: &str) -> &'a str {
     &rest[..end]
 }
 
+/// A running launcher, its stderr read as it comes (a graph that prints while stalled would
+/// otherwise fill the pipe and block the launcher on its next line).
+struct Launched {
+    child: Child,
+    err: std::thread::JoinHandle<String>,
+}
+
+impl Launched {
+    /// Its pid.
+    fn id(&self) -> u32 {
+        self.child.id()
+    }
+
+    /// Waits for it to end: its exit status and all of its stderr (carriage returns as line
+    /// ends).
+    fn wait(mut self) -> (std::process::ExitStatus, String) {
+        let status = self.child.wait().expect("wait for somnav");
+        let err = self.err.join().unwrap_or_default().replace('\r', "\n");
+        (status, err)
+    }
+}
+
 /// Starts the launcher of `host` for `cfg`, its state (and `--out`) in `dir/<host>`.
-fn launch(cfg: &Path, host: &str, dir: &Path, extra: &[&str]) -> Child {
+fn launch(cfg: &Path, host: &str, dir: &Path, extra: &[&str]) -> Launched {
     let own = dir.join(host);
-    somnav()
+    let mut child = somnav()
         .arg("run")
         .arg(cfg)
         .args(["--host", host, "--seed", "7", "--out"])
@@ -140,11 +162,14 @@ fn launch(cfg: &Path, host: &str, dir: &Path, extra: &[&str]) -> Child {
         .args(extra)
         .stderr(Stdio::piped())
         .spawn()
-        .expect("start somnav run")
+        .expect("start somnav run");
+    let pipe = child.stderr.take().expect("stderr");
+    let err = std::thread::spawn(move || std::io::read_to_string(pipe).unwrap_or_default());
+    Launched { child, err }
 }
 
 /// Starts both hosts' launchers for `steps` steps, the learner recording to `rrd`.
-fn launch_both(cfg: &Path, dir: &Path, steps: u64, rrd: &Path) -> (Child, Child) {
+fn launch_both(cfg: &Path, dir: &Path, steps: u64, rrd: &Path) -> (Launched, Launched) {
     let n = steps.to_string();
     let robot = launch(cfg, "robot", dir, &["--steps", &n]);
     let learner = launch(
@@ -158,11 +183,8 @@ fn launch_both(cfg: &Path, dir: &Path, steps: u64, rrd: &Path) -> (Child, Child)
 
 /// Waits for a launcher; its stderr (carriage returns as line ends), after asserting it
 /// succeeded.
-fn finish(mut child: Child, host: &str) -> String {
-    let status = child.wait().expect("wait for somnav");
-    let err = std::io::read_to_string(child.stderr.take().expect("stderr"))
-        .unwrap_or_default()
-        .replace('\r', "\n");
+fn finish(child: Launched, host: &str) -> String {
+    let (status, err) = child.wait();
     assert!(status.success(), "host {host}: {status}\n{err}");
     err
 }
@@ -170,7 +192,7 @@ fn finish(mut child: Child, host: &str) -> String {
 /// Waits for both launchers, then stops the robot `emu`; both stderrs and the learner's
 /// `metrics.csv`, asserted to cover steps 1..=`steps`.
 fn finish_with_robot(
-    (robot, learner): (Child, Child),
+    (robot, learner): (Launched, Launched),
     emu: &mut somnav_tests::RobotProcess,
     dir: &Path,
     steps: u64,
@@ -250,8 +272,6 @@ fn a_lockstep_graph_split_over_two_hosts_computes_what_the_one_machine_graph_doe
 }
 
 #[test]
-#[ignore = "open defect (issue 14): after a peer is unreachable past Zenoh's lease and comes \
-            back, both bridges spin at ~50 % of a core and the graph does not step again"]
 fn a_peer_unreachable_for_12_s_with_both_bridges_alive_is_a_pause_that_changes_nothing_learnt() {
     let dir = scratch("hosts-pause");
     let cfg = split(&dir, free_port(), "sim.toml", &config_text("sim.toml"));
@@ -636,10 +656,9 @@ fn with_user_password_authentication_only_a_host_that_knows_the_password_joins_t
     assert!(st.contains("link learner -> (no peer yet): DOWN"), "{st}");
     assert_eq!(step_in(&st, "learner"), 0, "{st}");
     assert!(!st.contains("host robot"), "the robot's part crossed: {st}");
-    for (mut child, host) in [(learner, "learner"), (robot, "robot")] {
+    for (child, host) in [(learner, "learner"), (robot, "robot")] {
         unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
-        let status = child.wait().unwrap();
-        let err = std::io::read_to_string(child.stderr.take().unwrap()).unwrap_or_default();
+        let (status, err) = child.wait();
         assert!(!err.contains("panicked"), "{host}: {status}\n{err}");
         assert!(!err.contains(" up (round trip"), "{host}: {err}");
     }

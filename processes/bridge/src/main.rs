@@ -10,6 +10,8 @@
 //! probes the peers over Zenoh for `somnav status` ([`probe`]); the events of its host that no
 //! link carried are kept and fetched over Zenoh ([`event_log`]).
 
+mod complaint;
+mod discovery;
 mod event_log;
 mod probe;
 
@@ -49,7 +51,9 @@ struct Args {
     /// never sleeps on a sample whose own wake-up crossed first; repeatable.
     #[arg(long)]
     arrival: Vec<String>,
-    /// Milliseconds between discoveries (new or gone services, processes restarted).
+    /// Milliseconds between discoveries (new or gone services, processes restarted) while
+    /// the domain's processes or services change and for 5 periods after; 10 periods
+    /// between them while it is quiet ([`discovery`]).
     #[arg(long, default_value_t = 200)]
     discover_ms: u64,
     /// Milliseconds between probes of the peers (the link's state and round trip).
@@ -129,31 +133,48 @@ fn run(args: &Args) -> Result<(), String> {
         .collect::<Result<Vec<_>, _>>()
         .map_err(|e| format!("cannot attach a wake-up: {e:?}"))?;
 
-    let discover_every = Duration::from_millis(args.discover_ms.max(1));
+    let fast = Duration::from_millis(args.discover_ms.max(1));
+    let mut schedule = discovery::Schedule::new(fast, fast * 10, fast * 5, Instant::now());
+    let global = &iceoryx2::config::Config::global_config().global;
+    let domain_dirs =
+        [global.node_dir(), global.service_dir()].map(|p| std::path::PathBuf::from(p.to_string()));
     let mut next_discovery = Instant::now();
+    let quiet = Duration::from_secs(10);
+    let [mut discovering, mut propagating, mut logging] =
+        [(); 3].map(|_| complaint::Complaint::new(quiet));
     let mut next_probe = Instant::now();
     let mut last_up = probe.status().up;
     let mut arrived = false;
     while !status_node.stopping() {
         let now = Instant::now();
         if now >= next_discovery {
-            if let Err(e) = link.discover() {
-                eprintln!("somnav-bridge ({}): discovery failed: {e:?}", args.host);
+            if schedule.due(discovery::Listing::read(&domain_dirs), now)
+                && let Err(e) = link.discover()
+                && let Some(line) = discovering.line(&format!("discovery failed: {e:?}"), now)
+            {
+                eprintln!("somnav-bridge ({}): {line}", args.host);
             }
-            next_discovery = now + discover_every;
+            next_discovery = now + schedule.period();
         }
         // Once a period for status, and each change at once.
         let st = probe.status();
         if now >= next_probe || st.up != last_up {
+            if st.up != last_up {
+                schedule.stir(now);
+            }
             let _ = status.send(st);
             last_up = st.up;
             next_probe = now + probe_every;
         }
-        if let Err(e) = link.propagate() {
-            eprintln!("somnav-bridge ({}): propagation failed: {e:?}", args.host);
+        if let Err(e) = link.propagate()
+            && let Some(line) = propagating.line(&format!("propagation failed: {e:?}"), now)
+        {
+            eprintln!("somnav-bridge ({}): {line}", args.host);
         }
-        if let Err(e) = events.pump() {
-            eprintln!("somnav-bridge ({}): the event log: {e}", args.host);
+        if let Err(e) = events.pump()
+            && let Some(line) = logging.line(&format!("the event log: {e}"), now)
+        {
+            eprintln!("somnav-bridge ({}): {line}", args.host);
         }
         if arrived {
             for r in &readers {
