@@ -559,50 +559,46 @@ fn a_swap_asked_on_the_learner_host_starts_the_khepera_on_the_robot_host_and_bac
     }
 }
 
-/// A Zenoh config (json5) for a host's own `zenoh_config`: its endpoints, no scouting, and
-/// user-password authentication as `user` / `password`, admitting the users of `users`.
-fn zenoh_with_auth(
-    dir: &Path,
-    host: &str,
-    endpoints: &str,
-    user: &str,
-    password: &str,
-    users: &str,
-) -> PathBuf {
-    let dict = dir.join(format!("{host}-users.txt"));
-    std::fs::write(&dict, users).unwrap();
+/// A Zenoh config (json5) of `host` in `dir`: peer mode, `endpoints` (`listen: {…}` or
+/// `connect: {…}`), no scouting, and `transport` (Zenoh's `transport` table, the security).
+fn zenoh_file(dir: &Path, host: &str, endpoints: &str, transport: &str) -> PathBuf {
     let f = dir.join(format!("{host}.json5"));
     std::fs::write(
         &f,
         format!(
             "{{\n  mode: \"peer\",\n  {endpoints},\n  scouting: {{ multicast: {{ enabled: false }}, \
-             gossip: {{ enabled: false }} }},\n  transport: {{ auth: {{ usrpwd: {{ user: {user:?}, \
-             password: {password:?}, dictionary_file: {:?} }} }} }},\n}}\n",
-            dict.display().to_string()
+             gossip: {{ enabled: false }} }},\n  transport: {transport},\n}}\n"
         ),
     )
     .unwrap();
     f
 }
 
-/// [`split`] with each host's own Zenoh config (user-password authentication) instead of its
-/// endpoints; the learner logs in with `password`.
-fn split_with_auth(dir: &Path, port: u16, password: &str) -> PathBuf {
-    let robot = zenoh_with_auth(
+/// Zenoh's user-password authentication of `host` (its `user` and `password`), admitting the
+/// peers in `users` (lines `user:password`).
+fn usrpwd(dir: &Path, host: &str, user: &str, password: &str, users: &str) -> String {
+    let dict = dir.join(format!("{host}-users.txt"));
+    std::fs::write(&dict, users).unwrap();
+    format!(
+        "{{ auth: {{ usrpwd: {{ user: {user:?}, password: {password:?}, dictionary_file: {:?} }} }} }}",
+        dict.display().to_string()
+    )
+}
+
+/// [`split`] over `scheme` (`tcp`, `tls`) with each host's own Zenoh config: the robot's
+/// `transport` table and the learner's.
+fn split_with_zenoh(dir: &Path, port: u16, scheme: &str, robot: &str, learner: &str) -> PathBuf {
+    let robot = zenoh_file(
         dir,
         "robot",
-        &format!("listen: {{ endpoints: [\"tcp/127.0.0.1:{port}\"] }}"),
-        "robot",
-        "r0bot-pw",
-        "learner:s3cret-pw\n",
+        &format!("listen: {{ endpoints: [\"{scheme}/127.0.0.1:{port}\"] }}"),
+        robot,
     );
-    let learner = zenoh_with_auth(
+    let learner = zenoh_file(
         dir,
         "learner",
-        &format!("connect: {{ endpoints: [\"tcp/127.0.0.1:{port}\"] }}"),
-        "learner",
-        password,
-        "robot:r0bot-pw\n",
+        &format!("connect: {{ endpoints: [\"{scheme}/127.0.0.1:{port}\"] }}"),
+        learner,
     );
     let cfg = split(dir, port, "sim.toml", &config_text("sim.toml"));
     let text = std::fs::read_to_string(&cfg)
@@ -619,13 +615,19 @@ fn split_with_auth(dir: &Path, port: u16, password: &str) -> PathBuf {
     cfg
 }
 
-#[test]
-fn with_user_password_authentication_only_a_host_that_knows_the_password_joins_the_graph() {
-    // The right password: the graph runs across the link.
-    let dir = scratch("hosts-auth");
-    let cfg = split_with_auth(&dir, free_port(), "s3cret-pw");
-    let robot = launch(&cfg, "robot", &dir, &["--steps", "200"]);
-    let learner = launch(&cfg, "learner", &dir, &["--steps", "200", "--no-record"]);
+/// [`split_with_zenoh`] with user-password authentication; the learner logs in with
+/// `password`.
+fn split_with_auth(dir: &Path, port: u16, password: &str) -> PathBuf {
+    let robot = usrpwd(dir, "robot", "robot", "r0bot-pw", "learner:s3cret-pw\n");
+    let learner = usrpwd(dir, "learner", "learner", password, "robot:r0bot-pw\n");
+    split_with_zenoh(dir, port, "tcp", &robot, &learner)
+}
+
+/// Runs a split for 200 steps: the learner's stderr, after asserting every step is in its
+/// metrics and the link came up.
+fn run_200(cfg: &Path, dir: &Path) -> String {
+    let robot = launch(cfg, "robot", dir, &["--steps", "200"]);
+    let learner = launch(cfg, "learner", dir, &["--steps", "200", "--no-record"]);
     let learner_err = finish(learner, "learner");
     finish(robot, "robot");
     let csv = std::fs::read_to_string(dir.join("learner/metrics.csv")).unwrap();
@@ -634,25 +636,28 @@ fn with_user_password_authentication_only_a_host_that_knows_the_password_joins_t
         learner_err.contains("link from 'learner' to 'robot' up"),
         "{learner_err}"
     );
+    learner_err
+}
 
-    // A wrong one: Zenoh refuses the session, the link never comes up, no step is made.
-    let dir = scratch("hosts-auth-wrong");
-    let cfg = split_with_auth(&dir, free_port(), "guessed");
-    let graph = graph_of(&cfg);
-    let robot = launch(&cfg, "robot", &dir, &["--steps", "200"]);
-    let learner = launch(&cfg, "learner", &dir, &["--steps", "200", "--no-record"]);
+/// Starts both launchers of a split whose hosts cannot join, and asserts that for 2 s after
+/// the learner's bridge reported its link down no step was made and nothing of the robot's
+/// crossed; stops both.
+fn refused(cfg: &Path, dir: &Path) {
+    let graph = graph_of(cfg);
+    let robot = launch(cfg, "robot", dir, &["--steps", "200"]);
+    let learner = launch(cfg, "learner", dir, &["--steps", "200", "--no-record"]);
     let mut st = String::new();
     wait_until(
         "the learner's bridge never reported its link",
         Duration::from_secs(60),
         Duration::from_millis(100),
         || {
-            st = status_on(&dir, "learner", &graph);
+            st = status_on(dir, "learner", &graph);
             st.contains("link learner -> (no peer yet): DOWN")
         },
     );
     std::thread::sleep(Duration::from_secs(2));
-    let st = status_on(&dir, "learner", &graph);
+    let st = status_on(dir, "learner", &graph);
     assert!(st.contains("link learner -> (no peer yet): DOWN"), "{st}");
     assert_eq!(step_in(&st, "learner"), 0, "{st}");
     assert!(!st.contains("host robot"), "the robot's part crossed: {st}");
@@ -662,4 +667,71 @@ fn with_user_password_authentication_only_a_host_that_knows_the_password_joins_t
         assert!(!err.contains("panicked"), "{host}: {status}\n{err}");
         assert!(!err.contains(" up (round trip"), "{host}: {err}");
     }
+}
+
+#[test]
+fn with_user_password_authentication_only_a_host_that_knows_the_password_joins_the_graph() {
+    // The right password: the graph runs across the link.
+    let dir = scratch("hosts-auth");
+    run_200(&split_with_auth(&dir, free_port(), "s3cret-pw"), &dir);
+    // A wrong one: Zenoh refuses the session, the link never comes up, no step is made.
+    let dir = scratch("hosts-auth-wrong");
+    refused(&split_with_auth(&dir, free_port(), "guessed"), &dir);
+}
+
+/// A certificate authority, and a certificate of 127.0.0.1 and localhost it signed: the PEM
+/// files (CA certificate, server certificate, server key) written under `dir` as `<name>-…`.
+fn tls_files(dir: &Path, name: &str) -> (PathBuf, PathBuf, PathBuf) {
+    use rcgen::{BasicConstraints, CertificateParams, IsCa, Issuer, KeyPair};
+    let ca_key = KeyPair::generate().unwrap();
+    let mut ca = CertificateParams::new(Vec::<String>::new()).unwrap();
+    ca.is_ca = IsCa::Ca(BasicConstraints::Unconstrained);
+    let ca_cert = ca.self_signed(&ca_key).unwrap();
+    let issuer = Issuer::new(ca, ca_key);
+    let key = KeyPair::generate().unwrap();
+    let cert = CertificateParams::new(vec!["127.0.0.1".to_string(), "localhost".to_string()])
+        .unwrap()
+        .signed_by(&key, &issuer)
+        .unwrap();
+    let files = [
+        (dir.join(format!("{name}-ca.pem")), ca_cert.pem()),
+        (dir.join(format!("{name}-cert.pem")), cert.pem()),
+        (dir.join(format!("{name}-key.pem")), key.serialize_pem()),
+    ];
+    for (f, pem) in &files {
+        std::fs::write(f, pem).unwrap();
+    }
+    let [(ca, _), (cert, _), (key, _)] = files;
+    (ca, cert, key)
+}
+
+/// The robot's TLS (its certificate and key) and the learner's (the CA it trusts).
+fn tls_tables(robot: &(PathBuf, PathBuf, PathBuf), trusted_ca: &Path) -> (String, String) {
+    let (_, cert, key) = robot;
+    (
+        format!(
+            "{{ link: {{ tls: {{ listen_certificate: {:?}, listen_private_key: {:?} }} }} }}",
+            cert.display().to_string(),
+            key.display().to_string()
+        ),
+        format!(
+            "{{ link: {{ tls: {{ root_ca_certificate: {:?} }} }} }}",
+            trusted_ca.display().to_string()
+        ),
+    )
+}
+
+#[test]
+fn over_tls_only_a_host_that_trusts_the_robots_certificate_joins_the_graph() {
+    // The learner trusts the CA that signed the robot's certificate: the graph runs over TLS.
+    let dir = scratch("hosts-tls");
+    let robot = tls_files(&dir, "lab");
+    let (r, l) = tls_tables(&robot, &robot.0);
+    run_200(&split_with_zenoh(&dir, free_port(), "tls", &r, &l), &dir);
+    // It trusts another CA only: the handshake fails, the link never comes up, no step.
+    let dir = scratch("hosts-tls-untrusted");
+    let robot = tls_files(&dir, "lab");
+    let (other_ca, _, _) = tls_files(&dir, "other");
+    let (r, l) = tls_tables(&robot, &other_ca);
+    refused(&split_with_zenoh(&dir, free_port(), "tls", &r, &l), &dir);
 }

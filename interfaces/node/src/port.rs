@@ -219,6 +219,22 @@ impl Node {
             .map_err(|e| err("cannot open event service", &name, e))
     }
 
+    /// Keeps the service of `T` and its wake-up open on this node, with no port on them: a
+    /// bridge holds every topic of the graph this way, so its link always finds the services
+    /// here with the graph's settings. (A service the link finds only on the other host it
+    /// makes with iceoryx2's defaults — two publishers, a buffer of two — and the graph's
+    /// own processes can no longer open it; that happened when a swap stopped the one body
+    /// that held the frames' service before the other started.)
+    pub fn hold<T: Payload>(&self) -> Result<Held, IpcError> {
+        Ok(Held {
+            topic: T::TOPIC,
+            _services: (
+                Box::new(self.pubsub::<T>()?),
+                Box::new(self.wake(T::TOPIC)?),
+            ),
+        })
+    }
+
     /// A publisher of `T` with its wake-up notifier.
     pub fn publisher<T: Payload>(&self) -> Result<Outbox<T>, IpcError> {
         topology::check(self.role, T::TOPIC, false).map_err(IpcError)?;
@@ -325,6 +341,13 @@ impl<T: Payload> Outbox<T> {
         }
         Ok(true)
     }
+}
+
+/// A topic's services kept open by [`Node::hold`] until it is dropped.
+pub struct Held {
+    /// The topic held.
+    pub topic: &'static str,
+    _services: (Box<dyn std::any::Any>, Box<dyn std::any::Any>),
 }
 
 /// One process's writer of the graph's event log (recorded by the logger). Sending is best
@@ -498,6 +521,39 @@ mod tests {
         let e = got[2];
         assert_eq!((e.pid, e.source()), (std::process::id(), "motor"));
         assert_eq!(e.host(), std::env::var(HOST_ENV).unwrap_or_default());
+    }
+
+    #[test]
+    fn a_held_topic_outlives_its_last_writer_with_the_graphs_settings() {
+        let graph = format!("unithold{}", std::process::id());
+        let exists = || {
+            let name = service_name(&graph, SensorFrame::TOPIC);
+            let sn: ServiceName = name.as_str().try_into().unwrap();
+            ipc::Service::does_exist(
+                &sn,
+                Config::global_config(),
+                MessagingPattern::PublishSubscribe,
+            )
+            .unwrap()
+        };
+        let bridge = Node::open(&graph, "bridge", Role::Bridge).unwrap();
+        let held = bridge.hold::<SensorFrame>().unwrap();
+        assert_eq!(held.topic, "sensor_frame");
+        // The body that wrote the frames stops (a swap); the service stays, as it was made.
+        let body = Node::open(&graph, "sim", Role::Body).unwrap();
+        drop(body.publisher::<SensorFrame>().unwrap());
+        drop(body);
+        assert!(exists());
+        let other = Node::open(&graph, "khepera", Role::Body).unwrap();
+        let out = other.publisher::<SensorFrame>().unwrap();
+        assert_eq!(
+            out.service.static_config().max_publishers(),
+            SensorFrame::MAX_PUBLISHERS
+        );
+        drop((out, other));
+        // Unheld, it goes with its last holder.
+        drop((held, bridge));
+        assert!(!exists());
     }
 
     #[test]

@@ -79,6 +79,7 @@ fn run(args: &Args) -> Result<(), String> {
     let status = status_node
         .publisher::<LinkStatus>()
         .map_err(|e| e.to_string())?;
+    let _held = hold_topics(&status_node)?;
     let event_reader = event_log::EventLog::reader(&status_node)?;
     let zenoh_config = zenoh::Config::from_file(&args.zenoh_config).map_err(|e| {
         format!(
@@ -196,6 +197,30 @@ fn run(args: &Args) -> Result<(), String> {
     Ok(())
 }
 
+/// Every publish-subscribe topic of the graph (and its wake-up) held open in this domain for
+/// the bridge's life, with the graph's settings: the link then always finds the service here
+/// and exports it, and never makes one of iceoryx2's defaults that the graph's processes
+/// cannot open (`Node::hold`).
+fn hold_topics(node: &Node) -> Result<Vec<somnav_node::port::Held>, String> {
+    use somnav_node::payload::*;
+    let held = [
+        node.hold::<SensorFrame>(),
+        node.hold::<Percept>(),
+        node.hold::<ActionMsg>(),
+        node.hold::<WheelCommand>(),
+        node.hold::<MapSnapshot>(),
+        node.hold::<Event>(),
+        node.hold::<SwapOrder>(),
+        node.hold::<SwapAnswer>(),
+        node.hold::<LoggerStats>(),
+        node.hold::<LinkStatus>(),
+        node.hold::<GraphStatus>(),
+    ];
+    held.into_iter()
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| format!("cannot hold the graph's services: {e}"))
+}
+
 /// The link of `args.graph`'s services over the Zenoh `session`, on its own iceoryx2 node (a
 /// service only the link itself holds a port on is never exported).
 fn open_link(args: &Args, session: zenoh::Session) -> Result<ZenohLink, String> {
@@ -242,4 +267,29 @@ fn drain<S: iceoryx2::service::Service>(l: &iceoryx2::port::listener::Listener<S
     let mut any = false;
     let _ = l.try_wait(|_| any = true);
     any
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use somnav_node::topology::{Pattern, TOPOLOGY};
+
+    #[test]
+    fn the_bridge_holds_every_publish_subscribe_topic_of_the_graph() {
+        let graph = format!("unitbridgehold{}", std::process::id());
+        let node = Node::open(&graph, "bridge-robot", Role::Bridge).unwrap();
+        let mut held: Vec<&str> = hold_topics(&node)
+            .unwrap()
+            .iter()
+            .map(|h| h.topic)
+            .collect();
+        let mut want: Vec<&str> = TOPOLOGY
+            .iter()
+            .filter(|l| l.pattern == Pattern::PubSub)
+            .map(|l| l.topic)
+            .collect();
+        held.sort_unstable();
+        want.sort_unstable();
+        assert_eq!(held, want);
+    }
 }
