@@ -126,7 +126,8 @@ fn a_5000_step_lockstep_run_learns() {
 #[test]
 fn sigint_stops_every_process_within_2_s_and_leaves_no_shared_memory() {
     let graph = graph_name("sigint");
-    // Its own process group, as a shell gives a foreground job: Ctrl-C reaches every member.
+    // Its own process group, as a shell gives a foreground job: Ctrl-C reaches the launcher
+    // (its children have groups of their own, so it stops them itself, in order).
     let mut child = somnav()
         .args(["run", "config/sim.toml", "--graph", &graph])
         .stderr(std::process::Stdio::piped())

@@ -202,10 +202,13 @@ fn a_second_launch_with_the_graph_recording_or_output_of_a_running_one_is_refuse
 
 #[test]
 fn a_body_killed_mid_run_goes_on_from_its_step_and_pose() {
+    const STEPS: u64 = 20_000;
     let dir = scratch("kill-body");
     let graph = graph_name("killb");
     let rrd = dir.join("run.rrd");
-    let child = launch(&graph, &dir, 6000, &["--record", rrd.to_str().unwrap()]);
+    // Long enough that the kill at step 2000 falls mid-run on a loaded machine (at 6000 steps
+    // a busy CI once saw the run end before the kill).
+    let child = launch(&graph, &dir, STEPS, &["--record", rrd.to_str().unwrap()]);
     wait_for_step(&graph, 2000);
     let pids = pids_of(&graph, Some("sim"));
     assert_eq!(pids.len(), 1, "{pids:?}");
@@ -214,9 +217,9 @@ fn a_body_killed_mid_run_goes_on_from_its_step_and_pose() {
     assert!(err.contains("sim exited"), "{}", tail(&err));
     // The run is the deterministic one, step for step: nothing lost, nothing repeated.
     let t = Table::parse(&std::fs::read_to_string(dir.join("metrics.csv")).unwrap());
-    t.assert_covers(1, 6000);
+    t.assert_covers(1, STEPS);
     assert!(t.gaps.is_empty(), "{:?}", t.gaps);
-    assert_eq!(assert_rows_true(&t), 6000);
+    assert_eq!(assert_rows_true(&t) as u64, STEPS);
     // The recording's steps only go forward, and the robot never jumps.
     let poses: Vec<(u64, f64, f64)> = rrd_script("rrd_poses.py", &rrd)
         .lines()
@@ -229,7 +232,7 @@ fn a_body_killed_mid_run_goes_on_from_its_step_and_pose() {
             )
         })
         .collect();
-    assert!(poses.len() >= 6000, "{} poses", poses.len());
+    assert!(poses.len() as u64 >= STEPS, "{} poses", poses.len());
     let reach = RobotSpec::default().max_move() + 1e-3;
     for w in poses.windows(2) {
         let ((s0, x0, y0), (s1, x1, y1)) = (w[0], w[1]);

@@ -18,6 +18,29 @@ pub enum Mode {
     Realtime,
 }
 
+/// The `[replay]` table of a graph whose body is `"replay"`: the raw recording it feeds into
+/// the graph again, and how fast.
+#[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReplaySpec {
+    /// The raw recording's folder (`somnav run --raw DIR`).
+    pub raw: std::path::PathBuf,
+    /// How fast its frames go in.
+    #[serde(default)]
+    pub pace: Pace,
+}
+
+/// How fast a replay feeds its frames.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Pace {
+    /// The next frame as soon as the graph answered the last: as fast as the graph goes.
+    #[default]
+    Lockstep,
+    /// Each frame no earlier than it came in the recorded run, after the first.
+    Recorded,
+}
+
 /// The `[checkpoint]` table: how often learned state is saved.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(deny_unknown_fields, default)]

@@ -235,6 +235,15 @@ impl Node {
         })
     }
 
+    /// The types of `T`'s service as iceoryx2 keeps them (payload, user header), for a
+    /// record file's header that the stock `iox2 service replay` accepts.
+    pub fn message_types<T: Payload>(
+        &self,
+    ) -> Result<iceoryx2::service::static_config::message_type_details::MessageTypeDetails, IpcError>
+    {
+        Ok(*self.pubsub::<T>()?.static_config().message_type_details())
+    }
+
     /// A publisher of `T` with its wake-up notifier.
     pub fn publisher<T: Payload>(&self) -> Result<Outbox<T>, IpcError> {
         topology::check(self.role, T::TOPIC, false).map_err(IpcError)?;
@@ -457,6 +466,38 @@ impl<T: Payload> Inbox<T> {
             Ok(None) => Ok(None),
             Err(e) => Err(err("cannot receive on", T::TOPIC, e)),
         }
+    }
+
+    /// The next buffered message with the bytes shared memory holds for it — iceoryx2's
+    /// system header and the payload, as `iox2 service record` takes them — handed to `f`
+    /// while the sample is borrowed (the recorder's way: no copy but the one to its file).
+    pub fn try_recv_raw<R>(
+        &self,
+        f: impl FnOnce(&T, &[u8], &[u8]) -> R,
+    ) -> Result<Option<R>, IpcError> {
+        let sample = match self.subscriber.receive() {
+            Ok(Some(s)) => s,
+            Ok(None) => return Ok(None),
+            Err(e) => return Err(err("cannot receive on", T::TOPIC, e)),
+        };
+        let header = sample.header();
+        let payload: &T = &sample;
+        // SAFETY: both point into the sample's shared memory, which stays mapped and is not
+        // written while the sample is borrowed; the lengths are the types' sizes.
+        let (h, p) = unsafe {
+            (
+                std::slice::from_raw_parts(
+                    (header as *const iceoryx2::service::header::publish_subscribe::Header)
+                        .cast::<u8>(),
+                    std::mem::size_of_val(header),
+                ),
+                std::slice::from_raw_parts(
+                    (payload as *const T).cast::<u8>(),
+                    std::mem::size_of::<T>(),
+                ),
+            )
+        };
+        Ok(Some(f(payload, h, p)))
     }
 
     /// The next message, sleeping in the listener up to `timeout` for one to arrive (a

@@ -66,6 +66,12 @@ pub trait Task: Sized {
         None
     }
 
+    /// Whether the task has done all it had to (a replay fed its last frame): the process
+    /// then stops as on a signal and exits 0, which ends the run.
+    fn done(&self) -> bool {
+        false
+    }
+
     /// Called once after the loop, on a stop: a last output (a stop command).
     fn finish(&mut self, _now: Instant) -> Option<Self::Out> {
         None
@@ -216,8 +222,20 @@ pub fn serve<T: Task>(
         if let Some(o) = out {
             outbox.send(o)?;
         }
-        if task.gave_up().is_some() {
+        if task.gave_up().is_some() || task.done() {
             break;
+        }
+    }
+    // Stopped: what the upstream sent before it stopped is still taken in. The launcher stops
+    // the ring upstream first, so every frame a body sent is learnt by every learner, and a
+    // raw recording of the run replays to the same end.
+    if task.gave_up().is_none() && !task.done() {
+        while let Some(msg) = inbox.try_recv()? {
+            let out = task.process(&msg, Instant::now());
+            checkpoint(task, &mut checkpoints, false);
+            if let Some(o) = out {
+                outbox.send(o)?;
+            }
         }
     }
     if let Some(last) = task.finish(Instant::now()) {

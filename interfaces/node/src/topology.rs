@@ -22,6 +22,8 @@ pub enum Role {
     Motor,
     /// Every topic to Rerun.
     Logger,
+    /// Every message of the graph, raw, to the stock iceoryx2 record format (`--raw DIR`).
+    Recorder,
     /// Starts, supervises and stops the others; reads the actions for the metrics.
     Launcher,
     /// A tool that looks at a running graph (`somnav status`, `somnav swap`, a test); never
@@ -33,12 +35,13 @@ pub enum Role {
 
 impl Role {
     /// The roles of the control loop and its observers, in the order of the data flow.
-    pub const ALL: [Role; 8] = [
+    pub const ALL: [Role; 9] = [
         Role::Body,
         Role::SensoryMap,
         Role::QLearner,
         Role::Motor,
         Role::Logger,
+        Role::Recorder,
         Role::Launcher,
         Role::Client,
         Role::Bridge,
@@ -52,6 +55,7 @@ impl Role {
             Role::QLearner => "q-learner",
             Role::Motor => "motor",
             Role::Logger => "logger",
+            Role::Recorder => "recorder",
             Role::Launcher => "launcher",
             Role::Client => "client",
             Role::Bridge => "bridge",
@@ -63,6 +67,12 @@ impl Role {
         // The bridge is started by the launcher too, but only on a graph over several hosts,
         // and outside the graph's roles (`[processes.bridge]`, not a role's table).
         !matches!(self, Role::Launcher | Role::Client | Role::Bridge)
+    }
+
+    /// Whether it only watches the graph (the logger, the recorder): it polls, is started
+    /// before the control loop and stopped after it, and the loop never waits on it.
+    pub const fn observes(self) -> bool {
+        matches!(self, Role::Logger | Role::Recorder)
     }
 }
 
@@ -99,35 +109,35 @@ pub const TOPOLOGY: &[Link] = &[
     Link {
         topic: SensorFrame::TOPIC,
         writers: &[Role::Body],
-        readers: &[Role::SensoryMap, Role::Logger],
+        readers: &[Role::SensoryMap, Role::Logger, Role::Recorder],
         per_step: true,
         pattern: Pattern::PubSub,
     },
     Link {
         topic: Percept::TOPIC,
         writers: &[Role::SensoryMap],
-        readers: &[Role::QLearner],
+        readers: &[Role::QLearner, Role::Recorder],
         per_step: true,
         pattern: Pattern::PubSub,
     },
     Link {
         topic: ActionMsg::TOPIC,
         writers: &[Role::QLearner],
-        readers: &[Role::Motor, Role::Launcher, Role::Logger],
+        readers: &[Role::Motor, Role::Launcher, Role::Logger, Role::Recorder],
         per_step: true,
         pattern: Pattern::PubSub,
     },
     Link {
         topic: WheelCommand::TOPIC,
         writers: &[Role::Motor],
-        readers: &[Role::Body],
+        readers: &[Role::Body, Role::Recorder],
         per_step: true,
         pattern: Pattern::PubSub,
     },
     Link {
         topic: MapSnapshot::TOPIC,
         writers: &[Role::SensoryMap],
-        readers: &[Role::Logger, Role::Client],
+        readers: &[Role::Logger, Role::Client, Role::Recorder],
         per_step: false,
         pattern: Pattern::PubSub,
     },
@@ -135,7 +145,7 @@ pub const TOPOLOGY: &[Link] = &[
         topic: Event::TOPIC,
         writers: EVERYONE,
         // The bridge keeps its host's events for a peer the link did not reach.
-        readers: &[Role::Logger, Role::Client, Role::Bridge],
+        readers: &[Role::Logger, Role::Client, Role::Bridge, Role::Recorder],
         per_step: false,
         pattern: Pattern::PubSub,
     },
@@ -149,35 +159,35 @@ pub const TOPOLOGY: &[Link] = &[
     Link {
         topic: SwapOrder::TOPIC,
         writers: &[Role::Launcher],
-        readers: &[Role::Launcher],
+        readers: &[Role::Launcher, Role::Recorder],
         per_step: false,
         pattern: Pattern::PubSub,
     },
     Link {
         topic: SwapAnswer::TOPIC,
         writers: &[Role::Launcher],
-        readers: &[Role::Launcher],
+        readers: &[Role::Launcher, Role::Recorder],
         per_step: false,
         pattern: Pattern::PubSub,
     },
     Link {
         topic: LoggerStats::TOPIC,
         writers: &[Role::Logger],
-        readers: &[Role::Launcher],
+        readers: &[Role::Launcher, Role::Recorder],
         per_step: false,
         pattern: Pattern::PubSub,
     },
     Link {
         topic: LinkStatus::TOPIC,
         writers: &[Role::Bridge],
-        readers: &[Role::Launcher, Role::Client],
+        readers: &[Role::Launcher, Role::Client, Role::Recorder],
         per_step: false,
         pattern: Pattern::PubSub,
     },
     Link {
         topic: GraphStatus::TOPIC,
         writers: &[Role::Launcher],
-        readers: &[Role::Client],
+        readers: &[Role::Client, Role::Recorder],
         per_step: false,
         pattern: Pattern::PubSub,
     },
@@ -232,18 +242,22 @@ pub fn flow() -> Vec<Role> {
         l.readers
             .iter()
             .copied()
-            .find(|r| r.is_process() && *r != Role::Logger && !order.contains(r))
+            .find(|r| r.is_process() && !r.observes() && !order.contains(r))
     }) {
         order.push(next);
     }
     order
 }
 
-/// The processes to start, in start order: the logger first (it must see every start), then
-/// the ring downstream first, so each one's reader exists before its writer starts; the body
-/// last. Stop in the reverse order: the body first, so no new step begins.
-pub fn start_order(logger: bool) -> Vec<Role> {
-    let mut order: Vec<Role> = logger.then_some(Role::Logger).into_iter().collect();
+/// The processes to start, in start order: the `observers` that run (the recorder, then the
+/// logger: they must see every start), then the ring downstream first, so each one's reader
+/// exists before its writer starts; the body last. Stop in the reverse order: the body first,
+/// so no new step begins.
+pub fn start_order(observers: &[Role]) -> Vec<Role> {
+    let mut order: Vec<Role> = [Role::Recorder, Role::Logger]
+        .into_iter()
+        .filter(|r| observers.contains(r))
+        .collect();
     order.extend(flow().into_iter().rev());
     order
 }
@@ -259,7 +273,7 @@ mod tests {
             [Role::Body, Role::SensoryMap, Role::QLearner, Role::Motor]
         );
         assert_eq!(
-            start_order(true),
+            start_order(&[Role::Logger]),
             [
                 Role::Logger,
                 Role::Motor,
@@ -268,7 +282,11 @@ mod tests {
                 Role::Body
             ]
         );
-        assert_eq!(start_order(false)[0], Role::Motor);
+        assert_eq!(start_order(&[])[0], Role::Motor);
+        assert_eq!(
+            start_order(&[Role::Logger, Role::Recorder])[..3],
+            [Role::Recorder, Role::Logger, Role::Motor]
+        );
     }
 
     #[test]
@@ -292,6 +310,27 @@ mod tests {
         assert_eq!(readers(Role::SensoryMap, &with_logger), 1);
         assert_eq!(readers(Role::Motor, &with_logger), 1);
         assert_eq!(readers(Role::Logger, &with_logger), 0);
+        // A recorder reads every per-step topic when it runs.
+        let recorded: Vec<Role> = with_logger
+            .iter()
+            .copied()
+            .chain([Role::Recorder])
+            .collect();
+        assert_eq!(readers(Role::Body, &recorded), 3);
+        assert_eq!(readers(Role::SensoryMap, &recorded), 2);
+        assert_eq!(readers(Role::Motor, &recorded), 2);
+    }
+
+    #[test]
+    fn the_recorder_reads_every_publish_subscribe_topic() {
+        for l in TOPOLOGY {
+            assert_eq!(
+                l.readers.contains(&Role::Recorder),
+                l.pattern == Pattern::PubSub,
+                "{}",
+                l.topic
+            );
+        }
     }
 
     #[test]
@@ -311,10 +350,7 @@ mod tests {
 
     #[test]
     fn every_process_role_but_the_logger_writes_one_per_step_topic() {
-        for r in Role::ALL
-            .iter()
-            .filter(|r| r.is_process() && **r != Role::Logger)
-        {
+        for r in Role::ALL.iter().filter(|r| r.is_process() && !r.observes()) {
             assert!(output(*r).is_some(), "{r:?}");
         }
         for l in TOPOLOGY {

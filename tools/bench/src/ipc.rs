@@ -9,7 +9,7 @@ use somnav::graph_config::BodyKind;
 use somnav::launch::{self, LaunchArgs};
 use somnav_node::Node;
 use somnav_node::payload::{ActionMsg, LoggerStats, MAX_BUFFER, Payload};
-use somnav_node::topology::{self, Role};
+use somnav_node::topology::Role;
 use std::path::Path;
 use std::process::Command;
 use std::time::{Duration, Instant};
@@ -114,6 +114,7 @@ fn lockstep(n: u64, config: &Path, logger: bool) -> anyhow::Result<Lockstep> {
             "--record".into(),
             tmp.join("bench.rrd").display().to_string(),
         ],
+        raw: None,
         last_step: None,
         part: None,
     };
@@ -123,7 +124,7 @@ fn lockstep(n: u64, config: &Path, logger: bool) -> anyhow::Result<Lockstep> {
     let actions = node.subscriber::<ActionMsg>(MAX_BUFFER)?;
     let stats = node.subscriber::<LoggerStats>(1)?;
     let mut procs = Vec::new();
-    for role in topology::start_order(logger) {
+    for role in args.processes() {
         procs.push((role, launch::spawn(role, BodyKind::Sim, &args, false, 1)?));
     }
     let warmup = 500;

@@ -10,7 +10,7 @@ use somnav_interfaces::config::{Learning, resolve};
 use somnav_interfaces::{FileError, limits, line_of};
 use somnav_khepera::KheperaSpec;
 use somnav_motor::MotorSpec;
-use somnav_node::config::{CheckpointSpec, LoggerSpec, Mode, SnapshotSpec, parse};
+use somnav_node::config::{CheckpointSpec, LoggerSpec, Mode, ReplaySpec, SnapshotSpec, parse};
 use somnav_node::payload::BodyTag;
 use somnav_node::topology::{self, Role};
 use somnav_q_learner::QConfig;
@@ -66,6 +66,12 @@ pub struct GraphConfig {
     /// The viewer a run may spawn.
     #[serde(default)]
     pub logger: LoggerSpec,
+    /// What a run records besides the Rerun recording.
+    #[serde(default)]
+    pub record: RecordSpec,
+    /// The raw recording a replay body feeds in (with `body = "replay"`).
+    #[serde(default)]
+    pub replay: Option<Spanned<ReplaySpec>>,
     /// Per-process supervision, by process name.
     #[serde(default)]
     pub processes: BTreeMap<String, ProcessSpec>,
@@ -84,6 +90,15 @@ pub struct GraphConfig {
     pub zenoh: ZenohSpec,
 }
 
+/// The `[record]` table.
+#[derive(Debug, Clone, PartialEq, Eq, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RecordSpec {
+    /// Record every message of the graph, raw, into this folder (relative to the working
+    /// directory), as `somnav run --raw DIR` does.
+    pub raw: Option<PathBuf>,
+}
+
 /// The longest duration a config may give (a day, seconds): longer is a typo.
 const DAY_S: f64 = 86_400.0;
 
@@ -100,17 +115,20 @@ pub enum BodyKind {
     Sim,
     /// `somnav-khepera` on a serial port.
     Khepera,
+    /// `somnav-replay`: a raw recording's frames fed in again (`[replay]`).
+    Replay,
 }
 
 impl BodyKind {
     /// Both bodies.
-    pub const ALL: [BodyKind; 2] = [BodyKind::Sim, BodyKind::Khepera];
+    pub const ALL: [BodyKind; 3] = [BodyKind::Sim, BodyKind::Khepera, BodyKind::Replay];
 
     /// Its process name (`somnav-<name>`).
     pub fn name(&self) -> &'static str {
         match self {
             BodyKind::Sim => "sim",
             BodyKind::Khepera => "khepera",
+            BodyKind::Replay => "replay",
         }
     }
 
@@ -124,6 +142,7 @@ impl BodyKind {
         match self {
             BodyKind::Sim => BodyTag::SIM,
             BodyKind::Khepera => BodyTag::KHEPERA,
+            BodyKind::Replay => BodyTag::REPLAY,
         }
     }
 
@@ -227,7 +246,7 @@ impl GraphConfig {
         if cfg.body == BodyKind::Khepera {
             cfg.khepera.validate().map_err(bad)?;
         }
-        let mut names: Vec<&str> = topology::start_order(true)
+        let mut names: Vec<&str> = topology::start_order(&[Role::Recorder, Role::Logger])
             .into_iter()
             .map(|r| process_name(r, cfg.body))
             .collect();
@@ -290,6 +309,37 @@ impl GraphConfig {
             }
         }
         cfg.world = resolve(&cfg.world, path);
+        match (&mut cfg.replay, cfg.body) {
+            (None, BodyKind::Replay) => {
+                return Err(bad(
+                    "body = \"replay\" needs a [replay] table naming the raw recording \
+                     (raw = \"runs/<graph>/raw\"), or run `somnav replay DIR`"
+                        .into(),
+                ));
+            }
+            (Some(r), BodyKind::Replay) => {
+                let line = line_of(src, r.span().start);
+                let spec = r.get_mut();
+                spec.raw = resolve(&spec.raw, path);
+                somnav_replay::Recorded::load(&spec.raw).map_err(|e| FileError {
+                    path: path.to_path_buf(),
+                    line: Some(line),
+                    message: format!("[replay] raw: {e}"),
+                })?;
+            }
+            (Some(r), body) => {
+                return Err(FileError {
+                    path: path.to_path_buf(),
+                    line: Some(line_of(src, r.span().start)),
+                    message: format!(
+                        "[replay] is for body = \"replay\"; this graph's body is {}: remove \
+                         the table or set the body",
+                        body.name()
+                    ),
+                });
+            }
+            (None, _) => {}
+        }
         // A world that cannot be used is reported at the config's `world` line, with the
         // world file's own message (which names its line, if the fault is inside it).
         let at_world = |e: FileError| {

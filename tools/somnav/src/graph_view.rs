@@ -34,7 +34,7 @@ pub fn text(cfg: &GraphConfig, args: &LaunchArgs) -> String {
         args.config.display()
     );
     let _ = writeln!(s, "processes, in start order (stopped in reverse):");
-    for role in topology::start_order(args.logger) {
+    for role in args.processes() {
         let p = args.process_args(role, false, 1);
         let out = topology::output(role).map_or("-", |l| l.topic);
         let _ = writeln!(

@@ -1,7 +1,8 @@
 //! Starting the graph's processes and stopping them: each one's command line is built from
 //! its [`ProcessArgs`] with the reader count the topology table gives; a stop is a polite
 //! SIGTERM, a deadline, then SIGKILL. Children die with the launcher (PR_SET_PDEATHSIG), so a
-//! killed launcher leaves no orphans behind.
+//! killed launcher leaves no orphans behind; each is in a process group of its own, so a
+//! terminal's Ctrl-C stops them through the launcher, in order.
 
 use crate::graph_config::{BodyKind, process_name};
 use crate::hosts::HostPart;
@@ -43,6 +44,9 @@ pub struct LaunchArgs {
     pub logger: bool,
     /// The logger's sinks (`--record FILE`, `--connect URL`), passed to it alone.
     pub logger_sinks: Vec<String>,
+    /// The folder the recorder writes every message into, raw (`--raw DIR`); none: no
+    /// recorder.
+    pub raw: Option<PathBuf>,
     /// The run's last graph step (`--steps`), passed to the body.
     pub last_step: Option<u64>,
     /// This host's part, for a graph on several hosts (`None`: all of it runs here).
@@ -50,10 +54,22 @@ pub struct LaunchArgs {
 }
 
 impl LaunchArgs {
-    /// The processes this launcher starts, in start order: the logger if asked for, the
-    /// control loop — those of its host only, for a graph on several.
+    /// The observers this launcher starts: the recorder and the logger, if asked for.
+    pub fn observers(&self) -> Vec<Role> {
+        let mut o = Vec::new();
+        if self.raw.is_some() {
+            o.push(Role::Recorder);
+        }
+        if self.logger {
+            o.push(Role::Logger);
+        }
+        o
+    }
+
+    /// The processes this launcher starts, in start order: the recorder and the logger if
+    /// asked for, the control loop — those of its host only, for a graph on several.
     pub fn processes(&self) -> Vec<Role> {
-        topology::start_order(self.logger)
+        topology::start_order(&self.observers())
             .into_iter()
             .filter(|r| self.part.as_ref().is_none_or(|p| p.runs(*r)))
             .collect()
@@ -108,13 +124,24 @@ pub fn spawn(
     if role == Role::Logger {
         cmd.args(&args.logger_sinks);
     }
-    // The logger is best effort: on a busy machine the control loop gets the CPU first.
+    if let (Role::Recorder, Some(raw)) = (role, &args.raw) {
+        cmd.arg("--raw").arg(raw);
+    }
+    // The logger is best effort: on a busy machine the control loop gets the CPU first. The
+    // recorder is not niced: its work is a copy per message (no encoding), and a raw
+    // recording is worth little with holes (niced on a loaded machine, it lost a third of
+    // the percepts of a lockstep graph).
     let nice = if role == Role::Logger { LOGGER_NICE } else { 0 };
     // SAFETY: prctl and setpriority are async-signal-safe and touch only the calling (child)
     // process.
     unsafe {
         cmd.pre_exec(move || {
             if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            // A group of its own: a Ctrl-C on the terminal reaches the launcher alone, which
+            // stops the graph in order (upstream first, so every frame sent is learnt).
+            if libc::setpgid(0, 0) != 0 {
                 return Err(std::io::Error::last_os_error());
             }
             if nice != 0 {
@@ -134,11 +161,12 @@ pub fn spawn(
     })
 }
 
-/// Waits until the just-started logger reads the graph's event log (so it records every
-/// start after it); `false` if it exited, or did not subscribe within 30 s, or a stop came.
-pub fn wait_for_logger(logger: &mut Child, events: &Events, node: &Node) -> bool {
+/// Waits until the just-started observer (logger, recorder) reads the graph's event log —
+/// `readers` of them do — so it records every start after it; `false` if it exited, or did
+/// not subscribe within 30 s, or a stop came.
+pub fn wait_for_observer(logger: &mut Child, events: &Events, node: &Node, readers: usize) -> bool {
     let deadline = Instant::now() + Duration::from_secs(30);
-    while events.readers() == 0 {
+    while events.readers() < readers {
         let exited = !matches!(logger.try_wait(), Ok(None));
         if exited || node.stopping() || Instant::now() > deadline {
             return false;
@@ -182,6 +210,7 @@ mod tests {
             state_dir: "runs/g/state".into(),
             logger,
             logger_sinks: Vec::new(),
+            raw: None,
             last_step: None,
             part: None,
         }
@@ -189,10 +218,14 @@ mod tests {
 
     #[test]
     fn each_process_is_started_with_the_reader_count_of_the_table() {
-        for logger in [false, true] {
-            let a = args(logger);
+        for (logger, raw) in [(false, false), (true, false), (true, true), (false, true)] {
+            let a = LaunchArgs {
+                raw: raw.then(|| "runs/g/raw".into()),
+                ..args(logger)
+            };
             let running = a.running();
-            for role in topology::start_order(logger) {
+            assert_eq!(running.contains(&Role::Recorder), raw);
+            for role in topology::start_order(&a.observers()) {
                 let p = a.process_args(role, false, 1);
                 assert_eq!(
                     p.readers,

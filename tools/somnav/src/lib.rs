@@ -3,7 +3,8 @@
 //! process and its restart policy ([`supervise`]), the run loop ([`run`]), a graph split over hosts ([`hosts`]) and the bridge between them ([`bridge`]), the clients of a
 //! running graph ([`client`]: status, swap) and a swap asked on a host without the body
 //! ([`swap_relay`]), and the graph printed from the topology table
-//! ([`graph_view`]).
+//! ([`graph_view`]), what a raw recording holds ([`raw_info`]) and the config that replays
+//! it ([`replay_config`]).
 
 pub mod bridge;
 pub mod claim;
@@ -12,6 +13,8 @@ pub mod graph_config;
 pub mod graph_view;
 pub mod hosts;
 pub mod launch;
+pub mod raw_info;
+pub mod replay_config;
 pub mod run;
 pub mod supervise;
 pub mod swap_relay;

@@ -26,45 +26,20 @@ enum Command {
         /// The graph config.
         #[arg(default_value = "config/sim.toml")]
         config: PathBuf,
-        /// Stop when the graph's step number reaches this (default: run until Ctrl-C).
-        #[arg(long)]
-        steps: Option<u64>,
-        /// Seed of the run (overrides the config's).
-        #[arg(long)]
-        seed: Option<u64>,
-        /// Name of the graph (the prefix of its services); default: unique per launch.
-        #[arg(long)]
-        graph: Option<String>,
-        /// Write metrics.csv (the experiment runner's format) into this folder at the end.
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// Folder for the learned state (default: <runs-dir>/<graph>/state).
-        #[arg(long)]
-        state_dir: Option<PathBuf>,
-        /// Where a run's default state and recording go: <runs-dir>/<graph>/.
-        #[arg(long, env = "SOMNAV_RUNS_DIR", default_value = "runs")]
-        runs_dir: PathBuf,
-        /// Start the learning processes from the checkpoints in the state folder.
-        #[arg(long)]
-        resume: bool,
-        /// Record the run to this .rrd file (default: <runs-dir>/<graph>/run.rrd).
-        #[arg(long)]
-        record: Option<PathBuf>,
-        /// Record nothing (no logger, unless --connect).
-        #[arg(long, conflicts_with = "record")]
-        no_record: bool,
-        /// Also stream to a running Rerun viewer at this gRPC URL
-        /// (e.g. rerun+http://127.0.0.1:9876/proxy).
-        #[arg(long)]
-        connect: Option<String>,
-        /// Also start a Rerun viewer (`rerun` on PATH; where it listens: the config's
-        /// `[logger]`, loopback by default) and stream to it.
-        #[arg(long, conflicts_with = "connect")]
-        spawn: bool,
-        /// For a graph on several hosts: which `[hosts.<name>]` this machine is; its launcher
-        /// starts that host's processes and the bridge to the others.
-        #[arg(long)]
-        host: Option<String>,
+        #[command(flatten)]
+        opts: RunOpts,
+    },
+    /// Re-simulate a raw recording (`somnav run --raw DIR`): its frames fed into the graph
+    /// again with its config and seed (`body = "replay"`); every decision is checked against
+    /// the recorded one, and the final checkpoints against the recorded run's.
+    Replay {
+        /// The raw recording's folder.
+        dir: PathBuf,
+        /// Feed the frames as they came (`recorded`) instead of as fast as the graph answers.
+        #[arg(long, value_enum, default_value = "lockstep")]
+        pace: PaceArg,
+        #[command(flatten)]
+        opts: RunOpts,
     },
     /// Show the running graphs (or one): processes, pids, restarts, step rate, last metrics.
     Status {
@@ -80,6 +55,11 @@ enum Command {
         /// The graph (default: the only one running).
         #[arg(long)]
         graph: Option<String>,
+    },
+    /// Look into a raw recording (`somnav run --raw DIR`).
+    Raw {
+        #[command(subcommand)]
+        command: RawCommand,
     },
     /// Check a graph config and exit: 0 if it can run, 2 with the reason if not.
     Check {
@@ -101,8 +81,133 @@ enum Command {
     },
 }
 
+/// How a graph runs: `somnav run` and `somnav replay` take the same options.
+#[derive(clap::Args)]
+struct RunOpts {
+    /// Stop when the graph's step number reaches this (default: run until Ctrl-C).
+    #[arg(long)]
+    steps: Option<u64>,
+    /// Seed of the run (overrides the config's).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Name of the graph (the prefix of its services); default: unique per launch.
+    #[arg(long)]
+    graph: Option<String>,
+    /// Write metrics.csv (the experiment runner's format) into this folder at the end.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Folder for the learned state (default: <runs-dir>/<graph>/state).
+    #[arg(long)]
+    state_dir: Option<PathBuf>,
+    /// Where a run's default state and recording go: <runs-dir>/<graph>/.
+    #[arg(long, env = "SOMNAV_RUNS_DIR", default_value = "runs")]
+    runs_dir: PathBuf,
+    /// Start the learning processes from the checkpoints in the state folder.
+    #[arg(long)]
+    resume: bool,
+    /// Record the run to this .rrd file (default: <runs-dir>/<graph>/run.rrd).
+    #[arg(long)]
+    record: Option<PathBuf>,
+    /// Record nothing (no logger, unless --connect).
+    #[arg(long, conflicts_with = "record")]
+    no_record: bool,
+    /// Also record every message of the graph, raw, into this folder: one stock iceoryx2
+    /// record file per service (`somnav raw info DIR`; default: the config's `[record]
+    /// raw`, else none).
+    #[arg(long)]
+    raw: Option<PathBuf>,
+    /// Also stream to a running Rerun viewer at this gRPC URL
+    /// (e.g. rerun+http://127.0.0.1:9876/proxy).
+    #[arg(long)]
+    connect: Option<String>,
+    /// Also start a Rerun viewer (`rerun` on PATH; where it listens: the config's
+    /// `[logger]`, loopback by default) and stream to it.
+    #[arg(long, conflicts_with = "connect")]
+    spawn: bool,
+    /// For a graph on several hosts: which `[hosts.<name>]` this machine is; its launcher
+    /// starts that host's processes and the bridge to the others.
+    #[arg(long)]
+    host: Option<String>,
+}
+
+/// `somnav replay --pace`.
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum PaceArg {
+    /// As fast as the graph answers.
+    Lockstep,
+    /// Each frame no earlier than it came.
+    Recorded,
+}
+
+/// `somnav raw ...`.
+#[derive(Subcommand)]
+enum RawCommand {
+    /// What it holds: each service's records, step range, span, gaps and torn ends.
+    Info {
+        /// The recording's folder.
+        dir: PathBuf,
+    },
+    /// Write each service as a CSV table (`<out>/<topic>.csv`).
+    Export {
+        /// The recording's folder.
+        dir: PathBuf,
+        /// As CSV (the one format there is; the flag says so where it is used).
+        #[arg(long, required = true)]
+        csv: bool,
+        /// Where the tables go (default: `<dir>/csv`).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+}
+
+/// 0 if no file of a raw recording failed, else 1.
+fn every_file_read(bad: &[somnav_interfaces::FileError]) -> ExitCode {
+    if bad.is_empty() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    }
+}
+
+/// `somnav raw info` / `export`: 0 if every file was read, 1 if any was not, 2 if the folder
+/// is no raw recording.
+fn raw_command(command: RawCommand) -> ExitCode {
+    use somnav::raw_info;
+    match command {
+        RawCommand::Info { dir } => match raw_info::summarize(&dir) {
+            Ok(s) => {
+                print!("{}", raw_info::text(&dir, &s));
+                every_file_read(&s.bad)
+            }
+            Err(e) => {
+                eprintln!("error: {e}");
+                ExitCode::from(2)
+            }
+        },
+        RawCommand::Export { dir, csv: _, out } => {
+            let out = out.unwrap_or_else(|| dir.join("csv"));
+            match raw_info::export_csv(&dir, &out) {
+                Ok(raw_info::Exported { tables, bad }) => {
+                    for (path, rows) in &tables {
+                        println!("{} ({rows} rows)", path.display());
+                    }
+                    for e in &bad {
+                        eprintln!("error: {e}");
+                    }
+                    every_file_read(&bad)
+                }
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    ExitCode::from(2)
+                }
+            }
+        }
+    }
+}
+
 fn main() -> ExitCode {
     match Cli::parse().command {
+        Command::Raw { command } => raw_command(command),
         Command::Status { graph } => match client::status(graph) {
             Ok(true) => ExitCode::SUCCESS,
             Ok(false) => ExitCode::from(1),
@@ -177,110 +282,177 @@ fn main() -> ExitCode {
                 ExitCode::from(2)
             }
         },
-        Command::Run {
-            config,
-            steps,
-            seed,
-            graph,
-            out,
-            state_dir,
-            runs_dir,
-            resume,
-            record,
-            no_record,
-            connect,
-            spawn,
-            host,
-        } => {
-            let cfg = match GraphConfig::load(&config) {
-                Ok(c) => c,
-                Err(e) => {
-                    eprintln!("error: {e}");
-                    return ExitCode::from(2);
-                }
-            };
-            let part = match host_part(&cfg, host.as_deref(), &config) {
-                Ok(p) => p,
-                Err(e) => {
-                    eprintln!("error: {e}");
-                    return ExitCode::from(2);
-                }
-            };
-            let graph = graph
-                .or_else(|| cfg.name.as_ref().map(|n| n.get_ref().clone()))
-                .unwrap_or_else(|| format!("g{}", std::process::id()));
-            if let Err(e) = somnav::graph_config::graph_name(&graph) {
-                eprintln!("error: --graph: {e}");
-                return ExitCode::from(2);
-            }
-            // A host without the logger records nothing; asking it to is a mistake.
-            let records_here = part.as_ref().is_none_or(|p| p.runs(Role::Logger));
-            if !records_here && (record.is_some() || connect.is_some() || spawn) {
-                eprintln!(
-                    "error: host '{}' does not run the logger, so it cannot record or stream; \
-                     pass --record / --connect / --spawn on the host whose runs has \"logger\"",
-                    host.as_deref().unwrap_or_default()
-                );
-                return ExitCode::from(2);
-            }
-            if let Some(c) = part.as_ref().and_then(|p| p.spec.iceoryx2_config.as_ref()) {
-                // SAFETY: no other thread runs yet; every process started later inherits it.
-                unsafe { std::env::set_var(somnav_node::port::ICEORYX2_CONFIG_ENV, c) };
-            }
-            if let Some(p) = &part {
-                // SAFETY: as above. Every event of this host's processes names the host.
-                unsafe { std::env::set_var(somnav_node::port::HOST_ENV, &p.name) };
-            }
-            let record = (!no_record && records_here)
-                .then(|| record.unwrap_or_else(|| runs_dir.join(&graph).join("run.rrd")));
-            let mut logger_sinks = Vec::new();
-            if let Some(r) = &record {
-                if let Some(dir) = r.parent().filter(|d| !d.as_os_str().is_empty())
-                    && let Err(e) = std::fs::create_dir_all(dir)
-                {
-                    eprintln!(
-                        "error: cannot create {} for the recording: {e}",
-                        dir.display()
-                    );
-                    return ExitCode::from(2);
-                }
-                logger_sinks.extend(["--record".into(), r.display().to_string()]);
-            }
-            if let Some(url) = &connect {
-                logger_sinks.extend(["--connect".into(), url.clone()]);
-            }
-            if spawn {
-                logger_sinks.push("--spawn".into());
-            }
-            let args = LaunchArgs {
-                state_dir: state_dir.unwrap_or_else(|| runs_dir.join(&graph).join("state")),
-                config,
-                graph,
-                seed: seed.unwrap_or(cfg.seed),
-                logger: !logger_sinks.is_empty(),
-                logger_sinks,
-                last_step: steps,
-                part,
-            };
-            // Held until the run ends: a second launcher with any of them is refused.
-            let claims = match claim_all(&args, record.as_deref(), out.as_deref()) {
-                Ok(c) => c,
-                Err(e) => {
-                    eprintln!("error: {e}");
-                    return ExitCode::from(2);
-                }
-            };
-            if let Some(r) = &record {
-                eprintln!("somnav: recording to {}", r.display());
-            }
-            let _claims = claims;
-            match run::run(&args, &cfg, out.as_deref(), resume) {
-                Ok(()) => ExitCode::SUCCESS,
-                Err(e) => {
-                    eprintln!("error: {e:#}");
-                    ExitCode::from(1)
-                }
-            }
+        Command::Run { config, opts } => run_graph(config, opts),
+        Command::Replay { dir, pace, opts } => replay(&dir, pace, opts),
+    }
+}
+
+/// `somnav replay DIR`: writes the replay's config (`<runs-dir>/<graph>/replay.toml`) and
+/// runs it.
+fn replay(dir: &std::path::Path, pace: PaceArg, mut opts: RunOpts) -> ExitCode {
+    let pace = match pace {
+        PaceArg::Lockstep => somnav_node::config::Pace::Lockstep,
+        PaceArg::Recorded => somnav_node::config::Pace::Recorded,
+    };
+    let (text, meta) = match somnav::replay_config::config_for(dir, pace) {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let graph = opts
+        .graph
+        .clone()
+        .unwrap_or_else(|| format!("replay{}", std::process::id()));
+    let folder = opts.runs_dir.join(&graph);
+    let config = folder.join("replay.toml");
+    if let Err(e) = std::fs::create_dir_all(&folder).and_then(|_| std::fs::write(&config, text)) {
+        eprintln!("error: cannot write {} ({e})", config.display());
+        return ExitCode::from(2);
+    }
+    eprintln!(
+        "somnav: replaying {} (graph '{}', seed {}) with {}",
+        dir.display(),
+        meta.graph,
+        meta.seed,
+        config.display()
+    );
+    opts.graph = Some(graph);
+    opts.seed = opts.seed.or(Some(meta.seed));
+    run_graph(config, opts)
+}
+
+/// `somnav run CONFIG`: the graph from its config, supervised until --steps or a stop.
+fn run_graph(config: PathBuf, opts: RunOpts) -> ExitCode {
+    let RunOpts {
+        steps,
+        seed,
+        graph,
+        out,
+        state_dir,
+        runs_dir,
+        resume,
+        record,
+        no_record,
+        raw,
+        connect,
+        spawn,
+        host,
+    } = opts;
+    let cfg = match GraphConfig::load(&config) {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    if let (somnav::graph_config::BodyKind::Replay, Some(r)) = (cfg.body, &cfg.replay) {
+        let text = std::fs::read_to_string(&config).unwrap_or_default();
+        let differ = somnav::replay_config::differs(&text, &config, &r.get_ref().raw);
+        if !differ.is_empty() {
+            eprintln!(
+                "somnav: warning: {} differs from the recorded run's config ({}) in [{}]: the \
+                 graph will not decide as it did (to re-simulate exactly, `somnav replay {}`)",
+                config.display(),
+                r.get_ref()
+                    .raw
+                    .join(somnav_node::raw::CONFIG_COPY)
+                    .display(),
+                differ.join("], ["),
+                r.get_ref().raw.display()
+            );
+        }
+    }
+    let part = match host_part(&cfg, host.as_deref(), &config) {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let graph = graph
+        .or_else(|| cfg.name.as_ref().map(|n| n.get_ref().clone()))
+        .unwrap_or_else(|| format!("g{}", std::process::id()));
+    if let Err(e) = somnav::graph_config::graph_name(&graph) {
+        eprintln!("error: --graph: {e}");
+        return ExitCode::from(2);
+    }
+    // A host without the logger records nothing; asking it to is a mistake.
+    let records_here = part.as_ref().is_none_or(|p| p.runs(Role::Logger));
+    if !records_here && (record.is_some() || connect.is_some() || spawn) {
+        eprintln!(
+            "error: host '{}' does not run the logger, so it cannot record or stream; \
+             pass --record / --connect / --spawn on the host whose runs has \"logger\"",
+            host.as_deref().unwrap_or_default()
+        );
+        return ExitCode::from(2);
+    }
+    if let Some(c) = part.as_ref().and_then(|p| p.spec.iceoryx2_config.as_ref()) {
+        // SAFETY: no other thread runs yet; every process started later inherits it.
+        unsafe { std::env::set_var(somnav_node::port::ICEORYX2_CONFIG_ENV, c) };
+    }
+    if let Some(p) = &part {
+        // SAFETY: as above. Every event of this host's processes names the host.
+        unsafe { std::env::set_var(somnav_node::port::HOST_ENV, &p.name) };
+    }
+    let record = (!no_record && records_here)
+        .then(|| record.unwrap_or_else(|| runs_dir.join(&graph).join("run.rrd")));
+    let mut logger_sinks = Vec::new();
+    if let Some(r) = &record {
+        if let Some(dir) = r.parent().filter(|d| !d.as_os_str().is_empty())
+            && let Err(e) = std::fs::create_dir_all(dir)
+        {
+            eprintln!(
+                "error: cannot create {} for the recording: {e}",
+                dir.display()
+            );
+            return ExitCode::from(2);
+        }
+        logger_sinks.extend(["--record".into(), r.display().to_string()]);
+    }
+    if let Some(url) = &connect {
+        logger_sinks.extend(["--connect".into(), url.clone()]);
+    }
+    if spawn {
+        logger_sinks.push("--spawn".into());
+    }
+    let raw = raw.or_else(|| cfg.record.raw.clone());
+    if raw.is_some() && part.is_some() {
+        eprintln!(
+            "error: a raw recording (--raw, [record] raw) is made of a graph on one \
+             machine; this one runs on several hosts"
+        );
+        return ExitCode::from(2);
+    }
+    let args = LaunchArgs {
+        raw,
+        state_dir: state_dir.unwrap_or_else(|| runs_dir.join(&graph).join("state")),
+        config,
+        graph,
+        seed: seed.unwrap_or(cfg.seed),
+        logger: !logger_sinks.is_empty(),
+        logger_sinks,
+        last_step: steps,
+        part,
+    };
+    // Held until the run ends: a second launcher with any of them is refused.
+    let claims = match claim_all(&args, record.as_deref(), out.as_deref()) {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    if let Some(r) = &record {
+        eprintln!("somnav: recording to {}", r.display());
+    }
+    let _claims = claims;
+    match run::run(&args, &cfg, out.as_deref(), resume) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(1)
         }
     }
 }
@@ -329,6 +501,11 @@ fn claim_all(
     if let Some(r) = record {
         claims.push(Claim::path(r, "the recording")?);
     }
+    if let Some(r) = &args.raw {
+        std::fs::create_dir_all(r)
+            .map_err(|e| format!("cannot create the raw folder {}: {e}", r.display()))?;
+        claims.push(Claim::path(r, "the raw recording")?);
+    }
     if let Some(o) = out {
         std::fs::create_dir_all(o)
             .map_err(|e| format!("cannot create the --out folder {}: {e}", o.display()))?;
@@ -346,6 +523,7 @@ fn graph_args(config: &std::path::Path, cfg: &GraphConfig, logger: bool) -> Laun
         state_dir: PathBuf::from("runs/<graph>/state"),
         logger,
         logger_sinks: Vec::new(),
+        raw: cfg.record.raw.clone(),
         last_step: None,
         part: None,
     }

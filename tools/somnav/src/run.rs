@@ -252,8 +252,13 @@ fn start(
                 return Err(e.into());
             }
         };
-        if role == Role::Logger && !launch::wait_for_logger(&mut child, events, node) {
-            eprintln!("somnav: the logger did not come up; the run goes on unrecorded");
+        // Each observer reads the event log before the next process starts.
+        let observers = slots.iter().filter(|s| s.role.observes()).count() + 1;
+        if role.observes() && !launch::wait_for_observer(&mut child, events, node, observers) {
+            eprintln!(
+                "somnav: the {} did not come up; the run goes on without it",
+                role.name()
+            );
         }
         let slot = Slot::up(
             role,
@@ -313,6 +318,14 @@ fn swap(
     };
     if want == slot.body {
         return refuse(format!("swap to {}: it is the body already", want.name()));
+    }
+    if want == BodyKind::Replay || slot.body == BodyKind::Replay {
+        return refuse(format!(
+            "swap {} → {} refused: a replay feeds a recorded run from its start to its end, \
+             it is not swapped in or out",
+            slot.body.name(),
+            want.name()
+        ));
     }
     if want == BodyKind::Khepera
         && let Err(m) = cfg.khepera.validate()
@@ -429,9 +442,15 @@ fn supervise(
                     );
                     s.state = State::RestartAt(now + wait);
                 }
-                // Without its logger the graph goes on: what was recorded stays on disk.
-                Verdict::Done | Verdict::GiveUp(_) if s.role == Role::Logger => {
-                    eprintln!("\rsomnav: the logger exited ({status}); the run goes on unrecorded");
+                // Without its observers the graph goes on: what was recorded stays on disk.
+                Verdict::Done | Verdict::GiveUp(_) if s.role.observes() => {
+                    let f = format!(
+                        "the {} exited ({status}); the run goes on without it, what it \
+                         recorded stays on disk",
+                        s.name()
+                    );
+                    eprintln!("\rsomnav: {f}");
+                    events.error(done, &f);
                     s.state = State::Gone;
                 }
                 Verdict::Done => {
@@ -699,10 +718,66 @@ pub fn run(
     if let Some(path) = log.finish(out)? {
         eprintln!("somnav: wrote {}", path.display());
     }
+    if let (BodyKind::Replay, Some(r)) = (cfg.body, &cfg.replay) {
+        eprintln!(
+            "somnav: {}",
+            final_checkpoints(
+                &args.state_dir,
+                &r.get_ref().raw.join(somnav_node::raw::FINAL)
+            )
+        );
+    }
     if let Some(f) = failure.or(recording_failed) {
         anyhow::bail!(f);
     }
     Ok(())
+}
+
+/// How the checkpoints in `state` compare, byte for byte, with those a recorded run ended
+/// with (in `recorded`), as one line.
+pub fn final_checkpoints(state: &Path, recorded: &Path) -> String {
+    let Ok(rd) = std::fs::read_dir(recorded) else {
+        return format!(
+            "the recording has no final checkpoints ({} is missing: its recorder was killed \
+             or ran without a state folder), so they cannot be compared",
+            recorded.display()
+        );
+    };
+    let mut names: Vec<String> = rd
+        .flatten()
+        .filter_map(|e| e.file_name().into_string().ok())
+        .filter(|n| n.ends_with(".json"))
+        .collect();
+    names.sort();
+    let (mut same, mut differ) = (Vec::new(), Vec::new());
+    for n in &names {
+        match (
+            std::fs::read(recorded.join(n)),
+            std::fs::read(state.join(n)),
+        ) {
+            (Ok(a), Ok(b)) if a == b => same.push(n.as_str()),
+            _ => differ.push(n.as_str()),
+        }
+    }
+    if differ.is_empty() && !same.is_empty() {
+        format!(
+            "the final checkpoints equal the recorded run's byte for byte ({})",
+            same.join(", ")
+        )
+    } else if names.is_empty() {
+        format!("the recording's {} holds no checkpoint", recorded.display())
+    } else {
+        format!(
+            "the final checkpoints differ from the recorded run's: {} (in {}; equal: {})",
+            differ.join(", "),
+            recorded.display(),
+            if same.is_empty() {
+                "none".into()
+            } else {
+                same.join(", ")
+            }
+        )
+    }
 }
 
 /// Stops the control loop (body first), lets the logger catch up with the last step, stops
@@ -724,7 +799,7 @@ fn shut_down(
     }
     let done = log.step();
     events.info(done, &format!("the graph stops after {done} steps"));
-    for (name, status) in stop(slots, |s| s.role != Role::Logger, GRACE) {
+    for (name, status) in stop(slots, |s| !s.role.observes(), GRACE) {
         match status {
             Some(s) if s.success() => {}
             Some(s) => events.warn(done, &format!("{name} exited with {s}")),
@@ -754,7 +829,9 @@ fn shut_down(
             }
         }
     }
-    let logger_end = stop(slots, |s| s.role == Role::Logger, LOGGER_GRACE);
+    let mut logger_end = stop(slots, |s| s.role == Role::Logger, LOGGER_GRACE);
+    // The recorder last: it records the others' last words (the logger's tally too).
+    logger_end.extend(stop(slots, |s| s.role == Role::Recorder, GRACE));
     eprintln!(
         "\rsomnav: graph step {done} after {secs:.1} s ({:.0} steps/s), {} restarts; the \
          launcher saw {} steps, missed {} in {} gaps",
@@ -775,9 +852,17 @@ fn shut_down(
     }
     let mut failure = None;
     for (name, status) in logger_end {
+        let what = if name == "recorder" {
+            "the raw recording"
+        } else {
+            "the recording"
+        };
         let f = match status {
             Some(s) if s.success() => continue,
-            Some(s) => format!("{name} exited with {s}: the recording may lack its end"),
+            Some(s) if name == "recorder" => {
+                format!("{name} exited with {s}: {what} may lack its last messages")
+            }
+            Some(s) => format!("{name} exited with {s}: {what} may lack its end"),
             None => format!(
                 "{name} did not stop in time and was killed: the recording lacks its end \
                  (`rerun rrd verify` says so; `rerun rrd optimize` rewrites what it holds)"

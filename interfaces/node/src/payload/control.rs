@@ -272,6 +272,8 @@ impl BodyTag {
     pub const SIM: BodyTag = BodyTag(1);
     /// The real (or emulated) Khepera.
     pub const KHEPERA: BodyTag = BodyTag(2);
+    /// A raw recording fed in again (`body = "replay"`).
+    pub const REPLAY: BodyTag = BodyTag(3);
 }
 
 /// `somnav swap` to the launcher of a running graph: replace the body with another.

@@ -36,6 +36,12 @@ pub trait Payload: ZeroCopySend + Copy + Debug + 'static {
     const MAX_BUFFER: usize = MAX_BUFFER;
     /// Most publishers of the topic.
     const MAX_PUBLISHERS: usize = MAX_PUBLISHERS;
+
+    /// The graph step the message belongs to, for a message of a step (a raw recording's
+    /// step range and gaps are counted on it).
+    fn step(&self) -> Option<u64> {
+        None
+    }
 }
 
 /// The text of a NUL-padded UTF-8 field.

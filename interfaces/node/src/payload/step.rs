@@ -100,6 +100,10 @@ impl Payload for SensorFrame {
     const TOPIC: &'static str = "sensor_frame";
     /// Deep: the logger must not miss a step.
     const MAX_BUFFER: usize = 4096;
+
+    fn step(&self) -> Option<u64> {
+        Some(self.seq)
+    }
 }
 
 impl SensorFrame {
@@ -209,7 +213,13 @@ pub struct Percept {
 
 impl Payload for Percept {
     const TOPIC: &'static str = "percept";
-    const MAX_BUFFER: usize = 64;
+    /// The recorder polls it: a few tens of milliseconds of a lockstep graph (each slot is
+    /// 4 KB of shared memory per subscriber).
+    const MAX_BUFFER: usize = 256;
+
+    fn step(&self) -> Option<u64> {
+        Some(self.seq)
+    }
 }
 
 impl Percept {
@@ -287,6 +297,10 @@ impl Payload for ActionMsg {
     const TOPIC: &'static str = "action";
     /// Deep: the launcher and the logger must not miss a step.
     const MAX_BUFFER: usize = 4096;
+
+    fn step(&self) -> Option<u64> {
+        Some(self.seq)
+    }
 }
 
 impl ActionMsg {
@@ -334,6 +348,10 @@ pub struct WheelCommand {
 
 impl Payload for WheelCommand {
     const TOPIC: &'static str = "wheel_command";
+
+    fn step(&self) -> Option<u64> {
+        Some(self.seq)
+    }
 }
 
 /// Most neurons a map snapshot holds (a growing map stops growing well before).
@@ -382,6 +400,10 @@ impl Payload for MapSnapshot {
     const TOPIC: &'static str = "map_snapshot";
     /// Big and rare: a few.
     const MAX_BUFFER: usize = 4;
+
+    fn step(&self) -> Option<u64> {
+        Some(self.seq)
+    }
 }
 
 impl MapSnapshot {

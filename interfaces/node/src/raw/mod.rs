@@ -1,0 +1,177 @@
+//! A raw recording: every message of a graph's publish-subscribe services, one stock iceoryx2
+//! record file per service (`<topic>.iox2`, see [`file`]), and `raw.toml`, which says what
+//! run they come from (graph, layout version, seed, config) and when its clock began, so a
+//! replay can check it runs the same thing.
+
+pub mod columns;
+pub mod file;
+
+use crate::payload::LAYOUT_VERSION;
+use serde::{Deserialize, Serialize};
+use somnav_interfaces::FileError;
+use std::path::{Path, PathBuf};
+
+pub use columns::{Columns, ForTopic, for_topic};
+pub use file::{RawReader, RawWriter, Record};
+
+/// The topic of a service name of graph `graph` (`somnav/<graph>/<topic>`), if it is one.
+pub fn topic_of<'a>(service: &'a str, graph: &str) -> Option<&'a str> {
+    service
+        .strip_prefix("somnav/")?
+        .strip_prefix(graph)?
+        .strip_prefix('/')
+}
+
+/// Checks a file's payload is `T` as this build lays it out (type name with its layout
+/// version, size), else names the file, what it holds and what to do.
+pub fn check_payload<T: crate::payload::Payload>(r: &RawReader) -> Result<(), FileError> {
+    // SAFETY: type_name only returns the static name the derive stored.
+    let want = unsafe { <T as iceoryx2::prelude::ZeroCopySend>::type_name() };
+    let got = &r.header.details.types.payload;
+    let got_name = got.type_name().to_string();
+    if got_name == want && got.size() == std::mem::size_of::<T>() {
+        return Ok(());
+    }
+    Err(fail(
+        &r.path,
+        format!(
+            "holds '{got_name}' of {} bytes where this build has '{want}' of {} bytes: it was \
+             recorded with another payload layout; read it with the somnav build that recorded it",
+            got.size(),
+            std::mem::size_of::<T>()
+        ),
+    ))
+}
+
+/// The file of `topic` in the recording folder `dir`.
+pub fn path(dir: &Path, topic: &str) -> PathBuf {
+    dir.join(format!("{topic}.iox2"))
+}
+
+/// The message a record's payload bytes hold, if they are as many as a `T` has (every
+/// payload of the graph is plain numbers, so any bytes of the right length are one).
+pub fn decode<T: crate::payload::Payload>(payload: &[u8]) -> Option<T> {
+    (payload.len() == std::mem::size_of::<T>())
+        // SAFETY: the length is checked, the read is unaligned, and every bit pattern is a
+        // value of a payload (numbers, number arrays and `u32` tags only).
+        .then(|| unsafe { std::ptr::read_unaligned(payload.as_ptr().cast::<T>()) })
+}
+
+/// The file that describes a recording.
+pub const META: &str = "raw.toml";
+/// The folder where the recorder keeps the checkpoints the run ended with (it stops after
+/// the learners), which a replay of the recording must end with too.
+pub const FINAL: &str = "final";
+/// The copy of the graph config the recording was made with.
+pub const CONFIG_COPY: &str = "config.toml";
+
+/// What `raw.toml` says of a recording.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Meta {
+    /// The graph's name (its services are `somnav/<graph>/<topic>`).
+    pub graph: String,
+    /// The payload layout the files hold ([`LAYOUT_VERSION`] of the build that wrote them).
+    pub layout_version: u32,
+    /// The run's seed.
+    pub seed: u64,
+    /// The graph config the run was started with (absolute); its text is in `config.toml`.
+    pub config: PathBuf,
+    /// When the recording's clock began, ns since the UNIX epoch: each record's time counts
+    /// from here, in every file, across recorder restarts.
+    pub started_ns: u64,
+}
+
+fn fail(path: &Path, message: String) -> FileError {
+    FileError {
+        path: path.to_path_buf(),
+        line: None,
+        message,
+    }
+}
+
+impl Meta {
+    /// Reads `raw.toml` of the recording `dir`; `None` if there is none yet.
+    pub fn read(dir: &Path) -> Result<Option<Meta>, FileError> {
+        let p = dir.join(META);
+        let text = match std::fs::read_to_string(&p) {
+            Ok(t) => t,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+            Err(e) => return Err(fail(&p, format!("cannot read ({e})"))),
+        };
+        let meta: Meta = toml::from_str(&text).map_err(|e| {
+            fail(
+                &p,
+                format!(
+                    "is no raw recording's description ({}); was it edited?",
+                    e.message()
+                ),
+            )
+        })?;
+        if meta.layout_version != LAYOUT_VERSION {
+            return Err(fail(
+                &p,
+                format!(
+                    "the recording holds payload layout {}, this build reads layout \
+                     {LAYOUT_VERSION}; use the somnav build that recorded it",
+                    meta.layout_version
+                ),
+            ));
+        }
+        Ok(Some(meta))
+    }
+
+    /// Writes it as `raw.toml` of `dir`, with the config's text beside it.
+    pub fn write(&self, dir: &Path, config_text: &str) -> Result<(), FileError> {
+        let p = dir.join(META);
+        let text = toml::to_string(self).map_err(|e| fail(&p, e.to_string()))?;
+        let note = "# A raw recording of somnav (somnav raw info <this folder>): one stock \
+                    iceoryx2 record file per service.\n";
+        std::fs::write(&p, format!("{note}{text}"))
+            .map_err(|e| fail(&p, format!("cannot write ({e}); is the folder writable?")))?;
+        let c = dir.join(CONFIG_COPY);
+        std::fs::write(&c, config_text).map_err(|e| fail(&c, format!("cannot write ({e})")))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_description_round_trips_and_another_layout_is_refused() {
+        let d = std::env::temp_dir().join(format!("somnav-raw-meta-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap();
+        assert_eq!(Meta::read(&d).unwrap(), None);
+        let m = Meta {
+            graph: "g1".into(),
+            layout_version: LAYOUT_VERSION,
+            seed: 7,
+            config: "/x/sim.toml".into(),
+            started_ns: 1_700_000_000_000_000_000,
+        };
+        m.write(&d, "seed = 7\n").unwrap();
+        assert_eq!(Meta::read(&d).unwrap(), Some(m.clone()));
+        assert_eq!(
+            std::fs::read_to_string(d.join(CONFIG_COPY)).unwrap(),
+            "seed = 7\n"
+        );
+        Meta {
+            layout_version: LAYOUT_VERSION - 1,
+            ..m
+        }
+        .write(&d, "")
+        .unwrap();
+        let e = Meta::read(&d).unwrap_err();
+        assert!(e.message.contains("holds payload layout"), "{e}");
+        std::fs::write(d.join(META), "graph = 3\n").unwrap();
+        assert!(
+            Meta::read(&d)
+                .unwrap_err()
+                .message
+                .contains("was it edited")
+        );
+        assert_eq!(path(&d, "sensor_frame"), d.join("sensor_frame.iox2"));
+    }
+}

@@ -1,0 +1,349 @@
+//! The recorder: one more observer of the graph, like the logger, that writes every message
+//! of every publish-subscribe service, raw, as the stock iceoryx2 record format has it (one
+//! file per service, see `somnav_node::raw`), so a run can be replayed into a graph again
+//! (`body = "replay"`) or any one service by the stock `iox2 service replay -i FILE`.
+//!
+//! A process of its own rather than part of the logger: the logger's Rerun encoding and
+//! batching is its own cost, and a raw recording is wanted without a viewer's recording
+//! too. It only reads, polling (no writer spends a wake-up on it), with the deepest buffer
+//! each topic allows; what a slow recorder still misses shows as a gap in the steps and is
+//! counted. A restarted recorder (supervised like the others) cuts a torn last record off
+//! each file and appends.
+
+use clap::Parser;
+use iceoryx2::service::header::publish_subscribe::Header;
+use iceoryx2::service::static_config::message_type_details::{TypeDetail, TypeVariant};
+use iceoryx2_userland_record_and_replay::prelude::ServiceTypes;
+use somnav_node::Role;
+use somnav_node::args::{self, ProcessArgs, ProcessError};
+use somnav_node::payload::{Payload, stamp_now};
+use somnav_node::port::service_name;
+use somnav_node::raw::{self, ForTopic, Meta, RawWriter, for_topic};
+use somnav_node::topology::{Pattern, TOPOLOGY};
+use somnav_node::{Events, Inbox, Node};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Duration;
+
+/// The recorder's command line: the common one and its folder.
+#[derive(Debug, Clone, Parser)]
+pub struct RecorderArgs {
+    /// What every process is started with.
+    #[command(flatten)]
+    pub base: ProcessArgs,
+    /// The folder of the raw recording.
+    #[arg(long)]
+    pub raw: PathBuf,
+}
+
+impl AsRef<ProcessArgs> for RecorderArgs {
+    fn as_ref(&self) -> &ProcessArgs {
+        &self.base
+    }
+}
+
+/// How often the recorder drains every topic: at a lockstep graph's ~7 000 steps/s a few
+/// per-step messages of each topic wait, far fewer than any buffer holds.
+const POLL: Duration = Duration::from_millis(2);
+
+/// Messages taken from one topic before the next topic's turn, so a topic of big messages
+/// (percepts) never keeps the others waiting past their buffers.
+const BATCH: usize = 16;
+
+fn runtime(e: impl std::fmt::Display) -> ProcessError {
+    ProcessError::Runtime(e.to_string())
+}
+
+/// What the recorder keeps of one topic: its reader, its file and its counts.
+struct Tap<T: Payload> {
+    inbox: Inbox<T>,
+    file: RawWriter,
+    /// The last step seen (a message of a step), and the steps jumped over since the start.
+    last_step: Option<u64>,
+    jumped: u64,
+}
+
+/// One topic's tap, whatever its type.
+trait Drain {
+    /// Writes up to [`BATCH`] messages waiting into the file's buffer, timed `since_start`;
+    /// how many.
+    fn drain(&mut self, since_start: &dyn Fn() -> Duration) -> Result<usize, ProcessError>;
+    /// Writes the buffer out.
+    fn flush(&mut self) -> Result<(), ProcessError>;
+    /// Its topic, records written and steps jumped over.
+    fn counts(&self) -> (&'static str, u64, u64);
+}
+
+impl<T: Payload> Tap<T> {
+    /// Opens the reader and the file of `T` in `dir`: a new file, or — resumed — the one
+    /// there, after checking it holds this service with this build's types.
+    fn open(node: &Node, dir: &Path, resume: bool) -> Result<Tap<T>, ProcessError> {
+        let inbox = node.reader::<T>(T::MAX_BUFFER)?;
+        let details = node.message_types::<T>()?;
+        let types = ServiceTypes {
+            payload: details.payload,
+            user_header: details.user_header,
+            // What `iox2 service record` writes, so `iox2 service replay` takes the file.
+            system_header: TypeDetail::new::<Header>(TypeVariant::FixedSize),
+        };
+        let service = service_name(node.graph(), T::TOPIC);
+        let path = raw::path(dir, T::TOPIC);
+        let (file, last_step) = if resume && path.exists() {
+            let (w, held) = RawWriter::resume(&path, &service, &types)?;
+            let last = held
+                .records
+                .last()
+                .and_then(|r| raw::decode::<T>(&r.payload)?.step());
+            (w, last)
+        } else {
+            (RawWriter::create(&path, &service, &types)?, None)
+        };
+        Ok(Tap {
+            inbox,
+            file,
+            last_step,
+            jumped: 0,
+        })
+    }
+}
+
+impl<T: Payload> Drain for Tap<T> {
+    fn drain(&mut self, since_start: &dyn Fn() -> Duration) -> Result<usize, ProcessError> {
+        for n in 0..BATCH {
+            let step = self.inbox.try_recv_raw(|msg, header, payload| {
+                self.file.push(since_start(), header, payload);
+                msg.step()
+            })?;
+            let Some(step) = step else {
+                return Ok(n);
+            };
+            // Only a message of every step says a step is missing (snapshots come every N).
+            let per_step = somnav_node::topology::link(T::TOPIC).is_some_and(|l| l.per_step);
+            if let (Some(s), true) = (step, per_step) {
+                if let Some(l) = self.last_step {
+                    self.jumped += s.saturating_sub(l + 1);
+                }
+                self.last_step = Some(self.last_step.map_or(s, |l| l.max(s)));
+            }
+        }
+        Ok(BATCH)
+    }
+
+    fn flush(&mut self) -> Result<(), ProcessError> {
+        self.file.flush().map_err(ProcessError::from)
+    }
+
+    fn counts(&self) -> (&'static str, u64, u64) {
+        (T::TOPIC, self.file.written(), self.jumped)
+    }
+}
+
+/// Opens the tap of one topic (see [`taps`]).
+struct OpenTap<'a> {
+    node: &'a Node,
+    dir: &'a Path,
+    resume: bool,
+}
+
+impl ForTopic for OpenTap<'_> {
+    type Out = Result<Box<dyn Drain>, ProcessError>;
+    fn run<T: raw::Columns>(self) -> Self::Out {
+        Ok(Box::new(Tap::<T>::open(self.node, self.dir, self.resume)?))
+    }
+}
+
+/// The taps of every publish-subscribe topic of the topology table.
+fn taps(node: &Node, dir: &Path, resume: bool) -> Result<Vec<Box<dyn Drain>>, ProcessError> {
+    TOPOLOGY
+        .iter()
+        .filter(|l| l.pattern == Pattern::PubSub)
+        .map(|l| {
+            for_topic(l.topic, OpenTap { node, dir, resume }).unwrap_or_else(|| {
+                Err(runtime(format!(
+                    "topic '{}' has no payload type in somnav_node::raw::for_topic; add it there",
+                    l.topic
+                )))
+            })
+        })
+        .collect()
+}
+
+/// The recording's description: the one in `dir` if this run goes on in it (resumed, the
+/// same graph), a new one otherwise (and then `dir` must hold no recording yet).
+fn describe(args: &RecorderArgs, seed: u64) -> Result<Meta, ProcessError> {
+    let dir = &args.raw;
+    std::fs::create_dir_all(dir).map_err(|e| {
+        runtime(format!(
+            "cannot create the raw recording's folder {} ({e}); is it writable?",
+            dir.display()
+        ))
+    })?;
+    let config = std::fs::canonicalize(&args.base.config).unwrap_or(args.base.config.clone());
+    if let Some(m) = Meta::read(dir)? {
+        if args.base.resume && m.graph == args.base.graph {
+            return Ok(m);
+        }
+        return Err(runtime(format!(
+            "{} already holds a raw recording (of graph '{}'); record into another folder, or \
+             remove it",
+            dir.display(),
+            m.graph
+        )));
+    }
+    let text = std::fs::read_to_string(&args.base.config).map_err(|e| {
+        runtime(format!(
+            "cannot read the graph config {} to keep its copy ({e})",
+            args.base.config.display()
+        ))
+    })?;
+    let meta = Meta {
+        graph: args.base.graph.clone(),
+        layout_version: somnav_node::payload::LAYOUT_VERSION,
+        seed,
+        config,
+        started_ns: stamp_now(),
+    };
+    meta.write(dir, &text)?;
+    Ok(meta)
+}
+
+/// The seed a config names (the run's unless `--seed` says otherwise).
+fn config_seed(path: &Path) -> Result<u64, ProcessError> {
+    #[derive(serde::Deserialize)]
+    struct Seed {
+        #[serde(default = "somnav_interfaces::config::default_seed")]
+        seed: u64,
+    }
+    Ok(somnav_node::config::load::<Seed>(path)?.seed)
+}
+
+/// Copies the checkpoints (`*.json`) of the state folder `state` into `to`.
+fn keep_final(state: &Path, to: &Path) -> Result<(), ProcessError> {
+    let Ok(rd) = std::fs::read_dir(state) else {
+        return Ok(());
+    };
+    std::fs::create_dir_all(to)
+        .map_err(|e| runtime(format!("cannot create {} ({e})", to.display())))?;
+    for e in rd.flatten() {
+        let p = e.path();
+        if p.extension().is_some_and(|x| x == "json") {
+            std::fs::copy(&p, to.join(e.file_name())).map_err(|err| {
+                runtime(format!(
+                    "cannot keep {} in {} ({err})",
+                    p.display(),
+                    to.display()
+                ))
+            })?;
+        }
+    }
+    Ok(())
+}
+
+/// What the recorder says when it stops: each file's records and the steps it jumped.
+fn summary(taps: &[Box<dyn Drain>]) -> String {
+    let parts: Vec<String> = taps
+        .iter()
+        .map(|t| t.counts())
+        .filter(|(_, n, _)| *n > 0)
+        .map(|(topic, n, jumped)| {
+            if jumped > 0 {
+                format!("{topic} {n} ({jumped} steps jumped)")
+            } else {
+                format!("{topic} {n}")
+            }
+        })
+        .collect();
+    parts.join(", ")
+}
+
+/// The whole recorder process: command line, readers, files, the polling loop, a last drain.
+pub fn main() -> ExitCode {
+    args::run_with::<RecorderArgs>("recorder", Role::Recorder, |args, node| {
+        let seed = args
+            .base
+            .seed
+            .map_or_else(|| config_seed(&args.base.config), Ok)?;
+        let meta = describe(args, seed)?;
+        let mut taps = taps(node, &args.raw, args.base.resume)?;
+        let events: Events = node.events()?;
+        let started = meta.started_ns;
+        let since_start = move || Duration::from_nanos(stamp_now().saturating_sub(started));
+        events.info(
+            0,
+            &format!(
+                "recorder started for graph '{}': every message to {}",
+                args.base.graph,
+                args.raw.display()
+            ),
+        );
+        let drain_all = |taps: &mut Vec<Box<dyn Drain>>| -> Result<(), ProcessError> {
+            // Round the topics until every one is empty.
+            loop {
+                let mut taken = 0;
+                for t in taps.iter_mut() {
+                    taken += t.drain(&since_start)?;
+                }
+                if taken == 0 {
+                    break;
+                }
+            }
+            for t in taps.iter_mut() {
+                t.flush()?;
+            }
+            Ok(())
+        };
+        while !node.stopping() {
+            std::thread::sleep(POLL);
+            drain_all(&mut taps)?;
+        }
+        drain_all(&mut taps)?;
+        let text = format!("recorder stopped: {}", summary(&taps));
+        eprintln!("somnav-recorder: {text}");
+        events.info(0, &text);
+        // Its own last event too.
+        std::thread::sleep(POLL);
+        drain_all(&mut taps)?;
+        // Stopped after the learners: their checkpoints are the state the run ended with,
+        // which a replay of this recording must end with too.
+        if let Some(state) = &args.base.state_dir {
+            keep_final(state, &args.raw.join(raw::FINAL))?;
+        }
+        Ok(())
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_publish_subscribe_topic_has_a_tap_and_a_file() {
+        let graph = format!("rectest{}", std::process::id());
+        let node = Node::open(&graph, "recorder", Role::Recorder).unwrap();
+        let dir = std::env::temp_dir().join(format!("somnav-rec-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let taps = taps(&node, &dir, false).unwrap();
+        let mut tapped: Vec<&str> = taps.iter().map(|t| t.counts().0).collect();
+        let mut table: Vec<&str> = TOPOLOGY
+            .iter()
+            .filter(|l| l.pattern == Pattern::PubSub)
+            .map(|l| l.topic)
+            .collect();
+        tapped.sort();
+        table.sort();
+        assert_eq!(tapped, table);
+        for t in table {
+            let r = raw::RawReader::open(&raw::path(&dir, t)).unwrap();
+            assert_eq!(r.service(), service_name(&graph, t));
+            assert!(r.records.is_empty());
+        }
+        // A second recorder in the same folder, not resumed, is refused by describe(); the
+        // files themselves are never overwritten.
+        assert!(taps_again_fails(&node, &dir));
+    }
+
+    fn taps_again_fails(node: &Node, dir: &Path) -> bool {
+        taps(node, dir, false).is_err()
+    }
+}

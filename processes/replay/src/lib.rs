@@ -1,0 +1,581 @@
+//! The replay body (`body = "replay"`): a raw recording's sensor frames fed into the graph
+//! again, in the order they came, bit for bit — as fast as the graph answers (`pace =
+//! "lockstep"`) or as they came (`"recorded"`). The frames carry what cut transitions in the
+//! recorded run (a swap's change of source, a failed swap's missing step), so with the run's
+//! seed and config the maps and the Q-learner decide as they did: each wheel command is
+//! checked against the recorded action of its step, and the first that differs is reported
+//! once, with how many more.
+//!
+//! WheelCommand in, SensorFrame out, like any body; a killed replay goes on from its journal.
+
+use rustc_hash::FxHashMap;
+use serde::Deserialize;
+use somnav_interfaces::{Action, FileError, config::resolve};
+use somnav_node::config::{Pace, ReplaySpec};
+use somnav_node::journal::{self, Journal};
+use somnav_node::pacing::{RESEND_AFTER, Shown};
+use somnav_node::payload::{ActionMsg, Payload, SensorFrame, WheelCommand};
+use somnav_node::raw::{self, Meta, RawReader};
+use somnav_node::{Context, Events, ProcessError, Role, Task};
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+/// The keys of the graph config the replay reads.
+#[derive(Deserialize)]
+pub struct Keys {
+    replay: ReplaySpec,
+    #[serde(default = "somnav_interfaces::config::default_seed")]
+    seed: u64,
+}
+
+/// What a raw recording gives a replay: its frames in order, and the action recorded for
+/// each step (by step and source).
+pub struct Recorded {
+    /// The recording's description.
+    pub meta: Meta,
+    /// The frames, in the order the recorder took them.
+    pub frames: Vec<SensorFrame>,
+    /// The first action recorded for each (step, source).
+    pub actions: FxHashMap<(u64, u32), u32>,
+    /// Whether the recording holds actions at all (an old or partial one may not).
+    pub has_actions: bool,
+    /// What the reading noticed that the user should know (a torn end).
+    pub notes: Vec<String>,
+}
+
+fn bad(path: &Path, message: String) -> FileError {
+    FileError {
+        path: path.to_path_buf(),
+        line: None,
+        message,
+    }
+}
+
+/// Reads the file of `T` in the recording `dir` of graph `graph`: its whole records, after
+/// checking it holds that topic with this build's layout.
+fn read<T: Payload>(dir: &Path, graph: &str, notes: &mut Vec<String>) -> Result<Vec<T>, FileError> {
+    let path = raw::path(dir, T::TOPIC);
+    let r = RawReader::open(&path)?;
+    let service = r.service();
+    if raw::topic_of(&service, graph) != Some(T::TOPIC) {
+        return Err(bad(
+            &path,
+            format!(
+                "holds service '{service}', not '{}' of the recorded graph '{graph}': a file \
+                 of another service or graph was put here",
+                somnav_node::port::service_name(graph, T::TOPIC)
+            ),
+        ));
+    }
+    raw::check_payload::<T>(&r)?;
+    if r.torn > 0 {
+        notes.push(format!(
+            "{}: its last record is torn ({} bytes; the recorder was killed): it is left out",
+            path.display(),
+            r.torn
+        ));
+    }
+    Ok(r.records
+        .iter()
+        .filter_map(|rec| raw::decode::<T>(&rec.payload))
+        .collect())
+}
+
+impl Recorded {
+    /// Reads the recording in `dir`: an error naming the file and the fix if it is none, of
+    /// another layout, or holds another service.
+    pub fn load(dir: &Path) -> Result<Recorded, FileError> {
+        let meta = Meta::read(dir)?.ok_or_else(|| {
+            bad(
+                &dir.join(raw::META),
+                "is missing: [replay] raw names no raw recording (make one with `somnav run \
+                 --raw DIR`)"
+                    .into(),
+            )
+        })?;
+        let mut notes = Vec::new();
+        let frames = read::<SensorFrame>(dir, &meta.graph, &mut notes)?;
+        if frames.is_empty() {
+            return Err(bad(
+                &raw::path(dir, SensorFrame::TOPIC),
+                "holds no frame: there is nothing to replay".into(),
+            ));
+        }
+        let mut actions = FxHashMap::default();
+        let has_actions = raw::path(dir, ActionMsg::TOPIC).exists();
+        if has_actions {
+            for a in read::<ActionMsg>(dir, &meta.graph, &mut notes)? {
+                actions.entry((a.seq, a.source.0)).or_insert(a.action);
+            }
+        } else {
+            notes.push(format!(
+                "{} has no actions: the replay cannot check the graph decides as it did",
+                dir.display()
+            ));
+        }
+        Ok(Recorded {
+            meta,
+            frames,
+            actions,
+            has_actions,
+            notes,
+        })
+    }
+}
+
+/// How the graph's decisions compare with the recorded ones so far.
+#[derive(Debug, Default, Clone, PartialEq)]
+pub struct Check {
+    /// Steps whose command was compared.
+    pub checked: u64,
+    /// Steps whose command differed from the recorded action.
+    pub differed: u64,
+    /// The first that differed: its step and what differed.
+    pub first: Option<(u64, String)>,
+    /// Steps with no recorded action to compare with (the recorder missed it).
+    pub unrecorded: u64,
+}
+
+impl Check {
+    /// Compares the command of step `seq` (from `source`) with the recorded action; the
+    /// first difference is returned once, to be reported.
+    fn command(
+        &mut self,
+        cmd: &WheelCommand,
+        recorded: &FxHashMap<(u64, u32), u32>,
+    ) -> Option<String> {
+        let Some(&want) = recorded.get(&(cmd.seq, cmd.source.0)) else {
+            self.unrecorded += 1;
+            return None;
+        };
+        self.checked += 1;
+        if want == cmd.action {
+            return None;
+        }
+        self.differed += 1;
+        if self.first.is_some() {
+            return None;
+        }
+        let name = |a: u32| match Action::from_index(a as usize) {
+            Some(Action::TurnLeft) => "turn left",
+            Some(Action::TurnRight) => "turn right",
+            Some(Action::Forward) => "forward",
+            Some(Action::Backward) => "backward",
+            None => "no action",
+        };
+        let what = format!(
+            "the graph chose action {} ({}) at step {}, the recorded run {} ({})",
+            cmd.action,
+            name(cmd.action),
+            cmd.seq,
+            want,
+            name(want)
+        );
+        self.first = Some((cmd.seq, what.clone()));
+        Some(what)
+    }
+
+    /// One line on the whole replay.
+    pub fn summary(&self) -> String {
+        let mut s = match &self.first {
+            None => format!(
+                "the graph's action equals the recorded one at all {} decisions checked",
+                self.checked
+            ),
+            Some((step, what)) => format!(
+                "the graph's action differs from the recorded one at {} of {} decisions checked, \
+                 first at step {step}: {what}",
+                self.differed, self.checked
+            ),
+        };
+        if self.unrecorded > 0 {
+            s.push_str(&format!(
+                " ({} steps have no recorded action to compare with)",
+                self.unrecorded
+            ));
+        }
+        s
+    }
+}
+
+/// The replay body: the recorded frames and the one shown now.
+pub struct Replay {
+    recorded: Recorded,
+    dir: PathBuf,
+    /// The index of the frame shown.
+    at: usize,
+    shown: Option<Shown<SensorFrame>>,
+    /// Whether the shown frame's command was checked (a frame sent again is checked once).
+    checked_at: Option<usize>,
+    pace: Pace,
+    /// When the first frame went out, and its stamp: the recorded pace counts from them.
+    origin: Option<(Instant, u64)>,
+    check: Check,
+    events: Events,
+    journal: Option<Journal>,
+    finished: bool,
+}
+
+impl Replay {
+    /// A replay of `recorded` (from folder `dir`) at `pace`, reporting to `events`.
+    pub fn with(recorded: Recorded, dir: PathBuf, pace: Pace, events: Events) -> Replay {
+        Replay {
+            recorded,
+            dir,
+            at: 0,
+            shown: None,
+            checked_at: None,
+            pace,
+            origin: None,
+            check: Check::default(),
+            events,
+            journal: None,
+            finished: false,
+        }
+    }
+
+    /// How the graph's decisions compared with the recorded ones so far.
+    pub fn check(&self) -> &Check {
+        &self.check
+    }
+
+    fn show(&mut self, now: Instant) -> SensorFrame {
+        let f = self.recorded.frames[self.at];
+        if let Some(j) = &mut self.journal
+            && let Err(e) = j.write(f.seq, &(self.at as u64))
+        {
+            self.events.warn(f.seq, &e.to_string());
+            self.journal = None;
+        }
+        self.shown = Some(Shown::new(f, now));
+        f
+    }
+
+    /// How long to wait before the frame at `at` goes out, at the recorded pace.
+    fn wait(&mut self, now: Instant) -> Duration {
+        let stamp = self.recorded.frames[self.at].stamp_ns;
+        let Some((t0, s0)) = self.origin else {
+            self.origin = Some((now, stamp));
+            return Duration::ZERO;
+        };
+        if self.pace == Pace::Lockstep {
+            return Duration::ZERO;
+        }
+        let due = t0 + Duration::from_nanos(stamp.saturating_sub(s0));
+        due.saturating_duration_since(now)
+    }
+
+    fn end(&mut self) {
+        self.finished = true;
+        let frames = &self.recorded.frames;
+        let text = format!(
+            "replay of {} done: {} frames fed (steps {}..={}); {}",
+            self.dir.display(),
+            frames.len(),
+            frames.first().map_or(0, |f| f.seq),
+            frames.last().map_or(0, |f| f.seq),
+            self.check.summary()
+        );
+        let last = frames.last().map_or(0, |f| f.seq);
+        if self.check.first.is_some() {
+            self.events.warn(last, &text);
+        } else {
+            self.events.announce(last, &text);
+        }
+    }
+}
+
+impl Task for Replay {
+    type In = WheelCommand;
+    type Out = SensorFrame;
+    type Keys = Keys;
+    type State = ();
+    const ROLE: Role = Role::Body;
+    const NAME: &'static str = "replay";
+
+    fn new(keys: Keys, ctx: &Context, _: Option<(u64, ())>) -> Result<Replay, ProcessError> {
+        let dir = resolve(&keys.replay.raw, &ctx.args.config);
+        let recorded = Recorded::load(&dir)?;
+        let events = ctx.events()?;
+        for n in &recorded.notes {
+            events.warn(0, n);
+        }
+        let seed = ctx.seed(keys.seed);
+        if seed != recorded.meta.seed {
+            events.warn(
+                0,
+                &format!(
+                    "the replay runs seed {seed}, the recording in {} was made with seed {}: \
+                     the graph will not decide as it did (run it with --seed {})",
+                    dir.display(),
+                    recorded.meta.seed,
+                    recorded.meta.seed
+                ),
+            );
+        }
+        let mut replay = Replay::with(recorded, dir, keys.replay.pace, events);
+        let Some(state) = &ctx.args.state_dir else {
+            return Ok(replay);
+        };
+        // Restarted: go on from the frame shown last, as the simulator does.
+        if ctx.args.resume
+            && let Some((seq, at)) = journal::read::<u64>(state, Replay::NAME)?
+            && (at as usize) < replay.recorded.frames.len()
+        {
+            replay.at = at as usize;
+            replay.events.info(
+                seq,
+                &format!(
+                    "replay goes on from frame {} (step {seq}), where its journal left it",
+                    at + 1
+                ),
+            );
+        }
+        replay.journal = Some(Journal::create(state, Replay::NAME)?);
+        Ok(replay)
+    }
+
+    fn start(&mut self, now: Instant) -> Option<SensorFrame> {
+        self.wait(now);
+        Some(self.show(now))
+    }
+
+    fn process(&mut self, cmd: &WheelCommand, now: Instant) -> Option<SensorFrame> {
+        let shown = self.shown.as_ref()?.msg;
+        // A stop, or a command for another frame than the one shown, moves nothing.
+        if self.finished || cmd.stop.is_yes() || cmd.seq != shown.seq || cmd.source != shown.source
+        {
+            return None;
+        }
+        if self.checked_at != Some(self.at) {
+            self.checked_at = Some(self.at);
+            if let Some(what) = self.check.command(cmd, &self.recorded.actions) {
+                self.events.warn(
+                    cmd.seq,
+                    &format!(
+                        "the replay diverges from the recorded run at step {}: {what} (the \
+                         config, seed or build differs from the recorded run's, or a learner \
+                         restarted from a checkpoint in it); reported once",
+                        cmd.seq
+                    ),
+                );
+            }
+        }
+        if self.at + 1 >= self.recorded.frames.len() {
+            self.end();
+            return None;
+        }
+        self.at += 1;
+        let wait = self.wait(now);
+        if !wait.is_zero() {
+            std::thread::sleep(wait);
+        }
+        Some(self.show(now + wait))
+    }
+
+    fn idle(&mut self, now: Instant) -> Option<SensorFrame> {
+        if self.finished {
+            return None;
+        }
+        let frame = self.shown.as_mut()?.resend(now)?;
+        self.events.warn(
+            frame.seq,
+            &format!(
+                "no command for {} ms: recorded frame of step {} sent again",
+                RESEND_AFTER.as_millis(),
+                frame.seq
+            ),
+        );
+        Some(frame)
+    }
+
+    fn done(&self) -> bool {
+        self.finished
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use somnav_node::payload::{Flag, Source};
+
+    fn frame(seq: u64, stamp_ms: u64, source: Source) -> SensorFrame {
+        SensorFrame {
+            seq,
+            stamp_ns: stamp_ms * 1_000_000,
+            source,
+            collided: Flag::NO,
+            ranges: [seq as f32, 0.5, 0.25],
+            raw: [0; 8],
+            pose: [0.0; 3],
+        }
+    }
+
+    fn cmd(seq: u64, action: u32, source: Source) -> WheelCommand {
+        WheelCommand {
+            seq,
+            source,
+            action,
+            stop: Flag::NO,
+            left: 1.0,
+            right: 1.0,
+            duration_ms: 250,
+        }
+    }
+
+    fn replay(frames: Vec<SensorFrame>, actions: &[(u64, u32)], pace: Pace) -> Replay {
+        let recorded = Recorded {
+            meta: Meta {
+                graph: "g".into(),
+                layout_version: somnav_node::payload::LAYOUT_VERSION,
+                seed: 1,
+                config: "c.toml".into(),
+                started_ns: 0,
+            },
+            actions: actions
+                .iter()
+                .map(|&(s, a)| ((s, frames.iter().find(|f| f.seq == s).unwrap().source.0), a))
+                .collect(),
+            frames,
+            has_actions: true,
+            notes: Vec::new(),
+        };
+        Replay::with(recorded, "raw".into(), pace, Events::offline("replay"))
+    }
+
+    #[test]
+    fn frames_go_out_in_order_one_per_answer_and_the_last_ends_it() {
+        let t0 = Instant::now();
+        let s = Source::SIM;
+        // Step 2 was sent twice in the recorded run; the swap to hardware starts at 4.
+        let frames = vec![
+            frame(1, 0, s),
+            frame(2, 50, s),
+            frame(2, 300, s),
+            frame(3, 350, s),
+            frame(4, 400, Source::HARDWARE),
+        ];
+        let mut r = replay(
+            frames.clone(),
+            &[(1, 2), (2, 2), (3, 0), (4, 1)],
+            Pace::Lockstep,
+        );
+        assert_eq!(r.start(t0), Some(frames[0]));
+        // A command for another step or a stop moves nothing.
+        assert_eq!(r.process(&cmd(7, 2, s), t0), None);
+        assert_eq!(
+            r.process(
+                &WheelCommand {
+                    stop: Flag::YES,
+                    ..cmd(1, 2, s)
+                },
+                t0
+            ),
+            None
+        );
+        assert_eq!(r.process(&cmd(1, 2, s), t0), Some(frames[1]));
+        assert_eq!(
+            r.process(&cmd(2, 2, s), t0),
+            Some(frames[2]),
+            "sent again, as recorded"
+        );
+        assert_eq!(r.process(&cmd(2, 2, s), t0), Some(frames[3]));
+        // A command from the other source is not this frame's.
+        assert_eq!(r.process(&cmd(3, 0, Source::HARDWARE), t0), None);
+        assert_eq!(r.process(&cmd(3, 0, s), t0), Some(frames[4]));
+        assert!(!r.done());
+        assert_eq!(r.process(&cmd(4, 1, Source::HARDWARE), t0), None);
+        assert!(r.done());
+        assert_eq!(
+            r.check(),
+            &Check {
+                checked: 5,
+                ..Check::default()
+            }
+        );
+        let ev = r.events.kept();
+        let last = ev.last().unwrap();
+        assert!(
+            last.text().contains("5 frames fed (steps 1..=4)")
+                && last
+                    .text()
+                    .contains("equals the recorded one at all 5 decisions"),
+            "{}",
+            last.text()
+        );
+        // Nothing is sent again after the end.
+        assert_eq!(r.idle(t0 + Duration::from_secs(5)), None);
+    }
+
+    #[test]
+    fn the_first_divergence_is_reported_once_with_its_step_and_the_actions() {
+        let t0 = Instant::now();
+        let s = Source::SIM;
+        let frames: Vec<SensorFrame> = (1..=4).map(|i| frame(i, i * 10, s)).collect();
+        // Step 3 has no recorded action (the recorder missed it).
+        let mut r = replay(frames, &[(1, 2), (2, 2), (4, 2)], Pace::Lockstep);
+        r.start(t0);
+        r.process(&cmd(1, 2, s), t0);
+        r.process(&cmd(2, 0, s), t0);
+        r.process(&cmd(3, 1, s), t0);
+        r.process(&cmd(4, 1, s), t0);
+        let c = r.check().clone();
+        assert_eq!((c.checked, c.differed, c.unrecorded), (3, 2, 1));
+        assert_eq!(c.first.as_ref().map(|f| f.0), Some(2));
+        let warns: Vec<String> = r
+            .events
+            .kept()
+            .iter()
+            .map(|e| e.text().to_string())
+            .filter(|t| t.contains("diverges"))
+            .collect();
+        assert_eq!(warns.len(), 1, "{warns:?}");
+        assert!(
+            warns[0].contains("step 2: the graph chose action 0 (turn left) at step 2, the recorded run 2 (forward)"),
+            "{}",
+            warns[0]
+        );
+        assert!(c.summary().contains(
+            "differs from the recorded one at 2 of 3 decisions checked, first at step 2"
+        ));
+        assert!(c.summary().contains("1 steps have no recorded action"));
+    }
+
+    #[test]
+    fn at_the_recorded_pace_a_frame_waits_for_its_time_and_in_lockstep_none_does() {
+        let t0 = Instant::now();
+        let s = Source::SIM;
+        let frames = vec![frame(1, 1000, s), frame(2, 1060, s), frame(3, 1030, s)];
+        for (pace, want) in [(Pace::Recorded, 60), (Pace::Lockstep, 0)] {
+            let mut r = replay(frames.clone(), &[], pace);
+            r.start(t0);
+            r.at = 1;
+            // Fake clock: the second frame is due 60 ms after the first went out.
+            assert_eq!(r.wait(t0), Duration::from_millis(want), "{pace:?}");
+            assert_eq!(r.wait(t0 + Duration::from_millis(80)), Duration::ZERO);
+            // A stamp from before the last (another body's clock) waits for nothing.
+            r.at = 2;
+            assert!(r.wait(t0) <= Duration::from_millis(30));
+        }
+        // And the real clock: it sleeps until then.
+        let mut r = replay(frames.clone(), &[], Pace::Recorded);
+        r.start(Instant::now());
+        let wall = Instant::now();
+        assert_eq!(r.process(&cmd(1, 2, s), Instant::now()), Some(frames[1]));
+        assert!(
+            wall.elapsed() >= Duration::from_millis(55),
+            "{:?}",
+            wall.elapsed()
+        );
+    }
+
+    #[test]
+    fn a_frame_without_an_answer_is_sent_again_after_250_ms() {
+        let t0 = Instant::now();
+        let frames = vec![frame(1, 0, Source::SIM), frame(2, 1, Source::SIM)];
+        let mut r = replay(frames.clone(), &[], Pace::Lockstep);
+        r.start(t0);
+        assert_eq!(r.idle(t0 + Duration::from_millis(249)), None);
+        assert_eq!(r.idle(t0 + Duration::from_millis(250)), Some(frames[0]));
+    }
+}

@@ -1,0 +1,498 @@
+//! Raw recordings end to end: `somnav run --raw` records every message of the real graph in
+//! the stock iceoryx2 record format; the stock reader and the stock `iox2 service replay`
+//! read it; `somnav raw info` / `export` describe it; `somnav replay` re-simulates a run that
+//! cannot be repeated (the emulated Khepera on the wall clock, faults, a live swap) to the same
+//! decisions and the same final checkpoints; a killed recorder loses nothing it wrote; bad
+//! recordings are refused by name.
+
+use somnav_node::Role;
+use somnav_node::payload::SensorFrame;
+use somnav_node::raw::{self, RawReader};
+use somnav_tests::{
+    Robot, bin_dir, graph_name, pids_of, scratch, signal, somnav, start_robot, wait_for_step,
+    wait_until,
+};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+fn text(o: &Output) -> (String, String) {
+    (
+        String::from_utf8_lossy(&o.stdout).into_owned(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
+}
+
+/// `somnav run config/sim.toml` in lockstep for `steps`, recording raw into `dir/raw`, state
+/// in `dir/state`, metrics in `dir`; its stderr.
+fn record_sim(dir: &Path, graph: &str, steps: u64, extra: &[&str]) -> String {
+    let out = somnav()
+        .args(["run", "config/sim.toml", "--no-record", "--graph", graph])
+        .args(["--steps", &steps.to_string()])
+        .arg("--raw")
+        .arg(dir.join("raw"))
+        .arg("--state-dir")
+        .arg(dir.join("state"))
+        .arg("--out")
+        .arg(dir)
+        .args(extra)
+        .output()
+        .unwrap();
+    let (_, err) = text(&out);
+    assert!(out.status.success(), "{err}");
+    err
+}
+
+/// `somnav replay raw` into `dir` (state and metrics there); (success, stderr).
+fn replay(raw: &Path, dir: &Path, graph: &str, extra: &[&str]) -> (bool, String) {
+    let out = somnav()
+        .arg("replay")
+        .arg(raw)
+        .args(["--no-record", "--graph", graph])
+        .arg("--state-dir")
+        .arg(dir.join("state"))
+        .arg("--out")
+        .arg(dir)
+        .args(extra)
+        .output()
+        .unwrap();
+    (out.status.success(), text(&out).1)
+}
+
+fn raw_info(raw: &Path) -> (Option<i32>, String) {
+    let out = somnav().args(["raw", "info"]).arg(raw).output().unwrap();
+    let (o, e) = text(&out);
+    (out.status.code(), format!("{o}{e}"))
+}
+
+/// The line of `info` about `topic`.
+fn info_line<'a>(info: &'a str, topic: &str) -> &'a str {
+    info.lines()
+        .find(|l| l.trim_start().starts_with(&format!("{topic} ")))
+        .unwrap_or_else(|| panic!("no line for {topic}: {info}"))
+}
+
+fn same_files(a: &Path, b: &Path, names: &[&str]) {
+    for n in names {
+        let (x, y) = (
+            std::fs::read(a.join(n)).unwrap(),
+            std::fs::read(b.join(n)).unwrap(),
+        );
+        assert!(
+            x == y,
+            "{n} differs between {} and {}",
+            a.display(),
+            b.display()
+        );
+    }
+}
+
+/// Replays `raw` into `dir/again` and checks it re-simulated the run of `dir` exactly: the
+/// same decision at every step, the same final checkpoints; the replay's stderr.
+fn replay_exactly(raw: &Path, dir: &Path, graph: &str) -> String {
+    let again = dir.join("again");
+    let (ok, err) = replay(raw, &again, graph, &[]);
+    assert!(ok, "{err}");
+    assert!(
+        err.contains("the graph's action equals the recorded one at all"),
+        "{err}"
+    );
+    assert!(
+        err.contains("the final checkpoints equal the recorded run's byte for byte"),
+        "{err}"
+    );
+    same_files(
+        &dir.join("state"),
+        &again.join("state"),
+        &["q_learner.json", "sensory_map.json"],
+    );
+    err
+}
+
+#[test]
+fn a_lockstep_run_is_recorded_whole_and_replays_to_the_same_decisions_and_checkpoints() {
+    let dir = scratch("raw-sim");
+    let graph = graph_name("raw-sim");
+    record_sim(&dir, &graph, 2000, &[]);
+    let rawdir = dir.join("raw");
+    // Every per-step service holds every step; nothing is torn.
+    let (code, info) = raw_info(&rawdir);
+    assert_eq!(code, Some(0), "{info}");
+    for topic in ["sensor_frame", "percept", "action", "wheel_command"] {
+        let l = info_line(&info, topic);
+        assert!(l.contains("steps 1..=2001"), "{l}");
+        assert!(!l.contains("missed") && !l.contains("torn"), "{l}");
+    }
+    assert!(info.contains("steps 1..=2001: 2001 steps\n"), "{info}");
+    assert!(info_line(&info, "event").contains("0 never came"), "{info}");
+    // The stock reader reads each file whole, with the service name of the graph (not the
+    // percepts: it takes a read call per byte).
+    for topic in ["sensor_frame", "action", "event", "map_snapshot", "status"] {
+        let path = raw::path(&rawdir, topic);
+        let (header, records) = raw::file::read_stock(&path).unwrap();
+        assert_eq!(
+            header.service_name.as_str(),
+            format!("somnav/{graph}/{topic}")
+        );
+        let ours = RawReader::open(&path).unwrap();
+        assert_eq!(records.len(), ours.records.len(), "{topic}");
+        assert!(!records.is_empty(), "{topic}");
+    }
+    // The CSV export: a row per record, the time first.
+    let out = somnav()
+        .args(["raw", "export"])
+        .arg(&rawdir)
+        .arg("--csv")
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{:?}", text(&out));
+    let csv = std::fs::read_to_string(rawdir.join("csv/sensor_frame.csv")).unwrap();
+    let frames = RawReader::open(&raw::path(&rawdir, "sensor_frame")).unwrap();
+    assert_eq!(csv.lines().count(), frames.records.len() + 1);
+    assert!(csv.starts_with("time_ms,seq,stamp_ns,source,collided,range_left"));
+    // Re-simulated: the same decision at every step, the same checkpoints and metrics.
+    replay_exactly(&rawdir, &dir, &graph_name("raw-sim-again"));
+    let again = dir.join("again");
+    // The metrics too, but for the condition column, which names the body.
+    let metrics = |d: &Path| std::fs::read_to_string(d.join("metrics.csv")).unwrap();
+    assert_eq!(
+        metrics(&again).replace(",replay,", ",sim,"),
+        metrics(&dir),
+        "metrics.csv of the replay"
+    );
+}
+
+#[test]
+fn a_run_on_the_emulated_khepera_with_faults_and_a_swap_is_re_simulated_exactly_20x_faster() {
+    let dir = scratch("raw-khepera");
+    let tty = dir.join("tty");
+    let (mut emu, _, _) = {
+        let r = start_robot(
+            Robot::Emulator,
+            &[
+                "--link",
+                tty.to_str().unwrap(),
+                "--speedup",
+                "20",
+                "--seed",
+                "5",
+                "--garbage",
+                "0.03",
+                "--drop",
+                "0.03",
+            ],
+        );
+        (r.child, r.device, r.printed)
+    };
+    // The Khepera graph on the wall clock at 50 steps/s, recorded raw.
+    let cfg = dir.join("khepera.toml");
+    let text_cfg = somnav_tests::config_text("khepera.toml")
+        .replace(
+            "port = \"/tmp/somnav-khepera\"",
+            &format!("port = {:?}", tty.display().to_string()),
+        )
+        .replace("mode = \"realtime\"", "mode = \"realtime\"\nrate_hz = 50.0");
+    std::fs::write(&cfg, text_cfg).unwrap();
+    let graph = graph_name("raw-khepera");
+    let rawdir = dir.join("raw");
+    let mut run = somnav()
+        .arg("run")
+        .arg(&cfg)
+        .args(["--steps", "400", "--no-record", "--graph", &graph])
+        .arg("--raw")
+        .arg(&rawdir)
+        .arg("--state-dir")
+        .arg(dir.join("state"))
+        .arg("--out")
+        .arg(&dir)
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    wait_for_step(&graph, 200);
+    // A live swap to the simulator: the frames' source changes, no transition spans it.
+    let (said, _) = somnav_tests::swap_body(&graph, "sim", None);
+    assert!(said.contains("swap: khepera → sim"), "{said}");
+    let status = run.wait().unwrap();
+    let err = std::io::read_to_string(run.stderr.take().unwrap()).unwrap();
+    emu.kill().unwrap();
+    emu.wait().unwrap();
+    assert!(status.success(), "{err}");
+    // The faults were real: the driver reported some.
+    assert!(err.contains("attempt 1: "), "{err}");
+    let (code, info) = raw_info(&rawdir);
+    assert_eq!(code, Some(0), "{info}");
+    // Re-simulated in lockstep: every decision as recorded, the same final checkpoints.
+    let rerr = replay_exactly(&rawdir, &dir, &graph_name("raw-khepera-again"));
+    // The launchers' own figures of each run: steps per second of the graph.
+    let rate = |e: &str| -> f64 {
+        let l = e
+            .lines()
+            .rev()
+            .find(|l| l.contains("steps/s), "))
+            .unwrap_or_else(|| panic!("no rate in {e}"));
+        l.split(" s (")
+            .nth(1)
+            .unwrap()
+            .split(' ')
+            .next()
+            .unwrap()
+            .parse()
+            .unwrap()
+    };
+    let (then, now) = (rate(&err), rate(&rerr));
+    eprintln!("recorded run {then:.0} steps/s, its replay {now:.0} steps/s");
+    assert!(
+        now >= 20.0 * then,
+        "replay {now:.0} steps/s vs the run's {then:.0}"
+    );
+}
+
+#[test]
+fn a_recorder_killed_mid_run_is_restarted_and_every_file_stays_whole() {
+    let dir = scratch("raw-kill");
+    let graph = graph_name("raw-kill");
+    let mut run = somnav()
+        .args(["run", "config/sim.toml", "--no-record", "--graph", &graph])
+        .args(["--steps", "8000"])
+        .arg("--raw")
+        .arg(dir.join("raw"))
+        .arg("--state-dir")
+        .arg(dir.join("state"))
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    wait_for_step(&graph, 3000);
+    let first = pids_of(&graph, Some("recorder"));
+    assert_eq!(first.len(), 1);
+    signal(first[0], libc::SIGKILL);
+    wait_until(
+        "the recorder came back",
+        Duration::from_secs(20),
+        Duration::from_millis(20),
+        || {
+            let p = pids_of(&graph, Some("recorder"));
+            p.len() == 1 && p != first
+        },
+    );
+    let status = run.wait().unwrap();
+    let err = std::io::read_to_string(run.stderr.take().unwrap()).unwrap();
+    assert!(status.success(), "{err}");
+    assert!(err.contains("recorder exited (signal: 9"), "{err}");
+    // Every file is whole again for the stock reader (a torn end was cut on restart) and
+    // holds the end of the run. (Not the percepts: the stock reader takes a read call per
+    // byte, minutes for their 50 MB.)
+    let rawdir = dir.join("raw");
+    for topic in ["sensor_frame", "action", "wheel_command", "event"] {
+        let path = raw::path(&rawdir, topic);
+        let (_, stock) = raw::file::read_stock(&path).unwrap_or_else(|e| panic!("{e}"));
+        assert!(!stock.is_empty());
+    }
+    let (code, info) = raw_info(&rawdir);
+    assert_eq!(code, Some(0), "{info}");
+    assert!(!info.contains("torn"), "{info}");
+    let frames = info_line(&info, "sensor_frame");
+    assert!(frames.contains("steps 1..=8001"), "{frames}");
+    // What the dead recorder had not written yet is counted, never renumbered.
+    let r = RawReader::open(&raw::path(&rawdir, "sensor_frame")).unwrap();
+    let seqs: Vec<u64> = r
+        .records
+        .iter()
+        .filter_map(|x| raw::decode::<SensorFrame>(&x.payload))
+        .map(|f| f.seq)
+        .collect();
+    assert!(seqs.windows(2).all(|w| w[1] >= w[0]), "steps in order");
+}
+
+#[test]
+fn bad_raw_recordings_are_refused_by_name_and_a_torn_end_is_left_out() {
+    let dir = scratch("raw-bad");
+    record_sim(&dir, &graph_name("raw-bad"), 300, &[]);
+    let rawdir = dir.join("raw");
+    let copy = |name: &str| -> PathBuf {
+        let d = dir.join(name);
+        std::fs::create_dir_all(&d).unwrap();
+        for e in std::fs::read_dir(&rawdir).unwrap().flatten() {
+            if e.path().is_file() {
+                std::fs::copy(e.path(), d.join(e.file_name())).unwrap();
+            }
+        }
+        d
+    };
+    // Another layout version.
+    let old = copy("old");
+    let meta = std::fs::read_to_string(old.join("raw.toml")).unwrap();
+    let v = somnav_node::payload::LAYOUT_VERSION;
+    std::fs::write(
+        old.join("raw.toml"),
+        meta.replace(&format!("layout_version = {v}"), "layout_version = 1"),
+    )
+    .unwrap();
+    let (ok, err) = replay(&old, &dir.join("o"), &graph_name("raw-old"), &[]);
+    assert!(
+        !ok && err.contains("raw.toml") && err.contains("holds payload layout 1"),
+        "{err}"
+    );
+    assert_eq!(raw_info(&old).0, Some(2));
+    // A file of another service where the frames should be.
+    let mixed = copy("mixed");
+    std::fs::copy(mixed.join("action.iox2"), mixed.join("sensor_frame.iox2")).unwrap();
+    let (ok, err) = replay(&mixed, &dir.join("m"), &graph_name("raw-mixed"), &[]);
+    assert!(
+        !ok && err.contains("sensor_frame.iox2") && err.contains("holds service"),
+        "{err}"
+    );
+    // Garbage in a file: raw info names it, reads the others, exits 1.
+    let junk = copy("junk");
+    std::fs::write(junk.join("percept.iox2"), "not a record file\n").unwrap();
+    let (code, info) = raw_info(&junk);
+    assert_eq!(code, Some(1), "{info}");
+    assert!(
+        info.contains("percept.iox2") && info.contains("is no iceoryx2 record file"),
+        "{info}"
+    );
+    assert!(
+        info_line(&info, "sensor_frame").contains("steps 1..=301"),
+        "{info}"
+    );
+    // A torn last frame (a recorder killed mid-write): left out, said so, the rest replays.
+    let torn = copy("torn");
+    let f = torn.join("sensor_frame.iox2");
+    let bytes = std::fs::read(&f).unwrap();
+    std::fs::write(&f, &bytes[..bytes.len() - 40]).unwrap();
+    let (code, info) = raw_info(&torn);
+    assert_eq!(code, Some(0), "{info}");
+    assert!(
+        info_line(&info, "sensor_frame").contains("torn last record"),
+        "{info}"
+    );
+    let (ok, err) = replay(&torn, &dir.join("t"), &graph_name("raw-torn"), &[]);
+    assert!(ok, "{err}");
+    assert!(err.contains("its last record is torn"), "{err}");
+    assert!(err.contains("300 frames fed (steps 1..=300)"), "{err}");
+    // Not a recording at all.
+    let (code, info) = raw_info(&dir.join("state"));
+    assert_eq!(code, Some(2), "{info}");
+    assert!(info.contains("raw.toml: is missing"), "{info}");
+    // A replay config written by hand with another map: a warning naming what differs.
+    let cfg = dir.join("mine.toml");
+    std::fs::write(
+        &cfg,
+        somnav_tests::config_text("sim.toml").replace("neural_gas", "kohonen")
+            + &format!("\n[replay]\nraw = {:?}\n", rawdir.display().to_string()),
+    )
+    .unwrap();
+    let text_cfg = std::fs::read_to_string(&cfg).unwrap().replace(
+        "mode = \"lockstep\"",
+        "mode = \"lockstep\"\nbody = \"replay\"",
+    );
+    std::fs::write(&cfg, text_cfg).unwrap();
+    let out = somnav()
+        .arg("run")
+        .arg(&cfg)
+        .args(["--no-record", "--graph", &graph_name("raw-mine")])
+        .arg("--state-dir")
+        .arg(dir.join("mine-state"))
+        .output()
+        .unwrap();
+    let (_, err) = text(&out);
+    assert!(out.status.success(), "{err}");
+    assert!(
+        err.contains("differs from the recorded run's config") && err.contains("[sensory_map]"),
+        "{err}"
+    );
+    assert!(
+        err.contains("the replay diverges from the recorded run at step"),
+        "{err}"
+    );
+}
+
+/// The stock CLI `iox2` of iceoryx2 0.10.0: `$SOMNAV_IOX2`, else `target/iox2-cli/bin/iox2`,
+/// installed there with cargo on first use (as CI does).
+fn iox2() -> PathBuf {
+    if let Some(p) = std::env::var_os("SOMNAV_IOX2") {
+        return PathBuf::from(p);
+    }
+    let root = somnav_tests::root().join("target/iox2-cli");
+    let bin = root.join("bin/iox2");
+    if !bin.exists() {
+        let ok = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()))
+            .args([
+                "install",
+                "iceoryx2-cli",
+                "--version",
+                "=0.10.0",
+                "--locked",
+                "--quiet",
+            ])
+            .arg("--root")
+            .arg(&root)
+            .status()
+            .is_ok_and(|s| s.success());
+        assert!(
+            ok,
+            "cannot install iceoryx2-cli 0.10.0 into {}",
+            root.display()
+        );
+    }
+    bin
+}
+
+#[test]
+fn the_stock_iox2_service_replay_plays_a_recorded_service_into_a_reader() {
+    let dir = scratch("raw-iox2");
+    let graph = graph_name("raw-iox2");
+    record_sim(&dir, &graph, 200, &[]);
+    let file = raw::path(&dir.join("raw"), "sensor_frame");
+    let recorded: Vec<SensorFrame> = RawReader::open(&file)
+        .unwrap()
+        .records
+        .iter()
+        .filter_map(|r| raw::decode(&r.payload))
+        .collect();
+    let _ = bin_dir();
+    // A reader of the graph's frames, as the sensory map opens them; then the stock replay.
+    let node = somnav_node::Node::open(&graph, "reader", Role::SensoryMap).unwrap();
+    let frames = node.reader::<SensorFrame>(4096).unwrap();
+    let iox2 = iox2();
+    let path = format!(
+        "{}:{}",
+        iox2.parent().unwrap().display(),
+        std::env::var("PATH").unwrap_or_default()
+    );
+    let mut child = Command::new(&iox2)
+        .env("PATH", path)
+        .args(["service", "replay", "-i"])
+        .arg(&file)
+        // Its own folder: iceoryx2 reads `config/iceoryx2.toml` of the working directory.
+        .current_dir(&dir)
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap();
+    // Read while it plays (a sample goes with its publisher when that exits).
+    let t0 = Instant::now();
+    let mut got = Vec::new();
+    let mut exited = None;
+    while got.len() < recorded.len() && t0.elapsed() < Duration::from_secs(20) {
+        match frames.try_recv().unwrap() {
+            Some(f) => got.push(f),
+            None => {
+                if exited.is_none() {
+                    exited = child.try_wait().unwrap();
+                } else {
+                    break;
+                }
+                std::thread::sleep(Duration::from_millis(1));
+            }
+        }
+    }
+    let status = match exited {
+        Some(s) => s,
+        None => child.wait().unwrap(),
+    };
+    assert!(status.success(), "iox2 service replay: {status}");
+    assert_eq!(got.len(), recorded.len());
+    assert!(
+        got == recorded,
+        "the replayed frames are the recorded ones, bit for bit"
+    );
+}
