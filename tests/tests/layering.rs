@@ -22,7 +22,10 @@ fn metadata() -> Metadata {
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
     let out = Command::new(cargo)
         .current_dir(root())
-        .args(["metadata", "--format-version", "1", "--locked", "--offline"])
+        // Not --offline: metadata reads the manifest of every package of the lock file, those
+        // of other platforms too, which a fresh machine's cargo has not downloaded (CI once
+        // failed here on `android_system_properties`).
+        .args(["metadata", "--format-version", "1", "--locked"])
         .output()
         .expect("run cargo metadata");
     assert!(

@@ -43,12 +43,16 @@ fn record_sim(dir: &Path, graph: &str, steps: u64, extra: &[&str]) -> String {
     err
 }
 
-/// `somnav replay raw` into `dir` (state and metrics there); (success, stderr).
+/// `somnav replay raw` into `dir` (state and metrics there; no Rerun recording unless
+/// `extra` asks for one); (success, stderr).
 fn replay(raw: &Path, dir: &Path, graph: &str, extra: &[&str]) -> (bool, String) {
-    let out = somnav()
-        .arg("replay")
-        .arg(raw)
-        .args(["--no-record", "--graph", graph])
+    let mut c = somnav();
+    c.arg("replay").arg(raw);
+    if !extra.contains(&"--record") {
+        c.arg("--no-record");
+    }
+    let out = c
+        .args(["--graph", graph])
         .arg("--state-dir")
         .arg(dir.join("state"))
         .arg("--out")
@@ -87,11 +91,12 @@ fn same_files(a: &Path, b: &Path, names: &[&str]) {
     }
 }
 
-/// Replays `raw` into `dir/again` and checks it re-simulated the run of `dir` exactly: the
-/// same decision at every step, the same final checkpoints; the replay's stderr.
-fn replay_exactly(raw: &Path, dir: &Path, graph: &str) -> String {
+/// Replays `raw` into `dir/again` (with `extra` options) and checks it re-simulated the run
+/// of `dir` exactly: the same decision at every step, the same final checkpoints; the
+/// replay's stderr.
+fn replay_exactly(raw: &Path, dir: &Path, graph: &str, extra: &[&str]) -> String {
     let again = dir.join("again");
-    let (ok, err) = replay(raw, &again, graph, &[]);
+    let (ok, err) = replay(raw, &again, graph, extra);
     assert!(ok, "{err}");
     assert!(
         err.contains("the graph's action equals the recorded one at all"),
@@ -150,9 +155,50 @@ fn a_lockstep_run_is_recorded_whole_and_replays_to_the_same_decisions_and_checkp
     let frames = RawReader::open(&raw::path(&rawdir, "sensor_frame")).unwrap();
     assert_eq!(csv.lines().count(), frames.records.len() + 1);
     assert!(csv.starts_with("time_ms,seq,stamp_ns,source,collided,range_left"));
-    // Re-simulated: the same decision at every step, the same checkpoints and metrics.
-    replay_exactly(&rawdir, &dir, &graph_name("raw-sim-again"));
+    // Re-simulated: the same decision at every step, the same checkpoints and metrics; and,
+    // as the run was recorded without a viewer, its Rerun recording made from the replay.
+    let rrd = dir.join("replay.rrd");
+    replay_exactly(
+        &rawdir,
+        &dir,
+        &graph_name("raw-sim-again"),
+        &["--record", rrd.to_str().unwrap()],
+    );
     let again = dir.join("again");
+    // The stock rerun-sdk reads it: the robot at every step where the recorded frame had it.
+    let poses: std::collections::BTreeMap<u64, (f64, f64)> =
+        somnav_tests::rrd_script("rrd_poses.py", &rrd)
+            .lines()
+            .map(|l| {
+                let f: Vec<&str> = l.split('\t').collect();
+                (
+                    f[0].parse().unwrap(),
+                    (f[1].parse().unwrap(), f[2].parse().unwrap()),
+                )
+            })
+            .collect();
+    let recorded: Vec<SensorFrame> = RawReader::open(&raw::path(&rawdir, "sensor_frame"))
+        .unwrap()
+        .records
+        .iter()
+        .filter_map(|r| raw::decode::<SensorFrame>(&r.payload))
+        .collect();
+    assert!(
+        poses.len() >= 2000,
+        "{} poses in the replay's recording",
+        poses.len()
+    );
+    for f in &recorded {
+        let Some(&(x, y)) = poses.get(&f.seq) else {
+            panic!("step {} has no pose in {}", f.seq, rrd.display())
+        };
+        assert!(
+            (x - f.pose[0] as f64).abs() < 1e-5 && (y - f.pose[1] as f64).abs() < 1e-5,
+            "step {}: ({x}, {y}) vs the recorded frame's {:?}",
+            f.seq,
+            f.pose
+        );
+    }
     // The metrics too, but for the condition column, which names the body.
     let metrics = |d: &Path| std::fs::read_to_string(d.join("metrics.csv")).unwrap();
     assert_eq!(
@@ -222,7 +268,7 @@ fn a_run_on_the_emulated_khepera_with_faults_and_a_swap_is_re_simulated_exactly_
     let (code, info) = raw_info(&rawdir);
     assert_eq!(code, Some(0), "{info}");
     // Re-simulated in lockstep: every decision as recorded, the same final checkpoints.
-    let rerr = replay_exactly(&rawdir, &dir, &graph_name("raw-khepera-again"));
+    let rerr = replay_exactly(&rawdir, &dir, &graph_name("raw-khepera-again"), &[]);
     // The launchers' own figures of each run: steps per second of the graph.
     let rate = |e: &str| -> f64 {
         let l = e
@@ -402,6 +448,38 @@ fn bad_raw_recordings_are_refused_by_name_and_a_torn_end_is_left_out() {
     );
     assert!(
         err.contains("the replay diverges from the recorded run at step"),
+        "{err}"
+    );
+    // Following the log of a recording without actions: refused by `somnav check`, naming
+    // the config line and the fix; `--learners` without `--follow log` is refused too.
+    let mute = copy("mute");
+    std::fs::remove_file(mute.join("action.iox2")).unwrap();
+    let follow = dir.join("follow.toml");
+    std::fs::write(
+        &follow,
+        std::fs::read_to_string(&cfg).unwrap().replace(
+            &format!("raw = {:?}", rawdir.display().to_string()),
+            &format!("raw = {:?}\nfollow = \"log\"", mute.display().to_string()),
+        ),
+    )
+    .unwrap();
+    let out = somnav().arg("check").arg(&follow).output().unwrap();
+    let (o, e) = text(&out);
+    assert_eq!(out.status.code(), Some(2), "{o}{e}");
+    assert!(
+        format!("{o}{e}").contains("follow.toml")
+            && format!("{o}{e}").contains("holds no actions (action.iox2)")
+            && format!("{o}{e}").contains("follow = \"graph\""),
+        "{o}{e}"
+    );
+    let (ok, err) = replay(
+        &rawdir,
+        &dir.join("l"),
+        &graph_name("raw-learners"),
+        &["--learners", cfg.to_str().unwrap()],
+    );
+    assert!(
+        !ok && err.contains("--learners needs --follow log"),
         "{err}"
     );
 }

@@ -28,6 +28,30 @@ pub struct ReplaySpec {
     /// How fast its frames go in.
     #[serde(default)]
     pub pace: Pace,
+    /// Who chooses the actions: the graph (checked against the log) or the log.
+    #[serde(default)]
+    pub follow: Follow,
+}
+
+/// Who chooses the actions of a replay.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Follow {
+    /// The graph decides, as in the recorded run; each decision is checked against the log
+    /// (re-simulation: with the run's seed and config, the same actions and checkpoints).
+    #[default]
+    Graph,
+    /// The log decides: the Q-learner executes the recorded action of each step and learns
+    /// off-policy from the log's transitions (x, a, collided, x'), so maps of another kind or
+    /// size, or other learning parameters, are trained from a robot's log without the robot.
+    Log,
+}
+
+impl ReplaySpec {
+    /// Whether the log chooses the actions (`follow = "log"`).
+    pub fn follows_log(&self) -> bool {
+        self.follow == Follow::Log
+    }
 }
 
 /// How fast a replay feeds its frames.

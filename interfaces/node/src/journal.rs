@@ -98,6 +98,22 @@ impl Journal {
     }
 }
 
+/// Records `state` of `step` in `journal`, if there is one. A journal that cannot be written
+/// is reported to `events` and dropped: it costs a restart its place, not the run.
+pub fn keep<S: Serialize>(
+    journal: &mut Option<Journal>,
+    step: u64,
+    state: &S,
+    events: &crate::Events,
+) {
+    if let Some(j) = journal
+        && let Err(e) = j.write(step, state)
+    {
+        events.warn(step, &e.to_string());
+        *journal = None;
+    }
+}
+
 /// The newest whole record of body `name`'s journal in `dir`: `Ok(None)` if there is none;
 /// an error naming the file if it holds records but none can be read.
 pub fn read<S: DeserializeOwned>(dir: &Path, name: &str) -> Result<Option<(u64, S)>, FileError> {

@@ -152,17 +152,11 @@ impl Driver {
             oy + x * oh.sin() + y * oh.cos(),
             oh + h,
         ];
-        if let Some(j) = &mut self.journal {
-            let kept = Kept {
-                pose,
-                collided: self.collided,
-            };
-            // A journal that cannot be written costs the restart its place, not the run.
-            if let Err(e) = j.write(self.seq, &kept) {
-                self.events.warn(self.seq, &e.to_string());
-                self.journal = None;
-            }
-        }
+        let kept = Kept {
+            pose,
+            collided: self.collided,
+        };
+        journal::keep(&mut self.journal, self.seq, &kept, &self.events);
         let f = SensorFrame {
             seq: self.seq,
             stamp_ns: stamp_now(),

@@ -194,21 +194,7 @@ impl MotorMap {
         collided: bool,
         learn: bool,
     ) -> Decision {
-        let mut closed = None;
-        if let Some(prev) = self.pending.action {
-            let r = reward(prev, collided);
-            closed = Some(r);
-            if learn {
-                let v = self.evaluate(winner);
-                let acts = std::mem::take(&mut self.pending.activations);
-                self.update(prev, &acts, r, v);
-                self.pending.activations = acts;
-            }
-            if self.cfg.escape {
-                self.track_escape(prev, collided);
-            }
-        }
-
+        let closed = self.close(winner, collided, learn);
         let temperature = self.temperature();
         let q_values = self.q_row(winner);
         let masked = self.escape_mask();
@@ -222,18 +208,64 @@ impl MotorMap {
             }
         };
         let action = Action::from_index(i).unwrap_or(Action::Forward);
-        if learn {
-            self.t += 1;
-        }
-        self.pending.action = Some(action);
-        self.pending.activations.clear();
-        self.pending.activations.extend_from_slice(activations);
+        self.keep(action, activations, learn);
         Decision {
             action,
             q_values,
             temperature,
             reward: closed,
         }
+    }
+
+    /// One step off-policy: as [`MotorMap::process`], but a(t+1) is `action`, the one a log
+    /// says was executed, not one of the selector's. Eq. 7-8 learn from any transition: the
+    /// update needs only (x, a, collided, x'), not the policy that chose a. No draw is made
+    /// and the escape rule is not applied (the log's action was what happened).
+    pub fn follow(
+        &mut self,
+        winner: u32,
+        activations: &[(u32, f32)],
+        collided: bool,
+        learn: bool,
+        action: Action,
+    ) -> Decision {
+        let closed = self.close(winner, collided, learn);
+        let d = Decision {
+            action,
+            q_values: self.q_row(winner),
+            temperature: self.temperature(),
+            reward: closed,
+        };
+        self.keep(action, activations, learn);
+        d
+    }
+
+    /// Closes the pending transition with the new winner r'': its reward (eq. 5), and when
+    /// `learn` the update of eq. 7-8 with V of eq. 9.
+    fn close(&mut self, winner: u32, collided: bool, learn: bool) -> Option<f32> {
+        let prev = self.pending.action?;
+        let r = reward(prev, collided);
+        if learn {
+            let v = self.evaluate(winner);
+            let acts = std::mem::take(&mut self.pending.activations);
+            self.update(prev, &acts, r, v);
+            self.pending.activations = acts;
+        }
+        if self.cfg.escape {
+            self.track_escape(prev, collided);
+        }
+        Some(r)
+    }
+
+    /// Keeps a(t+1) pending with the neighbourhood it was chosen in; a learning step anneals
+    /// T once.
+    fn keep(&mut self, action: Action, activations: &[(u32, f32)], learn: bool) {
+        if learn {
+            self.t += 1;
+        }
+        self.pending.action = Some(action);
+        self.pending.activations.clear();
+        self.pending.activations.extend_from_slice(activations);
     }
 
     /// Updates the escape memory with the outcome of the previous action.
@@ -400,6 +432,37 @@ mod tests {
         let before = m.q_rows();
         m.process(0, &[(0, 1.0)], false, false);
         assert_eq!(m.q_rows(), before);
+    }
+
+    #[test]
+    fn follow_learns_off_policy_from_the_logged_action_with_eq5_to_9() {
+        let mut m = MotorMap::new(
+            QConfig {
+                escape: true,
+                ..cfg()
+            },
+            1,
+        );
+        *m.row_mut(0) = [0.0, 0.0, 1.0, 0.0];
+        *m.row_mut(1) = [0.2, 0.0, 0.0, 0.0];
+        // The greedy choice in neuron 0 is Forward; the log says Backward was executed.
+        let d = m.follow(0, &[(0, 1.0), (1, 0.5)], false, true, Action::Backward);
+        assert_eq!((d.action, d.reward), (Action::Backward, None));
+        assert_eq!(d.q_values, [0.0, 0.0, 1.0, 0.0]);
+        // x' = neuron 1, no collision: R = −0.8 (eq. 5), V = max Q(1, ·) = 0.2 (eq. 9), so
+        // Q(0, B) = 0 + 0.5·1.0·(−0.8 + 0.9·0.2 − 0) = −0.31 and
+        // Q(1, B) = 0 + 0.5·0.5·(−0.62 − 0) = −0.155 (eq. 7-8).
+        let d = m.follow(1, &[(1, 1.0)], false, true, Action::TurnLeft);
+        assert!((d.reward.unwrap() + 0.8).abs() < 1e-6);
+        assert!((m.q_row(0)[3] + 0.31).abs() < 1e-6, "{:?}", m.q_row(0));
+        assert!((m.q_row(1)[3] + 0.155).abs() < 1e-6, "{:?}", m.q_row(1));
+        assert_eq!(d.action, Action::TurnLeft);
+        // The escape rule masks nothing the log did: after a collided turn left, the log's
+        // turn right (the undoing turn the rule forbids) is what is kept.
+        let d = m.follow(1, &[(1, 1.0)], true, true, Action::TurnRight);
+        assert_eq!(d.action, Action::TurnRight);
+        // Three learning steps annealed T three times (1.0 · 0.5³), as chosen ones would.
+        assert_eq!(m.temperature(), 0.125);
     }
 
     #[test]

@@ -2,13 +2,19 @@
 //! gap in the step sequence or a change of source ends the pending transition: no update spans
 //! a restart or a swap. A growing sensory map's insertions and removals arrive in the percepts
 //! and are applied after the step, so the Q-rows follow the map's neurons.
+//!
+//! In a replay that follows the log (`[replay] follow = "log"`) the action of each step is the
+//! one the recorded run executed, and the Motor Map learns off-policy from the log's
+//! transitions.
 
 use crate::{MotorMap, QConfig, QState, Selector};
 use serde::Deserialize;
-use somnav_interfaces::Stream;
-use somnav_interfaces::config::{Learning, default_seed};
+use somnav_interfaces::config::{Learning, default_seed, resolve};
+use somnav_interfaces::{Action, FileError, Stream};
+use somnav_node::config::ReplaySpec;
 use somnav_node::payload::{ActionMsg, Percept, Source, stamp_now};
-use somnav_node::{Context, ProcessError, Role, Task};
+use somnav_node::raw::{ActionLog, Meta};
+use somnav_node::{Context, Events, ProcessError, Role, Task};
 use std::time::Instant;
 
 /// The keys of the graph config the q-learner reads.
@@ -20,6 +26,57 @@ pub struct Keys {
     learning: Learning,
     #[serde(default = "default_seed")]
     seed: u64,
+    /// Set in a replay graph: whether the log chooses the actions.
+    #[serde(default)]
+    replay: Option<ReplaySpec>,
+}
+
+/// The log a replay follows: the action executed at each recorded step.
+pub struct Following {
+    actions: ActionLog,
+    /// Steps the log has no action for (the recorder missed them): the learner's own choice
+    /// went out and the transition was not learnt, since what the robot did is unknown.
+    missing: u64,
+    /// Steps whose logged action was executed.
+    followed: u64,
+    events: Events,
+}
+
+impl Following {
+    /// The log of the recording `dir`, reporting to `events`; an error naming the file if it
+    /// holds no actions.
+    pub fn read(dir: &std::path::Path, events: Events) -> Result<Following, FileError> {
+        let fail = |message: String| FileError {
+            path: dir.to_path_buf(),
+            line: None,
+            message,
+        };
+        let meta = Meta::read(dir)?.ok_or_else(|| {
+            fail("is no raw recording (raw.toml is missing): [replay] raw names none".into())
+        })?;
+        let mut notes = Vec::new();
+        let actions = ActionLog::read(dir, &meta.graph, &mut notes)?.ok_or_else(|| {
+            fail(
+                "holds no actions (action.iox2): follow = \"log\" needs the action of each \
+                 step; replay it with follow = \"graph\""
+                    .into(),
+            )
+        })?;
+        for n in notes {
+            events.warn(0, &n);
+        }
+        Ok(Following::with(actions, events))
+    }
+
+    /// Following `actions`, reporting to `events`.
+    pub fn with(actions: ActionLog, events: Events) -> Following {
+        Following {
+            actions,
+            missing: 0,
+            followed: 0,
+            events,
+        }
+    }
 }
 
 /// The Motor Map and the step it is at.
@@ -34,6 +91,8 @@ pub struct QTask {
     /// executed is the one whose outcome the next update learns from.
     answer: Option<ActionMsg>,
     activations: Vec<(u32, f32)>,
+    /// The log it follows, in a replay with `follow = "log"`.
+    log: Option<Following>,
 }
 
 impl QTask {
@@ -47,7 +106,15 @@ impl QTask {
             learnt: false,
             answer: None,
             activations: Vec::new(),
+            log: None,
         }
+    }
+
+    /// The same task, executing the logged actions and learning from them.
+    pub fn following(mut self, log: Following) -> QTask {
+        self.motor.set_escape(false);
+        self.log = Some(log);
+        self
     }
 
     /// The Motor Map (for tests and tools).
@@ -85,7 +152,24 @@ impl Task for QTask {
             }
             None => MotorMap::new(keys.q_learner, Stream::ActionSelection.seed(seed)),
         };
-        Ok(QTask::with(motor, selector, keys.learning))
+        let task = QTask::with(motor, selector, keys.learning);
+        match keys.replay.filter(|r| r.follows_log()) {
+            None => Ok(task),
+            Some(r) => {
+                let dir = resolve(&r.raw, &ctx.args.config);
+                let log = Following::read(&dir, ctx.events()?)?;
+                log.events.announce(
+                    0,
+                    &format!(
+                        "following the log of {} ({} steps): the recorded actions are executed \
+                         and learnt from off-policy",
+                        dir.display(),
+                        log.actions.len()
+                    ),
+                );
+                Ok(task.following(log))
+            }
+        }
     }
 
     fn process(&mut self, p: &Percept, _now: Instant) -> Option<ActionMsg> {
@@ -106,12 +190,46 @@ impl Task for QTask {
         self.activations.clear();
         self.activations
             .extend(p.activations().iter().map(|a| (a.neuron, a.y)));
-        let d = self.motor.process(
-            p.winner,
-            &self.activations,
-            p.collided.is_yes(),
-            phase.motor,
-        );
+        let (winner, collided) = (p.winner, p.collided.is_yes());
+        let logged = self.log.as_ref().map(|l| {
+            l.actions
+                .get(p.seq, p.source.0)
+                .and_then(|a| Action::from_index(a as usize))
+        });
+        let d = match logged {
+            None => self
+                .motor
+                .process(winner, &self.activations, collided, phase.motor),
+            Some(Some(a)) => {
+                if let Some(l) = &mut self.log {
+                    l.followed += 1;
+                }
+                self.motor
+                    .follow(winner, &self.activations, collided, phase.motor, a)
+            }
+            Some(None) => {
+                // The recorder missed this step's action: what the robot did next is
+                // unknown, so the learner's own choice goes out and nothing learns from it.
+                let d = self
+                    .motor
+                    .process(winner, &self.activations, collided, phase.motor);
+                self.motor.end_transition();
+                if let Some(l) = &mut self.log {
+                    l.missing += 1;
+                    if l.missing == 1 {
+                        l.events.warn(
+                            p.seq,
+                            &format!(
+                                "the log has no action for step {}: its transition is not \
+                                 learnt (later such steps are counted, not reported)",
+                                p.seq
+                            ),
+                        );
+                    }
+                }
+                d
+            }
+        };
         for c in p.changes() {
             self.motor.apply(c);
         }
@@ -131,6 +249,18 @@ impl Task for QTask {
             closed_collided: p.collided,
         });
         self.answer
+    }
+
+    fn finish(&mut self, _now: Instant) -> Option<ActionMsg> {
+        let (l, seq) = (self.log.as_ref()?, self.last.map_or(0, |l| l.0));
+        l.events.announce(
+            seq,
+            &format!(
+                "followed the log at {} steps; {} had no logged action (not learnt)",
+                l.followed, l.missing
+            ),
+        );
+        None
     }
 
     fn progress(&self) -> Option<(u64, bool)> {
@@ -190,6 +320,39 @@ mod tests {
         let again = t.process(&percept(20, Source::HARDWARE), now).unwrap();
         assert_eq!(Some(again), t.answer);
         assert_eq!(t.progress(), Some((20, false)));
+    }
+
+    #[test]
+    fn following_a_log_executes_its_actions_and_learns_nothing_across_a_missing_one() {
+        let s = Source::SIM.0;
+        // Backward at 1, turn left at 2, nothing at 3 (the recorder missed it), forward at 4.
+        let log = ActionLog::from_decisions([(1, s, 3), (2, s, 0), (4, s, 2)]);
+        let mut t = task().following(Following::with(log, Events::offline("q-learner")));
+        let now = Instant::now();
+        let a1 = t.process(&percept(1, Source::SIM), now).unwrap();
+        assert_eq!((a1.action, a1.closed), (3, Flag::NO));
+        let a2 = t.process(&percept(2, Source::SIM), now).unwrap();
+        // The logged backward move closed with R = −0.8 (eq. 5) and was learnt (eq. 7).
+        assert_eq!((a2.action, a2.closed), (0, Flag::YES));
+        assert!((a2.closed_reward + 0.8).abs() < 1e-6);
+        assert!(t.motor.q_row(3)[3] < 0.0, "{:?}", t.motor.q_row(3));
+        // Step 3 closes step 2's transition; its own action is the learner's, not learnt.
+        let a3 = t.process(&percept(3, Source::SIM), now).unwrap();
+        assert_eq!(a3.closed, Flag::YES);
+        let a4 = t.process(&percept(4, Source::SIM), now).unwrap();
+        assert_eq!((a4.action, a4.closed), (2, Flag::NO));
+        let l = t.log.as_ref().unwrap();
+        assert_eq!((l.followed, l.missing), (3, 1));
+        let warned: Vec<_> = l
+            .events
+            .kept()
+            .iter()
+            .map(|e| e.text().to_string())
+            .collect();
+        assert!(
+            warned.iter().any(|w| w.contains("no action for step 3")),
+            "{warned:?}"
+        );
     }
 
     #[test]

@@ -8,14 +8,13 @@
 //!
 //! WheelCommand in, SensorFrame out, like any body; a killed replay goes on from its journal.
 
-use rustc_hash::FxHashMap;
 use serde::Deserialize;
 use somnav_interfaces::{Action, FileError, config::resolve};
-use somnav_node::config::{Pace, ReplaySpec};
+use somnav_node::config::{Follow, Pace, ReplaySpec};
 use somnav_node::journal::{self, Journal};
 use somnav_node::pacing::{RESEND_AFTER, Shown};
-use somnav_node::payload::{ActionMsg, Payload, SensorFrame, WheelCommand};
-use somnav_node::raw::{self, Meta, RawReader};
+use somnav_node::payload::{Payload, SensorFrame, WheelCommand};
+use somnav_node::raw::{self, ActionLog, Meta};
 use somnav_node::{Context, Events, ProcessError, Role, Task};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -35,10 +34,8 @@ pub struct Recorded {
     pub meta: Meta,
     /// The frames, in the order the recorder took them.
     pub frames: Vec<SensorFrame>,
-    /// The first action recorded for each (step, source).
-    pub actions: FxHashMap<(u64, u32), u32>,
-    /// Whether the recording holds actions at all (an old or partial one may not).
-    pub has_actions: bool,
+    /// The recorded actions; `None` if the recording holds none (an old or partial one).
+    pub actions: Option<ActionLog>,
     /// What the reading noticed that the user should know (a torn end).
     pub notes: Vec<String>,
 }
@@ -49,36 +46,6 @@ fn bad(path: &Path, message: String) -> FileError {
         line: None,
         message,
     }
-}
-
-/// Reads the file of `T` in the recording `dir` of graph `graph`: its whole records, after
-/// checking it holds that topic with this build's layout.
-fn read<T: Payload>(dir: &Path, graph: &str, notes: &mut Vec<String>) -> Result<Vec<T>, FileError> {
-    let path = raw::path(dir, T::TOPIC);
-    let r = RawReader::open(&path)?;
-    let service = r.service();
-    if raw::topic_of(&service, graph) != Some(T::TOPIC) {
-        return Err(bad(
-            &path,
-            format!(
-                "holds service '{service}', not '{}' of the recorded graph '{graph}': a file \
-                 of another service or graph was put here",
-                somnav_node::port::service_name(graph, T::TOPIC)
-            ),
-        ));
-    }
-    raw::check_payload::<T>(&r)?;
-    if r.torn > 0 {
-        notes.push(format!(
-            "{}: its last record is torn ({} bytes; the recorder was killed): it is left out",
-            path.display(),
-            r.torn
-        ));
-    }
-    Ok(r.records
-        .iter()
-        .filter_map(|rec| raw::decode::<T>(&rec.payload))
-        .collect())
 }
 
 impl Recorded {
@@ -94,20 +61,15 @@ impl Recorded {
             )
         })?;
         let mut notes = Vec::new();
-        let frames = read::<SensorFrame>(dir, &meta.graph, &mut notes)?;
+        let frames = raw::read_topic::<SensorFrame>(dir, &meta.graph, &mut notes)?;
         if frames.is_empty() {
             return Err(bad(
                 &raw::path(dir, SensorFrame::TOPIC),
                 "holds no frame: there is nothing to replay".into(),
             ));
         }
-        let mut actions = FxHashMap::default();
-        let has_actions = raw::path(dir, ActionMsg::TOPIC).exists();
-        if has_actions {
-            for a in read::<ActionMsg>(dir, &meta.graph, &mut notes)? {
-                actions.entry((a.seq, a.source.0)).or_insert(a.action);
-            }
-        } else {
+        let actions = ActionLog::read(dir, &meta.graph, &mut notes)?;
+        if actions.is_none() {
             notes.push(format!(
                 "{} has no actions: the replay cannot check the graph decides as it did",
                 dir.display()
@@ -117,7 +79,6 @@ impl Recorded {
             meta,
             frames,
             actions,
-            has_actions,
             notes,
         })
     }
@@ -139,12 +100,8 @@ pub struct Check {
 impl Check {
     /// Compares the command of step `seq` (from `source`) with the recorded action; the
     /// first difference is returned once, to be reported.
-    fn command(
-        &mut self,
-        cmd: &WheelCommand,
-        recorded: &FxHashMap<(u64, u32), u32>,
-    ) -> Option<String> {
-        let Some(&want) = recorded.get(&(cmd.seq, cmd.source.0)) else {
+    fn command(&mut self, cmd: &WheelCommand, recorded: Option<&ActionLog>) -> Option<String> {
+        let Some(want) = recorded.and_then(|r| r.get(cmd.seq, cmd.source.0)) else {
             self.unrecorded += 1;
             return None;
         };
@@ -208,6 +165,7 @@ pub struct Replay {
     /// Whether the shown frame's command was checked (a frame sent again is checked once).
     checked_at: Option<usize>,
     pace: Pace,
+    follow: Follow,
     /// When the first frame went out, and its stamp: the recorded pace counts from them.
     origin: Option<(Instant, u64)>,
     check: Check,
@@ -217,8 +175,14 @@ pub struct Replay {
 }
 
 impl Replay {
-    /// A replay of `recorded` (from folder `dir`) at `pace`, reporting to `events`.
-    pub fn with(recorded: Recorded, dir: PathBuf, pace: Pace, events: Events) -> Replay {
+    /// A replay of `recorded` (from folder `dir`) at `pace`, the actions chosen as `follow`
+    /// says, reporting to `events`.
+    pub fn with(
+        recorded: Recorded,
+        dir: PathBuf,
+        (pace, follow): (Pace, Follow),
+        events: Events,
+    ) -> Replay {
         Replay {
             recorded,
             dir,
@@ -226,6 +190,7 @@ impl Replay {
             shown: None,
             checked_at: None,
             pace,
+            follow,
             origin: None,
             check: Check::default(),
             events,
@@ -241,12 +206,7 @@ impl Replay {
 
     fn show(&mut self, now: Instant) -> SensorFrame {
         let f = self.recorded.frames[self.at];
-        if let Some(j) = &mut self.journal
-            && let Err(e) = j.write(f.seq, &(self.at as u64))
-        {
-            self.events.warn(f.seq, &e.to_string());
-            self.journal = None;
-        }
+        journal::keep(&mut self.journal, f.seq, &(self.at as u64), &self.events);
         self.shown = Some(Shown::new(f, now));
         f
     }
@@ -274,7 +234,13 @@ impl Replay {
             frames.len(),
             frames.first().map_or(0, |f| f.seq),
             frames.last().map_or(0, |f| f.seq),
-            self.check.summary()
+            match self.follow {
+                Follow::Graph => self.check.summary(),
+                Follow::Log => format!(
+                    "following the log, the learners learnt from its transitions: {}",
+                    self.check.summary()
+                ),
+            }
         );
         let last = frames.last().map_or(0, |f| f.seq);
         if self.check.first.is_some() {
@@ -301,7 +267,8 @@ impl Task for Replay {
             events.warn(0, n);
         }
         let seed = ctx.seed(keys.seed);
-        if seed != recorded.meta.seed {
+        // Following the log, the seed only seeds the learners' own draws: any seed is fine.
+        if seed != recorded.meta.seed && !keys.replay.follows_log() {
             events.warn(
                 0,
                 &format!(
@@ -313,7 +280,8 @@ impl Task for Replay {
                 ),
             );
         }
-        let mut replay = Replay::with(recorded, dir, keys.replay.pace, events);
+        let how = (keys.replay.pace, keys.replay.follow);
+        let mut replay = Replay::with(recorded, dir, how, events);
         let Some(state) = &ctx.args.state_dir else {
             return Ok(replay);
         };
@@ -349,13 +317,22 @@ impl Task for Replay {
         }
         if self.checked_at != Some(self.at) {
             self.checked_at = Some(self.at);
-            if let Some(what) = self.check.command(cmd, &self.recorded.actions) {
+            if let Some(what) = self.check.command(cmd, self.recorded.actions.as_ref()) {
+                let why = match self.follow {
+                    Follow::Graph => {
+                        "the config, seed or build differs from the recorded run's, or a \
+                         learner restarted from a checkpoint in it"
+                    }
+                    Follow::Log => {
+                        "it follows the log, so the Q-learner did not execute the logged \
+                         action: is [replay] in the config the Q-learner read?"
+                    }
+                };
                 self.events.warn(
                     cmd.seq,
                     &format!(
-                        "the replay diverges from the recorded run at step {}: {what} (the \
-                         config, seed or build differs from the recorded run's, or a learner \
-                         restarted from a checkpoint in it); reported once",
+                        "the replay diverges from the recorded run at step {}: {what} ({why}); \
+                         reported once",
                         cmd.seq
                     ),
                 );
@@ -432,15 +409,14 @@ mod tests {
                 config: "c.toml".into(),
                 started_ns: 0,
             },
-            actions: actions
-                .iter()
-                .map(|&(s, a)| ((s, frames.iter().find(|f| f.seq == s).unwrap().source.0), a))
-                .collect(),
+            actions: Some(ActionLog::from_decisions(actions.iter().map(|&(s, a)| {
+                (s, frames.iter().find(|f| f.seq == s).unwrap().source.0, a)
+            }))),
             frames,
-            has_actions: true,
             notes: Vec::new(),
         };
-        Replay::with(recorded, "raw".into(), pace, Events::offline("replay"))
+        let how = (pace, Follow::Graph);
+        Replay::with(recorded, "raw".into(), how, Events::offline("replay"))
     }
 
     #[test]

@@ -101,16 +101,12 @@ impl Sim {
     }
 
     fn frame(&mut self, now: Instant) -> SensorFrame {
-        if let Some(j) = &mut self.journal {
+        if self.journal.is_some() {
             let kept = Kept {
                 body: self.body.state(),
                 collided: self.collided,
             };
-            // A journal that cannot be written costs the restart its place, not the run.
-            if let Err(e) = j.write(self.seq, &kept) {
-                self.events.warn(self.seq, &e.to_string());
-                self.journal = None;
-            }
+            journal::keep(&mut self.journal, self.seq, &kept, &self.events);
         }
         let x = self.body.sense();
         let pose = self.body.pose();

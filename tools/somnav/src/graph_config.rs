@@ -321,11 +321,20 @@ impl GraphConfig {
                 let line = line_of(src, r.span().start);
                 let spec = r.get_mut();
                 spec.raw = resolve(&spec.raw, path);
-                somnav_replay::Recorded::load(&spec.raw).map_err(|e| FileError {
+                let at_replay = |message: String| FileError {
                     path: path.to_path_buf(),
                     line: Some(line),
-                    message: format!("[replay] raw: {e}"),
-                })?;
+                    message,
+                };
+                let recorded = somnav_replay::Recorded::load(&spec.raw)
+                    .map_err(|e| at_replay(format!("[replay] raw: {e}")))?;
+                if spec.follows_log() && recorded.actions.is_none() {
+                    return Err(at_replay(format!(
+                        "[replay] follow = \"log\": {} holds no actions (action.iox2) to \
+                         follow; follow = \"graph\" replays it without",
+                        spec.raw.display()
+                    )));
+                }
             }
             (Some(r), body) => {
                 return Err(FileError {

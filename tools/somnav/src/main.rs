@@ -31,13 +31,23 @@ enum Command {
     },
     /// Re-simulate a raw recording (`somnav run --raw DIR`): its frames fed into the graph
     /// again with its config and seed (`body = "replay"`); every decision is checked against
-    /// the recorded one, and the final checkpoints against the recorded run's.
+    /// the recorded one, and the final checkpoints against the recorded run's. With `--follow
+    /// log` the recorded actions are executed instead and the learners learn from the log.
     Replay {
         /// The raw recording's folder.
         dir: PathBuf,
         /// Feed the frames as they came (`recorded`) instead of as fast as the graph answers.
         #[arg(long, value_enum, default_value = "lockstep")]
         pace: PaceArg,
+        /// Who chooses the actions: the graph (re-simulation, checked against the log) or the
+        /// log (off-policy learning from it).
+        #[arg(long, value_enum, default_value = "graph")]
+        follow: FollowArg,
+        /// With `--follow log`: the learners to train, as the `[sensory_map]`, `[q_learner]`
+        /// and `[learning]` tables of this graph config (absent ones: the defaults), in place
+        /// of the recorded run's.
+        #[arg(long)]
+        learners: Option<PathBuf>,
         #[command(flatten)]
         opts: RunOpts,
     },
@@ -128,6 +138,15 @@ struct RunOpts {
     /// starts that host's processes and the bridge to the others.
     #[arg(long)]
     host: Option<String>,
+}
+
+/// `somnav replay --follow`.
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum FollowArg {
+    /// The graph decides; each decision is checked against the recorded one.
+    Graph,
+    /// The recorded actions are executed; the learners learn from the log.
+    Log,
 }
 
 /// `somnav replay --pace`.
@@ -283,18 +302,46 @@ fn main() -> ExitCode {
             }
         },
         Command::Run { config, opts } => run_graph(config, opts),
-        Command::Replay { dir, pace, opts } => replay(&dir, pace, opts),
+        Command::Replay {
+            dir,
+            pace,
+            follow,
+            learners,
+            opts,
+        } => replay(&dir, (pace, follow), learners.as_deref(), opts),
     }
 }
 
 /// `somnav replay DIR`: writes the replay's config (`<runs-dir>/<graph>/replay.toml`) and
 /// runs it.
-fn replay(dir: &std::path::Path, pace: PaceArg, mut opts: RunOpts) -> ExitCode {
+fn replay(
+    dir: &std::path::Path,
+    (pace, follow): (PaceArg, FollowArg),
+    learners: Option<&std::path::Path>,
+    mut opts: RunOpts,
+) -> ExitCode {
+    use somnav_node::config::{Follow, Pace};
     let pace = match pace {
-        PaceArg::Lockstep => somnav_node::config::Pace::Lockstep,
-        PaceArg::Recorded => somnav_node::config::Pace::Recorded,
+        PaceArg::Lockstep => Pace::Lockstep,
+        PaceArg::Recorded => Pace::Recorded,
     };
-    let (text, meta) = match somnav::replay_config::config_for(dir, pace) {
+    let follow = match follow {
+        FollowArg::Graph => Follow::Graph,
+        FollowArg::Log => Follow::Log,
+    };
+    if learners.is_some() && follow == Follow::Graph {
+        eprintln!(
+            "error: --learners needs --follow log: other learners than the recorded run's \
+             cannot decide as it did, so they can only be trained from the log"
+        );
+        return ExitCode::from(2);
+    }
+    let how = somnav::replay_config::How {
+        pace,
+        follow,
+        learners,
+    };
+    let (text, meta) = match somnav::replay_config::config_for(dir, &how) {
         Ok(c) => c,
         Err(e) => {
             eprintln!("error: {e}");
@@ -347,7 +394,9 @@ fn run_graph(config: PathBuf, opts: RunOpts) -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    if let (somnav::graph_config::BodyKind::Replay, Some(r)) = (cfg.body, &cfg.replay) {
+    if let (somnav::graph_config::BodyKind::Replay, Some(r)) = (cfg.body, &cfg.replay)
+        && !r.get_ref().follows_log()
+    {
         let text = std::fs::read_to_string(&config).unwrap_or_default();
         let differ = somnav::replay_config::differs(&text, &config, &r.get_ref().raw);
         if !differ.is_empty() {

@@ -4,7 +4,7 @@
 
 use somnav_interfaces::FileError;
 use somnav_interfaces::config::resolve;
-use somnav_node::config::Pace;
+use somnav_node::config::{Follow, Pace};
 use somnav_node::raw::{self, Meta};
 use std::path::Path;
 
@@ -26,10 +26,20 @@ fn table(text: &str, path: &Path) -> Result<toml::Table, FileError> {
         .map_err(|e| fail(path, format!("is no TOML table ({})", e.message())))
 }
 
-/// The config that replays the recording in `dir` at `pace`, as TOML text, and the
+/// How `somnav replay` replays.
+pub struct How<'a> {
+    /// How fast the frames go in.
+    pub pace: Pace,
+    /// Who chooses the actions.
+    pub follow: Follow,
+    /// The graph config whose learners' tables replace the recorded ones (following the log).
+    pub learners: Option<&'a Path>,
+}
+
+/// The config that replays the recording in `dir` as `how` says, as TOML text, and the
 /// recording's description. Hosts and `[record]` are left out: a replay runs on one machine
 /// and records only what its command line asks.
-pub fn config_for(dir: &Path, pace: Pace) -> Result<(String, Meta), FileError> {
+pub fn config_for(dir: &Path, how: &How) -> Result<(String, Meta), FileError> {
     let meta = Meta::read(dir)?.ok_or_else(|| {
         fail(
             &dir.join(raw::META),
@@ -58,20 +68,35 @@ pub fn config_for(dir: &Path, pace: Pace) -> Result<(String, Meta), FileError> {
     r.insert("raw".into(), abs.display().to_string().into());
     r.insert(
         "pace".into(),
-        match pace {
+        match how.pace {
             Pace::Lockstep => "lockstep",
             Pace::Recorded => "recorded",
         }
         .into(),
     );
+    if how.follow == Follow::Log {
+        r.insert("follow".into(), "log".into());
+    }
     t.insert("replay".into(), toml::Value::Table(r));
+    let mut from = copy.display().to_string();
+    if let Some(l) = how.learners {
+        let text = std::fs::read_to_string(l)
+            .map_err(|e| fail(l, format!("cannot read the learners' config ({e})")))?;
+        let learners = table(&text, l)?;
+        for k in DECIDING {
+            match learners.get(k) {
+                Some(v) => t.insert(k.into(), v.clone()),
+                None => t.remove(k),
+            };
+        }
+        from = format!("{from}, learners from {}", l.display());
+    }
     let body = toml::to_string(&t).map_err(|e| fail(&copy, e.to_string()))?;
     Ok((
         format!(
-            "# Written by `somnav replay {}`: the recorded run's config ({}) with the replay \
-             body.\n{body}",
+            "# Written by `somnav replay {}`: the recorded run's config ({from}) with the \
+             replay body.\n{body}",
             dir.display(),
-            copy.display()
         ),
         meta,
     ))
@@ -116,7 +141,12 @@ mod tests {
         }
         .write(&d, &text)
         .unwrap();
-        let (out, meta) = config_for(&d, Pace::Recorded).unwrap();
+        let how = How {
+            pace: Pace::Recorded,
+            follow: Follow::Graph,
+            learners: None,
+        };
+        let (out, meta) = config_for(&d, &how).unwrap();
         assert_eq!(meta.seed, 9);
         let t: toml::Table = out.parse().unwrap();
         assert_eq!(t["body"].as_str(), Some("replay"));
@@ -131,5 +161,36 @@ mod tests {
         let edited = out.replace("neural_gas", "kohonen");
         assert_eq!(differs(&edited, &p, &d), ["sensory_map"]);
         assert_eq!(differs(&text, &p, &d), Vec::<&str>::new());
+        assert!(
+            t["replay"].get("follow").is_none(),
+            "the graph follows by default"
+        );
+        // Following the log with other learners: theirs replace the recorded tables, an
+        // absent one is left to its defaults.
+        let l = d.join("learners.toml");
+        std::fs::write(
+            &l,
+            "[sensory_map]\nkind = \"gng\"\n[q_learner]\nalpha = 0.3\n",
+        )
+        .unwrap();
+        let how = How {
+            pace: Pace::Lockstep,
+            follow: Follow::Log,
+            learners: Some(&l),
+        };
+        let (out, _) = config_for(&d, &how).unwrap();
+        let t: toml::Table = out.parse().unwrap();
+        assert_eq!(t["replay"]["follow"].as_str(), Some("log"));
+        assert_eq!(t["sensory_map"]["kind"].as_str(), Some("gng"));
+        assert_eq!(t["q_learner"]["alpha"].as_float(), Some(0.3));
+        assert!(t["q_learner"].get("selector").is_none());
+        assert!(t.get("learning").is_none());
+        assert_eq!(differs(&out, &p, &d), DECIDING);
+        let missing = How {
+            learners: Some(Path::new("/nonexistent/l.toml")),
+            ..how
+        };
+        let e = config_for(&d, &missing).unwrap_err();
+        assert!(e.to_string().contains("/nonexistent/l.toml"), "{e}");
     }
 }

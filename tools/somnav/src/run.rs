@@ -718,14 +718,19 @@ pub fn run(
     if let Some(path) = log.finish(out)? {
         eprintln!("somnav: wrote {}", path.display());
     }
-    if let (BodyKind::Replay, Some(r)) = (cfg.body, &cfg.replay) {
-        eprintln!(
+    match (cfg.body, cfg.replay.as_ref().map(|r| r.get_ref())) {
+        (BodyKind::Replay, Some(r)) if r.follows_log() => eprintln!(
+            "somnav: the learners trained from the log of {}: their checkpoints are in {} \
+             (deploy them with --state-dir {} --resume)",
+            r.raw.display(),
+            args.state_dir.display(),
+            args.state_dir.display()
+        ),
+        (BodyKind::Replay, Some(r)) => eprintln!(
             "somnav: {}",
-            final_checkpoints(
-                &args.state_dir,
-                &r.get_ref().raw.join(somnav_node::raw::FINAL)
-            )
-        );
+            final_checkpoints(&args.state_dir, &r.raw.join(somnav_node::raw::FINAL))
+        ),
+        _ => {}
     }
     if let Some(f) = failure.or(recording_failed) {
         anyhow::bail!(f);

@@ -57,6 +57,92 @@ pub fn decode<T: crate::payload::Payload>(payload: &[u8]) -> Option<T> {
         .then(|| unsafe { std::ptr::read_unaligned(payload.as_ptr().cast::<T>()) })
 }
 
+/// The whole records of topic `T` in the recording `dir` of graph `graph`, decoded, after
+/// checking the file holds that service with this build's layout; a torn last record (a
+/// killed recorder) is left out with a note in `notes`.
+pub fn read_topic<T: crate::payload::Payload>(
+    dir: &Path,
+    graph: &str,
+    notes: &mut Vec<String>,
+) -> Result<Vec<T>, FileError> {
+    let path = path(dir, T::TOPIC);
+    let r = RawReader::open(&path)?;
+    let service = r.service();
+    if topic_of(&service, graph) != Some(T::TOPIC) {
+        return Err(fail(
+            &path,
+            format!(
+                "holds service '{service}', not '{}' of the recorded graph '{graph}': a file \
+                 of another service or graph was put here",
+                crate::port::service_name(graph, T::TOPIC)
+            ),
+        ));
+    }
+    check_payload::<T>(&r)?;
+    if r.torn > 0 {
+        notes.push(format!(
+            "{}: its last record is torn ({} bytes; the recorder was killed): it is left out",
+            path.display(),
+            r.torn
+        ));
+    }
+    Ok(r.records
+        .iter()
+        .filter_map(|rec| decode::<T>(&rec.payload))
+        .collect())
+}
+
+/// The action the recorded run took at each step, by (step, source): the first decision
+/// recorded for it (a percept sent again got the same answer). What a replay checks the
+/// graph's decisions against, and what it executes when it follows the log.
+pub struct ActionLog {
+    actions: std::collections::HashMap<(u64, u32), u32>,
+}
+
+impl ActionLog {
+    /// The recording's actions (`action.iox2`); `None` if it has none (an old or partial
+    /// recording).
+    pub fn read(
+        dir: &Path,
+        graph: &str,
+        notes: &mut Vec<String>,
+    ) -> Result<Option<ActionLog>, FileError> {
+        use crate::payload::{ActionMsg, Payload};
+        if !path(dir, ActionMsg::TOPIC).exists() {
+            return Ok(None);
+        }
+        let mut actions = std::collections::HashMap::new();
+        for a in read_topic::<ActionMsg>(dir, graph, notes)? {
+            actions.entry((a.seq, a.source.0)).or_insert(a.action);
+        }
+        Ok(Some(ActionLog { actions }))
+    }
+
+    /// A log of the given (step, source, action) decisions, the first of each step kept.
+    pub fn from_decisions(d: impl IntoIterator<Item = (u64, u32, u32)>) -> ActionLog {
+        let mut actions = std::collections::HashMap::new();
+        for (seq, source, a) in d {
+            actions.entry((seq, source)).or_insert(a);
+        }
+        ActionLog { actions }
+    }
+
+    /// The action index recorded for step `seq` of `source`, if the recorder got it.
+    pub fn get(&self, seq: u64, source: u32) -> Option<u32> {
+        self.actions.get(&(seq, source)).copied()
+    }
+
+    /// How many steps it holds.
+    pub fn len(&self) -> usize {
+        self.actions.len()
+    }
+
+    /// Whether it holds no step.
+    pub fn is_empty(&self) -> bool {
+        self.actions.is_empty()
+    }
+}
+
 /// The file that describes a recording.
 pub const META: &str = "raw.toml";
 /// The folder where the recorder keeps the checkpoints the run ended with (it stops after
