@@ -5,7 +5,7 @@
 //! less than the random policy. The same maps trained online in world 1 are deployed the same
 //! way for comparison. The test prints the README's table:
 //!
-//! `cargo test -p somnav-tests --test offline -- --nocapture`
+//! `cargo test -p somnav-tests --test offline -- --nocapture` (~25 s)
 
 use somnav_tests::{collisions_per_100, config_text, graph_name, scratch, somnav};
 
