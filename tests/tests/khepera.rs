@@ -558,7 +558,9 @@ fn a_robot_that_never_answers_ends_the_run_after_connect_timeout_s_with_the_reas
 fn a_swap_to_a_robot_that_never_answers_goes_back_to_the_simulator_and_the_run_completes() {
     let dir = somnav_tests::scratch("kswapdead");
     let graph = somnav_tests::graph_name("kswapdead");
-    let steps = 4000u64;
+    // Long enough that the swap asked at step 1000 reaches a running launcher on a loaded
+    // machine (at 4000 steps a busy CI once saw the run end before the request came).
+    let steps = 20_000u64;
     let run = start_sim_with_robot_port(
         &dir,
         &graph,
