@@ -150,32 +150,72 @@ pub fn signal(pid: i32, sig: i32) {
     }
 }
 
+/// The venv `$<var>`, else `target/<default>`, made there with `pip install <packages>` unless
+/// `ready` already holds for it.
+fn venv(var: &str, default: &str, ready: impl Fn(&Path) -> bool, packages: &[&str]) -> PathBuf {
+    let venv = std::env::var_os(var)
+        .map(PathBuf::from)
+        .unwrap_or_else(|| root().join("target").join(default));
+    if !ready(&venv) {
+        let ok = Command::new("python3")
+            .args(["-m", "venv"])
+            .arg(&venv)
+            .status()
+            .is_ok_and(|s| s.success())
+            && Command::new(venv.join("bin/pip"))
+                .current_dir(root())
+                .args(["install", "--quiet"])
+                .args(packages)
+                .status()
+                .is_ok_and(|s| s.success());
+        assert!(ok, "cannot install {packages:?} into {}", venv.display());
+    }
+    venv
+}
+
 /// The Python venv with the stock rerun-sdk of the crate's version (its `rerun` CLI and its
 /// reader): `$SOMNAV_RERUN_VENV`, else `target/rerun-venv`, made there on first use.
 pub fn rerun_venv() -> &'static Path {
     static VENV: OnceLock<PathBuf> = OnceLock::new();
     VENV.get_or_init(|| {
-        let venv = std::env::var_os("SOMNAV_RERUN_VENV")
-            .map(PathBuf::from)
-            .unwrap_or_else(|| root().join("target/rerun-venv"));
-        if !venv.join("bin/rerun").exists() {
-            let ok = Command::new("python3")
-                .args(["-m", "venv"])
-                .arg(&venv)
-                .status()
-                .is_ok_and(|s| s.success())
-                && Command::new(venv.join("bin/pip"))
-                    .args(["install", "--quiet", "rerun-sdk[datafusion]==0.36.3"])
-                    .status()
-                    .is_ok_and(|s| s.success());
-            assert!(
-                ok,
-                "cannot install rerun-sdk 0.36.3 into {}",
-                venv.display()
-            );
-        }
-        venv
+        venv(
+            "SOMNAV_RERUN_VENV",
+            "rerun-venv",
+            |v| v.join("bin/rerun").exists(),
+            &["rerun-sdk[datafusion]==0.36.3"],
+        )
     })
+}
+
+/// The Python venv for the graph's Python nodes: PyPI `iceoryx2` of the crate's version and
+/// this repository's `somnav-ipc` (`pip install -e interfaces/python`):
+/// `$SOMNAV_PY_VENV`, else `target/py-venv`, made there on first use.
+pub fn py_venv() -> &'static Path {
+    static VENV: OnceLock<PathBuf> = OnceLock::new();
+    VENV.get_or_init(|| {
+        venv(
+            "SOMNAV_PY_VENV",
+            "py-venv",
+            |v| {
+                Command::new(v.join("bin/python"))
+                    .args(["-c", "import somnav_ipc, iceoryx2"])
+                    .status()
+                    .is_ok_and(|s| s.success())
+            },
+            &["iceoryx2==0.10.0", "-e", "interfaces/python"],
+        )
+    })
+}
+
+/// The launcher with the Python venv's `python3` first on PATH, as a user who activated it
+/// runs a graph whose roles name `python3` commands.
+pub fn somnav_with_python() -> Command {
+    let mut c = somnav();
+    let path = std::env::var_os("PATH").unwrap_or_default();
+    let mut dirs = vec![py_venv().join("bin")];
+    dirs.extend(std::env::split_paths(&path));
+    c.env("PATH", std::env::join_paths(dirs).expect("PATH"));
+    c
 }
 
 /// The robot at the other end of a pty.
@@ -439,6 +479,58 @@ pub fn quantile(sorted: &[Duration], q: f64) -> Duration {
     }
     let rank = (q * sorted.len() as f64).ceil() as usize;
     sorted[rank.clamp(1, sorted.len()) - 1]
+}
+
+/// `rerun rrd <args> <rrd>` of the stock CLI: (success, stdout and stderr).
+pub fn rerun_rrd(args: &[&str], rrd: &Path) -> (bool, String) {
+    let out = Command::new(rerun_venv().join("bin/rerun"))
+        .arg("rrd")
+        .args(args)
+        .arg(rrd)
+        .output()
+        .unwrap();
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    (out.status.success(), text)
+}
+
+/// Compares the metric series of the recording, read by the stock Python reader, with the
+/// run's CSV, step by step, over the steps the recording holds; returns (steps compared, the
+/// last step in the recording).
+pub fn compare_metrics(rrd: &Path, csv: &Path) -> (usize, u64) {
+    let rrd_rows: std::collections::HashMap<u64, Vec<f64>> = rrd_script("rrd_metrics.py", rrd)
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let v: Vec<f64> = l.split(',').map(|x| x.parse().unwrap()).collect();
+            (v[0] as u64, v[1..].to_vec())
+        })
+        .collect();
+    let last = rrd_rows.keys().copied().max().unwrap_or(0);
+    let csv = std::fs::read_to_string(csv).unwrap();
+    let mut compared = 0;
+    for line in csv.lines().skip(1) {
+        let f: Vec<&str> = line.split(',').collect();
+        let step: u64 = f[0].parse().unwrap();
+        let Some(got) = rrd_rows.get(&step) else {
+            assert!(step > last, "step {step} missing from the recording");
+            continue;
+        };
+        let want: Vec<f64> = f[1..5].iter().map(|x| x.parse().unwrap()).collect();
+        // The CSV rounds collisions and forward share to 4 decimals, the others to 6.
+        for (k, (g, w)) in got.iter().zip(&want).enumerate() {
+            let tol = if k == 0 || k == 3 { 6e-5 } else { 6e-7 };
+            assert!(
+                (g - w).abs() <= tol,
+                "step {step} column {k}: rrd {g} csv {w}"
+            );
+        }
+        compared += 1;
+    }
+    (compared, last)
 }
 
 #[cfg(test)]

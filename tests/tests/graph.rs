@@ -7,10 +7,10 @@ use somnav_node::topology::{self, Role};
 use somnav_q_learner::Selector;
 use somnav_sim::World;
 use somnav_tests::{
-    Table, collisions_per_100, frame_times, graph_name, in_process_csv, pids_of, quantile,
-    rerun_venv, residue, root, rrd_script, scratch, signal, somnav, step_times, wait_until,
+    Table, collisions_per_100, compare_metrics, frame_times, graph_name, in_process_csv, pids_of,
+    quantile, rerun_rrd, rerun_venv, residue, root, rrd_script, scratch, signal, somnav,
+    step_times, wait_until,
 };
-use std::collections::HashMap;
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -542,58 +542,6 @@ fn the_sensory_map_publishes_snapshots_for_the_logger() {
             .flatten()
             .all(|v| (0.0..=1.0).contains(v))
     );
-}
-
-/// `rerun rrd <args> <rrd>` of the stock CLI: (success, stdout and stderr).
-fn rerun_rrd(args: &[&str], rrd: &Path) -> (bool, String) {
-    let out = Command::new(rerun_venv().join("bin/rerun"))
-        .arg("rrd")
-        .args(args)
-        .arg(rrd)
-        .output()
-        .unwrap();
-    let text = format!(
-        "{}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    (out.status.success(), text)
-}
-
-/// Compares the metric series of the recording, read by the stock Python reader, with the
-/// run's CSV, step by step, over the steps the recording holds; returns (steps compared, the
-/// last step in the recording).
-fn compare_metrics(rrd: &Path, csv: &Path) -> (usize, u64) {
-    let rrd_rows: HashMap<u64, Vec<f64>> = rrd_script("rrd_metrics.py", rrd)
-        .lines()
-        .skip(1)
-        .map(|l| {
-            let v: Vec<f64> = l.split(',').map(|x| x.parse().unwrap()).collect();
-            (v[0] as u64, v[1..].to_vec())
-        })
-        .collect();
-    let last = rrd_rows.keys().copied().max().unwrap_or(0);
-    let csv = std::fs::read_to_string(csv).unwrap();
-    let mut compared = 0;
-    for line in csv.lines().skip(1) {
-        let f: Vec<&str> = line.split(',').collect();
-        let step: u64 = f[0].parse().unwrap();
-        let Some(got) = rrd_rows.get(&step) else {
-            assert!(step > last, "step {step} missing from the recording");
-            continue;
-        };
-        let want: Vec<f64> = f[1..5].iter().map(|x| x.parse().unwrap()).collect();
-        // The CSV rounds collisions and forward share to 4 decimals, the others to 6.
-        for (k, (g, w)) in got.iter().zip(&want).enumerate() {
-            let tol = if k == 0 || k == 3 { 6e-5 } else { 6e-7 };
-            assert!(
-                (g - w).abs() <= tol,
-                "step {step} column {k}: rrd {g} csv {w}"
-            );
-        }
-        compared += 1;
-    }
-    (compared, last)
 }
 
 #[test]

@@ -117,6 +117,7 @@ fn lockstep(n: u64, config: &Path, logger: bool) -> anyhow::Result<Lockstep> {
         raw: None,
         last_step: None,
         part: None,
+        externals: cfg.externals(),
     };
     std::fs::create_dir_all(&tmp)?;
     // The bench reads what the launcher reads: it takes the launcher's place.

@@ -12,7 +12,7 @@ use somnav_khepera::KheperaSpec;
 use somnav_motor::MotorSpec;
 use somnav_node::config::{CheckpointSpec, LoggerSpec, Mode, ReplaySpec, SnapshotSpec, parse};
 use somnav_node::payload::BodyTag;
-use somnav_node::topology::{self, Role};
+use somnav_node::topology::{self, Pattern, Role};
 use somnav_q_learner::QConfig;
 use somnav_sensory_map::MapConfig;
 use somnav_sim::{Body, RobotSpec};
@@ -72,9 +72,9 @@ pub struct GraphConfig {
     /// The raw recording a replay body feeds in (with `body = "replay"`).
     #[serde(default)]
     pub replay: Option<Spanned<ReplaySpec>>,
-    /// Per-process supervision, by process name.
+    /// Per-process supervision, and the user's program that plays a role, by process name.
     #[serde(default)]
-    pub processes: BTreeMap<String, ProcessSpec>,
+    pub processes: BTreeMap<String, ProcessTable>,
     /// The launcher warns when no step has completed for this long while every process runs.
     #[serde(default = "default_stall_warn_s")]
     pub stall_warn_s: f64,
@@ -173,9 +173,66 @@ pub enum Restart {
     Always,
 }
 
-/// A `[processes.<name>]` table.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields, default)]
+/// A `[processes.<name>]` table: how the launcher supervises the process, and — for a role
+/// played by a program of the user's — what to run instead of our binary.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ProcessTable {
+    /// The restart policy.
+    #[serde(default)]
+    pub restart: Restart,
+    /// At most this many restarts within `window_s`; one more stops the graph.
+    #[serde(default = "default_max_restarts")]
+    pub max_restarts: u32,
+    /// The window for `max_restarts`, seconds.
+    #[serde(default = "default_window_s")]
+    pub window_s: f64,
+    /// Wait before the first restart, ms.
+    #[serde(default = "default_backoff_ms")]
+    pub backoff_ms: u64,
+    /// The program that plays the role instead of `somnav-<name>` (argv; relative paths
+    /// from the working directory): it is told the graph in `SOMNAV_*` variables.
+    #[serde(default)]
+    pub command: Option<Spanned<Vec<String>>>,
+    /// Topics the program reads beside its role's input (a policy in the Q-learner's place
+    /// that looks at the frames): their writers wait for it as for any reader.
+    #[serde(default)]
+    pub reads: Vec<Spanned<String>>,
+}
+
+fn default_max_restarts() -> u32 {
+    ProcessSpec::default().max_restarts
+}
+fn default_window_s() -> f64 {
+    ProcessSpec::default().window_s
+}
+fn default_backoff_ms() -> u64 {
+    ProcessSpec::default().backoff_ms
+}
+
+/// A role played by a program of the user's (`[processes.<name>] command`).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct External {
+    /// Its argv.
+    pub command: Vec<String>,
+    /// The topics it reads beside its role's input.
+    pub reads: Vec<&'static str>,
+}
+
+impl ProcessTable {
+    /// The supervision it asks for.
+    pub fn spec(&self) -> ProcessSpec {
+        ProcessSpec {
+            restart: self.restart,
+            max_restarts: self.max_restarts,
+            window_s: self.window_s,
+            backoff_ms: self.backoff_ms,
+        }
+    }
+}
+
+/// How the launcher supervises a process.
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ProcessSpec {
     /// The restart policy.
     pub restart: Restart,
@@ -199,6 +256,98 @@ impl Default for ProcessSpec {
     }
 }
 
+/// A config error at byte `offset` of `src` (its line), or of the file.
+fn at_line(src: &str, path: &Path, message: String, offset: Option<usize>) -> FileError {
+    FileError {
+        path: path.to_path_buf(),
+        line: offset.map(|o| line_of(src, o)),
+        message,
+    }
+}
+
+/// Checks `[processes.<name>] command` and `reads`: a command is a program and its
+/// arguments; `reads` names topics of the graph other than the role's own, for a command
+/// that is not a body's.
+fn check_external(
+    name: &str,
+    t: &ProcessTable,
+    body: BodyKind,
+) -> Result<(), (String, Option<usize>)> {
+    let role = if BodyKind::from_name(name).is_some() {
+        Some(Role::Body)
+    } else {
+        hosts::role_named(name)
+    };
+    if let Some(c) = &t.command {
+        let at = Some(c.span().start);
+        if c.get_ref().first().is_none_or(|p| p.trim().is_empty()) {
+            return Err((
+                format!(
+                    "[processes.{name}] command: empty; give the program and its arguments, e.g. command = [\"python3\", \"tools/python-examples/braitenberg.py\"]"
+                ),
+                at,
+            ));
+        }
+        let Some(role) = role.filter(|r| !r.observes() && *r != Role::Bridge) else {
+            return Err((
+                format!(
+                    "[processes.{name}] command: only a role of the control loop ({}) may be played by a program of yours",
+                    topology::flow()
+                        .iter()
+                        .map(|r| process_name(*r, body))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
+                at,
+            ));
+        };
+        for r in &t.reads {
+            let at = Some(r.span().start);
+            let topic = r.get_ref();
+            let Some(l) = topology::link(topic).filter(|l| l.pattern == Pattern::PubSub) else {
+                return Err((
+                    format!(
+                        "[processes.{name}] reads: '{topic}' is no topic of the graph; the topics are {}",
+                        pubsub_topics().join(", ")
+                    ),
+                    at,
+                ));
+            };
+            if role == Role::Body {
+                return Err((
+                    format!(
+                        "[processes.{name}] reads: a body reads its wheel commands only (a swap would leave the topic's writer waiting for it)"
+                    ),
+                    at,
+                ));
+            }
+            if l.writers.contains(&role) {
+                return Err((
+                    format!("[processes.{name}] reads: '{topic}' is the {name}'s own output"),
+                    at,
+                ));
+            }
+        }
+    } else if let Some(r) = t.reads.first() {
+        return Err((
+            format!(
+                "[processes.{name}] reads: only for a program of yours (`command`); somnav-{name} reads what the topology table says"
+            ),
+            Some(r.span().start),
+        ));
+    }
+    Ok(())
+}
+
+/// The publish-subscribe topics of the graph, in the table's order.
+fn pubsub_topics() -> Vec<&'static str> {
+    topology::TOPOLOGY
+        .iter()
+        .filter(|l| l.pattern == Pattern::PubSub)
+        .map(|l| l.topic)
+        .collect()
+}
+
 /// Checks a graph name: it prefixes every service (`somnav/<name>/...`) and names lock files,
 /// so letters, digits, `-` and `_` only, 1-64 of them.
 pub fn graph_name(name: &str) -> Result<(), String> {
@@ -216,7 +365,26 @@ impl GraphConfig {
     /// The supervision of process `name` (the defaults unless configured). A restarted
     /// logger goes on in the recording's next segment, so it is restarted like the others.
     pub fn process(&self, name: &str) -> ProcessSpec {
-        self.processes.get(name).copied().unwrap_or_default()
+        self.processes
+            .get(name)
+            .map(ProcessTable::spec)
+            .unwrap_or_default()
+    }
+
+    /// The programs of the user's that play roles, by process name.
+    pub fn externals(&self) -> BTreeMap<String, External> {
+        self.processes
+            .iter()
+            .filter_map(|(name, t)| {
+                let command = t.command.as_ref()?.get_ref().clone();
+                let reads = t
+                    .reads
+                    .iter()
+                    .filter_map(|r| topology::link(r.get_ref()).map(|l| l.topic))
+                    .collect();
+                Some((name.clone(), External { command, reads }))
+            })
+            .collect()
     }
 }
 
@@ -265,6 +433,7 @@ impl GraphConfig {
             limits::whole(&key("backoff_ms"), spec.backoff_ms, 0, 60_000, "ms").map_err(bad)?;
             limits::whole(&key("max_restarts"), spec.max_restarts, 0, 1000, "restarts")
                 .map_err(bad)?;
+            check_external(name, spec, cfg.body).map_err(|(m, o)| at_line(src, path, m, o))?;
         }
         limits::real("stall_warn_s", cfg.stall_warn_s, 0.1, DAY_S, "seconds").map_err(bad)?;
         limits::real("rate_hz", cfg.rate_hz, 0.01, 1000.0, "steps per second").map_err(bad)?;
@@ -422,6 +591,70 @@ mod tests {
         .unwrap();
         let e = GraphConfig::load(&f).unwrap_err();
         assert_eq!(e.line, Some(3), "{e}");
+    }
+
+    #[test]
+    fn a_role_may_be_a_program_of_the_users_and_its_table_is_checked() {
+        let c = GraphConfig::load(&root().join("config/braitenberg.toml")).unwrap();
+        let e = c.externals();
+        assert_eq!(
+            e.get("q-learner"),
+            Some(&External {
+                command: vec![
+                    "python3".into(),
+                    "tools/python-examples/braitenberg.py".into()
+                ],
+                reads: vec!["sensor_frame"],
+            })
+        );
+        assert_eq!(e.len(), 1);
+        assert_eq!(c.process("q-learner").restart, Restart::OnFailure);
+        let w = root().join("config/worlds/world1.toml");
+        let bad = |table: &str| {
+            let text = format!("world = {w:?}\n{table}");
+            GraphConfig::from_text(&text, Path::new("g.toml")).unwrap_err()
+        };
+        for (table, line, want) in [
+            ("[processes.q-learner]\ncommand = []\n", 3, "command: empty"),
+            (
+                "[processes.logger]\ncommand = [\"x\"]\n",
+                3,
+                "only a role of the control loop (sim, sensory-map, q-learner, motor)",
+            ),
+            (
+                "[processes.q-learner]\ncommand = [\"x\"]\nreads = [\"frames\"]\n",
+                4,
+                "'frames' is no topic of the graph; the topics are sensor_frame, percept",
+            ),
+            (
+                "[processes.q-learner]\ncommand = [\"x\"]\nreads = [\"swap\"]\n",
+                4,
+                "'swap' is no topic",
+            ),
+            (
+                "[processes.q-learner]\ncommand = [\"x\"]\nreads = [\"action\"]\n",
+                4,
+                "'action' is the q-learner's own output",
+            ),
+            (
+                "[processes.sim]\ncommand = [\"x\"]\nreads = [\"event\"]\n",
+                4,
+                "a body reads its wheel commands only",
+            ),
+            (
+                "[processes.motor]\nreads = [\"event\"]\n",
+                3,
+                "only for a program of yours",
+            ),
+        ] {
+            let e = bad(table);
+            assert!(e.message.contains(want), "{table}: {e}");
+            assert_eq!(e.line, Some(line), "{table}: {e}");
+        }
+        // A body of the user's, with nothing else to read, is fine.
+        let text = format!("world = {w:?}\n[processes.sim]\ncommand = [\"./my-robot\"]\n");
+        let c = GraphConfig::from_text(&text, Path::new("g.toml")).unwrap();
+        assert_eq!(c.externals()["sim"].command, ["./my-robot"]);
     }
 
     #[test]

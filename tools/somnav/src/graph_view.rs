@@ -37,16 +37,33 @@ pub fn text(cfg: &GraphConfig, args: &LaunchArgs) -> String {
     for role in args.processes() {
         let p = args.process_args(role, false, 1);
         let out = topology::output(role).map_or("-", |l| l.topic);
+        let name = process_name(role, cfg.body);
+        let program = match args.externals.get(name) {
+            Some(e) => e.command.join(" "),
+            None => format!("somnav-{name}"),
+        };
         let _ = writeln!(
             s,
-            "  {:<12} somnav-{:<12} writes {:<14} waits for {} reader(s)",
-            process_name(role, cfg.body),
-            process_name(role, cfg.body),
+            "  {:<12} {:<19} writes {:<14} waits for {} reader(s)",
+            name,
+            program,
             out,
             if topology::output(role).is_some() {
                 p.readers
             } else {
                 0
+            }
+        );
+    }
+    for (name, e) in &args.externals {
+        let _ = writeln!(
+            s,
+            "  {name} is a program of yours: {}{}",
+            e.command.join(" "),
+            if e.reads.is_empty() {
+                String::new()
+            } else {
+                format!("; also reads {}", e.reads.join(", "))
             }
         );
     }
@@ -57,13 +74,19 @@ pub fn text(cfg: &GraphConfig, args: &LaunchArgs) -> String {
             (_, true) => "every step",
             _ => "now and then",
         };
+        let mut readers: Vec<&str> = names(l.readers, cfg.body, &running);
+        for (name, e) in &args.externals {
+            if e.reads.contains(&l.topic) {
+                readers.push(name.as_str());
+            }
+        }
         let _ = writeln!(
             s,
             "  {:<36} {:<16} {} -> {}",
             service_name(&args.graph, l.topic),
             kind,
             names(l.writers, cfg.body, &running).join(", "),
-            names(l.readers, cfg.body, &running).join(", ")
+            readers.join(", ")
         );
     }
     s
@@ -84,6 +107,19 @@ pub fn dot(cfg: &GraphConfig, args: &LaunchArgs) -> String {
     for r in &shown {
         let shape = if r.is_process() { "box" } else { "ellipse" };
         let _ = writeln!(s, "  \"{}\" [shape={shape}];", process_name(*r, cfg.body));
+    }
+    for (name, e) in &args.externals {
+        for t in &e.reads {
+            if let Some(l) = topology::link(t) {
+                for w in l.writers.iter().filter(|w| shown.contains(w)) {
+                    let _ = writeln!(
+                        s,
+                        "  \"{}\" -> \"{name}\" [label=\"{t}\", style=bold];",
+                        process_name(*w, cfg.body)
+                    );
+                }
+            }
+        }
     }
     for l in TOPOLOGY {
         if l.writers.len() == Role::ALL.len() {

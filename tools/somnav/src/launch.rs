@@ -4,11 +4,12 @@
 //! killed launcher leaves no orphans behind; each is in a process group of its own, so a
 //! terminal's Ctrl-C stops them through the launcher, in order.
 
-use crate::graph_config::{BodyKind, process_name};
+use crate::graph_config::{BodyKind, External, process_name};
 use crate::hosts::HostPart;
 use somnav_node::ProcessArgs;
 use somnav_node::topology::{self, Role};
 use somnav_node::{Events, Node};
+use std::collections::BTreeMap;
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
@@ -51,6 +52,9 @@ pub struct LaunchArgs {
     pub last_step: Option<u64>,
     /// This host's part, for a graph on several hosts (`None`: all of it runs here).
     pub part: Option<HostPart>,
+    /// The roles played by programs of the user's (`[processes.<name>] command`), by
+    /// process name.
+    pub externals: BTreeMap<String, External>,
 }
 
 impl LaunchArgs {
@@ -85,7 +89,21 @@ impl LaunchArgs {
     /// How many readers the per-step output of `role` waits for: those that run here, and
     /// the bridge if any reader runs on another host (it subscribes for them all).
     pub fn readers(&self, role: Role) -> usize {
-        let here = topology::readers(role, &self.running());
+        let running = self.running();
+        // A program of the user's reading the topic beside its role's input (never a body's:
+        // the config refuses that, so the name is the role's).
+        let extra = topology::output(role).map_or(0, |l| {
+            self.externals
+                .iter()
+                .filter(|(name, e)| {
+                    e.reads.contains(&l.topic)
+                        && running
+                            .iter()
+                            .any(|r| r.is_process() && r.name() == name.as_str())
+                })
+                .count()
+        });
+        let here = topology::readers(role, &running) + extra;
         let far = self.part.as_ref().is_some_and(|p| {
             topology::output(role).is_some_and(|l| l.readers.iter().any(|r| p.others_run(*r)))
         });
@@ -117,10 +135,25 @@ pub fn spawn(
     start_seq: u64,
 ) -> std::io::Result<Child> {
     let name = process_name(role, body);
-    let exe = bin_dir()?.join(format!("somnav-{name}"));
-    let mut cmd = Command::new(&exe);
-    cmd.args(args.process_args(role, resume, start_seq).to_args())
-        .stdin(Stdio::null());
+    let pargs = args.process_args(role, resume, start_seq);
+    let (exe, mut cmd) = match args.externals.get(name) {
+        Some(e) => {
+            let exe = PathBuf::from(&e.command[0]);
+            let mut cmd = Command::new(&exe);
+            cmd.args(&e.command[1..]);
+            for (k, v) in external_env(role, name, &pargs, e) {
+                cmd.env(k, v);
+            }
+            (exe, cmd)
+        }
+        None => {
+            let exe = bin_dir()?.join(format!("somnav-{name}"));
+            let mut cmd = Command::new(&exe);
+            cmd.args(pargs.to_args());
+            (exe, cmd)
+        }
+    };
+    cmd.stdin(Stdio::null());
     if role == Role::Logger {
         cmd.args(&args.logger_sinks);
     }
@@ -150,15 +183,73 @@ pub fn spawn(
             Ok(())
         });
     }
+    let external = args.externals.contains_key(name);
     cmd.spawn().map_err(|e| {
+        let fix = if external {
+            format!("fix [processes.{name}] command in the graph config")
+        } else {
+            "build the workspace first (cargo build --workspace)".into()
+        };
         std::io::Error::new(
             e.kind(),
-            format!(
-                "cannot start {} ({e}); build the workspace first (cargo build --workspace)",
-                exe.display()
-            ),
+            format!("cannot start {} for {name} ({e}); {fix}", exe.display()),
         )
     })
+}
+
+/// What a program of the user's is told about the graph, in its environment (README,
+/// "Writing a node"): which graph and node it is, the role it plays, the services of its
+/// input and output and of what else it reads, how many readers to wait for, the run's
+/// config, seed, state folder and step range.
+pub fn external_env(
+    role: Role,
+    name: &str,
+    p: &ProcessArgs,
+    e: &External,
+) -> Vec<(String, String)> {
+    let service = |t: &str| somnav_node::port::service_name(&p.graph, t);
+    let mut v = vec![
+        ("SOMNAV_GRAPH".to_string(), p.graph.clone()),
+        ("SOMNAV_NODE".into(), name.to_string()),
+        ("SOMNAV_ROLE".into(), role.name().to_string()),
+        ("SOMNAV_CONFIG".into(), p.config.display().to_string()),
+        ("SOMNAV_READERS".into(), p.readers.to_string()),
+        ("SOMNAV_START_SEQ".into(), p.start_seq.to_string()),
+    ];
+    if let Some(s) = p.seed {
+        v.push(("SOMNAV_SEED".into(), s.to_string()));
+    }
+    if let Some(d) = &p.state_dir {
+        v.push(("SOMNAV_STATE_DIR".into(), d.display().to_string()));
+    }
+    if p.resume {
+        v.push(("SOMNAV_RESUME".into(), "1".into()));
+    }
+    if let Some(l) = p.last_step {
+        v.push(("SOMNAV_LAST_STEP".into(), l.to_string()));
+    }
+    let input = topology::TOPOLOGY
+        .iter()
+        .find(|l| l.per_step && l.readers.contains(&role) && !role.observes());
+    if let Some(l) = input {
+        v.push(("SOMNAV_INPUT".into(), l.topic.to_string()));
+    }
+    if let Some(l) = topology::output(role) {
+        v.push(("SOMNAV_OUTPUT".into(), l.topic.to_string()));
+    }
+    v.push(("SOMNAV_READS".into(), e.reads.join(",")));
+    for t in input
+        .map(|l| l.topic)
+        .into_iter()
+        .chain(topology::output(role).map(|l| l.topic))
+        .chain(e.reads.iter().copied())
+    {
+        v.push((
+            format!("SOMNAV_SERVICE_{}", t.to_ascii_uppercase()),
+            service(t),
+        ));
+    }
+    v
 }
 
 /// Waits until the just-started observer (logger, recorder) reads the graph's event log —
@@ -213,6 +304,7 @@ mod tests {
             raw: None,
             last_step: None,
             part: None,
+            externals: BTreeMap::new(),
         }
     }
 
@@ -246,6 +338,45 @@ mod tests {
         assert_eq!(args(true).process_args(Role::QLearner, false, 1).readers, 3);
         let swapped = args(true).process_args(Role::Body, false, 6400);
         assert_eq!((swapped.start_seq, swapped.seed), (6400, Some(3)));
+    }
+
+    #[test]
+    fn a_program_of_the_users_is_counted_as_a_reader_of_what_it_reads_and_told_the_graph() {
+        let e = External {
+            command: vec!["python3".into(), "policy.py".into()],
+            reads: vec!["sensor_frame"],
+        };
+        let a = LaunchArgs {
+            externals: BTreeMap::from([("q-learner".to_string(), e.clone())]),
+            ..args(true)
+        };
+        // Frames: the map, the logger, and the policy that reads them too.
+        assert_eq!(a.readers(Role::Body), 3);
+        assert_eq!(args(true).readers(Role::Body), 2);
+        // Its own output's readers are those of the table.
+        assert_eq!(a.readers(Role::QLearner), 3);
+        let p = a.process_args(Role::QLearner, false, 1);
+        let env: BTreeMap<String, String> = external_env(Role::QLearner, "q-learner", &p, &e)
+            .into_iter()
+            .collect();
+        for (k, v) in [
+            ("SOMNAV_GRAPH", "g"),
+            ("SOMNAV_NODE", "q-learner"),
+            ("SOMNAV_ROLE", "q-learner"),
+            ("SOMNAV_READERS", "3"),
+            ("SOMNAV_SEED", "3"),
+            ("SOMNAV_INPUT", "percept"),
+            ("SOMNAV_OUTPUT", "action"),
+            ("SOMNAV_READS", "sensor_frame"),
+            ("SOMNAV_SERVICE_PERCEPT", "somnav/g/percept"),
+            ("SOMNAV_SERVICE_ACTION", "somnav/g/action"),
+            ("SOMNAV_SERVICE_SENSOR_FRAME", "somnav/g/sensor_frame"),
+            ("SOMNAV_CONFIG", "config/sim.toml"),
+            ("SOMNAV_STATE_DIR", "runs/g/state"),
+        ] {
+            assert_eq!(env.get(k).map(String::as_str), Some(v), "{k}");
+        }
+        assert!(!env.contains_key("SOMNAV_RESUME"));
     }
 
     #[test]

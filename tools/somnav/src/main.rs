@@ -89,6 +89,14 @@ enum Command {
         #[arg(long)]
         no_logger: bool,
     },
+    /// Print the graph's contract for programs in other languages: every payload's size,
+    /// alignment, fields (offset, type) and iceoryx2 type name, the constants, the tags'
+    /// values and the topology table (the Python mirrors are checked against it).
+    Layout {
+        /// As JSON (the one format there is; the flag says so where it is used).
+        #[arg(long, required = true)]
+        json: bool,
+    },
 }
 
 /// How a graph runs: `somnav run` and `somnav replay` take the same options.
@@ -227,6 +235,19 @@ fn raw_command(command: RawCommand) -> ExitCode {
 fn main() -> ExitCode {
     match Cli::parse().command {
         Command::Raw { command } => raw_command(command),
+        Command::Layout { json: _ } => {
+            let c = somnav_node::payload::layout::contract();
+            match serde_json::to_string_pretty(&c) {
+                Ok(text) => {
+                    println!("{text}");
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("error: cannot write the contract as JSON: {e}");
+                    ExitCode::from(1)
+                }
+            }
+        }
         Command::Status { graph } => match client::status(graph) {
             Ok(true) => ExitCode::SUCCESS,
             Ok(false) => ExitCode::from(1),
@@ -245,11 +266,17 @@ fn main() -> ExitCode {
         Command::Check { config } => match GraphConfig::load(&config) {
             Ok(cfg) => {
                 let args = graph_args(&config, &cfg, true);
-                let procs: Vec<&str> = args
+                let procs: Vec<String> = args
                     .running()
                     .into_iter()
                     .filter(|r| r.is_process())
-                    .map(|r| somnav::graph_config::process_name(r, cfg.body))
+                    .map(|r| {
+                        let name = somnav::graph_config::process_name(r, cfg.body);
+                        match args.externals.get(name) {
+                            Some(e) => format!("{name} = {}", e.command.join(" ")),
+                            None => name.to_string(),
+                        }
+                    })
                     .collect();
                 if cfg.hosts.is_empty() {
                     println!("{}: ok ({})", config.display(), procs.join(", "));
@@ -484,6 +511,7 @@ fn run_graph(config: PathBuf, opts: RunOpts) -> ExitCode {
         logger_sinks,
         last_step: steps,
         part,
+        externals: cfg.externals(),
     };
     // Held until the run ends: a second launcher with any of them is refused.
     let claims = match claim_all(&args, record.as_deref(), out.as_deref()) {
@@ -575,5 +603,6 @@ fn graph_args(config: &std::path::Path, cfg: &GraphConfig, logger: bool) -> Laun
         raw: cfg.record.raw.clone(),
         last_step: None,
         part: None,
+        externals: cfg.externals(),
     }
 }

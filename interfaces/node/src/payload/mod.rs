@@ -6,6 +6,7 @@
 //! built against another layout fails to connect with a clear error instead of reading garbage.
 
 pub mod control;
+pub mod layout;
 pub mod step;
 
 pub use control::*;

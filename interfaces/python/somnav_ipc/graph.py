@@ -1,0 +1,216 @@
+"""A Python process in a somnav graph: its iceoryx2 node and its ports, opened the way the Rust
+processes open theirs (`interfaces/node/src/port.rs`), so both sides meet on one service.
+
+Each topic is a publish-subscribe service `somnav/<graph>/<topic>` for the data and an event
+service `somnav/<graph>/<topic>/wake` that wakes a blocked reader: a writer notifies after
+each send, a reader sleeps in its listener. A service is opened, or created with the graph's
+own settings when this process comes first.
+"""
+
+import ctypes
+import os
+import signal
+
+import iceoryx2 as iox2
+
+from .payloads import MAX_NODES, MAX_SUBSCRIBERS, Event, Level, _put_text
+
+# What the launcher tells a process it starts by `command = [...]` (README, "Writing a node").
+ENV_GRAPH = "SOMNAV_GRAPH"
+ENV_NODE = "SOMNAV_NODE"
+ENV_ROLE = "SOMNAV_ROLE"
+ENV_READERS = "SOMNAV_READERS"
+ENV_ICEORYX2_CONFIG = "SOMNAV_ICEORYX2_CONFIG"
+ENV_HOST = "SOMNAV_HOST"
+
+
+class GraphError(Exception):
+    """A port that cannot open or a message that cannot travel; the text names the service."""
+
+
+def service_name(graph: str, topic: str) -> str:
+    """The service of `topic` in graph `graph`: `somnav/<graph>/<topic>`."""
+    return f"somnav/{graph}/{topic}"
+
+
+def env(name: str, default=None) -> str:
+    """An environment variable the launcher sets; a missing one without a default is an
+    error that says how a node is meant to be started."""
+    value = os.environ.get(name, default)
+    if value is None:
+        raise GraphError(
+            f"${name} is not set: start this node from a graph config "
+            f"([processes.<role>] command = [...] or [[node]]) with `somnav run`, "
+            f"or pass the graph name yourself"
+        )
+    return value
+
+
+class Graph:
+    """This process's node in graph `graph` (default: `$SOMNAV_GRAPH`), named `name`
+    (default: `$SOMNAV_NODE`). SIGTERM and SIGINT set `stopping`: the loop finishes its step
+    and the process exits cleanly, as the launcher's stop expects."""
+
+    def __init__(self, graph=None, name=None):
+        iox2.set_log_level_from_env_or(iox2.LogLevel.Error)
+        self.graph = graph or env(ENV_GRAPH)
+        self.name = name or env(ENV_NODE, "python")
+        self.host = os.environ.get(ENV_HOST, "")
+        self.stopping = False
+        domain = os.environ.get(ENV_ICEORYX2_CONFIG)
+        if domain:
+            try:
+                iox2.config.setup_global_config_from_file(iox2.FilePath.new(domain))
+            except Exception as e:
+                raise GraphError(
+                    f"the iceoryx2 config {domain} (${ENV_ICEORYX2_CONFIG}) cannot be used: {e!r}"
+                ) from e
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            signal.signal(sig, self._stop)
+        try:
+            self.node = (
+                iox2.NodeBuilder.new()
+                .name(iox2.NodeName.new(f"{self.graph}/{self.name}"))
+                .signal_handling_mode(iox2.SignalHandlingMode.Disabled)
+                .create(iox2.ServiceType.Ipc)
+            )
+        except Exception as e:
+            raise GraphError(f"cannot create node '{self.graph}/{self.name}': {e!r}") from e
+        self._events = None
+
+    def _stop(self, *_):
+        self.stopping = True
+
+    def _pubsub(self, payload):
+        name = service_name(self.graph, payload.TOPIC)
+        try:
+            return (
+                self.node.service_builder(iox2.ServiceName.new(name))
+                .publish_subscribe(payload)
+                .enable_safe_overflow(True)
+                .subscriber_max_buffer_size(payload.MAX_BUFFER)
+                .subscriber_max_borrowed_samples(4)
+                .history_size(0)
+                .max_publishers(payload.MAX_PUBLISHERS)
+                .max_subscribers(MAX_SUBSCRIBERS)
+                .max_nodes(MAX_NODES)
+                .open_or_create()
+            )
+        except Exception as e:
+            raise GraphError(
+                f"cannot open service '{name}': {e!r}; if it says IncompatibleTypes, this "
+                f"node's payload mirror ({payload.type_name()}, {ctypes.sizeof(payload)} bytes) "
+                f"is not the graph's: update somnav-ipc (pip install -e interfaces/python)"
+            ) from e
+
+    def _wake(self, topic):
+        name = service_name(self.graph, f"{topic}/wake")
+        try:
+            return (
+                self.node.service_builder(iox2.ServiceName.new(name))
+                .event()
+                .max_notifiers(MAX_NODES)
+                .max_listeners(MAX_SUBSCRIBERS)
+                .max_nodes(MAX_NODES)
+                .open_or_create()
+            )
+        except Exception as e:
+            raise GraphError(f"cannot open event service '{name}': {e!r}") from e
+
+    def reader(self, payload, buffer=16, wake=True):
+        """A subscriber of `payload`'s topic; `wake=False` polls (an observer's way: writers
+        spend no wake-up on it)."""
+        return Reader(self, payload, buffer, wake)
+
+    def writer(self, payload):
+        """A publisher of `payload`'s topic with its wake-up notifier."""
+        return Writer(self, payload)
+
+    def event(self, level, seq, text):
+        """Writes a line of the graph's event log (recorded by the logger as any process's)."""
+        if self._events is None:
+            self._events = self.writer(Event)
+            self._sent = 0
+        e = Event(seq=seq, level=level, pid=os.getpid(), number=self._sent)
+        _put_text(e.source, self.name)
+        _put_text(e.host, self.host)
+        _put_text(e.text, text)
+        self._sent += 1
+        self._events.send(e)
+
+    def info(self, seq, text):
+        self.event(Level.INFO, seq, text)
+
+    def warn(self, seq, text):
+        self.event(Level.WARN, seq, text)
+
+
+class Reader:
+    """Receiving side of a topic: `recv(timeout)` returns a copy of the next message (a
+    ctypes structure of its own, the shared-memory sample is released at once) or None."""
+
+    def __init__(self, graph, payload, buffer, wake):
+        self.payload = payload
+        self.graph = graph
+        service = graph._pubsub(payload)
+        self.subscriber = (
+            service.subscriber_builder().buffer_size(max(1, min(buffer, payload.MAX_BUFFER))).create()
+        )
+        self.listener = graph._wake(payload.TOPIC).listener_builder().create() if wake else None
+
+    def try_recv(self):
+        """The next buffered message, without waiting."""
+        sample = self.subscriber.receive()
+        if sample is None:
+            return None
+        msg = self.payload.from_buffer_copy(sample.payload().contents)
+        sample.delete()
+        return msg
+
+    def recv(self, timeout_s=0.05):
+        """The next message, sleeping in the listener up to `timeout_s` for one."""
+        msg = self.try_recv()
+        if msg is not None or self.graph.stopping:
+            return msg
+        if self.listener is None:
+            import time
+
+            time.sleep(min(timeout_s, 0.001))
+        else:
+            try:
+                self.listener.timed_wait(iox2.Duration.from_secs_f64(timeout_s))
+            except iox2.ListenerWaitError:
+                return None  # a signal: the caller sees `stopping`
+        return self.try_recv()
+
+
+class Writer:
+    """Sending side of a topic: `send(msg)` publishes a copy and wakes the readers."""
+
+    def __init__(self, graph, payload):
+        self.payload = payload
+        self.graph = graph
+        self.service = graph._pubsub(payload)
+        self.publisher = self.service.publisher_builder().create()
+        self.notifier = graph._wake(payload.TOPIC).notifier_builder().create()
+
+    def send(self, msg):
+        if not isinstance(msg, self.payload):
+            raise GraphError(f"{self.payload.TOPIC}: a {type(msg).__name__} is no {self.payload.__name__}")
+        self.publisher.send_copy(msg)
+        self.notifier.notify()
+
+    def subscribers(self) -> int:
+        """How many readers the topic has now."""
+        return self.service.dynamic_config.number_of_subscribers
+
+    def wait_for_subscribers(self, n) -> bool:
+        """Blocks until `n` readers are connected, so nothing sent is lost (the graph's
+        start-up handshake); False if a stop came first."""
+        import time
+
+        while self.subscribers() < n:
+            if self.graph.stopping:
+                return False
+            time.sleep(0.002)
+        return True

@@ -1,0 +1,368 @@
+"""The graph's payloads as ctypes structures, mirroring `interfaces/node/src/payload/` field for
+field. iceoryx2 connects a port only when the type name, size and alignment agree with the
+Rust type's; `tests/tests/python.rs` checks every field's offset and type as well, against
+`somnav layout --json`. Change a payload there, and this file must follow (bump
+LAYOUT_VERSION with it).
+"""
+
+import ctypes
+
+# Bumped on any change to a payload; part of every type name (`somnav::SensorFrame@7`).
+LAYOUT_VERSION = 7
+
+N_SENSORS = 3
+N_ACTIONS = 4
+MAX_ACTIVE = 512
+MAX_CHANGES = 8
+MAX_NEURONS = 512
+MAX_EDGES = 1536
+MAX_PROCS = 8
+EVENT_TEXT = 240
+REPLY_TEXT = 200
+MAX_BUFFER = 256
+MAX_PUBLISHERS = 4
+MAX_SUBSCRIBERS = 8
+MAX_NODES = 16
+
+u8, u16, u32, u64, f32 = (
+    ctypes.c_uint8,
+    ctypes.c_uint16,
+    ctypes.c_uint32,
+    ctypes.c_uint64,
+    ctypes.c_float,
+)
+
+
+class Flag:
+    """A yes/no field: 0 or 1 (`u32`); anything else is no answer a peer sends."""
+
+    NO = 0
+    YES = 1
+
+
+class Source:
+    """Which body a step comes from (`u32`): a change of source is a swap."""
+
+    SIM = 1
+    HARDWARE = 2
+
+
+class ChangeKind:
+    """What a structural change did to a growing map (`u32`)."""
+
+    INSERTED = 1
+    REMOVED = 2
+
+
+class MapKindTag:
+    """The kind of sensory map a snapshot shows (`u32`)."""
+
+    KOHONEN = 1
+    NEURAL_GAS = 2
+    GNG = 3
+
+
+class Level:
+    """How serious an event is (`u32`)."""
+
+    INFO = 0
+    WARN = 1
+    ERROR = 2
+
+
+class BodyTag:
+    """A body a swap request asks for (`u32`)."""
+
+    SIM = 1
+    KHEPERA = 2
+    REPLAY = 3
+
+
+class Action:
+    """The paper's four moves, by their index in a Q-value row (`ActionMsg.action`)."""
+
+    TURN_LEFT = 0
+    TURN_RIGHT = 1
+    FORWARD = 2
+    BACKWARD = 3
+
+
+def _text(buf) -> str:
+    """The text of a NUL-padded UTF-8 field (whole characters only, as the Rust side reads)."""
+    raw = bytes(buf).split(b"\0", 1)[0]
+    return raw.decode("utf-8", errors="ignore")
+
+
+def _put_text(buf, s: str) -> None:
+    """Writes `s` into a NUL-padded field, cut at a character boundary to fit."""
+    data = s.encode("utf-8")
+    n = min(len(data), len(buf))
+    while n > 0 and n < len(data) and (data[n] & 0xC0) == 0x80:
+        n -= 1
+    ctypes.memset(ctypes.addressof(buf), 0, len(buf))
+    ctypes.memmove(ctypes.addressof(buf), data, n)
+
+
+class _Payload(ctypes.Structure):
+    """A payload: its iceoryx2 type name is `somnav::<class name>@<LAYOUT_VERSION>`."""
+
+    TOPIC = None
+    # A message type's service limits; a peer that creates the service asks for these.
+    MAX_BUFFER = None
+    MAX_PUBLISHERS = None
+
+    @classmethod
+    def type_name(cls) -> str:
+        return f"somnav::{cls.__name__}@{LAYOUT_VERSION}"
+
+
+class _Message(_Payload):
+    """A payload with a topic of its own, and its service's default limits."""
+
+    MAX_BUFFER = MAX_BUFFER
+    MAX_PUBLISHERS = MAX_PUBLISHERS
+
+
+class SensorFrame(_Message):
+    """x(t) from the body, and whether the move that led here collided."""
+
+    TOPIC = "sensor_frame"
+    MAX_BUFFER = 4096  # deep: the logger must not miss a step
+    _fields_ = [
+        ("seq", u64),
+        ("stamp_ns", u64),
+        ("source", u32),
+        ("collided", u32),
+        ("ranges", f32 * N_SENSORS),
+        ("raw", u16 * 8),
+        ("pose", f32 * 3),
+    ]
+
+
+class Activation(_Payload):
+    """One (neuron, activation y) pair of a percept (eq. 2)."""
+
+    _fields_ = [("neuron", u32), ("y", f32)]
+
+
+class Change(_Payload):
+    """A structural change of a growing map."""
+
+    _fields_ = [("kind", u32), ("id", u32), ("parents", u32 * 2)]
+
+
+class Percept(_Message):
+    """What the sensory map made of a frame: the winner r' (eq. 1) and its neighbourhood."""
+
+    TOPIC = "percept"
+    _fields_ = [
+        ("seq", u64),
+        ("source", u32),
+        ("collided", u32),
+        ("winner", u32),
+        ("quantization_error", f32),
+        ("map_len", u32),
+        ("n_active", u32),
+        ("n_changes", u32),
+        ("active", Activation * MAX_ACTIVE),
+        ("changes", Change * MAX_CHANGES),
+    ]
+
+    def activations(self):
+        """The used (neuron, y) pairs, the winner first."""
+        n = min(self.n_active, MAX_ACTIVE)
+        return [(a.neuron, a.y) for a in self.active[:n]]
+
+
+class ActionMsg(_Message):
+    """A decision for a percept, and the outcome of the transition it closed."""
+
+    TOPIC = "action"
+    MAX_BUFFER = 4096  # deep: the launcher and the logger must not miss a step
+    _fields_ = [
+        ("seq", u64),
+        ("stamp_ns", u64),
+        ("source", u32),
+        ("action", u32),
+        ("winner", u32),
+        ("q_values", f32 * N_ACTIONS),
+        ("temperature", f32),
+        ("quantization_error", f32),
+        ("map_len", u32),
+        ("closed", u32),
+        ("closed_reward", f32),
+        ("closed_collided", u32),
+    ]
+
+
+class WheelCommand(_Message):
+    """The command for the body: the action as wheel speeds for a time."""
+
+    TOPIC = "wheel_command"
+    _fields_ = [
+        ("seq", u64),
+        ("source", u32),
+        ("action", u32),
+        ("stop", u32),
+        ("left", f32),
+        ("right", f32),
+        ("duration_ms", u32),
+    ]
+
+
+class MapSnapshot(_Message):
+    """The sensory map's reference vectors and topology (the paper's Fig. 3)."""
+
+    TOPIC = "map_snapshot"
+    MAX_BUFFER = 4  # big and rare
+    _fields_ = [
+        ("seq", u64),
+        ("learning_steps", u64),
+        ("kind", u32),
+        ("n_neurons", u32),
+        ("n_edges", u32),
+        ("refs", (f32 * 3) * MAX_NEURONS),
+        ("edges", (u32 * 2) * MAX_EDGES),
+    ]
+
+
+class Event(_Message):
+    """A line of the graph's event log: starts, restarts, swaps, faults, checkpoints."""
+
+    TOPIC = "event"
+    MAX_PUBLISHERS = MAX_NODES  # every process may report
+    _fields_ = [
+        ("seq", u64),
+        ("level", u32),
+        ("source", u8 * 16),
+        ("host", u8 * 16),
+        ("pid", u32),
+        ("number", u32),
+        ("text", u8 * EVENT_TEXT),
+    ]
+
+    def sender(self) -> str:
+        """The sender's role (and host, on a graph over several: `launcher@robot`)."""
+        host = _text(self.host)
+        return _text(self.source) + (f"@{host}" if host else "")
+
+    def message(self) -> str:
+        """What happened."""
+        return _text(self.text)
+
+
+class ProcStatus(_Payload):
+    """One process of the graph, as the launcher sees it."""
+
+    _fields_ = [("name", u8 * 16), ("pid", u32), ("restarts", u32), ("alive", u32)]
+
+
+class GraphStatus(_Message):
+    """The running graph as the launcher publishes it twice a second."""
+
+    TOPIC = "status"
+    _fields_ = [
+        ("launcher_pid", u32),
+        ("n_procs", u32),
+        ("step", u64),
+        ("uptime_s", f32),
+        ("steps_per_s", f32),
+        ("collisions_100", f32),
+        ("reward_100", f32),
+        ("gaps", u64),
+        ("logger_steps", u64),
+        ("logger_gaps", u64),
+        ("procs", ProcStatus * MAX_PROCS),
+        ("map_size", u32),
+        ("host", u8 * 16),
+    ]
+
+
+class LinkStatus(_Message):
+    """The link from one host of a graph to another, as that host's bridge sees it."""
+
+    TOPIC = "link"
+    _fields_ = [
+        ("host", u8 * 16),
+        ("peer", u8 * 16),
+        ("up", u32),
+        ("downs", u32),
+        ("rtt_us", u32),
+        ("rtt_median_us", u32),
+        ("probes", u64),
+        ("since_ms", u64),
+    ]
+
+
+class LoggerStats(_Message):
+    """The logger's counts: steps recorded and missed."""
+
+    TOPIC = "logger_stats"
+    _fields_ = [
+        ("steps", u64),
+        ("gaps", u64),
+        ("last_step", u64),
+        ("decisions_missed", u64),
+    ]
+
+
+class SwapRequest(_Payload):
+    """`somnav swap` to the launcher: replace the body (request-response)."""
+
+    TOPIC = "swap"
+    _fields_ = [("body", u32), ("from_pid", u32)]
+
+
+class SwapReply(_Payload):
+    """The launcher's answer to a swap request."""
+
+    _fields_ = [("step", u64), ("done", u32), ("text", u8 * REPLY_TEXT)]
+
+
+class SwapOrder(_Message):
+    """A swap relayed to the launcher of the host that runs the body."""
+
+    TOPIC = "swap_order"
+    _fields_ = [("id", u64), ("from_host", u8 * 16), ("request", SwapRequest)]
+
+
+class SwapAnswer(_Message):
+    """The answer to a relayed swap."""
+
+    TOPIC = "swap_answer"
+    _fields_ = [("id", u64), ("reply", SwapReply)]
+
+
+# Every payload and struct inside one, as `somnav layout --json` lists them.
+LAYOUTS = [
+    SensorFrame,
+    Activation,
+    Change,
+    Percept,
+    ActionMsg,
+    WheelCommand,
+    MapSnapshot,
+    Event,
+    ProcStatus,
+    GraphStatus,
+    LinkStatus,
+    LoggerStats,
+    SwapRequest,
+    SwapReply,
+    SwapOrder,
+    SwapAnswer,
+]
+
+# The payload of each topic.
+BY_TOPIC = {t.TOPIC: t for t in LAYOUTS if t.TOPIC is not None}
+
+# The tags, by their Rust name.
+TAGS = {
+    "Flag": Flag,
+    "Source": Source,
+    "ChangeKind": ChangeKind,
+    "MapKindTag": MapKindTag,
+    "Level": Level,
+    "BodyTag": BodyTag,
+    "Action": Action,
+}

@@ -1,0 +1,71 @@
+"""Unit tests of somnav-ipc that need no graph: eq. 5, the closing of transitions, the text
+fields, a payload's round trip through bytes. Run by `cargo test` (tests/tests/python.rs):
+python -m unittest discover -s interfaces/python/tests"""
+
+import ctypes
+import unittest
+
+from somnav_ipc import Action, ActionMsg, Decisions, Event, Flag, Percept, SensorFrame, Source, reward
+from somnav_ipc.payloads import _put_text, _text
+
+
+def percept(seq, source=Source.SIM, collided=Flag.NO):
+    return Percept(seq=seq, source=source, collided=collided, winner=3, quantization_error=0.25, map_len=9)
+
+
+class Eq5(unittest.TestCase):
+    def test_the_reward_table_by_hand(self):
+        self.assertEqual(reward(Action.FORWARD, False), 0.1)
+        self.assertEqual(reward(Action.BACKWARD, False), -0.8)
+        self.assertEqual(reward(Action.TURN_LEFT, False), 0.0)
+        self.assertAlmostEqual(reward(Action.FORWARD, True), -0.9)
+        self.assertAlmostEqual(reward(Action.BACKWARD, True), -1.8)
+        self.assertEqual(reward(Action.TURN_RIGHT, True), -1.0)
+
+
+class Closing(unittest.TestCase):
+    def test_the_next_step_of_the_same_body_closes_the_pending_transition(self):
+        d = Decisions()
+        a1 = d.decide(percept(10), Action.FORWARD)
+        self.assertEqual((a1.seq, a1.action, a1.closed, a1.winner, a1.map_len), (10, 2, Flag.NO, 3, 9))
+        # Step 11 reports that the forward move of step 10 collided: R = -1 + 0.1.
+        a2 = d.decide(percept(11, collided=Flag.YES), Action.TURN_LEFT, q_values=[0.5, 0, 0, -1])
+        self.assertEqual((a2.closed, a2.closed_collided), (Flag.YES, Flag.YES))
+        self.assertAlmostEqual(a2.closed_reward, -0.9, places=6)
+        self.assertEqual(list(a2.q_values), [0.5, 0.0, 0.0, -1.0])
+        # The same percept again gets the same answer; a gap or another body closes nothing.
+        self.assertIs(d.decide(percept(11), Action.BACKWARD), a2)
+        self.assertEqual(d.decide(percept(13), Action.FORWARD).closed, Flag.NO)
+        self.assertEqual(d.decide(percept(14, source=Source.HARDWARE), Action.FORWARD).closed, Flag.NO)
+        self.assertEqual(d.decide(percept(15, source=Source.HARDWARE), Action.FORWARD).closed, Flag.YES)
+
+    def test_an_action_outside_the_four_is_refused(self):
+        with self.assertRaises(ValueError):
+            Decisions().decide(percept(1), 4)
+
+
+class Text(unittest.TestCase):
+    def test_texts_are_cut_at_a_character_boundary(self):
+        e = Event()
+        _put_text(e.source, "q-learner")
+        self.assertEqual(_text(e.source), "q-learner")
+        # 15 ASCII bytes then a 2-byte 'é' in a 16-byte field: the 'é' goes whole.
+        _put_text(e.source, "a" * 15 + "é")
+        self.assertEqual(_text(e.source), "a" * 15)
+
+
+class Bytes(unittest.TestCase):
+    def test_a_frame_round_trips_through_its_bytes_at_the_rust_offsets(self):
+        f = SensorFrame(seq=7, stamp_ns=1, source=Source.SIM, collided=Flag.YES)
+        f.ranges[1] = 0.5
+        b = bytes(f)
+        self.assertEqual(len(b), 64)
+        self.assertEqual(int.from_bytes(b[0:8], "little"), 7)
+        self.assertEqual(int.from_bytes(b[20:24], "little"), 1)
+        self.assertEqual(ctypes.c_float.from_buffer_copy(b[28:32]).value, 0.5)
+        self.assertEqual(SensorFrame.from_buffer_copy(b).ranges[1], 0.5)
+        self.assertEqual(ActionMsg.type_name(), "somnav::ActionMsg@7")
+
+
+if __name__ == "__main__":
+    unittest.main()
