@@ -430,7 +430,7 @@ fn somnav_graph_prints_the_table_as_text_and_dot() {
     );
     let frames = line("somnav/<graph>/sensor_frame");
     assert!(
-        frames.contains("every step") && frames.ends_with("sim -> sensory-map, logger"),
+        frames.contains("every step") && frames.ends_with("sim -> sensory-map, logger, client"),
         "{frames}"
     );
     assert!(

@@ -271,3 +271,133 @@ fn a_python_watcher_sees_each_step_of_a_running_graph_as_the_run_recorded_it() {
     );
     assert_eq!(residue(&graph).0, Vec::new());
 }
+
+/// What a run with `tests/faulty_policy.py --fault FAULT --at 500` in the Q-learner's place
+/// left: whether it succeeded, its stderr, its metrics.csv and the sensory map's last
+/// checkpointed step.
+struct Faulty {
+    ok: bool,
+    stderr: String,
+    csv: String,
+    map_step: u64,
+}
+
+const STEPS: u64 = 2000;
+const AT: u64 = 500;
+
+fn faulty(fault: &str) -> Faulty {
+    let dir = scratch(&format!("faulty-{fault}"));
+    let config = config_text("braitenberg.toml")
+        .replace(
+            "command = [\"python3\", \"tools/python-examples/braitenberg.py\"]",
+            &format!(
+                "command = [\"python3\", \"tests/faulty_policy.py\", \"--fault\", \"{fault}\", \
+                 \"--at\", \"{AT}\"]\nhang_s = 2.0\nmax_restarts = 3"
+            ),
+        )
+        .replace("seed = 1\n", "seed = 1\nstall_warn_s = 1.0\n");
+    assert!(config.contains("faulty_policy.py"), "{config}");
+    let cfg = dir.join("faulty.toml");
+    std::fs::write(&cfg, config).unwrap();
+    let state = dir.join("state");
+    let out = somnav_with_python()
+        .arg("run")
+        .arg(&cfg)
+        .args(["--steps", &STEPS.to_string(), "--no-record", "--graph"])
+        .arg(graph_name(&format!("faulty-{fault}")))
+        .arg("--state-dir")
+        .arg(&state)
+        .arg("--out")
+        .arg(dir.join("out"))
+        .output()
+        .unwrap();
+    let checkpoint: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(state.join("sensory_map.json")).unwrap())
+            .unwrap();
+    Faulty {
+        ok: out.status.success(),
+        stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
+        csv: std::fs::read_to_string(dir.join("out/metrics.csv")).unwrap_or_default(),
+        map_step: checkpoint["step"].as_u64().unwrap(),
+    }
+}
+
+/// The run went on to its last step with every step in its table and the map's learning
+/// whole; `said` are in its stderr.
+fn went_on(f: &Faulty, said: &[&str]) {
+    assert!(f.ok, "{}", f.stderr);
+    Table::parse(&f.csv).assert_covers(1, STEPS);
+    // The body sends the frame after the last step's move too, and the map learns it.
+    assert_eq!(f.map_step, STEPS + 1, "the sensory map's checkpoint");
+    for s in said {
+        assert!(f.stderr.contains(s), "no {s:?} in:\n{}", f.stderr);
+    }
+}
+
+#[test]
+fn a_python_node_that_dies_is_restarted_by_its_policy_and_the_run_goes_on() {
+    let f = faulty("die");
+    went_on(&f, &["q-learner exited (exit status: 1)"]);
+}
+
+#[test]
+fn a_python_node_that_hangs_is_named_the_wheels_stop_and_it_is_killed_and_restarted() {
+    let f = faulty("hang");
+    went_on(
+        &f,
+        &[
+            &format!("watchdog: no action for 500 ms after step {}", AT - 1),
+            &format!("has the percept of step {AT} and has not answered it"),
+            &format!("held the percept of step {AT} for 2."),
+            "(hang_s): killed, to be restarted by its policy",
+        ],
+    );
+}
+
+#[test]
+fn garbage_from_a_python_node_is_dropped_by_name_and_counted_not_recorded() {
+    for (fault, said) in [
+        (
+            "garbage",
+            format!("dropped the q-learner's action of step {AT}: action 7 is none of the 4 moves"),
+        ),
+        (
+            "nan",
+            format!("dropped the q-learner's action of step {AT}: closed_reward is NaN"),
+        ),
+        (
+            "old-seq",
+            format!(
+                "dropped the q-learner's action of step {}: it is for step {} after one for \
+                 step {}",
+                AT - 5,
+                AT - 5,
+                AT - 1
+            ),
+        ),
+    ] {
+        let f = faulty(fault);
+        went_on(&f, &[&said, "somnav: 1 actions were garbage"]);
+    }
+}
+
+#[test]
+fn a_python_node_restarted_with_a_stale_layout_is_refused_by_name_and_nothing_learnt_is_lost() {
+    let f = faulty("stale-layout");
+    assert!(!f.ok, "{}", f.stderr);
+    for s in [
+        "IncompatibleTypes",
+        "somnav::ActionMsg@6",
+        "update somnav-ipc",
+        "q-learner exited",
+        "max_restarts",
+    ] {
+        assert!(f.stderr.contains(s), "no {s:?} in:\n{}", f.stderr);
+    }
+    // What the map learnt up to the node's death is in its checkpoint at the stop.
+    assert_eq!(f.map_step, AT);
+    // The last step whose outcome came: the decision of step 499 closed step 498; the node
+    // died before it decided step 500, which would have closed 499.
+    let t = Table::parse(&f.csv);
+    assert_eq!(t.rows.last().map(|r| r.0), Some(AT - 2));
+}

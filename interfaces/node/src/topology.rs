@@ -26,8 +26,9 @@ pub enum Role {
     Recorder,
     /// Starts, supervises and stops the others; reads the actions for the metrics.
     Launcher,
-    /// A tool that looks at a running graph (`somnav status`, `somnav swap`, a test); never
-    /// waited for.
+    /// A tool that looks at a running graph (`somnav status`, `somnav swap`, the launcher's
+    /// watch on which process holds a step, a watcher in Python, a test); never waited for,
+    /// so it may miss the first messages of a run.
     Client,
     /// The link of a graph on several hosts (`somnav-bridge`): reports the link's state.
     Bridge,
@@ -109,28 +110,34 @@ pub const TOPOLOGY: &[Link] = &[
     Link {
         topic: SensorFrame::TOPIC,
         writers: &[Role::Body],
-        readers: &[Role::SensoryMap, Role::Logger, Role::Recorder],
+        readers: &[Role::SensoryMap, Role::Logger, Role::Recorder, Role::Client],
         per_step: true,
         pattern: Pattern::PubSub,
     },
     Link {
         topic: Percept::TOPIC,
         writers: &[Role::SensoryMap],
-        readers: &[Role::QLearner, Role::Recorder],
+        readers: &[Role::QLearner, Role::Recorder, Role::Client],
         per_step: true,
         pattern: Pattern::PubSub,
     },
     Link {
         topic: ActionMsg::TOPIC,
         writers: &[Role::QLearner],
-        readers: &[Role::Motor, Role::Launcher, Role::Logger, Role::Recorder],
+        readers: &[
+            Role::Motor,
+            Role::Launcher,
+            Role::Logger,
+            Role::Recorder,
+            Role::Client,
+        ],
         per_step: true,
         pattern: Pattern::PubSub,
     },
     Link {
         topic: WheelCommand::TOPIC,
         writers: &[Role::Motor],
-        readers: &[Role::Body, Role::Recorder],
+        readers: &[Role::Body, Role::Recorder, Role::Client],
         per_step: true,
         pattern: Pattern::PubSub,
     },

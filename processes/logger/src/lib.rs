@@ -206,6 +206,11 @@ impl Logger {
     /// An action: the choice, its Q-values and temperature, the reward of the step it closed,
     /// and the sliding metrics of that step.
     pub fn action(&mut self, a: &ActionMsg) {
+        if a.fault().is_some() {
+            // Garbage from the action's writer: the motor dropped it and the event log says
+            // why; it is no decision of the record.
+            return;
+        }
         self.decisions_missed += missed(&mut self.last_action, a.seq);
         let t = time_of(a.stamp_ns);
         self.actions.push(

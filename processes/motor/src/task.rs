@@ -22,7 +22,14 @@ pub struct Motor {
     since: Option<Instant>,
     /// The graph's event log (a watchdog stop is a fault worth seeing).
     events: Events,
+    /// Actions dropped as garbage or as a step from the past (the first is reported, the
+    /// rest counted and reported at the stop).
+    refused: u64,
 }
+
+/// Who writes the actions, for the messages that name it (a program of the user's may play
+/// the role).
+const WRITER: &str = "q-learner";
 
 impl Motor {
     /// A motor with `spec`, reporting to `events`.
@@ -32,7 +39,23 @@ impl Motor {
             last: None,
             since: None,
             events,
+            refused: 0,
         }
+    }
+
+    /// Why `a` is dropped, if it is: garbage ([`ActionMsg::fault`]), or a step older than the
+    /// one before the last forwarded (a re-sent step's late duplicate is the one before).
+    fn refusal(&self, a: &ActionMsg) -> Option<String> {
+        if let Some(why) = a.fault() {
+            return Some(why);
+        }
+        let last = self.last.filter(|c| !c.stop.is_yes())?.seq;
+        (a.seq + 1 < last).then(|| {
+            format!(
+                "it is for step {} after one for step {last} (a step from the past)",
+                a.seq
+            )
+        })
     }
 
     /// A stop for the step of the last command (nothing, if none was ever sent or it stopped).
@@ -69,6 +92,21 @@ impl Task for Motor {
     }
 
     fn process(&mut self, a: &ActionMsg, now: Instant) -> Option<WheelCommand> {
+        if let Some(why) = self.refusal(a) {
+            self.refused += 1;
+            if self.refused == 1 {
+                self.events.warn(
+                    a.seq,
+                    &format!(
+                        "dropped the {WRITER}'s action of step {}: {why}; the wheels get no \
+                         command for it (the watchdog stops them if no good one comes; later \
+                         drops are counted)",
+                        a.seq
+                    ),
+                );
+            }
+            return None;
+        }
         let w = self.spec.wheels(a.action());
         let cmd = WheelCommand {
             seq: a.seq,
@@ -101,6 +139,16 @@ impl Task for Motor {
     }
 
     fn finish(&mut self, _now: Instant) -> Option<WheelCommand> {
+        if self.refused > 0 {
+            let seq = self.last.map_or(0, |c| c.seq);
+            self.events.warn(
+                seq,
+                &format!(
+                    "dropped {} actions of the {WRITER} in all (garbage or steps from the past)",
+                    self.refused
+                ),
+            );
+        }
         self.stop()
     }
 
@@ -172,6 +220,55 @@ mod tests {
         m.process(&action(8, 0), t0 + ms(9000)).unwrap();
         assert_eq!(m.idle(t0 + ms(9499)), None);
         assert!(m.idle(t0 + ms(9500)).is_some());
+    }
+
+    #[test]
+    fn garbage_and_steps_from_the_past_are_dropped_named_and_do_not_feed_the_watchdog() {
+        let t0 = Instant::now();
+        let mut m = Motor::with(MotorSpec::default(), Events::offline("motor"));
+        m.start(t0);
+        assert!(m.process(&action(9, 2), t0).is_some());
+        // An index past the four moves, a NaN, a step from the past: no command.
+        assert_eq!(m.process(&action(10, 7), t0 + ms(100)), None);
+        let nan = ActionMsg {
+            closed_reward: f32::NAN,
+            ..action(10, 2)
+        };
+        assert_eq!(m.process(&nan, t0 + ms(200)), None);
+        assert_eq!(m.process(&action(4, 2), t0 + ms(300)), None);
+        // The late duplicate of the step before is no fault (a re-sent frame's answer).
+        assert!(m.process(&action(8, 2), t0 + ms(310)).is_some());
+        assert!(m.process(&action(9, 2), t0 + ms(320)).is_some());
+        let ev = m.events.kept();
+        assert_eq!(
+            ev.len(),
+            1,
+            "the first drop is reported, the others counted"
+        );
+        assert!(
+            ev[0].text().contains(
+                "dropped the q-learner's action of step 10: action 7 is none of the 4 moves"
+            ),
+            "{}",
+            ev[0].text()
+        );
+        assert_eq!(m.refused, 3);
+        // Dropped actions do not reset the watchdog: 500 ms after the last good one, a stop.
+        assert_eq!(m.idle(t0 + ms(819)), None);
+        assert_eq!(m.idle(t0 + ms(820)).map(|c| c.stop), Some(Flag::YES));
+        // At the stop, the count.
+        m.finish(t0 + ms(900));
+        let last = m.events.kept().pop().unwrap();
+        assert!(last.text().contains("dropped 3 actions"), "{}", last.text());
+        // A step from the past by the first check: for step 4 after step 9.
+        let mut m = Motor::with(MotorSpec::default(), Events::offline("motor"));
+        m.process(&action(9, 2), t0);
+        m.process(&action(4, 2), t0);
+        assert!(
+            m.events.kept()[0]
+                .text()
+                .contains("for step 4 after one for step 9")
+        );
     }
 
     #[test]

@@ -190,6 +190,10 @@ pub struct ProcessTable {
     /// Wait before the first restart, ms.
     #[serde(default = "default_backoff_ms")]
     pub backoff_ms: u64,
+    /// A process that holds a step's input this long without answering it, while no step
+    /// completes, is killed and restarted by its policy (none: it is only reported).
+    #[serde(default)]
+    pub hang_s: Option<f64>,
     /// The program that plays the role instead of `somnav-<name>` (argv; relative paths
     /// from the working directory): it is told the graph in `SOMNAV_*` variables.
     #[serde(default)]
@@ -227,6 +231,7 @@ impl ProcessTable {
             max_restarts: self.max_restarts,
             window_s: self.window_s,
             backoff_ms: self.backoff_ms,
+            hang_s: self.hang_s,
         }
     }
 }
@@ -243,6 +248,8 @@ pub struct ProcessSpec {
     /// Wait before the first restart, ms; doubled for each further restart in the window, to
     /// at most 2 s.
     pub backoff_ms: u64,
+    /// Held a step this long without answering: killed, then restarted by the policy.
+    pub hang_s: Option<f64>,
 }
 
 impl Default for ProcessSpec {
@@ -252,6 +259,7 @@ impl Default for ProcessSpec {
             max_restarts: 5,
             window_s: 60.0,
             backoff_ms: 100,
+            hang_s: None,
         }
     }
 }
@@ -433,6 +441,9 @@ impl GraphConfig {
             limits::whole(&key("backoff_ms"), spec.backoff_ms, 0, 60_000, "ms").map_err(bad)?;
             limits::whole(&key("max_restarts"), spec.max_restarts, 0, 1000, "restarts")
                 .map_err(bad)?;
+            if let Some(h) = spec.hang_s {
+                limits::real(&key("hang_s"), h, 0.1, DAY_S, "seconds").map_err(bad)?;
+            }
             check_external(name, spec, cfg.body).map_err(|(m, o)| at_line(src, path, m, o))?;
         }
         limits::real("stall_warn_s", cfg.stall_warn_s, 0.1, DAY_S, "seconds").map_err(bad)?;

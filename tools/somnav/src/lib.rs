@@ -1,6 +1,7 @@
 //! The launcher of the somnav process graph: what one launcher owns ([`claim`]), its config
 //! schema ([`graph_config`]), starting and stopping processes ([`launch`]), one slot per
-//! process and its restart policy ([`supervise`]), the run loop ([`run`]), a graph split over hosts ([`hosts`]) and the bridge between them ([`bridge`]), the clients of a
+//! process and its restart policy ([`supervise`]), which process holds a stalled step
+//! ([`progress`]), the run loop ([`run`]), a graph split over hosts ([`hosts`]) and the bridge between them ([`bridge`]), the clients of a
 //! running graph ([`client`]: status, swap) and a swap asked on a host without the body
 //! ([`swap_relay`]), and the graph printed from the topology table
 //! ([`graph_view`]), what a raw recording holds ([`raw_info`]) and the config that replays
@@ -13,6 +14,7 @@ pub mod graph_config;
 pub mod graph_view;
 pub mod hosts;
 pub mod launch;
+pub mod progress;
 pub mod raw_info;
 pub mod replay_config;
 pub mod run;

@@ -4,6 +4,7 @@
 use crate::bridge::{self, Bridge};
 use crate::graph_config::{BodyKind, GraphConfig};
 use crate::launch::{self, LaunchArgs};
+use crate::progress::Progress;
 use crate::supervise::{Slot, StallWatch, State, Verdict};
 use crate::swap_relay::SwapRelay;
 use somnav_metrics::{MetricsCsv, SlidingWindow, StepAssembler, resume_point};
@@ -52,6 +53,9 @@ pub struct StepLog {
     missing: u64,
     gap_rows: u64,
     map_size: u32,
+    /// Actions that were garbage ([`ActionMsg::fault`]) or of a step from the past, not
+    /// taken.
+    refused: u64,
 }
 
 impl StepLog {
@@ -90,12 +94,20 @@ impl StepLog {
             missing: 0,
             gap_rows: 0,
             map_size: 0,
+            refused: 0,
         })
     }
 
     /// Takes one decision; writes the step it completed, after a gap row if steps since the
     /// last row are missing.
     pub fn push(&mut self, a: &ActionMsg) -> std::io::Result<()> {
+        if a.fault().is_some() || a.seq + 1 < self.last_seq {
+            // Garbage, or a step older than the one before the last (the motor drops both
+            // and says why): no step of the record. A body that resumes from its journal
+            // goes back one step at most.
+            self.refused += 1;
+            return Ok(());
+        }
         self.last_seq = self.last_seq.max(a.seq);
         let Some((seq, record)) = self.steps.push(a.decision()) else {
             return Ok(());
@@ -623,6 +635,7 @@ pub fn run(
     let mut last_status = started;
     let mut failure = None;
     let mut stall = StallWatch::new(Duration::from_secs_f64(cfg.stall_warn_s), started);
+    let mut progress = Progress::open(&args.graph)?;
     loop {
         if log.drain(&actions, Duration::from_millis(20))?
             && let Some(d) = stall.progress(Instant::now())
@@ -669,18 +682,62 @@ pub fn run(
             failure = Some(f);
             break;
         }
-        if !slots.iter().any(Slot::restarting) && stall.check(Instant::now()) {
-            // A warning goes to stderr too.
-            events.warn(
-                log.step(),
-                &format!(
-                    "no step for {:.1} s (last step {}) though every process runs: one may be \
-                     stopped or hung, waiting for readers that never came (--readers), or the \
-                     body cannot move",
-                    cfg.stall_warn_s,
-                    log.step()
-                ),
-            );
+        let seen = progress.poll()?;
+        if !slots.iter().any(Slot::restarting) {
+            let now = Instant::now();
+            let held = seen.held().and_then(|h| {
+                let i = slots.iter().position(|s| s.role == h.role)?;
+                Some((h, i))
+            });
+            if stall.check(now) {
+                // A warning goes to stderr too.
+                let who = match held {
+                    Some((h, i)) => format!(
+                        "the {} (pid {}) has the {} of step {} and has not answered it",
+                        slots[i].name(),
+                        slots[i].pid(),
+                        h.input,
+                        h.seq
+                    ),
+                    None => "one may be stopped or hung, waiting for readers that never came \
+                             (--readers), or the body cannot move"
+                        .into(),
+                };
+                events.warn(
+                    log.step(),
+                    &format!(
+                        "no step for {:.1} s (last step {}) though every process runs: {who}",
+                        cfg.stall_warn_s,
+                        log.step()
+                    ),
+                );
+            }
+            if let Some((h, i)) = held {
+                let slot = &mut slots[i];
+                let name = slot.name();
+                let stalled = stall.stalled_for(now).as_secs_f64();
+                if slot
+                    .supervisor
+                    .hang_s()
+                    .is_some_and(|limit| stalled >= limit)
+                    && let State::Up(child) = &mut slot.state
+                {
+                    events.warn(
+                        log.step(),
+                        &format!(
+                            "the {} (pid {}) held the {} of step {} for {stalled:.1} s without \
+                             answering (hang_s): killed, to be restarted by its policy",
+                            name,
+                            child.id(),
+                            h.input,
+                            h.seq
+                        ),
+                    );
+                    let _ = child.kill();
+                    // Counted again from the kill: the restart gets its own time.
+                    stall.progress(now);
+                }
+            }
         }
         if last_status.elapsed() >= Duration::from_millis(500) {
             last_status = Instant::now();
@@ -846,6 +903,14 @@ fn shut_down(
         log.missing,
         log.gap_rows,
     );
+    if log.refused > 0 {
+        eprintln!(
+            "somnav: {} actions were garbage (an action index past the four moves, a NaN, an \
+             unknown body or flag, a step from the past): not counted as steps; the motor's \
+             event log says which",
+            log.refused
+        );
+    }
     if has_logger {
         let t = logged.total();
         eprintln!(

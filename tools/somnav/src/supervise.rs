@@ -108,6 +108,11 @@ pub struct Supervisor {
 }
 
 impl Supervisor {
+    /// How long the process may hold a step before it is killed (`hang_s`).
+    pub fn hang_s(&self) -> Option<f64> {
+        self.spec.hang_s
+    }
+
     /// A supervisor for a process with `spec`.
     pub fn new(spec: ProcessSpec) -> Self {
         Supervisor {
@@ -181,6 +186,11 @@ impl StallWatch {
         stalled
     }
 
+    /// How long no step has completed, at `now`.
+    pub fn stalled_for(&self, now: Instant) -> Duration {
+        now.saturating_duration_since(self.last)
+    }
+
     /// Whether the stall is to be reported now (once per stall).
     pub fn check(&mut self, now: Instant) -> bool {
         let due = !self.warned && now.duration_since(self.last) >= self.after;
@@ -214,6 +224,7 @@ mod tests {
             max_restarts: 3,
             window_s: 10.0,
             backoff_ms: 100,
+            hang_s: None,
         }
     }
 

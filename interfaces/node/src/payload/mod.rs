@@ -168,6 +168,54 @@ mod tests {
     }
 
     #[test]
+    fn garbage_in_an_action_is_named() {
+        let good = ActionMsg {
+            seq: 5,
+            stamp_ns: 0,
+            source: Source::SIM,
+            action: 3,
+            winner: 1,
+            q_values: [0.0, -1.0, 0.5, 0.0],
+            temperature: 0.5,
+            quantization_error: 0.25,
+            map_len: 9,
+            closed: Flag::YES,
+            closed_reward: -0.9,
+            closed_collided: Flag::NO,
+        };
+        assert_eq!(good.fault(), None);
+        let fault = |a: ActionMsg| a.fault().unwrap();
+        assert_eq!(
+            fault(ActionMsg { action: 4, ..good }),
+            "action 4 is none of the 4 moves (0-3)"
+        );
+        assert!(
+            fault(ActionMsg {
+                source: Source(0),
+                ..good
+            })
+            .contains("source 0 is no body")
+        );
+        assert_eq!(
+            fault(ActionMsg {
+                closed: Flag(2),
+                ..good
+            }),
+            "closed = 2 is neither 0 nor 1"
+        );
+        assert_eq!(
+            fault(ActionMsg {
+                closed_reward: f32::NAN,
+                ..good
+            }),
+            "closed_reward is NaN, not a finite number"
+        );
+        let mut q = good;
+        q.q_values[2] = f32::INFINITY;
+        assert_eq!(fault(q), "q_values is inf, not a finite number");
+    }
+
+    #[test]
     fn proc_names_round_trip_and_are_cut() {
         let mut p = ProcStatus::default();
         p.set_name("sensory-map");

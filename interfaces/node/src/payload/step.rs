@@ -304,6 +304,45 @@ impl Payload for ActionMsg {
 }
 
 impl ActionMsg {
+    /// Why this message is no decision a sound Q-learner sends — an index past the four
+    /// moves, a body or flag of no known value, a number that is not finite — or `None`.
+    /// A program of the user's may send such garbage; the motor drops it (and says so), and
+    /// the launcher and the logger do not count it as a step.
+    pub fn fault(&self) -> Option<String> {
+        if Action::from_index(self.action as usize).is_none() {
+            return Some(format!(
+                "action {} is none of the {N_ACTIONS} moves (0-{})",
+                self.action,
+                N_ACTIONS - 1
+            ));
+        }
+        if self.source.name().is_none() {
+            return Some(format!(
+                "source {} is no body (1 sim, 2 hardware)",
+                self.source.0
+            ));
+        }
+        for (name, f) in [
+            ("closed", self.closed),
+            ("closed_collided", self.closed_collided),
+        ] {
+            if f.get().is_none() {
+                return Some(format!("{name} = {} is neither 0 nor 1", f.0));
+            }
+        }
+        let numbers = [
+            ("closed_reward", self.closed_reward),
+            ("temperature", self.temperature),
+            ("quantization_error", self.quantization_error),
+        ];
+        let q = self.q_values.iter().map(|v| ("q_values", *v));
+        numbers
+            .into_iter()
+            .chain(q)
+            .find(|(_, v)| !v.is_finite())
+            .map(|(name, v)| format!("{name} is {v}, not a finite number"))
+    }
+
     /// The chosen action (straight ahead for a corrupt index, which a peer never sends).
     pub fn action(&self) -> Action {
         Action::from_index(self.action as usize).unwrap_or(Action::Forward)
