@@ -206,9 +206,10 @@ impl Logger {
     /// An action: the choice, its Q-values and temperature, the reward of the step it closed,
     /// and the sliding metrics of that step.
     pub fn action(&mut self, a: &ActionMsg) {
-        if a.fault().is_some() {
-            // Garbage from the action's writer: the motor dropped it and the event log says
-            // why; it is no decision of the record.
+        if a.fault().is_some() || self.last_action.is_some_and(|l| a.seq + 1 < l) {
+            // Garbage or a step from the past from the action's writer: the motor dropped it
+            // and the event log says why; it is no decision of the record (the launcher's
+            // rule too).
             return;
         }
         self.decisions_missed += missed(&mut self.last_action, a.seq);
