@@ -188,7 +188,7 @@ pub fn rerun_venv() -> &'static Path {
 }
 
 /// The Python venv for the graph's Python nodes: PyPI `iceoryx2` of the crate's version and
-/// this repository's `somnav-ipc` (`pip install -e interfaces/python`):
+/// this repository's `somnav-ipc` with matplotlib (`pip install -e interfaces/python[plot]`):
 /// `$SOMNAV_PY_VENV`, else `target/py-venv`, made there on first use.
 pub fn py_venv() -> &'static Path {
     static VENV: OnceLock<PathBuf> = OnceLock::new();
@@ -198,11 +198,11 @@ pub fn py_venv() -> &'static Path {
             "py-venv",
             |v| {
                 Command::new(v.join("bin/python"))
-                    .args(["-c", "import somnav_ipc, iceoryx2"])
+                    .args(["-c", "import somnav_ipc, iceoryx2, matplotlib"])
                     .status()
                     .is_ok_and(|s| s.success())
             },
-            &["iceoryx2==0.10.0", "-e", "interfaces/python"],
+            &["iceoryx2==0.10.0", "-e", "interfaces/python[plot]"],
         )
     })
 }

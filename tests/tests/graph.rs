@@ -370,9 +370,10 @@ fn status_from_another_terminal_shows_the_running_graph() {
             .windows(2)
             .find(|w| w[0] == "--readers")
             .and_then(|w| w[1].parse::<usize>().ok());
+        // And the launcher's progress watch, which reads every per-step topic.
         assert_eq!(
             readers,
-            Some(topology::readers(role, &running)),
+            Some(topology::readers(role, &running) + 1),
             "{name}: {args:?}"
         );
     }
@@ -423,9 +424,10 @@ fn somnav_graph_prints_the_table_as_text_and_dot() {
             .find(|l| l.trim_start().starts_with(p))
             .unwrap()
     };
-    assert!(line("sim ").ends_with("waits for 2 reader(s)"), "{text}");
+    // The map and the logger, and the launcher's progress watch.
+    assert!(line("sim ").ends_with("waits for 3 reader(s)"), "{text}");
     assert!(
-        line("q-learner ").ends_with("waits for 3 reader(s)"),
+        line("q-learner ").ends_with("waits for 4 reader(s)"),
         "{text}"
     );
     let frames = line("somnav/<graph>/sensor_frame");
@@ -437,7 +439,7 @@ fn somnav_graph_prints_the_table_as_text_and_dot() {
         line("somnav/<graph>/swap").contains("request-response"),
         "{text}"
     );
-    // Without a logger, nobody but the map reads the frames.
+    // Without a logger, only the map (and the progress watch) reads the frames.
     let out = somnav()
         .args(["graph", "config/khepera.toml", "--no-logger"])
         .output()
@@ -445,7 +447,7 @@ fn somnav_graph_prints_the_table_as_text_and_dot() {
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(!text.contains("  logger "), "{text}");
     assert!(
-        line_of(&text, "khepera ").ends_with("waits for 1 reader(s)"),
+        line_of(&text, "khepera ").ends_with("waits for 2 reader(s)"),
         "{text}"
     );
     let out = somnav()
@@ -1043,8 +1045,13 @@ fn a_graph_that_stops_stepping_is_reported_and_its_recovery_too() {
     let status = child.wait().unwrap();
     let err = std::io::read_to_string(child.stderr.take().unwrap()).unwrap();
     assert!(status.success(), "{status}: {err}");
+    // Named: the process that has the step's input and has not answered it.
     assert!(
-        err.contains("launcher: no step for 1.0 s (last step") && err.contains("--readers"),
+        err.contains("launcher: no step for 1.0 s (last step")
+            && err.contains(&format!(
+                "the q-learner (pid {}) has the percept of step",
+                q[0]
+            )),
         "{err}"
     );
     let again: f64 = err

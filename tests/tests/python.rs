@@ -60,7 +60,7 @@ fn the_python_mirrors_agree_with_the_rust_payloads_field_by_field() {
     let (ok, text) = layout_check(&json);
     assert!(ok, "{text}");
     assert!(
-        text.contains("layouts agree: 16 payloads, layout version 7"),
+        text.contains("layouts agree: 17 payloads, layout version 7"),
         "{text}"
     );
 }
@@ -207,14 +207,25 @@ fn a_python_watcher_sees_each_step_of_a_running_graph_as_the_run_recorded_it() {
     let mut err = String::new();
     std::io::Read::read_to_string(&mut watch.stderr.take().unwrap(), &mut err).unwrap();
     assert!(status.success(), "{err}");
+    check_watched(&lines, &raw, &dir.join("csv"), watch_to);
+    assert!(
+        err.contains("watched steps 1-1500: 1500 whole, 0 missed"),
+        "{err}"
+    );
+    assert_eq!(residue(&graph).0, Vec::new());
+}
+
+/// Asserts that watch.py's `lines` hold each step 1..=`upto` once, in order, with the frame
+/// and the action the run sent, as its raw recording `raw` holds them (exported into
+/// `csv_dir`).
+fn check_watched(lines: &[String], raw: &Path, csv_dir: &Path, upto: u64) {
     // What the run sent, from its raw recording (`somnav raw export`).
-    let csv_dir = dir.join("csv");
     let exported = somnav()
         .args(["raw", "export"])
-        .arg(&raw)
+        .arg(raw)
         .arg("--csv")
         .arg("--out")
-        .arg(&csv_dir)
+        .arg(csv_dir)
         .output()
         .unwrap();
     assert!(
@@ -253,7 +264,7 @@ fn a_python_watcher_sees_each_step_of_a_running_graph_as_the_run_recorded_it() {
         .collect();
     assert_eq!(
         seen.iter().map(|s| s.0).collect::<Vec<_>>(),
-        (1..=watch_to).collect::<Vec<_>>()
+        (1..=upto).collect::<Vec<_>>()
     );
     for (step, front, action) in &seen {
         let i = (*step - 1) as usize;
@@ -265,11 +276,6 @@ fn a_python_watcher_sees_each_step_of_a_running_graph_as_the_run_recorded_it() {
             fronts[i].1
         );
     }
-    assert!(
-        err.contains("watched steps 1-1500: 1500 whole, 0 missed"),
-        "{err}"
-    );
-    assert_eq!(residue(&graph).0, Vec::new());
 }
 
 /// What a run with `tests/faulty_policy.py --fault FAULT --at 500` in the Q-learner's place
@@ -400,4 +406,189 @@ fn a_python_node_restarted_with_a_stale_layout_is_refused_by_name_and_nothing_le
     // died before it decided step 500, which would have closed 499.
     let t = Table::parse(&f.csv);
     assert_eq!(t.rows.last().map(|r| r.0), Some(AT - 2));
+}
+
+#[test]
+fn a_node_declared_in_the_config_is_started_beside_the_graph_and_misses_no_step() {
+    let dir = scratch("node");
+    let upto = 1500;
+    let png = dir.join("watch.png").display().to_string();
+    let config = format!(
+        "{}\n[[node]]\nname = \"watch\"\ncommand = [\"python3\", \
+         \"tools/python-examples/watch.py\", \"--steps\", \"{upto}\", \"--plot\", {png:?}]\n\
+         reads = [\"sensor_frame\", \"action\"]\n",
+        config_text("sim.toml")
+    );
+    let cfg = dir.join("sim-watched.toml");
+    std::fs::write(&cfg, config).unwrap();
+    let checked = somnav_with_python()
+        .arg("check")
+        .arg(&cfg)
+        .output()
+        .unwrap();
+    let said = String::from_utf8_lossy(&checked.stdout);
+    assert!(
+        said.contains(
+            "[[node]] watch = python3 tools/python-examples/watch.py --steps 1500 --plot"
+        ),
+        "{said}"
+    );
+    let raw = dir.join("raw");
+    let graph = graph_name("node");
+    let done = somnav_with_python()
+        .arg("run")
+        .arg(&cfg)
+        .args(["--steps", "2000", "--no-record", "--graph", &graph, "--raw"])
+        .arg(&raw)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&done.stderr);
+    assert!(done.status.success(), "{err}");
+    // Its lines are the launcher's stdout (inherited); it was counted among the readers, so
+    // it saw the first step too, without any wait of its own.
+    let lines: Vec<String> = String::from_utf8_lossy(&done.stdout)
+        .lines()
+        .skip(1)
+        .map(String::from)
+        .collect();
+    check_watched(&lines, &raw, &dir.join("csv"), upto);
+    assert!(
+        err.contains("watched steps 1-1500: 1500 whole, 0 missed"),
+        "{err}"
+    );
+    assert!(err.contains("graph step 2000"), "{err}");
+    assert_eq!(residue(&graph).0, Vec::new());
+    // And its plot (matplotlib, --plot FILE) of the last steps it watched.
+    let image = std::fs::read(&png).unwrap();
+    assert!(
+        image.starts_with(b"\x89PNG") && image.len() > 10_000,
+        "{} bytes",
+        image.len()
+    );
+}
+
+/// Starts `somnav run` of `config` (a realtime graph) for `steps` into `dir`, recording raw;
+/// the launcher, whose stderr is piped.
+fn start_realtime(dir: &Path, graph: &str, config: &str, steps: u64) -> std::process::Child {
+    let cfg = dir.join("realtime.toml");
+    std::fs::write(&cfg, config).unwrap();
+    somnav_with_python()
+        .arg("run")
+        .arg(&cfg)
+        .args([
+            "--steps",
+            &steps.to_string(),
+            "--no-record",
+            "--graph",
+            graph,
+            "--raw",
+        ])
+        .arg(dir.join("raw"))
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+/// `remote.py --graph graph --script script`: (exit code, stderr).
+fn remote(graph: &str, script: &str) -> (Option<i32>, String) {
+    let out = Command::new(py_venv().join("bin/python"))
+        .arg(root().join("tools/python-examples/remote.py"))
+        .args(["--graph", graph, "--script", script])
+        .output()
+        .unwrap();
+    (
+        out.status.code(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn teleoperation_is_refused_by_a_graph_whose_config_does_not_take_it() {
+    let dir = scratch("remote-refused");
+    let graph = graph_name("remote-refused");
+    // Recorded raw: the recorder reads the teleop topic too, which is no consent.
+    let mut run = start_realtime(&dir, &graph, &config_text("sim-realtime.toml"), 60);
+    somnav_tests::wait_for_step(&graph, 5);
+    let (code, err) = remote(&graph, "backward:0.3");
+    assert_eq!(code, Some(2), "{err}");
+    assert!(
+        err.contains("takes no teleoperation") && err.contains("[teleop] enabled = true"),
+        "{err}"
+    );
+    assert!(run.wait().unwrap().success());
+}
+
+#[test]
+fn an_operator_drives_a_graph_that_takes_teleoperation_and_the_learner_learns_from_it() {
+    let dir = scratch("remote");
+    let graph = graph_name("remote");
+    let config = format!(
+        "{}\n[teleop]\nenabled = true\n",
+        config_text("sim-realtime.toml")
+    );
+    let mut run = start_realtime(&dir, &graph, &config, 100);
+    somnav_tests::wait_for_step(&graph, 10);
+    let (code, err) = remote(&graph, "backward:1.0");
+    assert_eq!(code, Some(0), "{err}");
+    let mut said = String::new();
+    std::io::Read::read_to_string(&mut run.stderr.take().unwrap(), &mut said).unwrap();
+    assert!(run.wait().unwrap().success(), "{said}");
+    // The first number after `what` in the line that holds it.
+    let number_after = |what: &str| -> u64 {
+        let rest = said
+            .lines()
+            .find_map(|l| l.split(what).nth(1))
+            .unwrap_or_else(|| panic!("no {what:?} in:\n{said}"));
+        rest.split(|c: char| !c.is_ascii_digit())
+            .find(|s| !s.is_empty())
+            .unwrap()
+            .parse()
+            .unwrap()
+    };
+    let from = number_after(" from step ");
+    let back = number_after("back to the learner at step ");
+    let total: u64 = said
+        .lines()
+        .find(|l| l.contains("steps in all (0 commands refused)"))
+        .and_then(|l| {
+            l.split("teleoperated ")
+                .nth(1)?
+                .split(' ')
+                .next()?
+                .parse()
+                .ok()
+        })
+        .unwrap_or_else(|| panic!("no total in:\n{said}"));
+    // A second of commands at 20 steps/s, each holding 200 ms: about 20-24 steps.
+    assert_eq!(total, back - from, "{said}");
+    assert!(
+        (15..=30).contains(&total),
+        "{total} steps teleoperated:\n{said}"
+    );
+    // Every one of them executed the operator's move (the raw recording's actions).
+    let csv_dir = dir.join("csv");
+    let exported = somnav()
+        .args(["raw", "export"])
+        .arg(dir.join("raw"))
+        .args(["--csv", "--out"])
+        .arg(&csv_dir)
+        .output()
+        .unwrap();
+    assert!(exported.status.success());
+    let mut r = csv::Reader::from_path(csv_dir.join("action.csv")).unwrap();
+    let h = r.headers().unwrap().clone();
+    let (seq, act) = (
+        h.iter().position(|x| x == "seq").unwrap(),
+        h.iter().position(|x| x == "action").unwrap(),
+    );
+    let driven: Vec<(u64, u32)> = r
+        .records()
+        .map(|rec| {
+            let rec = rec.unwrap();
+            (rec[seq].parse().unwrap(), rec[act].parse().unwrap())
+        })
+        .filter(|(s, _)| (from..back).contains(s))
+        .collect();
+    assert_eq!(driven.len() as u64, total);
+    assert!(driven.iter().all(|(_, a)| *a == 3), "{driven:?}");
 }

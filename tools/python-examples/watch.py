@@ -5,13 +5,16 @@ matplotlib (or into a PNG with --plot FILE).
 
     python3 tools/python-examples/watch.py --graph NAME [--steps N] [--plot [FILE]]
 
-It polls, as the logger does: the graph spends no wake-up on it and never waits for it. A
-line is printed when both the frame and the action of a step have come; a step it never saw
-whole is counted and reported at the end, not hidden.
+It polls, as the logger does: the graph spends no wake-up on it and never waits for it (as
+a `[[node]]` whose `reads` name the topics, the writers wait for its subscription at the
+start, so it misses no step). A line is printed when both the frame and the action of a step
+have come; a step it never saw whole is counted and reported at the end, not hidden. On
+SIGTERM it prints what is still buffered, then exits.
 """
 
 import argparse
 import sys
+import time
 
 from somnav_ipc import ActionMsg, Graph, SensorFrame
 
@@ -31,13 +34,19 @@ def main(argv=None):
     plot = Plot(a.plot) if a.plot is not None else None
     seen, first, last, missed = {}, None, None, 0
     print("step\tleft\tfront\tright\tcollided\taction\tq_values", flush=True)
-    while not graph.stopping:
-        f = frames.recv(0.01)
-        if f is not None:
+    while True:
+        # Asked to stop (the run ended): what is buffered is still taken in, then it exits.
+        stopping = graph.stopping
+        got = False
+        while (f := frames.try_recv()) is not None:
             seen.setdefault(f.seq, [None, None])[0] = f
+            got = True
         while (m := actions.try_recv()) is not None:
             seen.setdefault(m.seq, [None, None])[1] = m
+            got = True
         for seq in sorted(s for s, (fr, ac) in seen.items() if fr is not None and ac is not None):
+            if a.steps is not None and seq > a.steps:
+                break
             fr, ac = seen.pop(seq)
             if last is not None and seq > last + 1:
                 missed += seq - last - 1
@@ -55,6 +64,10 @@ def main(argv=None):
                 del seen[s]
         if a.steps is not None and last is not None and last >= a.steps:
             break
+        if stopping and not got:
+            break
+        if not got:
+            time.sleep(0.001)
     if plot:
         plot.finish()
     print(f"watched steps {first}-{last}: {0 if first is None else last - first + 1 - missed} whole, "

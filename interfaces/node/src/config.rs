@@ -33,6 +33,17 @@ pub struct ReplaySpec {
     pub follow: Follow,
 }
 
+/// The `[teleop]` table: whether an operator's program (`tools/python-examples/remote.py`)
+/// may drive the robot. Off by default: a graph refuses moves nobody configured it to take.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TeleopSpec {
+    /// The Q-learner reads the `teleop` topic and executes a fresh command instead of its
+    /// own choice, learning from it off-policy.
+    #[serde(default)]
+    pub enabled: bool,
+}
+
 /// Who chooses the actions of a replay.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
 #[serde(rename_all = "snake_case")]

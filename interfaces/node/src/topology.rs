@@ -5,7 +5,7 @@
 
 use crate::payload::{
     ActionMsg, Event, GraphStatus, LinkStatus, LoggerStats, MapSnapshot, Payload, Percept,
-    SensorFrame, SwapAnswer, SwapOrder, SwapRequest, WheelCommand,
+    SensorFrame, SwapAnswer, SwapOrder, SwapRequest, Teleop, WheelCommand,
 };
 
 /// A role in the graph. The body is one role whichever process plays it (the simulator or the
@@ -32,11 +32,15 @@ pub enum Role {
     Client,
     /// The link of a graph on several hosts (`somnav-bridge`): reports the link's state.
     Bridge,
+    /// A program of the user's beside the graph's roles (`[[node]]`): it reads the topics it
+    /// declares (their writers wait for it) and may write topics of its own; the launcher
+    /// starts and supervises it, and the run goes on if it ends.
+    Node,
 }
 
 impl Role {
     /// The roles of the control loop and its observers, in the order of the data flow.
-    pub const ALL: [Role; 9] = [
+    pub const ALL: [Role; 10] = [
         Role::Body,
         Role::SensoryMap,
         Role::QLearner,
@@ -46,6 +50,7 @@ impl Role {
         Role::Launcher,
         Role::Client,
         Role::Bridge,
+        Role::Node,
     ];
 
     /// The role's name, as configs (`[processes.<name>]`) and status lines show it.
@@ -60,14 +65,19 @@ impl Role {
             Role::Launcher => "launcher",
             Role::Client => "client",
             Role::Bridge => "bridge",
+            Role::Node => "node",
         }
     }
 
     /// Whether the launcher starts it as a process of its own.
     pub const fn is_process(self) -> bool {
         // The bridge is started by the launcher too, but only on a graph over several hosts,
-        // and outside the graph's roles (`[processes.bridge]`, not a role's table).
-        !matches!(self, Role::Launcher | Role::Client | Role::Bridge)
+        // and outside the graph's roles (`[processes.bridge]`, not a role's table); so are
+        // the user's `[[node]]`s.
+        !matches!(
+            self,
+            Role::Launcher | Role::Client | Role::Bridge | Role::Node
+        )
     }
 
     /// Whether it only watches the graph (the logger, the recorder): it polls, is started
@@ -188,6 +198,14 @@ pub const TOPOLOGY: &[Link] = &[
         topic: LinkStatus::TOPIC,
         writers: &[Role::Bridge],
         readers: &[Role::Launcher, Role::Client, Role::Recorder],
+        per_step: false,
+        pattern: Pattern::PubSub,
+    },
+    Link {
+        topic: Teleop::TOPIC,
+        // An operator's program; the Q-learner reads it only where `[teleop]` enables it.
+        writers: &[Role::Client],
+        readers: &[Role::QLearner, Role::Recorder],
         per_step: false,
         pattern: Pattern::PubSub,
     },

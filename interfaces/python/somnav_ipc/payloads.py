@@ -23,6 +23,7 @@ MAX_BUFFER = 256
 MAX_PUBLISHERS = 4
 MAX_SUBSCRIBERS = 8
 MAX_NODES = 16
+TELEOP_HOLD_MAX_MS = 2000
 
 u8, u16, u32, u64, f32 = (
     ctypes.c_uint8,
@@ -333,6 +334,19 @@ class SwapAnswer(_Message):
     _fields_ = [("id", u64), ("reply", SwapReply)]
 
 
+class Teleop(_Message):
+    """A move asked by an operator, for a graph whose config takes them ([teleop])."""
+
+    TOPIC = "teleop"
+    _fields_ = [
+        ("number", u64),
+        ("stamp_ns", u64),
+        ("action", u32),
+        ("hold_ms", u32),
+        ("from_pid", u32),
+    ]
+
+
 # Every payload and struct inside one, as `somnav layout --json` lists them.
 LAYOUTS = [
     SensorFrame,
@@ -351,6 +365,7 @@ LAYOUTS = [
     SwapReply,
     SwapOrder,
     SwapAnswer,
+    Teleop,
 ]
 
 # The payload of each topic.

@@ -11,11 +11,11 @@ use crate::{MotorMap, QConfig, QState, Selector};
 use serde::Deserialize;
 use somnav_interfaces::config::{Learning, default_seed, resolve};
 use somnav_interfaces::{Action, FileError, Stream};
-use somnav_node::config::ReplaySpec;
-use somnav_node::payload::{ActionMsg, Percept, Source, stamp_now};
+use somnav_node::config::{ReplaySpec, TeleopSpec};
+use somnav_node::payload::{ActionMsg, Percept, Source, TELEOP_HOLD_MAX_MS, Teleop, stamp_now};
 use somnav_node::raw::{ActionLog, Meta};
-use somnav_node::{Context, Events, ProcessError, Role, Task};
-use std::time::Instant;
+use somnav_node::{Context, Events, Inbox, ProcessError, Role, Task};
+use std::time::{Duration, Instant};
 
 /// The keys of the graph config the q-learner reads.
 #[derive(Deserialize)]
@@ -29,6 +29,92 @@ pub struct Keys {
     /// Set in a replay graph: whether the log chooses the actions.
     #[serde(default)]
     replay: Option<ReplaySpec>,
+    /// Whether an operator may drive.
+    #[serde(default)]
+    teleop: TeleopSpec,
+}
+
+/// An operator's commands (`[teleop] enabled = true`): the latest, while it holds, is
+/// executed instead of the learner's choice and learnt from off-policy, as a logged action.
+pub struct Teleoperation {
+    inbox: Option<Inbox<Teleop>>,
+    /// The latest command and when it came.
+    latest: Option<(Teleop, Instant)>,
+    /// Steps driven by the operator so far.
+    pub steps: u64,
+    /// Whether the last step was driven by the operator.
+    driving: bool,
+    /// Commands refused (an action index past the four moves).
+    refused: u64,
+    events: Events,
+}
+
+impl Teleoperation {
+    /// Commands from `inbox` (none: fed by [`Teleoperation::take`], for tests), reported to
+    /// `events`.
+    pub fn new(inbox: Option<Inbox<Teleop>>, events: Events) -> Teleoperation {
+        Teleoperation {
+            inbox,
+            latest: None,
+            steps: 0,
+            driving: false,
+            refused: 0,
+            events,
+        }
+    }
+
+    /// Takes a command that came at `now`.
+    pub fn take(&mut self, t: Teleop, now: Instant, seq: u64) {
+        if Action::from_index(t.action as usize).is_none() {
+            self.refused += 1;
+            if self.refused == 1 {
+                self.events.warn(
+                    seq,
+                    &format!(
+                        "teleop from pid {}: action {} is none of the 4 moves; ignored (later \
+                         ones are counted)",
+                        t.from_pid, t.action
+                    ),
+                );
+            }
+            return;
+        }
+        self.latest = Some((t, now));
+    }
+
+    /// The operator's move for the step decided at `now`, if a command holds; announces a
+    /// takeover and a release.
+    fn action(&mut self, now: Instant, seq: u64) -> Option<Action> {
+        while let Some(t) = self
+            .inbox
+            .as_ref()
+            .and_then(|i| i.try_recv().ok().flatten())
+        {
+            self.take(t, now, seq);
+        }
+        let held = self.latest.filter(|(t, at)| {
+            let hold = Duration::from_millis(u64::from(t.hold_ms.min(TELEOP_HOLD_MAX_MS)));
+            now.saturating_duration_since(*at) < hold
+        });
+        match (held, self.driving) {
+            (Some((t, _)), false) => self.events.announce(
+                seq,
+                &format!("teleoperated by pid {} from step {seq}", t.from_pid),
+            ),
+            (None, true) => self.events.announce(
+                seq,
+                &format!(
+                    "back to the learner at step {seq} ({} steps teleoperated so far)",
+                    self.steps
+                ),
+            ),
+            _ => {}
+        }
+        self.driving = held.is_some();
+        let a = held.and_then(|(t, _)| Action::from_index(t.action as usize))?;
+        self.steps += 1;
+        Some(a)
+    }
 }
 
 /// The log a replay follows: the action executed at each recorded step.
@@ -93,6 +179,8 @@ pub struct QTask {
     activations: Vec<(u32, f32)>,
     /// The log it follows, in a replay with `follow = "log"`.
     log: Option<Following>,
+    /// An operator's commands, where `[teleop]` enables them.
+    teleop: Option<Teleoperation>,
 }
 
 impl QTask {
@@ -107,7 +195,14 @@ impl QTask {
             answer: None,
             activations: Vec::new(),
             log: None,
+            teleop: None,
         }
+    }
+
+    /// The same task, taking an operator's commands.
+    pub fn teleoperated(mut self, t: Teleoperation) -> QTask {
+        self.teleop = Some(t);
+        self
     }
 
     /// The same task, executing the logged actions and learning from them.
@@ -152,7 +247,17 @@ impl Task for QTask {
             }
             None => MotorMap::new(keys.q_learner, Stream::ActionSelection.seed(seed)),
         };
-        let task = QTask::with(motor, selector, keys.learning);
+        let mut task = QTask::with(motor, selector, keys.learning);
+        if keys.teleop.enabled {
+            let inbox = ctx.node.subscriber::<Teleop>(8)?;
+            let events = ctx.events()?;
+            events.info(
+                0,
+                "teleop enabled: an operator's fresh command is executed instead of the \
+                 learner's choice and learnt from off-policy",
+            );
+            task = task.teleoperated(Teleoperation::new(Some(inbox), events));
+        }
         match keys.replay.filter(|r| r.follows_log()) {
             None => Ok(task),
             Some(r) => {
@@ -172,7 +277,7 @@ impl Task for QTask {
         }
     }
 
-    fn process(&mut self, p: &Percept, _now: Instant) -> Option<ActionMsg> {
+    fn process(&mut self, p: &Percept, now: Instant) -> Option<ActionMsg> {
         if self.last == Some((p.seq, p.source)) {
             self.learnt = false;
             return self.answer;
@@ -196,18 +301,22 @@ impl Task for QTask {
                 .get(p.seq, p.source.0)
                 .and_then(|a| Action::from_index(a as usize))
         });
-        let d = match logged {
-            None => self
+        let operated = self.teleop.as_mut().and_then(|t| t.action(now, p.seq));
+        let d = match (logged, operated) {
+            (_, Some(a)) => self
+                .motor
+                .follow(winner, &self.activations, collided, phase.motor, a),
+            (None, None) => self
                 .motor
                 .process(winner, &self.activations, collided, phase.motor),
-            Some(Some(a)) => {
+            (Some(Some(a)), None) => {
                 if let Some(l) = &mut self.log {
                     l.followed += 1;
                 }
                 self.motor
                     .follow(winner, &self.activations, collided, phase.motor, a)
             }
-            Some(None) => {
+            (Some(None), None) => {
                 // The recorder missed this step's action: what the robot did next is
                 // unknown, so the learner's own choice goes out and nothing learns from it.
                 let d = self
@@ -252,14 +361,25 @@ impl Task for QTask {
     }
 
     fn finish(&mut self, _now: Instant) -> Option<ActionMsg> {
-        let (l, seq) = (self.log.as_ref()?, self.last.map_or(0, |l| l.0));
-        l.events.announce(
-            seq,
-            &format!(
-                "followed the log at {} steps; {} had no logged action (not learnt)",
-                l.followed, l.missing
-            ),
-        );
+        let seq = self.last.map_or(0, |l| l.0);
+        if let Some(t) = &self.teleop {
+            t.events.announce(
+                seq,
+                &format!(
+                    "teleoperated {} steps in all ({} commands refused)",
+                    t.steps, t.refused
+                ),
+            );
+        }
+        if let Some(l) = &self.log {
+            l.events.announce(
+                seq,
+                &format!(
+                    "followed the log at {} steps; {} had no logged action (not learnt)",
+                    l.followed, l.missing
+                ),
+            );
+        }
         None
     }
 
@@ -285,6 +405,69 @@ mod tests {
             cfg.selector,
             Learning::default(),
         )
+    }
+
+    #[test]
+    fn an_operators_fresh_command_is_executed_and_learnt_then_the_learner_takes_over() {
+        let cfg = QConfig::default();
+        let task = QTask::with(
+            MotorMap::new(cfg.clone(), 7),
+            cfg.selector,
+            Learning::default(),
+        );
+        let mut t = task.teleoperated(Teleoperation::new(None, Events::offline("q-learner")));
+        let t0 = Instant::now();
+        let ms = Duration::from_millis;
+        let cmd = |action, hold_ms| Teleop {
+            number: 0,
+            stamp_ns: 0,
+            action,
+            hold_ms,
+            from_pid: 42,
+        };
+        // Backward held 300 ms from t0: steps decided within it go backward.
+        t.teleop.as_mut().unwrap().take(cmd(3, 300), t0, 0);
+        for (seq, at) in [(1, 0), (2, 100), (3, 299)] {
+            let a = t.process(&percept(seq, Source::SIM), t0 + ms(at)).unwrap();
+            assert_eq!(a.action, 3, "step {seq}");
+        }
+        // Step 2 closed step 1's backward move: R = -0.8 (eq. 5), learnt.
+        // At 300 ms the hold is over: the learner chooses again (not forced backward).
+        let after = t.process(&percept(4, Source::SIM), t0 + ms(300)).unwrap();
+        assert_eq!(after.closed, Flag::YES);
+        assert!((after.closed_reward + 0.8).abs() < 1e-6);
+        let op = t.teleop.as_ref().unwrap();
+        assert_eq!(op.steps, 3);
+        let said: Vec<String> = op
+            .events
+            .kept()
+            .iter()
+            .map(|e| e.text().to_string())
+            .collect();
+        assert_eq!(
+            said,
+            [
+                "teleoperated by pid 42 from step 1",
+                "back to the learner at step 4 (3 steps teleoperated so far)"
+            ]
+        );
+        // A command of no move is refused and changes nothing; the hold is capped at 2 s.
+        t.teleop
+            .as_mut()
+            .unwrap()
+            .take(cmd(9, 100), t0 + ms(400), 4);
+        assert!(t.teleop.as_ref().unwrap().latest.unwrap().0.action == 3);
+        t.teleop
+            .as_mut()
+            .unwrap()
+            .take(cmd(0, 60_000), t0 + ms(500), 4);
+        assert_eq!(
+            t.process(&percept(5, Source::SIM), t0 + ms(2499))
+                .unwrap()
+                .action,
+            0
+        );
+        assert_eq!(t.teleop.as_mut().unwrap().action(t0 + ms(2500), 6), None);
     }
 
     fn percept(seq: u64, source: Source) -> Percept {

@@ -118,6 +118,8 @@ fn lockstep(n: u64, config: &Path, logger: bool) -> anyhow::Result<Lockstep> {
         last_step: None,
         part: None,
         externals: cfg.externals(),
+        // The bench reads the actions itself and watches nothing else.
+        progress: false,
     };
     std::fs::create_dir_all(&tmp)?;
     // The bench reads what the launcher reads: it takes the launcher's place.

@@ -10,7 +10,9 @@ use somnav_interfaces::config::{Learning, resolve};
 use somnav_interfaces::{FileError, limits, line_of};
 use somnav_khepera::KheperaSpec;
 use somnav_motor::MotorSpec;
-use somnav_node::config::{CheckpointSpec, LoggerSpec, Mode, ReplaySpec, SnapshotSpec, parse};
+use somnav_node::config::{
+    CheckpointSpec, LoggerSpec, Mode, ReplaySpec, SnapshotSpec, TeleopSpec, parse,
+};
 use somnav_node::payload::BodyTag;
 use somnav_node::topology::{self, Pattern, Role};
 use somnav_q_learner::QConfig;
@@ -72,9 +74,16 @@ pub struct GraphConfig {
     /// The raw recording a replay body feeds in (with `body = "replay"`).
     #[serde(default)]
     pub replay: Option<Spanned<ReplaySpec>>,
+    /// Whether an operator's program may drive the robot (`remote.py`).
+    #[serde(default)]
+    pub teleop: TeleopSpec,
     /// Per-process supervision, and the user's program that plays a role, by process name.
     #[serde(default)]
     pub processes: BTreeMap<String, ProcessTable>,
+    /// Programs of the user's beside the graph's roles (`[[node]]`): a watcher, a process
+    /// that adds a topic of its own.
+    #[serde(default)]
+    pub node: Vec<NodeSpec>,
     /// The launcher warns when no step has completed for this long while every process runs.
     #[serde(default = "default_stall_warn_s")]
     pub stall_warn_s: f64,
@@ -214,13 +223,59 @@ fn default_backoff_ms() -> u64 {
     ProcessSpec::default().backoff_ms
 }
 
-/// A role played by a program of the user's (`[processes.<name>] command`).
+/// A `[[node]]` table: a program of the user's beside the graph's roles.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NodeSpec {
+    /// Its name in the graph (its iceoryx2 node is `<graph>/<name>`, its events' source).
+    pub name: Spanned<String>,
+    /// Its argv (relative paths from the working directory).
+    pub command: Spanned<Vec<String>>,
+    /// The graph's topics it reads: their writers wait for it as for any reader.
+    #[serde(default)]
+    pub reads: Vec<Spanned<String>>,
+    /// Topics of its own it writes (`somnav/<graph>/<topic>`; none of the graph's).
+    #[serde(default)]
+    pub writes: Vec<Spanned<String>>,
+    /// The restart policy (an exit 0 ends it for good; the run goes on).
+    #[serde(default)]
+    pub restart: Restart,
+    /// At most this many restarts within `window_s`; one more and the run goes on without it.
+    #[serde(default = "default_max_restarts")]
+    pub max_restarts: u32,
+    /// The window for `max_restarts`, seconds.
+    #[serde(default = "default_window_s")]
+    pub window_s: f64,
+    /// Wait before the first restart, ms.
+    #[serde(default = "default_backoff_ms")]
+    pub backoff_ms: u64,
+}
+
+impl NodeSpec {
+    /// The supervision it asks for.
+    pub fn spec(&self) -> ProcessSpec {
+        ProcessSpec {
+            restart: self.restart,
+            max_restarts: self.max_restarts,
+            window_s: self.window_s,
+            backoff_ms: self.backoff_ms,
+            hang_s: None,
+        }
+    }
+}
+
+/// A program of the user's the launcher starts: a role's (`[processes.<name>] command`) or
+/// a `[[node]]`.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct External {
     /// Its argv.
     pub command: Vec<String>,
-    /// The topics it reads beside its role's input.
+    /// The topics it reads beside its role's input (all it reads, for a `[[node]]`).
     pub reads: Vec<&'static str>,
+    /// Topics of its own it writes (a `[[node]]`'s).
+    pub writes: Vec<String>,
+    /// Whether it is a `[[node]]` (it runs whenever the graph does) rather than a role's.
+    pub node: bool,
 }
 
 impl ProcessTable {
@@ -347,6 +402,82 @@ fn check_external(
     Ok(())
 }
 
+/// Checks the `[[node]]` tables: a name of their own, a command, topics of the graph to read
+/// and topics of their own to write.
+fn check_nodes(cfg: &GraphConfig, processes: &[&str]) -> Result<(), (String, Option<usize>)> {
+    let mut seen: Vec<&str> = Vec::new();
+    for n in &cfg.node {
+        let name = n.name.get_ref().as_str();
+        let at = Some(n.name.span().start);
+        graph_name(name).map_err(|m| {
+            (
+                format!("[[node]] name: {}", m.trim_start_matches("name: ")),
+                at,
+            )
+        })?;
+        if processes.contains(&name) || seen.contains(&name) || name == "launcher" {
+            return Err((
+                format!(
+                    "[[node]] name = \"{name}\": taken (by a process of the graph or another \
+                     node); give it a name of its own"
+                ),
+                at,
+            ));
+        }
+        seen.push(name);
+        if n.command
+            .get_ref()
+            .first()
+            .is_none_or(|p| p.trim().is_empty())
+        {
+            return Err((
+                format!("[[node]] {name}: command is empty; give the program and its arguments"),
+                Some(n.command.span().start),
+            ));
+        }
+        if !cfg.hosts.is_empty() {
+            return Err((
+                format!(
+                    "[[node]] {name}: a graph over several hosts takes no [[node]] yet (which \
+                     host would run it?); run it on one host with `somnav run`"
+                ),
+                at,
+            ));
+        }
+        for r in &n.reads {
+            if topology::link(r.get_ref()).is_none_or(|l| l.pattern != Pattern::PubSub) {
+                return Err((
+                    format!(
+                        "[[node]] {name} reads: '{}' is no topic of the graph; the topics are {}",
+                        r.get_ref(),
+                        pubsub_topics().join(", ")
+                    ),
+                    Some(r.span().start),
+                ));
+            }
+        }
+        for w in &n.writes {
+            let t = w.get_ref();
+            let ok = graph_name(t).is_ok() && topology::link(t).is_none() && !t.ends_with("wake");
+            if !ok {
+                return Err((
+                    format!(
+                        "[[node]] {name} writes: '{t}' is {}; a node writes topics of its own \
+                         (letters, digits, '-', '_'), the graph's have their writers",
+                        if topology::link(t).is_some() {
+                            "a topic of the graph"
+                        } else {
+                            "no topic name"
+                        }
+                    ),
+                    Some(w.span().start),
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
 /// The publish-subscribe topics of the graph, in the table's order.
 fn pubsub_topics() -> Vec<&'static str> {
     topology::TOPOLOGY
@@ -390,9 +521,41 @@ impl GraphConfig {
                     .iter()
                     .filter_map(|r| topology::link(r.get_ref()).map(|l| l.topic))
                     .collect();
-                Some((name.clone(), External { command, reads }))
+                Some((
+                    name.clone(),
+                    External {
+                        command,
+                        reads,
+                        writes: Vec::new(),
+                        node: false,
+                    },
+                ))
             })
+            .chain(self.node.iter().map(|n| {
+                let reads = n
+                    .reads
+                    .iter()
+                    .filter_map(|r| topology::link(r.get_ref()).map(|l| l.topic))
+                    .collect();
+                (
+                    n.name.get_ref().clone(),
+                    External {
+                        command: n.command.get_ref().clone(),
+                        reads,
+                        writes: n.writes.iter().map(|w| w.get_ref().clone()).collect(),
+                        node: true,
+                    },
+                )
+            }))
             .collect()
+    }
+
+    /// The supervision of `[[node]]` `name`.
+    pub fn node_spec(&self, name: &str) -> ProcessSpec {
+        self.node
+            .iter()
+            .find(|n| n.name.get_ref() == name)
+            .map_or_else(ProcessSpec::default, NodeSpec::spec)
     }
 }
 
@@ -445,6 +608,19 @@ impl GraphConfig {
                 limits::real(&key("hang_s"), h, 0.1, DAY_S, "seconds").map_err(bad)?;
             }
             check_external(name, spec, cfg.body).map_err(|(m, o)| at_line(src, path, m, o))?;
+        }
+        check_nodes(&cfg, &names).map_err(|(m, o)| at_line(src, path, m, o))?;
+        if cfg.teleop.enabled
+            && cfg
+                .processes
+                .get(Role::QLearner.name())
+                .is_some_and(|t| t.command.is_some())
+        {
+            return Err(bad(
+                "[teleop] enabled: the operator's commands are taken by somnav-q-learner; a \
+                 program of yours in the q-learner's place reads the `teleop` topic itself"
+                    .into(),
+            ));
         }
         limits::real("stall_warn_s", cfg.stall_warn_s, 0.1, DAY_S, "seconds").map_err(bad)?;
         limits::real("rate_hz", cfg.rate_hz, 0.01, 1000.0, "steps per second").map_err(bad)?;
@@ -616,6 +792,8 @@ mod tests {
                     "tools/python-examples/braitenberg.py".into()
                 ],
                 reads: vec!["sensor_frame"],
+                writes: Vec::new(),
+                node: false,
             })
         );
         assert_eq!(e.len(), 1);
@@ -666,6 +844,59 @@ mod tests {
         let text = format!("world = {w:?}\n[processes.sim]\ncommand = [\"./my-robot\"]\n");
         let c = GraphConfig::from_text(&text, Path::new("g.toml")).unwrap();
         assert_eq!(c.externals()["sim"].command, ["./my-robot"]);
+    }
+
+    #[test]
+    fn a_node_beside_the_graph_is_declared_and_checked() {
+        let w = root().join("config/worlds/world1.toml");
+        let text = format!(
+            "world = {w:?}\n[[node]]\nname = \"watch\"\ncommand = [\"python3\", \"w.py\"]\n\
+             reads = [\"sensor_frame\", \"action\"]\nwrites = [\"my_marks\"]\n"
+        );
+        let c = GraphConfig::from_text(&text, Path::new("g.toml")).unwrap();
+        let e = &c.externals()["watch"];
+        assert!(e.node);
+        assert_eq!(e.reads, ["sensor_frame", "action"]);
+        assert_eq!(e.writes, ["my_marks"]);
+        assert_eq!(c.node_spec("watch").restart, Restart::OnFailure);
+        let bad = |node: &str| {
+            let text = format!("world = {w:?}\n[[node]]\n{node}");
+            GraphConfig::from_text(&text, Path::new("g.toml")).unwrap_err()
+        };
+        for (node, line, want) in [
+            (
+                "name = \"motor\"\ncommand = [\"x\"]\n",
+                3,
+                "taken (by a process",
+            ),
+            (
+                "name = \"a b\"\ncommand = [\"x\"]\n",
+                3,
+                "'a b' is no graph name",
+            ),
+            ("name = \"n\"\ncommand = []\n", 4, "command is empty"),
+            (
+                "name = \"n\"\ncommand = [\"x\"]\nreads = [\"frames\"]\n",
+                5,
+                "'frames' is no topic of the graph",
+            ),
+            (
+                "name = \"n\"\ncommand = [\"x\"]\nwrites = [\"action\"]\n",
+                5,
+                "'action' is a topic of the graph",
+            ),
+            ("name = \"n\"\n", 2, "missing field `command`"),
+        ] {
+            let e = bad(node);
+            assert!(e.message.contains(want), "{node}: {e}");
+            assert_eq!(e.line, Some(line), "{node}: {e}");
+        }
+        let twice = format!(
+            "world = {w:?}\n[[node]]\nname = \"n\"\ncommand = [\"x\"]\n\
+             [[node]]\nname = \"n\"\ncommand = [\"y\"]\n"
+        );
+        let e = GraphConfig::from_text(&twice, Path::new("g.toml")).unwrap_err();
+        assert_eq!(e.line, Some(6), "{e}");
     }
 
     #[test]

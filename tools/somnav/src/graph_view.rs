@@ -56,15 +56,21 @@ pub fn text(cfg: &GraphConfig, args: &LaunchArgs) -> String {
         );
     }
     for (name, e) in &args.externals {
-        let _ = writeln!(
-            s,
-            "  {name} is a program of yours: {}{}",
-            e.command.join(" "),
-            if e.reads.is_empty() {
+        let list = |what: &str, v: &[&str]| {
+            if v.is_empty() {
                 String::new()
             } else {
-                format!("; also reads {}", e.reads.join(", "))
+                format!("; {what} {}", v.join(", "))
             }
+        };
+        let writes: Vec<&str> = e.writes.iter().map(String::as_str).collect();
+        let _ = writeln!(
+            s,
+            "  {}{name} is a program of yours: {}{}{}",
+            if e.node { "[[node]] " } else { "" },
+            e.command.join(" "),
+            list(if e.node { "reads" } else { "also reads" }, &e.reads),
+            list("writes", &writes)
         );
     }
     let _ = writeln!(s, "topics:");
@@ -89,6 +95,16 @@ pub fn text(cfg: &GraphConfig, args: &LaunchArgs) -> String {
             readers.join(", ")
         );
     }
+    for (name, e) in args.externals.iter().filter(|(_, e)| e.node) {
+        for t in &e.writes {
+            let _ = writeln!(
+                s,
+                "  {:<36} {:<16} {name} -> (a topic of its own)",
+                service_name(&args.graph, t),
+                "its own"
+            );
+        }
+    }
     s
 }
 
@@ -107,6 +123,9 @@ pub fn dot(cfg: &GraphConfig, args: &LaunchArgs) -> String {
     for r in &shown {
         let shape = if r.is_process() { "box" } else { "ellipse" };
         let _ = writeln!(s, "  \"{}\" [shape={shape}];", process_name(*r, cfg.body));
+    }
+    for (name, _) in args.externals.iter().filter(|(_, e)| e.node) {
+        let _ = writeln!(s, "  \"{name}\" [shape=box, style=dashed];");
     }
     for (name, e) in &args.externals {
         for t in &e.reads {

@@ -52,9 +52,13 @@ pub struct LaunchArgs {
     pub last_step: Option<u64>,
     /// This host's part, for a graph on several hosts (`None`: all of it runs here).
     pub part: Option<HostPart>,
-    /// The roles played by programs of the user's (`[processes.<name>] command`), by
-    /// process name.
+    /// The programs of the user's, by name: the roles they play (`[processes.<name>]
+    /// command`, by process name) and the `[[node]]`s.
     pub externals: BTreeMap<String, External>,
+    /// Whether the launcher's progress watch reads every per-step topic written here (it
+    /// does in `somnav run`: [`crate::progress`]), one more reader for each writer to wait
+    /// for.
+    pub progress: bool,
 }
 
 impl LaunchArgs {
@@ -97,13 +101,15 @@ impl LaunchArgs {
                 .iter()
                 .filter(|(name, e)| {
                     e.reads.contains(&l.topic)
-                        && running
-                            .iter()
-                            .any(|r| r.is_process() && r.name() == name.as_str())
+                        && (e.node
+                            || running
+                                .iter()
+                                .any(|r| r.is_process() && r.name() == name.as_str()))
                 })
                 .count()
         });
-        let here = topology::readers(role, &running) + extra;
+        let watch = usize::from(self.progress && topology::output(role).is_some());
+        let here = topology::readers(role, &running) + extra + watch;
         let far = self.part.as_ref().is_some_and(|p| {
             topology::output(role).is_some_and(|l| l.readers.iter().any(|r| p.others_run(*r)))
         });
@@ -197,6 +203,46 @@ pub fn spawn(
     })
 }
 
+/// Starts the `[[node]]` `name` of the config with the graph in its environment, in a
+/// process group of its own that dies with the launcher, like the graph's processes.
+pub fn spawn_node(name: &str, args: &LaunchArgs) -> std::io::Result<Child> {
+    let Some(e) = args.externals.get(name).filter(|e| e.node) else {
+        return Err(std::io::Error::other(format!("no [[node]] named {name}")));
+    };
+    let mut cmd = Command::new(&e.command[0]);
+    cmd.args(&e.command[1..]).stdin(Stdio::null());
+    let p = ProcessArgs {
+        seed: Some(args.seed),
+        state_dir: Some(args.state_dir.clone()),
+        last_step: args.last_step,
+        ..ProcessArgs::new(args.config.clone(), args.graph.clone())
+    };
+    for (k, v) in external_env(Role::Node, name, &p, e) {
+        cmd.env(k, v);
+    }
+    // SAFETY: as in `spawn`: prctl and setpgid touch only the calling (child) process.
+    unsafe {
+        cmd.pre_exec(|| {
+            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            if libc::setpgid(0, 0) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            Ok(())
+        });
+    }
+    cmd.spawn().map_err(|err| {
+        std::io::Error::new(
+            err.kind(),
+            format!(
+                "cannot start {} for [[node]] {name} ({err}); fix its command in the graph config",
+                e.command[0]
+            ),
+        )
+    })
+}
+
 /// What a program of the user's is told about the graph, in its environment (README,
 /// "Writing a node"): which graph and node it is, the role it plays, the services of its
 /// input and output and of what else it reads, how many readers to wait for, the run's
@@ -230,7 +276,7 @@ pub fn external_env(
     }
     let input = topology::TOPOLOGY
         .iter()
-        .find(|l| l.per_step && l.readers.contains(&role) && !role.observes());
+        .find(|l| l.per_step && l.readers.contains(&role) && role.is_process());
     if let Some(l) = input {
         v.push(("SOMNAV_INPUT".into(), l.topic.to_string()));
     }
@@ -238,11 +284,13 @@ pub fn external_env(
         v.push(("SOMNAV_OUTPUT".into(), l.topic.to_string()));
     }
     v.push(("SOMNAV_READS".into(), e.reads.join(",")));
+    v.push(("SOMNAV_WRITES".into(), e.writes.join(",")));
     for t in input
         .map(|l| l.topic)
         .into_iter()
         .chain(topology::output(role).map(|l| l.topic))
         .chain(e.reads.iter().copied())
+        .chain(e.writes.iter().map(String::as_str))
     {
         v.push((
             format!("SOMNAV_SERVICE_{}", t.to_ascii_uppercase()),
@@ -305,6 +353,7 @@ mod tests {
             last_step: None,
             part: None,
             externals: BTreeMap::new(),
+            progress: false,
         }
     }
 
@@ -345,6 +394,8 @@ mod tests {
         let e = External {
             command: vec!["python3".into(), "policy.py".into()],
             reads: vec!["sensor_frame"],
+            writes: Vec::new(),
+            node: false,
         };
         let a = LaunchArgs {
             externals: BTreeMap::from([("q-learner".to_string(), e.clone())]),
@@ -377,6 +428,37 @@ mod tests {
             assert_eq!(env.get(k).map(String::as_str), Some(v), "{k}");
         }
         assert!(!env.contains_key("SOMNAV_RESUME"));
+        // A [[node]] that reads the frames and the actions is one more reader of each.
+        let mut with_node = a.clone();
+        with_node.externals.insert(
+            "watch".into(),
+            External {
+                command: vec!["w".into()],
+                reads: vec!["sensor_frame", "action"],
+                writes: vec!["marks".into()],
+                node: true,
+            },
+        );
+        assert_eq!(with_node.readers(Role::Body), 4);
+        assert_eq!(with_node.readers(Role::QLearner), 4);
+        assert_eq!(with_node.readers(Role::Motor), 1);
+        let p = with_node.process_args(Role::Body, false, 1);
+        let env: BTreeMap<String, String> =
+            external_env(Role::Node, "watch", &p, &with_node.externals["watch"])
+                .into_iter()
+                .collect();
+        assert_eq!(env["SOMNAV_ROLE"], "node");
+        assert_eq!(env["SOMNAV_WRITES"], "marks");
+        assert_eq!(env["SOMNAV_SERVICE_MARKS"], "somnav/g/marks");
+        assert!(!env.contains_key("SOMNAV_INPUT") && !env.contains_key("SOMNAV_OUTPUT"));
+        // The launcher's progress watch reads each per-step topic: one more reader each.
+        let watched = LaunchArgs {
+            progress: true,
+            ..args(true)
+        };
+        assert_eq!(watched.readers(Role::Body), 3);
+        assert_eq!(watched.readers(Role::Motor), 2);
+        assert_eq!(watched.readers(Role::Logger), 0);
     }
 
     #[test]

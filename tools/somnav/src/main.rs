@@ -277,6 +277,12 @@ fn main() -> ExitCode {
                             None => name.to_string(),
                         }
                     })
+                    .chain(
+                        args.externals
+                            .iter()
+                            .filter(|(_, e)| e.node)
+                            .map(|(n, e)| format!("[[node]] {n} = {}", e.command.join(" "))),
+                    )
                     .collect();
                 if cfg.hosts.is_empty() {
                     println!("{}: ok ({})", config.display(), procs.join(", "));
@@ -512,6 +518,7 @@ fn run_graph(config: PathBuf, opts: RunOpts) -> ExitCode {
         last_step: steps,
         part,
         externals: cfg.externals(),
+        progress: true,
     };
     // Held until the run ends: a second launcher with any of them is refused.
     let claims = match claim_all(&args, record.as_deref(), out.as_deref()) {
@@ -604,5 +611,6 @@ fn graph_args(config: &std::path::Path, cfg: &GraphConfig, logger: bool) -> Laun
         last_step: None,
         part: None,
         externals: cfg.externals(),
+        progress: true,
     }
 }

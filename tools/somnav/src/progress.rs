@@ -3,6 +3,10 @@
 //! the ring never waits for) and finds, round the ring, the role that has its input of a step
 //! and has not answered it. A stall is then reported by the name of that process, and one
 //! with `[processes.<name>] hang_s` is killed and restarted by its policy.
+//!
+//! Its readers are subscribers like any: a writer waiting for its readers counts them, so the
+//! launcher opens them before any process starts and counts them in every per-step writer's
+//! readers (`LaunchArgs::progress`).
 
 use somnav_node::payload::{ActionMsg, Percept, SensorFrame, WheelCommand};
 use somnav_node::{Inbox, IpcError, Node, Role};

@@ -255,7 +255,27 @@ fn start(
     node: &Node,
 ) -> anyhow::Result<Vec<Slot>> {
     let mut slots: Vec<Slot> = Vec::new();
+    let mut nodes_started = false;
     for role in args.processes() {
+        // The user's [[node]]s after the observers, before the ring: what they read is
+        // counted among its writers' readers, so they are there before its first message.
+        if !role.observes() && !nodes_started {
+            nodes_started = true;
+            for (name, _) in args.externals.iter().filter(|(_, e)| e.node) {
+                match launch::spawn_node(name, args) {
+                    Ok(child) => {
+                        let slot = Slot::node(name, child, cfg.node_spec(name));
+                        events.info(0, &format!("started {} (pid {})", slot.name(), slot.pid()));
+                        slots.push(slot);
+                    }
+                    Err(e) => {
+                        stop(&mut slots, |_| true, GRACE);
+                        close_viewer(&args.state_dir);
+                        return Err(e.into());
+                    }
+                }
+            }
+        }
         let mut child = match launch::spawn(role, cfg.body, args, resume, 1) {
             Ok(c) => c,
             Err(e) => {
@@ -455,6 +475,20 @@ fn supervise(
                     s.state = State::RestartAt(now + wait);
                 }
                 // Without its observers the graph goes on: what was recorded stays on disk.
+                // A [[node]] of the user's is beside the graph: the graph goes on without it.
+                Verdict::Done | Verdict::GiveUp(_) if s.role == Role::Node => {
+                    let f = format!(
+                        "[[node]] {} exited ({status}); the run goes on without it",
+                        s.name()
+                    );
+                    if status.success() {
+                        events.info(done, &f);
+                    } else {
+                        eprintln!("\rsomnav: {f}");
+                        events.error(done, &f);
+                    }
+                    s.state = State::Gone;
+                }
                 Verdict::Done | Verdict::GiveUp(_) if s.role.observes() => {
                     let f = format!(
                         "the {} exited ({status}); the run goes on without it, what it \
@@ -482,7 +516,11 @@ fn supervise(
             // A restarted logger goes on in the next segment, from the step after the last
             // its predecessor recorded.
             let from = logged.total().last_step + 1;
-            match launch::spawn(s.role, s.body, args, true, from) {
+            let started = match s.label {
+                Some(name) => launch::spawn_node(name, args),
+                None => launch::spawn(s.role, s.body, args, true, from),
+            };
+            match started {
                 Ok(child) => {
                     s.state = State::Up(child);
                     events.info(
@@ -564,6 +602,10 @@ pub fn run(
     let node = Node::open(&args.graph, "launcher", Role::Launcher)?;
     // Subscribe before any process starts, so no step's message is missed.
     let actions = node.subscriber::<ActionMsg>(MAX_BUFFER)?;
+    // Before the processes too: each writer counts its readers among the subscribers it
+    // waits for (`LaunchArgs::progress`). (Opened later, it made the launcher's own reader of
+    // the actions miss tens of steps in 2 runs of 4.)
+    let mut progress = Progress::open(&args.graph)?;
     let mut logged = LoggerWatch {
         inbox: node.subscriber::<LoggerStats>(1)?,
         last: LoggerStats::default(),
@@ -635,7 +677,6 @@ pub fn run(
     let mut last_status = started;
     let mut failure = None;
     let mut stall = StallWatch::new(Duration::from_secs_f64(cfg.stall_warn_s), started);
-    let mut progress = Progress::open(&args.graph)?;
     loop {
         if log.drain(&actions, Duration::from_millis(20))?
             && let Some(d) = stall.progress(Instant::now())

@@ -33,6 +33,8 @@ pub struct Slot {
     /// For a body swapped in: the body it replaced, which takes over again if this one gives
     /// up (a robot that never answered) — a failed swap goes back, it does not end the run.
     pub swapped_from: Option<BodyKind>,
+    /// A `[[node]]`'s name (its role has none of its own).
+    pub label: Option<&'static str>,
 }
 
 impl Slot {
@@ -44,12 +46,23 @@ impl Slot {
             state: State::Up(child),
             supervisor: Supervisor::new(spec),
             swapped_from: None,
+            label: None,
+        }
+    }
+
+    /// A slot for the running `[[node]]` `name`. The name lives as long as the launcher (one
+    /// small string per node of the config, made once), so every slot names itself alike.
+    pub fn node(name: &str, child: Child, spec: ProcessSpec) -> Slot {
+        Slot {
+            label: Some(Box::leak(name.to_string().into_boxed_str())),
+            ..Slot::up(Role::Node, BodyKind::Sim, child, spec)
         }
     }
 
     /// Its process name (`sim`, `q-learner`, ...).
     pub fn name(&self) -> &'static str {
-        process_name(self.role, self.body)
+        self.label
+            .unwrap_or_else(|| process_name(self.role, self.body))
     }
 
     /// Its pid while it runs, else 0.

@@ -417,3 +417,31 @@ pub struct LoggerStats {
 impl Payload for LoggerStats {
     const TOPIC: &'static str = "logger_stats";
 }
+
+/// A move asked by an operator (`tools/python-examples/remote.py`), for a graph whose config
+/// takes them (`[teleop] enabled = true`): the Q-learner executes it instead of its own
+/// choice while it is fresh, and learns from it off-policy as from a logged action.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("somnav::Teleop@7")]
+#[repr(C)]
+pub struct Teleop {
+    /// The operator's count of its commands, from 0.
+    pub number: u64,
+    /// When it was sent ([`crate::payload::stamp_now`]).
+    pub stamp_ns: u64,
+    /// `Action::index()` of the move.
+    pub action: u32,
+    /// How long the move holds, ms: the steps the Q-learner decides within this time of its
+    /// arrival execute it (at most [`TELEOP_HOLD_MAX_MS`]).
+    pub hold_ms: u32,
+    /// The operator's pid (for the event log).
+    pub from_pid: u32,
+}
+
+/// The longest hold a teleop command may ask: an operator that goes silent gives the robot
+/// back to the learner within this time.
+pub const TELEOP_HOLD_MAX_MS: u32 = 2000;
+
+impl Payload for Teleop {
+    const TOPIC: &'static str = "teleop";
+}

@@ -276,6 +276,14 @@ pub fn layouts() -> Vec<Layout> {
         })
         .of::<SwapOrder>(),
         layout!(SwapAnswer { id, reply }).of::<SwapAnswer>(),
+        layout!(Teleop {
+            number,
+            stamp_ns,
+            action,
+            hold_ms,
+            from_pid
+        })
+        .of::<Teleop>(),
     ]
 }
 
@@ -326,6 +334,7 @@ pub fn contract() -> Contract {
         ("MAX_PUBLISHERS", MAX_PUBLISHERS as u64),
         ("MAX_SUBSCRIBERS", MAX_SUBSCRIBERS as u64),
         ("MAX_NODES", MAX_NODES as u64),
+        ("TELEOP_HOLD_MAX_MS", u64::from(TELEOP_HOLD_MAX_MS)),
     ]);
     let actions = somnav_interfaces::Action::ALL
         .iter()

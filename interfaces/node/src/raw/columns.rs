@@ -4,7 +4,7 @@
 
 use crate::payload::{
     ActionMsg, Event, GraphStatus, LinkStatus, LoggerStats, MapSnapshot, Payload, Percept,
-    SensorFrame, SwapAnswer, SwapOrder, WheelCommand, text_of,
+    SensorFrame, SwapAnswer, SwapOrder, Teleop, WheelCommand, text_of,
 };
 
 /// A payload as named columns of numbers and text.
@@ -38,6 +38,7 @@ pub fn for_topic<F: ForTopic>(topic: &str, f: F) -> Option<F::Out> {
         LoggerStats::TOPIC => f.run::<LoggerStats>(),
         LinkStatus::TOPIC => f.run::<LinkStatus>(),
         GraphStatus::TOPIC => f.run::<GraphStatus>(),
+        Teleop::TOPIC => f.run::<Teleop>(),
         _ => return None,
     })
 }
@@ -253,6 +254,21 @@ impl Columns for SwapAnswer {
             s(self.reply.step),
             s(self.reply.done.0),
             s(self.reply.text()),
+        ]
+    }
+}
+
+impl Columns for Teleop {
+    fn header() -> Vec<&'static str> {
+        vec!["number", "stamp_ns", "action", "hold_ms", "from_pid"]
+    }
+    fn row(&self) -> Vec<String> {
+        vec![
+            s(self.number),
+            s(self.stamp_ns),
+            s(self.action),
+            s(self.hold_ms),
+            s(self.from_pid),
         ]
     }
 }
