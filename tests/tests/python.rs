@@ -433,6 +433,19 @@ fn a_node_declared_in_the_config_is_started_beside_the_graph_and_misses_no_step(
         ),
         "{said}"
     );
+    let shown = somnav_with_python()
+        .arg("graph")
+        .arg(&cfg)
+        .output()
+        .unwrap();
+    let shown = String::from_utf8_lossy(&shown.stdout);
+    for want in [
+        "[[node]] watch is a program of yours: python3 tools/python-examples/watch.py",
+        "; reads sensor_frame, action",
+        "sim          somnav-sim          writes sensor_frame   waits for 4 reader(s)",
+    ] {
+        assert!(shown.contains(want), "no {want:?} in:\n{shown}");
+    }
     let raw = dir.join("raw");
     let graph = graph_name("node");
     let done = somnav_with_python()

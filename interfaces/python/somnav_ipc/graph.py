@@ -13,7 +13,7 @@ import signal
 
 import iceoryx2 as iox2
 
-from .payloads import MAX_NODES, MAX_SUBSCRIBERS, Event, Level, _put_text
+from .payloads import BY_TOPIC, MAX_NODES, MAX_SUBSCRIBERS, Event, Level, _put_text
 
 # What the launcher tells a process it starts by `command = [...]` (README, "Writing a node").
 ENV_GRAPH = "SOMNAV_GRAPH"
@@ -44,6 +44,15 @@ def env(name: str, default=None) -> str:
             f"or pass the graph name yourself"
         )
     return value
+
+
+def payload_of(payload):
+    """The payload class of a topic's name (a class is returned as it is)."""
+    if not isinstance(payload, str):
+        return payload
+    if payload not in BY_TOPIC:
+        raise GraphError(f"'{payload}' is no topic of the graph; the topics are {', '.join(BY_TOPIC)}")
+    return BY_TOPIC[payload]
 
 
 class Graph:
@@ -118,13 +127,15 @@ class Graph:
             raise GraphError(f"cannot open event service '{name}': {e!r}") from e
 
     def reader(self, payload, buffer=16, wake=True):
-        """A subscriber of `payload`'s topic; `wake=False` polls (an observer's way: writers
-        spend no wake-up on it)."""
-        return Reader(self, payload, buffer, wake)
+        """A subscriber of `payload`'s topic (a payload class, or a topic's name such as
+        "sensor_frame"); `wake=False` polls (an observer's way: writers spend no wake-up on
+        it)."""
+        return Reader(self, payload_of(payload), buffer, wake)
 
     def writer(self, payload):
-        """A publisher of `payload`'s topic with its wake-up notifier."""
-        return Writer(self, payload)
+        """A publisher of `payload`'s topic (a payload class or a topic's name) with its
+        wake-up notifier."""
+        return Writer(self, payload_of(payload))
 
     def event(self, level, seq, text):
         """Writes a line of the graph's event log (recorded by the logger as any process's)."""

@@ -6,6 +6,7 @@ import ctypes
 import unittest
 
 from somnav_ipc import Action, ActionMsg, Decisions, Event, Flag, Percept, SensorFrame, Source, reward
+from somnav_ipc.graph import GraphError, payload_of
 from somnav_ipc.payloads import _put_text, _text
 
 
@@ -52,6 +53,16 @@ class Text(unittest.TestCase):
         # 15 ASCII bytes then a 2-byte 'é' in a 16-byte field: the 'é' goes whole.
         _put_text(e.source, "a" * 15 + "é")
         self.assertEqual(_text(e.source), "a" * 15)
+
+
+class Topics(unittest.TestCase):
+    def test_a_topic_is_opened_by_its_name_or_its_payload(self):
+        self.assertIs(payload_of("sensor_frame"), SensorFrame)
+        self.assertIs(payload_of("action"), ActionMsg)
+        self.assertIs(payload_of(Percept), Percept)
+        with self.assertRaises(GraphError) as e:
+            payload_of("frames")
+        self.assertIn("'frames' is no topic of the graph; the topics are sensor_frame, percept", str(e.exception))
 
 
 class Bytes(unittest.TestCase):
