@@ -202,23 +202,30 @@ fn run(args: &Args) -> Result<(), String> {
 /// and exports it, and never makes one of iceoryx2's defaults that the graph's processes
 /// cannot open (`Node::hold`).
 fn hold_topics(node: &Node) -> Result<Vec<somnav_node::port::Held>, String> {
-    use somnav_node::payload::*;
-    let held = [
-        node.hold::<SensorFrame>(),
-        node.hold::<Percept>(),
-        node.hold::<ActionMsg>(),
-        node.hold::<WheelCommand>(),
-        node.hold::<MapSnapshot>(),
-        node.hold::<Event>(),
-        node.hold::<SwapOrder>(),
-        node.hold::<SwapAnswer>(),
-        node.hold::<LoggerStats>(),
-        node.hold::<LinkStatus>(),
-        node.hold::<GraphStatus>(),
-    ];
-    held.into_iter()
-        .collect::<Result<Vec<_>, _>>()
-        .map_err(|e| format!("cannot hold the graph's services: {e}"))
+    use somnav_node::raw::{Columns, ForTopic, for_topic};
+    use somnav_node::topology::{Pattern, TOPOLOGY};
+    /// Holds the service of one topic's payload type.
+    struct Hold<'a>(&'a Node);
+    impl ForTopic for Hold<'_> {
+        type Out = Result<somnav_node::port::Held, somnav_node::IpcError>;
+        fn run<T: Columns>(self) -> Self::Out {
+            self.0.hold::<T>()
+        }
+    }
+    TOPOLOGY
+        .iter()
+        .filter(|l| l.pattern == Pattern::PubSub)
+        .map(|l| {
+            for_topic(l.topic, Hold(node))
+                .ok_or_else(|| {
+                    format!(
+                        "topic '{}' has no payload type in somnav_node::raw::for_topic",
+                        l.topic
+                    )
+                })?
+                .map_err(|e| format!("cannot hold the graph's services: {e}"))
+        })
+        .collect()
 }
 
 /// The link of `args.graph`'s services over the Zenoh `session`, on its own iceoryx2 node (a
