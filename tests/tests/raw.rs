@@ -9,8 +9,8 @@ use somnav_node::Role;
 use somnav_node::payload::SensorFrame;
 use somnav_node::raw::{self, RawReader};
 use somnav_tests::{
-    Robot, bin_dir, graph_name, pids_of, scratch, signal, somnav, start_robot, wait_for_step,
-    wait_until,
+    Robot, bin_dir, config_text, graph_name, pids_of, scratch, signal, somnav, start_robot,
+    wait_for_step, wait_until,
 };
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
@@ -297,8 +297,21 @@ fn a_run_on_the_emulated_khepera_with_faults_and_a_swap_is_re_simulated_exactly_
 fn a_recorder_killed_mid_run_is_restarted_and_every_file_stays_whole() {
     let dir = scratch("raw-kill");
     let graph = graph_name("raw-kill");
+    // Paced at 1000 steps/s: the kill at step 3000 finds the run going (lockstep, an idle
+    // machine once ran all 8000 steps before the test looked for the recorder).
+    let cfg = dir.join("paced.toml");
+    std::fs::write(
+        &cfg,
+        config_text("sim.toml").replace(
+            "mode = \"lockstep\"",
+            "mode = \"realtime\"\nrate_hz = 1000.0",
+        ),
+    )
+    .unwrap();
     let mut run = somnav()
-        .args(["run", "config/sim.toml", "--no-record", "--graph", &graph])
+        .arg("run")
+        .arg(&cfg)
+        .args(["--no-record", "--graph", &graph])
         .args(["--steps", "8000"])
         .arg("--raw")
         .arg(dir.join("raw"))
