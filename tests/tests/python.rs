@@ -247,8 +247,20 @@ fn check_watched(lines: &[String], raw: &Path, csv_dir: &Path, upto: u64) {
             })
             .collect()
     };
-    let actions = column("action.csv", "action");
-    let fronts = column("sensor_frame.csv", "range_front");
+    // A frame the sim sent again (no command for 250 ms, as a loaded machine's first step
+    // may take) is recorded twice under its step: the same reading, taken once here.
+    let once = |rows: Vec<(u64, f64)>| -> Vec<(u64, f64)> {
+        let mut out: Vec<(u64, f64)> = Vec::with_capacity(rows.len());
+        for (seq, v) in rows {
+            match out.last() {
+                Some(&(s, w)) if s == seq => assert_eq!(w, v, "step {seq} sent again unlike"),
+                _ => out.push((seq, v)),
+            }
+        }
+        out
+    };
+    let actions = once(column("action.csv", "action"));
+    let fronts = once(column("sensor_frame.csv", "range_front"));
     // Each step 1..=1500 once, in order, with the frame and the action the run sent.
     const NAMES: [&str; 4] = ["turn_left", "turn_right", "forward", "backward"];
     let seen: Vec<(u64, f64, String)> = lines
@@ -594,7 +606,7 @@ fn an_operator_drives_a_graph_that_takes_teleoperation_and_the_learner_learns_fr
         h.iter().position(|x| x == "seq").unwrap(),
         h.iter().position(|x| x == "action").unwrap(),
     );
-    let driven: Vec<(u64, u32)> = r
+    let mut driven: Vec<(u64, u32)> = r
         .records()
         .map(|rec| {
             let rec = rec.unwrap();
@@ -602,6 +614,8 @@ fn an_operator_drives_a_graph_that_takes_teleoperation_and_the_learner_learns_fr
         })
         .filter(|(s, _)| (from..back).contains(s))
         .collect();
+    // An answer to a frame sent again is recorded again, the same: a step once.
+    driven.dedup();
     assert_eq!(driven.len() as u64, total);
     assert!(driven.iter().all(|(_, a)| *a == 3), "{driven:?}");
 }
