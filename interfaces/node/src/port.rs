@@ -2,14 +2,17 @@
 //! only where the topology table lists the node's role.
 //!
 //! Each topic is a publish-subscribe service for the data and an event service to wake the
-//! reader, so no process busy-spins: it sleeps in the listener until a peer notifies it.
+//! reader: a process sleeps in the listener until a peer notifies it, after polling for as
+//! long as the graph's [`crate::wait`] strategy says.
 
 use crate::payload::{Event, LAYOUT_VERSION, Level, MAX_NODES, MAX_SUBSCRIBERS, Payload};
 use crate::topology::{self, Role};
+use crate::wait::{Cadence, Plan, Wait};
 use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::FileDescriptorBased;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::PortFactory as _;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
@@ -311,6 +314,8 @@ impl Node {
         Ok(Inbox {
             subscriber,
             listener: None,
+            cadence: Cell::new(Cadence::default()),
+            woken_early: Cell::new(0),
         })
     }
 }
@@ -456,6 +461,10 @@ pub struct Inbox<T: Payload> {
     subscriber: Subscriber<Svc, T, ()>,
     /// None for a polling reader.
     listener: Option<Listener<Svc>>,
+    /// When its messages came, for [`Inbox::wait_recv`].
+    cadence: Cell<Cadence>,
+    /// Sleeps before a message's due time that a notify ended (it came early).
+    woken_early: Cell<u64>,
 }
 
 impl<T: Payload> Inbox<T> {
@@ -498,6 +507,84 @@ impl<T: Payload> Inbox<T> {
             )
         };
         Ok(Some(f(payload, h, p)))
+    }
+
+    /// The next message within `timeout`, waiting the way `wait` says ([`Wait::plan`]):
+    /// sleeping in the listener until just before a message is due, if its cadence says when,
+    /// then polling the subscriber (relaxing between polls), then sleeping in the listener for
+    /// the rest.
+    pub fn wait_recv(&self, wait: &Wait, timeout: Duration) -> Result<Option<T>, IpcError> {
+        let now = Instant::now();
+        let plan = wait.plan(&self.cadence.get(), now, timeout);
+        let got = self.follow(wait, plan, now + timeout)?;
+        if got.is_some() {
+            let mut c = self.cadence.get();
+            c.arrived(Instant::now());
+            self.cadence.set(c);
+        }
+        Ok(got)
+    }
+
+    /// Carries out `plan` until `end`.
+    fn follow(&self, wait: &Wait, plan: Plan, end: Instant) -> Result<Option<T>, IpcError> {
+        if let Some(until) = plan.sleep_first {
+            self.sleep_until(until)?;
+        }
+        loop {
+            if let Some(m) = self.try_recv()? {
+                return Ok(Some(m));
+            }
+            if Instant::now() >= plan.poll_until {
+                break;
+            }
+            wait.relax();
+        }
+        // Past the poll: a notification left pending while it polled makes the first sleep
+        // return at once, and the loop sleeps again.
+        self.recv_timeout(end.saturating_duration_since(Instant::now()))
+    }
+
+    /// Sleeps until `until` or until a writer notifies, whichever comes first, to the
+    /// precision of a high-resolution timer: `ppoll` on the listener's socket, whose own
+    /// receive timeout is counted in jiffies and ended 1-4 ms late here. A notification that
+    /// woke it is taken off the socket (the message is then in the subscriber).
+    fn sleep_until(&self, until: Instant) -> Result<(), IpcError> {
+        let Some(listener) = &self.listener else {
+            std::thread::sleep(until.saturating_duration_since(Instant::now()));
+            return Ok(());
+        };
+        // The notification of a message found by polling is still on the socket: taken off
+        // first (a message sent after this wakes the poll below), else the sleep ends at once.
+        let drain = |l: &Listener<Svc>| match l.try_wait(|_| {}) {
+            Ok(_) | Err(ListenerWaitError::InterruptSignal) => Ok(()),
+            Err(e) => Err(err("cannot wait on", T::TOPIC, e)),
+        };
+        drain(listener)?;
+        // One already there needs no sleep (a broken connection sleeps: the receive after it
+        // reports the error, and a reader that cannot tell must not turn into a busy one).
+        if self.subscriber.has_samples().unwrap_or(false) {
+            return Ok(());
+        }
+        let left = until.saturating_duration_since(Instant::now());
+        let ts = libc::timespec {
+            tv_sec: left.as_secs() as libc::time_t,
+            tv_nsec: left.subsec_nanos() as libc::c_long,
+        };
+        let mut fd = libc::pollfd {
+            // SAFETY: the listener owns the descriptor for as long as it lives; it is only
+            // polled here, never closed or read.
+            fd: unsafe { listener.file_descriptor().native_handle() },
+            events: libc::POLLIN,
+            revents: 0,
+        };
+        // SAFETY: one pollfd and a timespec of this frame, no signal mask. An interrupted
+        // wait (a signal) just returns: the caller sees the stop flag.
+        let ready = unsafe { libc::ppoll(&mut fd, 1, &ts, std::ptr::null()) };
+        if ready > 0 {
+            self.woken_early.set(self.woken_early.get() + 1);
+            drain(listener)?;
+        }
+        Ok(())
     }
 
     /// The next message, sleeping in the listener up to `timeout` for one to arrive (a
@@ -610,6 +697,51 @@ mod tests {
         assert!(e.contains("IncompatibleTypes"), "{e}");
         assert!(e.contains("rebuild and restart"), "{e}");
         assert!(e.contains(&format!("somnav/{graph}/sensor_frame")), "{e}");
+    }
+
+    #[test]
+    fn an_adaptive_reader_polls_across_a_periodic_message_it_expects() {
+        use crate::payload::stamp_now;
+        use crate::wait::{Relax, Strategy};
+        let graph = format!("unit3-{}", std::process::id());
+        let body = Node::open(&graph, "sim", Role::Body).unwrap();
+        let inbox = body.subscriber::<WheelCommand>(4).unwrap();
+        let g = graph.clone();
+        let writer = std::thread::spawn(move || {
+            let motor = Node::open(&g, "motor", Role::Motor).unwrap();
+            let outbox = motor.publisher::<WheelCommand>().unwrap();
+            let t0 = Instant::now();
+            for k in 1..=15u32 {
+                std::thread::sleep((t0 + Duration::from_millis(20) * k) - Instant::now());
+                // The send's time rides in `seq`.
+                let cmd = WheelCommand {
+                    seq: stamp_now(),
+                    source: Source::SIM,
+                    action: 2,
+                    stop: Flag::NO,
+                    left: 4.0,
+                    right: 4.0,
+                    duration_ms: 250,
+                };
+                outbox.send(cmd).unwrap();
+            }
+        });
+        let wait = Wait {
+            strategy: Strategy::Adaptive,
+            spin: Duration::from_micros(1000),
+            relax: Relax::Yield,
+        };
+        let (mut late, mut woken) = (Vec::new(), Vec::new());
+        while late.len() < 15 {
+            if let Some(m) = inbox.wait_recv(&wait, Duration::from_millis(50)).unwrap() {
+                late.push((stamp_now() - m.seq) / 1000);
+                woken.push((inbox.woken_early.get(), inbox.cadence.get().due().is_some()));
+            }
+        }
+        writer.join().unwrap();
+        // Once the cadence is known (after 4 gaps) the reader sleeps until just before each
+        // message and finds it polling: none wakes it early (µs late: {late:?}).
+        assert!(woken[5..14].iter().all(|w| *w == (0, true)), "{woken:?}");
     }
 
     #[test]

@@ -6,10 +6,11 @@
 
 use crate::args::{self, ProcessArgs, ProcessError};
 use crate::checkpoint::Checkpointer;
-use crate::config::{CheckpointSpec, load};
+use crate::config::{CheckpointSpec, Mode, load};
 use crate::payload::Payload;
 use crate::port::{Events, IpcError, Node, Outbox};
 use crate::topology::{self, Role};
+use crate::wait::{IpcSpec, Wait};
 use serde::Deserialize;
 use serde::Serialize;
 use serde::de::DeserializeOwned;
@@ -135,6 +136,15 @@ impl Context<'_> {
     }
 }
 
+/// The keys every process reads to wait for its input: the mode and the `[ipc]` table.
+#[derive(Deserialize)]
+struct WaitKeys {
+    #[serde(default)]
+    mode: Mode,
+    #[serde(default)]
+    ipc: IpcSpec,
+}
+
 /// The `[checkpoint]` key every task with learned state reads.
 #[derive(Deserialize)]
 struct CheckpointKey {
@@ -146,6 +156,11 @@ struct CheckpointKey {
 pub fn main<T: Task>() -> ExitCode {
     args::run(T::NAME, T::ROLE, |args, node| {
         let keys: T::Keys = load(&args.config)?;
+        let ways: WaitKeys = load(&args.config)?;
+        let wait = ways
+            .ipc
+            .resolve(ways.mode)
+            .map_err(|m| ProcessError::invalid(&args.config, m))?;
         let mut checkpoints = match T::CHECKPOINT {
             Some(kind) => {
                 let every = load::<CheckpointKey>(&args.config)?.checkpoint.every;
@@ -168,7 +183,7 @@ pub fn main<T: Task>() -> ExitCode {
             checkpoint_file: checkpoints.as_ref().map(Checkpointer::file),
         };
         let mut task = T::new(keys, &ctx, resumed)?;
-        serve(node, &mut task, args.readers, checkpoints.as_mut())
+        serve(node, &mut task, args.readers, wait, checkpoints.as_mut())
     })
 }
 
@@ -188,13 +203,14 @@ fn checkpoint<T: Task>(task: &T, checkpoints: &mut Option<&mut Checkpointer>, at
 }
 
 /// Runs `task` on `node` until a stop: waits until `readers` subscribers read its output (as
-/// the topology table counts them), then for each input publishes the output, checkpointing
-/// as it goes. Checks the stop flag at least every [`Task::idle_every`]; ends (after
+/// the topology table counts them), then for each input (waited for as `wait` says)
+/// publishes the output, checkpointing as it goes. Checks the stop flag at least every [`Task::idle_every`]; ends (after
 /// [`Task::finish`] and a last checkpoint) when the task gives up.
 pub fn serve<T: Task>(
     node: &Node,
     task: &mut T,
     readers: usize,
+    wait: Wait,
     mut checkpoints: Option<&mut Checkpointer>,
 ) -> Result<(), ProcessError> {
     debug_assert_eq!(
@@ -211,7 +227,7 @@ pub fn serve<T: Task>(
     }
     let idle = task.idle_every();
     while !node.stopping() {
-        let out = match inbox.recv_timeout(idle)? {
+        let out = match inbox.wait_recv(&wait, idle)? {
             Some(msg) => {
                 let out = task.process(&msg, Instant::now());
                 checkpoint(task, &mut checkpoints, false);

@@ -31,8 +31,9 @@ enum Command {
         #[arg(long, default_value_t = 20)]
         runs: u64,
     },
-    /// The process graph against the floor: an iceoryx2 ping-pong between two processes, then
-    /// the lockstep graph; step time, per hop, and their ratio.
+    /// The process graph against the floor, for each wait strategy: an iceoryx2 ping-pong
+    /// between two processes, then the lockstep graph bare and with the logger; step times,
+    /// steps/s and CPU side by side.
     Ipc {
         /// Round trips of the ping-pong, and steps of the graph.
         #[arg(long, default_value_t = 20_000)]
@@ -40,6 +41,17 @@ enum Command {
         /// The graph config.
         #[arg(long, default_value = "config/sim.toml")]
         config: PathBuf,
+        /// The wait strategies to compare: block, spin, adaptive[:µs], each with an optional
+        /// +hint (the CPU's spin-loop hint between polls instead of sched_yield).
+        #[arg(long, value_delimiter = ',', value_parser = ipc::parse_wait,
+              default_value = "block,spin,spin+hint,adaptive:50,adaptive:200,adaptive:1000")]
+        waits: Vec<somnav_node::wait::Wait>,
+        /// Steps of each realtime run (at 20 and at 200 Hz; 0: none).
+        #[arg(long, default_value_t = 400)]
+        rt_steps: u64,
+        /// Draw the lockstep step-time distributions into this PNG.
+        #[arg(long)]
+        plot: Option<PathBuf>,
     },
     /// (internal) The answering side of the ping-pong.
     #[command(hide = true)]
@@ -47,6 +59,9 @@ enum Command {
         /// The graph name of the ping-pong.
         #[arg(long)]
         graph: String,
+        /// How it waits for a ping.
+        #[arg(long, value_parser = ipc::parse_wait, default_value = "block")]
+        wait: somnav_node::wait::Wait,
     },
 }
 
@@ -61,7 +76,13 @@ fn main() -> anyhow::Result<()> {
             neurons,
             runs,
         } => learn::run(&world, &maps, neurons, runs),
-        Command::Ipc { n, config } => ipc::run(n, &config),
-        Command::Pong { graph } => ipc::pong(&graph),
+        Command::Ipc {
+            n,
+            config,
+            rt_steps,
+            waits,
+            plot,
+        } => ipc::run(n, rt_steps, &config, &waits, plot.as_deref()),
+        Command::Pong { graph, wait } => ipc::pong(&graph, wait),
     }
 }

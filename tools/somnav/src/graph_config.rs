@@ -15,6 +15,7 @@ use somnav_node::config::{
 };
 use somnav_node::payload::BodyTag;
 use somnav_node::topology::{self, Pattern, Role};
+use somnav_node::wait::IpcSpec;
 use somnav_q_learner::QConfig;
 use somnav_sensory_map::MapConfig;
 use somnav_sim::{Body, RobotSpec};
@@ -77,6 +78,9 @@ pub struct GraphConfig {
     /// Whether an operator's program may drive the robot (`remote.py`).
     #[serde(default)]
     pub teleop: TeleopSpec,
+    /// How the processes wait for their input (block, spin, adaptive).
+    #[serde(default)]
+    pub ipc: IpcSpec,
     /// Per-process supervision, and the user's program that plays a role, by process name.
     #[serde(default)]
     pub processes: BTreeMap<String, ProcessTable>,
@@ -622,6 +626,7 @@ impl GraphConfig {
                     .into(),
             ));
         }
+        cfg.ipc.resolve(cfg.mode).map_err(bad)?;
         limits::real("stall_warn_s", cfg.stall_warn_s, 0.1, DAY_S, "seconds").map_err(bad)?;
         limits::real("rate_hz", cfg.rate_hz, 0.01, 1000.0, "steps per second").map_err(bad)?;
         limits::whole(

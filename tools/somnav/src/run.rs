@@ -11,7 +11,7 @@ use somnav_metrics::{MetricsCsv, SlidingWindow, StepAssembler, resume_point};
 use somnav_node::Role;
 use somnav_node::args::EXIT_GAVE_UP;
 use somnav_node::payload::{
-    ActionMsg, GraphStatus, LoggerStats, MAX_BUFFER, MAX_PROCS, SwapReply, SwapRequest,
+    ActionMsg, GraphStatus, LoggerStats, MAX_PROCS, Payload, SwapReply, SwapRequest,
 };
 use somnav_node::swap::SwapServer;
 use somnav_node::viewer::SpawnedViewer;
@@ -600,8 +600,10 @@ pub fn run(
 ) -> anyhow::Result<()> {
     let steps = args.last_step;
     let node = Node::open(&args.graph, "launcher", Role::Launcher)?;
-    // Subscribe before any process starts, so no step's message is missed.
-    let actions = node.subscriber::<ActionMsg>(MAX_BUFFER)?;
+    // Subscribe before any process starts, so no step's message is missed. A polling reader
+    // (no listener): the Q-learner's notify never wakes the launcher, which takes the
+    // decisions in batches, a 4096-deep buffer of them (160 ms at 25 000 steps/s).
+    let actions = node.reader::<ActionMsg>(ActionMsg::MAX_BUFFER)?;
     // Before the processes too: each writer counts its readers among the subscribers it
     // waits for (`LaunchArgs::progress`). (Opened later, it made the launcher's own reader of
     // the actions miss tens of steps in 2 runs of 4.)

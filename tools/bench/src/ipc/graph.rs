@@ -1,0 +1,275 @@
+//! The lockstep graph measured: the real processes, started as the launcher starts them, with
+//! the graph config's `[ipc]` table set to the strategy under test. The bench takes the
+//! launcher's place as a *polling* reader of the actions, so it costs the graph no wake-up,
+//! and times each step from the actions' own stamps (the Q-learner's clock at each decision).
+
+use somnav::GraphConfig;
+use somnav::graph_config::BodyKind;
+use somnav::launch::{self, LaunchArgs};
+use somnav_node::Node;
+use somnav_node::payload::{ActionMsg, LoggerStats, Payload, SensorFrame, WheelCommand, stamp_now};
+use somnav_node::topology::Role;
+use somnav_node::wait::{Relax, Strategy, Wait};
+use std::path::{Path, PathBuf};
+use std::process::Child;
+use std::time::{Duration, Instant};
+
+/// A lockstep run measured.
+pub struct Lockstep {
+    /// Step times, µs (between two consecutive decisions).
+    pub steps: Vec<f64>,
+    /// Steps per second over the measured steps.
+    pub rate: f64,
+    /// CPU seconds per 1000 steps, summed over the graph's processes.
+    pub cpu_per_1000: f64,
+    /// The logger's last count of itself, if one ran.
+    pub logger: Option<LoggerStats>,
+    /// Decisions the Q-learner sent again (for frames the body sent again after 250 ms).
+    pub resent: u64,
+}
+
+/// `config` with its `[ipc]` table set to `wait`, its world made absolute, and in realtime at
+/// `rate_hz` if given, written into `dir`: the file the processes of a measured run read.
+fn config_with(
+    config: &Path,
+    wait: &Wait,
+    rate_hz: Option<f64>,
+    dir: &Path,
+) -> anyhow::Result<PathBuf> {
+    let cfg = GraphConfig::load(config)?;
+    let text = std::fs::read_to_string(config)?;
+    let mut table: toml::Table = toml::from_str(&text)?;
+    table.insert(
+        "world".into(),
+        toml::Value::String(cfg.world.display().to_string()),
+    );
+    if let Some(hz) = rate_hz {
+        table.insert("mode".into(), "realtime".into());
+        table.insert("rate_hz".into(), hz.into());
+    }
+    let mut ipc = toml::Table::new();
+    let strategy = match wait.strategy {
+        Strategy::Block => "block",
+        Strategy::Spin => "spin",
+        Strategy::Adaptive => "adaptive",
+    };
+    ipc.insert("wait".into(), strategy.into());
+    ipc.insert("spin_us".into(), (wait.spin.as_micros() as i64).into());
+    let relax = match wait.relax {
+        Relax::Yield => "yield",
+        Relax::Hint => "hint",
+    };
+    ipc.insert("relax".into(), relax.into());
+    table.insert("ipc".into(), toml::Value::Table(ipc));
+    let path = dir.join("graph.toml");
+    std::fs::write(&path, toml::to_string(&table)?)?;
+    Ok(path)
+}
+
+/// A fresh scratch folder of the bench for runs of `kind`.
+fn scratch(kind: &str) -> anyhow::Result<PathBuf> {
+    let tmp = std::env::temp_dir().join(format!("somnav-bench-{}-{kind}", std::process::id()));
+    std::fs::create_dir_all(&tmp)?;
+    Ok(tmp)
+}
+
+/// What the launcher would start for `config` waiting as `wait` (in realtime at `rate_hz` if
+/// given), its files in `tmp`.
+fn launch_args(
+    config: &Path,
+    wait: &Wait,
+    rate_hz: Option<f64>,
+    logger: bool,
+    tmp: &Path,
+) -> anyhow::Result<LaunchArgs> {
+    let config = config_with(config, wait, rate_hz, tmp)?;
+    let cfg = GraphConfig::load(&config)?;
+    Ok(LaunchArgs {
+        config,
+        graph: format!(
+            "benchg{}{}",
+            std::process::id(),
+            tmp.file_name()
+                .map_or(String::new(), |f| f.to_string_lossy().replace('-', ""))
+        ),
+        seed: cfg.seed,
+        state_dir: tmp.join("state"),
+        logger,
+        logger_sinks: vec![
+            "--record".into(),
+            tmp.join("bench.rrd").display().to_string(),
+        ],
+        raw: None,
+        last_step: None,
+        part: None,
+        externals: cfg.externals(),
+        // The bench reads the actions itself and watches nothing else.
+        progress: false,
+    })
+}
+
+/// Starts the processes of `args` as the launcher does, in its order.
+fn start(args: &LaunchArgs) -> anyhow::Result<Vec<(Role, Child)>> {
+    let mut procs = Vec::new();
+    for role in args.processes() {
+        procs.push((role, launch::spawn(role, BodyKind::Sim, args, false, 1)?));
+    }
+    Ok(procs)
+}
+
+/// Stops `procs` in reverse start order.
+fn stop_all(procs: &mut [(Role, Child)]) {
+    let deadline = Instant::now() + Duration::from_secs(2);
+    for (_, child) in procs.iter_mut().rev() {
+        launch::stop(child, deadline);
+    }
+}
+
+/// Runs the graph of `config` in lockstep for `n` steps after a warm-up, its readers waiting
+/// as `wait` says, with or without the logger recording to a `.rrd` file.
+pub fn lockstep(n: u64, config: &Path, wait: &Wait, logger: bool) -> anyhow::Result<Lockstep> {
+    let tmp = scratch(if logger { "logged" } else { "bare" })?;
+    let args = launch_args(config, wait, None, logger, &tmp)?;
+    // The bench reads what the launcher reads: it takes the launcher's place.
+    let node = Node::open(&args.graph, "bench", Role::Launcher)?;
+    let actions = node.reader::<ActionMsg>(ActionMsg::MAX_BUFFER)?;
+    let stats = node.subscriber::<LoggerStats>(1)?;
+    let mut procs = start(&args)?;
+    let pids: Vec<u32> = procs.iter().map(|(_, c)| c.id()).collect();
+    let warmup = 500;
+    let total = n + warmup;
+    let mut stamps = Vec::with_capacity(total as usize);
+    let (mut cpu_from, mut cpu_to) = (0.0, 0.0);
+    let mut heard = Instant::now();
+    let mut resent = 0u64;
+    while (stamps.len() as u64) < total {
+        let mut got = false;
+        while let Some(a) = actions.try_recv()? {
+            got = true;
+            // The answer to a frame the body sent again (no command for 250 ms: a stalled
+            // disk under a checkpoint) is the same decision again.
+            if a.seq == stamps.len() as u64 {
+                resent += 1;
+                continue;
+            }
+            let expected = stamps.len() as u64 + 1;
+            anyhow::ensure!(
+                a.seq == expected,
+                "the bench read step {} where {expected} was due: its reader fell behind",
+                a.seq
+            );
+            stamps.push(a.stamp_ns);
+            if a.seq == warmup {
+                cpu_from = super::cpu_of(&pids);
+            }
+            if a.seq == total {
+                cpu_to = super::cpu_of(&pids);
+                break;
+            }
+        }
+        if got {
+            heard = Instant::now();
+        } else {
+            anyhow::ensure!(
+                heard.elapsed() < Duration::from_secs(5),
+                "the graph stalled at step {} ({})",
+                stamps.len(),
+                wait.label()
+            );
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    }
+    // The graph first; the logger once it has caught up (its last count leaves with it).
+    let deadline = Instant::now() + Duration::from_secs(2);
+    for (_, child) in procs.iter_mut().rev().filter(|p| p.0 != Role::Logger) {
+        launch::stop(child, deadline);
+    }
+    let mut last = None;
+    if logger {
+        let deadline = Instant::now() + Duration::from_secs(60);
+        while last.is_none_or(|l: LoggerStats| l.steps < total) && Instant::now() < deadline {
+            if let Some(l) = stats.recv_timeout(Duration::from_millis(100))? {
+                last = Some(l);
+            }
+        }
+        for (_, child) in procs.iter_mut().filter(|p| p.0 == Role::Logger) {
+            launch::stop(child, Instant::now() + Duration::from_secs(120));
+        }
+    }
+    let _ = std::fs::remove_dir_all(&tmp);
+    let measured = &stamps[warmup as usize - 1..];
+    let secs = (measured[measured.len() - 1] - measured[0]) as f64 / 1e9;
+    let steps: Vec<f64> = measured
+        .windows(2)
+        .map(|w| w[1].saturating_sub(w[0]) as f64 / 1e3)
+        .collect();
+    Ok(Lockstep {
+        rate: steps.len() as f64 / secs,
+        steps,
+        cpu_per_1000: (cpu_to - cpu_from) * 1000.0 / n as f64,
+        logger: last,
+        resent,
+    })
+}
+
+/// A realtime run measured: the sensor-to-motor latency of each step (the body publishes the
+/// frame → a reader of the wheel commands that waits as the body does has the command for it:
+/// four hops, the last one the body's own), and each process's share of a core.
+pub struct Realtime {
+    /// Latencies, µs.
+    pub latencies: Vec<f64>,
+    /// Each process's CPU over the measured time, % of one core.
+    pub cpu: Vec<(&'static str, f64)>,
+}
+
+/// Runs the graph of `config` in realtime at `rate_hz` for `n` measured steps, its readers
+/// waiting as `wait` says. The bench reads the wheel commands as the body does (woken by the
+/// motor's notify, or polling, as `wait` says) and times each against its frame's stamp (the
+/// body's clock when it published it).
+pub fn realtime(n: u64, rate_hz: f64, config: &Path, wait: &Wait) -> anyhow::Result<Realtime> {
+    let tmp = scratch(&format!("rt{}", rate_hz as u64))?;
+    let args = launch_args(config, wait, Some(rate_hz), false, &tmp)?;
+    let node = Node::open(&args.graph, "bench", Role::Launcher)?;
+    let _actions = node.reader::<ActionMsg>(ActionMsg::MAX_BUFFER)?;
+    let watch = Node::open(&args.graph, "bench-watch", Role::Client)?;
+    let frames = watch.reader::<SensorFrame>(64)?;
+    let wheels = watch.subscriber::<WheelCommand>(64)?;
+    let mut procs = start(&args)?;
+    let pids: Vec<u32> = procs.iter().map(|(_, c)| c.id()).collect();
+    let warmup = 20;
+    let mut stamps = std::collections::HashMap::new();
+    let mut latencies = Vec::with_capacity(n as usize);
+    let (mut cpu_from, mut wall_from) = (Vec::new(), Instant::now());
+    while (latencies.len() as u64) < n {
+        let Some(w) = wheels.wait_recv(wait, Duration::from_secs(5))? else {
+            anyhow::bail!("the realtime graph stalled ({})", wait.label());
+        };
+        let now = stamp_now();
+        while let Some(f) = frames.try_recv()? {
+            stamps.insert(f.seq, f.stamp_ns);
+        }
+        let Some(t) = stamps.remove(&w.seq).filter(|_| w.stop.get() != Some(true)) else {
+            continue;
+        };
+        if w.seq == warmup {
+            cpu_from = pids.iter().map(|&p| super::cpu::seconds(p)).collect();
+            wall_from = Instant::now();
+        } else if w.seq > warmup {
+            latencies.push(now.saturating_sub(t) as f64 / 1e3);
+        }
+    }
+    let wall = wall_from.elapsed().as_secs_f64();
+    let cpu = procs
+        .iter()
+        .zip(&cpu_from)
+        .map(|((role, child), from)| {
+            let used = super::cpu::seconds(child.id())
+                .zip(*from)
+                .map_or(f64::NAN, |(b, a)| b - a);
+            (role.name(), 100.0 * used / wall)
+        })
+        .collect();
+    stop_all(&mut procs);
+    let _ = std::fs::remove_dir_all(&tmp);
+    Ok(Realtime { latencies, cpu })
+}
