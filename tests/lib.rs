@@ -314,6 +314,35 @@ pub fn config_text(name: &str) -> String {
         )
 }
 
+/// Runs the graph of `config` (a path, or relative to the repository) as `graph` for `steps`
+/// with `seed` to completion, metrics into `dir`, plus `extra` arguments; its stderr. Panics
+/// with the launcher's stderr if it fails.
+pub fn run_config_to(
+    config: impl AsRef<std::ffi::OsStr>,
+    dir: &Path,
+    graph: &str,
+    steps: u64,
+    seed: u64,
+    extra: &[&std::ffi::OsStr],
+) -> String {
+    let out = somnav()
+        .arg("run")
+        .arg(config)
+        .args(["--graph", graph])
+        .arg("--steps")
+        .arg(steps.to_string())
+        .arg("--seed")
+        .arg(seed.to_string())
+        .arg("--out")
+        .arg(dir)
+        .args(extra)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(out.status.success(), "{err}");
+    err
+}
+
 /// The number after `key` in `somnav status --graph graph` (0 before the graph answers).
 pub fn status_number(graph: &str, key: &str) -> u64 {
     let out = somnav()

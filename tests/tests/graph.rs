@@ -8,8 +8,8 @@ use somnav_q_learner::Selector;
 use somnav_sim::World;
 use somnav_tests::{
     Table, collisions_per_100, compare_metrics, frame_times, graph_name, in_process_csv, pids_of,
-    quantile, rerun_rrd, rerun_venv, residue, root, rrd_script, scratch, signal, somnav,
-    step_times, wait_until,
+    quantile, rerun_rrd, rerun_venv, residue, root, rrd_script, run_config_to, scratch, signal,
+    somnav, step_times, wait_until,
 };
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
@@ -42,31 +42,6 @@ fn assert_same_csv(got: &str, want: &str) {
 /// plus `extra` arguments; panics with the launcher's stderr if it fails.
 fn run_to(dir: &Path, graph: &str, steps: u64, seed: u64, extra: &[&std::ffi::OsStr]) -> String {
     run_config_to("config/sim.toml", dir, graph, steps, seed, extra)
-}
-
-/// `run_to` with the graph config `config`.
-fn run_config_to(
-    config: &str,
-    dir: &Path,
-    graph: &str,
-    steps: u64,
-    seed: u64,
-    extra: &[&std::ffi::OsStr],
-) -> String {
-    let out = somnav()
-        .args(["run", config, "--graph", graph])
-        .arg("--steps")
-        .arg(steps.to_string())
-        .arg("--seed")
-        .arg(seed.to_string())
-        .arg("--out")
-        .arg(dir)
-        .args(extra)
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&out.stderr).into_owned();
-    assert!(out.status.success(), "{err}");
-    err
 }
 
 /// Collisions per 100 steps of the random policy over 5000 steps with `seed`, in-process.

@@ -2,37 +2,7 @@
 //! its binary: the `spin` graph holds both cores while it runs, and the other end-to-end
 //! tests must not share the machine with it (cargo runs test binaries one after another).
 
-use somnav_tests::{config_text, graph_name, in_process_csv, residue, scratch, somnav};
-
-/// Runs `config` for `steps` with `seed` to completion, metrics into `dir`.
-fn run_config_to(
-    config: &std::path::Path,
-    dir: &std::path::Path,
-    graph: &str,
-    steps: u64,
-    seed: u64,
-) {
-    let out = somnav()
-        .arg("run")
-        .arg(config)
-        .args([
-            "--graph",
-            graph,
-            "--steps",
-            &steps.to_string(),
-            "--seed",
-            &seed.to_string(),
-        ])
-        .arg("--out")
-        .arg(dir)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-}
+use somnav_tests::{config_text, graph_name, in_process_csv, residue, run_config_to, scratch};
 
 #[test]
 fn every_wait_strategy_reproduces_the_in_process_run_exactly() {
@@ -52,7 +22,7 @@ fn every_wait_strategy_reproduces_the_in_process_run_exactly() {
         let cfg = dir.join("sim.toml");
         std::fs::write(&cfg, format!("{}\n[ipc]\n{ipc}\n", config_text("sim.toml"))).unwrap();
         let graph = graph_name(&format!("wait{label}"));
-        run_config_to(&cfg, &dir, &graph, steps, 7);
+        run_config_to(&cfg, &dir, &graph, steps, 7, &[]);
         let got = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
         assert_eq!(got.lines().count() as u64, steps + 1, "{label}");
         assert_eq!(

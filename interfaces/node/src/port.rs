@@ -699,6 +699,19 @@ mod tests {
         assert!(e.contains(&format!("somnav/{graph}/sensor_frame")), "{e}");
     }
 
+    /// A forward move at step `seq`.
+    fn forward(seq: u64) -> WheelCommand {
+        WheelCommand {
+            seq,
+            source: Source::SIM,
+            action: 2,
+            stop: Flag::NO,
+            left: 4.0,
+            right: 4.0,
+            duration_ms: 250,
+        }
+    }
+
     #[test]
     fn an_adaptive_reader_polls_across_a_periodic_message_it_expects() {
         use crate::payload::stamp_now;
@@ -714,15 +727,7 @@ mod tests {
             for k in 1..=15u32 {
                 std::thread::sleep((t0 + Duration::from_millis(20) * k) - Instant::now());
                 // The send's time rides in `seq`.
-                let cmd = WheelCommand {
-                    seq: stamp_now(),
-                    source: Source::SIM,
-                    action: 2,
-                    stop: Flag::NO,
-                    left: 4.0,
-                    right: 4.0,
-                    duration_ms: 250,
-                };
+                let cmd = forward(stamp_now());
                 outbox.send(cmd).unwrap();
             }
         });
@@ -756,15 +761,7 @@ mod tests {
             "the motor does not read its own output"
         );
         assert_eq!(outbox.subscribers(), 1);
-        let cmd = WheelCommand {
-            seq: 9,
-            source: Source::SIM,
-            action: 2,
-            stop: Flag::NO,
-            left: 4.0,
-            right: 4.0,
-            duration_ms: 250,
-        };
+        let cmd = forward(9);
         outbox.send(cmd).unwrap();
         assert_eq!(
             inbox.recv_timeout(Duration::from_secs(1)).unwrap(),
