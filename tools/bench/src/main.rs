@@ -49,6 +49,9 @@ enum Command {
         /// Steps of each realtime run (at 20 and at 200 Hz; 0: none).
         #[arg(long, default_value_t = 400)]
         rt_steps: u64,
+        /// Hold the launcher's progress watch in the lockstep runs, as `somnav run` does.
+        #[arg(long)]
+        progress: bool,
         /// Draw the lockstep step-time distributions into this PNG.
         #[arg(long)]
         plot: Option<PathBuf>,
@@ -81,8 +84,9 @@ fn main() -> anyhow::Result<()> {
             config,
             rt_steps,
             waits,
+            progress,
             plot,
-        } => ipc::run(n, rt_steps, &config, &waits, plot.as_deref()),
+        } => ipc::run(n, rt_steps, &config, &waits, progress, plot.as_deref()),
         Command::Pong { graph, wait } => ipc::pong(&graph, wait),
     }
 }

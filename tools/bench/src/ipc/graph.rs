@@ -6,6 +6,7 @@
 use somnav::GraphConfig;
 use somnav::graph_config::BodyKind;
 use somnav::launch::{self, LaunchArgs};
+use somnav::progress::Progress;
 use somnav_node::Node;
 use somnav_node::payload::{ActionMsg, LoggerStats, Payload, SensorFrame, WheelCommand, stamp_now};
 use somnav_node::topology::Role;
@@ -103,7 +104,7 @@ fn launch_args(
         last_step: None,
         part: None,
         externals: cfg.externals(),
-        // The bench reads the actions itself and watches nothing else.
+        // The bench reads the actions itself; `lockstep` may add the launcher's watch.
         progress: false,
     })
 }
@@ -127,9 +128,20 @@ fn stop_all(procs: &mut [(Role, Child)]) {
 
 /// Runs the graph of `config` in lockstep for `n` steps after a warm-up, its readers waiting
 /// as `wait` says, with or without the logger recording to a `.rrd` file.
-pub fn lockstep(n: u64, config: &Path, wait: &Wait, logger: bool) -> anyhow::Result<Lockstep> {
+/// With `progress`, the bench also holds the launcher's progress watch (a polling reader of
+/// one sample on each per-step topic, counted among each writer's readers), as `somnav run`
+/// does, and looks at it every millisecond.
+pub fn lockstep(
+    n: u64,
+    config: &Path,
+    wait: &Wait,
+    logger: bool,
+    progress: bool,
+) -> anyhow::Result<Lockstep> {
     let tmp = scratch(if logger { "logged" } else { "bare" })?;
-    let args = launch_args(config, wait, None, logger, &tmp)?;
+    let mut args = launch_args(config, wait, None, logger, &tmp)?;
+    args.progress = progress;
+    let mut watch = progress.then(|| Progress::open(&args.graph)).transpose()?;
     // The bench reads what the launcher reads: it takes the launcher's place.
     let node = Node::open(&args.graph, "bench", Role::Launcher)?;
     let actions = node.reader::<ActionMsg>(ActionMsg::MAX_BUFFER)?;
@@ -166,6 +178,9 @@ pub fn lockstep(n: u64, config: &Path, wait: &Wait, logger: bool) -> anyhow::Res
                 cpu_to = super::cpu_of(&pids);
                 break;
             }
+        }
+        if let Some(w) = &mut watch {
+            w.poll()?;
         }
         if got {
             heard = Instant::now();

@@ -70,12 +70,14 @@ fn quantiles(v: &mut [f64]) -> (f64, f64, f64) {
 
 /// Runs the ping-pong, the lockstep graph (`n` steps) and the realtime graph (`rt_steps` at
 /// 20 and 200 Hz) with each of `waits` and prints the figures side by side; draws the
-/// lockstep step times into `plot` if given.
+/// lockstep step times into `plot` if given. With `progress` the lockstep runs also hold the
+/// launcher's progress watch.
 pub fn run(
     n: u64,
     rt_steps: u64,
     config: &Path,
     waits: &[Wait],
+    progress: bool,
     plot: Option<&Path>,
 ) -> anyhow::Result<()> {
     println!("iceoryx2 ping-pong, 2 processes, {n} round trips (one-way hop):");
@@ -92,7 +94,12 @@ pub fn run(
         );
     }
     println!(
-        "lockstep graph (sim + sensory-map + q-learner + motor), {n} steps; then with the logger recording to a .rrd:"
+        "lockstep graph (sim + sensory-map + q-learner + motor{}), {n} steps; then with the logger recording to a .rrd:",
+        if progress {
+            ", the launcher's progress watch"
+        } else {
+            ""
+        }
     );
     println!(
         "  {:<22} {:>8} {:>9} {:>8} {:>9} {:>10} | {:>8} {:>6} {:>8} {:>10} {:>7}",
@@ -110,9 +117,9 @@ pub fn run(
     );
     let mut curves = Vec::new();
     for w in waits {
-        let mut bare = graph::lockstep(n, config, w, false)?;
+        let mut bare = graph::lockstep(n, config, w, false, progress)?;
         let (med, p99, p999) = quantiles(&mut bare.steps);
-        let mut logged = graph::lockstep(n, config, w, true)?;
+        let mut logged = graph::lockstep(n, config, w, true, progress)?;
         let (_, lp99, _) = quantiles(&mut logged.steps);
         let (recorded, gaps) = logged.logger.map_or((0, 0), |l| (l.steps, l.gaps));
         let missed = if recorded < n + 500 {
