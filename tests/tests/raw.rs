@@ -6,7 +6,7 @@
 //! recordings are refused by name.
 
 use somnav_node::Role;
-use somnav_node::payload::SensorFrame;
+use somnav_node::payload::{GraphStatus, SensorFrame};
 use somnav_node::raw::{self, RawReader};
 use somnav_tests::{
     Robot, bin_dir, config_text, graph_name, pids_of, scratch, signal, somnav, start_robot,
@@ -143,6 +143,12 @@ fn a_lockstep_run_is_recorded_whole_and_replays_to_the_same_decisions_and_checkp
         assert_eq!(records.len(), ours.records.len(), "{topic}");
         assert!(!records.is_empty(), "{topic}");
     }
+    // The launcher's last status, sent as the run ends, says where it stopped (a run shorter
+    // than the status period still has one).
+    let statuses = RawReader::open(&raw::path(&rawdir, "status")).unwrap();
+    let last = statuses.records.last().unwrap();
+    let last = raw::decode::<GraphStatus>(&last.payload).unwrap();
+    assert_eq!(last.step, 2000);
     // The CSV export: a row per record, the time first.
     let out = somnav()
         .args(["raw", "export"])

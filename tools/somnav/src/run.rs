@@ -802,15 +802,22 @@ pub fn run(
             let _ = std::io::stderr().flush();
         }
     }
-    let recording_failed = shut_down(
+    // The last decisions in flight still complete steps.
+    while let Some(a) = actions.try_recv()? {
+        log.push(&a)?;
+    }
+    // The last status, as the run ends: a run shorter than the period still leaves one, and
+    // `somnav status` and the raw recording see where it stopped.
+    logged.update()?;
+    status_out.send(status(
         args,
         &mut slots,
-        &mut log,
-        &actions,
-        &mut logged,
-        &events,
+        bridge.as_ref(),
+        &log,
+        &logged.total(),
         started,
-    )?;
+    ))?;
+    let recording_failed = shut_down(args, &mut slots, &mut log, &mut logged, &events, started)?;
     // The bridge last: what the other hosts still need of this one's end goes out.
     if let Some(b) = &mut bridge {
         b.stop(GRACE);
@@ -892,16 +899,11 @@ fn shut_down(
     args: &LaunchArgs,
     slots: &mut [Slot],
     log: &mut StepLog,
-    actions: &Inbox<ActionMsg>,
     logged: &mut LoggerWatch,
     events: &Events,
     started: Instant,
 ) -> anyhow::Result<Option<String>> {
     let secs = started.elapsed().as_secs_f64();
-    // The last decisions in flight still complete steps.
-    while let Some(a) = actions.try_recv()? {
-        log.push(&a)?;
-    }
     let done = log.step();
     events.info(done, &format!("the graph stops after {done} steps"));
     for (name, status) in stop(slots, |s| !s.role.observes(), GRACE) {

@@ -34,7 +34,8 @@ impl ProcStatus {
     }
 }
 
-/// The running graph as the launcher publishes it twice a second, for `somnav status`.
+/// The running graph as the launcher publishes it twice a second and once as the run ends,
+/// for `somnav status` and the raw recording.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
 #[type_name("somnav::GraphStatus@7")]
 #[repr(C)]
