@@ -559,17 +559,6 @@ impl<T: Payload> Inbox<T> {
             Ok(_) | Err(ListenerWaitError::InterruptSignal) => Ok(()),
             Err(e) => Err(err("cannot wait on", T::TOPIC, e)),
         };
-        drain(listener)?;
-        // One already there needs no sleep (a broken connection sleeps: the receive after it
-        // reports the error, and a reader that cannot tell must not turn into a busy one).
-        if self.subscriber.has_samples().unwrap_or(false) {
-            return Ok(());
-        }
-        let left = until.saturating_duration_since(Instant::now());
-        let ts = libc::timespec {
-            tv_sec: left.as_secs() as libc::time_t,
-            tv_nsec: left.subsec_nanos() as libc::c_long,
-        };
         let mut fd = libc::pollfd {
             // SAFETY: the listener owns the descriptor for as long as it lives; it is only
             // polled here, never closed or read.
@@ -577,14 +566,41 @@ impl<T: Payload> Inbox<T> {
             events: libc::POLLIN,
             revents: 0,
         };
-        // SAFETY: one pollfd and a timespec of this frame, no signal mask. An interrupted
-        // wait (a signal) just returns: the caller sees the stop flag.
-        let ready = unsafe { libc::ppoll(&mut fd, 1, &ts, std::ptr::null()) };
-        if ready > 0 {
-            self.woken_early.set(self.woken_early.get() + 1);
+        loop {
             drain(listener)?;
+            // One already there needs no sleep (a broken connection sleeps: the receive after
+            // it reports the error, and a reader that cannot tell must not turn into a busy
+            // one).
+            if self.subscriber.has_samples().unwrap_or(false) {
+                return Ok(());
+            }
+            let left = until.saturating_duration_since(Instant::now());
+            let ts = libc::timespec {
+                tv_sec: left.as_secs() as libc::time_t,
+                tv_nsec: left.subsec_nanos() as libc::c_long,
+            };
+            // SAFETY: one pollfd and a timespec of this frame, no signal mask. An interrupted
+            // wait (a signal) just returns: the caller sees the stop flag.
+            match unsafe { libc::ppoll(&mut fd, 1, &ts, std::ptr::null()) } {
+                0 => {
+                    let mut c = self.cadence.get();
+                    c.woke(until, Instant::now());
+                    self.cadence.set(c);
+                    return Ok(());
+                }
+                // A notification with no message behind it is the late one of a message found
+                // by polling (the writer publishes, then notifies): taken off at the loop's
+                // top, and the sleep goes on, else the reader would poll until the next is due.
+                ready if ready > 0 && !self.subscriber.has_samples().unwrap_or(true) => {}
+                ready => {
+                    if ready > 0 {
+                        self.woken_early.set(self.woken_early.get() + 1);
+                        drain(listener)?;
+                    }
+                    return Ok(());
+                }
+            }
         }
-        Ok(())
     }
 
     /// The next message, sleeping in the listener up to `timeout` for one to arrive (a
@@ -747,6 +763,37 @@ mod tests {
         // Once the cadence is known (after 4 gaps) the reader sleeps until just before each
         // message and finds it polling: none wakes it early (µs late: {late:?}).
         assert!(woken[5..14].iter().all(|w| *w == (0, true)), "{woken:?}");
+    }
+
+    #[test]
+    fn a_notification_with_no_message_behind_it_does_not_end_a_sleep() {
+        let graph = format!("unit4-{}", std::process::id());
+        let body = Node::open(&graph, "sim", Role::Body).unwrap();
+        let inbox = body.subscriber::<WheelCommand>(4).unwrap();
+        let (go, started) = std::sync::mpsc::channel();
+        let (ready, opened) = std::sync::mpsc::channel();
+        let g = graph.clone();
+        let writer = std::thread::spawn(move || {
+            let motor = Node::open(&g, "motor", Role::Motor).unwrap();
+            let outbox = motor.publisher::<WheelCommand>().unwrap();
+            ready.send(()).unwrap();
+            started.recv().unwrap();
+            // The late notify of a message the reader already found polling...
+            std::thread::sleep(Duration::from_millis(10));
+            outbox.notifier.notify().unwrap();
+            // ... then the next message.
+            std::thread::sleep(Duration::from_millis(40));
+            outbox.send(forward(2)).unwrap();
+        });
+        opened.recv().unwrap();
+        go.send(()).unwrap();
+        inbox
+            .sleep_until(Instant::now() + Duration::from_secs(10))
+            .unwrap();
+        // The sleep went on past the notify that had no message, and the message ended it.
+        assert_eq!(inbox.try_recv().unwrap(), Some(forward(2)));
+        assert_eq!(inbox.woken_early.get(), 1);
+        writer.join().unwrap();
     }
 
     #[test]

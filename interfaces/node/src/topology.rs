@@ -80,6 +80,15 @@ impl Role {
         )
     }
 
+    /// Whether it is a hop of the control loop (body → sensory map → Q-learner → motor):
+    /// what `[ipc] affinity = "split"` keeps on a core of its own.
+    pub const fn in_loop(self) -> bool {
+        matches!(
+            self,
+            Role::Body | Role::SensoryMap | Role::QLearner | Role::Motor
+        )
+    }
+
     /// Whether it only watches the graph (the logger, the recorder): it polls, is started
     /// before the control loop and stopped after it, and the loop never waits on it.
     pub const fn observes(self) -> bool {

@@ -10,6 +10,7 @@
 //! notification pending, so the writer's next `notify` is an atomic compare, no system call.)
 
 use crate::config::Mode;
+use crate::topology::Role;
 use serde::Deserialize;
 use std::time::{Duration, Instant};
 
@@ -48,6 +49,36 @@ pub struct IpcSpec {
     pub spin_us: Option<u64>,
     /// Between two polls.
     pub relax: Relax,
+    /// Which CPUs the launcher runs each process on.
+    pub affinity: Affinity,
+}
+
+/// Which CPUs the launcher runs a graph's processes on (`[ipc] affinity`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Affinity {
+    /// Wherever the kernel puts them: a machine that runs more than one graph shares its
+    /// cores out evenly.
+    #[default]
+    Any,
+    /// The control loop on the first CPU the launcher may use, every other process it
+    /// starts (the logger, the recorder, `[[node]]`s, the bridge) on the others: the
+    /// logger's encoding no longer takes the core a hop of the ring needs next (lockstep with
+    /// the logger, 2 cores: step p99 44 µs instead of 178, 40 % less CPU; `somnav-bench
+    /// ipc`). The default is `any` as a 20 Hz realtime graph polling on one core was slower.
+    Split,
+}
+
+impl Affinity {
+    /// The CPUs a process of `role` runs on, out of the launcher's `allowed` ones (in
+    /// order); `None`: wherever the kernel puts it (also `split` with one CPU).
+    pub fn cpus(self, role: Role, allowed: &[usize]) -> Option<Vec<usize>> {
+        match (self, allowed) {
+            (Affinity::Any, _) | (Affinity::Split, [] | [_]) => None,
+            (Affinity::Split, [first, ..]) if role.in_loop() => Some(vec![*first]),
+            (Affinity::Split, [_, rest @ ..]) => Some(rest.to_vec()),
+        }
+    }
 }
 
 /// `adaptive`'s budget when the config names none, µs: a lockstep ring's round trip of
@@ -127,10 +158,11 @@ impl Wait {
             Strategy::Spin => poll_only(end),
             Strategy::Adaptive => {
                 match cadence.due() {
-                    // Realtime: sleep until a budget before it is due (the sleep itself ends a
-                    // timer's wake-up late), poll until half a budget after.
-                    Some(due) if due > now + self.spin => Plan {
-                        sleep_first: Some((due - self.spin).min(end)),
+                    // Realtime: sleep until a budget before it is due, and earlier by as much
+                    // as this reader's timer has been waking it late; poll until half a budget
+                    // after.
+                    Some(due) if due > now + self.spin + cadence.lead() => Plan {
+                        sleep_first: Some((due - self.spin - cadence.lead()).min(end)),
                         poll_until: (due + self.spin / 2).min(end),
                     },
                     // A ring's next message, due within the budget (or late): poll for it.
@@ -178,10 +210,18 @@ pub struct Cadence {
     /// polling within a microsecond, so the phase follows the early ones at once and the late
     /// ones only by an eighth.
     phase: Option<Instant>,
+    /// How late the timer has been waking this reader (the upper envelope of the recent
+    /// wake-ups, falling by a sixteenth of the gap each time): a long sleep on a virtual
+    /// machine ends 0.1-0.2 ms late, which would eat the whole budget.
+    lead: Duration,
 }
 
 /// Gaps in a row within a tenth of each other before a cadence is trusted.
 const STEADY: u32 = 3;
+
+/// The most a sleep is ended early for the timer's lateness: a wake-up later than this is a
+/// preempted reader, not a late timer, and must not make it poll for milliseconds.
+const MAX_LEAD: Duration = Duration::from_millis(1);
 
 impl Cadence {
     /// A message came at `at`.
@@ -209,6 +249,21 @@ impl Cadence {
             _ => at,
         });
         self.last = Some(at);
+    }
+
+    /// A timed sleep that should have ended at `until` ended at `at`.
+    pub fn woke(&mut self, until: Instant, at: Instant) {
+        let late = at.saturating_duration_since(until).min(MAX_LEAD);
+        self.lead = if late >= self.lead {
+            late
+        } else {
+            self.lead - (self.lead - late) / 16
+        };
+    }
+
+    /// How much earlier than planned a sleep should end, for the timer's lateness.
+    pub fn lead(&self) -> Duration {
+        self.lead
     }
 
     /// When the next message is due, once the gaps have been steady.
@@ -301,6 +356,40 @@ mod tests {
     }
 
     #[test]
+    fn a_reader_whose_timer_wakes_it_late_sleeps_that_much_less() {
+        let now = Instant::now();
+        let us = Duration::from_micros;
+        let mut c = Cadence::default();
+        for k in 0..5u32 {
+            c.arrived(now - Duration::from_millis(40) - Duration::from_millis(50) * (4 - k));
+        }
+        let due = now + Duration::from_millis(10);
+        // Woken 150 µs late: the lead is that, at once.
+        c.woke(now, now + us(150));
+        assert_eq!(c.lead(), us(150));
+        // 50 µs late next: the lead falls by a sixteenth of the 100 µs gap, 143.75 µs.
+        c.woke(now, now + us(50));
+        assert_eq!(c.lead(), Duration::from_nanos(143_750));
+        // Early counts as on time (143 750 - 143 750/16 ns); 5 ms late (preempted) as 1 ms.
+        c.woke(now + us(10), now);
+        assert_eq!(c.lead(), Duration::from_nanos(134_766));
+        c.woke(now, now + Duration::from_millis(5));
+        assert_eq!(c.lead(), MAX_LEAD);
+        // The sleep before the due message ends the budget and the lead early.
+        let w = Wait {
+            strategy: Strategy::Adaptive,
+            ..Wait::default()
+        };
+        assert_eq!(
+            w.plan(&c, now, Duration::from_millis(50)),
+            Plan {
+                sleep_first: Some(due - us(200) - MAX_LEAD),
+                poll_until: due + us(100)
+            }
+        );
+    }
+
+    #[test]
     fn a_cadence_is_trusted_after_steady_gaps_and_lost_on_a_break() {
         let t0 = Instant::now();
         let ms = Duration::from_millis;
@@ -339,5 +428,26 @@ mod tests {
             e.contains("at most 1000") && e.contains("wait = \"spin\""),
             "{e}"
         );
+        let e = parse::<Keys>("[ipc]\naffinity = \"pinned\"\n", Path::new("g.toml")).unwrap_err();
+        assert!(e.message.contains("split"), "{e}");
+    }
+
+    #[test]
+    fn split_puts_the_loop_on_the_first_cpu_and_the_rest_on_the_others() {
+        assert_eq!(ipc("").affinity, Affinity::Any);
+        let split = ipc("[ipc]\naffinity = \"split\"\n").affinity;
+        assert_eq!(split, Affinity::Split);
+        for role in [Role::Body, Role::SensoryMap, Role::QLearner, Role::Motor] {
+            assert_eq!(split.cpus(role, &[0, 1]), Some(vec![0]), "{role:?}");
+            assert_eq!(split.cpus(role, &[2, 5, 7]), Some(vec![2]), "{role:?}");
+            assert_eq!(Affinity::Any.cpus(role, &[0, 1]), None);
+        }
+        for role in [Role::Logger, Role::Recorder, Role::Node] {
+            assert_eq!(split.cpus(role, &[0, 1]), Some(vec![1]), "{role:?}");
+            assert_eq!(split.cpus(role, &[2, 5, 7]), Some(vec![5, 7]), "{role:?}");
+        }
+        // One CPU (or none known): nothing to split.
+        assert_eq!(split.cpus(Role::Body, &[3]), None);
+        assert_eq!(split.cpus(Role::Logger, &[]), None);
     }
 }

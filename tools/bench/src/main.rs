@@ -35,17 +35,18 @@ enum Command {
     /// between two processes, then the lockstep graph bare and with the logger; step times,
     /// steps/s and CPU side by side.
     Ipc {
-        /// Round trips of the ping-pong, and steps of the graph.
+        /// Round trips of the ping-pong, and steps of the lockstep graph (0: neither).
         #[arg(long, default_value_t = 20_000)]
         n: u64,
         /// The graph config.
         #[arg(long, default_value = "config/sim.toml")]
         config: PathBuf,
         /// The wait strategies to compare: block, spin, adaptive[:µs], each with an optional
-        /// +hint (the CPU's spin-loop hint between polls instead of sched_yield).
-        #[arg(long, value_delimiter = ',', value_parser = ipc::parse_wait,
-              default_value = "block,spin,spin+hint,adaptive:50,adaptive:200,adaptive:1000")]
-        waits: Vec<somnav_node::wait::Wait>,
+        /// +hint (the CPU's spin-loop hint between polls instead of sched_yield) and /split
+        /// (`[ipc] affinity = "split"`: the control loop on a core of its own).
+        #[arg(long, value_delimiter = ',', value_parser = ipc::parse_variant,
+              default_value = "block,spin,spin+hint,adaptive:50,adaptive:200,adaptive:1000,block/split,adaptive:200/split")]
+        waits: Vec<ipc::Variant>,
         /// Steps of each realtime run (at 20 and at 200 Hz; 0: none).
         #[arg(long, default_value_t = 400)]
         rt_steps: u64,

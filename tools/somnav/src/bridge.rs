@@ -16,7 +16,6 @@ use crate::supervise::{State, Supervisor, Verdict};
 use somnav_node::payload::LinkStatus;
 use somnav_node::topology::{self, Role};
 use somnav_node::{Events, Inbox, Node};
-use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -113,15 +112,9 @@ pub fn spawn(
         cmd.args(["--arrival", &format!("somnav/{graph}/{topic}/wake")]);
     }
     cmd.stdin(Stdio::null()).stdout(Stdio::null());
-    // SAFETY: prctl touches only the calling (child) process and is async-signal-safe.
-    unsafe {
-        cmd.pre_exec(|| {
-            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
-                return Err(std::io::Error::last_os_error());
-            }
-            Ok(())
-        });
-    }
+    // Where the kernel puts it, whatever `[ipc] affinity` says: a hop between the hosts with
+    // threads of its own (zenoh's), neither of the loop's core nor an observer.
+    launch::as_child(&mut cmd, launch::Group::Launcher, 0, None);
     cmd.spawn().map_err(|e| {
         std::io::Error::new(
             e.kind(),

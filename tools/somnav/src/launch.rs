@@ -8,6 +8,7 @@ use crate::graph_config::{BodyKind, External, process_name};
 use crate::hosts::HostPart;
 use somnav_node::ProcessArgs;
 use somnav_node::topology::{self, Role};
+use somnav_node::wait::Affinity;
 use somnav_node::{Events, Node};
 use std::collections::BTreeMap;
 use std::os::unix::process::CommandExt;
@@ -59,6 +60,8 @@ pub struct LaunchArgs {
     /// does in `somnav run`: [`crate::progress`]), one more reader for each writer to wait
     /// for.
     pub progress: bool,
+    /// Which CPUs each process runs on (`[ipc] affinity`).
+    pub affinity: Affinity,
 }
 
 impl LaunchArgs {
@@ -171,24 +174,12 @@ pub fn spawn(
     // recording is worth little with holes (niced on a loaded machine, it lost a third of
     // the percepts of a lockstep graph).
     let nice = if role == Role::Logger { LOGGER_NICE } else { 0 };
-    // SAFETY: prctl and setpriority are async-signal-safe and touch only the calling (child)
-    // process.
-    unsafe {
-        cmd.pre_exec(move || {
-            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
-                return Err(std::io::Error::last_os_error());
-            }
-            // A group of its own: a Ctrl-C on the terminal reaches the launcher alone, which
-            // stops the graph in order (upstream first, so every frame sent is learnt).
-            if libc::setpgid(0, 0) != 0 {
-                return Err(std::io::Error::last_os_error());
-            }
-            if nice != 0 {
-                libc::setpriority(libc::PRIO_PROCESS, 0, nice);
-            }
-            Ok(())
-        });
-    }
+    as_child(
+        &mut cmd,
+        Group::Own,
+        nice,
+        args.affinity.cpus(role, &allowed_cpus()),
+    );
     let external = args.externals.contains_key(name);
     cmd.spawn().map_err(|e| {
         let fix = if external {
@@ -201,6 +192,80 @@ pub fn spawn(
             format!("cannot start {} for {name} ({e}); {fix}", exe.display()),
         )
     })
+}
+
+/// Which process group a child joins.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Group {
+    /// A group of its own: a Ctrl-C on the terminal reaches the launcher alone, which stops
+    /// the graph in order (upstream first, so every frame sent is learnt).
+    Own,
+    /// The launcher's.
+    Launcher,
+}
+
+/// Sets up the child `cmd` starts, between its fork and its exec: it gets SIGTERM when the
+/// launcher dies, joins `group`, runs at `nice` and on `cpus` (`[ipc] affinity`), which
+/// every thread it starts later inherits.
+pub fn as_child(cmd: &mut Command, group: Group, nice: i32, cpus: Option<Vec<usize>>) {
+    // Built before the fork: the child only makes system calls.
+    let set = cpus.map(|c| cpu_set(&c));
+    // SAFETY: prctl, setpgid, setpriority and sched_setaffinity are async-signal-safe and
+    // touch only the calling (child) process.
+    unsafe {
+        cmd.pre_exec(move || {
+            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            if group == Group::Own && libc::setpgid(0, 0) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            if nice != 0 {
+                libc::setpriority(libc::PRIO_PROCESS, 0, nice);
+            }
+            if let Some(set) = &set
+                && libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), set) != 0
+            {
+                return Err(std::io::Error::last_os_error());
+            }
+            Ok(())
+        });
+    }
+}
+
+/// `cpus` as the kernel's CPU set.
+fn cpu_set(cpus: &[usize]) -> libc::cpu_set_t {
+    // SAFETY: an all-zero cpu_set_t is the empty set; CPU_SET only writes into it.
+    let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
+    for &c in cpus {
+        unsafe { libc::CPU_SET(c, &mut set) };
+    }
+    set
+}
+
+/// Moves the calling thread onto `cpus` (a reader that stands in for a process of the
+/// graph, as the bench's, goes where that process would).
+pub fn run_on(cpus: &[usize]) -> std::io::Result<()> {
+    let set = cpu_set(cpus);
+    // SAFETY: the set lives on this frame; the call changes only this thread.
+    if unsafe { libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) } != 0 {
+        return Err(std::io::Error::last_os_error());
+    }
+    Ok(())
+}
+
+/// The CPUs the launcher may run on, in order (what its children would inherit).
+pub fn allowed_cpus() -> Vec<usize> {
+    // SAFETY: an all-zero cpu_set_t is valid; sched_getaffinity fills it for this thread.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        if libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) != 0 {
+            return Vec::new();
+        }
+        (0..libc::CPU_SETSIZE as usize)
+            .filter(|&c| libc::CPU_ISSET(c, &set))
+            .collect()
+    }
 }
 
 /// Starts the `[[node]]` `name` of the config with the graph in its environment, in a
@@ -220,18 +285,12 @@ pub fn spawn_node(name: &str, args: &LaunchArgs) -> std::io::Result<Child> {
     for (k, v) in external_env(Role::Node, name, &p, e) {
         cmd.env(k, v);
     }
-    // SAFETY: as in `spawn`: prctl and setpgid touch only the calling (child) process.
-    unsafe {
-        cmd.pre_exec(|| {
-            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
-                return Err(std::io::Error::last_os_error());
-            }
-            if libc::setpgid(0, 0) != 0 {
-                return Err(std::io::Error::last_os_error());
-            }
-            Ok(())
-        });
-    }
+    as_child(
+        &mut cmd,
+        Group::Own,
+        0,
+        args.affinity.cpus(Role::Node, &allowed_cpus()),
+    );
     cmd.spawn().map_err(|err| {
         std::io::Error::new(
             err.kind(),
@@ -353,6 +412,7 @@ mod tests {
             last_step: None,
             part: None,
             externals: BTreeMap::new(),
+            affinity: Affinity::Any,
             progress: false,
         }
     }

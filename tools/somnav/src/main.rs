@@ -519,6 +519,7 @@ fn run_graph(config: PathBuf, opts: RunOpts) -> ExitCode {
         part,
         externals: cfg.externals(),
         progress: true,
+        affinity: cfg.ipc.affinity,
     };
     // Held until the run ends: a second launcher with any of them is refused.
     let claims = match claim_all(&args, record.as_deref(), out.as_deref()) {
@@ -612,5 +613,6 @@ fn graph_args(config: &std::path::Path, cfg: &GraphConfig, logger: bool) -> Laun
         part: None,
         externals: cfg.externals(),
         progress: true,
+        affinity: cfg.ipc.affinity,
     }
 }

@@ -3,6 +3,7 @@
 //! launcher's place as a *polling* reader of the actions, so it costs the graph no wake-up,
 //! and times each step from the actions' own stamps (the Q-learner's clock at each decision).
 
+use super::Variant;
 use somnav::GraphConfig;
 use somnav::graph_config::BodyKind;
 use somnav::launch::{self, LaunchArgs};
@@ -10,7 +11,7 @@ use somnav::progress::Progress;
 use somnav_node::Node;
 use somnav_node::payload::{ActionMsg, LoggerStats, Payload, SensorFrame, WheelCommand, stamp_now};
 use somnav_node::topology::Role;
-use somnav_node::wait::{Relax, Strategy, Wait};
+use somnav_node::wait::{Affinity, Relax, Strategy};
 use std::path::{Path, PathBuf};
 use std::process::Child;
 use std::time::{Duration, Instant};
@@ -29,11 +30,11 @@ pub struct Lockstep {
     pub resent: u64,
 }
 
-/// `config` with its `[ipc]` table set to `wait`, its world made absolute, and in realtime at
+/// `config` with its `[ipc]` table set to `v`, its world made absolute, and in realtime at
 /// `rate_hz` if given, written into `dir`: the file the processes of a measured run read.
 fn config_with(
     config: &Path,
-    wait: &Wait,
+    v: &Variant,
     rate_hz: Option<f64>,
     dir: &Path,
 ) -> anyhow::Result<PathBuf> {
@@ -49,6 +50,7 @@ fn config_with(
         table.insert("rate_hz".into(), hz.into());
     }
     let mut ipc = toml::Table::new();
+    let wait = &v.wait;
     let strategy = match wait.strategy {
         Strategy::Block => "block",
         Strategy::Spin => "spin",
@@ -61,6 +63,11 @@ fn config_with(
         Relax::Hint => "hint",
     };
     ipc.insert("relax".into(), relax.into());
+    let affinity = match v.affinity {
+        Affinity::Any => "any",
+        Affinity::Split => "split",
+    };
+    ipc.insert("affinity".into(), affinity.into());
     table.insert("ipc".into(), toml::Value::Table(ipc));
     let path = dir.join("graph.toml");
     std::fs::write(&path, toml::to_string(&table)?)?;
@@ -78,12 +85,12 @@ fn scratch(kind: &str) -> anyhow::Result<PathBuf> {
 /// given), its files in `tmp`.
 fn launch_args(
     config: &Path,
-    wait: &Wait,
+    v: &Variant,
     rate_hz: Option<f64>,
     logger: bool,
     tmp: &Path,
 ) -> anyhow::Result<LaunchArgs> {
-    let config = config_with(config, wait, rate_hz, tmp)?;
+    let config = config_with(config, v, rate_hz, tmp)?;
     let cfg = GraphConfig::load(&config)?;
     Ok(LaunchArgs {
         config,
@@ -106,6 +113,7 @@ fn launch_args(
         externals: cfg.externals(),
         // The bench reads the actions itself; `lockstep` may add the launcher's watch.
         progress: false,
+        affinity: cfg.ipc.affinity,
     })
 }
 
@@ -127,19 +135,19 @@ fn stop_all(procs: &mut [(Role, Child)]) {
 }
 
 /// Runs the graph of `config` in lockstep for `n` steps after a warm-up, its readers waiting
-/// as `wait` says, with or without the logger recording to a `.rrd` file.
+/// and its processes placed as `v` says, with or without the logger recording to a `.rrd` file.
 /// With `progress`, the bench also holds the launcher's progress watch (a polling reader of
 /// one sample on each per-step topic, counted among each writer's readers), as `somnav run`
 /// does, and looks at it every millisecond.
 pub fn lockstep(
     n: u64,
     config: &Path,
-    wait: &Wait,
+    v: &Variant,
     logger: bool,
     progress: bool,
 ) -> anyhow::Result<Lockstep> {
     let tmp = scratch(if logger { "logged" } else { "bare" })?;
-    let mut args = launch_args(config, wait, None, logger, &tmp)?;
+    let mut args = launch_args(config, v, None, logger, &tmp)?;
     args.progress = progress;
     let mut watch = progress.then(|| Progress::open(&args.graph)).transpose()?;
     // The bench reads what the launcher reads: it takes the launcher's place.
@@ -189,7 +197,7 @@ pub fn lockstep(
                 heard.elapsed() < Duration::from_secs(5),
                 "the graph stalled at step {} ({})",
                 stamps.len(),
-                wait.label()
+                v.label()
             );
             std::thread::sleep(Duration::from_millis(1));
         }
@@ -233,6 +241,9 @@ pub fn lockstep(
 pub struct Realtime {
     /// Latencies, µs.
     pub latencies: Vec<f64>,
+    /// Of those, from the frame to the Q-learner's decision (two hops: the map's, the
+    /// Q-learner's), µs.
+    pub to_action: Vec<f64>,
     /// Each process's CPU over the measured time, % of one core.
     pub cpu: Vec<(&'static str, f64)>,
 }
@@ -241,11 +252,15 @@ pub struct Realtime {
 /// waiting as `wait` says. The bench reads the wheel commands as the body does (woken by the
 /// motor's notify, or polling, as `wait` says) and times each against its frame's stamp (the
 /// body's clock when it published it).
-pub fn realtime(n: u64, rate_hz: f64, config: &Path, wait: &Wait) -> anyhow::Result<Realtime> {
+pub fn realtime(n: u64, rate_hz: f64, config: &Path, v: &Variant) -> anyhow::Result<Realtime> {
     let tmp = scratch(&format!("rt{}", rate_hz as u64))?;
-    let args = launch_args(config, wait, Some(rate_hz), false, &tmp)?;
+    let args = launch_args(config, v, Some(rate_hz), false, &tmp)?;
+    // The bench reads the wheel commands in the body's place: on the body's CPUs.
+    let allowed = launch::allowed_cpus();
+    let _placed = Placed::on(v.affinity.cpus(Role::Body, &allowed), &allowed)?;
+    let wait = &v.wait;
     let node = Node::open(&args.graph, "bench", Role::Launcher)?;
-    let _actions = node.reader::<ActionMsg>(ActionMsg::MAX_BUFFER)?;
+    let actions = node.reader::<ActionMsg>(ActionMsg::MAX_BUFFER)?;
     let watch = Node::open(&args.graph, "bench-watch", Role::Client)?;
     let frames = watch.reader::<SensorFrame>(64)?;
     let wheels = watch.subscriber::<WheelCommand>(64)?;
@@ -253,24 +268,31 @@ pub fn realtime(n: u64, rate_hz: f64, config: &Path, wait: &Wait) -> anyhow::Res
     let pids: Vec<u32> = procs.iter().map(|(_, c)| c.id()).collect();
     let warmup = 20;
     let mut stamps = std::collections::HashMap::new();
+    let mut decided = std::collections::HashMap::new();
     let mut latencies = Vec::with_capacity(n as usize);
+    let mut to_action = Vec::with_capacity(n as usize);
     let (mut cpu_from, mut wall_from) = (Vec::new(), Instant::now());
     while (latencies.len() as u64) < n {
         let Some(w) = wheels.wait_recv(wait, Duration::from_secs(5))? else {
-            anyhow::bail!("the realtime graph stalled ({})", wait.label());
+            anyhow::bail!("the realtime graph stalled ({})", v.label());
         };
         let now = stamp_now();
         while let Some(f) = frames.try_recv()? {
             stamps.insert(f.seq, f.stamp_ns);
         }
+        while let Some(a) = actions.try_recv()? {
+            decided.insert(a.seq, a.stamp_ns);
+        }
         let Some(t) = stamps.remove(&w.seq).filter(|_| w.stop.get() != Some(true)) else {
             continue;
         };
+        let decision = decided.remove(&w.seq);
         if w.seq == warmup {
             cpu_from = pids.iter().map(|&p| super::cpu::seconds(p)).collect();
             wall_from = Instant::now();
         } else if w.seq > warmup {
             latencies.push(now.saturating_sub(t) as f64 / 1e3);
+            to_action.push(decision.map_or(f64::NAN, |d| d.saturating_sub(t) as f64 / 1e3));
         }
     }
     let wall = wall_from.elapsed().as_secs_f64();
@@ -286,5 +308,31 @@ pub fn realtime(n: u64, rate_hz: f64, config: &Path, wait: &Wait) -> anyhow::Res
         .collect();
     stop_all(&mut procs);
     let _ = std::fs::remove_dir_all(&tmp);
-    Ok(Realtime { latencies, cpu })
+    Ok(Realtime {
+        latencies,
+        to_action,
+        cpu,
+    })
+}
+
+/// The calling thread moved onto some CPUs until dropped.
+struct Placed(Option<Vec<usize>>);
+
+impl Placed {
+    /// Moves the thread onto `cpus` (if any); back onto `allowed` when dropped.
+    fn on(cpus: Option<Vec<usize>>, allowed: &[usize]) -> anyhow::Result<Placed> {
+        let Some(c) = cpus else {
+            return Ok(Placed(None));
+        };
+        launch::run_on(&c)?;
+        Ok(Placed(Some(allowed.to_vec())))
+    }
+}
+
+impl Drop for Placed {
+    fn drop(&mut self) {
+        if let Some(all) = &self.0 {
+            let _ = launch::run_on(all);
+        }
+    }
 }

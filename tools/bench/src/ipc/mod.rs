@@ -11,9 +11,42 @@ mod plot;
 
 pub use pingpong::pong;
 
-use somnav_node::wait::{DEFAULT_SPIN_US, Relax, Strategy, Wait};
+use somnav_node::wait::{Affinity, DEFAULT_SPIN_US, Relax, Strategy, Wait};
 use std::path::Path;
 use std::time::Duration;
+
+/// One way of running the graph the bench compares: how its readers wait
+/// (`[ipc] wait`, `spin_us`, `relax`) and where its processes run (`[ipc] affinity`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Variant {
+    /// How the readers wait.
+    pub wait: Wait,
+    /// Where the processes run.
+    pub affinity: Affinity,
+}
+
+impl Variant {
+    /// The wait's label, with ` split` for `affinity = "split"`.
+    pub fn label(&self) -> String {
+        match self.affinity {
+            Affinity::Any => self.wait.label(),
+            Affinity::Split => format!("{} split", self.wait.label()),
+        }
+    }
+}
+
+/// A variant on the command line: a wait ([`parse_wait`]), with `/split` for the loop on a
+/// core of its own.
+pub fn parse_variant(s: &str) -> Result<Variant, String> {
+    let (w, affinity) = match s.strip_suffix("/split") {
+        Some(w) => (w, Affinity::Split),
+        None => (s, Affinity::Any),
+    };
+    Ok(Variant {
+        wait: parse_wait(w)?,
+        affinity,
+    })
+}
 
 /// The value of `--wait` for `w` (what [`parse_wait`] reads back).
 pub fn wait_arg(w: &Wait) -> String {
@@ -68,15 +101,50 @@ fn quantiles(v: &mut [f64]) -> (f64, f64, f64) {
     (at(0.5), at(0.99), at(0.999))
 }
 
-/// Runs the ping-pong, the lockstep graph (`n` steps) and the realtime graph (`rt_steps` at
-/// 20 and 200 Hz) with each of `waits` and prints the figures side by side; draws the
-/// lockstep step times into `plot` if given. With `progress` the lockstep runs also hold the
+/// Runs the ping-pong and the lockstep graph (`n` steps; 0: neither) and the realtime graph
+/// (`rt_steps` at 20 and 200 Hz) with each of `waits` (and placement) and prints the figures side by side;
+/// draws the lockstep step times into `plot` if given. With `progress` the lockstep runs also hold the
 /// launcher's progress watch.
 pub fn run(
     n: u64,
     rt_steps: u64,
     config: &Path,
-    waits: &[Wait],
+    waits: &[Variant],
+    progress: bool,
+    plot: Option<&Path>,
+) -> anyhow::Result<()> {
+    if n > 0 {
+        lockstep(n, config, waits, progress, plot)?;
+    }
+    for hz in [20.0, 200.0].into_iter().filter(|_| rt_steps > 0) {
+        println!(
+            "realtime at {hz} Hz, {rt_steps} steps: sensor-to-motor latency (frame published → its wheel command read by a reader waiting as the body does) and each process's CPU (% of a core):"
+        );
+        for w in waits {
+            let mut r = graph::realtime(rt_steps, hz, config, w)?;
+            let (med, p99, _) = quantiles(&mut r.latencies);
+            let (amed, ap99, _) = quantiles(&mut r.to_action);
+            let cpu: Vec<String> = r
+                .cpu
+                .iter()
+                .map(|(name, pc)| format!("{name} {pc:.2}"))
+                .collect();
+            println!(
+                "  {:<22} median {med:>7.1} µs  p99 {p99:>7.1} µs  max {:>8.1} µs (to the decision: {amed:.1} / {ap99:.1}) | {}",
+                w.label(),
+                r.latencies.last().copied().unwrap_or(f64::NAN),
+                cpu.join(", ")
+            );
+        }
+    }
+    Ok(())
+}
+
+/// The ping-pong and the lockstep runs of [`run`].
+fn lockstep(
+    n: u64,
+    config: &Path,
+    waits: &[Variant],
     progress: bool,
     plot: Option<&Path>,
 ) -> anyhow::Result<()> {
@@ -85,8 +153,13 @@ pub fn run(
         "  {:<22} {:>9} {:>9} {:>9} {:>18}",
         "wait", "median µs", "p99 µs", "p99.9 µs", "CPU s / 1000 trips"
     );
-    for w in waits {
-        let (mut hops, cpu) = pingpong::run(n, *w)?;
+    // The ping-pong's two processes go where the kernel puts them: once per wait.
+    for w in waits
+        .iter()
+        .filter(|v| v.affinity == Affinity::Any)
+        .map(|v| v.wait)
+    {
+        let (mut hops, cpu) = pingpong::run(n, w)?;
         let (med, p99, p999) = quantiles(&mut hops);
         println!(
             "  {:<22} {med:>9.2} {p99:>9.2} {p999:>9.2} {cpu:>18.3}",
@@ -145,26 +218,6 @@ pub fn run(
             }
         }
         curves.push((w.label(), bare.steps));
-    }
-    for hz in [20.0, 200.0].into_iter().filter(|_| rt_steps > 0) {
-        println!(
-            "realtime at {hz} Hz, {rt_steps} steps: sensor-to-motor latency (frame published → its wheel command read by a reader waiting as the body does) and each process's CPU (% of a core):"
-        );
-        for w in waits {
-            let mut r = graph::realtime(rt_steps, hz, config, w)?;
-            let (med, p99, _) = quantiles(&mut r.latencies);
-            let cpu: Vec<String> = r
-                .cpu
-                .iter()
-                .map(|(name, pc)| format!("{name} {pc:.2}"))
-                .collect();
-            println!(
-                "  {:<22} median {med:>7.1} µs  p99 {p99:>7.1} µs  max {:>8.1} µs | {}",
-                w.label(),
-                r.latencies.last().copied().unwrap_or(f64::NAN),
-                cpu.join(", ")
-            );
-        }
     }
     if let Some(path) = plot {
         plot::step_times(

@@ -14,13 +14,17 @@ const FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
 pub const SANS: &str = "sans-serif";
 
 /// Distinct line colours (the "tab10" palette), in legend order.
-pub const PALETTE: [RGBColor; 6] = [
+pub const PALETTE: [RGBColor; 10] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
     RGBColor(44, 160, 44),
     RGBColor(214, 39, 40),
     RGBColor(148, 103, 189),
     RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+    RGBColor(188, 189, 34),
+    RGBColor(23, 190, 207),
 ];
 
 /// The colour of the `i`-th series.
