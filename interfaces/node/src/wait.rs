@@ -62,10 +62,11 @@ pub enum Affinity {
     #[default]
     Any,
     /// The control loop on the first CPU the launcher may use, every other process it
-    /// starts (the logger, the recorder, `[[node]]`s, the bridge) on the others: the
+    /// starts (the logger, the recorder, `[[node]]`s; not the bridge) on the others: the
     /// logger's encoding no longer takes the core a hop of the ring needs next (lockstep with
-    /// the logger, 2 cores: step p99 44 µs instead of 178, 40 % less CPU; `somnav-bench
-    /// ipc`). The default is `any` as a 20 Hz realtime graph polling on one core was slower.
+    /// the logger, 2 cores: step p99 ~50 µs instead of ~240, 40 % less CPU; `somnav-bench
+    /// ipc`). Not the default: two graphs on one machine would crowd one core, and a 20 Hz
+    /// `adaptive` graph polling on one core was slower.
     Split,
 }
 
