@@ -376,6 +376,44 @@ pub fn wait_for_step(graph: &str, n: u64) {
     );
 }
 
+/// A lockstep run held at a known step (`somnav run --pause-at STEP --pause-until FILE`): a
+/// test that acts on a running graph acts while it stands there, so no machine's speed
+/// decides whether the run is still going when the action comes.
+pub struct Pause {
+    /// The step the graph stands at.
+    pub at: u64,
+    file: PathBuf,
+}
+
+impl Pause {
+    /// A pause at step `at`, released by a file in `dir`.
+    pub fn new(dir: &Path, at: u64) -> Pause {
+        let file = dir.join(format!("release-{at}"));
+        let _ = std::fs::remove_file(&file);
+        Pause { at, file }
+    }
+
+    /// The launcher's arguments for it.
+    pub fn args(&self) -> Vec<std::ffi::OsString> {
+        vec![
+            "--pause-at".into(),
+            self.at.to_string().into(),
+            "--pause-until".into(),
+            self.file.clone().into(),
+        ]
+    }
+
+    /// Waits until the graph `graph` stands at the pause.
+    pub fn reached(&self, graph: &str) {
+        wait_for_step(graph, self.at);
+    }
+
+    /// Lets the graph go on.
+    pub fn release(&self) {
+        std::fs::write(&self.file, "").expect("write the pause's file");
+    }
+}
+
 /// The in-process runner's CSV for the graph config `config` with `seed`.
 pub fn in_process_csv(config: &str, seed: u64, steps: u64) -> String {
     let cfg = GraphConfig::load(&root().join(config))

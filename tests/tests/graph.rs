@@ -197,12 +197,15 @@ fn broken_graph_configs_exit_2_with_the_place_and_the_fix() {
 fn a_killed_q_learner_is_restarted_from_its_checkpoint_and_the_run_completes() {
     let dir = scratch("kill-q");
     let graph = graph_name("killq");
+    // Held at step 2100, after the checkpoint of step 2000, for the kill.
+    let pause = somnav_tests::Pause::new(&dir, 2100);
     let mut child = somnav()
         .args(["run", "config/sim.toml", "--steps", "5000", "--seed", "4"])
         .args(["--graph", &graph, "--out"])
         .arg(&dir)
         .arg("--state-dir")
         .arg(dir.join("state"))
+        .args(pause.args())
         .stderr(std::process::Stdio::piped())
         .spawn()
         .unwrap();
@@ -226,6 +229,7 @@ fn a_killed_q_learner_is_restarted_from_its_checkpoint_and_the_run_completes() {
     let pids = pids_of(&graph, Some("q-learner"));
     assert_eq!(pids.len(), 1, "{pids:?}");
     signal(pids[0], libc::SIGKILL);
+    pause.release();
     let status = child.wait().unwrap();
     let err = std::io::read_to_string(child.stderr.take().unwrap()).unwrap();
     assert!(status.success(), "{status}: {err}");
@@ -997,24 +1001,56 @@ fn a_growing_neural_gas_resumes_with_its_graph_and_goes_on_growing() {
 }
 
 #[test]
+fn a_pause_the_graph_cannot_hold_is_refused_before_anything_starts() {
+    for (config, extra, said) in [
+        (
+            "config/sim.toml",
+            "20",
+            "step 20 is past the run's last (--steps 10)",
+        ),
+        ("config/sim.toml", "0", "steps count from 1"),
+        ("config/khepera.toml", "5", "the pause holds the simulator"),
+    ] {
+        let out = somnav()
+            .args(["run", config, "--steps", "10", "--no-record"])
+            .args(["--pause-at", extra, "--pause-until", "/nonexistent/go"])
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{config}: {err}");
+        assert!(err.contains("--pause-at: ") && err.contains(said), "{err}");
+    }
+    // One without the other is a usage error too.
+    let out = somnav()
+        .args(["run", "config/sim.toml", "--pause-at", "5"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+}
+
+#[test]
 fn a_graph_that_stops_stepping_is_reported_and_its_recovery_too() {
     let dir = scratch("stall");
     let graph = graph_name("stall");
     let cfg = config_with(&dir, "stall_warn_s = 1.0", "");
+    // Held at step 500 (a pause is no stall), so the Q-learner is stopped mid-run.
+    let pause = somnav_tests::Pause::new(&dir, 500);
     let mut child = somnav()
         .arg("run")
         .arg(&cfg)
         .args(["--graph", &graph, "--steps", "30000", "--no-record"])
         .arg("--state-dir")
         .arg(dir.join("state"))
+        .args(pause.args())
         .stderr(std::process::Stdio::piped())
         .spawn()
         .unwrap();
     // Once it steps, stop the Q-learner (SIGSTOP: alive, but it answers nothing) for 2.5 s.
-    somnav_tests::wait_for_step(&graph, 500);
+    pause.reached(&graph);
     let q = pids_of(&graph, Some("q-learner"));
     assert_eq!(q.len(), 1, "{q:?}");
     signal(q[0], libc::SIGSTOP);
+    pause.release();
     std::thread::sleep(Duration::from_millis(2500));
     signal(q[0], libc::SIGCONT);
     let status = child.wait().unwrap();

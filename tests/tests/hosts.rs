@@ -511,7 +511,24 @@ fn a_swap_asked_on_the_learner_host_starts_the_khepera_on_the_robot_host_and_bac
     let graph = graph_of(&cfg);
     let rrd = dir.join("run.rrd");
     let steps = 1200;
-    let (robot, learner) = launch_both(&cfg, &dir, steps, &rrd);
+    // The robot host holds the graph at step 200 for the swap, whatever the link's speed.
+    let pause = somnav_tests::Pause::new(&dir, 200);
+    let n = steps.to_string();
+    let mut robot_args: Vec<String> = vec!["--steps".into(), n.clone()];
+    robot_args.extend(
+        pause
+            .args()
+            .iter()
+            .map(|a| a.to_string_lossy().into_owned()),
+    );
+    let robot_args: Vec<&str> = robot_args.iter().map(String::as_str).collect();
+    let robot = launch(&cfg, "robot", &dir, &robot_args);
+    let learner = launch(
+        &cfg,
+        "learner",
+        &dir,
+        &["--steps", &n, "--record", rrd.to_str().unwrap()],
+    );
     let reach = |step: u64| {
         wait_until(
             &format!("the graph never reached step {step}"),
@@ -523,8 +540,9 @@ fn a_swap_asked_on_the_learner_host_starts_the_khepera_on_the_robot_host_and_bac
     // Asked on the learner host, whose part has no body: the robot host's launcher swaps.
     let learner_domain = dir.join("iceoryx2-learner.toml");
     let swap = |body: &str| somnav_tests::swap_body(&graph, body, Some(&learner_domain));
-    reach(200);
+    reach(pause.at);
     let (said, at) = swap("khepera");
+    pause.release();
     assert!(said.contains("swap: sim → khepera at step"), "{said}");
     let at = at.unwrap();
     let swapped = Instant::now();

@@ -4,8 +4,7 @@
 
 use somnav_sim::RobotSpec;
 use somnav_tests::{
-    Table, graph_name, in_process_csv, pids_of, residue, rrd_script, scratch, signal, somnav,
-    wait_for_step,
+    Pause, Table, graph_name, in_process_csv, pids_of, residue, rrd_script, scratch, signal, somnav,
 };
 use std::path::Path;
 use std::process::{Child, Stdio};
@@ -20,7 +19,7 @@ fn reference() -> &'static Table {
 
 /// Starts `somnav run config/sim.toml --seed 7` of graph `graph` to `steps`, metrics into
 /// `dir`, plus `extra`.
-fn launch(graph: &str, dir: &Path, steps: u64, extra: &[&str]) -> Child {
+fn launch(graph: &str, dir: &Path, steps: u64, extra: &[impl AsRef<std::ffi::OsStr>]) -> Child {
     somnav()
         .args(["run", "config/sim.toml", "--seed", "7", "--graph", graph])
         .args(["--steps", &steps.to_string(), "--out"])
@@ -31,6 +30,13 @@ fn launch(graph: &str, dir: &Path, steps: u64, extra: &[&str]) -> Child {
         .stderr(Stdio::piped())
         .spawn()
         .expect("start somnav run")
+}
+
+/// The launcher arguments `extra` and those of `pause`.
+fn with(extra: &[&str], pause: &Pause) -> Vec<std::ffi::OsString> {
+    let mut v: Vec<std::ffi::OsString> = extra.iter().map(Into::into).collect();
+    v.extend(pause.args());
+    v
 }
 
 /// Waits for the launcher; its stderr, after asserting it succeeded.
@@ -68,10 +74,12 @@ fn assert_rows_true(got: &Table) -> usize {
 fn a_stopped_launcher_writes_gap_rows_and_never_renumbers() {
     let dir = scratch("stopped-launcher");
     let graph = graph_name("stopl");
-    let child = launch(&graph, &dir, 20_000, &["--no-record"]);
-    wait_for_step(&graph, 2000);
+    let pause = Pause::new(&dir, 2000);
+    let child = launch(&graph, &dir, 20_000, &with(&["--no-record"], &pause));
+    pause.reached(&graph);
     // Stopped for 3 s while the graph goes on: its reader of the decisions overflows.
     signal(child.id() as i32, libc::SIGSTOP);
+    pause.release();
     std::thread::sleep(Duration::from_secs(3));
     signal(child.id() as i32, libc::SIGCONT);
     let err = finish(child);
@@ -117,13 +125,15 @@ fn a_second_launch_with_the_graph_recording_or_output_of_a_running_one_is_refuse
     let dir = scratch("owned");
     let graph = graph_name("owned");
     let rrd = dir.join("run.rrd");
+    // Held at step 100 for as long as the test needs it; stopped by the test.
+    let pause = Pause::new(&dir, 100);
     let first = launch(
         &graph,
         &dir,
         1_000_000,
-        &["--record", rrd.to_str().unwrap()],
+        &with(&["--record", rrd.to_str().unwrap()], &pause),
     );
-    wait_for_step(&graph, 100);
+    pause.reached(&graph);
     let pid = first.id();
     let refused = |args: &[&str], what: &str| {
         let out = somnav()
@@ -206,13 +216,19 @@ fn a_body_killed_mid_run_goes_on_from_its_step_and_pose() {
     let dir = scratch("kill-body");
     let graph = graph_name("killb");
     let rrd = dir.join("run.rrd");
-    // Long enough that the kill at step 2000 falls mid-run on a loaded machine (at 6000 steps
-    // a busy CI once saw the run end before the kill).
-    let child = launch(&graph, &dir, STEPS, &["--record", rrd.to_str().unwrap()]);
-    wait_for_step(&graph, 2000);
+    // Held at step 2000 for the kill, which then falls mid-run on any machine.
+    let pause = Pause::new(&dir, 2000);
+    let child = launch(
+        &graph,
+        &dir,
+        STEPS,
+        &with(&["--record", rrd.to_str().unwrap()], &pause),
+    );
+    pause.reached(&graph);
     let pids = pids_of(&graph, Some("sim"));
     assert_eq!(pids.len(), 1, "{pids:?}");
     signal(pids[0], libc::SIGKILL);
+    pause.release();
     let err = finish(child);
     assert!(err.contains("sim exited"), "{}", tail(&err));
     // The run is the deterministic one, step for step: nothing lost, nothing repeated.
@@ -249,8 +265,9 @@ fn a_body_killed_mid_run_goes_on_from_its_step_and_pose() {
 fn a_killed_launcher_started_again_with_resume_writes_every_step_once() {
     let dir = scratch("kill-launcher");
     let graph = graph_name("killl");
-    let mut first = launch(&graph, &dir, 12_000, &["--no-record"]);
-    wait_for_step(&graph, 4000);
+    let pause = Pause::new(&dir, 4000);
+    let mut first = launch(&graph, &dir, 12_000, &with(&["--no-record"], &pause));
+    pause.reached(&graph);
     signal(first.id() as i32, libc::SIGKILL);
     let _ = first.wait();
     // Its processes go with it (PR_SET_PDEATHSIG).

@@ -558,25 +558,29 @@ fn a_robot_that_never_answers_ends_the_run_after_connect_timeout_s_with_the_reas
 fn a_swap_to_a_robot_that_never_answers_goes_back_to_the_simulator_and_the_run_completes() {
     let dir = somnav_tests::scratch("kswapdead");
     let graph = somnav_tests::graph_name("kswapdead");
-    // Long enough that the swap asked at step 1000 reaches a running launcher on a loaded
-    // machine (at 4000 steps a busy CI once saw the run end before the request came).
-    let steps = 20_000u64;
+    // Held at step 1000 for the swap: the request finds the run going on any machine.
+    let steps = 4000u64;
+    let pause = somnav_tests::Pause::new(&dir, 1000);
+    let mut args: Vec<std::ffi::OsString> = vec![
+        "--no-record".into(),
+        "--steps".into(),
+        steps.to_string().into(),
+    ];
+    args.extend(pause.args());
+    let args: Vec<&std::ffi::OsStr> = args.iter().map(|a| a.as_os_str()).collect();
     let run = start_sim_with_robot_port(
         &dir,
         &graph,
         &dir.join("no-such-tty"),
         "connect_timeout_s = 2.0\n",
-        &[
-            "--no-record".as_ref(),
-            "--steps".as_ref(),
-            steps.to_string().as_ref(),
-        ],
+        &args,
     );
-    wait_for_step(&graph, 1000);
+    pause.reached(&graph);
     let out = somnav_tests::somnav()
         .args(["swap", "khepera", "--graph", &graph])
         .output()
         .unwrap();
+    pause.release();
     assert!(out.status.success(), "{out:?}");
     let out = run.wait_with_output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr).replace('\r', "\n");

@@ -40,6 +40,14 @@ pub struct ProcessArgs {
     /// no later one, so nothing moves, learns or is recorded past the run's end.
     #[arg(long)]
     pub last_step: Option<u64>,
+    /// A body's pause (`somnav run --pause-at STEP --pause-until FILE`): it executes no
+    /// command after this step's until the file exists, so a script or a test can
+    /// act on a lockstep graph at a known step however fast the graph runs.
+    #[arg(long, requires = "pause_until")]
+    pub pause_at: Option<u64>,
+    /// The file whose existence ends the pause.
+    #[arg(long, requires = "pause_at")]
+    pub pause_until: Option<PathBuf>,
 }
 
 impl ProcessArgs {
@@ -54,7 +62,17 @@ impl ProcessArgs {
             readers: 1,
             start_seq: 1,
             last_step: None,
+            pause_at: None,
+            pause_until: None,
         }
+    }
+
+    /// The body's pause, if it has one: the step it holds at and the file that releases it.
+    pub fn pause(&self) -> Option<crate::pacing::Pause> {
+        Some(crate::pacing::Pause::new(
+            self.pause_at?,
+            self.pause_until.clone()?,
+        ))
     }
 
     /// The command line that parses back into these arguments.
@@ -80,6 +98,10 @@ impl ProcessArgs {
         }
         if let Some(l) = self.last_step {
             v.extend(["--last-step".into(), l.to_string().into()]);
+        }
+        if let (Some(at), Some(file)) = (self.pause_at, &self.pause_until) {
+            v.extend(["--pause-at".into(), at.to_string().into()]);
+            v.extend(["--pause-until".into(), file.clone().into()]);
         }
         v
     }
@@ -184,5 +206,10 @@ mod tests {
         a.readers = 3;
         a.start_seq = 6400;
         assert_eq!(parse(&a), a);
+        a.last_step = Some(9000);
+        a.pause_at = Some(2000);
+        a.pause_until = Some("runs/g1/go".into());
+        assert_eq!(parse(&a), a);
+        assert_eq!(a.pause().map(|p| p.at()), Some(2000));
     }
 }

@@ -47,6 +47,52 @@ impl Pacer {
     }
 }
 
+/// A body's pause (`somnav run --pause-at STEP --pause-until FILE`): once step `at` is
+/// complete (its command executed), the next command waits until the file exists. A lockstep graph runs tens of thousands
+/// of steps a second, so a script that acts on it at a known step needs it held there; the
+/// file, not a message, releases it, so a body restarted during the pause holds again and
+/// one started after it does not.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Pause {
+    at: u64,
+    until: std::path::PathBuf,
+    released: bool,
+}
+
+/// How often a paused body looks for the file that releases it.
+pub const PAUSE_POLL: Duration = Duration::from_millis(5);
+
+impl Pause {
+    /// Holds at step `at` until `until` exists.
+    pub fn new(at: u64, until: std::path::PathBuf) -> Pause {
+        Pause {
+            at,
+            until,
+            released: false,
+        }
+    }
+
+    /// The last step it lets complete.
+    pub fn at(&self) -> u64 {
+        self.at
+    }
+
+    /// The file that releases it.
+    pub fn until(&self) -> &std::path::Path {
+        &self.until
+    }
+
+    /// Whether the command of step `seq` must wait; once the file is seen the pause is over
+    /// for good (its file is not looked for again).
+    pub fn holds(&mut self, seq: u64) -> bool {
+        if self.released || seq <= self.at {
+            return false;
+        }
+        self.released = self.until.exists();
+        !self.released
+    }
+}
+
 /// The message of the current step and when it last went out.
 #[derive(Debug, Clone, Copy)]
 pub struct Shown<T> {
@@ -82,6 +128,23 @@ mod tests {
 
     fn ms(n: u64) -> Duration {
         Duration::from_millis(n)
+    }
+
+    #[test]
+    fn a_pause_holds_the_steps_after_its_own_until_its_file_exists_and_then_never_again() {
+        let dir = std::env::temp_dir().join(format!("somnav-pause-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("go");
+        let _ = std::fs::remove_file(&file);
+        let mut p = Pause::new(10, file.clone());
+        assert!(!p.holds(9) && !p.holds(10), "up to its step");
+        assert!(p.holds(11) && p.holds(12), "after it");
+        std::fs::write(&file, "").unwrap();
+        assert!(!p.holds(11));
+        // Released for good: the file taken away again holds nothing.
+        std::fs::remove_file(&file).unwrap();
+        assert!(!p.holds(12));
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

@@ -225,9 +225,9 @@ pub fn serve<T: Task>(
     if let Some(first) = task.start(Instant::now()) {
         outbox.send(first)?;
     }
-    let idle = task.idle_every();
     while !node.stopping() {
-        let out = match inbox.wait_recv(&wait, idle)? {
+        // Asked each time: a task may wait less while it holds something (a paused body).
+        let out = match inbox.wait_recv(&wait, task.idle_every())? {
             Some(msg) => {
                 let out = task.process(&msg, Instant::now());
                 checkpoint(task, &mut checkpoints, false);

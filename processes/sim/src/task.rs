@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 use somnav_interfaces::{Action, Stream, config::resolve};
 use somnav_node::config::{Mode, default_rate};
 use somnav_node::journal::{self, Journal};
-use somnav_node::pacing::{Pacer, RESEND_AFTER, Shown};
+use somnav_node::pacing::{PAUSE_POLL, Pacer, Pause, RESEND_AFTER, Shown};
 use somnav_node::payload::{SensorFrame, Source, WheelCommand, stamp_now};
 use somnav_node::{Context, Events, ProcessError, Role, Task};
 use std::path::PathBuf;
@@ -42,6 +42,9 @@ pub struct Sim {
     journal: Option<Journal>,
     /// The run's last step (`--last-step`): no command after it moves the body.
     last_step: Option<u64>,
+    /// The run's pause (`--pause-at`), and the command it keeps waiting.
+    pause: Option<Pause>,
+    waiting: Option<WheelCommand>,
 }
 
 /// What the journal keeps of the body at a step: enough to show that step's frame again,
@@ -64,7 +67,28 @@ impl Sim {
             events,
             journal: None,
             last_step: None,
+            pause: None,
+            waiting: None,
         }
+    }
+
+    /// Holds the command of the pause's step and later ones until the pause ends.
+    pub fn paused(mut self, pause: Option<Pause>) -> Sim {
+        self.pause = pause;
+        self
+    }
+
+    /// Executes `cmd`, the command of the shown step: the next step's frame.
+    fn execute(&mut self, cmd: &WheelCommand, now: Instant) -> Option<SensorFrame> {
+        let action = Action::from_index(cmd.action as usize)?;
+        // Realtime: the body takes one period per step, however fast the decision came.
+        let wait = self.pacer.delay(now);
+        if !wait.is_zero() {
+            std::thread::sleep(wait);
+        }
+        self.collided = self.body.execute(action).collided;
+        self.seq += 1;
+        Some(self.frame(now + wait))
     }
 
     /// Executes no command after step `last` (the run's end).
@@ -142,7 +166,8 @@ impl Task for Sim {
             Pacer::new(keys.mode, keys.rate_hz),
             ctx.events()?,
         )
-        .until(ctx.args.last_step);
+        .until(ctx.args.last_step)
+        .paused(ctx.args.pause());
         // No state folder (a process started by hand): nothing to go on from after a restart.
         let Some(dir) = &ctx.args.state_dir else {
             return Ok(sim);
@@ -169,20 +194,24 @@ impl Task for Sim {
         if cmd.stop.is_yes() || cmd.seq != self.seq || self.ended() {
             return None;
         }
-        let action = Action::from_index(cmd.action as usize)?;
-        // Realtime: the body takes one period per step, however fast the decision came.
-        let wait = self.pacer.delay(now);
-        if !wait.is_zero() {
-            std::thread::sleep(wait);
+        if self.pause.as_mut().is_some_and(|p| p.holds(cmd.seq)) {
+            self.waiting = Some(*cmd);
+            return None;
         }
-        self.collided = self.body.execute(action).collided;
-        self.seq += 1;
-        Some(self.frame(now + wait))
+        self.execute(cmd, now)
     }
 
     fn idle(&mut self, now: Instant) -> Option<SensorFrame> {
         if self.ended() {
             return None;
+        }
+        if let Some(cmd) = self.waiting {
+            // Paused: the command came, so the frame is not sent again.
+            if self.pause.as_mut().is_some_and(|p| p.holds(cmd.seq)) {
+                return None;
+            }
+            self.waiting = None;
+            return self.execute(&cmd, now);
         }
         let frame = self.shown.as_mut()?.resend(now)?;
         self.events.warn(
@@ -194,6 +223,14 @@ impl Task for Sim {
             ),
         );
         Some(frame)
+    }
+
+    fn idle_every(&self) -> std::time::Duration {
+        if self.waiting.is_some() {
+            PAUSE_POLL
+        } else {
+            somnav_node::task::IDLE
+        }
     }
 }
 
@@ -299,6 +336,30 @@ mod tests {
         assert_eq!(s.process(&cmd(3, 0), t0), None);
         assert_eq!(s.idle(t0 + ms(1000)), None);
         assert!(s.events.kept().is_empty());
+    }
+
+    #[test]
+    fn a_paused_body_keeps_the_command_after_its_step_until_the_file_exists() {
+        let t0 = Instant::now();
+        let dir = std::env::temp_dir().join(format!("somnav-sim-pause-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let go = dir.join("go");
+        let _ = std::fs::remove_file(&go);
+        let mut s = sim(Mode::Lockstep).paused(Some(Pause::new(1, go.clone())));
+        s.start(t0).unwrap();
+        assert_eq!(s.process(&cmd(1, 2), t0).unwrap().seq, 2);
+        // Step 1 complete: the command of step 2 waits, and the frame of step 2 is not sent
+        // again meanwhile.
+        assert_eq!(s.process(&cmd(2, 2), t0), None);
+        assert_eq!(s.idle_every(), PAUSE_POLL);
+        assert_eq!(s.idle(t0 + ms(1000)), None);
+        std::fs::write(&go, "").unwrap();
+        // Released: the kept command moves the body.
+        assert_eq!(s.idle(t0 + ms(1005)).unwrap().seq, 3);
+        assert_eq!(s.idle_every(), somnav_node::task::IDLE);
+        assert_eq!(s.process(&cmd(3, 2), t0).unwrap().seq, 4);
+        assert!(s.events.kept().is_empty());
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

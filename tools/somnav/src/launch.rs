@@ -51,6 +51,9 @@ pub struct LaunchArgs {
     pub raw: Option<PathBuf>,
     /// The run's last graph step (`--steps`), passed to the body.
     pub last_step: Option<u64>,
+    /// The run's pause (`--pause-at STEP --pause-until FILE`), passed to the body (the
+    /// simulator): the step it holds at and the file that releases it.
+    pub pause: Option<(u64, PathBuf)>,
     /// This host's part, for a graph on several hosts (`None`: all of it runs here).
     pub part: Option<HostPart>,
     /// The programs of the user's, by name: the roles they play (`[processes.<name>]
@@ -129,6 +132,16 @@ impl LaunchArgs {
             readers: self.readers(role).max(1),
             start_seq,
             last_step: self.last_step.filter(|_| role == Role::Body),
+            pause_at: self
+                .pause
+                .as_ref()
+                .filter(|_| role == Role::Body)
+                .map(|p| p.0),
+            pause_until: self
+                .pause
+                .as_ref()
+                .filter(|_| role == Role::Body)
+                .map(|p| p.1.clone()),
             ..ProcessArgs::new(self.config.clone(), self.graph.clone())
         }
     }
@@ -410,6 +423,7 @@ mod tests {
             logger_sinks: Vec::new(),
             raw: None,
             last_step: None,
+            pause: None,
             part: None,
             externals: BTreeMap::new(),
             affinity: Affinity::Any,

@@ -146,6 +146,14 @@ struct RunOpts {
     /// starts that host's processes and the bridge to the others.
     #[arg(long)]
     host: Option<String>,
+    /// Hold the graph once this step is complete: the simulator executes no command after
+    /// this step's until the file of --pause-until exists (for a script or a test that acts
+    /// on a lockstep graph at a known step, however fast it runs).
+    #[arg(long, requires = "pause_until")]
+    pause_at: Option<u64>,
+    /// The file whose existence ends the pause of --pause-at.
+    #[arg(long, requires = "pause_at")]
+    pause_until: Option<PathBuf>,
 }
 
 /// `somnav replay --follow`.
@@ -419,6 +427,8 @@ fn run_graph(config: PathBuf, opts: RunOpts) -> ExitCode {
         connect,
         spawn,
         host,
+        pause_at,
+        pause_until,
     } = opts;
     let cfg = match GraphConfig::load(&config) {
         Ok(c) => c,
@@ -499,6 +509,13 @@ fn run_graph(config: PathBuf, opts: RunOpts) -> ExitCode {
     if spawn {
         logger_sinks.push("--spawn".into());
     }
+    let pause = pause_at.zip(pause_until);
+    if let Some((at, _)) = &pause
+        && let Err(e) = pausable(&cfg, part.as_ref(), *at, steps)
+    {
+        eprintln!("error: --pause-at: {e}");
+        return ExitCode::from(2);
+    }
     let raw = raw.or_else(|| cfg.record.raw.clone());
     if raw.is_some() && part.is_some() {
         eprintln!(
@@ -516,6 +533,7 @@ fn run_graph(config: PathBuf, opts: RunOpts) -> ExitCode {
         logger: !logger_sinks.is_empty(),
         logger_sinks,
         last_step: steps,
+        pause,
         part,
         externals: cfg.externals(),
         progress: true,
@@ -539,6 +557,33 @@ fn run_graph(config: PathBuf, opts: RunOpts) -> ExitCode {
             eprintln!("error: {e:#}");
             ExitCode::from(1)
         }
+    }
+}
+
+/// Why this graph cannot pause at step `at`: the pause holds our simulator, run here.
+fn pausable(
+    cfg: &GraphConfig,
+    part: Option<&HostPart>,
+    at: u64,
+    steps: Option<u64>,
+) -> Result<(), String> {
+    if cfg.body != BodyKind::Sim || cfg.externals().contains_key(BodyKind::Sim.name()) {
+        return Err(format!(
+            "the pause holds the simulator, and this graph's body is {}",
+            cfg.body.name()
+        ));
+    }
+    if part.is_some_and(|p| !p.runs(Role::Body)) {
+        return Err(
+            "this host does not run the body; pause the graph on the host that does".into(),
+        );
+    }
+    match steps {
+        Some(last) if at > last => {
+            Err(format!("step {at} is past the run's last (--steps {last})"))
+        }
+        _ if at == 0 => Err("steps count from 1".into()),
+        _ => Ok(()),
     }
 }
 
@@ -610,6 +655,7 @@ fn graph_args(config: &std::path::Path, cfg: &GraphConfig, logger: bool) -> Laun
         logger_sinks: Vec::new(),
         raw: cfg.record.raw.clone(),
         last_step: None,
+        pause: None,
         part: None,
         externals: cfg.externals(),
         progress: true,

@@ -20,6 +20,24 @@ use std::io::Write;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
+/// Whether the graph stands at the run's pause (`--pause-at`) at `step`, its file not there
+/// yet; says so once, on stderr and in the event log.
+fn paused(args: &LaunchArgs, step: u64, said: &mut bool, events: &Events) -> bool {
+    let Some((at, file)) = &args.pause else {
+        return false;
+    };
+    if step < *at || file.exists() {
+        return false;
+    }
+    if !*said {
+        *said = true;
+        let f = format!("paused at step {at} until {} exists", file.display());
+        eprintln!("\rsomnav: {f}");
+        events.info(step, &f);
+    }
+    true
+}
+
 /// How long the processes get to stop before they are killed.
 const GRACE: Duration = Duration::from_secs(2);
 
@@ -679,6 +697,7 @@ pub fn run(
     let mut last_status = started;
     let mut failure = None;
     let mut stall = StallWatch::new(Duration::from_secs_f64(cfg.stall_warn_s), started);
+    let mut pause_said = false;
     loop {
         if log.drain(&actions, Duration::from_millis(20))?
             && let Some(d) = stall.progress(Instant::now())
@@ -726,7 +745,10 @@ pub fn run(
             break;
         }
         let seen = progress.poll()?;
-        if !slots.iter().any(Slot::restarting) {
+        if paused(args, log.step(), &mut pause_said, &events) {
+            // Held on purpose: no stall, and nothing to kill for it.
+            stall.progress(Instant::now());
+        } else if !slots.iter().any(Slot::restarting) {
             let now = Instant::now();
             let held = seen.held().and_then(|h| {
                 let i = slots.iter().position(|s| s.role == h.role)?;

@@ -109,6 +109,7 @@ fn launch_args(
         ],
         raw: None,
         last_step: None,
+        pause: None,
         part: None,
         externals: cfg.externals(),
         // The bench reads the actions itself; `lockstep` may add the launcher's watch.
