@@ -122,9 +122,13 @@ pub fn pids_of(graph: &str, name: Option<&str>) -> Vec<i32> {
                 None => base.starts_with("somnav-"),
             }
         });
-        let graph_ok = args.windows(2).any(|w| w[0] == "--graph" && w[1] == graph);
-        // A zombie has an empty cmdline: it is gone for our purposes.
-        if exe_ok && graph_ok {
+        // Our processes carry the graph in their node of the plan; the bridge on its command
+        // line. A zombie has an empty cmdline: it is gone for our purposes.
+        let graph_ok = || {
+            args.windows(2).any(|w| w[0] == "--graph" && w[1] == graph)
+                || plan_of(pid).is_some_and(|p| p.graph == graph)
+        };
+        if exe_ok && graph_ok() {
             out.push(pid);
         }
     }
@@ -140,6 +144,17 @@ pub fn cmdline(pid: i32) -> Vec<String> {
         .filter(|a| !a.is_empty())
         .map(|a| String::from_utf8_lossy(a).into_owned())
         .collect()
+}
+
+/// The node of the plan the process `pid` was started with (its `$SOMNAV_PLAN`), read from
+/// `/proc/<pid>/environ`.
+pub fn plan_of(pid: i32) -> Option<somnav_node::args::NodePlan> {
+    let raw = std::fs::read(format!("/proc/{pid}/environ")).ok()?;
+    let key = format!("{}=", somnav_node::args::PLAN_ENV);
+    raw.split(|&b| b == 0)
+        .map(String::from_utf8_lossy)
+        .find_map(|v| v.strip_prefix(&key).map(somnav_node::args::NodePlan::parse))?
+        .ok()
 }
 
 /// Sends `sig` to `pid`.

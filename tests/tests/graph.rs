@@ -337,24 +337,56 @@ fn status_from_another_terminal_shows_the_running_graph() {
         Role::QLearner,
         Role::Motor,
     ];
+    // What each process received is its node of the plan `somnav graph --json` prints.
+    let out = somnav()
+        .args(["graph", "config/sim.toml", "--json"])
+        .output()
+        .unwrap();
+    let plan: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let planned = |name: &str| -> somnav_node::args::NodePlan {
+        let n = plan["nodes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|n| n["name"] == name)
+            .unwrap_or_else(|| panic!("no node {name} in {plan}"));
+        serde_json::from_value(n.clone()).unwrap()
+    };
     for (name, role) in [
         ("sim", Role::Body),
         ("sensory-map", Role::SensoryMap),
         ("q-learner", Role::QLearner),
         ("motor", Role::Motor),
+        ("logger", Role::Logger),
     ] {
         let pid = pids_of(&graph, Some(name))[0];
-        let args = somnav_tests::cmdline(pid);
-        let readers = args
-            .windows(2)
-            .find(|w| w[0] == "--readers")
-            .and_then(|w| w[1].parse::<usize>().ok());
+        let got = somnav_tests::plan_of(pid).unwrap_or_else(|| panic!("{name}: no plan"));
+        let want = planned(name);
         // And the launcher's progress watch, which reads every per-step topic.
+        let watch = usize::from(topology::output(role).is_some());
         assert_eq!(
-            readers,
-            Some(topology::readers(role, &running) + 1),
-            "{name}: {args:?}"
+            got.readers,
+            (topology::readers(role, &running) + watch).max(1),
+            "{name}"
         );
+        assert_eq!(
+            (
+                &got.role,
+                &got.readers,
+                &got.inputs,
+                &got.outputs,
+                &got.params
+            ),
+            (
+                &want.role,
+                &want.readers,
+                &want.inputs,
+                &want.outputs,
+                &want.params
+            ),
+            "{name}"
+        );
+        assert_eq!((got.graph.as_str(), got.seed), (graph.as_str(), Some(1)));
     }
     signal(child.id() as i32, libc::SIGINT);
     assert!(child.wait().unwrap().success());
@@ -998,6 +1030,38 @@ fn a_growing_neural_gas_resumes_with_its_graph_and_goes_on_growing() {
         resumed < 0.5 * random,
         "resumed: {resumed:.2} collisions/100, random policy {random:.2}"
     );
+}
+
+#[test]
+fn a_graph_whose_config_file_is_deleted_runs_on_and_restarts_a_process_from_its_plan() {
+    let dir = scratch("no-file");
+    let graph = graph_name("nofile");
+    let cfg = dir.join("sim.toml");
+    std::fs::write(&cfg, somnav_tests::config_text("sim.toml")).unwrap();
+    let pause = somnav_tests::Pause::new(&dir, 300);
+    let mut child = somnav()
+        .arg("run")
+        .arg(&cfg)
+        .args(["--graph", &graph, "--steps", "2000", "--no-record", "--out"])
+        .arg(&dir)
+        .arg("--state-dir")
+        .arg(dir.join("state"))
+        .args(pause.args())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    pause.reached(&graph);
+    // As a `git checkout` of another branch would: the file is gone, then a process dies.
+    std::fs::remove_file(&cfg).unwrap();
+    let q = pids_of(&graph, Some("q-learner"));
+    signal(q[0], libc::SIGKILL);
+    pause.release();
+    let status = child.wait().unwrap();
+    let err = std::io::read_to_string(child.stderr.take().unwrap()).unwrap();
+    assert!(status.success(), "{status}: {err}");
+    assert!(err.contains("1 restarts"), "{err}");
+    let t = Table::parse(&std::fs::read_to_string(dir.join("metrics.csv")).unwrap());
+    t.assert_covers(1, 2000);
 }
 
 #[test]

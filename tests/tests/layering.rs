@@ -160,3 +160,69 @@ fn only_the_logger_compiles_the_rerun_sdk() {
         );
     }
 }
+
+/// The modules of `crate` a source file names (`crate::<module>`), comments left out.
+fn modules_named(src: &str) -> BTreeSet<String> {
+    let mut out = BTreeSet::new();
+    for line in src.lines() {
+        let code = line.split("//").next().unwrap_or("");
+        let mut rest = code;
+        while let Some(i) = rest.find("crate::") {
+            rest = &rest[i + "crate::".len()..];
+            let m: String = rest
+                .chars()
+                .take_while(|c| c.is_ascii_alphanumeric() || *c == '_')
+                .collect();
+            if !m.is_empty() {
+                out.insert(m);
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn the_launchers_modules_form_no_import_circle() {
+    let dir = root().join("tools/somnav/src");
+    let mut uses: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
+    for e in std::fs::read_dir(&dir).unwrap().flatten() {
+        let p = e.path();
+        let (Some(stem), Some("rs")) = (
+            p.file_stem().and_then(|s| s.to_str()),
+            p.extension().and_then(|s| s.to_str()),
+        ) else {
+            continue;
+        };
+        let mut named = modules_named(&std::fs::read_to_string(&p).unwrap());
+        named.remove(stem);
+        uses.insert(stem.to_string(), named);
+    }
+    assert!(
+        uses.contains_key("run") && uses.contains_key("launch"),
+        "{uses:?}"
+    );
+    // Depth-first from every module: a module met again on the current path is a circle.
+    fn visit(
+        m: &str,
+        uses: &BTreeMap<String, BTreeSet<String>>,
+        path: &mut Vec<String>,
+        done: &mut BTreeSet<String>,
+    ) {
+        if let Some(i) = path.iter().position(|p| p == m) {
+            panic!("an import circle: {} -> {m}", path[i..].join(" -> "));
+        }
+        if !done.insert(m.to_string()) {
+            return;
+        }
+        path.push(m.to_string());
+        for n in uses.get(m).into_iter().flatten() {
+            visit(n, uses, path, done);
+        }
+        path.pop();
+    }
+    // A module already gone through from another start was checked there.
+    let mut done = BTreeSet::new();
+    for m in uses.keys() {
+        visit(m, &uses, &mut Vec::new(), &mut done);
+    }
+}

@@ -1,70 +1,134 @@
-//! What every process's `main` shares: its command line, parsed here and built here (the
-//! launcher builds it with [`ProcessArgs::to_args`]), and its exit codes.
+//! What every process's `main` shares: its node of the graph's plan, handed to it by the
+//! launcher as one JSON document in [`PLAN_ENV`] (the same for our binaries and a program of
+//! the user's), and its exit codes. No process reads the graph's TOML file: a graph does not
+//! depend on its file once it started, and every process of it runs with the same values.
 
 use crate::port::{IpcError, Node};
 use crate::topology::Role;
 use clap::Parser;
+use serde::de::DeserializeOwned;
+use serde::{Deserialize, Serialize};
 use somnav_interfaces::FileError;
-use std::ffi::OsString;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-/// The command line the launcher gives every process.
-#[derive(Debug, Clone, PartialEq, Parser)]
-pub struct ProcessArgs {
-    /// The graph config file.
-    #[arg(long)]
-    pub config: PathBuf,
+/// The environment variable that holds a process's node of the plan, as JSON.
+pub const PLAN_ENV: &str = "SOMNAV_PLAN";
+
+/// One node of the graph's plan: who the process is, where its data comes from and goes,
+/// and the parameters it runs with (the config tables it uses, paths resolved). The launcher
+/// builds it without starting anything (`somnav graph --json` prints every node's).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NodePlan {
+    /// The node's name: its process name (`sim`, `q-learner`, a `[[node]]`'s name).
+    pub name: String,
+    /// The role it plays in the topology (`body`, `sensory-map`, ..., `node`).
+    pub role: String,
     /// The graph's name: the prefix of its iceoryx2 services.
-    #[arg(long)]
     pub graph: String,
-    /// The run's seed (overrides the config's `seed`).
-    #[arg(long)]
+    /// The config file the plan was made from: a label for errors, and the place relative
+    /// paths were resolved from. The process never reads it.
+    pub config: PathBuf,
+    /// The run's seed (the config's unless `--seed` says otherwise).
     pub seed: Option<u64>,
     /// Folder for this process's checkpoints (none: no checkpoints).
-    #[arg(long)]
     pub state_dir: Option<PathBuf>,
-    /// Start from the checkpoint in --state-dir, if there is one.
-    #[arg(long)]
+    /// Start from the checkpoint in `state_dir`, if there is one.
+    #[serde(default)]
     pub resume: bool,
     /// How many subscribers read this process's output when the graph is up (its downstream
     /// and any launcher or logger, as the topology table counts them); it sends nothing
     /// before they are all connected.
-    #[arg(long, default_value_t = 1)]
     pub readers: usize,
+    /// The topics it reads (its input first) and writes (its per-step output first).
+    #[serde(default)]
+    pub inputs: Vec<String>,
+    /// See `inputs`.
+    #[serde(default)]
+    pub outputs: Vec<String>,
     /// A body's first step number: 1 for a new graph, the next step for a body swapped in
     /// while the graph runs (so step numbers never go back).
-    #[arg(long, default_value_t = 1)]
     pub start_seq: u64,
     /// A body's last step (`somnav run --steps`): it executes the command of this step and
     /// no later one, so nothing moves, learns or is recorded past the run's end.
-    #[arg(long)]
     pub last_step: Option<u64>,
     /// A body's pause (`somnav run --pause-at STEP --pause-until FILE`): it executes no
-    /// command after this step's until the file exists, so a script or a test can
-    /// act on a lockstep graph at a known step however fast the graph runs.
-    #[arg(long, requires = "pause_until")]
+    /// command after this step's until the file exists, so a script or a test can act on a
+    /// lockstep graph at a known step however fast the graph runs.
     pub pause_at: Option<u64>,
     /// The file whose existence ends the pause.
-    #[arg(long, requires = "pause_at")]
     pub pause_until: Option<PathBuf>,
+    /// Its parameters: the graph config's top-level keys it reads, as JSON.
+    #[serde(default)]
+    pub params: serde_json::Map<String, serde_json::Value>,
+    /// The config's text, for the node that keeps a copy of it with what it records (the
+    /// recorder: a raw recording replays with the config it was made with).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub config_text: Option<String>,
 }
 
-impl ProcessArgs {
-    /// The arguments of a process of graph `graph` with config `config`, otherwise defaults.
-    pub fn new(config: PathBuf, graph: String) -> Self {
-        ProcessArgs {
-            config,
+/// A process's context as its `main` gets it: its node of the plan, from [`PLAN_ENV`] (or
+/// `--plan JSON` for a process started by hand).
+#[derive(Debug, Clone, PartialEq, Parser)]
+pub struct ProcessArgs {
+    /// This process's node of the graph's plan, as JSON (`somnav graph CONFIG --json`).
+    #[arg(long = "plan", env = PLAN_ENV, hide_env_values = true, value_parser = NodePlan::parse)]
+    pub node: NodePlan,
+}
+
+impl std::ops::Deref for ProcessArgs {
+    type Target = NodePlan;
+    fn deref(&self) -> &NodePlan {
+        &self.node
+    }
+}
+
+impl NodePlan {
+    /// The node `name` in role `role` of graph `graph` made from `config`, otherwise
+    /// defaults.
+    pub fn new(name: &str, role: Role, config: PathBuf, graph: String) -> Self {
+        NodePlan {
+            name: name.into(),
+            role: role.name().into(),
             graph,
+            config,
             seed: None,
             state_dir: None,
             resume: false,
             readers: 1,
+            inputs: Vec::new(),
+            outputs: Vec::new(),
             start_seq: 1,
             last_step: None,
             pause_at: None,
             pause_until: None,
+            params: serde_json::Map::new(),
+            config_text: None,
         }
+    }
+
+    /// Parses the JSON document of a node (the value of [`PLAN_ENV`]).
+    pub fn parse(json: &str) -> Result<NodePlan, String> {
+        serde_json::from_str(json).map_err(|e| {
+            format!("${PLAN_ENV} is no node of a somnav plan ({e}); processes are started by `somnav run`")
+        })
+    }
+
+    /// The JSON document the process receives.
+    pub fn to_json(&self) -> String {
+        serde_json::to_string(self).unwrap_or_default()
+    }
+
+    /// Deserialises the parameters `T` names from the node's (others are left to others).
+    pub fn params<T: DeserializeOwned>(&self) -> Result<T, FileError> {
+        serde_json::from_value(serde_json::Value::Object(self.params.clone())).map_err(|e| {
+            FileError {
+                path: self.config.clone(),
+                line: None,
+                message: e.to_string(),
+            }
+        })
     }
 
     /// The body's pause, if it has one: the step it holds at and the file that releases it.
@@ -73,37 +137,6 @@ impl ProcessArgs {
             self.pause_at?,
             self.pause_until.clone()?,
         ))
-    }
-
-    /// The command line that parses back into these arguments.
-    pub fn to_args(&self) -> Vec<OsString> {
-        let mut v: Vec<OsString> = vec![
-            "--config".into(),
-            self.config.clone().into(),
-            "--graph".into(),
-            self.graph.clone().into(),
-        ];
-        if let Some(s) = self.seed {
-            v.extend(["--seed".into(), s.to_string().into()]);
-        }
-        if let Some(d) = &self.state_dir {
-            v.extend(["--state-dir".into(), d.clone().into()]);
-        }
-        if self.resume {
-            v.push("--resume".into());
-        }
-        v.extend(["--readers".into(), self.readers.to_string().into()]);
-        if self.start_seq != 1 {
-            v.extend(["--start-seq".into(), self.start_seq.to_string().into()]);
-        }
-        if let Some(l) = self.last_step {
-            v.extend(["--last-step".into(), l.to_string().into()]);
-        }
-        if let (Some(at), Some(file)) = (self.pause_at, &self.pause_until) {
-            v.extend(["--pause-at".into(), at.to_string().into()]);
-            v.extend(["--pause-until".into(), file.clone().into()]);
-        }
-        v
     }
 }
 
@@ -162,7 +195,7 @@ pub fn run_with<A: Parser + AsRef<ProcessArgs>>(
     body: impl FnOnce(&A, &Node) -> Result<(), ProcessError>,
 ) -> ExitCode {
     let args = A::parse();
-    let result = Node::open(&args.as_ref().graph, name, role)
+    let result = Node::open(&args.as_ref().node.graph, name, role)
         .map_err(ProcessError::from)
         .and_then(|node| body(&args, &node));
     match result {
@@ -193,23 +226,44 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_built_command_line_parses_back() {
-        let mut a = ProcessArgs::new("config/sim.toml".into(), "g1".into());
-        let parse = |a: &ProcessArgs| {
-            let argv = std::iter::once(OsString::from("somnav-x")).chain(a.to_args());
-            ProcessArgs::try_parse_from(argv).unwrap()
-        };
-        assert_eq!(parse(&a), a);
+    fn a_node_of_the_plan_goes_through_its_json_document_unchanged() {
+        let mut a = NodePlan::new("sim", Role::Body, "config/sim.toml".into(), "g1".into());
+        assert_eq!(NodePlan::parse(&a.to_json()), Ok(a.clone()));
         a.seed = Some(7);
         a.state_dir = Some("runs/g1/state".into());
         a.resume = true;
         a.readers = 3;
         a.start_seq = 6400;
-        assert_eq!(parse(&a), a);
         a.last_step = Some(9000);
         a.pause_at = Some(2000);
         a.pause_until = Some("runs/g1/go".into());
-        assert_eq!(parse(&a), a);
+        a.params.insert("seed".into(), 7.into());
+        assert_eq!(NodePlan::parse(&a.to_json()), Ok(a.clone()));
         assert_eq!(a.pause().map(|p| p.at()), Some(2000));
+        // And through the environment, as a process gets it.
+        let parsed = ProcessArgs::try_parse_from(["somnav-sim", "--plan", &a.to_json()]).unwrap();
+        assert_eq!(parsed.node, a);
+    }
+
+    #[test]
+    fn parameters_are_read_from_the_node_and_a_wrong_one_names_the_config() {
+        #[derive(Deserialize, Debug)]
+        struct Part {
+            seed: u64,
+            #[serde(default)]
+            rate_hz: f64,
+        }
+        let mut a = NodePlan::new("sim", Role::Body, "lab.toml".into(), "g".into());
+        a.params.insert("seed".into(), 3.into());
+        a.params.insert("other".into(), "left to others".into());
+        // An integer where a float is wanted reads as TOML would.
+        a.params.insert("rate_hz".into(), 20.into());
+        let p: Part = a.params().unwrap();
+        assert_eq!((p.seed, p.rate_hz), (3, 20.0));
+        a.params.insert("seed".into(), "three".into());
+        let e = a.params::<Part>().unwrap_err();
+        assert_eq!(e.path, PathBuf::from("lab.toml"));
+        assert!(e.message.contains("three"), "{e}");
+        assert!(NodePlan::parse("{}").unwrap_err().contains(PLAN_ENV));
     }
 }

@@ -1,12 +1,13 @@
 //! A process of the graph is a [`Task`]: one input type, one output type, a step
 //! `process(input, now)` that turns each input into at most one output (copper-style). The
 //! time is an argument, never read inside a task, so every timer (watchdog, re-send, pacing)
-//! is unit-tested with a fake clock. [`main`] is a whole process: it parses the command line,
-//! reads the task's keys from the graph config, resumes its checkpoint, and [`serve`]s it.
+//! is unit-tested with a fake clock. [`main`] is a whole process: it takes its node of the
+//! plan, reads the task's keys from the node's parameters, resumes its checkpoint, and
+//! [`serve`]s it.
 
 use crate::args::{self, ProcessArgs, ProcessError};
 use crate::checkpoint::Checkpointer;
-use crate::config::{CheckpointSpec, Mode, load};
+use crate::config::{CheckpointSpec, Mode};
 use crate::payload::Payload;
 use crate::port::{Events, IpcError, Node, Outbox};
 use crate::topology::{self, Role};
@@ -155,15 +156,15 @@ struct CheckpointKey {
 /// The whole process of task `T`: command line, config keys, checkpoint, [`serve`], exit code.
 pub fn main<T: Task>() -> ExitCode {
     args::run(T::NAME, T::ROLE, |args, node| {
-        let keys: T::Keys = load(&args.config)?;
-        let ways: WaitKeys = load(&args.config)?;
+        let keys: T::Keys = args.params()?;
+        let ways: WaitKeys = args.params()?;
         let wait = ways
             .ipc
             .resolve(ways.mode)
             .map_err(|m| ProcessError::invalid(&args.config, m))?;
         let mut checkpoints = match T::CHECKPOINT {
             Some(kind) => {
-                let every = load::<CheckpointKey>(&args.config)?.checkpoint.every;
+                let every = args.params::<CheckpointKey>()?.checkpoint.every;
                 Some(Checkpointer::new(
                     args.state_dir.clone(),
                     kind,

@@ -1,6 +1,6 @@
 """somnav-ipc: a Python process in the somnav graph. The payloads as ctypes mirrors of the Rust
 types (checked against `somnav layout --json`), the graph's topics by name, and the node loop
-the Rust processes keep (README, "Writing a node").
+the Rust processes keep (docs/nodes.md).
 
     from somnav_ipc import Graph, serve, Percept, ActionMsg, Decisions
 """

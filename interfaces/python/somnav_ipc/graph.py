@@ -8,6 +8,7 @@ own settings when this process comes first.
 """
 
 import ctypes
+import json
 import os
 import signal
 
@@ -15,7 +16,10 @@ import iceoryx2 as iox2
 
 from .payloads import BY_TOPIC, MAX_NODES, MAX_SUBSCRIBERS, Event, Level, _put_text
 
-# What the launcher tells a process it starts by `command = [...]` (README, "Writing a node").
+# What the launcher tells a process it starts (docs/nodes.md): its node of the graph's plan,
+# one JSON document, the same a Rust process gets.
+ENV_PLAN = "SOMNAV_PLAN"
+# The same fields one by one (older readers), and what the plan does not hold.
 ENV_GRAPH = "SOMNAV_GRAPH"
 ENV_NODE = "SOMNAV_NODE"
 ENV_ROLE = "SOMNAV_ROLE"
@@ -46,6 +50,22 @@ def env(name: str, default=None) -> str:
     return value
 
 
+def plan() -> dict:
+    """This process's node of the graph's plan (`$SOMNAV_PLAN`, as `somnav graph --json`
+    prints it): name, role, graph, readers, inputs, outputs, params ...; {} for a process
+    started by hand."""
+    text = os.environ.get(ENV_PLAN)
+    if not text:
+        return {}
+    try:
+        node = json.loads(text)
+    except ValueError as e:
+        raise GraphError(f"${ENV_PLAN} is no node of a somnav plan ({e})") from e
+    if not isinstance(node, dict):
+        raise GraphError(f"${ENV_PLAN} is no node of a somnav plan (not an object)")
+    return node
+
+
 def payload_of(payload):
     """The payload class of a topic's name (a class is returned as it is)."""
     if not isinstance(payload, str):
@@ -62,8 +82,9 @@ class Graph:
 
     def __init__(self, graph=None, name=None):
         iox2.set_log_level_from_env_or(iox2.LogLevel.Error)
-        self.graph = graph or env(ENV_GRAPH)
-        self.name = name or env(ENV_NODE, "python")
+        self.plan = plan()
+        self.graph = graph or self.plan.get("graph") or env(ENV_GRAPH)
+        self.name = name or self.plan.get("name") or env(ENV_NODE, "python")
         self.host = os.environ.get(ENV_HOST, "")
         self.stopping = False
         domain = os.environ.get(ENV_ICEORYX2_CONFIG)

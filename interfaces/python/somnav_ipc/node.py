@@ -2,7 +2,7 @@
 (`interfaces/node/src/task.rs`) handshake, in a screenful:
 
 1. subscribe to the input first, so the upstream (which waits for its readers) can start;
-2. wait until the output's readers are connected (`$SOMNAV_READERS`, as the launcher counts
+2. wait until the output's readers are connected (the plan's `readers`, as the launcher counts
    them from the topology table), so no step is lost at start-up;
 3. for each input, publish at most one output; on SIGTERM / SIGINT, take in what is still
    buffered, then return.
@@ -20,7 +20,9 @@ def serve(graph: Graph, reads, writes, step, idle=None, every_s=0.05, readers=No
     Returns the number of messages taken in."""
     inbox = graph.reader(reads)
     outbox = graph.writer(writes)
-    n = int(readers if readers is not None else os.environ.get(ENV_READERS, "1"))
+    if readers is None:
+        readers = graph.plan.get("readers", os.environ.get(ENV_READERS, "1"))
+    n = int(readers)
     if not outbox.wait_for_subscribers(max(1, n)):
         return 0
     seen = 0

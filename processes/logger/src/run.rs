@@ -8,7 +8,7 @@ use serde::Deserialize;
 use somnav_interfaces::config::resolve;
 use somnav_node::Role;
 use somnav_node::args::{self, ProcessArgs, ProcessError};
-use somnav_node::config::{LoggerSpec, load};
+use somnav_node::config::LoggerSpec;
 use somnav_node::payload::{ActionMsg, Event, LoggerStats, MapSnapshot, SensorFrame};
 use somnav_world::World;
 use std::path::{Path, PathBuf};
@@ -151,7 +151,7 @@ fn open_stream(
 /// The whole logger process: command line, ports, sinks, the polling loop, a clean close.
 pub fn main() -> ExitCode {
     args::run_with::<LoggerArgs>("logger", Role::Logger, |args, node| {
-        let keys: Keys = load(&args.base.config)?;
+        let keys: Keys = args.base.params()?;
         let world = World::load(&resolve(&keys.world, &args.base.config))?;
         // Subscribe before opening the sinks: the graph waits for this reader. Polling
         // readers, so the control loop never spends a wake-up on the logger; deep buffers

@@ -190,9 +190,10 @@ fn describe(args: &RecorderArgs, seed: u64) -> Result<Meta, ProcessError> {
             m.graph
         )));
     }
-    let text = std::fs::read_to_string(&args.base.config).map_err(|e| {
+    let text = args.base.config_text.clone().ok_or_else(|| {
         runtime(format!(
-            "cannot read the graph config {} to keep its copy ({e})",
+            "the plan gives no text of the graph config {} to keep a copy of; start the \
+             recorder with `somnav run --raw`",
             args.base.config.display()
         ))
     })?;
@@ -207,14 +208,14 @@ fn describe(args: &RecorderArgs, seed: u64) -> Result<Meta, ProcessError> {
     Ok(meta)
 }
 
-/// The seed a config names (the run's unless `--seed` says otherwise).
-fn config_seed(path: &Path) -> Result<u64, ProcessError> {
+/// The seed the plan's parameters name (the run's unless `--seed` says otherwise).
+fn config_seed(args: &ProcessArgs) -> Result<u64, ProcessError> {
     #[derive(serde::Deserialize)]
     struct Seed {
         #[serde(default = "somnav_interfaces::config::default_seed")]
         seed: u64,
     }
-    Ok(somnav_node::config::load::<Seed>(path)?.seed)
+    Ok(args.params::<Seed>()?.seed)
 }
 
 /// Copies the checkpoints (`*.json`) of the state folder `state` into `to`.
@@ -259,10 +260,7 @@ fn summary(taps: &[Box<dyn Drain>]) -> String {
 /// The whole recorder process: command line, readers, files, the polling loop, a last drain.
 pub fn main() -> ExitCode {
     args::run_with::<RecorderArgs>("recorder", Role::Recorder, |args, node| {
-        let seed = args
-            .base
-            .seed
-            .map_or_else(|| config_seed(&args.base.config), Ok)?;
+        let seed = args.base.seed.map_or_else(|| config_seed(&args.base), Ok)?;
         let meta = describe(args, seed)?;
         let mut taps = taps(node, &args.raw, args.base.resume)?;
         let events: Events = node.events()?;

@@ -42,7 +42,7 @@ pub struct GngConfig {
 impl Default for GngConfig {
     /// Fritzke's defaults (1995) for ε_b, ε_n, a_max, α, d; for this task λ = 50 (the map
     /// reaches its size within the paper's 5000-step runs) and b = 0.4 hops (y = 0.044 one hop
-    /// away, nothing beyond): the tuning is in the README.
+    /// away, nothing beyond): the tuning is in docs/method.md.
     fn default() -> Self {
         GngConfig {
             eps_b: 0.05,

@@ -21,7 +21,7 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 /// The bridge's process name, in events, status and `[processes.bridge]`.
-pub const NAME: &str = "bridge";
+pub use crate::hosts::BRIDGE as NAME;
 
 /// The Zenoh config (json5) of a host's bridge: peer mode, its endpoints, no scouting beyond
 /// them.

@@ -28,6 +28,9 @@ use toml::Spanned;
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct GraphConfig {
+    /// The text it was parsed from (the plan's parameters are taken from it).
+    #[serde(skip)]
+    pub source: String,
     /// How the body paces the graph.
     #[serde(default)]
     pub mode: Mode,
@@ -577,6 +580,7 @@ impl GraphConfig {
     /// Parses and checks graph-config text; `path` labels the errors and anchors the world.
     pub fn from_text(src: &str, path: &Path) -> Result<GraphConfig, FileError> {
         let mut cfg: GraphConfig = parse(src, path)?;
+        cfg.source = src.to_string();
         let bad = |message: String| FileError {
             path: path.to_path_buf(),
             line: None,
@@ -594,7 +598,7 @@ impl GraphConfig {
             .map(|r| process_name(r, cfg.body))
             .collect();
         if !cfg.hosts.is_empty() {
-            names.push(crate::bridge::NAME);
+            names.push(crate::hosts::BRIDGE);
         }
         for (name, spec) in &cfg.processes {
             if !names.contains(&name.as_str()) {

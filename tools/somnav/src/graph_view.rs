@@ -35,7 +35,7 @@ pub fn text(cfg: &GraphConfig, args: &LaunchArgs) -> String {
     );
     let _ = writeln!(s, "processes, in start order (stopped in reverse):");
     for role in args.processes() {
-        let p = args.process_args(role, false, 1);
+        let p = args.node(role, cfg.body, false, 1);
         let out = topology::output(role).map_or("-", |l| l.topic);
         let name = process_name(role, cfg.body);
         let program = match args.externals.get(name) {

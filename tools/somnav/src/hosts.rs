@@ -8,6 +8,9 @@
 
 use serde::Deserialize;
 use somnav_interfaces::limits;
+
+/// The bridge's process name, in events, status and `[processes.bridge]`.
+pub const BRIDGE: &str = "bridge";
 use somnav_node::topology::Role;
 use std::collections::BTreeMap;
 use std::path::PathBuf;

@@ -1,16 +1,13 @@
-//! Starting the graph's processes and stopping them: each one's command line is built from
-//! its [`ProcessArgs`] with the reader count the topology table gives; a stop is a polite
+//! Starting the graph's processes and stopping them: each one gets its node of the plan
+//! ([`crate::plan`]) in its environment; a stop is a polite
 //! SIGTERM, a deadline, then SIGKILL. Children die with the launcher (PR_SET_PDEATHSIG), so a
 //! killed launcher leaves no orphans behind; each is in a process group of its own, so a
 //! terminal's Ctrl-C stops them through the launcher, in order.
 
 use crate::graph_config::{BodyKind, External, process_name};
-use crate::hosts::HostPart;
-use somnav_node::ProcessArgs;
+use somnav_node::args::{NodePlan, PLAN_ENV};
 use somnav_node::topology::{self, Role};
-use somnav_node::wait::Affinity;
 use somnav_node::{Events, Node};
-use std::collections::BTreeMap;
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
@@ -31,121 +28,7 @@ pub fn bin_dir() -> std::io::Result<PathBuf> {
         .unwrap_or_else(|| PathBuf::from(".")))
 }
 
-/// What every process of one graph is started with.
-#[derive(Debug, Clone)]
-pub struct LaunchArgs {
-    /// The graph config.
-    pub config: PathBuf,
-    /// The graph's name.
-    pub graph: String,
-    /// The run's seed.
-    pub seed: u64,
-    /// Where the learning processes keep their checkpoints.
-    pub state_dir: PathBuf,
-    /// Whether a logger reads the graph too.
-    pub logger: bool,
-    /// The logger's sinks (`--record FILE`, `--connect URL`), passed to it alone.
-    pub logger_sinks: Vec<String>,
-    /// The folder the recorder writes every message into, raw (`--raw DIR`); none: no
-    /// recorder.
-    pub raw: Option<PathBuf>,
-    /// The run's last graph step (`--steps`), passed to the body.
-    pub last_step: Option<u64>,
-    /// The run's pause (`--pause-at STEP --pause-until FILE`), passed to the body (the
-    /// simulator): the step it holds at and the file that releases it.
-    pub pause: Option<(u64, PathBuf)>,
-    /// This host's part, for a graph on several hosts (`None`: all of it runs here).
-    pub part: Option<HostPart>,
-    /// The programs of the user's, by name: the roles they play (`[processes.<name>]
-    /// command`, by process name) and the `[[node]]`s.
-    pub externals: BTreeMap<String, External>,
-    /// Whether the launcher's progress watch reads every per-step topic written here (it
-    /// does in `somnav run`: [`crate::progress`]), one more reader for each writer to wait
-    /// for.
-    pub progress: bool,
-    /// Which CPUs each process runs on (`[ipc] affinity`).
-    pub affinity: Affinity,
-}
-
-impl LaunchArgs {
-    /// The observers this launcher starts: the recorder and the logger, if asked for.
-    pub fn observers(&self) -> Vec<Role> {
-        let mut o = Vec::new();
-        if self.raw.is_some() {
-            o.push(Role::Recorder);
-        }
-        if self.logger {
-            o.push(Role::Logger);
-        }
-        o
-    }
-
-    /// The processes this launcher starts, in start order: the recorder and the logger if
-    /// asked for, the control loop — those of its host only, for a graph on several.
-    pub fn processes(&self) -> Vec<Role> {
-        topology::start_order(&self.observers())
-            .into_iter()
-            .filter(|r| self.part.as_ref().is_none_or(|p| p.runs(*r)))
-            .collect()
-    }
-
-    /// The roles that run here: the launcher and its processes.
-    pub fn running(&self) -> Vec<Role> {
-        let mut r = vec![Role::Launcher];
-        r.extend(self.processes());
-        r
-    }
-
-    /// How many readers the per-step output of `role` waits for: those that run here, and
-    /// the bridge if any reader runs on another host (it subscribes for them all).
-    pub fn readers(&self, role: Role) -> usize {
-        let running = self.running();
-        // A program of the user's reading the topic beside its role's input (never a body's:
-        // the config refuses that, so the name is the role's).
-        let extra = topology::output(role).map_or(0, |l| {
-            self.externals
-                .iter()
-                .filter(|(name, e)| {
-                    e.reads.contains(&l.topic)
-                        && (e.node
-                            || running
-                                .iter()
-                                .any(|r| r.is_process() && r.name() == name.as_str()))
-                })
-                .count()
-        });
-        let watch = usize::from(self.progress && topology::output(role).is_some());
-        let here = topology::readers(role, &running) + extra + watch;
-        let far = self.part.as_ref().is_some_and(|p| {
-            topology::output(role).is_some_and(|l| l.readers.iter().any(|r| p.others_run(*r)))
-        });
-        here + usize::from(far)
-    }
-
-    /// The command line of the process of `role`: `resume` from its checkpoint, a body
-    /// starting at step `start_seq`; its reader count from the topology table.
-    pub fn process_args(&self, role: Role, resume: bool, start_seq: u64) -> ProcessArgs {
-        ProcessArgs {
-            seed: Some(self.seed),
-            state_dir: Some(self.state_dir.clone()),
-            resume,
-            readers: self.readers(role).max(1),
-            start_seq,
-            last_step: self.last_step.filter(|_| role == Role::Body),
-            pause_at: self
-                .pause
-                .as_ref()
-                .filter(|_| role == Role::Body)
-                .map(|p| p.0),
-            pause_until: self
-                .pause
-                .as_ref()
-                .filter(|_| role == Role::Body)
-                .map(|p| p.1.clone()),
-            ..ProcessArgs::new(self.config.clone(), self.graph.clone())
-        }
-    }
-}
+pub use crate::plan::LaunchArgs;
 
 /// Starts the process of `role` (`somnav-<name>`, the body's kind for the body) with the
 /// graph's arguments.
@@ -157,24 +40,23 @@ pub fn spawn(
     start_seq: u64,
 ) -> std::io::Result<Child> {
     let name = process_name(role, body);
-    let pargs = args.process_args(role, resume, start_seq);
+    let node = args.node(role, body, resume, start_seq);
     let (exe, mut cmd) = match args.externals.get(name) {
         Some(e) => {
             let exe = PathBuf::from(&e.command[0]);
             let mut cmd = Command::new(&exe);
             cmd.args(&e.command[1..]);
-            for (k, v) in external_env(role, name, &pargs, e) {
+            for (k, v) in external_env(role, &node, e) {
                 cmd.env(k, v);
             }
             (exe, cmd)
         }
         None => {
             let exe = bin_dir()?.join(format!("somnav-{name}"));
-            let mut cmd = Command::new(&exe);
-            cmd.args(pargs.to_args());
-            (exe, cmd)
+            (exe.clone(), Command::new(&exe))
         }
     };
+    cmd.env(PLAN_ENV, node.to_json());
     cmd.stdin(Stdio::null());
     if role == Role::Logger {
         cmd.args(&args.logger_sinks);
@@ -289,15 +171,11 @@ pub fn spawn_node(name: &str, args: &LaunchArgs) -> std::io::Result<Child> {
     };
     let mut cmd = Command::new(&e.command[0]);
     cmd.args(&e.command[1..]).stdin(Stdio::null());
-    let p = ProcessArgs {
-        seed: Some(args.seed),
-        state_dir: Some(args.state_dir.clone()),
-        last_step: args.last_step,
-        ..ProcessArgs::new(args.config.clone(), args.graph.clone())
-    };
-    for (k, v) in external_env(Role::Node, name, &p, e) {
+    let node = args.user_node(name, e);
+    for (k, v) in external_env(Role::Node, &node, e) {
         cmd.env(k, v);
     }
+    cmd.env(PLAN_ENV, node.to_json());
     as_child(
         &mut cmd,
         Group::Own,
@@ -315,20 +193,15 @@ pub fn spawn_node(name: &str, args: &LaunchArgs) -> std::io::Result<Child> {
     })
 }
 
-/// What a program of the user's is told about the graph, in its environment (README,
-/// "Writing a node"): which graph and node it is, the role it plays, the services of its
+/// What a program of the user's is told about the graph, in its environment (docs/nodes.md):
+/// which graph and node it is, the role it plays, the services of its
 /// input and output and of what else it reads, how many readers to wait for, the run's
 /// config, seed, state folder and step range.
-pub fn external_env(
-    role: Role,
-    name: &str,
-    p: &ProcessArgs,
-    e: &External,
-) -> Vec<(String, String)> {
+pub fn external_env(role: Role, p: &NodePlan, e: &External) -> Vec<(String, String)> {
     let service = |t: &str| somnav_node::port::service_name(&p.graph, t);
     let mut v = vec![
         ("SOMNAV_GRAPH".to_string(), p.graph.clone()),
-        ("SOMNAV_NODE".into(), name.to_string()),
+        ("SOMNAV_NODE".into(), p.name.clone()),
         ("SOMNAV_ROLE".into(), role.name().to_string()),
         ("SOMNAV_CONFIG".into(), p.config.display().to_string()),
         ("SOMNAV_READERS".into(), p.readers.to_string()),
@@ -412,6 +285,9 @@ pub fn stop(child: &mut Child, deadline: Instant) -> Option<ExitStatus> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::hosts::HostPart;
+    use somnav_node::wait::Affinity;
+    use std::collections::BTreeMap;
 
     fn args(logger: bool) -> LaunchArgs {
         LaunchArgs {
@@ -428,6 +304,8 @@ mod tests {
             externals: BTreeMap::new(),
             affinity: Affinity::Any,
             progress: false,
+            tables: serde_json::Map::new(),
+            source: String::new(),
         }
     }
 
@@ -441,25 +319,32 @@ mod tests {
             let running = a.running();
             assert_eq!(running.contains(&Role::Recorder), raw);
             for role in topology::start_order(&a.observers()) {
-                let p = a.process_args(role, false, 1);
+                let p = a.node(role, BodyKind::Sim, false, 1);
                 assert_eq!(
                     p.readers,
                     topology::readers(role, &running).max(1),
                     "{role:?}"
                 );
-                let argv = p.to_args();
-                let i = argv.iter().position(|s| s == "--readers").unwrap();
-                assert_eq!(argv[i + 1], p.readers.to_string().as_str());
             }
         }
         // By hand: frames to the map (+ logger), actions to motor, launcher (+ logger).
-        assert_eq!(args(true).process_args(Role::Body, false, 1).readers, 2);
         assert_eq!(
-            args(false).process_args(Role::QLearner, false, 1).readers,
+            args(true).node(Role::Body, BodyKind::Sim, false, 1).readers,
             2
         );
-        assert_eq!(args(true).process_args(Role::QLearner, false, 1).readers, 3);
-        let swapped = args(true).process_args(Role::Body, false, 6400);
+        assert_eq!(
+            args(false)
+                .node(Role::QLearner, BodyKind::Sim, false, 1)
+                .readers,
+            2
+        );
+        assert_eq!(
+            args(true)
+                .node(Role::QLearner, BodyKind::Sim, false, 1)
+                .readers,
+            3
+        );
+        let swapped = args(true).node(Role::Body, BodyKind::Sim, false, 6400);
         assert_eq!((swapped.start_seq, swapped.seed), (6400, Some(3)));
     }
 
@@ -480,10 +365,9 @@ mod tests {
         assert_eq!(args(true).readers(Role::Body), 2);
         // Its own output's readers are those of the table.
         assert_eq!(a.readers(Role::QLearner), 3);
-        let p = a.process_args(Role::QLearner, false, 1);
-        let env: BTreeMap<String, String> = external_env(Role::QLearner, "q-learner", &p, &e)
-            .into_iter()
-            .collect();
+        let p = a.node(Role::QLearner, BodyKind::Sim, false, 1);
+        let env: BTreeMap<String, String> =
+            external_env(Role::QLearner, &p, &e).into_iter().collect();
         for (k, v) in [
             ("SOMNAV_GRAPH", "g"),
             ("SOMNAV_NODE", "q-learner"),
@@ -516,9 +400,9 @@ mod tests {
         assert_eq!(with_node.readers(Role::Body), 4);
         assert_eq!(with_node.readers(Role::QLearner), 4);
         assert_eq!(with_node.readers(Role::Motor), 1);
-        let p = with_node.process_args(Role::Body, false, 1);
+        let p = with_node.user_node("watch", &with_node.externals["watch"]);
         let env: BTreeMap<String, String> =
-            external_env(Role::Node, "watch", &p, &with_node.externals["watch"])
+            external_env(Role::Node, &p, &with_node.externals["watch"])
                 .into_iter()
                 .collect();
         assert_eq!(env["SOMNAV_ROLE"], "node");

@@ -1,5 +1,5 @@
 //! The launcher of the somnav process graph: what one launcher owns ([`claim`]), its config
-//! schema ([`graph_config`]), starting and stopping processes ([`launch`]), one slot per
+//! schema ([`graph_config`]), the plan each process gets its node of ([`plan`]), starting and stopping processes ([`launch`]), one slot per
 //! process and its restart policy ([`supervise`]), which process holds a stalled step
 //! ([`progress`]), the run loop ([`run`]), a graph split over hosts ([`hosts`]) and the bridge between them ([`bridge`]), the clients of a
 //! running graph ([`client`]: status, swap) and a swap asked on a host without the body
@@ -14,6 +14,7 @@ pub mod graph_config;
 pub mod graph_view;
 pub mod hosts;
 pub mod launch;
+pub mod plan;
 pub mod progress;
 pub mod raw_info;
 pub mod replay_config;

@@ -83,8 +83,12 @@ enum Command {
         #[arg(default_value = "config/sim.toml")]
         config: PathBuf,
         /// Print Graphviz `dot` instead (e.g. `somnav graph --dot | dot -Tpng -o graph.png`).
-        #[arg(long)]
+        #[arg(long, conflicts_with = "json")]
         dot: bool,
+        /// Print the plan as JSON instead: every process's node, as the process receives it
+        /// (`$SOMNAV_PLAN`).
+        #[arg(long)]
+        json: bool,
         /// Whether a logger runs (it does unless `somnav run --no-record`).
         #[arg(long)]
         no_logger: bool,
@@ -326,11 +330,19 @@ fn main() -> ExitCode {
         Command::Graph {
             config,
             dot,
+            json,
             no_logger,
         } => match GraphConfig::load(&config) {
             Ok(cfg) => {
                 let args = graph_args(&config, &cfg, !no_logger);
-                if dot {
+                if json {
+                    let plan = serde_json::json!({
+                        "graph": args.graph,
+                        "config": args.config,
+                        "nodes": args.plan(cfg.body),
+                    });
+                    println!("{plan:#}");
+                } else if dot {
                     print!("{}", graph_view::dot(&cfg, &args));
                 } else {
                     print!("{}", graph_view::text(&cfg, &args));
@@ -509,6 +521,13 @@ fn run_graph(config: PathBuf, opts: RunOpts) -> ExitCode {
     if spawn {
         logger_sinks.push("--spawn".into());
     }
+    let tables = match somnav::plan::tables(&cfg.source, &config) {
+        Ok(t) => t,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
     let pause = pause_at.zip(pause_until);
     if let Some((at, _)) = &pause
         && let Err(e) = pausable(&cfg, part.as_ref(), *at, steps)
@@ -538,6 +557,8 @@ fn run_graph(config: PathBuf, opts: RunOpts) -> ExitCode {
         externals: cfg.externals(),
         progress: true,
         affinity: cfg.ipc.affinity,
+        tables,
+        source: cfg.source.clone(),
     };
     // Held until the run ends: a second launcher with any of them is refused.
     let claims = match claim_all(&args, record.as_deref(), out.as_deref()) {
@@ -660,5 +681,7 @@ fn graph_args(config: &std::path::Path, cfg: &GraphConfig, logger: bool) -> Laun
         externals: cfg.externals(),
         progress: true,
         affinity: cfg.ipc.affinity,
+        tables: somnav::plan::tables(&cfg.source, config).unwrap_or_default(),
+        source: cfg.source.clone(),
     }
 }

@@ -93,7 +93,7 @@ fn launch_args(
     let config = config_with(config, v, rate_hz, tmp)?;
     let cfg = GraphConfig::load(&config)?;
     Ok(LaunchArgs {
-        config,
+        config: config.clone(),
         graph: format!(
             "benchg{}{}",
             std::process::id(),
@@ -115,6 +115,8 @@ fn launch_args(
         // The bench reads the actions itself; `lockstep` may add the launcher's watch.
         progress: false,
         affinity: cfg.ipc.affinity,
+        tables: somnav::plan::tables(&cfg.source, &config)?,
+        source: cfg.source.clone(),
     })
 }
 

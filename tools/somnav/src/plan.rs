@@ -1,0 +1,378 @@
+//! The plan of a graph: the spec (the checked config) and the run's options
+//! ([`LaunchArgs`]) resolved into one [`NodePlan`] per process — its name, role, readers, step range and its own parameters — built without
+//! starting anything. Each process gets its node as one JSON document
+//! ([`somnav_node::args::PLAN_ENV`]) and never reads the config file, so a graph does not
+//! depend on its file once it started: a file deleted or edited during a run changes
+//! nothing, not even for a process restarted later.
+
+use crate::graph_config::{BodyKind, External, process_name};
+use crate::hosts::HostPart;
+use serde_json::{Map, Value};
+use somnav_interfaces::FileError;
+use somnav_interfaces::config::resolve;
+use somnav_node::args::NodePlan;
+use somnav_node::topology::{self, Role};
+use somnav_node::wait::Affinity;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// The config's top-level keys every task reads: how it waits, how often it checkpoints,
+/// the run's seed.
+const EVERY_TASK: &[&str] = &["mode", "ipc", "checkpoint", "seed"];
+
+/// The config's top-level keys the process playing `role` reads (the body: of kind `body`),
+/// beside [`EVERY_TASK`]. Each process's `Keys` type names the same: a key left out here is
+/// a key its process never sees (the byte-for-byte tests against the in-process runner
+/// catch one that matters).
+pub fn keys(role: Role, body: BodyKind) -> &'static [&'static str] {
+    match (role, body) {
+        (Role::Body, BodyKind::Sim) => &["world", "robot", "rate_hz"],
+        (Role::Body, BodyKind::Khepera) => &["khepera", "robot", "motor", "world", "rate_hz"],
+        (Role::Body, BodyKind::Replay) => &["replay"],
+        (Role::SensoryMap, _) => &["sensory_map", "learning", "snapshots"],
+        (Role::QLearner, _) => &["q_learner", "learning", "replay", "teleop"],
+        (Role::Motor, _) => &["motor"],
+        (Role::Logger, _) => &["world", "logger"],
+        _ => &[],
+    }
+}
+
+/// The config text `src` of `config` as JSON tables, with every path in it resolved as the
+/// processes would have resolved it from the file's place (the world, a replay's folder),
+/// so the plan means the same wherever a process runs and whatever becomes of the file.
+pub fn tables(src: &str, config: &Path) -> Result<Map<String, Value>, FileError> {
+    let bad = |message: String| FileError {
+        path: config.to_path_buf(),
+        line: None,
+        message,
+    };
+    let t: toml::Table = toml::from_str(src).map_err(|e| bad(e.message().to_string()))?;
+    let Value::Object(mut m) = serde_json::to_value(t).map_err(|e| bad(e.to_string()))? else {
+        return Err(bad("the config is no table".into()));
+    };
+    let absolute = |v: &mut Value| {
+        if let Some(p) = v.as_str() {
+            let r = resolve(Path::new(p), config);
+            let r = std::fs::canonicalize(&r).unwrap_or(r);
+            *v = Value::String(r.display().to_string());
+        }
+    };
+    if let Some(w) = m.get_mut("world") {
+        absolute(w);
+    }
+    if let Some(r) = m.get_mut("replay").and_then(|r| r.get_mut("raw")) {
+        absolute(r);
+    }
+    Ok(m)
+}
+
+/// What every process of one graph is started with.
+#[derive(Debug, Clone)]
+pub struct LaunchArgs {
+    /// The graph config.
+    pub config: PathBuf,
+    /// The graph's name.
+    pub graph: String,
+    /// The run's seed.
+    pub seed: u64,
+    /// Where the learning processes keep their checkpoints.
+    pub state_dir: PathBuf,
+    /// Whether a logger reads the graph too.
+    pub logger: bool,
+    /// The logger's sinks (`--record FILE`, `--connect URL`), passed to it alone.
+    pub logger_sinks: Vec<String>,
+    /// The folder the recorder writes every message into, raw (`--raw DIR`); none: no
+    /// recorder.
+    pub raw: Option<PathBuf>,
+    /// The run's last graph step (`--steps`), passed to the body.
+    pub last_step: Option<u64>,
+    /// The run's pause (`--pause-at STEP --pause-until FILE`), passed to the body (the
+    /// simulator): the step it holds at and the file that releases it.
+    pub pause: Option<(u64, PathBuf)>,
+    /// This host's part, for a graph on several hosts (`None`: all of it runs here).
+    pub part: Option<HostPart>,
+    /// The programs of the user's, by name: the roles they play (`[processes.<name>]
+    /// command`, by process name) and the `[[node]]`s.
+    pub externals: BTreeMap<String, External>,
+    /// Whether the launcher's progress watch reads every per-step topic written here (it
+    /// does in `somnav run`: [`crate::progress`]), one more reader for each writer to wait
+    /// for.
+    pub progress: bool,
+    /// Which CPUs each process runs on (`[ipc] affinity`).
+    pub affinity: Affinity,
+    /// The config's tables, paths resolved ([`crate::plan::tables`]): each process's
+    /// parameters are taken from here.
+    pub tables: serde_json::Map<String, serde_json::Value>,
+    /// The config's text, kept by the recorder with a raw recording.
+    pub source: String,
+}
+
+impl LaunchArgs {
+    /// The observers this launcher starts: the recorder and the logger, if asked for.
+    pub fn observers(&self) -> Vec<Role> {
+        let mut o = Vec::new();
+        if self.raw.is_some() {
+            o.push(Role::Recorder);
+        }
+        if self.logger {
+            o.push(Role::Logger);
+        }
+        o
+    }
+
+    /// The processes this launcher starts, in start order: the recorder and the logger if
+    /// asked for, the control loop — those of its host only, for a graph on several.
+    pub fn processes(&self) -> Vec<Role> {
+        topology::start_order(&self.observers())
+            .into_iter()
+            .filter(|r| self.part.as_ref().is_none_or(|p| p.runs(*r)))
+            .collect()
+    }
+
+    /// The roles that run here: the launcher and its processes.
+    pub fn running(&self) -> Vec<Role> {
+        let mut r = vec![Role::Launcher];
+        r.extend(self.processes());
+        r
+    }
+
+    /// How many readers the per-step output of `role` waits for: those that run here, and
+    /// the bridge if any reader runs on another host (it subscribes for them all).
+    pub fn readers(&self, role: Role) -> usize {
+        let running = self.running();
+        // A program of the user's reading the topic beside its role's input (never a body's:
+        // the config refuses that, so the name is the role's).
+        let extra = topology::output(role).map_or(0, |l| {
+            self.externals
+                .iter()
+                .filter(|(name, e)| {
+                    e.reads.contains(&l.topic)
+                        && (e.node
+                            || running
+                                .iter()
+                                .any(|r| r.is_process() && r.name() == name.as_str()))
+                })
+                .count()
+        });
+        let watch = usize::from(self.progress && topology::output(role).is_some());
+        let here = topology::readers(role, &running) + extra + watch;
+        let far = self.part.as_ref().is_some_and(|p| {
+            topology::output(role).is_some_and(|l| l.readers.iter().any(|r| p.others_run(*r)))
+        });
+        here + usize::from(far)
+    }
+}
+
+impl LaunchArgs {
+    /// The node of the process of `role` (the body: of kind `body`): `resume` from its
+    /// checkpoint, a body starting at step `start_seq`; its reader count from the topology
+    /// table, its parameters the config keys it reads.
+    pub fn node(&self, role: Role, body: BodyKind, resume: bool, start_seq: u64) -> NodePlan {
+        let name = process_name(role, body);
+        let params = EVERY_TASK
+            .iter()
+            .chain(keys(role, body))
+            .filter_map(|k| Some((k.to_string(), self.tables.get(*k)?.clone())))
+            .collect();
+        let body = role == Role::Body;
+        let input = topology::TOPOLOGY
+            .iter()
+            .find(|l| l.per_step && l.readers.contains(&role) && role.is_process());
+        NodePlan {
+            seed: Some(self.seed),
+            state_dir: Some(self.state_dir.clone()),
+            resume,
+            readers: self.readers(role).max(1),
+            inputs: input.map(|l| l.topic.to_string()).into_iter().collect(),
+            outputs: topology::output(role)
+                .map(|l| l.topic.to_string())
+                .into_iter()
+                .collect(),
+            start_seq,
+            last_step: self.last_step.filter(|_| body),
+            pause_at: self.pause.as_ref().filter(|_| body).map(|p| p.0),
+            pause_until: self.pause.as_ref().filter(|_| body).map(|p| p.1.clone()),
+            params,
+            config_text: (role == Role::Recorder).then(|| self.source.clone()),
+            ..NodePlan::new(name, role, self.config.clone(), self.graph.clone())
+        }
+    }
+
+    /// The node of the `[[node]]` `name`, a program of the user's beside the graph's roles:
+    /// what it reads and writes, the run's seed, state folder and last step.
+    pub fn user_node(&self, name: &str, e: &External) -> NodePlan {
+        NodePlan {
+            seed: Some(self.seed),
+            state_dir: Some(self.state_dir.clone()),
+            inputs: e.reads.iter().map(|t| t.to_string()).collect(),
+            outputs: e.writes.clone(),
+            last_step: self.last_step,
+            ..NodePlan::new(name, Role::Node, self.config.clone(), self.graph.clone())
+        }
+    }
+
+    /// The plan: every process this launcher starts, in start order, as it starts it, then
+    /// the `[[node]]`s.
+    pub fn plan(&self, body: BodyKind) -> Vec<NodePlan> {
+        let roles = self
+            .processes()
+            .into_iter()
+            .map(|r| self.node(r, body, false, 1));
+        let users = self
+            .externals
+            .iter()
+            .filter(|(_, e)| e.node)
+            .map(|(name, e)| self.user_node(name, e));
+        roles.chain(users).collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::GraphConfig;
+    use std::path::PathBuf;
+
+    fn root() -> PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+    }
+
+    /// The launch arguments of the repository's `config/<name>` with the logger and the
+    /// recorder, as `somnav run --raw` would make them.
+    fn args(name: &str, extra: &str) -> (GraphConfig, LaunchArgs) {
+        let path = root().join("config").join(name);
+        let src = std::fs::read_to_string(&path).unwrap() + extra;
+        let cfg = GraphConfig::from_text(&src, &path).unwrap();
+        let a = LaunchArgs {
+            config: path.clone(),
+            graph: "g".into(),
+            seed: 9,
+            state_dir: "runs/g/state".into(),
+            logger: true,
+            logger_sinks: Vec::new(),
+            raw: Some("runs/g/raw".into()),
+            last_step: Some(500),
+            pause: Some((100, "go".into())),
+            part: None,
+            externals: cfg.externals(),
+            progress: true,
+            affinity: cfg.ipc.affinity,
+            tables: tables(&cfg.source, &path).unwrap(),
+            source: cfg.source.clone(),
+        };
+        (cfg, a)
+    }
+
+    fn params(n: &NodePlan) -> Vec<&str> {
+        n.params.keys().map(String::as_str).collect()
+    }
+
+    #[test]
+    fn each_node_gets_the_config_keys_it_reads_and_no_others() {
+        let (cfg, a) = args("sim.toml", "");
+        let plan = a.plan(cfg.body);
+        let names: Vec<&str> = plan.iter().map(|n| n.name.as_str()).collect();
+        assert_eq!(
+            names,
+            [
+                "recorder",
+                "logger",
+                "motor",
+                "q-learner",
+                "sensory-map",
+                "sim"
+            ]
+        );
+        let node = |name: &str| plan.iter().find(|n| n.name == name).unwrap();
+        // The keys config/sim.toml has, each where it is read (serde_json's maps are sorted).
+        assert_eq!(params(node("sim")), ["mode", "seed", "world"]);
+        assert_eq!(
+            params(node("sensory-map")),
+            ["learning", "mode", "seed", "sensory_map"]
+        );
+        assert_eq!(
+            params(node("q-learner")),
+            ["learning", "mode", "q_learner", "seed"]
+        );
+        assert_eq!(params(node("motor")), ["mode", "motor", "seed"]);
+        // The world's path is resolved: the plan does not depend on where a process runs.
+        let world = node("sim").params["world"].as_str().unwrap().to_string();
+        assert!(
+            Path::new(&world).is_absolute() && Path::new(&world).exists(),
+            "{world}"
+        );
+        assert_eq!(
+            node("logger").params["world"].as_str(),
+            Some(world.as_str())
+        );
+        // Only the body gets the run's end and pause; only the recorder the config's text.
+        let sim = node("sim");
+        assert_eq!((sim.last_step, sim.pause_at), (Some(500), Some(100)));
+        assert!(
+            plan.iter()
+                .filter(|n| n.name != "sim")
+                .all(|n| n.last_step.is_none())
+        );
+        assert_eq!(
+            node("recorder").config_text.as_deref(),
+            Some(cfg.source.as_str())
+        );
+        assert!(
+            plan.iter()
+                .filter(|n| n.name != "recorder")
+                .all(|n| n.config_text.is_none())
+        );
+        // The topology table's topics and reader counts, the launcher's watch included.
+        assert_eq!(
+            (sim.inputs.as_slice(), sim.outputs.as_slice()),
+            (
+                &["wheel_command".to_string()][..],
+                &["sensor_frame".to_string()][..]
+            )
+        );
+        assert_eq!(
+            sim.readers, 4,
+            "sensory map, logger, recorder, launcher's watch"
+        );
+        assert!(plan.iter().all(|n| n.graph == "g" && n.seed == Some(9)));
+    }
+
+    #[test]
+    fn a_node_of_the_users_is_in_the_plan_with_what_it_reads_and_writes() {
+        let node = "\n[[node]]\nname = \"watch\"\ncommand = [\"true\"]\nreads = [\"action\"]\nwrites = [\"marks\"]\n";
+        let (cfg, a) = args("sim.toml", node);
+        let plan = a.plan(cfg.body);
+        let w = plan.last().unwrap();
+        assert_eq!((w.name.as_str(), w.role.as_str()), ("watch", "node"));
+        assert_eq!(
+            (w.inputs.as_slice(), w.outputs.as_slice()),
+            (&["action".to_string()][..], &["marks".to_string()][..])
+        );
+        assert!(w.params.is_empty());
+        // Counted among the readers of what it reads.
+        let q = plan.iter().find(|n| n.name == "q-learner").unwrap();
+        assert_eq!(
+            q.readers, 6,
+            "motor, launcher, logger, recorder, watch, the launcher's watch"
+        );
+    }
+
+    #[test]
+    fn a_replay_body_gets_its_recording_and_the_khepera_its_port() {
+        let (_, a) = args("khepera.toml", "");
+        let k = a.node(Role::Body, BodyKind::Khepera, false, 1);
+        assert_eq!(k.name, "khepera");
+        assert!(params(&k).contains(&"khepera"), "{:?}", params(&k));
+        let r = a.node(Role::Body, BodyKind::Replay, false, 1);
+        assert_eq!(r.name, "replay");
+        assert!(!params(&r).contains(&"world"));
+        // A path in a replay table is resolved against the config's folder.
+        let t = tables(
+            "[replay]\nraw = \"config\"\n",
+            &root().join("config/sim.toml"),
+        )
+        .unwrap();
+        let raw = t["replay"]["raw"].as_str().unwrap();
+        assert!(Path::new(raw).is_absolute(), "{raw}");
+    }
+}
