@@ -350,7 +350,13 @@ fn status_from_another_terminal_shows_the_running_graph() {
             .iter()
             .find(|n| n["name"] == name)
             .unwrap_or_else(|| panic!("no node {name} in {plan}"));
-        serde_json::from_value(n.clone()).unwrap()
+        // The launcher's side of the node (how it starts and supervises the process) is in
+        // the plan only; the process gets the rest.
+        let mut n = n.as_object().unwrap().clone();
+        for launcher_only in ["program", "host", "cpus", "restart"] {
+            assert!(n.remove(launcher_only).is_some(), "{name}: {launcher_only}");
+        }
+        serde_json::from_value(serde_json::Value::Object(n)).unwrap()
     };
     for (name, role) in [
         ("sim", Role::Body),
@@ -511,7 +517,11 @@ fn realtime_mode_runs_at_the_configured_rate() {
     );
     // 30 steps at 20 per second: at least 1.45 s (the first step starts at once).
     assert!(took >= Duration::from_millis(1450), "took {took:?}");
-    assert!(took < Duration::from_secs(10), "took {took:?}");
+    assert!(
+        took < Duration::from_secs(10),
+        "took {took:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
 }
 
 #[test]

@@ -133,7 +133,7 @@ fn dependencies_point_down_only() {
 fn the_contract_crate_carries_no_runtime() {
     let m = metadata();
     let tree = m.tree("somnav-interfaces");
-    for runtime in ["iceoryx2", "clap", "ctrlc", "toml", "serde_json", "rerun"] {
+    for runtime in ["iceoryx2", "clap", "ctrlc", "toml", "serde_json", "re_sdk"] {
         assert!(
             !tree.contains(runtime),
             "somnav-interfaces builds on {runtime}: {tree:?}"
@@ -152,7 +152,11 @@ fn the_contract_crate_carries_no_runtime() {
 fn only_the_logger_compiles_the_rerun_sdk() {
     let m = metadata();
     for name in m.folders.keys() {
-        let has = m.tree(name).contains("rerun");
+        // The SDK's own crates (`re_sdk`, `re_sdk_types`, ...): the logger depends on them, not
+        // on the `rerun` crate (which would bring Rerun's data-platform client along).
+        let tree = m.tree(name);
+        assert!(!tree.contains("rerun"), "{name} depends on the rerun crate");
+        let has = tree.contains("re_sdk");
         assert_eq!(
             has,
             name == "somnav-logger",

@@ -439,11 +439,16 @@ fn a_node_declared_in_the_config_is_started_beside_the_graph_and_misses_no_step(
         .output()
         .unwrap();
     let said = String::from_utf8_lossy(&checked.stdout);
+    // Its node of the plan: the role it plays, what it reads, the program.
+    let line = said
+        .lines()
+        .find(|l| l.trim_start().starts_with("watch "))
+        .unwrap_or_else(|| panic!("no node watch in the plan: {said}"));
     assert!(
-        said.contains(
-            "[[node]] watch = python3 tools/python-examples/watch.py --steps 1500 --plot"
-        ),
-        "{said}"
+        line.contains(" node ")
+            && line.contains("reads sensor_frame,action")
+            && line.contains("(python3 tools/python-examples/watch.py --steps 1500 --plot"),
+        "{line}"
     );
     let shown = somnav_with_python()
         .arg("graph")

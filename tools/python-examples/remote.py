@@ -99,7 +99,7 @@ def keyboard(op: Operator):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--graph", help="the graph's name (default: $SOMNAV_GRAPH)")
+    ap.add_argument("--graph", help="the graph's name (default: its node of the plan, $SOMNAV_PLAN)")
     ap.add_argument("--script", help="moves and their seconds instead of the keyboard")
     a = ap.parse_args(argv)
     graph = Graph(a.graph, "remote")

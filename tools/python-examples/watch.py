@@ -23,7 +23,7 @@ NAMES = ["turn_left", "turn_right", "forward", "backward"]
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--graph", help="the graph's name (default: $SOMNAV_GRAPH)")
+    ap.add_argument("--graph", help="the graph's name (default: its node of the plan, $SOMNAV_PLAN)")
     ap.add_argument("--steps", type=int, help="stop after the step with this number")
     ap.add_argument("--plot", nargs="?", const="", help="draw live (or into this PNG at the end)")
     a = ap.parse_args(argv)

@@ -66,6 +66,23 @@ pub struct NodePlan {
     /// recorder: a raw recording replays with the config it was made with).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub config_text: Option<String>,
+    /// Where the node writes what it records: the logger's `.rrd` file (`somnav run
+    /// --record`), the recorder's raw folder (`--raw`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub record: Option<PathBuf>,
+    /// The logger's live viewer, if it streams to one (`--connect URL`, `--spawn`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub viewer: Option<Viewer>,
+}
+
+/// The live viewer a logger streams to.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Viewer {
+    /// One already running, at this gRPC URL (`rerun+http://127.0.0.1:9876/proxy`).
+    Connect(String),
+    /// One the logger starts itself, as the config's `[logger]` table says.
+    Spawn,
 }
 
 /// A process's context as its `main` gets it: its node of the plan, from [`PLAN_ENV`] (or
@@ -105,6 +122,8 @@ impl NodePlan {
             pause_until: None,
             params: serde_json::Map::new(),
             config_text: None,
+            record: None,
+            viewer: None,
         }
     }
 

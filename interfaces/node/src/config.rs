@@ -104,6 +104,28 @@ impl Default for SnapshotSpec {
     }
 }
 
+/// The `[zenoh]` table: how every host's bridge runs (checked by the launcher, read by the
+/// bridge).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ZenohSpec {
+    /// How often the bridge looks for services that came or went (a process restarted), ms.
+    /// Samples cross the moment they are written, whatever this is.
+    pub discover_ms: u64,
+    /// How often the bridge probes the other hosts for the link's state and round trip, ms:
+    /// a link down is seen within this.
+    pub probe_ms: u64,
+}
+
+impl Default for ZenohSpec {
+    fn default() -> Self {
+        ZenohSpec {
+            discover_ms: 200,
+            probe_ms: 500,
+        }
+    }
+}
+
 /// The `[logger]` table: the viewer `somnav run --spawn` starts.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(deny_unknown_fields, default)]

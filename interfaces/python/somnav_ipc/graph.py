@@ -17,13 +17,9 @@ import iceoryx2 as iox2
 from .payloads import BY_TOPIC, MAX_NODES, MAX_SUBSCRIBERS, Event, Level, _put_text
 
 # What the launcher tells a process it starts (docs/nodes.md): its node of the graph's plan,
-# one JSON document, the same a Rust process gets.
+# one JSON document, the same a Rust process gets ...
 ENV_PLAN = "SOMNAV_PLAN"
-# The same fields one by one (older readers), and what the plan does not hold.
-ENV_GRAPH = "SOMNAV_GRAPH"
-ENV_NODE = "SOMNAV_NODE"
-ENV_ROLE = "SOMNAV_ROLE"
-ENV_READERS = "SOMNAV_READERS"
+# ... and, on a graph over several hosts, the iceoryx2 domain it runs in and its host's name.
 ENV_ICEORYX2_CONFIG = "SOMNAV_ICEORYX2_CONFIG"
 ENV_HOST = "SOMNAV_HOST"
 
@@ -35,19 +31,6 @@ class GraphError(Exception):
 def service_name(graph: str, topic: str) -> str:
     """The service of `topic` in graph `graph`: `somnav/<graph>/<topic>`."""
     return f"somnav/{graph}/{topic}"
-
-
-def env(name: str, default=None) -> str:
-    """An environment variable the launcher sets; a missing one without a default is an
-    error that says how a node is meant to be started."""
-    value = os.environ.get(name, default)
-    if value is None:
-        raise GraphError(
-            f"${name} is not set: start this node from a graph config "
-            f"([processes.<role>] command = [...] or [[node]]) with `somnav run`, "
-            f"or pass the graph name yourself"
-        )
-    return value
 
 
 def plan() -> dict:
@@ -76,15 +59,21 @@ def payload_of(payload):
 
 
 class Graph:
-    """This process's node in graph `graph` (default: `$SOMNAV_GRAPH`), named `name`
-    (default: `$SOMNAV_NODE`). SIGTERM and SIGINT set `stopping`: the loop finishes its step
+    """This process's node in graph `graph`, named `name` (default: its node of the plan,
+    `$SOMNAV_PLAN`; `name` then defaults to "python"). SIGTERM and SIGINT set `stopping`: the loop finishes its step
     and the process exits cleanly, as the launcher's stop expects."""
 
     def __init__(self, graph=None, name=None):
         iox2.set_log_level_from_env_or(iox2.LogLevel.Error)
         self.plan = plan()
-        self.graph = graph or self.plan.get("graph") or env(ENV_GRAPH)
-        self.name = name or self.plan.get("name") or env(ENV_NODE, "python")
+        self.graph = graph or self.plan.get("graph")
+        if not self.graph:
+            raise GraphError(
+                f"${ENV_PLAN} is not set: start this node from a graph config "
+                f"([processes.<role>] command = [...] or [[node]]) with `somnav run`, "
+                f"or pass the graph name yourself"
+            )
+        self.name = name or self.plan.get("name") or "python"
         self.host = os.environ.get(ENV_HOST, "")
         self.stopping = False
         domain = os.environ.get(ENV_ICEORYX2_CONFIG)

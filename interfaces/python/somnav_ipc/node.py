@@ -8,9 +8,7 @@
    buffered, then return.
 """
 
-import os
-
-from .graph import ENV_READERS, Graph
+from .graph import Graph
 from .payloads import ActionMsg, Action, Flag, N_ACTIONS
 
 
@@ -21,7 +19,7 @@ def serve(graph: Graph, reads, writes, step, idle=None, every_s=0.05, readers=No
     inbox = graph.reader(reads)
     outbox = graph.writer(writes)
     if readers is None:
-        readers = graph.plan.get("readers", os.environ.get(ENV_READERS, "1"))
+        readers = graph.plan.get("readers", 1)
     n = int(readers)
     if not outbox.wait_for_subscribers(max(1, n)):
         return 0

@@ -1,7 +1,7 @@
 //! The default blueprint: how a recording opens in the stock viewer.
 
-use rerun::blueprint::components::{PanelState, PlayState};
-use rerun::blueprint::{
+use crate::rerun::blueprint::components::{PanelState, PlayState};
+use crate::rerun::blueprint::{
     BarChartView, Blueprint, BlueprintPanel, Horizontal, SelectionPanel, Spatial2DView,
     Spatial3DView, Tabs, TextLogView, TimePanel, TimeSeriesView, Vertical,
 };

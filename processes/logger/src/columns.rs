@@ -1,7 +1,8 @@
 //! Per-step rows waiting in columns, and how each kind goes out: one `send_columns` per
 //! entity for a whole batch instead of one `log` per entity and step.
 
-use rerun::{RecordingStream, RecordingStreamResult, TimeColumn};
+use crate::rerun;
+use crate::rerun::{RecordingStream, RecordingStreamResult, TimeColumn};
 use somnav_metrics::Means;
 
 /// Names of the three IR sensors, in input order.

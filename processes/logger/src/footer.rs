@@ -6,11 +6,11 @@
 //! kill -9 the footer-less stream is what is left: valid, every complete batch readable, and
 //! `rerun rrd optimize` repairs it.
 
-use rerun::TimelineName;
-use rerun::external::re_build_info::CrateVersion;
-use rerun::external::re_chunk_store::external::re_chunk::Chunk;
-use rerun::external::re_log_encoding::{DecoderApp, Encoder, EncodingOptions};
-use rerun::external::re_log_types::LogMsg;
+use crate::rerun::TimelineName;
+use re_build_info::CrateVersion;
+use re_chunk::Chunk;
+use re_log_encoding::{DecoderApp, Encoder, EncodingOptions};
+use re_log_types::LogMsg;
 use serde::{Deserialize, Serialize};
 use std::io::{BufReader, BufWriter, Write};
 use std::path::{Path, PathBuf};
@@ -205,6 +205,7 @@ fn rewrite(inputs: &[PathBuf], path: &Path, cut_ok: bool, fix: &str) -> Result<C
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::rerun;
 
     /// A recording of the robot at steps 1..=n, flushed to `path`.
     fn recording(path: &Path, n: i64) {

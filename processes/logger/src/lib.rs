@@ -17,6 +17,7 @@
 mod blueprint;
 mod columns;
 pub mod footer;
+mod rerun;
 pub mod run;
 pub mod segment;
 pub mod tally;
@@ -24,8 +25,8 @@ pub mod viewer;
 
 pub use blueprint::blueprint;
 
+use crate::rerun::{RecordingStream, RecordingStreamResult};
 use columns::{ActionRow, FrameRow, MetricRow, Rows};
-use rerun::{RecordingStream, RecordingStreamResult};
 use somnav_metrics::{SlidingWindow, StepAssembler};
 use somnav_node::payload::{ActionMsg, Event, LoggerStats, MapSnapshot, SensorFrame, stamp_now};
 use somnav_world::World;

@@ -2,41 +2,18 @@
 //! `.rrd` file, a viewer over gRPC (one it spawns, or one already running), or both. It only
 //! reads, polling: a slow logger loses messages (and counts them), never slows the control loop.
 
+use crate::rerun;
 use crate::{Logger, blueprint, footer, segment, viewer};
-use clap::Parser;
 use serde::Deserialize;
 use somnav_interfaces::config::resolve;
 use somnav_node::Role;
-use somnav_node::args::{self, ProcessArgs, ProcessError};
+use somnav_node::args::{self, ProcessArgs, ProcessError, Viewer};
 use somnav_node::config::LoggerSpec;
 use somnav_node::payload::{ActionMsg, Event, LoggerStats, MapSnapshot, SensorFrame};
 use somnav_world::World;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
-
-/// The logger's command line: the common one plus its sinks.
-#[derive(Debug, Clone, Parser)]
-pub struct LoggerArgs {
-    /// What every process is started with.
-    #[command(flatten)]
-    pub base: ProcessArgs,
-    /// Write the recording to this `.rrd` file.
-    #[arg(long)]
-    pub record: Option<PathBuf>,
-    /// Stream to a running viewer at this gRPC URL (e.g. rerun+http://127.0.0.1:9876/proxy).
-    #[arg(long, conflicts_with = "spawn")]
-    pub connect: Option<String>,
-    /// Start a Rerun viewer (`rerun` on PATH) as the config's `[logger]` says, and stream to it.
-    #[arg(long)]
-    pub spawn: bool,
-}
-
-impl AsRef<ProcessArgs> for LoggerArgs {
-    fn as_ref(&self) -> &ProcessArgs {
-        &self.base
-    }
-}
 
 /// The keys of the graph config this process reads.
 #[derive(Deserialize)]
@@ -110,17 +87,17 @@ fn segment_for(base: &Path, resume: bool) -> (PathBuf, Option<Before>) {
 
 /// The recording stream to the sinks asked for, laid out by [`blueprint`].
 fn open_stream(
-    args: &LoggerArgs,
+    args: &ProcessArgs,
     record: Option<&Path>,
     spec: &LoggerSpec,
 ) -> Result<rerun::RecordingStream, ProcessError> {
-    let url = match (&args.connect, args.spawn) {
-        (Some(url), _) => Some(url.clone()),
-        (None, true) => Some(viewer::spawn(spec, args.base.state_dir.as_deref())?),
-        (None, false) => None,
+    let url = match &args.viewer {
+        Some(Viewer::Connect(url)) => Some(url.clone()),
+        Some(Viewer::Spawn) => Some(viewer::spawn(spec, args.state_dir.as_deref())?),
+        None => None,
     };
     let builder = rerun::RecordingStreamBuilder::new("somnav")
-        .recording_id(args.base.graph.clone())
+        .recording_id(args.graph.clone())
         .with_default_blueprint(blueprint());
     // No footer while streaming: its index would grow with every chunk (see `footer`).
     let file = |path: &PathBuf| {
@@ -141,7 +118,9 @@ fn open_stream(
         }
         (None, None) => {
             return Err(ProcessError::Runtime(
-                "nothing to log to: give --record FILE, --connect URL and/or --spawn".into(),
+                "nothing to log to: its node of the plan names no record and no viewer (somnav run \
+                 --record FILE, --connect URL and/or --spawn)"
+                    .into(),
             ));
         }
     };
@@ -150,9 +129,9 @@ fn open_stream(
 
 /// The whole logger process: command line, ports, sinks, the polling loop, a clean close.
 pub fn main() -> ExitCode {
-    args::run_with::<LoggerArgs>("logger", Role::Logger, |args, node| {
-        let keys: Keys = args.base.params()?;
-        let world = World::load(&resolve(&keys.world, &args.base.config))?;
+    args::run("logger", Role::Logger, |args, node| {
+        let keys: Keys = args.params()?;
+        let world = World::load(&resolve(&keys.world, &args.config))?;
         // Subscribe before opening the sinks: the graph waits for this reader. Polling
         // readers, so the control loop never spends a wake-up on the logger; deep buffers
         // for the two messages of every step, so a logger that falls behind for a while
@@ -166,20 +145,17 @@ pub fn main() -> ExitCode {
         let segment = args
             .record
             .as_deref()
-            .map(|base| segment_for(base, args.base.resume));
+            .map(|base| segment_for(base, args.resume));
         let record = segment.as_ref().map(|(p, _)| p.clone());
         let rec = open_stream(args, record.as_deref(), &keys.logger)?;
         let mut log = Logger::new(rec, &world).map_err(runtime)?;
-        events.info(
-            0,
-            &format!("logger started for graph '{}'", args.base.graph),
-        );
+        events.info(0, &format!("logger started for graph '{}'", args.graph));
         // Restarted: the steps after the last one the previous segment holds are missed
         // until the first frame comes; the gap is recorded as an event.
         let continued = segment.as_ref().and_then(|(p, before)| {
             before.as_ref().map(|b| {
                 // Unreadable segments: the launcher's last word on where the logger got to.
-                let last = b.last_step.or(args.base.start_seq.checked_sub(1));
+                let last = b.last_step.or(args.start_seq.checked_sub(1));
                 log.continue_after(b.frames, b.first, last);
                 (p.clone(), b.last.clone(), last.map_or(1, |l| l + 1))
             })

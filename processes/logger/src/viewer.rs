@@ -5,6 +5,7 @@
 //! group (from `/proc`). The viewer is recorded in the state folder, so the launcher closes
 //! it with the run and a restarted logger streams to it again.
 
+use crate::rerun;
 use somnav_node::args::ProcessError;
 use somnav_node::config::LoggerSpec;
 use somnav_node::viewer::SpawnedViewer;

@@ -10,7 +10,6 @@
 //! counted. A restarted recorder (supervised like the others) cuts a torn last record off
 //! each file and appends.
 
-use clap::Parser;
 use iceoryx2::service::header::publish_subscribe::Header;
 use iceoryx2::service::static_config::message_type_details::{TypeDetail, TypeVariant};
 use iceoryx2_userland_record_and_replay::prelude::ServiceTypes;
@@ -21,26 +20,9 @@ use somnav_node::port::service_name;
 use somnav_node::raw::{self, ForTopic, Meta, RawWriter, for_topic};
 use somnav_node::topology::{Pattern, TOPOLOGY};
 use somnav_node::{Events, Inbox, Node};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::ExitCode;
 use std::time::Duration;
-
-/// The recorder's command line: the common one and its folder.
-#[derive(Debug, Clone, Parser)]
-pub struct RecorderArgs {
-    /// What every process is started with.
-    #[command(flatten)]
-    pub base: ProcessArgs,
-    /// The folder of the raw recording.
-    #[arg(long)]
-    pub raw: PathBuf,
-}
-
-impl AsRef<ProcessArgs> for RecorderArgs {
-    fn as_ref(&self) -> &ProcessArgs {
-        &self.base
-    }
-}
 
 /// How often the recorder drains every topic: at a lockstep graph's ~7 000 steps/s a few
 /// per-step messages of each topic wait, far fewer than any buffer holds.
@@ -170,17 +152,16 @@ fn taps(node: &Node, dir: &Path, resume: bool) -> Result<Vec<Box<dyn Drain>>, Pr
 
 /// The recording's description: the one in `dir` if this run goes on in it (resumed, the
 /// same graph), a new one otherwise (and then `dir` must hold no recording yet).
-fn describe(args: &RecorderArgs, seed: u64) -> Result<Meta, ProcessError> {
-    let dir = &args.raw;
+fn describe(args: &ProcessArgs, dir: &Path, seed: u64) -> Result<Meta, ProcessError> {
     std::fs::create_dir_all(dir).map_err(|e| {
         runtime(format!(
             "cannot create the raw recording's folder {} ({e}); is it writable?",
             dir.display()
         ))
     })?;
-    let config = std::fs::canonicalize(&args.base.config).unwrap_or(args.base.config.clone());
+    let config = std::fs::canonicalize(&args.config).unwrap_or(args.config.clone());
     if let Some(m) = Meta::read(dir)? {
-        if args.base.resume && m.graph == args.base.graph {
+        if args.resume && m.graph == args.graph {
             return Ok(m);
         }
         return Err(runtime(format!(
@@ -190,15 +171,15 @@ fn describe(args: &RecorderArgs, seed: u64) -> Result<Meta, ProcessError> {
             m.graph
         )));
     }
-    let text = args.base.config_text.clone().ok_or_else(|| {
+    let text = args.config_text.clone().ok_or_else(|| {
         runtime(format!(
             "the plan gives no text of the graph config {} to keep a copy of; start the \
              recorder with `somnav run --raw`",
-            args.base.config.display()
+            args.config.display()
         ))
     })?;
     let meta = Meta {
-        graph: args.base.graph.clone(),
+        graph: args.graph.clone(),
         layout_version: somnav_node::payload::LAYOUT_VERSION,
         seed,
         config,
@@ -259,10 +240,18 @@ fn summary(taps: &[Box<dyn Drain>]) -> String {
 
 /// The whole recorder process: command line, readers, files, the polling loop, a last drain.
 pub fn main() -> ExitCode {
-    args::run_with::<RecorderArgs>("recorder", Role::Recorder, |args, node| {
-        let seed = args.base.seed.map_or_else(|| config_seed(&args.base), Ok)?;
-        let meta = describe(args, seed)?;
-        let mut taps = taps(node, &args.raw, args.base.resume)?;
+    args::run("recorder", Role::Recorder, |args, node| {
+        let dir = args.record.clone().ok_or_else(|| {
+            ProcessError::invalid(
+                &args.config,
+                "the recorder's node of the plan names no folder to record into (`record`; \
+                 somnav run --raw DIR)"
+                    .into(),
+            )
+        })?;
+        let seed = args.seed.map_or_else(|| config_seed(args), Ok)?;
+        let meta = describe(args, &dir, seed)?;
+        let mut taps = taps(node, &dir, args.resume)?;
         let events: Events = node.events()?;
         let started = meta.started_ns;
         let since_start = move || Duration::from_nanos(stamp_now().saturating_sub(started));
@@ -270,8 +259,8 @@ pub fn main() -> ExitCode {
             0,
             &format!(
                 "recorder started for graph '{}': every message to {}",
-                args.base.graph,
-                args.raw.display()
+                args.graph,
+                dir.display()
             ),
         );
         let drain_all = |taps: &mut Vec<Box<dyn Drain>>| -> Result<(), ProcessError> {
@@ -303,8 +292,8 @@ pub fn main() -> ExitCode {
         drain_all(&mut taps)?;
         // Stopped after the learners: their checkpoints are the state the run ended with,
         // which a replay of this recording must end with too.
-        if let Some(state) = &args.base.state_dir {
-            keep_final(state, &args.raw.join(raw::FINAL))?;
+        if let Some(state) = &args.state_dir {
+            keep_final(state, &dir.join(raw::FINAL))?;
         }
         Ok(())
     })

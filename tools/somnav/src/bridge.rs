@@ -4,24 +4,27 @@
 //! the others'.
 //!
 //! It runs in the host's iceoryx2 domain like the host's processes (`$SOMNAV_ICEORYX2_CONFIG`,
-//! inherited from the launcher);
-//! its Zenoh config is written to `<state>/bridge-<host>/zenoh.json5` from the host's `listen` /
-//! `connect` (multicast scouting off: a peer is reached only where the config says), or is the
-//! user's `zenoh_config` as it is.
+//! inherited from the launcher), with its node of the plan like them
+//! ([`crate::plan::LaunchArgs::bridge_node`]); its Zenoh config is written to
+//! `<state>/bridge-<host>/zenoh.json5` from the host's `listen` / `connect` (multicast scouting
+//! off: a peer is reached only where the config says), or is the user's `zenoh_config` as it
+//! is.
 
 use crate::graph_config::ProcessSpec;
 use crate::hosts::{HostPart, ZenohSpec};
 use crate::launch;
 use crate::supervise::{State, Supervisor, Verdict};
+use somnav_node::args::{NodePlan, PLAN_ENV};
 use somnav_node::payload::LinkStatus;
-use somnav_node::topology::{self, Role};
+
 use somnav_node::{Events, Inbox, Node};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 /// The bridge's process name, in events, status and `[processes.bridge]`.
 pub use crate::hosts::BRIDGE as NAME;
+pub use crate::hosts::{arriving, crossing, zenoh_config};
 
 /// The Zenoh config (json5) of a host's bridge: peer mode, its endpoints, no scouting beyond
 /// them.
@@ -40,77 +43,20 @@ pub fn zenoh_json5(part: &HostPart) -> String {
     )
 }
 
-/// The per-step topics this host writes and another host reads: those whose every message
-/// crosses the bridge from here.
-pub fn crossing(part: &HostPart) -> Vec<&'static str> {
-    topology::TOPOLOGY
-        .iter()
-        .filter(|l| l.per_step)
-        .filter(|l| {
-            l.writers
-                .iter()
-                .any(|w| part.runs(*w) && *w != Role::Launcher)
-        })
-        .filter(|l| l.readers.iter().any(|r| part.others_run(*r)))
-        .map(|l| l.topic)
-        .collect()
-}
-
-/// The per-step topics another host writes and this one reads: the bridge wakes their readers
-/// itself once it has published what came, since the writer's wake-up crosses on its own and
-/// may come first.
-pub fn arriving(part: &HostPart) -> Vec<&'static str> {
-    topology::TOPOLOGY
-        .iter()
-        .filter(|l| l.per_step)
-        .filter(|l| {
-            l.writers
-                .iter()
-                .any(|w| *w != Role::Launcher && part.others_run(*w) && !part.runs(*w))
-        })
-        .filter(|l| l.readers.iter().any(|r| part.runs(*r)))
-        .map(|l| l.topic)
-        .collect()
-}
-
-/// The folder the bridge runs in: `<state>/bridge-<host>`.
-pub fn folder(state_dir: &Path, part: &HostPart) -> PathBuf {
-    state_dir.join(format!("bridge-{}", part.name))
-}
-
-/// Writes the bridge's Zenoh config and starts `somnav-bridge` for graph `graph` in the
-/// host's iceoryx2 domain; it dies with the launcher.
-pub fn spawn(
-    graph: &str,
-    state_dir: &Path,
-    part: &HostPart,
-    zenoh: &ZenohSpec,
-) -> std::io::Result<Child> {
-    let dir = folder(state_dir, part);
-    std::fs::create_dir_all(&dir)?;
-    let zenoh_cfg = match &part.spec.zenoh_config {
-        Some(c) => c.clone(),
-        None => {
-            let f = dir.join("zenoh.json5");
-            std::fs::write(&f, zenoh_json5(part))?;
-            f
+/// Starts `somnav-bridge` with its node of the plan (`node`, [`crate::plan::LaunchArgs::bridge_node`])
+/// in the host's iceoryx2 domain, writing its Zenoh config first unless it is the user's;
+/// it dies with the launcher.
+pub fn spawn(node: &NodePlan, part: &HostPart) -> std::io::Result<Child> {
+    if part.spec.zenoh_config.is_none() {
+        let file = zenoh_config(node.state_dir.as_deref().unwrap_or(Path::new(".")), part);
+        if let Some(dir) = file.parent() {
+            std::fs::create_dir_all(dir)?;
         }
-    };
+        std::fs::write(&file, zenoh_json5(part))?;
+    }
     let exe = launch::bin_dir()?.join("somnav-bridge");
     let mut cmd = Command::new(&exe);
-    cmd.args(["--graph", graph, "--host", &part.name])
-        .arg("--zenoh-config")
-        .arg(&zenoh_cfg)
-        .args(["--discover-ms", &zenoh.discover_ms.to_string()])
-        .args(["--probe-ms", &zenoh.probe_ms.to_string()]);
-    // Woken by the wake-up of each per-step topic written here and read elsewhere: a step
-    // crosses the moment it is written.
-    for topic in crossing(part) {
-        cmd.args(["--wake", &format!("somnav/{graph}/{topic}/wake")]);
-    }
-    for topic in arriving(part) {
-        cmd.args(["--arrival", &format!("somnav/{graph}/{topic}/wake")]);
-    }
+    cmd.env(PLAN_ENV, node.to_json());
     cmd.stdin(Stdio::null()).stdout(Stdio::null());
     // Where the kernel puts it, whatever `[ipc] affinity` says: a hop between the hosts with
     // threads of its own (zenoh's), neither of the loop's core nor an observer.
@@ -136,10 +82,9 @@ pub fn silence(zenoh: &ZenohSpec) -> Duration {
 /// The bridge as its launcher keeps it: up or waiting to restart, and its restart policy
 /// (`[processes.bridge]`, the defaults unless configured).
 pub struct Bridge {
-    graph: String,
-    state_dir: PathBuf,
+    /// Its node of the plan.
+    node: NodePlan,
     part: HostPart,
-    zenoh: ZenohSpec,
     state: State,
     supervisor: Supervisor,
     /// The bridges' link reports (this host's, and the others' that crossed).
@@ -253,25 +198,22 @@ impl LinkWatch {
 }
 
 impl Bridge {
-    /// Starts the bridge of `part` for graph `graph`; `node` (the launcher's) reads its link
-    /// reports.
+    /// Starts the bridge of `part` with its node of the plan (`plan`); `node` (the
+    /// launcher's) reads its link reports.
     pub fn start(
         node: &Node,
-        state_dir: &Path,
+        plan: NodePlan,
         part: &HostPart,
         zenoh: &ZenohSpec,
         spec: ProcessSpec,
     ) -> anyhow::Result<Bridge> {
-        let graph = node.graph();
         let links = node.subscriber::<LinkStatus>(16)?;
-        let child = spawn(graph, state_dir, part, zenoh)?;
+        let child = spawn(&plan, part)?;
         Ok(Bridge {
             links,
             link: LinkWatch::new(&part.name),
-            graph: graph.to_string(),
-            state_dir: state_dir.to_path_buf(),
+            node: plan,
             part: part.clone(),
-            zenoh: zenoh.clone(),
             state: State::Up(child),
             supervisor: Supervisor::new(spec),
             last_report: Instant::now(),
@@ -326,21 +268,19 @@ impl Bridge {
                     }
                 }
             }
-            State::RestartAt(t) if *t <= now => {
-                match spawn(&self.graph, &self.state_dir, &self.part, &self.zenoh) {
-                    Ok(c) => {
-                        events.announce(done, &format!("restarted {NAME} (pid {})", c.id()));
-                        self.state = State::Up(c);
-                        self.last_report = now;
-                        Ok(())
-                    }
-                    Err(e) => {
-                        let f = format!("cannot restart {NAME}: {e}");
-                        events.error(done, &f);
-                        Err(f)
-                    }
+            State::RestartAt(t) if *t <= now => match spawn(&self.node, &self.part) {
+                Ok(c) => {
+                    events.announce(done, &format!("restarted {NAME} (pid {})", c.id()));
+                    self.state = State::Up(c);
+                    self.last_report = now;
+                    Ok(())
                 }
-            }
+                Err(e) => {
+                    let f = format!("cannot restart {NAME}: {e}");
+                    events.error(done, &f);
+                    Err(f)
+                }
+            },
             _ => Ok(()),
         }
     }

@@ -11,9 +11,9 @@ use somnav_interfaces::limits;
 
 /// The bridge's process name, in events, status and `[processes.bridge]`.
 pub const BRIDGE: &str = "bridge";
-use somnav_node::topology::Role;
+use somnav_node::topology::{self, Role};
 use std::collections::BTreeMap;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use toml::Spanned;
 
 /// A `[hosts.<name>]` table: what one machine runs and how its bridge meets the others.
@@ -39,26 +39,7 @@ pub struct HostSpec {
     pub iceoryx2_config: Option<PathBuf>,
 }
 
-/// The `[zenoh]` table: how every host's bridge runs.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct ZenohSpec {
-    /// How often the bridge looks for services that came or went (a process restarted), ms.
-    /// Samples cross the moment they are written, whatever this is.
-    pub discover_ms: u64,
-    /// How often the bridge probes the other hosts for the link's state and round trip, ms:
-    /// a link down is seen within this.
-    pub probe_ms: u64,
-}
-
-impl Default for ZenohSpec {
-    fn default() -> Self {
-        ZenohSpec {
-            discover_ms: 200,
-            probe_ms: 500,
-        }
-    }
-}
+pub use somnav_node::config::ZenohSpec;
 
 /// The roles a host may run, by the names `runs` takes.
 const PLACEABLE: [Role; 5] = [
@@ -259,6 +240,50 @@ pub fn endpoint(e: &str) -> Result<(), String> {
 
 /// A robot host (body, motor; listening) and a learner host (the maps and the logger;
 /// connecting), for the tests of the modules that use a split.
+/// The per-step topics this host writes and another host reads: those whose every message
+/// crosses the bridge from here.
+pub fn crossing(part: &HostPart) -> Vec<&'static str> {
+    topology::TOPOLOGY
+        .iter()
+        .filter(|l| l.per_step)
+        .filter(|l| {
+            l.writers
+                .iter()
+                .any(|w| part.runs(*w) && *w != Role::Launcher)
+        })
+        .filter(|l| l.readers.iter().any(|r| part.others_run(*r)))
+        .map(|l| l.topic)
+        .collect()
+}
+
+/// The per-step topics another host writes and this one reads: the bridge wakes their readers
+/// itself once it has published what came, since the writer's wake-up crosses on its own and
+/// may come first.
+pub fn arriving(part: &HostPart) -> Vec<&'static str> {
+    topology::TOPOLOGY
+        .iter()
+        .filter(|l| l.per_step)
+        .filter(|l| {
+            l.writers
+                .iter()
+                .any(|w| *w != Role::Launcher && part.others_run(*w) && !part.runs(*w))
+        })
+        .filter(|l| l.readers.iter().any(|r| part.runs(*r)))
+        .map(|l| l.topic)
+        .collect()
+}
+
+/// The Zenoh config the bridge of `part` opens: the user's `zenoh_config`, or the one
+/// [`spawn`] writes from `listen` / `connect` into `<state>/bridge-<host>/zenoh.json5`.
+pub fn zenoh_config(state_dir: &Path, part: &HostPart) -> PathBuf {
+    match &part.spec.zenoh_config {
+        Some(c) => c.clone(),
+        None => state_dir
+            .join(format!("bridge-{}", part.name))
+            .join("zenoh.json5"),
+    }
+}
+
 #[cfg(test)]
 pub(crate) fn two_hosts() -> BTreeMap<String, HostSpec> {
     let text = r#"

@@ -4,30 +4,18 @@
 //! killed launcher leaves no orphans behind; each is in a process group of its own, so a
 //! terminal's Ctrl-C stops them through the launcher, in order.
 
-use crate::graph_config::{BodyKind, External, process_name};
-use somnav_node::args::{NodePlan, PLAN_ENV};
-use somnav_node::topology::{self, Role};
+use crate::graph_config::{BodyKind, process_name};
+use somnav_node::args::PLAN_ENV;
+use somnav_node::topology::Role;
 use somnav_node::{Events, Node};
-use std::os::unix::process::CommandExt;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
 /// The logger's nice value: it yields the CPU to the control loop when both want it.
 pub const LOGGER_NICE: i32 = 10;
 
-/// Where the process binaries are: `$SOMNAV_BIN_DIR`, else beside the launcher.
-pub fn bin_dir() -> std::io::Result<PathBuf> {
-    if let Some(d) = std::env::var_os("SOMNAV_BIN_DIR") {
-        return Ok(PathBuf::from(d));
-    }
-    let exe = std::env::current_exe()?;
-    Ok(exe
-        .parent()
-        .map(Path::to_path_buf)
-        .unwrap_or_else(|| PathBuf::from(".")))
-}
-
+pub use crate::placement::{Group, allowed_cpus, as_child, bin_dir, run_on};
 pub use crate::plan::LaunchArgs;
 
 /// Starts the process of `role` (`somnav-<name>`, the body's kind for the body) with the
@@ -41,29 +29,12 @@ pub fn spawn(
 ) -> std::io::Result<Child> {
     let name = process_name(role, body);
     let node = args.node(role, body, resume, start_seq);
-    let (exe, mut cmd) = match args.externals.get(name) {
-        Some(e) => {
-            let exe = PathBuf::from(&e.command[0]);
-            let mut cmd = Command::new(&exe);
-            cmd.args(&e.command[1..]);
-            for (k, v) in external_env(role, &node, e) {
-                cmd.env(k, v);
-            }
-            (exe, cmd)
-        }
-        None => {
-            let exe = bin_dir()?.join(format!("somnav-{name}"));
-            (exe.clone(), Command::new(&exe))
-        }
-    };
+    let program = args.program(name)?;
+    let exe = PathBuf::from(&program[0]);
+    let mut cmd = Command::new(&exe);
+    cmd.args(&program[1..]);
     cmd.env(PLAN_ENV, node.to_json());
     cmd.stdin(Stdio::null());
-    if role == Role::Logger {
-        cmd.args(&args.logger_sinks);
-    }
-    if let (Role::Recorder, Some(raw)) = (role, &args.raw) {
-        cmd.arg("--raw").arg(raw);
-    }
     // The logger is best effort: on a busy machine the control loop gets the CPU first. The
     // recorder is not niced: its work is a copy per message (no encoding), and a raw
     // recording is worth little with holes (niced on a loaded machine, it lost a third of
@@ -89,80 +60,6 @@ pub fn spawn(
     })
 }
 
-/// Which process group a child joins.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Group {
-    /// A group of its own: a Ctrl-C on the terminal reaches the launcher alone, which stops
-    /// the graph in order (upstream first, so every frame sent is learnt).
-    Own,
-    /// The launcher's.
-    Launcher,
-}
-
-/// Sets up the child `cmd` starts, between its fork and its exec: it gets SIGTERM when the
-/// launcher dies, joins `group`, runs at `nice` and on `cpus` (`[ipc] affinity`), which
-/// every thread it starts later inherits.
-pub fn as_child(cmd: &mut Command, group: Group, nice: i32, cpus: Option<Vec<usize>>) {
-    // Built before the fork: the child only makes system calls.
-    let set = cpus.map(|c| cpu_set(&c));
-    // SAFETY: prctl, setpgid, setpriority and sched_setaffinity are async-signal-safe and
-    // touch only the calling (child) process.
-    unsafe {
-        cmd.pre_exec(move || {
-            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
-                return Err(std::io::Error::last_os_error());
-            }
-            if group == Group::Own && libc::setpgid(0, 0) != 0 {
-                return Err(std::io::Error::last_os_error());
-            }
-            if nice != 0 {
-                libc::setpriority(libc::PRIO_PROCESS, 0, nice);
-            }
-            if let Some(set) = &set
-                && libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), set) != 0
-            {
-                return Err(std::io::Error::last_os_error());
-            }
-            Ok(())
-        });
-    }
-}
-
-/// `cpus` as the kernel's CPU set.
-fn cpu_set(cpus: &[usize]) -> libc::cpu_set_t {
-    // SAFETY: an all-zero cpu_set_t is the empty set; CPU_SET only writes into it.
-    let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
-    for &c in cpus {
-        unsafe { libc::CPU_SET(c, &mut set) };
-    }
-    set
-}
-
-/// Moves the calling thread onto `cpus` (a reader that stands in for a process of the
-/// graph, as the bench's, goes where that process would).
-pub fn run_on(cpus: &[usize]) -> std::io::Result<()> {
-    let set = cpu_set(cpus);
-    // SAFETY: the set lives on this frame; the call changes only this thread.
-    if unsafe { libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) } != 0 {
-        return Err(std::io::Error::last_os_error());
-    }
-    Ok(())
-}
-
-/// The CPUs the launcher may run on, in order (what its children would inherit).
-pub fn allowed_cpus() -> Vec<usize> {
-    // SAFETY: an all-zero cpu_set_t is valid; sched_getaffinity fills it for this thread.
-    unsafe {
-        let mut set: libc::cpu_set_t = std::mem::zeroed();
-        if libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) != 0 {
-            return Vec::new();
-        }
-        (0..libc::CPU_SETSIZE as usize)
-            .filter(|&c| libc::CPU_ISSET(c, &set))
-            .collect()
-    }
-}
-
 /// Starts the `[[node]]` `name` of the config with the graph in its environment, in a
 /// process group of its own that dies with the launcher, like the graph's processes.
 pub fn spawn_node(name: &str, args: &LaunchArgs) -> std::io::Result<Child> {
@@ -171,11 +68,7 @@ pub fn spawn_node(name: &str, args: &LaunchArgs) -> std::io::Result<Child> {
     };
     let mut cmd = Command::new(&e.command[0]);
     cmd.args(&e.command[1..]).stdin(Stdio::null());
-    let node = args.user_node(name, e);
-    for (k, v) in external_env(Role::Node, &node, e) {
-        cmd.env(k, v);
-    }
-    cmd.env(PLAN_ENV, node.to_json());
+    cmd.env(PLAN_ENV, args.user_node(name, e).to_json());
     as_child(
         &mut cmd,
         Group::Own,
@@ -191,58 +84,6 @@ pub fn spawn_node(name: &str, args: &LaunchArgs) -> std::io::Result<Child> {
             ),
         )
     })
-}
-
-/// What a program of the user's is told about the graph, in its environment (docs/nodes.md):
-/// which graph and node it is, the role it plays, the services of its
-/// input and output and of what else it reads, how many readers to wait for, the run's
-/// config, seed, state folder and step range.
-pub fn external_env(role: Role, p: &NodePlan, e: &External) -> Vec<(String, String)> {
-    let service = |t: &str| somnav_node::port::service_name(&p.graph, t);
-    let mut v = vec![
-        ("SOMNAV_GRAPH".to_string(), p.graph.clone()),
-        ("SOMNAV_NODE".into(), p.name.clone()),
-        ("SOMNAV_ROLE".into(), role.name().to_string()),
-        ("SOMNAV_CONFIG".into(), p.config.display().to_string()),
-        ("SOMNAV_READERS".into(), p.readers.to_string()),
-        ("SOMNAV_START_SEQ".into(), p.start_seq.to_string()),
-    ];
-    if let Some(s) = p.seed {
-        v.push(("SOMNAV_SEED".into(), s.to_string()));
-    }
-    if let Some(d) = &p.state_dir {
-        v.push(("SOMNAV_STATE_DIR".into(), d.display().to_string()));
-    }
-    if p.resume {
-        v.push(("SOMNAV_RESUME".into(), "1".into()));
-    }
-    if let Some(l) = p.last_step {
-        v.push(("SOMNAV_LAST_STEP".into(), l.to_string()));
-    }
-    let input = topology::TOPOLOGY
-        .iter()
-        .find(|l| l.per_step && l.readers.contains(&role) && role.is_process());
-    if let Some(l) = input {
-        v.push(("SOMNAV_INPUT".into(), l.topic.to_string()));
-    }
-    if let Some(l) = topology::output(role) {
-        v.push(("SOMNAV_OUTPUT".into(), l.topic.to_string()));
-    }
-    v.push(("SOMNAV_READS".into(), e.reads.join(",")));
-    v.push(("SOMNAV_WRITES".into(), e.writes.join(",")));
-    for t in input
-        .map(|l| l.topic)
-        .into_iter()
-        .chain(topology::output(role).map(|l| l.topic))
-        .chain(e.reads.iter().copied())
-        .chain(e.writes.iter().map(String::as_str))
-    {
-        v.push((
-            format!("SOMNAV_SERVICE_{}", t.to_ascii_uppercase()),
-            service(t),
-        ));
-    }
-    v
 }
 
 /// Waits until the just-started observer (logger, recorder) reads the graph's event log —
@@ -285,9 +126,12 @@ pub fn stop(child: &mut Child, deadline: Instant) -> Option<ExitStatus> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::graph_config::External;
     use crate::hosts::HostPart;
+    use somnav_node::topology;
     use somnav_node::wait::Affinity;
     use std::collections::BTreeMap;
+    use std::path::Path;
 
     fn args(logger: bool) -> LaunchArgs {
         LaunchArgs {
@@ -296,7 +140,8 @@ mod tests {
             seed: 3,
             state_dir: "runs/g/state".into(),
             logger,
-            logger_sinks: Vec::new(),
+            record: None,
+            viewer: None,
             raw: None,
             last_step: None,
             pause: None,
@@ -365,27 +210,16 @@ mod tests {
         assert_eq!(args(true).readers(Role::Body), 2);
         // Its own output's readers are those of the table.
         assert_eq!(a.readers(Role::QLearner), 3);
+        // Its node of the plan: who it is, what it reads (its role's input first) and writes.
         let p = a.node(Role::QLearner, BodyKind::Sim, false, 1);
-        let env: BTreeMap<String, String> =
-            external_env(Role::QLearner, &p, &e).into_iter().collect();
-        for (k, v) in [
-            ("SOMNAV_GRAPH", "g"),
-            ("SOMNAV_NODE", "q-learner"),
-            ("SOMNAV_ROLE", "q-learner"),
-            ("SOMNAV_READERS", "3"),
-            ("SOMNAV_SEED", "3"),
-            ("SOMNAV_INPUT", "percept"),
-            ("SOMNAV_OUTPUT", "action"),
-            ("SOMNAV_READS", "sensor_frame"),
-            ("SOMNAV_SERVICE_PERCEPT", "somnav/g/percept"),
-            ("SOMNAV_SERVICE_ACTION", "somnav/g/action"),
-            ("SOMNAV_SERVICE_SENSOR_FRAME", "somnav/g/sensor_frame"),
-            ("SOMNAV_CONFIG", "config/sim.toml"),
-            ("SOMNAV_STATE_DIR", "runs/g/state"),
-        ] {
-            assert_eq!(env.get(k).map(String::as_str), Some(v), "{k}");
-        }
-        assert!(!env.contains_key("SOMNAV_RESUME"));
+        assert_eq!(
+            (p.name.as_str(), p.role.as_str(), p.graph.as_str()),
+            ("q-learner", "q-learner", "g")
+        );
+        assert_eq!((p.readers, p.seed, p.resume), (3, Some(3), false));
+        assert_eq!(p.inputs, ["percept", "sensor_frame"]);
+        assert_eq!(p.outputs, ["action"]);
+        assert_eq!(p.state_dir.as_deref(), Some(Path::new("runs/g/state")));
         // A [[node]] that reads the frames and the actions is one more reader of each.
         let mut with_node = a.clone();
         with_node.externals.insert(
@@ -401,14 +235,9 @@ mod tests {
         assert_eq!(with_node.readers(Role::QLearner), 4);
         assert_eq!(with_node.readers(Role::Motor), 1);
         let p = with_node.user_node("watch", &with_node.externals["watch"]);
-        let env: BTreeMap<String, String> =
-            external_env(Role::Node, &p, &with_node.externals["watch"])
-                .into_iter()
-                .collect();
-        assert_eq!(env["SOMNAV_ROLE"], "node");
-        assert_eq!(env["SOMNAV_WRITES"], "marks");
-        assert_eq!(env["SOMNAV_SERVICE_MARKS"], "somnav/g/marks");
-        assert!(!env.contains_key("SOMNAV_INPUT") && !env.contains_key("SOMNAV_OUTPUT"));
+        assert_eq!((p.role.as_str(), p.readers), ("node", 1));
+        assert_eq!(p.inputs, ["sensor_frame", "action"]);
+        assert_eq!(p.outputs, ["marks"]);
         // The launcher's progress watch reads each per-step topic: one more reader each.
         let watched = LaunchArgs {
             progress: true,

@@ -14,11 +14,13 @@ pub mod graph_config;
 pub mod graph_view;
 pub mod hosts;
 pub mod launch;
+pub mod placement;
 pub mod plan;
 pub mod progress;
 pub mod raw_info;
 pub mod replay_config;
 pub mod run;
+pub mod step_log;
 pub mod supervise;
 pub mod swap_relay;
 

@@ -7,6 +7,7 @@ use somnav::hosts::HostPart;
 use somnav::launch::LaunchArgs;
 use somnav::{GraphConfig, client, graph_view, run};
 use somnav_node::Role;
+use somnav_node::args::Viewer;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -278,26 +279,15 @@ fn main() -> ExitCode {
         Command::Check { config } => match GraphConfig::load(&config) {
             Ok(cfg) => {
                 let args = graph_args(&config, &cfg, true);
-                let procs: Vec<String> = args
-                    .running()
-                    .into_iter()
-                    .filter(|r| r.is_process())
-                    .map(|r| {
-                        let name = somnav::graph_config::process_name(r, cfg.body);
-                        match args.externals.get(name) {
-                            Some(e) => format!("{name} = {}", e.command.join(" ")),
-                            None => name.to_string(),
-                        }
-                    })
-                    .chain(
-                        args.externals
-                            .iter()
-                            .filter(|(_, e)| e.node)
-                            .map(|(n, e)| format!("[[node]] {n} = {}", e.command.join(" "))),
-                    )
-                    .collect();
                 if cfg.hosts.is_empty() {
-                    println!("{}: ok ({})", config.display(), procs.join(", "));
+                    println!(
+                        "{}: ok; its plan (somnav graph {} --json: all of it):",
+                        config.display(),
+                        config.display()
+                    );
+                    for n in args.plan(&cfg) {
+                        println!("  {}", n.line());
+                    }
                 } else {
                     // Where each process runs; every host also runs its launcher and a bridge.
                     let parts: Vec<String> = cfg
@@ -339,7 +329,7 @@ fn main() -> ExitCode {
                     let plan = serde_json::json!({
                         "graph": args.graph,
                         "config": args.config,
-                        "nodes": args.plan(cfg.body),
+                        "nodes": args.plan(&cfg),
                     });
                     println!("{plan:#}");
                 } else if dot {
@@ -502,25 +492,21 @@ fn run_graph(config: PathBuf, opts: RunOpts) -> ExitCode {
     }
     let record = (!no_record && records_here)
         .then(|| record.unwrap_or_else(|| runs_dir.join(&graph).join("run.rrd")));
-    let mut logger_sinks = Vec::new();
-    if let Some(r) = &record {
-        if let Some(dir) = r.parent().filter(|d| !d.as_os_str().is_empty())
-            && let Err(e) = std::fs::create_dir_all(dir)
-        {
-            eprintln!(
-                "error: cannot create {} for the recording: {e}",
-                dir.display()
-            );
-            return ExitCode::from(2);
-        }
-        logger_sinks.extend(["--record".into(), r.display().to_string()]);
+    if let Some(r) = &record
+        && let Some(dir) = r.parent().filter(|d| !d.as_os_str().is_empty())
+        && let Err(e) = std::fs::create_dir_all(dir)
+    {
+        eprintln!(
+            "error: cannot create {} for the recording: {e}",
+            dir.display()
+        );
+        return ExitCode::from(2);
     }
-    if let Some(url) = &connect {
-        logger_sinks.extend(["--connect".into(), url.clone()]);
-    }
-    if spawn {
-        logger_sinks.push("--spawn".into());
-    }
+    let viewer = match (connect, spawn) {
+        (Some(url), _) => Some(Viewer::Connect(url)),
+        (None, true) => Some(Viewer::Spawn),
+        (None, false) => None,
+    };
     let tables = match somnav::plan::tables(&cfg.source, &config) {
         Ok(t) => t,
         Err(e) => {
@@ -549,8 +535,9 @@ fn run_graph(config: PathBuf, opts: RunOpts) -> ExitCode {
         config,
         graph,
         seed: seed.unwrap_or(cfg.seed),
-        logger: !logger_sinks.is_empty(),
-        logger_sinks,
+        logger: record.is_some() || viewer.is_some(),
+        record: record.clone().map(|r| std::path::absolute(&r).unwrap_or(r)),
+        viewer,
         last_step: steps,
         pause,
         part,
@@ -673,7 +660,8 @@ fn graph_args(config: &std::path::Path, cfg: &GraphConfig, logger: bool) -> Laun
         seed: cfg.seed,
         state_dir: PathBuf::from("runs/<graph>/state"),
         logger,
-        logger_sinks: Vec::new(),
+        record: None,
+        viewer: None,
         raw: cfg.record.raw.clone(),
         last_step: None,
         pause: None,

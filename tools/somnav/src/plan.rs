@@ -5,12 +5,14 @@
 //! depend on its file once it started: a file deleted or edited during a run changes
 //! nothing, not even for a process restarted later.
 
-use crate::graph_config::{BodyKind, External, process_name};
-use crate::hosts::HostPart;
+use crate::graph_config::{BodyKind, External, GraphConfig, ProcessSpec, process_name};
+use crate::hosts::{self, HostPart};
+use crate::placement;
+use serde::Serialize;
 use serde_json::{Map, Value};
 use somnav_interfaces::FileError;
 use somnav_interfaces::config::resolve;
-use somnav_node::args::NodePlan;
+use somnav_node::args::{NodePlan, Viewer};
 use somnav_node::topology::{self, Role};
 use somnav_node::wait::Affinity;
 use std::collections::BTreeMap;
@@ -79,8 +81,10 @@ pub struct LaunchArgs {
     pub state_dir: PathBuf,
     /// Whether a logger reads the graph too.
     pub logger: bool,
-    /// The logger's sinks (`--record FILE`, `--connect URL`), passed to it alone.
-    pub logger_sinks: Vec<String>,
+    /// The logger's recording (`--record FILE`), in its node alone.
+    pub record: Option<PathBuf>,
+    /// The logger's live viewer (`--connect URL`, `--spawn`), in its node alone.
+    pub viewer: Option<Viewer>,
     /// The folder the recorder writes every message into, raw (`--raw DIR`); none: no
     /// recorder.
     pub raw: Option<PathBuf>,
@@ -178,22 +182,44 @@ impl LaunchArgs {
         let input = topology::TOPOLOGY
             .iter()
             .find(|l| l.per_step && l.readers.contains(&role) && role.is_process());
+        // A program of the user's in the role's place reads and writes what it declares
+        // beside the role's own topics.
+        let mut inputs: Vec<String> = input.map(|l| l.topic.to_string()).into_iter().collect();
+        let mut outputs: Vec<String> = topology::output(role)
+            .map(|l| l.topic.to_string())
+            .into_iter()
+            .collect();
+        if let Some(e) = self.externals.get(name) {
+            for t in &e.reads {
+                if !inputs.iter().any(|i| i == t) {
+                    inputs.push(t.to_string());
+                }
+            }
+            for t in &e.writes {
+                if !outputs.contains(t) {
+                    outputs.push(t.clone());
+                }
+            }
+        }
         NodePlan {
             seed: Some(self.seed),
             state_dir: Some(self.state_dir.clone()),
             resume,
             readers: self.readers(role).max(1),
-            inputs: input.map(|l| l.topic.to_string()).into_iter().collect(),
-            outputs: topology::output(role)
-                .map(|l| l.topic.to_string())
-                .into_iter()
-                .collect(),
+            inputs,
+            outputs,
             start_seq,
             last_step: self.last_step.filter(|_| body),
             pause_at: self.pause.as_ref().filter(|_| body).map(|p| p.0),
             pause_until: self.pause.as_ref().filter(|_| body).map(|p| p.1.clone()),
             params,
             config_text: (role == Role::Recorder).then(|| self.source.clone()),
+            record: match role {
+                Role::Logger => self.record.clone(),
+                Role::Recorder => self.raw.clone(),
+                _ => None,
+            },
+            viewer: self.viewer.clone().filter(|_| role == Role::Logger),
             ..NodePlan::new(name, role, self.config.clone(), self.graph.clone())
         }
     }
@@ -211,19 +237,126 @@ impl LaunchArgs {
         }
     }
 
-    /// The plan: every process this launcher starts, in start order, as it starts it, then
-    /// the `[[node]]`s.
-    pub fn plan(&self, body: BodyKind) -> Vec<NodePlan> {
-        let roles = self
-            .processes()
-            .into_iter()
-            .map(|r| self.node(r, body, false, 1));
+    /// The node of this host's bridge, for a graph on several hosts: it reads the per-step
+    /// topics written here and read on another host and writes those that arrive from one;
+    /// its parameters are the `[zenoh]` table and the Zenoh config it opens.
+    pub fn bridge_node(&self) -> Option<NodePlan> {
+        let part = self.part.as_ref()?;
+        let mut params = Map::new();
+        if let Some(z) = self.tables.get("zenoh") {
+            params.insert("zenoh".into(), z.clone());
+        }
+        let zenoh_config = hosts::zenoh_config(&self.state_dir, part);
+        let zenoh_config = std::path::absolute(&zenoh_config).unwrap_or(zenoh_config);
+        params.insert(
+            "zenoh_config".into(),
+            Value::String(zenoh_config.display().to_string()),
+        );
+        Some(NodePlan {
+            state_dir: Some(self.state_dir.clone()),
+            inputs: hosts::crossing(part)
+                .iter()
+                .map(|t| t.to_string())
+                .collect(),
+            outputs: hosts::arriving(part)
+                .iter()
+                .map(|t| t.to_string())
+                .collect(),
+            params,
+            ..NodePlan::new(
+                hosts::BRIDGE,
+                Role::Bridge,
+                self.config.clone(),
+                self.graph.clone(),
+            )
+        })
+    }
+
+    /// The program a process named `name` runs: the user's command for it, else our binary
+    /// `somnav-<name>` beside the launcher.
+    pub fn program(&self, name: &str) -> std::io::Result<Vec<String>> {
+        if let Some(e) = self.externals.get(name) {
+            return Ok(e.command.clone());
+        }
+        let exe = placement::bin_dir()?.join(format!("somnav-{name}"));
+        Ok(vec![exe.display().to_string()])
+    }
+
+    /// The plan: the bridge (on a graph over several hosts), every process this launcher
+    /// starts in start order, then the `[[node]]`s — each with how it is started and
+    /// supervised.
+    pub fn plan(&self, cfg: &GraphConfig) -> Vec<PlannedNode> {
+        let allowed = placement::allowed_cpus();
+        let planned = |node: NodePlan, role: Role, spec: ProcessSpec| PlannedNode {
+            program: self
+                .program(&node.name)
+                .unwrap_or_else(|_| vec![format!("somnav-{}", node.name)]),
+            host: self.part.as_ref().map(|p| p.name.clone()),
+            cpus: self.affinity.cpus(role, &allowed),
+            restart: spec,
+            node,
+        };
+        let bridge = self
+            .bridge_node()
+            .map(|n| planned(n, Role::Bridge, cfg.process(hosts::BRIDGE)));
+        let roles = self.processes().into_iter().map(|r| {
+            let node = self.node(r, cfg.body, false, 1);
+            let spec = cfg.process(&node.name);
+            planned(node, r, spec)
+        });
         let users = self
             .externals
             .iter()
             .filter(|(_, e)| e.node)
-            .map(|(name, e)| self.user_node(name, e));
-        roles.chain(users).collect()
+            .map(|(name, e)| planned(self.user_node(name, e), Role::Node, cfg.node_spec(name)));
+        bridge.into_iter().chain(roles).chain(users).collect()
+    }
+}
+
+/// A node of the plan as the launcher holds it: what its process receives (`node`, in
+/// `$SOMNAV_PLAN`) and how the launcher starts and supervises it.
+#[derive(Debug, Clone, Serialize)]
+pub struct PlannedNode {
+    /// What the process receives.
+    #[serde(flatten)]
+    pub node: NodePlan,
+    /// The program and its arguments: our binary, or the user's command.
+    pub program: Vec<String>,
+    /// The host it runs on, for a graph on several; none on one machine.
+    pub host: Option<String>,
+    /// The CPUs it may run on (`[ipc] affinity`); none: wherever the kernel puts it.
+    pub cpus: Option<Vec<usize>>,
+    /// Its restart policy (`[processes.<name>]`, `[[node]]`).
+    pub restart: ProcessSpec,
+}
+
+impl PlannedNode {
+    /// One line of `somnav check`: name, role, program, what it reads and writes, its readers
+    /// and the config keys it gets.
+    pub fn line(&self) -> String {
+        let n = &self.node;
+        let list = |v: &[String]| {
+            if v.is_empty() {
+                "-".to_string()
+            } else {
+                v.join(",")
+            }
+        };
+        let keys: Vec<&str> = n.params.keys().map(String::as_str).collect();
+        format!(
+            "{:<12} {:<12} reads {:<26} writes {:<22} readers {}  params {}  ({})",
+            n.name,
+            n.role,
+            list(&n.inputs),
+            list(&n.outputs),
+            n.readers,
+            if keys.is_empty() {
+                "-".into()
+            } else {
+                keys.join(",")
+            },
+            self.program.join(" ")
+        )
     }
 }
 
@@ -249,7 +382,8 @@ mod tests {
             seed: 9,
             state_dir: "runs/g/state".into(),
             logger: true,
-            logger_sinks: Vec::new(),
+            record: Some("runs/g/run.rrd".into()),
+            viewer: None,
             raw: Some("runs/g/raw".into()),
             last_step: Some(500),
             pause: Some((100, "go".into())),
@@ -270,7 +404,7 @@ mod tests {
     #[test]
     fn each_node_gets_the_config_keys_it_reads_and_no_others() {
         let (cfg, a) = args("sim.toml", "");
-        let plan = a.plan(cfg.body);
+        let plan: Vec<NodePlan> = a.plan(&cfg).into_iter().map(|p| p.node).collect();
         let names: Vec<&str> = plan.iter().map(|n| n.name.as_str()).collect();
         assert_eq!(
             names,
@@ -322,6 +456,18 @@ mod tests {
                 .filter(|n| n.name != "recorder")
                 .all(|n| n.config_text.is_none())
         );
+        // Where each records: the logger its .rrd, the recorder its raw folder; no other.
+        let records: Vec<(&str, &Path)> = plan
+            .iter()
+            .filter_map(|n| Some((n.name.as_str(), n.record.as_deref()?)))
+            .collect();
+        assert_eq!(
+            records,
+            [
+                ("recorder", Path::new("runs/g/raw")),
+                ("logger", Path::new("runs/g/run.rrd"))
+            ]
+        );
         // The topology table's topics and reader counts, the launcher's watch included.
         assert_eq!(
             (sim.inputs.as_slice(), sim.outputs.as_slice()),
@@ -341,7 +487,11 @@ mod tests {
     fn a_node_of_the_users_is_in_the_plan_with_what_it_reads_and_writes() {
         let node = "\n[[node]]\nname = \"watch\"\ncommand = [\"true\"]\nreads = [\"action\"]\nwrites = [\"marks\"]\n";
         let (cfg, a) = args("sim.toml", node);
-        let plan = a.plan(cfg.body);
+        let planned = a.plan(&cfg);
+        let watch = planned.last().unwrap();
+        assert_eq!(watch.program, ["true"]);
+        assert_eq!(watch.restart, cfg.node_spec("watch"));
+        let plan: Vec<NodePlan> = planned.into_iter().map(|p| p.node).collect();
         let w = plan.last().unwrap();
         assert_eq!((w.name.as_str(), w.role.as_str()), ("watch", "node"));
         assert_eq!(
@@ -374,5 +524,73 @@ mod tests {
         .unwrap();
         let raw = t["replay"]["raw"].as_str().unwrap();
         assert!(Path::new(raw).is_absolute(), "{raw}");
+    }
+
+    #[test]
+    fn on_two_hosts_the_bridge_is_a_node_with_the_topics_that_cross_and_each_node_its_host() {
+        let (cfg, one) = args("two-hosts.toml", "");
+        let robot = HostPart::of(&cfg.hosts, "robot").unwrap();
+        let a = LaunchArgs {
+            part: Some(robot),
+            raw: None,
+            ..one
+        };
+        let plan = a.plan(&cfg);
+        // The bridge first, then the host's own processes only.
+        let names: Vec<&str> = plan.iter().map(|p| p.node.name.as_str()).collect();
+        assert_eq!(names, ["bridge", "motor", "khepera"]);
+        assert!(plan.iter().all(|p| p.host.as_deref() == Some("robot")));
+        let b = &plan[0];
+        assert_eq!(b.node.role, "bridge");
+        // What leaves the robot and what arrives there.
+        assert_eq!(
+            (b.node.inputs.as_slice(), b.node.outputs.as_slice()),
+            (
+                &["sensor_frame".to_string()][..],
+                &["action".to_string()][..]
+            )
+        );
+        // The Zenoh config it opens: the one the launcher writes into its folder.
+        let z = b.node.params["zenoh_config"].as_str().unwrap();
+        assert!(
+            Path::new(z).is_absolute() && z.ends_with("bridge-robot/zenoh.json5"),
+            "{z}"
+        );
+        assert!(b.program[0].ends_with("somnav-bridge"), "{:?}", b.program);
+        assert_eq!(b.restart, cfg.process("bridge"));
+        // Its parameters as the bridge reads them.
+        let keys: Vec<&str> = b.node.params.keys().map(String::as_str).collect();
+        assert!(
+            keys.iter().all(|k| ["zenoh", "zenoh_config"].contains(k)),
+            "{keys:?}"
+        );
+    }
+
+    #[test]
+    fn each_node_names_its_program_and_its_restart_policy() {
+        let extra = "\n[processes.q-learner]\nrestart = \"always\"\nmax_restarts = 2\n";
+        let (cfg, a) = args("sim.toml", extra);
+        let plan = a.plan(&cfg);
+        let q = plan.iter().find(|p| p.node.name == "q-learner").unwrap();
+        assert!(
+            q.program[0].ends_with("somnav-q-learner"),
+            "{:?}",
+            q.program
+        );
+        assert_eq!(q.restart.max_restarts, 2);
+        assert_eq!(q.restart, cfg.process("q-learner"));
+        assert_eq!(q.host, None);
+        // One line of `somnav check` per node.
+        let line = q.line();
+        assert!(
+            line.starts_with("q-learner")
+                && line.contains("reads percept")
+                && line.contains("writes action"),
+            "{line}"
+        );
+        // The launcher's side is in the plan, not in what the process receives.
+        let json = serde_json::to_value(q).unwrap();
+        assert!(json.get("program").is_some() && json.get("restart").is_some());
+        assert!(!q.node.to_json().contains("\"program\""));
     }
 }

@@ -5,16 +5,19 @@ use crate::bridge::{self, Bridge};
 use crate::graph_config::{BodyKind, GraphConfig};
 use crate::launch::{self, LaunchArgs};
 use crate::progress::Progress;
+pub use crate::step_log::StepLog;
+
+mod shutdown;
 use crate::supervise::{Slot, StallWatch, State, Verdict};
 use crate::swap_relay::SwapRelay;
-use somnav_metrics::{MetricsCsv, SlidingWindow, StepAssembler, resume_point};
+pub use shutdown::final_checkpoints;
+use shutdown::{close_viewer, shut_down};
 use somnav_node::Role;
 use somnav_node::args::EXIT_GAVE_UP;
 use somnav_node::payload::{
     ActionMsg, GraphStatus, LoggerStats, MAX_PROCS, Payload, SwapReply, SwapRequest,
 };
 use somnav_node::swap::SwapServer;
-use somnav_node::viewer::SpawnedViewer;
 use somnav_node::{Events, Inbox, Node};
 use std::io::Write;
 use std::path::Path;
@@ -44,195 +47,6 @@ const GRACE: Duration = Duration::from_secs(2);
 /// How long the logger gets: last of all, it closes the recording and writes its footer (a
 /// pass over the file: seconds for a million steps).
 const LOGGER_GRACE: Duration = Duration::from_secs(120);
-
-/// The launcher's record of the steps: decisions assembled into steps, the sliding means of
-/// the status line, and `metrics.csv` streamed into its temporary file as steps complete
-/// (put in place at the end). Nothing of the run's history is kept in memory.
-///
-/// The launcher reads the decisions as a supervisor that must never slow the loop: its
-/// subscriber can overflow when it falls behind (stopped, starved of CPU). Every row carries
-/// the graph's own step number, and a step it did not see is no row but part of a gap row,
-/// so the table never renumbers; `--steps` counts graph steps.
-pub struct StepLog {
-    steps: StepAssembler,
-    window: SlidingWindow,
-    csv: Option<MetricsCsv<std::fs::File>>,
-    condition: String,
-    seed: u64,
-    /// The last graph step written (`--steps`), and whether a step past it completed.
-    limit: Option<u64>,
-    past_limit: bool,
-    /// The highest step any decision was for: a swapped-in body goes on from the next.
-    last_seq: u64,
-    /// The last step completed, and the steps completed (rows).
-    last_step: Option<u64>,
-    rows: u64,
-    /// Steps absent between rows, and the gap rows that say so.
-    missing: u64,
-    gap_rows: u64,
-    map_size: u32,
-    /// Actions that were garbage ([`ActionMsg::fault`]) or of a step from the past, not
-    /// taken.
-    refused: u64,
-}
-
-impl StepLog {
-    /// A log that writes `metrics.csv` into `out` (if given) for condition `condition`. The
-    /// table is written as steps complete and flushed at every drain, so a launcher killed
-    /// mid-run leaves every row but the last drain's; `resume` goes on after the table's last
-    /// whole row (a gap row then says which steps the restart lost).
-    pub fn new(
-        out: Option<&Path>,
-        condition: &str,
-        seed: u64,
-        limit: Option<u64>,
-        resume: bool,
-    ) -> anyhow::Result<StepLog> {
-        let mut last_step = None;
-        let csv = match out {
-            Some(dir) => {
-                std::fs::create_dir_all(dir)?;
-                let (table, last) = open_table(&dir.join("metrics.csv"), resume)?;
-                last_step = last;
-                Some(table)
-            }
-            None => None,
-        };
-        Ok(StepLog {
-            steps: StepAssembler::default(),
-            window: SlidingWindow::default(),
-            csv,
-            condition: condition.to_string(),
-            seed,
-            limit,
-            past_limit: false,
-            last_seq: 0,
-            last_step,
-            rows: 0,
-            missing: 0,
-            gap_rows: 0,
-            map_size: 0,
-            refused: 0,
-        })
-    }
-
-    /// Takes one decision; writes the step it completed, after a gap row if steps since the
-    /// last row are missing.
-    pub fn push(&mut self, a: &ActionMsg) -> std::io::Result<()> {
-        if a.fault().is_some() || a.seq + 1 < self.last_seq {
-            // Garbage, or a step older than the one before the last (the motor drops both
-            // and says why): no step of the record. A body that resumes from its journal
-            // goes back one step at most.
-            self.refused += 1;
-            return Ok(());
-        }
-        self.last_seq = self.last_seq.max(a.seq);
-        let Some((seq, record)) = self.steps.push(a.decision()) else {
-            return Ok(());
-        };
-        if self.limit.is_some_and(|n| seq > n) {
-            // A resumed graph may already be past the limit: nothing more to write.
-            self.past_limit = true;
-            return Ok(());
-        }
-        if self.last_step.is_some_and(|l| seq <= l) {
-            return Ok(());
-        }
-        let gap = self
-            .last_step
-            .filter(|&l| seq > l + 1)
-            .map(|l| (l + 1, seq - 1));
-        self.last_step = Some(seq);
-        self.rows += 1;
-        if gap.is_some() {
-            // The means never span a gap: after one they start again, like a run's first.
-            self.window = SlidingWindow::default();
-        }
-        let m = self.window.push(&record);
-        self.map_size = record.map_size;
-        if let Some((first, last)) = gap {
-            self.missing += last - first + 1;
-            self.gap_rows += 1;
-        }
-        let Some(f) = &mut self.csv else {
-            return Ok(());
-        };
-        if let Some((first, last)) = gap {
-            f.gap(first, last, &self.condition, self.seed)?;
-        }
-        f.row(seq, &m, &self.condition, self.seed)
-    }
-
-    /// Takes every decision waiting (up to `wait` for the first); whether any came.
-    pub fn drain(&mut self, actions: &Inbox<ActionMsg>, wait: Duration) -> anyhow::Result<bool> {
-        let Some(first) = actions.recv_timeout(wait)? else {
-            return Ok(false);
-        };
-        self.push(&first)?;
-        while let Some(a) = actions.try_recv()? {
-            self.push(&a)?;
-        }
-        if let Some(t) = &mut self.csv {
-            t.flush()?;
-        }
-        Ok(true)
-    }
-
-    /// The graph's last completed step (0 before the first).
-    pub fn step(&self) -> u64 {
-        self.last_step.unwrap_or(0)
-    }
-
-    /// Whether the `--steps` limit is reached.
-    pub fn reached_limit(&self) -> bool {
-        self.past_limit || self.limit.is_some_and(|n| self.step() >= n)
-    }
-
-    /// Writes out the last rows of `metrics.csv`; its path.
-    pub fn finish(self, out: Option<&Path>) -> anyhow::Result<Option<std::path::PathBuf>> {
-        let Some(table) = self.csv else {
-            return Ok(None);
-        };
-        table.into_inner()?.sync_all()?;
-        Ok(out.map(|d| d.join("metrics.csv")))
-    }
-}
-
-/// Opens `metrics.csv` at `path`: afresh with its header, or — resuming a table a killed
-/// launcher left — after its last whole row (a cut last line is dropped); the last step the
-/// table accounts for. A file that is not such a table is kept aside, never overwritten.
-fn open_table(
-    path: &Path,
-    resume: bool,
-) -> anyhow::Result<(MetricsCsv<std::fs::File>, Option<u64>)> {
-    use anyhow::Context;
-    let ctx = || format!("cannot write {}", path.display());
-    if resume && path.exists() {
-        let text = std::fs::read(path).with_context(ctx)?;
-        if let Some((whole, last)) = resume_point(&text) {
-            let f = std::fs::OpenOptions::new()
-                .write(true)
-                .open(path)
-                .with_context(ctx)?;
-            f.set_len(whole as u64).with_context(ctx)?;
-            let f = std::fs::OpenOptions::new()
-                .append(true)
-                .open(path)
-                .with_context(ctx)?;
-            eprintln!("somnav: {} goes on after step {last}", path.display());
-            return Ok((MetricsCsv::after(f), (last > 0).then_some(last)));
-        }
-        let aside = path.with_extension("csv.unreadable");
-        std::fs::rename(path, &aside).with_context(ctx)?;
-        eprintln!(
-            "somnav: {} is not a metrics table this run can go on; kept as {}",
-            path.display(),
-            aside.display()
-        );
-    }
-    let f = std::fs::File::create(path).with_context(ctx)?;
-    Ok((MetricsCsv::new(f).with_context(ctx)?, None))
-}
 
 /// The logger's published counts (over every segment of the recording), as last received.
 struct LoggerWatch {
@@ -608,6 +422,175 @@ fn status(
     st
 }
 
+/// Starts this host's bridge, for a graph on several hosts, and waits (3 s at most) for its
+/// first port, which keeps this host's events for the others until the link is up.
+fn start_bridge(
+    args: &LaunchArgs,
+    cfg: &GraphConfig,
+    node: &Node,
+    events: &Events,
+) -> anyhow::Result<Option<Bridge>> {
+    let (Some(p), Some(plan)) = (&args.part, args.bridge_node()) else {
+        return Ok(None);
+    };
+    let b = Bridge::start(node, plan, p, &cfg.zenoh, cfg.process(bridge::NAME))?;
+    let t0 = Instant::now();
+    while events.readers() == 0 && t0.elapsed() < Duration::from_secs(3) {
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    events.announce(
+        0,
+        &format!(
+            "started {} (pid {}) for host '{}' to the others",
+            bridge::NAME,
+            b.pid(),
+            p.name
+        ),
+    );
+    Ok(Some(b))
+}
+
+/// A graph with every process up that makes no step: a warning once the stall window
+/// passes, naming the process that holds the step, and that process killed (to be restarted
+/// by its policy) once it held the step for its `hang_s`.
+fn watch_stall(
+    slots: &mut [Slot],
+    seen: &crate::progress::Seen,
+    stall: &mut StallWatch,
+    cfg: &GraphConfig,
+    log: &StepLog,
+    events: &Events,
+) {
+    let now = Instant::now();
+    let held = seen.held().and_then(|h| {
+        let i = slots.iter().position(|s| s.role == h.role)?;
+        Some((h, i))
+    });
+    if stall.check(now) {
+        // A warning goes to stderr too.
+        let who = match held {
+            Some((h, i)) => format!(
+                "the {} (pid {}) has the {} of step {} and has not answered it",
+                slots[i].name(),
+                slots[i].pid(),
+                h.input,
+                h.seq
+            ),
+            None => "one may be stopped or hung, waiting for readers that never came \
+                     (--readers), or the body cannot move"
+                .into(),
+        };
+        events.warn(
+            log.step(),
+            &format!(
+                "no step for {:.1} s (last step {}) though every process runs: {who}",
+                cfg.stall_warn_s,
+                log.step()
+            ),
+        );
+    }
+    if let Some((h, i)) = held {
+        let slot = &mut slots[i];
+        let name = slot.name();
+        let stalled = stall.stalled_for(now).as_secs_f64();
+        if slot
+            .supervisor
+            .hang_s()
+            .is_some_and(|limit| stalled >= limit)
+            && let State::Up(child) = &mut slot.state
+        {
+            events.warn(
+                log.step(),
+                &format!(
+                    "the {} (pid {}) held the {} of step {} for {stalled:.1} s without \
+                     answering (hang_s): killed, to be restarted by its policy",
+                    name,
+                    child.id(),
+                    h.input,
+                    h.seq
+                ),
+            );
+            let _ = child.kill();
+            // Counted again from the kill: the restart gets its own time.
+            stall.progress(now);
+        }
+    }
+}
+
+/// The terminal's status line, rewritten in place twice a second.
+fn status_line(st: &GraphStatus, slots: &[Slot]) {
+    let restarts: u32 = slots.iter().map(|s| s.supervisor.total).sum();
+    eprint!(
+        "\rstep {:>8}  {:>7.0} steps/s  collisions/100 {:5.2}  reward {:+.3}  map {:>3}  restarts {restarts}  gaps {}   ",
+        st.step, st.steps_per_s, st.collisions_100, st.reward_100, st.map_size, st.gaps
+    );
+    let _ = std::io::stderr().flush();
+}
+
+/// What a replay's end means: where the learners trained from the log are, or how the
+/// checkpoints compare with those the recorded run ended with.
+fn replay_words(args: &LaunchArgs, cfg: &GraphConfig) {
+    match (cfg.body, cfg.replay.as_ref().map(|r| r.get_ref())) {
+        (BodyKind::Replay, Some(r)) if r.follows_log() => eprintln!(
+            "somnav: the learners trained from the log of {}: their checkpoints are in {} \
+             (deploy them with --state-dir {} --resume)",
+            r.raw.display(),
+            args.state_dir.display(),
+            args.state_dir.display()
+        ),
+        (BodyKind::Replay, Some(r)) => eprintln!(
+            "somnav: {}",
+            final_checkpoints(&args.state_dir, &r.raw.join(somnav_node::raw::FINAL))
+        ),
+        _ => {}
+    }
+}
+
+/// Answers the swap requests that came (or relays them to the host that runs the body); why
+/// the run must end, if a swap failed in a way it cannot go on from.
+fn serve_swaps(
+    swaps: &SwapServer,
+    relay: Option<&mut SwapRelay>,
+    slots: &mut [Slot],
+    args: &LaunchArgs,
+    cfg: &GraphConfig,
+    log: &StepLog,
+    events: &Events,
+) -> anyhow::Result<Option<String>> {
+    let mut swap_failed = None;
+    let mut answer = |req: &SwapRequest| {
+        swap(req, slots, args, cfg, log, events).unwrap_or_else(|f| {
+            swap_failed = Some(f.clone());
+            SwapReply::refused(log.step(), &f)
+        })
+    };
+    match relay {
+        Some(r) if !r.runs_body => r.relay(swaps, log.step(), events)?,
+        Some(r) => {
+            swaps.serve_one(&mut answer)?;
+            r.serve(&mut answer)?;
+        }
+        None => {
+            swaps.serve_one(&mut answer)?;
+        }
+    }
+    Ok(swap_failed)
+}
+
+/// The launcher's first line: the graph, its mode and seed, the processes, the state folder.
+fn say_started(args: &LaunchArgs, cfg: &GraphConfig, slots: &[Slot]) {
+    let names: Vec<&str> = slots.iter().map(Slot::name).collect();
+    eprintln!(
+        "somnav: graph '{}' ({:?}, seed {}) from {}: {}; state in {}",
+        args.graph,
+        cfg.mode,
+        args.seed,
+        args.config.display(),
+        names.join(", "),
+        args.state_dir.display()
+    );
+}
+
 /// Runs the graph of `cfg` until `steps` steps are done, a stop is asked for, or a process
 /// ends the run; writes `metrics.csv` into `out` if given.
 pub fn run(
@@ -646,34 +629,7 @@ pub fn run(
         .map_or("graph".into(), |s| s.to_string_lossy().into_owned());
     let mut log = StepLog::new(out, &condition, args.seed, steps, resume)?;
     // The bridge first: the graph's services reach the other hosts from the first step.
-    let mut bridge = match &args.part {
-        Some(p) => {
-            let b = Bridge::start(
-                &node,
-                &args.state_dir,
-                p,
-                &cfg.zenoh,
-                cfg.process(bridge::NAME),
-            )?;
-            // Its first port reads this host's events (to keep them for the other hosts
-            // until the link is up): nothing is said before it listens, or for 3 s at most.
-            let t0 = Instant::now();
-            while events.readers() == 0 && t0.elapsed() < Duration::from_secs(3) {
-                std::thread::sleep(Duration::from_millis(5));
-            }
-            events.announce(
-                0,
-                &format!(
-                    "started {} (pid {}) for host '{}' to the others",
-                    bridge::NAME,
-                    b.pid(),
-                    p.name
-                ),
-            );
-            Some(b)
-        }
-        None => None,
-    };
+    let mut bridge = start_bridge(args, cfg, &node, &events)?;
     let mut slots = match start(args, cfg, resume, &events, &node) {
         Ok(s) => s,
         Err(e) => {
@@ -683,16 +639,7 @@ pub fn run(
             return Err(e);
         }
     };
-    let names: Vec<&str> = slots.iter().map(Slot::name).collect();
-    eprintln!(
-        "somnav: graph '{}' ({:?}, seed {}) from {}: {}; state in {}",
-        args.graph,
-        cfg.mode,
-        args.seed,
-        args.config.display(),
-        names.join(", "),
-        args.state_dir.display()
-    );
+    say_started(args, cfg, &slots);
     let started = Instant::now();
     let mut last_status = started;
     let mut failure = None;
@@ -706,25 +653,9 @@ pub fn run(
             eprintln!("\rsomnav: {f}");
             events.info(log.step(), &f);
         }
-        let mut swap_failed = None;
-        let mut answer = |req: &SwapRequest| {
-            swap(req, &mut slots, args, cfg, &log, &events).unwrap_or_else(|f| {
-                swap_failed = Some(f.clone());
-                SwapReply::refused(log.step(), &f)
-            })
-        };
-        match relay.as_mut() {
-            Some(r) if !r.runs_body => r.relay(&swaps, log.step(), &events)?,
-            Some(r) => {
-                swaps.serve_one(&mut answer)?;
-                r.serve(&mut answer)?;
-            }
-            None => {
-                swaps.serve_one(&mut answer)?;
-            }
-        }
-        if swap_failed.is_some() {
-            failure = swap_failed;
+        if let Some(f) = serve_swaps(&swaps, relay.as_mut(), &mut slots, args, cfg, &log, &events)?
+        {
+            failure = Some(f);
             break;
         }
         if log.reached_limit() || node.stopping() {
@@ -749,60 +680,7 @@ pub fn run(
             // Held on purpose: no stall, and nothing to kill for it.
             stall.progress(Instant::now());
         } else if !slots.iter().any(Slot::restarting) {
-            let now = Instant::now();
-            let held = seen.held().and_then(|h| {
-                let i = slots.iter().position(|s| s.role == h.role)?;
-                Some((h, i))
-            });
-            if stall.check(now) {
-                // A warning goes to stderr too.
-                let who = match held {
-                    Some((h, i)) => format!(
-                        "the {} (pid {}) has the {} of step {} and has not answered it",
-                        slots[i].name(),
-                        slots[i].pid(),
-                        h.input,
-                        h.seq
-                    ),
-                    None => "one may be stopped or hung, waiting for readers that never came \
-                             (--readers), or the body cannot move"
-                        .into(),
-                };
-                events.warn(
-                    log.step(),
-                    &format!(
-                        "no step for {:.1} s (last step {}) though every process runs: {who}",
-                        cfg.stall_warn_s,
-                        log.step()
-                    ),
-                );
-            }
-            if let Some((h, i)) = held {
-                let slot = &mut slots[i];
-                let name = slot.name();
-                let stalled = stall.stalled_for(now).as_secs_f64();
-                if slot
-                    .supervisor
-                    .hang_s()
-                    .is_some_and(|limit| stalled >= limit)
-                    && let State::Up(child) = &mut slot.state
-                {
-                    events.warn(
-                        log.step(),
-                        &format!(
-                            "the {} (pid {}) held the {} of step {} for {stalled:.1} s without \
-                             answering (hang_s): killed, to be restarted by its policy",
-                            name,
-                            child.id(),
-                            h.input,
-                            h.seq
-                        ),
-                    );
-                    let _ = child.kill();
-                    // Counted again from the kill: the restart gets its own time.
-                    stall.progress(now);
-                }
-            }
+            watch_stall(&mut slots, &seen, &mut stall, cfg, &log, &events);
         }
         if last_status.elapsed() >= Duration::from_millis(500) {
             last_status = Instant::now();
@@ -816,12 +694,7 @@ pub fn run(
                 started,
             );
             status_out.send(st)?;
-            let restarts: u32 = slots.iter().map(|s| s.supervisor.total).sum();
-            eprint!(
-                "\rstep {:>8}  {:>7.0} steps/s  collisions/100 {:5.2}  reward {:+.3}  map {:>3}  restarts {restarts}  gaps {}   ",
-                st.step, st.steps_per_s, st.collisions_100, st.reward_100, st.map_size, st.gaps
-            );
-            let _ = std::io::stderr().flush();
+            status_line(&st, &slots);
         }
     }
     // The last decisions in flight still complete steps.
@@ -847,186 +720,9 @@ pub fn run(
     if let Some(path) = log.finish(out)? {
         eprintln!("somnav: wrote {}", path.display());
     }
-    match (cfg.body, cfg.replay.as_ref().map(|r| r.get_ref())) {
-        (BodyKind::Replay, Some(r)) if r.follows_log() => eprintln!(
-            "somnav: the learners trained from the log of {}: their checkpoints are in {} \
-             (deploy them with --state-dir {} --resume)",
-            r.raw.display(),
-            args.state_dir.display(),
-            args.state_dir.display()
-        ),
-        (BodyKind::Replay, Some(r)) => eprintln!(
-            "somnav: {}",
-            final_checkpoints(&args.state_dir, &r.raw.join(somnav_node::raw::FINAL))
-        ),
-        _ => {}
-    }
+    replay_words(args, cfg);
     if let Some(f) = failure.or(recording_failed) {
         anyhow::bail!(f);
     }
     Ok(())
-}
-
-/// How the checkpoints in `state` compare, byte for byte, with those a recorded run ended
-/// with (in `recorded`), as one line.
-pub fn final_checkpoints(state: &Path, recorded: &Path) -> String {
-    let Ok(rd) = std::fs::read_dir(recorded) else {
-        return format!(
-            "the recording has no final checkpoints ({} is missing: its recorder was killed \
-             or ran without a state folder), so they cannot be compared",
-            recorded.display()
-        );
-    };
-    let mut names: Vec<String> = rd
-        .flatten()
-        .filter_map(|e| e.file_name().into_string().ok())
-        .filter(|n| n.ends_with(".json"))
-        .collect();
-    names.sort();
-    let (mut same, mut differ) = (Vec::new(), Vec::new());
-    for n in &names {
-        match (
-            std::fs::read(recorded.join(n)),
-            std::fs::read(state.join(n)),
-        ) {
-            (Ok(a), Ok(b)) if a == b => same.push(n.as_str()),
-            _ => differ.push(n.as_str()),
-        }
-    }
-    if differ.is_empty() && !same.is_empty() {
-        format!(
-            "the final checkpoints equal the recorded run's byte for byte ({})",
-            same.join(", ")
-        )
-    } else if names.is_empty() {
-        format!("the recording's {} holds no checkpoint", recorded.display())
-    } else {
-        format!(
-            "the final checkpoints differ from the recorded run's: {} (in {}; equal: {})",
-            differ.join(", "),
-            recorded.display(),
-            if same.is_empty() {
-                "none".into()
-            } else {
-                same.join(", ")
-            }
-        )
-    }
-}
-
-/// Stops the control loop (body first), lets the logger catch up with the last step, stops
-/// it, closes the viewer it spawned, and reports how each process ended; what went wrong
-/// with the recording, if anything (a failure of the run).
-fn shut_down(
-    args: &LaunchArgs,
-    slots: &mut [Slot],
-    log: &mut StepLog,
-    logged: &mut LoggerWatch,
-    events: &Events,
-    started: Instant,
-) -> anyhow::Result<Option<String>> {
-    let secs = started.elapsed().as_secs_f64();
-    let done = log.step();
-    events.info(done, &format!("the graph stops after {done} steps"));
-    for (name, status) in stop(slots, |s| !s.role.observes(), GRACE) {
-        match status {
-            Some(s) if s.success() => {}
-            Some(s) => events.warn(done, &format!("{name} exited with {s}")),
-            None => events.warn(done, &format!("{name} did not stop in time and was killed")),
-        }
-    }
-    let logger = slots.iter_mut().find(|s| s.role == Role::Logger);
-    let has_logger = logger.is_some();
-    if let Some(l) = logger {
-        // A logger that died and waits out its restart backoff is started now: it gives the
-        // segment its predecessor left cut its footer, so the recording ends whole.
-        if l.restarting() || l.exited().is_some() {
-            let from = logged.total().last_step + 1;
-            match launch::spawn(l.role, l.body, args, true, from) {
-                Ok(child) => {
-                    l.state = State::Up(child);
-                    events.info(done, "restarted the logger for the end of the recording");
-                }
-                Err(e) => events.warn(done, &format!("cannot restart the logger: {e}")),
-            }
-        }
-        // Its count goes with its publisher once it exits: wait for it first.
-        let deadline = Instant::now() + Duration::from_secs(5);
-        while logged.total().last_step < done && Instant::now() < deadline && l.alive() {
-            if let Some(s) = logged.inbox.recv_timeout(Duration::from_millis(50))? {
-                logged.last = s;
-            }
-        }
-    }
-    let mut logger_end = stop(slots, |s| s.role == Role::Logger, LOGGER_GRACE);
-    // The recorder last: it records the others' last words (the logger's tally too).
-    logger_end.extend(stop(slots, |s| s.role == Role::Recorder, GRACE));
-    eprintln!(
-        "\rsomnav: graph step {done} after {secs:.1} s ({:.0} steps/s), {} restarts; the \
-         launcher saw {} steps, missed {} in {} gaps",
-        log.rows as f64 / secs,
-        slots.iter().map(|s| s.supervisor.total).sum::<u32>(),
-        log.rows,
-        log.missing,
-        log.gap_rows,
-    );
-    if log.refused > 0 {
-        eprintln!(
-            "somnav: {} actions were garbage (an action index past the four moves, a NaN, an \
-             unknown body or flag, a step from the past): not counted as steps; the motor's \
-             event log says which",
-            log.refused
-        );
-    }
-    if has_logger {
-        let t = logged.total();
-        eprintln!(
-            "somnav: the logger recorded the frames of {} steps and missed {} (to step {}), \
-             and missed {} decisions; it was restarted {} times (each goes on in the \
-             recording's next segment)",
-            t.steps, t.gaps, t.last_step, t.decisions_missed, logged.restarts
-        );
-    }
-    let mut failure = None;
-    for (name, status) in logger_end {
-        let what = if name == "recorder" {
-            "the raw recording"
-        } else {
-            "the recording"
-        };
-        let f = match status {
-            Some(s) if s.success() => continue,
-            Some(s) if name == "recorder" => {
-                format!("{name} exited with {s}: {what} may lack its last messages")
-            }
-            Some(s) => format!("{name} exited with {s}: {what} may lack its end"),
-            None => format!(
-                "{name} did not stop in time and was killed: the recording lacks its end \
-                 (`rerun rrd verify` says so; `rerun rrd optimize` rewrites what it holds)"
-            ),
-        };
-        eprintln!("somnav: {f}");
-        failure = Some(f);
-    }
-    close_viewer(&args.state_dir);
-    Ok(failure)
-}
-
-/// Ends the viewer the logger spawned for this run, unless the config keeps it open.
-fn close_viewer(state_dir: &Path) {
-    let Some(v) = SpawnedViewer::load(state_dir) else {
-        return;
-    };
-    if v.keep {
-        if v.alive() {
-            eprintln!(
-                "somnav: the viewer (pid {}) stays open at {} ([logger] keep_viewer); close it \
-                 when done",
-                v.pgid, v.url
-            );
-        }
-        let _ = std::fs::remove_file(SpawnedViewer::path(state_dir));
-    } else if !v.close(state_dir, GRACE) {
-        eprintln!("somnav: the viewer (pid {}) did not end", v.pgid);
-    }
 }

@@ -103,10 +103,8 @@ fn launch_args(
         seed: cfg.seed,
         state_dir: tmp.join("state"),
         logger,
-        logger_sinks: vec![
-            "--record".into(),
-            tmp.join("bench.rrd").display().to_string(),
-        ],
+        record: Some(tmp.join("bench.rrd")),
+        viewer: None,
         raw: None,
         last_step: None,
         pause: None,

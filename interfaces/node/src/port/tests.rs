@@ -1,0 +1,187 @@
+//! The ports over real iceoryx2 services, one graph name per test.
+
+use super::*;
+use crate::payload::{Flag, SensorFrame, Source, WheelCommand};
+use iceoryx2::prelude::ZeroCopySend;
+
+/// A payload of another layout on the topic of `SensorFrame`: what a stale binary has.
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[type_name("somnav::SensorFrame@0")]
+#[repr(C)]
+struct OldFrame {
+    seq: u64,
+}
+
+impl Payload for OldFrame {
+    const TOPIC: &'static str = "sensor_frame";
+}
+
+#[test]
+fn a_process_numbers_its_events_across_its_writers_and_names_itself_in_each() {
+    let graph = format!("unitev{}", std::process::id());
+    let node = Node::open(&graph, "motor", Role::Motor).unwrap();
+    // Two writers of one process (a task's and its checkpointer's) count together.
+    let reader = Node::open(&graph, "bridge", Role::Bridge).unwrap();
+    let inbox = reader.reader::<Event>(16).unwrap();
+    let (a, b) = (node.events().unwrap(), node.events().unwrap());
+    a.info(3, "first");
+    b.info(4, "second");
+    a.info(5, "third");
+    let got: Vec<Event> = std::iter::from_fn(|| inbox.try_recv().unwrap()).collect();
+    let seen: Vec<(u32, &str, u64)> = got.iter().map(|e| (e.number, e.text(), e.seq)).collect();
+    assert_eq!(seen, [(0, "first", 3), (1, "second", 4), (2, "third", 5)]);
+    let e = got[2];
+    assert_eq!((e.pid, e.source()), (std::process::id(), "motor"));
+    assert_eq!(e.host(), std::env::var(HOST_ENV).unwrap_or_default());
+}
+
+#[test]
+fn a_held_topic_outlives_its_last_writer_with_the_graphs_settings() {
+    let graph = format!("unithold{}", std::process::id());
+    let exists = || {
+        let name = service_name(&graph, SensorFrame::TOPIC);
+        let sn: ServiceName = name.as_str().try_into().unwrap();
+        ipc::Service::does_exist(
+            &sn,
+            Config::global_config(),
+            MessagingPattern::PublishSubscribe,
+        )
+        .unwrap()
+    };
+    let bridge = Node::open(&graph, "bridge", Role::Bridge).unwrap();
+    let held = bridge.hold::<SensorFrame>().unwrap();
+    assert_eq!(held.topic, "sensor_frame");
+    // The body that wrote the frames stops (a swap); the service stays, as it was made.
+    let body = Node::open(&graph, "sim", Role::Body).unwrap();
+    drop(body.publisher::<SensorFrame>().unwrap());
+    drop(body);
+    assert!(exists());
+    let other = Node::open(&graph, "khepera", Role::Body).unwrap();
+    let out = other.publisher::<SensorFrame>().unwrap();
+    assert_eq!(
+        out.service.static_config().max_publishers(),
+        SensorFrame::MAX_PUBLISHERS
+    );
+    drop((out, other));
+    // Unheld, it goes with its last holder.
+    drop((held, bridge));
+    assert!(!exists());
+}
+
+#[test]
+fn a_port_of_another_layout_fails_with_a_clear_error() {
+    let graph = format!("unit{}", std::process::id());
+    let node = Node::open(&graph, "new", Role::Body).unwrap();
+    let _new = node.publisher::<SensorFrame>().unwrap();
+    let old = Node::open(&graph, "old", Role::SensoryMap).unwrap();
+    let e = match old.subscriber::<OldFrame>(1) {
+        Ok(_) => panic!("a stale layout connected"),
+        Err(e) => e.to_string(),
+    };
+    assert!(e.contains("IncompatibleTypes"), "{e}");
+    assert!(e.contains("rebuild and restart"), "{e}");
+    assert!(e.contains(&format!("somnav/{graph}/sensor_frame")), "{e}");
+}
+
+/// A forward move at step `seq`.
+fn forward(seq: u64) -> WheelCommand {
+    WheelCommand {
+        seq,
+        source: Source::SIM,
+        action: 2,
+        stop: Flag::NO,
+        left: 4.0,
+        right: 4.0,
+        duration_ms: 250,
+    }
+}
+
+#[test]
+fn an_adaptive_reader_polls_across_a_periodic_message_it_expects() {
+    use crate::payload::stamp_now;
+    use crate::wait::{Relax, Strategy};
+    let graph = format!("unit3-{}", std::process::id());
+    let body = Node::open(&graph, "sim", Role::Body).unwrap();
+    let inbox = body.subscriber::<WheelCommand>(4).unwrap();
+    let g = graph.clone();
+    let writer = std::thread::spawn(move || {
+        let motor = Node::open(&g, "motor", Role::Motor).unwrap();
+        let outbox = motor.publisher::<WheelCommand>().unwrap();
+        let t0 = Instant::now();
+        for k in 1..=15u32 {
+            std::thread::sleep((t0 + Duration::from_millis(20) * k) - Instant::now());
+            // The send's time rides in `seq`.
+            let cmd = forward(stamp_now());
+            outbox.send(cmd).unwrap();
+        }
+    });
+    let wait = Wait {
+        strategy: Strategy::Adaptive,
+        spin: Duration::from_micros(1000),
+        relax: Relax::Yield,
+    };
+    let (mut late, mut woken) = (Vec::new(), Vec::new());
+    while late.len() < 15 {
+        if let Some(m) = inbox.wait_recv(&wait, Duration::from_millis(50)).unwrap() {
+            late.push((stamp_now() - m.seq) / 1000);
+            woken.push((inbox.woken_early.get(), inbox.cadence.get().due().is_some()));
+        }
+    }
+    writer.join().unwrap();
+    // Once the cadence is known (after 4 gaps) the reader sleeps until just before each
+    // message and finds it polling: none wakes it early (µs late: {late:?}).
+    assert!(woken[5..14].iter().all(|w| *w == (0, true)), "{woken:?}");
+}
+
+#[test]
+fn a_notification_with_no_message_behind_it_does_not_end_a_sleep() {
+    let graph = format!("unit4-{}", std::process::id());
+    let body = Node::open(&graph, "sim", Role::Body).unwrap();
+    let inbox = body.subscriber::<WheelCommand>(4).unwrap();
+    let (go, started) = std::sync::mpsc::channel();
+    let (ready, opened) = std::sync::mpsc::channel();
+    let g = graph.clone();
+    let writer = std::thread::spawn(move || {
+        let motor = Node::open(&g, "motor", Role::Motor).unwrap();
+        let outbox = motor.publisher::<WheelCommand>().unwrap();
+        ready.send(()).unwrap();
+        started.recv().unwrap();
+        // The late notify of a message the reader already found polling...
+        std::thread::sleep(Duration::from_millis(10));
+        outbox.notifier.notify().unwrap();
+        // ... then the next message.
+        std::thread::sleep(Duration::from_millis(40));
+        outbox.send(forward(2)).unwrap();
+    });
+    opened.recv().unwrap();
+    go.send(()).unwrap();
+    inbox
+        .sleep_until(Instant::now() + Duration::from_secs(10))
+        .unwrap();
+    // The sleep went on past the notify that had no message, and the message ended it.
+    assert_eq!(inbox.try_recv().unwrap(), Some(forward(2)));
+    assert_eq!(inbox.woken_early.get(), 1);
+    writer.join().unwrap();
+}
+
+#[test]
+fn a_message_reaches_a_subscriber_that_was_there_first() {
+    let graph = format!("unit2-{}", std::process::id());
+    let body = Node::open(&graph, "sim", Role::Body).unwrap();
+    let motor = Node::open(&graph, "motor", Role::Motor).unwrap();
+    let inbox = body.subscriber::<WheelCommand>(4).unwrap();
+    let outbox = motor.publisher::<WheelCommand>().unwrap();
+    assert!(
+        motor.subscriber::<WheelCommand>(4).is_err(),
+        "the motor does not read its own output"
+    );
+    assert_eq!(outbox.subscribers(), 1);
+    let cmd = forward(9);
+    outbox.send(cmd).unwrap();
+    assert_eq!(
+        inbox.recv_timeout(Duration::from_secs(1)).unwrap(),
+        Some(cmd)
+    );
+    assert_eq!(inbox.recv_timeout(Duration::from_millis(10)).unwrap(), None);
+    assert_eq!(service_name("g", "percept"), "somnav/g/percept");
+}

@@ -1,0 +1,319 @@
+//! The bridge: the link between this host's iceoryx2 domain and the other hosts of one
+//! graph, started and supervised by the host's launcher (`somnav run --host`) as a node of
+//! the plan like every process: the topics it reads are those written here and read on
+//! another host (their wake-ups wake it), the topics it writes those that arrive from another
+//! host; its parameters the config's `[zenoh]` table and the Zenoh config it opens.
+//!
+//! It is iceoryx2's own link over Zenoh (`iceoryx2-link` with the `iceoryx2-link-tunnel`
+//! backend and the `iceoryx2-integrations-zenoh-link-carrier`), as the stock
+//! `iox2-link-tunnel-zenoh` builds it, with one change of schedule: the stock program
+//! discovers (lists every service of the domain) before it moves each sample, ~20-30 ms a
+//! crossing here; this one moves samples the moment a wake-up comes and discovers on a timer
+//! of its own. It carries the graph's services (`somnav/<graph>/*`) and nothing else, and
+//! probes the peers over Zenoh for `somnav status` ([`probe`]); the events of its host that no
+//! link carried are kept and fetched over Zenoh ([`event_log`]).
+
+mod complaint;
+mod discovery;
+mod event_log;
+mod probe;
+
+use iceoryx2::prelude::*;
+use iceoryx2_integrations_zenoh_link_carrier::ZenohCarrier;
+use iceoryx2_link::Link;
+use iceoryx2_link_backend::AllowList;
+use iceoryx2_link_tunnel::Tunnel;
+use serde::Deserialize;
+use somnav_node::args::{self, ProcessArgs, ProcessError};
+use somnav_node::config::ZenohSpec;
+use somnav_node::payload::{LinkStatus, MAX_NODES, MAX_SUBSCRIBERS};
+use somnav_node::port::service_name;
+use somnav_node::{Node, Role};
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+/// The link of the graph's services over Zenoh.
+type ZenohLink = Link<ipc::Service, Tunnel<ZenohCarrier>>;
+
+/// The parameters of the bridge's node of the plan.
+#[derive(Deserialize)]
+struct Keys {
+    /// How often it discovers and probes (the config's `[zenoh]` table).
+    #[serde(default)]
+    zenoh: ZenohSpec,
+    /// The Zenoh config (json5) of this host: mode, listen / connect endpoints, TLS, users —
+    /// the user's `[hosts.<name>] zenoh_config`, or the one the launcher wrote from `listen` /
+    /// `connect`.
+    zenoh_config: PathBuf,
+}
+
+/// What the loop runs with, from the node of the plan.
+struct Args {
+    graph: String,
+    host: String,
+    zenoh_config: PathBuf,
+    /// The wake-ups (iceoryx2 event services) of the per-step topics written here and read
+    /// elsewhere: a notification means a sample is waiting to cross.
+    wake: Vec<String>,
+    /// The wake-ups of the per-step topics written elsewhere and read here: notified after
+    /// each sample that came from the peers is published, so its reader never sleeps on a
+    /// sample whose own wake-up crossed first.
+    arrival: Vec<String>,
+    /// Between discoveries (new or gone services, processes restarted) while the domain's
+    /// processes or services change and for 5 periods after; 10 periods between them while
+    /// it is quiet ([`discovery`]).
+    discover_ms: u64,
+    /// Between probes of the peers (the link's state and round trip).
+    probe_ms: u64,
+}
+
+/// The whole bridge process: its node of the plan, the link, the loop until a stop.
+pub fn main() -> ExitCode {
+    args::run("bridge", Role::Bridge, |plan, node| {
+        let args = bridge_args(plan, node)?;
+        run(&args, node).map_err(|e| ProcessError::Runtime(format!("({}) {e}", args.host)))
+    })
+}
+
+/// The loop's arguments from the node of the plan (`node`: the host it runs on).
+fn bridge_args(plan: &ProcessArgs, node: &Node) -> Result<Args, ProcessError> {
+    let keys: Keys = plan.params()?;
+    let wake = |topics: &[String]| {
+        topics
+            .iter()
+            .map(|t| service_name(&plan.graph, &format!("{t}/wake")))
+            .collect()
+    };
+    Ok(Args {
+        graph: plan.graph.clone(),
+        host: node.host().to_string(),
+        zenoh_config: keys.zenoh_config,
+        wake: wake(&plan.inputs),
+        arrival: wake(&plan.outputs),
+        discover_ms: keys.zenoh.discover_ms,
+        probe_ms: keys.zenoh.probe_ms,
+    })
+}
+
+fn run(args: &Args, status_node: &Node) -> Result<(), String> {
+    // The host's iceoryx2 domain ($SOMNAV_ICEORYX2_CONFIG), our own signal handling.
+    let status = status_node
+        .publisher::<LinkStatus>()
+        .map_err(|e| e.to_string())?;
+    let _held = hold_topics(status_node)?;
+    let event_reader = event_log::EventLog::reader(status_node)?;
+    let zenoh_config = zenoh::Config::from_file(&args.zenoh_config).map_err(|e| {
+        format!(
+            "the Zenoh config {} cannot be used: {e}; fix it, or leave [hosts.*] zenoh_config \
+             out to have one written from listen / connect",
+            args.zenoh_config.display()
+        )
+    })?;
+    let session = zenoh::Wait::wait(zenoh::open(zenoh_config))
+        .map_err(|e| format!("cannot open the Zenoh session: {e}"))?;
+    let probe_every = Duration::from_millis(args.probe_ms.max(10));
+    let probe = probe::Probe::start(&session, &args.graph, &args.host, probe_every)?;
+    let mut events =
+        event_log::EventLog::start(status_node, event_reader, &session, &args.host, probe_every)?;
+    let mut link = open_link(args, session)?;
+
+    let waitset = WaitSetBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .map_err(|e| format!("cannot create the wait set: {e:?}"))?;
+    // Samples arriving from the peers wake the link; so do the step topics leaving this host.
+    let arrivals = link
+        .listener()
+        .map_err(|e| format!("cannot create the link's wake-up: {e:?}"))?;
+    let wakes = args
+        .wake
+        .iter()
+        .map(|name| {
+            event_service(link.node(), name)?
+                .listener_builder()
+                .create()
+                .map_err(|e| format!("cannot listen to {name}: {e:?}"))
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    let readers = args
+        .arrival
+        .iter()
+        .map(|name| {
+            event_service(link.node(), name)?
+                .notifier_builder()
+                .create()
+                .map_err(|e| format!("cannot notify {name}: {e:?}"))
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    let _guards = std::iter::once(waitset.attach_notification(&arrivals))
+        .chain(wakes.iter().map(|l| waitset.attach_notification(l)))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| format!("cannot attach a wake-up: {e:?}"))?;
+
+    let fast = Duration::from_millis(args.discover_ms.max(1));
+    let mut schedule = discovery::Schedule::new(fast, fast * 10, fast * 5, Instant::now());
+    let global = &iceoryx2::config::Config::global_config().global;
+    let domain_dirs =
+        [global.node_dir(), global.service_dir()].map(|p| std::path::PathBuf::from(p.to_string()));
+    let mut next_discovery = Instant::now();
+    let quiet = Duration::from_secs(10);
+    let [mut discovering, mut propagating, mut logging] =
+        [(); 3].map(|_| complaint::Complaint::new(quiet));
+    let mut next_probe = Instant::now();
+    let mut last_up = probe.status().up;
+    let mut arrived = false;
+    while !status_node.stopping() {
+        let now = Instant::now();
+        if now >= next_discovery {
+            if schedule.due(discovery::Listing::read(&domain_dirs), now)
+                && let Err(e) = link.discover()
+                && let Some(line) = discovering.line(&format!("discovery failed: {e:?}"), now)
+            {
+                eprintln!("somnav-bridge ({}): {line}", args.host);
+            }
+            next_discovery = now + schedule.period();
+        }
+        // Once a period for status, and each change at once.
+        let st = probe.status();
+        if now >= next_probe || st.up != last_up {
+            if st.up != last_up {
+                schedule.stir(now);
+            }
+            let _ = status.send(st);
+            last_up = st.up;
+            next_probe = now + probe_every;
+        }
+        if let Err(e) = link.propagate()
+            && let Some(line) = propagating.line(&format!("propagation failed: {e:?}"), now)
+        {
+            eprintln!("somnav-bridge ({}): {line}", args.host);
+        }
+        if let Err(e) = events.pump()
+            && let Some(line) = logging.line(&format!("the event log: {e}"), now)
+        {
+            eprintln!("somnav-bridge ({}): {line}", args.host);
+        }
+        if arrived {
+            for r in &readers {
+                // Not to the link's own listener (the same node): the wake-up stays on this
+                // host, as iceoryx2-link's own relays do it.
+                let _ = r.__internal_notify(EventId::new(0), true);
+            }
+        }
+        let due = next_discovery.min(next_probe);
+        let timeout = due.saturating_duration_since(Instant::now());
+        // A signal interrupts the wait: the loop looks at the stop flag.
+        let _ =
+            waitset.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, timeout);
+        arrived = drain(&arrivals);
+        for l in &wakes {
+            drain(l);
+        }
+    }
+    Ok(())
+}
+
+/// Every publish-subscribe topic of the graph (and its wake-up) held open in this domain for
+/// the bridge's life, with the graph's settings: the link then always finds the service here
+/// and exports it, and never makes one of iceoryx2's defaults that the graph's processes
+/// cannot open (`Node::hold`).
+fn hold_topics(node: &Node) -> Result<Vec<somnav_node::port::Held>, String> {
+    use somnav_node::raw::{Columns, ForTopic, for_topic};
+    use somnav_node::topology::{Pattern, TOPOLOGY};
+    /// Holds the service of one topic's payload type.
+    struct Hold<'a>(&'a Node);
+    impl ForTopic for Hold<'_> {
+        type Out = Result<somnav_node::port::Held, somnav_node::IpcError>;
+        fn run<T: Columns>(self) -> Self::Out {
+            self.0.hold::<T>()
+        }
+    }
+    TOPOLOGY
+        .iter()
+        .filter(|l| l.pattern == Pattern::PubSub)
+        .map(|l| {
+            for_topic(l.topic, Hold(node))
+                .ok_or_else(|| {
+                    format!(
+                        "topic '{}' has no payload type in somnav_node::raw::for_topic",
+                        l.topic
+                    )
+                })?
+                .map_err(|e| format!("cannot hold the graph's services: {e}"))
+        })
+        .collect()
+}
+
+/// The link of `args.graph`'s services over the Zenoh `session`, on its own iceoryx2 node (a
+/// service only the link itself holds a port on is never exported).
+fn open_link(args: &Args, session: zenoh::Session) -> Result<ZenohLink, String> {
+    let config = iceoryx2::config::Config::global_config();
+    let name = format!("{}/bridge-{}-link", args.graph, args.host);
+    let node_name: NodeName = name
+        .as_str()
+        .try_into()
+        .map_err(|e| format!("invalid node name {name}: {e:?}"))?;
+    let node = NodeBuilder::new()
+        .name(&node_name)
+        .config(config)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .map_err(|e| format!("cannot create the link's node: {e:?}"))?;
+    let carrier = ZenohCarrier::open(session)
+        .map_err(|e| format!("cannot create the Zenoh carrier: {e:?}"))?;
+    let allow = AllowList::new(&[format!("somnav/{}/*", args.graph)]);
+    Ok(Link::new(node, Tunnel::new(carrier, config))
+        .with_filter(move |name: &ServiceName| allow.admits(name.as_str())))
+}
+
+/// The event service `name` (created if no process made it yet), opened on `node` as the
+/// graph's own processes open it (`somnav_node::port`), whoever comes first.
+fn event_service(
+    node: &iceoryx2::node::Node<ipc::Service>,
+    name: &str,
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, String> {
+    let sn: ServiceName = name
+        .try_into()
+        .map_err(|e| format!("invalid event service name {name}: {e:?}"))?;
+    node.service_builder(&sn)
+        .event()
+        .max_notifiers(MAX_NODES)
+        .max_listeners(MAX_SUBSCRIBERS)
+        .max_nodes(MAX_NODES)
+        .open_or_create()
+        .map_err(|e| format!("cannot open the event service {name}: {e:?}"))
+}
+
+/// Consumes every pending notification, so the next wait blocks until a new one; whether
+/// there was one.
+fn drain<S: iceoryx2::service::Service>(l: &iceoryx2::port::listener::Listener<S>) -> bool {
+    let mut any = false;
+    let _ = l.try_wait(|_| any = true);
+    any
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use somnav_node::topology::{Pattern, TOPOLOGY};
+
+    #[test]
+    fn the_bridge_holds_every_publish_subscribe_topic_of_the_graph() {
+        let graph = format!("unitbridgehold{}", std::process::id());
+        let node = Node::open(&graph, "bridge-robot", Role::Bridge).unwrap();
+        let mut held: Vec<&str> = hold_topics(&node)
+            .unwrap()
+            .iter()
+            .map(|h| h.topic)
+            .collect();
+        let mut want: Vec<&str> = TOPOLOGY
+            .iter()
+            .filter(|l| l.pattern == Pattern::PubSub)
+            .map(|l| l.topic)
+            .collect();
+        held.sort_unstable();
+        want.sort_unstable();
+        assert_eq!(held, want);
+    }
+}

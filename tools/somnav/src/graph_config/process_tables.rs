@@ -1,0 +1,482 @@
+//! The `[processes.<name>]` and `[[node]]` tables of a graph config: how the launcher
+//! supervises each process, and the programs of the user's — in a role's place or beside the
+//! graph — with what they read and write, checked against the topology table.
+
+use super::{BodyKind, GraphConfig, graph_name, process_name};
+use crate::hosts;
+use serde::{Deserialize, Serialize};
+use somnav_node::topology::{self, Pattern, Role};
+use toml::Spanned;
+
+/// When the launcher restarts a process that exited.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Restart {
+    /// Never: the graph stops.
+    Never,
+    /// After a crash or a non-zero exit.
+    #[default]
+    OnFailure,
+    /// After any exit.
+    Always,
+}
+
+/// A `[processes.<name>]` table: how the launcher supervises the process, and — for a role
+/// played by a program of the user's — what to run instead of our binary.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ProcessTable {
+    /// The restart policy.
+    #[serde(default)]
+    pub restart: Restart,
+    /// At most this many restarts within `window_s`; one more stops the graph.
+    #[serde(default = "default_max_restarts")]
+    pub max_restarts: u32,
+    /// The window for `max_restarts`, seconds.
+    #[serde(default = "default_window_s")]
+    pub window_s: f64,
+    /// Wait before the first restart, ms.
+    #[serde(default = "default_backoff_ms")]
+    pub backoff_ms: u64,
+    /// A process that holds a step's input this long without answering it, while no step
+    /// completes, is killed and restarted by its policy (none: it is only reported).
+    #[serde(default)]
+    pub hang_s: Option<f64>,
+    /// The program that plays the role instead of `somnav-<name>` (argv; relative paths
+    /// from the working directory): it is told the graph in `SOMNAV_*` variables.
+    #[serde(default)]
+    pub command: Option<Spanned<Vec<String>>>,
+    /// Topics the program reads beside its role's input (a policy in the Q-learner's place
+    /// that looks at the frames): their writers wait for it as for any reader.
+    #[serde(default)]
+    pub reads: Vec<Spanned<String>>,
+}
+
+fn default_max_restarts() -> u32 {
+    ProcessSpec::default().max_restarts
+}
+fn default_window_s() -> f64 {
+    ProcessSpec::default().window_s
+}
+fn default_backoff_ms() -> u64 {
+    ProcessSpec::default().backoff_ms
+}
+
+/// A `[[node]]` table: a program of the user's beside the graph's roles.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NodeSpec {
+    /// Its name in the graph (its iceoryx2 node is `<graph>/<name>`, its events' source).
+    pub name: Spanned<String>,
+    /// Its argv (relative paths from the working directory).
+    pub command: Spanned<Vec<String>>,
+    /// The graph's topics it reads: their writers wait for it as for any reader.
+    #[serde(default)]
+    pub reads: Vec<Spanned<String>>,
+    /// Topics of its own it writes (`somnav/<graph>/<topic>`; none of the graph's).
+    #[serde(default)]
+    pub writes: Vec<Spanned<String>>,
+    /// The restart policy (an exit 0 ends it for good; the run goes on).
+    #[serde(default)]
+    pub restart: Restart,
+    /// At most this many restarts within `window_s`; one more and the run goes on without it.
+    #[serde(default = "default_max_restarts")]
+    pub max_restarts: u32,
+    /// The window for `max_restarts`, seconds.
+    #[serde(default = "default_window_s")]
+    pub window_s: f64,
+    /// Wait before the first restart, ms.
+    #[serde(default = "default_backoff_ms")]
+    pub backoff_ms: u64,
+}
+
+impl NodeSpec {
+    /// The supervision it asks for.
+    pub fn spec(&self) -> ProcessSpec {
+        ProcessSpec {
+            restart: self.restart,
+            max_restarts: self.max_restarts,
+            window_s: self.window_s,
+            backoff_ms: self.backoff_ms,
+            hang_s: None,
+        }
+    }
+}
+
+/// A program of the user's the launcher starts: a role's (`[processes.<name>] command`) or
+/// a `[[node]]`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct External {
+    /// Its argv.
+    pub command: Vec<String>,
+    /// The topics it reads beside its role's input (all it reads, for a `[[node]]`).
+    pub reads: Vec<&'static str>,
+    /// Topics of its own it writes (a `[[node]]`'s).
+    pub writes: Vec<String>,
+    /// Whether it is a `[[node]]` (it runs whenever the graph does) rather than a role's.
+    pub node: bool,
+}
+
+impl ProcessTable {
+    /// The supervision it asks for.
+    pub fn spec(&self) -> ProcessSpec {
+        ProcessSpec {
+            restart: self.restart,
+            max_restarts: self.max_restarts,
+            window_s: self.window_s,
+            backoff_ms: self.backoff_ms,
+            hang_s: self.hang_s,
+        }
+    }
+}
+
+/// How the launcher supervises a process.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ProcessSpec {
+    /// The restart policy.
+    pub restart: Restart,
+    /// At most this many restarts within `window_s`; one more stops the graph.
+    pub max_restarts: u32,
+    /// The window for `max_restarts`, seconds.
+    pub window_s: f64,
+    /// Wait before the first restart, ms; doubled for each further restart in the window, to
+    /// at most 2 s.
+    pub backoff_ms: u64,
+    /// Held a step this long without answering: killed, then restarted by the policy.
+    pub hang_s: Option<f64>,
+}
+
+impl Default for ProcessSpec {
+    fn default() -> Self {
+        ProcessSpec {
+            restart: Restart::OnFailure,
+            max_restarts: 5,
+            window_s: 60.0,
+            backoff_ms: 100,
+            hang_s: None,
+        }
+    }
+}
+
+/// Checks `[processes.<name>] command` and `reads`: a command is a program and its
+/// arguments; `reads` names topics of the graph other than the role's own, for a command
+/// that is not a body's.
+pub(super) fn check_external(
+    name: &str,
+    t: &ProcessTable,
+    body: BodyKind,
+) -> Result<(), (String, Option<usize>)> {
+    let role = if BodyKind::from_name(name).is_some() {
+        Some(Role::Body)
+    } else {
+        hosts::role_named(name)
+    };
+    if let Some(c) = &t.command {
+        let at = Some(c.span().start);
+        if c.get_ref().first().is_none_or(|p| p.trim().is_empty()) {
+            return Err((
+                format!(
+                    "[processes.{name}] command: empty; give the program and its arguments, e.g. command = [\"python3\", \"tools/python-examples/braitenberg.py\"]"
+                ),
+                at,
+            ));
+        }
+        let Some(role) = role.filter(|r| !r.observes() && *r != Role::Bridge) else {
+            return Err((
+                format!(
+                    "[processes.{name}] command: only a role of the control loop ({}) may be played by a program of yours",
+                    topology::flow()
+                        .iter()
+                        .map(|r| process_name(*r, body))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
+                at,
+            ));
+        };
+        for r in &t.reads {
+            let at = Some(r.span().start);
+            let topic = r.get_ref();
+            let Some(l) = topology::link(topic).filter(|l| l.pattern == Pattern::PubSub) else {
+                return Err((
+                    format!(
+                        "[processes.{name}] reads: '{topic}' is no topic of the graph; the topics are {}",
+                        pubsub_topics().join(", ")
+                    ),
+                    at,
+                ));
+            };
+            if role == Role::Body {
+                return Err((
+                    format!(
+                        "[processes.{name}] reads: a body reads its wheel commands only (a swap would leave the topic's writer waiting for it)"
+                    ),
+                    at,
+                ));
+            }
+            if l.writers.contains(&role) {
+                return Err((
+                    format!("[processes.{name}] reads: '{topic}' is the {name}'s own output"),
+                    at,
+                ));
+            }
+        }
+    } else if let Some(r) = t.reads.first() {
+        return Err((
+            format!(
+                "[processes.{name}] reads: only for a program of yours (`command`); somnav-{name} reads what the topology table says"
+            ),
+            Some(r.span().start),
+        ));
+    }
+    Ok(())
+}
+
+/// Checks the `[[node]]` tables: a name of their own, a command, topics of the graph to read
+/// and topics of their own to write.
+pub(super) fn check_nodes(
+    cfg: &GraphConfig,
+    processes: &[&str],
+) -> Result<(), (String, Option<usize>)> {
+    let mut seen: Vec<&str> = Vec::new();
+    for n in &cfg.node {
+        let name = n.name.get_ref().as_str();
+        let at = Some(n.name.span().start);
+        graph_name(name).map_err(|m| {
+            (
+                format!("[[node]] name: {}", m.trim_start_matches("name: ")),
+                at,
+            )
+        })?;
+        if processes.contains(&name) || seen.contains(&name) || name == "launcher" {
+            return Err((
+                format!(
+                    "[[node]] name = \"{name}\": taken (by a process of the graph or another \
+                     node); give it a name of its own"
+                ),
+                at,
+            ));
+        }
+        seen.push(name);
+        if n.command
+            .get_ref()
+            .first()
+            .is_none_or(|p| p.trim().is_empty())
+        {
+            return Err((
+                format!("[[node]] {name}: command is empty; give the program and its arguments"),
+                Some(n.command.span().start),
+            ));
+        }
+        if !cfg.hosts.is_empty() {
+            return Err((
+                format!(
+                    "[[node]] {name}: a graph over several hosts takes no [[node]] yet (which \
+                     host would run it?); run it on one host with `somnav run`"
+                ),
+                at,
+            ));
+        }
+        for r in &n.reads {
+            if topology::link(r.get_ref()).is_none_or(|l| l.pattern != Pattern::PubSub) {
+                return Err((
+                    format!(
+                        "[[node]] {name} reads: '{}' is no topic of the graph; the topics are {}",
+                        r.get_ref(),
+                        pubsub_topics().join(", ")
+                    ),
+                    Some(r.span().start),
+                ));
+            }
+        }
+        for w in &n.writes {
+            let t = w.get_ref();
+            let ok = graph_name(t).is_ok() && topology::link(t).is_none() && !t.ends_with("wake");
+            if !ok {
+                return Err((
+                    format!(
+                        "[[node]] {name} writes: '{t}' is {}; a node writes topics of its own \
+                         (letters, digits, '-', '_'), the graph's have their writers",
+                        if topology::link(t).is_some() {
+                            "a topic of the graph"
+                        } else {
+                            "no topic name"
+                        }
+                    ),
+                    Some(w.span().start),
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The publish-subscribe topics of the graph, in the table's order.
+fn pubsub_topics() -> Vec<&'static str> {
+    topology::TOPOLOGY
+        .iter()
+        .filter(|l| l.pattern == Pattern::PubSub)
+        .map(|l| l.topic)
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::{Path, PathBuf};
+
+    fn root() -> PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+    }
+
+    #[test]
+    fn process_tables_are_checked() {
+        let dir = std::env::temp_dir().join(format!("somnav-gc-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let f = dir.join("g.toml");
+        let w = root().join("config/worlds/world1.toml");
+        std::fs::write(
+            &f,
+            format!(
+                "world = {:?}\n[processes.q-learner]\nrestart = \"always\"\n",
+                w
+            ),
+        )
+        .unwrap();
+        let c = GraphConfig::load(&f).unwrap();
+        assert_eq!(c.process("q-learner").restart, Restart::Always);
+        assert_eq!(c.process("sim"), ProcessSpec::default());
+        std::fs::write(&f, format!("world = {:?}\n[processes.logr]\n", w)).unwrap();
+        let e = GraphConfig::load(&f).unwrap_err();
+        assert!(e.message.contains("no such process"), "{e}");
+        std::fs::write(
+            &f,
+            format!(
+                "world = {:?}\n[processes.sim]\nrestart = \"sometimes\"\n",
+                w
+            ),
+        )
+        .unwrap();
+        let e = GraphConfig::load(&f).unwrap_err();
+        assert_eq!(e.line, Some(3), "{e}");
+    }
+
+    #[test]
+    fn a_role_may_be_a_program_of_the_users_and_its_table_is_checked() {
+        let c = GraphConfig::load(&root().join("config/braitenberg.toml")).unwrap();
+        let e = c.externals();
+        assert_eq!(
+            e.get("q-learner"),
+            Some(&External {
+                command: vec![
+                    "python3".into(),
+                    "tools/python-examples/braitenberg.py".into()
+                ],
+                reads: vec!["sensor_frame"],
+                writes: Vec::new(),
+                node: false,
+            })
+        );
+        assert_eq!(e.len(), 1);
+        assert_eq!(c.process("q-learner").restart, Restart::OnFailure);
+        let w = root().join("config/worlds/world1.toml");
+        let bad = |table: &str| {
+            let text = format!("world = {w:?}\n{table}");
+            GraphConfig::from_text(&text, Path::new("g.toml")).unwrap_err()
+        };
+        for (table, line, want) in [
+            ("[processes.q-learner]\ncommand = []\n", 3, "command: empty"),
+            (
+                "[processes.logger]\ncommand = [\"x\"]\n",
+                3,
+                "only a role of the control loop (sim, sensory-map, q-learner, motor)",
+            ),
+            (
+                "[processes.q-learner]\ncommand = [\"x\"]\nreads = [\"frames\"]\n",
+                4,
+                "'frames' is no topic of the graph; the topics are sensor_frame, percept",
+            ),
+            (
+                "[processes.q-learner]\ncommand = [\"x\"]\nreads = [\"swap\"]\n",
+                4,
+                "'swap' is no topic",
+            ),
+            (
+                "[processes.q-learner]\ncommand = [\"x\"]\nreads = [\"action\"]\n",
+                4,
+                "'action' is the q-learner's own output",
+            ),
+            (
+                "[processes.sim]\ncommand = [\"x\"]\nreads = [\"event\"]\n",
+                4,
+                "a body reads its wheel commands only",
+            ),
+            (
+                "[processes.motor]\nreads = [\"event\"]\n",
+                3,
+                "only for a program of yours",
+            ),
+        ] {
+            let e = bad(table);
+            assert!(e.message.contains(want), "{table}: {e}");
+            assert_eq!(e.line, Some(line), "{table}: {e}");
+        }
+        // A body of the user's, with nothing else to read, is fine.
+        let text = format!("world = {w:?}\n[processes.sim]\ncommand = [\"./my-robot\"]\n");
+        let c = GraphConfig::from_text(&text, Path::new("g.toml")).unwrap();
+        assert_eq!(c.externals()["sim"].command, ["./my-robot"]);
+    }
+
+    #[test]
+    fn a_node_beside_the_graph_is_declared_and_checked() {
+        let w = root().join("config/worlds/world1.toml");
+        let text = format!(
+            "world = {w:?}\n[[node]]\nname = \"watch\"\ncommand = [\"python3\", \"w.py\"]\n\
+             reads = [\"sensor_frame\", \"action\"]\nwrites = [\"my_marks\"]\n"
+        );
+        let c = GraphConfig::from_text(&text, Path::new("g.toml")).unwrap();
+        let e = &c.externals()["watch"];
+        assert!(e.node);
+        assert_eq!(e.reads, ["sensor_frame", "action"]);
+        assert_eq!(e.writes, ["my_marks"]);
+        assert_eq!(c.node_spec("watch").restart, Restart::OnFailure);
+        let bad = |node: &str| {
+            let text = format!("world = {w:?}\n[[node]]\n{node}");
+            GraphConfig::from_text(&text, Path::new("g.toml")).unwrap_err()
+        };
+        for (node, line, want) in [
+            (
+                "name = \"motor\"\ncommand = [\"x\"]\n",
+                3,
+                "taken (by a process",
+            ),
+            (
+                "name = \"a b\"\ncommand = [\"x\"]\n",
+                3,
+                "'a b' is no graph name",
+            ),
+            ("name = \"n\"\ncommand = []\n", 4, "command is empty"),
+            (
+                "name = \"n\"\ncommand = [\"x\"]\nreads = [\"frames\"]\n",
+                5,
+                "'frames' is no topic of the graph",
+            ),
+            (
+                "name = \"n\"\ncommand = [\"x\"]\nwrites = [\"action\"]\n",
+                5,
+                "'action' is a topic of the graph",
+            ),
+            ("name = \"n\"\n", 2, "missing field `command`"),
+        ] {
+            let e = bad(node);
+            assert!(e.message.contains(want), "{node}: {e}");
+            assert_eq!(e.line, Some(line), "{node}: {e}");
+        }
+        let twice = format!(
+            "world = {w:?}\n[[node]]\nname = \"n\"\ncommand = [\"x\"]\n\
+             [[node]]\nname = \"n\"\ncommand = [\"y\"]\n"
+        );
+        let e = GraphConfig::from_text(&twice, Path::new("g.toml")).unwrap_err();
+        assert_eq!(e.line, Some(6), "{e}");
+    }
+}

@@ -1,0 +1,176 @@
+//! The end of a run: the control loop stopped body first, the logger given the time to catch
+//! up and close the recording, the recorder last, the viewer closed, and what each process's
+//! end means for what was recorded.
+
+use super::{GRACE, LOGGER_GRACE, LoggerWatch, StepLog, stop};
+use crate::launch::{self, LaunchArgs};
+use crate::supervise::{Slot, State};
+use somnav_node::Events;
+use somnav_node::Role;
+use somnav_node::viewer::SpawnedViewer;
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+/// How the checkpoints in `state` compare, byte for byte, with those a recorded run ended
+/// with (in `recorded`), as one line.
+pub fn final_checkpoints(state: &Path, recorded: &Path) -> String {
+    let Ok(rd) = std::fs::read_dir(recorded) else {
+        return format!(
+            "the recording has no final checkpoints ({} is missing: its recorder was killed \
+             or ran without a state folder), so they cannot be compared",
+            recorded.display()
+        );
+    };
+    let mut names: Vec<String> = rd
+        .flatten()
+        .filter_map(|e| e.file_name().into_string().ok())
+        .filter(|n| n.ends_with(".json"))
+        .collect();
+    names.sort();
+    let (mut same, mut differ) = (Vec::new(), Vec::new());
+    for n in &names {
+        match (
+            std::fs::read(recorded.join(n)),
+            std::fs::read(state.join(n)),
+        ) {
+            (Ok(a), Ok(b)) if a == b => same.push(n.as_str()),
+            _ => differ.push(n.as_str()),
+        }
+    }
+    if differ.is_empty() && !same.is_empty() {
+        format!(
+            "the final checkpoints equal the recorded run's byte for byte ({})",
+            same.join(", ")
+        )
+    } else if names.is_empty() {
+        format!("the recording's {} holds no checkpoint", recorded.display())
+    } else {
+        format!(
+            "the final checkpoints differ from the recorded run's: {} (in {}; equal: {})",
+            differ.join(", "),
+            recorded.display(),
+            if same.is_empty() {
+                "none".into()
+            } else {
+                same.join(", ")
+            }
+        )
+    }
+}
+
+/// Stops the control loop (body first), lets the logger catch up with the last step, stops
+/// it, closes the viewer it spawned, and reports how each process ended; what went wrong
+/// with the recording, if anything (a failure of the run).
+pub(super) fn shut_down(
+    args: &LaunchArgs,
+    slots: &mut [Slot],
+    log: &mut StepLog,
+    logged: &mut LoggerWatch,
+    events: &Events,
+    started: Instant,
+) -> anyhow::Result<Option<String>> {
+    let secs = started.elapsed().as_secs_f64();
+    let done = log.step();
+    events.info(done, &format!("the graph stops after {done} steps"));
+    for (name, status) in stop(slots, |s| !s.role.observes(), GRACE) {
+        match status {
+            Some(s) if s.success() => {}
+            Some(s) => events.warn(done, &format!("{name} exited with {s}")),
+            None => events.warn(done, &format!("{name} did not stop in time and was killed")),
+        }
+    }
+    let logger = slots.iter_mut().find(|s| s.role == Role::Logger);
+    let has_logger = logger.is_some();
+    if let Some(l) = logger {
+        // A logger that died and waits out its restart backoff is started now: it gives the
+        // segment its predecessor left cut its footer, so the recording ends whole.
+        if l.restarting() || l.exited().is_some() {
+            let from = logged.total().last_step + 1;
+            match launch::spawn(l.role, l.body, args, true, from) {
+                Ok(child) => {
+                    l.state = State::Up(child);
+                    events.info(done, "restarted the logger for the end of the recording");
+                }
+                Err(e) => events.warn(done, &format!("cannot restart the logger: {e}")),
+            }
+        }
+        // Its count goes with its publisher once it exits: wait for it first.
+        let deadline = Instant::now() + Duration::from_secs(5);
+        while logged.total().last_step < done && Instant::now() < deadline && l.alive() {
+            if let Some(s) = logged.inbox.recv_timeout(Duration::from_millis(50))? {
+                logged.last = s;
+            }
+        }
+    }
+    let mut logger_end = stop(slots, |s| s.role == Role::Logger, LOGGER_GRACE);
+    // The recorder last: it records the others' last words (the logger's tally too).
+    logger_end.extend(stop(slots, |s| s.role == Role::Recorder, GRACE));
+    eprintln!(
+        "\rsomnav: graph step {done} after {secs:.1} s ({:.0} steps/s), {} restarts; the \
+         launcher saw {} steps, missed {} in {} gaps",
+        log.rows as f64 / secs,
+        slots.iter().map(|s| s.supervisor.total).sum::<u32>(),
+        log.rows,
+        log.missing,
+        log.gap_rows,
+    );
+    if log.refused > 0 {
+        eprintln!(
+            "somnav: {} actions were garbage (an action index past the four moves, a NaN, an \
+             unknown body or flag, a step from the past): not counted as steps; the motor's \
+             event log says which",
+            log.refused
+        );
+    }
+    if has_logger {
+        let t = logged.total();
+        eprintln!(
+            "somnav: the logger recorded the frames of {} steps and missed {} (to step {}), \
+             and missed {} decisions; it was restarted {} times (each goes on in the \
+             recording's next segment)",
+            t.steps, t.gaps, t.last_step, t.decisions_missed, logged.restarts
+        );
+    }
+    let mut failure = None;
+    for (name, status) in logger_end {
+        let what = if name == "recorder" {
+            "the raw recording"
+        } else {
+            "the recording"
+        };
+        let f = match status {
+            Some(s) if s.success() => continue,
+            Some(s) if name == "recorder" => {
+                format!("{name} exited with {s}: {what} may lack its last messages")
+            }
+            Some(s) => format!("{name} exited with {s}: {what} may lack its end"),
+            None => format!(
+                "{name} did not stop in time and was killed: the recording lacks its end \
+                 (`rerun rrd verify` says so; `rerun rrd optimize` rewrites what it holds)"
+            ),
+        };
+        eprintln!("somnav: {f}");
+        failure = Some(f);
+    }
+    close_viewer(&args.state_dir);
+    Ok(failure)
+}
+
+/// Ends the viewer the logger spawned for this run, unless the config keeps it open.
+pub(super) fn close_viewer(state_dir: &Path) {
+    let Some(v) = SpawnedViewer::load(state_dir) else {
+        return;
+    };
+    if v.keep {
+        if v.alive() {
+            eprintln!(
+                "somnav: the viewer (pid {}) stays open at {} ([logger] keep_viewer); close it \
+                 when done",
+                v.pgid, v.url
+            );
+        }
+        let _ = std::fs::remove_file(SpawnedViewer::path(state_dir));
+    } else if !v.close(state_dir, GRACE) {
+        eprintln!("somnav: the viewer (pid {}) did not end", v.pgid);
+    }
+}

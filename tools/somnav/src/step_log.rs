@@ -1,0 +1,197 @@
+//! The launcher's record of the steps: `metrics.csv` (the experiment runner's format) and the
+//! sliding means of the status line, from the decisions the launcher reads.
+
+use somnav_metrics::{MetricsCsv, SlidingWindow, StepAssembler, resume_point};
+use somnav_node::Inbox;
+use somnav_node::payload::ActionMsg;
+use std::path::Path;
+use std::time::Duration;
+
+/// The launcher's record of the steps: decisions assembled into steps, the sliding means of
+/// the status line, and `metrics.csv` streamed into its temporary file as steps complete
+/// (put in place at the end). Nothing of the run's history is kept in memory.
+///
+/// The launcher reads the decisions as a supervisor that must never slow the loop: its
+/// subscriber can overflow when it falls behind (stopped, starved of CPU). Every row carries
+/// the graph's own step number, and a step it did not see is no row but part of a gap row,
+/// so the table never renumbers; `--steps` counts graph steps.
+pub struct StepLog {
+    steps: StepAssembler,
+    pub(crate) window: SlidingWindow,
+    csv: Option<MetricsCsv<std::fs::File>>,
+    condition: String,
+    seed: u64,
+    /// The last graph step written (`--steps`), and whether a step past it completed.
+    limit: Option<u64>,
+    past_limit: bool,
+    /// The highest step any decision was for: a swapped-in body goes on from the next.
+    pub(crate) last_seq: u64,
+    /// The last step completed, and the steps completed (rows).
+    pub(crate) last_step: Option<u64>,
+    pub(crate) rows: u64,
+    /// Steps absent between rows, and the gap rows that say so.
+    pub(crate) missing: u64,
+    pub(crate) gap_rows: u64,
+    pub(crate) map_size: u32,
+    /// Actions that were garbage ([`ActionMsg::fault`]) or of a step from the past, not
+    /// taken.
+    pub(crate) refused: u64,
+}
+
+impl StepLog {
+    /// A log that writes `metrics.csv` into `out` (if given) for condition `condition`. The
+    /// table is written as steps complete and flushed at every drain, so a launcher killed
+    /// mid-run leaves every row but the last drain's; `resume` goes on after the table's last
+    /// whole row (a gap row then says which steps the restart lost).
+    pub fn new(
+        out: Option<&Path>,
+        condition: &str,
+        seed: u64,
+        limit: Option<u64>,
+        resume: bool,
+    ) -> anyhow::Result<StepLog> {
+        let mut last_step = None;
+        let csv = match out {
+            Some(dir) => {
+                std::fs::create_dir_all(dir)?;
+                let (table, last) = open_table(&dir.join("metrics.csv"), resume)?;
+                last_step = last;
+                Some(table)
+            }
+            None => None,
+        };
+        Ok(StepLog {
+            steps: StepAssembler::default(),
+            window: SlidingWindow::default(),
+            csv,
+            condition: condition.to_string(),
+            seed,
+            limit,
+            past_limit: false,
+            last_seq: 0,
+            last_step,
+            rows: 0,
+            missing: 0,
+            gap_rows: 0,
+            map_size: 0,
+            refused: 0,
+        })
+    }
+
+    /// Takes one decision; writes the step it completed, after a gap row if steps since the
+    /// last row are missing.
+    pub fn push(&mut self, a: &ActionMsg) -> std::io::Result<()> {
+        if a.fault().is_some() || a.seq + 1 < self.last_seq {
+            // Garbage, or a step older than the one before the last (the motor drops both
+            // and says why): no step of the record. A body that resumes from its journal
+            // goes back one step at most.
+            self.refused += 1;
+            return Ok(());
+        }
+        self.last_seq = self.last_seq.max(a.seq);
+        let Some((seq, record)) = self.steps.push(a.decision()) else {
+            return Ok(());
+        };
+        if self.limit.is_some_and(|n| seq > n) {
+            // A resumed graph may already be past the limit: nothing more to write.
+            self.past_limit = true;
+            return Ok(());
+        }
+        if self.last_step.is_some_and(|l| seq <= l) {
+            return Ok(());
+        }
+        let gap = self
+            .last_step
+            .filter(|&l| seq > l + 1)
+            .map(|l| (l + 1, seq - 1));
+        self.last_step = Some(seq);
+        self.rows += 1;
+        if gap.is_some() {
+            // The means never span a gap: after one they start again, like a run's first.
+            self.window = SlidingWindow::default();
+        }
+        let m = self.window.push(&record);
+        self.map_size = record.map_size;
+        if let Some((first, last)) = gap {
+            self.missing += last - first + 1;
+            self.gap_rows += 1;
+        }
+        let Some(f) = &mut self.csv else {
+            return Ok(());
+        };
+        if let Some((first, last)) = gap {
+            f.gap(first, last, &self.condition, self.seed)?;
+        }
+        f.row(seq, &m, &self.condition, self.seed)
+    }
+
+    /// Takes every decision waiting (up to `wait` for the first); whether any came.
+    pub fn drain(&mut self, actions: &Inbox<ActionMsg>, wait: Duration) -> anyhow::Result<bool> {
+        let Some(first) = actions.recv_timeout(wait)? else {
+            return Ok(false);
+        };
+        self.push(&first)?;
+        while let Some(a) = actions.try_recv()? {
+            self.push(&a)?;
+        }
+        if let Some(t) = &mut self.csv {
+            t.flush()?;
+        }
+        Ok(true)
+    }
+
+    /// The graph's last completed step (0 before the first).
+    pub fn step(&self) -> u64 {
+        self.last_step.unwrap_or(0)
+    }
+
+    /// Whether the `--steps` limit is reached.
+    pub fn reached_limit(&self) -> bool {
+        self.past_limit || self.limit.is_some_and(|n| self.step() >= n)
+    }
+
+    /// Writes out the last rows of `metrics.csv`; its path.
+    pub fn finish(self, out: Option<&Path>) -> anyhow::Result<Option<std::path::PathBuf>> {
+        let Some(table) = self.csv else {
+            return Ok(None);
+        };
+        table.into_inner()?.sync_all()?;
+        Ok(out.map(|d| d.join("metrics.csv")))
+    }
+}
+
+/// Opens `metrics.csv` at `path`: afresh with its header, or — resuming a table a killed
+/// launcher left — after its last whole row (a cut last line is dropped); the last step the
+/// table accounts for. A file that is not such a table is kept aside, never overwritten.
+fn open_table(
+    path: &Path,
+    resume: bool,
+) -> anyhow::Result<(MetricsCsv<std::fs::File>, Option<u64>)> {
+    use anyhow::Context;
+    let ctx = || format!("cannot write {}", path.display());
+    if resume && path.exists() {
+        let text = std::fs::read(path).with_context(ctx)?;
+        if let Some((whole, last)) = resume_point(&text) {
+            let f = std::fs::OpenOptions::new()
+                .write(true)
+                .open(path)
+                .with_context(ctx)?;
+            f.set_len(whole as u64).with_context(ctx)?;
+            let f = std::fs::OpenOptions::new()
+                .append(true)
+                .open(path)
+                .with_context(ctx)?;
+            eprintln!("somnav: {} goes on after step {last}", path.display());
+            return Ok((MetricsCsv::after(f), (last > 0).then_some(last)));
+        }
+        let aside = path.with_extension("csv.unreadable");
+        std::fs::rename(path, &aside).with_context(ctx)?;
+        eprintln!(
+            "somnav: {} is not a metrics table this run can go on; kept as {}",
+            path.display(),
+            aside.display()
+        );
+    }
+    let f = std::fs::File::create(path).with_context(ctx)?;
+    Ok((MetricsCsv::new(f).with_context(ctx)?, None))
+}
