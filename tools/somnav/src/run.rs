@@ -8,6 +8,7 @@ use crate::progress::Progress;
 pub use crate::step_log::StepLog;
 
 mod shutdown;
+mod watch;
 use crate::supervise::{Slot, StallWatch, State, Verdict};
 use crate::swap_relay::SwapRelay;
 pub use shutdown::final_checkpoints;
@@ -22,24 +23,7 @@ use somnav_node::{Events, Inbox, Node};
 use std::io::Write;
 use std::path::Path;
 use std::time::{Duration, Instant};
-
-/// Whether the graph stands at the run's pause (`--pause-at`) at `step`, its file not there
-/// yet; says so once, on stderr and in the event log.
-fn paused(args: &LaunchArgs, step: u64, said: &mut bool, events: &Events) -> bool {
-    let Some((at, file)) = &args.pause else {
-        return false;
-    };
-    if step < *at || file.exists() {
-        return false;
-    }
-    if !*said {
-        *said = true;
-        let f = format!("paused at step {at} until {} exists", file.display());
-        eprintln!("\rsomnav: {f}");
-        events.info(step, &f);
-    }
-    true
-}
+use watch::{paused, status, status_line, watch_stall};
 
 /// How long the processes get to stop before they are killed.
 const GRACE: Duration = Duration::from_secs(2);
@@ -375,53 +359,6 @@ fn supervise(
     Outcome::Running
 }
 
-/// The status message of the graph now.
-fn status(
-    args: &LaunchArgs,
-    slots: &mut [Slot],
-    bridge: Option<&Bridge>,
-    log: &StepLog,
-    logged: &LoggerStats,
-    started: Instant,
-) -> GraphStatus {
-    let m = log.window.means();
-    let done = log.step();
-    let mut st = GraphStatus {
-        launcher_pid: std::process::id(),
-        n_procs: slots.len().min(MAX_PROCS) as u32,
-        step: done,
-        uptime_s: started.elapsed().as_secs_f32(),
-        steps_per_s: (log.rows as f64 / started.elapsed().as_secs_f64()) as f32,
-        collisions_100: m.collisions_100 as f32,
-        reward_100: m.reward_mean_100 as f32,
-        gaps: log.gap_rows,
-        logger_steps: logged.steps,
-        logger_gaps: logged.gaps,
-        map_size: log.map_size,
-        ..GraphStatus::default()
-    };
-    if let Some(p) = &args.part {
-        st.set_host(&p.name);
-    }
-    for (p, s) in st.procs.iter_mut().zip(slots.iter_mut()) {
-        p.set_name(s.name());
-        p.pid = s.pid();
-        p.restarts = s.supervisor.total;
-        p.alive = s.alive().into();
-    }
-    // The bridge is one more process of this host's part.
-    if let Some(b) = bridge
-        && let Some(p) = st.procs.get_mut(slots.len())
-    {
-        p.set_name(bridge::NAME);
-        p.pid = b.pid();
-        p.restarts = b.restarts();
-        p.alive = (b.pid() != 0).into();
-        st.n_procs += 1;
-    }
-    st
-}
-
 /// Starts this host's bridge, for a graph on several hosts, and waits (3 s at most) for its
 /// first port, which keeps this host's events for the others until the link is up.
 fn start_bridge(
@@ -448,83 +385,6 @@ fn start_bridge(
         ),
     );
     Ok(Some(b))
-}
-
-/// A graph with every process up that makes no step: a warning once the stall window
-/// passes, naming the process that holds the step, and that process killed (to be restarted
-/// by its policy) once it held the step for its `hang_s`.
-fn watch_stall(
-    slots: &mut [Slot],
-    seen: &crate::progress::Seen,
-    stall: &mut StallWatch,
-    cfg: &GraphConfig,
-    log: &StepLog,
-    events: &Events,
-) {
-    let now = Instant::now();
-    let held = seen.held().and_then(|h| {
-        let i = slots.iter().position(|s| s.role == h.role)?;
-        Some((h, i))
-    });
-    if stall.check(now) {
-        // A warning goes to stderr too.
-        let who = match held {
-            Some((h, i)) => format!(
-                "the {} (pid {}) has the {} of step {} and has not answered it",
-                slots[i].name(),
-                slots[i].pid(),
-                h.input,
-                h.seq
-            ),
-            None => "one may be stopped or hung, waiting for readers that never came \
-                     (--readers), or the body cannot move"
-                .into(),
-        };
-        events.warn(
-            log.step(),
-            &format!(
-                "no step for {:.1} s (last step {}) though every process runs: {who}",
-                cfg.stall_warn_s,
-                log.step()
-            ),
-        );
-    }
-    if let Some((h, i)) = held {
-        let slot = &mut slots[i];
-        let name = slot.name();
-        let stalled = stall.stalled_for(now).as_secs_f64();
-        if slot
-            .supervisor
-            .hang_s()
-            .is_some_and(|limit| stalled >= limit)
-            && let State::Up(child) = &mut slot.state
-        {
-            events.warn(
-                log.step(),
-                &format!(
-                    "the {} (pid {}) held the {} of step {} for {stalled:.1} s without \
-                     answering (hang_s): killed, to be restarted by its policy",
-                    name,
-                    child.id(),
-                    h.input,
-                    h.seq
-                ),
-            );
-            let _ = child.kill();
-            // Counted again from the kill: the restart gets its own time.
-            stall.progress(now);
-        }
-    }
-}
-
-/// The terminal's status line, rewritten in place twice a second.
-fn status_line(st: &GraphStatus, slots: &[Slot]) {
-    let restarts: u32 = slots.iter().map(|s| s.supervisor.total).sum();
-    eprint!(
-        "\rstep {:>8}  {:>7.0} steps/s  collisions/100 {:5.2}  reward {:+.3}  map {:>3}  restarts {restarts}  gaps {}   ",
-        st.step, st.steps_per_s, st.collisions_100, st.reward_100, st.map_size, st.gaps
-    );
-    let _ = std::io::stderr().flush();
 }
 
 /// What a replay's end means: where the learners trained from the log are, or how the
