@@ -7,9 +7,9 @@ use somnav_node::topology::{self, Role};
 use somnav_q_learner::Selector;
 use somnav_sim::World;
 use somnav_tests::{
-    Table, collisions_per_100, compare_metrics, frame_times, graph_name, in_process_csv, pids_of,
-    quantile, rerun_rrd, rerun_venv, residue, root, rrd_script, run_config_to, scratch, signal,
-    somnav, step_times, wait_until,
+    Launched, RUN_LIMIT, Table, collisions_per_100, compare_metrics, frame_times, graph_name,
+    in_process_csv, pids_of, quantile, rerun_rrd, rerun_venv, residue, root, rrd_script,
+    run_config_to, scratch, signal, somnav, step_times, wait_until,
 };
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
@@ -103,12 +103,11 @@ fn sigint_stops_every_process_within_2_s_and_leaves_no_shared_memory() {
     let graph = graph_name("sigint");
     // Its own process group, as a shell gives a foreground job: Ctrl-C reaches the launcher
     // (its children have groups of their own, so it stops them itself, in order).
-    let mut child = somnav()
-        .args(["run", "config/sim.toml", "--graph", &graph])
-        .stderr(std::process::Stdio::piped())
-        .process_group(0)
-        .spawn()
-        .unwrap();
+    let mut child = Launched::start(
+        somnav()
+            .args(["run", "config/sim.toml", "--graph", &graph])
+            .process_group(0),
+    );
     // Let it run: all five nodes up.
     wait_until("graph did not come up", secs(20), ms(20), || {
         residue(&graph).0.len() >= 5
@@ -117,18 +116,9 @@ fn sigint_stops_every_process_within_2_s_and_leaves_no_shared_memory() {
     // What Ctrl-C in a terminal does: SIGINT to the whole foreground process group.
     signal(-(child.id() as i32), libc::SIGINT);
     let t1 = Instant::now();
-    let status = loop {
-        if let Some(s) = child.try_wait().unwrap() {
-            break s;
-        }
-        assert!(
-            t1.elapsed() < Duration::from_secs(5),
-            "launcher did not stop"
-        );
-        std::thread::sleep(Duration::from_millis(10));
-    };
+    let status = child.exited_within(Duration::from_secs(5));
     let took = t1.elapsed();
-    let err = std::io::read_to_string(child.stderr.take().unwrap()).unwrap();
+    let (_, err) = child.wait_within(Duration::from_secs(5));
     assert!(status.success(), "{status}: {err}");
     assert!(took < Duration::from_secs(2), "stop took {took:?}");
     assert!(!err.contains("killed"), "a process had to be killed: {err}");
@@ -199,16 +189,15 @@ fn a_killed_q_learner_is_restarted_from_its_checkpoint_and_the_run_completes() {
     let graph = graph_name("killq");
     // Held at step 2100, after the checkpoint of step 2000, for the kill.
     let pause = somnav_tests::Pause::new(&dir, 2100);
-    let mut child = somnav()
-        .args(["run", "config/sim.toml", "--steps", "5000", "--seed", "4"])
-        .args(["--graph", &graph, "--out"])
-        .arg(&dir)
-        .arg("--state-dir")
-        .arg(dir.join("state"))
-        .args(pause.args())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
+    let child = Launched::start(
+        somnav()
+            .args(["run", "config/sim.toml", "--steps", "5000", "--seed", "4"])
+            .args(["--graph", &graph, "--out"])
+            .arg(&dir)
+            .arg("--state-dir")
+            .arg(dir.join("state"))
+            .args(pause.args()),
+    );
     // Kill -9 the Q-learner once its checkpoint of step 2000 is on disk.
     let ckpt = dir.join("state/q_learner.json");
     let t0 = Instant::now();
@@ -230,8 +219,7 @@ fn a_killed_q_learner_is_restarted_from_its_checkpoint_and_the_run_completes() {
     assert_eq!(pids.len(), 1, "{pids:?}");
     signal(pids[0], libc::SIGKILL);
     pause.release();
-    let status = child.wait().unwrap();
-    let err = std::io::read_to_string(child.stderr.take().unwrap()).unwrap();
+    let (status, err) = child.wait_within(RUN_LIMIT);
     assert!(status.success(), "{status}: {err}");
     assert!(err.contains("q-learner exited"), "{err}");
     assert!(err.contains("1 restarts"), "{err}");
@@ -263,17 +251,13 @@ fn a_killed_q_learner_is_restarted_from_its_checkpoint_and_the_run_completes() {
 #[test]
 fn a_killed_launcher_leaves_no_orphans_and_the_next_run_cleans_up() {
     let graph = graph_name("killl");
-    let mut child = somnav()
-        .args(["run", "config/sim.toml", "--graph", &graph])
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
+    let mut child = Launched::start(somnav().args(["run", "config/sim.toml", "--graph", &graph]));
     wait_until("graph did not come up", secs(20), ms(10), || {
         pids_of(&graph, None).len() >= 4
     });
     std::thread::sleep(Duration::from_millis(200));
     signal(child.id() as i32, libc::SIGKILL);
-    child.wait().unwrap();
+    child.exited_within(Duration::from_secs(10));
     let t1 = Instant::now();
     while !pids_of(&graph, None).is_empty() {
         assert!(
@@ -310,11 +294,7 @@ fn a_killed_launcher_leaves_no_orphans_and_the_next_run_cleans_up() {
 #[test]
 fn status_from_another_terminal_shows_the_running_graph() {
     let graph = graph_name("status");
-    let mut child = somnav()
-        .args(["run", "config/sim.toml", "--graph", &graph])
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
+    let child = Launched::start(somnav().args(["run", "config/sim.toml", "--graph", &graph]));
     let t0 = Instant::now();
     let text = loop {
         let out = somnav()
@@ -395,7 +375,7 @@ fn status_from_another_terminal_shows_the_running_graph() {
         assert_eq!((got.graph.as_str(), got.seed), (graph.as_str(), Some(1)));
     }
     signal(child.id() as i32, libc::SIGINT);
-    assert!(child.wait().unwrap().success());
+    assert!(child.wait_within(RUN_LIMIT).0.success());
     assert!(text.contains(&format!("graph {graph}")), "{text}");
     for p in ["sim", "sensory-map", "q-learner", "motor"] {
         let line = text
@@ -532,23 +512,19 @@ fn the_sensory_map_publishes_snapshots_for_the_logger() {
     // A reader in the graph before it starts, as the logger will be.
     let node = Node::open(&graph, "reader", Role::Client).unwrap();
     let inbox = node.subscriber::<MapSnapshot>(2).unwrap();
-    let mut child = somnav()
-        .args([
-            "run",
-            "config/sim.toml",
-            "--graph",
-            &graph,
-            "--steps",
-            "2000",
-        ])
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
+    let child = Launched::start(somnav().args([
+        "run",
+        "config/sim.toml",
+        "--graph",
+        &graph,
+        "--steps",
+        "2000",
+    ]));
     let snap = inbox
         .recv_timeout(Duration::from_secs(20))
         .unwrap()
         .expect("a snapshot within 20 s");
-    assert!(child.wait().unwrap().success());
+    assert!(child.wait_within(RUN_LIMIT).0.success());
     // What a run keeps by default went under SOMNAV_RUNS_DIR (set by the test helper), not
     // into the repository's runs/.
     let kept = somnav_tests::scratch_root().join("runs").join(&graph);
@@ -653,19 +629,18 @@ fn a_logger_killed_twice_goes_on_in_segments_that_hold_every_step_but_the_gaps()
     let graph = graph_name("killlog");
     // Realtime at 400 steps/s, so the kills fall mid-run.
     let cfg = config_with(&dir, "mode = \"realtime\"\nrate_hz = 400.0", "");
-    let mut child = somnav()
-        .arg("run")
-        .arg(&cfg)
-        .args(["--steps", "5000", "--seed", "6", "--graph", &graph])
-        .arg("--out")
-        .arg(&dir)
-        .arg("--record")
-        .arg(&rrd)
-        .arg("--state-dir")
-        .arg(dir.join("state"))
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
+    let child = Launched::start(
+        somnav()
+            .arg("run")
+            .arg(&cfg)
+            .args(["--steps", "5000", "--seed", "6", "--graph", &graph])
+            .arg("--out")
+            .arg(&dir)
+            .arg("--record")
+            .arg(&rrd)
+            .arg("--state-dir")
+            .arg(dir.join("state")),
+    );
     for at in [1000, 2500] {
         wait_until("the logger never got there", secs(60), ms(50), || {
             logger_steps(&graph) >= at
@@ -679,8 +654,7 @@ fn a_logger_killed_twice_goes_on_in_segments_that_hold_every_step_but_the_gaps()
             now.len() == 1 && now[0] != pids[0]
         });
     }
-    let status = child.wait().unwrap();
-    let err = std::io::read_to_string(child.stderr.take().unwrap()).unwrap();
+    let (status, err) = child.wait_within(RUN_LIMIT);
     assert!(status.success(), "{status}: {err}");
     assert!(err.contains("it was restarted 2 times"), "{err}");
     let segments = [rrd.clone(), dir.join("run.1.rrd"), dir.join("run.2.rrd")];
@@ -800,24 +774,23 @@ fn spawn_starts_its_own_loopback_viewer_beside_a_squatter_and_closes_it_with_the
         std::env::var("PATH").unwrap_or_default()
     );
     let state = dir.join("state");
-    let mut child = somnav()
-        .arg("run")
-        .arg(&cfg)
-        .args([
-            "--steps",
-            "3000",
-            "--graph",
-            &graph,
-            "--no-record",
-            "--spawn",
-        ])
-        .arg("--state-dir")
-        .arg(&state)
-        .env("PATH", path)
-        .env("XDG_RUNTIME_DIR", &dir)
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
+    let mut child = Launched::start(
+        somnav()
+            .arg("run")
+            .arg(&cfg)
+            .args([
+                "--steps",
+                "3000",
+                "--graph",
+                &graph,
+                "--no-record",
+                "--spawn",
+            ])
+            .arg("--state-dir")
+            .arg(&state)
+            .env("PATH", path)
+            .env("XDG_RUNTIME_DIR", &dir),
+    );
     wait_until("no logger steps", secs(60), ms(50), || {
         logger_steps(&graph) >= 500
     });
@@ -843,7 +816,7 @@ fn spawn_starts_its_own_loopback_viewer_beside_a_squatter_and_closes_it_with_the
         .output()
         .unwrap();
     signal(child.id() as i32, libc::SIGINT);
-    let status = child.wait().unwrap();
+    let status = child.exited_within(RUN_LIMIT);
     // The viewer ended with the run (it holds the launcher's stderr while it lives).
     assert!(
         !viewer.alive(),
@@ -851,7 +824,7 @@ fn spawn_starts_its_own_loopback_viewer_beside_a_squatter_and_closes_it_with_the
         viewer.pgid
     );
     assert!(pids_with(&format!("--port={port}")).is_empty());
-    let err = std::io::read_to_string(child.stderr.take().unwrap()).unwrap();
+    let (_, err) = child.wait_within(Duration::from_secs(10));
     assert!(
         out.status.success(),
         "screenshot: {}",
@@ -1049,25 +1022,23 @@ fn a_graph_whose_config_file_is_deleted_runs_on_and_restarts_a_process_from_its_
     let cfg = dir.join("sim.toml");
     std::fs::write(&cfg, somnav_tests::config_text("sim.toml")).unwrap();
     let pause = somnav_tests::Pause::new(&dir, 300);
-    let mut child = somnav()
-        .arg("run")
-        .arg(&cfg)
-        .args(["--graph", &graph, "--steps", "2000", "--no-record", "--out"])
-        .arg(&dir)
-        .arg("--state-dir")
-        .arg(dir.join("state"))
-        .args(pause.args())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
+    let child = Launched::start(
+        somnav()
+            .arg("run")
+            .arg(&cfg)
+            .args(["--graph", &graph, "--steps", "2000", "--no-record", "--out"])
+            .arg(&dir)
+            .arg("--state-dir")
+            .arg(dir.join("state"))
+            .args(pause.args()),
+    );
     pause.reached(&graph);
     // As a `git checkout` of another branch would: the file is gone, then a process dies.
     std::fs::remove_file(&cfg).unwrap();
     let q = pids_of(&graph, Some("q-learner"));
     signal(q[0], libc::SIGKILL);
     pause.release();
-    let status = child.wait().unwrap();
-    let err = std::io::read_to_string(child.stderr.take().unwrap()).unwrap();
+    let (status, err) = child.wait_within(RUN_LIMIT);
     assert!(status.success(), "{status}: {err}");
     assert!(err.contains("1 restarts"), "{err}");
     let t = Table::parse(&std::fs::read_to_string(dir.join("metrics.csv")).unwrap());
@@ -1109,16 +1080,15 @@ fn a_graph_that_stops_stepping_is_reported_and_its_recovery_too() {
     let cfg = config_with(&dir, "stall_warn_s = 1.0", "");
     // Held at step 500 (a pause is no stall), so the Q-learner is stopped mid-run.
     let pause = somnav_tests::Pause::new(&dir, 500);
-    let mut child = somnav()
-        .arg("run")
-        .arg(&cfg)
-        .args(["--graph", &graph, "--steps", "30000", "--no-record"])
-        .arg("--state-dir")
-        .arg(dir.join("state"))
-        .args(pause.args())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
+    let child = Launched::start(
+        somnav()
+            .arg("run")
+            .arg(&cfg)
+            .args(["--graph", &graph, "--steps", "30000", "--no-record"])
+            .arg("--state-dir")
+            .arg(dir.join("state"))
+            .args(pause.args()),
+    );
     // Once it steps, stop the Q-learner (SIGSTOP: alive, but it answers nothing) for 2.5 s.
     pause.reached(&graph);
     let q = pids_of(&graph, Some("q-learner"));
@@ -1127,8 +1097,7 @@ fn a_graph_that_stops_stepping_is_reported_and_its_recovery_too() {
     pause.release();
     std::thread::sleep(Duration::from_millis(2500));
     signal(q[0], libc::SIGCONT);
-    let status = child.wait().unwrap();
-    let err = std::io::read_to_string(child.stderr.take().unwrap()).unwrap();
+    let (status, err) = child.wait_within(RUN_LIMIT);
     assert!(status.success(), "{status}: {err}");
     // Named: the process that has the step's input and has not answered it.
     assert!(

@@ -5,19 +5,26 @@
 
 use somnav_node::port::ICEORYX2_CONFIG_ENV;
 use somnav_tests::{
-    Robot, Table, collisions_per_100, config_text, in_process_csv, rrd_script, scratch, somnav,
-    start_robot, wait_until,
+    Launched, RUN_LIMIT, Robot, Table, collisions_per_100, config_text, finish_all, in_process_csv,
+    rrd_script, scratch, somnav, start_robot, wait_until,
 };
 use std::path::{Path, PathBuf};
-use std::process::{Child, Stdio};
 use std::time::{Duration, Instant};
 
-/// A loopback TCP port free now (the OS's pick), for the robot host's Zenoh listener.
+/// A loopback TCP port free now for the robot host's Zenoh listener, below Linux's ephemeral
+/// range (32768-60999): the OS's own pick (port 0) lies in that range, where any connection
+/// made meanwhile (a bridge's, another test's) may take it as its source port before the
+/// robot listens. Each call of this test binary gets a port of its own.
 fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .map(|a| a.port())
-        .expect("a free port")
+    use std::sync::atomic::{AtomicU32, Ordering};
+    static NEXT: AtomicU32 = AtomicU32::new(0);
+    let base = (std::process::id() % 600) * 20;
+    loop {
+        let port = 20_000 + (base + NEXT.fetch_add(1, Ordering::Relaxed)) % 12_000;
+        if std::net::TcpListener::bind(("127.0.0.1", port as u16)).is_ok() {
+            return port as u16;
+        }
+    }
 }
 
 /// The iceoryx2 domain of `host` in `dir`: its config file, and the root folder it keeps its
@@ -127,45 +134,19 @@ fn part_in<'a>(status: &'a str, host: &str) -> &'a str {
     &rest[..end]
 }
 
-/// A running launcher, its stderr read as it comes (a graph that prints while stalled would
-/// otherwise fill the pipe and block the launcher on its next line).
-struct Launched {
-    child: Child,
-    err: std::thread::JoinHandle<String>,
-}
-
-impl Launched {
-    /// Its pid.
-    fn id(&self) -> u32 {
-        self.child.id()
-    }
-
-    /// Waits for it to end: its exit status and all of its stderr (carriage returns as line
-    /// ends).
-    fn wait(mut self) -> (std::process::ExitStatus, String) {
-        let status = self.child.wait().expect("wait for somnav");
-        let err = self.err.join().unwrap_or_default().replace('\r', "\n");
-        (status, err)
-    }
-}
-
 /// Starts the launcher of `host` for `cfg`, its state (and `--out`) in `dir/<host>`.
 fn launch(cfg: &Path, host: &str, dir: &Path, extra: &[&str]) -> Launched {
     let own = dir.join(host);
-    let mut child = somnav()
-        .arg("run")
-        .arg(cfg)
-        .args(["--host", host, "--seed", "7", "--out"])
-        .arg(&own)
-        .arg("--state-dir")
-        .arg(own.join("state"))
-        .args(extra)
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("start somnav run");
-    let pipe = child.stderr.take().expect("stderr");
-    let err = std::thread::spawn(move || std::io::read_to_string(pipe).unwrap_or_default());
-    Launched { child, err }
+    Launched::start(
+        somnav()
+            .arg("run")
+            .arg(cfg)
+            .args(["--host", host, "--seed", "7", "--out"])
+            .arg(&own)
+            .arg("--state-dir")
+            .arg(own.join("state"))
+            .args(extra),
+    )
 }
 
 /// Starts both hosts' launchers for `steps` steps, the learner recording to `rrd`.
@@ -181,12 +162,12 @@ fn launch_both(cfg: &Path, dir: &Path, steps: u64, rrd: &Path) -> (Launched, Lau
     (robot, learner)
 }
 
-/// Waits for a launcher; its stderr (carriage returns as line ends), after asserting it
-/// succeeded.
-fn finish(child: Launched, host: &str) -> String {
-    let (status, err) = child.wait();
-    assert!(status.success(), "host {host}: {status}\n{err}");
-    err
+/// Waits for both hosts' launchers (at most [`RUN_LIMIT`]): the robot's stderr and the
+/// learner's, after asserting both succeeded (else the test fails with both).
+fn finish_both(robot: Launched, learner: Launched) -> (String, String) {
+    let mut errs = finish_all(vec![("robot", robot), ("learner", learner)], RUN_LIMIT);
+    let learner_err = errs.pop().expect("two");
+    (errs.pop().expect("two"), learner_err)
 }
 
 /// Waits for both launchers, then stops the robot `emu`; both stderrs and the learner's
@@ -197,8 +178,7 @@ fn finish_with_robot(
     dir: &Path,
     steps: u64,
 ) -> (String, String, String) {
-    let learner_err = finish(learner, "learner");
-    let robot_err = finish(robot, "robot");
+    let (robot_err, learner_err) = finish_both(robot, learner);
     emu.child.kill().unwrap();
     emu.child.wait().unwrap();
     let csv = std::fs::read_to_string(dir.join("learner/metrics.csv")).unwrap();
@@ -252,8 +232,7 @@ fn a_lockstep_graph_split_over_two_hosts_computes_what_the_one_machine_graph_doe
         assert!(pid_in(&last, "learner", "q-learner").is_some(), "{last}");
         eprintln!("status on {on}:\n{last}");
     }
-    let learner_err = finish(learner, "learner");
-    let robot_err = finish(robot, "robot");
+    let (robot_err, learner_err) = finish_both(robot, learner);
     for (host, err) in [("robot", &robot_err), ("learner", &learner_err)] {
         assert!(err.contains("started bridge (pid"), "{host}: {err}");
         let rate = err.lines().find(|l| l.contains("somnav: graph step"));
@@ -296,8 +275,7 @@ fn a_peer_unreachable_for_12_s_with_both_bridges_alive_is_a_pause_that_changes_n
     assert!(unsafe { libc::kill(bridge as i32, libc::SIGSTOP) } == 0);
     std::thread::sleep(Duration::from_secs(12));
     assert!(unsafe { libc::kill(bridge as i32, libc::SIGCONT) } == 0);
-    let learner_err = finish(learner, "learner");
-    let robot_err = finish(robot, "robot");
+    let (robot_err, learner_err) = finish_both(robot, learner);
     // The robot's side saw the peer go and come back; the learner's launcher saw its bridge
     // fall silent; nothing was restarted, the bridges neither.
     for want in [
@@ -646,8 +624,7 @@ fn split_with_auth(dir: &Path, port: u16, password: &str) -> PathBuf {
 fn run_200(cfg: &Path, dir: &Path) -> String {
     let robot = launch(cfg, "robot", dir, &["--steps", "200"]);
     let learner = launch(cfg, "learner", dir, &["--steps", "200", "--no-record"]);
-    let learner_err = finish(learner, "learner");
-    finish(robot, "robot");
+    let (_, learner_err) = finish_both(robot, learner);
     let csv = std::fs::read_to_string(dir.join("learner/metrics.csv")).unwrap();
     Table::parse(&csv).assert_covers(1, 200);
     assert!(
@@ -681,7 +658,7 @@ fn refused(cfg: &Path, dir: &Path) {
     assert!(!st.contains("host robot"), "the robot's part crossed: {st}");
     for (child, host) in [(learner, "learner"), (robot, "robot")] {
         unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
-        let (status, err) = child.wait();
+        let (status, err) = child.wait_within(Duration::from_secs(30));
         assert!(!err.contains("panicked"), "{host}: {status}\n{err}");
         assert!(!err.contains(" up (round trip"), "{host}: {err}");
     }
