@@ -41,13 +41,6 @@ class Flag:
     YES = 1
 
 
-class Source:
-    """Which body a step comes from (`u32`): a change of source is a swap."""
-
-    SIM = 1
-    HARDWARE = 2
-
-
 class ChangeKind:
     """What a structural change did to a growing map (`u32`)."""
 
@@ -72,7 +65,8 @@ class Level:
 
 
 class BodyTag:
-    """A body a swap request asks for (`u32`)."""
+    """A body of the graph (`u32`): the one a step's messages come from (a change of body is a
+    swap), and the one a swap request asks for."""
 
     SIM = 1
     KHEPERA = 2
@@ -374,7 +368,6 @@ BY_TOPIC = {t.TOPIC: t for t in LAYOUTS if t.TOPIC is not None}
 # The tags, by their Rust name.
 TAGS = {
     "Flag": Flag,
-    "Source": Source,
     "ChangeKind": ChangeKind,
     "MapKindTag": MapKindTag,
     "Level": Level,

@@ -5,12 +5,12 @@ python -m unittest discover -s interfaces/python/tests"""
 import ctypes
 import unittest
 
-from somnav_ipc import Action, ActionMsg, Decisions, Event, Flag, Percept, SensorFrame, Source, reward
+from somnav_ipc import Action, ActionMsg, Decisions, Event, Flag, Percept, SensorFrame, BodyTag, reward
 from somnav_ipc.graph import GraphError, payload_of
 from somnav_ipc.payloads import _put_text, _text
 
 
-def percept(seq, source=Source.SIM, collided=Flag.NO):
+def percept(seq, source=BodyTag.SIM, collided=Flag.NO):
     return Percept(seq=seq, source=source, collided=collided, winner=3, quantization_error=0.25, map_len=9)
 
 
@@ -37,8 +37,8 @@ class Closing(unittest.TestCase):
         # The same percept again gets the same answer; a gap or another body closes nothing.
         self.assertIs(d.decide(percept(11), Action.BACKWARD), a2)
         self.assertEqual(d.decide(percept(13), Action.FORWARD).closed, Flag.NO)
-        self.assertEqual(d.decide(percept(14, source=Source.HARDWARE), Action.FORWARD).closed, Flag.NO)
-        self.assertEqual(d.decide(percept(15, source=Source.HARDWARE), Action.FORWARD).closed, Flag.YES)
+        self.assertEqual(d.decide(percept(14, source=BodyTag.KHEPERA), Action.FORWARD).closed, Flag.NO)
+        self.assertEqual(d.decide(percept(15, source=BodyTag.KHEPERA), Action.FORWARD).closed, Flag.YES)
 
     def test_an_action_outside_the_four_is_refused(self):
         with self.assertRaises(ValueError):
@@ -67,7 +67,7 @@ class Topics(unittest.TestCase):
 
 class Bytes(unittest.TestCase):
     def test_a_frame_round_trips_through_its_bytes_at_the_rust_offsets(self):
-        f = SensorFrame(seq=7, stamp_ns=1, source=Source.SIM, collided=Flag.YES)
+        f = SensorFrame(seq=7, stamp_ns=1, source=BodyTag.SIM, collided=Flag.YES)
         f.ranges[1] = 0.5
         b = bytes(f)
         self.assertEqual(len(b), 64)

@@ -12,7 +12,7 @@ use somnav_motor::MotorSpec;
 use somnav_node::config::{Mode, default_rate};
 use somnav_node::journal::{self, Journal};
 use somnav_node::pacing::{Pacer, Shown};
-use somnav_node::payload::{Flag, SensorFrame, Source, WheelCommand, stamp_now};
+use somnav_node::payload::{BodyTag, Flag, SensorFrame, WheelCommand, stamp_now};
 use somnav_node::{Context, Events, ProcessError, Role, Task};
 use somnav_world::World;
 use std::path::PathBuf;
@@ -160,7 +160,7 @@ impl Driver {
         let f = SensorFrame {
             seq: self.seq,
             stamp_ns: stamp_now(),
-            source: Source::HARDWARE,
+            source: BodyTag::KHEPERA,
             collided: self.collided.into(),
             ranges,
             raw,

@@ -360,13 +360,13 @@ impl Logger {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use somnav_node::payload::{Flag, Source};
+    use somnav_node::payload::{BodyTag, Flag};
 
     fn frame(seq: u64) -> SensorFrame {
         SensorFrame {
             seq,
             stamp_ns: seq * 1_000_000,
-            source: Source::SIM,
+            source: BodyTag::SIM,
             collided: Flag::NO,
             ranges: [1.0; 3],
             raw: [0; 8],

@@ -161,13 +161,13 @@ impl Task for Motor {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use somnav_node::payload::{Level, Source};
+    use somnav_node::payload::{BodyTag, Level};
 
     fn action(seq: u64, action: u32) -> ActionMsg {
         ActionMsg {
             seq,
             stamp_ns: 0,
-            source: Source::SIM,
+            source: BodyTag::SIM,
             action,
             winner: 0,
             q_values: [0.0; 4],

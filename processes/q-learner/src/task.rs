@@ -12,7 +12,7 @@ use serde::Deserialize;
 use somnav_interfaces::config::{Learning, default_seed, resolve};
 use somnav_interfaces::{Action, FileError, Stream};
 use somnav_node::config::{ReplaySpec, TeleopSpec};
-use somnav_node::payload::{ActionMsg, Percept, Source, TELEOP_HOLD_MAX_MS, Teleop, stamp_now};
+use somnav_node::payload::{ActionMsg, BodyTag, Percept, TELEOP_HOLD_MAX_MS, Teleop, stamp_now};
 use somnav_node::raw::{ActionLog, Meta};
 use somnav_node::{Context, Events, Inbox, ProcessError, Role, Task};
 use std::time::{Duration, Instant};
@@ -170,7 +170,7 @@ pub struct QTask {
     motor: MotorMap,
     learning: Learning,
     selector: Selector,
-    last: Option<(u64, Source)>,
+    last: Option<(u64, BodyTag)>,
     /// Whether the last percept was learnt from.
     learnt: bool,
     /// The decision for `last`: a percept sent again gets the same answer, so the action
@@ -428,12 +428,12 @@ mod tests {
         // Backward held 300 ms from t0: steps decided within it go backward.
         t.teleop.as_mut().unwrap().take(cmd(3, 300), t0, 0);
         for (seq, at) in [(1, 0), (2, 100), (3, 299)] {
-            let a = t.process(&percept(seq, Source::SIM), t0 + ms(at)).unwrap();
+            let a = t.process(&percept(seq, BodyTag::SIM), t0 + ms(at)).unwrap();
             assert_eq!(a.action, 3, "step {seq}");
         }
         // Step 2 closed step 1's backward move: R = -0.8 (eq. 5), learnt.
         // At 300 ms the hold is over: the learner chooses again (not forced backward).
-        let after = t.process(&percept(4, Source::SIM), t0 + ms(300)).unwrap();
+        let after = t.process(&percept(4, BodyTag::SIM), t0 + ms(300)).unwrap();
         assert_eq!(after.closed, Flag::YES);
         assert!((after.closed_reward + 0.8).abs() < 1e-6);
         let op = t.teleop.as_ref().unwrap();
@@ -462,7 +462,7 @@ mod tests {
             .unwrap()
             .take(cmd(0, 60_000), t0 + ms(500), 4);
         assert_eq!(
-            t.process(&percept(5, Source::SIM), t0 + ms(2499))
+            t.process(&percept(5, BodyTag::SIM), t0 + ms(2499))
                 .unwrap()
                 .action,
             0
@@ -470,7 +470,7 @@ mod tests {
         assert_eq!(t.teleop.as_mut().unwrap().action(t0 + ms(2500), 6), None);
     }
 
-    fn percept(seq: u64, source: Source) -> Percept {
+    fn percept(seq: u64, source: BodyTag) -> Percept {
         let frame = SensorFrame {
             seq,
             stamp_ns: seq * 1_000_000,
@@ -490,39 +490,39 @@ mod tests {
         let mut t = task();
         let now = Instant::now();
         let closed = |t: &mut QTask, seq, src| t.process(&percept(seq, src), now).unwrap().closed;
-        assert_eq!(closed(&mut t, 10, Source::SIM), Flag::NO);
+        assert_eq!(closed(&mut t, 10, BodyTag::SIM), Flag::NO);
         // The next step of the same body closes (and learns) the pending transition.
-        assert_eq!(closed(&mut t, 11, Source::SIM), Flag::YES);
+        assert_eq!(closed(&mut t, 11, BodyTag::SIM), Flag::YES);
         assert_eq!(t.progress(), Some((11, true)));
         // A swap: the first step of another body closes nothing, so no Q update spans it.
-        assert_eq!(closed(&mut t, 12, Source::HARDWARE), Flag::NO);
-        assert_eq!(closed(&mut t, 13, Source::HARDWARE), Flag::YES);
+        assert_eq!(closed(&mut t, 12, BodyTag::KHEPERA), Flag::NO);
+        assert_eq!(closed(&mut t, 13, BodyTag::KHEPERA), Flag::YES);
         // A gap (a lost step, a restart) closes nothing either.
-        assert_eq!(closed(&mut t, 20, Source::HARDWARE), Flag::NO);
+        assert_eq!(closed(&mut t, 20, BodyTag::KHEPERA), Flag::NO);
         // The same percept again gets the same answer and learns nothing twice.
-        let again = t.process(&percept(20, Source::HARDWARE), now).unwrap();
+        let again = t.process(&percept(20, BodyTag::KHEPERA), now).unwrap();
         assert_eq!(Some(again), t.answer);
         assert_eq!(t.progress(), Some((20, false)));
     }
 
     #[test]
     fn following_a_log_executes_its_actions_and_learns_nothing_across_a_missing_one() {
-        let s = Source::SIM.0;
+        let s = BodyTag::SIM.0;
         // Backward at 1, turn left at 2, nothing at 3 (the recorder missed it), forward at 4.
         let log = ActionLog::from_decisions([(1, s, 3), (2, s, 0), (4, s, 2)]);
         let mut t = task().following(Following::with(log, Events::offline("q-learner")));
         let now = Instant::now();
-        let a1 = t.process(&percept(1, Source::SIM), now).unwrap();
+        let a1 = t.process(&percept(1, BodyTag::SIM), now).unwrap();
         assert_eq!((a1.action, a1.closed), (3, Flag::NO));
-        let a2 = t.process(&percept(2, Source::SIM), now).unwrap();
+        let a2 = t.process(&percept(2, BodyTag::SIM), now).unwrap();
         // The logged backward move closed with R = −0.8 (eq. 5) and was learnt (eq. 7).
         assert_eq!((a2.action, a2.closed), (0, Flag::YES));
         assert!((a2.closed_reward + 0.8).abs() < 1e-6);
         assert!(t.motor.q_row(3)[3] < 0.0, "{:?}", t.motor.q_row(3));
         // Step 3 closes step 2's transition; its own action is the learner's, not learnt.
-        let a3 = t.process(&percept(3, Source::SIM), now).unwrap();
+        let a3 = t.process(&percept(3, BodyTag::SIM), now).unwrap();
         assert_eq!(a3.closed, Flag::YES);
-        let a4 = t.process(&percept(4, Source::SIM), now).unwrap();
+        let a4 = t.process(&percept(4, BodyTag::SIM), now).unwrap();
         assert_eq!((a4.action, a4.closed), (2, Flag::NO));
         let l = t.log.as_ref().unwrap();
         assert_eq!((l.followed, l.missing), (3, 1));
@@ -542,9 +542,9 @@ mod tests {
     fn the_changes_a_percept_carries_are_applied_once() {
         let mut t = task();
         let now = Instant::now();
-        t.process(&percept(1, Source::SIM), now);
+        t.process(&percept(1, BodyTag::SIM), now);
         // Percept 2 says: neuron 7 inserted between 3 and 5, then neuron 3 removed.
-        let mut p = percept(2, Source::SIM);
+        let mut p = percept(2, BodyTag::SIM);
         p.changes[0] = MapChange::Inserted {
             id: 7,
             parents: [3, 5],

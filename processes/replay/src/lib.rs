@@ -374,9 +374,9 @@ impl Task for Replay {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use somnav_node::payload::{Flag, Source};
+    use somnav_node::payload::{BodyTag, Flag};
 
-    fn frame(seq: u64, stamp_ms: u64, source: Source) -> SensorFrame {
+    fn frame(seq: u64, stamp_ms: u64, source: BodyTag) -> SensorFrame {
         SensorFrame {
             seq,
             stamp_ns: stamp_ms * 1_000_000,
@@ -388,7 +388,7 @@ mod tests {
         }
     }
 
-    fn cmd(seq: u64, action: u32, source: Source) -> WheelCommand {
+    fn cmd(seq: u64, action: u32, source: BodyTag) -> WheelCommand {
         WheelCommand {
             seq,
             source,
@@ -422,14 +422,14 @@ mod tests {
     #[test]
     fn frames_go_out_in_order_one_per_answer_and_the_last_ends_it() {
         let t0 = Instant::now();
-        let s = Source::SIM;
+        let s = BodyTag::SIM;
         // Step 2 was sent twice in the recorded run; the swap to hardware starts at 4.
         let frames = vec![
             frame(1, 0, s),
             frame(2, 50, s),
             frame(2, 300, s),
             frame(3, 350, s),
-            frame(4, 400, Source::HARDWARE),
+            frame(4, 400, BodyTag::KHEPERA),
         ];
         let mut r = replay(
             frames.clone(),
@@ -457,10 +457,10 @@ mod tests {
         );
         assert_eq!(r.process(&cmd(2, 2, s), t0), Some(frames[3]));
         // A command from the other source is not this frame's.
-        assert_eq!(r.process(&cmd(3, 0, Source::HARDWARE), t0), None);
+        assert_eq!(r.process(&cmd(3, 0, BodyTag::KHEPERA), t0), None);
         assert_eq!(r.process(&cmd(3, 0, s), t0), Some(frames[4]));
         assert!(!r.done());
-        assert_eq!(r.process(&cmd(4, 1, Source::HARDWARE), t0), None);
+        assert_eq!(r.process(&cmd(4, 1, BodyTag::KHEPERA), t0), None);
         assert!(r.done());
         assert_eq!(
             r.check(),
@@ -486,7 +486,7 @@ mod tests {
     #[test]
     fn the_first_divergence_is_reported_once_with_its_step_and_the_actions() {
         let t0 = Instant::now();
-        let s = Source::SIM;
+        let s = BodyTag::SIM;
         let frames: Vec<SensorFrame> = (1..=4).map(|i| frame(i, i * 10, s)).collect();
         // Step 3 has no recorded action (the recorder missed it).
         let mut r = replay(frames, &[(1, 2), (2, 2), (4, 2)], Pace::Lockstep);
@@ -520,7 +520,7 @@ mod tests {
     #[test]
     fn at_the_recorded_pace_a_frame_waits_for_its_time_and_in_lockstep_none_does() {
         let t0 = Instant::now();
-        let s = Source::SIM;
+        let s = BodyTag::SIM;
         let frames = vec![frame(1, 1000, s), frame(2, 1060, s), frame(3, 1030, s)];
         for (pace, want) in [(Pace::Recorded, 60), (Pace::Lockstep, 0)] {
             let mut r = replay(frames.clone(), &[], pace);
@@ -548,7 +548,7 @@ mod tests {
     #[test]
     fn a_frame_without_an_answer_is_sent_again_after_250_ms() {
         let t0 = Instant::now();
-        let frames = vec![frame(1, 0, Source::SIM), frame(2, 1, Source::SIM)];
+        let frames = vec![frame(1, 0, BodyTag::SIM), frame(2, 1, BodyTag::SIM)];
         let mut r = replay(frames.clone(), &[], Pace::Lockstep);
         r.start(t0);
         assert_eq!(r.idle(t0 + Duration::from_millis(249)), None);

@@ -9,7 +9,7 @@ use somnav_interfaces::config::{Learning, default_seed};
 use somnav_interfaces::{MapChange, Stream};
 use somnav_node::config::SnapshotSpec;
 use somnav_node::payload::{
-    MAX_CHANGES, MAX_EDGES, MAX_NEURONS, MapKindTag, MapSnapshot, Percept, SensorFrame, Source,
+    BodyTag, MAX_CHANGES, MAX_EDGES, MAX_NEURONS, MapKindTag, MapSnapshot, Percept, SensorFrame,
 };
 use somnav_node::{Context, Outbox, ProcessError, Role, Task};
 use std::collections::VecDeque;
@@ -38,7 +38,7 @@ pub struct MapTask {
     percept: crate::Percept,
     /// (seq, source) of the last frame: a frame sent again (after a peer restarted) is
     /// presented but not learnt twice.
-    last: Option<(u64, Source)>,
+    last: Option<(u64, BodyTag)>,
     /// Whether the last frame was learnt.
     learnt: bool,
     /// Structural changes not yet sent (more than one percept holds), oldest first.
@@ -54,7 +54,7 @@ impl MapTask {
             snapshot_every: 0,
             learning,
             percept: Default::default(),
-            last: last.map(|s| (s, Source(0))),
+            last: last.map(|s| (s, BodyTag(0))),
             learnt: false,
             changes: VecDeque::new(),
         }
@@ -170,7 +170,7 @@ mod tests {
         SensorFrame {
             seq,
             stamp_ns: seq * 1_000_000,
-            source: Source::SIM,
+            source: BodyTag::SIM,
             collided: Flag::NO,
             ranges: [0.2, 0.9, 0.5],
             raw: [0; 8],
@@ -208,7 +208,10 @@ mod tests {
         assert_eq!(t.progress(), None);
         let now = Instant::now();
         let p1 = t.process(&frame(1), now).unwrap();
-        assert_eq!((p1.seq, p1.source, p1.collided), (1, Source::SIM, Flag::NO));
+        assert_eq!(
+            (p1.seq, p1.source, p1.collided),
+            (1, BodyTag::SIM, Flag::NO)
+        );
         assert_eq!(p1.activations()[0].neuron, p1.winner, "the winner first");
         assert_eq!(t.progress(), Some((1, true)));
         let steps = t.map.learning_steps();

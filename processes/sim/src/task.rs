@@ -9,7 +9,7 @@ use somnav_interfaces::{Action, Stream, config::resolve};
 use somnav_node::config::{Mode, default_rate};
 use somnav_node::journal::{self, Journal};
 use somnav_node::pacing::{PAUSE_POLL, Pacer, Pause, RESEND_AFTER, Shown};
-use somnav_node::payload::{SensorFrame, Source, WheelCommand, stamp_now};
+use somnav_node::payload::{BodyTag, SensorFrame, WheelCommand, stamp_now};
 use somnav_node::{Context, Events, ProcessError, Role, Task};
 use std::path::PathBuf;
 use std::time::Instant;
@@ -137,7 +137,7 @@ impl Sim {
         let f = SensorFrame {
             seq: self.seq,
             stamp_ns: stamp_now(),
-            source: Source::SIM,
+            source: BodyTag::SIM,
             collided: self.collided.into(),
             ranges: [x[0], x[1], x[2]],
             raw: [0; 8],
@@ -251,7 +251,7 @@ mod tests {
     fn cmd(seq: u64, action: u32) -> WheelCommand {
         WheelCommand {
             seq,
-            source: Source::SIM,
+            source: BodyTag::SIM,
             action,
             stop: Flag::NO,
             left: 4.0,
@@ -269,7 +269,10 @@ mod tests {
         let t0 = Instant::now();
         let mut s = sim(Mode::Lockstep);
         let f1 = s.start(t0).unwrap();
-        assert_eq!((f1.seq, f1.source, f1.collided), (1, Source::SIM, Flag::NO));
+        assert_eq!(
+            (f1.seq, f1.source, f1.collided),
+            (1, BodyTag::SIM, Flag::NO)
+        );
         // A command for another step, or a stop, moves nothing.
         assert_eq!(s.process(&cmd(5, 2), t0), None);
         assert_eq!(

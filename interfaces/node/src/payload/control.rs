@@ -1,7 +1,7 @@
 //! The graph's control messages: the event log, the launcher's status, swap requests and their
 //! answers, the logger's counts. None of them is on the per-step ring.
 
-use super::{Flag, MAX_NODES, Payload, put_text, text_of};
+use super::{BodyTag, Flag, MAX_NODES, Payload, put_text, text_of};
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Processes a status can describe.
@@ -261,20 +261,6 @@ impl Event {
     pub fn level_name(&self) -> &'static str {
         self.level.name()
     }
-}
-
-/// A body a graph can run: the `body` of a [`SwapRequest`].
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, ZeroCopySend)]
-#[repr(C)]
-pub struct BodyTag(pub u32);
-
-impl BodyTag {
-    /// The simulator.
-    pub const SIM: BodyTag = BodyTag(1);
-    /// The real (or emulated) Khepera.
-    pub const KHEPERA: BodyTag = BodyTag(2);
-    /// A raw recording fed in again (`body = "replay"`).
-    pub const REPLAY: BodyTag = BodyTag(3);
 }
 
 /// `somnav swap` to the launcher of a running graph: replace the body with another.

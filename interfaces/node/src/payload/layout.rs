@@ -12,7 +12,7 @@ use std::collections::BTreeMap;
 
 /// A type as a field holds it, described the same way on both sides: `u64`, `f32`, a
 /// struct's Rust name (`Activation`), an array as `elem[len]` (`f32[3]`, `f32[3][512]`: the
-/// innermost length first, as a C array reads). A tag (`Flag`, `Source` …) is its `u32`.
+/// innermost length first, as a C array reads). A tag (`Flag`, `BodyTag` …) is its `u32`.
 pub trait Described {
     /// The description.
     fn describe() -> String;
@@ -45,7 +45,7 @@ macro_rules! tag {
         })*
     };
 }
-tag!(Flag, Source, ChangeKind, MapKindTag, Level, BodyTag);
+tag!(Flag, BodyTag, ChangeKind, MapKindTag, Level);
 
 /// One field of a payload.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize)]
@@ -352,10 +352,6 @@ pub fn contract() -> Contract {
         (
             "Flag",
             BTreeMap::from([("NO", Flag::NO.0), ("YES", Flag::YES.0)]),
-        ),
-        (
-            "Source",
-            BTreeMap::from([("SIM", Source::SIM.0), ("HARDWARE", Source::HARDWARE.0)]),
         ),
         (
             "ChangeKind",

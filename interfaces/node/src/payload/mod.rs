@@ -119,13 +119,14 @@ mod tests {
             (Some(true), Some(false), None)
         );
         assert!(!Flag(7).is_yes());
-        assert_eq!(Source::SIM.name(), Some("sim"));
-        assert_eq!(Source::HARDWARE.name(), Some("hardware"));
-        assert_eq!(Source(9).name(), None);
+        assert_eq!(BodyTag::SIM.name(), Some("sim"));
+        assert_eq!(BodyTag::KHEPERA.name(), Some("khepera"));
+        assert_eq!(BodyTag::REPLAY.name(), Some("replay"));
+        assert_eq!(BodyTag(9).name(), None);
         assert_eq!(Level(5).name(), "ERROR");
         // Tags are plain u32 in shared memory.
         assert_eq!(std::mem::size_of::<Flag>(), 4);
-        assert_eq!(std::mem::align_of::<Source>(), 4);
+        assert_eq!(std::mem::align_of::<BodyTag>(), 4);
     }
 
     #[test]
@@ -133,7 +134,7 @@ mod tests {
         let a = ActionMsg {
             seq: 5,
             stamp_ns: 0,
-            source: Source::HARDWARE,
+            source: BodyTag::KHEPERA,
             action: 2,
             winner: 1,
             q_values: [0.0; 4],
@@ -172,7 +173,7 @@ mod tests {
         let good = ActionMsg {
             seq: 5,
             stamp_ns: 0,
-            source: Source::SIM,
+            source: BodyTag::SIM,
             action: 3,
             winner: 1,
             q_values: [0.0, -1.0, 0.5, 0.0],
@@ -191,7 +192,7 @@ mod tests {
         );
         assert!(
             fault(ActionMsg {
-                source: Source(0),
+                source: BodyTag(0),
                 ..good
             })
             .contains("source 0 is no body")
@@ -247,7 +248,7 @@ mod tests {
         let frame = SensorFrame {
             seq: 1,
             stamp_ns: 0,
-            source: Source::SIM,
+            source: BodyTag::SIM,
             collided: Flag::YES,
             ranges: [1.0; 3],
             raw: [0; 8],
@@ -256,7 +257,7 @@ mod tests {
         let mut p = Percept::new(&frame, 3, 0.1, 10);
         assert_eq!(
             (p.seq, p.source, p.collided, p.n_active),
-            (1, Source::SIM, Flag::YES, 0)
+            (1, BodyTag::SIM, Flag::YES, 0)
         );
         p.push_activation(3, 1.0);
         p.push_activation(4, 0.5);

@@ -19,23 +19,27 @@ pub fn stamp_now() -> u64 {
         .map_or(0, |d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX))
 }
 
-/// Which body a step's messages come from: a change of source is a swap, and no Q update
-/// spans one.
+/// A body of the graph as shared memory carries it (`u32`): the body a step's messages come
+/// from (a change of body is a swap, and no Q update spans one), and the body a swap asks for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, ZeroCopySend)]
 #[repr(C)]
-pub struct Source(pub u32);
+pub struct BodyTag(pub u32);
 
-impl Source {
+impl BodyTag {
     /// The simulator.
-    pub const SIM: Source = Source(1);
+    pub const SIM: BodyTag = BodyTag(1);
     /// The real (or emulated) Khepera.
-    pub const HARDWARE: Source = Source(2);
+    pub const KHEPERA: BodyTag = BodyTag(2);
+    /// A raw recording fed in again (`body = "replay"`).
+    pub const REPLAY: BodyTag = BodyTag(3);
 
-    /// Its name, or `None` for a value no body sends.
+    /// Its name (the config's `body` and the process's `somnav-<name>`), or `None` for a
+    /// value no peer sends.
     pub fn name(self) -> Option<&'static str> {
         match self {
-            Source::SIM => Some("sim"),
-            Source::HARDWARE => Some("hardware"),
+            BodyTag::SIM => Some("sim"),
+            BodyTag::KHEPERA => Some("khepera"),
+            BodyTag::REPLAY => Some("replay"),
             _ => None,
         }
     }
@@ -85,7 +89,7 @@ pub struct SensorFrame {
     /// clock a step's duration and a message's latency are measured on.
     pub stamp_ns: u64,
     /// The body that sensed it.
-    pub source: Source,
+    pub source: BodyTag,
     /// Whether the move that produced this frame collided.
     pub collided: Flag,
     /// The normalised readings x(t), left, front, right.
@@ -192,7 +196,7 @@ pub struct Percept {
     /// The frame's step number.
     pub seq: u64,
     /// The frame's source.
-    pub source: Source,
+    pub source: BodyTag,
     /// The frame's collision flag (the previous move's outcome).
     pub collided: Flag,
     /// The best-matching neuron r' (eq. 1).
@@ -272,7 +276,7 @@ pub struct ActionMsg {
     /// sensing to deciding.
     pub stamp_ns: u64,
     /// The percept's source.
-    pub source: Source,
+    pub source: BodyTag,
     /// `Action::index()` of a(t).
     pub action: u32,
     /// The winner r' the choice was made in.
@@ -372,7 +376,7 @@ pub struct WheelCommand {
     /// The action's step number t (a stop from the watchdog repeats the last one).
     pub seq: u64,
     /// The source the action was chosen for.
-    pub source: Source,
+    pub source: BodyTag,
     /// `Action::index()`: the simulator executes the move itself, exactly.
     pub action: u32,
     /// A stop (watchdog, shutdown): wheels at 0, nothing to execute.

@@ -1,7 +1,7 @@
 //! The ports over real iceoryx2 services, one graph name per test.
 
 use super::*;
-use crate::payload::{Flag, SensorFrame, Source, WheelCommand};
+use crate::payload::{BodyTag, Flag, SensorFrame, WheelCommand};
 use iceoryx2::prelude::ZeroCopySend;
 
 /// A payload of another layout on the topic of `SensorFrame`: what a stale binary has.
@@ -87,7 +87,7 @@ fn a_port_of_another_layout_fails_with_a_clear_error() {
 fn forward(seq: u64) -> WheelCommand {
     WheelCommand {
         seq,
-        source: Source::SIM,
+        source: BodyTag::SIM,
         action: 2,
         stop: Flag::NO,
         left: 4.0,
@@ -96,23 +96,22 @@ fn forward(seq: u64) -> WheelCommand {
     }
 }
 
-#[test]
-fn an_adaptive_reader_polls_across_a_periodic_message_it_expects() {
-    use crate::payload::stamp_now;
+/// One run of 15 commands sent every 20 ms to an adaptive reader: per message, when the
+/// reader had it, whether a notification woke the reader early for it, and whether the
+/// reader had the cadence then.
+fn periodic_run(graph: &str) -> Vec<(Instant, bool, bool)> {
     use crate::wait::{Relax, Strategy};
-    let graph = format!("unit3-{}", std::process::id());
-    let body = Node::open(&graph, "sim", Role::Body).unwrap();
+    let body = Node::open(graph, "sim", Role::Body).unwrap();
     let inbox = body.subscriber::<WheelCommand>(4).unwrap();
-    let g = graph.clone();
+    let g = graph.to_string();
     let writer = std::thread::spawn(move || {
         let motor = Node::open(&g, "motor", Role::Motor).unwrap();
         let outbox = motor.publisher::<WheelCommand>().unwrap();
         let t0 = Instant::now();
         for k in 1..=15u32 {
-            std::thread::sleep((t0 + Duration::from_millis(20) * k) - Instant::now());
-            // The send's time rides in `seq`.
-            let cmd = forward(stamp_now());
-            outbox.send(cmd).unwrap();
+            let due = t0 + Duration::from_millis(20) * k;
+            std::thread::sleep(due.saturating_duration_since(Instant::now()));
+            outbox.send(forward(u64::from(k))).unwrap();
         }
     });
     let wait = Wait {
@@ -120,17 +119,57 @@ fn an_adaptive_reader_polls_across_a_periodic_message_it_expects() {
         spin: Duration::from_micros(1000),
         relax: Relax::Yield,
     };
-    let (mut late, mut woken) = (Vec::new(), Vec::new());
-    while late.len() < 15 {
-        if let Some(m) = inbox.wait_recv(&wait, Duration::from_millis(50)).unwrap() {
-            late.push((stamp_now() - m.seq) / 1000);
-            woken.push((inbox.woken_early.get(), inbox.cadence.get().due().is_some()));
+    let mut run = Vec::new();
+    let mut early = 0;
+    while run.len() < 15 {
+        if let Some(_m) = inbox.wait_recv(&wait, Duration::from_millis(50)).unwrap() {
+            let woken = inbox.woken_early.get();
+            let due = inbox.cadence.get().due().is_some();
+            run.push((Instant::now(), woken > early, due));
+            early = woken;
         }
     }
     writer.join().unwrap();
-    // Once the cadence is known (after 4 gaps) the reader sleeps until just before each
-    // message and finds it polling: none wakes it early (µs late: {late:?}).
-    assert!(woken[5..14].iter().all(|w| *w == (0, true)), "{woken:?}");
+    run
+}
+
+#[test]
+fn an_adaptive_reader_polls_across_a_periodic_message_it_expects() {
+    // Once the cadence is known (after 4 steady gaps) the reader sleeps until just before
+    // each message and finds it polling: no notification wakes it early. Judged are the
+    // messages the reader had after 5 gaps within 1 ms of the period; a loaded machine
+    // delays a send, or the reader's own wake-up past the message (then its notification
+    // wakes it: the right fallback, not a fault), so two thirds of them must be found
+    // polling, in one of at most 5 runs. The sleep's plan itself is tested exactly, on
+    // made-up times, in `wait`.
+    let mut tried = Vec::new();
+    for attempt in 0..5 {
+        let run = periodic_run(&format!("unit3-{}-{attempt}", std::process::id()));
+        let steady = |i: usize| {
+            (i - 4..=i).all(|j| {
+                let gap = run[j].0 - run[j - 1].0;
+                gap.abs_diff(Duration::from_millis(20)) <= Duration::from_millis(1)
+            })
+        };
+        let judged: Vec<usize> = (5..15).filter(|&i| steady(i)).collect();
+        let polled = judged
+            .iter()
+            .filter(|&&i| (run[i].1, run[i].2) == (false, true));
+        let polled = polled.count();
+        if judged.len() >= 3 && polled * 3 >= judged.len() * 2 {
+            return;
+        }
+        let gaps: Vec<_> = (1..15)
+            .map(|j| ((run[j].0 - run[j - 1].0).as_micros(), run[j].1, run[j].2))
+            .collect();
+        tried.push(format!(
+            "{polled} of {judged:?} polled; gaps (µs, woken early, due) {gaps:?}"
+        ));
+    }
+    panic!(
+        "an adaptive reader did not find its messages polling:\n{}",
+        tried.join("\n")
+    );
 }
 
 #[test]

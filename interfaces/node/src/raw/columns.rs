@@ -384,7 +384,7 @@ mod tests {
         let f = SensorFrame {
             seq: 3,
             stamp_ns: 9,
-            source: crate::payload::Source::SIM,
+            source: crate::payload::BodyTag::SIM,
             collided: crate::payload::Flag::YES,
             ranges: [0.5, 1.0, 0.25],
             raw: [1, 2, 3, 4, 5, 6, 7, 8],
