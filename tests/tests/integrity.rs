@@ -295,3 +295,146 @@ fn a_killed_launcher_started_again_with_resume_writes_every_step_once() {
         "{nodes:?} {services:?}"
     );
 }
+
+/// A second user of this machine, made for the test (`useradd`), as `setpriv`'s arguments
+/// that run a command as them; `None`, with the reason printed, where none can be made (not
+/// root, no `useradd` or `setpriv`): the test then checks nothing and says so.
+fn second_user() -> Option<Vec<String>> {
+    const NAME: &str = "somnav-probe";
+    let id = || {
+        let out = std::process::Command::new("id")
+            .args(["-u", NAME])
+            .output()
+            .ok()?;
+        String::from_utf8_lossy(&out.stdout)
+            .trim()
+            .parse::<u32>()
+            .ok()
+    };
+    if id().is_none() {
+        let made = std::process::Command::new("useradd")
+            .args([
+                "--system",
+                "--no-create-home",
+                "--shell",
+                "/usr/sbin/nologin",
+                NAME,
+            ])
+            .status();
+        if !made.is_ok_and(|s| s.success()) {
+            eprintln!("skipped: cannot make a second user ({NAME}) here (needs root and useradd)");
+            return None;
+        }
+    }
+    let uid = id()?;
+    let ok = std::process::Command::new("setpriv")
+        .args([
+            "--reuid",
+            &uid.to_string(),
+            "--regid",
+            &uid.to_string(),
+            "--clear-groups",
+        ])
+        .arg("true")
+        .status()
+        .is_ok_and(|s| s.success());
+    if !ok {
+        eprintln!("skipped: setpriv cannot run a command as {NAME} here");
+        return None;
+    }
+    Some(
+        [
+            "setpriv",
+            "--reuid",
+            &uid.to_string(),
+            "--regid",
+            &uid.to_string(),
+            "--clear-groups",
+        ]
+        .map(String::from)
+        .to_vec(),
+    )
+}
+
+/// Runs `sh -c script` as the second user `who`.
+fn as_user(who: &[String], script: &str) -> std::process::Command {
+    let mut c = std::process::Command::new(&who[0]);
+    c.args(&who[1..]).args(["sh", "-c", script]);
+    c
+}
+
+#[test]
+fn another_user_can_neither_redirect_a_launchers_lock_nor_pass_off_a_planted_one() {
+    let Some(probe) = second_user() else { return };
+    let dir = scratch("second-user");
+    let locks = std::env::temp_dir().join("somnav-graphs");
+    if !locks.exists() {
+        std::fs::create_dir_all(&locks).unwrap();
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(&locks, std::fs::Permissions::from_mode(0o1777)).unwrap();
+    }
+    let run = |graph: &str| {
+        let out = somnav()
+            .args([
+                "run",
+                "config/sim.toml",
+                "--graph",
+                graph,
+                "--steps",
+                "10",
+                "--no-record",
+            ])
+            .arg("--state-dir")
+            .arg(dir.join(graph))
+            .output()
+            .unwrap();
+        (
+            out.status.code(),
+            String::from_utf8_lossy(&out.stderr).into_owned(),
+        )
+    };
+    // A symlink planted where this user's graph lock goes, to a file only this user may write.
+    let victim = dir.join("root-only");
+    std::fs::write(&victim, "precious\n").unwrap();
+    let graph = graph_name("planted-link");
+    let link = locks.join(format!("{graph}.lock"));
+    let planted = as_user(&probe, &format!("ln -s {:?} {:?}", victim, link))
+        .status()
+        .unwrap();
+    assert!(planted.success());
+    let (code, err) = run(&graph);
+    let _ = std::fs::remove_file(&link);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(
+        err.contains("symlink") && err.contains(&format!("{graph}.lock")),
+        "{err}"
+    );
+    assert_eq!(std::fs::read_to_string(&victim).unwrap(), "precious\n");
+    // A lock the other user holds, naming pid 1 as its launcher: refused, but not as a
+    // launcher to stop (`kill -INT 1`).
+    let graph = graph_name("planted-pid");
+    let lock = locks.join(format!("{graph}.lock"));
+    let mut holder = as_user(
+        &probe,
+        &format!("echo 'pid 1: somnav run' > {lock:?} && exec flock {lock:?} sleep 60"),
+    )
+    .spawn()
+    .unwrap();
+    somnav_tests::wait_until(
+        "the planted lock",
+        Duration::from_secs(10),
+        Duration::from_millis(20),
+        || std::fs::read_to_string(&lock).is_ok_and(|t| t.starts_with("pid 1")),
+    );
+    std::thread::sleep(Duration::from_millis(200));
+    let (code, err) = run(&graph);
+    let _ = holder.kill();
+    let _ = holder.wait();
+    let _ = std::fs::remove_file(&lock);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(!err.contains("kill -INT 1"), "{err}");
+    assert!(
+        err.contains("user ") && err.contains(&format!("{graph}.lock")),
+        "{err}"
+    );
+}

@@ -2,10 +2,19 @@
 //! its `--out` folder. Two launchers sharing any of them would merge graphs or interleave
 //! files, so each is claimed by an exclusive `flock` on a lock file; the kernel drops it when
 //! the launcher dies (even by `kill -9`), so a claim never outlives its owner.
+//!
+//! The graph-name locks share one folder among every user of the machine (their graphs share
+//! iceoryx2's root, so a name is claimed once for all), and a folder given with `--out` may be
+//! shared too: another user can plant things there. A lock is therefore never opened through
+//! a symlink (`O_NOFOLLOW`: a planted link to a root-only file would have it overwritten), the
+//! shared folder must be a real, sticky directory, and a lock held by another user's process,
+//! or one naming a pid that is no `somnav` launcher, is reported as what it is rather than as
+//! a launcher to stop.
 
 use std::fs::{File, OpenOptions};
 use std::io::{Read, Seek, Write};
 use std::os::fd::AsRawFd;
+use std::os::unix::ffi::OsStrExt;
 use std::os::unix::fs::{MetadataExt, OpenOptionsExt, PermissionsExt};
 use std::path::{Path, PathBuf};
 
@@ -25,6 +34,14 @@ pub enum ClaimError {
         what: String,
         /// Who holds it, as the holder wrote it (pid and command).
         holder: String,
+    },
+    /// The lock's place is not safe to use: a symlink, or a shared folder another user
+    /// could swap the lock in.
+    Unsafe {
+        /// The lock file or folder.
+        path: PathBuf,
+        /// What is wrong, and the fix.
+        why: String,
     },
     /// The lock file cannot be made.
     Io {
@@ -48,11 +65,13 @@ impl Claim {
             path: dir.clone(),
             error,
         };
-        if !dir.is_dir() {
+        if std::fs::symlink_metadata(&dir).is_err() {
             std::fs::create_dir_all(&dir).map_err(io)?;
-            // Every user's launchers share the names (as they share iceoryx2's root).
+            // Every user's launchers share the names (as they share iceoryx2's root); sticky,
+            // so no user can remove or replace another's lock.
             let _ = std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o1777));
         }
+        shared_folder_is_safe(&dir)?;
         Claim::lock(
             &dir.join(format!("{graph}.lock")),
             &format!("graph '{graph}'"),
@@ -84,9 +103,17 @@ impl Claim {
                 .write(true)
                 .create(true)
                 .truncate(false)
-                .mode(0o666)
+                .mode(0o644)
+                .custom_flags(libc::O_NOFOLLOW)
                 .open(path)
-                .map_err(io)?;
+                .map_err(|e| refused_open(path, what, e))?;
+            let meta = file.metadata().map_err(io)?;
+            if !meta.is_file() {
+                return Err(ClaimError::Unsafe {
+                    path: path.to_path_buf(),
+                    why: "it is not a regular file (remove it)".into(),
+                });
+            }
             // SAFETY: flock on a descriptor this function owns.
             if unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
                 let e = std::io::Error::last_os_error();
@@ -95,10 +122,7 @@ impl Claim {
                 }
                 let mut holder = String::new();
                 let _ = file.read_to_string(&mut holder);
-                return Err(ClaimError::Held {
-                    what: what.to_string(),
-                    holder: holder.trim().to_string(),
-                });
+                return Err(held(what, path, meta.uid(), holder.trim()));
             }
             let same = match (file.metadata(), std::fs::metadata(path)) {
                 (Ok(a), Ok(b)) => a.ino() == b.ino() && a.dev() == b.dev(),
@@ -115,6 +139,103 @@ impl Claim {
                 file,
                 path: path.to_path_buf(),
             });
+        }
+    }
+}
+
+/// Why a lock file could not be opened: a planted symlink (`O_NOFOLLOW` refuses it), another
+/// user's lock file (theirs to write: held by their launcher, or left), or an I/O error.
+fn refused_open(path: &Path, what: &str, e: std::io::Error) -> ClaimError {
+    let unsafe_lock = |why: String| ClaimError::Unsafe {
+        path: path.to_path_buf(),
+        why,
+    };
+    match std::fs::symlink_metadata(path) {
+        Ok(m) if m.file_type().is_symlink() => unsafe_lock(
+            "it is a symlink, which a lock is never opened through (someone planted it: \
+             remove it)"
+                .into(),
+        ),
+        Ok(m) if m.uid() != my_uid() => unsafe_lock(format!(
+            "{what} is claimed by user {}'s lock file: choose another name or path, or ask \
+             that user",
+            m.uid()
+        )),
+        _ => ClaimError::Io {
+            path: path.to_path_buf(),
+            error: e,
+        },
+    }
+}
+
+/// This process's user.
+fn my_uid() -> u32 {
+    // SAFETY: getuid has no preconditions and cannot fail.
+    unsafe { libc::getuid() }
+}
+
+/// A shared lock folder is used only if it is a real directory (not a symlink) that no other
+/// user can swap a lock in: owned by root or this user, and sticky wherever others may write.
+fn shared_folder_is_safe(dir: &Path) -> Result<(), ClaimError> {
+    let unsafe_dir = |why: String| ClaimError::Unsafe {
+        path: dir.to_path_buf(),
+        why,
+    };
+    let meta = std::fs::symlink_metadata(dir).map_err(|error| ClaimError::Io {
+        path: dir.to_path_buf(),
+        error,
+    })?;
+    if !meta.is_dir() {
+        return Err(unsafe_dir(
+            "it is not a directory (a symlink or a file someone put there: remove it)".into(),
+        ));
+    }
+    if meta.uid() != 0 && meta.uid() != my_uid() {
+        return Err(unsafe_dir(format!(
+            "it belongs to user {}, who could remove or replace the locks in it (remove it, \
+             or set TMPDIR to a folder of your own)",
+            meta.uid()
+        )));
+    }
+    if meta.mode() & 0o022 != 0 && meta.mode() & 0o1000 == 0 {
+        return Err(unsafe_dir(
+            "others may write in it but it is not sticky, so they could replace the locks \
+             (`chmod +t` it, or remove it)"
+                .into(),
+        ));
+    }
+    Ok(())
+}
+
+/// The refusal of a lock that is held: the holder it names, unless that is no `somnav`
+/// launcher of the lock file's owner (a lock planted by another user names any pid it likes).
+fn held(what: &str, path: &Path, owner: u32, holder: &str) -> ClaimError {
+    let pid = holder
+        .strip_prefix("pid ")
+        .and_then(|s| s.split(':').next())
+        .and_then(|p| p.parse::<u32>().ok());
+    let genuine = pid.is_some_and(|pid| {
+        let uid = std::fs::metadata(format!("/proc/{pid}")).map(|m| m.uid());
+        let exe = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
+        let argv0 = exe.split(|&b| b == 0).next().unwrap_or_default();
+        let argv0 = Path::new(std::ffi::OsStr::from_bytes(argv0));
+        let ours = argv0
+            .file_name()
+            .is_some_and(|n| n.as_bytes().starts_with(b"somnav"));
+        uid.is_ok_and(|u| u == owner) && ours
+    });
+    if genuine {
+        ClaimError::Held {
+            what: what.to_string(),
+            holder: holder.to_string(),
+        }
+    } else {
+        ClaimError::Unsafe {
+            path: path.to_path_buf(),
+            why: format!(
+                "{what} is locked by a process of user {owner} that is no somnav launcher (the \
+                 lock names {holder:?}): choose another name or path, or ask that user"
+            ),
         }
     }
 }
@@ -141,6 +262,9 @@ impl std::fmt::Display for ClaimError {
                      (`kill -INT {pid}`, or Ctrl-C in its terminal), or choose another \
                      (--graph, --record, --out, --state-dir)"
                 )
+            }
+            ClaimError::Unsafe { path, why } => {
+                write!(f, "refusing the lock {}: {why}", path.display())
             }
             ClaimError::Io { path, error } => {
                 write!(f, "cannot make the lock file {}: {error}", path.display())
@@ -192,5 +316,55 @@ mod tests {
         );
         drop(a);
         assert!(Claim::graph(&name).is_ok());
+    }
+
+    #[test]
+    fn a_lock_is_never_opened_through_a_planted_symlink() {
+        let d = scratch("symlink");
+        let victim = d.join("root-only");
+        std::fs::write(&victim, "precious\n").unwrap();
+        std::os::unix::fs::symlink(&victim, d.join(".run.rrd.lock")).unwrap();
+        let e = Claim::path(&d.join("run.rrd"), "the recording").unwrap_err();
+        assert!(matches!(e, ClaimError::Unsafe { .. }), "{e}");
+        let e = e.to_string();
+        assert!(e.contains(".run.rrd.lock") && e.contains("symlink"), "{e}");
+        assert_eq!(std::fs::read_to_string(&victim).unwrap(), "precious\n");
+    }
+
+    #[test]
+    fn a_planted_lock_naming_another_pid_is_not_passed_off_as_a_launcher() {
+        let d = scratch("planted");
+        let lock = d.join(".run.rrd.lock");
+        std::fs::write(&lock, "pid 1: somnav run config/sim.toml\n").unwrap();
+        // Held by a process (this one) that is no launcher of pid 1.
+        let f = File::open(&lock).unwrap();
+        assert_eq!(
+            unsafe { libc::flock(f.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) },
+            0
+        );
+        let e = Claim::path(&d.join("run.rrd"), "the recording")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("no somnav launcher"), "{e}");
+        assert!(!e.contains("kill -INT 1"), "{e}");
+    }
+
+    #[test]
+    fn a_shared_lock_folder_must_be_a_sticky_directory() {
+        let d = scratch("folders");
+        let set = |mode| std::fs::set_permissions(&d, std::fs::Permissions::from_mode(mode));
+        set(0o1777).unwrap();
+        assert!(shared_folder_is_safe(&d).is_ok());
+        set(0o755).unwrap();
+        assert!(shared_folder_is_safe(&d).is_ok());
+        set(0o777).unwrap();
+        let e = shared_folder_is_safe(&d).unwrap_err().to_string();
+        assert!(e.contains("not sticky"), "{e}");
+        let link = d.with_extension("link");
+        let _ = std::fs::remove_file(&link);
+        std::os::unix::fs::symlink(&d, &link).unwrap();
+        let e = shared_folder_is_safe(&link).unwrap_err().to_string();
+        assert!(e.contains("not a directory"), "{e}");
+        std::fs::remove_file(&link).unwrap();
     }
 }
