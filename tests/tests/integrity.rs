@@ -438,3 +438,41 @@ fn another_user_can_neither_redirect_a_launchers_lock_nor_pass_off_a_planted_one
         "{err}"
     );
 }
+
+#[test]
+fn a_node_that_dies_before_it_subscribes_is_counted_out_and_the_run_completes() {
+    // Its writer (the Q-learner, for `action`) waits for it as for any reader: once it is
+    // gone, it waits no longer than READERS_WINDOW, before the launcher reports a stall.
+    let dir = scratch("dead-node");
+    let cfg = dir.join("dead-node.toml");
+    let text = somnav_tests::config_text("sim.toml");
+    std::fs::write(
+        &cfg,
+        format!("{text}\n[[node]]\nname = \"dead\"\ncommand = [\"false\"]\nreads = [\"action\"]\n"),
+    )
+    .unwrap();
+    let run = somnav_tests::Launched::start(
+        somnav()
+            .arg("run")
+            .arg(&cfg)
+            .args(["--steps", "300", "--seed", "7", "--no-record", "--out"])
+            .arg(&dir)
+            .arg("--state-dir")
+            .arg(dir.join("state")),
+    );
+    let (status, err) = run.wait_within(somnav_tests::RUN_LIMIT);
+    assert!(status.success(), "{status}: {err}");
+    assert!(
+        err.contains("[[node]] dead exited (exit status: 1); the run goes on without it"),
+        "{err}"
+    );
+    assert!(
+        err.contains("somnav-q-learner: 3 of the 4 readers of 'action' came within 5 s"),
+        "{err}"
+    );
+    // Counted out before the stall window (10 s): no process is blamed for it.
+    assert!(!err.contains("no step for"), "{err}");
+    let t = Table::parse(&std::fs::read_to_string(dir.join("metrics.csv")).unwrap());
+    t.assert_covers(1, 300);
+    assert_eq!(t.missing(), 0);
+}

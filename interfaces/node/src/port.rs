@@ -344,12 +344,32 @@ impl<T: Payload> Outbox<T> {
         self.service.dynamic_config().number_of_subscribers()
     }
 
-    /// Blocks until at least `n` subscribers are connected, so nothing sent is lost; returns
-    /// `Ok(false)` if a stop came first.
-    pub fn wait_for_subscribers(&self, n: usize, node: &Node) -> Result<bool, IpcError> {
+    /// Blocks until at least `n` subscribers are connected, so nothing sent is lost, for at
+    /// most `window`: a reader that died before it subscribed (a `[[node]]` whose command
+    /// fails) or never comes must not hold the graph for good, so past the window the writer
+    /// goes on with the readers it has and says so in the event log (the launcher prints it,
+    /// and names the program that exited). `Ok(false)` if a stop came first.
+    pub fn wait_for_subscribers(
+        &self,
+        n: usize,
+        node: &Node,
+        window: Duration,
+    ) -> Result<bool, IpcError> {
+        let start = Instant::now();
         while self.subscribers() < n {
             if node.stopping() {
                 return Ok(false);
+            }
+            if start.elapsed() >= window {
+                let text = format!(
+                    "{} of the {n} readers of '{}' came within {:.0} s: going on without the \
+                     others (a program that reads it died or never subscribed)",
+                    self.subscribers(),
+                    T::TOPIC,
+                    window.as_secs_f64()
+                );
+                node.events()?.warn(0, &text);
+                return Ok(true);
             }
             std::thread::sleep(Duration::from_millis(2));
         }

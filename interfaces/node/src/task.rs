@@ -203,6 +203,12 @@ fn checkpoint<T: Task>(task: &T, checkpoints: &mut Option<&mut Checkpointer>, at
     };
 }
 
+/// How long a task's output waits for all its readers before it goes on without the missing
+/// ones: far longer than any start-up (a Python node's is ~1 s), so no reader that comes
+/// misses a step, and half the launcher's default stall window, so a reader that never
+/// comes is counted out before the launcher reports a stall.
+pub const READERS_WINDOW: Duration = Duration::from_secs(5);
+
 /// Runs `task` on `node` until a stop: waits until `readers` subscribers read its output (as
 /// the topology table counts them), then for each input (waited for as `wait` says)
 /// publishes the output, checkpointing as it goes. Checks the stop flag at least every [`Task::idle_every`]; ends (after
@@ -220,7 +226,7 @@ pub fn serve<T: Task>(
     );
     let inbox = node.subscriber::<T::In>(16)?;
     let outbox = node.publisher::<T::Out>()?;
-    if !outbox.wait_for_subscribers(readers.max(1), node)? {
+    if !outbox.wait_for_subscribers(readers.max(1), node, READERS_WINDOW)? {
         return Ok(());
     }
     if let Some(first) = task.start(Instant::now()) {

@@ -39,7 +39,7 @@ pub fn pong(graph: &str, wait: Wait) -> anyhow::Result<()> {
     let node = Node::open(graph, "pong", Role::Client)?;
     let inbox = node.subscriber::<Ping>(4)?;
     let outbox = node.publisher::<Pong>()?;
-    outbox.wait_for_subscribers(1, &node)?;
+    outbox.wait_for_subscribers(1, &node, std::time::Duration::from_secs(60))?;
     while !node.stopping() {
         if let Some(p) = inbox.wait_recv(&wait, Duration::from_millis(100))? {
             if p.seq == u64::MAX {
@@ -61,7 +61,7 @@ pub fn run(n: u64, wait: Wait) -> anyhow::Result<(Vec<f64>, f64)> {
     let mut child = Command::new(std::env::current_exe()?)
         .args(["pong", "--graph", &graph, "--wait", &super::wait_arg(&wait)])
         .spawn()?;
-    outbox.wait_for_subscribers(1, &node)?;
+    outbox.wait_for_subscribers(1, &node, std::time::Duration::from_secs(60))?;
     let mut hops = Vec::with_capacity(n as usize);
     let warmup = 1000;
     let mut cpu_at_start = 0.0;

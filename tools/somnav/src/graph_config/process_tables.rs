@@ -5,6 +5,7 @@
 use super::{BodyKind, GraphConfig, graph_name, process_name};
 use crate::hosts;
 use serde::{Deserialize, Serialize};
+use somnav_node::payload::MAX_SUBSCRIBERS;
 use somnav_node::topology::{self, Pattern, Role};
 use toml::Spanned;
 
@@ -308,6 +309,44 @@ pub(super) fn check_nodes(
             }
         }
     }
+    check_subscriber_limits(cfg)
+}
+
+/// Refuses a graph whose programs would read one topic more often than its iceoryx2 service
+/// holds subscribers ([`MAX_SUBSCRIBERS`]): the reader past the limit could not connect, and
+/// the topic's writer would wait for it for good. Counted for each topic: every role the
+/// topology table gives it as a reader (whether it runs or not: a swap or a client may come;
+/// clients such as `somnav status` count as one), and every program of the user's that reads
+/// it.
+fn check_subscriber_limits(cfg: &GraphConfig) -> Result<(), (String, Option<usize>)> {
+    for link in topology::TOPOLOGY
+        .iter()
+        .filter(|l| l.pattern == Pattern::PubSub)
+    {
+        let roles = link.readers.len();
+        let extra = cfg
+            .processes
+            .values()
+            .flat_map(|t| t.reads.iter())
+            .chain(cfg.node.iter().flat_map(|n| n.reads.iter()))
+            .filter(|r| r.get_ref() == link.topic);
+        for (k, r) in extra.enumerate() {
+            if roles + k + 1 > MAX_SUBSCRIBERS {
+                return Err((
+                    format!(
+                        "reads: '{}' would have more than {MAX_SUBSCRIBERS} readers, all its \
+                         service holds ({roles} of the graph's roles, {} of them clients, and \
+                         {} programs of yours); let fewer of your programs read it (one that \
+                         reads it can pass it on under a topic of its own)",
+                        link.topic,
+                        link.readers.iter().filter(|r| **r == Role::Client).count(),
+                        k + 1
+                    ),
+                    Some(r.span().start),
+                ));
+            }
+        }
+    }
     Ok(())
 }
 
@@ -478,5 +517,38 @@ mod tests {
         );
         let e = GraphConfig::from_text(&twice, Path::new("g.toml")).unwrap_err();
         assert_eq!(e.line, Some(6), "{e}");
+    }
+
+    #[test]
+    fn more_readers_of_a_topic_than_its_service_holds_are_refused_at_the_node_past_the_limit() {
+        let dir = std::env::temp_dir().join(format!("somnav-gc-subs-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let f = dir.join("g.toml");
+        let w = root().join("config/worlds/world1.toml");
+        let nodes = |n: usize| {
+            (0..n)
+                .map(|k| {
+                    format!(
+                        "[[node]]\nname = \"w{k}\"\ncommand = [\"true\"]\nreads = [\"action\"]\n"
+                    )
+                })
+                .collect::<String>()
+        };
+        // `action`: the motor, the logger, a client, the bridge and the recorder read it; 3
+        // nodes fit.
+        std::fs::write(&f, format!("world = {w:?}\n{}", nodes(3))).unwrap();
+        if let Err(e) = GraphConfig::load(&f) {
+            panic!("{e}");
+        }
+        std::fs::write(&f, format!("world = {w:?}\n{}", nodes(10))).unwrap();
+        let e = GraphConfig::load(&f).unwrap_err();
+        // The fourth node's `reads`: line 1 is the world, each node 4 lines.
+        assert_eq!(e.line, Some(1 + 4 * 3 + 4), "{e}");
+        assert!(
+            e.message
+                .contains("'action' would have more than 8 readers"),
+            "{e}"
+        );
+        assert!(e.message.contains("4 programs of yours"), "{e}");
     }
 }
