@@ -476,3 +476,44 @@ fn a_node_that_dies_before_it_subscribes_is_counted_out_and_the_run_completes() 
     t.assert_covers(1, 300);
     assert_eq!(t.missing(), 0);
 }
+
+#[test]
+fn a_program_in_a_roles_place_that_ends_or_hangs_is_named_and_fails_the_run() {
+    let dir = scratch("role-program");
+    let text = somnav_tests::config_text("sim.toml");
+    let run = |name: &str, table: &str| {
+        let cfg = dir.join(format!("{name}.toml"));
+        std::fs::write(&cfg, format!("{text}\n[processes.q-learner]\n{table}\n")).unwrap();
+        let out = dir.join(name);
+        let run = somnav_tests::Launched::start(
+            somnav()
+                .arg("run")
+                .arg(&cfg)
+                .args(["--steps", "300", "--no-record", "--out"])
+                .arg(&out)
+                .arg("--state-dir")
+                .arg(out.join("state")),
+        );
+        run.wait_within(somnav_tests::RUN_LIMIT)
+    };
+    // One that ends at once, though with success: the run of 300 steps ends short, exit 1.
+    let (status, err) = run("ends", "command = [\"true\"]");
+    assert_eq!(status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("error: q-learner exited (exit status: 0) at step 0 of 300"),
+        "{err}"
+    );
+    // One that never answers, with hang_s: named as the holder of the step, killed each
+    // time, until its restarts are used up.
+    let (status, err) = run("hangs", "command = [\"sleep\", \"1000\"]\nhang_s = 1");
+    assert_eq!(status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("the q-learner (pid ") && err.contains("held the percept of step 1"),
+        "{err}"
+    );
+    assert!(err.contains("(max_restarts)"), "{err}");
+    assert!(
+        !err.contains("sensory-map ("),
+        "the sensory map was blamed: {err}"
+    );
+}

@@ -315,13 +315,28 @@ fn supervise(
                     events.error(done, &f);
                     s.state = State::Gone;
                 }
-                Verdict::Done => {
-                    events.info(
-                        done,
-                        &format!("{} exited ({status}): the run ends", s.name()),
-                    );
-                    return Outcome::Done;
-                }
+                // A process of the loop ends by itself only where its work ends (a replay at
+                // its recording's end): one that exits before the run's last step, though it
+                // succeeded, ends the run short.
+                Verdict::Done => match args.last_step.filter(|&n| done < n) {
+                    Some(n) if s.body != BodyKind::Replay || s.role != Role::Body => {
+                        let f = format!(
+                            "{} exited ({status}) at step {done} of {n}: a process of the \
+                             control loop runs until the launcher stops it, so the run ends \
+                             short (a program of yours in a role's place must not end by itself)",
+                            s.name()
+                        );
+                        events.error(done, &f);
+                        return Outcome::Failed(f);
+                    }
+                    _ => {
+                        events.info(
+                            done,
+                            &format!("{} exited ({status}): the run ends", s.name()),
+                        );
+                        return Outcome::Done;
+                    }
+                },
                 Verdict::GiveUp(why) => {
                     let f = format!("{} exited ({status}): {why}", s.name());
                     events.error(done, &f);
