@@ -38,6 +38,13 @@ GRAPH = {
     "restart-unknown": ("unknown variant `sometimes`", 3,
                         f'{W}\n[processes.sim]\nrestart = "sometimes"\n'),
     "process-unknown": ("no such process", None, f"{W}\n[processes.logr]\n"),
+    "raw-empty": ("[record] raw: an empty path", 3, f'{W}\n[record]\nraw = ""\n'),
+    "raw-under-a-file": ("[record] raw: /dev/null/x cannot be made: /dev/null is a file", 3,
+                         f'{W}\n[record]\nraw = "/dev/null/x"\n'),
+    "readers-past-the-limit": ("'action' would have more than 8 readers", 17,
+                               W + "\n" + "".join(
+                                   f'[[node]]\nname = "w{k}"\ncommand = ["true"]\nreads = ["action"]\n'
+                                   for k in range(4))),
     "process-other-body": ("no such process", None, f"{W}\n[processes.khepera]\n"),
     "kohonen-overflow": ("at most 512 neurons", None,
                          f'{W}\n[sensory_map]\nkind = "kohonen"\nkohonen = {{ rows = 4294967296, cols = 4294967296 }}\n'),

@@ -115,7 +115,43 @@ pub struct GraphConfig {
 pub struct RecordSpec {
     /// Record every message of the graph, raw, into this folder (relative to the working
     /// directory), as `somnav run --raw DIR` does.
-    pub raw: Option<PathBuf>,
+    pub raw: Option<Spanned<PathBuf>>,
+}
+
+/// Whether `dir` can be a raw recording's folder: a folder, or one that can be made (its
+/// nearest existing ancestor a folder). An empty path would record into the working
+/// directory.
+pub fn raw_folder(dir: &Path) -> Result<(), String> {
+    if dir.as_os_str().is_empty() {
+        return Err(
+            "an empty path (it would record into the working directory); give a \
+                    folder, made if missing (e.g. \"runs/raw\")"
+                .into(),
+        );
+    }
+    let mut at = dir;
+    loop {
+        match std::fs::metadata(at) {
+            Ok(m) if m.is_dir() => return Ok(()),
+            Ok(_) if at == dir => {
+                return Err(format!(
+                    "{} is a file, not a folder; give a folder (made if missing)",
+                    dir.display()
+                ));
+            }
+            Ok(_) => {
+                return Err(format!(
+                    "{} cannot be made: {} is a file; give a folder (made if missing)",
+                    dir.display(),
+                    at.display()
+                ));
+            }
+            Err(_) => match at.parent().filter(|p| !p.as_os_str().is_empty()) {
+                Some(p) => at = p,
+                None => return Ok(()),
+            },
+        }
+    }
 }
 
 /// The longest duration a config may give (a day, seconds): longer is a typo.
@@ -353,6 +389,10 @@ impl GraphConfig {
             graph_name(n.get_ref()).map_err(|m| at((m, Some(n.span().start))))?;
         }
         hosts::check(&cfg.hosts, &cfg.zenoh).map_err(at)?;
+        if let Some(raw) = &cfg.record.raw {
+            raw_folder(raw.get_ref())
+                .map_err(|m| at((format!("[record] raw: {m}"), Some(raw.span().start))))?;
+        }
         if !cfg.hosts.is_empty() && cfg.name.is_none() {
             return Err(at((
                 "a graph on several hosts needs a `name` both launchers share (e.g. name = \"lab\")"

@@ -521,7 +521,7 @@ fn run_graph(config: PathBuf, opts: RunOpts) -> ExitCode {
         eprintln!("error: --pause-at: {e}");
         return ExitCode::from(2);
     }
-    let raw = raw.or_else(|| cfg.record.raw.clone());
+    let raw = raw.or_else(|| cfg.record.raw.as_ref().map(|r| r.get_ref().clone()));
     if raw.is_some() && part.is_some() {
         eprintln!(
             "error: a raw recording (--raw, [record] raw) is made of a graph on one \
@@ -640,6 +640,7 @@ fn claim_all(
         claims.push(Claim::path(r, "the recording")?);
     }
     if let Some(r) = &args.raw {
+        somnav::graph_config::raw_folder(r).map_err(|m| format!("the raw folder: {m}"))?;
         std::fs::create_dir_all(r)
             .map_err(|e| format!("cannot create the raw folder {}: {e}", r.display()))?;
         claims.push(Claim::path(r, "the raw recording")?);
@@ -662,7 +663,7 @@ fn graph_args(config: &std::path::Path, cfg: &GraphConfig, logger: bool) -> Laun
         logger,
         record: None,
         viewer: None,
-        raw: cfg.record.raw.clone(),
+        raw: cfg.record.raw.as_ref().map(|r| r.get_ref().clone()),
         last_step: None,
         pause: None,
         part: None,

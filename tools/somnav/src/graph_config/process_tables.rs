@@ -551,4 +551,30 @@ mod tests {
         );
         assert!(e.message.contains("4 programs of yours"), "{e}");
     }
+
+    #[test]
+    fn a_raw_folder_that_cannot_be_one_is_refused_at_its_line() {
+        let dir = std::env::temp_dir().join(format!("somnav-gc-raw-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let f = dir.join("g.toml");
+        let w = root().join("config/worlds/world1.toml");
+        for (raw, said) in [
+            ("", "an empty path"),
+            ("/dev/null/x", "/dev/null is a file"),
+            (f.to_str().unwrap(), "is a file, not a folder"),
+        ] {
+            std::fs::write(&f, format!("world = {w:?}\n[record]\nraw = {raw:?}\n")).unwrap();
+            let e = GraphConfig::load(&f).unwrap_err();
+            assert_eq!(e.line, Some(3), "{e}");
+            assert!(
+                e.message.contains("[record] raw: ") && e.message.contains(said),
+                "{e}"
+            );
+        }
+        let fine = dir.join("new/raw");
+        std::fs::write(&f, format!("world = {w:?}\n[record]\nraw = {fine:?}\n")).unwrap();
+        if let Err(e) = GraphConfig::load(&f) {
+            panic!("{e}");
+        }
+    }
 }
