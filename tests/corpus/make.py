@@ -88,6 +88,17 @@ GRAPH = {
     "robot-radius": ("robot.radius", None, f"{W}\n[robot]\nradius = -1.0\n"),
     "robot-step-huge": ("robot.step_cm", None, f"{W}\n[robot]\nstep_cm = 1e300\n"),
     "array-for-table": ("invalid type", 2, f"{W}\nrobot = [1, 2]\n"),
+    # Issue 29: names and limits a careless user gets wrong.
+    "node-named-khepera": ('[[node]] name = "khepera": taken', 3,
+                           f'{W}\n[[node]]\nname = "khepera"\ncommand = ["true"]\n'),
+    "node-window-nan": ("[[node]] w window_s = NaN is out of range", 3,
+                        f'{W}\n[[node]]\nname = "w"\ncommand = ["true"]\nwindow_s = nan\n'),
+    "node-window-negative": ("[[node]] w window_s = -1 is out of range", 3,
+                             f'{W}\n[[node]]\nname = "w"\ncommand = ["true"]\nwindow_s = -1.0\n'),
+    "host-name-path": ("'a/../../x' is no host name", 4,
+                       f'{W}\nname = "lab"\n[hosts."a/../../x"]\nruns = ["body", "motor"]\nlisten = ["tcp/127.0.0.1:17447"]\n[hosts.learner]\nruns = ["sensory-map", "q-learner"]\nconnect = ["tcp/127.0.0.1:17447"]\n'),
+    "host-runs-nothing": ("hosts.idle.runs is empty", 4,
+                          f'{W}\nname = "lab"\n[hosts.idle]\nruns = []\nlisten = ["tcp/127.0.0.1:17447"]\n[hosts.robot]\nruns = ["body", "motor", "sensory-map", "q-learner"]\nconnect = ["tcp/127.0.0.1:17447"]\n'),
     # A graph on two hosts (issue 14).
     "hosts-one": ("is the only host", 4,
                   f'{W}\nname = "lab"\n[hosts.robot]\nruns = ["body", "motor", "sensory-map", "q-learner"]\nlisten = ["tcp/127.0.0.1:17447"]\n'),

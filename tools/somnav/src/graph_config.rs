@@ -155,7 +155,7 @@ pub fn raw_folder(dir: &Path) -> Result<(), String> {
 }
 
 /// The longest duration a config may give (a day, seconds): longer is a typo.
-const DAY_S: f64 = 86_400.0;
+pub(crate) const DAY_S: f64 = 86_400.0;
 
 fn default_stall_warn_s() -> f64 {
     10.0

@@ -132,6 +132,27 @@ pub fn check(hosts: &BTreeMap<String, HostSpec>, zenoh: &ZenohSpec) -> Result<()
     }
     let mut placed: BTreeMap<Role, &str> = BTreeMap::new();
     for (host, h) in hosts {
+        // A host's name goes into lock and folder names (`<graph>@<host>.lock`): a name's
+        // rules (letters, digits, '-', '_'), so it can never be a path.
+        crate::graph_config::graph_name(host).map_err(|m| {
+            (
+                format!(
+                    "[hosts.{host:?}]: {}",
+                    m.trim_start_matches("name: ")
+                        .replace("graph name", "host name")
+                ),
+                Some(h.runs.span().start),
+            )
+        })?;
+        if h.runs.get_ref().is_empty() {
+            return Err((
+                format!(
+                    "hosts.{host}.runs is empty: a host that runs nothing would wait for ever; \
+                     give it processes or remove it"
+                ),
+                Some(h.runs.span().start),
+            ));
+        }
         for r in h.runs.get_ref() {
             let Some(role) = role_named(r.get_ref()) else {
                 let names: Vec<&str> = PLACEABLE.iter().map(|r| r.name()).collect();

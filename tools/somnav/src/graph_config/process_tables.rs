@@ -2,9 +2,10 @@
 //! supervises each process, and the programs of the user's — in a role's place or beside the
 //! graph — with what they read and write, checked against the topology table.
 
-use super::{BodyKind, GraphConfig, graph_name, process_name};
+use super::{BodyKind, DAY_S, GraphConfig, graph_name, process_name};
 use crate::hosts;
 use serde::{Deserialize, Serialize};
+use somnav_interfaces::limits;
 use somnav_node::payload::MAX_SUBSCRIBERS;
 use somnav_node::topology::{self, Pattern, Role};
 use toml::Spanned;
@@ -249,16 +250,36 @@ pub(super) fn check_nodes(
                 at,
             )
         })?;
-        if processes.contains(&name) || seen.contains(&name) || name == "launcher" {
+        // Not any process a graph may run either: a body swapped in later (`somnav swap
+        // khepera`) would start this node's command in its place.
+        let reserved = BodyKind::ALL.iter().map(|b| b.name()).chain(
+            Role::ALL
+                .iter()
+                .filter(|r| r.is_process())
+                .map(|r| r.name())
+                .chain([hosts::BRIDGE]),
+        );
+        if processes.contains(&name)
+            || seen.contains(&name)
+            || name == "launcher"
+            || reserved.clone().any(|r| r == name)
+        {
             return Err((
                 format!(
-                    "[[node]] name = \"{name}\": taken (by a process of the graph or another \
-                     node); give it a name of its own"
+                    "[[node]] name = \"{name}\": taken (by a process a graph runs or may swap \
+                     in, or another node); give it a name of its own"
                 ),
                 at,
             ));
         }
         seen.push(name);
+        let spec = n.spec();
+        let key = |k: &str| format!("[[node]] {name} {k}");
+        let limit = |m: String| (m, at);
+        limits::real(&key("window_s"), spec.window_s, 0.1, DAY_S, "seconds").map_err(limit)?;
+        limits::whole(&key("backoff_ms"), spec.backoff_ms, 0, 60_000, "ms").map_err(limit)?;
+        limits::whole(&key("max_restarts"), spec.max_restarts, 0, 1000, "restarts")
+            .map_err(limit)?;
         if n.command
             .get_ref()
             .first()
