@@ -40,6 +40,22 @@ pub struct Recorded {
     pub notes: Vec<String>,
 }
 
+/// Ends a recording's frames before the first damaged one ([`SensorFrame::fault`]), with a
+/// note naming its step, file and fault: fed in, it would be answered by nothing and sent
+/// again for ever.
+fn cut_at_damage(frames: &mut Vec<SensorFrame>, file: &Path, notes: &mut Vec<String>) {
+    if let Some(k) = frames.iter().position(|f| f.fault().is_some()) {
+        let f = &frames[k];
+        notes.push(format!(
+            "the frame of step {} in {} is damaged ({}): the replay ends before it",
+            f.seq,
+            file.display(),
+            f.fault().unwrap_or_default()
+        ));
+        frames.truncate(k);
+    }
+}
+
 fn bad(path: &Path, message: String) -> FileError {
     FileError {
         path: path.to_path_buf(),
@@ -61,7 +77,8 @@ impl Recorded {
             )
         })?;
         let mut notes = Vec::new();
-        let frames = raw::read_topic::<SensorFrame>(dir, &meta.graph, &mut notes)?;
+        let mut frames = raw::read_topic::<SensorFrame>(dir, &meta.graph, &mut notes)?;
+        cut_at_damage(&mut frames, &raw::path(dir, SensorFrame::TOPIC), &mut notes);
         if frames.is_empty() {
             return Err(bad(
                 &raw::path(dir, SensorFrame::TOPIC),
@@ -417,6 +434,31 @@ mod tests {
         };
         let how = (pace, Follow::Graph);
         Replay::with(recorded, "raw".into(), how, Events::offline("replay"))
+    }
+
+    #[test]
+    fn a_recording_ends_before_its_first_damaged_frame_and_says_where() {
+        // (The helper's frames carry their step as ranges[0]: readings in [0, 1] here.)
+        let sound = |k| SensorFrame {
+            ranges: [0.5; 3],
+            ..frame(k, 0, BodyTag::SIM)
+        };
+        let mut frames: Vec<SensorFrame> = (1..=5).map(sound).collect();
+        frames[3].ranges[1] = f32::NAN;
+        let mut notes = Vec::new();
+        cut_at_damage(&mut frames, Path::new("raw/sensor_frame.iox2"), &mut notes);
+        assert_eq!(frames.iter().map(|f| f.seq).collect::<Vec<_>>(), [1, 2, 3]);
+        assert_eq!(
+            notes,
+            [
+                "the frame of step 4 in raw/sensor_frame.iox2 is damaged (ranges[1] is NaN, not \
+              a reading in [0, 1]): the replay ends before it"
+            ]
+        );
+        // A sound recording is kept whole.
+        let mut whole: Vec<SensorFrame> = (1..=3).map(sound).collect();
+        cut_at_damage(&mut whole, Path::new("x"), &mut notes);
+        assert_eq!((whole.len(), notes.len()), (3, 1));
     }
 
     #[test]

@@ -71,6 +71,45 @@ mod tests {
     use somnav_interfaces::MapChange;
 
     #[test]
+    fn a_frame_no_sound_body_sends_is_named_by_its_fault() {
+        let good = SensorFrame {
+            seq: 1,
+            stamp_ns: 1,
+            source: BodyTag::KHEPERA,
+            collided: Flag::NO,
+            ranges: [0.0, 0.5, 1.0],
+            raw: [0; 8],
+            pose: [1.0, 2.0, 3.0],
+        };
+        assert_eq!(good.fault(), None);
+        let with = |f: fn(&mut SensorFrame)| {
+            let mut b = good;
+            f(&mut b);
+            b.fault().unwrap()
+        };
+        assert_eq!(
+            with(|b| b.source = BodyTag(7)),
+            "source 7 is no body (1 sim, 2 khepera, 3 replay)"
+        );
+        assert_eq!(
+            with(|b| b.collided = Flag(2)),
+            "collided = 2 is neither 0 nor 1"
+        );
+        assert_eq!(
+            with(|b| b.ranges[2] = 1.5),
+            "ranges[2] is 1.5, not a reading in [0, 1]"
+        );
+        assert_eq!(
+            with(|b| b.ranges[0] = f32::NAN),
+            "ranges[0] is NaN, not a reading in [0, 1]"
+        );
+        assert_eq!(
+            with(|b| b.pose[1] = f32::INFINITY),
+            "pose[1] is inf, not a finite number"
+        );
+    }
+
+    #[test]
     fn payload_sizes_are_fixed() {
         assert_eq!(
             std::mem::size_of::<SensorFrame>(),

@@ -115,6 +115,35 @@ impl SensorFrame {
     pub fn input(&self) -> Input {
         Input::from_column_slice(&self.ranges)
     }
+
+    /// Why this frame is none a sound body sends — a body or flag of no known value, a
+    /// reading outside [0, 1] or not a number, a pose not finite — or `None`. A damaged
+    /// recording or a program of the user's may hold such a frame; fed in, it would learn
+    /// nothing and be answered by nothing.
+    pub fn fault(&self) -> Option<String> {
+        if self.source.name().is_none() {
+            return Some(format!(
+                "source {} is no body (1 sim, 2 khepera, 3 replay)",
+                self.source.0
+            ));
+        }
+        if self.collided.get().is_none() {
+            return Some(format!("collided = {} is neither 0 nor 1", self.collided.0));
+        }
+        if let Some((k, r)) = self
+            .ranges
+            .iter()
+            .enumerate()
+            .find(|(_, r)| !(0.0..=1.0).contains(*r))
+        {
+            return Some(format!("ranges[{k}] is {r}, not a reading in [0, 1]"));
+        }
+        self.pose
+            .iter()
+            .enumerate()
+            .find(|(_, v)| !v.is_finite())
+            .map(|(k, v)| format!("pose[{k}] is {v}, not a finite number"))
+    }
 }
 
 /// One (neuron, activation y) pair of a percept.
@@ -322,7 +351,7 @@ impl ActionMsg {
         }
         if self.source.name().is_none() {
             return Some(format!(
-                "source {} is no body (1 sim, 2 hardware)",
+                "source {} is no body (1 sim, 2 khepera, 3 replay)",
                 self.source.0
             ));
         }
