@@ -47,12 +47,11 @@ pub fn config_for(dir: &Path, how: &How) -> Result<(String, Meta), FileError> {
         )
     })?;
     let copy = dir.join(raw::CONFIG_COPY);
-    let text = std::fs::read_to_string(&copy).map_err(|e| {
-        fail(
-            &copy,
-            format!("cannot read the recorded run's config ({e})"),
-        )
-    })?;
+    let text = somnav_interfaces::limits::read_text(
+        &copy,
+        "recorded run's config",
+        "the raw recording is incomplete: record it again with `somnav run --raw DIR`",
+    )?;
     let mut t = table(&text, &copy)?;
     for k in ["hosts", "zenoh", "name", "record", "replay"] {
         t.remove(k);
@@ -80,8 +79,11 @@ pub fn config_for(dir: &Path, how: &How) -> Result<(String, Meta), FileError> {
     t.insert("replay".into(), toml::Value::Table(r));
     let mut from = copy.display().to_string();
     if let Some(l) = how.learners {
-        let text = std::fs::read_to_string(l)
-            .map_err(|e| fail(l, format!("cannot read the learners' config ({e})")))?;
+        let text = somnav_interfaces::limits::read_text(
+            l,
+            "learners' config",
+            "give a graph config whose [sensory_map], [q_learner] and [learning] to train",
+        )?;
         let learners = table(&text, l)?;
         for k in DECIDING {
             match learners.get(k) {
@@ -108,7 +110,7 @@ pub fn differs(text: &str, path: &Path, dir: &Path) -> Vec<&'static str> {
     let copy = dir.join(raw::CONFIG_COPY);
     let (Ok(now), Some(then)) = (
         table(text, path),
-        std::fs::read_to_string(&copy)
+        somnav_interfaces::limits::read_text(&copy, "recorded run's config", "")
             .ok()
             .and_then(|t| table(&t, &copy).ok()),
     ) else {

@@ -47,8 +47,30 @@ fn file_path(path: &Path) -> Result<FilePath, FileError> {
     })
 }
 
+/// Refuses what no reader should open: a FIFO would block it for good, a device (a symlink
+/// to `/dev/zero`) feed it without end, a folder mislead it. A record file is a regular file,
+/// whatever a link to it is.
+fn regular(path: &Path) -> Result<(), FileError> {
+    let meta = std::fs::metadata(path).map_err(|e| fail(path, format!("cannot read ({e})")))?;
+    if meta.is_file() {
+        return Ok(());
+    }
+    let kind = if meta.is_dir() {
+        "a folder"
+    } else {
+        "not a regular file (a FIFO, socket or device)"
+    };
+    Err(fail(
+        path,
+        format!(
+            "is {kind}: a raw recording's files are regular files, written by `somnav run --raw`"
+        ),
+    ))
+}
+
 /// The header of the record file at `path`, read by the stock reader.
 pub fn header(path: &Path) -> Result<RecordHeader, FileError> {
+    regular(path)?;
     let replayer = ReplayerOpener::new(&file_path(path)?)
         .data_representation(DataRepresentation::HumanReadable)
         .open()
@@ -67,6 +89,7 @@ pub fn header(path: &Path) -> Result<RecordHeader, FileError> {
 /// The whole file at `path` as the stock reader reads it (one `read` per byte: slow, but the
 /// crate's own code, against which our reader and writer are checked).
 pub fn read_stock(path: &Path) -> Result<(RecordHeader, Vec<Record>), FileError> {
+    regular(path)?;
     let replayer = ReplayerOpener::new(&file_path(path)?)
         .data_representation(DataRepresentation::HumanReadable)
         .open()
@@ -400,6 +423,33 @@ impl RawReader {
 mod tests {
     use super::*;
     use iceoryx2::service::static_config::message_type_details::{TypeDetail, TypeVariant};
+
+    #[test]
+    fn a_fifo_a_device_and_a_folder_are_refused_without_reading_them() {
+        let dir = std::env::temp_dir().join(format!("somnav-raw-kinds-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(dir.join("folder.iox2")).unwrap();
+        let fifo = dir.join("fifo.iox2");
+        let c = std::ffi::CString::new(fifo.as_os_str().as_encoded_bytes()).unwrap();
+        // SAFETY: a NUL-terminated path of this frame.
+        assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0);
+        let zero = dir.join("zero.iox2");
+        std::os::unix::fs::symlink("/dev/zero", &zero).unwrap();
+        for (f, kind) in [
+            (fifo, "not a regular file"),
+            (zero, "not a regular file"),
+            (dir.join("folder.iox2"), "a folder"),
+        ] {
+            // Returns (a FIFO opened for reading would block, /dev/zero never end).
+            let e = RawReader::open(&f).err().expect("refused").to_string();
+            assert!(
+                e.contains(kind) && e.contains(&f.display().to_string()),
+                "{e}"
+            );
+            let e = header(&f).err().expect("refused").to_string();
+            assert!(e.contains(kind), "{e}");
+        }
+    }
 
     fn types() -> ServiceTypes {
         ServiceTypes {

@@ -180,11 +180,14 @@ impl Meta {
     /// Reads `raw.toml` of the recording `dir`; `None` if there is none yet.
     pub fn read(dir: &Path) -> Result<Option<Meta>, FileError> {
         let p = dir.join(META);
-        let text = match std::fs::read_to_string(&p) {
-            Ok(t) => t,
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
-            Err(e) => return Err(fail(&p, format!("cannot read ({e})"))),
-        };
+        if std::fs::symlink_metadata(&p).is_err() {
+            return Ok(None);
+        }
+        let text = somnav_interfaces::limits::read_text(
+            &p,
+            "raw recording's description",
+            "record with `somnav run --raw DIR`",
+        )?;
         let meta: Meta = toml::from_str(&text).map_err(|e| {
             fail(
                 &p,
