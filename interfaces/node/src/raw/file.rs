@@ -441,12 +441,18 @@ mod tests {
             (dir.join("folder.iox2"), "a folder"),
         ] {
             // Returns (a FIFO opened for reading would block, /dev/zero never end).
-            let e = RawReader::open(&f).err().expect("refused").to_string();
+            let Err(e) = RawReader::open(&f) else {
+                panic!("{} was read", f.display())
+            };
+            let e = e.to_string();
             assert!(
                 e.contains(kind) && e.contains(&f.display().to_string()),
                 "{e}"
             );
-            let e = header(&f).err().expect("refused").to_string();
+            let Err(e) = header(&f) else {
+                panic!("{} was read", f.display())
+            };
+            let e = e.to_string();
             assert!(e.contains(kind), "{e}");
         }
     }
