@@ -80,6 +80,17 @@ impl Claim {
 
     /// Claims the file or folder `path` by a hidden lock file beside it (`.<name>.lock`).
     pub fn path(path: &Path, what: &str) -> Result<Claim, ClaimError> {
+        // One thing, one lock, however it is reached: through a symlink, `..` or a relative
+        // path, the lock is the one beside what it resolves to.
+        let resolved = std::fs::canonicalize(path)
+            .ok()
+            .or_else(|| {
+                let parent = path.parent().filter(|p| !p.as_os_str().is_empty());
+                let parent = std::fs::canonicalize(parent.unwrap_or(Path::new("."))).ok()?;
+                Some(parent.join(path.file_name()?))
+            })
+            .unwrap_or_else(|| path.to_path_buf());
+        let path = resolved.as_path();
         let name = path
             .file_name()
             .map_or("somnav".into(), |n| n.to_string_lossy().into_owned());
@@ -366,5 +377,22 @@ mod tests {
         let e = shared_folder_is_safe(&link).unwrap_err().to_string();
         assert!(e.contains("not a directory"), "{e}");
         std::fs::remove_file(&link).unwrap();
+    }
+
+    #[test]
+    fn a_path_reached_through_a_symlink_is_the_same_claim() {
+        let d = scratch("through-a-link");
+        std::fs::create_dir_all(d.join("out")).unwrap();
+        std::os::unix::fs::symlink(d.join("out"), d.join("link")).unwrap();
+        let first = Claim::path(&d.join("out"), "the --out folder").unwrap();
+        let e = Claim::path(&d.join("link"), "the --out folder").unwrap_err();
+        assert!(matches!(e, ClaimError::Held { .. }), "{e}");
+        let e = Claim::path(&d.join("link/../out"), "the --out folder").unwrap_err();
+        assert!(matches!(e, ClaimError::Held { .. }), "{e}");
+        drop(first);
+        // Not there yet: claimed beside where it will be.
+        let a = Claim::path(&d.join("link/new.rrd"), "the recording").unwrap();
+        assert!(Claim::path(&d.join("out/new.rrd"), "the recording").is_err());
+        drop(a);
     }
 }
