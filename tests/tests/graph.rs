@@ -820,8 +820,9 @@ fn spawn_starts_its_own_loopback_viewer_beside_a_squatter_and_closes_it_with_the
     // The viewer ended with the run (it holds the launcher's stderr while it lives).
     assert!(
         !viewer.alive(),
-        "the viewer (group {}) outlived the run",
-        viewer.pgid
+        "the viewer (group {}) outlived the run: {}",
+        viewer.pgid,
+        child.stderr_so_far()
     );
     assert!(pids_with(&format!("--port={port}")).is_empty());
     let (_, err) = child.wait_within(Duration::from_secs(10));

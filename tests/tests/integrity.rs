@@ -517,3 +517,102 @@ fn a_program_in_a_roles_place_that_ends_or_hangs_is_named_and_fails_the_run() {
         "the sensory map was blamed: {err}"
     );
 }
+
+/// A tmpfs of `kib` KiB mounted at `dir`, unmounted when dropped; `None`, with the reason
+/// printed, where this test cannot mount one (not root).
+struct SmallDisk(std::path::PathBuf);
+
+impl SmallDisk {
+    fn mount(dir: &Path, kib: u32) -> Option<SmallDisk> {
+        std::fs::create_dir_all(dir).unwrap();
+        let ok = std::process::Command::new("mount")
+            .args(["-t", "tmpfs", "-o", &format!("size={kib}k"), "tmpfs"])
+            .arg(dir)
+            .status()
+            .is_ok_and(|s| s.success());
+        if !ok {
+            eprintln!("skipped: cannot mount a small tmpfs here (needs root)");
+            return None;
+        }
+        Some(SmallDisk(dir.to_path_buf()))
+    }
+
+    /// Fills it: writes until the disk is full.
+    fn fill(&self) {
+        use std::io::Write;
+        let mut f = std::fs::File::create(self.0.join("filler")).unwrap();
+        let block = [0u8; 4096];
+        while f.write_all(&block).and_then(|()| f.sync_all()).is_ok() {}
+    }
+}
+
+impl Drop for SmallDisk {
+    fn drop(&mut self) {
+        let _ = std::process::Command::new("umount").arg(&self.0).status();
+    }
+}
+
+#[test]
+fn a_state_folder_that_fills_up_keeps_its_last_good_checkpoints_and_fails_the_run_saying_where() {
+    let dir = scratch("full-state");
+    let state = dir.join("state");
+    let Some(disk) = SmallDisk::mount(&state, 512) else {
+        return;
+    };
+    // Checkpoints every 500 steps; held at step 1200 while the disk is filled.
+    let pause = Pause::new(&dir, 1200);
+    let graph = graph_name("full-state");
+    let run = somnav_tests::Launched::start(
+        somnav()
+            .args([
+                "run",
+                "config/sim.toml",
+                "--seed",
+                "7",
+                "--steps",
+                "2000",
+                "--no-record",
+            ])
+            .args(["--graph", &graph, "--out"])
+            .arg(&dir)
+            .arg("--state-dir")
+            .arg(&state)
+            .args(pause.args()),
+    );
+    pause.reached(&graph);
+    disk.fill();
+    pause.release();
+    let (status, err) = run.wait_within(somnav_tests::RUN_LIMIT);
+    assert_eq!(status.code(), Some(1), "{err}");
+    for kind in ["sensory_map", "q_learner"] {
+        let file = state.join(format!("{kind}.json"));
+        let name = kind.replace('_', "-");
+        let said = err
+            .lines()
+            .find(|l| l.starts_with(&format!("somnav-{name}: error: the learning up to step ")))
+            .unwrap_or_else(|| panic!("{kind} did not say its learning is lost: {err}"));
+        assert!(
+            said.contains("is not saved (")
+                && said.contains("No space left on device")
+                && said.ends_with(&format!(
+                    "the last good checkpoint, of step 1000, is {}",
+                    file.display()
+                )),
+            "{said}"
+        );
+        // Whole, of step 1000: never torn, never emptied.
+        let text = std::fs::read_to_string(&file).unwrap();
+        let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+        assert_eq!(v["step"], 1000, "{kind}");
+    }
+    let left: Vec<_> = std::fs::read_dir(&state)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.ends_with(".tmp"))
+        .collect();
+    assert!(left.is_empty(), "temporaries left: {left:?}");
+    // The metrics (on a healthy disk) hold every step.
+    let t = Table::parse(&std::fs::read_to_string(dir.join("metrics.csv")).unwrap());
+    t.assert_covers(1, 2000);
+}

@@ -43,18 +43,25 @@ impl AtomicFile {
         &self.path
     }
 
-    /// Flushes, syncs and renames the file into place, then syncs the folder.
+    /// Flushes, syncs and renames the file into place, then syncs the folder. Whatever fails
+    /// (a full disk fails the flush or the sync), the temporary is removed: the old file stays
+    /// as it was and nothing half-written is left beside it.
     pub fn commit(mut self) -> Result<(), FileError> {
         let Some(out) = self.out.take() else {
             return Ok(());
         };
-        let file = out
+        let placed = out
             .into_inner()
-            .map_err(|e| io_err(&self.tmp, "write", e.into_error()))?;
-        file.sync_all().map_err(|e| io_err(&self.tmp, "sync", e))?;
-        drop(file);
-        std::fs::rename(&self.tmp, &self.path)
-            .map_err(|e| io_err(&self.path, "rename into place", e))?;
+            .map_err(|e| io_err(&self.tmp, "write", e.into_error()))
+            .and_then(|file| file.sync_all().map_err(|e| io_err(&self.tmp, "sync", e)))
+            .and_then(|()| {
+                std::fs::rename(&self.tmp, &self.path)
+                    .map_err(|e| io_err(&self.path, "rename into place", e))
+            });
+        if placed.is_err() {
+            let _ = std::fs::remove_file(&self.tmp);
+        }
+        placed?;
         if let Some(dir) = self.path.parent().filter(|d| !d.as_os_str().is_empty())
             && let Ok(d) = File::open(dir)
         {
@@ -126,6 +133,20 @@ mod tests {
         f.commit().unwrap();
         assert_eq!(std::fs::read_to_string(&p).unwrap(), "new\n");
         assert!(!d.join(".m.csv.tmp").exists());
+    }
+
+    #[test]
+    fn a_commit_that_fails_leaves_the_old_one_and_no_temporary() {
+        let d = dir("commit-fails");
+        // Where the file goes is a folder with something in it: the rename fails.
+        let p = d.join("q.json");
+        std::fs::create_dir_all(p.join("inside")).unwrap();
+        let mut f = AtomicFile::create(&p).unwrap();
+        writeln!(f, "new").unwrap();
+        let e = f.commit().unwrap_err();
+        assert!(e.message.contains("rename into place"), "{e}");
+        assert!(p.join("inside").is_dir(), "what was there stays");
+        assert!(!d.join(".q.json.tmp").exists(), "the temporary is removed");
     }
 
     #[test]

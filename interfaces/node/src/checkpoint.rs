@@ -97,6 +97,8 @@ pub struct Checkpointer {
     every: u64,
     events: Option<Events>,
     failed: bool,
+    /// The step of the last checkpoint written (or resumed from) by this process.
+    last_good: Option<u64>,
 }
 
 impl Checkpointer {
@@ -114,15 +116,39 @@ impl Checkpointer {
             every,
             events,
             failed: false,
+            last_good: None,
         }
     }
 
+    /// Why the learning of `step` is lost if the last save failed: what failed and where the
+    /// last good checkpoint is (a run whose learning could not be saved must say so, not exit
+    /// as if it had been).
+    pub fn unsaved(&self, step: u64, error: &FileError) -> String {
+        let kept = match self.last_good {
+            Some(g) => format!(
+                "the last good checkpoint, of step {g}, is {}",
+                self.file().display()
+            ),
+            None => format!(
+                "no checkpoint of this run was written to {}",
+                self.file().display()
+            ),
+        };
+        format!("the learning up to step {step} is not saved ({error}); {kept}")
+    }
+
     /// The saved state to resume from, if asked to and there is one.
-    pub fn resume<T: DeserializeOwned>(&self, resume: bool) -> Result<Option<(u64, T)>, FileError> {
+    pub fn resume<T: DeserializeOwned>(
+        &mut self,
+        resume: bool,
+    ) -> Result<Option<(u64, T)>, FileError> {
         let found = match (&self.dir, resume) {
             (Some(d), true) => load(d, self.kind)?,
             _ => None,
         };
+        if let Some((step, _)) = &found {
+            self.last_good.get_or_insert(*step);
+        }
         if let (Some((step, _)), Some(ev)) = (&found, &self.events) {
             ev.info(
                 *step,
@@ -146,6 +172,9 @@ impl Checkpointer {
             return Ok(false);
         };
         let result = save(dir, self.kind, step, state);
+        if result.is_ok() {
+            self.last_good = Some(step);
+        }
         match (&result, &self.events) {
             (Ok(()), Some(ev)) => ev.info(step, &format!("checkpoint of step {step} written")),
             (Err(e), ev) if !self.failed => {
@@ -183,6 +212,31 @@ mod tests {
         let d = std::env::temp_dir().join(format!("somnav-ckpt-{}-{name}", std::process::id()));
         let _ = std::fs::remove_dir_all(&d);
         d
+    }
+
+    #[test]
+    fn a_lost_learning_says_where_the_last_good_checkpoint_is() {
+        let d = dir("unsaved");
+        std::fs::create_dir_all(&d).unwrap();
+        let mut c = Checkpointer::new(Some(d.clone()), "q", 500, None);
+        let e = FileError {
+            path: d.join(".q.json.tmp"),
+            line: None,
+            message: "cannot write (No space left on device)".into(),
+        };
+        let file = d.join("q.json").display().to_string();
+        assert_eq!(
+            c.unsaved(700, &e),
+            format!(
+                "the learning up to step 700 is not saved ({e}); no checkpoint of this run was \
+                 written to {file}"
+            )
+        );
+        c.save(500, &1u32).unwrap();
+        assert!(
+            c.unsaved(700, &e)
+                .ends_with(&format!("the last good checkpoint, of step 500, is {file}"))
+        );
     }
 
     #[test]

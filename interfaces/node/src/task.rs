@@ -174,7 +174,7 @@ pub fn main<T: Task>() -> ExitCode {
             }
             None => None,
         };
-        let resumed = match &checkpoints {
+        let resumed = match &mut checkpoints {
             Some(c) => c.resume(args.resume)?,
             None => None,
         };
@@ -189,18 +189,28 @@ pub fn main<T: Task>() -> ExitCode {
 }
 
 /// Saves the task's state if its last step was learnt and is due (or, `at_stop`, always).
-fn checkpoint<T: Task>(task: &T, checkpoints: &mut Option<&mut Checkpointer>, at_stop: bool) {
+/// A failure during the run is reported once by the checkpointer and learning goes on; the
+/// last one's, at the stop, is returned: what was learnt since the last good checkpoint is
+/// then lost, and where that checkpoint is ([`Checkpointer::unsaved`]).
+fn checkpoint<T: Task>(
+    task: &T,
+    checkpoints: &mut Option<&mut Checkpointer>,
+    at_stop: bool,
+) -> Result<(), String> {
     let (Some(c), Some((step, learnt))) = (checkpoints.as_deref_mut(), task.progress()) else {
-        return;
+        return Ok(());
     };
-    // A failure is reported once by the checkpointer; learning goes on without it.
-    let _: Result<bool, FileError> = if at_stop {
+    let saved: Result<bool, FileError> = if at_stop {
         task.state().map_or(Ok(false), |s| c.save(step, &s))
     } else if learnt {
         c.save_due(step, || task.state())
     } else {
         Ok(false)
     };
+    match saved {
+        Err(e) if at_stop => Err(c.unsaved(step, &e)),
+        _ => Ok(()),
+    }
 }
 
 /// How long a task's output waits for all its readers before it goes on without the missing
@@ -237,7 +247,7 @@ pub fn serve<T: Task>(
         let out = match inbox.wait_recv(&wait, task.idle_every())? {
             Some(msg) => {
                 let out = task.process(&msg, Instant::now());
-                checkpoint(task, &mut checkpoints, false);
+                let _ = checkpoint(task, &mut checkpoints, false);
                 out
             }
             None => task.idle(Instant::now()),
@@ -255,7 +265,7 @@ pub fn serve<T: Task>(
     if task.gave_up().is_none() && !task.done() {
         while let Some(msg) = inbox.try_recv()? {
             let out = task.process(&msg, Instant::now());
-            checkpoint(task, &mut checkpoints, false);
+            let _ = checkpoint(task, &mut checkpoints, false);
             if let Some(o) = out {
                 outbox.send(o)?;
             }
@@ -264,7 +274,9 @@ pub fn serve<T: Task>(
     if let Some(last) = task.finish(Instant::now()) {
         outbox.send(last)?;
     }
-    checkpoint(task, &mut checkpoints, true);
-    task.gave_up()
-        .map_or(Ok(()), |why| Err(ProcessError::GaveUp(why)))
+    let unsaved = checkpoint(task, &mut checkpoints, true);
+    if let Some(why) = task.gave_up() {
+        return Err(ProcessError::GaveUp(why));
+    }
+    unsaved.map_err(ProcessError::Runtime)
 }

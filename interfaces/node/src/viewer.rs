@@ -59,7 +59,12 @@ impl SpawnedViewer {
             if self.alive() {
                 // SAFETY: as above.
                 unsafe { libc::kill(group, libc::SIGKILL) };
-                std::thread::sleep(Duration::from_millis(50));
+                // A killed viewer's teardown (its threads, its GPU memory) takes a while on a
+                // loaded machine: the run ends once the group is gone, not 50 ms after.
+                let deadline = Instant::now() + grace;
+                while self.alive() && Instant::now() < deadline {
+                    std::thread::sleep(Duration::from_millis(20));
+                }
             }
         }
         let _ = std::fs::remove_file(SpawnedViewer::path(dir));

@@ -72,10 +72,17 @@ pub(super) fn shut_down(
     let secs = started.elapsed().as_secs_f64();
     let done = log.step();
     events.info(done, &format!("the graph stops after {done} steps"));
+    // A process of the loop that fails at the stop could not save what it learnt (its
+    // reason, with where its last good checkpoint is, is above): the run fails with it.
+    let mut unsaved = None;
     for (name, status) in stop(slots, |s| !s.role.observes(), GRACE) {
         match status {
             Some(s) if s.success() => {}
-            Some(s) => events.warn(done, &format!("{name} exited with {s}")),
+            Some(s) => {
+                let f = format!("{name} exited with {s} at the stop (its reason is above)");
+                events.error(done, &f);
+                unsaved.get_or_insert(f);
+            }
             None => events.warn(done, &format!("{name} did not stop in time and was killed")),
         }
     }
@@ -131,7 +138,7 @@ pub(super) fn shut_down(
             t.steps, t.gaps, t.last_step, t.decisions_missed, logged.restarts
         );
     }
-    let mut failure = None;
+    let mut failure = unsaved;
     for (name, status) in logger_end {
         let what = if name == "recorder" {
             "the raw recording"
