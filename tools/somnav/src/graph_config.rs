@@ -388,6 +388,20 @@ impl GraphConfig {
         if let Some(n) = &cfg.name {
             graph_name(n.get_ref()).map_err(|m| at((m, Some(n.span().start))))?;
         }
+        // A host's name goes into lock and folder names (`<graph>@<host>.lock`): a name's
+        // rules (letters, digits, '-', '_'), so it can never be a path.
+        for (host, h) in &cfg.hosts {
+            graph_name(host).map_err(|m| {
+                at((
+                    format!(
+                        "[hosts.{host:?}]: {}",
+                        m.trim_start_matches("name: ")
+                            .replace("graph name", "host name")
+                    ),
+                    Some(h.runs.span().start),
+                ))
+            })?;
+        }
         hosts::check(&cfg.hosts, &cfg.zenoh).map_err(at)?;
         if let Some(raw) = &cfg.record.raw {
             raw_folder(raw.get_ref())

@@ -132,18 +132,6 @@ pub fn check(hosts: &BTreeMap<String, HostSpec>, zenoh: &ZenohSpec) -> Result<()
     }
     let mut placed: BTreeMap<Role, &str> = BTreeMap::new();
     for (host, h) in hosts {
-        // A host's name goes into lock and folder names (`<graph>@<host>.lock`): a name's
-        // rules (letters, digits, '-', '_'), so it can never be a path.
-        crate::graph_config::graph_name(host).map_err(|m| {
-            (
-                format!(
-                    "[hosts.{host:?}]: {}",
-                    m.trim_start_matches("name: ")
-                        .replace("graph name", "host name")
-                ),
-                Some(h.runs.span().start),
-            )
-        })?;
         if h.runs.get_ref().is_empty() {
             return Err((
                 format!(
