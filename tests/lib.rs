@@ -12,6 +12,7 @@ use std::time::{Duration, Instant};
 
 mod launched;
 pub use launched::{Launched, RUN_LIMIT, finish_all};
+pub mod two_hosts;
 
 /// The repository root.
 pub fn root() -> PathBuf {
@@ -330,6 +331,15 @@ pub fn config_text(name: &str) -> String {
             "world = \"config/worlds/world1.toml\"",
             &format!("world = {:?}", world.display().to_string()),
         )
+}
+
+/// A graph config in `dir`: config/sim.toml with the top-level keys `top` and the tables
+/// `tables` added (its world path made absolute, so the copy runs from anywhere).
+pub fn config_with(dir: &Path, top: &str, tables: &str) -> PathBuf {
+    let text = config_text("sim.toml").replace("mode = \"lockstep\"", "");
+    let path = dir.join("graph.toml");
+    std::fs::write(&path, format!("{top}\n{text}\n{tables}\n")).unwrap();
+    path
 }
 
 /// Runs the graph of `config` (a path, or relative to the repository) as `graph` for `steps`

@@ -316,21 +316,43 @@ impl GraphConfig {
             line: None,
             message,
         };
-        cfg.robot.validate().map_err(bad)?;
-        cfg.sensory_map.validate().map_err(bad)?;
-        cfg.q_learner.validate().map_err(bad)?;
-        cfg.motor.validate().map_err(bad)?;
-        if cfg.body == BodyKind::Khepera {
-            cfg.khepera.validate().map_err(bad)?;
+        cfg.check_learning().map_err(bad)?;
+        cfg.check_processes(src, path)?;
+        cfg.check_limits().map_err(bad)?;
+        cfg.check_hosts(src, path)?;
+        cfg.resolve_paths(path);
+        cfg.check_replay(src, path)?;
+        cfg.check_world(src, path)?;
+        Ok(cfg)
+    }
+
+    /// The robot's, the maps', the motor's and (for its graph) the Khepera's tables.
+    fn check_learning(&self) -> Result<(), String> {
+        self.robot.validate()?;
+        self.sensory_map.validate()?;
+        self.q_learner.validate()?;
+        self.motor.validate()?;
+        if self.body == BodyKind::Khepera {
+            self.khepera.validate()?;
         }
+        Ok(())
+    }
+
+    /// The `[processes.*]` and `[[node]]` tables: names, supervision ranges, commands.
+    fn check_processes(&self, src: &str, path: &Path) -> Result<(), FileError> {
+        let bad = |message: String| FileError {
+            path: path.to_path_buf(),
+            line: None,
+            message,
+        };
         let mut names: Vec<&str> = topology::start_order(&[Role::Recorder, Role::Logger])
             .into_iter()
-            .map(|r| process_name(r, cfg.body))
+            .map(|r| process_name(r, self.body))
             .collect();
-        if !cfg.hosts.is_empty() {
+        if !self.hosts.is_empty() {
             names.push(crate::hosts::BRIDGE);
         }
-        for (name, spec) in &cfg.processes {
+        for (name, spec) in &self.processes {
             if !names.contains(&name.as_str()) {
                 return Err(bad(format!(
                     "[processes.{name}]: no such process; the graph has {}",
@@ -345,12 +367,12 @@ impl GraphConfig {
             if let Some(h) = spec.hang_s {
                 limits::real(&key("hang_s"), h, 0.1, DAY_S, "seconds").map_err(bad)?;
             }
-            process_tables::check_external(name, spec, cfg.body)
+            process_tables::check_external(name, spec, self.body)
                 .map_err(|(m, o)| at_line(src, path, m, o))?;
         }
-        process_tables::check_nodes(&cfg, &names).map_err(|(m, o)| at_line(src, path, m, o))?;
-        if cfg.teleop.enabled
-            && cfg
+        process_tables::check_nodes(self, &names).map_err(|(m, o)| at_line(src, path, m, o))?;
+        if self.teleop.enabled
+            && self
                 .processes
                 .get(Role::QLearner.name())
                 .is_some_and(|t| t.command.is_some())
@@ -361,36 +383,44 @@ impl GraphConfig {
                     .into(),
             ));
         }
-        cfg.ipc.resolve(cfg.mode).map_err(bad)?;
-        limits::real("stall_warn_s", cfg.stall_warn_s, 0.1, DAY_S, "seconds").map_err(bad)?;
-        limits::real("rate_hz", cfg.rate_hz, 0.01, 1000.0, "steps per second").map_err(bad)?;
+        Ok(())
+    }
+
+    /// The graph's wait strategy (resolved for its mode), rates and periods.
+    fn check_limits(&mut self) -> Result<(), String> {
+        self.ipc.resolve(self.mode)?;
+        limits::real("stall_warn_s", self.stall_warn_s, 0.1, DAY_S, "seconds")?;
+        limits::real("rate_hz", self.rate_hz, 0.01, 1000.0, "steps per second")?;
         limits::whole(
             "checkpoint.every",
-            cfg.checkpoint.every,
+            self.checkpoint.every,
             1,
             u64::from(u32::MAX),
             "steps",
-        )
-        .map_err(bad)?;
+        )?;
         limits::whole(
             "snapshots.every",
-            cfg.snapshots.every,
+            self.snapshots.every,
             1,
             u64::from(u32::MAX),
             "steps",
-        )
-        .map_err(bad)?;
+        )?;
+        Ok(())
+    }
+
+    /// The graph's name, its hosts and the raw recording's folder.
+    fn check_hosts(&self, src: &str, path: &Path) -> Result<(), FileError> {
         let at = |(message, offset): hosts::SplitError| FileError {
             path: path.to_path_buf(),
             line: offset.map(|o| line_of(src, o)),
             message,
         };
-        if let Some(n) = &cfg.name {
+        if let Some(n) = &self.name {
             graph_name(n.get_ref()).map_err(|m| at((m, Some(n.span().start))))?;
         }
         // A host's name goes into lock and folder names (`<graph>@<host>.lock`): a name's
         // rules (letters, digits, '-', '_'), so it can never be a path.
-        for (host, h) in &cfg.hosts {
+        for (host, h) in &self.hosts {
             graph_name(host).map_err(|m| {
                 at((
                     format!(
@@ -402,19 +432,24 @@ impl GraphConfig {
                 ))
             })?;
         }
-        hosts::check(&cfg.hosts, &cfg.zenoh).map_err(at)?;
-        if let Some(raw) = &cfg.record.raw {
+        hosts::check(&self.hosts, &self.zenoh).map_err(at)?;
+        if let Some(raw) = &self.record.raw {
             raw_folder(raw.get_ref())
                 .map_err(|m| at((format!("[record] raw: {m}"), Some(raw.span().start))))?;
         }
-        if !cfg.hosts.is_empty() && cfg.name.is_none() {
+        if !self.hosts.is_empty() && self.name.is_none() {
             return Err(at((
                 "a graph on several hosts needs a `name` both launchers share (e.g. name = \"lab\")"
                     .into(),
-                hosts::first_host(&cfg.hosts),
+                hosts::first_host(&self.hosts),
             )));
         }
-        for h in cfg.hosts.values_mut() {
+        Ok(())
+    }
+
+    /// Every path the config names, relative to the config's folder.
+    fn resolve_paths(&mut self, path: &Path) {
+        for h in self.hosts.values_mut() {
             for c in [&mut h.iceoryx2_config, &mut h.zenoh_config]
                 .into_iter()
                 .flatten()
@@ -422,14 +457,20 @@ impl GraphConfig {
                 *c = resolve(c, path);
             }
         }
-        cfg.world = resolve(&cfg.world, path);
-        match (&mut cfg.replay, cfg.body) {
+        self.world = resolve(&self.world, path);
+    }
+
+    /// A replay's `[replay]` table: there exactly for a replay body, its recording readable.
+    fn check_replay(&mut self, src: &str, path: &Path) -> Result<(), FileError> {
+        match (&mut self.replay, self.body) {
             (None, BodyKind::Replay) => {
-                return Err(bad(
-                    "body = \"replay\" needs a [replay] table naming the raw recording \
+                return Err(FileError {
+                    path: path.to_path_buf(),
+                    line: None,
+                    message: "body = \"replay\" needs a [replay] table naming the raw recording \
                      (raw = \"runs/<graph>/raw\"), or run `somnav replay DIR`"
                         .into(),
-                ));
+                });
             }
             (Some(r), BodyKind::Replay) => {
                 let line = line_of(src, r.span().start);
@@ -463,6 +504,11 @@ impl GraphConfig {
             }
             (None, _) => {}
         }
+        Ok(())
+    }
+
+    /// The world file, and the robot placed in it.
+    fn check_world(&self, src: &str, path: &Path) -> Result<(), FileError> {
         // A world that cannot be used is reported at the config's `world` line, with the
         // world file's own message (which names its line, if the fault is inside it).
         let at_world = |e: FileError| {
@@ -479,9 +525,9 @@ impl GraphConfig {
                 message: format!("world: {e}"),
             }
         };
-        let world = World::load(&cfg.world).map_err(at_world)?;
-        Body::new(world, cfg.robot.clone(), 0).map_err(at_world)?;
-        Ok(cfg)
+        let world = World::load(&self.world).map_err(at_world)?;
+        Body::new(world, self.robot.clone(), 0).map_err(at_world)?;
+        Ok(())
     }
 
     /// The same learning set-up as an in-process run configuration (for the experiment
@@ -499,153 +545,4 @@ impl GraphConfig {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn root() -> PathBuf {
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-    }
-
-    #[test]
-    fn the_two_hosts_config_splits_the_khepera_graph_on_loopback() {
-        let c = GraphConfig::load(&root().join("config/two-hosts.toml")).unwrap();
-        assert_eq!(c.name.as_ref().map(|n| n.get_ref().as_str()), Some("lab"));
-        let robot = crate::hosts::HostPart::of(&c.hosts, "robot").unwrap();
-        assert_eq!(robot.local, [Role::Body, Role::Motor]);
-        assert_eq!(
-            robot.remote,
-            [Role::SensoryMap, Role::QLearner, Role::Logger]
-        );
-        // Loopback only, as every shipped config.
-        for h in c.hosts.values() {
-            for e in h.listen.iter().chain(&h.connect) {
-                assert!(e.get_ref().starts_with("tcp/127.0.0.1:"), "{}", e.get_ref());
-            }
-        }
-        assert_eq!((c.zenoh.discover_ms, c.zenoh.probe_ms), (200, 500));
-    }
-
-    #[test]
-    fn the_khepera_graph_config_loads_and_its_table_is_checked() {
-        let c = GraphConfig::load(&root().join("config/khepera.toml")).unwrap();
-        assert_eq!(c.body, BodyKind::Khepera);
-        assert_eq!(c.khepera.baud, 38_400);
-        assert_eq!(c.mode, Mode::Realtime);
-        let dir = std::env::temp_dir().join(format!("somnav-gck-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let f = dir.join("k.toml");
-        let w = root().join("config/worlds/world1.toml");
-        std::fs::write(
-            &f,
-            format!("body = \"khepera\"\nworld = {w:?}\n[khepera]\nbaud = 4800\n"),
-        )
-        .unwrap();
-        let e = GraphConfig::load(&f).unwrap_err();
-        assert!(e.message.contains("khepera.baud = 4800"), "{e}");
-        // The body's process may be supervised by its name; the other body's may not.
-        std::fs::write(
-            &f,
-            format!(
-                "body = \"khepera\"\nworld = {w:?}\n[processes.khepera]\nrestart = \"always\"\n"
-            ),
-        )
-        .unwrap();
-        assert_eq!(
-            GraphConfig::load(&f).unwrap().process("khepera").restart,
-            Restart::Always
-        );
-        std::fs::write(&f, format!("world = {w:?}\n[processes.khepera]\n")).unwrap();
-        assert!(
-            GraphConfig::load(&f)
-                .unwrap_err()
-                .message
-                .contains("no such process")
-        );
-    }
-
-    #[test]
-    fn the_simulator_graph_config_loads() {
-        let c = GraphConfig::load(&root().join("config/sim.toml")).unwrap();
-        assert_eq!(c.mode, Mode::Lockstep);
-        assert!(c.world.exists());
-        assert_eq!(c.run_config().q_learner, c.q_learner);
-    }
-
-    mod properties {
-        use super::*;
-        use proptest::prelude::*;
-
-        /// Every shipped config: the graphs and the experiment files, with their text.
-        fn shipped() -> Vec<(PathBuf, String)> {
-            let mut out = Vec::new();
-            for dir in ["config", "config/experiments"] {
-                let mut files: Vec<PathBuf> = std::fs::read_dir(root().join(dir))
-                    .unwrap()
-                    .flatten()
-                    .map(|e| e.path())
-                    .filter(|p| p.extension().is_some_and(|e| e == "toml"))
-                    .collect();
-                files.sort();
-                for f in files {
-                    let text = std::fs::read_to_string(&f).unwrap();
-                    out.push((f, text));
-                }
-            }
-            out
-        }
-
-        /// One edit of a text: flip a byte, insert one, delete a run, or repeat a line.
-        fn mutate(text: &str, (op, at, byte, len): (u8, usize, u8, usize)) -> String {
-            let mut b = text.as_bytes().to_vec();
-            let at = at % (b.len() + 1);
-            match op % 4 {
-                0 if at < b.len() => b[at] ^= byte | 1,
-                1 => b.insert(at, byte),
-                2 => {
-                    let end = (at + len).min(b.len());
-                    b.drain(at..end);
-                }
-                _ => {
-                    let line: Vec<u8> = b[at..]
-                        .split(|&c| c == b'\n')
-                        .next()
-                        .unwrap_or(&[])
-                        .to_vec();
-                    b.splice(at..at, line.into_iter().chain([b'\n']));
-                }
-            }
-            String::from_utf8_lossy(&b).into_owned()
-        }
-
-        proptest! {
-            #![proptest_config(ProptestConfig {
-                cases: 400,
-                rng_seed: proptest::test_runner::RngSeed::Fixed(5),
-                failure_persistence: None,
-                ..ProptestConfig::default()
-            })]
-
-            /// Any few edits of any shipped config: the loader answers (a config or an error
-            /// naming the file), it never panics.
-            #[test]
-            fn mutated_shipped_configs_never_panic_the_loaders(
-                which in any::<usize>(),
-                edits in proptest::collection::vec((any::<u8>(), any::<usize>(), any::<u8>(), 1usize..40), 1..6),
-            ) {
-                let all = shipped();
-                let (path, text) = &all[which % all.len()];
-                let mut t = text.clone();
-                for e in edits {
-                    t = mutate(&t, e);
-                }
-                if path.parent().is_some_and(|d| d.ends_with("experiments")) {
-                    if let Err(e) = somnav_experiments::Experiment::parse(&t, path) {
-                        prop_assert_eq!(&e.path, path);
-                    }
-                } else if let Err(e) = GraphConfig::from_text(&t, path) {
-                    prop_assert_eq!(&e.path, path);
-                }
-            }
-        }
-    }
-}
+mod tests;

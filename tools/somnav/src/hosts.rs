@@ -132,53 +132,7 @@ pub fn check(hosts: &BTreeMap<String, HostSpec>, zenoh: &ZenohSpec) -> Result<()
     }
     let mut placed: BTreeMap<Role, &str> = BTreeMap::new();
     for (host, h) in hosts {
-        if h.runs.get_ref().is_empty() {
-            return Err((
-                format!(
-                    "hosts.{host}.runs is empty: a host that runs nothing would wait for ever; \
-                     give it processes or remove it"
-                ),
-                Some(h.runs.span().start),
-            ));
-        }
-        for r in h.runs.get_ref() {
-            let Some(role) = role_named(r.get_ref()) else {
-                let names: Vec<&str> = PLACEABLE.iter().map(|r| r.name()).collect();
-                return Err((
-                    format!(
-                        "hosts.{host}.runs: no process '{}'; a host runs some of {}",
-                        r.get_ref(),
-                        names.join(", ")
-                    ),
-                    Some(r.span().start),
-                ));
-            };
-            if let Some(other) = placed.insert(role, host) {
-                return Err((
-                    format!(
-                        "hosts.{host}.runs: '{}' runs on host '{other}' already; each process \
-                         runs on exactly one host",
-                        r.get_ref()
-                    ),
-                    Some(r.span().start),
-                ));
-            }
-        }
-        if h.zenoh_config.is_some() && !(h.listen.is_empty() && h.connect.is_empty()) {
-            return Err((
-                format!(
-                    "hosts.{host}: zenoh_config is used as it is, so its endpoints go in that \
-                     file; remove listen / connect here"
-                ),
-                Some(h.runs.span().start),
-            ));
-        }
-        for (key, list) in [("listen", &h.listen), ("connect", &h.connect)] {
-            for e in list {
-                endpoint(e.get_ref())
-                    .map_err(|m| (format!("hosts.{host}.{key}: {m}"), Some(e.span().start)))?;
-            }
-        }
+        check_host(host, h, &mut placed)?;
     }
     // The control loop must run whole: a role nobody runs stops the ring. (The logger may
     // be left out: the run is then unrecorded.)
@@ -208,6 +162,63 @@ pub fn check(hosts: &BTreeMap<String, HostSpec>, zenoh: &ZenohSpec) -> Result<()
                 ),
                 Some(h.runs.span().start),
             ));
+        }
+    }
+    Ok(())
+}
+
+/// One host's table: what it runs (each process once over all hosts, in `placed`) and its
+/// endpoints.
+fn check_host<'a>(
+    host: &'a str,
+    h: &HostSpec,
+    placed: &mut BTreeMap<Role, &'a str>,
+) -> Result<(), SplitError> {
+    if h.runs.get_ref().is_empty() {
+        return Err((
+            format!(
+                "hosts.{host}.runs is empty: a host that runs nothing would wait for ever; \
+                 give it processes or remove it"
+            ),
+            Some(h.runs.span().start),
+        ));
+    }
+    for r in h.runs.get_ref() {
+        let Some(role) = role_named(r.get_ref()) else {
+            let names: Vec<&str> = PLACEABLE.iter().map(|r| r.name()).collect();
+            return Err((
+                format!(
+                    "hosts.{host}.runs: no process '{}'; a host runs some of {}",
+                    r.get_ref(),
+                    names.join(", ")
+                ),
+                Some(r.span().start),
+            ));
+        };
+        if let Some(other) = placed.insert(role, host) {
+            return Err((
+                format!(
+                    "hosts.{host}.runs: '{}' runs on host '{other}' already; each process \
+                     runs on exactly one host",
+                    r.get_ref()
+                ),
+                Some(r.span().start),
+            ));
+        }
+    }
+    if h.zenoh_config.is_some() && !(h.listen.is_empty() && h.connect.is_empty()) {
+        return Err((
+            format!(
+                "hosts.{host}: zenoh_config is used as it is, so its endpoints go in that \
+                 file; remove listen / connect here"
+            ),
+            Some(h.runs.span().start),
+        ));
+    }
+    for (key, list) in [("listen", &h.listen), ("connect", &h.connect)] {
+        for e in list {
+            endpoint(e.get_ref())
+                .map_err(|m| (format!("hosts.{host}.{key}: {m}"), Some(e.span().start)))?;
         }
     }
     Ok(())

@@ -1,15 +1,19 @@
-//! The launcher of the somnav process graph: what one launcher owns ([`claim`]), its config
-//! schema ([`graph_config`]), the plan each process gets its node of ([`plan`]), starting and stopping processes ([`launch`]), one slot per
-//! process and its restart policy ([`supervise`]), which process holds a stalled step
-//! ([`progress`]), the run loop ([`run`]), a graph split over hosts ([`hosts`]) and the bridge between them ([`bridge`]), the clients of a
-//! running graph ([`client`]: status, swap) and a swap asked on a host without the body
-//! ([`swap_relay`]), and the graph printed from the topology table
-//! ([`graph_view`]), what a raw recording holds ([`raw_info`]) and the config that replays
-//! it ([`replay_config`]).
+//! The launcher of the somnav process graph: its command line ([`cli`]), the subcommands that
+//! only look ([`commands`]: check, graph, layout, raw) and the run resolved before it starts
+//! ([`start`]); what one launcher owns ([`claim`]), its config schema ([`graph_config`]), the
+//! plan each process gets its node of ([`plan`]), starting and stopping processes
+//! ([`launch`]), one slot per process and its restart policy ([`supervise`]), which process
+//! holds a stalled step ([`progress`]), the run loop ([`run`]), a graph split over hosts
+//! ([`hosts`]) and the bridge between them ([`bridge`]), the clients of a running graph
+//! ([`client`]: status, swap) and a swap asked on a host without the body ([`swap_relay`]),
+//! the graph printed from the topology table ([`graph_view`]), what a raw recording holds
+//! ([`raw_info`]) and the config that replays it ([`replay_config`]).
 
 pub mod bridge;
 pub mod claim;
+pub mod cli;
 pub mod client;
+pub mod commands;
 pub mod graph_config;
 pub mod graph_view;
 pub mod hosts;
@@ -20,6 +24,7 @@ pub mod progress;
 pub mod raw_info;
 pub mod replay_config;
 pub mod run;
+pub mod start;
 pub mod step_log;
 pub mod supervise;
 pub mod swap_relay;

@@ -273,64 +273,80 @@ pub(super) fn check_nodes(
             ));
         }
         seen.push(name);
-        let spec = n.spec();
-        let key = |k: &str| format!("[[node]] {name} {k}");
-        let limit = |m: String| (m, at);
-        limits::real(&key("window_s"), spec.window_s, 0.1, DAY_S, "seconds").map_err(limit)?;
-        limits::whole(&key("backoff_ms"), spec.backoff_ms, 0, 60_000, "ms").map_err(limit)?;
-        limits::whole(&key("max_restarts"), spec.max_restarts, 0, 1000, "restarts")
-            .map_err(limit)?;
-        if n.command
-            .get_ref()
-            .first()
-            .is_none_or(|p| p.trim().is_empty())
-        {
-            return Err((
-                format!("[[node]] {name}: command is empty; give the program and its arguments"),
-                Some(n.command.span().start),
-            ));
-        }
-        if !cfg.hosts.is_empty() {
-            return Err((
-                format!(
-                    "[[node]] {name}: a graph over several hosts takes no [[node]] yet (which \
-                     host would run it?); run it on one host with `somnav run`"
-                ),
-                at,
-            ));
-        }
-        for r in &n.reads {
-            if topology::link(r.get_ref()).is_none_or(|l| l.pattern != Pattern::PubSub) {
-                return Err((
-                    format!(
-                        "[[node]] {name} reads: '{}' is no topic of the graph; the topics are {}",
-                        r.get_ref(),
-                        pubsub_topics().join(", ")
-                    ),
-                    Some(r.span().start),
-                ));
-            }
-        }
-        for w in &n.writes {
-            let t = w.get_ref();
-            let ok = graph_name(t).is_ok() && topology::link(t).is_none() && !t.ends_with("wake");
-            if !ok {
-                return Err((
-                    format!(
-                        "[[node]] {name} writes: '{t}' is {}; a node writes topics of its own \
-                         (letters, digits, '-', '_'), the graph's have their writers",
-                        if topology::link(t).is_some() {
-                            "a topic of the graph"
-                        } else {
-                            "no topic name"
-                        }
-                    ),
-                    Some(w.span().start),
-                ));
-            }
-        }
+        check_node(cfg, n, name, at)?;
+        check_node_topics(n, name)?;
     }
     check_subscriber_limits(cfg)
+}
+
+/// One `[[node]]`'s supervision ranges and command, and that its graph runs on one machine.
+fn check_node(
+    cfg: &GraphConfig,
+    n: &NodeSpec,
+    name: &str,
+    at: Option<usize>,
+) -> Result<(), (String, Option<usize>)> {
+    let spec = n.spec();
+    let key = |k: &str| format!("[[node]] {name} {k}");
+    let limit = |m: String| (m, at);
+    limits::real(&key("window_s"), spec.window_s, 0.1, DAY_S, "seconds").map_err(limit)?;
+    limits::whole(&key("backoff_ms"), spec.backoff_ms, 0, 60_000, "ms").map_err(limit)?;
+    limits::whole(&key("max_restarts"), spec.max_restarts, 0, 1000, "restarts").map_err(limit)?;
+    if n.command
+        .get_ref()
+        .first()
+        .is_none_or(|p| p.trim().is_empty())
+    {
+        return Err((
+            format!("[[node]] {name}: command is empty; give the program and its arguments"),
+            Some(n.command.span().start),
+        ));
+    }
+    if !cfg.hosts.is_empty() {
+        return Err((
+            format!(
+                "[[node]] {name}: a graph over several hosts takes no [[node]] yet (which \
+                 host would run it?); run it on one host with `somnav run`"
+            ),
+            at,
+        ));
+    }
+    Ok(())
+}
+
+/// One `[[node]]`'s topics: it reads topics of the graph, and writes topics of its own.
+fn check_node_topics(n: &NodeSpec, name: &str) -> Result<(), (String, Option<usize>)> {
+    for r in &n.reads {
+        if topology::link(r.get_ref()).is_none_or(|l| l.pattern != Pattern::PubSub) {
+            return Err((
+                format!(
+                    "[[node]] {name} reads: '{}' is no topic of the graph; the topics are {}",
+                    r.get_ref(),
+                    pubsub_topics().join(", ")
+                ),
+                Some(r.span().start),
+            ));
+        }
+    }
+    for w in &n.writes {
+        let t = w.get_ref();
+        let ok = graph_name(t).is_ok() && topology::link(t).is_none() && !t.ends_with("wake");
+        if !ok {
+            return Err((
+                format!(
+                    "[[node]] {name} writes: '{t}' is {}; a node writes topics of its own \
+                     (letters, digits, '-', '_'), the graph's have their writers",
+                    if topology::link(t).is_some() {
+                        "a topic of the graph"
+                    } else {
+                        "no topic name"
+                    }
+                ),
+                Some(w.span().start),
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// Refuses a graph whose programs would read one topic more often than its iceoryx2 service
@@ -381,221 +397,4 @@ fn pubsub_topics() -> Vec<&'static str> {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use std::path::{Path, PathBuf};
-
-    fn root() -> PathBuf {
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-    }
-
-    #[test]
-    fn process_tables_are_checked() {
-        let dir = std::env::temp_dir().join(format!("somnav-gc-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let f = dir.join("g.toml");
-        let w = root().join("config/worlds/world1.toml");
-        std::fs::write(
-            &f,
-            format!(
-                "world = {:?}\n[processes.q-learner]\nrestart = \"always\"\n",
-                w
-            ),
-        )
-        .unwrap();
-        let c = GraphConfig::load(&f).unwrap();
-        assert_eq!(c.process("q-learner").restart, Restart::Always);
-        assert_eq!(c.process("sim"), ProcessSpec::default());
-        std::fs::write(&f, format!("world = {:?}\n[processes.logr]\n", w)).unwrap();
-        let e = GraphConfig::load(&f).unwrap_err();
-        assert!(e.message.contains("no such process"), "{e}");
-        std::fs::write(
-            &f,
-            format!(
-                "world = {:?}\n[processes.sim]\nrestart = \"sometimes\"\n",
-                w
-            ),
-        )
-        .unwrap();
-        let e = GraphConfig::load(&f).unwrap_err();
-        assert_eq!(e.line, Some(3), "{e}");
-    }
-
-    #[test]
-    fn a_role_may_be_a_program_of_the_users_and_its_table_is_checked() {
-        let c = GraphConfig::load(&root().join("config/braitenberg.toml")).unwrap();
-        let e = c.externals();
-        assert_eq!(
-            e.get("q-learner"),
-            Some(&External {
-                command: vec![
-                    "python3".into(),
-                    "tools/python-examples/braitenberg.py".into()
-                ],
-                reads: vec!["sensor_frame"],
-                writes: Vec::new(),
-                node: false,
-            })
-        );
-        assert_eq!(e.len(), 1);
-        assert_eq!(c.process("q-learner").restart, Restart::OnFailure);
-        let w = root().join("config/worlds/world1.toml");
-        let bad = |table: &str| {
-            let text = format!("world = {w:?}\n{table}");
-            GraphConfig::from_text(&text, Path::new("g.toml")).unwrap_err()
-        };
-        for (table, line, want) in [
-            ("[processes.q-learner]\ncommand = []\n", 3, "command: empty"),
-            (
-                "[processes.logger]\ncommand = [\"x\"]\n",
-                3,
-                "only a role of the control loop (sim, sensory-map, q-learner, motor)",
-            ),
-            (
-                "[processes.q-learner]\ncommand = [\"x\"]\nreads = [\"frames\"]\n",
-                4,
-                "'frames' is no topic of the graph; the topics are sensor_frame, percept",
-            ),
-            (
-                "[processes.q-learner]\ncommand = [\"x\"]\nreads = [\"swap\"]\n",
-                4,
-                "'swap' is no topic",
-            ),
-            (
-                "[processes.q-learner]\ncommand = [\"x\"]\nreads = [\"action\"]\n",
-                4,
-                "'action' is the q-learner's own output",
-            ),
-            (
-                "[processes.sim]\ncommand = [\"x\"]\nreads = [\"event\"]\n",
-                4,
-                "a body reads its wheel commands only",
-            ),
-            (
-                "[processes.motor]\nreads = [\"event\"]\n",
-                3,
-                "only for a program of yours",
-            ),
-        ] {
-            let e = bad(table);
-            assert!(e.message.contains(want), "{table}: {e}");
-            assert_eq!(e.line, Some(line), "{table}: {e}");
-        }
-        // A body of the user's, with nothing else to read, is fine.
-        let text = format!("world = {w:?}\n[processes.sim]\ncommand = [\"./my-robot\"]\n");
-        let c = GraphConfig::from_text(&text, Path::new("g.toml")).unwrap();
-        assert_eq!(c.externals()["sim"].command, ["./my-robot"]);
-    }
-
-    #[test]
-    fn a_node_beside_the_graph_is_declared_and_checked() {
-        let w = root().join("config/worlds/world1.toml");
-        let text = format!(
-            "world = {w:?}\n[[node]]\nname = \"watch\"\ncommand = [\"python3\", \"w.py\"]\n\
-             reads = [\"sensor_frame\", \"action\"]\nwrites = [\"my_marks\"]\n"
-        );
-        let c = GraphConfig::from_text(&text, Path::new("g.toml")).unwrap();
-        let e = &c.externals()["watch"];
-        assert!(e.node);
-        assert_eq!(e.reads, ["sensor_frame", "action"]);
-        assert_eq!(e.writes, ["my_marks"]);
-        assert_eq!(c.node_spec("watch").restart, Restart::OnFailure);
-        let bad = |node: &str| {
-            let text = format!("world = {w:?}\n[[node]]\n{node}");
-            GraphConfig::from_text(&text, Path::new("g.toml")).unwrap_err()
-        };
-        for (node, line, want) in [
-            (
-                "name = \"motor\"\ncommand = [\"x\"]\n",
-                3,
-                "taken (by a process",
-            ),
-            (
-                "name = \"a b\"\ncommand = [\"x\"]\n",
-                3,
-                "'a b' is no graph name",
-            ),
-            ("name = \"n\"\ncommand = []\n", 4, "command is empty"),
-            (
-                "name = \"n\"\ncommand = [\"x\"]\nreads = [\"frames\"]\n",
-                5,
-                "'frames' is no topic of the graph",
-            ),
-            (
-                "name = \"n\"\ncommand = [\"x\"]\nwrites = [\"action\"]\n",
-                5,
-                "'action' is a topic of the graph",
-            ),
-            ("name = \"n\"\n", 2, "missing field `command`"),
-        ] {
-            let e = bad(node);
-            assert!(e.message.contains(want), "{node}: {e}");
-            assert_eq!(e.line, Some(line), "{node}: {e}");
-        }
-        let twice = format!(
-            "world = {w:?}\n[[node]]\nname = \"n\"\ncommand = [\"x\"]\n\
-             [[node]]\nname = \"n\"\ncommand = [\"y\"]\n"
-        );
-        let e = GraphConfig::from_text(&twice, Path::new("g.toml")).unwrap_err();
-        assert_eq!(e.line, Some(6), "{e}");
-    }
-
-    #[test]
-    fn more_readers_of_a_topic_than_its_service_holds_are_refused_at_the_node_past_the_limit() {
-        let dir = std::env::temp_dir().join(format!("somnav-gc-subs-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let f = dir.join("g.toml");
-        let w = root().join("config/worlds/world1.toml");
-        let nodes = |n: usize| {
-            (0..n)
-                .map(|k| {
-                    format!(
-                        "[[node]]\nname = \"w{k}\"\ncommand = [\"true\"]\nreads = [\"action\"]\n"
-                    )
-                })
-                .collect::<String>()
-        };
-        // `action`: the motor, the logger, a client, the bridge and the recorder read it; 3
-        // nodes fit.
-        std::fs::write(&f, format!("world = {w:?}\n{}", nodes(3))).unwrap();
-        if let Err(e) = GraphConfig::load(&f) {
-            panic!("{e}");
-        }
-        std::fs::write(&f, format!("world = {w:?}\n{}", nodes(10))).unwrap();
-        let e = GraphConfig::load(&f).unwrap_err();
-        // The fourth node's `reads`: line 1 is the world, each node 4 lines.
-        assert_eq!(e.line, Some(1 + 4 * 3 + 4), "{e}");
-        assert!(
-            e.message
-                .contains("'action' would have more than 8 readers"),
-            "{e}"
-        );
-        assert!(e.message.contains("4 programs of yours"), "{e}");
-    }
-
-    #[test]
-    fn a_raw_folder_that_cannot_be_one_is_refused_at_its_line() {
-        let dir = std::env::temp_dir().join(format!("somnav-gc-raw-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let f = dir.join("g.toml");
-        let w = root().join("config/worlds/world1.toml");
-        for (raw, said) in [
-            ("", "an empty path"),
-            ("/dev/null/x", "/dev/null is a file"),
-            (f.to_str().unwrap(), "is a file, not a folder"),
-        ] {
-            std::fs::write(&f, format!("world = {w:?}\n[record]\nraw = {raw:?}\n")).unwrap();
-            let e = GraphConfig::load(&f).unwrap_err();
-            assert_eq!(e.line, Some(3), "{e}");
-            assert!(
-                e.message.contains("[record] raw: ") && e.message.contains(said),
-                "{e}"
-            );
-        }
-        let fine = dir.join("new/raw");
-        std::fs::write(&f, format!("world = {w:?}\n[record]\nraw = {fine:?}\n")).unwrap();
-        if let Err(e) = GraphConfig::load(&f) {
-            panic!("{e}");
-        }
-    }
-}
+mod tests;

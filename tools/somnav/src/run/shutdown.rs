@@ -72,8 +72,21 @@ pub(super) fn shut_down(
     let secs = started.elapsed().as_secs_f64();
     let done = log.step();
     events.info(done, &format!("the graph stops after {done} steps"));
-    // A process of the loop that fails at the stop could not save what it learnt (its
-    // reason, with where its last good checkpoint is, is above): the run fails with it.
+    let unsaved = stop_loop(slots, events, done);
+    let has_logger = logger_catches_up(args, slots, logged, events, done)?;
+    let mut observers = stop(slots, |s| s.role == Role::Logger, LOGGER_GRACE);
+    // The recorder last: it records the others' last words (the logger's tally too).
+    observers.extend(stop(slots, |s| s.role == Role::Recorder, GRACE));
+    say_counts(log, slots, has_logger.then_some(logged), secs);
+    let failure = observers_end(observers).or(unsaved);
+    close_viewer(&args.state_dir);
+    Ok(failure)
+}
+
+/// Stops the processes of the loop. One that fails at the stop could not save what it
+/// learnt (its reason, with where its last good checkpoint is, is above): the run fails with
+/// it.
+fn stop_loop(slots: &mut [Slot], events: &Events, done: u64) -> Option<String> {
     let mut unsaved = None;
     for (name, status) in stop(slots, |s| !s.role.observes(), GRACE) {
         match status {
@@ -86,32 +99,47 @@ pub(super) fn shut_down(
             None => events.warn(done, &format!("{name} did not stop in time and was killed")),
         }
     }
-    let logger = slots.iter_mut().find(|s| s.role == Role::Logger);
-    let has_logger = logger.is_some();
-    if let Some(l) = logger {
-        // A logger that died and waits out its restart backoff is started now: it gives the
-        // segment its predecessor left cut its footer, so the recording ends whole.
-        if l.restarting() || l.exited().is_some() {
-            let from = logged.total().last_step + 1;
-            match launch::spawn(l.role, l.body, args, true, from) {
-                Ok(child) => {
-                    l.state = State::Up(child);
-                    events.info(done, "restarted the logger for the end of the recording");
-                }
-                Err(e) => events.warn(done, &format!("cannot restart the logger: {e}")),
+    unsaved
+}
+
+/// Waits (5 s at most) for the logger to record up to step `done`, restarting one that is
+/// down so the recording ends whole; whether the graph has a logger.
+fn logger_catches_up(
+    args: &LaunchArgs,
+    slots: &mut [Slot],
+    logged: &mut LoggerWatch,
+    events: &Events,
+    done: u64,
+) -> anyhow::Result<bool> {
+    let Some(l) = slots.iter_mut().find(|s| s.role == Role::Logger) else {
+        return Ok(false);
+    };
+    // A logger that died and waits out its restart backoff is started now: it gives the
+    // segment its predecessor left cut its footer, so the recording ends whole.
+    if l.restarting() || l.exited().is_some() {
+        let from = logged.total().last_step + 1;
+        match launch::spawn(l.role, l.body, args, true, from) {
+            Ok(child) => {
+                l.state = State::Up(child);
+                events.info(done, "restarted the logger for the end of the recording");
             }
-        }
-        // Its count goes with its publisher once it exits: wait for it first.
-        let deadline = Instant::now() + Duration::from_secs(5);
-        while logged.total().last_step < done && Instant::now() < deadline && l.alive() {
-            if let Some(s) = logged.inbox.recv_timeout(Duration::from_millis(50))? {
-                logged.last = s;
-            }
+            Err(e) => events.warn(done, &format!("cannot restart the logger: {e}")),
         }
     }
-    let mut logger_end = stop(slots, |s| s.role == Role::Logger, LOGGER_GRACE);
-    // The recorder last: it records the others' last words (the logger's tally too).
-    logger_end.extend(stop(slots, |s| s.role == Role::Recorder, GRACE));
+    // Its count goes with its publisher once it exits: wait for it first.
+    let deadline = Instant::now() + Duration::from_secs(5);
+    while logged.total().last_step < done && Instant::now() < deadline && l.alive() {
+        if let Some(s) = logged.inbox.recv_timeout(Duration::from_millis(50))? {
+            logged.last = s;
+        }
+    }
+    Ok(true)
+}
+
+/// The run's counts on stderr: steps, rate, restarts, gaps, garbage, and what the logger
+/// recorded (if the graph has one).
+fn say_counts(log: &StepLog, slots: &[Slot], logged: Option<&mut LoggerWatch>, secs: f64) {
+    let done = log.step();
     eprintln!(
         "\rsomnav: graph step {done} after {secs:.1} s ({:.0} steps/s), {} restarts; the \
          launcher saw {} steps, missed {} in {} gaps",
@@ -129,7 +157,7 @@ pub(super) fn shut_down(
             log.refused
         );
     }
-    if has_logger {
+    if let Some(logged) = logged {
         let t = logged.total();
         eprintln!(
             "somnav: the logger recorded the frames of {} steps and missed {} (to step {}), \
@@ -138,8 +166,12 @@ pub(super) fn shut_down(
             t.steps, t.gaps, t.last_step, t.decisions_missed, logged.restarts
         );
     }
-    let mut failure = unsaved;
-    for (name, status) in logger_end {
+}
+
+/// How the logger and the recorder ended: what their recordings may lack, if either failed.
+fn observers_end(ends: Vec<(&'static str, Option<std::process::ExitStatus>)>) -> Option<String> {
+    let mut failure = None;
+    for (name, status) in ends {
         let what = if name == "recorder" {
             "the raw recording"
         } else {
@@ -159,8 +191,7 @@ pub(super) fn shut_down(
         eprintln!("somnav: {f}");
         failure = Some(f);
     }
-    close_viewer(&args.state_dir);
-    Ok(failure)
+    failure
 }
 
 /// Ends the viewer the logger spawned for this run, unless the config keeps it open.

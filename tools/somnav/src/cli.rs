@@ -1,0 +1,198 @@
+//! The launcher's command line: every subcommand and option, with the help text `somnav
+//! --help` prints (clap derives it from these doc comments).
+
+use crate::graph_config::BodyKind;
+use clap::{Parser, Subcommand};
+use std::path::PathBuf;
+
+/// `somnav`: its one subcommand.
+#[derive(Parser)]
+#[command(version, about = "Run the somnav process graph")]
+pub struct Cli {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+// Parsed once per process: the size of its largest variant is of no account.
+#[allow(clippy::large_enum_variant)]
+/// The subcommands.
+#[derive(Subcommand)]
+pub enum Command {
+    /// Start every process of the graph and run it until --steps or Ctrl-C.
+    Run {
+        /// The graph config.
+        #[arg(default_value = "config/sim.toml")]
+        config: PathBuf,
+        #[command(flatten)]
+        opts: RunOpts,
+    },
+    /// Re-simulate a raw recording (`somnav run --raw DIR`): its frames fed into the graph
+    /// again with its config and seed (`body = "replay"`); every decision is checked against
+    /// the recorded one, and the final checkpoints against the recorded run's. With `--follow
+    /// log` the recorded actions are executed instead and the learners learn from the log.
+    Replay {
+        /// The raw recording's folder.
+        dir: PathBuf,
+        /// Feed the frames as they came (`recorded`) instead of as fast as the graph answers.
+        #[arg(long, value_enum, default_value = "lockstep")]
+        pace: PaceArg,
+        /// Who chooses the actions: the graph (re-simulation, checked against the log) or the
+        /// log (off-policy learning from it).
+        #[arg(long, value_enum, default_value = "graph")]
+        follow: FollowArg,
+        /// With `--follow log`: the learners to train, as the `[sensory_map]`, `[q_learner]`
+        /// and `[learning]` tables of this graph config (absent ones: the defaults), in place
+        /// of the recorded run's.
+        #[arg(long)]
+        learners: Option<PathBuf>,
+        #[command(flatten)]
+        opts: RunOpts,
+    },
+    /// Show the running graphs (or one): processes, pids, restarts, step rate, last metrics.
+    Status {
+        /// Only this graph.
+        #[arg(long)]
+        graph: Option<String>,
+    },
+    /// Replace the body of a running graph (the simulator or the Khepera): the sensory map and
+    /// the Q-learner keep running with what they learnt.
+    Swap {
+        /// The new body.
+        body: BodyKind,
+        /// The graph (default: the only one running).
+        #[arg(long)]
+        graph: Option<String>,
+    },
+    /// Look into a raw recording (`somnav run --raw DIR`).
+    Raw {
+        #[command(subcommand)]
+        command: RawCommand,
+    },
+    /// Check a graph config and exit: 0 if it can run, 2 with the reason if not.
+    Check {
+        /// The graph config.
+        config: PathBuf,
+    },
+    /// Print the graph a config runs: its processes in start order, the readers each waits
+    /// for, every topic with its writers and readers (from the topology table).
+    Graph {
+        /// The graph config.
+        #[arg(default_value = "config/sim.toml")]
+        config: PathBuf,
+        /// Print Graphviz `dot` instead (e.g. `somnav graph --dot | dot -Tpng -o graph.png`).
+        #[arg(long, conflicts_with = "json")]
+        dot: bool,
+        /// Print the plan as JSON instead: every process's node, as the process receives it
+        /// (`$SOMNAV_PLAN`).
+        #[arg(long)]
+        json: bool,
+        /// Whether a logger runs (it does unless `somnav run --no-record`).
+        #[arg(long)]
+        no_logger: bool,
+    },
+    /// Print the graph's contract for programs in other languages: every payload's size,
+    /// alignment, fields (offset, type) and iceoryx2 type name, the constants, the tags'
+    /// values and the topology table (the Python mirrors are checked against it).
+    Layout {
+        /// As JSON (the one format there is; the flag says so where it is used).
+        #[arg(long, required = true)]
+        json: bool,
+    },
+}
+
+/// How a graph runs: `somnav run` and `somnav replay` take the same options.
+#[derive(clap::Args)]
+pub struct RunOpts {
+    /// Stop when the graph's step number reaches this (default: run until Ctrl-C).
+    #[arg(long)]
+    pub steps: Option<u64>,
+    /// Seed of the run (overrides the config's).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Name of the graph (the prefix of its services); default: unique per launch.
+    #[arg(long)]
+    pub graph: Option<String>,
+    /// Write metrics.csv (the experiment runner's format) into this folder at the end.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Folder for the learned state (default: <runs-dir>/<graph>/state).
+    #[arg(long)]
+    pub state_dir: Option<PathBuf>,
+    /// Where a run's default state and recording go: <runs-dir>/<graph>/.
+    #[arg(long, env = "SOMNAV_RUNS_DIR", default_value = "runs")]
+    pub runs_dir: PathBuf,
+    /// Start the learning processes from the checkpoints in the state folder.
+    #[arg(long)]
+    pub resume: bool,
+    /// Record the run to this .rrd file (default: <runs-dir>/<graph>/run.rrd).
+    #[arg(long)]
+    pub record: Option<PathBuf>,
+    /// Record nothing (no logger, unless --connect).
+    #[arg(long, conflicts_with = "record")]
+    pub no_record: bool,
+    /// Also record every message of the graph, raw, into this folder: one stock iceoryx2
+    /// record file per service (`somnav raw info DIR`; default: the config's `[record]
+    /// raw`, else none).
+    #[arg(long)]
+    pub raw: Option<PathBuf>,
+    /// Also stream to a running Rerun viewer at this gRPC URL
+    /// (e.g. rerun+http://127.0.0.1:9876/proxy).
+    #[arg(long)]
+    pub connect: Option<String>,
+    /// Also start a Rerun viewer (`rerun` on PATH; where it listens: the config's
+    /// `[logger]`, loopback by default) and stream to it.
+    #[arg(long, conflicts_with = "connect")]
+    pub spawn: bool,
+    /// For a graph on several hosts: which `[hosts.<name>]` this machine is; its launcher
+    /// starts that host's processes and the bridge to the others.
+    #[arg(long)]
+    pub host: Option<String>,
+    /// Hold the graph once this step is complete: the simulator executes no command after
+    /// this step's until the file of --pause-until exists (for a script or a test that acts
+    /// on a lockstep graph at a known step, however fast it runs).
+    #[arg(long, requires = "pause_until")]
+    pub pause_at: Option<u64>,
+    /// The file whose existence ends the pause of --pause-at.
+    #[arg(long, requires = "pause_at")]
+    pub pause_until: Option<PathBuf>,
+}
+
+/// `somnav replay --follow`.
+#[derive(Clone, Copy, clap::ValueEnum)]
+pub enum FollowArg {
+    /// The graph decides; each decision is checked against the recorded one.
+    Graph,
+    /// The recorded actions are executed; the learners learn from the log.
+    Log,
+}
+
+/// `somnav replay --pace`.
+#[derive(Clone, Copy, clap::ValueEnum)]
+pub enum PaceArg {
+    /// As fast as the graph answers.
+    Lockstep,
+    /// Each frame no earlier than it came.
+    Recorded,
+}
+
+/// `somnav raw ...`.
+#[derive(Subcommand)]
+pub enum RawCommand {
+    /// What it holds: each service's records, step range, span, gaps and torn ends.
+    Info {
+        /// The recording's folder.
+        dir: PathBuf,
+    },
+    /// Write each service as a CSV table (`<out>/<topic>.csv`).
+    Export {
+        /// The recording's folder.
+        dir: PathBuf,
+        /// As CSV (the one format there is; the flag says so where it is used).
+        #[arg(long, required = true)]
+        csv: bool,
+        /// Where the tables go (default: `<dir>/csv`).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+}

@@ -1,0 +1,172 @@
+//! The subcommands that look at a config or a recording and start nothing: `somnav check`,
+//! `graph`, `layout` and `raw`. Each prints its answer and says by its exit code whether it
+//! holds (0), or why not (2: the input is no config or no recording).
+
+use crate::cli::RawCommand;
+use crate::graph_config::{self, GraphConfig};
+use crate::launch::LaunchArgs;
+use crate::{graph_view, hosts, plan, raw_info};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+/// `somnav check CONFIG`: 0 and one line per node of the plan if it can run, 2 and the
+/// reason (file:line, the fix) if not.
+pub fn check(config: &Path) -> ExitCode {
+    let cfg = match GraphConfig::load(config) {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    if cfg.hosts.is_empty() {
+        println!(
+            "{}: ok; its plan (somnav graph {} --json: all of it):",
+            config.display(),
+            config.display()
+        );
+        for n in graph_args(config, &cfg, true).plan(&cfg) {
+            println!("  {}", n.line());
+        }
+    } else {
+        println!("{}: ok ({})", config.display(), host_parts(&cfg).join("; "));
+    }
+    ExitCode::SUCCESS
+}
+
+/// Where each process of a graph on several hosts runs; every host also runs its launcher
+/// and a bridge.
+fn host_parts(cfg: &GraphConfig) -> Vec<String> {
+    cfg.hosts
+        .iter()
+        .map(|(name, h)| {
+            let runs: Vec<&str> = h
+                .runs
+                .get_ref()
+                .iter()
+                .map(|r| match hosts::role_named(r.get_ref()) {
+                    Some(role) => graph_config::process_name(role, cfg.body),
+                    None => r.get_ref().as_str(),
+                })
+                .collect();
+            format!("{name}: {} + bridge", runs.join(", "))
+        })
+        .collect()
+}
+
+/// How `somnav graph` prints the plan.
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+pub enum GraphFormat {
+    /// Processes in start order, the readers each waits for, every topic's writers and readers.
+    Text,
+    /// Graphviz `dot`.
+    Dot,
+    /// The plan whole, every node as its process receives it.
+    Json,
+}
+
+/// `somnav graph CONFIG`: the plan of a run of it with the logger or without.
+pub fn graph(config: &Path, format: GraphFormat, logger: bool) -> ExitCode {
+    let cfg = match GraphConfig::load(config) {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let args = graph_args(config, &cfg, logger);
+    match format {
+        GraphFormat::Json => {
+            let plan = serde_json::json!({
+                "graph": args.graph,
+                "config": args.config,
+                "nodes": args.plan(&cfg),
+            });
+            println!("{plan:#}");
+        }
+        GraphFormat::Dot => print!("{}", graph_view::dot(&cfg, &args)),
+        GraphFormat::Text => print!("{}", graph_view::text(&cfg, &args)),
+    }
+    ExitCode::SUCCESS
+}
+
+/// `somnav layout --json`: the payloads' contract for programs in other languages.
+pub fn layout() -> ExitCode {
+    let c = somnav_node::payload::layout::contract();
+    match serde_json::to_string_pretty(&c) {
+        Ok(text) => {
+            println!("{text}");
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: cannot write the contract as JSON: {e}");
+            ExitCode::from(1)
+        }
+    }
+}
+
+/// 0 if no file of a raw recording failed, else 1.
+fn every_file_read(bad: &[somnav_interfaces::FileError]) -> ExitCode {
+    if bad.is_empty() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    }
+}
+
+/// `somnav raw info` / `export`: 0 if every file was read, 1 if any was not, 2 if the folder
+/// is no raw recording.
+pub fn raw(command: RawCommand) -> ExitCode {
+    match command {
+        RawCommand::Info { dir } => match raw_info::summarize(&dir) {
+            Ok(s) => {
+                print!("{}", raw_info::text(&dir, &s));
+                every_file_read(&s.bad)
+            }
+            Err(e) => {
+                eprintln!("error: {e}");
+                ExitCode::from(2)
+            }
+        },
+        RawCommand::Export { dir, csv: _, out } => {
+            let out = out.unwrap_or_else(|| dir.join("csv"));
+            match raw_info::export_csv(&dir, &out) {
+                Ok(raw_info::Exported { tables, bad }) => {
+                    for (path, rows) in &tables {
+                        println!("{} ({rows} rows)", path.display());
+                    }
+                    for e in &bad {
+                        eprintln!("error: {e}");
+                    }
+                    every_file_read(&bad)
+                }
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    ExitCode::from(2)
+                }
+            }
+        }
+    }
+}
+
+/// The launch arguments `somnav graph` and `somnav check` describe (a run's defaults).
+fn graph_args(config: &Path, cfg: &GraphConfig, logger: bool) -> LaunchArgs {
+    LaunchArgs {
+        config: config.to_path_buf(),
+        graph: "<graph>".into(),
+        seed: cfg.seed,
+        state_dir: PathBuf::from("runs/<graph>/state"),
+        logger,
+        record: None,
+        viewer: None,
+        raw: cfg.record.raw.as_ref().map(|r| r.get_ref().clone()),
+        last_step: None,
+        pause: None,
+        part: None,
+        externals: cfg.externals(),
+        progress: true,
+        affinity: cfg.ipc.affinity,
+        tables: plan::tables(&cfg.source, config).unwrap_or_default(),
+        source: cfg.source.clone(),
+    }
+}

@@ -1,0 +1,146 @@
+use super::*;
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+#[test]
+fn the_two_hosts_config_splits_the_khepera_graph_on_loopback() {
+    let c = GraphConfig::load(&root().join("config/two-hosts.toml")).unwrap();
+    assert_eq!(c.name.as_ref().map(|n| n.get_ref().as_str()), Some("lab"));
+    let robot = crate::hosts::HostPart::of(&c.hosts, "robot").unwrap();
+    assert_eq!(robot.local, [Role::Body, Role::Motor]);
+    assert_eq!(
+        robot.remote,
+        [Role::SensoryMap, Role::QLearner, Role::Logger]
+    );
+    // Loopback only, as every shipped config.
+    for h in c.hosts.values() {
+        for e in h.listen.iter().chain(&h.connect) {
+            assert!(e.get_ref().starts_with("tcp/127.0.0.1:"), "{}", e.get_ref());
+        }
+    }
+    assert_eq!((c.zenoh.discover_ms, c.zenoh.probe_ms), (200, 500));
+}
+
+#[test]
+fn the_khepera_graph_config_loads_and_its_table_is_checked() {
+    let c = GraphConfig::load(&root().join("config/khepera.toml")).unwrap();
+    assert_eq!(c.body, BodyKind::Khepera);
+    assert_eq!(c.khepera.baud, 38_400);
+    assert_eq!(c.mode, Mode::Realtime);
+    let dir = std::env::temp_dir().join(format!("somnav-gck-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let f = dir.join("k.toml");
+    let w = root().join("config/worlds/world1.toml");
+    std::fs::write(
+        &f,
+        format!("body = \"khepera\"\nworld = {w:?}\n[khepera]\nbaud = 4800\n"),
+    )
+    .unwrap();
+    let e = GraphConfig::load(&f).unwrap_err();
+    assert!(e.message.contains("khepera.baud = 4800"), "{e}");
+    // The body's process may be supervised by its name; the other body's may not.
+    std::fs::write(
+        &f,
+        format!("body = \"khepera\"\nworld = {w:?}\n[processes.khepera]\nrestart = \"always\"\n"),
+    )
+    .unwrap();
+    assert_eq!(
+        GraphConfig::load(&f).unwrap().process("khepera").restart,
+        Restart::Always
+    );
+    std::fs::write(&f, format!("world = {w:?}\n[processes.khepera]\n")).unwrap();
+    assert!(
+        GraphConfig::load(&f)
+            .unwrap_err()
+            .message
+            .contains("no such process")
+    );
+}
+
+#[test]
+fn the_simulator_graph_config_loads() {
+    let c = GraphConfig::load(&root().join("config/sim.toml")).unwrap();
+    assert_eq!(c.mode, Mode::Lockstep);
+    assert!(c.world.exists());
+    assert_eq!(c.run_config().q_learner, c.q_learner);
+}
+
+mod properties {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// Every shipped config: the graphs and the experiment files, with their text.
+    fn shipped() -> Vec<(PathBuf, String)> {
+        let mut out = Vec::new();
+        for dir in ["config", "config/experiments"] {
+            let mut files: Vec<PathBuf> = std::fs::read_dir(root().join(dir))
+                .unwrap()
+                .flatten()
+                .map(|e| e.path())
+                .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+                .collect();
+            files.sort();
+            for f in files {
+                let text = std::fs::read_to_string(&f).unwrap();
+                out.push((f, text));
+            }
+        }
+        out
+    }
+
+    /// One edit of a text: flip a byte, insert one, delete a run, or repeat a line.
+    fn mutate(text: &str, (op, at, byte, len): (u8, usize, u8, usize)) -> String {
+        let mut b = text.as_bytes().to_vec();
+        let at = at % (b.len() + 1);
+        match op % 4 {
+            0 if at < b.len() => b[at] ^= byte | 1,
+            1 => b.insert(at, byte),
+            2 => {
+                let end = (at + len).min(b.len());
+                b.drain(at..end);
+            }
+            _ => {
+                let line: Vec<u8> = b[at..]
+                    .split(|&c| c == b'\n')
+                    .next()
+                    .unwrap_or(&[])
+                    .to_vec();
+                b.splice(at..at, line.into_iter().chain([b'\n']));
+            }
+        }
+        String::from_utf8_lossy(&b).into_owned()
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig {
+            cases: 400,
+            rng_seed: proptest::test_runner::RngSeed::Fixed(5),
+            failure_persistence: None,
+            ..ProptestConfig::default()
+        })]
+
+        /// Any few edits of any shipped config: the loader answers (a config or an error
+        /// naming the file), it never panics.
+        #[test]
+        fn mutated_shipped_configs_never_panic_the_loaders(
+            which in any::<usize>(),
+            edits in proptest::collection::vec((any::<u8>(), any::<usize>(), any::<u8>(), 1usize..40), 1..6),
+        ) {
+            let all = shipped();
+            let (path, text) = &all[which % all.len()];
+            let mut t = text.clone();
+            for e in edits {
+                t = mutate(&t, e);
+            }
+            if path.parent().is_some_and(|d| d.ends_with("experiments")) {
+                if let Err(e) = somnav_experiments::Experiment::parse(&t, path) {
+                    prop_assert_eq!(&e.path, path);
+                }
+            } else if let Err(e) = GraphConfig::from_text(&t, path) {
+                prop_assert_eq!(&e.path, path);
+            }
+        }
+    }
+}

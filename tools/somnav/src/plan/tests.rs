@@ -1,0 +1,231 @@
+use super::*;
+use crate::GraphConfig;
+use std::path::PathBuf;
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+/// The launch arguments of the repository's `config/<name>` with the logger and the
+/// recorder, as `somnav run --raw` would make them.
+fn args(name: &str, extra: &str) -> (GraphConfig, LaunchArgs) {
+    let path = root().join("config").join(name);
+    let src = std::fs::read_to_string(&path).unwrap() + extra;
+    let cfg = GraphConfig::from_text(&src, &path).unwrap();
+    let a = LaunchArgs {
+        config: path.clone(),
+        graph: "g".into(),
+        seed: 9,
+        state_dir: "runs/g/state".into(),
+        logger: true,
+        record: Some("runs/g/run.rrd".into()),
+        viewer: None,
+        raw: Some("runs/g/raw".into()),
+        last_step: Some(500),
+        pause: Some((100, "go".into())),
+        part: None,
+        externals: cfg.externals(),
+        progress: true,
+        affinity: cfg.ipc.affinity,
+        tables: tables(&cfg.source, &path).unwrap(),
+        source: cfg.source.clone(),
+    };
+    (cfg, a)
+}
+
+fn params(n: &NodePlan) -> Vec<&str> {
+    n.params.keys().map(String::as_str).collect()
+}
+
+#[test]
+fn each_node_gets_the_config_keys_it_reads_and_no_others() {
+    let (cfg, a) = args("sim.toml", "");
+    let plan: Vec<NodePlan> = a.plan(&cfg).into_iter().map(|p| p.node).collect();
+    let names: Vec<&str> = plan.iter().map(|n| n.name.as_str()).collect();
+    assert_eq!(
+        names,
+        [
+            "recorder",
+            "logger",
+            "motor",
+            "q-learner",
+            "sensory-map",
+            "sim"
+        ]
+    );
+    let node = |name: &str| plan.iter().find(|n| n.name == name).unwrap();
+    // The keys config/sim.toml has, each where it is read (serde_json's maps are sorted).
+    assert_eq!(params(node("sim")), ["mode", "seed", "world"]);
+    assert_eq!(
+        params(node("sensory-map")),
+        ["learning", "mode", "seed", "sensory_map"]
+    );
+    assert_eq!(
+        params(node("q-learner")),
+        ["learning", "mode", "q_learner", "seed"]
+    );
+    assert_eq!(params(node("motor")), ["mode", "motor", "seed"]);
+    // The world's path is resolved: the plan does not depend on where a process runs.
+    let world = node("sim").params["world"].as_str().unwrap().to_string();
+    assert!(
+        Path::new(&world).is_absolute() && Path::new(&world).exists(),
+        "{world}"
+    );
+    assert_eq!(
+        node("logger").params["world"].as_str(),
+        Some(world.as_str())
+    );
+    // Only the body gets the run's end and pause; only the recorder the config's text.
+    let sim = node("sim");
+    assert_eq!((sim.last_step, sim.pause_at), (Some(500), Some(100)));
+    assert!(
+        plan.iter()
+            .filter(|n| n.name != "sim")
+            .all(|n| n.last_step.is_none())
+    );
+    assert_eq!(
+        node("recorder").config_text.as_deref(),
+        Some(cfg.source.as_str())
+    );
+    assert!(
+        plan.iter()
+            .filter(|n| n.name != "recorder")
+            .all(|n| n.config_text.is_none())
+    );
+    // Where each records: the logger its .rrd, the recorder its raw folder; no other.
+    let records: Vec<(&str, &Path)> = plan
+        .iter()
+        .filter_map(|n| Some((n.name.as_str(), n.record.as_deref()?)))
+        .collect();
+    assert_eq!(
+        records,
+        [
+            ("recorder", Path::new("runs/g/raw")),
+            ("logger", Path::new("runs/g/run.rrd"))
+        ]
+    );
+    // The topology table's topics and reader counts, the launcher's watch included.
+    assert_eq!(
+        (sim.inputs.as_slice(), sim.outputs.as_slice()),
+        (
+            &["wheel_command".to_string()][..],
+            &["sensor_frame".to_string()][..]
+        )
+    );
+    assert_eq!(
+        sim.readers, 4,
+        "sensory map, logger, recorder, launcher's watch"
+    );
+    assert!(plan.iter().all(|n| n.graph == "g" && n.seed == Some(9)));
+}
+
+#[test]
+fn a_node_of_the_users_is_in_the_plan_with_what_it_reads_and_writes() {
+    let node = "\n[[node]]\nname = \"watch\"\ncommand = [\"true\"]\nreads = [\"action\"]\nwrites = [\"marks\"]\n";
+    let (cfg, a) = args("sim.toml", node);
+    let planned = a.plan(&cfg);
+    let watch = planned.last().unwrap();
+    assert_eq!(watch.program, ["true"]);
+    assert_eq!(watch.restart, cfg.node_spec("watch"));
+    let plan: Vec<NodePlan> = planned.into_iter().map(|p| p.node).collect();
+    let w = plan.last().unwrap();
+    assert_eq!((w.name.as_str(), w.role.as_str()), ("watch", "node"));
+    assert_eq!(
+        (w.inputs.as_slice(), w.outputs.as_slice()),
+        (&["action".to_string()][..], &["marks".to_string()][..])
+    );
+    assert!(w.params.is_empty());
+    // Counted among the readers of what it reads.
+    let q = plan.iter().find(|n| n.name == "q-learner").unwrap();
+    assert_eq!(
+        q.readers, 6,
+        "motor, launcher, logger, recorder, watch, the launcher's watch"
+    );
+}
+
+#[test]
+fn a_replay_body_gets_its_recording_and_the_khepera_its_port() {
+    let (_, a) = args("khepera.toml", "");
+    let k = a.node(Role::Body, BodyKind::Khepera, false, 1);
+    assert_eq!(k.name, "khepera");
+    assert!(params(&k).contains(&"khepera"), "{:?}", params(&k));
+    let r = a.node(Role::Body, BodyKind::Replay, false, 1);
+    assert_eq!(r.name, "replay");
+    assert!(!params(&r).contains(&"world"));
+    // A path in a replay table is resolved against the config's folder.
+    let t = tables(
+        "[replay]\nraw = \"config\"\n",
+        &root().join("config/sim.toml"),
+    )
+    .unwrap();
+    let raw = t["replay"]["raw"].as_str().unwrap();
+    assert!(Path::new(raw).is_absolute(), "{raw}");
+}
+
+#[test]
+fn on_two_hosts_the_bridge_is_a_node_with_the_topics_that_cross_and_each_node_its_host() {
+    let (cfg, one) = args("two-hosts.toml", "");
+    let robot = HostPart::of(&cfg.hosts, "robot").unwrap();
+    let a = LaunchArgs {
+        part: Some(robot),
+        raw: None,
+        ..one
+    };
+    let plan = a.plan(&cfg);
+    // The bridge first, then the host's own processes only.
+    let names: Vec<&str> = plan.iter().map(|p| p.node.name.as_str()).collect();
+    assert_eq!(names, ["bridge", "motor", "khepera"]);
+    assert!(plan.iter().all(|p| p.host.as_deref() == Some("robot")));
+    let b = &plan[0];
+    assert_eq!(b.node.role, "bridge");
+    // What leaves the robot and what arrives there.
+    assert_eq!(
+        (b.node.inputs.as_slice(), b.node.outputs.as_slice()),
+        (
+            &["sensor_frame".to_string()][..],
+            &["action".to_string()][..]
+        )
+    );
+    // The Zenoh config it opens: the one the launcher writes into its folder.
+    let z = b.node.params["zenoh_config"].as_str().unwrap();
+    assert!(
+        Path::new(z).is_absolute() && z.ends_with("bridge-robot/zenoh.json5"),
+        "{z}"
+    );
+    assert!(b.program[0].ends_with("somnav-bridge"), "{:?}", b.program);
+    assert_eq!(b.restart, cfg.process("bridge"));
+    // Its parameters as the bridge reads them.
+    let keys: Vec<&str> = b.node.params.keys().map(String::as_str).collect();
+    assert!(
+        keys.iter().all(|k| ["zenoh", "zenoh_config"].contains(k)),
+        "{keys:?}"
+    );
+}
+
+#[test]
+fn each_node_names_its_program_and_its_restart_policy() {
+    let extra = "\n[processes.q-learner]\nrestart = \"always\"\nmax_restarts = 2\n";
+    let (cfg, a) = args("sim.toml", extra);
+    let plan = a.plan(&cfg);
+    let q = plan.iter().find(|p| p.node.name == "q-learner").unwrap();
+    assert!(
+        q.program[0].ends_with("somnav-q-learner"),
+        "{:?}",
+        q.program
+    );
+    assert_eq!(q.restart.max_restarts, 2);
+    assert_eq!(q.restart, cfg.process("q-learner"));
+    assert_eq!(q.host, None);
+    // One line of `somnav check` per node.
+    let line = q.line();
+    assert!(
+        line.starts_with("q-learner")
+            && line.contains("reads percept")
+            && line.contains("writes action"),
+        "{line}"
+    );
+    // The launcher's side is in the plan, not in what the process receives.
+    let json = serde_json::to_value(q).unwrap();
+    assert!(json.get("program").is_some() && json.get("restart").is_some());
+    assert!(!q.node.to_json().contains("\"program\""));
+}

@@ -1,0 +1,206 @@
+//! One round of supervision: every process that exited is judged by its restart policy (and
+//! by its place in the graph), and every restart that is due is started.
+
+use super::LoggerWatch;
+use super::swaps::start_body;
+use crate::graph_config::{BodyKind, GraphConfig};
+use crate::launch::{self, LaunchArgs};
+use crate::step_log::StepLog;
+use crate::supervise::{Slot, State, Verdict};
+use somnav_node::Events;
+use somnav_node::Role;
+use somnav_node::args::EXIT_GAVE_UP;
+use std::process::ExitStatus;
+use std::time::Instant;
+
+/// What the supervision of one round found.
+pub(super) enum Outcome {
+    /// All is well (restarts may be pending).
+    Running,
+    /// A process ended as its policy allows: the run ends.
+    Done,
+    /// The run fails.
+    Failed(String),
+}
+
+/// What a round's supervision works with: the run's arguments, where the graph is, and where
+/// it says what it did.
+pub(super) struct Round<'a> {
+    pub args: &'a LaunchArgs,
+    pub cfg: &'a GraphConfig,
+    pub log: &'a StepLog,
+    pub events: &'a Events,
+}
+
+/// Looks at every slot: exits are judged by their restart policy, due restarts are started.
+pub(super) fn supervise(slots: &mut [Slot], r: &Round, logged: &mut LoggerWatch) -> Outcome {
+    let now = Instant::now();
+    for s in slots.iter_mut() {
+        let judged = match s.exited() {
+            Some(status) => on_exit(s, status, r, logged, now),
+            None if s.due(now) => restart(s, r, logged),
+            None => Outcome::Running,
+        };
+        if !matches!(judged, Outcome::Running) {
+            return judged;
+        }
+    }
+    Outcome::Running
+}
+
+/// A process exited with `status`: restarted later, let go, or the run ends (cleanly or not).
+fn on_exit(
+    s: &mut Slot,
+    status: ExitStatus,
+    r: &Round,
+    logged: &mut LoggerWatch,
+    now: Instant,
+) -> Outcome {
+    let done = r.log.step();
+    // A process that gave up (a robot that never answered) is not restarted; a body swapped
+    // in hands back to the one it replaced.
+    if status.code() == Some(i32::from(EXIT_GAVE_UP)) {
+        return match s.swapped_from {
+            Some(back) => swap_back(s, back, status, r),
+            None => failed(
+                r,
+                format!(
+                    "{} gave up ({status}): its reason is above and in the event log; a \
+                     restart would not help",
+                    s.name()
+                ),
+            ),
+        };
+    }
+    match s.supervisor.on_exit(status.success(), now) {
+        Verdict::Restart(wait) => {
+            if s.role == Role::Logger {
+                logged.retire();
+            }
+            r.events.warn(
+                done,
+                &format!(
+                    "{} exited ({status}) at step {done}; restart {} in {} ms",
+                    s.name(),
+                    s.supervisor.total,
+                    wait.as_millis()
+                ),
+            );
+            s.state = State::RestartAt(now + wait);
+            Outcome::Running
+        }
+        // A [[node]] of the user's is beside the graph: the graph goes on without it.
+        Verdict::Done | Verdict::GiveUp(_) if s.role == Role::Node => {
+            let f = format!(
+                "[[node]] {} exited ({status}); the run goes on without it",
+                s.name()
+            );
+            if status.success() {
+                r.events.info(done, &f);
+            } else {
+                eprintln!("\rsomnav: {f}");
+                r.events.error(done, &f);
+            }
+            s.state = State::Gone;
+            Outcome::Running
+        }
+        // Without its observers the graph goes on: what was recorded stays on disk.
+        Verdict::Done | Verdict::GiveUp(_) if s.role.observes() => {
+            let f = format!(
+                "the {} exited ({status}); the run goes on without it, what it recorded \
+                 stays on disk",
+                s.name()
+            );
+            eprintln!("\rsomnav: {f}");
+            r.events.error(done, &f);
+            s.state = State::Gone;
+            Outcome::Running
+        }
+        Verdict::Done => ended(s, status, r),
+        Verdict::GiveUp(why) => failed(r, format!("{} exited ({status}): {why}", s.name())),
+    }
+}
+
+/// A process of the loop ends by itself only where its work ends (a replay at its
+/// recording's end): one that exits before the run's last step, though it succeeded, ends the
+/// run short.
+fn ended(s: &Slot, status: ExitStatus, r: &Round) -> Outcome {
+    let done = r.log.step();
+    match r.args.last_step.filter(|&n| done < n) {
+        Some(n) if s.body != BodyKind::Replay || s.role != Role::Body => failed(
+            r,
+            format!(
+                "{} exited ({status}) at step {done} of {n}: a process of the control loop \
+                 runs until the launcher stops it, so the run ends short (a program of yours \
+                 in a role's place must not end by itself)",
+                s.name()
+            ),
+        ),
+        _ => {
+            r.events.info(
+                done,
+                &format!("{} exited ({status}): the run ends", s.name()),
+            );
+            Outcome::Done
+        }
+    }
+}
+
+/// A body swapped in gave up: the one it replaced comes back, and the maps keep what they
+/// learnt.
+fn swap_back(s: &mut Slot, back: BodyKind, status: ExitStatus, r: &Round) -> Outcome {
+    // Step last_seq + 1 was the failed body's and never happened: it stays a gap, so no Q
+    // update spans the failed swap (the same body, the next step number would close the
+    // pending transition across it).
+    let first = r.log.last_seq + 2;
+    let f = format!(
+        "{} gave up ({status}) after the swap: its reason is above; back to {} from step \
+         {first} (step {} never happened), the maps keep what they learnt",
+        s.name(),
+        back.name(),
+        first - 1
+    );
+    r.events.error(r.log.step(), &f);
+    match start_body(s, back, first, r.args, r.cfg) {
+        Ok(()) => Outcome::Running,
+        Err(e) => failed(
+            r,
+            format!(
+                "cannot start {} again after the failed swap: {e}",
+                back.name()
+            ),
+        ),
+    }
+}
+
+/// A restart that is due: the process started again from its checkpoint.
+fn restart(s: &mut Slot, r: &Round, logged: &LoggerWatch) -> Outcome {
+    // A restarted logger goes on in the next segment, from the step after the last its
+    // predecessor recorded.
+    let from = logged.total().last_step + 1;
+    let started = match s.label {
+        Some(name) => launch::spawn_node(name, r.args),
+        None => launch::spawn(s.role, s.body, r.args, true, from),
+    };
+    match started {
+        Ok(child) => {
+            s.state = State::Up(child);
+            r.events.info(
+                r.log.step(),
+                &format!(
+                    "restarted {} (pid {}) from its checkpoint",
+                    s.name(),
+                    s.pid()
+                ),
+            );
+            Outcome::Running
+        }
+        Err(e) => failed(r, format!("cannot restart {}: {e}", s.name())),
+    }
+}
+
+/// The run fails for `why`, which goes into the event log.
+fn failed(r: &Round, why: String) -> Outcome {
+    r.events.error(r.log.step(), &why);
+    Outcome::Failed(why)
+}

@@ -1,0 +1,116 @@
+//! A swap of the body while the graph runs: the one body stopped, the other started from the
+//! next step, the maps and the Q-learner untouched — or the request refused with why.
+
+use super::GRACE;
+use crate::graph_config::{BodyKind, GraphConfig};
+use crate::launch::{self, LaunchArgs};
+use crate::step_log::StepLog;
+use crate::supervise::{Slot, State};
+use crate::swap_relay::SwapRelay;
+use somnav_node::Events;
+use somnav_node::Role;
+use somnav_node::payload::{SwapReply, SwapRequest};
+use somnav_node::swap::SwapServer;
+use std::time::Instant;
+
+/// Answers a swap request: stops the body and starts the other from the next step.
+fn swap(
+    req: &SwapRequest,
+    slots: &mut [Slot],
+    args: &LaunchArgs,
+    cfg: &GraphConfig,
+    log: &StepLog,
+    events: &Events,
+) -> Result<SwapReply, String> {
+    let done = log.step();
+    let Some(slot) = slots.iter_mut().find(|s| s.role == Role::Body) else {
+        return Ok(SwapReply::refused(done, "the graph has no body"));
+    };
+    let refuse = |why: String| {
+        events.warn(done, &why);
+        Ok(SwapReply::refused(done, &why))
+    };
+    let Some(want) = BodyKind::of_tag(req.body) else {
+        return refuse(format!("swap to body {}: no such body", req.body.0));
+    };
+    if want == slot.body {
+        return refuse(format!("swap to {}: it is the body already", want.name()));
+    }
+    if want == BodyKind::Replay || slot.body == BodyKind::Replay {
+        return refuse(format!(
+            "swap {} → {} refused: a replay feeds a recorded run from its start to its end, \
+             it is not swapped in or out",
+            slot.body.name(),
+            want.name()
+        ));
+    }
+    if want == BodyKind::Khepera
+        && let Err(m) = cfg.khepera.validate()
+    {
+        return refuse(format!("swap to khepera refused: {m}"));
+    }
+    let from = slot.name();
+    let first = log.last_seq + 1;
+    let text = format!(
+        "swap: {from} → {} at step {done} (asked by pid {}); the maps keep what they learnt",
+        want.name(),
+        req.from_pid
+    );
+    events.info(done, &text);
+    eprintln!("\rsomnav: swap {from} → {} at step {done}", want.name());
+    if let State::Up(child) = &mut slot.state {
+        launch::stop(child, Instant::now() + GRACE);
+    }
+    let before = slot.body;
+    start_body(slot, want, first, args, cfg).map_err(|e| {
+        let f = format!("cannot start {} for the swap: {e}", want.name());
+        events.error(done, &f);
+        f
+    })?;
+    slot.swapped_from = Some(before);
+    Ok(SwapReply::done(first, &text))
+}
+
+/// Puts a new `body` into the body's `slot`, going on from step `first`.
+pub(super) fn start_body(
+    slot: &mut Slot,
+    body: BodyKind,
+    first: u64,
+    args: &LaunchArgs,
+    cfg: &GraphConfig,
+) -> anyhow::Result<()> {
+    let child = launch::spawn(Role::Body, body, args, false, first)?;
+    *slot = Slot::up(Role::Body, body, child, cfg.process(body.name()));
+    Ok(())
+}
+
+/// Answers the swap requests that came (or relays them to the host that runs the body); why
+/// the run must end, if a swap failed in a way it cannot go on from.
+pub(super) fn serve_swaps(
+    swaps: &SwapServer,
+    relay: Option<&mut SwapRelay>,
+    slots: &mut [Slot],
+    args: &LaunchArgs,
+    cfg: &GraphConfig,
+    log: &StepLog,
+    events: &Events,
+) -> anyhow::Result<Option<String>> {
+    let mut swap_failed = None;
+    let mut answer = |req: &SwapRequest| {
+        swap(req, slots, args, cfg, log, events).unwrap_or_else(|f| {
+            swap_failed = Some(f.clone());
+            SwapReply::refused(log.step(), &f)
+        })
+    };
+    match relay {
+        Some(r) if !r.runs_body => r.relay(swaps, log.step(), events)?,
+        Some(r) => {
+            swaps.serve_one(&mut answer)?;
+            r.serve(&mut answer)?;
+        }
+        None => {
+            swaps.serve_one(&mut answer)?;
+        }
+    }
+    Ok(swap_failed)
+}

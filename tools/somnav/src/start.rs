@@ -1,0 +1,299 @@
+//! What `somnav run` and `somnav replay` do before the graph starts: the command line and the
+//! config resolved into the run's [`LaunchArgs`], every mistake refused (exit 2) before a
+//! process starts, and what the run will own claimed until it ends.
+
+use crate::claim::Claim;
+use crate::cli::{FollowArg, PaceArg, RunOpts};
+use crate::graph_config::{self, BodyKind, GraphConfig};
+use crate::hosts::HostPart;
+use crate::launch::LaunchArgs;
+use crate::{plan, replay_config, run};
+use somnav_node::Role;
+use somnav_node::args::Viewer;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+/// `somnav run CONFIG`: the graph from its config, supervised until --steps or a stop; 2 if
+/// it cannot start, 1 if the run failed.
+pub fn run_graph(config: PathBuf, opts: RunOpts) -> ExitCode {
+    let (out, resume) = (opts.out.clone(), opts.resume);
+    let (args, cfg) = match prepare(config, opts) {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    // Held until the run ends: a second launcher with any of them is refused.
+    let _claims = match claim_all(&args, out.as_deref()) {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    if let Some(r) = &args.record {
+        eprintln!("somnav: recording to {}", r.display());
+    }
+    match run::run(&args, &cfg, out.as_deref(), resume) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(1)
+        }
+    }
+}
+
+/// `somnav replay DIR`: writes the replay's config (`<runs-dir>/<graph>/replay.toml`) and
+/// runs it.
+pub fn replay(
+    dir: &Path,
+    (pace, follow): (PaceArg, FollowArg),
+    learners: Option<&Path>,
+    mut opts: RunOpts,
+) -> ExitCode {
+    use somnav_node::config::{Follow, Pace};
+    let pace = match pace {
+        PaceArg::Lockstep => Pace::Lockstep,
+        PaceArg::Recorded => Pace::Recorded,
+    };
+    let follow = match follow {
+        FollowArg::Graph => Follow::Graph,
+        FollowArg::Log => Follow::Log,
+    };
+    if learners.is_some() && follow == Follow::Graph {
+        eprintln!(
+            "error: --learners needs --follow log: other learners than the recorded run's \
+             cannot decide as it did, so they can only be trained from the log"
+        );
+        return ExitCode::from(2);
+    }
+    let how = replay_config::How {
+        pace,
+        follow,
+        learners,
+    };
+    let (text, meta) = match replay_config::config_for(dir, &how) {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let graph = opts
+        .graph
+        .clone()
+        .unwrap_or_else(|| format!("replay{}", std::process::id()));
+    let folder = opts.runs_dir.join(&graph);
+    let config = folder.join("replay.toml");
+    if let Err(e) = std::fs::create_dir_all(&folder).and_then(|_| std::fs::write(&config, text)) {
+        eprintln!("error: cannot write {} ({e})", config.display());
+        return ExitCode::from(2);
+    }
+    eprintln!(
+        "somnav: replaying {} (graph '{}', seed {}) with {}",
+        dir.display(),
+        meta.graph,
+        meta.seed,
+        config.display()
+    );
+    opts.graph = Some(graph);
+    opts.seed = opts.seed.or(Some(meta.seed));
+    run_graph(config, opts)
+}
+
+/// The run's launch arguments and its checked config, or why it cannot start.
+fn prepare(config: PathBuf, opts: RunOpts) -> Result<(LaunchArgs, GraphConfig), String> {
+    let cfg = GraphConfig::load(&config).map_err(|e| e.to_string())?;
+    warn_if_not_as_recorded(&cfg, &config);
+    let part = host_part(&cfg, opts.host.as_deref(), &config)?;
+    let graph = opts
+        .graph
+        .clone()
+        .or_else(|| cfg.name.as_ref().map(|n| n.get_ref().clone()))
+        .unwrap_or_else(|| format!("g{}", std::process::id()));
+    graph_config::graph_name(&graph).map_err(|e| format!("--graph: {e}"))?;
+    let (record, viewer) = recording(&opts, part.as_ref(), &graph)?;
+    if let Some(p) = &part {
+        if let Some(c) = &p.spec.iceoryx2_config {
+            // SAFETY: no other thread runs yet; every process started later inherits it.
+            unsafe { std::env::set_var(somnav_node::port::ICEORYX2_CONFIG_ENV, c) };
+        }
+        // SAFETY: as above. Every event of this host's processes names the host.
+        unsafe { std::env::set_var(somnav_node::port::HOST_ENV, &p.name) };
+    }
+    let tables = plan::tables(&cfg.source, &config).map_err(|e| e.to_string())?;
+    let pause = opts.pause_at.zip(opts.pause_until);
+    if let Some((at, _)) = &pause {
+        pausable(&cfg, part.as_ref(), *at, opts.steps).map_err(|e| format!("--pause-at: {e}"))?;
+    }
+    let raw = opts
+        .raw
+        .or_else(|| cfg.record.raw.as_ref().map(|r| r.get_ref().clone()));
+    if raw.is_some() && part.is_some() {
+        return Err(
+            "a raw recording (--raw, [record] raw) is made of a graph on one \
+                    machine; this one runs on several hosts"
+                .into(),
+        );
+    }
+    let args = LaunchArgs {
+        raw,
+        state_dir: opts
+            .state_dir
+            .unwrap_or_else(|| opts.runs_dir.join(&graph).join("state")),
+        config,
+        graph,
+        seed: opts.seed.unwrap_or(cfg.seed),
+        logger: record.is_some() || viewer.is_some(),
+        record: record.map(|r| std::path::absolute(&r).unwrap_or(r)),
+        viewer,
+        last_step: opts.steps,
+        pause,
+        part,
+        externals: cfg.externals(),
+        progress: true,
+        affinity: cfg.ipc.affinity,
+        tables,
+        source: cfg.source.clone(),
+    };
+    Ok((args, cfg))
+}
+
+/// Where the run records (its folder made) and the viewer it streams to; an error if this
+/// host is asked to record but does not run the logger.
+fn recording(
+    opts: &RunOpts,
+    part: Option<&HostPart>,
+    graph: &str,
+) -> Result<(Option<PathBuf>, Option<Viewer>), String> {
+    // A host without the logger records nothing; asking it to is a mistake.
+    let records_here = part.is_none_or(|p| p.runs(Role::Logger));
+    if !records_here && (opts.record.is_some() || opts.connect.is_some() || opts.spawn) {
+        return Err(format!(
+            "host '{}' does not run the logger, so it cannot record or stream; pass --record \
+             / --connect / --spawn on the host whose runs has \"logger\"",
+            opts.host.as_deref().unwrap_or_default()
+        ));
+    }
+    let record = (!opts.no_record && records_here).then(|| {
+        opts.record
+            .clone()
+            .unwrap_or_else(|| opts.runs_dir.join(graph).join("run.rrd"))
+    });
+    if let Some(r) = &record
+        && let Some(dir) = r.parent().filter(|d| !d.as_os_str().is_empty())
+    {
+        std::fs::create_dir_all(dir)
+            .map_err(|e| format!("cannot create {} for the recording: {e}", dir.display()))?;
+    }
+    let viewer = match (&opts.connect, opts.spawn) {
+        (Some(url), _) => Some(Viewer::Connect(url.clone())),
+        (None, true) => Some(Viewer::Spawn),
+        (None, false) => None,
+    };
+    Ok((record, viewer))
+}
+
+/// A replay's config edited by hand decides otherwise than the recorded run: said before the
+/// run, with the command that re-simulates exactly.
+fn warn_if_not_as_recorded(cfg: &GraphConfig, config: &Path) {
+    let Some(r) = cfg.replay.as_ref().filter(|_| cfg.body == BodyKind::Replay) else {
+        return;
+    };
+    if r.get_ref().follows_log() {
+        return;
+    }
+    let differ = replay_config::differs(&cfg.source, config, &r.get_ref().raw);
+    if !differ.is_empty() {
+        eprintln!(
+            "somnav: warning: {} differs from the recorded run's config ({}) in [{}]: the graph \
+             will not decide as it did (to re-simulate exactly, `somnav replay {}`)",
+            config.display(),
+            r.get_ref()
+                .raw
+                .join(somnav_node::raw::CONFIG_COPY)
+                .display(),
+            differ.join("], ["),
+            r.get_ref().raw.display()
+        );
+    }
+}
+
+/// Why this graph cannot pause at step `at`: the pause holds our simulator, run here.
+fn pausable(
+    cfg: &GraphConfig,
+    part: Option<&HostPart>,
+    at: u64,
+    steps: Option<u64>,
+) -> Result<(), String> {
+    if cfg.body != BodyKind::Sim || cfg.externals().contains_key(BodyKind::Sim.name()) {
+        return Err(format!(
+            "the pause holds the simulator, and this graph's body is {}",
+            cfg.body.name()
+        ));
+    }
+    if part.is_some_and(|p| !p.runs(Role::Body)) {
+        return Err(
+            "this host does not run the body; pause the graph on the host that does".into(),
+        );
+    }
+    match steps {
+        Some(last) if at > last => {
+            Err(format!("step {at} is past the run's last (--steps {last})"))
+        }
+        _ if at == 0 => Err("steps count from 1".into()),
+        _ => Ok(()),
+    }
+}
+
+/// This machine's part of the graph: `None` for a graph on one machine; for one on several,
+/// the `[hosts.<host>]` table `--host` names (an error without it, or with it on one machine).
+fn host_part(
+    cfg: &GraphConfig,
+    host: Option<&str>,
+    config: &Path,
+) -> Result<Option<HostPart>, String> {
+    match (host, cfg.hosts.is_empty()) {
+        (None, true) => Ok(None),
+        (Some(h), true) => Err(format!(
+            "--host {h}: {} names no [hosts]; it runs on one machine, without --host",
+            config.display()
+        )),
+        (None, false) => Err(format!(
+            "{} runs on the hosts {}: say which this machine is with --host NAME",
+            config.display(),
+            cfg.hosts.keys().cloned().collect::<Vec<_>>().join(", ")
+        )),
+        (Some(h), false) => HostPart::of(&cfg.hosts, h).map(Some),
+    }
+}
+
+/// Claims what the run will own: its graph name, state folder, recording, raw recording and
+/// `--out` folder.
+fn claim_all(args: &LaunchArgs, out: Option<&Path>) -> Result<Vec<Claim>, String> {
+    // Two hosts of one graph may share a machine (two iceoryx2 domains): each claims its part.
+    let name = match &args.part {
+        Some(p) => format!("{}@{}", args.graph, p.name),
+        None => args.graph.clone(),
+    };
+    let mut claims = vec![Claim::graph(&name).map_err(|e| e.to_string())?];
+    let mut claim = |path: &Path, what: &str| -> Result<(), String> {
+        std::fs::create_dir_all(path)
+            .map_err(|e| format!("cannot create {what} {}: {e}", path.display()))?;
+        claims.push(Claim::path(path, what).map_err(|e| e.to_string())?);
+        Ok(())
+    };
+    claim(&args.state_dir, "the state folder")?;
+    if let Some(r) = &args.raw {
+        graph_config::raw_folder(r).map_err(|m| format!("the raw folder: {m}"))?;
+        claim(r, "the raw recording")?;
+    }
+    if let Some(o) = out {
+        claim(o, "the --out folder")?;
+    }
+    if let Some(r) = &args.record {
+        claims.push(Claim::path(r, "the recording").map_err(|e| e.to_string())?);
+    }
+    Ok(claims)
+}
