@@ -64,11 +64,11 @@ def main():
         return True
 
     def step(p):
-        while p.seq not in pending and (f := frames.try_recv()) is not None:
-            pending[f.seq] = f
-        f = pending.pop(p.seq, None)
+        while p.step not in pending and (f := frames.try_recv()) is not None:
+            pending[f.step] = f
+        f = pending.pop(p.step, None)
         action = Action.TURN_LEFT if f is not None and f.ranges[1] < 0.35 else Action.FORWARD
-        if fault_now(p.seq):
+        if fault_now(p.step):
             if a.fault in ("die", "stale-layout"):
                 sys.exit(1)
             if a.fault == "hang":
@@ -83,7 +83,7 @@ def main():
             elif a.fault == "nan":
                 bad.closed_reward = float("nan")
             elif a.fault == "old-seq":
-                bad.seq = p.seq - 5
+                bad.step = p.step - 5
             return bad
         return decisions.decide(p, action)
 

@@ -440,6 +440,50 @@ fn another_user_can_neither_redirect_a_launchers_lock_nor_pass_off_a_planted_one
 }
 
 #[test]
+fn an_iceoryx2_folder_another_user_controls_is_refused_before_anything_starts() {
+    let Some(probe) = second_user() else { return };
+    let dir = scratch("iox-root");
+    let run = |root: &Path| {
+        let cfg = dir.join("iceoryx2.toml");
+        std::fs::write(
+            &cfg,
+            format!("[global]\nroot-path = \"{}/\"\n", root.display()),
+        )
+        .unwrap();
+        let out = somnav()
+            .env(somnav_node::port::ICEORYX2_CONFIG_ENV, &cfg)
+            .args(["run", "config/sim.toml", "--steps", "10", "--no-record"])
+            .arg("--state-dir")
+            .arg(dir.join("state"))
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr).into_owned();
+        assert_eq!(out.status.code(), Some(2), "{err}");
+        assert!(err.contains(&root.display().to_string()), "{err}");
+        assert!(!err.contains("started"), "{err}");
+        err
+    };
+    // Made first by the other user, open to all: they could delete this user's services.
+    let theirs = std::env::temp_dir().join(format!("somnav-iox-probe-{}", std::process::id()));
+    let made = as_user(&probe, &format!("mkdir -m 777 {theirs:?}"))
+        .status()
+        .unwrap();
+    assert!(made.success());
+    let err = run(&theirs);
+    let _ = as_user(&probe, &format!("rmdir {theirs:?}")).status();
+    assert!(
+        err.contains("belongs to user") && err.contains("root-path"),
+        "{err}"
+    );
+    // This user's own, but writable by all without the sticky bit.
+    let open = dir.join("open");
+    std::fs::create_dir_all(&open).unwrap();
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(&open, std::fs::Permissions::from_mode(0o777)).unwrap();
+    assert!(run(&open).contains("not sticky"));
+}
+
+#[test]
 fn a_node_that_dies_before_it_subscribes_is_counted_out_and_the_run_completes() {
     // Its writer (the Q-learner, for `action`) waits for it as for any reader: once it is
     // gone, it waits no longer than READERS_WINDOW, before the launcher reports a stall.

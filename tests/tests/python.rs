@@ -237,7 +237,7 @@ fn check_watched(lines: &[String], raw: &Path, csv_dir: &Path, upto: u64) {
         let mut r = csv::Reader::from_path(csv_dir.join(file)).unwrap();
         let h = r.headers().unwrap().clone();
         let (seq, col) = (
-            h.iter().position(|x| x == "seq").unwrap(),
+            h.iter().position(|x| x == "step").unwrap(),
             h.iter().position(|x| x == name).unwrap(),
         );
         r.records()
@@ -607,15 +607,15 @@ fn an_operator_drives_a_graph_that_takes_teleoperation_and_the_learner_learns_fr
     assert!(exported.status.success());
     let mut r = csv::Reader::from_path(csv_dir.join("action.csv")).unwrap();
     let h = r.headers().unwrap().clone();
-    let (seq, act) = (
-        h.iter().position(|x| x == "seq").unwrap(),
+    let (step, act) = (
+        h.iter().position(|x| x == "step").unwrap(),
         h.iter().position(|x| x == "action").unwrap(),
     );
     let mut driven: Vec<(u64, u32)> = r
         .records()
         .map(|rec| {
             let rec = rec.unwrap();
-            (rec[seq].parse().unwrap(), rec[act].parse().unwrap())
+            (rec[step].parse().unwrap(), rec[act].parse().unwrap())
         })
         .filter(|(s, _)| (from..back).contains(s))
         .collect();

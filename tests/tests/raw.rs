@@ -160,7 +160,7 @@ fn a_lockstep_run_is_recorded_whole_and_replays_to_the_same_decisions_and_checkp
     let csv = std::fs::read_to_string(rawdir.join("csv/sensor_frame.csv")).unwrap();
     let frames = RawReader::open(&raw::path(&rawdir, "sensor_frame")).unwrap();
     assert_eq!(csv.lines().count(), frames.records.len() + 1);
-    assert!(csv.starts_with("time_ms,seq,stamp_ns,source,collided,range_left"));
+    assert!(csv.starts_with("time_ms,step,stamp_ns,body,collided,range_left"));
     // Re-simulated: the same decision at every step, the same checkpoints and metrics; and,
     // as the run was recorded without a viewer, its Rerun recording made from the replay.
     let rrd = dir.join("replay.rrd");
@@ -195,13 +195,13 @@ fn a_lockstep_run_is_recorded_whole_and_replays_to_the_same_decisions_and_checkp
         poses.len()
     );
     for f in &recorded {
-        let Some(&(x, y)) = poses.get(&f.seq) else {
-            panic!("step {} has no pose in {}", f.seq, rrd.display())
+        let Some(&(x, y)) = poses.get(&f.step) else {
+            panic!("step {} has no pose in {}", f.step, rrd.display())
         };
         assert!(
             (x - f.pose[0] as f64).abs() < 1e-5 && (y - f.pose[1] as f64).abs() < 1e-5,
             "step {}: ({x}, {y}) vs the recorded frame's {:?}",
-            f.seq,
+            f.step,
             f.pose
         );
     }
@@ -363,7 +363,7 @@ fn a_recorder_killed_mid_run_is_restarted_and_every_file_stays_whole() {
         .records
         .iter()
         .filter_map(|x| raw::decode::<SensorFrame>(&x.payload))
-        .map(|f| f.seq)
+        .map(|f| f.step)
         .collect();
     assert!(seqs.windows(2).all(|w| w[1] >= w[0]), "steps in order");
 }

@@ -54,8 +54,8 @@ fn the_sensory_map_publishes_snapshots_for_the_logger() {
     assert_eq!(snap.kind, MapKindTag::NEURAL_GAS);
     assert_eq!(snap.neurons().len(), 100);
     assert!(snap.topology().is_empty(), "a neural gas has no edges");
-    assert!(snap.seq.is_multiple_of(100) && snap.seq > 0);
-    assert_eq!(snap.learning_steps, snap.seq);
+    assert!(snap.step.is_multiple_of(100) && snap.step > 0);
+    assert_eq!(snap.learning_steps, snap.step);
     assert!(
         snap.neurons()
             .iter()

@@ -50,19 +50,19 @@ def main():
 
     def step(p):
         nonlocal missing
-        # The frame of step p.seq was sent before the map's percept of it: it is buffered.
-        while p.seq not in pending:
+        # The frame of step p.step was sent before the map's percept of it: it is buffered.
+        while p.step not in pending:
             f = frames.try_recv()
             if f is None:
                 break
-            pending[f.seq] = f
-        frame = pending.pop(p.seq, None)
-        for old in [s for s in pending if s < p.seq]:
+            pending[f.step] = f
+        frame = pending.pop(p.step, None)
+        for old in [s for s in pending if s < p.step]:
             del pending[old]
         if frame is None:
             missing += 1
             if missing == 1:
-                graph.warn(p.seq, f"no frame for step {p.seq}: driving straight ahead")
+                graph.warn(p.step, f"no frame for step {p.step}: driving straight ahead")
             return decisions.decide(p, Action.FORWARD)
         return decisions.decide(p, policy.choose(list(frame.ranges)))
 

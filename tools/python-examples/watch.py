@@ -39,10 +39,10 @@ def main(argv=None):
         stopping = graph.stopping
         got = False
         while (f := frames.try_recv()) is not None:
-            seen.setdefault(f.seq, [None, None])[0] = f
+            seen.setdefault(f.step, [None, None])[0] = f
             got = True
         while (m := actions.try_recv()) is not None:
-            seen.setdefault(m.seq, [None, None])[1] = m
+            seen.setdefault(m.step, [None, None])[1] = m
             got = True
         for seq in sorted(s for s, (fr, ac) in seen.items() if fr is not None and ac is not None):
             if a.steps is not None and seq > a.steps:

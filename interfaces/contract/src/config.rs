@@ -109,13 +109,13 @@ mod tests {
                 random_policy: false
             }
         );
-        let seq = Learning {
+        let step = Learning {
             scheme: Scheme::Sequential,
             sequential_steps: 10,
             ..Learning::default()
         };
-        assert!(seq.phase(10).sensory && !seq.phase(10).motor && seq.phase(10).random_policy);
-        assert!(!seq.phase(11).sensory && seq.phase(11).motor && !seq.phase(11).random_policy);
+        assert!(step.phase(10).sensory && !step.phase(10).motor && step.phase(10).random_policy);
+        assert!(!step.phase(11).sensory && step.phase(11).motor && !step.phase(11).random_policy);
     }
 
     #[test]

@@ -18,9 +18,9 @@ pub struct Closed {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Decision {
     /// The step t.
-    pub seq: u64,
+    pub step: u64,
     /// The body it was made for (a change of body is a break in the sequence).
-    pub source: u32,
+    pub body: u32,
     /// a(t).
     pub action: Action,
     /// |x(t) − w_{r'}(t)|.
@@ -44,16 +44,16 @@ impl StepAssembler {
     /// Takes the next decision; returns the step it completed (its number and record), if any.
     pub fn push(&mut self, d: Decision) -> Option<(u64, StepRecord)> {
         let prev = self.pending.replace(d)?;
-        if d.seq == prev.seq && d.source == prev.source {
+        if d.step == prev.step && d.body == prev.body {
             // The same step answered again (a frame re-sent after a restart): the latest
             // answer is the one that goes on.
             return None;
         }
         match d.closed {
-            Some(c) if d.seq == prev.seq + 1 && d.source == prev.source => {
+            Some(c) if d.step == prev.step + 1 && d.body == prev.body => {
                 self.completed += 1;
                 Some((
-                    prev.seq,
+                    prev.step,
                     StepRecord {
                         action: prev.action,
                         collided: c.collided,
@@ -85,13 +85,13 @@ impl StepAssembler {
 mod tests {
     use super::*;
 
-    fn d(seq: u64, action: Action, closed: Option<(f32, bool)>) -> Decision {
+    fn d(step: u64, action: Action, closed: Option<(f32, bool)>) -> Decision {
         Decision {
-            seq,
-            source: 1,
+            step,
+            body: 1,
             action,
-            quantization_error: seq as f32 / 100.0,
-            map_len: 2 + seq as u32,
+            quantization_error: step as f32 / 100.0,
+            map_len: 2 + step as u32,
             closed: closed.map(|(reward, collided)| Closed { reward, collided }),
         }
     }
@@ -136,7 +136,7 @@ mod tests {
             3
         );
         let other = Decision {
-            source: 2,
+            body: 2,
             ..d(5, Action::Forward, Some((0.1, false)))
         };
         assert_eq!(a.push(other), None);

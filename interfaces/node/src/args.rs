@@ -49,7 +49,7 @@ pub struct NodePlan {
     pub outputs: Vec<String>,
     /// A body's first step number: 1 for a new graph, the next step for a body swapped in
     /// while the graph runs (so step numbers never go back).
-    pub start_seq: u64,
+    pub first_step: u64,
     /// A body's last step (`somnav run --steps`): it executes the command of this step and
     /// no later one, so nothing moves, learns or is recorded past the run's end.
     pub last_step: Option<u64>,
@@ -116,7 +116,7 @@ impl NodePlan {
             readers: 1,
             inputs: Vec::new(),
             outputs: Vec::new(),
-            start_seq: 1,
+            first_step: 1,
             last_step: None,
             pause_at: None,
             pause_until: None,
@@ -252,7 +252,7 @@ mod tests {
         a.state_dir = Some("runs/g1/state".into());
         a.resume = true;
         a.readers = 3;
-        a.start_seq = 6400;
+        a.first_step = 6400;
         a.last_step = Some(9000);
         a.pause_at = Some(2000);
         a.pause_until = Some("runs/g1/go".into());

@@ -17,7 +17,7 @@ struct Envelope<T> {
     format: String,
     version: u32,
     kind: String,
-    /// The step the state is at (the last seq learnt).
+    /// The step the state is at (the last step learnt).
     step: u64,
     state: T,
 }

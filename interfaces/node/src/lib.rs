@@ -1,7 +1,8 @@
 //! The runtime every process of the graph shares: the payloads with their topics
 //! ([`payload`]), the topology table ([`topology`]), the ports ([`port`]), the task model and
 //! its serve loop ([`task`]), the process command line ([`args`]), checkpoints, a body's
-//! per-step [`journal`], the raw recording's files ([`raw`]), config reading, how a reader waits ([`wait`]), the timers of a body ([`pacing`]), and the viewer a
+//! per-step [`journal`], the raw recording's files ([`raw`]), whether a folder others reach is safe to use
+//! ([`shared_dir`]), config reading, how a reader waits ([`wait`]), the timers of a body ([`pacing`]), and the viewer a
 //! run spawned ([`viewer`]). The domain types live in `somnav-interfaces`, which knows
 //! nothing of IPC.
 
@@ -14,6 +15,7 @@ pub mod pacing;
 pub mod payload;
 pub mod port;
 pub mod raw;
+pub mod shared_dir;
 pub mod swap;
 pub mod task;
 pub mod topology;

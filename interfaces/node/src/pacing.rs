@@ -82,10 +82,10 @@ impl Pause {
         &self.until
     }
 
-    /// Whether the command of step `seq` must wait; once the file is seen the pause is over
+    /// Whether the command of step `step` must wait; once the file is seen the pause is over
     /// for good (its file is not looked for again).
-    pub fn holds(&mut self, seq: u64) -> bool {
-        if self.released || seq <= self.at {
+    pub fn holds(&mut self, step: u64) -> bool {
+        if self.released || step <= self.at {
             return false;
         }
         self.released = self.until.exists();

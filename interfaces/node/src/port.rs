@@ -6,6 +6,7 @@
 //! long as the graph's [`crate::wait`] strategy says.
 
 use crate::payload::{Event, LAYOUT_VERSION, Level, MAX_NODES, MAX_SUBSCRIBERS, Payload};
+use crate::shared_dir;
 use crate::topology::{self, Role};
 use crate::wait::{Cadence, Plan, Wait};
 use iceoryx2::port::listener::{Listener, ListenerWaitError};
@@ -19,6 +20,7 @@ use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
 use std::cell::{Cell, OnceCell, RefCell};
 use std::fmt::Debug;
 use std::io::IsTerminal;
+use std::os::unix::ffi::OsStrExt;
 use std::rc::Rc;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -67,24 +69,42 @@ pub fn domain() -> Result<(), IpcError> {
     quiet();
     static SET: std::sync::OnceLock<Result<(), String>> = std::sync::OnceLock::new();
     SET.get_or_init(|| {
-        let Some(path) = std::env::var_os(ICEORYX2_CONFIG_ENV) else {
-            return Ok(());
-        };
-        let shown = path.to_string_lossy().into_owned();
-        let fail = |e: &dyn Debug| {
-            format!(
-                "the iceoryx2 config {shown} (${ICEORYX2_CONFIG_ENV}, from [hosts.*] \
-                 iceoryx2_config) cannot be used: {e:?}; fix the file or unset the variable"
-            )
-        };
-        let file = FilePath::new(std::os::unix::ffi::OsStrExt::as_bytes(path.as_os_str()))
-            .map_err(|e| fail(&e))?;
-        Config::setup_global_config_from_file(&file)
-            .map(|_| ())
-            .map_err(|e| fail(&e))
+        if let Some(path) = std::env::var_os(ICEORYX2_CONFIG_ENV) {
+            let shown = path.to_string_lossy().into_owned();
+            let fail = |e: &dyn Debug| {
+                format!(
+                    "the iceoryx2 config {shown} (${ICEORYX2_CONFIG_ENV}, from [hosts.*] \
+                     iceoryx2_config) cannot be used: {e:?}; fix the file or unset the variable"
+                )
+            };
+            let file = FilePath::new(std::os::unix::ffi::OsStrExt::as_bytes(path.as_os_str()))
+                .map_err(|e| fail(&e))?;
+            Config::setup_global_config_from_file(&file).map_err(|e| fail(&e))?;
+        }
+        root_is_ours()
     })
     .clone()
     .map_err(IpcError)
+}
+
+/// Refuses an iceoryx2 root (or its `services` and `nodes` folders) another user could
+/// remove or replace this user's services and nodes in: iceoryx2 uses whatever folder is at
+/// its root path, whoever made it.
+fn root_is_ours() -> Result<(), String> {
+    let global = &Config::global_config().global;
+    for dir in [*global.root_path(), global.service_dir(), global.node_dir()] {
+        let dir = std::path::PathBuf::from(std::ffi::OsStr::from_bytes(dir.as_bytes()));
+        let why = shared_dir::refusal(&dir)
+            .map_err(|e| format!("cannot look at the iceoryx2 folder {}: {e}", dir.display()))?;
+        if let Some(why) = why {
+            return Err(format!(
+                "the iceoryx2 folder {} is not safe to use: {why}; {}",
+                dir.display(),
+                shared_dir::ICEORYX2_FIX
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// The environment variable naming this process's host in a graph on several machines
@@ -92,14 +112,44 @@ pub fn domain() -> Result<(), IpcError> {
 /// send carries it ([`Event::host`]).
 pub const HOST_ENV: &str = "SOMNAV_HOST";
 
-/// Set by SIGINT / SIGTERM / SIGHUP: every loop finishes its step and returns.
+/// How long a process whose launcher is gone has, after the stop its death sent
+/// (PR_SET_PDEATHSIG), to finish: as long as the launcher gives the logger to close its
+/// recording. Past it the process exits whatever it is blocked in (a write to a full disk,
+/// a flush that never returns), so no process outlives its launcher.
+pub const ORPHAN_GRACE: Duration = Duration::from_secs(120);
+
+/// The exit code of a process that did not stop in time by itself (128 + SIGKILL's number,
+/// as if the launcher had killed it).
+pub const EXIT_FORCED: i32 = 137;
+
+/// Set by SIGINT / SIGTERM / SIGHUP: every loop finishes its step and returns. In a process
+/// whose launcher is gone the stop also starts [`ORPHAN_GRACE`].
 fn stop_flag() -> &'static Arc<AtomicBool> {
     static FLAG: std::sync::OnceLock<Arc<AtomicBool>> = std::sync::OnceLock::new();
     FLAG.get_or_init(|| {
         let flag = Arc::new(AtomicBool::new(false));
         let f = flag.clone();
+        // SAFETY: getppid has no preconditions and cannot fail.
+        let parent = unsafe { libc::getppid() };
         // A second handler cannot be installed; the flag still works for the first.
-        let _ = ctrlc::set_handler(move || f.store(true, Ordering::SeqCst));
+        let orphan_deadline = std::sync::Once::new();
+        let _ = ctrlc::set_handler(move || {
+            f.store(true, Ordering::SeqCst);
+            // SAFETY: as above.
+            if unsafe { libc::getppid() } != parent {
+                orphan_deadline.call_once(|| {
+                    std::thread::spawn(|| {
+                        std::thread::sleep(ORPHAN_GRACE);
+                        eprintln!(
+                            "somnav: the launcher is gone and this process did not stop within \
+                             {} s of its stop; it exits now",
+                            ORPHAN_GRACE.as_secs()
+                        );
+                        std::process::exit(EXIT_FORCED);
+                    });
+                });
+            }
+        });
         flag
     })
 }
@@ -417,10 +467,10 @@ impl Events {
         self.kept.borrow().clone()
     }
 
-    /// Publishes an event at step `seq`; warnings and errors also go to stderr, so a fault is
+    /// Publishes an event at step `step`; warnings and errors also go to stderr, so a fault is
     /// seen on the terminal whether or not a logger runs.
-    pub fn log(&self, level: Level, seq: u64, text: &str) {
-        let event = Event::new(seq, level, &self.source, text);
+    pub fn log(&self, level: Level, step: u64, text: &str) {
+        let event = Event::new(step, level, &self.source, text);
         let Some(wire) = &self.out else {
             self.kept.borrow_mut().push(event);
             return;
@@ -448,26 +498,26 @@ impl Events {
 
     /// Something normal the user should see on the terminal too (a robot connected): an
     /// info event that also goes to stderr.
-    pub fn announce(&self, seq: u64, text: &str) {
+    pub fn announce(&self, step: u64, text: &str) {
         if self.out.is_some() {
             self.print(text);
         }
-        self.log(Level::INFO, seq, text);
+        self.log(Level::INFO, step, text);
     }
 
     /// Something normal happened (a start, a checkpoint).
-    pub fn info(&self, seq: u64, text: &str) {
-        self.log(Level::INFO, seq, text);
+    pub fn info(&self, step: u64, text: &str) {
+        self.log(Level::INFO, step, text);
     }
 
     /// A fault that was handled.
-    pub fn warn(&self, seq: u64, text: &str) {
-        self.log(Level::WARN, seq, text);
+    pub fn warn(&self, step: u64, text: &str) {
+        self.log(Level::WARN, step, text);
     }
 
     /// A fault that was not.
-    pub fn error(&self, seq: u64, text: &str) {
-        self.log(Level::ERROR, seq, text);
+    pub fn error(&self, step: u64, text: &str) {
+        self.log(Level::ERROR, step, text);
     }
 
     /// How many readers the log has now (the logger, when it runs).

@@ -147,23 +147,23 @@ class Graph:
         wake-up notifier."""
         return Writer(self, payload_of(payload))
 
-    def event(self, level, seq, text):
+    def event(self, level, step, text):
         """Writes a line of the graph's event log (recorded by the logger as any process's)."""
         if self._events is None:
             self._events = self.writer(Event)
             self._sent = 0
-        e = Event(seq=seq, level=level, pid=os.getpid(), number=self._sent)
-        _put_text(e.source, self.name)
+        e = Event(step=step, level=level, pid=os.getpid(), number=self._sent)
+        _put_text(e.process, self.name)
         _put_text(e.host, self.host)
         _put_text(e.text, text)
         self._sent += 1
         self._events.send(e)
 
-    def info(self, seq, text):
-        self.event(Level.INFO, seq, text)
+    def info(self, step, text):
+        self.event(Level.INFO, step, text)
 
-    def warn(self, seq, text):
-        self.event(Level.WARN, seq, text)
+    def warn(self, step, text):
+        self.event(Level.WARN, step, text)
 
 
 class Reader:

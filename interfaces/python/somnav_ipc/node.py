@@ -58,19 +58,19 @@ class Decisions:
     repeated percept gets the same answer again. The launcher's metrics read these fields."""
 
     def __init__(self):
-        self.last = None  # (seq, source, the answer)
+        self.last = None  # (step, body, the answer)
 
     def decide(self, percept, action: int, q_values=None, temperature=0.0) -> ActionMsg:
         if not 0 <= action < N_ACTIONS:
             raise ValueError(f"action {action} is none of the {N_ACTIONS} moves (0-{N_ACTIONS - 1})")
-        if self.last is not None and self.last[:2] == (percept.seq, percept.source):
+        if self.last is not None and self.last[:2] == (percept.step, percept.body):
             return self.last[2]
-        closes = self.last is not None and self.last[:2] == (percept.seq - 1, percept.source)
+        closes = self.last is not None and self.last[:2] == (percept.step - 1, percept.body)
         collided = percept.collided == Flag.YES
         msg = ActionMsg(
-            seq=percept.seq,
+            step=percept.step,
             stamp_ns=_stamp_now(),
-            source=percept.source,
+            body=percept.body,
             action=action,
             winner=percept.winner,
             temperature=temperature,
@@ -82,7 +82,7 @@ class Decisions:
         )
         for i, q in enumerate(q_values or ()):
             msg.q_values[i] = q
-        self.last = (percept.seq, percept.source, msg)
+        self.last = (percept.step, percept.body, msg)
         return msg
 
 

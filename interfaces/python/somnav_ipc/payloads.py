@@ -124,9 +124,9 @@ class SensorFrame(_Message):
     TOPIC = "sensor_frame"
     MAX_BUFFER = 4096  # deep: the logger must not miss a step
     _fields_ = [
-        ("seq", u64),
+        ("step", u64),
         ("stamp_ns", u64),
-        ("source", u32),
+        ("body", u32),
         ("collided", u32),
         ("ranges", f32 * N_SENSORS),
         ("raw", u16 * 8),
@@ -151,8 +151,8 @@ class Percept(_Message):
 
     TOPIC = "percept"
     _fields_ = [
-        ("seq", u64),
-        ("source", u32),
+        ("step", u64),
+        ("body", u32),
         ("collided", u32),
         ("winner", u32),
         ("quantization_error", f32),
@@ -175,9 +175,9 @@ class ActionMsg(_Message):
     TOPIC = "action"
     MAX_BUFFER = 4096  # deep: the launcher and the logger must not miss a step
     _fields_ = [
-        ("seq", u64),
+        ("step", u64),
         ("stamp_ns", u64),
-        ("source", u32),
+        ("body", u32),
         ("action", u32),
         ("winner", u32),
         ("q_values", f32 * N_ACTIONS),
@@ -195,8 +195,8 @@ class WheelCommand(_Message):
 
     TOPIC = "wheel_command"
     _fields_ = [
-        ("seq", u64),
-        ("source", u32),
+        ("step", u64),
+        ("body", u32),
         ("action", u32),
         ("stop", u32),
         ("left", f32),
@@ -211,7 +211,7 @@ class MapSnapshot(_Message):
     TOPIC = "map_snapshot"
     MAX_BUFFER = 4  # big and rare
     _fields_ = [
-        ("seq", u64),
+        ("step", u64),
         ("learning_steps", u64),
         ("kind", u32),
         ("n_neurons", u32),
@@ -227,9 +227,9 @@ class Event(_Message):
     TOPIC = "event"
     MAX_PUBLISHERS = MAX_NODES  # every process may report
     _fields_ = [
-        ("seq", u64),
+        ("step", u64),
         ("level", u32),
-        ("source", u8 * 16),
+        ("process", u8 * 16),
         ("host", u8 * 16),
         ("pid", u32),
         ("number", u32),
@@ -239,7 +239,7 @@ class Event(_Message):
     def sender(self) -> str:
         """The sender's role (and host, on a graph over several: `launcher@robot`)."""
         host = _text(self.host)
-        return _text(self.source) + (f"@{host}" if host else "")
+        return _text(self.process) + (f"@{host}" if host else "")
 
     def message(self) -> str:
         """What happened."""

@@ -10,8 +10,8 @@ from somnav_ipc.graph import GraphError, payload_of
 from somnav_ipc.payloads import _put_text, _text
 
 
-def percept(seq, source=BodyTag.SIM, collided=Flag.NO):
-    return Percept(seq=seq, source=source, collided=collided, winner=3, quantization_error=0.25, map_len=9)
+def percept(step, body=BodyTag.SIM, collided=Flag.NO):
+    return Percept(step=step, body=body, collided=collided, winner=3, quantization_error=0.25, map_len=9)
 
 
 class Eq5(unittest.TestCase):
@@ -28,7 +28,7 @@ class Closing(unittest.TestCase):
     def test_the_next_step_of_the_same_body_closes_the_pending_transition(self):
         d = Decisions()
         a1 = d.decide(percept(10), Action.FORWARD)
-        self.assertEqual((a1.seq, a1.action, a1.closed, a1.winner, a1.map_len), (10, 2, Flag.NO, 3, 9))
+        self.assertEqual((a1.step, a1.action, a1.closed, a1.winner, a1.map_len), (10, 2, Flag.NO, 3, 9))
         # Step 11 reports that the forward move of step 10 collided: R = -1 + 0.1.
         a2 = d.decide(percept(11, collided=Flag.YES), Action.TURN_LEFT, q_values=[0.5, 0, 0, -1])
         self.assertEqual((a2.closed, a2.closed_collided), (Flag.YES, Flag.YES))
@@ -37,8 +37,8 @@ class Closing(unittest.TestCase):
         # The same percept again gets the same answer; a gap or another body closes nothing.
         self.assertIs(d.decide(percept(11), Action.BACKWARD), a2)
         self.assertEqual(d.decide(percept(13), Action.FORWARD).closed, Flag.NO)
-        self.assertEqual(d.decide(percept(14, source=BodyTag.KHEPERA), Action.FORWARD).closed, Flag.NO)
-        self.assertEqual(d.decide(percept(15, source=BodyTag.KHEPERA), Action.FORWARD).closed, Flag.YES)
+        self.assertEqual(d.decide(percept(14, body=BodyTag.KHEPERA), Action.FORWARD).closed, Flag.NO)
+        self.assertEqual(d.decide(percept(15, body=BodyTag.KHEPERA), Action.FORWARD).closed, Flag.YES)
 
     def test_an_action_outside_the_four_is_refused(self):
         with self.assertRaises(ValueError):
@@ -48,11 +48,11 @@ class Closing(unittest.TestCase):
 class Text(unittest.TestCase):
     def test_texts_are_cut_at_a_character_boundary(self):
         e = Event()
-        _put_text(e.source, "q-learner")
-        self.assertEqual(_text(e.source), "q-learner")
+        _put_text(e.process, "q-learner")
+        self.assertEqual(_text(e.process), "q-learner")
         # 15 ASCII bytes then a 2-byte 'é' in a 16-byte field: the 'é' goes whole.
-        _put_text(e.source, "a" * 15 + "é")
-        self.assertEqual(_text(e.source), "a" * 15)
+        _put_text(e.process, "a" * 15 + "é")
+        self.assertEqual(_text(e.process), "a" * 15)
 
 
 class Topics(unittest.TestCase):
@@ -67,7 +67,7 @@ class Topics(unittest.TestCase):
 
 class Bytes(unittest.TestCase):
     def test_a_frame_round_trips_through_its_bytes_at_the_rust_offsets(self):
-        f = SensorFrame(seq=7, stamp_ns=1, source=BodyTag.SIM, collided=Flag.YES)
+        f = SensorFrame(step=7, stamp_ns=1, body=BodyTag.SIM, collided=Flag.YES)
         f.ranges[1] = 0.5
         b = bytes(f)
         self.assertEqual(len(b), 64)

@@ -29,9 +29,9 @@ pub const HOLD: Duration = Duration::from_secs(1);
 struct Wire {
     /// Its place in the answering bridge's keep.
     index: u64,
-    seq: u64,
+    step: u64,
     level: u32,
-    source: String,
+    process: String,
     host: String,
     pid: u32,
     number: u32,
@@ -42,9 +42,9 @@ impl Wire {
     fn of(index: u64, e: &Event) -> Wire {
         Wire {
             index,
-            seq: e.seq,
+            step: e.step,
             level: e.level.0,
-            source: e.source().into(),
+            process: e.process().into(),
             host: e.host().into(),
             pid: e.pid,
             number: e.number,
@@ -53,7 +53,7 @@ impl Wire {
     }
 
     fn event(&self) -> Event {
-        Event::new(self.seq, Level(self.level), &self.source, &self.text).from_origin(
+        Event::new(self.step, Level(self.level), &self.process, &self.text).from_origin(
             &self.host,
             self.pid,
             self.number,

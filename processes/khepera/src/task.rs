@@ -62,7 +62,7 @@ pub struct Driver {
     robot: Robot,
     events: Events,
     /// The step of the frame shown, and whether the move that led to it collided.
-    seq: u64,
+    step: u64,
     collided: bool,
     /// The frame of the current step, and when it last went out.
     shown: Option<Shown<SensorFrame>>,
@@ -94,13 +94,13 @@ impl Driver {
     /// Whether the run's last step is done: the robot stands, its last frame is not sent
     /// again.
     fn ended(&self) -> bool {
-        self.last_step.is_some_and(|l| self.seq > l)
+        self.last_step.is_some_and(|l| self.step > l)
     }
 
     /// Reports the robot's faults as events.
     fn report(&mut self) {
         for f in self.robot.take_faults() {
-            self.events.warn(self.seq, &f);
+            self.events.warn(self.step, &f);
         }
     }
 
@@ -118,7 +118,7 @@ impl Driver {
                 )
             };
             self.events.announce(
-                self.seq,
+                self.step,
                 &format!(
                     "connected to the Khepera on {} (version {}); {arrival}",
                     self.robot.spec().port,
@@ -131,7 +131,7 @@ impl Driver {
             && let Some(why) = self.robot.gave_up()
         {
             self.gave_up_reported = true;
-            self.events.error(self.seq, &why);
+            self.events.error(self.step, &why);
         }
         self.robot.connected()
     }
@@ -156,11 +156,11 @@ impl Driver {
             pose,
             collided: self.collided,
         };
-        journal::keep(&mut self.journal, self.seq, &kept, &self.events);
+        journal::keep(&mut self.journal, self.step, &kept, &self.events);
         let f = SensorFrame {
-            seq: self.seq,
+            step: self.step,
             stamp_ns: stamp_now(),
-            source: BodyTag::KHEPERA,
+            body: BodyTag::KHEPERA,
             collided: self.collided.into(),
             ranges,
             raw,
@@ -186,7 +186,7 @@ impl Task for Driver {
         let mut d = Driver {
             robot: Robot::new(keys.khepera),
             events: ctx.events()?,
-            seq: ctx.args.start_seq.max(1),
+            step: ctx.args.first_step.max(1),
             collided: false,
             shown: None,
             last_command: None,
@@ -204,14 +204,14 @@ impl Task for Driver {
         };
         // Restarted (or resumed): go on from the last step shown, where the robot was.
         if ctx.args.resume
-            && let Some((seq, kept)) = journal::read::<Kept>(dir, Driver::NAME)?
+            && let Some((step, kept)) = journal::read::<Kept>(dir, Driver::NAME)?
         {
-            d.seq = seq;
+            d.step = step;
             d.collided = kept.collided;
             d.origin = kept.pose;
             d.events.info(
-                seq,
-                &format!("khepera goes on from step {seq}, where its journal left it"),
+                step,
+                &format!("khepera goes on from step {step}, where its journal left it"),
             );
         }
         d.journal = Some(Journal::create(dir, Driver::NAME)?);
@@ -234,7 +234,7 @@ impl Task for Driver {
         }
         // A command for another step than the one shown, or past the run's last step,
         // moves nothing.
-        if cmd.seq != self.seq || self.ended() || self.shown.is_none() || !self.link_up() {
+        if cmd.step != self.step || self.ended() || self.shown.is_none() || !self.link_up() {
             return None;
         }
         let wait = self.pacer.delay(now);
@@ -247,7 +247,7 @@ impl Task for Driver {
         // A link lost on the way: the step is not done; once it is back, the frame of this
         // step goes out again and its command comes again.
         let moved = moved?;
-        self.seq += 1;
+        self.step += 1;
         self.collided = moved == Moved::Stalled;
         // The move took real time on the robot: the frame is shown when it is read.
         let mut f = self.sense(Instant::now().max(now))?;
@@ -268,7 +268,7 @@ impl Task for Driver {
             if self.robot.connected() {
                 self.robot.stop();
                 self.events.warn(
-                    self.seq,
+                    self.step,
                     &format!(
                         "watchdog: no command for {} ms, wheels stopped",
                         self.watchdog.as_millis()

@@ -41,11 +41,11 @@ const TRAIL_MAX: usize = 3000;
 /// Collision marks drawn: the last this many.
 const COLLISIONS_MAX: usize = 2000;
 
-/// The steps skipped between the last seq seen and `seq` (a repeat or an older one skips
+/// The steps skipped between the last step seen and `step` (a repeat or an older one skips
 /// none; the first seen starts the count); advances `last`.
-fn missed(last: &mut Option<u64>, seq: u64) -> u64 {
-    let n = last.map_or(0, |l| seq.saturating_sub(l + 1));
-    *last = Some(last.map_or(seq, |l| l.max(seq)));
+fn missed(last: &mut Option<u64>, step: u64) -> u64 {
+    let n = last.map_or(0, |l| step.saturating_sub(l + 1));
+    *last = Some(last.map_or(step, |l| l.max(step)));
     n
 }
 
@@ -70,7 +70,7 @@ pub struct Logger {
     collisions: Vec<[f32; 2]>,
     /// New collisions since the marks were last drawn.
     new_collisions: bool,
-    /// The last seq seen of frames and of actions (none before the first).
+    /// The last step seen of frames and of actions (none before the first).
     last_frame: Option<u64>,
     last_action: Option<u64>,
     /// The first step whose frame this logger recorded.
@@ -158,9 +158,9 @@ impl Logger {
         }
     }
 
-    /// Logs what follows at step `seq`, time `time_ns` (now if `None`).
-    fn at(&self, seq: u64, time_ns: Option<i64>) {
-        self.rec.set_time_sequence("step", seq as i64);
+    /// Logs what follows at step `step`, time `time_ns` (now if `None`).
+    fn at(&self, step: u64, time_ns: Option<i64>) {
+        self.rec.set_time_sequence("step", step as i64);
         let t = time_ns.unwrap_or_else(|| time_of(0));
         self.rec.set_timestamp_nanos_since_epoch("time", t);
     }
@@ -173,15 +173,15 @@ impl Logger {
     /// step already recorded (sent again after a silence or a restart of the body, the same
     /// frame) is not recorded twice: the step timeline only goes forward.
     pub fn frame(&mut self, f: &SensorFrame) {
-        if self.last_frame.is_some_and(|l| f.seq <= l) {
+        if self.last_frame.is_some_and(|l| f.step <= l) {
             return;
         }
-        self.frames_missed += missed(&mut self.last_frame, f.seq);
+        self.frames_missed += missed(&mut self.last_frame, f.step);
         self.frames_recorded += 1;
-        self.first_frame.get_or_insert(f.seq);
+        self.first_frame.get_or_insert(f.step);
         let [x, y, heading] = f.pose;
         self.frames.push(
-            f.seq,
+            f.step,
             time_of(f.stamp_ns),
             FrameRow {
                 position: [x, y],
@@ -207,16 +207,16 @@ impl Logger {
     /// An action: the choice, its Q-values and temperature, the reward of the step it closed,
     /// and the sliding metrics of that step.
     pub fn action(&mut self, a: &ActionMsg) {
-        if a.fault().is_some() || self.last_action.is_some_and(|l| a.seq + 1 < l) {
+        if a.fault().is_some() || self.last_action.is_some_and(|l| a.step + 1 < l) {
             // Garbage or a step from the past from the action's writer: the motor dropped it
             // and the event log says why; it is no decision of the record (the launcher's
             // rule too).
             return;
         }
-        self.decisions_missed += missed(&mut self.last_action, a.seq);
+        self.decisions_missed += missed(&mut self.last_action, a.step);
         let t = time_of(a.stamp_ns);
         self.actions.push(
-            a.seq,
+            a.step,
             t,
             ActionRow {
                 q_values: a.q_values,
@@ -225,10 +225,10 @@ impl Logger {
                 temperature: a.temperature,
             },
         );
-        if let Some((seq, record)) = self.steps.push(a.decision()) {
-            // The step that just completed (a.seq − 1): its metrics go there.
+        if let Some((step, record)) = self.steps.push(a.decision()) {
+            // The step that just completed (a.step − 1): its metrics go there.
             self.metrics.push(
-                seq,
+                step,
                 t,
                 MetricRow {
                     reward: record.reward,
@@ -280,7 +280,7 @@ impl Logger {
     /// A map snapshot: reference vectors in input space and projected on left × front, with
     /// the map's topology.
     pub fn snapshot(&mut self, s: &MapSnapshot) -> RecordingStreamResult<()> {
-        self.at(s.seq, None);
+        self.at(s.step, None);
         let refs = s.neurons();
         self.rec.log(
             "sensory_map/reference_vectors",
@@ -318,7 +318,7 @@ impl Logger {
         if !self.tally.first_time(&e.key(), &sender) {
             return Ok(());
         }
-        self.at(e.seq, None);
+        self.at(e.step, None);
         self.rec.log(
             "events",
             &rerun::TextLog::new(format!("{sender}: {}", e.text())).with_level(e.level_name()),
@@ -337,11 +337,11 @@ impl Logger {
         Ok(())
     }
 
-    /// Records the warning `text` in the event log at step `seq` directly (not through the
+    /// Records the warning `text` in the event log at step `step` directly (not through the
     /// graph's event service, whose copy would come back a drain later) and has it written
     /// out at once: a gap must be on disk before the batch after it.
-    pub fn note(&mut self, seq: u64, text: &str) -> RecordingStreamResult<()> {
-        self.at(seq, None);
+    pub fn note(&mut self, step: u64, text: &str) -> RecordingStreamResult<()> {
+        self.at(step, None);
         self.rec.log(
             "events",
             &rerun::TextLog::new(format!("logger: {text}")).with_level("WARN"),
@@ -362,11 +362,11 @@ mod tests {
     use super::*;
     use somnav_node::payload::{BodyTag, Flag};
 
-    fn frame(seq: u64) -> SensorFrame {
+    fn frame(step: u64) -> SensorFrame {
         SensorFrame {
-            seq,
-            stamp_ns: seq * 1_000_000,
-            source: BodyTag::SIM,
+            step,
+            stamp_ns: step * 1_000_000,
+            body: BodyTag::SIM,
             collided: Flag::NO,
             ranges: [1.0; 3],
             raw: [0; 8],
@@ -383,8 +383,8 @@ mod tests {
         // The earlier segments hold steps 1..=1124; this logger sees 1400..=1500, and a frame
         // sent again (1450) is not recorded twice.
         log.continue_after(1124, Some(1), Some(1124));
-        for seq in (1400..=1500).chain([1450]) {
-            log.frame(&frame(seq));
+        for step in (1400..=1500).chain([1450]) {
+            log.frame(&frame(step));
         }
         let st = log.stats();
         assert_eq!((st.steps, st.last_step), (1124 + 101, 1500));
@@ -398,7 +398,7 @@ mod tests {
         let mut last = None;
         assert_eq!(missed(&mut last, 1), 0);
         assert_eq!(missed(&mut last, 2), 0);
-        // A repeat (a frame sent again) or an older seq skips nothing.
+        // A repeat (a frame sent again) or an older step skips nothing.
         assert_eq!(missed(&mut last, 2), 0);
         assert_eq!(missed(&mut last, 1), 0);
         assert_eq!(missed(&mut last, 6), 3);

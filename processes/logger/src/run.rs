@@ -155,7 +155,7 @@ pub fn main() -> ExitCode {
         let continued = segment.as_ref().and_then(|(p, before)| {
             before.as_ref().map(|b| {
                 // Unreadable segments: the launcher's last word on where the logger got to.
-                let last = b.last_step.or(args.start_seq.checked_sub(1));
+                let last = b.last_step.or(args.first_step.checked_sub(1));
                 log.continue_after(b.frames, b.first, last);
                 (p.clone(), b.last.clone(), last.map_or(1, |l| l + 1))
             })

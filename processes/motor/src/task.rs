@@ -49,11 +49,11 @@ impl Motor {
         if let Some(why) = a.fault() {
             return Some(why);
         }
-        let last = self.last.filter(|c| !c.stop.is_yes())?.seq;
-        (a.seq + 1 < last).then(|| {
+        let last = self.last.filter(|c| !c.stop.is_yes())?.step;
+        (a.step + 1 < last).then(|| {
             format!(
                 "it is for step {} after one for step {last} (a step from the past)",
-                a.seq
+                a.step
             )
         })
     }
@@ -96,12 +96,12 @@ impl Task for Motor {
             self.refused += 1;
             if self.refused == 1 {
                 self.events.warn(
-                    a.seq,
+                    a.step,
                     &format!(
                         "dropped the {WRITER}'s action of step {}: {why}; the wheels get no \
                          command for it (the watchdog stops them if no good one comes; later \
                          drops are counted)",
-                        a.seq
+                        a.step
                     ),
                 );
             }
@@ -109,8 +109,8 @@ impl Task for Motor {
         }
         let w = self.spec.wheels(a.action());
         let cmd = WheelCommand {
-            seq: a.seq,
-            source: a.source,
+            step: a.step,
+            body: a.body,
             action: a.action,
             stop: Flag::NO,
             left: w.left,
@@ -129,10 +129,10 @@ impl Task for Motor {
         }
         let stop = self.stop()?;
         self.events.warn(
-            stop.seq,
+            stop.step,
             &format!(
                 "watchdog: no action for {} ms after step {}, wheels stopped",
-                self.spec.watchdog_ms, stop.seq
+                self.spec.watchdog_ms, stop.step
             ),
         );
         Some(stop)
@@ -140,9 +140,9 @@ impl Task for Motor {
 
     fn finish(&mut self, _now: Instant) -> Option<WheelCommand> {
         if self.refused > 0 {
-            let seq = self.last.map_or(0, |c| c.seq);
+            let step = self.last.map_or(0, |c| c.step);
             self.events.warn(
-                seq,
+                step,
                 &format!(
                     "dropped {} actions of the {WRITER} in all (garbage or steps from the past)",
                     self.refused
@@ -163,11 +163,11 @@ mod tests {
     use super::*;
     use somnav_node::payload::{BodyTag, Level};
 
-    fn action(seq: u64, action: u32) -> ActionMsg {
+    fn action(step: u64, action: u32) -> ActionMsg {
         ActionMsg {
-            seq,
+            step,
             stamp_ns: 0,
-            source: BodyTag::SIM,
+            body: BodyTag::SIM,
             action,
             winner: 0,
             q_values: [0.0; 4],
@@ -194,7 +194,7 @@ mod tests {
         assert_eq!(m.idle(t0 + ms(5000)), None);
         let cmd = m.process(&action(7, 2), t0 + ms(5000)).unwrap();
         assert_eq!(
-            (cmd.seq, cmd.stop, cmd.left, cmd.duration_ms),
+            (cmd.step, cmd.stop, cmd.left, cmd.duration_ms),
             (7, Flag::NO, 4.0, 250)
         );
         // 499 ms of silence: not yet.
@@ -203,7 +203,7 @@ mod tests {
         // 500 ms: the stop, for the step of the last command, wheels at 0.
         let stop = m.idle(t0 + ms(5500)).unwrap();
         assert_eq!(
-            (stop.seq, stop.stop, stop.left, stop.right),
+            (stop.step, stop.stop, stop.left, stop.right),
             (7, Flag::YES, 0.0, 0.0)
         );
         let ev = m.events.kept();
@@ -288,7 +288,7 @@ mod tests {
         );
         assert_eq!(m.finish(t0), None);
         m.process(&action(3, 1), t0);
-        assert_eq!(m.finish(t0).map(|c| (c.seq, c.stop)), Some((3, Flag::YES)));
+        assert_eq!(m.finish(t0).map(|c| (c.step, c.stop)), Some((3, Flag::YES)));
         assert_eq!(m.finish(t0), None);
     }
 }

@@ -1,5 +1,5 @@
 //! The `q-learner` process's task: the Motor Map in the graph, Percept in, ActionMsg out. A
-//! gap in the step sequence or a change of source ends the pending transition: no update spans
+//! gap in the step sequence or a change of body ends the pending transition: no update spans
 //! a restart or a swap. A growing sensory map's insertions and removals arrive in the percepts
 //! and are applied after the step, so the Q-rows follow the map's neurons.
 //!
@@ -64,12 +64,12 @@ impl Teleoperation {
     }
 
     /// Takes a command that came at `now`.
-    pub fn take(&mut self, t: Teleop, now: Instant, seq: u64) {
+    pub fn take(&mut self, t: Teleop, now: Instant, step: u64) {
         if Action::from_index(t.action as usize).is_none() {
             self.refused += 1;
             if self.refused == 1 {
                 self.events.warn(
-                    seq,
+                    step,
                     &format!(
                         "teleop from pid {}: action {} is none of the 4 moves; ignored (later \
                          ones are counted)",
@@ -84,13 +84,13 @@ impl Teleoperation {
 
     /// The operator's move for the step decided at `now`, if a command holds; announces a
     /// takeover and a release.
-    fn action(&mut self, now: Instant, seq: u64) -> Option<Action> {
+    fn action(&mut self, now: Instant, step: u64) -> Option<Action> {
         while let Some(t) = self
             .inbox
             .as_ref()
             .and_then(|i| i.try_recv().ok().flatten())
         {
-            self.take(t, now, seq);
+            self.take(t, now, step);
         }
         let held = self.latest.filter(|(t, at)| {
             let hold = Duration::from_millis(u64::from(t.hold_ms.min(TELEOP_HOLD_MAX_MS)));
@@ -98,13 +98,13 @@ impl Teleoperation {
         });
         match (held, self.driving) {
             (Some((t, _)), false) => self.events.announce(
-                seq,
-                &format!("teleoperated by pid {} from step {seq}", t.from_pid),
+                step,
+                &format!("teleoperated by pid {} from step {step}", t.from_pid),
             ),
             (None, true) => self.events.announce(
-                seq,
+                step,
                 &format!(
-                    "back to the learner at step {seq} ({} steps teleoperated so far)",
+                    "back to the learner at step {step} ({} steps teleoperated so far)",
                     self.steps
                 ),
             ),
@@ -278,15 +278,15 @@ impl Task for QTask {
     }
 
     fn process(&mut self, p: &Percept, now: Instant) -> Option<ActionMsg> {
-        if self.last == Some((p.seq, p.source)) {
+        if self.last == Some((p.step, p.body)) {
             self.learnt = false;
             return self.answer;
         }
-        if self.last != Some((p.seq.wrapping_sub(1), p.source)) {
+        if self.last != Some((p.step.wrapping_sub(1), p.body)) {
             self.motor.end_transition();
         }
-        self.last = Some((p.seq, p.source));
-        let phase = self.learning.phase(p.seq);
+        self.last = Some((p.step, p.body));
+        let phase = self.learning.phase(p.step);
         self.motor.set_selector(if phase.random_policy {
             Selector::Random
         } else {
@@ -298,10 +298,10 @@ impl Task for QTask {
         let (winner, collided) = (p.winner, p.collided.is_yes());
         let logged = self.log.as_ref().map(|l| {
             l.actions
-                .get(p.seq, p.source.0)
+                .get(p.step, p.body.0)
                 .and_then(|a| Action::from_index(a as usize))
         });
-        let operated = self.teleop.as_mut().and_then(|t| t.action(now, p.seq));
+        let operated = self.teleop.as_mut().and_then(|t| t.action(now, p.step));
         let d = match (logged, operated) {
             (_, Some(a)) => self
                 .motor
@@ -327,11 +327,11 @@ impl Task for QTask {
                     l.missing += 1;
                     if l.missing == 1 {
                         l.events.warn(
-                            p.seq,
+                            p.step,
                             &format!(
                                 "the log has no action for step {}: its transition is not \
                                  learnt (later such steps are counted, not reported)",
-                                p.seq
+                                p.step
                             ),
                         );
                     }
@@ -344,9 +344,9 @@ impl Task for QTask {
         }
         self.learnt = phase.motor;
         self.answer = Some(ActionMsg {
-            seq: p.seq,
+            step: p.step,
             stamp_ns: stamp_now(),
-            source: p.source,
+            body: p.body,
             action: d.action.index() as u32,
             winner: p.winner,
             q_values: d.q_values,
@@ -361,10 +361,10 @@ impl Task for QTask {
     }
 
     fn finish(&mut self, _now: Instant) -> Option<ActionMsg> {
-        let seq = self.last.map_or(0, |l| l.0);
+        let step = self.last.map_or(0, |l| l.0);
         if let Some(t) = &self.teleop {
             t.events.announce(
-                seq,
+                step,
                 &format!(
                     "teleoperated {} steps in all ({} commands refused)",
                     t.steps, t.refused
@@ -373,7 +373,7 @@ impl Task for QTask {
         }
         if let Some(l) = &self.log {
             l.events.announce(
-                seq,
+                step,
                 &format!(
                     "followed the log at {} steps; {} had no logged action (not learnt)",
                     l.followed, l.missing
@@ -384,7 +384,7 @@ impl Task for QTask {
     }
 
     fn progress(&self) -> Option<(u64, bool)> {
-        self.last.map(|(seq, _)| (seq, self.learnt))
+        self.last.map(|(step, _)| (step, self.learnt))
     }
 
     fn state(&self) -> Option<QState> {
@@ -427,9 +427,11 @@ mod tests {
         };
         // Backward held 300 ms from t0: steps decided within it go backward.
         t.teleop.as_mut().unwrap().take(cmd(3, 300), t0, 0);
-        for (seq, at) in [(1, 0), (2, 100), (3, 299)] {
-            let a = t.process(&percept(seq, BodyTag::SIM), t0 + ms(at)).unwrap();
-            assert_eq!(a.action, 3, "step {seq}");
+        for (step, at) in [(1, 0), (2, 100), (3, 299)] {
+            let a = t
+                .process(&percept(step, BodyTag::SIM), t0 + ms(at))
+                .unwrap();
+            assert_eq!(a.action, 3, "step {step}");
         }
         // Step 2 closed step 1's backward move: R = -0.8 (eq. 5), learnt.
         // At 300 ms the hold is over: the learner chooses again (not forced backward).
@@ -470,11 +472,11 @@ mod tests {
         assert_eq!(t.teleop.as_mut().unwrap().action(t0 + ms(2500), 6), None);
     }
 
-    fn percept(seq: u64, source: BodyTag) -> Percept {
+    fn percept(step: u64, body: BodyTag) -> Percept {
         let frame = SensorFrame {
-            seq,
-            stamp_ns: seq * 1_000_000,
-            source,
+            step,
+            stamp_ns: step * 1_000_000,
+            body,
             collided: Flag::NO,
             ranges: [1.0; 3],
             raw: [0; 8],
@@ -489,7 +491,7 @@ mod tests {
     fn a_transition_closes_on_the_next_step_of_the_same_body_only() {
         let mut t = task();
         let now = Instant::now();
-        let closed = |t: &mut QTask, seq, src| t.process(&percept(seq, src), now).unwrap().closed;
+        let closed = |t: &mut QTask, step, src| t.process(&percept(step, src), now).unwrap().closed;
         assert_eq!(closed(&mut t, 10, BodyTag::SIM), Flag::NO);
         // The next step of the same body closes (and learns) the pending transition.
         assert_eq!(closed(&mut t, 11, BodyTag::SIM), Flag::YES);

@@ -1,7 +1,7 @@
 //! The replay body (`body = "replay"`): a raw recording's sensor frames fed into the graph
 //! again, in the order they came, bit for bit — as fast as the graph answers (`pace =
 //! "lockstep"`) or as they came (`"recorded"`). The frames carry what cut transitions in the
-//! recorded run (a swap's change of source, a failed swap's missing step), so with the run's
+//! recorded run (a swap's change of body, a failed swap's missing step), so with the run's
 //! seed and config the maps and the Q-learner decide as they did: each wheel command is
 //! checked against the recorded action of its step, and the first that differs is reported
 //! once, with how many more.
@@ -28,7 +28,7 @@ pub struct Keys {
 }
 
 /// What a raw recording gives a replay: its frames in order, and the action recorded for
-/// each step (by step and source).
+/// each step (by step and body).
 pub struct Recorded {
     /// The recording's description.
     pub meta: Meta,
@@ -48,7 +48,7 @@ fn cut_at_damage(frames: &mut Vec<SensorFrame>, file: &Path, notes: &mut Vec<Str
         let f = &frames[k];
         notes.push(format!(
             "the frame of step {} in {} is damaged ({}): the replay ends before it",
-            f.seq,
+            f.step,
             file.display(),
             f.fault().unwrap_or_default()
         ));
@@ -115,10 +115,10 @@ pub struct Check {
 }
 
 impl Check {
-    /// Compares the command of step `seq` (from `source`) with the recorded action; the
+    /// Compares the command `cmd` (of its step, for its body) with the recorded action; the
     /// first difference is returned once, to be reported.
     fn command(&mut self, cmd: &WheelCommand, recorded: Option<&ActionLog>) -> Option<String> {
-        let Some(want) = recorded.and_then(|r| r.get(cmd.seq, cmd.source.0)) else {
+        let Some(want) = recorded.and_then(|r| r.get(cmd.step, cmd.body.0)) else {
             self.unrecorded += 1;
             return None;
         };
@@ -141,11 +141,11 @@ impl Check {
             "the graph chose action {} ({}) at step {}, the recorded run {} ({})",
             cmd.action,
             name(cmd.action),
-            cmd.seq,
+            cmd.step,
             want,
             name(want)
         );
-        self.first = Some((cmd.seq, what.clone()));
+        self.first = Some((cmd.step, what.clone()));
         Some(what)
     }
 
@@ -223,7 +223,7 @@ impl Replay {
 
     fn show(&mut self, now: Instant) -> SensorFrame {
         let f = self.recorded.frames[self.at];
-        journal::keep(&mut self.journal, f.seq, &(self.at as u64), &self.events);
+        journal::keep(&mut self.journal, f.step, &(self.at as u64), &self.events);
         self.shown = Some(Shown::new(f, now));
         f
     }
@@ -249,8 +249,8 @@ impl Replay {
             "replay of {} done: {} frames fed (steps {}..={}); {}",
             self.dir.display(),
             frames.len(),
-            frames.first().map_or(0, |f| f.seq),
-            frames.last().map_or(0, |f| f.seq),
+            frames.first().map_or(0, |f| f.step),
+            frames.last().map_or(0, |f| f.step),
             match self.follow {
                 Follow::Graph => self.check.summary(),
                 Follow::Log => format!(
@@ -259,7 +259,7 @@ impl Replay {
                 ),
             }
         );
-        let last = frames.last().map_or(0, |f| f.seq);
+        let last = frames.last().map_or(0, |f| f.step);
         if self.check.first.is_some() {
             self.events.warn(last, &text);
         } else {
@@ -328,8 +328,7 @@ impl Task for Replay {
     fn process(&mut self, cmd: &WheelCommand, now: Instant) -> Option<SensorFrame> {
         let shown = self.shown.as_ref()?.msg;
         // A stop, or a command for another frame than the one shown, moves nothing.
-        if self.finished || cmd.stop.is_yes() || cmd.seq != shown.seq || cmd.source != shown.source
-        {
+        if self.finished || cmd.stop.is_yes() || cmd.step != shown.step || cmd.body != shown.body {
             return None;
         }
         if self.checked_at != Some(self.at) {
@@ -346,11 +345,11 @@ impl Task for Replay {
                     }
                 };
                 self.events.warn(
-                    cmd.seq,
+                    cmd.step,
                     &format!(
                         "the replay diverges from the recorded run at step {}: {what} ({why}); \
                          reported once",
-                        cmd.seq
+                        cmd.step
                     ),
                 );
             }
@@ -373,11 +372,11 @@ impl Task for Replay {
         }
         let frame = self.shown.as_mut()?.resend(now)?;
         self.events.warn(
-            frame.seq,
+            frame.step,
             &format!(
                 "no command for {} ms: recorded frame of step {} sent again",
                 RESEND_AFTER.as_millis(),
-                frame.seq
+                frame.step
             ),
         );
         Some(frame)
@@ -393,22 +392,22 @@ mod tests {
     use super::*;
     use somnav_node::payload::{BodyTag, Flag};
 
-    fn frame(seq: u64, stamp_ms: u64, source: BodyTag) -> SensorFrame {
+    fn frame(step: u64, stamp_ms: u64, body: BodyTag) -> SensorFrame {
         SensorFrame {
-            seq,
+            step,
             stamp_ns: stamp_ms * 1_000_000,
-            source,
+            body,
             collided: Flag::NO,
-            ranges: [seq as f32, 0.5, 0.25],
+            ranges: [step as f32, 0.5, 0.25],
             raw: [0; 8],
             pose: [0.0; 3],
         }
     }
 
-    fn cmd(seq: u64, action: u32, source: BodyTag) -> WheelCommand {
+    fn cmd(step: u64, action: u32, body: BodyTag) -> WheelCommand {
         WheelCommand {
-            seq,
-            source,
+            step,
+            body,
             action,
             stop: Flag::NO,
             left: 1.0,
@@ -427,7 +426,7 @@ mod tests {
                 started_ns: 0,
             },
             actions: Some(ActionLog::from_decisions(actions.iter().map(|&(s, a)| {
-                (s, frames.iter().find(|f| f.seq == s).unwrap().source.0, a)
+                (s, frames.iter().find(|f| f.step == s).unwrap().body.0, a)
             }))),
             frames,
             notes: Vec::new(),
@@ -447,7 +446,7 @@ mod tests {
         frames[3].ranges[1] = f32::NAN;
         let mut notes = Vec::new();
         cut_at_damage(&mut frames, Path::new("raw/sensor_frame.iox2"), &mut notes);
-        assert_eq!(frames.iter().map(|f| f.seq).collect::<Vec<_>>(), [1, 2, 3]);
+        assert_eq!(frames.iter().map(|f| f.step).collect::<Vec<_>>(), [1, 2, 3]);
         assert_eq!(
             notes,
             [
@@ -498,7 +497,7 @@ mod tests {
             "sent again, as recorded"
         );
         assert_eq!(r.process(&cmd(2, 2, s), t0), Some(frames[3]));
-        // A command from the other source is not this frame's.
+        // A command from the other body is not this frame's.
         assert_eq!(r.process(&cmd(3, 0, BodyTag::KHEPERA), t0), None);
         assert_eq!(r.process(&cmd(3, 0, s), t0), Some(frames[4]));
         assert!(!r.done());

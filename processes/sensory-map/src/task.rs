@@ -36,7 +36,7 @@ pub struct MapTask {
     snapshot_every: u64,
     learning: Learning,
     percept: crate::Percept,
-    /// (seq, source) of the last frame: a frame sent again (after a peer restarted) is
+    /// (step, body) of the last frame: a frame sent again (after a peer restarted) is
     /// presented but not learnt twice.
     last: Option<(u64, BodyTag)>,
     /// Whether the last frame was learnt.
@@ -91,9 +91,9 @@ impl Task for MapTask {
     }
 
     fn process(&mut self, frame: &SensorFrame, _now: Instant) -> Option<Percept> {
-        let fresh = self.last != Some((frame.seq, frame.source));
-        self.last = Some((frame.seq, frame.source));
-        self.learnt = fresh && self.learning.phase(frame.seq).sensory;
+        let fresh = self.last != Some((frame.step, frame.body));
+        self.last = Some((frame.step, frame.body));
+        self.learnt = fresh && self.learning.phase(frame.step).sensory;
         self.map
             .present(&frame.input(), self.learnt, &mut self.percept);
         self.changes.extend(self.percept.changes.drain(..));
@@ -105,17 +105,17 @@ impl Task for MapTask {
         send_changes(&mut self.changes, &mut out);
         if let Some(s) = &self.snapshots
             && self.snapshot_every > 0
-            && frame.seq.is_multiple_of(self.snapshot_every)
+            && frame.step.is_multiple_of(self.snapshot_every)
             && s.subscribers() > 0
         {
             // A lost snapshot costs the logger one picture, never the control loop a step.
-            let _ = s.send(snapshot(self.map.as_ref(), frame.seq));
+            let _ = s.send(snapshot(self.map.as_ref(), frame.step));
         }
         Some(out)
     }
 
     fn progress(&self) -> Option<(u64, bool)> {
-        self.last.map(|(seq, _)| (seq, self.learnt))
+        self.last.map(|(step, _)| (step, self.learnt))
     }
 
     fn state(&self) -> Option<MapState> {
@@ -136,9 +136,9 @@ fn send_changes(waiting: &mut VecDeque<MapChange>, out: &mut Percept) {
 }
 
 /// The map as a snapshot message.
-pub fn snapshot(map: &dyn SensoryMap, seq: u64) -> MapSnapshot {
+pub fn snapshot(map: &dyn SensoryMap, step: u64) -> MapSnapshot {
     let mut s = MapSnapshot {
-        seq,
+        step,
         learning_steps: map.learning_steps(),
         kind: match map.kind() {
             MapKind::Kohonen => MapKindTag::KOHONEN,
@@ -166,11 +166,11 @@ mod tests {
     use super::*;
     use somnav_node::payload::Flag;
 
-    fn frame(seq: u64) -> SensorFrame {
+    fn frame(step: u64) -> SensorFrame {
         SensorFrame {
-            seq,
-            stamp_ns: seq * 1_000_000,
-            source: BodyTag::SIM,
+            step,
+            stamp_ns: step * 1_000_000,
+            body: BodyTag::SIM,
             collided: Flag::NO,
             ranges: [0.2, 0.9, 0.5],
             raw: [0; 8],
@@ -208,10 +208,7 @@ mod tests {
         assert_eq!(t.progress(), None);
         let now = Instant::now();
         let p1 = t.process(&frame(1), now).unwrap();
-        assert_eq!(
-            (p1.seq, p1.source, p1.collided),
-            (1, BodyTag::SIM, Flag::NO)
-        );
+        assert_eq!((p1.step, p1.body, p1.collided), (1, BodyTag::SIM, Flag::NO));
         assert_eq!(p1.activations()[0].neuron, p1.winner, "the winner first");
         assert_eq!(t.progress(), Some((1, true)));
         let steps = t.map.learning_steps();
@@ -226,7 +223,7 @@ mod tests {
         assert_eq!(
             resumed.progress(),
             Some((1, true)),
-            "another source: a new frame"
+            "another body: a new frame"
         );
     }
 }

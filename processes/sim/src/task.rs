@@ -31,7 +31,7 @@ pub struct Keys {
 /// The body and the step it is at.
 pub struct Sim {
     body: Body,
-    seq: u64,
+    step: u64,
     collided: bool,
     /// The frame of the current step, and when it last went out.
     shown: Option<Shown<SensorFrame>>,
@@ -56,11 +56,11 @@ struct Kept {
 }
 
 impl Sim {
-    /// The body `body` at step `start_seq`, paced by `pacer`, reporting to `events`.
-    pub fn with(body: Body, start_seq: u64, pacer: Pacer, events: Events) -> Sim {
+    /// The body `body` at step `first_step`, paced by `pacer`, reporting to `events`.
+    pub fn with(body: Body, first_step: u64, pacer: Pacer, events: Events) -> Sim {
         Sim {
             body,
-            seq: start_seq.max(1),
+            step: first_step.max(1),
             collided: false,
             shown: None,
             pacer,
@@ -87,7 +87,7 @@ impl Sim {
             std::thread::sleep(wait);
         }
         self.collided = self.body.execute(action).collided;
-        self.seq += 1;
+        self.step += 1;
         Some(self.frame(now + wait))
     }
 
@@ -100,7 +100,7 @@ impl Sim {
     /// Whether the run's last step is done: the body stands, and its last frame is not sent
     /// again.
     fn ended(&self) -> bool {
-        self.last_step.is_some_and(|l| self.seq > l)
+        self.last_step.is_some_and(|l| self.step > l)
     }
 
     /// Keeps each step's state in `journal` from now on.
@@ -112,16 +112,16 @@ impl Sim {
     /// Goes on from the step and state the journal in `dir` holds, if any: its step's frame
     /// is shown again, as the body showed it.
     fn resume(&mut self, dir: &std::path::Path) -> Result<Option<u64>, ProcessError> {
-        let Some((seq, kept)) = journal::read::<Kept>(dir, Sim::NAME)? else {
+        let Some((step, kept)) = journal::read::<Kept>(dir, Sim::NAME)? else {
             return Ok(None);
         };
         let file = journal::path(dir, Sim::NAME);
         self.body
             .restore(kept.body)
             .map_err(|m| ProcessError::invalid(&file, m))?;
-        self.seq = seq;
+        self.step = step;
         self.collided = kept.collided;
-        Ok(Some(seq))
+        Ok(Some(step))
     }
 
     fn frame(&mut self, now: Instant) -> SensorFrame {
@@ -130,14 +130,14 @@ impl Sim {
                 body: self.body.state(),
                 collided: self.collided,
             };
-            journal::keep(&mut self.journal, self.seq, &kept, &self.events);
+            journal::keep(&mut self.journal, self.step, &kept, &self.events);
         }
         let x = self.body.sense();
         let pose = self.body.pose();
         let f = SensorFrame {
-            seq: self.seq,
+            step: self.step,
             stamp_ns: stamp_now(),
-            source: BodyTag::SIM,
+            body: BodyTag::SIM,
             collided: self.collided.into(),
             ranges: [x[0], x[1], x[2]],
             raw: [0; 8],
@@ -162,7 +162,7 @@ impl Task for Sim {
         let body = Body::new(world, keys.robot, Stream::World.seed(seed))?;
         let mut sim = Sim::with(
             body,
-            ctx.args.start_seq,
+            ctx.args.first_step,
             Pacer::new(keys.mode, keys.rate_hz),
             ctx.events()?,
         )
@@ -174,11 +174,11 @@ impl Task for Sim {
         };
         // Restarted (or resumed): go on from the last step shown, not from the start.
         if ctx.args.resume
-            && let Some(seq) = sim.resume(dir)?
+            && let Some(step) = sim.resume(dir)?
         {
             sim.events.info(
-                seq,
-                &format!("sim goes on from step {seq}, where its journal left it"),
+                step,
+                &format!("sim goes on from step {step}, where its journal left it"),
             );
         }
         Ok(sim.journaled(Journal::create(dir, Sim::NAME)?))
@@ -191,10 +191,10 @@ impl Task for Sim {
 
     fn process(&mut self, cmd: &WheelCommand, now: Instant) -> Option<SensorFrame> {
         // A stop, or a command for another step than the one shown, moves nothing.
-        if cmd.stop.is_yes() || cmd.seq != self.seq || self.ended() {
+        if cmd.stop.is_yes() || cmd.step != self.step || self.ended() {
             return None;
         }
-        if self.pause.as_mut().is_some_and(|p| p.holds(cmd.seq)) {
+        if self.pause.as_mut().is_some_and(|p| p.holds(cmd.step)) {
             self.waiting = Some(*cmd);
             return None;
         }
@@ -207,7 +207,7 @@ impl Task for Sim {
         }
         if let Some(cmd) = self.waiting {
             // Paused: the command came, so the frame is not sent again.
-            if self.pause.as_mut().is_some_and(|p| p.holds(cmd.seq)) {
+            if self.pause.as_mut().is_some_and(|p| p.holds(cmd.step)) {
                 return None;
             }
             self.waiting = None;
@@ -215,11 +215,11 @@ impl Task for Sim {
         }
         let frame = self.shown.as_mut()?.resend(now)?;
         self.events.warn(
-            frame.seq,
+            frame.step,
             &format!(
                 "no command for {} ms: frame of step {} sent again",
                 RESEND_AFTER.as_millis(),
-                frame.seq
+                frame.step
             ),
         );
         Some(frame)
@@ -248,10 +248,10 @@ mod tests {
         Sim::with(body, 1, Pacer::new(mode, 20.0), Events::offline("sim"))
     }
 
-    fn cmd(seq: u64, action: u32) -> WheelCommand {
+    fn cmd(step: u64, action: u32) -> WheelCommand {
         WheelCommand {
-            seq,
-            source: BodyTag::SIM,
+            step,
+            body: BodyTag::SIM,
             action,
             stop: Flag::NO,
             left: 4.0,
@@ -269,10 +269,7 @@ mod tests {
         let t0 = Instant::now();
         let mut s = sim(Mode::Lockstep);
         let f1 = s.start(t0).unwrap();
-        assert_eq!(
-            (f1.seq, f1.source, f1.collided),
-            (1, BodyTag::SIM, Flag::NO)
-        );
+        assert_eq!((f1.step, f1.body, f1.collided), (1, BodyTag::SIM, Flag::NO));
         // A command for another step, or a stop, moves nothing.
         assert_eq!(s.process(&cmd(5, 2), t0), None);
         assert_eq!(
@@ -287,7 +284,7 @@ mod tests {
         );
         assert_eq!(s.process(&cmd(1, 9), t0), None, "no such action");
         let f2 = s.process(&cmd(1, 2), t0).unwrap();
-        assert_eq!(f2.seq, 2);
+        assert_eq!(f2.step, 2);
         assert_ne!(f2.pose, f1.pose, "it moved");
         // The same command again (a resent frame's answer) is for a step gone: no move.
         assert_eq!(s.process(&cmd(1, 2), t0), None);
@@ -303,7 +300,7 @@ mod tests {
         for (i, act) in [2u32, 2, 0, 2, 1, 2].into_iter().enumerate() {
             last = a.process(&cmd(i as u64 + 1, act), t0).unwrap();
         }
-        assert_eq!(last.seq, 7);
+        assert_eq!(last.step, 7);
         // "kill -9": a new sim from the journal alone.
         let mut b = sim(Mode::Lockstep);
         assert_eq!(b.resume(&dir).unwrap(), Some(7));
@@ -330,10 +327,10 @@ mod tests {
         let t0 = Instant::now();
         let mut s = sim(Mode::Lockstep).until(Some(2));
         s.start(t0).unwrap();
-        assert_eq!(s.process(&cmd(1, 0), t0).unwrap().seq, 2);
+        assert_eq!(s.process(&cmd(1, 0), t0).unwrap().step, 2);
         // The last step's command moves the body and shows its result.
         let f3 = s.process(&cmd(2, 0), t0).unwrap();
-        assert_eq!(f3.seq, 3);
+        assert_eq!(f3.step, 3);
         // The next decision is past the run: no move, and no frame sent again while the
         // graph stops.
         assert_eq!(s.process(&cmd(3, 0), t0), None);
@@ -350,7 +347,7 @@ mod tests {
         let _ = std::fs::remove_file(&go);
         let mut s = sim(Mode::Lockstep).paused(Some(Pause::new(1, go.clone())));
         s.start(t0).unwrap();
-        assert_eq!(s.process(&cmd(1, 2), t0).unwrap().seq, 2);
+        assert_eq!(s.process(&cmd(1, 2), t0).unwrap().step, 2);
         // Step 1 complete: the command of step 2 waits, and the frame of step 2 is not sent
         // again meanwhile.
         assert_eq!(s.process(&cmd(2, 2), t0), None);
@@ -358,9 +355,9 @@ mod tests {
         assert_eq!(s.idle(t0 + ms(1000)), None);
         std::fs::write(&go, "").unwrap();
         // Released: the kept command moves the body.
-        assert_eq!(s.idle(t0 + ms(1005)).unwrap().seq, 3);
+        assert_eq!(s.idle(t0 + ms(1005)).unwrap().step, 3);
         assert_eq!(s.idle_every(), somnav_node::task::IDLE);
-        assert_eq!(s.process(&cmd(3, 2), t0).unwrap().seq, 4);
+        assert_eq!(s.process(&cmd(3, 2), t0).unwrap().step, 4);
         assert!(s.events.kept().is_empty());
         std::fs::remove_dir_all(&dir).unwrap();
     }
@@ -375,7 +372,7 @@ mod tests {
         assert_eq!(s.idle(t0 + ms(400)), None, "once per 250 ms");
         let ev = s.events.kept();
         assert_eq!(ev.len(), 1);
-        assert_eq!((ev[0].level, ev[0].seq), (Level::WARN, 1));
+        assert_eq!((ev[0].level, ev[0].step), (Level::WARN, 1));
         assert!(ev[0].text().contains("frame of step 1 sent again"));
         // A new step's frame restarts the count.
         let f2 = s.process(&cmd(1, 0), t0 + ms(400)).unwrap();

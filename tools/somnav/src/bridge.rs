@@ -404,7 +404,7 @@ mod tests {
         let texts: Vec<(u64, String)> = events
             .kept()
             .iter()
-            .map(|e| (e.seq, e.text().to_string()))
+            .map(|e| (e.step, e.text().to_string()))
             .collect();
         let want = [
             (0, "link from 'robot' to 'learner' up (round trip 1.50 ms)"),

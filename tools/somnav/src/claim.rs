@@ -11,6 +11,7 @@
 //! or one naming a pid that is no `somnav` launcher, is reported as what it is rather than as
 //! a launcher to stop.
 
+use somnav_node::shared_dir;
 use std::fs::{File, OpenOptions};
 use std::io::{Read, Seek, Write};
 use std::os::fd::AsRawFd;
@@ -167,7 +168,7 @@ fn refused_open(path: &Path, what: &str, e: std::io::Error) -> ClaimError {
              remove it)"
                 .into(),
         ),
-        Ok(m) if m.uid() != my_uid() => unsafe_lock(format!(
+        Ok(m) if m.uid() != shared_dir::my_uid() => unsafe_lock(format!(
             "{what} is claimed by user {}'s lock file: choose another name or path, or ask \
              that user",
             m.uid()
@@ -179,43 +180,22 @@ fn refused_open(path: &Path, what: &str, e: std::io::Error) -> ClaimError {
     }
 }
 
-/// This process's user.
-fn my_uid() -> u32 {
-    // SAFETY: getuid has no preconditions and cannot fail.
-    unsafe { libc::getuid() }
-}
-
 /// A shared lock folder is used only if it is a real directory (not a symlink) that no other
 /// user can swap a lock in: owned by root or this user, and sticky wherever others may write.
 fn shared_folder_is_safe(dir: &Path) -> Result<(), ClaimError> {
-    let unsafe_dir = |why: String| ClaimError::Unsafe {
-        path: dir.to_path_buf(),
-        why,
-    };
-    let meta = std::fs::symlink_metadata(dir).map_err(|error| ClaimError::Io {
+    let io = |error| ClaimError::Io {
         path: dir.to_path_buf(),
         error,
-    })?;
-    if !meta.is_dir() {
-        return Err(unsafe_dir(
-            "it is not a directory (a symlink or a file someone put there: remove it)".into(),
-        ));
+    };
+    // Made by now: a folder that is missing was not made by us, and is refused as one.
+    std::fs::symlink_metadata(dir).map_err(io)?;
+    match shared_dir::refusal(dir).map_err(io)? {
+        None => Ok(()),
+        Some(why) => Err(ClaimError::Unsafe {
+            path: dir.to_path_buf(),
+            why: format!("{why} (remove it, or set TMPDIR to a folder of your own)"),
+        }),
     }
-    if meta.uid() != 0 && meta.uid() != my_uid() {
-        return Err(unsafe_dir(format!(
-            "it belongs to user {}, who could remove or replace the locks in it (remove it, \
-             or set TMPDIR to a folder of your own)",
-            meta.uid()
-        )));
-    }
-    if meta.mode() & 0o022 != 0 && meta.mode() & 0o1000 == 0 {
-        return Err(unsafe_dir(
-            "others may write in it but it is not sticky, so they could replace the locks \
-             (`chmod +t` it, or remove it)"
-                .into(),
-        ));
-    }
-    Ok(())
 }
 
 /// The refusal of a lock that is held: the holder it names, unless that is no `somnav`

@@ -25,10 +25,10 @@ pub fn spawn(
     body: BodyKind,
     args: &LaunchArgs,
     resume: bool,
-    start_seq: u64,
+    first_step: u64,
 ) -> std::io::Result<Child> {
     let name = process_name(role, body);
-    let node = args.node(role, body, resume, start_seq);
+    let node = args.node(role, body, resume, first_step);
     let program = args.program(name)?;
     let exe = PathBuf::from(&program[0]);
     let mut cmd = Command::new(&exe);
@@ -190,7 +190,7 @@ mod tests {
             3
         );
         let swapped = args(true).node(Role::Body, BodyKind::Sim, false, 6400);
-        assert_eq!((swapped.start_seq, swapped.seed), (6400, Some(3)));
+        assert_eq!((swapped.first_step, swapped.seed), (6400, Some(3)));
     }
 
     #[test]

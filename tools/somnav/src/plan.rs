@@ -169,9 +169,9 @@ impl LaunchArgs {
 
 impl LaunchArgs {
     /// The node of the process of `role` (the body: of kind `body`): `resume` from its
-    /// checkpoint, a body starting at step `start_seq`; its reader count from the topology
+    /// checkpoint, a body starting at step `first_step`; its reader count from the topology
     /// table, its parameters the config keys it reads.
-    pub fn node(&self, role: Role, body: BodyKind, resume: bool, start_seq: u64) -> NodePlan {
+    pub fn node(&self, role: Role, body: BodyKind, resume: bool, first_step: u64) -> NodePlan {
         let name = process_name(role, body);
         let params = EVERY_TASK
             .iter()
@@ -208,7 +208,7 @@ impl LaunchArgs {
             readers: self.readers(role).max(1),
             inputs,
             outputs,
-            start_seq,
+            first_step,
             last_step: self.last_step.filter(|_| body),
             pause_at: self.pause.as_ref().filter(|_| body).map(|p| p.0),
             pause_until: self.pause.as_ref().filter(|_| body).map(|p| p.1.clone()),

@@ -35,13 +35,13 @@ pub struct Seen {
     pub wheel: Option<u64>,
 }
 
-/// The role that holds a step: it has the input of step `seq` and has not answered it.
+/// The role that holds a step: it has the input of step `step` and has not answered it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Held {
     /// The role.
     pub role: Role,
     /// The step of the input it holds.
-    pub seq: u64,
+    pub step: u64,
     /// What that input is (`the frame`, `the percept` …), for the message.
     pub input: &'static str,
 }
@@ -56,7 +56,7 @@ impl Seen {
             (Some(_), None) => true,
             _ => false,
         };
-        let at = |role, seq: Option<u64>, input| seq.map(|seq| Held { role, seq, input });
+        let at = |role, step: Option<u64>, input| step.map(|step| Held { role, step, input });
         if ahead(self.frame, self.percept) {
             return at(Role::SensoryMap, self.frame, "frame");
         }
@@ -124,7 +124,7 @@ mod tests {
 
     #[test]
     fn the_role_holding_a_lockstep_step_is_the_one_whose_input_is_ahead() {
-        let held = |s: Seen| s.held().map(|h| (h.role, h.seq, h.input));
+        let held = |s: Seen| s.held().map(|h| (h.role, h.step, h.input));
         // Frame 812 sent, the map answered it, the Q-learner did not.
         assert_eq!(
             held(seen(812, 812, 811, 811)),

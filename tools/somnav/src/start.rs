@@ -122,6 +122,9 @@ fn prepare(config: PathBuf, opts: RunOpts) -> Result<(LaunchArgs, GraphConfig), 
         // SAFETY: as above. Every event of this host's processes names the host.
         unsafe { std::env::set_var(somnav_node::port::HOST_ENV, &p.name) };
     }
+    // The iceoryx2 domain this graph's processes will use, its folders checked: refused here,
+    // before anything starts (every process checks it again as it opens its node).
+    somnav_node::port::domain().map_err(|e| e.to_string())?;
     let tables = plan::tables(&cfg.source, &config).map_err(|e| e.to_string())?;
     let pause = opts.pause_at.zip(opts.pause_until);
     if let Some((at, _)) = &pause {
@@ -181,6 +184,17 @@ fn recording(
             .clone()
             .unwrap_or_else(|| opts.runs_dir.join(graph).join("run.rrd"))
     });
+    // A FIFO, a device or a folder in the recording's place would block or break the logger.
+    if let Some(r) = &record
+        && let Ok(m) = std::fs::metadata(r)
+        && !m.is_file()
+    {
+        return Err(format!(
+            "--record {}: it is not a regular file (a folder, a FIFO or a device); name a \
+             .rrd file to write",
+            r.display()
+        ));
+    }
     if let Some(r) = &record
         && let Some(dir) = r.parent().filter(|d| !d.as_os_str().is_empty())
     {

@@ -81,30 +81,30 @@ impl StepLog {
     /// Takes one decision; writes the step it completed, after a gap row if steps since the
     /// last row are missing.
     pub fn push(&mut self, a: &ActionMsg) -> std::io::Result<()> {
-        if a.fault().is_some() || a.seq + 1 < self.last_seq {
+        if a.fault().is_some() || a.step + 1 < self.last_seq {
             // Garbage, or a step older than the one before the last (the motor drops both
             // and says why): no step of the record. A body that resumes from its journal
             // goes back one step at most.
             self.refused += 1;
             return Ok(());
         }
-        self.last_seq = self.last_seq.max(a.seq);
-        let Some((seq, record)) = self.steps.push(a.decision()) else {
+        self.last_seq = self.last_seq.max(a.step);
+        let Some((step, record)) = self.steps.push(a.decision()) else {
             return Ok(());
         };
-        if self.limit.is_some_and(|n| seq > n) {
+        if self.limit.is_some_and(|n| step > n) {
             // A resumed graph may already be past the limit: nothing more to write.
             self.past_limit = true;
             return Ok(());
         }
-        if self.last_step.is_some_and(|l| seq <= l) {
+        if self.last_step.is_some_and(|l| step <= l) {
             return Ok(());
         }
         let gap = self
             .last_step
-            .filter(|&l| seq > l + 1)
-            .map(|l| (l + 1, seq - 1));
-        self.last_step = Some(seq);
+            .filter(|&l| step > l + 1)
+            .map(|l| (l + 1, step - 1));
+        self.last_step = Some(step);
         self.rows += 1;
         if gap.is_some() {
             // The means never span a gap: after one they start again, like a run's first.
@@ -122,7 +122,7 @@ impl StepLog {
         if let Some((first, last)) = gap {
             f.gap(first, last, &self.condition, self.seed)?;
         }
-        f.row(seq, &m, &self.condition, self.seed)
+        f.row(step, &m, &self.condition, self.seed)
     }
 
     /// Takes every decision waiting (up to `wait` for the first); whether any came.

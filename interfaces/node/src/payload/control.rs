@@ -165,11 +165,11 @@ pub const EVENT_TEXT: usize = 240;
 #[repr(C)]
 pub struct Event {
     /// The step it happened at (as far as the sender knows).
-    pub seq: u64,
+    pub step: u64,
     /// How serious it is.
     pub level: Level,
-    /// The sender's role name, NUL-padded UTF-8.
-    pub source: [u8; 16],
+    /// The sending process's name (its role: `sim`, `q-learner`, `launcher` …), NUL-padded UTF-8.
+    pub process: [u8; 16],
     /// The sender's host in a graph on several (`[hosts.<name>]`), NUL-padded; empty on one
     /// machine.
     pub host: [u8; 16],
@@ -200,18 +200,18 @@ pub struct EventKey {
 }
 
 impl Event {
-    /// An event of `source` at step `seq`; the text is cut to [`EVENT_TEXT`] bytes.
-    pub fn new(seq: u64, level: Level, source: &str, text: &str) -> Event {
+    /// An event of process `process` at step `step`; the text is cut to [`EVENT_TEXT`] bytes.
+    pub fn new(step: u64, level: Level, process: &str, text: &str) -> Event {
         let mut e = Event {
-            seq,
+            step,
             level,
-            source: [0; 16],
+            process: [0; 16],
             host: [0; 16],
             pid: 0,
             number: 0,
             text: [0; EVENT_TEXT],
         };
-        put_text(&mut e.source, source);
+        put_text(&mut e.process, process);
         put_text(&mut e.text, text);
         e
     }
@@ -225,8 +225,8 @@ impl Event {
     }
 
     /// The sender's role name.
-    pub fn source(&self) -> &str {
-        text_of(&self.source)
+    pub fn process(&self) -> &str {
+        text_of(&self.process)
     }
 
     /// The sender's host (empty on one machine).
@@ -247,8 +247,8 @@ impl Event {
     /// (`launcher@robot`).
     pub fn sender(&self) -> String {
         match self.host() {
-            "" => self.source().to_string(),
-            h => format!("{}@{h}", self.source()),
+            "" => self.process().to_string(),
+            h => format!("{}@{h}", self.process()),
         }
     }
 

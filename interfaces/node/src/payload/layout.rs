@@ -155,9 +155,9 @@ impl Described for SwapReply {
 pub fn layouts() -> Vec<Layout> {
     vec![
         layout!(SensorFrame {
-            seq,
+            step,
             stamp_ns,
-            source,
+            body,
             collided,
             ranges,
             raw,
@@ -167,8 +167,8 @@ pub fn layouts() -> Vec<Layout> {
         layout!(Activation { neuron, y }),
         layout!(Change { kind, id, parents }),
         layout!(Percept {
-            seq,
-            source,
+            step,
+            body,
             collided,
             winner,
             quantization_error,
@@ -180,9 +180,9 @@ pub fn layouts() -> Vec<Layout> {
         })
         .of::<Percept>(),
         layout!(ActionMsg {
-            seq,
+            step,
             stamp_ns,
-            source,
+            body,
             action,
             winner,
             q_values,
@@ -195,8 +195,8 @@ pub fn layouts() -> Vec<Layout> {
         })
         .of::<ActionMsg>(),
         layout!(WheelCommand {
-            seq,
-            source,
+            step,
+            body,
             action,
             stop,
             left,
@@ -205,7 +205,7 @@ pub fn layouts() -> Vec<Layout> {
         })
         .of::<WheelCommand>(),
         layout!(MapSnapshot {
-            seq,
+            step,
             learning_steps,
             kind,
             n_neurons,
@@ -215,9 +215,9 @@ pub fn layouts() -> Vec<Layout> {
         })
         .of::<MapSnapshot>(),
         layout!(Event {
-            seq,
+            step,
             level,
-            source,
+            process,
             host,
             pid,
             number,
@@ -426,14 +426,14 @@ mod tests {
             .iter()
             .map(|x| (x.name, x.offset, x.ty.as_str()))
             .collect();
-        // seq 0..8, stamp_ns 8..16, source 16..20, collided 20..24, ranges 24..36,
+        // step 0..8, stamp_ns 8..16, body 16..20, collided 20..24, ranges 24..36,
         // raw 36..52, pose 52..64: 64 bytes, aligned as its u64.
         assert_eq!(
             at,
             [
-                ("seq", 0, "u64"),
+                ("step", 0, "u64"),
                 ("stamp_ns", 8, "u64"),
-                ("source", 16, "u32"),
+                ("body", 16, "u32"),
                 ("collided", 20, "u32"),
                 ("ranges", 24, "f32[3]"),
                 ("raw", 36, "u16[8]"),

@@ -73,9 +73,9 @@ mod tests {
     #[test]
     fn a_frame_no_sound_body_sends_is_named_by_its_fault() {
         let good = SensorFrame {
-            seq: 1,
+            step: 1,
             stamp_ns: 1,
-            source: BodyTag::KHEPERA,
+            body: BodyTag::KHEPERA,
             collided: Flag::NO,
             ranges: [0.0, 0.5, 1.0],
             raw: [0; 8],
@@ -88,8 +88,8 @@ mod tests {
             b.fault().unwrap()
         };
         assert_eq!(
-            with(|b| b.source = BodyTag(7)),
-            "source 7 is no body (1 sim, 2 khepera, 3 replay)"
+            with(|b| b.body = BodyTag(7)),
+            "body 7 is none of 1 sim, 2 khepera, 3 replay"
         );
         assert_eq!(
             with(|b| b.collided = Flag(2)),
@@ -118,7 +118,7 @@ mod tests {
         assert_eq!(std::mem::size_of::<Activation>(), 8);
         assert_eq!(
             std::mem::size_of::<Percept>(),
-            // + 4: padding to the u64 alignment of `seq`.
+            // + 4: padding to the u64 alignment of `step`.
             8 + 4 * 7 + 8 * MAX_ACTIVE + 16 * MAX_CHANGES + 4
         );
     }
@@ -171,9 +171,9 @@ mod tests {
     #[test]
     fn a_decision_carries_the_closed_outcome() {
         let a = ActionMsg {
-            seq: 5,
+            step: 5,
             stamp_ns: 0,
-            source: BodyTag::KHEPERA,
+            body: BodyTag::KHEPERA,
             action: 2,
             winner: 1,
             q_values: [0.0; 4],
@@ -186,7 +186,7 @@ mod tests {
         };
         let d = a.decision();
         assert_eq!(
-            (d.seq, d.source, d.action, d.map_len),
+            (d.step, d.body, d.action, d.map_len),
             (5, 2, somnav_interfaces::Action::Forward, 9)
         );
         assert_eq!(
@@ -210,9 +210,9 @@ mod tests {
     #[test]
     fn garbage_in_an_action_is_named() {
         let good = ActionMsg {
-            seq: 5,
+            step: 5,
             stamp_ns: 0,
-            source: BodyTag::SIM,
+            body: BodyTag::SIM,
             action: 3,
             winner: 1,
             q_values: [0.0, -1.0, 0.5, 0.0],
@@ -231,10 +231,10 @@ mod tests {
         );
         assert!(
             fault(ActionMsg {
-                source: BodyTag(0),
+                body: BodyTag(0),
                 ..good
             })
-            .contains("source 0 is no body")
+            .contains("body 0 is none of")
         );
         assert_eq!(
             fault(ActionMsg {
@@ -268,7 +268,7 @@ mod tests {
     fn event_texts_are_cut_at_a_character_boundary() {
         let e = Event::new(7, Level::WARN, "q-learner", "checkpoint at step 500");
         assert_eq!(
-            (e.seq, e.source(), e.text(), e.level_name()),
+            (e.step, e.process(), e.text(), e.level_name()),
             (7, "q-learner", "checkpoint at step 500", "WARN")
         );
         // 239 ASCII bytes then a 2-byte 'é': the 'é' does not fit and goes whole.
@@ -285,9 +285,9 @@ mod tests {
     #[test]
     fn percept_activations_are_bounded_by_n_active() {
         let frame = SensorFrame {
-            seq: 1,
+            step: 1,
             stamp_ns: 0,
-            source: BodyTag::SIM,
+            body: BodyTag::SIM,
             collided: Flag::YES,
             ranges: [1.0; 3],
             raw: [0; 8],
@@ -295,7 +295,7 @@ mod tests {
         };
         let mut p = Percept::new(&frame, 3, 0.1, 10);
         assert_eq!(
-            (p.seq, p.source, p.collided, p.n_active),
+            (p.step, p.body, p.collided, p.n_active),
             (1, BodyTag::SIM, Flag::YES, 0)
         );
         p.push_activation(3, 1.0);

@@ -84,12 +84,12 @@ impl From<bool> for Flag {
 #[repr(C)]
 pub struct SensorFrame {
     /// Step number t of this frame (the initial frame is 1).
-    pub seq: u64,
+    pub step: u64,
     /// When the body sensed it ([`stamp_now`]): the recording's time of the step, and the
     /// clock a step's duration and a message's latency are measured on.
     pub stamp_ns: u64,
     /// The body that sensed it.
-    pub source: BodyTag,
+    pub body: BodyTag,
     /// Whether the move that produced this frame collided.
     pub collided: Flag,
     /// The normalised readings x(t), left, front, right.
@@ -106,7 +106,7 @@ impl Payload for SensorFrame {
     const MAX_BUFFER: usize = 4096;
 
     fn step(&self) -> Option<u64> {
-        Some(self.seq)
+        Some(self.step)
     }
 }
 
@@ -121,10 +121,10 @@ impl SensorFrame {
     /// recording or a program of the user's may hold such a frame; fed in, it would learn
     /// nothing and be answered by nothing.
     pub fn fault(&self) -> Option<String> {
-        if self.source.name().is_none() {
+        if self.body.name().is_none() {
             return Some(format!(
-                "source {} is no body (1 sim, 2 khepera, 3 replay)",
-                self.source.0
+                "body {} is none of 1 sim, 2 khepera, 3 replay",
+                self.body.0
             ));
         }
         if self.collided.get().is_none() {
@@ -223,9 +223,9 @@ impl Change {
 #[repr(C)]
 pub struct Percept {
     /// The frame's step number.
-    pub seq: u64,
-    /// The frame's source.
-    pub source: BodyTag,
+    pub step: u64,
+    /// The body the frame came from.
+    pub body: BodyTag,
     /// The frame's collision flag (the previous move's outcome).
     pub collided: Flag,
     /// The best-matching neuron r' (eq. 1).
@@ -251,7 +251,7 @@ impl Payload for Percept {
     const MAX_BUFFER: usize = 256;
 
     fn step(&self) -> Option<u64> {
-        Some(self.seq)
+        Some(self.step)
     }
 }
 
@@ -260,8 +260,8 @@ impl Percept {
     /// fills them in).
     pub fn new(frame: &SensorFrame, winner: u32, quantization_error: f32, map_len: u32) -> Self {
         Percept {
-            seq: frame.seq,
-            source: frame.source,
+            step: frame.step,
+            body: frame.body,
             collided: frame.collided,
             winner,
             quantization_error,
@@ -300,12 +300,12 @@ impl Percept {
 #[repr(C)]
 pub struct ActionMsg {
     /// The percept's step number t.
-    pub seq: u64,
+    pub step: u64,
     /// When the choice was made ([`stamp_now`]); less the frame's stamp, the time from
     /// sensing to deciding.
     pub stamp_ns: u64,
-    /// The percept's source.
-    pub source: BodyTag,
+    /// The body the percept's frame came from.
+    pub body: BodyTag,
     /// `Action::index()` of a(t).
     pub action: u32,
     /// The winner r' the choice was made in.
@@ -332,7 +332,7 @@ impl Payload for ActionMsg {
     const MAX_BUFFER: usize = 4096;
 
     fn step(&self) -> Option<u64> {
-        Some(self.seq)
+        Some(self.step)
     }
 }
 
@@ -349,10 +349,10 @@ impl ActionMsg {
                 N_ACTIONS - 1
             ));
         }
-        if self.source.name().is_none() {
+        if self.body.name().is_none() {
             return Some(format!(
-                "source {} is no body (1 sim, 2 khepera, 3 replay)",
-                self.source.0
+                "body {} is none of 1 sim, 2 khepera, 3 replay",
+                self.body.0
             ));
         }
         for (name, f) in [
@@ -384,8 +384,8 @@ impl ActionMsg {
     /// The decision as the metrics take it.
     pub fn decision(&self) -> Decision {
         Decision {
-            seq: self.seq,
-            source: self.source.0,
+            step: self.step,
+            body: self.body.0,
             action: self.action(),
             quantization_error: self.quantization_error,
             map_len: self.map_len,
@@ -403,9 +403,9 @@ impl ActionMsg {
 #[repr(C)]
 pub struct WheelCommand {
     /// The action's step number t (a stop from the watchdog repeats the last one).
-    pub seq: u64,
-    /// The source the action was chosen for.
-    pub source: BodyTag,
+    pub step: u64,
+    /// The body the action was chosen for.
+    pub body: BodyTag,
     /// `Action::index()`: the simulator executes the move itself, exactly.
     pub action: u32,
     /// A stop (watchdog, shutdown): wheels at 0, nothing to execute.
@@ -422,7 +422,7 @@ impl Payload for WheelCommand {
     const TOPIC: &'static str = "wheel_command";
 
     fn step(&self) -> Option<u64> {
-        Some(self.seq)
+        Some(self.step)
     }
 }
 
@@ -452,7 +452,7 @@ impl MapKindTag {
 #[repr(C)]
 pub struct MapSnapshot {
     /// The step it was taken at.
-    pub seq: u64,
+    pub step: u64,
     /// The map's learning steps (the t of η(t), b(t)).
     pub learning_steps: u64,
     /// The map's kind.
@@ -474,7 +474,7 @@ impl Payload for MapSnapshot {
     const MAX_BUFFER: usize = 4;
 
     fn step(&self) -> Option<u64> {
-        Some(self.seq)
+        Some(self.step)
     }
 }
 

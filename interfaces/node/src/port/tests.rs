@@ -28,10 +28,10 @@ fn a_process_numbers_its_events_across_its_writers_and_names_itself_in_each() {
     b.info(4, "second");
     a.info(5, "third");
     let got: Vec<Event> = std::iter::from_fn(|| inbox.try_recv().unwrap()).collect();
-    let seen: Vec<(u32, &str, u64)> = got.iter().map(|e| (e.number, e.text(), e.seq)).collect();
+    let seen: Vec<(u32, &str, u64)> = got.iter().map(|e| (e.number, e.text(), e.step)).collect();
     assert_eq!(seen, [(0, "first", 3), (1, "second", 4), (2, "third", 5)]);
     let e = got[2];
-    assert_eq!((e.pid, e.source()), (std::process::id(), "motor"));
+    assert_eq!((e.pid, e.process()), (std::process::id(), "motor"));
     assert_eq!(e.host(), std::env::var(HOST_ENV).unwrap_or_default());
 }
 
@@ -83,11 +83,11 @@ fn a_port_of_another_layout_fails_with_a_clear_error() {
     assert!(e.contains(&format!("somnav/{graph}/sensor_frame")), "{e}");
 }
 
-/// A forward move at step `seq`.
-fn forward(seq: u64) -> WheelCommand {
+/// A forward move at step `step`.
+fn forward(step: u64) -> WheelCommand {
     WheelCommand {
-        seq,
-        source: BodyTag::SIM,
+        step,
+        body: BodyTag::SIM,
         action: 2,
         stop: Flag::NO,
         left: 4.0,

@@ -57,7 +57,7 @@ fn pairs<A: ToString, B: ToString>(it: impl Iterator<Item = (A, B)>) -> String {
 
 impl Columns for SensorFrame {
     fn header() -> Vec<&'static str> {
-        let mut h = vec!["seq", "stamp_ns", "source", "collided"];
+        let mut h = vec!["step", "stamp_ns", "body", "collided"];
         h.extend(["range_left", "range_front", "range_right"]);
         h.extend([
             "raw_0", "raw_1", "raw_2", "raw_3", "raw_4", "raw_5", "raw_6", "raw_7",
@@ -67,9 +67,9 @@ impl Columns for SensorFrame {
     }
     fn row(&self) -> Vec<String> {
         let mut r = vec![
-            s(self.seq),
+            s(self.step),
             s(self.stamp_ns),
-            s(self.source.0),
+            s(self.body.0),
             s(self.collided.0),
         ];
         r.extend(self.ranges.iter().map(s));
@@ -82,8 +82,8 @@ impl Columns for SensorFrame {
 impl Columns for Percept {
     fn header() -> Vec<&'static str> {
         vec![
-            "seq",
-            "source",
+            "step",
+            "body",
             "collided",
             "winner",
             "quantization_error",
@@ -101,8 +101,8 @@ impl Columns for Percept {
             .collect::<Vec<_>>()
             .join(" ");
         vec![
-            s(self.seq),
-            s(self.source.0),
+            s(self.step),
+            s(self.body.0),
             s(self.collided.0),
             s(self.winner),
             s(self.quantization_error),
@@ -118,9 +118,9 @@ impl Columns for Percept {
 impl Columns for ActionMsg {
     fn header() -> Vec<&'static str> {
         vec![
-            "seq",
+            "step",
             "stamp_ns",
-            "source",
+            "body",
             "action",
             "winner",
             "q_0",
@@ -137,9 +137,9 @@ impl Columns for ActionMsg {
     }
     fn row(&self) -> Vec<String> {
         let mut r = vec![
-            s(self.seq),
+            s(self.step),
             s(self.stamp_ns),
-            s(self.source.0),
+            s(self.body.0),
             s(self.action),
             s(self.winner),
         ];
@@ -159,8 +159,8 @@ impl Columns for ActionMsg {
 impl Columns for WheelCommand {
     fn header() -> Vec<&'static str> {
         vec![
-            "seq",
-            "source",
+            "step",
+            "body",
             "action",
             "stop",
             "left",
@@ -170,8 +170,8 @@ impl Columns for WheelCommand {
     }
     fn row(&self) -> Vec<String> {
         vec![
-            s(self.seq),
-            s(self.source.0),
+            s(self.step),
+            s(self.body.0),
             s(self.action),
             s(self.stop.0),
             s(self.left),
@@ -184,7 +184,7 @@ impl Columns for WheelCommand {
 impl Columns for MapSnapshot {
     fn header() -> Vec<&'static str> {
         vec![
-            "seq",
+            "step",
             "learning_steps",
             "kind",
             "n_neurons",
@@ -202,7 +202,7 @@ impl Columns for MapSnapshot {
             .join(" ");
         let e = (self.n_edges as usize).min(self.edges.len());
         vec![
-            s(self.seq),
+            s(self.step),
             s(self.learning_steps),
             s(self.kind.0),
             s(self.n_neurons),
@@ -215,13 +215,13 @@ impl Columns for MapSnapshot {
 
 impl Columns for Event {
     fn header() -> Vec<&'static str> {
-        vec!["seq", "level", "source", "host", "pid", "number", "text"]
+        vec!["step", "level", "process", "host", "pid", "number", "text"]
     }
     fn row(&self) -> Vec<String> {
         vec![
-            s(self.seq),
+            s(self.step),
             s(self.level_name()),
-            s(self.source()),
+            s(self.process()),
             s(self.host()),
             s(self.pid),
             s(self.number),
@@ -382,9 +382,9 @@ mod tests {
     #[test]
     fn a_frame_and_a_percept_as_columns_by_hand() {
         let f = SensorFrame {
-            seq: 3,
+            step: 3,
             stamp_ns: 9,
-            source: crate::payload::BodyTag::SIM,
+            body: crate::payload::BodyTag::SIM,
             collided: crate::payload::Flag::YES,
             ranges: [0.5, 1.0, 0.25],
             raw: [1, 2, 3, 4, 5, 6, 7, 8],

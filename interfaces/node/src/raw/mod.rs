@@ -92,7 +92,7 @@ pub fn read_topic<T: crate::payload::Payload>(
         .collect())
 }
 
-/// The action the recorded run took at each step, by (step, source): the first decision
+/// The action the recorded run took at each step, by (step, body): the first decision
 /// recorded for it (a percept sent again got the same answer). What a replay checks the
 /// graph's decisions against, and what it executes when it follows the log.
 pub struct ActionLog {
@@ -113,23 +113,23 @@ impl ActionLog {
         }
         let mut actions = std::collections::HashMap::new();
         for a in read_topic::<ActionMsg>(dir, graph, notes)? {
-            actions.entry((a.seq, a.source.0)).or_insert(a.action);
+            actions.entry((a.step, a.body.0)).or_insert(a.action);
         }
         Ok(Some(ActionLog { actions }))
     }
 
-    /// A log of the given (step, source, action) decisions, the first of each step kept.
+    /// A log of the given (step, body, action) decisions, the first of each step kept.
     pub fn from_decisions(d: impl IntoIterator<Item = (u64, u32, u32)>) -> ActionLog {
         let mut actions = std::collections::HashMap::new();
-        for (seq, source, a) in d {
-            actions.entry((seq, source)).or_insert(a);
+        for (step, body, a) in d {
+            actions.entry((step, body)).or_insert(a);
         }
         ActionLog { actions }
     }
 
-    /// The action index recorded for step `seq` of `source`, if the recorder got it.
-    pub fn get(&self, seq: u64, source: u32) -> Option<u32> {
-        self.actions.get(&(seq, source)).copied()
+    /// The action index recorded for step `step` of body `body`, if the recorder got it.
+    pub fn get(&self, step: u64, body: u32) -> Option<u32> {
+        self.actions.get(&(step, body)).copied()
     }
 
     /// How many steps it holds.

@@ -169,21 +169,21 @@ pub fn lockstep(
             got = true;
             // The answer to a frame the body sent again (no command for 250 ms: a stalled
             // disk under a checkpoint) is the same decision again.
-            if a.seq == stamps.len() as u64 {
+            if a.step == stamps.len() as u64 {
                 resent += 1;
                 continue;
             }
             let expected = stamps.len() as u64 + 1;
             anyhow::ensure!(
-                a.seq == expected,
+                a.step == expected,
                 "the bench read step {} where {expected} was due: its reader fell behind",
-                a.seq
+                a.step
             );
             stamps.push(a.stamp_ns);
-            if a.seq == warmup {
+            if a.step == warmup {
                 cpu_from = super::cpu_of(&pids);
             }
-            if a.seq == total {
+            if a.step == total {
                 cpu_to = super::cpu_of(&pids);
                 break;
             }
@@ -279,19 +279,22 @@ pub fn realtime(n: u64, rate_hz: f64, config: &Path, v: &Variant) -> anyhow::Res
         };
         let now = stamp_now();
         while let Some(f) = frames.try_recv()? {
-            stamps.insert(f.seq, f.stamp_ns);
+            stamps.insert(f.step, f.stamp_ns);
         }
         while let Some(a) = actions.try_recv()? {
-            decided.insert(a.seq, a.stamp_ns);
+            decided.insert(a.step, a.stamp_ns);
         }
-        let Some(t) = stamps.remove(&w.seq).filter(|_| w.stop.get() != Some(true)) else {
+        let Some(t) = stamps
+            .remove(&w.step)
+            .filter(|_| w.stop.get() != Some(true))
+        else {
             continue;
         };
-        let decision = decided.remove(&w.seq);
-        if w.seq == warmup {
+        let decision = decided.remove(&w.step);
+        if w.step == warmup {
             cpu_from = pids.iter().map(|&p| super::cpu::seconds(p)).collect();
             wall_from = Instant::now();
-        } else if w.seq > warmup {
+        } else if w.step > warmup {
             latencies.push(now.saturating_sub(t) as f64 / 1e3);
             to_action.push(decision.map_or(f64::NAN, |d| d.saturating_sub(t) as f64 / 1e3));
         }

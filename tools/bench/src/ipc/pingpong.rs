@@ -15,7 +15,7 @@ use std::time::{Duration, Instant};
 #[type_name("somnav::bench::Ping@1")]
 #[repr(C)]
 struct Ping {
-    seq: u64,
+    step: u64,
 }
 
 /// Its answer.
@@ -23,7 +23,7 @@ struct Ping {
 #[type_name("somnav::bench::Pong@1")]
 #[repr(C)]
 struct Pong {
-    seq: u64,
+    step: u64,
 }
 
 impl Payload for Ping {
@@ -33,7 +33,7 @@ impl Payload for Pong {
     const TOPIC: &'static str = "pong";
 }
 
-/// The answering process: sends back every ping until the last one (seq = u64::MAX),
+/// The answering process: sends back every ping until the last one (step = u64::MAX),
 /// waiting as `wait` says.
 pub fn pong(graph: &str, wait: Wait) -> anyhow::Result<()> {
     let node = Node::open(graph, "pong", Role::Client)?;
@@ -42,10 +42,10 @@ pub fn pong(graph: &str, wait: Wait) -> anyhow::Result<()> {
     outbox.wait_for_subscribers(1, &node, std::time::Duration::from_secs(60))?;
     while !node.stopping() {
         if let Some(p) = inbox.wait_recv(&wait, Duration::from_millis(100))? {
-            if p.seq == u64::MAX {
+            if p.step == u64::MAX {
                 break;
             }
-            outbox.send(Pong { seq: p.seq })?;
+            outbox.send(Pong { step: p.step })?;
         }
     }
     Ok(())
@@ -65,25 +65,25 @@ pub fn run(n: u64, wait: Wait) -> anyhow::Result<(Vec<f64>, f64)> {
     let mut hops = Vec::with_capacity(n as usize);
     let warmup = 1000;
     let mut cpu_at_start = 0.0;
-    for seq in 0..n + warmup {
-        if seq == warmup {
+    for step in 0..n + warmup {
+        if step == warmup {
             cpu_at_start = super::cpu_of(&[std::process::id(), child.id()]);
         }
         let t = Instant::now();
-        outbox.send(Ping { seq })?;
+        outbox.send(Ping { step })?;
         loop {
             match inbox.wait_recv(&wait, Duration::from_secs(2))? {
-                Some(p) if p.seq == seq => break,
+                Some(p) if p.step == step => break,
                 Some(_) => continue,
                 None => anyhow::bail!("the pong process stopped answering"),
             }
         }
-        if seq >= warmup {
+        if step >= warmup {
             hops.push(t.elapsed().as_secs_f64() * 1e6 / 2.0);
         }
     }
     let cpu = super::cpu_of(&[std::process::id(), child.id()]) - cpu_at_start;
-    outbox.send(Ping { seq: u64::MAX })?;
+    outbox.send(Ping { step: u64::MAX })?;
     child.wait()?;
     Ok((hops, cpu * 1000.0 / n as f64))
 }

@@ -92,7 +92,7 @@ pub(super) fn watch_stall(
                 slots[i].name(),
                 slots[i].pid(),
                 h.input,
-                h.seq
+                h.step
             ),
             None => "one may be stopped or hung, waiting for readers that never came \
                      (--readers), or the body cannot move"
@@ -125,7 +125,7 @@ pub(super) fn watch_stall(
                     name,
                     child.id(),
                     h.input,
-                    h.seq
+                    h.step
                 ),
             );
             let _ = child.kill();

@@ -1,0 +1,100 @@
+//! Whether a folder other users can reach is safe to keep this user's files in: the
+//! launchers' lock folder, and iceoryx2's root, where every service and node of a graph is
+//! registered. A user who owns such a folder, or may write in it without its sticky bit, can
+//! remove or replace what is in it: with iceoryx2's root, root's graph stalled for good after
+//! its next restart and left its shared memory behind.
+
+use std::os::unix::fs::MetadataExt;
+use std::path::Path;
+
+/// The fix for an iceoryx2 root another user controls, or one of this user's own.
+pub const ICEORYX2_FIX: &str = "remove it (no graph may be running), or give this user a \
+    domain of their own: an iceoryx2 config with `[global] root-path = \"/tmp/iceoryx2-<you>/\"` \
+    in $SOMNAV_ICEORYX2_CONFIG";
+
+/// Why the folder `dir` is not safe to keep files in, if it is not: `None` if it is safe or
+/// does not exist yet (whoever makes it then owns it). An I/O error other than a missing
+/// folder is returned as it is.
+pub fn refusal(dir: &Path) -> std::io::Result<Option<String>> {
+    match std::fs::symlink_metadata(dir) {
+        Ok(m) => Ok(why_unsafe(m.is_dir(), m.uid(), m.mode(), my_uid())),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+        Err(e) => Err(e),
+    }
+}
+
+/// The rule itself, on what `stat` says of the folder and who asks: a real directory (not a
+/// symlink), owned by root or by `me`, and sticky wherever others may write.
+fn why_unsafe(is_dir: bool, owner: u32, mode: u32, me: u32) -> Option<String> {
+    if !is_dir {
+        return Some(
+            "it is not a directory (a symlink or a file someone put there: remove it)".into(),
+        );
+    }
+    if owner != 0 && owner != me {
+        return Some(format!(
+            "it belongs to user {owner}, who could remove or replace your files in it"
+        ));
+    }
+    if mode & 0o022 != 0 && mode & 0o1000 == 0 {
+        return Some(format!(
+            "others may write in it (mode {:o}) but it is not sticky, so they could remove or \
+             replace your files in it (`chmod +t` or `chmod go-w` it)",
+            mode & 0o7777
+        ));
+    }
+    None
+}
+
+/// The real user id of this process.
+pub fn my_uid() -> u32 {
+    // SAFETY: getuid has no preconditions and cannot fail.
+    unsafe { libc::getuid() }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_folder_is_safe_only_if_no_other_user_can_swap_files_in_it() {
+        // Ours or root's, private or sticky: safe.
+        assert_eq!(why_unsafe(true, 1000, 0o40750, 1000), None);
+        assert_eq!(why_unsafe(true, 0, 0o41777, 1000), None);
+        assert_eq!(why_unsafe(true, 0, 0o40755, 0), None);
+        // Another user's, whatever its mode.
+        let other = why_unsafe(true, 1001, 0o40700, 1000).unwrap();
+        assert!(other.contains("belongs to user 1001"), "{other}");
+        // Writable by the group or others without the sticky bit: 0777 and 0770.
+        let open = why_unsafe(true, 1000, 0o40777, 1000).unwrap();
+        assert!(
+            open.contains("mode 777") && open.contains("not sticky"),
+            "{open}"
+        );
+        assert!(why_unsafe(true, 0, 0o40770, 0).is_some());
+        // A symlink or a file in the folder's place.
+        assert!(
+            why_unsafe(false, 1000, 0o120777, 1000)
+                .unwrap()
+                .contains("not a directory")
+        );
+    }
+
+    #[test]
+    fn a_real_folder_is_judged_by_its_stat_and_a_missing_one_is_no_refusal() {
+        use std::os::unix::fs::PermissionsExt;
+        let dir = std::env::temp_dir().join(format!("somnav-shared-dir-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o777)).unwrap();
+        assert!(refusal(&dir).unwrap().unwrap().contains("not sticky"));
+        std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o1777)).unwrap();
+        assert_eq!(refusal(&dir).unwrap(), None);
+        let link = dir.with_extension("link");
+        let _ = std::fs::remove_file(&link);
+        std::os::unix::fs::symlink(&dir, &link).unwrap();
+        assert!(refusal(&link).unwrap().unwrap().contains("not a directory"));
+        std::fs::remove_file(&link).unwrap();
+        std::fs::remove_dir(&dir).unwrap();
+        assert_eq!(refusal(&dir).unwrap(), None);
+    }
+}
