@@ -251,5 +251,18 @@ fn a_fifo_a_folder_a_huge_file_and_a_missing_path_are_refused_without_reading_th
             &want,
         ));
     }
+    // A FIFO or a folder as the recording (a FIFO held the logger in its open for good).
+    for path in [&fifo, &folder] {
+        let mut cmd = somnav();
+        cmd.args(["run", "config/sim.toml", "--steps", "10", "--record"])
+            .arg(path)
+            .arg("--state-dir")
+            .arg(dir.join("state"));
+        let want = Expect {
+            text: "it is not a regular file".into(),
+            line: None,
+        };
+        wrong.extend(refused("run --record", run(cmd, "somnav run"), path, &want));
+    }
     assert_none(wrong);
 }
