@@ -660,3 +660,76 @@ fn a_state_folder_that_fills_up_keeps_its_last_good_checkpoints_and_fails_the_ru
     let t = Table::parse(&std::fs::read_to_string(dir.join("metrics.csv")).unwrap());
     t.assert_covers(1, 2000);
 }
+
+#[test]
+fn recordings_whose_disks_fill_stop_whole_and_the_graph_goes_on_learning() {
+    let dir = scratch("full-rrd");
+    // 20 MiB each, less the 16 a recording keeps free: the Rerun recording stops near 4 MiB,
+    // about step 9 000 of the 20 000 (8.7 MB recorded whole); the raw one near step 300.
+    let Some(_disk) = SmallDisk::mount(&dir.join("disk"), 20 << 10) else {
+        return;
+    };
+    let Some(_raw_disk) = SmallDisk::mount(&dir.join("raw-disk"), 20 << 10) else {
+        return;
+    };
+    let rrd = dir.join("disk/run.rrd");
+    let raw = dir.join("raw-disk/raw");
+    let run = somnav_tests::Launched::start(
+        somnav()
+            .args(["run", "config/sim.toml", "--seed", "7", "--steps", "20000"])
+            .arg("--record")
+            .arg(&rrd)
+            .arg("--raw")
+            .arg(&raw)
+            .arg("--out")
+            .arg(&dir)
+            .arg("--state-dir")
+            .arg(dir.join("state")),
+    );
+    let (status, err) = run.wait_within(somnav_tests::RUN_LIMIT);
+    assert!(status.success(), "{err}");
+    // The step a recording said it stopped at (`… recording stops at step N, …`).
+    let stop_of = |what: &str| -> u64 {
+        err.split(&format!("the {what} stops at step "))
+            .nth(1)
+            .and_then(|r| r.split(',').next())
+            .and_then(|n| n.parse().ok())
+            .unwrap_or_else(|| panic!("no stop of the {what} said: {err}"))
+    };
+    let stopped = stop_of("recording");
+    assert!((1000..20000).contains(&stopped), "{err}");
+    assert!(
+        err.contains(&format!(
+            "recorded the frames of {stopped} steps and missed {} (to step 20001)",
+            20001 - stopped
+        )),
+        "{err}"
+    );
+    // Whole (the stock tools read it to its end), and exactly the steps up to the stop.
+    let (ok, said) = somnav_tests::rerun_rrd(&["verify"], &rrd);
+    assert!(ok, "{said}");
+    let steps: Vec<u64> = somnav_tests::rrd_script("rrd_poses.py", &rrd)
+        .lines()
+        .map(|l| l.split('\t').next().unwrap().parse().unwrap())
+        .collect();
+    assert_eq!(steps, (1..=stopped).collect::<Vec<_>>());
+    // The raw recording: every file whole, every step up to its stop in each.
+    let raw_stop = stop_of("raw recording");
+    let info = somnav().args(["raw", "info"]).arg(&raw).output().unwrap();
+    let text = String::from_utf8_lossy(&info.stdout);
+    assert!(info.status.success(), "{text}");
+    assert!(
+        text.contains(&format!("steps 1..={raw_stop}: {raw_stop} steps\n"))
+            && !text.contains("torn"),
+        "{text}"
+    );
+    // The learning went on: every step, and the checkpoints of the end (both maps have seen
+    // the frame of step 20 001, the one after the last move).
+    Table::parse(&std::fs::read_to_string(dir.join("metrics.csv")).unwrap())
+        .assert_covers(1, 20000);
+    for kind in ["sensory_map", "q_learner"] {
+        let text = std::fs::read_to_string(dir.join("state").join(format!("{kind}.json"))).unwrap();
+        let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+        assert_eq!(v["step"], 20001, "{kind}");
+    }
+}

@@ -2,7 +2,8 @@
 //! ([`payload`]), the topology table ([`topology`]), the ports ([`port`]), the task model and
 //! its serve loop ([`task`]), the process command line ([`args`]), checkpoints, a body's
 //! per-step [`journal`], the raw recording's files ([`raw`]), whether a folder others reach is safe to use
-//! ([`shared_dir`]), config reading, how a reader waits ([`wait`]), the timers of a body ([`pacing`]), and the viewer a
+//! ([`shared_dir`]), the room left for a recording
+//! ([`disk`]), config reading, how a reader waits ([`wait`]), the timers of a body ([`pacing`]), and the viewer a
 //! run spawned ([`viewer`]). The domain types live in `somnav-interfaces`, which knows
 //! nothing of IPC.
 
@@ -10,6 +11,7 @@ pub mod args;
 pub mod checkpoint;
 pub mod config;
 pub mod discovery;
+pub mod disk;
 pub mod journal;
 pub mod pacing;
 pub mod payload;

@@ -36,6 +36,9 @@ use std::time::{Duration, Instant};
 pub const BATCH_STEPS: usize = 500;
 /// ... or when its oldest row is this old (the live view's latency; what a kill -9 loses).
 pub const BATCH_AGE: Duration = Duration::from_millis(100);
+/// How long the end of a recording may take to reach its file: past it, the file sink is
+/// taken to have failed (Rerun's flush waits without a bound otherwise).
+pub const FLUSH_LIMIT: Duration = Duration::from_secs(10);
 /// Trail points drawn: the robot's last this many positions.
 const TRAIL_MAX: usize = 3000;
 /// Collision marks drawn: the last this many.
@@ -83,6 +86,9 @@ pub struct Logger {
     decisions_missed: u64,
     /// The events recorded, by sender and number: none twice, the gaps known.
     tally: tally::Tally,
+    /// Set once the recording was stopped (its disk nearly full): the last step whose frame
+    /// it holds. Later frames are counted as missed, not recorded.
+    ended: Option<u64>,
 }
 
 impl Logger {
@@ -118,6 +124,7 @@ impl Logger {
             frames_missed: 0,
             decisions_missed: 0,
             tally: tally::Tally::default(),
+            ended: None,
         })
     }
 
@@ -174,6 +181,11 @@ impl Logger {
     /// frame) is not recorded twice: the step timeline only goes forward.
     pub fn frame(&mut self, f: &SensorFrame) {
         if self.last_frame.is_some_and(|l| f.step <= l) {
+            return;
+        }
+        if self.ended.is_some() {
+            // Seen, not recorded: the span grows, the frames recorded do not.
+            self.last_frame = Some(f.step);
             return;
         }
         self.frames_missed += missed(&mut self.last_frame, f.step);
@@ -330,11 +342,34 @@ impl Logger {
         (self.tally.missing(), self.tally.duplicates)
     }
 
-    /// Sends what waits and flushes everything to the sinks (on a stop).
-    pub fn flush(&mut self) -> RecordingStreamResult<()> {
+    /// Sends what waits and flushes everything to the sinks (on a stop); the sink's failure,
+    /// if it could not write everything within [`FLUSH_LIMIT`] (a full disk: Rerun's file
+    /// writer gives up at its first failed write, and a flush then may never return).
+    pub fn flush(&mut self) -> RecordingStreamResult<Option<String>> {
         self.send_batch()?;
-        let _ = self.rec.flush_blocking();
-        Ok(())
+        Ok(self
+            .rec
+            .flush_with_timeout(FLUSH_LIMIT)
+            .err()
+            .map(|e| e.to_string()))
+    }
+
+    /// Stops the recording for good with `text` as its last event, at the last step seen:
+    /// what waits is written and the file closed; the graph's later messages are counted,
+    /// not recorded. The sink's failure, if the flush failed.
+    pub fn stop_recording(&mut self, text: &str) -> RecordingStreamResult<Option<String>> {
+        let last = self.last_frame.unwrap_or(0);
+        self.note(last, text)?;
+        let failed = self.flush()?;
+        // Dropping the stream closes its sinks (the file sink writes the stream's end).
+        self.rec = RecordingStream::disabled();
+        self.ended = Some(last);
+        Ok(failed)
+    }
+
+    /// The last step the recording holds, once it was stopped ([`Logger::stop_recording`]).
+    pub fn recording_ended(&self) -> Option<u64> {
+        self.ended
     }
 
     /// Records the warning `text` in the event log at step `step` directly (not through the

@@ -6,10 +6,10 @@ use crate::rerun;
 use crate::{Logger, blueprint, footer, segment, viewer};
 use serde::Deserialize;
 use somnav_interfaces::config::resolve;
-use somnav_node::Role;
 use somnav_node::args::{self, ProcessArgs, ProcessError, Viewer};
 use somnav_node::config::LoggerSpec;
 use somnav_node::payload::{ActionMsg, Event, LoggerStats, MapSnapshot, SensorFrame};
+use somnav_node::{Events, Role, disk};
 use somnav_world::World;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -127,6 +127,34 @@ fn open_stream(
     rec.map_err(runtime)
 }
 
+/// Stops the recording at `path` once its disk has less than [`disk::RESERVE`] left, saying
+/// so in the recording and the event log: what it holds stays whole, and the graph goes on.
+fn keep_room(log: &mut Logger, path: &Path, events: &Events) -> Result<(), String> {
+    if log.recording_ended().is_some() {
+        return Ok(());
+    }
+    let Some(free) = disk::free_bytes(path).filter(|&b| b < disk::RESERVE) else {
+        return Ok(());
+    };
+    let step = log.stats().last_step;
+    let text = format!(
+        "the disk of {} has {} KiB left, less than the {} MiB a recording keeps free: the \
+         recording stops at step {step}, whole; the graph goes on unrecorded (free room, or \
+         record elsewhere with --record)",
+        path.display(),
+        free >> 10,
+        disk::RESERVE >> 20
+    );
+    events.warn(step, &text);
+    match log.stop_recording(&text).map_err(|e| e.to_string())? {
+        None => Ok(()),
+        Some(e) => Err(format!(
+            "the recording {} could not be written whole ({e})",
+            path.display()
+        )),
+    }
+}
+
 /// The whole logger process: command line, ports, sinks, the polling loop, a clean close.
 pub fn main() -> ExitCode {
     args::run("logger", Role::Logger, |args, node| {
@@ -209,6 +237,9 @@ pub fn main() -> ExitCode {
         while !node.stopping() {
             std::thread::sleep(POLL);
             drain(&mut log)?;
+            if let Some(path) = &record {
+                keep_room(&mut log, path, &events).map_err(runtime)?;
+            }
             if last_stats.elapsed() >= Duration::from_millis(250) {
                 last_stats = Instant::now();
                 log.flush_soon();
@@ -235,8 +266,17 @@ pub fn main() -> ExitCode {
             ),
         );
         drain(&mut log)?;
-        log.flush().map_err(runtime)?;
+        let flushed = log.flush().map_err(runtime)?;
         publish(&log);
+        if let (Some(e), Some(path)) = (flushed, &record) {
+            // Its writer is gone: dropping the stream could wait on it.
+            std::mem::forget(log);
+            return Err(ProcessError::Runtime(format!(
+                "the recording {} could not be written whole ({e}): it holds what reached the \
+                 file before; `rerun rrd verify` says where it ends",
+                path.display()
+            )));
+        }
         // Close the stream (the file sink writes the end of the stream and its thread ends),
         // then give the file its footer.
         drop(log);

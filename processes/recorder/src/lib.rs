@@ -15,11 +15,11 @@ use iceoryx2::service::static_config::message_type_details::{TypeDetail, TypeVar
 use iceoryx2_userland_record_and_replay::prelude::ServiceTypes;
 use somnav_node::Role;
 use somnav_node::args::{self, ProcessArgs, ProcessError};
-use somnav_node::payload::{Payload, stamp_now};
+use somnav_node::payload::{Event, Payload, stamp_now};
 use somnav_node::port::service_name;
 use somnav_node::raw::{self, ForTopic, Meta, RawWriter, for_topic};
 use somnav_node::topology::{Pattern, TOPOLOGY};
-use somnav_node::{Events, Inbox, Node};
+use somnav_node::{Events, Inbox, Node, disk};
 use std::path::Path;
 use std::process::ExitCode;
 use std::time::Duration;
@@ -54,6 +54,8 @@ trait Drain {
     fn flush(&mut self) -> Result<(), ProcessError>;
     /// Its topic, records written and steps jumped over.
     fn counts(&self) -> (&'static str, u64, u64);
+    /// The last step it recorded a message of.
+    fn last_step(&self) -> Option<u64>;
 }
 
 impl<T: Payload> Tap<T> {
@@ -117,6 +119,10 @@ impl<T: Payload> Drain for Tap<T> {
 
     fn counts(&self) -> (&'static str, u64, u64) {
         (T::TOPIC, self.file.written(), self.jumped)
+    }
+
+    fn last_step(&self) -> Option<u64> {
+        self.last_step
     }
 }
 
@@ -238,6 +244,23 @@ fn summary(taps: &[Box<dyn Drain>]) -> String {
     parts.join(", ")
 }
 
+/// Why the recording in `dir` stops now, if its disk has less than [`disk::RESERVE`] left:
+/// every file stays whole (a write that failed half-way tore the file it went to, and each
+/// restart of the recorder tore another), and the graph goes on unrecorded.
+fn no_room(dir: &Path, taps: &[Box<dyn Drain>]) -> Option<(u64, String)> {
+    let free = disk::free_bytes(&dir.join(raw::CONFIG_COPY)).filter(|&b| b < disk::RESERVE)?;
+    let step = taps.iter().filter_map(|t| t.last_step()).max().unwrap_or(0);
+    let text = format!(
+        "the disk of {} has {} KiB left, less than the {} MiB a recording keeps free: the raw \
+         recording stops at step {step}, every file whole; the graph goes on unrecorded (free \
+         room, or record elsewhere with --raw)",
+        dir.display(),
+        free >> 10,
+        disk::RESERVE >> 20
+    );
+    Some((step, text))
+}
+
 /// The whole recorder process: command line, readers, files, the polling loop, a last drain.
 pub fn main() -> ExitCode {
     args::run("recorder", Role::Recorder, |args, node| {
@@ -282,6 +305,19 @@ pub fn main() -> ExitCode {
         while !node.stopping() {
             std::thread::sleep(POLL);
             drain_all(&mut taps)?;
+            if let Some((step, text)) = no_room(&dir, &taps) {
+                events.warn(step, &text);
+                // Its own last event too, and nothing else: the files end at `step`.
+                std::thread::sleep(POLL);
+                for t in taps.iter_mut().filter(|t| t.counts().0 == Event::TOPIC) {
+                    while t.drain(&since_start)? > 0 {}
+                    t.flush()?;
+                }
+                while !node.stopping() {
+                    std::thread::sleep(POLL);
+                }
+                return Ok(());
+            }
         }
         drain_all(&mut taps)?;
         let text = format!("recorder stopped: {}", summary(&taps));

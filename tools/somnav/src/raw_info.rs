@@ -2,7 +2,8 @@
 //! services, records, step range, span, gaps, torn ends — and each service as a CSV table.
 //!
 //! A step missing from one per-step service but present in another was missed by the
-//! recorder; a step missing from all of them never happened (a failed swap leaves one).
+//! recorder; a step missing from all of them is not recorded: the recorder was down then
+//! (killed, restarting), or the step was never taken (a failed swap leaves one).
 
 use somnav_interfaces::FileError;
 use somnav_node::payload::{Event, Payload};
@@ -278,7 +279,11 @@ pub fn text(dir: &Path, s: &Summary) -> String {
         let (n, text) = ranges((*a..=*b).filter(|x| !all_steps.contains(x)), 5);
         let _ = write!(o, "steps {a}..={b}: {} steps", all_steps.len());
         if n > 0 {
-            let _ = write!(o, "; {n} steps never happened ({text})");
+            let _ = write!(
+                o,
+                "; {n} steps in no file ({text}): not recorded (the recorder was down), or never \
+                 taken (a failed swap)"
+            );
         }
         let _ = writeln!(o);
     } else {
