@@ -484,6 +484,57 @@ fn an_iceoryx2_folder_another_user_controls_is_refused_before_anything_starts() 
 }
 
 #[test]
+fn a_node_that_floods_its_output_fills_neither_the_terminal_nor_the_disk() {
+    // 20 MB of lines at once (a node printing 10 MB per start had grown the launcher's log
+    // to 6.5 GB in 30 s); `exec sleep`: the node itself then waits to be stopped.
+    let dir = scratch("loud-node");
+    let cfg = dir.join("loud.toml");
+    let text = somnav_tests::config_text("sim-realtime.toml");
+    std::fs::write(
+        &cfg,
+        format!(
+            "{text}\n[[node]]\nname = \"loud\"\ncommand = [\"sh\", \"-c\", \"yes 'spam spam \
+             spam' | head -c 20000000; exec sleep 1000\"]\n"
+        ),
+    )
+    .unwrap();
+    let state = dir.join("state");
+    // Long enough (realtime, 3 s) for the node to have printed all of it.
+    let run = somnav_tests::Launched::start(
+        somnav()
+            .arg("run")
+            .arg(&cfg)
+            .args(["--steps", "60", "--seed", "7", "--no-record"])
+            .arg("--state-dir")
+            .arg(&state),
+    );
+    let (status, err) = run.wait_within(somnav_tests::RUN_LIMIT);
+    assert!(status.success(), "{err}");
+    assert!(
+        err.len() < 64 << 10,
+        "{} bytes on the launcher's stderr",
+        err.len()
+    );
+    let shown = err.matches("[loud] spam spam spam").count();
+    assert!((1..=100).contains(&shown), "{shown} lines shown");
+    let log = state.join("loud.log");
+    let sizes: Vec<u64> = [log.clone(), log.with_extension("log.1")]
+        .iter()
+        .map(|p| std::fs::metadata(p).map_or(0, |m| m.len()))
+        .collect();
+    assert!(sizes.iter().sum::<u64>() <= 2 << 20, "{sizes:?}");
+    assert!(sizes[1] > 0, "never rotated: {sizes:?}");
+    let said = err
+        .lines()
+        .find(|l| l.contains("[[node]] loud printed "))
+        .unwrap_or_else(|| panic!("no count of the node's lines: {err}"));
+    assert!(
+        said.contains("not shown here: its output is in") && said.contains("loud.log"),
+        "{said}"
+    );
+}
+
+#[test]
 fn a_node_that_dies_before_it_subscribes_is_counted_out_and_the_run_completes() {
     // Its writer (the Q-learner, for `action`) waits for it as for any reader: once it is
     // gone, it waits no longer than READERS_WINDOW, before the launcher reports a stall.

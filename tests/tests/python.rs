@@ -465,26 +465,31 @@ fn a_node_declared_in_the_config_is_started_beside_the_graph_and_misses_no_step(
     }
     let raw = dir.join("raw");
     let graph = graph_name("node");
+    let state = dir.join("state");
     let done = somnav_with_python()
         .arg("run")
         .arg(&cfg)
         .args(["--steps", "2000", "--no-record", "--graph", &graph, "--raw"])
         .arg(&raw)
+        .arg("--state-dir")
+        .arg(&state)
         .output()
         .unwrap();
     let err = String::from_utf8_lossy(&done.stderr);
     assert!(done.status.success(), "{err}");
-    // Its lines are the launcher's stdout (inherited); it was counted among the readers, so
-    // it saw the first step too, without any wait of its own.
-    let lines: Vec<String> = String::from_utf8_lossy(&done.stdout)
+    // Its output is in its log (and its first lines on the launcher's stderr, named); it was
+    // counted among the readers, so it saw the first step too, without any wait of its own.
+    assert!(err.contains("[watch] step\tleft\tfront"), "{err}");
+    let log = std::fs::read_to_string(state.join("watch.log")).unwrap();
+    let lines: Vec<String> = log
         .lines()
-        .skip(1)
+        .filter(|l| l.starts_with(|c: char| c.is_ascii_digit()))
         .map(String::from)
         .collect();
     check_watched(&lines, &raw, &dir.join("csv"), upto);
     assert!(
-        err.contains("watched steps 1-1500: 1500 whole, 0 missed"),
-        "{err}"
+        log.contains("watched steps 1-1500: 1500 whole, 0 missed"),
+        "{log}"
     );
     assert!(err.contains("graph step 2000"), "{err}");
     assert_eq!(residue(&graph).0, Vec::new());

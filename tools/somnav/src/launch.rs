@@ -5,6 +5,7 @@
 //! terminal's Ctrl-C stops them through the launcher, in order.
 
 use crate::graph_config::{BodyKind, process_name};
+use crate::node_output;
 use somnav_node::args::PLAN_ENV;
 use somnav_node::topology::Role;
 use somnav_node::{Events, Node};
@@ -67,7 +68,12 @@ pub fn spawn_node(name: &str, args: &LaunchArgs) -> std::io::Result<Child> {
         return Err(std::io::Error::other(format!("no [[node]] named {name}")));
     };
     let mut cmd = Command::new(&e.command[0]);
-    cmd.args(&e.command[1..]).stdin(Stdio::null());
+    // Its output into its log, and onto our stderr within a rate (`node_output`).
+    let (out, err) = node_output::capture(name, &args.state_dir)?;
+    cmd.args(&e.command[1..])
+        .stdin(Stdio::null())
+        .stdout(out)
+        .stderr(err);
     cmd.env(PLAN_ENV, args.user_node(name, e).to_json());
     as_child(
         &mut cmd,

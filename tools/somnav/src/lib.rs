@@ -2,7 +2,7 @@
 //! only look ([`commands`]: check, graph, layout, raw) and the run resolved before it starts
 //! ([`start`]); what one launcher owns ([`claim`]), its config schema ([`graph_config`]), the
 //! plan each process gets its node of ([`plan`]), starting and stopping processes
-//! ([`launch`]), one slot per process and its restart policy ([`supervise`]), which process
+//! ([`launch`]) and what a `[[node]]` prints ([`node_output`]), one slot per process and its restart policy ([`supervise`]), which process
 //! holds a stalled step ([`progress`]), the run loop ([`run`]), a graph split over hosts
 //! ([`hosts`]) and the bridge between them ([`bridge`]), the clients of a running graph
 //! ([`client`]: status, swap) and a swap asked on a host without the body ([`swap_relay`]),
@@ -18,6 +18,7 @@ pub mod graph_config;
 pub mod graph_view;
 pub mod hosts;
 pub mod launch;
+pub mod node_output;
 pub mod placement;
 pub mod plan;
 pub mod progress;

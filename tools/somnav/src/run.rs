@@ -418,6 +418,9 @@ impl<'a> Running<'a> {
         if let Some(path) = self.log.finish(out)? {
             eprintln!("somnav: wrote {}", path.display());
         }
+        for said in crate::node_output::summary(&self.args.state_dir) {
+            eprintln!("somnav: {said}");
+        }
         replay_words(self.args, self.cfg);
         if let Some(f) = failure.or(recording_failed) {
             anyhow::bail!(f);

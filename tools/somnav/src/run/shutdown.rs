@@ -8,6 +8,7 @@ use crate::supervise::{Slot, State};
 use somnav_node::Events;
 use somnav_node::Role;
 use somnav_node::viewer::SpawnedViewer;
+use std::os::unix::process::ExitStatusExt;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
@@ -87,10 +88,21 @@ pub(super) fn shut_down(
 /// learnt (its reason, with where its last good checkpoint is, is above): the run fails with
 /// it.
 fn stop_loop(slots: &mut [Slot], events: &Events, done: u64) -> Option<String> {
+    let nodes: Vec<&str> = slots
+        .iter()
+        .filter(|s| s.role == Role::Node)
+        .map(Slot::name)
+        .collect();
     let mut unsaved = None;
     for (name, status) in stop(slots, |s| !s.role.observes(), GRACE) {
         match status {
             Some(s) if s.success() => {}
+            // Ours handle SIGTERM and exit by themselves; a program of the user's that dies of
+            // it (the default) stopped as asked. A [[node]] is beside the graph: its end is
+            // said, and fails nothing.
+            Some(s) if s.signal() == Some(libc::SIGTERM) || nodes.contains(&name) => {
+                events.info(done, &format!("{name} ended with {s} at the stop"));
+            }
             Some(s) => {
                 let f = format!("{name} exited with {s} at the stop (its reason is above)");
                 events.error(done, &f);
