@@ -17,23 +17,32 @@ pub struct SegmentGrid {
 }
 
 impl SegmentGrid {
-    /// Builds the grid over `bounds` for queries that need every segment within `reach`.
+    /// Builds the grid over `bounds` for queries that need every segment within `reach`. Each
+    /// segment is tested only against the cells its box, grown by `reach`, overlaps: the
+    /// build takes time linear in the segments (a world of 99 904 short walls took hours when
+    /// every cell tested every segment), and each cell lists its segments in their order.
     pub fn build(segments: &[Segment], bounds: (P2, P2), reach: f64) -> SegmentGrid {
         let (lo, hi) = bounds;
         let cols = (((hi.x - lo.x) / CELL).ceil() as usize).max(1);
         let rows = (((hi.y - lo.y) / CELL).ceil() as usize).max(1);
-        let mut cells = Vec::with_capacity(cols * rows);
-        for r in 0..rows {
-            for c in 0..cols {
-                let min = P2::new(lo.x + c as f64 * CELL, lo.y + r as f64 * CELL);
-                let max = P2::new(min.x + CELL, min.y + CELL);
-                cells.push(
-                    segments
-                        .iter()
-                        .filter(|s| segment_rect_distance(s, &min, &max) <= reach)
-                        .copied()
-                        .collect(),
-                );
+        let mut cells: Vec<Vec<Segment>> = vec![Vec::new(); cols * rows];
+        // The cells a coordinate range covers, clamped to the grid.
+        let span = |from: f64, to: f64, origin: f64, n: usize| {
+            let first = ((from - origin) / CELL).floor().max(0.0) as usize;
+            let last = (((to - origin) / CELL).floor().max(0.0) as usize).min(n - 1);
+            first..=last
+        };
+        for s in segments {
+            let (x0, x1) = (s.a.x.min(s.b.x) - reach, s.a.x.max(s.b.x) + reach);
+            let (y0, y1) = (s.a.y.min(s.b.y) - reach, s.a.y.max(s.b.y) + reach);
+            for r in span(y0, y1, lo.y, rows) {
+                for c in span(x0, x1, lo.x, cols) {
+                    let min = P2::new(lo.x + c as f64 * CELL, lo.y + r as f64 * CELL);
+                    let max = P2::new(min.x + CELL, min.y + CELL);
+                    if segment_rect_distance(s, &min, &max) <= reach {
+                        cells[r * cols + c].push(*s);
+                    }
+                }
             }
         }
         SegmentGrid {
@@ -94,6 +103,43 @@ mod tests {
         assert!(g.near(&P2::new(10.0, 25.0), &segs).is_empty());
         // Outside the grid: everything.
         assert_eq!(g.near(&P2::new(-5.0, 2.0), &segs).len(), 2);
+    }
+
+    #[test]
+    fn each_cell_lists_what_testing_every_segment_against_it_lists() {
+        // Walls of every length and slant, some beyond the bounds, against the plain build.
+        let mut x = 7u64;
+        let mut next = || {
+            x = x
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (x >> 33) as f64 / (1u64 << 31) as f64
+        };
+        let segs: Vec<Segment> = (0..300)
+            .map(|_| {
+                let a = P2::new(next() * 140.0 - 20.0, next() * 140.0 - 20.0);
+                let len = if next() < 0.8 {
+                    next() * 6.0
+                } else {
+                    next() * 120.0
+                };
+                Segment::new(a, a + somnav_world::geometry::unit(next() * 6.3) * len)
+            })
+            .collect();
+        let (lo, hi, reach) = (P2::new(0.0, 0.0), P2::new(100.0, 100.0), 8.75);
+        let g = SegmentGrid::build(&segs, (lo, hi), reach);
+        for r in 0..g.rows {
+            for c in 0..g.cols {
+                let min = P2::new(c as f64 * CELL, r as f64 * CELL);
+                let max = P2::new(min.x + CELL, min.y + CELL);
+                let want: Vec<Segment> = segs
+                    .iter()
+                    .filter(|s| segment_rect_distance(s, &min, &max) <= reach)
+                    .copied()
+                    .collect();
+                assert_eq!(g.cells[r * g.cols + c], want, "cell ({c}, {r})");
+            }
+        }
     }
 
     #[test]
