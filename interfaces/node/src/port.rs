@@ -87,6 +87,16 @@ pub fn domain() -> Result<(), IpcError> {
     .map_err(IpcError)
 }
 
+/// Why the iceoryx2 config file at `path` cannot be used (`[hosts.*] iceoryx2_config`), if it
+/// cannot: checked by `somnav check`, before any process would fail on it.
+pub fn iceoryx2_config_fault(path: &std::path::Path) -> Option<String> {
+    let file = match FilePath::new(path.as_os_str().as_bytes()) {
+        Ok(f) => f,
+        Err(e) => return Some(format!("{e:?}")),
+    };
+    Config::from_file(&file).err().map(|e| format!("{e:?}"))
+}
+
 /// Refuses an iceoryx2 root (or its `services` and `nodes` folders) another user could
 /// remove or replace this user's services and nodes in: iceoryx2 uses whatever folder is at
 /// its root path, whoever made it.

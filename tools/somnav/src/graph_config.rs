@@ -321,6 +321,7 @@ impl GraphConfig {
         cfg.check_limits().map_err(bad)?;
         cfg.check_hosts(src, path)?;
         cfg.resolve_paths(path);
+        cfg.check_host_files(src, path)?;
         cfg.check_replay(src, path)?;
         cfg.check_world(src, path)?;
         Ok(cfg)
@@ -458,6 +459,42 @@ impl GraphConfig {
             }
         }
         self.world = resolve(&self.world, path);
+    }
+
+    /// The files a host table names: each a config file that can be read (a Zenoh config:
+    /// regular, at most 1 MiB, not empty; the bridge reads its JSON5) and an iceoryx2 config
+    /// that iceoryx2 takes; a fault is reported at the host's table.
+    fn check_host_files(&self, src: &str, path: &Path) -> Result<(), FileError> {
+        for (host, h) in &self.hosts {
+            let at = |message: String| FileError {
+                path: path.to_path_buf(),
+                line: Some(line_of(src, h.runs.span().start)),
+                message,
+            };
+            if let Some(z) = &h.zenoh_config {
+                let text = limits::read_text(z, "Zenoh config", "name a Zenoh json5 file")
+                    .map_err(|e| at(format!("hosts.{host}.zenoh_config: {e}")))?;
+                if text.trim().is_empty() {
+                    return Err(at(format!(
+                        "hosts.{host}.zenoh_config: {} is empty; a Zenoh config is a json5 \
+                         object ({{ ... }})",
+                        z.display()
+                    )));
+                }
+            }
+            if let Some(i) = &h.iceoryx2_config {
+                limits::read_text(i, "iceoryx2 config", "name an iceoryx2 TOML file")
+                    .map_err(|e| at(format!("hosts.{host}.iceoryx2_config: {e}")))?;
+                if let Some(why) = somnav_node::port::iceoryx2_config_fault(i) {
+                    return Err(at(format!(
+                        "hosts.{host}.iceoryx2_config: iceoryx2 cannot use {} ({why}); fix \
+                         the file (see iceoryx2's config/iceoryx2.toml)",
+                        i.display()
+                    )));
+                }
+            }
+        }
+        Ok(())
     }
 
     /// A replay's `[replay]` table: there exactly for a replay body, its recording readable.

@@ -252,14 +252,35 @@ pub fn endpoint(e: &str) -> Result<(), String> {
     if host.is_empty() {
         return Err(format!("'{e}': no address before the port"));
     }
+    if !address(host) {
+        return Err(format!(
+            "'{e}': '{host}' is no address; an IPv4 address, a host name, or an IPv6 address \
+             in brackets ([::1])"
+        ));
+    }
     match port.parse::<u16>() {
         Ok(p) if p > 0 => Ok(()),
         _ => Err(format!("'{e}': port '{port}' is not 1-65535")),
     }
 }
 
-/// A robot host (body, motor; listening) and a learner host (the maps and the logger;
-/// connecting), for the tests of the modules that use a split.
+/// Whether `host` is an endpoint's address: an IPv4 address, an IPv6 one in brackets, or a
+/// host name (letters, digits, '-' and '.'; all digits and dots only as an IPv4 address).
+fn address(host: &str) -> bool {
+    if let Some(v6) = host.strip_prefix('[') {
+        return v6
+            .strip_suffix(']')
+            .is_some_and(|a| a.parse::<std::net::Ipv6Addr>().is_ok());
+    }
+    if host.chars().all(|c| c.is_ascii_digit() || c == '.') {
+        return host.parse::<std::net::Ipv4Addr>().is_ok();
+    }
+    host.chars()
+        .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '.')
+        && !host.starts_with(['-', '.'])
+        && !host.contains("..")
+}
+
 /// The per-step topics this host writes and another host reads: those whose every message
 /// crosses the bridge from here.
 pub fn crossing(part: &HostPart) -> Vec<&'static str> {
@@ -338,6 +359,11 @@ mod tests {
             ("tcp/:7447", "no address"),
             ("tcp/1.2.3.4:0", "not 1-65535"),
             ("tcp/1.2.3.4:70000", "not 1-65535"),
+            ("tcp/[::1:27447", "'[::1' is no address"),
+            ("tcp/::1:27447", "is no address"),
+            ("tcp/1.2.3.999:7447", "'1.2.3.999' is no address"),
+            ("tcp/robot..lab:7447", "is no address"),
+            ("tcp/robot lab:7447", "is no address"),
         ] {
             let e = endpoint(bad).unwrap_err();
             assert!(e.contains(says), "{bad}: {e}");
