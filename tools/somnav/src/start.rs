@@ -80,10 +80,7 @@ pub fn replay(
             return ExitCode::from(2);
         }
     };
-    let graph = opts
-        .graph
-        .clone()
-        .unwrap_or_else(|| format!("replay{}", std::process::id()));
+    let graph = opts.graph.clone().unwrap_or_else(|| unguessable("replay"));
     let folder = opts.runs_dir.join(&graph);
     let config = folder.join("replay.toml");
     if let Err(e) = std::fs::create_dir_all(&folder).and_then(|_| std::fs::write(&config, text)) {
@@ -102,6 +99,17 @@ pub fn replay(
     run_graph(config, opts)
 }
 
+/// A graph name of its own for a launch that names none: the pid, and 24 random bits, so no
+/// other user can take it first (its lock, or its services in a shared iceoryx2 root).
+fn unguessable(prefix: &str) -> String {
+    use std::hash::{BuildHasher, Hasher};
+    // Each RandomState is keyed from the OS's randomness.
+    let bits = std::collections::hash_map::RandomState::new()
+        .build_hasher()
+        .finish();
+    format!("{prefix}{}-{:06x}", std::process::id(), bits & 0xff_ffff)
+}
+
 /// The run's launch arguments and its checked config, or why it cannot start.
 fn prepare(config: PathBuf, opts: RunOpts) -> Result<(LaunchArgs, GraphConfig), String> {
     let cfg = GraphConfig::load(&config).map_err(|e| e.to_string())?;
@@ -111,7 +119,7 @@ fn prepare(config: PathBuf, opts: RunOpts) -> Result<(LaunchArgs, GraphConfig), 
         .graph
         .clone()
         .or_else(|| cfg.name.as_ref().map(|n| n.get_ref().clone()))
-        .unwrap_or_else(|| format!("g{}", std::process::id()));
+        .unwrap_or_else(|| unguessable("g"));
     graph_config::graph_name(&graph).map_err(|e| format!("--graph: {e}"))?;
     let (record, viewer) = recording(&opts, part.as_ref(), &graph)?;
     if let Some(p) = &part {
@@ -310,4 +318,22 @@ fn claim_all(args: &LaunchArgs, out: Option<&Path>) -> Result<Vec<Claim>, String
         claims.push(Claim::path(r, "the recording").map_err(|e| e.to_string())?);
     }
     Ok(claims)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_default_graph_name_is_a_name_and_not_the_same_twice() {
+        let (a, b) = (unguessable("g"), unguessable("g"));
+        assert_ne!(a, b);
+        let pid = std::process::id().to_string();
+        let suffix = a.strip_prefix(&format!("g{pid}-")).unwrap();
+        assert!(
+            suffix.len() == 6 && suffix.chars().all(|c| c.is_ascii_hexdigit()),
+            "{a}"
+        );
+        assert_eq!(graph_config::graph_name(&a), Ok(()));
+    }
 }
