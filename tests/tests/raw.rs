@@ -434,6 +434,41 @@ fn bad_raw_recordings_are_refused_by_name_and_a_torn_end_is_left_out() {
     assert!(ok, "{err}");
     assert!(err.contains("its last record is torn"), "{err}");
     assert!(err.contains("300 frames fed (steps 1..=300)"), "{err}");
+    // A record damaged in the middle (one byte that is no hex): the records before it are
+    // read and the damage named (exit 1), and the replay feeds them and ends there, saying so.
+    let damaged = copy("damaged");
+    let f = damaged.join("sensor_frame.iox2");
+    let text_of = std::fs::read_to_string(&f).unwrap();
+    let at = text_of.match_indices("\npayload:  ").nth(149).unwrap().0 + "\npayload:  ".len();
+    std::fs::write(&f, format!("{}z{}", &text_of[..at], &text_of[at + 1..])).unwrap();
+    let (code, info) = raw_info(&damaged);
+    assert_eq!(code, Some(1), "{info}");
+    assert!(
+        info_line(&info, "sensor_frame").contains("149 records")
+            && info.contains("sensor_frame.iox2: record 150 (byte ")
+            && info.contains("not hex bytes; the 149 records before it are read"),
+        "{info}"
+    );
+    let (ok, err) = replay(&damaged, &dir.join("d"), &graph_name("raw-damaged"), &[]);
+    assert!(ok, "{err}");
+    assert!(
+        err.contains("record 150 (byte ") && err.contains("149 frames fed"),
+        "{err}"
+    );
+    // A copy of a file under another name, and a file removed: named, exit 1, and the copy
+    // neither listed nor exported twice.
+    let odd = copy("odd");
+    std::fs::copy(odd.join("action.iox2"), odd.join("action-copy.iox2")).unwrap();
+    std::fs::remove_file(odd.join("teleop.iox2")).unwrap();
+    let (code, info) = raw_info(&odd);
+    assert_eq!(code, Some(1), "{info}");
+    assert!(
+        info.contains("action-copy.iox2: holds topic 'action'")
+            && info.contains("a copy put here under another name")
+            && info.contains("teleop.iox2: is missing"),
+        "{info}"
+    );
+    assert_eq!(info.matches("\n  action ").count(), 1, "{info}");
     // Not a recording at all.
     let (code, info) = raw_info(&dir.join("state"));
     assert_eq!(code, Some(2), "{info}");

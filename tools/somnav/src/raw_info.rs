@@ -136,7 +136,7 @@ pub fn summarize(dir: &Path) -> Result<Summary, FileError> {
         bad: Vec::new(),
     };
     for path in files(dir)? {
-        let r = match RawReader::open(&path) {
+        let r = match read(dir, &path, &out.meta.graph) {
             Ok(r) => r,
             Err(e) => {
                 out.bad.push(e);
@@ -145,6 +145,13 @@ pub fn summarize(dir: &Path) -> Result<Summary, FileError> {
         };
         let service = r.service();
         let topic = raw::topic_of(&service, &out.meta.graph).map(str::to_string);
+        if let Some(d) = &r.damage {
+            out.bad.push(FileError {
+                path: path.clone(),
+                line: None,
+                message: d.clone(),
+            });
+        }
         let summary = match topic.as_deref().and_then(|t| for_topic(t, Summarize(&r))) {
             Some(s) => s,
             None => Err(FileError {
@@ -162,7 +169,47 @@ pub fn summarize(dir: &Path) -> Result<Summary, FileError> {
             Err(e) => out.bad.push(e),
         }
     }
+    out.bad.extend(missing(dir));
     Ok(out)
+}
+
+/// Reads the record file `path` of the recording in `dir` of graph `graph`, if it is the
+/// file of the topic it holds: a copy under another name (which `raw info` would list and
+/// `raw export` write twice) is refused by name.
+fn read(dir: &Path, path: &Path, graph: &str) -> Result<RawReader, FileError> {
+    let r = RawReader::open(path)?;
+    if let Some(topic) = raw::topic_of(&r.service(), graph)
+        && raw::path(dir, topic) != path
+    {
+        return Err(FileError {
+            path: path.to_path_buf(),
+            line: None,
+            message: format!(
+                "holds topic '{topic}', whose file is {}: a copy put here under another name \
+                 (not read; remove it)",
+                raw::path(dir, topic).display()
+            ),
+        });
+    }
+    Ok(r)
+}
+
+/// The topics whose file the recording lacks: the recorder writes one for each from its
+/// start, so a missing one was removed (a replay needs `sensor_frame`).
+fn missing(dir: &Path) -> Vec<FileError> {
+    topology::TOPOLOGY
+        .iter()
+        .filter(|l| l.pattern == topology::Pattern::PubSub)
+        .map(|l| raw::path(dir, l.topic))
+        .filter(|p| !p.exists())
+        .map(|p| FileError {
+            message: "is missing: the recorder writes a file for every topic from its start, so \
+                      this one was removed"
+                .into(),
+            path: p,
+            line: None,
+        })
+        .collect()
 }
 
 /// Runs of consecutive numbers in `set`'s complement within `lo..=hi`, as text (`5, 9..=12`),
@@ -348,13 +395,20 @@ pub fn export_csv(dir: &Path, out: &Path) -> Result<Exported, FileError> {
     })?;
     let (mut done, mut bad) = (Vec::new(), Vec::new());
     for path in files(dir)? {
-        let r = match RawReader::open(&path) {
+        let r = match read(dir, &path, &meta.graph) {
             Ok(r) => r,
             Err(e) => {
                 bad.push(e);
                 continue;
             }
         };
+        if let Some(d) = &r.damage {
+            bad.push(FileError {
+                path: path.clone(),
+                line: None,
+                message: format!("{d} (its table holds those)"),
+            });
+        }
         let service = r.service();
         match raw::topic_of(&service, &meta.graph)
             .and_then(|t| for_topic(t, Export { reader: &r, out }))
@@ -371,6 +425,7 @@ pub fn export_csv(dir: &Path, out: &Path) -> Result<Exported, FileError> {
             }),
         }
     }
+    bad.extend(missing(dir));
     Ok(Exported { tables: done, bad })
 }
 

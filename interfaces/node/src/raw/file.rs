@@ -167,6 +167,13 @@ impl RawWriter {
     ) -> Result<(RawWriter, RawReader), FileError> {
         let held = RawReader::open(path)?;
         held.expect(service, types)?;
+        if let Some(d) = &held.damage {
+            // Appending after the damage would hide it; cutting it would lose what follows.
+            return Err(fail(
+                path,
+                format!("{d}: not resumed (move the file aside to record anew)"),
+            ));
+        }
         if held.torn > 0 {
             let f = OpenOptions::new()
                 .write(true)
@@ -251,6 +258,9 @@ pub struct RawReader {
     pub torn: usize,
     /// The file's length up to the end of its last whole record.
     pub whole_len: usize,
+    /// Where the file is damaged, if it is (a record that is not one, before the end): the
+    /// records before it are read, nothing after it.
+    pub damage: Option<String>,
 }
 
 /// The value of one hex digit.
@@ -279,9 +289,45 @@ fn unhex(line: &[u8]) -> Option<Vec<u8>> {
     Some(out)
 }
 
+/// One record from its four lines (time, system header, user header, payload), checked
+/// against the sizes the file's header gives and the time of the record before.
+fn record_of(
+    lines: [&[u8]; 4],
+    (sys_len, usr_len, payload_len): (usize, usize, usize),
+    last_ms: u64,
+) -> Result<Record, String> {
+    let ms: u64 = std::str::from_utf8(lines[0])
+        .ok()
+        .and_then(|t| t.trim().parse().ok())
+        .ok_or("its time is no number of milliseconds")?;
+    if ms < last_ms {
+        return Err("its time is before the previous record's".into());
+    }
+    let [sys, usr, payload] = [lines[1], lines[2], lines[3]].map(unhex);
+    let (Some(sys), Some(usr), Some(payload)) = (sys, usr, payload) else {
+        return Err("a line holds something that is not hex bytes".into());
+    };
+    if sys.len() != sys_len || usr.len() != usr_len || payload.len() != payload_len {
+        return Err(format!(
+            "it holds {}/{}/{} bytes of header/user header/payload, the header says \
+             {sys_len}/{usr_len}/{payload_len}",
+            sys.len(),
+            usr.len(),
+            payload.len()
+        ));
+    }
+    Ok(Record {
+        timestamp: Duration::from_millis(ms),
+        system_header: sys,
+        user_header: usr,
+        payload,
+    })
+}
+
 impl RawReader {
     /// Reads the record file at `path`: its header by the stock reader, its records here. A
-    /// torn last record is no error (see [`RawReader::torn`]); a bad one before it is.
+    /// torn last record is no error (see [`RawReader::torn`]); at a bad one before it the
+    /// reading stops, the records before it kept (see [`RawReader::damage`]).
     pub fn open(path: &Path) -> Result<RawReader, FileError> {
         let header = header(path)?;
         let bytes = std::fs::read(path).map_err(|e| fail(path, format!("cannot read ({e})")))?;
@@ -301,6 +347,7 @@ impl RawReader {
         let mut at = start;
         let mut whole_len;
         let mut last_ms = 0;
+        let mut damage = None;
         loop {
             while bytes.get(at) == Some(&b'\n') {
                 at += 1;
@@ -320,66 +367,56 @@ impl RawReader {
                 let line = &bytes[at..at + end];
                 at += end + 1;
                 if !line.starts_with(prefix) {
-                    return Err(fail(
-                        path,
-                        format!(
-                            "record {} (byte {record_at}): a line that should start with '{}' \
-                             does not; the file is damaged before its end",
-                            records.len() + 1,
-                            String::from_utf8_lossy(prefix).trim_end()
-                        ),
+                    lines = [&[]; 4];
+                    damage = Some(format!(
+                        "a line that should start with '{}' does not",
+                        String::from_utf8_lossy(prefix).trim_end()
                     ));
+                    break;
                 }
                 lines[i] = &line[prefix.len()..];
             }
-            if !complete {
+            if !complete && damage.is_none() {
                 break;
             }
-            let bad = |what: &str| {
-                fail(
-                    path,
-                    format!(
-                        "record {} (byte {record_at}): {what}; the file is damaged before its end",
+            let record = damage.take().map_or_else(
+                || record_of(lines, (sys_len, usr_len, payload_len), last_ms),
+                Err,
+            );
+            let record = match record {
+                Ok(r) => r,
+                Err(what) => {
+                    // The reading stops here: the records before are whole, and kept.
+                    whole_len = record_at;
+                    let before = match records.len() {
+                        1 => "the record before it is read".to_string(),
+                        n => format!("the {n} records before it are read"),
+                    };
+                    damage = Some(format!(
+                        "record {} (byte {record_at}) is damaged: {what}; {before}, nothing \
+                         after it",
                         records.len() + 1
-                    ),
-                )
+                    ));
+                    break;
+                }
             };
-            let ms: u64 = std::str::from_utf8(lines[0])
-                .ok()
-                .and_then(|t| t.trim().parse().ok())
-                .ok_or_else(|| bad("its time is no number of milliseconds"))?;
-            if ms < last_ms {
-                return Err(bad("its time is before the previous record's"));
-            }
-            last_ms = ms;
-            let [sys, usr, payload] = [lines[1], lines[2], lines[3]].map(unhex);
-            let (Some(sys), Some(usr), Some(payload)) = (sys, usr, payload) else {
-                return Err(bad("a line holds something that is not hex bytes"));
-            };
-            if sys.len() != sys_len || usr.len() != usr_len || payload.len() != payload_len {
-                return Err(bad(&format!(
-                    "it holds {}/{}/{} bytes of header/user header/payload, the header says \
-                     {sys_len}/{usr_len}/{payload_len}",
-                    sys.len(),
-                    usr.len(),
-                    payload.len()
-                )));
-            }
-            records.push(Record {
-                timestamp: Duration::from_millis(ms),
-                system_header: sys,
-                user_header: usr,
-                payload,
-            });
+            last_ms = record.timestamp.as_millis() as u64;
+            records.push(record);
         }
-        // What follows the last whole record and its blank line is a torn one.
-        let torn = bytes.len() - whole_len;
+        // What follows the last whole record and its blank line is a torn one (unless the
+        // file is damaged there).
+        let torn = if damage.is_some() {
+            0
+        } else {
+            bytes.len() - whole_len
+        };
         Ok(RawReader {
             path: path.to_path_buf(),
             header,
             records,
             torn,
             whole_len,
+            damage,
         })
     }
 
@@ -566,7 +603,9 @@ mod tests {
         let d = dir("bad");
         let f = d.join("s.iox2");
         let mut w = RawWriter::create(&f, "somnav/g/s", &types()).unwrap();
-        w.push(Duration::ZERO, &[0; 4], &1u64.to_le_bytes());
+        for (ms, v) in [(3, 1u64), (5, 2), (9, 3)] {
+            w.push(Duration::from_millis(ms), &[0; 4], &v.to_le_bytes());
+        }
         w.flush().unwrap();
         let e = RawWriter::resume(&f, "somnav/g/other", &types())
             .err()
@@ -578,22 +617,36 @@ mod tests {
         };
         let e = RawWriter::resume(&f, "somnav/g/s", &other).err().unwrap();
         assert!(e.message.contains("another payload layout"), "{e}");
-        // A record damaged in the middle is an error naming it, not a short read.
+        // A record damaged in the middle (a non-hex byte, a time going back, a wrong size):
+        // the records before it are read and the damage named; nothing after it is read, and
+        // a resume refuses the file rather than hide or cut the damage.
         let text = std::fs::read_to_string(&f).unwrap();
-        std::fs::write(
-            &f,
-            format!(
-                "{}{}",
-                text.replace("payload:  01", "payload:  zz"),
-                "time:     1\n"
+        for (damaged, what) in [
+            (text.replace("payload:  02", "payload:  zz"), "not hex"),
+            (
+                text.replace("time:     5", "time:     1"),
+                "before the previous",
             ),
-        )
-        .unwrap();
-        let e = RawReader::open(&f).err().unwrap();
-        assert!(
-            e.message.contains("record 1") && e.message.contains("not hex"),
-            "{e}"
-        );
+            (
+                text.replace("payload:  02", "payload:  02 07"),
+                "the header says",
+            ),
+        ] {
+            std::fs::write(&f, format!("{damaged}time:     12\n")).unwrap();
+            let r = RawReader::open(&f).unwrap();
+            assert_eq!(r.records.len(), 1, "{what}");
+            assert_eq!(r.records[0].payload, 1u64.to_le_bytes());
+            let d = r.damage.unwrap();
+            assert!(
+                d.starts_with("record 2 (byte ")
+                    && d.contains(what)
+                    && d.ends_with("the record before it is read, nothing after it"),
+                "{d}"
+            );
+            assert_eq!(r.torn, 0);
+            let e = RawWriter::resume(&f, "somnav/g/s", &types()).err().unwrap();
+            assert!(e.message.contains("not resumed"), "{e}");
+        }
         // Not a record file at all.
         std::fs::write(&f, "hello\n").unwrap();
         let e = RawReader::open(&f).err().unwrap();

@@ -59,7 +59,8 @@ pub fn decode<T: crate::payload::Payload>(payload: &[u8]) -> Option<T> {
 
 /// The whole records of topic `T` in the recording `dir` of graph `graph`, decoded, after
 /// checking the file holds that service with this build's layout; a torn last record (a
-/// killed recorder) is left out with a note in `notes`.
+/// killed recorder) is left out with a note in `notes`, and so is all that follows a damaged
+/// record (the records before it are kept).
 pub fn read_topic<T: crate::payload::Payload>(
     dir: &Path,
     graph: &str,
@@ -79,6 +80,9 @@ pub fn read_topic<T: crate::payload::Payload>(
         ));
     }
     check_payload::<T>(&r)?;
+    if let Some(d) = &r.damage {
+        notes.push(format!("{}: {d}", path.display()));
+    }
     if r.torn > 0 {
         notes.push(format!(
             "{}: its last record is torn ({} bytes; the recorder was killed): it is left out",
