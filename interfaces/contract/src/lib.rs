@@ -5,6 +5,7 @@
 //! the in-process experiment runner and the multi-process graph pass exactly the same values.
 
 pub mod config;
+pub mod key_line;
 pub mod limits;
 
 use nalgebra::SVector;

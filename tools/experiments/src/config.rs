@@ -3,7 +3,7 @@
 
 use serde::Deserialize;
 use somnav_interfaces::config::{Learning, resolve};
-use somnav_interfaces::{FileError, line_of};
+use somnav_interfaces::{FileError, key_line, line_of};
 use somnav_q_learner::{QConfig, Selector};
 use somnav_sensory_map::MapConfig;
 use somnav_sim::RobotSpec;
@@ -252,7 +252,8 @@ impl Experiment {
             ),
         ];
         if let Some(Err(m)) = checks.into_iter().find(Result::is_err) {
-            return Err(err(None, m));
+            let line = key_line::key_of(&m).and_then(|k| key_line::key_line(src, k));
+            return Err(err(line, m));
         }
         if file.condition.is_empty() {
             return Err(err(

@@ -216,6 +216,17 @@ pub fn process_name(role: Role, body: BodyKind) -> &'static str {
 }
 
 /// A config error at byte `offset` of `src` (its line), or of the file.
+/// A refusal of a value checked after parsing, at the line of the key it names first
+/// (`rate_hz = 0 is out of range …`), if the key is written in `src`.
+fn at_key(src: &str, path: &Path, message: String) -> FileError {
+    FileError {
+        path: path.to_path_buf(),
+        line: somnav_interfaces::key_line::key_of(&message)
+            .and_then(|k| somnav_interfaces::key_line::key_line(src, k)),
+        message,
+    }
+}
+
 fn at_line(src: &str, path: &Path, message: String, offset: Option<usize>) -> FileError {
     FileError {
         path: path.to_path_buf(),
@@ -311,11 +322,7 @@ impl GraphConfig {
     pub fn from_text(src: &str, path: &Path) -> Result<GraphConfig, FileError> {
         let mut cfg: GraphConfig = parse(src, path)?;
         cfg.source = src.to_string();
-        let bad = |message: String| FileError {
-            path: path.to_path_buf(),
-            line: None,
-            message,
-        };
+        let bad = |message: String| at_key(src, path, message);
         cfg.check_learning().map_err(bad)?;
         cfg.check_processes(src, path)?;
         cfg.check_limits().map_err(bad)?;
@@ -341,11 +348,7 @@ impl GraphConfig {
 
     /// The `[processes.*]` and `[[node]]` tables: names, supervision ranges, commands.
     fn check_processes(&self, src: &str, path: &Path) -> Result<(), FileError> {
-        let bad = |message: String| FileError {
-            path: path.to_path_buf(),
-            line: None,
-            message,
-        };
+        let bad = |message: String| at_key(src, path, message);
         let mut names: Vec<&str> = topology::start_order(&[Role::Recorder, Role::Logger])
             .into_iter()
             .map(|r| process_name(r, self.body))
@@ -413,7 +416,10 @@ impl GraphConfig {
     fn check_hosts(&self, src: &str, path: &Path) -> Result<(), FileError> {
         let at = |(message, offset): hosts::SplitError| FileError {
             path: path.to_path_buf(),
-            line: offset.map(|o| line_of(src, o)),
+            line: offset.map(|o| line_of(src, o)).or_else(|| {
+                somnav_interfaces::key_line::key_of(&message)
+                    .and_then(|k| somnav_interfaces::key_line::key_line(src, k))
+            }),
             message,
         };
         if let Some(n) = &self.name {
