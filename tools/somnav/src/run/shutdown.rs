@@ -177,6 +177,16 @@ fn say_counts(log: &StepLog, slots: &[Slot], logged: Option<&mut LoggerWatch>, s
              recording's next segment)",
             t.steps, t.gaps, t.last_step, t.decisions_missed, logged.restarts
         );
+        // The graph's last frame is of step done + 1 (the one after the last move).
+        if t.last_step < done {
+            eprintln!(
+                "somnav: warning: the recording ends at step {}: the frames of steps {}..={} \
+                 are not in it (the logger fell behind, was stopped, or stopped recording)",
+                t.last_step,
+                t.last_step + 1,
+                done + 1
+            );
+        }
     }
 }
 
