@@ -1,0 +1,246 @@
+//! The checks of a parsed graph config, one table or concern each, in the order
+//! [`GraphConfig::from_text`] runs them: the learning tables, the processes and nodes, the
+//! limits, the hosts and their files, the replay, the world.
+
+use super::*;
+
+impl GraphConfig {
+    /// The robot's, the maps', the motor's and (for its graph) the Khepera's tables.
+    pub(super) fn check_learning(&self) -> Result<(), String> {
+        self.robot.validate()?;
+        self.sensory_map.validate()?;
+        self.q_learner.validate()?;
+        self.motor.validate()?;
+        if self.body == BodyKind::Khepera {
+            self.khepera.validate()?;
+        }
+        Ok(())
+    }
+
+    /// The `[processes.*]` and `[[node]]` tables: names, supervision ranges, commands.
+    pub(super) fn check_processes(&self, src: &str, path: &Path) -> Result<(), FileError> {
+        let bad = |message: String| at_key(src, path, message);
+        let mut names: Vec<&str> = topology::start_order(&[Role::Recorder, Role::Logger])
+            .into_iter()
+            .map(|r| process_name(r, self.body))
+            .collect();
+        if !self.hosts.is_empty() {
+            names.push(crate::hosts::BRIDGE);
+        }
+        for (name, spec) in &self.processes {
+            if !names.contains(&name.as_str()) {
+                return Err(bad(format!(
+                    "[processes.{name}]: no such process; the graph has {}",
+                    names.join(", ")
+                )));
+            }
+            let key = |k: &str| format!("processes.{name}.{k}");
+            limits::real(&key("window_s"), spec.window_s, 0.1, DAY_S, "seconds").map_err(bad)?;
+            limits::whole(&key("backoff_ms"), spec.backoff_ms, 0, 60_000, "ms").map_err(bad)?;
+            limits::whole(&key("max_restarts"), spec.max_restarts, 0, 1000, "restarts")
+                .map_err(bad)?;
+            if let Some(h) = spec.hang_s {
+                limits::real(&key("hang_s"), h, 0.1, DAY_S, "seconds").map_err(bad)?;
+            }
+            process_tables::check_external(name, spec, self.body)
+                .map_err(|(m, o)| at_line(src, path, m, o))?;
+        }
+        process_tables::check_nodes(self, &names).map_err(|(m, o)| at_line(src, path, m, o))?;
+        if self.teleop.enabled
+            && self
+                .processes
+                .get(Role::QLearner.name())
+                .is_some_and(|t| t.command.is_some())
+        {
+            return Err(bad(
+                "[teleop] enabled: the operator's commands are taken by somnav-q-learner; a \
+                 program of yours in the q-learner's place reads the `teleop` topic itself"
+                    .into(),
+            ));
+        }
+        Ok(())
+    }
+
+    /// The graph's wait strategy (resolved for its mode), rates and periods.
+    pub(super) fn check_limits(&mut self) -> Result<(), String> {
+        self.ipc.resolve(self.mode)?;
+        limits::real("stall_warn_s", self.stall_warn_s, 0.1, DAY_S, "seconds")?;
+        limits::real("rate_hz", self.rate_hz, 0.01, 1000.0, "steps per second")?;
+        limits::whole(
+            "checkpoint.every",
+            self.checkpoint.every,
+            1,
+            u64::from(u32::MAX),
+            "steps",
+        )?;
+        limits::whole(
+            "snapshots.every",
+            self.snapshots.every,
+            1,
+            u64::from(u32::MAX),
+            "steps",
+        )?;
+        Ok(())
+    }
+
+    /// The graph's name, its hosts and the raw recording's folder.
+    pub(super) fn check_hosts(&self, src: &str, path: &Path) -> Result<(), FileError> {
+        let at = |(message, offset): hosts::SplitError| FileError {
+            path: path.to_path_buf(),
+            line: offset.map(|o| line_of(src, o)).or_else(|| {
+                somnav_interfaces::key_line::key_of(&message)
+                    .and_then(|k| somnav_interfaces::key_line::key_line(src, k))
+            }),
+            message,
+        };
+        if let Some(n) = &self.name {
+            graph_name(n.get_ref()).map_err(|m| at((m, Some(n.span().start))))?;
+        }
+        // A host's name goes into lock and folder names (`<graph>@<host>.lock`): a name's
+        // rules (letters, digits, '-', '_'), so it can never be a path.
+        for (host, h) in &self.hosts {
+            graph_name(host).map_err(|m| {
+                at((
+                    format!(
+                        "[hosts.{host:?}]: {}",
+                        m.trim_start_matches("name: ")
+                            .replace("graph name", "host name")
+                    ),
+                    Some(h.runs.span().start),
+                ))
+            })?;
+        }
+        hosts::check(&self.hosts, &self.zenoh).map_err(at)?;
+        if let Some(raw) = &self.record.raw {
+            raw_folder(raw.get_ref())
+                .map_err(|m| at((format!("[record] raw: {m}"), Some(raw.span().start))))?;
+        }
+        if !self.hosts.is_empty() && self.name.is_none() {
+            return Err(at((
+                "a graph on several hosts needs a `name` both launchers share (e.g. name = \"lab\")"
+                    .into(),
+                hosts::first_host(&self.hosts),
+            )));
+        }
+        Ok(())
+    }
+
+    /// Every path the config names, relative to the config's folder.
+    pub(super) fn resolve_paths(&mut self, path: &Path) {
+        for h in self.hosts.values_mut() {
+            for c in [&mut h.iceoryx2_config, &mut h.zenoh_config]
+                .into_iter()
+                .flatten()
+            {
+                *c = resolve(c, path);
+            }
+        }
+        self.world = resolve(&self.world, path);
+    }
+
+    /// The files a host table names: each a config file that can be read (a Zenoh config:
+    /// regular, at most 1 MiB, not empty; the bridge reads its JSON5) and an iceoryx2 config
+    /// that iceoryx2 takes; a fault is reported at the host's table.
+    pub(super) fn check_host_files(&self, src: &str, path: &Path) -> Result<(), FileError> {
+        for (host, h) in &self.hosts {
+            let at = |message: String| FileError {
+                path: path.to_path_buf(),
+                line: Some(line_of(src, h.runs.span().start)),
+                message,
+            };
+            if let Some(z) = &h.zenoh_config {
+                let text = limits::read_text(z, "Zenoh config", "name a Zenoh json5 file")
+                    .map_err(|e| at(format!("hosts.{host}.zenoh_config: {e}")))?;
+                if text.trim().is_empty() {
+                    return Err(at(format!(
+                        "hosts.{host}.zenoh_config: {} is empty; a Zenoh config is a json5 \
+                         object ({{ ... }})",
+                        z.display()
+                    )));
+                }
+            }
+            if let Some(i) = &h.iceoryx2_config {
+                limits::read_text(i, "iceoryx2 config", "name an iceoryx2 TOML file")
+                    .map_err(|e| at(format!("hosts.{host}.iceoryx2_config: {e}")))?;
+                if let Some(why) = somnav_node::port::iceoryx2_config_fault(i) {
+                    return Err(at(format!(
+                        "hosts.{host}.iceoryx2_config: iceoryx2 cannot use {} ({why}); fix \
+                         the file (see iceoryx2's config/iceoryx2.toml)",
+                        i.display()
+                    )));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// A replay's `[replay]` table: there exactly for a replay body, its recording readable.
+    pub(super) fn check_replay(&mut self, src: &str, path: &Path) -> Result<(), FileError> {
+        match (&mut self.replay, self.body) {
+            (None, BodyKind::Replay) => {
+                return Err(FileError {
+                    path: path.to_path_buf(),
+                    line: None,
+                    message: "body = \"replay\" needs a [replay] table naming the raw recording \
+                     (raw = \"runs/<graph>/raw\"), or run `somnav replay DIR`"
+                        .into(),
+                });
+            }
+            (Some(r), BodyKind::Replay) => {
+                let line = line_of(src, r.span().start);
+                let spec = r.get_mut();
+                spec.raw = resolve(&spec.raw, path);
+                let at_replay = |message: String| FileError {
+                    path: path.to_path_buf(),
+                    line: Some(line),
+                    message,
+                };
+                let recorded = somnav_replay::Recorded::load(&spec.raw)
+                    .map_err(|e| at_replay(format!("[replay] raw: {e}")))?;
+                if spec.follows_log() && recorded.actions.is_none() {
+                    return Err(at_replay(format!(
+                        "[replay] follow = \"log\": {} holds no actions (action.iox2) to \
+                         follow; follow = \"graph\" replays it without",
+                        spec.raw.display()
+                    )));
+                }
+            }
+            (Some(r), body) => {
+                return Err(FileError {
+                    path: path.to_path_buf(),
+                    line: Some(line_of(src, r.span().start)),
+                    message: format!(
+                        "[replay] is for body = \"replay\"; this graph's body is {}: remove \
+                         the table or set the body",
+                        body.name()
+                    ),
+                });
+            }
+            (None, _) => {}
+        }
+        Ok(())
+    }
+
+    /// The world file, and the robot placed in it.
+    pub(super) fn check_world(&self, src: &str, path: &Path) -> Result<(), FileError> {
+        // A world that cannot be used is reported at the config's `world` line, with the
+        // world file's own message (which names its line, if the fault is inside it).
+        let at_world = |e: FileError| {
+            #[derive(Deserialize)]
+            struct WorldKey {
+                world: toml::Spanned<PathBuf>,
+            }
+            let line = parse::<WorldKey>(src, path)
+                .ok()
+                .map(|k| line_of(src, k.world.span().start));
+            FileError {
+                path: path.to_path_buf(),
+                line,
+                message: format!("world: {e}"),
+            }
+        };
+        let world = World::load(&self.world).map_err(at_world)?;
+        Body::new(world, self.robot.clone(), 0).map_err(at_world)?;
+        Ok(())
+    }
+}
