@@ -128,6 +128,10 @@ GRAPH = {
                                       f'{W}\nname = "lab"\n[hosts.learner]\nruns = ["sensory-map", "q-learner"]\nlisten = ["tcp/127.0.0.1:17447"]\n[hosts.robot]\nruns = ["body", "motor"]\nconnect = ["tcp/127.0.0.1:17447"]\niceoryx2_config = "no-such-iceoryx2.toml"\n'),
     "hosts-iceoryx2-config-garbage": ("hosts.robot.iceoryx2_config: iceoryx2 cannot use", 7,
                                       f'{W}\nname = "lab"\n[hosts.learner]\nruns = ["sensory-map", "q-learner"]\nlisten = ["tcp/127.0.0.1:17447"]\n[hosts.robot]\nruns = ["body", "motor"]\nconnect = ["tcp/127.0.0.1:17447"]\niceoryx2_config = "../../../README.md"\n'),
+    "node-command-missing": ("'no-such-program-zz' is found in no folder of $PATH", 5,
+                             f'{W}\n[[node]]\nname = "x"\nreads = ["action"]\ncommand = ["no-such-program-zz"]\n'),
+    "process-command-missing": ("'./no-such-policy.py' is no executable file", 3,
+                                f'{W}\n[processes.q-learner]\ncommand = ["./no-such-policy.py"]\n'),
     "zenoh-discover-zero": ("zenoh.discover_ms = 0 is out of range", 10,
                         f'{W}\nname = "lab"\n[hosts.learner]\nruns = ["sensory-map", "q-learner"]\nlisten = ["tcp/127.0.0.1:17447"]\n[hosts.robot]\nruns = ["body", "motor"]\nconnect = ["tcp/127.0.0.1:17447"]\n[zenoh]\ndiscover_ms = 0\n'),
 }

@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 use somnav_interfaces::limits;
 use somnav_node::payload::MAX_SUBSCRIBERS;
 use somnav_node::topology::{self, Pattern, Role};
+use std::path::Path;
 use toml::Spanned;
 
 /// When the launcher restarts a process that exited.
@@ -183,6 +184,9 @@ pub(super) fn check_external(
                 at,
             ));
         }
+        if let Some(why) = program_fault(&c.get_ref()[0]) {
+            return Err((format!("[processes.{name}] command: {why}"), at));
+        }
         let Some(role) = role.filter(|r| !r.observes() && *r != Role::Bridge) else {
             return Err((
                 format!(
@@ -232,6 +236,29 @@ pub(super) fn check_external(
         ));
     }
     Ok(())
+}
+
+/// Why `program` (a command's first word) cannot be started, if it cannot: a path (with a
+/// `/`, from the launcher's folder) that is no executable file, or a name found on no folder
+/// of `$PATH` as one. Its start would fail at run time, after the graph started.
+fn program_fault(program: &str) -> Option<String> {
+    use std::os::unix::fs::PermissionsExt;
+    let runnable = |p: &Path| {
+        std::fs::metadata(p).is_ok_and(|m| m.is_file() && m.permissions().mode() & 0o111 != 0)
+    };
+    if program.contains('/') {
+        return (!runnable(Path::new(program))).then(|| {
+            format!("'{program}' is no executable file; give the program's path, or its name")
+        });
+    }
+    let path = std::env::var_os("PATH").unwrap_or_default();
+    let found = std::env::split_paths(&path).any(|d| runnable(&d.join(program)));
+    (!found).then(|| {
+        format!(
+            "'{program}' is found in no folder of $PATH as a program; install it, or give its \
+             path"
+        )
+    })
 }
 
 /// Checks the `[[node]]` tables: a name of their own, a command, topics of the graph to read
@@ -299,6 +326,12 @@ fn check_node(
     {
         return Err((
             format!("[[node]] {name}: command is empty; give the program and its arguments"),
+            Some(n.command.span().start),
+        ));
+    }
+    if let Some(why) = program_fault(&n.command.get_ref()[0]) {
+        return Err((
+            format!("[[node]] {name} command: {why}"),
             Some(n.command.span().start),
         ));
     }

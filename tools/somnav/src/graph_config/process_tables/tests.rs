@@ -212,3 +212,14 @@ fn a_raw_folder_that_cannot_be_one_is_refused_at_its_line() {
         panic!("{e}");
     }
 }
+
+#[test]
+fn a_command_runs_only_a_program_that_can_be_started() {
+    assert_eq!(program_fault("sh"), None);
+    assert_eq!(program_fault("/bin/sh"), None);
+    let not_exec = program_fault("/etc/passwd").unwrap();
+    assert!(not_exec.contains("is no executable file"), "{not_exec}");
+    assert!(program_fault("/no/such/prog").is_some());
+    let missing = program_fault("no-such-program-zz").unwrap();
+    assert!(missing.contains("in no folder of $PATH"), "{missing}");
+}
