@@ -749,13 +749,20 @@ fn recordings_whose_disks_fill_stop_whole_and_the_graph_goes_on_learning() {
     };
     let stopped = stop_of("recording");
     assert!((1000..20000).contains(&stopped), "{err}");
-    assert!(
-        err.contains(&format!(
-            "recorded the frames of {stopped} steps and missed {} (to step 20001)",
-            20001 - stopped
-        )),
-        "{err}"
-    );
+    // Exact counts: every step up to the last frame the logger saw is recorded or missed.
+    // (The launcher waits for it to see step 20 000; the frame of 20 001 may come later.)
+    let (missed, to): (u64, u64) = err
+        .split(&format!(
+            "recorded the frames of {stopped} steps and missed "
+        ))
+        .nth(1)
+        .and_then(|r| {
+            let (m, rest) = r.split_once(" (to step ")?;
+            Some((m.parse().ok()?, rest.split(')').next()?.parse().ok()?))
+        })
+        .unwrap_or_else(|| panic!("no counts of the logger: {err}"));
+    assert!((20000..=20001).contains(&to), "{err}");
+    assert_eq!(stopped + missed, to, "{err}");
     // Whole (the stock tools read it to its end), and exactly the steps up to the stop.
     let (ok, said) = somnav_tests::rerun_rrd(&["verify"], &rrd);
     assert!(ok, "{said}");
@@ -774,13 +781,14 @@ fn recordings_whose_disks_fill_stop_whole_and_the_graph_goes_on_learning() {
             && !text.contains("torn"),
         "{text}"
     );
-    // The learning went on: every step, and the checkpoints of the end (both maps have seen
-    // the frame of step 20 001, the one after the last move).
+    // The learning went on: every step, and the checkpoints of the end (of step 20 000, or
+    // of 20 001 if the frame after the last move reached the learner before its stop).
     Table::parse(&std::fs::read_to_string(dir.join("metrics.csv")).unwrap())
         .assert_covers(1, 20000);
     for kind in ["sensory_map", "q_learner"] {
         let text = std::fs::read_to_string(dir.join("state").join(format!("{kind}.json"))).unwrap();
         let v: serde_json::Value = serde_json::from_str(&text).unwrap();
-        assert_eq!(v["step"], 20001, "{kind}");
+        let step = v["step"].as_u64().unwrap();
+        assert!((20000..=20001).contains(&step), "{kind}: {step}");
     }
 }

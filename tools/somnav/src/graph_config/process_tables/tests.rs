@@ -63,27 +63,27 @@ fn a_role_may_be_a_program_of_the_users_and_its_table_is_checked() {
     for (table, line, want) in [
         ("[processes.q-learner]\ncommand = []\n", 3, "command: empty"),
         (
-            "[processes.logger]\ncommand = [\"x\"]\n",
+            "[processes.logger]\ncommand = [\"true\"]\n",
             3,
             "only a role of the control loop (sim, sensory-map, q-learner, motor)",
         ),
         (
-            "[processes.q-learner]\ncommand = [\"x\"]\nreads = [\"frames\"]\n",
+            "[processes.q-learner]\ncommand = [\"true\"]\nreads = [\"frames\"]\n",
             4,
             "'frames' is no topic of the graph; the topics are sensor_frame, percept",
         ),
         (
-            "[processes.q-learner]\ncommand = [\"x\"]\nreads = [\"swap\"]\n",
+            "[processes.q-learner]\ncommand = [\"true\"]\nreads = [\"swap\"]\n",
             4,
             "'swap' is no topic",
         ),
         (
-            "[processes.q-learner]\ncommand = [\"x\"]\nreads = [\"action\"]\n",
+            "[processes.q-learner]\ncommand = [\"true\"]\nreads = [\"action\"]\n",
             4,
             "'action' is the q-learner's own output",
         ),
         (
-            "[processes.sim]\ncommand = [\"x\"]\nreads = [\"event\"]\n",
+            "[processes.sim]\ncommand = [\"true\"]\nreads = [\"event\"]\n",
             4,
             "a body reads its wheel commands only",
         ),
@@ -98,9 +98,9 @@ fn a_role_may_be_a_program_of_the_users_and_its_table_is_checked() {
         assert_eq!(e.line, Some(line), "{table}: {e}");
     }
     // A body of the user's, with nothing else to read, is fine.
-    let text = format!("world = {w:?}\n[processes.sim]\ncommand = [\"./my-robot\"]\n");
+    let text = format!("world = {w:?}\n[processes.sim]\ncommand = [\"/bin/true\", \"my-robot\"]\n");
     let c = GraphConfig::from_text(&text, Path::new("g.toml")).unwrap();
-    assert_eq!(c.externals()["sim"].command, ["./my-robot"]);
+    assert_eq!(c.externals()["sim"].command, ["/bin/true", "my-robot"]);
 }
 
 #[test]
@@ -122,23 +122,23 @@ fn a_node_beside_the_graph_is_declared_and_checked() {
     };
     for (node, line, want) in [
         (
-            "name = \"motor\"\ncommand = [\"x\"]\n",
+            "name = \"motor\"\ncommand = [\"true\"]\n",
             3,
             "taken (by a process",
         ),
         (
-            "name = \"a b\"\ncommand = [\"x\"]\n",
+            "name = \"a b\"\ncommand = [\"true\"]\n",
             3,
             "'a b' is no graph name",
         ),
         ("name = \"n\"\ncommand = []\n", 4, "command is empty"),
         (
-            "name = \"n\"\ncommand = [\"x\"]\nreads = [\"frames\"]\n",
+            "name = \"n\"\ncommand = [\"true\"]\nreads = [\"frames\"]\n",
             5,
             "'frames' is no topic of the graph",
         ),
         (
-            "name = \"n\"\ncommand = [\"x\"]\nwrites = [\"action\"]\n",
+            "name = \"n\"\ncommand = [\"true\"]\nwrites = [\"action\"]\n",
             5,
             "'action' is a topic of the graph",
         ),
@@ -149,7 +149,7 @@ fn a_node_beside_the_graph_is_declared_and_checked() {
         assert_eq!(e.line, Some(line), "{node}: {e}");
     }
     let twice = format!(
-        "world = {w:?}\n[[node]]\nname = \"n\"\ncommand = [\"x\"]\n\
+        "world = {w:?}\n[[node]]\nname = \"n\"\ncommand = [\"true\"]\n\
          [[node]]\nname = \"n\"\ncommand = [\"y\"]\n"
     );
     let e = GraphConfig::from_text(&twice, Path::new("g.toml")).unwrap_err();
