@@ -1,0 +1,64 @@
+//! The iceoryx2 domain a process's nodes live in: the config it is set up from, and its
+//! folders checked before any node opens in them.
+
+use super::{ICEORYX2_CONFIG_ENV, IpcError, quiet};
+use crate::shared_dir;
+use iceoryx2::prelude::*;
+use std::fmt::Debug;
+use std::os::unix::ffi::OsStrExt;
+
+/// Makes the file `$SOMNAV_ICEORYX2_CONFIG` names this process's iceoryx2 config, before
+/// any node or listing uses one (else iceoryx2's own lookup: `config/iceoryx2.toml` in the
+/// working folder, the user's, the system's). A file that cannot be used is an error naming
+/// it, every time it is asked.
+pub fn domain() -> Result<(), IpcError> {
+    quiet();
+    static SET: std::sync::OnceLock<Result<(), String>> = std::sync::OnceLock::new();
+    SET.get_or_init(|| {
+        if let Some(path) = std::env::var_os(ICEORYX2_CONFIG_ENV) {
+            let shown = path.to_string_lossy().into_owned();
+            let fail = |e: &dyn Debug| {
+                format!(
+                    "the iceoryx2 config {shown} (${ICEORYX2_CONFIG_ENV}, from [hosts.*] \
+                     iceoryx2_config) cannot be used: {e:?}; fix the file or unset the variable"
+                )
+            };
+            let file = FilePath::new(std::os::unix::ffi::OsStrExt::as_bytes(path.as_os_str()))
+                .map_err(|e| fail(&e))?;
+            Config::setup_global_config_from_file(&file).map_err(|e| fail(&e))?;
+        }
+        root_is_ours()
+    })
+    .clone()
+    .map_err(IpcError)
+}
+
+/// Why the iceoryx2 config file at `path` cannot be used (`[hosts.*] iceoryx2_config`), if it
+/// cannot: checked by `somnav check`, before any process would fail on it.
+pub fn iceoryx2_config_fault(path: &std::path::Path) -> Option<String> {
+    let file = match FilePath::new(path.as_os_str().as_bytes()) {
+        Ok(f) => f,
+        Err(e) => return Some(format!("{e:?}")),
+    };
+    Config::from_file(&file).err().map(|e| format!("{e:?}"))
+}
+
+/// Refuses an iceoryx2 root (or its `services` and `nodes` folders) another user could
+/// remove or replace this user's services and nodes in: iceoryx2 uses whatever folder is at
+/// its root path, whoever made it.
+fn root_is_ours() -> Result<(), String> {
+    let global = &Config::global_config().global;
+    for dir in [*global.root_path(), global.service_dir(), global.node_dir()] {
+        let dir = std::path::PathBuf::from(std::ffi::OsStr::from_bytes(dir.as_bytes()));
+        let why = shared_dir::refusal(&dir)
+            .map_err(|e| format!("cannot look at the iceoryx2 folder {}: {e}", dir.display()))?;
+        if let Some(why) = why {
+            return Err(format!(
+                "the iceoryx2 folder {} is not safe to use: {why}; {}",
+                dir.display(),
+                shared_dir::ICEORYX2_FIX
+            ));
+        }
+    }
+    Ok(())
+}
