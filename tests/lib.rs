@@ -628,6 +628,32 @@ pub fn compare_metrics(rrd: &Path, csv: &Path) -> (usize, u64) {
     (compared, last)
 }
 
+/// Asserts two CSVs are equal, naming the first line that differs (not printing both).
+pub fn assert_same_csv(got: &str, want: &str) {
+    let first = got.lines().zip(want.lines()).position(|(a, b)| a != b);
+    if let Some(i) = first {
+        panic!(
+            "line {}: graph '{}', in-process '{}'",
+            i + 1,
+            got.lines().nth(i).unwrap_or(""),
+            want.lines().nth(i).unwrap_or("")
+        );
+    }
+    assert_eq!(got.lines().count(), want.lines().count(), "line counts");
+}
+
+/// Collisions per 100 steps of the random policy over 5000 steps with `seed`, in-process.
+pub fn random_policy_collisions(seed: u64) -> f64 {
+    let mut cfg = GraphConfig::load(&root().join("config/sim.toml"))
+        .unwrap()
+        .run_config();
+    cfg.q_learner.selector = somnav_q_learner::Selector::Random;
+    let mut agent = Agent::new(&cfg, World::load(&cfg.world).unwrap(), seed).unwrap();
+    let mut n = 0u32;
+    agent.run_scheme(&cfg, 5000, |r, _| n += r.collided as u32);
+    100.0 * n as f64 / 5000.0
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
