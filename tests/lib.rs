@@ -226,6 +226,26 @@ pub fn py_venv() -> &'static Path {
     })
 }
 
+/// A venv with PyPI's Zenoh (`eclipse-zenoh` of the bridge's Zenoh version), for the
+/// stranger of the two-host tests — a peer built apart from the project:
+/// `$SOMNAV_ZENOH_VENV`, else `target/zenoh-venv`, made there on first use.
+pub fn zenoh_venv() -> &'static Path {
+    static VENV: OnceLock<PathBuf> = OnceLock::new();
+    VENV.get_or_init(|| {
+        venv(
+            "SOMNAV_ZENOH_VENV",
+            "zenoh-venv",
+            |v| {
+                Command::new(v.join("bin/python"))
+                    .args(["-c", "import zenoh"])
+                    .status()
+                    .is_ok_and(|s| s.success())
+            },
+            &["eclipse-zenoh==1.10.2"],
+        )
+    })
+}
+
 /// The launcher with the Python venv's `python3` first on PATH, as a user who activated it
 /// runs a graph whose roles name `python3` commands.
 pub fn somnav_with_python() -> Command {

@@ -144,6 +144,20 @@ pub fn launch(cfg: &Path, host: &str, dir: &Path, extra: &[&str]) -> Launched {
     )
 }
 
+/// Starts the robot host's launcher for `steps` steps, holding the graph at `pause` (the
+/// robot runs the body, which the pause holds).
+pub fn launch_paused(cfg: &Path, dir: &Path, steps: u64, pause: &crate::Pause) -> Launched {
+    let mut args = vec!["--steps".to_string(), steps.to_string()];
+    args.extend(
+        pause
+            .args()
+            .iter()
+            .map(|a| a.to_string_lossy().into_owned()),
+    );
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    launch(cfg, "robot", dir, &args)
+}
+
 /// Starts both hosts' launchers for `steps` steps, the learner recording to `rrd`.
 pub fn launch_both(cfg: &Path, dir: &Path, steps: u64, rrd: &Path) -> (Launched, Launched) {
     let n = steps.to_string();

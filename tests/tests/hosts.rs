@@ -4,12 +4,12 @@
 //! iceoryx2's link over Zenoh) each host's launcher starts.
 
 use somnav_tests::two_hosts::{
-    files_under, finish_both, finish_with_robot, free_port, graph_of, launch, launch_both, pid_in,
-    split, status_on, step_in,
+    files_under, finish_both, finish_with_robot, free_port, graph_of, launch, launch_both,
+    launch_paused, pid_in, split, status_on, step_in,
 };
 use somnav_tests::{
-    Robot, Table, collisions_per_100, config_text, in_process_csv, rrd_script, scratch, somnav,
-    start_robot, wait_until,
+    Robot, Table, collisions_per_100, config_text, in_process_csv, root, rrd_script, scratch,
+    somnav, start_robot, wait_until,
 };
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -68,7 +68,10 @@ fn a_peer_unreachable_for_12_s_with_both_bridges_alive_is_a_pause_that_changes_n
     let graph = graph_of(&cfg);
     let steps = 1000;
     let n = steps.to_string();
-    let robot = launch(&cfg, "robot", &dir, &["--steps", &n]);
+    // The robot host holds the graph at step 300 until the bridge is stopped, whatever the
+    // link's speed.
+    let pause = somnav_tests::Pause::new(&dir, 300);
+    let robot = launch_paused(&cfg, &dir, steps, &pause);
     let learner = launch(&cfg, "learner", &dir, &["--steps", &n, "--no-record"]);
     let mut st = String::new();
     wait_until(
@@ -77,13 +80,15 @@ fn a_peer_unreachable_for_12_s_with_both_bridges_alive_is_a_pause_that_changes_n
         Duration::from_millis(100),
         || {
             st = status_on(&dir, "learner", &graph);
-            step_in(&st, "learner") >= 300
+            step_in(&st, "learner") >= pause.at
         },
     );
     // The learner's bridge stops answering (as a cable pulled or a firewall would: its
-    // process lives, nothing reaches it), past Zenoh's 10 s lease, then comes back.
+    // process lives, nothing reaches it), past Zenoh's 10 s lease, then comes back; the
+    // graph goes on from its pause the moment the bridge is stopped.
     let bridge = pid_in(&st, "learner", "bridge").unwrap_or_else(|| panic!("no bridge: {st}"));
     assert!(unsafe { libc::kill(bridge as i32, libc::SIGSTOP) } == 0);
+    pause.release();
     std::thread::sleep(Duration::from_secs(12));
     assert!(unsafe { libc::kill(bridge as i32, libc::SIGCONT) } == 0);
     let (robot_err, learner_err) = finish_both(robot, learner);
@@ -303,15 +308,7 @@ fn a_swap_asked_on_the_learner_host_starts_the_khepera_on_the_robot_host_and_bac
     // The robot host holds the graph at step 200 for the swap, whatever the link's speed.
     let pause = somnav_tests::Pause::new(&dir, 200);
     let n = steps.to_string();
-    let mut robot_args: Vec<String> = vec!["--steps".into(), n.clone()];
-    robot_args.extend(
-        pause
-            .args()
-            .iter()
-            .map(|a| a.to_string_lossy().into_owned()),
-    );
-    let robot_args: Vec<&str> = robot_args.iter().map(String::as_str).collect();
-    let robot = launch(&cfg, "robot", &dir, &robot_args);
+    let robot = launch_paused(&cfg, &dir, steps, &pause);
     let learner = launch(
         &cfg,
         "learner",
@@ -485,59 +482,183 @@ fn with_user_password_authentication_only_a_host_that_knows_the_password_joins_t
     refused(&split_with_auth(&dir, free_port(), "guessed"), &dir);
 }
 
-/// A certificate authority, and a certificate of 127.0.0.1 and localhost it signed: the PEM
-/// files (CA certificate, server certificate, server key) written under `dir` as `<name>-…`.
-fn tls_files(dir: &Path, name: &str) -> (PathBuf, PathBuf, PathBuf) {
-    use rcgen::{BasicConstraints, CertificateParams, IsCa, Issuer, KeyPair};
-    let ca_key = KeyPair::generate().unwrap();
-    let mut ca = CertificateParams::new(Vec::<String>::new()).unwrap();
-    ca.is_ca = IsCa::Ca(BasicConstraints::Unconstrained);
-    let ca_cert = ca.self_signed(&ca_key).unwrap();
-    let issuer = Issuer::new(ca, ca_key);
-    let key = KeyPair::generate().unwrap();
-    let cert = CertificateParams::new(vec!["127.0.0.1".to_string(), "localhost".to_string()])
-        .unwrap()
-        .signed_by(&key, &issuer)
+/// `somnav keys init DIR --hosts robot,learner`: the lab's keys in `dir/<name>`.
+fn lab_keys(dir: &Path, name: &str) -> PathBuf {
+    let keys = dir.join(name);
+    let out = somnav()
+        .args(["keys", "init"])
+        .arg(&keys)
+        .args(["--hosts", "robot,learner"])
+        .output()
         .unwrap();
-    let files = [
-        (dir.join(format!("{name}-ca.pem")), ca_cert.pem()),
-        (dir.join(format!("{name}-cert.pem")), cert.pem()),
-        (dir.join(format!("{name}-key.pem")), key.serialize_pem()),
-    ];
-    for (f, pem) in &files {
-        std::fs::write(f, pem).unwrap();
-    }
-    let [(ca, _), (cert, _), (key, _)] = files;
-    (ca, cert, key)
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    keys
 }
 
-/// The robot's TLS (its certificate and key) and the learner's (the CA it trusts).
-fn tls_tables(robot: &(PathBuf, PathBuf, PathBuf), trusted_ca: &Path) -> (String, String) {
-    let (_, cert, key) = robot;
-    (
-        format!(
-            "{{ link: {{ tls: {{ listen_certificate: {:?}, listen_private_key: {:?} }} }} }}",
-            cert.display().to_string(),
-            key.display().to_string()
-        ),
-        format!(
-            "{{ link: {{ tls: {{ root_ca_certificate: {:?} }} }} }}",
-            trusted_ca.display().to_string()
-        ),
-    )
+/// [`split`] over TLS with the lab's keys: the robot's in `robot`, the learner's in `learner`
+/// (`[hosts.<name>] keys`, the bridges' mutual TLS made from them).
+fn split_with_keys(dir: &Path, port: u16, robot: &Path, learner: &Path) -> PathBuf {
+    let cfg = split(dir, port, "sim.toml", &config_text("sim.toml"));
+    let text = std::fs::read_to_string(&cfg)
+        .unwrap()
+        .replace(
+            &format!("listen = [\"tcp/127.0.0.1:{port}\"]\n"),
+            &format!(
+                "listen = [\"tls/127.0.0.1:{port}\"]\nkeys = {:?}\n",
+                robot.display().to_string()
+            ),
+        )
+        .replace(
+            &format!("connect = [\"tcp/127.0.0.1:{port}\"]\n"),
+            &format!(
+                "connect = [\"tls/127.0.0.1:{port}\"]\nkeys = {:?}\n",
+                learner.display().to_string()
+            ),
+        );
+    std::fs::write(&cfg, text).unwrap();
+    cfg
 }
 
 #[test]
-fn over_tls_only_a_host_that_trusts_the_robots_certificate_joins_the_graph() {
-    // The learner trusts the CA that signed the robot's certificate: the graph runs over TLS.
-    let dir = scratch("hosts-tls");
-    let robot = tls_files(&dir, "lab");
-    let (r, l) = tls_tables(&robot, &robot.0);
-    run_200(&split_with_zenoh(&dir, free_port(), "tls", &r, &l), &dir);
-    // It trusts another CA only: the handshake fails, the link never comes up, no step.
-    let dir = scratch("hosts-tls-untrusted");
-    let robot = tls_files(&dir, "lab");
-    let (other_ca, _, _) = tls_files(&dir, "other");
-    let (r, l) = tls_tables(&robot, &other_ca);
-    refused(&split_with_zenoh(&dir, free_port(), "tls", &r, &l), &dir);
+fn with_the_labs_keys_only_a_host_of_the_labs_ca_joins_the_graph() {
+    // Both hosts' keys from one `somnav keys init`: the graph runs over mutual TLS.
+    let dir = scratch("hosts-keys");
+    let lab = lab_keys(&dir, "lab-keys");
+    let err = run_200(&split_with_keys(&dir, free_port(), &lab, &lab), &dir);
+    assert!(!err.contains("insecure"), "{err}");
+    // The learner's keys are another lab's: the robot refuses its certificate (and it the
+    // robot's), the link never comes up, no step.
+    let dir = scratch("hosts-keys-other-lab");
+    let lab = lab_keys(&dir, "lab-keys");
+    let other = lab_keys(&dir, "other-keys");
+    refused(&split_with_keys(&dir, free_port(), &lab, &other), &dir);
+}
+
+/// The stranger (`tests/zenoh_stranger.py`, PyPI's eclipse-zenoh) dialling `endpoint` for
+/// `secs`, with `extra` arguments (a keys file, `--tls …`).
+fn stranger(endpoint: &str, secs: u32, extra: &[&std::ffi::OsStr]) -> std::process::Child {
+    std::process::Command::new(somnav_tests::zenoh_venv().join("bin/python"))
+        .arg(root().join("tests/zenoh_stranger.py"))
+        .args([endpoint, &secs.to_string()])
+        .args(extra)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap()
+}
+
+/// What a stranger saw: (peers, samples received, channel keys).
+fn seen(child: std::process::Child) -> (u32, u32, Vec<String>) {
+    let out = child.wait_with_output().unwrap();
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(out.status.success(), "the stranger failed: {text}");
+    let mut lines = text.lines();
+    let head: Vec<&str> = lines.next().unwrap_or("").split(' ').collect();
+    assert_eq!(head.len(), 8, "{text}");
+    let n = |i: usize| head[i].parse::<u32>().unwrap();
+    (n(1), n(3), lines.map(String::from).collect())
+}
+
+/// Runs the split `cfg` for 200 lockstep steps held at step 100 while `strangers` (started
+/// then) try the robot's endpoint for 4 s; what each saw, after asserting the run is the
+/// one-machine run's byte for byte.
+fn with_strangers(
+    cfg: &Path,
+    dir: &Path,
+    strangers: impl FnOnce() -> Vec<std::process::Child>,
+) -> Vec<(u32, u32, Vec<String>)> {
+    let graph = graph_of(cfg);
+    let pause = somnav_tests::Pause::new(dir, 100);
+    let robot = launch_paused(cfg, dir, 200, &pause);
+    let learner = launch(cfg, "learner", dir, &["--steps", "200", "--no-record"]);
+    wait_until(
+        "the graph never reached its pause",
+        Duration::from_secs(120),
+        Duration::from_millis(100),
+        || step_in(&status_on(dir, "robot", &graph), "robot") >= pause.at,
+    );
+    let children = strangers();
+    // They try while the graph stands, the link's reports crossing; then it runs to its end.
+    std::thread::sleep(Duration::from_secs(3));
+    pause.release();
+    let (_, learner_err) = finish_both(robot, learner);
+    let saw = children.into_iter().map(seen).collect();
+    let csv = std::fs::read_to_string(dir.join("learner/metrics.csv")).unwrap();
+    assert_eq!(
+        csv,
+        in_process_csv("config/sim.toml", 7, 200),
+        "{learner_err}"
+    );
+    saw
+}
+
+#[test]
+fn a_zenoh_peer_nobody_configured_reads_a_plain_link_and_gets_nothing_of_one_with_the_labs_keys() {
+    // Plain TCP (loopback, where it is accepted): the stranger reads the graph's traffic,
+    // which shows it would, and learns the keys its channels cross on.
+    let dir = scratch("hosts-stranger");
+    let port = free_port();
+    let cfg = split(&dir, port, "sim.toml", &config_text("sim.toml"));
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let open = with_strangers(&cfg, &dir, || vec![stranger(&endpoint, 5, &[])]);
+    let (peers, received, channels) = &open[0];
+    assert!(
+        *peers >= 1 && *received > 0 && !channels.is_empty(),
+        "{open:?}"
+    );
+    let keys_file = dir.join("channels.txt");
+    std::fs::write(&keys_file, channels.join("\n")).unwrap();
+    // The same graph with the lab's keys: without a certificate (plain TCP, or TLS trusting
+    // the lab's CA) and with another CA's, the stranger joins nobody, receives nothing and
+    // writes on those channel keys in vain: the run is the one-machine run byte for byte.
+    let dir = scratch("hosts-stranger-keys");
+    std::fs::create_dir_all(&dir).unwrap();
+    let lab = lab_keys(&dir, "lab-keys");
+    let other = lab_keys(&dir, "other-keys");
+    let port = free_port();
+    let cfg = split_with_keys(&dir, port, &lab, &lab);
+    let (tcp, tls) = (
+        format!("tcp/127.0.0.1:{port}"),
+        format!("tls/127.0.0.1:{port}"),
+    );
+    let ca = lab.join("robot/ca.pem");
+    let (cert, key) = (
+        other.join("learner/cert.pem"),
+        other.join("learner/key.pem"),
+    );
+    let k = keys_file.as_os_str();
+    let closed = with_strangers(&cfg, &dir, || {
+        vec![
+            stranger(&tcp, 4, &[k]),
+            stranger(
+                &tls,
+                4,
+                &[
+                    k,
+                    "--tls".as_ref(),
+                    ca.as_os_str(),
+                    "-".as_ref(),
+                    "-".as_ref(),
+                ],
+            ),
+            stranger(
+                &tls,
+                4,
+                &[
+                    k,
+                    "--tls".as_ref(),
+                    ca.as_os_str(),
+                    cert.as_os_str(),
+                    key.as_os_str(),
+                ],
+            ),
+        ]
+    });
+    for (i, (peers, received, _)) in closed.iter().enumerate() {
+        assert_eq!((*peers, *received), (0, 0), "stranger {i}: {closed:?}");
+    }
 }

@@ -12,6 +12,7 @@
 
 use crate::graph_config::ProcessSpec;
 use crate::hosts::{HostPart, ZenohSpec};
+use crate::keys::HostKeys;
 use crate::launch;
 use crate::supervise::{State, Supervisor, Verdict};
 use somnav_node::args::{NodePlan, PLAN_ENV};
@@ -27,17 +28,36 @@ pub use crate::hosts::BRIDGE as NAME;
 pub use crate::hosts::{arriving, crossing, zenoh_config};
 
 /// The Zenoh config (json5) of a host's bridge: peer mode, its endpoints, no scouting beyond
-/// them.
+/// them, and with the lab's keys TLS with mutual authentication (the peer's certificate must
+/// come from the lab's CA, and name the address dialled).
 pub fn zenoh_json5(part: &HostPart) -> String {
+    let quote = |s: &str| serde_json::Value::from(s).to_string();
     let list = |v: &[toml::Spanned<String>]| {
         v.iter()
-            .map(|e| format!("{:?}", e.get_ref()))
+            .map(|e| quote(e.get_ref()))
             .collect::<Vec<_>>()
             .join(", ")
     };
+    let tls = part.spec.keys.as_ref().map_or_else(String::new, |dir| {
+        let k = HostKeys::of(dir.get_ref(), &part.name);
+        let file = |p: &Path| {
+            quote(
+                &std::path::absolute(p)
+                    .unwrap_or(p.to_path_buf())
+                    .to_string_lossy(),
+            )
+        };
+        let (ca, cert, key) = (file(&k.ca), file(&k.cert), file(&k.key));
+        format!(
+            "  transport: {{ link: {{ tls: {{\n    root_ca_certificate: {ca},\n    \
+             listen_certificate: {cert},\n    listen_private_key: {key},\n    \
+             connect_certificate: {cert},\n    connect_private_key: {key},\n    \
+             enable_mtls: true,\n    verify_name_on_connect: true,\n  }} }} }},\n"
+        )
+    });
     format!(
         "{{\n  mode: \"peer\",\n  listen: {{ endpoints: [{}] }},\n  connect: {{ endpoints: [{}] }},\n  \
-         scouting: {{ multicast: {{ enabled: false }}, gossip: {{ enabled: false }} }},\n}}\n",
+         scouting: {{ multicast: {{ enabled: false }}, gossip: {{ enabled: false }} }},\n{tls}}}\n",
         list(&part.spec.listen),
         list(&part.spec.connect)
     )
@@ -370,6 +390,29 @@ mod tests {
         for c in [r, l] {
             assert!(c.contains("multicast: { enabled: false }") && c.contains("mode: \"peer\""));
         }
+    }
+
+    #[test]
+    fn with_the_labs_keys_the_bridge_speaks_mutual_tls_from_its_hosts_folder() {
+        let hosts: std::collections::BTreeMap<String, crate::hosts::HostSpec> = toml::from_str(
+            "[robot]\nruns = [\"body\", \"motor\"]\nlisten = [\"tls/0.0.0.0:7447\"]\n\
+             keys = \"/etc/lab-keys\"\n[learner]\nruns = [\"sensory-map\"]\n",
+        )
+        .unwrap();
+        let r = zenoh_json5(&HostPart::of(&hosts, "robot").unwrap());
+        for want in [
+            r#"root_ca_certificate: "/etc/lab-keys/robot/ca.pem""#,
+            r#"listen_certificate: "/etc/lab-keys/robot/cert.pem""#,
+            r#"listen_private_key: "/etc/lab-keys/robot/key.pem""#,
+            r#"connect_certificate: "/etc/lab-keys/robot/cert.pem""#,
+            r#"connect_private_key: "/etc/lab-keys/robot/key.pem""#,
+            "enable_mtls: true",
+            "verify_name_on_connect: true",
+        ] {
+            assert!(r.contains(want), "no {want} in\n{r}");
+        }
+        // The learner has none here: no TLS table.
+        assert!(!zenoh_json5(&HostPart::of(&hosts, "learner").unwrap()).contains("tls"));
     }
 
     fn report(up: bool, rtt_us: u32) -> LinkStatus {

@@ -69,6 +69,12 @@ pub enum Command {
         #[command(subcommand)]
         command: RawCommand,
     },
+    /// The lab's keys for a graph on several hosts: its own CA and a certificate per host,
+    /// which the bridges use for mutual TLS (`[hosts.<name>] keys = "DIR"`).
+    Keys {
+        #[command(subcommand)]
+        command: KeysCommand,
+    },
     /// Check a graph config and exit: 0 if it can run, 2 with the reason if not.
     Check {
         /// The graph config.
@@ -174,6 +180,31 @@ pub enum PaceArg {
     Lockstep,
     /// Each frame no earlier than it came.
     Recorded,
+}
+
+/// `somnav keys`: its subcommands.
+#[derive(Subcommand)]
+pub enum KeysCommand {
+    /// Make the lab's CA and, for each host, a certificate it signed and its key, in DIR
+    /// (`DIR/ca.pem`, `DIR/ca.key`, and `DIR/<host>/`: copy that folder to the host).
+    Init {
+        /// The folder to make (refused if it holds a CA already).
+        dir: PathBuf,
+        /// The hosts, as the config's `[hosts.<name>]` tables name them.
+        #[arg(long, value_delimiter = ',', required = true)]
+        hosts: Vec<String>,
+        /// HOST=NAME: a name or IP address the other hosts dial HOST at (repeatable); its
+        /// certificate is valid for it besides HOST, localhost, 127.0.0.1 and ::1.
+        #[arg(long = "address", value_parser = host_address)]
+        addresses: Vec<(String, String)>,
+    },
+}
+
+/// Parses `HOST=NAME` of `--address`.
+fn host_address(s: &str) -> Result<(String, String), String> {
+    s.split_once('=')
+        .map(|(h, a)| (h.to_string(), a.to_string()))
+        .ok_or_else(|| format!("'{s}': write HOST=NAME, e.g. robot=robot.lab"))
 }
 
 /// `somnav raw ...`.

@@ -2,7 +2,7 @@
 //! `graph`, `layout` and `raw`. Each prints its answer and says by its exit code whether it
 //! holds (0), or why not (2: the input is no config or no recording).
 
-use crate::cli::RawCommand;
+use crate::cli::{KeysCommand, RawCommand};
 use crate::graph_config::{self, GraphConfig};
 use crate::launch::LaunchArgs;
 use crate::{graph_view, hosts, plan, raw_info};
@@ -29,7 +29,31 @@ pub fn check(config: &Path) -> ExitCode {
             println!("  {}", n.line());
         }
     } else {
+        // Each host's keys are on its own machine: those here are checked, the others named.
+        let mut elsewhere = Vec::new();
+        for (host, h) in &cfg.hosts {
+            match &h.keys {
+                Some(k) if k.get_ref().join(host).exists() => {
+                    if let Err(e) = cfg.host_keys(host, config) {
+                        eprintln!("error: {e}");
+                        return ExitCode::from(2);
+                    }
+                }
+                Some(_) => elsewhere.push(host.as_str()),
+                None => {}
+            }
+        }
+        for w in hosts::insecure_links(&cfg.hosts, None) {
+            eprintln!("{w}");
+        }
         println!("{}: ok ({})", config.display(), host_parts(&cfg).join("; "));
+        if !elsewhere.is_empty() {
+            println!(
+                "  the keys of {} are not on this machine: `somnav run --host` checks them \
+                 where each runs",
+                elsewhere.join(", ")
+            );
+        }
     }
     ExitCode::SUCCESS
 }
@@ -168,5 +192,41 @@ fn graph_args(config: &Path, cfg: &GraphConfig, logger: bool) -> LaunchArgs {
         affinity: cfg.ipc.affinity,
         tables: plan::tables(&cfg.source, config).unwrap_or_default(),
         source: cfg.source.clone(),
+    }
+}
+
+/// `somnav keys init`: makes the lab's keys and says what goes where; exit 2 if refused.
+pub fn keys(command: KeysCommand) -> ExitCode {
+    let KeysCommand::Init {
+        dir,
+        hosts,
+        addresses,
+    } = command;
+    match crate::keys::init(&dir, &hosts, &addresses) {
+        Ok(made) => {
+            println!(
+                "{}: the lab's CA ({}, its key {} stays here)",
+                made.dir.display(),
+                crate::keys::CA_CERT,
+                crate::keys::CA_KEY
+            );
+            for (host, names) in &made.hosts {
+                println!(
+                    "  {}: the keys of '{host}' (valid for {}); copy the folder to {host}'s \
+                     machine at the same path",
+                    made.dir.join(host).display(),
+                    names.join(", ")
+                );
+            }
+            println!(
+                "name them in each host table: keys = {:?}, with tls/ endpoints",
+                made.dir.display().to_string()
+            );
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(2)
+        }
     }
 }

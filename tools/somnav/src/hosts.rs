@@ -33,6 +33,14 @@ pub struct HostSpec {
     /// user-password authentication on a real network — instead of `listen` / `connect`.
     #[serde(default)]
     pub zenoh_config: Option<PathBuf>,
+    /// The lab's keys folder (`somnav keys init DIR`): the bridge speaks TLS with mutual
+    /// authentication from `DIR/<host>/`, so only hosts of the lab's CA join.
+    #[serde(default)]
+    pub keys: Option<Spanned<PathBuf>>,
+    /// `true` lets endpoints off loopback go unauthenticated and unencrypted, on a network
+    /// the user trusts; without it such an endpoint is refused.
+    #[serde(default)]
+    pub insecure: Option<Spanned<bool>>,
     /// The iceoryx2 config of this host's processes (its `global.prefix` / root path: two
     /// hosts simulated on one machine are two domains); default: iceoryx2's own lookup.
     #[serde(default)]
@@ -153,6 +161,19 @@ pub fn check(hosts: &BTreeMap<String, HostSpec>, zenoh: &ZenohSpec) -> Result<()
             first_host(hosts),
         ));
     }
+    let with_keys = hosts.iter().find(|(_, h)| h.keys.is_some());
+    let without = hosts
+        .iter()
+        .find(|(_, h)| h.keys.is_none() && h.zenoh_config.is_none());
+    if let (Some((with, _)), Some((host, h))) = (with_keys, without) {
+        return Err((
+            format!(
+                "hosts.{host} has no keys but hosts.{with} has: a host without them cannot \
+                 join over TLS; name the lab's keys here too (keys = \"…\")"
+            ),
+            Some(h.runs.span().start),
+        ));
+    }
     for (host, h) in hosts {
         if h.listen.is_empty() && h.connect.is_empty() && !own(h) {
             return Err((
@@ -221,7 +242,124 @@ fn check_host<'a>(
                 .map_err(|m| (format!("hosts.{host}.{key}: {m}"), Some(e.span().start)))?;
         }
     }
+    secured(host, h)
+}
+
+/// The protocols whose links Zenoh encrypts and authenticates with TLS.
+const TLS_PROTOCOLS: [&str; 2] = ["tls", "quic"];
+
+/// Closed by default: with keys, every endpoint is TLS; without, an endpoint off loopback
+/// is refused unless the table says `insecure = true`.
+fn secured(host: &str, h: &HostSpec) -> Result<(), SplitError> {
+    let insecure = h.insecure.as_ref().is_some_and(|i| *i.get_ref());
+    if let Some(k) = &h.keys {
+        let at = Some(k.span().start);
+        if insecure {
+            return Err((
+                format!(
+                    "hosts.{host}: keys and insecure = true say opposite things; remove \
+                     insecure (the keys secure every link)"
+                ),
+                at,
+            ));
+        }
+        if h.zenoh_config.is_some() {
+            return Err((
+                format!(
+                    "hosts.{host}: zenoh_config is used as it is, so its TLS goes in that \
+                     file; remove keys here, or remove zenoh_config and keep keys"
+                ),
+                at,
+            ));
+        }
+    }
+    for (key, list) in [("listen", &h.listen), ("connect", &h.connect)] {
+        for e in list {
+            let (proto, addr) = parts(e.get_ref());
+            let at = Some(e.span().start);
+            let tls = TLS_PROTOCOLS.contains(&proto);
+            if h.keys.is_some() && !tls {
+                return Err((
+                    format!(
+                        "hosts.{host}.{key}: '{}' is neither encrypted nor authenticated, and \
+                         the host has keys for that: write tls/{addr}",
+                        e.get_ref()
+                    ),
+                    at,
+                ));
+            }
+            if h.keys.is_none() && tls {
+                return Err((
+                    format!(
+                        "hosts.{host}.{key}: '{}' needs certificates: make the lab's keys \
+                         (`somnav keys init lab-keys --hosts <every host>`) and name them here \
+                         (keys = \"lab-keys\")",
+                        e.get_ref()
+                    ),
+                    at,
+                ));
+            }
+            if h.keys.is_none() && !insecure && !loopback(addr) {
+                return Err((
+                    format!(
+                        "hosts.{host}.{key}: '{}' is open to anyone who reaches it: nothing \
+                         authenticates the peers, which could read every frame and drive the \
+                         wheels. Make the lab's keys (`somnav keys init lab-keys --hosts \
+                         <every host>`), name them in every host table (keys = \"lab-keys\") \
+                         and write tls/ endpoints; or, on a network you trust, say \
+                         insecure = true",
+                        e.get_ref()
+                    ),
+                    at,
+                ));
+            }
+        }
+    }
     Ok(())
+}
+
+/// An endpoint's protocol and `<address>:<port>` (its metadata suffix dropped).
+fn parts(e: &str) -> (&str, &str) {
+    let e = e.split('#').next().unwrap_or("");
+    e.split_once('/').unwrap_or((e, ""))
+}
+
+/// Whether the `<address>:<port>` of an endpoint is on loopback: only this machine reaches it.
+fn loopback(addr: &str) -> bool {
+    let host = addr.rsplit_once(':').map_or(addr, |(h, _)| h);
+    if host == "localhost" {
+        return true;
+    }
+    let host = host
+        .strip_prefix('[')
+        .and_then(|h| h.strip_suffix(']'))
+        .unwrap_or(host);
+    host.parse::<std::net::IpAddr>()
+        .is_ok_and(|ip| ip.is_loopback())
+}
+
+/// The warnings of a split that `somnav check` and `somnav run` print: each endpoint off
+/// loopback that `insecure = true` leaves open (of `only` host, or of all).
+pub fn insecure_links(hosts: &BTreeMap<String, HostSpec>, only: Option<&str>) -> Vec<String> {
+    let mut out = Vec::new();
+    for (host, h) in hosts {
+        if only.is_some_and(|o| o != host) || h.insecure.as_ref().is_none_or(|i| !*i.get_ref()) {
+            continue;
+        }
+        for (key, list) in [("listen", &h.listen), ("connect", &h.connect)] {
+            for e in list {
+                if !loopback(parts(e.get_ref()).1) {
+                    out.push(format!(
+                        "warning: hosts.{host}.{key}: '{}' is insecure (insecure = true): \
+                         whoever reaches it reads every frame of the graph and can write into \
+                         it; `somnav keys init` makes the keys that close it",
+                        e.get_ref()
+                    ));
+                }
+            }
+        }
+    }
+    out
 }
 
 /// Where the first host table of the file is (its `runs`): the place of a fault of the split
@@ -266,7 +404,7 @@ pub fn endpoint(e: &str) -> Result<(), String> {
 
 /// Whether `host` is an endpoint's address: an IPv4 address, an IPv6 one in brackets, or a
 /// host name (letters, digits, '-' and '.'; all digits and dots only as an IPv4 address).
-fn address(host: &str) -> bool {
+pub(crate) fn address(host: &str) -> bool {
     if let Some(v6) = host.strip_prefix('[') {
         return v6
             .strip_suffix(']')
@@ -367,6 +505,103 @@ mod tests {
         ] {
             let e = endpoint(bad).unwrap_err();
             assert!(e.contains(says), "{bad}: {e}");
+        }
+    }
+
+    /// Two hosts: the robot's table `robot` (after its `runs`), the learner's `learner`.
+    fn split(robot: &str, learner: &str) -> Result<(), SplitError> {
+        let text = format!(
+            "[robot]\nruns = [\"body\", \"motor\"]\n{robot}\n[learner]\n\
+             runs = [\"sensory-map\", \"q-learner\", \"logger\"]\n{learner}\n"
+        );
+        let hosts: BTreeMap<String, HostSpec> = toml::from_str(&text).expect("two hosts");
+        check(&hosts, &ZenohSpec::default())
+    }
+
+    #[test]
+    fn an_endpoint_off_loopback_without_keys_is_refused_unless_said_insecure() {
+        let (listen, connect) = (
+            "listen = [\"tcp/0.0.0.0:17447\"]",
+            "connect = [\"tcp/10.0.0.2:17447\"]",
+        );
+        let e = split(listen, connect).unwrap_err().0;
+        assert!(
+            e.starts_with("hosts.learner.connect: 'tcp/10.0.0.2:17447' is open to anyone")
+                && e.contains("somnav keys init lab-keys")
+                && e.contains("insecure = true"),
+            "{e}"
+        );
+        let e = split(listen, &format!("{connect}\ninsecure = true"))
+            .unwrap_err()
+            .0;
+        assert!(
+            e.starts_with("hosts.robot.listen: 'tcp/0.0.0.0:17447' is open"),
+            "{e}"
+        );
+        // Said in so many words: accepted, and a warning for each such endpoint.
+        let insecure = |e: &str| format!("{e}\ninsecure = true");
+        assert_eq!(split(&insecure(listen), &insecure(connect)), Ok(()));
+        let text = format!(
+            "[robot]\nruns = [\"body\", \"motor\"]\n{}\n[learner]\n\
+             runs = [\"sensory-map\", \"q-learner\", \"logger\"]\n{}\n",
+            insecure(listen),
+            insecure(connect)
+        );
+        let hosts: BTreeMap<String, HostSpec> = toml::from_str(&text).unwrap();
+        let w = insecure_links(&hosts, None);
+        assert_eq!(w.len(), 2, "{w:?}");
+        assert!(w[1].starts_with("warning: hosts.robot.listen: 'tcp/0.0.0.0:17447' is insecure"));
+        assert_eq!(insecure_links(&hosts, Some("learner")).len(), 1);
+        // Loopback (v4, v6, localhost) stays open to this machine only: accepted.
+        for lo in [
+            "tcp/127.0.0.1:1",
+            "tcp/127.3.2.1:1",
+            "tcp/[::1]:1",
+            "tcp/localhost:1",
+        ] {
+            let l = format!("listen = [\"{lo}\"]");
+            assert_eq!(split(&l, &format!("connect = [\"{lo}\"]")), Ok(()), "{lo}");
+        }
+    }
+
+    #[test]
+    fn with_keys_every_endpoint_is_tls_and_every_host_has_keys() {
+        let keys = "keys = \"lab-keys\"";
+        let tls = |k: &str, e: &str| format!("{k} = [\"tls/{e}:17447\"]\n{keys}");
+        assert_eq!(
+            split(&tls("listen", "0.0.0.0"), &tls("connect", "robot.lab")),
+            Ok(())
+        );
+        for (robot, learner, says) in [
+            (
+                format!("listen = [\"tcp/0.0.0.0:17447\"]\n{keys}"),
+                tls("connect", "robot.lab"),
+                "hosts.robot.listen: 'tcp/0.0.0.0:17447' is neither encrypted nor authenticated, \
+                 and the host has keys for that: write tls/0.0.0.0:17447",
+            ),
+            (
+                tls("listen", "0.0.0.0"),
+                "connect = [\"tls/robot.lab:17447\"]".to_string(),
+                "hosts.learner.connect: 'tls/robot.lab:17447' needs certificates",
+            ),
+            (
+                tls("listen", "0.0.0.0"),
+                "connect = [\"tcp/127.0.0.1:17447\"]".to_string(),
+                "hosts.learner has no keys but hosts.robot has",
+            ),
+            (
+                format!("{}\ninsecure = true", tls("listen", "0.0.0.0")),
+                tls("connect", "robot.lab"),
+                "hosts.robot: keys and insecure = true say opposite things",
+            ),
+            (
+                format!("zenoh_config = \"z.json5\"\n{keys}"),
+                tls("connect", "robot.lab"),
+                "hosts.robot: zenoh_config is used as it is, so its TLS goes in that file",
+            ),
+        ] {
+            let e = split(&robot, &learner).unwrap_err().0;
+            assert!(e.starts_with(says), "{e}");
         }
     }
 }

@@ -17,6 +17,7 @@ pub mod commands;
 pub mod graph_config;
 pub mod graph_view;
 pub mod hosts;
+pub mod keys;
 pub mod launch;
 pub mod node_output;
 pub mod placement;

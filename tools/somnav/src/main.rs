@@ -40,6 +40,7 @@ fn main() -> ExitCode {
         }
         Command::Layout { json: _ } => commands::layout(),
         Command::Raw { command } => commands::raw(command),
+        Command::Keys { command } => commands::keys(command),
     }
 }
 

@@ -287,7 +287,14 @@ fn host_part(
             config.display(),
             cfg.hosts.keys().cloned().collect::<Vec<_>>().join(", ")
         )),
-        (Some(h), false) => HostPart::of(&cfg.hosts, h).map(Some),
+        (Some(h), false) => {
+            let part = HostPart::of(&cfg.hosts, h)?;
+            cfg.host_keys(h, config).map_err(|e| e.to_string())?;
+            for w in crate::hosts::insecure_links(&cfg.hosts, Some(h)) {
+                eprintln!("{w}");
+            }
+            Ok(Some(part))
+        }
     }
 }
 

@@ -3,6 +3,7 @@
 //! limits, the hosts and their files, the replay, the world.
 
 use super::*;
+use crate::keys::HostKeys;
 
 impl GraphConfig {
     /// The robot's, the maps', the motor's and (for its graph) the Khepera's tables.
@@ -134,6 +135,9 @@ impl GraphConfig {
             {
                 *c = resolve(c, path);
             }
+            if let Some(k) = &mut h.keys {
+                *k.get_mut() = resolve(k.get_ref(), path);
+            }
         }
         self.world = resolve(&self.world, path);
     }
@@ -172,6 +176,22 @@ impl GraphConfig {
             }
         }
         Ok(())
+    }
+
+    /// The keys of `host` (`[hosts.<host>] keys`), checked where that host runs: its folder
+    /// of the lab's keys here, each file PEM, its key readable by the user alone; `None` for a
+    /// host without keys.
+    pub fn host_keys(&self, host: &str, path: &Path) -> Result<Option<HostKeys>, FileError> {
+        let Some(k) = self.hosts.get(host).and_then(|h| h.keys.as_ref()) else {
+            return Ok(None);
+        };
+        crate::keys::check_host(k.get_ref(), host)
+            .map(Some)
+            .map_err(|e| FileError {
+                path: path.to_path_buf(),
+                line: Some(line_of(&self.source, k.span().start)),
+                message: format!("hosts.{host}.keys: {e}"),
+            })
     }
 
     /// A replay's `[replay]` table: there exactly for a replay body, its recording readable.

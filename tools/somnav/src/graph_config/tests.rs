@@ -14,11 +14,14 @@ fn the_two_hosts_config_splits_the_khepera_graph_on_loopback() {
         robot.remote,
         [Role::SensoryMap, Role::QLearner, Role::Logger]
     );
-    // Loopback only, as every shipped config.
+    // Loopback only, as every shipped config, and closed even there: mutual TLS with the
+    // lab's keys (`somnav keys init lab-keys`), so another user of the machine cannot join.
     for h in c.hosts.values() {
         for e in h.listen.iter().chain(&h.connect) {
-            assert!(e.get_ref().starts_with("tcp/127.0.0.1:"), "{}", e.get_ref());
+            assert!(e.get_ref().starts_with("tls/127.0.0.1:"), "{}", e.get_ref());
         }
+        assert!(h.keys.as_ref().unwrap().get_ref().ends_with("lab-keys"));
+        assert!(h.insecure.is_none());
     }
     assert_eq!((c.zenoh.discover_ms, c.zenoh.probe_ms), (200, 500));
 }
