@@ -137,6 +137,10 @@ GRAPH = {
                                f'{W}\nname = "lab"\n[hosts.learner]\nruns = ["sensory-map", "q-learner"]\nlisten = ["tls/0.0.0.0:17447"]\nkeys = "lab-keys"\n[hosts.robot]\nruns = ["body", "motor"]\nconnect = ["tls/10.0.0.2:17447"]\n'),
     "hosts-keys-and-insecure": ("keys and insecure = true say opposite things", 6,
                                 f'{W}\nname = "lab"\n[hosts.learner]\nruns = ["sensory-map", "q-learner"]\nlisten = ["tls/0.0.0.0:17447"]\nkeys = "lab-keys"\ninsecure = true\n[hosts.robot]\nruns = ["body", "motor"]\nconnect = ["tls/10.0.0.2:17447"]\nkeys = "lab-keys"\n'),
+    "hosts-zenoh-config-garbage": ("hosts.robot.zenoh_config: Zenoh cannot use", 7,
+                                   f'{W}\nname = "lab"\n[hosts.learner]\nruns = ["sensory-map", "q-learner"]\nlisten = ["tcp/127.0.0.1:17447"]\n[hosts.robot]\nruns = ["body", "motor"]\nzenoh_config = "zenoh-garbage.json5"\n'),
+    "hosts-zenoh-config-open": ("its listen endpoint 'tcp/0.0.0.0:17447' is open to anyone", 7,
+                                f'{W}\nname = "lab"\n[hosts.learner]\nruns = ["sensory-map", "q-learner"]\nconnect = ["tcp/127.0.0.1:17447"]\n[hosts.robot]\nruns = ["body", "motor"]\nzenoh_config = "zenoh-open.json5"\n'),
     "node-command-missing": ("'no-such-program-zz' is found in no folder of $PATH", 5,
                              f'{W}\n[[node]]\nname = "x"\nreads = ["action"]\ncommand = ["no-such-program-zz"]\n'),
     "process-command-missing": ("'./no-such-policy.py' is no executable file", 3,
@@ -212,6 +216,12 @@ def write(kind, table):
 
 
 write("graph", GRAPH)
+# A Zenoh config Zenoh takes, listening on every interface with nothing to authenticate peers.
+with open(os.path.join(HERE, "graph", "zenoh-open.json5"), "w", encoding="utf-8") as f:
+    f.write('{ mode: "peer", listen: { endpoints: ["tcp/0.0.0.0:17447"] } }\n')
+# One Zenoh's json5 parser refuses.
+with open(os.path.join(HERE, "graph", "zenoh-garbage.json5"), "w", encoding="utf-8") as f:
+    f.write('{ mode: "peer", listen: { endpoints: [\n')
 write("world", WORLD)
 write("experiment", EXPERIMENT)
 with open(os.path.join(HERE, "graph", "binary.toml"), "wb") as f:

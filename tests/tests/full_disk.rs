@@ -73,9 +73,11 @@ fn a_state_folder_that_fills_up_keeps_its_last_good_checkpoints_and_fails_the_ru
     for kind in ["sensory_map", "q_learner"] {
         let file = state.join(format!("{kind}.json"));
         let name = kind.replace('_', "-");
+        // Its line may follow the progress line's last refresh on the same line.
+        let says = format!("somnav-{name}: error: the learning up to step ");
         let said = err
-            .lines()
-            .find(|l| l.starts_with(&format!("somnav-{name}: error: the learning up to step ")))
+            .split(['\n', '\r'])
+            .find_map(|l| l.find(&says).map(|i| &l[i..]))
             .unwrap_or_else(|| panic!("{kind} did not say its learning is lost: {err}"));
         assert!(
             said.contains("is not saved (")

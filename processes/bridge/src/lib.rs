@@ -14,6 +14,7 @@
 //! link carried are kept and fetched over Zenoh ([`event_log`]).
 
 mod complaint;
+pub mod config_check;
 mod discovery;
 mod event_log;
 mod probe;
@@ -29,7 +30,7 @@ use somnav_node::config::ZenohSpec;
 use somnav_node::payload::{LinkStatus, MAX_NODES, MAX_SUBSCRIBERS};
 use somnav_node::port::service_name;
 use somnav_node::{Node, Role};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
@@ -70,6 +71,10 @@ struct Args {
 
 /// The whole bridge process: its node of the plan, the link, the loop until a stop.
 pub fn main() -> ExitCode {
+    let argv: Vec<std::ffi::OsString> = std::env::args_os().collect();
+    if argv.len() == 3 && argv[1] == "--check-config" {
+        return config_check::run(Path::new(&argv[2]));
+    }
     args::run("bridge", Role::Bridge, |plan, node| {
         let args = bridge_args(plan, node)?;
         run(&args, node).map_err(|e| ProcessError::Runtime(format!("({}) {e}", args.host)))

@@ -93,6 +93,50 @@ pub fn spawn(node: &NodePlan, part: &HostPart) -> std::io::Result<Child> {
     })
 }
 
+/// What Zenoh reads in a user's `zenoh_config` (`somnav-bridge --check-config`): its
+/// endpoints, and whether its TLS checks the peer's certificate or user-password
+/// authentication is on.
+#[derive(Debug, Default, serde::Deserialize)]
+pub struct ZenohSummary {
+    /// Its listen endpoints.
+    pub listen: Vec<String>,
+    /// Its connect endpoints.
+    pub connect: Vec<String>,
+    /// `transport.link.tls.enable_mtls`.
+    pub mtls: bool,
+    /// `transport.auth.usrpwd` set.
+    pub usrpwd: bool,
+}
+
+/// Has Zenoh itself read the user's Zenoh config `file`, as the bridge will open it: what it
+/// found, or why Zenoh refuses it (and how to build the bridge, if it is not built).
+pub fn read_zenoh_config(file: &Path) -> Result<ZenohSummary, String> {
+    let exe = launch::bin_dir()
+        .map_err(|e| e.to_string())?
+        .join("somnav-bridge");
+    let out = Command::new(&exe)
+        .arg("--check-config")
+        .arg(file)
+        .stdin(Stdio::null())
+        .output()
+        .map_err(|e| {
+            format!(
+                "cannot have {} read by Zenoh: no bridge {} ({e}); build it with `cargo build \
+                 -p somnav-bridge`",
+                file.display(),
+                exe.display()
+            )
+        })?;
+    if !out.status.success() {
+        return Err(format!(
+            "Zenoh cannot use {}: {}",
+            file.display(),
+            String::from_utf8_lossy(&out.stderr).trim()
+        ));
+    }
+    serde_json::from_slice(&out.stdout).map_err(|e| format!("the bridge's summary: {e}"))
+}
+
 /// How long a running bridge may send no link report before its launcher counts the link
 /// down: four probe periods, and at least 2 s (it reports once a probe period).
 pub fn silence(zenoh: &ZenohSpec) -> Duration {
@@ -363,13 +407,14 @@ mod tests {
     #[test]
     fn each_host_wakes_its_bridge_on_the_step_topics_that_leave_it() {
         let (robot, learner) = parts();
-        // The frames go to the maps, the actions to the motor; the percepts and the wheel
-        // commands stay on their host.
-        assert_eq!(crossing(&robot), ["sensor_frame"]);
+        // The frames go to the maps, the actions to the motor, the wheel commands to the
+        // learner's recorder (the raw recording is made beside the logger); the percepts
+        // stay on their host.
+        assert_eq!(crossing(&robot), ["sensor_frame", "wheel_command"]);
         assert_eq!(crossing(&learner), ["action"]);
         // And it wakes the readers of those that arrive.
         assert_eq!(arriving(&robot), ["action"]);
-        assert_eq!(arriving(&learner), ["sensor_frame"]);
+        assert_eq!(arriving(&learner), ["sensor_frame", "wheel_command"]);
     }
 
     #[test]

@@ -43,6 +43,11 @@ pub fn check(config: &Path) -> ExitCode {
                 None => {}
             }
         }
+        // Each user's Zenoh config read by Zenoh itself, and judged closed to strangers.
+        if let Err(e) = cfg.check_zenoh_configs(config) {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
         for w in hosts::insecure_links(&cfg.hosts, None) {
             eprintln!("{w}");
         }

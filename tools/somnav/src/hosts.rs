@@ -12,6 +12,10 @@ use somnav_interfaces::limits;
 /// The bridge's process name, in events, status and `[processes.bridge]`.
 pub const BRIDGE: &str = "bridge";
 use somnav_node::topology::{self, Role};
+
+mod closed;
+use closed::secured;
+pub use closed::{insecure_links, zenoh_config_open};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use toml::Spanned;
@@ -103,14 +107,23 @@ impl HostPart {
         })
     }
 
-    /// Whether this host runs `role` (every host runs its own launcher).
+    /// Whether this host runs `role` (every host runs its own launcher; the recorder of a
+    /// raw recording runs beside the logger, recording every host's topics).
     pub fn runs(&self, role: Role) -> bool {
-        role == Role::Launcher || self.local.contains(&role)
+        role == Role::Launcher || self.local.contains(&placed_as(role))
     }
 
     /// Whether another host runs `role` (every other host runs a launcher).
     pub fn others_run(&self, role: Role) -> bool {
-        role == Role::Launcher || self.remote.contains(&role)
+        role == Role::Launcher || self.remote.contains(&placed_as(role))
+    }
+}
+
+/// The role whose host runs `role`: the recorder's is the logger's (the observers' host).
+fn placed_as(role: Role) -> Role {
+    match role {
+        Role::Recorder => Role::Logger,
+        r => r,
     }
 }
 
@@ -245,123 +258,6 @@ fn check_host<'a>(
     secured(host, h)
 }
 
-/// The protocols whose links Zenoh encrypts and authenticates with TLS.
-const TLS_PROTOCOLS: [&str; 2] = ["tls", "quic"];
-
-/// Closed by default: with keys, every endpoint is TLS; without, an endpoint off loopback
-/// is refused unless the table says `insecure = true`.
-fn secured(host: &str, h: &HostSpec) -> Result<(), SplitError> {
-    let insecure = h.insecure.as_ref().is_some_and(|i| *i.get_ref());
-    if let Some(k) = &h.keys {
-        let at = Some(k.span().start);
-        if insecure {
-            return Err((
-                format!(
-                    "hosts.{host}: keys and insecure = true say opposite things; remove \
-                     insecure (the keys secure every link)"
-                ),
-                at,
-            ));
-        }
-        if h.zenoh_config.is_some() {
-            return Err((
-                format!(
-                    "hosts.{host}: zenoh_config is used as it is, so its TLS goes in that \
-                     file; remove keys here, or remove zenoh_config and keep keys"
-                ),
-                at,
-            ));
-        }
-    }
-    for (key, list) in [("listen", &h.listen), ("connect", &h.connect)] {
-        for e in list {
-            let (proto, addr) = parts(e.get_ref());
-            let at = Some(e.span().start);
-            let tls = TLS_PROTOCOLS.contains(&proto);
-            if h.keys.is_some() && !tls {
-                return Err((
-                    format!(
-                        "hosts.{host}.{key}: '{}' is neither encrypted nor authenticated, and \
-                         the host has keys for that: write tls/{addr}",
-                        e.get_ref()
-                    ),
-                    at,
-                ));
-            }
-            if h.keys.is_none() && tls {
-                return Err((
-                    format!(
-                        "hosts.{host}.{key}: '{}' needs certificates: make the lab's keys \
-                         (`somnav keys init lab-keys --hosts <every host>`) and name them here \
-                         (keys = \"lab-keys\")",
-                        e.get_ref()
-                    ),
-                    at,
-                ));
-            }
-            if h.keys.is_none() && !insecure && !loopback(addr) {
-                return Err((
-                    format!(
-                        "hosts.{host}.{key}: '{}' is open to anyone who reaches it: nothing \
-                         authenticates the peers, which could read every frame and drive the \
-                         wheels. Make the lab's keys (`somnav keys init lab-keys --hosts \
-                         <every host>`), name them in every host table (keys = \"lab-keys\") \
-                         and write tls/ endpoints; or, on a network you trust, say \
-                         insecure = true",
-                        e.get_ref()
-                    ),
-                    at,
-                ));
-            }
-        }
-    }
-    Ok(())
-}
-
-/// An endpoint's protocol and `<address>:<port>` (its metadata suffix dropped).
-fn parts(e: &str) -> (&str, &str) {
-    let e = e.split('#').next().unwrap_or("");
-    e.split_once('/').unwrap_or((e, ""))
-}
-
-/// Whether the `<address>:<port>` of an endpoint is on loopback: only this machine reaches it.
-fn loopback(addr: &str) -> bool {
-    let host = addr.rsplit_once(':').map_or(addr, |(h, _)| h);
-    if host == "localhost" {
-        return true;
-    }
-    let host = host
-        .strip_prefix('[')
-        .and_then(|h| h.strip_suffix(']'))
-        .unwrap_or(host);
-    host.parse::<std::net::IpAddr>()
-        .is_ok_and(|ip| ip.is_loopback())
-}
-
-/// The warnings of a split that `somnav check` and `somnav run` print: each endpoint off
-/// loopback that `insecure = true` leaves open (of `only` host, or of all).
-pub fn insecure_links(hosts: &BTreeMap<String, HostSpec>, only: Option<&str>) -> Vec<String> {
-    let mut out = Vec::new();
-    for (host, h) in hosts {
-        if only.is_some_and(|o| o != host) || h.insecure.as_ref().is_none_or(|i| !*i.get_ref()) {
-            continue;
-        }
-        for (key, list) in [("listen", &h.listen), ("connect", &h.connect)] {
-            for e in list {
-                if !loopback(parts(e.get_ref()).1) {
-                    out.push(format!(
-                        "warning: hosts.{host}.{key}: '{}' is insecure (insecure = true): \
-                         whoever reaches it reads every frame of the graph and can write into \
-                         it; `somnav keys init` makes the keys that close it",
-                        e.get_ref()
-                    ));
-                }
-            }
-        }
-    }
-    out
-}
-
 /// Where the first host table of the file is (its `runs`): the place of a fault of the split
 /// as a whole.
 pub fn first_host(hosts: &BTreeMap<String, HostSpec>) -> Option<usize> {
@@ -477,131 +373,4 @@ pub(crate) fn two_hosts() -> BTreeMap<String, HostSpec> {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn endpoints_are_protocol_address_and_port() {
-        for ok in [
-            "tcp/127.0.0.1:7447",
-            "tls/robot.local:7447",
-            "udp/[::1]:7447",
-            "tcp/0.0.0.0:17447#iface=eth0",
-        ] {
-            assert_eq!(endpoint(ok), Ok(()), "{ok}");
-        }
-        for (bad, says) in [
-            ("127.0.0.1:7447", "no endpoint"),
-            ("http/1.2.3.4:80", "unknown protocol 'http'"),
-            ("tcp/1.2.3.4", "no port"),
-            ("tcp/:7447", "no address"),
-            ("tcp/1.2.3.4:0", "not 1-65535"),
-            ("tcp/1.2.3.4:70000", "not 1-65535"),
-            ("tcp/[::1:27447", "'[::1' is no address"),
-            ("tcp/::1:27447", "is no address"),
-            ("tcp/1.2.3.999:7447", "'1.2.3.999' is no address"),
-            ("tcp/robot..lab:7447", "is no address"),
-            ("tcp/robot lab:7447", "is no address"),
-        ] {
-            let e = endpoint(bad).unwrap_err();
-            assert!(e.contains(says), "{bad}: {e}");
-        }
-    }
-
-    /// Two hosts: the robot's table `robot` (after its `runs`), the learner's `learner`.
-    fn split(robot: &str, learner: &str) -> Result<(), SplitError> {
-        let text = format!(
-            "[robot]\nruns = [\"body\", \"motor\"]\n{robot}\n[learner]\n\
-             runs = [\"sensory-map\", \"q-learner\", \"logger\"]\n{learner}\n"
-        );
-        let hosts: BTreeMap<String, HostSpec> = toml::from_str(&text).expect("two hosts");
-        check(&hosts, &ZenohSpec::default())
-    }
-
-    #[test]
-    fn an_endpoint_off_loopback_without_keys_is_refused_unless_said_insecure() {
-        let (listen, connect) = (
-            "listen = [\"tcp/0.0.0.0:17447\"]",
-            "connect = [\"tcp/10.0.0.2:17447\"]",
-        );
-        let e = split(listen, connect).unwrap_err().0;
-        assert!(
-            e.starts_with("hosts.learner.connect: 'tcp/10.0.0.2:17447' is open to anyone")
-                && e.contains("somnav keys init lab-keys")
-                && e.contains("insecure = true"),
-            "{e}"
-        );
-        let e = split(listen, &format!("{connect}\ninsecure = true"))
-            .unwrap_err()
-            .0;
-        assert!(
-            e.starts_with("hosts.robot.listen: 'tcp/0.0.0.0:17447' is open"),
-            "{e}"
-        );
-        // Said in so many words: accepted, and a warning for each such endpoint.
-        let insecure = |e: &str| format!("{e}\ninsecure = true");
-        assert_eq!(split(&insecure(listen), &insecure(connect)), Ok(()));
-        let text = format!(
-            "[robot]\nruns = [\"body\", \"motor\"]\n{}\n[learner]\n\
-             runs = [\"sensory-map\", \"q-learner\", \"logger\"]\n{}\n",
-            insecure(listen),
-            insecure(connect)
-        );
-        let hosts: BTreeMap<String, HostSpec> = toml::from_str(&text).unwrap();
-        let w = insecure_links(&hosts, None);
-        assert_eq!(w.len(), 2, "{w:?}");
-        assert!(w[1].starts_with("warning: hosts.robot.listen: 'tcp/0.0.0.0:17447' is insecure"));
-        assert_eq!(insecure_links(&hosts, Some("learner")).len(), 1);
-        // Loopback (v4, v6, localhost) stays open to this machine only: accepted.
-        for lo in [
-            "tcp/127.0.0.1:1",
-            "tcp/127.3.2.1:1",
-            "tcp/[::1]:1",
-            "tcp/localhost:1",
-        ] {
-            let l = format!("listen = [\"{lo}\"]");
-            assert_eq!(split(&l, &format!("connect = [\"{lo}\"]")), Ok(()), "{lo}");
-        }
-    }
-
-    #[test]
-    fn with_keys_every_endpoint_is_tls_and_every_host_has_keys() {
-        let keys = "keys = \"lab-keys\"";
-        let tls = |k: &str, e: &str| format!("{k} = [\"tls/{e}:17447\"]\n{keys}");
-        assert_eq!(
-            split(&tls("listen", "0.0.0.0"), &tls("connect", "robot.lab")),
-            Ok(())
-        );
-        for (robot, learner, says) in [
-            (
-                format!("listen = [\"tcp/0.0.0.0:17447\"]\n{keys}"),
-                tls("connect", "robot.lab"),
-                "hosts.robot.listen: 'tcp/0.0.0.0:17447' is neither encrypted nor authenticated, \
-                 and the host has keys for that: write tls/0.0.0.0:17447",
-            ),
-            (
-                tls("listen", "0.0.0.0"),
-                "connect = [\"tls/robot.lab:17447\"]".to_string(),
-                "hosts.learner.connect: 'tls/robot.lab:17447' needs certificates",
-            ),
-            (
-                tls("listen", "0.0.0.0"),
-                "connect = [\"tcp/127.0.0.1:17447\"]".to_string(),
-                "hosts.learner has no keys but hosts.robot has",
-            ),
-            (
-                format!("{}\ninsecure = true", tls("listen", "0.0.0.0")),
-                tls("connect", "robot.lab"),
-                "hosts.robot: keys and insecure = true say opposite things",
-            ),
-            (
-                format!("zenoh_config = \"z.json5\"\n{keys}"),
-                tls("connect", "robot.lab"),
-                "hosts.robot: zenoh_config is used as it is, so its TLS goes in that file",
-            ),
-        ] {
-            let e = split(&robot, &learner).unwrap_err().0;
-            assert!(e.starts_with(says), "{e}");
-        }
-    }
-}
+mod tests;

@@ -114,6 +114,8 @@ fn unguessable(prefix: &str) -> String {
 fn prepare(config: PathBuf, opts: RunOpts) -> Result<(LaunchArgs, GraphConfig), String> {
     let cfg = GraphConfig::load(&config).map_err(|e| e.to_string())?;
     warn_if_not_as_recorded(&cfg, &config);
+    cfg.check_zenoh_configs(&config)
+        .map_err(|e| e.to_string())?;
     let part = host_part(&cfg, opts.host.as_deref(), &config)?;
     let graph = opts
         .graph
@@ -134,19 +136,10 @@ fn prepare(config: PathBuf, opts: RunOpts) -> Result<(LaunchArgs, GraphConfig), 
     // before anything starts (every process checks it again as it opens its node).
     somnav_node::port::domain().map_err(|e| e.to_string())?;
     let tables = plan::tables(&cfg.source, &config).map_err(|e| e.to_string())?;
+    let raw = raw_here(&opts, &cfg, part.as_ref())?;
     let pause = opts.pause_at.zip(opts.pause_until);
     if let Some((at, _)) = &pause {
         pausable(&cfg, part.as_ref(), *at, opts.steps).map_err(|e| format!("--pause-at: {e}"))?;
-    }
-    let raw = opts
-        .raw
-        .or_else(|| cfg.record.raw.as_ref().map(|r| r.get_ref().clone()));
-    if raw.is_some() && part.is_some() {
-        return Err(
-            "a raw recording (--raw, [record] raw) is made of a graph on one \
-                    machine; this one runs on several hosts"
-                .into(),
-        );
     }
     let args = LaunchArgs {
         raw,
@@ -169,6 +162,40 @@ fn prepare(config: PathBuf, opts: RunOpts) -> Result<(LaunchArgs, GraphConfig), 
         source: cfg.source.clone(),
     };
     Ok((args, cfg))
+}
+
+/// The raw recording this launcher makes (`--raw`, else `[record] raw`): on a graph on
+/// several hosts, the host that runs the logger records every topic of every host (the
+/// bridges carry them); `--raw` on another host is refused, naming that host.
+fn raw_here(
+    opts: &RunOpts,
+    cfg: &GraphConfig,
+    part: Option<&HostPart>,
+) -> Result<Option<PathBuf>, String> {
+    let raw = opts
+        .raw
+        .clone()
+        .or_else(|| cfg.record.raw.as_ref().map(|r| r.get_ref().clone()));
+    match part {
+        Some(p) if !p.runs(Role::Logger) => {
+            if opts.raw.is_some() {
+                let at = cfg
+                    .hosts
+                    .iter()
+                    .find(|(_, h)| h.runs.get_ref().iter().any(|r| r.get_ref() == "logger"))
+                    .map_or("(none: no host runs the logger)".to_string(), |(n, _)| {
+                        format!("'{n}'")
+                    });
+                return Err(format!(
+                    "host '{}' does not run the logger, so it cannot record raw; the raw \
+                     recording of every host is made on host {at}: pass --raw there",
+                    p.name
+                ));
+            }
+            Ok(None)
+        }
+        _ => Ok(raw),
+    }
 }
 
 /// Where the run records (its folder made) and the viewer it streams to; an error if this

@@ -194,6 +194,29 @@ impl GraphConfig {
             })
     }
 
+    /// Each host's Zenoh config of the user's, read by Zenoh itself (`somnav-bridge
+    /// --check-config`, as the bridge will open it) and judged closed to strangers
+    /// ([`crate::hosts::zenoh_config_open`]); a fault is reported at the host's table. Not
+    /// part of [`GraphConfig::load`]: it runs the bridge, which `check` and `run` need and
+    /// the other readers of a config do not.
+    pub fn check_zenoh_configs(&self, path: &Path) -> Result<(), FileError> {
+        for (host, h) in &self.hosts {
+            let Some(file) = &h.zenoh_config else {
+                continue;
+            };
+            let at = |message: String| FileError {
+                path: path.to_path_buf(),
+                line: Some(line_of(&self.source, h.runs.span().start)),
+                message,
+            };
+            let z = crate::bridge::read_zenoh_config(file)
+                .map_err(|e| at(format!("hosts.{host}.zenoh_config: {e}")))?;
+            let insecure = h.insecure.as_ref().is_some_and(|i| *i.get_ref());
+            crate::hosts::zenoh_config_open(host, &z, insecure).map_err(at)?;
+        }
+        Ok(())
+    }
+
     /// A replay's `[replay]` table: there exactly for a replay body, its recording readable.
     pub(super) fn check_replay(&mut self, src: &str, path: &Path) -> Result<(), FileError> {
         match (&mut self.replay, self.body) {

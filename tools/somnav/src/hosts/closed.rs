@@ -1,0 +1,157 @@
+//! What keeps a graph on several hosts closed to strangers: with the lab's keys every
+//! endpoint is TLS with mutual authentication; without them an endpoint off loopback is
+//! refused unless the host table says `insecure = true` (and then warned of); a user's own
+//! Zenoh config is held to the same rule.
+
+use super::{HostSpec, SplitError};
+use std::collections::BTreeMap;
+
+/// The protocols whose links Zenoh encrypts and authenticates with TLS.
+const TLS_PROTOCOLS: [&str; 2] = ["tls", "quic"];
+
+/// Closed by default: with keys, every endpoint is TLS; without, an endpoint off loopback
+/// is refused unless the table says `insecure = true`.
+pub(super) fn secured(host: &str, h: &HostSpec) -> Result<(), SplitError> {
+    let insecure = h.insecure.as_ref().is_some_and(|i| *i.get_ref());
+    if let Some(k) = &h.keys {
+        let at = Some(k.span().start);
+        if insecure {
+            return Err((
+                format!(
+                    "hosts.{host}: keys and insecure = true say opposite things; remove \
+                     insecure (the keys secure every link)"
+                ),
+                at,
+            ));
+        }
+        if h.zenoh_config.is_some() {
+            return Err((
+                format!(
+                    "hosts.{host}: zenoh_config is used as it is, so its TLS goes in that \
+                     file; remove keys here, or remove zenoh_config and keep keys"
+                ),
+                at,
+            ));
+        }
+    }
+    for (key, list) in [("listen", &h.listen), ("connect", &h.connect)] {
+        for e in list {
+            let (proto, addr) = parts(e.get_ref());
+            let at = Some(e.span().start);
+            let tls = TLS_PROTOCOLS.contains(&proto);
+            if h.keys.is_some() && !tls {
+                return Err((
+                    format!(
+                        "hosts.{host}.{key}: '{}' is neither encrypted nor authenticated, and \
+                         the host has keys for that: write tls/{addr}",
+                        e.get_ref()
+                    ),
+                    at,
+                ));
+            }
+            if h.keys.is_none() && tls {
+                return Err((
+                    format!(
+                        "hosts.{host}.{key}: '{}' needs certificates: make the lab's keys \
+                         (`somnav keys init lab-keys --hosts <every host>`) and name them here \
+                         (keys = \"lab-keys\")",
+                        e.get_ref()
+                    ),
+                    at,
+                ));
+            }
+            if h.keys.is_none() && !insecure && !loopback(addr) {
+                return Err((
+                    format!(
+                        "hosts.{host}.{key}: '{}' is open to anyone who reaches it: nothing \
+                         authenticates the peers, which could read every frame and drive the \
+                         wheels. Make the lab's keys (`somnav keys init lab-keys --hosts \
+                         <every host>`), name them in every host table (keys = \"lab-keys\") \
+                         and write tls/ endpoints; or, on a network you trust, say \
+                         insecure = true",
+                        e.get_ref()
+                    ),
+                    at,
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Closed by default for a user's `zenoh_config` too (what Zenoh read in it: `z`): a listen
+/// endpoint off loopback needs mutual TLS or user-password authentication, a connect
+/// endpoint off loopback TLS or authentication, unless `insecure = true`.
+pub fn zenoh_config_open(
+    host: &str,
+    z: &crate::bridge::ZenohSummary,
+    insecure: bool,
+) -> Result<(), String> {
+    if insecure || z.usrpwd {
+        return Ok(());
+    }
+    for (key, list) in [("listen", &z.listen), ("connect", &z.connect)] {
+        for e in list {
+            let (proto, addr) = parts(e);
+            let closed = TLS_PROTOCOLS.contains(&proto) && (key == "connect" || z.mtls);
+            if !closed && !loopback(addr) {
+                return Err(format!(
+                    "hosts.{host}.zenoh_config: its {key} endpoint '{e}' is open to anyone who \
+                     reaches it: it has neither {} nor user-password authentication; add them \
+                     to the file, or use the lab's keys (`somnav keys init`, keys = \"…\") \
+                     instead of a zenoh_config, or say insecure = true",
+                    if key == "listen" {
+                        "mutual TLS (enable_mtls)"
+                    } else {
+                        "TLS"
+                    }
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// An endpoint's protocol and `<address>:<port>` (its metadata suffix dropped).
+fn parts(e: &str) -> (&str, &str) {
+    let e = e.split('#').next().unwrap_or("");
+    e.split_once('/').unwrap_or((e, ""))
+}
+
+/// Whether the `<address>:<port>` of an endpoint is on loopback: only this machine reaches it.
+fn loopback(addr: &str) -> bool {
+    let host = addr.rsplit_once(':').map_or(addr, |(h, _)| h);
+    if host == "localhost" {
+        return true;
+    }
+    let host = host
+        .strip_prefix('[')
+        .and_then(|h| h.strip_suffix(']'))
+        .unwrap_or(host);
+    host.parse::<std::net::IpAddr>()
+        .is_ok_and(|ip| ip.is_loopback())
+}
+
+/// The warnings of a split that `somnav check` and `somnav run` print: each endpoint off
+/// loopback that `insecure = true` leaves open (of `only` host, or of all).
+pub fn insecure_links(hosts: &BTreeMap<String, HostSpec>, only: Option<&str>) -> Vec<String> {
+    let mut out = Vec::new();
+    for (host, h) in hosts {
+        if only.is_some_and(|o| o != host) || h.insecure.as_ref().is_none_or(|i| !*i.get_ref()) {
+            continue;
+        }
+        for (key, list) in [("listen", &h.listen), ("connect", &h.connect)] {
+            for e in list {
+                if !loopback(parts(e.get_ref()).1) {
+                    out.push(format!(
+                        "warning: hosts.{host}.{key}: '{}' is insecure (insecure = true): \
+                         whoever reaches it reads every frame of the graph and can write into \
+                         it; `somnav keys init` makes the keys that close it",
+                        e.get_ref()
+                    ));
+                }
+            }
+        }
+    }
+    out
+}
