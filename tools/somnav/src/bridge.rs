@@ -407,14 +407,13 @@ mod tests {
     #[test]
     fn each_host_wakes_its_bridge_on_the_step_topics_that_leave_it() {
         let (robot, learner) = parts();
-        // The frames go to the maps, the actions to the motor, the wheel commands to the
-        // learner's recorder (the raw recording is made beside the logger); the percepts
-        // stay on their host.
-        assert_eq!(crossing(&robot), ["sensor_frame", "wheel_command"]);
+        // The frames go to the maps, the actions to the motor; the percepts and the wheel
+        // commands stay on their host.
+        assert_eq!(crossing(&robot), ["sensor_frame"]);
         assert_eq!(crossing(&learner), ["action"]);
         // And it wakes the readers of those that arrive.
         assert_eq!(arriving(&robot), ["action"]);
-        assert_eq!(arriving(&learner), ["sensor_frame", "wheel_command"]);
+        assert_eq!(arriving(&learner), ["sensor_frame"]);
     }
 
     #[test]
