@@ -4,7 +4,8 @@
 
 use somnav_sim::RobotSpec;
 use somnav_tests::{
-    Pause, Table, graph_name, in_process_csv, pids_of, residue, rrd_script, scratch, signal, somnav,
+    Pause, Table, cmdline, graph_name, in_process_csv, pids_of, residue, rrd_script, scratch,
+    signal, somnav,
 };
 use std::path::Path;
 use std::process::{Child, Stdio};
@@ -610,5 +611,122 @@ fn a_program_in_a_roles_place_that_ends_or_hangs_is_named_and_fails_the_run() {
     assert!(
         !err.contains("sensory-map ("),
         "the sensory map was blamed: {err}"
+    );
+}
+
+/// Where each thread of process `pid` sleeps in the kernel (`/proc/<pid>/task/*/wchan`).
+fn kernel_waits(pid: i32) -> Vec<String> {
+    let Ok(tasks) = std::fs::read_dir(format!("/proc/{pid}/task")) else {
+        return Vec::new();
+    };
+    tasks
+        .flatten()
+        .filter_map(|t| std::fs::read_to_string(t.path().join("wchan")).ok())
+        .collect()
+}
+
+#[test]
+fn processes_blocked_on_a_full_pipe_when_their_launcher_dies_exit_within_the_close_grace() {
+    use std::os::fd::AsRawFd;
+    const GRACE_S: u64 = 6;
+    let dir = scratch("orphan-grace");
+    let graph = graph_name("orphg");
+    let pause = Pause::new(&dir, 2000);
+    // The graph's stderr: a pipe the test stops reading, then fills, so every write blocks.
+    let (read, write) = std::io::pipe().expect("a pipe");
+    // SAFETY: fcntl on a pipe we own; a refused size leaves the default (64 KiB).
+    let size = unsafe { libc::fcntl(write.as_raw_fd(), libc::F_SETPIPE_SZ, 1 << 18) };
+    assert!(size > 0, "F_SETPIPE_SZ");
+    let mut launcher = somnav()
+        .args(["run", "config/sim.toml", "--seed", "7", "--graph", &graph])
+        .args(["--steps", "20000", "--out"])
+        .arg(&dir)
+        .arg("--state-dir")
+        .arg(dir.join("state"))
+        .arg("--record")
+        .arg(dir.join("run.rrd"))
+        .args(pause.args())
+        .env(somnav_node::port::CLOSE_GRACE_ENV, GRACE_S.to_string())
+        .stderr(write.try_clone().expect("dup the pipe"))
+        .spawn()
+        .expect("start somnav run");
+    pause.reached(&graph);
+    let pids = pids_of(&graph, None);
+    assert!(pids.len() >= 5, "{pids:?}");
+    let probe = write.try_clone().expect("dup the pipe");
+    let write_probe = probe.as_raw_fd();
+    let filler = std::thread::spawn(move || {
+        use std::io::Write;
+        // Blocks once the pipe is full; ends when the test drains it.
+        let _ = (&write).write_all(&vec![b'.'; 1 << 20]);
+    });
+    // Full: no room for another page (its last one the filler's, full).
+    let full = || {
+        let mut p = libc::pollfd {
+            fd: write_probe,
+            events: libc::POLLOUT,
+            revents: 0,
+        };
+        // SAFETY: one pollfd, no wait.
+        unsafe { libc::poll(&mut p, 1, 0) == 0 }
+    };
+    somnav_tests::wait_until(
+        "the pipe filled",
+        Duration::from_secs(10),
+        Duration::from_millis(10),
+        full,
+    );
+    signal(launcher.id() as i32, libc::SIGKILL);
+    let _ = launcher.wait();
+    let killed = std::time::Instant::now();
+    // Stopped by their launcher's death, some say so on the full pipe and block there.
+    let mut blocked = Vec::new();
+    somnav_tests::wait_until(
+        "a process of the graph blocked on its stderr",
+        Duration::from_secs(GRACE_S - 2),
+        Duration::from_millis(10),
+        || {
+            blocked = pids
+                .iter()
+                .filter(|&&p| kernel_waits(p).iter().any(|w| w.ends_with("pipe_write")))
+                .map(|&p| cmdline(p).first().cloned().unwrap_or_default())
+                .collect();
+            !blocked.is_empty()
+        },
+    );
+    somnav_tests::wait_until(
+        "processes outlived their launcher past the close grace",
+        Duration::from_secs(GRACE_S + 10),
+        Duration::from_millis(50),
+        || pids_of(&graph, None).is_empty(),
+    );
+    let took = killed.elapsed();
+    assert!(
+        took >= Duration::from_secs(GRACE_S - 1),
+        "{blocked:?} were blocked, yet all were gone {took:?} after the kill"
+    );
+    eprintln!("{blocked:?} were blocked on stderr; all gone {took:?} after the kill");
+    // What was learnt is kept: the stop's checkpoints were written before the blocked words.
+    for kind in ["sensory_map", "q_learner"] {
+        let text = std::fs::read_to_string(dir.join("state").join(format!("{kind}.json")))
+            .unwrap_or_else(|e| panic!("{kind}: {e}"));
+        let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+        let step = v["step"].as_u64().unwrap();
+        assert!((2000..=2001).contains(&step), "{kind}: {step}");
+    }
+    // The pipe drained, the filler ends; the next run cleans what the forced exits left.
+    drop(probe);
+    std::io::copy(&mut &read, &mut std::io::sink()).expect("drain the pipe");
+    let _ = filler.join();
+    finish(launch(
+        &graph,
+        &scratch("orphan-grace-next"),
+        500,
+        &["--no-record"],
+    ));
+    let (nodes, services) = residue(&graph);
+    assert!(
+        nodes.is_empty() && services.is_empty(),
+        "{nodes:?} {services:?}"
     );
 }

@@ -30,8 +30,11 @@ use watch::{paused, status, status_line, watch_stall};
 const GRACE: Duration = Duration::from_secs(2);
 
 /// How long the logger gets: last of all, it closes the recording and writes its footer (a
-/// pass over the file: seconds for a million steps).
-const LOGGER_GRACE: Duration = Duration::from_secs(120);
+/// pass over the file: seconds for a million steps). The figure its orphans have too.
+fn logger_grace() -> Duration {
+    // Checked at the start (`prepare`).
+    somnav_node::port::close_grace().unwrap_or(somnav_node::port::DEFAULT_CLOSE_GRACE)
+}
 
 /// The logger's published counts (over every segment of the recording), as last received.
 struct LoggerWatch {

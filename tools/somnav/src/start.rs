@@ -113,6 +113,8 @@ fn unguessable(prefix: &str) -> String {
 /// The run's launch arguments and its checked config, or why it cannot start.
 fn prepare(config: PathBuf, opts: RunOpts) -> Result<(LaunchArgs, GraphConfig), String> {
     let cfg = GraphConfig::load(&config).map_err(|e| e.to_string())?;
+    // Every process inherits it: refused here, before anything starts.
+    somnav_node::port::close_grace()?;
     warn_if_not_as_recorded(&cfg, &config);
     cfg.check_zenoh_configs(&config)
         .map_err(|e| e.to_string())?;

@@ -224,3 +224,20 @@ fn a_message_reaches_a_subscriber_that_was_there_first() {
     assert_eq!(inbox.recv_timeout(Duration::from_millis(10)).unwrap(), None);
     assert_eq!(service_name("g", "percept"), "somnav/g/percept");
 }
+
+#[test]
+fn the_close_grace_is_whole_seconds_from_1_to_3600_else_refused_with_the_default_named() {
+    assert_eq!(parse_close_grace(None), Ok(DEFAULT_CLOSE_GRACE));
+    assert_eq!(parse_close_grace(Some("5")), Ok(Duration::from_secs(5)));
+    assert_eq!(
+        parse_close_grace(Some(" 3600 ")),
+        Ok(Duration::from_secs(3600))
+    );
+    for bad in ["0", "3601", "-1", "1.5", "", "nan", "2s"] {
+        let e = parse_close_grace(Some(bad)).unwrap_err();
+        assert!(
+            e.contains("SOMNAV_CLOSE_GRACE_S") && e.contains("default 120 s"),
+            "{bad}: {e}"
+        );
+    }
+}

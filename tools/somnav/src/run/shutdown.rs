@@ -2,11 +2,12 @@
 //! up and close the recording, the recorder last, the viewer closed, and what each process's
 //! end means for what was recorded.
 
-use super::{GRACE, LOGGER_GRACE, LoggerWatch, StepLog, stop};
+use super::{GRACE, LoggerWatch, StepLog, logger_grace, stop};
 use crate::launch::{self, LaunchArgs};
 use crate::supervise::{Slot, State};
 use somnav_node::Events;
 use somnav_node::Role;
+use somnav_node::payload::LoggerStats;
 use somnav_node::viewer::SpawnedViewer;
 use std::os::unix::process::ExitStatusExt;
 use std::path::Path;
@@ -75,7 +76,7 @@ pub(super) fn shut_down(
     events.info(done, &format!("the graph stops after {done} steps"));
     let unsaved = stop_loop(slots, events, done);
     let has_logger = logger_catches_up(args, slots, logged, events, done)?;
-    let mut observers = stop(slots, |s| s.role == Role::Logger, LOGGER_GRACE);
+    let mut observers = stop(slots, |s| s.role == Role::Logger, logger_grace());
     // The recorder last: it records the others' last words (the logger's tally too).
     observers.extend(stop(slots, |s| s.role == Role::Recorder, GRACE));
     say_counts(log, slots, has_logger.then_some(logged), secs);
@@ -170,24 +171,32 @@ fn say_counts(log: &StepLog, slots: &[Slot], logged: Option<&mut LoggerWatch>, s
         );
     }
     if let Some(logged) = logged {
-        let t = logged.total();
-        eprintln!(
-            "somnav: the logger recorded the frames of {} steps and missed {} (to step {}), \
-             and missed {} decisions; it was restarted {} times (each goes on in the \
-             recording's next segment)",
-            t.steps, t.gaps, t.last_step, t.decisions_missed, logged.restarts
-        );
-        // The graph's last frame is of step done + 1 (the one after the last move).
-        if t.last_step < done {
-            eprintln!(
-                "somnav: warning: the recording ends at step {}: the frames of steps {}..={} \
-                 are not in it (the logger fell behind, was stopped, or stopped recording)",
-                t.last_step,
-                t.last_step + 1,
-                done + 1
-            );
+        for line in logger_counts(&logged.total(), logged.restarts, done) {
+            eprintln!("{line}");
         }
     }
+}
+
+/// What the logger recorded of a run of `done` steps, from its counts `t` over every
+/// segment, and a warning if its recording ends before the run's last frame.
+fn logger_counts(t: &LoggerStats, restarts: u32, done: u64) -> Vec<String> {
+    let mut lines = vec![format!(
+        "somnav: the logger recorded the frames of {} steps and missed {} (to step {}), and \
+         missed {} decisions; it was restarted {restarts} times (each goes on in the \
+         recording's next segment)",
+        t.steps, t.gaps, t.last_step, t.decisions_missed
+    )];
+    // The graph's last frame is of step done + 1 (the one after the last move).
+    if t.last_step < done {
+        lines.push(format!(
+            "somnav: warning: the recording ends at step {}: the frames of steps {}..={} are \
+             not in it (the logger fell behind, was stopped, or stopped recording)",
+            t.last_step,
+            t.last_step + 1,
+            done + 1
+        ));
+    }
+    lines
 }
 
 /// How the logger and the recorder ended: what their recordings may lack, if either failed.
@@ -232,5 +241,47 @@ pub(super) fn close_viewer(state_dir: &Path) {
         let _ = std::fs::remove_file(SpawnedViewer::path(state_dir));
     } else if !v.close(state_dir, GRACE) {
         eprintln!("somnav: the viewer (pid {}) did not end", v.pgid);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn stats(steps: u64, gaps: u64, last_step: u64) -> LoggerStats {
+        LoggerStats {
+            steps,
+            gaps,
+            last_step,
+            decisions_missed: 0,
+        }
+    }
+
+    #[test]
+    fn a_recording_that_ends_before_the_run_is_warned_of_with_the_frames_it_lacks() {
+        // A logger stopped to the end: 36 171 frames seen (3 143 of them missed) of 45 905.
+        let lines = logger_counts(&stats(33_028, 3_143, 36_171), 0, 45_905);
+        assert_eq!(lines.len(), 2, "{lines:?}");
+        assert!(
+            lines[0].contains("recorded the frames of 33028 steps and missed 3143 (to step 36171)"),
+            "{}",
+            lines[0]
+        );
+        assert!(
+            lines[1]
+                .contains("the recording ends at step 36171: the frames of steps 36172..=45906"),
+            "{}",
+            lines[1]
+        );
+    }
+
+    #[test]
+    fn a_recording_to_the_runs_last_step_is_not_warned_of() {
+        // Up to step 20 000, or to the frame after the last move, 20 001.
+        for last in [20_000, 20_001] {
+            let lines = logger_counts(&stats(last, 0, last), 1, 20_000);
+            assert_eq!(lines.len(), 1, "{lines:?}");
+            assert!(lines[0].contains("restarted 1 times"), "{}", lines[0]);
+        }
     }
 }
