@@ -48,7 +48,11 @@ pub fn check(config: &Path) -> ExitCode {
             eprintln!("error: {e}");
             return ExitCode::from(2);
         }
-        for w in hosts::insecure_links(&cfg.hosts, None) {
+        let links = hosts::insecure_links(&cfg.hosts, None);
+        for w in links
+            .iter()
+            .chain(&hosts::unheard_connects(&cfg.hosts, None))
+        {
             eprintln!("{w}");
         }
         println!("{}: ok ({})", config.display(), host_parts(&cfg).join("; "));

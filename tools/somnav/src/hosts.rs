@@ -15,7 +15,7 @@ use somnav_node::topology::{self, Role};
 
 mod closed;
 use closed::secured;
-pub use closed::{insecure_links, zenoh_config_open};
+pub use closed::{insecure_links, unheard_connects, zenoh_config_open};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use toml::Spanned;
@@ -238,6 +238,19 @@ fn check_host<'a>(
                  file; remove listen / connect here"
             ),
             Some(h.runs.span().start),
+        ));
+    }
+    if let Some(k) = h
+        .keys
+        .as_ref()
+        .filter(|k| k.get_ref().as_os_str().is_empty())
+    {
+        return Err((
+            format!(
+                "hosts.{host}.keys: an empty path; name the folder `somnav keys init DIR \
+                 --hosts …` made"
+            ),
+            Some(k.span().start),
         ));
     }
     for (key, list) in [("listen", &h.listen), ("connect", &h.connect)] {

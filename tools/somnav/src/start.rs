@@ -306,7 +306,11 @@ fn host_part(
         (Some(h), false) => {
             let part = HostPart::of(&cfg.hosts, h)?;
             cfg.host_keys(h, config).map_err(|e| e.to_string())?;
-            for w in crate::hosts::insecure_links(&cfg.hosts, Some(h)) {
+            let links = crate::hosts::insecure_links(&cfg.hosts, Some(h));
+            for w in links
+                .iter()
+                .chain(&crate::hosts::unheard_connects(&cfg.hosts, Some(h)))
+            {
                 eprintln!("{w}");
             }
             Ok(Some(part))

@@ -163,6 +163,16 @@ impl GraphConfig {
                     )));
                 }
             }
+            if let Some(k) = h.keys.as_ref().map(|k| k.get_ref())
+                && k.exists()
+                && !k.is_dir()
+            {
+                return Err(at(format!(
+                    "hosts.{host}.keys: {} is no folder; name the folder `somnav keys init \
+                     DIR --hosts …` made",
+                    k.display()
+                )));
+            }
             if let Some(i) = &h.iceoryx2_config {
                 limits::read_text(i, "iceoryx2 config", "name an iceoryx2 TOML file")
                     .map_err(|e| at(format!("hosts.{host}.iceoryx2_config: {e}")))?;

@@ -155,3 +155,38 @@ pub fn insecure_links(hosts: &BTreeMap<String, HostSpec>, only: Option<&str>) ->
     }
     out
 }
+
+/// Warnings for each connector on loopback whose protocol and port no host of the config
+/// listens on: only this machine reaches a loopback endpoint, so nothing of the graph
+/// answers it (a typo of the port, or a listener left out), and the run would wait for the
+/// link. (A listener outside the config, a Zenoh router, is possible: so a warning.)
+pub fn unheard_connects(hosts: &BTreeMap<String, HostSpec>, only: Option<&str>) -> Vec<String> {
+    let port_of = |e: &str| {
+        let (proto, addr) = parts(e);
+        (
+            proto.to_string(),
+            addr.rsplit_once(':').map(|(_, p)| p.to_string()),
+        )
+    };
+    let heard: Vec<_> = hosts
+        .values()
+        .flat_map(|h| h.listen.iter().map(|e| port_of(e.get_ref())))
+        .collect();
+    let mut out = Vec::new();
+    for (host, h) in hosts {
+        if only.is_some_and(|o| o != host) {
+            continue;
+        }
+        for e in &h.connect {
+            let e = e.get_ref();
+            if loopback(parts(e).1) && !heard.contains(&port_of(e)) {
+                out.push(format!(
+                    "warning: hosts.{host}.connect: '{e}' is on loopback, where no host of \
+                     this config listens with that protocol and port: the link would never \
+                     come up; connect to a host's listen endpoint"
+                ));
+            }
+        }
+    }
+    out
+}

@@ -158,6 +158,11 @@ fn with_keys_every_endpoint_is_tls_and_every_host_has_keys() {
             "hosts.robot: keys and insecure = true say opposite things",
         ),
         (
+            "listen = [\"tls/0.0.0.0:17447\"]\nkeys = \"\"".to_string(),
+            tls("connect", "robot.lab"),
+            "hosts.robot.keys: an empty path; name the folder `somnav keys init DIR",
+        ),
+        (
             format!("zenoh_config = \"z.json5\"\n{keys}"),
             tls("connect", "robot.lab"),
             "hosts.robot: zenoh_config is used as it is, so its TLS goes in that file",
@@ -165,5 +170,42 @@ fn with_keys_every_endpoint_is_tls_and_every_host_has_keys() {
     ] {
         let e = split(&robot, &learner).unwrap_err().0;
         assert!(e.starts_with(says), "{e}");
+    }
+}
+
+#[test]
+fn a_loopback_connector_where_no_host_listens_is_warned_of() {
+    let text = |listen: &str, connect: &str| {
+        format!(
+            "[robot]\nruns = [\"body\", \"motor\"]\nlisten = [\"{listen}\"]\n[learner]\n\
+             runs = [\"sensory-map\", \"q-learner\"]\nconnect = [\"{connect}\"]\n"
+        )
+    };
+    let warned = |listen: &str, connect: &str| {
+        let hosts: BTreeMap<String, HostSpec> = toml::from_str(&text(listen, connect)).unwrap();
+        unheard_connects(&hosts, None)
+    };
+    // The port, or the protocol, differs: nobody of the graph answers on this machine.
+    for (listen, connect) in [
+        ("tcp/127.0.0.1:17447", "tcp/127.0.0.1:17448"),
+        ("tcp/127.0.0.1:17447", "udp/127.0.0.1:17447"),
+    ] {
+        let w = warned(listen, connect);
+        assert_eq!(w.len(), 1, "{w:?}");
+        assert!(
+            w[0].starts_with(&format!(
+                "warning: hosts.learner.connect: '{connect}' is on loopback"
+            )),
+            "{}",
+            w[0]
+        );
+    }
+    // Heard (any listen address, the same protocol and port), or off loopback: nothing said.
+    for (listen, connect) in [
+        ("tcp/127.0.0.1:17447", "tcp/127.0.0.1:17447"),
+        ("tcp/0.0.0.0:17447", "tcp/localhost:17447"),
+        ("tcp/0.0.0.0:17447", "tcp/10.0.0.2:9000"),
+    ] {
+        assert_eq!(warned(listen, connect), Vec::<String>::new());
     }
 }
