@@ -127,6 +127,18 @@ fn stop_flag() -> &'static Arc<AtomicBool> {
     })
 }
 
+/// Whether this process was asked to stop (a signal, or [`request_stop`]): what every
+/// [`Node::stopping`] of it says.
+pub fn stop_requested() -> bool {
+    stop_flag().load(Ordering::SeqCst)
+}
+
+/// Asks every loop of this process to finish, as Ctrl-C does: for a thread that is not a
+/// node's (the launcher's watch of another host's part, of its stdin).
+pub fn request_stop() {
+    stop_flag().store(true, Ordering::SeqCst);
+}
+
 /// The pid of the process that started this one (its launcher), as it was at the start.
 fn launcher() -> i32 {
     static PARENT: std::sync::OnceLock<i32> = std::sync::OnceLock::new();

@@ -69,6 +69,13 @@ pub enum Command {
         #[command(subcommand)]
         command: RawCommand,
     },
+    /// This build, its payload layout and (with --config) a digest of a config: what the
+    /// launcher of another host compares before it starts this host's part over ssh.
+    Version {
+        /// Also a digest of this config's bytes.
+        #[arg(long)]
+        config: Option<PathBuf>,
+    },
     /// The lab's keys for a graph on several hosts: its own CA and a certificate per host,
     /// which the bridges use for mutual TLS (`[hosts.<name>] keys = "DIR"`).
     Keys {
@@ -154,6 +161,12 @@ pub struct RunOpts {
     /// starts that host's processes and the bridge to the others.
     #[arg(long)]
     pub host: Option<String>,
+    /// This launcher is one host's part, started over ssh by another host's launcher
+    /// (`[hosts.<name>] ssh`): it runs only that part, stops when its stdin closes (the
+    /// session's end), and writes its output to <runs-dir>/<graph>/<host>.log as it copies it
+    /// to the session.
+    #[arg(long, requires = "host")]
+    pub remote: bool,
     /// Hold the graph once this step is complete: the simulator executes no command after
     /// this step's until the file of --pause-until exists (for a script or a test that acts
     /// on a lockstep graph at a known step, however fast it runs).

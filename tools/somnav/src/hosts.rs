@@ -14,6 +14,7 @@ pub const BRIDGE: &str = "bridge";
 use somnav_node::topology::{self, Role};
 
 mod closed;
+mod ssh_target;
 use closed::secured;
 pub use closed::{insecure_links, unheard_connects, zenoh_config_open};
 use std::collections::BTreeMap;
@@ -45,6 +46,15 @@ pub struct HostSpec {
     /// the user trusts; without it such an endpoint is refused.
     #[serde(default)]
     pub insecure: Option<Spanned<bool>>,
+    /// `user@machine` (or an alias of `~/.ssh/config`): the launcher of another host starts
+    /// this host's part over the system's OpenSSH client, so the graph starts from one
+    /// terminal. Without it, the part is started by hand (`somnav run CONFIG --host NAME`).
+    #[serde(default)]
+    pub ssh: Option<Spanned<String>>,
+    /// With `ssh`: the folder on that machine the part runs in (the config's path is taken
+    /// from there); default: the login's home.
+    #[serde(default)]
+    pub dir: Option<Spanned<String>>,
     /// The iceoryx2 config of this host's processes (its `global.prefix` / root path: two
     /// hosts simulated on one machine are two domains); default: iceoryx2's own lookup.
     #[serde(default)]
@@ -240,6 +250,7 @@ fn check_host<'a>(
             Some(h.runs.span().start),
         ));
     }
+    ssh_target::check_target(host, h)?;
     if let Some(k) = h
         .keys
         .as_ref()

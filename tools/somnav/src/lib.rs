@@ -24,6 +24,7 @@ pub mod placement;
 pub mod plan;
 pub mod progress;
 pub mod raw_info;
+pub mod remote;
 pub mod replay_config;
 pub mod run;
 pub mod start;

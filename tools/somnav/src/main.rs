@@ -41,6 +41,16 @@ fn main() -> ExitCode {
         Command::Layout { json: _ } => commands::layout(),
         Command::Raw { command } => commands::raw(command),
         Command::Keys { command } => commands::keys(command),
+        Command::Version { config } => match somnav::remote::version_line(config.as_deref()) {
+            Ok(line) => {
+                println!("{line}");
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("error: {e}");
+                ExitCode::from(2)
+            }
+        },
     }
 }
 

@@ -26,6 +26,12 @@ use std::time::{Duration, Instant};
 use swaps::serve_swaps;
 use watch::{paused, status, status_line, watch_stall};
 
+/// Leaves out the status line rewritten in place (`\r`): for a part started over ssh, whose
+/// output is read line by line.
+pub fn without_status_line() {
+    watch::STATUS_LINE.store(false, std::sync::atomic::Ordering::Relaxed);
+}
+
 /// How long the processes get to stop before they are killed.
 const GRACE: Duration = Duration::from_secs(2);
 

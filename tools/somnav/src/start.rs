@@ -7,7 +7,7 @@ use crate::cli::{FollowArg, PaceArg, RunOpts};
 use crate::graph_config::{self, BodyKind, GraphConfig};
 use crate::hosts::HostPart;
 use crate::launch::LaunchArgs;
-use crate::{plan, replay_config, run};
+use crate::{plan, remote, replay_config, run};
 use somnav_node::Role;
 use somnav_node::args::Viewer;
 use std::path::{Path, PathBuf};
@@ -16,7 +16,9 @@ use std::process::ExitCode;
 /// `somnav run CONFIG`: the graph from its config, supervised until --steps or a stop; 2 if
 /// it cannot start, 1 if the run failed.
 pub fn run_graph(config: PathBuf, opts: RunOpts) -> ExitCode {
-    let (out, resume) = (opts.out.clone(), opts.resume);
+    let (out, resume, remote, no_record) =
+        (opts.out.clone(), opts.resume, opts.remote, opts.no_record);
+    let runs_dir = opts.runs_dir.clone();
     let (args, cfg) = match prepare(config, opts) {
         Ok(p) => p,
         Err(e) => {
@@ -24,19 +26,95 @@ pub fn run_graph(config: PathBuf, opts: RunOpts) -> ExitCode {
             return ExitCode::from(2);
         }
     };
+    // Another host's launcher started this one over ssh: its output goes through a log.
+    let as_part = match args.part.as_ref().filter(|_| remote) {
+        Some(p) => {
+            match remote::AsPart::begin(&runs_dir.join(&args.graph).join(format!("{}.log", p.name)))
+            {
+                Ok(a) => {
+                    run::without_status_line();
+                    Some(a)
+                }
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return ExitCode::from(2);
+                }
+            }
+        }
+        None => None,
+    };
+    let code = claim_and_run(&args, &cfg, out.as_deref(), (resume, remote, no_record));
+    if let Some(a) = as_part {
+        a.end();
+    }
+    code
+}
+
+/// Claims what the run owns, starts the other hosts' parts that this launcher starts (over
+/// ssh: with the graph, seed, steps, and --resume and --no-record if given here), and runs
+/// this one.
+fn claim_and_run(
+    args: &LaunchArgs,
+    cfg: &GraphConfig,
+    out: Option<&Path>,
+    (resume, remote, no_record): (bool, bool, bool),
+) -> ExitCode {
+    // The other hosts this one starts answer with this build and config, before anything
+    // of the run is made.
+    if let Some(p) = args.part.as_ref().filter(|_| !remote)
+        && let Err(e) = remote::Remotes::check(&cfg.hosts, &p.name, &args.config)
+    {
+        eprintln!("error: {e}");
+        return ExitCode::from(2);
+    }
     // Held until the run ends: a second launcher with any of them is refused.
-    let _claims = match claim_all(&args, out.as_deref()) {
+    let _claims = match claim_all(args, out) {
         Ok(c) => c,
         Err(e) => {
             eprintln!("error: {e}");
             return ExitCode::from(2);
         }
     };
+    let mut parts = match args.part.as_ref().filter(|_| !remote) {
+        Some(p) => {
+            let mut theirs = vec![
+                "--graph".to_string(),
+                args.graph.clone(),
+                "--seed".into(),
+                args.seed.to_string(),
+            ];
+            if let Some(n) = args.last_step {
+                theirs.extend(["--steps".into(), n.to_string()]);
+            }
+            if resume {
+                theirs.push("--resume".into());
+            }
+            if no_record {
+                theirs.push("--no-record".into());
+            }
+            match remote::Remotes::start(&cfg.hosts, &p.name, &args.config, &theirs) {
+                Ok(r) => Some(r),
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return ExitCode::from(2);
+                }
+            }
+        }
+        None => None,
+    };
     if let Some(r) = &args.record {
         eprintln!("somnav: recording to {}", r.display());
     }
-    match run::run(&args, &cfg, out.as_deref(), resume) {
-        Ok(()) => ExitCode::SUCCESS,
+    let ran = run::run(args, cfg, out, resume);
+    let parts_ok = parts
+        .as_mut()
+        .is_none_or(|p| p.stop(!somnav_node::port::stop_requested()));
+    match ran {
+        Ok(()) if parts_ok => ExitCode::SUCCESS,
+        Ok(()) => {
+            eprintln!("error: a part of the graph on another host failed (its reason is above)");
+            ExitCode::from(1)
+        }
         Err(e) => {
             eprintln!("error: {e:#}");
             ExitCode::from(1)
@@ -298,12 +376,14 @@ fn host_part(
             "--host {h}: {} names no [hosts]; it runs on one machine, without --host",
             config.display()
         )),
-        (None, false) => Err(format!(
-            "{} runs on the hosts {}: say which this machine is with --host NAME",
+        (None, false) if remote::local_host(&cfg.hosts).is_none() => Err(format!(
+            "{} runs on the hosts {}: say which this machine is with --host NAME (or give \
+             the others `ssh = \"user@machine\"`: this machine is then the one without)",
             config.display(),
             cfg.hosts.keys().cloned().collect::<Vec<_>>().join(", ")
         )),
-        (Some(h), false) => {
+        (h, false) => {
+            let h = h.or(remote::local_host(&cfg.hosts)).unwrap_or_default();
             let part = HostPart::of(&cfg.hosts, h)?;
             cfg.host_keys(h, config).map_err(|e| e.to_string())?;
             let links = crate::hosts::insecure_links(&cfg.hosts, Some(h));

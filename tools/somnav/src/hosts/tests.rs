@@ -209,3 +209,42 @@ fn a_loopback_connector_where_no_host_listens_is_warned_of() {
         assert_eq!(warned(listen, connect), Vec::<String>::new());
     }
 }
+
+#[test]
+fn an_ssh_target_is_a_host_never_an_option_and_dir_needs_ssh() {
+    let table = |t: &str| -> HostSpec {
+        let h: BTreeMap<String, HostSpec> = toml::from_str(t).expect("a host table");
+        h["r"].clone()
+    };
+    for ok in [
+        "pi@robot.lab",
+        "robot",
+        "me@10.0.0.2",
+        "me@[::1]",
+        "lab_robot-2",
+    ] {
+        let h = table(&format!("[r]\nruns = [\"body\"]\nssh = \"{ok}\"\n"));
+        assert_eq!(ssh_target::check_target("r", &h), Ok(()), "{ok}");
+    }
+    for bad in [
+        "",
+        "-oProxyCommand=sh",
+        "pi@robot;reboot",
+        "pi robot",
+        "pi@$(id)",
+    ] {
+        let h = table(&format!("[r]\nruns = [\"body\"]\nssh = {bad:?}\n"));
+        let (e, at) = ssh_target::check_target("r", &h).unwrap_err();
+        assert!(e.starts_with("hosts.r.ssh = "), "{e}");
+        assert_eq!(at, Some(26), "{bad}");
+    }
+    let h = table("[r]\nruns = [\"body\"]\ndir = \"/srv\"\n");
+    let (e, _) = ssh_target::check_target("r", &h).unwrap_err();
+    assert!(e.contains("the host has no ssh"), "{e}");
+    let h = table("[r]\nruns = [\"body\"]\nssh = \"r\"\ndir = \"-x\"\n");
+    let (e, _) = ssh_target::check_target("r", &h).unwrap_err();
+    assert!(
+        e.starts_with("hosts.r.dir = \"-x\": not a folder path"),
+        "{e}"
+    );
+}

@@ -135,8 +135,16 @@ pub(super) fn watch_stall(
     }
 }
 
+/// Whether this launcher writes [`status_line`]: not as another host's part, whose output
+/// goes line by line to the launcher that started it.
+pub(super) static STATUS_LINE: std::sync::atomic::AtomicBool =
+    std::sync::atomic::AtomicBool::new(true);
+
 /// The terminal's status line, rewritten in place twice a second.
 pub(super) fn status_line(st: &GraphStatus, slots: &[Slot]) {
+    if !STATUS_LINE.load(std::sync::atomic::Ordering::Relaxed) {
+        return;
+    }
     let restarts: u32 = slots.iter().map(|s| s.supervisor.total).sum();
     eprint!(
         "\rstep {:>8}  {:>7.0} steps/s  collisions/100 {:5.2}  reward {:+.3}  map {:>3}  restarts {restarts}  gaps {}   ",
