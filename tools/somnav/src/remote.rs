@@ -19,8 +19,8 @@ use std::time::{Duration, Instant};
 const OWN_END: Duration = Duration::from_secs(10);
 
 /// How long a part asked to stop gets before its ssh is killed (it takes ~1 s: its processes
-/// finish their step, its logger closes the recording).
-const STOP: Duration = Duration::from_secs(5);
+/// finish their step, its logger closes the recording; a loaded machine takes longer).
+const STOP: Duration = Duration::from_secs(10);
 
 /// The host this machine is when `--host` is not given: the only one without `ssh` (the
 /// others are started from it), if there is exactly one.
