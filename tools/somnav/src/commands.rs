@@ -56,6 +56,14 @@ pub fn check(config: &Path) -> ExitCode {
             eprintln!("{w}");
         }
         println!("{}: ok ({})", config.display(), host_parts(&cfg).join("; "));
+        let files = cfg.hosts_with_files_elsewhere();
+        if !files.is_empty() {
+            println!(
+                "  the zenoh_config / iceoryx2_config of {} are not on this machine: `somnav run \
+                 --host` checks them where each runs",
+                files.join(", ")
+            );
+        }
         if !elsewhere.is_empty() {
             println!(
                 "  the keys of {} are not on this machine: `somnav run --host` checks them \

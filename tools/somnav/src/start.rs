@@ -385,6 +385,7 @@ fn host_part(
         (h, false) => {
             let h = h.or(remote::local_host(&cfg.hosts)).unwrap_or_default();
             let part = HostPart::of(&cfg.hosts, h)?;
+            cfg.host_files_here(h, config).map_err(|e| e.to_string())?;
             cfg.host_keys(h, config).map_err(|e| e.to_string())?;
             let links = crate::hosts::insecure_links(&cfg.hosts, Some(h));
             for w in links

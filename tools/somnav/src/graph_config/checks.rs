@@ -142,50 +142,39 @@ impl GraphConfig {
         self.world = resolve(&self.world, path);
     }
 
-    /// The files a host table names: each a config file that can be read (a Zenoh config:
-    /// regular, at most 1 MiB, not empty; the bridge reads its JSON5) and an iceoryx2 config
-    /// that iceoryx2 takes; a fault is reported at the host's table.
+    /// The files the host tables name that are on this machine: each a config file that can
+    /// be read (a Zenoh config: regular, at most 1 MiB, not empty; the bridge reads its JSON5)
+    /// and an iceoryx2 config that iceoryx2 takes; a fault is reported at the host's table.
+    /// A file that is not here is another machine's: `somnav run --host` checks its host's
+    /// ([`GraphConfig::host_files_here`]).
     pub(super) fn check_host_files(&self, src: &str, path: &Path) -> Result<(), FileError> {
         for (host, h) in &self.hosts {
-            let at = |message: String| FileError {
-                path: path.to_path_buf(),
-                line: Some(line_of(src, h.runs.span().start)),
-                message,
-            };
-            if let Some(z) = &h.zenoh_config {
-                let text = limits::read_text(z, "Zenoh config", "name a Zenoh json5 file")
-                    .map_err(|e| at(format!("hosts.{host}.zenoh_config: {e}")))?;
-                if text.trim().is_empty() {
-                    return Err(at(format!(
-                        "hosts.{host}.zenoh_config: {} is empty; a Zenoh config is a json5 \
-                         object ({{ ... }})",
-                        z.display()
-                    )));
-                }
-            }
-            if let Some(k) = h.keys.as_ref().map(|k| k.get_ref())
-                && k.exists()
-                && !k.is_dir()
-            {
-                return Err(at(format!(
-                    "hosts.{host}.keys: {} is no folder; name the folder `somnav keys init \
-                     DIR --hosts …` made",
-                    k.display()
-                )));
-            }
-            if let Some(i) = &h.iceoryx2_config {
-                limits::read_text(i, "iceoryx2 config", "name an iceoryx2 TOML file")
-                    .map_err(|e| at(format!("hosts.{host}.iceoryx2_config: {e}")))?;
-                if let Some(why) = somnav_node::port::iceoryx2_config_fault(i) {
-                    return Err(at(format!(
-                        "hosts.{host}.iceoryx2_config: iceoryx2 cannot use {} ({why}); fix \
-                         the file (see iceoryx2's config/iceoryx2.toml)",
-                        i.display()
-                    )));
-                }
-            }
+            check_files_of(host, h, src, path, false)?;
         }
         Ok(())
+    }
+
+    /// The files host `host`'s table names, each of which must be on this machine: the
+    /// host `somnav run --host` runs.
+    pub fn host_files_here(&self, host: &str, path: &Path) -> Result<(), FileError> {
+        match self.hosts.get(host) {
+            Some(h) => check_files_of(host, h, &self.source, path, true),
+            None => Ok(()),
+        }
+    }
+
+    /// The hosts some of whose files (zenoh_config, iceoryx2_config) are not on this machine.
+    pub fn hosts_with_files_elsewhere(&self) -> Vec<&str> {
+        self.hosts
+            .iter()
+            .filter(|(_, h)| {
+                [&h.zenoh_config, &h.iceoryx2_config]
+                    .into_iter()
+                    .flatten()
+                    .any(|f| !here(f))
+            })
+            .map(|(n, _)| n.as_str())
+            .collect()
     }
 
     /// The keys of `host` (`[hosts.<host>] keys`), checked where that host runs: its folder
@@ -211,7 +200,8 @@ impl GraphConfig {
     /// the other readers of a config do not.
     pub fn check_zenoh_configs(&self, path: &Path) -> Result<(), FileError> {
         for (host, h) in &self.hosts {
-            let Some(file) = &h.zenoh_config else {
+            // Another machine's file is read there, at `somnav run --host`.
+            let Some(file) = h.zenoh_config.as_ref().filter(|f| here(f)) else {
                 continue;
             };
             let at = |message: String| FileError {
@@ -296,4 +286,59 @@ impl GraphConfig {
         Body::new(world, self.robot.clone(), 0).map_err(at_world)?;
         Ok(())
     }
+}
+
+/// Whether `file` is on this machine (a dangling link counts as here: it is refused as such).
+fn here(file: &Path) -> bool {
+    std::fs::symlink_metadata(file).is_ok()
+}
+
+/// Checks the files host `host`'s table `h` names; one not on this machine is refused if
+/// `strict`, else left to that host's launcher.
+fn check_files_of(
+    host: &str,
+    h: &crate::hosts::HostSpec,
+    src: &str,
+    path: &Path,
+    strict: bool,
+) -> Result<(), FileError> {
+    let present = |f: &Path| strict || here(f);
+    let at = |message: String| FileError {
+        path: path.to_path_buf(),
+        line: Some(line_of(src, h.runs.span().start)),
+        message,
+    };
+    if let Some(z) = h.zenoh_config.as_ref().filter(|z| present(z)) {
+        let text = limits::read_text(z, "Zenoh config", "name a Zenoh json5 file")
+            .map_err(|e| at(format!("hosts.{host}.zenoh_config: {e}")))?;
+        if text.trim().is_empty() {
+            return Err(at(format!(
+                "hosts.{host}.zenoh_config: {} is empty; a Zenoh config is a json5 \
+                 object ({{ ... }})",
+                z.display()
+            )));
+        }
+    }
+    if let Some(k) = h.keys.as_ref().map(|k| k.get_ref())
+        && k.exists()
+        && !k.is_dir()
+    {
+        return Err(at(format!(
+            "hosts.{host}.keys: {} is no folder; name the folder `somnav keys init \
+             DIR --hosts …` made",
+            k.display()
+        )));
+    }
+    if let Some(i) = h.iceoryx2_config.as_ref().filter(|i| present(i)) {
+        limits::read_text(i, "iceoryx2 config", "name an iceoryx2 TOML file")
+            .map_err(|e| at(format!("hosts.{host}.iceoryx2_config: {e}")))?;
+        if let Some(why) = somnav_node::port::iceoryx2_config_fault(i) {
+            return Err(at(format!(
+                "hosts.{host}.iceoryx2_config: iceoryx2 cannot use {} ({why}); fix \
+                 the file (see iceoryx2's config/iceoryx2.toml)",
+                i.display()
+            )));
+        }
+    }
+    Ok(())
 }

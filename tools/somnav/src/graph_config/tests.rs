@@ -27,6 +27,31 @@ fn the_two_hosts_config_splits_the_khepera_graph_on_loopback() {
 }
 
 #[test]
+fn another_hosts_files_are_checked_on_its_machine_and_this_ones_here() {
+    let world = root().join("config/worlds/world1.toml");
+    let src = format!(
+        "world = {:?}\nname = \"lab\"\n[hosts.robot]\nruns = [\"body\", \"motor\"]\n\
+         listen = [\"tcp/127.0.0.1:17447\"]\n[hosts.learner]\n\
+         runs = [\"sensory-map\", \"q-learner\"]\nconnect = [\"tcp/127.0.0.1:17447\"]\n\
+         iceoryx2_config = \"/nonexistent/learner-iceoryx2.toml\"\n",
+        world.display().to_string()
+    );
+    let path = Path::new("lab.toml");
+    // On the robot's machine the learner's file is not there: the config is fine here.
+    let c = GraphConfig::from_text(&src, path).unwrap();
+    assert_eq!(c.hosts_with_files_elsewhere(), ["learner"]);
+    assert_eq!(c.host_files_here("robot", path), Ok(()));
+    // The learner's launcher (`--host learner`) needs it on its machine, at its table's line.
+    let e = c.host_files_here("learner", path).unwrap_err();
+    assert_eq!(e.line, Some(7), "{e}");
+    assert!(
+        e.message.starts_with("hosts.learner.iceoryx2_config: ")
+            && e.message.contains("learner-iceoryx2.toml"),
+        "{e}"
+    );
+}
+
+#[test]
 fn the_khepera_graph_config_loads_and_its_table_is_checked() {
     let c = GraphConfig::load(&root().join("config/khepera.toml")).unwrap();
     assert_eq!(c.body, BodyKind::Khepera);
