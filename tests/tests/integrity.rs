@@ -730,3 +730,59 @@ fn processes_blocked_on_a_full_pipe_when_their_launcher_dies_exit_within_the_clo
         "{nodes:?} {services:?}"
     );
 }
+
+#[test]
+fn a_logger_stopped_to_the_end_is_said_to_leave_the_recordings_last_steps_out() {
+    let dir = scratch("logger-stopped");
+    let graph = graph_name("lstop");
+    let pause = Pause::new(&dir, 1000);
+    let rrd = dir.join("run.rrd");
+    let mut args: Vec<std::ffi::OsString> = vec!["--record".into(), rrd.clone().into()];
+    args.extend(pause.args());
+    let mut cmd = somnav();
+    cmd.args(["run", "config/sim.toml", "--seed", "7", "--graph", &graph])
+        .args(["--steps", "3000", "--out"])
+        .arg(&dir)
+        .arg("--state-dir")
+        .arg(dir.join("state"))
+        .args(&args)
+        // The logger gets 3 s to close: SIGSTOPped, it is killed then.
+        .env(somnav_node::port::CLOSE_GRACE_ENV, "3");
+    let run = somnav_tests::Launched::start(&mut cmd);
+    pause.reached(&graph);
+    let logger = pids_of(&graph, Some("logger"));
+    assert_eq!(logger.len(), 1, "{logger:?}");
+    // Stopped at step 1000, and never let go: the run goes on to step 3000 without it.
+    signal(logger[0], libc::SIGSTOP);
+    pause.release();
+    let (status, err) = run.wait_within(somnav_tests::RUN_LIMIT);
+    assert!(
+        !status.success(),
+        "a recording that lost its end is a failure: {err}"
+    );
+    // The logger's count stands at the step it was stopped at, and the warning names exactly
+    // the frames the recording lacks: from the next step to the last frame, 3001.
+    let last: u64 = err
+        .split("the recording ends at step ")
+        .nth(1)
+        .and_then(|r| r.split(':').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no warning of the recording's end: {}", tail(&err)));
+    assert!((1000..=1001).contains(&last), "{}", tail(&err));
+    assert!(
+        err.contains(&format!(
+            "the frames of steps {}..=3001 are not in it",
+            last + 1
+        )),
+        "{}",
+        tail(&err)
+    );
+    assert!(
+        err.contains("logger did not stop in time and was killed"),
+        "{}",
+        tail(&err)
+    );
+    // The learning was not the logger's: every step is in the metrics.
+    let t = Table::parse(&std::fs::read_to_string(dir.join("metrics.csv")).unwrap());
+    t.assert_covers(1, 3000);
+}
