@@ -393,16 +393,26 @@ pub fn run_config_to(
 
 /// The number after `key` in `somnav status --graph graph` (0 before the graph answers).
 pub fn status_number(graph: &str, key: &str) -> u64 {
+    status_numbers(graph, &[key])[0]
+}
+
+/// The number after each of `keys` in one `somnav status --graph graph` (each status
+/// listens 1.2 s; 0 before the graph answers).
+pub fn status_numbers(graph: &str, keys: &[&str]) -> Vec<u64> {
     let out = somnav()
         .args(["status", "--graph", graph])
         .output()
         .expect("run somnav status");
-    String::from_utf8_lossy(&out.stdout)
-        .split(key)
-        .nth(1)
-        .and_then(|r| r.split_whitespace().next())
-        .and_then(|n| n.parse().ok())
-        .unwrap_or(0)
+    let text = String::from_utf8_lossy(&out.stdout);
+    keys.iter()
+        .map(|key| {
+            text.split(key)
+                .nth(1)
+                .and_then(|r| r.split_whitespace().next())
+                .and_then(|n| n.parse().ok())
+                .unwrap_or(0)
+        })
+        .collect()
 }
 
 /// Polls `ready` every `every` until it holds; panics with `what` after `limit`.

@@ -3,9 +3,9 @@
 
 use somnav_node::payload::stamp_now;
 use somnav_tests::{
-    Launched, RUN_LIMIT, compare_metrics, config_with, frame_times, graph_name, pids_of, quantile,
-    rerun_rrd, rerun_venv, root, rrd_script, run_config_to, scratch, signal, somnav, step_times,
-    wait_until,
+    Launched, Pause, RUN_LIMIT, compare_metrics, config_with, frame_times, graph_name, pids_of,
+    quantile, rerun_rrd, rerun_venv, root, rrd_script, run_config_to, scratch, signal, somnav,
+    step_times, wait_until,
 };
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -121,9 +121,12 @@ fn the_recording_passes_the_stock_rerun_tools_and_holds_the_csv_metrics() {
     }
 }
 
-/// The logger's steps as `somnav status` reports them (0 before the first report).
-fn logger_steps(graph: &str) -> u64 {
-    somnav_tests::status_number(graph, "logger: ")
+/// The last step the logger got to, recorded or missed, as `somnav status` reports it (0
+/// before the first report).
+fn logger_last(graph: &str) -> u64 {
+    somnav_tests::status_numbers(graph, &["logger: ", "recorded, "])
+        .iter()
+        .sum()
 }
 
 /// The steps of the robot poses a recording segment holds, in recorded order.
@@ -139,13 +142,16 @@ fn a_logger_killed_twice_goes_on_in_segments_that_hold_every_step_but_the_gaps()
     let dir = scratch("kill-logger");
     let rrd = dir.join("run.rrd");
     let graph = graph_name("killlog");
-    // Realtime at 400 steps/s, so the kills fall mid-run.
+    // Realtime at 400 steps/s, so the logger keeps up; held at each kill until the next
+    // logger reads the graph, so each segment gets its frames however slow its start.
     let cfg = config_with(&dir, "mode = \"realtime\"\nrate_hz = 400.0", "");
+    let pauses = [Pause::new(&dir, 1000), Pause::new(&dir, 2500)];
     let child = Launched::start(
         somnav()
             .arg("run")
             .arg(&cfg)
-            .args(["--steps", "5000", "--seed", "6", "--graph", &graph])
+            .args(["--steps", "3500", "--seed", "6", "--graph", &graph])
+            .args(pauses.iter().flat_map(Pause::args))
             .arg("--out")
             .arg(&dir)
             .arg("--record")
@@ -153,18 +159,25 @@ fn a_logger_killed_twice_goes_on_in_segments_that_hold_every_step_but_the_gaps()
             .arg("--state-dir")
             .arg(dir.join("state")),
     );
-    for at in [1000, 2500] {
-        wait_until("the logger never got there", secs(60), ms(50), || {
-            logger_steps(&graph) >= at
-        });
+    for (n, pause) in pauses.iter().enumerate() {
+        pause.reached(&graph);
+        wait_until(
+            "the logger never got to the pause",
+            secs(60),
+            ms(20),
+            || logger_last(&graph) >= pause.at,
+        );
         let pids = pids_of(&graph, Some("logger"));
         assert_eq!(pids.len(), 1, "{pids:?}");
         signal(pids[0], libc::SIGKILL);
-        // The restarted logger is up again before the next kill.
-        wait_until("no new logger", secs(30), ms(20), || {
-            let now = pids_of(&graph, Some("logger"));
-            now.len() == 1 && now[0] != pids[0]
+        // The restarted logger reads the graph before it goes on.
+        wait_until("no new logger", secs(60), ms(20), || {
+            let said = child.stderr_so_far();
+            said.matches("somnav-logger: restarted: recording into")
+                .count()
+                > n
         });
+        pause.release();
     }
     let (status, err) = child.wait_within(RUN_LIMIT);
     assert!(status.success(), "{status}: {err}");
@@ -211,7 +224,7 @@ fn a_logger_killed_twice_goes_on_in_segments_that_hold_every_step_but_the_gaps()
         assert_eq!(a, next, "step {next} is in no segment and no gap");
         next = b + 1;
     }
-    assert!(next > 5000, "the segments end at step {}", next - 1);
+    assert!(next > 3500, "the segments end at step {}", next - 1);
     // The launcher's counts are the files': frames recorded plus missed are every step.
     let counts = err
         .split("the logger recorded the frames of ")
@@ -304,7 +317,7 @@ fn spawn_starts_its_own_loopback_viewer_beside_a_squatter_and_closes_it_with_the
             .env("XDG_RUNTIME_DIR", &dir),
     );
     wait_until("no logger steps", secs(60), ms(50), || {
-        logger_steps(&graph) >= 500
+        logger_last(&graph) >= 500
     });
     let viewer = somnav_node::viewer::SpawnedViewer::load(&state).expect("the viewer's record");
     let port: u16 = viewer

@@ -53,12 +53,12 @@ pub struct NodePlan {
     /// A body's last step (`somnav run --steps`): it executes the command of this step and
     /// no later one, so nothing moves, learns or is recorded past the run's end.
     pub last_step: Option<u64>,
-    /// A body's pause (`somnav run --pause-at STEP --pause-until FILE`): it executes no
-    /// command after this step's until the file exists, so a script or a test can act on a
-    /// lockstep graph at a known step however fast the graph runs.
-    pub pause_at: Option<u64>,
-    /// The file whose existence ends the pause.
-    pub pause_until: Option<PathBuf>,
+    /// A body's pauses (`somnav run --pause-at STEP --pause-until FILE`, repeatable), each a
+    /// step and the file whose existence ends it: it executes no command after that step's
+    /// until the file exists, so a script or a test can act on a lockstep graph at known
+    /// steps however fast the graph runs.
+    #[serde(default)]
+    pub pauses: Vec<(u64, PathBuf)>,
     /// Its parameters: the graph config's top-level keys it reads, as JSON.
     #[serde(default)]
     pub params: serde_json::Map<String, serde_json::Value>,
@@ -118,8 +118,7 @@ impl NodePlan {
             outputs: Vec::new(),
             first_step: 1,
             last_step: None,
-            pause_at: None,
-            pause_until: None,
+            pauses: Vec::new(),
             params: serde_json::Map::new(),
             config_text: None,
             record: None,
@@ -150,12 +149,16 @@ impl NodePlan {
         })
     }
 
-    /// The body's pause, if it has one: the step it holds at and the file that releases it.
-    pub fn pause(&self) -> Option<crate::pacing::Pause> {
-        Some(crate::pacing::Pause::new(
-            self.pause_at?,
-            self.pause_until.clone()?,
-        ))
+    /// The body's pauses, in step order: the step each holds at and the file that releases it.
+    pub fn pauses(&self) -> Vec<crate::pacing::Pause> {
+        let mut p: Vec<_> = self
+            .pauses
+            .iter()
+            .cloned()
+            .map(|(at, f)| crate::pacing::Pause::new(at, f))
+            .collect();
+        p.sort_by_key(|p| p.at());
+        p
     }
 }
 
@@ -254,11 +257,11 @@ mod tests {
         a.readers = 3;
         a.first_step = 6400;
         a.last_step = Some(9000);
-        a.pause_at = Some(2000);
-        a.pause_until = Some("runs/g1/go".into());
+        a.pauses = vec![(2000, "runs/g1/go".into()), (500, "runs/g1/go-500".into())];
         a.params.insert("seed".into(), 7.into());
         assert_eq!(NodePlan::parse(&a.to_json()), Ok(a.clone()));
-        assert_eq!(a.pause().map(|p| p.at()), Some(2000));
+        let at: Vec<u64> = a.pauses().iter().map(|p| p.at()).collect();
+        assert_eq!(at, [500, 2000]);
         // And through the environment, as a process gets it.
         let parsed = ProcessArgs::try_parse_from(["somnav-sim", "--plan", &a.to_json()]).unwrap();
         assert_eq!(parsed.node, a);

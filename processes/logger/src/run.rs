@@ -188,31 +188,26 @@ pub fn main() -> ExitCode {
                 (p.clone(), b.last.clone(), last.map_or(1, |l| l + 1))
             })
         });
-        let mut gap_reported = continued.is_none();
+        // Said once its readers are open: every frame from now on is in the new segment.
+        if let Some((seg, prev, from)) = &continued {
+            eprintln!(
+                "somnav-logger: restarted: recording into {} from the next frame; {} ends \
+                 before step {from}",
+                seg.display(),
+                prev.display()
+            );
+        }
+        let gap_reported = std::cell::Cell::new(continued.is_none());
         let mut last_stats = Instant::now();
-        let mut drain = |log: &mut Logger| -> Result<(), ProcessError> {
+        let drain = |log: &mut Logger| -> Result<(), ProcessError> {
             while let Some(f) = frames.try_recv()? {
                 log.frame(&f);
             }
             if let (false, Some((seg, prev, from)), Some(first)) =
-                (gap_reported, &continued, log.first_step())
+                (gap_reported.get(), &continued, log.first_step())
             {
-                gap_reported = true;
-                let text = if first > *from {
-                    format!(
-                        "the logger restarted: steps {from}..={} are in no recording; {} ends \
-                     before them, {} goes on from step {first}",
-                        first - 1,
-                        prev.display(),
-                        seg.display()
-                    )
-                } else {
-                    format!(
-                        "the logger restarted: {} goes on from step {first}, where {} ends",
-                        seg.display(),
-                        prev.display()
-                    )
-                };
+                gap_reported.set(true);
+                let text = segment::restart_note(seg, prev, *from, Some(first));
                 eprintln!("somnav-logger: {text}");
                 log.note(first, &text).map_err(runtime)?;
             }
@@ -248,6 +243,12 @@ pub fn main() -> ExitCode {
         }
         drain(&mut log)?;
         let st = log.stats();
+        // A restart no frame followed: its steps are marked missing all the same.
+        if let (false, Some((seg, prev, from))) = (gap_reported.get(), &continued) {
+            let text = segment::restart_note(seg, prev, *from, None);
+            eprintln!("somnav-logger: {text}");
+            log.note(st.last_step, &text).map_err(runtime)?;
+        }
         // What never came is marked where it would be, in the recording itself.
         let (missing, copies) = log.events_missing();
         for m in &missing {

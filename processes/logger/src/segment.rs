@@ -43,9 +43,49 @@ pub fn all(base: &Path) -> Vec<PathBuf> {
         .collect()
 }
 
+/// What a restarted logger records of its start, so the recording says where it goes on:
+/// segment `seg` follows `prev`, which ends before step `from`; `first` is the first step
+/// it got (none: no frame came before it stopped, and every step from `from` is missing).
+pub fn restart_note(seg: &Path, prev: &Path, from: u64, first: Option<u64>) -> String {
+    let (seg, prev) = (seg.display(), prev.display());
+    match first {
+        Some(first) if first > from => format!(
+            "the logger restarted: steps {from}..={} are in no recording; {prev} ends before \
+             them, {seg} goes on from step {first}",
+            first - 1
+        ),
+        Some(first) => {
+            format!("the logger restarted: {seg} goes on from step {first}, where {prev} ends")
+        }
+        None => format!(
+            "the logger restarted: no frame came before it stopped: the steps from {from} on \
+             are in no recording; {prev} ends before them, {seg} holds none"
+        ),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_restart_says_where_its_segment_goes_on_and_what_is_in_none() {
+        let (seg, prev) = (Path::new("run.2.rrd"), Path::new("run.1.rrd"));
+        assert_eq!(
+            restart_note(seg, prev, 2502, Some(2600)),
+            "the logger restarted: steps 2502..=2599 are in no recording; run.1.rrd ends \
+             before them, run.2.rrd goes on from step 2600"
+        );
+        assert_eq!(
+            restart_note(seg, prev, 2502, Some(2502)),
+            "the logger restarted: run.2.rrd goes on from step 2502, where run.1.rrd ends"
+        );
+        assert_eq!(
+            restart_note(seg, prev, 2502, None),
+            "the logger restarted: no frame came before it stopped: the steps from 2502 on \
+             are in no recording; run.1.rrd ends before them, run.2.rrd holds none"
+        );
+    }
 
     #[test]
     fn segments_are_numbered_beside_the_first() {

@@ -42,8 +42,8 @@ pub struct Sim {
     journal: Option<Journal>,
     /// The run's last step (`--last-step`): no command after it moves the body.
     last_step: Option<u64>,
-    /// The run's pause (`--pause-at`), and the command it keeps waiting.
-    pause: Option<Pause>,
+    /// The run's pauses (`--pause-at`), and the command they keep waiting.
+    pauses: Vec<Pause>,
     waiting: Option<WheelCommand>,
 }
 
@@ -67,15 +67,20 @@ impl Sim {
             events,
             journal: None,
             last_step: None,
-            pause: None,
+            pauses: Vec::new(),
             waiting: None,
         }
     }
 
-    /// Holds the command of the pause's step and later ones until the pause ends.
-    pub fn paused(mut self, pause: Option<Pause>) -> Sim {
-        self.pause = pause;
+    /// Holds the command after each pause's step and later ones until that pause ends.
+    pub fn paused(mut self, pauses: Vec<Pause>) -> Sim {
+        self.pauses = pauses;
         self
+    }
+
+    /// Whether a pause keeps the command of `step` waiting.
+    fn held(&mut self, step: u64) -> bool {
+        self.pauses.iter_mut().any(|p| p.holds(step))
     }
 
     /// Executes `cmd`, the command of the shown step: the next step's frame.
@@ -167,7 +172,7 @@ impl Task for Sim {
             ctx.events()?,
         )
         .until(ctx.args.last_step)
-        .paused(ctx.args.pause());
+        .paused(ctx.args.pauses());
         // No state folder (a process started by hand): nothing to go on from after a restart.
         let Some(dir) = &ctx.args.state_dir else {
             return Ok(sim);
@@ -194,7 +199,7 @@ impl Task for Sim {
         if cmd.stop.is_yes() || cmd.step != self.step || self.ended() {
             return None;
         }
-        if self.pause.as_mut().is_some_and(|p| p.holds(cmd.step)) {
+        if self.held(cmd.step) {
             self.waiting = Some(*cmd);
             return None;
         }
@@ -207,7 +212,7 @@ impl Task for Sim {
         }
         if let Some(cmd) = self.waiting {
             // Paused: the command came, so the frame is not sent again.
-            if self.pause.as_mut().is_some_and(|p| p.holds(cmd.step)) {
+            if self.held(cmd.step) {
                 return None;
             }
             self.waiting = None;
@@ -345,7 +350,10 @@ mod tests {
         std::fs::create_dir_all(&dir).unwrap();
         let go = dir.join("go");
         let _ = std::fs::remove_file(&go);
-        let mut s = sim(Mode::Lockstep).paused(Some(Pause::new(1, go.clone())));
+        let go_3 = dir.join("go-3");
+        let _ = std::fs::remove_file(&go_3);
+        let pauses = vec![Pause::new(1, go.clone()), Pause::new(3, go_3.clone())];
+        let mut s = sim(Mode::Lockstep).paused(pauses);
         s.start(t0).unwrap();
         assert_eq!(s.process(&cmd(1, 2), t0).unwrap().step, 2);
         // Step 1 complete: the command of step 2 waits, and the frame of step 2 is not sent
@@ -358,6 +366,11 @@ mod tests {
         assert_eq!(s.idle(t0 + ms(1005)).unwrap().step, 3);
         assert_eq!(s.idle_every(), somnav_node::task::IDLE);
         assert_eq!(s.process(&cmd(3, 2), t0).unwrap().step, 4);
+        // The second pause holds after step 3 until its own file exists.
+        assert_eq!(s.process(&cmd(4, 2), t0), None);
+        assert_eq!(s.idle(t0 + ms(2000)), None);
+        std::fs::write(&go_3, "").unwrap();
+        assert_eq!(s.idle(t0 + ms(2005)).unwrap().step, 5);
         assert!(s.events.kept().is_empty());
         std::fs::remove_dir_all(&dir).unwrap();
     }

@@ -169,12 +169,13 @@ pub struct RunOpts {
     pub remote: bool,
     /// Hold the graph once this step is complete: the simulator executes no command after
     /// this step's until the file of --pause-until exists (for a script or a test that acts
-    /// on a lockstep graph at a known step, however fast it runs).
+    /// on a lockstep graph at a known step, however fast it runs). Repeat the pair for more
+    /// pauses; the n-th --pause-until releases the n-th --pause-at.
     #[arg(long, requires = "pause_until")]
-    pub pause_at: Option<u64>,
-    /// The file whose existence ends the pause of --pause-at.
+    pub pause_at: Vec<u64>,
+    /// The file whose existence ends the pause of the --pause-at given with it.
     #[arg(long, requires = "pause_at")]
-    pub pause_until: Option<PathBuf>,
+    pub pause_until: Vec<PathBuf>,
 }
 
 /// `somnav replay --follow`.

@@ -202,7 +202,7 @@ fn graph_args(config: &Path, cfg: &GraphConfig, logger: bool) -> LaunchArgs {
         viewer: None,
         raw: cfg.record.raw.as_ref().map(|r| r.get_ref().clone()),
         last_step: None,
-        pause: None,
+        pause: Vec::new(),
         part: None,
         externals: cfg.externals(),
         progress: true,

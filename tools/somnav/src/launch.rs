@@ -150,7 +150,7 @@ mod tests {
             viewer: None,
             raw: None,
             last_step: None,
-            pause: None,
+            pause: Vec::new(),
             part: None,
             externals: BTreeMap::new(),
             affinity: Affinity::Any,

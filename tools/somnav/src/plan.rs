@@ -90,9 +90,9 @@ pub struct LaunchArgs {
     pub raw: Option<PathBuf>,
     /// The run's last graph step (`--steps`), passed to the body.
     pub last_step: Option<u64>,
-    /// The run's pause (`--pause-at STEP --pause-until FILE`), passed to the body (the
-    /// simulator): the step it holds at and the file that releases it.
-    pub pause: Option<(u64, PathBuf)>,
+    /// The run's pauses (`--pause-at STEP --pause-until FILE`, repeatable), in step order,
+    /// passed to the body (the simulator): the step each holds at and the file that releases it.
+    pub pause: Vec<(u64, PathBuf)>,
     /// This host's part, for a graph on several hosts (`None`: all of it runs here).
     pub part: Option<HostPart>,
     /// The programs of the user's, by name: the roles they play (`[processes.<name>]
@@ -210,8 +210,7 @@ impl LaunchArgs {
             outputs,
             first_step,
             last_step: self.last_step.filter(|_| body),
-            pause_at: self.pause.as_ref().filter(|_| body).map(|p| p.0),
-            pause_until: self.pause.as_ref().filter(|_| body).map(|p| p.1.clone()),
+            pauses: if body { self.pause.clone() } else { Vec::new() },
             params,
             config_text: (role == Role::Recorder).then(|| self.source.clone()),
             record: match role {

@@ -252,7 +252,7 @@ struct Running<'a> {
     started: Instant,
     last_status: Instant,
     stall: StallWatch,
-    pause_said: bool,
+    pause_said: u64,
 }
 
 impl<'a> Running<'a> {
@@ -321,7 +321,7 @@ impl<'a> Running<'a> {
             started,
             last_status: started,
             stall: StallWatch::new(Duration::from_secs_f64(cfg.stall_warn_s), started),
-            pause_said: false,
+            pause_said: 0,
         })
     }
 

@@ -217,9 +217,10 @@ fn prepare(config: PathBuf, opts: RunOpts) -> Result<(LaunchArgs, GraphConfig), 
     somnav_node::port::domain().map_err(|e| e.to_string())?;
     let tables = plan::tables(&cfg.source, &config).map_err(|e| e.to_string())?;
     let raw = raw_here(&opts, &cfg, part.as_ref())?;
-    let pause = opts.pause_at.zip(opts.pause_until);
-    if let Some((at, _)) = &pause {
-        pausable(&cfg, part.as_ref(), *at, opts.steps).map_err(|e| format!("--pause-at: {e}"))?;
+    let pause = pauses(opts.pause_at, opts.pause_until)?;
+    for (at, _) in &pause {
+        pausable(&cfg, part.as_ref(), *at, opts.steps)
+            .map_err(|e| format!("--pause-at {at}: {e}"))?;
     }
     let args = LaunchArgs {
         raw,
@@ -336,6 +337,27 @@ fn warn_if_not_as_recorded(cfg: &GraphConfig, config: &Path) {
     }
 }
 
+/// The run's pauses, each `--pause-at` with the `--pause-until` given in the same place, in
+/// step order; refused when the two counts differ or two pauses share a step.
+fn pauses(at: Vec<u64>, until: Vec<PathBuf>) -> Result<Vec<(u64, PathBuf)>, String> {
+    if at.len() != until.len() {
+        return Err(format!(
+            "{} --pause-at but {} --pause-until: give each pause its step and its file",
+            at.len(),
+            until.len()
+        ));
+    }
+    let mut p: Vec<_> = at.into_iter().zip(until).collect();
+    p.sort_by_key(|(s, _)| *s);
+    if let Some(w) = p.windows(2).find(|w| w[0].0 == w[1].0) {
+        return Err(format!(
+            "--pause-at {} is given twice; one pause per step",
+            w[0].0
+        ));
+    }
+    Ok(p)
+}
+
 /// Why this graph cannot pause at step `at`: the pause holds our simulator, run here.
 fn pausable(
     cfg: &GraphConfig,
@@ -443,5 +465,16 @@ mod tests {
             "{a}"
         );
         assert_eq!(graph_config::graph_name(&a), Ok(()));
+    }
+
+    #[test]
+    fn pauses_pair_each_step_with_its_file_in_step_order() {
+        let p = pauses(vec![2500, 1000], vec!["b".into(), "a".into()]).unwrap();
+        assert_eq!(p, [(1000, "a".into()), (2500, "b".into())]);
+        assert_eq!(pauses(vec![], vec![]), Ok(vec![]));
+        let e = pauses(vec![1000, 2500], vec!["a".into()]).unwrap_err();
+        assert!(e.contains("2 --pause-at but 1 --pause-until"), "{e}");
+        let e = pauses(vec![1000, 1000], vec!["a".into(), "b".into()]).unwrap_err();
+        assert!(e.contains("--pause-at 1000 is given twice"), "{e}");
     }
 }

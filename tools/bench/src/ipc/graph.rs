@@ -107,7 +107,7 @@ fn launch_args(
         viewer: None,
         raw: None,
         last_step: None,
-        pause: None,
+        pause: Vec::new(),
         part: None,
         externals: cfg.externals(),
         // The bench reads the actions itself; `lockstep` may add the launcher's watch.

@@ -22,7 +22,7 @@ fn args(name: &str, extra: &str) -> (GraphConfig, LaunchArgs) {
         viewer: None,
         raw: Some("runs/g/raw".into()),
         last_step: Some(500),
-        pause: Some((100, "go".into())),
+        pause: vec![(100, "go".into())],
         part: None,
         externals: cfg.externals(),
         progress: true,
@@ -77,7 +77,10 @@ fn each_node_gets_the_config_keys_it_reads_and_no_others() {
     );
     // Only the body gets the run's end and pause; only the recorder the config's text.
     let sim = node("sim");
-    assert_eq!((sim.last_step, sim.pause_at), (Some(500), Some(100)));
+    assert_eq!(
+        (sim.last_step, &sim.pauses[..]),
+        (Some(500), &[(100, "go".into())][..])
+    );
     assert!(
         plan.iter()
             .filter(|n| n.name != "sim")

@@ -3,17 +3,19 @@
 
 use super::*;
 
-/// Whether the graph stands at the run's pause (`--pause-at`) at `step`, its file not there
-/// yet; says so once, on stderr and in the event log.
-pub(super) fn paused(args: &LaunchArgs, step: u64, said: &mut bool, events: &Events) -> bool {
-    let Some((at, file)) = &args.pause else {
+/// Whether the graph stands at one of the run's pauses (`--pause-at`) at `step`, its file
+/// not there yet; says so once per pause (`said`: the last one said), on stderr and in the
+/// event log.
+pub(super) fn paused(args: &LaunchArgs, step: u64, said: &mut u64, events: &Events) -> bool {
+    // The latest pause reached holds, if its file is not there: the earlier ones were passed.
+    let Some((at, file)) = args.pause.iter().rev().find(|(at, _)| step >= *at) else {
         return false;
     };
-    if step < *at || file.exists() {
+    if file.exists() {
         return false;
     }
-    if !*said {
-        *said = true;
+    if *said != *at {
+        *said = *at;
         let f = format!("paused at step {at} until {} exists", file.display());
         eprintln!("\rsomnav: {f}");
         events.info(step, &f);
