@@ -520,7 +520,8 @@ fn a_pause_the_graph_cannot_hold_is_refused_before_anything_starts() {
             .unwrap();
         let err = String::from_utf8_lossy(&out.stderr);
         assert_eq!(out.status.code(), Some(2), "{config}: {err}");
-        assert!(err.contains("--pause-at: ") && err.contains(said), "{err}");
+        let at = format!("--pause-at {extra}: ");
+        assert!(err.contains(&at) && err.contains(said), "{err}");
     }
     // One without the other is a usage error too.
     let out = somnav()

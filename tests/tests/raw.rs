@@ -215,7 +215,7 @@ fn a_lockstep_run_is_recorded_whole_and_replays_to_the_same_decisions_and_checkp
 }
 
 #[test]
-fn a_run_on_the_emulated_khepera_with_faults_and_a_swap_is_re_simulated_exactly_20x_faster() {
+fn a_run_on_the_emulated_khepera_with_faults_and_a_swap_is_re_simulated_exactly() {
     let dir = scratch("raw-khepera");
     let tty = dir.join("tty");
     let (mut emu, _, _) = {
@@ -291,11 +291,11 @@ fn a_run_on_the_emulated_khepera_with_faults_and_a_swap_is_re_simulated_exactly_
             .parse()
             .unwrap()
     };
+    // A figure, not a check (a loaded machine decides it): tools/bench/replay-speed.sh.
     let (then, now) = (rate(&err), rate(&rerr));
-    eprintln!("recorded run {then:.0} steps/s, its replay {now:.0} steps/s");
-    assert!(
-        now >= 20.0 * then,
-        "replay {now:.0} steps/s vs the run's {then:.0}"
+    eprintln!(
+        "recorded run {then:.0} steps/s, its replay {now:.0} steps/s ({:.0}x)",
+        now / then
     );
 }
 
