@@ -182,9 +182,8 @@ pub struct EventLog {
 }
 
 impl EventLog {
-    /// The reader of this host's events: opened once the link exports this host's topics, so
-    /// the launcher (which waits for it) starts no writer before its reader across the link
-    /// is there, and says nothing before it listens.
+    /// The reader of this host's events: opened first thing, so the launcher (which waits
+    /// for it) says nothing before it listens.
     pub fn reader(node: &Node) -> Result<Inbox<Event>, String> {
         node.reader::<Event>(somnav_node::payload::MAX_BUFFER)
             .map_err(|e| e.to_string())

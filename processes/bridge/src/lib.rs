@@ -107,6 +107,7 @@ fn run(args: &Args, status_node: &Node) -> Result<(), String> {
         .publisher::<LinkStatus>()
         .map_err(|e| e.to_string())?;
     let _held = hold_topics(status_node)?;
+    let event_reader = event_log::EventLog::reader(status_node)?;
     let zenoh_config = zenoh::Config::from_file(&args.zenoh_config).map_err(|e| {
         format!(
             "the Zenoh config {} cannot be used: {e}; fix it, or leave [hosts.*] zenoh_config \
@@ -116,17 +117,11 @@ fn run(args: &Args, status_node: &Node) -> Result<(), String> {
     })?;
     let session = zenoh::Wait::wait(zenoh::open(zenoh_config))
         .map_err(|e| format!("cannot open the Zenoh session: {e}"))?;
-    // The link's first discovery exports every topic held here: each topic that leaves this
-    // host has its reader, the link, before the launcher starts a writer of it.
-    let mut link = open_link(args, session.clone())?;
-    link.discover()
-        .map_err(|e| format!("the link's first discovery failed: {e:?}"))?;
-    // Then the reader of the event log, which the launcher waits for: the bridge is ready.
-    let event_reader = event_log::EventLog::reader(status_node)?;
     let probe_every = Duration::from_millis(args.probe_ms.max(10));
     let probe = probe::Probe::start(&session, &args.graph, &args.host, probe_every)?;
     let mut events =
         event_log::EventLog::start(status_node, event_reader, &session, &args.host, probe_every)?;
+    let mut link = open_link(args, session)?;
 
     let waitset = WaitSetBuilder::new()
         .signal_handling_mode(SignalHandlingMode::Disabled)

@@ -154,15 +154,8 @@ fn stop(
     out
 }
 
-/// How long the launcher waits for its bridge to be ready — its Zenoh session open and the
-/// topics that leave this host exported, then its reader of the event log — before it starts
-/// the graph regardless (~0.1 s on one machine).
-const BRIDGE_READY: Duration = Duration::from_secs(20);
-
-/// Starts this host's bridge, for a graph on several hosts, and waits ([`BRIDGE_READY`] at
-/// most) until it is ready: every topic that leaves this host then has its reader, so no
-/// writer waits out the link, and its reader of the event log keeps this host's events for
-/// the others until the link is up.
+/// Starts this host's bridge, for a graph on several hosts, and waits (3 s at most) for its
+/// first port, which keeps this host's events for the others until the link is up.
 fn start_bridge(
     args: &LaunchArgs,
     cfg: &GraphConfig,
@@ -174,16 +167,7 @@ fn start_bridge(
     };
     let b = Bridge::start(node, plan, p, &cfg.zenoh, cfg.process(bridge::NAME))?;
     let t0 = Instant::now();
-    while events.readers() == 0 && !node.stopping() {
-        if t0.elapsed() >= BRIDGE_READY {
-            eprintln!(
-                "somnav: the bridge of host '{}' is not ready after {} s (its Zenoh session or \
-                 its link): the graph starts without it; see its lines above",
-                p.name,
-                BRIDGE_READY.as_secs()
-            );
-            break;
-        }
+    while events.readers() == 0 && t0.elapsed() < Duration::from_secs(3) {
         std::thread::sleep(Duration::from_millis(5));
     }
     events.announce(
