@@ -77,6 +77,11 @@ pub(super) fn shut_down(
     let unsaved = stop_loop(slots, events, done);
     let has_logger = logger_catches_up(args, slots, logged, events, done)?;
     let mut observers = stop(slots, |s| s.role == Role::Logger, logger_grace());
+    // Its last count, sent after its last frame: iceoryx2 keeps a connection that holds
+    // data past its publisher's end, so it is read here even though the logger is gone.
+    if has_logger {
+        logged.update()?;
+    }
     // The recorder last: it records the others' last words (the logger's tally too).
     observers.extend(stop(slots, |s| s.role == Role::Recorder, GRACE));
     say_counts(log, slots, has_logger.then_some(logged), secs);
@@ -139,7 +144,8 @@ fn logger_catches_up(
             Err(e) => events.warn(done, &format!("cannot restart the logger: {e}")),
         }
     }
-    // Its count goes with its publisher once it exits: wait for it first.
+    // Stopped only once it has the run's steps, so its last count (read after its exit)
+    // holds them all.
     let deadline = Instant::now() + Duration::from_secs(5);
     while logged.total().last_step < done && Instant::now() < deadline && l.alive() {
         if let Some(s) = logged.inbox.recv_timeout(Duration::from_millis(50))? {
