@@ -628,3 +628,55 @@ fn the_stock_iox2_service_replay_plays_a_recorded_service_into_a_reader() {
         "the replayed frames are the recorded ones, bit for bit"
     );
 }
+
+#[test]
+fn a_graph_on_two_hosts_is_recorded_whole_on_the_learner_and_replays_on_one_machine() {
+    use somnav_tests::two_hosts::{finish_both, free_port, launch, split};
+    let dir = scratch("raw-hosts");
+    let cfg = split(&dir, free_port(), "sim.toml", &config_text("sim.toml"));
+    // The robot host does not run the logger: --raw there is refused, naming the learner.
+    let out = somnav()
+        .arg("run")
+        .arg(&cfg)
+        .args(["--host", "robot", "--raw"])
+        .arg(dir.join("robot-raw"))
+        .output()
+        .unwrap();
+    let (_, err) = text(&out);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("is made on host 'learner': pass --raw there"),
+        "{err}"
+    );
+    // Recorded on the learner: every topic of both hosts, the robot's wheel commands too.
+    let raw_dir = dir.join("raw");
+    let robot = launch(&cfg, "robot", &dir, &["--steps", "1000"]);
+    let learner = launch(
+        &cfg,
+        "learner",
+        &dir,
+        &[
+            "--steps",
+            "1000",
+            "--no-record",
+            "--raw",
+            raw_dir.to_str().unwrap(),
+        ],
+    );
+    let (robot_err, learner_err) = finish_both(robot, learner);
+    // No writer waited out a reader that never came (the bridge reads for the recorder).
+    for err in [&robot_err, &learner_err] {
+        assert!(!err.contains("came within"), "{err}");
+    }
+    let (code, info) = raw_info(&raw_dir);
+    assert_eq!(code, Some(0), "{info}");
+    for topic in ["sensor_frame", "percept", "action", "wheel_command"] {
+        let l = info_line(&info, topic);
+        assert!(l.contains("steps 1..=1001"), "{l}");
+        assert!(!l.contains("missed") && !l.contains("torn"), "{l}");
+    }
+    // Replayed on one machine: the same decision at every step, the same final checkpoints
+    // as the learner's.
+    let learner_dir = dir.join("learner");
+    replay_exactly(&raw_dir, &learner_dir, &graph_name("raw-hosts-again"), &[]);
+}

@@ -179,7 +179,9 @@ fn run(args: &Args, status_node: &Node) -> Result<(), String> {
             }
             next_discovery = now + schedule.period();
         }
-        // Once a period for status, and each change at once.
+        // Once a period for status, and each change at once. The first report follows the
+        // first discovery above (a new schedule's first look discovers): the launcher starts
+        // this host's processes on it, each topic leaving the host exported by then.
         let st = probe.status();
         if now >= next_probe || st.up != last_up {
             if st.up != last_up {
@@ -216,6 +218,15 @@ fn run(args: &Args, status_node: &Node) -> Result<(), String> {
             drain(l);
         }
     }
+    // Stopped: what this host wrote last (the run's last decision, its last events) goes out
+    // before the link closes, even if the stop came before its wake-up was served.
+    if let Err(e) = link.propagate() {
+        eprintln!(
+            "somnav-bridge ({}): the last propagation failed: {e:?}",
+            args.host
+        );
+    }
+    let _ = events.pump();
     Ok(())
 }
 

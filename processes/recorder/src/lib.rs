@@ -18,7 +18,7 @@ use somnav_node::args::{self, ProcessArgs, ProcessError};
 use somnav_node::payload::{Event, Payload, stamp_now};
 use somnav_node::port::service_name;
 use somnav_node::raw::{self, ForTopic, Meta, RawWriter, for_topic};
-use somnav_node::topology::{Pattern, TOPOLOGY};
+use somnav_node::topology::{Link, Pattern, TOPOLOGY};
 use somnav_node::{Events, Inbox, Node, disk};
 use std::path::Path;
 use std::process::ExitCode;
@@ -140,11 +140,13 @@ impl ForTopic for OpenTap<'_> {
     }
 }
 
-/// The taps of every publish-subscribe topic of the topology table.
+/// The taps of every publish-subscribe topic of the topology table, the event log's last:
+/// the launcher starts the next process once the recorder reads the event log, so every
+/// other topic has its reader here before the first message of a writer started after it
+/// (on a graph on several hosts, the topics arriving from the others wait for no reader).
 fn taps(node: &Node, dir: &Path, resume: bool) -> Result<Vec<Box<dyn Drain>>, ProcessError> {
-    TOPOLOGY
-        .iter()
-        .filter(|l| l.pattern == Pattern::PubSub)
+    tap_order()
+        .into_iter()
         .map(|l| {
             for_topic(l.topic, OpenTap { node, dir, resume }).unwrap_or_else(|| {
                 Err(runtime(format!(
@@ -154,6 +156,15 @@ fn taps(node: &Node, dir: &Path, resume: bool) -> Result<Vec<Box<dyn Drain>>, Pr
             })
         })
         .collect()
+}
+
+/// The publish-subscribe topics in the order their readers open: the event log's last.
+fn tap_order() -> Vec<&'static Link> {
+    let (events, others): (Vec<&Link>, Vec<&Link>) = TOPOLOGY
+        .iter()
+        .filter(|l| l.pattern == Pattern::PubSub)
+        .partition(|l| l.topic == Event::TOPIC);
+    others.into_iter().chain(events).collect()
 }
 
 /// The recording's description: the one in `dir` if this run goes on in it (resumed, the
@@ -348,6 +359,10 @@ mod tests {
         std::fs::create_dir_all(&dir).unwrap();
         let taps = taps(&node, &dir, false).unwrap();
         let mut tapped: Vec<&str> = taps.iter().map(|t| t.counts().0).collect();
+        // The event log's reader last: the launcher waits for it, and then every other
+        // topic has its reader here.
+        assert_eq!(tapped.last(), Some(&Event::TOPIC));
+        assert_eq!(tap_order().len(), tapped.len());
         let mut table: Vec<&str> = TOPOLOGY
             .iter()
             .filter(|l| l.pattern == Pattern::PubSub)

@@ -158,6 +158,9 @@ pub struct Bridge {
     /// When this host's bridge last reported, and how long a silence means it hangs.
     last_report: Instant,
     silent_after: Duration,
+    /// Whether this host's bridge has reported at all: its first report follows the link's
+    /// first discovery.
+    reported: bool,
 }
 
 /// The link of one host as its launcher follows it, for the event log: up, down (since which
@@ -282,7 +285,26 @@ impl Bridge {
             supervisor: Supervisor::new(spec),
             last_report: Instant::now(),
             silent_after: silence(zenoh),
+            reported: false,
         })
+    }
+
+    /// Waits (`within` at most, or until a stop) for the bridge's first link report: its
+    /// link has then exported every topic held here, so a writer of a topic that leaves this
+    /// host finds its reader at once. Whether it came; false too if the bridge exited first
+    /// (its supervision restarts it).
+    pub fn wait_first_report(&mut self, within: Duration, node: &Node, events: &Events) -> bool {
+        let t0 = Instant::now();
+        while !self.reported && t0.elapsed() < within && !node.stopping() {
+            if let State::Up(c) = &mut self.state
+                && c.try_wait().ok().flatten().is_some()
+            {
+                return false;
+            }
+            std::thread::sleep(Duration::from_millis(5));
+            self.watch_link(Instant::now(), 0, events);
+        }
+        self.reported
     }
 
     /// Its pid while it runs, else 0.
@@ -355,6 +377,7 @@ impl Bridge {
         while let Ok(Some(st)) = self.links.try_recv() {
             if st.host() == self.part.name {
                 self.last_report = now;
+                self.reported = true;
                 self.link.report(&st, now, done, events);
             }
         }
@@ -407,13 +430,14 @@ mod tests {
     #[test]
     fn each_host_wakes_its_bridge_on_the_step_topics_that_leave_it() {
         let (robot, learner) = parts();
-        // The frames go to the maps, the actions to the motor; the percepts and the wheel
-        // commands stay on their host.
-        assert_eq!(crossing(&robot), ["sensor_frame"]);
+        // The frames go to the maps, the actions to the motor, the wheel commands to the
+        // learner's recorder (the raw recording is made beside the logger); the percepts
+        // stay on their host.
+        assert_eq!(crossing(&robot), ["sensor_frame", "wheel_command"]);
         assert_eq!(crossing(&learner), ["action"]);
         // And it wakes the readers of those that arrive.
         assert_eq!(arriving(&robot), ["action"]);
-        assert_eq!(arriving(&learner), ["sensor_frame"]);
+        assert_eq!(arriving(&learner), ["sensor_frame", "wheel_command"]);
     }
 
     #[test]

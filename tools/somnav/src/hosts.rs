@@ -117,14 +117,23 @@ impl HostPart {
         })
     }
 
-    /// Whether this host runs `role` (every host runs its own launcher).
+    /// Whether this host runs `role` (every host runs its own launcher; the recorder of a
+    /// raw recording runs beside the logger, recording every host's topics).
     pub fn runs(&self, role: Role) -> bool {
-        role == Role::Launcher || self.local.contains(&role)
+        role == Role::Launcher || self.local.contains(&placed_as(role))
     }
 
     /// Whether another host runs `role` (every other host runs a launcher).
     pub fn others_run(&self, role: Role) -> bool {
-        role == Role::Launcher || self.remote.contains(&role)
+        role == Role::Launcher || self.remote.contains(&placed_as(role))
+    }
+}
+
+/// The role whose host runs `role`: the recorder's is the logger's (the observers' host).
+fn placed_as(role: Role) -> Role {
+    match role {
+        Role::Recorder => Role::Logger,
+        r => r,
     }
 }
 

@@ -269,11 +269,12 @@ mod tests {
             [Role::Logger, Role::QLearner, Role::SensoryMap]
         );
         // By hand. Robot: frames go to the map and the logger, both on the learner: the
-        // bridge alone; wheel commands to the body here. Learner: actions to its launcher
-        // and logger here, and to the motor and the robot's launcher through the bridge;
-        // percepts to the Q-learner here.
+        // bridge alone; wheel commands to the body here, and through the bridge to the
+        // recorder of a raw recording, which runs beside the logger. Learner: actions to its
+        // launcher and logger here, and to the motor and the robot's launcher through the
+        // bridge; percepts to the Q-learner here.
         assert_eq!(robot.readers(Role::Body), 1);
-        assert_eq!(robot.readers(Role::Motor), 1);
+        assert_eq!(robot.readers(Role::Motor), 2);
         assert_eq!(learner.readers(Role::QLearner), 3);
         assert_eq!(learner.readers(Role::SensoryMap), 1);
         assert!(

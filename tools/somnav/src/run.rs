@@ -72,13 +72,15 @@ impl LoggerWatch {
 }
 
 /// Starts the processes in the table's start order; the logger's reader of the event log
-/// comes first, so it records every start.
+/// comes first, so it records every start. On a graph on several hosts, the ring waits for
+/// the bridge's link (see [`await_link`]).
 fn start(
     args: &LaunchArgs,
     cfg: &GraphConfig,
     resume: bool,
     events: &Events,
     node: &Node,
+    mut bridge: Option<&mut Bridge>,
 ) -> anyhow::Result<Vec<Slot>> {
     let mut slots: Vec<Slot> = Vec::new();
     let mut nodes_started = false;
@@ -87,6 +89,9 @@ fn start(
         // counted among its writers' readers, so they are there before its first message.
         if !role.observes() && !nodes_started {
             nodes_started = true;
+            if let (Some(b), Some(p)) = (bridge.as_deref_mut(), &args.part) {
+                await_link(b, &p.name, node, events);
+            }
             for (name, _) in args.externals.iter().filter(|(_, e)| e.node) {
                 match launch::spawn_node(name, args) {
                     Ok(child) => {
@@ -102,6 +107,9 @@ fn start(
                 }
             }
         }
+        // The event log's readers before it starts (this host's bridge is one on a graph on
+        // several hosts): an observer is up once there is one more.
+        let readers_before = events.readers();
         let mut child = match launch::spawn(role, cfg.body, args, resume, 1) {
             Ok(c) => c,
             Err(e) => {
@@ -110,9 +118,11 @@ fn start(
                 return Err(e.into());
             }
         };
-        // Each observer reads the event log before the next process starts.
-        let observers = slots.iter().filter(|s| s.role.observes()).count() + 1;
-        if role.observes() && !launch::wait_for_observer(&mut child, events, node, observers) {
+        // Each observer reads the event log (its last reader opened) before the next
+        // process starts.
+        if role.observes()
+            && !launch::wait_for_observer(&mut child, events, node, readers_before + 1)
+        {
             eprintln!(
                 "somnav: the {} did not come up; the run goes on without it",
                 role.name()
@@ -128,6 +138,21 @@ fn start(
         slots.push(slot);
     }
     Ok(slots)
+}
+
+/// Waits ([`BRIDGE_READY`] at most) for the first link report of `host`'s bridge, which
+/// follows the link's first discovery: every topic that leaves this host then has its
+/// reader, the link, before its writer starts, so no writer waits out the link. After the
+/// observers: what the bridge fetches of the other hosts' events meanwhile reaches them.
+fn await_link(b: &mut Bridge, host: &str, node: &Node, events: &Events) {
+    if !b.wait_first_report(BRIDGE_READY, node, events) && !node.stopping() {
+        eprintln!(
+            "somnav: the bridge of host '{host}' has not reported its link after {} s: this \
+             host's processes start without it (their writers wait 5 s for it; its lines \
+             above say why)",
+            BRIDGE_READY.as_secs()
+        );
+    }
 }
 
 fn role_name(role: Role, body: BodyKind) -> &'static str {
@@ -153,6 +178,11 @@ fn stop(
     }
     out
 }
+
+/// How long the launcher waits for its bridge's first link report before it starts this
+/// host's processes regardless (0.1-0.3 s on one machine; seconds for a Zenoh session on a
+/// loaded one).
+const BRIDGE_READY: Duration = Duration::from_secs(20);
 
 /// Starts this host's bridge, for a graph on several hosts, and waits (3 s at most) for its
 /// first port, which keeps this host's events for the others until the link is up.
@@ -293,7 +323,7 @@ impl<'a> Running<'a> {
         let log = StepLog::new(out, &condition, args.seed, args.last_step, resume)?;
         // The bridge first: the graph's services reach the other hosts from the first step.
         let mut bridge = start_bridge(args, cfg, &node, &events)?;
-        let slots = match start(args, cfg, resume, &events, &node) {
+        let slots = match start(args, cfg, resume, &events, &node, bridge.as_mut()) {
             Ok(s) => s,
             Err(e) => {
                 if let Some(b) = &mut bridge {

@@ -245,8 +245,9 @@ fn prepare(config: PathBuf, opts: RunOpts) -> Result<(LaunchArgs, GraphConfig), 
     Ok((args, cfg))
 }
 
-/// The raw recording this launcher makes (`--raw`, else `[record] raw`): a graph on one
-/// machine only, for now.
+/// The raw recording this launcher makes (`--raw`, else `[record] raw`): on a graph on
+/// several hosts, the host that runs the logger records every topic of every host (the
+/// bridges carry them); `--raw` on another host is refused, naming that host.
 fn raw_here(
     opts: &RunOpts,
     cfg: &GraphConfig,
@@ -256,14 +257,26 @@ fn raw_here(
         .raw
         .clone()
         .or_else(|| cfg.record.raw.as_ref().map(|r| r.get_ref().clone()));
-    if raw.is_some() && part.is_some() {
-        return Err(
-            "a raw recording (--raw, [record] raw) is made of a graph on one \
-                    machine; this one runs on several hosts"
-                .into(),
-        );
+    match part {
+        Some(p) if !p.runs(Role::Logger) => {
+            if opts.raw.is_some() {
+                let at = cfg
+                    .hosts
+                    .iter()
+                    .find(|(_, h)| h.runs.get_ref().iter().any(|r| r.get_ref() == "logger"))
+                    .map_or("(none: no host runs the logger)".to_string(), |(n, _)| {
+                        format!("'{n}'")
+                    });
+                return Err(format!(
+                    "host '{}' does not run the logger, so it cannot record raw; the raw \
+                     recording of every host is made on host {at}: pass --raw there",
+                    p.name
+                ));
+            }
+            Ok(None)
+        }
+        _ => Ok(raw),
     }
-    Ok(raw)
 }
 
 /// Where the run records (its folder made) and the viewer it streams to; an error if this

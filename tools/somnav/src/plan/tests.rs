@@ -181,11 +181,12 @@ fn on_two_hosts_the_bridge_is_a_node_with_the_topics_that_cross_and_each_node_it
     assert!(plan.iter().all(|p| p.host.as_deref() == Some("robot")));
     let b = &plan[0];
     assert_eq!(b.node.role, "bridge");
-    // What leaves the robot and what arrives there.
+    // What leaves the robot (the wheel commands for the raw recording beside the logger)
+    // and what arrives there.
     assert_eq!(
         (b.node.inputs.as_slice(), b.node.outputs.as_slice()),
         (
-            &["sensor_frame".to_string()][..],
+            &["sensor_frame".to_string(), "wheel_command".to_string()][..],
             &["action".to_string()][..]
         )
     );
