@@ -155,6 +155,25 @@ GRAPH = {
                                 f'{W}\n[processes.q-learner]\ncommand = ["./no-such-policy.py"]\n'),
     "zenoh-discover-zero": ("zenoh.discover_ms = 0 is out of range", 10,
                         f'{W}\nname = "lab"\n[hosts.learner]\nruns = ["sensory-map", "q-learner"]\nlisten = ["tcp/127.0.0.1:17447"]\n[hosts.robot]\nruns = ["body", "motor"]\nconnect = ["tcp/127.0.0.1:17447"]\n[zenoh]\ndiscover_ms = 0\n'),
+    # Live parameters (issue 31): the schedule is checked in step order, at its [[change]].
+    "change-out-of-range": ("[[change]] at = 900: q_learner.alpha = 2 must be in (0, 1]", 5,
+                            f'{W}\n[[change]]\nat = 400\nset = {{ "learning.frozen" = true }}\n'
+                            f'[[change]]\nat = 900\nset = {{ "q_learner.alpha" = 2.0 }}\n'),
+    "change-not-live": ("sensory_map.kind cannot change live: the map's neurons", 2,
+                        f'{W}\n[[change]]\nat = 10\nset = {{ "sensory_map.kind" = "kohonen" }}\n'
+                        f'[[change]]\nat = 20\nset = {{ "learning.frozen" = true }}\n'
+                        f'[sensory_map]\nkind = "neural_gas"\n'),
+    "change-twice": ("two changes of learning.frozen at step 10; keep one", 5,
+                     f'{W}\n[[change]]\nat = 10\nset = {{ "learning.frozen" = true }}\n'
+                     f'[[change]]\nat = 10\nset = {{ "learning.frozen" = false }}\n'),
+    "change-unquoted-key": ('learning is a table: write each key whole and in quotes', 2,
+                            f'{W}\n[[change]]\nat = 10\nset = {{ learning.frozen = true }}\n'),
+    "change-motor": ("motor.speed_cm_s does not change live", 2,
+                     f'{W}\n[[change]]\nat = 10\nset = {{ "motor.speed_cm_s" = 2.0 }}\n'),
+    "change-at-zero": ("[[change]] at = 0: steps count from 1", 2,
+                       f'{W}\n[[change]]\nat = 0\nset = {{ "learning.frozen" = true }}\n'),
+    "change-nan": ("q_learner.temperature = nan or inf: give a finite number", 2,
+                   f'{W}\n[[change]]\nat = 5\nset = {{ "q_learner.temperature" = nan }}\n'),
 }
 
 WORLD_HEAD = 'name = "corpus"\n'

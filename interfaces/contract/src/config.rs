@@ -1,11 +1,11 @@
 //! The learning set-up every runner shares (the graph's processes and the in-process
 //! experiments): who learns when, the default seed, and how a config's relative paths resolve.
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
 /// Which parts learn, and how the phases of a run follow each other.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Learning {
     /// `simultaneous`: both maps learn from step 1. `sequential`: the sensory map first learns
@@ -17,6 +17,10 @@ pub struct Learning {
     pub sensory: bool,
     /// Whether the motor map learns at all in this run.
     pub motor: bool,
+    /// Neither map learns, whatever the scheme says; the robot keeps acting on what they
+    /// learnt (the paper's deployment of learnt weights). Mostly set live
+    /// (`somnav set learning.frozen true`, or a `[[change]]`).
+    pub frozen: bool,
 }
 
 impl Default for Learning {
@@ -26,12 +30,13 @@ impl Default for Learning {
             sequential_steps: 2000,
             sensory: true,
             motor: true,
+            frozen: false,
         }
     }
 }
 
 /// The two learning schemes of the paper's Fig. 4 (right).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Scheme {
     /// Sensory and motor map learn together from the first step.
@@ -54,6 +59,15 @@ pub struct Phase {
 impl Learning {
     /// The phase of step `t` (1-based).
     pub fn phase(&self, t: u64) -> Phase {
+        let mut phase = self.scheme_phase(t);
+        if self.frozen {
+            phase.sensory = false;
+            phase.motor = false;
+        }
+        phase
+    }
+
+    fn scheme_phase(&self, t: u64) -> Phase {
         match self.scheme {
             Scheme::Simultaneous => Phase {
                 sensory: self.sensory,
@@ -116,6 +130,25 @@ mod tests {
         };
         assert!(step.phase(10).sensory && !step.phase(10).motor && step.phase(10).random_policy);
         assert!(!step.phase(11).sensory && step.phase(11).motor && !step.phase(11).random_policy);
+    }
+
+    #[test]
+    fn frozen_stops_both_maps_whatever_the_scheme() {
+        let seq = Learning {
+            scheme: Scheme::Sequential,
+            sequential_steps: 10,
+            ..Learning::default()
+        };
+        let frozen = Learning {
+            frozen: true,
+            ..seq.clone()
+        };
+        for t in [1, 10, 11, 1000] {
+            let (p, q) = (seq.phase(t), frozen.phase(t));
+            assert!(!q.sensory && !q.motor, "step {t}");
+            // The robot keeps acting as the scheme says.
+            assert_eq!(p.random_policy, q.random_policy, "step {t}");
+        }
     }
 
     #[test]

@@ -99,6 +99,8 @@ pub struct Checkpointer {
     failed: bool,
     /// The step of the last checkpoint written (or resumed from) by this process.
     last_good: Option<u64>,
+    /// Whether the state changed since the last checkpoint (a step learnt, a live change).
+    dirty: bool,
 }
 
 impl Checkpointer {
@@ -117,6 +119,7 @@ impl Checkpointer {
             events,
             failed: false,
             last_good: None,
+            dirty: false,
         }
     }
 
@@ -190,14 +193,22 @@ impl Checkpointer {
         result.map(|()| true)
     }
 
-    /// Saves if `step` is a checkpoint step; `state` is only built then. `Ok(true)` if it wrote.
+    /// After step `step`, which `changed` the state or not: saves if it is a checkpoint step
+    /// and the state changed since the last checkpoint (a map frozen at step 200 still has
+    /// steps 1-199 saved at step 500); `state` is only built then. `Ok(true)` if it wrote.
     pub fn save_due<T: Serialize>(
         &mut self,
         step: u64,
+        changed: bool,
         state: impl FnOnce() -> T,
     ) -> Result<bool, FileError> {
-        if self.every > 0 && step.is_multiple_of(self.every) {
-            self.save(step, &state())
+        self.dirty |= changed;
+        if self.dirty && self.every > 0 && step.is_multiple_of(self.every) {
+            let saved = self.save(step, &state());
+            if saved.is_ok() {
+                self.dirty = false;
+            }
+            saved
         } else {
             Ok(false)
         }
@@ -255,10 +266,15 @@ mod tests {
     fn checkpointer_saves_on_due_steps_and_resumes() {
         let d = dir("cp");
         let mut c = Checkpointer::new(Some(d.clone()), "m", 10, None);
-        assert!(!c.save_due(5, || 5u32).unwrap());
+        assert!(!c.save_due(5, true, || 5u32).unwrap());
         assert!(load::<u32>(&d, "m").unwrap().is_none());
-        assert!(c.save_due(10, || 10u32).unwrap());
-        assert_eq!(c.resume::<u32>(true).unwrap(), Some((10, 10)));
+        assert!(c.save_due(10, true, || 10u32).unwrap());
+        // Nothing changed since: step 20 is not written again.
+        assert!(!c.save_due(20, false, || 20u32).unwrap());
+        // Changed at 25 (learnt, or a live change), unchanged at 30: 30 is written.
+        assert!(!c.save_due(25, true, || 25u32).unwrap());
+        assert!(c.save_due(30, false, || 30u32).unwrap());
+        assert_eq!(c.resume::<u32>(true).unwrap(), Some((30, 30)));
         assert_eq!(c.resume::<u32>(false).unwrap(), None);
         let mut off = Checkpointer::new(None, "m", 10, None);
         assert!(!off.save(20, &20u32).unwrap());

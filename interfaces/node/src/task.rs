@@ -84,8 +84,9 @@ pub trait Task: Sized {
         IDLE
     }
 
-    /// The step of the last input and whether it was learnt; a learnt step that is a
-    /// multiple of `[checkpoint] every` is checkpointed, and the last step at a stop.
+    /// The step of the last input and whether it changed the state (learnt, or a live change
+    /// applied); a step that is a multiple of `[checkpoint] every` is checkpointed if the
+    /// state changed since the last checkpoint, and the last step at a stop.
     fn progress(&self) -> Option<(u64, bool)> {
         None
     }
@@ -202,10 +203,8 @@ fn checkpoint<T: Task>(
     };
     let saved: Result<bool, FileError> = if at_stop {
         task.state().map_or(Ok(false), |s| c.save(step, &s))
-    } else if learnt {
-        c.save_due(step, || task.state())
     } else {
-        Ok(false)
+        c.save_due(step, learnt, || task.state())
     };
     match saved {
         Err(e) if at_stop => Err(c.unsaved(step, &e)),

@@ -12,10 +12,35 @@ pub use motor_map::{Decision, MotorMap, QState};
 pub use reward::reward;
 pub use selection::{Annealing, Selector};
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+use somnav_interfaces::config::Learning;
+use somnav_node::live::{Change, learning_changed, not_live, with_key};
+
+/// The config tables whose keys the q-learner changes live.
+pub const LIVE_SECTIONS: &[&str] = &["q_learner", "learning"];
+
+/// Applies `change`, a key of `q_learner` or `learning`, to the Motor Map and the learning
+/// set-up the q-learner holds, at the map's learning step `from`; nothing changes on a
+/// refusal.
+pub fn apply(
+    change: &Change,
+    motor: &mut MotorMap,
+    learning: &mut Learning,
+    from: u64,
+) -> Result<(), String> {
+    match change.key.split_once('.') {
+        Some(("q_learner", key)) => motor.set(key, &change.value, from),
+        Some(("learning", key)) => {
+            *learning = learning_changed(learning, key, &change.value)?;
+            Ok(())
+        }
+        _ => Err(format!("{}: not a key of the q-learner", change.key)),
+    }
+}
 
 /// The evaluation function V(t) of eq. 9.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Evaluation {
     /// Maximum learning rule: optimistic.
@@ -27,7 +52,7 @@ pub enum Evaluation {
 }
 
 /// The `[q_learner]` table of a config.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct QConfig {
     /// α, the constant learning rate of eq. 7.
@@ -87,6 +112,35 @@ impl QConfig {
         }
         self.temperature.validate()
     }
+
+    /// This table with `q_learner.<key>` changed live to `value`, checked as the config is.
+    /// `temperature` takes a whole schedule or a number, T from now on (the annealing goes on
+    /// from it at the rate and to the floor in force); `q_init` is fixed for a run.
+    pub fn changed(&self, key: &str, value: &Value) -> Result<QConfig, String> {
+        let value = match (key, value) {
+            ("temperature", Value::Number(_)) => serde_json::json!({
+                "initial": value,
+                "rate": self.temperature.rate,
+                "floor": self.temperature.floor,
+            }),
+            _ => value.clone(),
+        };
+        match key {
+            "alpha" | "gamma" | "evaluation" | "selector" | "escape" | "temperature" => {
+                with_key(self, "q_learner", key, &value, QConfig::validate)
+            }
+            "q_init" => Err(not_live(
+                "q_learner.q_init",
+                "it is the value of the rows not yet made: rows made before and after the \
+                 change would start apart; set it in the config",
+            )),
+            _ if key.starts_with("temperature.") => Err(format!(
+                "q_learner.{key}: the temperature changes as a whole: a number (T from now on) \
+                 or {{ initial = .., rate = .., floor = .. }}"
+            )),
+            _ => Err(format!("q_learner.{key}: no such key")),
+        }
+    }
 }
 
 #[cfg(test)]
@@ -106,5 +160,51 @@ mod tests {
             ..QConfig::default()
         };
         assert!(c.validate().unwrap_err().contains("q_learner.alpha"));
+    }
+
+    #[test]
+    fn a_live_change_is_checked_as_the_config_is() {
+        let c = QConfig::default();
+        let t = c.changed("temperature", &serde_json::json!(0.05)).unwrap();
+        // A number is T from now on; the rate and the floor stay.
+        assert_eq!(
+            t.temperature,
+            Annealing {
+                initial: 0.05,
+                rate: 0.999,
+                floor: 0.01
+            }
+        );
+        let e = c
+            .changed("temperature", &serde_json::json!(0.001))
+            .unwrap_err();
+        assert_eq!(
+            e,
+            "q_learner.temperature.initial = 0.001 must be >= the floor 0.01"
+        );
+        let s = c.changed("selector", &serde_json::json!("max")).unwrap();
+        assert_eq!(s.selector, Selector::Max);
+        let e = c
+            .changed("selector", &serde_json::json!("best"))
+            .unwrap_err();
+        assert!(
+            e.starts_with("q_learner.selector = \"best\": unknown variant"),
+            "{e}"
+        );
+        let e = c.changed("alpha", &serde_json::json!(2.0)).unwrap_err();
+        assert_eq!(e, "q_learner.alpha = 2 must be in (0, 1]");
+        let e = c.changed("q_init", &serde_json::json!(1.0)).unwrap_err();
+        assert!(
+            e.starts_with("q_learner.q_init cannot change live: "),
+            "{e}"
+        );
+        let e = c
+            .changed("temperature.rate", &serde_json::json!(0.9))
+            .unwrap_err();
+        assert!(e.contains("changes as a whole"), "{e}");
+        assert_eq!(
+            c.changed("beta", &serde_json::json!(1)).unwrap_err(),
+            "q_learner.beta: no such key"
+        );
     }
 }

@@ -11,7 +11,9 @@ use crate::{Evaluation, QConfig};
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 use rustc_hash::FxHashMap;
+use serde_json::Value;
 use somnav_interfaces::{Action, MapChange, N_ACTIONS};
+use somnav_node::live::Applied;
 
 /// What the Motor Map decided for one percept.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -33,6 +35,10 @@ pub struct QState {
     pub rows: Vec<(u32, [f32; N_ACTIONS])>,
     /// The t of T(t).
     pub learning_steps: u64,
+    /// The live changes of its parameters applied so far, in order: applied again on a
+    /// restore, so a restarted learner goes on with the changed values.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub live: Vec<Applied>,
 }
 
 /// The transition waiting for its outcome: a(t) taken in the neighbourhood y(t) of r'.
@@ -64,6 +70,9 @@ pub struct MotorMap {
     rng: Pcg64Mcg,
     /// Learning steps taken: the t of T(t).
     t: u64,
+    /// The learning step the temperature schedule in force started at (0, or the step a
+    /// live change set it).
+    temperature_from: u64,
     pending: Pending,
     escape: Escape,
 }
@@ -76,6 +85,7 @@ impl MotorMap {
             q: FxHashMap::default(),
             rng: Pcg64Mcg::seed_from_u64(seed),
             t: 0,
+            temperature_from: 0,
             pending: Pending::default(),
             escape: Escape::default(),
             cfg,
@@ -130,20 +140,50 @@ impl MotorMap {
         self.escape = Escape::default();
     }
 
-    /// The temperature T(t) now.
+    /// The temperature T(t) now (eq. 3), counted from where its schedule started.
     pub fn temperature(&self) -> f32 {
-        self.cfg.temperature.at(self.t)
+        self.cfg
+            .temperature
+            .at(self.t - self.temperature_from.min(self.t))
     }
 
-    /// What a checkpoint keeps: the Q-values and the annealing step.
+    /// The parameters in force: the config's, as changed live.
+    pub fn config(&self) -> &QConfig {
+        &self.cfg
+    }
+
+    /// The learning steps taken so far: the t of T(t).
+    pub fn learning_steps(&self) -> u64 {
+        self.t
+    }
+
+    /// Changes `q_learner.<key>` to `value` live, checked as the config is
+    /// ([`QConfig::changed`]); a temperature set live starts annealing at learning step
+    /// `from`. Nothing changes on a refusal.
+    pub fn set(&mut self, key: &str, value: &Value, from: u64) -> Result<(), String> {
+        let cfg = self.cfg.changed(key, value)?;
+        match key {
+            "temperature" => self.temperature_from = from,
+            "selector" => self.selector = cfg.selector,
+            "escape" => self.escape = Escape::default(),
+            _ => {}
+        }
+        self.cfg = cfg;
+        Ok(())
+    }
+
+    /// What a checkpoint keeps: the Q-values and the annealing step (the owner adds the
+    /// live changes it applied).
     pub fn state(&self) -> QState {
         QState {
             rows: self.q_rows(),
             learning_steps: self.t,
+            live: Vec::new(),
         }
     }
 
-    /// Takes over a checkpoint's state (the selection stream goes on from this map's seed).
+    /// Takes over a checkpoint's state (the selection stream goes on from this map's seed);
+    /// its live changes are the owner's to apply again.
     pub fn restore(&mut self, state: &QState) {
         self.q = state.rows.iter().copied().collect();
         self.t = state.learning_steps;
@@ -492,6 +532,40 @@ mod tests {
         assert_eq!(m.process(0, &[(0, 1.0)], false, true).temperature, 1.0);
         assert_eq!(m.process(0, &[(0, 1.0)], false, true).temperature, 0.5);
         assert_eq!(m.temperature(), 0.25);
+    }
+
+    #[test]
+    fn a_temperature_set_live_anneals_on_from_its_value() {
+        let mut m = MotorMap::new(
+            QConfig {
+                selector: Selector::Boltzmann,
+                ..cfg()
+            },
+            1,
+        );
+        for _ in 0..2 {
+            m.process(0, &[(0, 1.0)], false, true);
+        }
+        // T0 = 1, rate 0.5: T(2) = 0.25.
+        assert_eq!((m.learning_steps(), m.temperature()), (2, 0.25));
+        m.set("temperature", &serde_json::json!(0.8), 2).unwrap();
+        assert_eq!(m.temperature(), 0.8);
+        m.process(0, &[(0, 1.0)], false, true);
+        // One learning step later: 0.8 · 0.5.
+        assert_eq!(m.temperature(), 0.4);
+        // Then down to the floor in force, 0.1.
+        for _ in 0..5 {
+            m.process(0, &[(0, 1.0)], false, true);
+        }
+        assert_eq!(m.temperature(), 0.1);
+        // A refusal changes nothing.
+        assert!(m.set("temperature", &serde_json::json!(-1.0), 8).is_err());
+        assert_eq!(m.temperature(), 0.1);
+        m.set("selector", &serde_json::json!("max"), 8).unwrap();
+        assert_eq!(
+            (m.selector(), m.config().selector),
+            (Selector::Max, Selector::Max)
+        );
     }
 
     #[test]

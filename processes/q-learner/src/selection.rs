@@ -2,11 +2,11 @@
 //! eq. 3-4, with the temperature annealing that moves from exploration to exploitation.
 
 use rand::RngExt;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use somnav_interfaces::N_ACTIONS;
 
 /// How the next action is chosen.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Selector {
     /// Max selector: the action with the largest Q-value, ties broken at random.
@@ -18,7 +18,7 @@ pub enum Selector {
 }
 
 /// Temperature T(t) = max(floor, T0 · rate^t), annealed once per learning step.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Annealing {
     /// T0, the starting temperature.

@@ -7,11 +7,13 @@
 //! one the recorded run executed, and the Motor Map learns off-policy from the log's
 //! transitions.
 
-use crate::{MotorMap, QConfig, QState, Selector};
+use crate::{LIVE_SECTIONS, MotorMap, QConfig, QState, Selector, apply};
 use serde::Deserialize;
 use somnav_interfaces::config::{Learning, default_seed, resolve};
 use somnav_interfaces::{Action, FileError, Stream};
 use somnav_node::config::{ReplaySpec, TeleopSpec};
+use somnav_node::live::Live;
+use somnav_node::live::{ChangeSpec, flatten};
 use somnav_node::payload::{ActionMsg, BodyTag, Percept, TELEOP_HOLD_MAX_MS, Teleop, stamp_now};
 use somnav_node::raw::{ActionLog, Meta};
 use somnav_node::{Context, Events, Inbox, ProcessError, Role, Task};
@@ -32,6 +34,9 @@ pub struct Keys {
     /// Whether an operator may drive.
     #[serde(default)]
     teleop: TeleopSpec,
+    /// The changes the config schedules (`[[change]]`); the q-learner's own are applied.
+    #[serde(default)]
+    change: Vec<ChangeSpec>,
 }
 
 /// An operator's commands (`[teleop] enabled = true`): the latest, while it holds, is
@@ -169,7 +174,8 @@ impl Following {
 pub struct QTask {
     motor: MotorMap,
     learning: Learning,
-    selector: Selector,
+    /// Its live changes: those to come and those applied.
+    live: Live,
     last: Option<(u64, BodyTag)>,
     /// Whether the last percept was learnt from.
     learnt: bool,
@@ -184,12 +190,13 @@ pub struct QTask {
 }
 
 impl QTask {
-    /// The task around `motor`, choosing with `selector` when the scheme lets it.
-    pub fn with(motor: MotorMap, selector: Selector, learning: Learning) -> QTask {
+    /// The task around `motor`, choosing with its configured selector when the scheme lets
+    /// it, applying its changes of `live` as they come due.
+    pub fn with(motor: MotorMap, learning: Learning, live: Live) -> QTask {
         QTask {
             motor,
             learning,
-            selector,
+            live,
             last: None,
             learnt: false,
             answer: None,
@@ -234,7 +241,8 @@ impl Task for QTask {
     ) -> Result<QTask, ProcessError> {
         keys.q_learner.validate().map_err(|m| ctx.invalid(m))?;
         let seed = ctx.seed(keys.seed);
-        let selector = keys.q_learner.selector;
+        let mut live = Live::new(&flatten(&keys.change), LIVE_SECTIONS, Some(ctx.events()?));
+        let mut learning = keys.learning;
         let motor = match resumed {
             Some((step, state)) => {
                 // A resumed run draws from a stream of its own, not the fresh run's again.
@@ -243,11 +251,15 @@ impl Task for QTask {
                     Stream::ActionSelection.seed(seed ^ step.rotate_left(32)),
                 );
                 m.restore(&state);
+                live.resume(step, &state.live, |c, from| {
+                    apply(c, &mut m, &mut learning, from)
+                })
+                .map_err(|e| ctx.bad_checkpoint(e))?;
                 m
             }
             None => MotorMap::new(keys.q_learner, Stream::ActionSelection.seed(seed)),
         };
-        let mut task = QTask::with(motor, selector, keys.learning);
+        let mut task = QTask::with(motor, learning, live);
         if keys.teleop.enabled {
             let inbox = ctx.node.subscriber::<Teleop>(8)?;
             let events = ctx.events()?;
@@ -286,11 +298,17 @@ impl Task for QTask {
             self.motor.end_transition();
         }
         self.last = Some((p.step, p.body));
+        let (motor, learning) = (&mut self.motor, &mut self.learning);
+        let changed = self
+            .live
+            .apply_due(p.step, motor.learning_steps(), |c, from| {
+                apply(c, motor, learning, from)
+            });
         let phase = self.learning.phase(p.step);
         self.motor.set_selector(if phase.random_policy {
             Selector::Random
         } else {
-            self.selector
+            self.motor.config().selector
         });
         self.activations.clear();
         self.activations
@@ -342,7 +360,8 @@ impl Task for QTask {
         for c in p.changes() {
             self.motor.apply(c);
         }
-        self.learnt = phase.motor;
+        // A live change is state to checkpoint as a learnt step is.
+        self.learnt = phase.motor || changed;
         self.answer = Some(ActionMsg {
             step: p.step,
             stamp_ns: stamp_now(),
@@ -388,7 +407,10 @@ impl Task for QTask {
     }
 
     fn state(&self) -> Option<QState> {
-        Some(self.motor.state())
+        Some(QState {
+            live: self.live.applied(),
+            ..self.motor.state()
+        })
     }
 }
 
@@ -396,24 +418,63 @@ impl Task for QTask {
 mod tests {
     use super::*;
     use somnav_interfaces::MapChange;
+    use somnav_node::live::Change;
     use somnav_node::payload::{Flag, SensorFrame};
 
     fn task() -> QTask {
-        let cfg = QConfig::default();
+        with_changes(&[])
+    }
+
+    fn with_changes(all: &[Change]) -> QTask {
         QTask::with(
-            MotorMap::new(cfg.clone(), 1),
-            cfg.selector,
+            MotorMap::new(QConfig::default(), 1),
             Learning::default(),
+            Live::new(all, LIVE_SECTIONS, None),
         )
     }
 
     #[test]
+    fn the_learners_changes_are_applied_at_their_steps_and_checkpointed() {
+        let change = |at, key: &str, value| Change {
+            at,
+            key: key.into(),
+            value,
+        };
+        let all = [
+            change(3, "q_learner.temperature", serde_json::json!(0.05)),
+            change(5, "learning.frozen", serde_json::json!(true)),
+            change(4, "sensory_map.neural_gas.d_min", serde_json::json!(0.1)),
+        ];
+        let mut t = with_changes(&all);
+        let now = Instant::now();
+        let temps: Vec<f32> = (1..=6)
+            .map(|s| {
+                t.process(&percept(s, BodyTag::SIM), now)
+                    .unwrap()
+                    .temperature
+            })
+            .collect();
+        // T0 = 0.5, rate 0.999; 0.05 from step 3 (two learning steps taken), annealing on
+        // from it; frozen from step 5: T holds.
+        assert_eq!(temps[..2], [0.5, 0.5 * 0.999]);
+        assert_eq!(temps[2], 0.05);
+        assert_eq!(temps[3], 0.05 * 0.999);
+        assert_eq!(temps[4], temps[5]);
+        assert_eq!(t.progress(), Some((6, false)));
+        let live = t.state().unwrap().live;
+        let keys: Vec<(&str, u64)> = live
+            .iter()
+            .map(|a| (a.change.key.as_str(), a.from))
+            .collect();
+        assert_eq!(keys, [("q_learner.temperature", 2), ("learning.frozen", 4)]);
+    }
+
+    #[test]
     fn an_operators_fresh_command_is_executed_and_learnt_then_the_learner_takes_over() {
-        let cfg = QConfig::default();
         let task = QTask::with(
-            MotorMap::new(cfg.clone(), 7),
-            cfg.selector,
+            MotorMap::new(QConfig::default(), 7),
             Learning::default(),
+            Live::new(&[], LIVE_SECTIONS, None),
         );
         let mut t = task.teleoperated(Teleoperation::new(None, Events::offline("q-learner")));
         let t0 = Instant::now();

@@ -13,12 +13,12 @@
 //! exactly as a few grid steps are on a Kohonen map, with no ranking over every unit; units in
 //! another component of the graph get 0. b does not decay because the map never stops learning.
 
-use crate::{GraphState, MapKind, MapState, Percept, SensoryMap};
-use serde::Deserialize;
+use crate::{GraphState, MapConfig, MapKind, MapState, Percept, SensoryMap};
+use serde::{Deserialize, Serialize};
 use somnav_interfaces::{Input, MapChange};
 
 /// The parameters of the algorithm (Fritzke's names) and of the activation for the Motor Map.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct GngConfig {
     /// ε_b: the winner's step towards the input.
@@ -366,11 +366,21 @@ impl SensoryMap for Gng {
         MapKind::Gng
     }
 
+    fn retune(&mut self, cfg: &MapConfig) {
+        // The bound on its size stays (the config's): units beyond it would have no row.
+        self.cfg = GngConfig {
+            max_units: self.cfg.max_units,
+            ..cfg.gng
+        };
+        self.floor = cfg.activation_floor;
+    }
+
     fn state(&self) -> MapState {
         MapState {
             kind: MapKind::Gng,
             refs: self.refs.iter().map(|w| [w[0], w[1], w[2]]).collect(),
             learning_steps: self.steps,
+            live: Vec::new(),
             graph: Some(GraphState {
                 ids: self.ids.clone(),
                 errors: self.errors.clone(),

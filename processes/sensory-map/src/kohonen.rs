@@ -1,6 +1,6 @@
 //! Kohonen feature map on a 2-D grid: neighbours on the grid learn together (paper eq. 2 left).
 
-use crate::{MapKind, MapState, Percept, Schedule, SensoryMap, adapt, best_match};
+use crate::{MapConfig, MapKind, MapState, Percept, Schedule, SensoryMap, adapt, best_match};
 use somnav_interfaces::Input;
 
 /// A `rows × cols` grid of neurons; neuron `i` sits at grid position (i / cols, i % cols).
@@ -101,6 +101,12 @@ impl SensoryMap for Kohonen {
 
     fn kind(&self) -> MapKind {
         MapKind::Kohonen
+    }
+
+    fn retune(&mut self, cfg: &MapConfig) {
+        self.eta = cfg.kohonen.eta;
+        self.range = cfg.kohonen.range;
+        self.floor = cfg.activation_floor;
     }
 
     fn restore(&mut self, state: &MapState) -> Result<(), String> {

@@ -19,7 +19,36 @@ pub use schedule::Schedule;
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 use serde::{Deserialize, Serialize};
+use serde_json::Value;
+use somnav_interfaces::config::Learning;
 use somnav_interfaces::limits;
+use somnav_node::live::{Applied, Change, learning_changed, not_live, with_key};
+
+/// The config tables whose keys the sensory map changes live.
+pub const LIVE_SECTIONS: &[&str] = &["sensory_map", "learning"];
+
+/// Applies `change`, a key of `sensory_map` or `learning`, to the map, the config it runs
+/// by (`cfg`, changed with it) and the learning set-up it holds; nothing changes on a
+/// refusal.
+pub fn apply(
+    change: &Change,
+    map: &mut dyn SensoryMap,
+    cfg: &mut MapConfig,
+    learning: &mut Learning,
+) -> Result<(), String> {
+    match change.key.split_once('.') {
+        Some(("sensory_map", key)) => {
+            *cfg = cfg.changed(key, &change.value)?;
+            map.retune(cfg);
+            Ok(())
+        }
+        Some(("learning", key)) => {
+            *learning = learning_changed(learning, key, &change.value)?;
+            Ok(())
+        }
+        _ => Err(format!("{}: not a key of the sensory map", change.key)),
+    }
+}
 use somnav_interfaces::{Input, MapChange};
 
 /// What one presentation of x(t) to the map yields: the input to the Motor Map.
@@ -68,6 +97,10 @@ pub trait SensoryMap: Send {
     fn edges(&self) -> Vec<(u32, u32)>;
     /// The kind of map.
     fn kind(&self) -> MapKind;
+    /// Takes the live parameters of `cfg` — the config as changed live
+    /// ([`MapConfig::changed`]): η(t), b(t), d_min, the activation floor, a growing map's
+    /// rates. Its kind, its size and what it learnt stay.
+    fn retune(&mut self, cfg: &MapConfig);
     /// What a checkpoint keeps: the reference vectors and the schedules' step.
     fn state(&self) -> MapState {
         MapState {
@@ -78,6 +111,7 @@ pub trait SensoryMap: Send {
                 .map(|w| [w[0], w[1], w[2]])
                 .collect(),
             learning_steps: self.learning_steps(),
+            live: Vec::new(),
             graph: None,
         }
     }
@@ -95,6 +129,10 @@ pub struct MapState {
     pub refs: Vec<[f32; 3]>,
     /// The t of η(t) and b(t).
     pub learning_steps: u64,
+    /// The live changes of its parameters applied so far, in order (the owner's): applied
+    /// again on a restore, so a restarted map goes on with the changed values.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub live: Vec<Applied>,
     /// A growing map's graph; none for the fixed maps.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub graph: Option<GraphState>,
@@ -137,7 +175,7 @@ impl MapState {
 }
 
 /// Which map, and each map's parameters (the `[sensory_map]` table of a config).
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct MapConfig {
     /// The map in use.
@@ -189,7 +227,7 @@ impl MapKind {
 }
 
 /// Kohonen map parameters; b(t) is in grid units.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct KohonenConfig {
     /// Grid rows.
@@ -214,7 +252,7 @@ impl Default for KohonenConfig {
 }
 
 /// Neural Gas parameters; b(t) is in ranks.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct NeuralGasConfig {
     /// Number of neurons.
@@ -285,6 +323,44 @@ impl MapConfig {
             )),
             None => Ok(()),
         }
+    }
+
+    /// This table with `sensory_map.<key>` changed live to `value`, checked as the config
+    /// is. The parameters of the map in use may change — η(t) and b(t) (a whole schedule, on
+    /// the map's own clock t, or a number: that value from now on), d_min, the activation
+    /// floor, a growing map's rates; its kind and its size may not.
+    pub fn changed(&self, key: &str, value: &Value) -> Result<MapConfig, String> {
+        let (part, field) = key.split_once('.').unwrap_or((key, ""));
+        let full = format!("sensory_map.{key}");
+        let fixed = |why: &str| Err(not_live(&full, why));
+        match (part, field) {
+            ("kind", "") => {
+                return fixed(
+                    "the map's neurons and what they learnt would be lost; set it in the config and start afresh",
+                );
+            }
+            ("kohonen", "rows" | "cols") | ("neural_gas", "neurons") | ("gng", "max_units") => {
+                return fixed(
+                    "the map's size is fixed for a run (the Q-rows follow its neurons); set it in the config",
+                );
+            }
+            ("activation_floor", "") => {}
+            ("kohonen" | "neural_gas" | "gng", _) if part != self.kind.name() => {
+                return Err(format!(
+                    "{full}: the map in use is a {} map; its own keys are sensory_map.{}.*",
+                    self.kind.name(),
+                    self.kind.name()
+                ));
+            }
+            _ => {}
+        }
+        let value = match (part, field, value) {
+            ("kohonen" | "neural_gas", "eta" | "range", Value::Number(_)) => {
+                serde_json::json!({ "initial": value, "final": value, "horizon": 0 })
+            }
+            _ => value.clone(),
+        };
+        with_key(self, "sensory_map", key, &value, MapConfig::validate)
     }
 
     /// Builds the configured map with reference vectors drawn uniformly from [0, 1]³
@@ -413,6 +489,66 @@ mod tests {
         .build(1);
         let e = k.restore(&st).unwrap_err();
         assert!(e.contains("neural_gas map of 100"), "{e}");
+    }
+
+    #[test]
+    fn a_live_change_is_checked_as_the_config_is() {
+        use serde_json::json as j;
+        let c = MapConfig::default();
+        // A number holds from now on: a constant schedule.
+        let n = c.changed("neural_gas.eta", &j!(0.1)).unwrap();
+        assert_eq!(n.neural_gas.eta, Schedule::new(0.1, 0.1, 0));
+        assert_eq!(n.neural_gas.range, c.neural_gas.range);
+        let s = j!({ "initial": 2.0, "final": 0.2, "horizon": 100 });
+        let n = c.changed("neural_gas.range", &s).unwrap();
+        assert_eq!(n.neural_gas.range, Schedule::new(2.0, 0.2, 100));
+        assert_eq!(
+            c.changed("neural_gas.eta", &j!(0.0)).unwrap_err(),
+            "sensory_map.neural_gas.eta.initial = 0 must be > 0"
+        );
+        assert_eq!(
+            c.changed("neural_gas.d_min", &j!(0.05))
+                .unwrap()
+                .neural_gas
+                .d_min,
+            0.05
+        );
+        for fixed in [
+            "kind",
+            "neural_gas.neurons",
+            "gng.max_units",
+            "kohonen.rows",
+        ] {
+            let e = c.changed(fixed, &j!(3)).unwrap_err();
+            assert!(
+                e.starts_with(&format!("sensory_map.{fixed} cannot change live: ")),
+                "{e}"
+            );
+        }
+        let e = c.changed("kohonen.eta", &j!(0.1)).unwrap_err();
+        assert!(e.contains("the map in use is a neural_gas map"), "{e}");
+        let e = c.changed("neural_gas.sigma", &j!(0.1)).unwrap_err();
+        assert_eq!(e, "sensory_map.neural_gas.sigma: no such key");
+    }
+
+    #[test]
+    fn a_retuned_map_learns_with_the_new_rate_and_keeps_what_it_learnt() {
+        let c = MapConfig::default();
+        let mut map = c.build(3);
+        let before = map.reference_vectors().to_vec();
+        let mut p = Percept::default();
+        map.retune(
+            &c.changed("neural_gas.eta", &serde_json::json!(0.25))
+                .unwrap(),
+        );
+        assert_eq!(map.reference_vectors(), &before[..]);
+        let x = Input::new(0.9, 0.9, 0.9);
+        map.present(&x, true, &mut p);
+        // Eq. 6 at the winner (y = 1): w ← w + η·(x − w), η = 0.25.
+        let w = before[p.winner as usize];
+        let expect = w + 0.25 * (x - w);
+        let got = map.reference_vectors()[p.winner as usize];
+        assert!((got - expect).norm() < 1e-6, "{got} {expect}");
     }
 
     #[test]

@@ -1,7 +1,7 @@
 //! Neural Gas (Martinetz): neurons learn by their distance rank to the input, with no topology
 //! (paper eq. 2 right), and the paper's d_min rule against overfitting.
 
-use crate::{MapKind, MapState, Percept, Schedule, SensoryMap, adapt};
+use crate::{MapConfig, MapKind, MapState, Percept, Schedule, SensoryMap, adapt};
 use somnav_interfaces::Input;
 
 /// A gas of reference vectors in input space.
@@ -93,6 +93,12 @@ impl SensoryMap for NeuralGas {
 
     fn kind(&self) -> MapKind {
         MapKind::NeuralGas
+    }
+
+    fn retune(&mut self, cfg: &MapConfig) {
+        let g = &cfg.neural_gas;
+        (self.eta, self.range, self.d_min) = (g.eta, g.range, g.d_min);
+        self.floor = cfg.activation_floor;
     }
 
     fn restore(&mut self, state: &MapState) -> Result<(), String> {

@@ -1,11 +1,11 @@
 //! Decaying parameters: the learning rate η(t) and the adaptation range b(t) of eq. 2 and 6.
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 /// A value that decays exponentially from `initial` to `final` over `horizon` learning steps
 /// and then stays at `final` (the schedule of Ritter et al. and Martinetz et al.):
 /// v(t) = v_i · (v_f / v_i)^(min(t, T) / T).
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Schedule {
     /// Value at t = 0.

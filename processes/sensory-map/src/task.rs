@@ -3,11 +3,13 @@
 //! for the logger, and passes a growing map's insertions and removals on in order, as many as
 //! a percept holds, the rest in the next ones.
 
-use crate::{MapConfig, MapKind, MapState, SensoryMap};
+use crate::{LIVE_SECTIONS, MapConfig, MapKind, MapState, SensoryMap, apply};
 use serde::Deserialize;
 use somnav_interfaces::config::{Learning, default_seed};
 use somnav_interfaces::{MapChange, Stream};
 use somnav_node::config::SnapshotSpec;
+use somnav_node::live::Live;
+use somnav_node::live::{ChangeSpec, flatten};
 use somnav_node::payload::{
     BodyTag, MAX_CHANGES, MAX_EDGES, MAX_NEURONS, MapKindTag, MapSnapshot, Percept, SensorFrame,
 };
@@ -26,6 +28,9 @@ pub struct Keys {
     seed: u64,
     #[serde(default)]
     snapshots: SnapshotSpec,
+    /// The changes the config schedules (`[[change]]`); the map's own are applied.
+    #[serde(default)]
+    change: Vec<ChangeSpec>,
 }
 
 /// The map in the graph.
@@ -34,28 +39,44 @@ pub struct MapTask {
     /// Where the periodic map snapshots go (for the logger; none in a unit test).
     snapshots: Option<Outbox<MapSnapshot>>,
     snapshot_every: u64,
+    /// The config the map runs by, as changed live.
+    cfg: MapConfig,
     learning: Learning,
+    /// Its live changes: those to come and those applied.
+    live: Live,
     percept: crate::Percept,
     /// (step, body) of the last frame: a frame sent again (after a peer restarted) is
     /// presented but not learnt twice.
     last: Option<(u64, BodyTag)>,
     /// Whether the last frame was learnt.
     learnt: bool,
+    /// Whether a live change was applied at the last frame (state to checkpoint).
+    retuned: bool,
     /// Structural changes not yet sent (more than one percept holds), oldest first.
     changes: VecDeque<MapChange>,
 }
 
 impl MapTask {
-    /// The task around `map`, learning as `learning` says, that resumes after step `last`.
-    pub fn with(map: Box<dyn SensoryMap>, learning: Learning, last: Option<u64>) -> MapTask {
+    /// The task around `map` (built from `cfg`), learning as `learning` says, that resumes
+    /// after step `last` and applies its changes of `live` as they come due.
+    pub fn with(
+        map: Box<dyn SensoryMap>,
+        cfg: MapConfig,
+        learning: Learning,
+        last: Option<u64>,
+        live: Live,
+    ) -> MapTask {
         MapTask {
             map,
             snapshots: None,
             snapshot_every: 0,
+            cfg,
             learning,
+            live,
             percept: Default::default(),
             last: last.map(|s| (s, BodyTag(0))),
             learnt: false,
+            retuned: false,
             changes: VecDeque::new(),
         }
     }
@@ -80,11 +101,17 @@ impl Task for MapTask {
             .sensory_map
             .build(Stream::MapInit.seed(ctx.seed(keys.seed)));
         let mut last = None;
+        let (mut cfg, mut learning) = (keys.sensory_map, keys.learning);
+        let mut live = Live::new(&flatten(&keys.change), LIVE_SECTIONS, Some(ctx.events()?));
         if let Some((step, state)) = resumed {
             map.restore(&state).map_err(|m| ctx.bad_checkpoint(m))?;
+            live.resume(step, &state.live, |c, _| {
+                apply(c, map.as_mut(), &mut cfg, &mut learning)
+            })
+            .map_err(|m| ctx.bad_checkpoint(m))?;
             last = Some(step);
         }
-        let mut task = MapTask::with(map, keys.learning, last);
+        let mut task = MapTask::with(map, cfg, learning, last, live);
         task.snapshots = Some(ctx.publisher::<MapSnapshot>()?);
         task.snapshot_every = keys.snapshots.every;
         Ok(task)
@@ -93,6 +120,13 @@ impl Task for MapTask {
     fn process(&mut self, frame: &SensorFrame, _now: Instant) -> Option<Percept> {
         let fresh = self.last != Some((frame.step, frame.body));
         self.last = Some((frame.step, frame.body));
+        self.retuned = fresh && {
+            let (map, cfg, learning) = (self.map.as_mut(), &mut self.cfg, &mut self.learning);
+            self.live
+                .apply_due(frame.step, map.learning_steps(), |c, _| {
+                    apply(c, map, cfg, learning)
+                })
+        };
         self.learnt = fresh && self.learning.phase(frame.step).sensory;
         self.map
             .present(&frame.input(), self.learnt, &mut self.percept);
@@ -115,11 +149,15 @@ impl Task for MapTask {
     }
 
     fn progress(&self) -> Option<(u64, bool)> {
-        self.last.map(|(step, _)| (step, self.learnt))
+        self.last
+            .map(|(step, _)| (step, self.learnt || self.retuned))
     }
 
     fn state(&self) -> Option<MapState> {
-        Some(self.map.state())
+        Some(MapState {
+            live: self.live.applied(),
+            ..self.map.state()
+        })
     }
 }
 
@@ -164,6 +202,7 @@ pub fn snapshot(map: &dyn SensoryMap, step: u64) -> MapSnapshot {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use somnav_node::live::{Applied, Change};
     use somnav_node::payload::Flag;
 
     fn frame(step: u64) -> SensorFrame {
@@ -201,10 +240,62 @@ mod tests {
         assert_eq!(seen, want);
     }
 
+    /// A task around the default map, with the changes `all`, resuming after `last`.
+    fn task(all: &[Change], last: Option<u64>) -> MapTask {
+        let cfg = MapConfig::default();
+        let live = Live::new(all, LIVE_SECTIONS, None);
+        MapTask::with(cfg.build(1), cfg, Learning::default(), last, live)
+    }
+
+    #[test]
+    fn a_change_is_applied_at_its_step_and_kept_in_the_checkpoint() {
+        let frozen = Change {
+            at: 3,
+            key: "learning.frozen".into(),
+            value: serde_json::json!(true),
+        };
+        let theirs = Change {
+            at: 2,
+            key: "q_learner.alpha".into(),
+            value: serde_json::json!(0.1),
+        };
+        let mut t = task(&[frozen.clone(), theirs], None);
+        let now = Instant::now();
+        t.process(&frame(1), now);
+        t.process(&frame(2), now);
+        assert_eq!(t.map.learning_steps(), 2);
+        assert!(
+            t.state().unwrap().live.is_empty(),
+            "the q-learner's key is not the map's"
+        );
+        t.process(&frame(3), now);
+        t.process(&frame(4), now);
+        assert_eq!(t.map.learning_steps(), 2, "frozen from step 3");
+        assert_eq!(t.progress(), Some((4, false)));
+        let state = t.state().unwrap();
+        assert_eq!(
+            state.live,
+            vec![Applied {
+                change: frozen.clone(),
+                from: 2
+            }]
+        );
+        // Resumed from that checkpoint: still frozen, and the change is not applied twice.
+        let mut r = task(&[frozen], Some(4));
+        r.map.restore(&state).unwrap();
+        r.live
+            .resume(4, &state.live, |c, _| {
+                apply(c, r.map.as_mut(), &mut r.cfg, &mut r.learning)
+            })
+            .unwrap();
+        r.process(&frame(5), now);
+        assert_eq!(r.map.learning_steps(), 2);
+        assert_eq!(r.state().unwrap().live.len(), 1);
+    }
+
     #[test]
     fn a_frame_sent_again_is_presented_but_not_learnt_twice() {
-        let map = MapConfig::default().build(1);
-        let mut t = MapTask::with(map, Learning::default(), None);
+        let mut t = task(&[], None);
         assert_eq!(t.progress(), None);
         let now = Instant::now();
         let p1 = t.process(&frame(1), now).unwrap();
@@ -217,8 +308,7 @@ mod tests {
         assert_eq!(t.progress(), Some((1, false)), "presented, not learnt");
         assert_eq!(t.map.learning_steps(), steps);
         // A map resumed after step 1 does not learn step 1 again either.
-        let mut resumed =
-            MapTask::with(MapConfig::default().build(1), Learning::default(), Some(1));
+        let mut resumed = task(&[], Some(1));
         resumed.process(&frame(1), now);
         assert_eq!(
             resumed.progress(),

@@ -2,10 +2,12 @@
 //! after another, with each component's own random stream.
 
 use crate::config::RunConfig;
+use somnav_interfaces::config::Learning;
 use somnav_interfaces::{Input, Stream};
 use somnav_metrics::StepRecord;
+use somnav_node::live::{Change, flatten};
 use somnav_q_learner::{MotorMap, Selector, reward};
-use somnav_sensory_map::{Percept, SensoryMap};
+use somnav_sensory_map::{MapConfig, Percept, SensoryMap};
 use somnav_sim::{Body, World, WorldError};
 
 /// Body, sensory map and motor map of one run, wired as the process graph wires them:
@@ -13,7 +15,11 @@ use somnav_sim::{Body, World, WorldError};
 pub struct Agent {
     body: Body,
     map: Box<dyn SensoryMap>,
+    /// The config the map runs by, as changed live.
+    map_cfg: MapConfig,
     motor: MotorMap,
+    /// Who learns, as changed live.
+    learning: Learning,
     percept: Percept,
     x: Input,
     collided: bool,
@@ -27,7 +33,9 @@ impl Agent {
         Ok(Agent {
             body,
             map: cfg.sensory_map.build(Stream::MapInit.seed(seed)),
+            map_cfg: cfg.sensory_map.clone(),
             motor: MotorMap::new(cfg.q_learner.clone(), Stream::ActionSelection.seed(seed)),
+            learning: cfg.learning.clone(),
             percept: Percept::default(),
             x,
             collided: false,
@@ -69,23 +77,49 @@ impl Agent {
         }
     }
 
-    /// Runs `steps` steps under the scheme of `cfg.learning`, calling `each` with every record
-    /// and the agent after the step (for traces).
+    /// Runs `steps` steps under the scheme of `cfg.learning`, applying the changes of
+    /// `cfg.change` at their steps as the graph's processes do, calling `each` with every
+    /// record and the agent after the step (for traces).
     pub fn run_scheme(
         &mut self,
         cfg: &RunConfig,
         steps: u64,
         mut each: impl FnMut(StepRecord, &Agent),
     ) {
+        let changes = flatten(&cfg.change);
+        let mut due = changes.iter().peekable();
         for t in 1..=steps {
-            let phase = cfg.learning.phase(t);
+            while let Some(c) = due.next_if(|c| c.at <= t) {
+                // Checked with the config in order (`RunConfig::validate`): none is refused
+                // here; were one, the graph's owner would go on without it too.
+                let _ = self.apply(c);
+            }
+            let phase = self.learning.phase(t);
             self.motor.set_selector(if phase.random_policy {
                 Selector::Random
             } else {
-                cfg.q_learner.selector
+                self.motor.config().selector
             });
             let r = self.step(phase.sensory, phase.motor);
             each(r, self);
+        }
+    }
+
+    /// Applies a live change to the part that owns its key, as that part's process does.
+    pub fn apply(&mut self, c: &Change) -> Result<(), String> {
+        match c.key.split_once('.') {
+            Some(("sensory_map", _)) => somnav_sensory_map::apply(
+                c,
+                self.map.as_mut(),
+                &mut self.map_cfg,
+                &mut self.learning,
+            ),
+            // The sensory map and the q-learner each hold the learning set-up; here it is one.
+            Some(("q_learner" | "learning", _)) => {
+                let from = self.motor.learning_steps();
+                somnav_q_learner::apply(c, &mut self.motor, &mut self.learning, from)
+            }
+            _ => Err(format!("{}: no part of the robot owns it", c.key)),
         }
     }
 

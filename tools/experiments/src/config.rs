@@ -4,6 +4,7 @@
 use serde::Deserialize;
 use somnav_interfaces::config::{Learning, resolve};
 use somnav_interfaces::{FileError, key_line, line_of};
+use somnav_node::live::{ChangeSpec, MAX_CHANGES, learning_changed};
 use somnav_q_learner::{QConfig, Selector};
 use somnav_sensory_map::MapConfig;
 use somnav_sim::RobotSpec;
@@ -56,6 +57,10 @@ pub struct RunConfig {
     /// Optional training before the measured run.
     #[serde(default)]
     pub pretrain: Option<Pretrain>,
+    /// Live parameters changed at given steps (`[[change]]`), applied as the graph's
+    /// processes apply them.
+    #[serde(default)]
+    pub change: Vec<ChangeSpec>,
 }
 
 impl RunConfig {
@@ -63,7 +68,70 @@ impl RunConfig {
     pub fn validate(&self) -> Result<(), String> {
         self.robot.validate()?;
         self.sensory_map.validate()?;
-        self.q_learner.validate()
+        self.q_learner.validate()?;
+        self.check_changes().map_err(|(_, m)| m)
+    }
+
+    /// Checks the `[[change]]` schedule as the processes will apply it, in step order: each
+    /// key one a learner changes live, each value valid after the changes before it (the
+    /// config's own rules). The error gives the index of the `[[change]]` at fault.
+    pub fn check_changes(&self) -> Result<(), (usize, String)> {
+        let n: usize = self.change.iter().map(|c| c.set.len()).sum();
+        if n > MAX_CHANGES {
+            return Err((
+                0,
+                format!("{n} changes: at most {MAX_CHANGES} in one config"),
+            ));
+        }
+        let mut order: Vec<(u64, usize, &String, &somnav_node::live::Value)> = Vec::new();
+        for (i, c) in self.change.iter().enumerate() {
+            if c.at == 0 {
+                return Err((i, "[[change]] at = 0: steps count from 1".into()));
+            }
+            if c.set.is_empty() {
+                return Err((
+                    i,
+                    "[[change]] sets nothing: add set = { \"key\" = value }".into(),
+                ));
+            }
+            order.extend(c.set.iter().map(|(k, v)| (c.at, i, k, v)));
+        }
+        // Stable: two changes at one step keep the file's order (as the processes apply them).
+        order.sort_by_key(|&(at, i, _, _)| (at, i));
+        let (mut q, mut m, mut l) = (
+            self.q_learner.clone(),
+            self.sensory_map.clone(),
+            self.learning.clone(),
+        );
+        let mut seen = std::collections::HashSet::new();
+        for &(at, i, key, value) in &order {
+            if !seen.insert((at, key)) {
+                return Err((i, format!("two changes of {key} at step {at}; keep one")));
+            }
+            let fail = |e: String| (i, format!("[[change]] at = {at}: {e}"));
+            if value.is_null() {
+                // TOML has no null: it is what a NaN or an infinity becomes.
+                return Err(fail(format!("{key} = nan or inf: give a finite number")));
+            }
+            match key.split_once('.') {
+                Some(("q_learner", k)) => q = q.changed(k, value).map_err(fail)?,
+                Some(("sensory_map", k)) => m = m.changed(k, value).map_err(fail)?,
+                Some(("learning", k)) => l = learning_changed(&l, k, value).map_err(fail)?,
+                _ if !key.contains('.') && value.is_object() => {
+                    return Err(fail(format!(
+                        "{key} is a table: write each key whole and in quotes, \
+                         set = {{ \"{key}.<name>\" = value }}"
+                    )));
+                }
+                _ => {
+                    return Err(fail(format!(
+                        "{key} does not change live: the live keys are those of \
+                         sensory_map, q_learner and learning (e.g. \"learning.frozen\")"
+                    )));
+                }
+            }
+        }
+        Ok(())
     }
 }
 

@@ -13,6 +13,7 @@ use somnav_motor::MotorSpec;
 use somnav_node::config::{
     CheckpointSpec, LoggerSpec, Mode, ReplaySpec, SnapshotSpec, TeleopSpec, parse,
 };
+use somnav_node::live::ChangeSpec;
 use somnav_node::payload::BodyTag;
 use somnav_node::topology::{self, Role};
 use somnav_node::wait::IpcSpec;
@@ -108,6 +109,10 @@ pub struct GraphConfig {
     /// How the hosts' bridges run.
     #[serde(default)]
     pub zenoh: ZenohSpec,
+    /// Live parameters changed at given steps: `[[change]] at = 20000, set = {
+    /// "learning.frozen" = true }`, applied by the process that owns each key.
+    #[serde(default)]
+    pub change: Vec<Spanned<ChangeSpec>>,
 }
 
 /// The `[record]` table.
@@ -325,6 +330,7 @@ impl GraphConfig {
         cfg.source = src.to_string();
         let bad = |message: String| at_key(src, path, message);
         cfg.check_learning().map_err(bad)?;
+        cfg.check_changes(src, path)?;
         cfg.check_processes(src, path)?;
         cfg.check_limits().map_err(bad)?;
         cfg.check_hosts(src, path)?;
@@ -345,6 +351,7 @@ impl GraphConfig {
             q_learner: self.q_learner.clone(),
             learning: self.learning.clone(),
             pretrain: None,
+            change: self.change.iter().map(|c| c.get_ref().clone()).collect(),
         }
     }
 }

@@ -11,7 +11,8 @@ use std::path::Path;
 /// The tables of a graph config that decide what the graph does with a frame: a replay with
 /// any of them changed does not decide as the recorded run did. (The seed too; the replay
 /// body checks it against the recording's, whichever of the config or `--seed` gives it.)
-const DECIDING: [&str; 3] = ["sensory_map", "q_learner", "learning"];
+/// The `[[change]]` schedule changes the learners' tables as the run goes.
+const DECIDING: [&str; 4] = ["sensory_map", "q_learner", "learning", "change"];
 
 fn fail(path: &Path, message: String) -> FileError {
     FileError {
@@ -187,7 +188,11 @@ mod tests {
         assert_eq!(t["q_learner"]["alpha"].as_float(), Some(0.3));
         assert!(t["q_learner"].get("selector").is_none());
         assert!(t.get("learning").is_none());
-        assert_eq!(differs(&out, &p, &d), DECIDING);
+        // Neither schedules changes: the schedule agrees.
+        assert_eq!(
+            differs(&out, &p, &d),
+            ["sensory_map", "q_learner", "learning"]
+        );
         let missing = How {
             learners: Some(Path::new("/nonexistent/l.toml")),
             ..how

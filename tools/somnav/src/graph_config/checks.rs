@@ -18,6 +18,15 @@ impl GraphConfig {
         Ok(())
     }
 
+    /// The `[[change]]` schedule, checked in step order as the processes will apply it, at
+    /// the line of the `[[change]]` at fault.
+    pub(super) fn check_changes(&self, src: &str, path: &Path) -> Result<(), FileError> {
+        self.run_config().check_changes().map_err(|(i, message)| {
+            let offset = self.change.get(i).map(|c| c.span().start);
+            at_line(src, path, message, offset)
+        })
+    }
+
     /// The `[processes.*]` and `[[node]]` tables: names, supervision ranges, commands.
     pub(super) fn check_processes(&self, src: &str, path: &Path) -> Result<(), FileError> {
         let bad = |message: String| at_key(src, path, message);

@@ -1,0 +1,387 @@
+//! Live parameters: a key of the config changed while the run goes on, at a step boundary,
+//! by the process that owns it — scheduled in the config (`[[change]]`) or asked of a
+//! running graph. A change is checked exactly as the config is: the key is set in the
+//! component's own table, which is read back and validated by the config's own rules, so
+//! the messages are the config's. The owner applies what is due at the step boundary,
+//! announces each in the event log (so the recording has it at its step) and keeps the
+//! applied ones in its checkpoint. The in-process runner applies the same changes at the
+//! same steps, so a schedule keeps the two byte for byte the same.
+
+use serde::de::DeserializeOwned;
+use serde::{Deserialize, Serialize};
+pub use serde_json::Value;
+use std::collections::VecDeque;
+use std::fmt;
+
+use crate::port::Events;
+use somnav_interfaces::config::Learning;
+
+/// Most changes one run may schedule (each is a few lines of a config).
+pub const MAX_CHANGES: usize = 10_000;
+
+/// One change of a live parameter: from step `at` on, `key` (the config's dotted path,
+/// `q_learner.temperature`) is `value`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Change {
+    /// The first step that runs with the new value.
+    pub at: u64,
+    /// The config's dotted path.
+    pub key: String,
+    /// The value, as the config would write it.
+    pub value: Value,
+}
+
+impl fmt::Display for Change {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{} = {} from step {}", self.key, self.value, self.at)
+    }
+}
+
+/// A `[[change]]` table of a config: from step `at` on, each key of `set` (quoted: the
+/// config's dotted path) takes its value.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ChangeSpec {
+    /// The first step that runs with the new values.
+    pub at: u64,
+    /// Each key's new value.
+    pub set: std::collections::BTreeMap<String, Value>,
+}
+
+/// The changes of `specs`, one per key, in step order (keys of one step by name).
+pub fn flatten<'a>(specs: impl IntoIterator<Item = &'a ChangeSpec>) -> Vec<Change> {
+    let mut all: Vec<Change> = specs
+        .into_iter()
+        .flat_map(|s| {
+            s.set.iter().map(|(key, value)| Change {
+                at: s.at,
+                key: key.clone(),
+                value: value.clone(),
+            })
+        })
+        .collect();
+    all.sort_by_key(|c| c.at);
+    all
+}
+
+/// Whether `key` is owned by the component whose config tables are `sections`
+/// (`["q_learner", "learning"]`).
+pub fn owned_by(key: &str, sections: &[&str]) -> bool {
+    key.split_once('.')
+        .is_some_and(|(section, _)| sections.contains(&section))
+}
+
+/// A change as its owner applied it: kept in the owner's checkpoint, so a process restarted
+/// by its policy resumes with the changed values, not the config's.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Applied {
+    /// The change.
+    pub change: Change,
+    /// The owner's learning step when it applied it: where a schedule set live starts.
+    pub from: u64,
+}
+
+/// The changes one component owns: those still to come, in step order, and those applied.
+#[derive(Debug, Clone, Default)]
+pub struct Changes {
+    pending: VecDeque<Change>,
+    applied: Vec<Applied>,
+}
+
+impl Changes {
+    /// The changes of `all` whose key `owns` says this component owns, in step order (a
+    /// stable sort: two keys at one step keep the config's order).
+    pub fn new(all: &[Change], owns: impl Fn(&str) -> bool) -> Changes {
+        let mut pending: Vec<Change> = all.iter().filter(|c| owns(&c.key)).cloned().collect();
+        pending.sort_by_key(|c| c.at);
+        Changes {
+            pending: pending.into(),
+            applied: Vec::new(),
+        }
+    }
+
+    /// Takes the next change due at `step` (its `at` is `step` or before), if any.
+    pub fn next_due(&mut self, step: u64) -> Option<Change> {
+        if self.pending.front()?.at <= step {
+            self.pending.pop_front()
+        } else {
+            None
+        }
+    }
+
+    /// Notes a change as applied at learning step `from`.
+    pub fn note(&mut self, change: Change, from: u64) {
+        self.applied.push(Applied { change, from });
+    }
+
+    /// Every change applied so far, in order (for a checkpoint).
+    pub fn applied(&self) -> &[Applied] {
+        &self.applied
+    }
+
+    /// Resumes from a checkpoint taken at `step` that had applied `applied`: those are
+    /// applied again (by the caller, in order), and the scheduled ones they include — every
+    /// one due at `step` or before — are not applied twice.
+    pub fn resume(&mut self, step: u64, applied: &[Applied]) {
+        self.pending.retain(|c| c.at > step);
+        self.applied = applied.to_vec();
+    }
+}
+
+/// `cfg` with `path` (dotted, inside `cfg`'s own table: `temperature`, `neural_gas.eta`)
+/// set to `value`, read back and validated by `validate`: the config's own rules and
+/// messages. `section` names the table in the messages (`q_learner`).
+pub fn with_key<T: Serialize + DeserializeOwned>(
+    cfg: &T,
+    section: &str,
+    path: &str,
+    value: &Value,
+    validate: impl Fn(&T) -> Result<(), String>,
+) -> Result<T, String> {
+    let mut table = serde_json::to_value(cfg).map_err(|e| e.to_string())?;
+    let mut at = &mut table;
+    for part in path.split('.') {
+        at = match at {
+            Value::Object(m) if m.contains_key(part) => &mut m[part],
+            _ => return Err(format!("{section}.{path}: no such key")),
+        };
+    }
+    *at = value.clone();
+    let changed: T =
+        serde_json::from_value(table).map_err(|e| format!("{section}.{path} = {value}: {e}"))?;
+    validate(&changed)?;
+    Ok(changed)
+}
+
+/// The refusal of a key the config has but that cannot change while the run goes on.
+pub fn not_live(key: &str, why: &str) -> String {
+    format!("{key} cannot change live: {why}")
+}
+
+/// `learning` with `learning.<key>` changed live to `value`: `frozen`, `sensory` and `motor`
+/// may change; the scheme's phases are fixed for a run.
+pub fn learning_changed(learning: &Learning, key: &str, value: &Value) -> Result<Learning, String> {
+    match key {
+        "frozen" | "sensory" | "motor" => with_key(learning, "learning", key, value, |_| Ok(())),
+        "scheme" | "sequential_steps" => Err(not_live(
+            &format!("learning.{key}"),
+            "the scheme's phases are counted from the run's first step; set it in the \
+             config, or freeze the maps live (learning.frozen)",
+        )),
+        _ => Err(format!("learning.{key}: no such key")),
+    }
+}
+
+/// The live changes of one process: `apply(change, from)` applies one to the task's
+/// parts, at the task's learning step `from`.
+pub struct Live {
+    changes: Changes,
+    events: Option<Events>,
+}
+
+impl Live {
+    /// The changes of `all` whose keys are in the config tables `sections`, reported to
+    /// `events` (none in a unit test).
+    pub fn new(all: &[Change], sections: &[&str], events: Option<Events>) -> Live {
+        let owns = |k: &str| owned_by(k, sections);
+        Live {
+            changes: Changes::new(all, owns),
+            events,
+        }
+    }
+
+    /// Applies what is due at `step` (every change whose `at` is `step` or before, in order),
+    /// at learning step `from`; whether any was applied (the state to checkpoint changed). A
+    /// change refused now (it was checked with the config, so only a value another change
+    /// made impossible) is reported and the run goes on without it.
+    pub fn apply_due(
+        &mut self,
+        step: u64,
+        from: u64,
+        mut apply: impl FnMut(&Change, u64) -> Result<(), String>,
+    ) -> bool {
+        let mut any = false;
+        while let Some(c) = self.changes.next_due(step) {
+            match apply(&c, from) {
+                Ok(()) => {
+                    if let Some(e) = &self.events {
+                        let late = if c.at < step {
+                            format!(" (due at step {}: the steps between were not run)", c.at)
+                        } else {
+                            String::new()
+                        };
+                        e.announce(
+                            step,
+                            &format!("{} = {} from step {step}{late}", c.key, c.value),
+                        );
+                    }
+                    self.changes.note(c, from);
+                    any = true;
+                }
+                Err(why) => {
+                    if let Some(e) = &self.events {
+                        e.warn(step, &format!("change refused at step {step}: {why}"));
+                    }
+                }
+            }
+        }
+        any
+    }
+
+    /// Resumes after a checkpoint of `step` that had applied `applied`: each is applied
+    /// again in order, at the learning step it was first applied at.
+    pub fn resume(
+        &mut self,
+        step: u64,
+        applied: &[Applied],
+        mut apply: impl FnMut(&Change, u64) -> Result<(), String>,
+    ) -> Result<(), String> {
+        for a in applied {
+            apply(&a.change, a.from)
+                .map_err(|why| format!("its live change {} no longer applies: {why}", a.change))?;
+        }
+        self.changes.resume(step, applied);
+        if let (Some(e), false) = (&self.events, applied.is_empty()) {
+            let list: Vec<String> = applied
+                .iter()
+                .map(|a| format!("{} = {}", a.change.key, a.change.value))
+                .collect();
+            e.info(
+                step,
+                &format!("resumed with its live changes: {}", list.join(", ")),
+            );
+        }
+        Ok(())
+    }
+
+    /// Every change applied so far, in order (for the checkpoint).
+    pub fn applied(&self) -> Vec<Applied> {
+        self.changes.applied().to_vec()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde_json::json;
+
+    #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+    #[serde(deny_unknown_fields)]
+    struct Part {
+        rate: f32,
+        inner: Inner,
+    }
+
+    #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+    #[serde(deny_unknown_fields)]
+    struct Inner {
+        on: bool,
+    }
+
+    fn check(p: &Part) -> Result<(), String> {
+        if p.rate > 0.0 {
+            Ok(())
+        } else {
+            Err(format!("part.rate = {} must be > 0", p.rate))
+        }
+    }
+
+    fn part() -> Part {
+        Part {
+            rate: 0.5,
+            inner: Inner { on: false },
+        }
+    }
+
+    #[test]
+    fn a_key_is_set_and_checked_by_the_configs_own_rules() {
+        let p = with_key(&part(), "part", "inner.on", &json!(true), check).unwrap();
+        assert_eq!(p.inner, Inner { on: true });
+        assert_eq!(p.rate, 0.5);
+        let p = with_key(&part(), "part", "rate", &json!(0.25), check).unwrap();
+        assert_eq!(p.rate, 0.25);
+        // The config's message, word for word.
+        assert_eq!(
+            with_key(&part(), "part", "rate", &json!(-1.0), check).unwrap_err(),
+            "part.rate = -1 must be > 0"
+        );
+        let e = with_key(&part(), "part", "rate", &json!("fast"), check).unwrap_err();
+        assert!(e.starts_with("part.rate = \"fast\": invalid type"), "{e}");
+        assert_eq!(
+            with_key(&part(), "part", "inner.off", &json!(1), check).unwrap_err(),
+            "part.inner.off: no such key"
+        );
+        assert_eq!(
+            with_key(&part(), "part", "rate.x", &json!(1), check).unwrap_err(),
+            "part.rate.x: no such key"
+        );
+    }
+
+    fn change(at: u64, key: &str) -> Change {
+        Change {
+            at,
+            key: key.into(),
+            value: json!(1),
+        }
+    }
+
+    #[test]
+    fn an_owner_takes_its_own_changes_in_step_order() {
+        let all = [
+            change(30, "a.x"),
+            change(10, "b.y"),
+            change(10, "a.y"),
+            change(20, "a.z"),
+        ];
+        let mut c = Changes::new(&all, |k| k.starts_with("a."));
+        assert_eq!(c.next_due(9), None);
+        assert_eq!(c.next_due(10).map(|c| c.key), Some("a.y".into()));
+        assert_eq!(c.next_due(10), None);
+        // A step skipped (a gap after a restart): what was due is applied at the next one.
+        assert_eq!(c.next_due(25).map(|c| c.key), Some("a.z".into()));
+        assert_eq!(c.next_due(25), None);
+        c.note(change(10, "a.y"), 7);
+        assert_eq!(c.applied()[0].from, 7);
+    }
+
+    #[test]
+    fn the_learning_keys_change_live_but_not_the_scheme() {
+        let l = Learning::default();
+        let frozen = learning_changed(&l, "frozen", &json!(true)).unwrap();
+        assert!(frozen.frozen);
+        assert_eq!(
+            learning_changed(&frozen, "frozen", &json!(false)).unwrap(),
+            l
+        );
+        let e = learning_changed(&l, "scheme", &json!("sequential")).unwrap_err();
+        assert!(e.starts_with("learning.scheme cannot change live: "), "{e}");
+        let e = learning_changed(&l, "frozen", &json!("yes")).unwrap_err();
+        assert!(
+            e.starts_with("learning.frozen = \"yes\": invalid type"),
+            "{e}"
+        );
+        let e = learning_changed(&l, "thawed", &json!(true)).unwrap_err();
+        assert_eq!(e, "learning.thawed: no such key");
+    }
+
+    #[test]
+    fn a_resumed_owner_does_not_apply_a_change_twice() {
+        let all = [change(10, "a.x"), change(20, "a.y"), change(30, "a.z")];
+        let mut c = Changes::new(&all, |_| true);
+        let before = [
+            Applied {
+                change: change(10, "a.x"),
+                from: 9,
+            },
+            Applied {
+                change: change(20, "a.y"),
+                from: 19,
+            },
+        ];
+        // The checkpoint of step 20 had applied the change of step 10 (and that of 20).
+        c.resume(20, &before);
+        assert_eq!(c.applied(), &before);
+        assert_eq!(c.next_due(25), None);
+        assert_eq!(c.next_due(30).map(|c| c.key), Some("a.z".into()));
+    }
+}

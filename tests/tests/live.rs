@@ -1,0 +1,109 @@
+//! Live parameters (issue 31): a `[[change]]` schedule applied by the processes that own its
+//! keys, at their steps, exactly as the in-process runner applies it; kept through a kill.
+
+use somnav::GraphConfig;
+use somnav_experiments::Agent;
+use somnav_sim::World;
+use somnav_tests::{
+    Launched, Pause, RUN_LIMIT, Table, assert_same_csv, config_with, graph_name, in_process_csv,
+    pids_of, run_config_to, scratch, signal, somnav,
+};
+
+/// Changes of every learner's kind: the temperature and the map's rate, a freeze and a thaw,
+/// another evaluation and selector.
+const SCHEDULE: &str = r#"
+[[change]]
+at = 400
+set = { "q_learner.temperature" = 0.05, "sensory_map.neural_gas.eta" = 0.1 }
+
+[[change]]
+at = 900
+set = { "learning.frozen" = true }
+
+[[change]]
+at = 1400
+set = { "learning.frozen" = false, "q_learner.evaluation" = "min", "q_learner.selector" = "max" }
+"#;
+
+#[test]
+fn a_lockstep_graph_with_a_change_schedule_gives_the_in_process_metrics_byte_for_byte() {
+    let dir = scratch("live-schedule");
+    let graph = graph_name("livesched");
+    let cfg = config_with(&dir, "mode = \"lockstep\"", SCHEDULE);
+    let err = run_config_to(&cfg, &dir, &graph, 2000, 7, &["--no-record".as_ref()]);
+    // Each change announced by its owner at its step (the event log, and so the recording).
+    for line in [
+        "q_learner.temperature = 0.05 from step 400",
+        "sensory_map.neural_gas.eta = 0.1 from step 400",
+        "learning.frozen = true from step 900",
+        "q_learner.selector = \"max\" from step 1400",
+    ] {
+        assert!(err.contains(line), "{line}: {err}");
+    }
+    let got = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
+    let cfg_s = cfg.to_str().unwrap();
+    assert_same_csv(&got, &in_process_csv(cfg_s, 7, 2000));
+    // And the schedule did something: the run without it is the same up to step 399 only.
+    let plain = config_with(&scratch("live-plain"), "mode = \"lockstep\"", "");
+    let without = Table::parse(&in_process_csv(plain.to_str().unwrap(), 7, 2000));
+    let with = Table::parse(&got);
+    let first_apart = with
+        .rows
+        .iter()
+        .zip(&without.rows)
+        .find(|(a, b)| a != b)
+        .map(|(a, _)| a.0);
+    assert!(first_apart.is_some_and(|s| s >= 400), "{first_apart:?}");
+}
+
+#[test]
+fn a_q_learner_killed_after_a_freeze_comes_back_frozen() {
+    let dir = scratch("live-kill");
+    let graph = graph_name("livekill");
+    let cfg = config_with(
+        &dir,
+        "mode = \"lockstep\"",
+        "[[change]]\nat = 200\nset = { \"learning.frozen\" = true }\n",
+    );
+    // Held at step 600, after the checkpoint of step 500 (which holds the change), for the kill.
+    let pause = Pause::new(&dir, 600);
+    let child = Launched::start(
+        somnav()
+            .arg("run")
+            .arg(&cfg)
+            .args([
+                "--graph",
+                &graph,
+                "--steps",
+                "1000",
+                "--seed",
+                "5",
+                "--no-record",
+            ])
+            .arg("--out")
+            .arg(&dir)
+            .arg("--state-dir")
+            .arg(dir.join("state"))
+            .args(pause.args()),
+    );
+    pause.reached(&graph);
+    let q = pids_of(&graph, Some("q-learner"));
+    assert_eq!(q.len(), 1, "{q:?}");
+    signal(q[0], libc::SIGKILL);
+    pause.release();
+    let (status, err) = child.wait_within(RUN_LIMIT);
+    assert!(status.success(), "{status}: {err}");
+    assert!(err.contains("1 restarts"), "{err}");
+    // Frozen from step 200 on, before and after the restart: the Q-values the run ends with
+    // are those of the in-process run, which learnt steps 1-199 only. A learner that came back
+    // with the config's values would have learnt again from step 600.
+    let ckpt: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("state/q_learner.json")).unwrap())
+            .unwrap();
+    let rows: Vec<(u32, [f32; 4])> = serde_json::from_value(ckpt["state"]["rows"].clone()).unwrap();
+    let run = GraphConfig::load(&cfg).unwrap().run_config();
+    let mut agent = Agent::new(&run, World::load(&run.world).unwrap(), 5).unwrap();
+    agent.run_scheme(&run, 1000, |_, _| {});
+    assert_eq!(rows, agent.motor().q_rows());
+    assert_eq!(ckpt["state"]["live"][0]["change"]["key"], "learning.frozen");
+}
