@@ -8,6 +8,7 @@ use somnav_tests::{
     Launched, Pause, RUN_LIMIT, Table, assert_same_csv, config_with, graph_name, in_process_csv,
     pids_of, run_config_to, scratch, signal, somnav,
 };
+use std::path::Path;
 
 /// Changes of every learner's kind: the temperature and the map's rate, a freeze and a thaw,
 /// another evaluation and selector.
@@ -106,4 +107,97 @@ fn a_q_learner_killed_after_a_freeze_comes_back_frozen() {
     agent.run_scheme(&run, 1000, |_, _| {});
     assert_eq!(rows, agent.motor().q_rows());
     assert_eq!(ckpt["state"]["live"][0]["change"]["key"], "learning.frozen");
+}
+
+/// `somnav replay raw` into `dir` with `extra` arguments; (success, stderr).
+fn replay(raw: &Path, dir: &Path, graph: &str, extra: &[&str]) -> (bool, String) {
+    let out = somnav()
+        .arg("replay")
+        .arg(raw)
+        .args(["--no-record", "--graph", graph, "--state-dir"])
+        .arg(dir.join("state"))
+        .arg("--out")
+        .arg(dir)
+        .args(extra)
+        .output()
+        .unwrap();
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+/// Every file of `dir` with its size and modification time.
+fn listing(dir: &Path) -> Vec<(String, u64, std::time::SystemTime)> {
+    let mut v: Vec<_> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| {
+            let e = e.unwrap();
+            let m = e.metadata().unwrap();
+            (
+                e.file_name().to_string_lossy().into_owned(),
+                m.len(),
+                m.modified().unwrap(),
+            )
+        })
+        .collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn a_recorded_schedule_replays_exactly_and_a_what_if_reports_where_it_leaves_the_run() {
+    let dir = scratch("live-replay");
+    let cfg = config_with(&dir, "mode = \"lockstep\"", SCHEDULE);
+    let raw = dir.join("raw");
+    let graph = graph_name("livereplay");
+    let rec = dir.join("recorded");
+    run_config_to(
+        &cfg,
+        &rec,
+        &graph,
+        1600,
+        3,
+        &["--no-record".as_ref(), "--raw".as_ref(), raw.as_os_str()],
+    );
+    let before = listing(&raw);
+    // The recorded config carries the schedule: the replay applies it at the same steps.
+    let (ok, err) = replay(&raw, &dir.join("again"), &graph_name("liveagain"), &[]);
+    assert!(ok, "{err}");
+    assert!(
+        err.contains("the graph's action equals the recorded one at all"),
+        "{err}"
+    );
+    // What if the maps had been frozen at step 600 instead of 900?
+    let (ok, err) = replay(
+        &raw,
+        &dir.join("what-if"),
+        &graph_name("livewhatif"),
+        &["--set", "learning.frozen=true@600"],
+    );
+    assert!(ok, "{err}");
+    let what = "what-if (learning.frozen = true from step 600): ";
+    let left = err
+        .lines()
+        .find_map(|l| {
+            let i = l.find("the graph leaves the recorded run at step ")? + 42;
+            l[i..].split(':').next()?.parse::<u64>().ok()
+        })
+        .unwrap_or_else(|| panic!("no step where it leaves the run: {err}"));
+    assert!(left >= 600, "{left}: {err}");
+    assert!(err.contains(what), "{err}");
+    assert!(err.contains("decisions checked, first at step"), "{err}");
+    assert_eq!(listing(&raw), before, "the recording is left as it was");
+    // A what-if's value is checked with the recorded schedule, as a config's is.
+    let (ok, err) = replay(
+        &raw,
+        &dir.join("bad"),
+        &graph_name("livebad"),
+        &["--set", "learning.frozen=true@900"],
+    );
+    assert!(!ok);
+    assert!(
+        err.contains("--set: two changes of learning.frozen at step 900; keep one"),
+        "{err}"
+    );
 }

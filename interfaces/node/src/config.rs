@@ -31,6 +31,11 @@ pub struct ReplaySpec {
     /// Who chooses the actions: the graph (checked against the log) or the log.
     #[serde(default)]
     pub follow: Follow,
+    /// The what-if's changes (`somnav replay --set`), described: the graph is meant to
+    /// decide otherwise than the recorded run from their steps on, and its divergence is the
+    /// answer, not a fault.
+    #[serde(default)]
+    pub what_if: Vec<String>,
 }
 
 /// The `[teleop]` table: whether an operator's program (`tools/python-examples/remote.py`)

@@ -183,6 +183,8 @@ pub struct Replay {
     checked_at: Option<usize>,
     pace: Pace,
     follow: Follow,
+    /// The what-if's changes, described (none: a re-simulation, which must not diverge).
+    what_if: Vec<String>,
     /// When the first frame went out, and its stamp: the recorded pace counts from them.
     origin: Option<(Instant, u64)>,
     check: Check,
@@ -208,6 +210,7 @@ impl Replay {
             checked_at: None,
             pace,
             follow,
+            what_if: Vec::new(),
             origin: None,
             check: Check::default(),
             events,
@@ -242,11 +245,28 @@ impl Replay {
         due.saturating_duration_since(now)
     }
 
+    /// The same replay as a what-if of `changes` (described): its divergence is reported as
+    /// the answer, not as a fault.
+    pub fn what_if(mut self, changes: Vec<String>) -> Replay {
+        self.what_if = changes;
+        self
+    }
+
+    /// "what-if (the changes): " for a what-if, nothing for a re-simulation.
+    fn what_if_prefix(&self) -> String {
+        if self.what_if.is_empty() {
+            String::new()
+        } else {
+            format!("what-if ({}): ", self.what_if.join(", "))
+        }
+    }
+
     fn end(&mut self) {
         self.finished = true;
         let frames = &self.recorded.frames;
         let text = format!(
-            "replay of {} done: {} frames fed (steps {}..={}); {}",
+            "{}replay of {} done: {} frames fed (steps {}..={}); {}",
+            self.what_if_prefix(),
             self.dir.display(),
             frames.len(),
             frames.first().map_or(0, |f| f.step),
@@ -260,7 +280,7 @@ impl Replay {
             }
         );
         let last = frames.last().map_or(0, |f| f.step);
-        if self.check.first.is_some() {
+        if self.check.first.is_some() && self.what_if.is_empty() {
             self.events.warn(last, &text);
         } else {
             self.events.announce(last, &text);
@@ -298,7 +318,7 @@ impl Task for Replay {
             );
         }
         let how = (keys.replay.pace, keys.replay.follow);
-        let mut replay = Replay::with(recorded, dir, how, events);
+        let mut replay = Replay::with(recorded, dir, how, events).what_if(keys.replay.what_if);
         let Some(state) = &ctx.args.state_dir else {
             return Ok(replay);
         };
@@ -333,7 +353,17 @@ impl Task for Replay {
         }
         if self.checked_at != Some(self.at) {
             self.checked_at = Some(self.at);
-            if let Some(what) = self.check.command(cmd, self.recorded.actions.as_ref()) {
+            let differs = self.check.command(cmd, self.recorded.actions.as_ref());
+            if let Some(what) = differs.as_ref().filter(|_| !self.what_if.is_empty()) {
+                self.events.announce(
+                    cmd.step,
+                    &format!(
+                        "{}the graph leaves the recorded run at step {}: {what}",
+                        self.what_if_prefix(),
+                        cmd.step
+                    ),
+                );
+            } else if let Some(what) = differs {
                 let why = match self.follow {
                     Follow::Graph => {
                         "the config, seed or build differs from the recorded run's, or a \

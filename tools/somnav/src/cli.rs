@@ -46,6 +46,12 @@ pub enum Command {
         /// of the recorded run's.
         #[arg(long)]
         learners: Option<PathBuf>,
+        /// A what-if: the recorded frames with KEY (a live parameter) changed to VALUE (as
+        /// the config writes it) from STEP on, e.g. `--set learning.frozen=true@2000`;
+        /// repeatable. Its divergence from the recorded run is reported; the recording is
+        /// left as it is.
+        #[arg(long = "set", value_name = "KEY=VALUE@STEP")]
+        what_if: Vec<String>,
         #[command(flatten)]
         opts: RunOpts,
     },

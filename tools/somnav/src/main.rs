@@ -14,8 +14,9 @@ fn main() -> ExitCode {
             pace,
             follow,
             learners,
+            what_if,
             opts,
-        } => start::replay(&dir, (pace, follow), learners.as_deref(), opts),
+        } => start::replay(&dir, (pace, follow), learners.as_deref(), &what_if, opts),
         Command::Status { graph } => match client::status(graph) {
             Ok(true) => ExitCode::SUCCESS,
             Ok(false) => ExitCode::from(1),

@@ -35,6 +35,57 @@ pub struct How<'a> {
     pub follow: Follow,
     /// The graph config whose learners' tables replace the recorded ones (following the log).
     pub learners: Option<&'a Path>,
+    /// A what-if's changes (`--set`): key, value, first step.
+    pub what_if: &'a [(String, toml::Value, u64)],
+}
+
+/// One `--set KEY=VALUE@STEP` of a what-if: VALUE as the config writes it (`true`, `0.05`,
+/// `"max"`, `{ initial = 0.3, rate = 0.99, floor = 0.01 }`; a bare word is a string).
+pub fn what_if(arg: &str) -> Result<(String, toml::Value, u64), String> {
+    let bad = |why: &str| {
+        format!("--set {arg}: {why}; write KEY=VALUE@STEP, e.g. --set learning.frozen=true@2000")
+    };
+    let (change, step) = arg.rsplit_once('@').ok_or_else(|| bad("no @STEP"))?;
+    let at: u64 = step
+        .trim()
+        .parse()
+        .map_err(|_| bad(&format!("'{step}' is no step")))?;
+    let (key, value) = change.split_once('=').ok_or_else(|| bad("no =VALUE"))?;
+    let (key, value) = (key.trim(), value.trim());
+    if key.is_empty() || value.is_empty() {
+        return Err(bad("an empty key or value"));
+    }
+    let value = match format!("v = {value}").parse::<toml::Table>() {
+        Ok(mut t) => t.remove("v").unwrap_or_else(|| value.into()),
+        Err(_) => toml::Value::String(value.into()),
+    };
+    Ok((key.to_string(), value, at))
+}
+
+/// Adds a what-if's changes to the replay config `t`: each a `[[change]]` after the recorded
+/// ones, and described in `[replay] what_if` for the replay body's report.
+fn add_what_if(t: &mut toml::Table, r: &mut toml::Table, what_if: &[(String, toml::Value, u64)]) {
+    if what_if.is_empty() {
+        return;
+    }
+    let changes = t
+        .entry("change")
+        .or_insert_with(|| toml::Value::Array(Vec::new()));
+    let mut described = Vec::new();
+    for (key, value, at) in what_if {
+        let mut set = toml::Table::new();
+        set.insert(key.clone(), value.clone());
+        let mut c = toml::Table::new();
+        c.insert("at".into(), toml::Value::Integer(*at as i64));
+        c.insert("set".into(), toml::Value::Table(set));
+        if let toml::Value::Array(a) = changes {
+            a.push(toml::Value::Table(c));
+        }
+        described.push(toml::Value::String(format!(
+            "{key} = {value} from step {at}"
+        )));
+    }
+    r.insert("what_if".into(), toml::Value::Array(described));
 }
 
 /// The config that replays the recording in `dir` as `how` says, as TOML text, and the
@@ -77,6 +128,7 @@ pub fn config_for(dir: &Path, how: &How) -> Result<(String, Meta), FileError> {
     if how.follow == Follow::Log {
         r.insert("follow".into(), "log".into());
     }
+    add_what_if(&mut t, &mut r, how.what_if);
     t.insert("replay".into(), toml::Value::Table(r));
     let mut from = copy.display().to_string();
     if let Some(l) = how.learners {
@@ -148,6 +200,7 @@ mod tests {
             pace: Pace::Recorded,
             follow: Follow::Graph,
             learners: None,
+            what_if: &[],
         };
         let (out, meta) = config_for(&d, &how).unwrap();
         assert_eq!(meta.seed, 9);
@@ -180,6 +233,7 @@ mod tests {
             pace: Pace::Lockstep,
             follow: Follow::Log,
             learners: Some(&l),
+            what_if: &[],
         };
         let (out, _) = config_for(&d, &how).unwrap();
         let t: toml::Table = out.parse().unwrap();
@@ -199,5 +253,49 @@ mod tests {
         };
         let e = config_for(&d, &missing).unwrap_err();
         assert!(e.to_string().contains("/nonexistent/l.toml"), "{e}");
+    }
+
+    #[test]
+    fn a_what_if_is_a_change_after_the_recorded_ones_as_the_config_writes_it() {
+        let (k, v, at) = what_if("learning.frozen=true@2000").unwrap();
+        assert_eq!(
+            (k.as_str(), v, at),
+            ("learning.frozen", toml::Value::Boolean(true), 2000)
+        );
+        let (_, v, _) = what_if("q_learner.selector=max@5").unwrap();
+        assert_eq!(
+            v,
+            toml::Value::String("max".into()),
+            "a bare word is a string"
+        );
+        let (_, v, _) = what_if("q_learner.temperature = 0.05 @ 7").unwrap();
+        assert_eq!(v, toml::Value::Float(0.05));
+        let (_, v, _) =
+            what_if("q_learner.temperature={ initial = 0.3, rate = 0.99, floor = 0.01 }@9")
+                .unwrap();
+        assert_eq!(v["rate"].as_float(), Some(0.99));
+        for bad in [
+            "learning.frozen=true",
+            "learning.frozen@20",
+            "=1@2",
+            "a=1@x",
+        ] {
+            let e = what_if(bad).unwrap_err();
+            assert!(e.starts_with(&format!("--set {bad}: ")), "{e}");
+        }
+        let mut t: toml::Table = "[[change]]\nat = 10\nset = { \"learning.frozen\" = true }\n"
+            .parse()
+            .unwrap();
+        let mut r = toml::Table::new();
+        let w = [what_if("learning.frozen=false@20").unwrap()];
+        add_what_if(&mut t, &mut r, &w);
+        let changes = t["change"].as_array().unwrap();
+        assert_eq!(changes.len(), 2);
+        assert_eq!(changes[1]["at"].as_integer(), Some(20));
+        assert_eq!(changes[1]["set"]["learning.frozen"].as_bool(), Some(false));
+        assert_eq!(
+            r["what_if"].as_array().unwrap()[0].as_str(),
+            Some("learning.frozen = false from step 20")
+        );
     }
 }

@@ -128,6 +128,7 @@ pub fn replay(
     dir: &Path,
     (pace, follow): (PaceArg, FollowArg),
     learners: Option<&Path>,
+    what_if: &[String],
     mut opts: RunOpts,
 ) -> ExitCode {
     use somnav_node::config::{Follow, Pace};
@@ -146,10 +147,22 @@ pub fn replay(
         );
         return ExitCode::from(2);
     }
+    let what_if = match what_if
+        .iter()
+        .map(|a| replay_config::what_if(a))
+        .collect::<Result<Vec<_>, String>>()
+    {
+        Ok(w) => w,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
     let how = replay_config::How {
         pace,
         follow,
         learners,
+        what_if: &what_if,
     };
     let (text, meta) = match replay_config::config_for(dir, &how) {
         Ok(c) => c,
@@ -161,6 +174,13 @@ pub fn replay(
     let graph = opts.graph.clone().unwrap_or_else(|| unguessable("replay"));
     let folder = opts.runs_dir.join(&graph);
     let config = folder.join("replay.toml");
+    if !what_if.is_empty()
+        && let Err(e) = GraphConfig::from_text(&text, &config)
+    {
+        // The what-if's changes are checked with the recorded schedule, as a config's are.
+        eprintln!("error: --set: {}", e.message);
+        return ExitCode::from(2);
+    }
     if let Err(e) = std::fs::create_dir_all(&folder).and_then(|_| std::fs::write(&config, text)) {
         eprintln!("error: cannot write {} ({e})", config.display());
         return ExitCode::from(2);
