@@ -41,6 +41,17 @@ fn a_lockstep_graph_with_a_change_schedule_gives_the_in_process_metrics_byte_for
     ] {
         assert!(err.contains(line), "{line}: {err}");
     }
+    // And in changes.csv, at the first step that ran with each.
+    assert_eq!(
+        std::fs::read_to_string(dir.join("changes.csv")).unwrap(),
+        "step,key,value,due,source\n\
+         400,q_learner.temperature,0.05,400,[[change]]\n\
+         400,sensory_map.neural_gas.eta,0.1,400,[[change]]\n\
+         900,learning.frozen,true,900,[[change]]\n\
+         1400,learning.frozen,false,1400,[[change]]\n\
+         1400,q_learner.evaluation,\"\"\"min\"\"\",1400,[[change]]\n\
+         1400,q_learner.selector,\"\"\"max\"\"\",1400,[[change]]\n"
+    );
     let got = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
     let cfg_s = cfg.to_str().unwrap();
     assert_same_csv(&got, &in_process_csv(cfg_s, 7, 2000));

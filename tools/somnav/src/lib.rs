@@ -10,6 +10,7 @@
 //! ([`raw_info`]) and the config that replays it ([`replay_config`]).
 
 pub mod bridge;
+pub mod change_log;
 pub mod claim;
 pub mod cli;
 pub mod client;

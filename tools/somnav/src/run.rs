@@ -320,7 +320,19 @@ impl<'a> Running<'a> {
             .config
             .file_stem()
             .map_or("graph".into(), |s| s.to_string_lossy().into_owned());
-        let log = StepLog::new(out, &condition, args.seed, args.last_step, resume)?;
+        let schedule = match args.tables.get("change") {
+            Some(v) => somnav_node::live::flatten(&serde_json::from_value::<
+                Vec<somnav_node::live::ChangeSpec>,
+            >(v.clone())?),
+            None => Vec::new(),
+        };
+        let log = StepLog::new(
+            out,
+            &condition,
+            args.seed,
+            (args.last_step, resume),
+            schedule,
+        )?;
         // The bridge first: the graph's services reach the other hosts from the first step.
         let mut bridge = start_bridge(args, cfg, &node, &events)?;
         let slots = match start(args, cfg, resume, &events, &node, bridge.as_mut()) {
@@ -454,8 +466,16 @@ impl<'a> Running<'a> {
         if let Some(b) = &mut self.bridge {
             b.stop(GRACE);
         }
-        if let Some(path) = self.log.finish(out)? {
+        let written = self.log.finish(out)?;
+        for path in written.metrics.iter().chain(&written.changes) {
             eprintln!("somnav: wrote {}", path.display());
+        }
+        if !written.never.is_empty() {
+            eprintln!(
+                "somnav: the run ended before {} of its scheduled changes: {}",
+                written.never.len(),
+                written.never.join(", ")
+            );
         }
         for said in crate::node_output::summary(&self.args.state_dir) {
             eprintln!("somnav: {said}");

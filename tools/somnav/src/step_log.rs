@@ -1,8 +1,10 @@
 //! The launcher's record of the steps: `metrics.csv` (the experiment runner's format) and the
 //! sliding means of the status line, from the decisions the launcher reads.
 
+use crate::change_log::ChangeLog;
 use somnav_metrics::{MetricsCsv, SlidingWindow, StepAssembler, resume_point};
 use somnav_node::Inbox;
+use somnav_node::live::Change;
 use somnav_node::payload::ActionMsg;
 use std::path::Path;
 use std::time::Duration;
@@ -36,19 +38,32 @@ pub struct StepLog {
     /// Actions that were garbage ([`ActionMsg::fault`]) or of a step from the past, not
     /// taken.
     pub(crate) refused: u64,
+    /// `changes.csv`: the run's live changes at the steps they took effect.
+    changes: ChangeLog,
+}
+
+/// What the record of a run left: the tables written and the changes never reached.
+pub struct Written {
+    /// `metrics.csv`, if written.
+    pub metrics: Option<std::path::PathBuf>,
+    /// `changes.csv`, if the run had changes.
+    pub changes: Option<std::path::PathBuf>,
+    /// The scheduled changes the run ended before.
+    pub never: Vec<String>,
 }
 
 impl StepLog {
-    /// A log that writes `metrics.csv` into `out` (if given) for condition `condition`. The
-    /// table is written as steps complete and flushed at every drain, so a launcher killed
-    /// mid-run leaves every row but the last drain's; `resume` goes on after the table's last
-    /// whole row (a gap row then says which steps the restart lost).
+    /// A log that writes `metrics.csv` into `out` (if given) for condition `condition`, and
+    /// `changes.csv` for the live changes of `schedule`. The tables are written as steps
+    /// complete and flushed at every drain, so a launcher killed mid-run leaves every row but
+    /// the last drain's; `resume` goes on after the table's last whole row (a gap row then
+    /// says which steps the restart lost).
     pub fn new(
         out: Option<&Path>,
         condition: &str,
         seed: u64,
-        limit: Option<u64>,
-        resume: bool,
+        (limit, resume): (Option<u64>, bool),
+        schedule: Vec<Change>,
     ) -> anyhow::Result<StepLog> {
         let mut last_step = None;
         let csv = match out {
@@ -60,6 +75,7 @@ impl StepLog {
             }
             None => None,
         };
+        let changes = ChangeLog::new(out, schedule, resume, last_step)?;
         Ok(StepLog {
             steps: StepAssembler::default(),
             window: SlidingWindow::default(),
@@ -75,6 +91,7 @@ impl StepLog {
             gap_rows: 0,
             map_size: 0,
             refused: 0,
+            changes,
         })
     }
 
@@ -116,6 +133,7 @@ impl StepLog {
             self.missing += last - first + 1;
             self.gap_rows += 1;
         }
+        self.changes.reached(step)?;
         let Some(f) = &mut self.csv else {
             return Ok(());
         };
@@ -137,6 +155,7 @@ impl StepLog {
         if let Some(t) = &mut self.csv {
             t.flush()?;
         }
+        self.changes.flush()?;
         Ok(true)
     }
 
@@ -150,13 +169,21 @@ impl StepLog {
         self.past_limit || self.limit.is_some_and(|n| self.step() >= n)
     }
 
-    /// Writes out the last rows of `metrics.csv`; its path.
-    pub fn finish(self, out: Option<&Path>) -> anyhow::Result<Option<std::path::PathBuf>> {
-        let Some(table) = self.csv else {
-            return Ok(None);
+    /// Writes out the last rows of `metrics.csv` and `changes.csv`: what was written.
+    pub fn finish(self, out: Option<&Path>) -> anyhow::Result<Written> {
+        let (changes, never) = self.changes.finish()?;
+        let metrics = match self.csv {
+            Some(table) => {
+                table.into_inner()?.sync_all()?;
+                out.map(|d| d.join("metrics.csv"))
+            }
+            None => None,
         };
-        table.into_inner()?.sync_all()?;
-        Ok(out.map(|d| d.join("metrics.csv")))
+        Ok(Written {
+            metrics,
+            changes,
+            never,
+        })
     }
 }
 
