@@ -393,6 +393,29 @@ pub fn run_config_to(
     err
 }
 
+/// `somnav replay raw` into `dir` (state and metrics there; no Rerun recording unless
+/// `extra` asks for one), plus `extra` arguments; (success, stderr).
+pub fn replay_to(raw: &Path, dir: &Path, graph: &str, extra: &[&str]) -> (bool, String) {
+    let mut c = somnav();
+    c.arg("replay").arg(raw);
+    if !extra.contains(&"--record") {
+        c.arg("--no-record");
+    }
+    let out = c
+        .args(["--graph", graph])
+        .arg("--state-dir")
+        .arg(dir.join("state"))
+        .arg("--out")
+        .arg(dir)
+        .args(extra)
+        .output()
+        .unwrap();
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
 /// The in-process runner's CSV for the graph config `config` with `seed`.
 pub fn in_process_csv(config: &str, seed: u64, steps: u64) -> String {
     let cfg = GraphConfig::load(&root().join(config))

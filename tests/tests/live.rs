@@ -6,7 +6,7 @@ use somnav_experiments::Agent;
 use somnav_sim::World;
 use somnav_tests::{
     Launched, Pause, RUN_LIMIT, Table, assert_same_csv, config_with, graph_name, in_process_csv,
-    pids_of, run_config_to, scratch, signal, somnav,
+    pids_of, replay_to as replay, run_config_to, scratch, signal, somnav,
 };
 use std::path::Path;
 
@@ -118,24 +118,6 @@ fn a_q_learner_killed_after_a_freeze_comes_back_frozen() {
     agent.run_scheme(&run, 1000, |_, _| {});
     assert_eq!(rows, agent.motor().q_rows());
     assert_eq!(ckpt["state"]["live"][0]["change"]["key"], "learning.frozen");
-}
-
-/// `somnav replay raw` into `dir` with `extra` arguments; (success, stderr).
-fn replay(raw: &Path, dir: &Path, graph: &str, extra: &[&str]) -> (bool, String) {
-    let out = somnav()
-        .arg("replay")
-        .arg(raw)
-        .args(["--no-record", "--graph", graph, "--state-dir"])
-        .arg(dir.join("state"))
-        .arg("--out")
-        .arg(dir)
-        .args(extra)
-        .output()
-        .unwrap();
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
 }
 
 /// Every file of `dir` with its size and modification time.

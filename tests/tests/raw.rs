@@ -9,8 +9,8 @@ use somnav_node::Role;
 use somnav_node::payload::{GraphStatus, SensorFrame};
 use somnav_node::raw::{self, RawReader};
 use somnav_tests::{
-    Robot, bin_dir, config_text, graph_name, pids_of, scratch, signal, somnav, start_robot,
-    wait_for_step, wait_until,
+    Robot, bin_dir, config_text, graph_name, pids_of, replay_to as replay, scratch, signal, somnav,
+    start_robot, wait_for_step, wait_until,
 };
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
@@ -41,26 +41,6 @@ fn record_sim(dir: &Path, graph: &str, steps: u64, extra: &[&str]) -> String {
     let (_, err) = text(&out);
     assert!(out.status.success(), "{err}");
     err
-}
-
-/// `somnav replay raw` into `dir` (state and metrics there; no Rerun recording unless
-/// `extra` asks for one); (success, stderr).
-fn replay(raw: &Path, dir: &Path, graph: &str, extra: &[&str]) -> (bool, String) {
-    let mut c = somnav();
-    c.arg("replay").arg(raw);
-    if !extra.contains(&"--record") {
-        c.arg("--no-record");
-    }
-    let out = c
-        .args(["--graph", graph])
-        .arg("--state-dir")
-        .arg(dir.join("state"))
-        .arg("--out")
-        .arg(dir)
-        .args(extra)
-        .output()
-        .unwrap();
-    (out.status.success(), text(&out).1)
 }
 
 fn raw_info(raw: &Path) -> (Option<i32>, String) {
