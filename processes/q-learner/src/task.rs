@@ -12,8 +12,7 @@ use serde::Deserialize;
 use somnav_interfaces::config::{Learning, default_seed, resolve};
 use somnav_interfaces::{Action, FileError, Stream};
 use somnav_node::config::{ReplaySpec, TeleopSpec};
-use somnav_node::live::Live;
-use somnav_node::live::{ChangeSpec, flatten};
+use somnav_node::live::{ChangeSpec, Live, flatten};
 use somnav_node::payload::{ActionMsg, BodyTag, Percept, TELEOP_HOLD_MAX_MS, Teleop, stamp_now};
 use somnav_node::raw::{ActionLog, Meta};
 use somnav_node::{Context, Events, Inbox, ProcessError, Role, Task};
@@ -177,7 +176,7 @@ pub struct QTask {
     /// Its live changes: those to come and those applied.
     live: Live,
     last: Option<(u64, BodyTag)>,
-    /// Whether the last percept was learnt from.
+    /// Whether the last percept changed the state: learnt from, or a live change applied.
     learnt: bool,
     /// The decision for `last`: a percept sent again gets the same answer, so the action
     /// executed is the one whose outcome the next update learns from.

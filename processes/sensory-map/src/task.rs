@@ -8,8 +8,7 @@ use serde::Deserialize;
 use somnav_interfaces::config::{Learning, default_seed};
 use somnav_interfaces::{MapChange, Stream};
 use somnav_node::config::SnapshotSpec;
-use somnav_node::live::Live;
-use somnav_node::live::{ChangeSpec, flatten};
+use somnav_node::live::{ChangeSpec, Live, flatten};
 use somnav_node::payload::{
     BodyTag, MAX_CHANGES, MAX_EDGES, MAX_NEURONS, MapKindTag, MapSnapshot, Percept, SensorFrame,
 };
