@@ -1,5 +1,7 @@
 //! Live parameters (issue 31): a `[[change]]` schedule applied by the processes that own its
-//! keys, at their steps, exactly as the in-process runner applies it; kept through a kill.
+//! keys, at their steps, exactly as the in-process runner applies it; kept through a kill;
+//! and `somnav set` / `somnav get` on a running graph held at a step: each change checked as
+//! the config is, applied exactly at the step asked for, recorded, and replayed exactly.
 
 use somnav::GraphConfig;
 use somnav_experiments::Agent;
@@ -193,4 +195,126 @@ fn a_recorded_schedule_replays_exactly_and_a_what_if_reports_where_it_leaves_the
         err.contains("--set: two changes of learning.frozen at step 900; keep one"),
         "{err}"
     );
+}
+
+/// `somnav ARGS` on graph `graph`: (success, stdout and stderr).
+fn ask(graph: &str, args: &[&str]) -> (bool, String) {
+    let out = somnav()
+        .args(args)
+        .args(["--graph", graph])
+        .output()
+        .unwrap();
+    let text =
+        String::from_utf8_lossy(&out.stdout).into_owned() + &String::from_utf8_lossy(&out.stderr);
+    (out.status.success(), text)
+}
+
+#[test]
+fn changes_asked_of_a_held_graph_apply_at_their_steps_are_recorded_and_replay_exactly() {
+    let dir = scratch("live-set");
+    let graph = graph_name("liveset");
+    let cfg = config_with(&dir, "mode = \"lockstep\"", "");
+    let raw = dir.join("raw");
+    // Held at step 300 while the changes are asked.
+    let pause = Pause::new(&dir, 300);
+    let child = Launched::start(
+        somnav()
+            .arg("run")
+            .arg(&cfg)
+            .args(["--graph", &graph, "--steps", "1200", "--seed", "4"])
+            .args(["--no-record", "--raw"])
+            .arg(&raw)
+            .arg("--out")
+            .arg(&dir)
+            .arg("--state-dir")
+            .arg(dir.join("state"))
+            .args(pause.args()),
+    );
+    pause.reached(&graph);
+    let (ok, said) = ask(
+        &graph,
+        &["set", "q_learner.temperature", "0.01", "--at", "302"],
+    );
+    assert!(ok, "{said}");
+    assert!(said.contains("queued: applies from step 302"), "{said}");
+    let (ok, said) = ask(&graph, &["set", "learning.frozen", "true", "--at", "602"]);
+    assert!(ok, "{said}");
+    // Each refusal in the config's own words, and nothing applied.
+    for (args, words) in [
+        (
+            &["set", "q_learner.alpha", "7"][..],
+            "q_learner.alpha = 7 must be in (0, 1]",
+        ),
+        (
+            &["set", "sensory_map.kind", "gng"],
+            "sensory_map.kind cannot change live",
+        ),
+        (
+            &["set", "q_learner.alpha", "nan"],
+            "q_learner.alpha = nan or inf",
+        ),
+        (&["set", "q_learner.alfa", "0.2"], "q_learner.alfa"),
+        (
+            &["set", "learning.frozen", "false", "--at", "602"],
+            "two changes of learning.frozen at step 602; keep one",
+        ),
+        (
+            &["set", "q_learner.alpha", "0.2", "--at", "100"],
+            "step 100 has passed: the graph is at step 301",
+        ),
+    ] {
+        let (ok, said) = ask(&graph, args);
+        assert!(!ok, "{args:?} was taken: {said}");
+        assert!(said.contains(words), "{args:?}: {said}");
+    }
+    let (ok, said) = ask(&graph, &["get", "q_learner"]);
+    assert!(ok, "{said}");
+    assert!(said.contains("q_learner.alpha"), "{said}");
+    assert!(said.contains("config"), "{said}");
+    assert!(!said.contains("learning.frozen"), "{said}");
+    pause.release();
+    let (status, err) = child.wait_within(RUN_LIMIT);
+    assert!(status.success(), "{status}: {err}");
+    assert!(
+        err.contains("q_learner.temperature = 0.01 from step 302"),
+        "{err}"
+    );
+    assert!(
+        err.contains("learning.frozen = true from step 602"),
+        "{err}"
+    );
+    // One row each, at the step asked for, with who asked.
+    let rows: Vec<String> = std::fs::read_to_string(dir.join("changes.csv"))
+        .unwrap()
+        .lines()
+        .map(|l| l.split(" (pid").next().unwrap_or(l).to_string())
+        .collect();
+    assert_eq!(
+        rows,
+        [
+            "step,key,value,due,source",
+            "302,q_learner.temperature,0.01,302,somnav set",
+            "602,learning.frozen,true,602,somnav set",
+        ]
+    );
+    // The graph ran as the same changes scheduled in the config run in one process.
+    let scheduled = config_with(
+        &scratch("live-set-schedule"),
+        "mode = \"lockstep\"",
+        "[[change]]\nat = 302\nset = { \"q_learner.temperature\" = 0.01 }\n\
+         [[change]]\nat = 602\nset = { \"learning.frozen\" = true }\n",
+    );
+    let got = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
+    assert_same_csv(&got, &in_process_csv(scheduled.to_str().unwrap(), 4, 1200));
+    // The raw recording keeps the changes: its replay applies them at their steps.
+    let (ok, err) = replay(&raw, &dir.join("again"), &graph_name("livesetagain"), &[]);
+    assert!(ok, "{err}");
+    assert!(
+        err.contains("the final checkpoints equal the recorded run's byte for byte"),
+        "{err}"
+    );
+    // A graph that has stopped takes no change.
+    let (ok, said) = ask(&graph, &["set", "learning.frozen", "false"]);
+    assert!(!ok);
+    assert!(said.contains("not running"), "{said}");
 }

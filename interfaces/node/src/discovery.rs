@@ -26,6 +26,27 @@ pub fn graph_nodes(graph: &str) -> Result<Vec<(String, bool)>, IpcError> {
     Ok(out)
 }
 
+/// The pid of the launcher of graph `graph` on this machine, if one runs: the one a client
+/// here asks (on a graph over several hosts, the others' launchers hear it too, over the link).
+pub fn launcher_pid(graph: &str) -> Result<Option<u32>, IpcError> {
+    domain()?;
+    use iceoryx2::node::NodeView;
+    let name = format!("{graph}/launcher");
+    let mut pid = None;
+    iceoryx2::node::Node::<Svc>::list(Config::global_config(), |state| {
+        if let NodeState::Alive(v) = &state
+            && v.details()
+                .as_ref()
+                .is_some_and(|d| d.name().as_str() == name)
+        {
+            pid = v.id().pid::<Svc>().ok().map(|p| p.value() as u32);
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| err("cannot list nodes of graph", graph, e))?;
+    Ok(pid)
+}
+
 /// The names of the graphs that have a status service now (running launchers).
 pub fn running_graphs() -> Result<Vec<String>, IpcError> {
     domain()?;

@@ -13,7 +13,8 @@ pub use serde_json::Value;
 use std::collections::VecDeque;
 use std::fmt;
 
-use crate::port::Events;
+use crate::payload::{LiveChange, LiveKind, Payload};
+use crate::port::{Events, Inbox, IpcError, Node, Outbox};
 use somnav_interfaces::config::Learning;
 
 /// Most changes one run may schedule (each is a few lines of a config).
@@ -81,10 +82,11 @@ pub struct Applied {
     pub from: u64,
 }
 
-/// The changes one component owns: those still to come, in step order, and those applied.
+/// The changes one component owns: those still to come, in step order (each with the id of
+/// the live order it came by, if it did), and those applied.
 #[derive(Debug, Clone, Default)]
 pub struct Changes {
-    pending: VecDeque<Change>,
+    pending: VecDeque<(Change, Option<u64>)>,
     applied: Vec<Applied>,
 }
 
@@ -92,17 +94,34 @@ impl Changes {
     /// The changes of `all` whose key `owns` says this component owns, in step order (a
     /// stable sort: two keys at one step keep the config's order).
     pub fn new(all: &[Change], owns: impl Fn(&str) -> bool) -> Changes {
-        let mut pending: Vec<Change> = all.iter().filter(|c| owns(&c.key)).cloned().collect();
-        pending.sort_by_key(|c| c.at);
+        let mut pending: Vec<(Change, Option<u64>)> = all
+            .iter()
+            .filter(|c| owns(&c.key))
+            .map(|c| (c.clone(), None))
+            .collect();
+        pending.sort_by_key(|(c, _)| c.at);
         Changes {
             pending: pending.into(),
             applied: Vec::new(),
         }
     }
 
-    /// Takes the next change due at `step` (its `at` is `step` or before), if any.
-    pub fn next_due(&mut self, step: u64) -> Option<Change> {
-        if self.pending.front()?.at <= step {
+    /// Adds a change asked of the running graph by order `id`, after those due before or at
+    /// its step (so a scheduled change of its step comes first).
+    pub fn add(&mut self, change: Change, id: u64) {
+        let i = self.pending.partition_point(|(c, _)| c.at <= change.at);
+        self.pending.insert(i, (change, Some(id)));
+    }
+
+    /// Whether order `id` is still to come.
+    pub fn has(&self, id: u64) -> bool {
+        self.pending.iter().any(|(_, i)| *i == Some(id))
+    }
+
+    /// Takes the next change due at `step` (its `at` is `step` or before), if any, with the
+    /// id of the order it came by.
+    pub fn next_due(&mut self, step: u64) -> Option<(Change, Option<u64>)> {
+        if self.pending.front()?.0.at <= step {
             self.pending.pop_front()
         } else {
             None
@@ -123,7 +142,7 @@ impl Changes {
     /// applied again (by the caller, in order), and the scheduled ones they include — every
     /// one due at `step` or before — are not applied twice.
     pub fn resume(&mut self, step: u64, applied: &[Applied]) {
-        self.pending.retain(|c| c.at > step);
+        self.pending.retain(|(c, _)| c.at > step);
         self.applied = applied.to_vec();
     }
 }
@@ -177,6 +196,26 @@ pub fn learning_changed(learning: &Learning, key: &str, value: &Value) -> Result
 pub struct Live {
     changes: Changes,
     events: Option<Events>,
+    desk: Option<Desk>,
+}
+
+/// An owner's end of the `change` topic: the launcher's orders in, the owner's answers out.
+struct Desk {
+    inbox: Inbox<LiveChange>,
+    out: Outbox<LiveChange>,
+    sections: Vec<&'static str>,
+    who: &'static str,
+    host: String,
+}
+
+impl Desk {
+    fn answer(&self, order: &LiveChange, kind: LiveKind, step: u64, from: u64, why: &str) {
+        let mut m = order.reply(kind, self.who, &self.host);
+        (m.step, m.from) = (step, from);
+        m.set_text(why);
+        // An answer not sent leaves the asker to say so (it waits for every owner).
+        let _ = self.out.send(m);
+    }
 }
 
 impl Live {
@@ -187,6 +226,60 @@ impl Live {
         Live {
             changes: Changes::new(all, owns),
             events,
+            desk: None,
+        }
+    }
+
+    /// Takes the changes asked of the running graph too (`somnav set`): the orders of the
+    /// keys in `sections` on `node`'s `change` topic, answered as `who`.
+    pub fn asked_on(
+        mut self,
+        node: &Node,
+        sections: &[&'static str],
+        who: &'static str,
+    ) -> Result<Live, IpcError> {
+        self.desk = Some(Desk {
+            inbox: node.reader(LiveChange::MAX_BUFFER)?,
+            out: node.publisher()?,
+            sections: sections.to_vec(),
+            who,
+            host: node.host().to_string(),
+        });
+        Ok(self)
+    }
+
+    /// Takes the orders waiting, before step `step` runs: each of a key this owner has is
+    /// queued in step order and answered QUEUED (one due already applies at `step`, late).
+    pub fn take_orders(&mut self, step: u64) {
+        let Some(d) = &self.desk else {
+            return;
+        };
+        while let Ok(Some(m)) = d.inbox.try_recv() {
+            if m.kind != LiveKind::ORDER
+                || !owned_by(m.key(), &d.sections)
+                || self.changes.has(m.id)
+            {
+                continue;
+            }
+            match serde_json::from_str::<Value>(m.value()) {
+                Ok(value) => {
+                    let at = m.at.max(1);
+                    let c = Change {
+                        at,
+                        key: m.key().to_string(),
+                        value,
+                    };
+                    self.changes.add(c, m.id);
+                    d.answer(&m, LiveKind::QUEUED, at.max(step), 0, "");
+                }
+                Err(e) => d.answer(
+                    &m,
+                    LiveKind::REFUSED,
+                    step,
+                    0,
+                    &format!("{} = {}: no JSON value ({e})", m.key(), m.value()),
+                ),
+            }
         }
     }
 
@@ -201,8 +294,21 @@ impl Live {
         mut apply: impl FnMut(&Change, u64) -> Result<(), String>,
     ) -> bool {
         let mut any = false;
-        while let Some(c) = self.changes.next_due(step) {
-            match apply(&c, from) {
+        while let Some((c, id)) = self.changes.next_due(step) {
+            let order = id.map(|id| {
+                let mut m = LiveChange::new(LiveKind::ORDER, id, "", "");
+                m.set_change(&c.key, &c.value.to_string());
+                m.at = c.at;
+                m
+            });
+            let result = apply(&c, from);
+            if let (Some(d), Some(o)) = (&self.desk, &order) {
+                match &result {
+                    Ok(()) => d.answer(o, LiveKind::APPLIED, step, from, ""),
+                    Err(why) => d.answer(o, LiveKind::REFUSED, step, from, why),
+                }
+            }
+            match result {
                 Ok(()) => {
                     if let Some(e) = &self.events {
                         let late = if c.at < step {
@@ -335,10 +441,10 @@ mod tests {
         ];
         let mut c = Changes::new(&all, |k| k.starts_with("a."));
         assert_eq!(c.next_due(9), None);
-        assert_eq!(c.next_due(10).map(|c| c.key), Some("a.y".into()));
+        assert_eq!(c.next_due(10).map(|(c, _)| c.key), Some("a.y".into()));
         assert_eq!(c.next_due(10), None);
         // A step skipped (a gap after a restart): what was due is applied at the next one.
-        assert_eq!(c.next_due(25).map(|c| c.key), Some("a.z".into()));
+        assert_eq!(c.next_due(25).map(|(c, _)| c.key), Some("a.z".into()));
         assert_eq!(c.next_due(25), None);
         c.note(change(10, "a.y"), 7);
         assert_eq!(c.applied()[0].from, 7);
@@ -382,6 +488,6 @@ mod tests {
         c.resume(20, &before);
         assert_eq!(c.applied(), &before);
         assert_eq!(c.next_due(25), None);
-        assert_eq!(c.next_due(30).map(|c| c.key), Some("a.z".into()));
+        assert_eq!(c.next_due(30).map(|(c, _)| c.key), Some("a.z".into()));
     }
 }

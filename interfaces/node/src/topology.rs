@@ -4,8 +4,8 @@
 //! the table lists its role, so a reader the table does not know is an error, not a hang.
 
 use crate::payload::{
-    ActionMsg, Event, GraphStatus, LinkStatus, LoggerStats, MapSnapshot, Payload, Percept,
-    SensorFrame, SwapAnswer, SwapOrder, SwapRequest, Teleop, WheelCommand,
+    ActionMsg, Event, GraphStatus, LinkStatus, LiveChange, LoggerStats, MapSnapshot, Payload,
+    Percept, SensorFrame, SwapAnswer, SwapOrder, SwapRequest, Teleop, WheelCommand,
 };
 
 /// A role in the graph. The body is one role whichever process plays it (the simulator or the
@@ -215,6 +215,28 @@ pub const TOPOLOGY: &[Link] = &[
         // An operator's program; the Q-learner reads it only where `[teleop]` enables it.
         writers: &[Role::Client],
         readers: &[Role::QLearner, Role::Recorder],
+        per_step: false,
+        pattern: Pattern::PubSub,
+    },
+    Link {
+        topic: LiveChange::TOPIC,
+        // `somnav set` / `get` ask, the launcher of the asker's host orders, the owners of
+        // the key (the learners, a user's node) answer.
+        writers: &[
+            Role::Client,
+            Role::Launcher,
+            Role::SensoryMap,
+            Role::QLearner,
+            Role::Node,
+        ],
+        readers: &[
+            Role::Launcher,
+            Role::SensoryMap,
+            Role::QLearner,
+            Role::Node,
+            Role::Client,
+            Role::Recorder,
+        ],
         per_step: false,
         pattern: Pattern::PubSub,
     },

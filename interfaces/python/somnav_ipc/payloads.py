@@ -19,6 +19,9 @@ MAX_EDGES = 1536
 MAX_PROCS = 8
 EVENT_TEXT = 240
 REPLY_TEXT = 200
+LIVE_KEY = 64
+LIVE_VALUE = 192
+LIVE_TEXT = 256
 MAX_BUFFER = 256
 MAX_PUBLISHERS = 4
 MAX_SUBSCRIBERS = 8
@@ -62,6 +65,19 @@ class Level:
     INFO = 0
     WARN = 1
     ERROR = 2
+
+
+class LiveKind:
+    """What a message of a live change is (`u32`): asked, ordered, answered."""
+
+    SET = 1
+    GET = 2
+    ORDER = 3
+    QUEUED = 4
+    APPLIED = 5
+    REFUSED = 6
+    VALUE = 7
+    ANSWER = 8
 
 
 class BodyTag:
@@ -341,6 +357,30 @@ class Teleop(_Message):
     ]
 
 
+class LiveChange(_Message):
+    """A live change of a parameter: asked (`somnav set`), ordered, applied by its owner."""
+
+    TOPIC = "change"
+    MAX_BUFFER = 64  # rare; a GET's answer is a message per key
+    MAX_PUBLISHERS = 16  # the launchers, the owners, the clients asking
+    _fields_ = [
+        ("id", u64),
+        ("at", u64),
+        ("step", u64),
+        ("from", u64),
+        ("kind", u32),
+        ("done", u32),
+        ("from_pid", u32),
+        ("to_pid", u32),
+        ("count", u32),
+        ("host", u8 * 16),
+        ("who", u8 * 16),
+        ("key", u8 * LIVE_KEY),
+        ("value", u8 * LIVE_VALUE),
+        ("text", u8 * LIVE_TEXT),
+    ]
+
+
 # Every payload and struct inside one, as `somnav layout --json` lists them.
 LAYOUTS = [
     SensorFrame,
@@ -360,6 +400,7 @@ LAYOUTS = [
     SwapOrder,
     SwapAnswer,
     Teleop,
+    LiveChange,
 ]
 
 # The payload of each topic.
@@ -372,5 +413,6 @@ TAGS = {
     "MapKindTag": MapKindTag,
     "Level": Level,
     "BodyTag": BodyTag,
+    "LiveKind": LiveKind,
     "Action": Action,
 }

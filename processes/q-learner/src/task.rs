@@ -240,7 +240,8 @@ impl Task for QTask {
     ) -> Result<QTask, ProcessError> {
         keys.q_learner.validate().map_err(|m| ctx.invalid(m))?;
         let seed = ctx.seed(keys.seed);
-        let mut live = Live::new(&flatten(&keys.change), LIVE_SECTIONS, Some(ctx.events()?));
+        let mut live = Live::new(&flatten(&keys.change), LIVE_SECTIONS, Some(ctx.events()?))
+            .asked_on(ctx.node, LIVE_SECTIONS, Self::NAME)?;
         let mut learning = keys.learning;
         let motor = match resumed {
             Some((step, state)) => {
@@ -288,6 +289,12 @@ impl Task for QTask {
         }
     }
 
+    fn idle(&mut self, _now: Instant) -> Option<ActionMsg> {
+        // A change asked of a held graph is answered while it waits.
+        self.live.take_orders(self.last.map_or(1, |(s, _)| s + 1));
+        None
+    }
+
     fn process(&mut self, p: &Percept, now: Instant) -> Option<ActionMsg> {
         if self.last == Some((p.step, p.body)) {
             self.learnt = false;
@@ -297,6 +304,7 @@ impl Task for QTask {
             self.motor.end_transition();
         }
         self.last = Some((p.step, p.body));
+        self.live.take_orders(p.step);
         let (motor, learning) = (&mut self.motor, &mut self.learning);
         let changed = self
             .live

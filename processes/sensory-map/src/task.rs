@@ -101,7 +101,8 @@ impl Task for MapTask {
             .build(Stream::MapInit.seed(ctx.seed(keys.seed)));
         let mut last = None;
         let (mut cfg, mut learning) = (keys.sensory_map, keys.learning);
-        let mut live = Live::new(&flatten(&keys.change), LIVE_SECTIONS, Some(ctx.events()?));
+        let mut live = Live::new(&flatten(&keys.change), LIVE_SECTIONS, Some(ctx.events()?))
+            .asked_on(ctx.node, LIVE_SECTIONS, Self::NAME)?;
         if let Some((step, state)) = resumed {
             map.restore(&state).map_err(|m| ctx.bad_checkpoint(m))?;
             live.resume(step, &state.live, |c, _| {
@@ -116,10 +117,17 @@ impl Task for MapTask {
         Ok(task)
     }
 
+    fn idle(&mut self, _now: Instant) -> Option<Percept> {
+        // A change asked of a held graph is answered while it waits.
+        self.live.take_orders(self.last.map_or(1, |(s, _)| s + 1));
+        None
+    }
+
     fn process(&mut self, frame: &SensorFrame, _now: Instant) -> Option<Percept> {
         let fresh = self.last != Some((frame.step, frame.body));
         self.last = Some((frame.step, frame.body));
         self.retuned = fresh && {
+            self.live.take_orders(frame.step);
             let (map, cfg, learning) = (self.map.as_mut(), &mut self.cfg, &mut self.learning);
             self.live
                 .apply_due(frame.step, map.learning_steps(), |c, _| {

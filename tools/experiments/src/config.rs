@@ -76,6 +76,13 @@ impl RunConfig {
     /// key one a learner changes live, each value valid after the changes before it (the
     /// config's own rules). The error gives the index of the `[[change]]` at fault.
     pub fn check_changes(&self) -> Result<(), (usize, String)> {
+        self.after_changes().map(|_| ())
+    }
+
+    /// The learners' tables after every change of the schedule, checked as
+    /// [`RunConfig::check_changes`] says: what a running graph's values are once it has
+    /// applied them (`somnav get`).
+    pub fn after_changes(&self) -> Result<Tables, (usize, String)> {
         let n: usize = self.change.iter().map(|c| c.set.len()).sum();
         if n > MAX_CHANGES {
             return Err((
@@ -131,8 +138,23 @@ impl RunConfig {
                 }
             }
         }
-        Ok(())
+        Ok(Tables {
+            q_learner: q,
+            sensory_map: m,
+            learning: l,
+        })
     }
+}
+
+/// The tables of a run's config that change live, as they stand after some changes.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Tables {
+    /// The Motor Map's.
+    pub q_learner: QConfig,
+    /// The Sensory Map's.
+    pub sensory_map: MapConfig,
+    /// Which parts learn.
+    pub learning: Learning,
 }
 
 /// One condition of an experiment: a named run configuration.

@@ -17,6 +17,7 @@ const HEADER: [&str; 5] = ["step", "key", "value", "due", "source"];
 pub struct ChangeLog {
     pending: VecDeque<Change>,
     table: Option<csv::Writer<File>>,
+    /// Where the table goes (`None`: no `metrics.csv`, so no table either).
     path: Option<PathBuf>,
     /// Rows written by this launcher.
     pub written: u64,
@@ -24,9 +25,9 @@ pub struct ChangeLog {
 
 impl ChangeLog {
     /// The log of `schedule` (in step order), written into `dir/changes.csv` if `dir` is
-    /// given and the run has changes; `resume` goes on with the table a killed launcher left,
-    /// keeping its rows up to `last` (the last step `metrics.csv` holds) and not writing
-    /// them again.
+    /// given and the run has changes (scheduled, or asked live: the table then starts with
+    /// the first); `resume` goes on with the table a killed launcher left, keeping its rows
+    /// up to `last` (the last step `metrics.csv` holds) and not writing them again.
     pub fn new(
         dir: Option<&Path>,
         schedule: Vec<Change>,
@@ -34,35 +35,58 @@ impl ChangeLog {
         last: Option<u64>,
     ) -> io::Result<ChangeLog> {
         let mut pending: VecDeque<Change> = schedule.into();
-        let (Some(dir), false) = (dir, pending.is_empty()) else {
-            return Ok(ChangeLog {
-                pending,
-                table: None,
-                path: None,
-                written: 0,
-            });
-        };
-        let path = dir.join("changes.csv");
-        let kept = match (resume, last) {
-            (true, Some(last)) => kept_rows(&path, last),
+        let path = dir.map(|d| d.join("changes.csv"));
+        let kept = match (&path, resume, last) {
+            (Some(p), true, Some(last)) => kept_rows(p, last),
             _ => Vec::new(),
+        };
+        let mut log = ChangeLog {
+            pending: VecDeque::new(),
+            table: None,
+            path,
+            written: 0,
         };
         pending.retain(|c| {
             !kept
                 .iter()
                 .any(|r| r.get(1) == Some(c.key.as_str()) && r.get(3) == Some(&c.at.to_string()))
         });
-        let mut table = csv::Writer::from_writer(File::create(&path)?);
-        table.write_record(HEADER)?;
-        for r in &kept {
-            table.write_record(r)?;
+        if !pending.is_empty() || !kept.is_empty() {
+            log.open()?;
         }
-        Ok(ChangeLog {
-            pending,
-            table: Some(table),
-            path: Some(path),
-            written: 0,
-        })
+        if let Some(t) = &mut log.table {
+            for r in &kept {
+                t.write_record(r)?;
+            }
+        }
+        log.pending = pending;
+        Ok(log)
+    }
+
+    /// Creates the table with its header, if there is a place for it and it is not there.
+    fn open(&mut self) -> io::Result<()> {
+        if let (None, Some(p)) = (&self.table, &self.path) {
+            let mut t = csv::Writer::from_writer(File::create(p)?);
+            t.write_record(HEADER)?;
+            self.table = Some(t);
+        }
+        Ok(())
+    }
+
+    fn row(&mut self, step: u64, c: &Change, source: &str) -> io::Result<()> {
+        self.open()?;
+        if let Some(t) = &mut self.table {
+            let row = [
+                step.to_string(),
+                c.key.clone(),
+                c.value.to_string(),
+                c.at.to_string(),
+                source.to_string(),
+            ];
+            t.write_record(&row)?;
+            self.written += 1;
+        }
+        Ok(())
     }
 
     /// Step `step` completed: a row for each change due at it or before, not yet written.
@@ -71,19 +95,15 @@ impl ChangeLog {
             let Some(c) = self.pending.pop_front() else {
                 break;
             };
-            if let Some(t) = &mut self.table {
-                let row = [
-                    step.to_string(),
-                    c.key.clone(),
-                    c.value.to_string(),
-                    c.at.to_string(),
-                    "[[change]]".to_string(),
-                ];
-                t.write_record(&row)?;
-                self.written += 1;
-            }
+            self.row(step, &c, "[[change]]")?;
         }
         Ok(())
+    }
+
+    /// A change asked of the running graph (`source`: who asked) was applied from `step`,
+    /// as its owner answered: its row, now (the launcher hears of it after the step).
+    pub fn asked(&mut self, step: u64, change: &Change, source: &str) -> io::Result<()> {
+        self.row(step, change, source)
     }
 
     /// Pushes the rows written so far to the file (at every drain, as `metrics.csv`).
@@ -96,14 +116,18 @@ impl ChangeLog {
         if let Some(t) = self.table {
             let f = t.into_inner().map_err(|e| e.into_error())?;
             f.sync_all()?;
+            return Ok((self.path, never_of(&self.pending)));
         }
-        let never = self
-            .pending
-            .iter()
-            .map(|c| format!("{} = {} at step {}", c.key, c.value, c.at))
-            .collect();
-        Ok((self.path, never))
+        Ok((None, never_of(&self.pending)))
     }
+}
+
+/// The changes the run never reached, described.
+fn never_of(pending: &VecDeque<Change>) -> Vec<String> {
+    pending
+        .iter()
+        .map(|c| format!("{} = {} at step {}", c.key, c.value, c.at))
+        .collect()
 }
 
 /// The whole rows of the table at `path` whose step is `last` or before (a killed launcher's

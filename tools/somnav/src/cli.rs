@@ -70,6 +70,31 @@ pub enum Command {
         #[arg(long)]
         graph: Option<String>,
     },
+    /// Change a live parameter of a running graph (`q_learner.temperature`, `learning.frozen`,
+    /// ...): checked as the config is, applied by the process that owns it at a step
+    /// boundary, and kept in the record (`changes.csv`, the recording's events, `--raw`).
+    Set {
+        /// The config's dotted key.
+        key: String,
+        /// The value, as the config writes it (`0.01`, `true`, `"max"`, `{ initial = 0.3, rate = 0.99 }`).
+        value: String,
+        /// The first step that runs with it (default: the next step every owner can make;
+        /// exact in lockstep).
+        #[arg(long, value_name = "STEP")]
+        at: Option<u64>,
+        /// The graph (default: the only one running).
+        #[arg(long)]
+        graph: Option<String>,
+    },
+    /// List a running graph's live parameters (or those under KEY): each value and where it
+    /// came from (the config, a `[[change]]` at step N, `somnav set` from step N).
+    Get {
+        /// A key or a table of them (`q_learner`).
+        key: Option<String>,
+        /// The graph (default: the only one running).
+        #[arg(long)]
+        graph: Option<String>,
+    },
     /// Look into a raw recording (`somnav run --raw DIR`).
     Raw {
         #[command(subcommand)]

@@ -9,7 +9,7 @@ use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
 /// The graph named, or the only one running.
-fn the_graph(graph: Option<String>) -> anyhow::Result<String> {
+pub(crate) fn the_graph(graph: Option<String>) -> anyhow::Result<String> {
     if let Some(g) = graph {
         return Ok(g);
     }

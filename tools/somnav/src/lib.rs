@@ -20,6 +20,7 @@ pub mod graph_view;
 pub mod hosts;
 pub mod keys;
 pub mod launch;
+pub mod live_client;
 pub mod node_output;
 pub mod placement;
 pub mod plan;

@@ -3,7 +3,7 @@
 use clap::Parser;
 use somnav::cli::{Cli, Command};
 use somnav::commands::{self, GraphFormat};
-use somnav::{client, start};
+use somnav::{client, live_client, start};
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
@@ -24,6 +24,15 @@ fn main() -> ExitCode {
         },
         Command::Swap { body, graph } => {
             client::swap(body, graph).map_or_else(failed, |()| ExitCode::SUCCESS)
+        }
+        Command::Set {
+            key,
+            value,
+            at,
+            graph,
+        } => live_client::set(&key, &value, at, graph).map_or_else(failed, |()| ExitCode::SUCCESS),
+        Command::Get { key, graph } => {
+            live_client::get(key.as_deref(), graph).map_or_else(failed, |()| ExitCode::SUCCESS)
         }
         Command::Check { config } => commands::check(&config),
         Command::Graph {

@@ -55,11 +55,78 @@ pub fn what_if(arg: &str) -> Result<(String, toml::Value, u64), String> {
     if key.is_empty() || value.is_empty() {
         return Err(bad("an empty key or value"));
     }
-    let value = match format!("v = {value}").parse::<toml::Table>() {
-        Ok(mut t) => t.remove("v").unwrap_or_else(|| value.into()),
-        Err(_) => toml::Value::String(value.into()),
+    Ok((key.to_string(), config_value(value), at))
+}
+
+/// A value written on the command line as the config writes it (`true`, `0.05`, `"max"`,
+/// `{ initial = 0.3, rate = 0.99 }`); a bare word is a string.
+pub fn config_value(text: &str) -> toml::Value {
+    match format!("v = {text}").parse::<toml::Table>() {
+        Ok(mut t) => t.remove("v").unwrap_or_else(|| text.into()),
+        Err(_) => toml::Value::String(text.into()),
+    }
+}
+
+/// The changes asked of the recorded run while it ran (`somnav set`), as `[[change]]`
+/// tables at the step their owners applied each from, in step order: the raw recording's
+/// `change` topic (none in a recording without one). A change its owners applied at
+/// different steps (one had passed the step asked for) is replayed from the first, said.
+fn asked_changes(dir: &Path, graph: &str) -> Vec<toml::Value> {
+    use somnav_node::payload::{LiveChange, LiveKind, Payload};
+    if !raw::path(dir, LiveChange::TOPIC).exists() {
+        return Vec::new();
+    }
+    let mut notes = Vec::new();
+    let Ok(msgs) = raw::read_topic::<LiveChange>(dir, graph, &mut notes) else {
+        return Vec::new();
     };
-    Ok((key.to_string(), value, at))
+    // By ask: its key, its value, and the steps its owners applied it from.
+    let mut by_id: Vec<(u64, String, String, Vec<u64>)> = Vec::new();
+    for m in msgs.iter().filter(|m| m.kind == LiveKind::APPLIED) {
+        match by_id.iter_mut().find(|(id, ..)| *id == m.id) {
+            Some((.., steps)) => steps.push(m.step),
+            None => by_id.push((m.id, m.key().into(), m.value().into(), vec![m.step])),
+        }
+    }
+    by_id.sort_by_key(|(_, _, _, steps)| steps.iter().min().copied());
+    let mut out = Vec::new();
+    for (_, key, value, steps) in by_id {
+        let (first, last) = (
+            steps.iter().min().copied().unwrap_or(0),
+            steps.iter().max().copied().unwrap_or(0),
+        );
+        if first != last {
+            eprintln!(
+                "somnav: warning: {key} = {value} was applied by its owners from steps                  {first} and {last}: the replay applies it from step {first} for both, so it                  may leave the recorded run there"
+            );
+        }
+        let Ok(v) = serde_json::from_str::<serde_json::Value>(&value) else {
+            continue;
+        };
+        let Ok(v) = toml::Value::try_from(v) else {
+            continue;
+        };
+        let mut set = toml::Table::new();
+        set.insert(key, v);
+        let mut c = toml::Table::new();
+        c.insert("at".into(), toml::Value::Integer(first as i64));
+        c.insert("set".into(), toml::Value::Table(set));
+        out.push(toml::Value::Table(c));
+    }
+    out
+}
+
+/// Adds the changes asked of the recorded run to its config `t`, after its schedule.
+fn add_asked(t: &mut toml::Table, asked: Vec<toml::Value>) {
+    if asked.is_empty() {
+        return;
+    }
+    if let toml::Value::Array(a) = t
+        .entry("change")
+        .or_insert_with(|| toml::Value::Array(Vec::new()))
+    {
+        a.extend(asked);
+    }
 }
 
 /// Adds a what-if's changes to the replay config `t`: each a `[[change]]` after the recorded
@@ -128,6 +195,7 @@ pub fn config_for(dir: &Path, how: &How) -> Result<(String, Meta), FileError> {
     if how.follow == Follow::Log {
         r.insert("follow".into(), "log".into());
     }
+    add_asked(&mut t, asked_changes(dir, &meta.graph));
     add_what_if(&mut t, &mut r, how.what_if);
     t.insert("replay".into(), toml::Value::Table(r));
     let mut from = copy.display().to_string();
@@ -161,7 +229,7 @@ pub fn config_for(dir: &Path, how: &How) -> Result<(String, Meta), FileError> {
 /// run's copy in `dir` (empty if they agree, or if the copy cannot be read).
 pub fn differs(text: &str, path: &Path, dir: &Path) -> Vec<&'static str> {
     let copy = dir.join(raw::CONFIG_COPY);
-    let (Ok(now), Some(then)) = (
+    let (Ok(now), Some(mut then)) = (
         table(text, path),
         somnav_interfaces::limits::read_text(&copy, "recorded run's config", "")
             .ok()
@@ -169,6 +237,10 @@ pub fn differs(text: &str, path: &Path, dir: &Path) -> Vec<&'static str> {
     ) else {
         return Vec::new();
     };
+    // The run as it ran: with the changes asked of it.
+    if let Ok(Some(m)) = Meta::read(dir) {
+        add_asked(&mut then, asked_changes(dir, &m.graph));
+    }
     DECIDING
         .into_iter()
         .filter(|k| now.get(*k) != then.get(*k))

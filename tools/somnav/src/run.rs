@@ -8,12 +8,14 @@ use crate::progress::Progress;
 pub use crate::step_log::StepLog;
 
 mod exits;
+mod live_desk;
 mod shutdown;
 mod swaps;
 mod watch;
 use crate::supervise::{Slot, StallWatch, State};
 use crate::swap_relay::SwapRelay;
 use exits::{Outcome, Round};
+use live_desk::LiveDesk;
 pub use shutdown::final_checkpoints;
 use shutdown::{close_viewer, shut_down};
 use somnav_node::Role;
@@ -274,6 +276,7 @@ struct Running<'a> {
     logged: LoggerWatch,
     swaps: SwapServer,
     relay: Option<SwapRelay>,
+    desk: LiveDesk,
     status_out: Outbox<GraphStatus>,
     events: Events,
     log: StepLog,
@@ -314,6 +317,7 @@ impl<'a> Running<'a> {
             .as_ref()
             .map(|p| SwapRelay::open(&node, p))
             .transpose()?;
+        let desk = LiveDesk::open(&node)?;
         let status_out = node.publisher::<GraphStatus>()?;
         let events = node.events()?;
         let condition = args
@@ -355,6 +359,7 @@ impl<'a> Running<'a> {
             logged,
             swaps,
             relay,
+            desk,
             status_out,
             events,
             log,
@@ -390,6 +395,16 @@ impl<'a> Running<'a> {
             events,
         )? {
             return Ok(Some(Some(f)));
+        }
+        // A live change that cannot be answered must not end the run: its client says so.
+        if let Err(e) = self
+            .desk
+            .serve(cfg, &mut self.log, &mut self.slots, &self.events)
+        {
+            self.events.warn(
+                self.log.step(),
+                &format!("a live change went unanswered: {e:#}"),
+            );
         }
         if self.log.reached_limit() || self.node.stopping() {
             return Ok(Some(None));

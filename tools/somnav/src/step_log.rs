@@ -38,6 +38,8 @@ pub struct StepLog {
     /// Actions that were garbage ([`ActionMsg::fault`]) or of a step from the past, not
     /// taken.
     pub(crate) refused: u64,
+    /// The temperature of the newest decision (`somnav get`).
+    pub(crate) temperature: f32,
     /// `changes.csv`: the run's live changes at the steps they took effect.
     changes: ChangeLog,
 }
@@ -91,6 +93,7 @@ impl StepLog {
             gap_rows: 0,
             map_size: 0,
             refused: 0,
+            temperature: 0.0,
             changes,
         })
     }
@@ -104,6 +107,9 @@ impl StepLog {
             // goes back one step at most.
             self.refused += 1;
             return Ok(());
+        }
+        if a.step >= self.last_seq {
+            self.temperature = a.temperature;
         }
         self.last_seq = self.last_seq.max(a.step);
         let Some((step, record)) = self.steps.push(a.decision()) else {
@@ -157,6 +163,18 @@ impl StepLog {
         }
         self.changes.flush()?;
         Ok(true)
+    }
+
+    /// A change asked of the running graph by `source` took effect at `step`: its row of
+    /// `changes.csv`.
+    pub fn asked(&mut self, step: u64, change: &Change, source: &str) -> std::io::Result<()> {
+        self.changes.asked(step, change, source)?;
+        self.changes.flush()
+    }
+
+    /// The highest step a decision came for (the graph may be a step or two further).
+    pub fn newest(&self) -> u64 {
+        self.last_seq
     }
 
     /// The graph's last completed step (0 before the first).

@@ -45,7 +45,7 @@ macro_rules! tag {
         })*
     };
 }
-tag!(Flag, BodyTag, ChangeKind, MapKindTag, Level);
+tag!(Flag, BodyTag, ChangeKind, MapKindTag, Level, LiveKind);
 
 /// One field of a payload.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize)]
@@ -284,6 +284,23 @@ pub fn layouts() -> Vec<Layout> {
             from_pid
         })
         .of::<Teleop>(),
+        layout!(LiveChange {
+            id,
+            at,
+            step,
+            from,
+            kind,
+            done,
+            from_pid,
+            to_pid,
+            count,
+            host,
+            who,
+            key,
+            value,
+            text
+        })
+        .of::<LiveChange>(),
     ]
 }
 
@@ -330,6 +347,9 @@ pub fn contract() -> Contract {
         ("MAX_PROCS", MAX_PROCS as u64),
         ("EVENT_TEXT", EVENT_TEXT as u64),
         ("REPLY_TEXT", REPLY_TEXT as u64),
+        ("LIVE_KEY", LIVE_KEY as u64),
+        ("LIVE_VALUE", LIVE_VALUE as u64),
+        ("LIVE_TEXT", LIVE_TEXT as u64),
         ("MAX_BUFFER", MAX_BUFFER as u64),
         ("MAX_PUBLISHERS", MAX_PUBLISHERS as u64),
         ("MAX_SUBSCRIBERS", MAX_SUBSCRIBERS as u64),
@@ -382,6 +402,19 @@ pub fn contract() -> Contract {
                 ("SIM", BodyTag::SIM.0),
                 ("KHEPERA", BodyTag::KHEPERA.0),
                 ("REPLAY", BodyTag::REPLAY.0),
+            ]),
+        ),
+        (
+            "LiveKind",
+            BTreeMap::from([
+                ("SET", LiveKind::SET.0),
+                ("GET", LiveKind::GET.0),
+                ("ORDER", LiveKind::ORDER.0),
+                ("QUEUED", LiveKind::QUEUED.0),
+                ("APPLIED", LiveKind::APPLIED.0),
+                ("REFUSED", LiveKind::REFUSED.0),
+                ("VALUE", LiveKind::VALUE.0),
+                ("ANSWER", LiveKind::ANSWER.0),
             ]),
         ),
         ("Action", actions),

@@ -7,9 +7,11 @@
 
 pub mod control;
 pub mod layout;
+pub mod live;
 pub mod step;
 
 pub use control::*;
+pub use live::*;
 pub use step::*;
 
 use iceoryx2::prelude::ZeroCopySend;
@@ -143,6 +145,7 @@ mod tests {
                 SwapRequest::type_name(),
                 SwapOrder::type_name(),
                 SwapAnswer::type_name(),
+                LiveChange::type_name(),
             ]
         };
         for n in names {

@@ -3,8 +3,8 @@
 //! recording handles every topic the same way.
 
 use crate::payload::{
-    ActionMsg, Event, GraphStatus, LinkStatus, LoggerStats, MapSnapshot, Payload, Percept,
-    SensorFrame, SwapAnswer, SwapOrder, Teleop, WheelCommand, text_of,
+    ActionMsg, Event, GraphStatus, LinkStatus, LiveChange, LoggerStats, MapSnapshot, Payload,
+    Percept, SensorFrame, SwapAnswer, SwapOrder, Teleop, WheelCommand, text_of,
 };
 
 /// A payload as named columns of numbers and text.
@@ -39,6 +39,7 @@ pub fn for_topic<F: ForTopic>(topic: &str, f: F) -> Option<F::Out> {
         LinkStatus::TOPIC => f.run::<LinkStatus>(),
         GraphStatus::TOPIC => f.run::<GraphStatus>(),
         Teleop::TOPIC => f.run::<Teleop>(),
+        LiveChange::TOPIC => f.run::<LiveChange>(),
         _ => return None,
     })
 }
@@ -240,6 +241,33 @@ impl Columns for SwapOrder {
             s(text_of(&self.from_host)),
             s(self.request.body.0),
             s(self.request.from_pid),
+        ]
+    }
+}
+
+impl Columns for LiveChange {
+    fn header() -> Vec<&'static str> {
+        vec![
+            "id", "kind", "at", "step", "from", "done", "from_pid", "to_pid", "count", "host",
+            "who", "key", "value", "text",
+        ]
+    }
+    fn row(&self) -> Vec<String> {
+        vec![
+            s(self.id),
+            s(self.kind.name()),
+            s(self.at),
+            s(self.step),
+            s(self.from),
+            s(self.done.0),
+            s(self.from_pid),
+            s(self.to_pid),
+            s(self.count),
+            s(self.host()),
+            s(self.who()),
+            s(self.key()),
+            s(self.value()),
+            s(self.text()),
         ]
     }
 }

@@ -1,0 +1,124 @@
+//! `somnav set` and `somnav get`: a client's ask on the graph's `change` topic to the
+//! launcher of this machine, and its answer (see `run/live_desk.rs` for the launcher's end).
+
+use crate::client::the_graph;
+use crate::replay_config::config_value;
+use somnav_node::discovery::launcher_pid;
+use somnav_node::payload::{LiveChange, LiveKind, Payload};
+use somnav_node::{Inbox, Node, Outbox, Role};
+use std::time::{Duration, Instant};
+
+/// How long a client waits for the launcher's answer: more than the launcher waits for the
+/// owners, so the answer says why.
+const ANSWER_WITHIN: Duration = Duration::from_secs(12);
+
+/// A client's ports on the graph, and the launcher it asks.
+struct Asker {
+    node: Node,
+    inbox: Inbox<LiveChange>,
+    out: Outbox<LiveChange>,
+    graph: String,
+    launcher: u32,
+}
+
+impl Asker {
+    fn open(graph: Option<String>, what: &str) -> anyhow::Result<Asker> {
+        let graph = the_graph(graph)?;
+        let Some(launcher) = launcher_pid(&graph)? else {
+            anyhow::bail!(
+                "graph '{graph}' is not running on this machine (somnav status lists those \
+                 that are): nothing was {what}"
+            );
+        };
+        let node = Node::open(
+            &graph,
+            &format!("live-{}", std::process::id()),
+            Role::Client,
+        )?;
+        Ok(Asker {
+            inbox: node.reader(LiveChange::MAX_BUFFER)?,
+            out: node.publisher()?,
+            node,
+            graph,
+            launcher,
+        })
+    }
+
+    /// Sends `ask` and takes the messages about it until the ANSWER: the VALUEs before it
+    /// and the answer.
+    fn ask(&self, mut ask: LiveChange) -> anyhow::Result<(Vec<LiveChange>, LiveChange)> {
+        ask.to_pid = self.launcher;
+        self.out.send(ask)?;
+        let t0 = Instant::now();
+        let mut values = Vec::new();
+        while t0.elapsed() < ANSWER_WITHIN && !self.node.stopping() {
+            let Some(m) = self.inbox.recv_timeout(Duration::from_millis(20))? else {
+                continue;
+            };
+            if m.id != ask.id {
+                continue;
+            }
+            match m.kind {
+                LiveKind::VALUE => values.push(m),
+                LiveKind::ANSWER => return Ok((values, m)),
+                _ => {}
+            }
+        }
+        anyhow::bail!(
+            "graph '{}': its launcher (pid {}) did not answer within {} s; the change may \
+             or may not apply (somnav get shows what holds)",
+            self.graph,
+            self.launcher,
+            ANSWER_WITHIN.as_secs()
+        )
+    }
+}
+
+/// The id of this client's ask.
+fn ask_id() -> u64 {
+    u64::from(std::process::id()) << 32 | 1
+}
+
+/// Asks the launcher to change `key` to `value` (as the config writes it) from step `at`
+/// (default: the next step every owner can make); prints its answer; an error if refused.
+pub fn set(key: &str, value: &str, at: Option<u64>, graph: Option<String>) -> anyhow::Result<()> {
+    let a = Asker::open(graph, "changed")?;
+    let json = serde_json::to_value(config_value(value))?;
+    let mut ask = LiveChange::new(LiveKind::SET, ask_id(), "somnav set", "");
+    anyhow::ensure!(
+        ask.set_change(key, &json.to_string()),
+        "{key} = {value}: too long for a live change (key {} bytes, value {} bytes at most)",
+        somnav_node::payload::LIVE_KEY,
+        somnav_node::payload::LIVE_VALUE
+    );
+    ask.at = at.unwrap_or(0);
+    if at == Some(0) {
+        anyhow::bail!("--at 0: steps count from 1");
+    }
+    let (_, answer) = a.ask(ask)?;
+    println!("graph {}: {key} = {value}: {}", a.graph, answer.text());
+    anyhow::ensure!(answer.done.is_yes(), "the change was refused (see above)");
+    Ok(())
+}
+
+/// Lists the live keys under `key` (every one without it) with their values and origins.
+pub fn get(key: Option<&str>, graph: Option<String>) -> anyhow::Result<()> {
+    let a = Asker::open(graph, "asked")?;
+    let mut ask = LiveChange::new(LiveKind::GET, ask_id(), "somnav get", "");
+    ask.set_change(key.unwrap_or(""), "");
+    let (values, answer) = a.ask(ask)?;
+    anyhow::ensure!(answer.done.is_yes(), "{}", answer.text());
+    anyhow::ensure!(
+        values.len() == answer.count as usize,
+        "graph '{}': {} of the {} values came (the client's buffer overflowed?); ask again",
+        a.graph,
+        values.len(),
+        answer.count
+    );
+    println!("graph {} at step {}:", a.graph, answer.step);
+    let width = values.iter().map(|v| v.key().len()).max().unwrap_or(0);
+    for v in &values {
+        println!("  {:<width$}  {:<24}  {}", v.key(), v.value(), v.text());
+    }
+    Ok(())
+}

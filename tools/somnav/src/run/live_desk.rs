@@ -1,0 +1,531 @@
+//! `somnav set` and `somnav get` as the launcher answers them. A change asked of the running
+//! graph is checked as the config is (after its schedule and the changes taken before it, in
+//! step order), ordered from a step every owner is still before, and answered once each owner
+//! has taken it; each owner's APPLIED answer is a row of `changes.csv`. `get` lists the live
+//! keys with their values and where each came from. All of it travels on the `change` topic,
+//! so an owner on another host hears the order and its answer comes back.
+
+use crate::graph_config::GraphConfig;
+use crate::step_log::StepLog;
+use crate::supervise::Slot;
+use somnav_experiments::RunConfig;
+use somnav_node::live::{Change, ChangeSpec, Value, owned_by};
+use somnav_node::payload::{Flag, LiveChange, LiveKind, Payload};
+use somnav_node::{Events, Inbox, Node, Outbox, Role};
+use std::collections::{BTreeMap, VecDeque};
+use std::time::{Duration, Instant};
+
+/// How long an ask waits for its owners before the launcher answers without them (less than
+/// the client waits, so it hears why).
+const OWNERS_WITHIN: Duration = Duration::from_secs(8);
+
+/// The processes that own live keys, and the config tables each owns.
+const OWNERS: [(Role, &[&str]); 2] = [
+    (Role::SensoryMap, somnav_sensory_map::LIVE_SECTIONS),
+    (Role::QLearner, somnav_q_learner::LIVE_SECTIONS),
+];
+
+/// How far past the newest step a change asked for "now" is ordered: 2 steps, or the steps
+/// of 100 ms at the rate of the last second if more, so every owner is still before it
+/// (each hears the order within a millisecond or so).
+fn lead(steps_per_s: f64) -> u64 {
+    2 + (steps_per_s * 0.1).ceil() as u64
+}
+
+/// A change asked live and ordered (by this launcher or another host's).
+struct Taken {
+    id: u64,
+    change: Change,
+    source: String,
+    /// The steps its rows of `changes.csv` have (one per distinct step its owners applied
+    /// it from).
+    rows: Vec<u64>,
+}
+
+/// An ask waiting for its owners' answers.
+struct Waiting {
+    ask: LiveChange,
+    at: u64,
+    owners: Vec<&'static str>,
+    queued: Vec<String>,
+    applied: BTreeMap<String, u64>,
+    refused: BTreeMap<String, String>,
+    by: Instant,
+}
+
+/// The launcher's end of the `change` topic.
+pub(super) struct LiveDesk {
+    inbox: Inbox<LiveChange>,
+    out: Outbox<LiveChange>,
+    host: String,
+    pid: u32,
+    taken: Vec<Taken>,
+    waiting: Vec<Waiting>,
+    /// (when, newest step) over the last second, for the rate.
+    recent: VecDeque<(Instant, u64)>,
+}
+
+impl LiveDesk {
+    /// The desk of the launcher on `node`.
+    pub(super) fn open(node: &Node) -> anyhow::Result<LiveDesk> {
+        Ok(LiveDesk {
+            inbox: node.reader(LiveChange::MAX_BUFFER)?,
+            out: node.publisher()?,
+            host: node.host().to_string(),
+            pid: std::process::id(),
+            taken: Vec::new(),
+            waiting: Vec::new(),
+            recent: VecDeque::new(),
+        })
+    }
+
+    /// One round: the asks and answers that came, and the answers now due.
+    pub(super) fn serve(
+        &mut self,
+        cfg: &GraphConfig,
+        log: &mut StepLog,
+        slots: &mut [Slot],
+        events: &Events,
+    ) -> anyhow::Result<()> {
+        let now = Instant::now();
+        self.recent.push_back((now, log.newest()));
+        while self
+            .recent
+            .front()
+            .is_some_and(|(t, _)| now.duration_since(*t) > Duration::from_secs(1))
+        {
+            self.recent.pop_front();
+        }
+        while let Some(m) = self.inbox.try_recv()? {
+            match m.kind {
+                LiveKind::SET if m.to_pid == self.pid => self.set(&m, cfg, log, slots, events)?,
+                LiveKind::GET if m.to_pid == self.pid => self.get(&m, cfg, log)?,
+                LiveKind::ORDER if m.host() != self.host => self.heard_order(&m),
+                LiveKind::QUEUED | LiveKind::APPLIED | LiveKind::REFUSED => {
+                    self.heard_answer(&m, log)?;
+                }
+                _ => {}
+            }
+        }
+        self.answer_due(now, log.newest())
+    }
+
+    fn steps_per_s(&self) -> f64 {
+        match (self.recent.front(), self.recent.back()) {
+            (Some((t0, s0)), Some((t1, s1))) if t1 > t0 => {
+                (s1.saturating_sub(*s0)) as f64 / t1.duration_since(*t0).as_secs_f64()
+            }
+            _ => 0.0,
+        }
+    }
+
+    fn answer(&self, ask: &LiveChange, done: bool, step: u64, text: &str) -> anyhow::Result<()> {
+        let mut a = ask.reply(LiveKind::ANSWER, Role::Launcher.name(), &self.host);
+        (a.done, a.step) = (Flag::from(done), step);
+        a.set_text(text);
+        Ok(self.out.send(a)?)
+    }
+
+    /// A SET: refused with the config's own message, or ordered.
+    fn set(
+        &mut self,
+        ask: &LiveChange,
+        cfg: &GraphConfig,
+        log: &StepLog,
+        slots: &mut [Slot],
+        events: &Events,
+    ) -> anyhow::Result<()> {
+        let newest = log.newest();
+        let key = ask.key().to_string();
+        let value: Value = match serde_json::from_str(ask.value()) {
+            Ok(v) => v,
+            Err(e) => {
+                let why = format!("{key} = {}: no value ({e})", ask.value());
+                return self.answer(ask, false, newest, &why);
+            }
+        };
+        let at = match ask.at {
+            0 => newest + lead(self.steps_per_s()),
+            at if at <= newest => {
+                let why = format!(
+                    "step {at} has passed: the graph is at step {newest}; give a later --at, \
+                     or none for the next step that may"
+                );
+                return self.answer(ask, false, newest, &why);
+            }
+            at => at,
+        };
+        let change = Change {
+            at,
+            key: key.clone(),
+            value,
+        };
+        if let Err(why) = self.check(cfg, &change) {
+            return self.answer(ask, false, newest, &why);
+        }
+        let owners: Vec<&'static str> = OWNERS
+            .iter()
+            .filter(|(_, sections)| owned_by(&key, sections))
+            .map(|(r, _)| r.name())
+            .collect();
+        let down = slots
+            .iter_mut()
+            .filter(|s| owners.contains(&s.role.name()))
+            .find_map(|s| (!s.alive()).then(|| s.name()));
+        if let Some(down) = down {
+            let why = format!(
+                "the {down} is not running now (restarting?): nothing was changed; ask again once \
+                 somnav status shows it up"
+            );
+            return self.answer(ask, false, newest, &why);
+        }
+        let mut order = ask.reply(LiveKind::ORDER, Role::Launcher.name(), &self.host);
+        order.at = at;
+        order.count = owners.len() as u32;
+        self.out.send(order)?;
+        let source = format!("somnav set (pid {})", ask.from_pid);
+        events.info(newest, &format!("{source}: {change} asked"));
+        self.taken.push(Taken {
+            id: ask.id,
+            change,
+            source,
+            rows: Vec::new(),
+        });
+        self.waiting.push(Waiting {
+            ask: *ask,
+            at,
+            owners,
+            queued: Vec::new(),
+            applied: BTreeMap::new(),
+            refused: BTreeMap::new(),
+            by: Instant::now() + OWNERS_WITHIN,
+        });
+        Ok(())
+    }
+
+    /// The config's schedule with the changes taken live, as a run's config.
+    fn run_with(&self, cfg: &GraphConfig, upto: Option<u64>) -> RunConfig {
+        let mut run = cfg.run_config();
+        if let Some(step) = upto {
+            run.change.retain(|c| c.at <= step);
+        }
+        for t in &self.taken {
+            let at = match upto {
+                // Up to a step: the changes applied by then, from where they took effect.
+                Some(step) => match t.rows.first() {
+                    Some(&from) if from <= step => from,
+                    _ => continue,
+                },
+                None => t.change.at,
+            };
+            run.change.push(spec(at, &t.change.key, &t.change.value));
+        }
+        run
+    }
+
+    /// `change` checked after the schedule and the changes taken before it, by the config's
+    /// own rules: the config's message, with the key in place of the file.
+    fn check(&self, cfg: &GraphConfig, change: &Change) -> Result<(), String> {
+        let mut run = self.run_with(cfg, None);
+        run.change.push(spec(change.at, &change.key, &change.value));
+        let ours = run.change.len() - 1;
+        match run.check_changes() {
+            Ok(()) => Ok(()),
+            Err((i, m)) if i == ours => {
+                let prefix = format!("[[change]] at = {}: ", change.at);
+                Err(m.strip_prefix(&prefix).unwrap_or(&m).to_string())
+            }
+            Err((_, m)) => Err(format!("{change} would leave a later change invalid: {m}")),
+        }
+    }
+
+    /// A GET: a VALUE per live key under the asked one, then the ANSWER.
+    fn get(&mut self, ask: &LiveChange, cfg: &GraphConfig, log: &StepLog) -> anyhow::Result<()> {
+        let newest = log.newest();
+        let run = self.run_with(cfg, Some(newest));
+        let now = match run.after_changes() {
+            Ok(t) => t,
+            Err((_, m)) => return self.answer(ask, false, newest, &m),
+        };
+        let tables = serde_json::to_value(&now)?;
+        // The keys are tried on the values that hold now.
+        let mut base = run.clone();
+        (base.q_learner, base.sensory_map, base.learning) =
+            (now.q_learner, now.sensory_map, now.learning);
+        // The last change of each key, by step: where its value came from.
+        let mut origin: BTreeMap<String, String> = BTreeMap::new();
+        for c in somnav_node::live::flatten(cfg.run_config().change.iter()) {
+            if c.at <= newest {
+                origin.insert(c.key.clone(), format!("[[change]] at step {}", c.at));
+            }
+        }
+        for t in &self.taken {
+            if let Some(&from) = t.rows.first().filter(|&&s| s <= newest) {
+                origin.insert(
+                    t.change.key.clone(),
+                    format!("{} from step {from}", t.source),
+                );
+            }
+        }
+        let mut keys = Vec::new();
+        live_keys(&base, &tables, "", &mut keys);
+        let wanted = ask.key();
+        let mut sent = 0;
+        for (key, value) in keys {
+            if !(wanted.is_empty() || key == wanted || key.starts_with(&format!("{wanted}."))) {
+                continue;
+            }
+            let mut v = ask.reply(LiveKind::VALUE, Role::Launcher.name(), &self.host);
+            v.set_change(&key, &value.to_string());
+            let mut from = origin.get(&key).cloned().unwrap_or_else(|| "config".into());
+            if key == "q_learner.temperature" {
+                from = format!("{from}; T = {} at step {newest}", log.temperature);
+            }
+            v.set_text(&from);
+            v.step = newest;
+            self.out.send(v)?;
+            sent += 1;
+        }
+        if sent == 0 {
+            let why = format!("{wanted}: no live key; somnav get lists them all");
+            return self.answer(ask, false, newest, &why);
+        }
+        let mut a = ask.reply(LiveKind::ANSWER, Role::Launcher.name(), &self.host);
+        (a.done, a.step, a.count) = (Flag::YES, newest, sent);
+        a.set_text(&format!("{sent} live keys at step {newest}"));
+        Ok(self.out.send(a)?)
+    }
+
+    /// Another host's launcher ordered a change: it counts for this host's checks too.
+    fn heard_order(&mut self, m: &LiveChange) {
+        if self.taken.iter().any(|t| t.id == m.id) {
+            return;
+        }
+        if let Ok(value) = serde_json::from_str(m.value()) {
+            self.taken.push(Taken {
+                id: m.id,
+                change: Change {
+                    at: m.at,
+                    key: m.key().into(),
+                    value,
+                },
+                source: format!("somnav set (pid {}, host {})", m.from_pid, m.host()),
+                rows: Vec::new(),
+            });
+        }
+    }
+
+    /// An owner's answer: the ask's progress, and a row of `changes.csv` for an APPLIED.
+    fn heard_answer(&mut self, m: &LiveChange, log: &mut StepLog) -> anyhow::Result<()> {
+        if let Some(w) = self.waiting.iter_mut().find(|w| w.ask.id == m.id) {
+            let who = m.who().to_string();
+            match m.kind {
+                LiveKind::QUEUED => w.queued.push(who),
+                LiveKind::APPLIED => {
+                    w.applied.insert(who, m.step);
+                }
+                _ => {
+                    w.refused.insert(who, m.text().to_string());
+                }
+            }
+        }
+        let Some(i) = self.taken.iter().position(|t| t.id == m.id) else {
+            return Ok(());
+        };
+        match m.kind {
+            LiveKind::APPLIED if !self.taken[i].rows.contains(&m.step) => {
+                let t = &mut self.taken[i];
+                t.rows.push(m.step);
+                t.rows.sort_unstable();
+                log.asked(m.step, &t.change, &t.source)?;
+            }
+            LiveKind::REFUSED => {
+                // Not taken after all: later checks go without it.
+                self.taken.remove(i);
+            }
+            _ => {}
+        }
+        Ok(())
+    }
+
+    /// Answers each ask whose owners have all answered, or whose time is up.
+    fn answer_due(&mut self, now: Instant, newest: u64) -> anyhow::Result<()> {
+        let mut i = 0;
+        while i < self.waiting.len() {
+            let w = &self.waiting[i];
+            let heard = |o: &&str| {
+                w.queued.iter().any(|q| q == o)
+                    || w.applied.contains_key(*o)
+                    || w.refused.contains_key(*o)
+            };
+            let all_heard = w.owners.iter().all(&heard);
+            let all_applied = w.owners.iter().all(|o| w.applied.contains_key(*o));
+            let verdict = if let Some((who, why)) = w.refused.iter().next() {
+                Some((false, w.at, format!("refused by the {who}: {why}")))
+            } else if all_applied {
+                Some((true, w.at, applied_words(w)))
+            } else if all_heard && w.ask.at != 0 {
+                Some((true, w.at, format!("queued: applies from step {}", w.at)))
+            } else if now >= w.by && all_heard {
+                Some((
+                    true,
+                    w.at,
+                    format!(
+                        "queued for step {}: the graph is at step {newest} and has not reached \
+                         it (is it held?)",
+                        w.at
+                    ),
+                ))
+            } else if now >= w.by {
+                let silent: Vec<&str> = w.owners.iter().copied().filter(|o| !heard(o)).collect();
+                Some((
+                    false,
+                    newest,
+                    format!(
+                        "the {} did not answer within {} s: the change may still apply; \
+                         somnav get shows what holds",
+                        silent.join(" and the "),
+                        OWNERS_WITHIN.as_secs()
+                    ),
+                ))
+            } else {
+                None
+            };
+            match verdict {
+                Some((done, step, text)) => {
+                    let w = self.waiting.remove(i);
+                    let step = w.applied.values().copied().min().unwrap_or(step);
+                    self.answer(&w.ask, done, step, &text)?;
+                }
+                None => i += 1,
+            }
+        }
+        Ok(())
+    }
+}
+
+/// "applied from step N", saying so when owners differ or when the graph had passed the step
+/// asked for.
+fn applied_words(w: &Waiting) -> String {
+    let first = w.applied.values().copied().min().unwrap_or(w.at);
+    let last = w.applied.values().copied().max().unwrap_or(w.at);
+    let mut s = format!("applied from step {first}");
+    if first != last {
+        let each: Vec<String> = w
+            .applied
+            .iter()
+            .map(|(who, step)| format!("the {who} from step {step}"))
+            .collect();
+        s = format!("applied: {}", each.join(", "));
+    }
+    if last > w.at {
+        s.push_str(&format!(
+            " (asked for step {}: the graph had passed it)",
+            w.at
+        ));
+    }
+    s
+}
+
+/// A `[[change]]` of one key.
+fn spec(at: u64, key: &str, value: &Value) -> ChangeSpec {
+    ChangeSpec {
+        at,
+        set: BTreeMap::from([(key.to_string(), value.clone())]),
+    }
+}
+
+/// The live keys of `tables` under `prefix`, with their values: a key is live if a change
+/// of it to its own value passes the checks. A table's own keys come first; a table none of
+/// whose keys is live, but that changes as one (the temperature's schedule), is one key.
+fn live_keys(run: &RunConfig, tables: &Value, prefix: &str, out: &mut Vec<(String, Value)>) {
+    let Value::Object(map) = tables else {
+        return;
+    };
+    for (k, v) in map {
+        let key = if prefix.is_empty() {
+            k.clone()
+        } else {
+            format!("{prefix}.{k}")
+        };
+        let before = out.len();
+        if v.is_object() {
+            live_keys(run, v, &key, out);
+        }
+        let mut trial = run.clone();
+        trial.change = vec![spec(1, &key, v)];
+        if out.len() == before && !prefix.is_empty() && trial.check_changes().is_ok() {
+            out.push((key, tidy(v)));
+        }
+    }
+}
+
+/// `v` with each number that is an `f32` widened (the configs' reals) written as that
+/// `f32` (0.8, not 0.800000011920929).
+fn tidy(v: &Value) -> Value {
+    match v {
+        Value::Number(n) if n.is_f64() => n
+            .as_f64()
+            .filter(|x| f64::from(*x as f32) == *x)
+            .and_then(|x| format!("{}", x as f32).parse::<serde_json::Number>().ok())
+            .map_or_else(|| v.clone(), Value::Number),
+        Value::Object(m) => Value::Object(m.iter().map(|(k, x)| (k.clone(), tidy(x))).collect()),
+        Value::Array(a) => Value::Array(a.iter().map(tidy).collect()),
+        _ => v.clone(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde_json::json;
+
+    #[test]
+    fn a_change_asked_now_leads_the_newest_step_by_100_ms_of_steps_and_at_least_2() {
+        assert_eq!(lead(0.0), 2);
+        assert_eq!(lead(20.0), 4);
+        assert_eq!(lead(10_000.0), 1002);
+    }
+
+    #[test]
+    fn the_live_keys_are_the_leaves_that_change_and_the_tables_that_change_whole() {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+        let run = GraphConfig::load(&root.join("config/sim.toml"))
+            .unwrap()
+            .run_config();
+        let tables = serde_json::to_value(run.after_changes().unwrap()).unwrap();
+        let mut keys = Vec::new();
+        live_keys(&run, &tables, "", &mut keys);
+        let names: Vec<&str> = keys.iter().map(|(k, _)| k.as_str()).collect();
+        for k in [
+            "learning.frozen",
+            "q_learner.alpha",
+            "q_learner.selector",
+            "q_learner.temperature",
+        ] {
+            assert!(names.contains(&k), "{k} missing from {names:?}");
+        }
+        // Not live: the map's kind and size, the scheme, the initial Q-values.
+        for k in ["sensory_map.kind", "learning.scheme", "q_learner.q_init"] {
+            assert!(!names.iter().any(|n| n.starts_with(k)), "{k} in {names:?}");
+        }
+        assert!(!names.iter().any(|n| n.ends_with(".neurons")), "{names:?}");
+        let t = &keys
+            .iter()
+            .find(|(k, _)| k == "q_learner.temperature")
+            .unwrap()
+            .1;
+        assert_eq!(t["rate"], json!(0.999));
+    }
+
+    #[test]
+    fn an_f32_reads_as_written() {
+        assert_eq!(tidy(&json!(0.800000011920929)), json!(0.8));
+        assert_eq!(
+            tidy(&json!({"a": [0.009999999776482582]})),
+            json!({"a": [0.01]})
+        );
+        assert_eq!(tidy(&json!(0.1)), json!(0.1));
+        assert_eq!(tidy(&json!(5000)), json!(5000));
+    }
+}
