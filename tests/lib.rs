@@ -327,6 +327,23 @@ pub fn start_robot(robot: Robot, args: &[&str]) -> RobotProcess {
     }
 }
 
+/// config/khepera.toml with the port `port` (and its world path absolute).
+pub fn khepera_config(dir: &std::path::Path, port: &std::path::Path) -> std::path::PathBuf {
+    // The emulator runs faster than the wall clock in these tests: so may the steps.
+    let text = config_text("khepera.toml")
+        .replace(
+            "port = \"/tmp/somnav-khepera\"",
+            &format!("port = {:?}", port.display().to_string()),
+        )
+        .replace(
+            "mode = \"realtime\"",
+            "mode = \"realtime\"\nrate_hz = 500.0",
+        );
+    let path = dir.join("khepera.toml");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
 /// Collisions per 100 steps over steps `from..=to` of a metrics CSV (from the 100-step
 /// windows that tile the span).
 pub fn collisions_per_100(csv: &str, from: u64, to: u64) -> f64 {

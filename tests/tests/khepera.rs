@@ -3,7 +3,7 @@
 
 use somnav_khepera::protocol::{Command, ProtocolError, Reply};
 use somnav_khepera::{Link, LinkError};
-use somnav_tests::{Robot, Table, collisions_per_100, root, wait_for_step};
+use somnav_tests::{Robot, Table, collisions_per_100, khepera_config, root, wait_for_step};
 use std::process::{Child, Command as Process, Stdio};
 use std::sync::{Arc, Mutex, OnceLock};
 use std::time::Duration;
@@ -121,23 +121,6 @@ fn injected_garbage_and_dropped_replies_reach_the_driver_as_faults() {
 
 /// A change to a config's text.
 type ConfigEdit = dyn Fn(String) -> String;
-
-/// config/khepera.toml with the port `port` (and its world path absolute).
-fn khepera_config(dir: &std::path::Path, port: &std::path::Path) -> std::path::PathBuf {
-    // The emulator runs faster than the wall clock in these tests: so may the steps.
-    let text = somnav_tests::config_text("khepera.toml")
-        .replace(
-            "port = \"/tmp/somnav-khepera\"",
-            &format!("port = {:?}", port.display().to_string()),
-        )
-        .replace(
-            "mode = \"realtime\"",
-            "mode = \"realtime\"\nrate_hz = 500.0",
-        );
-    let path = dir.join("khepera.toml");
-    std::fs::write(&path, text).unwrap();
-    path
-}
 
 /// Runs the graph of config/khepera.toml (edited by `edit`) on an emulator started with
 /// `emu_args` for `steps`, learnt state in `state` (resumed from it if `resume`); (the

@@ -7,8 +7,9 @@ use somnav::GraphConfig;
 use somnav_experiments::Agent;
 use somnav_sim::World;
 use somnav_tests::{
-    Launched, Pause, RUN_LIMIT, Table, assert_same_csv, config_with, graph_name, in_process_csv,
-    pids_of, replay_to as replay, run_config_to, scratch, signal, somnav,
+    Launched, Pause, RUN_LIMIT, Robot, Table, assert_same_csv, config_with, graph_name,
+    in_process_csv, khepera_config, pids_of, replay_to as replay, rrd_script, run_config_to,
+    scratch, signal, somnav, start_robot, wait_for_step,
 };
 use std::path::Path;
 
@@ -317,4 +318,146 @@ fn changes_asked_of_a_held_graph_apply_at_their_steps_are_recorded_and_replay_ex
     let (ok, said) = ask(&graph, &["set", "learning.frozen", "false"]);
     assert!(!ok);
     assert!(said.contains("not running"), "{said}");
+}
+
+/// The step of an answer "… applied from step N".
+fn applied_from(said: &str) -> u64 {
+    said.split("applied from step ")
+        .nth(1)
+        .and_then(|r| r.split(|c: char| !c.is_ascii_digit()).next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no step in {said:?}"))
+}
+
+#[test]
+fn a_realtime_run_on_the_emulated_khepera_is_steered_live_and_the_recording_shows_it() {
+    let dir = scratch("live-khepera");
+    let graph = graph_name("livekhepera");
+    let tty = dir.join("tty");
+    let mut emu = start_robot(
+        Robot::Emulator,
+        &["--link", tty.to_str().unwrap(), "--speedup", "20"],
+    );
+    // 100 steps a second: the changes are asked while it runs, once it passed steps 300 and
+    // 600 (the answers say from which step each applies; the rest of the run follows them).
+    let cfg = khepera_config(&dir, &tty);
+    let text = std::fs::read_to_string(&cfg).unwrap();
+    std::fs::write(&cfg, text.replace("rate_hz = 500.0", "rate_hz = 100.0")).unwrap();
+    let (rrd, raw) = (dir.join("run.rrd"), dir.join("raw"));
+    let child = Launched::start(
+        somnav()
+            .arg("run")
+            .arg(&cfg)
+            .args(["--graph", &graph, "--steps", "1500", "--record"])
+            .arg(&rrd)
+            .arg("--raw")
+            .arg(&raw)
+            .arg("--out")
+            .arg(&dir)
+            .arg("--state-dir")
+            .arg(dir.join("state")),
+    );
+    wait_for_step(&graph, 300);
+    let (ok, said) = ask(&graph, &["set", "q_learner.temperature", "0.01"]);
+    assert!(ok, "{said}");
+    let cooled = applied_from(&said);
+    eprintln!("{said}");
+    wait_for_step(&graph, 600);
+    let (ok, said) = ask(&graph, &["set", "learning.frozen", "true"]);
+    assert!(ok, "{said}");
+    let frozen = applied_from(&said);
+    eprintln!("{said}");
+    let (status, err) = child.wait_within(RUN_LIMIT);
+    emu.child.kill().unwrap();
+    emu.child.wait().unwrap();
+    assert!(status.success(), "{status}: {err}");
+    assert!(
+        cooled > 300 && frozen > cooled.max(600),
+        "{cooled} {frozen}"
+    );
+    // The recording, read by the stock rerun-sdk: both changes at their steps.
+    let mut live = Vec::new();
+    let mut choices: Vec<(u64, u32, f64, Vec<f64>)> = Vec::new();
+    for l in rrd_script("rrd_live.py", &rrd).lines() {
+        let f: Vec<&str> = l.split('\t').collect();
+        match f[0] {
+            "live" => live.push((
+                f[1].to_string(),
+                f[2].parse::<u64>().unwrap(),
+                f[3].to_string(),
+            )),
+            _ => choices.push((
+                f[1].parse().unwrap(),
+                f[2].parse().unwrap(),
+                f[3].parse().unwrap(),
+                f[4..].iter().map(|v| v.parse().unwrap()).collect(),
+            )),
+        }
+    }
+    assert!(
+        live.contains(&("learning.frozen".into(), 0, "0.0".into())),
+        "{live:?}"
+    );
+    assert!(
+        live.contains(&("learning.frozen".into(), frozen, "1.0".into())),
+        "{live:?}"
+    );
+    assert!(
+        live.contains(&("q_learner.temperature".into(), cooled, "0.01".into())),
+        "{cooled}: {live:?}"
+    );
+    // The temperature is 0.01 from the step it was set, annealed before.
+    for (step, _, t, _) in &choices {
+        if *step >= cooled && *step < frozen {
+            assert!(*t <= 0.0100001, "step {step}: T = {t}");
+        } else if *step < cooled {
+            assert!(*t > 0.0100001, "step {step}: T = {t}");
+        }
+    }
+    // Frozen: every neuron's Q-values are the same each time it wins after the freeze; before
+    // it, some changed.
+    let rows_of = |from: u64, to: u64| {
+        let mut seen: std::collections::BTreeMap<u32, Vec<Vec<f64>>> = Default::default();
+        for (step, w, _, q) in choices.iter().filter(|c| c.0 >= from && c.0 < to) {
+            let _ = step;
+            seen.entry(*w).or_default().push(q.clone());
+        }
+        seen
+    };
+    let after = rows_of(frozen + 1, u64::MAX);
+    assert!(
+        after.values().map(Vec::len).sum::<usize>() > 100,
+        "{after:?}"
+    );
+    for (w, rows) in &after {
+        assert!(
+            rows.windows(2).all(|p| p[0] == p[1]),
+            "neuron {w}: {rows:?}"
+        );
+    }
+    let before = rows_of(1, cooled);
+    assert!(
+        before
+            .values()
+            .any(|rows| rows.windows(2).any(|p| p[0] != p[1]))
+    );
+    // Both in changes.csv at their steps, and the raw replay ends with the run's checkpoints.
+    let csv = std::fs::read_to_string(dir.join("changes.csv")).unwrap();
+    assert!(csv.contains(&format!(
+        "\n{cooled},q_learner.temperature,0.01,{cooled},somnav set"
+    )));
+    assert!(csv.contains(&format!(
+        "\n{frozen},learning.frozen,true,{frozen},somnav set"
+    )));
+    let (ok, err) = replay(
+        &raw,
+        &dir.join("again"),
+        &graph_name("livekheperaagain"),
+        &[],
+    );
+    assert!(ok, "{err}");
+    assert!(
+        err.contains("the final checkpoints equal the recorded run's byte for byte"),
+        "{err}"
+    );
 }

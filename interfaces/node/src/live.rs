@@ -17,6 +17,9 @@ use crate::payload::{LiveChange, LiveKind, Payload};
 use crate::port::{Events, Inbox, IpcError, Node, Outbox};
 use somnav_interfaces::config::Learning;
 
+/// The keys a body changes live: the pace of a realtime graph.
+pub const BODY_SECTIONS: &[&str] = &["rate_hz"];
+
 /// Most changes one run may schedule (each is a few lines of a config).
 pub const MAX_CHANGES: usize = 10_000;
 
@@ -65,11 +68,11 @@ pub fn flatten<'a>(specs: impl IntoIterator<Item = &'a ChangeSpec>) -> Vec<Chang
     all
 }
 
-/// Whether `key` is owned by the component whose config tables are `sections`
-/// (`["q_learner", "learning"]`).
+/// Whether `key` is owned by the component whose config tables (or top-level keys) are
+/// `sections` (`["q_learner", "learning"]`, `["rate_hz"]`).
 pub fn owned_by(key: &str, sections: &[&str]) -> bool {
-    key.split_once('.')
-        .is_some_and(|(section, _)| sections.contains(&section))
+    let section = key.split_once('.').map_or(key, |(s, _)| s);
+    sections.contains(&section)
 }
 
 /// A change as its owner applied it: kept in the owner's checkpoint, so a process restarted
@@ -358,6 +361,20 @@ impl Live {
             );
         }
         Ok(())
+    }
+
+    /// A body's changes due before the frame of `step` goes out: `rate_hz` paces `pacer`
+    /// from that frame on (checked with the config's range).
+    pub fn pace(&mut self, pacer: &mut crate::pacing::Pacer, step: u64) {
+        self.take_orders(step);
+        self.apply_due(step, step, |c, _| {
+            let hz = c.value.as_f64().ok_or_else(|| {
+                format!("rate_hz = {}: give a number of steps per second", c.value)
+            })?;
+            somnav_interfaces::limits::real("rate_hz", hz, 0.01, 1000.0, "steps per second")?;
+            pacer.set_rate(hz);
+            Ok(())
+        });
     }
 
     /// Every change applied so far, in order (for the checkpoint).

@@ -26,6 +26,14 @@ impl Pacer {
         }
     }
 
+    /// Paces at `rate_hz` from the next step on (`rate_hz` changed live); nothing in
+    /// lockstep, which nothing paces.
+    pub fn set_rate(&mut self, rate_hz: f64) {
+        if self.period.is_some() {
+            self.period = Some(Duration::from_secs_f64(1.0 / rate_hz));
+        }
+    }
+
     /// The current step started at `now` (its frame went out).
     pub fn begin(&mut self, now: Instant) {
         self.started = Some(now);

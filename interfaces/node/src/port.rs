@@ -175,7 +175,7 @@ impl Node {
             .subscriber_max_borrowed_samples(4)
             .history_size(0)
             .max_publishers(T::MAX_PUBLISHERS)
-            .max_subscribers(MAX_SUBSCRIBERS)
+            .max_subscribers(T::MAX_SUBSCRIBERS)
             .max_nodes(MAX_NODES)
             .open_or_create()
             .map_err(|e| {

@@ -6,5 +6,6 @@ the Rust processes keep (docs/nodes.md).
 """
 
 from .graph import Graph, GraphError, Reader, Writer, service_name
+from .live import Live
 from .node import Decisions, reward, serve
 from .payloads import *  # noqa: F401,F403 (the mirrors, their tags and constants)

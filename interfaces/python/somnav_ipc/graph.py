@@ -111,7 +111,7 @@ class Graph:
                 .subscriber_max_borrowed_samples(4)
                 .history_size(0)
                 .max_publishers(payload.MAX_PUBLISHERS)
-                .max_subscribers(MAX_SUBSCRIBERS)
+                .max_subscribers(getattr(payload, "MAX_SUBSCRIBERS", MAX_SUBSCRIBERS))
                 .max_nodes(MAX_NODES)
                 .open_or_create()
             )

@@ -12,10 +12,11 @@ from .graph import Graph
 from .payloads import ActionMsg, Action, Flag, N_ACTIONS
 
 
-def serve(graph: Graph, reads, writes, step, idle=None, every_s=0.05, readers=None):
+def serve(graph: Graph, reads, writes, step, idle=None, every_s=0.05, readers=None, live=None):
     """Runs `step(msg) -> out | None` for each message of topic `reads`, publishing each
     output on `writes`; `idle() -> out | None` runs when nothing came within `every_s`.
-    Returns the number of messages taken in."""
+    With `live` (a `Live`), the node's live keys are changed before each step (and answered
+    while it idles). Returns the number of messages taken in."""
     inbox = graph.reader(reads)
     outbox = graph.writer(writes)
     if readers is None:
@@ -24,8 +25,12 @@ def serve(graph: Graph, reads, writes, step, idle=None, every_s=0.05, readers=No
     if not outbox.wait_for_subscribers(max(1, n)):
         return 0
     seen = 0
+    last = 0
     while not graph.stopping:
         msg = inbox.recv(every_s)
+        if live is not None:
+            last = getattr(msg, "step", last) if msg is not None else last
+            live.poll(last if msg is not None else last + 1)
         out = step(msg) if msg is not None else (idle() if idle else None)
         seen += msg is not None
         if out is not None:

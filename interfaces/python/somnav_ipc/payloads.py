@@ -363,6 +363,7 @@ class LiveChange(_Message):
     TOPIC = "change"
     MAX_BUFFER = 64  # rare; a GET's answer is a message per key
     MAX_PUBLISHERS = 16  # the launchers, the owners, the clients asking
+    MAX_SUBSCRIBERS = 16  # every process of the graph, the clients asking, a bridge
     _fields_ = [
         ("id", u64),
         ("at", u64),

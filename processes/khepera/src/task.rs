@@ -11,6 +11,7 @@ use somnav_interfaces::config::resolve;
 use somnav_motor::MotorSpec;
 use somnav_node::config::{Mode, default_rate};
 use somnav_node::journal::{self, Journal};
+use somnav_node::live::{BODY_SECTIONS, ChangeSpec, Live, flatten};
 use somnav_node::pacing::{Pacer, Shown};
 use somnav_node::payload::{BodyTag, Flag, SensorFrame, WheelCommand, stamp_now};
 use somnav_node::{Context, Events, ProcessError, Role, Task};
@@ -55,6 +56,8 @@ pub struct Keys {
     mode: Mode,
     #[serde(default = "default_rate")]
     rate_hz: f64,
+    #[serde(default)]
+    change: Vec<ChangeSpec>,
 }
 
 /// The driver: the robot, the step it is at, its timers.
@@ -74,6 +77,8 @@ pub struct Driver {
     /// The world's start pose: where the odometry's origin is.
     origin: [f64; 3],
     pacer: Pacer,
+    /// The live changes of its pace (`rate_hz`).
+    live: Live,
     /// Where each step's state is kept for a restart (none without a state folder).
     journal: Option<Journal>,
     /// Whether the robot's give-up is in the event log.
@@ -183,22 +188,25 @@ impl Task for Driver {
         keys.khepera.validate().map_err(|m| ctx.invalid(m))?;
         let world = World::load(&resolve(&keys.world, &ctx.args.config))?;
         let s = world.start;
-        let mut d = Driver {
-            robot: Robot::new(keys.khepera),
-            events: ctx.events()?,
-            step: ctx.args.first_step.max(1),
-            collided: false,
-            shown: None,
-            last_command: None,
-            watchdog: Duration::from_millis(keys.motor.watchdog_ms),
-            watchdog_fired: false,
-            range_cm: keys.robot.range,
-            origin: [s.x, s.y, s.heading_deg.to_radians()],
-            pacer: Pacer::new(keys.mode, keys.rate_hz),
-            journal: None,
-            gave_up_reported: false,
-            last_step: ctx.args.last_step,
-        };
+        let mut d =
+            Driver {
+                robot: Robot::new(keys.khepera),
+                events: ctx.events()?,
+                step: ctx.args.first_step.max(1),
+                collided: false,
+                shown: None,
+                last_command: None,
+                watchdog: Duration::from_millis(keys.motor.watchdog_ms),
+                watchdog_fired: false,
+                range_cm: keys.robot.range,
+                origin: [s.x, s.y, s.heading_deg.to_radians()],
+                pacer: Pacer::new(keys.mode, keys.rate_hz),
+                live: Live::new(&flatten(&keys.change), BODY_SECTIONS, Some(ctx.events()?))
+                    .asked_on(ctx.node, BODY_SECTIONS, Role::Body.name())?,
+                journal: None,
+                gave_up_reported: false,
+                last_step: ctx.args.last_step,
+            };
         let Some(dir) = &ctx.args.state_dir else {
             return Ok(d);
         };
@@ -237,6 +245,8 @@ impl Task for Driver {
         if cmd.step != self.step || self.ended() || self.shown.is_none() || !self.link_up() {
             return None;
         }
+        // The pace of the next frame is the one that holds from its step.
+        self.live.pace(&mut self.pacer, cmd.step + 1);
         let wait = self.pacer.delay(now);
         if !wait.is_zero() {
             std::thread::sleep(wait);
@@ -262,6 +272,8 @@ impl Task for Driver {
     }
 
     fn idle(&mut self, now: Instant) -> Option<SensorFrame> {
+        // A change asked of a held graph is answered while it waits.
+        self.live.take_orders(self.step + 1);
         let since = *self.last_command.get_or_insert(now);
         if !self.watchdog_fired && now.saturating_duration_since(since) >= self.watchdog {
             self.watchdog_fired = true;

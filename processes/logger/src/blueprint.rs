@@ -39,6 +39,7 @@ pub fn blueprint() -> Blueprint {
             .with_contents(["/q/temperature", "/q/reward", "/metrics/forward_share"])
             .into(),
         series("sensory map size (neurons)", "/sensory_map/size").into(),
+        series("live values (somnav set, [[change]])", "/live/**").into(),
         series("messages the logger missed", "/logger/gaps").into(),
     ]);
     let right = Vertical::new([

@@ -28,7 +28,9 @@ pub use blueprint::blueprint;
 use crate::rerun::{RecordingStream, RecordingStreamResult};
 use columns::{ActionRow, FrameRow, MetricRow, Rows};
 use somnav_metrics::{SlidingWindow, StepAssembler};
-use somnav_node::payload::{ActionMsg, Event, LoggerStats, MapSnapshot, SensorFrame, stamp_now};
+use somnav_node::payload::{
+    ActionMsg, Event, LiveChange, LiveKind, LoggerStats, MapSnapshot, SensorFrame, stamp_now,
+};
 use somnav_world::World;
 use std::time::{Duration, Instant};
 
@@ -89,6 +91,8 @@ pub struct Logger {
     /// Set once the recording was stopped (its disk nearly full): the last step whose frame
     /// it holds. Later frames are counted as missed, not recorded.
     ended: Option<u64>,
+    /// The live changes recorded, by order and step.
+    live_seen: std::collections::HashSet<(u64, u64)>,
 }
 
 impl Logger {
@@ -125,6 +129,7 @@ impl Logger {
             decisions_missed: 0,
             tally: tally::Tally::default(),
             ended: None,
+            live_seen: std::collections::HashSet::new(),
         })
     }
 
@@ -334,6 +339,43 @@ impl Logger {
         self.rec.log(
             "events",
             &rerun::TextLog::new(format!("{sender}: {}", e.text())).with_level(e.level_name()),
+        )
+    }
+
+    /// The live values' series at the run's start: frozen (1) or not (0), the wheels' cap.
+    pub fn live_start(&mut self, frozen: bool, cap_cm_s: f32) -> RecordingStreamResult<()> {
+        self.at(0, None);
+        self.rec.log(
+            "live/learning/frozen",
+            &rerun::Scalars::new([f64::from(u8::from(frozen))]),
+        )?;
+        self.rec.log(
+            "live/motor/max_speed_cm_s",
+            &rerun::Scalars::new([f64::from(cap_cm_s)]),
+        )
+    }
+
+    /// A live change its owner applied: a point of the key's series (`live/<key>`, dots as
+    /// slashes) at the step it applied from — a number as it is, yes/no as 1/0, a schedule
+    /// by its initial value; a word (a selector) is in the events only. Once per change and
+    /// step, however many processes own the key.
+    pub fn live(&mut self, m: &LiveChange) -> RecordingStreamResult<()> {
+        if m.kind != LiveKind::APPLIED || !self.live_seen.insert((m.id, m.step)) {
+            return Ok(());
+        }
+        let value = match serde_json::from_str::<serde_json::Value>(m.value()) {
+            Ok(serde_json::Value::Bool(b)) => f64::from(u8::from(b)),
+            Ok(serde_json::Value::Number(n)) => n.as_f64().unwrap_or(f64::NAN),
+            Ok(serde_json::Value::Object(o)) => match o.get("initial").and_then(|v| v.as_f64()) {
+                Some(v) => v,
+                None => return Ok(()),
+            },
+            _ => return Ok(()),
+        };
+        self.at(m.step, None);
+        self.rec.log(
+            format!("live/{}", m.key().replace('.', "/")),
+            &rerun::Scalars::new([value]),
         )
     }
 

@@ -8,7 +8,9 @@ use serde::Deserialize;
 use somnav_interfaces::config::resolve;
 use somnav_node::args::{self, ProcessArgs, ProcessError, Viewer};
 use somnav_node::config::LoggerSpec;
-use somnav_node::payload::{ActionMsg, Event, LoggerStats, MapSnapshot, SensorFrame};
+use somnav_node::payload::{
+    ActionMsg, Event, LiveChange, LoggerStats, MapSnapshot, Payload, SensorFrame,
+};
 use somnav_node::{Events, Role, disk};
 use somnav_world::World;
 use std::path::{Path, PathBuf};
@@ -21,6 +23,11 @@ struct Keys {
     world: PathBuf,
     #[serde(default)]
     logger: LoggerSpec,
+    /// Where the live values' time series start (`live/learning/frozen`, the speed cap).
+    #[serde(default)]
+    learning: somnav_interfaces::config::Learning,
+    #[serde(default)]
+    motor: somnav_motor::MotorSpec,
 }
 
 /// How often the logger looks for new messages.
@@ -168,6 +175,7 @@ pub fn main() -> ExitCode {
         let actions = node.reader::<ActionMsg>(4096)?;
         let snapshots = node.reader::<MapSnapshot>(4)?;
         let events_in = node.reader::<Event>(256)?;
+        let changes_in = node.reader::<LiveChange>(LiveChange::MAX_BUFFER)?;
         let stats = node.publisher::<LoggerStats>()?;
         let events = node.events()?;
         let segment = args
@@ -178,6 +186,11 @@ pub fn main() -> ExitCode {
         let rec = open_stream(args, record.as_deref(), &keys.logger)?;
         let mut log = Logger::new(rec, &world).map_err(runtime)?;
         events.info(0, &format!("logger started for graph '{}'", args.graph));
+        if args.first_step <= 1 && !args.resume {
+            // A run from its start: the series begin with the config's values.
+            log.live_start(keys.learning.frozen, keys.motor.max_speed_cm_s)
+                .map_err(runtime)?;
+        }
         // Restarted: the steps after the last one the previous segment holds are missed
         // until the first frame comes; the gap is recorded as an event.
         let continued = segment.as_ref().and_then(|(p, before)| {
@@ -219,6 +232,9 @@ pub fn main() -> ExitCode {
             }
             while let Some(e) = events_in.try_recv()? {
                 log.event(&e).map_err(runtime)?;
+            }
+            while let Some(c) = changes_in.try_recv()? {
+                log.live(&c).map_err(runtime)?;
             }
             if log.due() {
                 log.send_batch().map_err(runtime)?;

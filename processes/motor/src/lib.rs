@@ -4,11 +4,15 @@
 
 pub mod task;
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use somnav_interfaces::Action;
+use somnav_node::live::{Value, not_live, with_key};
+
+/// The config tables whose keys the motor changes live.
+pub const LIVE_SECTIONS: &[&str] = &["motor"];
 
 /// The `[motor]` table of a graph config; defaults are a Khepera I.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct MotorSpec {
     /// Wheel speed for a move, cm/s.
@@ -69,6 +73,26 @@ impl MotorSpec {
         Ok(())
     }
 
+    /// The spec with `motor.<key>` changed live to `value`, checked by [`MotorSpec::validate`]:
+    /// the speed and its cap change; the geometry is the body's too, and the watchdog is
+    /// also the Khepera driver's own, so those are fixed for a run.
+    pub fn changed(&self, key: &str, value: &Value) -> Result<MotorSpec, String> {
+        match key {
+            "speed_cm_s" | "max_speed_cm_s" => {
+                with_key(self, "motor", key, value, MotorSpec::validate)
+            }
+            "wheel_base_cm" | "turn_deg" | "step_cm" => Err(not_live(
+                &format!("motor.{key}"),
+                "the body moves by the same geometry; set it in the config for both",
+            )),
+            "watchdog_ms" => Err(not_live(
+                "motor.watchdog_ms",
+                "the Khepera driver keeps a watchdog of the same length; set it in the config",
+            )),
+            _ => Err(format!("motor.{key}: no such key")),
+        }
+    }
+
     /// The wheel command for `action`: a turn in place spins the wheels in opposite
     /// directions along an arc of (base/2)·θ, a move drives both the step length.
     pub fn wheels(&self, action: Action) -> Wheels {
@@ -110,6 +134,26 @@ mod tests {
         let t = m.wheels(Action::TurnRight);
         assert_eq!((t.left, t.right), (4.0, -4.0));
         assert_eq!(m.wheels(Action::Backward).left, -4.0);
+    }
+
+    #[test]
+    fn the_speed_and_its_cap_change_live_the_geometry_does_not() {
+        let m = MotorSpec::default();
+        let slow = m.changed("max_speed_cm_s", &2.0.into()).unwrap();
+        // The cap holds from then on: forward 1 cm at 2 cm/s is 500 ms.
+        let w = slow.wheels(Action::Forward);
+        assert_eq!((w.left, w.duration_ms), (2.0, 500));
+        assert_eq!(
+            m.changed("speed_cm_s", &(-1.0).into()).unwrap_err(),
+            "motor.speed_cm_s = -1 must be a positive number"
+        );
+        let e = m.changed("turn_deg", &10.0.into()).unwrap_err();
+        assert!(e.starts_with("motor.turn_deg cannot change live: "), "{e}");
+        assert!(m.changed("watchdog_ms", &100.into()).is_err());
+        assert_eq!(
+            m.changed("speed", &1.0.into()).unwrap_err(),
+            "motor.speed: no such key"
+        );
     }
 
     #[test]

@@ -1,8 +1,9 @@
 //! The `motor` process's task: ActionMsg in, WheelCommand out; a stop when the actions stop
 //! coming for `watchdog_ms` (the stop-on-silence watchdog) and when the process stops.
 
-use crate::MotorSpec;
-use serde::Deserialize;
+use crate::{LIVE_SECTIONS, MotorSpec};
+use serde::{Deserialize, Serialize};
+use somnav_node::live::{Applied, Change, ChangeSpec, Live, flatten};
 use somnav_node::payload::{ActionMsg, Flag, WheelCommand};
 use somnav_node::{Context, Events, ProcessError, Role, Task};
 use std::time::{Duration, Instant};
@@ -12,6 +13,23 @@ use std::time::{Duration, Instant};
 pub struct Keys {
     #[serde(default)]
     motor: MotorSpec,
+    #[serde(default)]
+    change: Vec<ChangeSpec>,
+}
+
+/// What the motor checkpoints: the live changes it applied (the speed, its cap), so one
+/// restarted by its policy drives as it did, not as the config says.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct MotorState {
+    /// The changes applied, in order.
+    pub live: Vec<Applied>,
+}
+
+/// Applies one live change of a `motor.*` key to `spec`.
+fn apply(c: &Change, spec: &mut MotorSpec) -> Result<(), String> {
+    let key = c.key.strip_prefix("motor.").unwrap_or(&c.key);
+    *spec = spec.changed(key, &c.value)?;
+    Ok(())
 }
 
 /// Actions to wheel commands, with the watchdog.
@@ -25,6 +43,10 @@ pub struct Motor {
     /// Actions dropped as garbage or as a step from the past (the first is reported, the
     /// rest counted and reported at the stop).
     refused: u64,
+    /// The live changes of the motor's keys.
+    live: Live,
+    /// The step of the last action, and whether a live change came with it.
+    progress: Option<(u64, bool)>,
 }
 
 /// Who writes the actions, for the messages that name it (a program of the user's may play
@@ -40,6 +62,8 @@ impl Motor {
             since: None,
             events,
             refused: 0,
+            live: Live::new(&[], LIVE_SECTIONS, None),
+            progress: None,
         }
     }
 
@@ -77,13 +101,40 @@ impl Task for Motor {
     type In = ActionMsg;
     type Out = WheelCommand;
     type Keys = Keys;
-    type State = ();
+    type State = MotorState;
     const ROLE: Role = Role::Motor;
     const NAME: &'static str = "motor";
+    const CHECKPOINT: Option<&'static str> = Some("motor");
 
-    fn new(keys: Keys, ctx: &Context, _: Option<(u64, ())>) -> Result<Motor, ProcessError> {
+    fn new(
+        keys: Keys,
+        ctx: &Context,
+        resumed: Option<(u64, MotorState)>,
+    ) -> Result<Motor, ProcessError> {
         keys.motor.validate().map_err(|m| ctx.invalid(m))?;
-        Ok(Motor::with(keys.motor, ctx.events()?))
+        let mut m = Motor::with(keys.motor, ctx.events()?);
+        m.live = Live::new(&flatten(&keys.change), LIVE_SECTIONS, Some(ctx.events()?)).asked_on(
+            ctx.node,
+            LIVE_SECTIONS,
+            Self::NAME,
+        )?;
+        if let Some((step, state)) = resumed {
+            let spec = &mut m.spec;
+            m.live
+                .resume(step, &state.live, |c, _| apply(c, spec))
+                .map_err(|e| ctx.bad_checkpoint(e))?;
+        }
+        Ok(m)
+    }
+
+    fn progress(&self) -> Option<(u64, bool)> {
+        self.progress
+    }
+
+    fn state(&self) -> Option<MotorState> {
+        Some(MotorState {
+            live: self.live.applied(),
+        })
     }
 
     fn start(&mut self, now: Instant) -> Option<WheelCommand> {
@@ -92,6 +143,11 @@ impl Task for Motor {
     }
 
     fn process(&mut self, a: &ActionMsg, now: Instant) -> Option<WheelCommand> {
+        // The speed of this step's command is the one that holds from its step.
+        self.live.take_orders(a.step);
+        let spec = &mut self.spec;
+        let changed = self.live.apply_due(a.step, a.step, |c, _| apply(c, spec));
+        self.progress = Some((a.step, changed));
         if let Some(why) = self.refusal(a) {
             self.refused += 1;
             if self.refused == 1 {
@@ -123,6 +179,9 @@ impl Task for Motor {
     }
 
     fn idle(&mut self, now: Instant) -> Option<WheelCommand> {
+        // A change asked of a held graph is answered while it waits.
+        self.live
+            .take_orders(self.progress.map_or(1, |(s, _)| s + 1));
         let since = *self.since.get_or_insert(now);
         if now.saturating_duration_since(since) < Duration::from_millis(self.spec.watchdog_ms) {
             return None;

@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 use somnav_interfaces::{Action, Stream, config::resolve};
 use somnav_node::config::{Mode, default_rate};
 use somnav_node::journal::{self, Journal};
+use somnav_node::live::{BODY_SECTIONS, ChangeSpec, Live, flatten};
 use somnav_node::pacing::{PAUSE_POLL, Pacer, Pause, RESEND_AFTER, Shown};
 use somnav_node::payload::{BodyTag, SensorFrame, WheelCommand, stamp_now};
 use somnav_node::{Context, Events, ProcessError, Role, Task};
@@ -26,6 +27,8 @@ pub struct Keys {
     mode: Mode,
     #[serde(default = "default_rate")]
     rate_hz: f64,
+    #[serde(default)]
+    change: Vec<ChangeSpec>,
 }
 
 /// The body and the step it is at.
@@ -45,6 +48,8 @@ pub struct Sim {
     /// The run's pauses (`--pause-at`), and the command they keep waiting.
     pauses: Vec<Pause>,
     waiting: Option<WheelCommand>,
+    /// The live changes of its pace (`rate_hz`).
+    live: Live,
 }
 
 /// What the journal keeps of the body at a step: enough to show that step's frame again,
@@ -69,6 +74,7 @@ impl Sim {
             last_step: None,
             pauses: Vec::new(),
             waiting: None,
+            live: Live::new(&[], BODY_SECTIONS, None),
         }
     }
 
@@ -86,6 +92,8 @@ impl Sim {
     /// Executes `cmd`, the command of the shown step: the next step's frame.
     fn execute(&mut self, cmd: &WheelCommand, now: Instant) -> Option<SensorFrame> {
         let action = Action::from_index(cmd.action as usize)?;
+        // The pace of the next frame is the one that holds from its step.
+        self.live.pace(&mut self.pacer, cmd.step + 1);
         // Realtime: the body takes one period per step, however fast the decision came.
         let wait = self.pacer.delay(now);
         if !wait.is_zero() {
@@ -173,6 +181,11 @@ impl Task for Sim {
         )
         .until(ctx.args.last_step)
         .paused(ctx.args.pauses());
+        sim.live = Live::new(&flatten(&keys.change), BODY_SECTIONS, Some(ctx.events()?)).asked_on(
+            ctx.node,
+            BODY_SECTIONS,
+            Role::Body.name(),
+        )?;
         // No state folder (a process started by hand): nothing to go on from after a restart.
         let Some(dir) = &ctx.args.state_dir else {
             return Ok(sim);
@@ -207,6 +220,8 @@ impl Task for Sim {
     }
 
     fn idle(&mut self, now: Instant) -> Option<SensorFrame> {
+        // A change asked of a held graph is answered while it waits.
+        self.live.take_orders(self.step + 1);
         if self.ended() {
             return None;
         }

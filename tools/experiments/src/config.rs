@@ -4,7 +4,8 @@
 use serde::Deserialize;
 use somnav_interfaces::config::{Learning, resolve};
 use somnav_interfaces::{FileError, key_line, line_of};
-use somnav_node::live::{ChangeSpec, MAX_CHANGES, learning_changed};
+use somnav_motor::MotorSpec;
+use somnav_node::live::{ChangeSpec, MAX_CHANGES, learning_changed, not_live};
 use somnav_q_learner::{QConfig, Selector};
 use somnav_sensory_map::MapConfig;
 use somnav_sim::RobotSpec;
@@ -61,6 +62,21 @@ pub struct RunConfig {
     /// processes apply them.
     #[serde(default)]
     pub change: Vec<ChangeSpec>,
+    /// A graph's wheels and pace, whose keys change live too; none in one process.
+    #[serde(skip)]
+    pub graph: Option<GraphParts>,
+}
+
+/// What a graph has beyond a run in one process: its wheels and, in realtime, its pace. Their
+/// live changes (`motor.speed_cm_s`, `rate_hz`) are checked with the learners', and do not
+/// change what the robot learns or decides (the same moves, at another speed or rate).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct GraphParts {
+    /// The `[motor]` table.
+    pub motor: MotorSpec,
+    /// Steps per second, in realtime; `None` in lockstep (nothing paces it).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rate_hz: Option<f64>,
 }
 
 impl RunConfig {
@@ -105,10 +121,11 @@ impl RunConfig {
         }
         // Stable: two changes at one step keep the file's order (as the processes apply them).
         order.sort_by_key(|&(at, i, _, _)| (at, i));
-        let (mut q, mut m, mut l) = (
+        let (mut q, mut m, mut l, mut g) = (
             self.q_learner.clone(),
             self.sensory_map.clone(),
             self.learning.clone(),
+            self.graph.clone(),
         );
         let mut seen = std::collections::HashSet::new();
         for &(at, i, key, value) in &order {
@@ -124,6 +141,22 @@ impl RunConfig {
                 Some(("q_learner", k)) => q = q.changed(k, value).map_err(fail)?,
                 Some(("sensory_map", k)) => m = m.changed(k, value).map_err(fail)?,
                 Some(("learning", k)) => l = learning_changed(&l, k, value).map_err(fail)?,
+                Some(("motor", k)) => match &mut g {
+                    Some(g) => g.motor = g.motor.changed(k, value).map_err(fail)?,
+                    None => return Err(fail(no_graph(key))),
+                },
+                None if key == "rate_hz" => match &mut g {
+                    Some(GraphParts {
+                        rate_hz: Some(r), ..
+                    }) => *r = rate_changed(value).map_err(fail)?,
+                    Some(_) => {
+                        return Err(fail(not_live(
+                            "rate_hz",
+                            "it paces a realtime graph; this one runs in lockstep",
+                        )));
+                    }
+                    None => return Err(fail(no_graph(key))),
+                },
                 _ if !key.contains('.') && value.is_object() => {
                     return Err(fail(format!(
                         "{key} is a table: write each key whole and in quotes, \
@@ -142,8 +175,23 @@ impl RunConfig {
             q_learner: q,
             sensory_map: m,
             learning: l,
+            graph: g,
         })
     }
+}
+
+/// The refusal of a graph's key (`motor.*`, `rate_hz`) in a run in one process.
+fn no_graph(key: &str) -> String {
+    format!("{key} is a graph's (its wheels or pace): a run in one process has none")
+}
+
+/// `rate_hz` changed live to `value`, in the config's range.
+fn rate_changed(value: &somnav_node::live::Value) -> Result<f64, String> {
+    let r = value
+        .as_f64()
+        .ok_or_else(|| format!("rate_hz = {value}: give a number of steps per second"))?;
+    somnav_interfaces::limits::real("rate_hz", r, 0.01, 1000.0, "steps per second")?;
+    Ok(r)
 }
 
 /// The tables of a run's config that change live, as they stand after some changes.
@@ -155,6 +203,9 @@ pub struct Tables {
     pub sensory_map: MapConfig,
     /// Which parts learn.
     pub learning: Learning,
+    /// A graph's wheels and pace (their keys at the top: `motor`, `rate_hz`).
+    #[serde(flatten, skip_serializing_if = "Option::is_none")]
+    pub graph: Option<GraphParts>,
 }
 
 /// One condition of an experiment: a named run configuration.

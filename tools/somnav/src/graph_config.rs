@@ -352,6 +352,10 @@ impl GraphConfig {
             learning: self.learning.clone(),
             pretrain: None,
             change: self.change.iter().map(|c| c.get_ref().clone()).collect(),
+            graph: Some(somnav_experiments::config::GraphParts {
+                motor: self.motor.clone(),
+                rate_hz: (self.mode == Mode::Realtime).then_some(self.rate_hz),
+            }),
         }
     }
 }

@@ -28,13 +28,15 @@ const EVERY_TASK: &[&str] = &["mode", "ipc", "checkpoint", "seed"];
 /// catch one that matters).
 pub fn keys(role: Role, body: BodyKind) -> &'static [&'static str] {
     match (role, body) {
-        (Role::Body, BodyKind::Sim) => &["world", "robot", "rate_hz"],
-        (Role::Body, BodyKind::Khepera) => &["khepera", "robot", "motor", "world", "rate_hz"],
+        (Role::Body, BodyKind::Sim) => &["world", "robot", "rate_hz", "change"],
+        (Role::Body, BodyKind::Khepera) => {
+            &["khepera", "robot", "motor", "world", "rate_hz", "change"]
+        }
         (Role::Body, BodyKind::Replay) => &["replay"],
         (Role::SensoryMap, _) => &["sensory_map", "learning", "snapshots", "change"],
         (Role::QLearner, _) => &["q_learner", "learning", "replay", "teleop", "change"],
-        (Role::Motor, _) => &["motor"],
-        (Role::Logger, _) => &["world", "logger"],
+        (Role::Motor, _) => &["motor", "change"],
+        (Role::Logger, _) => &["world", "logger", "learning", "motor"],
         _ => &[],
     }
 }

@@ -171,6 +171,8 @@ impl Payload for LiveChange {
     const MAX_BUFFER: usize = 64;
     // The launchers, the owners, and the clients asking.
     const MAX_PUBLISHERS: usize = 16;
+    // Every process of the graph reads it, and the clients asking, and a bridge's link.
+    const MAX_SUBSCRIBERS: usize = 16;
 }
 
 #[cfg(test)]

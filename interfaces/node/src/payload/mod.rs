@@ -39,6 +39,8 @@ pub trait Payload: ZeroCopySend + Copy + Debug + 'static {
     const MAX_BUFFER: usize = MAX_BUFFER;
     /// Most publishers of the topic.
     const MAX_PUBLISHERS: usize = MAX_PUBLISHERS;
+    /// Most subscribers of the topic.
+    const MAX_SUBSCRIBERS: usize = MAX_SUBSCRIBERS;
 
     /// The graph step the message belongs to, for a message of a step (a raw recording's
     /// step range and gaps are counted on it).

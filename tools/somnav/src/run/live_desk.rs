@@ -5,11 +5,11 @@
 //! keys with their values and where each came from. All of it travels on the `change` topic,
 //! so an owner on another host hears the order and its answer comes back.
 
-use crate::graph_config::GraphConfig;
+use crate::graph_config::{BodyKind, GraphConfig};
 use crate::step_log::StepLog;
 use crate::supervise::Slot;
 use somnav_experiments::RunConfig;
-use somnav_node::live::{Change, ChangeSpec, Value, owned_by};
+use somnav_node::live::{BODY_SECTIONS, Change, ChangeSpec, Value, owned_by};
 use somnav_node::payload::{Flag, LiveChange, LiveKind, Payload};
 use somnav_node::{Events, Inbox, Node, Outbox, Role};
 use std::collections::{BTreeMap, VecDeque};
@@ -19,10 +19,12 @@ use std::time::{Duration, Instant};
 /// the client waits, so it hears why).
 const OWNERS_WITHIN: Duration = Duration::from_secs(8);
 
-/// The processes that own live keys, and the config tables each owns.
-const OWNERS: [(Role, &[&str]); 2] = [
+/// The processes that own live keys, and the config tables (or keys) each owns.
+const OWNERS: [(Role, &[&str]); 4] = [
+    (Role::Body, BODY_SECTIONS),
     (Role::SensoryMap, somnav_sensory_map::LIVE_SECTIONS),
     (Role::QLearner, somnav_q_learner::LIVE_SECTIONS),
+    (Role::Motor, somnav_motor::LIVE_SECTIONS),
 ];
 
 /// How far past the newest step a change asked for "now" is ordered: 2 steps, or the steps
@@ -168,6 +170,10 @@ impl LiveDesk {
             .filter(|(_, sections)| owned_by(&key, sections))
             .map(|(r, _)| r.name())
             .collect();
+        if owners.contains(&Role::Body.name()) && cfg.body == BodyKind::Replay {
+            let why = format!("{key} cannot change live: a replay keeps the recorded pace");
+            return self.answer(ask, false, newest, &why);
+        }
         let down = slots
             .iter_mut()
             .filter(|s| owners.contains(&s.role.name()))
@@ -454,7 +460,7 @@ fn live_keys(run: &RunConfig, tables: &Value, prefix: &str, out: &mut Vec<(Strin
         }
         let mut trial = run.clone();
         trial.change = vec![spec(1, &key, v)];
-        if out.len() == before && !prefix.is_empty() && trial.check_changes().is_ok() {
+        if out.len() == before && trial.check_changes().is_ok() {
             out.push((key, tidy(v)));
         }
     }
