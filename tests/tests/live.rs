@@ -339,7 +339,7 @@ fn a_realtime_run_on_the_emulated_khepera_is_steered_live_and_the_recording_show
         &["--link", tty.to_str().unwrap(), "--speedup", "20"],
     );
     // 100 steps a second: the changes are asked while it runs, once it passed steps 300 and
-    // 600 (the answers say from which step each applies; the rest of the run follows them).
+    // 600 (the answers say from which step each applies), and it is stopped 200 steps later.
     let cfg = khepera_config(&dir, &tty);
     let text = std::fs::read_to_string(&cfg).unwrap();
     std::fs::write(&cfg, text.replace("rate_hz = 500.0", "rate_hz = 100.0")).unwrap();
@@ -348,7 +348,7 @@ fn a_realtime_run_on_the_emulated_khepera_is_steered_live_and_the_recording_show
         somnav()
             .arg("run")
             .arg(&cfg)
-            .args(["--graph", &graph, "--steps", "1500", "--record"])
+            .args(["--graph", &graph, "--steps", "5000", "--record"])
             .arg(&rrd)
             .arg("--raw")
             .arg(&raw)
@@ -367,6 +367,10 @@ fn a_realtime_run_on_the_emulated_khepera_is_steered_live_and_the_recording_show
     assert!(ok, "{said}");
     let frozen = applied_from(&said);
     eprintln!("{said}");
+    // 200 frozen steps, then a stop (a frozen, nearly greedy robot may stall on a wall for
+    // good, each step then slow: the steps after the freeze are counted, not timed).
+    wait_for_step(&graph, frozen + 200);
+    signal(child.id() as i32, libc::SIGINT);
     let (status, err) = child.wait_within(RUN_LIMIT);
     emu.child.kill().unwrap();
     emu.child.wait().unwrap();
@@ -426,7 +430,7 @@ fn a_realtime_run_on_the_emulated_khepera_is_steered_live_and_the_recording_show
     };
     let after = rows_of(frozen + 1, u64::MAX);
     assert!(
-        after.values().map(Vec::len).sum::<usize>() > 100,
+        after.values().map(Vec::len).sum::<usize>() >= 199,
         "{after:?}"
     );
     for (w, rows) in &after {

@@ -60,7 +60,7 @@ fn the_python_mirrors_agree_with_the_rust_payloads_field_by_field() {
     let (ok, text) = layout_check(&json);
     assert!(ok, "{text}");
     assert!(
-        text.contains("layouts agree: 17 payloads, layout version 7"),
+        text.contains("layouts agree: 18 payloads, layout version 7"),
         "{text}"
     );
 }
@@ -628,4 +628,85 @@ fn an_operator_drives_a_graph_that_takes_teleoperation_and_the_learner_learns_fr
     driven.dedup();
     assert_eq!(driven.len() as u64, total);
     assert!(driven.iter().all(|(_, a)| *a == 3), "{driven:?}");
+}
+
+/// A `[[node]]` with a live key of its own: it prints each change it takes.
+const KEYED_NODE: &str = r#"
+from somnav_ipc import Graph, Live
+g = Graph()
+live = Live(g)
+print(f"gain {live.values['gain']}", flush=True)
+frames = g.reader("sensor_frame")
+last = 0
+while not g.stopping:
+    f = frames.recv(0.05)
+    if f is not None:
+        last = f.step
+    for key, value in live.poll(last if f is not None else last + 1):
+        print(f"{key} = {value} at step {last if f is not None else last + 1}", flush=True)
+"#;
+
+#[test]
+fn a_python_nodes_own_key_is_changed_live_checked_by_its_declaration_and_recorded() {
+    let dir = scratch("node-keys");
+    let script = dir.join("keyed.py");
+    std::fs::write(&script, KEYED_NODE).unwrap();
+    let cfg = dir.join("keyed.toml");
+    let config = format!(
+        "{}\n[[node]]\nname = \"keyed\"\ncommand = [\"python3\", {:?}]\n\
+         reads = [\"sensor_frame\"]\nkeys = {{ gain = 0.5 }}\n",
+        config_text("sim.toml"),
+        script.display().to_string()
+    );
+    std::fs::write(&cfg, config).unwrap();
+    let graph = graph_name("nodekeys");
+    let pause = somnav_tests::Pause::new(&dir, 300);
+    let child = somnav_tests::Launched::start(
+        somnav_with_python()
+            .arg("run")
+            .arg(&cfg)
+            .args(["--steps", "800", "--no-record", "--graph", &graph])
+            .arg("--out")
+            .arg(&dir)
+            .arg("--state-dir")
+            .arg(dir.join("state"))
+            .args(pause.args()),
+    );
+    pause.reached(&graph);
+    let ask = |args: &[&str]| {
+        let out = somnav_with_python()
+            .args(args)
+            .args(["--graph", &graph])
+            .output()
+            .unwrap();
+        let text = String::from_utf8_lossy(&out.stdout).into_owned()
+            + &String::from_utf8_lossy(&out.stderr);
+        (out.status.success(), text)
+    };
+    let (ok, said) = ask(&["set", "keyed.gain", "0.8", "--at", "400"]);
+    assert!(
+        ok && said.contains("queued: applies from step 400"),
+        "{said}"
+    );
+    // Checked against the declaration: a key it has, a value of the same kind.
+    let (ok, said) = ask(&["set", "keyed.gain", "fast"]);
+    assert!(
+        !ok && said.contains("keyed.gain = \"fast\": the node declared a number"),
+        "{said}"
+    );
+    let (ok, said) = ask(&["set", "keyed.offset", "1"]);
+    assert!(!ok && said.contains("keyed.offset: no such key"), "{said}");
+    let (ok, said) = ask(&["get", "keyed"]);
+    assert!(
+        ok && said.contains("keyed.gain") && said.contains("config"),
+        "{said}"
+    );
+    pause.release();
+    let (status, err) = child.wait_within(somnav_tests::RUN_LIMIT);
+    assert!(status.success(), "{status}: {err}");
+    let log = std::fs::read_to_string(dir.join("state/keyed.log")).unwrap();
+    assert!(log.contains("gain 0.5"), "{log}");
+    assert!(log.contains("keyed.gain = 0.8 at step 400"), "{log}");
+    let csv = std::fs::read_to_string(dir.join("changes.csv")).unwrap();
+    assert!(csv.contains("\n400,keyed.gain,0.8,400,somnav set"), "{csv}");
 }

@@ -77,6 +77,58 @@ pub struct GraphParts {
     /// Steps per second, in realtime; `None` in lockstep (nothing paces it).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub rate_hz: Option<f64>,
+    /// The `[[node]]`s' own live keys, by node: `<name>.<key>`.
+    #[serde(flatten)]
+    pub nodes: std::collections::BTreeMap<
+        String,
+        std::collections::BTreeMap<String, somnav_node::live::Value>,
+    >,
+}
+
+impl GraphParts {
+    /// The same without the nodes' keys: the config's own tables alone.
+    pub fn without_nodes(self) -> GraphParts {
+        GraphParts {
+            nodes: Default::default(),
+            ..self
+        }
+    }
+}
+
+/// A node's key `key` (of `keys`, the node `node`'s) changed live to `value`: a key it
+/// declared, and a value of the same kind as the declared one.
+fn node_changed(
+    keys: &mut std::collections::BTreeMap<String, somnav_node::live::Value>,
+    node: &str,
+    key: &str,
+    value: &somnav_node::live::Value,
+) -> Result<(), String> {
+    use somnav_node::live::Value as V;
+    let Some(declared) = keys.get(key) else {
+        return Err(format!(
+            "{node}.{key}: no such key (the node declares {})",
+            {
+                let names: Vec<&str> = keys.keys().map(String::as_str).collect();
+                names.join(", ")
+            }
+        ));
+    };
+    let kind = |v: &V| match v {
+        V::Bool(_) => "a yes/no (true or false)",
+        V::Number(_) => "a number",
+        V::String(_) => "a text",
+        V::Array(_) => "a list",
+        V::Object(_) => "a table",
+        V::Null => "nothing",
+    };
+    if kind(declared) != kind(value) {
+        return Err(format!(
+            "{node}.{key} = {value}: the node declared {} ({declared})",
+            kind(declared)
+        ));
+    }
+    keys.insert(key.to_string(), value.clone());
+    Ok(())
 }
 
 impl RunConfig {
@@ -141,6 +193,11 @@ impl RunConfig {
                 Some(("q_learner", k)) => q = q.changed(k, value).map_err(fail)?,
                 Some(("sensory_map", k)) => m = m.changed(k, value).map_err(fail)?,
                 Some(("learning", k)) => l = learning_changed(&l, k, value).map_err(fail)?,
+                Some((node, k)) if g.as_ref().is_some_and(|g| g.nodes.contains_key(node)) => {
+                    if let Some(keys) = g.as_mut().and_then(|g| g.nodes.get_mut(node)) {
+                        node_changed(keys, node, k, value).map_err(fail)?;
+                    }
+                }
                 Some(("motor", k)) => match &mut g {
                     Some(g) => g.motor = g.motor.changed(k, value).map_err(fail)?,
                     None => return Err(fail(no_graph(key))),
@@ -547,6 +604,27 @@ impl ReportSpec {
 mod tests {
     use super::*;
     use somnav_sensory_map::MapKind;
+
+    #[test]
+    fn a_nodes_key_changes_to_a_value_of_the_kind_it_declared() {
+        use serde_json::json;
+        let mut keys = std::collections::BTreeMap::from([
+            ("gain".to_string(), json!(0.5)),
+            ("mode".to_string(), json!("calm")),
+        ]);
+        node_changed(&mut keys, "policy", "gain", &json!(2)).unwrap();
+        assert_eq!(keys["gain"], json!(2));
+        assert_eq!(
+            node_changed(&mut keys, "policy", "gain", &json!("fast")).unwrap_err(),
+            "policy.gain = \"fast\": the node declared a number (2)"
+        );
+        assert_eq!(
+            node_changed(&mut keys, "policy", "offset", &json!(1)).unwrap_err(),
+            "policy.offset: no such key (the node declares gain, mode)"
+        );
+        node_changed(&mut keys, "policy", "mode", &json!("brisk")).unwrap();
+        assert_eq!(keys["mode"], json!("brisk"));
+    }
 
     const BASE: &str = r#"
 steps = 100

@@ -282,6 +282,7 @@ impl GraphConfig {
                         reads,
                         writes: Vec::new(),
                         node: false,
+                        keys: serde_json::Map::new(),
                     },
                 ))
             })
@@ -298,6 +299,7 @@ impl GraphConfig {
                         reads,
                         writes: n.writes.iter().map(|w| w.get_ref().clone()).collect(),
                         node: true,
+                        keys: n.keys.clone().into_iter().collect(),
                     },
                 )
             }))
@@ -355,6 +357,12 @@ impl GraphConfig {
             graph: Some(somnav_experiments::config::GraphParts {
                 motor: self.motor.clone(),
                 rate_hz: (self.mode == Mode::Realtime).then_some(self.rate_hz),
+                nodes: self
+                    .node
+                    .iter()
+                    .filter(|n| !n.keys.is_empty())
+                    .map(|n| (n.name.get_ref().clone(), n.keys.clone()))
+                    .collect(),
             }),
         }
     }

@@ -206,6 +206,7 @@ mod tests {
             reads: vec!["sensor_frame"],
             writes: Vec::new(),
             node: false,
+            keys: Default::default(),
         };
         let a = LaunchArgs {
             externals: BTreeMap::from([("q-learner".to_string(), e.clone())]),
@@ -235,6 +236,7 @@ mod tests {
                 reads: vec!["sensor_frame", "action"],
                 writes: vec!["marks".into()],
                 node: true,
+                keys: Default::default(),
             },
         );
         assert_eq!(with_node.readers(Role::Body), 4);

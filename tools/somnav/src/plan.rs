@@ -228,7 +228,12 @@ impl LaunchArgs {
     /// The node of the `[[node]]` `name`, a program of the user's beside the graph's roles:
     /// what it reads and writes, the run's seed, state folder and last step.
     pub fn user_node(&self, name: &str, e: &External) -> NodePlan {
+        let mut params = Map::new();
+        if !e.keys.is_empty() {
+            params.insert("keys".into(), Value::Object(e.keys.clone()));
+        }
         NodePlan {
+            params,
             seed: Some(self.seed),
             state_dir: Some(self.state_dir.clone()),
             inputs: e.reads.iter().map(|t| t.to_string()).collect(),

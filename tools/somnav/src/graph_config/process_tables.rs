@@ -91,6 +91,9 @@ pub struct NodeSpec {
     /// Wait before the first restart, ms.
     #[serde(default = "default_backoff_ms")]
     pub backoff_ms: u64,
+    /// Keys of its own that change live (`somnav set <name>.<key>`), with their first values.
+    #[serde(default)]
+    pub keys: std::collections::BTreeMap<String, somnav_node::live::Value>,
 }
 
 impl NodeSpec {
@@ -118,6 +121,8 @@ pub struct External {
     pub writes: Vec<String>,
     /// Whether it is a `[[node]]` (it runs whenever the graph does) rather than a role's.
     pub node: bool,
+    /// A `[[node]]`'s live keys and their first values (its plan's `params.keys`).
+    pub keys: serde_json::Map<String, somnav_node::live::Value>,
 }
 
 impl ProcessTable {
@@ -333,6 +338,22 @@ fn check_node(
         return Err((
             format!("[[node]] {name} command: {why}"),
             Some(n.command.span().start),
+        ));
+    }
+    // Its keys are `<name>.<key>`: a name that is a table of the config would take its keys.
+    let mut tables = cfg.run_config();
+    (tables.change, tables.graph) = (Vec::new(), tables.graph.map(|g| g.without_nodes()));
+    if !n.keys.is_empty()
+        && tables
+            .after_changes()
+            .is_ok_and(|t| serde_json::to_value(t).is_ok_and(|v| v.get(name).is_some()))
+    {
+        return Err((
+            format!(
+                "[[node]] {name} keys: '{name}' is a table of the config, whose keys it would \
+                 take; give the node another name"
+            ),
+            at,
         ));
     }
     if !cfg.hosts.is_empty() {

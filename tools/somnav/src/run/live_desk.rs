@@ -48,7 +48,7 @@ struct Taken {
 struct Waiting {
     ask: LiveChange,
     at: u64,
-    owners: Vec<&'static str>,
+    owners: Vec<String>,
     queued: Vec<String>,
     applied: BTreeMap<String, u64>,
     refused: BTreeMap<String, String>,
@@ -165,18 +165,29 @@ impl LiveDesk {
         if let Err(why) = self.check(cfg, &change) {
             return self.answer(ask, false, newest, &why);
         }
-        let owners: Vec<&'static str> = OWNERS
+        // The processes whose tables hold the key, or the `[[node]]` that declared it.
+        let mut owners: Vec<String> = OWNERS
             .iter()
             .filter(|(_, sections)| owned_by(&key, sections))
-            .map(|(r, _)| r.name())
+            .map(|(r, _)| r.name().to_string())
             .collect();
-        if owners.contains(&Role::Body.name()) && cfg.body == BodyKind::Replay {
+        owners.extend(
+            cfg.node
+                .iter()
+                .map(|n| n.name.get_ref())
+                .filter(|n| owned_by(&key, &[n.as_str()]))
+                .cloned(),
+        );
+        if owners.iter().any(|o| o == Role::Body.name()) && cfg.body == BodyKind::Replay {
             let why = format!("{key} cannot change live: a replay keeps the recorded pace");
             return self.answer(ask, false, newest, &why);
         }
         let down = slots
             .iter_mut()
-            .filter(|s| owners.contains(&s.role.name()))
+            .filter(|s| {
+                let name = s.label.unwrap_or(s.role.name());
+                owners.iter().any(|o| o == name)
+            })
             .find_map(|s| (!s.alive()).then(|| s.name()));
         if let Some(down) = down {
             let why = format!(
@@ -359,13 +370,11 @@ impl LiveDesk {
         let mut i = 0;
         while i < self.waiting.len() {
             let w = &self.waiting[i];
-            let heard = |o: &&str| {
-                w.queued.iter().any(|q| q == o)
-                    || w.applied.contains_key(*o)
-                    || w.refused.contains_key(*o)
+            let heard = |o: &String| {
+                w.queued.contains(o) || w.applied.contains_key(o) || w.refused.contains_key(o)
             };
-            let all_heard = w.owners.iter().all(&heard);
-            let all_applied = w.owners.iter().all(|o| w.applied.contains_key(*o));
+            let all_heard = w.owners.iter().all(heard);
+            let all_applied = w.owners.iter().all(|o| w.applied.contains_key(o));
             let verdict = if let Some((who, why)) = w.refused.iter().next() {
                 Some((false, w.at, format!("refused by the {who}: {why}")))
             } else if all_applied {
@@ -383,7 +392,12 @@ impl LiveDesk {
                     ),
                 ))
             } else if now >= w.by {
-                let silent: Vec<&str> = w.owners.iter().copied().filter(|o| !heard(o)).collect();
+                let silent: Vec<&str> = w
+                    .owners
+                    .iter()
+                    .filter(|o| !heard(o))
+                    .map(String::as_str)
+                    .collect();
                 Some((
                     false,
                     newest,

@@ -51,6 +51,7 @@ fn a_role_may_be_a_program_of_the_users_and_its_table_is_checked() {
             reads: vec!["sensor_frame"],
             writes: Vec::new(),
             node: false,
+            keys: Default::default(),
         })
     );
     assert_eq!(e.len(), 1);
