@@ -410,6 +410,14 @@ pub fn run_config_to(
     err
 }
 
+/// Runs `cmd` (a `somnav` client: `set`, `get`, …) to its end: (success, stdout then stderr).
+pub fn said_by(cmd: &mut Command) -> (bool, String) {
+    let out = cmd.output().unwrap();
+    let text =
+        String::from_utf8_lossy(&out.stdout).into_owned() + &String::from_utf8_lossy(&out.stderr);
+    (out.status.success(), text)
+}
+
 /// `somnav replay raw` into `dir` (state and metrics there; no Rerun recording unless
 /// `extra` asks for one), plus `extra` arguments; (success, stderr).
 pub fn replay_to(raw: &Path, dir: &Path, graph: &str, extra: &[&str]) -> (bool, String) {

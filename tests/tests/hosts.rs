@@ -362,3 +362,92 @@ fn a_swap_asked_on_the_learner_host_starts_the_khepera_on_the_robot_host_and_bac
         );
     }
 }
+
+/// `somnav ARGS` run on `host` (in its iceoryx2 domain): (success, stdout and stderr).
+fn somnav_on(dir: &Path, host: &str, args: &[&str]) -> (bool, String) {
+    let domain = dir.join(format!("iceoryx2-{host}.toml"));
+    let env = (somnav_node::port::ICEORYX2_CONFIG_ENV, domain);
+    somnav_tests::said_by(somnav().env(env.0, env.1).args(args))
+}
+
+#[test]
+fn a_change_asked_on_either_host_reaches_the_process_that_owns_its_key_on_the_other() {
+    let dir = scratch("hosts-set");
+    let cfg = split(&dir, free_port(), "sim.toml", &config_text("sim.toml"));
+    let graph = graph_of(&cfg);
+    let steps = 600;
+    // Held at step 200 by the robot host's body while the changes are asked.
+    let pause = somnav_tests::Pause::new(&dir, 200);
+    let robot = launch_paused(&cfg, &dir, steps, &pause);
+    let learner = launch(&cfg, "learner", &dir, &["--steps", "600", "--no-record"]);
+    wait_until(
+        "the graph never reached step 200",
+        Duration::from_secs(120),
+        Duration::from_millis(100),
+        || step_in(&status_on(&dir, "robot", &graph), "robot") >= 200,
+    );
+    // Asked on the robot host, owned by the q-learner on the learner host; and the other way.
+    let temperature = [
+        "set",
+        "q_learner.temperature",
+        "0.05",
+        "--at",
+        "250",
+        "--graph",
+    ];
+    let (ok, said) = somnav_on(
+        &dir,
+        "robot",
+        &[&temperature[..], &[graph.as_str()]].concat(),
+    );
+    assert!(
+        ok && said.contains("queued: applies from step 250"),
+        "{said}"
+    );
+    let cap = ["set", "motor.max_speed_cm_s", "3", "--at", "300", "--graph"];
+    let (ok, said) = somnav_on(&dir, "learner", &[&cap[..], &[graph.as_str()]].concat());
+    assert!(
+        ok && said.contains("queued: applies from step 300"),
+        "{said}"
+    );
+    // Checked on the host asked, with the config's own words.
+    let bad = ["set", "q_learner.gamma", "3", "--graph", graph.as_str()];
+    let (ok, said) = somnav_on(&dir, "robot", &bad);
+    assert!(!ok && said.contains("q_learner.gamma = 3"), "{said}");
+    pause.release();
+    let (robot_err, learner_err) = finish_both(robot, learner);
+    assert!(
+        learner_err.contains("somnav-q-learner: q_learner.temperature = 0.05 from step 250"),
+        "{learner_err}"
+    );
+    assert!(
+        robot_err.contains("somnav-motor: motor.max_speed_cm_s = 3 from step 300"),
+        "{robot_err}"
+    );
+    // Each host's changes.csv has both, at their steps (the other host's named as such:
+    // `somnav set (pid N, host learner)`); the learner's metrics are those of
+    // one process with the temperature scheduled (the wheels' cap changes no decision).
+    for host in ["robot", "learner"] {
+        let csv = std::fs::read_to_string(dir.join(host).join("changes.csv")).unwrap();
+        assert!(
+            csv.contains("\n250,q_learner.temperature,0.05,250,"),
+            "{host}: {csv}"
+        );
+        assert!(
+            csv.contains("\n300,motor.max_speed_cm_s,3,300,"),
+            "{host}: {csv}"
+        );
+    }
+    // The same file name: the metrics' condition is the config's.
+    std::fs::create_dir_all(dir.join("in-process")).unwrap();
+    let scheduled = dir.join("in-process/sim.toml");
+    std::fs::write(
+        &scheduled,
+        config_text("sim.toml")
+            + "\n[[change]]\nat = 250\nset = { \"q_learner.temperature\" = 0.05 }\n",
+    )
+    .unwrap();
+    let csv = std::fs::read_to_string(dir.join("learner/metrics.csv")).unwrap();
+    let want = in_process_csv(scheduled.to_str().unwrap(), 7, steps);
+    somnav_tests::assert_same_csv(&csv, &want);
+}

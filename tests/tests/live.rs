@@ -9,7 +9,7 @@ use somnav_sim::World;
 use somnav_tests::{
     Launched, Pause, RUN_LIMIT, Robot, Table, assert_same_csv, config_with, graph_name,
     in_process_csv, khepera_config, pids_of, replay_to as replay, rrd_script, run_config_to,
-    scratch, signal, somnav, start_robot, wait_for_step,
+    said_by, scratch, signal, somnav, start_robot, wait_for_step,
 };
 use std::path::Path;
 
@@ -200,14 +200,7 @@ fn a_recorded_schedule_replays_exactly_and_a_what_if_reports_where_it_leaves_the
 
 /// `somnav ARGS` on graph `graph`: (success, stdout and stderr).
 fn ask(graph: &str, args: &[&str]) -> (bool, String) {
-    let out = somnav()
-        .args(args)
-        .args(["--graph", graph])
-        .output()
-        .unwrap();
-    let text =
-        String::from_utf8_lossy(&out.stdout).into_owned() + &String::from_utf8_lossy(&out.stderr);
-    (out.status.success(), text)
+    said_by(somnav().args(args).args(["--graph", graph]))
 }
 
 #[test]
@@ -464,4 +457,105 @@ fn a_realtime_run_on_the_emulated_khepera_is_steered_live_and_the_recording_show
         err.contains("the final checkpoints equal the recorded run's byte for byte"),
         "{err}"
     );
+}
+
+#[test]
+fn a_q_learner_killed_after_changes_were_asked_comes_back_with_them_applied_once() {
+    let dir = scratch("live-set-kill");
+    let graph = graph_name("livesetkill");
+    let cfg = config_with(&dir, "mode = \"lockstep\"", "");
+    // A freeze asked for step 302 while held at 300; then, held at 500 (after the checkpoint
+    // of step 500, which holds the freeze), another α asked for step 502, and the kill.
+    let (first, second) = (Pause::new(&dir, 300), Pause::new(&dir, 500));
+    let child = Launched::start(
+        somnav()
+            .arg("run")
+            .arg(&cfg)
+            .args(["--graph", &graph, "--steps", "1000", "--seed", "6"])
+            .args(["--no-record", "--out"])
+            .arg(&dir)
+            .arg("--state-dir")
+            .arg(dir.join("state"))
+            .args(first.args())
+            .args(second.args()),
+    );
+    first.reached(&graph);
+    let (ok, said) = ask(&graph, &["set", "learning.frozen", "true", "--at", "302"]);
+    assert!(ok, "{said}");
+    first.release();
+    second.reached(&graph);
+    let (ok, said) = ask(&graph, &["set", "q_learner.alpha", "0.2", "--at", "502"]);
+    assert!(ok, "{said}");
+    let q = pids_of(&graph, Some("q-learner"));
+    assert_eq!(q.len(), 1, "{q:?}");
+    signal(q[0], libc::SIGKILL);
+    // The launcher sends both orders again until the new q-learner has answered each: the
+    // freeze it knows from its checkpoint, the α it queues again.
+    let t0 = std::time::Instant::now();
+    for took in [
+        "the restarted q-learner took its live change learning.frozen = true again (applied)",
+        "the restarted q-learner took its live change q_learner.alpha = 0.2 again (queued)",
+    ] {
+        while !child.stderr_so_far().contains(took) {
+            assert!(
+                t0.elapsed() < RUN_LIMIT,
+                "{took}: {}",
+                child.stderr_so_far()
+            );
+            std::thread::sleep(std::time::Duration::from_millis(50));
+        }
+    }
+    second.release();
+    let (status, err) = child.wait_within(RUN_LIMIT);
+    assert!(status.success(), "{status}: {err}");
+    assert!(err.contains("1 restarts"), "{err}");
+    assert!(
+        err.contains("somnav-q-learner: q_learner.alpha = 0.2 from step 502"),
+        "{err}"
+    );
+    // Each applied once, in its checkpoint, and no row of changes.csv twice.
+    let ckpt: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("state/q_learner.json")).unwrap())
+            .unwrap();
+    let live: Vec<(String, u64)> = ckpt["state"]["live"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|a| {
+            let (k, s) = (&a["change"]["key"], &a["step"]);
+            (k.as_str().unwrap().to_string(), s.as_u64().unwrap())
+        })
+        .collect();
+    assert_eq!(
+        live,
+        [
+            ("learning.frozen".into(), 302),
+            ("q_learner.alpha".into(), 502)
+        ]
+    );
+    let rows: Vec<String> = std::fs::read_to_string(dir.join("changes.csv"))
+        .unwrap()
+        .lines()
+        .map(|l| l.split(",somnav set").next().unwrap_or(l).to_string())
+        .collect();
+    assert_eq!(
+        rows,
+        [
+            "step,key,value,due,source",
+            "302,learning.frozen,true,302",
+            "502,q_learner.alpha,0.2,502"
+        ]
+    );
+    // Frozen from step 302, as in one process with the freeze scheduled: the same Q-values
+    // at the end — the restart lost nothing, and the q-learner did not learn again.
+    let scheduled = config_with(
+        &scratch("live-set-kill-schedule"),
+        "mode = \"lockstep\"",
+        "[[change]]\nat = 302\nset = { \"learning.frozen\" = true }\n",
+    );
+    let run = GraphConfig::load(&scheduled).unwrap().run_config();
+    let mut agent = Agent::new(&run, World::load(&run.world).unwrap(), 6).unwrap();
+    agent.run_scheme(&run, 1000, |_, _| {});
+    let rows: Vec<(u32, [f32; 4])> = serde_json::from_value(ckpt["state"]["rows"].clone()).unwrap();
+    assert_eq!(rows, agent.motor().q_rows());
 }

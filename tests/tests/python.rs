@@ -674,14 +674,7 @@ fn a_python_nodes_own_key_is_changed_live_checked_by_its_declaration_and_recorde
     );
     pause.reached(&graph);
     let ask = |args: &[&str]| {
-        let out = somnav_with_python()
-            .args(args)
-            .args(["--graph", &graph])
-            .output()
-            .unwrap();
-        let text = String::from_utf8_lossy(&out.stdout).into_owned()
-            + &String::from_utf8_lossy(&out.stderr);
-        (out.status.success(), text)
+        somnav_tests::said_by(somnav_with_python().args(args).args(["--graph", &graph]))
     };
     let (ok, said) = ask(&["set", "keyed.gain", "0.8", "--at", "400"]);
     assert!(
@@ -706,7 +699,18 @@ fn a_python_nodes_own_key_is_changed_live_checked_by_its_declaration_and_recorde
     assert!(status.success(), "{status}: {err}");
     let log = std::fs::read_to_string(dir.join("state/keyed.log")).unwrap();
     assert!(log.contains("gain 0.5"), "{log}");
-    assert!(log.contains("keyed.gain = 0.8 at step 400"), "{log}");
+    // At the first step it takes in from step 400 on: a Python reader of the frames may miss
+    // some (its buffer overflows, nobody waits for it), and says so by the step it answers.
+    let at: u64 = log
+        .split("keyed.gain = 0.8 at step ")
+        .nth(1)
+        .and_then(|r| r.split_whitespace().next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("{log}"));
+    assert!((400..800).contains(&at), "{log}");
     let csv = std::fs::read_to_string(dir.join("changes.csv")).unwrap();
-    assert!(csv.contains("\n400,keyed.gain,0.8,400,somnav set"), "{csv}");
+    assert!(
+        csv.contains(&format!("\n{at},keyed.gain,0.8,400,somnav set")),
+        "{csv}"
+    );
 }

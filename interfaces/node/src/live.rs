@@ -33,6 +33,11 @@ pub struct Change {
     pub key: String,
     /// The value, as the config would write it.
     pub value: Value,
+    /// The live order it came by (`somnav set`), if it did — kept in the owner's checkpoint,
+    /// so the order sent again to an owner restarted from it is not applied twice, and in a
+    /// replay's `[[change]]`, so the replay's checkpoints are the run's byte for byte.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub id: Option<u64>,
 }
 
 impl fmt::Display for Change {
@@ -50,6 +55,9 @@ pub struct ChangeSpec {
     pub at: u64,
     /// Each key's new value.
     pub set: std::collections::BTreeMap<String, Value>,
+    /// The live order the change replays (`somnav replay` writes it; see [`Change::id`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub id: Option<u64>,
 }
 
 /// The changes of `specs`, one per key, in step order (keys of one step by name).
@@ -61,6 +69,7 @@ pub fn flatten<'a>(specs: impl IntoIterator<Item = &'a ChangeSpec>) -> Vec<Chang
                 at: s.at,
                 key: key.clone(),
                 value: value.clone(),
+                id: s.id,
             })
         })
         .collect();
@@ -83,13 +92,16 @@ pub struct Applied {
     pub change: Change,
     /// The owner's learning step when it applied it: where a schedule set live starts.
     pub from: u64,
+    /// The graph step a live order's change was applied from.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub step: Option<u64>,
 }
 
 /// The changes one component owns: those still to come, in step order (each with the id of
 /// the live order it came by, if it did), and those applied.
 #[derive(Debug, Clone, Default)]
 pub struct Changes {
-    pending: VecDeque<(Change, Option<u64>)>,
+    pending: VecDeque<Change>,
     applied: Vec<Applied>,
 }
 
@@ -97,34 +109,29 @@ impl Changes {
     /// The changes of `all` whose key `owns` says this component owns, in step order (a
     /// stable sort: two keys at one step keep the config's order).
     pub fn new(all: &[Change], owns: impl Fn(&str) -> bool) -> Changes {
-        let mut pending: Vec<(Change, Option<u64>)> = all
-            .iter()
-            .filter(|c| owns(&c.key))
-            .map(|c| (c.clone(), None))
-            .collect();
-        pending.sort_by_key(|(c, _)| c.at);
+        let mut pending: Vec<Change> = all.iter().filter(|c| owns(&c.key)).cloned().collect();
+        pending.sort_by_key(|c| c.at);
         Changes {
             pending: pending.into(),
             applied: Vec::new(),
         }
     }
 
-    /// Adds a change asked of the running graph by order `id`, after those due before or at
-    /// its step (so a scheduled change of its step comes first).
-    pub fn add(&mut self, change: Change, id: u64) {
-        let i = self.pending.partition_point(|(c, _)| c.at <= change.at);
-        self.pending.insert(i, (change, Some(id)));
+    /// Adds a change asked of the running graph (its `id` the order's), after those due
+    /// before or at its step (so a scheduled change of its step comes first).
+    pub fn add(&mut self, change: Change) {
+        let i = self.pending.partition_point(|c| c.at <= change.at);
+        self.pending.insert(i, change);
     }
 
     /// Whether order `id` is still to come.
     pub fn has(&self, id: u64) -> bool {
-        self.pending.iter().any(|(_, i)| *i == Some(id))
+        self.pending.iter().any(|c| c.id == Some(id))
     }
 
-    /// Takes the next change due at `step` (its `at` is `step` or before), if any, with the
-    /// id of the order it came by.
-    pub fn next_due(&mut self, step: u64) -> Option<(Change, Option<u64>)> {
-        if self.pending.front()?.0.at <= step {
+    /// Takes the next change due at `step` (its `at` is `step` or before), if any.
+    pub fn next_due(&mut self, step: u64) -> Option<Change> {
+        if self.pending.front()?.at <= step {
             self.pending.pop_front()
         } else {
             None
@@ -133,7 +140,21 @@ impl Changes {
 
     /// Notes a change as applied at learning step `from`.
     pub fn note(&mut self, change: Change, from: u64) {
-        self.applied.push(Applied { change, from });
+        self.note_at(change, from, None);
+    }
+
+    /// Notes a change as applied at learning step `from`, graph step `step` (kept for a live
+    /// order's).
+    fn note_at(&mut self, change: Change, from: u64, step: Option<u64>) {
+        self.applied.push(Applied { change, from, step });
+    }
+
+    /// The graph step order `id` was applied from, if it was.
+    pub fn applied_step(&self, id: u64) -> Option<u64> {
+        self.applied
+            .iter()
+            .find(|a| a.change.id == Some(id))
+            .map(|a| a.step.unwrap_or(a.change.at))
     }
 
     /// Every change applied so far, in order (for a checkpoint).
@@ -145,7 +166,7 @@ impl Changes {
     /// applied again (by the caller, in order), and the scheduled ones they include — every
     /// one due at `step` or before — are not applied twice.
     pub fn resume(&mut self, step: u64, applied: &[Applied]) {
-        self.pending.retain(|(c, _)| c.at > step);
+        self.pending.retain(|c| c.at > step);
         self.applied = applied.to_vec();
     }
 }
@@ -258,10 +279,16 @@ impl Live {
             return;
         };
         while let Ok(Some(m)) = d.inbox.try_recv() {
-            if m.kind != LiveKind::ORDER
-                || !owned_by(m.key(), &d.sections)
-                || self.changes.has(m.id)
-            {
+            if m.kind != LiveKind::ORDER || !owned_by(m.key(), &d.sections) {
+                continue;
+            }
+            // An order sent again (this owner restarted): answered as it stands.
+            if let Some(s) = self.changes.applied_step(m.id) {
+                d.answer(&m, LiveKind::APPLIED, s, 0, "");
+                continue;
+            }
+            if self.changes.has(m.id) {
+                d.answer(&m, LiveKind::QUEUED, m.at.max(step), 0, "");
                 continue;
             }
             match serde_json::from_str::<Value>(m.value()) {
@@ -271,8 +298,9 @@ impl Live {
                         at,
                         key: m.key().to_string(),
                         value,
+                        id: Some(m.id),
                     };
-                    self.changes.add(c, m.id);
+                    self.changes.add(c);
                     d.answer(&m, LiveKind::QUEUED, at.max(step), 0, "");
                 }
                 Err(e) => d.answer(
@@ -297,8 +325,8 @@ impl Live {
         mut apply: impl FnMut(&Change, u64) -> Result<(), String>,
     ) -> bool {
         let mut any = false;
-        while let Some((c, id)) = self.changes.next_due(step) {
-            let order = id.map(|id| {
+        while let Some(c) = self.changes.next_due(step) {
+            let order = c.id.map(|id| {
                 let mut m = LiveChange::new(LiveKind::ORDER, id, "", "");
                 m.set_change(&c.key, &c.value.to_string());
                 m.at = c.at;
@@ -324,7 +352,8 @@ impl Live {
                             &format!("{} = {} from step {step}{late}", c.key, c.value),
                         );
                     }
-                    self.changes.note(c, from);
+                    let at = c.id.map(|_| step);
+                    self.changes.note_at(c, from, at);
                     any = true;
                 }
                 Err(why) => {
@@ -445,6 +474,7 @@ mod tests {
             at,
             key: key.into(),
             value: json!(1),
+            id: None,
         }
     }
 
@@ -458,10 +488,10 @@ mod tests {
         ];
         let mut c = Changes::new(&all, |k| k.starts_with("a."));
         assert_eq!(c.next_due(9), None);
-        assert_eq!(c.next_due(10).map(|(c, _)| c.key), Some("a.y".into()));
+        assert_eq!(c.next_due(10).map(|c| c.key), Some("a.y".into()));
         assert_eq!(c.next_due(10), None);
         // A step skipped (a gap after a restart): what was due is applied at the next one.
-        assert_eq!(c.next_due(25).map(|(c, _)| c.key), Some("a.z".into()));
+        assert_eq!(c.next_due(25).map(|c| c.key), Some("a.z".into()));
         assert_eq!(c.next_due(25), None);
         c.note(change(10, "a.y"), 7);
         assert_eq!(c.applied()[0].from, 7);
@@ -495,16 +525,24 @@ mod tests {
             Applied {
                 change: change(10, "a.x"),
                 from: 9,
+                step: None,
             },
             Applied {
-                change: change(20, "a.y"),
+                change: Change {
+                    id: Some(7 << 32 | 1),
+                    ..change(20, "a.y")
+                },
                 from: 19,
+                step: Some(21),
             },
         ];
         // The checkpoint of step 20 had applied the change of step 10 (and that of 20).
         c.resume(20, &before);
         assert_eq!(c.applied(), &before);
+        // The live order applied before the checkpoint, sent again: known, from its step.
+        assert_eq!(c.applied_step(7 << 32 | 1), Some(21));
+        assert_eq!(c.applied_step(8 << 32 | 1), None);
         assert_eq!(c.next_due(25), None);
-        assert_eq!(c.next_due(30).map(|(c, _)| c.key), Some("a.z".into()));
+        assert_eq!(c.next_due(30).map(|c| c.key), Some("a.z".into()));
     }
 }

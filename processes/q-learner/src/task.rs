@@ -446,6 +446,7 @@ mod tests {
             at,
             key: key.into(),
             value,
+            id: None,
         };
         let all = [
             change(3, "q_learner.temperature", serde_json::json!(0.05)),

@@ -260,11 +260,13 @@ mod tests {
             at: 3,
             key: "learning.frozen".into(),
             value: serde_json::json!(true),
+            id: None,
         };
         let theirs = Change {
             at: 2,
             key: "q_learner.alpha".into(),
             value: serde_json::json!(0.1),
+            id: None,
         };
         let mut t = task(&[frozen.clone(), theirs], None);
         let now = Instant::now();
@@ -284,7 +286,8 @@ mod tests {
             state.live,
             vec![Applied {
                 change: frozen.clone(),
-                from: 2
+                from: 2,
+                step: None,
             }]
         );
         // Resumed from that checkpoint: still frozen, and the change is not applied twice.

@@ -3,6 +3,7 @@
 //! own random stream, so a seed gives the same numbers here and across processes.
 
 pub mod agent;
+pub mod changes;
 pub mod config;
 pub mod report;
 pub mod run;

@@ -160,6 +160,7 @@ mod tests {
             at,
             key: key.into(),
             value,
+            id: None,
         }
     }
 

@@ -90,7 +90,7 @@ fn asked_changes(dir: &Path, graph: &str) -> Vec<toml::Value> {
     }
     by_id.sort_by_key(|(_, _, _, steps)| steps.iter().min().copied());
     let mut out = Vec::new();
-    for (_, key, value, steps) in by_id {
+    for (id, key, value, steps) in by_id {
         let (first, last) = (
             steps.iter().min().copied().unwrap_or(0),
             steps.iter().max().copied().unwrap_or(0),
@@ -111,6 +111,8 @@ fn asked_changes(dir: &Path, graph: &str) -> Vec<toml::Value> {
         let mut c = toml::Table::new();
         c.insert("at".into(), toml::Value::Integer(first as i64));
         c.insert("set".into(), toml::Value::Table(set));
+        // The order's id: the owners keep it in their checkpoints, as the run's did.
+        c.insert("id".into(), toml::Value::Integer(id as i64));
         out.push(toml::Value::Table(c));
     }
     out

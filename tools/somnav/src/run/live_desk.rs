@@ -19,6 +19,9 @@ use std::time::{Duration, Instant};
 /// the client waits, so it hears why).
 const OWNERS_WITHIN: Duration = Duration::from_secs(8);
 
+/// How often an order goes again to a restarted owner until it answers.
+const RESEND_EVERY: Duration = Duration::from_millis(300);
+
 /// The processes that own live keys, and the config tables (or keys) each owns.
 const OWNERS: [(Role, &[&str]); 4] = [
     (Role::Body, BODY_SECTIONS),
@@ -39,6 +42,10 @@ struct Taken {
     id: u64,
     change: Change,
     source: String,
+    /// The order as sent, to send again to an owner that restarted.
+    order: LiveChange,
+    /// The processes that own its key.
+    owners: Vec<String>,
     /// The steps its rows of `changes.csv` have (one per distinct step its owners applied
     /// it from).
     rows: Vec<u64>,
@@ -65,6 +72,11 @@ pub(super) struct LiveDesk {
     waiting: Vec<Waiting>,
     /// (when, newest step) over the last second, for the rate.
     recent: VecDeque<(Instant, u64)>,
+    /// The pid of each process of this host as last seen: a new one is a restart.
+    pids: BTreeMap<String, u32>,
+    /// The orders to send again, each to a restarted owner that has not answered it yet.
+    resend: Vec<(u64, String)>,
+    last_resend: Instant,
 }
 
 impl LiveDesk {
@@ -78,6 +90,9 @@ impl LiveDesk {
             taken: Vec::new(),
             waiting: Vec::new(),
             recent: VecDeque::new(),
+            pids: BTreeMap::new(),
+            resend: Vec::new(),
+            last_resend: Instant::now(),
         })
     }
 
@@ -98,18 +113,57 @@ impl LiveDesk {
         {
             self.recent.pop_front();
         }
+        self.watch_restarts(slots);
         while let Some(m) = self.inbox.try_recv()? {
             match m.kind {
                 LiveKind::SET if m.to_pid == self.pid => self.set(&m, cfg, log, slots, events)?,
                 LiveKind::GET if m.to_pid == self.pid => self.get(&m, cfg, log)?,
-                LiveKind::ORDER if m.host() != self.host => self.heard_order(&m),
+                LiveKind::ORDER if m.host() != self.host => self.heard_order(&m, cfg),
                 LiveKind::QUEUED | LiveKind::APPLIED | LiveKind::REFUSED => {
-                    self.heard_answer(&m, log)?;
+                    self.heard_answer(&m, log, events)?;
                 }
                 _ => {}
             }
         }
+        self.send_again(now)?;
         self.answer_due(now, log.newest())
+    }
+
+    /// A process of this host with a new pid restarted: the orders of the keys it owns go to
+    /// it again until it answers each (one it applied before its checkpoint it knows, and
+    /// answers with its step; one queued, or applied after, it takes again).
+    fn watch_restarts(&mut self, slots: &[Slot]) {
+        for s in slots {
+            let (name, pid) = (s.label.unwrap_or(s.role.name()).to_string(), s.pid());
+            if pid == 0 {
+                continue;
+            }
+            let before = self.pids.insert(name.clone(), pid);
+            if before.is_some_and(|b| b != pid) {
+                for t in self.taken.iter().filter(|t| t.owners.contains(&name)) {
+                    if !self.resend.contains(&(t.id, name.clone())) {
+                        self.resend.push((t.id, name.clone()));
+                    }
+                }
+            }
+        }
+    }
+
+    /// Sends each order a restarted owner has not answered yet, every 300 ms (its port opens
+    /// once it has read its plan).
+    fn send_again(&mut self, now: Instant) -> anyhow::Result<()> {
+        if self.resend.is_empty() || now.duration_since(self.last_resend) < RESEND_EVERY {
+            return Ok(());
+        }
+        self.last_resend = now;
+        let mut sent = Vec::new();
+        for (id, _) in &self.resend {
+            if let (false, Some(t)) = (sent.contains(id), self.taken.iter().find(|t| t.id == *id)) {
+                self.out.send(t.order)?;
+                sent.push(*id);
+            }
+        }
+        Ok(())
     }
 
     fn steps_per_s(&self) -> f64 {
@@ -161,23 +215,12 @@ impl LiveDesk {
             at,
             key: key.clone(),
             value,
+            id: None,
         };
         if let Err(why) = self.check(cfg, &change) {
             return self.answer(ask, false, newest, &why);
         }
-        // The processes whose tables hold the key, or the `[[node]]` that declared it.
-        let mut owners: Vec<String> = OWNERS
-            .iter()
-            .filter(|(_, sections)| owned_by(&key, sections))
-            .map(|(r, _)| r.name().to_string())
-            .collect();
-        owners.extend(
-            cfg.node
-                .iter()
-                .map(|n| n.name.get_ref())
-                .filter(|n| owned_by(&key, &[n.as_str()]))
-                .cloned(),
-        );
+        let owners = owners_of(cfg, &key);
         if owners.iter().any(|o| o == Role::Body.name()) && cfg.body == BodyKind::Replay {
             let why = format!("{key} cannot change live: a replay keeps the recorded pace");
             return self.answer(ask, false, newest, &why);
@@ -206,6 +249,8 @@ impl LiveDesk {
             id: ask.id,
             change,
             source,
+            order,
+            owners: owners.clone(),
             rows: Vec::new(),
         });
         self.waiting.push(Waiting {
@@ -314,7 +359,7 @@ impl LiveDesk {
     }
 
     /// Another host's launcher ordered a change: it counts for this host's checks too.
-    fn heard_order(&mut self, m: &LiveChange) {
+    fn heard_order(&mut self, m: &LiveChange, cfg: &GraphConfig) {
         if self.taken.iter().any(|t| t.id == m.id) {
             return;
         }
@@ -325,15 +370,40 @@ impl LiveDesk {
                     at: m.at,
                     key: m.key().into(),
                     value,
+                    id: None,
                 },
                 source: format!("somnav set (pid {}, host {})", m.from_pid, m.host()),
+                order: *m,
+                owners: owners_of(cfg, m.key()),
                 rows: Vec::new(),
             });
         }
     }
 
     /// An owner's answer: the ask's progress, and a row of `changes.csv` for an APPLIED.
-    fn heard_answer(&mut self, m: &LiveChange, log: &mut StepLog) -> anyhow::Result<()> {
+    fn heard_answer(
+        &mut self,
+        m: &LiveChange,
+        log: &mut StepLog,
+        events: &Events,
+    ) -> anyhow::Result<()> {
+        if let Some(i) = self
+            .resend
+            .iter()
+            .position(|(id, who)| *id == m.id && who == m.who())
+        {
+            self.resend.remove(i);
+            events.announce(
+                m.step,
+                &format!(
+                    "the restarted {} took its live change {} = {} again ({})",
+                    m.who(),
+                    m.key(),
+                    m.value(),
+                    m.kind.name()
+                ),
+            );
+        }
         if let Some(w) = self.waiting.iter_mut().find(|w| w.ask.id == m.id) {
             let who = m.who().to_string();
             match m.kind {
@@ -424,6 +494,23 @@ impl LiveDesk {
     }
 }
 
+/// The processes whose tables hold `key`, or the `[[node]]` that declared it.
+fn owners_of(cfg: &GraphConfig, key: &str) -> Vec<String> {
+    let mut owners: Vec<String> = OWNERS
+        .iter()
+        .filter(|(_, sections)| owned_by(key, sections))
+        .map(|(r, _)| r.name().to_string())
+        .collect();
+    owners.extend(
+        cfg.node
+            .iter()
+            .map(|n| n.name.get_ref())
+            .filter(|n| owned_by(key, &[n.as_str()]))
+            .cloned(),
+    );
+    owners
+}
+
 /// "applied from step N", saying so when owners differ or when the graph had passed the step
 /// asked for.
 fn applied_words(w: &Waiting) -> String {
@@ -452,6 +539,7 @@ fn spec(at: u64, key: &str, value: &Value) -> ChangeSpec {
     ChangeSpec {
         at,
         set: BTreeMap::from([(key.to_string(), value.clone())]),
+        id: None,
     }
 }
 
