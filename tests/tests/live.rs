@@ -1,7 +1,8 @@
 //! Live parameters (issue 31): a `[[change]]` schedule applied by the processes that own its
 //! keys, at their steps, exactly as the in-process runner applies it; kept through a kill;
 //! and `somnav set` / `somnav get` on a running graph held at a step: each change checked as
-//! the config is, applied exactly at the step asked for, recorded, and replayed exactly.
+//! the config is, applied exactly at the step asked for, recorded, and replayed exactly;
+//! across a restart, and a Python node's own keys.
 
 use somnav::GraphConfig;
 use somnav_experiments::Agent;
@@ -11,6 +12,7 @@ use somnav_tests::{
     in_process_csv, khepera_config, pids_of, replay_to as replay, rrd_script, run_config_to,
     said_by, scratch, signal, somnav, start_robot, wait_for_step,
 };
+use std::ffi::OsString;
 use std::path::Path;
 
 /// Changes of every learner's kind: the temperature and the map's rate, a freeze and a thaw,
@@ -71,6 +73,19 @@ fn a_lockstep_graph_with_a_change_schedule_gives_the_in_process_metrics_byte_for
     assert!(first_apart.is_some_and(|s| s >= 400), "{first_apart:?}");
 }
 
+/// `somnav run cfg` as `graph`, its metrics and state in `dir`, with `args` (steps, seed,
+/// recordings, pauses): the launcher, running.
+fn launch(cfg: &Path, graph: &str, dir: &Path, args: &[OsString]) -> Launched {
+    let mut c = somnav();
+    c.arg("run")
+        .arg(cfg)
+        .args(["--graph", graph])
+        .arg("--out")
+        .arg(dir);
+    c.arg("--state-dir").arg(dir.join("state")).args(args);
+    Launched::start(&mut c)
+}
+
 #[test]
 fn a_q_learner_killed_after_a_freeze_comes_back_frozen() {
     let dir = scratch("live-kill");
@@ -82,25 +97,11 @@ fn a_q_learner_killed_after_a_freeze_comes_back_frozen() {
     );
     // Held at step 600, after the checkpoint of step 500 (which holds the change), for the kill.
     let pause = Pause::new(&dir, 600);
-    let child = Launched::start(
-        somnav()
-            .arg("run")
-            .arg(&cfg)
-            .args([
-                "--graph",
-                &graph,
-                "--steps",
-                "1000",
-                "--seed",
-                "5",
-                "--no-record",
-            ])
-            .arg("--out")
-            .arg(&dir)
-            .arg("--state-dir")
-            .arg(dir.join("state"))
-            .args(pause.args()),
-    );
+    let mut args: Vec<OsString> = ["--steps", "1000", "--seed", "5", "--no-record"]
+        .map(Into::into)
+        .to_vec();
+    args.extend(pause.args());
+    let child = launch(&cfg, &graph, &dir, &args);
     pause.reached(&graph);
     let q = pids_of(&graph, Some("q-learner"));
     assert_eq!(q.len(), 1, "{q:?}");
@@ -211,19 +212,12 @@ fn changes_asked_of_a_held_graph_apply_at_their_steps_are_recorded_and_replay_ex
     let raw = dir.join("raw");
     // Held at step 300 while the changes are asked.
     let pause = Pause::new(&dir, 300);
-    let child = Launched::start(
-        somnav()
-            .arg("run")
-            .arg(&cfg)
-            .args(["--graph", &graph, "--steps", "1200", "--seed", "4"])
-            .args(["--no-record", "--raw"])
-            .arg(&raw)
-            .arg("--out")
-            .arg(&dir)
-            .arg("--state-dir")
-            .arg(dir.join("state"))
-            .args(pause.args()),
-    );
+    let mut args: Vec<OsString> = ["--steps", "1200", "--seed", "4", "--no-record"]
+        .map(Into::into)
+        .to_vec();
+    args.extend(["--raw".into(), raw.clone().into()]);
+    args.extend(pause.args());
+    let child = launch(&cfg, &graph, &dir, &args);
     pause.reached(&graph);
     let (ok, said) = ask(
         &graph,
@@ -337,19 +331,15 @@ fn a_realtime_run_on_the_emulated_khepera_is_steered_live_and_the_recording_show
     let text = std::fs::read_to_string(&cfg).unwrap();
     std::fs::write(&cfg, text.replace("rate_hz = 500.0", "rate_hz = 100.0")).unwrap();
     let (rrd, raw) = (dir.join("run.rrd"), dir.join("raw"));
-    let child = Launched::start(
-        somnav()
-            .arg("run")
-            .arg(&cfg)
-            .args(["--graph", &graph, "--steps", "5000", "--record"])
-            .arg(&rrd)
-            .arg("--raw")
-            .arg(&raw)
-            .arg("--out")
-            .arg(&dir)
-            .arg("--state-dir")
-            .arg(dir.join("state")),
-    );
+    let args: Vec<OsString> = vec![
+        "--steps".into(),
+        "5000".into(),
+        "--record".into(),
+        rrd.clone().into(),
+        "--raw".into(),
+        raw.clone().into(),
+    ];
+    let child = launch(&cfg, &graph, &dir, &args);
     wait_for_step(&graph, 300);
     let (ok, said) = ask(&graph, &["set", "q_learner.temperature", "0.01"]);
     assert!(ok, "{said}");
@@ -467,18 +457,12 @@ fn a_q_learner_killed_after_changes_were_asked_comes_back_with_them_applied_once
     // A freeze asked for step 302 while held at 300; then, held at 500 (after the checkpoint
     // of step 500, which holds the freeze), another α asked for step 502, and the kill.
     let (first, second) = (Pause::new(&dir, 300), Pause::new(&dir, 500));
-    let child = Launched::start(
-        somnav()
-            .arg("run")
-            .arg(&cfg)
-            .args(["--graph", &graph, "--steps", "1000", "--seed", "6"])
-            .args(["--no-record", "--out"])
-            .arg(&dir)
-            .arg("--state-dir")
-            .arg(dir.join("state"))
-            .args(first.args())
-            .args(second.args()),
-    );
+    let mut args: Vec<OsString> = ["--steps", "1000", "--seed", "6", "--no-record"]
+        .map(Into::into)
+        .to_vec();
+    args.extend(first.args());
+    args.extend(second.args());
+    let child = launch(&cfg, &graph, &dir, &args);
     first.reached(&graph);
     let (ok, said) = ask(&graph, &["set", "learning.frozen", "true", "--at", "302"]);
     assert!(ok, "{said}");
@@ -558,4 +542,93 @@ fn a_q_learner_killed_after_changes_were_asked_comes_back_with_them_applied_once
     agent.run_scheme(&run, 1000, |_, _| {});
     let rows: Vec<(u32, [f32; 4])> = serde_json::from_value(ckpt["state"]["rows"].clone()).unwrap();
     assert_eq!(rows, agent.motor().q_rows());
+}
+
+/// A `[[node]]` with a live key of its own: it prints each change it takes.
+const KEYED_NODE: &str = r#"
+from somnav_ipc import Graph, Live
+g = Graph()
+live = Live(g)
+print(f"gain {live.values['gain']}", flush=True)
+frames = g.reader("sensor_frame")
+last = 0
+while not g.stopping:
+    f = frames.recv(0.05)
+    if f is not None:
+        last = f.step
+    for key, value in live.poll(last if f is not None else last + 1):
+        print(f"{key} = {value} at step {last if f is not None else last + 1}", flush=True)
+"#;
+
+#[test]
+fn a_python_nodes_own_key_is_changed_live_checked_by_its_declaration_and_recorded() {
+    let dir = scratch("node-keys");
+    let script = dir.join("keyed.py");
+    std::fs::write(&script, KEYED_NODE).unwrap();
+    let cfg = dir.join("keyed.toml");
+    let config = format!(
+        "{}\n[[node]]\nname = \"keyed\"\ncommand = [\"python3\", {:?}]\n\
+         reads = [\"sensor_frame\"]\nkeys = {{ gain = 0.5 }}\n",
+        somnav_tests::config_text("sim.toml"),
+        script.display().to_string()
+    );
+    std::fs::write(&cfg, config).unwrap();
+    let graph = graph_name("nodekeys");
+    let pause = somnav_tests::Pause::new(&dir, 300);
+    let child = Launched::start(
+        somnav_tests::somnav_with_python()
+            .arg("run")
+            .arg(&cfg)
+            .args(["--steps", "800", "--no-record", "--graph", &graph])
+            .arg("--out")
+            .arg(&dir)
+            .arg("--state-dir")
+            .arg(dir.join("state"))
+            .args(pause.args()),
+    );
+    pause.reached(&graph);
+    let ask = |args: &[&str]| {
+        somnav_tests::said_by(
+            somnav_tests::somnav_with_python()
+                .args(args)
+                .args(["--graph", &graph]),
+        )
+    };
+    let (ok, said) = ask(&["set", "keyed.gain", "0.8", "--at", "400"]);
+    assert!(
+        ok && said.contains("queued: applies from step 400"),
+        "{said}"
+    );
+    // Checked against the declaration: a key it has, a value of the same kind.
+    let (ok, said) = ask(&["set", "keyed.gain", "fast"]);
+    assert!(
+        !ok && said.contains("keyed.gain = \"fast\": the node declared a number"),
+        "{said}"
+    );
+    let (ok, said) = ask(&["set", "keyed.offset", "1"]);
+    assert!(!ok && said.contains("keyed.offset: no such key"), "{said}");
+    let (ok, said) = ask(&["get", "keyed"]);
+    assert!(
+        ok && said.contains("keyed.gain") && said.contains("config"),
+        "{said}"
+    );
+    pause.release();
+    let (status, err) = child.wait_within(somnav_tests::RUN_LIMIT);
+    assert!(status.success(), "{status}: {err}");
+    let log = std::fs::read_to_string(dir.join("state/keyed.log")).unwrap();
+    assert!(log.contains("gain 0.5"), "{log}");
+    // At the first step it takes in from step 400 on: a Python reader of the frames may miss
+    // some (its buffer overflows, nobody waits for it), and says so by the step it answers.
+    let at: u64 = log
+        .split("keyed.gain = 0.8 at step ")
+        .nth(1)
+        .and_then(|r| r.split_whitespace().next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("{log}"));
+    assert!((400..800).contains(&at), "{log}");
+    let csv = std::fs::read_to_string(dir.join("changes.csv")).unwrap();
+    assert!(
+        csv.contains(&format!("\n{at},keyed.gain,0.8,400,somnav set")),
+        "{csv}"
+    );
 }
