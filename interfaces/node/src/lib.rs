@@ -3,7 +3,7 @@
 //! its serve loop ([`task`]), the process command line ([`args`]), checkpoints, a body's
 //! per-step [`journal`], the raw recording's files ([`raw`]), whether a folder others reach is safe to use
 //! ([`shared_dir`]), the room left for a recording
-//! ([`disk`]), config reading, how a reader waits ([`wait`]), the timers of a body ([`pacing`]), and the viewer a
+//! ([`disk`]), a process's report of itself ([`stats`]), config reading, how a reader waits ([`wait`]), the timers of a body ([`pacing`]), and the viewer a
 //! run spawned ([`viewer`]). The domain types live in `somnav-interfaces`, which knows
 //! nothing of IPC.
 
@@ -19,6 +19,7 @@ pub mod payload;
 pub mod port;
 pub mod raw;
 pub mod shared_dir;
+pub mod stats;
 pub mod swap;
 pub mod task;
 pub mod topology;

@@ -5,7 +5,10 @@
 //! reader: a process sleeps in the listener until a peer notifies it, after polling for as
 //! long as the graph's [`crate::wait`] strategy says.
 
-use crate::payload::{Event, LAYOUT_VERSION, Level, MAX_NODES, MAX_SUBSCRIBERS, Payload};
+use crate::payload::{
+    Event, LAYOUT_VERSION, Level, MAX_NODES, MAX_SUBSCRIBERS, Payload, ProcStats,
+};
+use crate::stats::{PortCount, Report};
 use crate::topology::{self, Role};
 use crate::wait::{Cadence, Plan, Wait};
 use iceoryx2::port::listener::{Listener, ListenerWaitError};
@@ -96,6 +99,8 @@ pub struct Node {
     stop: Arc<AtomicBool>,
     /// The process's one writer of the event log, shared by all its [`Events`] (one count).
     events: OnceCell<Rc<EventWire>>,
+    /// Its ports' counts and hop times, for its reports ([`Node::report`]).
+    report: RefCell<Report>,
 }
 
 impl Node {
@@ -123,7 +128,37 @@ impl Node {
             host: std::env::var(HOST_ENV).unwrap_or_default(),
             stop,
             events: OnceCell::new(),
+            report: RefCell::new(Report::new(Instant::now())),
         })
+    }
+
+    /// Sends this process's report of itself ([`ProcStats`]) if one is due (every
+    /// [`crate::stats::REPORT_EVERY`]): the serve loop calls it each turn, a process with a
+    /// loop of its own from that loop. Best effort: a report that cannot be sent is skipped.
+    pub fn report(&self) {
+        let now = Instant::now();
+        let mut r = self.report.borrow_mut();
+        if !r.due(now) {
+            return;
+        }
+        r.send(now, &self.host, &self.name, || {
+            self.pubsub::<ProcStats>()
+                .ok()?
+                .publisher_builder()
+                .create()
+                .ok()
+        });
+    }
+
+    /// An output of the serve loop sent now, of step `step`, `hop` ns after the input it
+    /// answers was sent: the hop into this process, its share of the step.
+    pub fn output(&self, hop: Option<u64>, step: Option<u64>) {
+        self.report.borrow_mut().output(Instant::now(), hop, step);
+    }
+
+    /// How this process waits for its input, for its reports.
+    pub fn set_wait(&self, wait: &Wait) {
+        self.report.borrow_mut().wait(wait.label());
     }
 
     /// This process's host in a graph on several (`$SOMNAV_HOST`); empty on one machine.
@@ -242,10 +277,19 @@ impl Node {
             .notifier_builder()
             .create()
             .map_err(|e| err("cannot create notifier for", T::TOPIC, e))?;
+        let count = Rc::new(PortCount::new(T::TOPIC, true, 0));
+        let readers = self.pubsub::<T>()?;
+        self.report.borrow_mut().port(
+            count.clone(),
+            Some(Box::new(move || {
+                readers.dynamic_config().number_of_subscribers()
+            })),
+        );
         Ok(Outbox {
             service,
             publisher,
             notifier,
+            count,
         })
     }
 
@@ -287,13 +331,17 @@ impl Node {
     /// wake-up on it (the logger's way: it costs the control loop nothing per step).
     pub fn reader<T: Payload>(&self, buffer: usize) -> Result<Inbox<T>, IpcError> {
         topology::check(self.role, T::TOPIC, true).map_err(IpcError)?;
+        let buffer = buffer.clamp(1, T::MAX_BUFFER);
         let subscriber = self
             .pubsub::<T>()?
             .subscriber_builder()
-            .buffer_size(buffer.clamp(1, T::MAX_BUFFER))
+            .buffer_size(buffer)
             .create()
             .map_err(|e| err("cannot create subscriber for", T::TOPIC, e))?;
+        let count = Rc::new(PortCount::new(T::TOPIC, false, buffer));
+        self.report.borrow_mut().port(count.clone(), None);
         Ok(Inbox {
+            count,
             subscriber,
             listener: None,
             cadence: Cell::new(Cadence::default()),
@@ -307,6 +355,7 @@ pub struct Outbox<T: Payload> {
     service: PortFactory<Svc, T, ()>,
     publisher: Publisher<Svc, T, ()>,
     notifier: Notifier<Svc>,
+    count: Rc<PortCount>,
 }
 
 impl<T: Payload> Outbox<T> {
@@ -315,6 +364,7 @@ impl<T: Payload> Outbox<T> {
         self.publisher
             .send_copy(msg)
             .map_err(|e| err("cannot send on", T::TOPIC, e))?;
+        self.count.sent();
         self.notifier
             .notify()
             .map_err(|e| err("cannot notify on", T::TOPIC, e))?;
@@ -460,6 +510,8 @@ impl Events {
 
 /// Receiving side of a topic.
 pub struct Inbox<T: Payload> {
+    /// What it took, for the process's reports.
+    count: Rc<PortCount>,
     subscriber: Subscriber<Svc, T, ()>,
     /// None for a polling reader.
     listener: Option<Listener<Svc>>,
@@ -473,8 +525,14 @@ impl<T: Payload> Inbox<T> {
     /// The next buffered message, without waiting.
     pub fn try_recv(&self) -> Result<Option<T>, IpcError> {
         match self.subscriber.receive() {
-            Ok(Some(s)) => Ok(Some(*s)),
-            Ok(None) => Ok(None),
+            Ok(Some(s)) => {
+                self.count.took(s.step());
+                Ok(Some(*s))
+            }
+            Ok(None) => {
+                self.count.empty();
+                Ok(None)
+            }
             Err(e) => Err(err("cannot receive on", T::TOPIC, e)),
         }
     }
@@ -487,8 +545,14 @@ impl<T: Payload> Inbox<T> {
         f: impl FnOnce(&T, &[u8], &[u8]) -> R,
     ) -> Result<Option<R>, IpcError> {
         let sample = match self.subscriber.receive() {
-            Ok(Some(s)) => s,
-            Ok(None) => return Ok(None),
+            Ok(Some(s)) => {
+                self.count.took(s.step());
+                s
+            }
+            Ok(None) => {
+                self.count.empty();
+                return Ok(None);
+            }
             Err(e) => return Err(err("cannot receive on", T::TOPIC, e)),
         };
         let header = sample.header();

@@ -8,7 +8,7 @@
 use crate::args::{self, ProcessArgs, ProcessError};
 use crate::checkpoint::Checkpointer;
 use crate::config::{CheckpointSpec, Mode};
-use crate::payload::Payload;
+use crate::payload::{Payload, stamp_now};
 use crate::port::{Events, IpcError, Node, Outbox};
 use crate::topology::{self, Role};
 use crate::wait::{IpcSpec, Wait};
@@ -238,21 +238,31 @@ pub fn serve<T: Task>(
     if !outbox.wait_for_subscribers(readers.max(1), node, READERS_WINDOW)? {
         return Ok(());
     }
+    node.set_wait(&wait);
     if let Some(first) = task.start(Instant::now()) {
         outbox.send(first)?;
     }
+    // The stamp of the input the next output answers: their difference is the hop into
+    // this process (its share of the step), reported four times a second.
+    let mut answering: Option<u64> = None;
     while !node.stopping() {
+        node.report();
         // Asked each time: a task may wait less while it holds something (a paused body).
         let out = match inbox.wait_recv(&wait, task.idle_every())? {
             Some(msg) => {
+                answering = msg.stamp().or(answering);
                 let out = task.process(&msg, Instant::now());
                 let _ = checkpoint(task, &mut checkpoints, false);
                 out
             }
             None => task.idle(Instant::now()),
         };
-        if let Some(o) = out {
+        if let Some(mut o) = out {
+            let now = stamp_now();
+            o.set_stamp(now);
             outbox.send(o)?;
+            let hop = answering.take().map(|sent| now.saturating_sub(sent));
+            node.output(hop, o.step());
         }
         if task.gave_up().is_some() || task.done() {
             break;

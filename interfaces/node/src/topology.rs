@@ -5,7 +5,7 @@
 
 use crate::payload::{
     ActionMsg, Event, GraphStatus, LinkStatus, LiveChange, LoggerStats, MapSnapshot, Payload,
-    Percept, SensorFrame, SwapAnswer, SwapOrder, SwapRequest, Teleop, WheelCommand,
+    Percept, ProcStats, SensorFrame, SwapAnswer, SwapOrder, SwapRequest, Teleop, WheelCommand,
 };
 
 /// A role in the graph. The body is one role whichever process plays it (the simulator or the
@@ -176,6 +176,15 @@ pub const TOPOLOGY: &[Link] = &[
         pattern: Pattern::PubSub,
     },
     Link {
+        topic: ProcStats::TOPIC,
+        // Each process's report of itself, for `somnav top`; the bridge carries it to the
+        // other host's monitor.
+        writers: EVERYONE,
+        readers: &[Role::Client, Role::Bridge, Role::Recorder],
+        per_step: false,
+        pattern: Pattern::PubSub,
+    },
+    Link {
         topic: SwapRequest::TOPIC,
         writers: &[Role::Client],
         readers: &[Role::Launcher],
@@ -185,21 +194,21 @@ pub const TOPOLOGY: &[Link] = &[
     Link {
         topic: SwapOrder::TOPIC,
         writers: &[Role::Launcher],
-        readers: &[Role::Launcher, Role::Recorder],
+        readers: &[Role::Launcher, Role::Recorder, Role::Client],
         per_step: false,
         pattern: Pattern::PubSub,
     },
     Link {
         topic: SwapAnswer::TOPIC,
         writers: &[Role::Launcher],
-        readers: &[Role::Launcher, Role::Recorder],
+        readers: &[Role::Launcher, Role::Recorder, Role::Client],
         per_step: false,
         pattern: Pattern::PubSub,
     },
     Link {
         topic: LoggerStats::TOPIC,
         writers: &[Role::Logger],
-        readers: &[Role::Launcher, Role::Recorder],
+        readers: &[Role::Launcher, Role::Recorder, Role::Client],
         per_step: false,
         pattern: Pattern::PubSub,
     },
@@ -214,7 +223,7 @@ pub const TOPOLOGY: &[Link] = &[
         topic: Teleop::TOPIC,
         // An operator's program; the Q-learner reads it only where `[teleop]` enables it.
         writers: &[Role::Client],
-        readers: &[Role::QLearner, Role::Recorder],
+        readers: &[Role::QLearner, Role::Recorder, Role::Client],
         per_step: false,
         pattern: Pattern::PubSub,
     },

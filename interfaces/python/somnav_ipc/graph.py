@@ -11,10 +11,12 @@ import ctypes
 import json
 import os
 import signal
+import time
 
 import iceoryx2 as iox2
 
-from .payloads import BY_TOPIC, MAX_NODES, MAX_SUBSCRIBERS, Event, Level, _put_text
+from .payloads import BY_TOPIC, MAX_NODES, MAX_SUBSCRIBERS, Event, Level, ProcStats, _put_text
+from .report import REPORT_EVERY_S, Report
 
 # What the launcher tells a process it starts (docs/nodes.md): its node of the graph's plan,
 # one JSON document, the same a Rust process gets ...
@@ -96,6 +98,28 @@ class Graph:
         except Exception as e:
             raise GraphError(f"cannot create node '{self.graph}/{self.name}': {e!r}") from e
         self._events = None
+        self._report = Report()
+
+    def report(self):
+        """Sends this node's report of itself (`ProcStats`) if one is due (four times a
+        second), as every Rust process does, for `somnav top`; best effort."""
+        r = self._report
+        if not r.due():
+            return
+        r.next = time.monotonic() + REPORT_EVERY_S
+        if r.out is None:
+            try:
+                r.out = self._pubsub(ProcStats).publisher_builder().create()
+            except Exception:
+                r.out = False  # reports are best effort: never stop the node
+        msg = r.build(self.host, self.name)
+        r.number += 1
+        if r.out:
+            r.out.send_copy(msg)
+
+    def output(self, hop_ns, step):
+        """An output of the node's loop sent now, `hop_ns` after the input it answers."""
+        self._report.output(hop_ns, step)
 
     def _stop(self, *_):
         self.stopping = True
@@ -178,14 +202,19 @@ class Reader:
             service.subscriber_builder().buffer_size(max(1, min(buffer, payload.MAX_BUFFER))).create()
         )
         self.listener = graph._wake(payload.TOPIC).listener_builder().create() if wake else None
+        self.count = graph._report.port(payload.TOPIC, False, max(1, min(buffer, payload.MAX_BUFFER)))
 
     def try_recv(self):
         """The next buffered message, without waiting."""
         sample = self.subscriber.receive()
         if sample is None:
+            self.count.empty()
+            # A loop that found its buffer empty is between two turns: the report's moment.
+            self.graph.report()
             return None
         msg = self.payload.from_buffer_copy(sample.payload().contents)
         sample.delete()
+        self.count.took(getattr(msg, "step", None))
         return msg
 
     def recv(self, timeout_s=0.05):
@@ -214,12 +243,14 @@ class Writer:
         self.service = graph._pubsub(payload)
         self.publisher = self.service.publisher_builder().create()
         self.notifier = graph._wake(payload.TOPIC).notifier_builder().create()
+        self.count = graph._report.port(payload.TOPIC, True, readers=self.subscribers)
 
     def send(self, msg):
         if not isinstance(msg, self.payload):
             raise GraphError(f"{self.payload.TOPIC}: a {type(msg).__name__} is no {self.payload.__name__}")
         self.publisher.send_copy(msg)
         self.notifier.notify()
+        self.count.sent()
 
     def subscribers(self) -> int:
         """How many readers the topic has now."""

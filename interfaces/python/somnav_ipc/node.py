@@ -4,12 +4,14 @@
 1. subscribe to the input first, so the upstream (which waits for its readers) can start;
 2. wait until the output's readers are connected (the plan's `readers`, as the launcher counts
    them from the topology table), so no step is lost at start-up;
-3. for each input, publish at most one output; on SIGTERM / SIGINT, take in what is still
-   buffered, then return.
+3. for each input, publish at most one output (stamped as sent, its hop counted); on
+   SIGTERM / SIGINT, take in what is still buffered, then return;
+4. four times a second, the node's report of itself (`proc_stats`) for `somnav top` (sent by
+   any reader that finds its buffer empty, so a loop of one's own reports too).
 """
 
 from .graph import Graph
-from .payloads import ActionMsg, Action, Flag, N_ACTIONS
+from .payloads import ActionMsg, Action, Flag, N_ACTIONS, SensorFrame
 
 
 def serve(graph: Graph, reads, writes, step, idle=None, every_s=0.05, readers=None, live=None):
@@ -26,15 +28,23 @@ def serve(graph: Graph, reads, writes, step, idle=None, every_s=0.05, readers=No
         return 0
     seen = 0
     last = 0
+    answering = None  # the stamp of the input the next output answers: the hop's start
     while not graph.stopping:
         msg = inbox.recv(every_s)
         if live is not None:
             last = getattr(msg, "step", last) if msg is not None else last
             live.poll(last if msg is not None else last + 1)
+        if msg is not None:
+            answering = getattr(msg, "stamp_ns", None) or answering
         out = step(msg) if msg is not None else (idle() if idle else None)
         seen += msg is not None
         if out is not None:
+            now = _stamp_now()
+            if hasattr(out, "stamp_ns") and not isinstance(out, SensorFrame):
+                out.stamp_ns = now  # sent now: the next hop begins here
             outbox.send(out)
+            graph.output(now - answering if answering else None, getattr(out, "step", None))
+            answering = None
     while True:
         msg = inbox.try_recv()
         if msg is None:

@@ -7,8 +7,8 @@ LAYOUT_VERSION with it).
 
 import ctypes
 
-# Bumped on any change to a payload; part of every type name (`somnav::SensorFrame@7`).
-LAYOUT_VERSION = 7
+# Bumped on any change to a payload; part of every type name (`somnav::SensorFrame@8`).
+LAYOUT_VERSION = 8
 
 N_SENSORS = 3
 N_ACTIONS = 4
@@ -17,6 +17,7 @@ MAX_CHANGES = 8
 MAX_NEURONS = 512
 MAX_EDGES = 1536
 MAX_PROCS = 8
+MAX_PORTS = 12
 EVENT_TEXT = 240
 REPLY_TEXT = 200
 LIVE_KEY = 64
@@ -168,6 +169,7 @@ class Percept(_Message):
     TOPIC = "percept"
     _fields_ = [
         ("step", u64),
+        ("stamp_ns", u64),
         ("body", u32),
         ("collided", u32),
         ("winner", u32),
@@ -212,6 +214,7 @@ class WheelCommand(_Message):
     TOPIC = "wheel_command"
     _fields_ = [
         ("step", u64),
+        ("stamp_ns", u64),
         ("body", u32),
         ("action", u32),
         ("stop", u32),
@@ -265,7 +268,15 @@ class Event(_Message):
 class ProcStatus(_Payload):
     """One process of the graph, as the launcher sees it."""
 
-    _fields_ = [("name", u8 * 16), ("pid", u32), ("restarts", u32), ("alive", u32)]
+    UP, RESTARTING, GONE = 0, 1, 2
+    _fields_ = [
+        ("name", u8 * 16),
+        ("pid", u32),
+        ("restarts", u32),
+        ("alive", u32),
+        ("state", u32),
+        ("restart_in_ms", u32),
+    ]
 
 
 class GraphStatus(_Message):
@@ -286,6 +297,8 @@ class GraphStatus(_Message):
         ("procs", ProcStatus * MAX_PROCS),
         ("map_size", u32),
         ("host", u8 * 16),
+        ("temperature", f32),
+        ("forward_100", f32),
     ]
 
 
@@ -302,6 +315,7 @@ class LinkStatus(_Message):
         ("rtt_median_us", u32),
         ("probes", u64),
         ("since_ms", u64),
+        ("rtt_p99_us", u32),
     ]
 
 
@@ -382,6 +396,49 @@ class LiveChange(_Message):
     ]
 
 
+class PortStats(_Payload):
+    """One port of a process, as its report of itself counts it."""
+
+    _fields_ = [
+        ("topic", u8 * 24),
+        ("writes", u32),
+        ("buffer", u32),
+        ("count", u64),
+        ("missed", u64),
+        ("deepest", u32),
+        ("readers", u32),
+    ]
+
+
+class ProcStats(_Message):
+    """A process's report of itself, four times a second, for `somnav top`."""
+
+    TOPIC = "proc_stats"
+    MAX_PUBLISHERS = 16  # every process of a host
+    _fields_ = [
+        ("number", u64),
+        ("step", u64),
+        ("uptime_ms", u64),
+        ("cpu_ns", u64),
+        ("rss_kib", u64),
+        ("hops", u64),
+        ("pid", u32),
+        ("cpu_pct", f32),
+        ("hop_p50_us", f32),
+        ("hop_p99_us", f32),
+        ("run_p50_us", f32),
+        ("run_p99_us", f32),
+        ("hops_1s", u32),
+        ("n_ports", u32),
+        ("period_p50_us", f32),
+        ("period_p99_us", f32),
+        ("host", u8 * 16),
+        ("name", u8 * 24),
+        ("wait", u8 * 24),
+        ("ports", PortStats * MAX_PORTS),
+    ]
+
+
 # Every payload and struct inside one, as `somnav layout --json` lists them.
 LAYOUTS = [
     SensorFrame,
@@ -402,6 +459,8 @@ LAYOUTS = [
     SwapAnswer,
     Teleop,
     LiveChange,
+    PortStats,
+    ProcStats,
 ]
 
 # The payload of each topic.

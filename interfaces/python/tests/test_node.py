@@ -75,7 +75,7 @@ class Bytes(unittest.TestCase):
         self.assertEqual(int.from_bytes(b[20:24], "little"), 1)
         self.assertEqual(ctypes.c_float.from_buffer_copy(b[28:32]).value, 0.5)
         self.assertEqual(SensorFrame.from_buffer_copy(b).ranges[1], 0.5)
-        self.assertEqual(ActionMsg.type_name(), "somnav::ActionMsg@7")
+        self.assertEqual(ActionMsg.type_name(), "somnav::ActionMsg@8")
 
 
 if __name__ == "__main__":

@@ -169,6 +169,7 @@ fn run(args: &Args, status_node: &Node) -> Result<(), String> {
     let mut last_up = probe.status().up;
     let mut arrived = false;
     while !status_node.stopping() {
+        status_node.report();
         let now = Instant::now();
         if now >= next_discovery {
             if schedule.due(discovery::Listing::read(&domain_dirs), now)

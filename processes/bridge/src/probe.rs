@@ -58,6 +58,11 @@ impl Found {
             downs: self.downs,
             rtt_us: self.rtt_us,
             rtt_median_us: sorted.get(sorted.len() / 2).copied().unwrap_or(0),
+            // Nearest rank: the smallest round trip that 99 % of them do not exceed.
+            rtt_p99_us: sorted
+                .get((sorted.len() * 99).div_ceil(100).saturating_sub(1))
+                .copied()
+                .unwrap_or(0),
             probes: self.probes,
             since_ms: u64::try_from(now.duration_since(self.since).as_millis()).unwrap_or(0),
             ..LinkStatus::default()
@@ -205,7 +210,15 @@ mod tests {
         for us in 1..=100u64 {
             f.record(Some(("l".into(), Duration::from_micros(us))), t0);
         }
-        // Kept 37..=100; the element at index 32 of those 64 is 69.
+        // Kept 37..=100; the element at index 32 of those 64 is 69; the 99th percentile
+        // (rank 64 of 64: 0.99 × 64 = 63.4, up) is 100.
         assert_eq!(f.status(t0).rtt_median_us, 69);
+        assert_eq!(f.status(t0).rtt_p99_us, 100);
+        let mut f = found(t0);
+        for us in 1..=10u64 {
+            f.record(Some(("l".into(), Duration::from_micros(us))), t0);
+        }
+        // Of ten, rank 10 (9.9 up): 10.
+        assert_eq!(f.status(t0).rtt_p99_us, 10);
     }
 }

@@ -248,6 +248,7 @@ pub fn main() -> ExitCode {
         while !node.stopping() {
             std::thread::sleep(POLL);
             drain(&mut log)?;
+            node.report();
             if let Some(path) = &record {
                 keep_room(&mut log, path, &events).map_err(runtime)?;
             }

@@ -4,7 +4,7 @@
 use crate::{LIVE_SECTIONS, MotorSpec};
 use serde::{Deserialize, Serialize};
 use somnav_node::live::{Applied, Change, ChangeSpec, Live, flatten};
-use somnav_node::payload::{ActionMsg, Flag, WheelCommand};
+use somnav_node::payload::{ActionMsg, Flag, WheelCommand, stamp_now};
 use somnav_node::{Context, Events, ProcessError, Role, Task};
 use std::time::{Duration, Instant};
 
@@ -86,6 +86,7 @@ impl Motor {
     fn stop(&mut self) -> Option<WheelCommand> {
         let last = self.last.filter(|c| !c.stop.is_yes())?;
         let stop = WheelCommand {
+            stamp_ns: stamp_now(),
             stop: Flag::YES,
             left: 0.0,
             right: 0.0,
@@ -166,6 +167,7 @@ impl Task for Motor {
         let w = self.spec.wheels(a.action());
         let cmd = WheelCommand {
             step: a.step,
+            stamp_ns: stamp_now(),
             body: a.body,
             action: a.action,
             stop: Flag::NO,

@@ -316,6 +316,7 @@ pub fn main() -> ExitCode {
         while !node.stopping() {
             std::thread::sleep(POLL);
             drain_all(&mut taps)?;
+            node.report();
             if let Some((step, text)) = no_room(&dir, &taps) {
                 events.warn(step, &text);
                 // Its own last event too, and nothing else: the files end at `step`.

@@ -437,6 +437,7 @@ mod tests {
     fn cmd(step: u64, action: u32, body: BodyTag) -> WheelCommand {
         WheelCommand {
             step,
+            stamp_ns: 0,
             body,
             action,
             stop: Flag::NO,

@@ -271,6 +271,7 @@ mod tests {
     fn cmd(step: u64, action: u32) -> WheelCommand {
         WheelCommand {
             step,
+            stamp_ns: 0,
             body: BodyTag::SIM,
             action,
             stop: Flag::NO,

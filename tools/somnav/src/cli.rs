@@ -95,6 +95,45 @@ pub enum Command {
         #[arg(long)]
         graph: Option<String>,
     },
+    /// Watch a running graph: every process's CPU, memory, step and hop times, every topic's
+    /// rate, backlog and misses, the links between hosts and the learning curves, refreshed
+    /// 4 times a second; keys s (swap), f (freeze), p (set), q (quit), Q (stop the graph).
+    Top {
+        /// The graph (default: the only one running).
+        #[arg(long)]
+        graph: Option<String>,
+        /// Print one snapshot and exit (for scripts and CI).
+        #[arg(long)]
+        once: bool,
+        /// With --once: the snapshot as JSON.
+        #[arg(long, requires = "once")]
+        json: bool,
+    },
+    /// Print each message of a topic, decoded, one line each (`somnav echo sensor_frame`).
+    Echo {
+        /// The topic (`sensor_frame`, `percept`, `action`, `wheel_command`, `event`, ...).
+        topic: String,
+        /// The graph (default: the only one running).
+        #[arg(long)]
+        graph: Option<String>,
+        /// JSON lines, one object per message.
+        #[arg(long)]
+        json: bool,
+        /// Print one message in N.
+        #[arg(long, value_name = "N", default_value_t = 1)]
+        every: u64,
+    },
+    /// Print a topic's rate each second, and the gaps in its step numbers.
+    Hz {
+        /// The topic.
+        topic: String,
+        /// The graph (default: the only one running).
+        #[arg(long)]
+        graph: Option<String>,
+        /// Stop after this many seconds, with a summary (default: at Ctrl-C).
+        #[arg(long, value_name = "S")]
+        seconds: Option<f64>,
+    },
     /// Look into a raw recording (`somnav run --raw DIR`).
     Raw {
         #[command(subcommand)]

@@ -29,15 +29,17 @@ pub(crate) fn the_graph(graph: Option<String>) -> anyhow::Result<String> {
 /// and prints its answer; an error if it refused or did not answer.
 pub fn swap(body: BodyKind, graph: Option<String>) -> anyhow::Result<()> {
     let graph = the_graph(graph)?;
-    let node = Node::open(
-        &graph,
-        &format!("swap-{}", std::process::id()),
-        Role::Client,
-    )?;
-    let reply = swap::request(&node, body.tag(), Duration::from_secs(10))?;
-    println!("graph {graph}: {}", reply.text());
-    anyhow::ensure!(reply.done.is_yes(), "the launcher did not swap (see above)");
+    let (done, text) = ask_swap(body, &graph)?;
+    println!("graph {graph}: {text}");
+    anyhow::ensure!(done, "the launcher did not swap (see above)");
     Ok(())
+}
+
+/// Asks the launcher of `graph` to swap to `body`: whether it did, and its answer.
+pub fn ask_swap(body: BodyKind, graph: &str) -> anyhow::Result<(bool, String)> {
+    let node = Node::open(graph, &format!("swap-{}", std::process::id()), Role::Client)?;
+    let reply = swap::request(&node, body.tag(), Duration::from_secs(10))?;
+    Ok((reply.done.is_yes(), reply.text().to_string()))
 }
 
 /// Prints the status of the running graphs (or of `only`); `Ok(false)` if none answered.

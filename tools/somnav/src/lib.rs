@@ -21,6 +21,7 @@ pub mod hosts;
 pub mod keys;
 pub mod launch;
 pub mod live_client;
+pub mod monitor;
 pub mod node_output;
 pub mod placement;
 pub mod plan;

@@ -74,14 +74,41 @@ impl Asker {
     }
 }
 
-/// The id of this client's ask.
+/// A new id for an ask of this client: its pid, and a count begun at the clock's
+/// milliseconds, so neither a second ask of one monitor nor a later process that gets the
+/// same pid reuses one (the launcher orders the change under the ask's id).
 fn ask_id() -> u64 {
-    u64::from(std::process::id()) << 32 | 1
+    use std::sync::atomic::{AtomicU32, Ordering};
+    static NEXT: AtomicU32 = AtomicU32::new(0);
+    let n = NEXT.fetch_add(1, Ordering::Relaxed);
+    let ms = (somnav_node::payload::stamp_now() / 1_000_000) as u32;
+    u64::from(std::process::id()) << 32 | u64::from(ms.wrapping_add(n))
 }
 
 /// Asks the launcher to change `key` to `value` (as the config writes it) from step `at`
 /// (default: the next step every owner can make); prints its answer; an error if refused.
 pub fn set(key: &str, value: &str, at: Option<u64>, graph: Option<String>) -> anyhow::Result<()> {
+    let (graph, answer) = ask_set(key, value, at, graph)?;
+    println!("graph {graph}: {key} = {value}: {}", answer.text());
+    anyhow::ensure!(answer.done.is_yes(), "the change was refused (see above)");
+    Ok(())
+}
+
+/// The change of [`set`], answered in a line (`applied from step N`, `queued: …`); an error
+/// with the reason if refused (the monitor's `f` and `p` keys).
+pub fn change(key: &str, value: &str, graph: &str) -> anyhow::Result<String> {
+    let (_, answer) = ask_set(key, value, None, Some(graph.to_string()))?;
+    anyhow::ensure!(answer.done.is_yes(), "{}", answer.text());
+    Ok(answer.text().to_string())
+}
+
+/// Asks for the change and takes the launcher's answer.
+fn ask_set(
+    key: &str,
+    value: &str,
+    at: Option<u64>,
+    graph: Option<String>,
+) -> anyhow::Result<(String, LiveChange)> {
     let a = Asker::open(graph, "changed")?;
     let json = serde_json::to_value(config_value(value))?;
     let mut ask = LiveChange::new(LiveKind::SET, ask_id(), "somnav set", "");
@@ -96,13 +123,35 @@ pub fn set(key: &str, value: &str, at: Option<u64>, graph: Option<String>) -> an
         anyhow::bail!("--at 0: steps count from 1");
     }
     let (_, answer) = a.ask(ask)?;
-    println!("graph {}: {key} = {value}: {}", a.graph, answer.text());
-    anyhow::ensure!(answer.done.is_yes(), "the change was refused (see above)");
-    Ok(())
+    Ok((a.graph, answer))
+}
+
+/// The value of the live key `key` now, as the config writes it (the monitor's `f` key).
+pub fn value_of(key: &str, graph: &str) -> anyhow::Result<String> {
+    let (_, values) = ask_get(Some(key), Some(graph.to_string()))?;
+    values
+        .iter()
+        .find(|v| v.key() == key)
+        .map(|v| v.value().to_string())
+        .ok_or_else(|| anyhow::anyhow!("graph '{graph}' has no live key {key}"))
 }
 
 /// Lists the live keys under `key` (every one without it) with their values and origins.
 pub fn get(key: Option<&str>, graph: Option<String>) -> anyhow::Result<()> {
+    let (answer, values) = ask_get(key, graph)?;
+    println!("graph {} at step {}:", answer.0, answer.1);
+    let width = values.iter().map(|v| v.key().len()).max().unwrap_or(0);
+    for v in &values {
+        println!("  {:<width$}  {:<24}  {}", v.key(), v.value(), v.text());
+    }
+    Ok(())
+}
+
+/// The live keys under `key` with their values: ((graph, step of the answer), values).
+fn ask_get(
+    key: Option<&str>,
+    graph: Option<String>,
+) -> anyhow::Result<((String, u64), Vec<LiveChange>)> {
     let a = Asker::open(graph, "asked")?;
     let mut ask = LiveChange::new(LiveKind::GET, ask_id(), "somnav get", "");
     ask.set_change(key.unwrap_or(""), "");
@@ -115,10 +164,5 @@ pub fn get(key: Option<&str>, graph: Option<String>) -> anyhow::Result<()> {
         values.len(),
         answer.count
     );
-    println!("graph {} at step {}:", a.graph, answer.step);
-    let width = values.iter().map(|v| v.key().len()).max().unwrap_or(0);
-    for v in &values {
-        println!("  {:<width$}  {:<24}  {}", v.key(), v.value(), v.text());
-    }
-    Ok(())
+    Ok(((a.graph, answer.step), values))
 }

@@ -3,7 +3,7 @@
 use clap::Parser;
 use somnav::cli::{Cli, Command};
 use somnav::commands::{self, GraphFormat};
-use somnav::{client, live_client, start};
+use somnav::{client, live_client, monitor, start};
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
@@ -34,6 +34,22 @@ fn main() -> ExitCode {
         Command::Get { key, graph } => {
             live_client::get(key.as_deref(), graph).map_or_else(failed, |()| ExitCode::SUCCESS)
         }
+        Command::Top { graph, once, json } => {
+            monitor::top(graph, once, json).map_or_else(failed, |()| ExitCode::SUCCESS)
+        }
+        Command::Echo {
+            topic,
+            graph,
+            json,
+            every,
+        } => monitor::tap(graph, &topic, monitor::echo::Tap::Echo { json, every })
+            .map_or_else(failed, |()| ExitCode::SUCCESS),
+        Command::Hz {
+            topic,
+            graph,
+            seconds,
+        } => monitor::tap(graph, &topic, monitor::echo::Tap::Hz { seconds })
+            .map_or_else(failed, |()| ExitCode::SUCCESS),
         Command::Check { config } => commands::check(&config),
         Command::Graph {
             config,

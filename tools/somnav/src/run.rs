@@ -19,7 +19,7 @@ use live_desk::LiveDesk;
 pub use shutdown::final_checkpoints;
 use shutdown::{close_viewer, shut_down};
 use somnav_node::Role;
-use somnav_node::payload::{ActionMsg, GraphStatus, LoggerStats, MAX_PROCS, Payload};
+use somnav_node::payload::{ActionMsg, GraphStatus, LoggerStats, MAX_PROCS, Payload, ProcStatus};
 use somnav_node::swap::SwapServer;
 use somnav_node::{Events, Inbox, Node, Outbox};
 use std::io::Write;
@@ -377,6 +377,7 @@ impl<'a> Running<'a> {
     /// did.
     fn round(&mut self) -> anyhow::Result<Option<Option<String>>> {
         let (args, cfg) = (self.args, self.cfg);
+        self.node.report();
         if self.log.drain(&self.actions, Duration::from_millis(20))?
             && let Some(d) = self.stall.progress(Instant::now())
         {

@@ -9,7 +9,7 @@ pub const MAX_PROCS: usize = 8;
 
 /// One process of the graph, as the launcher sees it.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("somnav::ProcStatus@7")]
+#[type_name("somnav::ProcStatus@8")]
 #[repr(C)]
 pub struct ProcStatus {
     /// Role name, NUL-padded UTF-8 (`sim`, `q-learner`, ...).
@@ -20,9 +20,35 @@ pub struct ProcStatus {
     pub restarts: u32,
     /// Whether it runs.
     pub alive: Flag,
+    /// Where it is: [`ProcStatus::UP`], [`ProcStatus::RESTARTING`] or [`ProcStatus::GONE`].
+    pub state: u32,
+    /// For one restarting: in how many milliseconds it starts again.
+    pub restart_in_ms: u32,
 }
 
 impl ProcStatus {
+    /// It runs.
+    pub const UP: u32 = 0;
+    /// It exited and starts again after its backoff.
+    pub const RESTARTING: u32 = 1;
+    /// It ended for good (its policy said so) without ending the run.
+    pub const GONE: u32 = 2;
+
+    /// Its state as a word for a table: `up`, `restarting in 0.4 s`, `gone`.
+    pub fn state_text(&self) -> String {
+        match self.state {
+            ProcStatus::UP if self.alive.is_yes() => "up".into(),
+            ProcStatus::RESTARTING => {
+                format!(
+                    "restarting in {:.1} s",
+                    f64::from(self.restart_in_ms) / 1000.0
+                )
+            }
+            ProcStatus::GONE => "gone".into(),
+            _ => "down".into(),
+        }
+    }
+
     /// The role name.
     pub fn name(&self) -> &str {
         text_of(&self.name)
@@ -37,7 +63,7 @@ impl ProcStatus {
 /// The running graph as the launcher publishes it twice a second and once as the run ends,
 /// for `somnav status` and the raw recording.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("somnav::GraphStatus@7")]
+#[type_name("somnav::GraphStatus@8")]
 #[repr(C)]
 pub struct GraphStatus {
     /// Launcher's pid.
@@ -67,6 +93,10 @@ pub struct GraphStatus {
     /// The host this launcher runs the graph's part of (`[hosts.<name>]`), NUL-padded UTF-8;
     /// empty on a graph on one host. Tells the launchers of one graph apart in `somnav status`.
     pub host: [u8; 16],
+    /// The temperature T of the newest decision (eq. 4).
+    pub temperature: f32,
+    /// Share of "straight ahead" among the last 100 decisions.
+    pub forward_100: f32,
 }
 
 impl GraphStatus {
@@ -88,7 +118,7 @@ impl Payload for GraphStatus {
 /// The link from one host of a graph to another, as that host's bridge sees it, published
 /// once a second (and at each change) for `somnav status` and the launcher.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("somnav::LinkStatus@7")]
+#[type_name("somnav::LinkStatus@8")]
 #[repr(C)]
 pub struct LinkStatus {
     /// The bridge's host, NUL-padded UTF-8.
@@ -107,6 +137,8 @@ pub struct LinkStatus {
     pub probes: u64,
     /// Milliseconds since the link last changed state (up or down).
     pub since_ms: u64,
+    /// 99th percentile of the last 64 round trips, microseconds.
+    pub rtt_p99_us: u32,
 }
 
 impl LinkStatus {
@@ -161,7 +193,7 @@ pub const EVENT_TEXT: usize = 240;
 /// A line of the graph's event log: starts, restarts, swaps, faults, checkpoints. Any process
 /// may publish one; the logger records them as a text log on the step timeline.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::Event@7")]
+#[type_name("somnav::Event@8")]
 #[repr(C)]
 pub struct Event {
     /// The step it happened at (as far as the sender knows).
@@ -265,7 +297,7 @@ impl Event {
 
 /// `somnav swap` to the launcher of a running graph: replace the body with another.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
-#[type_name("somnav::SwapRequest@7")]
+#[type_name("somnav::SwapRequest@8")]
 #[repr(C)]
 pub struct SwapRequest {
     /// The body wanted.
@@ -284,7 +316,7 @@ pub const REPLY_TEXT: usize = 200;
 
 /// The launcher's answer to a [`SwapRequest`]: swapped at a step, or refused and why.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
-#[type_name("somnav::SwapReply@7")]
+#[type_name("somnav::SwapReply@8")]
 #[repr(C)]
 pub struct SwapReply {
     /// The first step of the new body (done), or the step the graph was at (refused).
@@ -337,7 +369,7 @@ impl SwapReply {
 /// the host that does: the link between hosts carries publish-subscribe, not
 /// request-response, so the asking launcher holds its client's request and relays it.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::SwapOrder@7")]
+#[type_name("somnav::SwapOrder@8")]
 #[repr(C)]
 pub struct SwapOrder {
     /// Unique in the run (the asking launcher's pid and count): its answer names it.
@@ -372,7 +404,7 @@ impl Payload for SwapOrder {
 
 /// The answer of the launcher that runs the body to a [`SwapOrder`].
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::SwapAnswer@7")]
+#[type_name("somnav::SwapAnswer@8")]
 #[repr(C)]
 pub struct SwapAnswer {
     /// The order's id.
@@ -387,7 +419,7 @@ impl Payload for SwapAnswer {
 
 /// What the logger has recorded so far, published for the launcher's status.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("somnav::LoggerStats@7")]
+#[type_name("somnav::LoggerStats@8")]
 #[repr(C)]
 pub struct LoggerStats {
     /// Steps whose frame is recorded.
@@ -409,7 +441,7 @@ impl Payload for LoggerStats {
 /// takes them (`[teleop] enabled = true`): the Q-learner executes it instead of its own
 /// choice while it is fresh, and learns from it off-policy as from a logged action.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::Teleop@7")]
+#[type_name("somnav::Teleop@8")]
 #[repr(C)]
 pub struct Teleop {
     /// The operator's count of its commands, from 0.

@@ -140,6 +140,11 @@ impl Described for ProcStatus {
         "ProcStatus".into()
     }
 }
+impl Described for PortStats {
+    fn describe() -> String {
+        "PortStats".into()
+    }
+}
 impl Described for SwapRequest {
     fn describe() -> String {
         "SwapRequest".into()
@@ -168,6 +173,7 @@ pub fn layouts() -> Vec<Layout> {
         layout!(Change { kind, id, parents }),
         layout!(Percept {
             step,
+            stamp_ns,
             body,
             collided,
             winner,
@@ -196,6 +202,7 @@ pub fn layouts() -> Vec<Layout> {
         .of::<ActionMsg>(),
         layout!(WheelCommand {
             step,
+            stamp_ns,
             body,
             action,
             stop,
@@ -228,7 +235,9 @@ pub fn layouts() -> Vec<Layout> {
             name,
             pid,
             restarts,
-            alive
+            alive,
+            state,
+            restart_in_ms
         }),
         layout!(GraphStatus {
             launcher_pid,
@@ -243,7 +252,9 @@ pub fn layouts() -> Vec<Layout> {
             logger_gaps,
             procs,
             map_size,
-            host
+            host,
+            temperature,
+            forward_100
         })
         .of::<GraphStatus>(),
         layout!(LinkStatus {
@@ -254,7 +265,8 @@ pub fn layouts() -> Vec<Layout> {
             rtt_us,
             rtt_median_us,
             probes,
-            since_ms
+            since_ms,
+            rtt_p99_us
         })
         .of::<LinkStatus>(),
         layout!(LoggerStats {
@@ -301,6 +313,38 @@ pub fn layouts() -> Vec<Layout> {
             text
         })
         .of::<LiveChange>(),
+        layout!(PortStats {
+            topic,
+            writes,
+            buffer,
+            count,
+            missed,
+            deepest,
+            readers
+        }),
+        layout!(ProcStats {
+            number,
+            step,
+            uptime_ms,
+            cpu_ns,
+            rss_kib,
+            hops,
+            pid,
+            cpu_pct,
+            hop_p50_us,
+            hop_p99_us,
+            run_p50_us,
+            run_p99_us,
+            hops_1s,
+            n_ports,
+            period_p50_us,
+            period_p99_us,
+            host,
+            name,
+            wait,
+            ports
+        })
+        .of::<ProcStats>(),
     ]
 }
 
@@ -478,7 +522,7 @@ mod tests {
         let m = all.iter().find(|l| l.name == "MapSnapshot").unwrap();
         assert_eq!(m.fields[5].ty, "f32[3][512]");
         let p = all.iter().find(|l| l.name == "Percept").unwrap();
-        assert_eq!(p.fields[8].ty, format!("Activation[{MAX_ACTIVE}]"));
+        assert_eq!(p.fields[9].ty, format!("Activation[{MAX_ACTIVE}]"));
     }
 
     #[test]

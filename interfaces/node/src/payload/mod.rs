@@ -8,17 +8,19 @@
 pub mod control;
 pub mod layout;
 pub mod live;
+pub mod stats;
 pub mod step;
 
 pub use control::*;
 pub use live::*;
+pub use stats::*;
 pub use step::*;
 
 use iceoryx2::prelude::ZeroCopySend;
 use std::fmt::Debug;
 
 /// Bump on any change to a payload; it is part of each payload's iceoryx2 type name.
-pub const LAYOUT_VERSION: u32 = 7;
+pub const LAYOUT_VERSION: u32 = 8;
 
 /// Default largest buffer a subscriber may ask for; small messages that a logger must not
 /// miss (frames, actions: one a step) allow more, see [`Payload::MAX_BUFFER`].
@@ -47,6 +49,17 @@ pub trait Payload: ZeroCopySend + Copy + Debug + 'static {
     fn step(&self) -> Option<u64> {
         None
     }
+
+    /// When its writer sent it ([`stamp_now`], ns since the epoch), for a message of the
+    /// step's ring: the serve loop of its reader measures the hop into itself from it.
+    fn stamp(&self) -> Option<u64> {
+        None
+    }
+
+    /// Stamps a message of the ring as sent at `ns`: the serve loop does it just before it
+    /// sends, so the next hop begins where this one ended. (A frame keeps its body's stamp:
+    /// the time it sensed, or a replayed frame's recorded time.)
+    fn set_stamp(&mut self, _ns: u64) {}
 }
 
 /// The text of a NUL-padded UTF-8 field.
@@ -120,10 +133,16 @@ mod tests {
             8 + 8 + 4 + 4 + 12 + 16 + 12
         );
         assert_eq!(std::mem::size_of::<Activation>(), 8);
+        assert_eq!(std::mem::size_of::<WheelCommand>(), 8 + 8 + 4 * 6);
+        assert_eq!(std::mem::size_of::<PortStats>(), 24 + 4 + 4 + 8 + 8 + 4 + 4);
+        assert_eq!(
+            std::mem::size_of::<ProcStats>(),
+            8 * 6 + 4 * 10 + 16 + 24 + 24 + 56 * MAX_PORTS
+        );
         assert_eq!(
             std::mem::size_of::<Percept>(),
             // + 4: padding to the u64 alignment of `step`.
-            8 + 4 * 7 + 8 * MAX_ACTIVE + 16 * MAX_CHANGES + 4
+            8 + 8 + 4 * 7 + 8 * MAX_ACTIVE + 16 * MAX_CHANGES + 4
         );
     }
 
@@ -148,6 +167,8 @@ mod tests {
                 SwapOrder::type_name(),
                 SwapAnswer::type_name(),
                 LiveChange::type_name(),
+                PortStats::type_name(),
+                ProcStats::type_name(),
             ]
         };
         for n in names {

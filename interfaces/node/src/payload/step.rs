@@ -80,7 +80,7 @@ impl From<bool> for Flag {
 
 /// x(t) from the body, and whether the move that led here collided.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::SensorFrame@7")]
+#[type_name("somnav::SensorFrame@8")]
 #[repr(C)]
 pub struct SensorFrame {
     /// Step number t of this frame (the initial frame is 1).
@@ -107,6 +107,10 @@ impl Payload for SensorFrame {
 
     fn step(&self) -> Option<u64> {
         Some(self.step)
+    }
+
+    fn stamp(&self) -> Option<u64> {
+        Some(self.stamp_ns)
     }
 }
 
@@ -148,7 +152,7 @@ impl SensorFrame {
 
 /// One (neuron, activation y) pair of a percept.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("somnav::Activation@7")]
+#[type_name("somnav::Activation@8")]
 #[repr(C)]
 pub struct Activation {
     /// Neuron id (the index in a fixed map, a stable id in a growing one).
@@ -175,7 +179,7 @@ impl ChangeKind {
 
 /// A [`MapChange`] as laid out in shared memory.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
-#[type_name("somnav::Change@7")]
+#[type_name("somnav::Change@8")]
 #[repr(C)]
 pub struct Change {
     /// Insertion or removal.
@@ -219,11 +223,13 @@ impl Change {
 
 /// What the sensory map made of a frame: the winner and its neighbourhood.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::Percept@7")]
+#[type_name("somnav::Percept@8")]
 #[repr(C)]
 pub struct Percept {
     /// The frame's step number.
     pub step: u64,
+    /// When the sensory map sent it ([`stamp_now`]): less the frame's stamp, its hop.
+    pub stamp_ns: u64,
     /// The body the frame came from.
     pub body: BodyTag,
     /// The frame's collision flag (the previous move's outcome).
@@ -253,6 +259,14 @@ impl Payload for Percept {
     fn step(&self) -> Option<u64> {
         Some(self.step)
     }
+
+    fn stamp(&self) -> Option<u64> {
+        Some(self.stamp_ns)
+    }
+
+    fn set_stamp(&mut self, ns: u64) {
+        self.stamp_ns = ns;
+    }
 }
 
 impl Percept {
@@ -261,6 +275,7 @@ impl Percept {
     pub fn new(frame: &SensorFrame, winner: u32, quantization_error: f32, map_len: u32) -> Self {
         Percept {
             step: frame.step,
+            stamp_ns: stamp_now(),
             body: frame.body,
             collided: frame.collided,
             winner,
@@ -296,7 +311,7 @@ impl Percept {
 
 /// The Motor Map's decision for a percept, and the outcome of the transition it closed.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::ActionMsg@7")]
+#[type_name("somnav::ActionMsg@8")]
 #[repr(C)]
 pub struct ActionMsg {
     /// The percept's step number t.
@@ -333,6 +348,14 @@ impl Payload for ActionMsg {
 
     fn step(&self) -> Option<u64> {
         Some(self.step)
+    }
+
+    fn stamp(&self) -> Option<u64> {
+        Some(self.stamp_ns)
+    }
+
+    fn set_stamp(&mut self, ns: u64) {
+        self.stamp_ns = ns;
     }
 }
 
@@ -399,11 +422,13 @@ impl ActionMsg {
 
 /// The command for the body: the action as wheel speeds for a time.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::WheelCommand@7")]
+#[type_name("somnav::WheelCommand@8")]
 #[repr(C)]
 pub struct WheelCommand {
     /// The action's step number t (a stop from the watchdog repeats the last one).
     pub step: u64,
+    /// When the motor sent it ([`stamp_now`]): less the action's stamp, the motor's hop.
+    pub stamp_ns: u64,
     /// The body the action was chosen for.
     pub body: BodyTag,
     /// `Action::index()`: the simulator executes the move itself, exactly.
@@ -423,6 +448,14 @@ impl Payload for WheelCommand {
 
     fn step(&self) -> Option<u64> {
         Some(self.step)
+    }
+
+    fn stamp(&self) -> Option<u64> {
+        Some(self.stamp_ns)
+    }
+
+    fn set_stamp(&mut self, ns: u64) {
+        self.stamp_ns = ns;
     }
 }
 
@@ -448,7 +481,7 @@ impl MapKindTag {
 /// The sensory map's reference vectors and topology, published periodically for the logger
 /// (the paper's Fig. 3).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::MapSnapshot@7")]
+#[type_name("somnav::MapSnapshot@8")]
 #[repr(C)]
 pub struct MapSnapshot {
     /// The step it was taken at.

@@ -87,6 +87,7 @@ fn a_port_of_another_layout_fails_with_a_clear_error() {
 fn forward(step: u64) -> WheelCommand {
     WheelCommand {
         step,
+        stamp_ns: 0,
         body: BodyTag::SIM,
         action: 2,
         stop: Flag::NO,

@@ -4,7 +4,7 @@
 
 use crate::payload::{
     ActionMsg, Event, GraphStatus, LinkStatus, LiveChange, LoggerStats, MapSnapshot, Payload,
-    Percept, SensorFrame, SwapAnswer, SwapOrder, Teleop, WheelCommand, text_of,
+    Percept, ProcStats, SensorFrame, SwapAnswer, SwapOrder, Teleop, WheelCommand, text_of,
 };
 
 /// A payload as named columns of numbers and text.
@@ -40,6 +40,7 @@ pub fn for_topic<F: ForTopic>(topic: &str, f: F) -> Option<F::Out> {
         GraphStatus::TOPIC => f.run::<GraphStatus>(),
         Teleop::TOPIC => f.run::<Teleop>(),
         LiveChange::TOPIC => f.run::<LiveChange>(),
+        ProcStats::TOPIC => f.run::<ProcStats>(),
         _ => return None,
     })
 }
@@ -84,6 +85,7 @@ impl Columns for Percept {
     fn header() -> Vec<&'static str> {
         vec![
             "step",
+            "stamp_ns",
             "body",
             "collided",
             "winner",
@@ -103,6 +105,7 @@ impl Columns for Percept {
             .join(" ");
         vec![
             s(self.step),
+            s(self.stamp_ns),
             s(self.body.0),
             s(self.collided.0),
             s(self.winner),
@@ -161,6 +164,7 @@ impl Columns for WheelCommand {
     fn header() -> Vec<&'static str> {
         vec![
             "step",
+            "stamp_ns",
             "body",
             "action",
             "stop",
@@ -172,6 +176,7 @@ impl Columns for WheelCommand {
     fn row(&self) -> Vec<String> {
         vec![
             s(self.step),
+            s(self.stamp_ns),
             s(self.body.0),
             s(self.action),
             s(self.stop.0),
@@ -326,6 +331,7 @@ impl Columns for LinkStatus {
             "rtt_median_us",
             "probes",
             "since_ms",
+            "rtt_p99_us",
         ]
     }
     fn row(&self) -> Vec<String> {
@@ -338,6 +344,7 @@ impl Columns for LinkStatus {
             s(self.rtt_median_us),
             s(self.probes),
             s(self.since_ms),
+            s(self.rtt_p99_us),
         ]
     }
 }
@@ -356,6 +363,8 @@ impl Columns for GraphStatus {
             "logger_steps",
             "logger_gaps",
             "map_size",
+            "temperature",
+            "forward_100",
             "procs",
         ]
     }
@@ -363,7 +372,17 @@ impl Columns for GraphStatus {
         let n = (self.n_procs as usize).min(self.procs.len());
         let procs = self.procs[..n]
             .iter()
-            .map(|p| format!("{}:{}:{}:{}", p.name(), p.pid, p.restarts, p.alive.0))
+            .map(|p| {
+                format!(
+                    "{}:{}:{}:{}:{}:{}",
+                    p.name(),
+                    p.pid,
+                    p.restarts,
+                    p.alive.0,
+                    p.state,
+                    p.restart_in_ms
+                )
+            })
             .collect::<Vec<_>>()
             .join(" ");
         vec![
@@ -378,7 +397,76 @@ impl Columns for GraphStatus {
             s(self.logger_steps),
             s(self.logger_gaps),
             s(self.map_size),
+            s(self.temperature),
+            s(self.forward_100),
             procs,
+        ]
+    }
+}
+
+impl Columns for ProcStats {
+    fn header() -> Vec<&'static str> {
+        vec![
+            "number",
+            "host",
+            "name",
+            "pid",
+            "step",
+            "uptime_ms",
+            "cpu_ns",
+            "cpu_pct",
+            "rss_kib",
+            "wait",
+            "hops",
+            "hops_1s",
+            "hop_p50_us",
+            "hop_p99_us",
+            "run_p50_us",
+            "run_p99_us",
+            "period_p50_us",
+            "period_p99_us",
+            "ports",
+        ]
+    }
+    /// Each port as `topic:in|out:count:missed:deepest:buffer:readers`.
+    fn row(&self) -> Vec<String> {
+        let ports = self
+            .ports()
+            .iter()
+            .map(|p| {
+                let way = if p.writes.is_yes() { "out" } else { "in" };
+                format!(
+                    "{}:{way}:{}:{}:{}:{}:{}",
+                    p.topic(),
+                    p.count,
+                    p.missed,
+                    p.deepest,
+                    p.buffer,
+                    p.readers
+                )
+            })
+            .collect::<Vec<_>>()
+            .join(" ");
+        vec![
+            s(self.number),
+            s(self.host()),
+            s(self.name()),
+            s(self.pid),
+            s(self.step),
+            s(self.uptime_ms),
+            s(self.cpu_ns),
+            s(self.cpu_pct),
+            s(self.rss_kib),
+            s(self.wait()),
+            s(self.hops),
+            s(self.hops_1s),
+            s(self.hop_p50_us),
+            s(self.hop_p99_us),
+            s(self.run_p50_us),
+            s(self.run_p99_us),
+            s(self.period_p50_us),
+            s(self.period_p99_us),
+            ports,
         ]
     }
 }
@@ -423,10 +511,14 @@ mod tests {
             "3,9,1,1,0.5,1,0.25,1,2,3,4,5,6,7,8,10,20.5,-1.5"
         );
         let mut p = Percept::new(&f, 4, 0.125, 12);
+        p.stamp_ns = 11;
         p.push_activation(4, 1.0);
         p.push_activation(7, 0.5);
         p.changes[0] = somnav_interfaces::MapChange::Removed { id: 2 }.into();
         p.n_changes = 1;
-        assert_eq!(p.row().join(","), "3,1,1,4,0.125,12,2,1,4:1 7:0.5,2:2:0:0");
+        assert_eq!(
+            p.row().join(","),
+            "3,11,1,1,4,0.125,12,2,1,4:1 7:0.5,2:2:0:0"
+        );
     }
 }

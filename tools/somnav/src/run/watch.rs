@@ -46,8 +46,11 @@ pub(super) fn status(
         logger_steps: logged.steps,
         logger_gaps: logged.gaps,
         map_size: log.map_size,
+        temperature: log.temperature,
+        forward_100: m.forward_frac_100 as f32,
         ..GraphStatus::default()
     };
+    let now = Instant::now();
     if let Some(p) = &args.part {
         st.set_host(&p.name);
     }
@@ -56,6 +59,14 @@ pub(super) fn status(
         p.pid = s.pid();
         p.restarts = s.supervisor.total;
         p.alive = s.alive().into();
+        (p.state, p.restart_in_ms) = match s.state {
+            State::Up(_) => (ProcStatus::UP, 0),
+            State::RestartAt(t) => (
+                ProcStatus::RESTARTING,
+                t.saturating_duration_since(now).as_millis() as u32,
+            ),
+            State::Gone => (ProcStatus::GONE, 0),
+        };
     }
     // The bridge is one more process of this host's part.
     if let Some(b) = bridge

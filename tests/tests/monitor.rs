@@ -1,0 +1,309 @@
+//! Seeing into a running graph (issue 32): `somnav top --once --json` on a lockstep run (every
+//! process's CPU, memory and hops, the hops adding up to the step time, the topics' rates),
+//! `somnav echo` and `somnav hz`; and `somnav top` itself in a real terminal (tmux) on a
+//! realtime graph on the emulated Khepera: a killed learner restarting, a swap, and `q`.
+
+use somnav_tests::{
+    Launched, RUN_LIMIT, Robot, config_with, graph_name, khepera_config, pids_of, scratch, signal,
+    somnav, somnav_with_python, start_robot, wait_for_step,
+};
+use std::path::Path;
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+/// `somnav run cfg` as `graph` into `dir` with `args`, running (the Python venv on PATH, for
+/// a `[[node]]`).
+fn launch(cfg: &Path, graph: &str, dir: &Path, args: &[&str]) -> Launched {
+    let mut c = somnav_with_python();
+    c.arg("run")
+        .arg(cfg)
+        .args(["--graph", graph, "--no-record"])
+        .arg("--out")
+        .arg(dir)
+        .arg("--state-dir")
+        .arg(dir.join("state"))
+        .args(args);
+    Launched::start(&mut c)
+}
+
+/// `somnav ARGS` on `graph`: whether it succeeded, and its stdout (stderr after it).
+fn somnav_on(graph: &str, args: &[&str]) -> (bool, String) {
+    let out = somnav()
+        .args(args)
+        .args(["--graph", graph])
+        .output()
+        .unwrap();
+    let mut text = String::from_utf8_lossy(&out.stdout).into_owned();
+    text.push_str(&String::from_utf8_lossy(&out.stderr));
+    (out.status.success(), text)
+}
+
+/// The process `name` of a `top --once --json` snapshot.
+fn process<'a>(snap: &'a serde_json::Value, name: &str) -> &'a serde_json::Value {
+    snap["snapshot"]["processes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|p| p["name"] == name)
+        .unwrap_or_else(|| panic!("no process {name} in {snap:#}"))
+}
+
+#[test]
+fn top_once_echo_and_hz_see_a_lockstep_run_and_the_hops_add_up_to_its_step_time() {
+    let dir = scratch("monitor-lockstep");
+    let graph = graph_name("monlock");
+    // A Python node beside the ring, reading the frames in a loop of its own.
+    let cfg = config_with(
+        &dir,
+        "mode = \"lockstep\"",
+        "[[node]]\nname = \"reader\"\ncommand = [\"python3\", \"tests/frame_reader.py\"]\n\
+         reads = [\"sensor_frame\"]\n",
+    );
+    let child = launch(&cfg, &graph, &dir, &["--steps", "100000000", "--seed", "3"]);
+    // A second and a half of steps, so every report covers a whole second of them.
+    wait_for_step(&graph, 2000);
+    std::thread::sleep(Duration::from_millis(1500));
+    let (ok, said) = somnav_on(&graph, &["top", "--once", "--json"]);
+    assert!(ok, "{said}");
+    let snap: serde_json::Value = serde_json::from_str(&said).unwrap();
+    let ring = ["sim", "sensory-map", "q-learner", "motor"];
+    for name in ring.iter().chain(&["launcher", "reader"]) {
+        let p = process(&snap, name);
+        assert_eq!(p["state"], "up", "{p:#}");
+        assert!(p["cpu_pct"].as_f64().is_some_and(|c| c >= 0.0), "{p:#}");
+        assert!(p["rss_kib"].as_u64().is_some_and(|k| k > 1000), "{p:#}");
+        assert!(p["pid"].as_u64().is_some_and(|pid| pid > 0), "{p:#}");
+    }
+    // Each process of the ring says how it waits and how long the step spends in it; the
+    // medians add up to the step time (the median time between two frames) within 20 %.
+    let mut sum = 0.0;
+    for name in ring {
+        let p = process(&snap, name);
+        assert!(p["wait"].as_str().is_some_and(|w| !w.is_empty()), "{p:#}");
+        let hop = &p["hop"];
+        assert!(hop["count_1s"].as_u64().is_some_and(|n| n > 100), "{p:#}");
+        let p50 = hop["p50_us"].as_f64().unwrap();
+        assert!(p50 > 0.0 && hop["p99_us"].as_f64().unwrap() >= p50, "{p:#}");
+        sum += p50;
+    }
+    let host = &snap["snapshot"]["hosts"][0];
+    let step = host["step_time_us"].as_f64().unwrap();
+    assert!(
+        (sum - step).abs() <= 0.2 * step,
+        "hops {sum} µs, step {step} µs: {snap:#}"
+    );
+    // The frames' topic: written by the body, read by the map and the Python node, at the
+    // graph's rate.
+    let topics = snap["snapshot"]["topics"].as_array().unwrap();
+    let frames = topics
+        .iter()
+        .find(|t| t["topic"] == "sensor_frame")
+        .unwrap();
+    assert_eq!(frames["writers"], serde_json::json!(["sim"]), "{frames:#}");
+    assert_eq!(
+        frames["readers"],
+        serde_json::json!(["reader", "sensory-map"]),
+        "{frames:#}"
+    );
+    let rate = frames["msgs_per_s"].as_f64().unwrap();
+    assert!(rate > 100.0, "{frames:#}");
+    // Steps a reader missed are counted (the Python node may fall behind on a busy machine).
+    assert!(frames["missed"].is_u64(), "{frames:#}");
+    // Three frames, decoded, then `head` closes the pipe and echo ends.
+    let out = Command::new("sh")
+        .arg("-c")
+        .arg(format!(
+            "{:?} echo sensor_frame --json --graph {graph} | head -3",
+            somnav_tests::bin_dir().join("somnav")
+        ))
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    let frames: Vec<serde_json::Value> = text
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("{e}: {l}")))
+        .collect();
+    assert_eq!(frames.len(), 3, "{text}");
+    for f in &frames {
+        for field in [
+            "step",
+            "stamp_ns",
+            "range_left",
+            "range_front",
+            "range_right",
+            "x_cm",
+        ] {
+            assert!(f[field].is_number(), "{field}: {f}");
+        }
+    }
+    assert!(
+        frames[0]["step"].as_u64() < frames[2]["step"].as_u64(),
+        "{text}"
+    );
+    // A topic none has: the topics it has, named.
+    let (ok, said) = somnav_on(&graph, &["echo", "frames"]);
+    assert!(
+        !ok && said.contains("no topic 'frames'") && said.contains("sensor_frame"),
+        "{said}"
+    );
+    signal(child.id() as i32, libc::SIGINT);
+    let (status, err) = child.wait_within(RUN_LIMIT);
+    assert!(status.success(), "{status}: {err}");
+}
+
+/// A tmux session running one program in a terminal of 160 × 50, killed when dropped.
+struct Tmux(String);
+
+impl Tmux {
+    fn start(name: &str, cmd: &str) -> Tmux {
+        let ok = Command::new("tmux")
+            .args([
+                "new-session",
+                "-d",
+                "-s",
+                name,
+                "-x",
+                "160",
+                "-y",
+                "50",
+                cmd,
+            ])
+            .status()
+            .unwrap()
+            .success();
+        assert!(ok, "tmux new-session {cmd}");
+        Tmux(name.to_string())
+    }
+
+    /// What the terminal shows now.
+    fn screen(&self) -> String {
+        let out = Command::new("tmux")
+            .args(["capture-pane", "-p", "-t", &self.0])
+            .output()
+            .unwrap();
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    }
+
+    fn keys(&self, keys: &str) {
+        Command::new("tmux")
+            .args(["send-keys", "-t", &self.0, keys])
+            .status()
+            .unwrap();
+    }
+
+    /// Waits until the screen passes `test` (at most 60 s); the screen then.
+    fn until(&self, what: &str, test: impl Fn(&str) -> bool) -> String {
+        let t0 = Instant::now();
+        loop {
+            let s = self.screen();
+            if test(&s) {
+                return s;
+            }
+            assert!(t0.elapsed() < Duration::from_secs(60), "never {what}:\n{s}");
+            std::thread::sleep(Duration::from_millis(100));
+        }
+    }
+
+    /// Whether the session still runs.
+    fn alive(&self) -> bool {
+        Command::new("tmux")
+            .args(["has-session", "-t", &self.0])
+            .stderr(std::process::Stdio::null())
+            .status()
+            .unwrap()
+            .success()
+    }
+}
+
+impl Drop for Tmux {
+    fn drop(&mut self) {
+        let _ = Command::new("tmux")
+            .args(["kill-session", "-t", &self.0])
+            .stderr(std::process::Stdio::null())
+            .status();
+    }
+}
+
+/// The line of process `name` on the screen.
+fn row<'a>(screen: &'a str, name: &str) -> Option<&'a str> {
+    screen
+        .lines()
+        .find(|l| l.split_whitespace().any(|w| w == name))
+}
+
+#[test]
+fn top_in_a_terminal_shows_a_restart_swaps_the_body_and_quits_leaving_the_graph_running() {
+    let dir = scratch("monitor-tui");
+    let graph = graph_name("montui");
+    let tty = dir.join("tty");
+    let mut emu = start_robot(
+        Robot::Emulator,
+        &["--link", tty.to_str().unwrap(), "--speedup", "20"],
+    );
+    // 20 steps a second; the Q-learner waits 2 s before it restarts, so the screen (4 Hz)
+    // shows it restarting.
+    let cfg = khepera_config(&dir, &tty);
+    let text = std::fs::read_to_string(&cfg).unwrap();
+    let text = text.replace("rate_hz = 500.0", "rate_hz = 20.0")
+        + "\n[processes.q-learner]\nbackoff_ms = 2000\n";
+    std::fs::write(&cfg, text).unwrap();
+    let child = launch(&cfg, &graph, &dir, &["--steps", "100000"]);
+    wait_for_step(&graph, 20);
+    // `hz` on the decisions: 20 a second.
+    let (ok, said) = somnav_on(&graph, &["hz", "action", "--seconds", "3"]);
+    assert!(ok, "{said}");
+    let rate: f64 = said
+        .lines()
+        .last()
+        .and_then(|l| l.split_whitespace().nth(1))
+        .and_then(|r| r.parse().ok())
+        .unwrap_or_else(|| panic!("no rate in {said}"));
+    assert!((rate - 20.0).abs() <= 1.0, "{said}");
+    let top = Tmux::start(
+        &graph,
+        &format!(
+            "{:?} top --graph {graph}",
+            somnav_tests::bin_dir().join("somnav")
+        ),
+    );
+    // Every process with a CPU figure, the ring's with their hops.
+    let screen = top.until("every process with its figures", |s| {
+        ["khepera", "sensory-map", "q-learner", "motor"]
+            .iter()
+            .all(|n| row(s, n).is_some_and(|r| r.contains(" up ") && r.matches('/').count() >= 2))
+            && row(s, "launcher").is_some_and(|r| r.contains(" up "))
+    });
+    eprintln!("{screen}");
+    let q = pids_of(&graph, Some("q-learner"));
+    assert_eq!(q.len(), 1, "{q:?}");
+    signal(q[0], libc::SIGKILL);
+    top.until("the q-learner restarting", |s| {
+        row(s, "q-learner").is_some_and(|r| r.contains("restarting in"))
+    });
+    top.until("the q-learner up again, restarted once", |s| {
+        row(s, "q-learner").is_some_and(|r| {
+            let w: Vec<&str> = r.split_whitespace().collect();
+            w.windows(2).any(|p| p == ["up", "1"])
+        })
+    });
+    // `s`: the body becomes the simulator.
+    top.keys("s");
+    let screen = top.until("the simulator in the body's place", |s| {
+        row(s, "sim").is_some_and(|r| r.contains(" up ")) && row(s, "khepera").is_none()
+    });
+    eprintln!("{screen}");
+    // `q`: the monitor ends, the graph runs on.
+    top.keys("q");
+    let t0 = Instant::now();
+    while top.alive() && t0.elapsed() < Duration::from_secs(10) {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    assert!(!top.alive(), "top did not quit on q");
+    let (ok, said) = somnav_on(&graph, &["status"]);
+    assert!(ok && said.contains("sim"), "{said}");
+    signal(child.id() as i32, libc::SIGINT);
+    let (status, err) = child.wait_within(RUN_LIMIT);
+    emu.child.kill().unwrap();
+    emu.child.wait().unwrap();
+    assert!(status.success(), "{status}: {err}");
+}
