@@ -414,6 +414,48 @@ fn a_change_asked_on_either_host_reaches_the_process_that_owns_its_key_on_the_ot
     let bad = ["set", "q_learner.gamma", "3", "--graph", graph.as_str()];
     let (ok, said) = somnav_on(&dir, "robot", &bad);
     assert!(!ok && said.contains("q_learner.gamma = 3"), "{said}");
+    // `somnav top` on the robot host sees both hosts' parts, their processes and the link:
+    // the bridge carries the launchers' status and every process's report.
+    let (ok, said) = somnav_on(
+        &dir,
+        "robot",
+        &["top", "--once", "--json", "--graph", &graph],
+    );
+    assert!(ok, "{said}");
+    let snap: serde_json::Value = serde_json::Deserializer::from_str(&said)
+        .into_iter()
+        .next()
+        .unwrap()
+        .unwrap();
+    let snap = &snap["snapshot"];
+    let hosts: Vec<&str> = snap["hosts"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|h| h["host"].as_str())
+        .collect();
+    assert_eq!(hosts, ["learner", "robot"], "{snap:#}");
+    for (host, name) in [
+        ("robot", "sim"),
+        ("robot", "motor"),
+        ("learner", "q-learner"),
+    ] {
+        let p = snap["processes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|p| p["host"] == host && p["name"] == name)
+            .unwrap_or_else(|| panic!("no {host}/{name} in {snap:#}"));
+        assert!(p["cpu_pct"].is_number() && p["state"] == "up", "{p:#}");
+    }
+    assert!(
+        snap["links"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|l| l["host"] == "robot" && l["peer"] == "learner" && l["up"] == true),
+        "{snap:#}"
+    );
     pause.release();
     let (robot_err, learner_err) = finish_both(robot, learner);
     assert!(

@@ -1,7 +1,8 @@
 //! Seeing into a running graph (issue 32): `somnav top --once --json` on a lockstep run (every
 //! process's CPU, memory and hops, the hops adding up to the step time, the topics' rates),
 //! `somnav echo` and `somnav hz`; and `somnav top` itself in a real terminal (tmux) on a
-//! realtime graph on the emulated Khepera: a killed learner restarting, a swap, and `q`.
+//! realtime graph on the emulated Khepera: a killed learner restarting, a freeze and a change
+//! from the keys, a narrow terminal, a swap, and `q`.
 
 use somnav_tests::{
     Launched, RUN_LIMIT, Robot, config_with, graph_name, khepera_config, pids_of, scratch, signal,
@@ -140,6 +141,30 @@ fn top_once_echo_and_hz_see_a_lockstep_run_and_the_hops_add_up_to_its_step_time(
         frames[0]["step"].as_u64() < frames[2]["step"].as_u64(),
         "{text}"
     );
+    // One decision in 1000: steps at least 1000 apart (exactly, unless echo's reader fell
+    // behind its 4096 slots).
+    let out = Command::new("sh")
+        .arg("-c")
+        .arg(format!(
+            "{:?} echo action --every 1000 --graph {graph} | head -2",
+            somnav_tests::bin_dir().join("somnav")
+        ))
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    let steps: Vec<u64> = text
+        .lines()
+        .map(|l| {
+            let step = l
+                .split_whitespace()
+                .next()
+                .and_then(|w| w.strip_prefix("step="));
+            step.and_then(|s| s.parse().ok())
+                .unwrap_or_else(|| panic!("no step= first: {l}"))
+        })
+        .collect();
+    assert_eq!(steps.len(), 2, "{text}");
+    assert!(steps[1] - steps[0] >= 1000, "{text}");
     // A topic none has: the topics it has, named.
     let (ok, said) = somnav_on(&graph, &["echo", "frames"]);
     assert!(
@@ -191,6 +216,24 @@ impl Tmux {
             .unwrap();
     }
 
+    /// Types `text` as it is (no key names).
+    fn type_text(&self, text: &str) {
+        Command::new("tmux")
+            .args(["send-keys", "-t", &self.0, "-l", text])
+            .status()
+            .unwrap();
+    }
+
+    /// Makes the terminal `width` columns wide.
+    fn width(&self, width: u16) {
+        let ok = Command::new("tmux")
+            .args(["resize-window", "-t", &self.0, "-x", &width.to_string()])
+            .status()
+            .unwrap()
+            .success();
+        assert!(ok, "tmux resize-window -x {width}");
+    }
+
     /// Waits until the screen passes `test` (at most 60 s); the screen then.
     fn until(&self, what: &str, test: impl Fn(&str) -> bool) -> String {
         let t0 = Instant::now();
@@ -232,7 +275,7 @@ fn row<'a>(screen: &'a str, name: &str) -> Option<&'a str> {
 }
 
 #[test]
-fn top_in_a_terminal_shows_a_restart_swaps_the_body_and_quits_leaving_the_graph_running() {
+fn top_in_a_terminal_shows_a_restart_steers_swaps_and_quits_leaving_the_graph_running() {
     let dir = scratch("monitor-tui");
     let graph = graph_name("montui");
     let tty = dir.join("tty");
@@ -286,6 +329,26 @@ fn top_in_a_terminal_shows_a_restart_swaps_the_body_and_quits_leaving_the_graph_
             w.windows(2).any(|p| p == ["up", "1"])
         })
     });
+    // `f` freezes learning, `p` sets a parameter: each answered on the bottom line.
+    top.keys("f");
+    top.until("the freeze answered", |s| {
+        s.contains("learning.frozen = true: applied from step")
+            || s.contains("learning.frozen = true: queued: applies from step")
+    });
+    top.keys("p");
+    top.type_text("q_learner.temperature 0.05");
+    top.keys("Enter");
+    top.until("the temperature answered", |s| {
+        s.contains("q_learner.temperature = 0.05: applied from step")
+            || s.contains("q_learner.temperature = 0.05: queued: applies from step")
+    });
+    // Under 80 columns, one line per process.
+    top.width(70);
+    top.until("one line per process", |s| {
+        s.lines().any(|l| l.starts_with("q-learner up "))
+            && s.lines().any(|l| l.starts_with("khepera up "))
+    });
+    top.width(160);
     // `s`: the body becomes the simulator.
     top.keys("s");
     let screen = top.until("the simulator in the body's place", |s| {

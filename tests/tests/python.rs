@@ -60,7 +60,7 @@ fn the_python_mirrors_agree_with_the_rust_payloads_field_by_field() {
     let (ok, text) = layout_check(&json);
     assert!(ok, "{text}");
     assert!(
-        text.contains("layouts agree: 20 payloads, layout version 8"),
+        text.contains("layouts agree: 21 payloads, layout version 8"),
         "{text}"
     );
 }

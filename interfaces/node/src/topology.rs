@@ -4,8 +4,9 @@
 //! the table lists its role, so a reader the table does not know is an error, not a hang.
 
 use crate::payload::{
-    ActionMsg, Event, GraphStatus, LinkStatus, LiveChange, LoggerStats, MapSnapshot, Payload,
-    Percept, ProcStats, SensorFrame, SwapAnswer, SwapOrder, SwapRequest, Teleop, WheelCommand,
+    ActionMsg, Event, GraphStatus, LearningCurves, LinkStatus, LiveChange, LoggerStats,
+    MapSnapshot, Payload, Percept, ProcStats, SensorFrame, SwapAnswer, SwapOrder, SwapRequest,
+    Teleop, WheelCommand,
 };
 
 /// A role in the graph. The body is one role whichever process plays it (the simulator or the
@@ -180,6 +181,14 @@ pub const TOPOLOGY: &[Link] = &[
         // Each process's report of itself, for `somnav top`; the bridge carries it to the
         // other host's monitor.
         writers: EVERYONE,
+        readers: &[Role::Client, Role::Bridge, Role::Recorder],
+        per_step: false,
+        pattern: Pattern::PubSub,
+    },
+    Link {
+        topic: LearningCurves::TOPIC,
+        // The run's learning so far, for the monitor's sparklines.
+        writers: &[Role::Launcher],
         readers: &[Role::Client, Role::Bridge, Role::Recorder],
         per_step: false,
         pattern: Pattern::PubSub,

@@ -18,6 +18,7 @@ MAX_NEURONS = 512
 MAX_EDGES = 1536
 MAX_PROCS = 8
 MAX_PORTS = 12
+CURVE_POINTS = 120
 EVENT_TEXT = 240
 REPLY_TEXT = 200
 LIVE_KEY = 64
@@ -439,6 +440,23 @@ class ProcStats(_Message):
     ]
 
 
+class LearningCurves(_Message):
+    """The learning of the whole run so far, as the launcher keeps it (the monitor's curves)."""
+
+    TOPIC = "curves"
+    MAX_BUFFER = 4  # big and twice a second
+    _fields_ = [
+        ("every", u64),
+        ("n", u32),
+        ("host", u8 * 16),
+        ("collisions_100", f32 * CURVE_POINTS),
+        ("reward_100", f32 * CURVE_POINTS),
+        ("map_size", f32 * CURVE_POINTS),
+        ("temperature", f32 * CURVE_POINTS),
+        ("forward_100", f32 * CURVE_POINTS),
+    ]
+
+
 # Every payload and struct inside one, as `somnav layout --json` lists them.
 LAYOUTS = [
     SensorFrame,
@@ -461,6 +479,7 @@ LAYOUTS = [
     LiveChange,
     PortStats,
     ProcStats,
+    LearningCurves,
 ]
 
 # The payload of each topic.

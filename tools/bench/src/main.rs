@@ -53,6 +53,10 @@ enum Command {
         /// Hold the launcher's progress watch in the lockstep runs, as `somnav run` does.
         #[arg(long)]
         progress: bool,
+        /// Also run the lockstep graph bare and with `somnav top` open on it (in tmux),
+        /// alternated, side by side: what the monitor costs the graph.
+        #[arg(long)]
+        top: bool,
         /// Draw the lockstep step-time distributions into this PNG.
         #[arg(long)]
         plot: Option<PathBuf>,
@@ -86,8 +90,9 @@ fn main() -> anyhow::Result<()> {
             rt_steps,
             waits,
             progress,
+            top,
             plot,
-        } => ipc::run(n, rt_steps, &config, &waits, progress, plot.as_deref()),
+        } => ipc::run(n, rt_steps, &config, &waits, progress, top, plot.as_deref()),
         Command::Pong { graph, wait } => ipc::pong(&graph, wait),
     }
 }

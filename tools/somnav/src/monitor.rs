@@ -29,7 +29,7 @@ pub fn top(graph: Option<String>, once: bool, json: bool) -> anyhow::Result<()> 
         ONCE.as_secs_f64()
     );
     if json {
-        let doc = serde_json::json!({ "snapshot": snap, "curves": watch.curves });
+        let doc = serde_json::json!({ "snapshot": snap, "curves": watch.curves() });
         println!("{}", serde_json::to_string_pretty(&doc)?);
     } else {
         for line in table(&snap, usize::MAX) {

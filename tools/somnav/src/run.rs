@@ -19,7 +19,9 @@ use live_desk::LiveDesk;
 pub use shutdown::final_checkpoints;
 use shutdown::{close_viewer, shut_down};
 use somnav_node::Role;
-use somnav_node::payload::{ActionMsg, GraphStatus, LoggerStats, MAX_PROCS, Payload, ProcStatus};
+use somnav_node::payload::{
+    ActionMsg, GraphStatus, LearningCurves, LoggerStats, MAX_PROCS, Payload, ProcStatus,
+};
 use somnav_node::swap::SwapServer;
 use somnav_node::{Events, Inbox, Node, Outbox};
 use std::io::Write;
@@ -278,6 +280,8 @@ struct Running<'a> {
     relay: Option<SwapRelay>,
     desk: LiveDesk,
     status_out: Outbox<GraphStatus>,
+    /// The run's learning so far, sent with each status (the monitor's curves).
+    curves_out: Outbox<LearningCurves>,
     events: Events,
     log: StepLog,
     bridge: Option<Bridge>,
@@ -319,6 +323,7 @@ impl<'a> Running<'a> {
             .transpose()?;
         let desk = LiveDesk::open(&node)?;
         let status_out = node.publisher::<GraphStatus>()?;
+        let curves_out = node.publisher::<LearningCurves>()?;
         let events = node.events()?;
         let condition = args
             .config
@@ -361,6 +366,7 @@ impl<'a> Running<'a> {
             relay,
             desk,
             status_out,
+            curves_out,
             events,
             log,
             bridge,
@@ -454,6 +460,9 @@ impl<'a> Running<'a> {
             self.started,
         );
         self.status_out.send(st)?;
+        let mut curves = self.log.curves;
+        curves.set_host(st.host());
+        self.curves_out.send(curves)?;
         Ok(st)
     }
 

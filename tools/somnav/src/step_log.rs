@@ -5,13 +5,14 @@ use crate::change_log::ChangeLog;
 use somnav_metrics::{MetricsCsv, SlidingWindow, StepAssembler, resume_point};
 use somnav_node::Inbox;
 use somnav_node::live::Change;
-use somnav_node::payload::ActionMsg;
+use somnav_node::payload::{ActionMsg, LearningCurves};
 use std::path::Path;
 use std::time::Duration;
 
 /// The launcher's record of the steps: decisions assembled into steps, the sliding means of
 /// the status line, and `metrics.csv` streamed into its temporary file as steps complete
-/// (put in place at the end). Nothing of the run's history is kept in memory.
+/// (put in place at the end). Nothing of the run's history is kept in memory but its curves,
+/// thinned to a fixed number of points.
 ///
 /// The launcher reads the decisions as a supervisor that must never slow the loop: its
 /// subscriber can overflow when it falls behind (stopped, starved of CPU). Every row carries
@@ -42,6 +43,8 @@ pub struct StepLog {
     pub(crate) temperature: f32,
     /// `changes.csv`: the run's live changes at the steps they took effect.
     changes: ChangeLog,
+    /// The run's learning so far, in a fixed number of points (the monitor's curves).
+    pub(crate) curves: LearningCurves,
 }
 
 /// What the record of a run left: the tables written and the changes never reached.
@@ -95,6 +98,7 @@ impl StepLog {
             refused: 0,
             temperature: 0.0,
             changes,
+            curves: LearningCurves::default(),
         })
     }
 
@@ -135,6 +139,16 @@ impl StepLog {
         }
         let m = self.window.push(&record);
         self.map_size = record.map_size;
+        self.curves.push(
+            step,
+            [
+                m.collisions_100 as f32,
+                m.reward_mean_100 as f32,
+                record.map_size as f32,
+                self.temperature,
+                m.forward_frac_100 as f32,
+            ],
+        );
         if let Some((first, last)) = gap {
             self.missing += last - first + 1;
             self.gap_rows += 1;

@@ -345,6 +345,17 @@ pub fn layouts() -> Vec<Layout> {
             ports
         })
         .of::<ProcStats>(),
+        layout!(LearningCurves {
+            every,
+            n,
+            host,
+            collisions_100,
+            reward_100,
+            map_size,
+            temperature,
+            forward_100
+        })
+        .of::<LearningCurves>(),
     ]
 }
 
@@ -389,6 +400,8 @@ pub fn contract() -> Contract {
         ("MAX_NEURONS", MAX_NEURONS as u64),
         ("MAX_EDGES", MAX_EDGES as u64),
         ("MAX_PROCS", MAX_PROCS as u64),
+        ("MAX_PORTS", MAX_PORTS as u64),
+        ("CURVE_POINTS", CURVE_POINTS as u64),
         ("EVENT_TEXT", EVENT_TEXT as u64),
         ("REPLY_TEXT", REPLY_TEXT as u64),
         ("LIVE_KEY", LIVE_KEY as u64),

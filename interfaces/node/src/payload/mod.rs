@@ -139,6 +139,11 @@ mod tests {
             std::mem::size_of::<ProcStats>(),
             8 * 6 + 4 * 10 + 16 + 24 + 24 + 56 * MAX_PORTS
         );
+        // + 4: padding to the u64 alignment of `every`.
+        assert_eq!(
+            std::mem::size_of::<LearningCurves>(),
+            8 + 4 + 16 + 5 * 4 * CURVE_POINTS + 4
+        );
         assert_eq!(
             std::mem::size_of::<Percept>(),
             // + 4: padding to the u64 alignment of `step`.
@@ -169,6 +174,7 @@ mod tests {
                 LiveChange::type_name(),
                 PortStats::type_name(),
                 ProcStats::type_name(),
+                LearningCurves::type_name(),
             ]
         };
         for n in names {

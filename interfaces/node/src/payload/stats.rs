@@ -128,3 +128,138 @@ impl Payload for ProcStats {
     /// Every process of a host writes it (as many as its event log has).
     const MAX_PUBLISHERS: usize = 16;
 }
+
+/// Points of each curve of [`LearningCurves`].
+pub const CURVE_POINTS: usize = 120;
+
+/// The learning of the whole run so far, as the launcher keeps it: a point every `every`
+/// steps, the oldest thinned to every other when the curves fill (so `every` doubles), for
+/// the monitor's sparklines. Published with each status.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("somnav::LearningCurves@8")]
+#[repr(C)]
+pub struct LearningCurves {
+    /// Steps between two points.
+    pub every: u64,
+    /// Used points of each curve.
+    pub n: u32,
+    /// The launcher's host (empty on one), NUL-padded UTF-8.
+    pub host: [u8; 16],
+    /// Collisions per 100 steps.
+    pub collisions_100: [f32; CURVE_POINTS],
+    /// Mean reward over 100 steps.
+    pub reward_100: [f32; CURVE_POINTS],
+    /// Neurons of the sensory map.
+    pub map_size: [f32; CURVE_POINTS],
+    /// The temperature of the decision.
+    pub temperature: [f32; CURVE_POINTS],
+    /// Share of "straight ahead" over 100 decisions.
+    pub forward_100: [f32; CURVE_POINTS],
+}
+
+impl Default for LearningCurves {
+    fn default() -> Self {
+        LearningCurves {
+            every: 1,
+            n: 0,
+            host: [0; 16],
+            collisions_100: [0.0; CURVE_POINTS],
+            reward_100: [0.0; CURVE_POINTS],
+            map_size: [0.0; CURVE_POINTS],
+            temperature: [0.0; CURVE_POINTS],
+            forward_100: [0.0; CURVE_POINTS],
+        }
+    }
+}
+
+impl LearningCurves {
+    /// Its host.
+    pub fn host(&self) -> &str {
+        text_of(&self.host)
+    }
+
+    /// Sets its host (cut to 16 bytes).
+    pub fn set_host(&mut self, h: &str) {
+        put_text(&mut self.host, h);
+    }
+
+    /// The five curves, in the order of the fields, each with its used points.
+    pub fn curves(&self) -> [&[f32]; 5] {
+        let n = (self.n as usize).min(CURVE_POINTS);
+        [
+            &self.collisions_100[..n],
+            &self.reward_100[..n],
+            &self.map_size[..n],
+            &self.temperature[..n],
+            &self.forward_100[..n],
+        ]
+    }
+
+    /// Takes the figures of step `step` (collisions/100, reward, map size, temperature,
+    /// forward share): a point if `step` is a multiple of `every`; a full set of curves is
+    /// first thinned to its even points, and `every` doubled.
+    pub fn push(&mut self, step: u64, point: [f32; 5]) {
+        if step == 0 || !step.is_multiple_of(self.every) {
+            return;
+        }
+        if self.n as usize == CURVE_POINTS {
+            for c in self.all_mut() {
+                for i in 0..CURVE_POINTS / 2 {
+                    c[i] = c[2 * i + 1];
+                }
+            }
+            self.n = (CURVE_POINTS / 2) as u32;
+            self.every *= 2;
+            if !step.is_multiple_of(self.every) {
+                return;
+            }
+        }
+        let at = self.n as usize;
+        for (c, v) in self.all_mut().into_iter().zip(point) {
+            c[at] = v;
+        }
+        self.n += 1;
+    }
+
+    fn all_mut(&mut self) -> [&mut [f32; CURVE_POINTS]; 5] {
+        [
+            &mut self.collisions_100,
+            &mut self.reward_100,
+            &mut self.map_size,
+            &mut self.temperature,
+            &mut self.forward_100,
+        ]
+    }
+}
+
+impl Payload for LearningCurves {
+    const TOPIC: &'static str = "curves";
+    /// Big and twice a second: the newest is all a reader wants.
+    const MAX_BUFFER: usize = 4;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn curves_keep_the_whole_run_in_a_fixed_number_of_points() {
+        let mut c = LearningCurves::default();
+        // Steps 1..=120: one point each, the value its step.
+        for s in 1..=120u64 {
+            c.push(s, [s as f32; 5]);
+        }
+        assert_eq!((c.n, c.every), (120, 1));
+        // Step 121 is odd: the curves are thinned to steps 2, 4, …, 120, and every = 2.
+        c.push(121, [0.0; 5]);
+        assert_eq!((c.n, c.every), (60, 2));
+        assert_eq!(c.curves()[0][..3], [2.0, 4.0, 6.0]);
+        assert_eq!(c.curves()[4][59], 120.0);
+        // Step 122 is the next point.
+        c.push(122, [122.0; 5]);
+        assert_eq!((c.n, c.curves()[1][60]), (61, 122.0));
+        // Step 0 (none yet) is no point.
+        c.push(0, [9.0; 5]);
+        assert_eq!(c.n, 61);
+    }
+}

@@ -3,8 +3,9 @@
 //! recording handles every topic the same way.
 
 use crate::payload::{
-    ActionMsg, Event, GraphStatus, LinkStatus, LiveChange, LoggerStats, MapSnapshot, Payload,
-    Percept, ProcStats, SensorFrame, SwapAnswer, SwapOrder, Teleop, WheelCommand, text_of,
+    ActionMsg, Event, GraphStatus, LearningCurves, LinkStatus, LiveChange, LoggerStats,
+    MapSnapshot, Payload, Percept, ProcStats, SensorFrame, SwapAnswer, SwapOrder, Teleop,
+    WheelCommand, text_of,
 };
 
 /// A payload as named columns of numbers and text.
@@ -41,6 +42,7 @@ pub fn for_topic<F: ForTopic>(topic: &str, f: F) -> Option<F::Out> {
         Teleop::TOPIC => f.run::<Teleop>(),
         LiveChange::TOPIC => f.run::<LiveChange>(),
         ProcStats::TOPIC => f.run::<ProcStats>(),
+        LearningCurves::TOPIC => f.run::<LearningCurves>(),
         _ => return None,
     })
 }
@@ -401,6 +403,32 @@ impl Columns for GraphStatus {
             s(self.forward_100),
             procs,
         ]
+    }
+}
+
+impl Columns for LearningCurves {
+    fn header() -> Vec<&'static str> {
+        vec![
+            "host",
+            "every",
+            "n",
+            "collisions_100",
+            "reward_100",
+            "map_size",
+            "temperature",
+            "forward_100",
+        ]
+    }
+    /// Each curve as its points separated by spaces.
+    fn row(&self) -> Vec<String> {
+        let mut r = vec![s(self.host()), s(self.every), s(self.n)];
+        r.extend(self.curves().iter().map(|c| {
+            c.iter()
+                .map(|v| v.to_string())
+                .collect::<Vec<_>>()
+                .join(" ")
+        }));
+        r
     }
 }
 

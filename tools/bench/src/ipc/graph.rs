@@ -146,8 +146,13 @@ pub fn lockstep(
     v: &Variant,
     logger: bool,
     progress: bool,
+    top: bool,
 ) -> anyhow::Result<Lockstep> {
-    let tmp = scratch(if logger { "logged" } else { "bare" })?;
+    let tmp = scratch(match (logger, top) {
+        (true, _) => "logged",
+        (_, true) => "watched",
+        _ => "bare",
+    })?;
     let mut args = launch_args(config, v, None, logger, &tmp)?;
     args.progress = progress;
     let mut watch = progress.then(|| Progress::open(&args.graph)).transpose()?;
@@ -157,6 +162,7 @@ pub fn lockstep(
     let stats = node.subscriber::<LoggerStats>(1)?;
     let mut procs = start(&args)?;
     let pids: Vec<u32> = procs.iter().map(|(_, c)| c.id()).collect();
+    let _top = top.then(|| Monitor::open(&args.graph)).transpose()?;
     let warmup = 500;
     let total = n + warmup;
     let mut stamps = Vec::with_capacity(total as usize);
@@ -234,6 +240,37 @@ pub fn lockstep(
         logger: last,
         resent,
     })
+}
+
+/// `somnav top` open on a graph, in a terminal of tmux's (as an operator has it), until
+/// dropped.
+struct Monitor(String);
+
+impl Monitor {
+    fn open(graph: &str) -> anyhow::Result<Monitor> {
+        let somnav = std::env::current_exe()?.with_file_name("somnav");
+        let session = format!("bench-top-{}", std::process::id());
+        let ok = std::process::Command::new("tmux")
+            .args(["new-session", "-d", "-s", &session, "-x", "160", "-y", "50"])
+            .arg(format!("{} top --graph {graph}", somnav.display()))
+            .status()
+            .map_err(|e| anyhow::anyhow!("--top needs tmux (apt install tmux): {e}"))?
+            .success();
+        anyhow::ensure!(
+            ok,
+            "tmux could not start `somnav top` ({})",
+            somnav.display()
+        );
+        Ok(Monitor(session))
+    }
+}
+
+impl Drop for Monitor {
+    fn drop(&mut self) {
+        let _ = std::process::Command::new("tmux")
+            .args(["kill-session", "-t", &self.0])
+            .status();
+    }
 }
 
 /// A realtime run measured: the sensor-to-motor latency of each step (the body publishes the

@@ -104,17 +104,22 @@ fn quantiles(v: &mut [f64]) -> (f64, f64, f64) {
 /// Runs the ping-pong and the lockstep graph (`n` steps; 0: neither) and the realtime graph
 /// (`rt_steps` at 20 and 200 Hz) with each of `waits` (and placement) and prints the figures side by side;
 /// draws the lockstep step times into `plot` if given. With `progress` the lockstep runs also hold the
-/// launcher's progress watch.
+/// launcher's progress watch; with `top`, the lockstep graph runs again bare and with
+/// `somnav top` open on it ([`watched`]).
 pub fn run(
     n: u64,
     rt_steps: u64,
     config: &Path,
     waits: &[Variant],
     progress: bool,
+    top: bool,
     plot: Option<&Path>,
 ) -> anyhow::Result<()> {
     if n > 0 {
         lockstep(n, config, waits, progress, plot)?;
+    }
+    if n > 0 && top {
+        watched(n, config, waits)?;
     }
     for hz in [20.0, 200.0].into_iter().filter(|_| rt_steps > 0) {
         println!(
@@ -136,6 +141,38 @@ pub fn run(
                 cpu.join(", ")
             );
         }
+    }
+    Ok(())
+}
+
+/// The lockstep graph bare and with `somnav top` open on it, alternated twice for each wait,
+/// so the monitor's cost is seen against the run-to-run spread.
+fn watched(n: u64, config: &Path, waits: &[Variant]) -> anyhow::Result<()> {
+    println!(
+        "lockstep graph, {n} steps, bare and with `somnav top` open on it (tmux), alternated:"
+    );
+    println!(
+        "  {:<22} {:>17} {:>17} {:>15} {:>15} {:>17}",
+        "wait", "bare steps/s", "top steps/s", "bare p99 µs", "top p99 µs", "CPU s/1000 b/t"
+    );
+    for w in waits {
+        let mut runs = Vec::new();
+        for top in [false, true, false, true] {
+            runs.push(graph::lockstep(n, config, w, false, false, top)?);
+        }
+        let p99 = |r: &mut graph::Lockstep| quantiles(&mut r.steps).1;
+        let (b0, b1) = (p99(&mut runs[0]), p99(&mut runs[2]));
+        let (t0, t1) = (p99(&mut runs[1]), p99(&mut runs[3]));
+        println!(
+            "  {:<22} {:>8.0} {:>8.0} {:>8.0} {:>8.0} {b0:>7.1} {b1:>7.1} {t0:>7.1} {t1:>7.1} {:>8.3} {:>8.3}",
+            w.label(),
+            runs[0].rate,
+            runs[2].rate,
+            runs[1].rate,
+            runs[3].rate,
+            (runs[0].cpu_per_1000 + runs[2].cpu_per_1000) / 2.0,
+            (runs[1].cpu_per_1000 + runs[3].cpu_per_1000) / 2.0,
+        );
     }
     Ok(())
 }
@@ -190,9 +227,9 @@ fn lockstep(
     );
     let mut curves = Vec::new();
     for w in waits {
-        let mut bare = graph::lockstep(n, config, w, false, progress)?;
+        let mut bare = graph::lockstep(n, config, w, false, progress, false)?;
         let (med, p99, p999) = quantiles(&mut bare.steps);
-        let mut logged = graph::lockstep(n, config, w, true, progress)?;
+        let mut logged = graph::lockstep(n, config, w, true, progress, false)?;
         let (_, lp99, _) = quantiles(&mut logged.steps);
         let (recorded, gaps) = logged.logger.map_or((0, 0), |l| (l.steps, l.gaps));
         let missed = if recorded < n + 500 {

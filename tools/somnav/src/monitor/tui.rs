@@ -262,7 +262,7 @@ impl Screen {
                 l_area,
             );
         }
-        draw_curves(f, curves, &self.watch.curves);
+        draw_curves(f, curves, &self.watch.curves());
         f.render_widget(
             Paragraph::new(bottom).style(Style::default().add_modifier(Modifier::REVERSED)),
             foot,
@@ -382,7 +382,12 @@ fn draw_curves(f: &mut Frame, area: Rect, c: &Curves) {
     if area.height < 3 {
         return;
     }
-    let block = Block::bordered().title(" learning (since the monitor started) ");
+    let title = match c.every {
+        0 => " learning (no step yet) ".to_string(),
+        1 => " learning: the run so far, a point a step ".to_string(),
+        n => format!(" learning: the run so far, a point every {n} steps "),
+    };
+    let block = Block::bordered().title(title);
     let inner = block.inner(area);
     f.render_widget(block, area);
     // Up to three lines a curve: a taller sparkline draws finer.

@@ -4,7 +4,7 @@
 
 use serde::Serialize;
 use somnav_node::payload::{
-    GraphStatus, LinkStatus, MAX_PROCS, Payload, ProcStats, ProcStatus, SensorFrame,
+    GraphStatus, LearningCurves, LinkStatus, MAX_PROCS, Payload, ProcStats, ProcStatus, SensorFrame,
 };
 use somnav_node::{Inbox, Node, Role};
 use std::collections::{BTreeMap, VecDeque};
@@ -15,9 +15,6 @@ const STALE: Duration = Duration::from_secs(2);
 
 /// Rates are counted over about this much of the reports' own time.
 const RATE_WINDOW_MS: u64 = 1000;
-
-/// Points of a learning curve kept (older ones are thinned to every other).
-const CURVE_POINTS: usize = 240;
 
 /// The readers of a running graph's status, reports and links, and what they said last.
 pub struct Watch {
@@ -30,40 +27,44 @@ pub struct Watch {
     parts: BTreeMap<String, (Instant, GraphStatus)>,
     seen: BTreeMap<(String, String), VecDeque<(Instant, ProcStats)>>,
     link: BTreeMap<String, (Instant, LinkStatus)>,
-    /// The learning curves since the monitor started, one point per status.
-    pub curves: Curves,
+    curves_in: Inbox<LearningCurves>,
+    /// The newest curves of each host's launcher.
+    run_curves: BTreeMap<String, LearningCurves>,
 }
 
-/// Learning at a glance, one point per launcher status (twice a second).
+/// Learning at a glance: the run so far, as its launcher keeps it.
 #[derive(Debug, Default, Clone, Serialize)]
 pub struct Curves {
+    /// Steps between two points (0 before the first).
+    pub every: u64,
     /// Collisions per 100 steps.
     pub collisions_100: Vec<f32>,
     /// Mean reward over 100 steps.
     pub reward_100: Vec<f32>,
     /// Neurons of the sensory map.
     pub map_size: Vec<f32>,
-    /// The temperature of the newest decision.
+    /// The temperature of the decision.
     pub temperature: Vec<f32>,
     /// Share of "straight ahead" over 100 decisions.
     pub forward_100: Vec<f32>,
 }
 
-impl Curves {
-    fn push(&mut self, st: &GraphStatus) {
-        let all = [
-            (&mut self.collisions_100, st.collisions_100),
-            (&mut self.reward_100, st.reward_100),
-            (&mut self.map_size, st.map_size as f32),
-            (&mut self.temperature, st.temperature),
-            (&mut self.forward_100, st.forward_100),
-        ];
-        for (curve, v) in all {
-            curve.push(v);
-            if curve.len() > CURVE_POINTS {
-                // Thin the whole run so far to every other point: the curve keeps its start.
-                *curve = curve.iter().step_by(2).copied().collect();
-            }
+impl From<&LearningCurves> for Curves {
+    fn from(c: &LearningCurves) -> Curves {
+        let [
+            collisions_100,
+            reward_100,
+            map_size,
+            temperature,
+            forward_100,
+        ] = c.curves().map(<[f32]>::to_vec);
+        Curves {
+            every: if c.n > 0 { c.every } else { 0 },
+            collisions_100,
+            reward_100,
+            map_size,
+            temperature,
+            forward_100,
         }
     }
 }
@@ -198,11 +199,12 @@ impl Watch {
             status: node.reader(16)?,
             links: node.reader(16)?,
             reports: node.reader(128)?,
+            curves_in: node.reader(LearningCurves::MAX_BUFFER)?,
             _node: node,
             parts: BTreeMap::new(),
             seen: BTreeMap::new(),
             link: BTreeMap::new(),
-            curves: Curves::default(),
+            run_curves: BTreeMap::new(),
         })
     }
 
@@ -210,10 +212,10 @@ impl Watch {
     pub fn poll(&mut self) -> anyhow::Result<()> {
         let now = Instant::now();
         while let Some(st) = self.status.try_recv()? {
-            if st.host().is_empty() || self.parts.keys().next().is_none_or(|h| h == st.host()) {
-                self.curves.push(&st);
-            }
             self.parts.insert(st.host().to_string(), (now, st));
+        }
+        while let Some(c) = self.curves_in.try_recv()? {
+            self.run_curves.insert(c.host().to_string(), c);
         }
         while let Some(l) = self.links.try_recv()? {
             self.link.insert(l.host().to_string(), (now, l));
@@ -256,6 +258,16 @@ impl Watch {
             .get(&(host.to_string(), name.to_string()))?
             .back()?;
         (now.duration_since(*at) < STALE && (pid == 0 || r.pid == pid)).then_some(r)
+    }
+
+    /// The run's learning so far: the curves of the launcher whose host learns (the one
+    /// with the most points; on one host, its only one).
+    pub fn curves(&self) -> Curves {
+        self.run_curves
+            .values()
+            .max_by_key(|c| (c.n, c.every))
+            .map(Curves::from)
+            .unwrap_or_default()
     }
 
     /// The fresh report of the body of `host`'s part: the process that writes the frames.
