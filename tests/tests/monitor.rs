@@ -1,8 +1,8 @@
 //! Seeing into a running graph (issue 32): `somnav top --once --json` on a lockstep run (every
 //! process's CPU, memory and hops, the hops adding up to the step time, the topics' rates),
 //! `somnav echo` and `somnav hz`; and `somnav top` itself in a real terminal (tmux) on a
-//! realtime graph on the emulated Khepera: a killed learner restarting, a freeze and a change
-//! from the keys, a narrow terminal, a swap, and `q`.
+//! realtime graph on the emulated Khepera: a killed learner restarting, a freeze, a change and
+//! the checkpoints from the keys, a narrow terminal, a swap, and `q`.
 
 use somnav_tests::{
     Launched, RUN_LIMIT, Robot, config_with, graph_name, khepera_config, pids_of, scratch, signal,
@@ -284,11 +284,11 @@ fn top_in_a_terminal_shows_a_restart_steers_swaps_and_quits_leaving_the_graph_ru
         &["--link", tty.to_str().unwrap(), "--speedup", "20"],
     );
     // 20 steps a second; the Q-learner waits 2 s before it restarts, so the screen (4 Hz)
-    // shows it restarting.
+    // shows it restarting; checkpoints only at the stop, or when asked.
     let cfg = khepera_config(&dir, &tty);
     let text = std::fs::read_to_string(&cfg).unwrap();
     let text = text.replace("rate_hz = 500.0", "rate_hz = 20.0")
-        + "\n[processes.q-learner]\nbackoff_ms = 2000\n";
+        + "\n[processes.q-learner]\nbackoff_ms = 2000\n[checkpoint]\nevery = 1000000\n";
     std::fs::write(&cfg, text).unwrap();
     let child = launch(&cfg, &graph, &dir, &["--steps", "100000"]);
     wait_for_step(&graph, 20);
@@ -342,6 +342,22 @@ fn top_in_a_terminal_shows_a_restart_steers_swaps_and_quits_leaving_the_graph_ru
         s.contains("q_learner.temperature = 0.05: applied from step")
             || s.contains("q_learner.temperature = 0.05: queued: applies from step")
     });
+    // `c`: the processes that checkpoint write their state now.
+    let ckpt = dir.join("state/q_learner.json");
+    let before = std::fs::metadata(&ckpt).and_then(|m| m.modified()).ok();
+    top.keys("c");
+    top.until("the checkpoints asked", |s| {
+        s.contains("checkpoints asked of") && s.contains("q-learner") && s.contains("motor")
+    });
+    let t0 = Instant::now();
+    while std::fs::metadata(&ckpt).and_then(|m| m.modified()).ok() == before {
+        assert!(
+            t0.elapsed() < Duration::from_secs(10),
+            "no new {}",
+            ckpt.display()
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
     // Under 80 columns, one line per process.
     top.width(70);
     top.until("one line per process", |s| {

@@ -9,6 +9,31 @@ use somnav_interfaces::FileError;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
+/// Set by SIGUSR1: a checkpoint is asked now (the launcher passes on `somnav top`'s `c`).
+static ASKED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+extern "C" fn on_ask(_: libc::c_int) {
+    ASKED.store(true, std::sync::atomic::Ordering::SeqCst);
+}
+
+/// Takes SIGUSR1 as an ask for a checkpoint now ([`asked_now`]). A process that checkpoints
+/// listens; the launcher signals only a process that catches the signal (its
+/// `/proc/<pid>/status` says so), so one that does not is never killed by it.
+pub fn listen_for_asks() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
+        unsafe {
+            libc::signal(libc::SIGUSR1, on_ask as *const () as libc::sighandler_t);
+        }
+    });
+}
+
+/// Whether a checkpoint was asked since the last look.
+pub fn asked_now() -> bool {
+    ASKED.swap(false, std::sync::atomic::Ordering::SeqCst)
+}
+
 /// Bump when the state a checkpoint holds changes shape.
 pub const FORMAT_VERSION: u32 = 2;
 

@@ -179,6 +179,9 @@ pub fn main<T: Task>() -> ExitCode {
             Some(c) => c.resume(args.resume)?,
             None => None,
         };
+        if checkpoints.is_some() {
+            crate::checkpoint::listen_for_asks();
+        }
         let ctx = Context {
             args,
             node,
@@ -247,6 +250,11 @@ pub fn serve<T: Task>(
     let mut answering: Option<u64> = None;
     while !node.stopping() {
         node.report();
+        if crate::checkpoint::asked_now() {
+            // Asked (`somnav top`'s `c`): the state now, whatever `[checkpoint] every` says;
+            // the checkpointer says it in the event log, or why it could not.
+            let _ = checkpoint(task, &mut checkpoints, true);
+        }
         // Asked each time: a task may wait less while it holds something (a paused body).
         let out = match inbox.wait_recv(&wait, task.idle_every())? {
             Some(msg) => {

@@ -80,6 +80,7 @@ class LiveKind:
     REFUSED = 6
     VALUE = 7
     ANSWER = 8
+    CHECKPOINT = 9
 
 
 class BodyTag:

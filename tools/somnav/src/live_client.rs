@@ -126,6 +126,16 @@ fn ask_set(
     Ok((a.graph, answer))
 }
 
+/// Asks the launcher of this machine for every process's checkpoint now (`somnav top`'s
+/// `c`): its answer, who was asked.
+pub fn checkpoints(graph: &str) -> anyhow::Result<String> {
+    let a = Asker::open(Some(graph.to_string()), "asked")?;
+    let ask = LiveChange::new(LiveKind::CHECKPOINT, ask_id(), "somnav top", "");
+    let (_, answer) = a.ask(ask)?;
+    anyhow::ensure!(answer.done.is_yes(), "{}", answer.text());
+    Ok(answer.text().to_string())
+}
+
 /// The value of the live key `key` now, as the config writes it (the monitor's `f` key).
 pub fn value_of(key: &str, graph: &str) -> anyhow::Result<String> {
     let (_, values) = ask_get(Some(key), Some(graph.to_string()))?;

@@ -16,6 +16,8 @@ use crate::supervise::{Slot, StallWatch, State};
 use crate::swap_relay::SwapRelay;
 use exits::{Outcome, Round};
 use live_desk::LiveDesk;
+
+mod checkpoints;
 pub use shutdown::final_checkpoints;
 use shutdown::{close_viewer, shut_down};
 use somnav_node::Role;

@@ -472,6 +472,7 @@ pub fn contract() -> Contract {
                 ("REFUSED", LiveKind::REFUSED.0),
                 ("VALUE", LiveKind::VALUE.0),
                 ("ANSWER", LiveKind::ANSWER.0),
+                ("CHECKPOINT", LiveKind::CHECKPOINT.0),
             ]),
         ),
         ("Action", actions),

@@ -36,6 +36,9 @@ impl LiveKind {
     /// The launcher's answer to a SET or a GET (`done`, `step`, `text`); a GET's comes after
     /// its `count` VALUEs.
     pub const ANSWER: LiveKind = LiveKind(8);
+    /// A client asks its launcher for the checkpoints now (`somnav top`'s `c`); that launcher
+    /// passes it on to the others (`to_pid` 0), and each asks its own processes.
+    pub const CHECKPOINT: LiveKind = LiveKind(9);
 
     /// Its name, for the raw recording's columns and messages.
     pub fn name(self) -> &'static str {
@@ -48,6 +51,7 @@ impl LiveKind {
             LiveKind::REFUSED => "refused",
             LiveKind::VALUE => "value",
             LiveKind::ANSWER => "answer",
+            LiveKind::CHECKPOINT => "checkpoint",
             _ => "unknown",
         }
     }

@@ -1,7 +1,7 @@
 //! `somnav top`'s terminal UI: the snapshot redrawn four times a second, and the keys that
 //! act on the graph (each in a thread of its own, so the screen keeps refreshing while the
 //! launcher answers): `s` swap the body, `f` freeze or unfreeze learning, `p` set a
-//! parameter, `c` checkpoints, `q` quit, `Q` stop the graph (asked first).
+//! parameter, `c` write the checkpoints now, `q` quit, `Q` stop the graph (asked first).
 
 use super::view::{Curves, Snapshot, Watch};
 use crate::graph_config::BodyKind;
@@ -113,12 +113,10 @@ impl Screen {
                 KeyCode::Char('s') => self.swap(),
                 KeyCode::Char('f') => self.freeze(),
                 KeyCode::Char('c') => {
-                    self.said = Some((
-                        Instant::now(),
-                        "c: checkpoints on demand are not built yet; each learner writes them \
-                         every [checkpoint] every steps and at the stop"
-                            .into(),
-                    ));
+                    let graph = self.watch.graph.clone();
+                    self.in_background("asking for the checkpoints", move || {
+                        crate::live_client::checkpoints(&graph)
+                    });
                 }
                 _ => {}
             },

@@ -119,6 +119,17 @@ impl LiveDesk {
                 LiveKind::SET if m.to_pid == self.pid => self.set(&m, cfg, log, slots, events)?,
                 LiveKind::GET if m.to_pid == self.pid => self.get(&m, cfg, log)?,
                 LiveKind::ORDER if m.host() != self.host => self.heard_order(&m, cfg),
+                LiveKind::CHECKPOINT if m.to_pid == self.pid => {
+                    self.checkpoints(&m, slots, log.newest(), events)?;
+                }
+                // Passed on by another host's launcher.
+                LiveKind::CHECKPOINT if m.to_pid == 0 && m.host() != self.host => {
+                    let asked = super::checkpoints::ask(slots);
+                    events.info(
+                        log.newest(),
+                        &format!("checkpoints asked of {}", asked.join(", ")),
+                    );
+                }
                 LiveKind::QUEUED | LiveKind::APPLIED | LiveKind::REFUSED => {
                     self.heard_answer(&m, log, events)?;
                 }
@@ -180,6 +191,32 @@ impl LiveDesk {
         (a.done, a.step) = (Flag::from(done), step);
         a.set_text(text);
         Ok(self.out.send(a)?)
+    }
+
+    /// A client's ask for the checkpoints now: this host's processes asked, the other hosts'
+    /// launchers told (on a graph over several), the client answered with who was asked.
+    fn checkpoints(
+        &self,
+        ask: &LiveChange,
+        slots: &[Slot],
+        newest: u64,
+        events: &Events,
+    ) -> anyhow::Result<()> {
+        let asked = super::checkpoints::ask(slots);
+        let mut text = format!("checkpoints asked of {}", asked.join(", "));
+        if !self.host.is_empty() {
+            let mut on = ask.reply(LiveKind::CHECKPOINT, Role::Launcher.name(), &self.host);
+            on.to_pid = 0;
+            self.out.send(on)?;
+            text.push_str(" here, and of the other hosts' by their launchers");
+        }
+        events.info(newest, &text);
+        self.answer(
+            ask,
+            !asked.is_empty() || !self.host.is_empty(),
+            newest,
+            &text,
+        )
     }
 
     /// A SET: refused with the config's own message, or ordered.
