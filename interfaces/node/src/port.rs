@@ -5,9 +5,7 @@
 //! reader: a process sleeps in the listener until a peer notifies it, after polling for as
 //! long as the graph's [`crate::wait`] strategy says.
 
-use crate::payload::{
-    Event, LAYOUT_VERSION, Level, MAX_NODES, MAX_SUBSCRIBERS, Payload, ProcStats,
-};
+use crate::payload::{Event, LAYOUT_VERSION, Level, MAX_NODES, MAX_SUBSCRIBERS, Payload};
 use crate::stats::{PortCount, Report};
 use crate::topology::{self, Role};
 use crate::wait::{Cadence, Plan, Wait};
@@ -100,7 +98,7 @@ pub struct Node {
     /// The process's one writer of the event log, shared by all its [`Events`] (one count).
     events: OnceCell<Rc<EventWire>>,
     /// Its ports' counts and hop times, for its reports ([`Node::report`]).
-    report: RefCell<Report>,
+    pub(crate) report: RefCell<Report>,
 }
 
 impl Node {
@@ -130,35 +128,6 @@ impl Node {
             events: OnceCell::new(),
             report: RefCell::new(Report::new(Instant::now())),
         })
-    }
-
-    /// Sends this process's report of itself ([`ProcStats`]) if one is due (every
-    /// [`crate::stats::REPORT_EVERY`]): the serve loop calls it each turn, a process with a
-    /// loop of its own from that loop. Best effort: a report that cannot be sent is skipped.
-    pub fn report(&self) {
-        let now = Instant::now();
-        let mut r = self.report.borrow_mut();
-        if !r.due(now) {
-            return;
-        }
-        r.send(now, &self.host, &self.name, || {
-            self.pubsub::<ProcStats>()
-                .ok()?
-                .publisher_builder()
-                .create()
-                .ok()
-        });
-    }
-
-    /// An output of the serve loop sent now, of step `step`, `hop` ns after the input it
-    /// answers was sent: the hop into this process, its share of the step.
-    pub fn output(&self, hop: Option<u64>, step: Option<u64>) {
-        self.report.borrow_mut().output(Instant::now(), hop, step);
-    }
-
-    /// How this process waits for its input, for its reports.
-    pub fn set_wait(&self, wait: &Wait) {
-        self.report.borrow_mut().wait(wait.label());
     }
 
     /// This process's host in a graph on several (`$SOMNAV_HOST`); empty on one machine.
@@ -196,7 +165,7 @@ impl Node {
         self.stop.store(true, Ordering::SeqCst);
     }
 
-    fn pubsub<T: Payload>(&self) -> Result<PortFactory<Svc, T, ()>, IpcError> {
+    pub(crate) fn pubsub<T: Payload>(&self) -> Result<PortFactory<Svc, T, ()>, IpcError> {
         let name = service_name(&self.graph, T::TOPIC);
         let sn: ServiceName = name
             .as_str()

@@ -42,6 +42,16 @@ pub fn run(watch: Watch) -> anyhow::Result<()> {
     let mut terminal = ratatui::try_init().map_err(|e| {
         anyhow::anyhow!("cannot open the terminal for somnav top ({e}); use --once")
     })?;
+    // A signal (SIGHUP: its terminal closed; SIGTERM; SIGINT) ends the monitor even while
+    // crossterm waits on a terminal that is gone (its poll then never returns).
+    std::thread::spawn(|| {
+        while !somnav_node::port::stop_requested() {
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        std::thread::sleep(Duration::from_millis(300));
+        let _ = ratatui::try_restore();
+        std::process::exit(0);
+    });
     let (ask, answers) = mpsc::channel();
     let mut screen = Screen {
         watch,
@@ -59,6 +69,10 @@ impl Screen {
     fn run(&mut self, terminal: &mut DefaultTerminal) -> anyhow::Result<()> {
         let mut next = Instant::now();
         loop {
+            // SIGHUP (its terminal closed), SIGTERM, SIGINT: the monitor ends.
+            if somnav_node::port::stop_requested() {
+                return Ok(());
+            }
             if Instant::now() >= next {
                 self.watch.poll()?;
                 while let Ok(a) = self.answers.try_recv() {
