@@ -2,7 +2,7 @@
 //! process's CPU, memory and hops, the hops adding up to the step time, the topics' rates),
 //! `somnav echo` and `somnav hz`; and `somnav top` itself in a real terminal (tmux) on a
 //! realtime graph on the emulated Khepera: a killed learner restarting, a freeze, a change and
-//! the checkpoints from the keys, a narrow terminal, a swap, and `q`.
+//! the checkpoints from the keys, a narrow terminal, a swap, `q`, and `Q` that stops the graph.
 
 use somnav_tests::{
     Launched, RUN_LIMIT, Robot, config_with, graph_name, khepera_config, pids_of, scratch, signal,
@@ -380,7 +380,26 @@ fn top_in_a_terminal_shows_a_restart_steers_swaps_and_quits_leaving_the_graph_ru
     assert!(!top.alive(), "top did not quit on q");
     let (ok, said) = somnav_on(&graph, &["status"]);
     assert!(ok && said.contains("sim"), "{said}");
-    signal(child.id() as i32, libc::SIGINT);
+    // `Q` asks first (any key but y keeps the graph), then stops it in order.
+    let again = Tmux::start(
+        &format!("{graph}-2"),
+        &format!(
+            "{:?} top --graph {graph}",
+            somnav_tests::bin_dir().join("somnav")
+        ),
+    );
+    again.until("the processes", |s| row(s, "q-learner").is_some());
+    again.keys("Q");
+    again.until("the question", |s| {
+        s.contains("stop the graph? y = stop it")
+    });
+    again.keys("n");
+    again.until("the graph going on", |s| s.contains("the graph goes on"));
+    again.keys("Q");
+    again.until("the question again", |s| {
+        s.contains("stop the graph? y = stop it")
+    });
+    again.keys("y");
     let (status, err) = child.wait_within(RUN_LIMIT);
     emu.child.kill().unwrap();
     emu.child.wait().unwrap();
