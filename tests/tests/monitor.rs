@@ -39,6 +39,20 @@ fn somnav_on(graph: &str, args: &[&str]) -> (bool, String) {
     (out.status.success(), text)
 }
 
+/// `somnav echo ARGS` on `graph` piped into `head -N`: what head printed (echo ends when its
+/// pipe closes).
+fn echo_into_head(graph: &str, args: &str, n: usize) -> String {
+    let out = Command::new("sh")
+        .arg("-c")
+        .arg(format!(
+            "{:?} echo {args} --graph {graph} | head -{n}",
+            somnav_tests::bin_dir().join("somnav")
+        ))
+        .output()
+        .unwrap();
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
 /// The process `name` of a `top --once --json` snapshot.
 fn process<'a>(snap: &'a serde_json::Value, name: &str) -> &'a serde_json::Value {
     snap["snapshot"]["processes"]
@@ -111,15 +125,7 @@ fn top_once_echo_and_hz_see_a_lockstep_run_and_the_hops_add_up_to_its_step_time(
     // Steps a reader missed are counted (the Python node may fall behind on a busy machine).
     assert!(frames["missed"].is_u64(), "{frames:#}");
     // Three frames, decoded, then `head` closes the pipe and echo ends.
-    let out = Command::new("sh")
-        .arg("-c")
-        .arg(format!(
-            "{:?} echo sensor_frame --json --graph {graph} | head -3",
-            somnav_tests::bin_dir().join("somnav")
-        ))
-        .output()
-        .unwrap();
-    let text = String::from_utf8_lossy(&out.stdout);
+    let text = echo_into_head(&graph, "sensor_frame --json", 3);
     let frames: Vec<serde_json::Value> = text
         .lines()
         .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("{e}: {l}")))
@@ -143,15 +149,7 @@ fn top_once_echo_and_hz_see_a_lockstep_run_and_the_hops_add_up_to_its_step_time(
     );
     // One decision in 1000: steps at least 1000 apart (exactly, unless echo's reader fell
     // behind its 4096 slots).
-    let out = Command::new("sh")
-        .arg("-c")
-        .arg(format!(
-            "{:?} echo action --every 1000 --graph {graph} | head -2",
-            somnav_tests::bin_dir().join("somnav")
-        ))
-        .output()
-        .unwrap();
-    let text = String::from_utf8_lossy(&out.stdout);
+    let text = echo_into_head(&graph, "action --every 1000", 2);
     let steps: Vec<u64> = text
         .lines()
         .map(|l| {
