@@ -8,18 +8,17 @@ At step STEP it exits 1 (die), stops answering and ignores SIGTERM (hang), sends
 index past the four moves (garbage), a NaN reward (nan) or the action of step STEP-5
 (old-seq). `stale-layout` dies at STEP and comes back with a mirror of another layout
 version, as a node whose package was edited while the graph ran: each restart is refused.
-The fault happens once a run (a marker file in its node's state_dir, $SOMNAV_PLAN); otherwise it drives
+The fault happens once a run (a marker file in its node's state_dir); otherwise it drives
 forward and turns left before walls.
 """
 
 import argparse
 import ctypes
-import json
 import os
 import sys
 import time
 
-from somnav_ipc import Action, ActionMsg, Decisions, Graph, GraphError, Percept, SensorFrame, serve
+from somnav_ipc import Action, ActionMsg, Decisions, Graph, GraphError, Percept, SensorFrame, plan, serve
 
 
 class StaleActionMsg(ctypes.Structure):
@@ -41,7 +40,7 @@ def main():
     ap.add_argument("--fault", required=True)
     ap.add_argument("--at", type=int, required=True)
     a = ap.parse_args()
-    marker = os.path.join(json.loads(os.environ["SOMNAV_PLAN"])["state_dir"], f"faulty-{a.fault}.done")
+    marker = os.path.join(plan()["state_dir"], f"faulty-{a.fault}.done")
     done = os.path.exists(marker)
     graph = Graph()
     if a.fault == "stale-layout" and done:

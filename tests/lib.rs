@@ -152,15 +152,21 @@ pub fn cmdline(pid: i32) -> Vec<String> {
         .collect()
 }
 
-/// The node of the plan the process `pid` was started with (its `$SOMNAV_PLAN`), read from
-/// `/proc/<pid>/environ`.
+/// The node of the plan the process `pid` was started with: its `$SOMNAV_PLAN`, read from
+/// `/proc/<pid>/environ`, names the memory file that holds it (`fd:N`), read through
+/// `/proc/<pid>/fd/N`.
 pub fn plan_of(pid: i32) -> Option<somnav_node::args::NodePlan> {
     let raw = std::fs::read(format!("/proc/{pid}/environ")).ok()?;
     let key = format!("{}=", somnav_node::args::PLAN_ENV);
-    raw.split(|&b| b == 0)
+    let value = raw
+        .split(|&b| b == 0)
         .map(String::from_utf8_lossy)
-        .find_map(|v| v.strip_prefix(&key).map(somnav_node::args::NodePlan::parse))?
-        .ok()
+        .find_map(|v| v.strip_prefix(&key).map(str::to_string))?;
+    let json = match value.strip_prefix(somnav_node::args::PLAN_FD) {
+        Some(fd) => std::fs::read_to_string(format!("/proc/{pid}/fd/{fd}")).ok()?,
+        None => value,
+    };
+    somnav_node::args::NodePlan::from_json(&json).ok()
 }
 
 /// Sends `sig` to `pid`.

@@ -8,7 +8,8 @@ use somnav_tests::two_hosts::{
     step_in,
 };
 use somnav_tests::{
-    Launched, Table, config_text, in_process_csv, root, scratch, somnav, wait_until,
+    Launched, Table, config_text, in_process_csv, pids_of, root, scratch, signal, somnav,
+    wait_until,
 };
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -130,6 +131,38 @@ fn with_user_password_authentication_only_a_host_that_knows_the_password_joins_t
     // A wrong one: Zenoh refuses the session, the link never comes up, no step is made.
     let dir = scratch("hosts-auth-wrong");
     refused(&split_with_auth(&dir, free_port(), "guessed"), &dir);
+}
+
+#[test]
+fn bridges_killed_once_their_zenoh_configs_are_deleted_come_back_and_the_run_completes() {
+    // Each bridge's node of the plan holds its Zenoh config's text: the files may go.
+    let dir = scratch("hosts-files-gone");
+    let cfg = split_with_auth(&dir, free_port(), "s3cret-pw");
+    let graph = graph_of(&cfg);
+    let pause = somnav_tests::Pause::new(&dir, 100);
+    let robot = launch_paused(&cfg, &dir, 200, &pause);
+    let learner = launch(&cfg, "learner", &dir, &["--steps", "200", "--no-record"]);
+    wait_until(
+        "the graph never reached its pause",
+        Duration::from_secs(120),
+        Duration::from_millis(100),
+        || step_in(&status_on(&dir, "robot", &graph), "robot") >= pause.at,
+    );
+    for host in ["robot", "learner"] {
+        std::fs::remove_file(dir.join(format!("{host}.json5"))).unwrap();
+    }
+    let bridges = pids_of(&graph, Some("bridge"));
+    assert_eq!(bridges.len(), 2, "{bridges:?}");
+    for pid in bridges {
+        signal(pid, libc::SIGKILL);
+    }
+    pause.release();
+    let (robot_err, learner_err) = finish_both(robot, learner);
+    for err in [&robot_err, &learner_err] {
+        assert!(err.contains("bridge exited"), "{err}");
+    }
+    let csv = std::fs::read_to_string(dir.join("learner/metrics.csv")).unwrap();
+    Table::parse(&csv).assert_covers(1, 200);
 }
 
 /// `somnav keys init DIR --hosts robot,learner`: the lab's keys in `dir/<name>`.

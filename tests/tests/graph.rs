@@ -406,7 +406,7 @@ fn somnav_graph_prints_the_table_as_text_and_dot() {
     );
     // Without a logger, only the map (and the progress watch) reads the frames.
     let out = somnav()
-        .args(["graph", "config/khepera.toml", "--no-logger"])
+        .args(["graph", "config/khepera.toml", "--no-record"])
         .output()
         .unwrap();
     let text = String::from_utf8_lossy(&out.stdout);

@@ -1,7 +1,12 @@
 //! What every process's `main` shares: its node of the graph's plan, handed to it by the
-//! launcher as one JSON document in [`PLAN_ENV`] (the same for our binaries and a program of
-//! the user's), and its exit codes. No process reads the graph's TOML file: a graph does not
-//! depend on its file once it started, and every process of it runs with the same values.
+//! launcher as one JSON document (the same for our binaries and a program of the user's),
+//! and its exit codes. No process reads the graph's TOML file, nor any file the plan was made
+//! from: a graph does not depend on its files once it started, and every process of it runs
+//! with the same values.
+//!
+//! The document travels in an anonymous memory file ([`PLAN_ENV`] `= fd:N`, the descriptor
+//! the process inherits), so no size breaks it: an environment string is capped at 128 KiB by
+//! the kernel, and a world of many shapes or a schedule of 10 000 changes is larger.
 
 use crate::port::{IpcError, Node};
 use crate::topology::Role;
@@ -9,11 +14,18 @@ use clap::Parser;
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 use somnav_interfaces::FileError;
+use std::os::fd::{FromRawFd, OwnedFd};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-/// The environment variable that holds a process's node of the plan, as JSON.
+/// The environment variable that carries a process's node of the plan: `fd:N`, the
+/// inherited descriptor of the memory file that holds its JSON document (from the
+/// launcher), or the document itself (a process started by hand). The one `SOMNAV_*`
+/// variable a process of the graph reads.
 pub const PLAN_ENV: &str = "SOMNAV_PLAN";
+
+/// The prefix of [`PLAN_ENV`]'s value that names a descriptor rather than holding JSON.
+pub const PLAN_FD: &str = "fd:";
 
 /// One node of the graph's plan: who the process is, where its data comes from and goes,
 /// and the parameters it runs with (the config tables it uses, paths resolved). The launcher
@@ -73,6 +85,18 @@ pub struct NodePlan {
     /// The logger's live viewer, if it streams to one (`--connect URL`, `--spawn`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub viewer: Option<Viewer>,
+    /// The host it runs on, in a graph on several machines (`--host`): every event it sends
+    /// names it.
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub host: String,
+    /// The iceoryx2 config of its domain (`[hosts.<name>] iceoryx2_config`); none:
+    /// iceoryx2's own.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub iceoryx2_config: Option<PathBuf>,
+    /// How long it may take to finish after its launcher died, in seconds (the launcher's
+    /// `$SOMNAV_CLOSE_GRACE_S`); none: [`crate::port::DEFAULT_CLOSE_GRACE`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub close_grace_s: Option<u64>,
 }
 
 /// The live viewer a logger streams to.
@@ -123,14 +147,48 @@ impl NodePlan {
             config_text: None,
             record: None,
             viewer: None,
+            host: String::new(),
+            iceoryx2_config: None,
+            close_grace_s: None,
         }
     }
 
-    /// Parses the JSON document of a node (the value of [`PLAN_ENV`]).
-    pub fn parse(json: &str) -> Result<NodePlan, String> {
+    /// Parses a node from the value of [`PLAN_ENV`] (or `--plan`): `fd:N`, the memory file
+    /// the launcher handed over, or a JSON document.
+    pub fn parse(value: &str) -> Result<NodePlan, String> {
+        let Some(fd) = value.strip_prefix(PLAN_FD) else {
+            return NodePlan::from_json(value);
+        };
+        // Opened anew through /proc: its own offset, so the node can be read again (and by
+        // a program of the user's as easily as here).
+        let path = format!("/proc/self/fd/{fd}");
+        let json = std::fs::read_to_string(&path).map_err(|e| {
+            format!(
+                "${PLAN_ENV} = {value}: cannot read the node of the plan from {path} ({e}); \
+                 processes are started by `somnav run`"
+            )
+        })?;
+        NodePlan::from_json(&json)
+    }
+
+    /// Parses the JSON document of a node.
+    pub fn from_json(json: &str) -> Result<NodePlan, String> {
         serde_json::from_str(json).map_err(|e| {
             format!("${PLAN_ENV} is no node of a somnav plan ({e}); processes are started by `somnav run`")
         })
+    }
+
+    /// Where the process runs ([`crate::port::Site`]): its host, iceoryx2 domain and close
+    /// grace, as its node says.
+    pub fn site(&self) -> crate::port::Site {
+        crate::port::Site {
+            host: self.host.clone(),
+            iceoryx2_config: self.iceoryx2_config.clone(),
+            close_grace: self.close_grace_s.map_or(
+                crate::port::DEFAULT_CLOSE_GRACE,
+                std::time::Duration::from_secs,
+            ),
+        }
     }
 
     /// The JSON document the process receives.
@@ -160,6 +218,35 @@ impl NodePlan {
         p.sort_by_key(|p| p.at());
         p
     }
+}
+
+/// Hands `node` to the process `cmd` starts: its JSON document in an anonymous memory file
+/// whose descriptor the child alone inherits ([`PLAN_ENV`] `= fd:N`). The returned
+/// descriptor is the launcher's copy, to be dropped once the child is spawned.
+pub fn hand_over(cmd: &mut std::process::Command, node: &NodePlan) -> std::io::Result<OwnedFd> {
+    use std::io::Write;
+    use std::os::unix::process::CommandExt;
+    // SAFETY: memfd_create takes a NUL-terminated name and flags; it returns a new
+    // descriptor or -1. Close-on-exec: no other child started meanwhile inherits it.
+    let raw = unsafe { libc::memfd_create(c"somnav-plan".as_ptr(), libc::MFD_CLOEXEC) };
+    if raw < 0 {
+        return Err(std::io::Error::last_os_error());
+    }
+    // SAFETY: `raw` is a descriptor of ours that nothing else owns.
+    let fd = unsafe { OwnedFd::from_raw_fd(raw) };
+    std::fs::File::from(fd.try_clone()?).write_all(node.to_json().as_bytes())?;
+    cmd.env(PLAN_ENV, format!("{PLAN_FD}{raw}"));
+    // SAFETY: fcntl is async-signal-safe and changes only the child's descriptor table: it
+    // keeps this one descriptor open across the exec.
+    unsafe {
+        cmd.pre_exec(move || {
+            if libc::fcntl(raw, libc::F_SETFD, 0) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            Ok(())
+        });
+    }
+    Ok(fd)
 }
 
 /// Why a process stopped: a bad config (exit 2) or a runtime failure (exit 1).
@@ -217,7 +304,9 @@ pub fn run_with<A: Parser + AsRef<ProcessArgs>>(
     body: impl FnOnce(&A, &Node) -> Result<(), ProcessError>,
 ) -> ExitCode {
     let args = A::parse();
-    let result = Node::open(&args.as_ref().node.graph, name, role)
+    let node = &args.as_ref().node;
+    let result = crate::port::set_site(node.site())
+        .and_then(|()| Node::open(&node.graph, name, role))
         .map_err(ProcessError::from)
         .and_then(|node| body(&args, &node));
     match result {
@@ -260,11 +349,45 @@ mod tests {
         a.pauses = vec![(2000, "runs/g1/go".into()), (500, "runs/g1/go-500".into())];
         a.params.insert("seed".into(), 7.into());
         assert_eq!(NodePlan::parse(&a.to_json()), Ok(a.clone()));
+        a.host = "robot".into();
+        a.iceoryx2_config = Some("/etc/lab/iceoryx2.toml".into());
+        a.close_grace_s = Some(5);
+        assert_eq!(NodePlan::parse(&a.to_json()), Ok(a.clone()));
+        assert_eq!(
+            (a.site().host.as_str(), a.site().close_grace),
+            ("robot", std::time::Duration::from_secs(5))
+        );
         let at: Vec<u64> = a.pauses().iter().map(|p| p.at()).collect();
         assert_eq!(at, [500, 2000]);
         // And through the environment, as a process gets it.
         let parsed = ProcessArgs::try_parse_from(["somnav-sim", "--plan", &a.to_json()]).unwrap();
         assert_eq!(parsed.node, a);
+    }
+
+    #[test]
+    fn a_node_larger_than_any_environment_string_is_handed_over_whole() {
+        let mut a = NodePlan::new("sim", Role::Body, "lab.toml".into(), "g".into());
+        // 300 KB of parameters: past the kernel's 128 KiB cap on one environment string.
+        let big: Vec<u64> = (0..40_000).collect();
+        a.params.insert("change".into(), serde_json::json!(big));
+        let mut cmd = std::process::Command::new("sh");
+        cmd.args(["-c", "cat /proc/self/fd/${SOMNAV_PLAN#fd:}"]);
+        let fd = hand_over(&mut cmd, &a).unwrap();
+        let out = cmd.output().unwrap();
+        drop(fd);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert!(out.stdout.len() > 200_000);
+        assert_eq!(
+            NodePlan::from_json(&String::from_utf8(out.stdout).unwrap()),
+            Ok(a)
+        );
+        // A descriptor that is no memory file of ours is refused with the variable named.
+        let e = NodePlan::parse("fd:987654").unwrap_err();
+        assert!(e.contains(PLAN_ENV) && e.contains("somnav run"), "{e}");
     }
 
     #[test]

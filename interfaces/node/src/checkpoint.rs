@@ -52,6 +52,17 @@ pub fn path(dir: &Path, kind: &str) -> PathBuf {
     dir.join(format!("{kind}.json"))
 }
 
+/// The run's plan in its state folder (`somnav run` writes it, `somnav graph --json` prints
+/// it): beside the checkpoints, and none of them.
+pub const PLAN_FILE: &str = "plan.json";
+
+/// Whether the file named `name` in a state folder is a checkpoint (a `.json` file other
+/// than the plan).
+pub fn is_checkpoint(name: &std::ffi::OsStr) -> bool {
+    let p = Path::new(name);
+    p.extension().is_some_and(|x| x == "json") && name != PLAN_FILE
+}
+
 fn io_err(path: &Path, what: &str, e: std::io::Error) -> FileError {
     FileError {
         path: path.to_path_buf(),

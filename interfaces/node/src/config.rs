@@ -7,7 +7,7 @@ use somnav_interfaces::{FileError, line_of};
 use std::path::Path;
 
 /// How the body paces the graph.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, serde::Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Mode {
     /// The body simulates step t+1 only after the command for step t: as fast as the graph

@@ -64,15 +64,52 @@ pub(crate) fn quiet() {
     ONCE.call_once(|| set_log_level_from_env_or(LogLevel::Error));
 }
 
-/// The environment variable naming the iceoryx2 config of this process — its domain: the
-/// launcher of one host of a graph on several sets it for its processes from
-/// `[hosts.<name>] iceoryx2_config` (two hosts on one machine are two domains).
+/// The environment variable naming the iceoryx2 config — the domain — of a launcher or a
+/// client started by hand (two hosts on one machine are two domains). A process of the
+/// graph never reads it: its node names its domain ([`Site`]).
 pub const ICEORYX2_CONFIG_ENV: &str = "SOMNAV_ICEORYX2_CONFIG";
 
-/// The environment variable naming this process's host in a graph on several machines
-/// (`--host`): the launcher of each host sets it for its processes, and every event they
-/// send carries it ([`Event::host`]).
+/// The environment variable naming the host of a client started by hand on one host of a
+/// graph on several machines; a process of the graph has its host from its node.
 pub const HOST_ENV: &str = "SOMNAV_HOST";
+
+/// What a process takes from its node before it opens anything: its host (every event it
+/// sends names it, [`Event::host`]), its iceoryx2 domain and its close grace. Set once, by
+/// the process's `main` from its node or by the launcher from its own options, so nothing
+/// of the graph depends on what the environment happens to hold.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Site {
+    /// This process's host in a graph on several machines; empty on one machine.
+    pub host: String,
+    /// The iceoryx2 config file of its domain (`[hosts.<name>] iceoryx2_config`); none:
+    /// iceoryx2's own.
+    pub iceoryx2_config: Option<std::path::PathBuf>,
+    /// How long it has to finish after its launcher died ([`close_grace`]).
+    pub close_grace: Duration,
+}
+
+static SITE: std::sync::OnceLock<Site> = std::sync::OnceLock::new();
+
+/// Sets this process's [`Site`], before its first node or port; a second call is
+/// refused (the first one holds), so a process never changes domain under its ports.
+pub fn set_site(c: Site) -> Result<(), IpcError> {
+    if let Some(had) = SITE.get() {
+        return if *had == c {
+            Ok(())
+        } else {
+            Err(IpcError(format!(
+                "this process's site is set already ({had:?}); it cannot become {c:?}"
+            )))
+        };
+    }
+    SITE.get_or_init(|| c);
+    Ok(())
+}
+
+/// This process's [`Site`], if its node or its launcher set one.
+pub fn site() -> Option<&'static Site> {
+    SITE.get()
+}
 
 impl Drop for Node {
     /// An orphan says why it stopped, where its launcher said it before: on stderr (which
@@ -123,14 +160,17 @@ impl Node {
             graph: graph.to_string(),
             name: name.to_string(),
             role,
-            host: std::env::var(HOST_ENV).unwrap_or_default(),
+            host: site().map_or_else(
+                || std::env::var(HOST_ENV).unwrap_or_default(),
+                |c| c.host.clone(),
+            ),
             stop,
             events: OnceCell::new(),
             report: RefCell::new(Report::new(Instant::now())),
         })
     }
 
-    /// This process's host in a graph on several (`$SOMNAV_HOST`); empty on one machine.
+    /// This process's host in a graph on several ([`Site`]); empty on one machine.
     pub fn host(&self) -> &str {
         &self.host
     }

@@ -5,7 +5,7 @@ the Rust processes keep (docs/nodes.md).
     from somnav_ipc import Graph, serve, Percept, ActionMsg, Decisions
 """
 
-from .graph import Graph, GraphError, Reader, Writer, service_name
+from .graph import Graph, GraphError, Reader, Writer, plan, service_name
 from .live import Live
 from .node import Decisions, reward, serve
 from .payloads import *  # noqa: F401,F403 (the mirrors, their tags and constants)

@@ -19,9 +19,12 @@ from .payloads import BY_TOPIC, MAX_NODES, MAX_SUBSCRIBERS, Event, Level, ProcSt
 from .report import REPORT_EVERY_S, Report
 
 # What the launcher tells a process it starts (docs/nodes.md): its node of the graph's plan,
-# one JSON document, the same a Rust process gets ...
+# one JSON document, the same a Rust process gets: `fd:N`, the inherited descriptor of the
+# memory file that holds it (no size breaks it), or the document itself (started by hand).
 ENV_PLAN = "SOMNAV_PLAN"
-# ... and, on a graph over several hosts, the iceoryx2 domain it runs in and its host's name.
+PLAN_FD = "fd:"
+# A node started by hand on a graph over several hosts: the iceoryx2 domain and the host's
+# name (a node the launcher starts has both from its plan, `iceoryx2_config` and `host`).
 ENV_ICEORYX2_CONFIG = "SOMNAV_ICEORYX2_CONFIG"
 ENV_HOST = "SOMNAV_HOST"
 
@@ -42,6 +45,17 @@ def plan() -> dict:
     text = os.environ.get(ENV_PLAN)
     if not text:
         return {}
+    if text.startswith(PLAN_FD):
+        # Opened anew through /proc: its own offset, so the plan reads the same every time.
+        path = f"/proc/self/fd/{text[len(PLAN_FD):]}"
+        try:
+            with open(path, encoding="utf-8") as f:
+                text = f.read()
+        except OSError as e:
+            raise GraphError(
+                f"${ENV_PLAN} = {os.environ[ENV_PLAN]}: cannot read the node of the plan from "
+                f"{path} ({e}); processes are started by `somnav run`"
+            ) from e
     try:
         node = json.loads(text)
     except ValueError as e:
@@ -76,15 +90,21 @@ class Graph:
                 f"or pass the graph name yourself"
             )
         self.name = name or self.plan.get("name") or "python"
-        self.host = os.environ.get(ENV_HOST, "")
+        # A node of the plan has its place from the plan alone; one started by hand from the
+        # environment.
+        if self.plan:
+            self.host = self.plan.get("host", "")
+            domain, origin = self.plan.get("iceoryx2_config"), "its node of the plan"
+        else:
+            self.host = os.environ.get(ENV_HOST, "")
+            domain, origin = os.environ.get(ENV_ICEORYX2_CONFIG), f"${ENV_ICEORYX2_CONFIG}"
         self.stopping = False
-        domain = os.environ.get(ENV_ICEORYX2_CONFIG)
         if domain:
             try:
                 iox2.config.setup_global_config_from_file(iox2.FilePath.new(domain))
             except Exception as e:
                 raise GraphError(
-                    f"the iceoryx2 config {domain} (${ENV_ICEORYX2_CONFIG}) cannot be used: {e!r}"
+                    f"the iceoryx2 config {domain} ({origin}) cannot be used: {e!r}"
                 ) from e
         for sig in (signal.SIGTERM, signal.SIGINT):
             signal.signal(sig, self._stop)

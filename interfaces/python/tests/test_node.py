@@ -3,10 +3,13 @@ fields, a payload's round trip through bytes. Run by `cargo test` (tests/tests/p
 python -m unittest discover -s interfaces/python/tests"""
 
 import ctypes
+import json
+import os
 import unittest
+from unittest import mock
 
 from somnav_ipc import Action, ActionMsg, Decisions, Event, Flag, Percept, SensorFrame, BodyTag, reward
-from somnav_ipc.graph import GraphError, payload_of
+from somnav_ipc.graph import ENV_PLAN, GraphError, payload_of, plan
 from somnav_ipc.payloads import _put_text, _text
 
 
@@ -63,6 +66,26 @@ class Topics(unittest.TestCase):
         with self.assertRaises(GraphError) as e:
             payload_of("frames")
         self.assertIn("'frames' is no topic of the graph; the topics are sensor_frame, percept", str(e.exception))
+
+
+class Plan(unittest.TestCase):
+    def test_the_node_is_read_from_the_memory_file_the_variable_names(self):
+        node = {"name": "watch", "graph": "g", "params": {"change": list(range(40000))}}
+        fd = os.memfd_create("somnav-plan")
+        try:
+            os.write(fd, json.dumps(node).encode())
+            with mock.patch.dict(os.environ, {ENV_PLAN: f"fd:{fd}"}):
+                # Read whole (past an environment string's 128 KiB), and again the same.
+                self.assertEqual(plan(), node)
+                self.assertEqual(plan(), node)
+            with mock.patch.dict(os.environ, {ENV_PLAN: json.dumps(node)}):
+                self.assertEqual(plan(), node)
+        finally:
+            os.close(fd)
+        with mock.patch.dict(os.environ, {ENV_PLAN: "fd:987654"}):
+            with self.assertRaises(GraphError) as e:
+                plan()
+            self.assertIn("somnav run", str(e.exception))
 
 
 class Bytes(unittest.TestCase):

@@ -6,4 +6,4 @@
 pub mod geometry;
 pub mod world;
 
-pub use world::{StartSpec, World, WorldError};
+pub use world::{StartSpec, World, WorldError, WorldText};

@@ -5,7 +5,7 @@
 //! line and what to change, because a world file is written by hand.
 
 use crate::geometry::{P2, Segment, V2, cross};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use somnav_interfaces::limits::{MAX_COORD_CM, MAX_WORLD_PIECES};
 use somnav_interfaces::{FileError, line_of};
 use std::path::{Path, PathBuf};
@@ -91,6 +91,39 @@ pub struct World {
     pub bounds: (P2, P2),
 }
 
+/// A world as a graph's plan carries it to each process that uses it: the text of its file
+/// as it was when the plan was made, and that file's name (for messages). A process builds
+/// its [`World`] from the text, so a world file deleted or edited during a run changes
+/// nothing, not even for a process restarted later.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WorldText {
+    /// The world file it was read from.
+    pub file: PathBuf,
+    /// Its text: the outer wall, boxes, walls, pockets and start pose.
+    pub toml: String,
+}
+
+impl WorldText {
+    /// Reads the world file `path`.
+    pub fn read(path: &Path) -> Result<WorldText, WorldError> {
+        let toml = somnav_interfaces::limits::read_text(
+            path,
+            "world file",
+            "check the path (worlds live in config/worlds/)",
+        )?;
+        Ok(WorldText {
+            file: path.to_path_buf(),
+            toml,
+        })
+    }
+
+    /// The world it holds, checked as its file would be.
+    pub fn world(&self) -> Result<World, WorldError> {
+        World::parse(&self.toml, &self.file)
+    }
+}
+
 fn p(a: [f64; 2]) -> P2 {
     P2::new(a[0], a[1])
 }
@@ -98,12 +131,7 @@ fn p(a: [f64; 2]) -> P2 {
 impl World {
     /// Loads and validates a world file.
     pub fn load(path: &Path) -> Result<World, WorldError> {
-        let src = somnav_interfaces::limits::read_text(
-            path,
-            "world file",
-            "check the path (worlds live in config/worlds/)",
-        )?;
-        World::parse(&src, path)
+        WorldText::read(path)?.world()
     }
 
     /// Parses and validates world-file text; `path` labels the errors.

@@ -30,7 +30,7 @@ use somnav_node::config::ZenohSpec;
 use somnav_node::payload::{LinkStatus, MAX_NODES, MAX_SUBSCRIBERS};
 use somnav_node::port::service_name;
 use somnav_node::{Node, Role};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
@@ -43,17 +43,27 @@ struct Keys {
     /// How often it discovers and probes (the config's `[zenoh]` table).
     #[serde(default)]
     zenoh: ZenohSpec,
-    /// The Zenoh config (json5) of this host: mode, listen / connect endpoints, TLS, users —
-    /// the user's `[hosts.<name>] zenoh_config`, or the one the launcher wrote from `listen` /
-    /// `connect`.
-    zenoh_config: PathBuf,
+    /// The Zenoh config of this host: mode, listen / connect endpoints, TLS, users — the
+    /// user's `[hosts.<name>] zenoh_config` as it was at the start, or the one the launcher
+    /// made from `listen` / `connect`.
+    zenoh_config: ZenohConfig,
+}
+
+/// A Zenoh config as the plan carries it: its json5 text and where it came from.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ZenohConfig {
+    /// The user's file, or the host's table it was made from: for messages.
+    from: String,
+    /// Its text.
+    json5: String,
 }
 
 /// What the loop runs with, from the node of the plan.
 struct Args {
     graph: String,
     host: String,
-    zenoh_config: PathBuf,
+    zenoh_config: ZenohConfig,
     /// The wake-ups (iceoryx2 event services) of the per-step topics written here and read
     /// elsewhere: a notification means a sample is waiting to cross.
     wake: Vec<String>,
@@ -102,17 +112,17 @@ fn bridge_args(plan: &ProcessArgs, node: &Node) -> Result<Args, ProcessError> {
 }
 
 fn run(args: &Args, status_node: &Node) -> Result<(), String> {
-    // The host's iceoryx2 domain ($SOMNAV_ICEORYX2_CONFIG), our own signal handling.
+    // The host's iceoryx2 domain (its node's), our own signal handling.
     let status = status_node
         .publisher::<LinkStatus>()
         .map_err(|e| e.to_string())?;
     let _held = hold_topics(status_node)?;
     let event_reader = event_log::EventLog::reader(status_node)?;
-    let zenoh_config = zenoh::Config::from_file(&args.zenoh_config).map_err(|e| {
+    let zenoh_config = zenoh::Config::from_json5(&args.zenoh_config.json5).map_err(|e| {
         format!(
-            "the Zenoh config {} cannot be used: {e}; fix it, or leave [hosts.*] zenoh_config \
-             out to have one written from listen / connect",
-            args.zenoh_config.display()
+            "the Zenoh config of {} cannot be used: {e}; fix it, or leave [hosts.*] \
+             zenoh_config out to have one made from listen / connect",
+            args.zenoh_config.from
         )
     })?;
     let session = zenoh::Wait::wait(zenoh::open(zenoh_config))

@@ -7,7 +7,6 @@
 use crate::motion::Move;
 use crate::{KheperaSpec, Moved, Robot};
 use serde::{Deserialize, Serialize};
-use somnav_interfaces::config::resolve;
 use somnav_motor::MotorSpec;
 use somnav_node::config::{Mode, default_rate};
 use somnav_node::journal::{self, Journal};
@@ -15,8 +14,7 @@ use somnav_node::live::{BODY_SECTIONS, ChangeSpec, Live, flatten};
 use somnav_node::pacing::{Pacer, Shown};
 use somnav_node::payload::{BodyTag, Flag, SensorFrame, WheelCommand, stamp_now};
 use somnav_node::{Context, Events, ProcessError, Role, Task};
-use somnav_world::World;
-use std::path::PathBuf;
+use somnav_world::WorldText;
 use std::time::{Duration, Instant};
 
 /// The `[robot]` key the driver reads: the sensing range the readings are normalised by, the
@@ -51,7 +49,7 @@ pub struct Keys {
     #[serde(default)]
     motor: MotorSpec,
     /// The world the robot stands in (its start pose places the odometry for the logger).
-    world: PathBuf,
+    world: WorldText,
     #[serde(default)]
     mode: Mode,
     #[serde(default = "default_rate")]
@@ -186,7 +184,7 @@ impl Task for Driver {
 
     fn new(keys: Keys, ctx: &Context, _: Option<(u64, ())>) -> Result<Driver, ProcessError> {
         keys.khepera.validate().map_err(|m| ctx.invalid(m))?;
-        let world = World::load(&resolve(&keys.world, &ctx.args.config))?;
+        let world = keys.world.world()?;
         let s = world.start;
         let mut d =
             Driver {

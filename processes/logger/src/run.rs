@@ -5,14 +5,14 @@
 use crate::rerun;
 use crate::{Logger, blueprint, footer, segment, viewer};
 use serde::Deserialize;
-use somnav_interfaces::config::resolve;
+
 use somnav_node::args::{self, ProcessArgs, ProcessError, Viewer};
 use somnav_node::config::LoggerSpec;
 use somnav_node::payload::{
     ActionMsg, Event, LiveChange, LoggerStats, MapSnapshot, Payload, SensorFrame,
 };
 use somnav_node::{Events, Role, disk};
-use somnav_world::World;
+use somnav_world::WorldText;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
@@ -20,7 +20,7 @@ use std::time::{Duration, Instant};
 /// The keys of the graph config this process reads.
 #[derive(Deserialize)]
 struct Keys {
-    world: PathBuf,
+    world: WorldText,
     #[serde(default)]
     logger: LoggerSpec,
     /// Where the live values' time series start (`live/learning/frozen`, the speed cap).
@@ -166,7 +166,7 @@ fn keep_room(log: &mut Logger, path: &Path, events: &Events) -> Result<(), Strin
 pub fn main() -> ExitCode {
     args::run("logger", Role::Logger, |args, node| {
         let keys: Keys = args.params()?;
-        let world = World::load(&resolve(&keys.world, &args.config))?;
+        let world = keys.world.world()?;
         // Subscribe before opening the sinks: the graph waits for this reader. Polling
         // readers, so the control loop never spends a wake-up on the logger; deep buffers
         // for the two messages of every step, so a logger that falls behind for a while

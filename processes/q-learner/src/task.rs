@@ -30,6 +30,9 @@ pub struct Keys {
     /// Set in a replay graph: whether the log chooses the actions.
     #[serde(default)]
     replay: Option<ReplaySpec>,
+    /// The description of the recording a replay follows, as the plan read it at the start.
+    #[serde(default)]
+    raw_index: Option<Meta>,
     /// Whether an operator may drive.
     #[serde(default)]
     teleop: TeleopSpec,
@@ -135,15 +138,18 @@ pub struct Following {
 impl Following {
     /// The log of the recording `dir`, reporting to `events`; an error naming the file if it
     /// holds no actions.
-    pub fn read(dir: &std::path::Path, events: Events) -> Result<Following, FileError> {
+    /// `meta` is the recording's description as the plan carries it (`raw.toml` is not read
+    /// again).
+    pub fn read(
+        dir: &std::path::Path,
+        meta: &Meta,
+        events: Events,
+    ) -> Result<Following, FileError> {
         let fail = |message: String| FileError {
             path: dir.to_path_buf(),
             line: None,
             message,
         };
-        let meta = Meta::read(dir)?.ok_or_else(|| {
-            fail("is no raw recording (raw.toml is missing): [replay] raw names none".into())
-        })?;
         let mut notes = Vec::new();
         let actions = ActionLog::read(dir, &meta.graph, &mut notes)?.ok_or_else(|| {
             fail(
@@ -274,7 +280,14 @@ impl Task for QTask {
             None => Ok(task),
             Some(r) => {
                 let dir = resolve(&r.raw, &ctx.args.config);
-                let log = Following::read(&dir, ctx.events()?)?;
+                let index = keys.raw_index.as_ref().ok_or_else(|| {
+                    ctx.invalid(
+                        "the plan gives no raw_index of the recording to follow; start the \
+                         replay with `somnav replay`"
+                            .into(),
+                    )
+                })?;
+                let log = Following::read(&dir, index, ctx.events()?)?;
                 log.events.announce(
                     0,
                     &format!(

@@ -225,7 +225,7 @@ fn keep_final(state: &Path, to: &Path) -> Result<(), ProcessError> {
         .map_err(|e| runtime(format!("cannot create {} ({e})", to.display())))?;
     for e in rd.flatten() {
         let p = e.path();
-        if p.extension().is_some_and(|x| x == "json") {
+        if somnav_node::checkpoint::is_checkpoint(&e.file_name()) {
             std::fs::copy(&p, to.join(e.file_name())).map_err(|err| {
                 runtime(format!(
                     "cannot keep {} in {} ({err})",

@@ -23,6 +23,8 @@ use std::time::{Duration, Instant};
 #[derive(Deserialize)]
 pub struct Keys {
     replay: ReplaySpec,
+    /// The recording's description, as the plan read it from `raw.toml` at the start.
+    raw_index: Meta,
     #[serde(default = "somnav_interfaces::config::default_seed")]
     seed: u64,
 }
@@ -76,6 +78,12 @@ impl Recorded {
                     .into(),
             )
         })?;
+        Recorded::indexed(dir, meta)
+    }
+
+    /// Reads the recording in `dir` whose description is `meta` (as the plan carries it:
+    /// `raw.toml` is not read again).
+    pub fn indexed(dir: &Path, meta: Meta) -> Result<Recorded, FileError> {
         let mut notes = Vec::new();
         let mut frames = raw::read_topic::<SensorFrame>(dir, &meta.graph, &mut notes)?;
         cut_at_damage(&mut frames, &raw::path(dir, SensorFrame::TOPIC), &mut notes);
@@ -298,7 +306,7 @@ impl Task for Replay {
 
     fn new(keys: Keys, ctx: &Context, _: Option<(u64, ())>) -> Result<Replay, ProcessError> {
         let dir = resolve(&keys.replay.raw, &ctx.args.config);
-        let recorded = Recorded::load(&dir)?;
+        let recorded = Recorded::indexed(&dir, keys.raw_index.clone())?;
         let events = ctx.events()?;
         for n in &recorded.notes {
             events.warn(0, n);

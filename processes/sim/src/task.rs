@@ -3,22 +3,22 @@
 //! runs as fast as it can, deterministically; realtime: each step takes one period.
 
 use crate::body::BodyState;
-use crate::{Body, RobotSpec, World};
+use crate::{Body, RobotSpec};
 use serde::{Deserialize, Serialize};
-use somnav_interfaces::{Action, Stream, config::resolve};
+use somnav_interfaces::{Action, Stream};
 use somnav_node::config::{Mode, default_rate};
 use somnav_node::journal::{self, Journal};
 use somnav_node::live::{BODY_SECTIONS, ChangeSpec, Live, flatten};
 use somnav_node::pacing::{PAUSE_POLL, Pacer, Pause, RESEND_AFTER, Shown};
 use somnav_node::payload::{BodyTag, SensorFrame, WheelCommand, stamp_now};
 use somnav_node::{Context, Events, ProcessError, Role, Task};
-use std::path::PathBuf;
+use somnav_world::WorldText;
 use std::time::Instant;
 
 /// The keys of the graph config the simulator reads.
 #[derive(Deserialize)]
 pub struct Keys {
-    world: PathBuf,
+    world: WorldText,
     #[serde(default)]
     robot: RobotSpec,
     #[serde(default = "somnav_interfaces::config::default_seed")]
@@ -170,7 +170,7 @@ impl Task for Sim {
     const NAME: &'static str = "sim";
 
     fn new(keys: Keys, ctx: &Context, _: Option<(u64, ())>) -> Result<Sim, ProcessError> {
-        let world = World::load(&resolve(&keys.world, &ctx.args.config))?;
+        let world = keys.world.world()?;
         let seed = ctx.seed(keys.seed);
         let body = Body::new(world, keys.robot, Stream::World.seed(seed))?;
         let mut sim = Sim::with(
@@ -263,7 +263,7 @@ mod tests {
 
     fn sim(mode: Mode) -> Sim {
         let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-        let world = World::load(&root.join("config/worlds/world1.toml")).unwrap();
+        let world = crate::World::load(&root.join("config/worlds/world1.toml")).unwrap();
         let body = Body::new(world, RobotSpec::default(), 1).unwrap();
         Sim::with(body, 1, Pacer::new(mode, 20.0), Events::offline("sim"))
     }

@@ -10,17 +10,16 @@
 //! off: a peer is reached only where the config says), or is the user's `zenoh_config` as it
 //! is.
 
-use crate::graph_config::ProcessSpec;
 use crate::hosts::{HostPart, ZenohSpec};
 use crate::keys::HostKeys;
 use crate::launch;
+use crate::plan::PlannedNode;
 use crate::supervise::{State, Supervisor, Verdict};
-use somnav_node::args::{NodePlan, PLAN_ENV};
 use somnav_node::payload::LinkStatus;
 
 use somnav_node::{Events, Inbox, Node};
 use std::path::Path;
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 /// The bridge's process name, in events, status and `[processes.bridge]`.
@@ -61,36 +60,6 @@ pub fn zenoh_json5(part: &HostPart) -> String {
         list(&part.spec.listen),
         list(&part.spec.connect)
     )
-}
-
-/// Starts `somnav-bridge` with its node of the plan (`node`, [`crate::plan::LaunchArgs::bridge_node`])
-/// in the host's iceoryx2 domain, writing its Zenoh config first unless it is the user's;
-/// it dies with the launcher.
-pub fn spawn(node: &NodePlan, part: &HostPart) -> std::io::Result<Child> {
-    if part.spec.zenoh_config.is_none() {
-        let file = zenoh_config(node.state_dir.as_deref().unwrap_or(Path::new(".")), part);
-        if let Some(dir) = file.parent() {
-            std::fs::create_dir_all(dir)?;
-        }
-        std::fs::write(&file, zenoh_json5(part))?;
-    }
-    let exe = launch::bin_dir()?.join("somnav-bridge");
-    let mut cmd = Command::new(&exe);
-    cmd.env(PLAN_ENV, node.to_json());
-    cmd.stdin(Stdio::null()).stdout(Stdio::null());
-    // Where the kernel puts it, whatever `[ipc] affinity` says: a hop between the hosts with
-    // threads of its own (zenoh's), neither of the loop's core nor an observer.
-    launch::as_child(&mut cmd, launch::Group::Launcher, 0, None);
-    cmd.spawn().map_err(|e| {
-        std::io::Error::new(
-            e.kind(),
-            format!(
-                "cannot start the bridge {} ({e}): build it with `cargo build -p somnav-bridge` \
-                 (or name its folder in $SOMNAV_BIN_DIR)",
-                exe.display()
-            ),
-        )
-    })
 }
 
 /// What Zenoh reads in a user's `zenoh_config` (`somnav-bridge --check-config`): its
@@ -147,8 +116,9 @@ pub fn silence(zenoh: &ZenohSpec) -> Duration {
 /// (`[processes.bridge]`, the defaults unless configured).
 pub struct Bridge {
     /// Its node of the plan.
-    node: NodePlan,
-    part: HostPart,
+    node: PlannedNode,
+    /// The host it links.
+    host: String,
     state: State,
     supervisor: Supervisor,
     /// The bridges' link reports (this host's, and the others' that crossed).
@@ -265,26 +235,27 @@ impl LinkWatch {
 }
 
 impl Bridge {
-    /// Starts the bridge of `part` with its node of the plan (`plan`); `node` (the
+    /// Starts the bridge of host `host` with its node of the plan (`plan`); `node` (the
     /// launcher's) reads its link reports.
-    pub fn start(
-        node: &Node,
-        plan: NodePlan,
-        part: &HostPart,
-        zenoh: &ZenohSpec,
-        spec: ProcessSpec,
-    ) -> anyhow::Result<Bridge> {
+    pub fn start(node: &Node, plan: PlannedNode, host: &str) -> anyhow::Result<Bridge> {
+        // Its `[zenoh]` table, as its node carries it (checked with the spec).
+        let zenoh: ZenohSpec = plan
+            .node
+            .params
+            .get("zenoh")
+            .and_then(|z| serde_json::from_value(z.clone()).ok())
+            .unwrap_or_default();
         let links = node.subscriber::<LinkStatus>(16)?;
-        let child = spawn(&plan, part)?;
+        let child = launch::start(&plan, false, 1)?;
         Ok(Bridge {
             links,
-            link: LinkWatch::new(&part.name),
-            node: plan,
-            part: part.clone(),
+            link: LinkWatch::new(host),
+            host: host.to_string(),
             state: State::Up(child),
-            supervisor: Supervisor::new(spec),
+            supervisor: Supervisor::new(plan.restart),
+            node: plan,
             last_report: Instant::now(),
-            silent_after: silence(zenoh),
+            silent_after: silence(&zenoh),
             reported: false,
         })
     }
@@ -354,7 +325,7 @@ impl Bridge {
                     }
                 }
             }
-            State::RestartAt(t) if *t <= now => match spawn(&self.node, &self.part) {
+            State::RestartAt(t) if *t <= now => match launch::start(&self.node, false, 1) {
                 Ok(c) => {
                     events.announce(done, &format!("restarted {NAME} (pid {})", c.id()));
                     self.state = State::Up(c);
@@ -375,7 +346,7 @@ impl Bridge {
     /// that runs but stopped reporting (hung, or stopped by a signal) is the link down too.
     fn watch_link(&mut self, now: Instant, done: u64, events: &Events) {
         while let Ok(Some(st)) = self.links.try_recv() {
-            if st.host() == self.part.name {
+            if st.host() == self.host {
                 self.last_report = now;
                 self.reported = true;
                 self.link.report(&st, now, done, events);

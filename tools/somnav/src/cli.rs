@@ -166,13 +166,15 @@ pub enum Command {
         /// Print Graphviz `dot` instead (e.g. `somnav graph --dot | dot -Tpng -o graph.png`).
         #[arg(long, conflicts_with = "json")]
         dot: bool,
-        /// Print the plan as JSON instead: every process's node, as the process receives it
-        /// (`$SOMNAV_PLAN`).
+        /// Print the plan as JSON instead: the document `somnav run` with the same options
+        /// writes as `<state>/plan.json` — its header and every node, as its process
+        /// receives it.
         #[arg(long)]
         json: bool,
-        /// Whether a logger runs (it does unless `somnav run --no-record`).
-        #[arg(long)]
-        no_logger: bool,
+        /// The options of the run to plan (`--graph`, `--seed`, `--steps`, `--no-record`,
+        /// `--raw`, `--host` ...), as `somnav run` takes them.
+        #[command(flatten)]
+        opts: RunOpts,
     },
     /// Print the graph's contract for programs in other languages: every payload's size,
     /// alignment, fields (offset, type) and iceoryx2 type name, the constants, the tags'
@@ -246,6 +248,30 @@ pub struct RunOpts {
     /// The file whose existence ends the pause of the --pause-at given with it.
     #[arg(long, requires = "pause_at")]
     pub pause_until: Vec<PathBuf>,
+}
+
+impl Default for RunOpts {
+    /// The options of a run given none (`somnav check` plans with them).
+    fn default() -> RunOpts {
+        RunOpts {
+            steps: None,
+            seed: None,
+            graph: None,
+            out: None,
+            state_dir: None,
+            runs_dir: PathBuf::from("runs"),
+            resume: false,
+            record: None,
+            no_record: false,
+            raw: None,
+            connect: None,
+            spawn: false,
+            host: None,
+            remote: false,
+            pause_at: Vec::new(),
+            pause_until: Vec::new(),
+        }
+    }
 }
 
 /// `somnav replay --follow`.

@@ -2,11 +2,10 @@
 //! `graph`, `layout` and `raw`. Each prints its answer and says by its exit code whether it
 //! holds (0), or why not (2: the input is no config or no recording).
 
-use crate::cli::{KeysCommand, RawCommand};
+use crate::cli::{KeysCommand, RawCommand, RunOpts};
 use crate::graph_config::{self, GraphConfig};
-use crate::launch::LaunchArgs;
-use crate::{graph_view, hosts, plan, raw_info};
-use std::path::{Path, PathBuf};
+use crate::{graph_view, hosts, raw_info};
+use std::path::Path;
 use std::process::ExitCode;
 
 /// `somnav check CONFIG`: 0 and one line per node of the plan if it can run, 2 and the
@@ -25,8 +24,16 @@ pub fn check(config: &Path) -> ExitCode {
             config.display(),
             config.display()
         );
-        for n in graph_args(config, &cfg, true).plan(&cfg) {
-            println!("  {}", n.line());
+        match crate::start::prepare(config.to_path_buf(), RunOpts::default(), true) {
+            Ok((args, cfg)) => {
+                for n in args.plan(&cfg).nodes {
+                    println!("  {}", n.line());
+                }
+            }
+            Err(e) => {
+                eprintln!("error: {e}");
+                return ExitCode::from(2);
+            }
         }
     } else {
         // Each host's keys are on its own machine: those here are checked, the others named.
@@ -106,25 +113,18 @@ pub enum GraphFormat {
     Json,
 }
 
-/// `somnav graph CONFIG`: the plan of a run of it with the logger or without.
-pub fn graph(config: &Path, format: GraphFormat, logger: bool) -> ExitCode {
-    let cfg = match GraphConfig::load(config) {
-        Ok(c) => c,
+/// `somnav graph CONFIG [run options]`: the plan a run of it with the same options would
+/// build — as JSON, the document the run writes as `plan.json`.
+pub fn graph(config: &Path, format: GraphFormat, opts: RunOpts) -> ExitCode {
+    let (args, cfg) = match crate::start::prepare(config.to_path_buf(), opts, true) {
+        Ok(p) => p,
         Err(e) => {
             eprintln!("error: {e}");
             return ExitCode::from(2);
         }
     };
-    let args = graph_args(config, &cfg, logger);
     match format {
-        GraphFormat::Json => {
-            let plan = serde_json::json!({
-                "graph": args.graph,
-                "config": args.config,
-                "nodes": args.plan(&cfg),
-            });
-            println!("{plan:#}");
-        }
+        GraphFormat::Json => println!("{}", args.plan(&cfg).to_json()),
         GraphFormat::Dot => print!("{}", graph_view::dot(&cfg, &args)),
         GraphFormat::Text => print!("{}", graph_view::text(&cfg, &args)),
     }
@@ -187,28 +187,6 @@ pub fn raw(command: RawCommand) -> ExitCode {
                 }
             }
         }
-    }
-}
-
-/// The launch arguments `somnav graph` and `somnav check` describe (a run's defaults).
-fn graph_args(config: &Path, cfg: &GraphConfig, logger: bool) -> LaunchArgs {
-    LaunchArgs {
-        config: config.to_path_buf(),
-        graph: "<graph>".into(),
-        seed: cfg.seed,
-        state_dir: PathBuf::from("runs/<graph>/state"),
-        logger,
-        record: None,
-        viewer: None,
-        raw: cfg.record.raw.as_ref().map(|r| r.get_ref().clone()),
-        last_step: None,
-        pause: Vec::new(),
-        part: None,
-        externals: cfg.externals(),
-        progress: true,
-        affinity: cfg.ipc.affinity,
-        tables: plan::tables(&cfg.source, config).unwrap_or_default(),
-        source: cfg.source.clone(),
     }
 }
 

@@ -4,7 +4,7 @@
 //! world files are caught, each with the file, the line and the fix.
 
 use crate::hosts::{self, HostSpec, ZenohSpec};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use somnav_experiments::RunConfig;
 use somnav_interfaces::config::{Learning, resolve};
 use somnav_interfaces::{FileError, limits, line_of};
@@ -168,7 +168,7 @@ fn default_stall_warn_s() -> f64 {
 }
 
 /// Which process is the graph's body.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, Serialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum BodyKind {
     /// `somnav-sim`.

@@ -4,9 +4,9 @@
 //! killed launcher leaves no orphans behind; each is in a process group of its own, so a
 //! terminal's Ctrl-C stops them through the launcher, in order.
 
-use crate::graph_config::{BodyKind, process_name};
 use crate::node_output;
-use somnav_node::args::PLAN_ENV;
+use crate::plan::PlannedNode;
+use somnav_node::args::hand_over;
 use somnav_node::topology::Role;
 use somnav_node::{Events, Node};
 use std::path::PathBuf;
@@ -19,75 +19,65 @@ pub const LOGGER_NICE: i32 = 10;
 pub use crate::placement::{Group, allowed_cpus, as_child, bin_dir, run_on};
 pub use crate::plan::LaunchArgs;
 
-/// Starts the process of `role` (`somnav-<name>`, the body's kind for the body) with the
-/// graph's arguments.
-pub fn spawn(
-    role: Role,
-    body: BodyKind,
-    args: &LaunchArgs,
-    resume: bool,
-    first_step: u64,
-) -> std::io::Result<Child> {
-    let name = process_name(role, body);
-    let node = args.node(role, body, resume, first_step);
-    let program = args.program(name)?;
-    let exe = PathBuf::from(&program[0]);
+/// Starts the process of the plan's node `p`: a process of the graph's roles from its
+/// checkpoint if `resume`, a body from step `first_step`; a `[[node]]` and the bridge as
+/// the plan has them. The node is handed over whole ([`hand_over`]); the process gets no
+/// other word of the graph.
+pub fn start(p: &PlannedNode, resume: bool, first_step: u64) -> std::io::Result<Child> {
+    let role = p.kind.role;
+    let mut node = p.node.clone();
+    if !matches!(role, Role::Node | Role::Bridge) {
+        node.resume = resume;
+        node.first_step = first_step;
+    }
+    let name = node.name.clone();
+    let exe = PathBuf::from(p.program.first().map_or("", String::as_str));
     let mut cmd = Command::new(&exe);
-    cmd.args(&program[1..]);
-    cmd.env(PLAN_ENV, node.to_json());
-    cmd.stdin(Stdio::null());
+    cmd.args(p.program.iter().skip(1)).stdin(Stdio::null());
+    match role {
+        // Its output into its log, and onto our stderr within a rate (`node_output`).
+        Role::Node => {
+            let dir = node.state_dir.clone().unwrap_or_else(|| PathBuf::from("."));
+            let (out, err) = node_output::capture(&name, &dir)?;
+            cmd.stdout(out).stderr(err);
+        }
+        Role::Bridge => {
+            cmd.stdout(Stdio::null());
+        }
+        _ => {}
+    }
+    let plan = hand_over(&mut cmd, &node)?;
     // The logger is best effort: on a busy machine the control loop gets the CPU first. The
     // recorder is not niced: its work is a copy per message (no encoding), and a raw
     // recording is worth little with holes (niced on a loaded machine, it lost a third of
     // the percepts of a lockstep graph).
     let nice = if role == Role::Logger { LOGGER_NICE } else { 0 };
-    as_child(
-        &mut cmd,
-        Group::Own,
-        nice,
-        args.affinity.cpus(role, &allowed_cpus()),
-    );
-    let external = args.externals.contains_key(name);
-    cmd.spawn().map_err(|e| {
-        let fix = if external {
-            format!("fix [processes.{name}] command in the graph config")
+    // The bridge stays in the launcher's group: it is stopped with the launcher's own ports.
+    let group = if role == Role::Bridge {
+        Group::Launcher
+    } else {
+        Group::Own
+    };
+    as_child(&mut cmd, group, nice, p.cpus.clone());
+    let child = cmd.spawn();
+    drop(plan);
+    child.map_err(|e| {
+        let fix = match role {
+            Role::Node => "fix its command in the graph config".to_string(),
+            Role::Bridge => "build it with `cargo build -p somnav-bridge` (or name its folder \
+                             in $SOMNAV_BIN_DIR)"
+                .to_string(),
+            _ if p.kind.external => format!("fix [processes.{name}] command in the graph config"),
+            _ => "build the workspace first (cargo build --workspace)".into(),
+        };
+        let what = if role == Role::Node {
+            format!("[[node]] {name}")
         } else {
-            "build the workspace first (cargo build --workspace)".into()
+            name.clone()
         };
         std::io::Error::new(
             e.kind(),
-            format!("cannot start {} for {name} ({e}); {fix}", exe.display()),
-        )
-    })
-}
-
-/// Starts the `[[node]]` `name` of the config with the graph in its environment, in a
-/// process group of its own that dies with the launcher, like the graph's processes.
-pub fn spawn_node(name: &str, args: &LaunchArgs) -> std::io::Result<Child> {
-    let Some(e) = args.externals.get(name).filter(|e| e.node) else {
-        return Err(std::io::Error::other(format!("no [[node]] named {name}")));
-    };
-    let mut cmd = Command::new(&e.command[0]);
-    // Its output into its log, and onto our stderr within a rate (`node_output`).
-    let (out, err) = node_output::capture(name, &args.state_dir)?;
-    cmd.args(&e.command[1..])
-        .stdin(Stdio::null())
-        .stdout(out)
-        .stderr(err);
-    cmd.env(PLAN_ENV, args.user_node(name, e).to_json());
-    as_child(
-        &mut cmd,
-        Group::Own,
-        0,
-        args.affinity.cpus(Role::Node, &allowed_cpus()),
-    );
-    cmd.spawn().map_err(|err| {
-        std::io::Error::new(
-            err.kind(),
-            format!(
-                "cannot start {} for [[node]] {name} ({err}); fix its command in the graph config",
-                e.command[0]
-            ),
+            format!("cannot start {} for {what} ({e}); {fix}", exe.display()),
         )
     })
 }
@@ -132,7 +122,7 @@ pub fn stop(child: &mut Child, deadline: Instant) -> Option<ExitStatus> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::graph_config::External;
+    use crate::graph_config::{BodyKind, External};
     use crate::hosts::HostPart;
     use somnav_node::topology;
     use somnav_node::wait::Affinity;
@@ -157,6 +147,10 @@ mod tests {
             progress: false,
             tables: serde_json::Map::new(),
             source: String::new(),
+            iceoryx2_config: None,
+            close_grace_s: None,
+            resume: false,
+            out: None,
         }
     }
 

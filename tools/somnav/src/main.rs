@@ -55,14 +55,14 @@ fn main() -> ExitCode {
             config,
             dot,
             json,
-            no_logger,
+            opts,
         } => {
             let format = match (dot, json) {
                 (true, _) => GraphFormat::Dot,
                 (_, true) => GraphFormat::Json,
                 _ => GraphFormat::Text,
             };
-            commands::graph(&config, format, !no_logger)
+            commands::graph(&config, format, opts)
         }
         Command::Layout { json: _ } => commands::layout(),
         Command::Raw { command } => commands::raw(command),

@@ -13,6 +13,7 @@ use serde_json::{Map, Value};
 use somnav_interfaces::FileError;
 use somnav_interfaces::config::resolve;
 use somnav_node::args::{NodePlan, Viewer};
+use somnav_node::config::Mode;
 use somnav_node::topology::{self, Role};
 use somnav_node::wait::Affinity;
 use std::collections::BTreeMap;
@@ -21,6 +22,10 @@ use std::path::{Path, PathBuf};
 /// The config's top-level keys every task reads: how it waits, how often it checkpoints,
 /// the run's seed.
 const EVERY_TASK: &[&str] = &["mode", "ipc", "checkpoint", "seed"];
+
+/// The key of the plan (no key of a config file) that holds the description of the
+/// recording a replay reads (`raw.toml`, [`somnav_node::raw::Meta`]), read once by the plan.
+pub const RAW_INDEX: &str = "raw_index";
 
 /// The config's top-level keys the process playing `role` reads (the body: of kind `body`),
 /// beside [`EVERY_TASK`]. Each process's `Keys` type names the same: a key left out here is
@@ -32,9 +37,16 @@ pub fn keys(role: Role, body: BodyKind) -> &'static [&'static str] {
         (Role::Body, BodyKind::Khepera) => {
             &["khepera", "robot", "motor", "world", "rate_hz", "change"]
         }
-        (Role::Body, BodyKind::Replay) => &["replay"],
+        (Role::Body, BodyKind::Replay) => &["replay", RAW_INDEX],
         (Role::SensoryMap, _) => &["sensory_map", "learning", "snapshots", "change"],
-        (Role::QLearner, _) => &["q_learner", "learning", "replay", "teleop", "change"],
+        (Role::QLearner, _) => &[
+            "q_learner",
+            "learning",
+            "replay",
+            RAW_INDEX,
+            "teleop",
+            "change",
+        ],
         (Role::Motor, _) => &["motor", "change"],
         (Role::Logger, _) => &["world", "logger", "learning", "motor"],
         _ => &[],
@@ -42,8 +54,9 @@ pub fn keys(role: Role, body: BodyKind) -> &'static [&'static str] {
 }
 
 /// The config text `src` of `config` as JSON tables, with every path in it resolved as the
-/// processes would have resolved it from the file's place (the world, a replay's folder),
-/// so the plan means the same wherever a process runs and whatever becomes of the file.
+/// processes would have resolved it from the file's place (a replay's folder), and the
+/// world file's text in place of its name ([`somnav_world::WorldText`]), so the plan means
+/// the same wherever a process runs and whatever becomes of the files.
 pub fn tables(src: &str, config: &Path) -> Result<Map<String, Value>, FileError> {
     let bad = |message: String| FileError {
         path: config.to_path_buf(),
@@ -61,11 +74,22 @@ pub fn tables(src: &str, config: &Path) -> Result<Map<String, Value>, FileError>
             *v = Value::String(r.display().to_string());
         }
     };
+    // The world travels as its text: a process restarted after its file went still has it.
     if let Some(w) = m.get_mut("world") {
         absolute(w);
+        if let Some(file) = w.as_str() {
+            let text = somnav_world::WorldText::read(Path::new(file))?;
+            *w = serde_json::to_value(text).map_err(|e| bad(e.to_string()))?;
+        }
     }
     if let Some(r) = m.get_mut("replay").and_then(|r| r.get_mut("raw")) {
         absolute(r);
+        let dir = PathBuf::from(r.as_str().unwrap_or_default());
+        // Checked by the spec (`[replay] raw`) before any plan is made.
+        if let Some(meta) = somnav_node::raw::Meta::read(&dir)? {
+            let index = serde_json::to_value(meta).map_err(|e| bad(e.to_string()))?;
+            m.insert(RAW_INDEX.into(), index);
+        }
     }
     Ok(m)
 }
@@ -111,6 +135,16 @@ pub struct LaunchArgs {
     pub tables: serde_json::Map<String, serde_json::Value>,
     /// The config's text, kept by the recorder with a raw recording.
     pub source: String,
+    /// The iceoryx2 config of this host's domain (`[hosts.<name>] iceoryx2_config`, else
+    /// the launcher's `$SOMNAV_ICEORYX2_CONFIG`); none: iceoryx2's own.
+    pub iceoryx2_config: Option<PathBuf>,
+    /// How long an orphaned process may take to finish, in seconds (the launcher's
+    /// `$SOMNAV_CLOSE_GRACE_S`); none: the default.
+    pub close_grace_s: Option<u64>,
+    /// Whether the learners start from their checkpoints (`--resume`).
+    pub resume: bool,
+    /// Where the launcher writes `metrics.csv` (`--out`).
+    pub out: Option<PathBuf>,
 }
 
 impl LaunchArgs {
@@ -221,7 +255,7 @@ impl LaunchArgs {
                 _ => None,
             },
             viewer: self.viewer.clone().filter(|_| role == Role::Logger),
-            ..NodePlan::new(name, role, self.config.clone(), self.graph.clone())
+            ..self.base(name, role)
         }
     }
 
@@ -239,24 +273,35 @@ impl LaunchArgs {
             inputs: e.reads.iter().map(|t| t.to_string()).collect(),
             outputs: e.writes.clone(),
             last_step: self.last_step,
-            ..NodePlan::new(name, Role::Node, self.config.clone(), self.graph.clone())
+            ..self.base(name, Role::Node)
         }
     }
 
     /// The node of this host's bridge, for a graph on several hosts: it reads the per-step
     /// topics written here and read on another host and writes those that arrive from one;
-    /// its parameters are the `[zenoh]` table and the Zenoh config it opens.
+    /// its parameters are the `[zenoh]` table and the Zenoh config it opens — its text (the
+    /// user's file as it was at the start, or the one made from `listen` / `connect`), so a
+    /// restarted bridge does not depend on the file.
     pub fn bridge_node(&self) -> Option<NodePlan> {
         let part = self.part.as_ref()?;
         let mut params = Map::new();
         if let Some(z) = self.tables.get("zenoh") {
             params.insert("zenoh".into(), z.clone());
         }
-        let zenoh_config = hosts::zenoh_config(&self.state_dir, part);
-        let zenoh_config = std::path::absolute(&zenoh_config).unwrap_or(zenoh_config);
+        let (label, text) = match &part.spec.zenoh_config {
+            // Read and checked by the spec (`check_zenoh_configs`) before any plan is made.
+            Some(file) => (
+                file.display().to_string(),
+                std::fs::read_to_string(file).unwrap_or_default(),
+            ),
+            None => (
+                format!("[hosts.{}] listen / connect", part.name),
+                crate::bridge::zenoh_json5(part),
+            ),
+        };
         params.insert(
             "zenoh_config".into(),
-            Value::String(zenoh_config.display().to_string()),
+            serde_json::json!({ "from": label, "json5": text }),
         );
         Some(NodePlan {
             state_dir: Some(self.state_dir.clone()),
@@ -269,13 +314,20 @@ impl LaunchArgs {
                 .map(|t| t.to_string())
                 .collect(),
             params,
-            ..NodePlan::new(
-                hosts::BRIDGE,
-                Role::Bridge,
-                self.config.clone(),
-                self.graph.clone(),
-            )
+            ..self.base(hosts::BRIDGE, Role::Bridge)
         })
+    }
+
+    /// A node `name` in role `role` of this graph, placed where this launcher runs: its host,
+    /// iceoryx2 domain and close grace ([`somnav_node::port::Site`]).
+    fn base(&self, name: &str, role: Role) -> NodePlan {
+        let part = self.part.as_ref();
+        NodePlan {
+            host: part.map(|p| p.name.clone()).unwrap_or_default(),
+            iceoryx2_config: self.iceoryx2_config.clone(),
+            close_grace_s: self.close_grace_s,
+            ..NodePlan::new(name, role, self.config.clone(), self.graph.clone())
+        }
     }
 
     /// The program a process named `name` runs: the user's command for it, else our binary
@@ -288,35 +340,235 @@ impl LaunchArgs {
         Ok(vec![exe.display().to_string()])
     }
 
-    /// The plan: the bridge (on a graph over several hosts), every process this launcher
-    /// starts in start order, then the `[[node]]`s — each with how it is started and
-    /// supervised.
-    pub fn plan(&self, cfg: &GraphConfig) -> Vec<PlannedNode> {
+    /// The plan of this run: its header and every node, each with how it is started and
+    /// supervised, built once before anything starts. The nodes in start order: the bridge
+    /// (on a graph over several hosts), the observers, the `[[node]]`s, then the control
+    /// loop; beside them the bodies a swap may start.
+    pub fn plan(&self, cfg: &GraphConfig) -> Plan {
         let allowed = placement::allowed_cpus();
-        let planned = |node: NodePlan, role: Role, spec: ProcessSpec| PlannedNode {
-            program: self
-                .program(&node.name)
-                .unwrap_or_else(|_| vec![format!("somnav-{}", node.name)]),
-            host: self.part.as_ref().map(|p| p.name.clone()),
-            cpus: self.affinity.cpus(role, &allowed),
-            restart: spec,
-            node,
+        let planned = |node: NodePlan, role: Role, body: BodyKind, spec: ProcessSpec| {
+            let external = self.externals.contains_key(&node.name);
+            PlannedNode {
+                program: self
+                    .program(&node.name)
+                    .unwrap_or_else(|_| vec![format!("somnav-{}", node.name)]),
+                host: self.part.as_ref().map(|p| p.name.clone()),
+                cpus: match role {
+                    // Where the kernel puts it: a hop between the hosts with threads of its
+                    // own (zenoh's), neither of the loop's core nor an observer.
+                    Role::Bridge => None,
+                    _ => self.affinity.cpus(role, &allowed),
+                },
+                restart: spec,
+                kind: Kind {
+                    role,
+                    body,
+                    external,
+                },
+                node,
+            }
         };
+        let resume = self.resume;
         let bridge = self
             .bridge_node()
-            .map(|n| planned(n, Role::Bridge, cfg.process(hosts::BRIDGE)));
-        let roles = self.processes().into_iter().map(|r| {
-            let node = self.node(r, cfg.body, false, 1);
-            let spec = cfg.process(&node.name);
-            planned(node, r, spec)
-        });
-        let users = self
+            .map(|n| planned(n, Role::Bridge, cfg.body, cfg.process(hosts::BRIDGE)));
+        let users: Vec<PlannedNode> = self
             .externals
             .iter()
             .filter(|(_, e)| e.node)
-            .map(|(name, e)| planned(self.user_node(name, e), Role::Node, cfg.node_spec(name)));
-        bridge.into_iter().chain(roles).chain(users).collect()
+            .map(|(name, e)| {
+                planned(
+                    self.user_node(name, e),
+                    Role::Node,
+                    cfg.body,
+                    cfg.node_spec(name),
+                )
+            })
+            .collect();
+        let mut nodes: Vec<PlannedNode> = bridge.into_iter().collect();
+        let mut users = Some(users);
+        for r in self.processes() {
+            // The user's [[node]]s after the observers, before the ring: what they read is
+            // counted among its writers' readers, so they are there before its first message.
+            if !r.observes()
+                && let Some(u) = users.take()
+            {
+                nodes.extend(u);
+            }
+            let node = self.node(r, cfg.body, resume, 1);
+            let spec = cfg.process(&node.name);
+            nodes.push(planned(node, r, cfg.body, spec));
+        }
+        nodes.extend(users.into_iter().flatten());
+        // A swap starts the other body from the step it is asked at (a replay is never
+        // swapped in or out); one whose table cannot drive a robot is refused, with why.
+        let mut swaps = Vec::new();
+        let mut unswappable = BTreeMap::new();
+        let swapping =
+            cfg.body != BodyKind::Replay && self.part.as_ref().is_none_or(|p| p.runs(Role::Body));
+        for b in [BodyKind::Sim, BodyKind::Khepera]
+            .into_iter()
+            .filter(|b| swapping && *b != cfg.body)
+        {
+            match (b, cfg.khepera.validate()) {
+                (BodyKind::Khepera, Err(m)) => {
+                    unswappable.insert(b.name().to_string(), m);
+                }
+                _ => {
+                    let node = self.node(Role::Body, b, false, 1);
+                    swaps.push(planned(node, Role::Body, b, cfg.process(b.name())));
+                }
+            }
+        }
+        Plan {
+            graph: self.graph.clone(),
+            config: self.config.clone(),
+            host: self.part.as_ref().map(|p| p.name.clone()),
+            body: cfg.body,
+            mode: cfg.mode,
+            seed: self.seed,
+            steps: self.last_step,
+            state_dir: self.state_dir.clone(),
+            out: self.out.clone(),
+            resume,
+            stall_warn_s: cfg.stall_warn_s,
+            live: LivePlan {
+                schedule: self
+                    .tables
+                    .get("change")
+                    .cloned()
+                    .unwrap_or(Value::Array(Vec::new())),
+                owners: live_owners(&self.externals),
+            },
+            nodes,
+            swaps,
+            unswappable,
+        }
     }
+}
+
+/// The processes that own live keys, and the config tables (or keys) each owns.
+pub const LIVE_OWNERS: [(Role, &[&str]); 4] = [
+    (Role::Body, somnav_node::live::BODY_SECTIONS),
+    (Role::SensoryMap, somnav_sensory_map::LIVE_SECTIONS),
+    (Role::QLearner, somnav_q_learner::LIVE_SECTIONS),
+    (Role::Motor, somnav_motor::LIVE_SECTIONS),
+];
+
+/// Each live table (or key) and the processes that own it: [`LIVE_OWNERS`] by role, and
+/// each `[[node]]` its own table of `keys`.
+fn live_owners(externals: &BTreeMap<String, External>) -> BTreeMap<String, Vec<String>> {
+    let mut owners: BTreeMap<String, Vec<String>> = BTreeMap::new();
+    for (role, sections) in LIVE_OWNERS {
+        for s in sections {
+            owners
+                .entry(s.to_string())
+                .or_default()
+                .push(role.name().to_string());
+        }
+    }
+    for (name, _) in externals
+        .iter()
+        .filter(|(_, e)| e.node && !e.keys.is_empty())
+    {
+        owners.entry(name.clone()).or_default().push(name.clone());
+    }
+    owners
+}
+
+/// The plan of a run: what `somnav run` starts, supervises, swaps and steers, and what
+/// `somnav graph --json` prints — one document, written by the run as `plan.json` in its
+/// state folder.
+#[derive(Debug, Clone, Serialize)]
+pub struct Plan {
+    /// The graph's name: the prefix of its iceoryx2 services.
+    pub graph: String,
+    /// The config it was made from (a label: nothing reads the file again).
+    pub config: PathBuf,
+    /// This launcher's host, for a graph on several; none on one machine.
+    pub host: Option<String>,
+    /// Which body the graph starts with.
+    pub body: BodyKind,
+    /// How the body paces the graph.
+    pub mode: Mode,
+    /// The run's seed.
+    pub seed: u64,
+    /// The run's last step (`--steps`); none: until a stop.
+    pub steps: Option<u64>,
+    /// Where the learners keep their checkpoints and the launcher its journal.
+    pub state_dir: PathBuf,
+    /// Where `metrics.csv` and `changes.csv` go (`--out`).
+    pub out: Option<PathBuf>,
+    /// Whether the learners start from their checkpoints (`--resume`).
+    pub resume: bool,
+    /// How long the graph may go without a step before the launcher says it stalled.
+    pub stall_warn_s: f64,
+    /// The live parameters: the config's schedule and who owns each table.
+    pub live: LivePlan,
+    /// Every node this launcher starts, in start order.
+    pub nodes: Vec<PlannedNode>,
+    /// The bodies a swap may start in the body's place (`somnav swap`).
+    pub swaps: Vec<PlannedNode>,
+    /// The bodies a swap may not start, each with why (a `[khepera]` table that cannot
+    /// drive a robot).
+    pub unswappable: BTreeMap<String, String>,
+}
+
+/// The live parameters of a plan.
+#[derive(Debug, Clone, Serialize)]
+pub struct LivePlan {
+    /// The config's `[[change]]` schedule.
+    pub schedule: Value,
+    /// Each live table (or a `[[node]]`'s name) and the processes that own its keys.
+    pub owners: BTreeMap<String, Vec<String>>,
+}
+
+impl Plan {
+    /// The document `somnav graph --json` prints and the run writes as `plan.json`.
+    pub fn to_json(&self) -> String {
+        serde_json::to_string_pretty(self).unwrap_or_default()
+    }
+
+    /// The node named `name`, among those that start and those a swap may start.
+    pub fn node(&self, name: &str) -> Option<&PlannedNode> {
+        self.nodes
+            .iter()
+            .chain(&self.swaps)
+            .find(|n| n.node.name == name)
+    }
+
+    /// The processes that own the live key `key` (`q_learner.temperature`): those of its
+    /// table, or the `[[node]]` it is a key of.
+    pub fn owners_of(&self, key: &str) -> Vec<String> {
+        let section = key.split_once('.').map_or(key, |(s, _)| s);
+        self.live.owners.get(section).cloned().unwrap_or_default()
+    }
+
+    /// The replay's `[replay]` table, for a graph whose body is a replay.
+    pub fn replay(&self) -> Option<somnav_node::config::ReplaySpec> {
+        let body = self.body(BodyKind::Replay)?;
+        serde_json::from_value(body.node.params.get("replay")?.clone()).ok()
+    }
+
+    /// The node of the body of kind `body`, the running one or one a swap may start.
+    pub fn body(&self, body: BodyKind) -> Option<&PlannedNode> {
+        self.nodes
+            .iter()
+            .chain(&self.swaps)
+            .find(|n| n.kind.role == Role::Body && n.kind.body == body)
+    }
+}
+
+/// What the launcher knows of a node beside its document: its role and body kind, and
+/// whether its program is the user's (for the fix a failed start names).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Kind {
+    /// The role it plays.
+    pub role: Role,
+    /// For a body: which (the others ignore it).
+    pub body: BodyKind,
+    /// Whether the user's command runs it.
+    pub external: bool,
 }
 
 /// A node of the plan as the launcher holds it: what its process receives (`node`, in
@@ -334,6 +586,9 @@ pub struct PlannedNode {
     pub cpus: Option<Vec<usize>>,
     /// Its restart policy (`[processes.<name>]`, `[[node]]`).
     pub restart: ProcessSpec,
+    /// Its role and body kind.
+    #[serde(skip)]
+    pub kind: Kind,
 }
 
 impl PlannedNode {

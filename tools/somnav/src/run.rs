@@ -2,8 +2,9 @@
 //! it in order. One [`Slot`] per process; the main loop is [`run`].
 
 use crate::bridge::{self, Bridge};
-use crate::graph_config::{BodyKind, GraphConfig};
+use crate::graph_config::GraphConfig;
 use crate::launch::{self, LaunchArgs};
+use crate::plan::Plan;
 use crate::progress::Progress;
 pub use crate::step_log::StepLog;
 
@@ -77,50 +78,34 @@ impl LoggerWatch {
     }
 }
 
-/// Starts the processes in the table's start order; the logger's reader of the event log
-/// comes first, so it records every start. On a graph on several hosts, the ring waits for
-/// the bridge's link (see [`await_link`]).
+/// Starts the plan's nodes in its start order; the logger's reader of the event log comes
+/// first, so it records every start. On a graph on several hosts, the ring waits for the
+/// bridge's link (see [`await_link`]).
 fn start(
-    args: &LaunchArgs,
-    cfg: &GraphConfig,
-    resume: bool,
+    plan: &Plan,
     events: &Events,
     node: &Node,
     mut bridge: Option<&mut Bridge>,
 ) -> anyhow::Result<Vec<Slot>> {
     let mut slots: Vec<Slot> = Vec::new();
-    let mut nodes_started = false;
-    for role in args.processes() {
-        // The user's [[node]]s after the observers, before the ring: what they read is
-        // counted among its writers' readers, so they are there before its first message.
-        if !role.observes() && !nodes_started {
-            nodes_started = true;
-            if let (Some(b), Some(p)) = (bridge.as_deref_mut(), &args.part) {
-                await_link(b, &p.name, node, events);
-            }
-            for (name, _) in args.externals.iter().filter(|(_, e)| e.node) {
-                match launch::spawn_node(name, args) {
-                    Ok(child) => {
-                        let slot = Slot::node(name, child, cfg.node_spec(name));
-                        events.info(0, &format!("started {} (pid {})", slot.name(), slot.pid()));
-                        slots.push(slot);
-                    }
-                    Err(e) => {
-                        stop(&mut slots, |_| true, GRACE);
-                        close_viewer(&args.state_dir);
-                        return Err(e.into());
-                    }
-                }
+    let mut linked = false;
+    for p in plan.nodes.iter().filter(|p| p.kind.role != Role::Bridge) {
+        let role = p.kind.role;
+        // The ring and the [[node]]s start once the link is up.
+        if !role.observes() && !linked {
+            linked = true;
+            if let (Some(b), Some(host)) = (bridge.as_deref_mut(), &plan.host) {
+                await_link(b, host, node, events);
             }
         }
         // The event log's readers before it starts (this host's bridge is one on a graph on
         // several hosts): an observer is up once there is one more.
         let readers_before = events.readers();
-        let mut child = match launch::spawn(role, cfg.body, args, resume, 1) {
+        let mut child = match launch::start(p, plan.resume, 1) {
             Ok(c) => c,
             Err(e) => {
                 stop(&mut slots, |_| true, GRACE);
-                close_viewer(&args.state_dir);
+                close_viewer(&plan.state_dir);
                 return Err(e.into());
             }
         };
@@ -134,12 +119,7 @@ fn start(
                 role.name()
             );
         }
-        let slot = Slot::up(
-            role,
-            cfg.body,
-            child,
-            cfg.process(role_name(role, cfg.body)),
-        );
+        let slot = Slot::up(p.clone(), child);
         events.info(0, &format!("started {} (pid {})", slot.name(), slot.pid()));
         slots.push(slot);
     }
@@ -161,10 +141,6 @@ fn await_link(b: &mut Bridge, host: &str, node: &Node, events: &Events) {
     }
 }
 
-fn role_name(role: Role, body: BodyKind) -> &'static str {
-    crate::graph_config::process_name(role, body)
-}
-
 /// Stops the slots `which` selects in the reverse of their start order (the body first, so
 /// no new step begins; the motor last, so its final stop goes out), within [`GRACE`]; the
 /// exit status of each, in stop order (`None`: killed).
@@ -172,11 +148,11 @@ fn stop(
     slots: &mut [Slot],
     which: impl Fn(&Slot) -> bool,
     grace: Duration,
-) -> Vec<(&'static str, Option<std::process::ExitStatus>)> {
+) -> Vec<(String, Option<std::process::ExitStatus>)> {
     let deadline = Instant::now() + grace;
     let mut out = Vec::new();
     for s in slots.iter_mut().rev().filter(|s| which(s)) {
-        let name = s.name();
+        let name = s.name().to_string();
         if let State::Up(child) = &mut s.state {
             out.push((name, launch::stop(child, deadline)));
         }
@@ -192,16 +168,14 @@ const BRIDGE_READY: Duration = Duration::from_secs(20);
 
 /// Starts this host's bridge, for a graph on several hosts, and waits (3 s at most) for its
 /// first port, which keeps this host's events for the others until the link is up.
-fn start_bridge(
-    args: &LaunchArgs,
-    cfg: &GraphConfig,
-    node: &Node,
-    events: &Events,
-) -> anyhow::Result<Option<Bridge>> {
-    let (Some(p), Some(plan)) = (&args.part, args.bridge_node()) else {
+fn start_bridge(plan: &Plan, node: &Node, events: &Events) -> anyhow::Result<Option<Bridge>> {
+    let (Some(host), Some(b)) = (
+        &plan.host,
+        plan.nodes.iter().find(|n| n.kind.role == Role::Bridge),
+    ) else {
         return Ok(None);
     };
-    let b = Bridge::start(node, plan, p, &cfg.zenoh, cfg.process(bridge::NAME))?;
+    let b = Bridge::start(node, b.clone(), host)?;
     let t0 = Instant::now();
     while events.readers() == 0 && t0.elapsed() < Duration::from_secs(3) {
         std::thread::sleep(Duration::from_millis(5));
@@ -209,10 +183,9 @@ fn start_bridge(
     events.announce(
         0,
         &format!(
-            "started {} (pid {}) for host '{}' to the others",
+            "started {} (pid {}) for host '{host}' to the others",
             bridge::NAME,
             b.pid(),
-            p.name
         ),
     );
     Ok(Some(b))
@@ -220,46 +193,46 @@ fn start_bridge(
 
 /// What a replay's end means: where the learners trained from the log are, or how the
 /// checkpoints compare with those the recorded run ended with.
-fn replay_words(args: &LaunchArgs, cfg: &GraphConfig) {
-    match (cfg.body, cfg.replay.as_ref().map(|r| r.get_ref())) {
-        (BodyKind::Replay, Some(r)) if r.follows_log() => eprintln!(
+fn replay_words(plan: &Plan) {
+    match plan.replay() {
+        Some(r) if r.follows_log() => eprintln!(
             "somnav: the learners trained from the log of {}: their checkpoints are in {} \
              (deploy them with --state-dir {} --resume)",
             r.raw.display(),
-            args.state_dir.display(),
-            args.state_dir.display()
+            plan.state_dir.display(),
+            plan.state_dir.display()
         ),
-        (BodyKind::Replay, Some(r)) => eprintln!(
+        Some(r) => eprintln!(
             "somnav: {}",
-            final_checkpoints(&args.state_dir, &r.raw.join(somnav_node::raw::FINAL))
+            final_checkpoints(&plan.state_dir, &r.raw.join(somnav_node::raw::FINAL))
         ),
-        _ => {}
+        None => {}
     }
 }
 
 /// The launcher's first line: the graph, its mode and seed, the processes, the state folder.
-fn say_started(args: &LaunchArgs, cfg: &GraphConfig, slots: &[Slot]) {
+fn say_started(plan: &Plan, slots: &[Slot]) {
     let names: Vec<&str> = slots.iter().map(Slot::name).collect();
     eprintln!(
         "somnav: graph '{}' ({:?}, seed {}) from {}: {}; state in {}",
-        args.graph,
-        cfg.mode,
-        args.seed,
-        args.config.display(),
+        plan.graph,
+        plan.mode,
+        plan.seed,
+        plan.config.display(),
         names.join(", "),
-        args.state_dir.display()
+        plan.state_dir.display()
     );
 }
 
 /// Runs the graph of `cfg` until `steps` steps are done, a stop is asked for, or a process
 /// ends the run; writes `metrics.csv` into `out` if given.
 pub fn run(
+    plan: &Plan,
     args: &LaunchArgs,
     cfg: &GraphConfig,
     out: Option<&Path>,
-    resume: bool,
 ) -> anyhow::Result<()> {
-    let mut g = Running::start(args, cfg, out, resume)?;
+    let mut g = Running::start(plan, args, cfg, out)?;
     let failure = loop {
         match g.round() {
             Ok(None) => {}
@@ -272,6 +245,7 @@ pub fn run(
 
 /// A started graph: the launcher's own ports, the step log, and one slot per process.
 struct Running<'a> {
+    plan: &'a Plan,
     args: &'a LaunchArgs,
     cfg: &'a GraphConfig,
     node: Node,
@@ -297,11 +271,12 @@ struct Running<'a> {
 impl<'a> Running<'a> {
     /// Opens the launcher's ports, then starts the bridge and the processes.
     fn start(
+        plan: &'a Plan,
         args: &'a LaunchArgs,
         cfg: &'a GraphConfig,
         out: Option<&Path>,
-        resume: bool,
     ) -> anyhow::Result<Running<'a>> {
+        let resume = plan.resume;
         let node = Node::open(&args.graph, "launcher", Role::Launcher)?;
         // Subscribe before any process starts, so no step's message is missed. A polling
         // reader (no listener): the Q-learner's notify never wakes the launcher, which takes
@@ -345,8 +320,8 @@ impl<'a> Running<'a> {
             schedule,
         )?;
         // The bridge first: the graph's services reach the other hosts from the first step.
-        let mut bridge = start_bridge(args, cfg, &node, &events)?;
-        let slots = match start(args, cfg, resume, &events, &node, bridge.as_mut()) {
+        let mut bridge = start_bridge(plan, &node, &events)?;
+        let slots = match start(plan, &events, &node, bridge.as_mut()) {
             Ok(s) => s,
             Err(e) => {
                 if let Some(b) = &mut bridge {
@@ -355,9 +330,10 @@ impl<'a> Running<'a> {
                 return Err(e);
             }
         };
-        say_started(args, cfg, &slots);
+        say_started(plan, &slots);
         let started = Instant::now();
         Ok(Running {
+            plan,
             args,
             cfg,
             node,
@@ -375,7 +351,7 @@ impl<'a> Running<'a> {
             slots,
             started,
             last_status: started,
-            stall: StallWatch::new(Duration::from_secs_f64(cfg.stall_warn_s), started),
+            stall: StallWatch::new(Duration::from_secs_f64(plan.stall_warn_s), started),
             pause_said: 0,
         })
     }
@@ -398,17 +374,16 @@ impl<'a> Running<'a> {
             &self.swaps,
             self.relay.as_mut(),
             slots,
-            args,
-            cfg,
+            self.plan,
             log,
             events,
         )? {
             return Ok(Some(Some(f)));
         }
         // A live change that cannot be answered must not end the run: its client says so.
-        if let Err(e) = self
-            .desk
-            .serve(cfg, &mut self.log, &mut self.slots, &self.events)
+        if let Err(e) =
+            self.desk
+                .serve(self.plan, cfg, &mut self.log, &mut self.slots, &self.events)
         {
             self.events.warn(
                 self.log.step(),
@@ -419,8 +394,8 @@ impl<'a> Running<'a> {
             return Ok(Some(None));
         }
         let round = Round {
+            plan: self.plan,
             args,
-            cfg,
             log: &self.log,
             events: &self.events,
         };
@@ -440,7 +415,14 @@ impl<'a> Running<'a> {
             self.stall.progress(Instant::now());
         } else if !self.slots.iter().any(Slot::restarting) {
             let (slots, stall) = (&mut self.slots, &mut self.stall);
-            watch_stall(slots, &seen, stall, cfg, &self.log, &self.events);
+            watch_stall(
+                slots,
+                &seen,
+                stall,
+                self.plan.stall_warn_s,
+                &self.log,
+                &self.events,
+            );
         }
         if self.last_status.elapsed() >= Duration::from_millis(500) {
             self.last_status = Instant::now();
@@ -507,7 +489,7 @@ impl<'a> Running<'a> {
         for said in crate::node_output::summary(&self.args.state_dir) {
             eprintln!("somnav: {said}");
         }
-        replay_words(self.args, self.cfg);
+        replay_words(self.plan);
         if let Some(f) = failure.or(recording_failed) {
             anyhow::bail!(f);
         }

@@ -19,7 +19,7 @@ pub fn run_graph(config: PathBuf, opts: RunOpts) -> ExitCode {
     let (out, resume, remote, no_record) =
         (opts.out.clone(), opts.resume, opts.remote, opts.no_record);
     let runs_dir = opts.runs_dir.clone();
-    let (args, cfg) = match prepare(config, opts) {
+    let (args, cfg) = match prepare(config, opts, false) {
         Ok(p) => p,
         Err(e) => {
             eprintln!("error: {e}");
@@ -43,7 +43,15 @@ pub fn run_graph(config: PathBuf, opts: RunOpts) -> ExitCode {
         }
         None => None,
     };
-    let code = claim_and_run(&args, &cfg, out.as_deref(), (resume, remote, no_record));
+    // The plan, built once: what runs from here on, and what `somnav graph --json` prints.
+    let plan = args.plan(&cfg);
+    let code = claim_and_run(
+        &plan,
+        &args,
+        &cfg,
+        out.as_deref(),
+        (resume, remote, no_record),
+    );
     if let Some(a) = as_part {
         a.end();
     }
@@ -54,6 +62,7 @@ pub fn run_graph(config: PathBuf, opts: RunOpts) -> ExitCode {
 /// ssh: with the graph, seed, steps, and --resume and --no-record if given here), and runs
 /// this one.
 fn claim_and_run(
+    plan: &plan::Plan,
     args: &LaunchArgs,
     cfg: &GraphConfig,
     out: Option<&Path>,
@@ -102,10 +111,19 @@ fn claim_and_run(
         }
         None => None,
     };
+    let written = plan_file(&args.state_dir);
+    let json = plan.to_json();
+    if let Err(e) = somnav_metrics::atomic_write(&written, |f| {
+        use std::io::Write;
+        f.write_all(json.as_bytes())
+    }) {
+        eprintln!("error: cannot write the plan: {e}");
+        return ExitCode::from(2);
+    }
     if let Some(r) = &args.record {
         eprintln!("somnav: recording to {}", r.display());
     }
-    let ran = run::run(args, cfg, out, resume);
+    let ran = run::run(plan, args, cfg, out);
     let parts_ok = parts
         .as_mut()
         .is_none_or(|p| p.stop(!somnav_node::port::stop_requested()));
@@ -208,30 +226,53 @@ fn unguessable(prefix: &str) -> String {
     format!("{prefix}{}-{:06x}", std::process::id(), bits & 0xff_ffff)
 }
 
-/// The run's launch arguments and its checked config, or why it cannot start.
-fn prepare(config: PathBuf, opts: RunOpts) -> Result<(LaunchArgs, GraphConfig), String> {
+/// Where a run writes its plan: `plan.json` in its state folder.
+pub fn plan_file(state_dir: &Path) -> PathBuf {
+    state_dir.join(somnav_node::checkpoint::PLAN_FILE)
+}
+
+/// The run's launch arguments and its checked config, or why it cannot start: what
+/// `somnav run` builds its plan from, and `somnav graph` too, with the same options (a graph
+/// named by none is `<graph>` there if `placeholder`, else a name of its own). Starts
+/// nothing and writes nothing.
+pub fn prepare(
+    config: PathBuf,
+    opts: RunOpts,
+    placeholder: bool,
+) -> Result<(LaunchArgs, GraphConfig), String> {
     let cfg = GraphConfig::load(&config).map_err(|e| e.to_string())?;
-    // Every process inherits it: refused here, before anything starts.
-    somnav_node::port::close_grace()?;
+    // Every process is told it in its node: refused here, before anything starts.
+    let close_grace = somnav_node::port::close_grace()?;
     warn_if_not_as_recorded(&cfg, &config);
     cfg.check_zenoh_configs(&config)
         .map_err(|e| e.to_string())?;
     let part = host_part(&cfg, opts.host.as_deref(), &config)?;
-    let graph = opts
+    let named = opts
         .graph
         .clone()
-        .or_else(|| cfg.name.as_ref().map(|n| n.get_ref().clone()))
-        .unwrap_or_else(|| unguessable("g"));
-    graph_config::graph_name(&graph).map_err(|e| format!("--graph: {e}"))?;
-    let (record, viewer) = recording(&opts, part.as_ref(), &graph)?;
-    if let Some(p) = &part {
-        if let Some(c) = &p.spec.iceoryx2_config {
-            // SAFETY: no other thread runs yet; every process started later inherits it.
-            unsafe { std::env::set_var(somnav_node::port::ICEORYX2_CONFIG_ENV, c) };
+        .or_else(|| cfg.name.as_ref().map(|n| n.get_ref().clone()));
+    let graph = match named {
+        Some(g) => {
+            graph_config::graph_name(&g).map_err(|e| format!("--graph: {e}"))?;
+            g
         }
-        // SAFETY: as above. Every event of this host's processes names the host.
-        unsafe { std::env::set_var(somnav_node::port::HOST_ENV, &p.name) };
-    }
+        None if placeholder => "<graph>".into(),
+        None => unguessable("g"),
+    };
+    let (record, viewer) = recording(&opts, part.as_ref(), &graph)?;
+    // The launcher's own place, as its processes' nodes will say it: its host (every event
+    // names it) and the host's iceoryx2 domain, else the one the environment names.
+    let iceoryx2_config = part
+        .as_ref()
+        .and_then(|p| p.spec.iceoryx2_config.clone())
+        .or_else(|| std::env::var_os(somnav_node::port::ICEORYX2_CONFIG_ENV).map(PathBuf::from))
+        .map(|c| std::path::absolute(&c).unwrap_or(c));
+    somnav_node::port::set_site(somnav_node::port::Site {
+        host: part.as_ref().map(|p| p.name.clone()).unwrap_or_default(),
+        iceoryx2_config: iceoryx2_config.clone(),
+        close_grace,
+    })
+    .map_err(|e| e.to_string())?;
     // The iceoryx2 domain this graph's processes will use, its folders checked: refused here,
     // before anything starts (every process checks it again as it opens its node).
     somnav_node::port::domain().map_err(|e| e.to_string())?;
@@ -261,6 +302,11 @@ fn prepare(config: PathBuf, opts: RunOpts) -> Result<(LaunchArgs, GraphConfig), 
         affinity: cfg.ipc.affinity,
         tables,
         source: cfg.source.clone(),
+        resume: opts.resume,
+        out: opts.out.clone(),
+        iceoryx2_config,
+        close_grace_s: (close_grace != somnav_node::port::DEFAULT_CLOSE_GRACE)
+            .then_some(close_grace.as_secs()),
     };
     Ok((args, cfg))
 }
@@ -299,7 +345,7 @@ fn raw_here(
     }
 }
 
-/// Where the run records (its folder made) and the viewer it streams to; an error if this
+/// Where the run records and the viewer it streams to; an error if this
 /// host is asked to record but does not run the logger.
 fn recording(
     opts: &RunOpts,
@@ -330,12 +376,6 @@ fn recording(
              .rrd file to write",
             r.display()
         ));
-    }
-    if let Some(r) = &record
-        && let Some(dir) = r.parent().filter(|d| !d.as_os_str().is_empty())
-    {
-        std::fs::create_dir_all(dir)
-            .map_err(|e| format!("cannot create {} for the recording: {e}", dir.display()))?;
     }
     let viewer = match (&opts.connect, opts.spawn) {
         (Some(url), _) => Some(Viewer::Connect(url.clone())),
@@ -478,6 +518,10 @@ fn claim_all(args: &LaunchArgs, out: Option<&Path>) -> Result<Vec<Claim>, String
         claim(o, "the --out folder")?;
     }
     if let Some(r) = &args.record {
+        if let Some(dir) = r.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir)
+                .map_err(|e| format!("cannot create {} for the recording: {e}", dir.display()))?;
+        }
         claims.push(Claim::path(r, "the recording").map_err(|e| e.to_string())?);
     }
     Ok(claims)

@@ -2,7 +2,8 @@
 //! is up, waiting to restart, or gone), the restart policy itself ([`Supervisor`]) and the
 //! watch on a graph that stopped stepping ([`StallWatch`]).
 
-use crate::graph_config::{BodyKind, ProcessSpec, Restart, process_name};
+use crate::graph_config::{BodyKind, ProcessSpec, Restart};
+use crate::plan::PlannedNode;
 use somnav_node::Role;
 use std::collections::VecDeque;
 use std::process::{Child, ExitStatus};
@@ -19,9 +20,12 @@ pub enum State {
     Gone,
 }
 
-/// One process of the graph as the launcher keeps it.
+/// One process of the graph as the launcher keeps it: its node of the plan, which every
+/// start and restart of it starts again.
 #[derive(Debug)]
 pub struct Slot {
+    /// Its node of the plan.
+    pub planned: PlannedNode,
     /// Its role.
     pub role: Role,
     /// Which body it is, for the body's slot (the other slots ignore it).
@@ -33,36 +37,34 @@ pub struct Slot {
     /// For a body swapped in: the body it replaced, which takes over again if this one gives
     /// up (a robot that never answered) — a failed swap goes back, it does not end the run.
     pub swapped_from: Option<BodyKind>,
-    /// A `[[node]]`'s name (its role has none of its own).
-    pub label: Option<&'static str>,
 }
 
 impl Slot {
-    /// A slot for the running `child` of `role`.
-    pub fn up(role: Role, body: BodyKind, child: Child, spec: ProcessSpec) -> Slot {
+    /// A slot for the running `child` of the plan's node `planned`.
+    pub fn up(planned: PlannedNode, child: Child) -> Slot {
         Slot {
-            role,
-            body,
+            role: planned.kind.role,
+            body: planned.kind.body,
             state: State::Up(child),
-            supervisor: Supervisor::new(spec),
+            supervisor: Supervisor::new(planned.restart),
             swapped_from: None,
-            label: None,
+            planned,
         }
     }
 
-    /// A slot for the running `[[node]]` `name`. The name lives as long as the launcher (one
-    /// small string per node of the config, made once), so every slot names itself alike.
-    pub fn node(name: &str, child: Child, spec: ProcessSpec) -> Slot {
-        Slot {
-            label: Some(Box::leak(name.to_string().into_boxed_str())),
-            ..Slot::up(Role::Node, BodyKind::Sim, child, spec)
-        }
+    /// Its process name (`sim`, `q-learner`, a `[[node]]`'s name, ...).
+    pub fn name(&self) -> &str {
+        &self.planned.node.name
     }
 
-    /// Its process name (`sim`, `q-learner`, ...).
-    pub fn name(&self) -> &'static str {
-        self.label
-            .unwrap_or_else(|| process_name(self.role, self.body))
+    /// The name it owns live keys under (the plan's `live.owners`): a `[[node]]`'s name,
+    /// else its role's (`body`, whichever body it is).
+    pub fn owner(&self) -> &str {
+        if self.role == Role::Node {
+            self.name()
+        } else {
+            self.role.name()
+        }
     }
 
     /// Its pid while it runs, else 0.

@@ -7,20 +7,31 @@ use iceoryx2::prelude::*;
 use std::fmt::Debug;
 use std::os::unix::ffi::OsStrExt;
 
-/// Makes the file `$SOMNAV_ICEORYX2_CONFIG` names this process's iceoryx2 config, before
-/// any node or listing uses one (else iceoryx2's own lookup: `config/iceoryx2.toml` in the
-/// working folder, the user's, the system's). A file that cannot be used is an error naming
-/// it, every time it is asked.
+/// Makes the file this process's [`super::Site`] names (else `$SOMNAV_ICEORYX2_CONFIG`,
+/// for a launcher or a client) its iceoryx2 config, before any node or listing uses one
+/// (else iceoryx2's own lookup: `config/iceoryx2.toml` in the working folder, the user's,
+/// the system's). A file that cannot be used is an error naming it, every time it is asked.
 pub fn domain() -> Result<(), IpcError> {
     quiet();
     static SET: std::sync::OnceLock<Result<(), String>> = std::sync::OnceLock::new();
     SET.get_or_init(|| {
-        if let Some(path) = std::env::var_os(ICEORYX2_CONFIG_ENV) {
+        let (path, from) = match super::site() {
+            Some(c) => (
+                c.iceoryx2_config.clone().map(Into::into),
+                "its node of the plan",
+            ),
+            None => (
+                std::env::var_os(ICEORYX2_CONFIG_ENV),
+                "$SOMNAV_ICEORYX2_CONFIG",
+            ),
+        };
+        if let Some(path) = path {
+            let path: std::ffi::OsString = path;
             let shown = path.to_string_lossy().into_owned();
             let fail = |e: &dyn Debug| {
                 format!(
-                    "the iceoryx2 config {shown} (${ICEORYX2_CONFIG_ENV}, from [hosts.*] \
-                     iceoryx2_config) cannot be used: {e:?}; fix the file or unset the variable"
+                    "the iceoryx2 config {shown} ({from}, from [hosts.*] iceoryx2_config) \
+                     cannot be used: {e:?}; fix the file or the config"
                 )
             };
             let file = FilePath::new(std::os::unix::ffi::OsStrExt::as_bytes(path.as_os_str()))

@@ -16,9 +16,13 @@ pub const DEFAULT_CLOSE_GRACE: Duration = Duration::from_secs(120);
 /// launcher is gone has, after the stop its death sent (PR_SET_PDEATHSIG), to finish: one
 /// figure, so the two agree. Past it an orphan exits whatever it is blocked in (a write to a
 /// full disk or a full pipe, a flush that never returns), so no process outlives its
-/// launcher. `$SOMNAV_CLOSE_GRACE_S`, else [`DEFAULT_CLOSE_GRACE`]; a value that is not
+/// launcher. A process of the graph has it from its node ([`super::set_site`]); the
+/// launcher from `$SOMNAV_CLOSE_GRACE_S`, else [`DEFAULT_CLOSE_GRACE`]; a value that is not
 /// whole seconds in 1..=3600 is refused, with the fix.
 pub fn close_grace() -> Result<Duration, String> {
+    if let Some(c) = super::site() {
+        return Ok(c.close_grace);
+    }
     parse_close_grace(std::env::var(CLOSE_GRACE_ENV).ok().as_deref())
 }
 

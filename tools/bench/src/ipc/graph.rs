@@ -5,7 +5,6 @@
 
 use super::Variant;
 use somnav::GraphConfig;
-use somnav::graph_config::BodyKind;
 use somnav::launch::{self, LaunchArgs};
 use somnav::progress::Progress;
 use somnav_node::Node;
@@ -115,14 +114,19 @@ fn launch_args(
         affinity: cfg.ipc.affinity,
         tables: somnav::plan::tables(&cfg.source, &config)?,
         source: cfg.source.clone(),
+        iceoryx2_config: None,
+        close_grace_s: None,
+        resume: false,
+        out: None,
     })
 }
 
-/// Starts the processes of `args` as the launcher does, in its order.
+/// Starts the nodes of the plan of `args` as the launcher does, in its order.
 fn start(args: &LaunchArgs) -> anyhow::Result<Vec<(Role, Child)>> {
+    let cfg = GraphConfig::load(&args.config)?;
     let mut procs = Vec::new();
-    for role in args.processes() {
-        procs.push((role, launch::spawn(role, BodyKind::Sim, args, false, 1)?));
+    for p in args.plan(&cfg).nodes {
+        procs.push((p.kind.role, launch::start(&p, false, 1)?));
     }
     Ok(procs)
 }

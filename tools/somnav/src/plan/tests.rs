@@ -1,5 +1,6 @@
 use super::*;
 use crate::GraphConfig;
+use somnav_world::World;
 use std::path::PathBuf;
 
 fn root() -> PathBuf {
@@ -29,6 +30,10 @@ fn args(name: &str, extra: &str) -> (GraphConfig, LaunchArgs) {
         affinity: cfg.ipc.affinity,
         tables: tables(&cfg.source, &path).unwrap(),
         source: cfg.source.clone(),
+        iceoryx2_config: None,
+        close_grace_s: None,
+        resume: false,
+        out: None,
     };
     (cfg, a)
 }
@@ -40,7 +45,7 @@ fn params(n: &NodePlan) -> Vec<&str> {
 #[test]
 fn each_node_gets_the_config_keys_it_reads_and_no_others() {
     let (cfg, a) = args("sim.toml", "");
-    let plan: Vec<NodePlan> = a.plan(&cfg).into_iter().map(|p| p.node).collect();
+    let plan: Vec<NodePlan> = a.plan(&cfg).nodes.into_iter().map(|p| p.node).collect();
     let names: Vec<&str> = plan.iter().map(|n| n.name.as_str()).collect();
     assert_eq!(
         names,
@@ -65,16 +70,20 @@ fn each_node_gets_the_config_keys_it_reads_and_no_others() {
         ["learning", "mode", "q_learner", "seed"]
     );
     assert_eq!(params(node("motor")), ["mode", "motor", "seed"]);
-    // The world's path is resolved: the plan does not depend on where a process runs.
-    let world = node("sim").params["world"].as_str().unwrap().to_string();
-    assert!(
-        Path::new(&world).is_absolute() && Path::new(&world).exists(),
-        "{world}"
+    // The world travels whole, its text with its file's name: the plan depends neither on
+    // where a process runs nor on the file staying there.
+    let world: somnav_world::WorldText =
+        serde_json::from_value(node("sim").params["world"].clone()).unwrap();
+    assert!(world.file.is_absolute(), "{}", world.file.display());
+    assert_eq!(
+        world.toml,
+        std::fs::read_to_string(root().join("config/worlds/world1.toml")).unwrap()
     );
     assert_eq!(
-        node("logger").params["world"].as_str(),
-        Some(world.as_str())
+        world.world().unwrap().name,
+        World::load(&world.file).unwrap().name
     );
+    assert_eq!(node("logger").params["world"], node("sim").params["world"]);
     // Only the body gets the run's end and pause; only the recorder the config's text.
     let sim = node("sim");
     assert_eq!(
@@ -127,11 +136,25 @@ fn a_node_of_the_users_is_in_the_plan_with_what_it_reads_and_writes() {
     let node = "\n[[node]]\nname = \"watch\"\ncommand = [\"true\"]\nreads = [\"action\"]\nwrites = [\"marks\"]\n";
     let (cfg, a) = args("sim.toml", node);
     let planned = a.plan(&cfg);
-    let watch = planned.last().unwrap();
+    // Started after the observers, before the control loop: its readers are counted.
+    let names: Vec<&str> = planned.nodes.iter().map(|p| p.node.name.as_str()).collect();
+    assert_eq!(
+        names,
+        [
+            "recorder",
+            "logger",
+            "watch",
+            "motor",
+            "q-learner",
+            "sensory-map",
+            "sim"
+        ]
+    );
+    let watch = planned.node("watch").unwrap();
     assert_eq!(watch.program, ["true"]);
     assert_eq!(watch.restart, cfg.node_spec("watch"));
-    let plan: Vec<NodePlan> = planned.into_iter().map(|p| p.node).collect();
-    let w = plan.last().unwrap();
+    let plan: Vec<NodePlan> = planned.nodes.into_iter().map(|p| p.node).collect();
+    let w = plan.iter().find(|n| n.name == "watch").unwrap();
     assert_eq!((w.name.as_str(), w.role.as_str()), ("watch", "node"));
     assert_eq!(
         (w.inputs.as_slice(), w.outputs.as_slice()),
@@ -176,10 +199,14 @@ fn on_two_hosts_the_bridge_is_a_node_with_the_topics_that_cross_and_each_node_it
     };
     let plan = a.plan(&cfg);
     // The bridge first, then the host's own processes only.
-    let names: Vec<&str> = plan.iter().map(|p| p.node.name.as_str()).collect();
+    let names: Vec<&str> = plan.nodes.iter().map(|p| p.node.name.as_str()).collect();
     assert_eq!(names, ["bridge", "motor", "khepera"]);
-    assert!(plan.iter().all(|p| p.host.as_deref() == Some("robot")));
-    let b = &plan[0];
+    assert!(
+        plan.nodes
+            .iter()
+            .all(|p| p.host.as_deref() == Some("robot"))
+    );
+    let b = &plan.nodes[0];
     assert_eq!(b.node.role, "bridge");
     // What leaves the robot (the wheel commands for the raw recording beside the logger)
     // and what arrives there.
@@ -190,11 +217,12 @@ fn on_two_hosts_the_bridge_is_a_node_with_the_topics_that_cross_and_each_node_it
             &["action".to_string()][..]
         )
     );
-    // The Zenoh config it opens: the one the launcher writes into its folder.
-    let z = b.node.params["zenoh_config"].as_str().unwrap();
-    assert!(
-        Path::new(z).is_absolute() && z.ends_with("bridge-robot/zenoh.json5"),
-        "{z}"
+    // The Zenoh config it opens, whole: the one made from the host's table.
+    let z = &b.node.params["zenoh_config"];
+    assert_eq!(z["from"], "[hosts.robot] listen / connect");
+    assert_eq!(
+        z["json5"].as_str(),
+        Some(crate::bridge::zenoh_json5(&HostPart::of(&cfg.hosts, "robot").unwrap()).as_str())
     );
     assert!(b.program[0].ends_with("somnav-bridge"), "{:?}", b.program);
     assert_eq!(b.restart, cfg.process("bridge"));
@@ -211,7 +239,7 @@ fn each_node_names_its_program_and_its_restart_policy() {
     let extra = "\n[processes.q-learner]\nrestart = \"always\"\nmax_restarts = 2\n";
     let (cfg, a) = args("sim.toml", extra);
     let plan = a.plan(&cfg);
-    let q = plan.iter().find(|p| p.node.name == "q-learner").unwrap();
+    let q = plan.node("q-learner").unwrap();
     assert!(
         q.program[0].ends_with("somnav-q-learner"),
         "{:?}",
@@ -232,4 +260,42 @@ fn each_node_names_its_program_and_its_restart_policy() {
     let json = serde_json::to_value(q).unwrap();
     assert!(json.get("program").is_some() && json.get("restart").is_some());
     assert!(!q.node.to_json().contains("\"program\""));
+}
+
+#[test]
+fn the_plan_heads_its_nodes_with_the_run_and_holds_the_body_a_swap_starts() {
+    let (cfg, a) = args("sim.toml", "");
+    let plan = a.plan(&cfg);
+    assert_eq!(
+        (
+            plan.graph.as_str(),
+            plan.seed,
+            plan.steps,
+            plan.mode,
+            plan.resume
+        ),
+        ("g", 9, Some(500), Mode::Lockstep, false)
+    );
+    assert_eq!(plan.state_dir, Path::new("runs/g/state"));
+    // A swap starts the Khepera driver in the simulator's place: its node is in the plan,
+    // beside those that start.
+    let k = plan.body(BodyKind::Khepera).unwrap();
+    assert_eq!((k.node.name.as_str(), k.kind.role), ("khepera", Role::Body));
+    assert!(k.program[0].ends_with("somnav-khepera"), "{:?}", k.program);
+    assert!(plan.nodes.iter().all(|n| n.node.name != "khepera"));
+    assert_eq!(plan.body(BodyKind::Sim).unwrap().node.name, "sim");
+    assert!(plan.body(BodyKind::Replay).is_none());
+    // Who owns each live table: the learning table both learners.
+    assert_eq!(plan.live.owners["learning"], ["sensory-map", "q-learner"]);
+    assert_eq!(plan.live.owners["rate_hz"], ["body"]);
+    assert_eq!(plan.live.schedule, Value::Array(Vec::new()));
+    // The document: the header, then the nodes and the swaps, each as its process gets it.
+    let doc: Value = serde_json::from_str(&plan.to_json()).unwrap();
+    assert_eq!(doc["graph"], "g");
+    assert_eq!(doc["steps"], 500);
+    assert_eq!(doc["mode"], "lockstep");
+    assert_eq!(doc["nodes"].as_array().unwrap().len(), 6);
+    assert_eq!(doc["swaps"][0]["name"], "khepera");
+    assert_eq!(doc["nodes"][5]["name"], "sim");
+    assert!(doc["nodes"][5].get("kind").is_none());
 }

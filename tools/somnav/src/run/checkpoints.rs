@@ -16,7 +16,7 @@ pub(super) fn catches(status: &str, signo: i32) -> bool {
 
 /// Asks each running process of `slots` that takes the ask for its checkpoint now: the
 /// names of those asked.
-pub(super) fn ask(slots: &[Slot]) -> Vec<&'static str> {
+pub(super) fn ask(slots: &[Slot]) -> Vec<&str> {
     let mut asked = Vec::new();
     for s in slots.iter().filter(|s| s.pid() != 0) {
         let pid = s.pid();

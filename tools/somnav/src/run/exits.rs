@@ -3,8 +3,9 @@
 
 use super::LoggerWatch;
 use super::swaps::start_body;
-use crate::graph_config::{BodyKind, GraphConfig};
+use crate::graph_config::BodyKind;
 use crate::launch::{self, LaunchArgs};
+use crate::plan::Plan;
 use crate::step_log::StepLog;
 use crate::supervise::{Slot, State, Verdict};
 use somnav_node::Events;
@@ -26,8 +27,8 @@ pub(super) enum Outcome {
 /// What a round's supervision works with: the run's arguments, where the graph is, and where
 /// it says what it did.
 pub(super) struct Round<'a> {
+    pub plan: &'a Plan,
     pub args: &'a LaunchArgs,
-    pub cfg: &'a GraphConfig,
     pub log: &'a StepLog,
     pub events: &'a Events,
 }
@@ -161,7 +162,7 @@ fn swap_back(s: &mut Slot, back: BodyKind, status: ExitStatus, r: &Round) -> Out
         first - 1
     );
     r.events.error(r.log.step(), &f);
-    match start_body(s, back, first, r.args, r.cfg) {
+    match start_body(s, back, first, r.plan) {
         Ok(()) => Outcome::Running,
         Err(e) => failed(
             r,
@@ -178,10 +179,7 @@ fn restart(s: &mut Slot, r: &Round, logged: &LoggerWatch) -> Outcome {
     // A restarted logger goes on in the next segment, from the step after the last its
     // predecessor recorded.
     let from = logged.total().last_step + 1;
-    let started = match s.label {
-        Some(name) => launch::spawn_node(name, r.args),
-        None => launch::spawn(s.role, s.body, r.args, true, from),
-    };
+    let started = launch::start(&s.planned, true, from);
     match started {
         Ok(child) => {
             s.state = State::Up(child);

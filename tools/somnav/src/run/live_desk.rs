@@ -6,10 +6,11 @@
 //! so an owner on another host hears the order and its answer comes back.
 
 use crate::graph_config::{BodyKind, GraphConfig};
+use crate::plan::Plan;
 use crate::step_log::StepLog;
 use crate::supervise::Slot;
 use somnav_experiments::RunConfig;
-use somnav_node::live::{BODY_SECTIONS, Change, ChangeSpec, Value, owned_by};
+use somnav_node::live::{Change, ChangeSpec, Value};
 use somnav_node::payload::{Flag, LiveChange, LiveKind, Payload};
 use somnav_node::{Events, Inbox, Node, Outbox, Role};
 use std::collections::{BTreeMap, VecDeque};
@@ -21,14 +22,6 @@ const OWNERS_WITHIN: Duration = Duration::from_secs(8);
 
 /// How often an order goes again to a restarted owner until it answers.
 const RESEND_EVERY: Duration = Duration::from_millis(300);
-
-/// The processes that own live keys, and the config tables (or keys) each owns.
-const OWNERS: [(Role, &[&str]); 4] = [
-    (Role::Body, BODY_SECTIONS),
-    (Role::SensoryMap, somnav_sensory_map::LIVE_SECTIONS),
-    (Role::QLearner, somnav_q_learner::LIVE_SECTIONS),
-    (Role::Motor, somnav_motor::LIVE_SECTIONS),
-];
 
 /// How far past the newest step a change asked for "now" is ordered: 2 steps, or the steps
 /// of 100 ms at the rate of the last second if more, so every owner is still before it
@@ -99,6 +92,7 @@ impl LiveDesk {
     /// One round: the asks and answers that came, and the answers now due.
     pub(super) fn serve(
         &mut self,
+        plan: &Plan,
         cfg: &GraphConfig,
         log: &mut StepLog,
         slots: &mut [Slot],
@@ -116,9 +110,11 @@ impl LiveDesk {
         self.watch_restarts(slots);
         while let Some(m) = self.inbox.try_recv()? {
             match m.kind {
-                LiveKind::SET if m.to_pid == self.pid => self.set(&m, cfg, log, slots, events)?,
+                LiveKind::SET if m.to_pid == self.pid => {
+                    self.set(&m, plan, cfg, log, slots, events)?
+                }
                 LiveKind::GET if m.to_pid == self.pid => self.get(&m, cfg, log)?,
-                LiveKind::ORDER if m.host() != self.host => self.heard_order(&m, cfg),
+                LiveKind::ORDER if m.host() != self.host => self.heard_order(&m, plan),
                 LiveKind::CHECKPOINT if m.to_pid == self.pid => {
                     self.checkpoints(&m, slots, log.newest(), events)?;
                 }
@@ -145,7 +141,7 @@ impl LiveDesk {
     /// answers with its step; one queued, or applied after, it takes again).
     fn watch_restarts(&mut self, slots: &[Slot]) {
         for s in slots {
-            let (name, pid) = (s.label.unwrap_or(s.role.name()).to_string(), s.pid());
+            let (name, pid) = (s.owner().to_string(), s.pid());
             if pid == 0 {
                 continue;
             }
@@ -223,6 +219,7 @@ impl LiveDesk {
     fn set(
         &mut self,
         ask: &LiveChange,
+        plan: &Plan,
         cfg: &GraphConfig,
         log: &StepLog,
         slots: &mut [Slot],
@@ -257,15 +254,15 @@ impl LiveDesk {
         if let Err(why) = self.check(cfg, &change) {
             return self.answer(ask, false, newest, &why);
         }
-        let owners = owners_of(cfg, &key);
-        if owners.iter().any(|o| o == Role::Body.name()) && cfg.body == BodyKind::Replay {
+        let owners = plan.owners_of(&key);
+        if owners.iter().any(|o| o == Role::Body.name()) && plan.body == BodyKind::Replay {
             let why = format!("{key} cannot change live: a replay keeps the recorded pace");
             return self.answer(ask, false, newest, &why);
         }
         let down = slots
             .iter_mut()
             .filter(|s| {
-                let name = s.label.unwrap_or(s.role.name());
+                let name = s.owner();
                 owners.iter().any(|o| o == name)
             })
             .find_map(|s| (!s.alive()).then(|| s.name()));
@@ -396,7 +393,7 @@ impl LiveDesk {
     }
 
     /// Another host's launcher ordered a change: it counts for this host's checks too.
-    fn heard_order(&mut self, m: &LiveChange, cfg: &GraphConfig) {
+    fn heard_order(&mut self, m: &LiveChange, plan: &Plan) {
         if self.taken.iter().any(|t| t.id == m.id) {
             return;
         }
@@ -411,7 +408,7 @@ impl LiveDesk {
                 },
                 source: format!("somnav set (pid {}, host {})", m.from_pid, m.host()),
                 order: *m,
-                owners: owners_of(cfg, m.key()),
+                owners: plan.owners_of(m.key()),
                 rows: Vec::new(),
             });
         }
@@ -529,23 +526,6 @@ impl LiveDesk {
         }
         Ok(())
     }
-}
-
-/// The processes whose tables hold `key`, or the `[[node]]` that declared it.
-fn owners_of(cfg: &GraphConfig, key: &str) -> Vec<String> {
-    let mut owners: Vec<String> = OWNERS
-        .iter()
-        .filter(|(_, sections)| owned_by(key, sections))
-        .map(|(r, _)| r.name().to_string())
-        .collect();
-    owners.extend(
-        cfg.node
-            .iter()
-            .map(|n| n.name.get_ref())
-            .filter(|n| owned_by(key, &[n.as_str()]))
-            .cloned(),
-    );
-    owners
 }
 
 /// "applied from step N", saying so when owners differ or when the graph had passed the step

@@ -25,8 +25,8 @@ pub fn final_checkpoints(state: &Path, recorded: &Path) -> String {
     };
     let mut names: Vec<String> = rd
         .flatten()
+        .filter(|e| somnav_node::checkpoint::is_checkpoint(&e.file_name()))
         .filter_map(|e| e.file_name().into_string().ok())
-        .filter(|n| n.ends_with(".json"))
         .collect();
     names.sort();
     let (mut same, mut differ) = (Vec::new(), Vec::new());
@@ -75,7 +75,7 @@ pub(super) fn shut_down(
     let done = log.step();
     events.info(done, &format!("the graph stops after {done} steps"));
     let unsaved = stop_loop(slots, events, done);
-    let has_logger = logger_catches_up(args, slots, logged, events, done)?;
+    let has_logger = logger_catches_up(slots, logged, events, done)?;
     let mut observers = stop(slots, |s| s.role == Role::Logger, logger_grace());
     // Its last count, sent after its last frame: iceoryx2 keeps a connection that holds
     // data past its publisher's end, so it is read here even though the logger is gone.
@@ -94,10 +94,10 @@ pub(super) fn shut_down(
 /// learnt (its reason, with where its last good checkpoint is, is above): the run fails with
 /// it.
 fn stop_loop(slots: &mut [Slot], events: &Events, done: u64) -> Option<String> {
-    let nodes: Vec<&str> = slots
+    let nodes: Vec<String> = slots
         .iter()
         .filter(|s| s.role == Role::Node)
-        .map(Slot::name)
+        .map(|s| s.name().to_string())
         .collect();
     let mut unsaved = None;
     for (name, status) in stop(slots, |s| !s.role.observes(), GRACE) {
@@ -123,7 +123,6 @@ fn stop_loop(slots: &mut [Slot], events: &Events, done: u64) -> Option<String> {
 /// Waits (5 s at most) for the logger to record up to step `done`, restarting one that is
 /// down so the recording ends whole; whether the graph has a logger.
 fn logger_catches_up(
-    args: &LaunchArgs,
     slots: &mut [Slot],
     logged: &mut LoggerWatch,
     events: &Events,
@@ -136,7 +135,7 @@ fn logger_catches_up(
     // segment its predecessor left cut its footer, so the recording ends whole.
     if l.restarting() || l.exited().is_some() {
         let from = logged.total().last_step + 1;
-        match launch::spawn(l.role, l.body, args, true, from) {
+        match launch::start(&l.planned, true, from) {
             Ok(child) => {
                 l.state = State::Up(child);
                 events.info(done, "restarted the logger for the end of the recording");
@@ -206,7 +205,7 @@ fn logger_counts(t: &LoggerStats, restarts: u32, done: u64) -> Vec<String> {
 }
 
 /// How the logger and the recorder ended: what their recordings may lack, if either failed.
-fn observers_end(ends: Vec<(&'static str, Option<std::process::ExitStatus>)>) -> Option<String> {
+fn observers_end(ends: Vec<(String, Option<std::process::ExitStatus>)>) -> Option<String> {
     let mut failure = None;
     for (name, status) in ends {
         let what = if name == "recorder" {

@@ -2,8 +2,9 @@
 //! next step, the maps and the Q-learner untouched — or the request refused with why.
 
 use super::GRACE;
-use crate::graph_config::{BodyKind, GraphConfig};
-use crate::launch::{self, LaunchArgs};
+use crate::graph_config::BodyKind;
+use crate::launch;
+use crate::plan::Plan;
 use crate::step_log::StepLog;
 use crate::supervise::{Slot, State};
 use crate::swap_relay::SwapRelay;
@@ -17,8 +18,7 @@ use std::time::Instant;
 fn swap(
     req: &SwapRequest,
     slots: &mut [Slot],
-    args: &LaunchArgs,
-    cfg: &GraphConfig,
+    plan: &Plan,
     log: &StepLog,
     events: &Events,
 ) -> Result<SwapReply, String> {
@@ -44,12 +44,10 @@ fn swap(
             want.name()
         ));
     }
-    if want == BodyKind::Khepera
-        && let Err(m) = cfg.khepera.validate()
-    {
-        return refuse(format!("swap to khepera refused: {m}"));
+    if let Some(m) = plan.unswappable.get(want.name()) {
+        return refuse(format!("swap to {} refused: {m}", want.name()));
     }
-    let from = slot.name();
+    let from = slot.name().to_string();
     let first = log.last_seq + 1;
     let text = format!(
         "swap: {from} → {} at step {done} (asked by pid {}); the maps keep what they learnt",
@@ -62,7 +60,7 @@ fn swap(
         launch::stop(child, Instant::now() + GRACE);
     }
     let before = slot.body;
-    start_body(slot, want, first, args, cfg).map_err(|e| {
+    start_body(slot, want, first, plan).map_err(|e| {
         let f = format!("cannot start {} for the swap: {e}", want.name());
         events.error(done, &f);
         f
@@ -71,16 +69,18 @@ fn swap(
     Ok(SwapReply::done(first, &text))
 }
 
-/// Puts a new `body` into the body's `slot`, going on from step `first`.
+/// Puts the plan's node of `body` into the body's `slot`, going on from step `first`.
 pub(super) fn start_body(
     slot: &mut Slot,
     body: BodyKind,
     first: u64,
-    args: &LaunchArgs,
-    cfg: &GraphConfig,
+    plan: &Plan,
 ) -> anyhow::Result<()> {
-    let child = launch::spawn(Role::Body, body, args, false, first)?;
-    *slot = Slot::up(Role::Body, body, child, cfg.process(body.name()));
+    let Some(p) = plan.body(body) else {
+        anyhow::bail!("the plan has no node of {}", body.name());
+    };
+    let child = launch::start(p, false, first)?;
+    *slot = Slot::up(p.clone(), child);
     Ok(())
 }
 
@@ -90,14 +90,13 @@ pub(super) fn serve_swaps(
     swaps: &SwapServer,
     relay: Option<&mut SwapRelay>,
     slots: &mut [Slot],
-    args: &LaunchArgs,
-    cfg: &GraphConfig,
+    plan: &Plan,
     log: &StepLog,
     events: &Events,
 ) -> anyhow::Result<Option<String>> {
     let mut swap_failed = None;
     let mut answer = |req: &SwapRequest| {
-        swap(req, slots, args, cfg, log, events).unwrap_or_else(|f| {
+        swap(req, slots, plan, log, events).unwrap_or_else(|f| {
             swap_failed = Some(f.clone());
             SwapReply::refused(log.step(), &f)
         })

@@ -88,7 +88,7 @@ pub(super) fn watch_stall(
     slots: &mut [Slot],
     seen: &crate::progress::Seen,
     stall: &mut StallWatch,
-    cfg: &GraphConfig,
+    stall_warn_s: f64,
     log: &StepLog,
     events: &Events,
 ) {
@@ -115,14 +115,14 @@ pub(super) fn watch_stall(
             log.step(),
             &format!(
                 "no step for {:.1} s (last step {}) though every process runs: {who}",
-                cfg.stall_warn_s,
+                stall_warn_s,
                 log.step()
             ),
         );
     }
     if let Some((h, i)) = held {
         let slot = &mut slots[i];
-        let name = slot.name();
+        let name = slot.name().to_string();
         let stalled = stall.stalled_for(now).as_secs_f64();
         if slot
             .supervisor
