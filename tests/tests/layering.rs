@@ -1,10 +1,14 @@
 //! The house's layering, read from `cargo metadata`: dependencies point down only (tools →
 //! processes → node / metrics / world → contract), the contract crate carries no runtime, and
-//! only the logger compiles the Rerun SDK.
+//! only the logger compiles the Rerun SDK. And within each crate, read from its sources: no
+//! knot of modules — modules that import each other (`crate::a` in `b`, `crate::b` in `a`,
+//! through any chain; a folder module counts as its module) are one concern split in files,
+//! or two tangled.
 
 use serde_json::Value;
 use somnav_tests::root;
 use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
 use std::process::Command;
 
 /// The workspace's packages: name → (manifest folder relative to the root, the names of
@@ -165,68 +169,151 @@ fn only_the_logger_compiles_the_rerun_sdk() {
     }
 }
 
-/// The modules of `crate` a source file names (`crate::<module>`), comments left out.
-fn modules_named(src: &str) -> BTreeSet<String> {
-    let mut out = BTreeSet::new();
-    for line in src.lines() {
-        let code = line.split("//").next().unwrap_or("");
-        let mut rest = code;
-        while let Some(i) = rest.find("crate::") {
-            rest = &rest[i + "crate::".len()..];
-            let m: String = rest
+/// Every `.rs` file under `dir`.
+fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
+    for e in std::fs::read_dir(dir).unwrap().flatten() {
+        let p = e.path();
+        if p.is_dir() {
+            rust_files(&p, out);
+        } else if p.extension().is_some_and(|x| x == "rs") {
+            out.push(p);
+        }
+    }
+}
+
+/// A file's code without its line comments and its test module.
+fn code_of(text: &str) -> String {
+    let before_tests = text.split("#[cfg(test)]").next().unwrap_or("");
+    before_tests
+        .lines()
+        .map(|l| l.split("//").next().unwrap_or(""))
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+/// The crate's top-level modules under `src`, each with the others it names as
+/// `crate::<name>`.
+fn imports(src: &Path) -> BTreeMap<String, BTreeSet<String>> {
+    let mut files = Vec::new();
+    rust_files(src, &mut files);
+    let module_of = |f: &Path| -> Option<String> {
+        let rel = f.strip_prefix(src).ok()?;
+        let first = rel.components().next()?.as_os_str().to_str()?;
+        let m = first.trim_end_matches(".rs").to_string();
+        (m != "lib" && m != "main").then_some(m)
+    };
+    let mods: BTreeSet<String> = files.iter().filter_map(|f| module_of(f)).collect();
+    let mut edges: BTreeMap<String, BTreeSet<String>> =
+        mods.iter().map(|m| (m.clone(), BTreeSet::new())).collect();
+    for f in &files {
+        let Some(m) = module_of(f) else { continue };
+        if f.file_name().is_some_and(|n| n == "tests.rs") {
+            continue;
+        }
+        let code = code_of(&std::fs::read_to_string(f).unwrap());
+        for (at, _) in code.match_indices("crate::") {
+            let name: String = code[at + 7..]
                 .chars()
                 .take_while(|c| c.is_ascii_alphanumeric() || *c == '_')
                 .collect();
-            if !m.is_empty() {
-                out.insert(m);
+            if name != m && mods.contains(&name) {
+                edges.get_mut(&m).unwrap().insert(name);
             }
         }
     }
-    out
+    edges
+}
+
+/// The strongly connected sets of more than one module (Tarjan's algorithm).
+fn knots(edges: &BTreeMap<String, BTreeSet<String>>) -> Vec<Vec<String>> {
+    struct Walk<'a> {
+        edges: &'a BTreeMap<String, BTreeSet<String>>,
+        index: BTreeMap<&'a str, usize>,
+        low: BTreeMap<&'a str, usize>,
+        stack: Vec<&'a str>,
+        knots: Vec<Vec<String>>,
+    }
+    fn visit<'a>(w: &mut Walk<'a>, v: &'a str) {
+        let i = w.index.len();
+        w.index.insert(v, i);
+        w.low.insert(v, i);
+        w.stack.push(v);
+        for to in &w.edges[v] {
+            let to = to.as_str();
+            if !w.index.contains_key(to) {
+                visit(w, to);
+                let l = w.low[v].min(w.low[to]);
+                w.low.insert(v, l);
+            } else if w.stack.contains(&to) {
+                let l = w.low[v].min(w.index[to]);
+                w.low.insert(v, l);
+            }
+        }
+        if w.low[v] == w.index[v] {
+            let mut set = Vec::new();
+            while let Some(x) = w.stack.pop() {
+                set.push(x.to_string());
+                if x == v {
+                    break;
+                }
+            }
+            if set.len() > 1 {
+                set.sort();
+                w.knots.push(set);
+            }
+        }
+    }
+    let mut w = Walk {
+        edges,
+        index: BTreeMap::new(),
+        low: BTreeMap::new(),
+        stack: Vec::new(),
+        knots: Vec::new(),
+    };
+    for v in edges.keys() {
+        if !w.index.contains_key(v.as_str()) {
+            visit(&mut w, v);
+        }
+    }
+    w.knots
 }
 
 #[test]
-fn the_launchers_modules_form_no_import_circle() {
-    let dir = root().join("tools/somnav/src");
-    let mut uses: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
-    for e in std::fs::read_dir(&dir).unwrap().flatten() {
-        let p = e.path();
-        let (Some(stem), Some("rs")) = (
-            p.file_stem().and_then(|s| s.to_str()),
-            p.extension().and_then(|s| s.to_str()),
-        ) else {
-            continue;
-        };
-        let mut named = modules_named(&std::fs::read_to_string(&p).unwrap());
-        named.remove(stem);
-        uses.insert(stem.to_string(), named);
+fn the_search_finds_a_knot_of_three_and_none_in_a_chain() {
+    let graph = |pairs: &[(&str, &str)]| {
+        let mut g: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
+        for (a, b) in pairs {
+            g.entry(a.to_string()).or_default().insert(b.to_string());
+            g.entry(b.to_string()).or_default();
+        }
+        g
+    };
+    let knot = graph(&[("a", "b"), ("b", "c"), ("c", "a"), ("c", "d")]);
+    assert_eq!(knots(&knot), [["a", "b", "c"]]);
+    assert!(knots(&graph(&[("a", "b"), ("b", "c"), ("a", "c")])).is_empty());
+    assert_eq!(
+        code_of("use crate::a; // crate::b\n#[cfg(test)]\nuse crate::c;"),
+        "use crate::a; "
+    );
+}
+
+#[test]
+fn no_crate_of_the_workspace_has_modules_that_import_each_other() {
+    let mut found = Vec::new();
+    for group in ["interfaces", "processes", "tools"] {
+        for e in std::fs::read_dir(root().join(group)).unwrap().flatten() {
+            let src = e.path().join("src");
+            if !src.is_dir() {
+                continue;
+            }
+            for k in knots(&imports(&src)) {
+                found.push(format!("{}: {}", src.display(), k.join(", ")));
+            }
+        }
     }
     assert!(
-        uses.contains_key("run") && uses.contains_key("launch"),
-        "{uses:?}"
+        found.is_empty(),
+        "modules that import each other (move what both need into the lower one):\n{}",
+        found.join("\n")
     );
-    // Depth-first from every module: a module met again on the current path is a circle.
-    fn visit(
-        m: &str,
-        uses: &BTreeMap<String, BTreeSet<String>>,
-        path: &mut Vec<String>,
-        done: &mut BTreeSet<String>,
-    ) {
-        if let Some(i) = path.iter().position(|p| p == m) {
-            panic!("an import circle: {} -> {m}", path[i..].join(" -> "));
-        }
-        if !done.insert(m.to_string()) {
-            return;
-        }
-        path.push(m.to_string());
-        for n in uses.get(m).into_iter().flatten() {
-            visit(n, uses, path, done);
-        }
-        path.pop();
-    }
-    // A module already gone through from another start was checked there.
-    let mut done = BTreeSet::new();
-    for m in uses.keys() {
-        visit(m, &uses, &mut Vec::new(), &mut done);
-    }
 }
