@@ -13,6 +13,7 @@ pub mod config;
 pub mod discovery;
 pub mod disk;
 pub mod journal;
+pub mod layout;
 pub mod live;
 pub mod pacing;
 pub mod payload;

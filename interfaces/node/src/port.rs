@@ -5,7 +5,9 @@
 //! reader: a process sleeps in the listener until a peer notifies it, after polling for as
 //! long as the graph's [`crate::wait`] strategy says.
 
-use crate::payload::{Event, LAYOUT_VERSION, Level, MAX_NODES, MAX_SUBSCRIBERS, Payload};
+use crate::payload::{
+    Event, LAYOUT_VERSION, Level, MAX_NODES, MAX_SUBSCRIBERS, Payload, ProcStats,
+};
 use crate::stats::{PortCount, Report};
 use crate::topology::{self, Role};
 use crate::wait::{Cadence, Plan, Wait};
@@ -36,6 +38,19 @@ use stop::{launcher, launcher_gone, stop_flag};
 
 /// The iceoryx2 service flavour: inter-process, single-threaded ports.
 pub type Svc = ipc::Service;
+
+/// Checks a graph name: it prefixes every service (`somnav/<name>/...`) and names lock files,
+/// so letters, digits, `-` and `_` only, 1-64 of them.
+pub fn graph_name(name: &str) -> Result<(), String> {
+    let ok = |c: char| c.is_ascii_alphanumeric() || c == '-' || c == '_';
+    if (1..=64).contains(&name.len()) && name.chars().all(ok) {
+        Ok(())
+    } else {
+        Err(format!(
+            "name: '{name}' is no graph name; use 1-64 letters, digits, '-' or '_'"
+        ))
+    }
+}
 
 /// The service name of a topic in graph `graph`: `somnav/<graph>/<topic>`.
 pub fn service_name(graph: &str, topic: &str) -> String {
@@ -109,6 +124,37 @@ pub fn set_site(c: Site) -> Result<(), IpcError> {
 /// This process's [`Site`], if its node or its launcher set one.
 pub fn site() -> Option<&'static Site> {
     SITE.get()
+}
+
+impl Node {
+    /// Sends this process's report of itself ([`ProcStats`]) if one is due (every
+    /// [`crate::stats::REPORT_EVERY`]): the serve loop calls it each turn, a process with a
+    /// loop of its own from that loop. Best effort: a report that cannot be sent is skipped.
+    pub fn report(&self) {
+        let now = Instant::now();
+        let mut r = self.report.borrow_mut();
+        if !r.due(now) {
+            return;
+        }
+        r.send(now, self.host(), self.name(), || {
+            self.pubsub::<ProcStats>()
+                .ok()?
+                .publisher_builder()
+                .create()
+                .ok()
+        });
+    }
+
+    /// An output of the serve loop sent now, of step `step`, `hop` ns after the input it
+    /// answers was sent: the hop into this process, its share of the step.
+    pub fn output(&self, hop: Option<u64>, step: Option<u64>) {
+        self.report.borrow_mut().output(Instant::now(), hop, step);
+    }
+
+    /// How this process waits for its input, for its reports.
+    pub fn set_wait(&self, wait: &Wait) {
+        self.report.borrow_mut().wait(wait.label());
+    }
 }
 
 impl Drop for Node {

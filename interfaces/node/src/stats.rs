@@ -4,8 +4,6 @@
 //! [`crate::Node::report`] from the serve loop (or any loop of the process's own).
 
 use crate::payload::{Flag, PortStats, ProcStats};
-use crate::port::Svc;
-use crate::wait::Wait;
 use hdrhistogram::Histogram;
 use iceoryx2::port::publisher::Publisher;
 use std::cell::Cell;
@@ -258,7 +256,7 @@ pub struct Report {
     step: u64,
     wait: String,
     cpu: CpuWindow,
-    out: Option<Option<Publisher<Svc, ProcStats, ()>>>,
+    out: Option<Option<Publisher<iceoryx2::service::ipc::Service, ProcStats, ()>>>,
 }
 
 impl Report {
@@ -350,7 +348,7 @@ impl Report {
         now: Instant,
         host: &str,
         name: &str,
-        open: impl FnOnce() -> Option<Publisher<Svc, ProcStats, ()>>,
+        open: impl FnOnce() -> Option<Publisher<iceoryx2::service::ipc::Service, ProcStats, ()>>,
     ) {
         self.next = now + REPORT_EVERY;
         let r = self.build(now, host, name);
@@ -358,37 +356,6 @@ impl Report {
             let _ = p.send_copy(r);
         }
         self.number += 1;
-    }
-}
-
-impl crate::port::Node {
-    /// Sends this process's report of itself ([`ProcStats`]) if one is due (every
-    /// [`crate::stats::REPORT_EVERY`]): the serve loop calls it each turn, a process with a
-    /// loop of its own from that loop. Best effort: a report that cannot be sent is skipped.
-    pub fn report(&self) {
-        let now = Instant::now();
-        let mut r = self.report.borrow_mut();
-        if !r.due(now) {
-            return;
-        }
-        r.send(now, self.host(), self.name(), || {
-            self.pubsub::<ProcStats>()
-                .ok()?
-                .publisher_builder()
-                .create()
-                .ok()
-        });
-    }
-
-    /// An output of the serve loop sent now, of step `step`, `hop` ns after the input it
-    /// answers was sent: the hop into this process, its share of the step.
-    pub fn output(&self, hop: Option<u64>, step: Option<u64>) {
-        self.report.borrow_mut().output(Instant::now(), hop, step);
-    }
-
-    /// How this process waits for its input, for its reports.
-    pub fn set_wait(&self, wait: &Wait) {
-        self.report.borrow_mut().wait(wait.label());
     }
 }
 

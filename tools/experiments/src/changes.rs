@@ -3,40 +3,11 @@
 //! tables — and a graph's wheels, pace and nodes' keys — each read back by the config's own
 //! rules, so a refusal is the config's message.
 
-use crate::config::RunConfig;
+use crate::config::{GraphParts, RunConfig};
 use somnav_interfaces::config::Learning;
-use somnav_motor::MotorSpec;
 use somnav_node::live::{MAX_CHANGES, learning_changed, not_live};
 use somnav_q_learner::QConfig;
 use somnav_sensory_map::MapConfig;
-
-/// What a graph has beyond a run in one process: its wheels and, in realtime, its pace. Their
-/// live changes (`motor.speed_cm_s`, `rate_hz`) are checked with the learners', and do not
-/// change what the robot learns or decides (the same moves, at another speed or rate).
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
-pub struct GraphParts {
-    /// The `[motor]` table.
-    pub motor: MotorSpec,
-    /// Steps per second, in realtime; `None` in lockstep (nothing paces it).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub rate_hz: Option<f64>,
-    /// The `[[node]]`s' own live keys, by node: `<name>.<key>`.
-    #[serde(flatten)]
-    pub nodes: std::collections::BTreeMap<
-        String,
-        std::collections::BTreeMap<String, somnav_node::live::Value>,
-    >,
-}
-
-impl GraphParts {
-    /// The same without the nodes' keys: the config's own tables alone.
-    pub fn without_nodes(self) -> GraphParts {
-        GraphParts {
-            nodes: Default::default(),
-            ..self
-        }
-    }
-}
 
 /// A node's key `key` (of `keys`, the node `node`'s) changed live to `value`: a key it
 /// declared, and a value of the same kind as the declared one.

@@ -10,101 +10,18 @@
 //! off: a peer is reached only where the config says), or is the user's `zenoh_config` as it
 //! is.
 
-use crate::hosts::{HostPart, ZenohSpec};
-use crate::keys::HostKeys;
+use crate::hosts::ZenohSpec;
 use crate::launch;
 use crate::plan::PlannedNode;
 use crate::supervise::{State, Supervisor, Verdict};
 use somnav_node::payload::LinkStatus;
 
 use somnav_node::{Events, Inbox, Node};
-use std::path::Path;
-use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 /// The bridge's process name, in events, status and `[processes.bridge]`.
 pub use crate::hosts::BRIDGE as NAME;
 pub use crate::hosts::{arriving, crossing, zenoh_config};
-
-/// The Zenoh config (json5) of a host's bridge: peer mode, its endpoints, no scouting beyond
-/// them, and with the lab's keys TLS with mutual authentication (the peer's certificate must
-/// come from the lab's CA, and name the address dialled).
-pub fn zenoh_json5(part: &HostPart) -> String {
-    let quote = |s: &str| serde_json::Value::from(s).to_string();
-    let list = |v: &[toml::Spanned<String>]| {
-        v.iter()
-            .map(|e| quote(e.get_ref()))
-            .collect::<Vec<_>>()
-            .join(", ")
-    };
-    let tls = part.spec.keys.as_ref().map_or_else(String::new, |dir| {
-        let k = HostKeys::of(dir.get_ref(), &part.name);
-        let file = |p: &Path| {
-            quote(
-                &std::path::absolute(p)
-                    .unwrap_or(p.to_path_buf())
-                    .to_string_lossy(),
-            )
-        };
-        let (ca, cert, key) = (file(&k.ca), file(&k.cert), file(&k.key));
-        format!(
-            "  transport: {{ link: {{ tls: {{\n    root_ca_certificate: {ca},\n    \
-             listen_certificate: {cert},\n    listen_private_key: {key},\n    \
-             connect_certificate: {cert},\n    connect_private_key: {key},\n    \
-             enable_mtls: true,\n    verify_name_on_connect: true,\n  }} }} }},\n"
-        )
-    });
-    format!(
-        "{{\n  mode: \"peer\",\n  listen: {{ endpoints: [{}] }},\n  connect: {{ endpoints: [{}] }},\n  \
-         scouting: {{ multicast: {{ enabled: false }}, gossip: {{ enabled: false }} }},\n{tls}}}\n",
-        list(&part.spec.listen),
-        list(&part.spec.connect)
-    )
-}
-
-/// What Zenoh reads in a user's `zenoh_config` (`somnav-bridge --check-config`): its
-/// endpoints, and whether its TLS checks the peer's certificate or user-password
-/// authentication is on.
-#[derive(Debug, Default, serde::Deserialize)]
-pub struct ZenohSummary {
-    /// Its listen endpoints.
-    pub listen: Vec<String>,
-    /// Its connect endpoints.
-    pub connect: Vec<String>,
-    /// `transport.link.tls.enable_mtls`.
-    pub mtls: bool,
-    /// `transport.auth.usrpwd` set.
-    pub usrpwd: bool,
-}
-
-/// Has Zenoh itself read the user's Zenoh config `file`, as the bridge will open it: what it
-/// found, or why Zenoh refuses it (and how to build the bridge, if it is not built).
-pub fn read_zenoh_config(file: &Path) -> Result<ZenohSummary, String> {
-    let exe = launch::bin_dir()
-        .map_err(|e| e.to_string())?
-        .join("somnav-bridge");
-    let out = Command::new(&exe)
-        .arg("--check-config")
-        .arg(file)
-        .stdin(Stdio::null())
-        .output()
-        .map_err(|e| {
-            format!(
-                "cannot have {} read by Zenoh: no bridge {} ({e}); build it with `cargo build \
-                 -p somnav-bridge`",
-                file.display(),
-                exe.display()
-            )
-        })?;
-    if !out.status.success() {
-        return Err(format!(
-            "Zenoh cannot use {}: {}",
-            file.display(),
-            String::from_utf8_lossy(&out.stderr).trim()
-        ));
-    }
-    serde_json::from_slice(&out.stdout).map_err(|e| format!("the bridge's summary: {e}"))
-}
 
 /// How long a running bridge may send no link report before its launcher counts the link
 /// down: four probe periods, and at least 2 s (it reports once a probe period).
@@ -378,6 +295,7 @@ impl Bridge {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::hosts::HostPart;
 
     fn parts() -> (HostPart, HostPart) {
         let hosts = crate::hosts::two_hosts();
@@ -414,13 +332,13 @@ mod tests {
     #[test]
     fn the_zenoh_config_names_the_hosts_endpoints_and_scouts_nothing_else() {
         let (robot, learner) = parts();
-        let r = zenoh_json5(&robot);
+        let r = crate::plan::zenoh_json5(&robot);
         assert!(
             r.contains(r#"listen: { endpoints: ["tcp/127.0.0.1:7447"] }"#),
             "{r}"
         );
         assert!(r.contains("connect: { endpoints: [] }"), "{r}");
-        let l = zenoh_json5(&learner);
+        let l = crate::plan::zenoh_json5(&learner);
         assert!(l.contains("listen: { endpoints: [] }"), "{l}");
         assert!(
             l.contains(r#"connect: { endpoints: ["tcp/127.0.0.1:7447"] }"#),
@@ -438,7 +356,7 @@ mod tests {
              keys = \"/etc/lab-keys\"\n[learner]\nruns = [\"sensory-map\"]\n",
         )
         .unwrap();
-        let r = zenoh_json5(&HostPart::of(&hosts, "robot").unwrap());
+        let r = crate::plan::zenoh_json5(&HostPart::of(&hosts, "robot").unwrap());
         for want in [
             r#"root_ca_certificate: "/etc/lab-keys/robot/ca.pem""#,
             r#"listen_certificate: "/etc/lab-keys/robot/cert.pem""#,
@@ -451,7 +369,9 @@ mod tests {
             assert!(r.contains(want), "no {want} in\n{r}");
         }
         // The learner has none here: no TLS table.
-        assert!(!zenoh_json5(&HostPart::of(&hosts, "learner").unwrap()).contains("tls"));
+        assert!(
+            !crate::plan::zenoh_json5(&HostPart::of(&hosts, "learner").unwrap()).contains("tls")
+        );
     }
 
     fn report(up: bool, rtt_us: u32) -> LinkStatus {

@@ -241,18 +241,7 @@ fn at_line(src: &str, path: &Path, message: String, offset: Option<usize>) -> Fi
     }
 }
 
-/// Checks a graph name: it prefixes every service (`somnav/<name>/...`) and names lock files,
-/// so letters, digits, `-` and `_` only, 1-64 of them.
-pub fn graph_name(name: &str) -> Result<(), String> {
-    let ok = |c: char| c.is_ascii_alphanumeric() || c == '-' || c == '_';
-    if (1..=64).contains(&name.len()) && name.chars().all(ok) {
-        Ok(())
-    } else {
-        Err(format!(
-            "name: '{name}' is no graph name; use 1-64 letters, digits, '-' or '_'"
-        ))
-    }
-}
+pub use somnav_node::port::graph_name;
 
 impl GraphConfig {
     /// The supervision of process `name` (the defaults unless configured). A restarted

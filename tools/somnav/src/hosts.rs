@@ -16,7 +16,9 @@ use somnav_node::topology::{self, Role};
 mod closed;
 mod ssh_target;
 use closed::secured;
-pub use closed::{insecure_links, unheard_connects, zenoh_config_open};
+pub use closed::{
+    ZenohSummary, insecure_links, read_zenoh_config, unheard_connects, zenoh_config_open,
+};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use toml::Spanned;

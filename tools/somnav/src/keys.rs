@@ -71,7 +71,7 @@ pub fn init(dir: &Path, hosts: &[String], addresses: &[(String, String)]) -> Res
         return Err("--hosts: name the hosts, e.g. --hosts robot,learner".into());
     }
     for h in hosts {
-        crate::graph_config::graph_name(h).map_err(|_| {
+        somnav_node::port::graph_name(h).map_err(|_| {
             format!("--hosts: '{h}' is no host name; use 1-64 letters, digits, '-' or '_'")
         })?;
     }

@@ -296,7 +296,7 @@ impl LaunchArgs {
             ),
             None => (
                 format!("[hosts.{}] listen / connect", part.name),
-                crate::bridge::zenoh_json5(part),
+                zenoh_json5(part),
             ),
         };
         params.insert(
@@ -619,6 +619,42 @@ impl PlannedNode {
             self.program.join(" ")
         )
     }
+}
+
+/// The Zenoh config (json5) of a host's bridge: peer mode, its endpoints, no scouting beyond
+/// them, and with the lab's keys TLS with mutual authentication (the peer's certificate must
+/// come from the lab's CA, and name the address dialled).
+pub fn zenoh_json5(part: &HostPart) -> String {
+    let quote = |s: &str| serde_json::Value::from(s).to_string();
+    let list = |v: &[toml::Spanned<String>]| {
+        v.iter()
+            .map(|e| quote(e.get_ref()))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let tls = part.spec.keys.as_ref().map_or_else(String::new, |dir| {
+        let k = crate::keys::HostKeys::of(dir.get_ref(), &part.name);
+        let file = |p: &Path| {
+            quote(
+                &std::path::absolute(p)
+                    .unwrap_or(p.to_path_buf())
+                    .to_string_lossy(),
+            )
+        };
+        let (ca, cert, key) = (file(&k.ca), file(&k.cert), file(&k.key));
+        format!(
+            "  transport: {{ link: {{ tls: {{\n    root_ca_certificate: {ca},\n    \
+             listen_certificate: {cert},\n    listen_private_key: {key},\n    \
+             connect_certificate: {cert},\n    connect_private_key: {key},\n    \
+             enable_mtls: true,\n    verify_name_on_connect: true,\n  }} }} }},\n"
+        )
+    });
+    format!(
+        "{{\n  mode: \"peer\",\n  listen: {{ endpoints: [{}] }},\n  connect: {{ endpoints: [{}] }},\n  \
+         scouting: {{ multicast: {{ enabled: false }}, gossip: {{ enabled: false }} }},\n{tls}}}\n",
+        list(&part.spec.listen),
+        list(&part.spec.connect)
+    )
 }
 
 #[cfg(test)]

@@ -6,7 +6,6 @@
 //! built against another layout fails to connect with a clear error instead of reading garbage.
 
 pub mod control;
-pub mod layout;
 pub mod live;
 pub mod stats;
 pub mod step;

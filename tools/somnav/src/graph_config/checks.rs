@@ -218,7 +218,7 @@ impl GraphConfig {
                 line: Some(line_of(&self.source, h.runs.span().start)),
                 message,
             };
-            let z = crate::bridge::read_zenoh_config(file)
+            let z = crate::hosts::read_zenoh_config(file)
                 .map_err(|e| at(format!("hosts.{host}.zenoh_config: {e}")))?;
             let insecure = h.insecure.as_ref().is_some_and(|i| *i.get_ref());
             crate::hosts::zenoh_config_open(host, &z, insecure).map_err(at)?;

@@ -5,6 +5,7 @@
 
 use super::{HostSpec, SplitError};
 use std::collections::BTreeMap;
+use std::path::Path;
 
 /// The protocols whose links Zenoh encrypts and authenticates with TLS.
 const TLS_PROTOCOLS: [&str; 2] = ["tls", "quic"];
@@ -79,14 +80,54 @@ pub(super) fn secured(host: &str, h: &HostSpec) -> Result<(), SplitError> {
     Ok(())
 }
 
+/// What Zenoh reads in a user's `zenoh_config` (`somnav-bridge --check-config`): its
+/// endpoints, and whether its TLS checks the peer's certificate or user-password
+/// authentication is on.
+#[derive(Debug, Default, serde::Deserialize)]
+pub struct ZenohSummary {
+    /// Its listen endpoints.
+    pub listen: Vec<String>,
+    /// Its connect endpoints.
+    pub connect: Vec<String>,
+    /// `transport.link.tls.enable_mtls`.
+    pub mtls: bool,
+    /// `transport.auth.usrpwd` set.
+    pub usrpwd: bool,
+}
+
+/// Has Zenoh itself read the user's Zenoh config `file`, as the bridge will open it: what it
+/// found, or why Zenoh refuses it (and how to build the bridge, if it is not built).
+pub fn read_zenoh_config(file: &Path) -> Result<ZenohSummary, String> {
+    let exe = crate::placement::bin_dir()
+        .map_err(|e| e.to_string())?
+        .join("somnav-bridge");
+    let out = std::process::Command::new(&exe)
+        .arg("--check-config")
+        .arg(file)
+        .stdin(std::process::Stdio::null())
+        .output()
+        .map_err(|e| {
+            format!(
+                "cannot have {} read by Zenoh: no bridge {} ({e}); build it with `cargo build \
+                 -p somnav-bridge`",
+                file.display(),
+                exe.display()
+            )
+        })?;
+    if !out.status.success() {
+        return Err(format!(
+            "Zenoh cannot use {}: {}",
+            file.display(),
+            String::from_utf8_lossy(&out.stderr).trim()
+        ));
+    }
+    serde_json::from_slice(&out.stdout).map_err(|e| format!("the bridge's summary: {e}"))
+}
+
 /// Closed by default for a user's `zenoh_config` too (what Zenoh read in it: `z`): a listen
 /// endpoint off loopback needs mutual TLS or user-password authentication, a connect
 /// endpoint off loopback TLS or authentication, unless `insecure = true`.
-pub fn zenoh_config_open(
-    host: &str,
-    z: &crate::bridge::ZenohSummary,
-    insecure: bool,
-) -> Result<(), String> {
+pub fn zenoh_config_open(host: &str, z: &ZenohSummary, insecure: bool) -> Result<(), String> {
     if insecure || z.usrpwd {
         return Ok(());
     }

@@ -86,7 +86,7 @@ fn an_endpoint_off_loopback_without_keys_is_refused_unless_said_insecure() {
 
 #[test]
 fn a_users_zenoh_config_off_loopback_needs_mutual_tls_or_a_password() {
-    use crate::bridge::ZenohSummary;
+    use super::ZenohSummary;
     let z = |listen: &[&str], connect: &[&str], mtls, usrpwd| ZenohSummary {
         listen: listen.iter().map(|s| s.to_string()).collect(),
         connect: connect.iter().map(|s| s.to_string()).collect(),

@@ -222,7 +222,7 @@ fn on_two_hosts_the_bridge_is_a_node_with_the_topics_that_cross_and_each_node_it
     assert_eq!(z["from"], "[hosts.robot] listen / connect");
     assert_eq!(
         z["json5"].as_str(),
-        Some(crate::bridge::zenoh_json5(&HostPart::of(&cfg.hosts, "robot").unwrap()).as_str())
+        Some(zenoh_json5(&HostPart::of(&cfg.hosts, "robot").unwrap()).as_str())
     );
     assert!(b.program[0].ends_with("somnav-bridge"), "{:?}", b.program);
     assert_eq!(b.restart, cfg.process("bridge"));

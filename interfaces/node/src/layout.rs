@@ -4,7 +4,7 @@
 //! checked against it, so a program in another language cannot drift from the Rust types
 //! unnoticed.
 
-use super::*;
+use crate::payload::*;
 use crate::topology::{Pattern, TOPOLOGY};
 use iceoryx2::prelude::ZeroCopySend;
 use serde::Serialize;
