@@ -140,14 +140,7 @@ fn bridges_killed_once_their_zenoh_configs_are_deleted_come_back_and_the_run_com
     let cfg = split_with_auth(&dir, free_port(), "s3cret-pw");
     let graph = graph_of(&cfg);
     let pause = somnav_tests::Pause::new(&dir, 100);
-    let robot = launch_paused(&cfg, &dir, 200, &pause);
-    let learner = launch(&cfg, "learner", &dir, &["--steps", "200", "--no-record"]);
-    wait_until(
-        "the graph never reached its pause",
-        Duration::from_secs(120),
-        Duration::from_millis(100),
-        || step_in(&status_on(&dir, "robot", &graph), "robot") >= pause.at,
-    );
+    let (robot, learner) = launch_held(&cfg, &dir, &pause);
     for host in ["robot", "learner"] {
         std::fs::remove_file(dir.join(format!("{host}.json5"))).unwrap();
     }
@@ -246,6 +239,21 @@ fn seen(child: std::process::Child) -> (u32, u32, Vec<String>) {
     (n(1), n(3), lines.map(String::from).collect())
 }
 
+/// Starts both launchers of the split `cfg` for 200 lockstep steps, the robot's held at
+/// `pause`, and waits until the graph stands there.
+fn launch_held(cfg: &Path, dir: &Path, pause: &somnav_tests::Pause) -> (Launched, Launched) {
+    let graph = graph_of(cfg);
+    let robot = launch_paused(cfg, dir, 200, pause);
+    let learner = launch(cfg, "learner", dir, &["--steps", "200", "--no-record"]);
+    wait_until(
+        "the graph never reached its pause",
+        Duration::from_secs(120),
+        Duration::from_millis(100),
+        || step_in(&status_on(dir, "robot", &graph), "robot") >= pause.at,
+    );
+    (robot, learner)
+}
+
 /// Runs the split `cfg` for 200 lockstep steps held at step 100 while `strangers` (started
 /// then) try the robot's endpoint for 4 s; what each saw, after asserting the run is the
 /// one-machine run's byte for byte.
@@ -254,16 +262,8 @@ fn with_strangers(
     dir: &Path,
     strangers: impl FnOnce() -> Vec<std::process::Child>,
 ) -> Vec<(u32, u32, Vec<String>)> {
-    let graph = graph_of(cfg);
     let pause = somnav_tests::Pause::new(dir, 100);
-    let robot = launch_paused(cfg, dir, 200, &pause);
-    let learner = launch(cfg, "learner", dir, &["--steps", "200", "--no-record"]);
-    wait_until(
-        "the graph never reached its pause",
-        Duration::from_secs(120),
-        Duration::from_millis(100),
-        || step_in(&status_on(dir, "robot", &graph), "robot") >= pause.at,
-    );
+    let (robot, learner) = launch_held(cfg, dir, &pause);
     let children = strangers();
     // They try while the graph stands, the link's reports crossing; then it runs to its end.
     std::thread::sleep(Duration::from_secs(3));
@@ -373,14 +373,7 @@ fn a_host_of_another_graph_with_the_labs_keys_gets_none_of_this_graphs_topics() 
     assert_ne!(other_text, text);
     std::fs::write(&other_cfg, other_text).unwrap();
     let pause = somnav_tests::Pause::new(&dir, 100);
-    let robot = launch_paused(&cfg, &dir, 200, &pause);
-    let learner = launch(&cfg, "learner", &dir, &["--steps", "200", "--no-record"]);
-    wait_until(
-        "the graph never reached its pause",
-        Duration::from_secs(120),
-        Duration::from_millis(100),
-        || step_in(&status_on(&dir, "robot", &graph), "robot") >= pause.at,
-    );
+    let (robot, learner) = launch_held(&cfg, &dir, &pause);
     let other = Launched::start(
         somnav()
             .arg("run")

@@ -181,3 +181,50 @@ fn the_plan_a_run_writes_is_the_plan_somnav_graph_prints_for_the_same_options() 
     assert_eq!(names, ["motor", "q-learner", "sensory-map", "sim"]);
     assert_eq!(written["swaps"][0]["name"], "khepera");
 }
+
+#[test]
+fn a_schedule_of_ten_thousand_changes_reaches_every_process_whole() {
+    // Each node carries the schedule: 10 000 changes are ~0.6 MB of config, past the
+    // kernel's 128 KiB for one environment string, which once failed the spawn.
+    let dir = scratch("big-plan");
+    let mut tables = String::new();
+    for i in 0..10_000u64 {
+        let t = 0.05 + (i % 7) as f64 * 0.01;
+        tables += &format!(
+            "[[change]]\nat = {}\nset = {{ \"q_learner.temperature\" = {t:.2} }}\n",
+            i + 2
+        );
+    }
+    let config = somnav_tests::config_with(&dir, "mode = \"lockstep\"", &tables);
+    let graph = graph_name("big-plan");
+    let out = somnav()
+        .arg("run")
+        .arg(&config)
+        .args(["--graph", &graph, "--steps", "300", "--no-record", "--out"])
+        .arg(&dir)
+        .arg("--state-dir")
+        .arg(dir.join("state"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    // Applied at each step of the run, one row each; the rest said in one short line.
+    let changes = std::fs::read_to_string(dir.join("changes.csv")).unwrap();
+    assert_eq!(changes.lines().count(), 1 + 299, "{changes}");
+    let said = err
+        .lines()
+        .find(|l| l.contains("the run ended before"))
+        .unwrap_or_else(|| panic!("{err}"));
+    assert!(
+        said.contains("before 9701 of its scheduled changes"),
+        "{said}"
+    );
+    assert!(
+        said.ends_with("and 9696 more") && said.len() < 400,
+        "{said}"
+    );
+    let plan: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("state/plan.json")).unwrap())
+            .unwrap();
+    assert_eq!(plan["live"]["schedule"].as_array().unwrap().len(), 10_000);
+}

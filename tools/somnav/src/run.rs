@@ -210,6 +210,21 @@ fn replay_words(plan: &Plan) {
     }
 }
 
+/// How many changes the schedule held past the run's end, and the first few of them (a
+/// schedule of thousands is not said whole).
+fn never_applied(never: &[String]) -> String {
+    const SHOWN: usize = 5;
+    let first = never[..never.len().min(SHOWN)].join(", ");
+    let more = match never.len().saturating_sub(SHOWN) {
+        0 => String::new(),
+        n => format!(" and {n} more"),
+    };
+    format!(
+        "the run ended before {} of its scheduled changes: {first}{more}",
+        never.len()
+    )
+}
+
 /// The launcher's first line: the graph, its mode and seed, the processes, the state folder.
 fn say_started(plan: &Plan, slots: &[Slot]) {
     let names: Vec<&str> = slots.iter().map(Slot::name).collect();
@@ -480,11 +495,7 @@ impl<'a> Running<'a> {
             eprintln!("somnav: wrote {}", path.display());
         }
         if !written.never.is_empty() {
-            eprintln!(
-                "somnav: the run ended before {} of its scheduled changes: {}",
-                written.never.len(),
-                written.never.join(", ")
-            );
+            eprintln!("somnav: {}", never_applied(&written.never));
         }
         for said in crate::node_output::summary(&self.args.state_dir) {
             eprintln!("somnav: {said}");
@@ -494,5 +505,22 @@ impl<'a> Running<'a> {
             anyhow::bail!(f);
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn the_changes_a_run_ended_before_are_counted_and_the_first_five_named() {
+        let never: Vec<String> = (1..=7)
+            .map(|i| format!("rate_hz = {i} at step {i}"))
+            .collect();
+        assert_eq!(
+            super::never_applied(&never[..2]),
+            "the run ended before 2 of its scheduled changes: rate_hz = 1 at step 1, rate_hz = 2 at step 2"
+        );
+        let said = super::never_applied(&never);
+        assert!(said.starts_with("the run ended before 7 of its scheduled changes: rate_hz = 1"));
+        assert!(said.ends_with("rate_hz = 5 at step 5 and 2 more"), "{said}");
     }
 }
