@@ -2,7 +2,8 @@
 //! processes → node / metrics / world → contract), the contract crate carries no runtime, and
 //! only the logger compiles the Rerun SDK. And within each crate, read from its sources: no
 //! knot of modules — modules that import each other (`crate::a` in `b`, `crate::b` in `a`,
-//! through any chain; a folder module counts as its module) are one concern split in files,
+//! through any chain, doc links too; a folder module counts as its module) are one concern
+//! split in files,
 //! or two tangled.
 
 use serde_json::Value;
@@ -181,14 +182,10 @@ fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
     }
 }
 
-/// A file's code without its line comments and its test module.
+/// A file's code without its test module (its doc comments kept: a doc link to another
+/// module is a reference to it too).
 fn code_of(text: &str) -> String {
-    let before_tests = text.split("#[cfg(test)]").next().unwrap_or("");
-    before_tests
-        .lines()
-        .map(|l| l.split("//").next().unwrap_or(""))
-        .collect::<Vec<_>>()
-        .join("\n")
+    text.split("#[cfg(test)]").next().unwrap_or("").to_string()
 }
 
 /// The crate's top-level modules under `src`, each with the others it names as
@@ -293,7 +290,7 @@ fn the_search_finds_a_knot_of_three_and_none_in_a_chain() {
     assert!(knots(&graph(&[("a", "b"), ("b", "c"), ("a", "c")])).is_empty());
     assert_eq!(
         code_of("use crate::a; // crate::b\n#[cfg(test)]\nuse crate::c;"),
-        "use crate::a; "
+        "use crate::a; // crate::b\n"
     );
 }
 

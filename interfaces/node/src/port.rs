@@ -5,9 +5,7 @@
 //! reader: a process sleeps in the listener until a peer notifies it, after polling for as
 //! long as the graph's [`crate::wait`] strategy says.
 
-use crate::payload::{
-    Event, LAYOUT_VERSION, Level, MAX_NODES, MAX_SUBSCRIBERS, Payload, ProcStats,
-};
+use crate::payload::{Event, LAYOUT_VERSION, Level, MAX_NODES, MAX_SUBSCRIBERS, Payload};
 use crate::stats::{PortCount, Report};
 use crate::topology::{self, Role};
 use crate::wait::{Cadence, Plan, Wait};
@@ -28,8 +26,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 mod domain;
+mod report;
 mod stop;
-pub use domain::{domain, iceoryx2_config_fault};
+pub use domain::{Site, domain, iceoryx2_config_fault, set_site, site};
 pub use stop::{
     CLOSE_GRACE_ENV, DEFAULT_CLOSE_GRACE, EXIT_FORCED, close_grace, parse_close_grace,
     request_stop, stop_requested,
@@ -87,75 +86,6 @@ pub const ICEORYX2_CONFIG_ENV: &str = "SOMNAV_ICEORYX2_CONFIG";
 /// The environment variable naming the host of a client started by hand on one host of a
 /// graph on several machines; a process of the graph has its host from its node.
 pub const HOST_ENV: &str = "SOMNAV_HOST";
-
-/// What a process takes from its node before it opens anything: its host (every event it
-/// sends names it, [`Event::host`]), its iceoryx2 domain and its close grace. Set once, by
-/// the process's `main` from its node or by the launcher from its own options, so nothing
-/// of the graph depends on what the environment happens to hold.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Site {
-    /// This process's host in a graph on several machines; empty on one machine.
-    pub host: String,
-    /// The iceoryx2 config file of its domain (`[hosts.<name>] iceoryx2_config`); none:
-    /// iceoryx2's own.
-    pub iceoryx2_config: Option<std::path::PathBuf>,
-    /// How long it has to finish after its launcher died ([`close_grace`]).
-    pub close_grace: Duration,
-}
-
-static SITE: std::sync::OnceLock<Site> = std::sync::OnceLock::new();
-
-/// Sets this process's [`Site`], before its first node or port; a second call is
-/// refused (the first one holds), so a process never changes domain under its ports.
-pub fn set_site(c: Site) -> Result<(), IpcError> {
-    if let Some(had) = SITE.get() {
-        return if *had == c {
-            Ok(())
-        } else {
-            Err(IpcError(format!(
-                "this process's site is set already ({had:?}); it cannot become {c:?}"
-            )))
-        };
-    }
-    SITE.get_or_init(|| c);
-    Ok(())
-}
-
-/// This process's [`Site`], if its node or its launcher set one.
-pub fn site() -> Option<&'static Site> {
-    SITE.get()
-}
-
-impl Node {
-    /// Sends this process's report of itself ([`ProcStats`]) if one is due (every
-    /// [`crate::stats::REPORT_EVERY`]): the serve loop calls it each turn, a process with a
-    /// loop of its own from that loop. Best effort: a report that cannot be sent is skipped.
-    pub fn report(&self) {
-        let now = Instant::now();
-        let mut r = self.report.borrow_mut();
-        if !r.due(now) {
-            return;
-        }
-        r.send(now, self.host(), self.name(), || {
-            self.pubsub::<ProcStats>()
-                .ok()?
-                .publisher_builder()
-                .create()
-                .ok()
-        });
-    }
-
-    /// An output of the serve loop sent now, of step `step`, `hop` ns after the input it
-    /// answers was sent: the hop into this process, its share of the step.
-    pub fn output(&self, hop: Option<u64>, step: Option<u64>) {
-        self.report.borrow_mut().output(Instant::now(), hop, step);
-    }
-
-    /// How this process waits for its input, for its reports.
-    pub fn set_wait(&self, wait: &Wait) {
-        self.report.borrow_mut().wait(wait.label());
-    }
-}
 
 impl Drop for Node {
     /// An orphan says why it stopped, where its launcher said it before: on stderr (which

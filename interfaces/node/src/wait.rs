@@ -112,7 +112,7 @@ impl IpcSpec {
     }
 }
 
-/// A reader's resolved way of waiting (see [`crate::port::Inbox::wait_recv`]).
+/// A reader's resolved way of waiting (see the port's `Inbox::wait_recv`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Wait {
     /// The strategy.

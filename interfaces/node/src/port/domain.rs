@@ -6,6 +6,45 @@ use crate::shared_dir;
 use iceoryx2::prelude::*;
 use std::fmt::Debug;
 use std::os::unix::ffi::OsStrExt;
+use std::time::Duration;
+
+/// What a process takes from its node before it opens anything: its host (every event it
+/// sends names it, [`crate::payload::Event::host`]), its iceoryx2 domain and its close grace. Set once, by
+/// the process's `main` from its node or by the launcher from its own options, so nothing
+/// of the graph depends on what the environment happens to hold.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Site {
+    /// This process's host in a graph on several machines; empty on one machine.
+    pub host: String,
+    /// The iceoryx2 config file of its domain (`[hosts.<name>] iceoryx2_config`); none:
+    /// iceoryx2's own.
+    pub iceoryx2_config: Option<std::path::PathBuf>,
+    /// How long it has to finish after its launcher died ([`super::close_grace`]).
+    pub close_grace: Duration,
+}
+
+static SITE: std::sync::OnceLock<Site> = std::sync::OnceLock::new();
+
+/// Sets this process's [`Site`], before its first node or port; a second call is
+/// refused (the first one holds), so a process never changes domain under its ports.
+pub fn set_site(c: Site) -> Result<(), IpcError> {
+    if let Some(had) = SITE.get() {
+        return if *had == c {
+            Ok(())
+        } else {
+            Err(IpcError(format!(
+                "this process's site is set already ({had:?}); it cannot become {c:?}"
+            )))
+        };
+    }
+    SITE.get_or_init(|| c);
+    Ok(())
+}
+
+/// This process's [`Site`], if its node or its launcher set one.
+pub fn site() -> Option<&'static Site> {
+    SITE.get()
+}
 
 /// Makes the file this process's [`super::Site`] names (else `$SOMNAV_ICEORYX2_CONFIG`,
 /// for a launcher or a client) its iceoryx2 config, before any node or listing uses one
@@ -15,7 +54,7 @@ pub fn domain() -> Result<(), IpcError> {
     quiet();
     static SET: std::sync::OnceLock<Result<(), String>> = std::sync::OnceLock::new();
     SET.get_or_init(|| {
-        let (path, from) = match super::site() {
+        let (path, from) = match site() {
             Some(c) => (
                 c.iceoryx2_config.clone().map(Into::into),
                 "its node of the plan",

@@ -1,4 +1,4 @@
-//! The `ssh` and `dir` of a host table (`crate::remote` starts the part with them): checked
+//! The `ssh` and `dir` of a host table (the `remote` module starts the part with them): checked
 //! at their line, so no value reaches the ssh command line as an option or as shell code.
 
 use super::{HostSpec, SplitError};
