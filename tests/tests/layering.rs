@@ -314,3 +314,40 @@ fn no_crate_of_the_workspace_has_modules_that_import_each_other() {
         found.join("\n")
     );
 }
+
+#[test]
+fn the_run_side_of_the_launcher_takes_the_plan_never_the_config() {
+    // The spec (`graph_config`), the plan built from it, and the commands that build them
+    // (`cli`, `start`, `commands`, the crate root that declares them) may name the config
+    // types; launching, supervision, swaps, the live desk, the monitor and the shutdown work
+    // on plan nodes.
+    let src = root().join("tools/somnav/src");
+    let allowed = ["graph_config", "plan", "cli", "start", "commands", "lib"];
+    let mut files = Vec::new();
+    rust_files(&src, &mut files);
+    let mut named = Vec::new();
+    for f in files {
+        let rel = f.strip_prefix(&src).unwrap();
+        let first = rel
+            .components()
+            .next()
+            .unwrap()
+            .as_os_str()
+            .to_str()
+            .unwrap();
+        if allowed.contains(&first.trim_end_matches(".rs")) {
+            continue;
+        }
+        let text = std::fs::read_to_string(&f).unwrap();
+        if ["GraphConfig", "graph_config", "ProcessTable", "NodeSpec"]
+            .iter()
+            .any(|t| text.contains(t))
+        {
+            named.push(rel.display().to_string());
+        }
+    }
+    assert!(
+        named.is_empty(),
+        "these modules of the run name the config (take what they need from the plan): {named:?}"
+    );
+}

@@ -12,7 +12,7 @@ use std::collections::BTreeMap;
 
 /// A type as a field holds it, described the same way on both sides: `u64`, `f32`, a
 /// struct's Rust name (`Activation`), an array as `elem[len]` (`f32[3]`, `f32[3][512]`: the
-/// innermost length first, as a C array reads). A tag (`Flag`, `BodyTag` …) is its `u32`.
+/// innermost length first, as a C array reads). A tag (`Flag`, `BodyKind` …) is its `u32`.
 pub trait Described {
     /// The description.
     fn describe() -> String;
@@ -45,7 +45,7 @@ macro_rules! tag {
         })*
     };
 }
-tag!(Flag, BodyTag, ChangeKind, MapKindTag, Level, LiveKind);
+tag!(Flag, BodyKind, ChangeKind, MapKindTag, Level, LiveKind);
 
 /// One field of a payload.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize)]
@@ -454,11 +454,11 @@ pub fn contract() -> Contract {
             ]),
         ),
         (
-            "BodyTag",
+            "BodyKind",
             BTreeMap::from([
-                ("SIM", BodyTag::SIM.0),
-                ("KHEPERA", BodyTag::KHEPERA.0),
-                ("REPLAY", BodyTag::REPLAY.0),
+                ("SIM", BodyKind::SIM.0),
+                ("KHEPERA", BodyKind::KHEPERA.0),
+                ("REPLAY", BodyKind::REPLAY.0),
             ]),
         ),
         (

@@ -8,7 +8,7 @@
 use crate::payload::{Event, LAYOUT_VERSION, Level, MAX_NODES, MAX_SUBSCRIBERS, Payload};
 use crate::stats::{PortCount, Report};
 use crate::topology::{self, Role};
-use crate::wait::{Cadence, Plan, Wait};
+use crate::wait::{Cadence, Phases, Wait};
 use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -560,14 +560,14 @@ impl<T: Payload> Inbox<T> {
         Ok(Some(f(payload, h, p)))
     }
 
-    /// The next message within `timeout`, waiting the way `wait` says ([`Wait::plan`]):
+    /// The next message within `timeout`, waiting the way `wait` says ([`Wait::phases`]):
     /// sleeping in the listener until just before a message is due, if its cadence says when,
     /// then polling the subscriber (relaxing between polls), then sleeping in the listener for
     /// the rest.
     pub fn wait_recv(&self, wait: &Wait, timeout: Duration) -> Result<Option<T>, IpcError> {
         let now = Instant::now();
-        let plan = wait.plan(&self.cadence.get(), now, timeout);
-        let got = self.follow(wait, plan, now + timeout)?;
+        let phases = wait.phases(&self.cadence.get(), now, timeout);
+        let got = self.follow(wait, phases, now + timeout)?;
         if got.is_some() {
             let mut c = self.cadence.get();
             c.arrived(Instant::now());
@@ -576,16 +576,16 @@ impl<T: Payload> Inbox<T> {
         Ok(got)
     }
 
-    /// Carries out `plan` until `end`.
-    fn follow(&self, wait: &Wait, plan: Plan, end: Instant) -> Result<Option<T>, IpcError> {
-        if let Some(until) = plan.sleep_first {
+    /// Carries out `phases` until `end`.
+    fn follow(&self, wait: &Wait, phases: Phases, end: Instant) -> Result<Option<T>, IpcError> {
+        if let Some(until) = phases.sleep_first {
             self.sleep_until(until)?;
         }
         loop {
             if let Some(m) = self.try_recv()? {
                 return Ok(Some(m));
             }
-            if Instant::now() >= plan.poll_until {
+            if Instant::now() >= phases.poll_until {
                 break;
             }
             wait.relax();

@@ -1,7 +1,7 @@
 //! `somnav swap` as an iceoryx2 request-response: the client asks the graph's launcher for
 //! another body, the launcher answers once it has swapped (at which step) or refused (why).
 
-use crate::payload::{BodyTag, MAX_NODES, SwapReply, SwapRequest};
+use crate::payload::{BodyKind, MAX_NODES, SwapReply, SwapRequest};
 use crate::port::{IpcError, Node, Svc, err, service_name};
 use crate::topology::{self, Role};
 use iceoryx2::port::client::Client;
@@ -93,7 +93,7 @@ impl PendingSwap {
 
 /// Asks the launcher of `node`'s graph to swap to `body`; waits up to `timeout` for the
 /// answer.
-pub fn request(node: &Node, body: BodyTag, timeout: Duration) -> Result<SwapReply, IpcError> {
+pub fn request(node: &Node, body: BodyKind, timeout: Duration) -> Result<SwapReply, IpcError> {
     topology::check(node.role(), SwapRequest::TOPIC, false).map_err(IpcError)?;
     debug_assert_eq!(node.role(), Role::Client);
     let svc = service(node)?;

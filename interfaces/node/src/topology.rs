@@ -4,7 +4,7 @@
 //! the table lists its role, so a reader the table does not know is an error, not a hang.
 
 use crate::payload::{
-    ActionMsg, Event, GraphStatus, LearningCurves, LinkStatus, LiveChange, LoggerStats,
+    ActionMsg, BodyKind, Event, GraphStatus, LearningCurves, LinkStatus, LiveChange, LoggerStats,
     MapSnapshot, Payload, Percept, ProcStats, SensorFrame, SwapAnswer, SwapOrder, SwapRequest,
     Teleop, WheelCommand,
 };
@@ -67,6 +67,14 @@ impl Role {
             Role::Client => "client",
             Role::Bridge => "bridge",
             Role::Node => "node",
+        }
+    }
+
+    /// The process that plays it in a graph whose body is `body`: `sim`, `sensory-map`, ...
+    pub fn process_name(self, body: BodyKind) -> &'static str {
+        match self {
+            Role::Body => body.name(),
+            r => r.name(),
         }
     }
 

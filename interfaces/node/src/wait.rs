@@ -138,7 +138,7 @@ impl Default for Wait {
 /// than a budget from now), then poll the subscriber until `poll_until`, then sleep in
 /// the listener until the timeout.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Plan {
+pub struct Phases {
     /// Sleep until then first (woken early by a message that comes early).
     pub sleep_first: Option<Instant>,
     /// Poll until then.
@@ -146,11 +146,11 @@ pub struct Plan {
 }
 
 impl Wait {
-    /// The plan of a wait that begins at `now` and gives up after `timeout`, for a reader
+    /// The phases of a wait that begins at `now` and gives up after `timeout`, for a reader
     /// whose messages came at `cadence`.
-    pub fn plan(&self, cadence: &Cadence, now: Instant, timeout: Duration) -> Plan {
+    pub fn phases(&self, cadence: &Cadence, now: Instant, timeout: Duration) -> Phases {
         let end = now + timeout;
-        let poll_only = |until: Instant| Plan {
+        let poll_only = |until: Instant| Phases {
             sleep_first: None,
             poll_until: until.min(end),
         };
@@ -162,7 +162,7 @@ impl Wait {
                     // Realtime: sleep until a budget before it is due, and earlier by as much
                     // as this reader's timer has been waking it late; poll until half a budget
                     // after.
-                    Some(due) if due > now + self.spin + cadence.lead() => Plan {
+                    Some(due) if due > now + self.spin + cadence.lead() => Phases {
                         sleep_first: Some((due - self.spin - cadence.lead()).min(end)),
                         poll_until: (due + self.spin / 2).min(end),
                     },
@@ -319,9 +319,9 @@ mod tests {
         let us = Duration::from_micros;
         let t = Duration::from_millis(50);
         let none = Cadence::default();
-        let plan = |w: &Wait, c: &Cadence, timeout| w.plan(c, now, timeout);
+        let plan = |w: &Wait, c: &Cadence, timeout| w.phases(c, now, timeout);
         let mut w = Wait::default();
-        let poll = |until| Plan {
+        let poll = |until| Phases {
             sleep_first: None,
             poll_until: until,
         };
@@ -341,15 +341,15 @@ mod tests {
         let due = now + Duration::from_millis(10);
         assert_eq!(
             plan(&w, &c, t),
-            Plan {
+            Phases {
                 sleep_first: Some(due - us(200)),
                 poll_until: due + us(100)
             }
         );
         // Due within a budget: poll now, as in a ring.
         assert_eq!(
-            w.plan(&c, due - us(50), t),
-            Plan {
+            w.phases(&c, due - us(50), t),
+            Phases {
                 sleep_first: None,
                 poll_until: due + us(150)
             }
@@ -382,8 +382,8 @@ mod tests {
             ..Wait::default()
         };
         assert_eq!(
-            w.plan(&c, now, Duration::from_millis(50)),
-            Plan {
+            w.phases(&c, now, Duration::from_millis(50)),
+            Phases {
                 sleep_first: Some(due - us(200) - MAX_LEAD),
                 poll_until: due + us(100)
             }

@@ -9,3 +9,21 @@ from .graph import Graph, GraphError, Reader, Writer, plan, service_name
 from .live import Live
 from .node import Decisions, reward, serve
 from .payloads import *  # noqa: F401,F403 (the mirrors, their tags and constants)
+
+# Names of an earlier release, each with the name that replaced it: a node written against one
+# gets a warning naming the new one (for one release), not an AttributeError.
+RENAMED = {"BodyTag": "BodyKind"}
+
+
+def __getattr__(name):
+    if name in RENAMED:
+        import warnings
+
+        new = RENAMED[name]
+        warnings.warn(
+            f"somnav_ipc.{name} is now somnav_ipc.{new}; the old name goes in the next release",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return globals()[new]
+    raise AttributeError(f"module 'somnav_ipc' has no attribute {name!r}")

@@ -83,9 +83,10 @@ class LiveKind:
     CHECKPOINT = 9
 
 
-class BodyTag:
-    """A body of the graph (`u32`): the one a step's messages come from (a change of body is a
-    swap), and the one a swap request asks for."""
+class BodyKind:
+    """A body of the graph (`u32`): the config's `body`, the one a step's messages come from (a
+    change of body is a swap), and the one a swap request asks for. (Its earlier name,
+    `BodyTag`, still works for one release, with a warning naming this one.)"""
 
     SIM = 1
     KHEPERA = 2
@@ -492,7 +493,7 @@ TAGS = {
     "ChangeKind": ChangeKind,
     "MapKindTag": MapKindTag,
     "Level": Level,
-    "BodyTag": BodyTag,
+    "BodyKind": BodyKind,
     "LiveKind": LiveKind,
     "Action": Action,
 }

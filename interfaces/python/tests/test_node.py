@@ -8,12 +8,12 @@ import os
 import unittest
 from unittest import mock
 
-from somnav_ipc import Action, ActionMsg, Decisions, Event, Flag, Percept, SensorFrame, BodyTag, reward
+from somnav_ipc import Action, ActionMsg, Decisions, Event, Flag, Percept, SensorFrame, BodyKind, reward
 from somnav_ipc.graph import ENV_PLAN, GraphError, payload_of, plan
 from somnav_ipc.payloads import _put_text, _text
 
 
-def percept(step, body=BodyTag.SIM, collided=Flag.NO):
+def percept(step, body=BodyKind.SIM, collided=Flag.NO):
     return Percept(step=step, body=body, collided=collided, winner=3, quantization_error=0.25, map_len=9)
 
 
@@ -40,8 +40,8 @@ class Closing(unittest.TestCase):
         # The same percept again gets the same answer; a gap or another body closes nothing.
         self.assertIs(d.decide(percept(11), Action.BACKWARD), a2)
         self.assertEqual(d.decide(percept(13), Action.FORWARD).closed, Flag.NO)
-        self.assertEqual(d.decide(percept(14, body=BodyTag.KHEPERA), Action.FORWARD).closed, Flag.NO)
-        self.assertEqual(d.decide(percept(15, body=BodyTag.KHEPERA), Action.FORWARD).closed, Flag.YES)
+        self.assertEqual(d.decide(percept(14, body=BodyKind.KHEPERA), Action.FORWARD).closed, Flag.NO)
+        self.assertEqual(d.decide(percept(15, body=BodyKind.KHEPERA), Action.FORWARD).closed, Flag.YES)
 
     def test_an_action_outside_the_four_is_refused(self):
         with self.assertRaises(ValueError):
@@ -88,9 +88,28 @@ class Plan(unittest.TestCase):
             self.assertIn("somnav run", str(e.exception))
 
 
+class Renamed(unittest.TestCase):
+    def test_an_earlier_name_warns_with_the_new_one_and_still_works(self):
+        import warnings
+
+        import somnav_ipc
+
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            from somnav_ipc import BodyTag
+        self.assertIs(BodyTag, BodyKind)
+        # (A from-import looks the name up twice: each look-up warns.)
+        self.assertTrue(caught)
+        for w in caught:
+            self.assertIn("somnav_ipc.BodyTag is now somnav_ipc.BodyKind", str(w.message))
+            self.assertIs(w.category, DeprecationWarning)
+        with self.assertRaises(AttributeError):
+            somnav_ipc.NoSuchThing
+
+
 class Bytes(unittest.TestCase):
     def test_a_frame_round_trips_through_its_bytes_at_the_rust_offsets(self):
-        f = SensorFrame(step=7, stamp_ns=1, body=BodyTag.SIM, collided=Flag.YES)
+        f = SensorFrame(step=7, stamp_ns=1, body=BodyKind.SIM, collided=Flag.YES)
         f.ranges[1] = 0.5
         b = bytes(f)
         self.assertEqual(len(b), 64)

@@ -12,7 +12,7 @@ use somnav_node::config::{Mode, default_rate};
 use somnav_node::journal::{self, Journal};
 use somnav_node::live::{BODY_SECTIONS, ChangeSpec, Live, flatten};
 use somnav_node::pacing::{Pacer, Shown};
-use somnav_node::payload::{BodyTag, Flag, SensorFrame, WheelCommand, stamp_now};
+use somnav_node::payload::{BodyKind, Flag, SensorFrame, WheelCommand, stamp_now};
 use somnav_node::{Context, Events, ProcessError, Role, Task};
 use somnav_world::WorldText;
 use std::time::{Duration, Instant};
@@ -163,7 +163,7 @@ impl Driver {
         let f = SensorFrame {
             step: self.step,
             stamp_ns: stamp_now(),
-            body: BodyTag::KHEPERA,
+            body: BodyKind::KHEPERA,
             collided: self.collided.into(),
             ranges,
             raw,

@@ -437,13 +437,13 @@ impl Logger {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use somnav_node::payload::{BodyTag, Flag};
+    use somnav_node::payload::{BodyKind, Flag};
 
     fn frame(step: u64) -> SensorFrame {
         SensorFrame {
             step,
             stamp_ns: step * 1_000_000,
-            body: BodyTag::SIM,
+            body: BodyKind::SIM,
             collided: Flag::NO,
             ranges: [1.0; 3],
             raw: [0; 8],

@@ -222,13 +222,13 @@ impl Task for Motor {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use somnav_node::payload::{BodyTag, Level};
+    use somnav_node::payload::{BodyKind, Level};
 
     fn action(step: u64, action: u32) -> ActionMsg {
         ActionMsg {
             step,
             stamp_ns: 0,
-            body: BodyTag::SIM,
+            body: BodyKind::SIM,
             action,
             winner: 0,
             q_values: [0.0; 4],

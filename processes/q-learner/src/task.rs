@@ -13,7 +13,7 @@ use somnav_interfaces::config::{Learning, default_seed, resolve};
 use somnav_interfaces::{Action, FileError, Stream};
 use somnav_node::config::{ReplaySpec, TeleopSpec};
 use somnav_node::live::{ChangeSpec, Live, flatten};
-use somnav_node::payload::{ActionMsg, BodyTag, Percept, TELEOP_HOLD_MAX_MS, Teleop, stamp_now};
+use somnav_node::payload::{ActionMsg, BodyKind, Percept, TELEOP_HOLD_MAX_MS, Teleop, stamp_now};
 use somnav_node::raw::{ActionLog, Meta};
 use somnav_node::{Context, Events, Inbox, ProcessError, Role, Task};
 use std::time::{Duration, Instant};
@@ -181,7 +181,7 @@ pub struct QTask {
     learning: Learning,
     /// Its live changes: those to come and those applied.
     live: Live,
-    last: Option<(u64, BodyTag)>,
+    last: Option<(u64, BodyKind)>,
     /// Whether the last percept changed the state: learnt from, or a live change applied.
     learnt: bool,
     /// The decision for `last`: a percept sent again gets the same answer, so the action
@@ -470,7 +470,7 @@ mod tests {
         let now = Instant::now();
         let temps: Vec<f32> = (1..=6)
             .map(|s| {
-                t.process(&percept(s, BodyTag::SIM), now)
+                t.process(&percept(s, BodyKind::SIM), now)
                     .unwrap()
                     .temperature
             })
@@ -511,13 +511,13 @@ mod tests {
         t.teleop.as_mut().unwrap().take(cmd(3, 300), t0, 0);
         for (step, at) in [(1, 0), (2, 100), (3, 299)] {
             let a = t
-                .process(&percept(step, BodyTag::SIM), t0 + ms(at))
+                .process(&percept(step, BodyKind::SIM), t0 + ms(at))
                 .unwrap();
             assert_eq!(a.action, 3, "step {step}");
         }
         // Step 2 closed step 1's backward move: R = -0.8 (eq. 5), learnt.
         // At 300 ms the hold is over: the learner chooses again (not forced backward).
-        let after = t.process(&percept(4, BodyTag::SIM), t0 + ms(300)).unwrap();
+        let after = t.process(&percept(4, BodyKind::SIM), t0 + ms(300)).unwrap();
         assert_eq!(after.closed, Flag::YES);
         assert!((after.closed_reward + 0.8).abs() < 1e-6);
         let op = t.teleop.as_ref().unwrap();
@@ -546,7 +546,7 @@ mod tests {
             .unwrap()
             .take(cmd(0, 60_000), t0 + ms(500), 4);
         assert_eq!(
-            t.process(&percept(5, BodyTag::SIM), t0 + ms(2499))
+            t.process(&percept(5, BodyKind::SIM), t0 + ms(2499))
                 .unwrap()
                 .action,
             0
@@ -554,7 +554,7 @@ mod tests {
         assert_eq!(t.teleop.as_mut().unwrap().action(t0 + ms(2500), 6), None);
     }
 
-    fn percept(step: u64, body: BodyTag) -> Percept {
+    fn percept(step: u64, body: BodyKind) -> Percept {
         let frame = SensorFrame {
             step,
             stamp_ns: step * 1_000_000,
@@ -574,39 +574,39 @@ mod tests {
         let mut t = task();
         let now = Instant::now();
         let closed = |t: &mut QTask, step, src| t.process(&percept(step, src), now).unwrap().closed;
-        assert_eq!(closed(&mut t, 10, BodyTag::SIM), Flag::NO);
+        assert_eq!(closed(&mut t, 10, BodyKind::SIM), Flag::NO);
         // The next step of the same body closes (and learns) the pending transition.
-        assert_eq!(closed(&mut t, 11, BodyTag::SIM), Flag::YES);
+        assert_eq!(closed(&mut t, 11, BodyKind::SIM), Flag::YES);
         assert_eq!(t.progress(), Some((11, true)));
         // A swap: the first step of another body closes nothing, so no Q update spans it.
-        assert_eq!(closed(&mut t, 12, BodyTag::KHEPERA), Flag::NO);
-        assert_eq!(closed(&mut t, 13, BodyTag::KHEPERA), Flag::YES);
+        assert_eq!(closed(&mut t, 12, BodyKind::KHEPERA), Flag::NO);
+        assert_eq!(closed(&mut t, 13, BodyKind::KHEPERA), Flag::YES);
         // A gap (a lost step, a restart) closes nothing either.
-        assert_eq!(closed(&mut t, 20, BodyTag::KHEPERA), Flag::NO);
+        assert_eq!(closed(&mut t, 20, BodyKind::KHEPERA), Flag::NO);
         // The same percept again gets the same answer and learns nothing twice.
-        let again = t.process(&percept(20, BodyTag::KHEPERA), now).unwrap();
+        let again = t.process(&percept(20, BodyKind::KHEPERA), now).unwrap();
         assert_eq!(Some(again), t.answer);
         assert_eq!(t.progress(), Some((20, false)));
     }
 
     #[test]
     fn following_a_log_executes_its_actions_and_learns_nothing_across_a_missing_one() {
-        let s = BodyTag::SIM.0;
+        let s = BodyKind::SIM.0;
         // Backward at 1, turn left at 2, nothing at 3 (the recorder missed it), forward at 4.
         let log = ActionLog::from_decisions([(1, s, 3), (2, s, 0), (4, s, 2)]);
         let mut t = task().following(Following::with(log, Events::offline("q-learner")));
         let now = Instant::now();
-        let a1 = t.process(&percept(1, BodyTag::SIM), now).unwrap();
+        let a1 = t.process(&percept(1, BodyKind::SIM), now).unwrap();
         assert_eq!((a1.action, a1.closed), (3, Flag::NO));
-        let a2 = t.process(&percept(2, BodyTag::SIM), now).unwrap();
+        let a2 = t.process(&percept(2, BodyKind::SIM), now).unwrap();
         // The logged backward move closed with R = −0.8 (eq. 5) and was learnt (eq. 7).
         assert_eq!((a2.action, a2.closed), (0, Flag::YES));
         assert!((a2.closed_reward + 0.8).abs() < 1e-6);
         assert!(t.motor.q_row(3)[3] < 0.0, "{:?}", t.motor.q_row(3));
         // Step 3 closes step 2's transition; its own action is the learner's, not learnt.
-        let a3 = t.process(&percept(3, BodyTag::SIM), now).unwrap();
+        let a3 = t.process(&percept(3, BodyKind::SIM), now).unwrap();
         assert_eq!(a3.closed, Flag::YES);
-        let a4 = t.process(&percept(4, BodyTag::SIM), now).unwrap();
+        let a4 = t.process(&percept(4, BodyKind::SIM), now).unwrap();
         assert_eq!((a4.action, a4.closed), (2, Flag::NO));
         let l = t.log.as_ref().unwrap();
         assert_eq!((l.followed, l.missing), (3, 1));
@@ -626,9 +626,9 @@ mod tests {
     fn the_changes_a_percept_carries_are_applied_once() {
         let mut t = task();
         let now = Instant::now();
-        t.process(&percept(1, BodyTag::SIM), now);
+        t.process(&percept(1, BodyKind::SIM), now);
         // Percept 2 says: neuron 7 inserted between 3 and 5, then neuron 3 removed.
-        let mut p = percept(2, BodyTag::SIM);
+        let mut p = percept(2, BodyKind::SIM);
         p.changes[0] = MapChange::Inserted {
             id: 7,
             parents: [3, 5],

@@ -428,9 +428,9 @@ impl Task for Replay {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use somnav_node::payload::{BodyTag, Flag};
+    use somnav_node::payload::{BodyKind, Flag};
 
-    fn frame(step: u64, stamp_ms: u64, body: BodyTag) -> SensorFrame {
+    fn frame(step: u64, stamp_ms: u64, body: BodyKind) -> SensorFrame {
         SensorFrame {
             step,
             stamp_ns: stamp_ms * 1_000_000,
@@ -442,7 +442,7 @@ mod tests {
         }
     }
 
-    fn cmd(step: u64, action: u32, body: BodyTag) -> WheelCommand {
+    fn cmd(step: u64, action: u32, body: BodyKind) -> WheelCommand {
         WheelCommand {
             step,
             stamp_ns: 0,
@@ -479,7 +479,7 @@ mod tests {
         // (The helper's frames carry their step as ranges[0]: readings in [0, 1] here.)
         let sound = |k| SensorFrame {
             ranges: [0.5; 3],
-            ..frame(k, 0, BodyTag::SIM)
+            ..frame(k, 0, BodyKind::SIM)
         };
         let mut frames: Vec<SensorFrame> = (1..=5).map(sound).collect();
         frames[3].ranges[1] = f32::NAN;
@@ -502,14 +502,14 @@ mod tests {
     #[test]
     fn frames_go_out_in_order_one_per_answer_and_the_last_ends_it() {
         let t0 = Instant::now();
-        let s = BodyTag::SIM;
+        let s = BodyKind::SIM;
         // Step 2 was sent twice in the recorded run; the swap to hardware starts at 4.
         let frames = vec![
             frame(1, 0, s),
             frame(2, 50, s),
             frame(2, 300, s),
             frame(3, 350, s),
-            frame(4, 400, BodyTag::KHEPERA),
+            frame(4, 400, BodyKind::KHEPERA),
         ];
         let mut r = replay(
             frames.clone(),
@@ -537,10 +537,10 @@ mod tests {
         );
         assert_eq!(r.process(&cmd(2, 2, s), t0), Some(frames[3]));
         // A command from the other body is not this frame's.
-        assert_eq!(r.process(&cmd(3, 0, BodyTag::KHEPERA), t0), None);
+        assert_eq!(r.process(&cmd(3, 0, BodyKind::KHEPERA), t0), None);
         assert_eq!(r.process(&cmd(3, 0, s), t0), Some(frames[4]));
         assert!(!r.done());
-        assert_eq!(r.process(&cmd(4, 1, BodyTag::KHEPERA), t0), None);
+        assert_eq!(r.process(&cmd(4, 1, BodyKind::KHEPERA), t0), None);
         assert!(r.done());
         assert_eq!(
             r.check(),
@@ -566,7 +566,7 @@ mod tests {
     #[test]
     fn the_first_divergence_is_reported_once_with_its_step_and_the_actions() {
         let t0 = Instant::now();
-        let s = BodyTag::SIM;
+        let s = BodyKind::SIM;
         let frames: Vec<SensorFrame> = (1..=4).map(|i| frame(i, i * 10, s)).collect();
         // Step 3 has no recorded action (the recorder missed it).
         let mut r = replay(frames, &[(1, 2), (2, 2), (4, 2)], Pace::Lockstep);
@@ -600,7 +600,7 @@ mod tests {
     #[test]
     fn at_the_recorded_pace_a_frame_waits_for_its_time_and_in_lockstep_none_does() {
         let t0 = Instant::now();
-        let s = BodyTag::SIM;
+        let s = BodyKind::SIM;
         let frames = vec![frame(1, 1000, s), frame(2, 1060, s), frame(3, 1030, s)];
         for (pace, want) in [(Pace::Recorded, 60), (Pace::Lockstep, 0)] {
             let mut r = replay(frames.clone(), &[], pace);
@@ -628,7 +628,7 @@ mod tests {
     #[test]
     fn a_frame_without_an_answer_is_sent_again_after_250_ms() {
         let t0 = Instant::now();
-        let frames = vec![frame(1, 0, BodyTag::SIM), frame(2, 1, BodyTag::SIM)];
+        let frames = vec![frame(1, 0, BodyKind::SIM), frame(2, 1, BodyKind::SIM)];
         let mut r = replay(frames.clone(), &[], Pace::Lockstep);
         r.start(t0);
         assert_eq!(r.idle(t0 + Duration::from_millis(249)), None);

@@ -1,7 +1,7 @@
 //! Growing Neural Gas (Fritzke 1995), the map the paper names as its next step: no preset
 //! size, so learning can go on indefinitely (section 5). Units carry stable identities (an id
 //! is never reused), and every insertion and removal is reported as a [`MapChange`] in the
-//! [`Percept`], so a Motor Map that keys its Q-rows by unit follows the map across a process
+//! [`Presentation`], so a Motor Map that keys its Q-rows by unit follows the map across a process
 //! boundary.
 //!
 //! Learning is Fritzke's rule, which is eq. 6 with η·y = ε_b at the winner r', ε_n at its graph
@@ -13,7 +13,7 @@
 //! exactly as a few grid steps are on a Kohonen map, with no ranking over every unit; units in
 //! another component of the graph get 0. b does not decay because the map never stops learning.
 
-use crate::{GraphState, MapConfig, MapKind, MapState, Percept, SensoryMap};
+use crate::{GraphState, MapConfig, MapKind, MapState, Presentation, SensoryMap};
 use serde::{Deserialize, Serialize};
 use somnav_interfaces::{Input, MapChange};
 
@@ -332,7 +332,7 @@ impl Gng {
 }
 
 impl SensoryMap for Gng {
-    fn present(&mut self, x: &Input, learn: bool, out: &mut Percept) {
+    fn present(&mut self, x: &Input, learn: bool, out: &mut Presentation) {
         let (s1, s2, d2) = self.nearest_two(x);
         out.winner = self.ids[s1];
         out.quantization_error = d2.sqrt();
@@ -573,7 +573,7 @@ mod tests {
         // Chain 0-1-2-3-4, b = 0.7: y(1) = exp(−1/0.98) = 0.3604, y(2) = exp(−4/0.98) = 0.01687,
         // y(3) = exp(−9/0.98) = 1.0e-4 < floor 1e-3: three hops are out of reach.
         let mut g = chain(5);
-        let mut p = Percept::default();
+        let mut p = Presentation::default();
         g.present(&v(2.1), false, &mut p);
         assert_eq!(p.winner, 2);
         assert!((p.quantization_error - 0.1).abs() < 1e-6);
@@ -600,7 +600,7 @@ mod tests {
     #[test]
     fn present_learns_and_reports_its_changes_and_edges_by_position() {
         let mut g = gng(GngConfig { lambda: 2, ..cfg() });
-        let mut p = Percept::default();
+        let mut p = Presentation::default();
         g.present(&v(0.4), true, &mut p);
         assert!(p.changes.is_empty());
         g.present(&v(0.4), true, &mut p);

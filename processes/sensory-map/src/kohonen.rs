@@ -1,6 +1,6 @@
 //! Kohonen feature map on a 2-D grid: neighbours on the grid learn together (paper eq. 2 left).
 
-use crate::{MapConfig, MapKind, MapState, Percept, Schedule, SensoryMap, adapt, best_match};
+use crate::{MapConfig, MapKind, MapState, Presentation, Schedule, SensoryMap, adapt, best_match};
 use somnav_interfaces::Input;
 
 /// A `rows × cols` grid of neurons; neuron `i` sits at grid position (i / cols, i % cols).
@@ -75,7 +75,7 @@ impl Kohonen {
 }
 
 impl SensoryMap for Kohonen {
-    fn present(&mut self, x: &Input, learn: bool, out: &mut Percept) {
+    fn present(&mut self, x: &Input, learn: bool, out: &mut Presentation) {
         let (winner, d2) = best_match(&self.refs, x);
         out.winner = winner as u32;
         out.quantization_error = d2.sqrt();
@@ -180,7 +180,7 @@ mod tests {
     #[test]
     fn present_finds_the_winner_and_learns_eq6() {
         let mut m = map(1.0);
-        let mut p = Percept::default();
+        let mut p = Presentation::default();
         let x = Input::new(0.42, 0.0, 0.0);
         m.present(&x, false, &mut p);
         assert_eq!(p.winner, 4);

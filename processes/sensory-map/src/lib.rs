@@ -51,9 +51,12 @@ pub fn apply(
 }
 use somnav_interfaces::{Input, MapChange};
 
-/// What one presentation of x(t) to the map yields: the input to the Motor Map.
+/// What one presentation of x(t) to the map yields — the winner, the activations, the
+/// quantisation error and a growing map's changes — as the map's own growable buffer, reused
+/// step after step. The sensory-map process sends it as the graph's `Percept` payload; the
+/// in-process loop hands it to the Motor Map directly.
 #[derive(Debug, Clone, Default, PartialEq)]
-pub struct Percept {
+pub struct Presentation {
     /// The best-matching neuron r' (eq. 1).
     pub winner: u32,
     /// Neighbourhood activations y_{r,r'} (eq. 2) at or above the map's activation floor, as
@@ -70,12 +73,12 @@ pub struct Percept {
 /// A self-organising map of the input space.
 ///
 /// The neuron count is `len()` and may change between presentations (a growing map). Neurons
-/// in a [`Percept`] are named by id (the index for the fixed maps, a stable id for a growing
+/// in a [`Presentation`] are named by id (the index for the fixed maps, a stable id for a growing
 /// one), as the map was before that presentation's learning.
 pub trait SensoryMap: Send {
     /// Presents x(t): eq. 1 and eq. 2 into `out`, then eq. 6 if `learn` (which also advances
     /// the map's η(t) and b(t) schedules by one learning step).
-    fn present(&mut self, x: &Input, learn: bool, out: &mut Percept);
+    fn present(&mut self, x: &Input, learn: bool, out: &mut Presentation);
     /// The reference vectors w_r, by position.
     fn reference_vectors(&self) -> &[Input];
     /// The neuron ids, by position (a fixed map's ids are its positions).
@@ -472,7 +475,7 @@ mod tests {
     fn state_round_trips_and_refuses_another_map() {
         let cfg = MapConfig::default();
         let mut a = cfg.build(1);
-        let mut p = Percept::default();
+        let mut p = Presentation::default();
         for i in 0..50 {
             a.present(&Input::new(i as f32 / 50.0, 0.5, 0.5), true, &mut p);
         }
@@ -536,7 +539,7 @@ mod tests {
         let c = MapConfig::default();
         let mut map = c.build(3);
         let before = map.reference_vectors().to_vec();
-        let mut p = Percept::default();
+        let mut p = Presentation::default();
         map.retune(
             &c.changed("neural_gas.eta", &serde_json::json!(0.25))
                 .unwrap(),

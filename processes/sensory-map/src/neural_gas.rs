@@ -1,7 +1,7 @@
 //! Neural Gas (Martinetz): neurons learn by their distance rank to the input, with no topology
 //! (paper eq. 2 right), and the paper's d_min rule against overfitting.
 
-use crate::{MapConfig, MapKind, MapState, Percept, Schedule, SensoryMap, adapt};
+use crate::{MapConfig, MapKind, MapState, Presentation, Schedule, SensoryMap, adapt};
 use somnav_interfaces::Input;
 
 /// A gas of reference vectors in input space.
@@ -41,7 +41,7 @@ impl NeuralGas {
 }
 
 impl SensoryMap for NeuralGas {
-    fn present(&mut self, x: &Input, learn: bool, out: &mut Percept) {
+    fn present(&mut self, x: &Input, learn: bool, out: &mut Presentation) {
         let b = self.range.at(self.t);
         let k = self.active_count(b);
         // Neighbourhood ranking: the k nearest, in order (rank 0 is the winner r', eq. 1).
@@ -152,7 +152,7 @@ mod tests {
     #[test]
     fn ranks_give_exp_minus_k_over_b() {
         let mut g = gas(1.0, 0.0);
-        let mut p = Percept::default();
+        let mut p = Presentation::default();
         // x = 0.32: ranking 0.3 (k=0), 0.1 (k=1, distance 0.22), 0.6 (k=2, 0.28), 0.0 (k=3).
         g.present(&Input::new(0.32, 0.0, 0.0), false, &mut p);
         assert_eq!(p.winner, 2);
@@ -173,7 +173,7 @@ mod tests {
         // b = 0.2: k ≤ 1.38 → ranks 0 and 1.
         assert_eq!(g.active_count(0.2), 2);
         let mut g = gas(0.2, 0.0);
-        let mut p = Percept::default();
+        let mut p = Presentation::default();
         g.present(&Input::new(0.55, 0.0, 0.0), false, &mut p);
         assert_eq!(p.activations.len(), 2);
         assert_eq!(p.activations[0].0, 3);
@@ -184,7 +184,7 @@ mod tests {
     #[test]
     fn learning_is_eq6_by_rank() {
         let mut g = gas(1.0, 0.0);
-        let mut p = Percept::default();
+        let mut p = Presentation::default();
         g.present(&Input::new(0.32, 0.0, 0.0), true, &mut p);
         // Winner 0.3 → 0.3 + 0.5·1·0.02 = 0.31; rank 1 (0.1) → 0.1 + 0.5·e⁻¹·0.22.
         assert!((g.refs[2][0] - 0.31).abs() < 1e-6);
@@ -196,7 +196,7 @@ mod tests {
     fn d_min_blocks_the_update_when_the_winner_is_close_enough() {
         let mut g = gas(1.0, 0.05);
         let before = g.refs.clone();
-        let mut p = Percept::default();
+        let mut p = Presentation::default();
         // Winner at distance 0.02 ≤ d_min 0.05: nothing moves, but the step counts.
         g.present(&Input::new(0.32, 0.0, 0.0), true, &mut p);
         assert_eq!(g.refs, before);
@@ -225,7 +225,7 @@ mod tests {
         let refs = vec![Input::new(0.5, 0.0, 0.0), Input::new(0.0, 0.0, 0.0)];
         let s = Schedule::new(1.0, 1.0, 0);
         let mut g = NeuralGas::new(refs, s, s, 0.0, 1e-3);
-        let mut p = Percept::default();
+        let mut p = Presentation::default();
         // 0.25 is exactly equidistant from 0.0 and 0.5: the lower index ranks first.
         g.present(&Input::new(0.25, 0.0, 0.0), false, &mut p);
         assert_eq!(p.activations[0].0, 0);

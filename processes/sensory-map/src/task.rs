@@ -10,7 +10,7 @@ use somnav_interfaces::{MapChange, Stream};
 use somnav_node::config::SnapshotSpec;
 use somnav_node::live::{ChangeSpec, Live, flatten};
 use somnav_node::payload::{
-    BodyTag, MAX_CHANGES, MAX_EDGES, MAX_NEURONS, MapKindTag, MapSnapshot, Percept, SensorFrame,
+    BodyKind, MAX_CHANGES, MAX_EDGES, MAX_NEURONS, MapKindTag, MapSnapshot, Percept, SensorFrame,
 };
 use somnav_node::{Context, Outbox, ProcessError, Role, Task};
 use std::collections::VecDeque;
@@ -43,10 +43,10 @@ pub struct MapTask {
     learning: Learning,
     /// Its live changes: those to come and those applied.
     live: Live,
-    percept: crate::Percept,
+    percept: crate::Presentation,
     /// (step, body) of the last frame: a frame sent again (after a peer restarted) is
     /// presented but not learnt twice.
-    last: Option<(u64, BodyTag)>,
+    last: Option<(u64, BodyKind)>,
     /// Whether the last frame was learnt.
     learnt: bool,
     /// Whether a live change was applied at the last frame (state to checkpoint).
@@ -73,7 +73,7 @@ impl MapTask {
             learning,
             live,
             percept: Default::default(),
-            last: last.map(|s| (s, BodyTag(0))),
+            last: last.map(|s| (s, BodyKind(0))),
             learnt: false,
             retuned: false,
             changes: VecDeque::new(),
@@ -216,7 +216,7 @@ mod tests {
         SensorFrame {
             step,
             stamp_ns: step * 1_000_000,
-            body: BodyTag::SIM,
+            body: BodyKind::SIM,
             collided: Flag::NO,
             ranges: [0.2, 0.9, 0.5],
             raw: [0; 8],
@@ -309,7 +309,10 @@ mod tests {
         assert_eq!(t.progress(), None);
         let now = Instant::now();
         let p1 = t.process(&frame(1), now).unwrap();
-        assert_eq!((p1.step, p1.body, p1.collided), (1, BodyTag::SIM, Flag::NO));
+        assert_eq!(
+            (p1.step, p1.body, p1.collided),
+            (1, BodyKind::SIM, Flag::NO)
+        );
         assert_eq!(p1.activations()[0].neuron, p1.winner, "the winner first");
         assert_eq!(t.progress(), Some((1, true)));
         let steps = t.map.learning_steps();

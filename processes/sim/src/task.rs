@@ -10,7 +10,7 @@ use somnav_node::config::{Mode, default_rate};
 use somnav_node::journal::{self, Journal};
 use somnav_node::live::{BODY_SECTIONS, ChangeSpec, Live, flatten};
 use somnav_node::pacing::{PAUSE_POLL, Pacer, Pause, RESEND_AFTER, Shown};
-use somnav_node::payload::{BodyTag, SensorFrame, WheelCommand, stamp_now};
+use somnav_node::payload::{BodyKind, SensorFrame, WheelCommand, stamp_now};
 use somnav_node::{Context, Events, ProcessError, Role, Task};
 use somnav_world::WorldText;
 use std::time::Instant;
@@ -150,7 +150,7 @@ impl Sim {
         let f = SensorFrame {
             step: self.step,
             stamp_ns: stamp_now(),
-            body: BodyTag::SIM,
+            body: BodyKind::SIM,
             collided: self.collided.into(),
             ranges: [x[0], x[1], x[2]],
             raw: [0; 8],
@@ -272,7 +272,7 @@ mod tests {
         WheelCommand {
             step,
             stamp_ns: 0,
-            body: BodyTag::SIM,
+            body: BodyKind::SIM,
             action,
             stop: Flag::NO,
             left: 4.0,
@@ -290,7 +290,10 @@ mod tests {
         let t0 = Instant::now();
         let mut s = sim(Mode::Lockstep);
         let f1 = s.start(t0).unwrap();
-        assert_eq!((f1.step, f1.body, f1.collided), (1, BodyTag::SIM, Flag::NO));
+        assert_eq!(
+            (f1.step, f1.body, f1.collided),
+            (1, BodyKind::SIM, Flag::NO)
+        );
         // A command for another step, or a stop, moves nothing.
         assert_eq!(s.process(&cmd(5, 2), t0), None);
         assert_eq!(

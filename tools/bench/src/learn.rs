@@ -4,7 +4,7 @@ use anyhow::Context;
 use serde::Deserialize;
 use somnav_experiments::{Agent, RunConfig};
 use somnav_interfaces::Input;
-use somnav_sensory_map::{MapConfig, MapKind, Percept};
+use somnav_sensory_map::{MapConfig, MapKind, Presentation};
 use somnav_sim::World;
 use std::hint::black_box;
 use std::path::Path;
@@ -91,7 +91,7 @@ fn run_one(world: &World, kind: MapKind, neurons: usize, runs: u64) -> anyhow::R
             Input::new(f(1), f(2), f(3))
         })
         .collect();
-    let mut p = Percept::default();
+    let mut p = Presentation::default();
     let n = 200_000usize;
     let start = Instant::now();
     for i in 0..n {

@@ -7,11 +7,11 @@ use somnav_interfaces::{Input, Stream};
 use somnav_metrics::StepRecord;
 use somnav_node::live::{Change, flatten};
 use somnav_q_learner::{MotorMap, Selector, reward};
-use somnav_sensory_map::{MapConfig, Percept, SensoryMap};
+use somnav_sensory_map::{MapConfig, Presentation, SensoryMap};
 use somnav_sim::{Body, World, WorldError};
 
 /// Body, sensory map and motor map of one run, wired as the process graph wires them:
-/// SensorFrame → sensory map → Percept → motor map → Action → body.
+/// SensorFrame → sensory map → Presentation → motor map → Action → body.
 pub struct Agent {
     body: Body,
     map: Box<dyn SensoryMap>,
@@ -20,7 +20,7 @@ pub struct Agent {
     motor: MotorMap,
     /// Who learns, as changed live.
     learning: Learning,
-    percept: Percept,
+    percept: Presentation,
     x: Input,
     collided: bool,
 }
@@ -36,7 +36,7 @@ impl Agent {
             map_cfg: cfg.sensory_map.clone(),
             motor: MotorMap::new(cfg.q_learner.clone(), Stream::ActionSelection.seed(seed)),
             learning: cfg.learning.clone(),
-            percept: Percept::default(),
+            percept: Presentation::default(),
             x,
             collided: false,
         })

@@ -13,7 +13,8 @@
 use crate::hosts::ZenohSpec;
 use crate::launch;
 use crate::plan::PlannedNode;
-use crate::supervise::{State, Supervisor, Verdict};
+use crate::restart::{Supervisor, Verdict};
+use crate::supervise::State;
 use somnav_node::payload::LinkStatus;
 
 use somnav_node::{Events, Inbox, Node};

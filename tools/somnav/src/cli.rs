@@ -1,8 +1,8 @@
 //! The launcher's command line: every subcommand and option, with the help text `somnav
 //! --help` prints (clap derives it from these doc comments).
 
-use crate::graph_config::BodyKind;
 use clap::{Parser, Subcommand};
+use somnav_node::payload::BodyKind;
 use std::path::PathBuf;
 
 /// `somnav`: its one subcommand.

@@ -1,8 +1,8 @@
 //! The clients of a running graph: `somnav status` (its launcher's status messages) and
 //! `somnav swap` (a request-response to its launcher).
 
-use crate::graph_config::BodyKind;
 use somnav_node::discovery::running_graphs;
+use somnav_node::payload::BodyKind;
 use somnav_node::payload::{GraphStatus, LinkStatus, MAX_PROCS, Payload};
 use somnav_node::{Inbox, Node, Role, swap};
 use std::collections::BTreeMap;
@@ -38,7 +38,7 @@ pub fn swap(body: BodyKind, graph: Option<String>) -> anyhow::Result<()> {
 /// Asks the launcher of `graph` to swap to `body`: whether it did, and its answer.
 pub fn ask_swap(body: BodyKind, graph: &str) -> anyhow::Result<(bool, String)> {
     let node = Node::open(graph, &format!("swap-{}", std::process::id()), Role::Client)?;
-    let reply = swap::request(&node, body.tag(), Duration::from_secs(10))?;
+    let reply = swap::request(&node, body, Duration::from_secs(10))?;
     Ok((reply.done.is_yes(), reply.text().to_string()))
 }
 

@@ -3,7 +3,7 @@
 //! holds (0), or why not (2: the input is no config or no recording).
 
 use crate::cli::{KeysCommand, RawCommand, RunOpts};
-use crate::graph_config::{self, GraphConfig};
+use crate::graph_config::GraphConfig;
 use crate::{graph_view, hosts, raw_info};
 use std::path::Path;
 use std::process::ExitCode;
@@ -93,7 +93,7 @@ fn host_parts(cfg: &GraphConfig) -> Vec<String> {
                 .get_ref()
                 .iter()
                 .map(|r| match hosts::role_named(r.get_ref()) {
-                    Some(role) => graph_config::process_name(role, cfg.body),
+                    Some(role) => role.process_name(cfg.body),
                     None => r.get_ref().as_str(),
                 })
                 .collect();
@@ -123,10 +123,11 @@ pub fn graph(config: &Path, format: GraphFormat, opts: RunOpts) -> ExitCode {
             return ExitCode::from(2);
         }
     };
+    let plan = args.plan(&cfg);
     match format {
-        GraphFormat::Json => println!("{}", args.plan(&cfg).to_json()),
-        GraphFormat::Dot => print!("{}", graph_view::dot(&cfg, &args)),
-        GraphFormat::Text => print!("{}", graph_view::text(&cfg, &args)),
+        GraphFormat::Json => println!("{}", plan.to_json()),
+        GraphFormat::Dot => print!("{}", graph_view::dot(&plan)),
+        GraphFormat::Text => print!("{}", graph_view::text(&plan)),
     }
     ExitCode::SUCCESS
 }

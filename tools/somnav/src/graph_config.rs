@@ -4,7 +4,8 @@
 //! world files are caught, each with the file, the line and the fix.
 
 use crate::hosts::{self, HostSpec, ZenohSpec};
-use serde::{Deserialize, Serialize};
+use crate::restart::RestartPolicy;
+use serde::Deserialize;
 use somnav_experiments::RunConfig;
 use somnav_interfaces::config::{Learning, resolve};
 use somnav_interfaces::{FileError, limits, line_of};
@@ -14,7 +15,7 @@ use somnav_node::config::{
     CheckpointSpec, LoggerSpec, Mode, ReplaySpec, SnapshotSpec, TeleopSpec, parse,
 };
 use somnav_node::live::ChangeSpec;
-use somnav_node::payload::BodyTag;
+use somnav_node::payload::BodyKind;
 use somnav_node::topology::{self, Role};
 use somnav_node::wait::IpcSpec;
 use somnav_q_learner::QConfig;
@@ -27,7 +28,7 @@ use toml::Spanned;
 
 mod checks;
 mod process_tables;
-pub use process_tables::{External, NodeSpec, ProcessSpec, ProcessTable, Restart};
+pub use process_tables::{External, NodeSpec, ProcessTable};
 
 /// Everything a graph config may say.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -45,8 +46,9 @@ pub struct GraphConfig {
     /// The run's seed (each component's random stream derives from it).
     #[serde(default = "somnav_interfaces::config::default_seed")]
     pub seed: u64,
-    /// The graph's body: the simulator or the real (or emulated) Khepera.
-    #[serde(default)]
+    /// The graph's body: the simulator (the default), the real (or emulated) Khepera, or a
+    /// replay.
+    #[serde(default = "default_body")]
     pub body: BodyKind,
     /// The simulator's world file (with a Khepera: where its odometry starts, for the logger).
     pub world: PathBuf,
@@ -163,62 +165,12 @@ pub fn raw_folder(dir: &Path) -> Result<(), String> {
 /// The longest duration a config may give (a day, seconds): longer is a typo.
 pub(crate) const DAY_S: f64 = 86_400.0;
 
+fn default_body() -> BodyKind {
+    BodyKind::SIM
+}
+
 fn default_stall_warn_s() -> f64 {
     10.0
-}
-
-/// Which process is the graph's body.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, Serialize, clap::ValueEnum)]
-#[serde(rename_all = "lowercase")]
-pub enum BodyKind {
-    /// `somnav-sim`.
-    #[default]
-    Sim,
-    /// `somnav-khepera` on a serial port.
-    Khepera,
-    /// `somnav-replay`: a raw recording's frames fed in again (`[replay]`).
-    Replay,
-}
-
-impl BodyKind {
-    /// Both bodies.
-    pub const ALL: [BodyKind; 3] = [BodyKind::Sim, BodyKind::Khepera, BodyKind::Replay];
-
-    /// Its process name (`somnav-<name>`).
-    pub fn name(&self) -> &'static str {
-        match self {
-            BodyKind::Sim => "sim",
-            BodyKind::Khepera => "khepera",
-            BodyKind::Replay => "replay",
-        }
-    }
-
-    /// The body of a process name.
-    pub fn from_name(name: &str) -> Option<BodyKind> {
-        BodyKind::ALL.into_iter().find(|b| b.name() == name)
-    }
-
-    /// Its tag in a swap request.
-    pub fn tag(self) -> BodyTag {
-        match self {
-            BodyKind::Sim => BodyTag::SIM,
-            BodyKind::Khepera => BodyTag::KHEPERA,
-            BodyKind::Replay => BodyTag::REPLAY,
-        }
-    }
-
-    /// The body of a swap request's tag; `None` for a tag no client sends.
-    pub fn of_tag(tag: BodyTag) -> Option<BodyKind> {
-        BodyKind::ALL.into_iter().find(|b| b.tag() == tag)
-    }
-}
-
-/// The process that plays `role` in a graph whose body is `body`: `sim`, `sensory-map`, ...
-pub fn process_name(role: Role, body: BodyKind) -> &'static str {
-    match role {
-        Role::Body => body.name(),
-        r => r.name(),
-    }
 }
 
 /// A config error at byte `offset` of `src` (its line), or of the file.
@@ -246,7 +198,7 @@ pub use somnav_node::port::graph_name;
 impl GraphConfig {
     /// The supervision of process `name` (the defaults unless configured). A restarted
     /// logger goes on in the recording's next segment, so it is restarted like the others.
-    pub fn process(&self, name: &str) -> ProcessSpec {
+    pub fn process(&self, name: &str) -> RestartPolicy {
         self.processes
             .get(name)
             .map(ProcessTable::spec)
@@ -296,11 +248,11 @@ impl GraphConfig {
     }
 
     /// The supervision of `[[node]]` `name`.
-    pub fn node_spec(&self, name: &str) -> ProcessSpec {
+    pub fn node_spec(&self, name: &str) -> RestartPolicy {
         self.node
             .iter()
             .find(|n| n.name.get_ref() == name)
-            .map_or_else(ProcessSpec::default, NodeSpec::spec)
+            .map_or_else(RestartPolicy::default, NodeSpec::spec)
     }
 }
 

@@ -1,76 +1,100 @@
-//! `somnav graph`: the graph a config runs, as the topology table and the config make it —
-//! its processes in start order with the readers each waits for, and every topic with who
-//! writes and who reads it; as text, or as Graphviz `dot`.
+//! `somnav graph`: the plan a config runs, as people read it — its processes in start order
+//! with the readers each waits for, and every topic with who writes and who reads it; as
+//! text, or as Graphviz `dot`. Drawn from the plan alone, as the run starts it.
 
-use crate::graph_config::{BodyKind, GraphConfig, process_name};
-use crate::launch::LaunchArgs;
+use crate::plan::{Plan, PlannedNode};
 use somnav_node::port::service_name;
-use somnav_node::topology::{self, Pattern, Role, TOPOLOGY};
+use somnav_node::topology::{self, Link, Pattern, Role, TOPOLOGY};
 use std::fmt::Write;
 
-/// The names of `roles` in a graph with `body` (the body's process for the body role).
-fn names(roles: &[Role], body: BodyKind, running: &[Role]) -> Vec<&'static str> {
+/// The roles that run in `plan`: the launcher and the roles of its nodes.
+fn running(plan: &Plan) -> Vec<Role> {
+    let mut r = vec![Role::Launcher];
+    r.extend(plan.nodes.iter().map(|n| n.kind.role));
+    r
+}
+
+/// The names of `roles` in `plan` (the body's process for the body role): those that run,
+/// and the tools that look on (clients).
+fn names(plan: &Plan, roles: &[Role], running: &[Role]) -> Vec<String> {
     if roles.len() == Role::ALL.len() {
-        return vec!["every process"];
+        return vec!["every process".into()];
     }
     roles
         .iter()
         .filter(|r| running.contains(r) || !r.is_process())
-        .map(|r| process_name(*r, body))
+        .filter(|r| **r != Role::Node)
+        .map(|r| r.process_name(plan.body).to_string())
         .collect()
 }
 
-/// The graph as text.
-pub fn text(cfg: &GraphConfig, args: &LaunchArgs) -> String {
-    let running = args.running();
+/// Who reads `l` in `plan`: its roles', and each node of the user's that reads it beside them.
+fn readers(plan: &Plan, l: &Link, running: &[Role]) -> Vec<String> {
+    let mut readers = names(plan, l.readers, running);
+    for n in user_nodes(plan) {
+        if n.node.inputs.iter().any(|t| t == l.topic) && !readers.contains(&n.node.name) {
+            readers.push(n.node.name.clone());
+        }
+    }
+    readers
+}
+
+/// The nodes whose program is the user's, in a role's place or beside the graph.
+fn user_nodes(plan: &Plan) -> impl Iterator<Item = &PlannedNode> {
+    plan.nodes.iter().filter(|n| n.kind.external)
+}
+
+/// What a node is started as: the user's command, or `somnav-<name>`.
+fn program(n: &PlannedNode) -> String {
+    if n.kind.external {
+        n.program.join(" ")
+    } else {
+        format!("somnav-{}", n.node.name)
+    }
+}
+
+/// The plan as text.
+pub fn text(plan: &Plan) -> String {
+    let running = running(plan);
     let mut s = String::new();
     let _ = writeln!(
         s,
         "graph '{}' ({:?}, body {}, seed {}) from {}",
-        args.graph,
-        cfg.mode,
-        cfg.body.name(),
-        args.seed,
-        args.config.display()
+        plan.graph,
+        plan.mode,
+        plan.body,
+        plan.seed,
+        plan.config.display()
     );
     let _ = writeln!(s, "processes, in start order (stopped in reverse):");
-    for role in args.processes() {
-        let p = args.node(role, cfg.body, false, 1);
-        let out = topology::output(role).map_or("-", |l| l.topic);
-        let name = process_name(role, cfg.body);
-        let program = match args.externals.get(name) {
-            Some(e) => e.command.join(" "),
-            None => format!("somnav-{name}"),
-        };
+    for n in plan.nodes.iter().filter(|n| n.kind.role != Role::Node) {
+        let output = topology::output(n.kind.role);
         let _ = writeln!(
             s,
             "  {:<12} {:<19} writes {:<14} waits for {} reader(s)",
-            name,
-            program,
-            out,
-            if topology::output(role).is_some() {
-                p.readers
-            } else {
-                0
-            }
+            n.node.name,
+            program(n),
+            output.map_or("-", |l| l.topic),
+            if output.is_some() { n.node.readers } else { 0 }
         );
     }
-    for (name, e) in &args.externals {
-        let list = |what: &str, v: &[&str]| {
+    for n in user_nodes(plan) {
+        let list = |what: &str, v: &[String]| {
             if v.is_empty() {
                 String::new()
             } else {
                 format!("; {what} {}", v.join(", "))
             }
         };
-        let writes: Vec<&str> = e.writes.iter().map(String::as_str).collect();
+        let beside = n.kind.role == Role::Node;
         let _ = writeln!(
             s,
-            "  {}{name} is a program of yours: {}{}{}",
-            if e.node { "[[node]] " } else { "" },
-            e.command.join(" "),
-            list(if e.node { "reads" } else { "also reads" }, &e.reads),
-            list("writes", &writes)
+            "  {}{} is a program of yours: {}{}{}",
+            if beside { "[[node]] " } else { "" },
+            n.node.name,
+            n.program.join(" "),
+            list("reads", &n.node.inputs),
+            list("writes", if beside { &n.node.outputs } else { &[] })
         );
     }
     let _ = writeln!(s, "topics:");
@@ -80,63 +104,62 @@ pub fn text(cfg: &GraphConfig, args: &LaunchArgs) -> String {
             (_, true) => "every step",
             _ => "now and then",
         };
-        let mut readers: Vec<&str> = names(l.readers, cfg.body, &running);
-        for (name, e) in &args.externals {
-            if e.reads.contains(&l.topic) {
-                readers.push(name.as_str());
-            }
-        }
         let _ = writeln!(
             s,
             "  {:<36} {:<16} {} -> {}",
-            service_name(&args.graph, l.topic),
+            service_name(&plan.graph, l.topic),
             kind,
-            names(l.writers, cfg.body, &running).join(", "),
-            readers.join(", ")
+            names(plan, l.writers, &running).join(", "),
+            readers(plan, l, &running).join(", ")
         );
     }
-    for (name, e) in args.externals.iter().filter(|(_, e)| e.node) {
-        for t in &e.writes {
+    for n in user_nodes(plan).filter(|n| n.kind.role == Role::Node) {
+        for t in &n.node.outputs {
             let _ = writeln!(
                 s,
-                "  {:<36} {:<16} {name} -> (a topic of its own)",
-                service_name(&args.graph, t),
-                "its own"
+                "  {:<36} {:<16} {} -> (a topic of its own)",
+                service_name(&plan.graph, t),
+                "its own",
+                n.node.name
             );
         }
     }
     s
 }
 
-/// The graph as Graphviz `dot`: a node per process (and the launcher and clients), an edge
+/// The plan as Graphviz `dot`: a node per process (and the launcher and clients), an edge
 /// per topic from each writer to each reader; per-step edges bold.
-pub fn dot(cfg: &GraphConfig, args: &LaunchArgs) -> String {
-    let running = args.running();
+pub fn dot(plan: &Plan) -> String {
+    let running = running(plan);
     let mut s = String::new();
-    let _ = writeln!(s, "digraph \"{}\" {{", args.graph);
+    let _ = writeln!(s, "digraph \"{}\" {{", plan.graph);
     let _ = writeln!(s, "  rankdir=LR;");
     let _ = writeln!(s, "  node [shape=box, fontname=\"sans\"];");
     let shown: Vec<Role> = Role::ALL
         .into_iter()
-        .filter(|r| running.contains(r) || *r == Role::Client)
+        .filter(|r| *r != Role::Node && (running.contains(r) || *r == Role::Client))
         .collect();
+    let name = |r: &Role| r.process_name(plan.body);
     for r in &shown {
         let shape = if r.is_process() { "box" } else { "ellipse" };
-        let _ = writeln!(s, "  \"{}\" [shape={shape}];", process_name(*r, cfg.body));
+        let _ = writeln!(s, "  \"{}\" [shape={shape}];", name(r));
     }
-    for (name, _) in args.externals.iter().filter(|(_, e)| e.node) {
-        let _ = writeln!(s, "  \"{name}\" [shape=box, style=dashed];");
+    for n in user_nodes(plan).filter(|n| n.kind.role == Role::Node) {
+        let _ = writeln!(s, "  \"{}\" [shape=box, style=dashed];", n.node.name);
     }
-    for (name, e) in &args.externals {
-        for t in &e.reads {
-            if let Some(l) = topology::link(t) {
-                for w in l.writers.iter().filter(|w| shown.contains(w)) {
-                    let _ = writeln!(
-                        s,
-                        "  \"{}\" -> \"{name}\" [label=\"{t}\", style=bold];",
-                        process_name(*w, cfg.body)
-                    );
-                }
+    for n in user_nodes(plan) {
+        for t in &n.node.inputs {
+            let Some(l) = topology::link(t) else { continue };
+            if l.readers.contains(&n.kind.role) && n.kind.role != Role::Node {
+                continue; // its role's own input: drawn below
+            }
+            for w in l.writers.iter().filter(|w| shown.contains(w)) {
+                let _ = writeln!(
+                    s,
+                    "  \"{}\" -> \"{}\" [label=\"{t}\", style=bold];",
+                    name(w),
+                    n.node.name
+                );
             }
         }
     }
@@ -148,7 +171,7 @@ pub fn dot(cfg: &GraphConfig, args: &LaunchArgs) -> String {
                 let _ = writeln!(
                     s,
                     "  \"every process\" -> \"{}\" [label=\"{}\", style=dotted];",
-                    process_name(*r, cfg.body),
+                    name(r),
                     l.topic
                 );
             }
@@ -160,8 +183,8 @@ pub fn dot(cfg: &GraphConfig, args: &LaunchArgs) -> String {
                 let _ = writeln!(
                     s,
                     "  \"{}\" -> \"{}\" [label=\"{}\", style={style}];",
-                    process_name(*w, cfg.body),
-                    process_name(*r, cfg.body),
+                    name(w),
+                    name(r),
                     l.topic
                 );
             }

@@ -29,6 +29,7 @@ pub mod progress;
 pub mod raw_info;
 pub mod remote;
 pub mod replay_config;
+pub mod restart;
 pub mod run;
 pub mod start;
 pub mod step_log;

@@ -5,15 +5,18 @@
 //! depend on its file once it started: a file deleted or edited during a run changes
 //! nothing, not even for a process restarted later.
 
-use crate::graph_config::{BodyKind, External, GraphConfig, ProcessSpec, process_name};
+use crate::graph_config::{External, GraphConfig};
 use crate::hosts::{self, HostPart};
 use crate::placement;
+use crate::restart::RestartPolicy;
 use serde::Serialize;
 use serde_json::{Map, Value};
+use somnav_experiments::RunConfig;
 use somnav_interfaces::FileError;
 use somnav_interfaces::config::resolve;
 use somnav_node::args::{NodePlan, Viewer};
 use somnav_node::config::Mode;
+use somnav_node::payload::BodyKind;
 use somnav_node::topology::{self, Role};
 use somnav_node::wait::Affinity;
 use std::collections::BTreeMap;
@@ -33,11 +36,11 @@ pub const RAW_INDEX: &str = "raw_index";
 /// catch one that matters).
 pub fn keys(role: Role, body: BodyKind) -> &'static [&'static str] {
     match (role, body) {
-        (Role::Body, BodyKind::Sim) => &["world", "robot", "rate_hz", "change"],
-        (Role::Body, BodyKind::Khepera) => {
+        (Role::Body, BodyKind::SIM) => &["world", "robot", "rate_hz", "change"],
+        (Role::Body, BodyKind::KHEPERA) => {
             &["khepera", "robot", "motor", "world", "rate_hz", "change"]
         }
-        (Role::Body, BodyKind::Replay) => &["replay", RAW_INDEX],
+        (Role::Body, BodyKind::REPLAY) => &["replay", RAW_INDEX],
         (Role::SensoryMap, _) => &["sensory_map", "learning", "snapshots", "change"],
         (Role::QLearner, _) => &[
             "q_learner",
@@ -208,7 +211,7 @@ impl LaunchArgs {
     /// checkpoint, a body starting at step `first_step`; its reader count from the topology
     /// table, its parameters the config keys it reads.
     pub fn node(&self, role: Role, body: BodyKind, resume: bool, first_step: u64) -> NodePlan {
-        let name = process_name(role, body);
+        let name = role.process_name(body);
         let params = EVERY_TASK
             .iter()
             .chain(keys(role, body))
@@ -346,7 +349,7 @@ impl LaunchArgs {
     /// loop; beside them the bodies a swap may start.
     pub fn plan(&self, cfg: &GraphConfig) -> Plan {
         let allowed = placement::allowed_cpus();
-        let planned = |node: NodePlan, role: Role, body: BodyKind, spec: ProcessSpec| {
+        let planned = |node: NodePlan, role: Role, body: BodyKind, spec: RestartPolicy| {
             let external = self.externals.contains_key(&node.name);
             PlannedNode {
                 program: self
@@ -405,13 +408,13 @@ impl LaunchArgs {
         let mut swaps = Vec::new();
         let mut unswappable = BTreeMap::new();
         let swapping =
-            cfg.body != BodyKind::Replay && self.part.as_ref().is_none_or(|p| p.runs(Role::Body));
-        for b in [BodyKind::Sim, BodyKind::Khepera]
+            cfg.body != BodyKind::REPLAY && self.part.as_ref().is_none_or(|p| p.runs(Role::Body));
+        for b in [BodyKind::SIM, BodyKind::KHEPERA]
             .into_iter()
             .filter(|b| swapping && *b != cfg.body)
         {
             match (b, cfg.khepera.validate()) {
-                (BodyKind::Khepera, Err(m)) => {
+                (BodyKind::KHEPERA, Err(m)) => {
                     unswappable.insert(b.name().to_string(), m);
                 }
                 _ => {
@@ -439,6 +442,7 @@ impl LaunchArgs {
                     .cloned()
                     .unwrap_or(Value::Array(Vec::new())),
                 owners: live_owners(&self.externals),
+                tables: cfg.run_config(),
             },
             nodes,
             swaps,
@@ -521,6 +525,10 @@ pub struct LivePlan {
     pub schedule: Value,
     /// Each live table (or a `[[node]]`'s name) and the processes that own its keys.
     pub owners: BTreeMap<String, Vec<String>>,
+    /// The live tables as the config gives them, with the schedule: what the launcher checks
+    /// a `somnav set` against and answers a `somnav get` from (each node holds its own).
+    #[serde(skip)]
+    pub tables: RunConfig,
 }
 
 impl Plan {
@@ -546,7 +554,7 @@ impl Plan {
 
     /// The replay's `[replay]` table, for a graph whose body is a replay.
     pub fn replay(&self) -> Option<somnav_node::config::ReplaySpec> {
-        let body = self.body(BodyKind::Replay)?;
+        let body = self.body(BodyKind::REPLAY)?;
         serde_json::from_value(body.node.params.get("replay")?.clone()).ok()
     }
 
@@ -585,7 +593,7 @@ pub struct PlannedNode {
     /// The CPUs it may run on (`[ipc] affinity`); none: wherever the kernel puts it.
     pub cpus: Option<Vec<usize>>,
     /// Its restart policy (`[processes.<name>]`, `[[node]]`).
-    pub restart: ProcessSpec,
+    pub restart: RestartPolicy,
     /// Its role and body kind.
     #[serde(skip)]
     pub kind: Kind,
@@ -657,5 +665,7 @@ pub fn zenoh_json5(part: &HostPart) -> String {
     )
 }
 
+#[cfg(test)]
+mod reader_tests;
 #[cfg(test)]
 mod tests;

@@ -2,7 +2,6 @@
 //! it in order. One [`Slot`] per process; the main loop is [`run`].
 
 use crate::bridge::{self, Bridge};
-use crate::graph_config::GraphConfig;
 use crate::launch::{self, LaunchArgs};
 use crate::plan::Plan;
 use crate::progress::Progress;
@@ -239,15 +238,10 @@ fn say_started(plan: &Plan, slots: &[Slot]) {
     );
 }
 
-/// Runs the graph of `cfg` until `steps` steps are done, a stop is asked for, or a process
+/// Runs the graph of `plan` until `steps` steps are done, a stop is asked for, or a process
 /// ends the run; writes `metrics.csv` into `out` if given.
-pub fn run(
-    plan: &Plan,
-    args: &LaunchArgs,
-    cfg: &GraphConfig,
-    out: Option<&Path>,
-) -> anyhow::Result<()> {
-    let mut g = Running::start(plan, args, cfg, out)?;
+pub fn run(plan: &Plan, args: &LaunchArgs, out: Option<&Path>) -> anyhow::Result<()> {
+    let mut g = Running::start(plan, args, out)?;
     let failure = loop {
         match g.round() {
             Ok(None) => {}
@@ -262,7 +256,6 @@ pub fn run(
 struct Running<'a> {
     plan: &'a Plan,
     args: &'a LaunchArgs,
-    cfg: &'a GraphConfig,
     node: Node,
     actions: Inbox<ActionMsg>,
     progress: Progress,
@@ -288,7 +281,6 @@ impl<'a> Running<'a> {
     fn start(
         plan: &'a Plan,
         args: &'a LaunchArgs,
-        cfg: &'a GraphConfig,
         out: Option<&Path>,
     ) -> anyhow::Result<Running<'a>> {
         let resume = plan.resume;
@@ -350,7 +342,6 @@ impl<'a> Running<'a> {
         Ok(Running {
             plan,
             args,
-            cfg,
             node,
             actions,
             progress,
@@ -375,7 +366,7 @@ impl<'a> Running<'a> {
     /// stalls watched, the status published. `Some` when the run ends: why it failed, if it
     /// did.
     fn round(&mut self) -> anyhow::Result<Option<Option<String>>> {
-        let (args, cfg) = (self.args, self.cfg);
+        let args = self.args;
         self.node.report();
         if self.log.drain(&self.actions, Duration::from_millis(20))?
             && let Some(d) = self.stall.progress(Instant::now())
@@ -396,9 +387,9 @@ impl<'a> Running<'a> {
             return Ok(Some(Some(f)));
         }
         // A live change that cannot be answered must not end the run: its client says so.
-        if let Err(e) =
-            self.desk
-                .serve(self.plan, cfg, &mut self.log, &mut self.slots, &self.events)
+        if let Err(e) = self
+            .desk
+            .serve(self.plan, &mut self.log, &mut self.slots, &self.events)
         {
             self.events.warn(
                 self.log.step(),

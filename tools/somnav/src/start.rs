@@ -4,12 +4,13 @@
 
 use crate::claim::Claim;
 use crate::cli::{FollowArg, PaceArg, RunOpts};
-use crate::graph_config::{self, BodyKind, GraphConfig};
+use crate::graph_config::{self, GraphConfig};
 use crate::hosts::HostPart;
 use crate::launch::LaunchArgs;
 use crate::{plan, remote, replay_config, run};
 use somnav_node::Role;
 use somnav_node::args::Viewer;
+use somnav_node::payload::BodyKind;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -123,7 +124,7 @@ fn claim_and_run(
     if let Some(r) = &args.record {
         eprintln!("somnav: recording to {}", r.display());
     }
-    let ran = run::run(plan, args, cfg, out);
+    let ran = run::run(plan, args, out);
     let parts_ok = parts
         .as_mut()
         .is_none_or(|p| p.stop(!somnav_node::port::stop_requested()));
@@ -388,7 +389,7 @@ fn recording(
 /// A replay's config edited by hand decides otherwise than the recorded run: said before the
 /// run, with the command that re-simulates exactly.
 fn warn_if_not_as_recorded(cfg: &GraphConfig, config: &Path) {
-    let Some(r) = cfg.replay.as_ref().filter(|_| cfg.body == BodyKind::Replay) else {
+    let Some(r) = cfg.replay.as_ref().filter(|_| cfg.body == BodyKind::REPLAY) else {
         return;
     };
     if r.get_ref().follows_log() {
@@ -438,7 +439,7 @@ fn pausable(
     at: u64,
     steps: Option<u64>,
 ) -> Result<(), String> {
-    if cfg.body != BodyKind::Sim || cfg.externals().contains_key(BodyKind::Sim.name()) {
+    if cfg.body != BodyKind::SIM || cfg.externals().contains_key(BodyKind::SIM.name()) {
         return Err(format!(
             "the pause holds the simulator, and this graph's body is {}",
             cfg.body.name()

@@ -28,7 +28,7 @@ pub struct StepLog {
     limit: Option<u64>,
     past_limit: bool,
     /// The highest step any decision was for: a swapped-in body goes on from the next.
-    pub(crate) last_seq: u64,
+    pub(crate) newest: u64,
     /// The last step completed, and the steps completed (rows).
     pub(crate) last_step: Option<u64>,
     pub(crate) rows: u64,
@@ -89,7 +89,7 @@ impl StepLog {
             seed,
             limit,
             past_limit: false,
-            last_seq: 0,
+            newest: 0,
             last_step,
             rows: 0,
             missing: 0,
@@ -105,17 +105,17 @@ impl StepLog {
     /// Takes one decision; writes the step it completed, after a gap row if steps since the
     /// last row are missing.
     pub fn push(&mut self, a: &ActionMsg) -> std::io::Result<()> {
-        if a.fault().is_some() || a.step + 1 < self.last_seq {
+        if a.fault().is_some() || a.step + 1 < self.newest {
             // Garbage, or a step older than the one before the last (the motor drops both
             // and says why): no step of the record. A body that resumes from its journal
             // goes back one step at most.
             self.refused += 1;
             return Ok(());
         }
-        if a.step >= self.last_seq {
+        if a.step >= self.newest {
             self.temperature = a.temperature;
         }
-        self.last_seq = self.last_seq.max(a.step);
+        self.newest = self.newest.max(a.step);
         let Some((step, record)) = self.steps.push(a.decision()) else {
             return Ok(());
         };
@@ -188,7 +188,7 @@ impl StepLog {
 
     /// The highest step a decision came for (the graph may be a step or two further).
     pub fn newest(&self) -> u64 {
-        self.last_seq
+        self.newest
     }
 
     /// The graph's last completed step (0 before the first).

@@ -1,11 +1,11 @@
 //! Supervision: one [`Slot`] per process (its role, its child, its restart policy, whether it
-//! is up, waiting to restart, or gone), the restart policy itself ([`Supervisor`]) and the
-//! watch on a graph that stopped stepping ([`StallWatch`]).
+//! is up, waiting to restart, or gone) and the watch on a graph that stopped stepping
+//! ([`StallWatch`]). The policy itself is [`crate::restart`].
 
-use crate::graph_config::{BodyKind, ProcessSpec, Restart};
 use crate::plan::PlannedNode;
+use crate::restart::Supervisor;
 use somnav_node::Role;
-use std::collections::VecDeque;
+use somnav_node::payload::BodyKind;
 use std::process::{Child, ExitStatus};
 use std::time::{Duration, Instant};
 
@@ -102,77 +102,6 @@ impl Slot {
     }
 }
 
-/// What to do about a process that exited.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Verdict {
-    /// Start it again after this wait.
-    Restart(Duration),
-    /// It ended as its policy allows: stop the graph, without failure.
-    Done,
-    /// Stop the graph and report this failure.
-    GiveUp(String),
-}
-
-/// The restart policy of one process, with its recent restarts.
-#[derive(Debug, Clone)]
-pub struct Supervisor {
-    spec: ProcessSpec,
-    restarts: VecDeque<Instant>,
-    /// Restarts so far, in all.
-    pub total: u32,
-}
-
-impl Supervisor {
-    /// How long the process may hold a step before it is killed (`hang_s`).
-    pub fn hang_s(&self) -> Option<f64> {
-        self.spec.hang_s
-    }
-
-    /// A supervisor for a process with `spec`.
-    pub fn new(spec: ProcessSpec) -> Self {
-        Supervisor {
-            spec,
-            restarts: VecDeque::new(),
-            total: 0,
-        }
-    }
-
-    /// Decides about an exit at `now`; `success` is a zero exit status.
-    pub fn on_exit(&mut self, success: bool, now: Instant) -> Verdict {
-        let wanted = match self.spec.restart {
-            Restart::Never => false,
-            Restart::OnFailure => !success,
-            Restart::Always => true,
-        };
-        if !wanted {
-            return if success {
-                Verdict::Done
-            } else {
-                Verdict::GiveUp("it failed and its restart policy does not restart it".into())
-            };
-        }
-        let window = Duration::from_secs_f64(self.spec.window_s);
-        while self
-            .restarts
-            .front()
-            .is_some_and(|t| now.duration_since(*t) > window)
-        {
-            self.restarts.pop_front();
-        }
-        let n = self.restarts.len() as u32;
-        if n >= self.spec.max_restarts {
-            return Verdict::GiveUp(format!(
-                "{n} restarts within {} s already (max_restarts)",
-                self.spec.window_s
-            ));
-        }
-        self.restarts.push_back(now);
-        self.total += 1;
-        let wait = self.spec.backoff_ms.saturating_mul(1 << n.min(16));
-        Verdict::Restart(Duration::from_millis(wait.min(2000)))
-    }
-}
-
 /// Watches the graph's progress: a graph whose processes all run but whose steps stopped (a
 /// process stopped or hung, one waiting for readers that never came, a body that cannot move)
 /// is reported once, and again when it moves on.
@@ -231,69 +160,5 @@ mod tests {
         assert_eq!(w.progress(t + s(31)), Some(s(22)));
         assert!(!w.check(t + s(40)));
         assert!(w.check(t + s(41)), "a new stall is reported again");
-    }
-
-    fn spec(restart: Restart) -> ProcessSpec {
-        ProcessSpec {
-            restart,
-            max_restarts: 3,
-            window_s: 10.0,
-            backoff_ms: 100,
-            hang_s: None,
-        }
-    }
-
-    #[test]
-    fn on_failure_backs_off_and_gives_up_past_the_maximum() {
-        let mut s = Supervisor::new(spec(Restart::OnFailure));
-        let t = Instant::now();
-        assert_eq!(
-            s.on_exit(false, t),
-            Verdict::Restart(Duration::from_millis(100))
-        );
-        assert_eq!(
-            s.on_exit(false, t),
-            Verdict::Restart(Duration::from_millis(200))
-        );
-        assert_eq!(
-            s.on_exit(false, t),
-            Verdict::Restart(Duration::from_millis(400))
-        );
-        assert!(matches!(s.on_exit(false, t), Verdict::GiveUp(_)));
-        // Outside the window the count starts over.
-        let later = t + Duration::from_secs(11);
-        assert_eq!(
-            s.on_exit(false, later),
-            Verdict::Restart(Duration::from_millis(100))
-        );
-        assert_eq!(s.total, 4);
-        // A clean exit is the end, not a failure.
-        assert_eq!(s.on_exit(true, later), Verdict::Done);
-    }
-
-    #[test]
-    fn never_and_always() {
-        let t = Instant::now();
-        let mut never = Supervisor::new(spec(Restart::Never));
-        assert!(matches!(never.on_exit(false, t), Verdict::GiveUp(_)));
-        assert_eq!(never.on_exit(true, t), Verdict::Done);
-        let mut always = Supervisor::new(spec(Restart::Always));
-        assert!(matches!(always.on_exit(true, t), Verdict::Restart(_)));
-    }
-
-    #[test]
-    fn backoff_is_capped_at_2_s() {
-        let mut s = Supervisor::new(ProcessSpec {
-            max_restarts: 100,
-            ..spec(Restart::OnFailure)
-        });
-        let t = Instant::now();
-        let mut last = Duration::ZERO;
-        for _ in 0..10 {
-            if let Verdict::Restart(d) = s.on_exit(false, t) {
-                last = d;
-            }
-        }
-        assert_eq!(last, Duration::from_secs(2));
     }
 }

@@ -1,7 +1,7 @@
 //! The graph's control messages: the event log, the launcher's status, swap requests and their
 //! answers, the logger's counts. None of them is on the per-step ring.
 
-use super::{BodyTag, Flag, MAX_NODES, Payload, put_text, text_of};
+use super::{BodyKind, Flag, MAX_NODES, Payload, put_text, text_of};
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Processes a status can describe.
@@ -301,7 +301,7 @@ impl Event {
 #[repr(C)]
 pub struct SwapRequest {
     /// The body wanted.
-    pub body: BodyTag,
+    pub body: BodyKind,
     /// The requester's pid (for the event log).
     pub from_pid: u32,
 }

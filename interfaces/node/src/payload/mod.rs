@@ -91,7 +91,7 @@ mod tests {
         let good = SensorFrame {
             step: 1,
             stamp_ns: 1,
-            body: BodyTag::KHEPERA,
+            body: BodyKind::KHEPERA,
             collided: Flag::NO,
             ranges: [0.0, 0.5, 1.0],
             raw: [0; 8],
@@ -104,7 +104,7 @@ mod tests {
             b.fault().unwrap()
         };
         assert_eq!(
-            with(|b| b.body = BodyTag(7)),
+            with(|b| b.body = BodyKind(7)),
             "body 7 is none of 1 sim, 2 khepera, 3 replay"
         );
         assert_eq!(
@@ -189,14 +189,23 @@ mod tests {
             (Some(true), Some(false), None)
         );
         assert!(!Flag(7).is_yes());
-        assert_eq!(BodyTag::SIM.name(), Some("sim"));
-        assert_eq!(BodyTag::KHEPERA.name(), Some("khepera"));
-        assert_eq!(BodyTag::REPLAY.name(), Some("replay"));
-        assert_eq!(BodyTag(9).name(), None);
+        assert_eq!(BodyKind::SIM.name(), "sim");
+        assert_eq!(BodyKind::KHEPERA.name(), "khepera");
+        assert_eq!(BodyKind::REPLAY.name(), "replay");
+        assert_eq!(
+            (BodyKind(9).name(), BodyKind(9).is_known()),
+            ("unknown", false)
+        );
+        assert_eq!(BodyKind(0).to_string(), "unknown body 0");
+        assert!(
+            BodyKind::ALL
+                .iter()
+                .all(|b| BodyKind::from_name(b.name()) == Some(*b))
+        );
         assert_eq!(Level(5).name(), "ERROR");
         // Tags are plain u32 in shared memory.
         assert_eq!(std::mem::size_of::<Flag>(), 4);
-        assert_eq!(std::mem::align_of::<BodyTag>(), 4);
+        assert_eq!(std::mem::align_of::<BodyKind>(), 4);
     }
 
     #[test]
@@ -204,7 +213,7 @@ mod tests {
         let a = ActionMsg {
             step: 5,
             stamp_ns: 0,
-            body: BodyTag::KHEPERA,
+            body: BodyKind::KHEPERA,
             action: 2,
             winner: 1,
             q_values: [0.0; 4],
@@ -243,7 +252,7 @@ mod tests {
         let good = ActionMsg {
             step: 5,
             stamp_ns: 0,
-            body: BodyTag::SIM,
+            body: BodyKind::SIM,
             action: 3,
             winner: 1,
             q_values: [0.0, -1.0, 0.5, 0.0],
@@ -262,7 +271,7 @@ mod tests {
         );
         assert!(
             fault(ActionMsg {
-                body: BodyTag(0),
+                body: BodyKind(0),
                 ..good
             })
             .contains("body 0 is none of")
@@ -318,7 +327,7 @@ mod tests {
         let frame = SensorFrame {
             step: 1,
             stamp_ns: 0,
-            body: BodyTag::SIM,
+            body: BodyKind::SIM,
             collided: Flag::YES,
             ranges: [1.0; 3],
             raw: [0; 8],
@@ -327,7 +336,7 @@ mod tests {
         let mut p = Percept::new(&frame, 3, 0.1, 10);
         assert_eq!(
             (p.step, p.body, p.collided, p.n_active),
-            (1, BodyTag::SIM, Flag::YES, 0)
+            (1, BodyKind::SIM, Flag::YES, 0)
         );
         p.push_activation(3, 1.0);
         p.push_activation(4, 0.5);

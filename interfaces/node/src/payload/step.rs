@@ -19,29 +19,82 @@ pub fn stamp_now() -> u64 {
         .map_or(0, |d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX))
 }
 
-/// A body of the graph as shared memory carries it (`u32`): the body a step's messages come
-/// from (a change of body is a swap, and no Q update spans one), and the body a swap asks for.
+/// A body of the graph — the config's `body`, a swap's target, and the body a step's messages
+/// come from (a change of body is a swap, and no Q update spans one) — as shared memory carries
+/// it (`u32`), so a peer's unknown value is read, not undefined. The one body type of the
+/// workspace, from the config to the payload to Python.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, ZeroCopySend)]
 #[repr(C)]
-pub struct BodyTag(pub u32);
+pub struct BodyKind(pub u32);
 
-impl BodyTag {
-    /// The simulator.
-    pub const SIM: BodyTag = BodyTag(1);
-    /// The real (or emulated) Khepera.
-    pub const KHEPERA: BodyTag = BodyTag(2);
-    /// A raw recording fed in again (`body = "replay"`).
-    pub const REPLAY: BodyTag = BodyTag(3);
+impl BodyKind {
+    /// `somnav-sim`: the simulator.
+    pub const SIM: BodyKind = BodyKind(1);
+    /// `somnav-khepera`: the real (or emulated) Khepera on a serial port.
+    pub const KHEPERA: BodyKind = BodyKind(2);
+    /// `somnav-replay`: a raw recording's frames fed in again (`body = "replay"`).
+    pub const REPLAY: BodyKind = BodyKind(3);
+    /// Every body, in the order the config and `--help` list them.
+    pub const ALL: [BodyKind; 3] = [BodyKind::SIM, BodyKind::KHEPERA, BodyKind::REPLAY];
+    /// The names a config may give, for an error that lists them.
+    pub const NAMES: [&'static str; 3] = ["sim", "khepera", "replay"];
 
-    /// Its name (the config's `body` and the process's `somnav-<name>`), or `None` for a
-    /// value no peer sends.
-    pub fn name(self) -> Option<&'static str> {
+    /// Its name (the config's `body` and the process's `somnav-<name>`), or `"unknown"` for a
+    /// value no peer sends ([`BodyKind::is_known`] tells them apart).
+    pub fn name(self) -> &'static str {
         match self {
-            BodyTag::SIM => Some("sim"),
-            BodyTag::KHEPERA => Some("khepera"),
-            BodyTag::REPLAY => Some("replay"),
-            _ => None,
+            BodyKind::SIM => "sim",
+            BodyKind::KHEPERA => "khepera",
+            BodyKind::REPLAY => "replay",
+            _ => "unknown",
         }
+    }
+
+    /// Whether it is one of [`BodyKind::ALL`]: a damaged frame or a stranger's request may
+    /// hold any other `u32`.
+    pub fn is_known(self) -> bool {
+        BodyKind::ALL.contains(&self)
+    }
+
+    /// The body of a name (a config's `body`, a process name), or `None`.
+    pub fn from_name(name: &str) -> Option<BodyKind> {
+        BodyKind::ALL.into_iter().find(|b| b.name() == name)
+    }
+}
+
+impl std::fmt::Display for BodyKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.is_known() {
+            f.write_str(self.name())
+        } else {
+            write!(f, "unknown body {}", self.0)
+        }
+    }
+}
+
+impl serde::Serialize for BodyKind {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(self.name())
+    }
+}
+
+impl<'de> serde::Deserialize<'de> for BodyKind {
+    /// By name, refusing others as serde refuses an unknown variant (the same message).
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let name = String::deserialize(d)?;
+        BodyKind::from_name(&name)
+            .ok_or_else(|| serde::de::Error::unknown_variant(&name, &BodyKind::NAMES))
+    }
+}
+
+impl clap::ValueEnum for BodyKind {
+    fn value_variants<'a>() -> &'a [Self] {
+        &BodyKind::ALL
+    }
+
+    fn to_possible_value(&self) -> Option<clap::builder::PossibleValue> {
+        self.is_known()
+            .then(|| clap::builder::PossibleValue::new(self.name()))
     }
 }
 
@@ -89,7 +142,7 @@ pub struct SensorFrame {
     /// clock a step's duration and a message's latency are measured on.
     pub stamp_ns: u64,
     /// The body that sensed it.
-    pub body: BodyTag,
+    pub body: BodyKind,
     /// Whether the move that produced this frame collided.
     pub collided: Flag,
     /// The normalised readings x(t), left, front, right.
@@ -125,7 +178,7 @@ impl SensorFrame {
     /// recording or a program of the user's may hold such a frame; fed in, it would learn
     /// nothing and be answered by nothing.
     pub fn fault(&self) -> Option<String> {
-        if self.body.name().is_none() {
+        if !self.body.is_known() {
             return Some(format!(
                 "body {} is none of 1 sim, 2 khepera, 3 replay",
                 self.body.0
@@ -231,7 +284,7 @@ pub struct Percept {
     /// When the sensory map sent it ([`stamp_now`]): less the frame's stamp, its hop.
     pub stamp_ns: u64,
     /// The body the frame came from.
-    pub body: BodyTag,
+    pub body: BodyKind,
     /// The frame's collision flag (the previous move's outcome).
     pub collided: Flag,
     /// The best-matching neuron r' (eq. 1).
@@ -320,7 +373,7 @@ pub struct ActionMsg {
     /// sensing to deciding.
     pub stamp_ns: u64,
     /// The body the percept's frame came from.
-    pub body: BodyTag,
+    pub body: BodyKind,
     /// `Action::index()` of a(t).
     pub action: u32,
     /// The winner r' the choice was made in.
@@ -372,7 +425,7 @@ impl ActionMsg {
                 N_ACTIONS - 1
             ));
         }
-        if self.body.name().is_none() {
+        if !self.body.is_known() {
             return Some(format!(
                 "body {} is none of 1 sim, 2 khepera, 3 replay",
                 self.body.0
@@ -430,7 +483,7 @@ pub struct WheelCommand {
     /// When the motor sent it ([`stamp_now`]): less the action's stamp, the motor's hop.
     pub stamp_ns: u64,
     /// The body the action was chosen for.
-    pub body: BodyTag,
+    pub body: BodyKind,
     /// `Action::index()`: the simulator executes the move itself, exactly.
     pub action: u32,
     /// A stop (watchdog, shutdown): wheels at 0, nothing to execute.

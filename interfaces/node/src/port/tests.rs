@@ -1,7 +1,7 @@
 //! The ports over real iceoryx2 services, one graph name per test.
 
 use super::*;
-use crate::payload::{BodyTag, Flag, SensorFrame, WheelCommand};
+use crate::payload::{BodyKind, Flag, SensorFrame, WheelCommand};
 use iceoryx2::prelude::ZeroCopySend;
 
 /// A payload of another layout on the topic of `SensorFrame`: what a stale binary has.
@@ -88,7 +88,7 @@ fn forward(step: u64) -> WheelCommand {
     WheelCommand {
         step,
         stamp_ns: 0,
-        body: BodyTag::SIM,
+        body: BodyKind::SIM,
         action: 2,
         stop: Flag::NO,
         left: 4.0,

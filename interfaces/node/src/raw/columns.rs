@@ -528,7 +528,7 @@ mod tests {
         let f = SensorFrame {
             step: 3,
             stamp_ns: 9,
-            body: crate::payload::BodyTag::SIM,
+            body: crate::payload::BodyKind::SIM,
             collided: crate::payload::Flag::YES,
             ranges: [0.5, 1.0, 0.25],
             raw: [1, 2, 3, 4, 5, 6, 7, 8],

@@ -12,7 +12,7 @@ impl GraphConfig {
         self.sensory_map.validate()?;
         self.q_learner.validate()?;
         self.motor.validate()?;
-        if self.body == BodyKind::Khepera {
+        if self.body == BodyKind::KHEPERA {
             self.khepera.validate()?;
         }
         Ok(())
@@ -32,7 +32,7 @@ impl GraphConfig {
         let bad = |message: String| at_key(src, path, message);
         let mut names: Vec<&str> = topology::start_order(&[Role::Recorder, Role::Logger])
             .into_iter()
-            .map(|r| process_name(r, self.body))
+            .map(|r| r.process_name(self.body))
             .collect();
         if !self.hosts.is_empty() {
             names.push(crate::hosts::BRIDGE);
@@ -229,7 +229,7 @@ impl GraphConfig {
     /// A replay's `[replay]` table: there exactly for a replay body, its recording readable.
     pub(super) fn check_replay(&mut self, src: &str, path: &Path) -> Result<(), FileError> {
         match (&mut self.replay, self.body) {
-            (None, BodyKind::Replay) => {
+            (None, BodyKind::REPLAY) => {
                 return Err(FileError {
                     path: path.to_path_buf(),
                     line: None,
@@ -238,7 +238,7 @@ impl GraphConfig {
                         .into(),
                 });
             }
-            (Some(r), BodyKind::Replay) => {
+            (Some(r), BodyKind::REPLAY) => {
                 let line = line_of(src, r.span().start);
                 let spec = r.get_mut();
                 spec.raw = resolve(&spec.raw, path);

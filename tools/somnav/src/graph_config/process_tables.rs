@@ -2,27 +2,15 @@
 //! supervises each process, and the programs of the user's — in a role's place or beside the
 //! graph — with what they read and write, checked against the topology table.
 
-use super::{BodyKind, DAY_S, GraphConfig, graph_name, process_name};
+use super::{BodyKind, DAY_S, GraphConfig, graph_name};
 use crate::hosts;
-use serde::{Deserialize, Serialize};
+use crate::restart::{Restart, RestartPolicy};
+use serde::Deserialize;
 use somnav_interfaces::limits;
 use somnav_node::payload::MAX_SUBSCRIBERS;
 use somnav_node::topology::{self, Pattern, Role};
 use std::path::Path;
 use toml::Spanned;
-
-/// When the launcher restarts a process that exited.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, Serialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Restart {
-    /// Never: the graph stops.
-    Never,
-    /// After a crash or a non-zero exit.
-    #[default]
-    OnFailure,
-    /// After any exit.
-    Always,
-}
 
 /// A `[processes.<name>]` table: how the launcher supervises the process, and — for a role
 /// played by a program of the user's — what to run instead of our binary.
@@ -56,13 +44,13 @@ pub struct ProcessTable {
 }
 
 fn default_max_restarts() -> u32 {
-    ProcessSpec::default().max_restarts
+    RestartPolicy::default().max_restarts
 }
 fn default_window_s() -> f64 {
-    ProcessSpec::default().window_s
+    RestartPolicy::default().window_s
 }
 fn default_backoff_ms() -> u64 {
-    ProcessSpec::default().backoff_ms
+    RestartPolicy::default().backoff_ms
 }
 
 /// A `[[node]]` table: a program of the user's beside the graph's roles.
@@ -98,8 +86,8 @@ pub struct NodeSpec {
 
 impl NodeSpec {
     /// The supervision it asks for.
-    pub fn spec(&self) -> ProcessSpec {
-        ProcessSpec {
+    pub fn spec(&self) -> RestartPolicy {
+        RestartPolicy {
             restart: self.restart,
             max_restarts: self.max_restarts,
             window_s: self.window_s,
@@ -127,41 +115,13 @@ pub struct External {
 
 impl ProcessTable {
     /// The supervision it asks for.
-    pub fn spec(&self) -> ProcessSpec {
-        ProcessSpec {
+    pub fn spec(&self) -> RestartPolicy {
+        RestartPolicy {
             restart: self.restart,
             max_restarts: self.max_restarts,
             window_s: self.window_s,
             backoff_ms: self.backoff_ms,
             hang_s: self.hang_s,
-        }
-    }
-}
-
-/// How the launcher supervises a process.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct ProcessSpec {
-    /// The restart policy.
-    pub restart: Restart,
-    /// At most this many restarts within `window_s`; one more stops the graph.
-    pub max_restarts: u32,
-    /// The window for `max_restarts`, seconds.
-    pub window_s: f64,
-    /// Wait before the first restart, ms; doubled for each further restart in the window, to
-    /// at most 2 s.
-    pub backoff_ms: u64,
-    /// Held a step this long without answering: killed, then restarted by the policy.
-    pub hang_s: Option<f64>,
-}
-
-impl Default for ProcessSpec {
-    fn default() -> Self {
-        ProcessSpec {
-            restart: Restart::OnFailure,
-            max_restarts: 5,
-            window_s: 60.0,
-            backoff_ms: 100,
-            hang_s: None,
         }
     }
 }
@@ -198,7 +158,7 @@ pub(super) fn check_external(
                     "[processes.{name}] command: only a role of the control loop ({}) may be played by a program of yours",
                     topology::flow()
                         .iter()
-                        .map(|r| process_name(*r, body))
+                        .map(|r| r.process_name(body))
                         .collect::<Vec<_>>()
                         .join(", ")
                 ),

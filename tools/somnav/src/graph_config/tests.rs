@@ -1,4 +1,5 @@
 use super::*;
+use crate::restart::Restart;
 
 fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
@@ -54,7 +55,7 @@ fn another_hosts_files_are_checked_on_its_machine_and_this_ones_here() {
 #[test]
 fn the_khepera_graph_config_loads_and_its_table_is_checked() {
     let c = GraphConfig::load(&root().join("config/khepera.toml")).unwrap();
-    assert_eq!(c.body, BodyKind::Khepera);
+    assert_eq!(c.body, BodyKind::KHEPERA);
     assert_eq!(c.khepera.baud, 38_400);
     assert_eq!(c.mode, Mode::Realtime);
     let dir = std::env::temp_dir().join(format!("somnav-gck-{}", std::process::id()));

@@ -202,14 +202,14 @@ fn print_second(topic: &str, s: &Second, span: Duration) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use somnav_node::payload::{BodyTag, Flag, SensorFrame};
+    use somnav_node::payload::{BodyKind, Flag, SensorFrame};
 
     #[test]
     fn a_frame_is_one_line_of_pairs_or_a_json_object_with_numbers_as_numbers() {
         let f = SensorFrame {
             step: 3,
             stamp_ns: 9,
-            body: BodyTag::SIM,
+            body: BodyKind::SIM,
             collided: Flag::YES,
             ranges: [0.5, 1.0, 0.25],
             raw: [0; 8],

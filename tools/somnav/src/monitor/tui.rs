@@ -4,13 +4,13 @@
 //! parameter, `c` write the checkpoints now, `q` quit, `Q` stop the graph (asked first).
 
 use super::view::{Curves, Snapshot, Watch};
-use crate::graph_config::BodyKind;
 use ratatui::crossterm::event::{self, Event, KeyCode, KeyEventKind};
 use ratatui::layout::{Constraint, Layout, Rect};
 use ratatui::style::{Color, Modifier, Style};
 use ratatui::text::Line;
 use ratatui::widgets::{Block, Cell, Paragraph, Row, Sparkline, Table};
 use ratatui::{DefaultTerminal, Frame};
+use somnav_node::payload::BodyKind;
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
@@ -160,8 +160,8 @@ impl Screen {
             .iter()
             .find(|p| p.state == "up" && (p.name == "sim" || p.name == "khepera"));
         let to = match now.map(|p| p.name.as_str()) {
-            Some("sim") => BodyKind::Khepera,
-            _ => BodyKind::Sim,
+            Some("sim") => BodyKind::KHEPERA,
+            _ => BodyKind::SIM,
         };
         let graph = self.watch.graph.clone();
         self.in_background(&format!("swapping to {}", to.name()), move || {

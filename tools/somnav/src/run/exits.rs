@@ -3,14 +3,15 @@
 
 use super::LoggerWatch;
 use super::swaps::start_body;
-use crate::graph_config::BodyKind;
 use crate::launch::{self, LaunchArgs};
 use crate::plan::Plan;
+use crate::restart::Verdict;
 use crate::step_log::StepLog;
-use crate::supervise::{Slot, State, Verdict};
+use crate::supervise::{Slot, State};
 use somnav_node::Events;
 use somnav_node::Role;
 use somnav_node::args::EXIT_GAVE_UP;
+use somnav_node::payload::BodyKind;
 use std::process::ExitStatus;
 use std::time::Instant;
 
@@ -128,7 +129,7 @@ fn on_exit(
 fn ended(s: &Slot, status: ExitStatus, r: &Round) -> Outcome {
     let done = r.log.step();
     match r.args.last_step.filter(|&n| done < n) {
-        Some(n) if s.body != BodyKind::Replay || s.role != Role::Body => failed(
+        Some(n) if s.body != BodyKind::REPLAY || s.role != Role::Body => failed(
             r,
             format!(
                 "{} exited ({status}) at step {done} of {n}: a process of the control loop \
@@ -150,10 +151,10 @@ fn ended(s: &Slot, status: ExitStatus, r: &Round) -> Outcome {
 /// A body swapped in gave up: the one it replaced comes back, and the maps keep what they
 /// learnt.
 fn swap_back(s: &mut Slot, back: BodyKind, status: ExitStatus, r: &Round) -> Outcome {
-    // Step last_seq + 1 was the failed body's and never happened: it stays a gap, so no Q
+    // Step newest + 1 was the failed body's and never happened: it stays a gap, so no Q
     // update spans the failed swap (the same body, the next step number would close the
     // pending transition across it).
-    let first = r.log.last_seq + 2;
+    let first = r.log.newest() + 2;
     let f = format!(
         "{} gave up ({status}) after the swap: its reason is above; back to {} from step \
          {first} (step {} never happened), the maps keep what they learnt",

@@ -5,12 +5,12 @@
 //! keys with their values and where each came from. All of it travels on the `change` topic,
 //! so an owner on another host hears the order and its answer comes back.
 
-use crate::graph_config::{BodyKind, GraphConfig};
 use crate::plan::Plan;
 use crate::step_log::StepLog;
 use crate::supervise::Slot;
 use somnav_experiments::RunConfig;
 use somnav_node::live::{Change, ChangeSpec, Value};
+use somnav_node::payload::BodyKind;
 use somnav_node::payload::{Flag, LiveChange, LiveKind, Payload};
 use somnav_node::{Events, Inbox, Node, Outbox, Role};
 use std::collections::{BTreeMap, VecDeque};
@@ -93,7 +93,6 @@ impl LiveDesk {
     pub(super) fn serve(
         &mut self,
         plan: &Plan,
-        cfg: &GraphConfig,
         log: &mut StepLog,
         slots: &mut [Slot],
         events: &Events,
@@ -110,10 +109,8 @@ impl LiveDesk {
         self.watch_restarts(slots);
         while let Some(m) = self.inbox.try_recv()? {
             match m.kind {
-                LiveKind::SET if m.to_pid == self.pid => {
-                    self.set(&m, plan, cfg, log, slots, events)?
-                }
-                LiveKind::GET if m.to_pid == self.pid => self.get(&m, cfg, log)?,
+                LiveKind::SET if m.to_pid == self.pid => self.set(&m, plan, log, slots, events)?,
+                LiveKind::GET if m.to_pid == self.pid => self.get(&m, plan, log)?,
                 LiveKind::ORDER if m.host() != self.host => self.heard_order(&m, plan),
                 LiveKind::CHECKPOINT if m.to_pid == self.pid => {
                     self.checkpoints(&m, slots, log.newest(), events)?;
@@ -220,7 +217,6 @@ impl LiveDesk {
         &mut self,
         ask: &LiveChange,
         plan: &Plan,
-        cfg: &GraphConfig,
         log: &StepLog,
         slots: &mut [Slot],
         events: &Events,
@@ -251,11 +247,11 @@ impl LiveDesk {
             value,
             id: None,
         };
-        if let Err(why) = self.check(cfg, &change) {
+        if let Err(why) = self.check(plan, &change) {
             return self.answer(ask, false, newest, &why);
         }
         let owners = plan.owners_of(&key);
-        if owners.iter().any(|o| o == Role::Body.name()) && plan.body == BodyKind::Replay {
+        if owners.iter().any(|o| o == Role::Body.name()) && plan.body == BodyKind::REPLAY {
             let why = format!("{key} cannot change live: a replay keeps the recorded pace");
             return self.answer(ask, false, newest, &why);
         }
@@ -300,8 +296,8 @@ impl LiveDesk {
     }
 
     /// The config's schedule with the changes taken live, as a run's config.
-    fn run_with(&self, cfg: &GraphConfig, upto: Option<u64>) -> RunConfig {
-        let mut run = cfg.run_config();
+    fn run_with(&self, plan: &Plan, upto: Option<u64>) -> RunConfig {
+        let mut run = plan.live.tables.clone();
         if let Some(step) = upto {
             run.change.retain(|c| c.at <= step);
         }
@@ -321,8 +317,8 @@ impl LiveDesk {
 
     /// `change` checked after the schedule and the changes taken before it, by the config's
     /// own rules: the config's message, with the key in place of the file.
-    fn check(&self, cfg: &GraphConfig, change: &Change) -> Result<(), String> {
-        let mut run = self.run_with(cfg, None);
+    fn check(&self, plan: &Plan, change: &Change) -> Result<(), String> {
+        let mut run = self.run_with(plan, None);
         run.change.push(spec(change.at, &change.key, &change.value));
         let ours = run.change.len() - 1;
         match run.check_changes() {
@@ -336,9 +332,9 @@ impl LiveDesk {
     }
 
     /// A GET: a VALUE per live key under the asked one, then the ANSWER.
-    fn get(&mut self, ask: &LiveChange, cfg: &GraphConfig, log: &StepLog) -> anyhow::Result<()> {
+    fn get(&mut self, ask: &LiveChange, plan: &Plan, log: &StepLog) -> anyhow::Result<()> {
         let newest = log.newest();
-        let run = self.run_with(cfg, Some(newest));
+        let run = self.run_with(plan, Some(newest));
         let now = match run.after_changes() {
             Ok(t) => t,
             Err((_, m)) => return self.answer(ask, false, newest, &m),
@@ -350,7 +346,7 @@ impl LiveDesk {
             (now.q_learner, now.sensory_map, now.learning);
         // The last change of each key, by step: where its value came from.
         let mut origin: BTreeMap<String, String> = BTreeMap::new();
-        for c in somnav_node::live::flatten(cfg.run_config().change.iter()) {
+        for c in somnav_node::live::flatten(plan.live.tables.change.iter()) {
             if c.at <= newest {
                 origin.insert(c.key.clone(), format!("[[change]] at step {}", c.at));
             }
@@ -614,10 +610,8 @@ mod tests {
 
     #[test]
     fn the_live_keys_are_the_leaves_that_change_and_the_tables_that_change_whole() {
-        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-        let run = GraphConfig::load(&root.join("config/sim.toml"))
-            .unwrap()
-            .run_config();
+        // Every table at its defaults: the keys are the same whatever their values.
+        let run: RunConfig = toml::from_str("world = \"w.toml\"").unwrap();
         let tables = serde_json::to_value(run.after_changes().unwrap()).unwrap();
         let mut keys = Vec::new();
         live_keys(&run, &tables, "", &mut keys);

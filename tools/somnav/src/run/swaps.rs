@@ -2,7 +2,6 @@
 //! next step, the maps and the Q-learner untouched — or the request refused with why.
 
 use super::GRACE;
-use crate::graph_config::BodyKind;
 use crate::launch;
 use crate::plan::Plan;
 use crate::step_log::StepLog;
@@ -10,6 +9,7 @@ use crate::supervise::{Slot, State};
 use crate::swap_relay::SwapRelay;
 use somnav_node::Events;
 use somnav_node::Role;
+use somnav_node::payload::BodyKind;
 use somnav_node::payload::{SwapReply, SwapRequest};
 use somnav_node::swap::SwapServer;
 use std::time::Instant;
@@ -30,13 +30,14 @@ fn swap(
         events.warn(done, &why);
         Ok(SwapReply::refused(done, &why))
     };
-    let Some(want) = BodyKind::of_tag(req.body) else {
-        return refuse(format!("swap to body {}: no such body", req.body.0));
-    };
+    let want = req.body;
+    if !want.is_known() {
+        return refuse(format!("swap to body {}: no such body", want.0));
+    }
     if want == slot.body {
         return refuse(format!("swap to {}: it is the body already", want.name()));
     }
-    if want == BodyKind::Replay || slot.body == BodyKind::Replay {
+    if want == BodyKind::REPLAY || slot.body == BodyKind::REPLAY {
         return refuse(format!(
             "swap {} → {} refused: a replay feeds a recorded run from its start to its end, \
              it is not swapped in or out",
@@ -48,7 +49,7 @@ fn swap(
         return refuse(format!("swap to {} refused: {m}", want.name()));
     }
     let from = slot.name().to_string();
-    let first = log.last_seq + 1;
+    let first = log.newest() + 1;
     let text = format!(
         "swap: {from} → {} at step {done} (asked by pid {}); the maps keep what they learnt",
         want.name(),

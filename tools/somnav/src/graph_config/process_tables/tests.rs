@@ -1,4 +1,5 @@
 use super::*;
+use crate::restart::Restart;
 use std::path::{Path, PathBuf};
 
 fn root() -> PathBuf {
@@ -21,7 +22,7 @@ fn process_tables_are_checked() {
     .unwrap();
     let c = GraphConfig::load(&f).unwrap();
     assert_eq!(c.process("q-learner").restart, Restart::Always);
-    assert_eq!(c.process("sim"), ProcessSpec::default());
+    assert_eq!(c.process("sim"), RestartPolicy::default());
     std::fs::write(&f, format!("world = {:?}\n[processes.logr]\n", w)).unwrap();
     let e = GraphConfig::load(&f).unwrap_err();
     assert!(e.message.contains("no such process"), "{e}");
