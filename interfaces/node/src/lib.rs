@@ -15,6 +15,7 @@ pub mod disk;
 pub mod journal;
 pub mod layout;
 pub mod live;
+pub mod observe;
 pub mod pacing;
 pub mod payload;
 pub mod port;

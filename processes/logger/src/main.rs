@@ -1,5 +1,5 @@
-//! `somnav-logger`: every topic of the graph to Rerun ([`somnav_logger::run`]).
+//! `somnav-logger`: every topic of the graph to Rerun ([`somnav_logger::run::LoggerProcess`]), on the observers' loop.
 
 fn main() -> std::process::ExitCode {
-    somnav_logger::run::main()
+    somnav_node::observe::main::<somnav_logger::run::LoggerProcess>()
 }

@@ -6,20 +6,21 @@ use crate::rerun;
 use crate::{Logger, blueprint, footer, segment, viewer};
 use serde::Deserialize;
 
-use somnav_node::args::{self, ProcessArgs, ProcessError, Viewer};
+use somnav_node::args::{ProcessArgs, ProcessError, Viewer};
 use somnav_node::config::LoggerSpec;
+use somnav_node::observe::{Look, Observer};
 use somnav_node::payload::{
     ActionMsg, Event, LiveChange, LoggerStats, MapSnapshot, Payload, SensorFrame,
 };
-use somnav_node::{Events, Role, disk};
+use somnav_node::task::Context;
+use somnav_node::{Events, Inbox, Outbox, Role, disk};
 use somnav_world::WorldText;
 use std::path::{Path, PathBuf};
-use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
 /// The keys of the graph config this process reads.
 #[derive(Deserialize)]
-struct Keys {
+pub struct Keys {
     world: WorldText,
     #[serde(default)]
     logger: LoggerSpec,
@@ -162,10 +163,74 @@ fn keep_room(log: &mut Logger, path: &Path, events: &Events) -> Result<(), Strin
     }
 }
 
-/// The whole logger process: command line, ports, sinks, the polling loop, a clean close.
-pub fn main() -> ExitCode {
-    args::run("logger", Role::Logger, |args, node| {
-        let keys: Keys = args.params()?;
+/// The logger process: its readers, the recording it streams to, and what a restart left.
+pub struct LoggerProcess {
+    frames: Inbox<SensorFrame>,
+    actions: Inbox<ActionMsg>,
+    snapshots: Inbox<MapSnapshot>,
+    events_in: Inbox<Event>,
+    changes_in: Inbox<LiveChange>,
+    stats: Outbox<LoggerStats>,
+    events: Events,
+    log: Logger,
+    /// The file this logger writes (a segment of `base` after a restart).
+    record: Option<PathBuf>,
+    /// The recording asked for (`--record`).
+    base: Option<PathBuf>,
+    /// After a restart: the new segment, the last one before it, and the first step it may
+    /// hold; the gap is noted once the first frame comes.
+    continued: Option<(PathBuf, PathBuf, u64)>,
+    gap_reported: bool,
+    last_stats: Instant,
+}
+
+impl LoggerProcess {
+    /// Takes every topic's messages that came.
+    fn drain(&mut self) -> Result<(), ProcessError> {
+        let log = &mut self.log;
+        while let Some(f) = self.frames.try_recv()? {
+            log.frame(&f);
+        }
+        if let (false, Some((seg, prev, from)), Some(first)) =
+            (self.gap_reported, &self.continued, log.first_step())
+        {
+            self.gap_reported = true;
+            let text = segment::restart_note(seg, prev, *from, Some(first));
+            eprintln!("somnav-logger: {text}");
+            log.note(first, &text).map_err(runtime)?;
+        }
+        while let Some(a) = self.actions.try_recv()? {
+            log.action(&a);
+        }
+        while let Some(s) = self.snapshots.try_recv()? {
+            log.snapshot(&s).map_err(runtime)?;
+        }
+        while let Some(e) = self.events_in.try_recv()? {
+            log.event(&e).map_err(runtime)?;
+        }
+        while let Some(c) = self.changes_in.try_recv()? {
+            log.live(&c).map_err(runtime)?;
+        }
+        if log.due() {
+            log.send_batch().map_err(runtime)?;
+        }
+        Ok(())
+    }
+
+    fn publish(&self) {
+        let _ = self.stats.send(self.log.stats());
+    }
+}
+
+impl Observer for LoggerProcess {
+    type Keys = Keys;
+    const ROLE: Role = Role::Logger;
+    const NAME: &'static str = "logger";
+    /// Every topic is drained each look: at most a few hundred steps wait.
+    const EVERY: Duration = POLL;
+
+    fn new(keys: Keys, ctx: &Context) -> Result<Self, ProcessError> {
+        let (args, node) = (ctx.args, ctx.node);
         let world = keys.world.world()?;
         // Subscribe before opening the sinks: the graph waits for this reader. Polling
         // readers, so the control loop never spends a wake-up on the logger; deep buffers
@@ -210,72 +275,55 @@ pub fn main() -> ExitCode {
                 prev.display()
             );
         }
-        let gap_reported = std::cell::Cell::new(continued.is_none());
-        let mut last_stats = Instant::now();
-        let drain = |log: &mut Logger| -> Result<(), ProcessError> {
-            while let Some(f) = frames.try_recv()? {
-                log.frame(&f);
-            }
-            if let (false, Some((seg, prev, from)), Some(first)) =
-                (gap_reported.get(), &continued, log.first_step())
-            {
-                gap_reported.set(true);
-                let text = segment::restart_note(seg, prev, *from, Some(first));
-                eprintln!("somnav-logger: {text}");
-                log.note(first, &text).map_err(runtime)?;
-            }
-            while let Some(a) = actions.try_recv()? {
-                log.action(&a);
-            }
-            while let Some(s) = snapshots.try_recv()? {
-                log.snapshot(&s).map_err(runtime)?;
-            }
-            while let Some(e) = events_in.try_recv()? {
-                log.event(&e).map_err(runtime)?;
-            }
-            while let Some(c) = changes_in.try_recv()? {
-                log.live(&c).map_err(runtime)?;
-            }
-            if log.due() {
-                log.send_batch().map_err(runtime)?;
-            }
-            Ok(())
-        };
-        let publish = |log: &Logger| {
-            let _ = stats.send(log.stats());
-        };
-        // Every topic is drained each POLL: at most a few hundred steps wait.
-        while !node.stopping() {
-            std::thread::sleep(POLL);
-            drain(&mut log)?;
-            node.report();
-            if let Some(path) = &record {
-                keep_room(&mut log, path, &events).map_err(runtime)?;
-            }
-            if last_stats.elapsed() >= Duration::from_millis(250) {
-                last_stats = Instant::now();
-                log.flush_soon();
-                publish(&log);
-            }
+        Ok(LoggerProcess {
+            frames,
+            actions,
+            snapshots,
+            events_in,
+            changes_in,
+            stats,
+            events,
+            log,
+            record,
+            base: args.record.clone(),
+            gap_reported: continued.is_none(),
+            continued,
+            last_stats: Instant::now(),
+        })
+    }
+
+    fn look(&mut self, now: Instant) -> Result<Look, ProcessError> {
+        self.drain()?;
+        if let Some(path) = &self.record {
+            keep_room(&mut self.log, path, &self.events).map_err(runtime)?;
         }
-        drain(&mut log)?;
-        let st = log.stats();
+        if now.duration_since(self.last_stats) >= Duration::from_millis(250) {
+            self.last_stats = now;
+            self.log.flush_soon();
+            self.publish();
+        }
+        Ok(Look::On)
+    }
+
+    fn finish(mut self) -> Result<(), ProcessError> {
+        self.drain()?;
+        let st = self.log.stats();
         // A restart no frame followed: its steps are marked missing all the same.
-        if let (false, Some((seg, prev, from))) = (gap_reported.get(), &continued) {
+        if let (false, Some((seg, prev, from))) = (self.gap_reported, &self.continued) {
             let text = segment::restart_note(seg, prev, *from, None);
             eprintln!("somnav-logger: {text}");
-            log.note(st.last_step, &text).map_err(runtime)?;
+            self.log.note(st.last_step, &text).map_err(runtime)?;
         }
         // What never came is marked where it would be, in the recording itself.
-        let (missing, copies) = log.events_missing();
+        let (missing, copies) = self.log.events_missing();
         for m in &missing {
-            log.note(st.last_step, &m.text()).map_err(runtime)?;
+            self.log.note(st.last_step, &m.text()).map_err(runtime)?;
         }
         let lost: u32 = missing
             .iter()
             .map(|m| m.numbers.end() - m.numbers.start() + 1)
             .sum();
-        events.info(
+        self.events.info(
             st.last_step,
             &format!(
                 "logger stopped at step {}: frames of {} steps recorded, {} missed; {} decisions \
@@ -283,12 +331,13 @@ pub fn main() -> ExitCode {
                 st.last_step, st.steps, st.gaps, st.decisions_missed
             ),
         );
-        drain(&mut log)?;
-        let flushed = log.flush().map_err(runtime)?;
-        publish(&log);
+        self.drain()?;
+        let flushed = self.log.flush().map_err(runtime)?;
+        self.publish();
+        let (record, base) = (self.record.take(), self.base.take());
         if let (Some(e), Some(path)) = (flushed, &record) {
             // Its writer is gone: dropping the stream could wait on it.
-            std::mem::forget(log);
+            std::mem::forget(self.log);
             return Err(ProcessError::Runtime(format!(
                 "the recording {} could not be written whole ({e}): it holds what reached the \
                  file before; `rerun rrd verify` says where it ends",
@@ -297,14 +346,14 @@ pub fn main() -> ExitCode {
         }
         // Close the stream (the file sink writes the end of the stream and its thread ends),
         // then give the file its footer.
-        drop(log);
+        drop(self);
         if let Some(path) = &record {
             let c = footer::add_footer(path, false).map_err(ProcessError::Runtime)?;
             footer::remember(path, &c);
         }
         // A recording in segments (the logger restarted) is also written as one file: the
         // stock viewer opens that with the run's layout, the segments together without it.
-        if let Some(base) = args.record.as_deref()
+        if let Some(base) = base.as_deref()
             && let parts = segment::all(base)
             && parts.len() > 1
         {
@@ -319,5 +368,5 @@ pub fn main() -> ExitCode {
             );
         }
         Ok(())
-    })
+    }
 }

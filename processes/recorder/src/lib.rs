@@ -14,15 +14,16 @@ use iceoryx2::service::header::publish_subscribe::Header;
 use iceoryx2::service::static_config::message_type_details::{TypeDetail, TypeVariant};
 use iceoryx2_userland_record_and_replay::prelude::ServiceTypes;
 use somnav_node::Role;
-use somnav_node::args::{self, ProcessArgs, ProcessError};
+use somnav_node::args::{ProcessArgs, ProcessError};
+use somnav_node::observe::{Look, Observer};
 use somnav_node::payload::{Event, Payload, stamp_now};
 use somnav_node::port::service_name;
 use somnav_node::raw::{self, ForTopic, Meta, RawWriter, for_topic};
+use somnav_node::task::Context;
 use somnav_node::topology::{Link, Pattern, TOPOLOGY};
 use somnav_node::{Events, Inbox, Node, disk};
-use std::path::Path;
-use std::process::ExitCode;
-use std::time::Duration;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
 
 /// How often the recorder drains every topic: at a lockstep graph's ~7 000 steps/s a few
 /// per-step messages of each topic wait, far fewer than any buffer holds.
@@ -206,16 +207,6 @@ fn describe(args: &ProcessArgs, dir: &Path, seed: u64) -> Result<Meta, ProcessEr
     Ok(meta)
 }
 
-/// The seed the plan's parameters name (the run's unless `--seed` says otherwise).
-fn config_seed(args: &ProcessArgs) -> Result<u64, ProcessError> {
-    #[derive(serde::Deserialize)]
-    struct Seed {
-        #[serde(default = "somnav_interfaces::config::default_seed")]
-        seed: u64,
-    }
-    Ok(args.params::<Seed>()?.seed)
-}
-
 /// Copies the checkpoints (`*.json`) of the state folder `state` into `to`.
 fn keep_final(state: &Path, to: &Path) -> Result<(), ProcessError> {
     let Ok(rd) = std::fs::read_dir(state) else {
@@ -272,9 +263,60 @@ fn no_room(dir: &Path, taps: &[Box<dyn Drain>]) -> Option<(u64, String)> {
     Some((step, text))
 }
 
-/// The whole recorder process: command line, readers, files, the polling loop, a last drain.
-pub fn main() -> ExitCode {
-    args::run("recorder", Role::Recorder, |args, node| {
+/// The seed the plan's parameters name (the run's unless `--seed` says otherwise): the one
+/// key of the graph config the recorder reads.
+#[derive(serde::Deserialize)]
+pub struct Keys {
+    #[serde(default = "somnav_interfaces::config::default_seed")]
+    seed: u64,
+}
+
+/// The recorder process: every topic's tap, and where their files are.
+pub struct Recorder {
+    taps: Vec<Box<dyn Drain>>,
+    dir: PathBuf,
+    events: Events,
+    /// When the recording started (the files' timestamps count from it).
+    started_ns: u64,
+    /// The run's state folder: its checkpoints are kept with the recording at the stop.
+    state_dir: Option<PathBuf>,
+    /// Stopped for want of room: the files end where they are.
+    full: bool,
+}
+
+impl Recorder {
+    /// Time since the recording started, for a record's timestamp.
+    fn since_start(started_ns: u64) -> impl Fn() -> Duration {
+        move || Duration::from_nanos(stamp_now().saturating_sub(started_ns))
+    }
+
+    /// Rounds the topics until every one is empty, then writes the files' buffers out.
+    fn drain_all(&mut self) -> Result<(), ProcessError> {
+        let since_start = Self::since_start(self.started_ns);
+        loop {
+            let mut taken = 0;
+            for t in self.taps.iter_mut() {
+                taken += t.drain(&since_start)?;
+            }
+            if taken == 0 {
+                break;
+            }
+        }
+        for t in self.taps.iter_mut() {
+            t.flush()?;
+        }
+        Ok(())
+    }
+}
+
+impl Observer for Recorder {
+    type Keys = Keys;
+    const ROLE: Role = Role::Recorder;
+    const NAME: &'static str = "recorder";
+    const EVERY: Duration = POLL;
+
+    fn new(keys: Keys, ctx: &Context) -> Result<Self, ProcessError> {
+        let args = ctx.args;
         let dir = args.record.clone().ok_or_else(|| {
             ProcessError::invalid(
                 &args.config,
@@ -283,12 +325,10 @@ pub fn main() -> ExitCode {
                     .into(),
             )
         })?;
-        let seed = args.seed.map_or_else(|| config_seed(args), Ok)?;
+        let seed = args.seed.unwrap_or(keys.seed);
         let meta = describe(args, &dir, seed)?;
-        let mut taps = taps(node, &dir, args.resume)?;
-        let events: Events = node.events()?;
-        let started = meta.started_ns;
-        let since_start = move || Duration::from_nanos(stamp_now().saturating_sub(started));
+        let taps = taps(ctx.node, &dir, args.resume)?;
+        let events: Events = ctx.node.events()?;
         events.info(
             0,
             &format!(
@@ -297,54 +337,55 @@ pub fn main() -> ExitCode {
                 dir.display()
             ),
         );
-        let drain_all = |taps: &mut Vec<Box<dyn Drain>>| -> Result<(), ProcessError> {
-            // Round the topics until every one is empty.
-            loop {
-                let mut taken = 0;
-                for t in taps.iter_mut() {
-                    taken += t.drain(&since_start)?;
-                }
-                if taken == 0 {
-                    break;
-                }
-            }
-            for t in taps.iter_mut() {
-                t.flush()?;
-            }
-            Ok(())
+        Ok(Recorder {
+            taps,
+            dir,
+            events,
+            started_ns: meta.started_ns,
+            state_dir: args.state_dir.clone(),
+            full: false,
+        })
+    }
+
+    fn look(&mut self, _now: Instant) -> Result<Look, ProcessError> {
+        self.drain_all()?;
+        let Some((step, text)) = no_room(&self.dir, &self.taps) else {
+            return Ok(Look::On);
         };
-        while !node.stopping() {
-            std::thread::sleep(POLL);
-            drain_all(&mut taps)?;
-            node.report();
-            if let Some((step, text)) = no_room(&dir, &taps) {
-                events.warn(step, &text);
-                // Its own last event too, and nothing else: the files end at `step`.
-                std::thread::sleep(POLL);
-                for t in taps.iter_mut().filter(|t| t.counts().0 == Event::TOPIC) {
-                    while t.drain(&since_start)? > 0 {}
-                    t.flush()?;
-                }
-                while !node.stopping() {
-                    std::thread::sleep(POLL);
-                }
-                return Ok(());
-            }
+        self.events.warn(step, &text);
+        // Its own last event too, and nothing else: the files end at `step`.
+        std::thread::sleep(POLL);
+        let since_start = Self::since_start(self.started_ns);
+        for t in self
+            .taps
+            .iter_mut()
+            .filter(|t| t.counts().0 == Event::TOPIC)
+        {
+            while t.drain(&since_start)? > 0 {}
+            t.flush()?;
         }
-        drain_all(&mut taps)?;
-        let text = format!("recorder stopped: {}", summary(&taps));
+        self.full = true;
+        Ok(Look::Hold)
+    }
+
+    fn finish(mut self) -> Result<(), ProcessError> {
+        if self.full {
+            return Ok(());
+        }
+        self.drain_all()?;
+        let text = format!("recorder stopped: {}", summary(&self.taps));
         eprintln!("somnav-recorder: {text}");
-        events.info(0, &text);
+        self.events.info(0, &text);
         // Its own last event too.
         std::thread::sleep(POLL);
-        drain_all(&mut taps)?;
+        self.drain_all()?;
         // Stopped after the learners: their checkpoints are the state the run ended with,
         // which a replay of this recording must end with too.
-        if let Some(state) = &args.state_dir {
-            keep_final(state, &dir.join(raw::FINAL))?;
+        if let Some(state) = &self.state_dir {
+            keep_final(state, &self.dir.join(raw::FINAL))?;
         }
         Ok(())
-    })
+    }
 }
 
 #[cfg(test)]
