@@ -19,18 +19,23 @@ mod discovery;
 mod event_log;
 mod probe;
 
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::*;
 use iceoryx2_integrations_zenoh_link_carrier::ZenohCarrier;
 use iceoryx2_link::Link;
 use iceoryx2_link_backend::AllowList;
 use iceoryx2_link_tunnel::Tunnel;
 use serde::Deserialize;
-use somnav_node::args::{self, ProcessArgs, ProcessError};
+use somnav_node::args::{ProcessArgs, ProcessError};
 use somnav_node::config::ZenohSpec;
-use somnav_node::payload::{LinkStatus, MAX_NODES, MAX_SUBSCRIBERS};
+use somnav_node::observe::{self, Look, Observer, Wake};
+use somnav_node::payload::{Flag, LinkStatus, MAX_NODES, MAX_SUBSCRIBERS};
 use somnav_node::port::service_name;
+use somnav_node::port::{Held, Outbox};
+use somnav_node::task::Context;
 use somnav_node::{Node, Role};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
@@ -39,7 +44,7 @@ type ZenohLink = Link<ipc::Service, Tunnel<ZenohCarrier>>;
 
 /// The parameters of the bridge's node of the plan.
 #[derive(Deserialize)]
-struct Keys {
+pub struct Keys {
     /// How often it discovers and probes (the config's `[zenoh]` table).
     #[serde(default)]
     zenoh: ZenohSpec,
@@ -79,28 +84,25 @@ struct Args {
     probe_ms: u64,
 }
 
-/// The whole bridge process: its node of the plan, the link, the loop until a stop.
+/// The whole bridge process: `--check-config FILE` (the launcher's check of a Zenoh config
+/// before anything starts), else the [`Bridge`] on the observers' loop.
 pub fn main() -> ExitCode {
     let argv: Vec<std::ffi::OsString> = std::env::args_os().collect();
     if argv.len() == 3 && argv[1] == "--check-config" {
         return config_check::run(Path::new(&argv[2]));
     }
-    args::run("bridge", Role::Bridge, |plan, node| {
-        let args = bridge_args(plan, node)?;
-        run(&args, node).map_err(|e| ProcessError::Runtime(format!("({}) {e}", args.host)))
-    })
+    observe::main::<Bridge>()
 }
 
 /// The loop's arguments from the node of the plan (`node`: the host it runs on).
-fn bridge_args(plan: &ProcessArgs, node: &Node) -> Result<Args, ProcessError> {
-    let keys: Keys = plan.params()?;
+fn bridge_args(keys: Keys, plan: &ProcessArgs, node: &Node) -> Args {
     let wake = |topics: &[String]| {
         topics
             .iter()
             .map(|t| service_name(&plan.graph, &format!("{t}/wake")))
             .collect()
     };
-    Ok(Args {
+    Args {
         graph: plan.graph.clone(),
         host: node.host().to_string(),
         zenoh_config: keys.zenoh_config,
@@ -108,144 +110,259 @@ fn bridge_args(plan: &ProcessArgs, node: &Node) -> Result<Args, ProcessError> {
         arrival: wake(&plan.outputs),
         discover_ms: keys.zenoh.discover_ms,
         probe_ms: keys.zenoh.probe_ms,
-    })
+    }
 }
 
-fn run(args: &Args, status_node: &Node) -> Result<(), String> {
-    // The host's iceoryx2 domain (its node's), our own signal handling.
-    let status = status_node
-        .publisher::<LinkStatus>()
-        .map_err(|e| e.to_string())?;
-    let _held = hold_topics(status_node)?;
-    let event_reader = event_log::EventLog::reader(status_node)?;
-    let zenoh_config = zenoh::Config::from_json5(&args.zenoh_config.json5).map_err(|e| {
-        format!(
-            "the Zenoh config of {} cannot be used: {e}; fix it, or leave [hosts.*] \
-             zenoh_config out to have one made from listen / connect",
-            args.zenoh_config.from
-        )
-    })?;
-    let session = zenoh::Wait::wait(zenoh::open(zenoh_config))
-        .map_err(|e| format!("cannot open the Zenoh session: {e}"))?;
-    let probe_every = Duration::from_millis(args.probe_ms.max(10));
-    let probe = probe::Probe::start(&session, &args.graph, &args.host, probe_every)?;
-    let mut events =
-        event_log::EventLog::start(status_node, event_reader, &session, &args.host, probe_every)?;
-    let mut link = open_link(args, session)?;
+/// The bridge: the link and its timers, the probe of the peers, the event log it carries.
+pub struct Bridge {
+    args: Args,
+    status: Outbox<LinkStatus>,
+    /// Every topic of the graph held open here ([`hold_topics`]).
+    _held: Vec<Held>,
+    probe: probe::Probe,
+    events: event_log::EventLog,
+    link: ZenohLink,
+    /// The wake-ups of the topics that arrive here, notified after each arrival.
+    readers: Vec<Notifier<ipc::Service>>,
+    schedule: discovery::Schedule,
+    domain_dirs: [PathBuf; 2],
+    next_discovery: Instant,
+    next_probe: Instant,
+    probe_every: Duration,
+    last_up: Flag,
+    discovering: complaint::Complaint,
+    propagating: complaint::Complaint,
+    logging: complaint::Complaint,
+}
 
-    let waitset = WaitSetBuilder::new()
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<ipc::Service>()
-        .map_err(|e| format!("cannot create the wait set: {e:?}"))?;
-    // Samples arriving from the peers wake the link; so do the step topics leaving this host.
-    let arrivals = link
-        .listener()
-        .map_err(|e| format!("cannot create the link's wake-up: {e:?}"))?;
-    let wakes = args
-        .wake
-        .iter()
-        .map(|name| {
-            event_service(link.node(), name)?
-                .listener_builder()
-                .create()
-                .map_err(|e| format!("cannot listen to {name}: {e:?}"))
-        })
-        .collect::<Result<Vec<_>, _>>()?;
-    let readers = args
-        .arrival
-        .iter()
-        .map(|name| {
-            event_service(link.node(), name)?
-                .notifier_builder()
-                .create()
-                .map_err(|e| format!("cannot notify {name}: {e:?}"))
-        })
-        .collect::<Result<Vec<_>, _>>()?;
-    let _guards = std::iter::once(waitset.attach_notification(&arrivals))
-        .chain(wakes.iter().map(|l| waitset.attach_notification(l)))
-        .collect::<Result<Vec<_>, _>>()
-        .map_err(|e| format!("cannot attach a wake-up: {e:?}"))?;
+/// What wakes the bridge: a sample from the peers (the link's listener), or one of the step
+/// topics leaving this host.
+pub struct BridgeWake {
+    waitset: WaitSet<ipc::Service>,
+    arrivals: Listener<iceoryx2::service::local_threadsafe::Service>,
+    wakes: Vec<Listener<ipc::Service>>,
+}
 
-    let fast = Duration::from_millis(args.discover_ms.max(1));
-    let mut schedule = discovery::Schedule::new(fast, fast * 10, fast * 5, Instant::now());
-    let global = &iceoryx2::config::Config::global_config().global;
-    let domain_dirs =
-        [global.node_dir(), global.service_dir()].map(|p| std::path::PathBuf::from(p.to_string()));
-    let mut next_discovery = Instant::now();
-    let quiet = Duration::from_secs(10);
-    let [mut discovering, mut propagating, mut logging] =
-        [(); 3].map(|_| complaint::Complaint::new(quiet));
-    let mut next_probe = Instant::now();
-    let mut last_up = probe.status().up;
-    let mut arrived = false;
-    while !status_node.stopping() {
-        status_node.report();
-        let now = Instant::now();
-        if now >= next_discovery {
-            if schedule.due(discovery::Listing::read(&domain_dirs), now)
-                && let Err(e) = link.discover()
-                && let Some(line) = discovering.line(&format!("discovery failed: {e:?}"), now)
+impl Wake for BridgeWake {
+    type Attached<'a> = Vec<WaitSetGuard<'a, 'a, ipc::Service>>;
+
+    fn attach(&self) -> Result<Self::Attached<'_>, ProcessError> {
+        std::iter::once(self.waitset.attach_notification(&self.arrivals))
+            .chain(
+                self.wakes
+                    .iter()
+                    .map(|l| self.waitset.attach_notification(l)),
+            )
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(|e| ProcessError::Runtime(format!("cannot attach a wake-up: {e:?}")))
+    }
+
+    /// Whether samples arrived from the peers (their readers here are then woken).
+    fn wait(&self, _: &Self::Attached<'_>, timeout: Duration) -> bool {
+        // A signal interrupts the wait: the loop looks at the stop flag.
+        let _ = self
+            .waitset
+            .wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, timeout);
+        let arrived = drain(&self.arrivals);
+        for l in &self.wakes {
+            drain(l);
+        }
+        arrived
+    }
+}
+
+impl Bridge {
+    /// Says a complaint of the link's, at most once per quiet period of its kind.
+    fn complain(host: &str, c: &mut complaint::Complaint, what: String, now: Instant) {
+        if let Some(line) = c.line(&what, now) {
+            eprintln!("somnav-bridge ({host}): {line}");
+        }
+    }
+}
+
+impl Observer for Bridge {
+    type Keys = Keys;
+    type Wake = BridgeWake;
+    const ROLE: Role = Role::Bridge;
+    const NAME: &'static str = "bridge";
+    /// Woken by every sample that crosses; the timers of discovery and probing bound it.
+    const EVERY: Duration = Duration::from_secs(1);
+
+    fn new(keys: Keys, ctx: &Context) -> Result<(Self, BridgeWake), ProcessError> {
+        let args = bridge_args(keys, ctx.args, ctx.node);
+        let host = args.host.clone();
+        Bridge::open(args, ctx.node).map_err(|e| ProcessError::Runtime(format!("({host}) {e}")))
+    }
+
+    fn wait_for(&self, now: Instant) -> Duration {
+        self.next_discovery
+            .min(self.next_probe)
+            .saturating_duration_since(now)
+            .min(Self::EVERY)
+    }
+
+    fn look(&mut self, now: Instant, arrived: bool) -> Result<Look, ProcessError> {
+        let host = self.args.host.as_str();
+        if now >= self.next_discovery {
+            if self
+                .schedule
+                .due(discovery::Listing::read(&self.domain_dirs), now)
+                && let Err(e) = self.link.discover()
             {
-                eprintln!("somnav-bridge ({}): {line}", args.host);
+                Self::complain(
+                    host,
+                    &mut self.discovering,
+                    format!("discovery failed: {e:?}"),
+                    now,
+                );
             }
-            next_discovery = now + schedule.period();
+            self.next_discovery = now + self.schedule.period();
         }
         // Once a period for status, and each change at once. The first report follows the
         // first discovery above (a new schedule's first look discovers): the launcher starts
         // this host's processes on it, each topic leaving the host exported by then.
-        let st = probe.status();
-        if now >= next_probe || st.up != last_up {
-            if st.up != last_up {
-                schedule.stir(now);
+        let st = self.probe.status();
+        if now >= self.next_probe || st.up != self.last_up {
+            if st.up != self.last_up {
+                self.schedule.stir(now);
             }
-            let _ = status.send(st);
-            last_up = st.up;
-            next_probe = now + probe_every;
+            let _ = self.status.send(st);
+            self.last_up = st.up;
+            self.next_probe = now + self.probe_every;
         }
-        if let Err(e) = link.propagate()
-            && let Some(line) = propagating.line(&format!("propagation failed: {e:?}"), now)
-        {
-            eprintln!("somnav-bridge ({}): {line}", args.host);
+        if let Err(e) = self.link.propagate() {
+            Self::complain(
+                host,
+                &mut self.propagating,
+                format!("propagation failed: {e:?}"),
+                now,
+            );
         }
-        if let Err(e) = events.pump()
-            && let Some(line) = logging.line(&format!("the event log: {e}"), now)
-        {
-            eprintln!("somnav-bridge ({}): {line}", args.host);
+        if let Err(e) = self.events.pump() {
+            Self::complain(host, &mut self.logging, format!("the event log: {e}"), now);
         }
         if arrived {
-            for r in &readers {
+            for r in &self.readers {
                 // Not to the link's own listener (the same node): the wake-up stays on this
                 // host, as iceoryx2-link's own relays do it.
                 let _ = r.__internal_notify(EventId::new(0), true);
             }
         }
-        let due = next_discovery.min(next_probe);
-        let timeout = due.saturating_duration_since(Instant::now());
-        // A signal interrupts the wait: the loop looks at the stop flag.
-        let _ =
-            waitset.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, timeout);
-        arrived = drain(&arrivals);
-        for l in &wakes {
-            drain(l);
+        Ok(Look::On)
+    }
+
+    /// What this host wrote last (the run's last decision, its last events) goes out before
+    /// the link closes, even if the stop came before its wake-up was served.
+    fn finish(mut self) -> Result<(), ProcessError> {
+        if let Err(e) = self.link.propagate() {
+            eprintln!(
+                "somnav-bridge ({}): the last propagation failed: {e:?}",
+                self.args.host
+            );
         }
+        let _ = self.events.pump();
+        Ok(())
     }
-    // Stopped: what this host wrote last (the run's last decision, its last events) goes out
-    // before the link closes, even if the stop came before its wake-up was served.
-    if let Err(e) = link.propagate() {
-        eprintln!(
-            "somnav-bridge ({}): the last propagation failed: {e:?}",
-            args.host
-        );
+}
+
+impl Bridge {
+    /// Opens the link of `args` over Zenoh, with this host's iceoryx2 domain (`status_node`'s)
+    /// and our own signal handling; and what wakes it.
+    fn open(args: Args, status_node: &Node) -> Result<(Bridge, BridgeWake), String> {
+        let status = status_node
+            .publisher::<LinkStatus>()
+            .map_err(|e| e.to_string())?;
+        let held = hold_topics(status_node)?;
+        let event_reader = event_log::EventLog::reader(status_node)?;
+        let zenoh_config = zenoh::Config::from_json5(&args.zenoh_config.json5).map_err(|e| {
+            format!(
+                "the Zenoh config of {} cannot be used: {e}; fix it, or leave [hosts.*] \
+                 zenoh_config out to have one made from listen / connect",
+                args.zenoh_config.from
+            )
+        })?;
+        let session = zenoh::Wait::wait(zenoh::open(zenoh_config))
+            .map_err(|e| format!("cannot open the Zenoh session: {e}"))?;
+        let probe_every = Duration::from_millis(args.probe_ms.max(10));
+        let probe = probe::Probe::start(&session, &args.graph, &args.host, probe_every)?;
+        let events = event_log::EventLog::start(
+            status_node,
+            event_reader,
+            &session,
+            &args.host,
+            probe_every,
+        )?;
+        let mut link = open_link(&args, session)?;
+        let waitset = WaitSetBuilder::new()
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<ipc::Service>()
+            .map_err(|e| format!("cannot create the wait set: {e:?}"))?;
+        // Samples arriving from the peers wake the link; so do the step topics leaving this
+        // host.
+        let arrivals = link
+            .listener()
+            .map_err(|e| format!("cannot create the link's wake-up: {e:?}"))?;
+        let wakes = args
+            .wake
+            .iter()
+            .map(|name| {
+                event_service(link.node(), name)?
+                    .listener_builder()
+                    .create()
+                    .map_err(|e| format!("cannot listen to {name}: {e:?}"))
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        let readers = args
+            .arrival
+            .iter()
+            .map(|name| {
+                event_service(link.node(), name)?
+                    .notifier_builder()
+                    .create()
+                    .map_err(|e| format!("cannot notify {name}: {e:?}"))
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        let fast = Duration::from_millis(args.discover_ms.max(1));
+        let now = Instant::now();
+        let global = &iceoryx2::config::Config::global_config().global;
+        let domain_dirs =
+            [global.node_dir(), global.service_dir()].map(|p| PathBuf::from(p.to_string()));
+        let quiet = Duration::from_secs(10);
+        let last_up = probe.status().up;
+        let bridge = Bridge {
+            args,
+            status,
+            _held: held,
+            probe,
+            events,
+            link,
+            readers,
+            schedule: discovery::Schedule::new(fast, fast * 10, fast * 5, now),
+            domain_dirs,
+            next_discovery: now,
+            next_probe: now,
+            probe_every,
+            last_up,
+            discovering: complaint::Complaint::new(quiet),
+            propagating: complaint::Complaint::new(quiet),
+            logging: complaint::Complaint::new(quiet),
+        };
+        Ok((
+            bridge,
+            BridgeWake {
+                waitset,
+                arrivals,
+                wakes,
+            },
+        ))
     }
-    let _ = events.pump();
-    Ok(())
 }
 
 /// Every publish-subscribe topic of the graph (and its wake-up) held open in this domain for
 /// the bridge's life, with the graph's settings: the link then always finds the service here
 /// and exports it, and never makes one of iceoryx2's defaults that the graph's processes
 /// cannot open (`Node::hold`).
-fn hold_topics(node: &Node) -> Result<Vec<somnav_node::port::Held>, String> {
+fn hold_topics(node: &Node) -> Result<Vec<Held>, String> {
     use somnav_node::raw::{Columns, ForTopic, for_topic};
     use somnav_node::topology::{Pattern, TOPOLOGY};
     /// Holds the service of one topic's payload type.

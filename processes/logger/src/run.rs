@@ -8,7 +8,7 @@ use serde::Deserialize;
 
 use somnav_node::args::{ProcessArgs, ProcessError, Viewer};
 use somnav_node::config::LoggerSpec;
-use somnav_node::observe::{Look, Observer};
+use somnav_node::observe::{Look, Observer, Sleep};
 use somnav_node::payload::{
     ActionMsg, Event, LiveChange, LoggerStats, MapSnapshot, Payload, SensorFrame,
 };
@@ -224,12 +224,13 @@ impl LoggerProcess {
 
 impl Observer for LoggerProcess {
     type Keys = Keys;
+    type Wake = Sleep;
     const ROLE: Role = Role::Logger;
     const NAME: &'static str = "logger";
     /// Every topic is drained each look: at most a few hundred steps wait.
     const EVERY: Duration = POLL;
 
-    fn new(keys: Keys, ctx: &Context) -> Result<Self, ProcessError> {
+    fn new(keys: Keys, ctx: &Context) -> Result<(Self, Sleep), ProcessError> {
         let (args, node) = (ctx.args, ctx.node);
         let world = keys.world.world()?;
         // Subscribe before opening the sinks: the graph waits for this reader. Polling
@@ -275,7 +276,7 @@ impl Observer for LoggerProcess {
                 prev.display()
             );
         }
-        Ok(LoggerProcess {
+        let logger = LoggerProcess {
             frames,
             actions,
             snapshots,
@@ -289,10 +290,11 @@ impl Observer for LoggerProcess {
             gap_reported: continued.is_none(),
             continued,
             last_stats: Instant::now(),
-        })
+        };
+        Ok((logger, Sleep))
     }
 
-    fn look(&mut self, now: Instant) -> Result<Look, ProcessError> {
+    fn look(&mut self, now: Instant, _: bool) -> Result<Look, ProcessError> {
         self.drain()?;
         if let Some(path) = &self.record {
             keep_room(&mut self.log, path, &self.events).map_err(runtime)?;

@@ -15,7 +15,7 @@ use iceoryx2::service::static_config::message_type_details::{TypeDetail, TypeVar
 use iceoryx2_userland_record_and_replay::prelude::ServiceTypes;
 use somnav_node::Role;
 use somnav_node::args::{ProcessArgs, ProcessError};
-use somnav_node::observe::{Look, Observer};
+use somnav_node::observe::{Look, Observer, Sleep};
 use somnav_node::payload::{Event, Payload, stamp_now};
 use somnav_node::port::service_name;
 use somnav_node::raw::{self, ForTopic, Meta, RawWriter, for_topic};
@@ -311,11 +311,12 @@ impl Recorder {
 
 impl Observer for Recorder {
     type Keys = Keys;
+    type Wake = Sleep;
     const ROLE: Role = Role::Recorder;
     const NAME: &'static str = "recorder";
     const EVERY: Duration = POLL;
 
-    fn new(keys: Keys, ctx: &Context) -> Result<Self, ProcessError> {
+    fn new(keys: Keys, ctx: &Context) -> Result<(Self, Sleep), ProcessError> {
         let args = ctx.args;
         let dir = args.record.clone().ok_or_else(|| {
             ProcessError::invalid(
@@ -337,17 +338,20 @@ impl Observer for Recorder {
                 dir.display()
             ),
         );
-        Ok(Recorder {
-            taps,
-            dir,
-            events,
-            started_ns: meta.started_ns,
-            state_dir: args.state_dir.clone(),
-            full: false,
-        })
+        Ok((
+            Recorder {
+                taps,
+                dir,
+                events,
+                started_ns: meta.started_ns,
+                state_dir: args.state_dir.clone(),
+                full: false,
+            },
+            Sleep,
+        ))
     }
 
-    fn look(&mut self, _now: Instant) -> Result<Look, ProcessError> {
+    fn look(&mut self, _now: Instant, _: bool) -> Result<Look, ProcessError> {
         self.drain_all()?;
         let Some((step, text)) = no_room(&self.dir, &self.taps) else {
             return Ok(Look::On);
