@@ -10,6 +10,7 @@
 pub mod args;
 pub mod checkpoint;
 pub mod config;
+pub mod declare;
 pub mod discovery;
 pub mod disk;
 pub mod journal;

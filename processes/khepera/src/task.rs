@@ -37,6 +37,15 @@ impl Default for Range {
     }
 }
 
+/// What the Khepera driver is to the launcher: its role, the config's tables it reads (its [`Keys`]),
+/// the live tables it owns.
+pub const DECLARATION: somnav_node::declare::Declaration = somnav_node::declare::Declaration {
+    role: Role::Body,
+    body: Some(somnav_node::payload::BodyKind::KHEPERA),
+    keys: somnav_node::declare::fields::<Keys>,
+    live: somnav_node::live::BODY_SECTIONS,
+};
+
 /// The keys of the graph config the driver reads.
 #[derive(Deserialize)]
 pub struct Keys {

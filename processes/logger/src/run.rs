@@ -372,3 +372,16 @@ impl Observer for LoggerProcess {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn the_logger_reads_the_keys_its_declaration_names() {
+        // The launcher gives the logger's node what `somnav_node::declare::LOGGER` names.
+        let mut mine = somnav_node::declare::fields::<super::Keys>();
+        let mut declared = (somnav_node::declare::LOGGER.keys)();
+        mine.sort_unstable();
+        declared.sort_unstable();
+        assert_eq!(mine, declared);
+    }
+}

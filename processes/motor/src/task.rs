@@ -8,6 +8,15 @@ use somnav_node::payload::{ActionMsg, Flag, WheelCommand, stamp_now};
 use somnav_node::{Context, Events, ProcessError, Role, Task};
 use std::time::{Duration, Instant};
 
+/// What the motor is to the launcher: its role, the config's tables it reads (its [`Keys`]),
+/// the live tables it owns.
+pub const DECLARATION: somnav_node::declare::Declaration = somnav_node::declare::Declaration {
+    role: Role::Motor,
+    body: None,
+    keys: somnav_node::declare::fields::<Keys>,
+    live: crate::LIVE_SECTIONS,
+};
+
 /// The keys of the graph config the motor reads.
 #[derive(Deserialize)]
 pub struct Keys {

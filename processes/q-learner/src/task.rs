@@ -18,6 +18,15 @@ use somnav_node::raw::{ActionLog, Meta};
 use somnav_node::{Context, Events, Inbox, ProcessError, Role, Task};
 use std::time::{Duration, Instant};
 
+/// What the Q-learner is to the launcher: its role, the config's tables it reads (its [`Keys`]),
+/// the live tables it owns.
+pub const DECLARATION: somnav_node::declare::Declaration = somnav_node::declare::Declaration {
+    role: Role::QLearner,
+    body: None,
+    keys: somnav_node::declare::fields::<Keys>,
+    live: LIVE_SECTIONS,
+};
+
 /// The keys of the graph config the q-learner reads.
 #[derive(Deserialize)]
 pub struct Keys {

@@ -263,6 +263,15 @@ fn no_room(dir: &Path, taps: &[Box<dyn Drain>]) -> Option<(u64, String)> {
     Some((step, text))
 }
 
+/// What the recorder is to the launcher: its role, the config's tables it reads (its [`Keys`]),
+/// the live tables it owns.
+pub const DECLARATION: somnav_node::declare::Declaration = somnav_node::declare::Declaration {
+    role: Role::Recorder,
+    body: None,
+    keys: somnav_node::declare::fields::<Keys>,
+    live: &[],
+};
+
 /// The seed the plan's parameters name (the run's unless `--seed` says otherwise): the one
 /// key of the graph config the recorder reads.
 #[derive(serde::Deserialize)]

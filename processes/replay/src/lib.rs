@@ -19,6 +19,15 @@ use somnav_node::{Context, Events, ProcessError, Role, Task};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
+/// What the replay body (it keeps the recorded pace: no live key) is to the launcher: its role, the config's tables it reads (its [`Keys`]),
+/// the live tables it owns.
+pub const DECLARATION: somnav_node::declare::Declaration = somnav_node::declare::Declaration {
+    role: Role::Body,
+    body: Some(somnav_node::payload::BodyKind::REPLAY),
+    keys: somnav_node::declare::fields::<Keys>,
+    live: &[],
+};
+
 /// The keys of the graph config the replay reads.
 #[derive(Deserialize)]
 pub struct Keys {

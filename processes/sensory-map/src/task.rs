@@ -16,6 +16,15 @@ use somnav_node::{Context, Outbox, ProcessError, Role, Task};
 use std::collections::VecDeque;
 use std::time::Instant;
 
+/// What the sensory map is to the launcher: its role, the config's tables it reads (its [`Keys`]),
+/// the live tables it owns.
+pub const DECLARATION: somnav_node::declare::Declaration = somnav_node::declare::Declaration {
+    role: Role::SensoryMap,
+    body: None,
+    keys: somnav_node::declare::fields::<Keys>,
+    live: LIVE_SECTIONS,
+};
+
 /// The keys of the graph config the sensory map reads.
 #[derive(Deserialize)]
 pub struct Keys {

@@ -15,6 +15,15 @@ use somnav_node::{Context, Events, ProcessError, Role, Task};
 use somnav_world::WorldText;
 use std::time::Instant;
 
+/// What the simulator is to the launcher: its role, the config's tables it reads (its [`Keys`]),
+/// the live tables it owns.
+pub const DECLARATION: somnav_node::declare::Declaration = somnav_node::declare::Declaration {
+    role: Role::Body,
+    body: Some(somnav_node::payload::BodyKind::SIM),
+    keys: somnav_node::declare::fields::<Keys>,
+    live: somnav_node::live::BODY_SECTIONS,
+};
+
 /// The keys of the graph config the simulator reads.
 #[derive(Deserialize)]
 pub struct Keys {

@@ -15,6 +15,7 @@ pub mod claim;
 pub mod cli;
 pub mod client;
 pub mod commands;
+pub mod declared;
 pub mod graph_config;
 pub mod graph_view;
 pub mod hosts;

@@ -30,32 +30,6 @@ const EVERY_TASK: &[&str] = &["mode", "ipc", "checkpoint", "seed"];
 /// recording a replay reads (`raw.toml`, [`somnav_node::raw::Meta`]), read once by the plan.
 pub const RAW_INDEX: &str = "raw_index";
 
-/// The config's top-level keys the process playing `role` reads (the body: of kind `body`),
-/// beside [`EVERY_TASK`]. Each process's `Keys` type names the same: a key left out here is
-/// a key its process never sees (the byte-for-byte tests against the in-process runner
-/// catch one that matters).
-pub fn keys(role: Role, body: BodyKind) -> &'static [&'static str] {
-    match (role, body) {
-        (Role::Body, BodyKind::SIM) => &["world", "robot", "rate_hz", "change"],
-        (Role::Body, BodyKind::KHEPERA) => {
-            &["khepera", "robot", "motor", "world", "rate_hz", "change"]
-        }
-        (Role::Body, BodyKind::REPLAY) => &["replay", RAW_INDEX],
-        (Role::SensoryMap, _) => &["sensory_map", "learning", "snapshots", "change"],
-        (Role::QLearner, _) => &[
-            "q_learner",
-            "learning",
-            "replay",
-            RAW_INDEX,
-            "teleop",
-            "change",
-        ],
-        (Role::Motor, _) => &["motor", "change"],
-        (Role::Logger, _) => &["world", "logger", "learning", "motor"],
-        _ => &[],
-    }
-}
-
 /// The config text `src` of `config` as JSON tables, with every path in it resolved as the
 /// processes would have resolved it from the file's place (a replay's folder), and the
 /// world file's text in place of its name ([`somnav_world::WorldText`]), so the plan means
@@ -212,10 +186,13 @@ impl LaunchArgs {
     /// table, its parameters the config keys it reads.
     pub fn node(&self, role: Role, body: BodyKind, resume: bool, first_step: u64) -> NodePlan {
         let name = role.process_name(body);
+        // The keys its crate declares it reads ([`crate::declared`]), and how every task
+        // waits and checkpoints.
         let params = EVERY_TASK
             .iter()
-            .chain(keys(role, body))
-            .filter_map(|k| Some((k.to_string(), self.tables.get(*k)?.clone())))
+            .copied()
+            .chain(crate::declared::keys(role, body))
+            .filter_map(|k| Some((k.to_string(), self.tables.get(k)?.clone())))
             .collect();
         let body = role == Role::Body;
         let input = topology::TOPOLOGY
@@ -451,25 +428,15 @@ impl LaunchArgs {
     }
 }
 
-/// The processes that own live keys, and the config tables (or keys) each owns.
-pub const LIVE_OWNERS: [(Role, &[&str]); 4] = [
-    (Role::Body, somnav_node::live::BODY_SECTIONS),
-    (Role::SensoryMap, somnav_sensory_map::LIVE_SECTIONS),
-    (Role::QLearner, somnav_q_learner::LIVE_SECTIONS),
-    (Role::Motor, somnav_motor::LIVE_SECTIONS),
-];
-
-/// Each live table (or key) and the processes that own it: [`LIVE_OWNERS`] by role, and
-/// each `[[node]]` its own table of `keys`.
+/// Each live table (or key) and the processes that own it: by role as their crates declare
+/// it ([`crate::declared::live_owners`]), and each `[[node]]` its own table of `keys`.
 fn live_owners(externals: &BTreeMap<String, External>) -> BTreeMap<String, Vec<String>> {
     let mut owners: BTreeMap<String, Vec<String>> = BTreeMap::new();
-    for (role, sections) in LIVE_OWNERS {
-        for s in sections {
-            owners
-                .entry(s.to_string())
-                .or_default()
-                .push(role.name().to_string());
-        }
+    for (table, roles) in crate::declared::live_owners() {
+        owners
+            .entry(table.to_string())
+            .or_default()
+            .extend(roles.iter().map(|r| r.name().to_string()));
     }
     for (name, _) in externals
         .iter()

@@ -1,0 +1,112 @@
+//! What a process crate says of itself, once: its role, the config's tables its process reads
+//! and the live tables it owns. The launcher registers each crate's [`Declaration`] in one
+//! list and builds from it what each node of the plan gets and which process a live change is
+//! ordered to, so neither is a list written again beside the process.
+
+use crate::payload::BodyKind;
+use crate::topology::Role;
+use serde::Deserializer;
+use serde::de::{self, DeserializeOwned, Visitor};
+
+/// One process of the graph, as its crate declares it.
+#[derive(Debug, Clone, Copy)]
+pub struct Declaration {
+    /// The role it plays.
+    pub role: Role,
+    /// Which body it is, for a body (`None` for the other roles).
+    pub body: Option<BodyKind>,
+    /// The config's top-level keys its process reads: its `Keys` type's fields ([`fields`]).
+    pub keys: fn() -> Vec<&'static str>,
+    /// The live tables (or top-level keys) it owns: a change of a key under one of them is
+    /// checked by its rules and ordered to it.
+    pub live: &'static [&'static str],
+}
+
+impl Declaration {
+    /// Whether it is the process that plays `role` (a body: of kind `body`).
+    pub fn plays(&self, role: Role, body: BodyKind) -> bool {
+        self.role == role && self.body.is_none_or(|b| b == body)
+    }
+}
+
+/// The field names of the struct `T` deserializes from, in its declaration's order: serde
+/// hands a struct's deserializer the names it knows, and this one keeps them and reads
+/// nothing. A type that is no struct (or takes its fields flattened) lists none.
+pub fn fields<T: DeserializeOwned>() -> Vec<&'static str> {
+    let mut lister = Lister(None);
+    let _ = T::deserialize(&mut lister);
+    lister.0.unwrap_or_default().to_vec()
+}
+
+/// A deserializer that only notes the field names a struct asks it for.
+struct Lister(Option<&'static [&'static str]>);
+
+impl<'de> Deserializer<'de> for &mut Lister {
+    type Error = de::value::Error;
+
+    fn deserialize_struct<V: Visitor<'de>>(
+        self,
+        _name: &'static str,
+        fields: &'static [&'static str],
+        _visitor: V,
+    ) -> Result<V::Value, Self::Error> {
+        self.0 = Some(fields);
+        Err(de::Error::custom("fields listed"))
+    }
+
+    fn deserialize_any<V: Visitor<'de>>(self, _visitor: V) -> Result<V::Value, Self::Error> {
+        Err(de::Error::custom("no struct"))
+    }
+
+    serde::forward_to_deserialize_any! {
+        bool i8 i16 i32 i64 i128 u8 u16 u32 u64 u128 f32 f64 char str string bytes byte_buf
+        option unit unit_struct newtype_struct seq tuple tuple_struct map enum identifier
+        ignored_any
+    }
+}
+
+/// The logger's declaration, kept here because the launcher does not link the logger (only
+/// the logger compiles the Rerun SDK); the logger's own test holds it to its `Keys` type.
+pub const LOGGER: Declaration = Declaration {
+    role: Role::Logger,
+    body: None,
+    keys: || vec!["world", "logger", "learning", "motor"],
+    live: &[],
+};
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[derive(serde::Deserialize)]
+    #[allow(dead_code)]
+    struct Keys {
+        world: String,
+        #[serde(default)]
+        rate_hz: f64,
+        #[serde(rename = "raw_index")]
+        index: Option<u32>,
+    }
+
+    #[test]
+    fn a_keys_type_lists_its_fields_by_their_config_names_in_order() {
+        assert_eq!(fields::<Keys>(), ["world", "rate_hz", "raw_index"]);
+        // No struct: nothing to list.
+        assert!(fields::<u32>().is_empty());
+        assert!(fields::<std::collections::BTreeMap<String, u32>>().is_empty());
+    }
+
+    #[test]
+    fn a_body_declaration_plays_its_body_only_and_the_others_play_any() {
+        let sim = Declaration {
+            role: Role::Body,
+            body: Some(BodyKind::SIM),
+            keys: Vec::new,
+            live: &[],
+        };
+        assert!(sim.plays(Role::Body, BodyKind::SIM));
+        assert!(!sim.plays(Role::Body, BodyKind::KHEPERA));
+        assert!(LOGGER.plays(Role::Logger, BodyKind::KHEPERA));
+        assert!(!LOGGER.plays(Role::Motor, BodyKind::SIM));
+    }
+}

@@ -1,0 +1,89 @@
+//! Every process the launcher starts, as its crate declares it ([`Declaration`]): one line
+//! each. What each node of the plan is given and which process a live change goes to are
+//! built from these, not from lists written again here.
+
+use somnav_node::declare::{self, Declaration};
+use somnav_node::payload::BodyKind;
+use somnav_node::topology::Role;
+use std::collections::BTreeMap;
+
+/// The processes, each declared in its own crate (the logger's in `somnav_node::declare`:
+/// the launcher does not link the Rerun SDK).
+pub const PROCESSES: [&Declaration; 8] = [
+    &somnav_sim::task::DECLARATION,
+    &somnav_khepera::task::DECLARATION,
+    &somnav_replay::DECLARATION,
+    &somnav_sensory_map::task::DECLARATION,
+    &somnav_q_learner::task::DECLARATION,
+    &somnav_motor::task::DECLARATION,
+    &declare::LOGGER,
+    &somnav_recorder::DECLARATION,
+];
+
+/// The declaration of the process that plays `role` (a body: of kind `body`), if one of
+/// ours does.
+pub fn of(role: Role, body: BodyKind) -> Option<&'static Declaration> {
+    PROCESSES.into_iter().find(|d| d.plays(role, body))
+}
+
+/// The config's top-level keys the process of `role` reads (none for a role no process of
+/// ours plays).
+pub fn keys(role: Role, body: BodyKind) -> Vec<&'static str> {
+    of(role, body).map(|d| (d.keys)()).unwrap_or_default()
+}
+
+/// Each live table (or top-level key) and the roles that own it, in the order of
+/// [`PROCESSES`] (the bodies are one role: whichever runs owns the body's keys).
+pub fn live_owners() -> BTreeMap<&'static str, Vec<Role>> {
+    let mut owners: BTreeMap<&'static str, Vec<Role>> = BTreeMap::new();
+    for d in PROCESSES {
+        for table in d.live {
+            let roles = owners.entry(table).or_default();
+            if !roles.contains(&d.role) {
+                roles.push(d.role);
+            }
+        }
+    }
+    owners
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn each_process_reads_the_tables_its_keys_type_names() {
+        let sorted = |role, body| {
+            let mut k = keys(role, body);
+            k.sort_unstable();
+            k
+        };
+        assert_eq!(
+            sorted(Role::Body, BodyKind::SIM),
+            ["change", "mode", "rate_hz", "robot", "seed", "world"]
+        );
+        assert_eq!(
+            sorted(Role::Body, BodyKind::REPLAY),
+            ["raw_index", "replay", "seed"]
+        );
+        assert_eq!(sorted(Role::Motor, BodyKind::SIM), ["change", "motor"]);
+        assert_eq!(
+            sorted(Role::Logger, BodyKind::KHEPERA),
+            ["learning", "logger", "motor", "world"]
+        );
+        assert_eq!(sorted(Role::Recorder, BodyKind::SIM), ["seed"]);
+        assert!(keys(Role::Node, BodyKind::SIM).is_empty());
+    }
+
+    #[test]
+    fn the_live_tables_go_to_the_processes_that_declare_them() {
+        let owners = live_owners();
+        let of = |t: &str| owners.get(t).cloned().unwrap_or_default();
+        assert_eq!(of("learning"), [Role::SensoryMap, Role::QLearner]);
+        assert_eq!(of("q_learner"), [Role::QLearner]);
+        assert_eq!(of("sensory_map"), [Role::SensoryMap]);
+        assert_eq!(of("motor"), [Role::Motor]);
+        assert_eq!(of("rate_hz"), [Role::Body]);
+        assert_eq!(owners.len(), 5, "{owners:?}");
+    }
+}
