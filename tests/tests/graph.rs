@@ -1,6 +1,6 @@
 //! The real process graph: `somnav run` starts the four processes, which talk over iceoryx2.
 
-use somnav_node::topology::{self, Role};
+use somnav_node::Role;
 use somnav_tests::{
     Launched, RUN_LIMIT, Table, assert_same_csv, collisions_per_100, config_with, graph_name,
     in_process_csv, pids_of, random_policy_collisions, residue, run_config_to, scratch, signal,
@@ -317,10 +317,10 @@ fn status_from_another_terminal_shows_the_running_graph() {
         let got = somnav_tests::plan_of(pid).unwrap_or_else(|| panic!("{name}: no plan"));
         let want = planned(name);
         // And the launcher's progress watch, which reads every per-step topic.
-        let watch = usize::from(topology::output(role).is_some());
+        let watch = usize::from(somnav::declared::topology().output(role).is_some());
         assert_eq!(
             got.readers,
-            (topology::readers(role, &running) + watch).max(1),
+            (somnav::declared::topology().readers(role, &running) + watch).max(1),
             "{name}"
         );
         assert_eq!(

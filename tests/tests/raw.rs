@@ -5,7 +5,6 @@
 //! decisions and the same final checkpoints; a killed recorder loses nothing it wrote; bad
 //! recordings are refused by name.
 
-use somnav_node::Role;
 use somnav_node::payload::{GraphStatus, SensorFrame};
 use somnav_node::raw::{self, RawReader};
 use somnav_tests::{
@@ -563,7 +562,8 @@ fn the_stock_iox2_service_replay_plays_a_recorded_service_into_a_reader() {
         .collect();
     let _ = bin_dir();
     // A reader of the graph's frames, as the sensory map opens them; then the stock replay.
-    let node = somnav_node::Node::open(&graph, "reader", Role::SensoryMap).unwrap();
+    let node =
+        somnav_node::Node::open(&graph, "reader", &somnav_sensory_map::task::DECLARATION).unwrap();
     let frames = node.reader::<SensorFrame>(4096).unwrap();
     let iox2 = iox2();
     let path = format!(

@@ -8,8 +8,9 @@
 //! the process inherits), so no size breaks it: an environment string is capped at 128 KiB by
 //! the kernel, and a world of many shapes or a schedule of 10 000 changes is larger.
 
+use crate::declare::Player;
 use crate::port::{IpcError, Node};
-use crate::topology::Role;
+use crate::role::Role;
 use clap::Parser;
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
@@ -287,26 +288,26 @@ impl From<IpcError> for ProcessError {
     }
 }
 
-/// Parses the command line, opens the node `name` (in role `role`) of the graph and runs
+/// Parses the command line, opens the node `name` (played by `player`) of the graph and runs
 /// `body`; prints a failure as `somnav-<name>: error: ...` and turns it into the exit code.
 pub fn run(
     name: &str,
-    role: Role,
+    player: impl Into<Player>,
     body: impl FnOnce(&ProcessArgs, &Node) -> Result<(), ProcessError>,
 ) -> ExitCode {
-    run_with::<ProcessArgs>(name, role, body)
+    run_with::<ProcessArgs>(name, player, body)
 }
 
 /// [`run`] for a process whose command line holds the common one and options of its own.
 pub fn run_with<A: Parser + AsRef<ProcessArgs>>(
     name: &str,
-    role: Role,
+    player: impl Into<Player>,
     body: impl FnOnce(&A, &Node) -> Result<(), ProcessError>,
 ) -> ExitCode {
     let args = A::parse();
     let node = &args.as_ref().node;
     let result = crate::port::set_site(node.site())
-        .and_then(|()| Node::open(&node.graph, name, role))
+        .and_then(|()| Node::open(&node.graph, name, player))
         .map_err(ProcessError::from)
         .and_then(|node| body(&args, &node));
     match result {

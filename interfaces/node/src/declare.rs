@@ -1,10 +1,14 @@
-//! What a process crate says of itself, once: its role, the config's tables its process reads
-//! and the live tables it owns. The launcher registers each crate's [`Declaration`] in one
-//! list and builds from it what each node of the plan gets and which process a live change is
-//! ordered to, so neither is a list written again beside the process.
+//! What a process crate says of itself, once: its role, the config's tables its process reads,
+//! the live tables it owns, the topics it reads and writes and its place in the start and stop
+//! order. The launcher registers each crate's [`Declaration`] in one list and builds from it
+//! the graph's topology (`Topology::of`, which reads these), what each node of the plan gets
+//! and which process a live change is ordered to, so none is a list written again beside the
+//! process; the process's own ports open only on the topics it declares.
 
-use crate::payload::BodyKind;
-use crate::topology::Role;
+use crate::payload::{
+    ActionMsg, BodyKind, Event, LiveChange, LoggerStats, MapSnapshot, Payload, SensorFrame,
+};
+use crate::role::Role;
 use serde::Deserializer;
 use serde::de::{self, DeserializeOwned, Visitor};
 
@@ -20,12 +24,70 @@ pub struct Declaration {
     /// The live tables (or top-level keys) it owns: a change of a key under one of them is
     /// checked by its rules and ordered to it.
     pub live: &'static [&'static str],
+    /// The topics it reads, its per-step input among them (a loop's process reads one).
+    pub reads: fn() -> Vec<&'static str>,
+    /// The topics it writes, its per-step output among them (a loop's process writes one);
+    /// the event log and its report of itself go without saying.
+    pub writes: fn() -> Vec<&'static str>,
+    /// Where it stands in the start and stop order.
+    pub place: Place,
+}
+
+/// Where a process stands in the start and stop order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Place {
+    /// A hop of the control loop: started after the observers, downstream first (each
+    /// reader there before its writer), stopped body first, so no new step begins.
+    Loop,
+    /// It only watches the graph and the loop never waits on it: it polls, is started
+    /// before the loop and stopped after it, the lowest rank first at the start and last at
+    /// the stop (the recorder, rank 0, sees the logger start and records its last words).
+    Observer(u8),
 }
 
 impl Declaration {
     /// Whether it is the process that plays `role` (a body: of kind `body`).
     pub fn plays(&self, role: Role, body: BodyKind) -> bool {
         self.role == role && self.body.is_none_or(|b| b == body)
+    }
+
+    /// Whether it declares that it reads (`reading`) or writes `topic`.
+    pub fn declares(&self, topic: &str, reading: bool) -> bool {
+        let topics = if reading { self.reads } else { self.writes };
+        topics().contains(&topic)
+    }
+}
+
+/// Who a node of the graph is, for the topics its ports may open: a process of ours by its
+/// crate's declaration, or a tool (the launcher, a client, the bridge, a user's node) by its
+/// role, whose topics the topology table lists.
+#[derive(Debug, Clone, Copy)]
+pub enum Player {
+    /// A process its crate declares.
+    Process(&'static Declaration),
+    /// A tool, by its role.
+    Tool(Role),
+}
+
+impl Player {
+    /// The role it plays.
+    pub fn role(self) -> Role {
+        match self {
+            Player::Process(d) => d.role,
+            Player::Tool(r) => r,
+        }
+    }
+}
+
+impl From<Role> for Player {
+    fn from(r: Role) -> Player {
+        Player::Tool(r)
+    }
+}
+
+impl From<&'static Declaration> for Player {
+    fn from(d: &'static Declaration) -> Player {
+        Player::Process(d)
     }
 }
 
@@ -72,6 +134,17 @@ pub const LOGGER: Declaration = Declaration {
     body: None,
     keys: || vec!["world", "logger", "learning", "motor"],
     live: &[],
+    reads: || {
+        vec![
+            SensorFrame::TOPIC,
+            ActionMsg::TOPIC,
+            MapSnapshot::TOPIC,
+            Event::TOPIC,
+            LiveChange::TOPIC,
+        ]
+    },
+    writes: || vec![LoggerStats::TOPIC],
+    place: Place::Observer(1),
 };
 
 #[cfg(test)]
@@ -103,7 +176,13 @@ mod tests {
             body: Some(BodyKind::SIM),
             keys: Vec::new,
             live: &[],
+            reads: || vec!["wheel_command"],
+            writes: || vec!["sensor_frame"],
+            place: Place::Loop,
         };
+        assert!(sim.declares("wheel_command", true));
+        assert!(!sim.declares("wheel_command", false));
+        assert!(sim.declares("sensor_frame", false));
         assert!(sim.plays(Role::Body, BodyKind::SIM));
         assert!(!sim.plays(Role::Body, BodyKind::KHEPERA));
         assert!(LOGGER.plays(Role::Logger, BodyKind::KHEPERA));

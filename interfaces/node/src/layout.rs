@@ -5,7 +5,7 @@
 //! unnoticed.
 
 use crate::payload::*;
-use crate::topology::{Pattern, TOPOLOGY};
+use crate::topology::{Pattern, Topology};
 use iceoryx2::prelude::ZeroCopySend;
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -389,8 +389,9 @@ pub struct Contract {
     pub topics: BTreeMap<&'static str, TopicLink>,
 }
 
-/// The whole contract, as `somnav layout --json` prints it.
-pub fn contract() -> Contract {
+/// The whole contract of the graph `topology` (the declared processes' and the tools'), as
+/// `somnav layout --json` prints it.
+pub fn contract(topology: &Topology) -> Contract {
     let constants = BTreeMap::from([
         ("LAYOUT_VERSION", u64::from(LAYOUT_VERSION)),
         ("N_SENSORS", somnav_interfaces::N_SENSORS as u64),
@@ -477,7 +478,8 @@ pub fn contract() -> Contract {
         ),
         ("Action", actions),
     ]);
-    let topics = TOPOLOGY
+    let topics = topology
+        .links
         .iter()
         .map(|l| {
             (
@@ -541,7 +543,7 @@ mod tests {
 
     #[test]
     fn every_message_type_of_the_topology_has_a_layout_and_fields_tile_it() {
-        let c = contract();
+        let c = contract(&Topology::of(&[]));
         for topic in c.topics.keys() {
             assert!(
                 c.layouts.iter().any(|l| l.topic == Some(*topic)),

@@ -21,6 +21,7 @@ pub mod pacing;
 pub mod payload;
 pub mod port;
 pub mod raw;
+pub mod role;
 pub mod shared_dir;
 pub mod stats;
 pub mod swap;
@@ -31,5 +32,5 @@ pub mod wait;
 
 pub use args::{ProcessArgs, ProcessError};
 pub use port::{Events, Inbox, IpcError, Node, Outbox};
+pub use role::Role;
 pub use task::{Context, Task};
-pub use topology::Role;

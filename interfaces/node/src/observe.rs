@@ -6,8 +6,8 @@
 //! `somnav top`, the same stop.
 
 use crate::args::{self, ProcessError};
+use crate::declare::Player;
 use crate::task::Context;
-use crate::topology::Role;
 use serde::de::DeserializeOwned;
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
@@ -60,8 +60,9 @@ pub trait Observer: Sized {
     type Keys: DeserializeOwned;
     /// How it waits between looks: [`Sleep`] for one that polls.
     type Wake: Wake;
-    /// Its role in the graph's topology.
-    const ROLE: Role;
+    /// Who it is: its crate's declaration (the bridge: its role, whose topics the topology
+    /// table lists).
+    const PLAYS: Player;
     /// Its process name (`somnav-<NAME>`, the event log's source).
     const NAME: &'static str;
     /// The longest wait between two looks: short enough that no topic's buffer fills in
@@ -88,7 +89,7 @@ pub trait Observer: Sized {
 /// The whole process of observer `O`: its node of the plan, its keys, a wait and a look
 /// until the stop, its finish, its exit code.
 pub fn main<O: Observer>() -> ExitCode {
-    args::run(O::NAME, O::ROLE, |args, node| {
+    args::run(O::NAME, O::PLAYS, |args, node| {
         let keys: O::Keys = args.params()?;
         let ctx = Context {
             args,

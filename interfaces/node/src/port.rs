@@ -5,9 +5,11 @@
 //! reader: a process sleeps in the listener until a peer notifies it, after polling for as
 //! long as the graph's [`crate::wait`] strategy says.
 
+use crate::declare::Player;
 use crate::payload::{Event, LAYOUT_VERSION, Level, MAX_NODES, MAX_SUBSCRIBERS, Payload};
+use crate::role::Role;
 use crate::stats::{PortCount, Report};
-use crate::topology::{self, Role};
+use crate::topology;
 use crate::wait::{Cadence, Phases, Wait};
 use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
@@ -105,7 +107,7 @@ pub struct Node {
     node: iceoryx2::node::Node<Svc>,
     graph: String,
     name: String,
-    role: Role,
+    player: Player,
     host: String,
     stop: Arc<AtomicBool>,
     /// The process's one writer of the event log, shared by all its [`Events`] (one count).
@@ -115,9 +117,11 @@ pub struct Node {
 }
 
 impl Node {
-    /// Opens the node `name` of graph `graph` in role `role`, with our own signal handling
-    /// (iceoryx2's would swallow Ctrl-C), and removes what dead nodes left behind.
-    pub fn open(graph: &str, name: &str, role: Role) -> Result<Node, IpcError> {
+    /// Opens the node `name` of graph `graph`, played by `player` (a process's declaration,
+    /// or a tool's role), with our own signal handling (iceoryx2's would swallow Ctrl-C),
+    /// and removes what dead nodes left behind.
+    pub fn open(graph: &str, name: &str, player: impl Into<Player>) -> Result<Node, IpcError> {
+        let player = player.into();
         domain()?;
         let stop = stop_flag().clone();
         let node_name = format!("{graph}/{name}");
@@ -135,7 +139,7 @@ impl Node {
             node,
             graph: graph.to_string(),
             name: name.to_string(),
-            role,
+            player,
             host: site().map_or_else(
                 || std::env::var(HOST_ENV).unwrap_or_default(),
                 |c| c.host.clone(),
@@ -163,7 +167,33 @@ impl Node {
 
     /// Its role.
     pub fn role(&self) -> Role {
-        self.role
+        self.player.role()
+    }
+
+    /// Why a port of `topic` (a reader if `reading`) may not open here: neither its process's
+    /// declaration nor the topology table (for a tool, or the event log anyone writes)
+    /// lists it.
+    pub fn may(&self, topic: &str, reading: bool) -> Result<(), IpcError> {
+        let role = self.role();
+        let declared = match self.player {
+            Player::Process(d) => d.declares(topic, reading),
+            Player::Tool(_) => false,
+        };
+        if declared || topology::tool_may(role, topic, reading) {
+            return Ok(());
+        }
+        let side = if reading { "read" } else { "write" };
+        let place = match self.player {
+            Player::Process(_) => {
+                "in its crate's declaration (its `DECLARATION`'s `reads` / `writes`)"
+            }
+            Player::Tool(_) => "in the topology table (interfaces/node/src/topology.rs)",
+        };
+        Err(IpcError(format!(
+            "the {} role does not {side} topic '{topic}' {place}; declare it there, so the \
+             launcher counts it",
+            role.name()
+        )))
     }
 
     /// The underlying iceoryx2 node, for services beyond publish-subscribe (request-response).
@@ -251,7 +281,7 @@ impl Node {
 
     /// A publisher of `T` with its wake-up notifier.
     pub fn publisher<T: Payload>(&self) -> Result<Outbox<T>, IpcError> {
-        topology::check(self.role, T::TOPIC, false).map_err(IpcError)?;
+        self.may(T::TOPIC, false)?;
         let service = self.pubsub::<T>()?;
         let publisher = service
             .publisher_builder()
@@ -315,7 +345,7 @@ impl Node {
     /// A subscriber of `T` without a wake-up listener: it polls, so writers never spend a
     /// wake-up on it (the logger's way: it costs the control loop nothing per step).
     pub fn reader<T: Payload>(&self, buffer: usize) -> Result<Inbox<T>, IpcError> {
-        topology::check(self.role, T::TOPIC, true).map_err(IpcError)?;
+        self.may(T::TOPIC, true)?;
         let buffer = buffer.clamp(1, T::MAX_BUFFER);
         let subscriber = self
             .pubsub::<T>()?

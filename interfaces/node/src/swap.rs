@@ -3,7 +3,7 @@
 
 use crate::payload::{BodyKind, MAX_NODES, SwapReply, SwapRequest};
 use crate::port::{IpcError, Node, Svc, err, service_name};
-use crate::topology::{self, Role};
+use crate::role::Role;
 use iceoryx2::port::client::Client;
 use iceoryx2::port::server::Server;
 use iceoryx2::prelude::*;
@@ -41,7 +41,7 @@ pub struct SwapServer {
 impl SwapServer {
     /// The one server of the graph's swap service (the launcher's).
     pub fn open(node: &Node) -> Result<SwapServer, IpcError> {
-        topology::check(node.role(), SwapRequest::TOPIC, true).map_err(IpcError)?;
+        node.may(SwapRequest::TOPIC, true)?;
         let server = service(node)?
             .server_builder()
             .create()
@@ -94,7 +94,7 @@ impl PendingSwap {
 /// Asks the launcher of `node`'s graph to swap to `body`; waits up to `timeout` for the
 /// answer.
 pub fn request(node: &Node, body: BodyKind, timeout: Duration) -> Result<SwapReply, IpcError> {
-    topology::check(node.role(), SwapRequest::TOPIC, false).map_err(IpcError)?;
+    node.may(SwapRequest::TOPIC, false)?;
     debug_assert_eq!(node.role(), Role::Client);
     let svc = service(node)?;
     let t0 = Instant::now();

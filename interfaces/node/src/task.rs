@@ -8,9 +8,9 @@
 use crate::args::{self, ProcessArgs, ProcessError};
 use crate::checkpoint::Checkpointer;
 use crate::config::{CheckpointSpec, Mode};
+use crate::declare::Declaration;
 use crate::payload::{Payload, stamp_now};
 use crate::port::{Events, IpcError, Node, Outbox};
-use crate::topology::{self, Role};
 use crate::wait::{IpcSpec, Wait};
 use serde::Deserialize;
 use serde::Serialize;
@@ -34,8 +34,8 @@ pub trait Task: Sized {
     type Keys: DeserializeOwned;
     /// The learned state it checkpoints (`()` for a task without any).
     type State: Serialize + DeserializeOwned;
-    /// Its role in the graph's topology.
-    const ROLE: Role;
+    /// What its crate declares of it: its role, the topics it reads and writes, its place.
+    const DECLARATION: &'static Declaration;
     /// Its process name (`somnav-<NAME>`, the event log's source).
     const NAME: &'static str;
     /// The name of its checkpoint file, for a task with learned state.
@@ -156,7 +156,7 @@ struct CheckpointKey {
 
 /// The whole process of task `T`: command line, config keys, checkpoint, [`serve`], exit code.
 pub fn main<T: Task>() -> ExitCode {
-    args::run(T::NAME, T::ROLE, |args, node| {
+    args::run(T::NAME, T::DECLARATION, |args, node| {
         let keys: T::Keys = args.params()?;
         let ways: WaitKeys = args.params()?;
         let wait = ways
@@ -232,10 +232,8 @@ pub fn serve<T: Task>(
     wait: Wait,
     mut checkpoints: Option<&mut Checkpointer>,
 ) -> Result<(), ProcessError> {
-    debug_assert_eq!(
-        topology::output(T::ROLE).map(|l| l.topic),
-        Some(T::Out::TOPIC)
-    );
+    debug_assert!(T::DECLARATION.declares(T::In::TOPIC, true));
+    debug_assert!(T::DECLARATION.declares(T::Out::TOPIC, false));
     let inbox = node.subscriber::<T::In>(16)?;
     let outbox = node.publisher::<T::Out>()?;
     if !outbox.wait_for_subscribers(readers.max(1), node, READERS_WINDOW)? {

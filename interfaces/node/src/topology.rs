@@ -1,118 +1,30 @@
-//! The graph as data: every topic, who writes it and who reads it. The launcher derives from
-//! this table the processes to start, their start and stop order and how many readers each
+//! The graph as data: every topic, who writes it and who reads it. Each process crate says
+//! which topics its process reads and writes ([`Declaration`]); the table here holds what no
+//! process crate declares: how each topic travels and which tools (the launcher, clients, the
+//! bridge, the user's nodes) touch it. [`Topology::of`] joins the two: from it the launcher
+//! derives the processes to start, their start and stop order and how many readers each
 //! writer waits for; `somnav check` and `somnav graph` print it; and a port opens only where
-//! the table lists its role, so a reader the table does not know is an error, not a hang.
+//! its process's declaration or this table lists it, so a reader nobody declared is an
+//! error, not a hang.
 
+use crate::declare::{Declaration, Place};
 use crate::payload::{
-    ActionMsg, BodyKind, Event, GraphStatus, LearningCurves, LinkStatus, LiveChange, LoggerStats,
+    ActionMsg, Event, GraphStatus, LearningCurves, LinkStatus, LiveChange, LoggerStats,
     MapSnapshot, Payload, Percept, ProcStats, SensorFrame, SwapAnswer, SwapOrder, SwapRequest,
     Teleop, WheelCommand,
 };
+use crate::role::Role;
 
-/// A role in the graph. The body is one role whichever process plays it (the simulator or the
-/// Khepera driver): a swap exchanges the process, not the role.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub enum Role {
-    /// The sensor source and wheel sink: `somnav-sim` or `somnav-khepera`.
-    Body,
-    /// The Sensory Map: frames in, percepts out.
-    SensoryMap,
-    /// The Motor Map: percepts in, actions out.
-    QLearner,
-    /// Actions in, wheel commands out, stop on silence.
-    Motor,
-    /// Every topic to Rerun.
-    Logger,
-    /// Every message of the graph, raw, to the stock iceoryx2 record format (`--raw DIR`).
-    Recorder,
-    /// Starts, supervises and stops the others; reads the actions for the metrics.
-    Launcher,
-    /// A tool that looks at a running graph (`somnav status`, `somnav swap`, the launcher's
-    /// watch on which process holds a step, a watcher in Python, a test); never waited for,
-    /// so it may miss the first messages of a run.
-    Client,
-    /// The link of a graph on several hosts (`somnav-bridge`): reports the link's state.
-    Bridge,
-    /// A program of the user's beside the graph's roles (`[[node]]`): it reads the topics it
-    /// declares (their writers wait for it) and may write topics of its own; the launcher
-    /// starts and supervises it, and the run goes on if it ends.
-    Node,
-}
-
-impl Role {
-    /// The roles of the control loop and its observers, in the order of the data flow.
-    pub const ALL: [Role; 10] = [
-        Role::Body,
-        Role::SensoryMap,
-        Role::QLearner,
-        Role::Motor,
-        Role::Logger,
-        Role::Recorder,
-        Role::Launcher,
-        Role::Client,
-        Role::Bridge,
-        Role::Node,
-    ];
-
-    /// The role's name, as configs (`[processes.<name>]`) and status lines show it.
-    pub const fn name(self) -> &'static str {
-        match self {
-            Role::Body => "body",
-            Role::SensoryMap => "sensory-map",
-            Role::QLearner => "q-learner",
-            Role::Motor => "motor",
-            Role::Logger => "logger",
-            Role::Recorder => "recorder",
-            Role::Launcher => "launcher",
-            Role::Client => "client",
-            Role::Bridge => "bridge",
-            Role::Node => "node",
-        }
-    }
-
-    /// The process that plays it in a graph whose body is `body`: `sim`, `sensory-map`, ...
-    pub fn process_name(self, body: BodyKind) -> &'static str {
-        match self {
-            Role::Body => body.name(),
-            r => r.name(),
-        }
-    }
-
-    /// Whether the launcher starts it as a process of its own.
-    pub const fn is_process(self) -> bool {
-        // The bridge is started by the launcher too, but only on a graph over several hosts,
-        // and outside the graph's roles (`[processes.bridge]`, not a role's table); so are
-        // the user's `[[node]]`s.
-        !matches!(
-            self,
-            Role::Launcher | Role::Client | Role::Bridge | Role::Node
-        )
-    }
-
-    /// Whether it is a hop of the control loop (body → sensory map → Q-learner → motor):
-    /// what `[ipc] affinity = "split"` keeps on a core of its own.
-    pub const fn in_loop(self) -> bool {
-        matches!(
-            self,
-            Role::Body | Role::SensoryMap | Role::QLearner | Role::Motor
-        )
-    }
-
-    /// Whether it only watches the graph (the logger, the recorder): it polls, is started
-    /// before the control loop and stopped after it, and the loop never waits on it.
-    pub const fn observes(self) -> bool {
-        matches!(self, Role::Logger | Role::Recorder)
-    }
-}
-
-/// One topic of the graph.
+/// One topic of the graph as the table holds it: how it travels, and which tools write and
+/// read it (a process's own ports are in its [`Declaration`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Link {
+pub struct Topic {
     /// The topic name (the service is `somnav/<graph>/<topic>`).
     pub topic: &'static str,
-    /// The roles that publish it.
+    /// The roles that publish it beside the processes that declare it (every role writes the
+    /// event log and its report of itself).
     pub writers: &'static [Role],
-    /// The roles that subscribe to it.
+    /// The tools that subscribe to it.
     pub readers: &'static [Role],
     /// A message of every step: its writer sends nothing before all its readers that run are
     /// connected, so no step is lost at start-up.
@@ -130,322 +42,256 @@ pub enum Pattern {
     RequestResponse,
 }
 
-/// Every role may write the event log.
+/// Every role may write the event log and its report of itself.
 const EVERYONE: &[Role] = &Role::ALL;
 
+/// A message of every step, written by a process of the loop.
+const fn step(topic: &'static str, readers: &'static [Role]) -> Topic {
+    Topic {
+        topic,
+        writers: &[],
+        readers,
+        per_step: true,
+        pattern: Pattern::PubSub,
+    }
+}
+
+/// A message now and then, published.
+const fn sometimes(
+    topic: &'static str,
+    writers: &'static [Role],
+    readers: &'static [Role],
+) -> Topic {
+    Topic {
+        topic,
+        writers,
+        readers,
+        per_step: false,
+        pattern: Pattern::PubSub,
+    }
+}
+
 /// The graph's topics.
-pub const TOPOLOGY: &[Link] = &[
-    Link {
-        topic: SensorFrame::TOPIC,
-        writers: &[Role::Body],
-        readers: &[Role::SensoryMap, Role::Logger, Role::Recorder, Role::Client],
-        per_step: true,
-        pattern: Pattern::PubSub,
-    },
-    Link {
-        topic: Percept::TOPIC,
-        writers: &[Role::SensoryMap],
-        readers: &[Role::QLearner, Role::Recorder, Role::Client],
-        per_step: true,
-        pattern: Pattern::PubSub,
-    },
-    Link {
-        topic: ActionMsg::TOPIC,
-        writers: &[Role::QLearner],
-        readers: &[
-            Role::Motor,
-            Role::Launcher,
-            Role::Logger,
-            Role::Recorder,
-            Role::Client,
-        ],
-        per_step: true,
-        pattern: Pattern::PubSub,
-    },
-    Link {
-        topic: WheelCommand::TOPIC,
-        writers: &[Role::Motor],
-        readers: &[Role::Body, Role::Recorder, Role::Client],
-        per_step: true,
-        pattern: Pattern::PubSub,
-    },
-    Link {
-        topic: MapSnapshot::TOPIC,
-        writers: &[Role::SensoryMap],
-        readers: &[Role::Logger, Role::Client, Role::Recorder],
-        per_step: false,
-        pattern: Pattern::PubSub,
-    },
-    Link {
-        topic: Event::TOPIC,
-        writers: EVERYONE,
-        // The bridge keeps its host's events for a peer the link did not reach.
-        readers: &[Role::Logger, Role::Client, Role::Bridge, Role::Recorder],
-        per_step: false,
-        pattern: Pattern::PubSub,
-    },
-    Link {
-        topic: ProcStats::TOPIC,
-        // Each process's report of itself, for `somnav top`; the bridge carries it to the
-        // other host's monitor.
-        writers: EVERYONE,
-        readers: &[Role::Client, Role::Bridge, Role::Recorder],
-        per_step: false,
-        pattern: Pattern::PubSub,
-    },
-    Link {
-        topic: LearningCurves::TOPIC,
-        // The run's learning so far, for the monitor's sparklines.
-        writers: &[Role::Launcher],
-        readers: &[Role::Client, Role::Bridge, Role::Recorder],
-        per_step: false,
-        pattern: Pattern::PubSub,
-    },
-    Link {
+pub const TOPICS: &[Topic] = &[
+    step(SensorFrame::TOPIC, &[Role::Client]),
+    step(Percept::TOPIC, &[Role::Client]),
+    // The launcher counts the steps and the collisions from the actions.
+    step(ActionMsg::TOPIC, &[Role::Launcher, Role::Client]),
+    step(WheelCommand::TOPIC, &[Role::Client]),
+    sometimes(MapSnapshot::TOPIC, &[], &[Role::Client]),
+    // The bridge keeps its host's events for a peer the link did not reach.
+    sometimes(Event::TOPIC, EVERYONE, &[Role::Client, Role::Bridge]),
+    // Each process's report of itself, for `somnav top`; the bridge carries it to the other
+    // host's monitor.
+    sometimes(ProcStats::TOPIC, EVERYONE, &[Role::Client, Role::Bridge]),
+    // The run's learning so far, for the monitor's sparklines.
+    sometimes(
+        LearningCurves::TOPIC,
+        &[Role::Launcher],
+        &[Role::Client, Role::Bridge],
+    ),
+    Topic {
         topic: SwapRequest::TOPIC,
         writers: &[Role::Client],
         readers: &[Role::Launcher],
         per_step: false,
         pattern: Pattern::RequestResponse,
     },
-    Link {
-        topic: SwapOrder::TOPIC,
-        writers: &[Role::Launcher],
-        readers: &[Role::Launcher, Role::Recorder, Role::Client],
-        per_step: false,
-        pattern: Pattern::PubSub,
-    },
-    Link {
-        topic: SwapAnswer::TOPIC,
-        writers: &[Role::Launcher],
-        readers: &[Role::Launcher, Role::Recorder, Role::Client],
-        per_step: false,
-        pattern: Pattern::PubSub,
-    },
-    Link {
-        topic: LoggerStats::TOPIC,
-        writers: &[Role::Logger],
-        readers: &[Role::Launcher, Role::Recorder, Role::Client],
-        per_step: false,
-        pattern: Pattern::PubSub,
-    },
-    Link {
-        topic: LinkStatus::TOPIC,
-        writers: &[Role::Bridge],
-        readers: &[Role::Launcher, Role::Client, Role::Recorder],
-        per_step: false,
-        pattern: Pattern::PubSub,
-    },
-    Link {
-        topic: Teleop::TOPIC,
-        // An operator's program; the Q-learner reads it only where `[teleop]` enables it.
-        writers: &[Role::Client],
-        readers: &[Role::QLearner, Role::Recorder, Role::Client],
-        per_step: false,
-        pattern: Pattern::PubSub,
-    },
-    Link {
-        topic: LiveChange::TOPIC,
-        // `somnav set` / `get` ask, the launcher of the asker's host orders, the owners of
-        // the key (the learners, a user's node) answer.
-        writers: &[
-            Role::Client,
-            Role::Launcher,
-            Role::Body,
-            Role::SensoryMap,
-            Role::QLearner,
-            Role::Motor,
-            Role::Node,
-        ],
-        readers: &[
-            Role::Launcher,
-            Role::Body,
-            Role::SensoryMap,
-            Role::QLearner,
-            Role::Motor,
-            Role::Node,
-            Role::Client,
-            Role::Logger,
-            Role::Recorder,
-        ],
-        per_step: false,
-        pattern: Pattern::PubSub,
-    },
-    Link {
-        topic: GraphStatus::TOPIC,
-        writers: &[Role::Launcher],
-        readers: &[Role::Client, Role::Recorder],
-        per_step: false,
-        pattern: Pattern::PubSub,
-    },
+    sometimes(
+        SwapOrder::TOPIC,
+        &[Role::Launcher],
+        &[Role::Launcher, Role::Client],
+    ),
+    sometimes(
+        SwapAnswer::TOPIC,
+        &[Role::Launcher],
+        &[Role::Launcher, Role::Client],
+    ),
+    sometimes(LoggerStats::TOPIC, &[], &[Role::Launcher, Role::Client]),
+    sometimes(
+        LinkStatus::TOPIC,
+        &[Role::Bridge],
+        &[Role::Launcher, Role::Client],
+    ),
+    // An operator's program; the Q-learner reads it only where `[teleop]` enables it.
+    sometimes(Teleop::TOPIC, &[Role::Client], &[Role::Client]),
+    // `somnav set` / `get` ask, the launcher of the asker's host orders, the owners of the key
+    // (the processes that declare it, a user's node) answer.
+    sometimes(
+        LiveChange::TOPIC,
+        &[Role::Client, Role::Launcher, Role::Node],
+        &[Role::Launcher, Role::Node, Role::Client],
+    ),
+    sometimes(GraphStatus::TOPIC, &[Role::Launcher], &[Role::Client]),
 ];
 
 /// The table's entry of `topic`; `None` for a topic outside the graph (a benchmark's own).
-pub fn link(topic: &str) -> Option<&'static Link> {
-    TOPOLOGY.iter().find(|l| l.topic == topic)
+pub fn topic(topic: &str) -> Option<&'static Topic> {
+    TOPICS.iter().find(|t| t.topic == topic)
 }
 
-/// Why a port may not open: the table does not list the role on that side of the topic.
-pub fn check(role: Role, topic: &str, reading: bool) -> Result<(), String> {
-    let Some(l) = link(topic) else {
-        return Ok(());
-    };
-    let (side, roles) = if reading {
-        ("read", l.readers)
-    } else {
-        ("write", l.writers)
-    };
-    if roles.contains(&role) {
-        Ok(())
-    } else {
-        Err(format!(
-            "the {} role does not {side} topic '{topic}' in the graph's topology table \
-             (interfaces/node/src/topology.rs); add it there, so the launcher counts it",
-            role.name()
-        ))
-    }
-}
-
-/// The per-step topic `role` writes (its task's output), if any.
-pub fn output(role: Role) -> Option<&'static Link> {
-    TOPOLOGY
+/// The publish-subscribe topics of the graph, in the table's order: what a recorder reads.
+pub fn pubsub() -> Vec<&'static str> {
+    TOPICS
         .iter()
-        .find(|l| l.per_step && l.writers.contains(&role))
+        .filter(|t| t.pattern == Pattern::PubSub)
+        .map(|t| t.topic)
+        .collect()
 }
 
-/// How many readers the writer of `role`'s per-step output waits for when `running` are the
-/// roles that run (its downstream, the launcher, a logger).
-pub fn readers(role: Role, running: &[Role]) -> usize {
-    output(role).map_or(0, |l| {
-        l.readers.iter().filter(|r| running.contains(r)).count()
+/// Whether the table lets the tool `role` (or any role, for the event log) `read` or write
+/// `topic`; a topic outside the graph is not the table's business.
+pub fn tool_may(role: Role, topic: &str, reading: bool) -> bool {
+    self::topic(topic).is_none_or(|t| {
+        if reading {
+            t.readers.contains(&role)
+        } else {
+            t.writers.contains(&role)
+        }
     })
 }
 
-/// The control loop's roles in the order data flows through them, from the body round the
-/// ring to the role that feeds the body again.
-pub fn flow() -> Vec<Role> {
-    let mut order = vec![Role::Body];
-    while let Some(next) = output(order[order.len() - 1]).and_then(|l| {
-        l.readers
-            .iter()
-            .copied()
-            .find(|r| r.is_process() && !r.observes() && !order.contains(r))
-    }) {
-        order.push(next);
-    }
-    order
+/// One topic of a graph: the table's entry with the processes that declare it added.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Link {
+    /// The topic name.
+    pub topic: &'static str,
+    /// The roles that publish it, in [`Role::ALL`]'s order.
+    pub writers: Vec<Role>,
+    /// The roles that subscribe to it, in [`Role::ALL`]'s order.
+    pub readers: Vec<Role>,
+    /// A message of every step ([`Topic::per_step`]).
+    pub per_step: bool,
+    /// How it travels.
+    pub pattern: Pattern,
 }
 
-/// The processes to start, in start order: the `observers` that run (the recorder, then the
-/// logger: they must see every start), then the ring downstream first, so each one's reader
-/// exists before its writer starts; the body last. Stop in the reverse order: the body first,
-/// so no new step begins.
-pub fn start_order(observers: &[Role]) -> Vec<Role> {
-    let mut order: Vec<Role> = [Role::Recorder, Role::Logger]
-        .into_iter()
-        .filter(|r| observers.contains(r))
-        .collect();
-    order.extend(flow().into_iter().rev());
-    order
+/// The graph the declared processes and the table's tools make.
+#[derive(Debug, Clone)]
+pub struct Topology {
+    /// Every topic, in the table's order.
+    pub links: Vec<Link>,
+    processes: Vec<&'static Declaration>,
+}
+
+impl Topology {
+    /// The graph of the `processes` (each crate's [`Declaration`]) and the table's tools.
+    pub fn of(processes: &[&'static Declaration]) -> Topology {
+        let links = TOPICS
+            .iter()
+            .map(|t| {
+                let mut l = Link {
+                    topic: t.topic,
+                    writers: t.writers.to_vec(),
+                    readers: t.readers.to_vec(),
+                    per_step: t.per_step,
+                    pattern: t.pattern,
+                };
+                for d in processes {
+                    if (d.writes)().contains(&t.topic) && !l.writers.contains(&d.role) {
+                        l.writers.push(d.role);
+                    }
+                    if (d.reads)().contains(&t.topic) && !l.readers.contains(&d.role) {
+                        l.readers.push(d.role);
+                    }
+                }
+                // In the roles' order (the loop's, then the observers', then the tools').
+                l.writers.sort_unstable();
+                l.readers.sort_unstable();
+                l
+            })
+            .collect();
+        Topology {
+            links,
+            processes: processes.to_vec(),
+        }
+    }
+
+    /// The graph's entry of `topic`; `None` for a topic outside the graph.
+    pub fn link(&self, topic: &str) -> Option<&Link> {
+        self.links.iter().find(|l| l.topic == topic)
+    }
+
+    /// The per-step topic `role` writes (its task's output), if any.
+    pub fn output(&self, role: Role) -> Option<&Link> {
+        self.links
+            .iter()
+            .find(|l| l.per_step && l.writers.contains(&role))
+    }
+
+    /// The per-step topic `role` reads (its task's input), if it is a process of the loop.
+    pub fn input(&self, role: Role) -> Option<&Link> {
+        self.links.iter().find(|l| {
+            l.per_step && l.readers.contains(&role) && self.place(role) == Some(Place::Loop)
+        })
+    }
+
+    /// How many readers the writer of `role`'s per-step output waits for when `running` are
+    /// the roles that run (its downstream, the launcher, an observer).
+    pub fn readers(&self, role: Role, running: &[Role]) -> usize {
+        self.output(role).map_or(0, |l| {
+            l.readers.iter().filter(|r| running.contains(r)).count()
+        })
+    }
+
+    /// Where the process of `role` stands in the start and stop order, as its crate
+    /// declares it; `None` for a tool.
+    pub fn place(&self, role: Role) -> Option<Place> {
+        self.processes
+            .iter()
+            .find(|d| d.role == role)
+            .map(|d| d.place)
+    }
+
+    /// Whether the process of `role` only watches the graph ([`Place::Observer`]).
+    pub fn observes(&self, role: Role) -> bool {
+        matches!(self.place(role), Some(Place::Observer(_)))
+    }
+
+    /// The control loop's roles in the order data flows through them, from the body round
+    /// the ring to the role that feeds the body again.
+    pub fn flow(&self) -> Vec<Role> {
+        let mut order = vec![Role::Body];
+        while let Some(next) = self.output(order[order.len() - 1]).and_then(|l| {
+            l.readers
+                .iter()
+                .copied()
+                .find(|r| self.place(*r) == Some(Place::Loop) && !order.contains(r))
+        }) {
+            order.push(next);
+        }
+        order
+    }
+
+    /// The processes to start, in start order: the `observers` that run, in the order their
+    /// declarations give (they must see every start), then the ring downstream first, so
+    /// each one's reader exists before its writer starts; the body last. Stop in the reverse
+    /// order: the body first, so no new step begins; the first observer last.
+    pub fn start_order(&self, observers: &[Role]) -> Vec<Role> {
+        let mut watching: Vec<(u8, Role)> = self
+            .processes
+            .iter()
+            .filter_map(|d| match d.place {
+                Place::Observer(rank) if observers.contains(&d.role) => Some((rank, d.role)),
+                _ => None,
+            })
+            .collect();
+        watching.sort_unstable();
+        watching.dedup();
+        let mut order: Vec<Role> = watching.into_iter().map(|(_, r)| r).collect();
+        order.extend(self.flow().into_iter().rev());
+        order
+    }
+
+    /// The observers of the graph, in start order.
+    pub fn observers(&self) -> Vec<Role> {
+        let all: Vec<Role> = self.processes.iter().map(|d| d.role).collect();
+        self.start_order(&all)
+            .into_iter()
+            .filter(|r| self.observes(*r))
+            .collect()
+    }
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn the_ring_flows_body_map_q_motor() {
-        assert_eq!(
-            flow(),
-            [Role::Body, Role::SensoryMap, Role::QLearner, Role::Motor]
-        );
-        assert_eq!(
-            start_order(&[Role::Logger]),
-            [
-                Role::Logger,
-                Role::Motor,
-                Role::QLearner,
-                Role::SensoryMap,
-                Role::Body
-            ]
-        );
-        assert_eq!(start_order(&[])[0], Role::Motor);
-        assert_eq!(
-            start_order(&[Role::Logger, Role::Recorder])[..3],
-            [Role::Recorder, Role::Logger, Role::Motor]
-        );
-    }
-
-    #[test]
-    fn reader_counts_come_from_the_table() {
-        let with_logger = [
-            Role::Launcher,
-            Role::Logger,
-            Role::Motor,
-            Role::QLearner,
-            Role::SensoryMap,
-            Role::Body,
-        ];
-        let bare = &with_logger[..1];
-        let bare: Vec<Role> = bare.iter().chain(&with_logger[2..]).copied().collect();
-        // The body's frames: the sensory map, and the logger when it runs.
-        assert_eq!(readers(Role::Body, &with_logger), 2);
-        assert_eq!(readers(Role::Body, &bare), 1);
-        // The actions: the motor, the launcher, the logger.
-        assert_eq!(readers(Role::QLearner, &with_logger), 3);
-        assert_eq!(readers(Role::QLearner, &bare), 2);
-        assert_eq!(readers(Role::SensoryMap, &with_logger), 1);
-        assert_eq!(readers(Role::Motor, &with_logger), 1);
-        assert_eq!(readers(Role::Logger, &with_logger), 0);
-        // A recorder reads every per-step topic when it runs.
-        let recorded: Vec<Role> = with_logger
-            .iter()
-            .copied()
-            .chain([Role::Recorder])
-            .collect();
-        assert_eq!(readers(Role::Body, &recorded), 3);
-        assert_eq!(readers(Role::SensoryMap, &recorded), 2);
-        assert_eq!(readers(Role::Motor, &recorded), 2);
-    }
-
-    #[test]
-    fn the_recorder_reads_every_publish_subscribe_topic() {
-        for l in TOPOLOGY {
-            assert_eq!(
-                l.readers.contains(&Role::Recorder),
-                l.pattern == Pattern::PubSub,
-                "{}",
-                l.topic
-            );
-        }
-    }
-
-    #[test]
-    fn a_port_the_table_does_not_list_is_refused_by_name() {
-        assert!(check(Role::SensoryMap, "sensor_frame", true).is_ok());
-        assert!(check(Role::Body, "sensor_frame", false).is_ok());
-        let e = check(Role::Motor, "sensor_frame", true).unwrap_err();
-        assert!(
-            e.contains("motor role does not read topic 'sensor_frame'"),
-            "{e}"
-        );
-        assert!(check(Role::QLearner, "wheel_command", false).is_err());
-        // Everyone writes events; topics outside the graph are not the table's business.
-        assert!(Role::ALL.iter().all(|r| check(*r, "event", false).is_ok()));
-        assert!(check(Role::Client, "bench_ping", true).is_ok());
-    }
-
-    #[test]
-    fn every_process_role_but_the_logger_writes_one_per_step_topic() {
-        for r in Role::ALL.iter().filter(|r| r.is_process() && !r.observes()) {
-            assert!(output(*r).is_some(), "{r:?}");
-        }
-        for l in TOPOLOGY {
-            assert!(
-                !l.writers.is_empty() && !l.readers.is_empty(),
-                "{}",
-                l.topic
-            );
-        }
-    }
-}
+mod tests;

@@ -10,7 +10,6 @@
 //! notification pending, so the writer's next `notify` is an atomic compare, no system call.)
 
 use crate::config::Mode;
-use crate::topology::Role;
 use serde::Deserialize;
 use std::time::{Duration, Instant};
 
@@ -71,12 +70,13 @@ pub enum Affinity {
 }
 
 impl Affinity {
-    /// The CPUs a process of `role` runs on, out of the launcher's `allowed` ones (in
-    /// order); `None`: wherever the kernel puts it (also `split` with one CPU).
-    pub fn cpus(self, role: Role, allowed: &[usize]) -> Option<Vec<usize>> {
+    /// The CPUs a process runs on (`in_loop`: a hop of the control loop, its declaration's
+    /// [`crate::declare::Place::Loop`]), out of the launcher's `allowed` ones (in order);
+    /// `None`: wherever the kernel puts it (also `split` with one CPU).
+    pub fn cpus(self, in_loop: bool, allowed: &[usize]) -> Option<Vec<usize>> {
         match (self, allowed) {
             (Affinity::Any, _) | (Affinity::Split, [] | [_]) => None,
-            (Affinity::Split, [first, ..]) if role.in_loop() => Some(vec![*first]),
+            (Affinity::Split, [first, ..]) if in_loop => Some(vec![*first]),
             (Affinity::Split, [_, rest @ ..]) => Some(rest.to_vec()),
         }
     }
@@ -438,17 +438,15 @@ mod tests {
         assert_eq!(ipc("").affinity, Affinity::Any);
         let split = ipc("[ipc]\naffinity = \"split\"\n").affinity;
         assert_eq!(split, Affinity::Split);
-        for role in [Role::Body, Role::SensoryMap, Role::QLearner, Role::Motor] {
-            assert_eq!(split.cpus(role, &[0, 1]), Some(vec![0]), "{role:?}");
-            assert_eq!(split.cpus(role, &[2, 5, 7]), Some(vec![2]), "{role:?}");
-            assert_eq!(Affinity::Any.cpus(role, &[0, 1]), None);
-        }
-        for role in [Role::Logger, Role::Recorder, Role::Node] {
-            assert_eq!(split.cpus(role, &[0, 1]), Some(vec![1]), "{role:?}");
-            assert_eq!(split.cpus(role, &[2, 5, 7]), Some(vec![5, 7]), "{role:?}");
-        }
+        // A hop of the loop: the first CPU; any other process: the others.
+        assert_eq!(split.cpus(true, &[0, 1]), Some(vec![0]));
+        assert_eq!(split.cpus(true, &[2, 5, 7]), Some(vec![2]));
+        assert_eq!(Affinity::Any.cpus(true, &[0, 1]), None);
+        assert_eq!(Affinity::Any.cpus(false, &[0, 1]), None);
+        assert_eq!(split.cpus(false, &[0, 1]), Some(vec![1]));
+        assert_eq!(split.cpus(false, &[2, 5, 7]), Some(vec![5, 7]));
         // One CPU (or none known): nothing to split.
-        assert_eq!(split.cpus(Role::Body, &[3]), None);
-        assert_eq!(split.cpus(Role::Logger, &[]), None);
+        assert_eq!(split.cpus(true, &[3]), None);
+        assert_eq!(split.cpus(false, &[]), None);
     }
 }

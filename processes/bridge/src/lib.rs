@@ -29,6 +29,7 @@ use iceoryx2_link_tunnel::Tunnel;
 use serde::Deserialize;
 use somnav_node::args::{ProcessArgs, ProcessError};
 use somnav_node::config::ZenohSpec;
+use somnav_node::declare::Player;
 use somnav_node::observe::{self, Look, Observer, Wake};
 use somnav_node::payload::{Flag, LinkStatus, MAX_NODES, MAX_SUBSCRIBERS};
 use somnav_node::port::service_name;
@@ -183,7 +184,7 @@ impl Bridge {
 impl Observer for Bridge {
     type Keys = Keys;
     type Wake = BridgeWake;
-    const ROLE: Role = Role::Bridge;
+    const PLAYS: Player = Player::Tool(Role::Bridge);
     const NAME: &'static str = "bridge";
     /// Woken by every sample that crosses; the timers of discovery and probing bound it.
     const EVERY: Duration = Duration::from_secs(1);
@@ -364,7 +365,6 @@ impl Bridge {
 /// cannot open (`Node::hold`).
 fn hold_topics(node: &Node) -> Result<Vec<Held>, String> {
     use somnav_node::raw::{Columns, ForTopic, for_topic};
-    use somnav_node::topology::{Pattern, TOPOLOGY};
     /// Holds the service of one topic's payload type.
     struct Hold<'a>(&'a Node);
     impl ForTopic for Hold<'_> {
@@ -373,16 +373,12 @@ fn hold_topics(node: &Node) -> Result<Vec<Held>, String> {
             self.0.hold::<T>()
         }
     }
-    TOPOLOGY
-        .iter()
-        .filter(|l| l.pattern == Pattern::PubSub)
-        .map(|l| {
-            for_topic(l.topic, Hold(node))
+    somnav_node::topology::pubsub()
+        .into_iter()
+        .map(|topic| {
+            for_topic(topic, Hold(node))
                 .ok_or_else(|| {
-                    format!(
-                        "topic '{}' has no payload type in somnav_node::raw::for_topic",
-                        l.topic
-                    )
+                    format!("topic '{topic}' has no payload type in somnav_node::raw::for_topic")
                 })?
                 .map_err(|e| format!("cannot hold the graph's services: {e}"))
         })
@@ -440,7 +436,6 @@ fn drain<S: iceoryx2::service::Service>(l: &iceoryx2::port::listener::Listener<S
 #[cfg(test)]
 mod tests {
     use super::*;
-    use somnav_node::topology::{Pattern, TOPOLOGY};
 
     #[test]
     fn the_bridge_holds_every_publish_subscribe_topic_of_the_graph() {
@@ -451,11 +446,7 @@ mod tests {
             .iter()
             .map(|h| h.topic)
             .collect();
-        let mut want: Vec<&str> = TOPOLOGY
-            .iter()
-            .filter(|l| l.pattern == Pattern::PubSub)
-            .map(|l| l.topic)
-            .collect();
+        let mut want = somnav_node::topology::pubsub();
         held.sort_unstable();
         want.sort_unstable();
         assert_eq!(held, want);

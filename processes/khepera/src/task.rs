@@ -9,10 +9,13 @@ use crate::{KheperaSpec, Moved, Robot};
 use serde::{Deserialize, Serialize};
 use somnav_motor::MotorSpec;
 use somnav_node::config::{Mode, default_rate};
+use somnav_node::declare::{Declaration, Place};
 use somnav_node::journal::{self, Journal};
 use somnav_node::live::{BODY_SECTIONS, ChangeSpec, Live, flatten};
 use somnav_node::pacing::{Pacer, Shown};
-use somnav_node::payload::{BodyKind, Flag, SensorFrame, WheelCommand, stamp_now};
+use somnav_node::payload::{
+    BodyKind, Flag, LiveChange, Payload, SensorFrame, WheelCommand, stamp_now,
+};
 use somnav_node::{Context, Events, ProcessError, Role, Task};
 use somnav_world::WorldText;
 use std::time::{Duration, Instant};
@@ -39,11 +42,14 @@ impl Default for Range {
 
 /// What the Khepera driver is to the launcher: its role, the config's tables it reads (its [`Keys`]),
 /// the live tables it owns.
-pub const DECLARATION: somnav_node::declare::Declaration = somnav_node::declare::Declaration {
+pub const DECLARATION: Declaration = Declaration {
     role: Role::Body,
     body: Some(somnav_node::payload::BodyKind::KHEPERA),
     keys: somnav_node::declare::fields::<Keys>,
     live: somnav_node::live::BODY_SECTIONS,
+    reads: || vec![WheelCommand::TOPIC, LiveChange::TOPIC],
+    writes: || vec![SensorFrame::TOPIC, LiveChange::TOPIC],
+    place: Place::Loop,
 };
 
 /// The keys of the graph config the driver reads.
@@ -188,7 +194,7 @@ impl Task for Driver {
     type Out = SensorFrame;
     type Keys = Keys;
     type State = ();
-    const ROLE: Role = Role::Body;
+    const DECLARATION: &'static Declaration = &DECLARATION;
     const NAME: &'static str = "khepera";
 
     fn new(keys: Keys, ctx: &Context, _: Option<(u64, ())>) -> Result<Driver, ProcessError> {

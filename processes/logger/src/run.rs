@@ -8,12 +8,13 @@ use serde::Deserialize;
 
 use somnav_node::args::{ProcessArgs, ProcessError, Viewer};
 use somnav_node::config::LoggerSpec;
+use somnav_node::declare::Player;
 use somnav_node::observe::{Look, Observer, Sleep};
 use somnav_node::payload::{
     ActionMsg, Event, LiveChange, LoggerStats, MapSnapshot, Payload, SensorFrame,
 };
 use somnav_node::task::Context;
-use somnav_node::{Events, Inbox, Outbox, Role, disk};
+use somnav_node::{Events, Inbox, Outbox, disk};
 use somnav_world::WorldText;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -225,7 +226,7 @@ impl LoggerProcess {
 impl Observer for LoggerProcess {
     type Keys = Keys;
     type Wake = Sleep;
-    const ROLE: Role = Role::Logger;
+    const PLAYS: Player = Player::Process(&somnav_node::declare::LOGGER);
     const NAME: &'static str = "logger";
     /// Every topic is drained each look: at most a few hundred steps wait.
     const EVERY: Duration = POLL;

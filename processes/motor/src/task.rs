@@ -3,18 +3,22 @@
 
 use crate::{LIVE_SECTIONS, MotorSpec};
 use serde::{Deserialize, Serialize};
+use somnav_node::declare::{Declaration, Place};
 use somnav_node::live::{Applied, Change, ChangeSpec, Live, flatten};
-use somnav_node::payload::{ActionMsg, Flag, WheelCommand, stamp_now};
+use somnav_node::payload::{ActionMsg, Flag, LiveChange, Payload, WheelCommand, stamp_now};
 use somnav_node::{Context, Events, ProcessError, Role, Task};
 use std::time::{Duration, Instant};
 
 /// What the motor is to the launcher: its role, the config's tables it reads (its [`Keys`]),
 /// the live tables it owns.
-pub const DECLARATION: somnav_node::declare::Declaration = somnav_node::declare::Declaration {
+pub const DECLARATION: Declaration = Declaration {
     role: Role::Motor,
     body: None,
     keys: somnav_node::declare::fields::<Keys>,
     live: crate::LIVE_SECTIONS,
+    reads: || vec![ActionMsg::TOPIC, LiveChange::TOPIC],
+    writes: || vec![WheelCommand::TOPIC, LiveChange::TOPIC],
+    place: Place::Loop,
 };
 
 /// The keys of the graph config the motor reads.
@@ -112,7 +116,7 @@ impl Task for Motor {
     type Out = WheelCommand;
     type Keys = Keys;
     type State = MotorState;
-    const ROLE: Role = Role::Motor;
+    const DECLARATION: &'static Declaration = &DECLARATION;
     const NAME: &'static str = "motor";
     const CHECKPOINT: Option<&'static str> = Some("motor");
 

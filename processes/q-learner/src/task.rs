@@ -12,19 +12,26 @@ use serde::Deserialize;
 use somnav_interfaces::config::{Learning, default_seed, resolve};
 use somnav_interfaces::{Action, FileError, Stream};
 use somnav_node::config::{ReplaySpec, TeleopSpec};
+use somnav_node::declare::{Declaration, Place};
 use somnav_node::live::{ChangeSpec, Live, flatten};
-use somnav_node::payload::{ActionMsg, BodyKind, Percept, TELEOP_HOLD_MAX_MS, Teleop, stamp_now};
+use somnav_node::payload::{
+    ActionMsg, BodyKind, LiveChange, Payload, Percept, TELEOP_HOLD_MAX_MS, Teleop, stamp_now,
+};
 use somnav_node::raw::{ActionLog, Meta};
 use somnav_node::{Context, Events, Inbox, ProcessError, Role, Task};
 use std::time::{Duration, Instant};
 
 /// What the Q-learner is to the launcher: its role, the config's tables it reads (its [`Keys`]),
 /// the live tables it owns.
-pub const DECLARATION: somnav_node::declare::Declaration = somnav_node::declare::Declaration {
+pub const DECLARATION: Declaration = Declaration {
     role: Role::QLearner,
     body: None,
     keys: somnav_node::declare::fields::<Keys>,
     live: LIVE_SECTIONS,
+    // The operator's commands only where `[teleop]` enables them.
+    reads: || vec![Percept::TOPIC, Teleop::TOPIC, LiveChange::TOPIC],
+    writes: || vec![ActionMsg::TOPIC, LiveChange::TOPIC],
+    place: Place::Loop,
 };
 
 /// The keys of the graph config the q-learner reads.
@@ -244,7 +251,7 @@ impl Task for QTask {
     type Out = ActionMsg;
     type Keys = Keys;
     type State = QState;
-    const ROLE: Role = Role::QLearner;
+    const DECLARATION: &'static Declaration = &DECLARATION;
     const NAME: &'static str = "q-learner";
     const CHECKPOINT: Option<&'static str> = Some("q_learner");
 

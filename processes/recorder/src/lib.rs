@@ -15,12 +15,12 @@ use iceoryx2::service::static_config::message_type_details::{TypeDetail, TypeVar
 use iceoryx2_userland_record_and_replay::prelude::ServiceTypes;
 use somnav_node::Role;
 use somnav_node::args::{ProcessArgs, ProcessError};
+use somnav_node::declare::{Declaration, Place, Player};
 use somnav_node::observe::{Look, Observer, Sleep};
 use somnav_node::payload::{Event, Payload, stamp_now};
 use somnav_node::port::service_name;
 use somnav_node::raw::{self, ForTopic, Meta, RawWriter, for_topic};
 use somnav_node::task::Context;
-use somnav_node::topology::{Link, Pattern, TOPOLOGY};
 use somnav_node::{Events, Inbox, Node, disk};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -103,7 +103,7 @@ impl<T: Payload> Drain for Tap<T> {
                 return Ok(n);
             };
             // Only a message of every step says a step is missing (snapshots come every N).
-            let per_step = somnav_node::topology::link(T::TOPIC).is_some_and(|l| l.per_step);
+            let per_step = somnav_node::topology::topic(T::TOPIC).is_some_and(|t| t.per_step);
             if let (Some(s), true) = (step, per_step) {
                 if let Some(l) = self.last_step {
                     self.jumped += s.saturating_sub(l + 1);
@@ -141,30 +141,29 @@ impl ForTopic for OpenTap<'_> {
     }
 }
 
-/// The taps of every publish-subscribe topic of the topology table, the event log's last:
+/// The taps of every topic it declares it reads (every publish-subscribe topic of the
+/// graph), the event log's last:
 /// the launcher starts the next process once the recorder reads the event log, so every
 /// other topic has its reader here before the first message of a writer started after it
 /// (on a graph on several hosts, the topics arriving from the others wait for no reader).
 fn taps(node: &Node, dir: &Path, resume: bool) -> Result<Vec<Box<dyn Drain>>, ProcessError> {
     tap_order()
         .into_iter()
-        .map(|l| {
-            for_topic(l.topic, OpenTap { node, dir, resume }).unwrap_or_else(|| {
+        .map(|topic| {
+            for_topic(topic, OpenTap { node, dir, resume }).unwrap_or_else(|| {
                 Err(runtime(format!(
-                    "topic '{}' has no payload type in somnav_node::raw::for_topic; add it there",
-                    l.topic
+                    "topic '{topic}' has no payload type in somnav_node::raw::for_topic; add it there"
                 )))
             })
         })
         .collect()
 }
 
-/// The publish-subscribe topics in the order their readers open: the event log's last.
-fn tap_order() -> Vec<&'static Link> {
-    let (events, others): (Vec<&Link>, Vec<&Link>) = TOPOLOGY
-        .iter()
-        .filter(|l| l.pattern == Pattern::PubSub)
-        .partition(|l| l.topic == Event::TOPIC);
+/// The topics it reads in the order their readers open: the event log's last.
+fn tap_order() -> Vec<&'static str> {
+    let (events, others): (Vec<&str>, Vec<&str>) = (DECLARATION.reads)()
+        .into_iter()
+        .partition(|t| *t == Event::TOPIC);
     others.into_iter().chain(events).collect()
 }
 
@@ -265,11 +264,16 @@ fn no_room(dir: &Path, taps: &[Box<dyn Drain>]) -> Option<(u64, String)> {
 
 /// What the recorder is to the launcher: its role, the config's tables it reads (its [`Keys`]),
 /// the live tables it owns.
-pub const DECLARATION: somnav_node::declare::Declaration = somnav_node::declare::Declaration {
+pub const DECLARATION: Declaration = Declaration {
     role: Role::Recorder,
     body: None,
     keys: somnav_node::declare::fields::<Keys>,
     live: &[],
+    // Every message of the graph, raw.
+    reads: somnav_node::topology::pubsub,
+    writes: Vec::new,
+    // Started first and stopped last: it records every other process's start and last words.
+    place: Place::Observer(0),
 };
 
 /// The seed the plan's parameters name (the run's unless `--seed` says otherwise): the one
@@ -321,7 +325,7 @@ impl Recorder {
 impl Observer for Recorder {
     type Keys = Keys;
     type Wake = Sleep;
-    const ROLE: Role = Role::Recorder;
+    const PLAYS: Player = Player::Process(&DECLARATION);
     const NAME: &'static str = "recorder";
     const EVERY: Duration = POLL;
 
@@ -408,7 +412,7 @@ mod tests {
     #[test]
     fn every_publish_subscribe_topic_has_a_tap_and_a_file() {
         let graph = format!("rectest{}", std::process::id());
-        let node = Node::open(&graph, "recorder", Role::Recorder).unwrap();
+        let node = Node::open(&graph, "recorder", &DECLARATION).unwrap();
         let dir = std::env::temp_dir().join(format!("somnav-rec-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).unwrap();
@@ -418,11 +422,7 @@ mod tests {
         // topic has its reader here.
         assert_eq!(tapped.last(), Some(&Event::TOPIC));
         assert_eq!(tap_order().len(), tapped.len());
-        let mut table: Vec<&str> = TOPOLOGY
-            .iter()
-            .filter(|l| l.pattern == Pattern::PubSub)
-            .map(|l| l.topic)
-            .collect();
+        let mut table = somnav_node::topology::pubsub();
         tapped.sort();
         table.sort();
         assert_eq!(tapped, table);

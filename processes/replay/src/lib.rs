@@ -11,6 +11,7 @@
 use serde::Deserialize;
 use somnav_interfaces::{Action, FileError, config::resolve};
 use somnav_node::config::{Follow, Pace, ReplaySpec};
+use somnav_node::declare::{Declaration, Place};
 use somnav_node::journal::{self, Journal};
 use somnav_node::pacing::{RESEND_AFTER, Shown};
 use somnav_node::payload::{Payload, SensorFrame, WheelCommand};
@@ -21,11 +22,14 @@ use std::time::{Duration, Instant};
 
 /// What the replay body (it keeps the recorded pace: no live key) is to the launcher: its role, the config's tables it reads (its [`Keys`]),
 /// the live tables it owns.
-pub const DECLARATION: somnav_node::declare::Declaration = somnav_node::declare::Declaration {
+pub const DECLARATION: Declaration = Declaration {
     role: Role::Body,
     body: Some(somnav_node::payload::BodyKind::REPLAY),
     keys: somnav_node::declare::fields::<Keys>,
     live: &[],
+    reads: || vec![WheelCommand::TOPIC],
+    writes: || vec![SensorFrame::TOPIC],
+    place: Place::Loop,
 };
 
 /// The keys of the graph config the replay reads.
@@ -310,7 +314,7 @@ impl Task for Replay {
     type Out = SensorFrame;
     type Keys = Keys;
     type State = ();
-    const ROLE: Role = Role::Body;
+    const DECLARATION: &'static Declaration = &DECLARATION;
     const NAME: &'static str = "replay";
 
     fn new(keys: Keys, ctx: &Context, _: Option<(u64, ())>) -> Result<Replay, ProcessError> {

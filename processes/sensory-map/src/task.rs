@@ -8,9 +8,11 @@ use serde::Deserialize;
 use somnav_interfaces::config::{Learning, default_seed};
 use somnav_interfaces::{MapChange, Stream};
 use somnav_node::config::SnapshotSpec;
+use somnav_node::declare::{Declaration, Place};
 use somnav_node::live::{ChangeSpec, Live, flatten};
 use somnav_node::payload::{
-    BodyKind, MAX_CHANGES, MAX_EDGES, MAX_NEURONS, MapKindTag, MapSnapshot, Percept, SensorFrame,
+    BodyKind, LiveChange, MAX_CHANGES, MAX_EDGES, MAX_NEURONS, MapKindTag, MapSnapshot, Payload,
+    Percept, SensorFrame,
 };
 use somnav_node::{Context, Outbox, ProcessError, Role, Task};
 use std::collections::VecDeque;
@@ -18,11 +20,14 @@ use std::time::Instant;
 
 /// What the sensory map is to the launcher: its role, the config's tables it reads (its [`Keys`]),
 /// the live tables it owns.
-pub const DECLARATION: somnav_node::declare::Declaration = somnav_node::declare::Declaration {
+pub const DECLARATION: Declaration = Declaration {
     role: Role::SensoryMap,
     body: None,
     keys: somnav_node::declare::fields::<Keys>,
     live: LIVE_SECTIONS,
+    reads: || vec![SensorFrame::TOPIC, LiveChange::TOPIC],
+    writes: || vec![Percept::TOPIC, MapSnapshot::TOPIC, LiveChange::TOPIC],
+    place: Place::Loop,
 };
 
 /// The keys of the graph config the sensory map reads.
@@ -95,7 +100,7 @@ impl Task for MapTask {
     type Out = Percept;
     type Keys = Keys;
     type State = MapState;
-    const ROLE: Role = Role::SensoryMap;
+    const DECLARATION: &'static Declaration = &DECLARATION;
     const NAME: &'static str = "sensory-map";
     const CHECKPOINT: Option<&'static str> = Some("sensory_map");
 

@@ -7,21 +7,25 @@ use crate::{Body, RobotSpec};
 use serde::{Deserialize, Serialize};
 use somnav_interfaces::{Action, Stream};
 use somnav_node::config::{Mode, default_rate};
+use somnav_node::declare::{Declaration, Place};
 use somnav_node::journal::{self, Journal};
 use somnav_node::live::{BODY_SECTIONS, ChangeSpec, Live, flatten};
 use somnav_node::pacing::{PAUSE_POLL, Pacer, Pause, RESEND_AFTER, Shown};
-use somnav_node::payload::{BodyKind, SensorFrame, WheelCommand, stamp_now};
+use somnav_node::payload::{BodyKind, LiveChange, Payload, SensorFrame, WheelCommand, stamp_now};
 use somnav_node::{Context, Events, ProcessError, Role, Task};
 use somnav_world::WorldText;
 use std::time::Instant;
 
 /// What the simulator is to the launcher: its role, the config's tables it reads (its [`Keys`]),
 /// the live tables it owns.
-pub const DECLARATION: somnav_node::declare::Declaration = somnav_node::declare::Declaration {
+pub const DECLARATION: Declaration = Declaration {
     role: Role::Body,
     body: Some(somnav_node::payload::BodyKind::SIM),
     keys: somnav_node::declare::fields::<Keys>,
     live: somnav_node::live::BODY_SECTIONS,
+    reads: || vec![WheelCommand::TOPIC, LiveChange::TOPIC],
+    writes: || vec![SensorFrame::TOPIC, LiveChange::TOPIC],
+    place: Place::Loop,
 };
 
 /// The keys of the graph config the simulator reads.
@@ -175,7 +179,7 @@ impl Task for Sim {
     type Out = SensorFrame;
     type Keys = Keys;
     type State = ();
-    const ROLE: Role = Role::Body;
+    const DECLARATION: &'static Declaration = &DECLARATION;
     const NAME: &'static str = "sim";
 
     fn new(keys: Keys, ctx: &Context, _: Option<(u64, ())>) -> Result<Sim, ProcessError> {

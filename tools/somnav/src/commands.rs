@@ -134,7 +134,7 @@ pub fn graph(config: &Path, format: GraphFormat, opts: RunOpts) -> ExitCode {
 
 /// `somnav layout --json`: the payloads' contract for programs in other languages.
 pub fn layout() -> ExitCode {
-    let c = somnav_node::layout::contract();
+    let c = somnav_node::layout::contract(crate::declared::topology());
     match serde_json::to_string_pretty(&c) {
         Ok(text) => {
             println!("{text}");

@@ -2,10 +2,12 @@
 //! each. What each node of the plan is given and which process a live change goes to are
 //! built from these, not from lists written again here.
 
+use somnav_node::Role;
 use somnav_node::declare::{self, Declaration};
 use somnav_node::payload::BodyKind;
-use somnav_node::topology::Role;
+use somnav_node::topology::Topology;
 use std::collections::BTreeMap;
+use std::sync::OnceLock;
 
 /// The processes, each declared in its own crate (the logger's in `somnav_node::declare`:
 /// the launcher does not link the Rerun SDK).
@@ -19,6 +21,14 @@ pub const PROCESSES: [&Declaration; 8] = [
     &declare::LOGGER,
     &somnav_recorder::DECLARATION,
 ];
+
+/// The graph the declared processes and the topology table's tools make
+/// ([`Topology::of`]): the topics each role reads and writes, the loop's flow, the start and
+/// stop order.
+pub fn topology() -> &'static Topology {
+    static GRAPH: OnceLock<Topology> = OnceLock::new();
+    GRAPH.get_or_init(|| Topology::of(&PROCESSES))
+}
 
 /// The declaration of the process that plays `role` (a body: of kind `body`), if one of
 /// ours does.
@@ -73,6 +83,74 @@ mod tests {
         );
         assert_eq!(sorted(Role::Recorder, BodyKind::SIM), ["seed"]);
         assert!(keys(Role::Node, BodyKind::SIM).is_empty());
+    }
+
+    #[test]
+    fn the_declared_graph_flows_body_map_q_motor_with_the_observers_around_it() {
+        let g = topology();
+        assert_eq!(
+            g.flow(),
+            [Role::Body, Role::SensoryMap, Role::QLearner, Role::Motor]
+        );
+        assert_eq!(
+            g.start_order(&g.observers()),
+            [
+                Role::Recorder,
+                Role::Logger,
+                Role::Motor,
+                Role::QLearner,
+                Role::SensoryMap,
+                Role::Body
+            ]
+        );
+        // The by-hand reader counts: frames to the map (+ logger, + recorder), actions to
+        // the motor and the launcher (+ logger, + recorder).
+        let all = [
+            Role::Launcher,
+            Role::Recorder,
+            Role::Logger,
+            Role::Motor,
+            Role::QLearner,
+            Role::SensoryMap,
+            Role::Body,
+        ];
+        assert_eq!(g.readers(Role::Body, &all), 3);
+        assert_eq!(g.readers(Role::Body, &all[3..]), 1);
+        assert_eq!(g.readers(Role::QLearner, &all), 4);
+        assert_eq!(g.readers(Role::QLearner, &[Role::Launcher, Role::Motor]), 2);
+        assert_eq!(g.readers(Role::SensoryMap, &all), 2);
+        assert_eq!(g.readers(Role::Motor, &all), 2);
+        assert_eq!(g.readers(Role::Logger, &all), 0);
+    }
+
+    #[test]
+    fn every_declared_topic_is_the_graphs_and_each_step_topic_has_one_writer() {
+        use somnav_node::topology::{Pattern, TOPICS, topic};
+        for d in PROCESSES {
+            for t in (d.reads)().into_iter().chain((d.writes)()) {
+                assert!(topic(t).is_some(), "{:?} declares '{t}', no topic", d.role);
+            }
+        }
+        let g = topology();
+        for t in TOPICS.iter().filter(|t| t.per_step) {
+            let l = g.link(t.topic).unwrap();
+            assert_eq!(l.writers.len(), 1, "{}: {:?}", t.topic, l.writers);
+            assert!(l.readers.len() >= 2, "{}", t.topic);
+        }
+        // Each hop of the loop writes one per-step topic; an observer none.
+        for d in PROCESSES {
+            let wrote = g.output(d.role).is_some();
+            assert_eq!(wrote, !g.observes(d.role), "{:?}", d.role);
+        }
+        // The recorder reads every published topic, and only those.
+        for l in &g.links {
+            assert_eq!(
+                l.readers.contains(&Role::Recorder),
+                l.pattern == Pattern::PubSub,
+                "{}",
+                l.topic
+            );
+        }
     }
 
     #[test]

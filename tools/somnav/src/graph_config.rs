@@ -11,12 +11,13 @@ use somnav_interfaces::config::{Learning, resolve};
 use somnav_interfaces::{FileError, limits, line_of};
 use somnav_khepera::KheperaSpec;
 use somnav_motor::MotorSpec;
+use somnav_node::Role;
 use somnav_node::config::{
     CheckpointSpec, LoggerSpec, Mode, ReplaySpec, SnapshotSpec, TeleopSpec, parse,
 };
 use somnav_node::live::ChangeSpec;
 use somnav_node::payload::BodyKind;
-use somnav_node::topology::{self, Role};
+use somnav_node::topology;
 use somnav_node::wait::IpcSpec;
 use somnav_q_learner::QConfig;
 use somnav_sensory_map::MapConfig;
@@ -214,7 +215,7 @@ impl GraphConfig {
                 let reads = t
                     .reads
                     .iter()
-                    .filter_map(|r| topology::link(r.get_ref()).map(|l| l.topic))
+                    .filter_map(|r| topology::topic(r.get_ref()).map(|t| t.topic))
                     .collect();
                 Some((
                     name.clone(),
@@ -231,7 +232,7 @@ impl GraphConfig {
                 let reads = n
                     .reads
                     .iter()
-                    .filter_map(|r| topology::link(r.get_ref()).map(|l| l.topic))
+                    .filter_map(|r| topology::topic(r.get_ref()).map(|t| t.topic))
                     .collect();
                 (
                     n.name.get_ref().clone(),

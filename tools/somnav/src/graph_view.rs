@@ -2,9 +2,11 @@
 //! with the readers each waits for, and every topic with who writes and who reads it; as
 //! text, or as Graphviz `dot`. Drawn from the plan alone, as the run starts it.
 
+use crate::declared::topology;
 use crate::plan::{Plan, PlannedNode};
+use somnav_node::Role;
 use somnav_node::port::service_name;
-use somnav_node::topology::{self, Link, Pattern, Role, TOPOLOGY};
+use somnav_node::topology::{Link, Pattern};
 use std::fmt::Write;
 
 /// The roles that run in `plan`: the launcher and the roles of its nodes.
@@ -30,7 +32,7 @@ fn names(plan: &Plan, roles: &[Role], running: &[Role]) -> Vec<String> {
 
 /// Who reads `l` in `plan`: its roles', and each node of the user's that reads it beside them.
 fn readers(plan: &Plan, l: &Link, running: &[Role]) -> Vec<String> {
-    let mut readers = names(plan, l.readers, running);
+    let mut readers = names(plan, &l.readers, running);
     for n in user_nodes(plan) {
         if n.node.inputs.iter().any(|t| t == l.topic) && !readers.contains(&n.node.name) {
             readers.push(n.node.name.clone());
@@ -68,7 +70,7 @@ pub fn text(plan: &Plan) -> String {
     );
     let _ = writeln!(s, "processes, in start order (stopped in reverse):");
     for n in plan.nodes.iter().filter(|n| n.kind.role != Role::Node) {
-        let output = topology::output(n.kind.role);
+        let output = topology().output(n.kind.role);
         let _ = writeln!(
             s,
             "  {:<12} {:<19} writes {:<14} waits for {} reader(s)",
@@ -98,7 +100,7 @@ pub fn text(plan: &Plan) -> String {
         );
     }
     let _ = writeln!(s, "topics:");
-    for l in TOPOLOGY {
+    for l in &topology().links {
         let kind = match (l.pattern, l.per_step) {
             (Pattern::RequestResponse, _) => "request-response",
             (_, true) => "every step",
@@ -109,7 +111,7 @@ pub fn text(plan: &Plan) -> String {
             "  {:<36} {:<16} {} -> {}",
             service_name(&plan.graph, l.topic),
             kind,
-            names(plan, l.writers, &running).join(", "),
+            names(plan, &l.writers, &running).join(", "),
             readers(plan, l, &running).join(", ")
         );
     }
@@ -149,7 +151,9 @@ pub fn dot(plan: &Plan) -> String {
     }
     for n in user_nodes(plan) {
         for t in &n.node.inputs {
-            let Some(l) = topology::link(t) else { continue };
+            let Some(l) = topology().link(t) else {
+                continue;
+            };
             if l.readers.contains(&n.kind.role) && n.kind.role != Role::Node {
                 continue; // its role's own input: drawn below
             }
@@ -163,7 +167,7 @@ pub fn dot(plan: &Plan) -> String {
             }
         }
     }
-    for l in TOPOLOGY {
+    for l in &topology().links {
         if l.writers.len() == Role::ALL.len() {
             // The event log: every process writes it; one edge from them all.
             let _ = writeln!(s, "  \"every process\" [shape=plaintext];");

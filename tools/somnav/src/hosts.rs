@@ -11,7 +11,7 @@ use somnav_interfaces::limits;
 
 /// The bridge's process name, in events, status and `[processes.bridge]`.
 pub const BRIDGE: &str = "bridge";
-use somnav_node::topology::{self, Role};
+use somnav_node::Role;
 
 mod closed;
 mod ssh_target;
@@ -344,7 +344,8 @@ pub(crate) fn address(host: &str) -> bool {
 /// The per-step topics this host writes and another host reads: those whose every message
 /// crosses the bridge from here.
 pub fn crossing(part: &HostPart) -> Vec<&'static str> {
-    topology::TOPOLOGY
+    crate::declared::topology()
+        .links
         .iter()
         .filter(|l| l.per_step)
         .filter(|l| {
@@ -361,7 +362,8 @@ pub fn crossing(part: &HostPart) -> Vec<&'static str> {
 /// itself once it has published what came, since the writer's wake-up crosses on its own and
 /// may come first.
 pub fn arriving(part: &HostPart) -> Vec<&'static str> {
-    topology::TOPOLOGY
+    crate::declared::topology()
+        .links
         .iter()
         .filter(|l| l.per_step)
         .filter(|l| {

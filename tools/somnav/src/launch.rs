@@ -6,8 +6,8 @@
 
 use crate::node_output;
 use crate::plan::PlannedNode;
+use somnav_node::Role;
 use somnav_node::args::hand_over;
-use somnav_node::topology::Role;
 use somnav_node::{Events, Node};
 use std::path::PathBuf;
 use std::process::{Child, Command, ExitStatus, Stdio};

@@ -5,6 +5,7 @@
 //! depend on its file once it started: a file deleted or edited during a run changes
 //! nothing, not even for a process restarted later.
 
+use crate::declared::topology;
 use crate::graph_config::{External, GraphConfig};
 use crate::hosts::{self, HostPart};
 use crate::placement;
@@ -14,10 +15,11 @@ use serde_json::{Map, Value};
 use somnav_experiments::RunConfig;
 use somnav_interfaces::FileError;
 use somnav_interfaces::config::resolve;
+use somnav_node::Role;
 use somnav_node::args::{NodePlan, Viewer};
 use somnav_node::config::Mode;
+use somnav_node::declare::Place;
 use somnav_node::payload::BodyKind;
-use somnav_node::topology::{self, Role};
 use somnav_node::wait::Affinity;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -140,7 +142,8 @@ impl LaunchArgs {
     /// The processes this launcher starts, in start order: the recorder and the logger if
     /// asked for, the control loop — those of its host only, for a graph on several.
     pub fn processes(&self) -> Vec<Role> {
-        topology::start_order(&self.observers())
+        topology()
+            .start_order(&self.observers())
             .into_iter()
             .filter(|r| self.part.as_ref().is_none_or(|p| p.runs(*r)))
             .collect()
@@ -159,7 +162,7 @@ impl LaunchArgs {
         let running = self.running();
         // A program of the user's reading the topic beside its role's input (never a body's:
         // the config refuses that, so the name is the role's).
-        let extra = topology::output(role).map_or(0, |l| {
+        let extra = topology().output(role).map_or(0, |l| {
             self.externals
                 .iter()
                 .filter(|(name, e)| {
@@ -171,10 +174,12 @@ impl LaunchArgs {
                 })
                 .count()
         });
-        let watch = usize::from(self.progress && topology::output(role).is_some());
-        let here = topology::readers(role, &running) + extra + watch;
+        let watch = usize::from(self.progress && topology().output(role).is_some());
+        let here = topology().readers(role, &running) + extra + watch;
         let far = self.part.as_ref().is_some_and(|p| {
-            topology::output(role).is_some_and(|l| l.readers.iter().any(|r| p.others_run(*r)))
+            topology()
+                .output(role)
+                .is_some_and(|l| l.readers.iter().any(|r| p.others_run(*r)))
         });
         here + usize::from(far)
     }
@@ -195,13 +200,12 @@ impl LaunchArgs {
             .filter_map(|k| Some((k.to_string(), self.tables.get(k)?.clone())))
             .collect();
         let body = role == Role::Body;
-        let input = topology::TOPOLOGY
-            .iter()
-            .find(|l| l.per_step && l.readers.contains(&role) && role.is_process());
+        let input = topology().input(role);
         // A program of the user's in the role's place reads and writes what it declares
         // beside the role's own topics.
         let mut inputs: Vec<String> = input.map(|l| l.topic.to_string()).into_iter().collect();
-        let mut outputs: Vec<String> = topology::output(role)
+        let mut outputs: Vec<String> = topology()
+            .output(role)
             .map(|l| l.topic.to_string())
             .into_iter()
             .collect();
@@ -337,7 +341,9 @@ impl LaunchArgs {
                     // Where the kernel puts it: a hop between the hosts with threads of its
                     // own (zenoh's), neither of the loop's core nor an observer.
                     Role::Bridge => None,
-                    _ => self.affinity.cpus(role, &allowed),
+                    _ => self
+                        .affinity
+                        .cpus(topology().place(role) == Some(Place::Loop), &allowed),
                 },
                 restart: spec,
                 kind: Kind {
@@ -370,7 +376,7 @@ impl LaunchArgs {
         for r in self.processes() {
             // The user's [[node]]s after the observers, before the ring: what they read is
             // counted among its writers' readers, so they are there before its first message.
-            if !r.observes()
+            if !topology().observes(r)
                 && let Some(u) = users.take()
             {
                 nodes.extend(u);

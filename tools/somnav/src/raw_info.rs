@@ -197,10 +197,9 @@ fn read(dir: &Path, path: &Path, graph: &str) -> Result<RawReader, FileError> {
 /// The topics whose file the recording lacks: the recorder writes one for each from its
 /// start, so a missing one was removed (a replay needs `sensor_frame`).
 fn missing(dir: &Path) -> Vec<FileError> {
-    topology::TOPOLOGY
-        .iter()
-        .filter(|l| l.pattern == topology::Pattern::PubSub)
-        .map(|l| raw::path(dir, l.topic))
+    topology::pubsub()
+        .into_iter()
+        .map(|t| raw::path(dir, t))
         .filter(|p| !p.exists())
         .map(|p| FileError {
             message: "is missing: the recorder writes a file for every topic from its start, so \
@@ -276,7 +275,7 @@ pub fn text(dir: &Path, s: &Summary) -> String {
         m.config.display(),
         utc(m.started_ns)
     );
-    let per_step = |t: &str| topology::link(t).is_some_and(|l| l.per_step);
+    let per_step = |t: &str| topology::topic(t).is_some_and(|l| l.per_step);
     let all_steps: BTreeSet<u64> = s
         .files
         .iter()

@@ -91,7 +91,7 @@ fn start(
     for p in plan.nodes.iter().filter(|p| p.kind.role != Role::Bridge) {
         let role = p.kind.role;
         // The ring and the [[node]]s start once the link is up.
-        if !role.observes() && !linked {
+        if !crate::declared::topology().observes(role) && !linked {
             linked = true;
             if let (Some(b), Some(host)) = (bridge.as_deref_mut(), &plan.host) {
                 await_link(b, host, node, events);
@@ -110,7 +110,7 @@ fn start(
         };
         // Each observer reads the event log (its last reader opened) before the next
         // process starts.
-        if role.observes()
+        if crate::declared::topology().observes(role)
             && !launch::wait_for_observer(&mut child, events, node, readers_before + 1)
         {
             eprintln!(

@@ -1,7 +1,8 @@
 //! The ports over real iceoryx2 services, one graph name per test.
 
 use super::*;
-use crate::payload::{BodyKind, Flag, SensorFrame, WheelCommand};
+use crate::declare::{Declaration, Place};
+use crate::payload::{ActionMsg, BodyKind, Flag, SensorFrame, WheelCommand};
 use iceoryx2::prelude::ZeroCopySend;
 
 /// A payload of another layout on the topic of `SensorFrame`: what a stale binary has.
@@ -16,10 +17,63 @@ impl Payload for OldFrame {
     const TOPIC: &'static str = "sensor_frame";
 }
 
+/// A body, a sensory map and a motor as their crates declare them (the topics they open).
+const BODY: Declaration = Declaration {
+    role: Role::Body,
+    body: Some(BodyKind::SIM),
+    keys: Vec::new,
+    live: &[],
+    reads: || vec![WheelCommand::TOPIC],
+    writes: || vec![SensorFrame::TOPIC],
+    place: Place::Loop,
+};
+const MAP: Declaration = Declaration {
+    role: Role::SensoryMap,
+    body: None,
+    reads: || vec![SensorFrame::TOPIC],
+    writes: Vec::new,
+    ..BODY
+};
+const MOTOR: Declaration = Declaration {
+    role: Role::Motor,
+    body: None,
+    reads: Vec::new,
+    writes: || vec![WheelCommand::TOPIC],
+    ..BODY
+};
+
+#[test]
+fn a_port_opens_where_the_process_declares_it_or_the_table_lists_the_tool() {
+    let graph = format!("unitmay{}", std::process::id());
+    let body = Node::open(&graph, "sim", &BODY).unwrap();
+    assert!(body.may(SensorFrame::TOPIC, false).is_ok());
+    assert!(body.may(WheelCommand::TOPIC, true).is_ok());
+    // Everyone writes the event log; nobody declared the body reads the actions.
+    assert!(body.may(Event::TOPIC, false).is_ok());
+    let e = body.may(ActionMsg::TOPIC, true).unwrap_err().0;
+    assert!(
+        e.contains("body role does not read topic 'action' in its crate's declaration"),
+        "{e}"
+    );
+    assert!(body.reader::<ActionMsg>(1).is_err());
+    // A tool by its role: the launcher reads the actions, a client may not write frames.
+    let launcher = Node::open(&graph, "launcher", Role::Launcher).unwrap();
+    assert!(launcher.may(ActionMsg::TOPIC, true).is_ok());
+    let client = Node::open(&graph, "client", Role::Client).unwrap();
+    let e = client.may(SensorFrame::TOPIC, false).unwrap_err().0;
+    assert!(
+        e.contains("client role does not write topic 'sensor_frame' in the topology table"),
+        "{e}"
+    );
+    // A role taken as a tool has none of a process's topics.
+    let bare = Node::open(&graph, "bare", Role::Body).unwrap();
+    assert!(bare.may(SensorFrame::TOPIC, false).is_err());
+}
+
 #[test]
 fn a_process_numbers_its_events_across_its_writers_and_names_itself_in_each() {
     let graph = format!("unitev{}", std::process::id());
-    let node = Node::open(&graph, "motor", Role::Motor).unwrap();
+    let node = Node::open(&graph, "motor", &MOTOR).unwrap();
     // Two writers of one process (a task's and its checkpointer's) count together.
     let reader = Node::open(&graph, "bridge", Role::Bridge).unwrap();
     let inbox = reader.reader::<Event>(16).unwrap();
@@ -52,11 +106,11 @@ fn a_held_topic_outlives_its_last_writer_with_the_graphs_settings() {
     let held = bridge.hold::<SensorFrame>().unwrap();
     assert_eq!(held.topic, "sensor_frame");
     // The body that wrote the frames stops (a swap); the service stays, as it was made.
-    let body = Node::open(&graph, "sim", Role::Body).unwrap();
+    let body = Node::open(&graph, "sim", &BODY).unwrap();
     drop(body.publisher::<SensorFrame>().unwrap());
     drop(body);
     assert!(exists());
-    let other = Node::open(&graph, "khepera", Role::Body).unwrap();
+    let other = Node::open(&graph, "khepera", &BODY).unwrap();
     let out = other.publisher::<SensorFrame>().unwrap();
     assert_eq!(
         out.service.static_config().max_publishers(),
@@ -71,9 +125,9 @@ fn a_held_topic_outlives_its_last_writer_with_the_graphs_settings() {
 #[test]
 fn a_port_of_another_layout_fails_with_a_clear_error() {
     let graph = format!("unit{}", std::process::id());
-    let node = Node::open(&graph, "new", Role::Body).unwrap();
+    let node = Node::open(&graph, "new", &BODY).unwrap();
     let _new = node.publisher::<SensorFrame>().unwrap();
-    let old = Node::open(&graph, "old", Role::SensoryMap).unwrap();
+    let old = Node::open(&graph, "old", &MAP).unwrap();
     let e = match old.subscriber::<OldFrame>(1) {
         Ok(_) => panic!("a stale layout connected"),
         Err(e) => e.to_string(),
@@ -102,11 +156,11 @@ fn forward(step: u64) -> WheelCommand {
 /// reader had the cadence then.
 fn periodic_run(graph: &str) -> Vec<(Instant, bool, bool)> {
     use crate::wait::{Relax, Strategy};
-    let body = Node::open(graph, "sim", Role::Body).unwrap();
+    let body = Node::open(graph, "sim", &BODY).unwrap();
     let inbox = body.subscriber::<WheelCommand>(4).unwrap();
     let g = graph.to_string();
     let writer = std::thread::spawn(move || {
-        let motor = Node::open(&g, "motor", Role::Motor).unwrap();
+        let motor = Node::open(&g, "motor", &MOTOR).unwrap();
         let outbox = motor.publisher::<WheelCommand>().unwrap();
         let t0 = Instant::now();
         for k in 1..=15u32 {
@@ -176,13 +230,13 @@ fn an_adaptive_reader_polls_across_a_periodic_message_it_expects() {
 #[test]
 fn a_notification_with_no_message_behind_it_does_not_end_a_sleep() {
     let graph = format!("unit4-{}", std::process::id());
-    let body = Node::open(&graph, "sim", Role::Body).unwrap();
+    let body = Node::open(&graph, "sim", &BODY).unwrap();
     let inbox = body.subscriber::<WheelCommand>(4).unwrap();
     let (go, started) = std::sync::mpsc::channel();
     let (ready, opened) = std::sync::mpsc::channel();
     let g = graph.clone();
     let writer = std::thread::spawn(move || {
-        let motor = Node::open(&g, "motor", Role::Motor).unwrap();
+        let motor = Node::open(&g, "motor", &MOTOR).unwrap();
         let outbox = motor.publisher::<WheelCommand>().unwrap();
         ready.send(()).unwrap();
         started.recv().unwrap();
@@ -207,8 +261,8 @@ fn a_notification_with_no_message_behind_it_does_not_end_a_sleep() {
 #[test]
 fn a_message_reaches_a_subscriber_that_was_there_first() {
     let graph = format!("unit2-{}", std::process::id());
-    let body = Node::open(&graph, "sim", Role::Body).unwrap();
-    let motor = Node::open(&graph, "motor", Role::Motor).unwrap();
+    let body = Node::open(&graph, "sim", &BODY).unwrap();
+    let motor = Node::open(&graph, "motor", &MOTOR).unwrap();
     let inbox = body.subscriber::<WheelCommand>(4).unwrap();
     let outbox = motor.publisher::<WheelCommand>().unwrap();
     assert!(

@@ -502,7 +502,7 @@ impl Columns for ProcStats {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::topology::{Pattern, TOPOLOGY};
+    use crate::topology::pubsub;
 
     struct Widths;
     impl ForTopic for Widths {
@@ -516,9 +516,9 @@ mod tests {
 
     #[test]
     fn every_topic_of_the_table_has_its_type_and_rows_as_wide_as_the_header() {
-        for l in TOPOLOGY.iter().filter(|l| l.pattern == Pattern::PubSub) {
-            let (h, r) = for_topic(l.topic, Widths).unwrap_or_else(|| panic!("{}", l.topic));
-            assert_eq!(h, r, "{}", l.topic);
+        for topic in pubsub() {
+            let (h, r) = for_topic(topic, Widths).unwrap_or_else(|| panic!("{topic}"));
+            assert_eq!(h, r, "{topic}");
         }
         assert!(for_topic("swap", Widths).is_none(), "request-response");
     }

@@ -8,8 +8,8 @@ use somnav::GraphConfig;
 use somnav::launch::{self, LaunchArgs};
 use somnav::progress::Progress;
 use somnav_node::Node;
+use somnav_node::Role;
 use somnav_node::payload::{ActionMsg, LoggerStats, Payload, SensorFrame, WheelCommand, stamp_now};
-use somnav_node::topology::Role;
 use somnav_node::wait::{Affinity, Relax, Strategy};
 use std::path::{Path, PathBuf};
 use std::process::Child;
@@ -299,7 +299,7 @@ pub fn realtime(n: u64, rate_hz: f64, config: &Path, v: &Variant) -> anyhow::Res
     let args = launch_args(config, v, Some(rate_hz), false, &tmp)?;
     // The bench reads the wheel commands in the body's place: on the body's CPUs.
     let allowed = launch::allowed_cpus();
-    let _placed = Placed::on(v.affinity.cpus(Role::Body, &allowed), &allowed)?;
+    let _placed = Placed::on(v.affinity.cpus(true, &allowed), &allowed)?;
     let wait = &v.wait;
     let node = Node::open(&args.graph, "bench", Role::Launcher)?;
     let actions = node.reader::<ActionMsg>(ActionMsg::MAX_BUFFER)?;

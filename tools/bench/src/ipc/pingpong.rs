@@ -4,8 +4,8 @@
 
 use iceoryx2::prelude::ZeroCopySend;
 use somnav_node::Node;
+use somnav_node::Role;
 use somnav_node::payload::Payload;
-use somnav_node::topology::Role;
 use somnav_node::wait::Wait;
 use std::process::Command;
 use std::time::{Duration, Instant};

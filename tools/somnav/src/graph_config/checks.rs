@@ -30,7 +30,9 @@ impl GraphConfig {
     /// The `[processes.*]` and `[[node]]` tables: names, supervision ranges, commands.
     pub(super) fn check_processes(&self, src: &str, path: &Path) -> Result<(), FileError> {
         let bad = |message: String| at_key(src, path, message);
-        let mut names: Vec<&str> = topology::start_order(&[Role::Recorder, Role::Logger])
+        let graph = crate::declared::topology();
+        let mut names: Vec<&str> = graph
+            .start_order(&graph.observers())
             .into_iter()
             .map(|r| r.process_name(self.body))
             .collect();

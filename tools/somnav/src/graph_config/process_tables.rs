@@ -7,8 +7,10 @@ use crate::hosts;
 use crate::restart::{Restart, RestartPolicy};
 use serde::Deserialize;
 use somnav_interfaces::limits;
+use somnav_node::Role;
+use somnav_node::declare::Place;
 use somnav_node::payload::MAX_SUBSCRIBERS;
-use somnav_node::topology::{self, Pattern, Role};
+use somnav_node::topology::{self, Pattern};
 use std::path::Path;
 use toml::Spanned;
 
@@ -152,11 +154,13 @@ pub(super) fn check_external(
         if let Some(why) = program_fault(&c.get_ref()[0]) {
             return Err((format!("[processes.{name}] command: {why}"), at));
         }
-        let Some(role) = role.filter(|r| !r.observes() && *r != Role::Bridge) else {
+        let graph = crate::declared::topology();
+        let Some(role) = role.filter(|r| graph.place(*r) == Some(Place::Loop)) else {
             return Err((
                 format!(
                     "[processes.{name}] command: only a role of the control loop ({}) may be played by a program of yours",
-                    topology::flow()
+                    graph
+                        .flow()
                         .iter()
                         .map(|r| r.process_name(body))
                         .collect::<Vec<_>>()
@@ -168,7 +172,7 @@ pub(super) fn check_external(
         for r in &t.reads {
             let at = Some(r.span().start);
             let topic = r.get_ref();
-            let Some(l) = topology::link(topic).filter(|l| l.pattern == Pattern::PubSub) else {
+            let Some(l) = graph.link(topic).filter(|l| l.pattern == Pattern::PubSub) else {
                 return Err((
                     format!(
                         "[processes.{name}] reads: '{topic}' is no topic of the graph; the topics are {}",
@@ -331,7 +335,7 @@ fn check_node(
 /// One `[[node]]`'s topics: it reads topics of the graph, and writes topics of its own.
 fn check_node_topics(n: &NodeSpec, name: &str) -> Result<(), (String, Option<usize>)> {
     for r in &n.reads {
-        if topology::link(r.get_ref()).is_none_or(|l| l.pattern != Pattern::PubSub) {
+        if topology::topic(r.get_ref()).is_none_or(|t| t.pattern != Pattern::PubSub) {
             return Err((
                 format!(
                     "[[node]] {name} reads: '{}' is no topic of the graph; the topics are {}",
@@ -344,13 +348,13 @@ fn check_node_topics(n: &NodeSpec, name: &str) -> Result<(), (String, Option<usi
     }
     for w in &n.writes {
         let t = w.get_ref();
-        let ok = graph_name(t).is_ok() && topology::link(t).is_none() && !t.ends_with("wake");
+        let ok = graph_name(t).is_ok() && topology::topic(t).is_none() && !t.ends_with("wake");
         if !ok {
             return Err((
                 format!(
                     "[[node]] {name} writes: '{t}' is {}; a node writes topics of its own \
                      (letters, digits, '-', '_'), the graph's have their writers",
-                    if topology::link(t).is_some() {
+                    if topology::topic(t).is_some() {
                         "a topic of the graph"
                     } else {
                         "no topic name"
@@ -370,7 +374,8 @@ fn check_node_topics(n: &NodeSpec, name: &str) -> Result<(), (String, Option<usi
 /// clients such as `somnav status` count as one), and every program of the user's that reads
 /// it.
 fn check_subscriber_limits(cfg: &GraphConfig) -> Result<(), (String, Option<usize>)> {
-    for link in topology::TOPOLOGY
+    for link in crate::declared::topology()
+        .links
         .iter()
         .filter(|l| l.pattern == Pattern::PubSub)
     {
@@ -403,11 +408,7 @@ fn check_subscriber_limits(cfg: &GraphConfig) -> Result<(), (String, Option<usiz
 
 /// The publish-subscribe topics of the graph, in the table's order.
 fn pubsub_topics() -> Vec<&'static str> {
-    topology::TOPOLOGY
-        .iter()
-        .filter(|l| l.pattern == Pattern::PubSub)
-        .map(|l| l.topic)
-        .collect()
+    topology::pubsub()
 }
 
 #[cfg(test)]

@@ -23,9 +23,9 @@ pub enum Tap {
 /// Runs `tap` on topic `topic` of graph `graph`.
 pub fn run(graph: &str, topic: &str, tap: Tap) -> anyhow::Result<()> {
     let known = || {
-        somnav_node::topology::TOPOLOGY
+        somnav_node::topology::TOPICS
             .iter()
-            .map(|l| l.topic)
+            .map(|t| t.topic)
             .filter(|t| for_topic(t, Known).is_some())
             .collect::<Vec<_>>()
             .join(", ")

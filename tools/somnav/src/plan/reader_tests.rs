@@ -4,7 +4,6 @@ use super::*;
 use crate::graph_config::External;
 use crate::hosts::HostPart;
 use somnav_node::payload::BodyKind;
-use somnav_node::topology;
 use somnav_node::wait::Affinity;
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -43,11 +42,11 @@ fn each_process_is_started_with_the_reader_count_of_the_table() {
         };
         let running = a.running();
         assert_eq!(running.contains(&Role::Recorder), raw);
-        for role in topology::start_order(&a.observers()) {
+        for role in topology().start_order(&a.observers()) {
             let p = a.node(role, BodyKind::SIM, false, 1);
             assert_eq!(
                 p.readers,
-                topology::readers(role, &running).max(1),
+                topology().readers(role, &running).max(1),
                 "{role:?}"
             );
         }

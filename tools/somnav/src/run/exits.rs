@@ -107,7 +107,7 @@ fn on_exit(
             Outcome::Running
         }
         // Without its observers the graph goes on: what was recorded stays on disk.
-        Verdict::Done | Verdict::GiveUp(_) if s.role.observes() => {
+        Verdict::Done | Verdict::GiveUp(_) if crate::declared::topology().observes(s.role) => {
             let f = format!(
                 "the {} exited ({status}); the run goes on without it, what it recorded \
                  stays on disk",

@@ -100,7 +100,8 @@ fn stop_loop(slots: &mut [Slot], events: &Events, done: u64) -> Option<String> {
         .map(|s| s.name().to_string())
         .collect();
     let mut unsaved = None;
-    for (name, status) in stop(slots, |s| !s.role.observes(), GRACE) {
+    let graph = crate::declared::topology();
+    for (name, status) in stop(slots, |s| !graph.observes(s.role), GRACE) {
         match status {
             Some(s) if s.success() => {}
             // Ours handle SIGTERM and exit by themselves; a program of the user's that dies of
