@@ -11,6 +11,7 @@ use crate::payload::{
 use crate::role::Role;
 use serde::Deserializer;
 use serde::de::{self, DeserializeOwned, Visitor};
+use serde_json::Value;
 
 /// One process of the graph, as its crate declares it.
 #[derive(Debug, Clone, Copy)]
@@ -21,9 +22,9 @@ pub struct Declaration {
     pub body: Option<BodyKind>,
     /// The config's top-level keys its process reads: its `Keys` type's fields ([`fields`]).
     pub keys: fn() -> Vec<&'static str>,
-    /// The live tables (or top-level keys) it owns: a change of a key under one of them is
-    /// checked by its rules and ordered to it.
-    pub live: &'static [&'static str],
+    /// The live tables (or top-level keys) it owns, each with its rules: a change of a key
+    /// under one of them is checked by them and ordered to it.
+    pub live: &'static [LiveTable],
     /// The topics it reads, its per-step input among them (a loop's process reads one).
     pub reads: fn() -> Vec<&'static str>,
     /// The topics it writes, its per-step output among them (a loop's process writes one);
@@ -31,6 +32,21 @@ pub struct Declaration {
     pub writes: fn() -> Vec<&'static str>,
     /// Where it stands in the start and stop order.
     pub place: Place,
+}
+
+/// A table of the config (or a top-level key) whose keys change while the run goes on, as
+/// its owner declares it: its name and its rules, so a live key lives in its owner's crate
+/// alone ([`crate::schedule`] checks every change with them).
+#[derive(Debug, Clone, Copy)]
+pub struct LiveTable {
+    /// The table's name (`q_learner`) or the top-level key (`rate_hz`).
+    pub name: &'static str,
+    /// Its value as a run starts: read from the config's tables and top-level keys by its
+    /// rules, its defaults filled (`null`: it does not change live in this graph).
+    pub read: fn(config: &serde_json::Map<String, Value>) -> Result<Value, String>,
+    /// `table` with `key` (its dotted path inside the table; empty for a top-level key)
+    /// changed to `value`, read back by the config's rules: the new table, or why not.
+    pub changed: fn(table: &Value, key: &str, value: &Value) -> Result<Value, String>,
 }
 
 /// Where a process stands in the start and stop order.

@@ -22,6 +22,7 @@ pub mod payload;
 pub mod port;
 pub mod raw;
 pub mod role;
+pub mod schedule;
 pub mod shared_dir;
 pub mod stats;
 pub mod swap;

@@ -13,12 +13,10 @@ pub use serde_json::Value;
 use std::collections::VecDeque;
 use std::fmt;
 
+use crate::declare::LiveTable;
 use crate::payload::{LiveChange, LiveKind, Payload};
 use crate::port::{Events, Inbox, IpcError, Node, Outbox};
 use somnav_interfaces::config::Learning;
-
-/// The keys a body changes live: the pace of a realtime graph.
-pub const BODY_SECTIONS: &[&str] = &["rate_hz"];
 
 /// Most changes one run may schedule (each is a few lines of a config).
 pub const MAX_CHANGES: usize = 10_000;
@@ -82,6 +80,11 @@ pub fn flatten<'a>(specs: impl IntoIterator<Item = &'a ChangeSpec>) -> Vec<Chang
 pub fn owned_by(key: &str, sections: &[&str]) -> bool {
     let section = key.split_once('.').map_or(key, |(s, _)| s);
     sections.contains(&section)
+}
+
+/// The names of the live `tables`.
+fn names(tables: &[LiveTable]) -> Vec<&'static str> {
+    tables.iter().map(|t| t.name).collect()
 }
 
 /// A change as its owner applied it: kept in the owner's checkpoint, so a process restarted
@@ -243,10 +246,11 @@ impl Desk {
 }
 
 impl Live {
-    /// The changes of `all` whose keys are in the config tables `sections`, reported to
+    /// The changes of `all` whose keys are in the live `tables` (the owner's), reported to
     /// `events` (none in a unit test).
-    pub fn new(all: &[Change], sections: &[&str], events: Option<Events>) -> Live {
-        let owns = |k: &str| owned_by(k, sections);
+    pub fn new(all: &[Change], tables: &[LiveTable], events: Option<Events>) -> Live {
+        let sections = names(tables);
+        let owns = |k: &str| owned_by(k, &sections);
         Live {
             changes: Changes::new(all, owns),
             events,
@@ -255,17 +259,17 @@ impl Live {
     }
 
     /// Takes the changes asked of the running graph too (`somnav set`): the orders of the
-    /// keys in `sections` on `node`'s `change` topic, answered as `who`.
+    /// keys of the live `tables` on `node`'s `change` topic, answered as `who`.
     pub fn asked_on(
         mut self,
         node: &Node,
-        sections: &[&'static str],
+        tables: &[LiveTable],
         who: &'static str,
     ) -> Result<Live, IpcError> {
         self.desk = Some(Desk {
             inbox: node.reader(LiveChange::MAX_BUFFER)?,
             out: node.publisher()?,
-            sections: sections.to_vec(),
+            sections: names(tables),
             who,
             host: node.host().to_string(),
         });

@@ -11,11 +11,12 @@ use somnav_motor::MotorSpec;
 use somnav_node::config::{Mode, default_rate};
 use somnav_node::declare::{Declaration, Place};
 use somnav_node::journal::{self, Journal};
-use somnav_node::live::{BODY_SECTIONS, ChangeSpec, Live, flatten};
+use somnav_node::live::{ChangeSpec, Live, flatten};
 use somnav_node::pacing::{Pacer, Shown};
 use somnav_node::payload::{
     BodyKind, Flag, LiveChange, Payload, SensorFrame, WheelCommand, stamp_now,
 };
+use somnav_node::schedule::RATE;
 use somnav_node::{Context, Events, ProcessError, Role, Task};
 use somnav_world::WorldText;
 use std::time::{Duration, Instant};
@@ -46,7 +47,7 @@ pub const DECLARATION: Declaration = Declaration {
     role: Role::Body,
     body: Some(somnav_node::payload::BodyKind::KHEPERA),
     keys: somnav_node::declare::fields::<Keys>,
-    live: somnav_node::live::BODY_SECTIONS,
+    live: &[somnav_node::schedule::RATE],
     reads: || vec![WheelCommand::TOPIC, LiveChange::TOPIC],
     writes: || vec![SensorFrame::TOPIC, LiveChange::TOPIC],
     place: Place::Loop,
@@ -201,25 +202,27 @@ impl Task for Driver {
         keys.khepera.validate().map_err(|m| ctx.invalid(m))?;
         let world = keys.world.world()?;
         let s = world.start;
-        let mut d =
-            Driver {
-                robot: Robot::new(keys.khepera),
-                events: ctx.events()?,
-                step: ctx.args.first_step.max(1),
-                collided: false,
-                shown: None,
-                last_command: None,
-                watchdog: Duration::from_millis(keys.motor.watchdog_ms),
-                watchdog_fired: false,
-                range_cm: keys.robot.range,
-                origin: [s.x, s.y, s.heading_deg.to_radians()],
-                pacer: Pacer::new(keys.mode, keys.rate_hz),
-                live: Live::new(&flatten(&keys.change), BODY_SECTIONS, Some(ctx.events()?))
-                    .asked_on(ctx.node, BODY_SECTIONS, Role::Body.name())?,
-                journal: None,
-                gave_up_reported: false,
-                last_step: ctx.args.last_step,
-            };
+        let mut d = Driver {
+            robot: Robot::new(keys.khepera),
+            events: ctx.events()?,
+            step: ctx.args.first_step.max(1),
+            collided: false,
+            shown: None,
+            last_command: None,
+            watchdog: Duration::from_millis(keys.motor.watchdog_ms),
+            watchdog_fired: false,
+            range_cm: keys.robot.range,
+            origin: [s.x, s.y, s.heading_deg.to_radians()],
+            pacer: Pacer::new(keys.mode, keys.rate_hz),
+            live: Live::new(&flatten(&keys.change), &[RATE], Some(ctx.events()?)).asked_on(
+                ctx.node,
+                &[RATE],
+                Role::Body.name(),
+            )?,
+            journal: None,
+            gave_up_reported: false,
+            last_step: ctx.args.last_step,
+        };
         let Some(dir) = &ctx.args.state_dir else {
             return Ok(d);
         };

@@ -6,10 +6,16 @@ pub mod task;
 
 use serde::{Deserialize, Serialize};
 use somnav_interfaces::Action;
+use somnav_node::declare::LiveTable;
 use somnav_node::live::{Value, not_live, with_key};
+use somnav_node::schedule::{change_table, read_table};
 
-/// The config tables whose keys the motor changes live.
-pub const LIVE_SECTIONS: &[&str] = &["motor"];
+/// The config tables whose keys the motor changes live, with their rules.
+pub const LIVE: &[LiveTable] = &[LiveTable {
+    name: "motor",
+    read: |config| read_table::<MotorSpec>(config, "motor"),
+    changed: |table, key, value| change_table(table, |m: &MotorSpec| m.changed(key, value)),
+}];
 
 /// The `[motor]` table of a graph config; defaults are a Khepera I.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

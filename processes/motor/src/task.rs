@@ -1,7 +1,7 @@
 //! The `motor` process's task: ActionMsg in, WheelCommand out; a stop when the actions stop
 //! coming for `watchdog_ms` (the stop-on-silence watchdog) and when the process stops.
 
-use crate::{LIVE_SECTIONS, MotorSpec};
+use crate::{LIVE, MotorSpec};
 use serde::{Deserialize, Serialize};
 use somnav_node::declare::{Declaration, Place};
 use somnav_node::live::{Applied, Change, ChangeSpec, Live, flatten};
@@ -15,7 +15,7 @@ pub const DECLARATION: Declaration = Declaration {
     role: Role::Motor,
     body: None,
     keys: somnav_node::declare::fields::<Keys>,
-    live: crate::LIVE_SECTIONS,
+    live: crate::LIVE,
     reads: || vec![ActionMsg::TOPIC, LiveChange::TOPIC],
     writes: || vec![WheelCommand::TOPIC, LiveChange::TOPIC],
     place: Place::Loop,
@@ -75,7 +75,7 @@ impl Motor {
             since: None,
             events,
             refused: 0,
-            live: Live::new(&[], LIVE_SECTIONS, None),
+            live: Live::new(&[], LIVE, None),
             progress: None,
         }
     }
@@ -127,9 +127,9 @@ impl Task for Motor {
     ) -> Result<Motor, ProcessError> {
         keys.motor.validate().map_err(|m| ctx.invalid(m))?;
         let mut m = Motor::with(keys.motor, ctx.events()?);
-        m.live = Live::new(&flatten(&keys.change), LIVE_SECTIONS, Some(ctx.events()?)).asked_on(
+        m.live = Live::new(&flatten(&keys.change), LIVE, Some(ctx.events()?)).asked_on(
             ctx.node,
-            LIVE_SECTIONS,
+            LIVE,
             Self::NAME,
         )?;
         if let Some((step, state)) = resumed {

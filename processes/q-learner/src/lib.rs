@@ -15,10 +15,19 @@ pub use selection::{Annealing, Selector};
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use somnav_interfaces::config::Learning;
+use somnav_node::declare::LiveTable;
 use somnav_node::live::{Change, learning_changed, not_live, with_key};
+use somnav_node::schedule::{LEARNING, change_table, read_table};
 
 /// The config tables whose keys the q-learner changes live.
-pub const LIVE_SECTIONS: &[&str] = &["q_learner", "learning"];
+pub const LIVE: &[LiveTable] = &[
+    LiveTable {
+        name: "q_learner",
+        read: |config| read_table::<QConfig>(config, "q_learner"),
+        changed: |table, key, value| change_table(table, |q: &QConfig| q.changed(key, value)),
+    },
+    LEARNING,
+];
 
 /// Applies `change`, a key of `q_learner` or `learning`, to the Motor Map and the learning
 /// set-up the q-learner holds, at the map's learning step `from`; nothing changes on a

@@ -7,7 +7,7 @@
 //! one the recorded run executed, and the Motor Map learns off-policy from the log's
 //! transitions.
 
-use crate::{LIVE_SECTIONS, MotorMap, QConfig, QState, Selector, apply};
+use crate::{LIVE, MotorMap, QConfig, QState, Selector, apply};
 use serde::Deserialize;
 use somnav_interfaces::config::{Learning, default_seed, resolve};
 use somnav_interfaces::{Action, FileError, Stream};
@@ -27,7 +27,7 @@ pub const DECLARATION: Declaration = Declaration {
     role: Role::QLearner,
     body: None,
     keys: somnav_node::declare::fields::<Keys>,
-    live: LIVE_SECTIONS,
+    live: LIVE,
     // The operator's commands only where `[teleop]` enables them.
     reads: || vec![Percept::TOPIC, Teleop::TOPIC, LiveChange::TOPIC],
     writes: || vec![ActionMsg::TOPIC, LiveChange::TOPIC],
@@ -262,8 +262,11 @@ impl Task for QTask {
     ) -> Result<QTask, ProcessError> {
         keys.q_learner.validate().map_err(|m| ctx.invalid(m))?;
         let seed = ctx.seed(keys.seed);
-        let mut live = Live::new(&flatten(&keys.change), LIVE_SECTIONS, Some(ctx.events()?))
-            .asked_on(ctx.node, LIVE_SECTIONS, Self::NAME)?;
+        let mut live = Live::new(&flatten(&keys.change), LIVE, Some(ctx.events()?)).asked_on(
+            ctx.node,
+            LIVE,
+            Self::NAME,
+        )?;
         let mut learning = keys.learning;
         let motor = match resumed {
             Some((step, state)) => {
@@ -465,7 +468,7 @@ mod tests {
         QTask::with(
             MotorMap::new(QConfig::default(), 1),
             Learning::default(),
-            Live::new(all, LIVE_SECTIONS, None),
+            Live::new(all, LIVE, None),
         )
     }
 
@@ -511,7 +514,7 @@ mod tests {
         let task = QTask::with(
             MotorMap::new(QConfig::default(), 7),
             Learning::default(),
-            Live::new(&[], LIVE_SECTIONS, None),
+            Live::new(&[], LIVE, None),
         );
         let mut t = task.teleoperated(Teleoperation::new(None, Events::offline("q-learner")));
         let t0 = Instant::now();

@@ -22,10 +22,19 @@ use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use somnav_interfaces::config::Learning;
 use somnav_interfaces::limits;
+use somnav_node::declare::LiveTable;
 use somnav_node::live::{Applied, Change, learning_changed, not_live, with_key};
+use somnav_node::schedule::{LEARNING, change_table, read_table};
 
-/// The config tables whose keys the sensory map changes live.
-pub const LIVE_SECTIONS: &[&str] = &["sensory_map", "learning"];
+/// The config tables whose keys the sensory map changes live, with their rules.
+pub const LIVE: &[LiveTable] = &[
+    LiveTable {
+        name: "sensory_map",
+        read: |config| read_table::<MapConfig>(config, "sensory_map"),
+        changed: |table, key, value| change_table(table, |m: &MapConfig| m.changed(key, value)),
+    },
+    LEARNING,
+];
 
 /// Applies `change`, a key of `sensory_map` or `learning`, to the map, the config it runs
 /// by (`cfg`, changed with it) and the learning set-up it holds; nothing changes on a

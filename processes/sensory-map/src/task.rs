@@ -3,7 +3,7 @@
 //! for the logger, and passes a growing map's insertions and removals on in order, as many as
 //! a percept holds, the rest in the next ones.
 
-use crate::{LIVE_SECTIONS, MapConfig, MapKind, MapState, SensoryMap, apply};
+use crate::{LIVE, MapConfig, MapKind, MapState, SensoryMap, apply};
 use serde::Deserialize;
 use somnav_interfaces::config::{Learning, default_seed};
 use somnav_interfaces::{MapChange, Stream};
@@ -24,7 +24,7 @@ pub const DECLARATION: Declaration = Declaration {
     role: Role::SensoryMap,
     body: None,
     keys: somnav_node::declare::fields::<Keys>,
-    live: LIVE_SECTIONS,
+    live: LIVE,
     reads: || vec![SensorFrame::TOPIC, LiveChange::TOPIC],
     writes: || vec![Percept::TOPIC, MapSnapshot::TOPIC, LiveChange::TOPIC],
     place: Place::Loop,
@@ -115,8 +115,11 @@ impl Task for MapTask {
             .build(Stream::MapInit.seed(ctx.seed(keys.seed)));
         let mut last = None;
         let (mut cfg, mut learning) = (keys.sensory_map, keys.learning);
-        let mut live = Live::new(&flatten(&keys.change), LIVE_SECTIONS, Some(ctx.events()?))
-            .asked_on(ctx.node, LIVE_SECTIONS, Self::NAME)?;
+        let mut live = Live::new(&flatten(&keys.change), LIVE, Some(ctx.events()?)).asked_on(
+            ctx.node,
+            LIVE,
+            Self::NAME,
+        )?;
         if let Some((step, state)) = resumed {
             map.restore(&state).map_err(|m| ctx.bad_checkpoint(m))?;
             live.resume(step, &state.live, |c, _| {
@@ -264,7 +267,7 @@ mod tests {
     /// A task around the default map, with the changes `all`, resuming after `last`.
     fn task(all: &[Change], last: Option<u64>) -> MapTask {
         let cfg = MapConfig::default();
-        let live = Live::new(all, LIVE_SECTIONS, None);
+        let live = Live::new(all, LIVE, None);
         MapTask::with(cfg.build(1), cfg, Learning::default(), last, live)
     }
 

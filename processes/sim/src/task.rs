@@ -9,9 +9,10 @@ use somnav_interfaces::{Action, Stream};
 use somnav_node::config::{Mode, default_rate};
 use somnav_node::declare::{Declaration, Place};
 use somnav_node::journal::{self, Journal};
-use somnav_node::live::{BODY_SECTIONS, ChangeSpec, Live, flatten};
+use somnav_node::live::{ChangeSpec, Live, flatten};
 use somnav_node::pacing::{PAUSE_POLL, Pacer, Pause, RESEND_AFTER, Shown};
 use somnav_node::payload::{BodyKind, LiveChange, Payload, SensorFrame, WheelCommand, stamp_now};
+use somnav_node::schedule::RATE;
 use somnav_node::{Context, Events, ProcessError, Role, Task};
 use somnav_world::WorldText;
 use std::time::Instant;
@@ -22,7 +23,7 @@ pub const DECLARATION: Declaration = Declaration {
     role: Role::Body,
     body: Some(somnav_node::payload::BodyKind::SIM),
     keys: somnav_node::declare::fields::<Keys>,
-    live: somnav_node::live::BODY_SECTIONS,
+    live: &[somnav_node::schedule::RATE],
     reads: || vec![WheelCommand::TOPIC, LiveChange::TOPIC],
     writes: || vec![SensorFrame::TOPIC, LiveChange::TOPIC],
     place: Place::Loop,
@@ -87,7 +88,7 @@ impl Sim {
             last_step: None,
             pauses: Vec::new(),
             waiting: None,
-            live: Live::new(&[], BODY_SECTIONS, None),
+            live: Live::new(&[], &[RATE], None),
         }
     }
 
@@ -194,9 +195,9 @@ impl Task for Sim {
         )
         .until(ctx.args.last_step)
         .paused(ctx.args.pauses());
-        sim.live = Live::new(&flatten(&keys.change), BODY_SECTIONS, Some(ctx.events()?)).asked_on(
+        sim.live = Live::new(&flatten(&keys.change), &[RATE], Some(ctx.events()?)).asked_on(
             ctx.node,
-            BODY_SECTIONS,
+            &[RATE],
             Role::Body.name(),
         )?;
         // No state folder (a process started by hand): nothing to go on from after a restart.

@@ -61,37 +61,6 @@ pub struct RunConfig {
     /// processes apply them.
     #[serde(default)]
     pub change: Vec<ChangeSpec>,
-    /// A graph's wheels and pace, whose keys change live too; none in one process.
-    #[serde(skip)]
-    pub graph: Option<GraphParts>,
-}
-
-/// What a graph has beyond a run in one process: its wheels and, in realtime, its pace. Their
-/// live changes (`motor.speed_cm_s`, `rate_hz`) are checked with the learners', and do not
-/// change what the robot learns or decides (the same moves, at another speed or rate).
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
-pub struct GraphParts {
-    /// The `[motor]` table.
-    pub motor: somnav_motor::MotorSpec,
-    /// Steps per second, in realtime; `None` in lockstep (nothing paces it).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub rate_hz: Option<f64>,
-    /// The `[[node]]`s' own live keys, by node: `<name>.<key>`.
-    #[serde(flatten)]
-    pub nodes: std::collections::BTreeMap<
-        String,
-        std::collections::BTreeMap<String, somnav_node::live::Value>,
-    >,
-}
-
-impl GraphParts {
-    /// The same without the nodes' keys: the config's own tables alone.
-    pub fn without_nodes(self) -> GraphParts {
-        GraphParts {
-            nodes: Default::default(),
-            ..self
-        }
-    }
 }
 
 impl RunConfig {

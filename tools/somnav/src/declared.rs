@@ -3,7 +3,7 @@
 //! built from these, not from lists written again here.
 
 use somnav_node::Role;
-use somnav_node::declare::{self, Declaration};
+use somnav_node::declare::{self, Declaration, LiveTable};
 use somnav_node::payload::BodyKind;
 use somnav_node::topology::Topology;
 use std::collections::BTreeMap;
@@ -42,13 +42,25 @@ pub fn keys(role: Role, body: BodyKind) -> Vec<&'static str> {
     of(role, body).map(|d| (d.keys)()).unwrap_or_default()
 }
 
+/// The live tables the processes declare, each once (a table two processes own, such as
+/// `learning`, has one set of rules), in the order of [`PROCESSES`].
+pub fn live_tables() -> Vec<LiveTable> {
+    let mut tables: Vec<LiveTable> = Vec::new();
+    for t in PROCESSES.into_iter().flat_map(|d| d.live) {
+        if !tables.iter().any(|x| x.name == t.name) {
+            tables.push(*t);
+        }
+    }
+    tables
+}
+
 /// Each live table (or top-level key) and the roles that own it, in the order of
 /// [`PROCESSES`] (the bodies are one role: whichever runs owns the body's keys).
 pub fn live_owners() -> BTreeMap<&'static str, Vec<Role>> {
     let mut owners: BTreeMap<&'static str, Vec<Role>> = BTreeMap::new();
     for d in PROCESSES {
         for table in d.live {
-            let roles = owners.entry(table).or_default();
+            let roles = owners.entry(table.name).or_default();
             if !roles.contains(&d.role) {
                 roles.push(d.role);
             }

@@ -296,17 +296,21 @@ impl GraphConfig {
             learning: self.learning.clone(),
             pretrain: None,
             change: self.change.iter().map(|c| c.get_ref().clone()).collect(),
-            graph: Some(somnav_experiments::config::GraphParts {
-                motor: self.motor.clone(),
-                rate_hz: (self.mode == Mode::Realtime).then_some(self.rate_hz),
-                nodes: self
-                    .node
-                    .iter()
-                    .filter(|n| !n.keys.is_empty())
-                    .map(|n| (n.name.get_ref().clone(), n.keys.clone()))
-                    .collect(),
-            }),
         }
+    }
+
+    /// The `[[change]]` schedule (with the `--set` changes).
+    pub fn changes(&self) -> Vec<ChangeSpec> {
+        self.change.iter().map(|c| c.get_ref().clone()).collect()
+    }
+
+    /// The keys each `[[node]]` declares, by node: live like the declared tables.
+    pub fn node_keys(&self) -> BTreeMap<String, BTreeMap<String, somnav_node::live::Value>> {
+        self.node
+            .iter()
+            .filter(|n| !n.keys.is_empty())
+            .map(|n| (n.name.get_ref().clone(), n.keys.clone()))
+            .collect()
     }
 }
 

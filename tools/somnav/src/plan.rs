@@ -12,14 +12,15 @@ use crate::placement;
 use crate::restart::RestartPolicy;
 use serde::Serialize;
 use serde_json::{Map, Value};
-use somnav_experiments::RunConfig;
 use somnav_interfaces::FileError;
 use somnav_interfaces::config::resolve;
 use somnav_node::Role;
 use somnav_node::args::{NodePlan, Viewer};
 use somnav_node::config::Mode;
 use somnav_node::declare::Place;
+use somnav_node::live::ChangeSpec;
 use somnav_node::payload::BodyKind;
+use somnav_node::schedule::Owners;
 use somnav_node::wait::Affinity;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -425,7 +426,9 @@ impl LaunchArgs {
                     .cloned()
                     .unwrap_or(Value::Array(Vec::new())),
                 owners: live_owners(&self.externals),
-                tables: cfg.run_config(),
+                config: self.tables.clone(),
+                changes: cfg.changes(),
+                nodes: cfg.node_keys(),
             },
             nodes,
             swaps,
@@ -498,10 +501,29 @@ pub struct LivePlan {
     pub schedule: Value,
     /// Each live table (or a `[[node]]`'s name) and the processes that own its keys.
     pub owners: BTreeMap<String, Vec<String>>,
-    /// The live tables as the config gives them, with the schedule: what the launcher checks
-    /// a `somnav set` against and answers a `somnav get` from (each node holds its own).
+    /// The config's tables and top-level keys the live tables are read from, the schedule
+    /// and each `[[node]]`'s keys: what the launcher checks a `somnav set` against and
+    /// answers a `somnav get` from (each node holds its own).
     #[serde(skip)]
-    pub tables: RunConfig,
+    pub config: Map<String, Value>,
+    /// The schedule, with the `--set` changes.
+    #[serde(skip)]
+    pub changes: Vec<ChangeSpec>,
+    /// Each `[[node]]`'s keys.
+    #[serde(skip)]
+    pub nodes: BTreeMap<String, BTreeMap<String, Value>>,
+}
+
+impl LivePlan {
+    /// What a change is checked by: the declared live tables, read from this plan's config,
+    /// and the nodes' keys.
+    pub fn owners(&self) -> Owners<'_> {
+        Owners {
+            tables: crate::declared::live_tables(),
+            config: &self.config,
+            nodes: &self.nodes,
+        }
+    }
 }
 
 impl Plan {

@@ -7,7 +7,12 @@ use serde_json::json;
 /// A table of one live number `gain` in [0, 1] and one fixed `size`.
 const GAIN: LiveTable = LiveTable {
     name: "amp",
-    read: |config| Ok(config.get("amp").cloned().unwrap_or(json!({"gain": 0.5, "size": 3}))),
+    read: |config| {
+        Ok(config
+            .get("amp")
+            .cloned()
+            .unwrap_or(json!({"gain": 0.5, "size": 3})))
+    },
     changed: |table, key, value| match key {
         "gain" => match value.as_f64() {
             Some(g) if (0.0..=1.0).contains(&g) => {
@@ -50,7 +55,10 @@ fn changes_apply_in_step_order_each_checked_after_those_before_it() {
     let t = check(
         &config,
         &none,
-        &[change(20, "amp.gain", json!(0.9)), change(10, "amp.gain", json!(0.1))],
+        &[
+            change(20, "amp.gain", json!(0.9)),
+            change(10, "amp.gain", json!(0.1)),
+        ],
     )
     .unwrap();
     // The later step's value is the one that holds after them all.
@@ -69,7 +77,10 @@ fn each_refusal_names_the_change_at_fault_and_says_why() {
     let ok = change(5, "amp.gain", json!(0.2));
     assert_eq!(
         at(&[ok.clone(), change(7, "amp.gain", json!(2))]),
-        (1, "[[change]] at = 7: amp.gain = 2: must be in [0, 1]".into())
+        (
+            1,
+            "[[change]] at = 7: amp.gain = 2: must be in [0, 1]".into()
+        )
     );
     assert_eq!(
         at(&[change(3, "amp.size", json!(4))]).1,
@@ -79,16 +90,37 @@ fn each_refusal_names_the_change_at_fault_and_says_why() {
         at(&[ok.clone(), ok.clone()]),
         (1, "two changes of amp.gain at step 5; keep one".into())
     );
-    assert_eq!(at(&[change(0, "amp.gain", json!(0.1))]).1, "[[change]] at = 0: steps count from 1");
-    assert!(at(&[change(3, "amp", json!({"gain": 0.1}))]).1.contains("amp is a table: write each key whole"));
+    assert_eq!(
+        at(&[change(0, "amp.gain", json!(0.1))]).1,
+        "[[change]] at = 0: steps count from 1"
+    );
+    assert!(
+        at(&[change(3, "amp", json!({"gain": 0.1}))])
+            .1
+            .contains("amp is a table: write each key whole")
+    );
     assert_eq!(
         at(&[change(3, "motor.speed_cm_s", json!(2))]).1,
         "[[change]] at = 3: motor.speed_cm_s does not change live: the live keys are those of amp, rate_hz, learning"
     );
-    assert!(at(&[change(3, "amp.gain", Value::Null)]).1.contains("nan or inf"));
-    assert!(at(&[change(3, "rate_hz", json!(10))]).1.contains("this one runs in lockstep"));
-    assert!(at(&[change(3, "learning.scheme", json!("sequential"))]).1.contains("cannot change live"));
-    let many: Vec<ChangeSpec> = (1..=MAX_CHANGES as u64 + 1).map(|s| change(s, "amp.gain", json!(0.1))).collect();
+    assert!(
+        at(&[change(3, "amp.gain", Value::Null)])
+            .1
+            .contains("nan or inf")
+    );
+    assert!(
+        at(&[change(3, "rate_hz", json!(10))])
+            .1
+            .contains("this one runs in lockstep")
+    );
+    assert!(
+        at(&[change(3, "learning.scheme", json!("sequential"))])
+            .1
+            .contains("cannot change live")
+    );
+    let many: Vec<ChangeSpec> = (1..=MAX_CHANGES as u64 + 1)
+        .map(|s| change(s, "amp.gain", json!(0.1)))
+        .collect();
     assert!(at(&many).1.contains("at most 10000 in one config"));
 }
 
@@ -97,27 +129,63 @@ fn a_realtime_graph_changes_its_pace_in_range_and_a_node_its_declared_keys() {
     let config: Map<String, Value> = serde_json::from_value(json!({"mode": "realtime"})).unwrap();
     let nodes = BTreeMap::from([(
         "policy".to_string(),
-        BTreeMap::from([("gain".to_string(), json!(2)), ("mode".to_string(), json!("a"))]),
+        BTreeMap::from([
+            ("gain".to_string(), json!(2)),
+            ("mode".to_string(), json!("a")),
+        ]),
     )]);
-    let t = check(&config, &nodes, &[change(4, "rate_hz", json!(50)), change(4, "policy.gain", json!(3.5))]).unwrap();
+    let t = check(
+        &config,
+        &nodes,
+        &[
+            change(4, "rate_hz", json!(50)),
+            change(4, "policy.gain", json!(3.5)),
+        ],
+    )
+    .unwrap();
     assert_eq!(t["rate_hz"], json!(50.0));
     assert_eq!(t["policy"]["gain"], json!(3.5));
-    let e = check(&config, &nodes, &[change(4, "rate_hz", json!(5000))]).unwrap_err().1;
+    let e = check(&config, &nodes, &[change(4, "rate_hz", json!(5000))])
+        .unwrap_err()
+        .1;
     assert!(e.contains("rate_hz"), "{e}");
-    let e = check(&config, &nodes, &[change(4, "policy.gain", json!("fast"))]).unwrap_err().1;
-    assert!(e.ends_with("policy.gain = \"fast\": the node declared a number (2)"), "{e}");
-    let e = check(&config, &nodes, &[change(4, "policy.offset", json!(1))]).unwrap_err().1;
-    assert!(e.ends_with("policy.offset: no such key (the node declares gain, mode)"), "{e}");
+    let e = check(&config, &nodes, &[change(4, "policy.gain", json!("fast"))])
+        .unwrap_err()
+        .1;
+    assert!(
+        e.ends_with("policy.gain = \"fast\": the node declared a number (2)"),
+        "{e}"
+    );
+    let e = check(&config, &nodes, &[change(4, "policy.offset", json!(1))])
+        .unwrap_err()
+        .1;
+    assert!(
+        e.ends_with("policy.offset: no such key (the node declares gain, mode)"),
+        "{e}"
+    );
 }
 
 #[test]
 fn the_live_keys_are_the_leaves_that_change_and_the_keys_of_the_nodes() {
     let config: Map<String, Value> = serde_json::from_value(json!({"mode": "realtime"})).unwrap();
-    let nodes = BTreeMap::from([("policy".to_string(), BTreeMap::from([("gain".to_string(), json!(2))]))]);
-    let owners = Owners { tables: vec![GAIN, RATE, LEARNING], config: &config, nodes: &nodes };
+    let nodes = BTreeMap::from([(
+        "policy".to_string(),
+        BTreeMap::from([("gain".to_string(), json!(2))]),
+    )]);
+    let owners = Owners {
+        tables: vec![GAIN, RATE, LEARNING],
+        config: &config,
+        nodes: &nodes,
+    };
     let keys = owners.keys(&owners.read().unwrap());
     let names: Vec<&str> = keys.iter().map(|(k, _)| k.as_str()).collect();
-    for k in ["amp.gain", "rate_hz", "learning.frozen", "learning.sensory", "policy.gain"] {
+    for k in [
+        "amp.gain",
+        "rate_hz",
+        "learning.frozen",
+        "learning.sensory",
+        "policy.gain",
+    ] {
         assert!(names.contains(&k), "{k} missing from {names:?}");
     }
     for k in ["amp.size", "learning.scheme", "amp", "learning"] {

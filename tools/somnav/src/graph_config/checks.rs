@@ -21,10 +21,26 @@ impl GraphConfig {
     /// The `[[change]]` schedule, checked in step order as the processes will apply it, at
     /// the line of the `[[change]]` at fault.
     pub(super) fn check_changes(&self, src: &str, path: &Path) -> Result<(), FileError> {
-        self.run_config().check_changes().map_err(|(i, message)| {
-            let offset = self.change.get(i).map(|c| c.span().start);
-            at_line(src, path, message, offset)
-        })
+        // The config's tables as the plan gives them to the processes (the text is valid TOML
+        // by now): what each live table is read from.
+        let config = toml::from_str::<toml::Table>(src)
+            .ok()
+            .and_then(|t| serde_json::to_value(t).ok())
+            .and_then(|v| v.as_object().cloned())
+            .unwrap_or_default();
+        let nodes = self.node_keys();
+        let owners = somnav_node::schedule::Owners {
+            tables: crate::declared::live_tables(),
+            config: &config,
+            nodes: &nodes,
+        };
+        owners
+            .after(&self.changes())
+            .map(|_| ())
+            .map_err(|(i, message)| {
+                let offset = self.change.get(i).map(|c| c.span().start);
+                at_line(src, path, message, offset)
+            })
     }
 
     /// The `[processes.*]` and `[[node]]` tables: names, supervision ranges, commands.

@@ -305,12 +305,10 @@ fn check_node(
         ));
     }
     // Its keys are `<name>.<key>`: a name that is a table of the config would take its keys.
-    let mut tables = cfg.run_config();
-    (tables.change, tables.graph) = (Vec::new(), tables.graph.map(|g| g.without_nodes()));
     if !n.keys.is_empty()
-        && tables
-            .after_changes()
-            .is_ok_and(|t| serde_json::to_value(t).is_ok_and(|v| v.get(name).is_some()))
+        && crate::declared::live_tables()
+            .iter()
+            .any(|t| t.name == name)
     {
         return Err((
             format!(

@@ -8,7 +8,6 @@
 use crate::plan::Plan;
 use crate::step_log::StepLog;
 use crate::supervise::Slot;
-use somnav_experiments::RunConfig;
 use somnav_node::live::{Change, ChangeSpec, Value};
 use somnav_node::payload::BodyKind;
 use somnav_node::payload::{Flag, LiveChange, LiveKind, Payload};
@@ -295,34 +294,34 @@ impl LiveDesk {
         Ok(())
     }
 
-    /// The config's schedule with the changes taken live, as a run's config.
-    fn run_with(&self, plan: &Plan, upto: Option<u64>) -> RunConfig {
-        let mut run = plan.live.tables.clone();
+    /// The config's schedule with the changes taken live (up to a step: those applied by
+    /// then, from where they took effect).
+    fn run_with(&self, plan: &Plan, upto: Option<u64>) -> Vec<ChangeSpec> {
+        let mut run = plan.live.changes.clone();
         if let Some(step) = upto {
-            run.change.retain(|c| c.at <= step);
+            run.retain(|c| c.at <= step);
         }
         for t in &self.taken {
             let at = match upto {
-                // Up to a step: the changes applied by then, from where they took effect.
                 Some(step) => match t.rows.first() {
                     Some(&from) if from <= step => from,
                     _ => continue,
                 },
                 None => t.change.at,
             };
-            run.change.push(spec(at, &t.change.key, &t.change.value));
+            run.push(spec(at, &t.change.key, &t.change.value));
         }
         run
     }
 
-    /// `change` checked after the schedule and the changes taken before it, by the config's
-    /// own rules: the config's message, with the key in place of the file.
+    /// `change` checked after the schedule and the changes taken before it, by its owner's
+    /// rules: the config's message, with the key in place of the file.
     fn check(&self, plan: &Plan, change: &Change) -> Result<(), String> {
         let mut run = self.run_with(plan, None);
-        run.change.push(spec(change.at, &change.key, &change.value));
-        let ours = run.change.len() - 1;
-        match run.check_changes() {
-            Ok(()) => Ok(()),
+        run.push(spec(change.at, &change.key, &change.value));
+        let ours = run.len() - 1;
+        match plan.live.owners().after(&run) {
+            Ok(_) => Ok(()),
             Err((i, m)) if i == ours => {
                 let prefix = format!("[[change]] at = {}: ", change.at);
                 Err(m.strip_prefix(&prefix).unwrap_or(&m).to_string())
@@ -334,19 +333,14 @@ impl LiveDesk {
     /// A GET: a VALUE per live key under the asked one, then the ANSWER.
     fn get(&mut self, ask: &LiveChange, plan: &Plan, log: &StepLog) -> anyhow::Result<()> {
         let newest = log.newest();
-        let run = self.run_with(plan, Some(newest));
-        let now = match run.after_changes() {
+        let owners = plan.live.owners();
+        let now = match owners.after(&self.run_with(plan, Some(newest))) {
             Ok(t) => t,
             Err((_, m)) => return self.answer(ask, false, newest, &m),
         };
-        let tables = serde_json::to_value(&now)?;
-        // The keys are tried on the values that hold now.
-        let mut base = run.clone();
-        (base.q_learner, base.sensory_map, base.learning) =
-            (now.q_learner, now.sensory_map, now.learning);
         // The last change of each key, by step: where its value came from.
         let mut origin: BTreeMap<String, String> = BTreeMap::new();
-        for c in somnav_node::live::flatten(plan.live.tables.change.iter()) {
+        for c in somnav_node::live::flatten(plan.live.changes.iter()) {
             if c.at <= newest {
                 origin.insert(c.key.clone(), format!("[[change]] at step {}", c.at));
             }
@@ -359,8 +353,8 @@ impl LiveDesk {
                 );
             }
         }
-        let mut keys = Vec::new();
-        live_keys(&base, &tables, "", &mut keys);
+        // The keys are tried on the values that hold now.
+        let keys = owners.keys(&now);
         let wanted = ask.key();
         let mut sent = 0;
         for (key, value) in keys {
@@ -368,7 +362,7 @@ impl LiveDesk {
                 continue;
             }
             let mut v = ask.reply(LiveKind::VALUE, Role::Launcher.name(), &self.host);
-            v.set_change(&key, &value.to_string());
+            v.set_change(&key, &tidy(&value).to_string());
             let mut from = origin.get(&key).cloned().unwrap_or_else(|| "config".into());
             if key == "q_learner.temperature" {
                 from = format!("{from}; T = {} at step {newest}", log.temperature);
@@ -556,31 +550,6 @@ fn spec(at: u64, key: &str, value: &Value) -> ChangeSpec {
     }
 }
 
-/// The live keys of `tables` under `prefix`, with their values: a key is live if a change
-/// of it to its own value passes the checks. A table's own keys come first; a table none of
-/// whose keys is live, but that changes as one (the temperature's schedule), is one key.
-fn live_keys(run: &RunConfig, tables: &Value, prefix: &str, out: &mut Vec<(String, Value)>) {
-    let Value::Object(map) = tables else {
-        return;
-    };
-    for (k, v) in map {
-        let key = if prefix.is_empty() {
-            k.clone()
-        } else {
-            format!("{prefix}.{k}")
-        };
-        let before = out.len();
-        if v.is_object() {
-            live_keys(run, v, &key, out);
-        }
-        let mut trial = run.clone();
-        trial.change = vec![spec(1, &key, v)];
-        if out.len() == before && trial.check_changes().is_ok() {
-            out.push((key, tidy(v)));
-        }
-    }
-}
-
 /// `v` with each number that is an `f32` widened (the configs' reals) written as that
 /// `f32` (0.8, not 0.800000011920929).
 fn tidy(v: &Value) -> Value {
@@ -610,22 +579,33 @@ mod tests {
 
     #[test]
     fn the_live_keys_are_the_leaves_that_change_and_the_tables_that_change_whole() {
-        // Every table at its defaults: the keys are the same whatever their values.
-        let run: RunConfig = toml::from_str("world = \"w.toml\"").unwrap();
-        let tables = serde_json::to_value(run.after_changes().unwrap()).unwrap();
-        let mut keys = Vec::new();
-        live_keys(&run, &tables, "", &mut keys);
+        // Every declared table at its defaults: the keys are the same whatever their values.
+        let (config, nodes) = (serde_json::Map::new(), BTreeMap::new());
+        let owners = somnav_node::schedule::Owners {
+            tables: crate::declared::live_tables(),
+            config: &config,
+            nodes: &nodes,
+        };
+        let keys = owners.keys(&owners.read().unwrap());
         let names: Vec<&str> = keys.iter().map(|(k, _)| k.as_str()).collect();
         for k in [
             "learning.frozen",
             "q_learner.alpha",
             "q_learner.selector",
             "q_learner.temperature",
+            "motor.speed_cm_s",
         ] {
             assert!(names.contains(&k), "{k} missing from {names:?}");
         }
-        // Not live: the map's kind and size, the scheme, the initial Q-values.
-        for k in ["sensory_map.kind", "learning.scheme", "q_learner.q_init"] {
+        // Not live: the map's kind and size, the scheme, the initial Q-values, the wheels'
+        // geometry, a lockstep graph's pace.
+        for k in [
+            "sensory_map.kind",
+            "learning.scheme",
+            "q_learner.q_init",
+            "motor.turn_deg",
+            "rate_hz",
+        ] {
             assert!(!names.iter().any(|n| n.starts_with(k)), "{k} in {names:?}");
         }
         assert!(!names.iter().any(|n| n.ends_with(".neurons")), "{names:?}");
@@ -634,7 +614,7 @@ mod tests {
             .find(|(k, _)| k == "q_learner.temperature")
             .unwrap()
             .1;
-        assert_eq!(t["rate"], json!(0.999));
+        assert_eq!(tidy(&t["rate"]), json!(0.999));
     }
 
     #[test]
