@@ -23,8 +23,8 @@ use somnav_node::schedule::{LEARNING, change_table, read_table};
 pub const LIVE: &[LiveTable] = &[
     LiveTable {
         name: "q_learner",
-        read: |config| read_table::<QConfig>(config, "q_learner"),
-        changed: |table, key, value| change_table(table, |q: &QConfig| q.changed(key, value)),
+        read: |config| read_table::<QLearnerSpec>(config, "q_learner"),
+        changed: |table, key, value| change_table(table, |q: &QLearnerSpec| q.changed(key, value)),
     },
     LEARNING,
 ];
@@ -63,7 +63,7 @@ pub enum Evaluation {
 /// The `[q_learner]` table of a config.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
-pub struct QConfig {
+pub struct QLearnerSpec {
     /// α, the constant learning rate of eq. 7.
     pub alpha: f32,
     /// γ, the discount of eq. 8.
@@ -83,9 +83,9 @@ pub struct QConfig {
     pub escape: bool,
 }
 
-impl Default for QConfig {
+impl Default for QLearnerSpec {
     fn default() -> Self {
-        QConfig {
+        QLearnerSpec {
             alpha: 0.5,
             gamma: 0.8,
             q_init: 0.0,
@@ -101,7 +101,7 @@ impl Default for QConfig {
     }
 }
 
-impl QConfig {
+impl QLearnerSpec {
     /// Checks the numbers; the error names the field and the allowed range.
     pub fn validate(&self) -> Result<(), String> {
         if !(self.alpha > 0.0 && self.alpha <= 1.0) {
@@ -125,7 +125,7 @@ impl QConfig {
     /// This table with `q_learner.<key>` changed live to `value`, checked as the config is.
     /// `temperature` takes a whole schedule or a number, T from now on (the annealing goes on
     /// from it at the rate and to the floor in force); `q_init` is fixed for a run.
-    pub fn changed(&self, key: &str, value: &Value) -> Result<QConfig, String> {
+    pub fn changed(&self, key: &str, value: &Value) -> Result<QLearnerSpec, String> {
         let value = match (key, value) {
             ("temperature", Value::Number(_)) => serde_json::json!({
                 "initial": value,
@@ -136,7 +136,7 @@ impl QConfig {
         };
         match key {
             "alpha" | "gamma" | "evaluation" | "selector" | "escape" | "temperature" => {
-                with_key(self, "q_learner", key, &value, QConfig::validate)
+                with_key(self, "q_learner", key, &value, QLearnerSpec::validate)
             }
             "q_init" => Err(not_live(
                 "q_learner.q_init",
@@ -158,22 +158,22 @@ mod tests {
 
     #[test]
     fn defaults_validate_and_bad_values_are_named() {
-        assert!(QConfig::default().validate().is_ok());
-        let c = QConfig {
+        assert!(QLearnerSpec::default().validate().is_ok());
+        let c = QLearnerSpec {
             gamma: 1.0,
-            ..QConfig::default()
+            ..QLearnerSpec::default()
         };
         assert!(c.validate().unwrap_err().contains("q_learner.gamma"));
-        let c = QConfig {
+        let c = QLearnerSpec {
             alpha: 0.0,
-            ..QConfig::default()
+            ..QLearnerSpec::default()
         };
         assert!(c.validate().unwrap_err().contains("q_learner.alpha"));
     }
 
     #[test]
     fn a_live_change_is_checked_as_the_config_is() {
-        let c = QConfig::default();
+        let c = QLearnerSpec::default();
         let t = c.changed("temperature", &serde_json::json!(0.05)).unwrap();
         // A number is T from now on; the rate and the floor stay.
         assert_eq!(

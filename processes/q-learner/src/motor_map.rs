@@ -7,7 +7,7 @@
 
 use crate::reward::reward;
 use crate::selection::{Selector, argmax_random_tie, boltzmann, pick_cumulative, uniform};
-use crate::{Evaluation, QConfig};
+use crate::{Evaluation, QLearnerSpec};
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 use rustc_hash::FxHashMap;
@@ -48,7 +48,7 @@ struct Pending {
     activations: Vec<(u32, f32)>,
 }
 
-/// The deployment escape rule's memory (see [`QConfig::escape`]).
+/// The deployment escape rule's memory (see [`QLearnerSpec::escape`]).
 #[derive(Debug, Clone, Copy, Default)]
 struct Escape {
     /// A collision happened and no forward move has succeeded since.
@@ -64,7 +64,7 @@ struct Escape {
 /// Q-values plus the learning and selection state of one robot.
 #[derive(Debug, Clone)]
 pub struct MotorMap {
-    cfg: QConfig,
+    cfg: QLearnerSpec,
     selector: Selector,
     q: FxHashMap<u32, [f32; N_ACTIONS]>,
     rng: Pcg64Mcg,
@@ -79,7 +79,7 @@ pub struct MotorMap {
 
 impl MotorMap {
     /// A Motor Map with every Q-value at the configured fixed initial value (paper step 1).
-    pub fn new(cfg: QConfig, seed: u64) -> Self {
+    pub fn new(cfg: QLearnerSpec, seed: u64) -> Self {
         MotorMap {
             selector: cfg.selector,
             q: FxHashMap::default(),
@@ -148,7 +148,7 @@ impl MotorMap {
     }
 
     /// The parameters in force: the config's, as changed live.
-    pub fn config(&self) -> &QConfig {
+    pub fn config(&self) -> &QLearnerSpec {
         &self.cfg
     }
 
@@ -158,7 +158,7 @@ impl MotorMap {
     }
 
     /// Changes `q_learner.<key>` to `value` live, checked as the config is
-    /// ([`QConfig::changed`]); a temperature set live starts annealing at learning step
+    /// ([`QLearnerSpec::changed`]); a temperature set live starts annealing at learning step
     /// `from`. Nothing changes on a refusal.
     pub fn set(&mut self, key: &str, value: &Value, from: u64) -> Result<(), String> {
         let cfg = self.cfg.changed(key, value)?;
@@ -359,8 +359,8 @@ mod tests {
     use super::*;
     use crate::selection::Annealing;
 
-    fn cfg() -> QConfig {
-        QConfig {
+    fn cfg() -> QLearnerSpec {
+        QLearnerSpec {
             alpha: 0.5,
             gamma: 0.9,
             q_init: 0.0,
@@ -444,7 +444,7 @@ mod tests {
             (Evaluation::Average, 0.1),
         ] {
             let mut m = MotorMap::new(
-                QConfig {
+                QLearnerSpec {
                     evaluation: ev,
                     ..cfg()
                 },
@@ -477,7 +477,7 @@ mod tests {
     #[test]
     fn follow_learns_off_policy_from_the_logged_action_with_eq5_to_9() {
         let mut m = MotorMap::new(
-            QConfig {
+            QLearnerSpec {
                 escape: true,
                 ..cfg()
             },
@@ -522,7 +522,7 @@ mod tests {
     #[test]
     fn temperature_anneals_only_while_learning() {
         let mut m = MotorMap::new(
-            QConfig {
+            QLearnerSpec {
                 selector: Selector::Boltzmann,
                 ..cfg()
             },
@@ -537,7 +537,7 @@ mod tests {
     #[test]
     fn a_temperature_set_live_anneals_on_from_its_value() {
         let mut m = MotorMap::new(
-            QConfig {
+            QLearnerSpec {
                 selector: Selector::Boltzmann,
                 ..cfg()
             },
@@ -570,7 +570,7 @@ mod tests {
 
     #[test]
     fn boltzmann_choice_is_seeded() {
-        let c = QConfig {
+        let c = QLearnerSpec {
             selector: Selector::Boltzmann,
             ..cfg()
         };
@@ -586,7 +586,7 @@ mod tests {
 
     #[test]
     fn escape_rule_turns_away_instead_of_repeating_a_collision() {
-        let c = QConfig {
+        let c = QLearnerSpec {
             escape: true,
             ..cfg()
         };
@@ -627,7 +627,7 @@ mod tests {
 
     #[test]
     fn escape_rule_never_undoes_the_previous_turn() {
-        let c = QConfig {
+        let c = QLearnerSpec {
             escape: true,
             ..cfg()
         };

@@ -7,7 +7,7 @@
 //! one the recorded run executed, and the Motor Map learns off-policy from the log's
 //! transitions.
 
-use crate::{LIVE, MotorMap, QConfig, QState, Selector, apply};
+use crate::{LIVE, MotorMap, QLearnerSpec, QState, Selector, apply};
 use serde::Deserialize;
 use somnav_interfaces::config::{Learning, default_seed, resolve};
 use somnav_interfaces::{Action, FileError, Stream};
@@ -38,7 +38,7 @@ pub const DECLARATION: Declaration = Declaration {
 #[derive(Deserialize)]
 pub struct Keys {
     #[serde(default)]
-    q_learner: QConfig,
+    q_learner: QLearnerSpec,
     #[serde(default)]
     learning: Learning,
     #[serde(default = "default_seed")]
@@ -466,7 +466,7 @@ mod tests {
 
     fn with_changes(all: &[Change]) -> QTask {
         QTask::with(
-            MotorMap::new(QConfig::default(), 1),
+            MotorMap::new(QLearnerSpec::default(), 1),
             Learning::default(),
             Live::new(all, LIVE, None),
         )
@@ -512,7 +512,7 @@ mod tests {
     #[test]
     fn an_operators_fresh_command_is_executed_and_learnt_then_the_learner_takes_over() {
         let task = QTask::with(
-            MotorMap::new(QConfig::default(), 7),
+            MotorMap::new(QLearnerSpec::default(), 7),
             Learning::default(),
             Live::new(&[], LIVE, None),
         );

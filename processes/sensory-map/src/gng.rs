@@ -13,14 +13,14 @@
 //! exactly as a few grid steps are on a Kohonen map, with no ranking over every unit; units in
 //! another component of the graph get 0. b does not decay because the map never stops learning.
 
-use crate::{GraphState, MapConfig, MapKind, MapState, Presentation, SensoryMap};
+use crate::{GraphState, MapKind, MapState, Presentation, SensoryMap, SensoryMapSpec};
 use serde::{Deserialize, Serialize};
 use somnav_interfaces::{Input, MapChange};
 
 /// The parameters of the algorithm (Fritzke's names) and of the activation for the Motor Map.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
-pub struct GngConfig {
+pub struct GngSpec {
     /// ε_b: the winner's step towards the input.
     pub eps_b: f32,
     /// ε_n: its topological neighbours' step.
@@ -39,12 +39,12 @@ pub struct GngConfig {
     pub range: f32,
 }
 
-impl Default for GngConfig {
+impl Default for GngSpec {
     /// Fritzke's defaults (1995) for ε_b, ε_n, a_max, α, d; for this task λ = 50 (the map
     /// reaches its size within the paper's 5000-step runs) and b = 0.4 hops (y = 0.044 one hop
     /// away, nothing beyond): the tuning is in docs/method.md.
     fn default() -> Self {
-        GngConfig {
+        GngSpec {
             eps_b: 0.05,
             eps_n: 0.006,
             lambda: 50,
@@ -57,7 +57,7 @@ impl Default for GngConfig {
     }
 }
 
-impl GngConfig {
+impl GngSpec {
     /// Checks the numbers; the error names the field and the allowed range.
     pub fn validate(&self) -> Result<(), String> {
         let unit = |name: &str, v: f32| {
@@ -122,7 +122,7 @@ impl Edge {
 /// side), edges by id.
 #[derive(Debug, Clone)]
 pub struct Gng {
-    cfg: GngConfig,
+    cfg: GngSpec,
     floor: f32,
     ids: Vec<u32>,
     refs: Vec<Input>,
@@ -137,7 +137,7 @@ pub struct Gng {
 impl Gng {
     /// A map of two unconnected units at `a` and `b` (Fritzke's start); activations below
     /// `floor` are not reported.
-    pub fn new(cfg: GngConfig, floor: f32, a: Input, b: Input) -> Gng {
+    pub fn new(cfg: GngSpec, floor: f32, a: Input, b: Input) -> Gng {
         Gng {
             cfg,
             floor,
@@ -366,9 +366,9 @@ impl SensoryMap for Gng {
         MapKind::Gng
     }
 
-    fn retune(&mut self, cfg: &MapConfig) {
+    fn retune(&mut self, cfg: &SensoryMapSpec) {
         // The bound on its size stays (the config's): units beyond it would have no row.
-        self.cfg = GngConfig {
+        self.cfg = GngSpec {
             max_units: self.cfg.max_units,
             ..cfg.gng
         };
@@ -454,20 +454,20 @@ mod tests {
         Input::new(x, 0.0, 0.0)
     }
 
-    fn cfg() -> GngConfig {
-        GngConfig {
+    fn cfg() -> GngSpec {
+        GngSpec {
             lambda: 1000,
-            ..GngConfig::default()
+            ..GngSpec::default()
         }
     }
 
-    fn gng(cfg: GngConfig) -> Gng {
+    fn gng(cfg: GngSpec) -> Gng {
         Gng::new(cfg, 1e-3, v(0.0), v(1.0))
     }
 
     /// A map of units at 0, 1, 2, … on a line, joined in a chain 0-1-2-….
     fn chain(n: u32) -> Gng {
-        let mut g = gng(GngConfig {
+        let mut g = gng(GngSpec {
             range: 0.7,
             ..cfg()
         });
@@ -505,7 +505,7 @@ mod tests {
 
     #[test]
     fn an_edge_older_than_a_max_goes_and_takes_an_isolated_unit_with_it() {
-        let mut g = gng(GngConfig { a_max: 2, ..cfg() });
+        let mut g = gng(GngSpec { a_max: 2, ..cfg() });
         g.ids.push(2);
         g.refs.push(v(5.0));
         g.errors.push(0.0);
@@ -521,7 +521,7 @@ mod tests {
 
     #[test]
     fn every_lambda_steps_a_unit_splits_the_worst_edge_at_its_middle() {
-        let mut g = gng(GngConfig { lambda: 2, ..cfg() });
+        let mut g = gng(GngSpec { lambda: 2, ..cfg() });
         // Step 1 links 0-1 and gives unit 0 an error; step 2 inserts.
         g.adapt(&v(0.4));
         let changes = g.adapt(&v(0.4));
@@ -547,7 +547,7 @@ mod tests {
 
     #[test]
     fn insertion_stops_at_max_units_and_errors_decay_by_d() {
-        let mut g = gng(GngConfig {
+        let mut g = gng(GngSpec {
             lambda: 1,
             max_units: 4,
             ..cfg()
@@ -599,7 +599,7 @@ mod tests {
 
     #[test]
     fn present_learns_and_reports_its_changes_and_edges_by_position() {
-        let mut g = gng(GngConfig { lambda: 2, ..cfg() });
+        let mut g = gng(GngSpec { lambda: 2, ..cfg() });
         let mut p = Presentation::default();
         g.present(&v(0.4), true, &mut p);
         assert!(p.changes.is_empty());
@@ -620,7 +620,7 @@ mod tests {
 
     #[test]
     fn state_round_trips_with_the_graph_and_broken_states_are_refused() {
-        let mut g = gng(GngConfig { lambda: 3, ..cfg() });
+        let mut g = gng(GngSpec { lambda: 3, ..cfg() });
         for k in 0..40 {
             g.adapt(&v((k % 7) as f32 / 7.0));
         }
@@ -650,7 +650,7 @@ mod tests {
     fn on_the_task_inputs_the_map_grows_to_its_bound_and_quantises_well() {
         use rand::{RngExt, SeedableRng};
         let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(3);
-        let mut g = Gng::new(GngConfig::default(), 1e-3, v(0.5), v(0.6));
+        let mut g = Gng::new(GngSpec::default(), 1e-3, v(0.5), v(0.6));
         let mut inserted = 0;
         for _ in 0..20_000 {
             let x = Input::new(rng.random(), rng.random(), rng.random());

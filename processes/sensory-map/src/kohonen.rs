@@ -1,6 +1,8 @@
 //! Kohonen feature map on a 2-D grid: neighbours on the grid learn together (paper eq. 2 left).
 
-use crate::{MapConfig, MapKind, MapState, Presentation, Schedule, SensoryMap, adapt, best_match};
+use crate::{
+    MapKind, MapState, Presentation, Schedule, SensoryMap, SensoryMapSpec, adapt, best_match,
+};
 use somnav_interfaces::Input;
 
 /// A `rows × cols` grid of neurons; neuron `i` sits at grid position (i / cols, i % cols).
@@ -103,7 +105,7 @@ impl SensoryMap for Kohonen {
         MapKind::Kohonen
     }
 
-    fn retune(&mut self, cfg: &MapConfig) {
+    fn retune(&mut self, cfg: &SensoryMapSpec) {
         self.eta = cfg.kohonen.eta;
         self.range = cfg.kohonen.range;
         self.floor = cfg.activation_floor;

@@ -11,7 +11,7 @@ pub mod neural_gas;
 pub mod schedule;
 pub mod task;
 
-pub use gng::{Gng, GngConfig};
+pub use gng::{Gng, GngSpec};
 pub use kohonen::Kohonen;
 pub use neural_gas::NeuralGas;
 pub use schedule::Schedule;
@@ -30,8 +30,10 @@ use somnav_node::schedule::{LEARNING, change_table, read_table};
 pub const LIVE: &[LiveTable] = &[
     LiveTable {
         name: "sensory_map",
-        read: |config| read_table::<MapConfig>(config, "sensory_map"),
-        changed: |table, key, value| change_table(table, |m: &MapConfig| m.changed(key, value)),
+        read: |config| read_table::<SensoryMapSpec>(config, "sensory_map"),
+        changed: |table, key, value| {
+            change_table(table, |m: &SensoryMapSpec| m.changed(key, value))
+        },
     },
     LEARNING,
 ];
@@ -42,7 +44,7 @@ pub const LIVE: &[LiveTable] = &[
 pub fn apply(
     change: &Change,
     map: &mut dyn SensoryMap,
-    cfg: &mut MapConfig,
+    cfg: &mut SensoryMapSpec,
     learning: &mut Learning,
 ) -> Result<(), String> {
     match change.key.split_once('.') {
@@ -110,9 +112,9 @@ pub trait SensoryMap: Send {
     /// The kind of map.
     fn kind(&self) -> MapKind;
     /// Takes the live parameters of `cfg` — the config as changed live
-    /// ([`MapConfig::changed`]): η(t), b(t), d_min, the activation floor, a growing map's
+    /// ([`SensoryMapSpec::changed`]): η(t), b(t), d_min, the activation floor, a growing map's
     /// rates. Its kind, its size and what it learnt stay.
-    fn retune(&mut self, cfg: &MapConfig);
+    fn retune(&mut self, cfg: &SensoryMapSpec);
     /// What a checkpoint keeps: the reference vectors and the schedules' step.
     fn state(&self) -> MapState {
         MapState {
@@ -189,28 +191,28 @@ impl MapState {
 /// Which map, and each map's parameters (the `[sensory_map]` table of a config).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
-pub struct MapConfig {
+pub struct SensoryMapSpec {
     /// The map in use.
     pub kind: MapKind,
     /// Activations below this are treated as zero (eq. 2 is never exactly zero; this bounds
     /// the neighbourhood a step touches: the paper's "k nearest centers").
     pub activation_floor: f32,
     /// Parameters of the Kohonen feature map.
-    pub kohonen: KohonenConfig,
+    pub kohonen: KohonenSpec,
     /// Parameters of the Neural Gas.
-    pub neural_gas: NeuralGasConfig,
+    pub neural_gas: NeuralGasSpec,
     /// Parameters of the Growing Neural Gas.
-    pub gng: GngConfig,
+    pub gng: GngSpec,
 }
 
-impl Default for MapConfig {
+impl Default for SensoryMapSpec {
     fn default() -> Self {
-        MapConfig {
+        SensoryMapSpec {
             kind: MapKind::NeuralGas,
             activation_floor: 1e-3,
-            kohonen: KohonenConfig::default(),
-            neural_gas: NeuralGasConfig::default(),
-            gng: GngConfig::default(),
+            kohonen: KohonenSpec::default(),
+            neural_gas: NeuralGasSpec::default(),
+            gng: GngSpec::default(),
         }
     }
 }
@@ -241,7 +243,7 @@ impl MapKind {
 /// Kohonen map parameters; b(t) is in grid units.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
-pub struct KohonenConfig {
+pub struct KohonenSpec {
     /// Grid rows.
     pub rows: usize,
     /// Grid columns.
@@ -252,9 +254,9 @@ pub struct KohonenConfig {
     pub range: Schedule,
 }
 
-impl Default for KohonenConfig {
+impl Default for KohonenSpec {
     fn default() -> Self {
-        KohonenConfig {
+        KohonenSpec {
             rows: 10,
             cols: 10,
             eta: Schedule::new(0.5, 0.02, 5000),
@@ -266,7 +268,7 @@ impl Default for KohonenConfig {
 /// Neural Gas parameters; b(t) is in ranks.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
-pub struct NeuralGasConfig {
+pub struct NeuralGasSpec {
     /// Number of neurons.
     pub neurons: usize,
     /// Learning rate η(t) of eq. 6.
@@ -277,9 +279,9 @@ pub struct NeuralGasConfig {
     pub d_min: f32,
 }
 
-impl Default for NeuralGasConfig {
+impl Default for NeuralGasSpec {
     fn default() -> Self {
-        NeuralGasConfig {
+        NeuralGasSpec {
             neurons: 100,
             eta: Schedule::new(0.5, 0.02, 5000),
             range: Schedule::new(10.0, 0.5, 5000),
@@ -288,7 +290,7 @@ impl Default for NeuralGasConfig {
     }
 }
 
-impl MapConfig {
+impl SensoryMapSpec {
     /// Checks the numbers; the error names the field and the allowed range.
     pub fn validate(&self) -> Result<(), String> {
         if !(self.activation_floor > 0.0 && self.activation_floor < 1.0) {
@@ -341,7 +343,7 @@ impl MapConfig {
     /// is. The parameters of the map in use may change — η(t) and b(t) (a whole schedule, on
     /// the map's own clock t, or a number: that value from now on), d_min, the activation
     /// floor, a growing map's rates; its kind and its size may not.
-    pub fn changed(&self, key: &str, value: &Value) -> Result<MapConfig, String> {
+    pub fn changed(&self, key: &str, value: &Value) -> Result<SensoryMapSpec, String> {
         let (part, field) = key.split_once('.').unwrap_or((key, ""));
         let full = format!("sensory_map.{key}");
         let fixed = |why: &str| Err(not_live(&full, why));
@@ -372,7 +374,7 @@ impl MapConfig {
             }
             _ => value.clone(),
         };
-        with_key(self, "sensory_map", key, &value, MapConfig::validate)
+        with_key(self, "sensory_map", key, &value, SensoryMapSpec::validate)
     }
 
     /// Builds the configured map with reference vectors drawn uniformly from [0, 1]³
@@ -463,9 +465,9 @@ mod tests {
     #[test]
     fn build_is_seeded_and_in_the_unit_cube() {
         for kind in [MapKind::Kohonen, MapKind::NeuralGas] {
-            let cfg = MapConfig {
+            let cfg = SensoryMapSpec {
                 kind,
-                ..MapConfig::default()
+                ..SensoryMapSpec::default()
             };
             let a = cfg.build(3);
             let b = cfg.build(3);
@@ -482,7 +484,7 @@ mod tests {
 
     #[test]
     fn state_round_trips_and_refuses_another_map() {
-        let cfg = MapConfig::default();
+        let cfg = SensoryMapSpec::default();
         let mut a = cfg.build(1);
         let mut p = Presentation::default();
         for i in 0..50 {
@@ -494,7 +496,7 @@ mod tests {
         b.restore(&st).unwrap();
         assert_eq!(b.reference_vectors(), a.reference_vectors());
         assert_eq!(b.learning_steps(), 50);
-        let mut k = MapConfig {
+        let mut k = SensoryMapSpec {
             kind: MapKind::Kohonen,
             ..cfg
         }
@@ -506,7 +508,7 @@ mod tests {
     #[test]
     fn a_live_change_is_checked_as_the_config_is() {
         use serde_json::json as j;
-        let c = MapConfig::default();
+        let c = SensoryMapSpec::default();
         // A number holds from now on: a constant schedule.
         let n = c.changed("neural_gas.eta", &j!(0.1)).unwrap();
         assert_eq!(n.neural_gas.eta, Schedule::new(0.1, 0.1, 0));
@@ -545,7 +547,7 @@ mod tests {
 
     #[test]
     fn a_retuned_map_learns_with_the_new_rate_and_keeps_what_it_learnt() {
-        let c = MapConfig::default();
+        let c = SensoryMapSpec::default();
         let mut map = c.build(3);
         let before = map.reference_vectors().to_vec();
         let mut p = Presentation::default();
@@ -565,21 +567,21 @@ mod tests {
 
     #[test]
     fn validation_names_fields() {
-        let mut c = MapConfig::default();
+        let mut c = SensoryMapSpec::default();
         c.neural_gas.neurons = 0;
         assert!(c.validate().unwrap_err().contains("neural_gas.neurons"));
-        let mut c = MapConfig::default();
+        let mut c = SensoryMapSpec::default();
         c.kohonen.range.last = -1.0;
         assert!(c.validate().unwrap_err().contains("kohonen.range.final"));
-        assert!(MapConfig::default().validate().is_ok());
-        let mut c = MapConfig::default();
+        assert!(SensoryMapSpec::default().validate().is_ok());
+        let mut c = SensoryMapSpec::default();
         c.gng.max_units = 513;
         assert!(
             c.validate()
                 .unwrap_err()
                 .contains("gng.max_units = 513: at most 512")
         );
-        let mut c = MapConfig::default();
+        let mut c = SensoryMapSpec::default();
         c.kohonen.rows = 30;
         c.kohonen.cols = 20;
         let e = c.validate().unwrap_err();

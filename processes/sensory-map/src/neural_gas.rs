@@ -1,7 +1,7 @@
 //! Neural Gas (Martinetz): neurons learn by their distance rank to the input, with no topology
 //! (paper eq. 2 right), and the paper's d_min rule against overfitting.
 
-use crate::{MapConfig, MapKind, MapState, Presentation, Schedule, SensoryMap, adapt};
+use crate::{MapKind, MapState, Presentation, Schedule, SensoryMap, SensoryMapSpec, adapt};
 use somnav_interfaces::Input;
 
 /// A gas of reference vectors in input space.
@@ -95,7 +95,7 @@ impl SensoryMap for NeuralGas {
         MapKind::NeuralGas
     }
 
-    fn retune(&mut self, cfg: &MapConfig) {
+    fn retune(&mut self, cfg: &SensoryMapSpec) {
         let g = &cfg.neural_gas;
         (self.eta, self.range, self.d_min) = (g.eta, g.range, g.d_min);
         self.floor = cfg.activation_floor;

@@ -3,7 +3,7 @@
 //! for the logger, and passes a growing map's insertions and removals on in order, as many as
 //! a percept holds, the rest in the next ones.
 
-use crate::{LIVE, MapConfig, MapKind, MapState, SensoryMap, apply};
+use crate::{LIVE, MapKind, MapState, SensoryMap, SensoryMapSpec, apply};
 use serde::Deserialize;
 use somnav_interfaces::config::{Learning, default_seed};
 use somnav_interfaces::{MapChange, Stream};
@@ -34,7 +34,7 @@ pub const DECLARATION: Declaration = Declaration {
 #[derive(Deserialize)]
 pub struct Keys {
     #[serde(default)]
-    sensory_map: MapConfig,
+    sensory_map: SensoryMapSpec,
     #[serde(default)]
     learning: Learning,
     #[serde(default = "default_seed")]
@@ -53,7 +53,7 @@ pub struct MapTask {
     snapshots: Option<Outbox<MapSnapshot>>,
     snapshot_every: u64,
     /// The config the map runs by, as changed live.
-    cfg: MapConfig,
+    cfg: SensoryMapSpec,
     learning: Learning,
     /// Its live changes: those to come and those applied.
     live: Live,
@@ -74,7 +74,7 @@ impl MapTask {
     /// after step `last` and applies its changes of `live` as they come due.
     pub fn with(
         map: Box<dyn SensoryMap>,
-        cfg: MapConfig,
+        cfg: SensoryMapSpec,
         learning: Learning,
         last: Option<u64>,
         live: Live,
@@ -266,7 +266,7 @@ mod tests {
 
     /// A task around the default map, with the changes `all`, resuming after `last`.
     fn task(all: &[Change], last: Option<u64>) -> MapTask {
-        let cfg = MapConfig::default();
+        let cfg = SensoryMapSpec::default();
         let live = Live::new(all, LIVE, None);
         MapTask::with(cfg.build(1), cfg, Learning::default(), last, live)
     }

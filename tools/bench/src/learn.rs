@@ -4,7 +4,7 @@ use anyhow::Context;
 use serde::Deserialize;
 use somnav_experiments::{Agent, RunConfig};
 use somnav_interfaces::Input;
-use somnav_sensory_map::{MapConfig, MapKind, Presentation};
+use somnav_sensory_map::{MapKind, Presentation, SensoryMapSpec};
 use somnav_sim::World;
 use std::hint::black_box;
 use std::path::Path;
@@ -33,9 +33,9 @@ fn run_one(world: &World, kind: MapKind, neurons: usize, runs: u64) -> anyhow::R
     let mut cfg: RunConfig =
         toml::from_str(&format!("world = {:?}", world.source.display().to_string()))
             .context("bench config")?;
-    cfg.sensory_map = MapConfig {
+    cfg.sensory_map = SensoryMapSpec {
         kind,
-        ..MapConfig::default()
+        ..SensoryMapSpec::default()
     };
     cfg.sensory_map.neural_gas.neurons = neurons;
     cfg.sensory_map.gng.max_units = neurons;

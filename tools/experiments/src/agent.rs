@@ -7,7 +7,7 @@ use somnav_interfaces::{Input, Stream};
 use somnav_metrics::StepRecord;
 use somnav_node::live::{Change, flatten};
 use somnav_q_learner::{MotorMap, Selector, reward};
-use somnav_sensory_map::{MapConfig, Presentation, SensoryMap};
+use somnav_sensory_map::{Presentation, SensoryMap, SensoryMapSpec};
 use somnav_sim::{Body, World, WorldError};
 
 /// Body, sensory map and motor map of one run, wired as the process graph wires them:
@@ -16,7 +16,7 @@ pub struct Agent {
     body: Body,
     map: Box<dyn SensoryMap>,
     /// The config the map runs by, as changed live.
-    map_cfg: MapConfig,
+    map_cfg: SensoryMapSpec,
     motor: MotorMap,
     /// Who learns, as changed live.
     learning: Learning,

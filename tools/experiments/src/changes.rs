@@ -7,8 +7,8 @@ use crate::config::RunConfig;
 use somnav_interfaces::config::Learning;
 use somnav_node::declare::LiveTable;
 use somnav_node::schedule::Owners;
-use somnav_q_learner::QConfig;
-use somnav_sensory_map::MapConfig;
+use somnav_q_learner::QLearnerSpec;
+use somnav_sensory_map::SensoryMapSpec;
 
 /// The live tables of a run in one process: the learners' (each once).
 fn learners() -> Vec<LiveTable> {
@@ -70,9 +70,9 @@ impl RunConfig {
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Tables {
     /// The Motor Map's.
-    pub q_learner: QConfig,
+    pub q_learner: QLearnerSpec,
     /// The Sensory Map's.
-    pub sensory_map: MapConfig,
+    pub sensory_map: SensoryMapSpec,
     /// Which parts learn.
     pub learning: Learning,
 }

@@ -5,8 +5,8 @@ use serde::Deserialize;
 use somnav_interfaces::config::{Learning, resolve};
 use somnav_interfaces::{FileError, key_line, line_of};
 use somnav_node::live::ChangeSpec;
-use somnav_q_learner::{QConfig, Selector};
-use somnav_sensory_map::MapConfig;
+use somnav_q_learner::{QLearnerSpec, Selector};
+use somnav_sensory_map::SensoryMapSpec;
 use somnav_sim::RobotSpec;
 use std::path::{Path, PathBuf};
 use toml::{Spanned, Table, Value};
@@ -47,10 +47,10 @@ pub struct RunConfig {
     pub robot: RobotSpec,
     /// The sensory map.
     #[serde(default)]
-    pub sensory_map: MapConfig,
+    pub sensory_map: SensoryMapSpec,
     /// The motor map.
     #[serde(default)]
-    pub q_learner: QConfig,
+    pub q_learner: QLearnerSpec,
     /// Who learns when.
     #[serde(default)]
     pub learning: Learning,
@@ -447,7 +447,7 @@ sensory_map.kind = "kohonen"
         assert_eq!(k.baseline.as_deref(), Some("random"));
         assert_eq!(e.conditions[0].run.q_learner.selector, Selector::Random);
         // Untouched parts keep their defaults.
-        assert_eq!(k.run.q_learner.gamma, QConfig::default().gamma);
+        assert_eq!(k.run.q_learner.gamma, QLearnerSpec::default().gamma);
     }
 
     #[test]

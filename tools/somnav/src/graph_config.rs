@@ -19,8 +19,8 @@ use somnav_node::live::ChangeSpec;
 use somnav_node::payload::BodyKind;
 use somnav_node::topology;
 use somnav_node::wait::IpcSpec;
-use somnav_q_learner::QConfig;
-use somnav_sensory_map::MapConfig;
+use somnav_q_learner::QLearnerSpec;
+use somnav_sensory_map::SensoryMapSpec;
 use somnav_sim::{Body, RobotSpec};
 use somnav_world::World;
 use std::collections::BTreeMap;
@@ -58,10 +58,10 @@ pub struct GraphConfig {
     pub robot: RobotSpec,
     /// The sensory map.
     #[serde(default)]
-    pub sensory_map: MapConfig,
+    pub sensory_map: SensoryMapSpec,
     /// The motor map.
     #[serde(default)]
-    pub q_learner: QConfig,
+    pub q_learner: QLearnerSpec,
     /// Who learns when.
     #[serde(default)]
     pub learning: Learning,
