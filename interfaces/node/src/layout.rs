@@ -45,7 +45,7 @@ macro_rules! tag {
         })*
     };
 }
-tag!(Flag, BodyKind, ChangeKind, MapKindTag, Level, LiveKind);
+tag!(Flag, BodyKind, MapChangeKind, MapKindTag, Level, LiveKind);
 
 /// One field of a payload.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize)]
@@ -130,9 +130,9 @@ impl Described for Activation {
         "Activation".into()
     }
 }
-impl Described for Change {
+impl Described for MapChange {
     fn describe() -> String {
-        "Change".into()
+        "MapChange".into()
     }
 }
 impl Described for ProcStatus {
@@ -170,7 +170,7 @@ pub fn layouts() -> Vec<Layout> {
         })
         .of::<SensorFrame>(),
         layout!(Activation { neuron, y }),
-        layout!(Change { kind, id, parents }),
+        layout!(MapChange { kind, id, parents }),
         layout!(Percept {
             step,
             stamp_ns,
@@ -432,10 +432,10 @@ pub fn contract(topology: &Topology) -> Contract {
             BTreeMap::from([("NO", Flag::NO.0), ("YES", Flag::YES.0)]),
         ),
         (
-            "ChangeKind",
+            "MapChangeKind",
             BTreeMap::from([
-                ("INSERTED", ChangeKind::INSERTED.0),
-                ("REMOVED", ChangeKind::REMOVED.0),
+                ("INSERTED", MapChangeKind::INSERTED.0),
+                ("REMOVED", MapChangeKind::REMOVED.0),
             ]),
         ),
         (

@@ -12,7 +12,7 @@ from .payloads import *  # noqa: F401,F403 (the mirrors, their tags and constant
 
 # Names of an earlier release, each with the name that replaced it: a node written against one
 # gets a warning naming the new one (for one release), not an AttributeError.
-RENAMED = {"BodyTag": "BodyKind"}
+RENAMED = {"BodyTag": "BodyKind", "Change": "MapChange", "ChangeKind": "MapChangeKind"}
 
 
 def __getattr__(name):

@@ -7,8 +7,8 @@ LAYOUT_VERSION with it).
 
 import ctypes
 
-# Bumped on any change to a payload; part of every type name (`somnav::SensorFrame@8`).
-LAYOUT_VERSION = 8
+# Bumped on any change to a payload; part of every type name (`somnav::SensorFrame@9`).
+LAYOUT_VERSION = 9
 
 N_SENSORS = 3
 N_ACTIONS = 4
@@ -46,7 +46,7 @@ class Flag:
     YES = 1
 
 
-class ChangeKind:
+class MapChangeKind:
     """What a structural change did to a growing map (`u32`)."""
 
     INSERTED = 1
@@ -160,8 +160,8 @@ class Activation(_Payload):
     _fields_ = [("neuron", u32), ("y", f32)]
 
 
-class Change(_Payload):
-    """A structural change of a growing map."""
+class MapChange(_Payload):
+    """A structural change of a growing map (a map change)."""
 
     _fields_ = [("kind", u32), ("id", u32), ("parents", u32 * 2)]
 
@@ -181,7 +181,7 @@ class Percept(_Message):
         ("n_active", u32),
         ("n_changes", u32),
         ("active", Activation * MAX_ACTIVE),
-        ("changes", Change * MAX_CHANGES),
+        ("changes", MapChange * MAX_CHANGES),
     ]
 
     def activations(self):
@@ -463,7 +463,7 @@ class LearningCurves(_Message):
 LAYOUTS = [
     SensorFrame,
     Activation,
-    Change,
+    MapChange,
     Percept,
     ActionMsg,
     WheelCommand,
@@ -490,7 +490,7 @@ BY_TOPIC = {t.TOPIC: t for t in LAYOUTS if t.TOPIC is not None}
 # The tags, by their Rust name.
 TAGS = {
     "Flag": Flag,
-    "ChangeKind": ChangeKind,
+    "MapChangeKind": MapChangeKind,
     "MapKindTag": MapKindTag,
     "Level": Level,
     "BodyKind": BodyKind,

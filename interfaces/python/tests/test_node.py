@@ -103,6 +103,11 @@ class Renamed(unittest.TestCase):
         for w in caught:
             self.assertIn("somnav_ipc.BodyTag is now somnav_ipc.BodyKind", str(w.message))
             self.assertIs(w.category, DeprecationWarning)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            self.assertIs(somnav_ipc.Change, somnav_ipc.MapChange)
+            self.assertIs(somnav_ipc.ChangeKind, somnav_ipc.MapChangeKind)
+        self.assertIn("somnav_ipc.Change is now somnav_ipc.MapChange", str(caught[0].message))
         with self.assertRaises(AttributeError):
             somnav_ipc.NoSuchThing
 
@@ -117,7 +122,7 @@ class Bytes(unittest.TestCase):
         self.assertEqual(int.from_bytes(b[20:24], "little"), 1)
         self.assertEqual(ctypes.c_float.from_buffer_copy(b[28:32]).value, 0.5)
         self.assertEqual(SensorFrame.from_buffer_copy(b).ranges[1], 0.5)
-        self.assertEqual(ActionMsg.type_name(), "somnav::ActionMsg@8")
+        self.assertEqual(ActionMsg.type_name(), "somnav::ActionMsg@9")
 
 
 if __name__ == "__main__":

@@ -19,7 +19,7 @@ use iceoryx2::prelude::ZeroCopySend;
 use std::fmt::Debug;
 
 /// Bump on any change to a payload; it is part of each payload's iceoryx2 type name.
-pub const LAYOUT_VERSION: u32 = 8;
+pub const LAYOUT_VERSION: u32 = 9;
 
 /// Default largest buffer a subscriber may ask for; small messages that a logger must not
 /// miss (frames, actions: one a step) allow more, see [`Payload::MAX_BUFFER`].
@@ -158,7 +158,7 @@ mod tests {
             [
                 SensorFrame::type_name(),
                 Activation::type_name(),
-                Change::type_name(),
+                step::MapChange::type_name(),
                 Percept::type_name(),
                 ActionMsg::type_name(),
                 WheelCommand::type_name(),
@@ -359,7 +359,7 @@ mod tests {
         p.changes[1] = MapChange::Removed { id: 2 }.into();
         let got: Vec<MapChange> = p.changes().collect();
         assert_eq!(got, [ins, MapChange::Removed { id: 2 }]);
-        p.changes[1].kind = ChangeKind(99);
+        p.changes[1].kind = MapChangeKind(99);
         p.n_changes = u32::MAX;
         assert_eq!(p.changes().count(), 1);
     }

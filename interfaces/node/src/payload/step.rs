@@ -4,7 +4,7 @@
 
 use super::Payload;
 use iceoryx2::prelude::ZeroCopySend;
-use somnav_interfaces::{Action, Input, MapChange, N_ACTIONS, N_SENSORS};
+use somnav_interfaces::{Action, Input, N_ACTIONS, N_SENSORS};
 use somnav_metrics::{Closed, Decision};
 
 /// Most activations a percept carries: sized for a growing map of a few hundred neurons.
@@ -133,7 +133,7 @@ impl From<bool> for Flag {
 
 /// x(t) from the body, and whether the move that led here collided.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::SensorFrame@8")]
+#[type_name("somnav::SensorFrame@9")]
 #[repr(C)]
 pub struct SensorFrame {
     /// Step number t of this frame (the initial frame is 1).
@@ -205,7 +205,7 @@ impl SensorFrame {
 
 /// One (neuron, activation y) pair of a percept.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("somnav::Activation@8")]
+#[type_name("somnav::Activation@9")]
 #[repr(C)]
 pub struct Activation {
     /// Neuron id (the index in a fixed map, a stable id in a growing one).
@@ -218,41 +218,41 @@ pub struct Activation {
 /// per old edge of the winner) passes the rest on in the next percepts, in order.
 pub const MAX_CHANGES: usize = 8;
 
-/// What a [`Change`] did to the map.
+/// What a [`MapChange`] did to the map.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, ZeroCopySend)]
 #[repr(C)]
-pub struct ChangeKind(pub u32);
+pub struct MapChangeKind(pub u32);
 
-impl ChangeKind {
+impl MapChangeKind {
     /// A neuron was inserted.
-    pub const INSERTED: ChangeKind = ChangeKind(1);
+    pub const INSERTED: MapChangeKind = MapChangeKind(1);
     /// A neuron was removed.
-    pub const REMOVED: ChangeKind = ChangeKind(2);
+    pub const REMOVED: MapChangeKind = MapChangeKind(2);
 }
 
-/// A [`MapChange`] as laid out in shared memory.
+/// A map change ([`somnav_interfaces::MapChange`]) as laid out in shared memory.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
-#[type_name("somnav::Change@8")]
+#[type_name("somnav::MapChange@9")]
 #[repr(C)]
-pub struct Change {
+pub struct MapChange {
     /// Insertion or removal.
-    pub kind: ChangeKind,
+    pub kind: MapChangeKind,
     /// The neuron inserted or removed.
     pub id: u32,
     /// An inserted neuron's parents (unused for a removal).
     pub parents: [u32; 2],
 }
 
-impl From<MapChange> for Change {
-    fn from(c: MapChange) -> Change {
+impl From<somnav_interfaces::MapChange> for MapChange {
+    fn from(c: somnav_interfaces::MapChange) -> MapChange {
         match c {
-            MapChange::Inserted { id, parents } => Change {
-                kind: ChangeKind::INSERTED,
+            somnav_interfaces::MapChange::Inserted { id, parents } => MapChange {
+                kind: MapChangeKind::INSERTED,
                 id,
                 parents,
             },
-            MapChange::Removed { id } => Change {
-                kind: ChangeKind::REMOVED,
+            somnav_interfaces::MapChange::Removed { id } => MapChange {
+                kind: MapChangeKind::REMOVED,
                 id,
                 parents: [0; 2],
             },
@@ -260,15 +260,15 @@ impl From<MapChange> for Change {
     }
 }
 
-impl Change {
+impl MapChange {
     /// The change, or `None` for an unknown kind (which a peer never sends).
-    pub fn get(&self) -> Option<MapChange> {
+    pub fn get(&self) -> Option<somnav_interfaces::MapChange> {
         match self.kind {
-            ChangeKind::INSERTED => Some(MapChange::Inserted {
+            MapChangeKind::INSERTED => Some(somnav_interfaces::MapChange::Inserted {
                 id: self.id,
                 parents: self.parents,
             }),
-            ChangeKind::REMOVED => Some(MapChange::Removed { id: self.id }),
+            MapChangeKind::REMOVED => Some(somnav_interfaces::MapChange::Removed { id: self.id }),
             _ => None,
         }
     }
@@ -276,7 +276,7 @@ impl Change {
 
 /// What the sensory map made of a frame: the winner and its neighbourhood.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::Percept@8")]
+#[type_name("somnav::Percept@9")]
 #[repr(C)]
 pub struct Percept {
     /// The frame's step number.
@@ -300,7 +300,7 @@ pub struct Percept {
     /// Activations at or above the map's floor, the winner first.
     pub active: [Activation; MAX_ACTIVE],
     /// Structural changes of a growing map since the previous percept, in order.
-    pub changes: [Change; MAX_CHANGES],
+    pub changes: [MapChange; MAX_CHANGES],
 }
 
 impl Payload for Percept {
@@ -337,7 +337,7 @@ impl Percept {
             n_active: 0,
             n_changes: 0,
             active: [Activation::default(); MAX_ACTIVE],
-            changes: [Change::default(); MAX_CHANGES],
+            changes: [MapChange::default(); MAX_CHANGES],
         }
     }
 
@@ -355,16 +355,16 @@ impl Percept {
     }
 
     /// The structural changes it carries, in order.
-    pub fn changes(&self) -> impl Iterator<Item = MapChange> + '_ {
+    pub fn changes(&self) -> impl Iterator<Item = somnav_interfaces::MapChange> + '_ {
         self.changes[..(self.n_changes as usize).min(MAX_CHANGES)]
             .iter()
-            .filter_map(Change::get)
+            .filter_map(MapChange::get)
     }
 }
 
 /// The Motor Map's decision for a percept, and the outcome of the transition it closed.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::ActionMsg@8")]
+#[type_name("somnav::ActionMsg@9")]
 #[repr(C)]
 pub struct ActionMsg {
     /// The percept's step number t.
@@ -475,7 +475,7 @@ impl ActionMsg {
 
 /// The command for the body: the action as wheel speeds for a time.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::WheelCommand@8")]
+#[type_name("somnav::WheelCommand@9")]
 #[repr(C)]
 pub struct WheelCommand {
     /// The action's step number t (a stop from the watchdog repeats the last one).
@@ -534,7 +534,7 @@ impl MapKindTag {
 /// The sensory map's reference vectors and topology, published periodically for the logger
 /// (the paper's Fig. 3).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::MapSnapshot@8")]
+#[type_name("somnav::MapSnapshot@9")]
 #[repr(C)]
 pub struct MapSnapshot {
     /// The step it was taken at.
