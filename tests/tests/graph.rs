@@ -314,8 +314,14 @@ fn status_from_another_terminal_shows_the_running_graph() {
         ("logger", Role::Logger),
     ] {
         let pid = pids_of(&graph, Some(name))[0];
-        let got = somnav_tests::plan_of(pid).unwrap_or_else(|| panic!("{name}: no plan"));
-        let want = planned(name);
+        let mut got = somnav_tests::plan_of(pid).unwrap_or_else(|| panic!("{name}: no plan"));
+        let mut want = planned(name);
+        // The run's own values (where this run records) are this run's options, not those
+        // `somnav graph` was given.
+        for k in somnav_node::args::run_keys::ALL {
+            got.params.remove(k);
+            want.params.remove(k);
+        }
         // And the launcher's progress watch, which reads every per-step topic.
         let watch = usize::from(somnav::declared::topology().output(role).is_some());
         assert_eq!(

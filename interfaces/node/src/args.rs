@@ -66,26 +66,12 @@ pub struct NodePlan {
     /// A body's last step (`somnav run --steps`): it executes the command of this step and
     /// no later one, so nothing moves, learns or is recorded past the run's end.
     pub last_step: Option<u64>,
-    /// A body's pauses (`somnav run --pause-at STEP --pause-until FILE`, repeatable), each a
-    /// step and the file whose existence ends it: it executes no command after that step's
-    /// until the file exists, so a script or a test can act on a lockstep graph at known
-    /// steps however fast the graph runs.
-    #[serde(default)]
-    pub pauses: Vec<(u64, PathBuf)>,
-    /// Its parameters: the graph config's top-level keys it reads, as JSON.
+    /// Its parameters, by the names its `Keys` type reads: the graph config's top-level keys,
+    /// and what the run gives the process beside them ([`run_keys`]: a body's pauses, the
+    /// logger's recording and viewer, the recorder's folder and the config's text), as JSON.
+    /// What only one role takes travels here, not as a field of every node.
     #[serde(default)]
     pub params: serde_json::Map<String, serde_json::Value>,
-    /// The config's text, for the node that keeps a copy of it with what it records (the
-    /// recorder: a raw recording replays with the config it was made with).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub config_text: Option<String>,
-    /// Where the node writes what it records: the logger's `.rrd` file (`somnav run
-    /// --record`), the recorder's raw folder (`--raw`).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub record: Option<PathBuf>,
-    /// The logger's live viewer, if it streams to one (`--connect URL`, `--spawn`).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub viewer: Option<Viewer>,
     /// The host it runs on, in a graph on several machines (`--host`): every event it sends
     /// names it.
     #[serde(default, skip_serializing_if = "String::is_empty")]
@@ -98,6 +84,26 @@ pub struct NodePlan {
     /// `$SOMNAV_CLOSE_GRACE_S`); none: [`crate::port::DEFAULT_CLOSE_GRACE`].
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub close_grace_s: Option<u64>,
+}
+
+/// The names under which a node's parameters carry what the run gives a process beside the
+/// config's tables: a process takes one by a field of that name in its `Keys` type, and the
+/// plan gives each node exactly what its `Keys` names (no config key has these names).
+pub mod run_keys {
+    /// A body's pauses (`somnav run --pause-at STEP --pause-until FILE`, repeatable), each a
+    /// step and the file whose existence ends it: `[[step, file], ...]`.
+    pub const PAUSES: &str = "pauses";
+    /// Where the logger writes its `.rrd` (`somnav run --record`).
+    pub const RRD: &str = "rrd";
+    /// The logger's live viewer (`--connect URL`, `--spawn`): a [`super::Viewer`].
+    pub const VIEWER: &str = "viewer";
+    /// The recorder's raw folder (`--raw DIR`).
+    pub const RAW_DIR: &str = "raw_dir";
+    /// The config's text, which the recorder keeps with its recording (a raw recording
+    /// replays with the config it was made with).
+    pub const CONFIG_TEXT: &str = "config_text";
+    /// All of them.
+    pub const ALL: [&str; 5] = [PAUSES, RRD, VIEWER, RAW_DIR, CONFIG_TEXT];
 }
 
 /// The live viewer a logger streams to.
@@ -143,11 +149,7 @@ impl NodePlan {
             outputs: Vec::new(),
             first_step: 1,
             last_step: None,
-            pauses: Vec::new(),
             params: serde_json::Map::new(),
-            config_text: None,
-            record: None,
-            viewer: None,
             host: String::new(),
             iceoryx2_config: None,
             close_grace_s: None,
@@ -206,18 +208,6 @@ impl NodePlan {
                 message: e.to_string(),
             }
         })
-    }
-
-    /// The body's pauses, in step order: the step each holds at and the file that releases it.
-    pub fn pauses(&self) -> Vec<crate::pacing::Pause> {
-        let mut p: Vec<_> = self
-            .pauses
-            .iter()
-            .cloned()
-            .map(|(at, f)| crate::pacing::Pause::new(at, f))
-            .collect();
-        p.sort_by_key(|p| p.at());
-        p
     }
 }
 
@@ -347,8 +337,11 @@ mod tests {
         a.readers = 3;
         a.first_step = 6400;
         a.last_step = Some(9000);
-        a.pauses = vec![(2000, "runs/g1/go".into()), (500, "runs/g1/go-500".into())];
         a.params.insert("seed".into(), 7.into());
+        a.params.insert(
+            run_keys::PAUSES.into(),
+            serde_json::json!([[2000, "runs/g1/go"]]),
+        );
         assert_eq!(NodePlan::parse(&a.to_json()), Ok(a.clone()));
         a.host = "robot".into();
         a.iceoryx2_config = Some("/etc/lab/iceoryx2.toml".into());
@@ -358,8 +351,6 @@ mod tests {
             (a.site().host.as_str(), a.site().close_grace),
             ("robot", std::time::Duration::from_secs(5))
         );
-        let at: Vec<u64> = a.pauses().iter().map(|p| p.at()).collect();
-        assert_eq!(at, [500, 2000]);
         // And through the environment, as a process gets it.
         let parsed = ProcessArgs::try_parse_from(["somnav-sim", "--plan", &a.to_json()]).unwrap();
         assert_eq!(parsed.node, a);

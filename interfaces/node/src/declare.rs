@@ -20,7 +20,8 @@ pub struct Declaration {
     pub role: Role,
     /// Which body it is, for a body (`None` for the other roles).
     pub body: Option<BodyKind>,
-    /// The config's top-level keys its process reads: its `Keys` type's fields ([`fields`]).
+    /// The config's top-level keys its process reads, and what it takes of the run's
+    /// (`crate::args::run_keys`): its `Keys` type's fields ([`fields`]).
     pub keys: fn() -> Vec<&'static str>,
     /// The live tables (or top-level keys) it owns, each with its rules: a change of a key
     /// under one of them is checked by them and ordered to it.
@@ -148,7 +149,7 @@ impl<'de> Deserializer<'de> for &mut Lister {
 pub const LOGGER: Declaration = Declaration {
     role: Role::Logger,
     body: None,
-    keys: || vec!["world", "logger", "learning", "motor"],
+    keys: || vec!["world", "logger", "learning", "motor", "rrd", "viewer"],
     live: &[],
     reads: || {
         vec![

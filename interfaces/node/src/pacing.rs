@@ -80,6 +80,16 @@ impl Pause {
         }
     }
 
+    /// The pauses `given` (each a step and the file that releases it), in step order.
+    pub fn list(given: &[(u64, std::path::PathBuf)]) -> Vec<Pause> {
+        let mut p: Vec<Pause> = given
+            .iter()
+            .map(|(at, f)| Pause::new(*at, f.clone()))
+            .collect();
+        p.sort_by_key(Pause::at);
+        p
+    }
+
     /// The last step it lets complete.
     pub fn at(&self) -> u64 {
         self.at

@@ -30,6 +30,10 @@ pub struct Keys {
     learning: somnav_interfaces::config::Learning,
     #[serde(default)]
     motor: somnav_motor::MotorSpec,
+    /// Where to record ([`somnav_node::args::run_keys::RRD`]); none: stream only.
+    rrd: Option<PathBuf>,
+    /// The live viewer ([`somnav_node::args::run_keys::VIEWER`]); none: record only.
+    viewer: Option<Viewer>,
 }
 
 /// How often the logger looks for new messages.
@@ -98,9 +102,10 @@ fn segment_for(base: &Path, resume: bool) -> (PathBuf, Option<Before>) {
 fn open_stream(
     args: &ProcessArgs,
     record: Option<&Path>,
+    viewer: Option<&Viewer>,
     spec: &LoggerSpec,
 ) -> Result<rerun::RecordingStream, ProcessError> {
-    let url = match &args.viewer {
+    let url = match viewer {
         Some(Viewer::Connect(url)) => Some(url.clone()),
         Some(Viewer::Spawn) => Some(viewer::spawn(spec, args.state_dir.as_deref())?),
         None => None,
@@ -245,12 +250,12 @@ impl Observer for LoggerProcess {
         let changes_in = node.reader::<LiveChange>(LiveChange::MAX_BUFFER)?;
         let stats = node.publisher::<LoggerStats>()?;
         let events = node.events()?;
-        let segment = args
-            .record
+        let segment = keys
+            .rrd
             .as_deref()
             .map(|base| segment_for(base, args.resume));
         let record = segment.as_ref().map(|(p, _)| p.clone());
-        let rec = open_stream(args, record.as_deref(), &keys.logger)?;
+        let rec = open_stream(args, record.as_deref(), keys.viewer.as_ref(), &keys.logger)?;
         let mut log = Logger::new(rec, &world).map_err(runtime)?;
         events.info(0, &format!("logger started for graph '{}'", args.graph));
         if args.first_step <= 1 && !args.resume {
@@ -287,7 +292,7 @@ impl Observer for LoggerProcess {
             events,
             log,
             record,
-            base: args.record.clone(),
+            base: keys.rrd.clone(),
             gap_reported: continued.is_none(),
             continued,
             last_stats: Instant::now(),

@@ -169,7 +169,12 @@ fn tap_order() -> Vec<&'static str> {
 
 /// The recording's description: the one in `dir` if this run goes on in it (resumed, the
 /// same graph), a new one otherwise (and then `dir` must hold no recording yet).
-fn describe(args: &ProcessArgs, dir: &Path, seed: u64) -> Result<Meta, ProcessError> {
+fn describe(
+    args: &ProcessArgs,
+    dir: &Path,
+    seed: u64,
+    config_text: Option<&str>,
+) -> Result<Meta, ProcessError> {
     std::fs::create_dir_all(dir).map_err(|e| {
         runtime(format!(
             "cannot create the raw recording's folder {} ({e}); is it writable?",
@@ -188,7 +193,7 @@ fn describe(args: &ProcessArgs, dir: &Path, seed: u64) -> Result<Meta, ProcessEr
             m.graph
         )));
     }
-    let text = args.config_text.clone().ok_or_else(|| {
+    let text = config_text.ok_or_else(|| {
         runtime(format!(
             "the plan gives no text of the graph config {} to keep a copy of; start the \
              recorder with `somnav run --raw`",
@@ -202,7 +207,7 @@ fn describe(args: &ProcessArgs, dir: &Path, seed: u64) -> Result<Meta, ProcessEr
         config,
         started_ns: stamp_now(),
     };
-    meta.write(dir, &text)?;
+    meta.write(dir, text)?;
     Ok(meta)
 }
 
@@ -282,6 +287,11 @@ pub const DECLARATION: Declaration = Declaration {
 pub struct Keys {
     #[serde(default = "somnav_interfaces::config::default_seed")]
     seed: u64,
+    /// The folder to record into ([`somnav_node::args::run_keys::RAW_DIR`]).
+    raw_dir: Option<PathBuf>,
+    /// The config's text, kept with the recording
+    /// ([`somnav_node::args::run_keys::CONFIG_TEXT`]).
+    config_text: Option<String>,
 }
 
 /// The recorder process: every topic's tap, and where their files are.
@@ -331,16 +341,16 @@ impl Observer for Recorder {
 
     fn new(keys: Keys, ctx: &Context) -> Result<(Self, Sleep), ProcessError> {
         let args = ctx.args;
-        let dir = args.record.clone().ok_or_else(|| {
+        let dir = keys.raw_dir.clone().ok_or_else(|| {
             ProcessError::invalid(
                 &args.config,
-                "the recorder's node of the plan names no folder to record into (`record`; \
+                "the recorder's node of the plan names no folder to record into (`raw_dir`; \
                  somnav run --raw DIR)"
                     .into(),
             )
         })?;
         let seed = args.seed.unwrap_or(keys.seed);
-        let meta = describe(args, &dir, seed)?;
+        let meta = describe(args, &dir, seed, keys.config_text.as_deref())?;
         let taps = taps(ctx.node, &dir, args.resume)?;
         let events: Events = ctx.node.events()?;
         events.info(

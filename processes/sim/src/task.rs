@@ -43,6 +43,9 @@ pub struct Keys {
     rate_hz: f64,
     #[serde(default)]
     change: Vec<ChangeSpec>,
+    /// The run's pauses ([`somnav_node::args::run_keys::PAUSES`]).
+    #[serde(default)]
+    pauses: Vec<(u64, std::path::PathBuf)>,
 }
 
 /// The body and the step it is at.
@@ -194,7 +197,7 @@ impl Task for Sim {
             ctx.events()?,
         )
         .until(ctx.args.last_step)
-        .paused(ctx.args.pauses());
+        .paused(somnav_node::pacing::Pause::list(&keys.pauses));
         sim.live = Live::new(&flatten(&keys.change), &[RATE], Some(ctx.events()?)).asked_on(
             ctx.node,
             &[RATE],

@@ -82,7 +82,9 @@ mod tests {
         };
         assert_eq!(
             sorted(Role::Body, BodyKind::SIM),
-            ["change", "mode", "rate_hz", "robot", "seed", "world"]
+            [
+                "change", "mode", "pauses", "rate_hz", "robot", "seed", "world"
+            ]
         );
         assert_eq!(
             sorted(Role::Body, BodyKind::REPLAY),
@@ -91,9 +93,12 @@ mod tests {
         assert_eq!(sorted(Role::Motor, BodyKind::SIM), ["change", "motor"]);
         assert_eq!(
             sorted(Role::Logger, BodyKind::KHEPERA),
-            ["learning", "logger", "motor", "world"]
+            ["learning", "logger", "motor", "rrd", "viewer", "world"]
         );
-        assert_eq!(sorted(Role::Recorder, BodyKind::SIM), ["seed"]);
+        assert_eq!(
+            sorted(Role::Recorder, BodyKind::SIM),
+            ["config_text", "raw_dir", "seed"]
+        );
         assert!(keys(Role::Node, BodyKind::SIM).is_empty());
     }
 

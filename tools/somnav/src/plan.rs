@@ -15,7 +15,7 @@ use serde_json::{Map, Value};
 use somnav_interfaces::FileError;
 use somnav_interfaces::config::resolve;
 use somnav_node::Role;
-use somnav_node::args::{NodePlan, Viewer};
+use somnav_node::args::{NodePlan, Viewer, run_keys};
 use somnav_node::config::Mode;
 use somnav_node::declare::Place;
 use somnav_node::live::ChangeSpec;
@@ -194,11 +194,12 @@ impl LaunchArgs {
         let name = role.process_name(body);
         // The keys its crate declares it reads ([`crate::declared`]), and how every task
         // waits and checkpoints.
+        let run = self.run_values();
         let params = EVERY_TASK
             .iter()
             .copied()
             .chain(crate::declared::keys(role, body))
-            .filter_map(|k| Some((k.to_string(), self.tables.get(k)?.clone())))
+            .filter_map(|k| Some((k.to_string(), run.get(k).or(self.tables.get(k))?.clone())))
             .collect();
         let body = role == Role::Body;
         let input = topology().input(role);
@@ -231,17 +232,51 @@ impl LaunchArgs {
             outputs,
             first_step,
             last_step: self.last_step.filter(|_| body),
-            pauses: if body { self.pause.clone() } else { Vec::new() },
             params,
-            config_text: (role == Role::Recorder).then(|| self.source.clone()),
-            record: match role {
-                Role::Logger => self.record.clone(),
-                Role::Recorder => self.raw.clone(),
-                _ => None,
-            },
-            viewer: self.viewer.clone().filter(|_| role == Role::Logger),
             ..self.base(name, role)
         }
+    }
+
+    /// What this run gives its processes beside the config's tables, by the names of
+    /// [`run_keys`]: a node takes those its process's `Keys` type names (the simulator its
+    /// pauses, the logger its recording and viewer, the recorder its folder and the config's
+    /// text), so no node carries a field of another role's.
+    fn run_values(&self) -> Map<String, Value> {
+        let json = |v: serde_json::Result<Value>| v.ok();
+        let given = [
+            (
+                run_keys::PAUSES,
+                (!self.pause.is_empty())
+                    .then(|| json(serde_json::to_value(&self.pause)))
+                    .flatten(),
+            ),
+            (
+                run_keys::RRD,
+                self.record
+                    .as_ref()
+                    .and_then(|p| json(serde_json::to_value(p))),
+            ),
+            (
+                run_keys::VIEWER,
+                self.viewer
+                    .as_ref()
+                    .and_then(|v| json(serde_json::to_value(v))),
+            ),
+            (
+                run_keys::RAW_DIR,
+                self.raw
+                    .as_ref()
+                    .and_then(|p| json(serde_json::to_value(p))),
+            ),
+            (
+                run_keys::CONFIG_TEXT,
+                Some(Value::String(self.source.clone())),
+            ),
+        ];
+        given
+            .into_iter()
+            .filter_map(|(k, v)| Some((k.to_string(), v?)))
+            .collect()
     }
 
     /// The node of the `[[node]]` `name`, a program of the user's beside the graph's roles:

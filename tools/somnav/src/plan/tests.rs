@@ -59,8 +59,9 @@ fn each_node_gets_the_config_keys_it_reads_and_no_others() {
         ]
     );
     let node = |name: &str| plan.iter().find(|n| n.name == name).unwrap();
-    // The keys config/sim.toml has, each where it is read (serde_json's maps are sorted).
-    assert_eq!(params(node("sim")), ["mode", "seed", "world"]);
+    // The keys config/sim.toml has, each where it is read (serde_json's maps are sorted),
+    // and the run's pause where it is taken.
+    assert_eq!(params(node("sim")), ["mode", "pauses", "seed", "world"]);
     assert_eq!(
         params(node("sensory-map")),
         ["learning", "mode", "seed", "sensory_map"]
@@ -84,38 +85,42 @@ fn each_node_gets_the_config_keys_it_reads_and_no_others() {
         World::load(&world.file).unwrap().name
     );
     assert_eq!(node("logger").params["world"], node("sim").params["world"]);
-    // Only the body gets the run's end and pause; only the recorder the config's text.
+    // Only the body gets the run's end and pause; only the recorder the config's text: each
+    // what its Keys type names of the run's values.
     let sim = node("sim");
     assert_eq!(
-        (sim.last_step, &sim.pauses[..]),
-        (Some(500), &[(100, "go".into())][..])
+        (sim.last_step, &sim.params["pauses"]),
+        (Some(500), &serde_json::json!([[100, "go"]]))
     );
+    let given = |n: &NodePlan| {
+        let mut k: Vec<&str> = run_keys::ALL
+            .into_iter()
+            .filter(|k| n.params.contains_key(*k))
+            .collect();
+        k.sort_unstable();
+        k
+    };
+    for n in &plan {
+        let want: &[&str] = match n.name.as_str() {
+            "sim" => &["pauses"],
+            "logger" => &["rrd"],
+            "recorder" => &["config_text", "raw_dir"],
+            _ => &[],
+        };
+        assert_eq!(given(n), want, "{}", n.name);
+    }
     assert!(
         plan.iter()
             .filter(|n| n.name != "sim")
             .all(|n| n.last_step.is_none())
     );
     assert_eq!(
-        node("recorder").config_text.as_deref(),
+        node("recorder").params["config_text"].as_str(),
         Some(cfg.source.as_str())
     );
-    assert!(
-        plan.iter()
-            .filter(|n| n.name != "recorder")
-            .all(|n| n.config_text.is_none())
-    );
-    // Where each records: the logger its .rrd, the recorder its raw folder; no other.
-    let records: Vec<(&str, &Path)> = plan
-        .iter()
-        .filter_map(|n| Some((n.name.as_str(), n.record.as_deref()?)))
-        .collect();
-    assert_eq!(
-        records,
-        [
-            ("recorder", Path::new("runs/g/raw")),
-            ("logger", Path::new("runs/g/run.rrd"))
-        ]
-    );
+    // Where each records: the logger its .rrd, the recorder its raw folder.
+    assert_eq!(node("recorder").params["raw_dir"], "runs/g/raw");
+    assert_eq!(node("logger").params["rrd"], "runs/g/run.rrd");
     // The topology table's topics and reader counts, the launcher's watch included.
     assert_eq!(
         (sim.inputs.as_slice(), sim.outputs.as_slice()),
