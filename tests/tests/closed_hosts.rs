@@ -135,7 +135,8 @@ fn with_user_password_authentication_only_a_host_that_knows_the_password_joins_t
 
 #[test]
 fn bridges_killed_once_their_zenoh_configs_are_deleted_come_back_and_the_run_completes() {
-    // Each bridge's node of the plan holds its Zenoh config's text: the files may go.
+    // Each bridge's node of the plan holds its Zenoh config's text, and every node its
+    // host's iceoryx2 domain: the files may go.
     let dir = scratch("hosts-files-gone");
     let cfg = split_with_auth(&dir, free_port(), "s3cret-pw");
     let graph = graph_of(&cfg);
@@ -143,17 +144,26 @@ fn bridges_killed_once_their_zenoh_configs_are_deleted_come_back_and_the_run_com
     let (robot, learner) = launch_held(&cfg, &dir, &pause);
     for host in ["robot", "learner"] {
         std::fs::remove_file(dir.join(format!("{host}.json5"))).unwrap();
+        std::fs::remove_file(dir.join(format!("iceoryx2-{host}.toml"))).unwrap();
     }
     let bridges = pids_of(&graph, Some("bridge"));
     assert_eq!(bridges.len(), 2, "{bridges:?}");
     for pid in bridges {
         signal(pid, libc::SIGKILL);
     }
+    // A process of each domain too: each comes back in its own domain, from its node.
+    for name in ["motor", "q-learner"] {
+        let pid = pids_of(&graph, Some(name));
+        assert_eq!(pid.len(), 1, "{name}: {pid:?}");
+        signal(pid[0], libc::SIGKILL);
+    }
     pause.release();
     let (robot_err, learner_err) = finish_both(robot, learner);
     for err in [&robot_err, &learner_err] {
         assert!(err.contains("bridge exited"), "{err}");
     }
+    assert!(robot_err.contains("motor exited"), "{robot_err}");
+    assert!(learner_err.contains("q-learner exited"), "{learner_err}");
     let csv = std::fs::read_to_string(dir.join("learner/metrics.csv")).unwrap();
     Table::parse(&csv).assert_covers(1, 200);
 }

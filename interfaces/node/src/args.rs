@@ -79,7 +79,7 @@ pub struct NodePlan {
     /// The iceoryx2 config of its domain (`[hosts.<name>] iceoryx2_config`); none:
     /// iceoryx2's own.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub iceoryx2_config: Option<PathBuf>,
+    pub iceoryx2: Option<crate::port::Domain>,
     /// How long it may take to finish after its launcher died, in seconds (the launcher's
     /// `$SOMNAV_CLOSE_GRACE_S`); none: [`crate::port::DEFAULT_CLOSE_GRACE`].
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -151,7 +151,7 @@ impl NodePlan {
             last_step: None,
             params: serde_json::Map::new(),
             host: String::new(),
-            iceoryx2_config: None,
+            iceoryx2: None,
             close_grace_s: None,
         }
     }
@@ -186,7 +186,7 @@ impl NodePlan {
     pub fn site(&self) -> crate::port::Site {
         crate::port::Site {
             host: self.host.clone(),
-            iceoryx2_config: self.iceoryx2_config.clone(),
+            iceoryx2: self.iceoryx2.clone(),
             close_grace: self.close_grace_s.map_or(
                 crate::port::DEFAULT_CLOSE_GRACE,
                 std::time::Duration::from_secs,
@@ -344,7 +344,10 @@ mod tests {
         );
         assert_eq!(NodePlan::parse(&a.to_json()), Ok(a.clone()));
         a.host = "robot".into();
-        a.iceoryx2_config = Some("/etc/lab/iceoryx2.toml".into());
+        a.iceoryx2 = Some(crate::port::Domain {
+            file: "/etc/lab/iceoryx2.toml".into(),
+            toml: "[global]\nprefix = \"lab_\"\n".into(),
+        });
         a.close_grace_s = Some(5);
         assert_eq!(NodePlan::parse(&a.to_json()), Ok(a.clone()));
         assert_eq!(

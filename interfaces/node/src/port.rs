@@ -30,7 +30,7 @@ use std::time::{Duration, Instant};
 mod domain;
 mod report;
 mod stop;
-pub use domain::{Site, domain, iceoryx2_config_fault, set_site, site};
+pub use domain::{Domain, Site, domain, iceoryx2_config_fault, set_site, site};
 pub use stop::{
     CLOSE_GRACE_ENV, DEFAULT_CLOSE_GRACE, EXIT_FORCED, close_grace, parse_close_grace,
     request_stop, stop_requested,

@@ -24,7 +24,7 @@ from .report import REPORT_EVERY_S, Report
 ENV_PLAN = "SOMNAV_PLAN"
 PLAN_FD = "fd:"
 # A node started by hand on a graph over several hosts: the iceoryx2 domain and the host's
-# name (a node the launcher starts has both from its plan, `iceoryx2_config` and `host`).
+# name (a node the launcher starts has both from its plan, `iceoryx2` and `host`).
 ENV_ICEORYX2_CONFIG = "SOMNAV_ICEORYX2_CONFIG"
 ENV_HOST = "SOMNAV_HOST"
 
@@ -92,9 +92,17 @@ class Graph:
         self.name = name or self.plan.get("name") or "python"
         # A node of the plan has its place from the plan alone; one started by hand from the
         # environment.
+        memory = None
         if self.plan:
             self.host = self.plan.get("host", "")
-            domain, origin = self.plan.get("iceoryx2_config"), "its node of the plan"
+            carried = self.plan.get("iceoryx2")
+            domain, origin = None, "its node of the plan"
+            if carried:
+                # The node carries the domain's text (its file may be gone): iceoryx2 reads a
+                # file, so it goes through an anonymous memory file of this process.
+                memory = os.memfd_create("somnav-iceoryx2")
+                os.write(memory, carried["toml"].encode())
+                domain, origin = f"/proc/self/fd/{memory}", f"{carried['file']}, {origin}"
         else:
             self.host = os.environ.get(ENV_HOST, "")
             domain, origin = os.environ.get(ENV_ICEORYX2_CONFIG), f"${ENV_ICEORYX2_CONFIG}"
@@ -106,6 +114,9 @@ class Graph:
                 raise GraphError(
                     f"the iceoryx2 config {domain} ({origin}) cannot be used: {e!r}"
                 ) from e
+            finally:
+                if memory is not None:
+                    os.close(memory)
         for sig in (signal.SIGTERM, signal.SIGINT):
             signal.signal(sig, self._stop)
         try:

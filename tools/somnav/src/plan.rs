@@ -117,7 +117,7 @@ pub struct LaunchArgs {
     pub source: String,
     /// The iceoryx2 config of this host's domain (`[hosts.<name>] iceoryx2_config`, else
     /// the launcher's `$SOMNAV_ICEORYX2_CONFIG`); none: iceoryx2's own.
-    pub iceoryx2_config: Option<PathBuf>,
+    pub iceoryx2: Option<somnav_node::port::Domain>,
     /// How long an orphaned process may take to finish, in seconds (the launcher's
     /// `$SOMNAV_CLOSE_GRACE_S`); none: the default.
     pub close_grace_s: Option<u64>,
@@ -344,7 +344,7 @@ impl LaunchArgs {
         let part = self.part.as_ref();
         NodePlan {
             host: part.map(|p| p.name.clone()).unwrap_or_default(),
-            iceoryx2_config: self.iceoryx2_config.clone(),
+            iceoryx2: self.iceoryx2.clone(),
             close_grace_s: self.close_grace_s,
             ..NodePlan::new(name, role, self.config.clone(), self.graph.clone())
         }

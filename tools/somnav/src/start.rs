@@ -268,9 +268,14 @@ pub fn prepare(
         .and_then(|p| p.spec.iceoryx2_config.clone())
         .or_else(|| std::env::var_os(somnav_node::port::ICEORYX2_CONFIG_ENV).map(PathBuf::from))
         .map(|c| std::path::absolute(&c).unwrap_or(c));
+    // Read once, here: the nodes carry its text, so the run does not depend on the file.
+    let iceoryx2 = iceoryx2_config
+        .as_deref()
+        .map(somnav_node::port::Domain::read)
+        .transpose()?;
     somnav_node::port::set_site(somnav_node::port::Site {
         host: part.as_ref().map(|p| p.name.clone()).unwrap_or_default(),
-        iceoryx2_config: iceoryx2_config.clone(),
+        iceoryx2: iceoryx2.clone(),
         close_grace,
     })
     .map_err(|e| e.to_string())?;
@@ -305,7 +310,7 @@ pub fn prepare(
         source: cfg.source.clone(),
         resume: opts.resume,
         out: opts.out.clone(),
-        iceoryx2_config,
+        iceoryx2,
         close_grace_s: (close_grace != somnav_node::port::DEFAULT_CLOSE_GRACE)
             .then_some(close_grace.as_secs()),
     };

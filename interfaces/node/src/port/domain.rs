@@ -5,6 +5,7 @@ use super::{ICEORYX2_CONFIG_ENV, IpcError, quiet};
 use crate::shared_dir;
 use iceoryx2::prelude::*;
 use std::fmt::Debug;
+use std::os::fd::FromRawFd;
 use std::os::unix::ffi::OsStrExt;
 use std::time::Duration;
 
@@ -16,11 +17,66 @@ use std::time::Duration;
 pub struct Site {
     /// This process's host in a graph on several machines; empty on one machine.
     pub host: String,
-    /// The iceoryx2 config file of its domain (`[hosts.<name>] iceoryx2_config`); none:
+    /// The iceoryx2 config of its domain (`[hosts.<name>] iceoryx2_config`), its text; none:
     /// iceoryx2's own.
-    pub iceoryx2_config: Option<std::path::PathBuf>,
+    pub iceoryx2: Option<Domain>,
     /// How long it has to finish after its launcher died ([`super::close_grace`]).
     pub close_grace: Duration,
+}
+
+/// An iceoryx2 domain as a node carries it: the config file it was read from (a name for
+/// messages) and its text, so a process restarted after the file went still opens the same
+/// domain.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct Domain {
+    /// The file the text was read from.
+    pub file: std::path::PathBuf,
+    /// The config's TOML text.
+    pub toml: String,
+}
+
+impl Domain {
+    /// The domain whose iceoryx2 config is the file `file`, read now.
+    pub fn read(file: &std::path::Path) -> Result<Domain, String> {
+        let toml = std::fs::read_to_string(file).map_err(|e| {
+            format!(
+                "cannot read the iceoryx2 config {} ({e}); fix [hosts.*] iceoryx2_config",
+                file.display()
+            )
+        })?;
+        Ok(Domain {
+            file: file.to_path_buf(),
+            toml,
+        })
+    }
+
+    /// Makes it the process's iceoryx2 config: iceoryx2 reads its config from a file only,
+    /// so the text goes through an anonymous memory file of this process's own.
+    fn set_up(&self) -> Result<(), String> {
+        use std::io::Write;
+        let fail = |e: &dyn Debug| {
+            format!(
+                "the iceoryx2 config {} (its node of the plan, from [hosts.*] iceoryx2_config) \
+                 cannot be used: {e:?}; fix the file or the config",
+                self.file.display()
+            )
+        };
+        // SAFETY: memfd_create takes a NUL-terminated name and flags; it returns a new
+        // descriptor or -1, which is checked.
+        let fd = unsafe { libc::memfd_create(c"somnav-iceoryx2".as_ptr(), libc::MFD_CLOEXEC) };
+        if fd < 0 {
+            return Err(fail(&std::io::Error::last_os_error()));
+        }
+        // SAFETY: fd is a new descriptor of this process that nothing else owns.
+        let mut memory = unsafe { std::fs::File::from_raw_fd(fd) };
+        memory
+            .write_all(self.toml.as_bytes())
+            .map_err(|e| fail(&e))?;
+        let path = format!("/proc/self/fd/{fd}");
+        let file = FilePath::new(path.as_bytes()).map_err(|e| fail(&e))?;
+        Config::setup_global_config_from_file(&file).map_err(|e| fail(&e))?;
+        Ok(())
+    }
 }
 
 static SITE: std::sync::OnceLock<Site> = std::sync::OnceLock::new();
@@ -46,25 +102,22 @@ pub fn site() -> Option<&'static Site> {
     SITE.get()
 }
 
-/// Makes the file this process's [`super::Site`] names (else `$SOMNAV_ICEORYX2_CONFIG`,
-/// for a launcher or a client) its iceoryx2 config, before any node or listing uses one
+/// Makes the domain this process's [`super::Site`] holds (else the file
+/// `$SOMNAV_ICEORYX2_CONFIG` names, for a client started by hand) its iceoryx2 config, before any node or listing uses one
 /// (else iceoryx2's own lookup: `config/iceoryx2.toml` in the working folder, the user's,
 /// the system's). A file that cannot be used is an error naming it, every time it is asked.
 pub fn domain() -> Result<(), IpcError> {
     quiet();
     static SET: std::sync::OnceLock<Result<(), String>> = std::sync::OnceLock::new();
     SET.get_or_init(|| {
-        let (path, from) = match site() {
-            Some(c) => (
-                c.iceoryx2_config.clone().map(Into::into),
-                "its node of the plan",
-            ),
-            None => (
-                std::env::var_os(ICEORYX2_CONFIG_ENV),
-                "$SOMNAV_ICEORYX2_CONFIG",
-            ),
-        };
-        if let Some(path) = path {
+        if let Some(site) = site() {
+            if let Some(d) = &site.iceoryx2 {
+                d.set_up()?;
+            }
+            return root_is_ours();
+        }
+        if let Some(path) = std::env::var_os(ICEORYX2_CONFIG_ENV) {
+            let from = "$SOMNAV_ICEORYX2_CONFIG";
             let path: std::ffi::OsString = path;
             let shown = path.to_string_lossy().into_owned();
             let fail = |e: &dyn Debug| {

@@ -114,7 +114,7 @@ fn launch_args(
         affinity: cfg.ipc.affinity,
         tables: somnav::plan::tables(&cfg.source, &config)?,
         source: cfg.source.clone(),
-        iceoryx2_config: None,
+        iceoryx2: None,
         close_grace_s: None,
         resume: false,
         out: None,

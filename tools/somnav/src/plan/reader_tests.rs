@@ -26,7 +26,7 @@ fn args(logger: bool) -> LaunchArgs {
         progress: false,
         tables: serde_json::Map::new(),
         source: String::new(),
-        iceoryx2_config: None,
+        iceoryx2: None,
         close_grace_s: None,
         resume: false,
         out: None,

@@ -30,7 +30,7 @@ fn args(name: &str, extra: &str) -> (GraphConfig, LaunchArgs) {
         affinity: cfg.ipc.affinity,
         tables: tables(&cfg.source, &path).unwrap(),
         source: cfg.source.clone(),
-        iceoryx2_config: None,
+        iceoryx2: None,
         close_grace_s: None,
         resume: false,
         out: None,
