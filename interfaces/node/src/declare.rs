@@ -21,7 +21,7 @@ pub struct Declaration {
     /// Which body it is, for a body (`None` for the other roles).
     pub body: Option<BodyKind>,
     /// The config's top-level keys its process reads, and what it takes of the run's
-    /// (`crate::args::run_keys`): its `Keys` type's fields ([`fields`]).
+    /// (`args::run_keys`): its `Keys` type's fields ([`fields`]).
     pub keys: fn() -> Vec<&'static str>,
     /// The live tables (or top-level keys) it owns, each with its rules: a change of a key
     /// under one of them is checked by them and ordered to it.
@@ -37,7 +37,7 @@ pub struct Declaration {
 
 /// A table of the config (or a top-level key) whose keys change while the run goes on, as
 /// its owner declares it: its name and its rules, so a live key lives in its owner's crate
-/// alone ([`crate::schedule`] checks every change with them).
+/// alone (the schedule module checks every change with them).
 #[derive(Debug, Clone, Copy)]
 pub struct LiveTable {
     /// The table's name (`q_learner`) or the top-level key (`rate_hz`).

@@ -1,12 +1,12 @@
 //! The one place that opens iceoryx2: a node and its ports with the graph's QoS. A port opens
-//! only where the topology table lists the node's role.
+//! only where its process's declaration (a tool's: the topology table) lists it.
 //!
 //! Each topic is a publish-subscribe service for the data and an event service to wake the
 //! reader: a process sleeps in the listener until a peer notifies it, after polling for as
 //! long as the graph's [`crate::wait`] strategy says.
 
 use crate::declare::Player;
-use crate::payload::{Event, LAYOUT_VERSION, Level, MAX_NODES, MAX_SUBSCRIBERS, Payload};
+use crate::payload::{Event, LAYOUT_VERSION, MAX_NODES, MAX_SUBSCRIBERS, Payload};
 use crate::role::Role;
 use crate::stats::{PortCount, Report};
 use crate::topology;
@@ -21,16 +21,18 @@ use iceoryx2::service::port_factory::PortFactory as _;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
 use std::cell::{Cell, OnceCell, RefCell};
 use std::fmt::Debug;
-use std::io::IsTerminal;
 use std::rc::Rc;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 mod domain;
+mod events;
 mod report;
 mod stop;
 pub use domain::{Domain, Site, domain, iceoryx2_config_fault, set_site, site};
+use events::EventWire;
+pub use events::Events;
 pub use stop::{
     CLOSE_GRACE_ENV, DEFAULT_CLOSE_GRACE, EXIT_FORCED, close_grace, parse_close_grace,
     request_stop, stop_requested,
@@ -429,98 +431,6 @@ pub struct Held {
     /// The topic held.
     pub topic: &'static str,
     _services: (Box<dyn std::any::Any>, Box<dyn std::any::Any>),
-}
-
-/// One process's writer of the graph's event log (recorded by the logger). Sending is best
-/// effort: an event that cannot be sent never stops the control loop.
-pub struct Events {
-    /// None for an offline log (a task under test), which keeps its events instead.
-    out: Option<Rc<EventWire>>,
-    source: String,
-    kept: RefCell<Vec<Event>>,
-}
-
-/// The publisher of a process's events and its count of them.
-struct EventWire {
-    out: Outbox<Event>,
-    host: String,
-    /// Events sent so far: the next one's number.
-    sent: Cell<u32>,
-}
-
-impl Events {
-    /// A log that is not connected to a graph: it keeps what it is told (see
-    /// [`Events::kept`]), so a task's events can be checked in a unit test.
-    pub fn offline(source: &str) -> Events {
-        Events {
-            out: None,
-            source: source.to_string(),
-            kept: RefCell::new(Vec::new()),
-        }
-    }
-
-    /// The events an offline log was told, oldest first (none for a connected one).
-    pub fn kept(&self) -> Vec<Event> {
-        self.kept.borrow().clone()
-    }
-
-    /// Publishes an event at step `step`; warnings and errors also go to stderr, so a fault is
-    /// seen on the terminal whether or not a logger runs.
-    pub fn log(&self, level: Level, step: u64, text: &str) {
-        let event = Event::new(step, level, &self.source, text);
-        let Some(wire) = &self.out else {
-            self.kept.borrow_mut().push(event);
-            return;
-        };
-        if level != Level::INFO {
-            self.print(text);
-        }
-        let number = wire.sent.get();
-        wire.sent.set(number.wrapping_add(1));
-        let _ = wire
-            .out
-            .send(event.from_origin(&wire.host, std::process::id(), number));
-    }
-
-    /// Writes `text` to stderr as this process's line.
-    fn print(&self, text: &str) {
-        // On a terminal, over the launcher's progress line rather than after it.
-        let clear = if std::io::stderr().is_terminal() {
-            "\r\x1b[2K"
-        } else {
-            ""
-        };
-        eprintln!("{clear}somnav-{}: {text}", self.source);
-    }
-
-    /// Something normal the user should see on the terminal too (a robot connected): an
-    /// info event that also goes to stderr.
-    pub fn announce(&self, step: u64, text: &str) {
-        if self.out.is_some() {
-            self.print(text);
-        }
-        self.log(Level::INFO, step, text);
-    }
-
-    /// Something normal happened (a start, a checkpoint).
-    pub fn info(&self, step: u64, text: &str) {
-        self.log(Level::INFO, step, text);
-    }
-
-    /// A fault that was handled.
-    pub fn warn(&self, step: u64, text: &str) {
-        self.log(Level::WARN, step, text);
-    }
-
-    /// A fault that was not.
-    pub fn error(&self, step: u64, text: &str) {
-        self.log(Level::ERROR, step, text);
-    }
-
-    /// How many readers the log has now (the logger, when it runs).
-    pub fn readers(&self) -> usize {
-        self.out.as_ref().map_or(0, |w| w.out.subscribers())
-    }
 }
 
 /// Receiving side of a topic.

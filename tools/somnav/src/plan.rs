@@ -12,8 +12,6 @@ use crate::placement;
 use crate::restart::RestartPolicy;
 use serde::Serialize;
 use serde_json::{Map, Value};
-use somnav_interfaces::FileError;
-use somnav_interfaces::config::resolve;
 use somnav_node::Role;
 use somnav_node::args::{NodePlan, Viewer, run_keys};
 use somnav_node::config::Mode;
@@ -29,50 +27,8 @@ use std::path::{Path, PathBuf};
 /// the run's seed.
 const EVERY_TASK: &[&str] = &["mode", "ipc", "checkpoint", "seed"];
 
-/// The key of the plan (no key of a config file) that holds the description of the
-/// recording a replay reads (`raw.toml`, [`somnav_node::raw::Meta`]), read once by the plan.
-pub const RAW_INDEX: &str = "raw_index";
-
-/// The config text `src` of `config` as JSON tables, with every path in it resolved as the
-/// processes would have resolved it from the file's place (a replay's folder), and the
-/// world file's text in place of its name ([`somnav_world::WorldText`]), so the plan means
-/// the same wherever a process runs and whatever becomes of the files.
-pub fn tables(src: &str, config: &Path) -> Result<Map<String, Value>, FileError> {
-    let bad = |message: String| FileError {
-        path: config.to_path_buf(),
-        line: None,
-        message,
-    };
-    let t: toml::Table = toml::from_str(src).map_err(|e| bad(e.message().to_string()))?;
-    let Value::Object(mut m) = serde_json::to_value(t).map_err(|e| bad(e.to_string()))? else {
-        return Err(bad("the config is no table".into()));
-    };
-    let absolute = |v: &mut Value| {
-        if let Some(p) = v.as_str() {
-            let r = resolve(Path::new(p), config);
-            let r = std::fs::canonicalize(&r).unwrap_or(r);
-            *v = Value::String(r.display().to_string());
-        }
-    };
-    // The world travels as its text: a process restarted after its file went still has it.
-    if let Some(w) = m.get_mut("world") {
-        absolute(w);
-        if let Some(file) = w.as_str() {
-            let text = somnav_world::WorldText::read(Path::new(file))?;
-            *w = serde_json::to_value(text).map_err(|e| bad(e.to_string()))?;
-        }
-    }
-    if let Some(r) = m.get_mut("replay").and_then(|r| r.get_mut("raw")) {
-        absolute(r);
-        let dir = PathBuf::from(r.as_str().unwrap_or_default());
-        // Checked by the spec (`[replay] raw`) before any plan is made.
-        if let Some(meta) = somnav_node::raw::Meta::read(&dir)? {
-            let index = serde_json::to_value(meta).map_err(|e| bad(e.to_string()))?;
-            m.insert(RAW_INDEX.into(), index);
-        }
-    }
-    Ok(m)
-}
+mod tables;
+pub use tables::{RAW_INDEX, tables};
 
 /// What every process of one graph is started with.
 #[derive(Debug, Clone)]
