@@ -278,12 +278,12 @@ fn status_from_another_terminal_shows_the_running_graph() {
     // The reader counts the processes were started with are the topology table's (this run
     // records, so the logger reads frames and actions too).
     let running = [
-        Role::Launcher,
-        Role::Logger,
-        Role::Body,
-        Role::SensoryMap,
-        Role::QLearner,
-        Role::Motor,
+        Role::LAUNCHER,
+        Role::LOGGER,
+        Role::BODY,
+        Role::SENSORY_MAP,
+        Role::Q_LEARNER,
+        Role::MOTOR,
     ];
     // What each process received is its node of the plan `somnav graph --json` prints.
     let out = somnav()
@@ -307,18 +307,18 @@ fn status_from_another_terminal_shows_the_running_graph() {
         serde_json::from_value(serde_json::Value::Object(n)).unwrap()
     };
     for (name, role) in [
-        ("sim", Role::Body),
-        ("sensory-map", Role::SensoryMap),
-        ("q-learner", Role::QLearner),
-        ("motor", Role::Motor),
-        ("logger", Role::Logger),
+        ("sim", Role::BODY),
+        ("sensory-map", Role::SENSORY_MAP),
+        ("q-learner", Role::Q_LEARNER),
+        ("motor", Role::MOTOR),
+        ("logger", Role::LOGGER),
     ] {
         let pid = pids_of(&graph, Some(name))[0];
         let mut got = somnav_tests::plan_of(pid).unwrap_or_else(|| panic!("{name}: no plan"));
         let mut want = planned(name);
         // The run's own values (where this run records) are this run's options, not those
         // `somnav graph` was given.
-        for k in somnav_node::args::run_keys::ALL {
+        for k in somnav_node::declare::run_keys::ALL {
             got.params.remove(k);
             want.params.remove(k);
         }

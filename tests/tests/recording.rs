@@ -31,7 +31,7 @@ fn the_sensory_map_publishes_snapshots_for_the_logger() {
     use somnav_node::{Node, Role};
     let graph = graph_name("snap");
     // A reader in the graph before it starts, as the logger will be.
-    let node = Node::open(&graph, "reader", Role::Client).unwrap();
+    let node = Node::open(&graph, "reader", Role::CLIENT).unwrap();
     let inbox = node.subscriber::<MapSnapshot>(2).unwrap();
     let child = Launched::start(somnav().args([
         "run",

@@ -15,7 +15,7 @@ use clap::Parser;
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 use somnav_interfaces::FileError;
-use std::os::fd::{FromRawFd, OwnedFd};
+use std::os::fd::OwnedFd;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -67,7 +67,7 @@ pub struct NodePlan {
     /// no later one, so nothing moves, learns or is recorded past the run's end.
     pub last_step: Option<u64>,
     /// Its parameters, by the names its `Keys` type reads: the graph config's top-level keys,
-    /// and what the run gives the process beside them ([`run_keys`]: a body's pauses, the
+    /// and what the run gives the process beside them ([`crate::declare::run_keys`]: a body's pauses, the
     /// logger's recording and viewer, the recorder's folder and the config's text), as JSON.
     /// What only one role takes travels here, not as a field of every node.
     #[serde(default)]
@@ -84,26 +84,6 @@ pub struct NodePlan {
     /// `$SOMNAV_CLOSE_GRACE_S`); none: [`crate::port::DEFAULT_CLOSE_GRACE`].
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub close_grace_s: Option<u64>,
-}
-
-/// The names under which a node's parameters carry what the run gives a process beside the
-/// config's tables: a process takes one by a field of that name in its `Keys` type, and the
-/// plan gives each node exactly what its `Keys` names (no config key has these names).
-pub mod run_keys {
-    /// A body's pauses (`somnav run --pause-at STEP --pause-until FILE`, repeatable), each a
-    /// step and the file whose existence ends it: `[[step, file], ...]`.
-    pub const PAUSES: &str = "pauses";
-    /// Where the logger writes its `.rrd` (`somnav run --record`).
-    pub const RRD: &str = "rrd";
-    /// The logger's live viewer (`--connect URL`, `--spawn`): a [`super::Viewer`].
-    pub const VIEWER: &str = "viewer";
-    /// The recorder's raw folder (`--raw DIR`).
-    pub const RAW_DIR: &str = "raw_dir";
-    /// The config's text, which the recorder keeps with its recording (a raw recording
-    /// replays with the config it was made with).
-    pub const CONFIG_TEXT: &str = "config_text";
-    /// All of them.
-    pub const ALL: [&str; 5] = [PAUSES, RRD, VIEWER, RAW_DIR, CONFIG_TEXT];
 }
 
 /// The live viewer a logger streams to.
@@ -215,17 +195,10 @@ impl NodePlan {
 /// whose descriptor the child alone inherits ([`PLAN_ENV`] `= fd:N`). The returned
 /// descriptor is the launcher's copy, to be dropped once the child is spawned.
 pub fn hand_over(cmd: &mut std::process::Command, node: &NodePlan) -> std::io::Result<OwnedFd> {
-    use std::io::Write;
+    use std::os::fd::AsRawFd;
     use std::os::unix::process::CommandExt;
-    // SAFETY: memfd_create takes a NUL-terminated name and flags; it returns a new
-    // descriptor or -1. Close-on-exec: no other child started meanwhile inherits it.
-    let raw = unsafe { libc::memfd_create(c"somnav-plan".as_ptr(), libc::MFD_CLOEXEC) };
-    if raw < 0 {
-        return Err(std::io::Error::last_os_error());
-    }
-    // SAFETY: `raw` is a descriptor of ours that nothing else owns.
-    let fd = unsafe { OwnedFd::from_raw_fd(raw) };
-    std::fs::File::from(fd.try_clone()?).write_all(node.to_json().as_bytes())?;
+    let fd = crate::memory_file::holding(c"somnav-plan", node.to_json().as_bytes())?;
+    let raw = fd.as_raw_fd();
     cmd.env(PLAN_ENV, format!("{PLAN_FD}{raw}"));
     // SAFETY: fcntl is async-signal-safe and changes only the child's descriptor table: it
     // keeps this one descriptor open across the exec.
@@ -329,7 +302,7 @@ mod tests {
 
     #[test]
     fn a_node_of_the_plan_goes_through_its_json_document_unchanged() {
-        let mut a = NodePlan::new("sim", Role::Body, "config/sim.toml".into(), "g1".into());
+        let mut a = NodePlan::new("sim", Role::BODY, "config/sim.toml".into(), "g1".into());
         assert_eq!(NodePlan::parse(&a.to_json()), Ok(a.clone()));
         a.seed = Some(7);
         a.state_dir = Some("runs/g1/state".into());
@@ -339,7 +312,7 @@ mod tests {
         a.last_step = Some(9000);
         a.params.insert("seed".into(), 7.into());
         a.params.insert(
-            run_keys::PAUSES.into(),
+            crate::declare::run_keys::PAUSES.into(),
             serde_json::json!([[2000, "runs/g1/go"]]),
         );
         assert_eq!(NodePlan::parse(&a.to_json()), Ok(a.clone()));
@@ -361,7 +334,7 @@ mod tests {
 
     #[test]
     fn a_node_larger_than_any_environment_string_is_handed_over_whole() {
-        let mut a = NodePlan::new("sim", Role::Body, "lab.toml".into(), "g".into());
+        let mut a = NodePlan::new("sim", Role::BODY, "lab.toml".into(), "g".into());
         // 300 KB of parameters: past the kernel's 128 KiB cap on one environment string.
         let big: Vec<u64> = (0..40_000).collect();
         a.params.insert("change".into(), serde_json::json!(big));
@@ -393,7 +366,7 @@ mod tests {
             #[serde(default)]
             rate_hz: f64,
         }
-        let mut a = NodePlan::new("sim", Role::Body, "lab.toml".into(), "g".into());
+        let mut a = NodePlan::new("sim", Role::BODY, "lab.toml".into(), "g".into());
         a.params.insert("seed".into(), 3.into());
         a.params.insert("other".into(), "left to others".into());
         // An integer where a float is wanted reads as TOML would.

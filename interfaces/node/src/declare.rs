@@ -13,6 +13,26 @@ use serde::Deserializer;
 use serde::de::{self, DeserializeOwned, Visitor};
 use serde_json::Value;
 
+/// The names under which a node's parameters carry what the run gives a process beside the
+/// config's tables: a process takes one by a field of that name in its `Keys` type, and the
+/// plan gives each node exactly what its `Keys` names (no config key has these names).
+pub mod run_keys {
+    /// A body's pauses (`somnav run --pause-at STEP --pause-until FILE`, repeatable), each a
+    /// step and the file whose existence ends it: `[[step, file], ...]`.
+    pub const PAUSES: &str = "pauses";
+    /// Where the logger writes its `.rrd` (`somnav run --record`).
+    pub const RRD: &str = "rrd";
+    /// The logger's live viewer (`--connect URL`, `--spawn`): a `args::Viewer`.
+    pub const VIEWER: &str = "viewer";
+    /// The recorder's raw folder (`--raw DIR`).
+    pub const RAW_DIR: &str = "raw_dir";
+    /// The config's text, which the recorder keeps with its recording (a raw recording
+    /// replays with the config it was made with).
+    pub const CONFIG_TEXT: &str = "config_text";
+    /// All of them.
+    pub const ALL: [&str; 5] = [PAUSES, RRD, VIEWER, RAW_DIR, CONFIG_TEXT];
+}
+
 /// One process of the graph, as its crate declares it.
 #[derive(Debug, Clone, Copy)]
 pub struct Declaration {
@@ -21,7 +41,7 @@ pub struct Declaration {
     /// Which body it is, for a body (`None` for the other roles).
     pub body: Option<BodyKind>,
     /// The config's top-level keys its process reads, and what it takes of the run's
-    /// (`args::run_keys`): its `Keys` type's fields ([`fields`]).
+    /// ([`run_keys`]): its `Keys` type's fields ([`fields`]).
     pub keys: fn() -> Vec<&'static str>,
     /// The live tables (or top-level keys) it owns, each with its rules: a change of a key
     /// under one of them is checked by them and ordered to it.
@@ -56,10 +76,25 @@ pub enum Place {
     /// A hop of the control loop: started after the observers, downstream first (each
     /// reader there before its writer), stopped body first, so no new step begins.
     Loop,
-    /// It only watches the graph and the loop never waits on it: it polls, is started
-    /// before the loop and stopped after it, the lowest rank first at the start and last at
-    /// the stop (the recorder, rank 0, sees the logger start and records its last words).
-    Observer(u8),
+    /// It only watches the graph and the loop never waits on it.
+    Observer(Watch),
+}
+
+/// How an observer watches: when it runs, in what order, where and how hard. It polls, is
+/// started before the loop and stopped after it, given the close grace to finish.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct Watch {
+    /// The lowest rank starts first and stops last (the recorder, rank 0, sees the logger
+    /// start and records its last words).
+    pub rank: u8,
+    /// The [`run_keys`] that switch it on: it runs when the run gives one of them a value
+    /// (the logger a recording or a viewer, the recorder a raw folder).
+    pub on: &'static [&'static str],
+    /// On a graph over several hosts, the role whose host runs it too; none: a host names it
+    /// in its `runs`.
+    pub beside: Option<Role>,
+    /// Its nice value: above 0, it yields the CPU to the control loop when both want it.
+    pub nice: i32,
 }
 
 impl Declaration {
@@ -147,9 +182,18 @@ impl<'de> Deserializer<'de> for &mut Lister {
 /// The logger's declaration, kept here because the launcher does not link the logger (only
 /// the logger compiles the Rerun SDK); the logger's own test holds it to its `Keys` type.
 pub const LOGGER: Declaration = Declaration {
-    role: Role::Logger,
+    role: Role::LOGGER,
     body: None,
-    keys: || vec!["world", "logger", "learning", "motor", "rrd", "viewer"],
+    keys: || {
+        vec![
+            "world",
+            "logger",
+            "learning",
+            "motor",
+            run_keys::RRD,
+            run_keys::VIEWER,
+        ]
+    },
     live: &[],
     reads: || {
         vec![
@@ -161,7 +205,13 @@ pub const LOGGER: Declaration = Declaration {
         ]
     },
     writes: || vec![LoggerStats::TOPIC],
-    place: Place::Observer(1),
+    // Best effort: on a busy machine the control loop gets the CPU first.
+    place: Place::Observer(Watch {
+        rank: 1,
+        on: &[run_keys::RRD, run_keys::VIEWER],
+        beside: None,
+        nice: 10,
+    }),
 };
 
 #[cfg(test)]
@@ -189,7 +239,7 @@ mod tests {
     #[test]
     fn a_body_declaration_plays_its_body_only_and_the_others_play_any() {
         let sim = Declaration {
-            role: Role::Body,
+            role: Role::BODY,
             body: Some(BodyKind::SIM),
             keys: Vec::new,
             live: &[],
@@ -200,9 +250,9 @@ mod tests {
         assert!(sim.declares("wheel_command", true));
         assert!(!sim.declares("wheel_command", false));
         assert!(sim.declares("sensor_frame", false));
-        assert!(sim.plays(Role::Body, BodyKind::SIM));
-        assert!(!sim.plays(Role::Body, BodyKind::KHEPERA));
-        assert!(LOGGER.plays(Role::Logger, BodyKind::KHEPERA));
-        assert!(!LOGGER.plays(Role::Motor, BodyKind::SIM));
+        assert!(sim.plays(Role::BODY, BodyKind::SIM));
+        assert!(!sim.plays(Role::BODY, BodyKind::KHEPERA));
+        assert!(LOGGER.plays(Role::LOGGER, BodyKind::KHEPERA));
+        assert!(!LOGGER.plays(Role::MOTOR, BodyKind::SIM));
     }
 }

@@ -16,6 +16,7 @@ pub mod disk;
 pub mod journal;
 pub mod layout;
 pub mod live;
+pub mod memory_file;
 pub mod observe;
 pub mod pacing;
 pub mod payload;

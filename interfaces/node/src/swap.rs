@@ -95,7 +95,7 @@ impl PendingSwap {
 /// answer.
 pub fn request(node: &Node, body: BodyKind, timeout: Duration) -> Result<SwapReply, IpcError> {
     node.may(SwapRequest::TOPIC, false)?;
-    debug_assert_eq!(node.role(), Role::Client);
+    debug_assert_eq!(node.role(), Role::CLIENT);
     let svc = service(node)?;
     let t0 = Instant::now();
     while svc.dynamic_config().number_of_servers() == 0 {

@@ -7,7 +7,7 @@
 //! its process's declaration or this table lists it, so a reader nobody declared is an
 //! error, not a hang.
 
-use crate::declare::{Declaration, Place};
+use crate::declare::{Declaration, Place, Watch};
 use crate::payload::{
     ActionMsg, Event, GraphStatus, LearningCurves, LinkStatus, LiveChange, LoggerStats,
     MapSnapshot, Payload, Percept, ProcStats, SensorFrame, SwapAnswer, SwapOrder, SwapRequest,
@@ -21,9 +21,11 @@ use crate::role::Role;
 pub struct Topic {
     /// The topic name (the service is `somnav/<graph>/<topic>`).
     pub topic: &'static str,
-    /// The roles that publish it beside the processes that declare it (every role writes the
-    /// event log and its report of itself).
+    /// The tools that publish it beside the processes that declare it.
     pub writers: &'static [Role],
+    /// Every role publishes it, each process and each tool: the event log and each one's
+    /// report of itself.
+    pub by_all: bool,
     /// The tools that subscribe to it.
     pub readers: &'static [Role],
     /// A message of every step: its writer sends nothing before all its readers that run are
@@ -42,14 +44,12 @@ pub enum Pattern {
     RequestResponse,
 }
 
-/// Every role may write the event log and its report of itself.
-const EVERYONE: &[Role] = &Role::ALL;
-
 /// A message of every step, written by a process of the loop.
 const fn step(topic: &'static str, readers: &'static [Role]) -> Topic {
     Topic {
         topic,
         writers: &[],
+        by_all: false,
         readers,
         per_step: true,
         pattern: Pattern::PubSub,
@@ -65,64 +65,74 @@ const fn sometimes(
     Topic {
         topic,
         writers,
+        by_all: false,
         readers,
         per_step: false,
         pattern: Pattern::PubSub,
     }
 }
 
+/// A message every role writes now and then (the event log, each one's report of itself).
+const fn by_all(topic: &'static str, readers: &'static [Role]) -> Topic {
+    Topic {
+        by_all: true,
+        ..sometimes(topic, &[], readers)
+    }
+}
+
 /// The graph's topics.
 pub const TOPICS: &[Topic] = &[
-    step(SensorFrame::TOPIC, &[Role::Client]),
-    step(Percept::TOPIC, &[Role::Client]),
+    step(SensorFrame::TOPIC, &[Role::CLIENT]),
+    step(Percept::TOPIC, &[Role::CLIENT]),
     // The launcher counts the steps and the collisions from the actions.
-    step(ActionMsg::TOPIC, &[Role::Launcher, Role::Client]),
-    step(WheelCommand::TOPIC, &[Role::Client]),
-    sometimes(MapSnapshot::TOPIC, &[], &[Role::Client]),
+    step(ActionMsg::TOPIC, &[Role::LAUNCHER, Role::CLIENT]),
+    step(WheelCommand::TOPIC, &[Role::CLIENT]),
+    sometimes(MapSnapshot::TOPIC, &[], &[Role::CLIENT]),
     // The bridge keeps its host's events for a peer the link did not reach.
-    sometimes(Event::TOPIC, EVERYONE, &[Role::Client, Role::Bridge]),
+    by_all(Event::TOPIC, &[Role::CLIENT, Role::BRIDGE]),
     // Each process's report of itself, for `somnav top`; the bridge carries it to the other
     // host's monitor.
-    sometimes(ProcStats::TOPIC, EVERYONE, &[Role::Client, Role::Bridge]),
+    by_all(ProcStats::TOPIC, &[Role::CLIENT, Role::BRIDGE]),
     // The run's learning so far, for the monitor's sparklines.
     sometimes(
         LearningCurves::TOPIC,
-        &[Role::Launcher],
-        &[Role::Client, Role::Bridge],
+        &[Role::LAUNCHER],
+        &[Role::CLIENT, Role::BRIDGE],
     ),
     Topic {
         topic: SwapRequest::TOPIC,
-        writers: &[Role::Client],
-        readers: &[Role::Launcher],
+        writers: &[Role::CLIENT],
+        by_all: false,
+        readers: &[Role::LAUNCHER],
         per_step: false,
         pattern: Pattern::RequestResponse,
     },
     sometimes(
         SwapOrder::TOPIC,
-        &[Role::Launcher],
-        &[Role::Launcher, Role::Client],
+        &[Role::LAUNCHER],
+        &[Role::LAUNCHER, Role::CLIENT],
     ),
     sometimes(
         SwapAnswer::TOPIC,
-        &[Role::Launcher],
-        &[Role::Launcher, Role::Client],
+        &[Role::LAUNCHER],
+        &[Role::LAUNCHER, Role::CLIENT],
     ),
-    sometimes(LoggerStats::TOPIC, &[], &[Role::Launcher, Role::Client]),
+    sometimes(LoggerStats::TOPIC, &[], &[Role::LAUNCHER, Role::CLIENT]),
     sometimes(
         LinkStatus::TOPIC,
-        &[Role::Bridge],
-        &[Role::Launcher, Role::Client],
+        &[Role::BRIDGE],
+        &[Role::LAUNCHER, Role::CLIENT],
     ),
     // An operator's program; the Q-learner reads it only where `[teleop]` enables it.
-    sometimes(Teleop::TOPIC, &[Role::Client], &[Role::Client]),
+    sometimes(Teleop::TOPIC, &[Role::CLIENT], &[Role::CLIENT]),
     // `somnav set` / `get` ask, the launcher of the asker's host orders, the owners of the key
     // (the processes that declare it, a user's node) answer.
     sometimes(
         LiveChange::TOPIC,
-        &[Role::Client, Role::Launcher, Role::Node],
-        &[Role::Launcher, Role::Node, Role::Client],
+        &[Role::CLIENT, Role::LAUNCHER, Role::NODE],
+        &[Role::LAUNCHER, Role::NODE, Role::CLIENT],
     ),
-    sometimes(GraphStatus::TOPIC, &[Role::Launcher], &[Role::Client]),
+    sometimes(GraphStatus::TOPIC, &[Role::LAUNCHER], &[Role::CLIENT]),
 ];
 
 /// The table's entry of `topic`; `None` for a topic outside the graph (a benchmark's own).
@@ -146,7 +156,7 @@ pub fn tool_may(role: Role, topic: &str, reading: bool) -> bool {
         if reading {
             t.readers.contains(&role)
         } else {
-            t.writers.contains(&role)
+            t.by_all || t.writers.contains(&role)
         }
     })
 }
@@ -156,10 +166,13 @@ pub fn tool_may(role: Role, topic: &str, reading: bool) -> bool {
 pub struct Link {
     /// The topic name.
     pub topic: &'static str,
-    /// The roles that publish it, in [`Role::ALL`]'s order.
+    /// The roles that publish it: the processes in their declarations' order, then the
+    /// tools in [`Role::TOOLS`]' order.
     pub writers: Vec<Role>,
-    /// The roles that subscribe to it, in [`Role::ALL`]'s order.
+    /// The roles that subscribe to it, in the same order.
     pub readers: Vec<Role>,
+    /// Every role publishes it ([`Topic::by_all`]).
+    pub by_all: bool,
     /// A message of every step ([`Topic::per_step`]).
     pub per_step: bool,
     /// How it travels.
@@ -180,24 +193,41 @@ impl Topology {
         let links = TOPICS
             .iter()
             .map(|t| {
+                let tools = if t.by_all {
+                    &Role::TOOLS[..]
+                } else {
+                    t.writers
+                };
                 let mut l = Link {
                     topic: t.topic,
-                    writers: t.writers.to_vec(),
-                    readers: t.readers.to_vec(),
+                    writers: Vec::new(),
+                    readers: Vec::new(),
+                    by_all: t.by_all,
                     per_step: t.per_step,
                     pattern: t.pattern,
                 };
-                for d in processes {
-                    if (d.writes)().contains(&t.topic) && !l.writers.contains(&d.role) {
-                        l.writers.push(d.role);
+                let add = |side: &mut Vec<Role>, r: Role| {
+                    if !side.contains(&r) {
+                        side.push(r);
                     }
-                    if (d.reads)().contains(&t.topic) && !l.readers.contains(&d.role) {
-                        l.readers.push(d.role);
+                };
+                // The processes in their declarations' order, then the tools in theirs.
+                for d in processes {
+                    if t.by_all || (d.writes)().contains(&t.topic) {
+                        add(&mut l.writers, d.role);
+                    }
+                    if (d.reads)().contains(&t.topic) {
+                        add(&mut l.readers, d.role);
                     }
                 }
-                // In the roles' order (the loop's, then the observers', then the tools').
-                l.writers.sort_unstable();
-                l.readers.sort_unstable();
+                for r in Role::TOOLS {
+                    if tools.contains(&r) {
+                        add(&mut l.writers, r);
+                    }
+                    if t.readers.contains(&r) {
+                        add(&mut l.readers, r);
+                    }
+                }
                 l
             })
             .collect();
@@ -251,7 +281,7 @@ impl Topology {
     /// The control loop's roles in the order data flows through them, from the body round
     /// the ring to the role that feeds the body again.
     pub fn flow(&self) -> Vec<Role> {
-        let mut order = vec![Role::Body];
+        let mut order = vec![Role::BODY];
         while let Some(next) = self.output(order[order.len() - 1]).and_then(|l| {
             l.readers
                 .iter()
@@ -272,7 +302,7 @@ impl Topology {
             .processes
             .iter()
             .filter_map(|d| match d.place {
-                Place::Observer(rank) if observers.contains(&d.role) => Some((rank, d.role)),
+                Place::Observer(w) if observers.contains(&d.role) => Some((w.rank, d.role)),
                 _ => None,
             })
             .collect();
@@ -281,6 +311,26 @@ impl Topology {
         let mut order: Vec<Role> = watching.into_iter().map(|(_, r)| r).collect();
         order.extend(self.flow().into_iter().rev());
         order
+    }
+
+    /// Every role of the graph: the processes' in their declarations' order, then the tools.
+    pub fn roles(&self) -> Vec<Role> {
+        let mut roles: Vec<Role> = Vec::new();
+        for r in self.processes.iter().map(|d| d.role).chain(Role::TOOLS) {
+            if !roles.contains(&r) {
+                roles.push(r);
+            }
+        }
+        roles
+    }
+
+    /// How the observer `role` watches, as its crate declares it; `None` for a process of
+    /// the loop or a tool.
+    pub fn watch(&self, role: Role) -> Option<Watch> {
+        match self.place(role) {
+            Some(Place::Observer(w)) => Some(w),
+            _ => None,
+        }
     }
 
     /// The observers of the graph, in start order.

@@ -184,7 +184,7 @@ impl Bridge {
 impl Observer for Bridge {
     type Keys = Keys;
     type Wake = BridgeWake;
-    const PLAYS: Player = Player::Tool(Role::Bridge);
+    const PLAYS: Player = Player::Tool(Role::BRIDGE);
     const NAME: &'static str = "bridge";
     /// Woken by every sample that crosses; the timers of discovery and probing bound it.
     const EVERY: Duration = Duration::from_secs(1);
@@ -440,7 +440,7 @@ mod tests {
     #[test]
     fn the_bridge_holds_every_publish_subscribe_topic_of_the_graph() {
         let graph = format!("unitbridgehold{}", std::process::id());
-        let node = Node::open(&graph, "bridge-robot", Role::Bridge).unwrap();
+        let node = Node::open(&graph, "bridge-robot", Role::BRIDGE).unwrap();
         let mut held: Vec<&str> = hold_topics(&node)
             .unwrap()
             .iter()

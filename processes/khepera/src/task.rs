@@ -9,13 +9,11 @@ use crate::{KheperaSpec, Moved, Robot};
 use serde::{Deserialize, Serialize};
 use somnav_motor::MotorSpec;
 use somnav_node::config::{Mode, default_rate};
-use somnav_node::declare::{Declaration, Place};
+use somnav_node::declare::Declaration;
 use somnav_node::journal::{self, Journal};
 use somnav_node::live::{ChangeSpec, Live, flatten};
 use somnav_node::pacing::{Pacer, Shown};
-use somnav_node::payload::{
-    BodyKind, Flag, LiveChange, Payload, SensorFrame, WheelCommand, stamp_now,
-};
+use somnav_node::payload::{BodyKind, Flag, SensorFrame, WheelCommand, stamp_now};
 use somnav_node::schedule::RATE;
 use somnav_node::{Context, Events, ProcessError, Role, Task};
 use somnav_world::WorldText;
@@ -44,13 +42,10 @@ impl Default for Range {
 /// What the Khepera driver is to the launcher: its role, the config's tables it reads (its [`Keys`]),
 /// the live tables it owns.
 pub const DECLARATION: Declaration = Declaration {
-    role: Role::Body,
     body: Some(somnav_node::payload::BodyKind::KHEPERA),
     keys: somnav_node::declare::fields::<Keys>,
-    live: &[somnav_node::schedule::RATE],
-    reads: || vec![WheelCommand::TOPIC, LiveChange::TOPIC],
-    writes: || vec![SensorFrame::TOPIC, LiveChange::TOPIC],
-    place: Place::Loop,
+    // The body's place, topics and live rate, as the simulator's: one swaps for the other.
+    ..somnav_sim::task::DECLARATION
 };
 
 /// The keys of the graph config the driver reads.
@@ -217,7 +212,7 @@ impl Task for Driver {
             live: Live::new(&flatten(&keys.change), &[RATE], Some(ctx.events()?)).asked_on(
                 ctx.node,
                 &[RATE],
-                Role::Body.name(),
+                Role::BODY.name(),
             )?,
             journal: None,
             gave_up_reported: false,

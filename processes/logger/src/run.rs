@@ -30,9 +30,9 @@ pub struct Keys {
     learning: somnav_interfaces::config::Learning,
     #[serde(default)]
     motor: somnav_motor::MotorSpec,
-    /// Where to record ([`somnav_node::args::run_keys::RRD`]); none: stream only.
+    /// Where to record ([`somnav_node::declare::run_keys::RRD`]); none: stream only.
     rrd: Option<PathBuf>,
-    /// The live viewer ([`somnav_node::args::run_keys::VIEWER`]); none: record only.
+    /// The live viewer ([`somnav_node::declare::run_keys::VIEWER`]); none: record only.
     viewer: Option<Viewer>,
 }
 

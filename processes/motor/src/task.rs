@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 /// What the motor is to the launcher: its role, the config's tables it reads (its [`Keys`]),
 /// the live tables it owns.
 pub const DECLARATION: Declaration = Declaration {
-    role: Role::Motor,
+    role: Role::MOTOR,
     body: None,
     keys: somnav_node::declare::fields::<Keys>,
     live: crate::LIVE,

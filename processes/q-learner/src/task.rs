@@ -24,7 +24,7 @@ use std::time::{Duration, Instant};
 /// What the Q-learner is to the launcher: its role, the config's tables it reads (its [`Keys`]),
 /// the live tables it owns.
 pub const DECLARATION: Declaration = Declaration {
-    role: Role::QLearner,
+    role: Role::Q_LEARNER,
     body: None,
     keys: somnav_node::declare::fields::<Keys>,
     live: LIVE,

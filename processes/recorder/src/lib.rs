@@ -15,7 +15,7 @@ use iceoryx2::service::static_config::message_type_details::{TypeDetail, TypeVar
 use iceoryx2_userland_record_and_replay::prelude::ServiceTypes;
 use somnav_node::Role;
 use somnav_node::args::{ProcessArgs, ProcessError};
-use somnav_node::declare::{Declaration, Place, Player};
+use somnav_node::declare::{Declaration, Place, Player, Watch, run_keys};
 use somnav_node::observe::{Look, Observer, Sleep};
 use somnav_node::payload::{Event, Payload, stamp_now};
 use somnav_node::port::service_name;
@@ -270,15 +270,23 @@ fn no_room(dir: &Path, taps: &[Box<dyn Drain>]) -> Option<(u64, String)> {
 /// What the recorder is to the launcher: its role, the config's tables it reads (its [`Keys`]),
 /// the live tables it owns.
 pub const DECLARATION: Declaration = Declaration {
-    role: Role::Recorder,
+    role: Role::RECORDER,
     body: None,
     keys: somnav_node::declare::fields::<Keys>,
     live: &[],
     // Every message of the graph, raw.
     reads: somnav_node::topology::pubsub,
     writes: Vec::new,
-    // Started first and stopped last: it records every other process's start and last words.
-    place: Place::Observer(0),
+    // Started first and stopped last: it records every other process's start and last words,
+    // on the host of the logger (the observers' host). Not niced: its work is a copy per
+    // message (no encoding), and a raw recording is worth little with holes (niced on a
+    // loaded machine, it lost a third of the percepts of a lockstep graph).
+    place: Place::Observer(Watch {
+        rank: 0,
+        on: &[run_keys::RAW_DIR],
+        beside: Some(Role::LOGGER),
+        nice: 0,
+    }),
 };
 
 /// The seed the plan's parameters name (the run's unless `--seed` says otherwise): the one
@@ -287,10 +295,10 @@ pub const DECLARATION: Declaration = Declaration {
 pub struct Keys {
     #[serde(default = "somnav_interfaces::config::default_seed")]
     seed: u64,
-    /// The folder to record into ([`somnav_node::args::run_keys::RAW_DIR`]).
+    /// The folder to record into ([`somnav_node::declare::run_keys::RAW_DIR`]).
     raw_dir: Option<PathBuf>,
     /// The config's text, kept with the recording
-    /// ([`somnav_node::args::run_keys::CONFIG_TEXT`]).
+    /// ([`somnav_node::declare::run_keys::CONFIG_TEXT`]).
     config_text: Option<String>,
 }
 

@@ -23,7 +23,7 @@ use std::time::{Duration, Instant};
 /// What the replay body (it keeps the recorded pace: no live key) is to the launcher: its role, the config's tables it reads (its [`Keys`]),
 /// the live tables it owns.
 pub const DECLARATION: Declaration = Declaration {
-    role: Role::Body,
+    role: Role::BODY,
     body: Some(somnav_node::payload::BodyKind::REPLAY),
     keys: somnav_node::declare::fields::<Keys>,
     live: &[],

@@ -21,7 +21,7 @@ use std::time::Instant;
 /// What the sensory map is to the launcher: its role, the config's tables it reads (its [`Keys`]),
 /// the live tables it owns.
 pub const DECLARATION: Declaration = Declaration {
-    role: Role::SensoryMap,
+    role: Role::SENSORY_MAP,
     body: None,
     keys: somnav_node::declare::fields::<Keys>,
     live: LIVE,

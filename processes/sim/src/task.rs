@@ -20,7 +20,7 @@ use std::time::Instant;
 /// What the simulator is to the launcher: its role, the config's tables it reads (its [`Keys`]),
 /// the live tables it owns.
 pub const DECLARATION: Declaration = Declaration {
-    role: Role::Body,
+    role: Role::BODY,
     body: Some(somnav_node::payload::BodyKind::SIM),
     keys: somnav_node::declare::fields::<Keys>,
     live: &[somnav_node::schedule::RATE],
@@ -43,7 +43,7 @@ pub struct Keys {
     rate_hz: f64,
     #[serde(default)]
     change: Vec<ChangeSpec>,
-    /// The run's pauses ([`somnav_node::args::run_keys::PAUSES`]).
+    /// The run's pauses ([`somnav_node::declare::run_keys::PAUSES`]).
     #[serde(default)]
     pauses: Vec<(u64, std::path::PathBuf)>,
 }
@@ -201,7 +201,7 @@ impl Task for Sim {
         sim.live = Live::new(&flatten(&keys.change), &[RATE], Some(ctx.events()?)).asked_on(
             ctx.node,
             &[RATE],
-            Role::Body.name(),
+            Role::BODY.name(),
         )?;
         // No state folder (a process started by hand): nothing to go on from after a restart.
         let Some(dir) = &ctx.args.state_dir else {

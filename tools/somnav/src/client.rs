@@ -37,7 +37,7 @@ pub fn swap(body: BodyKind, graph: Option<String>) -> anyhow::Result<()> {
 
 /// Asks the launcher of `graph` to swap to `body`: whether it did, and its answer.
 pub fn ask_swap(body: BodyKind, graph: &str) -> anyhow::Result<(bool, String)> {
-    let node = Node::open(graph, &format!("swap-{}", std::process::id()), Role::Client)?;
+    let node = Node::open(graph, &format!("swap-{}", std::process::id()), Role::CLIENT)?;
     let reply = swap::request(&node, body, Duration::from_secs(10))?;
     Ok((reply.done.is_yes(), reply.text().to_string()))
 }
@@ -52,7 +52,7 @@ pub fn status(only: Option<String>) -> anyhow::Result<bool> {
     };
     let mut any = false;
     for g in graphs {
-        let node = Node::open(&g, &format!("status-{}", std::process::id()), Role::Client)?;
+        let node = Node::open(&g, &format!("status-{}", std::process::id()), Role::CLIENT)?;
         let inbox = node.subscriber::<GraphStatus>(8)?;
         let links = node.subscriber::<LinkStatus>(8)?;
         // Each launcher publishes twice a second, each bridge at least once a second.

@@ -11,7 +11,7 @@ use std::sync::OnceLock;
 
 /// The processes, each declared in its own crate (the logger's in `somnav_node::declare`:
 /// the launcher does not link the Rerun SDK).
-pub const PROCESSES: [&Declaration; 8] = [
+pub const PROCESSES: &[&Declaration] = &[
     &somnav_sim::task::DECLARATION,
     &somnav_khepera::task::DECLARATION,
     &somnav_replay::DECLARATION,
@@ -27,13 +27,13 @@ pub const PROCESSES: [&Declaration; 8] = [
 /// stop order.
 pub fn topology() -> &'static Topology {
     static GRAPH: OnceLock<Topology> = OnceLock::new();
-    GRAPH.get_or_init(|| Topology::of(&PROCESSES))
+    GRAPH.get_or_init(|| Topology::of(PROCESSES))
 }
 
 /// The declaration of the process that plays `role` (a body: of kind `body`), if one of
 /// ours does.
 pub fn of(role: Role, body: BodyKind) -> Option<&'static Declaration> {
-    PROCESSES.into_iter().find(|d| d.plays(role, body))
+    PROCESSES.iter().copied().find(|d| d.plays(role, body))
 }
 
 /// The config's top-level keys the process of `role` reads (none for a role no process of
@@ -46,7 +46,7 @@ pub fn keys(role: Role, body: BodyKind) -> Vec<&'static str> {
 /// `learning`, has one set of rules), in the order of [`PROCESSES`].
 pub fn live_tables() -> Vec<LiveTable> {
     let mut tables: Vec<LiveTable> = Vec::new();
-    for t in PROCESSES.into_iter().flat_map(|d| d.live) {
+    for t in PROCESSES.iter().flat_map(|d| d.live) {
         if !tables.iter().any(|x| x.name == t.name) {
             tables.push(*t);
         }
@@ -81,25 +81,25 @@ mod tests {
             k
         };
         assert_eq!(
-            sorted(Role::Body, BodyKind::SIM),
+            sorted(Role::BODY, BodyKind::SIM),
             [
                 "change", "mode", "pauses", "rate_hz", "robot", "seed", "world"
             ]
         );
         assert_eq!(
-            sorted(Role::Body, BodyKind::REPLAY),
+            sorted(Role::BODY, BodyKind::REPLAY),
             ["raw_index", "replay", "seed"]
         );
-        assert_eq!(sorted(Role::Motor, BodyKind::SIM), ["change", "motor"]);
+        assert_eq!(sorted(Role::MOTOR, BodyKind::SIM), ["change", "motor"]);
         assert_eq!(
-            sorted(Role::Logger, BodyKind::KHEPERA),
+            sorted(Role::LOGGER, BodyKind::KHEPERA),
             ["learning", "logger", "motor", "rrd", "viewer", "world"]
         );
         assert_eq!(
-            sorted(Role::Recorder, BodyKind::SIM),
+            sorted(Role::RECORDER, BodyKind::SIM),
             ["config_text", "raw_dir", "seed"]
         );
-        assert!(keys(Role::Node, BodyKind::SIM).is_empty());
+        assert!(keys(Role::NODE, BodyKind::SIM).is_empty());
     }
 
     #[test]
@@ -107,37 +107,40 @@ mod tests {
         let g = topology();
         assert_eq!(
             g.flow(),
-            [Role::Body, Role::SensoryMap, Role::QLearner, Role::Motor]
+            [Role::BODY, Role::SENSORY_MAP, Role::Q_LEARNER, Role::MOTOR]
         );
         assert_eq!(
             g.start_order(&g.observers()),
             [
-                Role::Recorder,
-                Role::Logger,
-                Role::Motor,
-                Role::QLearner,
-                Role::SensoryMap,
-                Role::Body
+                Role::RECORDER,
+                Role::LOGGER,
+                Role::MOTOR,
+                Role::Q_LEARNER,
+                Role::SENSORY_MAP,
+                Role::BODY
             ]
         );
         // The by-hand reader counts: frames to the map (+ logger, + recorder), actions to
         // the motor and the launcher (+ logger, + recorder).
         let all = [
-            Role::Launcher,
-            Role::Recorder,
-            Role::Logger,
-            Role::Motor,
-            Role::QLearner,
-            Role::SensoryMap,
-            Role::Body,
+            Role::LAUNCHER,
+            Role::RECORDER,
+            Role::LOGGER,
+            Role::MOTOR,
+            Role::Q_LEARNER,
+            Role::SENSORY_MAP,
+            Role::BODY,
         ];
-        assert_eq!(g.readers(Role::Body, &all), 3);
-        assert_eq!(g.readers(Role::Body, &all[3..]), 1);
-        assert_eq!(g.readers(Role::QLearner, &all), 4);
-        assert_eq!(g.readers(Role::QLearner, &[Role::Launcher, Role::Motor]), 2);
-        assert_eq!(g.readers(Role::SensoryMap, &all), 2);
-        assert_eq!(g.readers(Role::Motor, &all), 2);
-        assert_eq!(g.readers(Role::Logger, &all), 0);
+        assert_eq!(g.readers(Role::BODY, &all), 3);
+        assert_eq!(g.readers(Role::BODY, &all[3..]), 1);
+        assert_eq!(g.readers(Role::Q_LEARNER, &all), 4);
+        assert_eq!(
+            g.readers(Role::Q_LEARNER, &[Role::LAUNCHER, Role::MOTOR]),
+            2
+        );
+        assert_eq!(g.readers(Role::SENSORY_MAP, &all), 2);
+        assert_eq!(g.readers(Role::MOTOR, &all), 2);
+        assert_eq!(g.readers(Role::LOGGER, &all), 0);
     }
 
     #[test]
@@ -162,7 +165,7 @@ mod tests {
         // The recorder reads every published topic, and only those.
         for l in &g.links {
             assert_eq!(
-                l.readers.contains(&Role::Recorder),
+                l.readers.contains(&Role::RECORDER),
                 l.pattern == Pattern::PubSub,
                 "{}",
                 l.topic
@@ -174,11 +177,11 @@ mod tests {
     fn the_live_tables_go_to_the_processes_that_declare_them() {
         let owners = live_owners();
         let of = |t: &str| owners.get(t).cloned().unwrap_or_default();
-        assert_eq!(of("learning"), [Role::SensoryMap, Role::QLearner]);
-        assert_eq!(of("q_learner"), [Role::QLearner]);
-        assert_eq!(of("sensory_map"), [Role::SensoryMap]);
-        assert_eq!(of("motor"), [Role::Motor]);
-        assert_eq!(of("rate_hz"), [Role::Body]);
+        assert_eq!(of("learning"), [Role::SENSORY_MAP, Role::Q_LEARNER]);
+        assert_eq!(of("q_learner"), [Role::Q_LEARNER]);
+        assert_eq!(of("sensory_map"), [Role::SENSORY_MAP]);
+        assert_eq!(of("motor"), [Role::MOTOR]);
+        assert_eq!(of("rate_hz"), [Role::BODY]);
         assert_eq!(owners.len(), 5, "{owners:?}");
     }
 }

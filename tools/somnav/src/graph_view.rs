@@ -11,7 +11,7 @@ use std::fmt::Write;
 
 /// The roles that run in `plan`: the launcher and the roles of its nodes.
 fn running(plan: &Plan) -> Vec<Role> {
-    let mut r = vec![Role::Launcher];
+    let mut r = vec![Role::LAUNCHER];
     r.extend(plan.nodes.iter().map(|n| n.kind.role));
     r
 }
@@ -19,13 +19,10 @@ fn running(plan: &Plan) -> Vec<Role> {
 /// The names of `roles` in `plan` (the body's process for the body role): those that run,
 /// and the tools that look on (clients).
 fn names(plan: &Plan, roles: &[Role], running: &[Role]) -> Vec<String> {
-    if roles.len() == Role::ALL.len() {
-        return vec!["every process".into()];
-    }
     roles
         .iter()
         .filter(|r| running.contains(r) || !r.is_process())
-        .filter(|r| **r != Role::Node)
+        .filter(|r| **r != Role::NODE)
         .map(|r| r.process_name(plan.body).to_string())
         .collect()
 }
@@ -69,7 +66,7 @@ pub fn text(plan: &Plan) -> String {
         plan.config.display()
     );
     let _ = writeln!(s, "processes, in start order (stopped in reverse):");
-    for n in plan.nodes.iter().filter(|n| n.kind.role != Role::Node) {
+    for n in plan.nodes.iter().filter(|n| n.kind.role != Role::NODE) {
         let output = topology().output(n.kind.role);
         let _ = writeln!(
             s,
@@ -88,7 +85,7 @@ pub fn text(plan: &Plan) -> String {
                 format!("; {what} {}", v.join(", "))
             }
         };
-        let beside = n.kind.role == Role::Node;
+        let beside = n.kind.role == Role::NODE;
         let _ = writeln!(
             s,
             "  {}{} is a program of yours: {}{}{}",
@@ -101,6 +98,11 @@ pub fn text(plan: &Plan) -> String {
     }
     let _ = writeln!(s, "topics:");
     for l in &topology().links {
+        let writers = if l.by_all {
+            "every process".to_string()
+        } else {
+            names(plan, &l.writers, &running).join(", ")
+        };
         let kind = match (l.pattern, l.per_step) {
             (Pattern::RequestResponse, _) => "request-response",
             (_, true) => "every step",
@@ -111,11 +113,11 @@ pub fn text(plan: &Plan) -> String {
             "  {:<36} {:<16} {} -> {}",
             service_name(&plan.graph, l.topic),
             kind,
-            names(plan, &l.writers, &running).join(", "),
+            writers,
             readers(plan, l, &running).join(", ")
         );
     }
-    for n in user_nodes(plan).filter(|n| n.kind.role == Role::Node) {
+    for n in user_nodes(plan).filter(|n| n.kind.role == Role::NODE) {
         for t in &n.node.outputs {
             let _ = writeln!(
                 s,
@@ -137,16 +139,17 @@ pub fn dot(plan: &Plan) -> String {
     let _ = writeln!(s, "digraph \"{}\" {{", plan.graph);
     let _ = writeln!(s, "  rankdir=LR;");
     let _ = writeln!(s, "  node [shape=box, fontname=\"sans\"];");
-    let shown: Vec<Role> = Role::ALL
+    let shown: Vec<Role> = topology()
+        .roles()
         .into_iter()
-        .filter(|r| *r != Role::Node && (running.contains(r) || *r == Role::Client))
+        .filter(|r| *r != Role::NODE && (running.contains(r) || *r == Role::CLIENT))
         .collect();
     let name = |r: &Role| r.process_name(plan.body);
     for r in &shown {
         let shape = if r.is_process() { "box" } else { "ellipse" };
         let _ = writeln!(s, "  \"{}\" [shape={shape}];", name(r));
     }
-    for n in user_nodes(plan).filter(|n| n.kind.role == Role::Node) {
+    for n in user_nodes(plan).filter(|n| n.kind.role == Role::NODE) {
         let _ = writeln!(s, "  \"{}\" [shape=box, style=dashed];", n.node.name);
     }
     for n in user_nodes(plan) {
@@ -154,7 +157,7 @@ pub fn dot(plan: &Plan) -> String {
             let Some(l) = topology().link(t) else {
                 continue;
             };
-            if l.readers.contains(&n.kind.role) && n.kind.role != Role::Node {
+            if l.readers.contains(&n.kind.role) && n.kind.role != Role::NODE {
                 continue; // its role's own input: drawn below
             }
             for w in l.writers.iter().filter(|w| shown.contains(w)) {
@@ -168,7 +171,7 @@ pub fn dot(plan: &Plan) -> String {
         }
     }
     for l in &topology().links {
-        if l.writers.len() == Role::ALL.len() {
+        if l.by_all {
             // The event log: every process writes it; one edge from them all.
             let _ = writeln!(s, "  \"every process\" [shape=plaintext];");
             for r in l.readers.iter().filter(|r| shown.contains(r)) {

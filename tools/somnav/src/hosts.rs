@@ -65,14 +65,16 @@ pub struct HostSpec {
 
 pub use somnav_node::config::ZenohSpec;
 
-/// The roles a host may run, by the names `runs` takes.
-const PLACEABLE: [Role; 5] = [
-    Role::Body,
-    Role::SensoryMap,
-    Role::QLearner,
-    Role::Motor,
-    Role::Logger,
-];
+/// The roles a host may run, by the names `runs` takes: each declared process's but an
+/// observer's that runs beside another role (the recorder beside the logger).
+fn placeable() -> Vec<Role> {
+    let graph = crate::declared::topology();
+    graph
+        .roles()
+        .into_iter()
+        .filter(|r| r.is_process() && graph.watch(*r).is_none_or(|w| w.beside.is_none()))
+        .collect()
+}
 
 /// A fault of the split: its message and the byte offset of the key at fault.
 pub type SplitError = (String, Option<usize>);
@@ -122,26 +124,27 @@ impl HostPart {
     /// Whether this host runs `role` (every host runs its own launcher; the recorder of a
     /// raw recording runs beside the logger, recording every host's topics).
     pub fn runs(&self, role: Role) -> bool {
-        role == Role::Launcher || self.local.contains(&placed_as(role))
+        role == Role::LAUNCHER || self.local.contains(&placed_as(role))
     }
 
     /// Whether another host runs `role` (every other host runs a launcher).
     pub fn others_run(&self, role: Role) -> bool {
-        role == Role::Launcher || self.remote.contains(&placed_as(role))
+        role == Role::LAUNCHER || self.remote.contains(&placed_as(role))
     }
 }
 
-/// The role whose host runs `role`: the recorder's is the logger's (the observers' host).
+/// The role whose host runs `role`: the one its crate declares it runs beside (the
+/// recorder's is the logger's, the observers' host), else its own.
 fn placed_as(role: Role) -> Role {
-    match role {
-        Role::Recorder => Role::Logger,
-        r => r,
-    }
+    crate::declared::topology()
+        .watch(role)
+        .and_then(|w| w.beside)
+        .unwrap_or(role)
 }
 
 /// The role of a name in `runs`.
 pub fn role_named(name: &str) -> Option<Role> {
-    PLACEABLE.into_iter().find(|r| r.name() == name)
+    placeable().into_iter().find(|r| r.name() == name)
 }
 
 /// Checks the split of the graph over `hosts`: each process on one host, sound endpoints, a
@@ -167,10 +170,10 @@ pub fn check(hosts: &BTreeMap<String, HostSpec>, zenoh: &ZenohSpec) -> Result<()
     for (host, h) in hosts {
         check_host(host, h, &mut placed)?;
     }
-    // The control loop must run whole: a role nobody runs stops the ring. (The logger may
+    // The control loop must run whole: a role nobody runs stops the ring. (An observer may
     // be left out: the run is then unrecorded.)
-    for role in PLACEABLE {
-        if role != Role::Logger && !placed.contains_key(&role) {
+    for role in crate::declared::topology().flow() {
+        if !placed.contains_key(&role) {
             return Err((
                 format!("no host runs '{}': add it to one host's runs", role.name()),
                 first_host(hosts),
@@ -231,7 +234,7 @@ fn check_host<'a>(
     }
     for r in h.runs.get_ref() {
         let Some(role) = role_named(r.get_ref()) else {
-            let names: Vec<&str> = PLACEABLE.iter().map(|r| r.name()).collect();
+            let names: Vec<&str> = placeable().iter().map(|r| r.name()).collect();
             return Err((
                 format!(
                     "hosts.{host}.runs: no process '{}'; a host runs some of {}",
@@ -351,7 +354,7 @@ pub fn crossing(part: &HostPart) -> Vec<&'static str> {
         .filter(|l| {
             l.writers
                 .iter()
-                .any(|w| part.runs(*w) && *w != Role::Launcher)
+                .any(|w| part.runs(*w) && *w != Role::LAUNCHER)
         })
         .filter(|l| l.readers.iter().any(|r| part.others_run(*r)))
         .map(|l| l.topic)
@@ -369,7 +372,7 @@ pub fn arriving(part: &HostPart) -> Vec<&'static str> {
         .filter(|l| {
             l.writers
                 .iter()
-                .any(|w| *w != Role::Launcher && part.others_run(*w) && !part.runs(*w))
+                .any(|w| *w != Role::LAUNCHER && part.others_run(*w) && !part.runs(*w))
         })
         .filter(|l| l.readers.iter().any(|r| part.runs(*r)))
         .map(|l| l.topic)

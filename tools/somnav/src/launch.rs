@@ -13,9 +13,6 @@ use std::path::PathBuf;
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
-/// The logger's nice value: it yields the CPU to the control loop when both want it.
-pub const LOGGER_NICE: i32 = 10;
-
 pub use crate::placement::{Group, allowed_cpus, as_child, bin_dir, run_on};
 pub use crate::plan::LaunchArgs;
 
@@ -26,7 +23,7 @@ pub use crate::plan::LaunchArgs;
 pub fn start(p: &PlannedNode, resume: bool, first_step: u64) -> std::io::Result<Child> {
     let role = p.kind.role;
     let mut node = p.node.clone();
-    if !matches!(role, Role::Node | Role::Bridge) {
+    if !matches!(role, Role::NODE | Role::BRIDGE) {
         node.resume = resume;
         node.first_step = first_step;
     }
@@ -36,24 +33,23 @@ pub fn start(p: &PlannedNode, resume: bool, first_step: u64) -> std::io::Result<
     cmd.args(p.program.iter().skip(1)).stdin(Stdio::null());
     match role {
         // Its output into its log, and onto our stderr within a rate (`node_output`).
-        Role::Node => {
+        Role::NODE => {
             let dir = node.state_dir.clone().unwrap_or_else(|| PathBuf::from("."));
             let (out, err) = node_output::capture(&name, &dir)?;
             cmd.stdout(out).stderr(err);
         }
-        Role::Bridge => {
+        Role::BRIDGE => {
             cmd.stdout(Stdio::null());
         }
         _ => {}
     }
     let plan = hand_over(&mut cmd, &node)?;
-    // The logger is best effort: on a busy machine the control loop gets the CPU first. The
-    // recorder is not niced: its work is a copy per message (no encoding), and a raw
-    // recording is worth little with holes (niced on a loaded machine, it lost a third of
-    // the percepts of a lockstep graph).
-    let nice = if role == Role::Logger { LOGGER_NICE } else { 0 };
+    // An observer as nice as its crate declares (the logger yields to the loop).
+    let nice = crate::declared::topology()
+        .watch(role)
+        .map_or(0, |w| w.nice);
     // The bridge stays in the launcher's group: it is stopped with the launcher's own ports.
-    let group = if role == Role::Bridge {
+    let group = if role == Role::BRIDGE {
         Group::Launcher
     } else {
         Group::Own
@@ -63,14 +59,14 @@ pub fn start(p: &PlannedNode, resume: bool, first_step: u64) -> std::io::Result<
     drop(plan);
     child.map_err(|e| {
         let fix = match role {
-            Role::Node => "fix its command in the graph config".to_string(),
-            Role::Bridge => "build it with `cargo build -p somnav-bridge` (or name its folder \
+            Role::NODE => "fix its command in the graph config".to_string(),
+            Role::BRIDGE => "build it with `cargo build -p somnav-bridge` (or name its folder \
                              in $SOMNAV_BIN_DIR)"
                 .to_string(),
             _ if p.kind.external => format!("fix [processes.{name}] command in the graph config"),
             _ => "build the workspace first (cargo build --workspace)".into(),
         };
-        let what = if role == Role::Node {
+        let what = if role == Role::NODE {
             format!("[[node]] {name}")
         } else {
             name.clone()

@@ -33,7 +33,7 @@ impl Asker {
         let node = Node::open(
             &graph,
             &format!("live-{}", std::process::id()),
-            Role::Client,
+            Role::CLIENT,
         )?;
         Ok(Asker {
             inbox: node.reader(LiveChange::MAX_BUFFER)?,

@@ -13,9 +13,10 @@ use crate::restart::RestartPolicy;
 use serde::Serialize;
 use serde_json::{Map, Value};
 use somnav_node::Role;
-use somnav_node::args::{NodePlan, Viewer, run_keys};
+use somnav_node::args::{NodePlan, Viewer};
 use somnav_node::config::Mode;
 use somnav_node::declare::Place;
+use somnav_node::declare::run_keys;
 use somnav_node::live::ChangeSpec;
 use somnav_node::payload::BodyKind;
 use somnav_node::schedule::Owners;
@@ -41,8 +42,6 @@ pub struct LaunchArgs {
     pub seed: u64,
     /// Where the learning processes keep their checkpoints.
     pub state_dir: PathBuf,
-    /// Whether a logger reads the graph too.
-    pub logger: bool,
     /// The logger's recording (`--record FILE`), in its node alone.
     pub record: Option<PathBuf>,
     /// The logger's live viewer (`--connect URL`, `--spawn`), in its node alone.
@@ -84,16 +83,21 @@ pub struct LaunchArgs {
 }
 
 impl LaunchArgs {
-    /// The observers this launcher starts: the recorder and the logger, if asked for.
+    /// The observers this launcher starts: those the run gives a value of a key that
+    /// switches it on ([`somnav_node::declare::Watch::on`]: the logger a recording or a
+    /// viewer, the recorder a raw folder).
     pub fn observers(&self) -> Vec<Role> {
-        let mut o = Vec::new();
-        if self.raw.is_some() {
-            o.push(Role::Recorder);
-        }
-        if self.logger {
-            o.push(Role::Logger);
-        }
-        o
+        let given = self.run_values();
+        let graph = topology();
+        graph
+            .observers()
+            .into_iter()
+            .filter(|r| {
+                graph
+                    .watch(*r)
+                    .is_some_and(|w| w.on.iter().any(|k| given.contains_key(*k)))
+            })
+            .collect()
     }
 
     /// The processes this launcher starts, in start order: the recorder and the logger if
@@ -108,7 +112,7 @@ impl LaunchArgs {
 
     /// The roles that run here: the launcher and its processes.
     pub fn running(&self) -> Vec<Role> {
-        let mut r = vec![Role::Launcher];
+        let mut r = vec![Role::LAUNCHER];
         r.extend(self.processes());
         r
     }
@@ -157,7 +161,7 @@ impl LaunchArgs {
             .chain(crate::declared::keys(role, body))
             .filter_map(|k| Some((k.to_string(), run.get(k).or(self.tables.get(k))?.clone())))
             .collect();
-        let body = role == Role::Body;
+        let body = role == Role::BODY;
         let input = topology().input(role);
         // A program of the user's in the role's place reads and writes what it declares
         // beside the role's own topics.
@@ -249,7 +253,7 @@ impl LaunchArgs {
             inputs: e.reads.iter().map(|t| t.to_string()).collect(),
             outputs: e.writes.clone(),
             last_step: self.last_step,
-            ..self.base(name, Role::Node)
+            ..self.base(name, Role::NODE)
         }
     }
 
@@ -290,7 +294,7 @@ impl LaunchArgs {
                 .map(|t| t.to_string())
                 .collect(),
             params,
-            ..self.base(hosts::BRIDGE, Role::Bridge)
+            ..self.base(hosts::BRIDGE, Role::BRIDGE)
         })
     }
 
@@ -332,7 +336,7 @@ impl LaunchArgs {
                 cpus: match role {
                     // Where the kernel puts it: a hop between the hosts with threads of its
                     // own (zenoh's), neither of the loop's core nor an observer.
-                    Role::Bridge => None,
+                    Role::BRIDGE => None,
                     _ => self
                         .affinity
                         .cpus(topology().place(role) == Some(Place::Loop), &allowed),
@@ -349,7 +353,7 @@ impl LaunchArgs {
         let resume = self.resume;
         let bridge = self
             .bridge_node()
-            .map(|n| planned(n, Role::Bridge, cfg.body, cfg.process(hosts::BRIDGE)));
+            .map(|n| planned(n, Role::BRIDGE, cfg.body, cfg.process(hosts::BRIDGE)));
         let users: Vec<PlannedNode> = self
             .externals
             .iter()
@@ -357,7 +361,7 @@ impl LaunchArgs {
             .map(|(name, e)| {
                 planned(
                     self.user_node(name, e),
-                    Role::Node,
+                    Role::NODE,
                     cfg.body,
                     cfg.node_spec(name),
                 )
@@ -383,7 +387,7 @@ impl LaunchArgs {
         let mut swaps = Vec::new();
         let mut unswappable = BTreeMap::new();
         let swapping =
-            cfg.body != BodyKind::REPLAY && self.part.as_ref().is_none_or(|p| p.runs(Role::Body));
+            cfg.body != BodyKind::REPLAY && self.part.as_ref().is_none_or(|p| p.runs(Role::BODY));
         for b in [BodyKind::SIM, BodyKind::KHEPERA]
             .into_iter()
             .filter(|b| swapping && *b != cfg.body)
@@ -393,8 +397,8 @@ impl LaunchArgs {
                     unswappable.insert(b.name().to_string(), m);
                 }
                 _ => {
-                    let node = self.node(Role::Body, b, false, 1);
-                    swaps.push(planned(node, Role::Body, b, cfg.process(b.name())));
+                    let node = self.node(Role::BODY, b, false, 1);
+                    swaps.push(planned(node, Role::BODY, b, cfg.process(b.name())));
                 }
             }
         }
@@ -549,7 +553,7 @@ impl Plan {
         self.nodes
             .iter()
             .chain(&self.swaps)
-            .find(|n| n.kind.role == Role::Body && n.kind.body == body)
+            .find(|n| n.kind.role == Role::BODY && n.kind.body == body)
     }
 }
 

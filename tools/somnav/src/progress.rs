@@ -58,17 +58,17 @@ impl Seen {
         };
         let at = |role, step: Option<u64>, input| step.map(|step| Held { role, step, input });
         if ahead(self.frame, self.percept) {
-            return at(Role::SensoryMap, self.frame, "frame");
+            return at(Role::SENSORY_MAP, self.frame, "frame");
         }
         if ahead(self.percept, self.action) {
-            return at(Role::QLearner, self.percept, "percept");
+            return at(Role::Q_LEARNER, self.percept, "percept");
         }
         if ahead(self.action, self.wheel) {
-            return at(Role::Motor, self.action, "action");
+            return at(Role::MOTOR, self.action, "action");
         }
         // The body has the command of its last frame's step and sent no next frame.
         match (self.wheel, self.frame) {
-            (Some(w), Some(f)) if w >= f => at(Role::Body, Some(w), "wheel command"),
+            (Some(w), Some(f)) if w >= f => at(Role::BODY, Some(w), "wheel command"),
             _ => None,
         }
     }
@@ -77,7 +77,7 @@ impl Seen {
 impl Progress {
     /// Opens the readers, on a client node of its own (`launcher-progress`).
     pub fn open(graph: &str) -> Result<Progress, IpcError> {
-        let node = Node::open(graph, "launcher-progress", Role::Client)?;
+        let node = Node::open(graph, "launcher-progress", Role::CLIENT)?;
         Ok(Progress {
             frames: node.reader(1)?,
             percepts: node.reader(1)?,
@@ -128,25 +128,25 @@ mod tests {
         // Frame 812 sent, the map answered it, the Q-learner did not.
         assert_eq!(
             held(seen(812, 812, 811, 811)),
-            Some((Role::QLearner, 812, "percept"))
+            Some((Role::Q_LEARNER, 812, "percept"))
         );
         assert_eq!(
             held(seen(812, 811, 811, 811)),
-            Some((Role::SensoryMap, 812, "frame"))
+            Some((Role::SENSORY_MAP, 812, "frame"))
         );
         assert_eq!(
             held(seen(812, 812, 812, 811)),
-            Some((Role::Motor, 812, "action"))
+            Some((Role::MOTOR, 812, "action"))
         );
         // The body has the command of step 812 and sent no frame 813.
         assert_eq!(
             held(seen(812, 812, 812, 812)),
-            Some((Role::Body, 812, "wheel command"))
+            Some((Role::BODY, 812, "wheel command"))
         );
         // The motor has the action of step 813 and sent no command for it.
         assert_eq!(
             held(seen(813, 813, 813, 812)).map(|h| h.0),
-            Some(Role::Motor)
+            Some(Role::MOTOR)
         );
         assert_eq!(held(Seen::default()), None);
         // A first frame nobody answered: the map holds it.
@@ -154,6 +154,6 @@ mod tests {
             frame: Some(1),
             ..Seen::default()
         };
-        assert_eq!(held(first), Some((Role::SensoryMap, 1, "frame")));
+        assert_eq!(held(first), Some((Role::SENSORY_MAP, 1, "frame")));
     }
 }

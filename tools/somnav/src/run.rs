@@ -41,9 +41,9 @@ pub fn without_status_line() {
 /// How long the processes get to stop before they are killed.
 const GRACE: Duration = Duration::from_secs(2);
 
-/// How long the logger gets: last of all, it closes the recording and writes its footer (a
-/// pass over the file: seconds for a million steps). The figure its orphans have too.
-fn logger_grace() -> Duration {
+/// How long an observer gets: last of all, it closes its recording (the logger writes its
+/// footer, a pass over the file: seconds for a million steps). The figure orphans have too.
+fn close_grace() -> Duration {
     // Checked at the start (`prepare`).
     somnav_node::port::close_grace().unwrap_or(somnav_node::port::DEFAULT_CLOSE_GRACE)
 }
@@ -88,7 +88,7 @@ fn start(
 ) -> anyhow::Result<Vec<Slot>> {
     let mut slots: Vec<Slot> = Vec::new();
     let mut linked = false;
-    for p in plan.nodes.iter().filter(|p| p.kind.role != Role::Bridge) {
+    for p in plan.nodes.iter().filter(|p| p.kind.role != Role::BRIDGE) {
         let role = p.kind.role;
         // The ring and the [[node]]s start once the link is up.
         if !crate::declared::topology().observes(role) && !linked {
@@ -170,7 +170,7 @@ const BRIDGE_READY: Duration = Duration::from_secs(20);
 fn start_bridge(plan: &Plan, node: &Node, events: &Events) -> anyhow::Result<Option<Bridge>> {
     let (Some(host), Some(b)) = (
         &plan.host,
-        plan.nodes.iter().find(|n| n.kind.role == Role::Bridge),
+        plan.nodes.iter().find(|n| n.kind.role == Role::BRIDGE),
     ) else {
         return Ok(None);
     };
@@ -284,7 +284,7 @@ impl<'a> Running<'a> {
         out: Option<&Path>,
     ) -> anyhow::Result<Running<'a>> {
         let resume = plan.resume;
-        let node = Node::open(&args.graph, "launcher", Role::Launcher)?;
+        let node = Node::open(&args.graph, "launcher", Role::LAUNCHER)?;
         // Subscribe before any process starts, so no step's message is missed. A polling
         // reader (no listener): the Q-learner's notify never wakes the launcher, which takes
         // the decisions in batches, a 4096-deep buffer of them (160 ms at 25 000 steps/s).

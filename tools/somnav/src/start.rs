@@ -297,7 +297,6 @@ pub fn prepare(
         config,
         graph,
         seed: opts.seed.unwrap_or(cfg.seed),
-        logger: record.is_some() || viewer.is_some(),
         record: record.map(|r| std::path::absolute(&r).unwrap_or(r)),
         viewer,
         last_step: opts.steps,
@@ -330,7 +329,7 @@ fn raw_here(
         .clone()
         .or_else(|| cfg.record.raw.as_ref().map(|r| r.get_ref().clone()));
     match part {
-        Some(p) if !p.runs(Role::Logger) => {
+        Some(p) if !p.runs(Role::LOGGER) => {
             if opts.raw.is_some() {
                 let at = cfg
                     .hosts
@@ -359,7 +358,7 @@ fn recording(
     graph: &str,
 ) -> Result<(Option<PathBuf>, Option<Viewer>), String> {
     // A host without the logger records nothing; asking it to is a mistake.
-    let records_here = part.is_none_or(|p| p.runs(Role::Logger));
+    let records_here = part.is_none_or(|p| p.runs(Role::LOGGER));
     if !records_here && (opts.record.is_some() || opts.connect.is_some() || opts.spawn) {
         return Err(format!(
             "host '{}' does not run the logger, so it cannot record or stream; pass --record \
@@ -450,7 +449,7 @@ fn pausable(
             cfg.body.name()
         ));
     }
-    if part.is_some_and(|p| !p.runs(Role::Body)) {
+    if part.is_some_and(|p| !p.runs(Role::BODY)) {
         return Err(
             "this host does not run the body; pause the graph on the host that does".into(),
         );

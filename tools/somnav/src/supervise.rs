@@ -60,7 +60,7 @@ impl Slot {
     /// The name it owns live keys under (the plan's `live.owners`): a `[[node]]`'s name,
     /// else its role's (`body`, whichever body it is).
     pub fn owner(&self) -> &str {
-        if self.role == Role::Node {
+        if self.role == Role::NODE {
             self.name()
         } else {
             self.role.name()

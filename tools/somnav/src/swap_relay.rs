@@ -33,7 +33,7 @@ impl SwapRelay {
     pub fn open(node: &Node, part: &HostPart) -> Result<SwapRelay, IpcError> {
         Ok(SwapRelay {
             host: part.name.clone(),
-            runs_body: part.runs(Role::Body),
+            runs_body: part.runs(Role::BODY),
             orders_out: node.publisher()?,
             orders_in: node.reader(4)?,
             answers_out: node.publisher()?,

@@ -5,7 +5,7 @@ use super::{ICEORYX2_CONFIG_ENV, IpcError, quiet};
 use crate::shared_dir;
 use iceoryx2::prelude::*;
 use std::fmt::Debug;
-use std::os::fd::FromRawFd;
+use std::os::fd::AsRawFd;
 use std::os::unix::ffi::OsStrExt;
 use std::time::Duration;
 
@@ -53,7 +53,6 @@ impl Domain {
     /// Makes it the process's iceoryx2 config: iceoryx2 reads its config from a file only,
     /// so the text goes through an anonymous memory file of this process's own.
     fn set_up(&self) -> Result<(), String> {
-        use std::io::Write;
         let fail = |e: &dyn Debug| {
             format!(
                 "the iceoryx2 config {} (its node of the plan, from [hosts.*] iceoryx2_config) \
@@ -61,18 +60,9 @@ impl Domain {
                 self.file.display()
             )
         };
-        // SAFETY: memfd_create takes a NUL-terminated name and flags; it returns a new
-        // descriptor or -1, which is checked.
-        let fd = unsafe { libc::memfd_create(c"somnav-iceoryx2".as_ptr(), libc::MFD_CLOEXEC) };
-        if fd < 0 {
-            return Err(fail(&std::io::Error::last_os_error()));
-        }
-        // SAFETY: fd is a new descriptor of this process that nothing else owns.
-        let mut memory = unsafe { std::fs::File::from_raw_fd(fd) };
-        memory
-            .write_all(self.toml.as_bytes())
+        let memory = crate::memory_file::holding(c"somnav-iceoryx2", self.toml.as_bytes())
             .map_err(|e| fail(&e))?;
-        let path = format!("/proc/self/fd/{fd}");
+        let path = format!("/proc/self/fd/{}", memory.as_raw_fd());
         let file = FilePath::new(path.as_bytes()).map_err(|e| fail(&e))?;
         Config::setup_global_config_from_file(&file).map_err(|e| fail(&e))?;
         Ok(())

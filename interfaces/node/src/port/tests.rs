@@ -19,7 +19,7 @@ impl Payload for OldFrame {
 
 /// A body, a sensory map and a motor as their crates declare them (the topics they open).
 const BODY: Declaration = Declaration {
-    role: Role::Body,
+    role: Role::BODY,
     body: Some(BodyKind::SIM),
     keys: Vec::new,
     live: &[],
@@ -28,14 +28,14 @@ const BODY: Declaration = Declaration {
     place: Place::Loop,
 };
 const MAP: Declaration = Declaration {
-    role: Role::SensoryMap,
+    role: Role::SENSORY_MAP,
     body: None,
     reads: || vec![SensorFrame::TOPIC],
     writes: Vec::new,
     ..BODY
 };
 const MOTOR: Declaration = Declaration {
-    role: Role::Motor,
+    role: Role::MOTOR,
     body: None,
     reads: Vec::new,
     writes: || vec![WheelCommand::TOPIC],
@@ -57,16 +57,16 @@ fn a_port_opens_where_the_process_declares_it_or_the_table_lists_the_tool() {
     );
     assert!(body.reader::<ActionMsg>(1).is_err());
     // A tool by its role: the launcher reads the actions, a client may not write frames.
-    let launcher = Node::open(&graph, "launcher", Role::Launcher).unwrap();
+    let launcher = Node::open(&graph, "launcher", Role::LAUNCHER).unwrap();
     assert!(launcher.may(ActionMsg::TOPIC, true).is_ok());
-    let client = Node::open(&graph, "client", Role::Client).unwrap();
+    let client = Node::open(&graph, "client", Role::CLIENT).unwrap();
     let e = client.may(SensorFrame::TOPIC, false).unwrap_err().0;
     assert!(
         e.contains("client role does not write topic 'sensor_frame' in the topology table"),
         "{e}"
     );
     // A role taken as a tool has none of a process's topics.
-    let bare = Node::open(&graph, "bare", Role::Body).unwrap();
+    let bare = Node::open(&graph, "bare", Role::BODY).unwrap();
     assert!(bare.may(SensorFrame::TOPIC, false).is_err());
 }
 
@@ -75,7 +75,7 @@ fn a_process_numbers_its_events_across_its_writers_and_names_itself_in_each() {
     let graph = format!("unitev{}", std::process::id());
     let node = Node::open(&graph, "motor", &MOTOR).unwrap();
     // Two writers of one process (a task's and its checkpointer's) count together.
-    let reader = Node::open(&graph, "bridge", Role::Bridge).unwrap();
+    let reader = Node::open(&graph, "bridge", Role::BRIDGE).unwrap();
     let inbox = reader.reader::<Event>(16).unwrap();
     let (a, b) = (node.events().unwrap(), node.events().unwrap());
     a.info(3, "first");
@@ -102,7 +102,7 @@ fn a_held_topic_outlives_its_last_writer_with_the_graphs_settings() {
         )
         .unwrap()
     };
-    let bridge = Node::open(&graph, "bridge", Role::Bridge).unwrap();
+    let bridge = Node::open(&graph, "bridge", Role::BRIDGE).unwrap();
     let held = bridge.hold::<SensorFrame>().unwrap();
     assert_eq!(held.topic, "sensor_frame");
     // The body that wrote the frames stops (a swap); the service stays, as it was made.

@@ -101,8 +101,7 @@ fn launch_args(
         ),
         seed: cfg.seed,
         state_dir: tmp.join("state"),
-        logger,
-        record: Some(tmp.join("bench.rrd")),
+        record: logger.then(|| tmp.join("bench.rrd")),
         viewer: None,
         raw: None,
         last_step: None,
@@ -161,7 +160,7 @@ pub fn lockstep(
     args.progress = progress;
     let mut watch = progress.then(|| Progress::open(&args.graph)).transpose()?;
     // The bench reads what the launcher reads: it takes the launcher's place.
-    let node = Node::open(&args.graph, "bench", Role::Launcher)?;
+    let node = Node::open(&args.graph, "bench", Role::LAUNCHER)?;
     let actions = node.reader::<ActionMsg>(ActionMsg::MAX_BUFFER)?;
     let stats = node.subscriber::<LoggerStats>(1)?;
     let mut procs = start(&args)?;
@@ -215,7 +214,7 @@ pub fn lockstep(
     }
     // The graph first; the logger once it has caught up (its last count leaves with it).
     let deadline = Instant::now() + Duration::from_secs(2);
-    for (_, child) in procs.iter_mut().rev().filter(|p| p.0 != Role::Logger) {
+    for (_, child) in procs.iter_mut().rev().filter(|p| p.0 != Role::LOGGER) {
         launch::stop(child, deadline);
     }
     let mut last = None;
@@ -226,7 +225,7 @@ pub fn lockstep(
                 last = Some(l);
             }
         }
-        for (_, child) in procs.iter_mut().filter(|p| p.0 == Role::Logger) {
+        for (_, child) in procs.iter_mut().filter(|p| p.0 == Role::LOGGER) {
             launch::stop(child, Instant::now() + Duration::from_secs(120));
         }
     }
@@ -301,9 +300,9 @@ pub fn realtime(n: u64, rate_hz: f64, config: &Path, v: &Variant) -> anyhow::Res
     let allowed = launch::allowed_cpus();
     let _placed = Placed::on(v.affinity.cpus(true, &allowed), &allowed)?;
     let wait = &v.wait;
-    let node = Node::open(&args.graph, "bench", Role::Launcher)?;
+    let node = Node::open(&args.graph, "bench", Role::LAUNCHER)?;
     let actions = node.reader::<ActionMsg>(ActionMsg::MAX_BUFFER)?;
-    let watch = Node::open(&args.graph, "bench-watch", Role::Client)?;
+    let watch = Node::open(&args.graph, "bench-watch", Role::CLIENT)?;
     let frames = watch.reader::<SensorFrame>(64)?;
     let wheels = watch.subscriber::<WheelCommand>(64)?;
     let mut procs = start(&args)?;

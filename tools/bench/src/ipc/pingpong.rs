@@ -36,7 +36,7 @@ impl Payload for Pong {
 /// The answering process: sends back every ping until the last one (step = u64::MAX),
 /// waiting as `wait` says.
 pub fn pong(graph: &str, wait: Wait) -> anyhow::Result<()> {
-    let node = Node::open(graph, "pong", Role::Client)?;
+    let node = Node::open(graph, "pong", Role::CLIENT)?;
     let inbox = node.subscriber::<Ping>(4)?;
     let outbox = node.publisher::<Pong>()?;
     outbox.wait_for_subscribers(1, &node, std::time::Duration::from_secs(60))?;
@@ -55,7 +55,7 @@ pub fn pong(graph: &str, wait: Wait) -> anyhow::Result<()> {
 /// CPU seconds both processes used per 1000 round trips.
 pub fn run(n: u64, wait: Wait) -> anyhow::Result<(Vec<f64>, f64)> {
     let graph = format!("bench{}", std::process::id());
-    let node = Node::open(&graph, "ping", Role::Client)?;
+    let node = Node::open(&graph, "ping", Role::CLIENT)?;
     let inbox = node.subscriber::<Pong>(4)?;
     let outbox = node.publisher::<Ping>()?;
     let mut child = Command::new(std::env::current_exe()?)

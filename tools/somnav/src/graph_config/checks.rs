@@ -77,7 +77,7 @@ impl GraphConfig {
         if self.teleop.enabled
             && self
                 .processes
-                .get(Role::QLearner.name())
+                .get(Role::Q_LEARNER.name())
                 .is_some_and(|t| t.command.is_some())
         {
             return Err(bad(

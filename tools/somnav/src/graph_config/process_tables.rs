@@ -137,7 +137,7 @@ pub(super) fn check_external(
     body: BodyKind,
 ) -> Result<(), (String, Option<usize>)> {
     let role = if BodyKind::from_name(name).is_some() {
-        Some(Role::Body)
+        Some(Role::BODY)
     } else {
         hosts::role_named(name)
     };
@@ -181,7 +181,7 @@ pub(super) fn check_external(
                     at,
                 ));
             };
-            if role == Role::Body {
+            if role == Role::BODY {
                 return Err((
                     format!(
                         "[processes.{name}] reads: a body reads its wheel commands only (a swap would leave the topic's writer waiting for it)"
@@ -249,10 +249,9 @@ pub(super) fn check_nodes(
         // Not any process a graph may run either: a body swapped in later (`somnav swap
         // khepera`) would start this node's command in its place.
         let reserved = BodyKind::ALL.iter().map(|b| b.name()).chain(
-            Role::ALL
+            crate::declared::PROCESSES
                 .iter()
-                .filter(|r| r.is_process())
-                .map(|r| r.name())
+                .map(|d| d.role.name())
                 .chain([hosts::BRIDGE]),
         );
         if processes.contains(&name)
@@ -393,7 +392,7 @@ fn check_subscriber_limits(cfg: &GraphConfig) -> Result<(), (String, Option<usiz
                          {} programs of yours); let fewer of your programs read it (one that \
                          reads it can pass it on under a topic of its own)",
                         link.topic,
-                        link.readers.iter().filter(|r| **r == Role::Client).count(),
+                        link.readers.iter().filter(|r| **r == Role::CLIENT).count(),
                         k + 1
                     ),
                     Some(r.span().start),

@@ -10,10 +10,10 @@ fn the_two_hosts_config_splits_the_khepera_graph_on_loopback() {
     let c = GraphConfig::load(&root().join("config/two-hosts.toml")).unwrap();
     assert_eq!(c.name.as_ref().map(|n| n.get_ref().as_str()), Some("lab"));
     let robot = crate::hosts::HostPart::of(&c.hosts, "robot").unwrap();
-    assert_eq!(robot.local, [Role::Body, Role::Motor]);
+    assert_eq!(robot.local, [Role::BODY, Role::MOTOR]);
     assert_eq!(
         robot.remote,
-        [Role::SensoryMap, Role::QLearner, Role::Logger]
+        [Role::SENSORY_MAP, Role::Q_LEARNER, Role::LOGGER]
     );
     // Loopback only, as every shipped config, and closed even there: mutual TLS with the
     // lab's keys (`somnav keys init lab-keys`), so another user of the machine cannot join.

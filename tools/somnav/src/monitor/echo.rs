@@ -55,7 +55,7 @@ impl ForTopic for Run<'_> {
         let node = Node::open(
             self.graph,
             &format!("tap-{}", std::process::id()),
-            Role::Client,
+            Role::CLIENT,
         )?;
         let inbox: Inbox<T> = node.reader(T::MAX_BUFFER)?;
         match self.tap {

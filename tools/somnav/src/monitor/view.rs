@@ -193,7 +193,7 @@ pub struct LinkView {
 impl Watch {
     /// Opens the readers on a client node of graph `graph`.
     pub fn open(graph: &str) -> anyhow::Result<Watch> {
-        let node = Node::open(graph, &format!("top-{}", std::process::id()), Role::Client)?;
+        let node = Node::open(graph, &format!("top-{}", std::process::id()), Role::CLIENT)?;
         Ok(Watch {
             graph: graph.to_string(),
             status: node.reader(16)?,

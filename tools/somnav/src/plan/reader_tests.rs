@@ -14,8 +14,7 @@ fn args(logger: bool) -> LaunchArgs {
         graph: "g".into(),
         seed: 3,
         state_dir: "runs/g/state".into(),
-        logger,
-        record: None,
+        record: logger.then(|| "runs/g/run.rrd".into()),
         viewer: None,
         raw: None,
         last_step: None,
@@ -41,7 +40,7 @@ fn each_process_is_started_with_the_reader_count_of_the_table() {
             ..args(logger)
         };
         let running = a.running();
-        assert_eq!(running.contains(&Role::Recorder), raw);
+        assert_eq!(running.contains(&Role::RECORDER), raw);
         for role in topology().start_order(&a.observers()) {
             let p = a.node(role, BodyKind::SIM, false, 1);
             assert_eq!(
@@ -53,22 +52,22 @@ fn each_process_is_started_with_the_reader_count_of_the_table() {
     }
     // By hand: frames to the map (+ logger), actions to motor, launcher (+ logger).
     assert_eq!(
-        args(true).node(Role::Body, BodyKind::SIM, false, 1).readers,
+        args(true).node(Role::BODY, BodyKind::SIM, false, 1).readers,
         2
     );
     assert_eq!(
         args(false)
-            .node(Role::QLearner, BodyKind::SIM, false, 1)
+            .node(Role::Q_LEARNER, BodyKind::SIM, false, 1)
             .readers,
         2
     );
     assert_eq!(
         args(true)
-            .node(Role::QLearner, BodyKind::SIM, false, 1)
+            .node(Role::Q_LEARNER, BodyKind::SIM, false, 1)
             .readers,
         3
     );
-    let swapped = args(true).node(Role::Body, BodyKind::SIM, false, 6400);
+    let swapped = args(true).node(Role::BODY, BodyKind::SIM, false, 6400);
     assert_eq!((swapped.first_step, swapped.seed), (6400, Some(3)));
 }
 
@@ -86,12 +85,12 @@ fn a_program_of_the_users_is_counted_as_a_reader_of_what_it_reads_and_told_the_g
         ..args(true)
     };
     // Frames: the map, the logger, and the policy that reads them too.
-    assert_eq!(a.readers(Role::Body), 3);
-    assert_eq!(args(true).readers(Role::Body), 2);
+    assert_eq!(a.readers(Role::BODY), 3);
+    assert_eq!(args(true).readers(Role::BODY), 2);
     // Its own output's readers are those of the table.
-    assert_eq!(a.readers(Role::QLearner), 3);
+    assert_eq!(a.readers(Role::Q_LEARNER), 3);
     // Its node of the plan: who it is, what it reads (its role's input first) and writes.
-    let p = a.node(Role::QLearner, BodyKind::SIM, false, 1);
+    let p = a.node(Role::Q_LEARNER, BodyKind::SIM, false, 1);
     assert_eq!(
         (p.name.as_str(), p.role.as_str(), p.graph.as_str()),
         ("q-learner", "q-learner", "g")
@@ -112,9 +111,9 @@ fn a_program_of_the_users_is_counted_as_a_reader_of_what_it_reads_and_told_the_g
             keys: Default::default(),
         },
     );
-    assert_eq!(with_node.readers(Role::Body), 4);
-    assert_eq!(with_node.readers(Role::QLearner), 4);
-    assert_eq!(with_node.readers(Role::Motor), 1);
+    assert_eq!(with_node.readers(Role::BODY), 4);
+    assert_eq!(with_node.readers(Role::Q_LEARNER), 4);
+    assert_eq!(with_node.readers(Role::MOTOR), 1);
     let p = with_node.user_node("watch", &with_node.externals["watch"]);
     assert_eq!((p.role.as_str(), p.readers), ("node", 1));
     assert_eq!(p.inputs, ["sensor_frame", "action"]);
@@ -124,9 +123,9 @@ fn a_program_of_the_users_is_counted_as_a_reader_of_what_it_reads_and_told_the_g
         progress: true,
         ..args(true)
     };
-    assert_eq!(watched.readers(Role::Body), 3);
-    assert_eq!(watched.readers(Role::Motor), 2);
-    assert_eq!(watched.readers(Role::Logger), 0);
+    assert_eq!(watched.readers(Role::BODY), 3);
+    assert_eq!(watched.readers(Role::MOTOR), 2);
+    assert_eq!(watched.readers(Role::LOGGER), 0);
 }
 
 #[test]
@@ -138,20 +137,20 @@ fn a_host_starts_its_own_processes_and_counts_the_bridge_for_readers_elsewhere()
     };
     let (robot, learner) = (on("robot"), on("learner"));
     // Start order kept, the other host's processes left out.
-    assert_eq!(robot.processes(), [Role::Motor, Role::Body]);
+    assert_eq!(robot.processes(), [Role::MOTOR, Role::BODY]);
     assert_eq!(
         learner.processes(),
-        [Role::Logger, Role::QLearner, Role::SensoryMap]
+        [Role::LOGGER, Role::Q_LEARNER, Role::SENSORY_MAP]
     );
     // By hand. Robot: frames go to the map and the logger, both on the learner: the
     // bridge alone; wheel commands to the body here, and through the bridge to the
     // recorder of a raw recording, which runs beside the logger. Learner: actions to its
     // launcher and logger here, and to the motor and the robot's launcher through the
     // bridge; percepts to the Q-learner here.
-    assert_eq!(robot.readers(Role::Body), 1);
-    assert_eq!(robot.readers(Role::Motor), 2);
-    assert_eq!(learner.readers(Role::QLearner), 3);
-    assert_eq!(learner.readers(Role::SensoryMap), 1);
+    assert_eq!(robot.readers(Role::BODY), 1);
+    assert_eq!(robot.readers(Role::MOTOR), 2);
+    assert_eq!(learner.readers(Role::Q_LEARNER), 3);
+    assert_eq!(learner.readers(Role::SENSORY_MAP), 1);
     assert!(
         HostPart::of(&hosts, "lab")
             .unwrap_err()

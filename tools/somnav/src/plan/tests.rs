@@ -18,7 +18,6 @@ fn args(name: &str, extra: &str) -> (GraphConfig, LaunchArgs) {
         graph: "g".into(),
         seed: 9,
         state_dir: "runs/g/state".into(),
-        logger: true,
         record: Some("runs/g/run.rrd".into()),
         viewer: None,
         raw: Some("runs/g/raw".into()),
@@ -177,10 +176,10 @@ fn a_node_of_the_users_is_in_the_plan_with_what_it_reads_and_writes() {
 #[test]
 fn a_replay_body_gets_its_recording_and_the_khepera_its_port() {
     let (_, a) = args("khepera.toml", "");
-    let k = a.node(Role::Body, BodyKind::KHEPERA, false, 1);
+    let k = a.node(Role::BODY, BodyKind::KHEPERA, false, 1);
     assert_eq!(k.name, "khepera");
     assert!(params(&k).contains(&"khepera"), "{:?}", params(&k));
-    let r = a.node(Role::Body, BodyKind::REPLAY, false, 1);
+    let r = a.node(Role::BODY, BodyKind::REPLAY, false, 1);
     assert_eq!(r.name, "replay");
     assert!(!params(&r).contains(&"world"));
     // A path in a replay table is resolved against the config's folder.
@@ -285,7 +284,7 @@ fn the_plan_heads_its_nodes_with_the_run_and_holds_the_body_a_swap_starts() {
     // A swap starts the Khepera driver in the simulator's place: its node is in the plan,
     // beside those that start.
     let k = plan.body(BodyKind::KHEPERA).unwrap();
-    assert_eq!((k.node.name.as_str(), k.kind.role), ("khepera", Role::Body));
+    assert_eq!((k.node.name.as_str(), k.kind.role), ("khepera", Role::BODY));
     assert!(k.program[0].ends_with("somnav-khepera"), "{:?}", k.program);
     assert!(plan.nodes.iter().all(|n| n.node.name != "khepera"));
     assert_eq!(plan.body(BodyKind::SIM).unwrap().node.name, "sim");

@@ -76,7 +76,7 @@ fn on_exit(
     }
     match s.supervisor.on_exit(status.success(), now) {
         Verdict::Restart(wait) => {
-            if s.role == Role::Logger {
+            if s.role == Role::LOGGER {
                 logged.retire();
             }
             r.events.warn(
@@ -92,7 +92,7 @@ fn on_exit(
             Outcome::Running
         }
         // A [[node]] of the user's is beside the graph: the graph goes on without it.
-        Verdict::Done | Verdict::GiveUp(_) if s.role == Role::Node => {
+        Verdict::Done | Verdict::GiveUp(_) if s.role == Role::NODE => {
             let f = format!(
                 "[[node]] {} exited ({status}); the run goes on without it",
                 s.name()
@@ -129,7 +129,7 @@ fn on_exit(
 fn ended(s: &Slot, status: ExitStatus, r: &Round) -> Outcome {
     let done = r.log.step();
     match r.args.last_step.filter(|&n| done < n) {
-        Some(n) if s.body != BodyKind::REPLAY || s.role != Role::Body => failed(
+        Some(n) if s.body != BodyKind::REPLAY || s.role != Role::BODY => failed(
             r,
             format!(
                 "{} exited ({status}) at step {done} of {n}: a process of the control loop \

@@ -179,7 +179,7 @@ impl LiveDesk {
     }
 
     fn answer(&self, ask: &LiveChange, done: bool, step: u64, text: &str) -> anyhow::Result<()> {
-        let mut a = ask.reply(LiveKind::ANSWER, Role::Launcher.name(), &self.host);
+        let mut a = ask.reply(LiveKind::ANSWER, Role::LAUNCHER.name(), &self.host);
         (a.done, a.step) = (Flag::from(done), step);
         a.set_text(text);
         Ok(self.out.send(a)?)
@@ -197,7 +197,7 @@ impl LiveDesk {
         let asked = super::checkpoints::ask(slots);
         let mut text = format!("checkpoints asked of {}", asked.join(", "));
         if !self.host.is_empty() {
-            let mut on = ask.reply(LiveKind::CHECKPOINT, Role::Launcher.name(), &self.host);
+            let mut on = ask.reply(LiveKind::CHECKPOINT, Role::LAUNCHER.name(), &self.host);
             on.to_pid = 0;
             self.out.send(on)?;
             text.push_str(" here, and of the other hosts' by their launchers");
@@ -250,7 +250,7 @@ impl LiveDesk {
             return self.answer(ask, false, newest, &why);
         }
         let owners = plan.owners_of(&key);
-        if owners.iter().any(|o| o == Role::Body.name()) && plan.body == BodyKind::REPLAY {
+        if owners.iter().any(|o| o == Role::BODY.name()) && plan.body == BodyKind::REPLAY {
             let why = format!("{key} cannot change live: a replay keeps the recorded pace");
             return self.answer(ask, false, newest, &why);
         }
@@ -268,7 +268,7 @@ impl LiveDesk {
             );
             return self.answer(ask, false, newest, &why);
         }
-        let mut order = ask.reply(LiveKind::ORDER, Role::Launcher.name(), &self.host);
+        let mut order = ask.reply(LiveKind::ORDER, Role::LAUNCHER.name(), &self.host);
         order.at = at;
         order.count = owners.len() as u32;
         self.out.send(order)?;
@@ -361,7 +361,7 @@ impl LiveDesk {
             if !(wanted.is_empty() || key == wanted || key.starts_with(&format!("{wanted}."))) {
                 continue;
             }
-            let mut v = ask.reply(LiveKind::VALUE, Role::Launcher.name(), &self.host);
+            let mut v = ask.reply(LiveKind::VALUE, Role::LAUNCHER.name(), &self.host);
             v.set_change(&key, &tidy(&value).to_string());
             let mut from = origin.get(&key).cloned().unwrap_or_else(|| "config".into());
             if key == "q_learner.temperature" {
@@ -376,7 +376,7 @@ impl LiveDesk {
             let why = format!("{wanted}: no live key; somnav get lists them all");
             return self.answer(ask, false, newest, &why);
         }
-        let mut a = ask.reply(LiveKind::ANSWER, Role::Launcher.name(), &self.host);
+        let mut a = ask.reply(LiveKind::ANSWER, Role::LAUNCHER.name(), &self.host);
         (a.done, a.step, a.count) = (Flag::YES, newest, sent);
         a.set_text(&format!("{sent} live keys at step {newest}"));
         Ok(self.out.send(a)?)

@@ -2,7 +2,7 @@
 //! up and close the recording, the recorder last, the viewer closed, and what each process's
 //! end means for what was recorded.
 
-use super::{GRACE, LoggerWatch, StepLog, logger_grace, stop};
+use super::{GRACE, LoggerWatch, StepLog, close_grace, stop};
 use crate::launch::{self, LaunchArgs};
 use crate::supervise::{Slot, State};
 use somnav_node::Events;
@@ -76,14 +76,17 @@ pub(super) fn shut_down(
     events.info(done, &format!("the graph stops after {done} steps"));
     let unsaved = stop_loop(slots, events, done);
     let has_logger = logger_catches_up(slots, logged, events, done)?;
-    let mut observers = stop(slots, |s| s.role == Role::Logger, logger_grace());
-    // Its last count, sent after its last frame: iceoryx2 keeps a connection that holds
-    // data past its publisher's end, so it is read here even though the logger is gone.
+    // The observers in their declared stop order, the lowest rank last: the recorder
+    // records the others' last words (the logger's tally too).
+    let mut observers = Vec::new();
+    for role in crate::declared::topology().observers().into_iter().rev() {
+        observers.extend(stop(slots, |s| s.role == role, close_grace()));
+    }
+    // The logger's last count, sent after its last frame: iceoryx2 keeps a connection that
+    // holds data past its publisher's end, so it is read here though the logger is gone.
     if has_logger {
         logged.update()?;
     }
-    // The recorder last: it records the others' last words (the logger's tally too).
-    observers.extend(stop(slots, |s| s.role == Role::Recorder, GRACE));
     say_counts(log, slots, has_logger.then_some(logged), secs);
     let failure = observers_end(observers).or(unsaved);
     close_viewer(&args.state_dir);
@@ -96,7 +99,7 @@ pub(super) fn shut_down(
 fn stop_loop(slots: &mut [Slot], events: &Events, done: u64) -> Option<String> {
     let nodes: Vec<String> = slots
         .iter()
-        .filter(|s| s.role == Role::Node)
+        .filter(|s| s.role == Role::NODE)
         .map(|s| s.name().to_string())
         .collect();
     let mut unsaved = None;
@@ -129,7 +132,7 @@ fn logger_catches_up(
     events: &Events,
     done: u64,
 ) -> anyhow::Result<bool> {
-    let Some(l) = slots.iter_mut().find(|s| s.role == Role::Logger) else {
+    let Some(l) = slots.iter_mut().find(|s| s.role == Role::LOGGER) else {
         return Ok(false);
     };
     // A logger that died and waits out its restart backoff is started now: it gives the

@@ -23,7 +23,7 @@ fn swap(
     events: &Events,
 ) -> Result<SwapReply, String> {
     let done = log.step();
-    let Some(slot) = slots.iter_mut().find(|s| s.role == Role::Body) else {
+    let Some(slot) = slots.iter_mut().find(|s| s.role == Role::BODY) else {
         return Ok(SwapReply::refused(done, "the graph has no body"));
     };
     let refuse = |why: String| {
