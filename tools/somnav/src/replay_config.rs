@@ -4,15 +4,30 @@
 
 use somnav_interfaces::FileError;
 use somnav_interfaces::config::resolve;
+use somnav_node::Role;
 use somnav_node::config::{Follow, Pace};
+use somnav_node::payload::BodyKind;
 use somnav_node::raw::{self, Meta};
 use std::path::Path;
 
 /// The tables of a graph config that decide what the graph does with a frame: a replay with
-/// any of them changed does not decide as the recorded run did. (The seed too; the replay
+/// any of them changed does not decide as the recorded run did. They are the live tables the
+/// learners (the Sensory Map and the Q-learner) declare, as their crates declare them, and
+/// the `[[change]]` schedule, which changes those as the run goes. (The seed too; the replay
 /// body checks it against the recording's, whichever of the config or `--seed` gives it.)
-/// The `[[change]]` schedule changes the learners' tables as the run goes.
-const DECIDING: [&str; 4] = ["sensory_map", "q_learner", "learning", "change"];
+fn deciding() -> Vec<&'static str> {
+    let mut tables: Vec<&'static str> = Vec::new();
+    for role in [Role::SENSORY_MAP, Role::Q_LEARNER] {
+        let live = crate::declared::of(role, BodyKind::REPLAY).map_or(&[][..], |d| d.live);
+        for t in live {
+            if !tables.contains(&t.name) {
+                tables.push(t.name);
+            }
+        }
+    }
+    tables.push("change");
+    tables
+}
 
 fn fail(path: &Path, message: String) -> FileError {
     FileError {
@@ -208,7 +223,7 @@ pub fn config_for(dir: &Path, how: &How) -> Result<(String, Meta), FileError> {
             "give a graph config whose [sensory_map], [q_learner] and [learning] to train",
         )?;
         let learners = table(&text, l)?;
-        for k in DECIDING {
+        for k in deciding() {
             match learners.get(k) {
                 Some(v) => t.insert(k.into(), v.clone()),
                 None => t.remove(k),
@@ -243,7 +258,7 @@ pub fn differs(text: &str, path: &Path, dir: &Path) -> Vec<&'static str> {
     if let Ok(Some(m)) = Meta::read(dir) {
         add_asked(&mut then, asked_changes(dir, &m.graph));
     }
-    DECIDING
+    deciding()
         .into_iter()
         .filter(|k| now.get(*k) != then.get(*k))
         .collect()
@@ -252,6 +267,13 @@ pub fn differs(text: &str, path: &Path, dir: &Path) -> Vec<&'static str> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_deciding_tables_are_the_learners_live_tables_and_the_schedule() {
+        let mut d = deciding();
+        d.sort_unstable();
+        assert_eq!(d, ["change", "learning", "q_learner", "sensory_map"]);
+    }
 
     #[test]
     fn the_replay_config_is_the_recorded_one_with_the_replay_body() {
@@ -319,7 +341,7 @@ mod tests {
         // Neither schedules changes: the schedule agrees.
         assert_eq!(
             differs(&out, &p, &d),
-            ["sensory_map", "q_learner", "learning"]
+            ["sensory_map", "learning", "q_learner"]
         );
         let missing = How {
             learners: Some(Path::new("/nonexistent/l.toml")),
