@@ -176,6 +176,10 @@ GRAPH = {
                        f'{W}\n[[change]]\nat = 0\nset = {{ "learning.frozen" = true }}\n'),
     "change-nan": ("q_learner.temperature = nan or inf: give a finite number", 2,
                    f'{W}\n[[change]]\nat = 5\nset = {{ "q_learner.temperature" = nan }}\n'),
+    "change-at-huge": ("a step is at most 9223372036854775807", 2,
+                       f'{W}\n[[change]]\nat = 18446744073709551615\nset = {{ "learning.frozen" = true }}\n'),
+    "watchdog-huge": ("motor.watchdog_ms = 9223372036854775807 is out of range", 3,
+                      f"{W}\n[motor]\nwatchdog_ms = 9223372036854775807\n"),
 }
 
 WORLD_HEAD = 'name = "corpus"\n'
@@ -203,6 +207,8 @@ WORLD = {
     "box-inverted": ("is not below-left", 8, WORLD_HEAD + BOX + START + "\n[[box]]\nmin = [40, 40]\nmax = [20, 20]\n"),
     "box-outside": ("lies outside the outer wall", 8, WORLD_HEAD + BOX + START + "\n[[box]]\nmin = [70, 50]\nmax = [90, 70]\n"),
     "wall-one-point": ("at least two points", 8, WORLD_HEAD + BOX + START + "\n[[wall]]\npoints = [[40, 0]]\n"),
+    "wall-no-length": ("to the same point", 8,
+                       WORLD_HEAD + BOX + START + "\n[[wall]]\npoints = [[40, 10], [40, 10]]\n"),
     "pocket-lip": ("pocket lip", 8, WORLD_HEAD + BOX + START +
                    "\n[[pocket]]\nat = [40, 30]\nfacing_deg = 0.0\nwidth = 10.0\ndepth = 8.0\nlip = 6.0\n"),
     "pocket-width": ("width > 0", 8, WORLD_HEAD + BOX + START +

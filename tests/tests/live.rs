@@ -6,6 +6,7 @@
 
 use somnav::GraphConfig;
 use somnav_experiments::Agent;
+use somnav_node::payload::{LiveChange, LiveKind};
 use somnav_sim::World;
 use somnav_tests::{
     Launched, Pause, RUN_LIMIT, Robot, Table, assert_same_csv, config_with, graph_name,
@@ -250,6 +251,21 @@ fn changes_asked_of_a_held_graph_apply_at_their_steps_are_recorded_and_replay_ex
             &["set", "q_learner.alpha", "0.2", "--at", "100"],
             "step 100 has passed: the graph is at step 301",
         ),
+        // A value is the whole argument (the table after the newline was dropped).
+        (
+            &["set", "q_learner.alpha", "0.3\n[hosts.x]\nruns = []"],
+            "holds a control character",
+        ),
+        (
+            &[
+                "set",
+                "learning.frozen",
+                "true",
+                "--at",
+                "18446744073709551615",
+            ],
+            "a step is at most 9223372036854775807",
+        ),
     ] {
         let (ok, said) = ask(&graph, args);
         assert!(!ok, "{args:?} was taken: {said}");
@@ -260,6 +276,20 @@ fn changes_asked_of_a_held_graph_apply_at_their_steps_are_recorded_and_replay_ex
     assert!(said.contains("q_learner.alpha"), "{said}");
     assert!(said.contains("config"), "{said}");
     assert!(!said.contains("learning.frozen"), "{said}");
+    // Due after the run's end: taken, and said at the end.
+    let (ok, said) = ask(
+        &graph,
+        &["set", "q_learner.temperature", "0.02", "--at", "5000"],
+    );
+    assert!(ok, "{said}");
+    // An order a program of this user's writes onto the topic itself, not through the
+    // launcher: its owner applies it, so the record must hold it (it held nothing).
+    let stranger = somnav_node::Node::open(&graph, "stranger", somnav_node::Role::CLIENT).unwrap();
+    let out = stranger.publisher::<LiveChange>().unwrap();
+    let mut order = LiveChange::new(LiveKind::ORDER, 0x5eed_0001, "stranger", "");
+    assert!(order.set_change("q_learner.alpha", "0.5"));
+    order.at = 902;
+    out.send(order).unwrap();
     pause.release();
     let (status, err) = child.wait_within(RUN_LIMIT);
     assert!(status.success(), "{status}: {err}");
@@ -271,11 +301,21 @@ fn changes_asked_of_a_held_graph_apply_at_their_steps_are_recorded_and_replay_ex
         err.contains("learning.frozen = true from step 602"),
         "{err}"
     );
-    // One row each, at the step asked for, with who asked.
+    assert!(
+        err.contains("an order this launcher did not send") && err.contains("q_learner.alpha"),
+        "{err}"
+    );
+    assert!(
+        err.contains("the run ended before 1 of its scheduled changes: q_learner.temperature = 0.02 at step 5000 (somnav set"),
+        "{err}"
+    );
+    drop(out);
+    drop(stranger);
+    // One row each, at the step asked for, with who asked — the stranger's order too.
     let rows: Vec<String> = std::fs::read_to_string(dir.join("changes.csv"))
         .unwrap()
         .lines()
-        .map(|l| l.split(" (pid").next().unwrap_or(l).to_string())
+        .map(|l| l.split(" (").next().unwrap_or(l).to_string())
         .collect();
     assert_eq!(
         rows,
@@ -283,6 +323,7 @@ fn changes_asked_of_a_held_graph_apply_at_their_steps_are_recorded_and_replay_ex
             "step,key,value,due,source",
             "302,q_learner.temperature,0.01,302,somnav set",
             "602,learning.frozen,true,602,somnav set",
+            "902,q_learner.alpha,0.5,902,an order this launcher did not send",
         ]
     );
     // The graph ran as the same changes scheduled in the config run in one process.
@@ -290,7 +331,8 @@ fn changes_asked_of_a_held_graph_apply_at_their_steps_are_recorded_and_replay_ex
         &scratch("live-set-schedule"),
         "mode = \"lockstep\"",
         "[[change]]\nat = 302\nset = { \"q_learner.temperature\" = 0.01 }\n\
-         [[change]]\nat = 602\nset = { \"learning.frozen\" = true }\n",
+         [[change]]\nat = 602\nset = { \"learning.frozen\" = true }\n\
+         [[change]]\nat = 902\nset = { \"q_learner.alpha\" = 0.5 }\n",
     );
     let got = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
     assert_same_csv(&got, &in_process_csv(scheduled.to_str().unwrap(), 4, 1200));

@@ -8,8 +8,9 @@ use somnav_tests::{
     Launched, RUN_LIMIT, Robot, config_with, graph_name, khepera_config, pids_of, scratch, signal,
     somnav, somnav_with_python, start_robot, wait_for_step,
 };
+use std::io::{BufRead, BufReader, Read};
 use std::path::Path;
-use std::process::Command;
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 /// `somnav run cfg` as `graph` into `dir` with `args`, running (the Python venv on PATH, for
@@ -169,9 +170,106 @@ fn top_once_echo_and_hz_see_a_lockstep_run_and_the_hops_add_up_to_its_step_time(
         !ok && said.contains("no topic 'frames'") && said.contains("sensor_frame"),
         "{said}"
     );
+    // Output closed before hz's first line: it ends quietly, as a Unix tool.
+    let (status, err) = into_closed_pipe(&["hz", "action", "--graph", &graph]);
+    assert!(quiet(status, &err), "{status}: {err}");
+    // `hz` with no end of its own ends with the graph, its summary printed. It has printed
+    // its first second before the graph is stopped.
+    let mut hz = somnav()
+        .args(["hz", "action", "--graph", &graph])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut out = BufReader::new(hz.stdout.take().unwrap());
+    let mut first = String::new();
+    out.read_line(&mut first).unwrap();
+    assert!(first.contains("msgs/s"), "{first}");
     signal(child.id() as i32, libc::SIGINT);
     let (status, err) = child.wait_within(RUN_LIMIT);
     assert!(status.success(), "{status}: {err}");
+    let deadline = Instant::now() + Duration::from_secs(30);
+    let status = loop {
+        if let Some(s) = hz.try_wait().unwrap() {
+            break s;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "hz runs on 30 s after its graph ended"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    let mut rest = String::new();
+    out.read_to_string(&mut rest).unwrap();
+    let mut said = String::new();
+    hz.stderr.take().unwrap().read_to_string(&mut said).unwrap();
+    assert!(status.success(), "{status}: {said}");
+    assert!(said.contains(&format!("graph '{graph}' ended")), "{said}");
+    assert!(rest.contains("msgs/s over"), "{rest}");
+}
+
+/// `somnav ARGS` with its output a pipe whose reader is gone: how it ended, and its stderr.
+fn into_closed_pipe(args: &[&str]) -> (std::process::ExitStatus, String) {
+    let (reader, writer) = std::io::pipe().unwrap();
+    drop(reader);
+    let out = somnav()
+        .args(args)
+        .stdout(writer)
+        .stderr(Stdio::piped())
+        .output()
+        .unwrap();
+    (
+        out.status,
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+/// Whether a command whose output closed ended quietly: done, or ended by SIGPIPE, no panic.
+fn quiet(status: std::process::ExitStatus, err: &str) -> bool {
+    use std::os::unix::process::ExitStatusExt;
+    (status.success() || status.signal() == Some(libc::SIGPIPE)) && !err.contains("panicked")
+}
+
+#[test]
+fn every_command_ends_like_a_unix_tool() {
+    // Its output closed early: quiet (was a panic, "failed printing to stdout").
+    for args in [
+        &["check", "config/sim.toml"][..],
+        &["graph", "config/sim.toml", "--json"],
+        &["layout", "--json"],
+        &["version"],
+    ] {
+        let (status, err) = into_closed_pipe(args);
+        assert!(quiet(status, &err), "{args:?}: {status}: {err}");
+    }
+    // A graph that does not run: said, exit 1 (echo waited for ever, hz counted nothing).
+    let nosuch = graph_name("nosuch");
+    for tap in ["echo", "hz"] {
+        let (ok, said) = somnav_on(&nosuch, &[tap, "action"]);
+        assert!(
+            !ok && said.contains(&format!("no graph '{nosuch}' runs")),
+            "{tap}: {said}"
+        );
+    }
+    // No duration: refused at the command line (was a panic).
+    for s in ["nan", "inf", "1e308", "-1"] {
+        let out = somnav()
+            .args([
+                "hz",
+                "action",
+                &format!("--seconds={s}"),
+                "--graph",
+                &nosuch,
+            ])
+            .output()
+            .unwrap();
+        let said = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{s}: {said}");
+        assert!(
+            said.contains("--seconds") && !said.contains("panicked"),
+            "{s}: {said}"
+        );
+    }
 }
 
 /// A tmux session running one program in a terminal of 160 × 50, killed when dropped.

@@ -30,7 +30,14 @@ impl AtomicFile {
             .file_name()
             .map_or("out".into(), |n| n.to_string_lossy().into_owned());
         let tmp = path.with_file_name(format!(".{name}.tmp"));
-        let file = File::create(&tmp).map_err(|e| io_err(&tmp, "create", e))?;
+        // Made new (O_EXCL, which follows no link): a file or a link left or planted at the
+        // name is removed first, and if it cannot be, the write fails rather than follow it.
+        let _ = std::fs::remove_file(&tmp);
+        let file = std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(&tmp)
+            .map_err(|e| io_err(&tmp, "create", e))?;
         Ok(AtomicFile {
             path: path.to_path_buf(),
             tmp,

@@ -59,12 +59,10 @@ impl Journal {
             )
         })?;
         let path = path(dir, name);
-        let file = OpenOptions::new()
-            .read(true)
-            .write(true)
-            .create(true)
-            .truncate(false)
-            .open(&path)
+        let mut options = OpenOptions::new();
+        options.read(true).write(true).create(true);
+        // Never through a link or a FIFO planted at its name.
+        let file = crate::new_file::open(options, &path)
             .map_err(|e| err(&path, format!("cannot open the body's journal ({e})")))?;
         Ok(Journal {
             file,

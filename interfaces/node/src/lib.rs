@@ -17,6 +17,7 @@ pub mod journal;
 pub mod layout;
 pub mod live;
 pub mod memory_file;
+pub mod new_file;
 pub mod observe;
 pub mod pacing;
 pub mod payload;

@@ -35,6 +35,21 @@ pub fn change_table<T: DeserializeOwned + Serialize>(
     serde_json::to_value(change(&now)?).map_err(|e| e.to_string())
 }
 
+/// Checks the step a change is due at: from 1, and one a config can write (a TOML integer:
+/// at most 2^63 - 1, which no run reaches). The step and why not, if not.
+pub fn check_step(at: u64) -> Result<(), String> {
+    if at == 0 {
+        return Err("0: steps count from 1".into());
+    }
+    if i64::try_from(at).is_err() {
+        return Err(format!(
+            "{at}: a step is at most {} (a config's integer)",
+            i64::MAX
+        ));
+    }
+    Ok(())
+}
+
 /// Which parts learn (`learning.frozen`, `.sensory`, `.motor`): a table both learners own.
 pub const LEARNING: LiveTable = LiveTable {
     name: "learning",
@@ -112,9 +127,7 @@ impl Owners<'_> {
         }
         let mut order: Vec<(u64, usize, &String, &Value)> = Vec::new();
         for (i, c) in schedule.iter().enumerate() {
-            if c.at == 0 {
-                return Err((i, "[[change]] at = 0: steps count from 1".into()));
-            }
+            check_step(c.at).map_err(|e| (i, format!("[[change]] at = {e}")))?;
             if c.set.is_empty() {
                 return Err((
                     i,

@@ -279,6 +279,17 @@ impl World {
                     format!("wall point {q} lies outside the outer wall; move it inside"),
                 )
             })?;
+            // A piece of no length is no wall: two points in one place (a typo, most likely).
+            if let Some(s) = pts.windows(2).find(|s| (s[1] - s[0]).norm() < 1e-9) {
+                return Err(err(
+                    Some(span),
+                    format!(
+                        "the wall goes from ({}, {}) to the same point: a wall's pieces need a \
+                         length; remove the repeated point",
+                        s[0].x, s[0].y
+                    ),
+                ));
+            }
             segments.extend(pts.windows(2).map(|s| Segment::new(s[0], s[1])));
         }
 

@@ -100,7 +100,7 @@ pub fn remember(path: &Path, contents: &Contents) {
         contents: contents.clone(),
     };
     if let Ok(text) = serde_json::to_string(&counted) {
-        let _ = std::fs::write(sidecar(path), text);
+        let _ = somnav_node::new_file::write_whole(&sidecar(path), text.as_bytes());
     }
 }
 
@@ -158,7 +158,13 @@ fn rewrite(inputs: &[PathBuf], path: &Path, cut_ok: bool, fix: &str) -> Result<C
         .map(std::fs::File::open)
         .collect::<Result<Vec<_>, _>>()
         .map_err(|e| fail("read it", &e))?;
-    let output = std::fs::File::create(&tmp).map_err(|e| fail("create the copy", &e))?;
+    // Made new beside it, never through a link left or planted at its name.
+    let _ = std::fs::remove_file(&tmp);
+    let output = std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(&tmp)
+        .map_err(|e| fail("create the copy", &e))?;
     let copy = || -> Result<Contents, String> {
         let mut enc = Encoder::new_eager(
             CrateVersion::LOCAL,

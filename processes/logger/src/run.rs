@@ -113,8 +113,14 @@ fn open_stream(
     let builder = rerun::RecordingStreamBuilder::new("somnav")
         .recording_id(args.graph.clone())
         .with_default_blueprint(blueprint());
-    // No footer while streaming: its index would grow with every chunk (see `footer`).
+    // No footer while streaming: its index would grow with every chunk (see `footer`). The
+    // file is made ours first, never through a link or into a FIFO planted at its name (the
+    // sink then opens a regular file of this user's, which in a sticky folder such as /tmp
+    // no other user can replace).
     let file = |path: &PathBuf| {
+        somnav_node::new_file::create(path).map_err(|e| {
+            ProcessError::Runtime(format!("cannot record into {}: {e}", path.display()))
+        })?;
         rerun::sink::FileSink::with_options(
             path,
             rerun::sink::FileSinkOptions {

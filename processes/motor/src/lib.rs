@@ -73,9 +73,14 @@ impl MotorSpec {
                 return Err(format!("motor.{k} = {v} must be a positive number"));
             }
         }
-        if self.watchdog_ms == 0 {
-            return Err("motor.watchdog_ms must be >= 1".into());
-        }
+        // Like every other duration of a config: at most a day.
+        somnav_interfaces::limits::whole(
+            "motor.watchdog_ms",
+            self.watchdog_ms,
+            1,
+            86_400_000,
+            "ms",
+        )?;
         Ok(())
     }
 

@@ -35,14 +35,14 @@ struct Args {
     /// Output folder.
     #[arg(long)]
     out: PathBuf,
-    /// Worker threads (default: the number of cores).
-    #[arg(long)]
-    jobs: Option<usize>,
-    /// Override the file's number of seeds.
-    #[arg(long)]
+    /// Worker threads, 1 to 1024 (default: the number of cores).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=1024))]
+    jobs: Option<u64>,
+    /// Override the file's number of seeds (1 to 10 000, as the file's `seeds`).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=somnav_experiments::config::MAX_SEEDS))]
     seeds: Option<u64>,
-    /// Override the file's steps per run.
-    #[arg(long)]
+    /// Override the file's steps per run (1 to 10 000 000, as the file's `steps`).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=somnav_experiments::config::MAX_STEPS))]
     steps: Option<u64>,
 }
 
@@ -76,12 +76,13 @@ fn real_main() -> anyhow::Result<()> {
         );
     }
     if let Some(n) = seeds {
-        anyhow::ensure!(n >= 1, "--seeds must be >= 1");
         let first = exp.seeds[0];
-        exp.seeds = (first..first + n).collect();
+        let end = first.checked_add(n).with_context(|| {
+            format!("--seeds {n}: first_seed {first} + {n} does not fit in 64 bits; give fewer")
+        })?;
+        exp.seeds = (first..end).collect();
     }
     if let Some(n) = steps {
-        anyhow::ensure!(n >= 1, "--steps must be >= 1");
         exp.steps = n;
     }
     let prepared = exp
@@ -93,7 +94,10 @@ fn real_main() -> anyhow::Result<()> {
         .iter()
         .map(|p| p.steps_per_seed(exp.steps) * exp.seeds.len() as u64)
         .sum();
-    let jobs = jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let jobs = jobs.map_or_else(
+        || std::thread::available_parallelism().map_or(1, |n| n.get()),
+        |j| j as usize,
+    );
     eprintln!(
         "{}: {} conditions x {} seeds, {} steps in all, {} threads",
         file.display(),

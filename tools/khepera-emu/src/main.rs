@@ -28,11 +28,12 @@ struct Args {
     /// Seed of the sensor noise and the faults.
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// Amplitude of the uniform noise on each proximity reading.
+    /// Amplitude of the uniform noise on each proximity reading, 0 to 1023 (the readings'
+    /// range).
     #[arg(long, default_value_t = 5.0)]
     noise: f64,
-    /// Delay before each reply, ms.
-    #[arg(long, default_value_t = 0)]
+    /// Delay before each reply, ms (at most 10 000: a robot that slow is gone).
+    #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u64).range(0..=10_000))]
     delay_ms: u64,
     /// Probability that a reply is not sent.
     #[arg(long, default_value_t = 0.0)]
@@ -121,12 +122,11 @@ impl Port {
         let (mut master, slave) = TTYPort::pair().context("cannot open a pseudo-terminal")?;
         let device = slave.name().context("the pseudo-terminal has no name")?;
         if let Some(link) = link {
-            let _ = std::fs::remove_file(link);
+            remove_link(link);
             std::os::unix::fs::symlink(&device, link)
                 .with_context(|| format!("cannot make the symlink {}", link.display()))?;
         }
-        println!("khepera-emu: device {device}");
-        std::io::stdout().flush()?;
+        say(&format!("khepera-emu: device {device}"));
         master.set_timeout(Duration::from_millis(5))?;
         master.write_all(BANNER.as_bytes())?;
         Ok(Port {
@@ -146,6 +146,14 @@ fn main() -> anyhow::Result<()> {
         "--speedup {}: 0-100",
         args.speedup
     );
+    anyhow::ensure!(
+        (0.0..=1023.0).contains(&args.noise),
+        "--noise {}: 0-1023 (a reading's range)",
+        args.noise
+    );
+    if let Some(link) = &args.link {
+        check_link(link)?;
+    }
     let controller = args.controller()?;
     let world = World::load(&args.world)?;
     let mut robot = EmuRobot::new(
@@ -168,19 +176,25 @@ fn main() -> anyhow::Result<()> {
     let mut lines = Lines::default();
     let mut buf = [0u8; 256];
     let mut last = Instant::now();
+    let mut looked = Instant::now();
     while !stop.load(Ordering::SeqCst) {
+        if looked.elapsed() >= Duration::from_millis(100) {
+            looked = Instant::now();
+            if output_gone() {
+                break;
+            }
+        }
         if unplug.is_some_and(|t| started.elapsed() >= t) {
             unplug = None;
             drop(port);
             if let Some(link) = &args.link {
-                let _ = std::fs::remove_file(link);
+                remove_link(link);
             }
-            println!(
+            say(&format!(
                 "khepera-emu: unplugged for {} ms, wheels at {:?}",
                 args.unplug_for_ms,
                 robot.current_speeds()
-            );
-            std::io::stdout().flush()?;
+            ));
             // The robot goes on with what it was last told, as a real one would.
             let gone = Instant::now();
             let mut still = Duration::ZERO;
@@ -195,10 +209,10 @@ fn main() -> anyhow::Result<()> {
                 }
                 last = now;
             }
-            println!(
+            say(&format!(
                 "khepera-emu: plugged in again; the wheels stood still for {} ms of the outage",
                 still.as_millis()
-            );
+            ));
             lines.clear();
             port = Port::plug_in(args.link.as_ref())?;
         }
@@ -221,7 +235,7 @@ fn main() -> anyhow::Result<()> {
                 continue;
             };
             if args.trace {
-                println!("khepera-emu: got {line}");
+                say(&format!("khepera-emu: got {line}"));
             }
             let reply = answer(&mut robot, &line);
             if args.delay_ms > 0 {
@@ -251,7 +265,49 @@ struct RemoveLink(Option<PathBuf>);
 impl Drop for RemoveLink {
     fn drop(&mut self) {
         if let Some(link) = &self.0 {
-            let _ = std::fs::remove_file(link);
+            remove_link(link);
         }
     }
+}
+
+/// Prints one line of the emulator's events on stdout, flushed; nothing once its reader is
+/// gone (the loop sees that and ends: [`output_gone`]).
+fn say(line: &str) {
+    let mut out = std::io::stdout().lock();
+    let _ = writeln!(out, "{line}").and_then(|()| out.flush());
+}
+
+/// Removes `link` if it is a symlink (ours, or a stale one a killed emulator left); never a
+/// file or a folder, which `--link` refuses at the start.
+fn remove_link(link: &std::path::Path) {
+    if std::fs::symlink_metadata(link).is_ok_and(|m| m.file_type().is_symlink()) {
+        let _ = std::fs::remove_file(link);
+    }
+}
+
+/// Whether `--link` may be made at `link`: nothing there, or a symlink; an error naming the
+/// file or folder there otherwise (it would have been deleted).
+fn check_link(link: &std::path::Path) -> anyhow::Result<()> {
+    match std::fs::symlink_metadata(link) {
+        Ok(m) if !m.file_type().is_symlink() => anyhow::bail!(
+            "--link {}: a {} is there, not a symlink; name another path (the emulator only \
+             replaces a symlink)",
+            link.display(),
+            if m.is_dir() { "folder" } else { "file" }
+        ),
+        _ => Ok(()),
+    }
+}
+
+/// Whether stdout is a pipe whose reader is gone (`| head -1` ended): the emulator, which
+/// prints its events there, then ends as a Unix tool does.
+fn output_gone() -> bool {
+    let mut fd = libc::pollfd {
+        fd: libc::STDOUT_FILENO,
+        events: 0,
+        revents: 0,
+    };
+    // SAFETY: poll reads and writes the one pollfd given, and waits not at all.
+    let n = unsafe { libc::poll(&raw mut fd, 1, 0) };
+    n == 1 && fd.revents & libc::POLLERR != 0
 }

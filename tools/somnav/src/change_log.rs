@@ -66,7 +66,8 @@ impl ChangeLog {
     /// Creates the table with its header, if there is a place for it and it is not there.
     fn open(&mut self) -> io::Result<()> {
         if let (None, Some(p)) = (&self.table, &self.path) {
-            let mut t = csv::Writer::from_writer(File::create(p)?);
+            // Never through a link or into a FIFO planted at its name.
+            let mut t = csv::Writer::from_writer(somnav_node::new_file::create(p)?);
             t.write_record(HEADER)?;
             self.table = Some(t);
         }

@@ -130,8 +130,9 @@ pub enum Command {
         /// The graph (default: the only one running).
         #[arg(long)]
         graph: Option<String>,
-        /// Stop after this many seconds, with a summary (default: at Ctrl-C).
-        #[arg(long, value_name = "S")]
+        /// Stop after this many seconds, with a summary (default: at Ctrl-C or when the
+        /// graph ends); above 0, at most a day.
+        #[arg(long, value_name = "S", value_parser = seconds)]
         seconds: Option<f64>,
     },
     /// Look into a raw recording (`somnav run --raw DIR`).
@@ -310,11 +311,26 @@ pub enum KeysCommand {
     },
 }
 
-/// Parses `HOST=NAME` of `--address`.
+/// Parses `HOST=NAME` of `--address` (`keys init` checks both).
 fn host_address(s: &str) -> Result<(String, String), String> {
     s.split_once('=')
         .map(|(h, a)| (h.to_string(), a.to_string()))
         .ok_or_else(|| format!("'{s}': write HOST=NAME, e.g. robot=robot.lab"))
+}
+
+/// Parses a duration in seconds: a number above 0, at most a day (NaN, inf and 1e308 are
+/// no durations).
+fn seconds(s: &str) -> Result<f64, String> {
+    let v: f64 = s
+        .parse()
+        .map_err(|_| format!("'{s}' is no number of seconds"))?;
+    if v.is_finite() && v > 0.0 && v <= 86_400.0 {
+        Ok(v)
+    } else {
+        Err(format!(
+            "{s} seconds: give a number above 0 and at most 86400 (a day)"
+        ))
+    }
 }
 
 /// `somnav raw ...`.
@@ -336,4 +352,19 @@ pub enum RawCommand {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_duration_flag_refuses_nan_inf_and_beyond_a_day() {
+        assert_eq!(seconds("2.5"), Ok(2.5));
+        for bad in [
+            "nan", "NaN", "inf", "-inf", "1e308", "0", "-1", "86401", "x",
+        ] {
+            assert!(seconds(bad).is_err(), "{bad}");
+        }
+    }
 }

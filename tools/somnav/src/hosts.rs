@@ -338,10 +338,15 @@ pub(crate) fn address(host: &str) -> bool {
     if host.chars().all(|c| c.is_ascii_digit() || c == '.') {
         return host.parse::<std::net::Ipv4Addr>().is_ok();
     }
-    host.chars()
-        .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '.')
-        && !host.starts_with(['-', '.'])
-        && !host.contains("..")
+    // A DNS name, as a certificate holds it: labels of 1-63 letters, digits and '-' (not at
+    // either end), 253 characters in all.
+    host.len() <= 253
+        && host.split('.').all(|l| {
+            (1..=63).contains(&l.len())
+                && l.chars().all(|c| c.is_ascii_alphanumeric() || c == '-')
+                && !l.starts_with('-')
+                && !l.ends_with('-')
+        })
 }
 
 /// The per-step topics this host writes and another host reads: those whose every message

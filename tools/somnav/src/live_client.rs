@@ -110,7 +110,8 @@ fn ask_set(
     graph: Option<String>,
 ) -> anyhow::Result<(String, LiveChange)> {
     let a = Asker::open(graph, "changed")?;
-    let json = serde_json::to_value(config_value(value))?;
+    let json =
+        serde_json::to_value(config_value(value).map_err(|why| anyhow::anyhow!("{key}: {why}"))?)?;
     let mut ask = LiveChange::new(LiveKind::SET, ask_id(), "somnav set", "");
     anyhow::ensure!(
         ask.set_change(key, &json.to_string()),
@@ -118,10 +119,10 @@ fn ask_set(
         somnav_node::payload::LIVE_KEY,
         somnav_node::payload::LIVE_VALUE
     );
-    ask.at = at.unwrap_or(0);
-    if at == Some(0) {
-        anyhow::bail!("--at 0: steps count from 1");
+    if let Some(step) = at {
+        somnav_node::schedule::check_step(step).map_err(|why| anyhow::anyhow!("--at {why}"))?;
     }
+    ask.at = at.unwrap_or(0);
     let (_, answer) = a.ask(ask)?;
     Ok((a.graph, answer))
 }

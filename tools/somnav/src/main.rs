@@ -7,7 +7,18 @@ use somnav::{client, live_client, monitor, start};
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
-    match Cli::parse().command {
+    let cli = Cli::parse();
+    if !matches!(
+        cli.command,
+        Command::Run { .. }
+            | Command::Replay { .. }
+            | Command::Echo { .. }
+            | Command::Hz { .. }
+            | Command::Top { .. }
+    ) {
+        print_until_closed();
+    }
+    match cli.command {
         Command::Run { config, opts } => start::run_graph(config, opts),
         Command::Replay {
             dir,
@@ -77,6 +88,17 @@ fn main() -> ExitCode {
                 ExitCode::from(2)
             }
         },
+    }
+}
+
+/// A command that prints and ends (`check`, `graph`, `status` ...) ends as a Unix tool does
+/// when the reader of its output goes (`| head -1`): quietly, by SIGPIPE (exit 141), instead
+/// of a panic at the next line. The launcher keeps running whatever becomes of its
+/// terminal, and `echo`, `hz` and `top` see the closed output and end by themselves.
+fn print_until_closed() {
+    // SAFETY: signal() with SIG_DFL installs no handler; this runs before any thread starts.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
 }
 

@@ -356,7 +356,9 @@ impl ForTopic for Export<'_> {
             line: None,
             message: format!("cannot write ({e}); is the folder writable?"),
         };
-        let mut w = csv::Writer::from_path(&path).map_err(|e| fail(&e))?;
+        // Never through a link or into a FIFO planted at its name.
+        let file = somnav_node::new_file::create(&path).map_err(|e| fail(&e))?;
+        let mut w = csv::Writer::from_writer(file);
         let mut header = vec!["time_ms"];
         header.extend(T::header());
         w.write_record(&header).map_err(|e| fail(&e))?;

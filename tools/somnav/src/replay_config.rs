@@ -65,20 +65,31 @@ pub fn what_if(arg: &str) -> Result<(String, toml::Value, u64), String> {
         .trim()
         .parse()
         .map_err(|_| bad(&format!("'{step}' is no step")))?;
+    somnav_node::schedule::check_step(at).map_err(|why| bad(&why))?;
     let (key, value) = change.split_once('=').ok_or_else(|| bad("no =VALUE"))?;
     let (key, value) = (key.trim(), value.trim());
     if key.is_empty() || value.is_empty() {
         return Err(bad("an empty key or value"));
     }
-    Ok((key.to_string(), config_value(value), at))
+    let value = config_value(value).map_err(|why| bad(&why))?;
+    Ok((key.to_string(), value, at))
 }
 
 /// A value written on the command line as the config writes it (`true`, `0.05`, `"max"`,
-/// `{ initial = 0.3, rate = 0.99 }`); a bare word is a string.
-pub fn config_value(text: &str) -> toml::Value {
+/// `{ initial = 0.3, rate = 0.99 }`); a bare word is a string. The value is the whole
+/// argument: one line, one value (text after it is refused, not dropped).
+pub fn config_value(text: &str) -> Result<toml::Value, String> {
+    if let Some(c) = text.chars().find(|c| c.is_control()) {
+        return Err(format!(
+            "the value {text:?} holds a control character ({c:?}): a value is one line"
+        ));
+    }
     match format!("v = {text}").parse::<toml::Table>() {
-        Ok(mut t) => t.remove("v").unwrap_or_else(|| text.into()),
-        Err(_) => toml::Value::String(text.into()),
+        Ok(mut t) if t.len() == 1 => Ok(t.remove("v").unwrap_or_else(|| text.into())),
+        Ok(_) => Err(format!(
+            "the value {text:?} is more than one value; quote it (\"…\") to set it as text"
+        )),
+        Err(_) => Ok(toml::Value::String(text.into())),
     }
 }
 
@@ -267,6 +278,27 @@ pub fn differs(text: &str, path: &Path, dir: &Path) -> Vec<&'static str> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_value_is_the_whole_argument() {
+        assert_eq!(config_value("0.3"), Ok(toml::Value::Float(0.3)));
+        assert_eq!(config_value("max"), Ok(toml::Value::String("max".into())));
+        assert_eq!(
+            config_value("config/worlds/world2.toml"),
+            Ok(toml::Value::String("config/worlds/world2.toml".into()))
+        );
+        assert!(config_value("{ initial = 0.3, rate = 0.99 }").is_ok());
+        // Was taken as 0.3, the rest dropped without a word.
+        let injected = config_value("0.3\n[hosts.x]\nruns = []").unwrap_err();
+        assert!(injected.contains("control character"), "{injected}");
+        assert!(config_value("0.3 # note").is_ok(), "a comment is no value");
+        assert!(config_value("0.3\r").is_err());
+        assert!(what_if("q_learner.alpha=0.3\n[x]@10").is_err());
+        // A step a config can write (was refused as "invalid value: integer `-1`").
+        let far = what_if("learning.frozen=true@18446744073709551615").unwrap_err();
+        assert!(far.contains("9223372036854775807"), "{far}");
+        assert!(what_if("learning.frozen=true@0").is_err());
+    }
 
     #[test]
     fn the_deciding_tables_are_the_learners_live_tables_and_the_schedule() {

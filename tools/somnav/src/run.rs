@@ -481,7 +481,8 @@ impl<'a> Running<'a> {
         if let Some(b) = &mut self.bridge {
             b.stop(GRACE);
         }
-        let written = self.log.finish(out)?;
+        let mut written = self.log.finish(out)?;
+        written.never.extend(self.desk.unreached());
         for path in written.metrics.iter().chain(&written.changes) {
             eprintln!("somnav: wrote {}", path.display());
         }

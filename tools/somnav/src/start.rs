@@ -200,7 +200,9 @@ pub fn replay(
         eprintln!("error: --set: {}", e.message);
         return ExitCode::from(2);
     }
-    if let Err(e) = std::fs::create_dir_all(&folder).and_then(|_| std::fs::write(&config, text)) {
+    if let Err(e) = std::fs::create_dir_all(&folder)
+        .and_then(|_| somnav_node::new_file::write_whole(&config, text.as_bytes()))
+    {
         eprintln!("error: cannot write {} ({e})", config.display());
         return ExitCode::from(2);
     }

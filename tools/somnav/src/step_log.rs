@@ -231,15 +231,9 @@ fn open_table(
     if resume && path.exists() {
         let text = std::fs::read(path).with_context(ctx)?;
         if let Some((whole, last)) = resume_point(&text) {
-            let f = std::fs::OpenOptions::new()
-                .write(true)
-                .open(path)
-                .with_context(ctx)?;
+            // Never through a link or into a FIFO planted at its name.
+            let f = somnav_node::new_file::append(path).with_context(ctx)?;
             f.set_len(whole as u64).with_context(ctx)?;
-            let f = std::fs::OpenOptions::new()
-                .append(true)
-                .open(path)
-                .with_context(ctx)?;
             eprintln!("somnav: {} goes on after step {last}", path.display());
             return Ok((MetricsCsv::after(f), (last > 0).then_some(last)));
         }
@@ -251,6 +245,6 @@ fn open_table(
             aside.display()
         );
     }
-    let f = std::fs::File::create(path).with_context(ctx)?;
+    let f = somnav_node::new_file::create(path).with_context(ctx)?;
     Ok((MetricsCsv::new(f).with_context(ctx)?, None))
 }

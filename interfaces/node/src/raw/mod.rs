@@ -220,10 +220,12 @@ impl Meta {
         let text = toml::to_string(self).map_err(|e| fail(&p, e.to_string()))?;
         let note = "# A raw recording of somnav (somnav raw info <this folder>): one stock \
                     iceoryx2 record file per service.\n";
-        std::fs::write(&p, format!("{note}{text}"))
+        // Written whole beside and renamed: never through a link planted at the name.
+        crate::new_file::write_whole(&p, format!("{note}{text}").as_bytes())
             .map_err(|e| fail(&p, format!("cannot write ({e}); is the folder writable?")))?;
         let c = dir.join(CONFIG_COPY);
-        std::fs::write(&c, config_text).map_err(|e| fail(&c, format!("cannot write ({e})")))
+        crate::new_file::write_whole(&c, config_text.as_bytes())
+            .map_err(|e| fail(&c, format!("cannot write ({e})")))
     }
 }
 

@@ -29,6 +29,21 @@ fn endpoints_are_protocol_address_and_port() {
 }
 
 /// Two hosts: the robot's table `robot` (after its `runs`), the learner's `learner`.
+#[test]
+fn an_address_is_a_dns_name_a_certificate_can_hold() {
+    assert!(address("robot.lab") && address("10.0.0.7") && address("[::1]"));
+    assert!(address(&"a".repeat(63)));
+    // Was written into the certificate (300 characters).
+    assert!(!address(&"a".repeat(300)));
+    assert!(!address(&"a".repeat(64)));
+    assert!(
+        !address(&["a".repeat(60).as_str(); 5].join(".")),
+        "254 characters"
+    );
+    assert!(!address("robot-.lab") && !address("-robot") && !address("robot..lab"));
+    assert!(!address("robot.lab.") && !address(""));
+}
+
 fn split(robot: &str, learner: &str) -> Result<(), SplitError> {
     let text = format!(
         "[robot]\nruns = [\"body\", \"motor\"]\n{robot}\n[learner]\n\

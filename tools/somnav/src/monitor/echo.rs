@@ -11,6 +11,35 @@ use std::time::{Duration, Instant};
 /// How long a reader sleeps between two looks at an empty buffer.
 const POLL: Duration = Duration::from_millis(1);
 
+/// How often a tap looks whether its graph's launcher still runs: it ends with the graph.
+const ALIVE: Duration = Duration::from_secs(1);
+
+/// Whether the graph `graph` has a launcher on this machine (each host of a graph over
+/// several runs its own).
+fn runs(graph: &str) -> anyhow::Result<bool> {
+    Ok(somnav_node::discovery::launcher_pid(graph)?.is_some())
+}
+
+/// Watches that the tap's graph goes on: `false` once its launcher is gone, said on stderr.
+struct Lifeline<'a> {
+    graph: &'a str,
+    next: Instant,
+}
+
+impl Lifeline<'_> {
+    fn alive(&mut self) -> anyhow::Result<bool> {
+        if Instant::now() < self.next {
+            return Ok(true);
+        }
+        self.next = Instant::now() + ALIVE;
+        let on = runs(self.graph)?;
+        if !on {
+            eprintln!("somnav: graph '{}' ended", self.graph);
+        }
+        Ok(on)
+    }
+}
+
 /// What a run of `echo` or `hz` is asked.
 #[derive(Debug, Clone, Copy)]
 pub enum Tap {
@@ -52,6 +81,16 @@ struct Run<'a> {
 impl ForTopic for Run<'_> {
     type Out = anyhow::Result<()>;
     fn run<T: Columns>(self) -> anyhow::Result<()> {
+        anyhow::ensure!(
+            runs(self.graph)?,
+            "no graph '{}' runs on this machine (no launcher of it answers); `somnav status` \
+             lists those that run: start it with `somnav run`, or name another with --graph",
+            self.graph
+        );
+        let mut life = Lifeline {
+            graph: self.graph,
+            next: Instant::now() + ALIVE,
+        };
         let node = Node::open(
             self.graph,
             &format!("tap-{}", std::process::id()),
@@ -59,8 +98,8 @@ impl ForTopic for Run<'_> {
         )?;
         let inbox: Inbox<T> = node.reader(T::MAX_BUFFER)?;
         match self.tap {
-            Tap::Echo { json, every } => echo(&node, &inbox, json, every.max(1)),
-            Tap::Hz { seconds } => hz(&node, &inbox, seconds),
+            Tap::Echo { json, every } => echo(&node, &inbox, &mut life, json, every.max(1)),
+            Tap::Hz { seconds } => hz(&node, &inbox, &mut life, seconds),
         }
     }
 }
@@ -95,12 +134,22 @@ pub fn line<T: Columns>(msg: &T, json: bool) -> String {
     }
 }
 
-/// Prints one message in `every` until Ctrl-C, or until its output is closed (`| head`).
-fn echo<T: Columns>(node: &Node, inbox: &Inbox<T>, json: bool, every: u64) -> anyhow::Result<()> {
+/// Prints one message in `every` until Ctrl-C, the graph's end, or until its output is
+/// closed (`| head`).
+fn echo<T: Columns>(
+    node: &Node,
+    inbox: &Inbox<T>,
+    life: &mut Lifeline,
+    json: bool,
+    every: u64,
+) -> anyhow::Result<()> {
     let out = std::io::stdout();
     let mut seen = 0u64;
     while !node.stopping() {
         let Some(msg) = inbox.try_recv()? else {
+            if !life.alive()? {
+                return Ok(());
+            }
             std::thread::sleep(POLL);
             continue;
         };
@@ -154,10 +203,17 @@ impl Second {
     }
 }
 
-/// Prints the topic's rate each second (and once at the end of `seconds`).
-fn hz<T: Columns>(node: &Node, inbox: &Inbox<T>, seconds: Option<f64>) -> anyhow::Result<()> {
+/// Prints the topic's rate each second (and once at the end: of `seconds`, of the graph, or
+/// at Ctrl-C); ends quietly when its output is closed (`| head`).
+fn hz<T: Columns>(
+    node: &Node,
+    inbox: &Inbox<T>,
+    life: &mut Lifeline,
+    seconds: Option<f64>,
+) -> anyhow::Result<()> {
     let t0 = Instant::now();
-    let end = seconds.map(|s| t0 + Duration::from_secs_f64(s.max(0.0)));
+    // The command line holds it to (0, a day].
+    let end = seconds.and_then(|s| Duration::try_from_secs_f64(s).ok().map(|d| t0 + d));
     let mut second = Second::default();
     let mut began = t0;
     let mut total = Second::default();
@@ -167,17 +223,24 @@ fn hz<T: Columns>(node: &Node, inbox: &Inbox<T>, seconds: Option<f64>) -> anyhow
                 second.took(m.step());
                 total.took(m.step());
             }
-            None => std::thread::sleep(POLL),
+            None => {
+                if !life.alive()? {
+                    break;
+                }
+                std::thread::sleep(POLL);
+            }
         }
         let span = began.elapsed();
         if span >= Duration::from_secs(1) {
-            print_second(T::TOPIC, &second, span);
+            if say(&second_line(T::TOPIC, &second, span)).is_err() {
+                return Ok(()); // The reader of our output is gone (`| head -3`).
+            }
             second = second.next();
             began = Instant::now();
         }
     }
     let span = t0.elapsed();
-    println!(
+    let _ = say(&format!(
         "{}: {:.1} msgs/s over {:.1} s ({} messages), {} gaps in the step numbers ({} steps missing)",
         T::TOPIC,
         total.messages as f64 / span.as_secs_f64().max(1e-9),
@@ -185,18 +248,25 @@ fn hz<T: Columns>(node: &Node, inbox: &Inbox<T>, seconds: Option<f64>) -> anyhow
         total.messages,
         total.gaps,
         total.missing
-    );
+    ));
     Ok(())
 }
 
-fn print_second(topic: &str, s: &Second, span: Duration) {
+/// One line on stdout, flushed; an error once its reader is gone.
+fn say(line: &str) -> std::io::Result<()> {
+    let mut o = std::io::stdout().lock();
+    writeln!(o, "{line}")?;
+    o.flush()
+}
+
+fn second_line(topic: &str, s: &Second, span: Duration) -> String {
     let step = s.last.map_or(String::new(), |l| format!(", step {l}"));
-    println!(
+    format!(
         "{topic}: {:.1} msgs/s, {} gaps ({} steps missing){step}",
         s.messages as f64 / span.as_secs_f64(),
         s.gaps,
         s.missing
-    );
+    )
 }
 
 #[cfg(test)]

@@ -4,7 +4,7 @@
 //! parameter, `c` write the checkpoints now, `q` quit, `Q` stop the graph (asked first).
 
 use super::view::{Curves, Snapshot, Watch};
-use ratatui::crossterm::event::{self, Event, KeyCode, KeyEventKind};
+use ratatui::crossterm::event::{self, Event, KeyCode, KeyEventKind, KeyModifiers};
 use ratatui::layout::{Constraint, Layout, Rect};
 use ratatui::style::{Color, Modifier, Style};
 use ratatui::text::Line;
@@ -86,7 +86,7 @@ impl Screen {
             if event::poll(left)?
                 && let Event::Key(k) = event::read()?
                 && k.kind == KeyEventKind::Press
-                && !self.key(k.code)
+                && (interrupts(k.code, k.modifiers) || !self.key(k.code))
             {
                 return Ok(());
             }
@@ -98,6 +98,8 @@ impl Screen {
     }
 
     /// Acts on a key; false to quit.
+    ///
+    /// (Ctrl-C and Ctrl-\\ are taken before, in every mode: [`interrupts`].)
     fn key(&mut self, code: KeyCode) -> bool {
         match std::mem::replace(&mut self.mode, Mode::Keys) {
             Mode::Prompt(mut text) => match code {
@@ -436,9 +438,23 @@ fn scaled(values: &[f32], width: usize) -> Vec<u64> {
         .collect()
 }
 
+/// Whether a key is the terminal's interrupt or quit (Ctrl-C, Ctrl-\\): the raw mode the UI
+/// draws in turns them into keys, and they leave as `q` does, the terminal restored.
+fn interrupts(code: KeyCode, modifiers: KeyModifiers) -> bool {
+    modifiers.contains(KeyModifiers::CONTROL) && matches!(code, KeyCode::Char('c' | '\\' | '4'))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn ctrl_c_and_ctrl_backslash_leave_as_q_does() {
+        assert!(interrupts(KeyCode::Char('c'), KeyModifiers::CONTROL));
+        assert!(interrupts(KeyCode::Char('\\'), KeyModifiers::CONTROL));
+        assert!(!interrupts(KeyCode::Char('c'), KeyModifiers::NONE));
+        assert!(!interrupts(KeyCode::Char('p'), KeyModifiers::CONTROL));
+    }
 
     #[test]
     fn a_curve_is_scaled_between_its_least_and_greatest_newest_values() {

@@ -88,6 +88,21 @@ impl LiveDesk {
         })
     }
 
+    /// The changes asked of the run (`somnav set --at`) that it took and that no owner
+    /// applied: those due after its end, described as the schedule's are at the end.
+    pub(super) fn unreached(&self) -> Vec<String> {
+        self.taken
+            .iter()
+            .filter(|t| t.rows.is_empty())
+            .map(|t| {
+                format!(
+                    "{} = {} at step {} ({})",
+                    t.change.key, t.change.value, t.change.at, t.source
+                )
+            })
+            .collect()
+    }
+
     /// One round: the asks and answers that came, and the answers now due.
     pub(super) fn serve(
         &mut self,
@@ -110,7 +125,7 @@ impl LiveDesk {
             match m.kind {
                 LiveKind::SET if m.to_pid == self.pid => self.set(&m, plan, log, slots, events)?,
                 LiveKind::GET if m.to_pid == self.pid => self.get(&m, plan, log)?,
-                LiveKind::ORDER if m.host() != self.host => self.heard_order(&m, plan),
+                LiveKind::ORDER => self.heard_order(&m, plan, log.newest(), events),
                 LiveKind::CHECKPOINT if m.to_pid == self.pid => {
                     self.checkpoints(&m, slots, log.newest(), events)?;
                 }
@@ -382,11 +397,33 @@ impl LiveDesk {
         Ok(self.out.send(a)?)
     }
 
-    /// Another host's launcher ordered a change: it counts for this host's checks too.
-    fn heard_order(&mut self, m: &LiveChange, plan: &Plan) {
+    /// An order this launcher did not send: another host's launcher's (it counts for this
+    /// host's checks too), or a program's of this machine that wrote onto the topic itself.
+    /// Either way its owners may apply it, so it is taken: what they apply has its row in
+    /// `changes.csv` and its value in `somnav get`, whoever ordered it.
+    fn heard_order(&mut self, m: &LiveChange, plan: &Plan, newest: u64, events: &Events) {
         if self.taken.iter().any(|t| t.id == m.id) {
             return;
         }
+        let source = if m.host() == self.host {
+            let s = format!(
+                "an order this launcher did not send (from pid {} as '{}')",
+                m.from_pid,
+                m.who()
+            );
+            events.warn(
+                newest,
+                &format!(
+                    "{s}: {} = {} at step {}; recorded where its owners apply it",
+                    m.key(),
+                    m.value(),
+                    m.at
+                ),
+            );
+            s
+        } else {
+            format!("somnav set (pid {}, host {})", m.from_pid, m.host())
+        };
         if let Ok(value) = serde_json::from_str(m.value()) {
             self.taken.push(Taken {
                 id: m.id,
@@ -396,7 +433,7 @@ impl LiveDesk {
                     value,
                     id: None,
                 },
-                source: format!("somnav set (pid {}, host {})", m.from_pid, m.host()),
+                source,
                 order: *m,
                 owners: plan.owners_of(m.key()),
                 rows: Vec::new(),
