@@ -583,3 +583,63 @@ fn a_graph_that_stops_stepping_is_reported_and_its_recovery_too() {
     assert_eq!(err.matches("no step for").count(), 1, "{err}");
     assert!(err.contains("graph step 30000 after"), "{err}");
 }
+
+#[test]
+fn a_process_refuses_a_node_that_is_not_its_own() {
+    // The plan of a realtime graph, as the launcher would hand it over.
+    let out = somnav()
+        .args([
+            "graph",
+            "config/sim-realtime.toml",
+            "--json",
+            "--graph",
+            "refusing",
+        ])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let plan: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    // A plan's node less what only the launcher reads (its program, CPUs, restart, and the
+    // host it places it on).
+    let node = |name: &str| {
+        let mut n = plan["nodes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|n| n["name"] == name)
+            .unwrap_or_else(|| panic!("no {name} in {plan}"))
+            .clone();
+        for launcher_only in ["program", "cpus", "restart", "host"] {
+            n.as_object_mut().unwrap().remove(launcher_only);
+        }
+        n
+    };
+    let sim_with = |n: &serde_json::Value| {
+        std::process::Command::new(somnav_tests::bin_dir().join("somnav-sim"))
+            .arg("--plan")
+            .arg(n.to_string())
+            .output()
+            .unwrap()
+    };
+    let mut cases = vec![(node("q-learner"), "of role 'q-learner', not 'body'")];
+    for graph in ["", "../../x/y"] {
+        let mut n = node("sim");
+        n["graph"] = graph.into();
+        cases.push((n, "no graph name"));
+    }
+    // A pace no config may have (it panicked turning it into a period).
+    for rate in [1e-300, -20.0] {
+        let mut n = node("sim");
+        n["params"]["rate_hz"] = rate.into();
+        cases.push((n, "rate_hz"));
+    }
+    for (n, words) in cases {
+        let out = sim_with(&n);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{words}: {err}");
+        assert!(
+            err.contains(words) && !err.contains("panicked"),
+            "{words}: {err}"
+        );
+    }
+}

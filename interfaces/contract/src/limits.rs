@@ -87,6 +87,12 @@ pub fn real(name: &str, v: f64, lo: f64, hi: f64, unit: &str) -> Result<f64, Str
     }
 }
 
+/// A realtime graph's pace, `rate_hz`: 0.01 to 1000 steps per second, wherever it is given
+/// (the config, a live change, a process's node).
+pub fn rate_hz(v: f64) -> Result<f64, String> {
+    real("rate_hz", v, 0.01, 1000.0, "steps per second")
+}
+
 /// Checks that the integer `v` of key `name` lies in `[lo, hi]` (in `unit`).
 pub fn whole<T: PartialOrd + Display + Copy>(
     name: &str,

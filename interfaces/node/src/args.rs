@@ -269,6 +269,11 @@ pub fn run_with<A: Parser + AsRef<ProcessArgs>>(
 ) -> ExitCode {
     let args = A::parse();
     let node = &args.as_ref().node;
+    let player = player.into();
+    if let Err(e) = node.fits(player.role()) {
+        eprintln!("somnav-{name}: error: {e}");
+        return ExitCode::from(2);
+    }
     let result = crate::port::set_site(node.site())
         .and_then(|()| Node::open(&node.graph, name, player))
         .map_err(ProcessError::from)
@@ -290,6 +295,28 @@ pub fn run_with<A: Parser + AsRef<ProcessArgs>>(
     }
 }
 
+impl NodePlan {
+    /// Whether this node is one the process playing `role` may run: of its role, in a
+    /// graph of a sound name. A process checks its node as the launcher checks the config:
+    /// `somnav-sim` given the Q-learner's node, or a graph named `../../x`, is refused.
+    pub fn fits(&self, role: Role) -> Result<(), String> {
+        if self.role != role.name() {
+            return Err(format!(
+                "its node of the plan is of role '{}', not '{}': hand each process the node of \
+                 its own role (`somnav graph CONFIG --json` lists them)",
+                self.role,
+                role.name()
+            ));
+        }
+        crate::port::graph_name(&self.graph).map_err(|e| {
+            format!(
+                "its node's graph {}; hand it a node of `somnav graph CONFIG --json`",
+                e.trim_start_matches("name: ")
+            )
+        })
+    }
+}
+
 impl AsRef<ProcessArgs> for ProcessArgs {
     fn as_ref(&self) -> &ProcessArgs {
         self
@@ -299,6 +326,21 @@ impl AsRef<ProcessArgs> for ProcessArgs {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_process_refuses_a_node_of_another_role_or_of_no_graph_name() {
+        let mut a = NodePlan::new("sim", Role::BODY, "config/sim.toml".into(), "g1".into());
+        assert_eq!(a.fits(Role::BODY), Ok(()));
+        let e = a.fits(Role::Q_LEARNER).unwrap_err();
+        assert!(e.contains("of role 'body', not 'q-learner'"), "{e}");
+        for bad in ["", "../../x/y", "a b"] {
+            a.graph = bad.into();
+            assert!(
+                a.fits(Role::BODY).unwrap_err().contains("no graph name"),
+                "{bad}"
+            );
+        }
+    }
 
     #[test]
     fn a_node_of_the_plan_goes_through_its_json_document_unchanged() {

@@ -404,7 +404,7 @@ impl Live {
             let hz = c.value.as_f64().ok_or_else(|| {
                 format!("rate_hz = {}: give a number of steps per second", c.value)
             })?;
-            somnav_interfaces::limits::real("rate_hz", hz, 0.01, 1000.0, "steps per second")?;
+            somnav_interfaces::limits::rate_hz(hz)?;
             pacer.set_rate(hz);
             Ok(())
         });

@@ -19,11 +19,13 @@ pub struct Pacer {
 
 impl Pacer {
     /// A pacer for `mode`: `rate_hz` steps per second in realtime, none in lockstep.
-    pub fn new(mode: Mode, rate_hz: f64) -> Pacer {
-        Pacer {
+    pub fn new(mode: Mode, rate_hz: f64) -> Result<Pacer, String> {
+        // A node's rate is checked as the config's is (a node written by hand may hold any).
+        let rate_hz = somnav_interfaces::limits::rate_hz(rate_hz)?;
+        Ok(Pacer {
             period: (mode == Mode::Realtime).then(|| Duration::from_secs_f64(1.0 / rate_hz)),
             started: None,
-        }
+        })
     }
 
     /// Paces at `rate_hz` from the next step on (`rate_hz` changed live); nothing in
@@ -168,7 +170,7 @@ mod tests {
     #[test]
     fn realtime_steps_take_one_period_and_a_late_one_makes_up_one() {
         let t0 = Instant::now();
-        let mut p = Pacer::new(Mode::Realtime, 20.0);
+        let mut p = Pacer::new(Mode::Realtime, 20.0).unwrap();
         p.begin(t0);
         // The decision came after 10 ms: wait the other 40.
         assert_eq!(p.delay(t0 + ms(10)), ms(40));
@@ -188,7 +190,7 @@ mod tests {
     #[test]
     fn lockstep_never_waits() {
         let t0 = Instant::now();
-        let mut p = Pacer::new(Mode::Lockstep, 20.0);
+        let mut p = Pacer::new(Mode::Lockstep, 20.0).unwrap();
         p.begin(t0);
         assert_eq!(p.delay(t0), Duration::ZERO);
         assert_eq!(p.delay(t0 + ms(1)), Duration::ZERO);

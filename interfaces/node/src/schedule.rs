@@ -79,7 +79,7 @@ pub const RATE: LiveTable = LiveTable {
         let r = value
             .as_f64()
             .ok_or_else(|| format!("rate_hz = {value}: give a number of steps per second"))?;
-        somnav_interfaces::limits::real("rate_hz", r, 0.01, 1000.0, "steps per second")?;
+        somnav_interfaces::limits::rate_hz(r)?;
         Ok(Value::from(r))
     },
 };

@@ -208,7 +208,8 @@ impl Task for Driver {
             watchdog_fired: false,
             range_cm: keys.robot.range,
             origin: [s.x, s.y, s.heading_deg.to_radians()],
-            pacer: Pacer::new(keys.mode, keys.rate_hz),
+            pacer: Pacer::new(keys.mode, keys.rate_hz)
+                .map_err(|m| ProcessError::invalid(&ctx.args.config, m))?,
             live: Live::new(&flatten(&keys.change), &[RATE], Some(ctx.events()?)).asked_on(
                 ctx.node,
                 &[RATE],

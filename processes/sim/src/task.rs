@@ -193,7 +193,8 @@ impl Task for Sim {
         let mut sim = Sim::with(
             body,
             ctx.args.first_step,
-            Pacer::new(keys.mode, keys.rate_hz),
+            Pacer::new(keys.mode, keys.rate_hz)
+                .map_err(|m| ProcessError::invalid(&ctx.args.config, m))?,
             ctx.events()?,
         )
         .until(ctx.args.last_step)
@@ -282,7 +283,12 @@ mod tests {
         let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
         let world = crate::World::load(&root.join("config/worlds/world1.toml")).unwrap();
         let body = Body::new(world, RobotSpec::default(), 1).unwrap();
-        Sim::with(body, 1, Pacer::new(mode, 20.0), Events::offline("sim"))
+        Sim::with(
+            body,
+            1,
+            Pacer::new(mode, 20.0).unwrap(),
+            Events::offline("sim"),
+        )
     }
 
     fn cmd(step: u64, action: u32) -> WheelCommand {

@@ -90,7 +90,18 @@ fn ask_id() -> u64 {
 pub fn set(key: &str, value: &str, at: Option<u64>, graph: Option<String>) -> anyhow::Result<()> {
     let (graph, answer) = ask_set(key, value, at, graph)?;
     println!("graph {graph}: {key} = {value}: {}", answer.text());
-    anyhow::ensure!(answer.done.is_yes(), "the change was refused (see above)");
+    // Owners that did not answer in time (a graph held, or paced slower than the wait): not
+    // a refusal, the change may still apply.
+    anyhow::ensure!(
+        answer.done.is_yes() || answer.count > 0,
+        "the change was refused (see above)"
+    );
+    anyhow::ensure!(
+        answer.done.is_yes(),
+        "no answer from {} of its owners in time: not refused, it may still apply; `somnav get \
+         {key}` shows what holds",
+        answer.count
+    );
     Ok(())
 }
 

@@ -78,7 +78,9 @@ pub struct LiveChange {
     pub from_pid: u32,
     /// SET, GET: the launcher asked (of this host: a launcher answers only its own pid's).
     pub to_pid: u32,
-    /// ORDER: how many processes own the key; ANSWER to a GET: the VALUEs sent before it.
+    /// ORDER: how many processes own the key; ANSWER to a GET: the VALUEs sent before it;
+    /// ANSWER to a SET: how many owners did not answer in time (not a refusal: the change
+    /// may still apply).
     pub count: u32,
     /// The asker's host (SET, GET; empty on one host); the writer's host otherwise.
     pub host: [u8; 16],

@@ -93,7 +93,7 @@ impl GraphConfig {
     pub(super) fn check_limits(&mut self) -> Result<(), String> {
         self.ipc.resolve(self.mode)?;
         limits::real("stall_warn_s", self.stall_warn_s, 0.1, DAY_S, "seconds")?;
-        limits::real("rate_hz", self.rate_hz, 0.01, 1000.0, "steps per second")?;
+        limits::rate_hz(self.rate_hz)?;
         limits::whole(
             "checkpoint.every",
             self.checkpoint.every,

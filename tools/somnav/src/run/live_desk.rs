@@ -507,11 +507,11 @@ impl LiveDesk {
             let all_heard = w.owners.iter().all(heard);
             let all_applied = w.owners.iter().all(|o| w.applied.contains_key(o));
             let verdict = if let Some((who, why)) = w.refused.iter().next() {
-                Some((false, w.at, format!("refused by the {who}: {why}")))
+                Some((false, w.at, format!("refused by the {who}: {why}"), 0))
             } else if all_applied {
-                Some((true, w.at, applied_words(w)))
+                Some((true, w.at, applied_words(w), 0))
             } else if all_heard && w.ask.at != 0 {
-                Some((true, w.at, format!("queued: applies from step {}", w.at)))
+                Some((true, w.at, format!("queued: applies from step {}", w.at), 0))
             } else if now >= w.by && all_heard {
                 Some((
                     true,
@@ -521,6 +521,7 @@ impl LiveDesk {
                          it (is it held?)",
                         w.at
                     ),
+                    0,
                 ))
             } else if now >= w.by {
                 let silent: Vec<&str> = w
@@ -538,15 +539,21 @@ impl LiveDesk {
                         silent.join(" and the "),
                         OWNERS_WITHIN.as_secs()
                     ),
+                    silent.len() as u32,
                 ))
             } else {
                 None
             };
             match verdict {
-                Some((done, step, text)) => {
+                Some((done, step, text, silent)) => {
                     let w = self.waiting.remove(i);
                     let step = w.applied.values().copied().min().unwrap_or(step);
-                    self.answer(&w.ask, done, step, &text)?;
+                    let mut a = w
+                        .ask
+                        .reply(LiveKind::ANSWER, Role::LAUNCHER.name(), &self.host);
+                    (a.done, a.step, a.count) = (Flag::from(done), step, silent);
+                    a.set_text(&text);
+                    self.out.send(a)?;
                 }
                 None => i += 1,
             }
