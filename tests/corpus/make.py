@@ -149,6 +149,8 @@ GRAPH = {
                                    f'{W}\nname = "lab"\n[hosts.learner]\nruns = ["sensory-map", "q-learner"]\nlisten = ["tcp/127.0.0.1:17447"]\n[hosts.robot]\nruns = ["body", "motor"]\nzenoh_config = "zenoh-garbage.json5"\n'),
     "hosts-zenoh-config-open": ("its listen endpoint 'tcp/0.0.0.0:17447' is open to anyone", 7,
                                 f'{W}\nname = "lab"\n[hosts.learner]\nruns = ["sensory-map", "q-learner"]\nconnect = ["tcp/127.0.0.1:17447"]\n[hosts.robot]\nruns = ["body", "motor"]\nzenoh_config = "zenoh-open.json5"\n'),
+    "hosts-zenoh-config-scouting": ("multicast scouting is on", 7,
+                                    f'{W}\nname = "lab"\n[hosts.learner]\nruns = ["sensory-map", "q-learner"]\nconnect = ["tcp/127.0.0.1:17447"]\n[hosts.robot]\nruns = ["body", "motor"]\nzenoh_config = "zenoh-scouting.json5"\n'),
     "node-command-missing": ("'no-such-program-zz' is found in no folder of $PATH", 5,
                              f'{W}\n[[node]]\nname = "x"\nreads = ["action"]\ncommand = ["no-such-program-zz"]\n'),
     "process-command-missing": ("'./no-such-policy.py' is no executable file", 3,
@@ -253,7 +255,11 @@ def write(kind, table):
 write("graph", GRAPH)
 # A Zenoh config Zenoh takes, listening on every interface with nothing to authenticate peers.
 with open(os.path.join(HERE, "graph", "zenoh-open.json5"), "w", encoding="utf-8") as f:
-    f.write('{ mode: "peer", listen: { endpoints: ["tcp/0.0.0.0:17447"] } }\n')
+    f.write('{ mode: "peer", listen: { endpoints: ["tcp/0.0.0.0:17447"] },\n'
+            '  scouting: { multicast: { enabled: false } } }\n')
+# One whose links are loopback only, but that scouts by multicast (Zenoh's default).
+with open(os.path.join(HERE, "graph", "zenoh-scouting.json5"), "w", encoding="utf-8") as f:
+    f.write('{ mode: "peer", listen: { endpoints: ["tcp/127.0.0.1:17447"] } }\n')
 # One Zenoh's json5 parser refuses.
 with open(os.path.join(HERE, "graph", "zenoh-garbage.json5"), "w", encoding="utf-8") as f:
     f.write('{ mode: "peer", listen: { endpoints: [\n')

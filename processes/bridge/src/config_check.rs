@@ -21,7 +21,8 @@ pub fn run(file: &Path) -> ExitCode {
 }
 
 /// The endpoints (each mode's, flattened), whether TLS checks the peer's certificate
-/// (`enable_mtls`) and whether user-password authentication is on.
+/// (`enable_mtls`), whether user-password authentication is on and whether it scouts by
+/// multicast.
 fn summary(file: &Path) -> Result<serde_json::Value, String> {
     // Zenoh's message, without the place in Zenoh's source it appends.
     let c = zenoh::Config::from_file(file).map_err(|e| {
@@ -48,6 +49,8 @@ fn summary(file: &Path) -> Result<serde_json::Value, String> {
         "connect": endpoints("connect/endpoints"),
         "mtls": json("transport/link/tls/enable_mtls") == serde_json::Value::Bool(true),
         "usrpwd": !json("transport/auth/usrpwd/user").is_null(),
+        // Zenoh scouts by multicast unless the file says not to.
+        "multicast": json("scouting/multicast/enabled") != serde_json::Value::Bool(false),
     }))
 }
 
@@ -100,6 +103,10 @@ mod tests {
             (s["mtls"].clone(), s["usrpwd"].clone()),
             (true.into(), false.into())
         );
+        // Multicast scouting: on unless the file turns it off.
+        assert_eq!(s["multicast"], true);
+        let s = summary(&file(r#"{ scouting: { multicast: { enabled: false } } }"#)).unwrap();
+        assert_eq!(s["multicast"], false);
     }
 
     #[test]

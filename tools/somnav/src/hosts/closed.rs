@@ -93,6 +93,9 @@ pub struct ZenohSummary {
     pub mtls: bool,
     /// `transport.auth.usrpwd` set.
     pub usrpwd: bool,
+    /// `scouting.multicast.enabled` (Zenoh's default: on).
+    #[serde(default)]
+    pub multicast: bool,
 }
 
 /// Has Zenoh itself read the user's Zenoh config `file`, as the bridge will open it: what it
@@ -124,11 +127,25 @@ pub fn read_zenoh_config(file: &Path) -> Result<ZenohSummary, String> {
     serde_json::from_slice(&out.stdout).map_err(|e| format!("the bridge's summary: {e}"))
 }
 
-/// Closed by default for a user's `zenoh_config` too (what Zenoh read in it: `z`): a listen
-/// endpoint off loopback needs mutual TLS or user-password authentication, a connect
-/// endpoint off loopback TLS or authentication, unless `insecure = true`.
+/// Closed by default for a user's `zenoh_config` too (what Zenoh read in it: `z`): no
+/// multicast scouting; a listen endpoint off loopback needs mutual TLS or user-password
+/// authentication, a connect endpoint off loopback TLS or authentication; unless
+/// `insecure = true`.
 pub fn zenoh_config_open(host: &str, z: &ZenohSummary, insecure: bool) -> Result<(), String> {
-    if insecure || z.usrpwd {
+    if insecure {
+        return Ok(());
+    }
+    // Whatever guards its links, multicast scouting tells the whole network the graph is
+    // there and has the bridge join the peers that answer.
+    if z.multicast {
+        return Err(format!(
+            "hosts.{host}.zenoh_config: multicast scouting is on (Zenoh's default when the \
+             file says nothing): the bridge would announce the graph to the whole network and \
+             join the peers it finds; add scouting: {{ multicast: {{ enabled: false }} }} to \
+             the file, or say insecure = true"
+        ));
+    }
+    if z.usrpwd {
         return Ok(());
     }
     for (key, list) in [("listen", &z.listen), ("connect", &z.connect)] {

@@ -107,7 +107,16 @@ fn a_users_zenoh_config_off_loopback_needs_mutual_tls_or_a_password() {
         connect: connect.iter().map(|s| s.to_string()).collect(),
         mtls,
         usrpwd,
+        multicast: false,
     };
+    // Scouting by multicast (Zenoh's default), whatever guards the links (it passed).
+    let scouting = ZenohSummary {
+        multicast: true,
+        ..z(&["tls/0.0.0.0:7447"], &[], true, true)
+    };
+    let e = zenoh_config_open("robot", &scouting, false).unwrap_err();
+    assert!(e.contains("multicast scouting is on"), "{e}");
+    assert_eq!(zenoh_config_open("robot", &scouting, true), Ok(()));
     let open = z(&["tcp/0.0.0.0:7447"], &[], false, false);
     let e = zenoh_config_open("robot", &open, false).unwrap_err();
     assert!(
