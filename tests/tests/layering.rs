@@ -170,6 +170,20 @@ fn only_the_logger_compiles_the_rerun_sdk() {
     }
 }
 
+#[test]
+fn the_launcher_compiles_no_observer() {
+    // The observers' declarations live in `somnav_node::observers`: the README's build of the
+    // main job compiles neither the logger's Rerun SDK into the launcher nor the recorder
+    // (its taps alone were ~90 s of that build).
+    let tree = metadata().tree("somnav");
+    for observer in ["somnav-logger", "somnav-recorder"] {
+        assert!(
+            !tree.contains(observer),
+            "the launcher builds on {observer}"
+        );
+    }
+}
+
 /// Every `.rs` file under `dir`.
 fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
     for e in std::fs::read_dir(dir).unwrap().flatten() {

@@ -5,9 +5,7 @@
 //! and which process a live change is ordered to, so none is a list written again beside the
 //! process; the process's own ports open only on the topics it declares.
 
-use crate::payload::{
-    ActionMsg, BodyKind, Event, LiveChange, LoggerStats, MapSnapshot, Payload, SensorFrame,
-};
+use crate::payload::BodyKind;
 use crate::role::Role;
 use serde::Deserializer;
 use serde::de::{self, DeserializeOwned, Visitor};
@@ -179,41 +177,6 @@ impl<'de> Deserializer<'de> for &mut Lister {
     }
 }
 
-/// The logger's declaration, kept here because the launcher does not link the logger (only
-/// the logger compiles the Rerun SDK); the logger's own test holds it to its `Keys` type.
-pub const LOGGER: Declaration = Declaration {
-    role: Role::LOGGER,
-    body: None,
-    keys: || {
-        vec![
-            "world",
-            "logger",
-            "learning",
-            "motor",
-            run_keys::RRD,
-            run_keys::VIEWER,
-        ]
-    },
-    live: &[],
-    reads: || {
-        vec![
-            SensorFrame::TOPIC,
-            ActionMsg::TOPIC,
-            MapSnapshot::TOPIC,
-            Event::TOPIC,
-            LiveChange::TOPIC,
-        ]
-    },
-    writes: || vec![LoggerStats::TOPIC],
-    // Best effort: on a busy machine the control loop gets the CPU first.
-    place: Place::Observer(Watch {
-        rank: 1,
-        on: &[run_keys::RRD, run_keys::VIEWER],
-        beside: None,
-        nice: 10,
-    }),
-};
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -252,7 +215,5 @@ mod tests {
         assert!(sim.declares("sensor_frame", false));
         assert!(sim.plays(Role::BODY, BodyKind::SIM));
         assert!(!sim.plays(Role::BODY, BodyKind::KHEPERA));
-        assert!(LOGGER.plays(Role::LOGGER, BodyKind::KHEPERA));
-        assert!(!LOGGER.plays(Role::MOTOR, BodyKind::SIM));
     }
 }

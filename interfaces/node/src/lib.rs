@@ -19,6 +19,7 @@ pub mod live;
 pub mod memory_file;
 pub mod new_file;
 pub mod observe;
+pub mod observers;
 pub mod pacing;
 pub mod payload;
 pub mod port;

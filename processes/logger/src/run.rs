@@ -237,7 +237,7 @@ impl LoggerProcess {
 impl Observer for LoggerProcess {
     type Keys = Keys;
     type Wake = Sleep;
-    const PLAYS: Player = Player::Process(&somnav_node::declare::LOGGER);
+    const PLAYS: Player = Player::Process(&somnav_node::observers::LOGGER);
     const NAME: &'static str = "logger";
     /// Every topic is drained each look: at most a few hundred steps wait.
     const EVERY: Duration = POLL;
@@ -389,9 +389,9 @@ impl Observer for LoggerProcess {
 mod tests {
     #[test]
     fn the_logger_reads_the_keys_its_declaration_names() {
-        // The launcher gives the logger's node what `somnav_node::declare::LOGGER` names.
+        // The launcher gives the logger's node what `somnav_node::observers::LOGGER` names.
         let mut mine = somnav_node::declare::fields::<super::Keys>();
-        let mut declared = (somnav_node::declare::LOGGER.keys)();
+        let mut declared = (somnav_node::observers::LOGGER.keys)();
         mine.sort_unstable();
         declared.sort_unstable();
         assert_eq!(mine, declared);

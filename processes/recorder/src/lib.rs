@@ -13,9 +13,8 @@
 use iceoryx2::service::header::publish_subscribe::Header;
 use iceoryx2::service::static_config::message_type_details::{TypeDetail, TypeVariant};
 use iceoryx2_userland_record_and_replay::prelude::ServiceTypes;
-use somnav_node::Role;
 use somnav_node::args::{ProcessArgs, ProcessError};
-use somnav_node::declare::{Declaration, Place, Player, Watch, run_keys};
+use somnav_node::declare::Player;
 use somnav_node::observe::{Look, Observer, Sleep};
 use somnav_node::payload::{Event, Payload, stamp_now};
 use somnav_node::port::service_name;
@@ -267,27 +266,10 @@ fn no_room(dir: &Path, taps: &[Box<dyn Drain>]) -> Option<(u64, String)> {
     Some((step, text))
 }
 
-/// What the recorder is to the launcher: its role, the config's tables it reads (its [`Keys`]),
-/// the live tables it owns.
-pub const DECLARATION: Declaration = Declaration {
-    role: Role::RECORDER,
-    body: None,
-    keys: somnav_node::declare::fields::<Keys>,
-    live: &[],
-    // Every message of the graph, raw.
-    reads: somnav_node::topology::pubsub,
-    writes: Vec::new,
-    // Started first and stopped last: it records every other process's start and last words,
-    // on the host of the logger (the observers' host). Not niced: its work is a copy per
-    // message (no encoding), and a raw recording is worth little with holes (niced on a
-    // loaded machine, it lost a third of the percepts of a lockstep graph).
-    place: Place::Observer(Watch {
-        rank: 0,
-        on: &[run_keys::RAW_DIR],
-        beside: Some(Role::LOGGER),
-        nice: 0,
-    }),
-};
+/// What the recorder is to the launcher, kept in `somnav_node::observers` so the launcher does
+/// not compile this crate (its taps cost the README's build ~90 s); a test here holds it to
+/// [`Keys`].
+pub use somnav_node::observers::RECORDER as DECLARATION;
 
 /// The seed the plan's parameters name (the run's unless `--seed` says otherwise): the one
 /// key of the graph config the recorder reads.
@@ -426,6 +408,16 @@ impl Observer for Recorder {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_recorder_reads_the_keys_its_declaration_names() {
+        // The launcher gives the recorder's node what `somnav_node::observers::RECORDER` names.
+        let mut mine = somnav_node::declare::fields::<Keys>();
+        let mut declared = (DECLARATION.keys)();
+        mine.sort_unstable();
+        declared.sort_unstable();
+        assert_eq!(mine, declared);
+    }
 
     #[test]
     fn every_publish_subscribe_topic_has_a_tap_and_a_file() {

@@ -3,14 +3,15 @@
 //! built from these, not from lists written again here.
 
 use somnav_node::Role;
-use somnav_node::declare::{self, Declaration, LiveTable};
+use somnav_node::declare::{Declaration, LiveTable};
+use somnav_node::observers;
 use somnav_node::payload::BodyKind;
 use somnav_node::topology::Topology;
 use std::collections::BTreeMap;
 use std::sync::OnceLock;
 
-/// The processes, each declared in its own crate (the logger's in `somnav_node::declare`:
-/// the launcher does not link the Rerun SDK).
+/// The processes, each declared in its own crate (the logger's and the recorder's in
+/// `somnav_node::observers`: the launcher compiles neither the Rerun SDK nor the recorder's taps).
 pub const PROCESSES: &[&Declaration] = &[
     &somnav_sim::task::DECLARATION,
     &somnav_khepera::task::DECLARATION,
@@ -18,8 +19,8 @@ pub const PROCESSES: &[&Declaration] = &[
     &somnav_sensory_map::task::DECLARATION,
     &somnav_q_learner::task::DECLARATION,
     &somnav_motor::task::DECLARATION,
-    &declare::LOGGER,
-    &somnav_recorder::DECLARATION,
+    &observers::LOGGER,
+    &observers::RECORDER,
 ];
 
 /// The graph the declared processes and the topology table's tools make
