@@ -155,6 +155,101 @@ fn every_broken_graph_config_is_refused_with_its_place_and_no_panic_hang_or_resi
 }
 
 #[test]
+fn a_config_at_every_limit_that_check_accepts_runs_with_its_parameters() {
+    // What `somnav check` says ok to, `somnav run` runs (`--steps 1`): configs at the
+    // limits of their keys, each valid. A change at the largest step had made check print a
+    // plan without parameters and run exit 2; 10 000 changes had made every spawn fail
+    // ("Argument list too long") after check said ok.
+    let dir = scratch("corpus-valid");
+    let world = root().join("config/worlds/world1.toml");
+    let many: String = (0..10_000)
+        .map(|i| {
+            format!(
+                "[[change]]\nat = {}\nset = {{ \"q_learner.alpha\" = {} }}\n",
+                i + 2,
+                0.1 + f64::from(i % 800) * 0.001
+            )
+        })
+        .collect();
+    // Each with where its plan must hold it: a node's parameter, or the header's (no node).
+    let cases = [
+        (
+            "change-at-the-last-step",
+            "[[change]]\nat = 9223372036854775807\nset = { \"learning.frozen\" = true }\n"
+                .to_string(),
+            Some("q-learner"),
+            "change",
+        ),
+        ("ten-thousand-changes", many, Some("q-learner"), "change"),
+        (
+            "watchdog-a-day",
+            "[motor]\nwatchdog_ms = 86400000\n".into(),
+            Some("motor"),
+            "motor",
+        ),
+        (
+            "stall-a-day",
+            "stall_warn_s = 86400.0\n".into(),
+            None,
+            "stall_warn_s",
+        ),
+        (
+            "rate-fastest",
+            "mode = \"realtime\"\nrate_hz = 1000.0\n".into(),
+            Some("sim"),
+            "rate_hz",
+        ),
+    ];
+    let mut wrong = Vec::new();
+    for (name, text, node, key) in cases {
+        let cfg = dir.join(format!("{name}.toml"));
+        std::fs::write(
+            &cfg,
+            format!("world = {:?}\n{text}", world.display().to_string()),
+        )
+        .unwrap();
+        let mut check = somnav();
+        check.arg("check").arg(&cfg);
+        let (code, err) = run(check, "check");
+        if code != Some(0) {
+            wrong.push(format!("check {name}: exit {code:?}: {err}"));
+            continue;
+        }
+        let out = somnav()
+            .args(["graph", "--json"])
+            .arg(&cfg)
+            .output()
+            .unwrap();
+        let plan: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap_or_default();
+        let held = match node {
+            Some(n) => plan["nodes"]
+                .as_array()
+                .into_iter()
+                .flatten()
+                .find(|x| x["name"] == n)
+                .is_some_and(|x| !x["params"][key].is_null()),
+            None => !plan[key].is_null(),
+        };
+        if !out.status.success() || !held {
+            wrong.push(format!("graph --json {name}: {node:?} lost `{key}`"));
+        }
+        let graph = graph_of(&cfg);
+        let mut launch = somnav();
+        launch
+            .arg("run")
+            .arg(&cfg)
+            .args(["--steps", "1", "--no-record", "--graph", &graph])
+            .arg("--state-dir")
+            .arg(dir.join(name));
+        let (code, err) = run(launch, "run");
+        if code != Some(0) || err.contains("panicked") {
+            wrong.push(format!("run {name}: exit {code:?}: {err}"));
+        }
+    }
+    assert_none(wrong);
+}
+
+#[test]
 fn every_broken_world_is_refused_naming_the_world_file() {
     let dir = scratch("corpus-worlds");
     let all = files("world");

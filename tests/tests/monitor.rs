@@ -170,6 +170,51 @@ fn top_once_echo_and_hz_see_a_lockstep_run_and_the_hops_add_up_to_its_step_time(
         !ok && said.contains("no topic 'frames'") && said.contains("sensor_frame"),
         "{said}"
     );
+    // The monitors' seats: as many `somnav echo action` as there are read on; one more is
+    // refused, not the graph — the motor, killed, finds its port again when it comes back
+    // (five echoes and a new one every 50 ms had taken its slot and stopped the run).
+    let mut echoes: Vec<std::process::Child> = (0..somnav_node::payload::MONITOR_SEATS)
+        .map(|_| {
+            somnav()
+                .args(["echo", "action", "--graph", &graph])
+                .stdout(Stdio::piped())
+                .stderr(Stdio::null())
+                .spawn()
+                .unwrap()
+        })
+        .collect();
+    let mut step = 0;
+    for e in &mut echoes {
+        let mut line = String::new();
+        BufReader::new(e.stdout.as_mut().unwrap())
+            .read_line(&mut line)
+            .unwrap();
+        let s = line
+            .split_whitespace()
+            .next()
+            .and_then(|w| w.strip_prefix("step="));
+        step = step.max(s.and_then(|s| s.parse().ok()).unwrap_or(0));
+    }
+    let (ok, said) = somnav_on(&graph, &["echo", "action"]);
+    assert!(!ok, "{said}");
+    assert!(
+        said.contains(&format!(
+            "has {} monitors on this host already",
+            somnav_node::payload::MONITOR_SEATS
+        )),
+        "{said}"
+    );
+    let motor = pids_of(&graph, Some("motor"));
+    assert_eq!(motor.len(), 1, "{motor:?}");
+    signal(motor[0], libc::SIGKILL);
+    wait_for_step(&graph, step + 3000);
+    let again = pids_of(&graph, Some("motor"));
+    assert!(again.len() == 1 && again != motor, "{again:?}");
+    // Killed, the monitors leave their seats to the next one.
+    for e in &mut echoes {
+        e.kill().unwrap();
+        e.wait().unwrap();
+    }
     // Output closed before hz's first line: it ends quietly, as a Unix tool.
     let (status, err) = into_closed_pipe(&["hz", "action", "--graph", &graph]);
     assert!(quiet(status, &err), "{status}: {err}");

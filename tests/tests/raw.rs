@@ -140,6 +140,25 @@ fn a_lockstep_run_is_recorded_whole_and_replays_to_the_same_decisions_and_checkp
     let frames = RawReader::open(&raw::path(&rawdir, "sensor_frame")).unwrap();
     assert_eq!(csv.lines().count(), frames.records.len() + 1);
     assert!(csv.starts_with("time_ms,step,stamp_ns,body,collided,range_left"));
+    // A FIFO planted at an output's name: refused at once, naming it (it blocked for good).
+    let planted = dir.join("planted");
+    std::fs::create_dir_all(&planted).unwrap();
+    let fifo = planted.join("percept.csv");
+    let made = std::process::Command::new("mkfifo")
+        .arg(&fifo)
+        .status()
+        .unwrap();
+    assert!(made.success());
+    let mut export = std::process::Command::new(somnav_tests::bin_dir().join("somnav"));
+    export
+        .args(["raw", "export"])
+        .arg(&rawdir)
+        .arg("--csv")
+        .arg("--out")
+        .arg(&planted);
+    let out = somnav_tests::Launched::start(&mut export).wait_within(Duration::from_secs(30));
+    assert!(!out.0.success(), "{}", out.1);
+    assert!(out.1.contains("percept.csv"), "{}", out.1);
     // Re-simulated: the same decision at every step, the same checkpoints and metrics; and,
     // as the run was recorded without a viewer, its Rerun recording made from the replay.
     let rrd = dir.join("replay.rrd");
@@ -433,6 +452,32 @@ fn bad_raw_recordings_are_refused_by_name_and_a_torn_end_is_left_out() {
     assert!(
         err.contains("record 150 (byte ") && err.contains("149 frames fed"),
         "{err}"
+    );
+    // A frame's step edited from 150 to 5 000: the steps jump ahead and back, which no run
+    // does: named as damage (exit 1), not read as steps the recorder missed.
+    let edited = copy("edited");
+    let f = edited.join("sensor_frame.iox2");
+    let text_of = std::fs::read_to_string(&f).unwrap();
+    let at = text_of.match_indices("\npayload:  ").nth(149).unwrap().0 + "\npayload:  ".len();
+    assert!(
+        text_of[at..].starts_with("96 00 00 00 00 00 00 00 "),
+        "not step 150"
+    );
+    std::fs::write(
+        &f,
+        format!(
+            "{}88 13 00 00 00 00 00 00 {}",
+            &text_of[..at],
+            &text_of[at + 24..]
+        ),
+    )
+    .unwrap();
+    let (code, info) = raw_info(&edited);
+    assert_eq!(code, Some(1), "{info}");
+    assert!(
+        info.contains("sensor_frame.iox2: record 151: step 151 comes after step 5000")
+            && info.contains("damaged"),
+        "{info}"
     );
     // A copy of a file under another name, and a file removed: named, exit 1, and the copy
     // neither listed nor exported twice.

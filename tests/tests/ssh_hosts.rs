@@ -279,6 +279,66 @@ fn another_build_or_another_config_on_the_other_host_is_refused_before_anything_
         "{err}"
     );
     assert!(pids_of(&graph_of(&cfg), None).is_empty(), "{err}");
+    drop(sshd);
+
+    // A machine whose name does not resolve: refused before anything starts (it hung).
+    let nowhere = split(&dir, free_port(), "nowhere.toml", &config_text("sim.toml"));
+    let mut text = std::fs::read_to_string(&nowhere).unwrap();
+    text.push_str("ssh = \"me@probe3.invalid\"\n");
+    std::fs::write(&nowhere, text).unwrap();
+    let (status, err) = Launched::start(
+        somnav()
+            .current_dir(&dir)
+            .arg("run")
+            .arg(&nowhere)
+            .args(["--steps", "500", "--state-dir"])
+            .arg(dir.join("state-nowhere")),
+    )
+    .wait_within(RUN_LIMIT);
+    assert_eq!(status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("host 'learner'") && err.contains("probe3.invalid"),
+        "{err}"
+    );
+    assert!(pids_of(&graph_of(&nowhere), None).is_empty(), "{err}");
+
+    // The other machine's part ends well before it joins: the run stops, says so, exit 1
+    // (the robot had waited at step 0 for good).
+    let quits = dir.join("quits");
+    std::fs::create_dir_all(&quits).unwrap();
+    let Some(sshd) = Sshd::start(
+        &dir.join("sshd-quits"),
+        &format!("{}:{}", quits.display(), session_path()),
+    ) else {
+        return;
+    };
+    let cfg = split_over_ssh(&dir, "quits.toml", &sshd, &dir.join("learner-home3"));
+    let here = String::from_utf8(
+        somnav()
+            .args(["version", "--config"])
+            .arg(&cfg)
+            .output()
+            .unwrap()
+            .stdout,
+    )
+    .unwrap();
+    std::fs::write(
+        quits.join("somnav"),
+        format!(
+            "#!/bin/sh\n[ \"$1\" = version ] && echo '{}' && exit 0\nexit 0\n",
+            here.trim()
+        ),
+    )
+    .unwrap();
+    std::fs::set_permissions(quits.join("somnav"), std::fs::Permissions::from_mode(0o755)).unwrap();
+    let (status, err) =
+        run_from_one_terminal(&cfg, &dir, &sshd, &["--steps", "500"]).wait_within(RUN_LIMIT);
+    assert_eq!(status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("host 'learner''s part ended (exit status 0)")
+            && err.contains("cannot go on without it"),
+        "{err}"
+    );
 }
 
 /// Starts the ssh-split graph held at step 300 by the robot (here); waits for the learner's

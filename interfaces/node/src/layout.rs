@@ -412,6 +412,9 @@ pub fn contract(topology: &Topology) -> Contract {
         ("MAX_PUBLISHERS", MAX_PUBLISHERS as u64),
         ("MAX_SUBSCRIBERS", MAX_SUBSCRIBERS as u64),
         ("MAX_NODES", MAX_NODES as u64),
+        ("MONITOR_SEATS", MONITOR_SEATS as u64),
+        ("CLIENT_SEATS", CLIENT_SEATS as u64),
+        ("SEATS", SEATS as u64),
         ("TELEOP_HOLD_MAX_MS", u64::from(TELEOP_HOLD_MAX_MS)),
     ]);
     let actions = somnav_interfaces::Action::ALL

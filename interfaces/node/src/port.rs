@@ -6,7 +6,9 @@
 //! long as the graph's [`crate::wait`] strategy says.
 
 use crate::declare::Player;
-use crate::payload::{Event, LAYOUT_VERSION, MAX_NODES, MAX_SUBSCRIBERS, Payload};
+use crate::payload::{
+    CLIENT_SEATS, Event, LAYOUT_VERSION, MAX_NODES, MAX_SUBSCRIBERS, Payload, SEATS,
+};
 use crate::role::Role;
 use crate::stats::{PortCount, Report};
 use crate::topology;
@@ -29,10 +31,12 @@ use std::time::{Duration, Instant};
 mod domain;
 mod events;
 mod report;
+mod seat;
 mod stop;
 pub use domain::{Domain, Site, domain, iceoryx2_config_fault, set_site, site};
 use events::EventWire;
 pub use events::Events;
+pub use seat::{SEAT_WAIT, Seat};
 pub use stop::{
     CLOSE_GRACE_ENV, DEFAULT_CLOSE_GRACE, EXIT_FORCED, close_grace, parse_close_grace,
     request_stop, stop_requested,
@@ -116,6 +120,8 @@ pub struct Node {
     events: OnceCell<Rc<EventWire>>,
     /// Its ports' counts and hop times, for its reports ([`Node::report`]).
     pub(crate) report: RefCell<Report>,
+    /// The tool's seat it holds, if it took one ([`Node::seat`]).
+    seat: OnceCell<seat::Held>,
 }
 
 impl Node {
@@ -131,11 +137,17 @@ impl Node {
             .as_str()
             .try_into()
             .map_err(|e| err("invalid node name", &node_name, e))?;
+        domain::node_counter_is_ours()?;
         let node = NodeBuilder::new()
             .name(&nn)
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<Svc>()
-            .map_err(|e| err("cannot create node", &node_name, e))?;
+            .map_err(|e| {
+                let mut e = err("cannot create node", &node_name, e);
+                e.0.push_str(&domain::counter_hint());
+                e
+            })?;
+        domain::seal_node_counter();
         node.try_cleanup_dead_nodes();
         Ok(Node {
             node,
@@ -149,6 +161,7 @@ impl Node {
             stop,
             events: OnceCell::new(),
             report: RefCell::new(Report::new(Instant::now())),
+            seat: OnceCell::new(),
         })
     }
 
@@ -226,9 +239,10 @@ impl Node {
             .subscriber_max_buffer_size(T::MAX_BUFFER)
             .subscriber_max_borrowed_samples(4)
             .history_size(0)
-            .max_publishers(T::MAX_PUBLISHERS)
-            .max_subscribers(T::MAX_SUBSCRIBERS)
-            .max_nodes(MAX_NODES)
+            // Beyond the graph's own: the tools' seats (a client's ask is a publisher).
+            .max_publishers(T::MAX_PUBLISHERS + CLIENT_SEATS)
+            .max_subscribers(T::MAX_SUBSCRIBERS + SEATS)
+            .max_nodes(MAX_NODES + SEATS)
             .open_or_create()
             .map_err(|e| {
                 IpcError(format!(
@@ -249,9 +263,9 @@ impl Node {
         self.node
             .service_builder(&sn)
             .event()
-            .max_notifiers(MAX_NODES)
-            .max_listeners(MAX_SUBSCRIBERS)
-            .max_nodes(MAX_NODES)
+            .max_notifiers(MAX_NODES + SEATS)
+            .max_listeners(MAX_SUBSCRIBERS + SEATS)
+            .max_nodes(MAX_NODES + SEATS)
             .open_or_create()
             .map_err(|e| err("cannot open event service", &name, e))
     }

@@ -23,6 +23,38 @@ pub fn refusal(dir: &Path) -> std::io::Result<Option<String>> {
     }
 }
 
+/// Why a file or folder kept at `path` is not safe from other users, if it is not: `path`
+/// itself (if it exists: a real folder, never a link, by [`refusal`]) and every folder above
+/// it, links resolved (each as [`refusal`] judges it), so nobody but this user and root can
+/// swap what is kept there — as ssh trusts `~/.ssh`. The folder named and why; an I/O error
+/// other than a missing folder as it is.
+pub fn path_refusal(path: &Path) -> std::io::Result<Option<(std::path::PathBuf, String)>> {
+    if let Some(why) = refusal(path)? {
+        return Ok(Some((path.to_path_buf(), why)));
+    }
+    // The nearest folder above that exists, with links resolved: what the path really is.
+    let absolute = std::path::absolute(path)?;
+    let Some(mut above) = absolute.parent().map(Path::to_path_buf) else {
+        return Ok(None);
+    };
+    let real = loop {
+        match std::fs::canonicalize(&above) {
+            Ok(r) => break r,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => match above.parent() {
+                Some(p) => above = p.to_path_buf(),
+                None => return Ok(None),
+            },
+            Err(e) => return Err(e),
+        }
+    };
+    for dir in real.ancestors() {
+        if let Some(why) = refusal(dir)? {
+            return Ok(Some((dir.to_path_buf(), why)));
+        }
+    }
+    Ok(None)
+}
+
 /// The rule itself, on what `stat` says of the folder and who asks: a real directory (not a
 /// symlink), owned by root or by `me`, and sticky wherever others may write.
 fn why_unsafe(is_dir: bool, owner: u32, mode: u32, me: u32) -> Option<String> {
@@ -78,6 +110,35 @@ mod tests {
                 .unwrap()
                 .contains("not a directory")
         );
+    }
+
+    #[test]
+    fn a_path_is_safe_only_if_every_folder_above_it_is() {
+        use std::os::unix::fs::PermissionsExt;
+        let top = std::env::temp_dir().join(format!("somnav-path-refusal-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&top);
+        let inner = top.join("a").join("b");
+        std::fs::create_dir_all(&inner).unwrap();
+        // Folders that do not exist yet below safe ones: safe (whoever makes them owns them).
+        assert_eq!(path_refusal(&inner.join("c/d")).unwrap(), None);
+        // A folder above open to all without the sticky bit: named.
+        std::fs::set_permissions(top.join("a"), std::fs::Permissions::from_mode(0o777)).unwrap();
+        let (at, why) = path_refusal(&inner.join("c")).unwrap().unwrap();
+        assert_eq!(at, top.join("a"));
+        assert!(why.contains("not sticky"), "{why}");
+        std::fs::set_permissions(top.join("a"), std::fs::Permissions::from_mode(0o755)).unwrap();
+        // The path itself a link: refused, though where it leads is safe.
+        let link = top.join("link");
+        std::os::unix::fs::symlink(&inner, &link).unwrap();
+        let (at, why) = path_refusal(&link).unwrap().unwrap();
+        assert_eq!(at, link);
+        assert!(why.contains("not a directory"), "{why}");
+        // A link above is followed: judged by the folders it leads through.
+        assert_eq!(path_refusal(&link.join("c")).unwrap(), None);
+        std::fs::set_permissions(&inner, std::fs::Permissions::from_mode(0o777)).unwrap();
+        let (at, _) = path_refusal(&link.join("c")).unwrap().unwrap();
+        assert_eq!(at, inner);
+        std::fs::remove_dir_all(&top).unwrap();
     }
 
     #[test]

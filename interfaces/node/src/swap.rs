@@ -1,7 +1,7 @@
 //! `somnav swap` as an iceoryx2 request-response: the client asks the graph's launcher for
 //! another body, the launcher answers once it has swapped (at which step) or refused (why).
 
-use crate::payload::{BodyKind, MAX_NODES, SwapReply, SwapRequest};
+use crate::payload::{BodyKind, CLIENT_SEATS, MAX_NODES, SEATS, SwapReply, SwapRequest};
 use crate::port::{IpcError, Node, Svc, err, service_name};
 use crate::role::Role;
 use iceoryx2::port::client::Client;
@@ -26,9 +26,9 @@ fn service(node: &Node) -> Result<Factory, IpcError> {
     node.iceoryx()
         .service_builder(&sn)
         .request_response::<SwapRequest, SwapReply>()
-        .max_clients(MAX_NODES)
+        .max_clients(MAX_NODES + CLIENT_SEATS)
         .max_servers(1)
-        .max_nodes(MAX_NODES)
+        .max_nodes(MAX_NODES + SEATS)
         .open_or_create()
         .map_err(|e| err("cannot open service", &name, e))
 }

@@ -15,7 +15,7 @@ import time
 
 import iceoryx2 as iox2
 
-from .payloads import BY_TOPIC, MAX_NODES, MAX_SUBSCRIBERS, Event, Level, ProcStats, _put_text
+from .payloads import BY_TOPIC, CLIENT_SEATS, MAX_NODES, MAX_SUBSCRIBERS, SEATS, Event, Level, ProcStats, _put_text
 from .report import REPORT_EVERY_S, Report
 
 # What the launcher tells a process it starts (docs/nodes.md): its node of the graph's plan,
@@ -165,9 +165,10 @@ class Graph:
                 .subscriber_max_buffer_size(payload.MAX_BUFFER)
                 .subscriber_max_borrowed_samples(4)
                 .history_size(0)
-                .max_publishers(payload.MAX_PUBLISHERS)
-                .max_subscribers(getattr(payload, "MAX_SUBSCRIBERS", MAX_SUBSCRIBERS))
-                .max_nodes(MAX_NODES)
+                # Beyond the graph's own: the tools' seats, as the Rust side opens it.
+                .max_publishers(payload.MAX_PUBLISHERS + CLIENT_SEATS)
+                .max_subscribers(getattr(payload, "MAX_SUBSCRIBERS", MAX_SUBSCRIBERS) + SEATS)
+                .max_nodes(MAX_NODES + SEATS)
                 .open_or_create()
             )
         except Exception as e:
@@ -183,9 +184,9 @@ class Graph:
             return (
                 self.node.service_builder(iox2.ServiceName.new(name))
                 .event()
-                .max_notifiers(MAX_NODES)
-                .max_listeners(MAX_SUBSCRIBERS)
-                .max_nodes(MAX_NODES)
+                .max_notifiers(MAX_NODES + SEATS)
+                .max_listeners(MAX_SUBSCRIBERS + SEATS)
+                .max_nodes(MAX_NODES + SEATS)
                 .open_or_create()
             )
         except Exception as e:

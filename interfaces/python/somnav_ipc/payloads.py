@@ -28,6 +28,9 @@ MAX_BUFFER = 256
 MAX_PUBLISHERS = 4
 MAX_SUBSCRIBERS = 8
 MAX_NODES = 16
+MONITOR_SEATS = 4
+CLIENT_SEATS = 4
+SEATS = MONITOR_SEATS + CLIENT_SEATS  # the tools' ports every service holds beyond the graph's
 TELEOP_HOLD_MAX_MS = 2000
 
 u8, u16, u32, u64, f32 = (
@@ -378,7 +381,7 @@ class LiveChange(_Message):
     """A live change of a parameter: asked (`somnav set`), ordered, applied by its owner."""
 
     TOPIC = "change"
-    MAX_BUFFER = 64  # rare; a GET's answer is a message per key
+    MAX_BUFFER = 256  # rare, but a GET's answer is a message per key, and changes come one a step
     MAX_PUBLISHERS = 16  # the launchers, the owners, the clients asking
     MAX_SUBSCRIBERS = 16  # every process of the graph, the clients asking, a bridge
     _fields_ = [

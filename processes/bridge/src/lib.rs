@@ -31,7 +31,7 @@ use somnav_node::args::{ProcessArgs, ProcessError};
 use somnav_node::config::ZenohSpec;
 use somnav_node::declare::Player;
 use somnav_node::observe::{self, Look, Observer, Wake};
-use somnav_node::payload::{Flag, LinkStatus, MAX_NODES, MAX_SUBSCRIBERS};
+use somnav_node::payload::{Flag, LinkStatus, MAX_NODES, MAX_SUBSCRIBERS, SEATS};
 use somnav_node::port::service_name;
 use somnav_node::port::{Held, Outbox};
 use somnav_node::task::Context;
@@ -418,9 +418,9 @@ fn event_service(
         .map_err(|e| format!("invalid event service name {name}: {e:?}"))?;
     node.service_builder(&sn)
         .event()
-        .max_notifiers(MAX_NODES)
-        .max_listeners(MAX_SUBSCRIBERS)
-        .max_nodes(MAX_NODES)
+        .max_notifiers(MAX_NODES + SEATS)
+        .max_listeners(MAX_SUBSCRIBERS + SEATS)
+        .max_nodes(MAX_NODES + SEATS)
         .open_or_create()
         .map_err(|e| format!("cannot open the event service {name}: {e:?}"))
 }

@@ -4,6 +4,7 @@
 use somnav_node::discovery::running_graphs;
 use somnav_node::payload::BodyKind;
 use somnav_node::payload::{GraphStatus, LinkStatus, MAX_PROCS, Payload};
+use somnav_node::port::{SEAT_WAIT, Seat};
 use somnav_node::{Inbox, Node, Role, swap};
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
@@ -38,6 +39,7 @@ pub fn swap(body: BodyKind, graph: Option<String>) -> anyhow::Result<()> {
 /// Asks the launcher of `graph` to swap to `body`: whether it did, and its answer.
 pub fn ask_swap(body: BodyKind, graph: &str) -> anyhow::Result<(bool, String)> {
     let node = Node::open(graph, &format!("swap-{}", std::process::id()), Role::CLIENT)?;
+    node.seat(Seat::Client, SEAT_WAIT)?;
     let reply = swap::request(&node, body, Duration::from_secs(10))?;
     Ok((reply.done.is_yes(), reply.text().to_string()))
 }
@@ -53,6 +55,7 @@ pub fn status(only: Option<String>) -> anyhow::Result<bool> {
     let mut any = false;
     for g in graphs {
         let node = Node::open(&g, &format!("status-{}", std::process::id()), Role::CLIENT)?;
+        node.seat(Seat::Client, SEAT_WAIT)?;
         let inbox = node.subscriber::<GraphStatus>(8)?;
         let links = node.subscriber::<LinkStatus>(8)?;
         // Each launcher publishes twice a second, each bridge at least once a second.

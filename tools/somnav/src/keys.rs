@@ -5,8 +5,9 @@
 //!
 //! The folder `DIR` holds the CA (`ca.pem`, `ca.key`: the key stays on the machine that made
 //! it) and one folder per host, `DIR/<host>/` (`ca.pem`, `cert.pem`, `key.pem`): the folder
-//! copied to that host, to the same path. Folders are 0700, keys 0600, and a key that others
-//! can read is refused ([`check_host`]).
+//! copied to that host, to the same path. Folders are 0700, keys 0600; a folder another user
+//! owns or may write (or a link) is refused for making keys and for using them, and a key
+//! others can read, or a file others may replace, is refused ([`check_host`]).
 
 use rcgen::{
     BasicConstraints, CertificateParams, DnType, ExtendedKeyUsagePurpose, IsCa, Issuer, KeyPair,
@@ -100,6 +101,7 @@ pub fn init(dir: &Path, hosts: &[String], addresses: &[(String, String)]) -> Res
             dir.display()
         ));
     }
+    trusted(dir)?;
     private_dir(dir)?;
     let (ca_params, ca_key) = authority(dir)?;
     let ca_cert = ca_params
@@ -126,6 +128,7 @@ pub fn init(dir: &Path, hosts: &[String], addresses: &[(String, String)]) -> Res
             .signed_by(&key, &issuer)
             .map_err(|e| format!("cannot sign {host}'s certificate: {e}"))?;
         let files = HostKeys::of(dir, host);
+        trusted(&dir.join(host))?;
         private_dir(&dir.join(host))?;
         write_new(&files.ca, ca_cert.pem().as_bytes(), 0o644)?;
         write_new(&files.cert, cert.pem().as_bytes(), 0o644)?;
@@ -188,6 +191,22 @@ fn validity(p: &mut CertificateParams) {
     p.not_after = rcgen::date_time_ymd(year + YEARS, 1, 1);
 }
 
+/// Refuses a keys folder another user could swap files in — one they own or may write, a
+/// link, or one below such a folder — as ssh refuses such a `~/.ssh`: whoever can replace
+/// `ca.pem` there decides who joins the graph.
+fn trusted(dir: &Path) -> Result<(), String> {
+    let refusal = somnav_node::shared_dir::path_refusal(dir)
+        .map_err(|e| format!("cannot look at {} ({e})", dir.display()))?;
+    match refusal {
+        None => Ok(()),
+        Some((at, why)) => Err(format!(
+            "{} is no place for the lab's keys: {} is not safe, {why}; keep the keys in a              folder of your own that only you may write (e.g. ~/somnav-keys)",
+            dir.display(),
+            at.display()
+        )),
+    }
+}
+
 /// Creates `dir` (and its parents) with mode 0700 for the folder itself; an existing one is
 /// kept as it is.
 fn private_dir(dir: &Path) -> Result<(), String> {
@@ -210,8 +229,10 @@ fn write_new(path: &Path, bytes: &[u8], mode: u32) -> Result<(), String> {
         .map_err(|e| format!("cannot write {} ({e})", path.display()))
 }
 
-/// Checks the keys of `host` under `dir` before its bridge uses them: each file there, a
-/// regular file of PEM text, and the key the user's own and readable by nobody else.
+/// Checks the keys of `host` under `dir` before its bridge uses them: their folder one no
+/// other user may write ([`trusted`]); each file there a regular file of PEM text (not a
+/// link) that no other user owns or may write; the key the user's own and readable by
+/// nobody else.
 pub fn check_host(dir: &Path, host: &str) -> Result<HostKeys, String> {
     let files = HostKeys::of(dir, host);
     let fix = format!(
@@ -220,16 +241,37 @@ pub fn check_host(dir: &Path, host: &str) -> Result<HostKeys, String> {
         dir.display(),
         dir.join(host).display()
     );
+    trusted(&dir.join(host))?;
+    // SAFETY: geteuid has no preconditions and cannot fail.
+    let me = unsafe { libc::geteuid() };
     for (file, label) in [
         (&files.ca, "CERTIFICATE"),
         (&files.cert, "CERTIFICATE"),
         (&files.key, "PRIVATE KEY"),
     ] {
-        let meta =
-            std::fs::metadata(file).map_err(|e| format!("{}: {e}; {fix}", file.display()))?;
+        let meta = std::fs::symlink_metadata(file)
+            .map_err(|e| format!("{}: {e}; {fix}", file.display()))?;
         if !meta.is_file() || meta.len() > MAX_PEM {
             return Err(format!(
-                "{} is no PEM file (not a regular file of at most {MAX_PEM} bytes); {fix}",
+                "{} is no PEM file (not a regular file of at most {MAX_PEM} bytes: a link is \
+                 not taken either); {fix}",
+                file.display()
+            ));
+        }
+        if meta.uid() != me && meta.uid() != 0 {
+            return Err(format!(
+                "{} belongs to user {}, not to you ({me}): whoever may replace it decides who \
+                 joins the graph; copy the host's keys as this user",
+                file.display(),
+                meta.uid()
+            ));
+        }
+        if meta.mode() & 0o022 != 0 {
+            return Err(format!(
+                "{} may be written by others (mode {:o}): whoever replaces it decides who joins \
+                 the graph; `chmod go-w {}`",
+                file.display(),
+                meta.mode() & 0o777,
                 file.display()
             ));
         }
@@ -243,10 +285,8 @@ pub fn check_host(dir: &Path, host: &str) -> Result<HostKeys, String> {
             ));
         }
     }
-    let meta =
-        std::fs::metadata(&files.key).map_err(|e| format!("{}: {e}", files.key.display()))?;
-    // SAFETY: geteuid has no preconditions and cannot fail.
-    let me = unsafe { libc::geteuid() };
+    let meta = std::fs::symlink_metadata(&files.key)
+        .map_err(|e| format!("{}: {e}", files.key.display()))?;
     if meta.uid() != me {
         return Err(format!(
             "{} belongs to user {}, not to you ({me}): a host's key is its user's alone; copy \

@@ -5,6 +5,7 @@ use crate::client::the_graph;
 use crate::replay_config::config_value;
 use somnav_node::discovery::launcher_pid;
 use somnav_node::payload::{LiveChange, LiveKind, Payload};
+use somnav_node::port::{SEAT_WAIT, Seat};
 use somnav_node::{Inbox, Node, Outbox, Role};
 use std::time::{Duration, Instant};
 
@@ -35,6 +36,7 @@ impl Asker {
             &format!("live-{}", std::process::id()),
             Role::CLIENT,
         )?;
+        node.seat(Seat::Client, SEAT_WAIT)?;
         Ok(Asker {
             inbox: node.reader(LiveChange::MAX_BUFFER)?,
             out: node.publisher()?,

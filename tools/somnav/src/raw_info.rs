@@ -27,6 +27,8 @@ pub struct FileSummary {
     pub repeats: usize,
     /// Bytes of a torn last record.
     pub torn: usize,
+    /// Where its steps go back (a per-step topic's file changed after it was recorded).
+    pub back: Option<String>,
     /// Events: senders and the numbers missing between their first and last.
     pub senders: usize,
     /// Events that never came (numbers skipped by a sender).
@@ -70,6 +72,14 @@ impl ForTopic for Summarize<'_> {
                     .insert(e.number);
             }
         }
+        if topology::topic(T::TOPIC).is_some_and(|t| t.per_step) {
+            f.back = raw::steps_back(
+                r.records
+                    .iter()
+                    .filter_map(|rec| raw::decode::<T>(&rec.payload))
+                    .filter_map(|m| m.step()),
+            );
+        }
         f.senders = by_sender.len();
         f.events_missing = by_sender
             .values()
@@ -95,6 +105,7 @@ fn empty(topic: &str, r: &RawReader) -> FileSummary {
         steps: BTreeSet::new(),
         repeats: 0,
         torn: r.torn,
+        back: None,
         senders: 0,
         events_missing: 0,
     }
@@ -165,7 +176,16 @@ pub fn summarize(dir: &Path) -> Result<Summary, FileError> {
             }),
         };
         match summary {
-            Ok(s) => out.files.push(s),
+            Ok(s) => {
+                if let Some(why) = &s.back {
+                    out.bad.push(FileError {
+                        path: path.clone(),
+                        line: None,
+                        message: why.clone(),
+                    });
+                }
+                out.files.push(s);
+            }
             Err(e) => out.bad.push(e),
         }
     }

@@ -96,15 +96,27 @@ pub fn preflight(name: &str, spec: &HostSpec, config: &Path) -> Result<(), Strin
         .unwrap_or("");
     let here = version_line(Some(config))?;
     let conf = config.to_string_lossy().into_owned();
-    let out = ssh(
+    let mut cmd = ssh(
         spec,
         &remote_command(spec, &["version".into(), "--config".into(), conf.clone()]),
-    )
-    .stdin(Stdio::null())
-    .output()
-    .map_err(|e| {
+    );
+    let child = cmd
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .map_err(|e| {
+            format!(
+                "cannot run ssh for host '{name}' ({e}): install the OpenSSH client \
+                 (openssh-client)"
+            )
+        })?;
+    let out = within(child, PREFLIGHT).ok_or_else(|| {
         format!(
-            "cannot run ssh for host '{name}' ({e}): install the OpenSSH client (openssh-client)"
+            "host '{name}' ({target}) did not answer over ssh within {} s (a name that does not \
+             resolve, a machine that is off or unreachable): `ssh {target} true` must log in \
+             without a password",
+            PREFLIGHT.as_secs()
         )
     })?;
     let said = String::from_utf8_lossy(&out.stdout).trim().to_string();
@@ -139,6 +151,26 @@ pub fn preflight(name: &str, spec: &HostSpec, config: &Path) -> Result<(), Strin
     }
 }
 
+/// How long the check of another host's part may take over ssh (a log-in and `somnav
+/// version`), a name lookup that never answers included.
+const PREFLIGHT: Duration = Duration::from_secs(30);
+
+/// The output of `child` if it ends within `limit`; killed and `None` if not.
+fn within(mut child: Child, limit: Duration) -> Option<std::process::Output> {
+    let until = Instant::now() + limit;
+    loop {
+        match child.try_wait() {
+            Ok(Some(_)) => return child.wait_with_output().ok(),
+            Ok(None) if Instant::now() < until => std::thread::sleep(Duration::from_millis(20)),
+            _ => {
+                let _ = child.kill();
+                let _ = child.wait();
+                return None;
+            }
+        }
+    }
+}
+
 /// The hosts other than `here` whose parts this launcher starts.
 fn theirs<'a>(
     hosts: &'a BTreeMap<String, HostSpec>,
@@ -164,7 +196,14 @@ pub struct Remotes {
     parts: Vec<Remote>,
     watch: Option<JoinHandle<()>>,
     done: Arc<std::sync::atomic::AtomicBool>,
+    /// A part ended while this launcher's run went on (even with exit 0): the run failed.
+    early: Arc<std::sync::atomic::AtomicBool>,
 }
+
+/// How long a part that ended well may precede this launcher's own end (both end at the
+/// run's last step, a moment apart) before its end stops the run: a part that ended before
+/// it joined had left the robot waiting at step 0 for good.
+const ENDED_BEFORE: Duration = Duration::from_secs(5);
 
 /// Starts host `name`'s part: `somnav run CONFIG --host NAME --remote` plus `args` (graph,
 /// seed, steps), its stdout and stderr printed here line by line as `[name] …`.
@@ -282,9 +321,12 @@ impl Remotes {
             .collect();
         let pids: Vec<u32> = parts.iter().map(|p| p.child.id()).collect();
         let d = done.clone();
+        let early = Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let e = early.clone();
         let watch = (!parts.is_empty()).then(|| {
             std::thread::spawn(move || {
                 use std::sync::atomic::Ordering;
+                let mut ended_well: Vec<Option<Instant>> = vec![None; pids.len()];
                 while !d.load(Ordering::SeqCst) {
                     if somnav_node::port::stop_requested() {
                         for (_, s) in &stdins {
@@ -292,11 +334,26 @@ impl Remotes {
                         }
                         return;
                     }
-                    for ((name, _), &pid) in stdins.iter().zip(&pids) {
-                        if let Some(status) = exited_badly(pid) {
+                    for (i, ((name, _), &pid)) in stdins.iter().zip(&pids).enumerate() {
+                        let why = match exited(pid) {
+                            Some(Ok(())) => {
+                                let since = *ended_well[i].get_or_insert_with(Instant::now);
+                                (since.elapsed() >= ENDED_BEFORE).then(|| {
+                                    format!(
+                                        "ended (exit status 0) {} s before this run did",
+                                        ENDED_BEFORE.as_secs()
+                                    )
+                                })
+                            }
+                            Some(Err(status)) => Some(format!("ended ({status})")),
+                            None => None,
+                        };
+                        if let Some(why) = why
+                            && !e.swap(true, Ordering::SeqCst)
+                        {
                             eprintln!(
-                                "somnav: host '{name}''s part ended ({status}): the graph \
-                                 cannot go on without it; stopping"
+                                "somnav: host '{name}''s part {why}: the graph cannot go on \
+                                 without it; stopping"
                             );
                             somnav_node::port::request_stop();
                         }
@@ -305,7 +362,12 @@ impl Remotes {
                 }
             })
         });
-        Remotes { parts, watch, done }
+        Remotes {
+            parts,
+            watch,
+            done,
+            early,
+        }
     }
 
     /// Ends every part: after this launcher's run ended by itself, `own_end` lets them end
@@ -340,7 +402,7 @@ impl Remotes {
             }
         }
         self.parts.clear();
-        ok
+        ok && !self.early.load(std::sync::atomic::Ordering::SeqCst)
     }
 }
 
@@ -377,8 +439,8 @@ fn end(p: &mut Remote, own_end: bool) -> Option<ExitStatus> {
     None
 }
 
-/// The status of child `pid` if it has exited unsuccessfully (read without reaping it).
-fn exited_badly(pid: u32) -> Option<String> {
+/// Whether child `pid` has exited: `Ok` if well, else its status (read without reaping it).
+fn exited(pid: u32) -> Option<Result<(), String>> {
     let mut info: libc::siginfo_t = unsafe { std::mem::zeroed() };
     // SAFETY: waitid with WNOWAIT only reads the child's state into `info`.
     let r = unsafe {
@@ -395,9 +457,9 @@ fn exited_badly(pid: u32) -> Option<String> {
         return None;
     }
     match info.si_code {
-        libc::CLD_EXITED if code == 0 => None,
-        libc::CLD_EXITED => Some(format!("exit status {code}")),
-        _ => Some(format!("ssh killed by signal {code}")),
+        libc::CLD_EXITED if code == 0 => Some(Ok(())),
+        libc::CLD_EXITED => Some(Err(format!("exit status {code}"))),
+        _ => Some(Err(format!("ssh killed by signal {code}"))),
     }
 }
 

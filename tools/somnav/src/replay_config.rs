@@ -123,7 +123,9 @@ fn asked_changes(dir: &Path, graph: &str) -> Vec<toml::Value> {
         );
         if first != last {
             eprintln!(
-                "somnav: warning: {key} = {value} was applied by its owners from steps                  {first} and {last}: the replay applies it from step {first} for both, so it                  may leave the recorded run there"
+                "somnav: warning: {key} = {value} was applied by its owners from steps \
+                 {first} and {last}: the replay applies it from step {first} for both, so it \
+                 may leave the recorded run there"
             );
         }
         let Ok(v) = serde_json::from_str::<serde_json::Value>(&value) else {

@@ -469,6 +469,10 @@ impl<'a> Running<'a> {
         if let Err(e) = self.publish_status() {
             eprintln!("somnav: warning: the last status was not sent: {e:#}");
         }
+        // What the owners applied is recorded before they stop.
+        if let Err(e) = self.desk.settle(&mut self.log, &self.events) {
+            eprintln!("somnav: warning: the last live changes' answers were not heard: {e:#}");
+        }
         let recording_failed = shut_down(
             self.args,
             &mut self.slots,

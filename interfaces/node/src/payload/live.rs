@@ -173,8 +173,9 @@ impl LiveChange {
 
 impl Payload for LiveChange {
     const TOPIC: &'static str = "change";
-    // Rare messages, but a GET's answer is a message per key.
-    const MAX_BUFFER: usize = 64;
+    // Rare messages, but a GET's answer is a message per key, and changes asked for
+    // consecutive steps are answered one a step: the recorder keeps 256 steps of them.
+    const MAX_BUFFER: usize = 256;
     // The launchers, the owners, and the clients asking.
     const MAX_PUBLISHERS: usize = 16;
     // Every process of the graph reads it, and the clients asking, and a bridge's link.

@@ -30,6 +30,16 @@ pub const MAX_PUBLISHERS: usize = 4;
 pub const MAX_SUBSCRIBERS: usize = 8;
 /// Nodes per service.
 pub const MAX_NODES: usize = 16;
+/// Monitors of a graph at once on a host (`somnav echo`, `hz`, `top`), each with a seat
+/// (`port::Seat`): every service holds their ports beyond the graph's own, so a
+/// monitor never takes a slot a process of the graph needs at its restart.
+pub const MONITOR_SEATS: usize = 4;
+/// Clients asking a graph at once on a host (`somnav set`, `get`, `swap`, `status`); more
+/// wait for a seat.
+pub const CLIENT_SEATS: usize = 4;
+/// The tools' seats: every service holds this many more nodes, subscribers and wake-up
+/// ports than the graph's own, and the clients' topics as many more publishers.
+pub const SEATS: usize = MONITOR_SEATS + CLIENT_SEATS;
 
 /// A message type of the graph and the topic it travels on.
 pub trait Payload: ZeroCopySend + Copy + Debug + 'static {

@@ -155,3 +155,84 @@ fn root_is_ours() -> Result<(), String> {
     }
     Ok(())
 }
+
+/// Where the shared memory of a domain lives: iceoryx2 names its POSIX shared memory by the
+/// domain's prefix, and Linux keeps it here.
+const SHM: &str = "/dev/shm";
+
+/// The domain's node counter: the one shared-memory file iceoryx2 makes open to every user
+/// (mode 0666, `…_node.<version>.global_mgmt`). Another user who writes into it stops every
+/// later node of the domain (*"UnableToGenerateUniqueNodeId"*). Its name is the domain's
+/// prefix, a hash of 40 hex digits and the node counter's suffix.
+fn node_counter() -> Option<std::path::PathBuf> {
+    let global = &Config::global_config().global;
+    let prefix = String::from_utf8_lossy(global.prefix.as_bytes()).into_owned();
+    let suffix = String::from_utf8_lossy(global.node.global_mgmt_suffix.as_bytes()).into_owned();
+    std::fs::read_dir(SHM).ok()?.flatten().find_map(|e| {
+        let name = e.file_name().into_string().ok()?;
+        let rest = name.strip_prefix(&prefix)?.strip_suffix(&suffix)?;
+        let (hash, version) = rest.split_once("_node.")?;
+        let ok = hash.len() == 40
+            && hash.bytes().all(|b| b.is_ascii_hexdigit())
+            && !version.is_empty()
+            && version.bytes().all(|b| b.is_ascii_digit() || b == b'_');
+        ok.then(|| e.path())
+    })
+}
+
+/// Refuses a domain whose node counter another user made (or a link in its place): they
+/// could stop every graph of the domain at will. Called before a node opens.
+pub(super) fn node_counter_is_ours() -> Result<(), IpcError> {
+    use std::os::unix::fs::MetadataExt;
+    let Some(file) = node_counter() else {
+        return Ok(());
+    };
+    let Ok(meta) = std::fs::symlink_metadata(&file) else {
+        return Ok(());
+    };
+    let me = shared_dir::my_uid();
+    if !meta.is_file() || (meta.uid() != me && meta.uid() != 0) {
+        return Err(IpcError(format!(
+            "the iceoryx2 domain's node counter {} is not this user's (it belongs to user {}, \
+             or is no file): they could stop every graph of this domain; {}",
+            file.display(),
+            meta.uid(),
+            COUNTER_FIX
+        )));
+    }
+    Ok(())
+}
+
+/// The fix for a node counter that is not this user's, or that was damaged.
+const COUNTER_FIX: &str = "with no graph of this domain running, remove it (as root if need \
+    be), or give this user a domain of their own: an iceoryx2 config with `[global] prefix = \
+    \"<you>_\"` in $SOMNAV_ICEORYX2_CONFIG";
+
+/// Closes the domain's node counter to other users (0600; iceoryx2 makes it 0666) once a
+/// node has opened, so nobody else can write into it; only this user's processes open the
+/// domain (its folders are refused to others, [`root_is_ours`]).
+pub(super) fn seal_node_counter() {
+    use std::os::unix::fs::{MetadataExt, PermissionsExt};
+    static SEALED: std::sync::OnceLock<()> = std::sync::OnceLock::new();
+    SEALED.get_or_init(|| {
+        let Some(file) = node_counter() else { return };
+        let Ok(meta) = std::fs::symlink_metadata(&file) else {
+            return;
+        };
+        if meta.is_file() && meta.uid() == shared_dir::my_uid() && meta.mode() & 0o077 != 0 {
+            // Best effort: a counter this user cannot close is still checked at every open.
+            let _ = std::fs::set_permissions(&file, std::fs::Permissions::from_mode(0o600));
+        }
+    });
+}
+
+/// What a failed node creation adds when the domain's node counter is there: it may be the
+/// cause (written by someone else), and its fix.
+pub(super) fn counter_hint() -> String {
+    node_counter().map_or_else(String::new, |f| {
+        format!(
+            " (if this persists, the domain's node counter {} may be damaged: {COUNTER_FIX})",
+            f.display()
+        )
+    })
+}

@@ -112,9 +112,10 @@ fn a_held_topic_outlives_its_last_writer_with_the_graphs_settings() {
     assert!(exists());
     let other = Node::open(&graph, "khepera", &BODY).unwrap();
     let out = other.publisher::<SensorFrame>().unwrap();
+    // The graph's publishers, and the clients' seats beyond them.
     assert_eq!(
         out.service.static_config().max_publishers(),
-        SensorFrame::MAX_PUBLISHERS
+        SensorFrame::MAX_PUBLISHERS + crate::payload::CLIENT_SEATS
     );
     drop((out, other));
     // Unheld, it goes with its last holder.
@@ -295,4 +296,52 @@ fn the_close_grace_is_whole_seconds_from_1_to_3600_else_refused_with_the_default
             "{bad}: {e}"
         );
     }
+}
+
+#[test]
+fn a_monitor_beyond_the_seats_is_refused_and_a_seat_freed_is_taken_again() {
+    use super::Seat;
+    use crate::payload::MONITOR_SEATS;
+    let graph = format!("unitseat{}", std::process::id());
+    let open = |i: usize| Node::open(&graph, &format!("tap-{i}"), Role::CLIENT).unwrap();
+    let seated: Vec<Node> = (0..MONITOR_SEATS)
+        .map(|i| {
+            let n = open(i);
+            n.seat(Seat::Monitor, Duration::ZERO).unwrap();
+            // Asked again, the node keeps its seat.
+            n.seat(Seat::Monitor, Duration::ZERO).unwrap();
+            n
+        })
+        .collect();
+    let one_more = open(99);
+    let e = one_more.seat(Seat::Monitor, Duration::ZERO).unwrap_err();
+    assert!(
+        e.0.contains(&format!(
+            "has {MONITOR_SEATS} monitors on this host already"
+        )),
+        "{e}"
+    );
+    // The clients' seats are others: a client is seated while the monitors' are all taken.
+    let client = open(100);
+    client.seat(Seat::Client, Duration::ZERO).unwrap();
+    // A client waiting for a seat takes the one a client leaves.
+    let mut clients: Vec<Node> = (1..crate::payload::CLIENT_SEATS)
+        .map(|i| {
+            let n = open(200 + i);
+            n.seat(Seat::Client, Duration::ZERO).unwrap();
+            n
+        })
+        .collect();
+    let waiting = open(300);
+    let e = waiting
+        .seat(Seat::Client, Duration::from_millis(30))
+        .unwrap_err();
+    assert!(
+        e.0.contains("client seats on this host stayed taken"),
+        "{e}"
+    );
+    clients.pop();
+    waiting.seat(Seat::Client, Duration::from_secs(5)).unwrap();
+    drop(seated);
+    one_more.seat(Seat::Monitor, Duration::ZERO).unwrap();
 }

@@ -90,10 +90,47 @@ pub fn read_topic<T: crate::payload::Payload>(
             r.torn
         ));
     }
-    Ok(r.records
+    let msgs: Vec<T> = r
+        .records
         .iter()
         .filter_map(|rec| decode::<T>(&rec.payload))
-        .collect())
+        .collect();
+    if crate::topology::topic(T::TOPIC).is_some_and(|t| t.per_step)
+        && let Some(why) = steps_back(msgs.iter().filter_map(|m| m.step()))
+    {
+        notes.push(format!("{}: {why}", path.display()));
+    }
+    Ok(msgs)
+}
+
+/// Where the steps of a per-step topic's records go back, if they do: a record of a step
+/// never seen, lower than one before it and not the next after the record before it. A body
+/// that sends again (restarted, resumed) repeats steps already there and goes on one by one;
+/// only a file changed after it was recorded jumps ahead and back (a frame's step edited from
+/// 1 000 to 5 000 read as "1 missed, 2 998 steps the recorder was down"). Its words, naming
+/// the record (counted from 1).
+pub fn steps_back(steps: impl IntoIterator<Item = u64>) -> Option<String> {
+    let mut seen = std::collections::BTreeSet::new();
+    let (mut highest, mut prev): (Option<u64>, Option<u64>) = (None, None);
+    for (i, s) in steps.into_iter().enumerate() {
+        if let (Some(h), Some(p)) = (highest, prev)
+            && s < h
+            && !seen.contains(&s)
+            && p.checked_add(1) != Some(s)
+        {
+            return Some(format!(
+                "record {}: step {s} comes after step {p} (and step {h} before it): the steps of \
+                 a recording only go forward, or repeat one sent before; the file was changed \
+                 after it was recorded (damaged): record the run again, or keep its records \
+                 before this one",
+                i + 1
+            ));
+        }
+        seen.insert(s);
+        highest = highest.max(Some(s));
+        prev = Some(s);
+    }
+    None
 }
 
 /// The action the recorded run took at each step, by (step, body): the first decision
@@ -226,6 +263,27 @@ impl Meta {
         let c = dir.join(CONFIG_COPY);
         crate::new_file::write_whole(&c, config_text.as_bytes())
             .map_err(|e| fail(&c, format!("cannot write ({e})")))
+    }
+}
+
+#[cfg(test)]
+mod steps_tests {
+    use super::steps_back;
+
+    #[test]
+    fn steps_that_jump_ahead_and_back_are_damage_and_a_body_sending_again_is_not() {
+        // In order, with a gap (a step the recorder missed): no damage.
+        assert_eq!(steps_back([1, 2, 4, 5]), None);
+        // A restarted body sends again from its checkpoint and goes on one by one, filling a
+        // step the recorder had missed on the way.
+        assert_eq!(steps_back([1, 2, 3, 5, 6, 3, 4, 5, 6, 7]), None);
+        // A frame's step edited from 3 to 50: after 50 comes 4, a step never seen.
+        let why = steps_back([1, 2, 50, 4, 5]).unwrap();
+        assert!(
+            why.starts_with("record 4: step 4 comes after step 50"),
+            "{why}"
+        );
+        assert!(why.contains("damaged"), "{why}");
     }
 }
 

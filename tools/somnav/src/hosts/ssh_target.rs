@@ -3,12 +3,26 @@
 
 use super::{HostSpec, SplitError};
 
+/// The longest ssh target: a user name of 32 characters, `@`, a host name of 253.
+const SSH_TARGET_MAX: usize = 32 + 1 + 253;
+
 /// Checks a host table's `ssh` and `dir`: a target ssh takes as a host, not as an option,
 /// and a folder without what a shell would read as code (both are quoted, and checked).
 pub fn check_target(host: &str, h: &HostSpec) -> Result<(), SplitError> {
     if let Some(t) = &h.ssh {
         let v = t.get_ref();
         let fine = |c: char| c.is_ascii_alphanumeric() || "@._-:[]".contains(c);
+        // A user name (32) and a host name (253) at most, as ssh itself takes them.
+        if v.len() > SSH_TARGET_MAX {
+            return Err((
+                format!(
+                    "hosts.{host}.ssh: a target of {} characters; an ssh target is user@machine, \
+                     at most {SSH_TARGET_MAX} characters",
+                    v.len()
+                ),
+                Some(t.span().start),
+            ));
+        }
         if v.is_empty() || v.starts_with('-') || !v.chars().all(fine) {
             return Err((
                 format!(

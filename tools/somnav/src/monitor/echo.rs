@@ -3,6 +3,7 @@
 //! `ros2 topic echo` / `hz` do. Each opens one polling reader of the topic, which costs its
 //! writer a copy per message into one more buffer and no wake-up.
 
+use somnav_node::port::Seat;
 use somnav_node::raw::{Columns, ForTopic, for_topic};
 use somnav_node::{Inbox, Node, Role};
 use std::io::Write;
@@ -96,6 +97,7 @@ impl ForTopic for Run<'_> {
             &format!("tap-{}", std::process::id()),
             Role::CLIENT,
         )?;
+        node.seat(Seat::Monitor, Duration::ZERO)?;
         let inbox: Inbox<T> = node.reader(T::MAX_BUFFER)?;
         match self.tap {
             Tap::Echo { json, every } => echo(&node, &inbox, &mut life, json, every.max(1)),

@@ -6,6 +6,7 @@ use serde::Serialize;
 use somnav_node::payload::{
     GraphStatus, LearningCurves, LinkStatus, MAX_PROCS, Payload, ProcStats, ProcStatus, SensorFrame,
 };
+use somnav_node::port::Seat;
 use somnav_node::{Inbox, Node, Role};
 use std::collections::{BTreeMap, VecDeque};
 use std::time::{Duration, Instant};
@@ -194,6 +195,7 @@ impl Watch {
     /// Opens the readers on a client node of graph `graph`.
     pub fn open(graph: &str) -> anyhow::Result<Watch> {
         let node = Node::open(graph, &format!("top-{}", std::process::id()), Role::CLIENT)?;
+        node.seat(Seat::Monitor, Duration::ZERO)?;
         Ok(Watch {
             graph: graph.to_string(),
             status: node.reader(16)?,

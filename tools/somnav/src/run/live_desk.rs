@@ -22,6 +22,31 @@ const OWNERS_WITHIN: Duration = Duration::from_secs(8);
 /// How often an order goes again to a restarted owner until it answers.
 const RESEND_EVERY: Duration = Duration::from_millis(300);
 
+/// The most orders sent again in one round: a flood of them would overflow the owners'
+/// inboxes (256 deep) and be lost in turn.
+const RESEND_AT_ONCE: usize = 32;
+
+/// How long after the graph has passed a change's step an owner's APPLIED may still be on
+/// its way before the launcher asks again (the answer of an order sent again is the step it
+/// applied from): an APPLIED lost in a burst (the launcher takes thousands of decisions in
+/// one go, the `change` inbox holds 256) must not cost the change its row.
+const CONFIRM_AFTER: Duration = Duration::from_millis(500);
+
+/// How often an owner is asked again before its row is given up as missing.
+const CONFIRM_TRIES: u32 = 20;
+
+/// How long the run's end waits for the APPLIED answers still due ([`LiveDesk::settle`]).
+const SETTLE: Duration = Duration::from_secs(3);
+
+/// Why an order goes again to an owner.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Again {
+    /// The owner restarted: it takes the order again, or answers with its step.
+    Restarted,
+    /// The graph passed the step and the owner's APPLIED was not heard: it says its step.
+    Unheard,
+}
+
 /// How far past the newest step a change asked for "now" is ordered: 2 steps, or the steps
 /// of 100 ms at the rate of the last second if more, so every owner is still before it
 /// (each hears the order within a millisecond or so).
@@ -41,6 +66,27 @@ struct Taken {
     /// The steps its rows of `changes.csv` have (one per distinct step its owners applied
     /// it from).
     rows: Vec<u64>,
+    /// The owners whose APPLIED was heard.
+    applied_by: Vec<String>,
+    /// Since when the graph is past its step (its APPLIEDs are then due), and how often the
+    /// owners not heard were asked again.
+    due_since: Option<Instant>,
+    confirms: u32,
+}
+
+impl Taken {
+    /// The owners whose APPLIED is due and was not heard: none before the graph has passed
+    /// its step by two (the motor, after the decision, takes it a step later).
+    fn unheard(&self, newest: u64) -> Vec<String> {
+        if newest < self.change.at.saturating_add(2) {
+            return Vec::new();
+        }
+        self.owners
+            .iter()
+            .filter(|o| !self.applied_by.contains(o))
+            .cloned()
+            .collect()
+    }
 }
 
 /// An ask waiting for its owners' answers.
@@ -66,8 +112,8 @@ pub(super) struct LiveDesk {
     recent: VecDeque<(Instant, u64)>,
     /// The pid of each process of this host as last seen: a new one is a restart.
     pids: BTreeMap<String, u32>,
-    /// The orders to send again, each to a restarted owner that has not answered it yet.
-    resend: Vec<(u64, String)>,
+    /// The orders to send again, each to an owner that has not answered it yet, and why.
+    resend: Vec<(u64, String, Again)>,
     last_resend: Instant,
 }
 
@@ -101,6 +147,35 @@ impl LiveDesk {
                 )
             })
             .collect()
+    }
+
+    /// At the run's end, before its processes stop: the owners of each change the graph has
+    /// passed whose APPLIED was not heard are asked again at once, for up to [`SETTLE`], so
+    /// no row of `changes.csv` is missing for want of time.
+    pub(super) fn settle(&mut self, log: &mut StepLog, events: &Events) -> anyhow::Result<()> {
+        let by = Instant::now() + SETTLE;
+        loop {
+            let newest = log.newest();
+            let open = self
+                .taken
+                .iter()
+                .any(|t| t.confirms <= CONFIRM_TRIES && !t.unheard(newest).is_empty());
+            if !open || Instant::now() >= by {
+                return Ok(());
+            }
+            while let Some(m) = self.inbox.try_recv()? {
+                if matches!(
+                    m.kind,
+                    LiveKind::QUEUED | LiveKind::APPLIED | LiveKind::REFUSED
+                ) {
+                    self.heard_answer(&m, log, events)?;
+                }
+            }
+            let now = Instant::now();
+            self.confirm_unheard(now, newest, Duration::ZERO, events);
+            self.send_again(now)?;
+            std::thread::sleep(Duration::from_millis(10));
+        }
     }
 
     /// One round: the asks and answers that came, and the answers now due.
@@ -143,6 +218,7 @@ impl LiveDesk {
                 _ => {}
             }
         }
+        self.confirm_unheard(now, log.newest(), CONFIRM_AFTER, events);
         self.send_again(now)?;
         self.answer_due(now, log.newest())
     }
@@ -159,23 +235,64 @@ impl LiveDesk {
             let before = self.pids.insert(name.clone(), pid);
             if before.is_some_and(|b| b != pid) {
                 for t in self.taken.iter().filter(|t| t.owners.contains(&name)) {
-                    if !self.resend.contains(&(t.id, name.clone())) {
-                        self.resend.push((t.id, name.clone()));
-                    }
+                    self.resend
+                        .retain(|(id, who, _)| (*id, who) != (t.id, &name));
+                    self.resend.push((t.id, name.clone(), Again::Restarted));
                 }
             }
         }
     }
 
-    /// Sends each order a restarted owner has not answered yet, every 300 ms (its port opens
-    /// once it has read its plan).
+    /// The owners of each change the graph has passed whose APPLIED was not heard within
+    /// [`CONFIRM_AFTER`]: asked again (an owner answers an order it applied with its step);
+    /// after [`CONFIRM_TRIES`] the row is given up, said in the event log.
+    fn confirm_unheard(&mut self, now: Instant, newest: u64, after: Duration, events: &Events) {
+        for t in &mut self.taken {
+            let unheard = t.unheard(newest);
+            if unheard.is_empty() {
+                continue;
+            }
+            let since = *t.due_since.get_or_insert(now);
+            let asked = self.resend.iter().any(|(id, ..)| *id == t.id);
+            if asked || now.duration_since(since) < after {
+                continue;
+            }
+            if t.confirms >= CONFIRM_TRIES {
+                if t.confirms == CONFIRM_TRIES {
+                    t.confirms += 1;
+                    events.warn(
+                        newest,
+                        &format!(
+                            "the {} never said from which step it applied {} (asked {} \
+                             times): its row of changes.csv is missing",
+                            unheard.join(" and the "),
+                            t.change,
+                            CONFIRM_TRIES
+                        ),
+                    );
+                }
+                continue;
+            }
+            t.confirms += 1;
+            t.due_since = Some(now);
+            for o in unheard {
+                self.resend.push((t.id, o, Again::Unheard));
+            }
+        }
+    }
+
+    /// Sends each order an owner has not answered yet, every 300 ms (a restarted owner's port
+    /// opens once it has read its plan), at most [`RESEND_AT_ONCE`] a round.
     fn send_again(&mut self, now: Instant) -> anyhow::Result<()> {
         if self.resend.is_empty() || now.duration_since(self.last_resend) < RESEND_EVERY {
             return Ok(());
         }
         self.last_resend = now;
         let mut sent = Vec::new();
-        for (id, _) in &self.resend {
+        for (id, ..) in &self.resend {
+            if sent.len() == RESEND_AT_ONCE {
+                break;
+            }
             if let (false, Some(t)) = (sent.contains(id), self.taken.iter().find(|t| t.id == *id)) {
                 self.out.send(t.order)?;
                 sent.push(*id);
@@ -264,6 +381,9 @@ impl LiveDesk {
         if let Err(why) = self.check(plan, &change) {
             return self.answer(ask, false, newest, &why);
         }
+        if let Err(why) = answerable(&change) {
+            return self.answer(ask, false, newest, &why);
+        }
         let owners = plan.owners_of(&key);
         if owners.iter().any(|o| o == Role::BODY.name()) && plan.body == BodyKind::REPLAY {
             let why = format!("{key} cannot change live: a replay keeps the recorded pace");
@@ -296,6 +416,9 @@ impl LiveDesk {
             order,
             owners: owners.clone(),
             rows: Vec::new(),
+            applied_by: Vec::new(),
+            due_since: None,
+            confirms: 0,
         });
         self.waiting.push(Waiting {
             ask: *ask,
@@ -437,6 +560,9 @@ impl LiveDesk {
                 order: *m,
                 owners: plan.owners_of(m.key()),
                 rows: Vec::new(),
+                applied_by: Vec::new(),
+                due_since: None,
+                confirms: 0,
             });
         }
     }
@@ -451,9 +577,9 @@ impl LiveDesk {
         if let Some(i) = self
             .resend
             .iter()
-            .position(|(id, who)| *id == m.id && who == m.who())
+            .position(|(id, who, _)| *id == m.id && who == m.who())
+            && self.resend.remove(i).2 == Again::Restarted
         {
-            self.resend.remove(i);
             events.announce(
                 m.step,
                 &format!(
@@ -480,6 +606,9 @@ impl LiveDesk {
         let Some(i) = self.taken.iter().position(|t| t.id == m.id) else {
             return Ok(());
         };
+        if m.kind == LiveKind::APPLIED && !self.taken[i].applied_by.iter().any(|o| o == m.who()) {
+            self.taken[i].applied_by.push(m.who().to_string());
+        }
         match m.kind {
             LiveKind::APPLIED if !self.taken[i].rows.contains(&m.step) => {
                 let t = &mut self.taken[i];
@@ -559,6 +688,25 @@ impl LiveDesk {
             }
         }
         Ok(())
+    }
+}
+
+/// Refuses a live pace so slow that the graph could not answer the next change in time:
+/// the body takes changes between its frames, so a `rate_hz` whose period is longer than
+/// half of [`OWNERS_WITHIN`] (0.01 Hz: one frame in 100 s) would leave every later `somnav
+/// set` unanswered, and its client told the change may or may not apply. The config may set
+/// any pace of the range; a live change keeps the graph answerable.
+fn answerable(change: &Change) -> Result<(), String> {
+    let least = 2.0 / OWNERS_WITHIN.as_secs_f64();
+    match change.value.as_f64() {
+        Some(hz) if change.key == "rate_hz" && hz < least => Err(format!(
+            "rate_hz = {hz} live: one frame in {:.0} s, and the graph takes changes between \
+             frames, so the next change could not be answered within the {} s the launcher \
+             waits; give a live rate_hz of at least {least} (a slower pace goes in the config)",
+            1.0 / hz,
+            OWNERS_WITHIN.as_secs()
+        )),
+        _ => Ok(()),
     }
 }
 
@@ -659,6 +807,30 @@ mod tests {
             .unwrap()
             .1;
         assert_eq!(tidy(&t["rate"]), json!(0.999));
+    }
+
+    #[test]
+    fn a_live_pace_too_slow_to_answer_the_next_change_is_refused() {
+        let pace = |hz: f64| Change {
+            at: 10,
+            key: "rate_hz".into(),
+            value: serde_json::json!(hz),
+            id: None,
+        };
+        // 0.01 Hz: a frame in 100 s, past the launcher's 8 s wait for an answer.
+        let e = answerable(&pace(0.01)).unwrap_err();
+        assert!(
+            e.contains("one frame in 100 s") && e.contains("at least 0.25"),
+            "{e}"
+        );
+        // A frame in 4 s, half the wait: answerable; and any other key is not this rule's.
+        assert!(answerable(&pace(0.25)).is_ok());
+        assert!(answerable(&pace(20.0)).is_ok());
+        let other = Change {
+            key: "q_learner.alpha".into(),
+            ..pace(0.01)
+        };
+        assert!(answerable(&other).is_ok());
     }
 
     #[test]
