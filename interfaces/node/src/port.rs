@@ -381,6 +381,10 @@ impl Node {
     }
 }
 
+/// The shortest sleep in a listener: its socket's receive timeout is whole microseconds, and
+/// a timeout of 0 is none at all.
+const MIN_SLEEP: Duration = Duration::from_micros(1);
+
 /// Sending side of a topic.
 pub struct Outbox<T: Payload> {
     service: PortFactory<Svc, T, ()>,
@@ -617,7 +621,10 @@ impl<T: Payload> Inbox<T> {
                 return Ok(Some(m));
             }
             let left = deadline.saturating_duration_since(Instant::now());
-            if left.is_zero() {
+            // Under a microsecond is no time left: iceoryx2 sets the socket's receive timeout
+            // in whole microseconds, and one of 0 waits for good (a held body that woke with
+            // 300 ns left slept until the next notification, which never came).
+            if left < MIN_SLEEP {
                 return Ok(None);
             }
             let Some(listener) = &self.listener else {

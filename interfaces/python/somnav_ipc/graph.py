@@ -258,6 +258,10 @@ class Reader:
             import time
 
             time.sleep(min(timeout_s, 0.001))
+        elif timeout_s < 1e-6:
+            # iceoryx2 sets the socket's receive timeout in whole microseconds, and one of 0
+            # waits for good: under a microsecond is no wait.
+            return None
         else:
             try:
                 self.listener.timed_wait(iox2.Duration.from_secs_f64(timeout_s))

@@ -278,6 +278,11 @@ fn a_message_reaches_a_subscriber_that_was_there_first() {
         Some(cmd)
     );
     assert_eq!(inbox.recv_timeout(Duration::from_millis(10)).unwrap(), None);
+    // Less than a microsecond left, and no writer will notify: no wait at all (iceoryx2's
+    // receive timeout is whole microseconds, and one of 0 waited for good: a held body hung).
+    for ns in [1, 300, 999] {
+        assert_eq!(inbox.recv_timeout(Duration::from_nanos(ns)).unwrap(), None);
+    }
     assert_eq!(service_name("g", "percept"), "somnav/g/percept");
 }
 
