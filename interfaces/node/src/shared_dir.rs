@@ -55,6 +55,52 @@ pub fn path_refusal(path: &Path) -> std::io::Result<Option<(std::path::PathBuf, 
     Ok(None)
 }
 
+/// Why a file whose content decides who may join (a CA, a certificate, a private key) is not
+/// to be trusted, if it is not: its folder as [`path_refusal`] judges it; the file itself a
+/// regular file (not a link), this user's or root's, that no other user may write — and, if
+/// `private`, nobody else may read. Each reason with its fix.
+pub fn file_refusal(path: &Path, private: bool) -> std::io::Result<Option<String>> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty())
+        && let Some((at, why)) = path_refusal(dir)?
+    {
+        return Ok(Some(format!("{} is not safe, {why}", at.display())));
+    }
+    let meta = std::fs::symlink_metadata(path)?;
+    let me = my_uid();
+    let shown = path.display();
+    Ok(if !meta.is_file() {
+        Some(format!(
+            "{shown} is not a regular file (a link is not taken either): keep the file itself there"
+        ))
+    } else if meta.uid() != me && meta.uid() != 0 {
+        Some(format!(
+            "{shown} belongs to user {}, not to you ({me}): whoever may replace it decides who \
+             joins the graph; copy it as this user",
+            meta.uid()
+        ))
+    } else if meta.mode() & 0o022 != 0 {
+        Some(format!(
+            "{shown} may be written by others (mode {:o}): whoever replaces it decides who joins \
+             the graph; `chmod go-w {shown}`",
+            meta.mode() & 0o777
+        ))
+    } else if private && meta.uid() != me {
+        Some(format!(
+            "{shown} belongs to user {}, not to you ({me}): a host's key is its user's alone; \
+             copy it as this user",
+            meta.uid()
+        ))
+    } else if private && meta.mode() & 0o077 != 0 {
+        Some(format!(
+            "{shown} can be read by others (mode {:o}): whoever reads it joins the graph in its \
+             host's name; `chmod 600 {shown}`, and make new keys if others may have copied it",
+            meta.mode() & 0o777
+        ))
+    } else {
+        None
+    })
+}
+
 /// The rule itself, on what `stat` says of the folder and who asks: a real directory (not a
 /// symlink), owned by root or by `me`, and sticky wherever others may write.
 fn why_unsafe(is_dir: bool, owner: u32, mode: u32, me: u32) -> Option<String> {
@@ -139,6 +185,48 @@ mod tests {
         let (at, _) = path_refusal(&link.join("c")).unwrap().unwrap();
         assert_eq!(at, inner);
         std::fs::remove_dir_all(&top).unwrap();
+    }
+
+    #[test]
+    fn a_file_that_decides_who_joins_is_trusted_only_if_no_other_user_can_change_or_read_it() {
+        use std::os::unix::fs::PermissionsExt;
+        let dir = std::env::temp_dir().join(format!("somnav-file-refusal-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let key = dir.join("key.pem");
+        std::fs::write(&key, "k").unwrap();
+        let mode = |m: u32| std::fs::set_permissions(&key, std::fs::Permissions::from_mode(m));
+        mode(0o600).unwrap();
+        assert_eq!(file_refusal(&key, true).unwrap(), None);
+        // A certificate others may read, not write.
+        mode(0o644).unwrap();
+        assert_eq!(file_refusal(&key, false).unwrap(), None);
+        let why = file_refusal(&key, true).unwrap().unwrap();
+        assert!(why.contains("can be read by others (mode 644)") && why.contains("chmod 600"));
+        mode(0o666).unwrap();
+        let why = file_refusal(&key, false).unwrap().unwrap();
+        assert!(why.contains("may be written by others (mode 666)"), "{why}");
+        mode(0o600).unwrap();
+        // A link in the file's place, though where it leads is fine.
+        let link = dir.join("link.pem");
+        std::os::unix::fs::symlink(&key, &link).unwrap();
+        assert!(
+            file_refusal(&link, true)
+                .unwrap()
+                .unwrap()
+                .contains("not a regular file")
+        );
+        // Its folder open to all.
+        std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o777)).unwrap();
+        assert!(
+            file_refusal(&key, true)
+                .unwrap()
+                .unwrap()
+                .contains("not sticky")
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+        // A file that is not there: the I/O error, as it is.
+        assert!(file_refusal(&dir.join("gone.pem"), true).is_err());
     }
 
     #[test]

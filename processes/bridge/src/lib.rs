@@ -85,6 +85,35 @@ struct Args {
     probe_ms: u64,
 }
 
+/// Refuses, at the bridge's start (a restart too), a TLS file of its Zenoh config that another
+/// user could replace or read (`somnav_node::shared_dir::file_refusal`): whoever replaces
+/// the CA decides who joins the link. The launcher checked the lab's keys before the run;
+/// this holds for a restarted bridge and for the files of a Zenoh config of the user's.
+fn tls_files_trusted(config: &zenoh::Config, from: &str) -> Result<(), String> {
+    const FILES: [(&str, bool); 5] = [
+        ("root_ca_certificate", false),
+        ("listen_certificate", false),
+        ("connect_certificate", false),
+        ("listen_private_key", true),
+        ("connect_private_key", true),
+    ];
+    for (key, private) in FILES {
+        let Some(path) = config
+            .get_json(&format!("transport/link/tls/{key}"))
+            .ok()
+            .and_then(|j| serde_json::from_str::<Option<String>>(&j).ok().flatten())
+        else {
+            continue;
+        };
+        let why = somnav_node::shared_dir::file_refusal(Path::new(&path), private)
+            .map_err(|e| format!("{from}: tls {key} {path}: {e}"))?;
+        if let Some(why) = why {
+            return Err(format!("{from}: tls {key}: {why}"));
+        }
+    }
+    Ok(())
+}
+
 /// The whole bridge process: `--check-config FILE` (the launcher's check of a Zenoh config
 /// before anything starts), else the [`Bridge`] on the observers' loop.
 pub fn main() -> ExitCode {
@@ -282,6 +311,7 @@ impl Bridge {
                 args.zenoh_config.from
             )
         })?;
+        tls_files_trusted(&zenoh_config, &args.zenoh_config.from)?;
         let session = zenoh::Wait::wait(zenoh::open(zenoh_config))
             .map_err(|e| format!("cannot open the Zenoh session: {e}"))?;
         let probe_every = Duration::from_millis(args.probe_ms.max(10));
@@ -436,6 +466,49 @@ fn drain<S: iceoryx2::service::Service>(l: &iceoryx2::port::listener::Listener<S
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_tls_file_another_user_could_replace_or_read_is_refused_at_the_bridges_start() {
+        use std::os::unix::fs::PermissionsExt;
+        let dir = std::env::temp_dir().join(format!("somnav-bridge-tls-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let (ca, key) = (dir.join("ca.pem"), dir.join("key.pem"));
+        std::fs::write(&ca, "ca").unwrap();
+        std::fs::write(&key, "key").unwrap();
+        let mode = |p: &Path, m: u32| {
+            std::fs::set_permissions(p, std::fs::Permissions::from_mode(m)).unwrap();
+        };
+        mode(&ca, 0o644);
+        mode(&key, 0o600);
+        let config = zenoh::Config::from_json5(&format!(
+            "{{ transport: {{ link: {{ tls: {{ root_ca_certificate: {:?}, \
+             listen_private_key: {:?} }} }} }} }}",
+            ca.display().to_string(),
+            key.display().to_string()
+        ))
+        .unwrap();
+        assert_eq!(tls_files_trusted(&config, "lab.json5"), Ok(()));
+        // The CA replaceable by anyone: whoever does decides who joins.
+        mode(&ca, 0o666);
+        let e = tls_files_trusted(&config, "lab.json5").unwrap_err();
+        assert!(
+            e.starts_with("lab.json5: tls root_ca_certificate: ") && e.contains("may be written"),
+            "{e}"
+        );
+        mode(&ca, 0o644);
+        // The key readable by others.
+        mode(&key, 0o640);
+        let e = tls_files_trusted(&config, "lab.json5").unwrap_err();
+        assert!(
+            e.contains("listen_private_key") && e.contains("can be read by others"),
+            "{e}"
+        );
+        // No TLS in the config: nothing to check.
+        let plain = zenoh::Config::from_json5("{ mode: \"peer\" }").unwrap();
+        assert_eq!(tls_files_trusted(&plain, "plain.json5"), Ok(()));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     #[test]
     fn the_bridge_holds_every_publish_subscribe_topic_of_the_graph() {

@@ -14,7 +14,7 @@ use rcgen::{
     KeyUsagePurpose,
 };
 use std::io::Write;
-use std::os::unix::fs::{DirBuilderExt, MetadataExt, OpenOptionsExt};
+use std::os::unix::fs::{DirBuilderExt, OpenOptionsExt};
 use std::path::{Path, PathBuf};
 use std::time::{SystemTime, UNIX_EPOCH};
 
@@ -242,12 +242,10 @@ pub fn check_host(dir: &Path, host: &str) -> Result<HostKeys, String> {
         dir.join(host).display()
     );
     trusted(&dir.join(host))?;
-    // SAFETY: geteuid has no preconditions and cannot fail.
-    let me = unsafe { libc::geteuid() };
-    for (file, label) in [
-        (&files.ca, "CERTIFICATE"),
-        (&files.cert, "CERTIFICATE"),
-        (&files.key, "PRIVATE KEY"),
+    for (file, label, private) in [
+        (&files.ca, "CERTIFICATE", false),
+        (&files.cert, "CERTIFICATE", false),
+        (&files.key, "PRIVATE KEY", true),
     ] {
         let meta = std::fs::symlink_metadata(file)
             .map_err(|e| format!("{}: {e}; {fix}", file.display()))?;
@@ -258,22 +256,11 @@ pub fn check_host(dir: &Path, host: &str) -> Result<HostKeys, String> {
                 file.display()
             ));
         }
-        if meta.uid() != me && meta.uid() != 0 {
-            return Err(format!(
-                "{} belongs to user {}, not to you ({me}): whoever may replace it decides who \
-                 joins the graph; copy the host's keys as this user",
-                file.display(),
-                meta.uid()
-            ));
-        }
-        if meta.mode() & 0o022 != 0 {
-            return Err(format!(
-                "{} may be written by others (mode {:o}): whoever replaces it decides who joins \
-                 the graph; `chmod go-w {}`",
-                file.display(),
-                meta.mode() & 0o777,
-                file.display()
-            ));
+        // Whoever may replace the CA or a certificate, or read the key, decides who joins.
+        if let Some(why) = somnav_node::shared_dir::file_refusal(file, private)
+            .map_err(|e| format!("{}: {e}; {fix}", file.display()))?
+        {
+            return Err(why);
         }
         let text = std::fs::read_to_string(file)
             .map_err(|e| format!("cannot read {} ({e}); {fix}", file.display()))?;
@@ -284,25 +271,6 @@ pub fn check_host(dir: &Path, host: &str) -> Result<HostKeys, String> {
                 label.to_lowercase()
             ));
         }
-    }
-    let meta = std::fs::symlink_metadata(&files.key)
-        .map_err(|e| format!("{}: {e}", files.key.display()))?;
-    if meta.uid() != me {
-        return Err(format!(
-            "{} belongs to user {}, not to you ({me}): a host's key is its user's alone; copy \
-             it as this user",
-            files.key.display(),
-            meta.uid()
-        ));
-    }
-    if meta.mode() & 0o077 != 0 {
-        return Err(format!(
-            "{} can be read by others (mode {:o}): whoever reads it joins the graph as \
-             '{host}'; `chmod 600 {}`, and make new keys if others may have copied it",
-            files.key.display(),
-            meta.mode() & 0o777,
-            files.key.display()
-        ));
     }
     Ok(files)
 }
