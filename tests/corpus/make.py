@@ -141,7 +141,7 @@ GRAPH = {
                           f'{W}\nname = "lab"\n[hosts.learner]\nruns = ["sensory-map", "q-learner"]\nlisten = ["tls/0.0.0.0:17447"]\nkeys = "/dev/null"\n[hosts.robot]\nruns = ["body", "motor"]\nconnect = ["tls/10.0.0.2:17447"]\nkeys = "/dev/null"\n'),
     "hosts-ssh-an-option": ("hosts.learner.ssh = \"-oProxyCommand=sh\": not an ssh target", 6,
                             f'{W}\nname = "lab"\n[hosts.learner]\nruns = ["sensory-map", "q-learner"]\nlisten = ["tcp/127.0.0.1:17447"]\nssh = "-oProxyCommand=sh"\n[hosts.robot]\nruns = ["body", "motor"]\nconnect = ["tcp/127.0.0.1:17447"]\n'),
-    "hosts-ssh-target-huge": ("hosts.learner.ssh: a target of 10005 characters; an ssh target is user@machine, at most 286", 6,
+    "hosts-ssh-target-huge": ("hosts.learner.ssh: a target of 10007 characters; an ssh target is user@machine, at most 286", 6,
                               f'{W}\nname = "lab"\n[hosts.learner]\nruns = ["sensory-map", "q-learner"]\nlisten = ["tcp/127.0.0.1:17447"]\nssh = "me@{"a" * 10000}.lab"\n[hosts.robot]\nruns = ["body", "motor"]\nconnect = ["tcp/127.0.0.1:17447"]\n'),
     "hosts-dir-without-ssh": ("hosts.robot.dir: the folder the part runs in over ssh, and the host has no ssh", 9,
                               f'{W}\nname = "lab"\n[hosts.learner]\nruns = ["sensory-map", "q-learner"]\nlisten = ["tcp/127.0.0.1:17447"]\n[hosts.robot]\nruns = ["body", "motor"]\nconnect = ["tcp/127.0.0.1:17447"]\ndir = "/srv/somnav"\n'),
