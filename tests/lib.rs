@@ -647,9 +647,16 @@ pub fn assert_same_csv(got: &str, want: &str) {
     assert_eq!(got.lines().count(), want.lines().count(), "line counts");
 }
 
-/// Collisions per 100 steps of the random policy over 5000 steps with `seed`, in-process.
+/// Collisions per 100 steps of the random policy over 5000 steps with `seed`, in-process, on
+/// the simulator graph's config (`config/sim.toml`).
 pub fn random_policy_collisions(seed: u64) -> f64 {
-    let mut cfg = GraphConfig::load(&root().join("config/sim.toml"))
+    random_policy_collisions_of("config/sim.toml", seed)
+}
+
+/// Collisions per 100 steps of the random policy over 5000 steps with `seed`, in-process, on
+/// the graph config `config` (its world and body).
+pub fn random_policy_collisions_of(config: &str, seed: u64) -> f64 {
+    let mut cfg = GraphConfig::load(&root().join(config))
         .unwrap()
         .run_config();
     cfg.q_learner.selector = somnav_q_learner::Selector::Random;

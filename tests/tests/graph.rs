@@ -3,8 +3,8 @@
 use somnav_node::Role;
 use somnav_tests::{
     Launched, RUN_LIMIT, Table, assert_same_csv, collisions_per_100, config_with, graph_name,
-    in_process_csv, pids_of, random_policy_collisions, residue, run_config_to, scratch, signal,
-    somnav, wait_until,
+    in_process_csv, pids_of, random_policy_collisions, random_policy_collisions_of, residue,
+    run_config_to, scratch, signal, somnav, wait_until,
 };
 use std::os::unix::process::CommandExt;
 use std::path::Path;
@@ -37,6 +37,46 @@ fn lockstep_graph_reproduces_the_in_process_run_exactly() {
         nodes.is_empty() && services.is_empty(),
         "left: {nodes:?} {services:?}"
     );
+}
+
+#[test]
+fn the_khepera_ring_of_eight_sensors_runs_as_in_process_learns_and_is_recorded() {
+    let dir = scratch("eight");
+    let graph = graph_name("eight");
+    let rrd = dir.join("run.rrd");
+    let record: [&std::ffi::OsStr; 2] = ["--record".as_ref(), rrd.as_os_str()];
+    run_config_to("config/sim-8.toml", &dir, &graph, 3000, 7, &record);
+    let csv = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
+    assert_same_csv(&csv, &in_process_csv("config/sim-8.toml", 7, 3000));
+    // The last 1000 steps well below the random policy's rate (with the same ring).
+    let learnt = collisions_per_100(&csv, 2001, 3000);
+    let random = random_policy_collisions_of("config/sim-8.toml", 7);
+    assert!(learnt < random / 2.0, "{learnt} vs random {random}");
+    // The stock rerun-sdk reads eight reading series, each a reading in [0, 1] per frame and
+    // some of each seeing a wall, and the map's 100 reference vectors seen in R³.
+    let text = somnav_tests::rrd_script("rrd_sensors.py", &rrd);
+    let series: Vec<Vec<&str>> = text
+        .lines()
+        .map(|l| l.split('\t').collect::<Vec<_>>())
+        .filter(|f| f[0] == "series")
+        .collect();
+    let names: Vec<&str> = series.iter().map(|f| f[1]).collect();
+    let want: Vec<String> = (0..8).map(|k| format!("/sensors/ir/{k}")).collect();
+    assert_eq!(names, want, "{text}");
+    for f in &series {
+        let (n, lo, hi): (usize, f64, f64) = (
+            f[2].parse().unwrap(),
+            f[3].parse().unwrap(),
+            f[4].parse().unwrap(),
+        );
+        assert!(n >= 3000 && (0.0..1.0).contains(&lo) && hi <= 1.0, "{text}");
+    }
+    let snap = text
+        .lines()
+        .find(|l| l.starts_with("snapshots"))
+        .unwrap_or_else(|| panic!("{text}"));
+    let f: Vec<&str> = snap.split('\t').collect();
+    assert_eq!(f[2], "100", "{text}");
 }
 
 #[test]

@@ -215,6 +215,27 @@ fn the_graph_learns_on_the_emulated_robot() {
 }
 
 #[test]
+fn with_eight_sensors_the_driver_gives_the_map_all_eight_readings() {
+    // `[robot] sensors = 8`: no pair folded, the rear two too; the map quantises R⁸.
+    let eight = |c: String| format!("{c}\n[robot]\nsensors = 8\n");
+    let dir = somnav_tests::scratch("keight-state");
+    let (csv, err, _) =
+        run_on_emulator_with("keight", &LEARNING_EMU, 300, &eight, Some(&dir), false);
+    Table::parse(&csv).assert_covers(1, 300);
+    let (_, map) =
+        somnav_node::checkpoint::load::<somnav_sensory_map::MapState>(&dir, "sensory_map")
+            .unwrap()
+            .unwrap_or_else(|| panic!("no map checkpoint: {err}"));
+    assert!(
+        map.refs.iter().all(|w| w.len() == 8),
+        "{:?}",
+        map.refs.first()
+    );
+    // It learnt from them (a step within d_min of its winner moves nothing, counts nothing).
+    assert!(map.learning_steps > 150, "{} {err}", map.learning_steps);
+}
+
+#[test]
 fn garbage_and_dropped_replies_during_a_run_are_faults_not_failures() {
     let (csv, err, _) = run_on_emulator(
         "kfaults",

@@ -134,12 +134,7 @@ fn top_once_echo_and_hz_see_a_lockstep_run_and_the_hops_add_up_to_its_step_time(
     assert_eq!(frames.len(), 3, "{text}");
     for f in &frames {
         for field in [
-            "step",
-            "stamp_ns",
-            "range_left",
-            "range_front",
-            "range_right",
-            "x_cm",
+            "step", "stamp_ns", "sensors", "range_0", "range_1", "range_2", "x_cm",
         ] {
             assert!(f[field].is_number(), "{field}: {f}");
         }

@@ -60,7 +60,7 @@ fn the_python_mirrors_agree_with_the_rust_payloads_field_by_field() {
     let (ok, text) = layout_check(&json);
     assert!(ok, "{text}");
     assert!(
-        text.contains("layouts agree: 21 payloads, layout version 9"),
+        text.contains("layouts agree: 21 payloads, layout version 10"),
         "{text}"
     );
 }
@@ -84,7 +84,7 @@ fn a_drifted_layout_fails_naming_the_field() {
         .unwrap();
     winner["offset"] = (winner["offset"].as_u64().unwrap() + 4).into();
     let a = find(layouts, "ActionMsg");
-    layouts[a]["type_name"] = "somnav::ActionMsg@10".into();
+    layouts[a]["type_name"] = "somnav::ActionMsg@11".into();
     let w = find(layouts, "WheelCommand");
     layouts[w]["fields"]
         .as_array_mut()
@@ -94,7 +94,7 @@ fn a_drifted_layout_fails_naming_the_field() {
     assert!(!ok, "{text}");
     for want in [
         "Percept.winner: offset 28 in Rust, 24 here",
-        "ActionMsg: type name 'somnav::ActionMsg@10' in Rust, 'somnav::ActionMsg@9' here",
+        "ActionMsg: type name 'somnav::ActionMsg@11' in Rust, 'somnav::ActionMsg@10' here",
         "WheelCommand: fields",
         "fix interfaces/python/somnav_ipc/payloads.py",
     ] {
@@ -260,7 +260,7 @@ fn check_watched(lines: &[String], raw: &Path, csv_dir: &Path, upto: u64) {
         out
     };
     let actions = once(column("action.csv", "action"));
-    let fronts = once(column("sensor_frame.csv", "range_front"));
+    let fronts = once(column("sensor_frame.csv", "range_1"));
     // Each step 1..=1500 once, in order, with the frame and the action the run sent.
     const NAMES: [&str; 4] = ["turn_left", "turn_right", "forward", "backward"];
     let seen: Vec<(u64, f64, String)> = lines

@@ -139,7 +139,7 @@ fn a_lockstep_run_is_recorded_whole_and_replays_to_the_same_decisions_and_checkp
     let csv = std::fs::read_to_string(rawdir.join("csv/sensor_frame.csv")).unwrap();
     let frames = RawReader::open(&raw::path(&rawdir, "sensor_frame")).unwrap();
     assert_eq!(csv.lines().count(), frames.records.len() + 1);
-    assert!(csv.starts_with("time_ms,step,stamp_ns,body,collided,range_left"));
+    assert!(csv.starts_with("time_ms,step,stamp_ns,body,collided,sensors,range_0"));
     // A FIFO planted at an output's name: refused at once, naming it (it blocked for good).
     let planted = dir.join("planted");
     std::fs::create_dir_all(&planted).unwrap();

@@ -56,12 +56,7 @@ fn the_sensory_map_publishes_snapshots_for_the_logger() {
     assert!(snap.topology().is_empty(), "a neural gas has no edges");
     assert!(snap.step.is_multiple_of(100) && snap.step > 0);
     assert_eq!(snap.learning_steps, snap.step);
-    assert!(
-        snap.neurons()
-            .iter()
-            .flatten()
-            .all(|v| (0.0..=1.0).contains(v))
-    );
+    assert!(snap.neurons().flatten().all(|v| (0.0..=1.0).contains(v)));
 }
 
 #[test]

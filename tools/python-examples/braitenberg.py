@@ -64,7 +64,7 @@ def main():
             if missing == 1:
                 graph.warn(p.step, f"no frame for step {p.step}: driving straight ahead")
             return decisions.decide(p, Action.FORWARD)
-        return decisions.decide(p, policy.choose(list(frame.ranges)))
+        return decisions.decide(p, policy.choose(frame.paper_readings()))
 
     graph.info(0, "braitenberg policy in the q-learner's place")
     n = serve(graph, Percept, ActionMsg, step)

@@ -52,12 +52,12 @@ def main(argv=None):
                 missed += seq - last - 1
             first = seq if first is None else first
             last = seq
-            l, fr_, r = fr.ranges
+            l, fr_, r = fr.paper_readings()
             q = ",".join(f"{v:.3f}" for v in ac.q_values)
             name = NAMES[ac.action] if ac.action < len(NAMES) else f"bad({ac.action})"
             print(f"{seq}\t{l:.4f}\t{fr_:.4f}\t{r:.4f}\t{fr.collided}\t{name}\t{q}", flush=True)
             if plot:
-                plot.add(seq, fr.ranges, ac.action)
+                plot.add(seq, fr.paper_readings(), ac.action)
         # A frame whose action is far behind is a step half seen: counted when it is dropped.
         if last is not None:
             for s in [s for s in seen if s < last]:
@@ -75,7 +75,7 @@ def main(argv=None):
 
 
 class Plot:
-    """The three readings and the action of the last 300 steps, redrawn every 20 steps."""
+    """The three readings (the paper's left, front, right) and the action of the last 300 steps, redrawn every 20 steps."""
 
     def __init__(self, path):
         import matplotlib

@@ -88,6 +88,47 @@ impl Learning {
     }
 }
 
+/// The one key of `[robot]` every part of the graph reads: n, the dimension of the input
+/// space (the maps' reference vectors, the payloads' readings). The rest of the table is the
+/// body's.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+pub struct Sensing {
+    /// The robot's IR sensors: the paper's 3 or the Khepera's 8.
+    #[serde(default = "paper_sensors")]
+    pub sensors: usize,
+}
+
+impl Default for Sensing {
+    fn default() -> Self {
+        Sensing {
+            sensors: paper_sensors(),
+        }
+    }
+}
+
+impl Sensing {
+    /// Checks n is a sensor count a robot has ([`crate::SENSOR_COUNTS`]).
+    pub fn validate(&self) -> Result<usize, String> {
+        check_sensors(self.sensors)
+    }
+}
+
+/// The paper's three sensors (left, front, right): the default.
+pub fn paper_sensors() -> usize {
+    3
+}
+
+/// `n` if it is one of [`crate::SENSOR_COUNTS`], else what to write instead.
+pub fn check_sensors(n: usize) -> Result<usize, String> {
+    if crate::SENSOR_COUNTS.contains(&n) {
+        Ok(n)
+    } else {
+        Err(format!(
+            "robot.sensors = {n}: a robot has 3 sensors (the paper's left, front, right) or 8 (the Khepera's ring); write 3 or 8"
+        ))
+    }
+}
+
 /// The seed of a run whose config names none.
 pub fn default_seed() -> u64 {
     1

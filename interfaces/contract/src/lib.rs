@@ -5,21 +5,14 @@
 //! the in-process experiment runner and the multi-process graph pass exactly the same values.
 
 pub mod config;
+pub mod input;
 pub mod key_line;
 pub mod limits;
 
-use nalgebra::SVector;
+pub use input::{Input, MAX_SENSORS, PAPER_GROUPS, SENSOR_COUNTS, in_paper_space};
 use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::path::PathBuf;
-
-/// Number of distance sensors the paper's robot has (left, front, right).
-pub const N_SENSORS: usize = 3;
-
-/// One sensory situation x(t): normalised distances in [0, 1] (1 = nothing within range).
-///
-/// The paper's input space IS ⊂ Rⁿ with n = 3 (section 2).
-pub type Input = SVector<f32, N_SENSORS>;
 
 /// Number of elementary movements m of the Motor Map (section 2).
 pub const N_ACTIONS: usize = 4;

@@ -164,6 +164,7 @@ pub fn layouts() -> Vec<Layout> {
             stamp_ns,
             body,
             collided,
+            sensors,
             ranges,
             raw,
             pose
@@ -217,6 +218,7 @@ pub fn layouts() -> Vec<Layout> {
             kind,
             n_neurons,
             n_edges,
+            dim,
             refs,
             edges
         })
@@ -394,7 +396,7 @@ pub struct Contract {
 pub fn contract(topology: &Topology) -> Contract {
     let constants = BTreeMap::from([
         ("LAYOUT_VERSION", u64::from(LAYOUT_VERSION)),
-        ("N_SENSORS", somnav_interfaces::N_SENSORS as u64),
+        ("MAX_SENSORS", somnav_interfaces::MAX_SENSORS as u64),
         ("N_ACTIONS", somnav_interfaces::N_ACTIONS as u64),
         ("MAX_ACTIVE", MAX_ACTIVE as u64),
         ("MAX_CHANGES", MAX_CHANGES as u64),
@@ -522,8 +524,8 @@ mod tests {
             .iter()
             .map(|x| (x.name, x.offset, x.ty.as_str()))
             .collect();
-        // step 0..8, stamp_ns 8..16, body 16..20, collided 20..24, ranges 24..36,
-        // raw 36..52, pose 52..64: 64 bytes, aligned as its u64.
+        // step 0..8, stamp_ns 8..16, body 16..20, collided 20..24, sensors 24..28, ranges
+        // 28..60, raw 60..76, pose 76..88: 88 bytes, aligned as its u64.
         assert_eq!(
             at,
             [
@@ -531,15 +533,19 @@ mod tests {
                 ("stamp_ns", 8, "u64"),
                 ("body", 16, "u32"),
                 ("collided", 20, "u32"),
-                ("ranges", 24, "f32[3]"),
-                ("raw", 36, "u16[8]"),
-                ("pose", 52, "f32[3]"),
+                ("sensors", 24, "u32"),
+                ("ranges", 28, "f32[8]"),
+                ("raw", 60, "u16[8]"),
+                ("pose", 76, "f32[3]"),
             ]
         );
-        assert_eq!((f.size, f.align, f.topic), (64, 8, Some("sensor_frame")));
+        assert_eq!((f.size, f.align, f.topic), (88, 8, Some("sensor_frame")));
         assert_eq!(f.type_name, format!("somnav::SensorFrame@{LAYOUT_VERSION}"));
         let m = all.iter().find(|l| l.name == "MapSnapshot").unwrap();
-        assert_eq!(m.fields[5].ty, "f32[3][512]");
+        assert_eq!(
+            (m.fields[5].name, m.fields[6].ty.as_str()),
+            ("dim", "f32[8][512]")
+        );
         let p = all.iter().find(|l| l.name == "Percept").unwrap();
         assert_eq!(p.fields[9].ty, format!("Activation[{MAX_ACTIVE}]"));
     }

@@ -119,17 +119,28 @@ pub struct Shown<T> {
     /// The message.
     pub msg: T,
     at: Instant,
+    answered: bool,
 }
 
 impl<T: Copy> Shown<T> {
     /// `msg` went out at `now`.
     pub fn new(msg: T, now: Instant) -> Self {
-        Shown { msg, at: now }
+        Shown {
+            msg,
+            at: now,
+            answered: false,
+        }
+    }
+
+    /// Its answer came though nothing follows it (the run's last frame, whose decision is past
+    /// the run): it is not sent again.
+    pub fn answer(&mut self) {
+        self.answered = true;
     }
 
     /// Whether nothing answered it for [`RESEND_AFTER`].
     pub fn stale(&self, now: Instant) -> bool {
-        now.saturating_duration_since(self.at) >= RESEND_AFTER
+        !self.answered && now.saturating_duration_since(self.at) >= RESEND_AFTER
     }
 
     /// The message to send again, if it is stale (it then counts as sent at `now`).

@@ -15,7 +15,16 @@ from .payloads import *  # noqa: F401,F403 (the mirrors, their tags and constant
 RENAMED = {"BodyTag": "BodyKind", "Change": "MapChange", "ChangeKind": "MapChangeKind"}
 
 
+# Names an earlier release had that nothing replaces one for one: what to use instead.
+GONE = {
+    "N_SENSORS": "a frame holds `frame.sensors` readings (3 or 8): use `frame.readings()`; "
+    "MAX_SENSORS (8) is the length of `frame.ranges`",
+}
+
+
 def __getattr__(name):
+    if name in GONE:
+        raise AttributeError(f"somnav_ipc.{name} is gone: {GONE[name]}")
     if name in RENAMED:
         import warnings
 

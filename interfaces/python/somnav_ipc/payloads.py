@@ -7,10 +7,11 @@ LAYOUT_VERSION with it).
 
 import ctypes
 
-# Bumped on any change to a payload; part of every type name (`somnav::SensorFrame@9`).
-LAYOUT_VERSION = 9
+# Bumped on any change to a payload; part of every type name (`somnav::SensorFrame@10`).
+LAYOUT_VERSION = 10
 
-N_SENSORS = 3
+MAX_SENSORS = 8  # the Khepera's ring; a frame uses `sensors` of them (3 or 8)
+PAPER_GROUPS = [(0, 1), (2, 3), (4, 5)]  # the Khepera's pairs that make the paper's three
 N_ACTIONS = 4
 MAX_ACTIVE = 512
 MAX_CHANGES = 8
@@ -151,10 +152,23 @@ class SensorFrame(_Message):
         ("stamp_ns", u64),
         ("body", u32),
         ("collided", u32),
-        ("ranges", f32 * N_SENSORS),
+        ("sensors", u32),
+        ("ranges", f32 * MAX_SENSORS),
         ("raw", u16 * 8),
         ("pose", f32 * 3),
     ]
+
+    def readings(self):
+        """x(t): the `sensors` readings in use (3: left, front, right; 8: K-Team's ring)."""
+        return list(self.ranges[: min(self.sensors, MAX_SENSORS)])
+
+    def paper_readings(self):
+        """x(t) as the paper's three (left, front, right): of eight, the nearer of each pair
+        0-1, 2-3, 4-5 (`somnav_interfaces::in_paper_space`)."""
+        x = self.readings()
+        if len(x) == MAX_SENSORS:
+            return [min(x[a], x[b]) for a, b in PAPER_GROUPS]
+        return x
 
 
 class Activation(_Payload):
@@ -241,7 +255,8 @@ class MapSnapshot(_Message):
         ("kind", u32),
         ("n_neurons", u32),
         ("n_edges", u32),
-        ("refs", (f32 * 3) * MAX_NEURONS),
+        ("dim", u32),
+        ("refs", (f32 * MAX_SENSORS) * MAX_NEURONS),
         ("edges", (u32 * 2) * MAX_EDGES),
     ]
 

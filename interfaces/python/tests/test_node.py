@@ -112,17 +112,41 @@ class Renamed(unittest.TestCase):
             somnav_ipc.NoSuchThing
 
 
+class Readings(unittest.TestCase):
+    def test_a_frame_gives_its_n_readings_and_eight_seen_as_the_papers_three(self):
+        f = SensorFrame(sensors=3)
+        f.ranges[0], f.ranges[1], f.ranges[2] = 0.25, 0.5, 1.0
+        self.assertEqual(f.readings(), [0.25, 0.5, 1.0])
+        self.assertEqual(f.paper_readings(), [0.25, 0.5, 1.0])
+        g = SensorFrame(sensors=8)
+        for k, v in enumerate([1.0, 0.5, 0.25, 0.75, 0.5, 1.0, 0.0, 0.0]):
+            g.ranges[k] = v
+        self.assertEqual(len(g.readings()), 8)
+        # The nearer of each pair 0-1, 2-3, 4-5, as the Rust side folds them.
+        self.assertEqual(g.paper_readings(), [0.5, 0.25, 0.5])
+
+    def test_the_gone_count_names_what_replaced_it(self):
+        import somnav_ipc
+
+        with self.assertRaises(AttributeError) as caught:
+            somnav_ipc.N_SENSORS
+        self.assertIn("frame.readings()", str(caught.exception))
+
+
 class Bytes(unittest.TestCase):
     def test_a_frame_round_trips_through_its_bytes_at_the_rust_offsets(self):
         f = SensorFrame(step=7, stamp_ns=1, body=BodyKind.SIM, collided=Flag.YES)
+        f.sensors = 3
         f.ranges[1] = 0.5
         b = bytes(f)
-        self.assertEqual(len(b), 64)
+        # step 0..8, stamp_ns, body, collided 20..24, sensors 24..28, ranges 28..60, raw, pose.
+        self.assertEqual(len(b), 88)
         self.assertEqual(int.from_bytes(b[0:8], "little"), 7)
         self.assertEqual(int.from_bytes(b[20:24], "little"), 1)
-        self.assertEqual(ctypes.c_float.from_buffer_copy(b[28:32]).value, 0.5)
+        self.assertEqual(int.from_bytes(b[24:28], "little"), 3)
+        self.assertEqual(ctypes.c_float.from_buffer_copy(b[32:36]).value, 0.5)
         self.assertEqual(SensorFrame.from_buffer_copy(b).ranges[1], 0.5)
-        self.assertEqual(ActionMsg.type_name(), "somnav::ActionMsg@9")
+        self.assertEqual(ActionMsg.type_name(), "somnav::ActionMsg@10")
 
 
 if __name__ == "__main__":

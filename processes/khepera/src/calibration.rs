@@ -1,10 +1,11 @@
-//! From the robot's eight proximity readings to the paper's three inputs, normalised like the
-//! simulator's: a calibration curve turns a reading into a distance from the body, and the
+//! From the robot's eight proximity readings to the inputs — the paper's three, or all eight —
+//! normalised like the simulator's: a calibration curve turns a reading into a distance from the body, and the
 //! distance over the sensing range (clipped to [0, 1], 1 = free) is what the maps learnt in
 //! simulation expect.
 
 use crate::protocol::{N_PROXIMITY, PROXIMITY_MAX};
 use serde::Deserialize;
+use somnav_interfaces::{Input, in_paper_space};
 
 /// Proximity reading → distance from the body surface, mm, as (reading, mm) points; readings
 /// between two points are interpolated linearly.
@@ -31,10 +32,6 @@ impl Default for Calibration {
         }
     }
 }
-
-/// Which of the eight sensors make each input: left = 0-1, front = 2-3, right = 4-5 (the
-/// closer reading of the pair counts); 6-7 look backwards and are not used.
-pub const GROUPS: [[usize; 2]; 3] = [[0, 1], [2, 3], [4, 5]];
 
 impl Calibration {
     /// Checks the curve; the message says what to fix.
@@ -99,13 +96,17 @@ impl Calibration {
         0
     }
 
-    /// The three inputs x = (left, front, right) for readings `raw`, with the simulator's
-    /// sensing range `range_cm`: distance / range, clipped to [0, 1].
-    pub fn inputs(&self, raw: &[u16; N_PROXIMITY], range_cm: f64) -> [f32; 3] {
-        GROUPS.map(|[a, b]| {
-            let closer = raw[a].max(raw[b]);
-            (self.distance_mm(closer) / 10.0 / range_cm).clamp(0.0, 1.0) as f32
-        })
+    /// The inputs x for readings `raw`, with the simulator's sensing range `range_cm`:
+    /// distance / range, clipped to [0, 1]. All eight, in K-Team's order (`sensors` = 8), or
+    /// the paper's three: left, front, right, the nearer of each pair of
+    /// [`somnav_interfaces::PAPER_GROUPS`] (6-7, looking back, unused).
+    pub fn inputs(&self, raw: &[u16; N_PROXIMITY], range_cm: f64, sensors: usize) -> Input {
+        let eight = raw.map(|r| (self.distance_mm(r) / 10.0 / range_cm).clamp(0.0, 1.0) as f32);
+        if sensors == N_PROXIMITY {
+            Input::from(eight)
+        } else {
+            Input::from(in_paper_space(&eight))
+        }
     }
 }
 
@@ -141,13 +142,30 @@ mod tests {
     }
 
     #[test]
-    fn eight_readings_make_the_three_inputs_of_the_simulator() {
+    fn eight_readings_make_the_three_inputs_of_the_simulator_or_eight_of_their_own() {
         let c = Calibration::default();
         // Left pair: the closer (450 → 20 mm) counts: 2 cm over a 5 cm range = 0.4.
         // Front: 150 → 50 mm = the range: 1 (free). Right: 1023 → 10 mm: 0.2. Back ignored.
         let raw = [12, 450, 150, 40, 1023, 300, 1023, 1023];
-        assert_eq!(c.inputs(&raw, 5.0), [0.4, 1.0, 0.2]);
-        assert_eq!(c.inputs(&[0; 8], 5.0), [1.0; 3]);
+        assert_eq!(c.inputs(&raw, 5.0, 3).as_slice(), [0.4, 1.0, 0.2]);
+        assert_eq!(c.inputs(&[0; 8], 5.0, 3).as_slice(), [1.0; 3]);
+        // Eight: each its own. 12 and 40 are below the curve: 100 mm, past the range. 300 lies
+        // between (450, 20) and (275, 30): 20 + 10·150/175 = 28.57 mm → 0.5714.
+        let eight = [
+            1.0,
+            0.4,
+            1.0,
+            1.0,
+            0.2,
+            (20.0 + 1500.0 / 175.0) / 50.0,
+            0.2,
+            0.2,
+        ];
+        let got = c.inputs(&raw, 5.0, 8);
+        assert_eq!(got.dim(), 8);
+        for (g, e) in got.as_slice().iter().zip(eight) {
+            assert!((f64::from(*g) - e).abs() < 1e-6, "{got:?}");
+        }
     }
 
     #[test]

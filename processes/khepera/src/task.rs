@@ -7,6 +7,8 @@
 use crate::motion::Move;
 use crate::{KheperaSpec, Moved, Robot};
 use serde::{Deserialize, Serialize};
+use somnav_interfaces::MAX_SENSORS;
+use somnav_interfaces::config::{check_sensors, paper_sensors};
 use somnav_motor::MotorSpec;
 use somnav_node::config::{Mode, default_rate};
 use somnav_node::declare::Declaration;
@@ -19,12 +21,15 @@ use somnav_node::{Context, Events, ProcessError, Role, Task};
 use somnav_world::WorldText;
 use std::time::{Duration, Instant};
 
-/// The `[robot]` key the driver reads: the sensing range the readings are normalised by, the
-/// simulator's, so maps learnt there mean the same here.
+/// The `[robot]` keys the driver reads: the sensing range the readings are normalised by, the
+/// simulator's, so maps learnt there mean the same here; and how many inputs it makes of its
+/// eight readings (3 or 8).
 #[derive(Deserialize)]
 struct Range {
     #[serde(default = "default_range")]
     range: f64,
+    #[serde(default = "paper_sensors")]
+    sensors: usize,
 }
 
 fn default_range() -> f64 {
@@ -35,6 +40,7 @@ impl Default for Range {
     fn default() -> Self {
         Range {
             range: default_range(),
+            sensors: paper_sensors(),
         }
     }
 }
@@ -83,6 +89,8 @@ pub struct Driver {
     watchdog: Duration,
     watchdog_fired: bool,
     range_cm: f64,
+    /// The inputs made of the eight readings: 3 or 8 (`[robot] sensors`).
+    sensors: usize,
     /// The world's start pose: where the odometry's origin is.
     origin: [f64; 3],
     pacer: Pacer,
@@ -158,7 +166,11 @@ impl Driver {
         let raw = self.robot.sense();
         self.report();
         let raw = raw?;
-        let ranges = self.robot.spec().calibration.inputs(&raw, self.range_cm);
+        let input = self
+            .robot
+            .spec()
+            .calibration
+            .inputs(&raw, self.range_cm, self.sensors);
         let [ox, oy, oh] = self.origin;
         let [x, y, h] = self.robot.pose();
         let pose = [
@@ -171,15 +183,17 @@ impl Driver {
             collided: self.collided,
         };
         journal::keep(&mut self.journal, self.step, &kept, &self.events);
-        let f = SensorFrame {
+        let mut f = SensorFrame {
             step: self.step,
             stamp_ns: stamp_now(),
             body: BodyKind::KHEPERA,
             collided: self.collided.into(),
-            ranges,
+            sensors: 0,
+            ranges: [0.0; MAX_SENSORS],
             raw,
             pose: pose.map(|v| v as f32),
         };
+        f.set_input(&input);
         self.shown = Some(Shown::new(f, now));
         Some(f)
     }
@@ -207,6 +221,7 @@ impl Task for Driver {
             watchdog: Duration::from_millis(keys.motor.watchdog_ms),
             watchdog_fired: false,
             range_cm: keys.robot.range,
+            sensors: check_sensors(keys.robot.sensors).map_err(|m| ctx.invalid(m))?,
             origin: [s.x, s.y, s.heading_deg.to_radians()],
             pacer: Pacer::new(keys.mode, keys.rate_hz)
                 .map_err(|m| ProcessError::invalid(&ctx.args.config, m))?,
@@ -253,7 +268,13 @@ impl Task for Driver {
             return None;
         }
         // A command for another step than the one shown, or past the run's last step,
-        // moves nothing.
+        // moves nothing; past the run, the decision for the last frame only says it arrived.
+        if cmd.step == self.step
+            && self.ended()
+            && let Some(last) = &mut self.shown
+        {
+            last.answer();
+        }
         if cmd.step != self.step || self.ended() || self.shown.is_none() || !self.link_up() {
             return None;
         }
@@ -301,7 +322,17 @@ impl Task for Driver {
             }
         }
         if self.ended() {
-            return None;
+            // Unanswered, the run's last frame goes out again, the same (lost between hosts,
+            // it would hold both parts for good).
+            let last = self.shown.as_mut()?.resend(now)?;
+            self.events.warn(
+                last.step,
+                &format!(
+                    "no decision for the run's last frame (step {}): sent again",
+                    last.step
+                ),
+            );
+            return Some(last);
         }
         if !self.robot.connected() {
             // Back after an outage: the frame of the current step, fresh.

@@ -5,8 +5,18 @@ use crate::rerun;
 use crate::rerun::{RecordingStream, RecordingStreamResult, TimeColumn};
 use somnav_metrics::Means;
 
-/// Names of the three IR sensors, in input order.
-const SENSORS: [&str; 3] = ["left", "front", "right"];
+/// Names of the paper's three IR sensors, in input order (the Khepera's eight go by K-Team's
+/// numbers, 0-7).
+const PAPER_SENSORS: [&str; 3] = ["left", "front", "right"];
+
+/// The entity of input k's readings when the robot has n sensors: `sensors/ir/front` of the
+/// paper's three, `sensors/ir/2` of the Khepera's eight.
+pub fn sensor_entity(n: usize, k: usize) -> String {
+    match PAPER_SENSORS.get(k) {
+        Some(name) if n == PAPER_SENSORS.len() => format!("sensors/ir/{name}"),
+        _ => format!("sensors/ir/{k}"),
+    }
+}
 
 /// Rows of one kind, each at a step and a wall-clock time, waiting for the next batch.
 #[derive(Debug)]
@@ -85,8 +95,10 @@ pub struct FrameRow {
     pub position: [f32; 2],
     /// The heading as an arrow, cm.
     pub heading: [f32; 2],
-    /// x(t): left, front, right.
-    pub ranges: [f32; 3],
+    /// n, the readings in use.
+    pub sensors: usize,
+    /// x(t), zero past n.
+    pub ranges: [f32; somnav_interfaces::MAX_SENSORS],
 }
 
 /// What an action adds: the choice and what it was made from.
@@ -147,8 +159,10 @@ pub fn send_frames(rec: &RecordingStream, rows: Rows<FrameRow>) -> RecordingStre
             .with_origins(rows.rows.iter().map(|r| r.position))
             .columns_of_unit_batches()?,
     )?;
-    for (i, name) in SENSORS.iter().enumerate() {
-        rows.scalars(rec, &format!("sensors/ir/{name}"), |r| r.ranges[i] as f64)?;
+    // The run's n: every body of a graph reads `[robot] sensors`.
+    let n = rows.rows[0].sensors;
+    for i in 0..n {
+        rows.scalars(rec, &sensor_entity(n, i), |r| r.ranges[i] as f64)?;
     }
     Ok(())
 }

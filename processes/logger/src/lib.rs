@@ -203,6 +203,7 @@ impl Logger {
             FrameRow {
                 position: [x, y],
                 heading: [4.0 * heading.cos(), 4.0 * heading.sin()],
+                sensors: f.readings().len(),
                 ranges: f.ranges,
             },
         );
@@ -294,11 +295,12 @@ impl Logger {
         Ok(())
     }
 
-    /// A map snapshot: reference vectors in input space and projected on left × front, with
-    /// the map's topology.
+    /// A map snapshot: reference vectors in the paper's input space R³ (the eight of a
+    /// Khepera folded into it, [`somnav_interfaces::in_paper_space`]) and projected on left ×
+    /// front, as the paper's Fig. 3, with the map's topology.
     pub fn snapshot(&mut self, s: &MapSnapshot) -> RecordingStreamResult<()> {
         self.at(s.step, None);
-        let refs = s.neurons();
+        let refs: Vec<[f32; 3]> = s.neurons().map(somnav_interfaces::in_paper_space).collect();
         self.rec.log(
             "sensory_map/reference_vectors",
             &rerun::Points3D::new(refs.iter().copied()).with_radii([0.01]),
@@ -437,6 +439,7 @@ impl Logger {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use somnav_node::payload::padded;
     use somnav_node::payload::{BodyKind, Flag};
 
     fn frame(step: u64) -> SensorFrame {
@@ -445,7 +448,8 @@ mod tests {
             stamp_ns: step * 1_000_000,
             body: BodyKind::SIM,
             collided: Flag::NO,
-            ranges: [1.0; 3],
+            sensors: 3,
+            ranges: padded([1.0; 3]),
             raw: [0; 8],
             pose: [10.0, 10.0, 0.0],
         }

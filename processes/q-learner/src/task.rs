@@ -458,6 +458,7 @@ mod tests {
     use super::*;
     use somnav_interfaces::MapChange;
     use somnav_node::live::Change;
+    use somnav_node::payload::padded;
     use somnav_node::payload::{Flag, SensorFrame};
 
     fn task() -> QTask {
@@ -579,7 +580,8 @@ mod tests {
             stamp_ns: step * 1_000_000,
             body,
             collided: Flag::NO,
-            ranges: [1.0; 3],
+            sensors: 3,
+            ranges: padded([1.0; 3]),
             raw: [0; 8],
             pose: [0.0; 3],
         };

@@ -441,6 +441,7 @@ impl Task for Replay {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use somnav_node::payload::padded;
     use somnav_node::payload::{BodyKind, Flag};
 
     fn frame(step: u64, stamp_ms: u64, body: BodyKind) -> SensorFrame {
@@ -449,7 +450,8 @@ mod tests {
             stamp_ns: stamp_ms * 1_000_000,
             body,
             collided: Flag::NO,
-            ranges: [step as f32, 0.5, 0.25],
+            sensors: 3,
+            ranges: padded([step as f32, 0.5, 0.25]),
             raw: [0; 8],
             pose: [0.0; 3],
         }
@@ -491,7 +493,8 @@ mod tests {
     fn a_recording_ends_before_its_first_damaged_frame_and_says_where() {
         // (The helper's frames carry their step as ranges[0]: readings in [0, 1] here.)
         let sound = |k| SensorFrame {
-            ranges: [0.5; 3],
+            sensors: 3,
+            ranges: padded([0.5; 3]),
             ..frame(k, 0, BodyKind::SIM)
         };
         let mut frames: Vec<SensorFrame> = (1..=5).map(sound).collect();

@@ -176,7 +176,7 @@ impl Gng {
         let mut best = (0, f32::INFINITY);
         let mut second = (1, f32::INFINITY);
         for (i, w) in self.refs.iter().enumerate() {
-            let d = (x - w).norm_squared();
+            let d = x.distance_squared(w);
             if d < best.1 {
                 second = best;
                 best = (i, d);
@@ -239,15 +239,13 @@ impl Gng {
             e.age += 1;
         }
         self.errors[s1] += d2;
-        let w1 = self.refs[s1];
-        self.refs[s1] = w1 + self.cfg.eps_b * (x - w1);
+        self.refs[s1].step_toward(x, self.cfg.eps_b);
         for k in 0..self.edges.len() {
             let e = self.edges[k];
             if e.has(id1)
                 && let Some(i) = self.index(e.other(id1))
             {
-                let w = self.refs[i];
-                self.refs[i] = w + self.cfg.eps_n * (x - w);
+                self.refs[i].step_toward(x, self.cfg.eps_n);
             }
         }
         // Connect the two nearest (or refresh their edge).
@@ -311,7 +309,7 @@ impl Gng {
         self.errors[q] *= self.cfg.alpha;
         self.errors[f] *= self.cfg.alpha;
         self.ids.push(id);
-        self.refs.push((self.refs[q] + self.refs[f]) / 2.0);
+        self.refs.push(self.refs[q].midpoint(&self.refs[f]));
         self.errors.push(self.errors[q]);
         self.edges.retain(|e| !e.joins(qid, fid));
         self.edges.push(Edge {
@@ -378,7 +376,7 @@ impl SensoryMap for Gng {
     fn state(&self) -> MapState {
         MapState {
             kind: MapKind::Gng,
-            refs: self.refs.iter().map(|w| [w[0], w[1], w[2]]).collect(),
+            refs: self.refs.iter().map(|w| w.as_slice().to_vec()).collect(),
             learning_steps: self.steps,
             live: Vec::new(),
             graph: Some(GraphState {
@@ -428,7 +426,7 @@ impl SensoryMap for Gng {
                 e[0], e[1]
             ));
         }
-        self.refs = state.vectors();
+        self.refs = state.vectors(self.dim())?;
         self.ids = g.ids.clone();
         self.errors = g.errors.clone();
         self.edges = g
@@ -451,7 +449,7 @@ mod tests {
     use super::*;
 
     fn v(x: f32) -> Input {
-        Input::new(x, 0.0, 0.0)
+        Input::from([x, 0.0, 0.0])
     }
 
     fn cfg() -> GngSpec {
@@ -653,7 +651,7 @@ mod tests {
         let mut g = Gng::new(GngSpec::default(), 1e-3, v(0.5), v(0.6));
         let mut inserted = 0;
         for _ in 0..20_000 {
-            let x = Input::new(rng.random(), rng.random(), rng.random());
+            let x = Input::from([rng.random(), rng.random(), rng.random()]);
             inserted += g
                 .adapt(&x)
                 .iter()
@@ -669,7 +667,7 @@ mod tests {
         assert_eq!(ids.len(), g.len());
         let mean: f32 = (0..1000)
             .map(|_| {
-                let x = Input::new(rng.random(), rng.random(), rng.random());
+                let x = Input::from([rng.random(), rng.random(), rng.random()]);
                 g.nearest_two(&x).2.sqrt()
             })
             .sum::<f32>()

@@ -113,7 +113,7 @@ impl SensoryMap for Kohonen {
 
     fn restore(&mut self, state: &MapState) -> Result<(), String> {
         state.check(MapKind::Kohonen, self.refs.len())?;
-        self.refs = state.vectors();
+        self.refs = state.vectors(self.dim())?;
         self.t = state.learning_steps;
         Ok(())
     }
@@ -142,7 +142,7 @@ mod tests {
     /// A 3 × 3 map whose neuron i sits at (i/10, 0, 0) in input space.
     fn map(b: f32) -> Kohonen {
         let refs = (0..9)
-            .map(|i| Input::new(i as f32 / 10.0, 0.0, 0.0))
+            .map(|i| Input::from([i as f32 / 10.0, 0.0, 0.0]))
             .collect();
         Kohonen::new(
             3,
@@ -183,7 +183,7 @@ mod tests {
     fn present_finds_the_winner_and_learns_eq6() {
         let mut m = map(1.0);
         let mut p = Presentation::default();
-        let x = Input::new(0.42, 0.0, 0.0);
+        let x = Input::from([0.42, 0.0, 0.0]);
         m.present(&x, false, &mut p);
         assert_eq!(p.winner, 4);
         assert!((p.quantization_error - 0.02).abs() < 1e-6);

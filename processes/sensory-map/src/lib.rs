@@ -96,6 +96,10 @@ pub trait SensoryMap: Send {
     fn ids(&self) -> Vec<u32> {
         (0..self.len() as u32).collect()
     }
+    /// n, the dimension of the input space it quantises (the robot's sensor count).
+    fn dim(&self) -> usize {
+        self.reference_vectors().first().map_or(0, Input::dim)
+    }
     /// Number of neurons now.
     fn len(&self) -> usize {
         self.reference_vectors().len()
@@ -122,7 +126,7 @@ pub trait SensoryMap: Send {
             refs: self
                 .reference_vectors()
                 .iter()
-                .map(|w| [w[0], w[1], w[2]])
+                .map(|w| w.as_slice().to_vec())
                 .collect(),
             learning_steps: self.learning_steps(),
             live: Vec::new(),
@@ -139,8 +143,8 @@ pub trait SensoryMap: Send {
 pub struct MapState {
     /// The map's kind.
     pub kind: MapKind,
-    /// Reference vectors w_r.
-    pub refs: Vec<[f32; 3]>,
+    /// Reference vectors w_r, each of n components.
+    pub refs: Vec<Vec<f32>>,
     /// The t of η(t) and b(t).
     pub learning_steps: u64,
     /// The live changes of its parameters applied so far, in order (the owner's): applied
@@ -179,11 +183,19 @@ impl MapState {
         Ok(())
     }
 
-    /// The reference vectors as map inputs.
-    pub fn vectors(&self) -> Vec<Input> {
+    /// The reference vectors as inputs of a map of `dim` components (the robot's sensor
+    /// count); fails if one has another length.
+    pub fn vectors(&self, dim: usize) -> Result<Vec<Input>, String> {
         self.refs
             .iter()
-            .map(|r| Input::new(r[0], r[1], r[2]))
+            .map(|r| {
+                Input::from_slice(r).filter(|w| w.dim() == dim).ok_or_else(|| {
+                    format!(
+                        "the checkpoint's reference vectors have {} components, the robot has {dim} sensors; delete the checkpoint or use the config that wrote it",
+                        r.len()
+                    )
+                })
+            })
             .collect()
     }
 }
@@ -377,13 +389,14 @@ impl SensoryMapSpec {
         with_key(self, "sensory_map", key, &value, SensoryMapSpec::validate)
     }
 
-    /// Builds the configured map with reference vectors drawn uniformly from [0, 1]³
-    /// (the paper's step 1; the two first units of a Growing Neural Gas) from `seed`.
-    pub fn build(&self, seed: u64) -> Box<dyn SensoryMap> {
+    /// Builds the configured map of the input space Rⁿ, n = `dim` (the robot's sensor count,
+    /// checked), with reference vectors drawn uniformly from [0, 1]ⁿ (the paper's step 1; the
+    /// two first units of a Growing Neural Gas) from `seed`.
+    pub fn build(&self, seed: u64, dim: usize) -> Box<dyn SensoryMap> {
         let mut rng = Pcg64Mcg::seed_from_u64(seed);
         let mut random_vectors = |n: usize| -> Vec<Input> {
             (0..n)
-                .map(|_| Input::from_fn(|_, _| rng.random::<f32>()))
+                .map(|_| Input::from_fn(dim, |_| rng.random::<f32>()))
                 .collect()
         };
         match self.kind {
@@ -421,7 +434,7 @@ impl SensoryMapSpec {
 pub fn best_match(refs: &[Input], x: &Input) -> (usize, f32) {
     let mut best = (0, f32::INFINITY);
     for (i, w) in refs.iter().enumerate() {
-        let d2 = (w - x).norm_squared();
+        let d2 = w.distance_squared(x);
         if d2 < best.1 {
             best = (i, d2);
         }
@@ -431,7 +444,7 @@ pub fn best_match(refs: &[Input], x: &Input) -> (usize, f32) {
 
 /// Eq. 6 for one neuron: w ← w + η·y·(x − w).
 pub fn adapt(w: &mut Input, x: &Input, eta: f32, y: f32) {
-    *w += (x - *w) * (eta * y);
+    w.step_toward(x, eta * y);
 }
 
 #[cfg(test)]
@@ -441,22 +454,22 @@ mod tests {
     #[test]
     fn best_match_picks_nearest_and_lowest_index_on_ties() {
         let refs = [
-            Input::new(0.0, 0.0, 0.0),
-            Input::new(1.0, 1.0, 1.0),
-            Input::new(0.5, 0.5, 0.5),
-            Input::new(1.0, 1.0, 1.0),
+            Input::from([0.0, 0.0, 0.0]),
+            Input::from([1.0, 1.0, 1.0]),
+            Input::from([0.5, 0.5, 0.5]),
+            Input::from([1.0, 1.0, 1.0]),
         ];
-        let (i, d2) = best_match(&refs, &Input::new(0.9, 1.0, 1.0));
+        let (i, d2) = best_match(&refs, &Input::from([0.9, 1.0, 1.0]));
         assert_eq!(i, 1);
         assert!((d2 - 0.01).abs() < 1e-6);
-        assert_eq!(best_match(&refs, &Input::new(0.25, 0.25, 0.25)).0, 0);
+        assert_eq!(best_match(&refs, &Input::from([0.25, 0.25, 0.25])).0, 0);
     }
 
     #[test]
     fn adapt_is_eq6() {
         // w = 0.2, x = 1.0, η = 0.5, y = 0.5: Δw = 0.25·0.8 = 0.2 → 0.4.
-        let mut w = Input::new(0.2, 0.2, 1.0);
-        adapt(&mut w, &Input::new(1.0, 0.0, 1.0), 0.5, 0.5);
+        let mut w = Input::from([0.2, 0.2, 1.0]);
+        adapt(&mut w, &Input::from([1.0, 0.0, 1.0]), 0.5, 0.5);
         assert!((w[0] - 0.4).abs() < 1e-6);
         assert!((w[1] - 0.15).abs() < 1e-6);
         assert_eq!(w[2], 1.0);
@@ -469,15 +482,15 @@ mod tests {
                 kind,
                 ..SensoryMapSpec::default()
             };
-            let a = cfg.build(3);
-            let b = cfg.build(3);
+            let a = cfg.build(3, 3);
+            let b = cfg.build(3, 3);
             assert_eq!(a.reference_vectors(), b.reference_vectors());
-            assert_ne!(a.reference_vectors(), cfg.build(4).reference_vectors());
+            assert_ne!(a.reference_vectors(), cfg.build(4, 3).reference_vectors());
             assert_eq!(a.len(), 100);
             assert!(
                 a.reference_vectors()
                     .iter()
-                    .all(|w| w.iter().all(|v| (0.0..1.0).contains(v)))
+                    .all(|w| w.as_slice().iter().all(|v| (0.0..1.0).contains(v)))
             );
         }
     }
@@ -485,14 +498,14 @@ mod tests {
     #[test]
     fn state_round_trips_and_refuses_another_map() {
         let cfg = SensoryMapSpec::default();
-        let mut a = cfg.build(1);
+        let mut a = cfg.build(1, 3);
         let mut p = Presentation::default();
         for i in 0..50 {
-            a.present(&Input::new(i as f32 / 50.0, 0.5, 0.5), true, &mut p);
+            a.present(&Input::from([i as f32 / 50.0, 0.5, 0.5]), true, &mut p);
         }
         let st = a.state();
         assert_eq!(st.learning_steps, 50);
-        let mut b = cfg.build(2);
+        let mut b = cfg.build(2, 3);
         b.restore(&st).unwrap();
         assert_eq!(b.reference_vectors(), a.reference_vectors());
         assert_eq!(b.learning_steps(), 50);
@@ -500,7 +513,7 @@ mod tests {
             kind: MapKind::Kohonen,
             ..cfg
         }
-        .build(1);
+        .build(1, 3);
         let e = k.restore(&st).unwrap_err();
         assert!(e.contains("neural_gas map of 100"), "{e}");
     }
@@ -548,7 +561,7 @@ mod tests {
     #[test]
     fn a_retuned_map_learns_with_the_new_rate_and_keeps_what_it_learnt() {
         let c = SensoryMapSpec::default();
-        let mut map = c.build(3);
+        let mut map = c.build(3, 3);
         let before = map.reference_vectors().to_vec();
         let mut p = Presentation::default();
         map.retune(
@@ -556,13 +569,13 @@ mod tests {
                 .unwrap(),
         );
         assert_eq!(map.reference_vectors(), &before[..]);
-        let x = Input::new(0.9, 0.9, 0.9);
+        let x = Input::from([0.9, 0.9, 0.9]);
         map.present(&x, true, &mut p);
         // Eq. 6 at the winner (y = 1): w ← w + η·(x − w), η = 0.25.
         let w = before[p.winner as usize];
-        let expect = w + 0.25 * (x - w);
+        let expect = Input::from_fn(3, |k| w[k] + 0.25 * (x[k] - w[k]));
         let got = map.reference_vectors()[p.winner as usize];
-        assert!((got - expect).norm() < 1e-6, "{got} {expect}");
+        assert!(got.distance(&expect) < 1e-6, "{got:?} {expect:?}");
     }
 
     #[test]

@@ -51,7 +51,7 @@ impl SensoryMap for NeuralGas {
             self.refs
                 .iter()
                 .enumerate()
-                .map(|(i, w)| rank_key((w - x).norm_squared(), i as u32)),
+                .map(|(i, w)| rank_key(w.distance_squared(x), i as u32)),
         );
         if k < self.ranked.len() {
             self.ranked.select_nth_unstable(k - 1);
@@ -103,7 +103,7 @@ impl SensoryMap for NeuralGas {
 
     fn restore(&mut self, state: &MapState) -> Result<(), String> {
         state.check(MapKind::NeuralGas, self.refs.len())?;
-        self.refs = state.vectors();
+        self.refs = state.vectors(self.dim())?;
         self.t = state.learning_steps;
         Ok(())
     }
@@ -138,7 +138,7 @@ mod tests {
     fn gas(b: f32, d_min: f32) -> NeuralGas {
         let refs = [0.0, 0.1, 0.3, 0.6]
             .iter()
-            .map(|&v| Input::new(v, 0.0, 0.0))
+            .map(|&v| Input::from([v, 0.0, 0.0]))
             .collect();
         NeuralGas::new(
             refs,
@@ -154,7 +154,7 @@ mod tests {
         let mut g = gas(1.0, 0.0);
         let mut p = Presentation::default();
         // x = 0.32: ranking 0.3 (k=0), 0.1 (k=1, distance 0.22), 0.6 (k=2, 0.28), 0.0 (k=3).
-        g.present(&Input::new(0.32, 0.0, 0.0), false, &mut p);
+        g.present(&Input::from([0.32, 0.0, 0.0]), false, &mut p);
         assert_eq!(p.winner, 2);
         assert!((p.quantization_error - 0.02).abs() < 1e-6);
         let ids: Vec<u32> = p.activations.iter().map(|a| a.0).collect();
@@ -174,7 +174,7 @@ mod tests {
         assert_eq!(g.active_count(0.2), 2);
         let mut g = gas(0.2, 0.0);
         let mut p = Presentation::default();
-        g.present(&Input::new(0.55, 0.0, 0.0), false, &mut p);
+        g.present(&Input::from([0.55, 0.0, 0.0]), false, &mut p);
         assert_eq!(p.activations.len(), 2);
         assert_eq!(p.activations[0].0, 3);
         assert_eq!(p.activations[1].0, 2);
@@ -185,7 +185,7 @@ mod tests {
     fn learning_is_eq6_by_rank() {
         let mut g = gas(1.0, 0.0);
         let mut p = Presentation::default();
-        g.present(&Input::new(0.32, 0.0, 0.0), true, &mut p);
+        g.present(&Input::from([0.32, 0.0, 0.0]), true, &mut p);
         // Winner 0.3 → 0.3 + 0.5·1·0.02 = 0.31; rank 1 (0.1) → 0.1 + 0.5·e⁻¹·0.22.
         assert!((g.refs[2][0] - 0.31).abs() < 1e-6);
         assert!((g.refs[1][0] - (0.1 + 0.5 * (-1.0f32).exp() * 0.22)).abs() < 1e-6);
@@ -198,11 +198,11 @@ mod tests {
         let before = g.refs.clone();
         let mut p = Presentation::default();
         // Winner at distance 0.02 ≤ d_min 0.05: nothing moves, but the step counts.
-        g.present(&Input::new(0.32, 0.0, 0.0), true, &mut p);
+        g.present(&Input::from([0.32, 0.0, 0.0]), true, &mut p);
         assert_eq!(g.refs, before);
         assert_eq!(g.learning_steps(), 1);
         // Winner at distance 0.1 > d_min: it moves.
-        g.present(&Input::new(0.7, 0.0, 0.0), true, &mut p);
+        g.present(&Input::from([0.7, 0.0, 0.0]), true, &mut p);
         assert!((g.refs[3][0] - 0.65).abs() < 1e-6);
     }
 
@@ -222,12 +222,12 @@ mod tests {
 
     #[test]
     fn equal_distances_rank_by_index() {
-        let refs = vec![Input::new(0.5, 0.0, 0.0), Input::new(0.0, 0.0, 0.0)];
+        let refs = vec![Input::from([0.5, 0.0, 0.0]), Input::from([0.0, 0.0, 0.0])];
         let s = Schedule::new(1.0, 1.0, 0);
         let mut g = NeuralGas::new(refs, s, s, 0.0, 1e-3);
         let mut p = Presentation::default();
         // 0.25 is exactly equidistant from 0.0 and 0.5: the lower index ranks first.
-        g.present(&Input::new(0.25, 0.0, 0.0), false, &mut p);
+        g.present(&Input::from([0.25, 0.0, 0.0]), false, &mut p);
         assert_eq!(p.activations[0].0, 0);
         assert_eq!(p.activations[1].0, 1);
     }

@@ -5,8 +5,8 @@
 
 use crate::{LIVE, MapKind, MapState, SensoryMap, SensoryMapSpec, apply};
 use serde::Deserialize;
-use somnav_interfaces::config::{Learning, default_seed};
-use somnav_interfaces::{MapChange, Stream};
+use somnav_interfaces::config::{Learning, Sensing, default_seed};
+use somnav_interfaces::{MAX_SENSORS, MapChange, Stream};
 use somnav_node::config::SnapshotSpec;
 use somnav_node::declare::{Declaration, Place};
 use somnav_node::live::{ChangeSpec, Live, flatten};
@@ -37,6 +37,9 @@ pub struct Keys {
     sensory_map: SensoryMapSpec,
     #[serde(default)]
     learning: Learning,
+    /// n, the input space's dimension: `[robot] sensors`.
+    #[serde(default)]
+    robot: Sensing,
     #[serde(default = "default_seed")]
     seed: u64,
     #[serde(default)]
@@ -110,9 +113,10 @@ impl Task for MapTask {
         resumed: Option<(u64, MapState)>,
     ) -> Result<MapTask, ProcessError> {
         keys.sensory_map.validate().map_err(|m| ctx.invalid(m))?;
+        let dim = keys.robot.validate().map_err(|m| ctx.invalid(m))?;
         let mut map = keys
             .sensory_map
-            .build(Stream::MapInit.seed(ctx.seed(keys.seed)));
+            .build(Stream::MapInit.seed(ctx.seed(keys.seed)), dim);
         let mut last = None;
         let (mut cfg, mut learning) = (keys.sensory_map, keys.learning);
         let mut live = Live::new(&flatten(&keys.change), LIVE, Some(ctx.events()?)).asked_on(
@@ -209,11 +213,12 @@ pub fn snapshot(map: &dyn SensoryMap, step: u64) -> MapSnapshot {
         },
         n_neurons: map.len().min(MAX_NEURONS) as u32,
         n_edges: 0,
-        refs: [[0.0; 3]; MAX_NEURONS],
+        dim: map.dim() as u32,
+        refs: [[0.0; MAX_SENSORS]; MAX_NEURONS],
         edges: [[0; 2]; MAX_EDGES],
     };
     for (slot, w) in s.refs.iter_mut().zip(map.reference_vectors()) {
-        *slot = [w[0], w[1], w[2]];
+        slot[..w.dim()].copy_from_slice(w.as_slice());
     }
     let edges = map.edges();
     s.n_edges = edges.len().min(MAX_EDGES) as u32;
@@ -228,6 +233,7 @@ mod tests {
     use super::*;
     use somnav_node::live::{Applied, Change};
     use somnav_node::payload::Flag;
+    use somnav_node::payload::padded;
 
     fn frame(step: u64) -> SensorFrame {
         SensorFrame {
@@ -235,7 +241,8 @@ mod tests {
             stamp_ns: step * 1_000_000,
             body: BodyKind::SIM,
             collided: Flag::NO,
-            ranges: [0.2, 0.9, 0.5],
+            sensors: 3,
+            ranges: padded([0.2, 0.9, 0.5]),
             raw: [0; 8],
             pose: [0.0; 3],
         }
@@ -268,7 +275,7 @@ mod tests {
     fn task(all: &[Change], last: Option<u64>) -> MapTask {
         let cfg = SensoryMapSpec::default();
         let live = Live::new(all, LIVE, None);
-        MapTask::with(cfg.build(1), cfg, Learning::default(), last, live)
+        MapTask::with(cfg.build(1, 3), cfg, Learning::default(), last, live)
     }
 
     #[test]

@@ -1,4 +1,5 @@
-//! The simulated Khepera: a disc with three wedge IR sensors that executes the four moves.
+//! The simulated Khepera: a disc with wedge IR sensors — the paper's three, or the Khepera's
+//! ring of eight at their places on the body — that executes the four moves.
 //!
 //! `Body` is the sensor source and the body of the pipeline in one: `sense` gives x(t),
 //! `execute` carries out a(t) and says whether it collided (the pain of eq. 5).
@@ -8,18 +9,35 @@ use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
 use rand_pcg::Pcg64Mcg;
 use serde::Deserialize;
-use somnav_interfaces::{Action, Input, N_SENSORS};
+use somnav_interfaces::config::{check_sensors, paper_sensors};
+use somnav_interfaces::{Action, Input, MAX_SENSORS};
 use somnav_world::geometry::{P2, Segment, Wedge, unit};
 use somnav_world::{World, WorldError};
 
+/// The paper's three sensors' directions, degrees: left, front, right.
+pub const PAPER_BEARINGS_DEG: [f64; 3] = [60.0, 0.0, -60.0];
+
+/// The Khepera's eight IR sensors' directions relative to the heading, degrees (K-Team's
+/// numbering: 0 faces left, 2 and 3 ahead, 5 right, 6 and 7 back), as KiKS models them.
+pub const KHEPERA_BEARINGS_DEG: [f64; 8] = [90.0, 45.0, 10.0, -10.0, -45.0, -90.0, -180.0, 180.0];
+
+/// Where on the Khepera's rim each of its eight sensors sits, degrees from the heading.
+pub const KHEPERA_PLACES_DEG: [f64; 8] = [68.0, 43.0, 13.0, -13.0, -43.0, -68.0, -158.0, 158.0];
+
 /// The robot's body, sensors and moves; defaults are the Khepera of the paper.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields, default)]
+#[serde(from = "RobotToml")]
 pub struct RobotSpec {
     /// Body radius, cm (Khepera I: 5.5 cm across).
     pub radius: f64,
-    /// Sensor directions relative to the heading, degrees: left, front, right.
-    pub sensor_bearings_deg: [f64; N_SENSORS],
+    /// n, the IR sensors: the paper's 3 or the Khepera's 8.
+    pub sensors: usize,
+    /// Sensor directions relative to the heading, degrees, one per sensor (counter-clockwise
+    /// positive): the paper's left, front, right, or the Khepera's ring.
+    pub sensor_bearings_deg: Vec<f64>,
+    /// Where each sensor sits on the rim, degrees from the heading; empty: every wedge starts
+    /// at the centre and reads from the body's surface (the paper's three).
+    pub sensor_places_deg: Vec<f64>,
     /// Half opening of each sensor's wedge, degrees.
     pub wedge_half_deg: f64,
     /// Sensing range beyond the body surface, cm; farther obstacles read as free.
@@ -40,9 +58,62 @@ pub struct RobotSpec {
 
 impl Default for RobotSpec {
     fn default() -> Self {
+        RobotSpec::from(RobotToml::default())
+    }
+}
+
+/// The `[robot]` table as written: the sensors' directions and places default by their count.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RobotToml {
+    radius: Option<f64>,
+    sensors: Option<usize>,
+    sensor_bearings_deg: Option<Vec<f64>>,
+    sensor_places_deg: Option<Vec<f64>>,
+    wedge_half_deg: Option<f64>,
+    range: Option<f64>,
+    sensor_noise: Option<f64>,
+    turn_deg: Option<f64>,
+    step_cm: Option<f64>,
+    turn_noise_deg: Option<f64>,
+    step_noise_cm: Option<f64>,
+    drift_noise_deg: Option<f64>,
+}
+
+impl From<RobotToml> for RobotSpec {
+    fn from(t: RobotToml) -> RobotSpec {
+        let d = RobotSpec::paper();
+        let sensors = t.sensors.unwrap_or(d.sensors);
+        let (bearings, places) = if sensors == 8 {
+            (KHEPERA_BEARINGS_DEG.to_vec(), KHEPERA_PLACES_DEG.to_vec())
+        } else {
+            (d.sensor_bearings_deg, d.sensor_places_deg)
+        };
+        RobotSpec {
+            radius: t.radius.unwrap_or(d.radius),
+            sensors,
+            sensor_bearings_deg: t.sensor_bearings_deg.unwrap_or(bearings),
+            sensor_places_deg: t.sensor_places_deg.unwrap_or(places),
+            wedge_half_deg: t.wedge_half_deg.unwrap_or(d.wedge_half_deg),
+            range: t.range.unwrap_or(d.range),
+            sensor_noise: t.sensor_noise.unwrap_or(d.sensor_noise),
+            turn_deg: t.turn_deg.unwrap_or(d.turn_deg),
+            step_cm: t.step_cm.unwrap_or(d.step_cm),
+            turn_noise_deg: t.turn_noise_deg.unwrap_or(d.turn_noise_deg),
+            step_noise_cm: t.step_noise_cm.unwrap_or(d.step_noise_cm),
+            drift_noise_deg: t.drift_noise_deg.unwrap_or(d.drift_noise_deg),
+        }
+    }
+}
+
+impl RobotSpec {
+    /// The paper's robot: three sensors at 60° apart, wedges from the centre.
+    fn paper() -> RobotSpec {
         RobotSpec {
             radius: 2.75,
-            sensor_bearings_deg: [60.0, 0.0, -60.0],
+            sensors: paper_sensors(),
+            sensor_bearings_deg: PAPER_BEARINGS_DEG.to_vec(),
+            sensor_places_deg: Vec::new(),
             wedge_half_deg: 30.0,
             range: 5.0,
             sensor_noise: 0.01,
@@ -84,6 +155,28 @@ impl RobotSpec {
             return Err(format!(
                 "robot.wedge_half_deg = {} must be in (0, 90)",
                 self.wedge_half_deg
+            ));
+        }
+        let n = check_sensors(self.sensors)?;
+        if self.sensor_bearings_deg.len() != n {
+            return Err(format!(
+                "robot.sensor_bearings_deg holds {} directions for {n} sensors; give one per sensor, or leave it out for the default of {n} sensors",
+                self.sensor_bearings_deg.len()
+            ));
+        }
+        if !(self.sensor_places_deg.is_empty() || self.sensor_places_deg.len() == n) {
+            return Err(format!(
+                "robot.sensor_places_deg holds {} places for {n} sensors; give one per sensor, [] for wedges from the centre, or leave it out for the default",
+                self.sensor_places_deg.len()
+            ));
+        }
+        let angles = self
+            .sensor_bearings_deg
+            .iter()
+            .chain(&self.sensor_places_deg);
+        if let Some(a) = angles.clone().find(|a| !a.is_finite()) {
+            return Err(format!(
+                "robot.sensor_bearings_deg and sensor_places_deg must be finite angles in degrees, not {a}"
             ));
         }
         if self.step_cm >= self.radius {
@@ -177,32 +270,39 @@ impl Body {
         &self.spec
     }
 
-    /// Noise-free normalised readings at the current pose, in [0, 1] (1 = free).
-    pub fn readings_exact(&self) -> [f64; N_SENSORS] {
+    /// Noise-free normalised readings at the current pose, in [0, 1] (1 = free): the first
+    /// n of the array.
+    pub fn readings_exact(&self) -> [f64; MAX_SENSORS] {
         let segs = self.grid.near(&self.pose.pos, &self.world.segments);
         let half = self.spec.wedge_half_deg.to_radians();
-        let mut out = [1.0; N_SENSORS];
+        let mut out = [1.0; MAX_SENSORS];
         for (k, bearing) in self.spec.sensor_bearings_deg.iter().enumerate() {
-            let wedge = Wedge::new(
-                self.pose.pos,
-                self.pose.heading + bearing.to_radians(),
-                half,
-            );
+            // A sensor on the rim reads from where it sits; the paper's three from the
+            // centre, less the radius: both the distance from the body's surface.
+            let (apex, surface) = match self.spec.sensor_places_deg.get(k) {
+                Some(place) => (
+                    self.pose.pos + unit(self.pose.heading + place.to_radians()) * self.spec.radius,
+                    0.0,
+                ),
+                None => (self.pose.pos, self.spec.radius),
+            };
+            let wedge = Wedge::new(apex, self.pose.heading + bearing.to_radians(), half);
             let nearest = segs
                 .iter()
                 .filter_map(|s| wedge.distance_to(s))
                 .fold(f64::INFINITY, f64::min);
             // Distance from the body surface, clipped to the range, normalised.
-            out[k] = ((nearest - self.spec.radius) / self.spec.range).clamp(0.0, 1.0);
+            out[k] = ((nearest - surface) / self.spec.range).clamp(0.0, 1.0);
         }
         out
     }
 
-    /// The sensory situation x(t): the readings plus Gaussian noise, clipped to [0, 1].
+    /// The sensory situation x(t): the n readings plus Gaussian noise, clipped to [0, 1].
     pub fn sense(&mut self) -> Input {
         let exact = self.readings_exact();
-        let mut x = Input::zeros();
-        for (k, e) in exact.iter().enumerate() {
+        // A validated spec (`Body::new` checks it) has 3 or 8.
+        let mut x = Input::zeros(self.spec.sensors);
+        for (k, e) in exact.iter().take(self.spec.sensors).enumerate() {
             let noisy = e + self.gauss(self.spec.sensor_noise);
             x[k] = noisy.clamp(0.0, 1.0) as f32;
         }
@@ -354,7 +454,68 @@ mod tests {
     #[test]
     fn open_space_reads_free_everywhere() {
         let b = Body::new(arena(""), quiet(), 1).unwrap();
-        assert_eq!(b.readings_exact(), [1.0, 1.0, 1.0]);
+        assert_eq!(b.readings_exact(), [1.0; MAX_SENSORS]);
+    }
+
+    /// The Khepera's ring, noise-free.
+    fn ring() -> RobotSpec {
+        let eight: RobotSpec = toml::from_str("sensors = 8").unwrap();
+        RobotSpec {
+            sensors: eight.sensors,
+            sensor_bearings_deg: eight.sensor_bearings_deg,
+            sensor_places_deg: eight.sensor_places_deg,
+            ..quiet()
+        }
+    }
+
+    #[test]
+    fn eight_sensors_read_from_their_places_on_the_rim() {
+        let mut b = Body::new(arena(""), ring(), 1).unwrap();
+        // 5.75 cm from the wall x = 100, facing it. Sensor 2 sits at 13° on the rim and
+        // faces 10° (its wedge −20°..40° holds the wall's normal): 100 − (94.25 + 2.75 cos 13°)
+        // = 3.0705 cm → 0.6141. Sensor 1 (at 43°, facing 15°..75°) sees the wall first at 15°:
+        // (100 − 94.25 − 2.75 cos 43°) / cos 15° = 3.8707 cm → 0.7741. Sensor 0 (at 68°,
+        // facing 60°..120°) reaches it at 9.4 cm, past the range; the back ones see nothing.
+        at(&mut b, 94.25, 50.0, 0.0);
+        let r = b.readings_exact();
+        let cos = |d: f64| d.to_radians().cos();
+        let s2 = (100.0 - 94.25 - 2.75 * cos(13.0)) / 5.0;
+        let s1 = (100.0 - 94.25 - 2.75 * cos(43.0)) / cos(15.0) / 5.0;
+        assert!(
+            (r[2] - s2).abs() < 1e-12 && (r[3] - s2).abs() < 1e-12,
+            "{r:?}"
+        );
+        assert!(
+            (r[1] - s1).abs() < 1e-12 && (r[4] - s1).abs() < 1e-12,
+            "{r:?}"
+        );
+        assert!((s2 - 0.6141).abs() < 1e-4 && (s1 - 0.7741).abs() < 1e-4);
+        assert_eq!([r[0], r[5], r[6], r[7]], [1.0; 4]);
+        // Backed up to the wall x = 0: only the rear pair reads it, 0.75 + 2.75 − 2.75 cos 22°
+        // from where it sits (at 158°, facing 180°).
+        at(&mut b, 3.5, 50.0, 0.0);
+        let r = b.readings_exact();
+        let back = (3.5 - 2.75 * cos(22.0)) / 5.0;
+        assert!(
+            (r[6] - back).abs() < 1e-12 && (r[7] - back).abs() < 1e-12,
+            "{r:?}"
+        );
+        assert_eq!(b.sense().dim(), 8);
+    }
+
+    #[test]
+    fn the_sensor_count_is_three_or_eight_with_one_direction_each() {
+        let spec = |t: &str| toml::from_str::<RobotSpec>(t).unwrap().validate();
+        assert_eq!(spec(""), Ok(()));
+        assert_eq!(spec("sensors = 8"), Ok(()));
+        assert!(spec("sensors = 5").unwrap_err().contains("write 3 or 8"));
+        let e = spec("sensors = 8\nsensor_bearings_deg = [60, 0, -60]").unwrap_err();
+        assert!(e.contains("3 directions for 8 sensors"), "{e}");
+        let e = spec("sensor_places_deg = [0, 1]").unwrap_err();
+        assert!(e.contains("2 places for 3 sensors"), "{e}");
+        assert!(spec("sensor_bearings_deg = [nan, 0, 0]").is_err());
+        // The paper's three read from the centre, unless placed.
+        assert!(RobotSpec::default().sensor_places_deg.is_empty());
     }
 
     #[test]
@@ -454,7 +615,7 @@ mod tests {
         for _ in 0..50 {
             let (xa, xb) = (a.sense(), b.sense());
             assert_eq!(xa, xb);
-            assert!(xa.iter().all(|v| (0.0..=1.0).contains(v)));
+            assert!(xa.as_slice().iter().all(|v| (0.0..=1.0).contains(v)));
             assert_eq!(a.execute(Action::Forward), b.execute(Action::Forward));
         }
         assert_eq!(a.pose(), b.pose());
@@ -544,7 +705,7 @@ mod tests {
                     let clear = body.world().clearance(&p);
                     prop_assert!(clear >= r - 1e-9, "inside a wall: {clear} < {r} at {p:?}");
                     let x = body.sense();
-                    prop_assert!(x.iter().all(|v| (0.0..=1.0).contains(v)), "{x:?}");
+                    prop_assert!(x.as_slice().iter().all(|v| (0.0..=1.0).contains(v)), "{x:?}");
                 }
             }
         }

@@ -5,7 +5,7 @@
 use crate::body::BodyState;
 use crate::{Body, RobotSpec};
 use serde::{Deserialize, Serialize};
-use somnav_interfaces::{Action, Stream};
+use somnav_interfaces::{Action, MAX_SENSORS, Stream};
 use somnav_node::config::{Mode, default_rate};
 use somnav_node::declare::{Declaration, Place};
 use somnav_node::journal::{self, Journal};
@@ -127,8 +127,9 @@ impl Sim {
         self
     }
 
-    /// Whether the run's last step is done: the body stands, and its last frame is not sent
-    /// again.
+    /// Whether the run's last step is done: the body stands, and its last frame is sent again
+    /// only while no decision for it came (lost between hosts, both parts would wait for it
+    /// for good).
     fn ended(&self) -> bool {
         self.last_step.is_some_and(|l| self.step > l)
     }
@@ -164,15 +165,17 @@ impl Sim {
         }
         let x = self.body.sense();
         let pose = self.body.pose();
-        let f = SensorFrame {
+        let mut f = SensorFrame {
             step: self.step,
             stamp_ns: stamp_now(),
             body: BodyKind::SIM,
             collided: self.collided.into(),
-            ranges: [x[0], x[1], x[2]],
+            sensors: 0,
+            ranges: [0.0; MAX_SENSORS],
             raw: [0; 8],
             pose: [pose.pos.x as f32, pose.pos.y as f32, pose.heading as f32],
         };
+        f.set_input(&x);
         self.shown = Some(Shown::new(f, now));
         f
     }
@@ -226,8 +229,15 @@ impl Task for Sim {
     }
 
     fn process(&mut self, cmd: &WheelCommand, now: Instant) -> Option<SensorFrame> {
-        // A stop, or a command for another step than the one shown, moves nothing.
-        if cmd.stop.is_yes() || cmd.step != self.step || self.ended() {
+        // A stop, or a command for another step than the one shown, moves nothing; past the
+        // run, the decision for the last frame only says it arrived.
+        if cmd.stop.is_yes() || cmd.step != self.step {
+            return None;
+        }
+        if self.ended() {
+            if let Some(last) = &mut self.shown {
+                last.answer();
+            }
             return None;
         }
         if self.held(cmd.step) {
@@ -240,10 +250,7 @@ impl Task for Sim {
     fn idle(&mut self, now: Instant) -> Option<SensorFrame> {
         // A change asked of a held graph is answered while it waits.
         self.live.take_orders(self.step + 1);
-        if self.ended() {
-            return None;
-        }
-        if let Some(cmd) = self.waiting {
+        if let Some(cmd) = self.waiting.filter(|_| !self.ended()) {
             // Paused: the command came, so the frame is not sent again.
             if self.held(cmd.step) {
                 return None;
@@ -251,6 +258,7 @@ impl Task for Sim {
             self.waiting = None;
             return self.execute(&cmd, now);
         }
+        // Unanswered for RESEND_AFTER: the frame again, the same (the run's last one too).
         let frame = self.shown.as_mut()?.resend(now)?;
         self.events.warn(
             frame.step,
@@ -370,7 +378,7 @@ mod tests {
     }
 
     #[test]
-    fn past_the_runs_last_step_the_body_stands_and_sends_nothing_again() {
+    fn past_the_runs_last_step_the_body_stands_and_sends_its_last_frame_again_until_answered() {
         let t0 = Instant::now();
         let mut s = sim(Mode::Lockstep).until(Some(2));
         s.start(t0).unwrap();
@@ -378,11 +386,15 @@ mod tests {
         // The last step's command moves the body and shows its result.
         let f3 = s.process(&cmd(2, 0), t0).unwrap();
         assert_eq!(f3.step, 3);
+        // Unanswered, the last frame goes out again (lost on a link, it would hold both
+        // hosts' parts for good), the same.
+        let again = s.idle(t0 + ms(300)).expect("sent again");
+        assert_eq!((again.step, again.ranges), (3, f3.ranges));
         // The next decision is past the run: no move, and no frame sent again while the
         // graph stops.
         assert_eq!(s.process(&cmd(3, 0), t0), None);
         assert_eq!(s.idle(t0 + ms(1000)), None);
-        assert!(s.events.kept().is_empty());
+        assert_eq!(s.events.kept().len(), 1, "the one resend said");
     }
 
     #[test]

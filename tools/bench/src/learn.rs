@@ -3,7 +3,7 @@
 use anyhow::Context;
 use serde::Deserialize;
 use somnav_experiments::{Agent, RunConfig};
-use somnav_interfaces::Input;
+use somnav_interfaces::{Input, SENSOR_COUNTS};
 use somnav_sensory_map::{MapKind, Presentation, SensoryMapSpec};
 use somnav_sim::World;
 use std::hint::black_box;
@@ -17,11 +17,14 @@ pub fn parse_kind(s: &str) -> Result<MapKind, String> {
 }
 
 /// Prints the figures for each map of `kinds` learning in `world`: a Neural Gas of `neurons`,
-/// a Kohonen map of 10 × 10, a Growing Neural Gas of at most `neurons`.
+/// a Kohonen map of 10 × 10, a Growing Neural Gas of at most `neurons`; each with the paper's
+/// three sensors and the Khepera's eight, one beside the other.
 pub fn run(world: &Path, kinds: &[MapKind], neurons: usize, runs: u64) -> anyhow::Result<()> {
     let world = World::load(world)?;
     for &kind in kinds {
-        run_one(&world, kind, neurons, runs)?;
+        for sensors in SENSOR_COUNTS {
+            run_one(&world, kind, neurons, runs, sensors)?;
+        }
     }
     if let Some(kb) = peak_rss_kib() {
         println!("peak resident memory: {:.1} MiB", kb as f64 / 1024.0);
@@ -29,10 +32,18 @@ pub fn run(world: &Path, kinds: &[MapKind], neurons: usize, runs: u64) -> anyhow
     Ok(())
 }
 
-fn run_one(world: &World, kind: MapKind, neurons: usize, runs: u64) -> anyhow::Result<()> {
-    let mut cfg: RunConfig =
-        toml::from_str(&format!("world = {:?}", world.source.display().to_string()))
-            .context("bench config")?;
+fn run_one(
+    world: &World,
+    kind: MapKind,
+    neurons: usize,
+    runs: u64,
+    sensors: usize,
+) -> anyhow::Result<()> {
+    let mut cfg: RunConfig = toml::from_str(&format!(
+        "world = {:?}\n[robot]\nsensors = {sensors}",
+        world.source.display().to_string()
+    ))
+    .context("bench config")?;
     cfg.sensory_map = SensoryMapSpec {
         kind,
         ..SensoryMapSpec::default()
@@ -45,7 +56,7 @@ fn run_one(world: &World, kind: MapKind, neurons: usize, runs: u64) -> anyhow::R
         MapKind::Gng => format!("Growing Neural Gas of at most {neurons} units"),
     };
     println!(
-        "in-process learning, {map}, simultaneous, Boltzmann T0 = {}, world {:?}",
+        "in-process learning, {map}, {sensors} sensors, simultaneous, Boltzmann T0 = {}, world {:?}",
         cfg.q_learner.temperature.initial, world.name
     );
 
@@ -84,11 +95,11 @@ fn run_one(world: &World, kind: MapKind, neurons: usize, runs: u64) -> anyhow::R
     );
 
     // The sensory map alone: eq. 1, 2 and 6 on random inputs, fresh map (largest b).
-    let mut map = cfg.sensory_map.build(7);
+    let mut map = cfg.sensory_map.build(7, sensors);
     let inputs: Vec<Input> = (0..4096)
         .map(|i| {
             let f = |k: u32| ((i * 2654435761u32.wrapping_add(k)) % 1000) as f32 / 1000.0;
-            Input::new(f(1), f(2), f(3))
+            Input::from_fn(sensors, |k| f(k as u32 + 1))
         })
         .collect();
     let mut p = Presentation::default();

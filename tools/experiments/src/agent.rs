@@ -32,7 +32,9 @@ impl Agent {
         let x = body.sense();
         Ok(Agent {
             body,
-            map: cfg.sensory_map.build(Stream::MapInit.seed(seed)),
+            map: cfg
+                .sensory_map
+                .build(Stream::MapInit.seed(seed), cfg.robot.sensors),
             map_cfg: cfg.sensory_map.clone(),
             motor: MotorMap::new(cfg.q_learner.clone(), Stream::ActionSelection.seed(seed)),
             learning: cfg.learning.clone(),

@@ -19,7 +19,7 @@ use iceoryx2::prelude::ZeroCopySend;
 use std::fmt::Debug;
 
 /// Bump on any change to a payload; it is part of each payload's iceoryx2 type name.
-pub const LAYOUT_VERSION: u32 = 9;
+pub const LAYOUT_VERSION: u32 = 10;
 
 /// Default largest buffer a subscriber may ask for; small messages that a logger must not
 /// miss (frames, actions: one a step) allow more, see [`Payload::MAX_BUFFER`].
@@ -93,6 +93,7 @@ pub(crate) fn put_text(buf: &mut [u8], s: &str) {
 
 #[cfg(test)]
 mod tests {
+    use super::padded;
     use super::*;
     use somnav_interfaces::MapChange;
 
@@ -103,7 +104,8 @@ mod tests {
             stamp_ns: 1,
             body: BodyKind::KHEPERA,
             collided: Flag::NO,
-            ranges: [0.0, 0.5, 1.0],
+            sensors: 3,
+            ranges: padded([0.0, 0.5, 1.0]),
             raw: [0; 8],
             pose: [1.0, 2.0, 3.0],
         };
@@ -139,7 +141,7 @@ mod tests {
     fn payload_sizes_are_fixed() {
         assert_eq!(
             std::mem::size_of::<SensorFrame>(),
-            8 + 8 + 4 + 4 + 12 + 16 + 12
+            8 + 8 + 4 + 4 + 4 + 32 + 16 + 12
         );
         assert_eq!(std::mem::size_of::<Activation>(), 8);
         assert_eq!(std::mem::size_of::<WheelCommand>(), 8 + 8 + 4 * 6);
@@ -339,7 +341,8 @@ mod tests {
             stamp_ns: 0,
             body: BodyKind::SIM,
             collided: Flag::YES,
-            ranges: [1.0; 3],
+            sensors: 3,
+            ranges: padded([1.0; 3]),
             raw: [0; 8],
             pose: [0.0; 3],
         };

@@ -4,7 +4,7 @@
 
 use super::Payload;
 use iceoryx2::prelude::ZeroCopySend;
-use somnav_interfaces::{Action, Input, N_ACTIONS, N_SENSORS};
+use somnav_interfaces::{Action, Input, MAX_SENSORS, N_ACTIONS, SENSOR_COUNTS};
 use somnav_metrics::{Closed, Decision};
 
 /// Most activations a percept carries: sized for a growing map of a few hundred neurons.
@@ -133,7 +133,7 @@ impl From<bool> for Flag {
 
 /// x(t) from the body, and whether the move that led here collided.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::SensorFrame@9")]
+#[type_name("somnav::SensorFrame@10")]
 #[repr(C)]
 pub struct SensorFrame {
     /// Step number t of this frame (the initial frame is 1).
@@ -145,8 +145,11 @@ pub struct SensorFrame {
     pub body: BodyKind,
     /// Whether the move that produced this frame collided.
     pub collided: Flag,
-    /// The normalised readings x(t), left, front, right.
-    pub ranges: [f32; N_SENSORS],
+    /// n, the readings of `ranges` in use: 3 (the paper's) or 8 (the Khepera's).
+    pub sensors: u32,
+    /// The normalised readings x(t): the paper's left, front, right, or the Khepera's ring
+    /// (K-Team's order); zero past n.
+    pub ranges: [f32; MAX_SENSORS],
     /// Raw proximity values (Khepera sensors 0-7; zeros from the simulator).
     pub raw: [u16; 8],
     /// The body's pose, x and y in cm and heading in radians (for the logger).
@@ -168,9 +171,23 @@ impl Payload for SensorFrame {
 }
 
 impl SensorFrame {
-    /// x(t) as the maps take it.
+    /// x(t) as the maps take it: the n readings in use.
     pub fn input(&self) -> Input {
-        Input::from_column_slice(&self.ranges)
+        Input::from_slice(self.readings()).unwrap_or(Input::zeros(0))
+    }
+
+    /// The n readings in use (all of `ranges` if n is past them: a frame [`Self::fault`]
+    /// refuses).
+    pub fn readings(&self) -> &[f32] {
+        &self.ranges[..(self.sensors as usize).min(MAX_SENSORS)]
+    }
+
+    /// Sets x(t): n and the readings, zero past them; more than [`MAX_SENSORS`] are cut.
+    pub fn set_input(&mut self, x: &Input) {
+        let v = x.as_slice();
+        self.sensors = v.len() as u32;
+        self.ranges = [0.0; MAX_SENSORS];
+        self.ranges[..v.len()].copy_from_slice(v);
     }
 
     /// Why this frame is none a sound body sends — a body or flag of no known value, a
@@ -187,8 +204,14 @@ impl SensorFrame {
         if self.collided.get().is_none() {
             return Some(format!("collided = {} is neither 0 nor 1", self.collided.0));
         }
+        if !SENSOR_COUNTS.contains(&(self.sensors as usize)) {
+            return Some(format!(
+                "sensors = {}: a frame holds 3 or 8 readings",
+                self.sensors
+            ));
+        }
         if let Some((k, r)) = self
-            .ranges
+            .readings()
             .iter()
             .enumerate()
             .find(|(_, r)| !(0.0..=1.0).contains(*r))
@@ -203,9 +226,20 @@ impl SensorFrame {
     }
 }
 
+/// Readings written out, zero past them: the `ranges` of a frame of N sensors.
+pub const fn padded<const N: usize>(r: [f32; N]) -> [f32; MAX_SENSORS] {
+    let mut out = [0.0; MAX_SENSORS];
+    let mut k = 0;
+    while k < N && k < MAX_SENSORS {
+        out[k] = r[k];
+        k += 1;
+    }
+    out
+}
+
 /// One (neuron, activation y) pair of a percept.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("somnav::Activation@9")]
+#[type_name("somnav::Activation@10")]
 #[repr(C)]
 pub struct Activation {
     /// Neuron id (the index in a fixed map, a stable id in a growing one).
@@ -232,7 +266,7 @@ impl MapChangeKind {
 
 /// A map change ([`somnav_interfaces::MapChange`]) as laid out in shared memory.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
-#[type_name("somnav::MapChange@9")]
+#[type_name("somnav::MapChange@10")]
 #[repr(C)]
 pub struct MapChange {
     /// Insertion or removal.
@@ -276,7 +310,7 @@ impl MapChange {
 
 /// What the sensory map made of a frame: the winner and its neighbourhood.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::Percept@9")]
+#[type_name("somnav::Percept@10")]
 #[repr(C)]
 pub struct Percept {
     /// The frame's step number.
@@ -364,7 +398,7 @@ impl Percept {
 
 /// The Motor Map's decision for a percept, and the outcome of the transition it closed.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::ActionMsg@9")]
+#[type_name("somnav::ActionMsg@10")]
 #[repr(C)]
 pub struct ActionMsg {
     /// The percept's step number t.
@@ -475,7 +509,7 @@ impl ActionMsg {
 
 /// The command for the body: the action as wheel speeds for a time.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::WheelCommand@9")]
+#[type_name("somnav::WheelCommand@10")]
 #[repr(C)]
 pub struct WheelCommand {
     /// The action's step number t (a stop from the watchdog repeats the last one).
@@ -534,7 +568,7 @@ impl MapKindTag {
 /// The sensory map's reference vectors and topology, published periodically for the logger
 /// (the paper's Fig. 3).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::MapSnapshot@9")]
+#[type_name("somnav::MapSnapshot@10")]
 #[repr(C)]
 pub struct MapSnapshot {
     /// The step it was taken at.
@@ -547,8 +581,10 @@ pub struct MapSnapshot {
     pub n_neurons: u32,
     /// Used entries of `edges`.
     pub n_edges: u32,
-    /// Reference vectors w_r (left, front, right).
-    pub refs: [[f32; 3]; MAX_NEURONS],
+    /// n, the components in use of each reference vector (the robot's sensor count).
+    pub dim: u32,
+    /// Reference vectors w_r in Rⁿ, zero past n.
+    pub refs: [[f32; MAX_SENSORS]; MAX_NEURONS],
     /// Topology edges (pairs of positions in `refs`): the grid of a Kohonen map, none for
     /// Neural Gas, the learnt graph of a Growing Neural Gas.
     pub edges: [[u32; 2]; MAX_EDGES],
@@ -565,9 +601,17 @@ impl Payload for MapSnapshot {
 }
 
 impl MapSnapshot {
-    /// The used reference vectors.
-    pub fn neurons(&self) -> &[[f32; 3]] {
-        &self.refs[..(self.n_neurons as usize).min(MAX_NEURONS)]
+    /// The used reference vectors, each of [`Self::dims`] components.
+    pub fn neurons(&self) -> impl ExactSizeIterator<Item = &[f32]> {
+        let n = self.dims();
+        self.refs[..(self.n_neurons as usize).min(MAX_NEURONS)]
+            .iter()
+            .map(move |w| &w[..n])
+    }
+
+    /// n, the components in use of a reference vector.
+    pub fn dims(&self) -> usize {
+        (self.dim as usize).min(MAX_SENSORS)
     }
 
     /// The used edges.

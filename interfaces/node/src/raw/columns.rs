@@ -61,8 +61,10 @@ fn pairs<A: ToString, B: ToString>(it: impl Iterator<Item = (A, B)>) -> String {
 
 impl Columns for SensorFrame {
     fn header() -> Vec<&'static str> {
-        let mut h = vec!["step", "stamp_ns", "body", "collided"];
-        h.extend(["range_left", "range_front", "range_right"]);
+        let mut h = vec!["step", "stamp_ns", "body", "collided", "sensors"];
+        h.extend([
+            "range_0", "range_1", "range_2", "range_3", "range_4", "range_5", "range_6", "range_7",
+        ]);
         h.extend([
             "raw_0", "raw_1", "raw_2", "raw_3", "raw_4", "raw_5", "raw_6", "raw_7",
         ]);
@@ -75,6 +77,7 @@ impl Columns for SensorFrame {
             s(self.stamp_ns),
             s(self.body.0),
             s(self.collided.0),
+            s(self.sensors),
         ];
         r.extend(self.ranges.iter().map(s));
         r.extend(self.raw.iter().map(s));
@@ -197,15 +200,15 @@ impl Columns for MapSnapshot {
             "kind",
             "n_neurons",
             "n_edges",
+            "dim",
             "refs",
             "edges",
         ]
     }
     fn row(&self) -> Vec<String> {
-        let n = (self.n_neurons as usize).min(self.refs.len());
-        let refs = self.refs[..n]
-            .iter()
-            .map(|w| format!("{}:{}:{}", w[0], w[1], w[2]))
+        let refs = self
+            .neurons()
+            .map(|w| w.iter().map(s).collect::<Vec<_>>().join(":"))
             .collect::<Vec<_>>()
             .join(" ");
         let e = (self.n_edges as usize).min(self.edges.len());
@@ -215,6 +218,7 @@ impl Columns for MapSnapshot {
             s(self.kind.0),
             s(self.n_neurons),
             s(self.n_edges),
+            s(self.dim),
             refs,
             pairs(self.edges[..e].iter().map(|p| (p[0], p[1]))),
         ]
@@ -502,6 +506,7 @@ impl Columns for ProcStats {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::payload::padded;
     use crate::topology::pubsub;
 
     struct Widths;
@@ -530,13 +535,14 @@ mod tests {
             stamp_ns: 9,
             body: crate::payload::BodyKind::SIM,
             collided: crate::payload::Flag::YES,
-            ranges: [0.5, 1.0, 0.25],
+            sensors: 3,
+            ranges: padded([0.5, 1.0, 0.25]),
             raw: [1, 2, 3, 4, 5, 6, 7, 8],
             pose: [10.0, 20.5, -1.5],
         };
         assert_eq!(
             f.row().join(","),
-            "3,9,1,1,0.5,1,0.25,1,2,3,4,5,6,7,8,10,20.5,-1.5"
+            "3,9,1,1,3,0.5,1,0.25,0,0,0,0,0,1,2,3,4,5,6,7,8,10,20.5,-1.5"
         );
         let mut p = Percept::new(&f, 4, 0.125, 12);
         p.stamp_ns = 11;

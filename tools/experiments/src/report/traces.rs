@@ -5,7 +5,7 @@ use super::canvas::{Area, SANS, plot_err};
 use crate::agent::Agent;
 use crate::run::Prepared;
 use plotters::prelude::*;
-use somnav_interfaces::{Input, Stream};
+use somnav_interfaces::{Input, Stream, in_paper_space};
 use somnav_q_learner::Selector;
 use somnav_sensory_map::MapKind;
 use somnav_sim::{Body, World, WorldError};
@@ -250,7 +250,11 @@ pub fn draw_maps(root: &Area, title: &str, robots: &[Followed]) -> anyhow::Resul
             .axis_desc_style((SANS, 13))
             .draw()
             .map_err(plot_err)?;
-        let xy = |v: &Input| (v[0] as f64, -(v[1] as f64));
+        // Eight readings are drawn as the paper's three (`in_paper_space`): left × front.
+        let xy = |v: &Input| {
+            let [l, f, _] = in_paper_space(v.as_slice());
+            (l as f64, -(f as f64))
+        };
         chart
             .draw_series(
                 robot

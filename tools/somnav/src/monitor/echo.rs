@@ -274,6 +274,7 @@ fn second_line(topic: &str, s: &Second, span: Duration) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use somnav_node::payload::padded;
     use somnav_node::payload::{BodyKind, Flag, SensorFrame};
 
     #[test]
@@ -283,15 +284,16 @@ mod tests {
             stamp_ns: 9,
             body: BodyKind::SIM,
             collided: Flag::YES,
-            ranges: [0.5, 1.0, 0.25],
+            sensors: 3,
+            ranges: padded([0.5, 1.0, 0.25]),
             raw: [0; 8],
             pose: [10.0, 20.5, -1.5],
         };
         let text = line(&f, false);
-        assert!(text.starts_with("step=3 stamp_ns=9 body=1 collided=1 range_left=0.5"));
+        assert!(text.starts_with("step=3 stamp_ns=9 body=1 collided=1 sensors=3 range_0=0.5"));
         let v: serde_json::Value = serde_json::from_str(&line(&f, true)).unwrap();
         assert_eq!(v["step"], 3);
-        assert_eq!(v["range_right"], 0.25);
+        assert_eq!(v["range_2"], 0.25);
         assert_eq!(v["heading_rad"], -1.5);
     }
 
