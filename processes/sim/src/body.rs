@@ -25,8 +25,7 @@ pub const KHEPERA_BEARINGS_DEG: [f64; 8] = [90.0, 45.0, 10.0, -10.0, -45.0, -90.
 pub const KHEPERA_PLACES_DEG: [f64; 8] = [68.0, 43.0, 13.0, -13.0, -43.0, -68.0, -158.0, 158.0];
 
 /// The robot's body, sensors and moves; defaults are the Khepera of the paper.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(from = "RobotToml")]
+#[derive(Debug, Clone, PartialEq)]
 pub struct RobotSpec {
     /// Body radius, cm (Khepera I: 5.5 cm across).
     pub radius: f64,
@@ -64,7 +63,7 @@ impl Default for RobotSpec {
 
 /// The `[robot]` table as written: the sensors' directions and places default by their count.
 #[derive(Debug, Default, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 struct RobotToml {
     radius: Option<f64>,
     sensors: Option<usize>,
@@ -78,6 +77,26 @@ struct RobotToml {
     turn_noise_deg: Option<f64>,
     step_noise_cm: Option<f64>,
     drift_noise_deg: Option<f64>,
+}
+
+impl<'de> Deserialize<'de> for RobotSpec {
+    /// From the `[robot]` table (a table only: a list is refused, not read field by field).
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<RobotSpec, D::Error> {
+        struct Table;
+        impl<'de> serde::de::Visitor<'de> for Table {
+            type Value = RobotToml;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("the [robot] table")
+            }
+            fn visit_map<A: serde::de::MapAccess<'de>>(
+                self,
+                map: A,
+            ) -> Result<RobotToml, A::Error> {
+                RobotToml::deserialize(serde::de::value::MapAccessDeserializer::new(map))
+            }
+        }
+        d.deserialize_map(Table).map(RobotSpec::from)
+    }
 }
 
 impl From<RobotToml> for RobotSpec {
@@ -170,14 +189,15 @@ impl RobotSpec {
                 self.sensor_places_deg.len()
             ));
         }
-        let angles = self
-            .sensor_bearings_deg
-            .iter()
-            .chain(&self.sensor_places_deg);
-        if let Some(a) = angles.clone().find(|a| !a.is_finite()) {
-            return Err(format!(
-                "robot.sensor_bearings_deg and sensor_places_deg must be finite angles in degrees, not {a}"
-            ));
+        for (key, angles) in [
+            ("sensor_bearings_deg", &self.sensor_bearings_deg),
+            ("sensor_places_deg", &self.sensor_places_deg),
+        ] {
+            if let Some(a) = angles.iter().find(|a| !a.is_finite()) {
+                return Err(format!(
+                    "robot.{key} must hold finite angles in degrees, not {a}"
+                ));
+            }
         }
         if self.step_cm >= self.radius {
             return Err(format!(
