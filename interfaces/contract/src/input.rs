@@ -41,6 +41,7 @@ pub struct Input {
 impl Input {
     /// The origin of Rⁿ, for an n the program checked (a validated config's sensor count):
     /// past [`MAX_SENSORS`] it panics, as a slice indexed past its end does.
+    #[inline]
     pub fn zeros(n: usize) -> Input {
         assert!(n <= MAX_SENSORS, "{n} sensors: at most {MAX_SENSORS}");
         Input {
@@ -70,37 +71,47 @@ impl Input {
     }
 
     /// n, the dimension of the input space.
+    #[inline]
     pub fn dim(&self) -> usize {
         self.n as usize
     }
 
     /// The n readings.
+    #[inline]
     pub fn as_slice(&self) -> &[f32] {
         &self.x[..self.dim()]
     }
 
     /// The n readings, to write.
+    #[inline]
     pub fn as_mut_slice(&mut self) -> &mut [f32] {
         let n = self.dim();
         &mut self.x[..n]
     }
 
     /// |x − w|², the squared Euclidean distance of eq. 1, summed in index order.
+    #[inline]
     pub fn distance_squared(&self, w: &Input) -> f32 {
-        let mut sum = 0.0;
-        for (a, b) in self.as_slice().iter().zip(w.as_slice()) {
-            let d = a - b;
-            sum += d * d;
+        let (a, b) = (&self.x, &w.x);
+        let sq = |k: usize| {
+            let d = a[k] - b[k];
+            d * d
+        };
+        match self.dim() {
+            // The paper's three, unrolled (the hot loop of every map): (a² + b²) + c².
+            3 => sq(0) + sq(1) + sq(2),
+            n => (1..n.min(MAX_SENSORS)).fold(sq(0), |sum, k| sum + sq(k)),
         }
-        sum
     }
 
     /// |x − w|, the Euclidean distance (a clustering error's term).
+    #[inline]
     pub fn distance(&self, w: &Input) -> f32 {
         self.distance_squared(w).sqrt()
     }
 
     /// Eq. 6's step for one reference vector: w ← w + rate·(x − w), with rate = η·y.
+    #[inline]
     pub fn step_toward(&mut self, x: &Input, rate: f32) {
         let n = self.dim().min(x.dim());
         for k in 0..n {
@@ -133,12 +144,14 @@ impl Index<usize> for Input {
     type Output = f32;
 
     /// Component k; past n it panics, as a slice does.
+    #[inline]
     fn index(&self, k: usize) -> &f32 {
         &self.as_slice()[k]
     }
 }
 
 impl IndexMut<usize> for Input {
+    #[inline]
     fn index_mut(&mut self, k: usize) -> &mut f32 {
         &mut self.as_mut_slice()[k]
     }
