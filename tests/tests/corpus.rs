@@ -199,6 +199,13 @@ fn a_config_at_every_limit_that_check_accepts_runs_with_its_parameters() {
             Some("sim"),
             "rate_hz",
         ),
+        // The largest input space: the map is told n by the robot's table.
+        (
+            "eight-sensors",
+            "[robot]\nsensors = 8\n".into(),
+            Some("sensory-map"),
+            "robot",
+        ),
     ];
     let mut wrong = Vec::new();
     for (name, text, node, key) in cases {
