@@ -43,8 +43,13 @@ fn lockstep_graph_reproduces_the_in_process_run_exactly() {
 fn the_khepera_ring_of_eight_sensors_runs_as_in_process_learns_and_is_recorded() {
     let dir = scratch("eight");
     let graph = graph_name("eight");
-    let rrd = dir.join("run.rrd");
-    let record: [&std::ffi::OsStr; 2] = ["--record".as_ref(), rrd.as_os_str()];
+    let (rrd, raw) = (dir.join("run.rrd"), dir.join("raw"));
+    let record: [&std::ffi::OsStr; 4] = [
+        "--record".as_ref(),
+        rrd.as_os_str(),
+        "--raw".as_ref(),
+        raw.as_os_str(),
+    ];
     run_config_to("config/sim-8.toml", &dir, &graph, 3000, 7, &record);
     let csv = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
     assert_same_csv(&csv, &in_process_csv("config/sim-8.toml", 7, 3000));
@@ -77,6 +82,14 @@ fn the_khepera_ring_of_eight_sensors_runs_as_in_process_learns_and_is_recorded()
         .unwrap_or_else(|| panic!("{text}"));
     let f: Vec<&str> = snap.split('\t').collect();
     assert_eq!(f[2], "100", "{text}");
+    // The raw recording of eight readings replays decision for decision, to the same maps.
+    let again = dir.join("again");
+    let (ok, err) = somnav_tests::replay_to(&raw, &again, &graph_name("eightagain"), &[]);
+    assert!(ok, "{err}");
+    assert!(
+        err.contains("the final checkpoints equal the recorded run's byte for byte"),
+        "{err}"
+    );
 }
 
 #[test]
