@@ -14,6 +14,7 @@ mod launched;
 pub use launched::{Launched, RUN_LIMIT, finish_all};
 mod waiting;
 pub use waiting::{Pause, status_number, status_numbers, wait_for_step, wait_until};
+pub mod raw_cli;
 pub mod two_hosts;
 
 /// The repository root.
