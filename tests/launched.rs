@@ -2,7 +2,9 @@
 //! printed instead of holding the whole test run, and nothing outlives the test.
 
 use crate::signal;
+use std::ffi::OsString;
 use std::io::{BufRead, BufReader};
+use std::path::Path;
 use std::process::{Command, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -155,4 +157,17 @@ pub fn finish_all(runs: Vec<(&str, Launched)>, limit: Duration) -> Vec<String> {
     }
     assert!(ok, "not every process succeeded:\n{report}");
     errs
+}
+
+/// `somnav run cfg` as `graph`, its metrics and state in `dir`, with `args` (steps, seed,
+/// recordings, pauses): the launcher, running.
+pub fn launch(cfg: &Path, graph: &str, dir: &Path, args: &[OsString]) -> Launched {
+    let mut c = crate::somnav();
+    c.arg("run")
+        .arg(cfg)
+        .args(["--graph", graph])
+        .arg("--out")
+        .arg(dir);
+    c.arg("--state-dir").arg(dir.join("state")).args(args);
+    Launched::start(&mut c)
 }

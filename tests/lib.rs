@@ -11,7 +11,7 @@ use std::sync::{Arc, Mutex, OnceLock};
 use std::time::{Duration, Instant};
 
 mod launched;
-pub use launched::{Launched, RUN_LIMIT, finish_all};
+pub use launched::{Launched, RUN_LIMIT, finish_all, launch};
 mod waiting;
 pub use waiting::{Pause, status_number, status_numbers, wait_for_step, wait_until};
 pub mod raw_cli;
