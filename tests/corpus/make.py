@@ -227,6 +227,19 @@ WORLD = {
                    + ", ".join(f"[{(i % 2) * 0.5 + i * 0.01:.3f}, {i * 0.01:.3f}]" for i in range(1200))
                    + "]\n" + START),
     "start-missing": ("missing field `start`", None, WORLD_HEAD + BOX),
+    "mover-one-point": ("a path needs two waypoints or more", 8, WORLD_HEAD + BOX + START +
+                        "\n[[mover]]\ndisc = 2.0\npath = [[40, 30]]\nspeed = 0.5\n"),
+    "mover-speed-nan": ("speed = NaN", 8, WORLD_HEAD + BOX + START +
+                        "\n[[mover]]\ndisc = 2.0\npath = [[40, 30], [50, 30]]\nspeed = nan\n"),
+    "mover-in-wall": ("starts inside a wall", 8, WORLD_HEAD + BOX + START +
+                      "\n[[mover]]\nbox = [10, 10]\nat = [3, 30]\n"),
+    "mover-through-wall": ("runs into a wall", 8, WORLD_HEAD + BOX + START +
+                           "\n[[mover]]\ndisc = 2.0\npath = [[30, 30], [50, 30]]\nspeed = 0.5\n"
+                           "\n[[box]]\nmin = [38, 20]\nmax = [42, 40]\n"),
+    "mover-on-start": ("covers the robot's start", 8, WORLD_HEAD + BOX + START +
+                       "\n[[mover]]\ndisc = 2.0\nat = [10, 10]\n"),
+    "mover-near-robot": ("overlaps the body", 8, WORLD_HEAD + BOX + START +
+                         "\n[[mover]]\ndisc = 1.0\nat = [13, 10]\n"),
 }
 
 EXP_HEAD = '[defaults]\nworld = "../../../config/worlds/world1.toml"\n\n[[condition]]\nname = "c"\n'

@@ -93,6 +93,76 @@ fn the_khepera_ring_of_eight_sensors_runs_as_in_process_learns_and_is_recorded()
 }
 
 #[test]
+fn a_world_that_moves_runs_as_in_process_learns_and_is_drawn_where_it_is() {
+    let dir = scratch("moving");
+    let graph = graph_name("moving");
+    let rrd = dir.join("run.rrd");
+    run_config_to(
+        "config/sim-moving.toml",
+        &dir,
+        &graph,
+        3000,
+        3,
+        &["--record".as_ref(), rrd.as_os_str()],
+    );
+    let csv = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
+    assert_same_csv(&csv, &in_process_csv("config/sim-moving.toml", 3, 3000));
+    let learnt = collisions_per_100(&csv, 2001, 3000);
+    let random = random_policy_collisions_of("config/sim-moving.toml", 3);
+    assert!(learnt < random / 2.0, "{learnt} vs random {random}");
+    // The stock rerun-sdk finds each mover, at each step, where the world file puts it then:
+    // the disc every step, one box before step 2 500 and two from it.
+    let world =
+        somnav_sim::World::load(&somnav_tests::root().join("config/worlds/world1-moving.toml"))
+            .unwrap();
+    let text = somnav_tests::rrd_script("rrd_movers.py", &rrd);
+    let mut rows = std::collections::BTreeMap::new();
+    for l in text.lines() {
+        let f: Vec<&str> = l.split('\t').collect();
+        let step: u64 = f[1].parse().unwrap();
+        let centres: Vec<(f64, f64)> = f[2]
+            .split(';')
+            .filter(|p| !p.is_empty())
+            .map(|p| {
+                let (x, y) = p.split_once(',').unwrap();
+                (x.parse().unwrap(), y.parse().unwrap())
+            })
+            .collect();
+        rows.insert((f[0].to_string(), step), centres);
+    }
+    let (discs, boxes) = (
+        rows.keys().filter(|(k, _)| k == "disc").count(),
+        rows.keys().filter(|(k, _)| k == "box").count(),
+    );
+    assert!(
+        discs >= 3000 && boxes >= 3000,
+        "{discs} disc rows, {boxes} box rows"
+    );
+    for step in [1, 1000, 2499, 2500, 3000] {
+        let want: Vec<(f64, f64)> = world
+            .movers
+            .iter()
+            .filter(|m| m.present(step))
+            .map(|m| (m.centre(step).x, m.centre(step).y))
+            .collect();
+        let (disc, boxes) = (
+            &rows[&("disc".to_string(), step)],
+            &rows[&("box".to_string(), step)],
+        );
+        let got: Vec<(f64, f64)> = disc.iter().chain(boxes).copied().collect();
+        assert_eq!(got.len(), want.len(), "step {step}: {got:?} vs {want:?}");
+        for (g, w) in got.iter().zip(&want) {
+            assert!(
+                (g.0 - w.0).abs() < 1e-4 && (g.1 - w.1).abs() < 1e-4,
+                "step {step}: {got:?} vs {want:?}"
+            );
+        }
+    }
+    assert_eq!(rows[&("box".to_string(), 2499)].len(), 1);
+    assert_eq!(rows[&("box".to_string(), 2500)].len(), 2);
+}
+
+#[test]
 fn a_5000_step_lockstep_run_learns() {
     let dir = scratch("learns");
     let graph = graph_name("learn");

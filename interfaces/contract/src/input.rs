@@ -14,6 +14,16 @@ pub const MAX_SENSORS: usize = 8;
 /// Khepera's eight (K-Team's numbering: 0-5 facing left to right, 6-7 at the back).
 pub const SENSOR_COUNTS: [usize; 2] = [3, 8];
 
+/// The Khepera's eight IR sensors' directions relative to the heading, degrees (K-Team's
+/// numbering: 0 faces left, 2 and 3 ahead, 5 right, 6 and 7 back), as KiKS models them: the
+/// simulator's ring and the emulated Khepera's.
+pub const KHEPERA_BEARINGS_DEG: [f64; MAX_SENSORS] =
+    [90.0, 45.0, 10.0, -10.0, -45.0, -90.0, -180.0, 180.0];
+
+/// Where on the Khepera's rim each of its eight sensors sits, degrees from the heading.
+pub const KHEPERA_PLACES_DEG: [f64; MAX_SENSORS] =
+    [68.0, 43.0, 13.0, -13.0, -43.0, -68.0, -158.0, 158.0];
+
 /// Which of the Khepera's eight sensors make each of the paper's three inputs: left = 0-1,
 /// front = 2-3, right = 4-5 (the nearer of the pair counts); 6-7 look back.
 pub const PAPER_GROUPS: [[usize; 2]; 3] = [[0, 1], [2, 3], [4, 5]];

@@ -9,7 +9,10 @@ pub mod input;
 pub mod key_line;
 pub mod limits;
 
-pub use input::{Input, MAX_SENSORS, PAPER_GROUPS, SENSOR_COUNTS, in_paper_space};
+pub use input::{
+    Input, KHEPERA_BEARINGS_DEG, KHEPERA_PLACES_DEG, MAX_SENSORS, PAPER_GROUPS, SENSOR_COUNTS,
+    in_paper_space,
+};
 use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::path::PathBuf;

@@ -108,6 +108,43 @@ impl Segment {
     }
 }
 
+/// The convex hull of `pts`, counter-clockwise, not closed (Andrew's monotone chain): what a
+/// convex outline sweeps as it moves along a straight line is the hull of its two ends.
+pub fn convex_hull(pts: &[P2]) -> Vec<P2> {
+    let mut p: Vec<P2> = pts.to_vec();
+    p.sort_by(|a, b| a.x.total_cmp(&b.x).then(a.y.total_cmp(&b.y)));
+    p.dedup();
+    if p.len() < 3 {
+        return p;
+    }
+    let turn = |o: &P2, a: &P2, b: &P2| cross(&(a - o), &(b - o));
+    let mut hull: Vec<P2> = Vec::with_capacity(2 * p.len());
+    for pass in [p.clone(), p.iter().rev().copied().collect()] {
+        let floor = hull.len();
+        for q in pass {
+            while hull.len() >= floor + 2
+                && turn(&hull[hull.len() - 2], &hull[hull.len() - 1], &q) <= 0.0
+            {
+                hull.pop();
+            }
+            hull.push(q);
+        }
+        hull.pop();
+    }
+    hull
+}
+
+/// Whether segment `s` touches or enters the convex polygon `poly` (counter-clockwise, not
+/// closed, as [`convex_hull`] gives it).
+pub fn meets_convex(s: &Segment, poly: &[P2]) -> bool {
+    let n = poly.len();
+    let inside =
+        |q: &P2| (0..n).all(|i| cross(&(poly[(i + 1) % n] - poly[i]), &(q - poly[i])) >= 0.0);
+    inside(&s.a)
+        || inside(&s.b)
+        || (0..n).any(|i| s.intersects(&Segment::new(poly[i], poly[(i + 1) % n])))
+}
+
 /// Unit vector at `angle` radians from the x axis.
 pub fn unit(angle: f64) -> V2 {
     V2::new(angle.cos(), angle.sin())
@@ -136,6 +173,36 @@ impl Wedge {
     pub fn distance_to(&self, seg: &Segment) -> Option<f64> {
         seg.clip_to_cone(&self.apex, &self.right, &self.left)
             .map(|part| part.distance_to_point(&self.apex))
+    }
+
+    /// Whether the apex lies inside the closed axis-aligned box `min..max`.
+    pub fn apex_in_box(&self, min: &P2, max: &P2) -> bool {
+        (min.x..=max.x).contains(&self.apex.x) && (min.y..=max.y).contains(&self.apex.y)
+    }
+
+    /// Distance from the apex to the nearest point of the disc at `c` of radius `r` inside
+    /// the wedge, if any (0 with the apex in the disc). The part of the disc in the cone is
+    /// convex: its nearest point is the disc's own nearest (towards the centre) when that
+    /// direction is in the cone, else where an edge ray first enters the disc.
+    pub fn distance_to_disc(&self, c: &P2, r: f64) -> Option<f64> {
+        let to = c - self.apex;
+        let d = to.norm();
+        if d <= r {
+            return Some(0.0);
+        }
+        if cross(&self.right, &to) >= 0.0 && cross(&to, &self.left) >= 0.0 {
+            return Some(d - r);
+        }
+        [self.right, self.left]
+            .iter()
+            .filter_map(|u| {
+                // |t·u − to|² = r², the smaller root: where the ray enters the disc.
+                let b = u.dot(&to);
+                let disc = b * b - (d * d - r * r);
+                let t = b - disc.max(0.0).sqrt();
+                (disc >= 0.0 && t >= 0.0).then_some(t)
+            })
+            .reduce(f64::min)
     }
 }
 
@@ -218,6 +285,61 @@ mod tests {
             .distance_to(&tip)
             .unwrap();
         assert!((d - 10.0f64.sqrt()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_wedge_sees_a_disc_at_its_surface_or_where_an_edge_enters_it() {
+        let w = Wedge::new(p(0.0, 0.0), 0.0, FRAC_PI_6);
+        // Straight ahead, centre 5 cm, radius 1: its surface at 4.
+        assert_eq!(w.distance_to_disc(&p(5.0, 0.0), 1.0), Some(4.0));
+        // Centre at 45° (outside the ±30° cone), 4√2 away, radius 2.5: the upper edge ray
+        // (30°) enters it first. u·to = 4√2 cos 15° = 5.4641, d² − r² = 32 − 6.25 = 25.75,
+        // t = 5.4641 − √(29.8564 − 25.75) = 5.4641 − 2.0264 = 3.4377.
+        let t = w.distance_to_disc(&p(4.0, 4.0), 2.5).unwrap();
+        let b = 32f64.sqrt() * (FRAC_PI_6 / 2.0).cos();
+        assert!((t - (b - (b * b - 25.75).sqrt())).abs() < 1e-12, "{t}");
+        assert!((t - 3.4377).abs() < 1e-4, "{t}");
+        // Radius 1 there: no edge ray reaches it (its nearest direction is 45°, 15° off).
+        assert_eq!(w.distance_to_disc(&p(4.0, 4.0), 1.0), None);
+        // Behind, or with the apex inside.
+        assert_eq!(w.distance_to_disc(&p(-5.0, 0.0), 1.0), None);
+        assert_eq!(w.distance_to_disc(&p(0.5, 0.0), 1.0), Some(0.0));
+        assert!(w.apex_in_box(&p(-1.0, -1.0), &p(1.0, 1.0)));
+        assert!(!w.apex_in_box(&p(1.0, -1.0), &p(2.0, 1.0)));
+    }
+
+    #[test]
+    fn the_hull_of_a_swept_box_and_what_meets_it() {
+        // A 2 × 2 box from (0, 0) moved by (4, 2): a hexagon.
+        let corners = [
+            (0., 0.),
+            (2., 0.),
+            (2., 2.),
+            (0., 2.),
+            (4., 2.),
+            (6., 2.),
+            (6., 4.),
+            (4., 4.),
+        ];
+        let hull = convex_hull(&corners.map(|(x, y)| p(x, y)));
+        assert_eq!(
+            hull,
+            [(0., 0.), (2., 0.), (6., 2.), (6., 4.), (4., 4.), (0., 2.)].map(|(x, y)| p(x, y))
+        );
+        // Inside, crossing an edge, clear of it (the corner cut off, (4, 0)-(6, 0)).
+        assert!(meets_convex(&Segment::new(p(3.0, 2.0), p(3.5, 2.5)), &hull));
+        assert!(meets_convex(
+            &Segment::new(p(3.0, -1.0), p(3.0, 5.0)),
+            &hull
+        ));
+        assert!(!meets_convex(
+            &Segment::new(p(4.0, 0.0), p(6.0, 0.0)),
+            &hull
+        ));
+        assert!(!meets_convex(
+            &Segment::new(p(4.5, 0.5), p(6.0, 1.0)),
+            &hull
+        ));
     }
 
     #[test]

@@ -4,6 +4,8 @@
 //! report traces robots in them, so they are a crate of their own, without IPC.
 
 pub mod geometry;
+pub mod mover;
 pub mod world;
 
+pub use mover::{Mover, Shape};
 pub use world::{StartSpec, World, WorldError, WorldText};

@@ -5,6 +5,7 @@
 //! line and what to change, because a world file is written by hand.
 
 use crate::geometry::{P2, Segment, V2, cross};
+use crate::mover::{Mover, MoverSpec};
 use serde::{Deserialize, Serialize};
 use somnav_interfaces::limits::{MAX_COORD_CM, MAX_WORLD_PIECES};
 use somnav_interfaces::{FileError, line_of};
@@ -70,6 +71,8 @@ struct WorldFile {
     walls: Vec<Spanned<WallSpec>>,
     #[serde(default, rename = "pocket")]
     pockets: Vec<Spanned<PocketSpec>>,
+    #[serde(default, rename = "mover")]
+    movers: Vec<Spanned<MoverSpec>>,
 }
 
 /// A loaded, validated world: its wall segments and start pose.
@@ -87,6 +90,8 @@ pub struct World {
     pub outer: Vec<P2>,
     /// Every wall piece: outer boundary, boxes, thin walls, pockets.
     pub segments: Vec<Segment>,
+    /// The obstacles that move, appear or vanish, in the file's order (none: a static world).
+    pub movers: Vec<Mover>,
     /// Axis-aligned bounds of the outer boundary: (min, max).
     pub bounds: (P2, P2),
 }
@@ -166,6 +171,7 @@ impl World {
             ("boxes", file.boxes.len()),
             ("walls", file.walls.len()),
             ("pockets", file.pockets.len()),
+            ("movers", file.movers.len()),
         ];
         if let Some((what, n)) = counts.iter().find(|(_, n)| *n > MAX_WORLD_PIECES) {
             return Err(err(
@@ -355,6 +361,54 @@ impl World {
             ));
         }
 
+        let mut movers = Vec::with_capacity(file.movers.len());
+        for m in &file.movers {
+            let span = m.span();
+            let line = line_of(src, span.start);
+            let mover = Mover::build(m.get_ref(), line).map_err(|e| err(Some(span.clone()), e))?;
+            let first = mover.first();
+            if !inside(&first) {
+                return Err(err(
+                    Some(span),
+                    format!(
+                        "the mover starts at ({}, {}), outside the outer wall; move it inside",
+                        first.x, first.y
+                    ),
+                ));
+            }
+            if let Some((q, at_start)) = mover.runs_into(&segments) {
+                let message = if at_start {
+                    format!(
+                        "the mover starts inside a wall at ({}, {}): its outline overlaps a \
+                         wall piece; move its first waypoint clear of every wall",
+                        q.x, q.y
+                    )
+                } else {
+                    format!(
+                        "the mover's path runs into a wall after the waypoint ({}, {}): a \
+                         mover passes walls, never through them; route it clear of every wall \
+                         by its size",
+                        q.x, q.y
+                    )
+                };
+                return Err(err(Some(span), message));
+            }
+            // Its place at the first step (1): the robot cannot start under it.
+            if let Some(shape) = mover.at(1)
+                && shape.distance_to_point(&P2::new(start.x, start.y)) == 0.0
+            {
+                return Err(err(
+                    Some(span),
+                    format!(
+                        "the mover covers the robot's start ({}, {}) at step 1; move it, or \
+                         let it appear later (appears = …)",
+                        start.x, start.y
+                    ),
+                ));
+            }
+            movers.push(mover);
+        }
+
         let (mut lo, mut hi) = (outer[0], outer[0]);
         for q in &outer {
             lo = P2::new(lo.x.min(q.x), lo.y.min(q.y));
@@ -367,6 +421,7 @@ impl World {
             start,
             outer,
             segments,
+            movers,
             bounds: (lo, hi),
         })
     }
@@ -529,6 +584,36 @@ heading_deg = 90.0
             "{SQUARE}\n[[pocket]]\nat = [30, 80]\nfacing_deg = 0\nwidth = 10\ndepth = 5\nlip = 5\n"
         );
         assert!(parse(&s).unwrap_err().message.contains("lip"));
+    }
+
+    #[test]
+    fn movers_are_checked_against_the_walls_and_the_start_at_their_line() {
+        let with = |m: &str| {
+            parse(&format!(
+                "{SQUARE}\n[[box]]\nmin = [60, 10]\nmax = [70, 20]\n\n[[mover]]\n{m}\n"
+            ))
+        };
+        let w = with("disc = 2.0\npath = [[20, 20], [40, 20]]\nspeed = 0.5").unwrap();
+        assert_eq!((w.movers.len(), w.movers[0].line), (1, 14));
+        assert_eq!(w.segments.len(), 8, "a mover is no wall piece");
+        let e = with("disc = 2.0\npath = [[20, 15], [80, 15]]\nspeed = 0.5").unwrap_err();
+        assert_eq!(e.line, Some(14));
+        assert!(
+            e.message
+                .contains("runs into a wall after the waypoint (20, 15)"),
+            "{e}"
+        );
+        let e = with("box = [4, 4]\nat = [59, 15]").unwrap_err();
+        assert!(e.message.contains("starts inside a wall"), "{e}");
+        let e = with("disc = 2.0\nat = [150, 15]").unwrap_err();
+        assert!(e.message.contains("outside the outer wall"), "{e}");
+        let e = with("disc = 2.0\nat = [51, 50]").unwrap_err();
+        assert!(e.message.contains("covers the robot's start"), "{e}");
+        // Later, it may appear there: the robot is then inside it, and moves out.
+        assert!(with("disc = 2.0\nat = [51, 50]\nappears = 2").is_ok());
+        let e = with("disc = 2.0\npath = [[20, 20]]\nspeed = 1").unwrap_err();
+        assert_eq!(e.line, Some(14));
+        assert!(e.message.contains("two waypoints"), "{e}");
     }
 
     #[test]

@@ -4,6 +4,7 @@
 use crate::rerun;
 use crate::rerun::{RecordingStream, RecordingStreamResult, TimeColumn};
 use somnav_metrics::Means;
+use somnav_world::{Mover, Shape};
 
 /// Names of the paper's three IR sensors, in input order (the Khepera's eight go by K-Team's
 /// numbers, 0-7).
@@ -139,6 +140,18 @@ pub fn log_static_styles(rec: &RecordingStream) -> RecordingStreamResult<()> {
     )
 }
 
+/// The movers' looks, logged once in a world that has them.
+pub fn log_mover_styles(rec: &RecordingStream) -> RecordingStreamResult<()> {
+    rec.log_static(
+        "world/movers/discs",
+        &rerun::Points2D::update_fields().with_colors([[230, 160, 40]]),
+    )?;
+    rec.log_static(
+        "world/movers/boxes",
+        &rerun::Boxes2D::update_fields().with_colors([[230, 160, 40]]),
+    )
+}
+
 /// The robot's pose and heading, and the IR readings, of a batch of frames.
 pub fn send_frames(rec: &RecordingStream, rows: Rows<FrameRow>) -> RecordingStreamResult<()> {
     if rows.is_empty() {
@@ -163,6 +176,60 @@ pub fn send_frames(rec: &RecordingStream, rows: Rows<FrameRow>) -> RecordingStre
     let n = rows.rows[0].sensors;
     for i in 0..n {
         rows.scalars(rec, &sensor_entity(n, i), |r| r.ranges[i] as f64)?;
+    }
+    Ok(())
+}
+
+/// The world's movers where they are at each step of a batch of frames (a function of the
+/// step alone, so the logger draws them from the world file as the body senses them):
+/// discs as `world/movers/discs`, boxes as `world/movers/boxes`, none while gone.
+pub fn send_movers(
+    rec: &RecordingStream,
+    rows: &Rows<FrameRow>,
+    movers: &[Mover],
+) -> RecordingStreamResult<()> {
+    if rows.is_empty() || movers.is_empty() {
+        return Ok(());
+    }
+    let (mut discs, mut radii, mut disc_counts) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut centres, mut halves, mut box_counts) = (Vec::new(), Vec::new(), Vec::new());
+    for &step in &rows.steps {
+        let (d, b) = (discs.len(), centres.len());
+        for shape in movers.iter().filter_map(|m| m.at(step as u64)) {
+            match shape {
+                Shape::Disc { centre, radius } => {
+                    discs.push([centre.x as f32, centre.y as f32]);
+                    radii.push(radius as f32);
+                }
+                Shape::Box { min, max } => {
+                    let half = (max - min) / 2.0;
+                    centres.push([(min.x + half.x) as f32, (min.y + half.y) as f32]);
+                    halves.push([half.x as f32, half.y as f32]);
+                }
+            }
+        }
+        disc_counts.push(discs.len() - d);
+        box_counts.push(centres.len() - b);
+    }
+    if !discs.is_empty() {
+        rec.send_columns(
+            "world/movers/discs",
+            rows.timelines(),
+            rerun::Points2D::update_fields()
+                .with_positions(discs)
+                .with_radii(radii)
+                .columns(disc_counts)?,
+        )?;
+    }
+    if !centres.is_empty() {
+        rec.send_columns(
+            "world/movers/boxes",
+            rows.timelines(),
+            rerun::Boxes2D::update_fields()
+                .with_centers(centres)
+                .with_half_sizes(halves)
+                .columns(box_counts)?,
+        )?;
     }
     Ok(())
 }

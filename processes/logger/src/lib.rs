@@ -2,7 +2,8 @@
 //! opened later in the stock viewer. The library half of the `logger` process: [`run`] is
 //! the process (its ports, sinks and polling loop), [`Logger`] what it does with a message.
 //!
-//! Entities: `world/walls` (static), `world/robot`, `world/robot/heading`, `world/trail`,
+//! Entities: `world/walls` (static), `world/movers/{discs,boxes}` (a world's movers where
+//! they are at each step), `world/robot`, `world/robot/heading`, `world/trail`,
 //! `world/collisions` (the paper's Fig. 2), `sensors/ir/{left,front,right}`,
 //! `sensory_map/winner`, `sensory_map/reference_vectors` (3-D) and `sensory_map/projection`
 //! (left × front, Fig. 3) with the map's edges, `q/values`, `q/action`, `q/temperature`,
@@ -64,6 +65,8 @@ fn time_of(stamp_ns: u64) -> i64 {
 /// The state the logger keeps between messages.
 pub struct Logger {
     rec: RecordingStream,
+    /// The world's movers, drawn where they are at each frame's step.
+    movers: Vec<somnav_world::Mover>,
     steps: StepAssembler,
     window: SlidingWindow,
     frames: Rows<FrameRow>,
@@ -109,7 +112,11 @@ impl Logger {
             &rerun::LineStrips2D::new(strips).with_colors([[200, 200, 200]]),
         )?;
         columns::log_static_styles(&rec)?;
+        if !world.movers.is_empty() {
+            columns::log_mover_styles(&rec)?;
+        }
         Ok(Logger {
+            movers: world.movers.clone(),
             rec,
             steps: StepAssembler::default(),
             window: SlidingWindow::default(),
@@ -272,7 +279,9 @@ impl Logger {
             columns::send_actions(&self.rec, self.actions.take())?;
             return columns::send_metrics(&self.rec, self.metrics.take());
         };
-        columns::send_frames(&self.rec, self.frames.take())?;
+        let frames = self.frames.take();
+        columns::send_movers(&self.rec, &frames, &self.movers)?;
+        columns::send_frames(&self.rec, frames)?;
         columns::send_actions(&self.rec, self.actions.take())?;
         columns::send_metrics(&self.rec, self.metrics.take())?;
         self.at(last as u64, Some(last_time));

@@ -11,7 +11,7 @@ use rand_distr::{Distribution, StandardNormal};
 use rand_pcg::Pcg64Mcg;
 use somnav_interfaces::{Action, Input, MAX_SENSORS};
 use somnav_world::geometry::{P2, Segment, Wedge, unit};
-use somnav_world::{World, WorldError};
+use somnav_world::{Shape, World, WorldError};
 
 /// Position (cm) and heading (radians, counter-clockwise from +x) of the robot's centre.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -29,7 +29,8 @@ pub struct Outcome {
     pub collided: bool,
 }
 
-/// The simulated robot in its world, with its own noise stream.
+/// The simulated robot in its world, with its own noise stream and the step it is at (the
+/// clock the world's movers go by).
 #[derive(Debug, Clone)]
 pub struct Body {
     world: World,
@@ -37,6 +38,7 @@ pub struct Body {
     spec: RobotSpec,
     pose: Pose,
     rng: Pcg64Mcg,
+    step: u64,
 }
 
 impl Body {
@@ -59,6 +61,24 @@ impl Body {
                 ),
             });
         }
+        // No mover may stand on the robot at the first step.
+        if let Some((m, d)) = world
+            .movers
+            .iter()
+            .filter_map(|m| Some((m, m.at(1)?.distance_to_point(&start))))
+            .find(|(_, d)| *d < spec.radius)
+        {
+            return Err(WorldError {
+                path: world.source.clone(),
+                line: Some(m.line),
+                message: format!(
+                    "the mover is {d:.2} cm from the robot's start ({}, {}) at step 1: it \
+                     overlaps the body (radius {} cm); move it at least {} cm away, or let it \
+                     appear later",
+                    start.x, start.y, spec.radius, spec.radius
+                ),
+            });
+        }
         let reach = spec.radius + spec.range.max(spec.max_move());
         let grid = SegmentGrid::build(&world.segments, world.bounds, reach);
         let pose = Pose {
@@ -71,7 +91,24 @@ impl Body {
             spec,
             pose,
             rng: Pcg64Mcg::seed_from_u64(seed),
+            step: 1,
         })
+    }
+
+    /// The step the body is at: the next `sense` reads the world of this step, the next
+    /// `execute` moves in it (and the clock goes on to the next).
+    pub fn step(&self) -> u64 {
+        self.step
+    }
+
+    /// Sets the step (a body that starts or goes on later than step 1).
+    pub fn set_step(&mut self, step: u64) {
+        self.step = step;
+    }
+
+    /// The movers there at the body's step, where they are.
+    fn movers(&self) -> impl Iterator<Item = Shape> + '_ {
+        self.world.movers.iter().filter_map(|m| m.at(self.step))
     }
 
     /// The current pose.
@@ -106,10 +143,14 @@ impl Body {
                 None => (self.pose.pos, self.spec.radius),
             };
             let wedge = Wedge::new(apex, self.pose.heading + bearing.to_radians(), half);
-            let nearest = segs
+            let walls = segs
                 .iter()
                 .filter_map(|s| wedge.distance_to(s))
                 .fold(f64::INFINITY, f64::min);
+            let nearest = self
+                .movers()
+                .filter_map(|m| m.seen_by(&wedge))
+                .fold(walls, f64::min);
             // Distance from the body surface, clipped to the range, normalised.
             out[k] = ((nearest - surface) / self.spec.range).clamp(0.0, 1.0);
         }
@@ -137,8 +178,15 @@ impl Body {
         }
     }
 
-    /// Executes one action with motion noise; a move into an obstacle is not executed.
+    /// Executes one action with motion noise, in the world of the body's step; a move into
+    /// an obstacle is not executed. The clock goes on to the next step.
     pub fn execute(&mut self, action: Action) -> Outcome {
+        let outcome = self.act(action);
+        self.step += 1;
+        outcome
+    }
+
+    fn act(&mut self, action: Action) -> Outcome {
         let turn = self.spec.turn_deg.to_radians();
         match action {
             Action::TurnLeft | Action::TurnRight => {
@@ -175,8 +223,18 @@ impl Body {
         } else {
             &self.world.segments
         };
-        segs.iter()
-            .any(|s| s.distance_to_segment(&path) < self.spec.radius)
+        let r = self.spec.radius;
+        segs.iter().any(|s| s.distance_to_segment(&path) < r)
+            || self.movers().any(|m| {
+                let before = m.distance_to_point(from);
+                if before < r {
+                    // It came onto the robot: a move away from it is free, one that does
+                    // not get further from it hits it.
+                    m.distance_to_point(to) <= before
+                } else {
+                    m.distance_to_segment(&path) < r
+                }
+            })
     }
 
     /// Puts the robot at `pose` (tests, and a deployment that starts elsewhere).
@@ -320,6 +378,49 @@ mod tests {
             "{r:?}"
         );
         assert_eq!(b.sense().dim(), 8);
+    }
+
+    #[test]
+    fn a_mover_is_sensed_where_it_is_at_the_bodys_step() {
+        // A disc of radius 1 from x = 56 along +x at 1 cm per step: at step 1 its centre is
+        // at 57, 7 cm ahead of the robot's centre, its surface 7 − 1 − 2.75 = 3.25 cm from
+        // the body → 0.65; at step 2, 4.25 cm → 0.85; at step 3 beyond the range.
+        let w = arena("[[mover]]\ndisc = 1.0\npath = [[56, 50], [80, 50]]\nspeed = 1.0\n");
+        let mut b = Body::new(w, quiet(), 1).unwrap();
+        assert_eq!(b.step(), 1);
+        assert!((b.readings_exact()[1] - 0.65).abs() < 1e-12);
+        b.set_step(2);
+        assert!((b.readings_exact()[1] - 0.85).abs() < 1e-12);
+        // A turn takes the step: the clock goes on.
+        b.execute(Action::TurnLeft);
+        assert_eq!(b.step(), 3);
+        b.execute(Action::TurnRight);
+        assert_eq!(b.readings_exact()[1], 1.0);
+    }
+
+    #[test]
+    fn the_body_collides_with_a_mover_and_gets_out_from_under_one() {
+        // A disc standing 4.5 cm ahead: a step forward would bring the body to 2.5 cm of it.
+        let w = arena("[[mover]]\ndisc = 1.0\nat = [54.5, 50]\n");
+        let mut b = Body::new(w, quiet(), 1).unwrap();
+        assert!(b.execute(Action::Forward).collided);
+        assert!(!b.execute(Action::Backward).collided);
+        // One appearing on the robot at step 3, its centre 0.5 cm ahead: moving further in
+        // hits it, backing out is free, and then only moves away from it are.
+        let w = arena("[[mover]]\ndisc = 1.0\nat = [50.5, 50]\nappears = 3\n");
+        let mut b = Body::new(w, quiet(), 1).unwrap();
+        assert!(!b.execute(Action::TurnLeft).collided);
+        assert!(!b.execute(Action::TurnRight).collided);
+        assert_eq!(b.readings_exact()[1], 0.0, "the front sensor is covered");
+        assert!(b.execute(Action::Forward).collided);
+        assert!(!b.execute(Action::Backward).collided);
+        assert!((b.pose().pos.x - 49.0).abs() < 1e-12);
+        assert!(b.execute(Action::Forward).collided);
+        assert!(!b.execute(Action::Backward).collided);
+        // A mover on the start at step 1 is refused at its line.
+        let e = Body::new(arena("[[mover]]\ndisc = 1.0\nat = [53, 50]\n"), quiet(), 1).unwrap_err();
+        assert_eq!(e.line, Some(3));
+        assert!(e.message.contains("overlaps the body"), "{e}");
     }
 
     #[test]

@@ -7,12 +7,7 @@ use somnav_interfaces::config::{check_sensors, paper_sensors};
 /// The paper's three sensors' directions, degrees: left, front, right.
 pub const PAPER_BEARINGS_DEG: [f64; 3] = [60.0, 0.0, -60.0];
 
-/// The Khepera's eight IR sensors' directions relative to the heading, degrees (K-Team's
-/// numbering: 0 faces left, 2 and 3 ahead, 5 right, 6 and 7 back), as KiKS models them.
-pub const KHEPERA_BEARINGS_DEG: [f64; 8] = [90.0, 45.0, 10.0, -10.0, -45.0, -90.0, -180.0, 180.0];
-
-/// Where on the Khepera's rim each of its eight sensors sits, degrees from the heading.
-pub const KHEPERA_PLACES_DEG: [f64; 8] = [68.0, 43.0, 13.0, -13.0, -43.0, -68.0, -158.0, 158.0];
+pub use somnav_interfaces::{KHEPERA_BEARINGS_DEG, KHEPERA_PLACES_DEG};
 
 /// The robot's body, sensors and moves; defaults are the Khepera of the paper.
 #[derive(Debug, Clone, PartialEq)]

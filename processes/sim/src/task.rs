@@ -79,7 +79,8 @@ struct Kept {
 
 impl Sim {
     /// The body `body` at step `first_step`, paced by `pacer`, reporting to `events`.
-    pub fn with(body: Body, first_step: u64, pacer: Pacer, events: Events) -> Sim {
+    pub fn with(mut body: Body, first_step: u64, pacer: Pacer, events: Events) -> Sim {
+        body.set_step(first_step.max(1));
         Sim {
             body,
             step: first_step.max(1),
@@ -151,6 +152,7 @@ impl Sim {
             .restore(kept.body)
             .map_err(|m| ProcessError::invalid(&file, m))?;
         self.step = step;
+        self.body.set_step(step);
         self.collided = kept.collided;
         Ok(Some(step))
     }

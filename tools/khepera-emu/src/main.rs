@@ -68,6 +68,10 @@ struct Args {
     /// After a position move stops, the counters creep on this many pulses (0: none).
     #[arg(long, default_value_t = Controller::default().creep_pulses)]
     creep_pulses: f64,
+    /// The graph's rate, steps per second: the world's movers (their speeds are cm per step)
+    /// move this many steps per second of the robot's time.
+    #[arg(long, default_value_t = somnav_khepera_emu::robot::STEP_RATE_HZ)]
+    rate_hz: f64,
     /// Refuse `K` (the controller's status), as a firmware without it does.
     #[arg(long)]
     no_status: bool,
@@ -151,6 +155,11 @@ fn main() -> anyhow::Result<()> {
         "--noise {}: 0-1023 (a reading's range)",
         args.noise
     );
+    anyhow::ensure!(
+        args.rate_hz.is_finite() && args.rate_hz > 0.0,
+        "--rate-hz {}: give the graph's steps per second, a number > 0",
+        args.rate_hz
+    );
     if let Some(link) = &args.link {
         check_link(link)?;
     }
@@ -162,7 +171,8 @@ fn main() -> anyhow::Result<()> {
         controller,
         args.noise,
         args.seed,
-    );
+    )
+    .stepping_at(args.rate_hz);
     // SIGINT/SIGTERM end the loop, so the symlink goes with the emulator.
     let stop = Arc::new(AtomicBool::new(false));
     let on_signal = stop.clone();

@@ -4,10 +4,11 @@
 //! calibration curve — so the driver's calibration turns them back into the distances.
 
 use rand::{RngExt, SeedableRng};
+use somnav_interfaces::{KHEPERA_BEARINGS_DEG, KHEPERA_PLACES_DEG};
 use somnav_khepera::Calibration;
 use somnav_khepera::protocol::{N_PROXIMITY, PROXIMITY_MAX};
-use somnav_world::World;
-use somnav_world::geometry::{P2, Wedge};
+use somnav_world::geometry::{P2, Wedge, unit};
+use somnav_world::{Shape, World};
 
 /// Wheel travel per position pulse, cm (≈ 0.08 mm).
 pub const PULSE_CM: f64 = 0.008;
@@ -16,8 +17,13 @@ pub const WHEEL_BASE_CM: f64 = 5.3;
 /// Body radius, cm (as the simulator's robot).
 pub const RADIUS_CM: f64 = 2.75;
 /// Sensor directions relative to the heading, degrees: 0 left 90°, 1 left 45°, 2-3 front,
-/// 4 right 45°, 5 right 90°, 6-7 back.
-pub const BEARINGS_DEG: [f64; N_PROXIMITY] = [90.0, 45.0, 10.0, -10.0, -45.0, -90.0, -170.0, 170.0];
+/// 4 right 45°, 5 right 90°, 6-7 back — the simulator's ring, each from its place on the rim.
+pub const BEARINGS_DEG: [f64; N_PROXIMITY] = KHEPERA_BEARINGS_DEG;
+/// Where on the rim each sensor sits, degrees from the heading.
+pub const PLACES_DEG: [f64; N_PROXIMITY] = KHEPERA_PLACES_DEG;
+/// The steps per second of robot time the world's movers go by (a mover's speed is cm per
+/// step): the realtime graph's default rate, unless `--rate-hz` says the graph's.
+pub const STEP_RATE_HZ: f64 = 20.0;
 /// Half opening of each sensor's cone, degrees.
 pub const CONE_HALF_DEG: f64 = 20.0;
 /// How the robot's motion controller behaves: a real one is not exact. Its defaults are
@@ -98,6 +104,8 @@ pub struct EmuRobot {
     /// Amplitude of the uniform noise added to each reading.
     noise: f64,
     rng: rand_pcg::Pcg64,
+    /// Steps per second of robot time: the movers' clock.
+    step_rate_hz: f64,
 }
 
 impl EmuRobot {
@@ -125,7 +133,25 @@ impl EmuRobot {
             clock: 0.0,
             noise,
             rng: rand_pcg::Pcg64::seed_from_u64(seed),
+            step_rate_hz: STEP_RATE_HZ,
         }
+    }
+
+    /// Moves the world's movers at `hz` steps per second of robot time (the graph's rate).
+    pub fn stepping_at(mut self, hz: f64) -> EmuRobot {
+        self.step_rate_hz = hz;
+        self
+    }
+
+    /// The step of the movers' clock now: step 1 for the first 1/rate s of robot time.
+    pub fn step(&self) -> u64 {
+        (self.clock * self.step_rate_hz) as u64 + 1
+    }
+
+    /// The movers there now, where they are.
+    fn movers(&self) -> impl Iterator<Item = Shape> + '_ {
+        let step = self.step();
+        self.world.movers.iter().filter_map(move |m| m.at(step))
     }
 
     /// The controller it runs.
@@ -286,7 +312,14 @@ impl EmuRobot {
         let mid = self.heading + turn / 2.0;
         let ds = (dl + dr) / 2.0;
         let (nx, ny) = (self.x + ds * mid.cos(), self.y + ds * mid.sin());
-        if ds != 0.0 && self.world.clearance(&P2::new(nx, ny)) < RADIUS_CM {
+        let (from, to) = (P2::new(self.x, self.y), P2::new(nx, ny));
+        // A mover that came onto the robot lets it go only further away, as in the simulator.
+        let blocked = self.world.clearance(&to) < RADIUS_CM
+            || self.movers().any(|m| {
+                let d = m.distance_to_point(&to);
+                d < RADIUS_CM && d <= m.distance_to_point(&from)
+            });
+        if ds != 0.0 && blocked {
             return;
         }
         self.x = nx;
@@ -296,21 +329,27 @@ impl EmuRobot {
         self.counters[1] += pr;
     }
 
-    /// The eight proximity readings now: distance from the body to the nearest wall in each
-    /// sensor's cone, through the inverse calibration curve, plus noise.
+    /// The eight proximity readings now: distance from each sensor's place on the rim to the
+    /// nearest wall or mover in its cone, through the inverse calibration curve, plus noise.
     pub fn proximity(&mut self) -> [u16; N_PROXIMITY] {
         let c = P2::new(self.x, self.y);
         let half = CONE_HALF_DEG.to_radians();
         let mut out = [0u16; N_PROXIMITY];
-        for (o, b) in out.iter_mut().zip(BEARINGS_DEG) {
-            let wedge = Wedge::new(c, self.heading + b.to_radians(), half);
-            let nearest = self
+        let movers: Vec<Shape> = self.movers().collect();
+        for ((o, b), place) in out.iter_mut().zip(BEARINGS_DEG).zip(PLACES_DEG) {
+            let apex = c + unit(self.heading + place.to_radians()) * RADIUS_CM;
+            let wedge = Wedge::new(apex, self.heading + b.to_radians(), half);
+            let walls = self
                 .world
                 .segments
                 .iter()
                 .filter_map(|s| wedge.distance_to(s))
                 .fold(f64::INFINITY, f64::min);
-            let mm = ((nearest - RADIUS_CM) * 10.0).max(0.0);
+            let nearest = movers
+                .iter()
+                .filter_map(|m| m.seen_by(&wedge))
+                .fold(walls, f64::min);
+            let mm = (nearest * 10.0).max(0.0);
             let clean = self.calibration.reading(mm) as f64;
             let noisy = clean + self.noise * (2.0 * self.rng.random::<f64>() - 1.0);
             *o = noisy.round().clamp(0.0, PROXIMITY_MAX as f64) as u16;
@@ -411,6 +450,34 @@ mod tests {
         assert!((r.heading - h0 - 1.6 / WHEEL_BASE_CM).abs() < 1e-9);
         assert!((r.x - x0).abs() < 1e-9);
         assert_eq!(r.counters(), [-100, 100]);
+    }
+
+    #[test]
+    fn a_mover_appears_on_the_step_clock_is_seen_and_stalls_the_wheels() {
+        // A disc of radius 2 that appears at step 10 (0.45 s of robot time at 20 Hz), 8 cm
+        // ahead of the robot's centre.
+        let w = World::parse(
+            "name = \"t\"\nouter = [[0, 0], [100, 0], [100, 100], [0, 100], [0, 0]]\n\
+             [start]\nx = 50.0\ny = 50.0\nheading_deg = 0.0\n\
+             [[mover]]\ndisc = 2.0\nat = [58, 50]\nappears = 10\n",
+            Path::new("t.toml"),
+        )
+        .unwrap();
+        let mut r = EmuRobot::new(w, Calibration::default(), Controller::EXACT, 0.0, 1);
+        assert_eq!(r.step(), 1);
+        let before = r.proximity();
+        r.advance(0.5);
+        assert_eq!(r.step(), 11);
+        let after = r.proximity();
+        assert!(
+            after[2].min(after[3]) > before[2].max(before[3]) + 100,
+            "{before:?} then {after:?}"
+        );
+        // Driving at it: the wheels stall a sub-step short of the body touching it (centre
+        // at 58 − 2 − 2.75 = 53.25).
+        r.set_speeds([20, 20]);
+        r.advance(2.0);
+        assert!(r.x <= 53.25 && r.x > 53.25 - 0.1, "{}", r.x);
     }
 
     #[test]
