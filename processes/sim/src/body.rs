@@ -237,6 +237,40 @@ impl Body {
             })
     }
 
+    /// Puts the body, where it stands, into `world` (the world changed while it learns): its
+    /// pose, noise stream and step go on. Refused, the body left as it was, if its place is
+    /// not free there: outside the outer wall, closer than its radius to a wall piece, or
+    /// under a mover there at its step.
+    pub fn rehome(&mut self, world: World) -> Result<(), String> {
+        let (q, r) = (self.pose.pos, self.spec.radius);
+        let at = format!("the robot's place ({:.2}, {:.2})", q.x, q.y);
+        let file = world.source.display().to_string();
+        if !world.contains(&q) {
+            return Err(format!("{at} lies outside {file}'s outer wall"));
+        }
+        let clearance = world.clearance(&q);
+        if clearance < r {
+            return Err(format!(
+                "{at} is not free in {file}: a wall {clearance:.2} cm from its centre (its \
+                 radius is {r} cm); change the world where the robot is not, or at another step"
+            ));
+        }
+        if let Some(m) = world
+            .movers
+            .iter()
+            .find(|m| m.at(self.step).is_some_and(|s| s.distance_to_point(&q) < r))
+        {
+            return Err(format!(
+                "{at} is not free in {file}: the mover of line {} is there at step {}",
+                m.line, self.step
+            ));
+        }
+        let reach = r + self.spec.range.max(self.spec.max_move());
+        self.grid = SegmentGrid::build(&world.segments, world.bounds, reach);
+        self.world = world;
+        Ok(())
+    }
+
     /// Puts the robot at `pose` (tests, and a deployment that starts elsewhere).
     pub fn set_pose(&mut self, pose: Pose) {
         self.pose = pose;
@@ -421,6 +455,35 @@ mod tests {
         let e = Body::new(arena("[[mover]]\ndisc = 1.0\nat = [53, 50]\n"), quiet(), 1).unwrap_err();
         assert_eq!(e.line, Some(3));
         assert!(e.message.contains("overlaps the body"), "{e}");
+    }
+
+    #[test]
+    fn a_changed_world_takes_the_body_where_it_stands_or_is_refused() {
+        let mut b = Body::new(arena(""), quiet(), 1).unwrap();
+        at(&mut b, 30.0, 50.0, 0.0);
+        b.set_step(7);
+        // A box 3 cm ahead in the new world: the front reads it (3 − 2.75 = 0.25 cm → 0.05).
+        b.rehome(arena("[[box]]\nmin = [33, 40]\nmax = [40, 60]\n"))
+            .unwrap();
+        assert!((b.readings_exact()[1] - 0.05).abs() < 1e-12);
+        assert_eq!((b.pose().pos, b.step()), (P2::new(30.0, 50.0), 7));
+        // A wall through the robot, a box on it, a mover there now: refused, nothing changed.
+        let e = b.rehome(arena(
+            "[[wall]]\npoints = [[31, 0], [31, 40]]\n[[box]]\nmin = [28, 48]\nmax = [29, 52]\n",
+        ));
+        assert!(
+            e.unwrap_err()
+                .contains("(30.00, 50.00) is not free in t.toml: a wall 1.00 cm")
+        );
+        let e = b.rehome(arena("[[mover]]\ndisc = 1.0\nat = [31, 51]\nappears = 5\n"));
+        assert!(
+            e.unwrap_err()
+                .contains("the mover of line 3 is there at step 7")
+        );
+        assert!(
+            (b.readings_exact()[1] - 0.05).abs() < 1e-12,
+            "still in the first world"
+        );
     }
 
     #[test]

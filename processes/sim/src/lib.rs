@@ -8,7 +8,9 @@ pub mod body;
 pub mod grid;
 pub mod robot;
 pub mod task;
+pub mod world_change;
 
 pub use body::{Body, Outcome, Pose};
 pub use robot::RobotSpec;
 pub use somnav_world::{World, WorldError};
+pub use world_change::WORLD;

@@ -10,7 +10,7 @@ use somnav_node::schedule::Owners;
 use somnav_q_learner::QLearnerSpec;
 use somnav_sensory_map::SensoryMapSpec;
 
-/// The live tables of a run in one process: the learners' (each once).
+/// The live tables of a run in one process: the learners' (each once) and the world.
 fn learners() -> Vec<LiveTable> {
     let mut tables: Vec<LiveTable> = Vec::new();
     for t in somnav_sensory_map::LIVE
@@ -21,6 +21,7 @@ fn learners() -> Vec<LiveTable> {
             tables.push(*t);
         }
     }
+    tables.push(somnav_sim::WORLD);
     tables
 }
 
@@ -49,6 +50,7 @@ impl RunConfig {
             "learning".into(),
             table(serde_json::to_value(&self.learning))?,
         );
+        config.insert("world".into(), self.world.display().to_string().into());
         let nodes = Default::default();
         let after = Owners {
             tables: learners(),
@@ -86,6 +88,40 @@ mod tests {
     }
 
     #[test]
+    fn a_world_change_is_checked_by_loading_its_file() {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+        let w2 = root.join("config/worlds/world2.toml");
+        let ok = run(&format!(
+            "[[change]]\nat = 50\nset = {{ world = \"{}\" }}\n",
+            w2.display()
+        ));
+        assert_eq!(ok.check_changes(), Ok(()));
+        let (i, e) = run("[[change]]\nat = 50\nset = { world = \"/nonexistent/w.toml\" }\n")
+            .check_changes()
+            .unwrap_err();
+        assert_eq!(i, 0);
+        assert!(
+            e.contains("world = \"/nonexistent/w.toml\": /nonexistent/w.toml: cannot read"),
+            "{e}"
+        );
+        let broken = root.join("tests/corpus/world/mover-one-point.toml");
+        let (_, e) = run(&format!(
+            "[[change]]\nat = 50\nset = {{ world = \"{}\" }}\n",
+            broken.display()
+        ))
+        .check_changes()
+        .unwrap_err();
+        assert!(
+            e.contains("mover-one-point.toml:10: a path needs two waypoints"),
+            "{e}"
+        );
+        let (_, e) = run("[[change]]\nat = 50\nset = { world = 2 }\n")
+            .check_changes()
+            .unwrap_err();
+        assert!(e.contains("give the path of a world file"), "{e}");
+    }
+
+    #[test]
     fn the_learners_tables_change_by_their_own_rules_and_nothing_else_does() {
         let t = run("[[change]]\nat = 10\nset = { \"q_learner.alpha\" = 0.3, \"learning.frozen\" = true }\n")
             .after_changes()
@@ -97,7 +133,7 @@ mod tests {
         assert_eq!(i, 1);
         assert_eq!(
             e,
-            "[[change]] at = 5: motor.speed_cm_s does not change live: the live keys are those of sensory_map, learning, q_learner"
+            "[[change]] at = 5: motor.speed_cm_s does not change live: the live keys are those of sensory_map, learning, q_learner, world"
         );
     }
 }

@@ -304,6 +304,12 @@ impl Experiment {
                     .map_err(|e: toml::de::Error| {
                         err(line, format!("condition '{name}': {}", e.message()))
                     })?;
+            // A world change names its file as `world` does: from the definition's place.
+            for c in &mut run.change {
+                if let Some(serde_json::Value::String(w)) = c.set.get_mut("world") {
+                    *w = resolve(Path::new(w.as_str()), path).display().to_string();
+                }
+            }
             run.validate()
                 .map_err(|m| err(line, format!("condition '{name}': {m}")))?;
             run.world = resolve(&run.world, path);

@@ -76,6 +76,13 @@ impl Prepared {
                 tick(500);
             }
         });
+        // A world change refused is part of the result: said, never silent.
+        for (step, why) in agent.refused() {
+            eprintln!(
+                "{}, seed {seed}: the change of world at step {step} was refused: {why}",
+                self.condition.name
+            );
+        }
         records
     }
 
