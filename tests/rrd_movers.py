@@ -3,7 +3,8 @@ rerun-sdk.
 
 Usage: python rrd_movers.py RUN.rrd  ->  lines "KIND<TAB>step<TAB>x,y;x,y;..." per recorded
 row of `world/movers/discs` (KIND disc: centres) and `world/movers/boxes` (KIND box: centres),
-an empty list while none is there.
+an empty list while none is there; and "walls<TAB>step<TAB>pieces" per row of `world/walls`
+(the world drawn from that step).
 """
 
 import sys
@@ -16,6 +17,13 @@ COLUMNS = {
 }
 
 for chunk in rrx.RrdReader(sys.argv[1]).stream():
+    if chunk.entity_path == "/world/walls":
+        batch = chunk.to_record_batch()
+        if "LineStrips2D:strips" in batch.schema.names and "step" in batch.schema.names:
+            for step, strips in zip(batch.column("step").to_pylist(), batch.column("LineStrips2D:strips").to_pylist()):
+                if step is not None and strips is not None:
+                    print(f"walls\t{step}\t{len(strips)}")
+        continue
     if chunk.entity_path not in COLUMNS:
         continue
     kind, column = COLUMNS[chunk.entity_path]

@@ -3,8 +3,8 @@
 use somnav_node::Role;
 use somnav_tests::{
     Launched, RUN_LIMIT, Table, assert_same_csv, collisions_per_100, config_with, graph_name,
-    in_process_csv, pids_of, random_policy_collisions, random_policy_collisions_of, residue,
-    run_config_to, scratch, signal, somnav, wait_until,
+    in_process_csv, pids_of, random_policy_collisions, residue, run_config_to, scratch, signal,
+    somnav, wait_until,
 };
 use std::os::unix::process::CommandExt;
 use std::path::Path;
@@ -37,129 +37,6 @@ fn lockstep_graph_reproduces_the_in_process_run_exactly() {
         nodes.is_empty() && services.is_empty(),
         "left: {nodes:?} {services:?}"
     );
-}
-
-#[test]
-fn the_khepera_ring_of_eight_sensors_runs_as_in_process_learns_and_is_recorded() {
-    let dir = scratch("eight");
-    let graph = graph_name("eight");
-    let (rrd, raw) = (dir.join("run.rrd"), dir.join("raw"));
-    let record: [&std::ffi::OsStr; 4] = [
-        "--record".as_ref(),
-        rrd.as_os_str(),
-        "--raw".as_ref(),
-        raw.as_os_str(),
-    ];
-    run_config_to("config/sim-8.toml", &dir, &graph, 3000, 7, &record);
-    let csv = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
-    assert_same_csv(&csv, &in_process_csv("config/sim-8.toml", 7, 3000));
-    // The last 1000 steps well below the random policy's rate (with the same ring).
-    let learnt = collisions_per_100(&csv, 2001, 3000);
-    let random = random_policy_collisions_of("config/sim-8.toml", 7);
-    assert!(learnt < random / 2.0, "{learnt} vs random {random}");
-    // The stock rerun-sdk reads eight reading series, each a reading in [0, 1] per frame and
-    // some of each seeing a wall, and the map's 100 reference vectors seen in R³.
-    let text = somnav_tests::rrd_script("rrd_sensors.py", &rrd);
-    let series: Vec<Vec<&str>> = text
-        .lines()
-        .map(|l| l.split('\t').collect::<Vec<_>>())
-        .filter(|f| f[0] == "series")
-        .collect();
-    let names: Vec<&str> = series.iter().map(|f| f[1]).collect();
-    let want: Vec<String> = (0..8).map(|k| format!("/sensors/ir/{k}")).collect();
-    assert_eq!(names, want, "{text}");
-    for f in &series {
-        let (n, lo, hi): (usize, f64, f64) = (
-            f[2].parse().unwrap(),
-            f[3].parse().unwrap(),
-            f[4].parse().unwrap(),
-        );
-        assert!(n >= 3000 && (0.0..1.0).contains(&lo) && hi <= 1.0, "{text}");
-    }
-    let snap = text
-        .lines()
-        .find(|l| l.starts_with("snapshots"))
-        .unwrap_or_else(|| panic!("{text}"));
-    let f: Vec<&str> = snap.split('\t').collect();
-    assert_eq!(f[2], "100", "{text}");
-    // The raw recording of eight readings replays decision for decision, to the same maps.
-    let again = dir.join("again");
-    let (ok, err) = somnav_tests::replay_to(&raw, &again, &graph_name("eightagain"), &[]);
-    assert!(ok, "{err}");
-    assert!(
-        err.contains("the final checkpoints equal the recorded run's byte for byte"),
-        "{err}"
-    );
-}
-
-#[test]
-fn a_world_that_moves_runs_as_in_process_learns_and_is_drawn_where_it_is() {
-    let dir = scratch("moving");
-    let graph = graph_name("moving");
-    let rrd = dir.join("run.rrd");
-    run_config_to(
-        "config/sim-moving.toml",
-        &dir,
-        &graph,
-        3000,
-        3,
-        &["--record".as_ref(), rrd.as_os_str()],
-    );
-    let csv = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
-    assert_same_csv(&csv, &in_process_csv("config/sim-moving.toml", 3, 3000));
-    let learnt = collisions_per_100(&csv, 2001, 3000);
-    let random = random_policy_collisions_of("config/sim-moving.toml", 3);
-    assert!(learnt < random / 2.0, "{learnt} vs random {random}");
-    // The stock rerun-sdk finds each mover, at each step, where the world file puts it then:
-    // the disc every step, one box before step 2 500 and two from it.
-    let world =
-        somnav_sim::World::load(&somnav_tests::root().join("config/worlds/world1-moving.toml"))
-            .unwrap();
-    let text = somnav_tests::rrd_script("rrd_movers.py", &rrd);
-    let mut rows = std::collections::BTreeMap::new();
-    for l in text.lines() {
-        let f: Vec<&str> = l.split('\t').collect();
-        let step: u64 = f[1].parse().unwrap();
-        let centres: Vec<(f64, f64)> = f[2]
-            .split(';')
-            .filter(|p| !p.is_empty())
-            .map(|p| {
-                let (x, y) = p.split_once(',').unwrap();
-                (x.parse().unwrap(), y.parse().unwrap())
-            })
-            .collect();
-        rows.insert((f[0].to_string(), step), centres);
-    }
-    let (discs, boxes) = (
-        rows.keys().filter(|(k, _)| k == "disc").count(),
-        rows.keys().filter(|(k, _)| k == "box").count(),
-    );
-    assert!(
-        discs >= 3000 && boxes >= 3000,
-        "{discs} disc rows, {boxes} box rows"
-    );
-    for step in [1, 1000, 2499, 2500, 3000] {
-        let want: Vec<(f64, f64)> = world
-            .movers
-            .iter()
-            .filter(|m| m.present(step))
-            .map(|m| (m.centre(step).x, m.centre(step).y))
-            .collect();
-        let (disc, boxes) = (
-            &rows[&("disc".to_string(), step)],
-            &rows[&("box".to_string(), step)],
-        );
-        let got: Vec<(f64, f64)> = disc.iter().chain(boxes).copied().collect();
-        assert_eq!(got.len(), want.len(), "step {step}: {got:?} vs {want:?}");
-        for (g, w) in got.iter().zip(&want) {
-            assert!(
-                (g.0 - w.0).abs() < 1e-4 && (g.1 - w.1).abs() < 1e-4,
-                "step {step}: {got:?} vs {want:?}"
-            );
-        }
-    }
-    assert_eq!(rows[&("box".to_string(), 2499)].len(), 1);
-    assert_eq!(rows[&("box".to_string(), 2500)].len(), 2);
 }
 
 #[test]

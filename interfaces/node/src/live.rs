@@ -218,12 +218,27 @@ pub fn learning_changed(learning: &Learning, key: &str, value: &Value) -> Result
     }
 }
 
+/// A `rate_hz` change applied to `pacer`, checked with the config's range.
+pub fn set_rate(pacer: &mut crate::pacing::Pacer, c: &Change) -> Result<(), String> {
+    let hz = c
+        .value
+        .as_f64()
+        .ok_or_else(|| format!("rate_hz = {}: give a number of steps per second", c.value))?;
+    somnav_interfaces::limits::rate_hz(hz)?;
+    pacer.set_rate(hz);
+    Ok(())
+}
+
 /// The live changes of one process: `apply(change, from)` applies one to the task's
 /// parts, at the task's learning step `from`.
 pub struct Live {
     changes: Changes,
     events: Option<Events>,
     desk: Option<Desk>,
+    /// Keys whose scheduled changes are answered on the topic too (id 0), as a live order's
+    /// are: those an owner may refuse when they come (`world`), so the launcher's
+    /// `changes.csv` and the logger know what happened.
+    reported: &'static [&'static str],
 }
 
 /// An owner's end of the `change` topic: the launcher's orders in, the owner's answers out.
@@ -255,7 +270,14 @@ impl Live {
             changes: Changes::new(all, owns),
             events,
             desk: None,
+            reported: &[],
         }
+    }
+
+    /// Answers the scheduled changes of `keys` too, APPLIED or REFUSED with id 0.
+    pub fn reporting(mut self, keys: &'static [&'static str]) -> Live {
+        self.reported = keys;
+        self
     }
 
     /// Takes the changes asked of the running graph too (`somnav set`): the orders of the
@@ -330,7 +352,9 @@ impl Live {
     ) -> bool {
         let mut any = false;
         while let Some(c) = self.changes.next_due(step) {
-            let order = c.id.map(|id| {
+            let id =
+                c.id.or_else(|| self.reported.contains(&c.key.as_str()).then_some(0));
+            let order = id.map(|id| {
                 let mut m = LiveChange::new(LiveKind::ORDER, id, "", "");
                 m.set_change(&c.key, &c.value.to_string());
                 m.at = c.at;
@@ -400,14 +424,7 @@ impl Live {
     /// from that frame on (checked with the config's range).
     pub fn pace(&mut self, pacer: &mut crate::pacing::Pacer, step: u64) {
         self.take_orders(step);
-        self.apply_due(step, step, |c, _| {
-            let hz = c.value.as_f64().ok_or_else(|| {
-                format!("rate_hz = {}: give a number of steps per second", c.value)
-            })?;
-            somnav_interfaces::limits::rate_hz(hz)?;
-            pacer.set_rate(hz);
-            Ok(())
-        });
+        self.apply_due(step, step, |c, _| set_rate(pacer, c));
     }
 
     /// Every change applied so far, in order (for the checkpoint).

@@ -180,21 +180,28 @@ pub fn send_frames(rec: &RecordingStream, rows: Rows<FrameRow>) -> RecordingStre
     Ok(())
 }
 
-/// The world's movers where they are at each step of a batch of frames (a function of the
-/// step alone, so the logger draws them from the world file as the body senses them):
-/// discs as `world/movers/discs`, boxes as `world/movers/boxes`, none while gone.
+/// The movers of the world in effect at each step of a batch of frames, where they are then
+/// (a function of the step alone, so the logger draws them from the world file as the body
+/// senses them): discs as `world/movers/discs`, boxes as `world/movers/boxes`, none while
+/// gone. `worlds`: each world's movers from the step it took effect.
 pub fn send_movers(
     rec: &RecordingStream,
     rows: &Rows<FrameRow>,
-    movers: &[Mover],
+    worlds: &[(u64, Vec<Mover>)],
 ) -> RecordingStreamResult<()> {
-    if rows.is_empty() || movers.is_empty() {
+    if rows.is_empty() || worlds.iter().all(|(_, m)| m.is_empty()) {
         return Ok(());
     }
     let (mut discs, mut radii, mut disc_counts) = (Vec::new(), Vec::new(), Vec::new());
     let (mut centres, mut halves, mut box_counts) = (Vec::new(), Vec::new(), Vec::new());
     for &step in &rows.steps {
         let (d, b) = (discs.len(), centres.len());
+        // The world in effect at the step: the last one from it or before.
+        let movers = worlds
+            .iter()
+            .rev()
+            .find(|(from, _)| *from as i64 <= step)
+            .map_or(&[][..], |(_, m)| m.as_slice());
         for shape in movers.iter().filter_map(|m| m.at(step as u64)) {
             match shape {
                 Shape::Disc { centre, radius } => {

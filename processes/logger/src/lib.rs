@@ -2,8 +2,8 @@
 //! opened later in the stock viewer. The library half of the `logger` process: [`run`] is
 //! the process (its ports, sinks and polling loop), [`Logger`] what it does with a message.
 //!
-//! Entities: `world/walls` (static), `world/movers/{discs,boxes}` (a world's movers where
-//! they are at each step), `world/robot`, `world/robot/heading`, `world/trail`,
+//! Entities: `world/walls` (from step 0, and from the step of each change of the world),
+//! `world/movers/{discs,boxes}` (a world's movers where they are at each step), `world/robot`, `world/robot/heading`, `world/trail`,
 //! `world/collisions` (the paper's Fig. 2), `sensors/ir/{left,front,right}`,
 //! `sensory_map/winner`, `sensory_map/reference_vectors` (3-D) and `sensory_map/projection`
 //! (left × front, Fig. 3) with the map's edges, `q/values`, `q/action`, `q/temperature`,
@@ -32,7 +32,8 @@ use somnav_metrics::{SlidingWindow, StepAssembler};
 use somnav_node::payload::{
     ActionMsg, Event, LiveChange, LiveKind, LoggerStats, MapSnapshot, SensorFrame, stamp_now,
 };
-use somnav_world::World;
+use somnav_world::{World, WorldText};
+use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
 /// A batch goes out when it holds this many steps...
@@ -65,8 +66,13 @@ fn time_of(stamp_ns: u64) -> i64 {
 /// The state the logger keeps between messages.
 pub struct Logger {
     rec: RecordingStream,
-    /// The world's movers, drawn where they are at each frame's step.
-    movers: Vec<somnav_world::Mover>,
+    /// The worlds' movers, each world from the step it took effect: drawn where they are at
+    /// each frame's step.
+    worlds: Vec<(u64, Vec<somnav_world::Mover>)>,
+    /// Whether the movers' looks were logged.
+    movers_styled: bool,
+    /// The scheduled worlds' texts, by file.
+    world_texts: BTreeMap<String, WorldText>,
     steps: StepAssembler,
     window: SlidingWindow,
     frames: Rows<FrameRow>,
@@ -102,21 +108,15 @@ impl Logger {
     /// A logger writing to `rec`; logs the world's walls and the robot's looks once, as static
     /// data.
     pub fn new(rec: RecordingStream, world: &World) -> RecordingStreamResult<Logger> {
-        let strips: Vec<Vec<[f32; 2]>> = world
-            .segments
-            .iter()
-            .map(|s| vec![[s.a.x as f32, s.a.y as f32], [s.b.x as f32, s.b.y as f32]])
-            .collect();
         rec.log_static(
             "world/walls",
-            &rerun::LineStrips2D::new(strips).with_colors([[200, 200, 200]]),
+            &rerun::LineStrips2D::update_fields().with_colors([[200, 200, 200]]),
         )?;
         columns::log_static_styles(&rec)?;
-        if !world.movers.is_empty() {
-            columns::log_mover_styles(&rec)?;
-        }
-        Ok(Logger {
-            movers: world.movers.clone(),
+        let mut log = Logger {
+            worlds: Vec::new(),
+            movers_styled: false,
+            world_texts: Default::default(),
             rec,
             steps: StepAssembler::default(),
             window: SlidingWindow::default(),
@@ -137,7 +137,58 @@ impl Logger {
             tally: tally::Tally::default(),
             ended: None,
             live_seen: std::collections::HashSet::new(),
-        })
+        };
+        log.world_from(0, world)?;
+        Ok(log)
+    }
+
+    /// The worlds the `[[change]]` schedule changes to, as the plan read them (by file).
+    pub fn with_world_texts(mut self, texts: BTreeMap<String, WorldText>) -> Logger {
+        self.world_texts = texts;
+        self
+    }
+
+    /// Draws `world` from step `step` on (step 0: the run's start): its walls, and its
+    /// movers in the frames of that step and later.
+    fn world_from(&mut self, step: u64, world: &World) -> RecordingStreamResult<()> {
+        let strips: Vec<Vec<[f32; 2]>> = world
+            .segments
+            .iter()
+            .map(|s| vec![[s.a.x as f32, s.a.y as f32], [s.b.x as f32, s.b.y as f32]])
+            .collect();
+        self.at(step, None);
+        self.rec
+            .log("world/walls", &rerun::LineStrips2D::new(strips))?;
+        if !world.movers.is_empty() && !self.movers_styled {
+            columns::log_mover_styles(&self.rec)?;
+            self.movers_styled = true;
+        }
+        self.worlds.retain(|(from, _)| *from < step);
+        self.worlds.push((step, world.movers.clone()));
+        Ok(())
+    }
+
+    /// The body applied a change of its world (`world`, a file): drawn from that step. A
+    /// world that cannot be read here is said in the event log's stead, the old one kept.
+    fn world_changed(&mut self, m: &LiveChange) -> RecordingStreamResult<()> {
+        let file = serde_json::from_str::<String>(m.value()).unwrap_or_default();
+        let world = match self.world_texts.get(&file) {
+            Some(text) => text.world(),
+            None => WorldText::read(std::path::Path::new(&file)).and_then(|t| t.world()),
+        };
+        match world {
+            Ok(w) => self.world_from(m.step, &w),
+            Err(e) => {
+                self.at(m.step, None);
+                self.rec.log(
+                    "events",
+                    &rerun::TextLog::new(format!(
+                        "the logger cannot draw the world of step {}: {e}",
+                        m.step
+                    )),
+                )
+            }
+        }
     }
 
     /// Messages missed so far: the steps skipped in the frame sequence plus those skipped in
@@ -280,7 +331,7 @@ impl Logger {
             return columns::send_metrics(&self.rec, self.metrics.take());
         };
         let frames = self.frames.take();
-        columns::send_movers(&self.rec, &frames, &self.movers)?;
+        columns::send_movers(&self.rec, &frames, &self.worlds)?;
         columns::send_frames(&self.rec, frames)?;
         columns::send_actions(&self.rec, self.actions.take())?;
         columns::send_metrics(&self.rec, self.metrics.take())?;
@@ -373,6 +424,9 @@ impl Logger {
     pub fn live(&mut self, m: &LiveChange) -> RecordingStreamResult<()> {
         if m.kind != LiveKind::APPLIED || !self.live_seen.insert((m.id, m.step)) {
             return Ok(());
+        }
+        if m.key() == "world" {
+            return self.world_changed(m);
         }
         let value = match serde_json::from_str::<serde_json::Value>(m.value()) {
             Ok(serde_json::Value::Bool(b)) => f64::from(u8::from(b)),

@@ -34,6 +34,10 @@ pub struct Keys {
     rrd: Option<PathBuf>,
     /// The live viewer ([`somnav_node::declare::run_keys::VIEWER`]); none: record only.
     viewer: Option<Viewer>,
+    /// The worlds the schedule changes to (`world_texts` of the plan), drawn when the body
+    /// applies each.
+    #[serde(default)]
+    world_texts: std::collections::BTreeMap<String, WorldText>,
 }
 
 /// How often the logger looks for new messages.
@@ -262,7 +266,9 @@ impl Observer for LoggerProcess {
             .map(|base| segment_for(base, args.resume));
         let record = segment.as_ref().map(|(p, _)| p.clone());
         let rec = open_stream(args, record.as_deref(), keys.viewer.as_ref(), &keys.logger)?;
-        let mut log = Logger::new(rec, &world).map_err(runtime)?;
+        let mut log = Logger::new(rec, &world)
+            .map_err(runtime)?
+            .with_world_texts(keys.world_texts);
         events.info(0, &format!("logger started for graph '{}'", args.graph));
         if args.first_step <= 1 && !args.resume {
             // A run from its start: the series begin with the config's values.

@@ -2,11 +2,13 @@
 //! out. Lockstep: it simulates step t+1 only when the command for step t arrives, so the graph
 //! runs as fast as it can, deterministically; realtime: each step takes one period.
 
+use crate::WORLD;
 use crate::body::BodyState;
 use crate::{Body, RobotSpec};
 use serde::{Deserialize, Serialize};
 use somnav_interfaces::{Action, MAX_SENSORS, Stream};
 use somnav_node::config::{Mode, default_rate};
+use somnav_node::declare::LiveTable;
 use somnav_node::declare::{Declaration, Place};
 use somnav_node::journal::{self, Journal};
 use somnav_node::live::{ChangeSpec, Live, flatten};
@@ -17,13 +19,16 @@ use somnav_node::{Context, Events, ProcessError, Role, Task};
 use somnav_world::WorldText;
 use std::time::Instant;
 
+/// The live tables the simulator owns: its pace and its world.
+const LIVE: &[LiveTable] = &[RATE, WORLD];
+
 /// What the simulator is to the launcher: its role, the config's tables it reads (its [`Keys`]),
 /// the live tables it owns.
 pub const DECLARATION: Declaration = Declaration {
     role: Role::BODY,
     body: Some(somnav_node::payload::BodyKind::SIM),
     keys: somnav_node::declare::fields::<Keys>,
-    live: &[somnav_node::schedule::RATE],
+    live: LIVE,
     reads: || vec![WheelCommand::TOPIC, LiveChange::TOPIC],
     writes: || vec![SensorFrame::TOPIC, LiveChange::TOPIC],
     place: Place::Loop,
@@ -46,6 +51,10 @@ pub struct Keys {
     /// The run's pauses ([`somnav_node::declare::run_keys::PAUSES`]).
     #[serde(default)]
     pauses: Vec<(u64, std::path::PathBuf)>,
+    /// The worlds the `[[change]]` schedule changes to, each file's text as the plan read it
+    /// ([`crate::world_change::WORLD_TEXTS`]).
+    #[serde(default)]
+    world_texts: std::collections::BTreeMap<String, WorldText>,
 }
 
 /// The body and the step it is at.
@@ -65,8 +74,10 @@ pub struct Sim {
     /// The run's pauses (`--pause-at`), and the command they keep waiting.
     pauses: Vec<Pause>,
     waiting: Option<WheelCommand>,
-    /// The live changes of its pace (`rate_hz`).
+    /// The live changes of its pace (`rate_hz`) and its world (`world`).
     live: Live,
+    /// The scheduled worlds' texts, by file.
+    world_texts: std::collections::BTreeMap<String, WorldText>,
 }
 
 /// What the journal keeps of the body at a step: enough to show that step's frame again,
@@ -92,8 +103,26 @@ impl Sim {
             last_step: None,
             pauses: Vec::new(),
             waiting: None,
-            live: Live::new(&[], &[RATE], None),
+            live: Live::new(&[], LIVE, None),
+            world_texts: Default::default(),
         }
+    }
+
+    /// The changes due before the frame of `step` goes out: the pace from that frame on, and
+    /// the world the move to it is made in (the body where it stands, or a refusal).
+    fn take_changes(&mut self, step: u64) {
+        self.live.take_orders(step);
+        let (pacer, body, texts) = (&mut self.pacer, &mut self.body, &self.world_texts);
+        self.live.apply_due(step, step, |c, _| {
+            if c.key != WORLD.name {
+                return somnav_node::live::set_rate(pacer, c);
+            }
+            let world = match c.value.as_str().and_then(|f| texts.get(f)) {
+                Some(text) => text.world().map_err(|e| e.to_string())?,
+                None => crate::world_change::load(&c.value)?,
+            };
+            body.rehome(world)
+        });
     }
 
     /// Holds the command after each pause's step and later ones until that pause ends.
@@ -110,8 +139,8 @@ impl Sim {
     /// Executes `cmd`, the command of the shown step: the next step's frame.
     fn execute(&mut self, cmd: &WheelCommand, now: Instant) -> Option<SensorFrame> {
         let action = Action::from_index(cmd.action as usize)?;
-        // The pace of the next frame is the one that holds from its step.
-        self.live.pace(&mut self.pacer, cmd.step + 1);
+        // The pace and the world of the next frame are those that hold from its step.
+        self.take_changes(cmd.step + 1);
         // Realtime: the body takes one period per step, however fast the decision came.
         let wait = self.pacer.delay(now);
         if !wait.is_zero() {
@@ -204,11 +233,10 @@ impl Task for Sim {
         )
         .until(ctx.args.last_step)
         .paused(somnav_node::pacing::Pause::list(&keys.pauses));
-        sim.live = Live::new(&flatten(&keys.change), &[RATE], Some(ctx.events()?)).asked_on(
-            ctx.node,
-            &[RATE],
-            Role::BODY.name(),
-        )?;
+        sim.live = Live::new(&flatten(&keys.change), LIVE, Some(ctx.events()?))
+            .reporting(&[WORLD.name])
+            .asked_on(ctx.node, LIVE, Role::BODY.name())?;
+        sim.world_texts = keys.world_texts;
         // No state folder (a process started by hand): nothing to go on from after a restart.
         let Some(dir) = &ctx.args.state_dir else {
             return Ok(sim);

@@ -10,12 +10,21 @@ use std::fs::File;
 use std::io;
 use std::path::{Path, PathBuf};
 
+/// The keys whose scheduled changes get their row when their owner says it applied them:
+/// the world, which the simulator refuses where its walls stand on the robot.
+const ANSWERED: [&str; 1] = ["world"];
+
 /// The file's header.
 const HEADER: [&str; 5] = ["step", "key", "value", "due", "source"];
 
 /// The changes of a run still to come, and the table the ones that came are written into.
 pub struct ChangeLog {
     pending: VecDeque<Change>,
+    /// Scheduled changes due whose owner answers whether it applied them (`world`: refused
+    /// where its walls stand on the robot): their row waits for the answer.
+    awaiting: Vec<Change>,
+    /// Those refused, described: no row, said at the end.
+    pub refused: Vec<String>,
     table: Option<csv::Writer<File>>,
     /// Where the table goes (`None`: no `metrics.csv`, so no table either).
     path: Option<PathBuf>,
@@ -42,6 +51,8 @@ impl ChangeLog {
         };
         let mut log = ChangeLog {
             pending: VecDeque::new(),
+            awaiting: Vec::new(),
+            refused: Vec::new(),
             table: None,
             path,
             written: 0,
@@ -96,9 +107,45 @@ impl ChangeLog {
             let Some(c) = self.pending.pop_front() else {
                 break;
             };
+            if ANSWERED.contains(&c.key.as_str()) {
+                self.awaiting.push(c);
+                continue;
+            }
             self.row(step, &c, "[[change]]")?;
         }
         Ok(())
+    }
+
+    /// The owner of a scheduled change of `key` due at `at` answered: applied from `step`
+    /// (its row), or refused for `why` (no row; said at the end). The answer may come before
+    /// the launcher sees its step complete.
+    pub fn answered(
+        &mut self,
+        key: &str,
+        at: u64,
+        step: u64,
+        refused: Option<&str>,
+    ) -> io::Result<()> {
+        let same = |c: &Change| c.key == key && c.at == at;
+        let c = match self.awaiting.iter().position(same) {
+            Some(i) => self.awaiting.remove(i),
+            None => match self.pending.iter().position(same) {
+                Some(i) => match self.pending.remove(i) {
+                    Some(c) => c,
+                    None => return Ok(()),
+                },
+                // Answered twice (the owner restarted): the first answer stands.
+                None => return Ok(()),
+            },
+        };
+        match refused {
+            None => self.row(step, &c, "[[change]]"),
+            Some(why) => {
+                self.refused
+                    .push(format!("{} = {} at step {at}: {why}", c.key, c.value));
+                Ok(())
+            }
+        }
     }
 
     /// A change asked of the running graph (`source`: who asked) was applied from `step`,
@@ -117,16 +164,18 @@ impl ChangeLog {
         if let Some(t) = self.table {
             let f = t.into_inner().map_err(|e| e.into_error())?;
             f.sync_all()?;
-            return Ok((self.path, never_of(&self.pending)));
+            return Ok((
+                self.path,
+                never_of(self.awaiting.iter().chain(&self.pending)),
+            ));
         }
-        Ok((None, never_of(&self.pending)))
+        Ok((None, never_of(self.awaiting.iter().chain(&self.pending))))
     }
 }
 
 /// The changes the run never reached, described.
-fn never_of(pending: &VecDeque<Change>) -> Vec<String> {
+fn never_of<'a>(pending: impl Iterator<Item = &'a Change>) -> Vec<String> {
     pending
-        .iter()
         .map(|c| format!("{} = {} at step {}", c.key, c.value, c.at))
         .collect()
 }
@@ -245,5 +294,33 @@ mod tests {
         let log = ChangeLog::new(Some(&d), Vec::new(), false, None).unwrap();
         assert_eq!(log.finish().unwrap(), (None, Vec::new()));
         assert!(!d.join("changes.csv").exists());
+    }
+
+    #[test]
+    fn a_scheduled_world_change_has_its_row_when_the_body_says_it_applied_it() {
+        let d = dir("world");
+        let w = |at| change(at, "world", json!("/w/world2.toml"));
+        let mut log = ChangeLog::new(Some(&d), vec![w(10), w(20), w(30)], false, None).unwrap();
+        // Due, but no row until the body answers; one answered before its step is seen.
+        log.reached(12).unwrap();
+        log.answered("world", 10, 10, None).unwrap();
+        log.answered(
+            "world",
+            20,
+            20,
+            Some("the robot's place (1.00, 2.00) is not free"),
+        )
+        .unwrap();
+        log.answered("world", 10, 11, None).unwrap();
+        log.reached(40).unwrap();
+        assert_eq!(log.refused.len(), 1);
+        assert!(log.refused[0].starts_with("world = \"/w/world2.toml\" at step 20: the robot's"));
+        let (path, never) = log.finish().unwrap();
+        // The change of step 30 was due but never answered: never applied.
+        assert_eq!(never, ["world = \"/w/world2.toml\" at step 30"]);
+        assert_eq!(
+            std::fs::read_to_string(path.unwrap()).unwrap(),
+            "step,key,value,due,source\n10,world,\"\"\"/w/world2.toml\"\"\",10,[[change]]\n"
+        );
     }
 }

@@ -274,6 +274,7 @@ impl GraphConfig {
         cfg.source = src.to_string();
         let bad = |message: String| at_key(src, path, message);
         cfg.check_learning().map_err(bad)?;
+        cfg.resolve_change_worlds(path);
         cfg.check_changes(src, path)?;
         cfg.check_processes(src, path)?;
         cfg.check_limits().map_err(bad)?;

@@ -115,6 +115,21 @@ pub fn change(key: &str, value: &str, graph: &str) -> anyhow::Result<String> {
     Ok(answer.text().to_string())
 }
 
+/// The world file a `world` change names (a path, quoted or not, from the asker's working
+/// folder), made absolute: the launcher and the simulator may run elsewhere.
+fn world_file(value: &str) -> anyhow::Result<serde_json::Value> {
+    let path = match config_value(value) {
+        Ok(toml::Value::String(s)) => s,
+        _ => value.to_string(),
+    };
+    let abs = std::fs::canonicalize(&path).map_err(|e| {
+        anyhow::anyhow!(
+            "world = {value}: cannot find that world file from here ({e}); give its path"
+        )
+    })?;
+    Ok(serde_json::Value::String(abs.display().to_string()))
+}
+
 /// Asks for the change and takes the launcher's answer.
 fn ask_set(
     key: &str,
@@ -123,8 +138,11 @@ fn ask_set(
     graph: Option<String>,
 ) -> anyhow::Result<(String, LiveChange)> {
     let a = Asker::open(graph, "changed")?;
-    let json =
-        serde_json::to_value(config_value(value).map_err(|why| anyhow::anyhow!("{key}: {why}"))?)?;
+    let json = if key == somnav_sim::WORLD.name {
+        world_file(value)?
+    } else {
+        serde_json::to_value(config_value(value).map_err(|why| anyhow::anyhow!("{key}: {why}"))?)?
+    };
     let mut ask = LiveChange::new(LiveKind::SET, ask_id(), "somnav set", "");
     anyhow::ensure!(
         ask.set_change(key, &json.to_string()),

@@ -108,7 +108,12 @@ fn asked_changes(dir: &Path, graph: &str) -> Vec<toml::Value> {
     };
     // By ask: its key, its value, and the steps its owners applied it from.
     let mut by_id: Vec<(u64, String, String, Vec<u64>)> = Vec::new();
-    for m in msgs.iter().filter(|m| m.kind == LiveKind::APPLIED) {
+    // A scheduled change's report (id 0) is in the config's schedule already; a world change
+    // is in the recorded frames (the replay body senses nothing).
+    for m in msgs
+        .iter()
+        .filter(|m| m.kind == LiveKind::APPLIED && m.id != 0 && m.key() != "world")
+    {
         match by_id.iter_mut().find(|(id, ..)| *id == m.id) {
             Some((.., steps)) => steps.push(m.step),
             None => by_id.push((m.id, m.key().into(), m.value().into(), vec![m.step])),
@@ -144,6 +149,23 @@ fn asked_changes(dir: &Path, graph: &str) -> Vec<toml::Value> {
         out.push(toml::Value::Table(c));
     }
     out
+}
+
+/// Takes the `world` changes out of the recorded run's schedule in `t`: the replay body feeds
+/// the frames sensed in each world, and owns no world.
+fn drop_world_changes(t: &mut toml::Table) {
+    if let Some(toml::Value::Array(changes)) = t.get_mut("change") {
+        for c in changes.iter_mut() {
+            if let Some(toml::Value::Table(set)) = c.get_mut("set") {
+                set.remove("world");
+            }
+        }
+        changes.retain(|c| {
+            c.get("set")
+                .and_then(toml::Value::as_table)
+                .is_none_or(|s| !s.is_empty())
+        });
+    }
 }
 
 /// Adds the changes asked of the recorded run to its config `t`, after its schedule.
@@ -225,6 +247,7 @@ pub fn config_for(dir: &Path, how: &How) -> Result<(String, Meta), FileError> {
     if how.follow == Follow::Log {
         r.insert("follow".into(), "log".into());
     }
+    drop_world_changes(&mut t);
     add_asked(&mut t, asked_changes(dir, &meta.graph));
     add_what_if(&mut t, &mut r, how.what_if);
     t.insert("replay".into(), toml::Value::Table(r));

@@ -493,6 +493,11 @@ impl<'a> Running<'a> {
         if !written.never.is_empty() {
             eprintln!("somnav: {}", never_applied(&written.never));
         }
+        for r in &written.refused {
+            eprintln!(
+                "somnav: a scheduled change was refused when it came (no row in changes.csv): {r}"
+            );
+        }
         for said in crate::node_output::summary(&self.args.state_dir) {
             eprintln!("somnav: {said}");
         }

@@ -55,6 +55,8 @@ pub struct Written {
     pub changes: Option<std::path::PathBuf>,
     /// The scheduled changes the run ended before.
     pub never: Vec<String>,
+    /// The scheduled changes their owner refused when they came, described.
+    pub refused: Vec<String>,
 }
 
 impl StepLog {
@@ -186,6 +188,19 @@ impl StepLog {
         self.changes.flush()
     }
 
+    /// The owner of the scheduled change of `key` due at `at` answered: applied from `step`,
+    /// or refused for `why`.
+    pub fn answered(
+        &mut self,
+        key: &str,
+        at: u64,
+        step: u64,
+        refused: Option<&str>,
+    ) -> std::io::Result<()> {
+        self.changes.answered(key, at, step, refused)?;
+        self.changes.flush()
+    }
+
     /// The highest step a decision came for (the graph may be a step or two further).
     pub fn newest(&self) -> u64 {
         self.newest
@@ -202,7 +217,8 @@ impl StepLog {
     }
 
     /// Writes out the last rows of `metrics.csv` and `changes.csv`: what was written.
-    pub fn finish(self, out: Option<&Path>) -> anyhow::Result<Written> {
+    pub fn finish(mut self, out: Option<&Path>) -> anyhow::Result<Written> {
+        let refused = std::mem::take(&mut self.changes.refused);
         let (changes, never) = self.changes.finish()?;
         let metrics = match self.csv {
             Some(table) => {
@@ -215,6 +231,7 @@ impl StepLog {
             metrics,
             changes,
             never,
+            refused,
         })
     }
 }

@@ -18,6 +18,19 @@ impl GraphConfig {
         Ok(())
     }
 
+    /// The world file of each `world` change, from the config's place (as `world`).
+    pub(super) fn resolve_change_worlds(&mut self, path: &Path) {
+        for c in &mut self.change {
+            let mut one = serde_json::json!([{ "set": c.get_ref().set }]);
+            somnav_sim::world_change::resolve_changes(&mut one, path);
+            if let Some(w) = one[0]["set"].get(somnav_sim::WORLD.name) {
+                c.get_mut()
+                    .set
+                    .insert(somnav_sim::WORLD.name.into(), w.clone());
+            }
+        }
+    }
+
     /// The `[[change]]` schedule, checked in step order as the processes will apply it, at
     /// the line of the `[[change]]` at fault.
     pub(super) fn check_changes(&self, src: &str, path: &Path) -> Result<(), FileError> {

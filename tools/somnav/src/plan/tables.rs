@@ -40,6 +40,28 @@ pub fn tables(src: &str, config: &Path) -> Result<Map<String, Value>, FileError>
             *w = serde_json::to_value(text).map_err(|e| bad(e.to_string()))?;
         }
     }
+    // A world change travels as its path, its text beside it: read once, here.
+    if let Some(changes) = m.get_mut("change") {
+        somnav_sim::world_change::resolve_changes(changes, config);
+        let mut texts = Map::new();
+        for c in changes.as_array().into_iter().flatten() {
+            if let Some(file) = c
+                .get("set")
+                .and_then(|s| s.get(somnav_sim::WORLD.name))
+                .and_then(Value::as_str)
+            {
+                let text = somnav_world::WorldText::read(Path::new(file))?;
+                let text = serde_json::to_value(text).map_err(|e| bad(e.to_string()))?;
+                texts.insert(file.to_string(), text);
+            }
+        }
+        if !texts.is_empty() {
+            m.insert(
+                somnav_sim::world_change::WORLD_TEXTS.into(),
+                Value::Object(texts),
+            );
+        }
+    }
     if let Some(r) = m.get_mut("replay").and_then(|r| r.get_mut("raw")) {
         absolute(r);
         let dir = PathBuf::from(r.as_str().unwrap_or_default());
