@@ -265,10 +265,16 @@ impl Body {
                 m.line, self.step
             ));
         }
-        let reach = r + self.spec.range.max(self.spec.max_move());
+        self.put_in(world);
+        Ok(())
+    }
+
+    /// Puts the body into `world` unchecked: a restart's, whose saved pose is restored (and
+    /// checked) next, in that world.
+    pub fn put_in(&mut self, world: World) {
+        let reach = self.spec.radius + self.spec.range.max(self.spec.max_move());
         self.grid = SegmentGrid::build(&world.segments, world.bounds, reach);
         self.world = world;
-        Ok(())
     }
 
     /// Puts the robot at `pose` (tests, and a deployment that starts elsewhere).

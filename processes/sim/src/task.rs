@@ -22,6 +22,18 @@ use std::time::Instant;
 /// The live tables the simulator owns: its pace and its world.
 const LIVE: &[LiveTable] = &[RATE, WORLD];
 
+/// The world a `world` change names: its text as the plan read it, or its file now (a
+/// change asked of the running graph).
+fn world_of(
+    texts: &std::collections::BTreeMap<String, WorldText>,
+    c: &somnav_node::live::Change,
+) -> Result<somnav_world::World, String> {
+    match c.value.as_str().and_then(|f| texts.get(f)) {
+        Some(text) => text.world().map_err(|e| e.to_string()),
+        None => crate::world_change::load(&c.value),
+    }
+}
+
 /// What the simulator is to the launcher: its role, the config's tables it reads (its [`Keys`]),
 /// the live tables it owns.
 pub const DECLARATION: Declaration = Declaration {
@@ -86,6 +98,10 @@ pub struct Sim {
 struct Kept {
     body: BodyState,
     collided: bool,
+    /// The live changes applied so far (its pace, its world): a restarted body goes on in
+    /// the world it was in, at the pace it had.
+    #[serde(default)]
+    applied: Vec<somnav_node::live::Applied>,
 }
 
 impl Sim {
@@ -117,11 +133,7 @@ impl Sim {
             if c.key != WORLD.name {
                 return somnav_node::live::set_rate(pacer, c);
             }
-            let world = match c.value.as_str().and_then(|f| texts.get(f)) {
-                Some(text) => text.world().map_err(|e| e.to_string())?,
-                None => crate::world_change::load(&c.value)?,
-            };
-            body.rehome(world)
+            body.rehome(world_of(texts, c)?)
         });
     }
 
@@ -177,8 +189,29 @@ impl Sim {
             return Ok(None);
         };
         let file = journal::path(dir, Sim::NAME);
+        // The world it was in first (its pose is checked there), then the pace it had.
+        if let Some(c) = kept
+            .applied
+            .iter()
+            .rev()
+            .find(|a| a.change.key == WORLD.name)
+        {
+            let world = world_of(&self.world_texts, &c.change)
+                .map_err(|m| ProcessError::invalid(&file, m))?;
+            self.body.put_in(world);
+        }
         self.body
             .restore(kept.body)
+            .map_err(|m| ProcessError::invalid(&file, m))?;
+        let pacer = &mut self.pacer;
+        self.live
+            .resume(step, &kept.applied, |c, _| {
+                if c.key == WORLD.name {
+                    Ok(())
+                } else {
+                    somnav_node::live::set_rate(pacer, c)
+                }
+            })
             .map_err(|m| ProcessError::invalid(&file, m))?;
         self.step = step;
         self.body.set_step(step);
@@ -191,6 +224,7 @@ impl Sim {
             let kept = Kept {
                 body: self.body.state(),
                 collided: self.collided,
+                applied: self.live.applied(),
             };
             journal::keep(&mut self.journal, self.step, &kept, &self.events);
         }
@@ -405,6 +439,64 @@ mod tests {
         // A fresh state folder has nothing to resume.
         let _ = std::fs::remove_dir_all(&dir);
         assert_eq!(sim(Mode::Lockstep).resume(&dir).unwrap(), None);
+    }
+
+    #[test]
+    fn a_sim_restarted_after_a_world_change_goes_on_in_that_world_bit_for_bit() {
+        let dir = std::env::temp_dir().join(format!("somnav-sim-world-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        // World 1 and a disc standing 7 cm ahead of the start: seen from step 3 on.
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+        let w1 = std::fs::read_to_string(root.join("config/worlds/world1.toml")).unwrap();
+        let plus = dir.join("plus.toml");
+        std::fs::write(
+            &plus,
+            format!("{w1}\n[[mover]]\ndisc = 1.0\nat = [16, 13.5]\n"),
+        )
+        .unwrap();
+        let change = somnav_node::live::Change {
+            at: 3,
+            key: "world".into(),
+            value: plus.display().to_string().into(),
+            id: None,
+        };
+        let changing = |s: Sim| Sim {
+            live: Live::new(std::slice::from_ref(&change), LIVE, None),
+            ..s
+        };
+        let journal = dir.join("journal");
+        let t0 = Instant::now();
+        let mut a =
+            changing(sim(Mode::Lockstep)).journaled(Journal::create(&journal, "sim").unwrap());
+        let mut plain = sim(Mode::Lockstep);
+        let (mut last, mut other) = (a.start(t0).unwrap(), plain.start(t0).unwrap());
+        for step in 1..=4 {
+            last = a.process(&cmd(step, 2), t0).unwrap();
+            other = plain.process(&cmd(step, 2), t0).unwrap();
+        }
+        assert_eq!(last.step, 5);
+        assert_ne!(last.ranges, other.ranges, "the disc is seen");
+        // "kill -9": from the journal, in the changed world, its frame bit for bit.
+        let mut b = changing(sim(Mode::Lockstep));
+        assert_eq!(b.resume(&journal).unwrap(), Some(5));
+        let again = b.start(t0).unwrap();
+        assert_eq!(
+            SensorFrame {
+                stamp_ns: 0,
+                ..again
+            },
+            SensorFrame {
+                stamp_ns: 0,
+                ..last
+            }
+        );
+        let (na, nb) = (
+            a.process(&cmd(5, 3), t0).unwrap(),
+            b.process(&cmd(5, 3), t0).unwrap(),
+        );
+        assert_eq!((na.ranges, na.pose), (nb.ranges, nb.pose));
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
