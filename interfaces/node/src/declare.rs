@@ -31,6 +31,11 @@ pub mod run_keys {
     pub const ALL: [&str; 5] = [PAUSES, RRD, VIEWER, RAW_DIR, CONFIG_TEXT];
 }
 
+/// The key of a plan that holds the text of each world the `[[change]]` schedule changes to,
+/// by its file (no key of a config file): the simulator applies a world as the plan read it,
+/// the logger draws it so.
+pub const WORLD_TEXTS: &str = "world_texts";
+
 /// One process of the graph, as its crate declares it.
 #[derive(Debug, Clone, Copy)]
 pub struct Declaration {

@@ -22,6 +22,7 @@ pub const LOGGER: Declaration = Declaration {
             "motor",
             run_keys::RRD,
             run_keys::VIEWER,
+            crate::declare::WORLD_TEXTS,
         ]
     },
     live: &[],

@@ -9,9 +9,7 @@ use somnav_node::payload::LIVE_VALUE;
 use somnav_world::{World, WorldText};
 use std::path::Path;
 
-/// The key of a plan that holds the text of each world the `[[change]]` schedule changes to,
-/// by its file (no key of a config file): a change applies the world as the plan read it.
-pub const WORLD_TEXTS: &str = "world_texts";
+pub use somnav_node::declare::WORLD_TEXTS;
 
 /// The world the body is in (`world`), a top-level key the body owns. Its value is a world
 /// file's path; a change is checked by loading that file as any world is.

@@ -84,7 +84,14 @@ mod tests {
         assert_eq!(
             sorted(Role::BODY, BodyKind::SIM),
             [
-                "change", "mode", "pauses", "rate_hz", "robot", "seed", "world"
+                "change",
+                "mode",
+                "pauses",
+                "rate_hz",
+                "robot",
+                "seed",
+                "world",
+                "world_texts"
             ]
         );
         assert_eq!(
@@ -94,7 +101,15 @@ mod tests {
         assert_eq!(sorted(Role::MOTOR, BodyKind::SIM), ["change", "motor"]);
         assert_eq!(
             sorted(Role::LOGGER, BodyKind::KHEPERA),
-            ["learning", "logger", "motor", "rrd", "viewer", "world"]
+            [
+                "learning",
+                "logger",
+                "motor",
+                "rrd",
+                "viewer",
+                "world",
+                "world_texts"
+            ]
         );
         assert_eq!(
             sorted(Role::RECORDER, BodyKind::SIM),
@@ -183,6 +198,7 @@ mod tests {
         assert_eq!(of("sensory_map"), [Role::SENSORY_MAP]);
         assert_eq!(of("motor"), [Role::MOTOR]);
         assert_eq!(of("rate_hz"), [Role::BODY]);
-        assert_eq!(owners.len(), 5, "{owners:?}");
+        assert_eq!(of("world"), [Role::BODY]);
+        assert_eq!(owners.len(), 6, "{owners:?}");
     }
 }
