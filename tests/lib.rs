@@ -456,13 +456,16 @@ pub fn in_process_csv(config: &str, seed: u64, steps: u64) -> String {
     let world = World::load(&cfg.world).unwrap();
     let mut agent = Agent::new(&cfg, world, seed).unwrap();
     let mut records = Vec::new();
-    agent.run_scheme(&cfg, steps, |r, _| records.push(r));
-    let mut out = MetricsCsv::new(Vec::new()).unwrap();
+    agent.run_scheme(&cfg, steps, |_, r, _| records.push(r));
+    let mut out = MetricsCsv::new(Vec::new(), false).unwrap();
     // The launcher labels the rows with the config's name.
-    let label = Path::new(config).file_stem().unwrap().to_string_lossy();
-    Curves::of(&records)
-        .write_csv(&mut out, &label, seed)
-        .unwrap();
+    let name = Path::new(config).file_stem().unwrap().to_string_lossy();
+    let label = somnav_metrics::Label {
+        condition: &name,
+        seed,
+        robot: None,
+    };
+    Curves::of(&records).write_csv(&mut out, &label).unwrap();
     String::from_utf8(out.into_inner().unwrap()).unwrap()
 }
 
@@ -663,7 +666,7 @@ pub fn random_policy_collisions_of(config: &str, seed: u64) -> f64 {
     cfg.q_learner.selector = somnav_q_learner::Selector::Random;
     let mut agent = Agent::new(&cfg, World::load(&cfg.world).unwrap(), seed).unwrap();
     let mut n = 0u32;
-    agent.run_scheme(&cfg, 5000, |r, _| n += r.collided as u32);
+    agent.run_scheme(&cfg, 5000, |_, r, _| n += r.collided as u32);
     100.0 * n as f64 / 5000.0
 }
 

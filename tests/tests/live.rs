@@ -107,7 +107,7 @@ fn a_q_learner_killed_after_a_freeze_comes_back_frozen() {
     let rows: Vec<(u32, [f32; 4])> = serde_json::from_value(ckpt["state"]["rows"].clone()).unwrap();
     let run = GraphConfig::load(&cfg).unwrap().run_config();
     let mut agent = Agent::new(&run, World::load(&run.world).unwrap(), 5).unwrap();
-    agent.run_scheme(&run, 1000, |_, _| {});
+    agent.run_scheme(&run, 1000, |_, _, _| {});
     assert_eq!(rows, agent.motor().q_rows());
     assert_eq!(ckpt["state"]["live"][0]["change"]["key"], "learning.frozen");
 }
@@ -568,7 +568,7 @@ fn a_q_learner_killed_after_changes_were_asked_comes_back_with_them_applied_once
     );
     let run = GraphConfig::load(&scheduled).unwrap().run_config();
     let mut agent = Agent::new(&run, World::load(&run.world).unwrap(), 6).unwrap();
-    agent.run_scheme(&run, 1000, |_, _| {});
+    agent.run_scheme(&run, 1000, |_, _, _| {});
     let rows: Vec<(u32, [f32; 4])> = serde_json::from_value(ckpt["state"]["rows"].clone()).unwrap();
     assert_eq!(rows, agent.motor().q_rows());
 }

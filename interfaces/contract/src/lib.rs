@@ -145,6 +145,16 @@ impl Stream {
         };
         splitmix64(splitmix64(run_seed) ^ salt)
     }
+
+    /// The seed of this stream for robot `robot` of a fleet (0 is the first, or the only
+    /// one): robot 0's is [`Stream::seed`]'s, so a fleet of one is the run of one robot; each
+    /// other robot's noise is a stream of its own.
+    pub fn seed_of(self, run_seed: u64, robot: usize) -> u64 {
+        match robot {
+            0 => self.seed(run_seed),
+            k => splitmix64(self.seed(run_seed) ^ (k as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15)),
+        }
+    }
 }
 
 /// SplitMix64 finaliser: spreads nearby run seeds into unrelated stream seeds.
@@ -210,5 +220,15 @@ mod tests {
         assert_ne!(s[0], s[2]);
         assert_eq!(Stream::World.seed(7), s[0]);
         assert_ne!(Stream::World.seed(8), s[0]);
+    }
+
+    #[test]
+    fn robot_zero_has_the_runs_stream_and_each_other_robot_its_own() {
+        assert_eq!(Stream::World.seed_of(7, 0), Stream::World.seed(7));
+        let seeds: Vec<u64> = (0..8).map(|k| Stream::World.seed_of(7, k)).collect();
+        for (i, a) in seeds.iter().enumerate() {
+            assert!(seeds[i + 1..].iter().all(|b| b != a), "{seeds:?}");
+        }
+        assert_eq!(Stream::World.seed_of(7, 3), Stream::World.seed_of(7, 3));
     }
 }

@@ -3,7 +3,7 @@
 //! Neural Gas changes), plus per-run figures for the summary.
 
 use crate::record::StepRecord;
-use crate::table::MetricsCsv;
+use crate::table::{Label, MetricsCsv};
 use crate::window::{Means, SlidingWindow};
 use somnav_interfaces::Action;
 use std::io::{self, Write};
@@ -56,6 +56,26 @@ impl Curves {
         c
     }
 
+    /// The pooled curves of a fleet's robots (each of the same steps): at each step the mean
+    /// of the robots' means, i.e. the window of the last 100 steps of every robot; `map_size`
+    /// is the shared map's. None for no robots.
+    pub fn pooled(robots: &[&Curves]) -> Option<Curves> {
+        let first = robots.first()?;
+        let n = robots.len() as f64;
+        let mean = |f: fn(&Curves) -> &Vec<f64>| -> Vec<f64> {
+            (0..f(first).len())
+                .map(|t| robots.iter().map(|c| f(c)[t]).sum::<f64>() / n)
+                .collect()
+        };
+        Some(Curves {
+            collisions_100: mean(|c| &c.collisions_100),
+            reward_mean_100: mean(|c| &c.reward_mean_100),
+            clustering_error_100: mean(|c| &c.clustering_error_100),
+            forward_frac_100: mean(|c| &c.forward_frac_100),
+            map_size: mean(|c| &c.map_size),
+        })
+    }
+
     /// The means of step `t` (1-based).
     pub fn at(&self, t: usize) -> Means {
         Means {
@@ -68,14 +88,9 @@ impl Curves {
     }
 
     /// Writes one `metrics.csv` row per step.
-    pub fn write_csv<W: Write>(
-        &self,
-        out: &mut MetricsCsv<W>,
-        condition: &str,
-        seed: u64,
-    ) -> io::Result<()> {
+    pub fn write_csv<W: Write>(&self, out: &mut MetricsCsv<W>, of: &Label) -> io::Result<()> {
         for t in 1..=self.collisions_100.len() {
-            out.row(t as u64, &self.at(t), condition, seed)?;
+            out.row(t as u64, &self.at(t), of)?;
         }
         Ok(())
     }
@@ -226,12 +241,31 @@ mod tests {
     #[test]
     fn csv_rows_are_one_based_and_labelled() {
         let records = vec![rec(true, Action::TurnLeft, -1.0, 0.5); 3];
-        let mut out = MetricsCsv::new(Vec::new()).unwrap();
-        Curves::of(&records).write_csv(&mut out, "c", 7).unwrap();
+        let mut out = MetricsCsv::new(Vec::new(), false).unwrap();
+        let of = Label {
+            condition: "c",
+            seed: 7,
+            robot: None,
+        };
+        Curves::of(&records).write_csv(&mut out, &of).unwrap();
         let s = String::from_utf8(out.into_inner().unwrap()).unwrap();
         let first = s.lines().nth(1).unwrap();
         assert_eq!(first, "1,100.0000,-1.000000,0.500000,0.0000,100,c,7,");
         assert_eq!(s.lines().count(), 4);
+    }
+
+    #[test]
+    fn a_fleets_pooled_curve_is_the_mean_of_its_robots() {
+        // Robot a collides every step, robot b never: pooled, 50 collisions per 100.
+        let a = Curves::of(&[rec(true, Action::TurnLeft, -1.0, 0.5); 4]);
+        let b = Curves::of(&[rec(false, Action::Forward, 0.1, 0.25); 4]);
+        let p = Curves::pooled(&[&a, &b]).unwrap();
+        assert_eq!(p.collisions_100, vec![50.0; 4]);
+        assert!((p.reward_mean_100[3] - (-0.45)).abs() < 1e-6);
+        assert_eq!(p.clustering_error_100, vec![0.375; 4]);
+        assert_eq!(p.forward_frac_100, vec![0.5; 4]);
+        assert_eq!(p.map_size, vec![100.0; 4]);
+        assert_eq!(Curves::pooled(&[]), None);
     }
 
     #[test]

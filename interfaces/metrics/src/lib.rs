@@ -14,5 +14,5 @@ pub use assembler::{Closed, Decision, StepAssembler};
 pub use curves::{Curves, RunFigures, first_step_below, first_step_rewarded};
 pub use file::{AtomicFile, atomic_write};
 pub use record::StepRecord;
-pub use table::{CSV_HEADER, MetricsCsv, resume_point};
+pub use table::{CSV_HEADER, FLEET_HEADER, Label, MetricsCsv, resume_point};
 pub use window::{Means, SlidingWindow, WINDOW};

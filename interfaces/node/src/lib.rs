@@ -3,7 +3,7 @@
 //! its serve loop ([`task`]), the process command line ([`args`]), checkpoints, a body's
 //! per-step [`journal`], the raw recording's files ([`raw`]), whether a folder others reach is safe to use
 //! ([`shared_dir`]), the room left for a recording
-//! ([`disk`]), a process's report of itself ([`stats`]), config reading, how a reader waits ([`wait`]), the timers of a body ([`pacing`]), and the viewer a
+//! ([`disk`]), a fleet's robots ([`fleet`]), a process's report of itself ([`stats`]), config reading, how a reader waits ([`wait`]), the timers of a body ([`pacing`]), and the viewer a
 //! run spawned ([`viewer`]). The domain types live in `somnav-interfaces`, which knows
 //! nothing of IPC.
 
@@ -13,6 +13,7 @@ pub mod config;
 pub mod declare;
 pub mod discovery;
 pub mod disk;
+pub mod fleet;
 pub mod journal;
 pub mod layout;
 pub mod live;

@@ -61,7 +61,16 @@ struct Escape {
     last: Option<Action>,
 }
 
-/// Q-values plus the learning and selection state of one robot.
+/// One robot's place at the Motor Map: its transition waiting for its outcome and its escape
+/// memory. The Q-values are shared by the fleet; what one robot did is its own.
+#[derive(Debug, Clone, Default)]
+struct Seat {
+    pending: Pending,
+    escape: Escape,
+}
+
+/// Q-values plus the learning and selection state of one robot, or of a fleet's robots
+/// sharing it (a seat each, [`MotorMap::seat`]).
 #[derive(Debug, Clone)]
 pub struct MotorMap {
     cfg: QLearnerSpec,
@@ -73,8 +82,10 @@ pub struct MotorMap {
     /// The learning step the temperature schedule in force started at (0, or the step a
     /// live change set it).
     temperature_from: u64,
-    pending: Pending,
-    escape: Escape,
+    /// Each robot's seat, by its index in the fleet (one for a lone robot).
+    seats: Vec<Seat>,
+    /// The robot whose percept comes next.
+    seat: usize,
 }
 
 impl MotorMap {
@@ -86,8 +97,8 @@ impl MotorMap {
             rng: Pcg64Mcg::seed_from_u64(seed),
             t: 0,
             temperature_from: 0,
-            pending: Pending::default(),
-            escape: Escape::default(),
+            seats: vec![Seat::default()],
+            seat: 0,
             cfg,
         }
     }
@@ -119,7 +130,9 @@ impl MotorMap {
             }
             MapChange::Removed { id } => {
                 self.q.remove(&id);
-                self.pending.activations.retain(|&(n, _)| n != id);
+                for s in &mut self.seats {
+                    s.pending.activations.retain(|&(n, _)| n != id);
+                }
             }
         }
     }
@@ -137,7 +150,7 @@ impl MotorMap {
     /// Turns the deployment escape rule on or off (off while training).
     pub fn set_escape(&mut self, on: bool) {
         self.cfg.escape = on;
-        self.escape = Escape::default();
+        self.forget_escapes();
     }
 
     /// The temperature T(t) now (eq. 3), counted from where its schedule started.
@@ -165,7 +178,7 @@ impl MotorMap {
         match key {
             "temperature" => self.temperature_from = from,
             "selector" => self.selector = cfg.selector,
-            "escape" => self.escape = Escape::default(),
+            "escape" => self.forget_escapes(),
             _ => {}
         }
         self.cfg = cfg;
@@ -187,13 +200,32 @@ impl MotorMap {
     pub fn restore(&mut self, state: &QState) {
         self.q = state.rows.iter().copied().collect();
         self.t = state.learning_steps;
-        self.end_transition();
+        for s in &mut self.seats {
+            *s = Seat::default();
+        }
     }
 
-    /// Forgets the pending transition, so no update spans a discontinuity (a restart, a swap).
+    /// Forgets the pending transition of the robot whose seat is taken, so no update spans a
+    /// discontinuity of its body (a restart, a swap).
     pub fn end_transition(&mut self) {
-        self.pending.action = None;
-        self.escape = Escape::default();
+        self.seats[self.seat] = Seat::default();
+    }
+
+    /// Takes the seat of robot `robot` of the fleet (0 for a lone robot): the next
+    /// [`MotorMap::process`] closes its transition and keeps its next one. The robots share
+    /// the Q-values, the temperature's clock and the selection stream; the fleet's fixed
+    /// order of percepts makes their draws deterministic.
+    pub fn seat(&mut self, robot: usize) {
+        if robot >= self.seats.len() {
+            self.seats.resize_with(robot + 1, Seat::default);
+        }
+        self.seat = robot;
+    }
+
+    fn forget_escapes(&mut self) {
+        for s in &mut self.seats {
+            s.escape = Escape::default();
+        }
     }
 
     fn row_mut(&mut self, r: u32) -> &mut [f32; N_ACTIONS] {
@@ -283,13 +315,13 @@ impl MotorMap {
     /// Closes the pending transition with the new winner r'': its reward (eq. 5), and when
     /// `learn` the update of eq. 7-8 with V of eq. 9.
     fn close(&mut self, winner: u32, collided: bool, learn: bool) -> Option<f32> {
-        let prev = self.pending.action?;
+        let prev = self.seats[self.seat].pending.action?;
         let r = reward(prev, collided);
         if learn {
             let v = self.evaluate(winner);
-            let acts = std::mem::take(&mut self.pending.activations);
+            let acts = std::mem::take(&mut self.seats[self.seat].pending.activations);
             self.update(prev, &acts, r, v);
-            self.pending.activations = acts;
+            self.seats[self.seat].pending.activations = acts;
         }
         if self.cfg.escape {
             self.track_escape(prev, collided);
@@ -303,14 +335,15 @@ impl MotorMap {
         if learn {
             self.t += 1;
         }
-        self.pending.action = Some(action);
-        self.pending.activations.clear();
-        self.pending.activations.extend_from_slice(activations);
+        let pending = &mut self.seats[self.seat].pending;
+        pending.action = Some(action);
+        pending.activations.clear();
+        pending.activations.extend_from_slice(activations);
     }
 
     /// Updates the escape memory with the outcome of the previous action.
     fn track_escape(&mut self, prev: Action, collided: bool) {
-        let e = &mut self.escape;
+        let e = &mut self.seats[self.seat].escape;
         e.last = Some(prev);
         if collided {
             e.active = true;
@@ -334,7 +367,7 @@ impl MotorMap {
         if !self.cfg.escape {
             return 0;
         }
-        let e = &self.escape;
+        let e = &self.seats[self.seat].escape;
         let bit = |a: Option<Action>| {
             a.and_then(Action::reverse_turn)
                 .map_or(0, |r| 1 << r.index())
@@ -517,6 +550,45 @@ mod tests {
                 .iter()
                 .all(|(_, row)| row.iter().all(|&v| v == 0.0))
         );
+    }
+
+    #[test]
+    fn each_robot_of_a_fleet_closes_its_own_transition_in_the_shared_q_values() {
+        let mut m = MotorMap::new(cfg(), 1);
+        *m.row_mut(0) = [0.0, 0.0, 1.0, 0.0];
+        *m.row_mut(5) = [0.0, 0.0, 0.0, 1.0];
+        // Robot 0 in neuron 0 takes Forward (max), robot 1 in neuron 5 Backward: two pending.
+        m.seat(0);
+        assert_eq!(
+            m.process(0, &[(0, 1.0)], false, true).action,
+            Action::Forward
+        );
+        m.seat(1);
+        assert_eq!(
+            m.process(5, &[(5, 1.0)], false, true).action,
+            Action::Backward
+        );
+        // Robot 0's move collided, it is now in neuron 7 (all zero): R = −0.9, V = 0,
+        // Q(0, F) = 1 + 0.5·(−0.9 − 1) = 0.05; robot 1's transition is untouched.
+        m.seat(0);
+        let d = m.process(7, &[(7, 1.0)], true, true);
+        assert!((d.reward.unwrap() + 0.9).abs() < 1e-6);
+        assert!((m.q_row(0)[2] - 0.05).abs() < 1e-6);
+        assert_eq!(m.q_row(5), [0.0, 0.0, 0.0, 1.0]);
+        // Robot 1 went back freely into neuron 0, whose best is now 0.05: R = −0.8,
+        // V = 0.05, Q(5, B) = 1 + 0.5·(−0.8 + 0.9·0.05 − 1) = 0.1225.
+        m.seat(1);
+        let d = m.process(0, &[(0, 1.0)], false, true);
+        assert!((d.reward.unwrap() + 0.8).abs() < 1e-6);
+        assert!((m.q_row(5)[3] - 0.1225).abs() < 1e-6, "{:?}", m.q_row(5));
+        // Four learning steps of the shared clock, one per percept of either robot.
+        assert_eq!(m.learning_steps(), 4);
+        // A swap of robot 1 ends its transition alone.
+        m.end_transition();
+        m.seat(0);
+        assert!(m.process(0, &[(0, 1.0)], false, true).reward.is_some());
+        m.seat(1);
+        assert_eq!(m.process(0, &[(0, 1.0)], false, true).reward, None);
     }
 
     #[test]

@@ -39,6 +39,9 @@ pub struct Body {
     pose: Pose,
     rng: Pcg64Mcg,
     step: u64,
+    /// The fleet's other robots in this world, where their last frames put them: discs of
+    /// the robot's radius it senses and collides with as with movers.
+    others: Vec<Shape>,
 }
 
 impl Body {
@@ -92,6 +95,7 @@ impl Body {
             pose,
             rng: Pcg64Mcg::seed_from_u64(seed),
             step: 1,
+            others: Vec::new(),
         })
     }
 
@@ -106,9 +110,26 @@ impl Body {
         self.step = step;
     }
 
-    /// The movers there at the body's step, where they are.
+    /// The movers there at the body's step, where they are, and the fleet's other robots.
     fn movers(&self) -> impl Iterator<Item = Shape> + '_ {
-        self.world.movers.iter().filter_map(|m| m.at(self.step))
+        self.world
+            .movers
+            .iter()
+            .filter_map(|m| m.at(self.step))
+            .chain(self.others.iter().copied())
+    }
+
+    /// Puts the fleet's other robots sharing this world at `centres` (each a disc of this
+    /// robot's radius: a fleet's robots are of one `[robot]`), for the next move and sense.
+    /// One that stands on this robot lets it move only away, as a mover does.
+    pub fn set_others(&mut self, centres: impl IntoIterator<Item = P2>) {
+        let radius = self.spec.radius;
+        self.others.clear();
+        self.others.extend(
+            centres
+                .into_iter()
+                .map(|centre| Shape::Disc { centre, radius }),
+        );
     }
 
     /// The current pose.
@@ -436,6 +457,22 @@ mod tests {
         assert_eq!(b.step(), 3);
         b.execute(Action::TurnRight);
         assert_eq!(b.readings_exact()[1], 1.0);
+    }
+
+    #[test]
+    fn another_robot_of_the_fleet_is_a_disc_of_the_robots_radius() {
+        // The other robot 6 cm ahead: its surface 6 − 2.75 cm from this centre, 0.5 cm from
+        // this body's surface → 0.5 / 5 = 0.1. A step forward brings the centres to 5 cm,
+        // less than the two radii: it collides; backing away is free.
+        let mut b = Body::new(arena(""), quiet(), 1).unwrap();
+        b.set_others([P2::new(56.0, 50.0)]);
+        assert!((b.readings_exact()[1] - 0.1).abs() < 1e-12);
+        assert!(b.execute(Action::Forward).collided);
+        assert!(!b.execute(Action::Backward).collided);
+        // Gone (it drove off): the way is free.
+        b.set_others([]);
+        assert_eq!(b.readings_exact()[1], 1.0);
+        assert!(!b.execute(Action::Forward).collided);
     }
 
     #[test]

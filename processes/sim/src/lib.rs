@@ -5,6 +5,7 @@
 //! The body has no IPC, so the experiment runner and the process graph run the same code.
 
 pub mod body;
+pub mod fleet;
 pub mod grid;
 pub mod robot;
 pub mod task;

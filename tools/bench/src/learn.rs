@@ -68,7 +68,7 @@ fn run_one(
     let mut collisions = 0u64;
     for seed in 1..=runs {
         let mut agent = Agent::new(&cfg, world.clone(), seed)?;
-        agent.run_scheme(&cfg, steps, |r, _| collisions += r.collided as u64);
+        agent.run_scheme(&cfg, steps, |_, r, _| collisions += r.collided as u64);
     }
     let secs = start.elapsed().as_secs_f64();
     let total = steps * runs;
@@ -81,7 +81,7 @@ fn run_one(
 
     // Past the horizon: the steady state of a long deployment that goes on learning.
     let mut agent = Agent::new(&cfg, world.clone(), 99)?;
-    agent.run_scheme(&cfg, steps, |_, _| {});
+    agent.run_scheme(&cfg, steps, |_, _, _| {});
     let long = 200_000u64;
     let start = Instant::now();
     for _ in 0..long {

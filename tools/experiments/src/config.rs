@@ -4,7 +4,9 @@
 use serde::Deserialize;
 use somnav_interfaces::config::{Learning, resolve};
 use somnav_interfaces::{FileError, key_line, line_of};
+use somnav_node::fleet::FleetRobot;
 use somnav_node::live::ChangeSpec;
+use somnav_node::payload::BodyKind;
 use somnav_q_learner::{QLearnerSpec, Selector};
 use somnav_sensory_map::SensoryMapSpec;
 use somnav_sim::RobotSpec;
@@ -61,6 +63,11 @@ pub struct RunConfig {
     /// processes apply them.
     #[serde(default)]
     pub change: Vec<ChangeSpec>,
+    /// Several robots sharing the two maps (`[[fleet]]`): simulated, each at its start, in
+    /// `world` (they sense and collide with each other) or in a world of its own. None: one
+    /// robot, at the world's start.
+    #[serde(default)]
+    pub fleet: Vec<FleetRobot>,
 }
 
 impl RunConfig {
@@ -69,7 +76,43 @@ impl RunConfig {
         self.robot.validate()?;
         self.sensory_map.validate()?;
         self.q_learner.validate()?;
+        self.check_fleet()?;
         self.check_changes().map_err(|(_, m)| m)
+    }
+
+    /// A fleet's tables: their names and ports ([`somnav_node::fleet::check`]), simulated
+    /// bodies only (this runner has no serial port), no training before the run.
+    fn check_fleet(&self) -> Result<(), String> {
+        let at = |i: usize, m: String| format!("[[fleet]] {}: {m}", i + 1);
+        somnav_node::fleet::check(&self.fleet).map_err(|(i, m)| at(i, m))?;
+        if let Some((i, r)) = self
+            .fleet
+            .iter()
+            .enumerate()
+            .find(|(_, r)| r.body != BodyKind::SIM)
+        {
+            return Err(at(
+                i,
+                format!(
+                    "body = \"{}\": the experiment runner simulates its robots; run a fleet \
+                     with real ones as a graph (somnav run)",
+                    r.body
+                ),
+            ));
+        }
+        if !self.fleet.is_empty() && self.pretrain.is_some() {
+            return Err(
+                "[pretrain] trains one robot; a fleet learns from the start (drop \
+                        one of them)"
+                    .into(),
+            );
+        }
+        Ok(())
+    }
+
+    /// The number of robots it runs: the fleet's, or one.
+    pub fn robots(&self) -> usize {
+        self.fleet.len().max(1)
     }
 }
 
@@ -315,6 +358,11 @@ impl Experiment {
             run.world = resolve(&run.world, path);
             if let Some(p) = &mut run.pretrain {
                 p.world = resolve(&p.world, path);
+            }
+            for r in &mut run.fleet {
+                if let Some(w) = &mut r.world {
+                    *w = resolve(w, path);
+                }
             }
             conditions.push(Condition {
                 name,

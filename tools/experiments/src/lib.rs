@@ -15,7 +15,7 @@ pub use run::{Prepared, RunResult, run_all};
 pub use somnav_metrics::StepRecord;
 
 use anyhow::Context;
-use somnav_metrics::{MetricsCsv, atomic_write};
+use somnav_metrics::{Curves, Label, MetricsCsv, atomic_write};
 use std::io::Write;
 use std::path::Path;
 
@@ -33,10 +33,32 @@ pub fn write_outputs(
         .with_context(|| format!("cannot create the output folder {}", dir.display()))?;
     let csv = dir.join("metrics.csv");
     atomic_write(&csv, |out| {
-        let mut table = MetricsCsv::new(out)?;
-        for r in runs {
-            let name = &prepared[r.condition].condition.name;
-            r.curves.write_csv(&mut table, name, r.seed)?;
+        // A `robot` column only where a condition has a fleet: a file without one keeps its
+        // bytes.
+        let fleet = prepared.iter().any(|p| !p.fleet.is_empty());
+        let mut table = MetricsCsv::new(out, fleet)?;
+        for (i, r) in runs.iter().enumerate() {
+            let c = &prepared[r.condition].condition;
+            let of = Label {
+                condition: &c.name,
+                seed: r.seed,
+                robot: r.robot.map(|k| c.run.fleet[k].name.as_str()),
+            };
+            r.curves.write_csv(&mut table, &of)?;
+            // After a fleet's last robot of a seed, the pooled rows of all its robots.
+            if r.robot.is_some_and(|k| k + 1 == c.run.fleet.len()) {
+                let robots: Vec<&Curves> = runs[i + 1 - c.run.fleet.len()..=i]
+                    .iter()
+                    .map(|r| &r.curves)
+                    .collect();
+                if let Some(all) = Curves::pooled(&robots) {
+                    let pooled = Label {
+                        robot: Some(somnav_node::fleet::POOLED),
+                        ..of
+                    };
+                    all.write_csv(&mut table, &pooled)?;
+                }
+            }
         }
         table.flush()
     })?;

@@ -6,6 +6,7 @@ use somnav_interfaces::Stream;
 use somnav_metrics::StepRecord;
 use somnav_metrics::{Curves, RunFigures};
 use somnav_q_learner::Selector;
+use somnav_sim::fleet::Placed;
 use somnav_sim::{Body, World, WorldError};
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -19,33 +20,71 @@ pub struct Prepared {
     pub world: World,
     /// The training world, if the condition pretrains.
     pub pretrain_world: Option<World>,
+    /// A fleet's robots in their worlds, in the fleet's order (none: one robot in `world`).
+    pub fleet: Vec<Placed>,
 }
 
 impl Prepared {
-    /// Loads the condition's worlds and checks the robot fits their start poses.
+    /// Loads the condition's worlds and checks the robot fits their start poses (each of a
+    /// fleet's at its own, clear of the others).
     pub fn new(condition: &Condition) -> Result<Prepared, WorldError> {
+        let run = &condition.run;
         let load = |p: &std::path::Path| -> Result<World, WorldError> {
             let w = World::load(p)?;
-            Body::new(w.clone(), condition.run.robot.clone(), 0)?;
+            if run.fleet.is_empty() {
+                Body::new(w.clone(), run.robot.clone(), 0)?;
+            }
             Ok(w)
         };
+        let world = load(&run.world)?;
+        let fleet = run
+            .fleet
+            .iter()
+            .map(|r| {
+                Ok(Placed {
+                    world: match &r.world {
+                        Some(w) => load(w)?,
+                        None => world.clone(),
+                    },
+                    start: r.start,
+                    shared: r.world.is_none(),
+                })
+            })
+            .collect::<Result<Vec<Placed>, WorldError>>()?;
+        somnav_sim::fleet::bodies(&fleet, &run.robot, 0).map_err(|(i, message)| WorldError {
+            path: fleet[i].world.source.clone(),
+            line: None,
+            message: format!(
+                "condition '{}', [[fleet]] {} ({}): {message}",
+                condition.name,
+                i + 1,
+                run.fleet[i].name
+            ),
+        })?;
         Ok(Prepared {
-            world: load(&condition.run.world)?,
-            pretrain_world: match &condition.run.pretrain {
+            world,
+            pretrain_world: match &run.pretrain {
                 Some(p) => Some(load(&p.world)?),
                 None => None,
             },
+            fleet,
             condition: condition.clone(),
         })
     }
 
     /// Runs this condition with `seed` for `steps` measured steps (after any pretraining),
-    /// calling `tick` every 500 steps for a progress display.
-    pub fn run(&self, seed: u64, steps: u64, tick: &dyn Fn(u64)) -> Vec<StepRecord> {
+    /// calling `tick` every 500 steps for a progress display: each robot's records, in the
+    /// fleet's order (one for a lone robot).
+    pub fn run(&self, seed: u64, steps: u64, tick: &dyn Fn(u64)) -> Vec<Vec<StepRecord>> {
         let cfg = &self.condition.run;
         let first_world = self.pretrain_world.as_ref().unwrap_or(&self.world);
         // The worlds were checked in `new`, so a body always fits here.
-        let mut agent = match Agent::new(cfg, first_world.clone(), seed) {
+        let made = if self.fleet.is_empty() {
+            Agent::new(cfg, first_world.clone(), seed).map_err(|e| e.to_string())
+        } else {
+            Agent::fleet(cfg, &self.fleet, seed).map_err(|(_, m)| m)
+        };
+        let mut agent = match made {
             Ok(a) => a,
             Err(e) => unreachable!("world checked at preparation: {e}"),
         };
@@ -69,10 +108,10 @@ impl Prepared {
                 Err(e) => unreachable!("world checked at preparation: {e}"),
             }
         }
-        let mut records = Vec::with_capacity(steps as usize);
-        agent.run_scheme(cfg, steps, |r, _| {
-            records.push(r);
-            if records.len() % 500 == 0 {
+        let mut records = vec![Vec::with_capacity(steps as usize); cfg.robots()];
+        agent.run_scheme(cfg, steps, |k, r, _| {
+            records[k].push(r);
+            if records[k].len() % 500 == 0 {
                 tick(500);
             }
         });
@@ -86,9 +125,11 @@ impl Prepared {
         records
     }
 
-    /// Total steps one seed of this condition runs, pretraining included.
+    /// Total steps one seed of this condition runs, pretraining included: every robot's, for
+    /// a fleet.
     pub fn steps_per_seed(&self, steps: u64) -> u64 {
-        steps + self.condition.run.pretrain.as_ref().map_or(0, |p| p.steps)
+        let run = &self.condition.run;
+        (steps + run.pretrain.as_ref().map_or(0, |p| p.steps)) * run.robots() as u64
     }
 
     /// Whether this is a random-policy condition (a baseline).
@@ -104,6 +145,8 @@ pub struct RunResult {
     pub condition: usize,
     /// The run's seed.
     pub seed: u64,
+    /// The robot of a fleet (its index in the fleet); none for a lone robot.
+    pub robot: Option<usize>,
     /// Every step.
     pub records: Vec<StepRecord>,
     /// Sliding means.
@@ -112,8 +155,9 @@ pub struct RunResult {
     pub figures: RunFigures,
 }
 
-/// Runs every condition × seed on `jobs` threads. The result is ordered by condition, then
-/// seed, whatever the thread timing, so the output files are the same for the same file.
+/// Runs every condition × seed on `jobs` threads: a result per robot (one per run, or each of
+/// a fleet's robots). The result is ordered by condition, then seed, then robot, whatever the
+/// thread timing, so the output files are the same for the same file.
 pub fn run_all(
     exp: &Experiment,
     prepared: &[Prepared],
@@ -124,25 +168,33 @@ pub fn run_all(
         .flat_map(|c| exp.seeds.iter().map(move |&s| (c, s)))
         .collect();
     let next = AtomicUsize::new(0);
-    let done: Mutex<Vec<Option<RunResult>>> = Mutex::new(vec![None; work.len()]);
+    let done: Mutex<Vec<Option<Vec<RunResult>>>> = Mutex::new(vec![None; work.len()]);
     std::thread::scope(|scope| {
         for _ in 0..jobs.max(1) {
             scope.spawn(|| {
                 loop {
                     let i = next.fetch_add(1, Ordering::Relaxed);
                     let Some(&(c, seed)) = work.get(i) else { break };
-                    let records = prepared[c].run(seed, exp.steps, tick);
-                    let curves = Curves::of(&records);
-                    let figures = RunFigures::of(&records, &curves);
-                    let r = RunResult {
-                        condition: c,
-                        seed,
-                        records,
-                        curves,
-                        figures,
-                    };
+                    let fleet = !prepared[c].fleet.is_empty();
+                    let robots = prepared[c].run(seed, exp.steps, tick);
+                    let results = robots
+                        .into_iter()
+                        .enumerate()
+                        .map(|(k, records)| {
+                            let curves = Curves::of(&records);
+                            let figures = RunFigures::of(&records, &curves);
+                            RunResult {
+                                condition: c,
+                                seed,
+                                robot: fleet.then_some(k),
+                                records,
+                                curves,
+                                figures,
+                            }
+                        })
+                        .collect();
                     let mut d = done.lock().unwrap_or_else(|p| p.into_inner());
-                    d[i] = Some(r);
+                    d[i] = Some(results);
                 }
             });
         }
@@ -150,6 +202,7 @@ pub fn run_all(
     done.into_inner()
         .unwrap_or_else(|p| p.into_inner())
         .into_iter()
+        .flatten()
         .flatten()
         .collect()
 }

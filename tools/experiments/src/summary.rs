@@ -137,6 +137,14 @@ pub fn markdown(exp: &Experiment, sums: &[ConditionSummary]) -> String {
         exp.seeds.last().copied().unwrap_or(0),
         exp.seeds.len()
     );
+    if exp.conditions.iter().any(|c| !c.run.fleet.is_empty()) {
+        let _ = writeln!(
+            s,
+            "A fleet's robots share one sensory map and one Motor Map; each robot counts as a \
+             run of its own (mean ± std over seeds × robots, the counts in brackets out of \
+             seeds × robots), and its steps are those it has made itself.\n"
+        );
+    }
     let _ = writeln!(s, "## Last 1000 steps\n");
     let _ = writeln!(
         s,

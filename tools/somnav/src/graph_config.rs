@@ -297,6 +297,7 @@ impl GraphConfig {
             learning: self.learning.clone(),
             pretrain: None,
             change: self.change.iter().map(|c| c.get_ref().clone()).collect(),
+            fleet: Vec::new(),
         }
     }
 

@@ -2,7 +2,7 @@
 //! sliding means of the status line, from the decisions the launcher reads.
 
 use crate::change_log::ChangeLog;
-use somnav_metrics::{MetricsCsv, SlidingWindow, StepAssembler, resume_point};
+use somnav_metrics::{Label, MetricsCsv, SlidingWindow, StepAssembler, resume_point};
 use somnav_node::Inbox;
 use somnav_node::live::Change;
 use somnav_node::payload::{ActionMsg, LearningCurves};
@@ -159,10 +159,15 @@ impl StepLog {
         let Some(f) = &mut self.csv else {
             return Ok(());
         };
+        let of = Label {
+            condition: &self.condition,
+            seed: self.seed,
+            robot: None,
+        };
         if let Some((first, last)) = gap {
-            f.gap(first, last, &self.condition, self.seed)?;
+            f.gap(first, last, &of)?;
         }
-        f.row(step, &m, &self.condition, self.seed)
+        f.row(step, &m, &of)
     }
 
     /// Takes every decision waiting (up to `wait` for the first); whether any came.
@@ -252,7 +257,7 @@ fn open_table(
             let f = somnav_node::new_file::append(path).with_context(ctx)?;
             f.set_len(whole as u64).with_context(ctx)?;
             eprintln!("somnav: {} goes on after step {last}", path.display());
-            return Ok((MetricsCsv::after(f), (last > 0).then_some(last)));
+            return Ok((MetricsCsv::after(f, false), (last > 0).then_some(last)));
         }
         let aside = path.with_extension("csv.unreadable");
         std::fs::rename(path, &aside).with_context(ctx)?;
@@ -263,5 +268,5 @@ fn open_table(
         );
     }
     let f = somnav_node::new_file::create(path).with_context(ctx)?;
-    Ok((MetricsCsv::new(f).with_context(ctx)?, None))
+    Ok((MetricsCsv::new(f, false).with_context(ctx)?, None))
 }

@@ -209,6 +209,7 @@ mod tests {
         let curves = Curves::of(&records);
         let figures = RunFigures::of(&records, &curves);
         RunResult {
+            robot: None,
             condition,
             seed: 1,
             records,

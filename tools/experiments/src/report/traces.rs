@@ -62,7 +62,16 @@ pub fn follow(
     unknown: &[World],
 ) -> Result<Followed, WorldError> {
     let cfg = &p.condition.run;
-    let mut agent = Agent::new(cfg, p.world.clone(), seed)?;
+    let mut agent = if p.fleet.is_empty() {
+        Agent::new(cfg, p.world.clone(), seed)?
+    } else {
+        // Checked at preparation ([`Prepared::new`]): the fleet fits its worlds.
+        Agent::fleet(cfg, &p.fleet, seed).map_err(|(i, message)| WorldError {
+            path: p.fleet[i].world.source.clone(),
+            line: None,
+            message,
+        })?
+    };
     let n = TRACE_STEPS.min(steps);
     let at = |a: &Agent| {
         let q = a.body().pose().pos;
@@ -72,7 +81,11 @@ pub fn follow(
     let (mut before, mut after) = (vec![start], Vec::new());
     let (mut hits_before, mut hits_after, mut inputs) = (Vec::new(), Vec::new(), Vec::new());
     let (mut t, mut prev) = (0, start);
-    agent.run_scheme(cfg, steps, |r, a| {
+    // A fleet's robot 0 is traced: the others learn beside it.
+    agent.run_scheme(cfg, steps, |k, r, a| {
+        if k > 0 {
+            return;
+        }
         t += 1;
         let now = at(a);
         // The first and the last n steps (they overlap in a run shorter than 2n).
@@ -123,7 +136,7 @@ pub fn follow(
         let mut path = vec![at(&agent)];
         let mut hits = Vec::new();
         for _ in 0..n {
-            let r = agent.step(false, false);
+            let r = agent.step(false, false)[0];
             path.push(at(&agent));
             if r.collided {
                 hits.push(at(&agent));
