@@ -60,7 +60,7 @@ fn the_python_mirrors_agree_with_the_rust_payloads_field_by_field() {
     let (ok, text) = layout_check(&json);
     assert!(ok, "{text}");
     assert!(
-        text.contains("layouts agree: 21 payloads, layout version 10"),
+        text.contains("layouts agree: 21 payloads, layout version 11"),
         "{text}"
     );
 }
@@ -84,7 +84,7 @@ fn a_drifted_layout_fails_naming_the_field() {
         .unwrap();
     winner["offset"] = (winner["offset"].as_u64().unwrap() + 4).into();
     let a = find(layouts, "ActionMsg");
-    layouts[a]["type_name"] = "somnav::ActionMsg@11".into();
+    layouts[a]["type_name"] = "somnav::ActionMsg@12".into();
     let w = find(layouts, "WheelCommand");
     layouts[w]["fields"]
         .as_array_mut()
@@ -93,8 +93,8 @@ fn a_drifted_layout_fails_naming_the_field() {
     let (ok, text) = layout_check(&c.to_string());
     assert!(!ok, "{text}");
     for want in [
-        "Percept.winner: offset 28 in Rust, 24 here",
-        "ActionMsg: type name 'somnav::ActionMsg@11' in Rust, 'somnav::ActionMsg@10' here",
+        "Percept.winner: offset 32 in Rust, 28 here",
+        "ActionMsg: type name 'somnav::ActionMsg@12' in Rust, 'somnav::ActionMsg@11' here",
         "WheelCommand: fields",
         "fix interfaces/python/somnav_ipc/payloads.py",
     ] {

@@ -129,7 +129,7 @@ pub fn load<T: DeserializeOwned>(dir: &Path, kind: &str) -> Result<Option<(u64, 
 /// than stopping the robot).
 pub struct Checkpointer {
     dir: Option<PathBuf>,
-    kind: &'static str,
+    kind: String,
     every: u64,
     events: Option<Events>,
     failed: bool,
@@ -142,15 +142,10 @@ pub struct Checkpointer {
 impl Checkpointer {
     /// Checkpoints of component `kind` into `dir` (none: checkpointing off) every `every` steps,
     /// reported to `events`.
-    pub fn new(
-        dir: Option<PathBuf>,
-        kind: &'static str,
-        every: u64,
-        events: Option<Events>,
-    ) -> Self {
+    pub fn new(dir: Option<PathBuf>, kind: &str, every: u64, events: Option<Events>) -> Self {
         Checkpointer {
             dir,
-            kind,
+            kind: kind.to_string(),
             every,
             events,
             failed: false,
@@ -182,7 +177,7 @@ impl Checkpointer {
         resume: bool,
     ) -> Result<Option<(u64, T)>, FileError> {
         let found = match (&self.dir, resume) {
-            (Some(d), true) => load(d, self.kind)?,
+            (Some(d), true) => load(d, &self.kind)?,
             _ => None,
         };
         if let Some((step, _)) = &found {
@@ -202,7 +197,7 @@ impl Checkpointer {
 
     /// The checkpoint file (for error messages).
     pub fn file(&self) -> PathBuf {
-        path(self.dir.as_deref().unwrap_or(Path::new(".")), self.kind)
+        path(self.dir.as_deref().unwrap_or(Path::new(".")), &self.kind)
     }
 
     /// Saves `state` of step `step` now; `Ok(false)` if checkpointing is off.
@@ -210,7 +205,7 @@ impl Checkpointer {
         let Some(dir) = &self.dir else {
             return Ok(false);
         };
-        let result = save(dir, self.kind, step, state);
+        let result = save(dir, &self.kind, step, state);
         if result.is_ok() {
             self.last_good = Some(step);
         }

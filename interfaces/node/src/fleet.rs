@@ -52,6 +52,21 @@ pub struct FleetRobot {
     pub world: Option<PathBuf>,
 }
 
+/// Which robot of a fleet a robot's own processes (its body, its motor) serve: what the plan
+/// gives their nodes under [`SEAT`]. None: the lone robot, robot 0.
+#[derive(Debug, Clone, PartialEq, Eq, Default, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct Seat {
+    /// The robot's index in the fleet: the `robot` of its messages.
+    pub index: u32,
+    /// Its name.
+    pub name: String,
+}
+
+/// The key of a robot's body's and motor's parameters that holds its [`Seat`] (no key of a
+/// config file).
+pub const SEAT: &str = "seat";
+
 fn sim() -> BodyKind {
     BodyKind::SIM
 }
@@ -138,6 +153,89 @@ pub fn check(fleet: &[FleetRobot]) -> Result<(), (usize, String)> {
     Ok(())
 }
 
+/// A fleet's per-step messages (frames), as they come from its robots' processes, given on
+/// in the fleet's order: step by step, robot 0 first. In lockstep every robot sends each step
+/// once and waits for its answer, so the learner that takes them in this order learns the
+/// same as one process stepping the robots in turn, whatever the timing: the message of step
+/// t of robot k goes on once every robot before k has sent step t and every one after it step
+/// t − 1. A message sent again (a robot that restarted, or waits for an answer) goes on at
+/// once if the one it repeats went on, and is dropped if that one still waits.
+#[derive(Debug, Clone)]
+pub struct InOrder<T> {
+    /// Each robot's messages waiting, by step.
+    waiting: Vec<std::collections::VecDeque<(u64, T)>>,
+    /// Each robot's last step given on (`first − 1` before its first).
+    given: Vec<u64>,
+    /// Each robot's last step taken in.
+    taken: Vec<u64>,
+}
+
+impl<T> InOrder<T> {
+    /// The order of `robots` robots whose first step is `first`.
+    pub fn new(robots: usize, first: u64) -> InOrder<T> {
+        let before = first.saturating_sub(1);
+        InOrder {
+            waiting: (0..robots).map(|_| Default::default()).collect(),
+            given: vec![before; robots],
+            taken: vec![before; robots],
+        }
+    }
+
+    /// Takes robot `robot`'s message of step `step`; `false` if no robot of the fleet sent
+    /// it (an index past it), or it repeats one still waiting (dropped).
+    pub fn push(&mut self, robot: usize, step: u64, msg: T) -> bool {
+        let Some(q) = self.waiting.get_mut(robot) else {
+            return false;
+        };
+        if step <= self.taken[robot] && step > self.given[robot] {
+            return false;
+        }
+        self.taken[robot] = self.taken[robot].max(step);
+        q.push_back((step, msg));
+        true
+    }
+
+    /// The next message to go on, with its robot, if one may: a repeat of one given, or the
+    /// earliest by (step, robot) that no message still to come would precede.
+    pub fn pop(&mut self) -> Option<(usize, T)> {
+        let n = self.waiting.len();
+        let mut best: Option<(u64, usize)> = None;
+        for k in 0..n {
+            let Some(&(step, _)) = self.waiting[k].front() else {
+                continue;
+            };
+            if step <= self.given[k] {
+                return self.take(k);
+            }
+            if best.is_none_or(|(s, _)| step < s) {
+                best = Some((step, k));
+            }
+        }
+        let (step, k) = best?;
+        // Every robot before k has given step t on, every one after it step t − 1 (or has
+        // it waiting, which `best` would have chosen first).
+        let ready = (0..n).all(|j| {
+            j == k
+                || self.given[j] >= if j < k { step } else { step.saturating_sub(1) }
+                || self.waiting[j]
+                    .front()
+                    .is_some_and(|&(s, _)| (s, j) > (step, k))
+        });
+        if ready { self.take(k) } else { None }
+    }
+
+    fn take(&mut self, k: usize) -> Option<(usize, T)> {
+        let (step, msg) = self.waiting[k].pop_front()?;
+        self.given[k] = self.given[k].max(step);
+        Some((k, msg))
+    }
+
+    /// How many messages wait.
+    pub fn waiting(&self) -> usize {
+        self.waiting.iter().map(|q| q.len()).sum()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -168,6 +266,54 @@ mod tests {
             })
         );
         assert!(toml::from_str::<FleetRobot>("name = \"a\"\nspeed = 2\n").is_err());
+    }
+
+    /// Everything that may go on now, in order.
+    fn drain(o: &mut InOrder<&'static str>) -> Vec<&'static str> {
+        std::iter::from_fn(|| o.pop().map(|(_, m)| m)).collect()
+    }
+
+    #[test]
+    fn a_fleets_frames_go_on_step_by_step_robot_0_first_whatever_their_order() {
+        let mut o = InOrder::new(3, 1);
+        // Robot 2's and robot 1's frames of step 1 come first: they wait for robot 0's.
+        assert!(o.push(2, 1, "c1"));
+        assert!(o.push(1, 1, "b1"));
+        assert_eq!(drain(&mut o), Vec::<&str>::new());
+        assert!(o.push(0, 1, "a1"));
+        assert_eq!(drain(&mut o), ["a1", "b1", "c1"]);
+        // Robot 0 answered first sends step 2 first: it goes on (the others sent step 1).
+        assert!(o.push(0, 2, "a2"));
+        assert_eq!(drain(&mut o), ["a2"]);
+        // Robot 2 before robot 1: it waits for robot 1's step 2.
+        assert!(o.push(2, 2, "c2"));
+        assert_eq!(drain(&mut o), Vec::<&str>::new());
+        assert!(o.push(1, 2, "b2"));
+        assert_eq!(drain(&mut o), ["b2", "c2"]);
+        assert_eq!(o.waiting(), 0);
+    }
+
+    #[test]
+    fn a_frame_sent_again_goes_on_if_its_first_did_and_is_dropped_if_it_waits() {
+        let mut o = InOrder::new(2, 1);
+        assert!(o.push(1, 1, "b1"));
+        // Robot 1, unanswered, sends step 1 again: the first still waits, the repeat is dropped.
+        assert!(!o.push(1, 1, "b1 again"));
+        assert!(o.push(0, 1, "a1"));
+        assert_eq!(drain(&mut o), ["a1", "b1"]);
+        // Robot 0 restarted and shows step 1 again: given at once (the learner knows it).
+        assert!(o.push(0, 1, "a1 again"));
+        assert_eq!(drain(&mut o), ["a1 again"]);
+        // A robot the fleet has not.
+        assert!(!o.push(2, 1, "x"));
+    }
+
+    #[test]
+    fn a_fleet_that_starts_later_counts_from_its_first_step() {
+        let mut o = InOrder::new(2, 41);
+        assert!(o.push(1, 41, "b41"));
+        assert!(o.push(0, 41, "a41"));
+        assert_eq!(drain(&mut o), ["a41", "b41"]);
     }
 
     #[test]

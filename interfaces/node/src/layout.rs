@@ -163,6 +163,7 @@ pub fn layouts() -> Vec<Layout> {
             step,
             stamp_ns,
             body,
+            robot,
             collided,
             sensors,
             ranges,
@@ -176,6 +177,7 @@ pub fn layouts() -> Vec<Layout> {
             step,
             stamp_ns,
             body,
+            robot,
             collided,
             winner,
             quantization_error,
@@ -183,13 +185,15 @@ pub fn layouts() -> Vec<Layout> {
             n_active,
             n_changes,
             active,
-            changes
+            changes,
+            pose
         })
         .of::<Percept>(),
         layout!(ActionMsg {
             step,
             stamp_ns,
             body,
+            robot,
             action,
             winner,
             q_values,
@@ -198,18 +202,21 @@ pub fn layouts() -> Vec<Layout> {
             map_len,
             closed,
             closed_reward,
-            closed_collided
+            closed_collided,
+            pose
         })
         .of::<ActionMsg>(),
         layout!(WheelCommand {
             step,
             stamp_ns,
             body,
+            robot,
             action,
             stop,
             left,
             right,
-            duration_ms
+            duration_ms,
+            pose
         })
         .of::<WheelCommand>(),
         layout!(MapSnapshot {
@@ -524,22 +531,23 @@ mod tests {
             .iter()
             .map(|x| (x.name, x.offset, x.ty.as_str()))
             .collect();
-        // step 0..8, stamp_ns 8..16, body 16..20, collided 20..24, sensors 24..28, ranges
-        // 28..60, raw 60..76, pose 76..88: 88 bytes, aligned as its u64.
+        // step 0..8, stamp_ns 8..16, body 16..20, robot 20..24, collided 24..28, sensors
+        // 28..32, ranges 32..64, raw 64..80, pose 80..92: 96 bytes, aligned as its u64.
         assert_eq!(
             at,
             [
                 ("step", 0, "u64"),
                 ("stamp_ns", 8, "u64"),
                 ("body", 16, "u32"),
-                ("collided", 20, "u32"),
-                ("sensors", 24, "u32"),
-                ("ranges", 28, "f32[8]"),
-                ("raw", 60, "u16[8]"),
-                ("pose", 76, "f32[3]"),
+                ("robot", 20, "u32"),
+                ("collided", 24, "u32"),
+                ("sensors", 28, "u32"),
+                ("ranges", 32, "f32[8]"),
+                ("raw", 64, "u16[8]"),
+                ("pose", 80, "f32[3]"),
             ]
         );
-        assert_eq!((f.size, f.align, f.topic), (88, 8, Some("sensor_frame")));
+        assert_eq!((f.size, f.align, f.topic), (96, 8, Some("sensor_frame")));
         assert_eq!(f.type_name, format!("somnav::SensorFrame@{LAYOUT_VERSION}"));
         let m = all.iter().find(|l| l.name == "MapSnapshot").unwrap();
         assert_eq!(
@@ -547,7 +555,7 @@ mod tests {
             ("dim", "f32[8][512]")
         );
         let p = all.iter().find(|l| l.name == "Percept").unwrap();
-        assert_eq!(p.fields[9].ty, format!("Activation[{MAX_ACTIVE}]"));
+        assert_eq!(p.fields[10].ty, format!("Activation[{MAX_ACTIVE}]"));
     }
 
     #[test]

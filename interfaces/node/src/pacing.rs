@@ -18,6 +18,15 @@ pub struct Pacer {
 }
 
 impl Pacer {
+    /// The mode it paces in: lockstep has no period.
+    pub fn mode(&self) -> Mode {
+        if self.period.is_some() {
+            Mode::Realtime
+        } else {
+            Mode::Lockstep
+        }
+    }
+
     /// A pacer for `mode`: `rate_hz` steps per second in realtime, none in lockstep.
     pub fn new(mode: Mode, rate_hz: f64) -> Result<Pacer, String> {
         // A node's rate is checked as the config's is (a node written by hand may hold any).

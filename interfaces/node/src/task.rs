@@ -57,6 +57,13 @@ pub trait Task: Sized {
     /// One step.
     fn process(&mut self, input: &Self::In, now: Instant) -> Option<Self::Out>;
 
+    /// Another output ready after the last call, if any: a fleet's learner that held robot
+    /// k's frame until those before it came gives them on one by one. The loop sends each
+    /// before it waits again.
+    fn more(&mut self, _now: Instant) -> Option<Self::Out> {
+        None
+    }
+
     /// Called when no input came within [`Task::idle_every`] (a watchdog's chance to act).
     fn idle(&mut self, _now: Instant) -> Option<Self::Out> {
         None
@@ -147,11 +154,13 @@ struct WaitKeys {
     ipc: IpcSpec,
 }
 
-/// The `[checkpoint]` key every task with learned state reads.
+/// The `[checkpoint]` key every task with learned state reads, and a fleet's robot's seat.
 #[derive(Deserialize)]
 struct CheckpointKey {
     #[serde(default)]
     checkpoint: CheckpointSpec,
+    #[serde(default)]
+    seat: Option<crate::fleet::Seat>,
 }
 
 /// The whole process of task `T`: command line, config keys, checkpoint, [`serve`], exit code.
@@ -165,11 +174,16 @@ pub fn main<T: Task>() -> ExitCode {
             .map_err(|m| ProcessError::invalid(&args.config, m))?;
         let mut checkpoints = match T::CHECKPOINT {
             Some(kind) => {
-                let every = args.params::<CheckpointKey>()?.checkpoint.every;
+                let key = args.params::<CheckpointKey>()?;
+                // A fleet's robot's process (its motor) keeps its own file beside the others'.
+                let kind = match key.seat {
+                    Some(s) => format!("{kind}-{}", s.name),
+                    None => kind.to_string(),
+                };
                 Some(Checkpointer::new(
                     args.state_dir.clone(),
-                    kind,
-                    every,
+                    &kind,
+                    key.checkpoint.every,
                     Some(node.events()?),
                 ))
             }
@@ -263,12 +277,17 @@ pub fn serve<T: Task>(
             }
             None => task.idle(Instant::now()),
         };
-        if let Some(mut o) = out {
+        let mut out = out;
+        while let Some(mut o) = out {
             let now = stamp_now();
             o.set_stamp(now);
             outbox.send(o)?;
             let hop = answering.take().map(|sent| now.saturating_sub(sent));
             node.output(hop, o.step());
+            out = task.more(Instant::now());
+            if out.is_some() {
+                let _ = checkpoint(task, &mut checkpoints, false);
+            }
         }
         if task.gave_up().is_some() || task.done() {
             break;
@@ -279,10 +298,12 @@ pub fn serve<T: Task>(
     // raw recording of the run replays to the same end.
     if task.gave_up().is_none() && !task.done() {
         while let Some(msg) = inbox.try_recv()? {
-            let out = task.process(&msg, Instant::now());
+            let mut out = task.process(&msg, Instant::now());
             let _ = checkpoint(task, &mut checkpoints, false);
-            if let Some(o) = out {
+            while let Some(o) = out {
                 outbox.send(o)?;
+                out = task.more(Instant::now());
+                let _ = checkpoint(task, &mut checkpoints, false);
             }
         }
     }

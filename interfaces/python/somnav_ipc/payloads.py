@@ -7,8 +7,8 @@ LAYOUT_VERSION with it).
 
 import ctypes
 
-# Bumped on any change to a payload; part of every type name (`somnav::SensorFrame@10`).
-LAYOUT_VERSION = 10
+# Bumped on any change to a payload; part of every type name (`somnav::SensorFrame@11`).
+LAYOUT_VERSION = 11
 
 MAX_SENSORS = 8  # the Khepera's ring; a frame uses `sensors` of them (3 or 8)
 PAPER_GROUPS = [(0, 1), (2, 3), (4, 5)]  # the Khepera's pairs that make the paper's three
@@ -151,6 +151,7 @@ class SensorFrame(_Message):
         ("step", u64),
         ("stamp_ns", u64),
         ("body", u32),
+        ("robot", u32),  # the fleet's robot (its index in [[fleet]]; 0 for a lone robot)
         ("collided", u32),
         ("sensors", u32),
         ("ranges", f32 * MAX_SENSORS),
@@ -191,6 +192,7 @@ class Percept(_Message):
         ("step", u64),
         ("stamp_ns", u64),
         ("body", u32),
+        ("robot", u32),
         ("collided", u32),
         ("winner", u32),
         ("quantization_error", f32),
@@ -199,6 +201,7 @@ class Percept(_Message):
         ("n_changes", u32),
         ("active", Activation * MAX_ACTIVE),
         ("changes", MapChange * MAX_CHANGES),
+        ("pose", f32 * 3),  # the frame's pose: a fleet's simulators see each other here
     ]
 
     def activations(self):
@@ -216,6 +219,7 @@ class ActionMsg(_Message):
         ("step", u64),
         ("stamp_ns", u64),
         ("body", u32),
+        ("robot", u32),
         ("action", u32),
         ("winner", u32),
         ("q_values", f32 * N_ACTIONS),
@@ -225,6 +229,7 @@ class ActionMsg(_Message):
         ("closed", u32),
         ("closed_reward", f32),
         ("closed_collided", u32),
+        ("pose", f32 * 3),
     ]
 
 
@@ -236,11 +241,13 @@ class WheelCommand(_Message):
         ("step", u64),
         ("stamp_ns", u64),
         ("body", u32),
+        ("robot", u32),
         ("action", u32),
         ("stop", u32),
         ("left", f32),
         ("right", f32),
         ("duration_ms", u32),
+        ("pose", f32 * 3),
     ]
 
 

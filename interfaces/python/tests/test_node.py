@@ -135,18 +135,20 @@ class Readings(unittest.TestCase):
 
 class Bytes(unittest.TestCase):
     def test_a_frame_round_trips_through_its_bytes_at_the_rust_offsets(self):
-        f = SensorFrame(step=7, stamp_ns=1, body=BodyKind.SIM, collided=Flag.YES)
+        f = SensorFrame(step=7, stamp_ns=1, body=BodyKind.SIM, robot=2, collided=Flag.YES)
         f.sensors = 3
         f.ranges[1] = 0.5
         b = bytes(f)
-        # step 0..8, stamp_ns, body, collided 20..24, sensors 24..28, ranges 28..60, raw, pose.
-        self.assertEqual(len(b), 88)
+        # step 0..8, stamp_ns, body, robot 20..24, collided 24..28, sensors 28..32, ranges
+        # 32..64, raw, pose; 96 bytes.
+        self.assertEqual(len(b), 96)
         self.assertEqual(int.from_bytes(b[0:8], "little"), 7)
-        self.assertEqual(int.from_bytes(b[20:24], "little"), 1)
-        self.assertEqual(int.from_bytes(b[24:28], "little"), 3)
-        self.assertEqual(ctypes.c_float.from_buffer_copy(b[32:36]).value, 0.5)
+        self.assertEqual(int.from_bytes(b[20:24], "little"), 2)
+        self.assertEqual(int.from_bytes(b[24:28], "little"), 1)
+        self.assertEqual(int.from_bytes(b[28:32], "little"), 3)
+        self.assertEqual(ctypes.c_float.from_buffer_copy(b[36:40]).value, 0.5)
         self.assertEqual(SensorFrame.from_buffer_copy(b).ranges[1], 0.5)
-        self.assertEqual(ActionMsg.type_name(), "somnav::ActionMsg@10")
+        self.assertEqual(ActionMsg.type_name(), "somnav::ActionMsg@11")
 
 
 if __name__ == "__main__":

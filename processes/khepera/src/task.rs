@@ -187,6 +187,7 @@ impl Driver {
             step: self.step,
             stamp_ns: stamp_now(),
             body: BodyKind::KHEPERA,
+            robot: 0,
             collided: self.collided.into(),
             sensors: 0,
             ranges: [0.0; MAX_SENSORS],

@@ -510,6 +510,7 @@ mod tests {
             step,
             stamp_ns: step * 1_000_000,
             body: BodyKind::SIM,
+            robot: 0,
             collided: Flag::NO,
             sensors: 3,
             ranges: padded([1.0; 3]),

@@ -4,6 +4,7 @@
 use crate::{LIVE, MotorSpec};
 use serde::{Deserialize, Serialize};
 use somnav_node::declare::{Declaration, Place};
+use somnav_node::fleet::Seat;
 use somnav_node::live::{Applied, Change, ChangeSpec, Live, flatten};
 use somnav_node::payload::{ActionMsg, Flag, LiveChange, Payload, WheelCommand, stamp_now};
 use somnav_node::{Context, Events, ProcessError, Role, Task};
@@ -28,6 +29,9 @@ pub struct Keys {
     motor: MotorSpec,
     #[serde(default)]
     change: Vec<ChangeSpec>,
+    /// The robot of a fleet it drives (none: the lone robot).
+    #[serde(default)]
+    seat: Option<Seat>,
 }
 
 /// What the motor checkpoints: the live changes it applied (the speed, its cap), so one
@@ -60,6 +64,8 @@ pub struct Motor {
     live: Live,
     /// The step of the last action, and whether a live change came with it.
     progress: Option<(u64, bool)>,
+    /// The robot it drives: the others' actions are theirs (0: the lone robot).
+    robot: u32,
 }
 
 /// Who writes the actions, for the messages that name it (a program of the user's may play
@@ -77,7 +83,13 @@ impl Motor {
             refused: 0,
             live: Live::new(&[], LIVE, None),
             progress: None,
+            robot: 0,
         }
+    }
+
+    /// The same motor, driving robot `robot` of a fleet.
+    pub fn driving(self, robot: u32) -> Motor {
+        Motor { robot, ..self }
     }
 
     /// Why `a` is dropped, if it is: garbage ([`ActionMsg::fault`]), or a step older than the
@@ -126,7 +138,8 @@ impl Task for Motor {
         resumed: Option<(u64, MotorState)>,
     ) -> Result<Motor, ProcessError> {
         keys.motor.validate().map_err(|m| ctx.invalid(m))?;
-        let mut m = Motor::with(keys.motor, ctx.events()?);
+        let robot = keys.seat.map_or(0, |s| s.index);
+        let mut m = Motor::with(keys.motor, ctx.events()?).driving(robot);
         m.live = Live::new(&flatten(&keys.change), LIVE, Some(ctx.events()?)).asked_on(
             ctx.node,
             LIVE,
@@ -157,6 +170,10 @@ impl Task for Motor {
     }
 
     fn process(&mut self, a: &ActionMsg, now: Instant) -> Option<WheelCommand> {
+        // Another robot's action: its own motor drives it (and it is no sign of life of ours).
+        if a.robot != self.robot {
+            return None;
+        }
         // The speed of this step's command is the one that holds from its step.
         self.live.take_orders(a.step);
         let spec = &mut self.spec;
@@ -182,6 +199,8 @@ impl Task for Motor {
             step: a.step,
             stamp_ns: stamp_now(),
             body: a.body,
+            robot: a.robot,
+            pose: a.pose,
             action: a.action,
             stop: Flag::NO,
             left: w.left,
@@ -242,6 +261,8 @@ mod tests {
             step,
             stamp_ns: 0,
             body: BodyKind::SIM,
+            robot: 0,
+            pose: [0.0; 3],
             action,
             winner: 0,
             q_values: [0.0; 4],
@@ -294,6 +315,24 @@ mod tests {
         m.process(&action(8, 0), t0 + ms(9000)).unwrap();
         assert_eq!(m.idle(t0 + ms(9499)), None);
         assert!(m.idle(t0 + ms(9500)).is_some());
+    }
+
+    #[test]
+    fn a_fleets_motor_drives_its_own_robot_and_the_others_actions_do_not_feed_its_watchdog() {
+        let t0 = Instant::now();
+        let mut m = Motor::with(MotorSpec::default(), Events::offline("motor")).driving(1);
+        m.start(t0);
+        let of = |robot: u32, step: u64| ActionMsg {
+            robot,
+            ..action(step, 2)
+        };
+        assert_eq!(m.process(&of(0, 7), t0), None, "robot 0's: its own motor's");
+        let cmd = m.process(&of(1, 7), t0).unwrap();
+        assert_eq!((cmd.robot, cmd.step, cmd.left), (1, 7, 4.0));
+        // Robot 0's actions keep coming, robot 1's stop: its wheels stop at 500 ms.
+        assert_eq!(m.process(&of(0, 8), t0 + ms(400)), None);
+        let stop = m.idle(t0 + ms(500)).unwrap();
+        assert_eq!((stop.robot, stop.stop), (1, Flag::YES));
     }
 
     #[test]

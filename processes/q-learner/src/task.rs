@@ -13,6 +13,7 @@ use somnav_interfaces::config::{Learning, default_seed, resolve};
 use somnav_interfaces::{Action, FileError, Stream};
 use somnav_node::config::{ReplaySpec, TeleopSpec};
 use somnav_node::declare::{Declaration, Place};
+use somnav_node::fleet::FleetRobot;
 use somnav_node::live::{ChangeSpec, Live, flatten};
 use somnav_node::payload::{
     ActionMsg, BodyKind, LiveChange, Payload, Percept, TELEOP_HOLD_MAX_MS, Teleop, stamp_now,
@@ -55,6 +56,9 @@ pub struct Keys {
     /// The changes the config schedules (`[[change]]`); the q-learner's own are applied.
     #[serde(default)]
     change: Vec<ChangeSpec>,
+    /// The fleet's robots (`[[fleet]]`): a seat at the Motor Map each.
+    #[serde(default)]
+    fleet: Vec<FleetRobot>,
 }
 
 /// An operator's commands (`[teleop] enabled = true`): the latest, while it holds, is
@@ -197,12 +201,15 @@ pub struct QTask {
     learning: Learning,
     /// Its live changes: those to come and those applied.
     live: Live,
-    last: Option<(u64, BodyKind)>,
+    /// Each robot's (step, body) of its last percept (one robot unless a fleet).
+    last: Vec<Option<(u64, BodyKind)>>,
+    /// The step of the last percept, of any robot.
+    step: Option<u64>,
     /// Whether the last percept changed the state: learnt from, or a live change applied.
     learnt: bool,
-    /// The decision for `last`: a percept sent again gets the same answer, so the action
-    /// executed is the one whose outcome the next update learns from.
-    answer: Option<ActionMsg>,
+    /// Each robot's decision for its `last`: a percept sent again gets the same answer, so
+    /// the action executed is the one whose outcome the next update learns from.
+    answer: Vec<Option<ActionMsg>>,
     activations: Vec<(u32, f32)>,
     /// The log it follows, in a replay with `follow = "log"`.
     log: Option<Following>,
@@ -218,13 +225,21 @@ impl QTask {
             motor,
             learning,
             live,
-            last: None,
+            last: vec![None],
+            step: None,
             learnt: false,
-            answer: None,
+            answer: vec![None],
             activations: Vec::new(),
             log: None,
             teleop: None,
         }
+    }
+
+    /// The same task serving a fleet of `robots` (0 or 1: a lone robot), a seat each.
+    pub fn fleet(mut self, robots: usize) -> QTask {
+        self.last.resize(robots.max(1), None);
+        self.answer.resize(robots.max(1), None);
+        self
     }
 
     /// The same task, taking an operator's commands.
@@ -284,7 +299,7 @@ impl Task for QTask {
             }
             None => MotorMap::new(keys.q_learner, Stream::ActionSelection.seed(seed)),
         };
-        let mut task = QTask::with(motor, learning, live);
+        let mut task = QTask::with(motor, learning, live).fleet(keys.fleet.len());
         if keys.teleop.enabled {
             let inbox = ctx.node.subscriber::<Teleop>(8)?;
             let events = ctx.events()?;
@@ -323,19 +338,24 @@ impl Task for QTask {
 
     fn idle(&mut self, _now: Instant) -> Option<ActionMsg> {
         // A change asked of a held graph is answered while it waits.
-        self.live.take_orders(self.last.map_or(1, |(s, _)| s + 1));
+        self.live.take_orders(self.step.map_or(1, |s| s + 1));
         None
     }
 
     fn process(&mut self, p: &Percept, now: Instant) -> Option<ActionMsg> {
-        if self.last == Some((p.step, p.body)) {
+        // A percept of no robot of the fleet is nobody's: no answer.
+        let k = p.robot as usize;
+        let last = *self.last.get(k)?;
+        self.motor.seat(k);
+        if last == Some((p.step, p.body)) {
             self.learnt = false;
-            return self.answer;
+            return self.answer[k];
         }
-        if self.last != Some((p.step.wrapping_sub(1), p.body)) {
+        if last != Some((p.step.wrapping_sub(1), p.body)) {
             self.motor.end_transition();
         }
-        self.last = Some((p.step, p.body));
+        self.last[k] = Some((p.step, p.body));
+        self.step = Some(p.step);
         self.live.take_orders(p.step);
         let (motor, learning) = (&mut self.motor, &mut self.learning);
         let changed = self
@@ -401,10 +421,12 @@ impl Task for QTask {
         }
         // A live change is state to checkpoint as a learnt step is.
         self.learnt = phase.motor || changed;
-        self.answer = Some(ActionMsg {
+        self.answer[k] = Some(ActionMsg {
             step: p.step,
             stamp_ns: stamp_now(),
             body: p.body,
+            robot: p.robot,
+            pose: p.pose,
             action: d.action.index() as u32,
             winner: p.winner,
             q_values: d.q_values,
@@ -415,11 +437,11 @@ impl Task for QTask {
             closed_reward: d.reward.unwrap_or(0.0),
             closed_collided: p.collided,
         });
-        self.answer
+        self.answer[k]
     }
 
     fn finish(&mut self, _now: Instant) -> Option<ActionMsg> {
-        let step = self.last.map_or(0, |l| l.0);
+        let step = self.step.unwrap_or(0);
         if let Some(t) = &self.teleop {
             t.events.announce(
                 step,
@@ -442,7 +464,7 @@ impl Task for QTask {
     }
 
     fn progress(&self) -> Option<(u64, bool)> {
-        self.last.map(|(step, _)| (step, self.learnt))
+        self.step.map(|step| (step, self.learnt))
     }
 
     fn state(&self) -> Option<QState> {
@@ -579,6 +601,7 @@ mod tests {
             step,
             stamp_ns: step * 1_000_000,
             body,
+            robot: 0,
             collided: Flag::NO,
             sensors: 3,
             ranges: padded([1.0; 3]),
@@ -606,8 +629,34 @@ mod tests {
         assert_eq!(closed(&mut t, 20, BodyKind::KHEPERA), Flag::NO);
         // The same percept again gets the same answer and learns nothing twice.
         let again = t.process(&percept(20, BodyKind::KHEPERA), now).unwrap();
-        assert_eq!(Some(again), t.answer);
+        assert_eq!(Some(again), t.answer[0]);
         assert_eq!(t.progress(), Some((20, false)));
+    }
+
+    #[test]
+    fn each_robot_of_a_fleet_closes_its_own_transition_and_is_answered_as_itself() {
+        let mut t = task().fleet(2);
+        let now = Instant::now();
+        let of = |robot: u32, step: u64| Percept {
+            robot,
+            ..percept(step, BodyKind::SIM)
+        };
+        let closed = |t: &mut QTask, p: Percept| t.process(&p, now).unwrap();
+        // Step 10 of both robots: nothing pending for either.
+        assert_eq!(closed(&mut t, of(0, 10)).closed, Flag::NO);
+        assert_eq!(closed(&mut t, of(1, 10)).closed, Flag::NO);
+        // Step 11 of each closes its own transition of step 10.
+        let a = closed(&mut t, of(0, 11));
+        assert_eq!((a.robot, a.closed), (0, Flag::YES));
+        let b = closed(&mut t, of(1, 11));
+        assert_eq!((b.robot, b.closed), (1, Flag::YES));
+        // Robot 1 sends step 11 again: its own answer, not robot 0's.
+        assert_eq!(closed(&mut t, of(1, 11)), b);
+        // Robot 0 restarted (a gap): its transition ends, robot 1's goes on.
+        assert_eq!(closed(&mut t, of(0, 30)).closed, Flag::NO);
+        assert_eq!(closed(&mut t, of(1, 12)).closed, Flag::YES);
+        // A percept of a robot past the fleet: no answer.
+        assert_eq!(t.process(&of(2, 12), now), None);
     }
 
     #[test]

@@ -7,8 +7,9 @@ use crate::{LIVE, MapKind, MapState, SensoryMap, SensoryMapSpec, apply};
 use serde::Deserialize;
 use somnav_interfaces::config::{Learning, Sensing, default_seed};
 use somnav_interfaces::{MAX_SENSORS, MapChange, Stream};
-use somnav_node::config::SnapshotSpec;
+use somnav_node::config::{Mode, SnapshotSpec};
 use somnav_node::declare::{Declaration, Place};
+use somnav_node::fleet::{FleetRobot, InOrder};
 use somnav_node::live::{ChangeSpec, Live, flatten};
 use somnav_node::payload::{
     BodyKind, LiveChange, MAX_CHANGES, MAX_EDGES, MAX_NEURONS, MapKindTag, MapSnapshot, Payload,
@@ -47,6 +48,12 @@ pub struct Keys {
     /// The changes the config schedules (`[[change]]`); the map's own are applied.
     #[serde(default)]
     change: Vec<ChangeSpec>,
+    /// The fleet's robots (`[[fleet]]`), whose frames it takes in the fleet's order.
+    #[serde(default)]
+    fleet: Vec<FleetRobot>,
+    /// How the bodies pace the graph: in lockstep a fleet's frames are taken in order.
+    #[serde(default)]
+    mode: Mode,
 }
 
 /// The map in the graph.
@@ -61,9 +68,13 @@ pub struct MapTask {
     /// Its live changes: those to come and those applied.
     live: Live,
     percept: crate::Presentation,
-    /// (step, body) of the last frame: a frame sent again (after a peer restarted) is
-    /// presented but not learnt twice.
-    last: Option<(u64, BodyKind)>,
+    /// Each robot's (step, body) of its last frame: a frame sent again (after a peer
+    /// restarted) is presented but not learnt twice. One robot unless a fleet.
+    last: Vec<Option<(u64, BodyKind)>>,
+    /// The step of the last frame presented, of any robot.
+    step: Option<u64>,
+    /// A lockstep fleet's frames, held until those before them in the fleet's order came.
+    order: Option<InOrder<SensorFrame>>,
     /// Whether the last frame was learnt.
     learnt: bool,
     /// Whether a live change was applied at the last frame (state to checkpoint).
@@ -90,7 +101,9 @@ impl MapTask {
             learning,
             live,
             percept: Default::default(),
-            last: last.map(|s| (s, BodyKind(0))),
+            last: vec![last.map(|s| (s, BodyKind(0)))],
+            step: last,
+            order: None,
             learnt: false,
             retuned: false,
             changes: VecDeque::new(),
@@ -132,7 +145,8 @@ impl Task for MapTask {
             .map_err(|m| ctx.bad_checkpoint(m))?;
             last = Some(step);
         }
-        let mut task = MapTask::with(map, cfg, learning, last, live);
+        let mut task =
+            MapTask::with(map, cfg, learning, last, live).fleet(keys.fleet.len(), keys.mode, last);
         task.snapshots = Some(ctx.publisher::<MapSnapshot>()?);
         task.snapshot_every = keys.snapshots.every;
         Ok(task)
@@ -140,13 +154,57 @@ impl Task for MapTask {
 
     fn idle(&mut self, _now: Instant) -> Option<Percept> {
         // A change asked of a held graph is answered while it waits.
-        self.live.take_orders(self.last.map_or(1, |(s, _)| s + 1));
+        self.live.take_orders(self.step.map_or(1, |s| s + 1));
         None
     }
 
-    fn process(&mut self, frame: &SensorFrame, _now: Instant) -> Option<Percept> {
-        let fresh = self.last != Some((frame.step, frame.body));
-        self.last = Some((frame.step, frame.body));
+    fn process(&mut self, frame: &SensorFrame, now: Instant) -> Option<Percept> {
+        match &mut self.order {
+            None => self.present(frame),
+            // Robot k's frame of step t waits for those before it in the fleet's order.
+            Some(o) => {
+                o.push(frame.robot as usize, frame.step, *frame);
+                self.more(now)
+            }
+        }
+    }
+
+    fn more(&mut self, _now: Instant) -> Option<Percept> {
+        let (_, frame) = self.order.as_mut()?.pop()?;
+        self.present(&frame)
+    }
+
+    fn progress(&self) -> Option<(u64, bool)> {
+        self.step.map(|step| (step, self.learnt || self.retuned))
+    }
+
+    fn state(&self) -> Option<MapState> {
+        Some(MapState {
+            live: self.live.applied(),
+            ..self.map.state()
+        })
+    }
+}
+
+impl MapTask {
+    /// The same task serving a fleet of `robots` (0 or 1: a lone robot), which in lockstep
+    /// takes their frames in the fleet's order from the step after `last`.
+    pub fn fleet(mut self, robots: usize, mode: Mode, last: Option<u64>) -> MapTask {
+        let robots = robots.max(1);
+        self.last.resize(robots, self.last[0]);
+        if robots > 1 && mode == Mode::Lockstep {
+            self.order = Some(InOrder::new(robots, last.map_or(1, |s| s + 1)));
+        }
+        self
+    }
+
+    /// Presents a frame (eq. 1, 2, and eq. 6 when learning): its percept. A frame of no robot
+    /// of the fleet is dropped.
+    fn present(&mut self, frame: &SensorFrame) -> Option<Percept> {
+        let last = self.last.get_mut(frame.robot as usize)?;
+        let fresh = *last != Some((frame.step, frame.body));
+        *last = Some((frame.step, frame.body));
+        self.step = Some(frame.step);
         self.retuned = fresh && {
             self.live.take_orders(frame.step);
             let (map, cfg, learning) = (self.map.as_mut(), &mut self.cfg, &mut self.learning);
@@ -174,18 +232,6 @@ impl Task for MapTask {
             let _ = s.send(snapshot(self.map.as_ref(), frame.step));
         }
         Some(out)
-    }
-
-    fn progress(&self) -> Option<(u64, bool)> {
-        self.last
-            .map(|(step, _)| (step, self.learnt || self.retuned))
-    }
-
-    fn state(&self) -> Option<MapState> {
-        Some(MapState {
-            live: self.live.applied(),
-            ..self.map.state()
-        })
     }
 }
 
@@ -240,6 +286,7 @@ mod tests {
             step,
             stamp_ns: step * 1_000_000,
             body: BodyKind::SIM,
+            robot: 0,
             collided: Flag::NO,
             sensors: 3,
             ranges: padded([0.2, 0.9, 0.5]),
@@ -276,6 +323,49 @@ mod tests {
         let cfg = SensoryMapSpec::default();
         let live = Live::new(all, LIVE, None);
         MapTask::with(cfg.build(1, 3), cfg, Learning::default(), last, live)
+    }
+
+    #[test]
+    fn a_lockstep_fleets_frames_are_learnt_in_the_fleets_order_whatever_their_arrival() {
+        let t0 = Instant::now();
+        let of = |robot: u32, step: u64, x: [f32; 3]| SensorFrame {
+            robot,
+            ranges: padded(x),
+            ..frame(step)
+        };
+        let (a1, b1, a2, b2) = (
+            of(0, 1, [0.1, 0.2, 0.3]),
+            of(1, 1, [0.9, 0.8, 0.7]),
+            of(0, 2, [0.4, 0.4, 0.4]),
+            of(1, 2, [0.6, 0.1, 0.6]),
+        );
+        // In order, as one process steps two robots.
+        let mut ordered = task(&[], None).fleet(2, Mode::Lockstep, None);
+        let mut want = Vec::new();
+        for f in [a1, b1, a2, b2] {
+            want.push(ordered.process(&f, t0).unwrap());
+        }
+        // Robot 1 first at each step: held until robot 0's frame came, then both in order.
+        let mut t = task(&[], None).fleet(2, Mode::Lockstep, None);
+        let mut got = Vec::new();
+        assert_eq!(t.process(&b1, t0), None);
+        got.extend(t.process(&a1, t0));
+        got.extend(t.more(t0));
+        assert_eq!(t.more(t0), None);
+        got.extend(t.process(&a2, t0));
+        got.extend(t.process(&b2, t0));
+        let unstamped = |p: &Percept| Percept { stamp_ns: 0, ..*p };
+        assert_eq!(
+            got.iter().map(unstamped).collect::<Vec<_>>(),
+            want.iter().map(unstamped).collect::<Vec<_>>()
+        );
+        assert_eq!(
+            got.iter().map(|p| p.robot).collect::<Vec<_>>(),
+            [0, 1, 0, 1]
+        );
+        // A frame of a robot past the fleet is nobody's: dropped.
+        assert_eq!(t.process(&of(2, 3, [0.5; 3]), t0), None);
+        assert_eq!(t.progress().map(|p| p.0), Some(2));
     }
 
     #[test]

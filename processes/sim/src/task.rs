@@ -10,6 +10,7 @@ use somnav_interfaces::{Action, MAX_SENSORS, Stream};
 use somnav_node::config::{Mode, default_rate};
 use somnav_node::declare::LiveTable;
 use somnav_node::declare::{Declaration, Place};
+use somnav_node::fleet::{FleetRobot, Seat};
 use somnav_node::journal::{self, Journal};
 use somnav_node::live::{ChangeSpec, Live, flatten};
 use somnav_node::pacing::{PAUSE_POLL, Pacer, Pause, RESEND_AFTER, Shown};
@@ -67,6 +68,70 @@ pub struct Keys {
     /// ([`crate::world_change::WORLD_TEXTS`]).
     #[serde(default)]
     world_texts: std::collections::BTreeMap<String, WorldText>,
+    /// The fleet's robots (`[[fleet]]`): where this one starts, its world, who shares it.
+    #[serde(default)]
+    fleet: Vec<FleetRobot>,
+    /// Which robot of the fleet it is ([`somnav_node::fleet::SEAT`]; none: the lone robot).
+    #[serde(default)]
+    seat: Option<Seat>,
+}
+
+/// The robots of a fleet a simulator shares its world with: where each stood at each step,
+/// from their wheel commands (each carries its robot's pose at the frame it answers), so each
+/// moves and senses with the others where they stood before the step — in lockstep only once
+/// every one's command of the step came, as one process steps them.
+#[derive(Debug, Clone, Default)]
+struct Company {
+    /// The other robots of the shared world, by index.
+    robots: Vec<u32>,
+    /// Their poses, by (step, robot), from the step of this robot's shown frame on.
+    poses: std::collections::BTreeMap<(u64, u32), [f32; 3]>,
+}
+
+impl Company {
+    /// Takes another robot's command: where it stood at its step.
+    fn take(&mut self, cmd: &WheelCommand, from: u64) {
+        if self.robots.contains(&cmd.robot) && cmd.body == BodyKind::SIM && cmd.step >= from {
+            self.poses.insert((cmd.step, cmd.robot), cmd.pose);
+        }
+    }
+
+    /// Whether every other robot's pose at `step` is known.
+    fn all_at(&self, step: u64) -> bool {
+        self.robots
+            .iter()
+            .all(|r| self.poses.contains_key(&(step, *r)))
+    }
+
+    /// The others' centres for the move of `step`: each at that step (lockstep), or where it
+    /// was last seen (realtime). The poses before `step` are dropped.
+    fn at(&mut self, step: u64, lockstep: bool) -> Vec<somnav_world::geometry::P2> {
+        let mut out = Vec::with_capacity(self.robots.len());
+        for r in &self.robots {
+            let pose = if lockstep {
+                self.poses.get(&(step, *r))
+            } else {
+                self.poses
+                    .iter()
+                    .filter(|((_, o), _)| o == r)
+                    .map(|(_, p)| p)
+                    .next_back()
+            };
+            if let Some(p) = pose {
+                out.push(somnav_world::geometry::P2::new(
+                    f64::from(p[0]),
+                    f64::from(p[1]),
+                ));
+            }
+        }
+        if lockstep {
+            self.poses = self.poses.split_off(&(step, 0));
+        } else if let Some(&(s, _)) = self.poses.keys().next_back() {
+            // Realtime: keep the newest few steps of each.
+            self.poses = self.poses.split_off(&(s.saturating_sub(4), 0));
+        }
+        out
+    }
 }
 
 /// The body and the step it is at.
@@ -90,6 +155,14 @@ pub struct Sim {
     live: Live,
     /// The scheduled worlds' texts, by file.
     world_texts: std::collections::BTreeMap<String, WorldText>,
+    /// Which robot of a fleet it is (0: the lone robot).
+    robot: u32,
+    /// Its journal's name: the process's, or a fleet's robot's own.
+    journal_name: String,
+    /// The robots it shares its world with, and where they stood.
+    company: Company,
+    /// Its command of the shown step, waiting (lockstep) for the others' of the same step.
+    awaiting: Option<WheelCommand>,
 }
 
 /// What the journal keeps of the body at a step: enough to show that step's frame again,
@@ -121,7 +194,20 @@ impl Sim {
             waiting: None,
             live: Live::new(&[], LIVE, None),
             world_texts: Default::default(),
+            robot: 0,
+            journal_name: Sim::NAME.to_string(),
+            company: Company::default(),
+            awaiting: None,
         }
+    }
+
+    /// The same body as robot `robot` of a fleet, sharing its world with the robots
+    /// `company` (none for a world of its own), its journal named `journal`.
+    pub fn seated(mut self, robot: u32, company: Vec<u32>, journal: &str) -> Sim {
+        self.robot = robot;
+        self.company.robots = company;
+        self.journal_name = journal.to_string();
+        self
     }
 
     /// The changes due before the frame of `step` goes out: the pace from that frame on, and
@@ -158,9 +244,24 @@ impl Sim {
         if !wait.is_zero() {
             std::thread::sleep(wait);
         }
+        if !self.company.robots.is_empty() {
+            let lockstep = self.pacer.mode() == Mode::Lockstep;
+            let others = self.company.at(cmd.step, lockstep);
+            self.body.set_others(others);
+        }
         self.collided = self.body.execute(action).collided;
         self.step += 1;
         Some(self.frame(now + wait))
+    }
+
+    /// Its own command waiting for the others' of its step, executed once they all came.
+    fn go_on(&mut self, now: Instant) -> Option<SensorFrame> {
+        let cmd = self.awaiting?;
+        if !self.company.all_at(cmd.step) {
+            return None;
+        }
+        self.awaiting = None;
+        self.execute(&cmd, now)
     }
 
     /// Executes no command after step `last` (the run's end).
@@ -185,10 +286,10 @@ impl Sim {
     /// Goes on from the step and state the journal in `dir` holds, if any: its step's frame
     /// is shown again, as the body showed it.
     fn resume(&mut self, dir: &std::path::Path) -> Result<Option<u64>, ProcessError> {
-        let Some((step, kept)) = journal::read::<Kept>(dir, Sim::NAME)? else {
+        let Some((step, kept)) = journal::read::<Kept>(dir, &self.journal_name)? else {
             return Ok(None);
         };
-        let file = journal::path(dir, Sim::NAME);
+        let file = journal::path(dir, &self.journal_name);
         // The world it was in first (its pose is checked there), then the pace it had.
         if let Some(c) = kept
             .applied
@@ -234,6 +335,7 @@ impl Sim {
             step: self.step,
             stamp_ns: stamp_now(),
             body: BodyKind::SIM,
+            robot: self.robot,
             collided: self.collided.into(),
             sensors: 0,
             ranges: [0.0; MAX_SENSORS],
@@ -255,9 +357,36 @@ impl Task for Sim {
     const NAME: &'static str = "sim";
 
     fn new(keys: Keys, ctx: &Context, _: Option<(u64, ())>) -> Result<Sim, ProcessError> {
-        let world = keys.world.world()?;
+        let seat = keys.seat.clone().unwrap_or_default();
+        let me = keys.fleet.get(seat.index as usize);
+        // A robot of a fleet: its own world's text (as the plan read it), its own start.
+        let mut world = match me.and_then(|r| r.world.as_ref()) {
+            Some(w) => keys
+                .world_texts
+                .get(&w.display().to_string())
+                .ok_or_else(|| {
+                    ctx.invalid(format!(
+                        "robot {:?}: the plan holds no text of its world {}; start the graph                          with somnav run",
+                        seat.name,
+                        w.display()
+                    ))
+                })?
+                .world()?,
+            None => keys.world.world()?,
+        };
+        if let Some(s) = me.and_then(|r| r.start) {
+            world.start = somnav_world::StartSpec {
+                x: s.x,
+                y: s.y,
+                heading_deg: s.heading_deg,
+            };
+        }
         let seed = ctx.seed(keys.seed);
-        let body = Body::new(world, keys.robot, Stream::World.seed(seed))?;
+        let body = Body::new(
+            world,
+            keys.robot,
+            Stream::World.seed_of(seed, seat.index as usize),
+        )?;
         let mut sim = Sim::with(
             body,
             ctx.args.first_step,
@@ -271,6 +400,17 @@ impl Task for Sim {
             .reporting(&[WORLD.name])
             .asked_on(ctx.node, LIVE, Role::BODY.name())?;
         sim.world_texts = keys.world_texts;
+        if let Some(seat) = &keys.seat {
+            // The robots of the shared world beside it, if it is in it.
+            let shares = |r: &FleetRobot| r.world.is_none() && r.body == BodyKind::SIM;
+            let company = match me {
+                Some(r) if shares(r) => (0..keys.fleet.len() as u32)
+                    .filter(|&j| j != seat.index && shares(&keys.fleet[j as usize]))
+                    .collect(),
+                _ => Vec::new(),
+            };
+            sim = sim.seated(seat.index, company, &format!("{}-{}", Sim::NAME, seat.name));
+        }
         // No state folder (a process started by hand): nothing to go on from after a restart.
         let Some(dir) = &ctx.args.state_dir else {
             return Ok(sim);
@@ -284,7 +424,8 @@ impl Task for Sim {
                 &format!("sim goes on from step {step}, where its journal left it"),
             );
         }
-        Ok(sim.journaled(Journal::create(dir, Sim::NAME)?))
+        let journal = Journal::create(dir, &sim.journal_name)?;
+        Ok(sim.journaled(journal))
     }
 
     fn start(&mut self, now: Instant) -> Option<SensorFrame> {
@@ -293,6 +434,14 @@ impl Task for Sim {
     }
 
     fn process(&mut self, cmd: &WheelCommand, now: Instant) -> Option<SensorFrame> {
+        // Another robot's command: where it stood, if it shares this world; the last of the
+        // step lets this robot's own move go.
+        if cmd.robot != self.robot {
+            if !cmd.stop.is_yes() {
+                self.company.take(cmd, self.step);
+            }
+            return self.go_on(now);
+        }
         // A stop, or a command for another step than the one shown, moves nothing; past the
         // run, the decision for the last frame only says it arrived.
         if cmd.stop.is_yes() || cmd.step != self.step {
@@ -308,12 +457,24 @@ impl Task for Sim {
             self.waiting = Some(*cmd);
             return None;
         }
+        // Lockstep in a shared world: the move waits for the others' commands of the step.
+        if self.pacer.mode() == Mode::Lockstep && !self.company.all_at(cmd.step) {
+            if let Some(s) = &mut self.shown {
+                s.answer();
+            }
+            self.awaiting = Some(*cmd);
+            return None;
+        }
         self.execute(cmd, now)
     }
 
     fn idle(&mut self, now: Instant) -> Option<SensorFrame> {
         // A change asked of a held graph is answered while it waits.
         self.live.take_orders(self.step + 1);
+        // Answered, waiting for the others of the fleet: nothing to send again.
+        if self.awaiting.is_some() {
+            return self.go_on(now);
+        }
         if let Some(cmd) = self.waiting.filter(|_| !self.ended()) {
             // Paused: the command came, so the frame is not sent again.
             if self.held(cmd.step) {
@@ -368,6 +529,8 @@ mod tests {
             step,
             stamp_ns: 0,
             body: BodyKind::SIM,
+            robot: 0,
+            pose: [0.0; 3],
             action,
             stop: Flag::NO,
             left: 4.0,
@@ -407,6 +570,39 @@ mod tests {
         assert_ne!(f2.pose, f1.pose, "it moved");
         // The same command again (a resent frame's answer) is for a step gone: no move.
         assert_eq!(s.process(&cmd(1, 2), t0), None);
+    }
+
+    #[test]
+    fn a_fleets_sim_moves_once_the_others_commands_of_its_step_came_and_meets_them() {
+        let t0 = Instant::now();
+        // Robot 1 stands 5.8 cm ahead of robot 0 (world 1's start, heading 30°): a step
+        // forward brings them to 4.8 cm, less than two radii.
+        let (c, s) = (30f32.to_radians().cos(), 30f32.to_radians().sin());
+        let ahead = [10.0 + 5.8 * c, 10.0 + 5.8 * s, 0.0];
+        let other = |step: u64| WheelCommand {
+            robot: 1,
+            pose: ahead,
+            ..cmd(step, 0)
+        };
+        let mut a = sim(Mode::Lockstep).seated(0, vec![1], "sim-a");
+        let f1 = a.start(t0).unwrap();
+        assert_eq!(f1.robot, 0);
+        // Its own command first: it waits for robot 1's, and sends nothing again meanwhile.
+        assert_eq!(a.process(&cmd(1, 2), t0), None);
+        assert_eq!(a.idle(t0 + ms(5000)), None);
+        // Robot 1's command of step 1: the move goes, into robot 1.
+        let f2 = a.process(&other(1), t0).unwrap();
+        assert_eq!((f2.step, f2.robot, f2.collided), (2, 0, Flag::YES));
+        assert_eq!(f2.pose, f1.pose, "it did not move");
+        // Robot 1's command of step 2 before its own: its own goes at once, and meets it.
+        assert_eq!(a.process(&other(2), t0), None);
+        let f3 = a.process(&cmd(2, 2), t0).unwrap();
+        assert_eq!((f3.step, f3.collided), (3, Flag::YES));
+        // Alone (a world of its own), the same move is free.
+        let mut lone = sim(Mode::Lockstep).seated(0, vec![], "sim-a");
+        lone.start(t0);
+        assert_eq!(lone.process(&other(1), t0), None, "robot 1's: not its own");
+        assert_eq!(lone.process(&cmd(1, 2), t0).unwrap().collided, Flag::NO);
     }
 
     #[test]

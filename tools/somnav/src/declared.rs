@@ -85,10 +85,12 @@ mod tests {
             sorted(Role::BODY, BodyKind::SIM),
             [
                 "change",
+                "fleet",
                 "mode",
                 "pauses",
                 "rate_hz",
                 "robot",
+                "seat",
                 "seed",
                 "world",
                 "world_texts"
@@ -98,7 +100,10 @@ mod tests {
             sorted(Role::BODY, BodyKind::REPLAY),
             ["raw_index", "replay", "seed"]
         );
-        assert_eq!(sorted(Role::MOTOR, BodyKind::SIM), ["change", "motor"]);
+        assert_eq!(
+            sorted(Role::MOTOR, BodyKind::SIM),
+            ["change", "motor", "seat"]
+        );
         assert_eq!(
             sorted(Role::LOGGER, BodyKind::KHEPERA),
             [

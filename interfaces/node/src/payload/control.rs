@@ -9,7 +9,7 @@ pub const MAX_PROCS: usize = 8;
 
 /// One process of the graph, as the launcher sees it.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("somnav::ProcStatus@10")]
+#[type_name("somnav::ProcStatus@11")]
 #[repr(C)]
 pub struct ProcStatus {
     /// Role name, NUL-padded UTF-8 (`sim`, `q-learner`, ...).
@@ -63,7 +63,7 @@ impl ProcStatus {
 /// The running graph as the launcher publishes it twice a second and once as the run ends,
 /// for `somnav status` and the raw recording.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("somnav::GraphStatus@10")]
+#[type_name("somnav::GraphStatus@11")]
 #[repr(C)]
 pub struct GraphStatus {
     /// Launcher's pid.
@@ -118,7 +118,7 @@ impl Payload for GraphStatus {
 /// The link from one host of a graph to another, as that host's bridge sees it, published
 /// once a second (and at each change) for `somnav status` and the launcher.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("somnav::LinkStatus@10")]
+#[type_name("somnav::LinkStatus@11")]
 #[repr(C)]
 pub struct LinkStatus {
     /// The bridge's host, NUL-padded UTF-8.
@@ -193,7 +193,7 @@ pub const EVENT_TEXT: usize = 240;
 /// A line of the graph's event log: starts, restarts, swaps, faults, checkpoints. Any process
 /// may publish one; the logger records them as a text log on the step timeline.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::Event@10")]
+#[type_name("somnav::Event@11")]
 #[repr(C)]
 pub struct Event {
     /// The step it happened at (as far as the sender knows).
@@ -297,7 +297,7 @@ impl Event {
 
 /// `somnav swap` to the launcher of a running graph: replace the body with another.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
-#[type_name("somnav::SwapRequest@10")]
+#[type_name("somnav::SwapRequest@11")]
 #[repr(C)]
 pub struct SwapRequest {
     /// The body wanted.
@@ -316,7 +316,7 @@ pub const REPLY_TEXT: usize = 200;
 
 /// The launcher's answer to a [`SwapRequest`]: swapped at a step, or refused and why.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
-#[type_name("somnav::SwapReply@10")]
+#[type_name("somnav::SwapReply@11")]
 #[repr(C)]
 pub struct SwapReply {
     /// The first step of the new body (done), or the step the graph was at (refused).
@@ -369,7 +369,7 @@ impl SwapReply {
 /// the host that does: the link between hosts carries publish-subscribe, not
 /// request-response, so the asking launcher holds its client's request and relays it.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::SwapOrder@10")]
+#[type_name("somnav::SwapOrder@11")]
 #[repr(C)]
 pub struct SwapOrder {
     /// Unique in the run (the asking launcher's pid and count): its answer names it.
@@ -404,7 +404,7 @@ impl Payload for SwapOrder {
 
 /// The answer of the launcher that runs the body to a [`SwapOrder`].
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::SwapAnswer@10")]
+#[type_name("somnav::SwapAnswer@11")]
 #[repr(C)]
 pub struct SwapAnswer {
     /// The order's id.
@@ -419,7 +419,7 @@ impl Payload for SwapAnswer {
 
 /// What the logger has recorded so far, published for the launcher's status.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("somnav::LoggerStats@10")]
+#[type_name("somnav::LoggerStats@11")]
 #[repr(C)]
 pub struct LoggerStats {
     /// Steps whose frame is recorded.
@@ -441,7 +441,7 @@ impl Payload for LoggerStats {
 /// takes them (`[teleop] enabled = true`): the Q-learner executes it instead of its own
 /// choice while it is fresh, and learns from it off-policy as from a logged action.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::Teleop@10")]
+#[type_name("somnav::Teleop@11")]
 #[repr(C)]
 pub struct Teleop {
     /// The operator's count of its commands, from 0.

@@ -19,7 +19,7 @@ use iceoryx2::prelude::ZeroCopySend;
 use std::fmt::Debug;
 
 /// Bump on any change to a payload; it is part of each payload's iceoryx2 type name.
-pub const LAYOUT_VERSION: u32 = 10;
+pub const LAYOUT_VERSION: u32 = 11;
 
 /// Default largest buffer a subscriber may ask for; small messages that a logger must not
 /// miss (frames, actions: one a step) allow more, see [`Payload::MAX_BUFFER`].
@@ -103,6 +103,7 @@ mod tests {
             step: 1,
             stamp_ns: 1,
             body: BodyKind::KHEPERA,
+            robot: 0,
             collided: Flag::NO,
             sensors: 3,
             ranges: padded([0.0, 0.5, 1.0]),
@@ -141,10 +142,11 @@ mod tests {
     fn payload_sizes_are_fixed() {
         assert_eq!(
             std::mem::size_of::<SensorFrame>(),
-            8 + 8 + 4 + 4 + 4 + 32 + 16 + 12
+            // + 4: padding to the u64 alignment of `step`.
+            8 + 8 + 4 + 4 + 4 + 4 + 32 + 16 + 12 + 4
         );
         assert_eq!(std::mem::size_of::<Activation>(), 8);
-        assert_eq!(std::mem::size_of::<WheelCommand>(), 8 + 8 + 4 * 6);
+        assert_eq!(std::mem::size_of::<WheelCommand>(), 8 + 8 + 4 * 7 + 12);
         assert_eq!(std::mem::size_of::<PortStats>(), 24 + 4 + 4 + 8 + 8 + 4 + 4);
         assert_eq!(
             std::mem::size_of::<ProcStats>(),
@@ -158,7 +160,7 @@ mod tests {
         assert_eq!(
             std::mem::size_of::<Percept>(),
             // + 4: padding to the u64 alignment of `step`.
-            8 + 8 + 4 * 7 + 8 * MAX_ACTIVE + 16 * MAX_CHANGES + 4
+            8 + 8 + 4 * 8 + 8 * MAX_ACTIVE + 16 * MAX_CHANGES + 12 + 4
         );
     }
 
@@ -226,6 +228,8 @@ mod tests {
             step: 5,
             stamp_ns: 0,
             body: BodyKind::KHEPERA,
+            robot: 0,
+            pose: [0.0; 3],
             action: 2,
             winner: 1,
             q_values: [0.0; 4],
@@ -265,6 +269,8 @@ mod tests {
             step: 5,
             stamp_ns: 0,
             body: BodyKind::SIM,
+            robot: 0,
+            pose: [0.0; 3],
             action: 3,
             winner: 1,
             q_values: [0.0, -1.0, 0.5, 0.0],
@@ -340,6 +346,7 @@ mod tests {
             step: 1,
             stamp_ns: 0,
             body: BodyKind::SIM,
+            robot: 0,
             collided: Flag::YES,
             sensors: 3,
             ranges: padded([1.0; 3]),

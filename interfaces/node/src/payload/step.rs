@@ -133,7 +133,7 @@ impl From<bool> for Flag {
 
 /// x(t) from the body, and whether the move that led here collided.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::SensorFrame@10")]
+#[type_name("somnav::SensorFrame@11")]
 #[repr(C)]
 pub struct SensorFrame {
     /// Step number t of this frame (the initial frame is 1).
@@ -143,6 +143,9 @@ pub struct SensorFrame {
     pub stamp_ns: u64,
     /// The body that sensed it.
     pub body: BodyKind,
+    /// The robot of a fleet it belongs to (its index in `[[fleet]]`; 0 for a lone robot):
+    /// the fleet's robots share the topic, each its own messages.
+    pub robot: u32,
     /// Whether the move that produced this frame collided.
     pub collided: Flag,
     /// n, the readings of `ranges` in use: 3 (the paper's) or 8 (the Khepera's).
@@ -239,7 +242,7 @@ pub const fn padded<const N: usize>(r: [f32; N]) -> [f32; MAX_SENSORS] {
 
 /// One (neuron, activation y) pair of a percept.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("somnav::Activation@10")]
+#[type_name("somnav::Activation@11")]
 #[repr(C)]
 pub struct Activation {
     /// Neuron id (the index in a fixed map, a stable id in a growing one).
@@ -266,7 +269,7 @@ impl MapChangeKind {
 
 /// A map change ([`somnav_interfaces::MapChange`]) as laid out in shared memory.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
-#[type_name("somnav::MapChange@10")]
+#[type_name("somnav::MapChange@11")]
 #[repr(C)]
 pub struct MapChange {
     /// Insertion or removal.
@@ -310,7 +313,7 @@ impl MapChange {
 
 /// What the sensory map made of a frame: the winner and its neighbourhood.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::Percept@10")]
+#[type_name("somnav::Percept@11")]
 #[repr(C)]
 pub struct Percept {
     /// The frame's step number.
@@ -319,6 +322,9 @@ pub struct Percept {
     pub stamp_ns: u64,
     /// The body the frame came from.
     pub body: BodyKind,
+    /// The robot of a fleet it belongs to (its index in `[[fleet]]`; 0 for a lone robot):
+    /// the fleet's robots share the topic, each its own messages.
+    pub robot: u32,
     /// The frame's collision flag (the previous move's outcome).
     pub collided: Flag,
     /// The best-matching neuron r' (eq. 1).
@@ -335,6 +341,9 @@ pub struct Percept {
     pub active: [Activation; MAX_ACTIVE],
     /// Structural changes of a growing map since the previous percept, in order.
     pub changes: [MapChange; MAX_CHANGES],
+    /// The pose of the robot at the frame of this step, x and y in cm and heading in
+    /// radians (the frame's): a fleet's simulators sharing a world see each other here.
+    pub pose: [f32; 3],
 }
 
 impl Payload for Percept {
@@ -364,6 +373,7 @@ impl Percept {
             step: frame.step,
             stamp_ns: stamp_now(),
             body: frame.body,
+            robot: frame.robot,
             collided: frame.collided,
             winner,
             quantization_error,
@@ -372,6 +382,7 @@ impl Percept {
             n_changes: 0,
             active: [Activation::default(); MAX_ACTIVE],
             changes: [MapChange::default(); MAX_CHANGES],
+            pose: frame.pose,
         }
     }
 
@@ -398,7 +409,7 @@ impl Percept {
 
 /// The Motor Map's decision for a percept, and the outcome of the transition it closed.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::ActionMsg@10")]
+#[type_name("somnav::ActionMsg@11")]
 #[repr(C)]
 pub struct ActionMsg {
     /// The percept's step number t.
@@ -408,6 +419,9 @@ pub struct ActionMsg {
     pub stamp_ns: u64,
     /// The body the percept's frame came from.
     pub body: BodyKind,
+    /// The robot of a fleet it belongs to (its index in `[[fleet]]`; 0 for a lone robot):
+    /// the fleet's robots share the topic, each its own messages.
+    pub robot: u32,
     /// `Action::index()` of a(t).
     pub action: u32,
     /// The winner r' the choice was made in.
@@ -426,6 +440,9 @@ pub struct ActionMsg {
     pub closed_reward: f32,
     /// Whether a(t−1) collided.
     pub closed_collided: Flag,
+    /// The pose of the robot at the frame of this step, x and y in cm and heading in
+    /// radians (the frame's): a fleet's simulators sharing a world see each other here.
+    pub pose: [f32; 3],
 }
 
 impl Payload for ActionMsg {
@@ -509,7 +526,7 @@ impl ActionMsg {
 
 /// The command for the body: the action as wheel speeds for a time.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::WheelCommand@10")]
+#[type_name("somnav::WheelCommand@11")]
 #[repr(C)]
 pub struct WheelCommand {
     /// The action's step number t (a stop from the watchdog repeats the last one).
@@ -518,6 +535,9 @@ pub struct WheelCommand {
     pub stamp_ns: u64,
     /// The body the action was chosen for.
     pub body: BodyKind,
+    /// The robot of a fleet it belongs to (its index in `[[fleet]]`; 0 for a lone robot):
+    /// the fleet's robots share the topic, each its own messages.
+    pub robot: u32,
     /// `Action::index()`: the simulator executes the move itself, exactly.
     pub action: u32,
     /// A stop (watchdog, shutdown): wheels at 0, nothing to execute.
@@ -528,6 +548,9 @@ pub struct WheelCommand {
     pub right: f32,
     /// How long to drive, ms.
     pub duration_ms: u32,
+    /// The pose of the robot at the frame of this step, x and y in cm and heading in
+    /// radians (the frame's): a fleet's simulators sharing a world see each other here.
+    pub pose: [f32; 3],
 }
 
 impl Payload for WheelCommand {
@@ -568,7 +591,7 @@ impl MapKindTag {
 /// The sensory map's reference vectors and topology, published periodically for the logger
 /// (the paper's Fig. 3).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::MapSnapshot@10")]
+#[type_name("somnav::MapSnapshot@11")]
 #[repr(C)]
 pub struct MapSnapshot {
     /// The step it was taken at.

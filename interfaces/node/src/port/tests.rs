@@ -144,6 +144,8 @@ fn forward(step: u64) -> WheelCommand {
         step,
         stamp_ns: 0,
         body: BodyKind::SIM,
+        robot: 0,
+        pose: [0.0; 3],
         action: 2,
         stop: Flag::NO,
         left: 4.0,

@@ -534,6 +534,7 @@ mod tests {
             step: 3,
             stamp_ns: 9,
             body: crate::payload::BodyKind::SIM,
+            robot: 0,
             collided: crate::payload::Flag::YES,
             sensors: 3,
             ranges: padded([0.5, 1.0, 0.25]),

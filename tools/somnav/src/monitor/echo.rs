@@ -283,6 +283,7 @@ mod tests {
             step: 3,
             stamp_ns: 9,
             body: BodyKind::SIM,
+            robot: 0,
             collided: Flag::YES,
             sensors: 3,
             ranges: padded([0.5, 1.0, 0.25]),
