@@ -1,9 +1,7 @@
 //! Support for the end-to-end tests: the real binaries, built once, and scratch folders.
 
-use somnav::GraphConfig;
-use somnav_experiments::Agent;
-use somnav_metrics::{Curves, MetricsCsv};
-use somnav_sim::World;
+mod in_process;
+pub use in_process::{in_process_csv, random_policy_collisions, random_policy_collisions_of};
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -448,27 +446,6 @@ pub fn replay_to(raw: &Path, dir: &Path, graph: &str, extra: &[&str]) -> (bool, 
     )
 }
 
-/// The in-process runner's CSV for the graph config `config` with `seed`.
-pub fn in_process_csv(config: &str, seed: u64, steps: u64) -> String {
-    let cfg = GraphConfig::load(&root().join(config))
-        .unwrap()
-        .run_config();
-    let world = World::load(&cfg.world).unwrap();
-    let mut agent = Agent::new(&cfg, world, seed).unwrap();
-    let mut records = Vec::new();
-    agent.run_scheme(&cfg, steps, |_, r, _| records.push(r));
-    let mut out = MetricsCsv::new(Vec::new(), false).unwrap();
-    // The launcher labels the rows with the config's name.
-    let name = Path::new(config).file_stem().unwrap().to_string_lossy();
-    let label = somnav_metrics::Label {
-        condition: &name,
-        seed,
-        robot: None,
-    };
-    Curves::of(&records).write_csv(&mut out, &label).unwrap();
-    String::from_utf8(out.into_inner().unwrap()).unwrap()
-}
-
 /// A `metrics.csv` read back: its step rows and its gap rows.
 #[derive(Debug, Default)]
 pub struct Table {
@@ -649,25 +626,6 @@ pub fn assert_same_csv(got: &str, want: &str) {
         );
     }
     assert_eq!(got.lines().count(), want.lines().count(), "line counts");
-}
-
-/// Collisions per 100 steps of the random policy over 5000 steps with `seed`, in-process, on
-/// the simulator graph's config (`config/sim.toml`).
-pub fn random_policy_collisions(seed: u64) -> f64 {
-    random_policy_collisions_of("config/sim.toml", seed)
-}
-
-/// Collisions per 100 steps of the random policy over 5000 steps with `seed`, in-process, on
-/// the graph config `config` (its world and body).
-pub fn random_policy_collisions_of(config: &str, seed: u64) -> f64 {
-    let mut cfg = GraphConfig::load(&root().join(config))
-        .unwrap()
-        .run_config();
-    cfg.q_learner.selector = somnav_q_learner::Selector::Random;
-    let mut agent = Agent::new(&cfg, World::load(&cfg.world).unwrap(), seed).unwrap();
-    let mut n = 0u32;
-    agent.run_scheme(&cfg, 5000, |_, r, _| n += r.collided as u32);
-    100.0 * n as f64 / 5000.0
 }
 
 #[cfg(test)]

@@ -96,6 +96,38 @@ impl Curves {
     }
 }
 
+/// Writes the rows of one run of a fleet's robots (`robots`: each one's name and curves, in
+/// the fleet's order): at each step each robot's row, then the pooled row of all
+/// ([`Curves::pooled`], robot `pooled`) — the order the launcher writes a graph's.
+pub fn write_fleet_csv<W: Write>(
+    out: &mut MetricsCsv<W>,
+    robots: &[(&str, &Curves)],
+    (condition, seed): (&str, u64),
+    pooled: &str,
+) -> io::Result<()> {
+    let curves: Vec<&Curves> = robots.iter().map(|(_, c)| *c).collect();
+    let Some(all) = Curves::pooled(&curves) else {
+        return Ok(());
+    };
+    for t in 1..=all.collisions_100.len() {
+        for (name, c) in robots {
+            let of = Label {
+                condition,
+                seed,
+                robot: Some(name),
+            };
+            out.row(t as u64, &c.at(t), &of)?;
+        }
+        let of = Label {
+            condition,
+            seed,
+            robot: Some(pooled),
+        };
+        out.row(t as u64, &all.at(t), &of)?;
+    }
+    Ok(())
+}
+
 /// The per-run figures the summary aggregates over seeds.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RunFigures {

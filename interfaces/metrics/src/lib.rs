@@ -11,7 +11,7 @@ pub mod table;
 pub mod window;
 
 pub use assembler::{Closed, Decision, StepAssembler};
-pub use curves::{Curves, RunFigures, first_step_below, first_step_rewarded};
+pub use curves::{Curves, RunFigures, first_step_below, first_step_rewarded, write_fleet_csv};
 pub use file::{AtomicFile, atomic_write};
 pub use record::StepRecord;
 pub use table::{CSV_HEADER, FLEET_HEADER, Label, MetricsCsv, resume_point};

@@ -11,9 +11,9 @@ use crate::payload::BodyKind;
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
-/// Most robots a fleet may have: a Percept, an Action and a frame carry the robot's index,
-/// and the learners keep a pending transition for each.
-pub const MAX_ROBOTS: usize = 64;
+/// Most robots a fleet may have: the topics of a step hold a publisher (a body, a motor) and
+/// a reader (a body, a motor) per robot beside the graph's own, each service sized for them.
+pub const MAX_ROBOTS: usize = 8;
 
 /// Where a robot starts, as a world's `[start]` says it.
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize, Serialize)]
@@ -345,6 +345,6 @@ mod tests {
         r[0].body = BodyKind::REPLAY;
         assert!(check(&r).unwrap_err().1.contains("sim or khepera"));
         let many: Vec<FleetRobot> = (0..=MAX_ROBOTS).map(|i| robot(&format!("r{i}"))).collect();
-        assert!(check(&many).unwrap_err().1.contains("at most 64"));
+        assert!(check(&many).unwrap_err().1.contains("at most 8"));
     }
 }

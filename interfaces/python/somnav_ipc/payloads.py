@@ -28,7 +28,8 @@ LIVE_TEXT = 256
 MAX_BUFFER = 256
 MAX_PUBLISHERS = 4
 MAX_SUBSCRIBERS = 8
-MAX_NODES = 16
+MAX_NODES = 32
+MAX_ROBOTS = 8  # a fleet's robots: a body and a motor each on the topics of a step
 MONITOR_SEATS = 4
 CLIENT_SEATS = 4
 SEATS = MONITOR_SEATS + CLIENT_SEATS  # the tools' ports every service holds beyond the graph's
@@ -147,6 +148,7 @@ class SensorFrame(_Message):
 
     TOPIC = "sensor_frame"
     MAX_BUFFER = 4096  # deep: the logger must not miss a step
+    MAX_PUBLISHERS = MAX_PUBLISHERS + MAX_ROBOTS  # a fleet's bodies
     _fields_ = [
         ("step", u64),
         ("stamp_ns", u64),
@@ -215,6 +217,7 @@ class ActionMsg(_Message):
 
     TOPIC = "action"
     MAX_BUFFER = 4096  # deep: the launcher and the logger must not miss a step
+    MAX_SUBSCRIBERS = MAX_SUBSCRIBERS + MAX_ROBOTS  # a fleet's motors
     _fields_ = [
         ("step", u64),
         ("stamp_ns", u64),
@@ -237,6 +240,8 @@ class WheelCommand(_Message):
     """The command for the body: the action as wheel speeds for a time."""
 
     TOPIC = "wheel_command"
+    MAX_PUBLISHERS = MAX_PUBLISHERS + MAX_ROBOTS  # a fleet's motors
+    MAX_SUBSCRIBERS = MAX_SUBSCRIBERS + MAX_ROBOTS  # a fleet's bodies
     _fields_ = [
         ("step", u64),
         ("stamp_ns", u64),

@@ -83,6 +83,12 @@ pub fn bodies(
     Ok(out)
 }
 
+/// Where another robot is seen at `p`: as its frame carries its pose (`f32`), so the robots
+/// of a graph and of one process see each other at the same places, bit for bit.
+pub fn as_framed(p: P2) -> P2 {
+    P2::new(f64::from(p.x as f32), f64::from(p.y as f32))
+}
+
 /// The centres robot `k` sees of the others, where they stood at the step's start (`at`, in
 /// the fleet's order): every robot of the shared world but itself, none for a robot in a world
 /// of its own ([`Body::set_others`]). In the graph, each body has the others where their last

@@ -8,7 +8,7 @@ use somnav_metrics::StepRecord;
 use somnav_node::live::{Change, flatten};
 use somnav_q_learner::{MotorMap, Selector, reward};
 use somnav_sensory_map::{Presentation, SensoryMap, SensoryMapSpec};
-use somnav_sim::fleet::{Placed, others};
+use somnav_sim::fleet::{Placed, as_framed, others};
 use somnav_sim::{Body, WORLD, World, WorldError};
 use somnav_world::geometry::P2;
 
@@ -132,7 +132,11 @@ impl Agent {
             self.apply_to_bodies(&c, next);
         }
         if self.robots.len() > 1 {
-            let at: Vec<P2> = self.robots.iter().map(|r| r.body.pose().pos).collect();
+            let at: Vec<P2> = self
+                .robots
+                .iter()
+                .map(|r| as_framed(r.body.pose().pos))
+                .collect();
             for (k, r) in self.robots.iter_mut().enumerate() {
                 r.body.set_others(others(&at, &self.shared, k));
             }

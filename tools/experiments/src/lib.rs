@@ -15,7 +15,7 @@ pub use run::{Prepared, RunResult, run_all};
 pub use somnav_metrics::StepRecord;
 
 use anyhow::Context;
-use somnav_metrics::{Curves, Label, MetricsCsv, atomic_write};
+use somnav_metrics::{Curves, Label, MetricsCsv, atomic_write, write_fleet_csv};
 use std::io::Write;
 use std::path::Path;
 
@@ -39,25 +39,31 @@ pub fn write_outputs(
         let mut table = MetricsCsv::new(out, fleet)?;
         for (i, r) in runs.iter().enumerate() {
             let c = &prepared[r.condition].condition;
-            let of = Label {
-                condition: &c.name,
-                seed: r.seed,
-                robot: r.robot.map(|k| c.run.fleet[k].name.as_str()),
-            };
-            r.curves.write_csv(&mut table, &of)?;
-            // After a fleet's last robot of a seed, the pooled rows of all its robots.
-            if r.robot.is_some_and(|k| k + 1 == c.run.fleet.len()) {
-                let robots: Vec<&Curves> = runs[i + 1 - c.run.fleet.len()..=i]
-                    .iter()
-                    .map(|r| &r.curves)
-                    .collect();
-                if let Some(all) = Curves::pooled(&robots) {
-                    let pooled = Label {
-                        robot: Some(somnav_node::fleet::POOLED),
-                        ..of
+            match r.robot {
+                None => {
+                    let of = Label {
+                        condition: &c.name,
+                        seed: r.seed,
+                        robot: None,
                     };
-                    all.write_csv(&mut table, &pooled)?;
+                    r.curves.write_csv(&mut table, &of)?;
                 }
+                // After a fleet's last robot of a seed, the rows of all its robots, step by
+                // step (as the launcher writes a graph's).
+                Some(k) if k + 1 == c.run.fleet.len() => {
+                    let robots: Vec<(&str, &Curves)> = runs[i + 1 - c.run.fleet.len()..=i]
+                        .iter()
+                        .zip(&c.run.fleet)
+                        .map(|(r, f)| (f.name.as_str(), &r.curves))
+                        .collect();
+                    write_fleet_csv(
+                        &mut table,
+                        &robots,
+                        (&c.name, r.seed),
+                        somnav_node::fleet::POOLED,
+                    )?;
+                }
+                Some(_) => {}
             }
         }
         table.flush()

@@ -15,6 +15,7 @@ use somnav_node::Role;
 use somnav_node::config::{
     CheckpointSpec, LoggerSpec, Mode, ReplaySpec, SnapshotSpec, TeleopSpec, parse,
 };
+use somnav_node::fleet::FleetRobot;
 use somnav_node::live::ChangeSpec;
 use somnav_node::payload::BodyKind;
 use somnav_node::topology;
@@ -116,6 +117,10 @@ pub struct GraphConfig {
     /// "learning.frozen" = true }`, applied by the process that owns each key.
     #[serde(default)]
     pub change: Vec<Spanned<ChangeSpec>>,
+    /// Several robots sharing one sensory map and one Motor Map (`[[fleet]]`), each with its
+    /// own body and motor; none: one robot, as the `body` says.
+    #[serde(default)]
+    pub fleet: Vec<Spanned<FleetRobot>>,
 }
 
 /// The `[record]` table.
@@ -283,6 +288,7 @@ impl GraphConfig {
         cfg.check_host_files(src, path)?;
         cfg.check_replay(src, path)?;
         cfg.check_world(src, path)?;
+        cfg.check_fleet(src, path)?;
         Ok(cfg)
     }
 
@@ -297,7 +303,7 @@ impl GraphConfig {
             learning: self.learning.clone(),
             pretrain: None,
             change: self.change.iter().map(|c| c.get_ref().clone()).collect(),
-            fleet: Vec::new(),
+            fleet: self.fleet.iter().map(|r| r.get_ref().clone()).collect(),
         }
     }
 

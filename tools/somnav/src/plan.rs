@@ -28,7 +28,9 @@ use std::path::{Path, PathBuf};
 /// the run's seed.
 const EVERY_TASK: &[&str] = &["mode", "ipc", "checkpoint", "seed"];
 
+mod fleet;
 mod tables;
+pub use fleet::SEATED;
 pub use tables::{RAW_INDEX, tables};
 
 /// What every process of one graph is started with.
@@ -136,7 +138,15 @@ impl LaunchArgs {
                 .count()
         });
         let watch = usize::from(self.progress && topology().output(role).is_some());
-        let here = topology().readers(role, &running) + extra + watch;
+        // A fleet's robots each run a body and a motor: every one of them reads.
+        let robots = self.fleet().len().max(1);
+        let seated = topology().output(role).map_or(0, |l| {
+            l.readers
+                .iter()
+                .filter(|r| running.contains(r) && SEATED.contains(r))
+                .count()
+        });
+        let here = topology().readers(role, &running) + extra + watch + seated * (robots - 1);
         let far = self.part.as_ref().is_some_and(|p| {
             topology()
                 .output(role)
@@ -328,10 +338,16 @@ impl LaunchArgs {
         let allowed = placement::allowed_cpus();
         let planned = |node: NodePlan, role: Role, body: BodyKind, spec: RestartPolicy| {
             let external = self.externals.contains_key(&node.name);
+            // A fleet's robot's node runs its role's program (`sim-a` is `somnav-sim`).
+            let program = match role {
+                _ if external => node.name.clone(),
+                Role::NODE | Role::BRIDGE => node.name.clone(),
+                _ => role.process_name(body).to_string(),
+            };
             PlannedNode {
                 program: self
-                    .program(&node.name)
-                    .unwrap_or_else(|_| vec![format!("somnav-{}", node.name)]),
+                    .program(&program)
+                    .unwrap_or_else(|_| vec![format!("somnav-{program}")]),
                 host: self.part.as_ref().map(|p| p.name.clone()),
                 cpus: match role {
                     // Where the kernel puts it: a hop between the hosts with threads of its
@@ -377,6 +393,21 @@ impl LaunchArgs {
             {
                 nodes.extend(u);
             }
+            let fleet = self.fleet();
+            if SEATED.contains(&r) && !fleet.is_empty() {
+                // Each robot its body and its motor, in the fleet's order.
+                for (k, robot) in fleet.iter().enumerate() {
+                    let node = self.seated_node(r, k, robot, resume);
+                    let body = if r == Role::BODY {
+                        robot.body
+                    } else {
+                        cfg.body
+                    };
+                    let spec = cfg.process(r.process_name(body));
+                    nodes.push(planned(node, r, body, spec));
+                }
+                continue;
+            }
             let node = self.node(r, cfg.body, resume, 1);
             let spec = cfg.process(&node.name);
             nodes.push(planned(node, r, cfg.body, spec));
@@ -386,8 +417,16 @@ impl LaunchArgs {
         // swapped in or out); one whose table cannot drive a robot is refused, with why.
         let mut swaps = Vec::new();
         let mut unswappable = BTreeMap::new();
-        let swapping =
-            cfg.body != BodyKind::REPLAY && self.part.as_ref().is_none_or(|p| p.runs(Role::BODY));
+        // A fleet's robots are not swapped yet: the plan says why (`unswappable`).
+        let swapping = cfg.body != BodyKind::REPLAY
+            && cfg.fleet.is_empty()
+            && self.part.as_ref().is_none_or(|p| p.runs(Role::BODY));
+        if !cfg.fleet.is_empty() {
+            unswappable.insert(
+                BodyKind::KHEPERA.name().to_string(),
+                "a fleet's robots are not swapped yet (issue 44 goes on)".to_string(),
+            );
+        }
         for b in [BodyKind::SIM, BodyKind::KHEPERA]
             .into_iter()
             .filter(|b| swapping && *b != cfg.body)

@@ -319,12 +319,13 @@ impl<'a> Running<'a> {
             >(v.clone())?),
             None => Vec::new(),
         };
+        let robots = args.fleet().into_iter().map(|r| r.name).collect();
         let log = StepLog::new(
             out,
-            &condition,
-            args.seed,
+            (&condition, args.seed),
             (args.last_step, resume),
             schedule,
+            robots,
         )?;
         // The bridge first: the graph's services reach the other hosts from the first step.
         let mut bridge = start_bridge(plan, &node, &events)?;

@@ -2,7 +2,7 @@
 //! sliding means of the status line, from the decisions the launcher reads.
 
 use crate::change_log::ChangeLog;
-use somnav_metrics::{Label, MetricsCsv, SlidingWindow, StepAssembler, resume_point};
+use somnav_metrics::{Label, Means, MetricsCsv, SlidingWindow, StepAssembler, resume_point};
 use somnav_node::Inbox;
 use somnav_node::live::Change;
 use somnav_node::payload::{ActionMsg, LearningCurves};
@@ -45,6 +45,79 @@ pub struct StepLog {
     changes: ChangeLog,
     /// The run's learning so far, in a fixed number of points (the monitor's curves).
     pub(crate) curves: LearningCurves,
+    /// A fleet's robots' own records (none for one robot).
+    fleet: Option<FleetLog>,
+}
+
+/// A fleet's record: each robot's steps assembled from its own decisions and written as its
+/// rows of `metrics.csv`, and once every robot has a step, the pooled row of all (the
+/// robots' means averaged, [`somnav_metrics::Curves::pooled`]): the rows of step t robot by
+/// robot in the fleet's order, then `all` — the in-process runner's table, byte for byte.
+struct FleetLog {
+    names: Vec<String>,
+    steps: Vec<StepAssembler>,
+    windows: Vec<SlidingWindow>,
+    /// Each robot's last step written.
+    last: Vec<Option<u64>>,
+    /// Each step's means of the robots that have it, until all have.
+    means: std::collections::BTreeMap<u64, Vec<Option<Means>>>,
+}
+
+impl FleetLog {
+    fn new(names: Vec<String>) -> FleetLog {
+        let n = names.len();
+        FleetLog {
+            names,
+            steps: (0..n).map(|_| StepAssembler::default()).collect(),
+            windows: (0..n).map(|_| SlidingWindow::default()).collect(),
+            last: vec![None; n],
+            means: Default::default(),
+        }
+    }
+
+    /// Robot `k`'s step completed with `record`: its means, its gap since its last row, and
+    /// the pooled means of the step if it was the last robot to complete it.
+    #[allow(clippy::type_complexity)]
+    fn complete(
+        &mut self,
+        k: usize,
+        step: u64,
+        record: &somnav_metrics::StepRecord,
+    ) -> Option<(Means, Option<(u64, u64)>, Option<Means>)> {
+        if self.last[k].is_some_and(|l| step <= l) {
+            return None;
+        }
+        let gap = self.last[k]
+            .filter(|&l| step > l + 1)
+            .map(|l| (l + 1, step - 1));
+        if gap.is_some() {
+            self.windows[k] = SlidingWindow::default();
+        }
+        self.last[k] = Some(step);
+        let m = self.windows[k].push(record);
+        let n = self.names.len();
+        let at = self.means.entry(step).or_insert_with(|| vec![None; n]);
+        at[k] = Some(m);
+        let pooled = at
+            .iter()
+            .copied()
+            .collect::<Option<Vec<Means>>>()
+            .map(|all| {
+                let mean = |f: fn(&Means) -> f64| all.iter().map(f).sum::<f64>() / n as f64;
+                Means {
+                    collisions_100: mean(|m| m.collisions_100),
+                    reward_mean_100: mean(|m| m.reward_mean_100),
+                    clustering_error_100: mean(|m| m.clustering_error_100),
+                    forward_frac_100: mean(|m| m.forward_frac_100),
+                    map_size: mean(|m| m.map_size),
+                }
+            });
+        if pooled.is_some() {
+            // A step every robot has: those before it will not be pooled any more.
+            self.means = self.means.split_off(&(step + 1));
+        }
+        Some((m, gap, pooled))
+    }
 }
 
 /// What the record of a run left: the tables written and the changes never reached.
@@ -61,22 +134,24 @@ pub struct Written {
 
 impl StepLog {
     /// A log that writes `metrics.csv` into `out` (if given) for condition `condition`, and
-    /// `changes.csv` for the live changes of `schedule`. The tables are written as steps
+    /// `changes.csv` for the live changes of `schedule`; for a fleet's `robots` (by name, in
+    /// the fleet's order; none: one robot) a `robot` column, each robot's rows and the pooled. The tables are written as steps
     /// complete and flushed at every drain, so a launcher killed mid-run leaves every row but
     /// the last drain's; `resume` goes on after the table's last whole row (a gap row then
     /// says which steps the restart lost).
     pub fn new(
         out: Option<&Path>,
-        condition: &str,
-        seed: u64,
+        (condition, seed): (&str, u64),
         (limit, resume): (Option<u64>, bool),
         schedule: Vec<Change>,
+        robots: Vec<String>,
     ) -> anyhow::Result<StepLog> {
         let mut last_step = None;
+        let fleet = !robots.is_empty();
         let csv = match out {
             Some(dir) => {
                 std::fs::create_dir_all(dir)?;
-                let (table, last) = open_table(&dir.join("metrics.csv"), resume)?;
+                let (table, last) = open_table(&dir.join("metrics.csv"), resume, fleet)?;
                 last_step = last;
                 Some(table)
             }
@@ -101,12 +176,87 @@ impl StepLog {
             temperature: 0.0,
             changes,
             curves: LearningCurves::default(),
+            fleet: fleet.then(|| FleetLog::new(robots)),
         })
+    }
+
+    /// Takes one decision of a fleet's robot: its step's row when it completes one, then the
+    /// pooled row when the step is complete for all; the status line and the curves follow
+    /// the pooled means.
+    fn push_robot(&mut self, a: &ActionMsg) -> std::io::Result<()> {
+        let Some(fleet) = &mut self.fleet else {
+            return Ok(());
+        };
+        let k = a.robot as usize;
+        if a.fault().is_some() || k >= fleet.names.len() {
+            self.refused += 1;
+            return Ok(());
+        }
+        if a.step >= self.newest {
+            self.temperature = a.temperature;
+        }
+        self.newest = self.newest.max(a.step);
+        let Some((step, record)) = fleet.steps[k].push(a.decision()) else {
+            return Ok(());
+        };
+        if self.limit.is_some_and(|n| step > n) {
+            self.past_limit = true;
+            return Ok(());
+        }
+        let Some((m, gap, pooled)) = fleet.complete(k, step, &record) else {
+            return Ok(());
+        };
+        if let Some((first, last)) = gap {
+            self.missing += last - first + 1;
+            self.gap_rows += 1;
+        }
+        let name = fleet.names[k].clone();
+        if let Some(f) = &mut self.csv {
+            let of = Label {
+                condition: &self.condition,
+                seed: self.seed,
+                robot: Some(&name),
+            };
+            if let Some((first, last)) = gap {
+                f.gap(first, last, &of)?;
+            }
+            f.row(step, &m, &of)?;
+        }
+        let Some(all) = pooled else {
+            return Ok(());
+        };
+        // The step is complete for every robot: the graph's step.
+        self.last_step = Some(step);
+        self.rows += 1;
+        self.map_size = record.map_size;
+        self.curves.push(
+            step,
+            [
+                all.collisions_100 as f32,
+                all.reward_mean_100 as f32,
+                record.map_size as f32,
+                self.temperature,
+                all.forward_frac_100 as f32,
+            ],
+        );
+        self.changes.reached(step)?;
+        if let Some(f) = &mut self.csv {
+            let of = Label {
+                condition: &self.condition,
+                seed: self.seed,
+                robot: Some(somnav_node::fleet::POOLED),
+            };
+            f.row(step, &all, &of)?;
+        }
+        Ok(())
     }
 
     /// Takes one decision; writes the step it completed, after a gap row if steps since the
     /// last row are missing.
     pub fn push(&mut self, a: &ActionMsg) -> std::io::Result<()> {
+        if self.fleet.is_some() {
+            return self.push_robot(a);
+        }
         if a.fault().is_some() || a.step + 1 < self.newest {
             // Garbage, or a step older than the one before the last (the motor drops both
             // and says why): no step of the record. A body that resumes from its journal
@@ -247,6 +397,7 @@ impl StepLog {
 fn open_table(
     path: &Path,
     resume: bool,
+    fleet: bool,
 ) -> anyhow::Result<(MetricsCsv<std::fs::File>, Option<u64>)> {
     use anyhow::Context;
     let ctx = || format!("cannot write {}", path.display());
@@ -257,7 +408,7 @@ fn open_table(
             let f = somnav_node::new_file::append(path).with_context(ctx)?;
             f.set_len(whole as u64).with_context(ctx)?;
             eprintln!("somnav: {} goes on after step {last}", path.display());
-            return Ok((MetricsCsv::after(f, false), (last > 0).then_some(last)));
+            return Ok((MetricsCsv::after(f, fleet), (last > 0).then_some(last)));
         }
         let aside = path.with_extension("csv.unreadable");
         std::fs::rename(path, &aside).with_context(ctx)?;
@@ -268,5 +419,5 @@ fn open_table(
         );
     }
     let f = somnav_node::new_file::create(path).with_context(ctx)?;
-    Ok((MetricsCsv::new(f, false).with_context(ctx)?, None))
+    Ok((MetricsCsv::new(f, fleet).with_context(ctx)?, None))
 }

@@ -28,8 +28,9 @@ pub const MAX_BUFFER: usize = 256;
 pub const MAX_PUBLISHERS: usize = 4;
 /// Subscribers per topic: the control loop's reader, the launcher, a logger, `somnav status`.
 pub const MAX_SUBSCRIBERS: usize = 8;
-/// Nodes per service.
-pub const MAX_NODES: usize = 16;
+/// Nodes per service: a fleet's robots have two processes each (a body, a motor) beside the
+/// learners, the observers and the launcher.
+pub const MAX_NODES: usize = 32;
 /// Monitors of a graph at once on a host (`somnav echo`, `hz`, `top`), each with a seat
 /// (`port::Seat`): every service holds their ports beyond the graph's own, so a
 /// monitor never takes a slot a process of the graph needs at its restart.

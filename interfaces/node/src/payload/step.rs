@@ -3,6 +3,7 @@
 //! topic and buffer depth sit beside it.
 
 use super::Payload;
+use crate::fleet::MAX_ROBOTS;
 use iceoryx2::prelude::ZeroCopySend;
 use somnav_interfaces::{Action, Input, MAX_SENSORS, N_ACTIONS, SENSOR_COUNTS};
 use somnav_metrics::{Closed, Decision};
@@ -163,6 +164,8 @@ impl Payload for SensorFrame {
     const TOPIC: &'static str = "sensor_frame";
     /// Deep: the logger must not miss a step.
     const MAX_BUFFER: usize = 4096;
+    /// A fleet's bodies, each its own (and a swap's two).
+    const MAX_PUBLISHERS: usize = super::MAX_PUBLISHERS + MAX_ROBOTS;
 
     fn step(&self) -> Option<u64> {
         Some(self.step)
@@ -449,6 +452,8 @@ impl Payload for ActionMsg {
     const TOPIC: &'static str = "action";
     /// Deep: the launcher and the logger must not miss a step.
     const MAX_BUFFER: usize = 4096;
+    /// A fleet's motors beside the launcher, the logger and the tools.
+    const MAX_SUBSCRIBERS: usize = super::MAX_SUBSCRIBERS + MAX_ROBOTS;
 
     fn step(&self) -> Option<u64> {
         Some(self.step)
@@ -555,6 +560,11 @@ pub struct WheelCommand {
 
 impl Payload for WheelCommand {
     const TOPIC: &'static str = "wheel_command";
+    /// A fleet's motors, each its own.
+    const MAX_PUBLISHERS: usize = super::MAX_PUBLISHERS + MAX_ROBOTS;
+    /// A fleet's bodies: each reads every robot's commands (those of the others sharing its
+    /// world say where they stood).
+    const MAX_SUBSCRIBERS: usize = super::MAX_SUBSCRIBERS + MAX_ROBOTS;
 
     fn step(&self) -> Option<u64> {
         Some(self.step)

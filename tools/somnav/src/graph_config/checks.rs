@@ -328,6 +328,95 @@ impl GraphConfig {
     }
 }
 
+impl GraphConfig {
+    /// The `[[fleet]]` tables: names and ports ([`somnav_node::fleet::check`]), each robot's
+    /// world (resolved from the config's place) and start free of walls and of the robots
+    /// sharing its world; what a fleet does not take yet is refused at its line with why.
+    pub(super) fn check_fleet(&mut self, src: &str, path: &Path) -> Result<(), FileError> {
+        if self.fleet.is_empty() {
+            return Ok(());
+        }
+        let lines: Vec<usize> = self
+            .fleet
+            .iter()
+            .map(|r| line_of(src, r.span().start))
+            .collect();
+        let at = |i: usize, message: String| FileError {
+            path: path.to_path_buf(),
+            line: Some(lines.get(i).copied().unwrap_or(lines[0])),
+            message: format!("[[fleet]] {}: {message}", i + 1),
+        };
+        let robots: Vec<FleetRobot> = self.fleet.iter().map(|r| r.get_ref().clone()).collect();
+        somnav_node::fleet::check(&robots).map_err(|(i, m)| at(i, m))?;
+        // What a fleet cannot do yet, said where it is asked for.
+        let not_yet = |what: &str| {
+            at(
+                0,
+                format!(
+                    "{what}: a fleet's robots are simulated, in one graph on one host, for now                      (issue 44 goes on)"
+                ),
+            )
+        };
+        if let Some((i, r)) = robots
+            .iter()
+            .enumerate()
+            .find(|(_, r)| r.body != BodyKind::SIM)
+        {
+            return Err(at(
+                i,
+                format!(
+                    "body = \"{}\": a fleet's robots are simulated for now (issue 44 goes \
+                     on); drive a Khepera in a graph of its own",
+                    r.body
+                ),
+            ));
+        }
+        if let Some((i, _)) = robots.iter().enumerate().find(|(_, r)| r.host.is_some()) {
+            return Err(at(
+                i,
+                "host: a fleet runs on one host for now (issue 44 goes on); drop it".into(),
+            ));
+        }
+        if self.body != BodyKind::SIM {
+            return Err(not_yet(&format!("body = \"{}\"", self.body)));
+        }
+        if !self.hosts.is_empty() {
+            return Err(not_yet("[hosts]"));
+        }
+        if self.teleop.enabled {
+            return Err(not_yet("[teleop] enabled (whose robot would it drive?)"));
+        }
+        if let Some(name) = ["sim", "motor"]
+            .into_iter()
+            .find(|n| self.processes.get(*n).is_some_and(|t| t.command.is_some()))
+        {
+            return Err(not_yet(&format!(
+                "[processes.{name}] command (a program of yours for every robot)"
+            )));
+        }
+        // Each robot's world: the graph's, shared, or its own.
+        let shared = World::load(&self.world).map_err(|e| at(0, format!("world: {e}")))?;
+        let mut placed = Vec::with_capacity(robots.len());
+        for (i, r) in self.fleet.iter_mut().enumerate() {
+            let robot = r.get_mut();
+            let world = match &mut robot.world {
+                Some(w) => {
+                    *w = resolve(w, path);
+                    World::load(w).map_err(|e| at(i, format!("world: {e}")))?
+                }
+                None => shared.clone(),
+            };
+            placed.push(somnav_sim::fleet::Placed {
+                world,
+                start: r.get_ref().start,
+                shared: r.get_ref().world.is_none(),
+            });
+        }
+        somnav_sim::fleet::bodies(&placed, &self.robot, 0).map_err(|(i, m)| at(i, m))?;
+        Ok(())
+    }
+}
+
 /// Whether `file` is on this machine (a dangling link counts as here: it is refused as such).
 fn here(file: &Path) -> bool {
     std::fs::symlink_metadata(file).is_ok()

@@ -173,3 +173,73 @@ mod properties {
         }
     }
 }
+
+#[test]
+fn the_fleet_graph_config_loads_and_plans_a_body_and_a_motor_per_robot() {
+    let c = GraphConfig::load(&root().join("config/sim-fleet.toml")).unwrap();
+    let names: Vec<&str> = c.fleet.iter().map(|r| r.get_ref().name.as_str()).collect();
+    assert_eq!(names, ["a", "b", "c", "d"]);
+    assert_eq!(c.run_config().fleet.len(), 4);
+}
+
+#[test]
+fn a_fleets_faults_are_refused_at_their_table_with_the_fix() {
+    let world = root().join("config/worlds/world1.toml");
+    let with = |tables: &str| {
+        let src = format!("world = {:?}\n{tables}", world.display().to_string());
+        GraphConfig::from_text(&src, Path::new("fleet.toml"))
+            .err()
+            .unwrap_or_else(|| panic!("accepted: {tables}"))
+    };
+    let robot = |name: &str, x: f64, extra: &str| {
+        format!(
+            "[[fleet]]\nname = \"{name}\"\nstart = {{ x = {x}, y = 10.0, heading_deg = 0.0 }}\n{extra}"
+        )
+    };
+    // Two robots of one name: the second's table, line 5.
+    let e = with(&(robot("a", 10.0, "") + &robot("a", 30.0, "")));
+    assert_eq!(e.line, Some(5), "{e}");
+    assert!(
+        e.message
+            .contains("[[fleet]] 2: name = \"a\" is robot 1's too"),
+        "{e}"
+    );
+    // Starting on each other (3 cm apart), in a wall, on a host.
+    let e = with(&(robot("a", 10.0, "") + &robot("b", 13.0, "")));
+    assert!(
+        e.message
+            .contains("[[fleet]] 2: it starts at (13, 10), 3.00 cm from robot 1"),
+        "{e}"
+    );
+    let e = with(&robot("a", 1.0, ""));
+    assert!(
+        e.message.contains("[[fleet]] 1:") && e.message.contains("not free"),
+        "{e}"
+    );
+    let e = with(&robot("a", 10.0, "host = \"robot\"\n"));
+    assert!(
+        e.message.contains("host: a fleet runs on one host for now"),
+        "{e}"
+    );
+    // One port for two Kheperas; a Khepera in a fleet (not yet); a world of its own missing.
+    let e = with(
+        &(robot("a", 10.0, "body = \"khepera\"\nport = \"/dev/ttyUSB0\"\n")
+            + &robot("b", 30.0, "body = \"khepera\"\nport = \"/dev/ttyUSB0\"\n")),
+    );
+    assert!(
+        e.message
+            .contains("port = \"/dev/ttyUSB0\" is robot \"a\"'s too"),
+        "{e}"
+    );
+    let e = with(&robot("a", 10.0, "body = \"khepera\"\n"));
+    assert!(
+        e.message
+            .contains("body = \"khepera\": a fleet's robots are simulated"),
+        "{e}"
+    );
+    let e = with(&robot("a", 10.0, "world = \"no-such-world.toml\"\n"));
+    assert!(e.message.contains("[[fleet]] 1: world:"), "{e}");
+    // An operator's commands: whose robot?
+    let e = with(&(robot("a", 10.0, "") + "[teleop]\nenabled = true\n"));
+    assert!(e.message.contains("[teleop] enabled"), "{e}");
+}

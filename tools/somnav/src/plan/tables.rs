@@ -40,27 +40,42 @@ pub fn tables(src: &str, config: &Path) -> Result<Map<String, Value>, FileError>
             *w = serde_json::to_value(text).map_err(|e| bad(e.to_string()))?;
         }
     }
-    // A world change travels as its path, its text beside it: read once, here.
+    // A world change and a fleet's robot's own world travel as their paths, their texts
+    // beside them: read once, here.
+    let mut files: Vec<String> = Vec::new();
     if let Some(changes) = m.get_mut("change") {
         somnav_sim::world_change::resolve_changes(changes, config);
-        let mut texts = Map::new();
-        for c in changes.as_array().into_iter().flatten() {
-            if let Some(file) = c
-                .get("set")
-                .and_then(|s| s.get(somnav_sim::WORLD.name))
-                .and_then(Value::as_str)
-            {
-                let text = somnav_world::WorldText::read(Path::new(file))?;
-                let text = serde_json::to_value(text).map_err(|e| bad(e.to_string()))?;
-                texts.insert(file.to_string(), text);
-            }
+        files.extend(
+            changes
+                .as_array()
+                .into_iter()
+                .flatten()
+                .filter_map(|c| c.get("set")?.get(somnav_sim::WORLD.name)?.as_str())
+                .map(str::to_string),
+        );
+    }
+    for r in m
+        .get_mut("fleet")
+        .and_then(Value::as_array_mut)
+        .into_iter()
+        .flatten()
+    {
+        if let Some(w) = r.get_mut("world") {
+            absolute(w);
+            files.extend(w.as_str().map(str::to_string));
         }
-        if !texts.is_empty() {
-            m.insert(
-                somnav_sim::world_change::WORLD_TEXTS.into(),
-                Value::Object(texts),
-            );
-        }
+    }
+    let mut texts = Map::new();
+    for file in files {
+        let text = somnav_world::WorldText::read(Path::new(&file))?;
+        let text = serde_json::to_value(text).map_err(|e| bad(e.to_string()))?;
+        texts.insert(file, text);
+    }
+    if !texts.is_empty() {
+        m.insert(
+            somnav_sim::world_change::WORLD_TEXTS.into(),
+            Value::Object(texts),
+        );
     }
     if let Some(r) = m.get_mut("replay").and_then(|r| r.get_mut("raw")) {
         absolute(r);

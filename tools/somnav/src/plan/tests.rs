@@ -303,3 +303,61 @@ fn the_plan_heads_its_nodes_with_the_run_and_holds_the_body_a_swap_starts() {
     assert_eq!(doc["nodes"][5]["name"], "sim");
     assert!(doc["nodes"][5].get("kind").is_none());
 }
+
+#[test]
+fn a_fleet_has_a_body_and_a_motor_per_robot_each_told_its_seat_and_reading_all() {
+    let (cfg, a) = args("sim-fleet.toml", "");
+    let plan = a.plan(&cfg);
+    let names: Vec<&str> = plan.nodes.iter().map(|p| p.node.name.as_str()).collect();
+    assert_eq!(
+        names,
+        [
+            "recorder",
+            "logger",
+            "motor-a",
+            "motor-b",
+            "motor-c",
+            "motor-d",
+            "q-learner",
+            "sensory-map",
+            "sim-a",
+            "sim-b",
+            "sim-c",
+            "sim-d"
+        ]
+    );
+    let node = |name: &str| plan.nodes.iter().find(|n| n.node.name == name).unwrap();
+    // Each robot's processes run our programs, told which robot they are.
+    let sim_c = node("sim-c");
+    assert!(
+        sim_c.program[0].ends_with("somnav-sim"),
+        "{:?}",
+        sim_c.program
+    );
+    assert!(node("motor-c").program[0].ends_with("somnav-motor"));
+    assert_eq!(
+        sim_c.node.params["seat"],
+        serde_json::json!({ "index": 2, "name": "c" })
+    );
+    // Every body reads every motor's commands, every motor every action: the writers wait
+    // for four of them beside the launcher's watch, the logger and the recorder.
+    let single = {
+        let (cfg, a) = args("sim.toml", "");
+        let p = a.plan(&cfg);
+        let r = |n: &str| {
+            p.nodes
+                .iter()
+                .find(|x| x.node.name == n)
+                .unwrap()
+                .node
+                .readers
+        };
+        (r("motor"), r("q-learner"), r("sim"))
+    };
+    assert_eq!(node("motor-a").node.readers, single.0 + 3);
+    assert_eq!(node("q-learner").node.readers, single.1 + 3);
+    assert_eq!(node("sim-a").node.readers, single.2);
+    // Not swapped yet, and said so.
+    assert!(plan.swaps.is_empty());
+    assert!(plan.unswappable["khepera"].contains("not swapped yet"));
+}
