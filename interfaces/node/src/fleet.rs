@@ -11,9 +11,7 @@ use crate::payload::BodyKind;
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
-/// Most robots a fleet may have: the topics of a step hold a publisher (a body, a motor) and
-/// a reader (a body, a motor) per robot beside the graph's own, each service sized for them.
-pub const MAX_ROBOTS: usize = 8;
+pub use crate::payload::MAX_ROBOTS;
 
 /// Where a robot starts, as a world's `[start]` says it.
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize, Serialize)]

@@ -421,7 +421,7 @@ pub fn contract(topology: &Topology) -> Contract {
         ("MAX_PUBLISHERS", MAX_PUBLISHERS as u64),
         ("MAX_SUBSCRIBERS", MAX_SUBSCRIBERS as u64),
         ("MAX_NODES", MAX_NODES as u64),
-        ("MAX_ROBOTS", crate::fleet::MAX_ROBOTS as u64),
+        ("MAX_ROBOTS", crate::payload::MAX_ROBOTS as u64),
         ("MONITOR_SEATS", MONITOR_SEATS as u64),
         ("CLIENT_SEATS", CLIENT_SEATS as u64),
         ("SEATS", SEATS as u64),

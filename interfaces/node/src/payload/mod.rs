@@ -28,6 +28,10 @@ pub const MAX_BUFFER: usize = 256;
 pub const MAX_PUBLISHERS: usize = 4;
 /// Subscribers per topic: the control loop's reader, the launcher, a logger, `somnav status`.
 pub const MAX_SUBSCRIBERS: usize = 8;
+/// Most robots a fleet may have (`[[fleet]]`): the topics of a step hold a publisher (a body,
+/// a motor) and a reader (a body, a motor) per robot beside the graph's own, each service
+/// sized for them.
+pub const MAX_ROBOTS: usize = 8;
 /// Nodes per service: a fleet's robots have two processes each (a body, a motor) beside the
 /// learners, the observers and the launcher.
 pub const MAX_NODES: usize = 32;

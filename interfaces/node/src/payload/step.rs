@@ -2,8 +2,7 @@
 //! wheel command, and the map snapshots the sensory map publishes for the logger. Each type's
 //! topic and buffer depth sit beside it.
 
-use super::Payload;
-use crate::fleet::MAX_ROBOTS;
+use super::{MAX_ROBOTS, Payload};
 use iceoryx2::prelude::ZeroCopySend;
 use somnav_interfaces::{Action, Input, MAX_SENSORS, N_ACTIONS, SENSOR_COUNTS};
 use somnav_metrics::{Closed, Decision};
