@@ -518,9 +518,33 @@ pub fn rrd_script(script: &str, rrd: &Path) -> String {
 
 /// Runs a stock rerun-sdk script of `tests/` on the recordings `rrds`; its stdout.
 pub fn rrd_script_on(script: &str, rrds: &[PathBuf]) -> String {
+    rrd_script_with(script, rrds.iter().map(|p| p.as_os_str()))
+}
+
+/// The poses of the robot `entity` (`/world/robot`, a fleet's `/world/robots/<name>`) in
+/// the recording `rrd`, by the stock rerun-sdk: (step, x, y) in the order recorded.
+pub fn rrd_poses(rrd: &Path, entity: &str) -> Vec<(u64, f64, f64)> {
+    rrd_script_with("rrd_poses.py", [rrd.as_os_str(), entity.as_ref()])
+        .lines()
+        .map(|l| {
+            let f: Vec<&str> = l.split('\t').collect();
+            (
+                f[0].parse().unwrap(),
+                f[1].parse().unwrap(),
+                f[2].parse().unwrap(),
+            )
+        })
+        .collect()
+}
+
+/// Runs a stock rerun-sdk script of `tests/` with `args`; its stdout.
+fn rrd_script_with<'a>(
+    script: &str,
+    args: impl IntoIterator<Item = &'a std::ffi::OsStr>,
+) -> String {
     let read = Command::new(rerun_venv().join("bin/python"))
         .arg(root().join("tests").join(script))
-        .args(rrds)
+        .args(args)
         .output()
         .unwrap();
     assert!(

@@ -4,7 +4,7 @@
 
 use somnav_sim::RobotSpec;
 use somnav_tests::{
-    Pause, Table, graph_name, in_process_csv, pids_of, residue, rrd_script, scratch, signal, somnav,
+    Pause, Table, graph_name, in_process_csv, pids_of, residue, scratch, signal, somnav,
 };
 use std::path::Path;
 use std::process::{Child, Stdio};
@@ -237,17 +237,7 @@ fn a_body_killed_mid_run_goes_on_from_its_step_and_pose() {
     assert!(t.gaps.is_empty(), "{:?}", t.gaps);
     assert_eq!(assert_rows_true(&t) as u64, STEPS);
     // The recording's steps only go forward, and the robot never jumps.
-    let poses: Vec<(u64, f64, f64)> = rrd_script("rrd_poses.py", &rrd)
-        .lines()
-        .map(|l| {
-            let f: Vec<&str> = l.split('\t').collect();
-            (
-                f[0].parse().unwrap(),
-                f[1].parse().unwrap(),
-                f[2].parse().unwrap(),
-            )
-        })
-        .collect();
+    let poses = somnav_tests::rrd_poses(&rrd, "/world/robot");
     assert!(poses.len() as u64 >= STEPS, "{} poses", poses.len());
     let reach = RobotSpec::default().max_move() + 1e-3;
     for w in poses.windows(2) {

@@ -6,6 +6,7 @@
 pub mod assembler;
 pub mod curves;
 pub mod file;
+pub mod fleet;
 pub mod record;
 pub mod table;
 pub mod window;
@@ -13,6 +14,7 @@ pub mod window;
 pub use assembler::{Closed, Decision, StepAssembler};
 pub use curves::{Curves, RunFigures, first_step_below, first_step_rewarded, write_fleet_csv};
 pub use file::{AtomicFile, atomic_write};
+pub use fleet::{FleetWindows, RobotStep};
 pub use record::StepRecord;
 pub use table::{CSV_HEADER, FLEET_HEADER, Label, MetricsCsv, resume_point};
 pub use window::{Means, SlidingWindow, WINDOW};

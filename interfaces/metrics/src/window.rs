@@ -25,6 +25,22 @@ pub struct Means {
     pub map_size: f64,
 }
 
+impl Means {
+    /// The mean of several robots' means of one step (a fleet's pooled row): the window of
+    /// the last 100 steps of every robot; `map_size`, one shared map's, stays what it is.
+    pub fn mean_of(all: &[Means]) -> Means {
+        let n = all.len() as f64;
+        let mean = |f: fn(&Means) -> f64| all.iter().map(f).sum::<f64>() / n;
+        Means {
+            collisions_100: mean(|m| m.collisions_100),
+            reward_mean_100: mean(|m| m.reward_mean_100),
+            clustering_error_100: mean(|m| m.clustering_error_100),
+            forward_frac_100: mean(|m| m.forward_frac_100),
+            map_size: mean(|m| m.map_size),
+        }
+    }
+}
+
 /// Sliding means over the last [`WINDOW`] steps (fewer at the start: step t's window is
 /// max(1, t−99)..t).
 #[derive(Debug, Clone)]

@@ -274,8 +274,12 @@ pub fn run_with<A: Parser + AsRef<ProcessArgs>>(
         eprintln!("somnav-{name}: error: {e}");
         return ExitCode::from(2);
     }
+    // A fleet's robot's process goes by its node of the plan (`sim-a`): its reports, events
+    // and status are told apart from the other robots'.
+    let seated = node.params.contains_key(crate::fleet::SEAT);
+    let node_name = if seated { node.name.as_str() } else { name };
     let result = crate::port::set_site(node.site())
-        .and_then(|()| Node::open(&node.graph, name, player))
+        .and_then(|()| Node::open(&node.graph, node_name, player))
         .map_err(ProcessError::from)
         .and_then(|node| body(&args, &node));
     match result {

@@ -69,11 +69,16 @@ fn sim() -> BodyKind {
     BodyKind::SIM
 }
 
+/// The longest robot name: `motor-<name>` fits the 16 bytes a process's name has in the
+/// status and the event log.
+pub const MAX_NAME: usize = 10;
+
 /// Whether `name` can name a robot: a process name and an entity path are made of it.
 fn name_fault(name: &str) -> Option<String> {
-    if name.is_empty() || name.len() > 24 {
+    if name.is_empty() || name.len() > MAX_NAME {
         return Some(format!(
-            "name = {name:?}: a robot's name has 1 to 24 characters"
+            "name = {name:?}: a robot's name has 1 to {MAX_NAME} characters (its motor \
+             process is motor-<name>)"
         ));
     }
     if !name
@@ -316,19 +321,11 @@ mod tests {
 
     #[test]
     fn names_are_their_own_and_ports_drive_one_robot() {
-        assert!(check(&[robot("a"), robot("b_2")]).is_ok());
+        assert!(check(&[robot("a"), robot("b_2"), robot("abcdefghij")]).is_ok());
         let (i, m) = check(&[robot("a"), robot("b"), robot("a")]).unwrap_err();
         assert_eq!(i, 2);
         assert!(m.contains("robot 1's too"), "{m}");
-        for bad in [
-            "",
-            "A",
-            "2a",
-            "a-b",
-            "a/b",
-            "abcdefghijklmnopqrstuvwxy",
-            "all",
-        ] {
+        for bad in ["", "A", "2a", "a-b", "a/b", "abcdefghijk", "all"] {
             let (i, m) = check(&[robot(bad)]).unwrap_err();
             assert_eq!(i, 0, "{bad}");
             assert!(m.contains("name ="), "{m}");

@@ -135,6 +135,11 @@ impl Described for MapChange {
         "MapChange".into()
     }
 }
+impl Described for RobotStatus {
+    fn describe() -> String {
+        "RobotStatus".into()
+    }
+}
 impl Described for ProcStatus {
     fn describe() -> String {
         "ProcStatus".into()
@@ -248,6 +253,15 @@ pub fn layouts() -> Vec<Layout> {
             state,
             restart_in_ms
         }),
+        layout!(RobotStatus {
+            name,
+            step,
+            missing,
+            collisions_100,
+            reward_100,
+            forward_100,
+            body
+        }),
         layout!(GraphStatus {
             launcher_pid,
             n_procs,
@@ -263,7 +277,9 @@ pub fn layouts() -> Vec<Layout> {
             map_size,
             host,
             temperature,
-            forward_100
+            forward_100,
+            n_robots,
+            robots
         })
         .of::<GraphStatus>(),
         layout!(LinkStatus {

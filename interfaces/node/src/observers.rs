@@ -23,6 +23,7 @@ pub const LOGGER: Declaration = Declaration {
             run_keys::RRD,
             run_keys::VIEWER,
             crate::declare::WORLD_TEXTS,
+            "fleet",
         ]
     },
     live: &[],

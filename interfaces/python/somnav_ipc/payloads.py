@@ -7,8 +7,8 @@ LAYOUT_VERSION with it).
 
 import ctypes
 
-# Bumped on any change to a payload; part of every type name (`somnav::SensorFrame@11`).
-LAYOUT_VERSION = 11
+# Bumped on any change to a payload; part of every type name (`somnav::SensorFrame@12`).
+LAYOUT_VERSION = 12
 
 MAX_SENSORS = 8  # the Khepera's ring; a frame uses `sensors` of them (3 or 8)
 PAPER_GROUPS = [(0, 1), (2, 3), (4, 5)]  # the Khepera's pairs that make the paper's three
@@ -17,7 +17,7 @@ MAX_ACTIVE = 512
 MAX_CHANGES = 8
 MAX_NEURONS = 512
 MAX_EDGES = 1536
-MAX_PROCS = 8
+MAX_PROCS = 32
 MAX_PORTS = 12
 CURVE_POINTS = 120
 EVENT_TEXT = 240
@@ -312,6 +312,20 @@ class ProcStatus(_Payload):
     ]
 
 
+class RobotStatus(_Payload):
+    """One robot of a fleet, as the launcher's record of its steps has it."""
+
+    _fields_ = [
+        ("name", u8 * 16),
+        ("step", u64),
+        ("missing", u64),
+        ("collisions_100", f32),
+        ("reward_100", f32),
+        ("forward_100", f32),
+        ("body", u32),
+    ]
+
+
 class GraphStatus(_Message):
     """The running graph as the launcher publishes it twice a second."""
 
@@ -332,6 +346,8 @@ class GraphStatus(_Message):
         ("host", u8 * 16),
         ("temperature", f32),
         ("forward_100", f32),
+        ("n_robots", u32),
+        ("robots", RobotStatus * MAX_ROBOTS),
     ]
 
 
@@ -500,6 +516,7 @@ LAYOUTS = [
     MapSnapshot,
     Event,
     ProcStatus,
+    RobotStatus,
     GraphStatus,
     LinkStatus,
     LoggerStats,

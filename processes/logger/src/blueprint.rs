@@ -7,9 +7,12 @@ use crate::rerun::blueprint::{
 };
 
 /// The layout a recording opens with: the world (Fig. 2) and the event log on the left; the
-/// learning curves (Fig. 4-5) above the map (Fig. 3), sensors and Q-values on the right.
+/// learning curves (Fig. 4-5) above the map (Fig. 3), sensors and Q-values on the right. A
+/// series view holds its entity and what is below it: a fleet's robots' series beside the
+/// pooled one ([`crate::track::Paths::series`]).
 pub fn blueprint() -> Blueprint {
-    let series = |name: &str, path: &str| TimeSeriesView::new(name).with_contents([path]);
+    let series =
+        |name: &str, path: &str| TimeSeriesView::new(name).with_contents([format!("{path}/**")]);
     let left = Vertical::new([
         Spatial2DView::new("world: robot, trail, collisions (Fig. 2)")
             .with_origin("/world")
@@ -31,15 +34,19 @@ pub fn blueprint() -> Blueprint {
             .into(),
     ]);
     let signals = Tabs::new([
-        series("IR sensors", "/sensors/**").into(),
+        series("IR sensors", "/sensors").into(),
         BarChartView::new("Q-values of the winner")
             .with_origin("/q/values")
             .into(),
         TimeSeriesView::new("Q-learner")
-            .with_contents(["/q/temperature", "/q/reward", "/metrics/forward_share"])
+            .with_contents([
+                "/q/temperature/**",
+                "/q/reward/**",
+                "/metrics/forward_share/**",
+            ])
             .into(),
         series("sensory map size (neurons)", "/sensory_map/size").into(),
-        series("live values (somnav set, [[change]])", "/live/**").into(),
+        series("live values (somnav set, [[change]])", "/live").into(),
         series("messages the logger missed", "/logger/gaps").into(),
     ]);
     let right = Vertical::new([

@@ -3,6 +3,7 @@
 
 use crate::rerun;
 use crate::rerun::{RecordingStream, RecordingStreamResult, TimeColumn};
+use crate::track::Paths;
 use somnav_metrics::Means;
 use somnav_world::{Mover, Shape};
 
@@ -126,19 +127,42 @@ pub struct MetricRow {
     pub gaps: u64,
 }
 
-/// The looks of the batched entities, logged once: only the data changes per row.
-pub fn log_static_styles(rec: &RecordingStream) -> RecordingStreamResult<()> {
+/// The looks of a robot's batched entities, logged once: only the data changes per row.
+pub fn log_static_styles(
+    rec: &RecordingStream,
+    paths: &Paths,
+    color: [u8; 3],
+) -> RecordingStreamResult<()> {
     rec.log_static(
-        "world/robot",
+        paths.robot(),
         &rerun::Points2D::update_fields()
             .with_radii([2.75])
-            .with_colors([[60, 140, 255]]),
+            .with_colors([color]),
     )?;
     rec.log_static(
-        "world/robot/heading",
+        paths.heading(),
         &rerun::Arrows2D::update_fields().with_colors([[255, 255, 255]]),
-    )
+    )?;
+    if paths.in_fleet() {
+        // A fleet's robot's curves in its colour, as its disc and trail.
+        for series in FLEET_SERIES {
+            rec.log_static(
+                paths.series(series),
+                &rerun::SeriesLines::new().with_colors([color]),
+            )?;
+        }
+    }
+    Ok(())
 }
+
+/// A fleet's robot's series drawn in its colour.
+const FLEET_SERIES: [&str; 5] = [
+    "metrics/collisions",
+    "metrics/reward",
+    "metrics/clustering_error",
+    "metrics/forward_share",
+    "q/reward",
+];
 
 /// The movers' looks, logged once in a world that has them.
 pub fn log_mover_styles(rec: &RecordingStream) -> RecordingStreamResult<()> {
@@ -153,19 +177,23 @@ pub fn log_mover_styles(rec: &RecordingStream) -> RecordingStreamResult<()> {
 }
 
 /// The robot's pose and heading, and the IR readings, of a batch of frames.
-pub fn send_frames(rec: &RecordingStream, rows: Rows<FrameRow>) -> RecordingStreamResult<()> {
+pub fn send_frames(
+    rec: &RecordingStream,
+    rows: Rows<FrameRow>,
+    paths: &Paths,
+) -> RecordingStreamResult<()> {
     if rows.is_empty() {
         return Ok(());
     }
     rec.send_columns(
-        "world/robot",
+        paths.robot(),
         rows.timelines(),
         rerun::Points2D::update_fields()
             .with_positions(rows.rows.iter().map(|r| r.position))
             .columns_of_unit_batches()?,
     )?;
     rec.send_columns(
-        "world/robot/heading",
+        paths.heading(),
         rows.timelines(),
         rerun::Arrows2D::update_fields()
             .with_vectors(rows.rows.iter().map(|r| r.heading))
@@ -175,7 +203,9 @@ pub fn send_frames(rec: &RecordingStream, rows: Rows<FrameRow>) -> RecordingStre
     // The run's n: every body of a graph reads `[robot] sensors`.
     let n = rows.rows[0].sensors;
     for i in 0..n {
-        rows.scalars(rec, &sensor_entity(n, i), |r| r.ranges[i] as f64)?;
+        rows.scalars(rec, &paths.series(&sensor_entity(n, i)), |r| {
+            r.ranges[i] as f64
+        })?;
     }
     Ok(())
 }
@@ -242,34 +272,66 @@ pub fn send_movers(
 }
 
 /// The choices of a batch of actions: Q-values, action, winner, temperature.
-pub fn send_actions(rec: &RecordingStream, rows: Rows<ActionRow>) -> RecordingStreamResult<()> {
+pub fn send_actions(
+    rec: &RecordingStream,
+    rows: Rows<ActionRow>,
+    paths: &Paths,
+) -> RecordingStreamResult<()> {
     if rows.is_empty() {
         return Ok(());
     }
     rec.send_columns(
-        "q/values",
+        paths.series("q/values"),
         rows.timelines(),
         rerun::BarChart::update_fields()
             .with_many_values(rows.rows.iter().map(|r| r.q_values.to_vec()))
             .columns_of_unit_batches()?,
     )?;
-    rows.scalars(rec, "q/action", |r| r.action as f64)?;
-    rows.scalars(rec, "sensory_map/winner", |r| r.winner as f64)?;
-    rows.scalars(rec, "q/temperature", |r| r.temperature as f64)
+    rows.scalars(rec, &paths.series("q/action"), |r| r.action as f64)?;
+    rows.scalars(rec, &paths.series("sensory_map/winner"), |r| {
+        r.winner as f64
+    })?;
+    rows.scalars(rec, &paths.series("q/temperature"), |r| {
+        r.temperature as f64
+    })
+}
+
+/// Which of a batch of completed steps' series go out.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum MetricsOf {
+    /// A lone robot's: every series at the lone paths.
+    Lone,
+    /// A fleet's robot's: its rewards and sliding means, below the lone paths.
+    Robot,
+    /// A fleet's pooled means, the map's size and the logger's gaps, at the lone paths.
+    Pooled,
 }
 
 /// The rewards and sliding metrics of a batch of completed steps (Fig. 4-5).
-pub fn send_metrics(rec: &RecordingStream, rows: Rows<MetricRow>) -> RecordingStreamResult<()> {
+pub fn send_metrics(
+    rec: &RecordingStream,
+    rows: Rows<MetricRow>,
+    paths: &Paths,
+    of: MetricsOf,
+) -> RecordingStreamResult<()> {
     if rows.is_empty() {
         return Ok(());
     }
-    rows.scalars(rec, "q/reward", |r| r.reward as f64)?;
-    rows.scalars(rec, "metrics/collisions", |r| r.window.collisions_100)?;
-    rows.scalars(rec, "metrics/reward", |r| r.window.reward_mean_100)?;
-    rows.scalars(rec, "metrics/clustering_error", |r| {
+    let at = |p: &str| paths.series(p);
+    if of != MetricsOf::Pooled {
+        rows.scalars(rec, &at("q/reward"), |r| r.reward as f64)?;
+    }
+    rows.scalars(rec, &at("metrics/collisions"), |r| r.window.collisions_100)?;
+    rows.scalars(rec, &at("metrics/reward"), |r| r.window.reward_mean_100)?;
+    rows.scalars(rec, &at("metrics/clustering_error"), |r| {
         r.window.clustering_error_100
     })?;
-    rows.scalars(rec, "metrics/forward_share", |r| r.window.forward_frac_100)?;
-    rows.scalars(rec, "sensory_map/size", |r| r.window.map_size)?;
-    rows.scalars(rec, "logger/gaps", |r| r.gaps as f64)
+    rows.scalars(rec, &at("metrics/forward_share"), |r| {
+        r.window.forward_frac_100
+    })?;
+    if of != MetricsOf::Robot {
+        rows.scalars(rec, "sensory_map/size", |r| r.window.map_size)?;
+        rows.scalars(rec, "logger/gaps", |r| r.gaps as f64)?;
+    }
+    Ok(())
 }

@@ -7,6 +7,7 @@
 //! `rerun rrd optimize` repairs it.
 
 use crate::rerun::TimelineName;
+use crate::track::Span;
 use re_build_info::CrateVersion;
 use re_chunk::Chunk;
 use re_log_encoding::{DecoderApp, Encoder, EncodingOptions};
@@ -24,6 +25,10 @@ pub struct Contents {
     pub frames: u64,
     pub first_step: Option<u64>,
     pub last_step: Option<u64>,
+    /// The frames of each robot, by the entity of its pose (`/world/robot` alone,
+    /// `/world/robots/<name>` of a fleet, [`crate::track::Paths::robot`] without the root).
+    #[serde(default)]
+    pub robots: std::collections::BTreeMap<String, Span>,
     /// Why the reading stopped early: the stream was cut (by a kill) inside a message.
     pub cut: Option<String>,
 }
@@ -32,30 +37,44 @@ impl Contents {
     /// Counts the frames of one message.
     fn take(&mut self, msg: &LogMsg) {
         self.messages += 1;
-        let Some(steps) = pose_steps(msg) else {
+        let Some((robot, steps)) = pose_steps(msg) else {
             return;
         };
         self.frames += steps.len() as u64;
+        let span = self.robots.entry(robot).or_default();
         for s in steps {
+            span.take(s);
             self.first_step = Some(self.first_step.map_or(s, |f| f.min(s)));
             self.last_step = Some(self.last_step.map_or(s, |l| l.max(s)));
         }
     }
 }
 
-/// The `step`s of a chunk of the robot's poses (the frames a recording holds).
-fn pose_steps(msg: &LogMsg) -> Option<Vec<u64>> {
+/// Whether `path` (without its root `/`) is a robot's pose: the lone robot's or a fleet's.
+fn is_pose(path: &str) -> bool {
+    path == "world/robot"
+        || path
+            .strip_prefix("world/robots/")
+            .is_some_and(|name| !name.is_empty() && !name.contains('/'))
+}
+
+/// The robot (its pose's entity) and the `step`s of a chunk of a robot's poses (the frames
+/// a recording holds).
+fn pose_steps(msg: &LogMsg) -> Option<(String, Vec<u64>)> {
     let LogMsg::ArrowMsg(_, arrow) = msg else {
         return None;
     };
     let chunk = Chunk::from_arrow_msg(arrow).ok()?;
-    if chunk.entity_path().to_string() != "/world/robot" {
+    let path = chunk.entity_path().to_string();
+    let path = path.strip_prefix('/').unwrap_or(&path);
+    if !is_pose(path) {
         return None;
     }
     let steps = chunk
         .timelines()
         .get(&TimelineName::from_static_str("step"))?;
-    Some(steps.times_raw().iter().map(|&t| t.max(0) as u64).collect())
+    let steps = steps.times_raw().iter().map(|&t| t.max(0) as u64).collect();
+    Some((path.to_string(), steps))
 }
 
 /// What the recording `path` holds, read to its end or to where a crash cut it.
@@ -253,5 +272,19 @@ mod tests {
         recording(&seg, 12);
         assert_eq!(contents_counted(&seg).unwrap().frames, 12);
         std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    #[test]
+    fn poses_are_the_lone_robots_and_each_fleet_robots() {
+        assert!(is_pose("world/robot"));
+        assert!(is_pose("world/robots/a"));
+        for not in [
+            "world/robot/heading",
+            "world/robots/a/trail",
+            "world/robots/",
+            "world/trail",
+        ] {
+            assert!(!is_pose(not), "{not}");
+        }
     }
 }

@@ -22,19 +22,21 @@ mod rerun;
 pub mod run;
 pub mod segment;
 pub mod tally;
+pub mod track;
 pub mod viewer;
 
 pub use blueprint::blueprint;
 
 use crate::rerun::{RecordingStream, RecordingStreamResult};
-use columns::{ActionRow, FrameRow, MetricRow, Rows};
-use somnav_metrics::{SlidingWindow, StepAssembler};
+use columns::{ActionRow, FrameRow, MetricRow, MetricsOf, Rows};
+use somnav_metrics::{FleetWindows, RobotStep, SlidingWindow, StepAssembler};
 use somnav_node::payload::{
     ActionMsg, Event, LiveChange, LiveKind, LoggerStats, MapSnapshot, SensorFrame, stamp_now,
 };
 use somnav_world::{World, WorldText};
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
+use track::{COLLISIONS_MAX, Paths, Span, TRAIL_MAX, Track};
 
 /// A batch goes out when it holds this many steps...
 pub const BATCH_STEPS: usize = 500;
@@ -43,10 +45,6 @@ pub const BATCH_AGE: Duration = Duration::from_millis(100);
 /// How long the end of a recording may take to reach its file: past it, the file sink is
 /// taken to have failed (Rerun's flush waits without a bound otherwise).
 pub const FLUSH_LIMIT: Duration = Duration::from_secs(10);
-/// Trail points drawn: the robot's last this many positions.
-const TRAIL_MAX: usize = 3000;
-/// Collision marks drawn: the last this many.
-const COLLISIONS_MAX: usize = 2000;
 
 /// The steps skipped between the last step seen and `step` (a repeat or an older one skips
 /// none; the first seen starts the count); advances `last`.
@@ -63,6 +61,16 @@ fn time_of(stamp_ns: u64) -> i64 {
     i64::try_from(t).unwrap_or(i64::MAX)
 }
 
+/// How the completed steps' sliding means are kept: a lone robot's one window, or a
+/// fleet's window per robot and their pooled means (`metrics.csv`'s rows, one way).
+enum Learning {
+    Lone {
+        steps: StepAssembler,
+        window: SlidingWindow,
+    },
+    Fleet(FleetWindows),
+}
+
 /// The state the logger keeps between messages.
 pub struct Logger {
     rec: RecordingStream,
@@ -73,28 +81,13 @@ pub struct Logger {
     movers_styled: bool,
     /// The scheduled worlds' texts, by file.
     world_texts: BTreeMap<String, WorldText>,
-    steps: StepAssembler,
-    window: SlidingWindow,
-    frames: Rows<FrameRow>,
-    actions: Rows<ActionRow>,
+    learning: Learning,
+    /// Each robot's entities, rows waiting and counts, in the fleet's order (one: alone).
+    tracks: Vec<Track>,
+    /// The graph's metrics rows: the lone robot's, or a fleet's pooled.
     metrics: Rows<MetricRow>,
     /// When the oldest row waiting was taken.
     oldest: Option<Instant>,
-    trail: Vec<[f32; 2]>,
-    collisions: Vec<[f32; 2]>,
-    /// New collisions since the marks were last drawn.
-    new_collisions: bool,
-    /// The last step seen of frames and of actions (none before the first).
-    last_frame: Option<u64>,
-    last_action: Option<u64>,
-    /// The first step whose frame this logger recorded.
-    first_frame: Option<u64>,
-    /// What the recording's earlier segments hold: frames, first and last step.
-    prior: (u64, Option<u64>, Option<u64>),
-    /// Frames recorded, and the steps whose frame or decision was missed.
-    frames_recorded: u64,
-    frames_missed: u64,
-    decisions_missed: u64,
     /// The events recorded, by sender and number: none twice, the gaps known.
     tally: tally::Tally,
     /// Set once the recording was stopped (its disk nearly full): the last step whose frame
@@ -102,41 +95,56 @@ pub struct Logger {
     ended: Option<u64>,
     /// The live changes recorded, by order and step.
     live_seen: std::collections::HashSet<(u64, u64)>,
+    /// Frames and decisions of a robot the fleet has not (a stranger's or garbage): counted,
+    /// said once.
+    strangers: u64,
 }
 
 impl Logger {
-    /// A logger writing to `rec`; logs the world's walls and the robot's looks once, as static
-    /// data.
-    pub fn new(rec: RecordingStream, world: &World) -> RecordingStreamResult<Logger> {
+    /// A logger writing to `rec` for the fleet `robots` (by name, in the fleet's order; none:
+    /// one robot); logs the world's walls and the robots' looks once, as static data.
+    pub fn new(
+        rec: RecordingStream,
+        world: &World,
+        robots: &[String],
+    ) -> RecordingStreamResult<Logger> {
         rec.log_static(
             "world/walls",
             &rerun::LineStrips2D::update_fields().with_colors([[200, 200, 200]]),
         )?;
-        columns::log_static_styles(&rec)?;
+        let tracks: Vec<Track> = if robots.is_empty() {
+            vec![Track::new(0, None)]
+        } else {
+            robots
+                .iter()
+                .enumerate()
+                .map(|(k, n)| Track::new(k, Some(n)))
+                .collect()
+        };
+        for t in &tracks {
+            columns::log_static_styles(&rec, &t.paths, t.color)?;
+        }
+        let learning = if robots.is_empty() {
+            Learning::Lone {
+                steps: StepAssembler::default(),
+                window: SlidingWindow::default(),
+            }
+        } else {
+            Learning::Fleet(FleetWindows::new(robots.len()))
+        };
         let mut log = Logger {
             worlds: Vec::new(),
             movers_styled: false,
             world_texts: Default::default(),
             rec,
-            steps: StepAssembler::default(),
-            window: SlidingWindow::default(),
-            frames: Rows::default(),
-            actions: Rows::default(),
+            learning,
+            tracks,
             metrics: Rows::default(),
             oldest: None,
-            trail: Vec::new(),
-            collisions: Vec::new(),
-            new_collisions: false,
-            last_frame: None,
-            last_action: None,
-            first_frame: None,
-            prior: (0, None, None),
-            frames_recorded: 0,
-            frames_missed: 0,
-            decisions_missed: 0,
             tally: tally::Tally::default(),
             ended: None,
             live_seen: std::collections::HashSet::new(),
+            strangers: 0,
         };
         log.world_from(0, world)?;
         Ok(log)
@@ -194,38 +202,69 @@ impl Logger {
     /// Messages missed so far: the steps skipped in the frame sequence plus those skipped in
     /// the action sequence.
     pub fn gaps(&self) -> u64 {
-        self.frames_missed + self.decisions_missed
+        self.tracks
+            .iter()
+            .map(|t| t.frames_missed + t.decisions_missed)
+            .sum()
     }
 
-    /// Goes on after earlier segments that hold `frames` frames of steps `first..=last`: the
-    /// steps after `last` are missed until this logger's first frame, and counted.
-    pub fn continue_after(&mut self, frames: u64, first: Option<u64>, last: Option<u64>) {
-        self.prior = (frames, first, last);
-        if let Some(l) = last {
-            self.last_frame = Some(l);
+    /// Goes on after earlier segments that hold `before` (each robot's frames by the
+    /// entity of its pose, [`Paths::robot`]), which end at step `last` where they hold none
+    /// of a robot: the steps after each robot's last are missed until this logger's first
+    /// frame of it, and counted.
+    pub fn continue_after(&mut self, before: &BTreeMap<String, Span>, last: Option<u64>) {
+        for t in &mut self.tracks {
+            let prior = before.get(&t.paths.robot()).copied().unwrap_or_default();
+            t.continue_after(prior, last);
         }
     }
 
-    /// The first step whose frame this logger recorded.
+    /// The first step whose frame this logger recorded (of any robot).
     pub fn first_step(&self) -> Option<u64> {
-        self.first_frame
+        self.tracks.iter().filter_map(|t| t.first_frame).min()
     }
 
     /// What is recorded so far over every segment, as the launcher shows it: frames recorded
-    /// and missed add up to the span from the first step recorded to the last; decisions
-    /// missed are this logger's own.
+    /// and missed add up to the span from the first step recorded to the last (of a fleet:
+    /// summed over its robots, and the last step the one every robot has reached);
+    /// decisions missed are this logger's own.
     pub fn stats(&self) -> LoggerStats {
-        let (frames, first, last) = self.prior;
-        let first = first.or(self.first_frame);
-        let last = self.last_frame.or(last).unwrap_or(0);
-        let steps = frames + self.frames_recorded;
-        let span = first.map_or(0, |f| last.saturating_sub(f) + 1);
+        let (steps, gaps) = self
+            .tracks
+            .iter()
+            .map(Track::span)
+            .fold((0, 0), |(s, g), (ts, tg)| (s + ts, g + tg));
+        let last_step = self
+            .tracks
+            .iter()
+            .map(|t| t.last_frame.or(t.prior.last).unwrap_or(0))
+            .min()
+            .unwrap_or(0);
         LoggerStats {
             steps,
-            gaps: span.saturating_sub(steps),
-            last_step: last,
-            decisions_missed: self.decisions_missed,
+            gaps,
+            last_step,
+            decisions_missed: self.tracks.iter().map(|t| t.decisions_missed).sum(),
         }
+    }
+
+    /// The robot a frame or a decision names: its track, or none (counted, said once) for
+    /// one the fleet has not.
+    fn track_of(&mut self, robot: u32, step: u64) -> Option<usize> {
+        let k = robot as usize;
+        if k < self.tracks.len() {
+            return Some(k);
+        }
+        self.strangers += 1;
+        if self.strangers == 1 {
+            let n = self.tracks.len();
+            let text = format!(
+                "a message of robot {robot}, which this graph has not (its {n} robot(s) are                  0..={}): not recorded, and every later one counted only",
+                n - 1
+            );
+            let _ = self.note(step, &text);
+        }
+        None
     }
 
     /// Logs what follows at step `step`, time `time_ns` (now if `None`).
@@ -240,22 +279,27 @@ impl Logger {
     }
 
     /// A sensor frame: the robot, its trail, its collisions, the IR readings. A frame of a
-    /// step already recorded (sent again after a silence or a restart of the body, the same
-    /// frame) is not recorded twice: the step timeline only goes forward.
+    /// step already recorded of its robot (sent again after a silence or a restart of the
+    /// body, the same frame) is not recorded twice: each robot's steps only go forward.
     pub fn frame(&mut self, f: &SensorFrame) {
-        if self.last_frame.is_some_and(|l| f.step <= l) {
+        let Some(k) = self.track_of(f.robot, f.step) else {
+            return;
+        };
+        let ended = self.ended.is_some();
+        let t = &mut self.tracks[k];
+        if t.last_frame.is_some_and(|l| f.step <= l) {
             return;
         }
-        if self.ended.is_some() {
+        if ended {
             // Seen, not recorded: the span grows, the frames recorded do not.
-            self.last_frame = Some(f.step);
+            t.last_frame = Some(f.step);
             return;
         }
-        self.frames_missed += missed(&mut self.last_frame, f.step);
-        self.frames_recorded += 1;
-        self.first_frame.get_or_insert(f.step);
+        t.frames_missed += missed(&mut t.last_frame, f.step);
+        t.frames_recorded += 1;
+        t.first_frame.get_or_insert(f.step);
         let [x, y, heading] = f.pose;
-        self.frames.push(
+        t.frames.push(
             f.step,
             time_of(f.stamp_ns),
             FrameRow {
@@ -265,35 +309,33 @@ impl Logger {
                 ranges: f.ranges,
             },
         );
-        self.trail.push([x, y]);
-        if self.trail.len() > 2 * TRAIL_MAX {
-            self.trail.drain(..self.trail.len() - TRAIL_MAX);
-        }
-        if f.collided.is_yes() {
-            self.collisions.push([x, y]);
-            if self.collisions.len() > 2 * COLLISIONS_MAX {
-                self.collisions
-                    .drain(..self.collisions.len() - COLLISIONS_MAX);
-            }
-            self.new_collisions = true;
-        }
+        t.mark([x, y], f.collided.is_yes());
         self.taken();
     }
 
     /// An action: the choice, its Q-values and temperature, the reward of the step it closed,
-    /// and the sliding metrics of that step.
+    /// and the sliding metrics of that step (of a fleet: the robot's, and the pooled once
+    /// every robot has the step).
     pub fn action(&mut self, a: &ActionMsg) {
-        if a.fault().is_some() || self.last_action.is_some_and(|l| a.step + 1 < l) {
-            // Garbage or a step from the past from the action's writer: the motor dropped it
-            // and the event log says why; it is no decision of the record (the launcher's
-            // rule too).
+        if a.fault().is_some() {
+            // Garbage from the action's writer: the motor dropped it and the event log says
+            // why; it is no decision of the record (the launcher's rule too).
             return;
         }
-        self.decisions_missed += missed(&mut self.last_action, a.step);
-        let t = time_of(a.stamp_ns);
-        self.actions.push(
+        let Some(k) = self.track_of(a.robot, a.step) else {
+            return;
+        };
+        let gaps = self.gaps();
+        let t = &mut self.tracks[k];
+        if t.last_action.is_some_and(|l| a.step + 1 < l) {
+            // A step from the past: no decision of the record either.
+            return;
+        }
+        t.decisions_missed += missed(&mut t.last_action, a.step);
+        let time = time_of(a.stamp_ns);
+        t.actions.push(
             a.step,
-            t,
+            time,
             ActionRow {
                 q_values: a.q_values,
                 action: a.action,
@@ -301,58 +343,92 @@ impl Logger {
                 temperature: a.temperature,
             },
         );
-        if let Some((step, record)) = self.steps.push(a.decision()) {
-            // The step that just completed (a.step − 1): its metrics go there.
-            self.metrics.push(
-                step,
-                t,
-                MetricRow {
-                    reward: record.reward,
-                    window: self.window.push(&record),
-                    gaps: self.gaps(),
-                },
-            );
+        // The step that just completed (a.step − 1): its metrics go there.
+        match &mut self.learning {
+            Learning::Lone { steps, window } => {
+                if let Some((step, record)) = steps.push(a.decision()) {
+                    let window = window.push(&record);
+                    let row = MetricRow {
+                        reward: record.reward,
+                        window,
+                        gaps,
+                    };
+                    self.metrics.push(step, time, row);
+                }
+            }
+            Learning::Fleet(fleet) => {
+                if let Some((step, record)) = fleet.assemble(k, a.decision())
+                    && let Some(RobotStep { means, pooled, .. }) = fleet.complete(k, step, &record)
+                {
+                    let row = |window| MetricRow {
+                        reward: record.reward,
+                        window,
+                        gaps,
+                    };
+                    t.metrics.push(step, time, row(means));
+                    if let Some(all) = pooled {
+                        self.metrics.push(step, time, row(all));
+                    }
+                }
+            }
         }
         self.taken();
     }
 
     /// Whether the rows waiting make a batch (enough steps, or old enough).
     pub fn due(&self) -> bool {
-        self.frames.len().max(self.actions.len()) >= BATCH_STEPS
+        self.tracks.iter().map(Track::rows_waiting).sum::<usize>() >= BATCH_STEPS
             || self.oldest.is_some_and(|t| t.elapsed() >= BATCH_AGE)
     }
 
-    /// Sends the rows waiting, one `send_columns` per entity, then the trail and the
+    /// Sends the rows waiting, one `send_columns` per entity, then each robot's trail and
     /// collision marks as they are now.
     pub fn send_batch(&mut self) -> RecordingStreamResult<()> {
         self.oldest = None;
-        let Some((last, last_time)) = self.frames.last() else {
-            columns::send_actions(&self.rec, self.actions.take())?;
-            return columns::send_metrics(&self.rec, self.metrics.take());
+        let lone = if self.tracks.len() == 1 && !self.tracks[0].paths.in_fleet() {
+            MetricsOf::Lone
+        } else {
+            MetricsOf::Robot
         };
-        let frames = self.frames.take();
-        columns::send_movers(&self.rec, &frames, &self.worlds)?;
-        columns::send_frames(&self.rec, frames)?;
-        columns::send_actions(&self.rec, self.actions.take())?;
-        columns::send_metrics(&self.rec, self.metrics.take())?;
-        self.at(last as u64, Some(last_time));
-        let trail = &self.trail[self.trail.len().saturating_sub(TRAIL_MAX)..];
-        self.rec.log(
-            "world/trail",
-            &rerun::LineStrips2D::new([trail.to_vec()])
-                .with_colors([[60, 140, 255]])
-                .with_radii([0.15]),
-        )?;
-        if std::mem::take(&mut self.new_collisions) {
-            let marks = &self.collisions[self.collisions.len().saturating_sub(COLLISIONS_MAX)..];
-            self.rec.log(
-                "world/collisions",
-                &rerun::Points2D::new(marks.iter().copied())
-                    .with_radii([0.6])
-                    .with_colors([[255, 60, 60]]),
-            )?;
+        // The movers where they are at the steps of the first robot's frames that has any.
+        if let Some(t) = self.tracks.iter().find(|t| !t.frames.is_empty()) {
+            columns::send_movers(&self.rec, &t.frames, &self.worlds)?;
         }
-        Ok(())
+        for k in 0..self.tracks.len() {
+            let t = &mut self.tracks[k];
+            let last = t.frames.last();
+            let (frames, actions, metrics) = (t.frames.take(), t.actions.take(), t.metrics.take());
+            columns::send_frames(&self.rec, frames, &t.paths)?;
+            columns::send_actions(&self.rec, actions, &t.paths)?;
+            columns::send_metrics(&self.rec, metrics, &t.paths, lone)?;
+            let Some((last, last_time)) = last else {
+                continue;
+            };
+            self.at(last as u64, Some(last_time));
+            let t = &mut self.tracks[k];
+            let trail = &t.trail[t.trail.len().saturating_sub(TRAIL_MAX)..];
+            self.rec.log(
+                t.paths.trail(),
+                &rerun::LineStrips2D::new([trail.to_vec()])
+                    .with_colors([t.color])
+                    .with_radii([0.15]),
+            )?;
+            if std::mem::take(&mut t.new_collisions) {
+                let marks = &t.collisions[t.collisions.len().saturating_sub(COLLISIONS_MAX)..];
+                self.rec.log(
+                    t.paths.collisions(),
+                    &rerun::Points2D::new(marks.iter().copied())
+                        .with_radii([0.6])
+                        .with_colors([[255, 60, 60]]),
+                )?;
+            }
+        }
+        let of = if lone == MetricsOf::Lone {
+            MetricsOf::Lone
+        } else {
+            MetricsOf::Pooled
+        };
+        columns::send_metrics(&self.rec, self.metrics.take(), &Paths::lone(), of)
     }
 
     /// A map snapshot: reference vectors in the paper's input space R³ (the eight of a
@@ -465,7 +541,7 @@ impl Logger {
     /// what waits is written and the file closed; the graph's later messages are counted,
     /// not recorded. The sink's failure, if the flush failed.
     pub fn stop_recording(&mut self, text: &str) -> RecordingStreamResult<Option<String>> {
-        let last = self.last_frame.unwrap_or(0);
+        let last = self.stats().last_step;
         self.note(last, text)?;
         let failed = self.flush()?;
         // Dropping the stream closes its sinks (the file sink writes the stream's end).
@@ -524,10 +600,15 @@ mod tests {
         let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
         let world = World::load(&root.join("config/worlds/world1.toml")).unwrap();
         let (rec, _storage) = rerun::RecordingStreamBuilder::new("t").memory().unwrap();
-        let mut log = Logger::new(rec, &world).unwrap();
+        let mut log = Logger::new(rec, &world, &[]).unwrap();
         // The earlier segments hold steps 1..=1124; this logger sees 1400..=1500, and a frame
         // sent again (1450) is not recorded twice.
-        log.continue_after(1124, Some(1), Some(1124));
+        let before = Span {
+            frames: 1124,
+            first: Some(1),
+            last: Some(1124),
+        };
+        log.continue_after(&[("world/robot".to_string(), before)].into(), Some(1124));
         for step in (1400..=1500).chain([1450]) {
             log.frame(&frame(step));
         }
@@ -536,6 +617,38 @@ mod tests {
         assert_eq!(st.gaps, 275, "steps 1125..=1399");
         assert_eq!(st.steps + st.gaps, 1500);
         assert_eq!(log.first_step(), Some(1400));
+    }
+
+    #[test]
+    fn a_fleets_robots_are_recorded_each_as_its_own() {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+        let world = World::load(&root.join("config/worlds/world1.toml")).unwrap();
+        let (rec, _storage) = rerun::RecordingStreamBuilder::new("t").memory().unwrap();
+        let names = ["a".to_string(), "b".to_string()];
+        let mut log = Logger::new(rec, &world, &names).unwrap();
+        // Both robots' frames of steps 1..=10, b's 4 lost; a frame of a third robot.
+        for step in 1..=10 {
+            for robot in [0, 1] {
+                if (robot, step) != (1, 4) {
+                    log.frame(&SensorFrame {
+                        robot,
+                        ..frame(step)
+                    });
+                }
+            }
+        }
+        log.frame(&SensorFrame {
+            robot: 2,
+            ..frame(11)
+        });
+        let st = log.stats();
+        assert_eq!((st.steps, st.gaps, st.last_step), (19, 1, 10));
+        assert_eq!(log.strangers, 1);
+        assert_eq!(log.tracks[1].trail.len(), 9);
+        // b behind: the step every robot reached is b's.
+        log.frame(&frame(12));
+        assert_eq!(log.stats().last_step, 10);
+        log.send_batch().unwrap();
     }
 
     #[test]

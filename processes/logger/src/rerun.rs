@@ -9,5 +9,6 @@ pub use re_sdk::{
     blueprint, sink, spawn,
 };
 pub use re_sdk_types::archetypes::{
-    Arrows2D, BarChart, Boxes2D, LineStrips2D, LineStrips3D, Points2D, Points3D, Scalars, TextLog,
+    Arrows2D, BarChart, Boxes2D, LineStrips2D, LineStrips3D, Points2D, Points3D, Scalars,
+    SeriesLines, TextLog,
 };

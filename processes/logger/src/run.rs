@@ -3,6 +3,7 @@
 //! reads, polling: a slow logger loses messages (and counts them), never slows the control loop.
 
 use crate::rerun;
+use crate::track::Span;
 use crate::{Logger, blueprint, footer, segment, viewer};
 use serde::Deserialize;
 
@@ -38,6 +39,9 @@ pub struct Keys {
     /// applies each.
     #[serde(default)]
     world_texts: std::collections::BTreeMap<String, WorldText>,
+    /// A fleet's robots ([`somnav_node::declare::run_keys`]'s `fleet`): each drawn as its own.
+    #[serde(default)]
+    fleet: Vec<somnav_node::fleet::FleetRobot>,
 }
 
 /// How often the logger looks for new messages.
@@ -51,9 +55,8 @@ fn runtime(e: impl std::fmt::Display) -> ProcessError {
 struct Before {
     /// The last of them (the one a crash cut).
     last: PathBuf,
-    /// Their frames, first and last step.
-    frames: u64,
-    first: Option<u64>,
+    /// Each robot's frames (by its pose's entity), and the last step of any.
+    robots: std::collections::BTreeMap<String, Span>,
     last_step: Option<u64>,
 }
 
@@ -68,8 +71,7 @@ fn segment_for(base: &Path, resume: bool) -> (PathBuf, Option<Before>) {
     let prev = segment::path(base, n);
     let mut before = Before {
         last: prev.clone(),
-        frames: 0,
-        first: None,
+        robots: Default::default(),
         last_step: None,
     };
     for k in 0..=n {
@@ -92,8 +94,9 @@ fn segment_for(base: &Path, resume: bool) -> (PathBuf, Option<Before>) {
                         c.last_step.unwrap_or(0)
                     );
                 }
-                before.frames += c.frames;
-                before.first = before.first.or(c.first_step);
+                for (robot, span) in &c.robots {
+                    before.robots.entry(robot.clone()).or_default().join(span);
+                }
                 before.last_step = c.last_step.or(before.last_step);
             }
             Err(e) => eprintln!("somnav-logger: {e}"),
@@ -266,7 +269,8 @@ impl Observer for LoggerProcess {
             .map(|base| segment_for(base, args.resume));
         let record = segment.as_ref().map(|(p, _)| p.clone());
         let rec = open_stream(args, record.as_deref(), keys.viewer.as_ref(), &keys.logger)?;
-        let mut log = Logger::new(rec, &world)
+        let robots: Vec<String> = keys.fleet.iter().map(|r| r.name.clone()).collect();
+        let mut log = Logger::new(rec, &world, &robots)
             .map_err(runtime)?
             .with_world_texts(keys.world_texts);
         events.info(0, &format!("logger started for graph '{}'", args.graph));
@@ -281,7 +285,7 @@ impl Observer for LoggerProcess {
             before.as_ref().map(|b| {
                 // Unreadable segments: the launcher's last word on where the logger got to.
                 let last = b.last_step.or(args.first_step.checked_sub(1));
-                log.continue_after(b.frames, b.first, last);
+                log.continue_after(&b.robots, last);
                 (p.clone(), b.last.clone(), last.map_or(1, |l| l + 1))
             })
         });

@@ -123,6 +123,25 @@ fn print_part(g: &str, st: &GraphStatus) {
             st.logger_steps, st.logger_gaps
         );
     }
+    let robots = st.robots();
+    if !robots.is_empty() {
+        println!(
+            "  {:<10} {:>7} {:>8} {:>7} {:>15} {:>8} {:>8}",
+            "robot", "body", "step", "missing", "collisions/100", "reward", "forward"
+        );
+        for r in robots {
+            println!(
+                "  {:<10} {:>7} {:>8} {:>7} {:>15.2} {:>+8.3} {:>8.2}",
+                r.name(),
+                r.body.name(),
+                r.step,
+                r.missing,
+                r.collisions_100,
+                r.reward_100,
+                r.forward_100
+            );
+        }
+    }
     println!(
         "  {:<12} {:>8} {:>9} {:>6}",
         "process", "pid", "restarts", "state"

@@ -107,6 +107,7 @@ mod tests {
         assert_eq!(
             sorted(Role::LOGGER, BodyKind::KHEPERA),
             [
+                "fleet",
                 "learning",
                 "logger",
                 "motor",

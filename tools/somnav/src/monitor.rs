@@ -64,6 +64,30 @@ fn or_dash<T>(v: Option<T>, f: impl Fn(T) -> String) -> String {
     v.map_or_else(|| "-".into(), f)
 }
 
+/// A fleet's robots, a line each under a header (none for one robot): what each has learnt.
+pub fn robot_lines(s: &Snapshot) -> Vec<String> {
+    if s.robots.is_empty() {
+        return Vec::new();
+    }
+    let mut out = vec![format!(
+        "{:<10} {:<8} {:>8} {:>8} {:>15} {:>8} {:>8}",
+        "robot", "body", "step", "missing", "collisions/100", "reward", "forward"
+    )];
+    for r in &s.robots {
+        out.push(format!(
+            "{:<10} {:<8} {:>8} {:>8} {:>15.2} {:>+8.3} {:>7.0}%",
+            r.name,
+            r.body,
+            r.step,
+            r.missing,
+            r.collisions_100,
+            r.reward_100,
+            r.forward_100 * 100.0
+        ));
+    }
+    out
+}
+
 /// The snapshot as plain lines, `width` columns at most: the processes and topics as
 /// tables, or one short line per process on a terminal under 80 columns.
 pub fn table(s: &Snapshot, width: usize) -> Vec<String> {
@@ -87,6 +111,7 @@ pub fn table(s: &Snapshot, width: usize) -> Vec<String> {
             h.forward_100 * 100.0
         ));
     }
+    out.extend(robot_lines(s));
     let narrow = width < 80;
     if narrow {
         for p in &s.processes {

@@ -2,10 +2,12 @@
 //! sliding means of the status line, from the decisions the launcher reads.
 
 use crate::change_log::ChangeLog;
-use somnav_metrics::{Label, Means, MetricsCsv, SlidingWindow, StepAssembler, resume_point};
+use somnav_metrics::{
+    FleetWindows, Label, Means, MetricsCsv, RobotStep, SlidingWindow, StepAssembler, resume_point,
+};
 use somnav_node::Inbox;
 use somnav_node::live::Change;
-use somnav_node::payload::{ActionMsg, LearningCurves};
+use somnav_node::payload::{ActionMsg, BodyKind, LearningCurves, RobotStatus};
 use std::path::Path;
 use std::time::Duration;
 
@@ -49,75 +51,17 @@ pub struct StepLog {
     fleet: Option<FleetLog>,
 }
 
-/// A fleet's record: each robot's steps assembled from its own decisions and written as its
-/// rows of `metrics.csv`, and once every robot has a step, the pooled row of all (the
-/// robots' means averaged, [`somnav_metrics::Curves::pooled`]): the rows of step t robot by
-/// robot in the fleet's order, then `all` — the in-process runner's table, byte for byte.
+/// A fleet's record: each robot's rows of `metrics.csv` from its own decisions, then once
+/// every robot has a step, the pooled row of all: the rows of step t robot by robot in the
+/// fleet's order, then `all` — the in-process runner's table, byte for byte.
 struct FleetLog {
     names: Vec<String>,
-    steps: Vec<StepAssembler>,
-    windows: Vec<SlidingWindow>,
-    /// Each robot's last step written.
-    last: Vec<Option<u64>>,
-    /// Each step's means of the robots that have it, until all have.
-    means: std::collections::BTreeMap<u64, Vec<Option<Means>>>,
-}
-
-impl FleetLog {
-    fn new(names: Vec<String>) -> FleetLog {
-        let n = names.len();
-        FleetLog {
-            names,
-            steps: (0..n).map(|_| StepAssembler::default()).collect(),
-            windows: (0..n).map(|_| SlidingWindow::default()).collect(),
-            last: vec![None; n],
-            means: Default::default(),
-        }
-    }
-
-    /// Robot `k`'s step completed with `record`: its means, its gap since its last row, and
-    /// the pooled means of the step if it was the last robot to complete it.
-    #[allow(clippy::type_complexity)]
-    fn complete(
-        &mut self,
-        k: usize,
-        step: u64,
-        record: &somnav_metrics::StepRecord,
-    ) -> Option<(Means, Option<(u64, u64)>, Option<Means>)> {
-        if self.last[k].is_some_and(|l| step <= l) {
-            return None;
-        }
-        let gap = self.last[k]
-            .filter(|&l| step > l + 1)
-            .map(|l| (l + 1, step - 1));
-        if gap.is_some() {
-            self.windows[k] = SlidingWindow::default();
-        }
-        self.last[k] = Some(step);
-        let m = self.windows[k].push(record);
-        let n = self.names.len();
-        let at = self.means.entry(step).or_insert_with(|| vec![None; n]);
-        at[k] = Some(m);
-        let pooled = at
-            .iter()
-            .copied()
-            .collect::<Option<Vec<Means>>>()
-            .map(|all| {
-                let mean = |f: fn(&Means) -> f64| all.iter().map(f).sum::<f64>() / n as f64;
-                Means {
-                    collisions_100: mean(|m| m.collisions_100),
-                    reward_mean_100: mean(|m| m.reward_mean_100),
-                    clustering_error_100: mean(|m| m.clustering_error_100),
-                    forward_frac_100: mean(|m| m.forward_frac_100),
-                    map_size: mean(|m| m.map_size),
-                }
-            });
-        if pooled.is_some() {
-            // A step every robot has: those before it will not be pooled any more.
-            self.means = self.means.split_off(&(step + 1));
-        }
-        Some((m, gap, pooled))
-    }
+    windows: FleetWindows,
+    /// Each robot's steps missing from its rows, and the body its last decision was for.
+    missing: Vec<u64>,
+    bodies: Vec<BodyKind>,
+    /// The pooled means of the last step every robot has.
+    pooled: Means,
 }
 
 /// What the record of a run left: the tables written and the changes never reached.
@@ -176,7 +120,13 @@ impl StepLog {
             temperature: 0.0,
             changes,
             curves: LearningCurves::default(),
-            fleet: fleet.then(|| FleetLog::new(robots)),
+            fleet: fleet.then(|| FleetLog {
+                windows: FleetWindows::new(robots.len()),
+                missing: vec![0; robots.len()],
+                bodies: vec![BodyKind::default(); robots.len()],
+                pooled: Means::default(),
+                names: robots,
+            }),
         })
     }
 
@@ -196,18 +146,25 @@ impl StepLog {
             self.temperature = a.temperature;
         }
         self.newest = self.newest.max(a.step);
-        let Some((step, record)) = fleet.steps[k].push(a.decision()) else {
+        fleet.bodies[k] = a.body;
+        let Some((step, record)) = fleet.windows.assemble(k, a.decision()) else {
             return Ok(());
         };
         if self.limit.is_some_and(|n| step > n) {
             self.past_limit = true;
             return Ok(());
         }
-        let Some((m, gap, pooled)) = fleet.complete(k, step, &record) else {
+        let Some(RobotStep {
+            means: m,
+            gap,
+            pooled,
+        }) = fleet.windows.complete(k, step, &record)
+        else {
             return Ok(());
         };
         if let Some((first, last)) = gap {
             self.missing += last - first + 1;
+            fleet.missing[k] += last - first + 1;
             self.gap_rows += 1;
         }
         let name = fleet.names[k].clone();
@@ -226,6 +183,7 @@ impl StepLog {
             return Ok(());
         };
         // The step is complete for every robot: the graph's step.
+        fleet.pooled = all;
         self.last_step = Some(step);
         self.rows += 1;
         self.map_size = record.map_size;
@@ -354,6 +312,41 @@ impl StepLog {
     ) -> std::io::Result<()> {
         self.changes.answered(key, at, step, refused)?;
         self.changes.flush()
+    }
+
+    /// The sliding means of the status line: the lone robot's, or a fleet's pooled.
+    pub fn means(&self) -> Means {
+        self.fleet
+            .as_ref()
+            .map_or_else(|| self.window.means(), |f| f.pooled)
+    }
+
+    /// A fleet's robots as the status shows them (none for one robot).
+    pub fn robot_statuses(&self) -> Vec<RobotStatus> {
+        let Some(f) = &self.fleet else {
+            return Vec::new();
+        };
+        (0..f.names.len())
+            .map(|k| {
+                let (m, last) = f.windows.robot(k);
+                let mut r = RobotStatus {
+                    step: last.unwrap_or(0),
+                    missing: f.missing[k],
+                    collisions_100: m.collisions_100 as f32,
+                    reward_100: m.reward_mean_100 as f32,
+                    forward_100: m.forward_frac_100 as f32,
+                    body: f.bodies[k],
+                    ..RobotStatus::default()
+                };
+                r.set_name(&f.names[k]);
+                r
+            })
+            .collect()
+    }
+
+    /// A fleet's robots (0: one robot).
+    pub fn robots(&self) -> usize {
+        self.fleet.as_ref().map_or(0, |f| f.names.len())
     }
 
     /// The highest step a decision came for (the graph may be a step or two further).

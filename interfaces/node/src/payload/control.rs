@@ -1,15 +1,16 @@
 //! The graph's control messages: the event log, the launcher's status, swap requests and their
 //! answers, the logger's counts. None of them is on the per-step ring.
 
-use super::{BodyKind, Flag, MAX_NODES, Payload, put_text, text_of};
+use super::{BodyKind, Flag, MAX_NODES, MAX_ROBOTS, Payload, put_text, text_of};
 use iceoryx2::prelude::ZeroCopySend;
 
-/// Processes a status can describe.
-pub const MAX_PROCS: usize = 8;
+/// Processes a status can describe: a fleet of [`MAX_ROBOTS`] robots' bodies and motors, the
+/// maps, the observers, a bridge and the `[[node]]`s.
+pub const MAX_PROCS: usize = 32;
 
 /// One process of the graph, as the launcher sees it.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("somnav::ProcStatus@11")]
+#[type_name("somnav::ProcStatus@12")]
 #[repr(C)]
 pub struct ProcStatus {
     /// Role name, NUL-padded UTF-8 (`sim`, `q-learner`, ...).
@@ -60,10 +61,43 @@ impl ProcStatus {
     }
 }
 
+/// One robot of a fleet, as the launcher's record of its steps has it (`metrics.csv`'s rows of
+/// the robot).
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("somnav::RobotStatus@12")]
+#[repr(C)]
+pub struct RobotStatus {
+    /// The robot's name in the fleet, NUL-padded UTF-8.
+    pub name: [u8; 16],
+    /// Its last completed step (0 before its first).
+    pub step: u64,
+    /// Its steps missing from the record (its gap rows' steps).
+    pub missing: u64,
+    /// Its collisions per 100 steps, mean reward and share of "straight ahead", over its
+    /// last 100 steps.
+    pub collisions_100: f32,
+    pub reward_100: f32,
+    pub forward_100: f32,
+    /// The body it is ([`BodyKind`]: `sim`, `khepera`).
+    pub body: BodyKind,
+}
+
+impl RobotStatus {
+    /// The robot's name.
+    pub fn name(&self) -> &str {
+        text_of(&self.name)
+    }
+
+    /// Sets the robot's name (cut to 16 bytes).
+    pub fn set_name(&mut self, n: &str) {
+        put_text(&mut self.name, n);
+    }
+}
+
 /// The running graph as the launcher publishes it twice a second and once as the run ends,
 /// for `somnav status` and the raw recording.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("somnav::GraphStatus@11")]
+#[type_name("somnav::GraphStatus@12")]
 #[repr(C)]
 pub struct GraphStatus {
     /// Launcher's pid.
@@ -97,9 +131,18 @@ pub struct GraphStatus {
     pub temperature: f32,
     /// Share of "straight ahead" among the last 100 decisions.
     pub forward_100: f32,
+    /// A fleet's robots in use in `robots` (0: one robot, whose figures are the graph's).
+    pub n_robots: u32,
+    /// A fleet's robots, in the fleet's order.
+    pub robots: [RobotStatus; MAX_ROBOTS],
 }
 
 impl GraphStatus {
+    /// A fleet's robots (none for one robot).
+    pub fn robots(&self) -> &[RobotStatus] {
+        &self.robots[..(self.n_robots as usize).min(MAX_ROBOTS)]
+    }
+
     /// The host name (empty on one host).
     pub fn host(&self) -> &str {
         text_of(&self.host)
@@ -118,7 +161,7 @@ impl Payload for GraphStatus {
 /// The link from one host of a graph to another, as that host's bridge sees it, published
 /// once a second (and at each change) for `somnav status` and the launcher.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("somnav::LinkStatus@11")]
+#[type_name("somnav::LinkStatus@12")]
 #[repr(C)]
 pub struct LinkStatus {
     /// The bridge's host, NUL-padded UTF-8.
@@ -193,7 +236,7 @@ pub const EVENT_TEXT: usize = 240;
 /// A line of the graph's event log: starts, restarts, swaps, faults, checkpoints. Any process
 /// may publish one; the logger records them as a text log on the step timeline.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::Event@11")]
+#[type_name("somnav::Event@12")]
 #[repr(C)]
 pub struct Event {
     /// The step it happened at (as far as the sender knows).
@@ -297,7 +340,7 @@ impl Event {
 
 /// `somnav swap` to the launcher of a running graph: replace the body with another.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
-#[type_name("somnav::SwapRequest@11")]
+#[type_name("somnav::SwapRequest@12")]
 #[repr(C)]
 pub struct SwapRequest {
     /// The body wanted.
@@ -316,7 +359,7 @@ pub const REPLY_TEXT: usize = 200;
 
 /// The launcher's answer to a [`SwapRequest`]: swapped at a step, or refused and why.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
-#[type_name("somnav::SwapReply@11")]
+#[type_name("somnav::SwapReply@12")]
 #[repr(C)]
 pub struct SwapReply {
     /// The first step of the new body (done), or the step the graph was at (refused).
@@ -369,7 +412,7 @@ impl SwapReply {
 /// the host that does: the link between hosts carries publish-subscribe, not
 /// request-response, so the asking launcher holds its client's request and relays it.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::SwapOrder@11")]
+#[type_name("somnav::SwapOrder@12")]
 #[repr(C)]
 pub struct SwapOrder {
     /// Unique in the run (the asking launcher's pid and count): its answer names it.
@@ -404,7 +447,7 @@ impl Payload for SwapOrder {
 
 /// The answer of the launcher that runs the body to a [`SwapOrder`].
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::SwapAnswer@11")]
+#[type_name("somnav::SwapAnswer@12")]
 #[repr(C)]
 pub struct SwapAnswer {
     /// The order's id.
@@ -419,7 +462,7 @@ impl Payload for SwapAnswer {
 
 /// What the logger has recorded so far, published for the launcher's status.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("somnav::LoggerStats@11")]
+#[type_name("somnav::LoggerStats@12")]
 #[repr(C)]
 pub struct LoggerStats {
     /// Steps whose frame is recorded.
@@ -441,7 +484,7 @@ impl Payload for LoggerStats {
 /// takes them (`[teleop] enabled = true`): the Q-learner executes it instead of its own
 /// choice while it is fresh, and learns from it off-policy as from a logged action.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::Teleop@11")]
+#[type_name("somnav::Teleop@12")]
 #[repr(C)]
 pub struct Teleop {
     /// The operator's count of its commands, from 0.

@@ -19,7 +19,7 @@ use iceoryx2::prelude::ZeroCopySend;
 use std::fmt::Debug;
 
 /// Bump on any change to a payload; it is part of each payload's iceoryx2 type name.
-pub const LAYOUT_VERSION: u32 = 11;
+pub const LAYOUT_VERSION: u32 = 12;
 
 /// Default largest buffer a subscriber may ask for; small messages that a logger must not
 /// miss (frames, actions: one a step) allow more, see [`Payload::MAX_BUFFER`].
@@ -182,6 +182,7 @@ mod tests {
                 ActionMsg::type_name(),
                 WheelCommand::type_name(),
                 ProcStatus::type_name(),
+                RobotStatus::type_name(),
                 MapSnapshot::type_name(),
                 GraphStatus::type_name(),
                 Event::type_name(),

@@ -372,6 +372,7 @@ impl Columns for GraphStatus {
             "temperature",
             "forward_100",
             "procs",
+            "robots",
         ]
     }
     fn row(&self) -> Vec<String> {
@@ -391,6 +392,23 @@ impl Columns for GraphStatus {
             })
             .collect::<Vec<_>>()
             .join(" ");
+        let robots = self
+            .robots()
+            .iter()
+            .map(|r| {
+                format!(
+                    "{}:{}:{}:{}:{}:{}:{}",
+                    r.name(),
+                    r.step,
+                    r.missing,
+                    r.collisions_100,
+                    r.reward_100,
+                    r.forward_100,
+                    r.body.0
+                )
+            })
+            .collect::<Vec<_>>()
+            .join(" ");
         vec![
             s(self.launcher_pid),
             s(self.host()),
@@ -406,6 +424,7 @@ impl Columns for GraphStatus {
             s(self.temperature),
             s(self.forward_100),
             procs,
+            robots,
         ]
     }
 }

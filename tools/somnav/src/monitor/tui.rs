@@ -231,8 +231,10 @@ impl Screen {
         } else {
             s.links.len() as u16 + 2
         };
+        // The hosts' lines, then a fleet's robots' (under their header).
+        let head_lines = s.hosts.len().max(1) + super::robot_lines(s).len();
         let [head, p_area, t_area, l_area, curves, _, foot] = Layout::vertical([
-            Constraint::Length(s.hosts.len().max(1) as u16),
+            Constraint::Length(head_lines as u16),
             Constraint::Length(procs),
             Constraint::Length(topics),
             Constraint::Length(links),
@@ -243,7 +245,7 @@ impl Screen {
         .areas(area);
         let mut header: Vec<Line> = super::table(s, area.width as usize)
             .into_iter()
-            .take(s.hosts.len())
+            .take(s.hosts.len() + super::robot_lines(s).len())
             .map(Line::from)
             .collect();
         if header.is_empty() {

@@ -83,6 +83,25 @@ pub struct Snapshot {
     pub topics: Vec<TopicView>,
     /// Each host's link, as its bridge sees it.
     pub links: Vec<LinkView>,
+    /// A fleet's robots, in the fleet's order (none for one robot).
+    pub robots: Vec<RobotView>,
+}
+
+/// One robot of a fleet, as the launcher's record of its steps has it.
+#[derive(Debug, Serialize)]
+pub struct RobotView {
+    /// Its name in the fleet.
+    pub name: String,
+    /// The body it is (`sim`, `khepera`).
+    pub body: String,
+    /// Its last completed step, and its steps missing from the record.
+    pub step: u64,
+    pub missing: u64,
+    /// Its collisions per 100 steps, mean reward and share of "straight ahead", over its
+    /// last 100 steps.
+    pub collisions_100: f32,
+    pub reward_100: f32,
+    pub forward_100: f32,
 }
 
 /// One launcher's part of the graph and its learning figures.
@@ -293,7 +312,17 @@ impl Watch {
         let now = Instant::now();
         let mut processes = Vec::new();
         let mut hosts = Vec::new();
+        let mut robots = Vec::new();
         for (host, (_, st)) in &self.parts {
+            robots.extend(st.robots().iter().map(|r| RobotView {
+                name: r.name().to_string(),
+                body: r.body.to_string(),
+                step: r.step,
+                missing: r.missing,
+                collisions_100: r.collisions_100,
+                reward_100: r.reward_100,
+                forward_100: r.forward_100,
+            }));
             hosts.push(HostView {
                 host: host.clone(),
                 launcher_pid: st.launcher_pid,
@@ -349,6 +378,7 @@ impl Watch {
             processes,
             topics: self.topics(now),
             links,
+            robots,
         }
     }
 

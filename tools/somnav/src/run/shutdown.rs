@@ -180,20 +180,25 @@ fn say_counts(log: &StepLog, slots: &[Slot], logged: Option<&mut LoggerWatch>, s
         );
     }
     if let Some(logged) = logged {
-        for line in logger_counts(&logged.total(), logged.restarts, done) {
+        for line in logger_counts(&logged.total(), logged.restarts, done, log.robots()) {
             eprintln!("{line}");
         }
     }
 }
 
 /// What the logger recorded of a run of `done` steps, from its counts `t` over every
-/// segment, and a warning if its recording ends before the run's last frame.
-fn logger_counts(t: &LoggerStats, restarts: u32, done: u64) -> Vec<String> {
+/// segment, and a warning if its recording ends before the run's last frame. A fleet's
+/// `robots` (none: one robot) are counted robot step by robot step, to the step all reached.
+fn logger_counts(t: &LoggerStats, restarts: u32, done: u64, robots: usize) -> Vec<String> {
+    let what = match robots {
+        0 => format!("the frames of {} steps", t.steps),
+        n => format!("the frames of {n} robots, {} robot steps,", t.steps),
+    };
     let mut lines = vec![format!(
-        "somnav: the logger recorded the frames of {} steps and missed {} (to step {}), and \
-         missed {} decisions; it was restarted {restarts} times (each goes on in the \
-         recording's next segment)",
-        t.steps, t.gaps, t.last_step, t.decisions_missed
+        "somnav: the logger recorded {what} and missed {} (to step {}), and missed {} \
+         decisions; it was restarted {restarts} times (each goes on in the recording's next \
+         segment)",
+        t.gaps, t.last_step, t.decisions_missed
     )];
     // The graph's last frame is of step done + 1 (the one after the last move).
     if t.last_step < done {
@@ -269,7 +274,7 @@ mod tests {
     #[test]
     fn a_recording_that_ends_before_the_run_is_warned_of_with_the_frames_it_lacks() {
         // A logger stopped to the end: 36 171 frames seen (3 143 of them missed) of 45 905.
-        let lines = logger_counts(&stats(33_028, 3_143, 36_171), 0, 45_905);
+        let lines = logger_counts(&stats(33_028, 3_143, 36_171), 0, 45_905, 0);
         assert_eq!(lines.len(), 2, "{lines:?}");
         assert!(
             lines[0].contains("recorded the frames of 33028 steps and missed 3143 (to step 36171)"),
@@ -288,9 +293,22 @@ mod tests {
     fn a_recording_to_the_runs_last_step_is_not_warned_of() {
         // Up to step 20 000, or to the frame after the last move, 20 001.
         for last in [20_000, 20_001] {
-            let lines = logger_counts(&stats(last, 0, last), 1, 20_000);
+            let lines = logger_counts(&stats(last, 0, last), 1, 20_000, 0);
             assert_eq!(lines.len(), 1, "{lines:?}");
             assert!(lines[0].contains("restarted 1 times"), "{}", lines[0]);
         }
+    }
+
+    #[test]
+    fn a_fleets_frames_are_counted_robot_step_by_robot_step() {
+        // Four robots to step 2 001: 8 004 frames.
+        let lines = logger_counts(&stats(8_004, 0, 2_001), 0, 2_000, 4);
+        assert_eq!(lines.len(), 1, "{lines:?}");
+        assert!(
+            lines[0]
+                .contains("the frames of 4 robots, 8004 robot steps, and missed 0 (to step 2001)"),
+            "{}",
+            lines[0]
+        );
     }
 }

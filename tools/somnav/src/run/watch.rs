@@ -32,7 +32,7 @@ pub(super) fn status(
     logged: &LoggerStats,
     started: Instant,
 ) -> GraphStatus {
-    let m = log.window.means();
+    let m = log.means();
     let done = log.step();
     let mut st = GraphStatus {
         launcher_pid: std::process::id(),
@@ -50,6 +50,11 @@ pub(super) fn status(
         forward_100: m.forward_frac_100 as f32,
         ..GraphStatus::default()
     };
+    let robots = log.robot_statuses();
+    st.n_robots = robots.len().min(st.robots.len()) as u32;
+    for (slot, r) in st.robots.iter_mut().zip(robots) {
+        *slot = r;
+    }
     let now = Instant::now();
     if let Some(p) = &args.part {
         st.set_host(&p.name);
