@@ -1,9 +1,9 @@
 //! Per-step rows waiting in columns, and how each kind goes out: one `send_columns` per
 //! entity for a whole batch instead of one `log` per entity and step.
 
+use crate::paths::Paths;
 use crate::rerun;
 use crate::rerun::{RecordingStream, RecordingStreamResult, TimeColumn};
-use crate::track::Paths;
 use somnav_metrics::Means;
 use somnav_world::{Mover, Shape};
 

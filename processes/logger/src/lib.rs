@@ -18,6 +18,7 @@
 mod blueprint;
 mod columns;
 pub mod footer;
+pub mod paths;
 mod rerun;
 pub mod run;
 pub mod segment;

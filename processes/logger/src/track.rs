@@ -1,11 +1,8 @@
-//! One robot's part of the recording: where its entities go, and what its frames and
-//! decisions left waiting for the next batch. A lone robot keeps the entities every
-//! recording had (`world/robot`, `sensors/ir/left`, `q/values`); a fleet's robot `a` has its
-//! own below the world (`world/robots/a`, its heading, trail and collisions) and its series
-//! one level below the lone robot's (`sensors/ir/left/a`, `q/values/a`, `metrics/collisions/a`),
-//! so the views of a lone robot's series show a fleet's every robot.
+//! One robot's part of the recording: what its frames and decisions left waiting for the next
+//! batch, its trail and collision marks, and its counts (its entities: [`Paths`]).
 
 use crate::columns::{ActionRow, FrameRow, MetricRow, Rows};
+pub use crate::paths::Paths;
 
 /// Trail points drawn: the robot's last this many positions.
 pub const TRAIL_MAX: usize = 3000;
@@ -24,71 +21,6 @@ const PALETTE: [[u8; 3]; 8] = [
     [240, 110, 110],
     [170, 130, 255],
 ];
-
-/// Where one robot's entities go.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Paths {
-    /// The fleet's name of the robot; none for a lone robot.
-    name: Option<String>,
-}
-
-impl Paths {
-    /// The lone robot's: the entities of every recording before fleets.
-    pub fn lone() -> Paths {
-        Paths { name: None }
-    }
-
-    /// A fleet's robot `name`'s.
-    pub fn of(name: &str) -> Paths {
-        Paths {
-            name: Some(name.to_string()),
-        }
-    }
-
-    /// The robot's pose: the entity whose rows are the frames a recording holds.
-    pub fn robot(&self) -> String {
-        match &self.name {
-            None => "world/robot".into(),
-            Some(n) => format!("world/robots/{n}"),
-        }
-    }
-
-    /// Its heading arrow.
-    pub fn heading(&self) -> String {
-        format!("{}/heading", self.robot())
-    }
-
-    /// Its trail, and its collisions (the paper's Fig. 2).
-    pub fn trail(&self) -> String {
-        self.beside("trail")
-    }
-
-    /// Where it collided.
-    pub fn collisions(&self) -> String {
-        self.beside("collisions")
-    }
-
-    fn beside(&self, what: &str) -> String {
-        match &self.name {
-            None => format!("world/{what}"),
-            Some(n) => format!("world/robots/{n}/{what}"),
-        }
-    }
-
-    /// One of the robot's series (`q/values`, a sensor): the lone robot's path, a fleet's
-    /// robot's below it.
-    pub fn series(&self, path: &str) -> String {
-        match &self.name {
-            None => path.to_string(),
-            Some(n) => format!("{path}/{n}"),
-        }
-    }
-
-    /// Whether these are a fleet's robot's.
-    pub fn in_fleet(&self) -> bool {
-        self.name.is_some()
-    }
-}
 
 /// The frames recorded of one robot, with the first and last of their steps.
 #[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
