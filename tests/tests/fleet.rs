@@ -6,9 +6,18 @@
 
 use somnav_sim::RobotSpec;
 use somnav_tests::{
-    Pause, RUN_LIMIT, assert_same_csv, graph_name, in_process_csv, launch, root, rrd_poses,
-    rrd_script, said_by, scratch, somnav,
+    Pause, RUN_LIMIT, assert_same_csv, graph_name, in_process_csv, launch, pids_of, plan_of, root,
+    rrd_poses, rrd_script, said_by, scratch, signal, somnav, wait_until,
 };
+use std::time::Duration;
+
+/// The pid of robot `robot`'s simulator in graph `graph`, if one runs.
+fn sim_of(graph: &str, robot: &str) -> Option<i32> {
+    let name = format!("sim-{robot}");
+    pids_of(graph, Some("sim"))
+        .into_iter()
+        .find(|&pid| plan_of(pid).is_some_and(|p| p.name == name))
+}
 
 /// The pooled rows' mean collisions per 100 steps at every 100th step of `from..=to`.
 fn pooled_collisions(csv: &str, from: u64, to: u64) -> f64 {
@@ -81,9 +90,22 @@ fn four_robots_sharing_one_learner_run_as_in_process_and_learn() {
         1 + 4 + 4 + 3,
         "the launcher, 4 sims, 4 motors, the maps and the logger: {top:#}"
     );
+    // Robot b's simulator killed while the graph is held at step 700: restarted from its
+    // journal, it takes the others' commands of step 700 from the wheel commands' history
+    // (sent while it was down; without them it waited for good) and the fleet goes on,
+    // its run unchanged.
+    let killed = sim_of(&graph, "b").expect("sim-b runs");
+    signal(killed, libc::SIGKILL);
+    wait_until(
+        "sim-b restarted",
+        Duration::from_secs(30),
+        Duration::from_millis(20),
+        || sim_of(&graph, "b").is_some_and(|pid| pid != killed),
+    );
     pause.release();
     let (status, err) = run.wait_within(RUN_LIMIT);
     assert!(status.success(), "{err}");
+    assert!(err.contains(", 1 restarts;"), "not one restart: {err}");
     for robot in ["sim-a", "sim-b", "sim-c", "sim-d", "motor-a", "motor-d"] {
         assert!(err.contains(robot), "{err}");
     }

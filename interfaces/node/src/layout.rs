@@ -75,6 +75,9 @@ pub struct Layout {
     pub max_buffer: Option<usize>,
     /// Its service's most publishers ([`Payload::MAX_PUBLISHERS`]).
     pub max_publishers: Option<usize>,
+    /// Its service's history ([`Payload::HISTORY`]): a peer that creates the service with
+    /// less would shut the graph's processes out of it.
+    pub history: Option<usize>,
     /// `size_of`.
     pub size: usize,
     /// `align_of`.
@@ -108,6 +111,7 @@ macro_rules! layout {
             topic: None,
             max_buffer: None,
             max_publishers: None,
+            history: None,
             size: std::mem::size_of::<$t>(),
             align: std::mem::align_of::<$t>(),
             fields: vec![$(field(stringify!($f), std::mem::offset_of!($t, $f), |s: &$t| &s.$f)),*],
@@ -121,6 +125,7 @@ impl Layout {
         self.topic = Some(T::TOPIC);
         self.max_buffer = Some(T::MAX_BUFFER);
         self.max_publishers = Some(T::MAX_PUBLISHERS);
+        self.history = Some(T::HISTORY);
         self
     }
 }

@@ -238,7 +238,7 @@ impl Node {
             .enable_safe_overflow(true)
             .subscriber_max_buffer_size(T::MAX_BUFFER)
             .subscriber_max_borrowed_samples(4)
-            .history_size(0)
+            .history_size(T::HISTORY)
             // Beyond the graph's own: the tools' seats (a client's ask is a publisher).
             .max_publishers(T::MAX_PUBLISHERS + CLIENT_SEATS)
             .max_subscribers(T::MAX_SUBSCRIBERS + SEATS)
@@ -348,7 +348,18 @@ impl Node {
 
     /// A subscriber of `T` buffering up to `buffer` samples, with its wake-up listener.
     pub fn subscriber<T: Payload>(&self, buffer: usize) -> Result<Inbox<T>, IpcError> {
-        let mut inbox = self.reader::<T>(buffer)?;
+        self.listening(self.subscribing::<T>(buffer, 0)?)
+    }
+
+    /// A subscriber of `T` that first takes each writer's last [`Payload::HISTORY`]
+    /// messages (once the writer next sends or calls [`Outbox::update_connections`]): a
+    /// loop's inbox, so a process restarted mid-step gets what was sent while it was down.
+    pub fn subscriber_with_history<T: Payload>(&self, buffer: usize) -> Result<Inbox<T>, IpcError> {
+        self.listening(self.subscribing::<T>(buffer, T::HISTORY)?)
+    }
+
+    /// `inbox` with a wake-up listener.
+    fn listening<T: Payload>(&self, mut inbox: Inbox<T>) -> Result<Inbox<T>, IpcError> {
         inbox.listener = Some(
             self.wake(T::TOPIC)?
                 .listener_builder()
@@ -361,12 +372,18 @@ impl Node {
     /// A subscriber of `T` without a wake-up listener: it polls, so writers never spend a
     /// wake-up on it (the logger's way: it costs the control loop nothing per step).
     pub fn reader<T: Payload>(&self, buffer: usize) -> Result<Inbox<T>, IpcError> {
+        self.subscribing::<T>(buffer, 0)
+    }
+
+    /// A polling subscriber of `T` that takes up to `history` of each writer's last messages.
+    fn subscribing<T: Payload>(&self, buffer: usize, history: usize) -> Result<Inbox<T>, IpcError> {
         self.may(T::TOPIC, true)?;
         let buffer = buffer.clamp(1, T::MAX_BUFFER);
         let subscriber = self
             .pubsub::<T>()?
             .subscriber_builder()
             .buffer_size(buffer)
+            .history_request(history.min(buffer))
             .create()
             .map_err(|e| err("cannot create subscriber for", T::TOPIC, e))?;
         let count = Rc::new(PortCount::new(T::TOPIC, false, buffer));
@@ -409,6 +426,15 @@ impl<T: Payload> Outbox<T> {
     /// How many subscribers the topic has now.
     pub fn subscribers(&self) -> usize {
         self.service.dynamic_config().number_of_subscribers()
+    }
+
+    /// Connects the readers that came since the last send and hands them the topic's
+    /// history ([`Payload::HISTORY`]): a waiting writer calls it, so a restarted reader need
+    /// not wait for its next message. Best effort: a reader it cannot reach now is tried
+    /// again at the next send.
+    pub fn update_connections(&self) {
+        use iceoryx2::port::update_connections::UpdateConnections;
+        let _ = self.publisher.update_connections();
     }
 
     /// Blocks until at least `n` subscribers are connected, so nothing sent is lost, for at

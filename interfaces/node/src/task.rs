@@ -24,6 +24,10 @@ use std::time::{Duration, Instant};
 /// unless it asks for another interval.
 pub const IDLE: Duration = Duration::from_millis(50);
 
+/// A loop's inbox: deep enough for a burst, and for the history of every writer (a
+/// restarted process takes it at once).
+const INBOX: usize = 16;
+
 /// One process of the graph.
 pub trait Task: Sized {
     /// What it reads.
@@ -248,7 +252,10 @@ pub fn serve<T: Task>(
 ) -> Result<(), ProcessError> {
     debug_assert!(T::DECLARATION.declares(T::In::TOPIC, true));
     debug_assert!(T::DECLARATION.declares(T::Out::TOPIC, false));
-    let inbox = node.subscriber::<T::In>(16)?;
+    // A restarted process takes what its writers sent while it was down (a fleet's
+    // simulator, the others' commands of its step).
+    let inbox =
+        node.subscriber_with_history::<T::In>(INBOX.max(T::In::HISTORY * T::In::MAX_PUBLISHERS))?;
     let outbox = node.publisher::<T::Out>()?;
     if !outbox.wait_for_subscribers(readers.max(1), node, READERS_WINDOW)? {
         return Ok(());
@@ -275,7 +282,11 @@ pub fn serve<T: Task>(
                 let _ = checkpoint(task, &mut checkpoints, false);
                 out
             }
-            None => task.idle(Instant::now()),
+            None => {
+                // A reader restarted meanwhile gets this output's history now.
+                outbox.update_connections();
+                task.idle(Instant::now())
+            }
         };
         let mut out = out;
         while let Some(mut o) = out {

@@ -164,7 +164,7 @@ class Graph:
                 .enable_safe_overflow(True)
                 .subscriber_max_buffer_size(payload.MAX_BUFFER)
                 .subscriber_max_borrowed_samples(4)
-                .history_size(0)
+                .history_size(payload.HISTORY)
                 # Beyond the graph's own: the tools' seats, as the Rust side opens it.
                 .max_publishers(payload.MAX_PUBLISHERS + CLIENT_SEATS)
                 .max_subscribers(getattr(payload, "MAX_SUBSCRIBERS", MAX_SUBSCRIBERS) + SEATS)
@@ -231,7 +231,10 @@ class Reader:
         self.graph = graph
         service = graph._pubsub(payload)
         self.subscriber = (
-            service.subscriber_builder().buffer_size(max(1, min(buffer, payload.MAX_BUFFER))).create()
+            service.subscriber_builder()
+            .buffer_size(max(1, min(buffer, payload.MAX_BUFFER)))
+            .history_request(0)
+            .create()
         )
         self.listener = graph._wake(payload.TOPIC).listener_builder().create() if wake else None
         self.count = graph._report.port(payload.TOPIC, False, max(1, min(buffer, payload.MAX_BUFFER)))

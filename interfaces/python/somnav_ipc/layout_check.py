@@ -55,6 +55,7 @@ def differences(contract: dict) -> list:
             ("topic", l["topic"], t.TOPIC),
             ("max_buffer", l["max_buffer"], t.MAX_BUFFER),
             ("max_publishers", l["max_publishers"], t.MAX_PUBLISHERS),
+            ("history", l["history"], t.HISTORY),
         ]:
             if rust != here:
                 out.append(f"{name}: {what} {rust!r} in Rust, {here!r} here")

@@ -130,6 +130,7 @@ class _Payload(ctypes.Structure):
     # A message type's service limits; a peer that creates the service asks for these.
     MAX_BUFFER = None
     MAX_PUBLISHERS = None
+    HISTORY = None
 
     @classmethod
     def type_name(cls) -> str:
@@ -141,6 +142,7 @@ class _Message(_Payload):
 
     MAX_BUFFER = MAX_BUFFER
     MAX_PUBLISHERS = MAX_PUBLISHERS
+    HISTORY = 0  # each writer's last messages kept for a later reader
 
 
 class SensorFrame(_Message):
@@ -242,6 +244,7 @@ class WheelCommand(_Message):
     TOPIC = "wheel_command"
     MAX_PUBLISHERS = MAX_PUBLISHERS + MAX_ROBOTS  # a fleet's motors
     MAX_SUBSCRIBERS = MAX_SUBSCRIBERS + MAX_ROBOTS  # a fleet's bodies
+    HISTORY = 4  # each motor's last two commands and stops, for a restarted body
     _fields_ = [
         ("step", u64),
         ("stamp_ns", u64),

@@ -254,6 +254,19 @@ impl Sim {
         Some(self.frame(now + wait))
     }
 
+    /// Executes `cmd` — in lockstep in a shared world, once the others' commands of its step
+    /// came (it waits for them, answered, until then).
+    fn move_with_company(&mut self, cmd: &WheelCommand, now: Instant) -> Option<SensorFrame> {
+        if self.pacer.mode() == Mode::Lockstep && !self.company.all_at(cmd.step) {
+            if let Some(s) = &mut self.shown {
+                s.answer();
+            }
+            self.awaiting = Some(*cmd);
+            return None;
+        }
+        self.execute(cmd, now)
+    }
+
     /// Its own command waiting for the others' of its step, executed once they all came.
     fn go_on(&mut self, now: Instant) -> Option<SensorFrame> {
         let cmd = self.awaiting?;
@@ -457,15 +470,7 @@ impl Task for Sim {
             self.waiting = Some(*cmd);
             return None;
         }
-        // Lockstep in a shared world: the move waits for the others' commands of the step.
-        if self.pacer.mode() == Mode::Lockstep && !self.company.all_at(cmd.step) {
-            if let Some(s) = &mut self.shown {
-                s.answer();
-            }
-            self.awaiting = Some(*cmd);
-            return None;
-        }
-        self.execute(cmd, now)
+        self.move_with_company(cmd, now)
     }
 
     fn idle(&mut self, now: Instant) -> Option<SensorFrame> {
@@ -481,7 +486,7 @@ impl Task for Sim {
                 return None;
             }
             self.waiting = None;
-            return self.execute(&cmd, now);
+            return self.move_with_company(&cmd, now);
         }
         // Unanswered for RESEND_AFTER: the frame again, the same (the run's last one too).
         let frame = self.shown.as_mut()?.resend(now)?;

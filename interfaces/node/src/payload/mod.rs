@@ -57,6 +57,10 @@ pub trait Payload: ZeroCopySend + Copy + Debug + 'static {
     const MAX_PUBLISHERS: usize = MAX_PUBLISHERS;
     /// Most subscribers of the topic.
     const MAX_SUBSCRIBERS: usize = MAX_SUBSCRIBERS;
+    /// How many of each writer's last messages the service keeps for a reader that comes
+    /// later (iceoryx2's history): a loop's reader restarted mid-step takes what was sent
+    /// while it was down ([`crate::Node::subscriber_with_history`]); other readers take none.
+    const HISTORY: usize = 0;
 
     /// The graph step the message belongs to, for a message of a step (a raw recording's
     /// step range and gaps are counted on it).

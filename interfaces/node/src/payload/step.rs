@@ -564,6 +564,11 @@ impl Payload for WheelCommand {
     /// A fleet's bodies: each reads every robot's commands (those of the others sharing its
     /// world say where they stood).
     const MAX_SUBSCRIBERS: usize = super::MAX_SUBSCRIBERS + MAX_ROBOTS;
+    /// Each motor's last two commands, each with the watchdog's stop after it: a fleet's
+    /// simulator restarted at step t finds the others' commands of t, sent while it was down
+    /// (each says where its robot stood; without them it would wait for good). In lockstep
+    /// the others are at most one step past it, so their command of t is among these.
+    const HISTORY: usize = 4;
 
     fn step(&self) -> Option<u64> {
         Some(self.step)

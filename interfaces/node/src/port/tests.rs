@@ -352,3 +352,32 @@ fn a_monitor_beyond_the_seats_is_refused_and_a_seat_freed_is_taken_again() {
     drop(seated);
     one_more.seat(Seat::Monitor, Duration::ZERO).unwrap();
 }
+
+#[test]
+fn a_restarted_loop_reader_gets_each_writers_last_four_commands_and_an_observer_none() {
+    let graph = format!("unit5-{}", std::process::id());
+    let motor = Node::open(&graph, "motor", &MOTOR).unwrap();
+    let outbox = motor.publisher::<WheelCommand>().unwrap();
+    // The commands of steps 1-6 go out before any body reads them (it is down).
+    for step in 1..=6 {
+        outbox.send(forward(step)).unwrap();
+    }
+    let body = Node::open(&graph, "sim", &BODY).unwrap();
+    let restarted = body.subscriber_with_history::<WheelCommand>(16).unwrap();
+    let observer = body.subscriber::<WheelCommand>(16).unwrap();
+    // Nothing until the writer, waiting, connects them: then the last four (HISTORY), in
+    // the order sent.
+    assert_eq!(WheelCommand::HISTORY, 4);
+    assert_eq!(restarted.try_recv().unwrap(), None);
+    outbox.update_connections();
+    for step in 3..=6 {
+        assert_eq!(restarted.try_recv().unwrap(), Some(forward(step)));
+    }
+    assert_eq!(restarted.try_recv().unwrap(), None);
+    assert_eq!(observer.try_recv().unwrap(), None);
+    // From then on both take what is sent, once.
+    outbox.send(forward(7)).unwrap();
+    assert_eq!(restarted.try_recv().unwrap(), Some(forward(7)));
+    assert_eq!(observer.try_recv().unwrap(), Some(forward(7)));
+    assert_eq!(restarted.try_recv().unwrap(), None);
+}

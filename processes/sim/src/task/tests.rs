@@ -97,6 +97,35 @@ fn a_fleets_sim_moves_once_the_others_commands_of_its_step_came_and_meets_them()
 }
 
 #[test]
+fn a_fleets_sim_released_from_a_pause_still_waits_for_the_others_command_of_its_step() {
+    let t0 = Instant::now();
+    let dir = std::env::temp_dir().join(format!("somnav-sim-fleet-pause-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let go = dir.join("go");
+    let _ = std::fs::remove_file(&go);
+    let other = |step: u64| WheelCommand {
+        robot: 1,
+        pose: [60.0, 60.0, 0.0],
+        ..cmd(step, 0)
+    };
+    let mut a = sim(Mode::Lockstep)
+        .seated(0, vec![1], "sim-a")
+        .paused(vec![Pause::new(1, go.clone())]);
+    a.start(t0).unwrap();
+    assert_eq!(a.process(&other(1), t0), None);
+    assert_eq!(a.process(&cmd(1, 2), t0).unwrap().step, 2);
+    // Held after step 1 with its own command of step 2, robot 1's not yet come.
+    assert_eq!(a.process(&cmd(2, 2), t0), None);
+    std::fs::write(&go, "").unwrap();
+    // Released: it does not move without robot 1's pose of step 2 (it once did, and met
+    // robot 1 where it happened to be), nor send its frame again.
+    assert_eq!(a.idle(t0 + ms(5)), None);
+    assert_eq!(a.idle(t0 + ms(5000)), None);
+    assert_eq!(a.process(&other(2), t0).unwrap().step, 3);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
 fn a_restarted_sim_shows_the_last_frame_again_bit_for_bit_and_goes_on_alike() {
     let dir = std::env::temp_dir().join(format!("somnav-sim-journal-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
