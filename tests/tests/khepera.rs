@@ -633,3 +633,129 @@ fn the_emulator_takes_its_link_away_when_it_is_stopped() {
     assert!(emu.wait().unwrap().success());
     assert!(std::fs::symlink_metadata(&link).is_err(), "the link stayed");
 }
+
+/// Robot `robot`'s line of `somnav status` for `graph`: name, body, step, ...
+fn robot_line(graph: &str, robot: &str) -> String {
+    let (ok, text) =
+        somnav_tests::said_by(somnav_tests::somnav().args(["status", "--graph", graph]));
+    assert!(ok, "{text}");
+    text.lines()
+        .find(|l| l.trim_start().starts_with(&format!("{robot} ")))
+        .unwrap_or_else(|| panic!("no robot {robot} in {text}"))
+        .to_string()
+}
+
+/// The steps of robot `robot`'s rows in a fleet's `metrics.csv`.
+fn robot_steps(csv: &str, robot: &str) -> Vec<u64> {
+    let head: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    let col = head.iter().position(|h| *h == "robot").unwrap();
+    csv.lines()
+        .skip(1)
+        .map(|l| l.split(',').collect::<Vec<_>>())
+        .filter(|f| f[col] == robot)
+        .filter_map(|f| f[0].parse().ok())
+        .collect()
+}
+
+#[test]
+fn two_emulated_kheperas_and_a_simulator_share_one_learner_and_one_khepera_swaps_to_a_simulator() {
+    let dir = somnav_tests::scratch("kfleet");
+    let tty = |r: &str| dir.join(format!("tty-{r}"));
+    // Robots b and c, each an emulator of its own on its own port.
+    let robot = |r: &str, seed: &str| {
+        let link = tty(r);
+        emulator(&[
+            "--link",
+            link.to_str().unwrap(),
+            "--speedup",
+            "20",
+            "--seed",
+            seed,
+        ])
+        .0
+    };
+    let (mut emu_b, mut emu_c) = (robot("b", "5"), robot("c", "6"));
+    // config/khepera-fleet.toml on these emulators' ports, faster than the real robot's 20 Hz
+    // (the emulators' clocks run 20 times the wall clock).
+    let text = somnav_tests::config_text("khepera-fleet.toml")
+        .replace("rate_hz = 20.0", "rate_hz = 200.0");
+    let text = ["a", "b", "c"].iter().fold(text, |t, r| {
+        t.replace(
+            &format!("port = \"/tmp/somnav-khepera-{r}\""),
+            &format!("port = {:?}", tty(r).display().to_string()),
+        )
+    });
+    let cfg = dir.join("khepera-fleet.toml");
+    std::fs::write(&cfg, text).unwrap();
+    let graph = somnav_tests::graph_name("kfleet");
+    let run = somnav_tests::launch(&cfg, &graph, &dir, &[]);
+    wait_for_step(&graph, 300);
+    for (robot, body) in [("a", " sim "), ("b", " khepera "), ("c", " khepera ")] {
+        let line = robot_line(&graph, robot);
+        assert!(line.contains(body), "{line}");
+    }
+    // Robot b from its Khepera to a simulator, while a and c go on.
+    let (ok, said) =
+        somnav_tests::said_by(somnav_tests::somnav().args(["swap", "b", "sim", "--graph", &graph]));
+    assert!(ok, "{said}");
+    assert!(said.contains("swap: khepera-b → sim-b at step"), "{said}");
+    // A lone robot's words are refused in a fleet, naming its robots.
+    let (ok, refused) =
+        somnav_tests::said_by(somnav_tests::somnav().args(["swap", "sim", "--graph", &graph]));
+    assert!(!ok && refused.contains("robots: a, b, c"), "{refused}");
+    let at = {
+        let line = robot_line(&graph, "b");
+        line.split_whitespace()
+            .nth(2)
+            .and_then(|s| s.parse::<u64>().ok())
+            .unwrap()
+    };
+    wait_until_robot(&graph, "b", at + 300);
+    assert!(robot_line(&graph, "b").contains(" sim "));
+    assert!(robot_line(&graph, "c").contains(" khepera "));
+    // And back on its robot: `somnav swap ROBOT khepera`.
+    let (ok, said) = somnav_tests::said_by(
+        somnav_tests::somnav().args(["swap", "b", "khepera", "--graph", &graph]),
+    );
+    assert!(
+        ok && said.contains("swap: sim-b → khepera-b at step"),
+        "{said}"
+    );
+    wait_until_robot(&graph, "b", at + 600);
+    assert!(robot_line(&graph, "b").contains(" khepera "));
+    somnav_tests::signal(run.id() as i32, libc::SIGINT);
+    let (status, err) = run.wait_within(somnav_tests::RUN_LIMIT);
+    for e in [&mut emu_b, &mut emu_c] {
+        e.kill().unwrap();
+        e.wait().unwrap();
+    }
+    assert!(status.success(), "{err}");
+    assert!(err.contains(" 0 restarts"), "{err}");
+    // Every robot's rows, each robot's steps its own and in order; b's go on past the swap,
+    // and a and c never stood still for it.
+    let csv = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
+    for robot in ["a", "b", "c"] {
+        let steps = robot_steps(&csv, robot);
+        assert!(steps.windows(2).all(|w| w[1] > w[0]), "robot {robot}");
+        assert!(
+            steps.last().is_some_and(|&s| s >= at + 500),
+            "robot {robot}: {steps:?}"
+        );
+    }
+}
+
+/// Polls `somnav status` until robot `robot` of `graph` is at step `n` or more.
+fn wait_until_robot(graph: &str, robot: &str, n: u64) {
+    somnav_tests::wait_until(
+        &format!("robot {robot} never reached step {n}"),
+        Duration::from_secs(120),
+        Duration::from_millis(100),
+        || {
+            robot_line(graph, robot)
+                .split_whitespace()
+                .nth(2)
+                .and_then(|s| s.parse::<u64>().ok())
+                .is_some_and(|s| s >= n)
+        },
+    );
+}

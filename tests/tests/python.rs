@@ -60,7 +60,7 @@ fn the_python_mirrors_agree_with_the_rust_payloads_field_by_field() {
     let (ok, text) = layout_check(&json);
     assert!(ok, "{text}");
     assert!(
-        text.contains("layouts agree: 22 payloads, layout version 12"),
+        text.contains("layouts agree: 22 payloads, layout version 13"),
         "{text}"
     );
 }
@@ -84,7 +84,7 @@ fn a_drifted_layout_fails_naming_the_field() {
         .unwrap();
     winner["offset"] = (winner["offset"].as_u64().unwrap() + 4).into();
     let a = find(layouts, "ActionMsg");
-    layouts[a]["type_name"] = "somnav::ActionMsg@13".into();
+    layouts[a]["type_name"] = "somnav::ActionMsg@14".into();
     let w = find(layouts, "WheelCommand");
     layouts[w]["fields"]
         .as_array_mut()
@@ -94,7 +94,7 @@ fn a_drifted_layout_fails_naming_the_field() {
     assert!(!ok, "{text}");
     for want in [
         "Percept.winner: offset 32 in Rust, 28 here",
-        "ActionMsg: type name 'somnav::ActionMsg@13' in Rust, 'somnav::ActionMsg@12' here",
+        "ActionMsg: type name 'somnav::ActionMsg@14' in Rust, 'somnav::ActionMsg@13' here",
         "WheelCommand: fields",
         "fix interfaces/python/somnav_ipc/payloads.py",
     ] {

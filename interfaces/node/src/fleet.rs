@@ -38,7 +38,8 @@ pub struct FleetRobot {
     /// Where it starts; none: the world's `[start]`.
     #[serde(default)]
     pub start: Option<StartPose>,
-    /// Its serial port, for a Khepera (else the `[khepera]` table's).
+    /// Its serial port: a Khepera's, or the one a simulated robot is swapped to (the
+    /// `[khepera]` table gives the rest of the link's settings).
     #[serde(default)]
     pub port: Option<String>,
     /// The host its body and motor run on, for a graph on several.
@@ -72,6 +73,17 @@ fn sim() -> BodyKind {
 /// The longest robot name: `motor-<name>` fits the 16 bytes a process's name has in the
 /// status and the event log.
 pub const MAX_NAME: usize = 10;
+
+/// The longest name of a robot that may drive a Khepera (`khepera-<name>` fits 16 bytes).
+pub const MAX_KHEPERA_NAME: usize = 8;
+
+impl FleetRobot {
+    /// Whether it may be a Khepera: it starts in one, or has a serial port to be swapped to
+    /// one (`somnav swap ROBOT khepera`).
+    pub fn may_drive_a_khepera(&self) -> bool {
+        self.body == BodyKind::KHEPERA || self.port.is_some()
+    }
+}
 
 /// Whether `name` can name a robot: a process name and an entity path are made of it.
 fn name_fault(name: &str) -> Option<String> {
@@ -136,6 +148,26 @@ pub fn check(fleet: &[FleetRobot]) -> Result<(), (usize, String)> {
                 format!(
                     "robot {:?}: body = \"replay\" replays one recorded robot; a fleet's \
                      robots are sim or khepera",
+                    r.name
+                ),
+            ));
+        }
+        if r.body == BodyKind::KHEPERA && r.port.is_none() {
+            return Err((
+                i,
+                format!(
+                    "robot {:?} is a Khepera with no serial port: give it its own (port = \
+                     \"/dev/ttyUSB0\")",
+                    r.name
+                ),
+            ));
+        }
+        if r.may_drive_a_khepera() && r.name.len() > MAX_KHEPERA_NAME {
+            return Err((
+                i,
+                format!(
+                    "name = {:?}: a robot that may drive a Khepera has at most \
+                     {MAX_KHEPERA_NAME} characters (its driver process is khepera-<name>)",
                     r.name
                 ),
             ));
@@ -341,5 +373,36 @@ mod tests {
         assert!(check(&r).unwrap_err().1.contains("sim or khepera"));
         let many: Vec<FleetRobot> = (0..=MAX_ROBOTS).map(|i| robot(&format!("r{i}"))).collect();
         assert!(check(&many).unwrap_err().1.contains("at most 8"));
+    }
+
+    #[test]
+    fn a_khepera_of_the_fleet_has_its_own_port_and_a_name_its_driver_can_carry() {
+        let khepera = |name: &str, port: Option<&str>| FleetRobot {
+            body: BodyKind::KHEPERA,
+            port: port.map(Into::into),
+            ..robot(name)
+        };
+        // Two Kheperas, each on its port, beside a simulated robot with a port to swap to.
+        let mut sim = robot("abcdefgh");
+        sim.port = Some("/dev/ttyUSB2".into());
+        let ok = [
+            khepera("b", Some("/dev/ttyUSB0")),
+            khepera("c", Some("/dev/ttyUSB1")),
+            sim,
+        ];
+        assert!(check(&ok).is_ok());
+        assert!(ok[0].may_drive_a_khepera() && ok[2].may_drive_a_khepera());
+        assert!(!robot("a").may_drive_a_khepera());
+        // A Khepera with no port.
+        let (i, m) = check(&[robot("a"), khepera("b", None)]).unwrap_err();
+        assert_eq!(i, 1);
+        assert!(m.contains("no serial port"), "{m}");
+        // `khepera-<name>` must fit a process name: 8 characters, for a robot with a port.
+        let (_, m) = check(&[khepera("abcdefghi", Some("/dev/ttyUSB0"))]).unwrap_err();
+        assert!(m.contains("at most 8 characters"), "{m}");
+        assert!(
+            check(&[robot("abcdefghi")]).is_ok(),
+            "no port: a sim for good"
+        );
     }
 }

@@ -308,7 +308,11 @@ pub fn layouts() -> Vec<Layout> {
         .of::<LoggerStats>(),
         Layout {
             topic: Some(SwapRequest::TOPIC),
-            ..layout!(SwapRequest { body, from_pid })
+            ..layout!(SwapRequest {
+                body,
+                from_pid,
+                robot
+            })
         },
         layout!(SwapReply { step, done, text }),
         layout!(SwapOrder {

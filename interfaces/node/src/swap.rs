@@ -91,9 +91,14 @@ impl PendingSwap {
     }
 }
 
-/// Asks the launcher of `node`'s graph to swap to `body`; waits up to `timeout` for the
-/// answer.
-pub fn request(node: &Node, body: BodyKind, timeout: Duration) -> Result<SwapReply, IpcError> {
+/// Asks the launcher of `node`'s graph to put robot `robot` (none: the lone robot) in
+/// `body`; waits up to `timeout` for the answer.
+pub fn request(
+    node: &Node,
+    robot: Option<&str>,
+    body: BodyKind,
+    timeout: Duration,
+) -> Result<SwapReply, IpcError> {
     node.may(SwapRequest::TOPIC, false)?;
     debug_assert_eq!(node.role(), Role::CLIENT);
     let svc = service(node)?;
@@ -112,10 +117,7 @@ pub fn request(node: &Node, body: BodyKind, timeout: Duration) -> Result<SwapRep
         .create()
         .map_err(|e| err("cannot create a client of", SwapRequest::TOPIC, e))?;
     let pending = client
-        .send_copy(SwapRequest {
-            body,
-            from_pid: std::process::id(),
-        })
+        .send_copy(SwapRequest::new(body, robot, std::process::id()))
         .map_err(|e| err("cannot send on", SwapRequest::TOPIC, e))?;
     while t0.elapsed() < timeout {
         if let Some(r) = pending

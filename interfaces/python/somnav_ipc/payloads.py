@@ -7,8 +7,8 @@ LAYOUT_VERSION with it).
 
 import ctypes
 
-# Bumped on any change to a payload; part of every type name (`somnav::SensorFrame@12`).
-LAYOUT_VERSION = 12
+# Bumped on any change to a payload; part of every type name (`somnav::SensorFrame@13`).
+LAYOUT_VERSION = 13
 
 MAX_SENSORS = 8  # the Khepera's ring; a frame uses `sensors` of them (3 or 8)
 PAPER_GROUPS = [(0, 1), (2, 3), (4, 5)]  # the Khepera's pairs that make the paper's three
@@ -384,10 +384,11 @@ class LoggerStats(_Message):
 
 
 class SwapRequest(_Payload):
-    """`somnav swap` to the launcher: replace the body (request-response)."""
+    """`somnav swap` to the launcher: replace the body (request-response) — of the robot
+    named in `robot` (NUL-padded; empty: the lone robot)."""
 
     TOPIC = "swap"
-    _fields_ = [("body", u32), ("from_pid", u32)]
+    _fields_ = [("body", u32), ("from_pid", u32), ("robot", u8 * 16)]
 
 
 class SwapReply(_Payload):

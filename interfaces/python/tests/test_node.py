@@ -148,7 +148,7 @@ class Bytes(unittest.TestCase):
         self.assertEqual(int.from_bytes(b[28:32], "little"), 3)
         self.assertEqual(ctypes.c_float.from_buffer_copy(b[36:40]).value, 0.5)
         self.assertEqual(SensorFrame.from_buffer_copy(b).ranges[1], 0.5)
-        self.assertEqual(ActionMsg.type_name(), "somnav::ActionMsg@12")
+        self.assertEqual(ActionMsg.type_name(), "somnav::ActionMsg@13")
 
 
 if __name__ == "__main__":

@@ -12,6 +12,7 @@ use somnav_interfaces::config::{check_sensors, paper_sensors};
 use somnav_motor::MotorSpec;
 use somnav_node::config::{Mode, default_rate};
 use somnav_node::declare::Declaration;
+use somnav_node::fleet::{FleetRobot, Seat};
 use somnav_node::journal::{self, Journal};
 use somnav_node::live::{ChangeSpec, Live, flatten};
 use somnav_node::pacing::{Pacer, Shown};
@@ -73,6 +74,12 @@ pub struct Keys {
     rate_hz: f64,
     #[serde(default)]
     change: Vec<ChangeSpec>,
+    /// The fleet's robots (`[[fleet]]`): this one's serial port and start.
+    #[serde(default)]
+    fleet: Vec<FleetRobot>,
+    /// Which robot of the fleet it drives ([`somnav_node::fleet::SEAT`]; none: the lone robot).
+    #[serde(default)]
+    seat: Option<Seat>,
 }
 
 /// The driver: the robot, the step it is at, its timers.
@@ -102,6 +109,8 @@ pub struct Driver {
     gave_up_reported: bool,
     /// The run's last step (`--last-step`): no command after it moves the robot.
     last_step: Option<u64>,
+    /// Which robot of a fleet it drives (0: the lone robot).
+    index: u32,
 }
 
 /// What the journal keeps of the driver at a step: a restarted driver goes on from that step
@@ -187,7 +196,7 @@ impl Driver {
             step: self.step,
             stamp_ns: stamp_now(),
             body: BodyKind::KHEPERA,
-            robot: 0,
+            robot: self.index,
             collided: self.collided.into(),
             sensors: 0,
             ranges: [0.0; MAX_SENSORS],
@@ -209,11 +218,29 @@ impl Task for Driver {
     const NAME: &'static str = "khepera";
 
     fn new(keys: Keys, ctx: &Context, _: Option<(u64, ())>) -> Result<Driver, ProcessError> {
-        keys.khepera.validate().map_err(|m| ctx.invalid(m))?;
+        let mut spec = keys.khepera;
+        let seat = keys.seat.clone().unwrap_or_default();
+        // A robot of a fleet: the [khepera] table's link on its own port, from its own start.
+        let me = keys.fleet.get(seat.index as usize);
+        if let Some(port) = me.and_then(|r| r.port.clone()) {
+            spec.port = port;
+        }
+        spec.validate().map_err(|m| ctx.invalid(m))?;
         let world = keys.world.world()?;
-        let s = world.start;
+        let s = me
+            .and_then(|r| r.start)
+            .map_or(world.start, |p| somnav_world::StartSpec {
+                x: p.x,
+                y: p.y,
+                heading_deg: p.heading_deg,
+            });
+        // Its journal: the process's, or a fleet's robot's own.
+        let journal_name = match &keys.seat {
+            Some(seat) => format!("{}-{}", Driver::NAME, seat.name),
+            None => Driver::NAME.to_string(),
+        };
         let mut d = Driver {
-            robot: Robot::new(keys.khepera),
+            robot: Robot::new(spec),
             events: ctx.events()?,
             step: ctx.args.first_step.max(1),
             collided: false,
@@ -234,13 +261,14 @@ impl Task for Driver {
             journal: None,
             gave_up_reported: false,
             last_step: ctx.args.last_step,
+            index: seat.index,
         };
         let Some(dir) = &ctx.args.state_dir else {
             return Ok(d);
         };
         // Restarted (or resumed): go on from the last step shown, where the robot was.
         if ctx.args.resume
-            && let Some((step, kept)) = journal::read::<Kept>(dir, Driver::NAME)?
+            && let Some((step, kept)) = journal::read::<Kept>(dir, &journal_name)?
         {
             d.step = step;
             d.collided = kept.collided;
@@ -250,7 +278,7 @@ impl Task for Driver {
                 &format!("khepera goes on from step {step}, where its journal left it"),
             );
         }
-        d.journal = Some(Journal::create(dir, Driver::NAME)?);
+        d.journal = Some(Journal::create(dir, &journal_name)?);
         Ok(d)
     }
 

@@ -79,20 +79,25 @@ pub struct Keys {
 /// The robots of a fleet a simulator shares its world with: where each stood at each step,
 /// from their wheel commands (each carries its robot's pose at the frame it answers), so each
 /// moves and senses with the others where they stood before the step — in lockstep only once
-/// every one's command of the step came, as one process steps them.
+/// every one's command of the step came, as one process steps them. A robot whose command
+/// is a Khepera's is not in the world at that step (swapped to its robot, or one from the
+/// start): it is known there, and met nowhere.
 #[derive(Debug, Clone, Default)]
 struct Company {
     /// The other robots of the shared world, by index.
     robots: Vec<u32>,
-    /// Their poses, by (step, robot), from the step of this robot's shown frame on.
-    poses: std::collections::BTreeMap<(u64, u32), [f32; 3]>,
+    /// Their poses, by (step, robot), from the step of this robot's shown frame on; none
+    /// for a robot in another body at that step.
+    poses: std::collections::BTreeMap<(u64, u32), Option<[f32; 3]>>,
 }
 
 impl Company {
-    /// Takes another robot's command: where it stood at its step.
+    /// Takes another robot's command: where it stood at its step, or that it is not in the
+    /// world (its body is not a simulator).
     fn take(&mut self, cmd: &WheelCommand, from: u64) {
-        if self.robots.contains(&cmd.robot) && cmd.body == BodyKind::SIM && cmd.step >= from {
-            self.poses.insert((cmd.step, cmd.robot), cmd.pose);
+        if self.robots.contains(&cmd.robot) && cmd.step >= from {
+            let pose = (cmd.body == BodyKind::SIM).then_some(cmd.pose);
+            self.poses.insert((cmd.step, cmd.robot), pose);
         }
     }
 
@@ -117,7 +122,7 @@ impl Company {
                     .map(|(_, p)| p)
                     .next_back()
             };
-            if let Some(p) = pose {
+            if let Some(Some(p)) = pose {
                 out.push(somnav_world::geometry::P2::new(
                     f64::from(p[0]),
                     f64::from(p[1]),
@@ -414,8 +419,9 @@ impl Task for Sim {
             .asked_on(ctx.node, LIVE, Role::BODY.name())?;
         sim.world_texts = keys.world_texts;
         if let Some(seat) = &keys.seat {
-            // The robots of the shared world beside it, if it is in it.
-            let shares = |r: &FleetRobot| r.world.is_none() && r.body == BodyKind::SIM;
+            // The robots of the shared world beside it, if it is in it: whatever body each
+            // is in now, its commands say whether it is there.
+            let shares = |r: &FleetRobot| r.world.is_none();
             let company = match me {
                 Some(r) if shares(r) => (0..keys.fleet.len() as u32)
                     .filter(|&j| j != seat.index && shares(&keys.fleet[j as usize]))

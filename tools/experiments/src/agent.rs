@@ -412,6 +412,7 @@ mod tests {
         assert!(m.contains("overlap"), "{m}");
         let mut k = cfg.clone();
         k.fleet[1].body = somnav_node::payload::BodyKind::KHEPERA;
+        k.fleet[1].port = Some("/dev/ttyUSB0".into());
         assert!(
             k.validate()
                 .unwrap_err()

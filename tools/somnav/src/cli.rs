@@ -2,7 +2,6 @@
 //! --help` prints (clap derives it from these doc comments).
 
 use clap::{Parser, Subcommand};
-use somnav_node::payload::BodyKind;
 use std::path::PathBuf;
 
 /// `somnav`: its one subcommand.
@@ -62,10 +61,13 @@ pub enum Command {
         graph: Option<String>,
     },
     /// Replace the body of a running graph (the simulator or the Khepera): the sensory map and
-    /// the Q-learner keep running with what they learnt.
+    /// the Q-learner keep running with what they learnt. A fleet's robot is named first
+    /// (`somnav swap b khepera`); the others go on as they were.
     Swap {
-        /// The new body.
-        body: BodyKind,
+        /// `[ROBOT] BODY`: the new body (sim, khepera), after the fleet's robot it is for
+        /// (its `[[fleet]]` name; none for a lone robot).
+        #[arg(value_name = "[ROBOT] BODY", num_args = 1..=2, required = true)]
+        what: Vec<String>,
         /// The graph (default: the only one running).
         #[arg(long)]
         graph: Option<String>,

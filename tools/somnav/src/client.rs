@@ -26,21 +26,43 @@ pub(crate) fn the_graph(graph: Option<String>) -> anyhow::Result<String> {
     }
 }
 
-/// Asks the launcher of `graph` (or of the only running graph) to swap its body to `body`,
-/// and prints its answer; an error if it refused or did not answer.
-pub fn swap(body: BodyKind, graph: Option<String>) -> anyhow::Result<()> {
+/// `somnav swap`'s words, `[ROBOT] BODY`: the robot (none: the lone robot) and the body.
+fn swap_words(what: &[String]) -> anyhow::Result<(Option<&str>, BodyKind)> {
+    let (robot, body) = match what {
+        [body] => (None, body),
+        [robot, body] => (Some(robot.as_str()), body),
+        _ => anyhow::bail!(
+            "somnav swap [ROBOT] BODY: give the body (sim, khepera), after the fleet's robot it is for"
+        ),
+    };
+    let body = <BodyKind as clap::ValueEnum>::from_str(body, true).map_err(|_| {
+        anyhow::anyhow!("somnav swap: {body:?} is no body; swap to sim or khepera (a fleet's robot is named first: somnav swap b khepera)")
+    })?;
+    Ok((robot, body))
+}
+
+/// Asks the launcher of `graph` (or of the only running graph) to put the robot `what`
+/// names (`[ROBOT] BODY`) in the body it names, and prints its answer; an error if it
+/// refused or did not answer.
+pub fn swap(what: &[String], graph: Option<String>) -> anyhow::Result<()> {
+    let (robot, body) = swap_words(what)?;
     let graph = the_graph(graph)?;
-    let (done, text) = ask_swap(body, &graph)?;
+    let (done, text) = ask_swap(robot, body, &graph)?;
     println!("graph {graph}: {text}");
     anyhow::ensure!(done, "the launcher did not swap (see above)");
     Ok(())
 }
 
-/// Asks the launcher of `graph` to swap to `body`: whether it did, and its answer.
-pub fn ask_swap(body: BodyKind, graph: &str) -> anyhow::Result<(bool, String)> {
+/// Asks the launcher of `graph` to put robot `robot` (none: the lone robot) in `body`:
+/// whether it did, and its answer.
+pub fn ask_swap(
+    robot: Option<&str>,
+    body: BodyKind,
+    graph: &str,
+) -> anyhow::Result<(bool, String)> {
     let node = Node::open(graph, &format!("swap-{}", std::process::id()), Role::CLIENT)?;
     node.seat(Seat::Client, SEAT_WAIT)?;
-    let reply = swap::request(&node, body, Duration::from_secs(10))?;
+    let reply = swap::request(&node, robot, body, Duration::from_secs(10))?;
     Ok((reply.done.is_yes(), reply.text().to_string()))
 }
 
@@ -180,5 +202,29 @@ fn print_link(l: &LinkStatus) {
             l.since_ms as f64 / 1e3,
             l.downs
         );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn swap_takes_a_body_or_a_fleets_robot_and_a_body() {
+        let words = |w: &[&str]| {
+            swap_words(&w.iter().map(|s| s.to_string()).collect::<Vec<_>>())
+                .map(|(r, b)| (r.map(str::to_string), b))
+        };
+        assert_eq!(words(&["khepera"]).unwrap(), (None, BodyKind::KHEPERA));
+        assert_eq!(
+            words(&["b", "sim"]).unwrap(),
+            (Some("b".into()), BodyKind::SIM)
+        );
+        let e = words(&["b", "robot"]).unwrap_err().to_string();
+        assert!(
+            e.contains("\"robot\" is no body") && e.contains("somnav swap b khepera"),
+            "{e}"
+        );
+        assert!(words(&["a", "b", "sim"]).is_err());
     }
 }

@@ -33,8 +33,8 @@ fn main() -> ExitCode {
             Ok(false) => ExitCode::from(1),
             Err(e) => failed(e),
         },
-        Command::Swap { body, graph } => {
-            client::swap(body, graph).map_or_else(failed, |()| ExitCode::SUCCESS)
+        Command::Swap { what, graph } => {
+            client::swap(&what, graph).map_or_else(failed, |()| ExitCode::SUCCESS)
         }
         Command::Set {
             key,

@@ -417,16 +417,13 @@ impl LaunchArgs {
         // swapped in or out); one whose table cannot drive a robot is refused, with why.
         let mut swaps = Vec::new();
         let mut unswappable = BTreeMap::new();
-        // A fleet's robots are not swapped yet: the plan says why (`unswappable`).
+        // A fleet's robot swaps to its other body: each its own node.
+        if !cfg.fleet.is_empty() {
+            (swaps, unswappable) = self.fleet_swaps(cfg, &planned);
+        }
         let swapping = cfg.body != BodyKind::REPLAY
             && cfg.fleet.is_empty()
             && self.part.as_ref().is_none_or(|p| p.runs(Role::BODY));
-        if !cfg.fleet.is_empty() {
-            unswappable.insert(
-                BodyKind::KHEPERA.name().to_string(),
-                "a fleet's robots are not swapped yet (issue 44 goes on)".to_string(),
-            );
-        }
         for b in [BodyKind::SIM, BodyKind::KHEPERA]
             .into_iter()
             .filter(|b| swapping && *b != cfg.body)
@@ -589,10 +586,14 @@ impl Plan {
 
     /// The node of the body of kind `body`, the running one or one a swap may start.
     pub fn body(&self, body: BodyKind) -> Option<&PlannedNode> {
-        self.nodes
-            .iter()
-            .chain(&self.swaps)
-            .find(|n| n.kind.role == Role::BODY && n.kind.body == body)
+        self.body_of(None, body)
+    }
+
+    /// The node of `body` for robot `robot` of a fleet (none: the lone robot's).
+    pub fn body_of(&self, robot: Option<&str>, body: BodyKind) -> Option<&PlannedNode> {
+        self.nodes.iter().chain(&self.swaps).find(|n| {
+            n.kind.role == Role::BODY && n.kind.body == body && n.robot().as_deref() == robot
+        })
     }
 }
 
@@ -629,6 +630,15 @@ pub struct PlannedNode {
 }
 
 impl PlannedNode {
+    /// The fleet's robot it serves (its seat's name); none for the lone robot's and the
+    /// shared processes.
+    pub fn robot(&self) -> Option<String> {
+        let seat = self.node.params.get(somnav_node::fleet::SEAT)?;
+        serde_json::from_value::<somnav_node::fleet::Seat>(seat.clone())
+            .ok()
+            .map(|s| s.name)
+    }
+
     /// One line of `somnav check`: name, role, program, what it reads and writes, its readers
     /// and the config keys it gets.
     pub fn line(&self) -> String {

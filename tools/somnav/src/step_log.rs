@@ -60,6 +60,8 @@ struct FleetLog {
     /// Each robot's steps missing from its rows, and the body its last decision was for.
     missing: Vec<u64>,
     bodies: Vec<BodyKind>,
+    /// Each robot's highest step a decision came for.
+    newest: Vec<u64>,
     /// The pooled means of the last step every robot has.
     pooled: Means,
 }
@@ -124,6 +126,7 @@ impl StepLog {
                 windows: FleetWindows::new(robots.len()),
                 missing: vec![0; robots.len()],
                 bodies: vec![BodyKind::default(); robots.len()],
+                newest: vec![0; robots.len()],
                 pooled: Means::default(),
                 names: robots,
             }),
@@ -146,6 +149,7 @@ impl StepLog {
             self.temperature = a.temperature;
         }
         self.newest = self.newest.max(a.step);
+        fleet.newest[k] = fleet.newest[k].max(a.step);
         fleet.bodies[k] = a.body;
         let Some((step, record)) = fleet.windows.assemble(k, a.decision()) else {
             return Ok(());
@@ -352,6 +356,18 @@ impl StepLog {
     /// The highest step a decision came for (the graph may be a step or two further).
     pub fn newest(&self) -> u64 {
         self.newest
+    }
+
+    /// The highest step a decision came for of the fleet's robot `robot` (none: of the
+    /// graph): a robot's body swapped goes on from its own next step.
+    pub fn newest_of(&self, robot: Option<&str>) -> u64 {
+        let Some((f, name)) = self.fleet.as_ref().zip(robot) else {
+            return self.newest;
+        };
+        f.names
+            .iter()
+            .position(|n| n == name)
+            .map_or(0, |k| f.newest[k])
     }
 
     /// The graph's last completed step (0 before the first).

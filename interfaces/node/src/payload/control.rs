@@ -10,7 +10,7 @@ pub const MAX_PROCS: usize = 32;
 
 /// One process of the graph, as the launcher sees it.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("somnav::ProcStatus@12")]
+#[type_name("somnav::ProcStatus@13")]
 #[repr(C)]
 pub struct ProcStatus {
     /// Role name, NUL-padded UTF-8 (`sim`, `q-learner`, ...).
@@ -64,7 +64,7 @@ impl ProcStatus {
 /// One robot of a fleet, as the launcher's record of its steps has it (`metrics.csv`'s rows of
 /// the robot).
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("somnav::RobotStatus@12")]
+#[type_name("somnav::RobotStatus@13")]
 #[repr(C)]
 pub struct RobotStatus {
     /// The robot's name in the fleet, NUL-padded UTF-8.
@@ -97,7 +97,7 @@ impl RobotStatus {
 /// The running graph as the launcher publishes it twice a second and once as the run ends,
 /// for `somnav status` and the raw recording.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("somnav::GraphStatus@12")]
+#[type_name("somnav::GraphStatus@13")]
 #[repr(C)]
 pub struct GraphStatus {
     /// Launcher's pid.
@@ -161,7 +161,7 @@ impl Payload for GraphStatus {
 /// The link from one host of a graph to another, as that host's bridge sees it, published
 /// once a second (and at each change) for `somnav status` and the launcher.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("somnav::LinkStatus@12")]
+#[type_name("somnav::LinkStatus@13")]
 #[repr(C)]
 pub struct LinkStatus {
     /// The bridge's host, NUL-padded UTF-8.
@@ -236,7 +236,7 @@ pub const EVENT_TEXT: usize = 240;
 /// A line of the graph's event log: starts, restarts, swaps, faults, checkpoints. Any process
 /// may publish one; the logger records them as a text log on the step timeline.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::Event@12")]
+#[type_name("somnav::Event@13")]
 #[repr(C)]
 pub struct Event {
     /// The step it happened at (as far as the sender knows).
@@ -340,18 +340,37 @@ impl Event {
 
 /// `somnav swap` to the launcher of a running graph: replace the body with another.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
-#[type_name("somnav::SwapRequest@12")]
+#[type_name("somnav::SwapRequest@13")]
 #[repr(C)]
 pub struct SwapRequest {
     /// The body wanted.
     pub body: BodyKind,
     /// The requester's pid (for the event log).
     pub from_pid: u32,
+    /// The robot whose body it is, NUL-padded: a fleet's robot by name; empty for the lone
+    /// robot.
+    pub robot: [u8; 16],
 }
 
 impl SwapRequest {
     /// The request-response service's topic (a swap is asked and answered, not broadcast).
     pub const TOPIC: &'static str = "swap";
+
+    /// The request of pid `from_pid` to put robot `robot` (none: the lone robot) in `body`.
+    pub fn new(body: BodyKind, robot: Option<&str>, from_pid: u32) -> SwapRequest {
+        let mut r = SwapRequest {
+            body,
+            from_pid,
+            robot: [0; 16],
+        };
+        put_text(&mut r.robot, robot.unwrap_or(""));
+        r
+    }
+
+    /// The robot named, if any (none: the lone robot).
+    pub fn robot(&self) -> Option<&str> {
+        Some(text_of(&self.robot)).filter(|r| !r.is_empty())
+    }
 }
 
 /// Longest text of a [`SwapReply`], bytes.
@@ -359,7 +378,7 @@ pub const REPLY_TEXT: usize = 200;
 
 /// The launcher's answer to a [`SwapRequest`]: swapped at a step, or refused and why.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
-#[type_name("somnav::SwapReply@12")]
+#[type_name("somnav::SwapReply@13")]
 #[repr(C)]
 pub struct SwapReply {
     /// The first step of the new body (done), or the step the graph was at (refused).
@@ -412,7 +431,7 @@ impl SwapReply {
 /// the host that does: the link between hosts carries publish-subscribe, not
 /// request-response, so the asking launcher holds its client's request and relays it.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::SwapOrder@12")]
+#[type_name("somnav::SwapOrder@13")]
 #[repr(C)]
 pub struct SwapOrder {
     /// Unique in the run (the asking launcher's pid and count): its answer names it.
@@ -447,7 +466,7 @@ impl Payload for SwapOrder {
 
 /// The answer of the launcher that runs the body to a [`SwapOrder`].
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::SwapAnswer@12")]
+#[type_name("somnav::SwapAnswer@13")]
 #[repr(C)]
 pub struct SwapAnswer {
     /// The order's id.
@@ -462,7 +481,7 @@ impl Payload for SwapAnswer {
 
 /// What the logger has recorded so far, published for the launcher's status.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("somnav::LoggerStats@12")]
+#[type_name("somnav::LoggerStats@13")]
 #[repr(C)]
 pub struct LoggerStats {
     /// Steps whose frame is recorded.
@@ -484,7 +503,7 @@ impl Payload for LoggerStats {
 /// takes them (`[teleop] enabled = true`): the Q-learner executes it instead of its own
 /// choice while it is fresh, and learns from it off-policy as from a logged action.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::Teleop@12")]
+#[type_name("somnav::Teleop@13")]
 #[repr(C)]
 pub struct Teleop {
     /// The operator's count of its commands, from 0.

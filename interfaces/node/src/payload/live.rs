@@ -59,7 +59,7 @@ impl LiveKind {
 
 /// One message of a live change (see [`LiveKind`] for what each field means in each).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::LiveChange@12")]
+#[type_name("somnav::LiveChange@13")]
 #[repr(C)]
 pub struct LiveChange {
     /// The ask's id (the asking pid << 32 | its count); every message about it carries it.

@@ -19,7 +19,7 @@ use iceoryx2::prelude::ZeroCopySend;
 use std::fmt::Debug;
 
 /// Bump on any change to a payload; it is part of each payload's iceoryx2 type name.
-pub const LAYOUT_VERSION: u32 = 12;
+pub const LAYOUT_VERSION: u32 = 13;
 
 /// Default largest buffer a subscriber may ask for; small messages that a logger must not
 /// miss (frames, actions: one a step) allow more, see [`Payload::MAX_BUFFER`].

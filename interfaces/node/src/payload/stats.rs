@@ -11,7 +11,7 @@ pub const MAX_PORTS: usize = 12;
 
 /// One port of a process: what went through it.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("somnav::PortStats@12")]
+#[type_name("somnav::PortStats@13")]
 #[repr(C)]
 pub struct PortStats {
     /// The topic, NUL-padded UTF-8.
@@ -47,7 +47,7 @@ impl PortStats {
 
 /// A process's report of itself (see the module's doc).
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("somnav::ProcStats@12")]
+#[type_name("somnav::ProcStats@13")]
 #[repr(C)]
 pub struct ProcStats {
     /// Reports this process sent before this one.
@@ -136,7 +136,7 @@ pub const CURVE_POINTS: usize = 120;
 /// steps, the oldest thinned to every other when the curves fill (so `every` doubles), for
 /// the monitor's sparklines. Published with each status.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::LearningCurves@12")]
+#[type_name("somnav::LearningCurves@13")]
 #[repr(C)]
 pub struct LearningCurves {
     /// Steps between two points.

@@ -133,7 +133,7 @@ impl From<bool> for Flag {
 
 /// x(t) from the body, and whether the move that led here collided.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::SensorFrame@12")]
+#[type_name("somnav::SensorFrame@13")]
 #[repr(C)]
 pub struct SensorFrame {
     /// Step number t of this frame (the initial frame is 1).
@@ -244,7 +244,7 @@ pub const fn padded<const N: usize>(r: [f32; N]) -> [f32; MAX_SENSORS] {
 
 /// One (neuron, activation y) pair of a percept.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("somnav::Activation@12")]
+#[type_name("somnav::Activation@13")]
 #[repr(C)]
 pub struct Activation {
     /// Neuron id (the index in a fixed map, a stable id in a growing one).
@@ -271,7 +271,7 @@ impl MapChangeKind {
 
 /// A map change ([`somnav_interfaces::MapChange`]) as laid out in shared memory.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
-#[type_name("somnav::MapChange@12")]
+#[type_name("somnav::MapChange@13")]
 #[repr(C)]
 pub struct MapChange {
     /// Insertion or removal.
@@ -315,7 +315,7 @@ impl MapChange {
 
 /// What the sensory map made of a frame: the winner and its neighbourhood.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::Percept@12")]
+#[type_name("somnav::Percept@13")]
 #[repr(C)]
 pub struct Percept {
     /// The frame's step number.
@@ -411,7 +411,7 @@ impl Percept {
 
 /// The Motor Map's decision for a percept, and the outcome of the transition it closed.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::ActionMsg@12")]
+#[type_name("somnav::ActionMsg@13")]
 #[repr(C)]
 pub struct ActionMsg {
     /// The percept's step number t.
@@ -530,7 +530,7 @@ impl ActionMsg {
 
 /// The command for the body: the action as wheel speeds for a time.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::WheelCommand@12")]
+#[type_name("somnav::WheelCommand@13")]
 #[repr(C)]
 pub struct WheelCommand {
     /// The action's step number t (a stop from the watchdog repeats the last one).
@@ -605,7 +605,7 @@ impl MapKindTag {
 /// The sensory map's reference vectors and topology, published periodically for the logger
 /// (the paper's Fig. 3).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("somnav::MapSnapshot@12")]
+#[type_name("somnav::MapSnapshot@13")]
 #[repr(C)]
 pub struct MapSnapshot {
     /// The step it was taken at.

@@ -89,6 +89,14 @@ fn a_fleets_sim_moves_once_the_others_commands_of_its_step_came_and_meets_them()
     assert_eq!(a.process(&other(2), t0), None);
     let f3 = a.process(&cmd(2, 2), t0).unwrap();
     assert_eq!((f3.step, f3.collided), (3, Flag::YES));
+    // Robot 1 in its Khepera (swapped): its command of step 3 is waited for, and it is met
+    // nowhere — the move ahead is free where it stood.
+    assert_eq!(a.process(&cmd(3, 2), t0), None);
+    let on_robot = WheelCommand {
+        body: BodyKind::KHEPERA,
+        ..other(3)
+    };
+    assert_eq!(a.process(&on_robot, t0).unwrap().collided, Flag::NO);
     // Alone (a world of its own), the same move is free.
     let mut lone = sim(Mode::Lockstep).seated(0, vec![], "sim-a");
     lone.start(t0);

@@ -353,23 +353,18 @@ impl GraphConfig {
             at(
                 0,
                 format!(
-                    "{what}: a fleet's robots are simulated, in one graph on one host, for now                      (issue 44 goes on)"
+                    "{what}: a fleet runs in one graph on one host, each robot a simulator or \
+                     a Khepera, for now (issue 44 goes on)"
                 ),
             )
         };
-        if let Some((i, r)) = robots
-            .iter()
-            .enumerate()
-            .find(|(_, r)| r.body != BodyKind::SIM)
-        {
-            return Err(at(
-                i,
-                format!(
-                    "body = \"{}\": a fleet's robots are simulated for now (issue 44 goes \
-                     on); drive a Khepera in a graph of its own",
-                    r.body
-                ),
-            ));
+        // A Khepera of the fleet: the [khepera] table's settings on its own port.
+        for (i, r) in robots.iter().enumerate() {
+            if let Some(port) = r.port.as_ref().filter(|_| r.may_drive_a_khepera()) {
+                let mut spec = self.khepera.clone();
+                spec.port = port.clone();
+                spec.validate().map_err(|m| at(i, m))?;
+            }
         }
         if let Some((i, _)) = robots.iter().enumerate().find(|(_, r)| r.host.is_some()) {
             return Err(at(
@@ -386,7 +381,7 @@ impl GraphConfig {
         if self.teleop.enabled {
             return Err(not_yet("[teleop] enabled (whose robot would it drive?)"));
         }
-        if let Some(name) = ["sim", "motor"]
+        if let Some(name) = ["sim", "khepera", "motor"]
             .into_iter()
             .find(|n| self.processes.get(*n).is_some_and(|t| t.command.is_some()))
         {

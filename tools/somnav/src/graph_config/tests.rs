@@ -221,7 +221,7 @@ fn a_fleets_faults_are_refused_at_their_table_with_the_fix() {
         e.message.contains("host: a fleet runs on one host for now"),
         "{e}"
     );
-    // One port for two Kheperas; a Khepera in a fleet (not yet); a world of its own missing.
+    // One port for two Kheperas; a world of its own missing.
     let e = with(
         &(robot("a", 10.0, "body = \"khepera\"\nport = \"/dev/ttyUSB0\"\n")
             + &robot("b", 30.0, "body = \"khepera\"\nport = \"/dev/ttyUSB0\"\n")),
@@ -231,10 +231,17 @@ fn a_fleets_faults_are_refused_at_their_table_with_the_fix() {
             .contains("port = \"/dev/ttyUSB0\" is robot \"a\"'s too"),
         "{e}"
     );
-    let e = with(&robot("a", 10.0, "body = \"khepera\"\n"));
+    // A Khepera with no port; one whose link settings are bad on its port.
+    let e = with(&(robot("a", 10.0, "") + &robot("b", 30.0, "body = \"khepera\"\n")));
+    assert_eq!(e.line, Some(5), "{e}");
     assert!(
         e.message
-            .contains("body = \"khepera\": a fleet's robots are simulated"),
+            .contains("[[fleet]] 2: robot \"b\" is a Khepera with no serial port"),
+        "{e}"
+    );
+    let e = with(&(robot("a", 10.0, "port = \"/dev/ttyUSB0\"\n") + "[khepera]\nbaud = 1234\n"));
+    assert!(
+        e.message.contains("[[fleet]] 1: khepera.baud = 1234"),
         "{e}"
     );
     let e = with(&robot("a", 10.0, "world = \"no-such-world.toml\"\n"));

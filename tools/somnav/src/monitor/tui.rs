@@ -167,7 +167,7 @@ impl Screen {
         };
         let graph = self.watch.graph.clone();
         self.in_background(&format!("swapping to {}", to.name()), move || {
-            let (done, text) = crate::client::ask_swap(to, &graph)?;
+            let (done, text) = crate::client::ask_swap(None, to, &graph)?;
             anyhow::ensure!(done, "{text}");
             Ok(format!("swap: {text}"))
         });

@@ -1,10 +1,13 @@
 //! A fleet's nodes: each robot its body and its motor, named for it and told its seat.
 
-use super::LaunchArgs;
+use super::{LaunchArgs, PlannedNode};
+use crate::graph_config::GraphConfig;
+use crate::restart::RestartPolicy;
 use somnav_node::Role;
 use somnav_node::args::NodePlan;
 use somnav_node::fleet::{FleetRobot, Seat};
 use somnav_node::payload::BodyKind;
+use std::collections::BTreeMap;
 
 /// The roles each robot of a fleet has a process of its own in: its body and its motor.
 pub const SEATED: [Role; 2] = [Role::BODY, Role::MOTOR];
@@ -44,5 +47,43 @@ impl LaunchArgs {
             serde_json::to_value(seat).unwrap_or_default(),
         );
         n
+    }
+
+    /// The bodies a swap may put each robot of the fleet in — its other one: the simulator
+    /// for a Khepera, its Khepera for a simulated robot with a `port` — each a node of its
+    /// own (`khepera-b`), planned as `planned` plans the robot's body; and, by that node's
+    /// name, why a robot has none.
+    pub(super) fn fleet_swaps(
+        &self,
+        cfg: &GraphConfig,
+        planned: &dyn Fn(NodePlan, Role, BodyKind, RestartPolicy) -> PlannedNode,
+    ) -> (Vec<PlannedNode>, BTreeMap<String, String>) {
+        let (mut swaps, mut unswappable) = (Vec::new(), BTreeMap::new());
+        for (k, robot) in self.fleet().iter().enumerate() {
+            let other = if robot.body == BodyKind::SIM {
+                BodyKind::KHEPERA
+            } else {
+                BodyKind::SIM
+            };
+            let name = format!("{}-{}", other.name(), robot.name);
+            if other == BodyKind::KHEPERA && robot.port.is_none() {
+                unswappable.insert(
+                    name,
+                    format!(
+                        "robot {:?} has no serial port: give its [[fleet]] table its \
+                         Khepera's (port = \"/dev/ttyUSB0\")",
+                        robot.name
+                    ),
+                );
+                continue;
+            }
+            let swapped = FleetRobot {
+                body: other,
+                ..robot.clone()
+            };
+            let node = self.seated_node(Role::BODY, k, &swapped, false);
+            swaps.push(planned(node, Role::BODY, other, cfg.process(other.name())));
+        }
+        (swaps, unswappable)
     }
 }

@@ -357,7 +357,40 @@ fn a_fleet_has_a_body_and_a_motor_per_robot_each_told_its_seat_and_reading_all()
     assert_eq!(node("motor-a").node.readers, single.0 + 3);
     assert_eq!(node("q-learner").node.readers, single.1 + 3);
     assert_eq!(node("sim-a").node.readers, single.2);
-    // Not swapped yet, and said so.
+    // No robot has a port: none may be swapped to a Khepera, and the plan says why.
     assert!(plan.swaps.is_empty());
-    assert!(plan.unswappable["khepera"].contains("not swapped yet"));
+    assert!(plan.unswappable["khepera-a"].contains("robot \"a\" has no serial port"));
+    assert_eq!(plan.unswappable.len(), 4);
+}
+
+#[test]
+fn a_fleets_kheperas_run_on_their_ports_and_each_robot_swaps_to_its_other_body() {
+    let (cfg, a) = args("khepera-fleet.toml", "");
+    let plan = a.plan(&cfg);
+    let bodies: Vec<&str> = plan
+        .nodes
+        .iter()
+        .filter(|n| n.kind.role == Role::BODY)
+        .map(|n| n.node.name.as_str())
+        .collect();
+    assert_eq!(bodies, ["sim-a", "khepera-b", "khepera-c"]);
+    let b = plan.body_of(Some("b"), BodyKind::KHEPERA).unwrap();
+    assert!(b.program[0].ends_with("somnav-khepera"), "{:?}", b.program);
+    assert_eq!(b.robot().as_deref(), Some("b"));
+    assert_eq!(
+        b.node.params["seat"],
+        serde_json::json!({ "index": 1, "name": "b" })
+    );
+    // The driver reads the fleet's tables (its port, its start) beside [khepera].
+    assert!(b.node.params.contains_key("fleet") && b.node.params.contains_key("khepera"));
+    // Each robot's other body, for a swap: a's Khepera (it has a port), b's and c's
+    // simulators; none is left without one.
+    let swaps: Vec<&str> = plan.swaps.iter().map(|n| n.node.name.as_str()).collect();
+    assert_eq!(swaps, ["khepera-a", "sim-b", "sim-c"]);
+    assert!(plan.unswappable.is_empty());
+    assert_eq!(
+        plan.body_of(Some("b"), BodyKind::SIM).unwrap().node.params["seat"]["index"],
+        1
+    );
+    assert!(plan.body_of(None, BodyKind::SIM).is_none(), "no lone robot");
 }

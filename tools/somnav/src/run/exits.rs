@@ -154,7 +154,7 @@ fn swap_back(s: &mut Slot, back: BodyKind, status: ExitStatus, r: &Round) -> Out
     // Step newest + 1 was the failed body's and never happened: it stays a gap, so no Q
     // update spans the failed swap (the same body, the next step number would close the
     // pending transition across it).
-    let first = r.log.newest() + 2;
+    let first = r.log.newest_of(s.planned.robot().as_deref()) + 2;
     let f = format!(
         "{} gave up ({status}) after the swap: its reason is above; back to {} from step \
          {first} (step {} never happened), the maps keep what they learnt",

@@ -23,12 +23,43 @@ fn swap(
     events: &Events,
 ) -> Result<SwapReply, String> {
     let done = log.step();
-    let Some(slot) = slots.iter_mut().find(|s| s.role == Role::BODY) else {
-        return Ok(SwapReply::refused(done, "the graph has no body"));
-    };
     let refuse = |why: String| {
         events.warn(done, &why);
         Ok(SwapReply::refused(done, &why))
+    };
+    // A fleet's robot is named; the lone robot is not.
+    let robot = req.robot();
+    let robots: Vec<String> = slots
+        .iter()
+        .filter(|s| s.role == Role::BODY)
+        .filter_map(|s| s.planned.robot())
+        .collect();
+    match robot {
+        None if !robots.is_empty() => {
+            return refuse(format!(
+                "swap to {}: name the fleet's robot to swap (somnav swap ROBOT {}; robots: {})",
+                req.body.name(),
+                req.body.name(),
+                robots.join(", ")
+            ));
+        }
+        Some(r) if !robots.iter().any(|o| o == r) => {
+            return refuse(if robots.is_empty() {
+                format!("swap of robot {r:?}: the graph has one robot; swap it without a name")
+            } else {
+                format!(
+                    "swap of robot {r:?}: no such robot (robots: {})",
+                    robots.join(", ")
+                )
+            });
+        }
+        _ => {}
+    }
+    let Some(slot) = slots
+        .iter_mut()
+        .find(|s| s.role == Role::BODY && s.planned.robot().as_deref() == robot)
+    else {
+        return Ok(SwapReply::refused(done, "the graph has no body"));
     };
     let want = req.body;
     if !want.is_known() {
@@ -45,18 +76,23 @@ fn swap(
             want.name()
         ));
     }
-    if let Some(m) = plan.unswappable.get(want.name()) {
-        return refuse(format!("swap to {} refused: {m}", want.name()));
+    let target = robot.map_or_else(
+        || want.name().to_string(),
+        |r| format!("{}-{r}", want.name()),
+    );
+    if let Some(m) = plan.unswappable.get(&target) {
+        return refuse(format!("swap to {target} refused: {m}"));
     }
     let from = slot.name().to_string();
-    let first = log.newest() + 1;
+    // The robot's next step (a fleet's robots each count their own).
+    let first = log.newest_of(robot) + 1;
     let text = format!(
-        "swap: {from} → {} at step {done} (asked by pid {}); the maps keep what they learnt",
-        want.name(),
+        "swap: {from} → {target} at step {done} (asked by pid {}); the maps keep what they \
+         learnt",
         req.from_pid
     );
     events.info(done, &text);
-    eprintln!("\rsomnav: swap {from} → {} at step {done}", want.name());
+    eprintln!("\rsomnav: swap {from} → {target} at step {done}");
     if let State::Up(child) = &mut slot.state {
         launch::stop(child, Instant::now() + GRACE);
     }
@@ -77,7 +113,8 @@ pub(super) fn start_body(
     first: u64,
     plan: &Plan,
 ) -> anyhow::Result<()> {
-    let Some(p) = plan.body(body) else {
+    let robot = slot.planned.robot();
+    let Some(p) = plan.body_of(robot.as_deref(), body) else {
         anyhow::bail!("the plan has no node of {}", body.name());
     };
     let child = launch::start(p, false, first)?;
