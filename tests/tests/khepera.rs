@@ -759,3 +759,51 @@ fn wait_until_robot(graph: &str, robot: &str, n: u64) {
         },
     );
 }
+
+#[test]
+fn a_fleets_khepera_that_never_answers_leaves_the_fleet_and_the_others_go_on_learning() {
+    let dir = somnav_tests::scratch("kfleetgone");
+    let tty_c = dir.join("tty-c");
+    let (mut emu_c, _, _) = emulator(&["--link", tty_c.to_str().unwrap(), "--speedup", "20"]);
+    // Robot b's port has no robot behind it: its driver gives up after 1 s.
+    let text = somnav_tests::config_text("khepera-fleet.toml")
+        .replace("rate_hz = 20.0", "rate_hz = 200.0")
+        .replace("[khepera]\n", "[khepera]\nconnect_timeout_s = 1.0\n")
+        .replace(
+            "\"/tmp/somnav-khepera-b\"",
+            &format!("{:?}", dir.join("no-such-tty").display().to_string()),
+        )
+        .replace(
+            "\"/tmp/somnav-khepera-c\"",
+            &format!("{:?}", tty_c.display().to_string()),
+        );
+    let cfg = dir.join("khepera-fleet.toml");
+    std::fs::write(&cfg, text).unwrap();
+    let graph = somnav_tests::graph_name("kfleetgone");
+    let run = somnav_tests::launch(&cfg, &graph, &dir, &[]);
+    // b is gone, a and c step on: the graph's (pooled) step goes past 300.
+    wait_for_step(&graph, 300);
+    assert!(robot_line(&graph, "b").contains(" gone "));
+    somnav_tests::signal(run.id() as i32, libc::SIGINT);
+    let (status, err) = run.wait_within(somnav_tests::RUN_LIMIT);
+    emu_c.kill().unwrap();
+    emu_c.wait().unwrap();
+    assert!(status.success(), "{err}");
+    assert!(
+        err.contains("robot b leaves the fleet at step") && err.contains("no Khepera answered"),
+        "{err}"
+    );
+    let csv = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
+    // a and c have their rows and the pooled ones go on without b; b has none but the gap
+    // row of its steps, from its first to the run's last.
+    for robot in ["a", "c", "all"] {
+        assert!(robot_steps(&csv, robot).len() >= 300, "{robot}");
+    }
+    let b: Vec<&str> = csv.lines().filter(|l| l.contains(",b,")).collect();
+    let last = robot_steps(&csv, "all").last().copied().unwrap();
+    assert_eq!(b.len(), 1, "{b:?}");
+    assert!(
+        b[0].starts_with("1,") && b[0].ends_with(&format!(",b,{last}")),
+        "{b:?}"
+    );
+}

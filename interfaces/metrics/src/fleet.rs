@@ -27,6 +27,8 @@ pub struct FleetWindows {
     last: Vec<Option<u64>>,
     /// Each step's means of the robots that have it, until all have.
     means: BTreeMap<u64, Vec<Option<Means>>>,
+    /// The robots that left the fleet (given up for good): no step waits for them.
+    left: Vec<bool>,
 }
 
 impl FleetWindows {
@@ -37,7 +39,43 @@ impl FleetWindows {
             windows: (0..robots).map(|_| SlidingWindow::default()).collect(),
             last: vec![None; robots],
             means: BTreeMap::new(),
+            left: vec![false; robots],
         }
+    }
+
+    /// Robot `k` left the fleet (its body given up for good): the steps the others have are
+    /// pooled without it from now on. The pooled means of the steps that waited only for it,
+    /// in step order.
+    pub fn leave(&mut self, k: usize) -> Vec<(u64, Means)> {
+        let Some(l) = self.left.get_mut(k) else {
+            return Vec::new();
+        };
+        *l = true;
+        let done: Vec<u64> = self
+            .means
+            .iter()
+            .filter(|(_, at)| self.pooled(at).is_some())
+            .map(|(s, _)| *s)
+            .collect();
+        let out = done
+            .iter()
+            .filter_map(|s| Some((*s, self.pooled(self.means.get(s)?)?)))
+            .collect();
+        if let Some(&last) = done.last() {
+            self.means = self.means.split_off(&(last + 1));
+        }
+        out
+    }
+
+    /// The robots' means at a step averaged, if every robot still in the fleet has it.
+    fn pooled(&self, at: &[Option<Means>]) -> Option<Means> {
+        let all: Option<Vec<Means>> = at
+            .iter()
+            .zip(&self.left)
+            .filter(|(_, left)| !**left)
+            .map(|(m, _)| *m)
+            .collect();
+        all.filter(|a| !a.is_empty()).map(|a| Means::mean_of(&a))
     }
 
     /// The robots of the fleet.
@@ -77,11 +115,7 @@ impl FleetWindows {
         let n = self.steps.len();
         let at = self.means.entry(step).or_insert_with(|| vec![None; n]);
         at[k] = Some(means);
-        let pooled = at
-            .iter()
-            .copied()
-            .collect::<Option<Vec<Means>>>()
-            .map(|all| Means::mean_of(&all));
+        let pooled = self.means.get(&step).and_then(|at| self.pooled(at));
         if pooled.is_some() {
             // A step every robot has: those before it will not be pooled any more.
             self.means = self.means.split_off(&(step + 1));
@@ -132,5 +166,32 @@ mod tests {
         // The window holds step 5 alone.
         assert_eq!(after.means.collisions_100, 0.0);
         assert_eq!(after.pooled.unwrap(), after.means);
+    }
+
+    #[test]
+    fn a_robot_that_left_is_waited_for_no_more_and_the_steps_it_held_are_pooled_then() {
+        let mut f = FleetWindows::new(3);
+        // Steps 1 and 2 of robots 0 and 2; robot 1 has step 1 only, then its body gives up.
+        for k in [0, 1, 2] {
+            f.complete(k, 1, &record(false)).unwrap();
+        }
+        assert_eq!(f.complete(0, 2, &record(true)).unwrap().pooled, None);
+        assert_eq!(f.complete(2, 2, &record(false)).unwrap().pooled, None);
+        // It leaves: step 2 is pooled of robots 0 and 2 — (100 + 0) / 2 over their two steps
+        // each: robot 0 collided once in 2 (50), robot 2 never (0): 25.
+        let held = f.leave(1);
+        assert_eq!(held.len(), 1);
+        assert_eq!(held[0].0, 2);
+        assert_eq!(held[0].1.collisions_100, 25.0);
+        // From then on each step is pooled once robots 0 and 2 have it.
+        assert_eq!(f.complete(0, 3, &record(false)).unwrap().pooled, None);
+        let p = f.complete(2, 3, &record(false)).unwrap().pooled.unwrap();
+        // Robot 0: 1 collision in 3 steps (33.3…), robot 2: 0.
+        assert!(
+            (p.collisions_100 - 100.0 / 6.0).abs() < 1e-9,
+            "{}",
+            p.collisions_100
+        );
+        assert_eq!(f.leave(7), Vec::new(), "no such robot");
     }
 }

@@ -265,7 +265,8 @@ pub fn layouts() -> Vec<Layout> {
             collisions_100,
             reward_100,
             forward_100,
-            body
+            body,
+            gone
         }),
         layout!(GraphStatus {
             launcher_pid,

@@ -326,6 +326,7 @@ class RobotStatus(_Payload):
         ("reward_100", f32),
         ("forward_100", f32),
         ("body", u32),
+        ("gone", u32),
     ]
 
 

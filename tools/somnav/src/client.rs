@@ -155,7 +155,7 @@ fn print_part(g: &str, st: &GraphStatus) {
             println!(
                 "  {:<10} {:>7} {:>8} {:>7} {:>15.2} {:>+8.3} {:>8.2}",
                 r.name(),
-                r.body.name(),
+                r.body_shown(),
                 r.step,
                 r.missing,
                 r.collisions_100,

@@ -410,6 +410,7 @@ impl<'a> Running<'a> {
             Outcome::Running => {}
             Outcome::Done => return Ok(Some(None)),
             Outcome::Failed(f) => return Ok(Some(Some(f))),
+            Outcome::RobotGone(robot) => self.log.gone(&robot)?,
         }
         if let Some(b) = &mut self.bridge
             && let Err(f) = b.supervise(Instant::now(), self.log.step(), &self.events)

@@ -62,6 +62,8 @@ struct FleetLog {
     bodies: Vec<BodyKind>,
     /// Each robot's highest step a decision came for.
     newest: Vec<u64>,
+    /// The robots that left the fleet (given up for good).
+    gone: Vec<bool>,
     /// The pooled means of the last step every robot has.
     pooled: Means,
 }
@@ -127,6 +129,7 @@ impl StepLog {
                 missing: vec![0; robots.len()],
                 bodies: vec![BodyKind::default(); robots.len()],
                 newest: vec![0; robots.len()],
+                gone: vec![false; robots.len()],
                 pooled: Means::default(),
                 names: robots,
             }),
@@ -186,17 +189,23 @@ impl StepLog {
         let Some(all) = pooled else {
             return Ok(());
         };
-        // The step is complete for every robot: the graph's step.
-        fleet.pooled = all;
+        self.pooled_row(step, all, record.map_size)
+    }
+
+    /// The step is complete for every robot of the fleet: the graph's step, its pooled row.
+    fn pooled_row(&mut self, step: u64, all: Means, map_size: u32) -> std::io::Result<()> {
+        if let Some(fleet) = &mut self.fleet {
+            fleet.pooled = all;
+        }
         self.last_step = Some(step);
         self.rows += 1;
-        self.map_size = record.map_size;
+        self.map_size = map_size;
         self.curves.push(
             step,
             [
                 all.collisions_100 as f32,
                 all.reward_mean_100 as f32,
-                record.map_size as f32,
+                map_size as f32,
                 self.temperature,
                 all.forward_frac_100 as f32,
             ],
@@ -209,6 +218,23 @@ impl StepLog {
                 robot: Some(somnav_node::fleet::POOLED),
             };
             f.row(step, &all, &of)?;
+        }
+        Ok(())
+    }
+
+    /// The fleet's robot `name` left (its body given up for good): the others' steps are
+    /// pooled without it from now on — those that waited only for it at once — and its rows
+    /// end; its steps from there to the run's end are a gap row of its own at the finish.
+    pub fn gone(&mut self, name: &str) -> std::io::Result<()> {
+        let Some(fleet) = &mut self.fleet else {
+            return Ok(());
+        };
+        let Some(k) = fleet.names.iter().position(|n| n == name) else {
+            return Ok(());
+        };
+        fleet.gone[k] = true;
+        for (step, all) in fleet.windows.leave(k) {
+            self.pooled_row(step, all, all.map_size as u32)?;
         }
         Ok(())
     }
@@ -333,9 +359,16 @@ impl StepLog {
         (0..f.names.len())
             .map(|k| {
                 let (m, last) = f.windows.robot(k);
+                // A robot gone misses every step since its last.
+                let since = if f.gone[k] {
+                    self.step().saturating_sub(last.unwrap_or(0))
+                } else {
+                    0
+                };
                 let mut r = RobotStatus {
                     step: last.unwrap_or(0),
-                    missing: f.missing[k],
+                    missing: f.missing[k] + since,
+                    gone: f.gone[k].into(),
                     collisions_100: m.collisions_100 as f32,
                     reward_100: m.reward_mean_100 as f32,
                     forward_100: m.forward_frac_100 as f32,
@@ -382,6 +415,7 @@ impl StepLog {
 
     /// Writes out the last rows of `metrics.csv` and `changes.csv`: what was written.
     pub fn finish(mut self, out: Option<&Path>) -> anyhow::Result<Written> {
+        self.gone_to_the_end()?;
         let refused = std::mem::take(&mut self.changes.refused);
         let (changes, never) = self.changes.finish()?;
         let metrics = match self.csv {
@@ -397,6 +431,31 @@ impl StepLog {
             never,
             refused,
         })
+    }
+}
+
+impl StepLog {
+    /// Each robot gone: a gap row of its steps from its last to the run's last.
+    fn gone_to_the_end(&mut self) -> std::io::Result<()> {
+        let end = self.step();
+        let (Some(fleet), Some(f)) = (&mut self.fleet, &mut self.csv) else {
+            return Ok(());
+        };
+        for k in (0..fleet.names.len()).filter(|&k| fleet.gone[k]) {
+            let last = fleet.windows.robot(k).1.unwrap_or(0);
+            if end > last {
+                let of = Label {
+                    condition: &self.condition,
+                    seed: self.seed,
+                    robot: Some(&fleet.names[k]),
+                };
+                f.gap(last + 1, end, &of)?;
+                fleet.missing[k] += end - last;
+                self.missing += end - last;
+                self.gap_rows += 1;
+            }
+        }
+        Ok(())
     }
 }
 

@@ -80,9 +80,20 @@ pub struct RobotStatus {
     pub forward_100: f32,
     /// The body it is ([`BodyKind`]: `sim`, `khepera`).
     pub body: BodyKind,
+    /// Whether it left the fleet (its body given up for good): the others go on without it.
+    pub gone: Flag,
 }
 
 impl RobotStatus {
+    /// What the status shows of its body: the body, or `gone`.
+    pub fn body_shown(&self) -> &'static str {
+        if self.gone.is_yes() {
+            "gone"
+        } else {
+            self.body.name()
+        }
+    }
+
     /// The robot's name.
     pub fn name(&self) -> &str {
         text_of(&self.name)

@@ -92,7 +92,7 @@ pub struct Snapshot {
 pub struct RobotView {
     /// Its name in the fleet.
     pub name: String,
-    /// The body it is (`sim`, `khepera`).
+    /// The body it is (`sim`, `khepera`), or `gone` (given up for good).
     pub body: String,
     /// Its last completed step, and its steps missing from the record.
     pub step: u64,
@@ -316,7 +316,7 @@ impl Watch {
         for (host, (_, st)) in &self.parts {
             robots.extend(st.robots().iter().map(|r| RobotView {
                 name: r.name().to_string(),
-                body: r.body.to_string(),
+                body: r.body_shown().to_string(),
                 step: r.step,
                 missing: r.missing,
                 collisions_100: r.collisions_100,

@@ -23,6 +23,8 @@ pub(super) enum Outcome {
     Done,
     /// The run fails.
     Failed(String),
+    /// A fleet's robot left for good (its body gave up): the others go on without it.
+    RobotGone(String),
 }
 
 /// What a round's supervision works with: the run's arguments, where the graph is, and where
@@ -64,6 +66,9 @@ fn on_exit(
     if status.code() == Some(i32::from(EXIT_GAVE_UP)) {
         return match s.swapped_from {
             Some(back) => swap_back(s, back, status, r),
+            None if s.role == Role::BODY && s.planned.robot().is_some() => {
+                robot_gone(s, "gave up (its reason is above)", status, r)
+            }
             None => failed(
                 r,
                 format!(
@@ -119,8 +124,39 @@ fn on_exit(
             Outcome::Running
         }
         Verdict::Done => ended(s, status, r),
+        Verdict::GiveUp(why) if s.role == Role::BODY && s.planned.robot().is_some() => {
+            robot_gone(s, &why, status, r)
+        }
         Verdict::GiveUp(why) => failed(r, format!("{} exited ({status}): {why}", s.name())),
     }
+}
+
+/// A fleet's robot's body is given up for good (`why`): in realtime the robot leaves the
+/// fleet — marked gone, its steps missing to the end — and the others go on; a lockstep
+/// fleet, whose every step waits for each robot, cannot, and the run ends saying so.
+fn robot_gone(s: &mut Slot, why: &str, status: ExitStatus, r: &Round) -> Outcome {
+    let robot = s.planned.robot().unwrap_or_default();
+    if r.plan.mode == somnav_node::config::Mode::Lockstep {
+        return failed(
+            r,
+            format!(
+                "{} exited ({status}): {why}; robot {robot} is given up for good, and a \
+                 lockstep fleet waits for each robot at every step: run the fleet in realtime \
+                 (mode = \"realtime\") for the others to go on without a robot given up",
+                s.name()
+            ),
+        );
+    }
+    let f = format!(
+        "{} exited ({status}): {why}; robot {robot} leaves the fleet at step {} (its steps \
+         are missing from there), the others go on learning",
+        s.name(),
+        r.log.newest_of(Some(&robot))
+    );
+    eprintln!("\rsomnav: {f}");
+    r.events.error(r.log.step(), &f);
+    s.state = State::Gone;
+    Outcome::RobotGone(robot)
 }
 
 /// A process of the loop ends by itself only where its work ends (a replay at its
