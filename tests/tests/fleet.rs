@@ -90,6 +90,16 @@ fn four_robots_sharing_one_learner_run_as_in_process_and_learn() {
         1 + 4 + 4 + 3,
         "the launcher, 4 sims, 4 motors, the maps and the logger: {top:#}"
     );
+    // A live change is answered once every robot's motor has taken it (each owns the key
+    // by its own name, motor-a … motor-d): the same speed, so the run stays the in-process
+    // one.
+    let set = said(&["set", "motor.speed_cm_s", "4"]);
+    let due: u64 = set
+        .split("queued for step ")
+        .nth(1)
+        .and_then(|r| r.split(':').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("{set}"));
     // Robot b's simulator killed while the graph is held at step 700: restarted from its
     // journal, it takes the others' commands of step 700 from the wheel commands' history
     // (sent while it was down; without them it waited for good) and the fleet goes on,
@@ -109,6 +119,11 @@ fn four_robots_sharing_one_learner_run_as_in_process_and_learn() {
     for robot in ["sim-a", "sim-b", "sim-c", "sim-d", "motor-a", "motor-d"] {
         assert!(err.contains(robot), "{err}");
     }
+    let changes = std::fs::read_to_string(dir.join("changes.csv")).unwrap();
+    assert!(
+        changes.contains(&format!("{due},motor.speed_cm_s,4,{due},")),
+        "{changes}"
+    );
     let csv = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
     assert_same_csv(&csv, &in_process_csv("config/sim-fleet.toml", 5, 2000));
     // A row per robot and step, then the pooled one: 5 rows a step.

@@ -661,20 +661,13 @@ fn robot_steps(csv: &str, robot: &str) -> Vec<u64> {
 fn two_emulated_kheperas_and_a_simulator_share_one_learner_and_one_khepera_swaps_to_a_simulator() {
     let dir = somnav_tests::scratch("kfleet");
     let tty = |r: &str| dir.join(format!("tty-{r}"));
-    // Robots b and c, each an emulator of its own on its own port.
-    let robot = |r: &str, seed: &str| {
+    // Robots b and c, each an emulator of its own on its own port, at its fleet table's start.
+    let robot = |r: &str, seed: &str, start: &str| {
         let link = tty(r);
-        emulator(&[
-            "--link",
-            link.to_str().unwrap(),
-            "--speedup",
-            "20",
-            "--seed",
-            seed,
-        ])
-        .0
+        let args = ["--link", link.to_str().unwrap(), "--speedup", "20"];
+        emulator(&[&args[..], &["--seed", seed, "--start", start]].concat()).0
     };
-    let (mut emu_b, mut emu_c) = (robot("b", "5"), robot("c", "6"));
+    let (mut emu_b, mut emu_c) = (robot("b", "5", "70,8,135"), robot("c", "6", "40,52,270"));
     // config/khepera-fleet.toml on these emulators' ports, faster than the real robot's 20 Hz
     // (the emulators' clocks run 20 times the wall clock).
     let text = somnav_tests::config_text("khepera-fleet.toml")
@@ -764,7 +757,14 @@ fn wait_until_robot(graph: &str, robot: &str, n: u64) {
 fn a_fleets_khepera_that_never_answers_leaves_the_fleet_and_the_others_go_on_learning() {
     let dir = somnav_tests::scratch("kfleetgone");
     let tty_c = dir.join("tty-c");
-    let (mut emu_c, _, _) = emulator(&["--link", tty_c.to_str().unwrap(), "--speedup", "20"]);
+    let (mut emu_c, _, _) = emulator(&[
+        "--link",
+        tty_c.to_str().unwrap(),
+        "--speedup",
+        "20",
+        "--start",
+        "40,52,270",
+    ]);
     // Robot b's port has no robot behind it: its driver gives up after 1 s.
     let text = somnav_tests::config_text("khepera-fleet.toml")
         .replace("rate_hz = 20.0", "rate_hz = 200.0")

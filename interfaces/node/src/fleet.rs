@@ -66,6 +66,16 @@ pub struct Seat {
 /// config file).
 pub const SEAT: &str = "seat";
 
+/// The name a process of role `role` owns live keys under: the role's, and for a fleet's
+/// robot `<role>-<robot>` (`body-a`, `motor-a`), so the launcher waits for every robot's
+/// answer to a change, not the first.
+pub fn owner_name(role: &str, seat: Option<&Seat>) -> String {
+    match seat {
+        Some(s) => format!("{role}-{}", s.name),
+        None => role.to_string(),
+    }
+}
+
 fn sim() -> BodyKind {
     BodyKind::SIM
 }

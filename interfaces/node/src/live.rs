@@ -246,13 +246,13 @@ struct Desk {
     inbox: Inbox<LiveChange>,
     out: Outbox<LiveChange>,
     sections: Vec<&'static str>,
-    who: &'static str,
+    who: String,
     host: String,
 }
 
 impl Desk {
     fn answer(&self, order: &LiveChange, kind: LiveKind, step: u64, from: u64, why: &str) {
-        let mut m = order.reply(kind, self.who, &self.host);
+        let mut m = order.reply(kind, &self.who, &self.host);
         (m.step, m.from) = (step, from);
         m.set_text(why);
         // An answer not sent leaves the asker to say so (it waits for every owner).
@@ -286,13 +286,13 @@ impl Live {
         mut self,
         node: &Node,
         tables: &[LiveTable],
-        who: &'static str,
+        who: &str,
     ) -> Result<Live, IpcError> {
         self.desk = Some(Desk {
             inbox: node.reader(LiveChange::MAX_BUFFER)?,
             out: node.publisher()?,
             sections: names(tables),
-            who,
+            who: who.to_string(),
             host: node.host().to_string(),
         });
         Ok(self)

@@ -256,7 +256,7 @@ impl Task for Driver {
             live: Live::new(&flatten(&keys.change), &[RATE], Some(ctx.events()?)).asked_on(
                 ctx.node,
                 &[RATE],
-                Role::BODY.name(),
+                &somnav_node::fleet::owner_name(Role::BODY.name(), keys.seat.as_ref()),
             )?,
             journal: None,
             gave_up_reported: false,

@@ -138,12 +138,12 @@ impl Task for Motor {
         resumed: Option<(u64, MotorState)>,
     ) -> Result<Motor, ProcessError> {
         keys.motor.validate().map_err(|m| ctx.invalid(m))?;
-        let robot = keys.seat.map_or(0, |s| s.index);
+        let robot = keys.seat.as_ref().map_or(0, |s| s.index);
         let mut m = Motor::with(keys.motor, ctx.events()?).driving(robot);
         m.live = Live::new(&flatten(&keys.change), LIVE, Some(ctx.events()?)).asked_on(
             ctx.node,
             LIVE,
-            Self::NAME,
+            &somnav_node::fleet::owner_name(Self::NAME, keys.seat.as_ref()),
         )?;
         if let Some((step, state)) = resumed {
             let spec = &mut m.spec;

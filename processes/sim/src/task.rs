@@ -23,6 +23,9 @@ use std::time::Instant;
 /// The live tables the simulator owns: its pace and its world.
 const LIVE: &[LiveTable] = &[RATE, WORLD];
 
+/// Those of a fleet's robot in a world of its own: its pace only.
+const OWN_WORLD: &[LiveTable] = &[RATE];
+
 /// The world a `world` change names: its text as the plan read it, or its file now (a
 /// change asked of the running graph).
 fn world_of(
@@ -414,9 +417,20 @@ impl Task for Sim {
         )
         .until(ctx.args.last_step)
         .paused(somnav_node::pacing::Pause::list(&keys.pauses));
-        sim.live = Live::new(&flatten(&keys.change), LIVE, Some(ctx.events()?))
+        // A fleet's robot in a world of its own takes no change of world: the fleet's shared
+        // world is the one changed (as the in-process runner does).
+        let tables = if me.is_some_and(|r| r.world.is_some()) {
+            OWN_WORLD
+        } else {
+            LIVE
+        };
+        sim.live = Live::new(&flatten(&keys.change), tables, Some(ctx.events()?))
             .reporting(&[WORLD.name])
-            .asked_on(ctx.node, LIVE, Role::BODY.name())?;
+            .asked_on(
+                ctx.node,
+                tables,
+                &somnav_node::fleet::owner_name(Role::BODY.name(), keys.seat.as_ref()),
+            )?;
         sim.world_texts = keys.world_texts;
         if let Some(seat) = &keys.seat {
             // The robots of the shared world beside it, if it is in it: whatever body each

@@ -22,6 +22,10 @@ struct Args {
     /// The world the robot drives in.
     #[arg(long, default_value = "config/worlds/world1.toml")]
     world: PathBuf,
+    /// Where the robot stands at the start, `X,Y,HEADING_DEG` (cm, cm, degrees), instead of
+    /// the world's `[start]`: a fleet's robot at its `[[fleet]]` table's `start`.
+    #[arg(long, value_name = "X,Y,HEADING_DEG")]
+    start: Option<String>,
     /// Also make this symlink to the device (a stable name, as /dev/ttyUSB0 would be).
     #[arg(long)]
     link: Option<PathBuf>,
@@ -164,7 +168,10 @@ fn main() -> anyhow::Result<()> {
         check_link(link)?;
     }
     let controller = args.controller()?;
-    let world = World::load(&args.world)?;
+    let mut world = World::load(&args.world)?;
+    if let Some(s) = &args.start {
+        world.start = start_at(s, &world)?;
+    }
     let mut robot = EmuRobot::new(
         world,
         Calibration::default(),
@@ -320,4 +327,50 @@ fn output_gone() -> bool {
     // SAFETY: poll reads and writes the one pollfd given, and waits not at all.
     let n = unsafe { libc::poll(&raw mut fd, 1, 0) };
     n == 1 && fd.revents & libc::POLLERR != 0
+}
+
+/// The start `X,Y,HEADING_DEG` in `world`: refused, with the fix, unless three numbers put the
+/// robot's body clear of every wall inside the arena.
+fn start_at(text: &str, world: &World) -> anyhow::Result<somnav_world::StartSpec> {
+    let n: Vec<f64> = text
+        .split(',')
+        .map(|v| v.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .unwrap_or_default();
+    let [x, y, heading_deg] = n[..] else {
+        anyhow::bail!("--start {text:?}: give X,Y,HEADING_DEG, three numbers (cm, cm, degrees)");
+    };
+    let at = somnav_world::geometry::P2::new(x, y);
+    anyhow::ensure!(
+        n.iter().all(|v| v.is_finite())
+            && world.contains(&at)
+            && world.clearance(&at) >= somnav_khepera_emu::robot::RADIUS_CM,
+        "--start {text:?}: the robot (radius {} cm) is not free there in {}; put it inside the \
+         arena, clear of every wall",
+        somnav_khepera_emu::robot::RADIUS_CM,
+        world.source.display()
+    );
+    Ok(somnav_world::StartSpec { x, y, heading_deg })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_start_is_three_numbers_clear_of_every_wall() {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+        let world = World::load(&root.join("config/worlds/world1.toml")).unwrap();
+        let s = start_at("70, 8, 135", &world).unwrap();
+        assert_eq!((s.x, s.y, s.heading_deg), (70.0, 8.0, 135.0));
+        for bad in ["70,8", "a,b,c", "70,8,135,1", "NaN,8,0"] {
+            let e = start_at(bad, &world).unwrap_err().to_string();
+            assert!(e.contains("--start"), "{bad}: {e}");
+        }
+        // On the outer wall, and outside the arena.
+        for bad in ["0,8,0", "-10,8,0"] {
+            let e = start_at(bad, &world).unwrap_err().to_string();
+            assert!(e.contains("not free there"), "{bad}: {e}");
+        }
+    }
 }

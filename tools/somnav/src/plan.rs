@@ -456,7 +456,7 @@ impl LaunchArgs {
                     .get("change")
                     .cloned()
                     .unwrap_or(Value::Array(Vec::new())),
-                owners: live_owners(&self.externals),
+                owners: live_owners(&self.externals, &self.fleet()),
                 config: self.tables.clone(),
                 changes: cfg.changes(),
                 nodes: cfg.node_keys(),
@@ -469,14 +469,39 @@ impl LaunchArgs {
 }
 
 /// Each live table (or key) and the processes that own it: by role as their crates declare
-/// it ([`crate::declared::live_owners`]), and each `[[node]]` its own table of `keys`.
-fn live_owners(externals: &BTreeMap<String, External>) -> BTreeMap<String, Vec<String>> {
+/// it ([`crate::declared::live_owners`]) — a fleet's robot's body and motor each by its own
+/// name (`body-a`) — and each `[[node]]` its own table of `keys`.
+fn live_owners(
+    externals: &BTreeMap<String, External>,
+    fleet: &[somnav_node::fleet::FleetRobot],
+) -> BTreeMap<String, Vec<String>> {
     let mut owners: BTreeMap<String, Vec<String>> = BTreeMap::new();
     for (table, roles) in crate::declared::live_owners() {
-        owners
-            .entry(table.to_string())
-            .or_default()
-            .extend(roles.iter().map(|r| r.name().to_string()));
+        let names = owners.entry(table.to_string()).or_default();
+        for r in roles {
+            if fleet.is_empty() || !SEATED.contains(&r) {
+                names.push(r.name().to_string());
+                continue;
+            }
+            // A robot in a world of its own takes no change of world (its simulator does not
+            // own the key): the fleet's shared world is the one changed.
+            let takes = |robot: &somnav_node::fleet::FleetRobot| {
+                table != somnav_sim::WORLD.name || robot.world.is_none()
+            };
+            names.extend(
+                fleet
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, robot)| takes(robot))
+                    .map(|(k, robot)| {
+                        let seat = somnav_node::fleet::Seat {
+                            index: k as u32,
+                            name: robot.name.clone(),
+                        };
+                        somnav_node::fleet::owner_name(r.name(), Some(&seat))
+                    }),
+            );
+        }
     }
     for (name, _) in externals
         .iter()

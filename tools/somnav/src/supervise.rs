@@ -59,12 +59,15 @@ impl Slot {
 
     /// The name it owns live keys under (the plan's `live.owners`): a `[[node]]`'s name,
     /// else its role's (`body`, whichever body it is).
-    pub fn owner(&self) -> &str {
+    pub fn owner(&self) -> String {
         if self.role == Role::NODE {
-            self.name()
-        } else {
-            self.role.name()
+            return self.name().to_string();
         }
+        let seat = self
+            .planned
+            .robot()
+            .map(|name| somnav_node::fleet::Seat { index: 0, name });
+        somnav_node::fleet::owner_name(self.role.name(), seat.as_ref())
     }
 
     /// Its pid while it runs, else 0.

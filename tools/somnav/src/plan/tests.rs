@@ -357,6 +357,25 @@ fn a_fleet_has_a_body_and_a_motor_per_robot_each_told_its_seat_and_reading_all()
     assert_eq!(node("motor-a").node.readers, single.0 + 3);
     assert_eq!(node("q-learner").node.readers, single.1 + 3);
     assert_eq!(node("sim-a").node.readers, single.2);
+    // Each robot's body and motor own their live keys by their own names: a change waits
+    // for every robot's answer.
+    assert_eq!(
+        plan.live.owners["motor"],
+        ["motor-a", "motor-b", "motor-c", "motor-d"]
+    );
+    assert_eq!(plan.live.owners["world"][3], "body-d");
+    assert_eq!(plan.live.owners["learning"], ["sensory-map", "q-learner"]);
+    // A fifth robot in a world of its own takes no change of world (the shared one changes).
+    let (cfg5, a5) = args(
+        "sim-fleet.toml",
+        "\n[[fleet]]\nname = \"e\"\nworld = \"worlds/world2.toml\"\n",
+    );
+    let owners5 = &a5.plan(&cfg5).live.owners;
+    assert_eq!(owners5["world"], ["body-a", "body-b", "body-c", "body-d"]);
+    assert_eq!(
+        owners5["rate_hz"].last().map(String::as_str),
+        Some("body-e")
+    );
     // No robot has a port: none may be swapped to a Khepera, and the plan says why.
     assert!(plan.swaps.is_empty());
     assert!(plan.unswappable["khepera-a"].contains("robot \"a\" has no serial port"));

@@ -246,7 +246,7 @@ impl LiveDesk {
             .iter_mut()
             .filter(|s| {
                 let name = s.owner();
-                owners.iter().any(|o| o == name)
+                owners.contains(&name)
             })
             .find_map(|s| (!s.alive()).then(|| s.name()));
         if let Some(down) = down {

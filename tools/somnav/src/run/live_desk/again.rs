@@ -92,7 +92,7 @@ impl LiveDesk {
     /// answers with its step; one queued, or applied after, it takes again).
     pub(super) fn watch_restarts(&mut self, slots: &[Slot]) {
         for s in slots {
-            let (name, pid) = (s.owner().to_string(), s.pid());
+            let (name, pid) = (s.owner(), s.pid());
             if pid == 0 {
                 continue;
             }
