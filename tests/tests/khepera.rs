@@ -784,6 +784,10 @@ fn a_fleets_khepera_that_never_answers_leaves_the_fleet_and_the_others_go_on_lea
     // b is gone, a and c step on: the graph's (pooled) step goes past 300.
     wait_for_step(&graph, 300);
     assert!(robot_line(&graph, "b").contains(" gone "));
+    // Gone for the run: not swapped back in.
+    let (ok, said) =
+        somnav_tests::said_by(somnav_tests::somnav().args(["swap", "b", "sim", "--graph", &graph]));
+    assert!(!ok && said.contains("it left the fleet"), "{said}");
     somnav_tests::signal(run.id() as i32, libc::SIGINT);
     let (status, err) = run.wait_within(somnav_tests::RUN_LIMIT);
     emu_c.kill().unwrap();

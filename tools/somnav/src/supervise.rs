@@ -16,7 +16,8 @@ pub enum State {
     Up(Child),
     /// Exited; to be started again (from its checkpoint) at this time.
     RestartAt(Instant),
-    /// Ended for good without ending the run (a logger that failed).
+    /// Ended for good without ending the run (a logger that failed, a fleet's robot given
+    /// up).
     Gone,
 }
 

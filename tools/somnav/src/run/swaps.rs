@@ -61,6 +61,12 @@ fn swap(
     else {
         return Ok(SwapReply::refused(done, "the graph has no body"));
     };
+    if let (Some(r), State::Gone) = (robot, &slot.state) {
+        return refuse(format!(
+            "swap of robot {r}: it left the fleet (its body was given up for good), and a run \
+             does not take it back; start the graph again to drive it"
+        ));
+    }
     let want = req.body;
     if !want.is_known() {
         return refuse(format!("swap to body {}: no such body", want.0));
