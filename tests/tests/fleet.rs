@@ -2,7 +2,9 @@
 //! world 1 — each its own simulator and motor, all four feeding one sensory map and one
 //! Q-learner — run in lockstep gives the in-process run's `metrics.csv` byte for byte (a row
 //! per robot and step, then the pooled row), learns, and is recorded robot by robot: four
-//! trails in the one world view, read back by the stock rerun-sdk.
+//! trails in the one world view, read back by the stock rerun-sdk. Kheperas in a fleet: two
+//! emulated ones and a simulator, one swapped while the others go on, and one that never
+//! answers leaving the fleet.
 
 use somnav_sim::RobotSpec;
 use somnav_tests::{
@@ -170,4 +172,192 @@ fn four_robots_sharing_one_learner_run_as_in_process_and_learn() {
     }
     let lone = rrd_script("rrd_poses.py", &rrd);
     assert!(lone.is_empty(), "{lone:.200}");
+}
+
+/// An emulated Khepera started with `args` (its output collected by a thread).
+fn emulator(args: &[&str]) -> std::process::Child {
+    somnav_tests::start_robot(somnav_tests::Robot::Emulator, args).child
+}
+
+/// Robot `robot`'s line of `somnav status` for `graph`: name, body, step, ...
+fn robot_line(graph: &str, robot: &str) -> String {
+    let (ok, text) =
+        somnav_tests::said_by(somnav_tests::somnav().args(["status", "--graph", graph]));
+    assert!(ok, "{text}");
+    text.lines()
+        .find(|l| l.trim_start().starts_with(&format!("{robot} ")))
+        .unwrap_or_else(|| panic!("no robot {robot} in {text}"))
+        .to_string()
+}
+
+/// The steps of robot `robot`'s rows in a fleet's `metrics.csv`.
+fn robot_steps(csv: &str, robot: &str) -> Vec<u64> {
+    let head: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    let col = head.iter().position(|h| *h == "robot").unwrap();
+    csv.lines()
+        .skip(1)
+        .map(|l| l.split(',').collect::<Vec<_>>())
+        .filter(|f| f[col] == robot)
+        .filter_map(|f| f[0].parse().ok())
+        .collect()
+}
+
+#[test]
+fn two_emulated_kheperas_and_a_simulator_share_one_learner_and_one_khepera_swaps_to_a_simulator() {
+    let dir = somnav_tests::scratch("kfleet");
+    let tty = |r: &str| dir.join(format!("tty-{r}"));
+    // Robots b and c, each an emulator of its own on its own port, at its fleet table's start.
+    let robot = |r: &str, seed: &str, start: &str| {
+        let link = tty(r);
+        let args = ["--link", link.to_str().unwrap(), "--speedup", "20"];
+        emulator(&[&args[..], &["--seed", seed, "--start", start]].concat())
+    };
+    let (mut emu_b, mut emu_c) = (robot("b", "5", "70,8,135"), robot("c", "6", "40,52,270"));
+    // config/khepera-fleet.toml on these emulators' ports, faster than the real robot's 20 Hz
+    // (the emulators' clocks run 20 times the wall clock).
+    let text = somnav_tests::config_text("khepera-fleet.toml")
+        .replace("rate_hz = 20.0", "rate_hz = 200.0");
+    let text = ["a", "b", "c"].iter().fold(text, |t, r| {
+        t.replace(
+            &format!("port = \"/tmp/somnav-khepera-{r}\""),
+            &format!("port = {:?}", tty(r).display().to_string()),
+        )
+    });
+    let cfg = dir.join("khepera-fleet.toml");
+    std::fs::write(&cfg, text).unwrap();
+    let graph = somnav_tests::graph_name("kfleet");
+    let run = somnav_tests::launch(&cfg, &graph, &dir, &[]);
+    somnav_tests::wait_for_step(&graph, 300);
+    for (robot, body) in [("a", " sim "), ("b", " khepera "), ("c", " khepera ")] {
+        let line = robot_line(&graph, robot);
+        assert!(line.contains(body), "{line}");
+    }
+    // Robot b from its Khepera to a simulator, while a and c go on.
+    let (ok, said) =
+        somnav_tests::said_by(somnav_tests::somnav().args(["swap", "b", "sim", "--graph", &graph]));
+    assert!(ok, "{said}");
+    assert!(said.contains("swap: khepera-b → sim-b at step"), "{said}");
+    // A lone robot's words are refused in a fleet, naming its robots.
+    let (ok, refused) =
+        somnav_tests::said_by(somnav_tests::somnav().args(["swap", "sim", "--graph", &graph]));
+    assert!(!ok && refused.contains("robots: a, b, c"), "{refused}");
+    // Each robot's step as the swap was done: each steps at its own pace (the simulator's
+    // faster than the emulated robots').
+    let step_of = |robot: &str| {
+        robot_line(&graph, robot)
+            .split_whitespace()
+            .nth(2)
+            .and_then(|s| s.parse::<u64>().ok())
+            .unwrap()
+    };
+    let swapped_at: Vec<u64> = ["a", "b", "c"].iter().map(|r| step_of(r)).collect();
+    let at = swapped_at[1];
+    wait_until_robot(&graph, "b", at + 300);
+    assert!(robot_line(&graph, "b").contains(" sim "));
+    assert!(robot_line(&graph, "c").contains(" khepera "));
+    // And back on its robot: `somnav swap ROBOT khepera`.
+    let (ok, said) = somnav_tests::said_by(
+        somnav_tests::somnav().args(["swap", "b", "khepera", "--graph", &graph]),
+    );
+    assert!(
+        ok && said.contains("swap: sim-b → khepera-b at step"),
+        "{said}"
+    );
+    wait_until_robot(&graph, "b", at + 600);
+    assert!(robot_line(&graph, "b").contains(" khepera "));
+    somnav_tests::signal(run.id() as i32, libc::SIGINT);
+    let (status, err) = run.wait_within(somnav_tests::RUN_LIMIT);
+    for e in [&mut emu_b, &mut emu_c] {
+        e.kill().unwrap();
+        e.wait().unwrap();
+    }
+    assert!(status.success(), "{err}");
+    assert!(err.contains(" 0 restarts"), "{err}");
+    // Every robot's rows, each robot's steps its own and in order; b's go on past the swap,
+    // and a and c never stood still for it.
+    let csv = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
+    for (robot, from) in ["a", "b", "c"].into_iter().zip(swapped_at) {
+        let steps = robot_steps(&csv, robot);
+        assert!(steps.windows(2).all(|w| w[1] > w[0]), "robot {robot}");
+        let last = steps.last().copied().unwrap_or(0);
+        assert!(
+            last >= from + 100,
+            "robot {robot}: at {from} at the swap, {last} at the end"
+        );
+    }
+}
+
+/// Polls `somnav status` until robot `robot` of `graph` is at step `n` or more.
+fn wait_until_robot(graph: &str, robot: &str, n: u64) {
+    somnav_tests::wait_until(
+        &format!("robot {robot} never reached step {n}"),
+        Duration::from_secs(120),
+        Duration::from_millis(100),
+        || {
+            robot_line(graph, robot)
+                .split_whitespace()
+                .nth(2)
+                .and_then(|s| s.parse::<u64>().ok())
+                .is_some_and(|s| s >= n)
+        },
+    );
+}
+
+#[test]
+fn a_fleets_khepera_that_never_answers_leaves_the_fleet_and_the_others_go_on_learning() {
+    let dir = somnav_tests::scratch("kfleetgone");
+    let tty_c = dir.join("tty-c");
+    let mut emu_c = emulator(&[
+        "--link",
+        tty_c.to_str().unwrap(),
+        "--speedup",
+        "20",
+        "--start",
+        "40,52,270",
+    ]);
+    // Robot b's port has no robot behind it: its driver gives up after 1 s.
+    let text = somnav_tests::config_text("khepera-fleet.toml")
+        .replace("rate_hz = 20.0", "rate_hz = 200.0")
+        .replace("[khepera]\n", "[khepera]\nconnect_timeout_s = 1.0\n")
+        .replace(
+            "\"/tmp/somnav-khepera-b\"",
+            &format!("{:?}", dir.join("no-such-tty").display().to_string()),
+        )
+        .replace(
+            "\"/tmp/somnav-khepera-c\"",
+            &format!("{:?}", tty_c.display().to_string()),
+        );
+    let cfg = dir.join("khepera-fleet.toml");
+    std::fs::write(&cfg, text).unwrap();
+    let graph = somnav_tests::graph_name("kfleetgone");
+    let run = somnav_tests::launch(&cfg, &graph, &dir, &[]);
+    // b is gone, a and c step on: the graph's (pooled) step goes past 300.
+    somnav_tests::wait_for_step(&graph, 300);
+    assert!(robot_line(&graph, "b").contains(" gone "));
+    // Gone for the run: not swapped back in.
+    let (ok, said) =
+        somnav_tests::said_by(somnav_tests::somnav().args(["swap", "b", "sim", "--graph", &graph]));
+    assert!(!ok && said.contains("it left the fleet"), "{said}");
+    somnav_tests::signal(run.id() as i32, libc::SIGINT);
+    let (status, err) = run.wait_within(somnav_tests::RUN_LIMIT);
+    emu_c.kill().unwrap();
+    emu_c.wait().unwrap();
+    assert!(status.success(), "{err}");
+    assert!(
+        err.contains("robot b leaves the fleet at step") && err.contains("no Khepera answered"),
+        "{err}"
+    );
+    let csv = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
+    // a and c have their rows and the pooled ones go on without b; b has none but the gap
+    // row of its steps, from its first to the run's last.
+    for robot in ["a", "c", "all"] {
+        assert!(robot_steps(&csv, robot).len() >= 300, "{robot}");
+    }
+    let b: Vec<&str> = csv.lines().filter(|l| l.contains(",b,")).collect();
+    let last = robot_steps(&csv, "all").last().copied().unwrap();
+    assert_eq!(b.len(), 1, "{b:?}");
+    assert!(
+        b[0].starts_with("1,") && b[0].ends_with(&format!(",b,{last}")),
+        "{b:?}"
+    );
 }
