@@ -521,7 +521,8 @@ pub fn rrd_script_on(script: &str, rrds: &[PathBuf]) -> String {
     rrd_script_with(script, rrds.iter().map(|p| p.as_os_str()))
 }
 
-/// The poses of the robot `entity` (`/world/robot`, a fleet's `/world/robots/<name>`) in
+/// The poses of the robot `entity` (`/world/robot`, a fleet's `/world/robots/<name>` or
+/// `/worlds/<name>/robot`) in
 /// the recording `rrd`, by the stock rerun-sdk: (step, x, y) in the order recorded.
 pub fn rrd_poses(rrd: &Path, entity: &str) -> Vec<(u64, f64, f64)> {
     rrd_script_with("rrd_poses.py", [rrd.as_os_str(), entity.as_ref()])

@@ -2,8 +2,8 @@
 read with the stock rerun-sdk.
 
 Usage: python rrd_poses.py RUN.rrd [ENTITY]  ->  lines "step<TAB>x<TAB>y"
-ENTITY: the robot's pose, /world/robot (a lone robot's, the default) or /world/robots/NAME
-(a fleet's robot's).
+ENTITY: the robot's pose, /world/robot (a lone robot's, the default), /world/robots/NAME (a
+fleet's robot's) or /worlds/NAME/robot (a fleet's robot in a world of its own).
 """
 
 import sys

@@ -361,3 +361,49 @@ fn a_fleets_khepera_that_never_answers_leaves_the_fleet_and_the_others_go_on_lea
         "{b:?}"
     );
 }
+
+#[test]
+fn a_robot_in_a_world_of_its_own_is_drawn_there_and_stays_there_when_the_shared_world_changes() {
+    let dir = scratch("fleet-own");
+    let graph = graph_name("fleet-own");
+    let rrd = dir.join("run.rrd");
+    // config/sim-fleet.toml's four robots and a fifth, e, alone in world 2; the shared world
+    // rearranged at step 150.
+    let abs = |p: &str| root().join(p).display().to_string();
+    let text = somnav_tests::config_text("sim-fleet.toml").replace(
+        "world = \"config/worlds/world1.toml\"",
+        &format!(
+            "world = {:?}\nchange = [{{ at = 150, set = {{ world = {:?} }} }}]",
+            abs("config/worlds/world1.toml"),
+            abs("config/worlds/world1-rearranged.toml")
+        ),
+    ) + &format!(
+        "\n[[fleet]]\nname = \"e\"\nworld = {:?}\n",
+        abs("config/worlds/world2.toml")
+    );
+    let cfg = dir.join("fleet-own.toml");
+    std::fs::write(&cfg, text).unwrap();
+    let mut args: Vec<std::ffi::OsString> = ["--steps", "300", "--seed", "3", "--record"]
+        .map(Into::into)
+        .to_vec();
+    args.push(rrd.clone().into());
+    let (status, err) = launch(&cfg, &graph, &dir, &args).wait_within(RUN_LIMIT);
+    assert!(status.success(), "{err}");
+    // As in process: the change of world moved the four, not e.
+    let csv = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
+    assert_same_csv(&csv, &in_process_csv(cfg.to_str().unwrap(), 3, 300));
+    // e's frames in its own world's view (world 2's start), read by the stock rerun-sdk; the
+    // shared world's robots where they were.
+    let e = rrd_poses(&rrd, "/worlds/e/robot");
+    assert_eq!(
+        e.iter().map(|p| p.0).collect::<Vec<u64>>(),
+        (1..=301).collect::<Vec<u64>>()
+    );
+    assert!(
+        (e[0].1 - 10.0).abs() < 1e-4 && (e[0].2 - 10.0).abs() < 1e-4,
+        "{:?}",
+        e[0]
+    );
+    assert_eq!(rrd_poses(&rrd, "/world/robots/a").len(), 301);
+    assert!(rrd_poses(&rrd, "/world/robots/e").is_empty());
+}

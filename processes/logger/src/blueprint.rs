@@ -9,14 +9,25 @@ use crate::rerun::blueprint::{
 /// The layout a recording opens with: the world (Fig. 2) and the event log on the left; the
 /// learning curves (Fig. 4-5) above the map (Fig. 3), sensors and Q-values on the right. A
 /// series view holds its entity and what is below it: a fleet's robots' series beside the
-/// pooled one ([`crate::track::Paths::series`]).
-pub fn blueprint() -> Blueprint {
+/// pooled one ([`crate::track::Paths::series`]). A fleet's robots in worlds of their own
+/// (`own_worlds`) each have a world view of their own, in tabs beside the shared one.
+pub fn blueprint(own_worlds: &[&str]) -> Blueprint {
     let series =
         |name: &str, path: &str| TimeSeriesView::new(name).with_contents([format!("{path}/**")]);
+    let shared =
+        Spatial2DView::new("world: robot, trail, collisions (Fig. 2)").with_origin("/world");
+    let world = if own_worlds.is_empty() {
+        shared.into()
+    } else {
+        let own = own_worlds.iter().map(|n| {
+            Spatial2DView::new(format!("world of robot {n}"))
+                .with_origin(format!("/worlds/{n}"))
+                .into()
+        });
+        Tabs::new(std::iter::once(shared.into()).chain(own)).into()
+    };
     let left = Vertical::new([
-        Spatial2DView::new("world: robot, trail, collisions (Fig. 2)")
-            .with_origin("/world")
-            .into(),
+        world,
         TextLogView::new("events").with_origin("/events").into(),
     ])
     .with_row_shares([3.0, 1.0]);

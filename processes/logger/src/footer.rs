@@ -52,10 +52,13 @@ impl Contents {
 
 /// Whether `path` (without its root `/`) is a robot's pose: the lone robot's or a fleet's.
 fn is_pose(path: &str) -> bool {
+    let named = |name: &str| !name.is_empty() && !name.contains('/');
     path == "world/robot"
+        || path.strip_prefix("world/robots/").is_some_and(named)
         || path
-            .strip_prefix("world/robots/")
-            .is_some_and(|name| !name.is_empty() && !name.contains('/'))
+            .strip_prefix("worlds/")
+            .and_then(|p| p.strip_suffix("/robot"))
+            .is_some_and(named)
 }
 
 /// The robot (its pose's entity) and the `step`s of a chunk of a robot's poses (the frames
@@ -278,6 +281,8 @@ mod tests {
     fn poses_are_the_lone_robots_and_each_fleet_robots() {
         assert!(is_pose("world/robot"));
         assert!(is_pose("world/robots/a"));
+        assert!(is_pose("worlds/e/robot"));
+        assert!(!is_pose("worlds/e/trail") && !is_pose("worlds//robot"));
         for not in [
             "world/robot/heading",
             "world/robots/a/trail",

@@ -101,29 +101,44 @@ pub struct Logger {
     strangers: u64,
 }
 
+/// The wall pieces of `world`, as line strips.
+fn strips_of(world: &World) -> Vec<Vec<[f32; 2]>> {
+    world
+        .segments
+        .iter()
+        .map(|s| vec![[s.a.x as f32, s.a.y as f32], [s.b.x as f32, s.b.y as f32]])
+        .collect()
+}
+
 impl Logger {
-    /// A logger writing to `rec` for the fleet `robots` (by name, in the fleet's order; none:
-    /// one robot); logs the world's walls and the robots' looks once, as static data.
+    /// A logger writing to `rec` for the fleet `robots` (by name, in the fleet's order, each
+    /// with its world of its own if it has one; none: one robot); logs the worlds' walls and
+    /// the robots' looks once, as static data.
     pub fn new(
         rec: RecordingStream,
         world: &World,
-        robots: &[String],
+        robots: &[(String, Option<World>)],
     ) -> RecordingStreamResult<Logger> {
-        rec.log_static(
-            "world/walls",
-            &rerun::LineStrips2D::update_fields().with_colors([[200, 200, 200]]),
-        )?;
+        let walls = rerun::LineStrips2D::update_fields().with_colors([[200, 200, 200]]);
+        rec.log_static("world/walls", &walls)?;
         let tracks: Vec<Track> = if robots.is_empty() {
             vec![Track::new(0, None)]
         } else {
             robots
                 .iter()
                 .enumerate()
-                .map(|(k, n)| Track::new(k, Some(n)))
+                .map(|(k, (n, own))| Track::at(k, Some(n), own.is_some()))
                 .collect()
         };
         for t in &tracks {
             columns::log_static_styles(&rec, &t.paths, t.color)?;
+        }
+        // A robot's world of its own: its walls under its own root, drawn once.
+        for (t, own) in tracks.iter().zip(robots.iter().map(|(_, w)| w)) {
+            if let (Some(path), Some(w)) = (t.paths.own_walls(), own) {
+                rec.log_static(path.as_str(), &walls)?;
+                rec.log_static(path.as_str(), &rerun::LineStrips2D::new(strips_of(w)))?;
+            }
         }
         let learning = if robots.is_empty() {
             Learning::Lone {
@@ -160,14 +175,9 @@ impl Logger {
     /// Draws `world` from step `step` on (step 0: the run's start): its walls, and its
     /// movers in the frames of that step and later.
     fn world_from(&mut self, step: u64, world: &World) -> RecordingStreamResult<()> {
-        let strips: Vec<Vec<[f32; 2]>> = world
-            .segments
-            .iter()
-            .map(|s| vec![[s.a.x as f32, s.a.y as f32], [s.b.x as f32, s.b.y as f32]])
-            .collect();
         self.at(step, None);
         self.rec
-            .log("world/walls", &rerun::LineStrips2D::new(strips))?;
+            .log("world/walls", &rerun::LineStrips2D::new(strips_of(world)))?;
         if !world.movers.is_empty() && !self.movers_styled {
             columns::log_mover_styles(&self.rec)?;
             self.movers_styled = true;
@@ -625,7 +635,7 @@ mod tests {
         let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
         let world = World::load(&root.join("config/worlds/world1.toml")).unwrap();
         let (rec, _storage) = rerun::RecordingStreamBuilder::new("t").memory().unwrap();
-        let names = ["a".to_string(), "b".to_string()];
+        let names = [("a".to_string(), None), ("b".to_string(), None)];
         let mut log = Logger::new(rec, &world, &names).unwrap();
         // Both robots' frames of steps 1..=10, b's 4 lost; a frame of a third robot.
         for step in 1..=10 {
@@ -650,6 +660,45 @@ mod tests {
         log.frame(&frame(12));
         assert_eq!(log.stats().last_step, 10);
         log.send_batch().unwrap();
+    }
+
+    #[test]
+    fn a_robot_in_a_world_of_its_own_is_drawn_in_that_world() {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+        let world = World::load(&root.join("config/worlds/world1.toml")).unwrap();
+        let own = World::load(&root.join("config/worlds/world2.toml")).unwrap();
+        let dir = std::env::temp_dir().join(format!("somnav-logger-own-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let rrd = dir.join("own.rrd");
+        let rec = rerun::RecordingStreamBuilder::new("t").save(&rrd).unwrap();
+        let robots = [("a".to_string(), None), ("b".to_string(), Some(own))];
+        let mut log = Logger::new(rec, &world, &robots).unwrap();
+        for step in 1..=5 {
+            for robot in [0, 1] {
+                log.frame(&SensorFrame {
+                    robot,
+                    ..frame(step)
+                });
+            }
+        }
+        log.send_batch().unwrap();
+        log.rec.flush_blocking().unwrap();
+        drop(log);
+        // Each robot's frames under its own world's root, counted as poses by the footer.
+        let c = footer::contents(&rrd).unwrap();
+        let spans: Vec<(&str, u64)> = c
+            .robots
+            .iter()
+            .map(|(k, s)| (k.as_str(), s.frames))
+            .collect();
+        assert_eq!(spans, [("world/robots/a", 5), ("worlds/b/robot", 5)]);
+        assert_eq!(log_paths(&robots[1].0), "worlds/b/walls");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// The walls entity of fleet robot `name` in a world of its own.
+    fn log_paths(name: &str) -> String {
+        crate::paths::Paths::of_own(name).own_walls().unwrap()
     }
 
     #[test]

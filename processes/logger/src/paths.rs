@@ -2,25 +2,41 @@
 //! (`world/robot`, `sensors/ir/left`, `q/values`); a fleet's robot `a` has its own below the
 //! world (`world/robots/a`, its heading, trail and collisions) and its series one level below
 //! the lone robot's (`sensors/ir/left/a`, `q/values/a`, `metrics/collisions/a`), so the views
-//! of a lone robot's series show a fleet's every robot.
+//! of a lone robot's series show a fleet's every robot. A robot in a world of its own is drawn
+//! in that world (`worlds/e/walls`, `worlds/e/robot`, its trail and collisions), not on the
+//! shared world's walls.
 
 /// Where one robot's entities go.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Paths {
     /// The fleet's name of the robot; none for a lone robot.
     name: Option<String>,
+    /// Whether it drives in a world of its own (`worlds/<name>`).
+    own_world: bool,
 }
 
 impl Paths {
     /// The lone robot's: the entities of every recording before fleets.
     pub fn lone() -> Paths {
-        Paths { name: None }
+        Paths {
+            name: None,
+            own_world: false,
+        }
     }
 
-    /// A fleet's robot `name`'s.
+    /// A fleet's robot `name`'s, in the shared world.
     pub fn of(name: &str) -> Paths {
         Paths {
             name: Some(name.to_string()),
+            own_world: false,
+        }
+    }
+
+    /// A fleet's robot `name`'s, in a world of its own.
+    pub fn of_own(name: &str) -> Paths {
+        Paths {
+            name: Some(name.to_string()),
+            own_world: true,
         }
     }
 
@@ -28,8 +44,17 @@ impl Paths {
     pub fn robot(&self) -> String {
         match &self.name {
             None => "world/robot".into(),
+            Some(n) if self.own_world => format!("worlds/{n}/robot"),
             Some(n) => format!("world/robots/{n}"),
         }
+    }
+
+    /// The walls of its world of its own, if it has one.
+    pub fn own_walls(&self) -> Option<String> {
+        self.name
+            .as_ref()
+            .filter(|_| self.own_world)
+            .map(|n| format!("worlds/{n}/walls"))
     }
 
     /// Its heading arrow.
@@ -50,6 +75,7 @@ impl Paths {
     fn beside(&self, what: &str) -> String {
         match &self.name {
             None => format!("world/{what}"),
+            Some(n) if self.own_world => format!("worlds/{n}/{what}"),
             Some(n) => format!("world/robots/{n}/{what}"),
         }
     }

@@ -111,6 +111,7 @@ fn open_stream(
     record: Option<&Path>,
     viewer: Option<&Viewer>,
     spec: &LoggerSpec,
+    own_worlds: &[&str],
 ) -> Result<rerun::RecordingStream, ProcessError> {
     let url = match viewer {
         Some(Viewer::Connect(url)) => Some(url.clone()),
@@ -119,7 +120,7 @@ fn open_stream(
     };
     let builder = rerun::RecordingStreamBuilder::new("somnav")
         .recording_id(args.graph.clone())
-        .with_default_blueprint(blueprint());
+        .with_default_blueprint(blueprint(own_worlds));
     // No footer while streaming: its index would grow with every chunk (see `footer`). The
     // file is made ours first, never through a link or into a FIFO planted at its name (the
     // sink then opens a regular file of this user's, which in a sticky folder such as /tmp
@@ -268,8 +269,42 @@ impl Observer for LoggerProcess {
             .as_deref()
             .map(|base| segment_for(base, args.resume));
         let record = segment.as_ref().map(|(p, _)| p.clone());
-        let rec = open_stream(args, record.as_deref(), keys.viewer.as_ref(), &keys.logger)?;
-        let robots: Vec<String> = keys.fleet.iter().map(|r| r.name.clone()).collect();
+        // Each robot of a fleet, with its world of its own (as the plan read it) if it has one.
+        let mut robots = Vec::with_capacity(keys.fleet.len());
+        for r in &keys.fleet {
+            let own = match &r.world {
+                Some(w) => Some(
+                    keys.world_texts
+                        .get(&w.display().to_string())
+                        .ok_or_else(|| {
+                            ProcessError::invalid(
+                                &args.config,
+                                format!(
+                                    "robot {:?}: the plan holds no text of its world {}; start \
+                                     the graph with somnav run",
+                                    r.name,
+                                    w.display()
+                                ),
+                            )
+                        })?
+                        .world()?,
+                ),
+                None => None,
+            };
+            robots.push((r.name.clone(), own));
+        }
+        let own: Vec<&str> = robots
+            .iter()
+            .filter(|(_, w)| w.is_some())
+            .map(|(n, _)| n.as_str())
+            .collect();
+        let rec = open_stream(
+            args,
+            record.as_deref(),
+            keys.viewer.as_ref(),
+            &keys.logger,
+            &own,
+        )?;
         let mut log = Logger::new(rec, &world, &robots)
             .map_err(runtime)?
             .with_world_texts(keys.world_texts);

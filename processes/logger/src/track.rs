@@ -76,7 +76,14 @@ pub struct Track {
 impl Track {
     /// Robot `k` of a fleet (by its `name`), or the lone robot (`None`).
     pub fn new(k: usize, name: Option<&str>) -> Track {
+        Track::at(k, name, false)
+    }
+
+    /// The track of robot `k` (`name`; none: the lone robot's), in a world of its own if
+    /// `own_world`.
+    pub fn at(k: usize, name: Option<&str>, own_world: bool) -> Track {
         let (paths, color) = match name {
+            Some(n) if own_world => (Paths::of_own(n), PALETTE[k % PALETTE.len()]),
             Some(n) => (Paths::of(n), PALETTE[k % PALETTE.len()]),
             None => (Paths::lone(), LONE),
         };
