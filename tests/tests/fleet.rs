@@ -226,7 +226,7 @@ fn two_emulated_kheperas_and_a_simulator_share_one_learner_and_one_khepera_swaps
     let cfg = dir.join("khepera-fleet.toml");
     std::fs::write(&cfg, text).unwrap();
     let graph = somnav_tests::graph_name("kfleet");
-    let run = somnav_tests::launch(&cfg, &graph, &dir, &[]);
+    let run = somnav_tests::launch(&cfg, &graph, &dir, &["--no-record".into()]);
     somnav_tests::wait_for_step(&graph, 300);
     for (robot, body) in [("a", " sim "), ("b", " khepera "), ("c", " khepera ")] {
         let line = robot_line(&graph, robot);
@@ -330,7 +330,7 @@ fn a_fleets_khepera_that_never_answers_leaves_the_fleet_and_the_others_go_on_lea
     let cfg = dir.join("khepera-fleet.toml");
     std::fs::write(&cfg, text).unwrap();
     let graph = somnav_tests::graph_name("kfleetgone");
-    let run = somnav_tests::launch(&cfg, &graph, &dir, &[]);
+    let run = somnav_tests::launch(&cfg, &graph, &dir, &["--no-record".into()]);
     // b is gone, a and c step on: the graph's (pooled) step goes past 300.
     somnav_tests::wait_for_step(&graph, 300);
     assert!(robot_line(&graph, "b").contains(" gone "));
@@ -370,13 +370,13 @@ fn a_robot_in_a_world_of_its_own_is_drawn_there_and_stays_there_when_the_shared_
     // config/sim-fleet.toml's four robots and a fifth, e, alone in world 2; the shared world
     // rearranged at step 150.
     let abs = |p: &str| root().join(p).display().to_string();
-    let text = somnav_tests::config_text("sim-fleet.toml").replace(
-        "world = \"config/worlds/world1.toml\"",
+    let text = somnav_tests::config_text("sim-fleet.toml").replacen(
+        "\nworld = ",
         &format!(
-            "world = {:?}\nchange = [{{ at = 150, set = {{ world = {:?} }} }}]",
-            abs("config/worlds/world1.toml"),
+            "\nchange = [{{ at = 150, set = {{ world = {:?} }} }}]\nworld = ",
             abs("config/worlds/world1-rearranged.toml")
         ),
+        1,
     ) + &format!(
         "\n[[fleet]]\nname = \"e\"\nworld = {:?}\n",
         abs("config/worlds/world2.toml")
@@ -387,7 +387,31 @@ fn a_robot_in_a_world_of_its_own_is_drawn_there_and_stays_there_when_the_shared_
         .map(Into::into)
         .to_vec();
     args.push(rrd.clone().into());
-    let (status, err) = launch(&cfg, &graph, &dir, &args).wait_within(RUN_LIMIT);
+    // Held at step 200, `somnav get` says which robots each value holds for.
+    let pause = Pause::new(&dir, 200);
+    args.extend(pause.args());
+    let run = launch(&cfg, &graph, &dir, &args);
+    pause.reached(&graph);
+    let get = |key: &str| {
+        let (ok, text) = said_by(somnav().args(["get", key, "--graph", &graph]));
+        assert!(ok, "{text}");
+        text
+    };
+    let world = get("world");
+    assert!(
+        world.contains("world1-rearranged.toml")
+            && world
+                .contains("[[change]] at step 150; robots a, b, c, d; not e (a world of its own)"),
+        "{world}"
+    );
+    let speed = get("motor.speed_cm_s");
+    assert!(
+        speed.contains("config; each robot: a, b, c, d, e"),
+        "{speed}"
+    );
+    assert!(!get("q_learner.alpha").contains("robot"));
+    pause.release();
+    let (status, err) = run.wait_within(RUN_LIMIT);
     assert!(status.success(), "{err}");
     // As in process: the change of world moved the four, not e.
     let csv = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();

@@ -358,6 +358,9 @@ impl LiveDesk {
             if key == "q_learner.temperature" {
                 from = format!("{from}; T = {} at step {newest}", log.temperature);
             }
+            if let Some(robots) = robots_of(plan, &key) {
+                from = format!("{from}; {robots}");
+            }
             v.set_text(&from);
             v.step = newest;
             self.out.send(v)?;
@@ -565,6 +568,38 @@ fn answerable(change: &Change) -> Result<(), String> {
             OWNERS_WITHIN.as_secs()
         )),
         _ => Ok(()),
+    }
+}
+
+/// For a fleet, which robots the value of `key` holds for: each robot's if its robots'
+/// processes own it, and those that do not (a robot in a world of its own takes no change
+/// of world); none for a learner's key or a lone robot.
+fn robots_of(plan: &Plan, key: &str) -> Option<String> {
+    let fleet: Vec<String> = plan
+        .nodes
+        .iter()
+        .filter(|n| n.kind.role == Role::BODY)
+        .filter_map(|n| n.robot())
+        .collect();
+    let owners = plan.owners_of(key);
+    let owns = |r: &String| {
+        let seat = somnav_node::fleet::Seat {
+            index: 0,
+            name: r.clone(),
+        };
+        crate::plan::SEATED
+            .iter()
+            .any(|role| owners.contains(&somnav_node::fleet::owner_name(role.name(), Some(&seat))))
+    };
+    let (holds, not): (Vec<String>, Vec<String>) = fleet.into_iter().partition(owns);
+    match (holds.is_empty(), not.is_empty()) {
+        (true, _) => None,
+        (false, true) => Some(format!("each robot: {}", holds.join(", "))),
+        (false, false) => Some(format!(
+            "robots {}; not {} (a world of its own)",
+            holds.join(", "),
+            not.join(", ")
+        )),
     }
 }
 
